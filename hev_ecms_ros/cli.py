@@ -1,0 +1,59 @@
+"""`hev-ecms` command line: one subcommand per module in ``hev_ecms_ros.commands``.
+
+Each command module exposes ``register(subparsers)`` which adds its parser(s) and sets
+``func`` (called with the parsed namespace, returning an exit code). Modules import their heavy
+dependencies (matplotlib, rclpy) inside the command functions so that ``hev-ecms --help`` is fast
+and the core commands work without ROS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMAND_MODULES = [
+    "hev_ecms_ros.commands.demo",  # demo
+    "hev_ecms_ros.commands.cycles_cmd",  # cycles
+    "hev_ecms_ros.commands.simulate",  # simulate, report
+    "hev_ecms_ros.commands.study",  # study compression
+    "hev_ecms_ros.commands.bags",  # make-bags, bag-info
+    "hev_ecms_ros.commands.echo",  # echo
+    "hev_ecms_ros.commands.launch",  # launch
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hev-ecms",
+        description="Driving-cycle prediction and predictive ECMS for parallel HEVs.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # command not built yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"hev-ecms {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""Vehicle longitudinal dynamics: road load (paper eq. 11) and mass build-up (eq. 12)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class BodyParams:
+    """Road-load parameters of the vehicle body (SI)."""
+
+    mass: float  # kg, total vehicle mass m_all (eq. 12)
+    rolling_coefficient: float  # C_r, -
+    drag_coefficient: float  # C_d, -
+    frontal_area: float  # A_f, m²
+    air_density: float  # rho_air, kg/m³
+    gravity: float  # g, m/s²
+    wheel_radius: float  # m
+
+
+def road_load_force(
+    body: BodyParams, speed: ArrayLike, accel: ArrayLike, slope: ArrayLike
+) -> FloatArray:
+    """Tractive force at the wheels in N: F_acc + F_grav + F_roll + F_drag (eq. 11).
+
+    Rolling resistance acts only while the vehicle moves (speed > 0): a vehicle at rest on a
+    slope is held by its brakes, not by the powertrain.
+    """
+    v = np.asarray(speed, dtype=np.float64)
+    a = np.asarray(accel, dtype=np.float64)
+    th = np.asarray(slope, dtype=np.float64)
+    m, g = body.mass, body.gravity
+    f_acc = m * a
+    f_grav = m * g * np.sin(th)
+    f_roll = np.where(v > 0.0, body.rolling_coefficient * m * g * np.cos(th), 0.0)
+    f_drag = 0.5 * body.air_density * body.drag_coefficient * body.frontal_area * v**2
+    return np.asarray(f_acc + f_grav + f_roll + f_drag, dtype=np.float64)
