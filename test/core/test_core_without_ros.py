@@ -1,0 +1,79 @@
+"""The numerical core must import and work on a machine without ROS 2."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+CORE = Path(__file__).resolve().parents[2] / "hev_ecms_ros" / "core"
+
+# A child interpreter in which every ROS 2 Python package is unimportable.
+BLOCK_ROS = textwrap.dedent(
+    """
+    import importlib.abc, sys
+    BLOCKED = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "geometry_msgs",
+               "diagnostic_msgs", "rosgraph_msgs", "builtin_interfaces")
+    class Blocker(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split(".")[0] in BLOCKED:
+                raise ModuleNotFoundError(f"No module named {name!r} (blocked by test)")
+            return None
+    sys.meta_path.insert(0, Blocker())
+    """
+)
+
+
+def _core_modules() -> list[str]:
+    mods = []
+    for path in sorted(CORE.rglob("*.py")):
+        rel = path.relative_to(CORE.parents[1]).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        mods.append(".".join(parts))
+    return mods
+
+
+def test_core_sources_never_import_ros() -> None:
+    offenders = []
+    for path in CORE.rglob("*.py"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            offenders += [f"{path.name}: {n}" for n in names if n.split(".")[0] == "rclpy"]
+    assert offenders == []
+
+
+def test_core_imports_and_runs_with_rclpy_blocked() -> None:
+    modules = _core_modules()
+    assert "hev_ecms_ros.core.cycles" in modules
+    code = BLOCK_ROS + textwrap.dedent(
+        f"""
+        import importlib
+        try:
+            import rclpy  # noqa: F401
+        except ModuleNotFoundError:
+            pass
+        else:
+            raise SystemExit("blocker failed: rclpy imported")
+        for m in {modules!r}:
+            importlib.import_module(m)
+        import numpy as np
+        from hev_ecms_ros.core.cycles import DriveCycle, repeat
+        c = repeat(DriveCycle("t", np.arange(4.0), np.array([0.0, 1.0, 2.0, 0.0])), 2)
+        assert c.duration == 6.0, c.duration
+        print("core-ok", len(sys.modules))
+        """
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "core-ok" in proc.stdout
