@@ -26,12 +26,12 @@ def config_dir() -> Path:
             raise FileNotFoundError(f"HEV_ECMS_CONFIG_DIR={env!r} is not a directory")
         return path
     source_tree = Path(__file__).resolve().parents[2] / "config"
-    if (source_tree / "vehicle.yaml").is_file():
+    if source_tree.is_dir() and any(source_tree.glob("*.yaml")):
         return source_tree
     for prefix in [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]:
         if prefix:
             candidate = Path(prefix) / "share" / PACKAGE / "config"
-            if (candidate / "vehicle.yaml").is_file():
+            if candidate.is_dir() and any(candidate.glob("*.yaml")):
                 return candidate
     raise FileNotFoundError(
         "cannot find the hev_ecms_ros config directory; set HEV_ECMS_CONFIG_DIR"
