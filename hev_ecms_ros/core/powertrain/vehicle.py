@@ -40,3 +40,25 @@ def road_load_force(
     f_roll = np.where(v > 0.0, body.rolling_coefficient * m * g * np.cos(th), 0.0)
     f_drag = 0.5 * body.air_density * body.drag_coefficient * body.frontal_area * v**2
     return np.asarray(f_acc + f_grav + f_roll + f_drag, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class MassBuildUp:
+    """Coefficients of the mass build-up of paper eq. 12 (specific masses per rating)."""
+
+    equivalent_inertia_mass: float  # m_int kg
+    k1_kg_per_kw: float  # engine kg per kW of rated power
+    k2_kg_per_kw: float  # motor kg per kW of rated power
+    k3_kg_per_ah: float  # battery kg per Ah of capacity
+
+
+def total_mass(
+    build: MassBuildUp, engine_power: float, motor_power: float, capacity_ah: float
+) -> float:
+    """Total vehicle mass in kg, eq. 12: m_int + k1·P_ice + k2·P_em + k3·Q (powers in W)."""
+    return (
+        build.equivalent_inertia_mass
+        + build.k1_kg_per_kw * engine_power / 1e3
+        + build.k2_kg_per_kw * motor_power / 1e3
+        + build.k3_kg_per_ah * capacity_ah
+    )

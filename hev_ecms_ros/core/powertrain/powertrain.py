@@ -1,0 +1,384 @@
+"""Backward (quasi-static) model of the parallel pre-transmission HEV (paper section 3).
+
+Power flow per sample, from the road back to the fuel tank and the battery:
+
+    wheels <- gearbox (ratio, eta_gb) <- shaft  = engine (via clutch)  +  motor
+                                                                          ^ converter eta_mb
+                                                                          battery (+ aux load)
+
+* :meth:`Powertrain.demand` turns (speed, acceleration, slope) into the torque and speed the
+  gearbox input shaft must deliver. It does not depend on the torque split.
+* :meth:`Powertrain.evaluate` takes the shaft demand, a candidate motor torque and the SoC
+  and returns everything that follows (fuel, battery current, next SoC, friction brake,
+  feasibility). It is the single place the physics lives; all arguments broadcast, so ECMS
+  can pass (n, 1) demands with (n, c) candidates and DP an SoC grid.
+
+Rules, in the order evaluate applies them:
+
+* Standstill (shaft speed 0, gear 0): stop-start, the engine is off and burns nothing; the
+  motor is de-energised (its torque is forced to 0); only the auxiliary load drains the battery.
+* Engine torque T_e = T_shaft − T_motor. If T_e > ``ENGINE_ON_TORQUE`` the engine runs and
+  delivers it, otherwise the engine is off (clutch open, no drag, zero fuel).
+* Clutch slip: a running engine never turns slower than idle. Below idle shaft speed it runs at
+  idle with a slipping clutch that passes its torque; fuel is evaluated at idle speed and the
+  slip power T_e·(w_idle − w_shaft) is dissipated in the clutch.
+* Braking: with the engine off, any shaft torque the motor does not absorb (T_motor > T_shaft)
+  is taken by the friction brake at the wheels. Motor torque above max(T_shaft, 0) means the
+  motor pushes against the brake (or, under traction, that the engine would have to absorb
+  torque): flagged ``Violation.ENGINE_NEGATIVE``.
+* Electric path: P_motor,el (motor loss model, eq. 15) -> converter (eq. 20: P_b = P_m / eta_mb
+  when motoring, P_b = eta_mb·P_m when generating) -> battery terminal power P_b; the battery
+  supplies P_b + P_aux (eq. 16) and its SoC follows eq. 17.
+
+Energy ledger (closes exactly, see test/core/powertrain/test_energy_balance.py):
+  engine shaft work + motor shaft work = wheel work + gearbox loss + friction brake + clutch slip
+  battery chemical energy Voc·I = P_b + P_aux + I²·R; P_b = P_motor,el ± converter loss;
+  P_motor,el = motor shaft power + motor loss; fuel power = engine work / engine efficiency.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hev_ecms_ros.core.powertrain import battery as bat
+from hev_ecms_ros.core.powertrain import motor as mot
+from hev_ecms_ros.core.powertrain import transmission as trn
+from hev_ecms_ros.core.powertrain.engine import Engine
+from hev_ecms_ros.core.powertrain.params import VehicleParams, load_vehicle_params
+from hev_ecms_ros.core.powertrain.vehicle import road_load_force
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+ENGINE_ON_TORQUE = 1e-6  # N·m: engine torque requests at or below this leave the engine off
+TORQUE_TOL = 1e-7  # N·m slack on torque limits (rounding of candidates computed from power)
+CURRENT_TOL = 1e-9  # A slack on current limits
+
+
+class Violation(enum.IntFlag):
+    """Bits of :attr:`StepResult.violation` (0 = feasible)."""
+
+    MOTOR_TORQUE = 1  # |T_motor| above the motor envelope min(T_max, P_max / w)
+    ENGINE_TORQUE = 2  # running engine above its full-load torque at its speed
+    ENGINE_NEGATIVE = 4  # T_motor > max(T_shaft, 0): engine would have to absorb torque
+    ENGINE_SPEED = 8  # running engine above its maximum speed
+    BATTERY_CURRENT = 16  # current above the discharge or below the charge limit
+    BATTERY_POWER = 32  # P_b + P_aux > Voc² / (4R): no solution of eq. 16
+    SOC_LIMIT = 64  # next SoC outside [soc_min, soc_max] and moving further out
+    DEMAND = 128  # shaft torque beyond engine + motor capability (independent of the split)
+
+
+@dataclass(frozen=True)
+class Demand:
+    """What the wheels ask of the powertrain per sample (arrays of the input shape)."""
+
+    wheel_force: FloatArray  # N, eq. 11
+    wheel_speed: FloatArray  # rad/s
+    wheel_power: FloatArray  # W, wheel_force·speed (+ = traction)
+    gear: IntArray  # 0 at standstill, else 1..n_gears
+    shaft_speed: FloatArray  # rad/s at the gearbox input (= motor speed = engine speed if on)
+    shaft_torque: FloatArray  # N·m required at the gearbox input (gearbox losses included)
+    power_request: FloatArray  # W, shaft_torque·shaft_speed (P_r of eq. 19)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one candidate split (arrays of the broadcast input shape)."""
+
+    engine_torque: FloatArray  # N·m (0 when off)
+    engine_speed: FloatArray  # rad/s (0 when off; idle when slipping below idle)
+    engine_on: BoolArray
+    engine_power: FloatArray  # W, engine_torque·engine_speed
+    fuel_rate: FloatArray  # kg/s, >= 0, 0 when the engine is off
+    fuel_power: FloatArray  # W, fuel_rate·LHV (eq. 18)
+    motor_torque: FloatArray  # N·m actually applied (0 at standstill)
+    motor_speed: FloatArray  # rad/s
+    motor_power_electric: FloatArray  # W at the motor terminals (+ = consumed)
+    battery_power: FloatArray  # W at the battery terminals for the motor (+ = discharge)
+    battery_current: FloatArray  # A, eq. 16 with P_b + P_aux (+ = discharge)
+    soc_next: FloatArray  # eq. 17
+    brake_power: FloatArray  # W dissipated by the friction brake (>= 0)
+    clutch_slip_power: FloatArray  # W dissipated by the slipping clutch (>= 0)
+    feasible: BoolArray
+    violation: IntArray  # bitmask of Violation
+
+
+def _finite(name: str, arr: FloatArray) -> None:
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains NaN or infinite values")
+
+
+class Powertrain:
+    """Vectorised backward model built from :class:`VehicleParams` (default: vehicle.yaml)."""
+
+    def __init__(self, params: VehicleParams | None = None) -> None:
+        self.params = params if params is not None else load_vehicle_params()
+        self.engine = Engine(self.params.engine)
+        b = self.params.battery
+        self._soc_bp = np.asarray(b.soc_breakpoints, dtype=np.float64)
+        self._voc = np.asarray(b.open_circuit_voltage, dtype=np.float64)
+        self._r_dis = np.asarray(b.resistance_discharge, dtype=np.float64)
+        self._r_chg = np.asarray(b.resistance_charge, dtype=np.float64)
+
+    # --- demand ---------------------------------------------------------------------------
+    def demand(self, speed: ArrayLike, accel: ArrayLike, slope: ArrayLike) -> Demand:
+        """Shaft demand for vehicle speed (m/s), acceleration (m/s²) and slope (rad)."""
+        v, a, th = (np.asarray(x, dtype=np.float64) for x in (speed, accel, slope))
+        for name, arr in (("speed", v), ("accel", a), ("slope", th)):
+            _finite(name, arr)
+        if np.any(v < 0.0):
+            raise ValueError("speed: negative values are not allowed")
+        if np.any(np.abs(th) >= np.pi / 2):
+            raise ValueError("slope: |slope| must be < pi/2 rad")
+        try:
+            v, a, th = np.broadcast_arrays(v, a, th)
+        except ValueError:
+            raise ValueError(
+                f"speed, accel, slope: shapes {v.shape}, {a.shape}, {th.shape} do not broadcast"
+            ) from None
+        body, tr = self.params.body, self.params.transmission
+        force = road_load_force(body, v, a, th)
+        wheel_speed = v / body.wheel_radius
+        wheel_torque = force * body.wheel_radius
+        gear = trn.select_gear(tr, v)
+        if tr.power_downshift:
+            gear = self._downshift(gear, wheel_speed, wheel_torque)
+        ratio = trn.gear_ratio(tr, gear)
+        shaft_speed = wheel_speed * ratio
+        shaft_torque = trn.input_torque(tr, wheel_torque, ratio)
+        return Demand(
+            wheel_force=force,
+            wheel_speed=wheel_speed,
+            wheel_power=np.asarray(force * v, dtype=np.float64),
+            gear=gear,
+            shaft_speed=shaft_speed,
+            shaft_torque=shaft_torque,
+            power_request=np.asarray(shaft_torque * shaft_speed, dtype=np.float64),
+        )
+
+    def _downshift(
+        self, gear: IntArray, wheel_speed: FloatArray, wheel_torque: FloatArray
+    ) -> IntArray:
+        """Kick-down: the highest gear <= the scheduled one whose engine + motor can deliver.
+
+        The motor's share counts with its envelope and the battery's discharge limits at
+        ``soc_min`` (the worst case of the SoC window), so the chosen gear does not depend on
+        the SoC. Where no gear suffices, the allowed gear that falls least short in power is
+        used (evaluate then flags ``Violation.DEMAND`` if the envelope cannot deliver either).
+        Applied only where the scheduled gear cannot supply the traction torque; gears that
+        would turn the engine above its maximum speed are never chosen.
+        """
+        tr, eng = self.params.transmission, self.params.engine
+        ratios = np.asarray(tr.ratios, dtype=np.float64)
+        n_gears = ratios.size
+        w_all = wheel_speed[..., None] * ratios  # (..., G)
+        ts_all = trn.input_torque(tr, wheel_torque[..., None], ratios)
+        # motor share limited by its envelope and by the battery at the bottom of its window
+        _, motor_max = self.motor_torque_limits(w_all, self.params.battery.soc_min)
+        capability = self.engine.max_torque(np.maximum(w_all, eng.idle_speed)) + motor_max
+        numbers = np.arange(1, n_gears + 1)
+        allowed = (w_all <= eng.max_speed) & (numbers <= gear[..., None])
+        ok = allowed & (ts_all <= capability)
+        # highest capable gear number <= scheduled gear (0 if none)
+        best = np.max(np.where(ok, numbers, 0), axis=-1)
+        # if no gear is capable: the allowed gear with the largest power margin (least short)
+        margin = np.where(allowed, (capability - ts_all) * w_all, -np.inf)
+        least_short = np.argmax(margin, axis=-1) + 1
+        best = np.where((best == 0) & np.any(allowed, axis=-1), least_short, best)
+        sched_ok = np.take_along_axis(ok, np.maximum(gear - 1, 0)[..., None], axis=-1)[..., 0]
+        need = (gear > 0) & ~sched_ok & (best > 0)
+        return np.asarray(np.where(need, best, gear), dtype=np.int64)
+
+    # --- component maps exposed for the energy management -----------------------------------
+    def motor_torque_limits(
+        self, shaft_speed: ArrayLike, soc: ArrayLike | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """(t_min, t_max) in N·m of the motor at shaft speed (generating negative); 0 at rest.
+
+        Without ``soc``: the motor envelope min(T_max, P_max / w). With ``soc`` (broadcast with
+        the speed): also the torques whose battery current stays within the discharge/charge
+        current limits and below the maximum power Voc²/(4R), auxiliary load included (the SoC
+        window itself is not applied: it depends on dt and is flagged by evaluate).
+        """
+        w = np.asarray(shaft_speed, dtype=np.float64)
+        lim = np.where(w > 0.0, mot.torque_limit(self.params.motor, w), 0.0)
+        if soc is None:
+            return np.asarray(-lim, dtype=np.float64), np.asarray(lim, dtype=np.float64)
+        p_em_min, p_em_max = self._motor_electric_power_range(np.asarray(soc, dtype=np.float64))
+        t_lo = self._motor_torque_for_power(w, p_em_min)
+        t_hi = self._motor_torque_for_power(w, p_em_max)
+        t_min = np.where(w > 0.0, np.maximum(-lim, t_lo), 0.0)
+        t_max = np.where(w > 0.0, np.minimum(lim, t_hi), 0.0)
+        return np.asarray(t_min, dtype=np.float64), np.asarray(t_max, dtype=np.float64)
+
+    def _motor_electric_power_range(self, soc: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Motor electric power range (W) the battery allows at SoC (current and power limits)."""
+        p, b = self.params, self.params.battery
+        voc = np.interp(soc, self._soc_bp, self._voc)
+        r_dis = np.interp(soc, self._soc_bp, self._r_dis)
+        r_chg = np.interp(soc, self._soc_bp, self._r_chg)
+        i_dis = np.minimum(b.max_discharge_current, voc / (2.0 * r_dis))  # P(I) peaks at Voc/2R
+        p_tot_max = voc * i_dis - r_dis * i_dis**2
+        p_tot_min = -voc * b.max_charge_current - r_chg * b.max_charge_current**2
+        p_b_max = p_tot_max - p.aux_power
+        p_b_min = p_tot_min - p.aux_power
+        eta = p.converter_efficiency
+        p_em_max = np.where(p_b_max >= 0.0, eta * p_b_max, p_b_max / eta)
+        p_em_min = np.where(p_b_min >= 0.0, eta * p_b_min, p_b_min / eta)
+        return np.asarray(p_em_min, dtype=np.float64), np.asarray(p_em_max, dtype=np.float64)
+
+    def _motor_torque_for_power(self, w: FloatArray, p_em: FloatArray) -> FloatArray:
+        """Larger root T of u4·T² + w·T + u6 = p_em (eq. 15); -inf where every T gives more."""
+        m = self.params.motor
+        u6 = mot.no_load_loss(m, w)
+        disc = w * w - 4.0 * m.loss_torque_squared * (u6 - p_em)
+        root = 2.0 * (p_em - u6) / (w + np.sqrt(np.maximum(disc, 0.0)) + 1e-300)
+        return np.asarray(np.where(disc >= 0.0, root, -np.inf), dtype=np.float64)
+
+    def engine_max_torque(self, engine_speed: ArrayLike) -> FloatArray:
+        """Full-load engine torque in N·m at engine speed (0 outside idle..max speed)."""
+        return self.engine.max_torque(engine_speed)
+
+    def fuel_coefficients(
+        self, engine_speed: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(c1, c2, c3) of eq. 18 at engine speed: P_f = max(0, c1 + c2·P + c3·P²), P in W."""
+        return self.engine.fuel_coefficients(engine_speed)
+
+    def motor_power_coefficients(
+        self, shaft_speed: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(u4, u5, u6) of eq. 15 at shaft speed: P_em = u4·T² + u5·T + u6 (0 at rest)."""
+        return mot.quadratic_coefficients(self.params.motor, shaft_speed)
+
+    # --- the physics ------------------------------------------------------------------------
+    def evaluate(
+        self,
+        shaft_speed: ArrayLike,
+        shaft_torque: ArrayLike,
+        motor_torque: ArrayLike,
+        soc: ArrayLike,
+        dt: float = 1.0,
+    ) -> StepResult:
+        """Everything that follows from a motor torque for a shaft demand (see module doc)."""
+        p = self.params
+        w = np.asarray(shaft_speed, dtype=np.float64)
+        ts = np.asarray(shaft_torque, dtype=np.float64)
+        tm_in = np.asarray(motor_torque, dtype=np.float64)
+        s = np.asarray(soc, dtype=np.float64)
+        for name, arr in (
+            ("shaft_speed", w),
+            ("shaft_torque", ts),
+            ("motor_torque", tm_in),
+            ("soc", s),
+        ):
+            _finite(name, arr)
+        if np.any(w < 0.0):
+            raise ValueError("shaft_speed: negative values are not allowed")
+        if np.any((s < 0.0) | (s > 1.0)):
+            raise ValueError("soc: must lie in [0, 1]")
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt: must be a positive finite number of seconds, got {dt}")
+        try:
+            shape = np.broadcast_shapes(w.shape, ts.shape, tm_in.shape, s.shape)
+        except ValueError:
+            raise ValueError(
+                f"shaft_speed, shaft_torque, motor_torque, soc: shapes {w.shape}, {ts.shape}, "
+                f"{tm_in.shape}, {s.shape} do not broadcast"
+            ) from None
+
+        eng, mp, bp = p.engine, p.motor, p.battery
+        eta_gb, eta_mb = p.transmission.efficiency, p.converter_efficiency
+        # Quantities of the shaft speed alone (small arrays, computed before broadcasting).
+        moving = w > 0.0
+        w_run = np.maximum(w, eng.idle_speed)  # engine speed if it runs (clutch slip below idle)
+        te_max = self.engine.max_torque(w_run)
+        c1, c2, c3 = self.engine.fuel_coefficients(w_run)
+        t_lim = np.where(moving, mot.torque_limit(mp, w), 0.0)
+        u6 = mot.no_load_loss(mp, w)
+        over_speed = w > eng.max_speed + 1e-9
+        capability = np.where(over_speed, 0.0, te_max) + t_lim
+        demand_bad = (ts > capability + TORQUE_TOL) | (~moving & (np.abs(ts) > TORQUE_TOL))
+        p_wheel = np.where(ts > 0.0, eta_gb * ts * w, ts * w / eta_gb)
+
+        # Split.
+        tm = np.where(moving, tm_in, 0.0)
+        te_req = ts - tm
+        on = moving & (te_req > ENGINE_ON_TORQUE)
+        te = np.where(on, te_req, 0.0)
+        we = np.where(on, w_run, 0.0)
+        pe = te * we
+        pf = np.where(on, np.maximum(0.0, c1 + pe * (c2 + c3 * pe)), 0.0)
+
+        # Mechanical balance at the shaft and the wheels.
+        p_src = (te + tm) * w
+        p_through = np.where(p_src >= 0.0, eta_gb * p_src, p_src / eta_gb)
+        brake = np.maximum(0.0, p_through - p_wheel)
+        slip = te * (we - w)
+
+        # Electric path.
+        p_em = tm * w + mp.loss_torque_squared * tm * tm + u6
+        p_b = np.where(p_em >= 0.0, p_em / eta_mb, p_em * eta_mb)
+        p_tot = p_b + p.aux_power
+        voc = np.interp(s, self._soc_bp, self._voc)
+        r = np.where(
+            p_tot > 0.0,
+            np.interp(s, self._soc_bp, self._r_dis),
+            np.interp(s, self._soc_bp, self._r_chg),
+        )
+        i_bat, power_ok = bat.current(voc, r, p_tot)
+        soc_n = s - dt * i_bat / (3600.0 * bp.capacity_ah)
+
+        viol = (
+            (np.abs(tm) > t_lim + TORQUE_TOL) * int(Violation.MOTOR_TORQUE)
+            + (on & (te > te_max + TORQUE_TOL)) * int(Violation.ENGINE_TORQUE)
+            + (moving & (tm > np.maximum(ts, 0.0) + TORQUE_TOL)) * int(Violation.ENGINE_NEGATIVE)
+            + (on & over_speed) * int(Violation.ENGINE_SPEED)
+            + (
+                (i_bat > bp.max_discharge_current + CURRENT_TOL)
+                | (i_bat < -bp.max_charge_current - CURRENT_TOL)
+            )
+            * int(Violation.BATTERY_CURRENT)
+            + (~power_ok) * int(Violation.BATTERY_POWER)
+            + (((soc_n < bp.soc_min) & (soc_n < s)) | ((soc_n > bp.soc_max) & (soc_n > s)))
+            * int(Violation.SOC_LIMIT)
+            + demand_bad * int(Violation.DEMAND)
+        )
+
+        def full(x: ArrayLike) -> FloatArray:
+            a = np.asarray(x, dtype=np.float64)
+            return a if a.shape == shape else np.broadcast_to(a, shape)
+
+        viol_full = np.asarray(viol, dtype=np.int64)
+        if viol_full.shape != shape:
+            viol_full = np.broadcast_to(viol_full, shape)
+        on_full = on if on.shape == shape else np.broadcast_to(on, shape)
+        return StepResult(
+            engine_torque=full(te),
+            engine_speed=full(we),
+            engine_on=on_full,
+            engine_power=full(pe),
+            fuel_rate=full(pf / eng.lower_heating_value),
+            fuel_power=full(pf),
+            motor_torque=full(tm),
+            motor_speed=full(np.array(w, dtype=np.float64)),
+            motor_power_electric=full(p_em),
+            battery_power=full(p_b),
+            battery_current=full(i_bat),
+            soc_next=full(soc_n),
+            brake_power=full(brake),
+            clutch_slip_power=full(slip),
+            feasible=viol_full == 0,
+            violation=viol_full,
+        )
+
+    def step(
+        self, demand: Demand, motor_torque: ArrayLike, soc: ArrayLike, dt: float = 1.0
+    ) -> StepResult:
+        """Convenience: :meth:`evaluate` on a :class:`Demand`."""
+        return self.evaluate(demand.shaft_speed, demand.shaft_torque, motor_torque, soc, dt)

@@ -1,0 +1,168 @@
+"""Energy ledger over a whole WLTC class 3b on a hilly road closes to 1e-6 relative.
+
+Ledger per sample (W), every term computed here from its definition, not taken from the model:
+  mechanical: engine work at the shaft + motor shaft work
+              = wheel work (eq. 11 by hand) + gearbox loss + friction brake
+  engine:     engine work at the crankshaft = engine work at the shaft + clutch slip
+  electric:   battery chemical power Voc·I = terminal power + aux load + I²R (eq. 16)
+              terminal power = motor electric power ± converter loss (eq. 20)
+              motor electric power = motor shaft power + motor loss (loss model, eq. 15)
+  charge:     sum(I·dt) = (SoC_0 − SoC_end)·3600·Q (eq. 17)
+  total:      fuel energy + battery chemical energy = wheel work + every loss.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.core.cycles import wltc3b
+from hev_ecms_ros.core.powertrain import Powertrain
+
+PT = Powertrain()
+ETA_GB, ETA_MB, AUX = 0.95, 0.95, 300.0
+SOC_BP = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+VOC = [230.0, 238.0, 244.0, 249.0, 253.0, 257.0]
+R_DIS = [1.75, 0.90, 0.50, 0.36, 0.30, 0.30]
+R_CHG = [0.30, 0.32, 0.40, 0.55, 0.90, 1.75]
+
+
+def _rule_based_drive() -> dict[str, np.ndarray]:
+    """WLTC3b on a sinusoidal road, a simple thermostat-like split, simulated step by step."""
+    base = wltc3b()
+    x = np.cumsum(base.speed) * base.dt
+    cycle = base.with_slope(0.04 * np.sin(2 * np.pi * x / 2000.0))
+    v, a, th = cycle.speed, cycle.accel, cycle.slope
+    d = PT.demand(v, a, th)
+    t_min, t_max = PT.motor_torque_limits(d.shaft_speed)
+    te_max = PT.engine_max_torque(np.maximum(d.shaft_speed, 100.0))
+    soc, charging = 0.7, False
+    rows: dict[str, list[float]] = {
+        k: []
+        for k in (
+            "te",
+            "we",
+            "tm",
+            "w",
+            "pf",
+            "fuel_rate",
+            "pem",
+            "pb",
+            "i",
+            "brake",
+            "slip",
+            "soc",
+            "feasible",
+        )
+    }
+    for k in range(v.size):
+        ts, w = float(d.shaft_torque[k]), float(d.shaft_speed[k])
+        charging = soc < 0.62 or (charging and soc < 0.68)
+        if ts <= 0.0:
+            tm = max(ts, float(t_min[k]))  # regenerate what the motor can, brake the rest
+        elif charging:
+            tm = max(-20.0, ts - float(te_max[k]), float(t_min[k]))  # load-point shift
+        elif ts * w < 12e3:
+            tm = min(ts, float(t_max[k]))  # electric driving at low power
+        else:
+            tm = 0.3 * min(ts, float(t_max[k]))
+        r = PT.evaluate(w, ts, tm, soc)
+        for key, val in (
+            ("te", r.engine_torque),
+            ("we", r.engine_speed),
+            ("tm", r.motor_torque),
+            ("w", r.motor_speed),
+            ("pf", r.fuel_power),
+            ("fuel_rate", r.fuel_rate),
+            ("pem", r.motor_power_electric),
+            ("pb", r.battery_power),
+            ("i", r.battery_current),
+            ("brake", r.brake_power),
+            ("slip", r.clutch_slip_power),
+            ("feasible", r.feasible),
+        ):
+            rows[key].append(float(val))
+        rows["soc"].append(soc)
+        soc = float(r.soc_next)
+    out = {k: np.asarray(val) for k, val in rows.items()}
+    out["soc_end"] = np.asarray(soc)
+    # eq. 11 by hand (Table 1 + vehicle.yaml: m 1590, g 9.81, rho 1.2)
+    force = (
+        1590 * a
+        + 1590 * 9.81 * np.sin(th)
+        + np.where(v > 0, 0.013 * 1590 * 9.81 * np.cos(th), 0.0)
+        + 0.5 * 1.2 * 0.32 * 2.2 * v**2
+    )
+    out["p_wheel"] = force * v
+    return out
+
+
+@pytest.fixture(scope="module")
+def run() -> dict[str, np.ndarray]:
+    return _rule_based_drive()
+
+
+def _close(lhs: np.ndarray, rhs: np.ndarray, scale: float) -> None:
+    assert abs(float(np.sum(lhs) - np.sum(rhs))) <= 1e-6 * scale
+
+
+def test_mechanical_ledger(run: dict[str, np.ndarray]) -> None:
+    p_shaft_engine = run["te"] * run["w"]  # engine torque at shaft speed (after the clutch)
+    p_motor = run["tm"] * run["w"]
+    p_src = p_shaft_engine + p_motor
+    gb_loss = np.where(p_src >= 0, (1 - ETA_GB) * p_src, (1 / ETA_GB - 1) * -p_src)
+    scale = float(np.sum(np.abs(p_src)))
+    _close(p_src, run["p_wheel"] + gb_loss + run["brake"], scale)
+    _close(run["te"] * run["we"], p_shaft_engine + run["slip"], scale)
+    assert np.all(run["brake"] >= 0) and np.all(run["slip"] >= 0)
+    assert np.sum(run["slip"]) > 0  # the cycle does creep below idle with the engine on
+
+
+def test_electric_ledger(run: dict[str, np.ndarray]) -> None:
+    soc, i, w, tm = run["soc"], run["i"], run["w"], run["tm"]
+    voc = np.interp(soc, SOC_BP, VOC)
+    res = np.where(i > 0, np.interp(soc, SOC_BP, R_DIS), np.interp(soc, SOC_BP, R_CHG))
+    motor_loss = np.where(w > 0, 200 + 2.0 * w + 0.004 * w**2 + 0.35 * tm**2, 0.0)
+    # converter (eq. 20): loses (1 − eta_mb) of the power on its input side
+    conv_loss = (1 - ETA_MB) * np.where(run["pem"] >= 0, run["pb"], -run["pem"])
+    scale = float(np.sum(np.abs(voc * i)))
+    _close(run["pem"], tm * w + motor_loss, scale)
+    _close(run["pb"], run["pem"] + conv_loss, scale)
+    np.testing.assert_allclose(run["pb"], run["pem"] + conv_loss, rtol=1e-12, atol=1e-9)
+    _close(voc * i, run["pb"] + AUX + i**2 * res, scale)
+    # charge: sum(I·dt) = (SoC_0 − SoC_end)·3600·Q
+    assert float(np.sum(i)) == pytest.approx(
+        (0.7 - float(run["soc_end"])) * 3600 * 6, rel=1e-9, abs=1e-6
+    )
+
+
+def test_total_ledger(run: dict[str, np.ndarray]) -> None:
+    soc, i, w, tm = run["soc"], run["i"], run["w"], run["tm"]
+    voc = np.interp(soc, SOC_BP, VOC)
+    res = np.where(i > 0, np.interp(soc, SOC_BP, R_DIS), np.interp(soc, SOC_BP, R_CHG))
+    p_src = (run["te"] + tm) * w
+    gb_loss = np.where(p_src >= 0, (1 - ETA_GB) * p_src, (1 / ETA_GB - 1) * -p_src)
+    engine_loss = run["pf"] - run["te"] * run["we"]
+    motor_loss = np.where(w > 0, 200 + 2.0 * w + 0.004 * w**2 + 0.35 * tm**2, 0.0)
+    conv_loss = (1 - ETA_MB) * np.where(run["pem"] >= 0, run["pb"], -run["pem"])
+    supplied = run["pf"] + voc * i
+    used = (
+        run["p_wheel"]
+        + gb_loss
+        + run["brake"]
+        + run["slip"]
+        + engine_loss
+        + motor_loss
+        + conv_loss
+        + i**2 * res
+        + AUX
+    )
+    total = float(np.sum(run["pf"]) + np.sum(np.abs(voc * i)))
+    assert abs(float(np.sum(supplied) - np.sum(used))) <= 1e-6 * total
+    # fuel: fuel_rate·LHV = fuel power; engine off ⇒ no fuel; never negative
+    np.testing.assert_allclose(run["fuel_rate"] * 42.5e6, run["pf"], rtol=1e-12)
+    assert np.all(run["fuel_rate"] >= 0)
+    assert np.all(run["pf"][run["te"] == 0] == 0)
+    # the rule keeps the battery in its window and the run mostly feasible
+    assert 0.55 < float(run["soc_end"]) < 0.75
+    assert np.mean(run["feasible"]) > 0.95
