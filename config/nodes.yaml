@@ -1,0 +1,46 @@
+# ROS 2 node parameters (the `--params-file` format: <node_name>: ros__parameters: {...}).
+# Read by hev_ecms_ros.nodes.common.resolve_defaults() as the defaults every node declares;
+# `--ros-args -p name:=value` and a node's own `--name value` options override them.
+# Every key must be declared by its node (ParamSpec with range), unknown keys are rejected.
+# use_sim_time is forced on by HevNode unless given on the command line.
+# Use scalars and non-empty lists only: rcl reads an empty list [] as "not set".
+
+replay_node:
+  ros__parameters:
+    bag: ""                  # rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap file
+    rate: 1.0                # timed playback speed factor (like `ros2 bag play --rate`)
+    lockstep: false          # publish sample k+1 only after /hev/battery reported sample k
+    clock_hz: 40.0           # /clock publication rate of timed playback (ros2 bag play: 40 Hz)
+    expected_subscribers: 0  # wait until each GNSS publisher has this many subscriptions
+    wait_timeout_s: 30.0     # wall time allowed for that wait (and for the lock-step plant)
+    lockstep_timeout_s: 10.0 # wall time allowed per lock-step sample before giving up
+    start_delay_s: 0.2       # wall time between matching and the first message
+
+history_node:
+  ros__parameters:
+    horizon_s: 900.0         # H: a history window every H s of drive time (launch --horizon)
+    sample_period_s: 1.0     # GNSS sample period (the cycles are 1 Hz, paper section 3)
+    speed_mode: norm         # norm = |ENU velocity| (speed along the road); or horizontal
+    max_unpaired: 1000       # unpaired /gnss/fix or /gnss/vel messages kept while waiting
+
+predictor_node:
+  ros__parameters:
+    horizon_s: 900.0         # H: predicted length in s (history length: ecms.yaml history_factor)
+
+ecms_node:
+  ros__parameters:
+    horizon_s: 900.0         # H: beta update period in s of drive time
+    sample_period_s: 1.0     # demand sample period in s
+    predictive: true         # false: keep ecms.yaml beta_initial (no predictions awaited)
+    max_buffered: 100000     # demand samples buffered while waiting for SoC / prediction
+
+plant_node:
+  ros__parameters:
+    sample_period_s: 1.0     # SoC integration step in s (eq. 17)
+    max_unpaired: 100000     # unpaired demands / torque splits kept while waiting
+
+recorder_node:
+  ros__parameters:
+    output: ""               # rosbag2 directory to create (must not exist); "" = rosbag2_<n>
+    storage_name: ""         # stem of the .mcap file; "" = directory name (ros2 bag record)
+    topics: ""               # comma-separated topics to record; "" = every topic in topics.py

@@ -1,0 +1,66 @@
+"""`hev-ecms launch (--scenario N | --bag PATH) --horizon 900 [--lockstep | --rate R]
+[--record DIR] [--seed S]`: run the node graph as separate processes (hev_ecms_ros.launcher).
+
+After the run the summary is printed by ``hev_ecms_ros.graph_summary.summarize_recording(path)``
+when that module exists (it reads the recording); otherwise the paths and exit codes only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from typing import Any
+
+
+def print_summary(result: Any) -> None:
+    """Default on_finished hook: paths, exit codes, then the scenario summary if available."""
+    print(f"bag:        {result.bag}")
+    print(f"recording:  {result.recording}")
+    print(f"logs:       {result.log_dir}  (ROS_DOMAIN_ID={result.domain_id})")
+    print(f"wall time:  {result.wall_time_s:.1f} s")
+    print("exit codes: " + ", ".join(f"{k}={v}" for k, v in result.returncodes.items()))
+    try:
+        summary = importlib.import_module("hev_ecms_ros.graph_summary")
+    except ModuleNotFoundError as exc:
+        if exc.name != "hev_ecms_ros.graph_summary":
+            raise
+        return
+    if result.recording is not None and result.recording.exists():
+        print(summary.summarize_recording(result.recording))
+
+
+def _cmd_launch(args: argparse.Namespace) -> int:
+    from hev_ecms_ros.launcher import launch
+
+    if args.rate is not None and args.lockstep:
+        raise ValueError("--lockstep and --rate exclude each other")
+    lockstep = args.rate is None
+    result = launch(
+        bag=args.bag,
+        scenario=args.scenario,
+        horizon_s=args.horizon,
+        lockstep=lockstep,
+        rate=args.rate or 1.0,
+        record=args.record,
+        seed=args.seed,
+        log_dir=args.log_dir,
+        run_timeout_s=args.timeout,
+        on_finished=print_summary,
+    )
+    return 0 if result.ok else 1
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("launch", help="run the ROS 2 node graph on a scenario or bag")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenario", type=int, choices=(1, 2), help="play bags/scenario<N>")
+    src.add_argument("--bag", help="play this rosbag2 directory or .mcap file")
+    p.add_argument("--horizon", type=float, default=900.0, help="prediction horizon H in s")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="lock-step replay (default)")
+    mode.add_argument("--rate", type=float, default=None, help="timed replay at R x real time")
+    p.add_argument("--record", default=None, help="recording directory (must not exist)")
+    p.add_argument("--seed", type=int, default=None, help="predictor seed (-p seed:=S)")
+    p.add_argument("--log-dir", default=None, help="per-node log files (default: a temp dir)")
+    p.add_argument("--timeout", type=float, default=None, help="give up after S s of replay")
+    p.set_defaults(func=_cmd_launch)

@@ -1,0 +1,254 @@
+"""replay_node: plays the GNSS topics of a rosbag2 MCAP bag into the graph.
+
+Two modes:
+  * timed (default): like ``ros2 bag play --rate R --clock``: sim time runs at R × wall time
+    from the first message's log time; each message is published when sim time reaches its
+    log time; /clock is published at ``clock_hz`` (wall).
+  * ``--lockstep``: the messages are grouped into samples by header stamp; /clock is set to
+    the sample's stamp, the sample is published, and sample k+1 follows only once
+    /hev/battery reported a header stamp >= sample k's stamp (the plant's answer). As fast as
+    the graph allows, and deterministic.
+
+Messages are forwarded as the bag's raw CDR bytes (a bag from ``ros2 bag record`` plays
+unchanged). Before the first message the node waits until each GNSS publisher has
+``expected_subscribers`` matched subscriptions (and in lock-step mode a /hev/battery
+publisher). The node exits 0 when done, 1 when a wait times out, 2 on a bad parameter.
+
+Run: ``replay_node --bag bags/scenario1 --rate 50`` or ``--lockstep``; every option is also a
+ROS parameter (``--ros-args -p bag:=...``), defaults in config/nodes.yaml ``replay_node``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from rclpy.duration import Duration
+
+from hev_ecms_ros import topics
+from hev_ecms_ros.nodes.common import (
+    HevNode,
+    InvalidParameter,
+    ParamSpec,
+    argv_overrides,
+    run_node,
+    stamp_from_ns,
+    stamp_ns,
+)
+
+NAME = "replay_node"
+GNSS_TOPICS = (topics.GNSS_FIX.name, topics.GNSS_VEL.name)
+
+PARAMS = (
+    ParamSpec("bag", "", "rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap file"),
+    ParamSpec("rate", 1.0, "timed playback speed factor", lo=0.01, hi=10000.0),
+    ParamSpec("lockstep", False, "publish sample k+1 only after /hev/battery reported sample k"),
+    ParamSpec("clock_hz", 40.0, "/clock rate of timed playback (wall Hz)", lo=1.0, hi=10000.0),
+    ParamSpec(
+        "expected_subscribers", 0, "wait for this many subscriptions per GNSS topic", lo=0, hi=100
+    ),
+    ParamSpec("wait_timeout_s", 30.0, "wall time allowed for the start-up wait", lo=0.0, hi=3600.0),
+    ParamSpec(
+        "lockstep_timeout_s", 10.0, "wall time allowed per lock-step sample", lo=0.01, hi=3600.0
+    ),
+    ParamSpec("start_delay_s", 0.2, "wall time between matching and playback", lo=0.0, hi=60.0),
+)
+
+
+class Sample:
+    """The messages of one GNSS sample (same header stamp)."""
+
+    __slots__ = ("messages", "stamp_ns")
+
+    def __init__(self, stamp: int) -> None:
+        self.stamp_ns = stamp
+        self.messages: list[tuple[str, bytes, int]] = []  # topic, cdr, log time
+
+
+def load_samples(path: str) -> tuple[list[Sample], dict[str, str]]:
+    """GNSS messages of the bag grouped by header stamp, in log-time order; topic -> type."""
+    from hev_ecms_ros.rosbag import BagReader, deserialize
+
+    reader = BagReader(path)
+    present = [t for t in GNSS_TOPICS if t in reader.topics]
+    if not present:
+        raise InvalidParameter(
+            f"bag: {path} has none of the topics {', '.join(GNSS_TOPICS)} "
+            f"(it has {', '.join(reader.topics) or 'no topics'})"
+        )
+    types = {t: reader.topics[t].type for t in present}
+    for t in present:
+        expected = topics.BY_NAME[t].type
+        if types[t] != expected:
+            raise InvalidParameter(f"bag: topic {t} has type {types[t]}, expected {expected}")
+    by_stamp: dict[int, Sample] = {}
+    order: list[Sample] = []
+    for m in reader.messages(present):
+        msg = deserialize(m.data, m.type)
+        key = stamp_ns(msg.header.stamp)
+        sample = by_stamp.get(key)
+        if sample is None:
+            sample = by_stamp[key] = Sample(key)
+            order.append(sample)
+        sample.messages.append((m.topic, m.data, m.log_time_ns))
+    order.sort(key=lambda s: s.stamp_ns)
+    return order, types
+
+
+class ReplayNode(HevNode):
+    def __init__(self, argv: list[str]) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+        p = self.params
+        if not p["bag"]:
+            raise InvalidParameter("bag: no bag given (--bag DIR or -p bag:=DIR)")
+        try:
+            self.samples, types = load_samples(p["bag"])
+        except (ValueError, FileNotFoundError) as exc:
+            raise InvalidParameter(f"bag: {exc}") from None
+        self.pubs: dict[str, Any] = {t: self.publisher(topics.BY_NAME[t]) for t in types}
+        self.clock_pub = self.publisher(topics.CLOCK)
+        self.lockstep = bool(p["lockstep"])
+        self.battery_sub = (
+            self.subscription(topics.BATTERY, self.on_battery) if self.lockstep else None
+        )
+        self.state = "waiting"
+        self.t_wait0 = time.monotonic()
+        self.next_index = 0  # next sample to publish
+        self.acked_stamp = -1  # newest /hev/battery stamp
+        self.sent_at = 0.0
+        self.code = 0
+        self.published = {t: 0 for t in types}
+        # timed mode: flat list of (log time, topic, data)
+        self.timeline = sorted(
+            (
+                (lt, i, topic, data)
+                for i, s in enumerate(self.samples)
+                for topic, data, lt in s.messages
+            ),
+            key=lambda x: (x[0], x[1]),
+        )
+        self.diag.set("bag", p["bag"])
+        self.diag.set("samples", len(self.samples))
+        self.diag.set("mode", "lockstep" if self.lockstep else f"rate {p['rate']}")
+        self.get_logger().info(
+            f"{len(self.samples)} samples from {p['bag']} "
+            f"({'lockstep' if self.lockstep else 'rate ' + str(p['rate'])})"
+        )
+
+    # --- lock-step ------------------------------------------------------------------------
+    def on_battery(self, msg: Any) -> None:
+        self.acked_stamp = max(self.acked_stamp, stamp_ns(msg.header.stamp))
+        if self.state == "playing" and self.lockstep:
+            self._lockstep_advance()
+
+    def _lockstep_advance(self) -> None:
+        # sample next_index - 1 is in flight until the battery reports its stamp
+        while self.next_index < len(self.samples):
+            if self.next_index > 0:
+                pending = self.samples[self.next_index - 1].stamp_ns
+                if self.acked_stamp < pending:
+                    return
+            self._publish_sample(self.samples[self.next_index])
+            self.next_index += 1
+            self.sent_at = time.monotonic()
+        if self.acked_stamp >= self.samples[-1].stamp_ns:
+            self._finish(0, "lock-step replay finished")
+
+    def _publish_sample(self, sample: Sample) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        self.clock_pub.publish(Clock(clock=stamp_from_ns(sample.stamp_ns)))
+        for topic, data, _ in sample.messages:
+            self.pubs[topic].publish(data)
+            self.published[topic] += 1
+
+    # --- timed ----------------------------------------------------------------------------
+    def _timed_step(self) -> float:
+        from rosgraph_msgs.msg import Clock
+
+        rate = float(self.params["rate"])
+        now = time.monotonic()
+        sim = self.sim_start + round((now - self.wall_start) * rate * 1e9)
+        if now >= self.next_clock:
+            self.clock_pub.publish(Clock(clock=stamp_from_ns(sim)))
+            self.next_clock += 1.0 / float(self.params["clock_hz"])
+        while self.next_index < len(self.timeline) and self.timeline[self.next_index][0] <= sim:
+            _, _, topic, data = self.timeline[self.next_index]
+            self.pubs[topic].publish(data)
+            self.published[topic] += 1
+            self.next_index += 1
+        if self.next_index >= len(self.timeline):
+            self._finish(0, "timed replay finished")
+            return 0.0
+        next_msg = self.wall_start + (self.timeline[self.next_index][0] - self.sim_start) / (
+            rate * 1e9
+        )
+        return max(0.0, min(next_msg, self.next_clock) - time.monotonic())
+
+    # --- run loop -------------------------------------------------------------------------
+    def _matched(self) -> bool:
+        want = int(self.params["expected_subscribers"])
+        ok = all(p.get_subscription_count() >= want for p in self.pubs.values())
+        if self.lockstep and self.battery_sub is not None:
+            ok = ok and self.battery_sub.get_publisher_count() >= 1
+        return ok
+
+    def poll(self) -> float:
+        now = time.monotonic()
+        if self.state == "waiting":
+            if self._matched():
+                self.state = "delay"
+                self.t_wait0 = now
+            elif now - self.t_wait0 > float(self.params["wait_timeout_s"]):
+                self._finish(1, "timed out waiting for subscribers / the plant")
+            return 0.01
+        if self.state == "delay":
+            if now - self.t_wait0 >= float(self.params["start_delay_s"]):
+                self.state = "playing"
+                self.wall_start = time.monotonic()
+                self.next_clock = self.wall_start
+                self.sim_start = self.timeline[0][0] if self.timeline else 0
+                self.sent_at = self.wall_start
+                if self.lockstep:
+                    self._lockstep_advance()
+            return 0.01
+        if self.state == "playing":
+            if self.lockstep:
+                if now - self.sent_at > float(self.params["lockstep_timeout_s"]):
+                    k = self.next_index - 1
+                    self._finish(
+                        1,
+                        f"lock-step: no /hev/battery for sample {k} (stamp "
+                        f"{self.samples[k].stamp_ns} ns) within "
+                        f"{self.params['lockstep_timeout_s']} s",
+                    )
+                return 0.05
+            return self._timed_step()
+        return 0.0
+
+    def _finish(self, code: int, message: str) -> None:
+        if self.state == "done":
+            return
+        for pub in self.pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=2.0))
+        self.state = "done"
+        self.code = code
+        self.diag.set("published", sum(self.published.values()))
+        self.diag.publish(self.diag.OK if code == 0 else self.diag.ERROR, message)
+        log = self.get_logger().info if code == 0 else self.get_logger().error
+        log(f"{message}: published {self.published}")
+
+    def finished(self) -> bool:
+        return self.state == "done"
+
+    def exit_code(self) -> int:
+        return self.code
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(ReplayNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

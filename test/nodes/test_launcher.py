@@ -1,0 +1,175 @@
+"""Launcher executable resolution, the graph environment, the launch file, and a real
+``colcon build`` whose installed node executables start and stop cleanly."""
+
+from __future__ import annotations
+
+import ast
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hev_ecms_ros import launcher
+
+from .conftest import REPO
+
+NODES = re.findall(r'"(\w+_node)"', (REPO / "setup.py").read_text())
+
+
+def test_setup_lists_every_node() -> None:
+    assert set(NODES) == set(launcher.ALL_NODES)
+
+
+def test_graph_env_defaults_and_user_values() -> None:
+    env = launcher.graph_env({"PATH": "/usr/bin"})
+    assert 1 <= int(env["ROS_DOMAIN_ID"]) <= 100
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert sys.prefix in env["AMENT_PREFIX_PATH"].split(os.pathsep)
+    user = launcher.graph_env(
+        {
+            "ROS_DOMAIN_ID": "42",
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+            "AMENT_PREFIX_PATH": "/a",
+        }
+    )
+    assert user["ROS_DOMAIN_ID"] == "42"
+    assert user["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert user["AMENT_PREFIX_PATH"].split(os.pathsep)[0] == "/a"
+
+
+def test_resolution_prefers_ros2_then_ament_then_console_script(tmp_path: Path) -> None:
+    # 1. ros2 on PATH
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    ros2 = bindir / "ros2"
+    ros2.write_text("#!/bin/sh\n")
+    ros2.chmod(0o755)
+    assert launcher.resolve_executable("plant_node", {"PATH": str(bindir)}) == [
+        str(ros2),
+        "run",
+        "hev_ecms_ros",
+        "plant_node",
+    ]
+    # 2. ament index prefix with lib/hev_ecms_ros/<node>
+    prefix = tmp_path / "install"
+    (prefix / "share/ament_index/resource_index/packages").mkdir(parents=True)
+    (prefix / "share/ament_index/resource_index/packages/hev_ecms_ros").write_text("")
+    (prefix / "lib/hev_ecms_ros").mkdir(parents=True)
+    exe = prefix / "lib/hev_ecms_ros/plant_node"
+    exe.write_text("#!/bin/sh\n")
+    exe.chmod(0o755)
+    env = {"PATH": "/nonexistent", "AMENT_PREFIX_PATH": f"/nope{os.pathsep}{prefix}"}
+    assert launcher.resolve_executable("plant_node", env) == [str(exe)]
+    # a prefix without the ament marker does not count
+    (prefix / "share/ament_index/resource_index/packages/hev_ecms_ros").unlink()
+    got = launcher.resolve_executable("plant_node", env)
+    # 3. the console script next to the interpreter (pip install)
+    assert got == [str(Path(sys.executable).parent / "plant_node")]
+    with pytest.raises(ValueError, match="unknown node"):
+        launcher.resolve_executable("nope_node", env)
+
+
+def test_launch_file_compiles() -> None:
+    src = (REPO / "launch" / "hev_graph.launch.py").read_text()
+    tree = ast.parse(src)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
+        for n in tree.body
+    )
+    compile(src, "hev_graph.launch.py", "exec")
+
+
+def test_launch_rejects_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="exactly one"):
+        launcher.launch()
+    with pytest.raises(ValueError, match="horizon"):
+        launcher.launch(bag="x", horizon_s=0)
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    colcon = Path(sys.executable).parent / "colcon"
+    if not colcon.exists():
+        pytest.skip("colcon not installed")
+    base = tmp_path_factory.mktemp("colcon")
+    res = subprocess.run(
+        [
+            str(colcon),
+            "build",
+            "--base-paths",
+            str(REPO),
+            "--build-base",
+            str(base / "build"),
+            "--install-base",
+            str(base / "install"),
+        ],
+        cwd=base,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    return base / "install"
+
+
+@pytest.mark.ros
+def test_colcon_installs_every_node(colcon_install: Path) -> None:
+    lib = colcon_install / "hev_ecms_ros" / "lib" / "hev_ecms_ros"
+    for node in NODES:
+        assert (lib / node).is_file() and os.access(lib / node, os.X_OK), node
+    share = colcon_install / "hev_ecms_ros" / "share"
+    assert (share / "ament_index/resource_index/packages/hev_ecms_ros").is_file()
+    assert (share / "hev_ecms_ros/config/nodes.yaml").is_file()
+    assert (share / "hev_ecms_ros/launch/hev_graph.launch.py").is_file()
+
+
+def _install_env(ros_env: dict[str, str], install: Path) -> dict[str, str]:
+    prefix = install / "hev_ecms_ros"
+    env = dict(ros_env)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(prefix), env.get("AMENT_PREFIX_PATH", "")])
+    site = next((prefix / "lib").glob("python3*/site-packages"))
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
+    env["PATH"] = os.pathsep.join(
+        p for p in env.get("PATH", "").split(os.pathsep) if not shutil.which("ros2", path=p)
+    )
+    return env
+
+
+@pytest.mark.ros
+def test_installed_nodes_start_and_stop(
+    colcon_install: Path, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    env = _install_env(ros_env, colcon_install)
+    lib = colcon_install / "hev_ecms_ros" / "lib" / "hev_ecms_ros"
+    for node in NODES:
+        argv = launcher.resolve_executable(node, env)
+        assert argv == [str(lib / node)]  # the launcher in ament mode uses them
+        res = subprocess.run([*argv, "--help"], env=env, capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0, f"{node}: {res.stdout}{res.stderr}"
+        assert "usage" in res.stdout.lower(), node
+    # a real start/stop: the recorder, SIGINT -> exit 0 and a closed bag
+    rec = tmp_path / "rec"
+    p = subprocess.Popen(
+        [str(lib / "recorder_node"), "--output", str(rec)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while not list(rec.glob("*.mcap")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        p.send_signal(signal.SIGINT)
+        assert p.wait(20) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert (rec / "metadata.yaml").is_file()
