@@ -63,8 +63,13 @@ def check_keys(section: str, data: dict[str, Any], allowed: set[str]) -> None:
 
 
 def check_range(
-    section: str, key: str, value: Any, lo: float | None = None, hi: float | None = None,
-    *, lo_open: bool = False,
+    section: str,
+    key: str,
+    value: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
 ) -> float:
     """Return ``value`` as float if finite and in range, else raise naming ``section.key``."""
     try:

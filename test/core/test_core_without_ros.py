@@ -72,8 +72,6 @@ def test_core_imports_and_runs_with_rclpy_blocked() -> None:
         print("core-ok", len(sys.modules))
         """
     )
-    proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
-    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "core-ok" in proc.stdout

@@ -1,0 +1,73 @@
+# Energy-management parameters (ECMS, predictive ECMS, A-ECMS, DP).
+# Loaded by hev_ecms_ros.core.ecms.load_ecms_params; unknown keys and out-of-range values are
+# rejected with a message naming the key. SoC is a fraction (0..1) inside the core.
+
+ecms:
+  # Motor-torque grid between the motor limits at the current shaft speed (paper eq. 21-24 are
+  # minimised over this grid plus the exact pure-electric and engine-only points). Issue 4 asks
+  # for 41-81; 61 keeps the torque step near 4 N·m for a 130 N·m / -130 N·m motor.
+  n_candidates: 61
+  # Equivalence factor used before any solve has succeeded (predictive / A-ECMS start value).
+  # Assumed: 1 / (eta_engine * eta_electric) ~ 1 / (0.35 * 0.9) ~ 2.8 is the usual order.
+  beta_initial: 2.8
+  # Initial bracket for the charge-sustaining beta root search; each side that does not bracket
+  # the root is widened by the bracket width, up to `bracket_expansions` times, never beyond
+  # beta_limits. Around beta_initial: measured on scenarios 1-2 (road and flat) this solves in
+  # ~1 s where [2.0, 3.5] took ~2 s (runs at extreme beta pin the SoC at a limit and are slow).
+  beta_bracket: [2.5, 3.0]
+  # Range every online beta (eq. 25 update, A-ECMS) is clipped to. Assumed: beta <= 0 would make
+  # battery energy free or rewarded, and beyond ~6 (1 / (0.3 * 0.55)) no engine/electric path
+  # is that poor; the clip is recorded in the update log.
+  beta_limits: [1.0, 6.0]
+  bracket_expansions: 6
+  # Terminal-SoC tolerance of the beta_opt solve: 0.01 percentage points (issue 4).
+  soc_tolerance: 1.0e-4
+  # brentq stopping tolerance on beta (absolute).
+  beta_xtol: 1.0e-5
+  beta_max_iter: 60
+
+predictive:
+  # Eq. 25 as written in DESIGN.md: beta_{k+1} = beta_hat_{k+1} + gamma * (x_1 - x_k),
+  # x in SoC fraction. The paper does not state gamma; assumed so that 1 pp of SoC deficit
+  # raises beta by 0.02 (~1 % of beta); 20 was tried and drove the 6 Ah pack limit to limit.
+  gamma: 2.0
+  # What to do with a prediction the predictor reports as invalid: "use" it anyway or
+  # "keep" the previous beta (the reason is recorded either way).
+  invalid_prediction: use
+  # History length as a multiple of the horizon (paper section 5.1: 2H, 50 % compression).
+  history_factor: 2.0
+  # Prior history at t = 0: "database" = the last history_factor*H s of
+  # cycles.database_cycle(); "none" = no prediction before H s of driving (keep beta_initial).
+  prior: database
+  # Seed of the k-th prediction = base_seed + k (k = 0 at t = 0).
+  base_seed: 1000
+  # End-of-horizon SoC the beta_hat solve aims at on the prediction: "current" = the SoC now
+  # (DESIGN.md: charge sustaining over the horizon, eq. 25 corrects the drift); "initial" =
+  # back to x_1 by the end of the horizon (alternative; measured in docs/results.md).
+  beta_hat_target: current
+
+aecms:
+  # SoC-feedback A-ECMS: beta(t) = beta0 + kp (x_ref - x) + ki * integral (x_ref - x) dt.
+  # beta0 assumed = ecms.beta_initial; gains assumed (order of magnitude as in Onori et al.,
+  # "Hybrid Electric Vehicles: Energy Management Strategies", Springer 2016, ch. 6).
+  beta0: 2.8
+  kp: 20.0
+  ki: 0.02
+  soc_ref: 0.70
+
+dp:
+  # SoC grid of the backward DP (fractions): the whole usable window of vehicle.yaml (0.3-0.9);
+  # a narrower grid constrains DP more than the ECMS and it stops being a lower bound.
+  # 0.001 = 0.1 % SoC resolution (issue 4 target).
+  soc_min: 0.30
+  soc_max: 0.90
+  soc_step: 0.001
+  # Motor-torque grid (same construction as ECMS) for the DP decisions.
+  n_candidates: 41
+  # Terminal constraint SoC_T = SoC_0: "penalty" = terminal cost penalty_j_per_soc * |SoC_T -
+  # SoC_0| J (exact under linear interpolation when SoC_0 lies on the grid); "hard" = terminal
+  # cost infinite farther than one grid step from SoC_0 (one step so interpolation stays finite).
+  terminal: penalty
+  # Penalty in J of fuel energy per unit SoC (only for terminal: penalty); 1e8 J = 100 MJ per
+  # unit SoC, ~40x the fuel energy a 6 Ah / 240 V pack is worth.
+  penalty_j_per_soc: 1.0e8

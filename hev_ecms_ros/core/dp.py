@@ -1,0 +1,216 @@
+"""Dynamic-programming optimum: the lower bound every strategy is judged by.
+
+Backward DP over a uniform SoC grid with the same powertrain (``pt.evaluate``), the same sample
+period and the same motor-torque candidates as the ECMS (:func:`ecms.build_candidates`). Stage
+cost = fuel energy ``fuel_power·dt`` (J). The cost-to-go ``J_{k+1}`` is linearly interpolated at
+the exact next SoC of every (grid SoC, candidate) pair; next SoC outside the grid or an
+infeasible candidate costs ∞. Terminal cost (``dp.terminal``): ``penalty`` =
+``penalty_j_per_soc·|SoC_N − SoC_target|`` (exact under linear interpolation when the target is
+on the grid) or ``hard`` = 0 within one grid step of the target, ∞ elsewhere.
+
+A sample where no candidate is feasible at a grid SoC (demand beyond engine + motor) admits the
+same best-effort split as the ECMS (so DP and ECMS face the same shortfall, and DP never ends up
+with J = ∞ everywhere because of the driving cycle).
+
+The forward pass starts at the true initial SoC and, at every sample, evaluates the candidates at
+the actual SoC, adds the interpolated cost-to-go and applies the best one through the same
+:class:`ecms.Plant` arithmetic (``pt.evaluate``), so the reported trajectory is a real trajectory
+of the model, not of the grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .ecms import (
+    BoolArray,
+    Candidates,
+    DpParams,
+    FloatArray,
+    PowertrainLike,
+    _battery_flags,
+    _choose,
+    _evaluate_table,
+    _scalar,
+    _soc_dependent_flags,
+    build_candidates,
+    load_ecms_params,
+)
+
+
+@dataclass(frozen=True)
+class DpResult:
+    motor_torque: FloatArray  # (n,) chosen by the forward pass
+    soc: FloatArray  # (n + 1,) SoC before every sample, soc[n] terminal
+    result: Any  # StepResult of arrays (n,) of the chosen splits
+    shortfall: BoolArray  # (n,)
+    soc_grid: FloatArray  # (G,)
+    cost_to_go0: float  # J_0 interpolated at the initial SoC (J)
+    target_soc: float
+    fuel_energy: float  # J, forward pass
+
+    @property
+    def terminal_soc(self) -> float:
+        return float(self.soc[-1])
+
+
+def _interp(j_next: FloatArray, soc: FloatArray, s_min: float, step: float) -> FloatArray:
+    """Linear interpolation of J on the uniform grid; ∞ outside it or next to an ∞ node."""
+    g = j_next.size
+    pos = (soc - s_min) / step
+    inside = (pos >= -1e-9) & (pos <= g - 1 + 1e-9)
+    pos = np.clip(pos, 0.0, g - 1.0)
+    i0 = np.minimum(np.floor(pos).astype(np.int64), g - 2)
+    f = pos - i0
+    f = np.where(f < 1e-9, 0.0, np.where(f > 1.0 - 1e-9, 1.0, f))  # on a node: that node only
+    a, b = j_next[i0], j_next[i0 + 1]
+    with np.errstate(invalid="ignore"):
+        val = np.where(f <= 0.0, a, np.where(f >= 1.0, b, a * (1.0 - f) + b * f))
+    val = np.where(np.isnan(val), np.inf, val)
+    return np.where(inside, val, np.inf)
+
+
+def _stage(
+    pt: PowertrainLike,
+    cands: Candidates,
+    k: int,
+    soc: FloatArray,
+    dt: float,
+    cols: NDArray[np.int64],
+) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray]:
+    """Stage cost (J), next SoC, admissibility for SoC values ``soc`` (G,) × (``cols`` + 1).
+
+    The extra last column is the best-effort split (chosen over *all* candidates, exactly as
+    the ECMS does) for the SoC values where no candidate is feasible, inadmissible elsewhere;
+    its motor torque per SoC value is the fourth result.
+    """
+    g = soc.size
+    r = pt.evaluate(
+        cands.shaft_speed[k],
+        cands.shaft_torque[k],
+        cands.motor_torque[k, cols][None, :],
+        soc[:, None],
+        dt,
+    )
+    shape = (g, cols.size)
+    fuel = np.empty((g, cols.size + 1))
+    nxt = np.empty((g, cols.size + 1))
+    feas = np.zeros((g, cols.size + 1), dtype=np.bool_)
+    fuel[:, :-1] = np.broadcast_to(np.asarray(r.fuel_power, dtype=np.float64), shape) * dt
+    nxt[:, :-1] = np.broadcast_to(np.asarray(r.soc_next, dtype=np.float64), shape)
+    feas[:, :-1] = np.broadcast_to(np.asarray(r.feasible, dtype=np.bool_), shape)
+    fuel[:, -1] = 0.0
+    nxt[:, -1] = soc
+    extra = np.zeros(g)
+    none = np.flatnonzero(~feas[:, :-1].any(axis=1))
+    if none.size:
+        m = none.size
+        full = Candidates(
+            np.full(m, cands.shaft_speed[k]),
+            np.full(m, cands.shaft_torque[k]),
+            np.broadcast_to(cands.motor_torque[k], (m, cands.motor_torque.shape[1])),
+        )
+        r2 = pt.evaluate(
+            full.shaft_speed[:, None],
+            full.shaft_torque[:, None],
+            full.motor_torque,
+            soc[none][:, None],
+            dt,
+        )
+        sh = full.motor_torque.shape
+        fp = np.broadcast_to(np.asarray(r2.fuel_power, dtype=np.float64), sh)
+        idx, _ = _choose(
+            fp,
+            np.broadcast_to(np.asarray(r2.battery_power, dtype=np.float64), sh),
+            np.broadcast_to(np.asarray(r2.feasible, dtype=np.bool_), sh),
+            np.broadcast_to(np.asarray(r2.violation), sh),
+            full.motor_torque,
+            full.shaft_torque,
+            np.zeros(m),
+            _battery_flags(pt),
+        )
+        rows = np.arange(m)
+        fuel[none, -1] = fp[rows, idx] * dt
+        nxt[none, -1] = np.broadcast_to(np.asarray(r2.soc_next, dtype=np.float64), sh)[rows, idx]
+        feas[none, -1] = True
+        extra[none] = full.motor_torque[rows, idx]
+    return fuel, nxt, feas, extra
+
+
+def solve_dp(
+    pt: PowertrainLike,
+    demand: Any,
+    soc0: float,
+    params: DpParams | None = None,
+    target_soc: float | None = None,
+    dt: float = 1.0,
+) -> DpResult:
+    """Global optimum of fuel energy subject to the terminal SoC (default: SoC_0)."""
+    p = params or load_ecms_params().dp
+    s0 = _scalar("soc0", soc0)
+    target = s0 if target_soc is None else _scalar("target_soc", target_soc)
+    n_grid = int(np.floor((p.soc_max - p.soc_min) / p.soc_step + 1e-9)) + 1
+    grid = p.soc_min + p.soc_step * np.arange(n_grid, dtype=np.float64)
+    for name, v in (("soc0", s0), ("target_soc", target)):
+        if not grid[0] <= v <= grid[-1]:
+            raise ValueError(f"{name}: {v} lies outside the DP SoC grid [{grid[0]}, {grid[-1]}]")
+    cands = build_candidates(pt, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
+    n = cands.shaft_speed.size
+    if p.terminal == "penalty":
+        j = p.penalty_j_per_soc * np.abs(grid - target)
+    else:
+        j = np.where(np.abs(grid - target) <= p.soc_step * (1 + 1e-9), 0.0, np.inf)
+    # candidates infeasible for SoC-independent reasons (one evaluation at SoC_0) and duplicate
+    # torques are left out; rows with none left keep all (their best effort is chosen in _stage)
+    _, _, _, vi = _evaluate_table(pt, cands, np.full(n, s0), dt)
+    static_ok = (np.asarray(vi, dtype=np.int64) & ~_soc_dependent_flags(pt)) == 0
+    columns: list[NDArray[np.int64]] = []
+    for k in range(n):
+        ok = np.flatnonzero(static_ok[k])
+        if ok.size == 0:
+            ok = np.arange(cands.motor_torque.shape[1])
+        _, first = np.unique(cands.motor_torque[k, ok], return_index=True)
+        columns.append(ok[np.sort(first)].astype(np.int64))
+    jtab = np.empty((n + 1, n_grid))
+    jtab[n] = j
+    for k in range(n - 1, -1, -1):
+        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k])
+        total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
+        jtab[k] = np.min(total, axis=1)
+    j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step)[0])
+    if not np.isfinite(j0):
+        raise ValueError(
+            f"DP: no admissible trajectory from SoC {s0} to {target} on the grid "
+            f"[{p.soc_min}, {p.soc_max}] (widen dp.soc_min/soc_max or use terminal: penalty)"
+        )
+    # forward pass through the true plant arithmetic
+    soc = np.empty(n + 1)
+    soc[0] = s0
+    mt = np.empty(n)
+    for k in range(n):
+        s = soc[k : k + 1]
+        fuel, nxt, feas, extra = _stage(pt, cands, k, s, dt, columns[k])
+        total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
+        if not np.isfinite(total).any():  # drifted off the admissible set: stay feasible
+            total = np.where(feas, fuel, np.inf)
+        c = int(np.argmin(total[0]))
+        cols = columns[k]
+        mt[k] = cands.motor_torque[k, cols[c]] if c < cols.size else extra[0]
+        soc[k + 1] = float(nxt[0, c])  # the plant's next SoC of that split (same evaluate)
+    res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
+    fuel_energy = float(np.sum(np.asarray(res.fuel_power, dtype=np.float64)) * dt)
+    short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
+    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy)
+
+
+def dp_table_bytes(n_samples: int, params: DpParams) -> int:
+    """Size of the stored cost-to-go table in bytes (float64, (n + 1) × G)."""
+    n_grid = int(np.floor((params.soc_max - params.soc_min) / params.soc_step + 1e-9)) + 1
+    return int((n_samples + 1) * n_grid * 8)
+
+
+__all__ = ["DpResult", "dp_table_bytes", "solve_dp"]

@@ -1,0 +1,107 @@
+"""Onboard driving history: the samples the vehicle has observed, behind an optional prior.
+
+The ROS history node and the offline scenario loop both append one observed sample at a time
+(time, speed, acceleration, slope) and ask for the last ``length_s`` seconds as a DriveCycle to
+feed the predictor. Before enough driving has been observed the window is filled from the tail
+of a *prior* cycle (DESIGN.md: at t = 0 the history is the database cycle), so the window always
+has the requested length once prior + observed samples suffice.
+
+The window's time axis restarts at 0 (``time = dt·arange(n)``): the predictor uses the shape of
+the history, not its clock. Its acceleration is the DriveCycle's backward difference of the
+window speed (the stored accelerations are kept for inspection, :meth:`accelerations`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .cycles import DriveCycle
+
+FloatArray = NDArray[np.float64]
+
+
+class HistoryBuffer:
+    """Ring of observed samples (bounded by ``capacity_s``) behind an optional prior."""
+
+    def __init__(
+        self, dt: float = 1.0, capacity_s: float = 3600.0, prior: DriveCycle | None = None
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: must be a positive number, got {dt}")
+        if not (math.isfinite(capacity_s) and capacity_s >= dt):
+            raise ValueError(f"capacity_s: must be >= dt, got {capacity_s}")
+        if prior is not None and not math.isclose(prior.dt, dt, rel_tol=1e-9):
+            raise ValueError(f"prior: sample period {prior.dt} s differs from dt {dt} s")
+        self.dt = float(dt)
+        self.capacity = round(capacity_s / dt)
+        self._prior_speed = np.zeros(0) if prior is None else np.array(prior.speed)
+        self._prior_slope = np.zeros(0) if prior is None else np.array(prior.slope)
+        self._prior_accel = np.zeros(0) if prior is None else np.array(prior.accel)
+        self._time: list[float] = []
+        self._speed: list[float] = []
+        self._accel: list[float] = []
+        self._slope: list[float] = []
+        self._dropped = 0  # observed samples discarded beyond the capacity
+
+    def __len__(self) -> int:
+        """Number of observed samples held (the prior not counted)."""
+        return len(self._time)
+
+    @property
+    def last_time(self) -> float | None:
+        return self._time[-1] if self._time else None
+
+    def append(self, time: float, speed: float, accel: float, slope: float) -> None:
+        """Add one observed sample; rejects non-finite values and non-increasing time."""
+        vals = {"time": time, "speed": speed, "accel": accel, "slope": slope}
+        for name, v in vals.items():
+            if not math.isfinite(float(v)):
+                raise ValueError(f"history sample: {name} must be finite, got {v}")
+        if speed < 0:
+            raise ValueError(f"history sample: speed must be >= 0, got {speed} m/s")
+        if abs(slope) >= math.pi / 2:
+            raise ValueError(f"history sample: |slope| must be < pi/2 rad, got {slope}")
+        if self._time and not time > self._time[-1]:
+            raise ValueError(
+                f"history sample: time {time} s does not increase (last {self._time[-1]} s)"
+            )
+        self._time.append(float(time))
+        self._speed.append(float(speed))
+        self._accel.append(float(accel))
+        self._slope.append(float(slope))
+        if len(self._time) > self.capacity:
+            drop = len(self._time) - self.capacity
+            del self._time[:drop], self._speed[:drop], self._accel[:drop], self._slope[:drop]
+            self._dropped += drop
+
+    def available(self) -> int:
+        """Samples a window can draw from (prior + observed)."""
+        return int(self._prior_speed.size) + len(self._speed)
+
+    def window(self, length_s: float, name: str = "history") -> DriveCycle:
+        """The last ``length_s`` s (prior tail first, then observed) as a DriveCycle."""
+        if not (math.isfinite(length_s) and length_s > 0):
+            raise ValueError(f"length_s: must be a positive number, got {length_s}")
+        n = round(length_s / self.dt)
+        if n < 2:
+            raise ValueError(f"length_s: {length_s} s is fewer than 2 samples at dt {self.dt} s")
+        if n > self.available():
+            raise ValueError(
+                f"history: {length_s} s requested but only {self.available() * self.dt} s "
+                "(prior + observed) held"
+            )
+        if self._dropped and n > len(self._speed):
+            raise ValueError(
+                f"history: {length_s} s requested but the capacity holds only "
+                f"{self.capacity * self.dt} s of observed driving"
+            )
+        speed = np.concatenate([self._prior_speed, np.asarray(self._speed)])[-n:]
+        slope = np.concatenate([self._prior_slope, np.asarray(self._slope)])[-n:]
+        return DriveCycle(name, self.dt * np.arange(n, dtype=np.float64), speed, slope)
+
+    def accelerations(self) -> FloatArray:
+        """The stored accelerations of the observed samples (m/s²)."""
+        return np.asarray(self._accel, dtype=np.float64)

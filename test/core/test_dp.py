@@ -1,0 +1,142 @@
+"""DP against exhaustive search, and DP as the lower bound of the causal strategies."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.core.dp import solve_dp
+from hev_ecms_ros.core.ecms import (
+    AecmsController,
+    DpParams,
+    build_candidates,
+    load_ecms_params,
+    simulate_fixed_beta,
+    simulate_per_sample,
+    solve_beta,
+)
+from test.core.test_ecms import FakePowertrain, short_cycle
+
+
+class GridFriendlyPowertrain(FakePowertrain):
+    """Battery whose SoC moves by exact multiples of 0.01 per 10 N·m of motor torque.
+
+    With such a battery DP on a 0.01 grid has no interpolation error, so it must equal an
+    exhaustive search over all candidate sequences.
+    """
+
+    def evaluate(self, shaft_speed, shaft_torque, motor_torque, soc, dt=1.0):
+        r = super().evaluate(shaft_speed, shaft_torque, motor_torque, soc, dt)
+        m = np.asarray(r.motor_torque)
+        s = np.asarray(soc, dtype=np.float64)
+        s_next = np.round((s - 0.001 * m) * 100.0) / 100.0  # 10 N·m -> 0.01 SoC exactly
+        feas = (np.asarray(r.violation) & (1 | 2 | 16)) == 0  # torque/direction limits only
+        feas = feas & (s_next >= 0.4 - 1e-12) & (s_next <= 0.6 + 1e-12)
+        return replace(
+            r,
+            soc_next=s_next,
+            feasible=feas,
+            violation=np.where(feas, 0, np.asarray(r.violation) | 8),
+        )
+
+    def motor_torque_limits(self, shaft_speed):
+        w = np.asarray(shaft_speed, dtype=np.float64)
+        return np.full(w.shape, -20.0), np.full(w.shape, 20.0)
+
+
+def test_dp_equals_exhaustive_search_on_a_tiny_problem():
+    pt = GridFriendlyPowertrain()
+    shaft_speed = np.array([200.0, 250.0, 150.0, 300.0, 220.0])
+    shaft_torque = np.array([40.0, 15.0, -18.0, 60.0, 10.0])
+    d = pt.demand(np.zeros(5), np.zeros(5), np.zeros(5))
+    d = replace(d, shaft_speed=shaft_speed, shaft_torque=shaft_torque)
+    params = DpParams(
+        soc_min=0.40,
+        soc_max=0.60,
+        soc_step=0.01,
+        n_candidates=5,
+        terminal="hard",
+        penalty_j_per_soc=1e8,
+    )
+    dp = solve_dp(pt, d, 0.50, params)
+    # exhaustive: every sequence of candidates, through the exact plant, ending at 0.50
+    cands = build_candidates(pt, shaft_speed, shaft_torque, 5).motor_torque
+    best = np.inf
+    for seq in itertools.product(range(cands.shape[1]), repeat=5):
+        soc, fuel, ok = 0.50, 0.0, True
+        for k, c in enumerate(seq):
+            r = pt.evaluate(shaft_speed[k], shaft_torque[k], cands[k, c], soc)
+            if not bool(r.feasible):
+                ok = False
+                break
+            fuel += float(r.fuel_power)
+            soc = float(r.soc_next)
+        if ok and abs(soc - 0.50) <= 0.01 + 1e-9:
+            best = min(best, fuel)
+    assert np.isfinite(best)
+    assert dp.fuel_energy == pytest.approx(best, rel=1e-12)
+    assert dp.cost_to_go0 == pytest.approx(best, rel=1e-9)
+    assert abs(dp.terminal_soc - 0.50) <= 0.01 + 1e-9
+
+
+@pytest.fixture(scope="module")
+def setup():
+    pt = FakePowertrain()
+    c = short_cycle(400)
+    d = pt.demand(c.speed, c.accel, c.slope)
+    p = load_ecms_params()
+    dp_params = replace(p.dp, soc_min=0.40, soc_max=0.88, soc_step=0.002)
+    return pt, d, p, dp_params
+
+
+def test_dp_hits_the_terminal_constraint(setup):
+    pt, d, _p, dpp = setup
+    dp = solve_dp(pt, d, 0.70, dpp)
+    assert abs(dp.terminal_soc - 0.70) <= dpp.soc_step
+    assert not dp.shortfall.any()
+    # the forward pass is a real model trajectory: re-running its torques reproduces SoC
+    r = pt.evaluate(d.shaft_speed, d.shaft_torque, dp.motor_torque, dp.soc[:-1])
+    np.testing.assert_allclose(np.asarray(r.soc_next), dp.soc[1:], atol=1e-15)
+
+
+def _fuel_j(run) -> float:
+    return float(np.sum(np.asarray(run.result.fuel_power)))
+
+
+def test_no_causal_strategy_beats_dp(setup):
+    """Comparison at equal terminal SoC: DP is re-solved with each strategy's own end SoC.
+
+    The grid interpolation makes DP exact only to O(grid step); the allowed slack is the fuel
+    value of half a grid step of SoC (0.0005 × Q × Voc × β), stated, not tuned.
+    """
+    pt, d, p, dpp = setup
+    runs = {}
+    sol = solve_beta(pt, d, 0.70, params=p.ecms)
+    runs["ecms-opt"] = sol.run
+    for beta in (sol.beta - 0.1, sol.beta + 0.1):
+        runs[f"beta={beta:.3f}"] = simulate_fixed_beta(
+            pt, d, 0.70, beta, n_candidates=p.ecms.n_candidates
+        )
+    ctrl = AecmsController(replace(p.aecms, soc_ref=0.70))
+    mt, _, soc = simulate_per_sample(
+        pt, d, 0.70, lambda k, s: ctrl.beta(s), n_candidates=p.ecms.n_candidates
+    )
+    r = pt.evaluate(d.shaft_speed, d.shaft_torque, mt, soc[:-1])
+    runs["aecms"] = type("R", (), {"result": r, "terminal_soc": soc[-1]})()
+    for name, run in runs.items():
+        end = float(run.terminal_soc)
+        dp = solve_dp(pt, d, 0.70, dpp, target_soc=round(end / dpp.soc_step) * dpp.soc_step)
+        # bring both to the strategy's own end SoC with the same linear value of SoC
+        value = 3.0 * 6.0 * 3600.0 * 249.0  # J fuel per unit SoC, β≈3 × Q·Voc
+        dp_fuel = dp.fuel_energy + value * (end - dp.terminal_soc)
+        slack = value * dpp.soc_step / 2
+        assert dp_fuel <= _fuel_j(run) + slack, name
+
+
+def test_dp_rejects_bad_grid(setup):
+    pt, d, _p, dpp = setup
+    with pytest.raises(ValueError, match="outside the DP SoC grid"):
+        solve_dp(pt, d, 0.95, dpp)
