@@ -13,7 +13,7 @@ replay_node:
     clock_hz: 40.0           # /clock publication rate of timed playback (ros2 bag play: 40 Hz)
     expected_subscribers: 0  # wait until each GNSS publisher has this many subscriptions
     wait_timeout_s: 30.0     # wall time allowed for that wait (and for the lock-step plant)
-    lockstep_timeout_s: 10.0 # wall time allowed per lock-step sample before giving up
+    lockstep_timeout_s: 120.0 # wall time allowed per lock-step sample (a beta update) before giving up
     start_delay_s: 0.2       # wall time between matching and the first message
 
 history_node:

@@ -66,7 +66,8 @@ BATTERY = Topic(
     "sensor_msgs/msg/BatteryState",
     False,
     1000,
-    "percentage = SoC 0..1, voltage V, current A (+ discharging), charge Ah, capacity Ah",
+    "percentage = SoC 0..1, voltage V, current A (< 0 discharging, as in sensor_msgs), "
+    "charge Ah, capacity Ah",
 )
 FUEL = Topic(
     "/hev/fuel",
@@ -109,7 +110,5 @@ def qos_profile(topic: Topic) -> Any:
         history=HistoryPolicy.KEEP_LAST,
         depth=topic.depth,
         reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL
-        if topic.latched
-        else DurabilityPolicy.VOLATILE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.latched else DurabilityPolicy.VOLATILE,
     )

@@ -50,10 +50,14 @@ PARAMS = (
     ),
     ParamSpec("wait_timeout_s", 30.0, "wall time allowed for the start-up wait", lo=0.0, hi=3600.0),
     ParamSpec(
-        "lockstep_timeout_s", 10.0, "wall time allowed per lock-step sample", lo=0.01, hi=3600.0
+        "lockstep_timeout_s", 120.0, "wall time allowed per lock-step sample", lo=0.01, hi=3600.0
     ),
     ParamSpec("start_delay_s", 0.2, "wall time between matching and playback", lo=0.0, hi=60.0),
 )
+
+
+# Lock-step: a /hev/battery stamp this close below a sample stamp acknowledges it (1 us).
+ACK_TOLERANCE_NS = 1_000
 
 
 class Sample:
@@ -142,17 +146,22 @@ class ReplayNode(HevNode):
         if self.state == "playing" and self.lockstep:
             self._lockstep_advance()
 
+    def _acked(self, stamp: int) -> bool:
+        # The plant's stamp has passed through float64 seconds (/hev/demand time_s), which at
+        # epoch magnitude resolves ~0.24 us: accept an answer within ACK_TOLERANCE_NS.
+        return self.acked_stamp >= stamp - ACK_TOLERANCE_NS
+
     def _lockstep_advance(self) -> None:
         # sample next_index - 1 is in flight until the battery reports its stamp
         while self.next_index < len(self.samples):
             if self.next_index > 0:
                 pending = self.samples[self.next_index - 1].stamp_ns
-                if self.acked_stamp < pending:
+                if not self._acked(pending):
                     return
             self._publish_sample(self.samples[self.next_index])
             self.next_index += 1
             self.sent_at = time.monotonic()
-        if self.acked_stamp >= self.samples[-1].stamp_ns:
+        if self._acked(self.samples[-1].stamp_ns):
             self._finish(0, "lock-step replay finished")
 
     def _publish_sample(self, sample: Sample) -> None:

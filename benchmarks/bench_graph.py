@@ -1,0 +1,212 @@
+"""Node-graph benchmark: lock-step real-time factor, per-sample latency, CPU per node, timed
+replay at --rate 50 without loss. Ratios against the offline run measured in the same run.
+
+* baseline: ``run_scenario(cycle, pt, "predictive", per_sample=True)`` (the same core calls in
+  one process) and the vectorised ``per_sample=False`` run, on the cycle the bag describes;
+* lock-step scenario 1 (H = 900 s) through the launcher: wall time of the whole launch and of
+  the replay alone (first to last GNSS message in the recording), as real-time factors
+  (3600 s of driving / wall s; goal >= 200x);
+* end-to-end latency per sample, /gnss/vel -> /hev/battery, from the recorder's receive times
+  of the two messages of each sample (same clock): p50 / p99 over all samples and over the
+  samples without a β update;
+* CPU per node: user+system seconds of every node process, sampled from /proc/<pid>/stat
+  while the graph runs (last sample before the process ends);
+* timed replay of the NEDC bag at --rate 50: every GNSS sample must come out as a demand, a
+  split, a battery and a fuel message (counts from the recording).
+
+Nothing is asserted on time; the figures are printed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+NODES = (
+    "replay_node",
+    "history_node",
+    "predictor_node",
+    "ecms_node",
+    "plant_node",
+    "recorder_node",
+)
+
+
+class CpuSampler(threading.Thread):
+    """Samples user+system CPU time of this process's children (the node processes)."""
+
+    def __init__(self, period_s: float = 0.25) -> None:
+        super().__init__(daemon=True)
+        self.period = period_s
+        self.cpu: dict[int, tuple[str, float]] = {}
+        self.stop = threading.Event()
+        self.tick = os.sysconf("SC_CLK_TCK")
+
+    def run(self) -> None:
+        me = os.getpid()
+        while not self.stop.is_set():
+            for d in Path("/proc").iterdir():
+                if not d.name.isdigit():
+                    continue
+                try:
+                    stat = (d / "stat").read_text()
+                    fields = stat[stat.rindex(")") + 2 :].split()
+                    if int(fields[1]) != me:  # ppid
+                        continue
+                    cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+                    name = next((n for n in NODES if n in cmd), "?")
+                    cpu = (int(fields[11]) + int(fields[12])) / self.tick
+                    self.cpu[int(d.name)] = (name, cpu)
+                except (OSError, ValueError, IndexError):
+                    continue
+            self.stop.wait(self.period)
+
+    def per_node(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for name, cpu in self.cpu.values():
+            out[name] = out.get(name, 0.0) + cpu
+        return out
+
+
+def _log_times(path: Path) -> dict[str, list[tuple[int, int]]]:
+    """topic -> [(header stamp ns, log time ns)] for the per-sample topics."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list[tuple[int, int]]] = {}
+    with Reader(path) as reader:
+        conns = [c for c in reader.connections if c.topic in ("/gnss/vel", "/hev/battery")]
+        for c, t, raw in reader.messages(conns):
+            m: Any = store.deserialize_cdr(raw, c.msgtype)
+            ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+            out.setdefault(c.topic, []).append((ns, t))
+    return out
+
+
+def _counts(path: Path) -> dict[str, int]:
+    from rosbags.rosbag2 import Reader
+
+    with Reader(path) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(201 + os.getpid() % 30)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def main() -> None:
+    from hev_ecms_ros.commands.bags import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.launcher import launch
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
+    bag = write_gnss_bag(bag_cycle("scenario1"), tmp / "scenario1")
+    cycle = cycle_from_gnss_bag(bag)
+    drive_s = cycle.duration
+
+    t = time.perf_counter()
+    run_scenario(cycle, Powertrain(), "predictive", horizon_s=900.0, per_sample=True)
+    t_offline = time.perf_counter() - t
+    t = time.perf_counter()
+    run_scenario(cycle, Powertrain(), "predictive", horizon_s=900.0, per_sample=False)
+    t_vector = time.perf_counter() - t
+    print(
+        f"offline predictive scenario 1 (per sample, baseline): {t_offline:7.2f} s  "
+        f"({drive_s / t_offline:6.0f}x real time)"
+    )
+    print(
+        f"offline predictive scenario 1 (vectorised):           {t_vector:7.2f} s  "
+        f"({drive_s / t_vector:6.0f}x real time)"
+    )
+
+    sampler = CpuSampler()
+    sampler.start()
+    rec = tmp / "lockstep"
+    res = launch(
+        bag=bag,
+        horizon_s=900.0,
+        lockstep=True,
+        record=rec,
+        env=_env(),
+        log_dir=tmp / "logs_lockstep",
+        node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
+    )
+    sampler.stop.set()
+    sampler.join()
+    if not res.ok:
+        print(f"lock-step run FAILED: {res.returncodes} (logs {tmp / 'logs_lockstep'})")
+        return
+    lt = _log_times(rec)
+    vel = dict(lt["/gnss/vel"])
+    bat = dict(lt["/hev/battery"])
+    stamps = sorted(set(vel) & set(bat))
+    replay_s = (max(bat.values()) - min(vel.values())) * 1e-9
+    lat = np.array([(bat[s] - vel[s]) * 1e-6 for s in stamps])  # ms
+    k = np.arange(len(stamps))
+    plain = lat[k % 900 != 0]
+    print(
+        f"lock-step graph, whole launch:  {res.wall_time_s:7.2f} s  "
+        f"({drive_s / res.wall_time_s:6.0f}x real time, goal >= 200x; "
+        f"{res.wall_time_s / t_offline:.2f}x the offline per-sample run)"
+    )
+    print(
+        f"lock-step graph, replay only:   {replay_s:7.2f} s  "
+        f"({drive_s / replay_s:6.0f}x real time; {replay_s / t_offline:.2f}x offline)"
+    )
+    print(
+        f"latency /gnss/vel -> /hev/battery, all {lat.size} samples: "
+        f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, "
+        f"max {lat.max():.0f} ms (goal p99 <= 5 ms)"
+    )
+    print(
+        f"  without the {lat.size - plain.size} beta-update samples: "
+        f"p50 {np.percentile(plain, 50):.2f} ms, p99 {np.percentile(plain, 99):.2f} ms"
+    )
+    cpu = sampler.per_node()
+    total = sum(cpu.values()) or 1.0
+    for name in sorted(cpu):
+        print(f"  CPU {name:15s} {cpu[name]:7.2f} s  ({100 * cpu[name] / total:4.1f} %)")
+
+    nedc = write_gnss_bag(bag_cycle("nedc"), tmp / "nedc")
+    rec50 = tmp / "rate50"
+    res50 = launch(
+        bag=nedc,
+        horizon_s=900.0,
+        lockstep=False,
+        rate=50.0,
+        record=rec50,
+        env=_env(),
+        log_dir=tmp / "logs_rate50",
+    )
+    counts = _counts(rec50) if rec50.exists() else {}
+    n = cycle_from_gnss_bag(nedc).n_samples
+    want = (
+        "/gnss/fix",
+        "/gnss/vel",
+        "/hev/demand",
+        "/hev/torque_split",
+        "/hev/battery",
+        "/hev/fuel",
+    )
+    lost = {t: n - counts.get(t, 0) for t in want if counts.get(t, 0) != n}
+    print(
+        f"timed replay NEDC at --rate 50 ({n} samples, {res50.wall_time_s:.1f} s wall, "
+        f"exit {'ok' if res50.ok else res50.returncodes}): "
+        + ("no message lost" if not lost else f"LOST {lost}")
+    )
+    print(f"(recordings and logs in {tmp})")
+
+
+if __name__ == "__main__":
+    main()

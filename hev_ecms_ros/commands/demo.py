@@ -1,0 +1,107 @@
+"""`hev-ecms demo`: scenario 1 through the ROS 2 node graph in lock-step, recorded, summarised.
+
+Launches every node as its own process (``hev_ecms_ros.launcher``) on ``bags/scenario1`` (made on
+the fly if absent), H = 900 s, lock-step replay, records the run, then reads the recording and
+prints the summary (terminal SoC, L/100 km, β updates) and writes the results table
+(results.md/.csv, timeseries.csv) and the figures (PNG) into ``--out`` (default out/demo).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+from typing import Any
+
+# Wall time the replay waits for the plant per lock-step sample: a β update (a charge-sustaining
+# root search on the predicted cycle) takes a few seconds on a loaded machine.
+LOCKSTEP_TIMEOUT_S = 300.0
+
+
+def run_demo(
+    scenario: int = 1,
+    horizon_s: float = 900.0,
+    out: str | Path = "out/demo",
+    bag: str | Path | None = None,
+    env: dict[str, str] | None = None,
+) -> tuple[Any, Any, Any]:
+    """Launch, record and summarise; returns (LaunchResult, GraphRun, Summary)."""
+    from hev_ecms_ros import graph_summary
+    from hev_ecms_ros.launcher import launch
+
+    out_dir = Path(out)
+    recording = out_dir / "recording"
+    if recording.exists():
+        shutil.rmtree(recording)  # the demo's own output of a previous run
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = launch(
+        bag=bag,
+        scenario=None if bag is not None else scenario,
+        horizon_s=horizon_s,
+        lockstep=True,
+        record=recording,
+        env=env,
+        log_dir=out_dir / "logs",
+        node_args={"replay_node": ["--lockstep-timeout-s", str(LOCKSTEP_TIMEOUT_S)]},
+    )
+    if not recording.exists():
+        raise RuntimeError(f"demo: no recording was written; node logs in {out_dir / 'logs'}")
+    run = graph_summary.read_recording(recording, name=Path(result.bag).name)
+    summ = graph_summary.summary(run)
+    graph_summary.write_results(run, summ, out_dir)
+    return result, run, summ
+
+
+def offline_check(bag: str | Path, horizon_s: float, summ: Any) -> str:
+    """The offline ``run_scenario`` on the cycle the bag describes, beside the graph's figures."""
+    from hev_ecms_ros.commands.bags import cycle_from_gnss_bag
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.core.scenario import run_scenario
+
+    off = run_scenario(
+        cycle_from_gnss_bag(bag),
+        Powertrain(),
+        "predictive",
+        horizon_s=horizon_s,
+        per_sample=True,
+    )
+    same_beta = tuple(e.beta for e in off.beta_log) == summ.beta
+    d_soc = abs(summ.terminal_soc - off.terminal_soc)
+    d_fuel = abs(summ.fuel_kg / off.fuel_kg - 1.0) if off.fuel_kg else float("nan")
+    return (
+        f"offline run_scenario (same core calls, one process): terminal SoC "
+        f"{100 * off.terminal_soc:.3f} %, {off.fuel_l_per_100km:.3f} L/100 km; graph vs offline: "
+        f"beta sequence {'identical' if same_beta else 'DIFFERENT'}, |dSoC| {d_soc:.1e} "
+        f"(float32 BatteryState), fuel rel. diff {d_fuel:.1e}"
+    )
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from hev_ecms_ros import graph_summary
+
+    result, _run, summ = run_demo(args.scenario, args.horizon, args.out, args.bag)
+    title = f"scenario {args.scenario}, H = {args.horizon:g} s, lock-step node graph"
+    print(graph_summary.format_summary(summ, title))
+    codes = ", ".join(f"{k}={v}" for k, v in result.returncodes.items())
+    print(f"wall time:     {result.wall_time_s:.1f} s  (exit codes: {codes})")
+    print(f"recording:     {result.recording}")
+    print(f"results:       {Path(args.out) / 'results.md'}, figures {Path(args.out)}/*.png")
+    if not args.no_offline_check:
+        print(offline_check(result.bag, args.horizon, summ))
+    return 0 if result.ok and summ.complete else 1
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "demo", help="run scenario 1 through the node graph (lock-step), record and summarise"
+    )
+    p.add_argument("--scenario", type=int, choices=(1, 2), default=1)
+    p.add_argument("--horizon", type=float, default=900.0, help="prediction horizon H in s")
+    p.add_argument("--out", default="out/demo", help="output directory (table, figures, bag)")
+    p.add_argument("--bag", default=None, help="play this GNSS bag instead of the scenario's")
+    p.add_argument(
+        "--no-offline-check",
+        action="store_true",
+        help="skip the offline run_scenario the graph's figures are compared with",
+    )
+    p.set_defaults(func=_cmd_demo)

@@ -1,0 +1,338 @@
+"""Scenario summary, results table and figures from a recording of the node graph.
+
+A recording (rosbag2 directory written by recorder_node) holds everything the graph published.
+:func:`read_recording` turns it into a :class:`GraphRun` (numpy arrays on the drive-time axis,
+drive time = stamp − first demand stamp), :func:`summary` computes the figures the launcher and
+``hev-ecms demo`` print (terminal SoC, fuel in L/100 km, β updates), :func:`write_results` writes
+the results table (Markdown + CSV) and the figures (PNG, matplotlib Agg).
+
+The SoC in a recording is ``BatteryState.percentage`` (float32, ~6e-8 resolution): enough for
+the summary; the exact float64 fuel is in ``/hev/fuel``.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hev_ecms_ros import topics
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GraphRun:
+    """What one graph run published, per sample (n demand samples) and per β update."""
+
+    name: str
+    time: FloatArray  # s, drive time of the demand samples
+    speed: FloatArray  # m/s
+    accel: FloatArray  # m/s²
+    slope: FloatArray  # rad
+    split_time: FloatArray  # s, drive time of the torque splits
+    engine_torque: FloatArray  # N·m
+    motor_torque: FloatArray  # N·m
+    engine_speed: FloatArray  # rad/s
+    gear: FloatArray
+    battery_time: FloatArray  # s
+    soc: FloatArray  # after each sample (0..1, float32 resolution)
+    voltage: FloatArray  # V
+    current: FloatArray  # A, sensor_msgs convention (negative when discharging)
+    fuel_time: FloatArray  # s
+    fuel_rate: FloatArray  # kg/s
+    fuel_cumulative: FloatArray  # kg
+    beta: FloatArray  # β after each update, in publication order
+    update_time: FloatArray  # s, drive time of each history window's update (k·H)
+    counts: dict[str, int] = field(default_factory=dict)  # messages per topic
+
+    @property
+    def dt(self) -> float:
+        return float(self.time[1] - self.time[0]) if self.time.size > 1 else 1.0
+
+    @property
+    def distance(self) -> float:
+        """m, sum of speed·dt (the convention of DriveCycle.distance)."""
+        return float(np.sum(self.speed) * self.dt)
+
+
+def _arr(values: list[float]) -> FloatArray:
+    return np.asarray(values, dtype=np.float64)
+
+
+def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
+    """Read a recording (rosbag2 directory or .mcap) into a :class:`GraphRun`."""
+    from hev_ecms_ros.nodes.common import (
+        DEMAND_COLUMNS,
+        FUEL_COLUMNS,
+        stamp_ns,
+        unpack_sample,
+        unpack_series,
+    )
+    from hev_ecms_ros.rosbag import BagReader
+
+    reader = BagReader(path)
+    wanted = [
+        t.name
+        for t in (
+            topics.DEMAND,
+            topics.TORQUE_SPLIT,
+            topics.BATTERY,
+            topics.FUEL,
+            topics.BETA,
+            topics.HISTORY,
+        )
+        if t.name in reader.topics
+    ]
+    if topics.DEMAND.name not in wanted:
+        raise ValueError(f"{path}: the recording has no {topics.DEMAND.name} messages")
+    demand: list[np.ndarray] = []
+    split: list[tuple[int, float, float, float, float]] = []
+    battery: list[tuple[int, float, float, float]] = []
+    fuel: list[np.ndarray] = []
+    beta: list[float] = []
+    updates: list[float] = []
+    for m, msg in reader.decoded(wanted):
+        if m.topic == topics.DEMAND.name:
+            demand.append(unpack_sample(msg, DEMAND_COLUMNS))
+        elif m.topic == topics.TORQUE_SPLIT.name:
+            names = list(msg.name)
+            e, mo = names.index("engine"), names.index("motor")
+            split.append(
+                (
+                    stamp_ns(msg.header.stamp),
+                    float(msg.effort[e]),
+                    float(msg.effort[mo]),
+                    float(msg.velocity[e]),
+                    float(msg.position[e]),
+                )
+            )
+        elif m.topic == topics.BATTERY.name:
+            battery.append(
+                (
+                    stamp_ns(msg.header.stamp),
+                    float(msg.percentage),
+                    float(msg.voltage),
+                    float(msg.current),
+                )
+            )
+        elif m.topic == topics.FUEL.name:
+            fuel.append(unpack_sample(msg, FUEL_COLUMNS))
+        elif m.topic == topics.BETA.name:
+            beta.append(float(msg.data))
+        elif m.topic == topics.HISTORY.name:
+            window = unpack_series(msg)
+            dt = float(window[1, 0] - window[0, 0]) if window.shape[0] > 1 else 0.0
+            updates.append(float(window[-1, 0]) + dt)
+    d = np.array(demand).reshape(-1, 4)
+    order = np.argsort(d[:, 0], kind="stable")
+    d = d[order]
+    t0 = float(d[0, 0]) if d.size else 0.0
+    t0_ns = round(t0 * 1e9)
+    split.sort()
+    battery.sort()
+    f = np.array(fuel).reshape(-1, 3)
+    f = f[np.argsort(f[:, 0], kind="stable")]
+    return GraphRun(
+        name=name or Path(path).name,
+        time=d[:, 0] - t0,
+        speed=d[:, 1].copy(),
+        accel=d[:, 2].copy(),
+        slope=d[:, 3].copy(),
+        split_time=_arr([(s[0] - t0_ns) * 1e-9 for s in split]),
+        engine_torque=_arr([s[1] for s in split]),
+        motor_torque=_arr([s[2] for s in split]),
+        engine_speed=_arr([s[3] for s in split]),
+        gear=_arr([s[4] for s in split]),
+        battery_time=_arr([(b[0] - t0_ns) * 1e-9 for b in battery]),
+        soc=_arr([b[1] for b in battery]),
+        voltage=_arr([b[2] for b in battery]),
+        current=_arr([b[3] for b in battery]),
+        fuel_time=f[:, 0] - t0,
+        fuel_rate=f[:, 1].copy(),
+        fuel_cumulative=f[:, 2].copy(),
+        beta=_arr(beta),
+        update_time=_arr(sorted(updates)),
+        counts={name: info.message_count for name, info in reader.topics.items()},
+    )
+
+
+@dataclass(frozen=True)
+class Summary:
+    samples: int
+    duration_s: float
+    distance_km: float
+    initial_soc: float
+    terminal_soc: float
+    fuel_kg: float
+    fuel_l_per_100km: float
+    beta_updates: int
+    beta: tuple[float, ...]
+    update_time_s: tuple[float, ...]
+    complete: bool  # every demand sample has a split, a battery and a fuel message
+
+
+def summary(
+    run: GraphRun, initial_soc: float | None = None, fuel_density: float | None = None
+) -> Summary:
+    """The scenario figures; initial SoC and fuel density (kg/m³) default to the config."""
+    if initial_soc is None:
+        from hev_ecms_ros.core.cycles import load_scenario_config
+
+        initial_soc = float(load_scenario_config().initial_soc)
+    if fuel_density is None:
+        from hev_ecms_ros.core.powertrain import load_vehicle_params
+
+        fuel_density = float(load_vehicle_params().engine.fuel_density)
+    n = int(run.time.size)
+    fuel_kg = float(run.fuel_cumulative[-1]) if run.fuel_cumulative.size else 0.0
+    km = run.distance / 1000.0
+    litres = fuel_kg / (fuel_density / 1000.0)
+    return Summary(
+        samples=n,
+        duration_s=float(run.time[-1] - run.time[0]) if n else 0.0,
+        distance_km=km,
+        initial_soc=float(initial_soc),
+        terminal_soc=float(run.soc[-1]) if run.soc.size else float("nan"),
+        fuel_kg=fuel_kg,
+        fuel_l_per_100km=litres / km * 100.0 if km > 0 else float("nan"),
+        beta_updates=int(run.beta.size),
+        beta=tuple(float(b) for b in run.beta),
+        update_time_s=tuple(float(t) for t in run.update_time),
+        complete=run.split_time.size == n and run.soc.size == n and run.fuel_time.size == n,
+    )
+
+
+def format_summary(s: Summary, title: str = "") -> str:
+    lines = [f"== {title}" if title else "== graph run"]
+    lines.append(
+        f"samples:       {s.samples} ({s.duration_s:.0f} s, {s.distance_km:.3f} km)"
+        + ("" if s.complete else "  INCOMPLETE: missing splits/battery/fuel")
+    )
+    lines.append(
+        f"terminal SoC:  {100 * s.terminal_soc:.3f} % (initial {100 * s.initial_soc:.2f} %, "
+        f"{100 * (s.terminal_soc - s.initial_soc):+.3f} pp)"
+    )
+    lines.append(f"fuel:          {s.fuel_l_per_100km:.3f} L/100 km ({1000 * s.fuel_kg:.1f} g)")
+    lines.append(f"beta updates:  {s.beta_updates}")
+    for i, b in enumerate(s.beta):
+        t = f"t = {s.update_time_s[i]:6.0f} s" if i < len(s.update_time_s) else "t = ?"
+        lines.append(f"  {i}: {t}  beta = {b:.5f}")
+    return "\n".join(lines)
+
+
+def summarize_recording(path: str | Path) -> str:
+    """The launcher's summary hook: the formatted summary of a recording."""
+    return format_summary(summary(read_recording(path)), title=f"recording {path}")
+
+
+def write_results(run: GraphRun, s: Summary, out_dir: str | Path) -> list[Path]:
+    """Results table (results.md, results.csv, timeseries.csv) and figures (PNG) into out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    rows: list[tuple[str, str]] = [
+        ("samples", str(s.samples)),
+        ("duration_s", f"{s.duration_s:.0f}"),
+        ("distance_km", f"{s.distance_km:.4f}"),
+        ("initial_soc_pct", f"{100 * s.initial_soc:.3f}"),
+        ("terminal_soc_pct", f"{100 * s.terminal_soc:.4f}"),
+        ("delta_soc_pp", f"{100 * (s.terminal_soc - s.initial_soc):+.4f}"),
+        ("fuel_g", f"{1000 * s.fuel_kg:.3f}"),
+        ("fuel_l_per_100km", f"{s.fuel_l_per_100km:.4f}"),
+        ("beta_updates", str(s.beta_updates)),
+        ("complete", str(s.complete)),
+    ]
+    p = out / "results.csv"
+    with p.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["quantity", "value"])
+        w.writerows(rows)
+        for i, b in enumerate(s.beta):
+            w.writerow([f"beta_{i}", f"{b:.6f}"])
+    written.append(p)
+    md = ["| quantity | value |", "|---|---|", *[f"| {k} | {v} |" for k, v in rows]]
+    md += ["", "| update | time (s) | β |", "|---|---|---|"]
+    for i, b in enumerate(s.beta):
+        t = f"{s.update_time_s[i]:.0f}" if i < len(s.update_time_s) else "?"
+        md.append(f"| {i} | {t} | {b:.5f} |")
+    p = out / "results.md"
+    p.write_text("\n".join(md) + "\n", encoding="utf-8")
+    written.append(p)
+    n = min(run.time.size, run.soc.size, run.fuel_cumulative.size, run.motor_torque.size)
+    p = out / "timeseries.csv"
+    with p.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "time_s",
+                "speed_mps",
+                "slope_rad",
+                "soc",
+                "fuel_cumulative_kg",
+                "engine_torque_nm",
+                "motor_torque_nm",
+                "gear",
+            ]
+        )
+        for k in range(n):
+            w.writerow(
+                [
+                    f"{run.time[k]:.3f}",
+                    f"{run.speed[k]:.6f}",
+                    f"{run.slope[k]:.6f}",
+                    f"{run.soc[k]:.7f}",
+                    f"{run.fuel_cumulative[k]:.9f}",
+                    f"{run.engine_torque[k]:.4f}",
+                    f"{run.motor_torque[k]:.4f}",
+                    f"{run.gear[k]:.0f}",
+                ]
+            )
+    written.append(p)
+    written += _figures(run, s, out)
+    return written
+
+
+def _figures(run: GraphRun, s: Summary, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig: Any
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    axes[0].plot(run.time, run.speed * 3.6, lw=0.7)
+    axes[0].set_ylabel("speed (km/h)")
+    axes[1].plot(run.battery_time, 100 * run.soc, lw=0.9)
+    axes[1].axhline(100 * s.initial_soc, color="grey", lw=0.6, ls="--")
+    axes[1].set_ylabel("SoC (%)")
+    if run.beta.size:
+        ut = run.update_time[: run.beta.size]
+        end = float(run.time[-1]) if run.time.size else 0.0
+        axes[2].step(np.append(ut, end), np.append(run.beta, run.beta[-1]), where="post")
+    axes[2].set_ylabel("β (-)")
+    axes[3].plot(run.fuel_time, 1000 * run.fuel_cumulative, lw=0.9)
+    axes[3].set_ylabel("fuel (g)")
+    axes[3].set_xlabel("time (s)")
+    axes[0].set_title(
+        f"{run.name}: terminal SoC {100 * s.terminal_soc:.2f} %, {s.fuel_l_per_100km:.2f} L/100 km"
+    )
+    fig.tight_layout()
+    p1 = out / "graph_run.png"
+    fig.savefig(p1, dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.plot(run.split_time, run.engine_torque, lw=0.5, label="engine")
+    ax.plot(run.split_time, run.motor_torque, lw=0.5, label="motor")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("torque (N·m)")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    p2 = out / "torque_split.png"
+    fig.savefig(p2, dpi=110)
+    plt.close(fig)
+    return [p1, p2]

@@ -1,0 +1,223 @@
+"""ecms_node: predictive ECMS. Prediction + SoC -> β (eq. 25); demand + β -> torque split.
+
+Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/battery``; publishes
+``/hev/beta`` (Float64, transient-local) and ``/hev/torque_split`` (JointState, names
+``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s, ``position`` the gear of
+both (gearbox input), stamped with the demand sample's time).
+
+Per demand sample k, in order and deterministically (the offline ``scenario.run_scenario``
+makes the same core calls in the same order):
+
+1. wait for the SoC after sample k−1: the ``/hev/battery`` message stamped with sample k−1 (for
+   k = 0 the initial SoC of config/scenario.yaml);
+2. at an update (drive time k·dt a multiple of H, drive time counted from the first demand),
+   wait for the prediction of that update (the ``/hev/predicted_cycle`` whose first sample is
+   at drive time k·dt: it predicts samples k, k+1, ...), then β = core
+   ``beta_from_prediction(pt, predicted, soc, x_1, γ, β_previous)`` and publish it;
+3. split the sample with core ``ecms_step(pt, pt.demand(v, a, θ), soc, β)``.
+
+Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
+depends on message arrival order.
+
+SoC: ``BatteryState.percentage`` is float32. The node keeps the float64 SoC its own last
+``ecms_step`` predicted (the same core ``Powertrain.evaluate`` call the plant makes) and uses it
+when its float32 rounding equals the reported percentage; otherwise (a plant that disagrees with
+the model) the reported value is used and counted as a fallback. Both are the plant's SoC; the
+first keeps the graph bit-identical to the offline float64 run.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from hev_ecms_ros import topics
+from hev_ecms_ros.nodes.common import (
+    DEMAND_COLUMNS,
+    HevNode,
+    InvalidParameter,
+    ParamSpec,
+    argv_overrides,
+    run_node,
+    stamp_from_ns,
+    stamp_ns,
+    unpack_cycle,
+    unpack_sample,
+)
+
+NAME = "ecms_node"
+
+PARAMS = (
+    ParamSpec("horizon_s", 900.0, "prediction horizon H in s (β update period)", lo=1.0, hi=7200.0),
+    ParamSpec("sample_period_s", 1.0, "demand sample period in s", lo=0.001, hi=60.0),
+    ParamSpec("predictive", True, "update β from predictions (false: keep the initial β)"),
+    ParamSpec("max_buffered", 100000, "demand samples buffered while waiting", lo=1, hi=10000000),
+)
+
+
+class EcmsNode(HevNode):
+    def __init__(self, argv: list[str]) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+        from hev_ecms_ros.core import ecms
+        from hev_ecms_ros.core.cycles import load_scenario_config
+        from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+
+        self._ecms = ecms
+        self.pt = Powertrain(load_vehicle_params())
+        self.em = ecms.load_ecms_params()
+        self.soc_initial = float(load_scenario_config().initial_soc)
+        self.dt = float(self.params["sample_period_s"])
+        self.horizon = float(self.params["horizon_s"])
+        steps = self.horizon / self.dt
+        if abs(steps - round(steps)) > 1e-9:
+            raise InvalidParameter(
+                f"horizon_s: {self.horizon} s is not a multiple of sample_period_s {self.dt} s"
+            )
+        self.update_every = round(steps)
+        self.beta = float(self.em.ecms.beta_initial)
+        self.model_soc = self.soc_initial
+        self.pending: deque[Any] = deque()
+        self.predictions: dict[int, Any] = {}  # update sample index -> DriveCycle
+        self.battery: dict[int, float] = {}  # stamp ns -> reported SoC
+        self.first_ns: int | None = None
+        self.prev_ns: int | None = None
+        self.samples = 0
+        self.updates = 0
+        self.shortfalls = 0
+        self.pub_beta = self.publisher(topics.BETA)
+        self.pub_split = self.publisher(topics.TORQUE_SPLIT)
+        self.subscription(topics.DEMAND, self.on_demand)
+        self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
+        self.subscription(topics.BATTERY, self.on_battery)
+        self.diag.set("beta", self.beta)
+        self.diag.start_timer(1.0)
+
+    # --- inputs ---------------------------------------------------------------------------
+    def on_demand(self, msg: Any) -> None:
+        try:
+            t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
+        except ValueError as exc:
+            self.diag.reject(f"/hev/demand: {exc}")
+            return
+        if len(self.pending) >= int(self.params["max_buffered"]):
+            self.diag.reject(f"demand at {t} s dropped: {len(self.pending)} samples buffered")
+            return
+        self.pending.append((round(t * 1e9), t, v, a, th))
+        self._progress()
+
+    def on_prediction(self, msg: Any) -> None:
+        try:
+            cycle = unpack_cycle(msg, "prediction")
+        except ValueError as exc:
+            self.diag.reject(f"/hev/predicted_cycle: {exc}")
+            return
+        index = round(float(cycle.time[0]) / cycle.dt)
+        self.predictions[index] = cycle
+        self._progress()
+
+    def on_battery(self, msg: Any) -> None:
+        self.battery[stamp_ns(msg.header.stamp)] = float(msg.percentage)
+        self._progress()
+
+    # --- the per-sample core calls ----------------------------------------------------------
+    def _progress(self) -> None:
+        while self.pending:
+            ns, t, v, a, th = self.pending[0]
+            if self.first_ns is None:
+                self.first_ns = ns
+            k = round((ns - self.first_ns) * 1e-9 / self.dt)
+            if self.prev_ns is not None and self.prev_ns not in self.battery:
+                return  # wait for the plant's SoC after the previous sample
+            update = bool(self.params["predictive"]) and k % self.update_every == 0
+            if update and k not in self.predictions:
+                return  # wait for the prediction of this update
+            if self.prev_ns is None:
+                soc = self.soc_initial
+            else:
+                soc = self._soc(self.battery[self.prev_ns])
+            if update:
+                self._update_beta(k, self.predictions.pop(k), soc)
+            self.pending.popleft()
+            if self._split(ns, t, v, a, th, soc):
+                self.prev_ns = ns
+                for old in [b for b in self.battery if b < ns]:
+                    del self.battery[old]
+
+    def _soc(self, reported: float) -> float:
+        if np.float32(self.model_soc) == np.float32(reported):
+            return self.model_soc
+        self.diag.fallback(
+            f"reported SoC {reported:.7f} differs from the model's {self.model_soc:.7f}: using "
+            "the reported value"
+        )
+        self.model_soc = reported
+        return reported
+
+    def _update_beta(self, k: int, predicted: Any, soc: float) -> None:
+        pred = self.em.predictive
+        with self.diag.timed():
+            upd = self._ecms.beta_from_prediction(
+                self.pt,
+                predicted,
+                soc,
+                self.soc_initial,
+                pred.gamma,
+                self.beta,
+                valid=True,
+                invalid_policy=pred.invalid_prediction,
+                params=self.em.ecms,
+            )
+        self.beta = float(upd.beta)
+        self.updates += 1
+        self.pub_beta.publish(topics.msg_class(topics.BETA.type)(data=self.beta))
+        d = self.diag
+        d.set("beta", self.beta)
+        d.set("beta_hat", upd.beta_hat)
+        d.set("beta_updates", self.updates)
+        d.set("update_index", k // self.update_every)
+        d.set("soc_at_update", soc)
+        d.set("update_note", upd.reason or "ok")
+        if upd.used_prediction:
+            d.status(d.OK, f"beta {self.beta:.5f} from prediction {k // self.update_every}")
+        else:
+            d.fallback(f"previous beta kept at update {k // self.update_every}: {upd.reason}")
+        d.publish()
+
+    def _split(self, ns: int, t: float, v: float, a: float, th: float, soc: float) -> bool:
+        try:
+            demand = self.pt.demand(v, a, th)
+            r = self._ecms.ecms_step(
+                self.pt, demand, soc, self.beta, self.em.ecms.n_candidates, self.dt
+            )
+        except ValueError as exc:
+            self.diag.reject(f"demand at {t} s: {exc}")
+            return False
+        self.model_soc = float(np.asarray(r.soc_next).reshape(-1)[0])
+        if not bool(np.asarray(r.feasible).reshape(-1)[0]):
+            self.shortfalls += 1
+            self.diag.set("shortfalls", self.shortfalls)
+        js = topics.msg_class(topics.TORQUE_SPLIT.type)()
+        js.header.stamp = stamp_from_ns(ns)
+        js.header.frame_id = "gearbox_input"
+        js.name = ["engine", "motor"]
+        gear = float(np.asarray(demand.gear).reshape(-1)[0])
+        js.position = [gear, gear]
+        js.velocity = [_f(r.engine_speed), _f(r.motor_speed)]
+        js.effort = [_f(r.engine_torque), _f(r.motor_torque)]
+        self.pub_split.publish(js)
+        self.samples += 1
+        return True
+
+
+def _f(x: Any) -> float:
+    return float(np.asarray(x, dtype=np.float64).reshape(-1)[0])
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(EcmsNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,167 @@
+"""plant_node: the vehicle. Demand + torque split -> SoC, battery state and fuel.
+
+Subscribes ``/hev/demand`` and ``/hev/torque_split`` and pairs them by sample time (demand
+``time_s`` = split header stamp). For each pair, in time order, it computes the shaft demand
+with the core ``Powertrain.demand`` and applies the split's motor torque through the core
+``ecms.Plant.step`` (the plant of the offline runs), then publishes, stamped with the sample:
+
+* ``/hev/battery`` (BatteryState): ``percentage`` = SoC after the sample (0..1), ``voltage`` =
+  terminal voltage V_oc − R·I (core battery tables at the SoC before the sample),
+  ``current`` = −I (sensor_msgs convention: negative when discharging; I of eq. 16),
+  ``charge`` = SoC·Q and ``capacity`` = ``design_capacity`` = Q in Ah;
+* ``/hev/fuel`` ``[time_s, fuel_rate_kgps, fuel_cumulative_kg]``.
+
+The initial SoC is config/scenario.yaml ``initial_soc``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hev_ecms_ros import topics
+from hev_ecms_ros.nodes.common import (
+    DEMAND_COLUMNS,
+    FUEL_COLUMNS,
+    HevNode,
+    ParamSpec,
+    argv_overrides,
+    pack_sample,
+    run_node,
+    stamp_from_ns,
+    stamp_ns,
+    unpack_sample,
+)
+
+NAME = "plant_node"
+
+PARAMS = (
+    ParamSpec(
+        "sample_period_s", 1.0, "sample period in s (SoC integration step)", lo=0.001, hi=60.0
+    ),
+    ParamSpec(
+        "max_unpaired", 100000, "unpaired demands/splits kept while waiting", lo=1, hi=10000000
+    ),
+)
+
+
+class PlantNode(HevNode):
+    def __init__(self, argv: list[str]) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+        from hev_ecms_ros.core.cycles import load_scenario_config
+        from hev_ecms_ros.core.ecms import Plant
+        from hev_ecms_ros.core.powertrain import Powertrain, battery, load_vehicle_params
+
+        self._battery = battery
+        self.pt = Powertrain(load_vehicle_params())
+        self.dt = float(self.params["sample_period_s"])
+        self.plant = Plant(self.pt, float(load_scenario_config().initial_soc), self.dt)
+        self.demands: dict[int, tuple[float, float, float, float]] = {}
+        self.splits: dict[int, float] = {}
+        self.last_ns: int | None = None
+        self.samples = 0
+        self.shortfalls = 0
+        self.pub_battery = self.publisher(topics.BATTERY)
+        self.pub_fuel = self.publisher(topics.FUEL)
+        self.subscription(topics.DEMAND, self.on_demand)
+        self.subscription(topics.TORQUE_SPLIT, self.on_split)
+        self.diag.set("soc", self.plant.soc)
+        self.diag.start_timer(1.0)
+
+    def on_demand(self, msg: Any) -> None:
+        try:
+            t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
+        except ValueError as exc:
+            self.diag.reject(f"/hev/demand: {exc}")
+            return
+        self._store(self.demands, round(t * 1e9), (t, v, a, th))
+
+    def on_split(self, msg: Any) -> None:
+        names = list(msg.name)
+        if "motor" not in names or len(msg.effort) != len(names):
+            self.diag.reject(f"/hev/torque_split: no motor effort in names {names}")
+            return
+        motor_torque = float(msg.effort[names.index("motor")])
+        if not math.isfinite(motor_torque):
+            self.diag.reject(f"/hev/torque_split: non-finite motor torque {motor_torque}")
+            return
+        self._store(self.splits, stamp_ns(msg.header.stamp), motor_torque)
+
+    def _store(self, box: dict[int, Any], ns: int, value: Any) -> None:
+        if self.last_ns is not None and ns <= self.last_ns:
+            self.diag.reject(f"sample at {ns} ns not after the last applied sample")
+            return
+        box[ns] = value
+        if len(box) > int(self.params["max_unpaired"]):
+            oldest = min(box)
+            del box[oldest]
+            self.diag.reject(f"unpaired input at {oldest} ns dropped")
+        while True:
+            both = set(self.demands) & set(self.splits)
+            if not both:
+                return
+            key = min(both)
+            self._apply(key, self.demands.pop(key), self.splits.pop(key))
+            for b in (self.demands, self.splits):
+                for old in [k for k in b if k < key]:
+                    del b[old]
+
+    def _apply(self, ns: int, sample: tuple[float, float, float, float], mt: float) -> None:
+        t, v, a, th = sample
+        soc_before = self.plant.soc
+        try:
+            d = self.pt.demand(v, a, th)
+            r = self.plant.step(_f(d.shaft_speed), _f(d.shaft_torque), mt)
+        except ValueError as exc:
+            self.diag.reject(f"sample at {t} s: {exc}")
+            return
+        self.last_ns = ns
+        self.samples += 1
+        current = _f(r.battery_current)  # A, + = discharge (eq. 16)
+        b = self.pt.params.battery
+        voc = _f(self._battery.open_circuit_voltage(b, soc_before))
+        res = _f(self._battery.resistance(b, soc_before, current > 0.0))
+        if not bool(np.asarray(r.feasible).reshape(-1)[0]):
+            self.shortfalls += 1
+            self.diag.set("shortfalls", self.shortfalls)
+            self.diag.set("last_violation", int(np.asarray(r.violation).reshape(-1)[0]))
+        msg = topics.msg_class(topics.BATTERY.type)()
+        msg.header.stamp = stamp_from_ns(ns)
+        msg.header.frame_id = "battery"
+        msg.voltage = voc - res * current
+        msg.temperature = math.nan
+        msg.current = -current
+        msg.charge = self.plant.soc * b.capacity_ah
+        msg.capacity = b.capacity_ah
+        msg.design_capacity = b.capacity_ah
+        msg.percentage = self.plant.soc
+        msg.power_supply_status = (
+            msg.POWER_SUPPLY_STATUS_DISCHARGING
+            if current > 0.0
+            else msg.POWER_SUPPLY_STATUS_CHARGING
+            if current < 0.0
+            else msg.POWER_SUPPLY_STATUS_NOT_CHARGING
+        )
+        msg.power_supply_health = msg.POWER_SUPPLY_HEALTH_GOOD
+        msg.power_supply_technology = msg.POWER_SUPPLY_TECHNOLOGY_LION
+        msg.present = True
+        self.pub_battery.publish(msg)
+        fuel = [t, _f(r.fuel_rate), self.plant.fuel_mass]
+        self.pub_fuel.publish(pack_sample(fuel, FUEL_COLUMNS))
+        self.diag.set("soc", f"{self.plant.soc:.6f}")
+        self.diag.set("fuel_kg", f"{self.plant.fuel_mass:.6f}")
+        self.diag.set("samples", self.samples)
+
+
+def _f(x: Any) -> float:
+    return float(np.asarray(x, dtype=np.float64).reshape(-1)[0])
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PlantNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,88 @@
+"""predictor_node: driving-history window -> predicted cycle (3-D Markov chain, paper 2.1).
+
+On every ``/hev/history`` window (time column in drive time, see history_node) it calls the
+core ``CyclePredictor.predict(window, H, seed)`` with ``seed = predictive.base_seed + k``
+(config/ecms.yaml), k the update index ``round((window end + dt) / H)`` (k = 0 for the prior
+window at drive time 0), and publishes the predicted H s on ``/hev/predicted_cycle``
+(transient-local; its time column continues the window's drive time, so the first predicted
+sample is at ``k·H``, the sample the update precedes). Validity, failed criteria, tries, seed
+and compute time go to ``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hev_ecms_ros import topics
+from hev_ecms_ros.nodes.common import (
+    HevNode,
+    ParamSpec,
+    argv_overrides,
+    pack_cycle,
+    run_node,
+    unpack_cycle,
+)
+
+NAME = "predictor_node"
+
+PARAMS = (ParamSpec("horizon_s", 900.0, "prediction horizon H in s", lo=1.0, hi=7200.0),)
+
+
+class PredictorNode(HevNode):
+    def __init__(self, argv: list[str]) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+        from hev_ecms_ros.core.ecms import load_ecms_params
+        from hev_ecms_ros.core.predictor import CyclePredictor, load_predictor_params
+
+        self.horizon = float(self.params["horizon_s"])
+        self.base_seed = int(load_ecms_params().predictive.base_seed)
+        self.predictor = CyclePredictor(load_predictor_params())
+        self.predictions = 0
+        self.invalid = 0
+        self.pub = self.publisher(topics.PREDICTED_CYCLE)
+        self.subscription(topics.HISTORY, self.on_history)
+        self.diag.set("horizon_s", self.horizon)
+        self.diag.start_timer(1.0)
+
+    def on_history(self, msg: Any) -> None:
+        try:
+            window = unpack_cycle(msg, "history")
+        except ValueError as exc:
+            self.diag.reject(f"/hev/history: {exc}")
+            self.diag.publish()
+            return
+        k = round((float(window.time[-1]) + window.dt) / self.horizon)
+        seed = self.base_seed + k
+        try:
+            with self.diag.timed():
+                pred = self.predictor.predict(window, self.horizon, seed)
+        except ValueError as exc:
+            self.diag.reject(f"prediction {k} failed: {exc}")
+            self.diag.publish()
+            return
+        self.pub.publish(pack_cycle(pred.cycle))
+        self.predictions += 1
+        d = self.diag
+        d.set("update_index", k)
+        d.set("seed", seed)
+        d.set("valid", pred.valid)
+        d.set("tries", pred.tries)
+        d.set("failed_criteria", ",".join(pred.report.failed))
+        d.set("worst_criterion", f"{pred.report.worst} {pred.report.worst_value:+.4f}")
+        d.set("dead_end_fallbacks", pred.fallbacks)
+        d.set("predictions", self.predictions)
+        if pred.valid:
+            d.status(d.OK, f"prediction {k} valid after {pred.tries} tries")
+        else:
+            self.invalid += 1
+            d.set("invalid_predictions", self.invalid)
+            d.status(d.WARN, f"prediction {k}: no valid candidate in {pred.tries} tries")
+        d.publish()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PredictorNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

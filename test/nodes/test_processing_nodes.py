@@ -1,0 +1,386 @@
+"""The four processing nodes one at a time, in this process, against independent references.
+
+Each test builds the node under test and a probe node (publishers/subscriptions of the peer
+topics) in one executor on an own ROS_DOMAIN_ID (LOCALHOST discovery), feeds it messages and
+compares what it publishes with the core functions called directly here (batch forms where the
+node uses the per-sample form: ``slope_from_altitude`` vs the node's SlopeEstimator, ``np.diff``
+vs the node's backward difference), hand relations (eq. 16: terminal voltage × current = the
+power drawn) and ordering rules (no split before its β is known).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros
+
+DOMAIN = str(101 + (os.getpid() + 50) % 100)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros_context() -> Iterator[None]:
+    old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ["ROS_DOMAIN_ID"] = DOMAIN
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class Probe:
+    """A test node with an executor spinning it together with the node under test."""
+
+    def __init__(self, node: Any) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.node = node
+        self.probe = Node(f"probe_{node.get_name()}")
+        self.ex = SingleThreadedExecutor()
+        self.ex.add_node(node)
+        self.ex.add_node(self.probe)
+        self.got: dict[str, list[Any]] = {}
+        self.pubs: dict[str, Any] = {}
+
+    def listen(self, topic: Any) -> None:
+        from hev_ecms_ros import topics as tp
+
+        self.got[topic.name] = []
+        self.probe.create_subscription(
+            tp.msg_class(topic.type),
+            topic.name,
+            self.got[topic.name].append,
+            tp.qos_profile(topic),
+        )
+
+    def publisher(self, topic: Any) -> Any:
+        from hev_ecms_ros import topics as tp
+
+        pub = self.probe.create_publisher(
+            tp.msg_class(topic.type), topic.name, tp.qos_profile(topic)
+        )
+        self.pubs[topic.name] = pub
+        return pub
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float = 20.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if cond():
+                return True
+            self.ex.spin_once(timeout_sec=0.01)
+        return cond()
+
+    def settle(self) -> None:
+        """Wait until every probe publisher is matched by a subscription of the node."""
+        assert self.spin_until(
+            lambda: all(p.get_subscription_count() >= 1 for p in self.pubs.values()), 10.0
+        ), "node did not subscribe"
+        self.spin_until(lambda: False, 0.3)
+
+    def close(self) -> None:
+        self.ex.shutdown(timeout_sec=0.5)
+        self.probe.destroy_node()
+        self.node.destroy_node()
+
+
+def _gnss(cycle: Any, start_ns: int = 1_700_000_000 * 10**9) -> list[tuple[Any, Any]]:
+    from hev_ecms_ros.commands.bags import gnss_messages
+
+    return [(fix, vel) for _, fix, vel in gnss_messages(cycle, start_ns)]
+
+
+# --------------------------------------------------------------------------------------------
+def test_history_node_demand_and_windows() -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.ecms import load_ecms_params
+    from hev_ecms_ros.nodes.common import unpack_sample, unpack_series
+    from hev_ecms_ros.nodes.history_node import HistoryNode
+
+    horizon = 60.0
+    n = 150  # updates at drive time 0, 60, 120
+    road = cycles.scenario_cycle(1)
+    cycle = road.window(300, 300 + n)  # a moving start: slope estimation must settle
+    node = HistoryNode(["--horizon-s", str(horizon)])
+    pr = Probe(node)
+    try:
+        pr.listen(topics.DEMAND)
+        pr.listen(topics.HISTORY)
+        fix_pub = pr.publisher(topics.GNSS_FIX)
+        vel_pub = pr.publisher(topics.GNSS_VEL)
+        pr.settle()
+        for k, (fix, vel) in enumerate(_gnss(cycle)):
+            # pairing by stamp: alternate which of the two arrives first
+            first, second = (
+                ((fix_pub, fix), (vel_pub, vel)) if k % 2 else ((vel_pub, vel), (fix_pub, fix))
+            )
+            first[0].publish(first[1])
+            second[0].publish(second[1])
+            if k % 25 == 0:
+                pr.ex.spin_once(timeout_sec=0.0)
+        assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) == n)
+        assert pr.spin_until(lambda: len(pr.got["/hev/history"]) == 3)
+    finally:
+        pr.close()
+    d = np.array([unpack_sample(m, None) for m in pr.got["/hev/demand"]])
+    # independent references: speed is the norm of the ENU velocity = the cycle speed (to
+    # rounding of cos/sin), slope = the batch inverse of the altitude, accel = np.diff
+    np.testing.assert_allclose(d[:, 1], cycle.speed, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(d[:, 3], cycles.slope_from_altitude(d[:, 1], cycle.altitude, 1.0))
+    np.testing.assert_array_equal(d[:, 2], np.concatenate([[0.0], np.diff(d[:, 1])]))
+    np.testing.assert_array_equal(d[:, 0] - d[0, 0], cycle.time - cycle.time[0])
+    # windows: the last 2H s before each update, the database prior in front
+    pred = load_ecms_params().predictive
+    m = round(pred.history_factor * horizon)
+    db = cycles.database_cycle()
+    speeds = np.concatenate([db.speed, d[:, 1]])
+    slopes = np.concatenate([db.slope, d[:, 3]])
+    for j, msg in enumerate(pr.got["/hev/history"]):
+        w = unpack_series(msg)
+        k = round(j * horizon)
+        end = db.n_samples + k  # samples before update k
+        assert w.shape == (m, 4)
+        np.testing.assert_array_equal(w[:, 0], np.arange(k - m, k, dtype=np.float64))
+        np.testing.assert_array_equal(w[:, 1], speeds[end - m : end])
+        np.testing.assert_array_equal(w[:, 3], slopes[end - m : end])
+
+
+def test_history_node_rejects_bad_gnss() -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.nodes.history_node import HistoryNode
+
+    cycle = cycles.scenario_cycle(1).window(300, 306)
+    msgs = _gnss(cycle)
+    node = HistoryNode(["--horizon-s", "900"])
+    pr = Probe(node)
+    try:
+        pr.listen(topics.DEMAND)
+        fix_pub = pr.publisher(topics.GNSS_FIX)
+        vel_pub = pr.publisher(topics.GNSS_VEL)
+        pr.settle()
+        for k, (fix, vel) in enumerate(msgs):
+            if k == 2:
+                fix.altitude = math.nan  # a sample without a usable altitude is rejected
+            if k == 3:
+                fix.status.status = -1  # STATUS_NO_FIX
+            fix_pub.publish(fix)
+            vel_pub.publish(vel)
+        assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) == 4)
+        pr.spin_until(lambda: False, 0.3)
+        assert len(pr.got["/hev/demand"]) == 4
+        assert node.diag.counters["rejected_inputs"] == 2
+    finally:
+        pr.close()
+
+
+# --------------------------------------------------------------------------------------------
+def test_predictor_node_matches_core_prediction() -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.ecms import load_ecms_params
+    from hev_ecms_ros.core.history import HistoryBuffer
+    from hev_ecms_ros.core.predictor import CyclePredictor
+    from hev_ecms_ros.nodes.common import pack_series, unpack_series
+    from hev_ecms_ros.nodes.predictor_node import PredictorNode
+
+    horizon = 300.0
+    k = 2  # the window of update 2: drive time [0, 600) s
+    hb = HistoryBuffer(1.0, 1200.0, cycles.database_cycle())
+    road = cycles.observed(cycles.scenario_cycle(1))
+    for i in range(600):
+        hb.append(float(i), float(road.speed[i]), float(road.accel[i]), float(road.slope[i]))
+    window = hb.window(600.0)
+    node = PredictorNode(["--horizon-s", str(horizon)])
+    pr = Probe(node)
+    try:
+        pr.listen(topics.PREDICTED_CYCLE)
+        pub = pr.publisher(topics.HISTORY)
+        pr.settle()
+        t = window.time + (k * horizon - 600.0)
+        pub.publish(pack_series(np.column_stack([t, window.speed, window.accel, window.slope])))
+        assert pr.spin_until(lambda: len(pr.got["/hev/predicted_cycle"]) == 1, 60.0)
+    finally:
+        pr.close()
+    got = unpack_series(pr.got["/hev/predicted_cycle"][0])
+    ref = CyclePredictor().predict(window, horizon, load_ecms_params().predictive.base_seed + k)
+    np.testing.assert_array_equal(got[:, 1], ref.cycle.speed)
+    np.testing.assert_array_equal(got[:, 3], ref.cycle.slope)
+    # the prediction continues the drive-time axis: samples k·H, k·H + 1, ...
+    np.testing.assert_array_equal(got[:, 0], k * horizon + np.arange(round(horizon)))
+    assert node.diag.values["valid"] == str(ref.valid)
+    assert node.diag.values["tries"] == str(ref.tries)
+
+
+# --------------------------------------------------------------------------------------------
+def _demand_msg(t: float, v: float, a: float, th: float) -> Any:
+    from hev_ecms_ros.nodes.common import DEMAND_COLUMNS, pack_sample
+
+    return pack_sample([t, v, a, th], DEMAND_COLUMNS)
+
+
+def test_ecms_node_waits_for_beta_and_soc() -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles, ecms
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.nodes.common import pack_cycle, stamp_from_ns
+    from hev_ecms_ros.nodes.ecms_node import EcmsNode
+
+    horizon = 100.0
+    road = cycles.observed(cycles.scenario_cycle(1))
+    predicted = road.window(400, 500)
+    predicted = cycles.DriveCycle("p", np.arange(100.0), predicted.speed, predicted.slope)
+    t0 = 1_700_000_000.0
+    node = EcmsNode(["--horizon-s", str(horizon)])
+    pr = Probe(node)
+    try:
+        pr.listen(topics.BETA)
+        pr.listen(topics.TORQUE_SPLIT)
+        dpub = pr.publisher(topics.DEMAND)
+        ppub = pr.publisher(topics.PREDICTED_CYCLE)
+        bpub = pr.publisher(topics.BATTERY)
+        pr.settle()
+        k = 430  # a moving sample
+        v, a, th = float(road.speed[k]), float(road.accel[k]), float(road.slope[k])
+        dpub.publish(_demand_msg(t0, v, a, th))  # sample 0 is an update: needs prediction 0
+        pr.spin_until(lambda: False, 0.5)
+        assert pr.got["/hev/torque_split"] == []  # not split before its β is known
+        ppub.publish(pack_cycle(predicted))
+        assert pr.spin_until(lambda: len(pr.got["/hev/torque_split"]) == 1, 60.0)
+        # sample 1 needs the SoC after sample 0
+        v1, a1, th1 = float(road.speed[k + 1]), float(road.accel[k + 1]), float(road.slope[k + 1])
+        dpub.publish(_demand_msg(t0 + 1.0, v1, a1, th1))
+        pr.spin_until(lambda: False, 0.5)
+        assert len(pr.got["/hev/torque_split"]) == 1
+        reported = 0.65  # a plant that disagrees with the node's model: the report wins
+        bat = topics.msg_class(topics.BATTERY.type)()
+        bat.header.stamp = stamp_from_ns(round(t0 * 1e9))
+        bat.percentage = reported
+        bpub.publish(bat)
+        assert pr.spin_until(lambda: len(pr.got["/hev/torque_split"]) == 2)
+    finally:
+        pr.close()
+    pt = Powertrain()
+    em = ecms.load_ecms_params()
+    x1 = cycles.load_scenario_config().initial_soc
+    up = ecms.beta_from_prediction(
+        pt,
+        predicted,
+        x1,
+        x1,
+        em.predictive.gamma,
+        em.ecms.beta_initial,
+        invalid_policy="use",
+        params=em.ecms,
+    )
+    assert [m.data for m in pr.got["/hev/beta"]] == [up.beta]
+    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, up.beta, em.ecms.n_candidates)
+    r1 = ecms.ecms_step(
+        pt, pt.demand(v1, a1, th1), float(np.float32(reported)), up.beta, em.ecms.n_candidates
+    )
+    for js, r in zip(pr.got["/hev/torque_split"], (r0, r1), strict=True):
+        assert list(js.name) == ["engine", "motor"]
+        assert js.effort[1] == float(r.motor_torque) and js.effort[0] == float(r.engine_torque)
+        assert js.velocity[1] == float(r.motor_speed)
+    assert node.diag.counters["fallbacks"] >= 1
+
+
+# --------------------------------------------------------------------------------------------
+def test_plant_node_applies_split() -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.ecms import Plant
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.nodes.common import stamp_from_ns, unpack_sample
+    from hev_ecms_ros.nodes.plant_node import PlantNode
+
+    road = cycles.observed(cycles.scenario_cycle(1))
+    ks = list(range(420, 440))
+    t0 = 1_700_000_000.0
+    pt = Powertrain()
+    node = PlantNode([])
+    pr = Probe(node)
+    try:
+        pr.listen(topics.BATTERY)
+        pr.listen(topics.FUEL)
+        dpub = pr.publisher(topics.DEMAND)
+        spub = pr.publisher(topics.TORQUE_SPLIT)
+        pr.settle()
+        torques = []
+        for i, k in enumerate(ks):
+            d = pt.demand(road.speed[k], road.accel[k], road.slope[k])
+            lo, hi = pt.motor_torque_limits(d.shaft_speed)
+            mt = float(np.clip(0.5 * float(d.shaft_torque), lo, hi))  # half electric
+            torques.append(mt)
+            js = topics.msg_class(topics.TORQUE_SPLIT.type)()
+            js.header.stamp = stamp_from_ns(round((t0 + i) * 1e9))
+            js.name = ["engine", "motor"]
+            js.effort = [0.0, mt]
+            msg = _demand_msg(t0 + i, road.speed[k], road.accel[k], road.slope[k])
+            # either order: the plant pairs by time
+            if i % 2:
+                spub.publish(js)
+                dpub.publish(msg)
+            else:
+                dpub.publish(msg)
+                spub.publish(js)
+        assert pr.spin_until(lambda: len(pr.got["/hev/battery"]) == len(ks))
+        assert pr.spin_until(lambda: len(pr.got["/hev/fuel"]) == len(ks))
+    finally:
+        pr.close()
+    x1 = cycles.load_scenario_config().initial_soc
+    plant = Plant(pt, x1)
+    fuel = 0.0
+    aux = pt.params.aux_power
+    for i, k in enumerate(ks):
+        d = pt.demand(road.speed[k], road.accel[k], road.slope[k])
+        r = plant.step(d.shaft_speed, d.shaft_torque, torques[i])
+        fuel += float(r.fuel_rate)
+        b = pr.got["/hev/battery"][i]
+        assert b.percentage == pytest.approx(plant.soc, abs=1e-7)
+        i_dis = float(r.battery_current)
+        assert b.current == pytest.approx(-i_dis, rel=1e-6)  # negative when discharging
+        # eq. 16 solves V_oc·I − R·I² = P_b + P_aux: terminal voltage × current = that power
+        assert b.voltage * i_dis == pytest.approx(float(r.battery_power) + aux, rel=1e-5, abs=1e-3)
+        assert b.charge == pytest.approx(plant.soc * b.capacity, rel=1e-6)
+        f = unpack_sample(pr.got["/hev/fuel"][i], None)
+        assert f[1] == float(r.fuel_rate) and f[2] == pytest.approx(fuel, rel=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "node, args, key",
+    [
+        ("history_node", ["--ros-args", "-p", "horizon_s:=-5.0"], "horizon_s"),
+        ("ecms_node", ["--ros-args", "-p", "sample_period_s:=0.0"], "sample_period_s"),
+        ("history_node", ["--speed-mode", "sideways"], "speed_mode"),
+    ],
+)
+def test_nodes_reject_bad_parameters(node: str, args: list[str], key: str) -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    p = subprocess.run(
+        [sys.executable, "-m", f"hev_ecms_ros.nodes.{node}", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert p.returncode == 2, p.stderr
+    assert key in p.stderr
