@@ -78,7 +78,12 @@ def offline_check(bag: str | Path, horizon_s: float, summ: Any) -> str:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from hev_ecms_ros import graph_summary
+    from hev_ecms_ros.commands import cycles_cmd
 
+    # The ground first: the standard cycles against their published figures and the scenario
+    # roads' road load (mean tractive force, eq. 8), then the graph run itself.
+    cycles_cmd.run(argparse.Namespace(vehicle=None, scenarios=True))
+    print()
     result, _run, summ = run_demo(args.scenario, args.horizon, args.out, args.bag)
     title = f"scenario {args.scenario}, H = {args.horizon:g} s, lock-step node graph"
     print(graph_summary.format_summary(summ, title))
