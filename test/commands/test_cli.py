@@ -1,0 +1,52 @@
+"""The `hev-ecms` command line: the cycle table and clear errors on bad input."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from hev_ecms_ros.cli import main
+
+
+def test_cycles_table_matches_published_figures(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["cycles"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line for line in out.splitlines() if line.strip()}
+    # Published figures (issue 2): WLTC3b 1800 s, 23.27 km, mean 46.5 km/h, max 131.3 km/h;
+    # NEDC 1180 s, 11.01 km, 33.6 / 120 km/h; JN1015 660 s, 4.16 km, 22.7 / 70 km/h.
+    for name, duration, km, mean, vmax in (
+        ("wltc3b", 1800, 23.27, 46.5, 131.3),
+        ("nedc", 1180, 11.01, 33.6, 120.0),
+        ("jn1015", 660, 4.16, 22.7, 70.0),
+    ):
+        nums = [float(x) for x in re.findall(r"\d+\.?\d*", rows[name][len(name) :])]
+        # ours (published) pairs: duration, distance, mean, max
+        assert nums[0] == duration and nums[1] == duration
+        assert abs(nums[2] - km) <= 0.02 and nums[3] == pytest.approx(km, abs=1e-3)
+        assert round(nums[4], 1) == mean and round(nums[6], 1) == vmax
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["bag-info", "/nonexistent/bag"], "bag not found"),
+        (
+            ["simulate", "--scenario", "1", "--strategy", "predictive", "--horizon", "-5"],
+            "horizon_s",
+        ),
+    ],
+)
+def test_bad_input_gives_a_clear_error(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and message in err
+
+
+def test_unknown_choice_is_rejected_by_the_parser(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--scenario", "3", "--strategy", "dp"])
+    assert exc.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
