@@ -45,8 +45,9 @@ def register(subparsers: Any) -> None:
 
 
 class _Progress:
-    def __init__(self, stream: Any = sys.stderr, width: int = 30) -> None:
-        self.stream, self.width = stream, width
+    def __init__(self, stream: Any = None, width: int = 30) -> None:
+        # sys.stderr is looked up now, not at import time (it may have been replaced since).
+        self.stream, self.width = stream if stream is not None else sys.stderr, width
 
     def __call__(self, done: int, total: int, label: str) -> None:
         filled = round(self.width * done / total)
