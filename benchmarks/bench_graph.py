@@ -60,9 +60,12 @@ class CpuSampler(threading.Thread):
                     if int(fields[1]) != me:  # ppid
                         continue
                     cmd = (d / "cmdline").read_bytes().decode(errors="replace")
-                    name = next((n for n in NODES if n in cmd), "?")
+                    pid = int(d.name)
+                    # an exited, not yet reaped process has an empty cmdline: keep its name
+                    known = self.cpu.get(pid, ("?", 0.0))[0]
+                    name = next((n for n in NODES if n in cmd), known)
                     cpu = (int(fields[11]) + int(fields[12])) / self.tick
-                    self.cpu[int(d.name)] = (name, cpu)
+                    self.cpu[pid] = (name, cpu)
                 except (OSError, ValueError, IndexError):
                     continue
             self.stop.wait(self.period)

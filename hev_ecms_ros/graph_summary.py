@@ -6,8 +6,8 @@ drive time = stamp − first demand stamp), :func:`summary` computes the figures
 ``hev-ecms demo`` print (terminal SoC, fuel in L/100 km, β updates), :func:`write_results` writes
 the results table (Markdown + CSV) and the figures (PNG, matplotlib Agg).
 
-The SoC in a recording is ``BatteryState.percentage`` (float32, ~6e-8 resolution): enough for
-the summary; the exact float64 fuel is in ``/hev/fuel``.
+The SoC and fuel come from ``/hev/fuel`` (the plant's float64 state after each sample);
+``/hev/battery`` supplies voltage and current (its ``percentage`` is float32, not used).
 """
 
 from __future__ import annotations
@@ -40,12 +40,12 @@ class GraphRun:
     engine_speed: FloatArray  # rad/s
     gear: FloatArray
     battery_time: FloatArray  # s
-    soc: FloatArray  # after each sample (0..1, float32 resolution)
     voltage: FloatArray  # V
     current: FloatArray  # A, sensor_msgs convention (negative when discharging)
-    fuel_time: FloatArray  # s
+    fuel_time: FloatArray  # s, drive time of the /hev/fuel samples (also of soc)
     fuel_rate: FloatArray  # kg/s
     fuel_cumulative: FloatArray  # kg
+    soc: FloatArray  # after each sample (0..1, float64 from /hev/fuel)
     beta: FloatArray  # β after each update, in publication order
     update_time: FloatArray  # s, drive time of each history window's update (k·H)
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
@@ -92,7 +92,7 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         raise ValueError(f"{path}: the recording has no {topics.DEMAND.name} messages")
     demand: list[np.ndarray] = []
     split: list[tuple[int, float, float, float, float]] = []
-    battery: list[tuple[int, float, float, float]] = []
+    battery: list[tuple[int, float, float]] = []
     fuel: list[np.ndarray] = []
     beta: list[float] = []
     updates: list[float] = []
@@ -115,7 +115,6 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
             battery.append(
                 (
                     stamp_ns(msg.header.stamp),
-                    float(msg.percentage),
                     float(msg.voltage),
                     float(msg.current),
                 )
@@ -135,7 +134,7 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
     t0_ns = round(t0 * 1e9)
     split.sort()
     battery.sort()
-    f = np.array(fuel).reshape(-1, 3)
+    f = np.array(fuel).reshape(-1, len(FUEL_COLUMNS))
     f = f[np.argsort(f[:, 0], kind="stable")]
     return GraphRun(
         name=name or Path(path).name,
@@ -149,12 +148,12 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         engine_speed=_arr([s[3] for s in split]),
         gear=_arr([s[4] for s in split]),
         battery_time=_arr([(b[0] - t0_ns) * 1e-9 for b in battery]),
-        soc=_arr([b[1] for b in battery]),
-        voltage=_arr([b[2] for b in battery]),
-        current=_arr([b[3] for b in battery]),
+        voltage=_arr([b[1] for b in battery]),
+        current=_arr([b[2] for b in battery]),
         fuel_time=f[:, 0] - t0,
         fuel_rate=f[:, 1].copy(),
         fuel_cumulative=f[:, 2].copy(),
+        soc=f[:, 3].copy(),
         beta=_arr(beta),
         update_time=_arr(sorted(updates)),
         counts={name: info.message_count for name, info in reader.topics.items()},
@@ -203,7 +202,9 @@ def summary(
         beta_updates=int(run.beta.size),
         beta=tuple(float(b) for b in run.beta),
         update_time_s=tuple(float(t) for t in run.update_time),
-        complete=run.split_time.size == n and run.soc.size == n and run.fuel_time.size == n,
+        complete=run.split_time.size == n
+        and run.battery_time.size == n
+        and run.fuel_time.size == n,
     )
 
 
@@ -285,7 +286,7 @@ def write_results(run: GraphRun, s: Summary, out_dir: str | Path) -> list[Path]:
                     f"{run.time[k]:.3f}",
                     f"{run.speed[k]:.6f}",
                     f"{run.slope[k]:.6f}",
-                    f"{run.soc[k]:.7f}",
+                    f"{run.soc[k]:.10f}",
                     f"{run.fuel_cumulative[k]:.9f}",
                     f"{run.engine_torque[k]:.4f}",
                     f"{run.motor_torque[k]:.4f}",
@@ -307,7 +308,7 @@ def _figures(run: GraphRun, s: Summary, out: Path) -> list[Path]:
     fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     axes[0].plot(run.time, run.speed * 3.6, lw=0.7)
     axes[0].set_ylabel("speed (km/h)")
-    axes[1].plot(run.battery_time, 100 * run.soc, lw=0.9)
+    axes[1].plot(run.fuel_time, 100 * run.soc, lw=0.9)
     axes[1].axhline(100 * s.initial_soc, color="grey", lw=0.6, ls="--")
     axes[1].set_ylabel("SoC (%)")
     if run.beta.size:

@@ -35,12 +35,14 @@ PACKAGE = "hev_ecms_ros"
 PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
 ALL_NODES = ("replay_node", *PROCESSING_NODES, "recorder_node")
 # Subscriptions that must be matched before the replay starts (DESIGN.md data flow):
-# GNSS -> history + recorder; demand -> ecms + plant + recorder; battery -> ecms + recorder.
+# GNSS -> history + recorder; demand -> ecms + plant + recorder; fuel (the plant's float64 SoC)
+# -> ecms + recorder; battery -> recorder (the lock-step replay subscribes it when it starts).
 READY_SUBSCRIBERS: dict[str, int] = {
     "/gnss/fix": 2,
     "/gnss/vel": 2,
     "/hev/demand": 3,
-    "/hev/battery": 2,
+    "/hev/fuel": 2,
+    "/hev/battery": 1,
 }
 
 

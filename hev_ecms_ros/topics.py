@@ -51,7 +51,8 @@ PREDICTED_CYCLE = Topic(
     "std_msgs/msg/Float64MultiArray",
     True,
     10,
-    "predicted H s, time x [time_s, speed_mps, accel_mps2, slope_rad]",
+    "predicted H s, time x [time_s, speed_mps, accel_mps2, slope_rad] x a size-1 dim "
+    "labelled valid=<0|1>,tries=<n> (the predictor's verdict)",
 )
 BETA = Topic("/hev/beta", "std_msgs/msg/Float64", True, 10, "ECMS equivalence factor")
 TORQUE_SPLIT = Topic(
@@ -74,7 +75,8 @@ FUEL = Topic(
     "std_msgs/msg/Float64MultiArray",
     False,
     1000,
-    "[time_s, fuel_rate_kgps, fuel_cumulative_kg]",
+    "plant state after the sample, float64: [time_s, fuel_rate_kgps, fuel_cumulative_kg, soc] "
+    "(soc 0..1)",
 )
 DIAGNOSTICS = Topic(
     "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", False, 100, "node health"

@@ -72,7 +72,7 @@ def offline_check(bag: str | Path, horizon_s: float, summ: Any) -> str:
         f"offline run_scenario (same core calls, one process): terminal SoC "
         f"{100 * off.terminal_soc:.3f} %, {off.fuel_l_per_100km:.3f} L/100 km; graph vs offline: "
         f"beta sequence {'identical' if same_beta else 'DIFFERENT'}, |dSoC| {d_soc:.1e} "
-        f"(float32 BatteryState), fuel rel. diff {d_fuel:.1e}"
+        f"(float64 SoC on /hev/fuel), fuel rel. diff {d_fuel:.1e}"
     )
 
 

@@ -35,6 +35,7 @@ whatever is still queued, and the context is shut down afterwards.
 from __future__ import annotations
 
 import argparse
+import inspect
 import math
 import os
 import signal
@@ -58,9 +59,10 @@ from hev_ecms_ros.core.config import config_dir, load_yaml
 
 # Column labels of the time-series topics (/hev/history, /hev/predicted_cycle).
 SERIES_COLUMNS: tuple[str, ...] = ("time_s", "speed_mps", "accel_mps2", "slope_rad")
-# One demand sample (/hev/demand) and one fuel sample (/hev/fuel).
+# One demand sample (/hev/demand) and one plant sample (/hev/fuel): the plant's float64 state
+# after the sample (``soc`` 0..1 in full precision; BatteryState.percentage is float32).
 DEMAND_COLUMNS: tuple[str, ...] = ("time_s", "speed_mps", "accel_mps2", "slope_rad")
-FUEL_COLUMNS: tuple[str, ...] = ("time_s", "fuel_rate_kgps", "fuel_cumulative_kg")
+FUEL_COLUMNS: tuple[str, ...] = ("time_s", "fuel_rate_kgps", "fuel_cumulative_kg", "soc")
 TIME_DIM = "time"
 EXIT_BAD_PARAMETER = 2
 
@@ -392,17 +394,22 @@ def pack_series(data: Any, columns: Sequence[str] = SERIES_COLUMNS) -> Any:
     return msg
 
 
-def unpack_series(msg: Any, columns: Sequence[str] | None = SERIES_COLUMNS) -> Any:
+def unpack_series(
+    msg: Any, columns: Sequence[str] | None = SERIES_COLUMNS, *, meta_dim: bool = False
+) -> Any:
     """Inverse of :func:`pack_series`: returns the (n, m) float64 array.
 
-    Raises ValueError (naming the problem) when the layout is not ``time`` × columns, the
+    Raises ValueError (naming the problem) when the layout is not ``time`` × columns (with
+    ``meta_dim``: ``time`` × columns × a size-1 metadata dim, see :func:`pack_prediction`), the
     labels differ from ``columns`` (unless None), the sizes do not match the data, or a value
     is not finite.
     """
     dims = list(msg.layout.dim)
-    if len(dims) != 2 or dims[0].label != TIME_DIM:
+    want = 3 if meta_dim else 2
+    if len(dims) != want or dims[0].label != TIME_DIM or (meta_dim and int(dims[2].size) != 1):
         got = [(d.label, d.size) for d in dims]
-        raise ValueError(f"series: expected dims [time, columns], got {got}")
+        shape = "[time, columns, metadata (size 1)]" if meta_dim else "[time, columns]"
+        raise ValueError(f"series: expected dims {shape}, got {got}")
     labels = tuple(dims[1].label.split(","))
     if columns is not None and labels != tuple(columns):
         raise ValueError(f"series: expected columns {list(columns)}, got {list(labels)}")
@@ -421,7 +428,7 @@ def unpack_series(msg: Any, columns: Sequence[str] | None = SERIES_COLUMNS) -> A
 
 def series_labels(msg: Any) -> tuple[str, ...]:
     dims = list(msg.layout.dim)
-    return tuple(dims[-1].label.split(",")) if dims else ()
+    return tuple(dims[1].label.split(",")) if len(dims) > 1 else ()
 
 
 def pack_sample(values: Sequence[float], columns: Sequence[str]) -> Any:
@@ -459,21 +466,58 @@ def unpack_sample(msg: Any, columns: Sequence[str] | None) -> Any:
 
 
 def pack_cycle(cycle: Any) -> Any:
-    """A DriveCycle as a /hev/history or /hev/predicted_cycle message."""
+    """A DriveCycle as a /hev/history message (/hev/predicted_cycle: :func:`pack_prediction`)."""
     return pack_series(np.column_stack([cycle.time, cycle.speed, cycle.accel, cycle.slope]))
 
 
 def unpack_cycle(msg: Any, name: str = "received") -> Any:
-    """A /hev/history or /hev/predicted_cycle message as a DriveCycle (time, speed, slope;
-    altitude recomputed from the slope). The transmitted acceleration is checked against the
-    backward difference of the speed (1e-9 m/s²) and otherwise ignored."""
+    """A /hev/history message as a DriveCycle (time, speed, slope; altitude recomputed from
+    the slope). The transmitted acceleration is checked against the backward difference of the
+    speed (1e-9 m/s²) and otherwise ignored. /hev/predicted_cycle: :func:`unpack_prediction`."""
+    return _cycle_from_series(unpack_series(msg, SERIES_COLUMNS), name)
+
+
+def _cycle_from_series(arr: Any, name: str) -> Any:
     from hev_ecms_ros.core.cycles import DriveCycle
 
-    arr = unpack_series(msg, SERIES_COLUMNS)
     cycle = DriveCycle(name, arr[:, 0], arr[:, 1], arr[:, 3])
     if arr.shape[0] > 1 and not np.allclose(cycle.accel[1:], arr[1:, 2], rtol=0, atol=1e-9):
         raise ValueError("series: accel_mps2 is not the backward difference of speed_mps")
     return cycle
+
+
+def pack_prediction(cycle: Any, valid: bool, tries: int) -> Any:
+    """A prediction as a /hev/predicted_cycle message: the :func:`pack_cycle` layout plus a
+    third, size-1 dimension labelled ``valid=<0|1>,tries=<n>`` (the predictor's verdict; the
+    data are unchanged, an n × 4 × 1 array), so ``ros2 topic echo`` shows it in the layout."""
+    if isinstance(tries, bool) or int(tries) != tries or tries < 0:
+        raise ValueError(f"pack_prediction: tries must be a non-negative integer, got {tries!r}")
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = pack_cycle(cycle)
+    msg.layout.dim = [
+        *msg.layout.dim,
+        MultiArrayDimension(label=f"valid={int(bool(valid))},tries={int(tries)}", size=1, stride=1),
+    ]
+    return msg
+
+
+def unpack_prediction(msg: Any, name: str = "prediction") -> tuple[Any, bool, int]:
+    """Inverse of :func:`pack_prediction`: (DriveCycle, valid, tries). ValueError when the
+    metadata dimension is missing or its label is not ``valid=<0|1>,tries=<n>``."""
+    arr = unpack_series(msg, SERIES_COLUMNS, meta_dim=True)
+    label = str(msg.layout.dim[2].label)
+    fields: dict[str, str] = {}
+    for part in label.split(","):
+        key, _, value = part.partition("=")
+        fields[key] = value
+    if set(fields) != {"valid", "tries"} or fields["valid"] not in ("0", "1"):
+        raise ValueError(
+            f"prediction: metadata label must be 'valid=<0|1>,tries=<n>', got {label!r}"
+        )
+    if not fields["tries"].isdigit():
+        raise ValueError(f"prediction: tries must be a non-negative integer, got {label!r}")
+    return _cycle_from_series(arr, name), fields["valid"] == "1", int(fields["tries"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -507,6 +551,9 @@ class Diagnostics:
         self._last_ms = 0.0
         self.pub = create_publisher(node, topics.DIAGNOSTICS)
         self._timer: Any = None
+        # called before every status is built: nodes put per-sample values here (formatted
+        # once per publication instead of once per message)
+        self.refresh: list[Callable[[], None]] = []
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters[key] = self.counters.get(key, 0) + n
@@ -542,6 +589,8 @@ class Diagnostics:
             self._max_ms = max(self._max_ms, ms)
 
     def key_values(self) -> list[tuple[str, str]]:
+        for hook in self.refresh:
+            hook()
         kv = [("health", ["OK", "WARN", "ERROR", "STALE"][self.level])]
         kv += [(k, str(v)) for k, v in self.counters.items()]
         if self._n_timed:
@@ -595,12 +644,52 @@ def create_publisher(node: Any, topic: topics.Topic) -> Any:
 
 
 def create_subscription(
-    node: Any, topic: topics.Topic, callback: Callable[[Any], None], *, raw: bool = False
+    node: Any, topic: topics.Topic, callback: Callable[..., None], *, raw: bool = False
 ) -> Any:
-    """Subscription with the topic's type and QoS; ``raw=True`` delivers serialized CDR bytes."""
+    """Subscription with the topic's type and QoS; ``raw=True`` delivers serialized CDR bytes.
+
+    A ``callback(msg, info)`` (message-info form) is wrapped by :class:`MessageInfoCallback`,
+    so it works under both executors :func:`make_executor` may pick."""
+    if _wants_message_info(callback):
+        callback = MessageInfoCallback(callback)
     return node.create_subscription(
         topics.msg_class(topic.type), topic.name, callback, topics.qos_profile(topic), raw=raw
     )
+
+
+def _wants_message_info(callback: Callable[..., None]) -> bool:
+    # rclpy's own test: a callback that cannot be called with the message alone gets the info.
+    try:
+        inspect.signature(callback).bind(None)
+    except TypeError:
+        return True
+    return False
+
+
+class MessageInfoCallback:
+    """Adapter for a ``callback(msg, info)`` subscription callback.
+
+    The SingleThreadedExecutor calls it as ``callback(msg, info)``; the Jazzy
+    ``rclpy.experimental.EventsExecutor`` (rclpy 7.1.6) passes the ``(msg, info)`` tuple as one
+    argument, which makes a plain two-argument callback fail inside the executor (SystemError).
+    The adapter declares the two-parameter signature rclpy inspects and accepts both forms."""
+
+    __signature__ = inspect.Signature(
+        [
+            inspect.Parameter("msg", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+            inspect.Parameter("info", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+        ]
+    )
+
+    def __init__(self, callback: Callable[[Any, Any], None]) -> None:
+        self.callback = callback
+
+    def __call__(self, *args: Any) -> None:
+        if len(args) == 1:
+            msg, info = args[0]
+            self.callback(msg, info)
+        else:
+            self.callback(*args)
 
 
 def speed_from_twist(twist: Any) -> float:
@@ -682,6 +771,33 @@ class HevNode(Node):
         """Override: called once before the context shuts down (flush files here)."""
 
 
+# Shortest wait passed to ``spin_once`` by :func:`run_node` (s). The EventsExecutor's
+# spin_once is asio ``run_one_for``, which with a zero timeout returns without running even a
+# ready callback; 1 us makes it "run one ready callback if there is one".
+MIN_SPIN_TIMEOUT_S = 1e-6
+# ``HEV_ECMS_EXECUTOR=single`` forces the SingleThreadedExecutor (default: events when available).
+EXECUTOR_ENV = "HEV_ECMS_EXECUTOR"
+
+
+def make_executor(kind: str | None = None) -> Any:
+    """The executor :func:`run_node` spins: ``rclpy.experimental.EventsExecutor`` (callbacks
+    dispatched from middleware events in C++, no wait-set rebuild per spin; measured here at
+    about 0.7x the SingleThreadedExecutor's round-trip time) when rclpy has it, otherwise the
+    SingleThreadedExecutor. ``kind`` (default ``$HEV_ECMS_EXECUTOR``, else ``events``):
+    ``events`` or ``single``."""
+    kind = (os.environ.get(EXECUTOR_ENV) or "events") if kind is None else kind
+    if kind not in ("events", "single"):
+        raise ValueError(f"{EXECUTOR_ENV}: must be 'events' or 'single', got {kind!r}")
+    if kind == "events":
+        try:
+            from rclpy.experimental.events_executor import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run_node(
     factory: Callable[[list[str]], Any],
     argv: Sequence[str] | None = None,
@@ -700,6 +816,10 @@ def run_node(
 
     With ``drain_on_shutdown`` the signals only request the stop; the executor then keeps
     taking messages until none arrived for ``drain_idle_s`` (nothing queued is lost).
+
+    The executor is :func:`make_executor`'s (EventsExecutor when available). Its own
+    SIGINT/SIGTERM handling replaces rclpy's: a signal stops the current ``spin_once`` and
+    shuts the context down, which ends the loop with exit 0 as in the Jazzy pattern.
     """
     args = list(sys.argv[1:] if argv is None else argv)
     ensure_ament_prefix_path()
@@ -725,7 +845,12 @@ def run_node(
     code = 0
     try:
         node = factory(args)
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
+        if drain_on_shutdown:
+            # The EventsExecutor installs its own SIGINT/SIGTERM handlers (they shut the
+            # context down); the draining node keeps the flag-only handlers instead.
+            for signum in previous:
+                signal.signal(signum, _request)
         executor.add_node(node)
         finished = getattr(node, "finished", lambda: False)
         poll = getattr(node, "poll", lambda: spin_period_s)
@@ -733,7 +858,8 @@ def run_node(
             if finished():
                 code = int(getattr(node, "exit_code", lambda: 0)())
                 break
-            timeout = max(0.0, min(float(poll()), spin_period_s))
+            # >= MIN_SPIN_TIMEOUT_S: the EventsExecutor's spin_once(0) runs nothing at all
+            timeout = max(MIN_SPIN_TIMEOUT_S, min(float(poll()), spin_period_s))
             if finished():
                 code = int(getattr(node, "exit_code", lambda: 0)())
                 break

@@ -1,6 +1,6 @@
 """ecms_node: predictive ECMS. Prediction + SoC -> β (eq. 25); demand + β -> torque split.
 
-Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/battery``; publishes
+Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes
 ``/hev/beta`` (Float64, transient-local) and ``/hev/torque_split`` (JointState, names
 ``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s, ``position`` the gear of
 both (gearbox input), stamped with the demand sample's time).
@@ -8,22 +8,19 @@ both (gearbox input), stamped with the demand sample's time).
 Per demand sample k, in order and deterministically (the offline ``scenario.run_scenario``
 makes the same core calls in the same order):
 
-1. wait for the SoC after sample k−1: the ``/hev/battery`` message stamped with sample k−1 (for
-   k = 0 the initial SoC of config/scenario.yaml);
+1. wait for the SoC after sample k−1: the float64 ``soc`` of the ``/hev/fuel`` message of
+   sample k−1 (its ``time_s`` = the demand's; for k = 0 the initial SoC of
+   config/scenario.yaml). The node never computes the plant itself: the SoC is the plant's;
 2. at an update (drive time k·dt a multiple of H, drive time counted from the first demand),
    wait for the prediction of that update (the ``/hev/predicted_cycle`` whose first sample is
    at drive time k·dt: it predicts samples k, k+1, ...), then β = core
-   ``beta_from_prediction(pt, predicted, soc, x_1, γ, β_previous)`` and publish it;
+   ``beta_from_prediction(pt, predicted, soc, x_1, γ, β_previous, valid=<the predictor's
+   verdict carried on the message>, invalid_policy=, target=)`` with the config/ecms.yaml
+   ``predictive`` settings, exactly as the offline run does, and publish it;
 3. split the sample with core ``ecms_step(pt, pt.demand(v, a, θ), soc, β)``.
 
 Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
 depends on message arrival order.
-
-SoC: ``BatteryState.percentage`` is float32. The node keeps the float64 SoC its own last
-``ecms_step`` predicted (the same core ``Powertrain.evaluate`` call the plant makes) and uses it
-when its float32 rounding equals the reported percentage; otherwise (a plant that disagrees with
-the model) the reported value is used and counted as a fallback. Both are the plant's SoC; the
-first keeps the graph bit-identical to the offline float64 run.
 """
 
 from __future__ import annotations
@@ -36,14 +33,14 @@ import numpy as np
 from hev_ecms_ros import topics
 from hev_ecms_ros.nodes.common import (
     DEMAND_COLUMNS,
+    FUEL_COLUMNS,
     HevNode,
     InvalidParameter,
     ParamSpec,
     argv_overrides,
     run_node,
     stamp_from_ns,
-    stamp_ns,
-    unpack_cycle,
+    unpack_prediction,
     unpack_sample,
 )
 
@@ -77,10 +74,10 @@ class EcmsNode(HevNode):
             )
         self.update_every = round(steps)
         self.beta = float(self.em.ecms.beta_initial)
-        self.model_soc = self.soc_initial
         self.pending: deque[Any] = deque()
-        self.predictions: dict[int, Any] = {}  # update sample index -> DriveCycle
-        self.battery: dict[int, float] = {}  # stamp ns -> reported SoC
+        # update sample index -> (predicted DriveCycle, valid, tries)
+        self.predictions: dict[int, tuple[Any, bool, int]] = {}
+        self.soc_after: dict[int, float] = {}  # sample time ns -> the plant's SoC after it
         self.first_ns: int | None = None
         self.prev_ns: int | None = None
         self.samples = 0
@@ -90,7 +87,7 @@ class EcmsNode(HevNode):
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
         self.subscription(topics.DEMAND, self.on_demand)
         self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
-        self.subscription(topics.BATTERY, self.on_battery)
+        self.subscription(topics.FUEL, self.on_plant_state)
         self.diag.set("beta", self.beta)
         self.diag.start_timer(1.0)
 
@@ -109,16 +106,24 @@ class EcmsNode(HevNode):
 
     def on_prediction(self, msg: Any) -> None:
         try:
-            cycle = unpack_cycle(msg, "prediction")
+            cycle, valid, tries = unpack_prediction(msg, "prediction")
         except ValueError as exc:
             self.diag.reject(f"/hev/predicted_cycle: {exc}")
             return
         index = round(float(cycle.time[0]) / cycle.dt)
-        self.predictions[index] = cycle
+        self.predictions[index] = (cycle, valid, tries)
         self._progress()
 
-    def on_battery(self, msg: Any) -> None:
-        self.battery[stamp_ns(msg.header.stamp)] = float(msg.percentage)
+    def on_plant_state(self, msg: Any) -> None:
+        try:
+            t, _, _, soc = (float(x) for x in unpack_sample(msg, FUEL_COLUMNS))
+        except ValueError as exc:
+            self.diag.reject(f"/hev/fuel: {exc}")
+            return
+        if not 0.0 <= soc <= 1.0:
+            self.diag.reject(f"/hev/fuel: SoC {soc} at {t} s outside [0, 1]")
+            return
+        self.soc_after[round(t * 1e9)] = soc
         self._progress()
 
     # --- the per-sample core calls ----------------------------------------------------------
@@ -128,7 +133,7 @@ class EcmsNode(HevNode):
             if self.first_ns is None:
                 self.first_ns = ns
             k = round((ns - self.first_ns) * 1e-9 / self.dt)
-            if self.prev_ns is not None and self.prev_ns not in self.battery:
+            if self.prev_ns is not None and self.prev_ns not in self.soc_after:
                 return  # wait for the plant's SoC after the previous sample
             update = bool(self.params["predictive"]) and k % self.update_every == 0
             if update and k not in self.predictions:
@@ -136,26 +141,16 @@ class EcmsNode(HevNode):
             if self.prev_ns is None:
                 soc = self.soc_initial
             else:
-                soc = self._soc(self.battery[self.prev_ns])
+                soc = self.soc_after[self.prev_ns]
             if update:
-                self._update_beta(k, self.predictions.pop(k), soc)
+                self._update_beta(k, *self.predictions.pop(k), soc)
             self.pending.popleft()
             if self._split(ns, t, v, a, th, soc):
                 self.prev_ns = ns
-                for old in [b for b in self.battery if b < ns]:
-                    del self.battery[old]
+                for old in [b for b in self.soc_after if b < ns]:
+                    del self.soc_after[old]
 
-    def _soc(self, reported: float) -> float:
-        if np.float32(self.model_soc) == np.float32(reported):
-            return self.model_soc
-        self.diag.fallback(
-            f"reported SoC {reported:.7f} differs from the model's {self.model_soc:.7f}: using "
-            "the reported value"
-        )
-        self.model_soc = reported
-        return reported
-
-    def _update_beta(self, k: int, predicted: Any, soc: float) -> None:
+    def _update_beta(self, k: int, predicted: Any, valid: bool, tries: int, soc: float) -> None:
         pred = self.em.predictive
         with self.diag.timed():
             upd = self._ecms.beta_from_prediction(
@@ -165,8 +160,9 @@ class EcmsNode(HevNode):
                 self.soc_initial,
                 pred.gamma,
                 self.beta,
-                valid=True,
+                valid=valid,
                 invalid_policy=pred.invalid_prediction,
+                target=pred.beta_hat_target,
                 params=self.em.ecms,
             )
         self.beta = float(upd.beta)
@@ -178,6 +174,8 @@ class EcmsNode(HevNode):
         d.set("beta_updates", self.updates)
         d.set("update_index", k // self.update_every)
         d.set("soc_at_update", soc)
+        d.set("prediction_valid", valid)
+        d.set("prediction_tries", tries)
         d.set("update_note", upd.reason or "ok")
         if upd.used_prediction:
             d.status(d.OK, f"beta {self.beta:.5f} from prediction {k // self.update_every}")
@@ -194,7 +192,6 @@ class EcmsNode(HevNode):
         except ValueError as exc:
             self.diag.reject(f"demand at {t} s: {exc}")
             return False
-        self.model_soc = float(np.asarray(r.soc_next).reshape(-1)[0])
         if not bool(np.asarray(r.feasible).reshape(-1)[0]):
             self.shortfalls += 1
             self.diag.set("shortfalls", self.shortfalls)

@@ -9,7 +9,9 @@ pairs them by header stamp (exact nanoseconds). For every paired sample, in stam
   (``speed_mode: horizontal``);
 * slope from the altitude over the travelled distance: the core ``cycles.SlopeEstimator`` (the
   per-sample form of ``cycles.observed``, which the offline runs use);
-* acceleration: the core backward difference ``cycles.accel_from_speed`` (0 for the first sample);
+* acceleration: the backward difference of the core ``cycles.accel_from_speed``, (v[k] − v[k−1])/dt
+  (0 for the first sample), evaluated on the two float64 speeds (the same IEEE operations as the
+  array function, so bit-identical, without numpy on scalars);
 * every H s of drive time (drive time = stamp − stamp of the first sample; update k at drive
   time k·H), *before* the sample is appended and its demand published, the window of the last
   ``history_factor``·H s (config/ecms.yaml ``predictive``) is published on ``/hev/history``
@@ -79,7 +81,6 @@ class HistoryNode(HevNode):
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
         from hev_ecms_ros.core import cycles
 
-        self._cycles = cycles
         p = self.params
         self.dt = float(p["sample_period_s"])
         self.horizon = float(p["horizon_s"])
@@ -89,6 +90,8 @@ class HistoryNode(HevNode):
                 f"horizon_s: {self.horizon} s is not a multiple of sample_period_s {self.dt} s"
             )
         self.update_every = round(steps)
+        self.max_unpaired = int(p["max_unpaired"])
+        self.horizontal = p["speed_mode"] == "horizontal"
         self.buffer, self.window_s = core_history_setup(self.horizon, self.dt)
         self.slope_estimator = cycles.SlopeEstimator(self.dt)
         self.fixes: dict[int, Any] = {}
@@ -119,7 +122,7 @@ class HistoryNode(HevNode):
             self.diag.reject(f"stamp {ns} ns not after the last processed sample")
             return
         box[ns] = msg
-        if len(box) > int(self.params["max_unpaired"]):
+        if len(box) > self.max_unpaired:
             oldest = min(box)
             del box[oldest]
             self.diag.reject(f"unpaired GNSS message at {oldest} ns dropped")
@@ -127,7 +130,7 @@ class HistoryNode(HevNode):
 
     def _drain(self) -> None:
         while True:
-            both = set(self.fixes) & set(self.vels)
+            both = self.fixes.keys() & self.vels.keys()
             if not both:
                 return
             ns = min(both)
@@ -140,7 +143,7 @@ class HistoryNode(HevNode):
 
     # --- one sample -----------------------------------------------------------------------
     def _process(self, ns: int, fix: Any, vel: Any) -> None:
-        if self.params["speed_mode"] == "horizontal":
+        if self.horizontal:
             lin = vel.twist.linear
             speed = math.sqrt(float(lin.x) * float(lin.x) + float(lin.y) * float(lin.y))
         else:
@@ -161,11 +164,8 @@ class HistoryNode(HevNode):
             return
         try:
             slope = self.slope_estimator.update(speed, altitude)
-            if self.last_speed is None:
-                accel = 0.0
-            else:
-                pair = np.array([self.last_speed, speed], dtype=np.float64)
-                accel = float(self._cycles.accel_from_speed(pair, self.dt)[1])
+            # cycles.accel_from_speed on the pair [last_speed, speed], element 1
+            accel = 0.0 if self.last_speed is None else (speed - self.last_speed) / self.dt
             if k % self.update_every == 0:
                 self._publish_window(k)
             self.buffer.append(k * self.dt, speed, accel, slope)

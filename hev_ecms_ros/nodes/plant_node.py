@@ -3,14 +3,19 @@
 Subscribes ``/hev/demand`` and ``/hev/torque_split`` and pairs them by sample time (demand
 ``time_s`` = split header stamp). For each pair, in time order, it computes the shaft demand
 with the core ``Powertrain.demand`` and applies the split's motor torque through the core
-``ecms.Plant.step`` (the plant of the offline runs), then publishes, stamped with the sample:
+``ecms.Plant.step`` (the plant of the offline runs), then publishes, for the sample:
 
-* ``/hev/battery`` (BatteryState): ``percentage`` = SoC after the sample (0..1), ``voltage`` =
-  terminal voltage V_oc − R·I (core battery tables at the SoC before the sample),
+* ``/hev/fuel`` ``[time_s, fuel_rate_kgps, fuel_cumulative_kg, soc]``: the plant's float64 state
+  after the sample (``soc`` is the SoC feedback of the ecms node, in full precision);
+* ``/hev/battery`` (BatteryState, stamped with the sample): ``percentage`` = SoC after the
+  sample (0..1), ``voltage`` = terminal voltage V_oc − R·I (core battery tables at the SoC
+  before the sample),
   ``current`` = −I (sensor_msgs convention: negative when discharging; I of eq. 16),
-  ``charge`` = SoC·Q and ``capacity`` = ``design_capacity`` = Q in Ah;
-* ``/hev/fuel`` ``[time_s, fuel_rate_kgps, fuel_cumulative_kg]``.
+  ``charge`` = SoC·Q and ``capacity`` = ``design_capacity`` = Q in Ah (``percentage`` is
+  float32: ~6e-8 resolution; the exact SoC is on ``/hev/fuel``).
 
+``/hev/fuel`` goes out first: the lock-step replay paces on ``/hev/battery``, so the SoC the
+ecms node needs for the next sample is already on its way when the next sample is sent.
 The initial SoC is config/scenario.yaml ``initial_soc``.
 """
 
@@ -60,6 +65,7 @@ class PlantNode(HevNode):
         self.plant = Plant(self.pt, float(load_scenario_config().initial_soc), self.dt)
         self.demands: dict[int, tuple[float, float, float, float]] = {}
         self.splits: dict[int, float] = {}
+        self.max_unpaired = int(self.params["max_unpaired"])
         self.last_ns: int | None = None
         self.samples = 0
         self.shortfalls = 0
@@ -68,6 +74,7 @@ class PlantNode(HevNode):
         self.subscription(topics.DEMAND, self.on_demand)
         self.subscription(topics.TORQUE_SPLIT, self.on_split)
         self.diag.set("soc", self.plant.soc)
+        self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
 
     def on_demand(self, msg: Any) -> None:
@@ -94,12 +101,12 @@ class PlantNode(HevNode):
             self.diag.reject(f"sample at {ns} ns not after the last applied sample")
             return
         box[ns] = value
-        if len(box) > int(self.params["max_unpaired"]):
+        if len(box) > self.max_unpaired:
             oldest = min(box)
             del box[oldest]
             self.diag.reject(f"unpaired input at {oldest} ns dropped")
         while True:
-            both = set(self.demands) & set(self.splits)
+            both = self.demands.keys() & self.splits.keys()
             if not both:
                 return
             key = min(both)
@@ -127,6 +134,8 @@ class PlantNode(HevNode):
             self.shortfalls += 1
             self.diag.set("shortfalls", self.shortfalls)
             self.diag.set("last_violation", int(np.asarray(r.violation).reshape(-1)[0]))
+        state = [t, _f(r.fuel_rate), self.plant.fuel_mass, self.plant.soc]
+        self.pub_fuel.publish(pack_sample(state, FUEL_COLUMNS))
         msg = topics.msg_class(topics.BATTERY.type)()
         msg.header.stamp = stamp_from_ns(ns)
         msg.header.frame_id = "battery"
@@ -148,8 +157,9 @@ class PlantNode(HevNode):
         msg.power_supply_technology = msg.POWER_SUPPLY_TECHNOLOGY_LION
         msg.present = True
         self.pub_battery.publish(msg)
-        fuel = [t, _f(r.fuel_rate), self.plant.fuel_mass]
-        self.pub_fuel.publish(pack_sample(fuel, FUEL_COLUMNS))
+
+    def _diag_values(self) -> None:
+        # formatted when /diagnostics is published, not per sample
         self.diag.set("soc", f"{self.plant.soc:.6f}")
         self.diag.set("fuel_kg", f"{self.plant.fuel_mass:.6f}")
         self.diag.set("samples", self.samples)

@@ -5,8 +5,10 @@ core ``CyclePredictor.predict(window, H, seed)`` with ``seed = predictive.base_s
 (config/ecms.yaml), k the update index ``round((window end + dt) / H)`` (k = 0 for the prior
 window at drive time 0), and publishes the predicted H s on ``/hev/predicted_cycle``
 (transient-local; its time column continues the window's drive time, so the first predicted
-sample is at ``k·H``, the sample the update precedes). Validity, failed criteria, tries, seed
-and compute time go to ``/diagnostics``.
+sample is at ``k·H``, the sample the update precedes) with the predictor's verdict in the
+layout (``common.pack_prediction``: a size-1 dim labelled ``valid=<0|1>,tries=<n>``), which the
+ecms node passes on to ``beta_from_prediction`` as the offline run does. Validity, failed
+criteria, tries, seed and compute time also go to ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from hev_ecms_ros.nodes.common import (
     HevNode,
     ParamSpec,
     argv_overrides,
-    pack_cycle,
+    pack_prediction,
     run_node,
     unpack_cycle,
 )
@@ -60,7 +62,7 @@ class PredictorNode(HevNode):
             self.diag.reject(f"prediction {k} failed: {exc}")
             self.diag.publish()
             return
-        self.pub.publish(pack_cycle(pred.cycle))
+        self.pub.publish(pack_prediction(pred.cycle, bool(pred.valid), int(pred.tries)))
         self.predictions += 1
         d = self.diag
         d.set("update_index", k)

@@ -20,6 +20,7 @@ ROS parameter (``--ros-args -p bag:=...``), defaults in config/nodes.yaml ``repl
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from typing import Any
@@ -70,6 +71,21 @@ class Sample:
         self.messages: list[tuple[str, bytes, int]] = []  # topic, cdr, log time
 
 
+_CDR_BYTE_ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}  # CDR big / little endian
+
+
+def header_stamp_ns(cdr: bytes) -> int | None:
+    """The header stamp (ns) of a serialized message whose first field is std_msgs/Header
+    (NavSatFix, TwistStamped), read from the CDR bytes without deserializing the message:
+    4-byte encapsulation, then stamp.sec (int32) and stamp.nanosec (uint32). None when the
+    encapsulation is not plain CDR (the caller deserializes then)."""
+    order = _CDR_BYTE_ORDER.get(bytes(cdr[:2]))
+    if order is None or len(cdr) < 12:
+        return None
+    sec, nanosec = struct.unpack_from(order + "iI", cdr, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
 def load_samples(path: str) -> tuple[list[Sample], dict[str, str]]:
     """GNSS messages of the bag grouped by header stamp, in log-time order; topic -> type."""
     from hev_ecms_ros.rosbag import BagReader, deserialize
@@ -89,8 +105,9 @@ def load_samples(path: str) -> tuple[list[Sample], dict[str, str]]:
     by_stamp: dict[int, Sample] = {}
     order: list[Sample] = []
     for m in reader.messages(present):
-        msg = deserialize(m.data, m.type)
-        key = stamp_ns(msg.header.stamp)
+        key = header_stamp_ns(m.data)
+        if key is None:
+            key = stamp_ns(deserialize(m.data, m.type).header.stamp)
         sample = by_stamp.get(key)
         if sample is None:
             sample = by_stamp[key] = Sample(key)
@@ -207,6 +224,10 @@ class ReplayNode(HevNode):
         now = time.monotonic()
         if self.state == "waiting":
             if self._matched():
+                self.get_logger().info(
+                    f"subscribers matched after {now - self.t_wait0:.2f} s (wall); playing in "
+                    f"{float(self.params['start_delay_s']):.2f} s"
+                )
                 self.state = "delay"
                 self.t_wait0 = now
             elif now - self.t_wait0 > float(self.params["wait_timeout_s"]):
@@ -239,8 +260,14 @@ class ReplayNode(HevNode):
     def _finish(self, code: int, message: str) -> None:
         if self.state == "done":
             return
-        for pub in self.pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=2.0))
+        # Reliable delivery of everything published (2 s at most), all publishers at once: each
+        # waits for the middleware's next heartbeat/ack round, so waiting for them one after
+        # the other would add those rounds up.
+        pending = list(self.pubs.values())
+        deadline = time.monotonic() + 2.0
+        step = Duration(nanoseconds=5_000_000)
+        while pending and time.monotonic() < deadline:
+            pending = [p for p in pending if not p.wait_for_all_acked(step)]
         self.state = "done"
         self.code = code
         self.diag.set("published", sum(self.published.values()))

@@ -7,15 +7,23 @@ from the scenario, everything recorded. The reference is the offline
 (``commands.bags.cycle_from_gnss_bag``: what the history node sees), computed in the same test
 run from the same code. The recording is read with ``rosbags``, a reader independent of ours.
 
-What "exactly" means here: β sequence and every motor torque bit-identical, fuel (float64 on
-/hev/fuel) to 1e-9 relative, SoC equal to the offline SoC rounded to float32 (BatteryState's
-percentage is float32) in every sample; counts of every topic equal to what the graph must have
-published for the bag (one message per sample, one window/prediction/β per update).
+What "exactly" means here: β sequence and every motor torque bit-identical; the SoC after
+every sample (the plant's float64 state on /hev/fuel) and the cumulative fuel to 1e-9 relative;
+BatteryState.percentage equal to the offline SoC rounded to float32; counts of every topic equal
+to what the graph must have published for the bag (one message per sample, one
+window/prediction/β per update).
+
+A third, short run (1200 s of scenario 1, H = 300) uses a config directory whose only change is
+``predictive.invalid_prediction: keep`` (HEV_ECMS_CONFIG_DIR for the graph and the offline run):
+the predictor's validity must reach the ecms node so that the graph keeps β exactly where the
+offline run does.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -66,19 +74,32 @@ def _read_with_rosbags(path: Path) -> dict[str, Any]:
     return out
 
 
-def _graph_and_offline(tmp: Path, scenario: int, horizon_s: float, offset: int) -> dict[str, Any]:
+def _graph_and_offline(
+    tmp: Path,
+    scenario: int,
+    horizon_s: float,
+    offset: int,
+    n_samples: int | None = None,
+    config: Path | None = None,
+) -> dict[str, Any]:
     from hev_ecms_ros.commands.bags import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario import run_scenario
     from hev_ecms_ros.launcher import launch
 
-    bag = write_gnss_bag(bag_cycle(f"scenario{scenario}"), tmp / f"scenario{scenario}")
+    source = bag_cycle(f"scenario{scenario}")
+    if n_samples is not None:
+        source = source.window(0, n_samples)
+    bag = write_gnss_bag(source, tmp / f"scenario{scenario}")
+    env = _env(offset)
+    if config is not None:
+        env["HEV_ECMS_CONFIG_DIR"] = str(config)
     result = launch(
         bag=bag,
         horizon_s=horizon_s,
         lockstep=True,
         record=tmp / "recording",
-        env=_env(offset),
+        env=env,
         log_dir=tmp / "logs",
         node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
         run_timeout_s=900.0,
@@ -86,7 +107,10 @@ def _graph_and_offline(tmp: Path, scenario: int, horizon_s: float, offset: int) 
     logs = {p.name: p.read_text(errors="replace")[-2000:] for p in (tmp / "logs").glob("*")}
     assert result.ok, f"graph run failed: {result.returncodes}; logs: {logs}"
     cycle = cycle_from_gnss_bag(bag)
-    offline = run_scenario(cycle, Powertrain(), "predictive", horizon_s=horizon_s, per_sample=True)
+    with _config_dir(config):
+        offline = run_scenario(
+            cycle, Powertrain(), "predictive", horizon_s=horizon_s, per_sample=True
+        )
     return {
         "cycle": cycle,
         "offline": offline,
@@ -106,7 +130,43 @@ def scenario2(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return _graph_and_offline(tmp_path_factory.mktemp("graph_s2"), 2, 450.0, 1)
 
 
-RUNS = ["scenario1", "scenario2"]
+@pytest.fixture(scope="module")
+def keep_invalid(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """1200 s of scenario 1, H = 300, with ``invalid_prediction: keep``."""
+    tmp = tmp_path_factory.mktemp("graph_keep")
+    config = _config_with_keep(tmp / "config")
+    return _graph_and_offline(tmp, 1, 300.0, 2, n_samples=1200, config=config)
+
+
+RUNS = ["scenario1", "scenario2", "keep_invalid"]
+
+
+def _config_with_keep(dest: Path) -> Path:
+    """A copy of config/ whose only change is ``predictive.invalid_prediction: keep``."""
+    import shutil
+
+    from hev_ecms_ros.core.config import config_dir
+
+    shutil.copytree(config_dir(), dest)
+    path = dest / "ecms.yaml"
+    text = path.read_text(encoding="utf-8")
+    assert text.count("invalid_prediction: use") == 1
+    path.write_text(text.replace("invalid_prediction: use", "invalid_prediction: keep"), "utf-8")
+    return dest
+
+
+@contextlib.contextmanager
+def _config_dir(path: Path | None) -> Iterator[None]:
+    old = os.environ.get("HEV_ECMS_CONFIG_DIR")
+    if path is not None:
+        os.environ["HEV_ECMS_CONFIG_DIR"] = str(path)
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("HEV_ECMS_CONFIG_DIR", None)
+        else:
+            os.environ["HEV_ECMS_CONFIG_DIR"] = old
 
 
 @pytest.mark.parametrize("name", RUNS)
@@ -125,12 +185,20 @@ def test_graph_reproduces_offline_run(name: str, request: pytest.FixtureRequest)
     assert len(splits) == n
     motor = np.array([m.effort[list(m.name).index("motor")] for m in splits])
     np.testing.assert_array_equal(motor, off.motor_torque)
-    # SoC after every sample, at BatteryState's float32 resolution, and fuel (float64)
-    soc = np.array([m.percentage for m in msgs["/hev/battery"]], dtype=np.float32)
-    np.testing.assert_array_equal(soc, off.soc.astype(np.float32))
-    assert abs(float(soc[-1]) - off.terminal_soc) <= 1e-7
-    fuel = np.array([m.data[2] for m in msgs["/hev/fuel"]])
+    # the plant's float64 state after every sample (/hev/fuel): SoC and fuel to 1e-9 relative
+    state = msgs["/hev/fuel"]
+    assert [str(m.layout.dim[0].label) for m in state[:1]] == [
+        "time_s,fuel_rate_kgps,fuel_cumulative_kg,soc"
+    ]
+    soc = np.array([m.data[3] for m in state])
+    assert soc.size == n and off.soc.size == n  # off.soc[k]: after sample k
+    np.testing.assert_allclose(soc, off.soc, rtol=1e-9, atol=0.0)
+    assert abs(float(soc[-1]) - off.terminal_soc) <= 1e-9 * off.terminal_soc
+    fuel = np.array([m.data[2] for m in state])
     np.testing.assert_allclose(fuel, off.cumulative_fuel, rtol=1e-9, atol=0.0)
+    # BatteryState carries the same SoC at its float32 resolution
+    pct = np.array([m.percentage for m in msgs["/hev/battery"]], dtype=np.float32)
+    np.testing.assert_array_equal(pct, off.soc.astype(np.float32))
 
 
 @pytest.mark.parametrize("name", RUNS)
@@ -174,3 +242,27 @@ def test_summary_of_the_recording_matches_offline(scenario1: dict[str, Any]) -> 
     assert abs(s.terminal_soc - off.terminal_soc) <= 1e-7
     assert s.fuel_l_per_100km == pytest.approx(off.fuel_l_per_100km, rel=1e-9)
     assert s.distance_km * 1000.0 == pytest.approx(off.distance_m, rel=1e-12)
+
+
+def test_invalid_prediction_keep_is_exercised(keep_invalid: dict[str, Any]) -> None:
+    """The keep run must contain an invalid prediction whose β the offline run kept (otherwise
+    the equality above would not show that validity reaches the ecms node); the kept β differs
+    from what the same prediction gives under the default ``use``."""
+    from hev_ecms_ros.core.ecms import load_ecms_params
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.core.scenario import run_scenario
+
+    log = keep_invalid["offline"].beta_log
+    kept = [i for i, e in enumerate(log) if e.reason == "prediction not valid: previous beta kept"]
+    assert kept, [(e.time, e.valid, e.reason) for e in log]
+    use = run_scenario(
+        keep_invalid["cycle"],
+        Powertrain(),
+        "predictive",
+        horizon_s=keep_invalid["horizon_s"],
+        per_sample=True,
+    ).beta_log
+    assert any(use[i].beta != log[i].beta for i in kept)
+    graph_beta = [m.data for m in keep_invalid["bag"]["msgs"]["/hev/beta"]]
+    beta0 = load_ecms_params().ecms.beta_initial
+    assert all(graph_beta[i] == (graph_beta[i - 1] if i else beta0) for i in kept)

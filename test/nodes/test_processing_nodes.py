@@ -198,7 +198,7 @@ def test_predictor_node_matches_core_prediction() -> None:
     from hev_ecms_ros.core.ecms import load_ecms_params
     from hev_ecms_ros.core.history import HistoryBuffer
     from hev_ecms_ros.core.predictor import CyclePredictor
-    from hev_ecms_ros.nodes.common import pack_series, unpack_series
+    from hev_ecms_ros.nodes.common import pack_series, unpack_prediction, unpack_series
     from hev_ecms_ros.nodes.predictor_node import PredictorNode
 
     horizon = 300.0
@@ -219,8 +219,13 @@ def test_predictor_node_matches_core_prediction() -> None:
         assert pr.spin_until(lambda: len(pr.got["/hev/predicted_cycle"]) == 1, 60.0)
     finally:
         pr.close()
-    got = unpack_series(pr.got["/hev/predicted_cycle"][0])
+    msg = pr.got["/hev/predicted_cycle"][0]
+    got = unpack_series(msg, meta_dim=True)
     ref = CyclePredictor().predict(window, horizon, load_ecms_params().predictive.base_seed + k)
+    # the predictor's verdict travels with the prediction (the ecms node needs it)
+    _, valid, tries = unpack_prediction(msg)
+    assert (valid, tries) == (ref.valid, ref.tries)
+    assert msg.layout.dim[2].label == f"valid={int(ref.valid)},tries={ref.tries}"
     np.testing.assert_array_equal(got[:, 1], ref.cycle.speed)
     np.testing.assert_array_equal(got[:, 3], ref.cycle.slope)
     # the prediction continues the drive-time axis: samples k·H, k·H + 1, ...
@@ -236,70 +241,200 @@ def _demand_msg(t: float, v: float, a: float, th: float) -> Any:
     return pack_sample([t, v, a, th], DEMAND_COLUMNS)
 
 
+def _state_msg(t: float, soc: float, fuel_rate: float = 0.0, fuel: float = 0.0) -> Any:
+    from hev_ecms_ros.nodes.common import FUEL_COLUMNS, pack_sample
+
+    return pack_sample([t, fuel_rate, fuel, soc], FUEL_COLUMNS)
+
+
+def _prediction(road: Any, k0: int, start: float, n: int = 100) -> Any:
+    """n samples of the road from sample k0 as a prediction whose drive time starts at start."""
+    from hev_ecms_ros.core import cycles
+
+    w = road.window(k0, k0 + n)
+    return cycles.DriveCycle("p", start + np.arange(float(n)), w.speed, w.slope)
+
+
 def test_ecms_node_waits_for_beta_and_soc() -> None:
     from hev_ecms_ros import topics
     from hev_ecms_ros.core import cycles, ecms
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.nodes.common import pack_cycle, stamp_from_ns
+    from hev_ecms_ros.nodes.common import pack_prediction, stamp_from_ns
     from hev_ecms_ros.nodes.ecms_node import EcmsNode
 
-    horizon = 100.0
+    # H = 1 s: every sample is an update, so sample 1's β shows the SoC the node used; the
+    # predictions (the road from 800 s) are ones the β̂ solve brackets
     road = cycles.observed(cycles.scenario_cycle(1))
-    predicted = road.window(400, 500)
-    predicted = cycles.DriveCycle("p", np.arange(100.0), predicted.speed, predicted.slope)
+    pred0, pred1 = _prediction(road, 800, 0.0), _prediction(road, 801, 1.0)
     t0 = 1_700_000_000.0
-    node = EcmsNode(["--horizon-s", str(horizon)])
+    node = EcmsNode(["--horizon-s", "1.0"])
     pr = Probe(node)
     try:
         pr.listen(topics.BETA)
         pr.listen(topics.TORQUE_SPLIT)
         dpub = pr.publisher(topics.DEMAND)
         ppub = pr.publisher(topics.PREDICTED_CYCLE)
-        bpub = pr.publisher(topics.BATTERY)
+        fpub = pr.publisher(topics.FUEL)
         pr.settle()
+        bpub = pr.probe.create_publisher(
+            topics.msg_class(topics.BATTERY.type), topics.BATTERY.name, 10
+        )
         k = 430  # a moving sample
         v, a, th = float(road.speed[k]), float(road.accel[k]), float(road.slope[k])
         dpub.publish(_demand_msg(t0, v, a, th))  # sample 0 is an update: needs prediction 0
         pr.spin_until(lambda: False, 0.5)
         assert pr.got["/hev/torque_split"] == []  # not split before its β is known
-        ppub.publish(pack_cycle(predicted))
+        ppub.publish(pack_prediction(pred0, True, 7))
         assert pr.spin_until(lambda: len(pr.got["/hev/torque_split"]) == 1, 60.0)
-        # sample 1 needs the SoC after sample 0
+        # sample 1 needs prediction 1 and the plant's SoC after sample 0 from /hev/fuel
         v1, a1, th1 = float(road.speed[k + 1]), float(road.accel[k + 1]), float(road.slope[k + 1])
         dpub.publish(_demand_msg(t0 + 1.0, v1, a1, th1))
-        pr.spin_until(lambda: False, 0.5)
-        assert len(pr.got["/hev/torque_split"]) == 1
-        reported = 0.65  # a plant that disagrees with the node's model: the report wins
+        ppub.publish(pack_prediction(pred1, True, 3))
         bat = topics.msg_class(topics.BATTERY.type)()
         bat.header.stamp = stamp_from_ns(round(t0 * 1e9))
-        bat.percentage = reported
-        bpub.publish(bat)
-        assert pr.spin_until(lambda: len(pr.got["/hev/torque_split"]) == 2)
+        bat.percentage = 0.5
+        bpub.publish(bat)  # a BatteryState does not release the sample (not subscribed)
+        fpub.publish(_state_msg(t0 + 1.0, 0.2))  # the SoC after sample 1: not the one awaited
+        pr.spin_until(lambda: False, 0.5)
+        assert len(pr.got["/hev/torque_split"]) == 1
+        # the plant's SoC is used as it is, in full precision (this value is not a float32)
+        reported = 0.6512345678901234
+        assert float(np.float32(reported)) != reported
+        fpub.publish(_state_msg(t0, reported, 1e-3, 1e-3))
+        assert pr.spin_until(lambda: len(pr.got["/hev/torque_split"]) == 2, 60.0)
     finally:
         pr.close()
     pt = Powertrain()
     em = ecms.load_ecms_params()
+    pp = em.predictive
     x1 = cycles.load_scenario_config().initial_soc
-    up = ecms.beta_from_prediction(
-        pt,
-        predicted,
-        x1,
-        x1,
-        em.predictive.gamma,
-        em.ecms.beta_initial,
-        invalid_policy="use",
-        params=em.ecms,
-    )
-    assert [m.data for m in pr.got["/hev/beta"]] == [up.beta]
-    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, up.beta, em.ecms.n_candidates)
-    r1 = ecms.ecms_step(
-        pt, pt.demand(v1, a1, th1), float(np.float32(reported)), up.beta, em.ecms.n_candidates
-    )
+
+    def beta(pred: Any, soc: float, prev: float) -> float:
+        return ecms.beta_from_prediction(
+            pt, pred, soc, x1, pp.gamma, prev, target=pp.beta_hat_target, params=em.ecms
+        ).beta
+
+    b0 = beta(pred0, x1, em.ecms.beta_initial)
+    b1 = beta(pred1, reported, b0)
+    assert b1 != beta(pred1, float(np.float32(reported)), b0)  # the precision is visible in β
+    assert [m.data for m in pr.got["/hev/beta"]] == [b0, b1]
+    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, b0, em.ecms.n_candidates)
+    r1 = ecms.ecms_step(pt, pt.demand(v1, a1, th1), reported, b1, em.ecms.n_candidates)
     for js, r in zip(pr.got["/hev/torque_split"], (r0, r1), strict=True):
         assert list(js.name) == ["engine", "motor"]
         assert js.effort[1] == float(r.motor_torque) and js.effort[0] == float(r.engine_torque)
         assert js.velocity[1] == float(r.motor_speed)
-    assert node.diag.counters["fallbacks"] >= 1
+    assert node.diag.values["prediction_valid"] == "True"
+    assert node.diag.values["prediction_tries"] == "3"
+    assert float(node.diag.values["soc_at_update"]) == reported
+
+
+def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
+    """With ``invalid_prediction: keep`` an invalid prediction leaves β unchanged, a valid one
+    updates it; the node reads the verdict from /hev/predicted_cycle (the core decides)."""
+    import shutil
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles, ecms
+    from hev_ecms_ros.core.config import config_dir
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.nodes.common import pack_prediction
+    from hev_ecms_ros.nodes.ecms_node import EcmsNode
+
+    default = ecms.load_ecms_params()
+    conf = tmp_path / "config"
+    shutil.copytree(config_dir(), conf)
+    text = (conf / "ecms.yaml").read_text(encoding="utf-8")
+    assert text.count("invalid_prediction: use") == 1
+    (conf / "ecms.yaml").write_text(text.replace(": use", ": keep", 1), encoding="utf-8")
+    old = os.environ.get("HEV_ECMS_CONFIG_DIR")
+    os.environ["HEV_ECMS_CONFIG_DIR"] = str(conf)
+    try:
+        em = ecms.load_ecms_params()
+        node = EcmsNode(["--horizon-s", "1.0"])
+    finally:
+        if old is None:
+            os.environ.pop("HEV_ECMS_CONFIG_DIR")
+        else:
+            os.environ["HEV_ECMS_CONFIG_DIR"] = old
+    assert em.predictive.invalid_prediction == "keep" and node.em == em
+    road = cycles.observed(cycles.scenario_cycle(1))
+    preds = [_prediction(road, 800 + j, float(j)) for j in range(3)]
+    verdicts = [False, True, False]
+    t0 = 1_700_000_000.0
+    pr = Probe(node)
+    try:
+        pr.listen(topics.BETA)
+        pr.listen(topics.TORQUE_SPLIT)
+        dpub = pr.publisher(topics.DEMAND)
+        ppub = pr.publisher(topics.PREDICTED_CYCLE)
+        fpub = pr.publisher(topics.FUEL)
+        pr.settle()
+        socs = [0.70, 0.69, 0.68]  # the SoC after sample j (what a plant would report)
+        for j in range(3):
+            k = 430 + j
+            ppub.publish(pack_prediction(preds[j], verdicts[j], 50 if not verdicts[j] else 4))
+            dpub.publish(_demand_msg(t0 + j, road.speed[k], road.accel[k], road.slope[k]))
+            fpub.publish(_state_msg(t0 + j, socs[j]))
+        assert pr.spin_until(lambda: len(pr.got["/hev/torque_split"]) == 3, 60.0)
+    finally:
+        pr.close()
+    pt = Powertrain()
+    x1 = cycles.load_scenario_config().initial_soc
+    pp = em.predictive
+    soc_before = [x1, socs[0], socs[1]]
+    expect, prev = [], em.ecms.beta_initial
+    for j in range(3):
+        kw = dict(target=pp.beta_hat_target, params=em.ecms)
+        up = ecms.beta_from_prediction(
+            pt,
+            preds[j],
+            soc_before[j],
+            x1,
+            pp.gamma,
+            prev,
+            valid=verdicts[j],
+            invalid_policy="keep",
+            **kw,
+        )
+        # the same prediction under the default policy (use) would have moved β
+        use = ecms.beta_from_prediction(
+            pt,
+            preds[j],
+            soc_before[j],
+            x1,
+            pp.gamma,
+            prev,
+            valid=verdicts[j],
+            invalid_policy=default.predictive.invalid_prediction,
+            **kw,
+        )
+        assert use.used_prediction and use.beta != prev
+        assert up.beta == (use.beta if verdicts[j] else prev)
+        prev = up.beta
+        expect.append(prev)
+    assert [m.data for m in pr.got["/hev/beta"]] == expect
+    assert node.diag.values["prediction_valid"] == "False"
+    assert node.diag.values["prediction_tries"] == "50"
+
+
+def test_ecms_node_rejects_prediction_without_verdict() -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.nodes.common import pack_cycle
+    from hev_ecms_ros.nodes.ecms_node import EcmsNode
+
+    road = cycles.observed(cycles.scenario_cycle(1))
+    node = EcmsNode(["--horizon-s", "1.0"])
+    pr = Probe(node)
+    try:
+        ppub = pr.publisher(topics.PREDICTED_CYCLE)
+        pr.settle()
+        ppub.publish(pack_cycle(_prediction(road, 400, 0.0)))  # the layout of a history window
+        assert pr.spin_until(lambda: node.diag.counters.get("rejected_inputs", 0) == 1)
+    finally:
+        pr.close()
+    assert node.predictions == {}
 
 
 # --------------------------------------------------------------------------------------------
