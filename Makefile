@@ -31,8 +31,15 @@ unit: $(STAMP)
 
 test: lint typecheck unit
 
-bench: $(STAMP)
-	$(PY) -m benchmarks
+# FASTSim (benchmark-only anchor) lives in its own venv so it cannot move the pinned stack.
+FASTSIM_VENV := .venv-fastsim
+$(FASTSIM_VENV)/.installed: benchmarks/requirements-fastsim.txt
+	test -x $(FASTSIM_VENV)/bin/python || $(PYTHON) -m venv $(FASTSIM_VENV)
+	$(FASTSIM_VENV)/bin/python -m pip install -q -r benchmarks/requirements-fastsim.txt
+	touch $@
+
+bench: $(STAMP) $(FASTSIM_VENV)/.installed
+	FASTSIM_PYTHON=$(FASTSIM_VENV)/bin/python $(PY) -m benchmarks
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache .mypy_cache
+	rm -rf $(VENV) $(FASTSIM_VENV) build install log .pytest_cache .mypy_cache

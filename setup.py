@@ -33,7 +33,7 @@ setup(
     maintainer_email="dev@hev-ecms-ros.invalid",
     description="Driving-cycle prediction and predictive ECMS for HEVs (ROS 2 Jazzy).",
     license="Apache-2.0",
-    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
         + ["hev-ecms = hev_ecms_ros.cli:main"],
