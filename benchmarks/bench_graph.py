@@ -28,14 +28,7 @@ from typing import Any
 
 import numpy as np
 
-NODES = (
-    "replay_node",
-    "history_node",
-    "predictor_node",
-    "ecms_node",
-    "plant_node",
-    "recorder_node",
-)
+from hev_ecms_ros.launcher import ALL_NODES as NODES
 
 
 class CpuSampler(threading.Thread):

@@ -902,3 +902,8 @@ def _drain(node: Any, executor: Any, idle_s: float) -> None:
             if now != last:
                 last = now
                 idle_since = time.monotonic()
+
+
+def scalar(x: Any) -> float:
+    """The one value of a scalar or size-1 array (a core result for one sample) as a float."""
+    return float(np.asarray(x, dtype=np.float64).reshape(-1)[0])

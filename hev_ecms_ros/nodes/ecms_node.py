@@ -39,6 +39,7 @@ from hev_ecms_ros.nodes.common import (
     ParamSpec,
     argv_overrides,
     run_node,
+    scalar,
     stamp_from_ns,
     unpack_prediction,
     unpack_sample,
@@ -201,15 +202,11 @@ class EcmsNode(HevNode):
         js.name = ["engine", "motor"]
         gear = float(np.asarray(demand.gear).reshape(-1)[0])
         js.position = [gear, gear]
-        js.velocity = [_f(r.engine_speed), _f(r.motor_speed)]
-        js.effort = [_f(r.engine_torque), _f(r.motor_torque)]
+        js.velocity = [scalar(r.engine_speed), scalar(r.motor_speed)]
+        js.effort = [scalar(r.engine_torque), scalar(r.motor_torque)]
         self.pub_split.publish(js)
         self.samples += 1
         return True
-
-
-def _f(x: Any) -> float:
-    return float(np.asarray(x, dtype=np.float64).reshape(-1)[0])
 
 
 def main(argv: list[str] | None = None) -> int:

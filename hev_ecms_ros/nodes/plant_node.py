@@ -35,6 +35,7 @@ from hev_ecms_ros.nodes.common import (
     argv_overrides,
     pack_sample,
     run_node,
+    scalar,
     stamp_from_ns,
     stamp_ns,
     unpack_sample,
@@ -120,21 +121,21 @@ class PlantNode(HevNode):
         soc_before = self.plant.soc
         try:
             d = self.pt.demand(v, a, th)
-            r = self.plant.step(_f(d.shaft_speed), _f(d.shaft_torque), mt)
+            r = self.plant.step(scalar(d.shaft_speed), scalar(d.shaft_torque), mt)
         except ValueError as exc:
             self.diag.reject(f"sample at {t} s: {exc}")
             return
         self.last_ns = ns
         self.samples += 1
-        current = _f(r.battery_current)  # A, + = discharge (eq. 16)
+        current = scalar(r.battery_current)  # A, + = discharge (eq. 16)
         b = self.pt.params.battery
-        voc = _f(self._battery.open_circuit_voltage(b, soc_before))
-        res = _f(self._battery.resistance(b, soc_before, current > 0.0))
+        voc = scalar(self._battery.open_circuit_voltage(b, soc_before))
+        res = scalar(self._battery.resistance(b, soc_before, current > 0.0))
         if not bool(np.asarray(r.feasible).reshape(-1)[0]):
             self.shortfalls += 1
             self.diag.set("shortfalls", self.shortfalls)
             self.diag.set("last_violation", int(np.asarray(r.violation).reshape(-1)[0]))
-        state = [t, _f(r.fuel_rate), self.plant.fuel_mass, self.plant.soc]
+        state = [t, scalar(r.fuel_rate), self.plant.fuel_mass, self.plant.soc]
         self.pub_fuel.publish(pack_sample(state, FUEL_COLUMNS))
         msg = topics.msg_class(topics.BATTERY.type)()
         msg.header.stamp = stamp_from_ns(ns)
@@ -163,10 +164,6 @@ class PlantNode(HevNode):
         self.diag.set("soc", f"{self.plant.soc:.6f}")
         self.diag.set("fuel_kg", f"{self.plant.fuel_mass:.6f}")
         self.diag.set("samples", self.samples)
-
-
-def _f(x: Any) -> float:
-    return float(np.asarray(x, dtype=np.float64).reshape(-1)[0])
 
 
 def main(argv: list[str] | None = None) -> int:
