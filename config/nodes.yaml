@@ -15,6 +15,7 @@ replay_node:
     wait_timeout_s: 30.0     # wall time allowed for that wait (and for the lock-step plant)
     lockstep_timeout_s: 120.0 # wall time allowed per lock-step sample (a beta update) before giving up
     start_delay_s: 0.2       # wall time between matching and the first message
+    ready_topics: ""         # topic:count,... graph-wide subscribers required before playing (launcher sets it)
 
 history_node:
   ros__parameters:

@@ -31,12 +31,16 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hev_ecms_ros import topics
+
 PACKAGE = "hev_ecms_ros"
 PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
 ALL_NODES = ("replay_node", *PROCESSING_NODES, "recorder_node")
 # Subscriptions that must be matched before the replay starts (DESIGN.md data flow):
 # GNSS -> history + recorder; demand -> ecms + plant + recorder; fuel (the plant's float64 SoC)
 # -> ecms + recorder; battery -> recorder (the lock-step replay subscribes it when it starts).
+# Wall time the graph must stay subscribed before the replay plays (discovery settles).
+READY_SETTLE_S = 0.5
 READY_SUBSCRIBERS: dict[str, int] = {
     "/gnss/fix": 2,
     "/gnss/vel": 2,
@@ -154,46 +158,6 @@ def stop_processes(
     return {p.name: p.popen.returncode for p in procs}
 
 
-def wait_for_graph(
-    domain_id: int,
-    nodes: Sequence[str],
-    min_subscribers: Mapping[str, int],
-    procs: Sequence[ManagedProcess],
-    timeout_s: float,
-    settle_s: float = 0.5,
-) -> bool:
-    """Wait (own rclpy context on ``domain_id``) until ``nodes`` are all in the graph and each
-    topic has at least its number of subscribers, for ``settle_s`` in a row."""
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node("hev_ecms_launcher", context=ctx, start_parameter_services=False)
-    try:
-        deadline = time.monotonic() + timeout_s
-        ok_since: float | None = None
-        while time.monotonic() < deadline:
-            dead = [p.name for p in procs if not p.alive()]
-            if dead:
-                return False
-            names = set(node.get_node_names())
-            ready = all(n in names for n in nodes) and all(
-                node.count_subscribers(t) >= c for t, c in min_subscribers.items()
-            )
-            if ready:
-                ok_since = ok_since or time.monotonic()
-                if time.monotonic() - ok_since >= settle_s:
-                    return True
-            else:
-                ok_since = None
-            time.sleep(0.05)
-        return False
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-
-
 def default_bag(scenario: int) -> Path:
     """bags/scenario<N> of the source tree or the installed share dir, else a fresh one."""
     from hev_ecms_ros.core.config import config_dir
@@ -270,35 +234,45 @@ def launch(
         for name in PROCESSING_NODES:
             argv = [*resolve_executable(name, genv), *extra.get(name, []), *common]
             procs.append(start_process(name, argv, genv, logs))
-        # history + recorder subscribe to the GNSS topics; recorder + ecms + replay(lock-step)
-        # subscribe to the battery
-        ready = wait_for_graph(
-            domain_id,
-            [*PROCESSING_NODES, "recorder_node"],
-            READY_SUBSCRIBERS,
-            procs,
-            ready_timeout_s,
-        )
-        if not ready:
-            dead = {p.name: p.popen.returncode for p in procs if not p.alive()}
-            raise RuntimeError(
-                f"launch: the graph did not come up within {ready_timeout_s} s "
-                f"(exited: {dead or 'none'}); logs in {logs}"
-            )
+        # The replay starts with the others (its start-up and discovery overlap theirs) and
+        # plays only once the whole graph is subscribed: its own GNSS publishers matched by
+        # history + recorder, and READY_SUBSCRIBERS graph-wide (+ its own battery subscription
+        # in lock-step mode).
+        ready = dict(READY_SUBSCRIBERS)
+        if lockstep:
+            ready[topics.BATTERY.name] = ready.get(topics.BATTERY.name, 0) + 1
+        gnss = {topics.GNSS_FIX.name, topics.GNSS_VEL.name}
         replay_argv = [
             *resolve_executable("replay_node", genv),
             "--bag",
             str(bag_path),
             "--expected-subscribers",
-            "2",
+            str(min(ready[t] for t in gnss)),
+            "--ready-topics",
+            ",".join(f"{t}:{n}" for t, n in ready.items() if t not in gnss),
+            "--wait-timeout-s",
+            str(float(ready_timeout_s)),
+            "--start-delay-s",
+            str(READY_SETTLE_S),
             *(["--lockstep"] if lockstep else ["--rate", str(float(rate))]),
             *extra.get("replay_node", []),
         ]
         replay = start_process("replay_node", replay_argv, genv, logs)
-        try:
-            result.replay_returncode = replay.popen.wait(run_timeout_s)
-        except subprocess.TimeoutExpired:
-            result.replay_returncode = None
+        deadline = None if run_timeout_s is None else time.monotonic() + run_timeout_s
+        while True:
+            try:
+                result.replay_returncode = replay.popen.wait(0.2)
+                break
+            except subprocess.TimeoutExpired:
+                pass
+            dead = {p.name: p.popen.returncode for p in procs if not p.alive()}
+            if dead:
+                raise RuntimeError(
+                    f"launch: node(s) exited before the replay finished: {dead}; logs in {logs}"
+                )
+            if deadline is not None and time.monotonic() > deadline:
+                result.replay_returncode = None
+                break
     finally:
         if replay is not None and replay.alive():
             stop_processes([replay])

@@ -51,6 +51,11 @@ PARAMS = (
     ),
     ParamSpec("wait_timeout_s", 30.0, "wall time allowed for the start-up wait", lo=0.0, hi=3600.0),
     ParamSpec(
+        "ready_topics",
+        "",
+        "topic:count,... that must have that many subscribers (graph-wide) before playing",
+    ),
+    ParamSpec(
         "lockstep_timeout_s", 120.0, "wall time allowed per lock-step sample", lo=0.01, hi=3600.0
     ),
     ParamSpec("start_delay_s", 0.2, "wall time between matching and playback", lo=0.0, hi=60.0),
@@ -59,6 +64,19 @@ PARAMS = (
 
 # Lock-step: a /hev/battery stamp this close below a sample stamp acknowledges it (1 us).
 ACK_TOLERANCE_NS = 1_000
+
+
+def parse_ready_topics(text: str) -> list[tuple[str, int]]:
+    """``"/hev/demand:3,/hev/fuel:2"`` -> [("/hev/demand", 3), ("/hev/fuel", 2)]."""
+    out: list[tuple[str, int]] = []
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        topic, sep, count = item.rpartition(":")
+        if not sep or not topic.startswith("/") or not count.isdigit():
+            raise InvalidParameter(f"ready_topics: expected '/topic:count', got {item!r}")
+        out.append((topic, int(count)))
+    return out
 
 
 class Sample:
@@ -130,6 +148,7 @@ class ReplayNode(HevNode):
         self.pubs: dict[str, Any] = {t: self.publisher(topics.BY_NAME[t]) for t in types}
         self.clock_pub = self.publisher(topics.CLOCK)
         self.lockstep = bool(p["lockstep"])
+        self.ready_topics = parse_ready_topics(str(p["ready_topics"]))
         self.battery_sub = (
             self.subscription(topics.BATTERY, self.on_battery) if self.lockstep else None
         )
@@ -218,7 +237,7 @@ class ReplayNode(HevNode):
         ok = all(p.get_subscription_count() >= want for p in self.pubs.values())
         if self.lockstep and self.battery_sub is not None:
             ok = ok and self.battery_sub.get_publisher_count() >= 1
-        return ok
+        return ok and all(self.count_subscribers(t) >= n for t, n in self.ready_topics)
 
     def poll(self) -> float:
         now = time.monotonic()
