@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from hev_ecms_ros import topics
 from hev_ecms_ros.launcher import ALL_NODES as NODES
 
 
@@ -187,14 +188,7 @@ def main() -> None:
     )
     counts = _counts(rec50) if rec50.exists() else {}
     n = cycle_from_gnss_bag(nedc).n_samples
-    want = (
-        "/gnss/fix",
-        "/gnss/vel",
-        "/hev/demand",
-        "/hev/torque_split",
-        "/hev/battery",
-        "/hev/fuel",
-    )
+    want = [t.name for t in topics.PER_SAMPLE]
     lost = {t: n - counts.get(t, 0) for t in want if counts.get(t, 0) != n}
     print(
         f"timed replay NEDC at --rate 50 ({n} samples, {res50.wall_time_s:.1f} s wall, "

@@ -95,6 +95,8 @@ ALL_TOPICS: tuple[Topic, ...] = (
     FUEL,
     DIAGNOSTICS,
 )
+# Topics that carry exactly one message per GNSS sample (what "nothing lost" is counted on).
+PER_SAMPLE: tuple[Topic, ...] = (GNSS_FIX, GNSS_VEL, DEMAND, TORQUE_SPLIT, BATTERY, FUEL)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 
 

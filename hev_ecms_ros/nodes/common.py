@@ -566,10 +566,10 @@ class Diagnostics:
         self.message = message
 
     def reject(self, reason: str) -> None:
-        """Count a rejected input, log it (throttled), and set WARN with the reason."""
+        """Count a rejected input, log it (at most once a second), and set WARN with the reason."""
         self.count("rejected_inputs")
         self.status(self.WARN, f"rejected input: {reason}")
-        self.node.get_logger().warning(f"rejected input: {reason}")
+        self.node.get_logger().warning(f"rejected input: {reason}", throttle_duration_sec=1.0)
 
     def fallback(self, reason: str) -> None:
         self.count("fallbacks")
@@ -750,6 +750,16 @@ class HevNode(Node):
         self, topic: topics.Topic, callback: Callable[[Any], None], *, raw: bool = False
     ) -> Any:
         return create_subscription(self, topic, callback, raw=raw)
+
+    def read_sample(
+        self, msg: Any, topic: topics.Topic, columns: Sequence[str]
+    ) -> tuple[float, ...] | None:
+        """The values of a one-sample message, or None after rejecting a malformed one."""
+        try:
+            return tuple(float(x) for x in unpack_sample(msg, columns))
+        except ValueError as exc:
+            self.diag.reject(f"{topic.name}: {exc}")
+            return None
 
     def sim_now_s(self) -> float:
         return float(self.get_clock().now().nanoseconds) * 1e-9

@@ -42,7 +42,6 @@ from hev_ecms_ros.nodes.common import (
     scalar,
     stamp_from_ns,
     unpack_prediction,
-    unpack_sample,
 )
 
 NAME = "ecms_node"
@@ -94,11 +93,10 @@ class EcmsNode(HevNode):
 
     # --- inputs ---------------------------------------------------------------------------
     def on_demand(self, msg: Any) -> None:
-        try:
-            t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
-        except ValueError as exc:
-            self.diag.reject(f"/hev/demand: {exc}")
+        sample = self.read_sample(msg, topics.DEMAND, DEMAND_COLUMNS)
+        if sample is None:
             return
+        t, v, a, th = sample
         if len(self.pending) >= int(self.params["max_buffered"]):
             self.diag.reject(f"demand at {t} s dropped: {len(self.pending)} samples buffered")
             return
@@ -116,11 +114,10 @@ class EcmsNode(HevNode):
         self._progress()
 
     def on_plant_state(self, msg: Any) -> None:
-        try:
-            t, _, _, soc = (float(x) for x in unpack_sample(msg, FUEL_COLUMNS))
-        except ValueError as exc:
-            self.diag.reject(f"/hev/fuel: {exc}")
+        sample = self.read_sample(msg, topics.FUEL, FUEL_COLUMNS)
+        if sample is None:
             return
+        t, _, _, soc = sample
         if not 0.0 <= soc <= 1.0:
             self.diag.reject(f"/hev/fuel: SoC {soc} at {t} s outside [0, 1]")
             return

@@ -38,7 +38,6 @@ from hev_ecms_ros.nodes.common import (
     scalar,
     stamp_from_ns,
     stamp_ns,
-    unpack_sample,
 )
 
 NAME = "plant_node"
@@ -79,12 +78,9 @@ class PlantNode(HevNode):
         self.diag.start_timer(1.0)
 
     def on_demand(self, msg: Any) -> None:
-        try:
-            t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
-        except ValueError as exc:
-            self.diag.reject(f"/hev/demand: {exc}")
-            return
-        self._store(self.demands, round(t * 1e9), (t, v, a, th))
+        sample = self.read_sample(msg, topics.DEMAND, DEMAND_COLUMNS)
+        if sample is not None:
+            self._store(self.demands, round(sample[0] * 1e9), sample)
 
     def on_split(self, msg: Any) -> None:
         names = list(msg.name)
