@@ -237,10 +237,9 @@ def launch(
         # The replay starts with the others (its start-up and discovery overlap theirs) and
         # plays only once the whole graph is subscribed: its own GNSS publishers matched by
         # history + recorder, and READY_SUBSCRIBERS graph-wide (+ its own battery subscription
-        # in lock-step mode).
+        # (lock-step pacing, end-of-replay drain).
         ready = dict(READY_SUBSCRIBERS)
-        if lockstep:
-            ready[topics.BATTERY.name] = ready.get(topics.BATTERY.name, 0) + 1
+        ready[topics.BATTERY.name] = ready.get(topics.BATTERY.name, 0) + 1  # the replay's own
         gnss = {topics.GNSS_FIX.name, topics.GNSS_VEL.name}
         replay_argv = [
             *resolve_executable("replay_node", genv),

@@ -3,7 +3,9 @@
 Two modes:
   * timed (default): like ``ros2 bag play --rate R --clock``: sim time runs at R × wall time
     from the first message's log time; each message is published when sim time reaches its
-    log time; /clock is published at ``clock_hz`` (wall).
+    log time; /clock is published at ``clock_hz`` (wall). When a plant is in the graph (a
+    /hev/battery publisher), the replay ends only once the plant reported the last sample, or
+    after ``lockstep_timeout_s`` with a warning: a graph lagging behind is not cut off.
   * ``--lockstep``: the messages are grouped into samples by header stamp; /clock is set to
     the sample's stamp, the sample is published, and sample k+1 follows only once
     /hev/battery reported a header stamp >= sample k's stamp (the plant's answer). As fast as
@@ -56,7 +58,11 @@ PARAMS = (
         "topic:count,... that must have that many subscribers (graph-wide) before playing",
     ),
     ParamSpec(
-        "lockstep_timeout_s", 120.0, "wall time allowed per lock-step sample", lo=0.01, hi=3600.0
+        "lockstep_timeout_s",
+        120.0,
+        "wall time allowed per lock-step sample (and for the timed end-of-replay drain)",
+        lo=0.01,
+        hi=3600.0,
     ),
     ParamSpec("start_delay_s", 0.2, "wall time between matching and playback", lo=0.0, hi=60.0),
 )
@@ -131,6 +137,8 @@ def load_samples(path: str) -> tuple[list[Sample], dict[str, str]]:
             sample = by_stamp[key] = Sample(key)
             order.append(sample)
         sample.messages.append((m.topic, m.data, m.log_time_ns))
+    if not order:
+        raise InvalidParameter(f"bag: {path} has no {' / '.join(present)} messages")
     order.sort(key=lambda s: s.stamp_ns)
     return order, types
 
@@ -149,9 +157,8 @@ class ReplayNode(HevNode):
         self.clock_pub = self.publisher(topics.CLOCK)
         self.lockstep = bool(p["lockstep"])
         self.ready_topics = parse_ready_topics(str(p["ready_topics"]))
-        self.battery_sub = (
-            self.subscription(topics.BATTERY, self.on_battery) if self.lockstep else None
-        )
+        # The plant's answers: lock-step pacing, and in timed mode the end-of-replay drain.
+        self.battery_sub = self.subscription(topics.BATTERY, self.on_battery)
         self.state = "waiting"
         self.t_wait0 = time.monotonic()
         self.next_index = 0  # next sample to publish
@@ -181,6 +188,8 @@ class ReplayNode(HevNode):
         self.acked_stamp = max(self.acked_stamp, stamp_ns(msg.header.stamp))
         if self.state == "playing" and self.lockstep:
             self._lockstep_advance()
+        elif self.state == "draining" and self._acked(self.samples[-1].stamp_ns):
+            self._finish(0, "timed replay finished, the plant reported the last sample")
 
     def _acked(self, stamp: int) -> bool:
         # The plant's stamp has passed through float64 seconds (/hev/demand time_s), which at
@@ -224,7 +233,7 @@ class ReplayNode(HevNode):
             self.published[topic] += 1
             self.next_index += 1
         if self.next_index >= len(self.timeline):
-            self._finish(0, "timed replay finished")
+            self._start_drain()
             return 0.0
         next_msg = self.wall_start + (self.timeline[self.next_index][0] - self.sim_start) / (
             rate * 1e9
@@ -235,7 +244,7 @@ class ReplayNode(HevNode):
     def _matched(self) -> bool:
         want = int(self.params["expected_subscribers"])
         ok = all(p.get_subscription_count() >= want for p in self.pubs.values())
-        if self.lockstep and self.battery_sub is not None:
+        if self.lockstep:
             ok = ok and self.battery_sub.get_publisher_count() >= 1
         return ok and all(self.count_subscribers(t) >= n for t, n in self.ready_topics)
 
@@ -274,7 +283,26 @@ class ReplayNode(HevNode):
                     )
                 return 0.05
             return self._timed_step()
+        if self.state == "draining":
+            if self._acked(self.samples[-1].stamp_ns):
+                self._finish(0, "timed replay finished, the plant reported the last sample")
+            elif now - self.sent_at > float(self.params["lockstep_timeout_s"]):
+                self._finish(
+                    0,
+                    "timed replay finished; WARNING: the plant did not report the last sample "
+                    f"within {self.params['lockstep_timeout_s']} s",
+                )
+            return 0.05
         return 0.0
+
+    def _start_drain(self) -> None:
+        """Timed mode, all published: with a plant in the graph, wait until it has answered the
+        last sample (a graph lagging behind after a slow beta update is not cut off)."""
+        if self.battery_sub.get_publisher_count() == 0:
+            self._finish(0, "timed replay finished")
+            return
+        self.state = "draining"
+        self.sent_at = time.monotonic()
 
     def _finish(self, code: int, message: str) -> None:
         if self.state == "done":
