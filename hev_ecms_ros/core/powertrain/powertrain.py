@@ -98,6 +98,7 @@ class StepResult:
     motor_power_electric: FloatArray  # W at the motor terminals (+ = consumed)
     battery_power: FloatArray  # W at the battery terminals for the motor (+ = discharge)
     battery_current: FloatArray  # A, eq. 16 with P_b + P_aux (+ = discharge)
+    chemical_power: FloatArray  # W, Voc·I (aux included, + = discharge, Voc before the step)
     open_circuit_voltage: FloatArray  # V, Voc at the SoC before the step
     battery_voltage: FloatArray  # V at the terminals: Voc − R·I at the SoC before the step
     soc_next: FloatArray  # eq. 17
@@ -369,6 +370,7 @@ class Powertrain:
             motor_power_electric=full(p_em),
             battery_power=full(p_b),
             battery_current=full(i_bat),
+            chemical_power=full(voc * i_bat),
             open_circuit_voltage=full(voc),
             battery_voltage=full(voc - r * i_bat),
             soc_next=full(soc_n),
