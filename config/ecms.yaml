@@ -1,8 +1,13 @@
-# Energy-management parameters (ECMS, predictive ECMS, A-ECMS, DP).
+# Energy-management parameters (ECMS, predictive update, SoC feedback, A-ECMS, DP).
 # Loaded by hev_ecms_ros.core.ems.load_ecms_params; unknown keys and out-of-range values are
 # rejected with a message naming the key. SoC is a fraction (0..1) inside the core.
 
 ecms:
+  # What the Hamiltonian H = P_f + beta * P_batt prices: "electrochemical" = V_oc * I, the
+  # battery's chemical power (aux load and I^2 R included), which Pontryagin's principle gives
+  # (the costate multiplies dSoC/dt = -I / (3600 Q)); "terminal" = P_b, the battery terminal
+  # power of eq. 24 as the paper prints it. Measured in docs/design_decisions.md.
+  cost: electrochemical
   # Motor-torque grid between the motor limits at the current shaft speed (paper eq. 21-24 are
   # minimised over this grid plus the exact pure-electric and engine-only points). Issue 4 asks
   # for 41-81; 61 keeps the torque step near 4 N·m for a 130 N·m / -130 N·m motor.
@@ -27,9 +32,12 @@ ecms:
   beta_max_iter: 60
 
 predictive:
-  # Eq. 25 as written in DESIGN.md: beta_{k+1} = beta_hat_{k+1} + gamma * (x_1 - x_k),
-  # x in SoC fraction. The paper does not state gamma; assumed so that 1 pp of SoC deficit
-  # raises beta by 0.02 (~1 % of beta); 20 was tried and drove the 6 Ah pack limit to limit.
+  # The update every H s shared by the predictive strategies (predictive, predictive-paper,
+  # predictive-ensemble, oracle).
+  # predictive-paper only: eq. 25 as written in DESIGN.md, beta_{k+1} = beta_hat_{k+1} +
+  # gamma * (x_1 - x_k), x in SoC fraction. The paper does not state gamma; assumed so that
+  # 1 pp of SoC deficit raises beta by 0.02 (~1 % of beta); 20 was tried and drove the 6 Ah
+  # pack limit to limit.
   gamma: 2.0
   # What to do with a prediction the predictor reports as invalid: "use" it anyway or
   # "keep" the previous beta (the reason is recorded either way).
@@ -45,15 +53,28 @@ predictive:
   # (DESIGN.md: charge sustaining over the horizon, eq. 25 corrects the drift); "initial" =
   # back to x_1 by the end of the horizon (alternative; measured in docs/results.md).
   beta_hat_target: current
+  # predictive-ensemble: beta_hat from this many valid predicted candidates per update (the
+  # paper's Monte Carlo reading); seeds base_seed + j + i * 100000 for member i of update j.
+  ensemble_size: 8
+  # Log, at every update of a predictive run, the oracle beta_hat (the same solve on the true
+  # next H s from the same SoC) beside the predicted one: a diagnostic of the beta_hat error,
+  # one more solve per update (it never changes the run).
+  oracle_diagnostic: true
+
+feedback:
+  # Continuous SoC feedback of predictive, predictive-ensemble, oracle and aecms (the same
+  # law and gains for all): beta(t) = beta_hat_j + kp * (SoC_ref(t) - SoC(t)), clipped to
+  # ecms.beta_limits, SoC as a fraction; SoC_ref(t) = x_1 - kinetic_recovery * 0.5 m v(t)^2 /
+  # (V_oc(x_1) Q 3600), x_1 the run's initial SoC (no knowledge of the trip's end).
+  # kp in beta per unit SoC.
+  kp: 20.0
+  # eta: share of the vehicle's kinetic energy expected back in the battery when it stops.
+  kinetic_recovery: 0.0
 
 aecms:
-  # SoC-feedback A-ECMS: beta(t) = beta0 + kp (x_ref - x) + ki * integral (x_ref - x) dt.
-  # beta0 assumed = ecms.beta_initial; gains assumed (order of magnitude as in Onori et al.,
-  # "Hybrid Electric Vehicles: Energy Management Strategies", Springer 2016, ch. 6).
+  # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no
+  # prediction.
   beta0: 2.8
-  kp: 20.0
-  ki: 0.02
-  soc_ref: 0.70
 
 dp:
   # SoC grid of the backward DP (fractions): the whole usable window of vehicle.yaml (0.3-0.9);
@@ -62,8 +83,11 @@ dp:
   soc_min: 0.30
   soc_max: 0.90
   soc_step: 0.001
-  # Motor-torque grid (same construction as ECMS) for the DP decisions.
-  n_candidates: 41
+  # Motor-torque grid (same construction as ECMS) for the DP decisions: at least the ECMS's
+  # candidates (n_dp - 1 a multiple of ecms.n_candidates - 1), so that DP searches a superset
+  # of what the ECMS can choose and stays a lower bound by construction (41 < 61 did not:
+  # beta_opt came out below DP).
+  n_candidates: 61
   # Terminal constraint SoC_T = SoC_0: "penalty" = terminal cost penalty_j_per_soc * |SoC_T -
   # SoC_0| J (exact under linear interpolation when SoC_0 lies on the grid); "hard" = terminal
   # cost infinite farther than one grid step from SoC_0 (one step so interpolation stays finite).

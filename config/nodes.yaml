@@ -32,7 +32,9 @@ ecms_node:
   ros__parameters:
     horizon_s: 900.0         # H: beta update period in s of drive time
     sample_period_s: 1.0     # demand sample period in s
-    predictive: true         # false: keep ecms.yaml beta_initial (no predictions awaited)
+    strategy: predictive     # update law: predictive | predictive-paper | aecms (ecms.yaml)
+    predictive: true         # false: no predictions awaited, beta_hat stays ecms.yaml
+                             # beta_initial (the strategy's SoC feedback still acts)
     max_buffered: 100000     # demand samples buffered while waiting for SoC / prediction
 
 plant_node:

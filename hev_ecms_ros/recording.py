@@ -65,7 +65,7 @@ class GraphRun:
     fuel_rate: FloatArray  # kg/s
     fuel_cumulative: FloatArray  # kg
     soc: FloatArray  # after each sample (0..1, float64 from /hev/fuel)
-    beta: FloatArray  # β after each update, in publication order
+    beta: FloatArray  # β of each split, in publication order (the i-th belongs to the i-th split)
     update_time: FloatArray  # s, drive time of each history window's update (k·H)
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
 
@@ -78,18 +78,23 @@ class GraphRun:
         """m, sum of speed·dt (the convention of DriveCycle.distance)."""
         return float(np.sum(self.speed) * self.dt)
 
+    def beta_at_updates(self) -> FloatArray:
+        """β of the update samples (nan where the update's split is missing)."""
+        on = self._on_samples(self.split_time[: self.beta.size], self.beta[: self.split_time.size])
+        out = np.full(self.update_time.size, np.nan)
+        for i, t in enumerate(self.update_time):
+            k = round(float(t) / self.dt) if self.time.size else -1
+            if 0 <= k < on.size:
+                out[i] = on[k]
+        return out
+
     def series(self, soc_initial: float) -> RunSeries:
         """The run on the demand samples' time axis, as ``core.report`` draws it: each
-        per-sample topic placed at its sample (nan where a message is missing), β of each
-        sample = the β of the last update at or before it."""
-        n_updates = self.beta.size
-        update_time = np.full(n_updates, np.nan)
-        m = min(n_updates, self.update_time.size)
-        update_time[:m] = self.update_time[:m]
-        beta = np.full(self.time.size, np.nan)
-        for t, b in zip(update_time, self.beta, strict=True):
-            if np.isfinite(t):
-                beta[self.time >= t - 0.5 * self.dt] = b
+        per-sample topic placed at its sample (nan where a message is missing); β of a sample
+        is the /hev/beta message published with its split."""
+        m = min(self.beta.size, self.split_time.size)
+        beta = self._on_samples(self.split_time[:m], self.beta[:m])
+        update_time = self.update_time.copy()
         return RunSeries(
             label=self.name,
             time=self.time,
@@ -102,7 +107,7 @@ class GraphRun:
             gear=self._on_samples(self.split_time, self.gear),
             soc_initial=soc_initial,
             update_time=update_time,
-            update_beta=self.beta,
+            update_beta=self.beta_at_updates(),
             slope=self.slope,
         )
 
@@ -199,7 +204,7 @@ class Summary:
     fuel_kg: float
     fuel_l_per_100km: float
     beta_updates: int
-    beta: tuple[float, ...]
+    beta: tuple[float, ...]  # β of each update sample
     update_time_s: tuple[float, ...]
     complete: bool  # every demand sample has a split, a battery and a fuel message
 
@@ -228,12 +233,13 @@ def summary(
         terminal_soc=float(run.soc[-1]) if run.soc.size else float("nan"),
         fuel_kg=fuel_kg,
         fuel_l_per_100km=litres / km * 100.0 if km > 0 else float("nan"),
-        beta_updates=int(run.beta.size),
-        beta=tuple(float(b) for b in run.beta),
+        beta_updates=int(run.update_time.size),
+        beta=tuple(float(b) for b in run.beta_at_updates()),
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
         and run.battery_time.size == n
-        and run.fuel_time.size == n,
+        and run.fuel_time.size == n
+        and run.beta.size == n,
     )
 
 
@@ -248,7 +254,7 @@ def format_summary(s: Summary, title: str = "") -> str:
         f"{100 * (s.terminal_soc - s.initial_soc):+.3f} pp)"
     )
     lines.append(f"fuel:          {s.fuel_l_per_100km:.3f} L/100 km ({1000 * s.fuel_kg:.1f} g)")
-    lines.append(f"beta updates:  {s.beta_updates}")
+    lines.append(f"beta updates:  {s.beta_updates} (beta at each update sample)")
     for i, b in enumerate(s.beta):
         t = f"t = {s.update_time_s[i]:6.0f} s" if i < len(s.update_time_s) else "t = ?"
         lines.append(f"  {i}: {t}  beta = {b:.5f}")

@@ -54,7 +54,13 @@ PREDICTED_CYCLE = Topic(
     "predicted H s, time x [time_s, speed_mps, accel_mps2, slope_rad] x a size-1 dim "
     "labelled valid=<0|1>,tries=<n> (the predictor's verdict)",
 )
-BETA = Topic("/hev/beta", "std_msgs/msg/Float64", True, 10, "ECMS equivalence factor")
+BETA = Topic(
+    "/hev/beta",
+    "std_msgs/msg/Float64",
+    True,
+    1000,
+    "ECMS equivalence factor β of each sample, published just before its torque split",
+)
 TORQUE_SPLIT = Topic(
     "/hev/torque_split",
     "sensor_msgs/msg/JointState",
@@ -96,7 +102,15 @@ ALL_TOPICS: tuple[Topic, ...] = (
     DIAGNOSTICS,
 )
 # Topics that carry exactly one message per GNSS sample (what "nothing lost" is counted on).
-PER_SAMPLE: tuple[Topic, ...] = (GNSS_FIX, GNSS_VEL, DEMAND, TORQUE_SPLIT, BATTERY, FUEL)
+PER_SAMPLE: tuple[Topic, ...] = (
+    GNSS_FIX,
+    GNSS_VEL,
+    DEMAND,
+    BETA,
+    TORQUE_SPLIT,
+    BATTERY,
+    FUEL,
+)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 
 

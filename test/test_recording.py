@@ -21,7 +21,7 @@ SPEED = [0.0, 2.0, 4.0, 4.0]  # m/s
 SOC = [0.70, 0.69, 0.68, 0.685]
 FUEL = [0.0, 0.001, 0.003, 0.004]  # kg, cumulative
 MOTOR = [0.0, -1.0, -2.0, -3.0]  # N·m
-BETA = [2.5, 2.75]  # published at the updates of drive time 0 and 2 s
+BETA = [2.5, 2.6, 2.75, 2.8]  # published with each split; updates at drive time 0 and 2 s
 
 
 def _write(path: Path, skip_split: int | None = None) -> Path:
@@ -36,11 +36,10 @@ def _write(path: Path, skip_split: int | None = None) -> Path:
             if k % 2 == 0:  # the window before update k/2: [k - 2, k) in drive time
                 window = np.column_stack([np.arange(k - 2.0, k), [1.0, 1.0], [0.0, 0.0], [0, 0]])
                 w.write(topics.HISTORY.name, serialize(codec.pack_series(window)), log)
-                beta = Float64(data=BETA[k // 2])
-                w.write(topics.BETA.name, serialize(beta), log + 1)
             demand = codec.pack_sample([ns * 1e-9, v, 0.0, 0.0], codec.DEMAND_COLUMNS)
             w.write(topics.DEMAND.name, serialize(demand), log + 2)
             if k != skip_split:
+                w.write(topics.BETA.name, serialize(Float64(data=BETA[k])), log + 2)
                 split = codec.TorqueSplit(ns, 1.0 + k, 100.0, 100.0, 10.0 * k, MOTOR[k])
                 w.write(
                     topics.TORQUE_SPLIT.name, serialize(codec.pack_torque_split(split)), log + 3
@@ -58,6 +57,7 @@ def test_recording_summary_and_results(tmp_path: Path) -> None:
     np.testing.assert_allclose(run.time, [0.0, 1.0, 2.0, 3.0], atol=1e-6)
     np.testing.assert_array_equal(run.beta, BETA)
     np.testing.assert_allclose(run.update_time, [0.0, 2.0], atol=1e-9)
+    np.testing.assert_array_equal(run.beta_at_updates(), [2.5, 2.75])
     s = recording.summary(run, initial_soc=0.7, fuel_density=750.0)
     assert s.complete and s.samples == 4
     np.testing.assert_array_equal(run.voltage, [240.0, 241.0, 242.0, 243.0])
@@ -111,8 +111,8 @@ def test_recording_summary_and_results(tmp_path: Path) -> None:
 
 
 def test_series_places_each_message_at_its_sample(tmp_path: Path) -> None:
-    """A missing torque split leaves its sample empty (nan) instead of shifting the others; β of
-    each sample is the β of the last update at or before it."""
+    """A missing torque split (and its β) leaves its sample empty (nan) instead of shifting the
+    others; β of each sample is the /hev/beta published with its split."""
     run = recording.read_recording(_write(tmp_path / "rec", skip_split=1))
     s = recording.summary(run, initial_soc=0.7, fuel_density=750.0)
     assert not s.complete
@@ -120,5 +120,6 @@ def test_series_places_each_message_at_its_sample(tmp_path: Path) -> None:
     np.testing.assert_array_equal(series.motor_torque, [0.0, np.nan, -2.0, -3.0])
     np.testing.assert_array_equal(series.gear, [1.0, np.nan, 3.0, 4.0])
     np.testing.assert_array_equal(series.soc, SOC)
-    np.testing.assert_array_equal(series.beta, [2.5, 2.5, 2.75, 2.75])
+    np.testing.assert_array_equal(series.beta, [2.5, np.nan, 2.75, 2.8])
+    np.testing.assert_array_equal(series.update_beta, [2.5, 2.75])
     assert series.soc_initial == 0.7 and series.label == "rec"

@@ -3,7 +3,24 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from pathlib import Path
+
+
+class StrategyNames:
+    """``choices`` for ``--strategy``: the registry's names, imported on first use (when the
+    option is parsed or help is printed), so that ``hev-ecms --help`` stays fast."""
+
+    def _names(self) -> tuple[str, ...]:
+        from hev_ecms_ros.core.strategies import strategy_names
+
+        return strategy_names()
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -18,9 +35,14 @@ def _run(args: argparse.Namespace) -> int:
     for k, v in r.summary(dp).items():
         print(f"{k}: {v}")
     for e in r.beta_log:
+        oracle = (
+            f" oracle_beta_hat={e.beta_hat_oracle:.4f}"
+            if e.beta_hat_oracle == e.beta_hat_oracle
+            else ""
+        )
         print(
             f"update t={e.time:.0f} s soc={100 * e.soc:.3f} % beta_hat={e.beta_hat:.4f} "
-            f"beta={e.beta:.4f} valid={e.valid} {e.reason}"
+            f"beta={e.beta:.4f}{oracle} valid={e.valid} {e.reason}"
         )
     return 0
 
@@ -30,6 +52,7 @@ def _report(args: argparse.Namespace) -> int:
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
     from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+    from hev_ecms_ros.core.strategies import get_strategy
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -40,11 +63,16 @@ def _report(args: argparse.Namespace) -> int:
             tag = f"s{number}{'_flat' if flat else ''}"
             cycle = observed(scenario_cycle(number, flat=flat))
             results = [run_scenario(cycle, pt, "ecms-opt")]
-            for h in (900.0, 450.0):
-                results.append(
-                    run_scenario(cycle, pt, "predictive", horizon_s=h, keep_predictions=True)
-                )
-            results += [run_scenario(cycle, pt, "aecms"), run_scenario(cycle, pt, "dp")]
+            for name in args.strategies:
+                if name in ("ecms-opt",):
+                    continue
+                if get_strategy(name).uses_horizon:
+                    for h in (900.0, 450.0):
+                        results.append(
+                            run_scenario(cycle, pt, name, horizon_s=h, keep_predictions=True)
+                        )
+                else:
+                    results.append(run_scenario(cycle, pt, name))
             kg_soc = report.fuel_kg_per_soc(pt, results[0].soc_initial, results[0].beta_log[0].beta)
             t2 = report.write_table(report.table2_rows(results, kg_soc), out / f"table2_{tag}")
             t3 = report.write_table(report.table3_rows(results), out / f"table3_{tag}")
@@ -96,7 +124,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("simulate", help="run one strategy on a scenario and print a summary")
     p.add_argument("--scenario", type=int, choices=(1, 2), default=1)
     p.add_argument(
-        "--strategy", choices=("ecms-opt", "predictive", "aecms", "dp"), default="predictive"
+        "--strategy",
+        choices=StrategyNames(),
+        default="predictive",
+        help="a registered strategy (core/strategies; default predictive)",
     )
     p.add_argument("--horizon", type=float, default=900.0)
     p.add_argument("--flat", action="store_true")
@@ -106,6 +137,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r = sub.add_parser("report", help="all strategies on both scenarios: tables and figures")
     r.add_argument("--out", required=True)
     r.add_argument("--scenarios", type=int, nargs="+", default=[1, 2])
+    r.add_argument(
+        "--strategies",
+        nargs="+",
+        choices=StrategyNames(),
+        default=["predictive", "predictive-paper", "oracle", "aecms", "dp"],
+        help="strategies besides ecms-opt (always run: the SoC correction prices with its "
+        "beta); those on the update schedule run with H = 900 and 450 s",
+    )
     r.add_argument("--with-flat", action="store_true")
     r.add_argument("--no-sensitivity", action="store_true", help="skip the SoC-over-beta scan")
     r.set_defaults(func=_report)

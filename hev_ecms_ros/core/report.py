@@ -20,10 +20,10 @@ from hev_ecms_ros.core.types import FloatArray
 
 from .scenario import ScenarioResult
 
-PAPER_TABLE2 = {
+PAPER_TABLE2 = {  # the paper's improved ECMS is eq. 25 as printed: predictive-paper here
     "ecms-opt": (70.01, 4.41),
-    "predictive H=900": (70.07, 4.50),
-    "predictive H=450": (69.96, 4.44),
+    "predictive-paper H=900": (70.07, 4.50),
+    "predictive-paper H=450": (69.96, 4.44),
 }
 
 
@@ -82,10 +82,10 @@ def table2_rows(
 
 
 def table3_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
-    """SoC % at every update time of every predictive run."""
+    """SoC % at every update time of every run that follows the update schedule."""
     out: dict[float, dict[str, Any]] = {}
     for r in results:
-        if r.strategy != "predictive":
+        if r.horizon_s is None:
             continue
         for e in r.beta_log:
             out.setdefault(e.time, {"time_s": e.time})[label(r)] = round(100 * e.soc, 3)

@@ -1,9 +1,13 @@
-"""ecms_node: predictive ECMS. Prediction + SoC -> β (eq. 25); demand + β -> torque split.
+"""ecms_node: predictive ECMS. Prediction + SoC -> β̂ per update; SoC + speed -> β per sample
+(SoC feedback); demand + β -> torque split.
 
-Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes
-``/hev/beta`` (Float64, transient-local) and ``/hev/torque_split`` (JointState, names
-``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s, ``position`` the gear of
-both (gearbox input), stamped with the demand sample's time).
+Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes, per demand
+sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used) immediately
+followed by ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort`` torque N·m,
+``velocity`` speed rad/s, ``position`` the gear of both (gearbox input), stamped with the demand
+sample's time): the i-th β belongs to the i-th split. β̂ of each update (and the update's
+validity, reason, compute time) goes to ``/diagnostics``. The update law is the ``strategy``
+parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
 The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the offline run
 (``OnboardEms``), in the same order and deterministically. Per demand sample k:
@@ -12,9 +16,10 @@ The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the of
    sample k−1 (for k = 0 the initial SoC of config/scenario.yaml). The SoC is the plant's;
 2. at an update (drive time k·dt a multiple of H, drive time counted from the first demand)
    it waits for the prediction of that update (the ``/hev/predicted_cycle`` whose first sample
-   is at drive time k·dt), then updates β (eq. 25) with the predictor's verdict carried on the
-   message and the config/ecms.yaml ``predictive`` settings; the node publishes β;
-3. it splits the sample (eq. 24) with that β; the node publishes the split.
+   is at drive time k·dt), then updates β̂ with the predictor's verdict carried on the
+   message and the config/ecms.yaml ``predictive`` settings;
+3. it computes β of the sample (``predictive``: β̂ + k_p (SoC_ref − SoC), config/ecms.yaml
+   ``feedback``) and splits the sample (eq. 24) with it; the node publishes β and the split.
 
 Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
 depends on message arrival order.
@@ -31,7 +36,13 @@ from hev_ecms_ros.codec import (
     unpack_fuel,
     unpack_prediction,
 )
-from hev_ecms_ros.core.onboard import BetaUpdated, EmsEvent, EmsSequencer, Split
+from hev_ecms_ros.core.onboard import (
+    ONBOARD_STRATEGIES,
+    BetaUpdated,
+    EmsEvent,
+    EmsSequencer,
+    Split,
+)
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.runtime import HevNode, run_node, step_from_config
 
@@ -40,7 +51,13 @@ NAME = "ecms_node"
 PARAMS = (
     ParamSpec("horizon_s", 900.0, "prediction horizon H in s (β update period)", lo=1.0, hi=7200.0),
     ParamSpec("sample_period_s", 1.0, "demand sample period in s", lo=0.001, hi=60.0),
-    ParamSpec("predictive", True, "update β from predictions (false: keep the initial β)"),
+    ParamSpec(
+        "strategy",
+        "predictive",
+        "update law: predictive (beta_hat + SoC feedback), predictive-paper (eq. 25), aecms",
+        choices=ONBOARD_STRATEGIES,
+    ),
+    ParamSpec("predictive", True, "update beta_hat from predictions (false: keep the initial)"),
     ParamSpec("max_buffered", 100000, "demand samples buffered while waiting", lo=1, hi=10000000),
 )
 
@@ -55,6 +72,7 @@ class EcmsNode(HevNode):
                 float(p["sample_period_s"]),
                 bool(p["predictive"]),
                 int(p["max_buffered"]),
+                str(p["strategy"]),
             )
         )
         self.samples = 0
@@ -89,21 +107,22 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
+                self.pub_beta.publish(topics.msg_class(topics.BETA.type)(data=e.beta))
+                self.diag.set("beta", e.beta)
                 self.pub_split.publish(pack_torque_split(e.split))
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
-                self.publish_beta(e)
+                self.report_update(e)
             else:
                 self.report(e)
 
-    def publish_beta(self, e: BetaUpdated) -> None:
-        up, beta = e.result, float(e.result.beta)
+    def report_update(self, e: BetaUpdated) -> None:
+        up = e.result
         self.updates += 1
-        self.pub_beta.publish(topics.msg_class(topics.BETA.type)(data=beta))
         d = self.diag
         d.record_time(e.compute_s)
-        d.set("beta", beta)
         d.set("beta_hat", up.beta_hat)
+        d.set("beta_after_update", up.beta)
         d.set("beta_updates", self.updates)
         d.set("update_index", e.update)
         d.set("soc_at_update", e.soc)
@@ -111,7 +130,7 @@ class EcmsNode(HevNode):
         d.set("prediction_tries", e.tries)
         d.set("update_note", up.reason or "ok")
         if up.used_prediction:
-            d.status(d.OK, f"beta {beta:.5f} from prediction {e.update}")
+            d.status(d.OK, f"beta_hat {up.beta_hat:.5f} from prediction {e.update}")
         else:
             d.fallback(f"previous beta kept at update {e.update}: {up.reason}")
         d.publish()

@@ -7,7 +7,8 @@ offline ``scenario.run_scenario(..., "predictive", per_sample=True)`` on the cyc
 (``bag.gnss.cycle_from_gnss_bag``: what the history node sees), computed in the same test
 run from the same code. The recording is read with ``rosbags``, a reader independent of ours.
 
-What "exactly" means here: β sequence and every motor torque bit-identical; the SoC after
+What "exactly" means here: β of every sample (/hev/beta, one per split: the SoC feedback of the
+default ``predictive`` makes β per sample) and every motor torque bit-identical; the SoC after
 every sample (the plant's float64 state on /hev/fuel) and the cumulative fuel to 1e-9 relative;
 BatteryState.percentage equal to the offline SoC rounded to float32; counts of every topic equal
 to what the graph must have published for the bag (one message per sample, one
@@ -40,8 +41,9 @@ PER_SAMPLE_TOPICS = (
     "/hev/torque_split",
     "/hev/battery",
     "/hev/fuel",
+    "/hev/beta",
 )
-PER_UPDATE_TOPICS = ("/hev/history", "/hev/predicted_cycle", "/hev/beta")
+PER_UPDATE_TOPICS = ("/hev/history", "/hev/predicted_cycle")
 
 
 def _env() -> dict[str, str]:
@@ -174,11 +176,11 @@ def test_graph_reproduces_offline_run(name: str, request: pytest.FixtureRequest)
     off = run["offline"]
     msgs = run["bag"]["msgs"]
     n = run["cycle"].n_samples
-    # β: one per update (k·H for k = 0, 1, ...), identical values in the same order
+    # β: one per sample (published with its split), identical values in the same order
     beta_graph = np.array([m.data for m in msgs["/hev/beta"]])
-    beta_off = np.array([e.beta for e in off.beta_log])
-    assert beta_off.size == len(range(0, n, round(run["horizon_s"] / run["cycle"].dt)))
-    np.testing.assert_array_equal(beta_graph, beta_off)
+    assert len(off.beta_log) == len(range(0, n, round(run["horizon_s"] / run["cycle"].dt)))
+    assert off.beta.size == n
+    np.testing.assert_array_equal(beta_graph, off.beta)
     # the split of every sample
     splits = msgs["/hev/torque_split"]
     assert len(splits) == n
@@ -247,7 +249,6 @@ def test_invalid_prediction_keep_is_exercised(keep_invalid: dict[str, Any]) -> N
     """The keep run must contain an invalid prediction whose β the offline run kept (otherwise
     the equality above would not show that validity reaches the ecms node); the kept β differs
     from what the same prediction gives under the default ``use``."""
-    from hev_ecms_ros.core.ems import load_ecms_params
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario import run_scenario
 
@@ -262,6 +263,9 @@ def test_invalid_prediction_keep_is_exercised(keep_invalid: dict[str, Any]) -> N
         per_sample=True,
     ).beta_log
     assert any(use[i].beta != log[i].beta for i in kept)
-    graph_beta = [m.data for m in keep_invalid["bag"]["msgs"]["/hev/beta"]]
-    beta0 = load_ecms_params().ecms.beta_initial
-    assert all(graph_beta[i] == (graph_beta[i - 1] if i else beta0) for i in kept)
+    # the graph's β at the kept updates is the keep run's, not what "use" would have given
+    graph_beta = np.array([m.data for m in keep_invalid["bag"]["msgs"]["/hev/beta"]])
+    steps = round(keep_invalid["horizon_s"] / keep_invalid["cycle"].dt)
+    at = [i * steps for i in kept]
+    np.testing.assert_array_equal(graph_beta[at], [log[i].beta for i in kept])
+    assert any(graph_beta[i * steps] != use[i].beta for i in kept)

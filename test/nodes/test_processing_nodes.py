@@ -305,17 +305,26 @@ def test_ecms_node_waits_for_beta_and_soc() -> None:
     pp = em.predictive
     x1 = load_scenario_config().initial_soc
 
-    def beta(pred: Any, soc: float, prev: float) -> float:
-        return ecms.beta_from_prediction(
-            pt, pred, soc, x1, pp.gamma, prev, target=pp.beta_hat_target, params=em.ecms
-        ).beta
+    fb = em.feedback
+    ke = ecms.kinetic_soc_per_v2(pt, fb.kinetic_recovery, x1)
 
-    b0 = beta(pred0, x1, em.ecms.beta_initial)
-    b1 = beta(pred1, reported, b0)
-    assert b1 != beta(pred1, float(np.float32(reported)), b0)  # the precision is visible in β
-    assert [m.data for m in pr.got["/hev/beta"]] == [b0, b1]
-    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, b0, em.ecms.n_candidates)
-    r1 = ecms.ecms_step(pt, pt.demand(v1, a1, th1), reported, b1, em.ecms.n_candidates)
+    def beta(pred: Any, soc: float, prev: float, speed: float) -> float:
+        # predictive: β̂ from the prediction (no γ), β = β̂ + kp (SoC_ref − SoC) per sample
+        beta_hat = ecms.beta_from_prediction(
+            pt, pred, soc, x1, 0.0, prev, target=pp.beta_hat_target, params=em.ecms
+        ).beta
+        return ecms.feedback_beta(beta_hat, soc, speed, x1, fb.kp, ke, *em.ecms.beta_limits)
+
+    h0 = ecms.beta_from_prediction(
+        pt, pred0, x1, x1, 0.0, em.ecms.beta_initial, target=pp.beta_hat_target, params=em.ecms
+    ).beta
+    b0 = beta(pred0, x1, em.ecms.beta_initial, v)
+    b1 = beta(pred1, reported, h0, v1)
+    assert b1 != beta(pred1, float(np.float32(reported)), h0, v1)  # the precision shows in β
+    assert [m.data for m in pr.got["/hev/beta"]] == [b0, b1]  # one per split
+    cost = em.ecms.cost
+    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, b0, em.ecms.n_candidates, 1.0, cost)
+    r1 = ecms.ecms_step(pt, pt.demand(v1, a1, th1), reported, b1, em.ecms.n_candidates, 1.0, cost)
     for js, r in zip(pr.got["/hev/torque_split"], (r0, r1), strict=True):
         assert list(js.name) == ["engine", "motor"]
         assert js.effort[1] == float(r.motor_torque) and js.effort[0] == float(r.engine_torque)
@@ -326,7 +335,7 @@ def test_ecms_node_waits_for_beta_and_soc() -> None:
 
 
 def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
-    """With ``invalid_prediction: keep`` an invalid prediction leaves β unchanged, a valid one
+    """With ``invalid_prediction: keep`` an invalid prediction leaves β̂ unchanged, a valid one
     updates it; the node reads the verdict from /hev/predicted_cycle (the core decides)."""
     import shutil
 
@@ -381,6 +390,8 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
     x1 = load_scenario_config().initial_soc
     pp = em.predictive
     soc_before = [x1, socs[0], socs[1]]
+    fb = em.feedback
+    ke = ecms.kinetic_soc_per_v2(pt, fb.kinetic_recovery, x1)
     expect, prev = [], em.ecms.beta_initial
     for j in range(3):
         kw = dict(target=pp.beta_hat_target, params=em.ecms)
@@ -389,19 +400,19 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
             preds[j],
             soc_before[j],
             x1,
-            pp.gamma,
+            0.0,
             prev,
             valid=verdicts[j],
             invalid_policy="keep",
             **kw,
         )
-        # the same prediction under the default policy (use) would have moved β
+        # the same prediction under the default policy (use) would have moved β̂
         use = ecms.beta_from_prediction(
             pt,
             preds[j],
             soc_before[j],
             x1,
-            pp.gamma,
+            0.0,
             prev,
             valid=verdicts[j],
             invalid_policy=default.predictive.invalid_prediction,
@@ -410,7 +421,9 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
         assert use.used_prediction and use.beta != prev
         assert up.beta == (use.beta if verdicts[j] else prev)
         prev = up.beta
-        expect.append(prev)
+        v = float(road.speed[430 + j])
+        lim = em.ecms.beta_limits
+        expect.append(ecms.feedback_beta(prev, soc_before[j], v, x1, fb.kp, ke, *lim))
     assert [m.data for m in pr.got["/hev/beta"]] == expect
     assert node.diag.values["prediction_valid"] == "False"
     assert node.diag.values["prediction_tries"] == "50"

@@ -4,27 +4,40 @@ Charge sustaining (eq. 23)
 --------------------------
 The paper's terminal condition ``∫_0^T P_b dt = 0`` is applied as "the terminal SoC equals
 the target" (``target_soc``, default the start SoC): :func:`solve_beta` finds the β whose
-fixed-β ECMS run (``ecms.simulate_fixed_beta``) ends there. :func:`solve_beta_opt` is that β on
-the full, known cycle: the paper's conventional ECMS (β_opt).
+fixed-β ECMS run (``ecms.simulate_fixed_beta``, exact for either cost) ends there.
+:func:`solve_beta_opt` is that β on the full, known cycle: the paper's conventional ECMS
+(β_opt). :func:`solve_beta_ensemble` is the same solve on several cycles from the same SoC:
+the β whose *mean* terminal SoC hits the target (the predictive-ensemble's β̂).
+
+The terminal SoC is a step function of β: a finite candidate set, and at 1 Hz a single decision
+on a 6 Ah pack moves the SoC by up to ~0.4 pp. The solve brackets the target (widening
+``ecms.beta_bracket`` within ``ecms.beta_limits``), then narrows the bracket (false position
+with bisection safeguard) until the terminal SoC is within ``ecms.soc_tolerance`` or the bracket
+is narrower than ``ecms.beta_xtol``. In the second case the bracket holds the step: the side
+closer to the target is returned, and :class:`BetaStep` records β and the terminal SoC on both
+sides and the samples whose choice differs across it. Without a bracket inside the limits the
+limit that came closest is returned (it pulls the SoC toward the target as far as allowed).
 
 The update at the start of horizon k+1 (eq. 25)
 -----------------------------------------------
 The paper: ``β_{k+1} = β_k + γ (x_1 − x_k)``, x_1 the initial SoC, x_k the SoC at the end of
 horizon k. As DESIGN.md takes it, :func:`beta_from_prediction` replaces β_k by β̂_{k+1}, the
 charge-sustaining β on the *predicted* next horizon starting from x_k:
-``β_{k+1} = β̂_{k+1} + γ (x_1 − x_k)``, clipped to ``ecms.beta_limits``. The order at sample k
-with ``k % (H/dt) == 0`` (``onboard.UpdateSchedule``): the history window of the samples
-*before* k is predicted and β updated, then sample k is split with the new β.
+``β_{k+1} = β̂_{k+1} + γ (x_1 − x_k)``, clipped to ``ecms.beta_limits`` (``predictive-paper``;
+with γ = 0 it is β̂ alone, what the feedback strategies start from). The order at sample k with
+``k % (H/dt) == 0`` (``onboard.UpdateSchedule``): the history window of the samples *before* k
+is predicted and β updated, then sample k is split.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
-from hev_ecms_ros.core.ems.candidates import build_candidates, choose_split, evaluate_table
+from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates, choose_split
 from hev_ecms_ros.core.ems.ecms import FixedBetaRun, simulate_fixed_beta
 from hev_ecms_ros.core.ems.params import EcmsParams, load_ecms_params
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
@@ -32,14 +45,37 @@ from hev_ecms_ros.core.types import scalar
 
 
 @dataclass(frozen=True)
+class BetaStep:
+    """The step of the terminal SoC the solve ended on: β and SoC_T on both sides of it."""
+
+    beta_low: float
+    beta_high: float
+    soc_low: float  # mean terminal SoC at beta_low (< target)
+    soc_high: float  # mean terminal SoC at beta_high (> target)
+    flips: int  # samples whose choice differs between the two runs (all members)
+    first_flip: int  # index of the first of them (-1: none)
+
+    def describe(self, target: float) -> str:
+        return (
+            f"terminal SoC is a step function of beta: beta {self.beta_low:.6f} -> SoC "
+            f"{100 * self.soc_low:.4f} %, beta {self.beta_high:.6f} -> {100 * self.soc_high:.4f} "
+            f"% (target {100 * target:.4f} %); {self.flips} sample(s) flip across the step, "
+            f"the first at k = {self.first_flip}"
+        )
+
+
+@dataclass(frozen=True)
 class BetaSolve:
     beta: float
-    terminal_soc: float
+    terminal_soc: float  # mean over the members at ``beta``
     target_soc: float
     converged: bool  # |terminal − target| <= tolerance
     evaluations: int
     reason: str  # "" when converged
-    run: FixedBetaRun
+    run: FixedBetaRun  # the first member's run at ``beta``
+    bracketed: bool = True  # False: no β within the limits reaches the target
+    step: BetaStep | None = None  # set when the bracket closed on a step
+    runs: tuple[FixedBetaRun, ...] = ()  # every member's run at ``beta``
 
 
 def solve_beta(
@@ -50,115 +86,153 @@ def solve_beta(
     params: EcmsParams | None = None,
     dt: float = 1.0,
 ) -> BetaSolve:
-    """β such that the terminal SoC equals ``target_soc`` (default ``soc0``): brentq on a bracket.
+    """β such that the terminal SoC equals ``target_soc`` (default ``soc0``); see the module
+    doc for the bracket, the step and the no-bracket result."""
+    return solve_beta_ensemble(pt, [demand], soc0, target_soc, params, dt)
 
-    The bracket ``ecms.beta_bracket`` is expanded (at most ``bracket_expansions`` times) but never
-    beyond ``ecms.beta_limits``; without a sign change inside it the result says "no bracket".
 
-    Terminal SoC rises with β (a larger β makes battery power dearer). It is a step function of β
-    (a finite candidate set), so brentq finds the step that crosses the target; if that step is
-    larger than the tolerance the closest side is returned with ``converged`` False.
-    """
-    from scipy.optimize import brentq
-
+def solve_beta_ensemble(
+    pt: PowertrainLike,
+    demands: Sequence[ShaftDemand],
+    soc0: float,
+    target_soc: float | None = None,
+    params: EcmsParams | None = None,
+    dt: float = 1.0,
+) -> BetaSolve:
+    """β such that the mean terminal SoC of fixed-β runs on ``demands`` (each from ``soc0``)
+    equals ``target_soc`` (default ``soc0``)."""
     p = params or load_ecms_params().ecms
     s0 = scalar("soc0", soc0)
     target = s0 if target_soc is None else scalar("target_soc", target_soc)
-    cands = build_candidates(pt, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
-    cache: dict[float, FixedBetaRun] = {}
-    reference = evaluate_table(pt, cands, np.full(cands.shaft_speed.size, s0), dt)
+    if not demands:
+        raise ValueError("solve_beta_ensemble: no demand given")
+    cands = [build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands]
+    cache: dict[float, tuple[FixedBetaRun, ...]] = {}
 
-    def run(beta: float) -> FixedBetaRun:
+    def runs(beta: float) -> tuple[FixedBetaRun, ...]:
         if beta not in cache:
             near = min(cache, key=lambda b: abs(b - beta)) if cache else None
-            cache[beta] = simulate_fixed_beta(
-                pt,
-                demand,
-                s0,
-                beta,
-                dt=dt,
-                candidates=cands,
-                validate=False,
-                reference=reference,
-                guess=None if near is None else cache[near].soc,
+            cache[beta] = tuple(
+                simulate_fixed_beta(
+                    pt,
+                    c,
+                    s0,
+                    beta,
+                    dt=dt,
+                    candidates=c,
+                    validate=False,
+                    guess=None if near is None else cache[near][i].soc,
+                    cost=p.cost,
+                )
+                for i, c in enumerate(cands)
             )
         return cache[beta]
 
+    def soc_t(beta: float) -> float:
+        return float(np.mean([r.terminal_soc for r in runs(beta)]))
+
     def f(beta: float) -> float:
-        return run(beta).terminal_soc - target
+        return soc_t(beta) - target
 
-    class _Done(Exception):
-        pass
-
-    def f_stop(beta: float) -> float:
-        err = f(beta)
-        if abs(err) <= p.soc_tolerance:
-            raise _Done
-        return err
+    def result(beta: float, reason: str, bracketed: bool, step: BetaStep | None) -> BetaSolve:
+        _check_exact(pt, cands, runs(beta), beta, dt, p.cost)
+        ok = abs(f(beta)) <= p.soc_tolerance
+        rs = runs(beta)
+        return BetaSolve(
+            beta,
+            soc_t(beta),
+            target,
+            ok,
+            len(cache),
+            "" if ok else reason,
+            rs[0],
+            bracketed,
+            step,
+            rs,
+        )
 
     lo, hi = p.beta_bracket
+    b_min, b_max = p.beta_limits
+    lo, hi = max(lo, b_min), min(hi, b_max)
     f_lo, f_hi = f(lo), f(hi)
     expansions = 0
-    while f_lo > 0 or f_hi < 0:
-        if expansions >= p.bracket_expansions:
-            best = lo if abs(f_lo) <= abs(f_hi) else hi
+    while f_lo > 0 or f_hi < 0:  # terminal SoC rises with β: widen toward the target
+        at_limit = (f_lo > 0 and lo <= b_min) or (f_hi < 0 and hi >= b_max)
+        if expansions >= p.bracket_expansions or at_limit:
+            best = lo if f_lo > 0 else hi
             why = "even the lowest" if f_lo > 0 else "even the highest"
-            return BetaSolve(
+            return result(
                 best,
-                run(best).terminal_soc,
-                target,
-                abs(f(best)) <= p.soc_tolerance,
-                len(cache),
                 f"no bracket: {why} beta in [{lo:.4g}, {hi:.4g}] ends at SoC "
-                f"{run(best).terminal_soc:.5f} vs target {target:.5f}",
-                run(best),
+                f"{soc_t(best):.5f} vs target {target:.5f}; beta = {best:.4g}, the end that "
+                "came closest",
+                False,
+                None,
             )
         width = hi - lo
-        b_min, b_max = p.beta_limits
-        if (f_lo > 0 and lo <= b_min) or (f_hi < 0 and hi >= b_max):
-            expansions = p.bracket_expansions  # the bracket may not leave ecms.beta_limits
-            continue
         if f_lo > 0:
+            hi, f_hi = lo, f_lo
             lo = max(lo - width, b_min)
             f_lo = f(lo)
-        if f_hi < 0:
+        else:
+            lo, f_lo = hi, f_hi
             hi = min(hi + width, b_max)
             f_hi = f(hi)
         expansions += 1
-    if f_lo == 0.0:
-        beta = lo
-    elif f_hi == 0.0:
-        beta = hi
-    else:
-        try:
-            beta = float(brentq(f_stop, lo, hi, xtol=p.beta_xtol, maxiter=p.beta_max_iter))
-        except _Done:  # the first evaluated beta within tolerance
-            beta = next(b for b in reversed(list(cache)) if abs(f(b)) <= p.soc_tolerance)
-    # brentq returns a point within xtol of the step: if it is not within tolerance, look at
-    # both sides of the step and take the evaluated point closest to the target
-    if abs(f(beta)) > p.soc_tolerance:
-        f(beta - 2 * p.beta_xtol)
-        f(beta + 2 * p.beta_xtol)
-    near = [b for b in cache if abs(b - beta) <= 4 * p.beta_xtol] or [beta]
-    beta = min(near, key=lambda b: (abs(f(b)), b))
-    # check the chosen run against the full candidate table along its own SoC trajectory; on a
-    # disagreement (never seen so far) recompute it with the validating simulation
-    full, _ = choose_split(pt, cands, run(beta).soc[:-1], beta, dt)
-    if not np.array_equal(full, run(beta).motor_torque):
-        cache[beta] = simulate_fixed_beta(
-            pt, demand, s0, beta, dt=dt, candidates=cands, validate=True, reference=reference
-        )
-    err = f(beta)
-    ok = abs(err) <= p.soc_tolerance
-    reason = (
-        ""
-        if ok
-        else (
-            f"terminal SoC is a step function of beta: closest {run(beta).terminal_soc:.6f} vs "
-            f"target {target:.6f} (tolerance {p.soc_tolerance:g})"
-        )
-    )
-    return BetaSolve(beta, run(beta).terminal_soc, target, ok, len(cache), reason, run(beta))
+    for b, fb in ((lo, f_lo), (hi, f_hi)):
+        if abs(fb) <= p.soc_tolerance:
+            return result(b, "", True, None)
+    # f_lo < 0 < f_hi: false position with a bisection safeguard, keeping the bracket
+    halved = True
+    for _ in range(p.beta_max_iter):
+        if hi - lo <= p.beta_xtol:
+            break
+        width = hi - lo
+        if halved and f_hi != f_lo:
+            x = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+            x = min(max(x, lo + 0.01 * width), hi - 0.01 * width)
+        else:
+            x = 0.5 * (lo + hi)
+        fx = f(x)
+        if abs(fx) <= p.soc_tolerance:
+            return result(x, "", True, None)
+        if fx < 0:
+            lo, f_lo = x, fx
+        else:
+            hi, f_hi = x, fx
+        halved = hi - lo <= 0.5 * width
+    flips, first = _flips(runs(lo), runs(hi))
+    step = BetaStep(lo, hi, soc_t(lo), soc_t(hi), flips, first)
+    best = lo if abs(f_lo) <= abs(f_hi) else hi
+    return result(best, step.describe(target), True, step)
+
+
+def _flips(a: tuple[FixedBetaRun, ...], b: tuple[FixedBetaRun, ...]) -> tuple[int, int]:
+    """Samples whose choice differs between two runs (summed over members), the first one."""
+    count, first = 0, -1
+    for ra, rb in zip(a, b, strict=True):
+        diff = np.flatnonzero(ra.motor_torque != rb.motor_torque)
+        count += int(diff.size)
+        if diff.size and (first < 0 or int(diff[0]) < first):
+            first = int(diff[0])
+    return count, first
+
+
+def _check_exact(
+    pt: PowertrainLike,
+    cands: list[Candidates],
+    runs: tuple[FixedBetaRun, ...],
+    beta: float,
+    dt: float,
+    cost: str,
+) -> None:
+    """The returned runs against the full candidate table along their own SoC trajectory (the
+    per-sample definition); a disagreement is a bug of the vectorised run, never hidden."""
+    for c, r in zip(cands, runs, strict=True):
+        full, _ = choose_split(pt, c, r.soc[:-1], beta, dt, cost)
+        if not np.array_equal(full, r.motor_torque):
+            bad = int(np.flatnonzero(full != r.motor_torque)[0])
+            raise RuntimeError(f"fixed-beta run disagrees with the full table at sample {bad}")
 
 
 def solve_beta_opt(
@@ -176,11 +250,120 @@ def solve_beta_opt(
 class BetaUpdate:
     """One predictive update (eq. 25)."""
 
-    beta: float  # the β applied from now on
+    beta: float  # the β applied from now on (predictive-paper), or β̂ (feedback strategies)
     beta_hat: float  # charge-sustaining β on the prediction (nan if none)
     solved: bool  # β̂ was found within tolerance
     used_prediction: bool  # β derived from this prediction (else previous kept)
-    reason: str  # why the previous β was kept / what went wrong ("" if all fine)
+    reason: str  # what went wrong / which fallback was taken ("" if all fine)
+
+
+def beta_hat_target(soc_now: float, soc_initial: float, target: str) -> float:
+    """End-of-horizon SoC the β̂ solve aims at: the SoC now ("current") or x_1 ("initial")."""
+    if target not in ("current", "initial"):
+        raise ValueError(f"target: must be 'current' or 'initial', got {target!r}")
+    return float(soc_now) if target == "current" else float(soc_initial)
+
+
+def beta_from_cycles(
+    pt: PowertrainLike,
+    cycles: Sequence[DriveCycle],
+    soc_now: float,
+    soc_initial: float,
+    gamma: float,
+    previous_beta_hat: float,
+    *,
+    params: EcmsParams | None = None,
+    target: str = "current",
+    notes: Sequence[str] = (),
+) -> BetaUpdate:
+    """:func:`beta_from_demands` on the shaft demand of ``cycles`` (one prediction or an
+    ensemble of them; one sample period)."""
+    try:
+        dts = {float(c.dt) for c in cycles}
+        if len(dts) != 1:
+            raise ValueError(f"cycles: need one sample period, got {sorted(dts)}")
+        demands = [pt.demand(c.speed, c.accel, c.slope) for c in cycles]
+    except ValueError as exc:
+        return _kept(params, soc_now, soc_initial, gamma, previous_beta_hat, notes, exc)
+    return beta_from_demands(
+        pt,
+        demands,
+        dts.pop(),
+        soc_now,
+        soc_initial,
+        gamma,
+        previous_beta_hat,
+        params=params,
+        target=target,
+        notes=notes,
+    )
+
+
+def beta_from_demands(
+    pt: PowertrainLike,
+    demands: Sequence[ShaftDemand],
+    dt: float,
+    soc_now: float,
+    soc_initial: float,
+    gamma: float,
+    previous_beta_hat: float,
+    *,
+    params: EcmsParams | None = None,
+    target: str = "current",
+    notes: Sequence[str] = (),
+) -> BetaUpdate:
+    """β̂ on ``demands`` (one prediction, an ensemble, or the true future) from ``soc_now``,
+    then β = β̂ + γ (x_1 − x_k) (eq. 25) clipped to ``ecms.beta_limits``.
+
+    Without a bracket β̂ is the limit that came closest (it pulls the SoC toward the target);
+    if the solve cannot run at all (bad demand) the previous β̂ is kept and the reason says so
+    (the γ term and any feedback still pull toward the target).
+    """
+    p = params or load_ecms_params().ecms
+    x_k = scalar("soc_now", soc_now)
+    goal = beta_hat_target(x_k, scalar("soc_initial", soc_initial), target)
+    out = list(notes)
+    try:
+        sol = solve_beta_ensemble(pt, demands, x_k, goal, p, dt)
+    except ValueError as exc:
+        return _kept(p, soc_now, soc_initial, gamma, previous_beta_hat, notes, exc)
+    if not sol.converged:
+        out.append(sol.reason if not sol.bracketed else f"solve inexact: {sol.reason}")
+    return _eq25(p, sol.beta, sol.converged, True, soc_now, soc_initial, gamma, out)
+
+
+def _eq25(
+    p: EcmsParams,
+    beta_hat: float,
+    solved: bool,
+    used: bool,
+    soc_now: float,
+    soc_initial: float,
+    gamma: float,
+    notes: list[str],
+) -> BetaUpdate:
+    beta = beta_hat + float(gamma) * (float(soc_initial) - float(soc_now))
+    lo, hi = p.beta_limits
+    if not lo <= beta <= hi:
+        notes.append(f"eq. 25 gave {beta:.4f}: clipped to [{lo:g}, {hi:g}]")
+        beta = min(max(beta, lo), hi)
+    return BetaUpdate(beta, beta_hat, solved, used, "; ".join(notes))
+
+
+def _kept(
+    params: EcmsParams | None,
+    soc_now: float,
+    soc_initial: float,
+    gamma: float,
+    previous_beta_hat: float,
+    notes: Sequence[str],
+    exc: Exception,
+) -> BetaUpdate:
+    """The update when the solve cannot run: the previous β̂, the reason."""
+    p = params or load_ecms_params().ecms
+    prev = scalar("previous_beta_hat", previous_beta_hat)
+    out = [*notes, f"solve failed: {exc}; previous beta_hat {prev:.4f} kept"]
+    return _eq25(p, prev, False, False, soc_now, soc_initial, gamma, out)
 
 
 def beta_from_prediction(
@@ -199,37 +382,27 @@ def beta_from_prediction(
     """β̂ on the predicted DriveCycle from ``soc_now``, then β = β̂ + γ (x_1 − x_k) (eq. 25).
 
     ``target="current"`` (DESIGN.md): β̂ makes the prediction end at ``soc_now`` (charge
-    sustaining over the horizon). ``target="initial"`` (an alternative measured in
-    docs/results.md): β̂ brings the SoC back to ``soc_initial`` by the end of the horizon.
+    sustaining over the horizon). ``target="initial"``: β̂ brings the SoC back to
+    ``soc_initial`` by the end of the horizon. An invalid prediction is used anyway
+    (``invalid_policy="use"``) or the previous β is kept (``"keep"``, the reason says so).
     """
-    if target not in ("current", "initial"):
-        raise ValueError(f"target: must be 'current' or 'initial', got {target!r}")
+    beta_hat_target(0.0, 0.0, target)  # reject a bad target before anything else
     if invalid_policy not in ("use", "keep"):
         raise ValueError(f"invalid_policy: must be 'use' or 'keep', got {invalid_policy!r}")
     prev = scalar("previous_beta", previous_beta)
-    p = params or load_ecms_params().ecms
-    notes = []
-    if not valid:
-        if invalid_policy == "keep":
-            return BetaUpdate(
-                prev, float("nan"), False, False, "prediction not valid: previous beta kept"
-            )
-        notes.append("prediction not valid: used anyway")
-    demand = pt.demand(predicted.speed, predicted.accel, predicted.slope)
-    try:
-        goal = None if target == "current" else scalar("soc_initial", soc_initial)
-        sol = solve_beta(pt, demand, soc_now, goal, p, predicted.dt)
-    except ValueError as exc:
-        return BetaUpdate(prev, float("nan"), False, False, f"solve failed: {exc}")
-    if not sol.converged and sol.reason.startswith("no bracket"):
+    if not valid and invalid_policy == "keep":
         return BetaUpdate(
-            prev, float("nan"), False, False, f"solve failed: {sol.reason}; previous beta kept"
+            prev, float("nan"), False, False, "prediction not valid: previous beta kept"
         )
-    if not sol.converged:
-        notes.append(f"solve inexact: {sol.reason}")
-    beta = sol.beta + float(gamma) * (scalar("soc_initial", soc_initial) - float(soc_now))
-    lo, hi = p.beta_limits
-    if not lo <= beta <= hi:
-        notes.append(f"eq. 25 gave {beta:.4f}: clipped to [{lo:g}, {hi:g}]")
-        beta = min(max(beta, lo), hi)
-    return BetaUpdate(beta, sol.beta, sol.converged, True, "; ".join(notes))
+    notes = [] if valid else ["prediction not valid: used anyway"]
+    return beta_from_cycles(
+        pt,
+        [predicted],
+        soc_now,
+        soc_initial,
+        gamma,
+        prev,
+        params=params,
+        target=target,
+        notes=notes,
+    )

@@ -14,14 +14,23 @@ single source of the physics).
 
 The choice (eq. 24)
 -------------------
-:func:`choose_index` minimises the Hamiltonian ``H = P_f + β·P_b`` over the feasible candidates:
-``P_f`` the fuel power (fuel rate × LHV, eq. 18), ``P_b`` the battery terminal power for the
-motor (W, + = discharge). Ties go to the first candidate in the order above, so the choice is
-deterministic. If no candidate is feasible (demand beyond engine + motor, battery limits) the
-*best effort* candidate is chosen: no battery/SoC-limit violation first (a torque shortfall is
-preferred to draining or overcharging the pack), then the fewest violated flags, then the
-largest motor torque for traction (it leaves the least to the overloaded engine) or the
-smallest regeneration for braking. Such a sample is a *shortfall* (``feasible`` False).
+:func:`choose_index` minimises the Hamiltonian ``H = P_f + β·P_batt`` over the feasible
+candidates: ``P_f`` the fuel power (fuel rate × LHV, eq. 18) and ``P_batt`` the battery power the
+cost prices (:data:`COSTS`, ``ecms.cost`` in config/ecms.yaml):
+
+* ``electrochemical`` (default): ``V_oc·I``, the battery's chemical power (auxiliary load and
+  I²R included, V_oc at the SoC before the step). Pontryagin's principle gives it: the costate
+  multiplies dSoC/dt = −I/(3600 Q), so the Hamiltonian prices the charge the pack loses, and
+  ``V_oc·I`` converts that charge into watts. The cost depends on the SoC (V_oc and R do).
+* ``terminal``: ``P_b``, the battery terminal power for the motor (W, + = discharge), eq. 24 as
+  the paper prints it. It depends on the SoC only through feasibility.
+
+Ties go to the first candidate in the order above, so the choice is deterministic. If no
+candidate is feasible (demand beyond engine + motor, battery limits) the *best effort* candidate
+is chosen: no battery/SoC-limit violation first (a torque shortfall is preferred to draining or
+overcharging the pack), then the fewest violated flags, then the largest motor torque for
+traction (it leaves the least to the overloaded engine) or the smallest regeneration for
+braking. Such a sample is a *shortfall* (``feasible`` False).
 
 Which violation bits depend on the SoC (:func:`soc_dependent_flags`) tells the fast fixed-β run
 and DP which infeasibilities a single evaluation at one SoC can rule out for good.
@@ -34,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hev_ecms_ros.core.ems.params import COSTS as COSTS
 from hev_ecms_ros.core.powertrain import Powertrain, Violation
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray, flat
@@ -65,6 +75,29 @@ class CandidateTable:
     feasible: BoolArray
     violation: IntArray  # bitmask of powertrain.Violation
     soc_next: FloatArray
+    chemical_power: FloatArray  # W, V_oc·I (aux included, + = discharge)
+
+
+def check_cost(cost: str) -> str:
+    """``cost`` if it names one of :data:`COSTS`, else ValueError."""
+    if cost not in COSTS:
+        raise ValueError(f"cost: must be one of {', '.join(COSTS)}, got {cost!r}")
+    return cost
+
+
+def priced_power(table: CandidateTable, cost: str) -> FloatArray:
+    """The battery power the Hamiltonian prices with β under ``cost`` (W, + = discharge)."""
+    return table.chemical_power if check_cost(cost) == "electrochemical" else table.battery_power
+
+
+def soc_dependent_cost(cost: str) -> bool:
+    """Whether the cost of a candidate depends on the SoC beyond its feasibility."""
+    return check_cost(cost) == "electrochemical"
+
+
+def hamiltonian(table: CandidateTable, beta: FloatArray, cost: str) -> FloatArray:
+    """``P_f + β·P_batt`` of every candidate (β per row, shape (n,))."""
+    return np.asarray(table.fuel_power + beta[:, None] * priced_power(table, cost))
 
 
 def build_candidates(
@@ -106,6 +139,7 @@ def evaluate_table(
         feasible=np.broadcast_to(np.asarray(r.feasible, dtype=np.bool_), shape),
         violation=np.broadcast_to(np.asarray(r.violation), shape),
         soc_next=np.broadcast_to(np.asarray(r.soc_next, dtype=np.float64), shape),
+        chemical_power=np.broadcast_to(np.asarray(r.chemical_power, dtype=np.float64), shape),
     )
 
 
@@ -124,13 +158,15 @@ def choose_index(
     shaft_torque: FloatArray,
     beta: FloatArray,
     battery_flags: int = 0,
+    cost_name: str = "electrochemical",
 ) -> tuple[IntArray, BoolArray]:
     """Column of the chosen candidate per row (eq. 24, best effort) and whether one was feasible.
 
     ``motor_torque`` (n, c) and ``shaft_torque`` (n,) rank the best-effort fallback;
-    ``battery_flags`` are the violation bits that count as battery / SoC-limit violations.
+    ``battery_flags`` are the violation bits that count as battery / SoC-limit violations;
+    ``cost_name`` one of :data:`COSTS`.
     """
-    cost = table.fuel_power + beta[:, None] * table.battery_power
+    cost = hamiltonian(table, beta, cost_name)
     cost = np.where(table.feasible & np.isfinite(cost), cost, np.inf)
     idx = np.argmin(cost, axis=1).astype(np.int64)
     ok = np.isfinite(cost[np.arange(cost.shape[0]), idx])
@@ -151,15 +187,36 @@ def choose_index(
 
 
 def choose_split(
-    pt: PowertrainLike, cands: Candidates, soc: ArrayLike, beta: ArrayLike, dt: float = 1.0
+    pt: PowertrainLike,
+    cands: Candidates,
+    soc: ArrayLike,
+    beta: ArrayLike,
+    dt: float = 1.0,
+    cost: str = "electrochemical",
 ) -> tuple[FloatArray, BoolArray]:
     """Chosen motor torque per sample and whether a feasible split existed (vectorised)."""
+    mt, _, ok = choose_split_next(pt, cands, soc, beta, dt, cost)
+    return mt, ok
+
+
+def choose_split_next(
+    pt: PowertrainLike,
+    cands: Candidates,
+    soc: ArrayLike,
+    beta: ArrayLike,
+    dt: float = 1.0,
+    cost: str = "electrochemical",
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """:func:`choose_split` with the next SoC of each chosen split (the same evaluation)."""
     n = cands.shaft_speed.size
     s = np.broadcast_to(np.asarray(soc, dtype=np.float64), (n,)).copy()
     b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
     table = evaluate_table(pt, cands, s, dt)
-    idx, ok = choose_index(table, cands.motor_torque, cands.shaft_torque, b, battery_flags(pt))
-    return cands.motor_torque[np.arange(n), idx], ok
+    idx, ok = choose_index(
+        table, cands.motor_torque, cands.shaft_torque, b, battery_flags(pt), cost
+    )
+    rows = np.arange(n)
+    return cands.motor_torque[rows, idx], np.asarray(table.soc_next[rows, idx]), ok
 
 
 def soc_dependent_flags(pt: PowertrainLike) -> int:

@@ -1,25 +1,33 @@
-"""Instantaneous ECMS (paper section 4.1, eq. 18-24) and its fixed-β run over a cycle.
+"""Instantaneous ECMS (paper section 4.1, eq. 18-24) and its runs over a cycle.
 
 The split of one sample
 -----------------------
 The paper's Lagrangian (eq. 24), ``L = ∫ P_f dt + β ∫ P_b dt``, is minimised sample by sample:
-:func:`ecms_step` chooses the candidate motor torque (``candidates``) that minimises the
-Hamiltonian ``P_f + β·P_b``. ``P_f`` is eq. 18, ``max(0, c1 + c2·P_ice + c3·P_ice²)``, at the
+:func:`split_sample` chooses the candidate motor torque (``candidates``) that minimises the
+Hamiltonian ``P_f + β·P_batt``. ``P_f`` is eq. 18, ``max(0, c1 + c2·P_ice + c3·P_ice²)``, at the
 engine power ``P_ice = P_r − P_m`` the split leaves (eq. 19-20); eq. 21-22 write the same
 ``P_f`` as a quadratic in ``P_b`` (α1 = c3·η_mb², α2 = −c2·η_mb − 2c3·η_mb·P_r, ...). Here every
 candidate goes through ``Powertrain.evaluate`` instead (the component maps and limits exactly,
-which the closed-form minimum of eq. 21 ignores), and β prices the battery terminal power P_b.
+which the closed-form minimum of eq. 21 ignores). ``P_batt`` is what ``ecms.cost`` prices
+(``candidates.COSTS``): the electrochemical power ``V_oc·I`` (default) or the terminal power
+``P_b`` (eq. 24 as printed). :func:`split_sample` is the whole per-sample step (one vectorised
+evaluation of the sample's candidates); :func:`ecms_step` returns its StepResult.
 
-Fixed β over a cycle
---------------------
-:func:`simulate_fixed_beta` gives the same choices as :func:`ecms_step` called per sample with
-the :class:`~hev_ecms_ros.core.powertrain.plant.Plant` carrying the SoC, but vectorised: the
-choice depends on the SoC only through feasibility, so choices are made for a guessed SoC
-trajectory, the trajectory of those choices is computed (a contraction: the SoC increment
-depends weakly on the SoC), and the two are iterated to a fixed point; the unique sequential
-solution is the only fixed point. If the iteration does not settle it falls back to the
-per-sample loop. :func:`simulate_per_sample` is that loop with β given per sample (the order
-the node graph runs in).
+Runs over a cycle
+-----------------
+:func:`simulate_per_sample` is the definition: sample by sample, β given per sample as a
+function of the sample and the SoC before it (the order the node graph runs in), the SoC carried
+from each chosen candidate's own evaluation (bit-identical to the ``Plant``).
+:func:`simulate_fixed_beta` gives the same choices for β fixed (or given per sample in advance),
+vectorised: choices are made for a guessed SoC trajectory, the trajectory of those choices is
+computed (a contraction: the SoC increment depends weakly on the SoC), the choices are re-made
+along it, and the prefix where both agree is exact (by induction from the known start SoC); the
+next round starts at the first disagreement. With the terminal cost the choice depends on the
+SoC only through feasibility and a ranking made once at a reference SoC is reused
+(:class:`RankedChooser`); with the electrochemical cost it does not (``V_oc(SoC)·I(SoC)``), so
+every round chooses from the full candidate table at the SoC values it is given
+(:class:`TableChooser`), on windows of ``span`` samples so that a disagreement early in the
+cycle does not cost a whole-cycle evaluation.
 """
 
 from __future__ import annotations
@@ -33,18 +41,36 @@ from numpy.typing import ArrayLike
 from hev_ecms_ros.core.ems.candidates import (
     Candidates,
     CandidateTable,
-    battery_flags,
     build_candidates,
-    choose_index,
+    check_cost,
     choose_split,
+    choose_split_next,
     evaluate_table,
+    hamiltonian,
+    soc_dependent_cost,
     soc_dependent_flags,
     soc_window,
 )
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
-from hev_ecms_ros.core.powertrain.plant import Plant
 from hev_ecms_ros.core.powertrain.powertrain import StepResult
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IndexArray, flat, scalar
+
+
+def split_sample(
+    pt: PowertrainLike,
+    cands: Candidates,
+    soc: float,
+    beta: float,
+    dt: float = 1.0,
+    cost: str = "electrochemical",
+) -> tuple[float, float, bool]:
+    """The ECMS step of one sample: (motor torque, next SoC, feasible).
+
+    ``cands`` holds the candidates of that one sample (``Candidates.rows(k, k + 1)``); one
+    vectorised evaluation of them at ``soc`` gives the costs and the chosen split's next SoC.
+    """
+    mt, nxt, ok = choose_split_next(pt, cands, [soc], [beta], dt, cost)
+    return float(mt[0]), float(nxt[0]), bool(ok[0])
 
 
 def ecms_step(
@@ -54,6 +80,7 @@ def ecms_step(
     beta: float,
     n_candidates: int = 61,
     dt: float = 1.0,
+    cost: str = "electrochemical",
 ) -> StepResult:
     """The ECMS split for one sample: the powertrain's StepResult of the chosen motor torque.
 
@@ -65,8 +92,8 @@ def ecms_step(
     s = scalar("soc", soc)
     b = scalar("beta", beta)
     cands = build_candidates(pt, [w], [t], n_candidates)
-    mt, _ = choose_split(pt, cands, [s], [b], dt)
-    return pt.evaluate(w, t, float(mt[0]), s, dt)
+    mt, _, _ = split_sample(pt, cands, s, b, dt, cost)
+    return pt.evaluate(w, t, mt, s, dt)
 
 
 @dataclass(frozen=True)
@@ -77,7 +104,7 @@ class FixedBetaRun:
     soc: FloatArray  # (n + 1,)
     result: StepResult  # arrays (n,) for the chosen splits at soc[:-1]
     shortfall: BoolArray  # (n,) no feasible split existed
-    iterations: int  # fixed-point rounds (0 = sequential fallback)
+    iterations: int  # vectorised rounds (0 = per-sample fallback)
 
     @property
     def terminal_soc(self) -> float:
@@ -153,15 +180,40 @@ def soc_trajectory(
     return soc, 0
 
 
+class TableChooser:
+    """Exact ECMS choice for β given per sample: the full candidate table at the SoC given.
+
+    Valid for every cost (the electrochemical one depends on the SoC through V_oc and R).
+    """
+
+    def __init__(
+        self, pt: PowertrainLike, cands: Candidates, beta: FloatArray, dt: float, cost: str
+    ) -> None:
+        self.pt, self.cands, self.beta, self.dt, self.cost = pt, cands, beta, dt, cost
+
+    def choose(self, start: int, soc: FloatArray) -> FloatArray:
+        """Motor torques for samples start .. start + len(soc) - 1 at those SoC values."""
+        stop = start + soc.size
+        mt, _ = choose_split(
+            self.pt,
+            self.cands.rows(start, stop),
+            soc,
+            self.beta[start:stop],
+            self.dt,
+            self.cost,
+        )
+        return mt
+
+
 class RankedChooser:
-    """Fast exact ECMS choice for fixed β over many samples.
+    """Fast exact ECMS choice for β given per sample when the cost does not depend on the SoC.
 
     The candidates of every sample are ranked once by cost ``P_f + β P_b`` (stable sort: ties
     in candidate order, as ``argmin``), dropping those infeasible for SoC-independent reasons
     (from one evaluation at a reference SoC). For a given SoC only the best-ranked candidates
     are evaluated until a feasible one is found. This equals the full argmin as long as cost and
-    the SoC-independent flags do not depend on the SoC, which :func:`simulate_fixed_beta`
-    verifies against the full table (``validate``).
+    the SoC-independent flags do not depend on the SoC: the terminal cost only (``cost``
+    "electrochemical" is rejected).
     """
 
     def __init__(
@@ -172,15 +224,18 @@ class RankedChooser:
         dt: float,
         reference: CandidateTable | None = None,
         ref_soc: float = 0.7,
+        cost: str = "terminal",
     ) -> None:
-        self.pt, self.cands, self.beta, self.dt = pt, cands, beta, dt
+        if soc_dependent_cost(cost):
+            raise ValueError(f"RankedChooser: the {cost} cost depends on the SoC; use TableChooser")
+        self.pt, self.cands, self.beta, self.dt, self.cost = pt, cands, beta, dt, cost
         n = cands.shaft_speed.size
         table = reference or evaluate_table(pt, cands, np.full(n, ref_soc), dt)
         static_ok = (np.asarray(table.violation, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
-        cost = np.where(static_ok, table.fuel_power + beta[:, None] * table.battery_power, np.inf)
-        cost = np.where(np.isfinite(cost), cost, np.inf)
-        self.order = np.argsort(cost, axis=1, kind="stable")
-        self.sorted_cost = np.take_along_axis(cost, self.order, axis=1)
+        cost_v = np.where(static_ok, hamiltonian(table, beta, cost), np.inf)
+        cost_v = np.where(np.isfinite(cost_v), cost_v, np.inf)
+        self.order = np.argsort(cost_v, axis=1, kind="stable")
+        self.sorted_cost = np.take_along_axis(cost_v, self.order, axis=1)
 
     def choose(self, start: int, soc: FloatArray) -> FloatArray:
         """Motor torques for samples start .. start + len(soc) - 1 at those SoC values."""
@@ -208,7 +263,7 @@ class RankedChooser:
             sub = Candidates(
                 c.shaft_speed[rows[bad]], c.shaft_torque[rows[bad]], c.motor_torque[rows[bad]]
             )
-            mt, _ = choose_split(self.pt, sub, soc[bad], self.beta[rows[bad]], self.dt)
+            mt, _ = choose_split(self.pt, sub, soc[bad], self.beta[rows[bad]], self.dt, self.cost)
             out[bad] = mt
         return out
 
@@ -226,18 +281,23 @@ def simulate_fixed_beta(
     validate: bool = True,
     reference: CandidateTable | None = None,
     guess: FloatArray | None = None,
+    cost: str = "electrochemical",
+    span: int | None = None,
 ) -> FixedBetaRun:
     """ECMS over a whole demand with β fixed (scalar) or given per sample, vectorised.
 
-    Same choices as :func:`ecms_step` per sample with a :class:`Plant` carrying the SoC.
-    Rounds: choose for a guessed SoC, compute that choice's trajectory, re-choose along it; the
-    prefix where both agree is final (its SoC is exact). At the first disagreement (the SoC
-    reached a limit or a current limit) ``burst`` samples are run one by one, then the
-    vectorised rounds resume. ``iterations`` counts the rounds. With ``validate`` the result is
-    checked against the full candidate table at the final SoC trajectory and, should the fast
-    ranking ever disagree, recomputed per sample with the full table.
+    Same choices as :func:`split_sample` per sample with the SoC carried sequentially
+    (:func:`simulate_per_sample` with that β). Rounds: choose for a guessed SoC over the next
+    ``span`` samples, compute that choice's trajectory, re-choose along it; the prefix where
+    both agree is final (its SoC is exact). At a disagreement next to an SoC limit ``burst``
+    samples are run one by one, then the vectorised rounds resume. ``iterations`` counts the
+    rounds. With ``validate`` the result is checked against the full candidate table at the
+    final SoC trajectory and, should it ever disagree, recomputed per sample. ``span``
+    defaults to the whole demand with the ranked chooser (terminal cost) and to 600 samples
+    with the full table (electrochemical cost).
     """
     s0 = scalar("soc0", soc0)
+    check_cost(cost)
     cands = candidates or build_candidates(
         pt, demand.shaft_speed, demand.shaft_torque, n_candidates
     )
@@ -245,7 +305,15 @@ def simulate_fixed_beta(
     b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
     if not np.all(np.isfinite(b)):
         raise ValueError("beta: must be finite")
-    chooser = RankedChooser(pt, cands, b, dt, reference, ref_soc=s0)
+    chooser: TableChooser | RankedChooser
+    if soc_dependent_cost(cost):
+        chooser = TableChooser(pt, cands, b, dt, cost)
+        width = 600 if span is None else int(span)
+    else:
+        chooser = RankedChooser(pt, cands, b, dt, reference, ref_soc=s0, cost=cost)
+        width = n if span is None else int(span)
+    if width < 1:
+        raise ValueError(f"span: must be at least 1 sample, got {span}")
     lo_soc, hi_soc = soc_window(pt)
     mt = np.empty(n)
     soc = np.empty(n + 1)
@@ -254,13 +322,14 @@ def simulate_fixed_beta(
     start, rounds = 0, 0
     while start < n:
         rounds += 1
-        g = guess[start:].copy()
+        stop = min(n, start + width)
+        g = guess[start:stop].copy()
         g[0] = soc[start]
         m1 = chooser.choose(start, g)
         traj, valid = soc_trajectory(
             pt,
-            cands.shaft_speed[start:],
-            cands.shaft_torque[start:],
+            cands.shaft_speed[start:stop],
+            cands.shaft_torque[start:stop],
             m1,
             float(soc[start]),
             dt,
@@ -269,14 +338,15 @@ def simulate_fixed_beta(
         )
         m2 = chooser.choose(start, traj[:valid])
         diff = np.flatnonzero(m2 != m1[:valid])
-        if diff.size == 0 and valid == m1.size:
-            mt[start:] = m1
-            soc[start + 1 :] = traj[1:]
-            break
         first = int(diff[0]) if diff.size else valid
         mt[start : start + first] = m1[:first]
         soc[start + 1 : start + first + 1] = traj[1 : first + 1]
-        guess[start:] = np.clip(traj[:-1], lo_soc, hi_soc)
+        guess[start:stop] = np.clip(traj[:-1], lo_soc, hi_soc)
+        if first == stop - start:  # the whole window agrees: exact, on to the next one
+            start = stop
+            if start < n:  # the old guess shifted to the SoC reached
+                guess[start:] = np.clip(guess[start:] + (soc[start] - guess[start]), lo_soc, hi_soc)
+            continue
         start += first
         near = not lo_soc + margin < soc[start] < hi_soc - margin
         if first > 0 and not near:
@@ -284,56 +354,23 @@ def simulate_fixed_beta(
         # stuck or at a limit: one by one for `burst` samples and while near a limit
         k = start
         while k < n and (k < start + burst or not lo_soc + margin < soc[k] < hi_soc - margin):
-            mt[k], soc[k + 1] = _full_step(pt, cands, k, float(soc[k]), float(b[k]), dt)
+            mt[k], soc[k + 1], _ = split_sample(
+                pt, cands.rows(k, k + 1), float(soc[k]), float(b[k]), dt, cost
+            )
             k += 1
         if k < n:  # the old guess shifted to the SoC reached: increments barely depend on SoC
             guess[k:] = np.clip(guess[k:] + (soc[k] - guess[k]), lo_soc, hi_soc)
         start = k
     if validate:
-        full, _ = choose_split(pt, cands, soc[:n], b, dt)
+        full, _ = choose_split(pt, cands, soc[:n], b, dt, cost)
         if not np.array_equal(full, mt):
-            mt, soc = _per_sample_full(pt, cands, s0, b, dt)
+            mt, _, soc = simulate_per_sample(
+                pt, cands, s0, lambda k, s: float(b[k]), dt=dt, cost=cost, candidates=cands
+            )
             rounds = 0
     res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
     return FixedBetaRun(mt, soc, res, short, rounds)
-
-
-def _full_step(
-    pt: PowertrainLike, cands: Candidates, k: int, soc: float, beta: float, dt: float
-) -> tuple[float, float]:
-    """One sample by the definition: the full candidate row at the actual SoC (one evaluate)."""
-    c = cands.motor_torque.shape[1]
-    r = pt.evaluate(cands.shaft_speed[k], cands.shaft_torque[k], cands.motor_torque[k], soc, dt)
-    row = CandidateTable(  # the (c,) row as a (1, c) table
-        fuel_power=np.broadcast_to(np.asarray(r.fuel_power, dtype=np.float64), (c,))[None, :],
-        battery_power=np.broadcast_to(np.asarray(r.battery_power, dtype=np.float64), (c,))[None, :],
-        feasible=np.broadcast_to(np.asarray(r.feasible, dtype=np.bool_), (c,))[None, :],
-        violation=np.broadcast_to(np.asarray(r.violation, dtype=np.int64), (c,))[None, :],
-        soc_next=np.broadcast_to(np.asarray(r.soc_next, dtype=np.float64), (c,))[None, :],
-    )
-    idx, _ = choose_index(
-        row,
-        cands.motor_torque[k : k + 1],
-        cands.shaft_torque[k : k + 1],
-        np.array([beta]),
-        battery_flags(pt),
-    )
-    j = int(idx[0])
-    return float(cands.motor_torque[k, j]), float(row.soc_next[0, j])
-
-
-def _per_sample_full(
-    pt: PowertrainLike, cands: Candidates, soc0: float, beta: FloatArray, dt: float
-) -> tuple[FloatArray, FloatArray]:
-    """The reference definition: full candidate table per sample, SoC carried sequentially."""
-    n = cands.shaft_speed.size
-    mt = np.empty(n)
-    soc = np.empty(n + 1)
-    soc[0] = soc0
-    for k in range(n):
-        mt[k], soc[k + 1] = _full_step(pt, cands, k, float(soc[k]), float(beta[k]), dt)
-    return mt, soc
 
 
 def simulate_per_sample(
@@ -343,19 +380,24 @@ def simulate_per_sample(
     beta_of: Callable[[int, float], float],
     n_candidates: int = 61,
     dt: float = 1.0,
+    cost: str = "electrochemical",
+    candidates: Candidates | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per-sample ECMS loop (as the node graph runs it): motor torque, β and SoC (n + 1)."""
+    """The definition, sample by sample as the node graph runs it: β = ``beta_of(k, SoC)``
+    for sample k at the SoC before it, then :func:`split_sample`. Returns motor torque, β and
+    SoC (n + 1); each next SoC is the chosen candidate's own (the Plant's arithmetic)."""
+    check_cost(cost)
     w = flat("shaft_speed", demand.shaft_speed)
     t = flat("shaft_torque", demand.shaft_torque)
-    plant = Plant(pt, soc0, dt)
+    cands = candidates or build_candidates(pt, w, t, n_candidates)
     n = w.size
     mt, betas, soc = np.empty(n), np.empty(n), np.empty(n + 1)
-    soc[0] = plant.soc
+    soc[0] = scalar("soc0", soc0)
+    if not 0.0 <= soc[0] <= 1.0:
+        raise ValueError(f"soc0: must be within [0, 1], got {soc[0]}")
     for k in range(n):
-        betas[k] = beta_of(k, plant.soc)
-        cands = build_candidates(pt, w[k : k + 1], t[k : k + 1], n_candidates)
-        m, _ = choose_split(pt, cands, [plant.soc], [betas[k]], dt)
-        mt[k] = m[0]
-        plant.step(w[k], t[k], mt[k])
-        soc[k + 1] = plant.soc
+        betas[k] = beta_of(k, float(soc[k]))
+        mt[k], soc[k + 1], _ = split_sample(
+            pt, cands.rows(k, k + 1), float(soc[k]), float(betas[k]), dt, cost
+        )
     return mt, betas, soc

@@ -1,4 +1,5 @@
-"""Parameters of the energy management (config/ecms.yaml): ECMS, predictive, A-ECMS, DP.
+"""Parameters of the energy management (config/ecms.yaml): ECMS, predictive update, SoC
+feedback, A-ECMS, DP.
 
 ``load_ecms_params()`` validates the file with the shared validators of ``core.config``: unknown
 or missing keys and out-of-range values are rejected with a message naming ``section.key``.
@@ -11,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from hev_ecms_ros.core.config import (
+    check_bool,
     check_choice,
     check_int,
     check_keys,
@@ -20,9 +22,12 @@ from hev_ecms_ros.core.config import (
     load_yaml,
 )
 
+COSTS = ("electrochemical", "terminal")  # what the Hamiltonian prices (candidates.py)
+
 
 @dataclass(frozen=True)
 class EcmsParams:
+    cost: str  # "electrochemical" (V_oc·I) | "terminal" (P_b)
     n_candidates: int
     beta_initial: float
     beta_bracket: tuple[float, float]
@@ -41,14 +46,21 @@ class PredictiveParams:
     prior: str  # "database" | "none"
     base_seed: int
     beta_hat_target: str  # "current" | "initial"
+    ensemble_size: int  # predictive-ensemble: valid predicted candidates per update
+    oracle_diagnostic: bool  # log the oracle β̂ (true next H s) at every update
+
+
+@dataclass(frozen=True)
+class FeedbackParams:
+    """β(t) = β̂ + kp (SoC_ref(t) − SoC(t)), SoC_ref = x_1 − η·½ m v² / (V_oc Q 3600)."""
+
+    kp: float  # β per unit SoC
+    kinetic_recovery: float  # η: share of the kinetic energy expected back in the battery
 
 
 @dataclass(frozen=True)
 class AecmsParams:
     beta0: float
-    kp: float
-    ki: float
-    soc_ref: float
 
 
 @dataclass(frozen=True)
@@ -65,18 +77,21 @@ class DpParams:
 class EnergyManagementParams:
     ecms: EcmsParams
     predictive: PredictiveParams
+    feedback: FeedbackParams
     aecms: AecmsParams
     dp: DpParams
 
 
 def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
     """Validate a mapping shaped like config/ecms.yaml."""
-    check_keys("ecms.yaml", data, {"ecms", "predictive", "aecms", "dp"})
-    e, p, a, d = (check_mapping(name, data[name]) for name in ("ecms", "predictive", "aecms", "dp"))
+    names = ("ecms", "predictive", "feedback", "aecms", "dp")
+    check_keys("ecms.yaml", data, set(names))
+    e, p, f, a, d = (check_mapping(name, data[name]) for name in names)
     check_keys(
         "ecms",
         e,
         {
+            "cost",
             "n_candidates",
             "beta_initial",
             "beta_bracket",
@@ -88,6 +103,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         },
     )
     ecms = EcmsParams(
+        cost=check_choice("ecms", "cost", e["cost"], COSTS),
         n_candidates=check_int("ecms", "n_candidates", e["n_candidates"], 3, 1001),
         beta_initial=check_range("ecms", "beta_initial", e["beta_initial"], 0.0, 100.0),
         beta_bracket=check_pair("ecms", "beta_bracket", e["beta_bracket"], 0.0),
@@ -102,7 +118,16 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
     check_keys(
         "predictive",
         p,
-        {"gamma", "invalid_prediction", "history_factor", "prior", "base_seed", "beta_hat_target"},
+        {
+            "gamma",
+            "invalid_prediction",
+            "history_factor",
+            "prior",
+            "base_seed",
+            "beta_hat_target",
+            "ensemble_size",
+            "oracle_diagnostic",
+        },
     )
     predictive = PredictiveParams(
         gamma=check_range("predictive", "gamma", p["gamma"], -1e4, 1e4),
@@ -117,14 +142,22 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         beta_hat_target=check_choice(
             "predictive", "beta_hat_target", p["beta_hat_target"], ("current", "initial")
         ),
+        ensemble_size=check_int("predictive", "ensemble_size", p["ensemble_size"], 1, 256),
+        oracle_diagnostic=check_bool("predictive", "oracle_diagnostic", p["oracle_diagnostic"]),
     )
-    check_keys("aecms", a, {"beta0", "kp", "ki", "soc_ref"})
-    aecms = AecmsParams(
-        beta0=check_range("aecms", "beta0", a["beta0"], 0.0, 100.0),
-        kp=check_range("aecms", "kp", a["kp"], 0.0, 1e5),
-        ki=check_range("aecms", "ki", a["ki"], 0.0, 1e5),
-        soc_ref=check_range("aecms", "soc_ref", a["soc_ref"], 0.0, 1.0),
+    check_keys("feedback", f, {"kp", "kinetic_recovery"})
+    feedback = FeedbackParams(
+        kp=check_range("feedback", "kp", f["kp"], 0.0, 1e4),
+        kinetic_recovery=check_range(
+            "feedback", "kinetic_recovery", f["kinetic_recovery"], 0.0, 1.0
+        ),
     )
+    check_keys("aecms", a, {"beta0"})
+    aecms = AecmsParams(beta0=check_range("aecms", "beta0", a["beta0"], 0.0, 100.0))
+    if not ecms.beta_limits[0] <= aecms.beta0 <= ecms.beta_limits[1]:
+        raise ValueError(
+            f"aecms.beta0: {aecms.beta0} lies outside ecms.beta_limits {list(ecms.beta_limits)}"
+        )
     check_keys(
         "dp", d, {"soc_min", "soc_max", "soc_step", "n_candidates", "terminal", "penalty_j_per_soc"}
     )
@@ -133,17 +166,26 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
     if not soc_min < soc_max:
         raise ValueError(f"dp.soc_min must be < dp.soc_max, got {soc_min} and {soc_max}")
     soc_step = check_range("dp", "soc_step", d["soc_step"], 0.0, soc_max - soc_min, lo_open=True)
+    n_dp = check_int("dp", "n_candidates", d["n_candidates"], 3, 4001)
+    if (n_dp - 1) % (ecms.n_candidates - 1):
+        raise ValueError(
+            f"dp.n_candidates: {n_dp} torques on the motor limits do not contain the ECMS's "
+            f"{ecms.n_candidates} (need n_dp - 1 a multiple of ecms.n_candidates - 1, e.g. "
+            f"{ecms.n_candidates}): DP must search at least the ECMS's candidates to bound it"
+        )
     dp = DpParams(
         soc_min=soc_min,
         soc_max=soc_max,
         soc_step=soc_step,
-        n_candidates=check_int("dp", "n_candidates", d["n_candidates"], 3, 1001),
+        n_candidates=n_dp,
         terminal=check_choice("dp", "terminal", d["terminal"], ("penalty", "hard")),
         penalty_j_per_soc=check_range(
             "dp", "penalty_j_per_soc", d["penalty_j_per_soc"], 0.0, lo_open=True
         ),
     )
-    return EnergyManagementParams(ecms=ecms, predictive=predictive, aecms=aecms, dp=dp)
+    return EnergyManagementParams(
+        ecms=ecms, predictive=predictive, feedback=feedback, aecms=aecms, dp=dp
+    )
 
 
 def load_ecms_params(path: str | Path | None = None) -> EnergyManagementParams:

@@ -10,8 +10,10 @@ Ordering rule, for sample k (drive time k·dt, drive time counted from the first
 1. if k starts horizon j (``UpdateSchedule.update_index(k) == j``, i.e. k = j·H/dt): the history
    window of the samples *before* k (``OnboardHistory.window(k)``: the last history_factor·H s,
    time column [k·dt − 2H, k·dt) behind the prior) is predicted with seed ``base_seed + j``, and
-   β is updated from the prediction (``OnboardEms.update``, eq. 25);
-2. sample k is split with that β (``OnboardEms.split``, eq. 24) and applied by the plant;
+   β̂ is updated from the prediction (``OnboardEms.update``);
+2. β of sample k follows from β̂ and the SoC before it (``OnboardEms.beta_for``: the SoC
+   feedback of the default ``predictive``; eq. 25's fixed β for ``predictive-paper``), sample k
+   is split with it (``OnboardEms.split``, eq. 24) and applied by the plant;
 3. sample k is appended to the history (``OnboardHistory.append``).
 
 Online, the samples come from GNSS: :class:`StampPairer` pairs the fix and the velocity by
@@ -34,6 +36,7 @@ from hev_ecms_ros.core.onboard.demand import (
     speed_from_velocity,
 )
 from hev_ecms_ros.core.onboard.ems import (
+    ONBOARD_STRATEGIES,
     BetaUpdated,
     EmsEvent,
     EmsSequencer,
@@ -58,6 +61,7 @@ from hev_ecms_ros.core.onboard.schedule import GRID_TOLERANCE, NS, SampleGrid, U
 __all__ = [
     "GRID_TOLERANCE",
     "NS",
+    "ONBOARD_STRATEGIES",
     "BetaUpdated",
     "DemandSample",
     "Drop",

@@ -1,17 +1,20 @@
-"""The energy management of the vehicle: β per update, the split per sample, and the ecms
-node's step that orders demands, predictions and the plant's SoC into those calls."""
+"""The energy management of the vehicle: β̂ per update, β and the split per sample, and the
+ecms node's step that orders demands, predictions and the plant's SoC into those calls."""
 
 from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
-from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_prediction
-from hev_ecms_ros.core.ems.ecms import ecms_step
+from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands, beta_from_prediction
+from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates
+from hev_ecms_ros.core.ems.ecms import split_sample
+from hev_ecms_ros.core.ems.feedback import FeedbackLaw
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
@@ -19,45 +22,129 @@ from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.powertrain.powertrain import StepResult
 from hev_ecms_ros.core.types import scalar
 
+# The update laws the vehicle can run (the onboard strategies), by strategy name:
+# "predictive": β̂ per update from the prediction, β per sample from the SoC feedback;
+# "predictive-paper": eq. 25 as printed, β = β̂ + γ (x_1 − x_k), fixed within the horizon;
+# "aecms": the same feedback as "predictive" around a fixed β̂ = aecms.beta0, no prediction.
+ONBOARD_STRATEGIES = ("predictive", "predictive-paper", "aecms")
+
 
 class OnboardEms:
-    """The predictive ECMS of the vehicle: β from each prediction (eq. 25), the split (eq. 24).
+    """The energy management of the vehicle for one of :data:`ONBOARD_STRATEGIES`.
 
-    ``beta`` starts at ``ecms.beta_initial``. :meth:`update` is called at an update with the SoC
-    before the update sample and the prediction (and the predictor's verdict);
-    :meth:`split` gives the powertrain's step result of the chosen split of one sample.
+    :meth:`update` is called at an update with the SoC before the update sample and the
+    prediction (and the predictor's verdict); :meth:`update_from_demands` does the same with
+    the demands of other cycles (an ensemble of predictions, or the true future: the offline
+    diagnostic strategies). :meth:`beta_for` is β of one sample; :meth:`split` and
+    :meth:`split_row` are the split of one sample with that β (eq. 24).
+
+    ``beta_hat`` starts at ``ecms.beta_initial`` (``aecms.beta0`` for aecms); ``beta`` is the
+    β of the last sample split (for predictive-paper: the β of the horizon).
     """
 
     def __init__(
-        self, pt: PowertrainLike, params: EnergyManagementParams, soc_initial: float, dt: float
+        self,
+        pt: PowertrainLike,
+        params: EnergyManagementParams,
+        soc_initial: float,
+        dt: float,
+        strategy: str = "predictive",
     ) -> None:
+        if strategy not in ONBOARD_STRATEGIES:
+            raise ValueError(
+                f"strategy: the vehicle runs one of {', '.join(ONBOARD_STRATEGIES)}, "
+                f"got {strategy!r}"
+            )
         self.pt = pt
         self.params = params
+        self.strategy = strategy
         self.soc_initial = float(soc_initial)
         self.dt = float(dt)
-        self.beta = float(params.ecms.beta_initial)
-
-    def update(self, soc: float, predicted: DriveCycle, valid: bool) -> BetaUpdate:
-        """β̂ on the prediction, then β = β̂ + γ (x_1 − x_k), with the configured settings."""
-        pp = self.params.predictive
-        up = beta_from_prediction(
-            self.pt,
-            predicted,
-            soc,
-            self.soc_initial,
-            pp.gamma,
-            self.beta,
-            valid=valid,
-            invalid_policy=pp.invalid_prediction,
-            target=pp.beta_hat_target,
-            params=self.params.ecms,
+        e = params.ecms
+        self.beta_hat = float(params.aecms.beta0 if strategy == "aecms" else e.beta_initial)
+        self.beta = self.beta_hat
+        self.law: FeedbackLaw | None = (
+            None
+            if strategy == "predictive-paper"
+            else FeedbackLaw.build(pt, params.feedback, self.soc_initial, e.beta_limits)
         )
-        self.beta = float(up.beta)
+
+    @property
+    def uses_prediction(self) -> bool:
+        return self.strategy != "aecms"
+
+    @property
+    def gamma(self) -> float:
+        """The eq. 25 correction: γ for predictive-paper, 0 where the feedback corrects."""
+        return self.params.predictive.gamma if self.law is None else 0.0
+
+    def _apply(self, up: BetaUpdate) -> BetaUpdate:
+        if self.law is None:
+            self.beta = float(up.beta)
+            if np.isfinite(up.beta_hat):
+                self.beta_hat = float(up.beta_hat)
+        else:  # with γ = 0, up.beta is β̂ clipped to the limits (or the kept β̂)
+            self.beta_hat = float(up.beta)
         return up
 
-    def split(self, demand: ShaftDemand, soc: float) -> StepResult:
-        """The ECMS split of one sample with the current β."""
-        return ecms_step(self.pt, demand, soc, self.beta, self.params.ecms.n_candidates, self.dt)
+    def update(self, soc: float, predicted: DriveCycle, valid: bool) -> BetaUpdate:
+        """β̂ on the prediction (predictive-paper: β = β̂ + γ (x_1 − x_k)), configured settings."""
+        pp = self.params.predictive
+        return self._apply(
+            beta_from_prediction(
+                self.pt,
+                predicted,
+                soc,
+                self.soc_initial,
+                self.gamma,
+                self.beta if self.law is None else self.beta_hat,
+                valid=valid,
+                invalid_policy=pp.invalid_prediction,
+                target=pp.beta_hat_target,
+                params=self.params.ecms,
+            )
+        )
+
+    def update_from_demands(
+        self, soc: float, demands: Sequence[ShaftDemand], notes: Sequence[str] = ()
+    ) -> BetaUpdate:
+        """β̂ on the mean of the fixed-β runs over ``demands`` (each from ``soc``)."""
+        return self._apply(
+            beta_from_demands(
+                self.pt,
+                demands,
+                self.dt,
+                soc,
+                self.soc_initial,
+                self.gamma,
+                self.beta_hat,
+                params=self.params.ecms,
+                target=self.params.predictive.beta_hat_target,
+                notes=notes,
+            )
+        )
+
+    def beta_for(self, soc: float, speed: float) -> float:
+        """β of a sample that starts at ``soc`` with the vehicle at ``speed`` (m/s)."""
+        if self.law is None:
+            return self.beta
+        return self.law.beta(self.beta_hat, soc, speed)
+
+    def split_row(self, cands: Candidates, soc: float, speed: float) -> tuple[float, float, float]:
+        """The split of one sample from its candidates: (motor torque, next SoC, β used)."""
+        beta = self.beta_for(soc, speed)
+        mt, soc_next, _ = split_sample(self.pt, cands, soc, beta, self.dt, self.params.ecms.cost)
+        self.beta = beta
+        return mt, soc_next, beta
+
+    def split(self, demand: ShaftDemand, soc: float, speed: float) -> tuple[StepResult, float]:
+        """The split of one demand sample: its powertrain StepResult and the β used."""
+        w = scalar("demand.shaft_speed", demand.shaft_speed)
+        t = scalar("demand.shaft_torque", demand.shaft_torque)
+        s = scalar("soc", soc)
+        cands = build_candidates(self.pt, [w], [t], self.params.ecms.n_candidates)
+        mt, _, beta = self.split_row(cands, s, scalar("speed", speed))
+        return self.pt.evaluate(w, t, mt, s, self.dt), beta
 
 
 # --- the ecms node's step ---------------------------------------------------------------------
@@ -87,10 +174,12 @@ class BetaUpdated:
 
 @dataclass(frozen=True)
 class Split:
-    """The split of one demand sample; ``feasible`` False: the demand was not fully met."""
+    """The split of one demand sample with the β it used; ``feasible`` False: the demand was
+    not fully met."""
 
     split: TorqueSplit
     feasible: bool
+    beta: float
 
 
 EmsEvent = Rejected | BetaUpdated | Split
@@ -101,9 +190,11 @@ class EmsSequencer:
 
     1. the plant's SoC after sample k − 1 (:meth:`add_soc`; the initial SoC for k = 0): the
        sequencer never computes the plant itself;
-    2. at an update (``schedule.update_index(k)``, when ``predictive``), after β was updated
+    2. at an update (``schedule.update_index(k)``, when ``predictive``), after β̂ was updated
        from the prediction of that update (:meth:`add_prediction`, whose first sample is the
-       update sample), with the predictor's verdict, as the offline run does (``OnboardEms``).
+       update sample), with the predictor's verdict, as the offline run does (``OnboardEms``);
+    3. with β of that sample (``OnboardEms.beta_for``: the SoC feedback around β̂ for the
+       default ``predictive``).
 
     A demand that cannot be split yet waits (at most ``max_buffered``), so β and SoC never
     depend on the order in which the messages arrive. Each ``add_*`` returns what it released.
@@ -118,7 +209,7 @@ class EmsSequencer:
     ) -> None:
         self.ems = ems
         self.schedule = schedule
-        self.predictive = bool(predictive)
+        self.predictive = bool(predictive) and ems.uses_prediction
         self.max_buffered = int(max_buffered)
         self.pending: deque[tuple[int, float, float, float, float]] = deque()
         self.predictions: dict[int, tuple[DriveCycle, bool, int]] = {}  # update j -> ...
@@ -128,17 +219,22 @@ class EmsSequencer:
 
     @classmethod
     def from_config(
-        cls, horizon_s: float, dt: float, predictive: bool = True, max_buffered: int = 100000
+        cls,
+        horizon_s: float,
+        dt: float,
+        predictive: bool = True,
+        max_buffered: int = 100000,
+        strategy: str = "predictive",
     ) -> EmsSequencer:
         """With the vehicle of config/vehicle.yaml, config/ecms.yaml and the initial SoC of
-        config/scenario.yaml."""
+        config/scenario.yaml, running ``strategy`` (one of ``ONBOARD_STRATEGIES``)."""
         from hev_ecms_ros.core.ems.params import load_ecms_params
         from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
         from hev_ecms_ros.core.scenario import load_scenario_config
 
         p = load_ecms_params()
         ems = OnboardEms(
-            Powertrain(load_vehicle_params()), p, load_scenario_config().initial_soc, dt
+            Powertrain(load_vehicle_params()), p, load_scenario_config().initial_soc, dt, strategy
         )
         schedule = UpdateSchedule(horizon_s, dt, p.predictive.base_seed, min_steps=1)
         return cls(ems, schedule, predictive, max_buffered)
@@ -203,7 +299,7 @@ class EmsSequencer:
 
     def _split(self, ns: int, v: float, a: float, th: float, soc: float) -> Split:
         demand = self.ems.pt.demand(v, a, th)
-        r = self.ems.split(demand, soc)
+        r, beta = self.ems.split(demand, soc, v)
         split = TorqueSplit(
             ns,
             scalar("gear", demand.gear),
@@ -212,4 +308,4 @@ class EmsSequencer:
             scalar("engine_torque", r.engine_torque),
             scalar("motor_torque", r.motor_torque),
         )
-        return Split(split, bool(np.asarray(r.feasible).reshape(-1)[0]))
+        return Split(split, bool(np.asarray(r.feasible).reshape(-1)[0]), beta)

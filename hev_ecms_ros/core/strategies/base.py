@@ -31,12 +31,20 @@ class BetaLogEntry:
 
     time: float  # s, the update instant (time of sample k)
     soc: float  # SoC at the update (fraction)
-    beta_hat: float
-    beta: float
+    beta_hat: float  # the update's β̂ (nan: none was computed)
+    beta: float  # the β applied to the update sample
     valid: bool  # the prediction was valid
     reason: str
     prediction: DriveCycle | None = None
     history: DriveCycle | None = None
+    # diagnostic: β̂ of the same solve on the true next H s from the same SoC (nan: not run)
+    beta_hat_oracle: float = float("nan")
+    members: int = 1  # predicted cycles β̂ was solved on (predictive-ensemble: its N)
+
+    @property
+    def beta_hat_error(self) -> float:
+        """β̂ relative to the oracle β̂ (nan without the diagnostic)."""
+        return self.beta_hat / self.beta_hat_oracle - 1.0
 
 
 @dataclass(frozen=True)
@@ -53,6 +61,7 @@ class Problem:
     predictor: PredictorLike | None = None  # None: CyclePredictor() with predictor.yaml
     per_sample: bool = False  # run sample by sample as the node graph does (slow, same result)
     keep_predictions: bool = False  # log the history window and the prediction of each update
+    oracle_diagnostic: bool | None = None  # log the oracle β̂ (None: predictive.oracle_diagnostic)
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,7 @@ class Strategy(ABC):
 
     name: ClassVar[str]
     uses_horizon: ClassVar[bool] = False  # follows the onboard update schedule every H s
+    description: ClassVar[str] = ""  # one line for `--strategy` help and reports
 
     @abstractmethod
     def run(self, problem: Problem) -> StrategyRun:

@@ -12,6 +12,7 @@ class DpStrategy(Strategy):
     """Global optimum of the fuel energy over the known cycle (no β: ``beta`` is nan)."""
 
     name = "dp"
+    description = "dynamic programming: the global optimum with SoC_T = SoC_0 (known cycle)"
 
     def run(self, problem: Problem) -> StrategyRun:
         p = problem.params

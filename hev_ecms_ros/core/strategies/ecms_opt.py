@@ -13,6 +13,7 @@ class EcmsOptStrategy(Strategy):
     """β_opt: the charge-sustaining β of the whole cycle (eq. 23), fixed for every sample."""
 
     name = "ecms-opt"
+    description = "conventional ECMS: beta_opt solved offline on the whole known cycle"
 
     def run(self, problem: Problem) -> StrategyRun:
         pt, p, s0 = problem.powertrain, problem.params, problem.soc_initial
@@ -21,7 +22,7 @@ class EcmsOptStrategy(Strategy):
         log = [BetaLogEntry(float(problem.cycle.time[0]), s0, sol.beta, sol.beta, True, sol.reason)]
         if problem.per_sample:
             mt, _, soc = simulate_per_sample(
-                pt, problem.demand, s0, lambda k, s: sol.beta, p.ecms.n_candidates, dt
+                pt, problem.demand, s0, lambda k, s: sol.beta, p.ecms.n_candidates, dt, p.ecms.cost
             )
         else:
             mt, soc = sol.run.motor_torque, sol.run.soc

@@ -1,4 +1,5 @@
-"""The strategies by name: what ``run_scenario(..., strategy=NAME)`` and sweeps pick from."""
+"""The strategies by name: what ``run_scenario(..., strategy=NAME)``, ``--strategy`` and sweeps
+pick from."""
 
 from __future__ import annotations
 
@@ -6,11 +7,24 @@ from hev_ecms_ros.core.strategies.aecms import AecmsStrategy
 from hev_ecms_ros.core.strategies.base import Strategy
 from hev_ecms_ros.core.strategies.dp import DpStrategy
 from hev_ecms_ros.core.strategies.ecms_opt import EcmsOptStrategy
+from hev_ecms_ros.core.strategies.ensemble import PredictiveEnsembleStrategy
+from hev_ecms_ros.core.strategies.oracle import OracleStrategy
 from hev_ecms_ros.core.strategies.predictive import PredictiveStrategy
+from hev_ecms_ros.core.strategies.predictive_paper import PredictivePaperStrategy
 
 STRATEGIES: dict[str, Strategy] = {
-    s.name: s for s in (EcmsOptStrategy(), PredictiveStrategy(), AecmsStrategy(), DpStrategy())
+    s.name: s
+    for s in (
+        EcmsOptStrategy(),
+        PredictiveStrategy(),
+        PredictivePaperStrategy(),
+        PredictiveEnsembleStrategy(),
+        OracleStrategy(),
+        AecmsStrategy(),
+        DpStrategy(),
+    )
 }
+DEFAULT_STRATEGY = "predictive"
 
 
 def strategy_names() -> tuple[str, ...]:

@@ -38,6 +38,7 @@ class FakeResult:
     motor_power_electric: Any
     battery_power: Any
     battery_current: Any
+    chemical_power: Any
     soc_next: Any
     brake_power: Any
     feasible: Any
@@ -139,6 +140,7 @@ class FakePowertrain:
             p_el,
             pb,
             cur,
+            voc * cur,
             s_next,
             np.maximum(brake, 0.0),
             viol == 0,

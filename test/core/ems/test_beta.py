@@ -33,23 +33,62 @@ def test_larger_beta_gives_higher_terminal_soc(b1, db):
     assert np.sum(hi.result.fuel_rate) >= np.sum(lo.result.fuel_rate) - 1e-12
 
 
-def test_solve_beta_is_charge_sustaining(fake: FakePowertrain, demand: FakeDemand):
-    p = load_ecms_params().ecms
-    sol = solve_beta(fake, demand, 0.70, params=p)
-    assert sol.converged, sol.reason
-    assert abs(sol.terminal_soc - 0.70) <= 1e-4
-    # independent re-run at the returned beta reproduces the terminal SoC
-    again = simulate_fixed_beta(fake, demand, 0.70, sol.beta, n_candidates=p.n_candidates)
-    assert again.terminal_soc == pytest.approx(sol.terminal_soc, abs=1e-12)
-    # a different target is reached as well
-    sol2 = solve_beta(fake, demand, 0.70, target_soc=0.705, params=p)
-    assert sol2.converged and abs(sol2.terminal_soc - 0.705) <= 1e-4 and sol2.beta > sol.beta
+@pytest.mark.parametrize("cost", ["electrochemical", "terminal"])
+def test_solve_beta_is_charge_sustaining_or_stops_on_the_step(
+    fake: FakePowertrain, demand: FakeDemand, cost: str
+):
+    p = replace(load_ecms_params().ecms, cost=cost)
+    betas = []
+    for target in (0.70, 0.705):
+        sol = solve_beta(fake, demand, 0.70, target_soc=target, params=p)
+        # independent re-run at the returned beta reproduces the terminal SoC
+        again = simulate_fixed_beta(
+            fake, demand, 0.70, sol.beta, n_candidates=p.n_candidates, cost=cost
+        )
+        assert again.terminal_soc == pytest.approx(sol.terminal_soc, abs=1e-12)
+        if sol.converged:
+            assert abs(sol.terminal_soc - target) <= 1e-4 and sol.step is None
+        else:
+            # the bracket closed on a step of SoC_T(beta): both sides straddle the target, the
+            # closer side is returned, and the sides are real runs whose choices differ
+            st_ = sol.step
+            assert st_ is not None and "step function" in sol.reason
+            assert st_.beta_high - st_.beta_low <= p.beta_xtol
+            assert st_.soc_low < target < st_.soc_high and st_.flips >= 1
+            closer = min(abs(st_.soc_low - target), abs(st_.soc_high - target))
+            assert abs(sol.terminal_soc - target) == pytest.approx(closer, abs=1e-15)
+            for b, end in ((st_.beta_low, st_.soc_low), (st_.beta_high, st_.soc_high)):
+                run = simulate_fixed_beta(
+                    fake, demand, 0.70, b, n_candidates=p.n_candidates, cost=cost
+                )
+                assert run.terminal_soc == pytest.approx(end, abs=1e-12)
+        betas.append(sol.beta)
+    assert betas[1] > betas[0]  # a higher target needs a dearer battery
 
 
 def test_solve_beta_reports_unreachable_target(fake: FakePowertrain, demand: FakeDemand):
+    """No bracket: the end that came closest is returned (it pulls the SoC toward the target),
+    never a β that moves it away, and the reason says so."""
     p = replace(load_ecms_params().ecms, bracket_expansions=1)
-    sol = solve_beta(fake, demand, 0.70, target_soc=0.99, params=p)
-    assert not sol.converged and "no bracket" in sol.reason
+    high = solve_beta(fake, demand, 0.70, target_soc=0.99, params=p)
+    assert not high.converged and not high.bracketed and "no bracket" in high.reason
+    low = solve_beta(fake, demand, 0.70, target_soc=0.31, params=p)
+    assert not low.converged and not low.bracketed and "no bracket" in low.reason
+    assert low.beta < high.beta and low.terminal_soc < 0.70 < high.terminal_soc
+    # unlimited expansions: the limits themselves
+    wide = replace(p, bracket_expansions=50)
+    assert solve_beta(fake, demand, 0.70, target_soc=0.99, params=wide).beta == p.beta_limits[1]
+    assert solve_beta(fake, demand, 0.70, target_soc=0.31, params=wide).beta == p.beta_limits[0]
+
+
+def test_no_bracket_update_pulls_toward_the_target_instead_of_keeping_beta(fake: FakePowertrain):
+    """An update whose solve finds no bracket uses the closest limit as β̂ (used, not kept)."""
+    p = replace(load_ecms_params().ecms, beta_limits=(1.0, 2.0), beta_bracket=(1.2, 1.4))
+    pred = short_cycle(300)
+    # on this cycle the charge-sustaining β is ~2.4 (test above): β ≤ 2 cannot reach it
+    up = beta_from_prediction(fake, pred, 0.70, 0.70, 0.0, 1.1, params=p)
+    assert up.used_prediction and not up.solved and "no bracket" in up.reason
+    assert up.beta_hat == 2.0 and up.beta == 2.0  # the end that came closest, not 1.1
 
 
 def test_beta_from_prediction_applies_eq25(fake: FakePowertrain):

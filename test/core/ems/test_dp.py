@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hev_ecms_ros.core.ems import (
-    AecmsController,
     DpParams,
+    FeedbackLaw,
     build_candidates,
     load_ecms_params,
     simulate_fixed_beta,
@@ -120,9 +120,9 @@ def test_no_causal_strategy_beats_dp(setup):
         runs[f"beta={beta:.3f}"] = simulate_fixed_beta(
             pt, d, 0.70, beta, n_candidates=p.ecms.n_candidates
         )
-    ctrl = AecmsController(replace(p.aecms, soc_ref=0.70))
+    law = FeedbackLaw(0.70, 20.0, 0.0, *p.ecms.beta_limits)
     mt, _, soc = simulate_per_sample(
-        pt, d, 0.70, lambda k, s: ctrl.beta(s), n_candidates=p.ecms.n_candidates
+        pt, d, 0.70, lambda k, s: law.beta(2.8, s, 0.0), n_candidates=p.ecms.n_candidates
     )
     r = pt.evaluate(d.shaft_speed, d.shaft_torque, mt, soc[:-1])
     runs["aecms"] = type("R", (), {"result": r, "terminal_soc": soc[-1]})()

@@ -212,11 +212,17 @@ def test_gnss_demand_equals_the_batch_observation_of_a_road():
 
 
 # --- the energy management of a sample -------------------------------------------------------
-def test_onboard_ems_applies_the_configured_update_and_carries_beta():
-    pt = FakePowertrain()
+def _fake_params(**feedback):
+    """config/ecms.yaml with the fake powertrain's limits: no kinetic term (no vehicle mass)."""
     p = load_ecms_params()
-    p = replace(p, predictive=replace(p.predictive, gamma=3.0))
-    ems = OnboardEms(pt, p, soc_initial=0.7, dt=1.0)
+    fb = replace(p.feedback, kinetic_recovery=0.0, **feedback)
+    return replace(p, predictive=replace(p.predictive, gamma=3.0), feedback=fb)
+
+
+def test_onboard_ems_paper_law_is_eq25_fixed_in_the_horizon():
+    pt = FakePowertrain()
+    p = _fake_params()
+    ems = OnboardEms(pt, p, soc_initial=0.7, dt=1.0, strategy="predictive-paper")
     assert ems.beta == p.ecms.beta_initial
     pred = short_cycle(120)
     up = ems.update(0.68, pred, True)
@@ -234,13 +240,67 @@ def test_onboard_ems_applies_the_configured_update_and_carries_beta():
     )
     assert up == expect and ems.beta == expect.beta
     assert ems.beta == pytest.approx(expect.beta_hat + 3.0 * (0.7 - 0.68))  # eq. 25
+    # β is the horizon's whatever the SoC and speed of the sample
+    assert ems.beta_for(0.6, 30.0) == ems.beta_for(0.8, 0.0) == expect.beta
     keep = OnboardEms(
-        pt, replace(p, predictive=replace(p.predictive, invalid_prediction="keep")), 0.7, 1.0
+        pt,
+        replace(p, predictive=replace(p.predictive, invalid_prediction="keep")),
+        0.7,
+        1.0,
+        "predictive-paper",
     )
     up = keep.update(0.68, pred, False)
     assert not up.used_prediction and keep.beta == p.ecms.beta_initial
     d = pt.demand(10.0, 0.5, 0.0)
-    r = ems.split(d, 0.68)
-    ref = ecms_step(pt, d, 0.68, ems.beta, p.ecms.n_candidates, 1.0)
+    r, beta = ems.split(d, 0.68, 10.0)
+    ref = ecms_step(pt, d, 0.68, expect.beta, p.ecms.n_candidates, 1.0, p.ecms.cost)
+    assert beta == expect.beta
     assert float(r.motor_torque) == float(ref.motor_torque)
     assert float(r.soc_next) == float(ref.soc_next)
+
+
+def test_onboard_ems_feedback_law_by_hand():
+    """predictive: β̂ from the prediction (no γ), β per sample = β̂ + kp (x_1 − SoC), clipped;
+    aecms: the same law around aecms.beta0."""
+    pt = FakePowertrain()
+    p = _fake_params(kp=15.0)
+    ems = OnboardEms(pt, p, soc_initial=0.7, dt=1.0)
+    pred = short_cycle(120)
+    up = ems.update(0.68, pred, True)
+    expect = beta_from_prediction(
+        pt, pred, 0.68, 0.7, 0.0, p.ecms.beta_initial, valid=True, params=p.ecms,
+        target=p.predictive.beta_hat_target,
+    )  # fmt: skip
+    assert up == expect and ems.beta_hat == expect.beta_hat
+    assert ems.beta_for(0.68, 12.0) == pytest.approx(expect.beta_hat + 15.0 * 0.02, abs=1e-12)
+    assert ems.beta_for(0.72, 0.0) == pytest.approx(expect.beta_hat - 15.0 * 0.02, abs=1e-12)
+    lo, hi = p.ecms.beta_limits
+    assert ems.beta_for(0.0, 0.0) == hi and ems.beta_for(1.0, 0.0) == lo
+    d = pt.demand(10.0, 0.5, 0.0)
+    r, beta = ems.split(d, 0.69, 10.0)
+    assert beta == pytest.approx(expect.beta_hat + 15.0 * 0.01, abs=1e-12) and ems.beta == beta
+    ref = ecms_step(pt, d, 0.69, beta, p.ecms.n_candidates, 1.0, p.ecms.cost)
+    assert float(r.motor_torque) == float(ref.motor_torque)
+    a = OnboardEms(pt, p, soc_initial=0.7, dt=1.0, strategy="aecms")
+    assert not a.uses_prediction and a.beta_hat == p.aecms.beta0
+    assert a.beta_for(0.65, 5.0) == pytest.approx(p.aecms.beta0 + 15.0 * 0.05, abs=1e-12)
+    with pytest.raises(ValueError, match="strategy"):
+        OnboardEms(pt, p, 0.7, 1.0, "dp")
+
+
+def test_feedback_reference_leaves_room_for_the_kinetic_energy():
+    """SoC_ref = x_1 − η·½ m v² / (V_oc(x_1) Q 3600) with the real vehicle, by hand."""
+    from hev_ecms_ros.core.ems import FeedbackLaw
+    from hev_ecms_ros.core.powertrain import Powertrain, battery
+
+    pt = Powertrain()
+    p = load_ecms_params()
+    law = FeedbackLaw.build(pt, replace(p.feedback, kinetic_recovery=0.6), 0.7, (1.0, 6.0))
+    b = pt.params.battery
+    voc = float(battery.open_circuit_voltage(b, 0.7))
+    e_kin = 0.5 * pt.params.body.mass * 20.0**2  # J at 72 km/h
+    expect = 0.7 - 0.6 * e_kin / (voc * b.capacity_ah * 3600.0)
+    assert law.soc_reference(20.0) == pytest.approx(expect, rel=1e-12)
+    assert law.soc_reference(0.0) == 0.7
+    # order of magnitude: ~3.5 pp of a 6 Ah pack at 72 km/h for a 1590 kg car (Table 1)
+    assert 0.02 < 0.7 - expect < 0.05

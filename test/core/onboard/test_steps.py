@@ -5,14 +5,19 @@ of ``core.onboard`` prescribes; message arrival order must not change what a ste
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import pytest
 
 from hev_ecms_ros.core import cycles
-from hev_ecms_ros.core.ems import beta_from_prediction, ecms_step, load_ecms_params
+from hev_ecms_ros.core.ems import (
+    beta_from_prediction,
+    ecms_step,
+    feedback_beta,
+    load_ecms_params,
+)
 from hev_ecms_ros.core.onboard import (
     BetaUpdated,
     DemandSample,
@@ -142,6 +147,7 @@ def test_onboard_predictor_seeds_by_the_window_update():
 def _sequencer(h: float = 2.0) -> tuple[EmsSequencer, Any, Any]:
     pt = FakePowertrain()
     p = load_ecms_params()
+    p = replace(p, feedback=replace(p.feedback, kinetic_recovery=0.0))  # the fake has no mass
     ems = OnboardEms(pt, p, 0.7, 1.0)
     return EmsSequencer(ems, UpdateSchedule(h, 1.0, min_steps=1)), pt, p
 
@@ -157,21 +163,29 @@ def test_ems_sequencer_splits_in_order_whatever_the_arrival_order():
     dem = [(float(road.speed[k]), float(road.accel[k]), float(road.slope[k])) for k in ks]
     socs = [0.69, 0.68, 0.67]  # what a plant reports after samples 0, 1, 2
     preds = [_pred(0.0), _pred(2.0)]
-    # reference: the pieces called directly in the order of the rule
+    # reference: the pieces called directly in the order of the rule (predictive: β̂ without γ,
+    # β per sample = β̂ + kp (x_1 − SoC before the sample))
     _, pt, p = _sequencer()
-    pp = p.predictive
+    pp, fb = p.predictive, p.feedback
     b0 = beta_from_prediction(
-        pt, preds[0], 0.7, 0.7, pp.gamma, p.ecms.beta_initial, valid=True,
+        pt, preds[0], 0.7, 0.7, 0.0, p.ecms.beta_initial, valid=True,
         invalid_policy=pp.invalid_prediction, target=pp.beta_hat_target, params=p.ecms,
     ).beta  # fmt: skip
     b1 = beta_from_prediction(
-        pt, preds[1], socs[1], 0.7, pp.gamma, b0, valid=False,
+        pt, preds[1], socs[1], 0.7, 0.0, b0, valid=False,
         invalid_policy=pp.invalid_prediction, target=pp.beta_hat_target, params=p.ecms,
     ).beta  # fmt: skip
+    lim = p.ecms.beta_limits
+    betas = [
+        feedback_beta(b0, 0.7, dem[0][0], 0.7, fb.kp, 0.0, *lim),
+        feedback_beta(b0, socs[0], dem[1][0], 0.7, fb.kp, 0.0, *lim),
+        feedback_beta(b1, socs[1], dem[2][0], 0.7, fb.kp, 0.0, *lim),
+    ]
+    n_c, cost = p.ecms.n_candidates, p.ecms.cost
     expect = [
-        ecms_step(pt, pt.demand(*dem[0]), 0.7, b0, p.ecms.n_candidates, 1.0),
-        ecms_step(pt, pt.demand(*dem[1]), socs[0], b0, p.ecms.n_candidates, 1.0),
-        ecms_step(pt, pt.demand(*dem[2]), socs[1], b1, p.ecms.n_candidates, 1.0),
+        ecms_step(pt, pt.demand(*dem[0]), 0.7, betas[0], n_c, 1.0, cost),
+        ecms_step(pt, pt.demand(*dem[1]), socs[0], betas[1], n_c, 1.0, cost),
+        ecms_step(pt, pt.demand(*dem[2]), socs[1], betas[2], n_c, 1.0, cost),
     ]
 
     def feed(order: list[tuple[str, int]]) -> list[Any]:
@@ -198,6 +212,7 @@ def test_ems_sequencer_splits_in_order_whatever_the_arrival_order():
         ]
         assert [u.result.beta for u in ups] == [b0, b1]
         splits = [e for e in out if isinstance(e, Split)]
+        assert [e.beta for e in splits] == betas
         for e, r in zip(splits, expect, strict=True):
             assert e.split.motor_torque == float(r.motor_torque)
             assert e.split.engine_torque == float(r.engine_torque)

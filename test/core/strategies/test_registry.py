@@ -1,4 +1,4 @@
-"""The strategies by name: the four of the paper's comparison, each runnable from a Problem."""
+"""The strategies by name, each runnable from a Problem."""
 
 from __future__ import annotations
 
@@ -17,14 +17,35 @@ from hev_ecms_ros.core.strategies import (
 from test.core.ems.fakes import FakePowertrain, short_cycle
 
 
-def test_registry_names_the_four_strategies():
-    assert strategy_names() == ("ecms-opt", "predictive", "aecms", "dp")
+def test_registry_names_the_strategies():
+    assert strategy_names() == (
+        "ecms-opt",
+        "predictive",
+        "predictive-paper",
+        "predictive-ensemble",
+        "oracle",
+        "aecms",
+        "dp",
+    )
     for name in strategy_names():
         s = get_strategy(name)
         assert isinstance(s, Strategy) and s.name == name and STRATEGIES[name] is s
-    assert [n for n in strategy_names() if get_strategy(n).uses_horizon] == ["predictive"]
+        assert s.description
+    assert [n for n in strategy_names() if get_strategy(n).uses_horizon] == [
+        "predictive",
+        "predictive-paper",
+        "predictive-ensemble",
+        "oracle",
+    ]
     with pytest.raises(ValueError, match="strategy: must be one of ecms-opt, predictive"):
         get_strategy("magic")
+
+
+def _fake_params():
+    from dataclasses import replace
+
+    p = load_ecms_params()  # the fake has no vehicle mass: no kinetic term
+    return replace(p, feedback=replace(p.feedback, kinetic_recovery=0.0))
 
 
 @pytest.mark.parametrize("name", ["ecms-opt", "aecms"])
@@ -32,7 +53,7 @@ def test_strategies_run_a_problem_without_the_scenario_layer(name: str):
     """A strategy needs only a Problem: here the hand-checkable stand-in powertrain."""
     pt = FakePowertrain()
     c = short_cycle(200)
-    problem = Problem(pt, c, pt.demand(c.speed, c.accel, c.slope), 0.7, load_ecms_params())
+    problem = Problem(pt, c, pt.demand(c.speed, c.accel, c.slope), 0.7, _fake_params())
     run = get_strategy(name).run(problem)
     assert isinstance(run, StrategyRun)
     assert run.motor_torque.shape == (200,) and run.soc.shape == (201,) and run.beta.shape == (200,)
@@ -44,9 +65,12 @@ def test_strategies_run_a_problem_without_the_scenario_layer(name: str):
     np.testing.assert_allclose(run.soc[1:], r.soc_next, rtol=0, atol=1e-12)
 
 
-def test_predictive_needs_its_schedule():
+@pytest.mark.parametrize(
+    "name", ["predictive", "predictive-paper", "predictive-ensemble", "oracle"]
+)
+def test_predictive_family_needs_its_schedule(name: str):
     pt = FakePowertrain()
     c = short_cycle(50)
-    problem = Problem(pt, c, pt.demand(c.speed, c.accel, c.slope), 0.7, load_ecms_params())
+    problem = Problem(pt, c, pt.demand(c.speed, c.accel, c.slope), 0.7, _fake_params())
     with pytest.raises(ValueError, match="update schedule"):
-        get_strategy("predictive").run(problem)
+        get_strategy(name).run(problem)

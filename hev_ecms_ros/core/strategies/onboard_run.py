@@ -1,0 +1,169 @@
+"""The run of an onboard update law over a cycle, shared by the predictive family and aecms.
+
+Every H s (``UpdateSchedule``) the strategy's β̂ source (a prediction, an ensemble of them, the
+true future, or nothing for aecms) gives β̂ through ``OnboardEms``; every sample gets β from
+``OnboardEms.beta_for`` (the SoC feedback around β̂, or the horizon's β for
+``predictive-paper``) and is split by ``ecms.split_sample``, the calls the node graph makes, in
+the order of ``core.onboard``. With feedback the run is per sample by definition (β depends on
+the SoC of the sample); ``predictive-paper`` keeps β fixed within a horizon and its segments are
+vectorised (``ems.simulate_fixed_beta``, the same choices) unless ``problem.per_sample``.
+
+Every update is logged (``BetaLogEntry``): β̂, the β applied to the update sample, the
+prediction's validity, the reason, and with the oracle diagnostic the β̂ of the same solve on
+the true next H s from the same SoC.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hev_ecms_ros.core.cycles import DriveCycle
+from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands
+from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates
+from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
+from hev_ecms_ros.core.onboard import OnboardEms, OnboardHistory, OnboardPredictor
+from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
+from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, StrategyRun
+
+
+@dataclass(frozen=True)
+class UpdateContext:
+    """What a β̂ source sees at update j (sample k0; the horizon ends before k1)."""
+
+    problem: Problem
+    j: int
+    k0: int
+    k1: int
+    soc: float  # SoC before sample k0
+    history: OnboardHistory
+    ems: OnboardEms
+    schedule: UpdateSchedule
+    predictor: OnboardPredictor  # the problem's predictor (``CyclePredictor()`` by default)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a β̂ source did at an update (``ems`` already holds the new β̂)."""
+
+    update: BetaUpdate | None  # None: no β̂ this time (the previous one is kept)
+    valid: bool
+    reason: str
+    prediction: DriveCycle | None = None
+    history: DriveCycle | None = None
+    members: int = 1
+    beta_hat_oracle: float | None = None  # a source that solved on the true future says so
+
+
+Source = Callable[[UpdateContext], Outcome]
+
+
+def true_future(problem: Problem, k0: int, steps: int) -> Candidates:
+    """The true demand of samples [k0, k0 + steps) (fewer at the end of the cycle)."""
+    d = problem.demand
+    k1 = min(k0 + steps, problem.cycle.n_samples)
+    return Candidates(d.shaft_speed[k0:k1], d.shaft_torque[k0:k1], np.empty((k1 - k0, 0)))
+
+
+def oracle_update(ctx: UpdateContext) -> BetaUpdate:
+    """β̂ of the onboard solve on the true next H s from the SoC now (γ = 0: β̂ itself)."""
+    p = ctx.problem
+    return beta_from_demands(
+        p.powertrain,
+        [true_future(p, ctx.k0, ctx.schedule.steps)],
+        p.cycle.dt,
+        ctx.soc,
+        p.soc_initial,
+        0.0,
+        ctx.ems.beta_hat,
+        params=p.params.ecms,
+        target=p.params.predictive.beta_hat_target,
+    )
+
+
+def run_onboard(problem: Problem, strategy: str, source: Source | None) -> StrategyRun:
+    """Run ``strategy`` (one of ``onboard.ONBOARD_STRATEGIES``) with β̂ from ``source`` every
+    H s (``source`` None: no updates, one segment, as aecms)."""
+    pt, p, c, d = problem.powertrain, problem.params, problem.cycle, problem.demand
+    dt, n, s0 = c.dt, c.n_samples, problem.soc_initial
+    ems = OnboardEms(pt, p, s0, dt, strategy)
+    cands = build_candidates(pt, d.shaft_speed, d.shaft_torque, p.ecms.n_candidates)
+    schedule = problem.schedule
+    if source is not None and schedule is None:
+        raise ValueError(f"{strategy}: the problem has no update schedule")
+    history = (
+        None
+        if schedule is None
+        else OnboardHistory(schedule, p.predictive.history_factor, problem.prior)
+    )
+    segments = [(0, 0, n)] if schedule is None or source is None else schedule.segments(n)
+    diagnose = problem.oracle_diagnostic
+    if diagnose is None:
+        diagnose = p.predictive.oracle_diagnostic
+    predictor = None
+    if source is not None and schedule is not None:
+        from hev_ecms_ros.core.predictor import CyclePredictor
+
+        predictor = OnboardPredictor(
+            problem.predictor or CyclePredictor(), schedule.horizon_s, schedule.base_seed
+        )
+    mt, soc, beta = np.empty(n), np.empty(n + 1), np.empty(n)
+    soc[0] = s0
+    log: list[BetaLogEntry] = []
+    speed, accel = c.speed, c.accel
+    for j, k0, k1 in segments:
+        soc_k = float(soc[k0])
+        if source is None:
+            out = Outcome(None, True, f"fixed beta_hat {ems.beta_hat:g} (no prediction)")
+        else:
+            assert schedule is not None and history is not None and predictor is not None
+            ctx = UpdateContext(problem, j, k0, k1, soc_k, history, ems, schedule, predictor)
+            if history.ready():
+                out = source(ctx)
+            else:
+                out = Outcome(None, False, "not enough history: previous beta_hat kept")
+        oracle = float("nan") if out.beta_hat_oracle is None else out.beta_hat_oracle
+        if diagnose and source is not None and out.beta_hat_oracle is None:
+            oracle = float(oracle_update(ctx).beta_hat)
+        if ems.law is None and not problem.per_sample:
+            seg = cands.rows(k0, k1)
+            run = simulate_fixed_beta(
+                pt, seg, soc_k, ems.beta, dt=dt, candidates=seg, cost=p.ecms.cost
+            )
+            mt[k0:k1] = run.motor_torque
+            soc[k0 + 1 : k1 + 1] = run.soc[1:]
+            beta[k0:k1] = ems.beta
+        else:
+            for k in range(k0, k1):
+                mt[k], soc[k + 1], beta[k] = ems.split_row(
+                    cands.rows(k, k + 1), float(soc[k]), float(speed[k])
+                )
+        log.append(
+            BetaLogEntry(
+                float(c.time[k0]),
+                soc_k,
+                float(out.update.beta_hat) if out.update is not None else float("nan"),
+                float(beta[k0]) if k1 > k0 else ems.beta,
+                out.valid,
+                out.reason,
+                out.prediction if problem.keep_predictions else None,
+                out.history if problem.keep_predictions else None,
+                oracle,
+                out.members,
+            )
+        )
+        if history is not None:
+            for k in range(k0, k1):
+                history.append(k, float(speed[k]), float(accel[k]), float(c.slope[k]))
+    return StrategyRun(mt, soc, beta, log)
+
+
+def predicted_update(ctx: UpdateContext) -> Outcome:
+    """β̂ from the Markov prediction of the history window (``predictive``,
+    ``predictive-paper``)."""
+    window = ctx.history.window(ctx.k0)
+    forecast = ctx.predictor.forecast(window, ctx.j).prediction
+    up = ctx.ems.update(ctx.soc, forecast.cycle, bool(forecast.valid))
+    return Outcome(up, bool(forecast.valid), up.reason, forecast.cycle, window)
