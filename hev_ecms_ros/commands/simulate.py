@@ -1,10 +1,25 @@
-"""`hev-ecms simulate` and `hev-ecms report`."""
+"""`hev-ecms simulate` and `hev-ecms report`.
+
+simulate runs one strategy on scenario N (flat by default, ``--road closed`` for the stress
+case) or on a cycle file (``--cycle FILE``: CSV or GNSS bag, see ``commands.cycle_input``) and
+prints ``key: value`` lines (``terminal_soc_pct``, ``fuel_l_per_100km``, ``compute_time_s``, ...),
+then one line per β update with how its history window was filled (prior + observed seconds).
+"""
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator
 from pathlib import Path
+
+from hev_ecms_ros.commands.cycle_input import FILE_HELP
+from hev_ecms_ros.commands.options import ROAD_HELP, ROADS, add_road_argument
+
+
+def _road(args: argparse.Namespace) -> str:
+    if args.flat and args.road == "closed":
+        raise ValueError("--flat and --road closed exclude each other")
+    return "flat" if args.flat else str(args.road)
 
 
 class StrategyNames:
@@ -24,26 +39,53 @@ class StrategyNames:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from hev_ecms_ros.core.cycles import observed
+    from hev_ecms_ros.commands import cycle_input
+    from hev_ecms_ros.core.ems import load_ecms_params
+    from hev_ecms_ros.core.evaluate import history_fill
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-    from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+    from hev_ecms_ros.core.scenario import prior_history, run_scenario
+    from hev_ecms_ros.core.strategies import get_strategy
 
+    strat = get_strategy(args.strategy)
+    road = _road(args)
+    if args.cycle is not None:
+        if args.road != "flat" or args.flat or args.seed is not None:
+            raise ValueError("--road/--flat/--seed select a scenario's road; a --cycle has its own")
+        case = cycle_input.read_cycle_file(args.cycle)
+    else:
+        case = cycle_input.scenario_input(args.scenario, road, args.seed)
+    cycle = case.cycle
+    if not cycle.distance > 0:
+        raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
     pt = Powertrain(load_vehicle_params())
-    cycle = observed(scenario_cycle(args.scenario, flat=args.flat, seed=args.seed))
-    r = run_scenario(cycle, pt, args.strategy, horizon_s=args.horizon)
-    dp = run_scenario(cycle, pt, "dp") if args.gap_to_dp and args.strategy != "dp" else None
+    r = run_scenario(cycle, pt, strat.name, horizon_s=args.horizon)
+    dp = run_scenario(cycle, pt, "dp") if args.gap_to_dp and strat.name != "dp" else None
     for k, v in r.summary(dp).items():
         print(f"{k}: {v}")
+    print(f"source: {case.source}")
+    print(f"road: {case.road}")
+    print(f"samples: {cycle.n_samples}")
+    print(f"distance_km: {cycle.distance / 1e3}")
+    p = load_ecms_params()
+    if strat.uses_horizon:
+        prior = prior_history(args.horizon, p)
+        what = "none" if prior is None else f"{prior.name} tail, {prior.n_samples * prior.dt:g} s"
+        print(f"history_prior: {what}")
     for e in r.beta_log:
         oracle = (
             f" oracle_beta_hat={e.beta_hat_oracle:.4f}"
             if e.beta_hat_oracle == e.beta_hat_oracle
             else ""
         )
-        print(
+        line = (
             f"update t={e.time:.0f} s soc={100 * e.soc:.3f} % beta_hat={e.beta_hat:.4f} "
             f"beta={e.beta:.4f}{oracle} valid={e.valid} {e.reason}"
         )
+        if strat.uses_horizon:
+            k0 = round((e.time - float(cycle.time[0])) / cycle.dt)
+            prior_s, observed_s = history_fill(k0, args.horizon, cycle.dt, p)
+            line += f" [history {prior_s:g} s prior + {observed_s:g} s observed]"
+        print(line.rstrip())
     return 0
 
 
@@ -57,11 +99,12 @@ def _report(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pt = Powertrain(load_vehicle_params())
+    roads = list(dict.fromkeys([*args.road, *(["flat"] if args.with_flat else [])]))
     summary = ["# hev-ecms report", ""]
     for number in args.scenarios:
-        for flat in (False, True) if args.with_flat else (False,):
-            tag = f"s{number}{'_flat' if flat else ''}"
-            cycle = observed(scenario_cycle(number, flat=flat))
+        for road in roads:
+            tag = f"s{number}{'' if road == 'flat' else '_' + road}"
+            cycle = observed(scenario_cycle(number, road=road))
             results = [run_scenario(cycle, pt, "ecms-opt")]
             for name in args.strategies:
                 if name in ("ecms-opt",):
@@ -104,13 +147,13 @@ def _report(args: argparse.Namespace) -> int:
         summary += [
             "## terminal SoC over fixed beta (scenario 1)",
             "",
-            "| beta | " + " | ".join(["random road", "flat"]) + " |",
+            "| beta | " + " | ".join(["closed road", "flat"]) + " |",
             "|---|---|---|",
         ]
-        for flat in (False, True):
-            cyc = observed(scenario_cycle(1, flat=flat))
+        for road in ("closed", "flat"):
+            cyc = observed(scenario_cycle(1, road=road))
             end, _, _ = report.beta_sensitivity(pt, cyc, 0.70, betas)
-            rows.append(("scenario 1 flat" if flat else "scenario 1 random road", betas, end))
+            rows.append((f"scenario 1 {road}", betas, end))
         for i, b in enumerate(betas):
             summary.append(f"| {b:.3f} | {100 * rows[0][2][i]:.3f} | {100 * rows[1][2][i]:.3f} |")
         summary.append("")
@@ -121,8 +164,12 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("simulate", help="run one strategy on a scenario and print a summary")
-    p.add_argument("--scenario", type=int, choices=(1, 2), default=1)
+    p = sub.add_parser(
+        "simulate", help="run one strategy on a scenario or a cycle file and print a summary"
+    )
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--scenario", type=int, choices=(1, 2), default=1)
+    src.add_argument("--cycle", default=None, metavar="FILE", help=FILE_HELP)
     p.add_argument(
         "--strategy",
         choices=StrategyNames(),
@@ -130,8 +177,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="a registered strategy (core/strategies; default predictive)",
     )
     p.add_argument("--horizon", type=float, default=900.0)
-    p.add_argument("--flat", action="store_true")
-    p.add_argument("--seed", type=int, default=None, help="road seed (default: scenario.yaml)")
+    add_road_argument(p, "flat", "the scenario (default flat)")
+    p.add_argument("--flat", action="store_true", help="the flat road (the default; = --road flat)")
+    p.add_argument(
+        "--seed", type=int, default=None, help="closed-road seed (default: scenario.yaml)"
+    )
     p.add_argument("--gap-to-dp", action="store_true", help="also run DP and print the gap")
     p.set_defaults(func=_run)
     r = sub.add_parser("report", help="all strategies on both scenarios: tables and figures")
@@ -145,6 +195,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="strategies besides ecms-opt (always run: the SoC correction prices with its "
         "beta); those on the update schedule run with H = 900 and 450 s",
     )
-    r.add_argument("--with-flat", action="store_true")
+    r.add_argument(
+        "--road",
+        nargs="+",
+        choices=ROADS,
+        default=["flat"],
+        help=f"road(s) of the scenarios (default flat): {ROAD_HELP}",
+    )
+    r.add_argument(
+        "--with-flat", action="store_true", help="also the flat road (= --road ... flat)"
+    )
     r.add_argument("--no-sensitivity", action="store_true", help="skip the SoC-over-beta scan")
     r.set_defaults(func=_report)
