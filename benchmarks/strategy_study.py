@@ -30,7 +30,7 @@ def _flat(number: int) -> Any:
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.scenario import scenario_cycle
 
-    return observed(scenario_cycle(number, flat=True))
+    return observed(scenario_cycle(number, road="flat"))
 
 
 class Bench:

@@ -1,8 +1,11 @@
-"""The `hev-ecms` command line: the cycle table and clear errors on bad input."""
+"""The `hev-ecms` command line: the cycle table, clear errors on bad input, the simulate
+summary of every strategy."""
 
 from __future__ import annotations
 
+import math
 import re
+from typing import Any
 
 import pytest
 
@@ -50,3 +53,27 @@ def test_unknown_choice_is_rejected_by_the_parser(capsys: pytest.CaptureFixture[
         main(["simulate", "--scenario", "3", "--strategy", "dp"])
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "strategy",
+    ["ecms-opt", "predictive", "predictive-paper", "predictive-ensemble", "oracle", "aecms", "dp"],
+)
+def test_simulate_prints_the_key_value_lines_for_every_strategy(
+    strategy: str, tmp_path: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.strategies import strategy_names
+
+    assert strategy in strategy_names()
+    w = cycles.wltc3b()
+    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:301]))
+    path = tmp_path / "trip.csv"
+    path.write_text("time_s,speed_kmh\n" + rows + "\n", encoding="utf-8")
+    argv = ["simulate", "--cycle", str(path), "--strategy", strategy, "--horizon", "150"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    keys = dict(line.split(": ", 1) for line in out.splitlines() if ": " in line[:40])
+    for k in ("terminal_soc_pct", "fuel_l_per_100km", "compute_time_s"):
+        assert math.isfinite(float(keys[k])), (k, out)
+    assert keys["strategy"] == strategy

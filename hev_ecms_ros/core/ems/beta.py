@@ -264,41 +264,6 @@ def beta_hat_target(soc_now: float, soc_initial: float, target: str) -> float:
     return float(soc_now) if target == "current" else float(soc_initial)
 
 
-def beta_from_cycles(
-    pt: PowertrainLike,
-    cycles: Sequence[DriveCycle],
-    soc_now: float,
-    soc_initial: float,
-    gamma: float,
-    previous_beta_hat: float,
-    *,
-    params: EcmsParams | None = None,
-    target: str = "current",
-    notes: Sequence[str] = (),
-) -> BetaUpdate:
-    """:func:`beta_from_demands` on the shaft demand of ``cycles`` (one prediction or an
-    ensemble of them; one sample period)."""
-    try:
-        dts = {float(c.dt) for c in cycles}
-        if len(dts) != 1:
-            raise ValueError(f"cycles: need one sample period, got {sorted(dts)}")
-        demands = [pt.demand(c.speed, c.accel, c.slope) for c in cycles]
-    except ValueError as exc:
-        return _kept(params, soc_now, soc_initial, gamma, previous_beta_hat, notes, exc)
-    return beta_from_demands(
-        pt,
-        demands,
-        dts.pop(),
-        soc_now,
-        soc_initial,
-        gamma,
-        previous_beta_hat,
-        params=params,
-        target=target,
-        notes=notes,
-    )
-
-
 def beta_from_demands(
     pt: PowertrainLike,
     demands: Sequence[ShaftDemand],
@@ -395,9 +360,14 @@ def beta_from_prediction(
             prev, float("nan"), False, False, "prediction not valid: previous beta kept"
         )
     notes = [] if valid else ["prediction not valid: used anyway"]
-    return beta_from_cycles(
+    try:
+        demand = pt.demand(predicted.speed, predicted.accel, predicted.slope)
+    except ValueError as exc:
+        return _kept(params, soc_now, soc_initial, gamma, prev, notes, exc)
+    return beta_from_demands(
         pt,
-        [predicted],
+        [demand],
+        predicted.dt,
         soc_now,
         soc_initial,
         gamma,

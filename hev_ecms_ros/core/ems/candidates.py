@@ -158,18 +158,19 @@ def choose_index(
     shaft_torque: FloatArray,
     beta: FloatArray,
     battery_flags: int = 0,
-    cost_name: str = "electrochemical",
+    *,
+    cost: str = "electrochemical",
 ) -> tuple[IntArray, BoolArray]:
     """Column of the chosen candidate per row (eq. 24, best effort) and whether one was feasible.
 
     ``motor_torque`` (n, c) and ``shaft_torque`` (n,) rank the best-effort fallback;
     ``battery_flags`` are the violation bits that count as battery / SoC-limit violations;
-    ``cost_name`` one of :data:`COSTS`.
+    ``cost`` one of :data:`COSTS`.
     """
-    cost = hamiltonian(table, beta, cost_name)
-    cost = np.where(table.feasible & np.isfinite(cost), cost, np.inf)
-    idx = np.argmin(cost, axis=1).astype(np.int64)
-    ok = np.isfinite(cost[np.arange(cost.shape[0]), idx])
+    h = hamiltonian(table, beta, cost)
+    h = np.where(table.feasible & np.isfinite(h), h, np.inf)
+    idx = np.argmin(h, axis=1).astype(np.int64)
+    ok = np.isfinite(h[np.arange(h.shape[0]), idx])
     if not np.all(ok):
         rows = np.flatnonzero(~ok)
         vr = np.asarray(table.violation[rows], dtype=np.int64)
@@ -195,28 +196,13 @@ def choose_split(
     cost: str = "electrochemical",
 ) -> tuple[FloatArray, BoolArray]:
     """Chosen motor torque per sample and whether a feasible split existed (vectorised)."""
-    mt, _, ok = choose_split_next(pt, cands, soc, beta, dt, cost)
-    return mt, ok
-
-
-def choose_split_next(
-    pt: PowertrainLike,
-    cands: Candidates,
-    soc: ArrayLike,
-    beta: ArrayLike,
-    dt: float = 1.0,
-    cost: str = "electrochemical",
-) -> tuple[FloatArray, FloatArray, BoolArray]:
-    """:func:`choose_split` with the next SoC of each chosen split (the same evaluation)."""
     n = cands.shaft_speed.size
     s = np.broadcast_to(np.asarray(soc, dtype=np.float64), (n,)).copy()
     b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
     table = evaluate_table(pt, cands, s, dt)
-    idx, ok = choose_index(
-        table, cands.motor_torque, cands.shaft_torque, b, battery_flags(pt), cost
-    )
-    rows = np.arange(n)
-    return cands.motor_torque[rows, idx], np.asarray(table.soc_next[rows, idx]), ok
+    flags = battery_flags(pt)
+    idx, ok = choose_index(table, cands.motor_torque, cands.shaft_torque, b, flags, cost=cost)
+    return cands.motor_torque[np.arange(n), idx], ok
 
 
 def soc_dependent_flags(pt: PowertrainLike) -> int:

@@ -41,10 +41,11 @@ from numpy.typing import ArrayLike
 from hev_ecms_ros.core.ems.candidates import (
     Candidates,
     CandidateTable,
+    battery_flags,
     build_candidates,
     check_cost,
+    choose_index,
     choose_split,
-    choose_split_next,
     evaluate_table,
     hamiltonian,
     soc_dependent_cost,
@@ -57,20 +58,18 @@ from hev_ecms_ros.core.types import BoolArray, FloatArray, IndexArray, flat, sca
 
 
 def split_sample(
-    pt: PowertrainLike,
-    cands: Candidates,
-    soc: float,
-    beta: float,
-    dt: float = 1.0,
-    cost: str = "electrochemical",
+    pt: PowertrainLike, cands: Candidates, soc: float, beta: float, dt: float, cost: str
 ) -> tuple[float, float, bool]:
     """The ECMS step of one sample: (motor torque, next SoC, feasible).
 
     ``cands`` holds the candidates of that one sample (``Candidates.rows(k, k + 1)``); one
     vectorised evaluation of them at ``soc`` gives the costs and the chosen split's next SoC.
     """
-    mt, nxt, ok = choose_split_next(pt, cands, [soc], [beta], dt, cost)
-    return float(mt[0]), float(nxt[0]), bool(ok[0])
+    table = evaluate_table(pt, cands, np.array([soc]), dt)
+    b, flags = np.array([beta]), battery_flags(pt)
+    idx, ok = choose_index(table, cands.motor_torque, cands.shaft_torque, b, flags, cost=cost)
+    j = int(idx[0])
+    return float(cands.motor_torque[0, j]), float(table.soc_next[0, j]), bool(ok[0])
 
 
 def ecms_step(

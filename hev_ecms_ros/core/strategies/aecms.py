@@ -3,15 +3,15 @@ around a fixed β₀ (``aecms.beta0``), without prediction."""
 
 from __future__ import annotations
 
-from hev_ecms_ros.core.strategies.base import Problem, Strategy, StrategyRun
-from hev_ecms_ros.core.strategies.onboard_run import run_onboard
+from hev_ecms_ros.core.strategies.onboard_run import OnboardStrategy, Source
 
 
-class AecmsStrategy(Strategy):
+class AecmsStrategy(OnboardStrategy):
     """β(t) = β₀ + k_p (SoC_ref(t) − SoC(t)), clipped to ``ecms.beta_limits``."""
 
     name = "aecms"
+    law = "aecms"
     description = "the same SoC feedback around a fixed beta0, no prediction"
 
-    def run(self, problem: Problem) -> StrategyRun:
-        return run_onboard(problem, self.name, None)
+    def beta_hat_source(self) -> Source | None:
+        return None

@@ -12,8 +12,12 @@ N = ``predictive.ensemble_size``.
 from __future__ import annotations
 
 from hev_ecms_ros.core.predictor import Prediction
-from hev_ecms_ros.core.strategies.base import Problem, Strategy, StrategyRun
-from hev_ecms_ros.core.strategies.onboard_run import Outcome, UpdateContext, run_onboard
+from hev_ecms_ros.core.strategies.onboard_run import (
+    OnboardStrategy,
+    Outcome,
+    Source,
+    UpdateContext,
+)
 
 ENSEMBLE_SEED_STRIDE = 100000  # > any update index: members never reuse another update's seed
 
@@ -48,12 +52,12 @@ def _ensemble_update(ctx: UpdateContext) -> Outcome:
     return Outcome(up, bool(valid[0].valid), up.reason, valid[0].cycle, window, len(valid))
 
 
-class PredictiveEnsembleStrategy(Strategy):
+class PredictiveEnsembleStrategy(OnboardStrategy):
     """β̂ from N valid predicted cycles per update, plus SoC feedback per sample."""
 
     name = "predictive-ensemble"
     uses_horizon = True
     description = "beta_hat from N valid predictions (mean terminal SoC) + SoC feedback"
 
-    def run(self, problem: Problem) -> StrategyRun:
-        return run_onboard(problem, "predictive", _ensemble_update)
+    def beta_hat_source(self) -> Source | None:
+        return _ensemble_update

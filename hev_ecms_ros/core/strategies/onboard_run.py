@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates
 from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
 from hev_ecms_ros.core.onboard import OnboardEms, OnboardHistory, OnboardPredictor
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
-from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, StrategyRun
+from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, Strategy, StrategyRun
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,20 @@ class Outcome:
 
 
 Source = Callable[[UpdateContext], Outcome]
+
+
+class OnboardStrategy(Strategy):
+    """A strategy that is an onboard update law (``law``, one of ``ONBOARD_STRATEGIES``) with β̂
+    from :meth:`beta_hat_source` every H s."""
+
+    law: ClassVar[str] = "predictive"
+
+    def beta_hat_source(self) -> Source | None:
+        """Where β̂ comes from at an update (None: no updates, one segment)."""
+        return predicted_update
+
+    def run(self, problem: Problem) -> StrategyRun:
+        return run_onboard(problem, self.law, self.beta_hat_source())
 
 
 def true_future(problem: Problem, k0: int, steps: int) -> Candidates:

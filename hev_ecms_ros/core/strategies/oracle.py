@@ -7,11 +7,11 @@ logs.
 
 from __future__ import annotations
 
-from hev_ecms_ros.core.strategies.base import Problem, Strategy, StrategyRun
 from hev_ecms_ros.core.strategies.onboard_run import (
+    OnboardStrategy,
     Outcome,
+    Source,
     UpdateContext,
-    run_onboard,
     true_future,
 )
 
@@ -22,12 +22,12 @@ def _true_future_update(ctx: UpdateContext) -> Outcome:
     return Outcome(up, True, up.reason, beta_hat_oracle=float(up.beta_hat))
 
 
-class OracleStrategy(Strategy):
+class OracleStrategy(OnboardStrategy):
     """β̂ on the true next H s from the SoC at the update, plus SoC feedback (diagnostic)."""
 
     name = "oracle"
     uses_horizon = True
     description = "diagnostic bound: beta_hat from the TRUE next H s + the same feedback"
 
-    def run(self, problem: Problem) -> StrategyRun:
-        return run_onboard(problem, "predictive", _true_future_update)
+    def beta_hat_source(self) -> Source | None:
+        return _true_future_update

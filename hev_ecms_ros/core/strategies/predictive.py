@@ -9,16 +9,12 @@ the calls the ecms node makes.
 
 from __future__ import annotations
 
-from hev_ecms_ros.core.strategies.base import Problem, Strategy, StrategyRun
-from hev_ecms_ros.core.strategies.onboard_run import predicted_update, run_onboard
+from hev_ecms_ros.core.strategies.onboard_run import OnboardStrategy
 
 
-class PredictiveStrategy(Strategy):
+class PredictiveStrategy(OnboardStrategy):
     """β̂ from a forecast of the next H s, plus SoC feedback per sample."""
 
     name = "predictive"
     uses_horizon = True
     description = "beta_hat from the Markov prediction every H s + SoC feedback (default)"
-
-    def run(self, problem: Problem) -> StrategyRun:
-        return run_onboard(problem, self.name, predicted_update)

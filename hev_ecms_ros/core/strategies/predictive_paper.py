@@ -8,16 +8,13 @@ choices as the per-sample split) unless ``problem.per_sample``.
 
 from __future__ import annotations
 
-from hev_ecms_ros.core.strategies.base import Problem, Strategy, StrategyRun
-from hev_ecms_ros.core.strategies.onboard_run import predicted_update, run_onboard
+from hev_ecms_ros.core.strategies.onboard_run import OnboardStrategy
 
 
-class PredictivePaperStrategy(Strategy):
+class PredictivePaperStrategy(OnboardStrategy):
     """β updated every H s from a forecast of the next H s (eq. 25), fixed in between."""
 
     name = "predictive-paper"
+    law = "predictive-paper"
     uses_horizon = True
     description = "eq. 25 as printed: beta = beta_hat + gamma (x1 - xk), fixed in the horizon"
-
-    def run(self, problem: Problem) -> StrategyRun:
-        return run_onboard(problem, self.name, predicted_update)
