@@ -1,4 +1,5 @@
-"""A text summary of a bag in the layout of ``ros2 bag info``."""
+"""A text summary of a bag in the layout of ``ros2 bag info``; a bag that was not closed (see
+``BagReader.problems``) gets ``Status:`` lines saying so and how to repair it."""
 
 from __future__ import annotations
 
@@ -22,6 +23,12 @@ def info_text(reader: BagReader) -> str:
         f"End:               {_fmt_ns(reader.end_ns)} (ns {reader.end_ns})",
         f"Messages:          {reader.message_count}",
     ]
+    problems = reader.problems()
+    for k, line in enumerate(problems):
+        lines.append(f"{'Status:            ' if k == 0 else ' ' * 19}{line}")
+    if problems:
+        bag_dir = reader.path if reader.path.is_dir() else reader.path.parent
+        lines.append(f"{' ' * 19}`hev-ecms bag-repair {bag_dir}` rewrites it")
     first = True
     for t in reader.topics.values():
         label = "Topic information: " if first else "                   "

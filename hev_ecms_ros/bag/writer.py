@@ -4,6 +4,12 @@
 and ``topic_type_hash``, a ``rosbag2`` metadata record holding the serialized metadata, and
 ``metadata.yaml`` version 9 next to it (``ros_distro: jazzy``). Nothing depends on the wall
 clock: the same messages give the same bytes.
+
+Crash safety: the MCAP header is on disk when the writer is created; :meth:`BagWriter.flush`
+writes the chunk in progress (with the schemas and channels registered in it) and flushes the
+file, so a process killed afterwards leaves a file whose messages up to that flush are
+readable (``BagReader`` reads such an unfinished file; ``hev-ecms bag-repair`` completes it).
+The recorder calls it on a wall-clock timer.
 """
 
 from __future__ import annotations
@@ -47,6 +53,8 @@ class BagWriter:
         compression: str = "zstd",
         chunk_size: int = 1024 * 1024,
         overwrite: bool = False,
+        file_name: str | None = None,
+        custom_data: dict[str, str] | None = None,
     ) -> None:
         from mcap.writer import CompressionType, Writer
 
@@ -61,7 +69,8 @@ class BagWriter:
                     old.unlink()
         self.path.mkdir(parents=True, exist_ok=True)
         stem = storage_name or self.path.name
-        self.file_name = f"{stem}_0.mcap"
+        self.file_name = file_name or f"{stem}_0.mcap"
+        self.custom_data = dict(custom_data) if custom_data else None
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": None}
         if compression not in kinds:
             raise ValueError(
@@ -76,6 +85,7 @@ class BagWriter:
             use_chunking=True,
         )
         self._writer.start(profile="ros2", library=LIBRARY)
+        self._stream.flush()  # the header on disk: never a 0-byte file
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, TopicInfo]] = {}
         self._counts: dict[str, int] = {}
@@ -97,8 +107,11 @@ class BagWriter:
         qos: Sequence[dict[str, Any]] | None = None,
         *,
         definition: str | None = None,
+        type_description_hash: str | None = None,
     ) -> None:
-        """Register a topic (once). ``qos`` defaults to reliable/volatile keep_last 10."""
+        """Register a topic (once). ``qos`` defaults to reliable/volatile keep_last 10;
+        ``definition`` (ros2msg text) and ``type_description_hash`` default to the installed
+        interface's (no hash when only the definition is given)."""
         if self._closed:
             raise ValueError(f"bag {self.path} is closed")
         if name in self._channels:
@@ -113,7 +126,10 @@ class BagWriter:
                 name=full, encoding="ros2msg", data=text.encode("utf-8")
             )
         profiles = list(qos) if qos is not None else [qos_dict()]
-        thash = type_hash(full) if definition is None else ""
+        if type_description_hash is not None:
+            thash = type_description_hash
+        else:
+            thash = type_hash(full) if definition is None else ""
         channel_id = self._writer.register_channel(
             topic=name,
             message_encoding="cdr",
@@ -125,10 +141,19 @@ class BagWriter:
         self._counts[name] = 0
         self._seq[name] = 0
 
+    def has_topic(self, name: str) -> bool:
+        return name in self._channels
+
     def write(
-        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+        self,
+        topic: str,
+        data: bytes,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int | None = None,
     ) -> None:
-        """Append one serialized (CDR) message of a registered topic."""
+        """Append one serialized (CDR) message of a registered topic; ``sequence`` defaults to
+        the topic's message count so far."""
         if self._closed:
             raise ValueError(f"bag {self.path} is closed")
         if topic not in self._channels:
@@ -142,7 +167,7 @@ class BagWriter:
             log_time=int(log_time_ns),
             data=bytes(data),
             publish_time=int(pub),
-            sequence=self._seq[topic],
+            sequence=self._seq[topic] if sequence is None else int(sequence),
         )
         self._seq[topic] += 1
         self._counts[topic] += 1
@@ -170,7 +195,16 @@ class BagWriter:
             replace(info, message_count=self._counts[name])
             for name, (_, info) in self._channels.items()
         ]
-        return bagfile_information(written, self.file_name, start, duration)
+        info = bagfile_information(written, self.file_name, start, duration)
+        if self.custom_data:
+            info[INFORMATION_KEY]["custom_data"] = dict(self.custom_data)
+        return info
+
+    def flush(self) -> None:
+        """Write the chunk in progress and flush the file (no fsync: this protects against a
+        process crash, not a power loss). Cheap when nothing was written since the last call."""
+        if not self._closed:
+            self._writer.flush()
 
     def close(self) -> None:
         """Finish the MCAP file (summary, indexes) and write metadata.yaml. Idempotent."""

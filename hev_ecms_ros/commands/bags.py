@@ -1,9 +1,12 @@
-"""`hev-ecms make-bags` and `hev-ecms bag-info`.
+"""`hev-ecms make-bags`, `hev-ecms bag-info` and `hev-ecms bag-repair`.
 
 make-bags writes one GNSS rosbag2 directory per cycle into ``--out`` (default ``bags/``):
 ``wltp3`` (WLTC class 3b), ``nedc``, ``jn1015`` and ``scenario1``, ``scenario2``
 (:mod:`hev_ecms_ros.bag.gnss` says what they hold); bag-info prints a bag's topics, types,
-counts and duration in the layout of ``ros2 bag info``.
+counts and duration in the layout of ``ros2 bag info`` (and says when the bag was not closed);
+bag-repair completes a bag whose recorder was killed (:mod:`hev_ecms_ros.bag.repair`: in place,
+the original kept as ``.orig``, or into ``--out``; exit 0 also when there is nothing to repair,
+2 with one error line when the path is not a bag it can repair).
 """
 
 from __future__ import annotations
@@ -35,6 +38,13 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bag_repair(args: argparse.Namespace) -> int:
+    from hev_ecms_ros.bag.repair import repair_bag
+
+    print(repair_bag(args.path, args.out).text())
+    return 0
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "make-bags", help="write the GNSS rosbag2 bags of the cycles and scenarios"
@@ -45,3 +55,13 @@ def register(subparsers: Any) -> None:
     q = subparsers.add_parser("bag-info", help="topics, types, counts, duration of a bag")
     q.add_argument("path", help="rosbag2 directory or .mcap file")
     q.set_defaults(func=_cmd_bag_info)
+    r = subparsers.add_parser(
+        "bag-repair",
+        help="complete a bag whose recorder was killed (summary, metadata.yaml)",
+        description="Rewrite an unfinished rosbag2 MCAP bag (no summary: its writer was killed) "
+        "with every complete message, its summary and metadata.yaml, so that rosbags and ros2 "
+        "bag read it. In place the original file is kept as <name>.mcap.orig.",
+    )
+    r.add_argument("path", help="rosbag2 directory")
+    r.add_argument("--out", help="write the repaired bag to this new directory instead")
+    r.set_defaults(func=_cmd_bag_repair)

@@ -1,0 +1,191 @@
+"""``hev-ecms bag-repair``: complete a rosbag2 MCAP bag whose writer was killed.
+
+A recorder killed with SIGKILL (or a power cut after the last flush) leaves ``<name>_0.mcap``
+without its summary and footer, usually ending in a cut chunk, and no ``metadata.yaml``:
+hev_ecms_ros.bag.reader reads it, the ``rosbags`` library and ``ros2 bag`` refuse it. The repair
+reads every complete record from the start (:func:`hev_ecms_ros.bag.reader.read_unfinished`)
+and writes them again with hev_ecms_ros.bag.writer: the same schemas (definition text), channels
+(``offered_qos_profiles`` and ``topic_type_hash`` kept), messages in log-time order with their
+log time, publish time and sequence, then the summary, the ``rosbag2`` metadata record and
+``metadata.yaml`` version 9 (message counts, start, duration; ``custom_data`` says what was
+repaired and where the read stopped).
+
+The original is kept. In place (the default) the repaired file takes the original's name and
+the original is renamed ``<name>_0.mcap.orig`` (a stale ``metadata.yaml`` becomes
+``metadata.yaml.orig``); with ``out`` the repaired bag is written to a new directory and the
+original bag is left untouched. A bag whose file is complete but has no ``metadata.yaml`` gets
+only the metadata file. A complete bag, a directory without an MCAP file, a file that is not
+MCAP, an empty file and split bags (more than one file) are refused with a message.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hev_ecms_ros.bag.metadata import dump_yaml, parse_qos, read_metadata
+from hev_ecms_ros.bag.reader import BagReader, UnfinishedFile, ends_with_magic, read_unfinished
+from hev_ecms_ros.bag.writer import BagWriter
+
+ORIG_SUFFIX = ".orig"
+TMP_DIR = ".bag-repair.tmp"
+REPAIRED_BY = "hev-ecms bag-repair"
+
+
+@dataclass(frozen=True)
+class RepairResult:
+    """What :func:`repair_bag` did: ``action`` is ``"none"`` (the bag is complete),
+    ``"metadata"`` (metadata.yaml rebuilt) or ``"rewritten"`` (the MCAP file rewritten)."""
+
+    action: str
+    bag: Path  # the repaired (or untouched) bag directory
+    message_count: int
+    counts: dict[str, int] = field(default_factory=dict)
+    stop: str = ""  # where the read of the unfinished file stopped
+    kept: tuple[Path, ...] = ()  # the originals kept (renamed) in place
+
+    def text(self) -> str:
+        if self.action == "none":
+            return (
+                f"{self.bag}: complete ({self.message_count} messages, summary and metadata.yaml "
+                "present): nothing to repair"
+            )
+        lines = [
+            f"{self.bag}: {'metadata.yaml rebuilt' if self.action == 'metadata' else 'repaired'}: "
+            f"{self.message_count} messages in {len(self.counts)} topics"
+        ]
+        if self.stop:
+            lines.append(f"  the unfinished file was read up to: {self.stop}")
+        lines += [f"  {name}: {n}" for name, n in sorted(self.counts.items())]
+        lines += [f"  original kept as {p}" for p in self.kept]
+        return "\n".join(lines)
+
+
+def _bag_file(bag: Path) -> Path:
+    if not bag.exists():
+        raise FileNotFoundError(f"bag not found: {bag}")
+    if not bag.is_dir():
+        raise ValueError(f"{bag}: not a bag directory (bag-repair takes the rosbag2 directory)")
+    files = sorted(bag.glob("*.mcap"))
+    meta = bag / "metadata.yaml"
+    if meta.is_file():
+        try:
+            listed = read_metadata(meta).get("relative_file_paths", [])
+        except ValueError:
+            listed = []
+        files = sorted({*files, *(bag / str(p) for p in listed if (bag / str(p)).is_file())})
+    if not files:
+        what = (
+            "SQLite3 (.db3) bags are not supported" if list(bag.glob("*.db3")) else "no .mcap file"
+        )
+        raise ValueError(f"{bag}: not a bag: {what}")
+    if len(files) > 1:
+        raise ValueError(
+            f"{bag}: {len(files)} .mcap files (a split bag): bag-repair handles one-file bags only"
+        )
+    return files[0]
+
+
+def repair_bag(bag: str | Path, out: str | Path | None = None) -> RepairResult:
+    """Repair the one-file MCAP bag ``bag`` in place, or into the new directory ``out``."""
+    bag = Path(bag)
+    f = _bag_file(bag)
+    out_dir = None if out is None else Path(out)
+    if out_dir is not None and out_dir.exists():
+        raise ValueError(f"--out {out_dir} already exists")
+    if ends_with_magic(f):
+        reader = BagReader(bag)
+        if reader.unfinished:
+            raise ValueError(f"{bag}: {reader.problems()[0]}")  # footer magic, no summary
+        counts = {t.name: t.message_count for t in reader.topics.values()}
+        if reader.metadata is not None:
+            return RepairResult("none", bag, reader.message_count, counts)
+        return _rebuild_metadata(reader, f, out_dir, counts)
+    u = read_unfinished(f, keep=True)
+    if u.profile is None:
+        raise ValueError(f"{f}: the MCAP header is cut: nothing to salvage")
+    return _rewrite(bag, f, u, out_dir)
+
+
+def _rebuild_metadata(
+    reader: BagReader, f: Path, out_dir: Path | None, counts: dict[str, int]
+) -> RepairResult:
+    """A complete MCAP file without metadata.yaml: write the metadata (``ros2 bag reindex``)."""
+    from hev_ecms_ros.bag.metadata import bagfile_information
+
+    target = reader.path
+    if out_dir is not None:
+        out_dir.mkdir(parents=True)
+        shutil.copy2(f, out_dir / f.name)
+        target = out_dir
+    info = bagfile_information(
+        list(reader.topics.values()), f.name, reader.start_ns, reader.duration_ns
+    )
+    (target / "metadata.yaml").write_text(dump_yaml(info), encoding="utf-8")
+    check = BagReader(target)
+    _verify(check, reader.message_count)
+    return RepairResult("metadata", target, check.message_count, counts)
+
+
+def _rewrite(bag: Path, f: Path, u: UnfinishedFile, out_dir: Path | None) -> RepairResult:
+    for ch in u.channels.values():
+        schema = u.schemas.get(ch.schema_id)
+        if ch.message_encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
+            raise ValueError(
+                f"{f}: topic {ch.topic} is not cdr with a ros2msg schema: not a rosbag2 MCAP"
+            )
+    kept: list[Path] = []
+    in_place = out_dir is None
+    if in_place:
+        for old in (f, bag / "metadata.yaml"):
+            orig = old.with_name(old.name + ORIG_SUFFIX)
+            if old.exists() and orig.exists():
+                raise ValueError(
+                    f"{orig} exists: move it away first (an earlier repair's original)"
+                )
+        target = bag / TMP_DIR
+        if target.exists():
+            raise ValueError(f"{target} exists (an interrupted repair?): remove it first")
+    else:
+        assert out_dir is not None
+        target = out_dir
+    custom = {"repaired_by": REPAIRED_BY, "repaired_from": f.name, "read_stopped_at": u.stop}
+    with BagWriter(target, file_name=f.name if in_place else None, custom_data=custom) as w:
+        for ch in sorted(u.channels.values(), key=lambda c: c.id):
+            schema = u.schemas[ch.schema_id]
+            w.add_topic(
+                ch.topic,
+                schema.name,
+                parse_qos(ch.metadata.get("offered_qos_profiles")),
+                definition=schema.data.decode("utf-8"),
+                type_description_hash=ch.metadata.get("topic_type_hash", ""),
+            )
+        order = sorted(range(len(u.messages)), key=lambda k: (u.messages[k].log_time, k))
+        for k in order:
+            m = u.messages[k]
+            ch = u.channels.get(m.channel_id)
+            if ch is None:
+                raise ValueError(f"{f}: a message of channel {m.channel_id}, which has no record")
+            w.write(ch.topic, m.data, m.log_time, m.publish_time, sequence=m.sequence)
+        counts = w.counts()
+    if in_place:
+        for old, new in ((f, target / f.name), (bag / "metadata.yaml", target / "metadata.yaml")):
+            if old.exists():
+                orig = old.with_name(old.name + ORIG_SUFFIX)
+                old.rename(orig)
+                kept.append(orig)
+            new.rename(old)
+        target.rmdir()
+        target = bag
+    check = BagReader(target)
+    _verify(check, u.message_count)
+    return RepairResult("rewritten", target, check.message_count, counts, u.stop, tuple(kept))
+
+
+def _verify(reader: BagReader, expected: int) -> None:
+    if not reader.complete or reader.message_count != expected:
+        raise ValueError(
+            f"{reader.path}: the repaired bag holds {reader.message_count} messages, expected "
+            f"{expected} ({'; '.join(reader.problems()) or 'complete'})"
+        )
