@@ -45,3 +45,4 @@ recorder_node:
     output: ""               # rosbag2 directory to create (must not exist); "" = rosbag2_<n>
     storage_name: ""         # stem of the .mcap file; "" = directory name (ros2 bag record)
     topics: ""               # comma-separated topics to record; "" = every topic in topics.py
+    flush_period_s: 0.5      # s, wall clock; a SIGKILL loses <= ~0.5 s (measured: docs/reliability.md)

@@ -93,6 +93,33 @@ def qos_dict(depth: int = 10, *, latched: bool = False, reliable: bool = True) -
     }
 
 
+# Durations at or above this are "infinite" (rmw's RMW_DURATION_INFINITE is INT64_MAX ns).
+_INFINITE_NS = 2147483647 * 1_000_000_000
+
+
+def _duration_dict(ns: int) -> dict[str, int]:
+    if ns >= _INFINITE_NS:
+        return dict(INFINITE_DURATION)
+    return {"sec": int(ns) // 1_000_000_000, "nsec": int(ns) % 1_000_000_000}
+
+
+def qos_dict_from_profile(profile: Any) -> dict[str, Any]:
+    """An rclpy ``QoSProfile`` (e.g. a publisher's, from ``get_publishers_info_by_topic``) in
+    metadata version 9 form. Discovery does not carry the history: a remote publisher's
+    profile says ``unknown``, depth 0, and so does the recording, as ``ros2 bag record``'s."""
+    return {
+        "history": profile.history.name.lower(),
+        "depth": int(profile.depth),
+        "reliability": profile.reliability.name.lower(),
+        "durability": profile.durability.name.lower(),
+        "deadline": _duration_dict(profile.deadline.nanoseconds),
+        "lifespan": _duration_dict(profile.lifespan.nanoseconds),
+        "liveliness": profile.liveliness.name.lower(),
+        "liveliness_lease_duration": _duration_dict(profile.liveliness_lease_duration.nanoseconds),
+        "avoid_ros_namespace_conventions": bool(profile.avoid_ros_namespace_conventions),
+    }
+
+
 def qos_for_topic(topic: Any) -> list[dict[str, Any]]:
     """Offered QoS of a :class:`hev_ecms_ros.topics.Topic`."""
     return [qos_dict(topic.depth, latched=topic.latched)]

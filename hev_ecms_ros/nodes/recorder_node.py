@@ -1,13 +1,30 @@
 """recorder_node: records the graph's topics as raw CDR into a rosbag2 directory.
 
-Subscribes (``raw=True``, the topic's QoS from hev_ecms_ros.topics) to every topic in
-``topics.ALL_TOPICS`` (or the comma-separated ``topics`` parameter) and writes each message
-as it arrives into ``output`` (metadata.yaml version 9 + ``<name>_0.mcap``; see
-hev_ecms_ros.bag.writer). Log time = receive time, publish time = the publisher's source time
-(both system clock, as ``ros2 bag record`` stores them).
+Subscribes (``raw=True``) to every topic in ``topics.ALL_TOPICS`` (or the comma-separated
+``topics`` parameter) and writes each message as it arrives into ``output`` (metadata.yaml
+version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log time = receive time, publish
+time = the publisher's source time (both system clock, as ``ros2 bag record`` stores them).
 
-On SIGINT/SIGTERM the node keeps taking messages until none arrived for 0.3 s, then closes
-the bag (MCAP summary + metadata.yaml): nothing that reached the process is lost.
+QoS. The graph's own topics are subscribed with their QoS from hev_ecms_ros.topics (reliable;
+transient-local when latched). The topics that publishers outside the graph may offer
+best-effort (:data:`ADAPTIVE_TOPICS`: ``/clock``, which ``ros2 bag play --clock`` publishes
+with rclcpp's ClockQoS, best-effort keep-last 1; the GNSS topics, which drivers publish with
+``qos_profile_sensor_data``) are subscribed once a publisher shows up in the graph, as
+``ros2 bag record`` does: reliable when every publisher offers reliable (a best-effort reader
+gets no resend of a sample sent before it matched), best-effort as soon as one publisher
+offers best-effort (a reliable subscription never matches it). A topic's channel is written at
+its first message, with the QoS its publishers offer (from the graph), so
+``offered_qos_profiles`` in the bag is what was offered; topics that got no message are added
+at close (with the QoS in topics.py when no publisher was seen).
+
+Crash safety. The MCAP header is written at start; every ``flush_period_s`` of wall time the
+chunk in progress is written out and the file flushed (hev_ecms_ros.bag.writer), so a SIGKILL
+loses at most the messages of the last period (docs/reliability.md has the measured loss). The
+unfinished file is readable by hev_ecms_ros.bag.reader and ``hev-ecms bag-info``;
+``hev-ecms bag-repair`` completes it. On SIGINT/SIGTERM the node keeps taking messages until
+none arrived for 0.3 s (at most about DRAIN_MAX_S while the graph keeps publishing), then closes
+the bag (MCAP summary + metadata.yaml): nothing that reached the process before the stop is
+lost.
 
 Run: ``recorder_node --output run1`` (or ``--ros-args -p output:=run1``).
 """
@@ -19,19 +36,51 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
 from hev_ecms_ros import topics
-from hev_ecms_ros.bag.typesupport import qos_for_topic
+from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.pubsub import MessageInfoCallback
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
 
 NAME = "recorder_node"
 
 PARAMS = (
-    ParamSpec("output", "", "rosbag2 directory to create (must not exist); '' = rosbag2_<time>"),
-    ParamSpec("storage_name", "", "stem of the .mcap file; '' = the directory name"),
-    ParamSpec("topics", "", "comma-separated topics to record; '' = every topic in topics.py"),
+    ParamSpec(
+        "output",
+        "",
+        "rosbag2 directory to create (must not exist); '' = rosbag2_<time>",
+        read_only=True,
+    ),
+    ParamSpec(
+        "storage_name", "", "stem of the .mcap file; '' = the directory name", read_only=True
+    ),
+    ParamSpec(
+        "topics",
+        "",
+        "comma-separated topics to record; '' = every topic in topics.py",
+        read_only=True,
+    ),
+    ParamSpec(
+        "flush_period_s",
+        0.5,
+        "wall-clock period of the MCAP flush in s: a SIGKILL loses at most about this much",
+        lo=0.01,
+        hi=3600.0,
+        read_only=True,
+    ),
 )
+
+# Topics whose publishers may be best-effort (see the module docstring).
+ADAPTIVE_TOPICS: tuple[str, ...] = (topics.CLOCK.name, topics.GNSS_FIX.name, topics.GNSS_VEL.name)
+# Wall-clock period of the check for publishers on the adaptive topics, s.
+DISCOVERY_PERIOD_S = 0.1
+# Longest drain after SIGINT/SIGTERM while messages keep arriving, s (messages_received).
+DRAIN_MAX_S = 2.0
 
 
 class RecorderNode(HevNode):
@@ -42,22 +91,84 @@ class RecorderNode(HevNode):
         unknown = [n for n in names if n not in topics.BY_NAME]
         if unknown:
             raise InvalidParameter(f"topics: unknown topic(s) {', '.join(unknown)}")
-        selected = [topics.BY_NAME[n] for n in names] if names else list(topics.ALL_TOPICS)
+        self.selected = [topics.BY_NAME[n] for n in names] if names else list(topics.ALL_TOPICS)
         out = str(p["output"]) or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         if Path(out).exists():
             raise InvalidParameter(f"output: {out} already exists")
         self.writer = BagWriter(out, storage_name=str(p["storage_name"]) or None)
-        self.received: dict[str, int] = {}
-        for topic in selected:
-            self.writer.add_topic(topic.name, topic.type, qos_for_topic(topic))
-            self.received[topic.name] = 0
-            self.subscription(topic, self._callback(topic.name), raw=True)
+        self.received: dict[str, int] = {t.name: 0 for t in self.selected}
+        # topic -> (subscription, reliability it was created with)
+        self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
+        for topic in self.selected:
+            if topic.name not in ADAPTIVE_TOPICS:
+                qos = topics.qos_profile(topic)
+                self.subs[topic.name] = (self._subscribe(topic, qos), qos.reliability)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(p["flush_period_s"]), self.writer.flush, clock=steady)
+        self.create_timer(DISCOVERY_PERIOD_S, self._adapt, clock=steady)
+        self._adapt()
         self.closed = False
+        self._drain_started: float | None = None
+        self._drain_count = 0
         self.diag.set("output", out)
-        self.get_logger().info(f"recording {len(selected)} topics to {out}")
+        self.get_logger().info(
+            f"recording {len(self.selected)} topics to {out} "
+            f"(flushed every {float(p['flush_period_s'])} s)"
+        )
 
-    def _callback(self, name: str) -> Any:
+    def _subscribe(self, topic: topics.Topic, qos: QoSProfile) -> Any:
+        return self.create_subscription(
+            topics.msg_class(topic.type),
+            topic.name,
+            MessageInfoCallback(self._callback(topic)),
+            qos,
+            raw=True,
+        )
+
+    def _adapt(self) -> None:
+        """Subscribe the adaptive topics to the reliability their publishers offer."""
+        for topic in self.selected:
+            if topic.name not in ADAPTIVE_TOPICS:
+                continue
+            offers = [
+                i.qos_profile.reliability for i in self.get_publishers_info_by_topic(topic.name)
+            ]
+            if not offers:
+                continue
+            best_effort = any(r == ReliabilityPolicy.BEST_EFFORT for r in offers)
+            want = ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE
+            current = self.subs.get(topic.name)
+            if current is not None and (current[1] == want or not best_effort):
+                continue  # a best-effort subscription also receives from reliable publishers
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=topic.depth,
+                reliability=want,
+                durability=DurabilityPolicy.VOLATILE,
+            )
+            if current is not None:
+                self.destroy_subscription(current[0])
+                self.get_logger().warning(
+                    f"{topic.name}: a best-effort publisher appeared; resubscribed best-effort "
+                    "(messages in flight during the switch may be lost)"
+                )
+            self.subs[topic.name] = (self._subscribe(topic, qos), want)
+            self.diag.set(f"qos {topic.name}", want.name.lower())
+
+    def offered_qos(self, topic: topics.Topic) -> list[dict[str, Any]]:
+        """The QoS profiles the topic's publishers offer (topics.py's when none is seen)."""
+        try:
+            infos = self.get_publishers_info_by_topic(topic.name)
+        except Exception:  # the context is already shut down: no graph to ask
+            infos = []
+        return [qos_dict_from_profile(i.qos_profile) for i in infos] or qos_for_topic(topic)
+
+    def _callback(self, topic: topics.Topic) -> Any:
+        name = topic.name
+
         def on_message(data: bytes, info: Any) -> None:
+            if not self.writer.has_topic(name):
+                self.writer.add_topic(name, topic.type, self.offered_qos(topic))
             recv = int(info.get("received_timestamp", 0)) or time.time_ns()
             sent = int(info.get("source_timestamp", 0)) or recv
             self.writer.write(name, data, recv, sent)
@@ -66,12 +177,24 @@ class RecorderNode(HevNode):
         return on_message
 
     def messages_received(self) -> int:
-        return sum(self.received.values())
+        """The count run_node's drain watches after SIGINT/SIGTERM (its only caller): the drain
+        ends once it has not changed for 0.3 s. A graph that keeps publishing would hold that
+        open forever, so the count stops moving DRAIN_MAX_S after the drain's first call
+        (what was queued at the stop is taken well within that)."""
+        now = time.monotonic()
+        if self._drain_started is None:
+            self._drain_started = now
+        if now - self._drain_started <= DRAIN_MAX_S:
+            self._drain_count = sum(self.received.values())
+        return self._drain_count
 
     def on_shutdown(self) -> None:
         if self.closed:
             return
         self.closed = True
+        for topic in self.selected:
+            if not self.writer.has_topic(topic.name):
+                self.writer.add_topic(topic.name, topic.type, self.offered_qos(topic))
         self.writer.close()
         self.get_logger().info(
             f"wrote {self.writer.message_count} messages to {self.writer.path}: {self.received}"

@@ -1,4 +1,5 @@
-"""replay_node, recorder_node, echo, node parameters: real processes on an isolated domain.
+"""replay_node, recorder_node, echo, node parameters: real processes on an isolated domain
+(the recorder's stop and crash cases: test_recorder.py).
 
 References: what the test itself published (counts, values), a fake plant that checks the
 lock-step protocol from the outside, and the bag contents read back with ``rosbags``.
@@ -10,7 +11,6 @@ import itertools
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -58,18 +58,6 @@ class Fake(HevNode):
 
 sys.exit(run_node(Fake))
 '''
-
-
-@pytest.fixture(scope="module")
-def ctx(ros_domain: int) -> Iterator[Any]:
-    from rclpy.context import Context
-
-    c = Context()
-    rclpy.init(context=c, domain_id=ros_domain)
-    try:
-        yield c
-    finally:
-        rclpy.try_shutdown(context=c)
 
 
 def _wait_file(path: Path, timeout: float = 20.0) -> None:
@@ -155,48 +143,6 @@ def test_lockstep_times_out_without_plant(procs: Procs, short_bag: Path):
     )
     assert replay.wait(30) == 1
     assert "timed out" in procs.log(replay)
-
-
-@pytest.mark.parametrize("stop_signal", [2, 15])
-def test_recorder_stops_cleanly_nothing_lost(
-    procs: Procs, ctx: Any, tmp_path: Path, stop_signal: int
-) -> None:
-    from rclpy.duration import Duration
-    from std_msgs.msg import Float64MultiArray
-
-    from hev_ecms_ros import topics
-    from hev_ecms_ros.nodes.pubsub import create_publisher
-
-    rec = tmp_path / "rec"
-    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
-    node = rclpy.create_node("burst", context=ctx, start_parameter_services=False)
-    try:
-        pub = create_publisher(node, topics.DEMAND)
-        deadline = time.monotonic() + 20
-        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert pub.get_subscription_count() >= 1
-        n = 500
-        for k in range(n):
-            pub.publish(Float64MultiArray(data=[float(k), 1.0, 0.0, 0.0]))
-        assert pub.wait_for_all_acked(Duration(seconds=10))
-        recorder.send_signal(stop_signal)  # immediately: messages may still be queued
-        assert recorder.wait(20) == 0, procs.log(recorder)
-    finally:
-        node.destroy_node()
-    r = BagReader(rec)
-    assert r.topics["/hev/demand"].message_count == n
-    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
-    assert values == [float(k) for k in range(n)]
-    # the independent reader sees the same
-    from rosbags.highlevel import AnyReader
-
-    with AnyReader([rec]) as ar:
-        conns = [c for c in ar.connections if c.topic == "/hev/demand"]
-        got = [ar.deserialize(raw, c.msgtype).data[0] for c, _, raw in ar.messages(conns)]
-        assert got == values
-        types = {c.topic: c.msgtype for c in ar.connections}
-    assert {t.name: t.type for t in topics.ALL_TOPICS} == types
 
 
 def test_echo_live_yaml(procs: Procs, ctx: Any) -> None:

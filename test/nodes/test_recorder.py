@@ -1,0 +1,296 @@
+"""recorder_node stopped and killed: SIGINT/SIGTERM lose nothing; SIGKILL loses at most about
+one flush period, leaves a bag that the project's reader reads (and says is unfinished) and that
+``hev-ecms bag-repair`` makes readable by ``rosbags``; best-effort publishers (``ros2 bag
+play``'s /clock, a GNSS driver's sensor-data QoS) are recorded.
+
+References: what the test itself published (counts, and values in publication order), the
+independent ``rosbags`` reader. Each case prints a ``recorder:`` line with its counts
+(``pytest -s``): docs/reliability.md's table.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hev_ecms_ros.bag.reader import BagReader
+
+from ..conftest import REPO, Procs, node_cmd
+
+rclpy = pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros
+
+RATE_HZ = 200.0  # publication rate of the SIGKILL case
+# Messages a SIGKILL may lose, in seconds of publication: the flush period (0.5 s) plus
+# delivery and scheduling on a loaded machine; generous on purpose (no timing assertion).
+KILL_LOSS_BOUND_S = 1.0
+
+
+def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "hev_ecms_ros.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+        env=env,
+    )
+
+
+def _wait_matched(pubs: Sequence[Any], counts: Sequence[int] = (), timeout_s: float = 30.0) -> None:
+    """Until each publisher has matched its count of subscriptions (default 1)."""
+    want = list(counts) or [1] * len(pubs)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(p.get_subscription_count() >= c for p, c in zip(pubs, want, strict=True)):
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"the recorder did not subscribe within {timeout_s} s")
+
+
+def _publish_paced(send: Callable[[int], None], rate_hz: float, duration_s: float) -> int:
+    """send(k) for k = 0, 1, ... at rate_hz for duration_s of wall time; returns the count."""
+    n = 0
+    t0 = time.monotonic()
+    while (elapsed := time.monotonic() - t0) < duration_s:
+        while n < int(elapsed * rate_hz) + 1:
+            send(n)
+            n += 1
+        time.sleep(0.002)
+    return n
+
+
+def _rosbags_counts(path: Path) -> dict[str, int]:
+    from rosbags.highlevel import AnyReader
+
+    counts: dict[str, int] = {}
+    with AnyReader([path]) as ar:
+        for c, _, _ in ar.messages():
+            counts[c.topic] = counts.get(c.topic, 0) + 1
+    return counts
+
+
+def _rosbags_values(path: Path, topic: str, field: Callable[[Any], float]) -> list[float]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as ar:
+        conns = [c for c in ar.connections if c.topic == topic]
+        return [field(ar.deserialize(raw, c.msgtype)) for c, _, raw in ar.messages(conns)]
+
+
+def _offered(reader: BagReader, topic: str) -> list[str]:
+    return [str(q["reliability"]) for q in reader.topics[topic].offered_qos_profiles]
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_recorder_stops_cleanly_nothing_lost(
+    procs: Procs, ctx: Any, tmp_path: Path, stop_signal: int
+) -> None:
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import NavSatFix
+    from std_msgs.msg import Float64MultiArray
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.nodes.pubsub import create_publisher
+
+    rec = tmp_path / "rec"
+    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
+    node = rclpy.create_node("burst", context=ctx, start_parameter_services=False)
+    n = 500
+    try:
+        demand = create_publisher(node, topics.DEMAND)
+        fix = create_publisher(node, topics.GNSS_FIX)  # reliable, like the replay
+        _wait_matched([demand, fix])
+        for k in range(n):
+            demand.publish(Float64MultiArray(data=[float(k), 1.0, 0.0, 0.0]))
+            fix.publish(NavSatFix(latitude=float(k) * 1e-3))
+        assert demand.wait_for_all_acked(Duration(seconds=10))
+        assert fix.wait_for_all_acked(Duration(seconds=10))
+        recorder.send_signal(stop_signal)  # immediately: messages may still be queued
+        assert recorder.wait(20) == 0, procs.log(recorder)
+    finally:
+        node.destroy_node()
+    r = BagReader(rec)
+    assert r.complete, r.problems()
+    assert r.topics["/hev/demand"].message_count == n
+    assert r.topics["/gnss/fix"].message_count == n
+    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
+    assert values == [float(k) for k in range(n)]
+    lats = [m.latitude for _, m in r.decoded(["/gnss/fix"])]
+    assert lats == [float(k) * 1e-3 for k in range(n)]
+    # the independent reader sees the same, and every topic of the graph with its type
+    assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
+    counts = _rosbags_counts(rec)
+    assert (counts["/hev/demand"], counts["/gnss/fix"]) == (n, n)
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([rec]) as ar:
+        types = {c.topic: c.msgtype for c in ar.connections}
+    assert {t.name: t.type for t in topics.ALL_TOPICS} == types
+    print(
+        f"\nrecorder: {signal.Signals(stop_signal).name}: published {2 * n}, recorded "
+        f"{r.message_count}, lost {2 * n - r.message_count}, complete"
+    )
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_recorder_stops_while_the_graph_keeps_publishing(
+    procs: Procs, ctx: Any, tmp_path: Path, stop_signal: int
+) -> None:
+    """The drain after the signal ends although messages keep coming, and the bag holds every
+    message published up to the signal (and some after it)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.nodes.pubsub import create_publisher
+
+    rec = tmp_path / "rec"
+    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
+    node = rclpy.create_node("busy", context=ctx, start_parameter_services=False)
+    try:
+        pub = create_publisher(node, topics.DEMAND)
+        _wait_matched([pub])
+        state = {"k": 0}
+
+        def send(k: int) -> None:
+            pub.publish(Float64MultiArray(data=[float(state["k"]), 1.0, 0.0, 0.0]))
+            state["k"] += 1
+
+        _publish_paced(send, RATE_HZ, 1.0)
+        at_signal = state["k"]
+        recorder.send_signal(stop_signal)
+        deadline = time.monotonic() + 20.0
+        while recorder.poll() is None and time.monotonic() < deadline:
+            _publish_paced(send, RATE_HZ, 0.1)
+        assert recorder.wait(1) == 0, procs.log(recorder)
+    finally:
+        node.destroy_node()
+    r = BagReader(rec)
+    assert r.complete, r.problems()
+    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
+    assert values == [float(k) for k in range(len(values))]
+    assert len(values) >= at_signal
+    print(
+        f"\nrecorder: {signal.Signals(stop_signal).name} while publishing at {RATE_HZ:.0f} Hz: "
+        f"published {at_signal} before the signal, recorded {len(values)} (lost 0)"
+    )
+
+
+@pytest.mark.parametrize("kill_after_s", [0.8, 3.0])
+def test_recorder_sigkill_loses_at_most_a_flush_period(
+    procs: Procs, ctx: Any, tmp_path: Path, kill_after_s: float
+) -> None:
+    from std_msgs.msg import Float64MultiArray
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.nodes.pubsub import create_publisher
+
+    rec = tmp_path / "rec"
+    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
+    node = rclpy.create_node("steady", context=ctx, start_parameter_services=False)
+    try:
+        pub = create_publisher(node, topics.DEMAND)
+        _wait_matched([pub])
+
+        def send(k: int) -> None:
+            pub.publish(Float64MultiArray(data=[float(k), 1.0, 0.0, 0.0]))
+
+        published = _publish_paced(send, RATE_HZ, kill_after_s)
+        os.kill(recorder.pid, signal.SIGKILL)
+        assert recorder.wait(20) == -signal.SIGKILL
+    finally:
+        node.destroy_node()
+    # the project's reader reads every complete message and says the bag was not closed
+    r = BagReader(rec)
+    assert not r.complete
+    assert [f.name for f in r.unfinished] == ["rec_0.mcap"]
+    assert any("unfinished: no summary" in p for p in r.problems())
+    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
+    recorded = len(values)
+    assert values == [float(k) for k in range(recorded)]  # a prefix of what was published
+    lost = published - recorded
+    assert 0 < recorded <= published
+    assert lost <= KILL_LOSS_BOUND_S * RATE_HZ, (published, recorded)
+    info = _cli("bag-info", str(rec))
+    assert info.returncode == 0, info.stderr
+    assert f"Messages:          {recorded}" in info.stdout
+    assert "Status:            rec_0.mcap: unfinished: no summary" in info.stdout
+    assert "bag-repair" in info.stdout
+    # the independent reader refuses the unfinished bag ...
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    with pytest.raises(FileNotFoundError, match="metadata"), Reader(rec):
+        pass
+    with pytest.raises(ReaderError, match="magic"), Reader(rec / "rec_0.mcap"):
+        pass
+    # ... and reads the repaired one, with the same messages
+    fixed = _cli("bag-repair", str(rec))
+    assert fixed.returncode == 0, fixed.stderr
+    assert "repaired" in fixed.stdout and (rec / "rec_0.mcap.orig").is_file()
+    assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
+    again = BagReader(rec)
+    assert again.complete and again.topics["/hev/demand"].message_count == recorded
+    assert _offered(again, "/hev/demand") == ["reliable"]
+    print(
+        f"\nrecorder: SIGKILL after {kill_after_s} s at {RATE_HZ:.0f} Hz: published {published}, "
+        f"recorded {recorded}, lost {lost} ({lost / RATE_HZ:.2f} s); our reader: {recorded}, "
+        f"rosbags before repair: refused, after: {recorded}"
+    )
+
+
+def test_recorder_records_best_effort_publishers(procs: Procs, ctx: Any, tmp_path: Path) -> None:
+    """``ros2 bag play --clock`` publishes /clock with rclcpp's ClockQoS (best-effort, keep-last
+    1) and GNSS drivers publish with qos_profile_sensor_data (best-effort): a reliable
+    subscription would match neither. A reliable publisher on the same kind of topic is still
+    subscribed reliable. The bag records the QoS each publisher offered."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import NavSatFix
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.nodes.pubsub import create_publisher
+
+    rec = tmp_path / "rec"
+    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
+    node = rclpy.create_node("players", context=ctx, start_parameter_services=False)
+    n = 50
+    try:
+        clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        clock = node.create_publisher(Clock, "/clock", clock_qos)
+        fix = node.create_publisher(NavSatFix, "/gnss/fix", qos_profile_sensor_data)
+        vel = create_publisher(node, topics.GNSS_VEL)  # reliable
+        # /clock: the recorder's own sim-time subscription (best-effort) matches as well
+        _wait_matched([clock, fix, vel], [2, 1, 1])
+        time.sleep(1.0)  # best-effort: the reader side must have matched too (no resend)
+
+        def send(k: int) -> None:
+            clock.publish(Clock())
+            fix.publish(NavSatFix(latitude=float(k)))
+            vel.publish(TwistStamped())
+
+        sent = _publish_paced(send, 50.0, (n - 0.5) / 50.0)
+        time.sleep(0.5)
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(20) == 0, procs.log(recorder)
+    finally:
+        node.destroy_node()
+    assert sent == n
+    r = BagReader(rec)
+    got = {t: r.topics[t].message_count for t in ("/clock", "/gnss/fix", "/gnss/vel")}
+    assert got == {"/clock": n, "/gnss/fix": n, "/gnss/vel": n}
+    assert [m.latitude for _, m in r.decoded(["/gnss/fix"])] == [float(k) for k in range(n)]
+    assert _offered(r, "/clock") == ["best_effort"]
+    assert _offered(r, "/gnss/fix") == ["best_effort"]
+    assert _offered(r, "/gnss/vel") == ["reliable"]
+    counts = _rosbags_counts(rec)
+    assert {t: counts[t] for t in got} == got
+    print(f"\nrecorder: best-effort /clock and /gnss/fix, reliable /gnss/vel: {got} of {n} each")
