@@ -10,8 +10,11 @@ without an rclpy Node. Used by the nodes, the recording reader and the commands.
 * A time series (``/hev/history``): dims ``time`` (size n) × ``"time_s,speed_mps,..."``
   (:data:`SERIES_COLUMNS`), row-major. ``/hev/predicted_cycle`` adds a third, size-1 dim
   labelled ``valid=<0|1>,tries=<n>`` (the predictor's verdict).
-* The torque split (``/hev/torque_split``, JointState ``[engine, motor]``) and the battery
-  state (``/hev/battery``, BatteryState).
+* The torque split (``/hev/torque_split``, JointState ``[engine, motor]``: effort and
+  velocity; ``position`` is left empty, as JointState allows, because the split has no joint
+  angle), the gear of the sample (``/hev/gear``, a one-sample Float64MultiArray
+  ``time_s,gear``, :data:`GEAR_COLUMNS`) and the battery state (``/hev/battery``,
+  BatteryState).
 * The GNSS inputs (NavSatFix, TwistStamped): stamp, altitude, status, ENU velocity.
 * :func:`header_stamp_ns`: the header stamp of serialized CDR bytes without deserializing.
 
@@ -45,6 +48,8 @@ TIME_DIM = "time"
 SPLIT_JOINTS: tuple[str, str] = ("engine", "motor")
 SPLIT_FRAME = "gearbox_input"
 BATTERY_FRAME = "battery"
+# /hev/gear: the gear engaged at the sample (0 = neutral, at standstill), stamped by time_s.
+GEAR_COLUMNS: tuple[str, ...] = ("time_s", "gear")
 
 NS_PER_S = 1_000_000_000
 
@@ -300,37 +305,67 @@ def unpack_prediction(msg: Any, name: str = "prediction") -> tuple[DriveCycle, b
 # --------------------------------------------------------------------------------------------
 def pack_torque_split(split: TorqueSplit) -> Any:
     """JointState with names ``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed
-    rad/s, ``position`` the gear of both, stamped with the sample's time."""
+    rad/s, ``position`` empty (no joint angle; the gear is on /hev/gear, :func:`pack_gear`),
+    stamped with the sample's time."""
     from sensor_msgs.msg import JointState
 
     js = JointState()
     js.header.stamp = stamp_from_ns(split.stamp_ns)
     js.header.frame_id = SPLIT_FRAME
     js.name = list(SPLIT_JOINTS)
-    js.position = [split.gear, split.gear]
     js.velocity = [split.engine_speed, split.motor_speed]
     js.effort = [split.engine_torque, split.motor_torque]
     return js
 
 
-def unpack_torque_split(msg: Any) -> TorqueSplit:
-    """Inverse of :func:`pack_torque_split` (joints found by name); ValueError when a joint
-    or one of its fields is missing."""
+def unpack_joint_split(msg: Any) -> tuple[int, float, float, float, float]:
+    """(stamp ns, engine speed rad/s, motor speed rad/s, engine torque N·m, motor torque N·m)
+    of a /hev/torque_split message (joints found by name); ValueError when a joint or one of
+    its velocity/effort values is missing. ``position`` is not read."""
     names = list(msg.name)
     if any(j not in names for j in SPLIT_JOINTS):
         raise ValueError(f"torque split: expected joints {list(SPLIT_JOINTS)}, got {names}")
     e, m = names.index("engine"), names.index("motor")
-    for field in ("position", "velocity", "effort"):
+    for field in ("velocity", "effort"):
         if len(getattr(msg, field)) != len(names):
             raise ValueError(f"torque split: {field} has not one value per name {names}")
-    return TorqueSplit(
+    return (
         stamp_ns(msg.header.stamp),
-        float(msg.position[e]),
         float(msg.velocity[e]),
         float(msg.velocity[m]),
         float(msg.effort[e]),
         float(msg.effort[m]),
     )
+
+
+def pack_gear(split: TorqueSplit) -> Any:
+    """The /hev/gear message of a split: ``[time_s, gear]`` (time_s = the split's stamp)."""
+    return pack_sample([seconds_from_ns(split.stamp_ns), split.gear], GEAR_COLUMNS)
+
+
+def unpack_gear(msg: Any) -> tuple[int, float, float]:
+    """(stamp ns, time_s, gear) of a /hev/gear message; ValueError when the gear is not a
+    whole number >= 0."""
+    t, gear = (float(x) for x in unpack_sample(msg, GEAR_COLUMNS))
+    if gear < 0.0 or gear != math.floor(gear):
+        raise ValueError(f"gear: expected a whole number >= 0, got {gear}")
+    return ns_from_seconds(t), t, gear
+
+
+# A gear message belongs to the split whose stamp is this close (float seconds at the epoch's
+# magnitude resolve ~0.24 us).
+GEAR_STAMP_TOLERANCE_NS = 1000
+
+
+def unpack_torque_split(msg: Any, gear_msg: Any) -> TorqueSplit:
+    """The TorqueSplit of a /hev/torque_split message and the /hev/gear message of the same
+    sample (inverse of :func:`pack_torque_split` + :func:`pack_gear`); ValueError when they
+    are not of the same sample."""
+    stamp, engine_speed, motor_speed, engine_torque, motor_torque = unpack_joint_split(msg)
+    gear_stamp, _, gear = unpack_gear(gear_msg)
+    if abs(gear_stamp - stamp) > GEAR_STAMP_TOLERANCE_NS:
+        raise ValueError(f"gear stamp {gear_stamp} ns is not the torque split's {stamp} ns")
+    return TorqueSplit(stamp, gear, engine_speed, motor_speed, engine_torque, motor_torque)
 
 
 def motor_effort(msg: Any) -> float:

@@ -26,9 +26,10 @@ from hev_ecms_ros.codec import (
     FUEL_COLUMNS,
     ns_from_seconds,
     stamp_ns,
+    unpack_gear,
+    unpack_joint_split,
     unpack_sample,
     unpack_series,
-    unpack_torque_split,
 )
 from hev_ecms_ros.core.report import RunSeries, write_run_results
 from hev_ecms_ros.core.types import FloatArray
@@ -37,6 +38,7 @@ from hev_ecms_ros.core.types import FloatArray
 READ_TOPICS: tuple[topics.Topic, ...] = (
     topics.DEMAND,
     topics.TORQUE_SPLIT,
+    topics.GEAR,
     topics.BATTERY,
     topics.FUEL,
     topics.BETA,
@@ -57,6 +59,7 @@ class GraphRun:
     engine_torque: FloatArray  # N·m
     motor_torque: FloatArray  # N·m
     engine_speed: FloatArray  # rad/s
+    gear_time: FloatArray  # s, drive time of the /hev/gear samples
     gear: FloatArray
     battery_time: FloatArray  # s
     voltage: FloatArray  # V
@@ -99,7 +102,7 @@ class GraphRun:
             cumulative_fuel=self._on_samples(self.fuel_time, self.fuel_cumulative),
             engine_torque=self._on_samples(self.split_time, self.engine_torque),
             motor_torque=self._on_samples(self.split_time, self.motor_torque),
-            gear=self._on_samples(self.split_time, self.gear),
+            gear=self._on_samples(self.gear_time, self.gear),
             soc_initial=soc_initial,
             update_time=update_time,
             update_beta=self.beta,
@@ -129,7 +132,8 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
     if topics.DEMAND.name not in wanted:
         raise ValueError(f"{path}: the recording has no {topics.DEMAND.name} messages")
     demand: list[np.ndarray] = []
-    split: list[tuple[int, float, float, float, float]] = []
+    split: list[tuple[int, float, float, float]] = []
+    gears: list[tuple[int, float]] = []
     battery: list[tuple[int, float, float]] = []
     fuel: list[np.ndarray] = []
     beta: list[float] = []
@@ -138,8 +142,11 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         if m.topic == topics.DEMAND.name:
             demand.append(unpack_sample(msg, DEMAND_COLUMNS))
         elif m.topic == topics.TORQUE_SPLIT.name:
-            sp = unpack_torque_split(msg)
-            split.append((sp.stamp_ns, sp.engine_torque, sp.motor_torque, sp.engine_speed, sp.gear))
+            stamp, engine_speed, _, engine_torque, motor_torque = unpack_joint_split(msg)
+            split.append((stamp, engine_torque, motor_torque, engine_speed))
+        elif m.topic == topics.GEAR.name:
+            gear_stamp, _, gear = unpack_gear(msg)
+            gears.append((gear_stamp, gear))
         elif m.topic == topics.BATTERY.name:
             battery.append(
                 (
@@ -162,6 +169,7 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
     t0 = float(d[0, 0]) if d.size else 0.0
     t0_ns = ns_from_seconds(t0)
     split.sort()
+    gears.sort()
     battery.sort()
     f = np.array(fuel).reshape(-1, len(FUEL_COLUMNS))
     f = f[np.argsort(f[:, 0], kind="stable")]
@@ -175,7 +183,8 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         engine_torque=_arr([s[1] for s in split]),
         motor_torque=_arr([s[2] for s in split]),
         engine_speed=_arr([s[3] for s in split]),
-        gear=_arr([s[4] for s in split]),
+        gear_time=_arr([(g[0] - t0_ns) * 1e-9 for g in gears]),
+        gear=_arr([g[1] for g in gears]),
         battery_time=_arr([(b[0] - t0_ns) * 1e-9 for b in battery]),
         voltage=_arr([b[1] for b in battery]),
         current=_arr([b[2] for b in battery]),
@@ -201,7 +210,7 @@ class Summary:
     beta_updates: int
     beta: tuple[float, ...]
     update_time_s: tuple[float, ...]
-    complete: bool  # every demand sample has a split, a battery and a fuel message
+    complete: bool  # every demand sample has a split, a gear, a battery and a fuel message
 
 
 def summary(
@@ -232,6 +241,7 @@ def summary(
         beta=tuple(float(b) for b in run.beta),
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
+        and run.gear_time.size == n
         and run.battery_time.size == n
         and run.fuel_time.size == n,
     )
@@ -241,7 +251,7 @@ def format_summary(s: Summary, title: str = "") -> str:
     lines = [f"== {title}" if title else "== graph run"]
     lines.append(
         f"samples:       {s.samples} ({s.duration_s:.0f} s, {s.distance_km:.3f} km)"
-        + ("" if s.complete else "  INCOMPLETE: missing splits/battery/fuel")
+        + ("" if s.complete else "  INCOMPLETE: missing splits/gear/battery/fuel")
     )
     lines.append(
         f"terminal SoC:  {100 * s.terminal_soc:.3f} % (initial {100 * s.initial_soc:.2f} %, "

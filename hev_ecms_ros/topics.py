@@ -60,7 +60,14 @@ TORQUE_SPLIT = Topic(
     "sensor_msgs/msg/JointState",
     False,
     1000,
-    "names [engine, motor]: effort N·m, velocity rad/s; gear in position",
+    "names [engine, motor]: effort N·m, velocity rad/s (position empty)",
+)
+GEAR = Topic(
+    "/hev/gear",
+    "std_msgs/msg/Float64MultiArray",
+    False,
+    1000,
+    "one sample: [time_s, gear] (the gear of the torque split; 0 = neutral)",
 )
 BATTERY = Topic(
     "/hev/battery",
@@ -91,12 +98,13 @@ ALL_TOPICS: tuple[Topic, ...] = (
     PREDICTED_CYCLE,
     BETA,
     TORQUE_SPLIT,
+    GEAR,
     BATTERY,
     FUEL,
     DIAGNOSTICS,
 )
 # Topics that carry exactly one message per GNSS sample (what "nothing lost" is counted on).
-PER_SAMPLE: tuple[Topic, ...] = (GNSS_FIX, GNSS_VEL, DEMAND, TORQUE_SPLIT, BATTERY, FUEL)
+PER_SAMPLE: tuple[Topic, ...] = (GNSS_FIX, GNSS_VEL, DEMAND, TORQUE_SPLIT, GEAR, BATTERY, FUEL)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 
 

@@ -45,7 +45,8 @@ def test_codec_imports_and_works_with_rclpy_blocked() -> None:
         msg = codec.pack_sample([1.0, 2.0, 3.0, 4.0], codec.DEMAND_COLUMNS)
         assert list(codec.unpack_sample(msg, codec.DEMAND_COLUMNS)) == [1.0, 2.0, 3.0, 4.0]
         split = codec.TorqueSplit(5, 3.0, 100.0, 100.0, 20.0, -4.0)
-        assert codec.unpack_torque_split(codec.pack_torque_split(split)) == split
+        back = codec.unpack_torque_split(codec.pack_torque_split(split), codec.pack_gear(split))
+        assert back == split
         assert codec.stamp_ns(codec.stamp_from_ns(1_700_000_000_123_456_789)) == (
             1_700_000_000_123_456_789
         )
@@ -126,15 +127,26 @@ def test_torque_split_and_battery_layouts() -> None:
     split = codec.TorqueSplit(1_700_000_000_000_000_000, 4.0, 210.0, 211.0, 55.5, -12.25)
     js = codec.pack_torque_split(split)
     assert list(js.name) == ["engine", "motor"]
-    assert list(js.effort) == [55.5, -12.25] and list(js.position) == [4.0, 4.0]
+    assert list(js.effort) == [55.5, -12.25] and list(js.velocity) == [210.0, 211.0]
+    assert list(js.position) == []  # no joint angle; JointState allows an empty array
     assert js.header.frame_id == "gearbox_input"
-    assert codec.unpack_torque_split(js) == split
+    gear = codec.pack_gear(split)
+    assert gear.layout.dim[0].label == "time_s,gear"
+    assert list(gear.data) == [1_700_000_000.0, 4.0]
+    assert codec.unpack_torque_split(js, gear) == split
     assert codec.motor_effort(js) == -12.25
+    later = codec.pack_gear(codec.TorqueSplit(split.stamp_ns + 10**6, 4.0, 0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="not the torque split"):
+        codec.unpack_torque_split(js, later)
+    for bad in (2.5, -1.0):
+        gear.data = [1_700_000_000.0, bad]
+        with pytest.raises(ValueError, match="whole number"):
+            codec.unpack_gear(gear)
     js.effort = [55.5]
     with pytest.raises(ValueError, match="no motor effort"):
         codec.motor_effort(js)
     with pytest.raises(ValueError, match="effort"):
-        codec.unpack_torque_split(js)
+        codec.unpack_joint_split(js)
     # sensor_msgs convention: current < 0 while discharging
     b = codec.pack_battery(5_000_000_000, 0.5, 240.0, -10.0, 6.0)
     assert codec.stamp_ns(b.header.stamp) == 5_000_000_000

@@ -42,6 +42,7 @@ def _write(path: Path, skip_split: int | None = None) -> Path:
             w.write(topics.DEMAND.name, serialize(demand), log + 2)
             if k != skip_split:
                 split = codec.TorqueSplit(ns, 1.0 + k, 100.0, 100.0, 10.0 * k, MOTOR[k])
+                w.write(topics.GEAR.name, serialize(codec.pack_gear(split)), log + 3)
                 w.write(
                     topics.TORQUE_SPLIT.name, serialize(codec.pack_torque_split(split)), log + 3
                 )

@@ -1,9 +1,10 @@
 """ecms_node: predictive ECMS. Prediction + SoC -> β (eq. 25); demand + β -> torque split.
 
 Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes
-``/hev/beta`` (Float64, transient-local) and ``/hev/torque_split`` (JointState, names
-``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s, ``position`` the gear of
-both (gearbox input), stamped with the demand sample's time).
+``/hev/beta`` (Float64, transient-local), ``/hev/torque_split`` (JointState, names
+``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s at the gearbox input,
+stamped with the demand sample's time) and ``/hev/gear`` (the sample's gear, ``time_s,gear``;
+published just before its split).
 
 The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the offline run
 (``OnboardEms``), in the same order and deterministically. Per demand sample k:
@@ -26,6 +27,7 @@ from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
+    pack_gear,
     pack_torque_split,
     unpack_demand,
     unpack_fuel,
@@ -62,6 +64,7 @@ class EcmsNode(HevNode):
         self.shortfalls = 0
         self.pub_beta = self.publisher(topics.BETA)
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
+        self.pub_gear = self.publisher(topics.GEAR)
         self.subscription(topics.DEMAND, self.on_demand)
         self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
         self.subscription(topics.FUEL, self.on_plant_state)
@@ -89,6 +92,7 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
+                self.pub_gear.publish(pack_gear(e.split))
                 self.pub_split.publish(pack_torque_split(e.split))
                 self.samples += 1
             elif isinstance(e, BetaUpdated):

@@ -38,6 +38,7 @@ PER_SAMPLE_TOPICS = (
     "/gnss/vel",
     "/hev/demand",
     "/hev/torque_split",
+    "/hev/gear",
     "/hev/battery",
     "/hev/fuel",
 )
@@ -63,7 +64,7 @@ def _read_with_rosbags(path: Path) -> dict[str, Any]:
     with Reader(path) as reader:
         for c in reader.connections:
             out["types"][c.topic] = c.msgtype
-        keep = {"/hev/battery", "/hev/fuel", "/hev/beta", "/hev/torque_split"}
+        keep = {"/hev/battery", "/hev/fuel", "/hev/beta", "/hev/torque_split", "/hev/gear"}
         for c, t, raw in reader.messages():
             out["log_times"].setdefault(c.topic, []).append(t)
             if c.topic in keep:
@@ -184,6 +185,11 @@ def test_graph_reproduces_offline_run(name: str, request: pytest.FixtureRequest)
     assert len(splits) == n
     motor = np.array([m.effort[list(m.name).index("motor")] for m in splits])
     np.testing.assert_array_equal(motor, off.motor_torque)
+    # the gear of every sample, on /hev/gear (JointState.position stays empty)
+    assert all(len(m.position) == 0 for m in splits)
+    gears = msgs["/hev/gear"]
+    assert [str(m.layout.dim[0].label) for m in gears[:1]] == ["time_s,gear"]
+    np.testing.assert_array_equal(np.array([m.data[1] for m in gears]), off.gear)
     # the plant's float64 state after every sample (/hev/fuel): SoC and fuel to 1e-9 relative
     state = msgs["/hev/fuel"]
     assert [str(m.layout.dim[0].label) for m in state[:1]] == [
