@@ -15,7 +15,8 @@ without an rclpy Node. Used by the nodes, the recording reader and the commands.
   angle), the gear of the sample (``/hev/gear``, a one-sample Float64MultiArray
   ``time_s,gear``, :data:`GEAR_COLUMNS`) and the battery state (``/hev/battery``,
   BatteryState).
-* The GNSS inputs (NavSatFix, TwistStamped): stamp, altitude, status, ENU velocity.
+* The GNSS inputs (NavSatFix, TwistStamped): stamp, altitude, status, ENU velocity; their frame
+  ids (:data:`GNSS_FIX_FRAME`, :data:`GNSS_VELOCITY_FRAME`).
 * :func:`header_stamp_ns`: the header stamp of serialized CDR bytes without deserializing.
 
 The records the onboard steps take and give (``core.onboard``: ``DemandSample``,
@@ -50,6 +51,13 @@ SPLIT_FRAME = "gearbox_input"
 BATTERY_FRAME = "battery"
 # /hev/gear: the gear engaged at the sample (0 = neutral, at standstill), stamped by time_s.
 GEAR_COLUMNS: tuple[str, ...] = ("time_s", "gear")
+# GNSS frame ids (REP-105 names). NavSatFix: its header.frame_id is the receiver's antenna
+# frame on the vehicle (sensor_msgs/NavSatFix's definition), a sensor frame below base_link.
+# TwistStamped: the velocity's axes are east, north, up (REP-103's ENU for geographic
+# frames), i.e. the world-fixed frame REP-105 calls ``map`` when it is ENU-aligned, as in a
+# GNSS setup; the antenna frame would be wrong (it rotates with the vehicle).
+GNSS_FIX_FRAME = "gnss_link"
+GNSS_VELOCITY_FRAME = "map"
 
 NS_PER_S = 1_000_000_000
 
