@@ -7,19 +7,31 @@
   <maintainer email="dev@hev-ecms-ros.invalid">hev_ecms_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every third-party module the package imports has its rosdep key here
+       (test/test_package_xml.py checks it against an import scan). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- pip key (rosdistro rosdep/python.yaml); installs mcap as its dependency -->
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- launch/hev_graph.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- pip key: the independent bag reader the tests compare with -->
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
