@@ -128,3 +128,15 @@ def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 Starter = Callable[..., subprocess.Popen[bytes]]
+
+
+def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """``hev-ecms ARGS`` of this checkout (text output captured, 120 s at most)."""
+    return subprocess.run(
+        [sys.executable, "-m", "hev_ecms_ros.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+        env=env,
+    )

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import random
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +22,7 @@ from hev_ecms_ros.bag.repair import repair_bag
 from hev_ecms_ros.bag.typesupport import qos_dict
 from hev_ecms_ros.bag.writer import BagWriter
 
-from ..conftest import REPO
+from ..conftest import run_cli
 
 TOPIC, TYPE = "/hev/demand", "std_msgs/msg/Float64MultiArray"
 CHUNK = 10  # messages per chunk: the writer is flushed after every CHUNK messages
@@ -68,16 +66,6 @@ def _killed(tmp: Path, name: str = "rec", flushed: int = 35, pending: int = 4) -
     return out
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "hev_ecms_ros.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=REPO,
-    )
-
-
 def _rosbags(path: Path) -> dict[str, Any]:
     from rosbags.highlevel import AnyReader
 
@@ -104,7 +92,7 @@ def test_reader_reads_an_unfinished_bag_and_says_so(tmp_path: Path) -> None:
         f"rec_0.mcap: unfinished: no summary (the writer was not closed); {n}"
     )
     assert missing == "metadata.yaml missing"
-    out = _cli("bag-info", str(bag))
+    out = run_cli("bag-info", str(bag))
     assert out.returncode == 0, out.stderr
     assert f"Messages:          {n}" in out.stdout
     assert "Status:            rec_0.mcap: unfinished: no summary" in out.stdout
@@ -128,7 +116,7 @@ def test_header_is_on_disk_before_the_first_message(tmp_path: Path) -> None:
 def test_repair_in_place_keeps_the_original_and_rosbags_reads_it(tmp_path: Path) -> None:
     bag = _killed(tmp_path)
     original = (bag / "rec_0.mcap").read_bytes()
-    out = _cli("bag-repair", str(bag))
+    out = run_cli("bag-repair", str(bag))
     assert out.returncode == 0, out.stderr
     assert f"{bag}: repaired: 30 messages in 2 topics" in out.stdout
     assert (bag / "rec_0.mcap.orig").read_bytes() == original
@@ -152,7 +140,7 @@ def test_repair_in_place_keeps_the_original_and_rosbags_reads_it(tmp_path: Path)
     assert r.complete and r.message_count == 30
     assert [m.publish_time_ns for m in r.messages()][:1] == [10**9 - 5]
     # a second run: nothing to do
-    again = _cli("bag-repair", str(bag))
+    again = run_cli("bag-repair", str(bag))
     assert again.returncode == 0 and "nothing to repair" in again.stdout
 
 
@@ -200,7 +188,7 @@ def test_repair_refuses_what_it_cannot_or_need_not_repair(tmp_path: Path) -> Non
     # a complete bag: nothing to do (exit 0, nothing written)
     _write(tmp_path / "ok", 12, close=True)
     before = sorted(p.name for p in (tmp_path / "ok").iterdir())
-    out = _cli("bag-repair", str(tmp_path / "ok"))
+    out = run_cli("bag-repair", str(tmp_path / "ok"))
     assert out.returncode == 0 and "complete (12 messages" in out.stdout
     assert "nothing to repair" in out.stdout
     assert sorted(p.name for p in (tmp_path / "ok").iterdir()) == before
@@ -211,7 +199,7 @@ def test_repair_refuses_what_it_cannot_or_need_not_repair(tmp_path: Path) -> Non
     assert _rosbags(tmp_path / "nometa")["counts"][TOPIC] == 12
 
     def refused(path: Path, needle: str, *extra: str) -> None:
-        res = _cli("bag-repair", str(path), *extra)
+        res = run_cli("bag-repair", str(path), *extra)
         assert res.returncode == 2, res.stdout
         assert needle in res.stderr and res.stderr.startswith("hev-ecms bag-repair: error:")
         assert "Traceback" not in res.stderr

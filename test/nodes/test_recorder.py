@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -21,9 +20,10 @@ from typing import Any
 
 import pytest
 
+from hev_ecms_ros import topics
 from hev_ecms_ros.bag.reader import BagReader
 
-from ..conftest import REPO, Procs, node_cmd
+from ..conftest import Procs, node_cmd, run_cli
 
 rclpy = pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros
@@ -34,15 +34,26 @@ RATE_HZ = 200.0  # publication rate of the SIGKILL case
 KILL_LOSS_BOUND_S = 1.0
 
 
-def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "hev_ecms_ros.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=REPO,
-        env=env,
-    )
+def _start(
+    procs: Procs, ctx: Any, tmp_path: Path, name: str
+) -> tuple[Path, subprocess.Popen[bytes], Any]:
+    """The recorder writing tmp_path/rec, and an in-process node named ``name`` to publish
+    from (the caller destroys it)."""
+    rec = tmp_path / "rec"
+    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
+    return rec, recorder, rclpy.create_node(name, context=ctx, start_parameter_services=False)
+
+
+def _publisher(node: Any, topic: topics.Topic) -> Any:
+    from hev_ecms_ros.nodes.pubsub import create_publisher
+
+    return create_publisher(node, topic)
+
+
+def _demand(k: int) -> Any:
+    from std_msgs.msg import Float64MultiArray
+
+    return Float64MultiArray(data=[float(k), 1.0, 0.0, 0.0])
 
 
 def _wait_matched(pubs: Sequence[Any], counts: Sequence[int] = (), timeout_s: float = 30.0) -> None:
@@ -96,21 +107,15 @@ def test_recorder_stops_cleanly_nothing_lost(
 ) -> None:
     from rclpy.duration import Duration
     from sensor_msgs.msg import NavSatFix
-    from std_msgs.msg import Float64MultiArray
 
-    from hev_ecms_ros import topics
-    from hev_ecms_ros.nodes.pubsub import create_publisher
-
-    rec = tmp_path / "rec"
-    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
-    node = rclpy.create_node("burst", context=ctx, start_parameter_services=False)
+    rec, recorder, node = _start(procs, ctx, tmp_path, "burst")
     n = 500
     try:
-        demand = create_publisher(node, topics.DEMAND)
-        fix = create_publisher(node, topics.GNSS_FIX)  # reliable, like the replay
+        demand = _publisher(node, topics.DEMAND)
+        fix = _publisher(node, topics.GNSS_FIX)  # reliable, like the replay
         _wait_matched([demand, fix])
         for k in range(n):
-            demand.publish(Float64MultiArray(data=[float(k), 1.0, 0.0, 0.0]))
+            demand.publish(_demand(k))
             fix.publish(NavSatFix(latitude=float(k) * 1e-3))
         assert demand.wait_for_all_acked(Duration(seconds=10))
         assert fix.wait_for_all_acked(Duration(seconds=10))
@@ -147,21 +152,15 @@ def test_recorder_stops_while_the_graph_keeps_publishing(
 ) -> None:
     """The drain after the signal ends although messages keep coming, and the bag holds every
     message published up to the signal (and some after it)."""
-    from std_msgs.msg import Float64MultiArray
 
-    from hev_ecms_ros import topics
-    from hev_ecms_ros.nodes.pubsub import create_publisher
-
-    rec = tmp_path / "rec"
-    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
-    node = rclpy.create_node("busy", context=ctx, start_parameter_services=False)
+    rec, recorder, node = _start(procs, ctx, tmp_path, "busy")
     try:
-        pub = create_publisher(node, topics.DEMAND)
+        pub = _publisher(node, topics.DEMAND)
         _wait_matched([pub])
         state = {"k": 0}
 
         def send(k: int) -> None:
-            pub.publish(Float64MultiArray(data=[float(state["k"]), 1.0, 0.0, 0.0]))
+            pub.publish(_demand(state["k"]))
             state["k"] += 1
 
         _publish_paced(send, RATE_HZ, 1.0)
@@ -188,20 +187,14 @@ def test_recorder_stops_while_the_graph_keeps_publishing(
 def test_recorder_sigkill_loses_at_most_a_flush_period(
     procs: Procs, ctx: Any, tmp_path: Path, kill_after_s: float
 ) -> None:
-    from std_msgs.msg import Float64MultiArray
 
-    from hev_ecms_ros import topics
-    from hev_ecms_ros.nodes.pubsub import create_publisher
-
-    rec = tmp_path / "rec"
-    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
-    node = rclpy.create_node("steady", context=ctx, start_parameter_services=False)
+    rec, recorder, node = _start(procs, ctx, tmp_path, "steady")
     try:
-        pub = create_publisher(node, topics.DEMAND)
+        pub = _publisher(node, topics.DEMAND)
         _wait_matched([pub])
 
         def send(k: int) -> None:
-            pub.publish(Float64MultiArray(data=[float(k), 1.0, 0.0, 0.0]))
+            pub.publish(_demand(k))
 
         published = _publish_paced(send, RATE_HZ, kill_after_s)
         os.kill(recorder.pid, signal.SIGKILL)
@@ -219,7 +212,7 @@ def test_recorder_sigkill_loses_at_most_a_flush_period(
     lost = published - recorded
     assert 0 < recorded <= published
     assert lost <= KILL_LOSS_BOUND_S * RATE_HZ, (published, recorded)
-    info = _cli("bag-info", str(rec))
+    info = run_cli("bag-info", str(rec))
     assert info.returncode == 0, info.stderr
     assert f"Messages:          {recorded}" in info.stdout
     assert "Status:            rec_0.mcap: unfinished: no summary" in info.stdout
@@ -232,7 +225,7 @@ def test_recorder_sigkill_loses_at_most_a_flush_period(
     with pytest.raises(ReaderError, match="magic"), Reader(rec / "rec_0.mcap"):
         pass
     # ... and reads the repaired one, with the same messages
-    fixed = _cli("bag-repair", str(rec))
+    fixed = run_cli("bag-repair", str(rec))
     assert fixed.returncode == 0, fixed.stderr
     assert "repaired" in fixed.stdout and (rec / "rec_0.mcap.orig").is_file()
     assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
@@ -256,18 +249,13 @@ def test_recorder_records_best_effort_publishers(procs: Procs, ctx: Any, tmp_pat
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import NavSatFix
 
-    from hev_ecms_ros import topics
-    from hev_ecms_ros.nodes.pubsub import create_publisher
-
-    rec = tmp_path / "rec"
-    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
-    node = rclpy.create_node("players", context=ctx, start_parameter_services=False)
+    rec, recorder, node = _start(procs, ctx, tmp_path, "players")
     n = 50
     try:
         clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         clock = node.create_publisher(Clock, "/clock", clock_qos)
         fix = node.create_publisher(NavSatFix, "/gnss/fix", qos_profile_sensor_data)
-        vel = create_publisher(node, topics.GNSS_VEL)  # reliable
+        vel = _publisher(node, topics.GNSS_VEL)  # reliable
         # /clock: the recorder's own sim-time subscription (best-effort) matches as well
         _wait_matched([clock, fix, vel], [2, 1, 1])
         time.sleep(1.0)  # best-effort: the reader side must have matched too (no resend)
