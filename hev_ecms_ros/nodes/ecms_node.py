@@ -2,12 +2,12 @@
 (SoC feedback); demand + β -> torque split.
 
 Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes, per demand
-sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used) immediately
-followed by ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort`` torque N·m,
-``velocity`` speed rad/s, ``position`` the gear of both (gearbox input), stamped with the demand
-sample's time): the i-th β belongs to the i-th split. β̂ of each update (and the update's
-validity, reason, compute time) goes to ``/diagnostics``. The update law is the ``strategy``
-parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
+sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used), ``/hev/gear``
+(the sample's gear, ``time_s,gear``) and then ``/hev/torque_split`` (JointState, names
+``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s at the gearbox input,
+stamped with the demand sample's time): the i-th β belongs to the i-th split. β̂ of each update
+(and the update's validity, reason, compute time) goes to ``/diagnostics``. The update law is
+the ``strategy`` parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
 The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the offline run
 (``OnboardEms``), in the same order and deterministically. Per demand sample k:
@@ -31,6 +31,7 @@ from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
+    pack_gear,
     pack_torque_split,
     unpack_demand,
     unpack_fuel,
@@ -80,6 +81,7 @@ class EcmsNode(HevNode):
         self.shortfalls = 0
         self.pub_beta = self.publisher(topics.BETA)
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
+        self.pub_gear = self.publisher(topics.GEAR)
         self.subscription(topics.DEMAND, self.on_demand)
         self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
         self.subscription(topics.FUEL, self.on_plant_state)
@@ -109,6 +111,7 @@ class EcmsNode(HevNode):
                     self.diag.set("shortfalls", self.shortfalls)
                 self.pub_beta.publish(topics.msg_class(topics.BETA.type)(data=e.beta))
                 self.diag.set("beta", e.beta)
+                self.pub_gear.publish(pack_gear(e.split))
                 self.pub_split.publish(pack_torque_split(e.split))
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
