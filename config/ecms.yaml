@@ -66,10 +66,17 @@ feedback:
   # law and gains for all): beta(t) = beta_hat_j + kp * (SoC_ref(t) - SoC(t)), clipped to
   # ecms.beta_limits, SoC as a fraction; SoC_ref(t) = x_1 - kinetic_recovery * 0.5 m v(t)^2 /
   # (V_oc(x_1) Q 3600), x_1 the run's initial SoC (no knowledge of the trip's end).
-  # kp in beta per unit SoC.
+  # kp in beta per unit SoC; kinetic_recovery (eta): share of the vehicle's kinetic energy
+  # expected back in the battery when it stops. Both tuned on scenario 1 (flat) only, as issue 9
+  # asks, scenario 2 is the validation: grid kp in {0, 5, 10, 20, 40, 80} x eta in
+  # {0, 0.2, 0.25, 0.3, 0.5, 1.0}, predictive at H = 900 and 450 over 3 predictor seeds
+  # (`python -m benchmarks.strategy_study tune`), criterion: the smallest worst-case
+  # |SoC_T - 70 %| whose SoC-corrected fuel stays within +1 % of beta_opt. kp = 20, eta = 0.2:
+  # worst 0.47 pp, corrected fuel -0.08 ... -0.11 % against beta_opt (eta = 0: 2.8 pp, the final
+  # stop from 130 km/h charges the pack; eta = 0.25: 0.78 pp; kp = 10: 1.8 pp; kp = 40: 1.06 pp).
+  # Measured table in docs/results.md.
   kp: 20.0
-  # eta: share of the vehicle's kinetic energy expected back in the battery when it stops.
-  kinetic_recovery: 0.0
+  kinetic_recovery: 0.2
 
 aecms:
   # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no
