@@ -35,7 +35,8 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={
-        "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
+        # through nodes/entry.py: signals are set up before the node module's heavy imports
+        "console_scripts": [f"{n} = {PACKAGE}.nodes.entry:{n}" for n in NODES]
         + ["hev-ecms = hev_ecms_ros.cli:main"],
     },
 )

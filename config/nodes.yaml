@@ -2,6 +2,9 @@
 # Read by hev_ecms_ros.nodes.params.resolve_defaults() as the defaults every node declares;
 # `--ros-args -p name:=value` and a node's own `--name value` options override them.
 # Every key must be declared by its node (ParamSpec with range), unknown keys are rejected.
+# Every parameter is read-only: a node reads it when it starts, so a runtime set_parameters is
+# refused instead of accepted and ignored. Every node also declares wait_readers/wait_writers,
+# the start-up handshake the launcher sets (hev_ecms_ros/graph.py).
 # use_sim_time is forced on by HevNode unless given on the command line.
 # Use scalars and non-empty lists only: rcl reads an empty list [] as "not set".
 
@@ -11,11 +14,17 @@ replay_node:
     rate: 1.0                # timed playback speed factor (like `ros2 bag play --rate`)
     lockstep: false          # publish sample k+1 only after /hev/battery reported sample k
     clock_hz: 40.0           # /clock publication rate of timed playback (ros2 bag play: 40 Hz)
+    sample_period_s: 1.0     # the graph's sample period: a bag at another rate is refused
     expected_subscribers: 0  # wait until each GNSS publisher has this many subscriptions
-    wait_timeout_s: 30.0     # wall time allowed for that wait (and for the lock-step plant)
-    lockstep_timeout_s: 120.0 # wall time allowed per lock-step sample (a beta update) before giving up
+    wait_timeout_s: 30.0     # wall time allowed for the start-up wait (endpoints, ready nodes)
+    ready_nodes: ""          # node,...: wait for their ready: true on /diagnostics (launcher sets it)
+    lockstep_timeout_s: 120.0 # wall time allowed per lock-step sample while a node is busy (a beta update)
+    resend_after_s: 1.0      # an unanswered lock-step sample is sent again after this (wall s)
+    stall_timeout_s: 5.0     # unanswered this long while no node is busy: a stall, exit 1
+    heartbeat_timeout_s: 2.5 # a ready node silent this long on /diagnostics (1 s heartbeat) is busy
+    graph_check: true        # end the run (exit 3) when a second graph joins our namespace
+    graph_settle_s: 0.0      # watch the node list this long before playing (launcher: 3.5 on a shared domain)
     start_delay_s: 0.2       # wall time between matching and the first message
-    ready_topics: ""         # topic:count,... graph-wide subscribers required before playing (launcher sets it)
 
 history_node:
   ros__parameters:

@@ -38,7 +38,9 @@ from hev_ecms_ros.core.types import FloatArray
 SERIES_COLUMNS: tuple[str, ...] = ("time_s", "speed_mps", "accel_mps2", "slope_rad")
 # One demand sample (/hev/demand) and one plant sample (/hev/fuel): the plant's float64 state
 # after the sample (``soc`` 0..1 in full precision; BatteryState.percentage is float32).
-DEMAND_COLUMNS: tuple[str, ...] = ("time_s", "speed_mps", "accel_mps2", "slope_rad")
+DEMAND_COLUMNS: tuple[str, ...] = ("time_s", "speed_mps", "accel_mps2", "slope_rad", "quality")
+# The demand layout before the quality column (recordings of earlier versions read the same).
+DEMAND_COLUMNS_V1: tuple[str, ...] = DEMAND_COLUMNS[:4]
 FUEL_COLUMNS: tuple[str, ...] = ("time_s", "fuel_rate_kgps", "fuel_cumulative_kg", "soc")
 TIME_DIM = "time"
 # /hev/torque_split: the joint names, in this order, and the frame of the split.
@@ -117,6 +119,11 @@ def enu_velocity(twist: Any) -> tuple[float, float, float]:
 def unpack_fix(msg: Any) -> tuple[int, float, int]:
     """(header stamp ns, altitude m, NavSatStatus status) of a sensor_msgs/NavSatFix."""
     return stamp_ns(msg.header.stamp), float(msg.altitude), int(msg.status.status)
+
+
+def unpack_fix_position(msg: Any) -> tuple[float, float]:
+    """(latitude, longitude) in degrees of a sensor_msgs/NavSatFix."""
+    return float(msg.latitude), float(msg.longitude)
 
 
 def unpack_velocity(msg: Any) -> tuple[int, tuple[float, float, float]]:
@@ -220,14 +227,28 @@ def unpack_sample(msg: Any, columns: Sequence[str] | None) -> FloatArray:
 
 
 def pack_demand(sample: DemandSample) -> Any:
-    """The /hev/demand message of one sample: ``[time_s (stamp), speed, accel, slope]``."""
-    return pack_sample([sample.time_s, sample.speed, sample.accel, sample.slope], DEMAND_COLUMNS)
+    """The /hev/demand message of one sample: ``[time_s (stamp), speed, accel, slope,
+    quality]`` (quality: the ``core.onboard.Quality`` bits as a number, 0 = as measured)."""
+    values = [sample.time_s, sample.speed, sample.accel, sample.slope, float(sample.quality)]
+    return pack_sample(values, DEMAND_COLUMNS)
+
+
+def unpack_demand_sample(msg: Any) -> tuple[int, float, float, float, float, int]:
+    """(stamp ns, time_s, speed m/s, accel m/s², slope rad, quality bits) of a /hev/demand
+    message; a message without the quality column (an earlier recording) has quality 0."""
+    labels = tuple(msg.layout.dim[0].label.split(",")) if len(msg.layout.dim) == 1 else ()
+    if labels == DEMAND_COLUMNS_V1:
+        t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS_V1))
+        return ns_from_seconds(t), t, v, a, th, 0
+    t, v, a, th, q = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
+    if not (q.is_integer() and 0 <= q < 2**31):
+        raise ValueError(f"demand: quality must be a non-negative integer, got {q}")
+    return ns_from_seconds(t), t, v, a, th, int(q)
 
 
 def unpack_demand(msg: Any) -> tuple[int, float, float, float, float]:
     """(stamp ns, time_s, speed m/s, accel m/s², slope rad) of a /hev/demand message."""
-    t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
-    return ns_from_seconds(t), t, v, a, th
+    return unpack_demand_sample(msg)[:5]
 
 
 def pack_fuel(sample: PlantSample) -> Any:

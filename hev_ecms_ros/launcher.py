@@ -10,17 +10,31 @@ own process, started as
 4. ``python -m hev_ecms_ros.nodes.<node>``.
 
 The environment gets AMENT_PREFIX_PATH (the interpreter prefix added: the wheels' ament index
-lives there), a ROS_DOMAIN_ID (unless set: one leased for the run, ``hev_ecms_ros.domain``, so
-two graphs on this machine never share a domain) and
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the user set them. The launcher starts the
-recorder and the processing nodes, waits until they are all in the graph with their
-subscriptions (and the recorder's) matched, starts the replay, waits for it to finish and
-stops every process (SIGINT, then SIGTERM, then SIGKILL after timeouts).
+lives there), a ROS_DOMAIN_ID (unless set: one leased for the run and verified free of DDS
+participants, ``hev_ecms_ros.domain``, so two graphs on this machine never share a domain) and
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the user set them. A domain the user set is
+refused when another graph's participants are on it (in the root namespace; a graph in its own
+namespace may share a domain, and the replay's node-list check refuses a second graph in the
+same namespace).
+
+Before any process starts, the bag is checked (``bag.replay_input``: a missing GNSS topic or a
+sample period other than the graph's is refused) and every config file is loaded: bad input is
+one error line, exit code 2, nothing started. Then every node starts at once, with the start-up
+handshake of :mod:`hev_ecms_ros.graph` (each publisher -> consumer pair matched before the
+replay plays), ``--namespace`` (``-r __ns:=/NS`` and ``/clock`` remapped into it), a params
+file and ROS arguments passed through to every node. The launcher waits for the replay; a node
+that exits before it ends the run at once (its last error lines and log are reported), and
+``run_timeout_s`` bounds the whole run. Every process is stopped in order (replay, processing
+nodes, recorder last so that it drains everything): SIGINT, after ``sigint_timeout_s`` a stack
+dump (SIGUSR1) and SIGTERM, after ``term_timeout_s`` SIGKILL; which node needed which is
+reported. :attr:`LaunchResult.ok` is true only when every process exited 0 and nothing failed.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -31,25 +45,29 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hev_ecms_ros import topics
+from hev_ecms_ros import graph
 from hev_ecms_ros.ament import add_ament_prefix
-from hev_ecms_ros.domain import DomainLease, lease_domain
+from hev_ecms_ros.domain import (
+    DomainLease,
+    check_domain_free,
+    lease_domain,
+    participants_on_domain,
+    try_lease,
+)
 
 PACKAGE = "hev_ecms_ros"
-PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
-ALL_NODES = ("replay_node", *PROCESSING_NODES, "recorder_node")
-# Subscriptions that must be matched before the replay starts (DESIGN.md data flow):
-# GNSS -> history + recorder; demand -> ecms + plant + recorder; fuel (the plant's float64 SoC)
-# -> ecms + recorder; battery -> recorder (the lock-step replay subscribes it when it starts).
-# Wall time the graph must stay subscribed before the replay plays (discovery settles).
+PROCESSING_NODES = graph.PROCESSING_NODES
+ALL_NODES = (graph.REPLAY, *PROCESSING_NODES, graph.RECORDER)
+# Wall time the graph must stay ready before the replay plays (discovery settles).
 READY_SETTLE_S = 0.5
-READY_SUBSCRIBERS: dict[str, int] = {
-    "/gnss/fix": 2,
-    "/gnss/vel": 2,
-    "/hev/demand": 3,
-    "/hev/fuel": 2,
-    "/hev/battery": 1,
-}
+# With a shared domain (a namespace on a domain that has participants), the replay watches the
+# node list this long before it plays: DDS discovery shows an existing node within ~3.1 s.
+SHARED_DOMAIN_SETTLE_S = 3.5
+# Exit codes of ``hev-ecms launch``
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_REFUSED = 2
+NAMESPACE_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 
 
 def graph_env(
@@ -90,7 +108,7 @@ def resolve_executable(node: str, env: Mapping[str, str] | None = None) -> list[
     found = shutil.which(node, path=e.get("PATH"))
     if found:
         return [found]
-    return [sys.executable, "-m", f"{PACKAGE}.nodes.{node}"]
+    return [sys.executable, "-m", f"{PACKAGE}.nodes.entry", node]
 
 
 @dataclass
@@ -113,10 +131,32 @@ class LaunchResult:
     log_dir: Path = Path()
     domain_id: int = 0
     wall_time_s: float = 0.0
+    namespace: str = ""
+    failure: str | None = None  # why the run failed (None: it did not)
+    failed_node: str | None = None  # the node whose log explains it
+    detect_s: float | None = None  # wall time from the start to the failure's detection
+    escalations: dict[str, str] = field(default_factory=dict)  # node -> SIGTERM / SIGKILL
 
     @property
     def ok(self) -> bool:
-        return self.replay_returncode == 0 and all(c == 0 for c in self.returncodes.values())
+        return (
+            self.failure is None
+            and self.replay_returncode == 0
+            and all(c == 0 for c in self.returncodes.values())
+        )
+
+    def log(self, node: str) -> Path:
+        return self.log_dir / f"{node}.log"
+
+
+def last_error_lines(log: Path, n: int = 6) -> list[str]:
+    """The last ``n`` error/warning lines of a node log (else its last ``n`` lines)."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return []
+    marked = [ln for ln in lines if re.search(r"ERROR|FATAL|Traceback|Error:|\[WARN\]", ln)]
+    return (marked or lines)[-n:]
 
 
 def start_process(
@@ -138,24 +178,43 @@ def start_process(
 
 
 def stop_processes(
-    procs: Sequence[ManagedProcess], sigint_timeout_s: float = 10.0, term_timeout_s: float = 5.0
+    procs: Sequence[ManagedProcess],
+    sigint_timeout_s: float = 5.0,
+    term_timeout_s: float = 5.0,
+    escalations: dict[str, str] | None = None,
 ) -> dict[str, int | None]:
-    """SIGINT every process, wait; SIGTERM the ones left, wait; SIGKILL the rest."""
-    for sig, timeout in ((signal.SIGINT, sigint_timeout_s), (signal.SIGTERM, term_timeout_s)):
-        for p in procs:
-            if p.alive():
-                p.popen.send_signal(sig)
+    """SIGINT every process, wait; ask the ones left for a stack dump (SIGUSR1, into their log)
+    and SIGTERM them, wait; SIGKILL the rest. ``escalations`` gets node -> the signal that was
+    needed beyond SIGINT."""
+    esc = {} if escalations is None else escalations
+    stages = ((signal.SIGINT, sigint_timeout_s), (signal.SIGTERM, term_timeout_s))
+    for sig, timeout in stages:
+        left = [p for p in procs if p.alive()]
+        for p in left:
+            if sig == signal.SIGTERM:
+                esc[p.name] = "SIGTERM"
+                _signal(p, signal.SIGUSR1)
+                time.sleep(0.2)  # the dump is written by a C thread at once
+            _signal(p, sig)
         deadline = time.monotonic() + timeout
-        for p in procs:
+        for p in left:
             try:
                 p.popen.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
     for p in procs:
         if p.alive():
+            esc[p.name] = "SIGKILL"
             p.popen.kill()
             p.popen.wait()
     return {p.name: p.popen.returncode for p in procs}
+
+
+def _signal(p: ManagedProcess, sig: int) -> None:
+    try:
+        p.popen.send_signal(sig)
+    except ProcessLookupError:
+        pass
 
 
 def default_bag(scenario: int) -> Path:
@@ -179,6 +238,56 @@ def _fresh_dir(base: Path, stem: str) -> Path:
     return base / f"{stem}_{k}"
 
 
+def restore_sigint() -> None:
+    """Give this process Python's SIGINT handler if it inherited SIGINT as ignored (a
+    background job of a non-interactive shell): the nodes it starts then get SIGINT at its
+    default from exec on, instead of inheriting the ignore."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def check_inputs(bag: Path, horizon_s: float) -> float:
+    """Every config file loads and the bag can be played at the graph's sample period (which
+    is returned); ValueError (one line) otherwise. No process is started before this."""
+    from hev_ecms_ros.bag.replay_input import load_replay_samples
+    from hev_ecms_ros.core.ems.params import load_ecms_params
+    from hev_ecms_ros.core.onboard import InputLimits, UpdateSchedule
+    from hev_ecms_ros.core.powertrain import load_vehicle_params
+    from hev_ecms_ros.core.predictor import load_predictor_params
+    from hev_ecms_ros.core.scenario import load_scenario_config
+    from hev_ecms_ros.nodes.params import node_defaults
+
+    try:
+        vehicle = load_vehicle_params()
+        load_ecms_params()
+        load_predictor_params()
+        load_scenario_config()
+        InputLimits.from_config(vehicle=vehicle)
+        periods = {
+            float(node_defaults(n).get("sample_period_s", 1.0))
+            for n in ("history_node", "ecms_node", "plant_node")
+        }
+    except FileNotFoundError as exc:
+        raise ValueError(f"config: {exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"config: {exc}") from None
+    if len(periods) != 1:
+        raise ValueError(f"config: nodes.yaml sample_period_s differs between nodes: {periods}")
+    dt = periods.pop()
+    UpdateSchedule(horizon_s, dt)  # H a multiple of dt (ValueError naming horizon_s)
+    load_replay_samples(bag, dt)
+    return dt
+
+
+def _ros_params(values: Mapping[str, object]) -> list[str]:
+    out: list[str] = []
+    for k, v in values.items():
+        if v == "":
+            continue  # rcl reads an empty value as unset; the declared default is ""
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
 def launch(
     *,
     bag: str | Path | None = None,
@@ -191,102 +300,217 @@ def launch(
     env: Mapping[str, str] | None = None,
     log_dir: str | Path | None = None,
     node_args: Mapping[str, Sequence[str]] | None = None,
+    namespace: str | None = None,
+    params_file: str | Path | None = None,
+    ros_args: Sequence[str] = (),
     ready_timeout_s: float = 60.0,
     run_timeout_s: float | None = None,
+    sigint_timeout_s: float = 5.0,
     on_finished: Callable[[LaunchResult], None] | None = None,
 ) -> LaunchResult:
-    """Run the graph once on a bag (or scenario N's bag); return paths and exit codes.
+    """Run the graph once on a bag (or scenario N's bag); return paths, exit codes and what
+    failed. ValueError (bad arguments, bag or config) and DomainInUse are raised before any
+    process starts.
 
     ``record``: the rosbag2 directory of the recording (must not exist); None records into
     ``out/runs/<bag>_<n>``. ``node_args`` adds argv per node (e.g. ``{"ecms_node":
-    ["--ros-args", "-p", "gamma:=2.0"]}``). ``on_finished(result)`` runs after every process
-    stopped (the summary printing hook).
+    ["--ros-args", "-p", "gamma:=2.0"]}``); ``ros_args`` (ROS arguments: ``-r from:=to``,
+    ``-p name:=value``) and ``params_file`` go to every node. ``namespace``: every node in
+    that namespace (topics relative to it, /clock remapped into it). ``on_finished(result)``
+    runs after every process stopped (the summary printing hook).
     """
     t0 = time.monotonic()
+    restore_sigint()
     if (bag is None) == (scenario is None):
         raise ValueError("launch: give exactly one of bag or scenario")
-    if not horizon_s > 0:
+    if not (isinstance(horizon_s, int | float) and math.isfinite(horizon_s) and horizon_s > 0):
         raise ValueError(f"launch: horizon must be > 0 s, got {horizon_s}")
-    if not lockstep and not rate > 0:
-        raise ValueError(f"launch: rate must be > 0, got {rate}")
+    if not lockstep and not (math.isfinite(rate) and rate > 0):
+        raise ValueError(
+            f"launch: --rate must be a positive real-time factor, got {rate:g} (a rate of 0 "
+            "would never play; use --lockstep to run as fast as the graph allows)"
+        )
+    if run_timeout_s is not None and not run_timeout_s > 0:
+        raise ValueError(f"launch: --timeout must be > 0 s, got {run_timeout_s}")
+    ns = ""
+    if namespace:
+        if not NAMESPACE_RE.match(namespace):
+            raise ValueError(f"launch: --namespace {namespace!r} is not a ROS namespace")
+        ns = "/" + namespace.strip("/")
+    if params_file is not None and not Path(params_file).is_file():
+        raise FileNotFoundError(f"launch: params file not found: {params_file}")
     bag_path = Path(bag) if bag is not None else default_bag(int(scenario or 0))
     if not bag_path.exists():
         raise FileNotFoundError(f"launch: bag not found: {bag_path}")
     genv = graph_env(env)
-    lease: DomainLease | None = None
-    if not genv.get("ROS_DOMAIN_ID"):
-        lease = lease_domain()  # held until every process of the graph has stopped
-        genv["ROS_DOMAIN_ID"] = str(lease.domain_id)
-    domain_id = int(genv["ROS_DOMAIN_ID"])
-    logs = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="hev_launch_"))
-    logs.mkdir(parents=True, exist_ok=True)
+    genv.setdefault("PYTHONFAULTHANDLER", "1")
+    dt = _with_config_env(genv, lambda: check_inputs(bag_path, float(horizon_s)))
     recording = Path(record) if record is not None else _fresh_dir(Path("out/runs"), bag_path.name)
     if recording.exists():
         raise ValueError(f"launch: recording {recording} already exists")
+    lease: DomainLease | None = None
+    settle = 0.0
+    if genv.get("ROS_DOMAIN_ID"):
+        try:
+            domain_id = int(genv["ROS_DOMAIN_ID"])
+        except ValueError:
+            raise ValueError(f"ROS_DOMAIN_ID={genv['ROS_DOMAIN_ID']!r} is not an integer") from None
+        if ns:
+            settle = SHARED_DOMAIN_SETTLE_S if participants_on_domain(domain_id) else 0.0
+        else:
+            check_domain_free(domain_id)  # DomainInUse: another graph is there
+        if 1 <= domain_id <= 100:
+            lease = try_lease(domain_id)  # registers our use; held by a caller is fine
+    else:
+        lease = lease_domain()  # held until every process of the graph has stopped
+        domain_id = lease.domain_id
+        genv["ROS_DOMAIN_ID"] = str(domain_id)
+    logs = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="hev_launch_"))
+    logs.mkdir(parents=True, exist_ok=True)
     extra = dict(node_args or {})
-    common = ["--ros-args", "-p", f"horizon_s:={float(horizon_s)}"]
+    handshake = graph.node_parameters()
+    common = ["-p", f"horizon_s:={float(horizon_s)}"]
     if seed is not None:
         common += ["-p", f"seed:={int(seed)}"]
-    procs: list[ManagedProcess] = []
-    replay: ManagedProcess | None = None
-    result = LaunchResult(bag_path, recording, None, log_dir=logs, domain_id=domain_id)
+    if ns:
+        common += ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+    if params_file is not None:
+        common += ["--params-file", str(params_file)]
+    result = LaunchResult(
+        bag_path, recording, None, log_dir=logs, domain_id=domain_id, namespace=ns
+    )
+    procs: dict[str, ManagedProcess] = {}
+
+    def argv_of(name: str, plain: Sequence[str], params: Mapping[str, object]) -> list[str]:
+        ros = ["--ros-args", *common, *_ros_params(params), *ros_args]
+        return [*resolve_executable(name, genv), *plain, *extra.get(name, []), *ros]
+
     try:
-        rec_argv = [*resolve_executable("recorder_node", genv), "--output", str(recording)]
-        procs.append(
-            start_process("recorder_node", [*rec_argv, *extra.get("recorder_node", [])], genv, logs)
+        procs[graph.RECORDER] = start_process(
+            graph.RECORDER,
+            argv_of(graph.RECORDER, ["--output", str(recording)], handshake[graph.RECORDER]),
+            genv,
+            logs,
         )
         for name in PROCESSING_NODES:
-            argv = [*resolve_executable(name, genv), *extra.get(name, []), *common]
-            procs.append(start_process(name, argv, genv, logs))
-        # The replay starts with the others (its start-up and discovery overlap theirs) and
-        # plays only once the whole graph is subscribed: its own GNSS publishers matched by
-        # history + recorder, and READY_SUBSCRIBERS graph-wide (+ its own battery subscription
-        # (lock-step pacing, end-of-replay drain).
-        ready = dict(READY_SUBSCRIBERS)
-        ready[topics.BATTERY.name] = ready.get(topics.BATTERY.name, 0) + 1  # the replay's own
-        gnss = {topics.GNSS_FIX.name, topics.GNSS_VEL.name}
-        replay_argv = [
-            *resolve_executable("replay_node", genv),
+            procs[name] = start_process(name, argv_of(name, [], handshake[name]), genv, logs)
+        replay_plain = [
             "--bag",
             str(bag_path),
-            "--expected-subscribers",
-            str(min(ready[t] for t in gnss)),
-            "--ready-topics",
-            ",".join(f"{t}:{n}" for t, n in ready.items() if t not in gnss),
             "--wait-timeout-s",
             str(float(ready_timeout_s)),
             "--start-delay-s",
             str(READY_SETTLE_S),
+            "--sample-period-s",
+            str(dt),
+            "--graph-settle-s",
+            str(settle),
             *(["--lockstep"] if lockstep else ["--rate", str(float(rate))]),
-            *extra.get("replay_node", []),
         ]
-        replay = start_process("replay_node", replay_argv, genv, logs)
-        deadline = None if run_timeout_s is None else time.monotonic() + run_timeout_s
-        while True:
-            try:
-                result.replay_returncode = replay.popen.wait(0.2)
-                break
-            except subprocess.TimeoutExpired:
-                pass
-            dead = {p.name: p.popen.returncode for p in procs if not p.alive()}
-            if dead:
-                raise RuntimeError(
-                    f"launch: node(s) exited before the replay finished: {dead}; logs in {logs}"
-                )
-            if deadline is not None and time.monotonic() > deadline:
-                result.replay_returncode = None
-                break
+        procs[graph.REPLAY] = start_process(
+            graph.REPLAY,
+            argv_of(graph.REPLAY, replay_plain, handshake[graph.REPLAY]),
+            genv,
+            logs,
+        )
+        _watch(procs, result, t0, run_timeout_s)
+    except KeyboardInterrupt:
+        result.failure = "interrupted (SIGINT): the run was stopped"
+        result.detect_s = time.monotonic() - t0
     finally:
-        if replay is not None and replay.alive():
-            stop_processes([replay])
-        codes = stop_processes(procs)
-        if replay is not None:
-            codes["replay_node"] = replay.popen.returncode
-            result.replay_returncode = replay.popen.returncode
-        result.returncodes = codes
+        order = [
+            [procs[graph.REPLAY]] if graph.REPLAY in procs else [],
+            [procs[n] for n in PROCESSING_NODES if n in procs],
+            [procs[graph.RECORDER]] if graph.RECORDER in procs else [],
+        ]
+        codes: dict[str, int | None] = {}
+        for group in order:
+            codes.update(stop_processes(group, sigint_timeout_s, 5.0, result.escalations))
+        result.returncodes = {n: codes[n] for n in ALL_NODES if n in codes}
+        result.replay_returncode = codes.get(graph.REPLAY)
         result.wall_time_s = time.monotonic() - t0
         if lease is not None:
             lease.release()
+    _explain(result)
     if on_finished is not None:
         on_finished(result)
     return result
+
+
+def _with_config_env(env: Mapping[str, str], fn: Callable[[], float]) -> float:
+    """``fn()`` with the graph's HEV_ECMS_CONFIG_DIR (the config the nodes will read)."""
+    key = "HEV_ECMS_CONFIG_DIR"
+    old = os.environ.get(key)
+    if env.get(key):
+        os.environ[key] = env[key]
+    try:
+        return fn()
+    finally:
+        if old is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = old
+
+
+def _watch(
+    procs: dict[str, ManagedProcess],
+    result: LaunchResult,
+    t0: float,
+    run_timeout_s: float | None,
+) -> None:
+    """Until the replay exits: a node that exits before it, or the run timeout, is a failure."""
+    replay = procs[graph.REPLAY]
+    deadline = None if run_timeout_s is None else t0 + run_timeout_s
+    while True:
+        try:
+            if replay.popen.wait(0.1) != 0:
+                result.detect_s = time.monotonic() - t0
+            return
+        except subprocess.TimeoutExpired:
+            pass
+        for name, p in procs.items():
+            if name != graph.REPLAY and not p.alive():
+                code = p.popen.returncode
+                what = (
+                    "failed to start"
+                    if code == 2
+                    else f"was killed by signal {-code}"
+                    if code < 0
+                    else "exited"
+                )
+                result.failure = f"{name} {what} (exit code {code}) before the replay finished"
+                result.failed_node = name
+                result.detect_s = time.monotonic() - t0
+                return
+        if deadline is not None and time.monotonic() > deadline:
+            result.failure = (
+                f"timeout: the run was stopped after {run_timeout_s:g} s (--timeout) before the "
+                "replay finished; the recording is incomplete"
+            )
+            result.failed_node = graph.REPLAY
+            result.detect_s = time.monotonic() - t0
+            return
+
+
+REPLAY_EXITS = {
+    1: "the replay failed (start-up wait, stall or no answer)",
+    2: "the replay refused its input",
+    3: "a foreign graph joined the domain",
+}
+
+
+def _explain(result: LaunchResult) -> None:
+    """Fill in ``failure`` from the exit codes when the watch found nothing."""
+    code = result.replay_returncode
+    if result.failure is None and code not in (0, None):
+        what = REPLAY_EXITS.get(int(code), f"the replay exited with code {code}")
+        lines = last_error_lines(result.log(graph.REPLAY), 1)
+        result.failure = f"{what}: {lines[-1] if lines else ''}".rstrip(": ")
+        result.failed_node = graph.REPLAY
+        if result.detect_s is None:
+            result.detect_s = result.wall_time_s
+    if result.failure is None:
+        bad = {n: c for n, c in result.returncodes.items() if c != 0}
+        if bad:
+            result.failure = f"node(s) did not exit cleanly: {bad}"
+            result.failed_node = next(iter(bad))

@@ -10,10 +10,17 @@ the results table (Markdown + CSV) and the figures (PNG, matplotlib Agg) through
 
 The SoC and fuel come from ``/hev/fuel`` (the plant's float64 state after each sample);
 ``/hev/battery`` supplies voltage and current (its ``percentage`` is float32, not used).
+
+A recording of a graph in a namespace (``hev-ecms launch --namespace car1``) holds
+``/car1/hev/demand`` etc.: :func:`read_recording` finds the namespace (or takes it). Samples the
+history node skipped (``Quality.SKIPPED`` in the demand's quality column) are not simulated: they
+are counted apart with the plant's acknowledgements; the summary reports the input quality (the
+demands' flags and the nodes' last /diagnostics counters).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,14 +29,15 @@ import numpy as np
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.reader import BagReader
 from hev_ecms_ros.codec import (
-    DEMAND_COLUMNS,
     FUEL_COLUMNS,
     ns_from_seconds,
     stamp_ns,
+    unpack_demand_sample,
     unpack_sample,
     unpack_series,
     unpack_torque_split,
 )
+from hev_ecms_ros.core.onboard import Quality
 from hev_ecms_ros.core.report import RunSeries, write_run_results
 from hev_ecms_ros.core.types import FloatArray
 
@@ -41,6 +49,7 @@ READ_TOPICS: tuple[topics.Topic, ...] = (
     topics.FUEL,
     topics.BETA,
     topics.HISTORY,
+    topics.DIAGNOSTICS,
 )
 
 
@@ -68,6 +77,12 @@ class GraphRun:
     beta: FloatArray  # β after each update, in publication order
     update_time: FloatArray  # s, drive time of each history window's update (k·H)
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
+    quality: FloatArray = field(default_factory=lambda: np.zeros(0))  # demand quality bits
+    skipped_time: FloatArray = field(default_factory=lambda: np.zeros(0))  # s, skipped samples
+    acknowledged: int = 0  # /hev/fuel answers of skipped samples (fuel and battery alike)
+    # the last /diagnostics status of each node: name -> key -> value (and "message", "level")
+    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
+    namespace: str = ""
 
     @property
     def dt(self) -> float:
@@ -122,49 +137,76 @@ def _arr(values: list[float]) -> FloatArray:
     return np.asarray(values, dtype=np.float64)
 
 
-def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
-    """Read a recording (rosbag2 directory or .mcap) into a :class:`GraphRun`."""
+def recording_namespace(names: Iterable[str]) -> str:
+    """The namespace of the graph whose topics ``names`` hold ("" for the root namespace);
+    ValueError when there is no /hev/demand topic or several vehicles' topics."""
+    suffix = topics.DEMAND.name
+    found = sorted(n[: -len(suffix)] for n in names if n.endswith(suffix))
+    if not found:
+        raise ValueError(f"no {suffix} topic (in any namespace)")
+    if len(found) > 1:
+        raise ValueError(f"topics of several namespaces: {', '.join(f or '/' for f in found)}")
+    return found[0]
+
+
+def read_recording(
+    path: str | Path, name: str | None = None, namespace: str | None = None
+) -> GraphRun:
+    """Read a recording (rosbag2 directory or .mcap) into a :class:`GraphRun`; ``namespace``
+    (e.g. ``/car1``) defaults to the one the recording holds."""
     reader = BagReader(path)
-    wanted = [t.name for t in READ_TOPICS if t.name in reader.topics]
-    if topics.DEMAND.name not in wanted:
-        raise ValueError(f"{path}: the recording has no {topics.DEMAND.name} messages")
-    demand: list[np.ndarray] = []
+    try:
+        ns = recording_namespace(reader.topics) if namespace is None else namespace.rstrip("/")
+    except ValueError as exc:
+        raise ValueError(f"{path}: the recording has {exc}") from None
+    name_of = {ns + t.name: t for t in READ_TOPICS}
+    wanted = [n for n in name_of if n in reader.topics]
+    if ns + topics.DEMAND.name not in wanted:
+        raise ValueError(f"{path}: the recording has no {ns + topics.DEMAND.name} messages")
+    demand: list[tuple[float, float, float, float, float]] = []
     split: list[tuple[int, float, float, float, float]] = []
     battery: list[tuple[int, float, float]] = []
     fuel: list[np.ndarray] = []
     beta: list[float] = []
     updates: list[float] = []
+    diagnostics: dict[str, dict[str, str]] = {}
     for m, msg in reader.decoded(wanted):
-        if m.topic == topics.DEMAND.name:
-            demand.append(unpack_sample(msg, DEMAND_COLUMNS))
-        elif m.topic == topics.TORQUE_SPLIT.name:
+        topic = name_of[m.topic]
+        if topic is topics.DEMAND:
+            _, t, v, a, th, q = unpack_demand_sample(msg)
+            demand.append((t, v, a, th, float(q)))
+        elif topic is topics.TORQUE_SPLIT:
             sp = unpack_torque_split(msg)
             split.append((sp.stamp_ns, sp.engine_torque, sp.motor_torque, sp.engine_speed, sp.gear))
-        elif m.topic == topics.BATTERY.name:
-            battery.append(
-                (
-                    stamp_ns(msg.header.stamp),
-                    float(msg.voltage),
-                    float(msg.current),
-                )
-            )
-        elif m.topic == topics.FUEL.name:
+        elif topic is topics.BATTERY:
+            battery.append((stamp_ns(msg.header.stamp), float(msg.voltage), float(msg.current)))
+        elif topic is topics.FUEL:
             fuel.append(unpack_sample(msg, FUEL_COLUMNS))
-        elif m.topic == topics.BETA.name:
+        elif topic is topics.BETA:
             beta.append(float(msg.data))
-        elif m.topic == topics.HISTORY.name:
+        elif topic is topics.HISTORY:
             window = unpack_series(msg)
             dt = float(window[1, 0] - window[0, 0]) if window.shape[0] > 1 else 0.0
             updates.append(float(window[-1, 0]) + dt)
-    d = np.array(demand).reshape(-1, 4)
-    order = np.argsort(d[:, 0], kind="stable")
-    d = d[order]
-    t0 = float(d[0, 0]) if d.size else 0.0
+        elif topic is topics.DIAGNOSTICS:
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                values["message"] = str(st.message)
+                values["level"] = str(int.from_bytes(bytes(st.level), "little"))
+                diagnostics[str(st.name)] = values
+    # a re-sent sample is answered again with the same messages: one per stamp is kept
+    all_d = _first_per_time(np.array(demand).reshape(-1, 5))
+    skip = (all_d[:, 4].astype(np.int64) & int(Quality.SKIPPED)) != 0
+    d = all_d[~skip]
+    skipped_ns = {ns_from_seconds(float(t)) for t in all_d[skip, 0]}
+    t0 = float(d[0, 0]) if d.size else (float(all_d[0, 0]) if all_d.size else 0.0)
     t0_ns = ns_from_seconds(t0)
-    split.sort()
-    battery.sort()
-    f = np.array(fuel).reshape(-1, len(FUEL_COLUMNS))
-    f = f[np.argsort(f[:, 0], kind="stable")]
+    split = sorted({s[0]: s for s in reversed(split)}.values())
+    battery = sorted(b for b in {b[0]: b for b in reversed(battery)}.values())
+    battery = [b for b in battery if b[0] not in skipped_ns]
+    f = _first_per_time(np.array(fuel).reshape(-1, len(FUEL_COLUMNS)))
+    acked = np.array([ns_from_seconds(float(x)) in skipped_ns for x in f[:, 0]], dtype=bool)
+    f_sim = f[~acked]
     return GraphRun(
         name=name or Path(path).name,
         time=d[:, 0] - t0,
@@ -179,14 +221,28 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         battery_time=_arr([(b[0] - t0_ns) * 1e-9 for b in battery]),
         voltage=_arr([b[1] for b in battery]),
         current=_arr([b[2] for b in battery]),
-        fuel_time=f[:, 0] - t0,
-        fuel_rate=f[:, 1].copy(),
-        fuel_cumulative=f[:, 2].copy(),
-        soc=f[:, 3].copy(),
+        fuel_time=f_sim[:, 0] - t0,
+        fuel_rate=f_sim[:, 1].copy(),
+        fuel_cumulative=f_sim[:, 2].copy(),
+        soc=f_sim[:, 3].copy(),
         beta=_arr(beta),
         update_time=_arr(sorted(updates)),
         counts={name: info.message_count for name, info in reader.topics.items()},
+        quality=d[:, 4].copy(),
+        skipped_time=all_d[skip, 0] - t0,
+        acknowledged=int(np.count_nonzero(acked)),
+        diagnostics=diagnostics,
+        namespace=ns,
     )
+
+
+def _first_per_time(rows: FloatArray) -> FloatArray:
+    """Rows sorted by their first column (time), the first row of each time only."""
+    rows = np.asarray(rows[np.argsort(rows[:, 0], kind="stable")], dtype=np.float64)
+    if rows.shape[0] < 2:
+        return rows
+    keep = np.concatenate([[True], np.diff(rows[:, 0]) != 0.0])
+    return np.asarray(rows[keep], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -201,7 +257,11 @@ class Summary:
     beta_updates: int
     beta: tuple[float, ...]
     update_time_s: tuple[float, ...]
-    complete: bool  # every demand sample has a split, a battery and a fuel message
+    complete: bool  # every simulated sample has a split, a battery and a fuel message
+    skipped: int = 0  # samples the history node skipped (acknowledged, not simulated)
+    flags: dict[str, int] = field(default_factory=dict)  # Quality name -> simulated samples
+    # per node: the counters of its last /diagnostics status that are not zero
+    counters: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
 def summary(
@@ -233,8 +293,58 @@ def summary(
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
         and run.battery_time.size == n
-        and run.fuel_time.size == n,
+        and run.fuel_time.size == n
+        and run.acknowledged == run.skipped_time.size,
+        skipped=int(run.skipped_time.size),
+        flags=_flag_counts(run.quality),
+        counters=_nonzero_counters(run.diagnostics),
     )
+
+
+# /diagnostics keys that are counters of what a node rejected, repaired or fell back on
+COUNTER_KEYS = (
+    "rejected_inputs",
+    "fallbacks",
+    "duplicates",
+    "resends",
+    "skipped",
+    "skipped_samples",
+    "interpolated",
+    "dropout",
+    "dropout_s",
+    "update_skipped",
+    "no_fix",
+    "nonfinite_speed",
+    "implausible_speed",
+    "implausible_accel",
+    "reversed_velocity",
+    "nonfinite_altitude",
+    "altitude_step",
+    "off_grid",
+    "bag_duplicates",
+    "bag_incomplete_samples",
+    "bag_out_of_order",
+    "foreign_nodes",
+)
+
+
+def _flag_counts(quality: FloatArray) -> dict[str, int]:
+    q = quality.astype(np.int64)
+    out = {}
+    for flag in Quality:
+        n = int(np.count_nonzero(q & int(flag)))
+        if n and flag.name:
+            out[flag.name.lower()] = n
+    return out
+
+
+def _nonzero_counters(diagnostics: dict[str, dict[str, str]]) -> dict[str, dict[str, str]]:
+    out: dict[str, dict[str, str]] = {}
+    for node, values in sorted(diagnostics.items()):
+        kept = {k: values[k] for k in COUNTER_KEYS if values.get(k, "0") not in ("0", "")}
+        if kept:
+            out[node] = kept
+    return out
 
 
 def format_summary(s: Summary, title: str = "") -> str:
@@ -252,6 +362,18 @@ def format_summary(s: Summary, title: str = "") -> str:
     for i, b in enumerate(s.beta):
         t = f"t = {s.update_time_s[i]:6.0f} s" if i < len(s.update_time_s) else "t = ?"
         lines.append(f"  {i}: {t}  beta = {b:.5f}")
+    repaired = sum(1 for _ in s.flags)
+    if not s.skipped and not repaired:
+        lines.append(f"inputs:        {s.samples} samples as measured")
+    else:
+        flags = ", ".join(f"{k} {v}" for k, v in s.flags.items())
+        lines.append(
+            f"inputs:        {s.samples} simulated ({flags or 'all as measured'}), "
+            f"{s.skipped} skipped (not simulated)"
+        )
+    for node, counters in s.counters.items():
+        text = ", ".join(f"{k} {v}" for k, v in counters.items())
+        lines.append(f"  {node}: {text}")
     return "\n".join(lines)
 
 

@@ -2,7 +2,14 @@
 
 Only standard message types (common_interfaces) are used, so ``ros2 topic echo`` and
 ``ros2 bag`` work on every topic of a full ROS 2 install. Importing this module does not import
-rclpy; :func:`qos_profile` and :func:`msg_class` do, on demand.
+rclpy; :func:`qos_profile`, :func:`sensor_qos` and :func:`msg_class` do, on demand.
+
+Names: :attr:`Topic.name` is the name in the root namespace (what a bag or a recording of a
+graph started without a namespace holds, e.g. ``/hev/demand``); the nodes create their
+publishers and subscriptions with :attr:`Topic.relative` (``hev/demand``), so ``-r __ns:=/car1``
+moves the whole graph to ``/car1/hev/demand`` and ``-r hev/demand:=...`` remaps a topic. Only
+``/clock`` stays absolute, as rclpy's time source subscribes it (``hev-ecms launch --namespace``
+remaps it to ``/<ns>/clock`` for every node of the vehicle).
 """
 
 from __future__ import annotations
@@ -19,11 +26,24 @@ class Topic:
     latched: bool  # transient-local durability (late joiners get the last message)
     depth: int
     description: str
+    # A sensor input (GNSS): subscriptions accept best-effort publishers (sensor-data QoS, what
+    # GNSS drivers use); our own publishers of it stay reliable, which such a subscription
+    # accepts too.
+    sensor: bool = False
+
+    @property
+    def relative(self) -> str:
+        """The name the nodes use: relative (moves with the node's namespace and remaps), except
+        the global ``/clock``."""
+        return self.name if self.name == CLOCK_NAME else self.name.lstrip("/")
 
 
-CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", False, 100, "sim time from replay")
+CLOCK_NAME = "/clock"
+
+
+CLOCK = Topic(CLOCK_NAME, "rosgraph_msgs/msg/Clock", False, 100, "sim time from replay")
 GNSS_FIX = Topic(
-    "/gnss/fix", "sensor_msgs/msg/NavSatFix", False, 1000, "GNSS position; altitude in m"
+    "/gnss/fix", "sensor_msgs/msg/NavSatFix", False, 1000, "GNSS position; altitude in m", True
 )
 GNSS_VEL = Topic(
     "/gnss/vel",
@@ -31,13 +51,15 @@ GNSS_VEL = Topic(
     False,
     1000,
     "GNSS velocity, ENU frame, m/s",
+    True,
 )
 DEMAND = Topic(
     "/hev/demand",
     "std_msgs/msg/Float64MultiArray",
     False,
     1000,
-    "one sample: [time_s, speed_mps, accel_mps2, slope_rad]",
+    "one sample: [time_s, speed_mps, accel_mps2, slope_rad, quality] (quality: bit flags of "
+    "core.onboard.quality.Quality, 0 = as measured)",
 )
 HISTORY = Topic(
     "/hev/history",
@@ -79,7 +101,11 @@ FUEL = Topic(
     "(soc 0..1)",
 )
 DIAGNOSTICS = Topic(
-    "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", False, 100, "node health"
+    "/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    False,
+    100,
+    "node health, readiness, input quality counters (relative: one per vehicle namespace)",
 )
 
 ALL_TOPICS: tuple[Topic, ...] = (
@@ -104,6 +130,19 @@ def msg_class(type_name: str) -> Any:
     """The Python message class for a ROS type name ("pkg/msg/Name")."""
     pkg, _, name = type_name.split("/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def sensor_qos(topic: Topic) -> Any:
+    """Subscription QoS of a sensor input: best effort (matches best-effort and reliable
+    publishers), volatile, keep-last ``depth`` (the sensor-data profile with the topic's depth)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=topic.depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def qos_profile(topic: Topic) -> Any:

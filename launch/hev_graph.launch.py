@@ -1,10 +1,14 @@
 """ros2 launch hev_ecms_ros hev_graph.launch.py bag:=<dir> [horizon_s:=900.0] [lockstep:=true]
-[rate:=1.0] [record:=<dir>]
+[rate:=1.0] [record:=<dir>] [namespace:=<ns>]
 
 The node graph for a full ROS 2 Jazzy install (launch, launch_ros): every node its own process,
-parameters from the installed config/nodes.yaml. Without ros2launch (the PyPI wheels) use
-`hev-ecms launch`, which does the same from hev_ecms_ros.launcher. The imports are guarded so
-that this file can be compiled and imported where launch is absent.
+parameters from the installed config/nodes.yaml, and the same start-up handshake as
+`hev-ecms launch` (hev_ecms_ros.graph.node_parameters: every node waits until each of its
+publishers has matched the consumers started and each subscription its publisher, the replay
+plays only when every node reported ready). ``namespace`` puts the whole vehicle into one
+namespace (topics are relative; /clock is remapped into it). Without ros2launch (the PyPI
+wheels) use `hev-ecms launch`, which does the same from hev_ecms_ros.launcher. The imports are
+guarded so that this file can be compiled and imported where launch is absent.
 """
 
 from __future__ import annotations
@@ -12,8 +16,12 @@ from __future__ import annotations
 import os
 
 try:  # launch / launch_ros exist only on a full ROS 2 install
-    from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
-    from launch.conditions import IfCondition, UnlessCondition
+    from launch.actions import (
+        DeclareLaunchArgument,
+        EmitEvent,
+        OpaqueFunction,
+        RegisterEventHandler,
+    )
     from launch.event_handlers import OnProcessExit
     from launch.events import Shutdown
     from launch.substitutions import LaunchConfiguration
@@ -28,50 +36,60 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 PACKAGE = "hev_ecms_ros"
 PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
+# the launcher's settle time between "every node ready" and the first sample (s)
+READY_SETTLE_S = 0.5
+
+
+def _graph(context):  # type: ignore[no-untyped-def]
+    from hev_ecms_ros.graph import RECORDER, REPLAY, node_parameters
+
+    params = os.path.join(FindPackageShare(PACKAGE).find(PACKAGE), "config", "nodes.yaml")
+    value = {
+        k: LaunchConfiguration(k).perform(context)
+        for k in ("bag", "horizon_s", "lockstep", "rate", "record", "namespace")
+    }
+    ns = value["namespace"].strip("/")
+    remap = [("/clock", f"/{ns}/clock")] if ns else []
+    started = (REPLAY, *PROCESSING_NODES, *((RECORDER,) if value["record"] else ()))
+    handshake = node_parameters(started)
+    common = {"use_sim_time": True, "horizon_s": float(value["horizon_s"])}
+
+    def node(name, extra):  # type: ignore[no-untyped-def]
+        p = {k: v for k, v in handshake[name].items() if v}
+        return Node(
+            package=PACKAGE,
+            executable=name,
+            name=name,
+            namespace=ns or None,
+            parameters=[params, {**common, **p, **extra}],
+            remappings=remap,
+            output="screen",
+        )
+
+    actions = [node(name, {}) for name in PROCESSING_NODES]
+    if value["record"]:
+        actions.append(node(RECORDER, {"output": value["record"]}))
+    replay = node(
+        REPLAY,
+        {
+            "bag": value["bag"],
+            "lockstep": value["lockstep"].lower() == "true",
+            "rate": float(value["rate"]),
+            "start_delay_s": READY_SETTLE_S,
+        },
+    )
+    actions.append(replay)
+    actions.append(
+        RegisterEventHandler(
+            OnProcessExit(target_action=replay, on_exit=[EmitEvent(event=Shutdown())])
+        )
+    )
+    return actions
 
 
 def generate_launch_description():  # type: ignore[no-untyped-def]
     if not HAVE_LAUNCH:
         raise RuntimeError("hev_graph.launch.py needs ros2launch (launch, launch_ros)")
-    params = os.path.join(FindPackageShare(PACKAGE).find(PACKAGE), "config", "nodes.yaml")
-    bag = LaunchConfiguration("bag")
-    horizon = LaunchConfiguration("horizon_s")
-    lockstep = LaunchConfiguration("lockstep")
-    rate = LaunchConfiguration("rate")
-    record = LaunchConfiguration("record")
-    common = [params, {"use_sim_time": True, "horizon_s": horizon}]
-    nodes = [
-        Node(package=PACKAGE, executable=name, name=name, parameters=common, output="screen")
-        for name in PROCESSING_NODES
-    ]
-    recorder = Node(
-        package=PACKAGE,
-        executable="recorder_node",
-        name="recorder_node",
-        parameters=[params, {"use_sim_time": True, "output": record}],
-        output="screen",
-        condition=UnlessCondition(PythonEq(record, "")),
-    )
-    replay_params = [
-        params,
-        {
-            "use_sim_time": True,
-            "bag": bag,
-            "lockstep": lockstep,
-            "rate": rate,
-            "expected_subscribers": 1,
-        },
-    ]
-    replay = Node(
-        package=PACKAGE,
-        executable="replay_node",
-        name="replay_node",
-        parameters=replay_params,
-        output="screen",
-    )
-    stop_when_replay_done = RegisterEventHandler(
-        OnProcessExit(target_action=replay, on_exit=[EmitEvent(event=Shutdown())])
-    )
     return LaunchDescription(
         [
             DeclareLaunchArgument("bag", description="rosbag2 directory with /gnss topics"),
@@ -79,19 +97,10 @@ def generate_launch_description():  # type: ignore[no-untyped-def]
             DeclareLaunchArgument("lockstep", default_value="true"),
             DeclareLaunchArgument("rate", default_value="1.0"),
             DeclareLaunchArgument("record", default_value=""),
-            *nodes,
-            recorder,
-            replay,
-            stop_when_replay_done,
+            DeclareLaunchArgument("namespace", default_value=""),
+            OpaqueFunction(function=_graph),
         ]
     )
 
 
-def PythonEq(config, value):  # type: ignore[no-untyped-def]
-    """IfCondition-compatible 'config == value' substitution."""
-    from launch.substitutions import PythonExpression
-
-    return PythonExpression(["'", config, "' == '", value, "'"])
-
-
-__all__ = ["HAVE_LAUNCH", "IfCondition", "generate_launch_description"]
+__all__ = ["HAVE_LAUNCH", "generate_launch_description"]

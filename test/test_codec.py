@@ -42,8 +42,8 @@ def test_codec_imports_and_works_with_rclpy_blocked() -> None:
         else:
             raise SystemExit("blocker failed: rclpy imported")
         from hev_ecms_ros import codec
-        msg = codec.pack_sample([1.0, 2.0, 3.0, 4.0], codec.DEMAND_COLUMNS)
-        assert list(codec.unpack_sample(msg, codec.DEMAND_COLUMNS)) == [1.0, 2.0, 3.0, 4.0]
+        msg = codec.pack_sample([1.0, 2.0, 3.0, 4.0, 0.0], codec.DEMAND_COLUMNS)
+        assert list(codec.unpack_sample(msg, codec.DEMAND_COLUMNS)) == [1.0, 2.0, 3.0, 4.0, 0.0]
         split = codec.TorqueSplit(5, 3.0, 100.0, 100.0, 20.0, -4.0)
         assert codec.unpack_torque_split(codec.pack_torque_split(split)) == split
         assert codec.stamp_ns(codec.stamp_from_ns(1_700_000_000_123_456_789)) == (
@@ -162,13 +162,19 @@ def test_onboard_records_as_messages() -> None:
     from hev_ecms_ros.core.onboard import DemandSample, PlantSample
 
     ns = 1_700_000_003_000_000_000
-    d = DemandSample(3, ns * 1e-9, 3.0, 12.5, 0.25, -0.01, None)
+    d = DemandSample(3, ns * 1e-9, 3.0, 12.5, 0.25, -0.01, None, quality=5)
     msg = codec.pack_demand(d)
-    assert msg.layout.dim[0].label == "time_s,speed_mps,accel_mps2,slope_rad"
-    assert list(msg.data) == [ns * 1e-9, 12.5, 0.25, -0.01]
+    assert msg.layout.dim[0].label == "time_s,speed_mps,accel_mps2,slope_rad,quality"
+    assert list(msg.data) == [ns * 1e-9, 12.5, 0.25, -0.01, 5.0]
     got = codec.unpack_demand(msg)
     assert got[1:] == (ns * 1e-9, 12.5, 0.25, -0.01)
     assert abs(got[0] - ns) <= 256  # float seconds at epoch magnitude: ~0.24 us resolution
+    assert codec.unpack_demand_sample(msg)[1:] == (ns * 1e-9, 12.5, 0.25, -0.01, 5)
+    old = codec.pack_sample([ns * 1e-9, 12.5, 0.25, -0.01], codec.DEMAND_COLUMNS_V1)
+    assert codec.unpack_demand_sample(old)[1:] == (ns * 1e-9, 12.5, 0.25, -0.01, 0)
+    bad = codec.pack_sample([ns * 1e-9, 12.5, 0.25, -0.01, 1.5], codec.DEMAND_COLUMNS)
+    with pytest.raises(ValueError, match="quality must be a non-negative integer"):
+        codec.unpack_demand_sample(bad)
     p = PlantSample(ns, ns * 1e-9, 1e-3, 0.5, 0.6512345678901234, 250.0, 12.0, 6.5, True, 0)
     fuel = codec.pack_fuel(p)
     assert list(fuel.data) == [ns * 1e-9, 1e-3, 0.5, 0.6512345678901234]

@@ -36,10 +36,11 @@ def test_leased_domain_is_refused_to_another_process(lock_dir: Path) -> None:
 
 
 def test_every_lease_is_a_different_domain_and_exhaustion_is_an_error(lock_dir: Path) -> None:
-    held = [domain.lease_domain() for _ in range(domain.DOMAIN_MAX - domain.DOMAIN_MIN + 1)]
+    n = domain.max_safe_domain() - domain.DOMAIN_MIN + 1
+    held = [domain.lease_domain(verify=False) for _ in range(n)]
     assert len({h.domain_id for h in held}) == len(held)
     with pytest.raises(RuntimeError, match="no free ROS_DOMAIN_ID"):
-        domain.lease_domain()
+        domain.lease_domain(verify=False)
     for h in held:
         h.release()
 

@@ -24,32 +24,43 @@ MOTOR = [0.0, -1.0, -2.0, -3.0]  # N·m
 BETA = [2.5, 2.75]  # published at the updates of drive time 0 and 2 s
 
 
-def _write(path: Path, skip_split: int | None = None) -> Path:
+def _write(
+    path: Path,
+    skip_split: int | None = None,
+    columns: tuple[str, ...] = codec.DEMAND_COLUMNS,
+    namespace: str = "",
+    resent: int | None = None,
+) -> Path:
+    """``columns``: the demand layout (the current one, or DEMAND_COLUMNS_V1 of an earlier
+    recording); ``namespace``: the topics under it; ``resent``: sample answered twice (a
+    re-sent sample: every per-sample message again)."""
     from std_msgs.msg import Float64
 
     with BagWriter(path) as w:
         for t in recording.READ_TOPICS:
-            w.add_topic(t.name, t.type, qos_for_topic(t))
+            w.add_topic(namespace + t.name, t.type, qos_for_topic(t))
         log = T0_NS
         for k, v in enumerate(SPEED):
             ns = T0_NS + k * 10**9
             if k % 2 == 0:  # the window before update k/2: [k - 2, k) in drive time
                 window = np.column_stack([np.arange(k - 2.0, k), [1.0, 1.0], [0.0, 0.0], [0, 0]])
-                w.write(topics.HISTORY.name, serialize(codec.pack_series(window)), log)
+                w.write(namespace + topics.HISTORY.name, serialize(codec.pack_series(window)), log)
                 beta = Float64(data=BETA[k // 2])
-                w.write(topics.BETA.name, serialize(beta), log + 1)
-            demand = codec.pack_sample([ns * 1e-9, v, 0.0, 0.0], codec.DEMAND_COLUMNS)
-            w.write(topics.DEMAND.name, serialize(demand), log + 2)
-            if k != skip_split:
-                split = codec.TorqueSplit(ns, 1.0 + k, 100.0, 100.0, 10.0 * k, MOTOR[k])
-                w.write(
-                    topics.TORQUE_SPLIT.name, serialize(codec.pack_torque_split(split)), log + 3
-                )
-            battery = codec.pack_battery(ns, SOC[k], 240.0 + k, -2.0 * k, 6.0)
-            w.write(topics.BATTERY.name, serialize(battery), log + 4)
-            state = codec.pack_sample([ns * 1e-9, 0.001, FUEL[k], SOC[k]], codec.FUEL_COLUMNS)
-            w.write(topics.FUEL.name, serialize(state), log + 5)
-            log += 10
+                w.write(namespace + topics.BETA.name, serialize(beta), log + 1)
+            for _ in range(2 if k == resent else 1):
+                values = [ns * 1e-9, v, 0.0, 0.0, 0.0][: len(columns)]
+                demand = codec.pack_sample(values, columns)
+                w.write(namespace + topics.DEMAND.name, serialize(demand), log + 2)
+                if k != skip_split:
+                    split = codec.TorqueSplit(ns, 1.0 + k, 100.0, 100.0, 10.0 * k, MOTOR[k])
+                    msg = serialize(codec.pack_torque_split(split))
+                    w.write(namespace + topics.TORQUE_SPLIT.name, msg, log + 3)
+                battery = codec.pack_battery(ns, SOC[k], 240.0 + k, -2.0 * k, 6.0)
+                w.write(namespace + topics.BATTERY.name, serialize(battery), log + 4)
+                fuel = [ns * 1e-9, 0.001, FUEL[k], SOC[k]]
+                state = codec.pack_sample(fuel, codec.FUEL_COLUMNS)
+                w.write(namespace + topics.FUEL.name, serialize(state), log + 5)
+                log += 10
     return path
 
 
@@ -122,3 +133,30 @@ def test_series_places_each_message_at_its_sample(tmp_path: Path) -> None:
     np.testing.assert_array_equal(series.soc, SOC)
     np.testing.assert_array_equal(series.beta, [2.5, 2.5, 2.75, 2.75])
     assert series.soc_initial == 0.7 and series.label == "rec"
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"columns": codec.DEMAND_COLUMNS_V1},  # a recording made before the quality column
+        {"namespace": "/car1"},  # hev-ecms launch --namespace car1
+        {"resent": 2},  # a re-sent sample answered twice
+    ],
+)
+def test_recording_variants_read_the_same(tmp_path: Path, kwargs: dict[str, object]) -> None:
+    ref = recording.summary(recording.read_recording(_write(tmp_path / "ref")), 0.7, 750.0)
+    run = recording.read_recording(_write(tmp_path / "rec", **kwargs))  # type: ignore[arg-type]
+    s = recording.summary(run, 0.7, 750.0)
+    assert s == ref
+    assert run.namespace == kwargs.get("namespace", "")
+    np.testing.assert_allclose(run.time, [0.0, 1.0, 2.0, 3.0], atol=1e-6)
+
+
+def test_recording_of_two_namespaces_needs_one_named(tmp_path: Path) -> None:
+    path = _write(tmp_path / "rec", namespace="/car1")
+    with BagWriter(tmp_path / "two") as w:
+        for ns in ("/car1", "/car2"):
+            w.add_topic(ns + topics.DEMAND.name, topics.DEMAND.type, qos_for_topic(topics.DEMAND))
+    with pytest.raises(ValueError, match="several namespaces: /car1, /car2"):
+        recording.read_recording(tmp_path / "two")
+    assert recording.read_recording(path, namespace="/car1").namespace == "/car1"

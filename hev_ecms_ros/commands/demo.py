@@ -25,7 +25,8 @@ def run_demo(
     bag: str | Path | None = None,
     env: dict[str, str] | None = None,
 ) -> tuple[Any, Any, Any]:
-    """Launch, record and summarise; returns (LaunchResult, GraphRun, Summary)."""
+    """Launch, record and summarise; returns (LaunchResult, GraphRun, Summary), the last two
+    None when the run failed."""
     from hev_ecms_ros import recording as rec
     from hev_ecms_ros.launcher import launch
 
@@ -44,8 +45,8 @@ def run_demo(
         log_dir=out_dir / "logs",
         node_args={"replay_node": ["--lockstep-timeout-s", str(LOCKSTEP_TIMEOUT_S)]},
     )
-    if not recording.exists():
-        raise RuntimeError(f"demo: no recording was written; node logs in {out_dir / 'logs'}")
+    if not result.ok or not (recording / "metadata.yaml").exists():
+        return result, None, None
     run = rec.read_recording(recording, name=Path(result.bag).name)
     summ = rec.summary(run)
     rec.write_results(run, summ, out_dir)
@@ -85,6 +86,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     cycles_cmd.run(argparse.Namespace(vehicle=None, scenarios=True))
     print()
     result, _run, summ = run_demo(args.scenario, args.horizon, args.out, args.bag)
+    if summ is None:
+        from hev_ecms_ros.commands.launch import print_summary
+
+        print_summary(result)
+        return 1
     title = f"scenario {args.scenario}, H = {args.horizon:g} s, lock-step node graph"
     print(format_summary(summ, title))
     codes = ", ".join(f"{k}={v}" for k, v in result.returncodes.items())

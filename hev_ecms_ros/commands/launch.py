@@ -1,8 +1,13 @@
 """`hev-ecms launch (--scenario N | --bag PATH) --horizon 900 [--lockstep | --rate R]
-[--record DIR] [--seed S]`: run the node graph as separate processes (hev_ecms_ros.launcher).
+[--record DIR] [--seed S] [--namespace NS] [--params-file FILE] [--timeout S]
+[--ros-args ARGS...]`: run the node graph as separate processes (hev_ecms_ros.launcher).
 
 After the run it prints the paths and exit codes, then the summary of the recording
-(``hev_ecms_ros.recording.summarize_recording``) when one was written.
+(``hev_ecms_ros.recording.summarize_recording``) when one was written. Exit code 0 only when
+every node exited 0 and the recording is complete; 1 when the run failed (a node died or failed
+to start, a stall, ``--timeout``, an incomplete recording: the failing node's last error lines
+and its log are printed); 2 when the input was refused before anything started (arguments, bag,
+config, a domain another graph uses).
 """
 
 from __future__ import annotations
@@ -10,39 +15,84 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from hev_ecms_ros.launcher import EXIT_FAILED, EXIT_OK, EXIT_REFUSED
 
-def print_summary(result: Any) -> None:
-    """Default on_finished hook: paths, exit codes, then the scenario summary if recorded."""
-    from hev_ecms_ros.recording import summarize_recording
+
+def print_summary(result: Any) -> bool:
+    """Default on_finished hook: paths, exit codes, what failed, then the scenario summary if
+    recorded. True when the recording is complete."""
+    from hev_ecms_ros.launcher import last_error_lines
+    from hev_ecms_ros.recording import format_summary as fmt
+    from hev_ecms_ros.recording import read_recording, summary
 
     print(f"bag:        {result.bag}")
     print(f"recording:  {result.recording}")
-    print(f"logs:       {result.log_dir}  (ROS_DOMAIN_ID={result.domain_id})")
+    where = f"ROS_DOMAIN_ID={result.domain_id}" + (
+        f", namespace {result.namespace}" if result.namespace else ""
+    )
+    print(f"logs:       {result.log_dir}  ({where})")
     print(f"wall time:  {result.wall_time_s:.1f} s")
     print("exit codes: " + ", ".join(f"{k}={v}" for k, v in result.returncodes.items()))
-    if result.recording is not None and result.recording.exists():
-        print(summarize_recording(result.recording))
+    for node, sig in result.escalations.items():
+        print(f"stopping:   {node} did not stop on SIGINT: {sig} was needed (see its log)")
+    if result.failure is not None:
+        print(f"FAILED:     {result.failure}")
+        if result.detect_s is not None:
+            print(f"detected:   {result.detect_s:.1f} s after the launch")
+        if result.failed_node is not None:
+            log = result.log(result.failed_node)
+            print(f"  {result.failed_node} log {log}, last lines:")
+            for line in last_error_lines(log):
+                print(f"    {line}")
+    complete = False
+    if result.recording is not None and (result.recording / "metadata.yaml").exists():
+        try:
+            s = summary(read_recording(result.recording))
+        except ValueError as exc:
+            print(f"recording:  unreadable or empty: {exc}")
+        else:
+            print(fmt(s, title=f"recording {result.recording}"))
+            complete = s.complete
+    return complete
 
 
 def _cmd_launch(args: argparse.Namespace) -> int:
+    from hev_ecms_ros.domain import DomainInUse
     from hev_ecms_ros.launcher import launch
 
     if args.rate is not None and args.lockstep:
         raise ValueError("--lockstep and --rate exclude each other")
     lockstep = args.rate is None
-    result = launch(
-        bag=args.bag,
-        scenario=args.scenario,
-        horizon_s=args.horizon,
-        lockstep=lockstep,
-        rate=args.rate or 1.0,
-        record=args.record,
-        seed=args.seed,
-        log_dir=args.log_dir,
-        run_timeout_s=args.timeout,
-        on_finished=print_summary,
-    )
-    return 0 if result.ok else 1
+    complete = {"ok": False}
+
+    def finished(result: Any) -> None:
+        complete["ok"] = print_summary(result)
+
+    try:
+        result = launch(
+            bag=args.bag,
+            scenario=args.scenario,
+            horizon_s=args.horizon,
+            lockstep=lockstep,
+            rate=1.0 if args.rate is None else args.rate,
+            record=args.record,
+            seed=args.seed,
+            log_dir=args.log_dir,
+            namespace=args.namespace,
+            params_file=args.params_file,
+            ros_args=args.ros_args or [],
+            run_timeout_s=args.timeout,
+            on_finished=finished,
+        )
+    except DomainInUse as exc:
+        print(f"hev-ecms launch: refused: {exc}")
+        return EXIT_REFUSED
+    if not result.ok:
+        return EXIT_FAILED
+    if not complete["ok"]:
+        print("FAILED:     the recording is incomplete (see the summary above)")
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def register(subparsers: Any) -> None:
@@ -57,5 +107,17 @@ def register(subparsers: Any) -> None:
     p.add_argument("--record", default=None, help="recording directory (must not exist)")
     p.add_argument("--seed", type=int, default=None, help="predictor seed (-p seed:=S)")
     p.add_argument("--log-dir", default=None, help="per-node log files (default: a temp dir)")
-    p.add_argument("--timeout", type=float, default=None, help="give up after S s of replay")
+    p.add_argument("--timeout", type=float, default=None, help="give up after S s (exit 1)")
+    p.add_argument(
+        "--namespace",
+        default=None,
+        help="run every node in this namespace (one vehicle per namespace; /clock follows)",
+    )
+    p.add_argument("--params-file", default=None, help="ROS params file passed to every node")
+    p.add_argument(
+        "--ros-args",
+        nargs=argparse.REMAINDER,
+        default=[],
+        help="everything after it goes to every node's --ros-args (e.g. -r gnss/fix:=/fix)",
+    )
     p.set_defaults(func=_cmd_launch)

@@ -44,6 +44,7 @@ class Diagnostics:
         # called before every status is built: nodes put per-sample values here (formatted
         # once per publication instead of once per message)
         self.refresh: list[Callable[[], None]] = []
+        self._logged: dict[str, float] = {}
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters[key] = self.counters.get(key, 0) + n
@@ -60,6 +61,18 @@ class Diagnostics:
         self.count("rejected_inputs")
         self.status(self.WARN, f"rejected input: {reason}")
         self.node.get_logger().warning(f"rejected input: {reason}", throttle_duration_sec=1.0)
+
+    def note(self, kind: str, reason: str, amount: float = 1.0) -> None:
+        """Count a repaired input under ``kind`` (``amount`` seconds also under ``kind_s`` when
+        it is not 1), set WARN and log it (each kind at most once a second)."""
+        self.count(kind)
+        if amount != 1.0:
+            self.count(f"{kind}_s", round(amount))
+        self.status(self.WARN, f"repaired input: {reason}")
+        now = time.monotonic()
+        if now - self._logged.get(kind, -1e9) >= 1.0:
+            self._logged[kind] = now
+            self.node.get_logger().warning(f"repaired input ({kind}): {reason}")
 
     def fallback(self, reason: str) -> None:
         self.count("fallbacks")
@@ -119,10 +132,13 @@ class Diagnostics:
         self.pub.publish(self.message_now())
 
     def start_timer(self, period_s: float = 1.0) -> None:
-        """Publish every ``period_s`` of wall time (independent of sim time)."""
+        """Publish every ``period_s`` of wall time (independent of sim time): the node's
+        heartbeat. A second call keeps the first timer."""
         from rclpy.clock import Clock
         from rclpy.clock_type import ClockType
 
+        if self._timer is not None:
+            return
         self._timer = self.node.create_timer(
             period_s, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )

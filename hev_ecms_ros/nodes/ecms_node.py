@@ -17,7 +17,10 @@ The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the of
 3. it splits the sample (eq. 24) with that β; the node publishes the split.
 
 Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
-depends on message arrival order.
+depends on message arrival order. A demand flagged ``SKIPPED`` (``core.onboard.Quality``: the
+history node had nothing usable) is not split; the plant acknowledges it. A demand whose stamp
+was split already (the replay re-sent the sample) is answered with the same split again; one
+still waiting is ignored.
 """
 
 from __future__ import annotations
@@ -27,12 +30,13 @@ from typing import Any
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
     pack_torque_split,
-    unpack_demand,
+    unpack_demand_sample,
     unpack_fuel,
     unpack_prediction,
 )
-from hev_ecms_ros.core.onboard import BetaUpdated, EmsEvent, EmsSequencer, Split
+from hev_ecms_ros.core.onboard import BetaUpdated, EmsEvent, EmsSequencer, Quality, Split
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.replies import ReplyCache
 from hev_ecms_ros.nodes.runtime import HevNode, run_node, step_from_config
 
 NAME = "ecms_node"
@@ -60,6 +64,8 @@ class EcmsNode(HevNode):
         self.samples = 0
         self.updates = 0
         self.shortfalls = 0
+        self.replies = ReplyCache()
+        self.last_demand_ns: int | None = None
         self.pub_beta = self.publisher(topics.BETA)
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
         self.subscription(topics.DEMAND, self.on_demand)
@@ -69,9 +75,21 @@ class EcmsNode(HevNode):
         self.diag.start_timer(1.0)
 
     def on_demand(self, msg: Any) -> None:
-        demand = self.unpack(msg, topics.DEMAND, unpack_demand)
-        if demand is not None:
-            self.emit(self.onboard.add_demand(*demand))
+        demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)
+        if demand is None:
+            return
+        ns, t, v, a, th, quality = demand
+        if self.replies.replay(ns):
+            self.diag.count("duplicates")
+            return
+        if self.last_demand_ns is not None and ns <= self.last_demand_ns:
+            self.diag.count("duplicates")  # still waiting for its SoC or prediction
+            return
+        self.last_demand_ns = ns
+        if quality & Quality.SKIPPED:
+            self.diag.count("skipped_samples")
+            return
+        self.emit(self.onboard.add_demand(ns, t, v, a, th))
 
     def on_prediction(self, msg: Any) -> None:
         prediction = self.unpack(msg, topics.PREDICTED_CYCLE, unpack_prediction)
@@ -89,7 +107,9 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
-                self.pub_split.publish(pack_torque_split(e.split))
+                msg = pack_torque_split(e.split)
+                self.pub_split.publish(msg)
+                self.replies.record(e.split.stamp_ns, self.pub_split, msg)
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
                 self.publish_beta(e)

@@ -15,8 +15,13 @@ step hands out, in that order:
   front with negative times; the predictor derives the update from it;
 * the sample's demand on ``/hev/demand`` ``[time_s (stamp), speed_mps, accel_mps2, slope_rad]``.
 
-Rejected GNSS messages (no fix, non-finite, off the sample grid, unpaired, stale) and a missing
-window go to ``/diagnostics``.
+Every paired GNSS sample gets a demand, so the lock-step replay never waits for a sample the
+node could not use: the step (``core.onboard.quality``) holds, interpolates or skips and flags
+it in the demand's ``quality`` column; each repair is counted under its case on ``/diagnostics``
+and logged. A GNSS message whose stamp the node has answered already (the replay re-sends an
+unanswered sample) is answered with the same demand(s) again. Unpaired and stale messages and a
+missing window go to ``/diagnostics``. The GNSS subscriptions accept best-effort publishers
+(sensor-data QoS, what GNSS drivers use).
 """
 
 from __future__ import annotations
@@ -24,9 +29,23 @@ from __future__ import annotations
 from typing import Any
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.codec import pack_cycle, pack_demand, unpack_fix, unpack_velocity
-from hev_ecms_ros.core.onboard import DemandSample, GnssHistory, HistoryEvent, Window
+from hev_ecms_ros.codec import (
+    pack_cycle,
+    pack_demand,
+    unpack_fix,
+    unpack_fix_position,
+    unpack_velocity,
+)
+from hev_ecms_ros.core.onboard import (
+    DemandSample,
+    GnssHistory,
+    HistoryEvent,
+    Quality,
+    Repaired,
+    Window,
+)
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.replies import ReplyCache
 from hev_ecms_ros.nodes.runtime import HevNode, run_node, step_from_config
 
 NAME = "history_node"
@@ -58,25 +77,51 @@ class HistoryNode(HevNode):
         )
         self.samples = 0
         self.windows = 0
+        self.replies = ReplyCache()
         self.pub_demand = self.publisher(topics.DEMAND)
         self.pub_history = self.publisher(topics.HISTORY)
-        self.subscription(topics.GNSS_FIX, self.on_fix)
-        self.subscription(topics.GNSS_VEL, self.on_vel)
-        self.diag.set("horizon_s", self.onboard.schedule.horizon_s)
-        self.diag.set("window_s", self.onboard.history.window_s)
-        self.diag.start_timer(1.0)
+        self.sensor_subscription(topics.GNSS_FIX, self.on_fix)
+        self.sensor_subscription(topics.GNSS_VEL, self.on_vel)
+        lim = self.onboard.limits
+        d = self.diag
+        d.set("horizon_s", self.onboard.schedule.horizon_s)
+        d.set("window_s", self.onboard.history.window_s)
+        d.set(
+            "limits",
+            f"speed <= {lim.max_speed:.2f} m/s, |accel| <= {lim.max_accel:.2f} m/s2, "
+            f"grade <= {lim.max_grade:.4f} rad, gaps bridged <= {lim.max_gap_s:g} s",
+        )
+        d.count("duplicates", 0)
+        d.start_timer(1.0)
 
     def on_fix(self, msg: Any) -> None:
-        self.emit(self.onboard.add_fix(*unpack_fix(msg)))
+        ns, altitude, status = unpack_fix(msg)
+        if not self.duplicate(ns):
+            self.emit(ns, self.onboard.add_fix(ns, altitude, status, *unpack_fix_position(msg)))
 
     def on_vel(self, msg: Any) -> None:
-        self.emit(self.onboard.add_velocity(*unpack_velocity(msg)))
+        ns, velocity = unpack_velocity(msg)
+        if not self.duplicate(ns):
+            self.emit(ns, self.onboard.add_velocity(ns, velocity))
 
-    def emit(self, events: list[HistoryEvent]) -> None:
+    def duplicate(self, ns: int) -> bool:
+        """A sample answered already (the replay re-sent it): the same demand(s) again."""
+        if self.replies.replay(ns):
+            self.diag.count("duplicates")
+            return True
+        return False
+
+    def emit(self, ns: int, events: list[HistoryEvent]) -> None:
+        """Publish what the message stamped ``ns`` released (the answer to that sample)."""
         for e in events:
             if isinstance(e, DemandSample):
-                self.pub_demand.publish(pack_demand(e))
-                self.samples += 1
+                msg = pack_demand(e)
+                self.pub_demand.publish(msg)
+                self.replies.record(ns, self.pub_demand, msg)
+                if not e.quality & Quality.SKIPPED:
+                    self.samples += 1
+            elif isinstance(e, Repaired):
+                self.diag.note(e.kind, e.reason, e.amount)
             elif isinstance(e, Window):
                 self.pub_history.publish(pack_cycle(e.cycle))
                 self.windows += 1

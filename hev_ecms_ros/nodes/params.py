@@ -33,7 +33,9 @@ class InvalidParameter(ValueError):
 class ParamSpec:
     """One declared parameter: name, default (its type fixes the parameter type), description,
     optional inclusive range ``[lo, hi]`` (float or int parameters) or allowed ``choices``
-    (strings)."""
+    (strings). Parameters are read-only by default: a node reads them when it starts, so a
+    runtime ``set_parameters`` is refused ("parameter is read-only") instead of being accepted
+    and ignored."""
 
     name: str
     default: bool | int | float | str | list[float] | list[int] | list[str]
@@ -41,7 +43,7 @@ class ParamSpec:
     lo: float | None = None
     hi: float | None = None
     choices: tuple[str, ...] = ()
-    read_only: bool = False
+    read_only: bool = True
 
     def check(self, value: Any, source: str = "") -> Any:
         """Return ``value`` coerced to the spec's type, or raise InvalidParameter."""
@@ -276,15 +278,17 @@ def argv_overrides(argv: Sequence[str], specs: Sequence[ParamSpec], prog: str) -
     return overrides
 
 
-def parse_topic_counts(text: str, name: str = "ready_topics") -> list[tuple[str, int]]:
-    """``"/hev/demand:3,/hev/fuel:2"`` -> [("/hev/demand", 3), ("/hev/fuel", 2)]; a malformed
-    item raises :class:`InvalidParameter` naming the parameter ``name``."""
+def parse_topic_counts(text: str, name: str = "wait_readers") -> list[tuple[str, int]]:
+    """``"hev/demand:3,/clock:2"`` -> [("hev/demand", 3), ("/clock", 2)] (topic names as the
+    node creates them: relative, or absolute); a malformed item raises
+    :class:`InvalidParameter` naming the parameter ``name``."""
     out: list[tuple[str, int]] = []
     for item in (x.strip() for x in text.split(",")):
         if not item:
             continue
         topic, sep, count = item.rpartition(":")
-        if not sep or not topic.startswith("/") or not count.isdigit():
-            raise InvalidParameter(f"{name}: expected '/topic:count', got {item!r}")
+        bad_name = not topic.strip("/") or any(c.isspace() or c in ":," for c in topic)
+        if not sep or bad_name or not count.isdigit():
+            raise InvalidParameter(f"{name}: expected 'topic:count', got {item!r}")
         out.append((topic, int(count)))
     return out

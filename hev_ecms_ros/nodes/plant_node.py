@@ -16,6 +16,10 @@ order, applies the split's motor torque to the shaft demand through the core
 ``/hev/fuel`` goes out first: the lock-step replay paces on ``/hev/battery``, so the SoC the
 ecms node needs for the next sample is already on its way when the next sample is sent.
 The initial SoC is config/scenario.yaml ``initial_soc``.
+
+A demand flagged ``SKIPPED`` (``core.onboard.Quality``) is acknowledged at once with the
+unchanged state (fuel rate 0, voltage and current NaN), so the replay moves on; a demand or
+split of a sample answered already (a re-sent sample) is answered again with the same messages.
 """
 
 from __future__ import annotations
@@ -26,11 +30,12 @@ from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
     pack_battery_sample,
     pack_fuel,
-    unpack_demand,
+    unpack_demand_sample,
     unpack_motor_torque,
 )
-from hev_ecms_ros.core.onboard import OnboardPlant, PlantEvent, PlantSample
+from hev_ecms_ros.core.onboard import OnboardPlant, PlantEvent, PlantSample, Quality
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.replies import ReplyCache
 from hev_ecms_ros.nodes.runtime import HevNode, run_node, step_from_config
 
 NAME = "plant_node"
@@ -54,6 +59,8 @@ class PlantNode(HevNode):
         )
         self.samples = 0
         self.shortfalls = 0
+        self.skipped = 0
+        self.replies = ReplyCache()
         self.pub_battery = self.publisher(topics.BATTERY)
         self.pub_fuel = self.publisher(topics.FUEL)
         self.subscription(topics.DEMAND, self.on_demand)
@@ -63,14 +70,30 @@ class PlantNode(HevNode):
         self.diag.start_timer(1.0)
 
     def on_demand(self, msg: Any) -> None:
-        demand = self.unpack(msg, topics.DEMAND, unpack_demand)
-        if demand is not None:
-            self.emit(self.onboard.add_demand(*demand))
+        demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)
+        if demand is None:
+            return
+        ns, t, v, a, th, quality = demand
+        if self.duplicate(ns):
+            return
+        if quality & Quality.SKIPPED:
+            self.skipped += 1
+            self.diag.set("skipped_samples", self.skipped)
+            self.answer(self.onboard.acknowledge(ns, t))
+            return
+        self.emit(self.onboard.add_demand(ns, t, v, a, th))
 
     def on_split(self, msg: Any) -> None:
         split = self.unpack(msg, topics.TORQUE_SPLIT, unpack_motor_torque)
-        if split is not None:
+        if split is not None and not self.duplicate(split[0]):
             self.emit(self.onboard.add_split(*split))
+
+    def duplicate(self, ns: int) -> bool:
+        """A sample answered already: its fuel and battery messages again."""
+        if self.replies.replay(ns):
+            self.diag.count("duplicates")
+            return True
+        return False
 
     def emit(self, events: list[PlantEvent]) -> None:
         for e in events:
@@ -80,10 +103,14 @@ class PlantNode(HevNode):
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
                     self.diag.set("last_violation", e.violation)
-                self.pub_fuel.publish(pack_fuel(e))
-                self.pub_battery.publish(pack_battery_sample(e))
+                self.answer(e)
             else:
                 self.report(e)
+
+    def answer(self, e: PlantSample) -> None:
+        for pub, msg in ((self.pub_fuel, pack_fuel(e)), (self.pub_battery, pack_battery_sample(e))):
+            pub.publish(msg)
+            self.replies.record(e.stamp_ns, pub, msg)
 
     def _diag_values(self) -> None:
         # formatted when /diagnostics is published, not per sample

@@ -1,5 +1,9 @@
-"""Publishers and subscriptions with the topic's type and QoS (from hev_ecms_ros.topics), the
-message-info callback adapter both executors accept, and waits on matching and delivery."""
+"""Publishers and subscriptions with the topic's type, relative name and QoS (from
+hev_ecms_ros.topics), the message-info callback adapter both executors accept, and waits on
+matching and delivery.
+
+Every endpoint logs an incompatible-QoS event (a peer that can never match, e.g. a reliable
+subscription next to a best-effort publisher) instead of silently receiving nothing."""
 
 from __future__ import annotations
 
@@ -14,24 +18,58 @@ from rclpy.duration import Duration
 from hev_ecms_ros import topics
 
 
+def _incompatible_qos_logger(node: Any, topic: topics.Topic, side: str) -> Callable[[Any], None]:
+    def on_incompatible(info: Any) -> None:
+        node.get_logger().warning(
+            f"{side} {topic.relative}: incompatible QoS with a peer (policy "
+            f"{getattr(info, 'last_policy_kind', '?')}, {getattr(info, 'total_count', '?')} so far)"
+        )
+
+    return on_incompatible
+
+
 def create_publisher(node: Any, topic: topics.Topic) -> Any:
-    """Publisher with the topic's message type and QoS (from hev_ecms_ros.topics)."""
+    """Publisher with the topic's message type, relative name and QoS (hev_ecms_ros.topics)."""
+    from rclpy.event_handler import PublisherEventCallbacks
+
+    events = PublisherEventCallbacks(
+        incompatible_qos=_incompatible_qos_logger(node, topic, "publisher")
+    )
     return node.create_publisher(
-        topics.msg_class(topic.type), topic.name, topics.qos_profile(topic)
+        topics.msg_class(topic.type),
+        topic.relative,
+        topics.qos_profile(topic),
+        event_callbacks=events,
     )
 
 
 def create_subscription(
-    node: Any, topic: topics.Topic, callback: Callable[..., None], *, raw: bool = False
+    node: Any,
+    topic: topics.Topic,
+    callback: Callable[..., None],
+    *,
+    raw: bool = False,
+    qos: Any = None,
 ) -> Any:
-    """Subscription with the topic's type and QoS; ``raw=True`` delivers serialized CDR bytes.
+    """Subscription with the topic's type and relative name; QoS ``qos`` (default the topic's
+    reliable profile, :func:`topics.qos_profile`); ``raw=True`` delivers serialized CDR bytes.
 
     A ``callback(msg, info)`` (message-info form) is wrapped by :class:`MessageInfoCallback`,
     so it works under both executors ``runtime.make_executor`` may pick."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+
     if _wants_message_info(callback):
         callback = MessageInfoCallback(callback)
+    events = SubscriptionEventCallbacks(
+        incompatible_qos=_incompatible_qos_logger(node, topic, "subscription")
+    )
     return node.create_subscription(
-        topics.msg_class(topic.type), topic.name, callback, topics.qos_profile(topic), raw=raw
+        topics.msg_class(topic.type),
+        topic.relative,
+        callback,
+        topics.qos_profile(topic) if qos is None else qos,
+        raw=raw,
+        event_callbacks=events,
     )
 
 

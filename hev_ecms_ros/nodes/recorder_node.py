@@ -49,9 +49,11 @@ class RecorderNode(HevNode):
         self.writer = BagWriter(out, storage_name=str(p["storage_name"]) or None)
         self.received: dict[str, int] = {}
         for topic in selected:
-            self.writer.add_topic(topic.name, topic.type, qos_for_topic(topic))
-            self.received[topic.name] = 0
-            self.subscription(topic, self._callback(topic.name), raw=True)
+            # the resolved name (namespace and remaps applied), as ros2 bag record stores it
+            name = self.resolve_topic_name(topic.relative)
+            self.writer.add_topic(name, topic.type, qos_for_topic(topic))
+            self.received[name] = 0
+            self.subscription(topic, self._callback(name), raw=True)
         self.closed = False
         self.diag.set("output", out)
         self.get_logger().info(f"recording {len(selected)} topics to {out}")

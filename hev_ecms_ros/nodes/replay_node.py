@@ -11,10 +11,31 @@ Two modes:
     /hev/battery reported a header stamp >= sample k's stamp (the plant's answer). As fast as
     the graph allows, and deterministic.
 
-Messages are forwarded as the bag's raw CDR bytes (a bag from ``ros2 bag record`` plays
-unchanged). Before the first message the node waits until each GNSS publisher has
-``expected_subscribers`` matched subscriptions (and in lock-step mode a /hev/battery
-publisher). The node exits 0 when done, 1 when a wait times out, 2 on a bad parameter.
+The bag is checked when it loads (``bag.replay_input``): a missing GNSS topic or a sample
+period other than ``sample_period_s`` is refused (exit 2, one line); duplicate messages,
+incomplete samples and out-of-order stamps are dropped/sorted and counted on /diagnostics.
+
+Start-up: the replay plays only when its own endpoints matched (``wait_readers``,
+``wait_writers``, ``expected_subscribers`` per GNSS topic) and every node of ``ready_nodes``
+reported ``ready: true`` on /diagnostics (``hev_ecms_ros.graph``: each of them has matched all
+its publishers and subscriptions), after ``start_delay_s``.
+
+Lock-step robustness: a sample unanswered for ``resend_after_s`` is sent again (every node
+answers a duplicate stamp with the answer it gave, or ignores it while it is still working);
+the nodes of ``ready_nodes`` publish /diagnostics every second while their executor is free,
+so a node whose heartbeat is older than ``heartbeat_timeout_s`` is busy (a β update). A sample
+unanswered for ``stall_timeout_s`` while no node was busy is a stall: the replay ends with
+exit 1 and names what each node last reported; a busy graph gets ``lockstep_timeout_s``.
+When the last sample is answered, the replay waits (at most 3 s) for one more heartbeat of
+every node, so the recording holds their final counters.
+
+Foreign graphs: every second the replay lists the nodes of the domain; a second node with the
+name of one of ours in our namespace (a second graph) ends the run (exit 3) before or while it
+plays; other unknown nodes in our namespace are warned about and counted. ``graph_settle_s``
+holds the start until the node list has been watched that long (the launcher sets 3.5 s when
+it shares a domain: DDS discovery can take ~3 s to show an existing node).
+
+Exit codes: 0 done, 1 timed out / stalled, 2 bad parameter or bag, 3 foreign graph.
 
 Run: ``replay_node --bag bags/scenario1 --rate 50`` or ``--lockstep``; every option is also a
 ROS parameter (``--ros-args -p bag:=...``), defaults in config/nodes.yaml ``replay_node``.
@@ -27,18 +48,16 @@ import time
 from typing import Any
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.bag.gnss import Sample, read_gnss_samples
+from hev_ecms_ros.bag.gnss import Sample
+from hev_ecms_ros.bag.replay_input import load_replay_samples
 from hev_ecms_ros.codec import pack_clock, stamp_ns
-from hev_ecms_ros.nodes.params import (
-    InvalidParameter,
-    ParamSpec,
-    argv_overrides,
-    parse_topic_counts,
-)
+from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import wait_for_acks
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
 
 NAME = "replay_node"
+EXIT_FAILED = 1
+EXIT_FOREIGN_GRAPH = 3
 
 PARAMS = (
     ParamSpec("bag", "", "rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap file"),
@@ -46,20 +65,53 @@ PARAMS = (
     ParamSpec("lockstep", False, "publish sample k+1 only after /hev/battery reported sample k"),
     ParamSpec("clock_hz", 40.0, "/clock rate of timed playback (wall Hz)", lo=1.0, hi=10000.0),
     ParamSpec(
+        "sample_period_s",
+        1.0,
+        "the graph's sample period: the bag must match it",
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
         "expected_subscribers", 0, "wait for this many subscriptions per GNSS topic", lo=0, hi=100
     ),
     ParamSpec("wait_timeout_s", 30.0, "wall time allowed for the start-up wait", lo=0.0, hi=3600.0),
-    ParamSpec(
-        "ready_topics",
-        "",
-        "topic:count,... that must have that many subscribers (graph-wide) before playing",
-    ),
+    ParamSpec("ready_nodes", "", "node,...: wait for their ready report on /diagnostics"),
     ParamSpec(
         "lockstep_timeout_s",
         120.0,
-        "wall time allowed per lock-step sample (and for the timed end-of-replay drain)",
+        "wall time allowed per lock-step sample while a node is busy (and for the timed "
+        "end-of-replay drain)",
         lo=0.01,
         hi=3600.0,
+    ),
+    ParamSpec(
+        "resend_after_s", 1.0, "send an unanswered lock-step sample again after", lo=0.05, hi=600.0
+    ),
+    ParamSpec(
+        "stall_timeout_s",
+        5.0,
+        "a lock-step sample unanswered this long while no node is busy is a stall",
+        lo=0.1,
+        hi=3600.0,
+    ),
+    ParamSpec(
+        "heartbeat_timeout_s",
+        2.5,
+        "a node of ready_nodes silent this long on /diagnostics is busy",
+        lo=0.1,
+        hi=600.0,
+    ),
+    ParamSpec(
+        "horizon_s",
+        0.0,
+        "the graph's update period H (0: unknown); an update sample (a β update takes seconds) "
+        "is first re-sent after resend_after_s + heartbeat_timeout_s",
+        lo=0.0,
+        hi=7200.0,
+    ),
+    ParamSpec("graph_check", True, "end the run when a second graph joins our namespace"),
+    ParamSpec(
+        "graph_settle_s", 0.0, "watch the node list this long before playing", lo=0.0, hi=60.0
     ),
     ParamSpec("start_delay_s", 0.2, "wall time between matching and playback", lo=0.0, hi=60.0),
 )
@@ -67,6 +119,9 @@ PARAMS = (
 
 # Lock-step: a /hev/battery stamp this close below a sample stamp acknowledges it (1 us).
 ACK_TOLERANCE_NS = 1_000
+# Wall time the replay waits at the end for one more heartbeat of every node (s).
+FINAL_HEARTBEAT_S = 3.0
+GRAPH_CHECK_PERIOD_S = 1.0
 
 
 class ReplayNode(HevNode):
@@ -76,22 +131,38 @@ class ReplayNode(HevNode):
         if not p["bag"]:
             raise InvalidParameter("bag: no bag given (--bag DIR or -p bag:=DIR)")
         try:
-            self.samples, types = read_gnss_samples(p["bag"])
+            self.samples, types, self.load = load_replay_samples(
+                p["bag"], float(p["sample_period_s"])
+            )
         except (ValueError, FileNotFoundError) as exc:
             raise InvalidParameter(f"bag: {exc}") from None
         self.pubs: dict[str, Any] = {t: self.publisher(topics.BY_NAME[t]) for t in types}
         self.clock_pub = self.publisher(topics.CLOCK)
         self.lockstep = bool(p["lockstep"])
-        self.ready_topics = parse_topic_counts(str(p["ready_topics"]), "ready_topics")
+        self.ready_nodes = [n.strip() for n in str(p["ready_nodes"]).split(",") if n.strip()]
+        # what the other nodes last said on /diagnostics: wall receive time and key/values
+        self.heard: dict[str, float] = {}
+        self.reports: dict[str, dict[str, str]] = {}
+        self.status_text: dict[str, str] = {}
+        self.subscription(topics.DIAGNOSTICS, self.on_diagnostics)
         # The plant's answers: lock-step pacing, and in timed mode the end-of-replay drain.
         self.battery_sub = self.subscription(topics.BATTERY, self.on_battery)
         self.state = "waiting"
         self.t_wait0 = time.monotonic()
+        self.t_created = self.t_wait0
         self.next_index = 0  # next sample to publish
         self.acked_stamp = -1  # newest /hev/battery stamp
         self.sent_at = 0.0
+        self.busy_seen = 0.0  # last wall time a node of ready_nodes was busy
+        self.resends = 0
+        self.resends_pending = 0  # of the sample in flight
+        self.max_answer_s = 0.0
         self.code = 0
         self.published = {t: 0 for t in types}
+        self.foreign: set[str] = set()
+        self.next_graph_check = 0.0
+        self.t_final = 0.0
+        self.final_message = ""
         # timed mode: flat list of (log time, topic, data)
         self.timeline = sorted(
             (
@@ -101,13 +172,97 @@ class ReplayNode(HevNode):
             ),
             key=lambda x: (x[0], x[1]),
         )
-        self.diag.set("bag", p["bag"])
-        self.diag.set("samples", len(self.samples))
-        self.diag.set("mode", "lockstep" if self.lockstep else f"rate {p['rate']}")
-        self.get_logger().info(
+        d = self.diag
+        d.set("bag", p["bag"])
+        d.set("samples", len(self.samples))
+        d.set("mode", "lockstep" if self.lockstep else f"rate {p['rate']}")
+        d.count("bag_duplicates", self.load.duplicates)
+        d.count("bag_incomplete_samples", self.load.incomplete)
+        d.count("bag_out_of_order", self.load.out_of_order)
+        d.count("resends", 0)
+        text = (
             f"{len(self.samples)} samples from {p['bag']} "
-            f"({'lockstep' if self.lockstep else 'rate ' + str(p['rate'])})"
+            f"({'lockstep' if self.lockstep else 'rate ' + str(p['rate'])}): {self.load.describe()}"
         )
+        if self.load.repaired:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    # --- the other nodes' reports ----------------------------------------------------------
+    def on_diagnostics(self, msg: Any) -> None:
+        now = time.monotonic()
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            name = str(st.name)
+            if name not in self.ready_nodes:
+                continue
+            fqn = values.get("node")
+            if fqn is not None and fqn != self._fqn(name):
+                continue  # another namespace's node of that name (a shared /diagnostics)
+            self.heard[name] = now
+            self.reports[name] = values
+            self.status_text[name] = str(st.message)
+
+    def _fqn(self, name: str) -> str:
+        ns = self.get_namespace()
+        return f"{ns.rstrip('/')}/{name}"
+
+    def _nodes_not_ready(self) -> list[str]:
+        out = []
+        for n in self.ready_nodes:
+            r = self.reports.get(n)
+            if r is None:
+                out.append(f"{n} (not heard from)")
+            elif r.get("ready") != "true":
+                out.append(f"{n} (waiting for {r.get('waiting_for', '?')})")
+        return out
+
+    def _busy(self, now: float) -> list[str]:
+        limit = float(self.params["heartbeat_timeout_s"])
+        return [n for n in self.ready_nodes if now - self.heard.get(n, now) > limit]
+
+    def _graph_report(self) -> str:
+        parts = []
+        for n in self.ready_nodes:
+            if n not in self.heard:
+                parts.append(f"{n}: never heard")
+                continue
+            age = time.monotonic() - self.heard[n]
+            parts.append(f"{n}: {self.status_text.get(n, '')!r} ({age:.1f} s ago)")
+        return "; ".join(parts)
+
+    # --- foreign graphs ---------------------------------------------------------------------
+    def _check_graph(self, now: float) -> bool:
+        """False (and the run ended) when a second graph is in our namespace."""
+        if not bool(self.params["graph_check"]) or now < self.next_graph_check:
+            return True
+        self.next_graph_check = now + GRAPH_CHECK_PERIOD_S
+        ns = self.get_namespace()
+        ours = {*self.ready_nodes, self.get_name()}
+        seen: dict[str, int] = {}
+        for name, node_ns in self.get_node_names_and_namespaces():
+            if node_ns == ns and not name.startswith("_"):
+                seen[name] = seen.get(name, 0) + 1
+        twice = sorted(n for n, c in seen.items() if n in ours and c > 1)
+        if twice:
+            domain = self._domain()
+            self._finish(
+                EXIT_FOREIGN_GRAPH,
+                f"a second graph is on ROS_DOMAIN_ID {domain} in namespace {ns}: node(s) "
+                f"{', '.join(twice)} appear twice; its data would mix with ours",
+            )
+            return False
+        for n in sorted(set(seen) - ours - self.foreign):
+            self.foreign.add(n)
+            self.diag.count("foreign_nodes")
+            self.get_logger().warning(f"a node this graph did not start is in {ns}: {n}")
+        return True
+
+    def _domain(self) -> str:
+        import os
+
+        return os.environ.get("ROS_DOMAIN_ID", "0")
 
     # --- lock-step ------------------------------------------------------------------------
     def on_battery(self, msg: Any) -> None:
@@ -115,7 +270,7 @@ class ReplayNode(HevNode):
         if self.state == "playing" and self.lockstep:
             self._lockstep_advance()
         elif self.state == "draining" and self._acked(self.samples[-1].stamp_ns):
-            self._finish(0, "timed replay finished, the plant reported the last sample")
+            self._start_closing("timed replay finished, the plant reported the last sample")
 
     def _acked(self, stamp: int) -> bool:
         # The plant's stamp has passed through float64 seconds (/hev/demand time_s), which at
@@ -129,17 +284,59 @@ class ReplayNode(HevNode):
                 pending = self.samples[self.next_index - 1].stamp_ns
                 if not self._acked(pending):
                     return
+                self.max_answer_s = max(self.max_answer_s, time.monotonic() - self.sent_at)
             self._publish_sample(self.samples[self.next_index])
             self.next_index += 1
             self.sent_at = time.monotonic()
+            self.resends_pending = 0
         if self._acked(self.samples[-1].stamp_ns):
-            self._finish(0, "lock-step replay finished")
+            self._start_closing("lock-step replay finished")
 
     def _publish_sample(self, sample: Sample) -> None:
         self.clock_pub.publish(pack_clock(sample.stamp_ns))
         for topic, data, _ in sample.messages:
             self.pubs[topic].publish(data)
             self.published[topic] += 1
+
+    def _lockstep_watch(self, now: float) -> None:
+        """Resend an unanswered sample; end the run on a stall or an unresponsive graph."""
+        k = self.next_index - 1
+        busy = self._busy(now)
+        if busy:
+            self.busy_seen = now
+        age = now - self.sent_at
+        idle = now - max(self.sent_at, self.busy_seen)
+        p = self.params
+        first_after = float(p["resend_after_s"])
+        if self._is_update(k):
+            first_after += float(p["heartbeat_timeout_s"])
+        resend_at = first_after + float(p["resend_after_s"]) * self.resends_pending
+        if not busy and idle > resend_at:
+            self._publish_sample(self.samples[k])
+            self.resends += 1
+            self.resends_pending += 1
+            self.diag.count("resends")
+            self.get_logger().warning(
+                f"sample {k} unanswered for {age:.1f} s: sent again ({self.resends_pending}x)",
+                throttle_duration_sec=1.0,
+            )
+        stalled = bool(self.ready_nodes) and not busy and idle > float(p["stall_timeout_s"])
+        if stalled or age > float(p["lockstep_timeout_s"]):
+            what = "stalled" if stalled else "no answer"
+            self._finish(
+                EXIT_FAILED,
+                f"lock-step {what}: no /hev/battery for sample {k} of {len(self.samples)} "
+                f"(stamp {self.samples[k].stamp_ns} ns) after {age:.1f} s and "
+                f"{self.resends_pending} resend(s); nodes: {self._graph_report() or 'none known'}",
+            )
+
+    def _is_update(self, k: int) -> bool:
+        """Sample k starts a horizon (the history, predictor and ecms nodes work longer)."""
+        h, dt = float(self.params["horizon_s"]), float(self.params["sample_period_s"])
+        if h <= 0:
+            return False
+        drive = (self.samples[k].stamp_ns - self.samples[0].stamp_ns) * 1e-9
+        return round(drive / dt) % max(1, round(h / dt)) == 0
 
     # --- timed ----------------------------------------------------------------------------
     def _timed_step(self) -> float:
@@ -163,25 +360,40 @@ class ReplayNode(HevNode):
         return max(0.0, min(next_msg, self.next_clock) - time.monotonic())
 
     # --- run loop -------------------------------------------------------------------------
-    def _matched(self) -> bool:
+    def _waiting_for(self) -> list[str]:
+        out = [f"own {m}" for m in self.readiness_missing()]
         want = int(self.params["expected_subscribers"])
-        ok = all(p.get_subscription_count() >= want for p in self.pubs.values())
-        if self.lockstep:
-            ok = ok and self.battery_sub.get_publisher_count() >= 1
-        return ok and all(self.count_subscribers(t) >= n for t, n in self.ready_topics)
+        for t, pub in self.pubs.items():
+            if pub.get_subscription_count() < want:
+                out.append(f"own {t} {pub.get_subscription_count()}/{want} subscriptions")
+        if self.lockstep and self.battery_sub.get_publisher_count() < 1:
+            out.append(f"own {topics.BATTERY.relative} 0/1 publishers (the plant)")
+        out += self._nodes_not_ready()
+        settle = float(self.params["graph_settle_s"])
+        if time.monotonic() - self.t_created < settle:
+            out.append(f"the node list watched {settle:g} s")
+        return out
 
     def poll(self) -> float:
         now = time.monotonic()
+        if self.state not in ("done", "closing") and not self._check_graph(now):
+            return 0.0
         if self.state == "waiting":
-            if self._matched():
+            missing = self._waiting_for()
+            if not missing:
                 self.get_logger().info(
-                    f"subscribers matched after {now - self.t_wait0:.2f} s (wall); playing in "
+                    f"graph ready after {now - self.t_wait0:.2f} s (wall); playing in "
                     f"{float(self.params['start_delay_s']):.2f} s"
                 )
                 self.state = "delay"
                 self.t_wait0 = now
             elif now - self.t_wait0 > float(self.params["wait_timeout_s"]):
-                self._finish(1, "timed out waiting for subscribers / the plant")
+                self._finish(
+                    EXIT_FAILED,
+                    f"start-up: the graph was not ready after "
+                    f"{float(self.params['wait_timeout_s']):g} s, waiting for "
+                    f"{'; '.join(missing)}",
+                )
             return 0.01
         if self.state == "delay":
             if now - self.t_wait0 >= float(self.params["start_delay_s"]):
@@ -195,25 +407,22 @@ class ReplayNode(HevNode):
             return 0.01
         if self.state == "playing":
             if self.lockstep:
-                if now - self.sent_at > float(self.params["lockstep_timeout_s"]):
-                    k = self.next_index - 1
-                    self._finish(
-                        1,
-                        f"lock-step: no /hev/battery for sample {k} (stamp "
-                        f"{self.samples[k].stamp_ns} ns) within "
-                        f"{self.params['lockstep_timeout_s']} s",
-                    )
+                self._lockstep_watch(now)
                 return 0.05
             return self._timed_step()
         if self.state == "draining":
             if self._acked(self.samples[-1].stamp_ns):
-                self._finish(0, "timed replay finished, the plant reported the last sample")
+                self._start_closing("timed replay finished, the plant reported the last sample")
             elif now - self.sent_at > float(self.params["lockstep_timeout_s"]):
-                self._finish(
-                    0,
+                self._start_closing(
                     "timed replay finished; WARNING: the plant did not report the last sample "
-                    f"within {self.params['lockstep_timeout_s']} s",
+                    f"within {self.params['lockstep_timeout_s']} s"
                 )
+            return 0.05
+        if self.state == "closing":
+            fresh = all(self.heard.get(n, 0.0) > self.t_final for n in self.ready_nodes)
+            if fresh or now - self.t_final > FINAL_HEARTBEAT_S:
+                self._finish(0, self.final_message)
             return 0.05
         return 0.0
 
@@ -221,10 +430,16 @@ class ReplayNode(HevNode):
         """Timed mode, all published: with a plant in the graph, wait until it has answered the
         last sample (a graph lagging behind after a slow beta update is not cut off)."""
         if self.battery_sub.get_publisher_count() == 0:
-            self._finish(0, "timed replay finished")
+            self._start_closing("timed replay finished")
             return
         self.state = "draining"
         self.sent_at = time.monotonic()
+
+    def _start_closing(self, message: str) -> None:
+        """Every sample answered: wait for one more heartbeat of every node (final counters)."""
+        self.state = "closing"
+        self.final_message = message
+        self.t_final = time.monotonic()
 
     def _finish(self, code: int, message: str) -> None:
         if self.state == "done":
@@ -232,9 +447,11 @@ class ReplayNode(HevNode):
         wait_for_acks(list(self.pubs.values()), 2.0)  # reliable delivery of all published
         self.state = "done"
         self.code = code
-        self.diag.set("published", sum(self.published.values()))
-        self.diag.publish(self.diag.OK if code == 0 else self.diag.ERROR, message)
-        text = f"{message}: published {self.published}"
+        d = self.diag
+        d.set("published", sum(self.published.values()))
+        d.set("max_answer_s", f"{self.max_answer_s:.3f}")
+        d.publish(d.OK if code == 0 else d.ERROR, message)
+        text = f"{message}: published {self.published}, resends {self.resends}"
         if code == 0:
             self.get_logger().info(text)
         else:

@@ -10,11 +10,23 @@ publishes what it returns (``self.report`` for what the step rejected), and has
 Shutdown: rclpy's own SIGINT/SIGTERM handlers shut the context down, which ends ``spin`` with
 ``ExternalShutdownException`` (Jazzy). A node that must not lose queued messages (the
 recorder) sets ``drain_on_shutdown=True``: SIGINT/SIGTERM then only set a flag, the node takes
-whatever is still queued, and the context is shut down afterwards.
+whatever is still queued, and the context is shut down afterwards. A stop that lands while the
+node is still being built (rclpy then reports an invalid context) is a stop, exit 0; the
+clean-up after the loop is bounded (``SHUTDOWN_GRACE_S``: then every thread's stack goes to
+stderr and the process exits 1). Signals before the node module is imported:
+:mod:`hev_ecms_ros.nodes.entry`.
+
+Readiness (the lock-step start-up handshake): every node declares ``wait_readers``
+(``topic:n,...``: each of its publishers of those topics must have matched n subscriptions) and
+``wait_writers`` (each of its subscriptions must have matched n publishers); the launcher sets
+them from :mod:`hev_ecms_ros.graph`. The node checks them every 50 ms and reports
+``ready: true`` on /diagnostics (at once, then with every 1 s heartbeat), which the replay
+waits for before it plays. With both empty a node is ready at once.
 """
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -40,11 +52,34 @@ from hev_ecms_ros.nodes.params import (
     InvalidParameter,
     ParamSpec,
     declare_parameters,
+    parse_topic_counts,
     resolve_defaults,
 )
 from hev_ecms_ros.nodes.pubsub import create_publisher, create_subscription
 
 T = TypeVar("T")
+
+# Parameters every node declares (the start-up handshake, see the module docstring).
+COMMON_PARAMS = (
+    ParamSpec(
+        "wait_readers",
+        "",
+        "topic:n,... this node's publisher of each topic must have matched n subscriptions "
+        "before the node reports ready (set by the launcher)",
+    ),
+    ParamSpec(
+        "wait_writers",
+        "",
+        "topic:n,... this node's subscription of each topic must have matched n publishers "
+        "before the node reports ready (set by the launcher)",
+    ),
+)
+# Wall time between readiness checks, and of the /diagnostics heartbeat (s).
+READY_CHECK_PERIOD_S = 0.05
+HEARTBEAT_PERIOD_S = 1.0
+# Wall time the clean-up after the spin loop may take before the stacks are dumped and the
+# process ends with exit code 1 (clean exits measured <= 2.2 s on this machine).
+SHUTDOWN_GRACE_S = 8.0
 
 
 def step_from_config(build: Callable[[], T]) -> T:
@@ -77,10 +112,21 @@ class HevNode(Node):
         # Sim time on unless the user set use_sim_time (``-p use_sim_time:=false``).
         if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
             self.set_parameters([Parameter("use_sim_time", value=True)])
-        self.specs = tuple(specs)
+        self.specs = (*tuple(specs), *COMMON_PARAMS)
         defaults = resolve_defaults(name, self.specs, nodes_yaml)
         self.params: dict[str, Any] = declare_parameters(self, self.specs, defaults)
+        self.endpoints: dict[str, dict[str, Any]] = {"pub": {}, "sub": {}}
+        self.wait_readers = parse_topic_counts(str(self.params["wait_readers"]), "wait_readers")
+        self.wait_writers = parse_topic_counts(str(self.params["wait_writers"]), "wait_writers")
+        self.ready = False
+        self._t_created = time.monotonic()
         self.diag = Diagnostics(self)
+        self.diag.set("node", self.get_fully_qualified_name())
+        self.diag.refresh.append(self._diag_readiness)
+        self.diag.start_timer(HEARTBEAT_PERIOD_S)
+        self._ready_timer: Any = self.create_timer(
+            READY_CHECK_PERIOD_S, self._check_ready, clock=steady_clock()
+        )
 
     def get_logger(self) -> RcutilsLogger:
         """The node's logger (rclpy's ``Node.get_logger``, with its type)."""
@@ -88,12 +134,61 @@ class HevNode(Node):
         return logger
 
     def publisher(self, topic: topics.Topic) -> Any:
-        return create_publisher(self, topic)
+        pub = create_publisher(self, topic)
+        self.endpoints["pub"][topic.relative] = pub
+        return pub
 
     def subscription(
-        self, topic: topics.Topic, callback: Callable[[Any], None], *, raw: bool = False
+        self,
+        topic: topics.Topic,
+        callback: Callable[[Any], None],
+        *,
+        raw: bool = False,
+        qos: Any = None,
     ) -> Any:
-        return create_subscription(self, topic, callback, raw=raw)
+        sub = create_subscription(self, topic, callback, raw=raw, qos=qos)
+        self.endpoints["sub"][topic.relative] = sub
+        return sub
+
+    def sensor_subscription(self, topic: topics.Topic, callback: Callable[[Any], None]) -> Any:
+        """A subscription of a sensor input that accepts best-effort publishers as well as
+        reliable ones (``topics.sensor_qos``: what GNSS drivers publish with)."""
+        return self.subscription(topic, callback, qos=topics.sensor_qos(topic))
+
+    # --- readiness --------------------------------------------------------------------------
+    def readiness_missing(self) -> list[str]:
+        """What the node still waits for before it is ready ([] when ready)."""
+        out = []
+        for side, wanted, count in (
+            ("pub", self.wait_readers, "get_subscription_count"),
+            ("sub", self.wait_writers, "get_publisher_count"),
+        ):
+            for name, n in wanted:
+                ep = self.endpoints[side].get(name)
+                have = int(getattr(ep, count)()) if ep is not None else 0
+                if have < n:
+                    kind = "subscriptions" if side == "pub" else "publishers"
+                    out.append(f"{name} {have}/{n} {kind}")
+        return out
+
+    def _check_ready(self) -> None:
+        if self.ready:
+            return
+        missing = self.readiness_missing()
+        if missing:
+            self.diag.set("waiting_for", "; ".join(missing))
+            return
+        self.ready = True
+        self._ready_timer.cancel()
+        self.diag.values.pop("waiting_for", None)
+        if self.wait_readers or self.wait_writers:
+            self.get_logger().info(
+                f"ready: every endpoint matched after {time.monotonic() - self._t_created:.2f} s"
+            )
+        self.diag.publish()
+
+    def _diag_readiness(self) -> None:
+        self.diag.set("ready", "true" if self.ready else "false")
 
     def unpack(self, msg: Any, topic: topics.Topic, reader: Callable[[Any], T]) -> T | None:
         """``reader(msg)`` (a ``codec`` unpack function), or None after rejecting a malformed
@@ -158,6 +253,14 @@ def make_executor(kind: str | None = None) -> Any:
     return SingleThreadedExecutor()
 
 
+def steady_clock() -> Any:
+    """A wall (steady) clock for timers that must run independently of sim time."""
+    from rclpy.clock import Clock
+    from rclpy.clock_type import ClockType
+
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
 def run_node(
     factory: Callable[[list[str]], Any],
     argv: Sequence[str] | None = None,
@@ -193,19 +296,32 @@ def run_node(
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _request)
-        rclpy.init(args=["node", *args], signal_handler_options=SignalHandlerOptions.NO)
+        init_options: dict[str, Any] = {"signal_handler_options": SignalHandlerOptions.NO}
     else:
         # A process started in the background by a non-interactive shell inherits SIGINT as
-        # ignored, and rclpy then never sees it: restore Python's handler first.
-        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-        rclpy.init(args=["node", *args])
+        # ignored, and rclpy then never sees it: Python's handler first (rclpy chains to it);
+        # SIGTERM at its default, which rclpy's handler replaces.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        init_options = {}
+    try:
+        rclpy.init(args=["node", *args], **init_options)
+    except KeyboardInterrupt:
+        return 0
     node: Any = None
     executor: Any = None
     code = 0
     try:
-        node = factory(args)
-        executor = make_executor()
+        try:
+            node = factory(args)
+            executor = make_executor()
+        except (InvalidParameter, KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception:
+            if ok() and not stop["flag"]:
+                raise
+            # a stop arrived while the node was being built (rclpy: "context is invalid")
+            return 0
         if drain_on_shutdown:
             # The EventsExecutor installs its own SIGINT/SIGTERM handlers (they shut the
             # context down); the draining node keeps the flag-only handlers instead.
@@ -236,17 +352,22 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        if node is not None:
-            hook = getattr(node, "on_shutdown", None)
-            if hook is not None:
-                hook()
-        if executor is not None:
-            executor.shutdown(timeout_sec=0.5)
-        if node is not None:
-            node.destroy_node()
-        try_shutdown()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+        # bounded clean-up: after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits
+        faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
+        try:
+            if node is not None:
+                hook = getattr(node, "on_shutdown", None)
+                if hook is not None:
+                    hook()
+            if executor is not None:
+                executor.shutdown(timeout_sec=0.5)
+            if node is not None:
+                node.destroy_node()
+            try_shutdown()
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
+        finally:
+            faulthandler.cancel_dump_traceback_later()
     return code
 
 

@@ -155,8 +155,10 @@ def test_history_node_demand_and_windows() -> None:
         np.testing.assert_array_equal(w[:, 3], slopes[end - m : end])
 
 
-def test_history_node_rejects_bad_gnss() -> None:
+def test_history_node_answers_bad_gnss_flagged_and_duplicates_again() -> None:
     from hev_ecms_ros import topics
+    from hev_ecms_ros.codec import unpack_demand_sample
+    from hev_ecms_ros.core.onboard import Quality
     from hev_ecms_ros.core.scenario import scenario_cycle
     from hev_ecms_ros.nodes.history_node import HistoryNode
 
@@ -171,15 +173,28 @@ def test_history_node_rejects_bad_gnss() -> None:
         pr.settle()
         for k, (fix, vel) in enumerate(msgs):
             if k == 2:
-                fix.altitude = math.nan  # a sample without a usable altitude is rejected
+                fix.altitude = math.nan  # no usable altitude: the slope is held
             if k == 3:
-                fix.status.status = -1  # STATUS_NO_FIX
+                fix.status.status = -1  # STATUS_NO_FIX: speed and slope held
             fix_pub.publish(fix)
             vel_pub.publish(vel)
-        assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) == 4)
+        # every sample is answered (the lock-step replay waits for each), flagged
+        assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) == 6)
         pr.spin_until(lambda: False, 0.3)
-        assert len(pr.got["/hev/demand"]) == 4
-        assert node.diag.counters["rejected_inputs"] == 2
+        got = [unpack_demand_sample(m) for m in pr.got["/hev/demand"]]
+        assert len(got) == 6
+        held = int(Quality.HELD_SPEED | Quality.HELD_SLOPE)
+        # sample 4's interval reaches back over the unusable altitude of 3: its slope is held
+        assert [q for *_, q in got] == [0, 0, Quality.HELD_SLOPE, held, Quality.HELD_SLOPE, 0]
+        assert got[3][2] == got[2][2]  # the speed of 2 held at 3
+        assert got[2][4] == got[3][4] == got[4][4] == got[1][4]  # the slope of 1 held
+        c = node.diag.counters
+        assert (c["rejected_inputs"], c["nonfinite_altitude"], c["no_fix"]) == (0, 1, 1)
+        # the same sample again (a lock-step resend) is answered with the same demand
+        fix_pub.publish(msgs[5][0])
+        assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) == 7)
+        assert list(pr.got["/hev/demand"][6].data) == list(pr.got["/hev/demand"][5].data)
+        assert c["duplicates"] == 1
     finally:
         pr.close()
 
@@ -232,7 +247,7 @@ def test_predictor_node_matches_core_prediction() -> None:
 def _demand_msg(t: float, v: float, a: float, th: float) -> Any:
     from hev_ecms_ros.codec import DEMAND_COLUMNS, pack_sample
 
-    return pack_sample([t, v, a, th], DEMAND_COLUMNS)
+    return pack_sample([t, v, a, th, 0.0], DEMAND_COLUMNS)
 
 
 def _state_msg(t: float, soc: float, fuel_rate: float = 0.0, fuel: float = 0.0) -> Any:

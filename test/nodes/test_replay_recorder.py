@@ -154,7 +154,8 @@ def test_lockstep_times_out_without_plant(procs: Procs, short_bag: Path):
         [*node_cmd("replay_node"), "--bag", str(short_bag), "--lockstep", "--wait-timeout-s", "1.0"]
     )
     assert replay.wait(30) == 1
-    assert "timed out" in procs.log(replay)
+    log = procs.log(replay)
+    assert "not ready after 1 s" in log and "hev/battery 0/1 publishers (the plant)" in log
 
 
 @pytest.mark.parametrize("stop_signal", [2, 15])

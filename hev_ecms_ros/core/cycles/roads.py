@@ -172,6 +172,19 @@ class SlopeEstimator:
         self.slope = self.initial_slope
         self._altitude: float | None = None
 
+    @property
+    def altitude(self) -> float | None:
+        """The altitude of the previous sample (the next interval starts there)."""
+        return self._altitude
+
+    def rebase(self, altitude: float) -> None:
+        """Start the next interval at ``altitude`` and keep the slope (after an altitude step or a
+        gap the difference to the previous altitude says nothing about the road)."""
+        h = float(altitude)
+        if not math.isfinite(h):
+            raise ValueError(f"SlopeEstimator.rebase: non-finite altitude {h}")
+        self._altitude = h
+
     def update(self, speed: float, altitude: float) -> float:
         """Slope in rad of the interval ending at this sample."""
         v, h = float(speed), float(altitude)

@@ -41,7 +41,7 @@ from hev_ecms_ros.core.onboard.ems import (
     Split,
     TorqueSplit,
 )
-from hev_ecms_ros.core.onboard.events import Fallback, Rejected
+from hev_ecms_ros.core.onboard.events import Fallback, Rejected, Repaired
 from hev_ecms_ros.core.onboard.history import (
     Fix,
     GnssHistory,
@@ -53,6 +53,7 @@ from hev_ecms_ros.core.onboard.history import (
 from hev_ecms_ros.core.onboard.pairing import Drop, Paired, StampPairer
 from hev_ecms_ros.core.onboard.plant import OnboardPlant, PlantEvent, PlantSample
 from hev_ecms_ros.core.onboard.predictor import Forecast, OnboardPredictor
+from hev_ecms_ros.core.onboard.quality import InputLimits, Quality
 from hev_ecms_ros.core.onboard.schedule import GRID_TOLERANCE, NS, SampleGrid, UpdateSchedule
 
 __all__ = [
@@ -69,6 +70,7 @@ __all__ = [
     "GnssDemand",
     "GnssHistory",
     "HistoryEvent",
+    "InputLimits",
     "OnboardEms",
     "OnboardHistory",
     "OnboardPlant",
@@ -76,7 +78,9 @@ __all__ = [
     "Paired",
     "PlantEvent",
     "PlantSample",
+    "Quality",
     "Rejected",
+    "Repaired",
     "SampleGrid",
     "SpeedMode",
     "Split",

@@ -38,6 +38,7 @@ class DemandSample:
     accel: float  # m/s², backward difference (cycles.accel_from_speed)
     slope: float  # rad, from altitude over travelled distance (cycles.SlopeEstimator)
     update: int | None  # j if sample k starts horizon j (None without an update schedule)
+    quality: int = 0  # core.onboard.quality.Quality bits (0: as measured)
 
 
 class GnssDemand:

@@ -18,3 +18,14 @@ class Fallback:
     """The step went on without something it wanted (e.g. no history window), and why."""
 
     reason: str
+
+
+@dataclass(frozen=True)
+class Repaired:
+    """The step repaired an input instead of using it as measured (held a value, interpolated a
+    gap, skipped a sample it had nothing to hold for, ...): ``kind`` names the policy case
+    (a /diagnostics counter), ``amount`` what it adds to it (1, or seconds for a dropout)."""
+
+    kind: str
+    reason: str
+    amount: float = 1.0

@@ -2,22 +2,37 @@
 
 :class:`OnboardHistory` is the history of ``run_scenario`` and of the node graph: observed
 samples behind the prior, a window per update. :class:`GnssHistory` is the whole per-message
-step of the history node: pair the GNSS fix and velocity (:class:`StampPairer`), derive the
-demand (:class:`GnssDemand`), hand out the window of an update before the update sample is
-appended, then the sample's demand.
+step of the history node: pair the GNSS fix and velocity (:class:`StampPairer`), check and if
+needed repair the sample (:mod:`hev_ecms_ros.core.onboard.quality`), derive the demand
+(:class:`GnssDemand`), hand out the window of an update before the update sample is appended,
+then the sample's demand. Every paired sample gets a demand (a skipped one too, flagged).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.history import HistoryBuffer
-from hev_ecms_ros.core.onboard.demand import DemandSample, GnssDemand, SpeedMode
-from hev_ecms_ros.core.onboard.events import Fallback, Rejected
+from hev_ecms_ros.core.onboard.demand import (
+    DemandSample,
+    GnssDemand,
+    SpeedMode,
+    speed_from_velocity,
+)
+from hev_ecms_ros.core.onboard.events import Fallback, Rejected, Repaired
 from hev_ecms_ros.core.onboard.pairing import Paired, StampPairer
-from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
+from hev_ecms_ros.core.onboard.quality import (
+    InputLimits,
+    Quality,
+    altitude_step,
+    displacement_en,
+    reversed_velocity,
+    speed_problem,
+)
+from hev_ecms_ros.core.onboard.schedule import NS, UpdateSchedule
 
 
 class OnboardHistory:
@@ -54,8 +69,11 @@ class OnboardHistory:
 
 
 # --- the history node's step ------------------------------------------------------------------
-Fix = tuple[float, int]  # altitude m, NavSatStatus status (< 0: no fix)
+# altitude m, NavSatStatus status (< 0: no fix), latitude and longitude in degrees (NaN: unknown)
+Fix = tuple[float, int, float, float]
 Velocity = tuple[float, float, float]  # ENU, m/s
+# Without limits (tests, a step built by hand): nothing is implausible, nothing is bridged.
+NO_LIMITS = InputLimits(math.inf, math.inf, math.pi / 2, math.inf, math.inf, 0.0)
 
 
 @dataclass(frozen=True)
@@ -66,12 +84,17 @@ class Window:
     cycle: DriveCycle
 
 
-HistoryEvent = Rejected | Fallback | Window | DemandSample
+HistoryEvent = Rejected | Fallback | Repaired | Window | DemandSample
 
 
 class GnssHistory:
     """The history node's step: GNSS fix + velocity -> the demand per sample, a window per
-    update, in stamp order (:meth:`add_fix` / :meth:`add_velocity` return what to publish)."""
+    update, in stamp order (:meth:`add_fix` / :meth:`add_velocity` return what to publish).
+
+    Every paired sample is answered with a demand: as measured, repaired (held, interpolated
+    gap samples before it) or skipped, flagged by :class:`Quality`, with a :class:`Repaired`
+    event per repair (the policy: :mod:`hev_ecms_ros.core.onboard.quality`). Only a stamp not
+    after the last answered one is rejected without an answer."""
 
     def __init__(
         self,
@@ -80,11 +103,21 @@ class GnssHistory:
         prior: DriveCycle | None,
         speed_mode: SpeedMode = "norm",
         max_unpaired: int = 1000,
+        limits: InputLimits = NO_LIMITS,
     ) -> None:
         self.schedule = schedule
+        self.limits = limits
         self.pairer: StampPairer[Fix, Velocity] = StampPairer(max_unpaired)
         self.demand = GnssDemand(schedule, speed_mode)
         self.history = OnboardHistory(schedule, history_factor, prior)
+        self.last_ns: int | None = None  # the last answered stamp
+        self.last_answered_k: int | None = None  # its sample index (simulated or skipped)
+        self.last_k: int | None = None  # the last simulated sample
+        self.good: tuple[float, float] | None = None  # (time s, speed) last good speed
+        self.last_fix: tuple[int, float, float] | None = None  # (ns, lat, lon) last position
+        # stamp and sample of the slope estimator's altitude (the start of the next interval)
+        self.altitude_ns: int | None = None
+        self.altitude_k: int | None = None
 
     @classmethod
     def from_config(
@@ -94,46 +127,245 @@ class GnssHistory:
         speed_mode: SpeedMode = "norm",
         max_unpaired: int = 1000,
         params: EnergyManagementParams | None = None,
+        limits: InputLimits | None = None,
     ) -> GnssHistory:
-        """With config/ecms.yaml ``predictive`` (history_factor, prior, base_seed) and the prior
-        of config/scenario.yaml (``scenario.prior_history``)."""
+        """With config/ecms.yaml ``predictive`` (history_factor, prior, base_seed), the prior
+        of config/scenario.yaml (``scenario.prior_history``) and the input limits of
+        config/gnss.yaml + config/vehicle.yaml."""
         from hev_ecms_ros.core.ems.params import load_ecms_params
         from hev_ecms_ros.core.scenario import prior_history
 
         p = params or load_ecms_params()
         schedule = UpdateSchedule(horizon_s, dt, p.predictive.base_seed)
         prior = prior_history(horizon_s, p)
-        return cls(schedule, p.predictive.history_factor, prior, speed_mode, max_unpaired)
+        lim = limits or InputLimits.from_config()
+        return cls(schedule, p.predictive.history_factor, prior, speed_mode, max_unpaired, lim)
 
-    def add_fix(self, ns: int, altitude: float, status: int) -> list[HistoryEvent]:
-        return self._release(self.pairer.add_first(ns, (float(altitude), int(status))))
+    def add_fix(
+        self,
+        ns: int,
+        altitude: float,
+        status: int,
+        latitude: float = math.nan,
+        longitude: float = math.nan,
+    ) -> list[HistoryEvent]:
+        fix = (float(altitude), int(status), float(latitude), float(longitude))
+        return self._release(self.pairer.add_first(ns, fix))
 
     def add_velocity(self, ns: int, velocity: Velocity) -> list[HistoryEvent]:
         return self._release(self.pairer.add_second(ns, velocity))
 
     def _release(self, paired: Paired[Fix, Velocity]) -> list[HistoryEvent]:
         out: list[HistoryEvent] = [Rejected(d.message("GNSS message")) for d in paired.drops]
-        for ns, (altitude, status), velocity in paired.pairs:
-            out += self.step(ns, velocity, altitude, status)
+        for ns, (altitude, status, lat, lon), velocity in paired.pairs:
+            out += self.step(ns, velocity, altitude, status, lat, lon)
         return out
 
-    def step(self, ns: int, velocity: Velocity, altitude: float, status: int) -> list[HistoryEvent]:
-        """One paired sample: [window of the update (or why there is none)], its demand; or
-        why it was rejected."""
-        try:
-            d = self.demand.sample(ns, velocity, altitude, status)
-        except ValueError as exc:
-            return [Rejected(str(exc))]
+    def step(
+        self,
+        ns: int,
+        velocity: Velocity,
+        altitude: float,
+        status: int,
+        latitude: float = math.nan,
+        longitude: float = math.nan,
+    ) -> list[HistoryEvent]:
+        """One paired sample: its demand (and before it a window per update, interpolated gap
+        samples, what was repaired), or why it was rejected."""
+        if self.last_ns is not None and ns <= self.last_ns:
+            return [Rejected(f"GNSS sample at {ns} ns not after the last answered {self.last_ns}")]
+        lim, sch, dem = self.limits, self.schedule, self.demand
+        t = ns * NS
+        vel = (float(velocity[0]), float(velocity[1]), float(velocity[2]))
+        speed = speed_from_velocity(*vel, dem.speed_mode)
+        h = float(altitude)
+        fix_ok = int(status) >= 0
+        problem = "no_fix" if not fix_ok else speed_problem(lim, speed, self.good, t)
+        position = (latitude, longitude) if math.isfinite(latitude + longitude) else None
+        if problem is None and position is not None and self.last_fix is not None:
+            gap_s = (ns - self.last_fix[0]) * NS
+            disp = displacement_en(self.last_fix[1], self.last_fix[2], *position)
+            if reversed_velocity(lim, (vel[0] * gap_s, vel[1] * gap_s, 0.0), disp):
+                problem = "reversed_velocity"
+        if position is not None:
+            self.last_fix = (ns, position[0], position[1])
+        alt_problem = None if fix_ok and math.isfinite(h) else ("no_fix" if not fix_ok else None)
+        if fix_ok and not math.isfinite(h):
+            alt_problem = "nonfinite_altitude"
+        # the drive-time origin is the first usable sample
+        if dem.first_ns is None and problem is not None:
+            return self._skip(ns, None, 0.0, problem, f"first sample unusable ({problem})")
+        first = ns if dem.first_ns is None else dem.first_ns
+        drive_time = sch.drive_time(ns, first)
+        k = sch.sample_index(drive_time)
+        if k is None:
+            return self._skip(
+                ns,
+                None,
+                drive_time,
+                "off_grid",
+                f"drive time {drive_time} s off the {sch.dt} s grid",
+            )
+        if self.last_answered_k is not None and k <= self.last_answered_k:
+            return [Rejected(f"GNSS sample at {ns} ns is grid sample {k} again")]
+        notes: list[HistoryEvent] = []
+        flags = Quality(0)
+        if problem is None:
+            v = speed
+            self.good = (t, v)
+        elif self.good is not None and t - self.good[0] <= lim.max_gap_s + 1e-9 * sch.dt:
+            v = self.good[1]
+            flags |= Quality.HELD_SPEED
+            notes.append(
+                Repaired(
+                    problem,
+                    f"{problem} at {t:.3f} s (speed {speed:g} m/s): "
+                    f"the last good speed {v:g} m/s held",
+                )
+            )
+        else:
+            why = (
+                "no good speed to hold"
+                if self.good is None
+                else (f"held longer than {lim.max_gap_s:g} s")
+            )
+            return self._skip(ns, k, drive_time, problem, f"{problem} at {t:.3f} s, {why}")
+        dem.first_ns = first
+        missing = 0 if self.last_answered_k is None else k - self.last_answered_k - 1
+        contiguous = self.last_k is not None and self.last_k == self.last_answered_k
+        interpolate = 0 < missing and contiguous and missing * sch.dt <= lim.max_gap_s + 1e-9
+        after_gap = self.last_k is not None and not interpolate and k - self.last_k > 1
+        ref = dem.slope_estimator.altitude
+        if alt_problem is None and ref is not None and self.altitude_ns is not None:
+            last_v = dem.last_speed or 0.0
+            if not after_gap and altitude_step(
+                lim, h, ref, max(v, last_v), (ns - self.altitude_ns) * NS
+            ):
+                alt_problem = "altitude_step"
+        out: list[HistoryEvent] = []
+        if interpolate:
+            out += self._interpolate(missing, v, h if alt_problem is None else None)
+            notes.append(
+                Repaired(
+                    "interpolated",
+                    f"{missing} missing sample(s) before {t:.3f} s interpolated",
+                    missing,
+                )
+            )
+        elif after_gap and self.last_k is not None:
+            if missing > 0 and self.last_answered_k is not None:
+                gap = missing * sch.dt
+                notes.append(
+                    Repaired(
+                        "dropout",
+                        f"no GNSS for {gap:g} s before {t:.3f} s "
+                        f"(longer than {lim.max_gap_s:g} s: not "
+                        "interpolated, not simulated)",
+                        gap,
+                    )
+                )
+                notes += self._updates_skipped(self.last_answered_k + 1, k, "in a dropout")
+            flags |= Quality.AFTER_GAP
+        # the estimator's altitude is not the previous sample's (that one's was unusable): the
+        # interval to this sample is longer than one step, so this slope is held too
+        stale = self.altitude_k is not None and self.altitude_k != self.last_k
+        plain = not flags and not out and alt_problem is None and not stale
+        if plain:
+            d = dem.sample(ns, vel, h, int(status))  # as measured: the offline reader's rule
+        else:
+            est = dem.slope_estimator
+            if alt_problem is None:
+                if after_gap or stale:
+                    est.rebase(h)
+                    slope = est.slope
+                    if not after_gap:
+                        flags |= Quality.HELD_SLOPE
+                else:
+                    slope = est.update(v, h)
+            else:
+                slope = est.slope
+                flags |= Quality.HELD_SLOPE
+                if alt_problem != problem:  # a NO_FIX is one repair of both
+                    notes.append(
+                        Repaired(
+                            alt_problem,
+                            f"{alt_problem} at {t:.3f} s (altitude {h:g} m): the last slope held",
+                        )
+                    )
+                if alt_problem == "altitude_step":
+                    est.rebase(h)
+            after = after_gap or dem.last_speed is None
+            accel = 0.0 if after else (v - float(dem.last_speed or 0.0)) / sch.dt
+            d = DemandSample(k, t, drive_time, v, accel, slope, sch.update_index(k), int(flags))
+        if alt_problem is None or alt_problem == "altitude_step":
+            self.altitude_ns, self.altitude_k = ns, k
+        out += self._simulated(d)
+        self.last_ns = ns
+        self.last_answered_k = k
+        self.pairer.processed(ns)
+        return [*notes, *out]
+
+    def _interpolate(self, missing: int, v1: float, h1: float | None) -> list[HistoryEvent]:
+        """The ``missing`` samples between the last simulated one and the current (speed v1,
+        altitude h1 or None when unusable), linear in speed and altitude."""
+        dem, sch = self.demand, self.schedule
+        assert self.last_k is not None and dem.first_ns is not None
+        v0 = float(dem.last_speed or 0.0)
+        h0 = dem.slope_estimator.altitude
+        out: list[HistoryEvent] = []
+        for i in range(1, missing + 1):
+            frac = i / (missing + 1)
+            ki = self.last_k + 1
+            vi = v0 + (v1 - v0) * frac
+            ns_i = dem.first_ns + round(ki * sch.dt * 1e9)
+            if h0 is not None and h1 is not None and self.altitude_k == self.last_k:
+                slope = dem.slope_estimator.update(vi, h0 + (h1 - h0) * frac)
+                self.altitude_ns, self.altitude_k = ns_i, ki
+            else:
+                slope = dem.slope_estimator.slope
+            accel = (vi - float(dem.last_speed or 0.0)) / sch.dt
+            q = int(Quality.INTERPOLATED)
+            d = DemandSample(ki, ns_i * NS, ki * sch.dt, vi, accel, slope, sch.update_index(ki), q)
+            out += self._simulated(d)
+        return out
+
+    def _simulated(self, d: DemandSample) -> list[HistoryEvent]:
+        """A sample that is simulated: [window of its update (or why none)], the sample."""
         out: list[HistoryEvent] = []
         if d.update is not None:
             try:
                 out.append(Window(d.update, self.history.window(d.k)))
             except ValueError as exc:
                 out.append(Fallback(f"no history window at update {d.update}: {exc}"))
-        try:
-            self.history.append(d.k, d.speed, d.accel, d.slope)
-        except ValueError as exc:
-            return [*out, Rejected(str(exc))]
+        self.history.append(d.k, d.speed, d.accel, d.slope)
         self.demand.commit(d)
-        self.pairer.processed(ns)
+        self.last_k = d.k
         return [*out, d]
+
+    def _skip(
+        self, ns: int, k: int | None, drive_time: float, kind: str, reason: str
+    ) -> list[HistoryEvent]:
+        """Answer the sample with a SKIPPED demand (not simulated)."""
+        held = self.good[1] if self.good is not None else 0.0
+        slope = self.demand.slope_estimator.slope
+        kk = -1 if k is None else k
+        d = DemandSample(kk, ns * NS, drive_time, held, 0.0, slope, None, int(Quality.SKIPPED))
+        notes: list[HistoryEvent] = [Repaired(kind, reason), Repaired("skipped", reason)]
+        if k is not None:
+            notes += self._updates_skipped(k, k + 1, "at a skipped sample")
+            self.last_answered_k = k
+        self.last_ns = ns
+        self.pairer.processed(ns)
+        return [*notes, d]
+
+    def _updates_skipped(self, k0: int, k1: int, where: str) -> list[HistoryEvent]:
+        """The β updates whose sample lies in [k0, k1): none will happen (reported)."""
+        out: list[HistoryEvent] = []
+        steps = self.schedule.steps
+        for k in range(-(-k0 // steps) * steps, k1, steps):
+            j = self.schedule.update_index(k)
+            if j is None:
+                continue
+            msg = f"beta update {j} (drive time {k * self.schedule.dt:g} s) skipped: {where}"
+            out += [Fallback(msg), Repaired("update_skipped", msg)]
+        return out

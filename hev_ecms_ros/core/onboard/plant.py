@@ -87,6 +87,23 @@ class OnboardPlant:
             self.pairer.processed(ns)
         return out
 
+    def acknowledge(self, ns: int, time_s: float) -> PlantSample:
+        """The answer to a sample the history step skipped (``Quality.SKIPPED``): nothing is
+        simulated, the unchanged state is reported (fuel rate 0; voltage and current unknown,
+        NaN as sensor_msgs/BatteryState defines an unmeasured value)."""
+        return PlantSample(
+            ns,
+            time_s,
+            0.0,
+            self.plant.fuel_mass,
+            self.plant.soc,
+            math.nan,
+            math.nan,
+            self.capacity_ah,
+            True,
+            0,
+        )
+
     def step(
         self, ns: int, time_s: float, speed: float, accel: float, slope: float, mt: float
     ) -> PlantSample:

@@ -23,6 +23,7 @@ from hev_ecms_ros.core.onboard import (
     OnboardPlant,
     OnboardPredictor,
     PlantSample,
+    Quality,
     Rejected,
     Split,
     UpdateSchedule,
@@ -70,24 +71,30 @@ def test_gnss_history_pairs_then_windows_before_the_update_sample():
     np.testing.assert_array_equal(out[0].cycle.time, [-2.0, -1.0, 0.0, 1.0])  # type: ignore[union-attr]
 
 
-def test_gnss_history_rejects_without_changing_state():
+def test_gnss_history_answers_every_sample_and_rejects_only_stale_ones():
+    # no limits (the default): nothing is implausible and no gap is bridged
     h = GnssHistory(UpdateSchedule(60.0, 1.0), 2.0, None, max_unpaired=5)
     out = h.add_fix(T0, 10.0, 0) + h.add_velocity(T0, (2.0, 0.0, 0.0))
     assert _kinds(out) == ["Fallback", "DemandSample"]  # no prior: no window at update 0
     assert "no history window at update 0" in out[0].reason  # type: ignore[union-attr]
-    # a sample without a fix (status -1) is rejected; the next one differences against sample 0
+    # a sample without a fix (status -1) is answered with the held speed (hold limit 0 s: the
+    # last good speed is 1 s old, so it is skipped), the next one starts after the gap
     out = h.add_fix(T0 + S, 10.0, -1) + h.add_velocity(T0 + S, (9.0, 0.0, 0.0))
-    assert _kinds(out) == ["Rejected"] and "no fix" in out[0].reason  # type: ignore[union-attr]
+    assert _kinds(out) == ["Repaired", "Repaired", "DemandSample"]
+    assert [e.kind for e in out[:2]] == ["no_fix", "skipped"]  # type: ignore[union-attr]
+    assert out[2].quality == Quality.SKIPPED  # type: ignore[union-attr]
     out = h.add_fix(T0 + 2 * S, 10.0, 0) + h.add_velocity(T0 + 2 * S, (4.0, 0.0, 0.0))
     (d,) = out
-    assert isinstance(d, DemandSample) and (d.k, d.accel) == (2, 2.0)  # (4 − 2) / dt
-    # a message older than the last processed sample, and one that can no longer pair
+    assert isinstance(d, DemandSample) and (d.k, d.accel) == (2, 0.0)  # after the skipped one
+    assert d.quality == Quality.AFTER_GAP
+    # a message older than the last answered sample, and one that can no longer pair
     stale = h.add_velocity(T0 + S, (1.0, 0.0, 0.0))
     assert _kinds(stale) == ["Rejected"] and "not after" in stale[0].reason  # type: ignore[union-attr]
     h.add_fix(T0 + 3 * S, 10.0, 0)  # its velocity never comes
     out = h.add_fix(T0 + 4 * S, 10.0, 0) + h.add_velocity(T0 + 4 * S, (4.0, 0.0, 0.0))
-    assert _kinds(out) == ["Rejected", "DemandSample"]
+    assert _kinds(out) == ["Rejected", "Repaired", "DemandSample"]
     assert "unpaired" in out[0].reason  # type: ignore[union-attr]
+    assert out[1].kind == "dropout" and out[2].quality == Quality.AFTER_GAP  # type: ignore[union-attr]
 
 
 def test_gnss_history_from_config_uses_the_scenario_prior():

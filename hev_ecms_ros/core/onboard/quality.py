@@ -1,0 +1,147 @@
+"""Plausibility of the GNSS inputs and the repair policy of the history step.
+
+Every GNSS sample the history step receives gets an answer (a demand on /hev/demand), so a bad
+sample never stalls the lock-step graph; what the step did instead of using a value as measured
+is flagged in the demand's ``quality`` column (:class:`Quality` bits) and reported as a
+:class:`~hev_ecms_ros.core.onboard.events.Repaired` event (counted on /diagnostics and in the
+run summary). The policy per case (docs/reliability.md):
+
+* speed unusable: non-finite, above the vehicle's top speed, an acceleration beyond the tyre
+  adhesion limit since the last good speed, a velocity pointing against the displacement
+  between fixes (reversed), or the fix says NO_FIX: the last good speed is **held**
+  (``HELD_SPEED``) for at most ``max_gap_s`` after it; later, or with nothing to hold (the
+  first sample), the sample is **skipped** (``SKIPPED``: acknowledged by the plant, not
+  simulated);
+* altitude unusable: non-finite, NO_FIX, or a step larger than the steepest road allows: the
+  last slope is **held** (``HELD_SLOPE``); after a step the new altitude becomes the reference;
+* a gap of missing samples of at most ``max_gap_s``: **interpolated** linearly
+  (``INTERPOLATED`` samples, published before the sample that ended the gap); a longer gap is a
+  **dropout**: nothing is invented, the next sample starts afresh (``AFTER_GAP``: acceleration
+  0, the altitude reference reset) and every β update whose sample fell in the gap is reported
+  as skipped;
+* a stamp off the sample grid: **skipped**; a stamp not after the last answered one: rejected
+  (the lock-step replay never sends one; a resent duplicate is answered by the node from its
+  reply cache before it reaches the step).
+
+The bounds are physical, from the config with their sources: :class:`InputLimits`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntFlag
+from pathlib import Path
+from typing import Any
+
+from hev_ecms_ros.core.config import check_keys, check_range, load_yaml
+
+# IUGG mean Earth radius (m): the local flat-Earth displacement between two fixes, whose only
+# use is the sign of the velocity against it (metres of error at these distances do not matter).
+EARTH_RADIUS_M = 6_371_008.8
+
+
+class Quality(IntFlag):
+    """Bits of the /hev/demand ``quality`` column (0: as measured)."""
+
+    HELD_SPEED = 1  # the speed is the last good one
+    HELD_SLOPE = 2  # the slope is the last one (altitude unusable)
+    INTERPOLATED = 4  # no GNSS sample here: interpolated across a short gap
+    AFTER_GAP = 8  # first sample after a dropout: acceleration 0, altitude reference reset
+    SKIPPED = 16  # nothing usable: acknowledged, not simulated
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """Physical bounds of the GNSS inputs and the longest gap bridged (config/gnss.yaml)."""
+
+    max_speed: float  # m/s, the vehicle's top speed (engine max speed in the top gear)
+    max_accel: float  # m/s², tyre adhesion limit μ_p·g
+    max_grade: float  # rad, the steepest road
+    altitude_accuracy: float  # m
+    horizontal_accuracy: float  # m
+    max_gap_s: float  # s
+
+    @classmethod
+    def from_config(cls, path: str | Path | None = None, vehicle: Any = None) -> InputLimits:
+        """config/gnss.yaml (or ``path``) with the top speed and g of ``vehicle`` (default
+        config/vehicle.yaml)."""
+        if vehicle is None:
+            from hev_ecms_ros.core.powertrain import load_vehicle_params
+
+            vehicle = load_vehicle_params()
+        data = load_yaml("gnss" if path is None else path)
+        where = "gnss.yaml" if path is None else str(path)
+        keys = {
+            "road_adhesion_peak",
+            "max_grade_pct",
+            "altitude_accuracy_m",
+            "horizontal_accuracy_m",
+            "max_gap_s",
+        }
+        try:
+            check_keys("gnss", data, keys)
+            mu = check_range("gnss", "road_adhesion_peak", data["road_adhesion_peak"], 0.1, 2.0)
+            grade = check_range("gnss", "max_grade_pct", data["max_grade_pct"], 1.0, 100.0)
+            alt = check_range("gnss", "altitude_accuracy_m", data["altitude_accuracy_m"], 0, 1e3)
+            hor = check_range(
+                "gnss", "horizontal_accuracy_m", data["horizontal_accuracy_m"], 0, 1e3
+            )
+            gap = check_range("gnss", "max_gap_s", data["max_gap_s"], 0.0, 3600.0)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        ratio = min(vehicle.transmission.ratios)
+        top = vehicle.engine.max_speed / ratio * vehicle.body.wheel_radius
+        return cls(top, mu * vehicle.body.gravity, math.atan(grade / 100.0), alt, hor, gap)
+
+
+def displacement_en(lat0: float, lon0: float, lat1: float, lon1: float) -> tuple[float, float]:
+    """(east, north) in m from fix 0 to fix 1 (degrees), locally flat; NaN if a value is."""
+    lat = math.radians(0.5 * (lat0 + lat1))
+    east = math.radians(lon1 - lon0) * EARTH_RADIUS_M * math.cos(lat)
+    north = math.radians(lat1 - lat0) * EARTH_RADIUS_M
+    return east, north
+
+
+def speed_problem(
+    limits: InputLimits,
+    speed: float,
+    good: tuple[float, float] | None,
+    time_s: float,
+) -> str | None:
+    """Why ``speed`` (m/s at ``time_s``) is unusable, or None. ``good``: (time s, speed) of the
+    last good speed, for the acceleration bound."""
+    if not math.isfinite(speed):
+        return "nonfinite_speed"
+    if speed > limits.max_speed:
+        return "implausible_speed"
+    if good is not None:
+        t0, v0 = good
+        if time_s > t0 and abs(speed - v0) / (time_s - t0) > limits.max_accel:
+            return "implausible_accel"
+    return None
+
+
+def reversed_velocity(
+    limits: InputLimits, velocity: tuple[float, float, float], displacement: tuple[float, float]
+) -> bool:
+    """The horizontal velocity points against the displacement since the previous fix, both
+    longer than the horizontal accuracy (``displacement`` in m, the velocity times the time
+    between the fixes already)."""
+    de, dn = displacement
+    ve, vn = velocity[0], velocity[1]
+    if not all(math.isfinite(x) for x in (de, dn, ve, vn)):
+        return False
+    acc = limits.horizontal_accuracy
+    if math.hypot(de, dn) <= acc or math.hypot(ve, vn) <= acc:
+        return False
+    return ve * de + vn * dn < 0.0
+
+
+def altitude_step(
+    limits: InputLimits, altitude: float, reference: float, speed: float, dt_s: float
+) -> bool:
+    """The altitude moved more since ``reference`` (``dt_s`` earlier, at most ``speed`` m/s)
+    than the steepest road allows plus the altitude accuracy."""
+    allowed = max(speed, 0.0) * max(dt_s, 0.0) * math.sin(limits.max_grade)
+    return abs(altitude - reference) > allowed + limits.altitude_accuracy

@@ -1,0 +1,93 @@
+"""Who publishes and who consumes which topic (DESIGN.md "Data flow of the node graph"), and the
+start-up handshake derived from it: one source for ``hev-ecms launch`` (hev_ecms_ros.launcher)
+and ``launch/hev_graph.launch.py``. rclpy-free.
+
+Start-up: volatile lock-step topics lose every message published before a consumer matched, so
+the replay plays only when every publisher -> consumer pair has matched. A publisher's matched
+count is its own (``Publisher.get_subscription_count()``), but it counts every compatible
+subscription, a recorder or a ``ros2 topic echo`` included; so each node waits until each of its
+publishers has matched as many subscriptions as the launcher started consumers of that topic
+(``wait_readers``) and each of its subscriptions has matched the topic's publisher
+(``wait_writers``), then reports ``ready: true`` on /diagnostics; the replay waits for its own
+endpoints and for every started node's ready report (:func:`node_parameters`).
+"""
+
+from __future__ import annotations
+
+from hev_ecms_ros import topics
+
+REPLAY = "replay_node"
+RECORDER = "recorder_node"
+PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
+
+# topic (relative name) -> the node that publishes it
+PRODUCER: dict[str, str] = {
+    topics.CLOCK.relative: REPLAY,
+    topics.GNSS_FIX.relative: REPLAY,
+    topics.GNSS_VEL.relative: REPLAY,
+    topics.DEMAND.relative: "history_node",
+    topics.HISTORY.relative: "history_node",
+    topics.PREDICTED_CYCLE.relative: "predictor_node",
+    topics.BETA.relative: "ecms_node",
+    topics.TORQUE_SPLIT.relative: "ecms_node",
+    topics.BATTERY.relative: "plant_node",
+    topics.FUEL.relative: "plant_node",
+}
+# topic (relative name) -> the pipeline nodes that subscribe it (the recorder comes on top:
+# it subscribes every topic). /clock: every node's sim time (rclpy's time source) is not gated.
+CONSUMERS: dict[str, tuple[str, ...]] = {
+    topics.GNSS_FIX.relative: ("history_node",),
+    topics.GNSS_VEL.relative: ("history_node",),
+    topics.DEMAND.relative: ("ecms_node", "plant_node"),
+    topics.HISTORY.relative: ("predictor_node",),
+    topics.PREDICTED_CYCLE.relative: ("ecms_node",),
+    topics.BETA.relative: (),
+    topics.TORQUE_SPLIT.relative: ("plant_node",),
+    topics.BATTERY.relative: (REPLAY,),
+    topics.FUEL.relative: ("ecms_node",),
+}
+
+
+def _counts(pairs: dict[str, int]) -> str:
+    return ",".join(f"{t}:{n}" for t, n in pairs.items())
+
+
+def wait_readers(node: str, started: tuple[str, ...], recorder: bool) -> dict[str, int]:
+    """For each topic ``node`` publishes: the consumers started (+ the recorder)."""
+    out: dict[str, int] = {}
+    for topic, producer in PRODUCER.items():
+        if producer != node or topic == topics.CLOCK.relative:
+            continue
+        n = sum(1 for c in CONSUMERS.get(topic, ()) if c in started) + int(recorder)
+        if n:
+            out[topic] = n
+    return out
+
+
+def wait_writers(node: str, started: tuple[str, ...]) -> dict[str, int]:
+    """For each topic ``node`` subscribes: its publisher, if started. The recorder subscribes
+    every topic that has a producer (and /clock)."""
+    out: dict[str, int] = {}
+    for topic, producer in PRODUCER.items():
+        if producer not in started:
+            continue
+        if node == RECORDER or node in CONSUMERS.get(topic, ()):
+            out[topic] = 1
+    return out
+
+
+def node_parameters(
+    started: tuple[str, ...] = (REPLAY, *PROCESSING_NODES, RECORDER),
+) -> dict[str, dict[str, str]]:
+    """ROS parameters of the handshake per node: ``wait_readers``, ``wait_writers`` (every
+    node) and the replay's ``ready_nodes`` (the other nodes started)."""
+    recorder = RECORDER in started
+    out: dict[str, dict[str, str]] = {}
+    for node in started:
+        out[node] = {
+            "wait_readers": _counts(wait_readers(node, started, recorder)),
+            "wait_writers": _counts(wait_writers(node, started)),
+        }
+    if REPLAY in out:
+        out[REPLAY]["ready_nodes"] = ",".join(n for n in started if n != REPLAY)
+    return out

@@ -1,0 +1,226 @@
+"""The history step's plausibility checks and repairs (core.onboard.quality), case by case,
+against hand-computed expectations; on clean input the step must give exactly what it gave
+before the checks existed (the plain GnssDemand path, no limits)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.core.cycles import DriveCycle
+from hev_ecms_ros.core.onboard import (
+    DemandSample,
+    Fallback,
+    GnssHistory,
+    InputLimits,
+    Quality,
+    Repaired,
+    UpdateSchedule,
+    Window,
+)
+from hev_ecms_ros.core.onboard.history import NO_LIMITS
+from hev_ecms_ros.core.scenario import scenario_cycle
+
+S = 1_000_000_000
+T0 = 1_700_000_000 * S
+LAT = 51.0
+LON0 = 5.0
+WGS84_A = 6378137.0
+
+
+@pytest.fixture(scope="module")
+def limits() -> InputLimits:
+    return InputLimits.from_config()
+
+
+def test_limits_come_from_the_vehicle_and_gnss_config(limits: InputLimits) -> None:
+    # vehicle.yaml: 7000 rpm engine, smallest overall ratio 3.5, wheel radius 0.3 m, g 9.81
+    assert limits.max_speed == pytest.approx(7000 * 2 * math.pi / 60 / 3.5 * 0.3)  # 226 km/h
+    assert limits.max_accel == pytest.approx(0.9 * 9.81)  # tyre adhesion, Wong Table 1.3
+    assert limits.max_grade == pytest.approx(math.atan(0.3745))
+    assert (limits.altitude_accuracy, limits.horizontal_accuracy) == (15.0, 9.0)
+    assert limits.max_gap_s == 5.0
+
+
+def _track(n: int, speed: float = 15.0, slope: float = 0.02) -> dict[str, Any]:
+    """A vehicle driving due east at ``speed`` m/s up a constant ``slope`` (rad)."""
+    v = np.full(n, speed)
+    x = np.concatenate([[0.0], np.cumsum(v[1:] * math.cos(slope))])
+    h = 100.0 + np.concatenate([[0.0], np.cumsum(v[1:] * math.sin(slope))])
+    lon = LON0 + np.degrees(x / (WGS84_A * math.cos(math.radians(LAT))))
+    vel = [(vi * math.cos(slope), 0.0, vi * math.sin(slope)) for vi in v]
+    return {"v": v, "h": h, "lon": lon, "vel": vel}
+
+
+def _history(limits: InputLimits, horizon: float = 60.0) -> GnssHistory:
+    prior = DriveCycle("prior", np.arange(200.0), np.full(200, 8.0))
+    return GnssHistory(UpdateSchedule(horizon, 1.0), 2.0, prior, limits=limits)
+
+
+def _feed(h: GnssHistory, k: int, vel: Any, alt: float, lon: float, status: int = 0) -> list:
+    ns = T0 + k * S
+    return h.add_fix(ns, alt, status, LAT, lon) + h.add_velocity(ns, vel)
+
+
+def _run(
+    limits: InputLimits, track: dict[str, Any], edit: Any = None, skip: frozenset[int] = frozenset()
+) -> dict[int, list[Any]]:
+    """Every event the step hands out, per fed sample index."""
+    h = _history(limits)
+    out: dict[int, list] = {}
+    for k in range(len(track["v"])):
+        if k in skip:
+            continue
+        vel, alt, lon = track["vel"][k], float(track["h"][k]), float(track["lon"][k])
+        status = 0
+        if edit is not None:
+            vel, alt, lon, status = edit(k, vel, alt, lon, status)
+        out[k] = _feed(h, k, vel, alt, lon, status)
+    return out
+
+
+def _demands(events: list) -> list[DemandSample]:
+    return [e for e in events if isinstance(e, DemandSample)]
+
+
+def _kinds(events: list) -> list[str]:
+    return [e.kind for e in events if isinstance(e, Repaired)]
+
+
+def test_clean_scenario_input_is_exactly_the_unchecked_result(limits: InputLimits) -> None:
+    c = scenario_cycle(1).window(300, 700)
+    x = np.concatenate([[0.0], np.cumsum(c.speed[1:] * np.cos(c.slope[1:]))])
+    lon = LON0 + np.degrees(x / (WGS84_A * math.cos(math.radians(LAT))))
+    vel = [
+        (v * math.cos(th), 0.0, v * math.sin(th)) for v, th in zip(c.speed, c.slope, strict=True)
+    ]
+    checked, plain = _history(limits), _history(NO_LIMITS)
+    a, b = [], []
+    for k in range(c.n_samples):
+        a += _feed(checked, k, vel[k], float(c.altitude[k]), float(lon[k]))
+        b += _feed(plain, k, vel[k], float(c.altitude[k]), float(lon[k]))
+    assert not [e for e in a if isinstance(e, Repaired)]
+    assert [e for e in a if isinstance(e, DemandSample)] == [
+        e for e in b if isinstance(e, DemandSample)
+    ]
+    assert all(d.quality == 0 for d in _demands(a))
+
+
+@pytest.mark.parametrize(
+    ("value", "kind"),
+    [
+        (math.nan, "nonfinite_speed"),
+        (math.inf, "nonfinite_speed"),
+        (500 / 3.6, "implausible_speed"),
+        (40.0, "implausible_accel"),
+    ],
+)
+def test_a_bad_speed_is_held_and_flagged(limits: InputLimits, value: float, kind: str) -> None:
+    tr = _track(60)
+
+    def edit(k: int, vel: Any, alt: float, lon: float, st: int) -> Any:
+        return ((value, 0.0, vel[2]) if k == 20 else vel), alt, lon, st
+
+    out = _run(limits, tr, edit)
+    assert _kinds(out[20]) == [kind]
+    (d,) = _demands(out[20])
+    held = tr["vel"][19][0] ** 2 + tr["vel"][19][2] ** 2
+    assert d.speed == pytest.approx(math.sqrt(held), rel=1e-12)  # the last good speed
+    assert d.quality == Quality.HELD_SPEED and d.accel == pytest.approx(0.0, abs=1e-12)
+    (d21,) = _demands(out[21])
+    assert d21.quality == 0  # the next good sample as measured
+
+
+def test_a_velocity_against_the_displacement_is_reversed(limits: InputLimits) -> None:
+    tr = _track(40)
+
+    def edit(k: int, vel: Any, alt: float, lon: float, st: int) -> Any:
+        return ((-vel[0], -vel[1], -vel[2]) if 10 <= k < 13 else vel), alt, lon, st
+
+    out = _run(limits, tr, edit)
+    assert [_kinds(out[k]) for k in (9, 10, 11, 12, 13)] == [
+        [],
+        ["reversed_velocity"],
+        ["reversed_velocity"],
+        ["reversed_velocity"],
+        [],
+    ]
+    assert all(_demands(out[k])[0].quality == Quality.HELD_SPEED for k in (10, 11, 12))
+    # standing still (no displacement beyond the horizontal accuracy): not judged
+    still = _track(10, speed=0.5)
+    out = _run(limits, still, lambda k, v, a, lo, st: ((-v[0], v[1], v[2]), a, lo, st))
+    assert not any(_kinds(e) for e in out.values())
+
+
+def test_an_unusable_altitude_holds_the_slope(limits: InputLimits) -> None:
+    tr = _track(40, slope=0.03)
+
+    def edit(k: int, vel: Any, alt: float, lon: float, st: int) -> Any:
+        return vel, (math.nan if k == 10 else alt + (200.0 if k >= 20 else 0.0)), lon, st
+
+    out = _run(limits, tr, edit)
+    (d9,), (d10,), (d11,) = (_demands(out[k]) for k in (9, 10, 11))
+    assert _kinds(out[10]) == ["nonfinite_altitude"] and d10.quality == Quality.HELD_SLOPE
+    assert d10.slope == d9.slope and d10.speed == d9.speed
+    # the next interval reaches back 2 samples: its slope is held too, then measured again
+    assert d11.slope == d9.slope and d11.quality == Quality.HELD_SLOPE
+    (d12,) = _demands(out[12])
+    assert d12.slope == pytest.approx(0.03, rel=1e-9) and d12.quality == 0
+    # a 200 m step at sample 20: slope held, the new level is the reference from then on
+    (d19,), (d20,), (d21,) = (_demands(out[k]) for k in (19, 20, 21))
+    assert _kinds(out[20]) == ["altitude_step"] and d20.slope == d19.slope
+    assert d21.slope == pytest.approx(0.03, rel=1e-9) and d21.quality == 0
+
+
+def test_short_gaps_are_interpolated_long_ones_are_dropouts(limits: InputLimits) -> None:
+    tr = _track(200, speed=10.0)
+    tr["v"][:] = 10.0 + 0.1 * np.arange(200)  # speeds differ, so interpolation shows
+    tr["vel"] = [(float(v), 0.0, 0.0) for v in tr["v"]]
+    tr["h"][:] = 100.0
+    # 1 s dropout at the update sample 60 (H = 60): interpolated, the update happens
+    out = _run(limits, tr, skip=frozenset({60}))
+    ds = _demands(out[61])
+    assert [d.k for d in ds] == [60, 61] and ds[0].quality == Quality.INTERPOLATED
+    assert ds[0].speed == pytest.approx(0.5 * (tr["v"][59] + tr["v"][61]))
+    assert [e.update for e in out[61] if isinstance(e, Window)] == [1]
+    assert _kinds(out[61]) == ["interpolated"]
+    # 30 s dropout across the update at 60 (samples 50..79 missing): not interpolated
+    out = _run(limits, tr, skip=frozenset(range(50, 80)))
+    (d80,) = _demands(out[80])
+    assert d80.quality == Quality.AFTER_GAP and d80.accel == 0.0 and d80.k == 80
+    rep = [e for e in out[80] if isinstance(e, Repaired)]
+    assert [(e.kind, e.amount) for e in rep] == [("dropout", 30.0), ("update_skipped", 1.0)]
+    assert any(isinstance(e, Fallback) and "beta update 1" in e.reason for e in out[80])
+    # 120 s across updates 1 and 2 (samples 50..169 missing)
+    out = _run(limits, tr, skip=frozenset(range(50, 170)))
+    kinds = _kinds(out[170])
+    assert kinds == ["dropout", "update_skipped", "update_skipped"]
+
+
+def test_holding_is_bounded_then_samples_are_skipped(limits: InputLimits) -> None:
+    tr = _track(40)
+
+    def edit(k: int, vel: Any, alt: float, lon: float, st: int) -> Any:
+        return ((math.nan, 0.0, 0.0) if 10 <= k < 17 else vel), alt, lon, st
+
+    out = _run(limits, tr, edit)
+    q = [_demands(out[k])[0].quality for k in range(9, 18)]
+    held, skipped = Quality.HELD_SPEED, Quality.SKIPPED
+    # the last good speed is at 9 s: held up to 5 s later (10..14), then skipped (15, 16)
+    assert q == [0, held, held, held, held, held, skipped, skipped, Quality.AFTER_GAP]
+    assert _kinds(out[15]) == ["nonfinite_speed", "skipped"]
+
+
+def test_a_first_sample_without_speed_is_skipped_and_not_the_origin(limits: InputLimits) -> None:
+    h = _history(limits)
+    first = _feed(h, 0, (math.nan, 0.0, 0.0), 100.0, LON0)
+    assert _kinds(first) == ["nonfinite_speed", "skipped"]
+    assert _demands(first)[0].quality == Quality.SKIPPED
+    (d,) = [e for e in _feed(h, 1, (5.0, 0.0, 0.0), 100.0, LON0) if isinstance(e, DemandSample)]
+    assert (d.k, d.drive_time_s, d.update) == (0, 0.0, 0)  # the drive-time origin
+    # a stamp off the 1 s grid is skipped
+    out = h.add_fix(T0 + 2 * S + S // 2, 100.0, 0) + h.add_velocity(T0 + 2 * S + S // 2, (5, 0, 0))
+    assert _kinds(out) == ["off_grid", "skipped"]
