@@ -157,21 +157,14 @@ class GnssHistory:
 
     def _release(self, paired: Paired[Fix, Velocity]) -> list[HistoryEvent]:
         out: list[HistoryEvent] = [Rejected(d.message("GNSS message")) for d in paired.drops]
-        for ns, (altitude, status, lat, lon), velocity in paired.pairs:
-            out += self.step(ns, velocity, altitude, status, lat, lon)
+        for ns, fix, velocity in paired.pairs:
+            out += self.step(ns, velocity, fix)
         return out
 
-    def step(
-        self,
-        ns: int,
-        velocity: Velocity,
-        altitude: float,
-        status: int,
-        latitude: float = math.nan,
-        longitude: float = math.nan,
-    ) -> list[HistoryEvent]:
+    def step(self, ns: int, velocity: Velocity, fix: Fix) -> list[HistoryEvent]:
         """One paired sample: its demand (and before it a window per update, interpolated gap
         samples, what was repaired), or why it was rejected."""
+        altitude, status, latitude, longitude = fix
         if self.last_ns is not None and ns <= self.last_ns:
             return [Rejected(f"GNSS sample at {ns} ns not after the last answered {self.last_ns}")]
         lim, sch, dem = self.limits, self.schedule, self.demand
