@@ -50,8 +50,8 @@ PARAMS = (
 
 
 class EcmsNode(HevNode):
-    def __init__(self, argv: list[str]) -> None:
-        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+    def __init__(self, argv: list[str], **kwargs: Any) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params
         self.onboard = step_from_config(
             lambda: EmsSequencer.from_config(

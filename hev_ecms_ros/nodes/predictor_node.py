@@ -27,8 +27,8 @@ PARAMS = (ParamSpec("horizon_s", 900.0, "prediction horizon H in s", lo=1.0, hi=
 
 
 class PredictorNode(HevNode):
-    def __init__(self, argv: list[str]) -> None:
-        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+    def __init__(self, argv: list[str], **kwargs: Any) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         horizon = float(self.params["horizon_s"])
         self.onboard = step_from_config(lambda: OnboardPredictor.from_config(horizon))
         self.predictions = 0

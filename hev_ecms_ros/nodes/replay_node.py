@@ -125,8 +125,8 @@ GRAPH_CHECK_PERIOD_S = 1.0
 
 
 class ReplayNode(HevNode):
-    def __init__(self, argv: list[str]) -> None:
-        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+    def __init__(self, argv: list[str], **kwargs: Any) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params
         if not p["bag"]:
             raise InvalidParameter("bag: no bag given (--bag DIR or -p bag:=DIR)")
