@@ -24,28 +24,28 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-NODES = (
-    "replay_node",
-    "history_node",
-    "predictor_node",
-    "ecms_node",
-    "plant_node",
-    "recorder_node",
-)
-
 
 class _Stop(BaseException):
     """Raised by the start-up SIGTERM handler (the node has not installed its own yet)."""
 
 
+_stop_requested = {"flag": False}
+
+
+def _on_int(signum: int, frame: Any) -> None:
+    _stop_requested["flag"] = True
+    raise KeyboardInterrupt
+
+
+def _on_term(signum: int, frame: Any) -> None:
+    _stop_requested["flag"] = True
+    raise _Stop()
+
+
 def prepare_signals() -> None:
     """SIGINT -> KeyboardInterrupt (also when inherited as ignored), SIGTERM -> a clean stop,
     SIGUSR1 -> stack dump. The node's runtime replaces the first two by rclpy's handlers."""
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-
-    def _on_term(signum: int, frame: Any) -> None:
-        raise _Stop()
-
+    signal.signal(signal.SIGINT, _on_int)
     signal.signal(signal.SIGTERM, _on_term)
     if hasattr(signal, "SIGUSR1"):
         faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -53,14 +53,23 @@ def prepare_signals() -> None:
 
 def run(node: str, argv: list[str] | None = None) -> int:
     """Import ``hev_ecms_ros.nodes.<node>`` and run its ``main``; a stop while importing or
-    starting is exit code 0."""
-    if node not in NODES:
-        print(f"unknown node {node!r}; nodes: {', '.join(NODES)}", file=sys.stderr)
-        return 2
-    prepare_signals()
+    starting is exit code 0 (an interrupted C-extension import surfaces as an ImportError, so
+    any error after a stop request counts as the stop)."""
+    prepare_signals()  # first: nothing imported by this module so far is heavy
     try:
+        from hev_ecms_ros.graph import PROCESSING_NODES, RECORDER, REPLAY
+
+        nodes = (REPLAY, *PROCESSING_NODES, RECORDER)
+        if node not in nodes:
+            print(f"unknown node {node!r}; nodes: {', '.join(nodes)}", file=sys.stderr)
+            return 2
         module = importlib.import_module(f"hev_ecms_ros.nodes.{node}")
-        main: Callable[[list[str] | None], int] = module.main
+    except BaseException:
+        if _stop_requested["flag"]:
+            return 0
+        raise
+    main: Callable[[list[str] | None], int] = module.main
+    try:
         return int(main(argv))
     except (KeyboardInterrupt, _Stop):
         return 0
@@ -93,6 +102,6 @@ recorder_node = _console("recorder_node")
 
 if __name__ == "__main__":
     if len(sys.argv) < 2:
-        print(f"usage: python -m hev_ecms_ros.nodes.entry NODE [args]; nodes: {NODES}")
+        print("usage: python -m hev_ecms_ros.nodes.entry NODE [args]")
         _exit(2)
     _exit(run(sys.argv[1], sys.argv[2:]))

@@ -80,6 +80,8 @@ HEARTBEAT_PERIOD_S = 1.0
 # Wall time the clean-up after the spin loop may take before the stacks are dumped and the
 # process ends with exit code 1 (clean exits measured <= 2.2 s on this machine).
 SHUTDOWN_GRACE_S = 8.0
+# Wall time node.destroy_node() may take on the way out (it returns in milliseconds normally).
+DESTROY_TIMEOUT_S = 2.0
 
 
 def step_from_config(build: Callable[[], T]) -> T:
@@ -360,15 +362,46 @@ def run_node(
                 if hook is not None:
                     hook()
             if executor is not None:
+                if node is not None:
+                    try:
+                        executor.remove_node(node)
+                    except Exception:  # best effort on the way out: the node may be gone
+                        pass
                 executor.shutdown(timeout_sec=0.5)
-            if node is not None:
-                node.destroy_node()
-            try_shutdown()
+            if node is None or _destroy_bounded(node, DESTROY_TIMEOUT_S):
+                try_shutdown()
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         finally:
             faulthandler.cancel_dump_traceback_later()
     return code
+
+
+def _destroy_bounded(node: Any, timeout_s: float) -> bool:
+    """``node.destroy_node()``, given ``timeout_s``: rclpy's destroy waits until no executor
+    uses the node, which was seen to never happen after a stop (1 in ~15 cold runs here; the
+    process then ignored SIGINT). True if it returned; else the process ends without it (the
+    node's resources go with the process)."""
+    import threading
+
+    done = threading.Event()
+
+    def destroy() -> None:
+        try:
+            node.destroy_node()
+        finally:
+            done.set()
+
+    threading.Thread(target=destroy, name="destroy_node", daemon=True).start()
+    if done.wait(timeout_s):
+        return True
+    print(
+        f"[WARN] [{node.get_name()}]: destroy_node did not return within {timeout_s:g} s "
+        "(rclpy waits for the executor); exiting without it",
+        file=sys.stderr,
+        flush=True,
+    )
+    return False
 
 
 def _drain(node: Any, executor: Any, idle_s: float) -> None:
