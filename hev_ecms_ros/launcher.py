@@ -367,52 +367,29 @@ def launch(
         genv["ROS_DOMAIN_ID"] = str(domain_id)
     logs = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="hev_launch_"))
     logs.mkdir(parents=True, exist_ok=True)
-    extra = dict(node_args or {})
-    handshake = graph.node_parameters()
-    common = ["-p", f"horizon_s:={float(horizon_s)}"]
-    if seed is not None:
-        common += ["-p", f"seed:={int(seed)}"]
-    if ns:
-        common += ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
-    if params_file is not None:
-        common += ["--params-file", str(params_file)]
+    commands = node_commands(
+        bag=bag_path,
+        recording=recording,
+        horizon_s=float(horizon_s),
+        lockstep=lockstep,
+        rate=float(rate),
+        seed=seed,
+        namespace=ns,
+        params_file=params_file,
+        ros_args=ros_args,
+        node_args=node_args,
+        sample_period_s=dt,
+        graph_settle_s=settle,
+        ready_timeout_s=ready_timeout_s,
+        env=genv,
+    )
     result = LaunchResult(
         bag_path, recording, None, log_dir=logs, domain_id=domain_id, namespace=ns
     )
     procs: dict[str, ManagedProcess] = {}
-
-    def argv_of(name: str, plain: Sequence[str], params: Mapping[str, object]) -> list[str]:
-        ros = ["--ros-args", *common, *_ros_params(params), *ros_args]
-        return [*resolve_executable(name, genv), *plain, *extra.get(name, []), *ros]
-
     try:
-        procs[graph.RECORDER] = start_process(
-            graph.RECORDER,
-            argv_of(graph.RECORDER, ["--output", str(recording)], handshake[graph.RECORDER]),
-            genv,
-            logs,
-        )
-        for name in PROCESSING_NODES:
-            procs[name] = start_process(name, argv_of(name, [], handshake[name]), genv, logs)
-        replay_plain = [
-            "--bag",
-            str(bag_path),
-            "--wait-timeout-s",
-            str(float(ready_timeout_s)),
-            "--start-delay-s",
-            str(READY_SETTLE_S),
-            "--sample-period-s",
-            str(dt),
-            "--graph-settle-s",
-            str(settle),
-            *(["--lockstep"] if lockstep else ["--rate", str(float(rate))]),
-        ]
-        procs[graph.REPLAY] = start_process(
-            graph.REPLAY,
-            argv_of(graph.REPLAY, replay_plain, handshake[graph.REPLAY]),
-            genv,
-            logs,
-        )
+        for name in (graph.RECORDER, *PROCESSING_NODES, graph.REPLAY):
+            procs[name] = start_process(name, commands[name], genv, logs)
         _watch(procs, result, t0, run_timeout_s)
     except KeyboardInterrupt:
         result.failure = "interrupted (SIGINT): the run was stopped"
@@ -435,6 +412,58 @@ def launch(
     if on_finished is not None:
         on_finished(result)
     return result
+
+
+def node_commands(
+    *,
+    bag: Path,
+    recording: Path,
+    horizon_s: float,
+    lockstep: bool = True,
+    rate: float = 1.0,
+    seed: int | None = None,
+    namespace: str = "",
+    params_file: str | Path | None = None,
+    ros_args: Sequence[str] = (),
+    node_args: Mapping[str, Sequence[str]] | None = None,
+    sample_period_s: float = 1.0,
+    graph_settle_s: float = 0.0,
+    ready_timeout_s: float = 60.0,
+    env: Mapping[str, str] | None = None,
+) -> dict[str, list[str]]:
+    """The command line of every node of a launch (``namespace`` "" or "/ns"): the node's
+    options, then ``--ros-args`` with the common parameters, the start-up handshake of
+    :func:`hev_ecms_ros.graph.node_parameters`, the namespace remaps, the params file and the
+    user's ROS arguments."""
+    extra = dict(node_args or {})
+    handshake = graph.node_parameters()
+    common = ["-p", f"horizon_s:={float(horizon_s)}"]
+    if seed is not None:
+        common += ["-p", f"seed:={int(seed)}"]
+    if namespace:
+        common += ["-r", f"__ns:={namespace}", "-r", f"/clock:={namespace}/clock"]
+    if params_file is not None:
+        common += ["--params-file", str(params_file)]
+    plain: dict[str, list[str]] = {n: [] for n in ALL_NODES}
+    plain[graph.RECORDER] = ["--output", str(recording)]
+    plain[graph.REPLAY] = [
+        "--bag",
+        str(bag),
+        "--wait-timeout-s",
+        str(float(ready_timeout_s)),
+        "--start-delay-s",
+        str(READY_SETTLE_S),
+        "--sample-period-s",
+        str(float(sample_period_s)),
+        "--graph-settle-s",
+        str(float(graph_settle_s)),
+        *(["--lockstep"] if lockstep else ["--rate", str(float(rate))]),
+    ]
+    out = {}
+    for name in ALL_NODES:
+        ros = ["--ros-args", *common, *_ros_params(handshake[name]), *ros_args]
+        out[name] = [*resolve_executable(name, env), *plain[name], *extra.get(name, []), *ros]
+    return out
 
 
 def _with_config_env(env: Mapping[str, str], fn: Callable[[], float]) -> float:

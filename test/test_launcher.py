@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import ast
+import itertools
 import os
 import re
 import shutil
@@ -12,6 +13,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -173,3 +175,115 @@ def test_installed_nodes_start_and_stop(
             p.kill()
             p.wait()
     assert (rec / "metadata.yaml").is_file()
+
+
+def _fake_launch_modules() -> dict[str, Any]:
+    """Stand-ins for launch / launch_ros that record what the launch file builds."""
+    import types
+
+    made: dict[str, Any] = {"nodes": []}
+
+    class Recorder:
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            self.args, self.kwargs = args, kwargs
+
+    class Node(Recorder):
+        def __init__(self, **kwargs: Any) -> None:
+            super().__init__(**kwargs)
+            made["nodes"].append(kwargs)
+
+    class LaunchConfiguration:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def perform(self, context: dict[str, str]) -> str:
+            return context[self.name]
+
+    class FindPackageShare:
+        def __init__(self, package: str) -> None:
+            pass
+
+        def find(self, package: str) -> str:
+            return str(REPO)
+
+    mods = {
+        "launch": types.ModuleType("launch"),
+        "launch.actions": types.ModuleType("launch.actions"),
+        "launch.event_handlers": types.ModuleType("launch.event_handlers"),
+        "launch.events": types.ModuleType("launch.events"),
+        "launch.substitutions": types.ModuleType("launch.substitutions"),
+        "launch_ros": types.ModuleType("launch_ros"),
+        "launch_ros.actions": types.ModuleType("launch_ros.actions"),
+        "launch_ros.substitutions": types.ModuleType("launch_ros.substitutions"),
+    }
+    mods["launch"].LaunchDescription = Recorder  # type: ignore[attr-defined]
+    for name in ("DeclareLaunchArgument", "EmitEvent", "OpaqueFunction", "RegisterEventHandler"):
+        setattr(mods["launch.actions"], name, Recorder)
+    mods["launch.event_handlers"].OnProcessExit = Recorder  # type: ignore[attr-defined]
+    mods["launch.events"].Shutdown = Recorder  # type: ignore[attr-defined]
+    mods["launch.substitutions"].LaunchConfiguration = LaunchConfiguration  # type: ignore[attr-defined]
+    mods["launch_ros.actions"].Node = Node  # type: ignore[attr-defined]
+    mods["launch_ros.substitutions"].FindPackageShare = FindPackageShare  # type: ignore[attr-defined]
+    return {"modules": mods, "made": made}
+
+
+def _ros_params(argv: list[str]) -> dict[str, str]:
+    out = {}
+    for a, b in itertools.pairwise(argv):
+        if a == "-p":
+            k, _, v = b.partition(":=")
+            out[k] = v
+    return out
+
+
+def test_launch_file_uses_the_launchers_handshake(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """With stand-ins for launch/launch_ros, the nodes the launch file builds carry the same
+    handshake parameters, namespace and /clock remap as the command lines of hev-ecms launch."""
+    import importlib.util
+
+    fake = _fake_launch_modules()
+    for name, mod in fake["modules"].items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    spec = importlib.util.spec_from_file_location(
+        "hev_graph_launch", REPO / "launch" / "hev_graph.launch.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.HAVE_LAUNCH
+    context = {
+        "bag": "b",
+        "horizon_s": "60.0",
+        "lockstep": "true",
+        "rate": "1.0",
+        "record": str(tmp_path / "rec"),
+        "namespace": "car1",
+    }
+    module._graph(context)
+    built = {n["name"]: n for n in fake["made"]["nodes"]}
+    cli = launcher.node_commands(
+        bag=Path("b"), recording=tmp_path / "rec", horizon_s=60.0, namespace="/car1"
+    )
+    assert set(built) == set(cli) == set(launcher.ALL_NODES)
+    for name, argv in cli.items():
+        params = _ros_params(argv)
+        lf = built[name]["parameters"][1]
+        for key in ("wait_readers", "wait_writers", "ready_nodes"):
+            assert str(lf.get(key, "")) == params.get(key, ""), (name, key)
+        assert built[name]["namespace"] == "car1" and "__ns:=/car1" in argv
+        assert built[name]["remappings"] == [("/clock", "/car1/clock")]
+        assert "/clock:=/car1/clock" in argv
+    # the handshake is not empty: e.g. history's demand publisher waits for ecms, plant, recorder
+    assert _ros_params(cli["history_node"])["wait_readers"] == "hev/demand:3,hev/history:2"
+    assert _ros_params(cli["replay_node"])["ready_nodes"] == (
+        "history_node,predictor_node,ecms_node,plant_node,recorder_node"
+    )
+
+
+def test_launch_refuses_a_zero_rate_and_bad_namespace() -> None:
+    with pytest.raises(ValueError, match="--rate must be a positive"):
+        launcher.launch(bag="x", lockstep=False, rate=0.0)
+    with pytest.raises(ValueError, match="not a ROS namespace"):
+        launcher.launch(bag="x", namespace="car 1")
