@@ -128,25 +128,90 @@ def test_timed_replay_rate_50_loses_nothing(procs: Procs, short_bag: Path, tmp_p
     assert 0.5 < span < 30
 
 
+def _lockstep_replay(procs: Procs, bag: Path, *extra: str) -> subprocess.Popen[bytes]:
+    """A lock-step replay of ``bag`` that waits for one subscription per GNSS topic."""
+    argv = [*node_cmd("replay_node"), "--bag", str(bag), "--lockstep", "--expected-subscribers"]
+    return procs.start([*argv, "1", *extra])
+
+
 def test_lockstep_waits_for_the_plant(procs: Procs, short_bag: Path, tmp_path: Path):
     script = tmp_path / "fake_plant.py"
     script.write_text(FAKE_PLANT)
     plant = procs.start([sys.executable, str(script)], name="fake_plant")
-    replay = procs.start(
-        [
-            *node_cmd("replay_node"),
-            "--bag",
-            str(short_bag),
-            "--lockstep",
-            "--expected-subscribers",
-            "1",
-        ]
-    )
+    replay = _lockstep_replay(procs, short_bag)
     assert replay.wait(60) == 0, procs.log(replay)
     plant.send_signal(2)
     assert plant.wait(20) == 0
     out = procs.log(plant)
     assert "RESULT answered=60 violations=0" in out, out
+
+
+LOSSY_PLANT = '''
+import sys
+from sensor_msgs.msg import BatteryState
+from hev_ecms_ros import topics
+from hev_ecms_ros.nodes.runtime import HevNode, run_node
+
+MODE, K = sys.argv[1], int(sys.argv[2])
+
+class Lossy(HevNode):
+    """Answers each /gnss/vel sample at once, except sample K: "drop" loses its first arrival
+    (a lost message; the replay's resend is answered), "never" never answers it (a stall)."""
+    def __init__(self, argv):
+        super().__init__("fake_plant")
+        self.pub = self.publisher(topics.BATTERY)
+        self.subscription(topics.GNSS_VEL, self.on_vel)
+        self.subscription(topics.GNSS_FIX, lambda m: None)
+        self.seen = []
+        self.dropped = 0
+    def on_vel(self, m):
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        first = stamp not in self.seen
+        if first:
+            self.seen.append(stamp)
+        if self.seen.index(stamp) == K and (MODE == "never" or first):
+            self.dropped += 1
+            return
+        b = BatteryState(); b.header.stamp = m.header.stamp
+        self.pub.publish(b)
+    def on_shutdown(self):
+        print(f"RESULT samples={len(self.seen)} dropped={self.dropped}", flush=True)
+
+sys.exit(run_node(Lossy, []))
+'''
+
+
+@pytest.mark.parametrize("mode", ["drop", "never"])
+def test_lockstep_survives_a_lost_message_and_detects_a_stall(
+    procs: Procs, short_bag: Path, tmp_path: Path, mode: str
+) -> None:
+    """A lost answer: the replay re-sends the sample and goes on. An answer that never comes
+    while the graph is idle (its heartbeats fresh): a stall, reported within seconds."""
+    script = tmp_path / "lossy_plant.py"
+    script.write_text(LOSSY_PLANT)
+    plant = procs.start([sys.executable, str(script), mode, "10"], name="lossy_plant")
+    t0 = time.monotonic()
+    replay = _lockstep_replay(
+        procs,
+        short_bag,
+        *("--ready-nodes", "fake_plant", "--resend-after-s", "0.3", "--stall-timeout-s", "3.0"),
+    )
+    code = replay.wait(90)
+    wall = time.monotonic() - t0
+    log = procs.log(replay)
+    plant.send_signal(2)
+    assert plant.wait(20) == 0
+    out = procs.log(plant)
+    if mode == "drop":
+        assert code == 0, log
+        assert "sample 10 unanswered" in log and "resends 1" in log, log
+        assert "RESULT samples=60 dropped=1" in out, out
+    else:
+        assert code == 1, log
+        assert "lock-step stalled: no /hev/battery for sample 10 of 60" in log, log
+        assert "fake_plant:" in log  # what the node last said, and when
+        assert "RESULT samples=11 dropped=" in out, out
+        assert wall < 60.0  # start-up + 3 s stall timeout, generous for a shared machine
 
 
 def test_lockstep_times_out_without_plant(procs: Procs, short_bag: Path):
