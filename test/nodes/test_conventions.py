@@ -1,0 +1,168 @@
+"""ROS conventions of the nodes, in this process on the module's leased domain: the endpoints
+every node creates are the producer/consumer table the start-up handshake is derived from
+(hev_ecms_ros.graph), names are relative (a namespace moves them), GNSS subscriptions accept a
+best-effort publisher, parameters cannot be changed at runtime."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros_context(ros_domain: int) -> Iterator[None]:
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+
+
+def _build(name: str, short_bag: Path, tmp: Path, **kwargs: Any) -> Any:
+    import importlib
+
+    cls = {
+        "replay_node": "ReplayNode",
+        "history_node": "HistoryNode",
+        "predictor_node": "PredictorNode",
+        "ecms_node": "EcmsNode",
+        "plant_node": "PlantNode",
+        "recorder_node": "RecorderNode",
+    }[name]
+    module = importlib.import_module(f"hev_ecms_ros.nodes.{name}")
+    argv = {"replay_node": ["--bag", str(short_bag)], "recorder_node": ["--output", str(tmp)]}
+    node = getattr(module, cls)(argv.get(name, []), **kwargs)
+    return node
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["replay_node", "history_node", "predictor_node", "ecms_node", "plant_node"],
+)
+def test_each_node_creates_the_endpoints_of_the_graph_table(
+    name: str, short_bag: Path, tmp_path: Path
+) -> None:
+    from hev_ecms_ros import graph, topics
+
+    node = _build(name, short_bag, tmp_path / "rec")
+    try:
+        pubs = set(node.endpoints["pub"]) - {topics.DIAGNOSTICS.relative}
+        subs = set(node.endpoints["sub"]) - {topics.DIAGNOSTICS.relative}
+        assert pubs == {t for t, p in graph.PRODUCER.items() if p == name}
+        assert subs == {t for t, c in graph.CONSUMERS.items() if name in c}
+        # the handshake asks exactly for these endpoints
+        started = (graph.REPLAY, *graph.PROCESSING_NODES, graph.RECORDER)
+        assert set(graph.wait_readers(name, started, True)) <= pubs
+        assert set(graph.wait_writers(name, started)) == subs
+    finally:
+        node.destroy_node()
+
+
+def test_the_recorder_subscribes_every_produced_topic(short_bag: Path, tmp_path: Path) -> None:
+    from hev_ecms_ros import graph
+
+    node = _build("recorder_node", short_bag, tmp_path / "rec")
+    try:
+        assert set(graph.PRODUCER) <= set(node.endpoints["sub"])
+        assert set(graph.wait_writers(graph.RECORDER, (graph.REPLAY, *graph.PROCESSING_NODES)))
+    finally:
+        node.on_shutdown()
+        node.destroy_node()
+
+
+def test_a_namespace_moves_every_topic_and_the_names_are_relative(
+    short_bag: Path, tmp_path: Path
+) -> None:
+    node = _build("plant_node", short_bag, tmp_path, namespace="/car7")
+    try:
+        names = {ep.topic_name for side in node.endpoints.values() for ep in side.values()}
+        names.add(node.diag.pub.topic_name)
+        assert names == {
+            "/car7/hev/demand",
+            "/car7/hev/torque_split",
+            "/car7/hev/battery",
+            "/car7/hev/fuel",
+            "/car7/diagnostics",
+        }
+        assert node.get_fully_qualified_name() == "/car7/plant_node"
+    finally:
+        node.destroy_node()
+
+
+def _spin_until(ex: Any, cond: Callable[[], bool], timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        ex.spin_once(timeout_sec=0.01)
+    return cond()
+
+
+def test_gnss_subscriptions_accept_a_best_effort_driver(short_bag: Path, tmp_path: Path) -> None:
+    """A GNSS driver publishing with the sensor-data profile (best effort): the history node
+    matches it and answers every sample; a reliable subscription (what the nodes had before)
+    never matches such a publisher."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import NavSatFix
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.bag.gnss import gnss_messages
+    from hev_ecms_ros.core.scenario import scenario_cycle
+
+    node = _build("history_node", short_bag, tmp_path)
+    driver = Node("gnss_driver")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(driver)
+    got: list[Any] = []
+    try:
+        fix_pub = driver.create_publisher(NavSatFix, "gnss/fix", qos_profile_sensor_data)
+        vel_pub = driver.create_publisher(TwistStamped, "gnss/vel", qos_profile_sensor_data)
+        driver.create_subscription(
+            topics.msg_class(topics.DEMAND.type),
+            "hev/demand",
+            got.append,
+            topics.qos_profile(topics.DEMAND),
+        )
+        reliable = driver.create_subscription(
+            NavSatFix, "gnss/fix", lambda m: None, topics.qos_profile(topics.GNSS_FIX)
+        )
+        assert _spin_until(
+            ex,
+            lambda: fix_pub.get_subscription_count() >= 1 and vel_pub.get_subscription_count() >= 1,
+        )
+        _spin_until(ex, lambda: False, 0.5)
+        assert reliable.get_publisher_count() == 0  # reliable never matches best effort
+        msgs = gnss_messages(scenario_cycle(1).window(300, 320))
+        for _, fix, vel in msgs:
+            fix_pub.publish(fix)
+            vel_pub.publish(vel)
+            _spin_until(ex, lambda: False, 0.02)  # a driver's pace, not a burst
+        assert _spin_until(ex, lambda: len(got) >= len(msgs)), len(got)
+        assert len(got) == len(msgs)
+    finally:
+        ex.shutdown(timeout_sec=0.5)
+        driver.destroy_node()
+        node.destroy_node()
+
+
+def test_parameters_are_read_only_at_runtime(short_bag: Path, tmp_path: Path) -> None:
+    from rclpy.parameter import Parameter
+
+    node = _build("ecms_node", short_bag, tmp_path)
+    try:
+        (res,) = node.set_parameters([Parameter("horizon_s", value=450.0)])
+        assert not res.successful and "read-only" in res.reason
+        assert node.get_parameter("horizon_s").value == 900.0
+    finally:
+        node.destroy_node()
