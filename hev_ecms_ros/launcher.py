@@ -217,17 +217,20 @@ def _signal(p: ManagedProcess, sig: int) -> None:
         pass
 
 
-def default_bag(scenario: int) -> Path:
-    """bags/scenario<N> of the source tree or the installed share dir, else a fresh one."""
+def default_bag(scenario: int, road: str = "flat") -> Path:
+    """bags/scenario<N> (flat) or bags/scenario<N>_closed of the source tree or the installed
+    share dir, else a fresh one."""
+    from hev_ecms_ros.bag.gnss import scenario_bag_name
     from hev_ecms_ros.core.config import config_dir
 
-    candidate = config_dir().parent / "bags" / f"scenario{scenario}"
+    name = scenario_bag_name(scenario, road)
+    candidate = config_dir().parent / "bags" / name
     if (candidate / "metadata.yaml").is_file():
         return candidate
     from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
 
     tmp = Path(tempfile.mkdtemp(prefix="hev_ecms_bag_"))
-    return write_gnss_bag(bag_cycle(f"scenario{scenario}"), tmp / f"scenario{scenario}")
+    return write_gnss_bag(bag_cycle(name), tmp / name)
 
 
 def _fresh_dir(base: Path, stem: str) -> Path:
@@ -292,6 +295,7 @@ def launch(
     *,
     bag: str | Path | None = None,
     scenario: int | None = None,
+    road: str = "flat",
     horizon_s: float = 900.0,
     lockstep: bool = True,
     rate: float = 1.0,
@@ -308,9 +312,9 @@ def launch(
     sigint_timeout_s: float = 5.0,
     on_finished: Callable[[LaunchResult], None] | None = None,
 ) -> LaunchResult:
-    """Run the graph once on a bag (or scenario N's bag); return paths, exit codes and what
-    failed. ValueError (bad arguments, bag or config) and DomainInUse are raised before any
-    process starts.
+    """Run the graph once on a bag (or scenario N's bag on ``road``, flat or closed); return
+    paths, exit codes and what failed. ValueError (bad arguments, bag or config) and
+    DomainInUse are raised before any process starts.
 
     ``record``: the rosbag2 directory of the recording (must not exist); None records into
     ``out/runs/<bag>_<n>``. ``node_args`` adds argv per node (e.g. ``{"ecms_node":
@@ -339,7 +343,7 @@ def launch(
         ns = "/" + namespace.strip("/")
     if params_file is not None and not Path(params_file).is_file():
         raise FileNotFoundError(f"launch: params file not found: {params_file}")
-    bag_path = Path(bag) if bag is not None else default_bag(int(scenario or 0))
+    bag_path = Path(bag) if bag is not None else default_bag(int(scenario or 0), road)
     if not bag_path.exists():
         raise FileNotFoundError(f"launch: bag not found: {bag_path}")
     genv = graph_env(env)

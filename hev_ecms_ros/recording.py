@@ -20,6 +20,7 @@ demands' flags and the nodes' last /diagnostics counters).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,7 +75,7 @@ class GraphRun:
     fuel_rate: FloatArray  # kg/s
     fuel_cumulative: FloatArray  # kg
     soc: FloatArray  # after each sample (0..1, float64 from /hev/fuel)
-    beta: FloatArray  # β after each update, in publication order
+    beta: FloatArray  # β of each split, in publication order (the i-th belongs to the i-th split)
     update_time: FloatArray  # s, drive time of each history window's update (k·H)
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
     quality: FloatArray = field(default_factory=lambda: np.zeros(0))  # demand quality bits
@@ -93,18 +94,23 @@ class GraphRun:
         """m, sum of speed·dt (the convention of DriveCycle.distance)."""
         return float(np.sum(self.speed) * self.dt)
 
+    def beta_at_updates(self) -> FloatArray:
+        """β of the update samples (nan where the update's split is missing)."""
+        on = self._on_samples(self.split_time[: self.beta.size], self.beta[: self.split_time.size])
+        out = np.full(self.update_time.size, np.nan)
+        for i, t in enumerate(self.update_time):
+            k = round(float(t) / self.dt) if self.time.size else -1
+            if 0 <= k < on.size:
+                out[i] = on[k]
+        return out
+
     def series(self, soc_initial: float) -> RunSeries:
         """The run on the demand samples' time axis, as ``core.report`` draws it: each
-        per-sample topic placed at its sample (nan where a message is missing), β of each
-        sample = the β of the last update at or before it."""
-        n_updates = self.beta.size
-        update_time = np.full(n_updates, np.nan)
-        m = min(n_updates, self.update_time.size)
-        update_time[:m] = self.update_time[:m]
-        beta = np.full(self.time.size, np.nan)
-        for t, b in zip(update_time, self.beta, strict=True):
-            if np.isfinite(t):
-                beta[self.time >= t - 0.5 * self.dt] = b
+        per-sample topic placed at its sample (nan where a message is missing); β of a sample
+        is the /hev/beta message published with its split."""
+        m = min(self.beta.size, self.split_time.size)
+        beta = self._on_samples(self.split_time[:m], self.beta[:m])
+        update_time = self.update_time.copy()
         return RunSeries(
             label=self.name,
             time=self.time,
@@ -117,7 +123,7 @@ class GraphRun:
             gear=self._on_samples(self.split_time, self.gear),
             soc_initial=soc_initial,
             update_time=update_time,
-            update_beta=self.beta,
+            update_beta=self.beta_at_updates(),
             slope=self.slope,
         )
 
@@ -201,7 +207,12 @@ def read_recording(
     skipped_ns = {ns_from_seconds(float(t)) for t in all_d[skip, 0]}
     t0 = float(d[0, 0]) if d.size else (float(all_d[0, 0]) if all_d.size else 0.0)
     t0_ns = ns_from_seconds(t0)
-    split = sorted({s[0]: s for s in reversed(split)}.values())
+    # the i-th β was published with the i-th split (a re-sent sample's answer repeats both):
+    # pair them in publication order, then keep one split (and its β) per stamp
+    beta_of = [*beta, *[math.nan] * (len(split) - len(beta))][: len(split)]
+    pairs = zip(reversed(split), reversed(beta_of), strict=True)
+    split_beta = sorted({s[0]: (s, b) for s, b in pairs}.items())
+    split = [s for _, (s, _) in split_beta]
     battery = sorted(b for b in {b[0]: b for b in reversed(battery)}.values())
     battery = [b for b in battery if b[0] not in skipped_ns]
     f = _first_per_time(np.array(fuel).reshape(-1, len(FUEL_COLUMNS)))
@@ -225,7 +236,7 @@ def read_recording(
         fuel_rate=f_sim[:, 1].copy(),
         fuel_cumulative=f_sim[:, 2].copy(),
         soc=f_sim[:, 3].copy(),
-        beta=_arr(beta),
+        beta=_arr([b for _, (_, b) in split_beta if not math.isnan(b)]),
         update_time=_arr(sorted(updates)),
         counts={name: info.message_count for name, info in reader.topics.items()},
         quality=d[:, 4].copy(),
@@ -255,7 +266,7 @@ class Summary:
     fuel_kg: float
     fuel_l_per_100km: float
     beta_updates: int
-    beta: tuple[float, ...]
+    beta: tuple[float, ...]  # β of each update sample
     update_time_s: tuple[float, ...]
     complete: bool  # every simulated sample has a split, a battery and a fuel message
     skipped: int = 0  # samples the history node skipped (acknowledged, not simulated)
@@ -288,12 +299,13 @@ def summary(
         terminal_soc=float(run.soc[-1]) if run.soc.size else float("nan"),
         fuel_kg=fuel_kg,
         fuel_l_per_100km=litres / km * 100.0 if km > 0 else float("nan"),
-        beta_updates=int(run.beta.size),
-        beta=tuple(float(b) for b in run.beta),
+        beta_updates=int(run.update_time.size),
+        beta=tuple(float(b) for b in run.beta_at_updates()),
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
         and run.battery_time.size == n
         and run.fuel_time.size == n
+        and run.beta.size == n
         and run.acknowledged == run.skipped_time.size,
         skipped=int(run.skipped_time.size),
         flags=_flag_counts(run.quality),
@@ -358,7 +370,7 @@ def format_summary(s: Summary, title: str = "") -> str:
         f"{100 * (s.terminal_soc - s.initial_soc):+.3f} pp)"
     )
     lines.append(f"fuel:          {s.fuel_l_per_100km:.3f} L/100 km ({1000 * s.fuel_kg:.1f} g)")
-    lines.append(f"beta updates:  {s.beta_updates}")
+    lines.append(f"beta updates:  {s.beta_updates} (beta at each update sample)")
     for i, b in enumerate(s.beta):
         t = f"t = {s.update_time_s[i]:6.0f} s" if i < len(s.update_time_s) else "t = ?"
         lines.append(f"  {i}: {t}  beta = {b:.5f}")

@@ -33,7 +33,6 @@ pytest.importorskip("rclpy")
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 HORIZON = 60.0
-PER_SAMPLE = ("/gnss/fix", "/gnss/vel", "/hev/demand", "/hev/torque_split", "/hev/battery")
 CLI = [str(VENV_BIN / "hev-ecms"), "launch"]
 # generous bounds for a loaded 2-core machine (the measured values are in docs/reliability.md)
 START_BOUND_S = 90.0  # a whole short run, start-up included
@@ -157,7 +156,7 @@ def _missing(run: Run, played: int, ns: str = "") -> int:
     n = played + s.flags.get("interpolated", 0)
     want = {t: n for t in ("/hev/demand", "/hev/battery", "/hev/fuel")}
     want.update({t: played for t in ("/gnss/fix", "/gnss/vel")})
-    want["/hev/torque_split"] = s.samples
+    want["/hev/torque_split"] = want["/hev/beta"] = s.samples
     return sum(max(0, w - counts.get(ns + t, 0)) for t, w in want.items())
 
 
@@ -185,7 +184,8 @@ def _assert_nothing_lost(run: Run, played: int, ns: str = "") -> None:
         assert counts[ns + t] >= played, (t, counts[ns + t], played)
     for t in ("/hev/demand", "/hev/battery", "/hev/fuel"):
         assert counts[ns + t] >= played + interpolated, (t, counts[ns + t])
-    assert counts[ns + "/hev/torque_split"] >= s.samples
+    for t in ("/hev/torque_split", "/hev/beta"):  # one beta with each split
+        assert counts[ns + t] >= s.samples, (t, counts[ns + t])
 
 
 @pytest.fixture(scope="module")

@@ -20,10 +20,10 @@ from hev_ecms_ros.core.types import FloatArray
 
 from .scenario import ScenarioResult
 
-PAPER_TABLE2 = {
+PAPER_TABLE2 = {  # the paper's improved ECMS is eq. 25 as printed: predictive-paper here
     "ecms-opt": (70.01, 4.41),
-    "predictive H=900": (70.07, 4.50),
-    "predictive H=450": (69.96, 4.44),
+    "predictive-paper H=900": (70.07, 4.50),
+    "predictive-paper H=450": (69.96, 4.44),
 }
 
 
@@ -39,6 +39,11 @@ def corrected_fuel_kg(r: ScenarioResult, fuel_kg_per_soc: float) -> float:
     itself prices battery energy at) over the LHV. A stated convention, not a physical law.
     """
     return r.fuel_kg - (r.terminal_soc - r.soc_initial) * fuel_kg_per_soc
+
+
+def corrected_l_per_100km(r: ScenarioResult, fuel_kg_per_soc: float) -> float:
+    """:func:`corrected_fuel_kg` in L/100 km over the run's distance."""
+    return corrected_fuel_kg(r, fuel_kg_per_soc) / r.fuel_density * 1e3 / (r.distance_m / 1e5)
 
 
 def fuel_kg_per_soc(pt: Any, soc0: float, beta_opt: float) -> float:
@@ -72,8 +77,7 @@ def table2_rows(
         }
         if kg_per_soc is not None:
             corr = corrected_fuel_kg(r, kg_per_soc)
-            per_100km = corr / r.fuel_density * 1e3 / (r.distance_m / 1e5)
-            row["soc_corrected_l_per_100km"] = round(per_100km, 3)
+            row["soc_corrected_l_per_100km"] = round(corrected_l_per_100km(r, kg_per_soc), 3)
             if opt is not None:
                 ref = corrected_fuel_kg(opt, kg_per_soc)
                 row["corrected_gap_to_beta_opt_pct"] = round(100 * (corr / ref - 1), 2)
@@ -82,10 +86,10 @@ def table2_rows(
 
 
 def table3_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
-    """SoC % at every update time of every predictive run."""
+    """SoC % at every update time of every run that follows the update schedule."""
     out: dict[float, dict[str, Any]] = {}
     for r in results:
-        if r.strategy != "predictive":
+        if r.horizon_s is None:
             continue
         for e in r.beta_log:
             out.setdefault(e.time, {"time_s": e.time})[label(r)] = round(100 * e.soc, 3)

@@ -109,7 +109,7 @@ def test_history_node_demand_and_windows() -> None:
 
     horizon = 60.0
     n = 150  # updates at drive time 0, 60, 120
-    road = scenario_cycle(1)
+    road = scenario_cycle(1, road="closed")
     cycle = road.window(300, 300 + n)  # a moving start: slope estimation must settle
     node = HistoryNode(["--horizon-s", str(horizon)])
     pr = Probe(node)
@@ -162,7 +162,7 @@ def test_history_node_answers_bad_gnss_flagged_and_duplicates_again() -> None:
     from hev_ecms_ros.core.scenario import scenario_cycle
     from hev_ecms_ros.nodes.history_node import HistoryNode
 
-    cycle = scenario_cycle(1).window(300, 306)
+    cycle = scenario_cycle(1, road="closed").window(300, 306)
     msgs = _gnss(cycle)
     node = HistoryNode(["--horizon-s", "900"])
     pr = Probe(node)
@@ -213,7 +213,7 @@ def test_predictor_node_matches_core_prediction() -> None:
     horizon = 300.0
     k = 2  # the window of update 2: drive time [0, 600) s
     hb = HistoryBuffer(1.0, 1200.0, database_cycle())
-    road = cycles.observed(scenario_cycle(1))
+    road = cycles.observed(scenario_cycle(1, road="closed"))
     for i in range(600):
         hb.append(float(i), float(road.speed[i]), float(road.accel[i]), float(road.slope[i]))
     window = hb.window(600.0)
@@ -275,7 +275,7 @@ def test_ecms_node_waits_for_beta_and_soc() -> None:
 
     # H = 1 s: every sample is an update, so sample 1's β shows the SoC the node used; the
     # predictions (the road from 800 s) are ones the β̂ solve brackets
-    road = cycles.observed(scenario_cycle(1))
+    road = cycles.observed(scenario_cycle(1, road="closed"))
     pred0, pred1 = _prediction(road, 800, 0.0), _prediction(road, 801, 1.0)
     t0 = 1_700_000_000.0
     node = EcmsNode(["--horizon-s", "1.0"])
@@ -320,17 +320,26 @@ def test_ecms_node_waits_for_beta_and_soc() -> None:
     pp = em.predictive
     x1 = load_scenario_config().initial_soc
 
-    def beta(pred: Any, soc: float, prev: float) -> float:
-        return ecms.beta_from_prediction(
-            pt, pred, soc, x1, pp.gamma, prev, target=pp.beta_hat_target, params=em.ecms
-        ).beta
+    fb = em.feedback
+    ke = ecms.kinetic_soc_per_v2(pt, fb.kinetic_recovery, x1)
 
-    b0 = beta(pred0, x1, em.ecms.beta_initial)
-    b1 = beta(pred1, reported, b0)
-    assert b1 != beta(pred1, float(np.float32(reported)), b0)  # the precision is visible in β
-    assert [m.data for m in pr.got["/hev/beta"]] == [b0, b1]
-    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, b0, em.ecms.n_candidates)
-    r1 = ecms.ecms_step(pt, pt.demand(v1, a1, th1), reported, b1, em.ecms.n_candidates)
+    def beta(pred: Any, soc: float, prev: float, speed: float) -> float:
+        # predictive: β̂ from the prediction (no γ), β = β̂ + kp (SoC_ref − SoC) per sample
+        beta_hat = ecms.beta_from_prediction(
+            pt, pred, soc, x1, 0.0, prev, target=pp.beta_hat_target, params=em.ecms
+        ).beta
+        return ecms.feedback_beta(beta_hat, soc, speed, x1, fb.kp, ke, *em.ecms.beta_limits)
+
+    h0 = ecms.beta_from_prediction(
+        pt, pred0, x1, x1, 0.0, em.ecms.beta_initial, target=pp.beta_hat_target, params=em.ecms
+    ).beta
+    b0 = beta(pred0, x1, em.ecms.beta_initial, v)
+    b1 = beta(pred1, reported, h0, v1)
+    assert b1 != beta(pred1, float(np.float32(reported)), h0, v1)  # the precision shows in β
+    assert [m.data for m in pr.got["/hev/beta"]] == [b0, b1]  # one per split
+    cost = em.ecms.cost
+    r0 = ecms.ecms_step(pt, pt.demand(v, a, th), x1, b0, em.ecms.n_candidates, 1.0, cost)
+    r1 = ecms.ecms_step(pt, pt.demand(v1, a1, th1), reported, b1, em.ecms.n_candidates, 1.0, cost)
     for js, r in zip(pr.got["/hev/torque_split"], (r0, r1), strict=True):
         assert list(js.name) == ["engine", "motor"]
         assert js.effort[1] == float(r.motor_torque) and js.effort[0] == float(r.engine_torque)
@@ -341,7 +350,7 @@ def test_ecms_node_waits_for_beta_and_soc() -> None:
 
 
 def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
-    """With ``invalid_prediction: keep`` an invalid prediction leaves β unchanged, a valid one
+    """With ``invalid_prediction: keep`` an invalid prediction leaves β̂ unchanged, a valid one
     updates it; the node reads the verdict from /hev/predicted_cycle (the core decides)."""
     import shutil
 
@@ -371,7 +380,7 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
         else:
             os.environ["HEV_ECMS_CONFIG_DIR"] = old
     assert em.predictive.invalid_prediction == "keep" and node.onboard.ems.params == em
-    road = cycles.observed(scenario_cycle(1))
+    road = cycles.observed(scenario_cycle(1, road="closed"))
     preds = [_prediction(road, 800 + j, float(j)) for j in range(3)]
     verdicts = [False, True, False]
     t0 = 1_700_000_000.0
@@ -396,6 +405,8 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
     x1 = load_scenario_config().initial_soc
     pp = em.predictive
     soc_before = [x1, socs[0], socs[1]]
+    fb = em.feedback
+    ke = ecms.kinetic_soc_per_v2(pt, fb.kinetic_recovery, x1)
     expect, prev = [], em.ecms.beta_initial
     for j in range(3):
         kw = dict(target=pp.beta_hat_target, params=em.ecms)
@@ -404,19 +415,19 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
             preds[j],
             soc_before[j],
             x1,
-            pp.gamma,
+            0.0,
             prev,
             valid=verdicts[j],
             invalid_policy="keep",
             **kw,
         )
-        # the same prediction under the default policy (use) would have moved β
+        # the same prediction under the default policy (use) would have moved β̂
         use = ecms.beta_from_prediction(
             pt,
             preds[j],
             soc_before[j],
             x1,
-            pp.gamma,
+            0.0,
             prev,
             valid=verdicts[j],
             invalid_policy=default.predictive.invalid_prediction,
@@ -425,7 +436,9 @@ def test_ecms_node_keeps_beta_on_invalid_prediction(tmp_path: Any) -> None:
         assert use.used_prediction and use.beta != prev
         assert up.beta == (use.beta if verdicts[j] else prev)
         prev = up.beta
-        expect.append(prev)
+        v = float(road.speed[430 + j])
+        lim = em.ecms.beta_limits
+        expect.append(ecms.feedback_beta(prev, soc_before[j], v, x1, fb.kp, ke, *lim))
     assert [m.data for m in pr.got["/hev/beta"]] == expect
     assert node.diag.values["prediction_valid"] == "False"
     assert node.diag.values["prediction_tries"] == "50"
@@ -438,7 +451,7 @@ def test_ecms_node_rejects_prediction_without_verdict() -> None:
     from hev_ecms_ros.core.scenario import scenario_cycle
     from hev_ecms_ros.nodes.ecms_node import EcmsNode
 
-    road = cycles.observed(scenario_cycle(1))
+    road = cycles.observed(scenario_cycle(1, road="closed"))
     node = EcmsNode(["--horizon-s", "1.0"])
     pr = Probe(node)
     try:
@@ -461,7 +474,7 @@ def test_plant_node_applies_split() -> None:
     from hev_ecms_ros.core.scenario import load_scenario_config, scenario_cycle
     from hev_ecms_ros.nodes.plant_node import PlantNode
 
-    road = cycles.observed(scenario_cycle(1))
+    road = cycles.observed(scenario_cycle(1, road="closed"))
     ks = list(range(420, 440))
     t0 = 1_700_000_000.0
     pt = Powertrain()
