@@ -30,6 +30,7 @@ PRODUCER: dict[str, str] = {
     topics.PREDICTED_CYCLE.relative: "predictor_node",
     topics.BETA.relative: "ecms_node",
     topics.TORQUE_SPLIT.relative: "ecms_node",
+    topics.GEAR.relative: "ecms_node",
     topics.BATTERY.relative: "plant_node",
     topics.FUEL.relative: "plant_node",
 }
@@ -43,6 +44,7 @@ CONSUMERS: dict[str, tuple[str, ...]] = {
     topics.PREDICTED_CYCLE.relative: ("ecms_node",),
     topics.BETA.relative: (),
     topics.TORQUE_SPLIT.relative: ("plant_node",),
+    topics.GEAR.relative: (),
     topics.BATTERY.relative: (REPLAY,),
     topics.FUEL.relative: ("ecms_node",),
 }

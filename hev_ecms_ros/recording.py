@@ -34,9 +34,10 @@ from hev_ecms_ros.codec import (
     ns_from_seconds,
     stamp_ns,
     unpack_demand_sample,
+    unpack_gear,
+    unpack_joint_split,
     unpack_sample,
     unpack_series,
-    unpack_torque_split,
 )
 from hev_ecms_ros.core.onboard import Quality
 from hev_ecms_ros.core.report import RunSeries, write_run_results
@@ -46,6 +47,7 @@ from hev_ecms_ros.core.types import FloatArray
 READ_TOPICS: tuple[topics.Topic, ...] = (
     topics.DEMAND,
     topics.TORQUE_SPLIT,
+    topics.GEAR,
     topics.BATTERY,
     topics.FUEL,
     topics.BETA,
@@ -67,6 +69,7 @@ class GraphRun:
     engine_torque: FloatArray  # N·m
     motor_torque: FloatArray  # N·m
     engine_speed: FloatArray  # rad/s
+    gear_time: FloatArray  # s, drive time of the /hev/gear samples
     gear: FloatArray
     battery_time: FloatArray  # s
     voltage: FloatArray  # V
@@ -120,7 +123,7 @@ class GraphRun:
             cumulative_fuel=self._on_samples(self.fuel_time, self.fuel_cumulative),
             engine_torque=self._on_samples(self.split_time, self.engine_torque),
             motor_torque=self._on_samples(self.split_time, self.motor_torque),
-            gear=self._on_samples(self.split_time, self.gear),
+            gear=self._on_samples(self.gear_time, self.gear),
             soc_initial=soc_initial,
             update_time=update_time,
             update_beta=self.beta_at_updates(),
@@ -170,7 +173,8 @@ def read_recording(
     if ns + topics.DEMAND.name not in wanted:
         raise ValueError(f"{path}: the recording has no {ns + topics.DEMAND.name} messages")
     demand: list[tuple[float, float, float, float, float]] = []
-    split: list[tuple[int, float, float, float, float]] = []
+    split: list[tuple[int, float, float, float]] = []
+    gears: list[tuple[int, float]] = []
     battery: list[tuple[int, float, float]] = []
     fuel: list[np.ndarray] = []
     beta: list[float] = []
@@ -182,8 +186,11 @@ def read_recording(
             _, t, v, a, th, q = unpack_demand_sample(msg)
             demand.append((t, v, a, th, float(q)))
         elif topic is topics.TORQUE_SPLIT:
-            sp = unpack_torque_split(msg)
-            split.append((sp.stamp_ns, sp.engine_torque, sp.motor_torque, sp.engine_speed, sp.gear))
+            stamp, engine_speed, _, engine_torque, motor_torque = unpack_joint_split(msg)
+            split.append((stamp, engine_torque, motor_torque, engine_speed))
+        elif topic is topics.GEAR:
+            gear_stamp, _, gear = unpack_gear(msg)
+            gears.append((gear_stamp, gear))
         elif topic is topics.BATTERY:
             battery.append((stamp_ns(msg.header.stamp), float(msg.voltage), float(msg.current)))
         elif topic is topics.FUEL:
@@ -213,6 +220,7 @@ def read_recording(
     pairs = zip(reversed(split), reversed(beta_of), strict=True)
     split_beta = sorted({s[0]: (s, b) for s, b in pairs}.items())
     split = [s for _, (s, _) in split_beta]
+    gears = sorted({g[0]: g for g in reversed(gears)}.values())
     battery = sorted(b for b in {b[0]: b for b in reversed(battery)}.values())
     battery = [b for b in battery if b[0] not in skipped_ns]
     f = _first_per_time(np.array(fuel).reshape(-1, len(FUEL_COLUMNS)))
@@ -228,7 +236,8 @@ def read_recording(
         engine_torque=_arr([s[1] for s in split]),
         motor_torque=_arr([s[2] for s in split]),
         engine_speed=_arr([s[3] for s in split]),
-        gear=_arr([s[4] for s in split]),
+        gear_time=_arr([(g[0] - t0_ns) * 1e-9 for g in gears]),
+        gear=_arr([g[1] for g in gears]),
         battery_time=_arr([(b[0] - t0_ns) * 1e-9 for b in battery]),
         voltage=_arr([b[1] for b in battery]),
         current=_arr([b[2] for b in battery]),
@@ -268,7 +277,7 @@ class Summary:
     beta_updates: int
     beta: tuple[float, ...]  # β of each update sample
     update_time_s: tuple[float, ...]
-    complete: bool  # every simulated sample has a split, a battery and a fuel message
+    complete: bool  # every simulated sample has a split, a gear, a battery and a fuel message
     skipped: int = 0  # samples the history node skipped (acknowledged, not simulated)
     flags: dict[str, int] = field(default_factory=dict)  # Quality name -> simulated samples
     # per node: the counters of its last /diagnostics status that are not zero
@@ -303,6 +312,7 @@ def summary(
         beta=tuple(float(b) for b in run.beta_at_updates()),
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
+        and run.gear_time.size == n
         and run.battery_time.size == n
         and run.fuel_time.size == n
         and run.beta.size == n
@@ -363,7 +373,7 @@ def format_summary(s: Summary, title: str = "") -> str:
     lines = [f"== {title}" if title else "== graph run"]
     lines.append(
         f"samples:       {s.samples} ({s.duration_s:.0f} s, {s.distance_km:.3f} km)"
-        + ("" if s.complete else "  INCOMPLETE: missing splits/battery/fuel")
+        + ("" if s.complete else "  INCOMPLETE: missing splits/gear/battery/fuel")
     )
     lines.append(
         f"terminal SoC:  {100 * s.terminal_soc:.3f} % (initial {100 * s.initial_soc:.2f} %, "

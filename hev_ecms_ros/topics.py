@@ -88,7 +88,14 @@ TORQUE_SPLIT = Topic(
     "sensor_msgs/msg/JointState",
     False,
     1000,
-    "names [engine, motor]: effort N·m, velocity rad/s; gear in position",
+    "names [engine, motor]: effort N·m, velocity rad/s (position empty)",
+)
+GEAR = Topic(
+    "/hev/gear",
+    "std_msgs/msg/Float64MultiArray",
+    False,
+    1000,
+    "one sample: [time_s, gear] (the gear of the torque split; 0 = neutral)",
 )
 BATTERY = Topic(
     "/hev/battery",
@@ -123,6 +130,7 @@ ALL_TOPICS: tuple[Topic, ...] = (
     PREDICTED_CYCLE,
     BETA,
     TORQUE_SPLIT,
+    GEAR,
     BATTERY,
     FUEL,
     DIAGNOSTICS,
@@ -134,6 +142,7 @@ PER_SAMPLE: tuple[Topic, ...] = (
     DEMAND,
     BETA,
     TORQUE_SPLIT,
+    GEAR,
     BATTERY,
     FUEL,
 )

@@ -53,6 +53,8 @@ def _write(
                     beta = serialize(Float64(data=BETA[k]))
                     w.write(namespace + topics.BETA.name, beta, log + 2)
                     split = codec.TorqueSplit(ns, 1.0 + k, 100.0, 100.0, 10.0 * k, MOTOR[k])
+                    gear = serialize(codec.pack_gear(split))
+                    w.write(namespace + topics.GEAR.name, gear, log + 3)
                     msg = serialize(codec.pack_torque_split(split))
                     w.write(namespace + topics.TORQUE_SPLIT.name, msg, log + 3)
                 battery = codec.pack_battery(ns, SOC[k], 240.0 + k, -2.0 * k, 6.0)

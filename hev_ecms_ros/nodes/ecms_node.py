@@ -2,12 +2,12 @@
 (SoC feedback); demand + β -> torque split.
 
 Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes, per demand
-sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used) immediately
-followed by ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort`` torque N·m,
-``velocity`` speed rad/s, ``position`` the gear of both (gearbox input), stamped with the demand
-sample's time): the i-th β belongs to the i-th split. β̂ of each update (and the update's
-validity, reason, compute time) goes to ``/diagnostics``. The update law is the ``strategy``
-parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
+sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used), ``/hev/gear``
+(the sample's gear, ``time_s,gear``) and then ``/hev/torque_split`` (JointState, names
+``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s at the gearbox input,
+stamped with the demand sample's time): the i-th β belongs to the i-th split. β̂ of each update
+(and the update's validity, reason, compute time) goes to ``/diagnostics``. The update law is
+the ``strategy`` parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
 The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the offline run
 (``OnboardEms``), in the same order and deterministically. Per demand sample k:
@@ -34,6 +34,7 @@ from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
+    pack_gear,
     pack_torque_split,
     unpack_demand_sample,
     unpack_fuel,
@@ -87,6 +88,7 @@ class EcmsNode(HevNode):
         self.last_demand_ns: int | None = None
         self.pub_beta = self.publisher(topics.BETA)
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
+        self.pub_gear = self.publisher(topics.GEAR)
         self.subscription(topics.DEMAND, self.on_demand)
         self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
         self.subscription(topics.FUEL, self.on_plant_state)
@@ -129,12 +131,14 @@ class EcmsNode(HevNode):
                 beta = topics.msg_class(topics.BETA.type)(data=e.beta)
                 self.pub_beta.publish(beta)
                 self.diag.set("beta", e.beta)
+                gear = pack_gear(e.split)
+                self.pub_gear.publish(gear)
                 msg = pack_torque_split(e.split)
                 self.pub_split.publish(msg)
-                # a re-sent sample gets both again, in the same order (a recording pairs the
-                # i-th beta with the i-th split, then keeps one per stamp)
-                self.replies.record(e.split.stamp_ns, self.pub_beta, beta)
-                self.replies.record(e.split.stamp_ns, self.pub_split, msg)
+                # a re-sent sample gets all three again, in the same order (a recording pairs
+                # the i-th beta with the i-th split, then keeps one per stamp)
+                for pub, m in ((self.pub_beta, beta), (self.pub_gear, gear), (self.pub_split, msg)):
+                    self.replies.record(e.split.stamp_ns, pub, m)
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
                 self.report_update(e)

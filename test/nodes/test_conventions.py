@@ -68,9 +68,15 @@ def test_each_node_creates_the_endpoints_of_the_graph_table(
 def test_the_recorder_subscribes_every_produced_topic(short_bag: Path, tmp_path: Path) -> None:
     from hev_ecms_ros import graph
 
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.nodes.recorder_node import ADAPTIVE_TOPICS
+
     node = _build("recorder_node", short_bag, tmp_path / "rec")
     try:
-        assert set(graph.PRODUCER) <= set(node.endpoints["sub"])
+        # /clock and the GNSS topics are subscribed once their publisher shows (its QoS decides
+        # reliable or best effort); every other produced topic at once
+        adaptive = {topics.BY_NAME[n].relative for n in ADAPTIVE_TOPICS}
+        assert set(graph.PRODUCER) - adaptive <= set(node.endpoints["sub"])
         assert set(graph.wait_writers(graph.RECORDER, (graph.REPLAY, *graph.PROCESSING_NODES)))
     finally:
         node.on_shutdown()
