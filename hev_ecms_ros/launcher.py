@@ -135,6 +135,9 @@ class LaunchResult:
     failure: str | None = None  # why the run failed (None: it did not)
     failed_node: str | None = None  # the node whose log explains it
     detect_s: float | None = None  # wall time from the start to the failure's detection
+    detect_epoch_s: float | None = (
+        None  # time.time() at the detection (to compare across processes)
+    )
     escalations: dict[str, str] = field(default_factory=dict)  # node -> SIGTERM / SIGKILL
 
     @property
@@ -397,7 +400,7 @@ def launch(
         _watch(procs, result, t0, run_timeout_s)
     except KeyboardInterrupt:
         result.failure = "interrupted (SIGINT): the run was stopped"
-        result.detect_s = time.monotonic() - t0
+        result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
     finally:
         order = [
             [procs[graph.REPLAY]] if graph.REPLAY in procs else [],
@@ -497,7 +500,7 @@ def _watch(
     while True:
         try:
             if replay.popen.wait(0.1) != 0:
-                result.detect_s = time.monotonic() - t0
+                result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
             return
         except subprocess.TimeoutExpired:
             pass
@@ -513,7 +516,7 @@ def _watch(
                 )
                 result.failure = f"{name} {what} (exit code {code}) before the replay finished"
                 result.failed_node = name
-                result.detect_s = time.monotonic() - t0
+                result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
                 return
         if deadline is not None and time.monotonic() > deadline:
             result.failure = (
@@ -521,7 +524,7 @@ def _watch(
                 "replay finished; the recording is incomplete"
             )
             result.failed_node = graph.REPLAY
-            result.detect_s = time.monotonic() - t0
+            result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
             return
 
 

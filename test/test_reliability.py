@@ -426,26 +426,20 @@ def test_a_killed_node_fails_the_run_at_once(node: str, cycle: Any, tmp_path: Pa
         _wait_playing(bg.logs, bg.p)
         time.sleep(1.0)  # playing (0.5 s after the graph is ready)
         pid = _children(bg.p.pid)[node]
-        t_kill = time.monotonic()
+        t_kill = time.time()  # the launcher reports its detection in epoch seconds too
         os.kill(pid, signal.SIGKILL)
         run = bg.finish()
-    det = _detected(run)
-    _observe(
-        f"kill_{node}",
-        run,
-        _unanswered(run),
-        after_kill_s=None if det is None else round(bg.t0 + det - t_kill, 2),
-    )
+    m = re.search(r"detected: .* \(at ([0-9.]+) s epoch\)", run.out)
+    assert m is not None, run.out
+    detect = float(m.group(1)) - t_kill
+    _observe(f"kill_{node}", run, _unanswered(run), after_kill_s=round(detect, 2))
     assert run.rc == 1, run.out
     if node == "replay_node":
         assert "the replay exited with code -9" in run.out, run.out
     else:
         assert f"FAILED:     {node} was killed by signal 9 (exit code -9)" in run.out
         assert f"{node} log {run.logs / (node + '.log')}" in run.out
-    m = re.search(r"detected:   ([0-9.]+) s after the launch", run.out)
-    assert m is not None, run.out
-    detect = bg.t0 + float(m.group(1)) - t_kill
-    assert -1.0 < detect < 5.0, run.out  # the launcher polls every 0.1 s
+    assert 0.0 < detect < 5.0, run.out  # the launcher polls every 0.1 s
     # every other process was stopped on SIGINT
     assert "did not stop on SIGINT" not in run.out, run.out
     assert not _children(bg.p.pid)
@@ -518,7 +512,7 @@ def test_two_namespaced_vehicles_share_a_domain_and_match_offline(tmp_path: Path
             horizon_s=HORIZON,
             per_sample=True,
         )
-        np.testing.assert_array_equal(rec.beta, [e.beta for e in off.beta_log])
+        np.testing.assert_array_equal(rec.beta, off.beta)  # beta of every sample
         np.testing.assert_allclose(rec.soc, off.soc, rtol=1e-9, atol=0.0)
         np.testing.assert_allclose(rec.fuel_cumulative, off.cumulative_fuel, rtol=1e-9, atol=0.0)
         _assert_nothing_lost(run, off.soc.size, f"/{ns}")
@@ -558,7 +552,7 @@ def test_a_node_stopped_while_it_imports_exits_cleanly(tmp_path: Path) -> None:
         env = _env(
             PYTHONPYCACHEPREFIX=str(tmp_path / "pycache"), ROS_DOMAIN_ID=str(lease.domain_id)
         )
-        for delay in (0.5, 0.8, 1.2, 1.8, 2.5):
+        for delay in (0.0, 0.3, 0.7, 1.2, 2.0):  # after the handler is installed: the imports
             code, out = _stop_while_starting(env, delay, ignore=True)
             assert code == 0 and "Traceback" not in out, (delay, out)
         for delay in (0.0, 0.05):
@@ -576,6 +570,13 @@ def _stop_while_starting(env: dict[str, str], delay: float, ignore: bool) -> tup
         text=True,
         preexec_fn=_ignore_sigint if ignore else None,
     )
+    if ignore:
+        # until the node's first line has run (its SIGINT handler shows in /proc): a SIGINT
+        # before it, with SIGINT inherited as ignored, is discarded by the kernel (the launcher
+        # side covers that window, see the docstring)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and p.poll() is None and not _catches_sigint(p.pid):
+            time.sleep(0.005)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     try:
@@ -585,6 +586,15 @@ def _stop_while_starting(env: dict[str, str], delay: float, ignore: bool) -> tup
         out, _ = p.communicate()
         raise AssertionError(f"SIGINT after {delay} s ignored: {out}") from None
     return p.returncode, out
+
+
+def _catches_sigint(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(ln for ln in status.splitlines() if ln.startswith("SigCgt:"))
+    return bool(int(caught.split()[1], 16) & (1 << (signal.SIGINT - 1)))
 
 
 def _ignore_sigint() -> None:

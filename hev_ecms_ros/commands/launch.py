@@ -41,7 +41,9 @@ def print_summary(result: Any) -> bool:
     if result.failure is not None:
         print(f"FAILED:     {result.failure}")
         if result.detect_s is not None:
-            print(f"detected:   {result.detect_s:.1f} s after the launch")
+            at = result.detect_epoch_s
+            when = f" (at {at:.3f} s epoch)" if at is not None else ""
+            print(f"detected:   {result.detect_s:.1f} s after the launch{when}")
         if result.failed_node is not None:
             log = result.log(result.failed_node)
             print(f"  {result.failed_node} log {log}, last lines:")

@@ -66,9 +66,7 @@ def test_each_node_creates_the_endpoints_of_the_graph_table(
 
 
 def test_the_recorder_subscribes_every_produced_topic(short_bag: Path, tmp_path: Path) -> None:
-    from hev_ecms_ros import graph
-
-    from hev_ecms_ros import topics
+    from hev_ecms_ros import graph, topics
     from hev_ecms_ros.nodes.recorder_node import ADAPTIVE_TOPICS
 
     node = _build("recorder_node", short_bag, tmp_path / "rec")
