@@ -1,9 +1,11 @@
 """recorder_node: records the graph's topics as raw CDR into a rosbag2 directory.
 
 Subscribes (``raw=True``) to every topic in ``topics.ALL_TOPICS`` (or the comma-separated
-``topics`` parameter) and writes each message as it arrives into ``output`` (metadata.yaml
-version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log time = receive time, publish
-time = the publisher's source time (both system clock, as ``ros2 bag record`` stores them).
+``topics`` parameter) by its relative name and writes each message as it arrives into
+``output`` under the resolved name (namespace and remaps applied, as ``ros2 bag record``
+stores it; metadata.yaml version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log
+time = receive time, publish time = the publisher's source time (both system clock, as
+``ros2 bag record`` stores them).
 
 QoS. The graph's own topics are subscribed with their QoS from hev_ecms_ros.topics (reliable;
 transient-local when latched). The topics that publishers outside the graph may offer
@@ -44,7 +46,7 @@ from hev_ecms_ros import topics
 from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
-from hev_ecms_ros.nodes.pubsub import MessageInfoCallback
+from hev_ecms_ros.nodes.pubsub import create_subscription
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
 
 NAME = "recorder_node"
@@ -84,8 +86,8 @@ DRAIN_MAX_S = 2.0
 
 
 class RecorderNode(HevNode):
-    def __init__(self, argv: list[str]) -> None:
-        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
+    def __init__(self, argv: list[str], **kwargs: Any) -> None:
+        super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params
         names = [t.strip() for t in str(p["topics"]).split(",") if t.strip()]
         unknown = [n for n in names if n not in topics.BY_NAME]
@@ -96,7 +98,9 @@ class RecorderNode(HevNode):
         if Path(out).exists():
             raise InvalidParameter(f"output: {out} already exists")
         self.writer = BagWriter(out, storage_name=str(p["storage_name"]) or None)
-        self.received: dict[str, int] = {t.name: 0 for t in self.selected}
+        # topics.py name -> the resolved name (what is recorded)
+        self.resolved = {t.name: self.resolve_topic_name(t.relative) for t in self.selected}
+        self.received: dict[str, int] = {self.resolved[t.name]: 0 for t in self.selected}
         # topic -> (subscription, reliability it was created with)
         self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
         for topic in self.selected:
@@ -117,22 +121,17 @@ class RecorderNode(HevNode):
         )
 
     def _subscribe(self, topic: topics.Topic, qos: QoSProfile) -> Any:
-        return self.create_subscription(
-            topics.msg_class(topic.type),
-            topic.name,
-            MessageInfoCallback(self._callback(topic)),
-            qos,
-            raw=True,
-        )
+        sub = create_subscription(self, topic, self._callback(topic), raw=True, qos=qos)
+        self.endpoints["sub"][topic.relative] = sub  # the start-up handshake's wait_writers
+        return sub
 
     def _adapt(self) -> None:
         """Subscribe the adaptive topics to the reliability their publishers offer."""
         for topic in self.selected:
             if topic.name not in ADAPTIVE_TOPICS:
                 continue
-            offers = [
-                i.qos_profile.reliability for i in self.get_publishers_info_by_topic(topic.name)
-            ]
+            infos = self.get_publishers_info_by_topic(self.resolved[topic.name])
+            offers = [i.qos_profile.reliability for i in infos]
             if not offers:
                 continue
             best_effort = any(r == ReliabilityPolicy.BEST_EFFORT for r in offers)
@@ -158,13 +157,13 @@ class RecorderNode(HevNode):
     def offered_qos(self, topic: topics.Topic) -> list[dict[str, Any]]:
         """The QoS profiles the topic's publishers offer (topics.py's when none is seen)."""
         try:
-            infos = self.get_publishers_info_by_topic(topic.name)
+            infos = self.get_publishers_info_by_topic(self.resolved[topic.name])
         except Exception:  # the context is already shut down: no graph to ask
             infos = []
         return [qos_dict_from_profile(i.qos_profile) for i in infos] or qos_for_topic(topic)
 
     def _callback(self, topic: topics.Topic) -> Any:
-        name = topic.name
+        name = self.resolved[topic.name]
 
         def on_message(data: bytes, info: Any) -> None:
             if not self.writer.has_topic(name):
@@ -193,8 +192,9 @@ class RecorderNode(HevNode):
             return
         self.closed = True
         for topic in self.selected:
-            if not self.writer.has_topic(topic.name):
-                self.writer.add_topic(topic.name, topic.type, self.offered_qos(topic))
+            name = self.resolved[topic.name]
+            if not self.writer.has_topic(name):
+                self.writer.add_topic(name, topic.type, self.offered_qos(topic))
         self.writer.close()
         self.get_logger().info(
             f"wrote {self.writer.message_count} messages to {self.writer.path}: {self.received}"

@@ -214,7 +214,10 @@ def test_recorder_sigkill_loses_at_most_a_flush_period(
     assert lost <= KILL_LOSS_BOUND_S * RATE_HZ, (published, recorded)
     info = run_cli("bag-info", str(rec))
     assert info.returncode == 0, info.stderr
-    assert f"Messages:          {recorded}" in info.stdout
+    # the recorder's own 1 s heartbeat on /diagnostics is recorded too: count /hev/demand
+    assert f"Topic: /hev/demand | Type: std_msgs/msg/Float64MultiArray | Count: {recorded} |" in (
+        info.stdout
+    )
     assert "Status:            rec_0.mcap: unfinished: no summary" in info.stdout
     assert "bag-repair" in info.stdout
     # the independent reader refuses the unfinished bag ...
