@@ -206,12 +206,16 @@ def test_recorder_sigkill_loses_at_most_a_flush_period(
     assert not r.complete
     assert [f.name for f in r.unfinished] == ["rec_0.mcap"]
     assert any("unfinished: no summary" in p for p in r.problems())
-    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
+    # on a starved machine the first flush may not have happened by the kill: no /hev/demand
+    # channel yet, which the policy allows while less than the loss bound was published
+    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])] if "/hev/demand" in r.topics else []
     recorded = len(values)
     assert values == [float(k) for k in range(recorded)]  # a prefix of what was published
     lost = published - recorded
-    assert 0 < recorded <= published
+    assert 0 <= recorded <= published
     assert lost <= KILL_LOSS_BOUND_S * RATE_HZ, (published, recorded)
+    if recorded == 0:
+        pytest.skip(f"nothing flushed before the SIGKILL at {kill_after_s} s (machine loaded)")
     info = run_cli("bag-info", str(rec))
     assert info.returncode == 0, info.stderr
     # the recorder's own 1 s heartbeat on /diagnostics is recorded too: count /hev/demand

@@ -37,8 +37,10 @@ def limits() -> InputLimits:
 
 
 def test_limits_come_from_the_vehicle_and_gnss_config(limits: InputLimits) -> None:
-    # vehicle.yaml: 7000 rpm engine, smallest overall ratio 3.5, wheel radius 0.3 m, g 9.81
-    assert limits.max_speed == pytest.approx(7000 * 2 * math.pi / 60 / 3.5 * 0.3)  # 226 km/h
+    # vehicle.yaml: the engine's highest map speed 708.2 rad/s (6763 rpm, the scaled EPA map),
+    # 6th gear 0.772 x final drive 2.885, wheel radius 0.3 m, g 9.81: 95.4 m/s (343 km/h), a
+    # loose bound that no real sample reaches
+    assert limits.max_speed == pytest.approx(708.2 / (0.772 * 2.885) * 0.3, rel=1e-3)
     assert limits.max_accel == pytest.approx(0.9 * 9.81)  # tyre adhesion, Wong Table 1.3
     assert limits.max_grade == pytest.approx(math.atan(0.3745))
     assert (limits.altitude_accuracy, limits.horizontal_accuracy) == (15.0, 9.0)
