@@ -30,6 +30,12 @@ ecms:
   # brentq stopping tolerance on beta (absolute).
   beta_xtol: 1.0e-5
   beta_max_iter: 60
+  # Implementation of the hot paths (candidate evaluation and choice, fixed-beta runs, beta
+  # solves, DP stages, the node's per-sample step): "numba" = compiled kernels
+  # (hev_ecms_ros/core/ems/kernels.py), "numpy" = the vectorised reference they are tested
+  # against (same choices, fuel and SoC). The environment variable HEV_ECMS_KERNELS=numba|numpy
+  # overrides this value.
+  kernels: numba
 
 predictive:
   # The update every H s shared by the predictive strategies (predictive, predictive-paper,

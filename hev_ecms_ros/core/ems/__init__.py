@@ -8,6 +8,7 @@ are the package's public API; the named strategies a run or a sweep picks are in
 ``core.strategies``.
 """
 
+from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.beta import (
     BetaSolve,
     BetaStep,
@@ -79,6 +80,7 @@ __all__ = [
     "evaluate_table",
     "feedback_beta",
     "hamiltonian",
+    "kernels",
     "kinetic_soc_per_v2",
     "load_ecms_params",
     "parse_ecms_params",

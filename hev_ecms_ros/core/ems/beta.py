@@ -37,11 +37,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
-from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates, choose_split
-from hev_ecms_ros.core.ems.ecms import FixedBetaRun, simulate_fixed_beta
+from hev_ecms_ros.core.ems import kernels
+from hev_ecms_ros.core.ems.candidates import (
+    Candidates,
+    battery_flags,
+    build_candidates,
+    choose_split,
+)
+from hev_ecms_ros.core.ems.ecms import FixedBetaRun, kernel_run, simulate_fixed_beta
 from hev_ecms_ros.core.ems.params import EcmsParams, load_ecms_params
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
-from hev_ecms_ros.core.types import scalar
+from hev_ecms_ros.core.types import FloatArray, scalar
 
 
 @dataclass(frozen=True)
@@ -108,8 +114,18 @@ def solve_beta_ensemble(
         raise ValueError("solve_beta_ensemble: no demand given")
     cands = [build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands]
     cache: dict[float, tuple[FixedBetaRun, ...]] = {}
+    pk = kernels.packed(pt)
+    # compiled path: the SoC- and β-independent table of each demand once, then every β run
+    # only prices the candidates and checks the battery (sample by sample: exact by definition)
+    tables = [] if pk is None else [kernels.static_table(pk, *_arrays(c)) for c in cands]
+    flags = battery_flags(pt)
 
     def runs(beta: float) -> tuple[FixedBetaRun, ...]:
+        if beta not in cache and pk is not None:
+            cache[beta] = tuple(
+                kernel_run(pk, t, s0, np.full(t.shaft_speed.size, beta), dt, p.cost, flags)
+                for t in tables
+            )
         if beta not in cache:
             near = min(cache, key=lambda b: abs(b - beta)) if cache else None
             cache[beta] = tuple(
@@ -135,7 +151,8 @@ def solve_beta_ensemble(
         return soc_t(beta) - target
 
     def result(beta: float, reason: str, bracketed: bool, step: BetaStep | None) -> BetaSolve:
-        _check_exact(pt, cands, runs(beta), beta, dt, p.cost)
+        if pk is None:  # the vectorised rounds against the definition (compiled: it is that)
+            _check_exact(pt, cands, runs(beta), beta, dt, p.cost)
         ok = abs(f(beta)) <= p.soc_tolerance
         rs = runs(beta)
         return BetaSolve(
@@ -205,6 +222,10 @@ def solve_beta_ensemble(
     step = BetaStep(lo, hi, soc_t(lo), soc_t(hi), flips, first)
     best = lo if abs(f_lo) <= abs(f_hi) else hi
     return result(best, step.describe(target), True, step)
+
+
+def _arrays(c: Candidates) -> tuple[FloatArray, FloatArray, FloatArray]:
+    return c.shaft_speed, c.shaft_torque, c.motor_torque
 
 
 def _flips(a: tuple[FixedBetaRun, ...], b: tuple[FixedBetaRun, ...]) -> tuple[int, int]:

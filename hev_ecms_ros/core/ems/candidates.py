@@ -43,9 +43,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.params import COSTS as COSTS
 from hev_ecms_ros.core.powertrain import Powertrain, Violation
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
+from hev_ecms_ros.core.powertrain.powertrain import StepResult
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray, flat
 
 
@@ -133,6 +135,11 @@ def evaluate_table(
         soc[:, None],
         dt,
     )
+    return table_of(r, shape)
+
+
+def table_of(r: StepResult, shape: tuple[int, ...]) -> CandidateTable:
+    """The CandidateTable of an evaluation of candidates of ``shape``."""
     return CandidateTable(
         fuel_power=np.broadcast_to(np.asarray(r.fuel_power, dtype=np.float64), shape),
         battery_power=np.broadcast_to(np.asarray(r.battery_power, dtype=np.float64), shape),
@@ -199,6 +206,13 @@ def choose_split(
     n = cands.shaft_speed.size
     s = np.broadcast_to(np.asarray(soc, dtype=np.float64), (n,)).copy()
     b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
+    pk = kernels.packed(pt)
+    if pk is not None:  # the compiled path (same choices)
+        check_cost(cost)
+        kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s, dt)
+        st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+        idx, ok, _ = kernels.choose(pk, st, s, b, dt, cost, battery_flags(pt))
+        return cands.motor_torque[np.arange(n), idx], ok
     table = evaluate_table(pt, cands, s, dt)
     flags = battery_flags(pt)
     idx, ok = choose_index(table, cands.motor_torque, cands.shaft_torque, b, flags, cost=cost)

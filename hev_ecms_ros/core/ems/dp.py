@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.candidates import (
     Candidates,
     battery_flags,
@@ -147,8 +148,15 @@ def solve_dp(
         j = np.where(np.abs(grid - target) <= p.soc_step * (1 + 1e-9), 0.0, np.inf)
     # candidates infeasible for SoC-independent reasons (one evaluation at SoC_0) and duplicate
     # torques are left out; rows with none left keep all (their best effort is chosen in _stage)
-    vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
-    static_ok = (np.asarray(vi, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
+    pk = kernels.packed(pt)
+    st = None
+    if pk is not None:
+        kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s0, dt)
+        st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+        static_ok = st.violation == 0  # the table holds the SoC-independent bits only
+    else:
+        vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
+        static_ok = (np.asarray(vi, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
     columns: list[IntArray] = []
     for k in range(n):
         ok = np.flatnonzero(static_ok[k])
@@ -156,6 +164,15 @@ def solve_dp(
             ok = np.arange(cands.motor_torque.shape[1])
         _, first = np.unique(cands.motor_torque[k, ok], return_index=True)
         columns.append(ok[np.sort(first)].astype(np.int64))
+    if pk is not None and st is not None:  # the compiled stages (same arithmetic)
+        flags = battery_flags(pt)
+        jt, mt, soc = kernels.dp_passes(
+            pk, st, columns, grid, j, s0, p.soc_min, p.soc_step, dt, flags
+        )
+        j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step)[0])
+        _check_j0(j0, s0, target, p)
+        res = kernels.evaluate(pk, cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
+        return _result(mt, soc, res, dt, grid, j0, target)
     jtab = np.empty((n + 1, n_grid))
     jtab[n] = j
     for k in range(n - 1, -1, -1):
@@ -163,11 +180,7 @@ def solve_dp(
         total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
         jtab[k] = np.min(total, axis=1)
     j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step)[0])
-    if not np.isfinite(j0):
-        raise ValueError(
-            f"DP: no admissible trajectory from SoC {s0} to {target} on the grid "
-            f"[{p.soc_min}, {p.soc_max}] (widen dp.soc_min/soc_max or use terminal: penalty)"
-        )
+    _check_j0(j0, s0, target, p)
     # forward pass through the true plant arithmetic
     soc = np.empty(n + 1)
     soc[0] = s0
@@ -183,6 +196,26 @@ def solve_dp(
         mt[k] = cands.motor_torque[k, cols[c]] if c < cols.size else extra[0]
         soc[k + 1] = float(nxt[0, c])  # the plant's next SoC of that split (same evaluate)
     res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
+    return _result(mt, soc, res, dt, grid, j0, target)
+
+
+def _check_j0(j0: float, s0: float, target: float, p: DpParams) -> None:
+    if not np.isfinite(j0):
+        raise ValueError(
+            f"DP: no admissible trajectory from SoC {s0} to {target} on the grid "
+            f"[{p.soc_min}, {p.soc_max}] (widen dp.soc_min/soc_max or use terminal: penalty)"
+        )
+
+
+def _result(
+    mt: FloatArray,
+    soc: FloatArray,
+    res: StepResult,
+    dt: float,
+    grid: FloatArray,
+    j0: float,
+    target: float,
+) -> DpResult:
     fuel_energy = float(np.sum(np.asarray(res.fuel_power, dtype=np.float64)) * dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
     return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy)

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.candidates import (
     Candidates,
     CandidateTable,
@@ -51,6 +52,7 @@ from hev_ecms_ros.core.ems.candidates import (
     soc_dependent_cost,
     soc_dependent_flags,
     soc_window,
+    table_of,
 )
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.powertrain.powertrain import StepResult
@@ -65,11 +67,62 @@ def split_sample(
     ``cands`` holds the candidates of that one sample (``Candidates.rows(k, k + 1)``); one
     vectorised evaluation of them at ``soc`` gives the costs and the chosen split's next SoC.
     """
+    pk = kernels.packed(pt)
+    if pk is not None:  # the compiled path (same choice, same next SoC)
+        check_cost(cost)
+        s = np.array([soc])
+        kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s, dt)
+        st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+        idx, okk, nxt = kernels.choose(pk, st, s, beta, dt, cost, battery_flags(pt))
+        return float(cands.motor_torque[0, idx[0]]), float(nxt[0]), bool(okk[0])
     table = evaluate_table(pt, cands, np.array([soc]), dt)
     b, flags = np.array([beta]), battery_flags(pt)
     idx, ok = choose_index(table, cands.motor_torque, cands.shaft_torque, b, flags, cost=cost)
     j = int(idx[0])
     return float(cands.motor_torque[0, j]), float(table.soc_next[0, j]), bool(ok[0])
+
+
+def split_demand(
+    pt: PowertrainLike,
+    shaft_speed: float,
+    shaft_torque: float,
+    soc: float,
+    beta: float,
+    n_candidates: int,
+    dt: float,
+    cost: str,
+) -> tuple[StepResult, float]:
+    """The ECMS step of one shaft demand: the chosen split's StepResult and the next SoC.
+
+    The split is evaluated once: the compiled path builds, evaluates and chooses the candidates
+    in one call; the numpy path takes the chosen column of its one vectorised evaluation.
+    """
+    check_cost(cost)
+    pk = kernels.packed(pt)
+    if pk is not None:
+        kernels.check(shaft_speed, shaft_torque, 0.0, soc, dt)
+        _, nxt, _, res = kernels.split_one(
+            pk, shaft_speed, shaft_torque, n_candidates, soc, beta, dt, cost, battery_flags(pt)
+        )
+        return res, nxt
+    cands = build_candidates(pt, [shaft_speed], [shaft_torque], n_candidates)
+    shape = cands.motor_torque.shape
+    r = pt.evaluate(
+        cands.shaft_speed[:, None], cands.shaft_torque[:, None], cands.motor_torque, soc, dt
+    )
+    table = table_of(r, shape)
+    b, flags = np.array([beta]), battery_flags(pt)
+    idx, _ = choose_index(table, cands.motor_torque, cands.shaft_torque, b, flags, cost=cost)
+    j = int(idx[0])
+    if not isinstance(r, StepResult):  # a stand-in model: its own result type, evaluated again
+        return pt.evaluate(shaft_speed, shaft_torque, cands.motor_torque[0, j], soc, dt), float(
+            table.soc_next[0, j]
+        )
+    picked = {
+        f: np.asarray(np.broadcast_to(np.asarray(getattr(r, f)), shape)[0, j])
+        for f in r.__dataclass_fields__
+    }
+    return StepResult(**picked), float(table.soc_next[0, j])
 
 
 def ecms_step(
@@ -90,9 +143,7 @@ def ecms_step(
     t = scalar("demand.shaft_torque", demand_k.shaft_torque)
     s = scalar("soc", soc)
     b = scalar("beta", beta)
-    cands = build_candidates(pt, [w], [t], n_candidates)
-    mt, _, _ = split_sample(pt, cands, s, b, dt, cost)
-    return pt.evaluate(w, t, mt, s, dt)
+    return split_demand(pt, w, t, s, b, n_candidates, dt, cost)[0]
 
 
 @dataclass(frozen=True)
@@ -304,6 +355,10 @@ def simulate_fixed_beta(
     b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
     if not np.all(np.isfinite(b)):
         raise ValueError("beta: must be finite")
+    pk = kernels.packed(pt)
+    if pk is not None:  # the compiled path: the definition, sample by sample
+        st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+        return kernel_run(pk, st, s0, b, dt, cost, battery_flags(pt))
     chooser: TableChooser | RankedChooser
     if soc_dependent_cost(cost):
         chooser = TableChooser(pt, cands, b, dt, cost)
@@ -370,6 +425,25 @@ def simulate_fixed_beta(
     res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
     return FixedBetaRun(mt, soc, res, short, rounds)
+
+
+def kernel_run(
+    pk: kernels.Packed,
+    table: kernels.StaticTable,
+    soc0: float,
+    beta: FloatArray,
+    dt: float,
+    cost: str,
+    flags: int,
+) -> FixedBetaRun:
+    """The compiled fixed-β run over a :class:`kernels.StaticTable` (``iterations`` 1)."""
+    if not 0.0 <= soc0 <= 1.0:
+        raise ValueError(f"soc: must lie in [0, 1], got {soc0}")
+    kernels.check(table.shaft_speed, table.shaft_torque, table.motor_torque, soc0, dt)
+    mt, soc, _ = kernels.run_fixed(pk, table, soc0, beta, dt, cost, flags)
+    res = kernels.evaluate(pk, table.shaft_speed, table.shaft_torque, mt, soc[:-1], dt)
+    short = ~np.asarray(res.feasible, dtype=np.bool_)
+    return FixedBetaRun(mt, soc, res, short, 1)
 
 
 def simulate_per_sample(

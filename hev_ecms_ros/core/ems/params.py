@@ -23,6 +23,7 @@ from hev_ecms_ros.core.config import (
 )
 
 COSTS = ("electrochemical", "terminal")  # what the Hamiltonian prices (candidates.py)
+KERNELS = ("numba", "numpy")  # implementation of the hot paths (kernels.py)
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class EcmsParams:
     soc_tolerance: float
     beta_xtol: float
     beta_max_iter: int
+    kernels: str = "numba"  # "numba" (compiled kernels) | "numpy" (the reference)
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "soc_tolerance",
             "beta_xtol",
             "beta_max_iter",
+            "kernels",
         },
     )
     ecms = EcmsParams(
@@ -114,6 +117,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
         beta_xtol=check_range("ecms", "beta_xtol", e["beta_xtol"], 0.0, 1.0, lo_open=True),
         beta_max_iter=check_int("ecms", "beta_max_iter", e["beta_max_iter"], 1, 1000),
+        kernels=check_choice("ecms", "kernels", e["kernels"], KERNELS),
     )
     check_keys(
         "predictive",

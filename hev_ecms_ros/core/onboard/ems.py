@@ -12,8 +12,8 @@ import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands, beta_from_prediction
-from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates
-from hev_ecms_ros.core.ems.ecms import split_sample
+from hev_ecms_ros.core.ems.candidates import Candidates
+from hev_ecms_ros.core.ems.ecms import split_demand, split_sample
 from hev_ecms_ros.core.ems.feedback import FeedbackLaw
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.events import Rejected
@@ -142,9 +142,11 @@ class OnboardEms:
         w = scalar("demand.shaft_speed", demand.shaft_speed)
         t = scalar("demand.shaft_torque", demand.shaft_torque)
         s = scalar("soc", soc)
-        cands = build_candidates(self.pt, [w], [t], self.params.ecms.n_candidates)
-        mt, _, beta = self.split_row(cands, s, scalar("speed", speed))
-        return self.pt.evaluate(w, t, mt, s, self.dt), beta
+        beta = self.beta_for(s, scalar("speed", speed))
+        e = self.params.ecms
+        r, _ = split_demand(self.pt, w, t, s, beta, e.n_candidates, self.dt, e.cost)
+        self.beta = beta
+        return r, beta
 
 
 # --- the ecms node's step ---------------------------------------------------------------------

@@ -13,8 +13,15 @@ from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
 from hev_ecms_ros.core.scenario import run_scenario
 
 
-@pytest.fixture(scope="module")
-def setup():
+@pytest.fixture(scope="module", params=["numba", "numpy"])
+def setup(request):
+    """Every test of this module on both implementations of the hot paths (kernels switch)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HEV_ECMS_KERNELS", request.param)
+        yield _setup()
+
+
+def _setup():
     pt = Powertrain(load_vehicle_params())
     full = cycles.observed(cycles.random_slope_road(cycles.wltc3b(), 7))
     c = full.window(0, 600)

@@ -1,0 +1,628 @@
+"""Compiled (numba) kernels of the energy management: the per-candidate physics, the choice, the
+fixed-β run and DP's stages. Only :mod:`hev_ecms_ros.core.ems.kernels` calls these.
+
+Every function repeats, operation for operation, the numpy reference (``Powertrain.evaluate``,
+``candidates.choose_index``, ``dp._interp``): same formulas in the same order, no fast-math and
+no fused multiply-add, so the floating-point results are the reference's bit for bit (tests
+compare both paths). ``P`` is the packed powertrain (``kernels.pack``):
+
+``(sc, fl_w, fl_t, e_fs, e_c1, e_c2, e_c3, e_mw, e_mt, e_mz, m_fs, m_u, m_mw, m_mt, m_mz, soc_bp,
+voc, r_dis, r_chg)``, ``sc`` the scalars indexed by the ``S_*`` constants below.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# indices into the scalar vector sc (kernels.pack fills it)
+S_ENG_MIN_SPEED = 0
+S_ENG_MAX_SPEED = 1
+S_ENG_MAX_POWER = 2
+S_MOT_MAX_TORQUE = 3
+S_MOT_MAX_POWER = 4
+S_ETA_GB = 5
+S_ETA_MB = 6
+S_AUX = 7
+S_CAPACITY_AH = 8
+S_MAX_DIS_I = 9
+S_MAX_CHG_I = 10
+S_V_MIN = 11
+S_V_MAX = 12
+S_SOC_MIN = 13
+S_SOC_MAX = 14
+S_FUEL_MAP = 15  # 1.0: engine fuel from the measured map, 0.0: eq. 18 fit
+S_LOSS_MAP = 16  # 1.0: motor loss from the measured map, 0.0: eq. 15 fit
+S_LHV = 17
+N_SCALARS = 18
+
+ENGINE_ON_TORQUE = 1e-6  # = powertrain.ENGINE_ON_TORQUE
+TORQUE_TOL = 1e-7  # = powertrain.TORQUE_TOL
+CURRENT_TOL = 1e-9  # = powertrain.CURRENT_TOL
+
+V_MOTOR_TORQUE = 1
+V_ENGINE_TORQUE = 2
+V_ENGINE_NEGATIVE = 4
+V_ENGINE_SPEED = 8
+V_BATTERY_CURRENT = 16
+V_BATTERY_POWER = 32
+V_SOC_LIMIT = 64
+V_DEMAND = 128
+
+COST_ELECTROCHEMICAL = 0
+COST_TERMINAL = 1
+
+N_FIELDS = 17  # float fields of evaluate_flat's output, in kernels.FIELDS order
+
+
+@njit(cache=True, inline="always")
+def interp(x, xp, fp):  # type: ignore[no-untyped-def]
+    """numpy.interp of one value (numpy's compiled algorithm: same branches, same arithmetic)."""
+    n = xp.size
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    lo, hi = 0, n - 1  # find j with xp[j] <= x < xp[j + 1] (j = n - 1 if x == xp[-1])
+    if x == xp[n - 1]:
+        return fp[n - 1]
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    j = lo
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[j]
+    if math.isnan(r):
+        r = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(r) and fp[j] == fp[j + 1]:
+            r = fp[j]
+    return r
+
+
+@njit(cache=True, inline="always")
+def _search_right(a, x):  # type: ignore[no-untyped-def]
+    """numpy.searchsorted(a, x, side="right"): the number of elements <= x."""
+    lo, hi = 0, a.size
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, inline="always")
+def _map_speed(ws, speed):  # type: ignore[no-untyped-def]
+    """The speed half of ColumnMap.__call__: (column i, fraction fw)."""
+    w = min(max(speed, ws[0]), ws[ws.size - 1])
+    i = min(max(_search_right(ws, w) - 1, 0), ws.size - 2)
+    fw = (w - ws[i]) / (ws[i + 1] - ws[i])
+    return i, fw
+
+
+@njit(cache=True, inline="always")
+def _map_value(ts, z, i, fw, t):  # type: ignore[no-untyped-def]
+    """The torque half of ColumnMap.__call__ at column i, fraction fw."""
+    j = min(max(_search_right(ts, t) - 1, 0), ts.size - 2)
+    ft = (t - ts[j]) / (ts[j + 1] - ts[j])
+    a = z[i, j] + (z[i, j + 1] - z[i, j]) * ft
+    b = z[i + 1, j] + (z[i + 1, j + 1] - z[i + 1, j]) * ft
+    return a + (b - a) * fw
+
+
+@njit(cache=True, inline="always")
+def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
+    """What evaluate computes from the shaft demand alone (one sample), as a tuple."""
+    sc = P[0]
+    moving = w > 0.0
+    w_run = max(w, sc[S_ENG_MIN_SPEED])
+    # engine.max_torque(w_run)
+    curve = interp(w_run, P[1], P[2])
+    power_limit = sc[S_ENG_MAX_POWER] / max(w_run, 1e-9)
+    inside = (w_run >= sc[S_ENG_MIN_SPEED] - 1e-9) and (w_run <= sc[S_ENG_MAX_SPEED] + 1e-9)
+    te_max = min(curve, power_limit) if inside else 0.0
+    # motor.torque_limit(w) while moving
+    t_lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if moving else 0.0
+    over_speed = w > sc[S_ENG_MAX_SPEED] + 1e-9
+    capability = (0.0 if over_speed else te_max) + t_lim
+    demand_bad = (ts > capability + TORQUE_TOL) or ((not moving) and (abs(ts) > TORQUE_TOL))
+    eta_gb = sc[S_ETA_GB]
+    p_wheel = eta_gb * ts * w if ts > 0.0 else ts * w / eta_gb
+    # engine fuel model at w_run: fit coefficients or the map column
+    if sc[S_FUEL_MAP] > 0.5:
+        ei, efw = _map_speed(P[7], w_run)
+        c1 = c2 = c3 = 0.0
+    else:
+        ei, efw = 0, 0.0
+        c1 = interp(w_run, P[3], P[4])
+        c2 = interp(w_run, P[3], P[5])
+        c3 = interp(w_run, P[3], P[6])
+    # motor loss model at w: fit coefficients (u6, u5+, u4+, u5-, u4-) or the map column
+    mu = P[11]
+    if sc[S_LOSS_MAP] > 0.5:
+        mi, mfw = _map_speed(P[12], w)
+        u6 = u5p = u4p = u5m = u4m = 0.0
+    else:
+        mi, mfw = 0, 0.0
+        u6 = interp(w, P[10], mu[0])
+        u5p = interp(w, P[10], mu[1])
+        u4p = interp(w, P[10], mu[2])
+        u5m = interp(w, P[10], mu[3])
+        u4m = interp(w, P[10], mu[4])
+    return (
+        moving,
+        w_run,
+        te_max,
+        t_lim,
+        over_speed,
+        demand_bad,
+        p_wheel,
+        ei,
+        efw,
+        c1,
+        c2,
+        c3,
+        mi,
+        mfw,
+        u6,
+        u5p,
+        u4p,
+        u5m,
+        u4m,
+    )
+
+
+@njit(cache=True, inline="always")
+def split_torques(ts, tm_in, k):  # type: ignore[no-untyped-def]
+    """Applied motor torque, engine torque, engine on, engine speed of a candidate."""
+    moving, w_run = k[0], k[1]
+    tm = tm_in if moving else 0.0
+    te_req = ts - tm
+    on = moving and (te_req > ENGINE_ON_TORQUE)
+    te = te_req if on else 0.0
+    we = w_run if on else 0.0
+    return tm, te, on, we
+
+
+@njit(cache=True, inline="always")
+def fuel_fit(te, k):  # type: ignore[no-untyped-def]
+    """Eq. 18 fuel power of a running engine at the sample's engine speed."""
+    pe = te * k[1]
+    return max(0.0, k[9] + pe * (k[10] + k[11] * pe))
+
+
+@njit(cache=True, inline="always")
+def loss_fit(tm, k):  # type: ignore[no-untyped-def]
+    """Eq. 15 motor loss at the sample's shaft speed."""
+    if tm >= 0.0:
+        return k[14] + tm * (k[15] + k[16] * tm)
+    return k[14] + tm * (k[17] + k[18] * tm)
+
+
+@njit(cache=True, inline="always")
+def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-def]
+    """The rest of the SoC-independent part of evaluate (scalars only: no array argument, so no
+    reference counting in the candidate loops). Returns (fuel power, P_b, SoC-independent
+    violation bits, motor electric power, brake power, clutch slip power)."""
+    moving, te_max, t_lim, over_speed, demand_bad, p_wheel = k[0], k[2], k[3], k[4], k[5], k[6]
+    if not on:
+        pf = 0.0
+    eta_gb = sc[S_ETA_GB]
+    p_src = (te + tm) * w
+    p_through = eta_gb * p_src if p_src >= 0.0 else p_src / eta_gb
+    brake = max(0.0, p_through - p_wheel)
+    slip = te * (we - w)
+    p_em = tm * w + loss if w > 0.0 else 0.0
+    eta_mb = sc[S_ETA_MB]
+    p_b = p_em / eta_mb if p_em >= 0.0 else p_em * eta_mb
+    viol = 0
+    if abs(tm) > t_lim + TORQUE_TOL:
+        viol += V_MOTOR_TORQUE
+    if on and te > te_max + TORQUE_TOL:
+        viol += V_ENGINE_TORQUE
+    if moving and tm > max(ts, 0.0) + TORQUE_TOL:
+        viol += V_ENGINE_NEGATIVE
+    if on and over_speed:
+        viol += V_ENGINE_SPEED
+    if demand_bad:
+        viol += V_DEMAND
+    return pf, p_b, viol, p_em, brake, slip
+
+
+@njit(cache=True)
+def static_row(w, ts, mt, P, pf, pb, sv):  # type: ignore[no-untyped-def]
+    """Fuel power, P_b and SoC-independent violation bits of the candidates ``mt`` of one
+    sample, written into ``pf``, ``pb``, ``sv``."""
+    sc = P[0]
+    k = sample_consts(w, ts, P)
+    if sc[S_FUEL_MAP] > 0.5 or sc[S_LOSS_MAP] > 0.5:  # the measured maps (arrays per candidate)
+        e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+        for j in range(mt.size):
+            tm, te, on, we = split_torques(ts, mt[j], k)
+            if sc[S_FUEL_MAP] > 0.5:
+                f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
+            else:
+                f = fuel_fit(te, k) if on else 0.0
+            if sc[S_LOSS_MAP] > 0.5:
+                loss = _map_value(m_mt, m_mz, k[12], k[13], tm)
+            else:
+                loss = loss_fit(tm, k)
+            r = finish(w, ts, tm, te, on, we, f, loss, k, sc)
+            pf[j], pb[j], sv[j] = r[0], r[1], r[2]
+        return
+    for j in range(mt.size):  # the fits: scalars only
+        tm, te, on, we = split_torques(ts, mt[j], k)
+        f = fuel_fit(te, k) if on else 0.0
+        r = finish(w, ts, tm, te, on, we, f, loss_fit(tm, k), k, sc)
+        pf[j], pb[j], sv[j] = r[0], r[1], r[2]
+
+
+@njit(cache=True)
+def battery_consts(s, P):  # type: ignore[no-untyped-def]
+    """The battery quantities of one SoC: (Voc, R_dis, R_chg, I_dis_max, I_chg_max)."""
+    sc = P[0]
+    voc = interp(s, P[15], P[16])
+    r_dis = interp(s, P[15], P[17])
+    r_chg = interp(s, P[15], P[18])
+    i_dis = max(min(sc[S_MAX_DIS_I], (voc - sc[S_V_MIN]) / r_dis), 0.0)
+    i_chg = max(min(sc[S_MAX_CHG_I], (sc[S_V_MAX] - voc) / r_chg), 0.0)
+    return voc, r_dis, r_chg, i_dis, i_chg
+
+
+@njit(cache=True, inline="always")
+def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
+    """The SoC-dependent part of evaluate: (current, resistance, next SoC, violation bits)."""
+    voc, r_dis, r_chg, i_dis_max, i_chg_max = b
+    p_tot = p_b + sc[S_AUX]
+    r = r_dis if p_tot > 0.0 else r_chg
+    disc = voc * voc - 4.0 * r * p_tot
+    ok = disc >= 0.0
+    if ok:
+        i = 2.0 * p_tot / (voc + math.sqrt(max(disc, 0.0)))
+    else:
+        i = voc / (2.0 * r)
+    soc_n = s - dt * i / (3600.0 * sc[S_CAPACITY_AH])
+    viol = 0
+    if (i > i_dis_max + CURRENT_TOL) or (i < -i_chg_max - CURRENT_TOL):
+        viol += V_BATTERY_CURRENT
+    if not ok:
+        viol += V_BATTERY_POWER
+    if ((soc_n < sc[S_SOC_MIN]) and (soc_n < s)) or ((soc_n > sc[S_SOC_MAX]) and (soc_n > s)):
+        viol += V_SOC_LIMIT
+    return i, r, soc_n, viol
+
+
+@njit(cache=True)
+def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
+    """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation)."""
+    sc = P[0]
+    n = w.size
+    out = np.empty((N_FIELDS, n))
+    viol = np.empty(n, dtype=np.int64)
+    lhv = sc[S_LHV]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    for q in range(n):
+        k = sample_consts(w[q], ts[q], P)
+        tma, te, on, we = split_torques(ts[q], tm[q], k)
+        if sc[S_FUEL_MAP] > 0.5:
+            f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
+        else:
+            f = fuel_fit(te, k) if on else 0.0
+        if sc[S_LOSS_MAP] > 0.5:
+            loss = _map_value(m_mt, m_mz, k[12], k[13], tma)
+        else:
+            loss = loss_fit(tma, k)
+        pf, p_b, v0, p_em, brake, slip = finish(w[q], ts[q], tma, te, on, we, f, loss, k, sc)
+        b = battery_consts(s[q], P)
+        i, r, soc_n, v1 = battery_step(p_b, s[q], dt, b, sc)
+        voc = b[0]
+        out[0, q] = te
+        out[1, q] = we
+        out[2, q] = 1.0 if on else 0.0
+        out[3, q] = te * we
+        out[4, q] = pf / lhv
+        out[5, q] = pf
+        out[6, q] = tma
+        out[7, q] = w[q]
+        out[8, q] = p_em
+        out[9, q] = p_b
+        out[10, q] = i
+        out[11, q] = voc * i
+        out[12, q] = voc
+        out[13, q] = voc - r * i
+        out[14, q] = soc_n
+        out[15, q] = brake
+        out[16, q] = slip
+        viol[q] = v0 + v1
+    return out, viol
+
+
+@njit(cache=True)
+def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
+    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c)."""
+    n, c = mt.shape
+    pf = np.empty((n, c))
+    pb = np.empty((n, c))
+    sv = np.empty((n, c), dtype=np.int64)
+    for q in range(n):
+        static_row(w[q], ts[q], mt[q], P, pf[q], pb[q], sv[q])
+    return pf, pb, sv
+
+
+@njit(cache=True, inline="always")
+def _popcount(v):  # type: ignore[no-untyped-def]
+    n = 0
+    while v:
+        n += v & 1
+        v >>= 1
+    return n
+
+
+@njit(cache=True)
+def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """choose_index of one sample from its static row at SoC ``s``: (column, feasible, next SoC).
+
+    The cheapest feasible candidate (first on ties, as argmin); if none, the best effort of
+    ``candidates.choose_index`` (no battery flag, fewest flags, most motor torque for traction
+    / least regeneration for braking).
+    """
+    sc = P[0]
+    c = pf.size
+    b = battery_consts(s, P)
+    voc = b[0]
+    best, best_h, best_soc = -1, np.inf, 0.0
+    for j in range(c):
+        if sv[j] != 0:
+            continue
+        i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        if v1 != 0:
+            continue
+        priced = voc * i if cost == COST_ELECTROCHEMICAL else pb[j]
+        h = pf[j] + beta * priced
+        if h < best_h:  # strict: the first of equal costs; inf / nan never taken
+            best, best_h, best_soc = j, h, soc_n
+    if best >= 0:
+        return best, True, best_soc
+    sign = -1.0 if ts > 0.0 else 1.0
+    best_key = np.inf
+    best = 0
+    for j in range(c):
+        _i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        v = sv[j] + v1
+        battery = 1.0 if (v & bflags) != 0 else 0.0
+        secondary = min(max(sign * mt[j], -1e11), 1e11)
+        key = battery * 1e15 + float(_popcount(v)) * 1e12 + secondary
+        if key < best_key:
+            best, best_key, best_soc = j, key, soc_n
+    return best, False, best_soc
+
+
+@njit(cache=True)
+def choose_rows(pf, pb, sv, ts, mt, soc, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """choose_row for every sample at the SoC given per sample: (columns, feasible, next SoC)."""
+    n = pf.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    ok = np.empty(n, dtype=np.bool_)
+    nxt = np.empty(n)
+    for q in range(n):
+        idx[q], ok[q], nxt[q] = choose_row(
+            pf[q], pb[q], sv[q], ts[q], mt[q], soc[q], beta[q], dt, cost, bflags, P
+        )
+    return idx, ok, nxt
+
+
+@njit(cache=True)
+def run_fixed(pf, pb, sv, ts, mt, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """The fixed-β run by its definition: sample by sample, each next SoC the chosen
+    candidate's own. Returns (columns, SoC before every sample and the final one, feasible)."""
+    n = pf.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    ok = np.empty(n, dtype=np.bool_)
+    soc = np.empty(n + 1)
+    soc[0] = soc0
+    for q in range(n):
+        idx[q], ok[q], soc[q + 1] = choose_row(
+            pf[q], pb[q], sv[q], ts[q], mt[q], soc[q], beta[q], dt, cost, bflags, P
+        )
+    return idx, soc, ok
+
+
+@njit(cache=True)
+def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """The whole ECMS step of one sample (the node's): the candidates of build_candidates
+    (``frac`` = linspace(0, 1, n_grid)), their evaluation, the choice. Returns (motor
+    torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,) and
+    violation bits)."""
+    sc = P[0]
+    ng = frac.size
+    c = ng + 2
+    lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if w > 0.0 else 0.0
+    t_min, t_max = -lim, lim
+    mt = np.empty(c)
+    mt[0] = 0.0
+    mt[1] = ts
+    for g in range(ng):
+        mt[2 + g] = t_min + (t_max - t_min) * frac[g]
+    mt[2] = t_min
+    mt[c - 1] = t_max
+    pf = np.empty(c)
+    pb = np.empty(c)
+    sv = np.empty(c, dtype=np.int64)
+    static_row(w, ts, mt, P, pf, pb, sv)
+    j, ok, soc_n = choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P)
+    # the chosen split's StepResult fields (evaluate_flat's rows) for the node's message
+    fields, viol = evaluate_flat(
+        np.full(1, w), np.full(1, ts), np.full(1, mt[j]), np.full(1, s), dt, P
+    )
+    return mt[j], soc_n, ok, j, fields[:, 0].copy(), viol[0]
+
+
+@njit(cache=True, inline="always")
+def _interp_j(j_next, soc, s_min, step):  # type: ignore[no-untyped-def]
+    """dp._interp of one value: ∞ outside the grid or next to an ∞ node."""
+    g = j_next.size
+    pos = (soc - s_min) / step
+    if not ((pos >= -1e-9) and (pos <= g - 1 + 1e-9)):
+        return np.inf
+    pos = min(max(pos, 0.0), g - 1.0)
+    i0 = min(np.int64(math.floor(pos)), g - 2)
+    f = pos - i0
+    if f < 1e-9:
+        f = 0.0
+    elif f > 1.0 - 1e-9:
+        f = 1.0
+    a = j_next[i0]
+    b = j_next[i0 + 1]
+    if f <= 0.0:
+        val = a
+    elif f >= 1.0:
+        val = b
+    else:
+        val = a * (1.0 - f) + b * f
+    if math.isnan(val):
+        return np.inf
+    return val
+
+
+@njit(cache=True)
+def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """DP's stage (dp._stage) at one SoC for the candidate columns ``cols`` of one sample (all
+    SoC-independently feasible), with the best effort over all candidates where none of them
+    is feasible. Returns (min total cost, its position in cols (cols.size: the best effort),
+    its next SoC, the best effort's motor torque, the fuel-only choice's position and next
+    SoC)."""
+    sc = P[0]
+    best_t, best_c, best_soc = np.inf, -1, 0.0
+    any_feas = False
+    fb_t, fb_c, fb_soc = np.inf, -1, 0.0  # the forward pass's fallback: fuel alone
+    g = j_next.size
+    for q in range(cols.size):
+        j = cols[q]
+        _i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        if sv[j] + v1 != 0:
+            continue
+        any_feas = True
+        fuel = pf[j] * dt
+        # _interp_j written out: an array argument of an inlined call costs a reference count
+        # per candidate
+        pos = (soc_n - s_min) / step
+        val = np.inf
+        if (pos >= -1e-9) and (pos <= g - 1 + 1e-9):
+            pos = min(max(pos, 0.0), g - 1.0)
+            i0 = min(np.int64(math.floor(pos)), g - 2)
+            f = pos - i0
+            if f < 1e-9:
+                f = 0.0
+            elif f > 1.0 - 1e-9:
+                f = 1.0
+            if f <= 0.0:
+                val = j_next[i0]
+            elif f >= 1.0:
+                val = j_next[i0 + 1]
+            else:
+                val = j_next[i0] * (1.0 - f) + j_next[i0 + 1] * f
+            if math.isnan(val):
+                val = np.inf
+        total = fuel + val
+        if total < best_t:
+            best_t, best_c, best_soc = total, q, soc_n
+        if fuel < fb_t:
+            fb_t, fb_c, fb_soc = fuel, q, soc_n
+    extra_mt = 0.0
+    if not any_feas:  # the best effort over all candidates, β = 0 (as dp._stage)
+        jj, _, soc_n = choose_row(pf, pb, sv, ts, mt, s, 0.0, dt, COST_ELECTROCHEMICAL, bflags, P)
+        fuel = pf[jj] * dt
+        extra_mt = mt[jj]
+        total = fuel + _interp_j(j_next, soc_n, s_min, step)
+        if total < best_t:
+            best_t, best_c, best_soc = total, cols.size, soc_n
+        fb_t, fb_c, fb_soc = fuel, cols.size, soc_n
+    return best_t, best_c, best_soc, extra_mt, fb_c, fb_soc
+
+
+@njit(cache=True)
+def dp_backward(pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """The cost-to-go table (n + 1, G) of dp.solve_dp (``col_ptr``/``col_idx``: each sample's
+    candidate columns, CSR)."""
+    sc = P[0]
+    n = pf.shape[0]
+    g = grid.size
+    jtab = np.empty((n + 1, g))
+    jtab[n] = j_end
+    bs = np.empty((g, 5))
+    for x in range(g):
+        bs[x, 0], bs[x, 1], bs[x, 2], bs[x, 3], bs[x, 4] = battery_consts(grid[x], P)
+    for k in range(n - 1, -1, -1):
+        cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
+        j_next = jtab[k + 1]
+        pfk, pbk, svk, mtk = pf[k], pb[k], sv[k], mt[k]
+        row = jtab[k]
+        for x in range(g):
+            # stage()'s candidate loop written out here: no call with array arguments per
+            # (sample, SoC) pair, whose reference counting would cost more than the stage
+            b = (bs[x, 0], bs[x, 1], bs[x, 2], bs[x, 3], bs[x, 4])
+            s = grid[x]
+            best_t = np.inf
+            any_feas = False
+            for q in range(cols.size):
+                jc = cols[q]
+                _i, _r, soc_n, v1 = battery_step(pbk[jc], s, dt, b, sc)
+                if svk[jc] + v1 != 0:
+                    continue
+                any_feas = True
+                pos = (soc_n - s_min) / step
+                val = np.inf
+                if (pos >= -1e-9) and (pos <= g - 1 + 1e-9):
+                    pos = min(max(pos, 0.0), g - 1.0)
+                    i0 = min(np.int64(math.floor(pos)), g - 2)
+                    f = pos - i0
+                    if f < 1e-9:
+                        f = 0.0
+                    elif f > 1.0 - 1e-9:
+                        f = 1.0
+                    if f <= 0.0:
+                        val = j_next[i0]
+                    elif f >= 1.0:
+                        val = j_next[i0 + 1]
+                    else:
+                        val = j_next[i0] * (1.0 - f) + j_next[i0 + 1] * f
+                    if math.isnan(val):
+                        val = np.inf
+                total = pfk[jc] * dt + val
+                if total < best_t:
+                    best_t = total
+            if not any_feas:  # rare: the best effort, as stage() computes it
+                best_t = stage(
+                    pfk, pbk, svk, ts[k], mtk, cols, s, b, j_next, s_min, step, dt, bflags, P
+                )[0]
+            row[x] = best_t
+    return jtab
+
+
+@njit(cache=True)
+def dp_forward(pf, pb, sv, ts, mt, col_ptr, col_idx, jtab, soc0, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """dp.solve_dp's forward pass from the true SoC: (motor torque (n,), SoC (n + 1,))."""
+    n = pf.shape[0]
+    out = np.empty(n)
+    soc = np.empty(n + 1)
+    soc[0] = soc0
+    for k in range(n):
+        cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
+        b = battery_consts(soc[k], P)
+        best_t, c, nxt, extra, fb_c, fb_soc = stage(
+            pf[k], pb[k], sv[k], ts[k], mt[k], cols, soc[k], b, jtab[k + 1], s_min, step, dt,
+            bflags, P,
+        )  # fmt: skip
+        if not np.isfinite(best_t):
+            c, nxt = fb_c, fb_soc
+        out[k] = mt[k, cols[c]] if c < cols.size else extra
+        soc[k + 1] = nxt
+    return out, soc

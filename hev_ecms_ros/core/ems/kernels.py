@@ -1,0 +1,337 @@
+"""Compiled kernels (numba) for the hot paths of the energy management, and the switch.
+
+The numpy implementation (``Powertrain.evaluate``, ``candidates.choose_index``, the vectorised
+fixed-β run, ``dp._stage``) is the reference; the kernels of :mod:`._jit` repeat its arithmetic
+operation for operation, sample by sample, so that the choices, fuel and SoC are the same (the
+tests compare both paths on the scenarios and on generated demands).
+
+What is compiled
+----------------
+* the physics of one candidate, split into its SoC-independent part (fuel power, battery
+  terminal power P_b, the violation bits that do not depend on the SoC) and the battery part
+  (current, next SoC, the battery and SoC-limit bits);
+* the choice of eq. 24 per sample for either cost (``electrochemical`` V_oc·I or ``terminal``
+  P_b), same candidate order, first candidate on ties, the same best-effort ranking;
+* the fixed-β run by its definition (sample by sample, each next SoC the chosen candidate's
+  own), used by ``simulate_fixed_beta`` and the β solves (β_opt, β̂);
+* DP's stage cost, backward and forward passes;
+* the whole per-sample step of the node (candidates, evaluation, choice) in one call.
+
+:class:`StaticTable` holds the SoC- and β-independent part of every candidate of a demand; it is
+built once per demand, and each β run then only prices the candidates and checks the battery.
+
+The switch
+----------
+:func:`backend` is ``"numba"`` or ``"numpy"``: the environment variable ``HEV_ECMS_KERNELS``
+if set, else ``ecms.kernels`` of config/ecms.yaml. The kernels serve the package's own
+:class:`~hev_ecms_ros.core.powertrain.Powertrain` only; any other ``PowertrainLike`` (a test
+double) takes the numpy path. Compiled code is cached on disk by numba (``cache=True``, numba's
+default place: ``__pycache__`` beside this package, or numba's user cache where that is not
+writable), so a process compiles once per machine, not once per run.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from hev_ecms_ros.core.powertrain.interface import PowertrainLike
+from hev_ecms_ros.core.powertrain.powertrain import Powertrain, StepResult
+from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray
+
+BACKENDS = ("numba", "numpy")
+ENV = "HEV_ECMS_KERNELS"
+
+Packed = tuple[Any, ...]
+
+
+@lru_cache(maxsize=1)
+def _configured() -> str:
+    from hev_ecms_ros.core.ems.params import load_ecms_params
+
+    return load_ecms_params().ecms.kernels
+
+
+def backend() -> str:
+    """``"numba"`` or ``"numpy"``: $HEV_ECMS_KERNELS if set, else ``ecms.kernels``."""
+    env = os.environ.get(ENV, "").strip()
+    if env:
+        if env not in BACKENDS:
+            raise ValueError(f"{ENV}: must be one of {', '.join(BACKENDS)}, got {env!r}")
+        return env
+    return _configured()
+
+
+def _jit() -> Any:
+    from hev_ecms_ros.core.ems import _jit as jit
+
+    return jit
+
+
+def packed(pt: PowertrainLike) -> Packed | None:
+    """The packed powertrain for the kernels, or None: the numpy path (backend ``numpy``, or
+    a powertrain other than :class:`Powertrain`)."""
+    if type(pt) is not Powertrain or backend() != "numba":
+        return None
+    cached = pt.__dict__.get("_kernel_pack")
+    if cached is None:
+        cached = pack(pt)
+        pt.__dict__["_kernel_pack"] = cached
+    return cached
+
+
+def pack(pt: Powertrain) -> Packed:
+    """The powertrain's parameters and tables as the tuple of arrays the kernels take."""
+    jit = _jit()
+    p = pt.params
+    eng, mot, bat = p.engine, p.motor, p.battery
+    sc = np.zeros(jit.N_SCALARS)
+    sc[jit.S_ENG_MIN_SPEED] = eng.min_speed
+    sc[jit.S_ENG_MAX_SPEED] = eng.max_speed
+    sc[jit.S_ENG_MAX_POWER] = eng.max_power
+    sc[jit.S_MOT_MAX_TORQUE] = mot.max_torque
+    sc[jit.S_MOT_MAX_POWER] = mot.max_power
+    sc[jit.S_ETA_GB] = p.transmission.efficiency
+    sc[jit.S_ETA_MB] = p.converter_efficiency
+    sc[jit.S_AUX] = p.aux_power
+    sc[jit.S_CAPACITY_AH] = bat.capacity_ah
+    sc[jit.S_MAX_DIS_I] = bat.max_discharge_current
+    sc[jit.S_MAX_CHG_I] = bat.max_charge_current
+    sc[jit.S_V_MIN] = bat.min_voltage
+    sc[jit.S_V_MAX] = bat.max_voltage
+    sc[jit.S_SOC_MIN] = bat.soc_min
+    sc[jit.S_SOC_MAX] = bat.soc_max
+    sc[jit.S_FUEL_MAP] = 1.0 if eng.fuel_model == "map" else 0.0
+    sc[jit.S_LOSS_MAP] = 1.0 if mot.loss_model == "map" else 0.0
+    sc[jit.S_LHV] = eng.lower_heating_value
+    e, m = pt.engine, pt.motor
+
+    def a(x: Any) -> FloatArray:
+        return np.ascontiguousarray(np.asarray(x, dtype=np.float64))
+
+    return (
+        tuple(float(x) for x in sc),  # a tuple of floats: no reference counting in the kernels
+        a(e._fl_w),
+        a(e._fl_t),
+        a(e.fit_speed),
+        a(e.fit_c1),
+        a(e.fit_c2),
+        a(e.fit_c3),
+        a(e.map.speeds),
+        a(e.map.torques),
+        a(e.map.values),
+        a(m.fit_speed),
+        a(m.fit_u),
+        a(m.map.speeds),
+        a(m.map.torques),
+        a(m.map.values),
+        a(pt._soc_bp),
+        a(pt._voc),
+        a(pt._r_dis),
+        a(pt._r_chg),
+    )
+
+
+def check(w: Any, ts: Any, mt: Any, soc: Any, dt: float) -> None:
+    """The argument checks of ``Powertrain.evaluate`` (same messages) before a kernel runs."""
+    for name, arr in (("shaft_speed", w), ("shaft_torque", ts), ("motor_torque", mt), ("soc", soc)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: contains NaN or infinite values")
+    if np.any(np.asarray(w) < 0.0):
+        raise ValueError("shaft_speed: negative values are not allowed")
+    s = np.asarray(soc)
+    if np.any((s < 0.0) | (s > 1.0)):
+        raise ValueError("soc: must lie in [0, 1]")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt: must be a positive finite number of seconds, got {dt}")
+
+
+COSTS_CODE = {"electrochemical": 0, "terminal": 1}
+
+# StepResult float fields in the order of _jit.evaluate_flat's rows
+FIELDS = (
+    "engine_torque",
+    "engine_speed",
+    "engine_on",
+    "engine_power",
+    "fuel_rate",
+    "fuel_power",
+    "motor_torque",
+    "motor_speed",
+    "motor_power_electric",
+    "battery_power",
+    "battery_current",
+    "chemical_power",
+    "open_circuit_voltage",
+    "battery_voltage",
+    "soc_next",
+    "brake_power",
+    "clutch_slip_power",
+)
+
+
+def _f(x: Any) -> FloatArray:
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1))
+
+
+def evaluate(
+    pk: Packed, w: Any, ts: Any, tm: Any, soc: Any, dt: float, shape: tuple[int, ...] | None = None
+) -> StepResult:
+    """``Powertrain.evaluate`` of 1-D arrays of equal length (arguments already checked)."""
+    out, viol = _jit().evaluate_flat(_f(w), _f(ts), _f(tm), _f(soc), float(dt), pk)
+    rows = {name: out[i] for i, name in enumerate(FIELDS)}
+    on = rows.pop("engine_on") > 0.5
+    res = StepResult(engine_on=on, feasible=viol == 0, violation=viol, **rows)
+    if shape is None:
+        return res
+    return StepResult(**{k: np.reshape(getattr(res, k), shape) for k in res.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class StaticTable:
+    """The SoC- and β-independent part of every candidate of n samples, (n, c) arrays."""
+
+    fuel_power: FloatArray  # W
+    battery_power: FloatArray  # W, P_b
+    violation: IntArray  # the SoC-independent violation bits
+    shaft_speed: FloatArray  # (n,)
+    shaft_torque: FloatArray  # (n,)
+    motor_torque: FloatArray  # (n, c), the candidates
+
+
+def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
+    """The :class:`StaticTable` of candidates ``mt`` (n, c) for shaft speed/torque (n,)."""
+    w1, t1 = _f(w), _f(ts)
+    m2 = np.ascontiguousarray(np.asarray(mt, dtype=np.float64).reshape(w1.size, -1))
+    pf, pb, sv = _jit().static_table(w1, t1, m2, pk)
+    return StaticTable(pf, pb, sv, w1, t1, m2)
+
+
+def choose(
+    pk: Packed,
+    table: StaticTable,
+    soc: Any,
+    beta: Any,
+    dt: float,
+    cost: str,
+    battery_flags: int,
+) -> tuple[IntArray, BoolArray, FloatArray]:
+    """choose_index of every row at its SoC: (column, feasible, the chosen next SoC)."""
+    n = table.shaft_speed.size
+    s = np.ascontiguousarray(np.broadcast_to(np.asarray(soc, dtype=np.float64), (n,)))
+    b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)))
+    idx, ok, nxt = _jit().choose_rows(
+        table.fuel_power,
+        table.battery_power,
+        table.violation,
+        table.shaft_torque,
+        table.motor_torque,
+        s,
+        b,
+        float(dt),
+        COSTS_CODE[cost],
+        int(battery_flags),
+        pk,
+    )
+    return idx, ok, nxt
+
+
+def run_fixed(
+    pk: Packed,
+    table: StaticTable,
+    soc0: float,
+    beta: FloatArray,
+    dt: float,
+    cost: str,
+    battery_flags: int,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """The fixed-β run sample by sample: (motor torque (n,), SoC (n + 1,), feasible (n,))."""
+    n = table.shaft_speed.size
+    b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)))
+    idx, soc, ok = _jit().run_fixed(
+        table.fuel_power,
+        table.battery_power,
+        table.violation,
+        table.shaft_torque,
+        table.motor_torque,
+        float(soc0),
+        b,
+        float(dt),
+        COSTS_CODE[cost],
+        int(battery_flags),
+        pk,
+    )
+    mt = table.motor_torque[np.arange(n), idx]
+    return mt, soc, ok
+
+
+@lru_cache(maxsize=8)
+def _frac(n_grid: int) -> FloatArray:
+    f = np.linspace(0.0, 1.0, n_grid)
+    f.setflags(write=False)
+    return f
+
+
+def split_one(
+    pk: Packed,
+    w: float,
+    ts: float,
+    n_grid: int,
+    soc: float,
+    beta: float,
+    dt: float,
+    cost: str,
+    battery_flags: int,
+) -> tuple[float, float, bool, StepResult]:
+    """The ECMS step of one sample from its shaft demand in one compiled call: (motor torque,
+    next SoC, feasible, the chosen split's StepResult as 0-d arrays)."""
+    mt, nxt, ok, _, fields, viol = _jit().split_one(
+        float(w),
+        float(ts),
+        _frac(n_grid),
+        float(soc),
+        float(beta),
+        float(dt),
+        COSTS_CODE[cost],
+        int(battery_flags),
+        pk,
+    )
+    rows = {name: np.asarray(fields[i]) for i, name in enumerate(FIELDS)}
+    on = np.asarray(rows.pop("engine_on") > 0.5)
+    v = np.asarray(np.int64(viol))
+    res = StepResult(engine_on=on, feasible=np.asarray(v == 0), violation=v, **rows)
+    return float(mt), float(nxt), bool(ok), res
+
+
+def dp_passes(
+    pk: Packed,
+    table: StaticTable,
+    columns: list[IntArray],
+    grid: FloatArray,
+    j_end: FloatArray,
+    soc0: float,
+    s_min: float,
+    step: float,
+    dt: float,
+    battery_flags: int,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """DP's backward pass (the cost-to-go table) and forward pass: (table, motor torque, SoC)."""
+    jit = _jit()
+    ptr = np.zeros(len(columns) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([c.size for c in columns])
+    idx = np.ascontiguousarray(np.concatenate(columns).astype(np.int64))
+    args = (table.fuel_power, table.battery_power, table.violation)
+    args2 = (table.shaft_torque, table.motor_torque, ptr, idx)
+    jtab = jit.dp_backward(
+        *args, *args2, _f(grid), _f(j_end), float(s_min), float(step), float(dt),
+        int(battery_flags), pk,
+    )  # fmt: skip
+    mt, soc = jit.dp_forward(
+        *args, *args2, jtab, float(soc0), float(s_min), float(step), float(dt),
+        int(battery_flags), pk,
+    )  # fmt: skip
+    return jtab, mt, soc
