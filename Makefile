@@ -14,6 +14,8 @@ $(STAMP): requirements.txt setup.py setup.cfg
 	# JRC's wltp package: only as the independent reference for the shipped cycle tables.
 	$(PY) -m pip install -q --no-deps wltp==0.1.2a0
 	$(PY) -m pip install -q --no-deps -e .
+	# compile the numba kernels once into their on-disk cache (not on the first demo run)
+	HEV_ECMS_KERNELS=numba $(PY) -c "from hev_ecms_ros.core.ems import kernels; kernels.warm()"
 	touch $(STAMP)
 
 demo: $(STAMP)

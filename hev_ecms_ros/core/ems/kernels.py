@@ -335,3 +335,19 @@ def dp_passes(
         int(battery_flags), pk,
     )  # fmt: skip
     return jtab, mt, soc
+
+
+def warm() -> None:
+    """Compile every kernel once (numba caches them on disk): ``make`` runs this after the
+    install so that the first run of ``make demo`` or of a node loads compiled code instead of
+    compiling it."""
+    from hev_ecms_ros.core.ems.dp import solve_dp
+    from hev_ecms_ros.core.ems.ecms import ecms_step, simulate_fixed_beta
+    from hev_ecms_ros.core.ems.params import load_ecms_params
+
+    pt = Powertrain()
+    d = pt.demand(np.linspace(0.0, 20.0, 30), np.full(30, 0.3), np.zeros(30))
+    for cost in COSTS_CODE:
+        simulate_fixed_beta(pt, d, 0.7, 2.8, cost=cost)
+        ecms_step(pt, pt.demand(10.0, 0.1, 0.0), 0.7, 2.8, cost=cost)
+    solve_dp(pt, d, 0.7, load_ecms_params().dp)
