@@ -18,6 +18,7 @@ from .conftest import REPO
 # module -> rosdep key, for the modules the package (hev_ecms_ros/, launch/) imports
 RUNTIME_KEYS = {
     "numpy": "python3-numpy",
+    "numba": "python3-numba",
     "scipy": "python3-scipy",
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
