@@ -24,6 +24,11 @@ no β may hold the SoC over the true future: the oracle is then only the nearest
 a unique one (β·(1 ± 5 %) misses the target; at an SoC limit a whole range of β holds the SoC
 there, and the error against one point of that range means nothing).
 
+One run at a time (what a sweep cell runs, ``core.sweep``): :func:`reference_run`,
+:func:`strategy_run` (one seed index), :func:`check_case`; a run's row is built from its
+scalars (:class:`RunFigures`) and those of the references (:func:`figure_columns`), so the rows
+of ``evaluate`` and of a sweep are one computation.
+
 History at the start (DESIGN.md): before 2H s have been driven the predictor's window is filled
 from the prior, the tail of the database cycle (``scenario.prior_history``);
 :func:`history_fill` says how many seconds of each update's window are prior and observed.
@@ -46,12 +51,7 @@ from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_params
 from hev_ecms_ros.core.powertrain import Powertrain
 from hev_ecms_ros.core.predictor import CyclePredictor, Prediction
-from hev_ecms_ros.core.report import (
-    corrected_fuel_kg,
-    corrected_l_per_100km,
-    fuel_kg_per_soc,
-    label,
-)
+from hev_ecms_ros.core.report import fuel_kg_per_soc, label
 from hev_ecms_ros.core.scenario import ScenarioResult, prior_history, run_scenario
 from hev_ecms_ros.core.strategies import PredictorLike, get_strategy
 from hev_ecms_ros.core.types import FloatArray
@@ -231,6 +231,63 @@ def _seeded(params: EnergyManagementParams, k: int) -> EnergyManagementParams:
     return replace(params, predictive=replace(params.predictive, base_seed=base))
 
 
+def check_case(case: EvalCycle, horizons: Sequence[float]) -> None:
+    """ValueError when ``case`` cannot be evaluated: 0 m travelled, too many updates per seed."""
+    c = case.cycle
+    if not c.distance > 0:
+        raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
+    for horizon in horizons:
+        if round(c.duration / horizon) + 1 >= SEED_STRIDE:
+            raise ValueError(
+                f"horizon {horizon:g} s: more than {SEED_STRIDE} updates on {case.label}"
+            )
+
+
+def reference_run(
+    case: EvalCycle, name: str, pt: Powertrain, params: EnergyManagementParams
+) -> Run:
+    """The run of the reference ``name`` (one of :data:`REFERENCES`) on ``case``."""
+    if name not in REFERENCES:
+        raise ValueError(f"reference: must be one of {', '.join(REFERENCES)}, got {name!r}")
+    return Run(case, run_scenario(case.cycle, pt, name, params=params), False, None, None, [], True)
+
+
+def reference_kg_per_soc(beta_opt_run: Run, pt: Powertrain) -> float:
+    """The SoC correction of a cycle (``report.fuel_kg_per_soc``) from its ``ecms-opt`` run."""
+    r = beta_opt_run.result
+    return fuel_kg_per_soc(pt, r.soc_initial, r.beta_log[0].beta)
+
+
+def strategy_run(
+    case: EvalCycle,
+    name: str,
+    horizon_s: float | None,
+    seed_index: int,
+    pt: Powertrain,
+    params: EnergyManagementParams,
+    predictor: PredictorLike,
+) -> Run:
+    """One run of the strategy ``name`` with seed index ``seed_index`` (module docstring).
+
+    ``horizon_s`` is used by strategies that follow the onboard schedule (None: 900 s).
+    The run is stochastic when it called ``predictor``; then ``seed_index`` and the predictor
+    base seed are part of the run, else both are None.
+    """
+    counting = CountingPredictor(predictor)
+    pk = _seeded(params, seed_index)
+    h = horizon_s or 900.0
+    r = run_scenario(case.cycle, pt, name, horizon_s=h, params=pk, predictor=counting)
+    stochastic = counting.calls > 0
+    return Run(
+        case,
+        r,
+        stochastic,
+        seed_index if stochastic else None,
+        pk.predictive.base_seed if stochastic else None,
+        beta_hat_errors(pt, case.cycle, r, pk),
+    )
+
+
 def evaluate_case(
     case: EvalCycle,
     strategies: Sequence[str],
@@ -247,22 +304,14 @@ def evaluate_case(
         raise ValueError(f"seeds: must be >= 1, got {seeds}")
     for name in strategies:
         get_strategy(name)  # unknown names fail before anything runs
-    c = case.cycle
-    if not c.distance > 0:
-        raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
-    for horizon in horizons:
-        if round(c.duration / horizon) + 1 >= SEED_STRIDE:
-            raise ValueError(
-                f"horizon {horizon:g} s: more than {SEED_STRIDE} updates on {case.label}"
-            )
+    check_case(case, horizons)
     inner = predictor or CyclePredictor()
     note = progress or (lambda _msg: None)
     runs: list[Run] = []
     for name in REFERENCES:
         note(f"{case.label}: {name} (reference)")
-        runs.append(Run(case, run_scenario(c, pt, name, params=p), False, None, None, [], True))
-    beta_opt = runs[0].result.beta_log[0].beta
-    kg = fuel_kg_per_soc(pt, runs[0].result.soc_initial, beta_opt)
+        runs.append(reference_run(case, name, pt, p))
+    kg = reference_kg_per_soc(runs[0], pt)
     for name in strategies:
         strat = get_strategy(name)
         if name in REFERENCES:
@@ -270,24 +319,11 @@ def evaluate_case(
         for h in list(horizons) if strat.uses_horizon else [None]:
             k = 0
             while True:
-                counting = CountingPredictor(inner)
-                pk = _seeded(p, k)
                 note(f"{case.label}: {name}" + (f" H={h:g}" if h else "") + f" seed {k}")
-                r = run_scenario(c, pt, name, horizon_s=h or 900.0, params=pk, predictor=counting)
-                stochastic = counting.calls > 0
-                errs = beta_hat_errors(pt, c, r, pk)
-                runs.append(
-                    Run(
-                        case,
-                        r,
-                        stochastic,
-                        k if stochastic else None,
-                        pk.predictive.base_seed if stochastic else None,
-                        errs,
-                    )
-                )
+                run = strategy_run(case, name, h, k, pt, p, inner)
+                runs.append(run)
                 k += 1
-                if not stochastic or k >= seeds:
+                if not run.stochastic or k >= seeds:
                     break
     return CaseResult(case, runs, kg)
 
@@ -307,42 +343,127 @@ def row_label(row: dict[str, Any]) -> str:
     return f"{row['strategy']} H={h:g}" if h != "" else str(row["strategy"])
 
 
-def run_row(cr: CaseResult, run: Run) -> dict[str, Any]:
-    """One row: every input column and metric of ``run`` on ``cr``'s cycle."""
-    r, c = run.result, cr.case.cycle
-    opt, dp = cr.reference("ecms-opt"), cr.reference("dp")
-    corr = corrected_fuel_kg(r, cr.kg_per_soc)
-    errs = [abs(u.error_pct) for u in run.updates if u.comparable]
+@dataclass(frozen=True)
+class RunFigures:
+    """The scalars of one run that its table row is made of (what a sweep cell sends back).
+
+    The SoC correction and L/100 km follow ``report.corrected_fuel_kg`` and
+    ``ScenarioResult.fuel_l_per_100km`` (a test holds them equal).
+    """
+
+    strategy: str
+    horizon_s: float | None
+    stochastic: bool
+    seed_index: int | None
+    base_seed: int | None
+    reference: bool
+    soc_initial: float
+    terminal_soc: float
+    fuel_kg: float
+    fuel_density: float  # kg/m³
+    distance_m: float
+    shortfall_samples: int
+    updates: int  # entries of the β log
+    beta_hat_updates: int  # updates with a β̂ checked against the oracle
+    comparable_errors_pct: tuple[float, ...]  # |β̂ − oracle| in % of the comparable updates
+    compute_time_s: float
+
+    @classmethod
+    def of(cls, run: Run) -> RunFigures:
+        r = run.result
+        return cls(
+            strategy=r.strategy,
+            horizon_s=r.horizon_s,
+            stochastic=run.stochastic,
+            seed_index=run.seed_index,
+            base_seed=run.base_seed,
+            reference=run.reference,
+            soc_initial=r.soc_initial,
+            terminal_soc=r.terminal_soc,
+            fuel_kg=r.fuel_kg,
+            fuel_density=r.fuel_density,
+            distance_m=r.distance_m,
+            shortfall_samples=r.shortfall_count,
+            updates=len(r.beta_log),
+            beta_hat_updates=len(run.updates),
+            comparable_errors_pct=tuple(abs(u.error_pct) for u in run.updates if u.comparable),
+            compute_time_s=r.compute_time_s,
+        )
+
+    def corrected_fuel_kg(self, kg_per_soc: float) -> float:
+        """Fuel brought to the initial SoC (``report.corrected_fuel_kg``)."""
+        return self.fuel_kg - (self.terminal_soc - self.soc_initial) * kg_per_soc
+
+    def l_per_100km(self, fuel_kg: float) -> float:
+        """``fuel_kg`` over this run's distance in L/100 km."""
+        return fuel_kg / self.fuel_density * 1e3 / (self.distance_m / 1e5)
+
+
+def case_columns(case: EvalCycle) -> dict[str, Any]:
+    """The input columns of a cycle: label, source, road, samples, duration, distance, dt."""
+    c = case.cycle
     return {
-        "cycle": cr.case.label,
-        "source": cr.case.source,
-        "road": cr.case.road,
+        "cycle": case.label,
+        "source": case.source,
+        "road": case.road,
         "samples": c.n_samples,
         "duration_s": c.duration,
         "distance_km": _r(c.distance / 1e3, 4),
         "dt_s": c.dt,
-        "strategy": r.strategy,
-        "horizon_s": r.horizon_s if r.horizon_s is not None else "",
-        "stochastic": run.stochastic,
-        "seed_index": run.seed_index if run.seed_index is not None else "",
-        "predictor_base_seed": run.base_seed if run.base_seed is not None else "",
-        "reference": run.reference,
-        "terminal_soc_pct": _r(100 * r.terminal_soc, 4),
-        "fuel_l_per_100km": _r(r.fuel_l_per_100km, 4),
-        "soc_corrected_l_per_100km": _r(corrected_l_per_100km(r, cr.kg_per_soc), 4),
-        "gap_to_beta_opt_pct": _r(100 * (corr / corrected_fuel_kg(opt, cr.kg_per_soc) - 1), 3),
-        "gap_to_dp_pct": _r(100 * (corr / corrected_fuel_kg(dp, cr.kg_per_soc) - 1), 3),
-        "raw_gap_to_beta_opt_pct": _r(r.gap_percent(opt), 3),
-        "raw_gap_to_dp_pct": _r(r.gap_percent(dp), 3),
-        "shortfall_samples": r.shortfall_count,
-        "updates": len(r.beta_log),
-        "beta_hat_updates": len(run.updates),
+    }
+
+
+def figure_columns(
+    f: RunFigures,
+    opt: RunFigures | None,
+    dp: RunFigures | None,
+    kg_per_soc: float | None,
+) -> dict[str, Any]:
+    """The run's columns from ``strategy`` on; a reference that is missing (None, e.g. a failed
+    sweep cell) leaves the columns that need it empty."""
+    corr = f.corrected_fuel_kg(kg_per_soc) if kg_per_soc is not None else None
+
+    def gap(ref: RunFigures | None) -> float | str:
+        if corr is None or ref is None or kg_per_soc is None:
+            return ""
+        return _r(100 * (corr / ref.corrected_fuel_kg(kg_per_soc) - 1), 3)
+
+    def raw_gap(ref: RunFigures | None) -> float | str:
+        return "" if ref is None else _r(100.0 * (f.fuel_kg / ref.fuel_kg - 1.0), 3)
+
+    errs = f.comparable_errors_pct
+    return {
+        "strategy": f.strategy,
+        "horizon_s": f.horizon_s if f.horizon_s is not None else "",
+        "stochastic": f.stochastic,
+        "seed_index": f.seed_index if f.seed_index is not None else "",
+        "predictor_base_seed": f.base_seed if f.base_seed is not None else "",
+        "reference": f.reference,
+        "terminal_soc_pct": _r(100 * f.terminal_soc, 4),
+        "fuel_l_per_100km": _r(f.l_per_100km(f.fuel_kg), 4),
+        "soc_corrected_l_per_100km": "" if corr is None else _r(f.l_per_100km(corr), 4),
+        "gap_to_beta_opt_pct": gap(opt),
+        "gap_to_dp_pct": gap(dp),
+        "raw_gap_to_beta_opt_pct": raw_gap(opt),
+        "raw_gap_to_dp_pct": raw_gap(dp),
+        "shortfall_samples": f.shortfall_samples,
+        "updates": f.updates,
+        "beta_hat_updates": f.beta_hat_updates,
         "beta_hat_comparable_updates": len(errs),
         "beta_hat_abs_err_mean_pct": _r(statistics.fmean(errs), 3) if errs else "",
         "beta_hat_abs_err_max_pct": _r(max(errs), 3) if errs else "",
-        "fuel_kg_per_soc": _r(cr.kg_per_soc, 6),
-        "compute_time_s": _r(r.compute_time_s, 3),
+        "fuel_kg_per_soc": "" if kg_per_soc is None else _r(kg_per_soc, 6),
+        "compute_time_s": _r(f.compute_time_s, 3),
     }
+
+
+def run_row(cr: CaseResult, run: Run) -> dict[str, Any]:
+    """One row: every input column and metric of ``run`` on ``cr``'s cycle."""
+    opt, dp = (
+        RunFigures.of(next(r for r in cr.runs if r.reference and r.result.strategy == n))
+        for n in REFERENCES
+    )
+    return {**case_columns(cr.case), **figure_columns(RunFigures.of(run), opt, dp, cr.kg_per_soc)}
 
 
 def update_rows(cr: CaseResult) -> list[dict[str, Any]]:
@@ -386,14 +507,17 @@ SPREAD_METRICS = (
 )
 
 
-def summary_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per cycle × strategy × horizon: runs and, per metric, mean (std, min, max over seeds)."""
+def summary_rows(rows: Sequence[dict[str, Any]], by: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """Per cycle × ``by`` columns × strategy × horizon: runs and, per metric, mean (std, min,
+    max over seeds)."""
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["cycle"], r["strategy"], r["horizon_s"]), []).append(r)
+        key = (r["cycle"], *(r[b] for b in by), r["strategy"], r["horizon_s"])
+        groups.setdefault(key, []).append(r)
     out = []
-    for (cycle, _strategy, _horizon), rs in groups.items():
-        row: dict[str, Any] = {"cycle": cycle, "strategy": row_label(rs[0]), "runs": len(rs)}
+    for rs in groups.values():
+        row: dict[str, Any] = {"cycle": rs[0]["cycle"], **{b: rs[0][b] for b in by}}
+        row |= {"strategy": row_label(rs[0]), "runs": len(rs)}
         for m in SPREAD_METRICS:
             xs = [float(r[m]) for r in rs if r[m] != ""]
             if not xs:
