@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "hev_ecms_ros.commands.cycles_cmd",  # cycles
     "hev_ecms_ros.commands.simulate",  # simulate, report
     "hev_ecms_ros.commands.evaluate",  # evaluate
+    "hev_ecms_ros.commands.sweep",  # sweep
     "hev_ecms_ros.commands.study",  # study compression
     "hev_ecms_ros.commands.bags",  # make-bags, bag-info
     "hev_ecms_ros.commands.echo",  # echo
