@@ -1,4 +1,4 @@
-"""Run every benchmark: ``python -m benchmarks [NAME ...]`` (names: predictor, ecms, graph).
+"""Run every benchmark: ``python -m benchmarks [NAME ...]`` (names: predictor, ecms, graph, sweep).
 
 Each benchmark module exposes ``main() -> None`` and prints its figures with ratios against a
 baseline measured in the same run. Nothing here asserts on time: figures are for reading.
@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-BENCHMARKS = ["predictor", "ecms", "graph"]
+BENCHMARKS = ["predictor", "ecms", "graph", "sweep"]
 
 
 def main(argv: list[str]) -> int:
