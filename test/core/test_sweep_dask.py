@@ -195,3 +195,42 @@ def test_resume_skips_finished_cells(
     # and once more: nothing left but the failures, no cluster needed for ok cells
     third = sweep.run_sweep(sweep.make_plan(spec, load_case), d, client=two_workers, progress=False)
     assert third.ran == n_failed_on_worker and third.skipped == first.ran - n_failed_on_worker
+
+
+def test_the_command_on_a_running_scheduler(
+    spec: sweep.SweepSpec,
+    runs: dict[int, tuple[sweep.SweepRun, Path]],
+    two_workers: Any,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``hev-ecms sweep --scheduler ADDRESS``: the cells run on that scheduler's workers and
+    give the rows of the local-cluster sweep; a re-run of the command skips them."""
+    from hev_ecms_ros.cli import main
+
+    trip = Path(spec.cycles[0].value)
+    (tmp_path / "trip.csv").write_text(trip.read_text(encoding="utf-8"), encoding="utf-8")
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "cycles: [trip.csv]\nstrategies: [aecms]\nhorizons: [60]\nseeds: 2\n", encoding="utf-8"
+    )
+    out = tmp_path / "out"
+    address = two_workers.scheduler.address
+    args = ["sweep", "--spec", str(path), "--out", str(out), "--scheduler", address]
+    assert main([*args, "--no-progress"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert {"cells: 3", "ran: 3", "skipped: 0", "failed: 0"} <= set(printed)
+    got = _deterministic(_read(out / "sweep.csv"))
+    want = [
+        r
+        for r in _deterministic(_read(runs[1][1] / "sweep.csv"))
+        if r["cycle"] == "trip" and r["vehicle"] == "base" and r["strategy"] != "predictive"
+    ]
+    # same cells (the key hashes the file's content, not its path); this spec has no vehicle
+    # axis and reads the file from another directory
+    drop = ("source", "vehicle.battery.capacity_ah")
+    assert [{k: v for k, v in r.items() if k not in drop} for r in got] == [
+        {k: v for k, v in r.items() if k not in drop} for r in want
+    ]
+    assert main([*args, "--no-progress"]) == 0
+    assert {"ran: 0", "skipped: 3"} <= set(capsys.readouterr().out.splitlines())
