@@ -32,7 +32,9 @@ ecms_node:
   ros__parameters:
     horizon_s: 900.0         # H: beta update period in s of drive time
     sample_period_s: 1.0     # demand sample period in s
-    predictive: true         # false: keep ecms.yaml beta_initial (no predictions awaited)
+    strategy: predictive     # update law: predictive | predictive-paper | aecms (ecms.yaml)
+    predictive: true         # false: no predictions awaited, beta_hat stays ecms.yaml
+                             # beta_initial (the strategy's SoC feedback still acts)
     max_buffered: 100000     # demand samples buffered while waiting for SoC / prediction
 
 plant_node:
@@ -45,3 +47,4 @@ recorder_node:
     output: ""               # rosbag2 directory to create (must not exist); "" = rosbag2_<n>
     storage_name: ""         # stem of the .mcap file; "" = directory name (ros2 bag record)
     topics: ""               # comma-separated topics to record; "" = every topic in topics.py
+    flush_period_s: 0.5      # s, wall clock; a SIGKILL loses <= ~0.5 s (measured: docs/reliability.md)

@@ -26,9 +26,10 @@ from hev_ecms_ros.codec import (
     FUEL_COLUMNS,
     ns_from_seconds,
     stamp_ns,
+    unpack_gear,
+    unpack_joint_split,
     unpack_sample,
     unpack_series,
-    unpack_torque_split,
 )
 from hev_ecms_ros.core.report import RunSeries, write_run_results
 from hev_ecms_ros.core.types import FloatArray
@@ -37,6 +38,7 @@ from hev_ecms_ros.core.types import FloatArray
 READ_TOPICS: tuple[topics.Topic, ...] = (
     topics.DEMAND,
     topics.TORQUE_SPLIT,
+    topics.GEAR,
     topics.BATTERY,
     topics.FUEL,
     topics.BETA,
@@ -57,6 +59,7 @@ class GraphRun:
     engine_torque: FloatArray  # N·m
     motor_torque: FloatArray  # N·m
     engine_speed: FloatArray  # rad/s
+    gear_time: FloatArray  # s, drive time of the /hev/gear samples
     gear: FloatArray
     battery_time: FloatArray  # s
     voltage: FloatArray  # V
@@ -65,7 +68,7 @@ class GraphRun:
     fuel_rate: FloatArray  # kg/s
     fuel_cumulative: FloatArray  # kg
     soc: FloatArray  # after each sample (0..1, float64 from /hev/fuel)
-    beta: FloatArray  # β after each update, in publication order
+    beta: FloatArray  # β of each split, in publication order (the i-th belongs to the i-th split)
     update_time: FloatArray  # s, drive time of each history window's update (k·H)
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
 
@@ -78,18 +81,23 @@ class GraphRun:
         """m, sum of speed·dt (the convention of DriveCycle.distance)."""
         return float(np.sum(self.speed) * self.dt)
 
+    def beta_at_updates(self) -> FloatArray:
+        """β of the update samples (nan where the update's split is missing)."""
+        on = self._on_samples(self.split_time[: self.beta.size], self.beta[: self.split_time.size])
+        out = np.full(self.update_time.size, np.nan)
+        for i, t in enumerate(self.update_time):
+            k = round(float(t) / self.dt) if self.time.size else -1
+            if 0 <= k < on.size:
+                out[i] = on[k]
+        return out
+
     def series(self, soc_initial: float) -> RunSeries:
         """The run on the demand samples' time axis, as ``core.report`` draws it: each
-        per-sample topic placed at its sample (nan where a message is missing), β of each
-        sample = the β of the last update at or before it."""
-        n_updates = self.beta.size
-        update_time = np.full(n_updates, np.nan)
-        m = min(n_updates, self.update_time.size)
-        update_time[:m] = self.update_time[:m]
-        beta = np.full(self.time.size, np.nan)
-        for t, b in zip(update_time, self.beta, strict=True):
-            if np.isfinite(t):
-                beta[self.time >= t - 0.5 * self.dt] = b
+        per-sample topic placed at its sample (nan where a message is missing); β of a sample
+        is the /hev/beta message published with its split."""
+        m = min(self.beta.size, self.split_time.size)
+        beta = self._on_samples(self.split_time[:m], self.beta[:m])
+        update_time = self.update_time.copy()
         return RunSeries(
             label=self.name,
             time=self.time,
@@ -99,10 +107,10 @@ class GraphRun:
             cumulative_fuel=self._on_samples(self.fuel_time, self.fuel_cumulative),
             engine_torque=self._on_samples(self.split_time, self.engine_torque),
             motor_torque=self._on_samples(self.split_time, self.motor_torque),
-            gear=self._on_samples(self.split_time, self.gear),
+            gear=self._on_samples(self.gear_time, self.gear),
             soc_initial=soc_initial,
             update_time=update_time,
-            update_beta=self.beta,
+            update_beta=self.beta_at_updates(),
             slope=self.slope,
         )
 
@@ -129,7 +137,8 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
     if topics.DEMAND.name not in wanted:
         raise ValueError(f"{path}: the recording has no {topics.DEMAND.name} messages")
     demand: list[np.ndarray] = []
-    split: list[tuple[int, float, float, float, float]] = []
+    split: list[tuple[int, float, float, float]] = []
+    gears: list[tuple[int, float]] = []
     battery: list[tuple[int, float, float]] = []
     fuel: list[np.ndarray] = []
     beta: list[float] = []
@@ -138,8 +147,11 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         if m.topic == topics.DEMAND.name:
             demand.append(unpack_sample(msg, DEMAND_COLUMNS))
         elif m.topic == topics.TORQUE_SPLIT.name:
-            sp = unpack_torque_split(msg)
-            split.append((sp.stamp_ns, sp.engine_torque, sp.motor_torque, sp.engine_speed, sp.gear))
+            stamp, engine_speed, _, engine_torque, motor_torque = unpack_joint_split(msg)
+            split.append((stamp, engine_torque, motor_torque, engine_speed))
+        elif m.topic == topics.GEAR.name:
+            gear_stamp, _, gear = unpack_gear(msg)
+            gears.append((gear_stamp, gear))
         elif m.topic == topics.BATTERY.name:
             battery.append(
                 (
@@ -162,6 +174,7 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
     t0 = float(d[0, 0]) if d.size else 0.0
     t0_ns = ns_from_seconds(t0)
     split.sort()
+    gears.sort()
     battery.sort()
     f = np.array(fuel).reshape(-1, len(FUEL_COLUMNS))
     f = f[np.argsort(f[:, 0], kind="stable")]
@@ -175,7 +188,8 @@ def read_recording(path: str | Path, name: str | None = None) -> GraphRun:
         engine_torque=_arr([s[1] for s in split]),
         motor_torque=_arr([s[2] for s in split]),
         engine_speed=_arr([s[3] for s in split]),
-        gear=_arr([s[4] for s in split]),
+        gear_time=_arr([(g[0] - t0_ns) * 1e-9 for g in gears]),
+        gear=_arr([g[1] for g in gears]),
         battery_time=_arr([(b[0] - t0_ns) * 1e-9 for b in battery]),
         voltage=_arr([b[1] for b in battery]),
         current=_arr([b[2] for b in battery]),
@@ -199,9 +213,9 @@ class Summary:
     fuel_kg: float
     fuel_l_per_100km: float
     beta_updates: int
-    beta: tuple[float, ...]
+    beta: tuple[float, ...]  # β of each update sample
     update_time_s: tuple[float, ...]
-    complete: bool  # every demand sample has a split, a battery and a fuel message
+    complete: bool  # every demand sample has a split, a gear, a battery and a fuel message
 
 
 def summary(
@@ -228,12 +242,14 @@ def summary(
         terminal_soc=float(run.soc[-1]) if run.soc.size else float("nan"),
         fuel_kg=fuel_kg,
         fuel_l_per_100km=litres / km * 100.0 if km > 0 else float("nan"),
-        beta_updates=int(run.beta.size),
-        beta=tuple(float(b) for b in run.beta),
+        beta_updates=int(run.update_time.size),
+        beta=tuple(float(b) for b in run.beta_at_updates()),
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
+        and run.gear_time.size == n
         and run.battery_time.size == n
-        and run.fuel_time.size == n,
+        and run.fuel_time.size == n
+        and run.beta.size == n,
     )
 
 
@@ -241,14 +257,14 @@ def format_summary(s: Summary, title: str = "") -> str:
     lines = [f"== {title}" if title else "== graph run"]
     lines.append(
         f"samples:       {s.samples} ({s.duration_s:.0f} s, {s.distance_km:.3f} km)"
-        + ("" if s.complete else "  INCOMPLETE: missing splits/battery/fuel")
+        + ("" if s.complete else "  INCOMPLETE: missing splits/gear/battery/fuel")
     )
     lines.append(
         f"terminal SoC:  {100 * s.terminal_soc:.3f} % (initial {100 * s.initial_soc:.2f} %, "
         f"{100 * (s.terminal_soc - s.initial_soc):+.3f} pp)"
     )
     lines.append(f"fuel:          {s.fuel_l_per_100km:.3f} L/100 km ({1000 * s.fuel_kg:.1f} g)")
-    lines.append(f"beta updates:  {s.beta_updates}")
+    lines.append(f"beta updates:  {s.beta_updates} (beta at each update sample)")
     for i, b in enumerate(s.beta):
         t = f"t = {s.update_time_s[i]:6.0f} s" if i < len(s.update_time_s) else "t = ?"
         lines.append(f"  {i}: {t}  beta = {b:.5f}")

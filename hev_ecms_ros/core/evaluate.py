@@ -200,7 +200,13 @@ def beta_hat_errors(
         unique = not all(
             abs(
                 simulate_fixed_beta(
-                    pt, shaft, e.soc, sol.beta * f, params.ecms.n_candidates, cycle.dt
+                    pt,
+                    shaft,
+                    e.soc,
+                    sol.beta * f,
+                    params.ecms.n_candidates,
+                    cycle.dt,
+                    cost=params.ecms.cost,
                 ).terminal_soc
                 - e.soc
             )
