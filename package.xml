@@ -23,6 +23,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- pip key (rosdistro rosdep/python.yaml); installs mcap as its dependency -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- hev-ecms sweep: the progress bar (Dask's distributed has no rosdep key: pip) -->
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- launch/hev_graph.launch.py -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

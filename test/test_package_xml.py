@@ -33,6 +33,12 @@ RUNTIME_KEYS = {
     "rosgraph_msgs": "rosgraph_msgs",
     "launch": "launch",
     "launch_ros": "launch_ros",
+    "tqdm": "python3-tqdm",  # the sweep's progress bar
+}
+# run-time modules without a rosdep key (pip: requirements.txt), with the reason
+RUNTIME_NO_ROSDEP_KEY = {
+    "distributed": "no rosdep key (rosdistro rosdep/python.yaml, read 2026-12); Dask, only "
+    "hev-ecms sweep imports it",
 }
 # module -> rosdep key, for what only the tests import
 TEST_KEYS = {
@@ -70,8 +76,9 @@ def _depends(kind: str) -> set[str]:
 
 def test_every_runtime_import_has_an_exec_depend() -> None:
     imported = _imports(REPO / "hev_ecms_ros", REPO / "launch")
-    unmapped = sorted(imported - set(RUNTIME_KEYS))
+    unmapped = sorted(imported - set(RUNTIME_KEYS) - set(RUNTIME_NO_ROSDEP_KEY))
     assert not unmapped, f"add the rosdep key of {unmapped} to RUNTIME_KEYS and package.xml"
+    imported -= set(RUNTIME_NO_ROSDEP_KEY)
     exec_deps = _depends("exec_depend")
     missing = sorted({RUNTIME_KEYS[m] for m in imported} - exec_deps)
     assert not missing, f"package.xml lacks <exec_depend> {missing}"
@@ -82,11 +89,12 @@ def test_every_runtime_import_has_an_exec_depend() -> None:
 
 def test_every_test_import_has_a_key_or_a_reason() -> None:
     imported = _imports(REPO / "test")
-    known = set(RUNTIME_KEYS) | set(TEST_KEYS) | set(NO_ROSDEP_KEY)
+    no_key = set(NO_ROSDEP_KEY) | set(RUNTIME_NO_ROSDEP_KEY)
+    known = set(RUNTIME_KEYS) | set(TEST_KEYS) | no_key
     unmapped = sorted(imported - known)
     assert not unmapped, f"add {unmapped} to TEST_KEYS (or NO_ROSDEP_KEY with the reason)"
     declared = _depends("exec_depend") | _depends("test_depend")
-    keys = {({**RUNTIME_KEYS, **TEST_KEYS})[m] for m in imported if m not in NO_ROSDEP_KEY}
+    keys = {({**RUNTIME_KEYS, **TEST_KEYS})[m] for m in imported if m not in no_key}
     missing = sorted(keys - declared)
     assert not missing, f"package.xml lacks <test_depend> {missing}"
 
