@@ -32,6 +32,9 @@
   <test_depend>python3-hypothesis</test_depend>
   <!-- pip key: the independent bag reader the tests compare with -->
   <test_depend>python3-rosbags-pip</test_depend>
+  <!-- the Foxglove bridge test's WebSocket client. The bridge itself imports the PyPI
+       foxglove-sdk, which has no rosdep key (pip, requirements.txt) -->
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -40,6 +40,7 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
+        + [f"foxglove_bridge = {PACKAGE}.nodes.foxglove_bridge:main"]
         + ["hev-ecms = hev_ecms_ros.cli:main"],
     },
 )

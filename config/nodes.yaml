@@ -48,3 +48,13 @@ recorder_node:
     storage_name: ""         # stem of the .mcap file; "" = directory name (ros2 bag record)
     topics: ""               # comma-separated topics to record; "" = every topic in topics.py
     flush_period_s: 0.5      # s, wall clock; a SIGKILL loses <= ~0.5 s (measured: docs/reliability.md)
+    sim_time_log: false      # true: log time = sim time of the message (launch --sim-time-log)
+
+foxglove_bridge:
+  ros__parameters:
+    host: "127.0.0.1"        # bind address of the WebSocket server (localhost only by default)
+    port: 8765               # Foxglove's default WebSocket port (launch --foxglove [PORT]); 0 = free
+    topics: ""               # comma-separated topics to serve; "" = every topic in topics.py
+    discover: true           # also serve other topics that appear in the graph (/rosout, ...)
+    sim_time_log: true       # log time = sim time, /clock broadcast as server time
+    wait_for_client: false   # subscribe to the graph only once a Foxglove client subscribed

@@ -38,6 +38,8 @@ from hev_ecms_ros.domain import DomainLease, lease_domain
 PACKAGE = "hev_ecms_ros"
 PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
 ALL_NODES = ("replay_node", *PROCESSING_NODES, "recorder_node")
+# The Foxglove WebSocket bridge (hev_ecms_ros.nodes.foxglove_bridge): only with foxglove_port.
+BRIDGE_NODE = "foxglove_bridge"
 # Subscriptions that must be matched before the replay starts (DESIGN.md data flow):
 # GNSS -> history + recorder; demand -> ecms + plant + recorder; fuel (the plant's float64 SoC)
 # -> ecms + recorder; battery -> recorder (the lock-step replay subscribes it when it starts).
@@ -72,7 +74,7 @@ def graph_env(
 def resolve_executable(node: str, env: Mapping[str, str] | None = None) -> list[str]:
     """The command that starts ``node`` (see module docstring for the order)."""
     e = dict(os.environ if env is None else env)
-    if node not in ALL_NODES:
+    if node not in (*ALL_NODES, BRIDGE_NODE):
         raise ValueError(f"unknown node {node!r}; nodes: {', '.join(ALL_NODES)}")
     ros2 = shutil.which("ros2", path=e.get("PATH"))
     if ros2:
@@ -113,10 +115,12 @@ class LaunchResult:
     log_dir: Path = Path()
     domain_id: int = 0
     wall_time_s: float = 0.0
+    nodes: tuple[str, ...] = ALL_NODES  # the nodes this launch started (``launch(nodes=...)``)
 
     @property
     def ok(self) -> bool:
-        return self.replay_returncode == 0 and all(c == 0 for c in self.returncodes.values())
+        replay_ok = self.replay_returncode == 0 or "replay_node" not in self.nodes
+        return replay_ok and all(c == 0 for c in self.returncodes.values())
 
 
 def start_process(
@@ -198,6 +202,9 @@ def launch(
     ready_timeout_s: float = 60.0,
     run_timeout_s: float | None = None,
     on_finished: Callable[[LaunchResult], None] | None = None,
+    foxglove_port: int | None = None,
+    foxglove_host: str = "127.0.0.1",
+    nodes: Sequence[str] | None = None,
 ) -> LaunchResult:
     """Run the graph once on a bag (or scenario N's bag on ``road``, flat or closed); return
     paths and exit codes.
@@ -228,6 +235,10 @@ def launch(
     recording = Path(record) if record is not None else _fresh_dir(Path("out/runs"), bag_path.name)
     if recording.exists():
         raise ValueError(f"launch: recording {recording} already exists")
+    selected = tuple(ALL_NODES if nodes is None else nodes)
+    bad = [n for n in selected if n not in ALL_NODES]
+    if bad or not selected:
+        raise ValueError(f"launch: unknown node(s) {bad}; nodes: {', '.join(ALL_NODES)}")
     extra = dict(node_args or {})
     common = ["--ros-args", "-p", f"horizon_s:={float(horizon_s)}"]
     if seed is not None:
@@ -235,19 +246,32 @@ def launch(
     procs: list[ManagedProcess] = []
     replay: ManagedProcess | None = None
     result = LaunchResult(bag_path, recording, None, log_dir=logs, domain_id=domain_id)
+    result.nodes = selected
+    if "recorder_node" not in selected:
+        result.recording = None
     try:
-        rec_argv = [*resolve_executable("recorder_node", genv), "--output", str(recording)]
-        procs.append(
-            start_process("recorder_node", [*rec_argv, *extra.get("recorder_node", [])], genv, logs)
-        )
-        for name in PROCESSING_NODES:
+        if "recorder_node" in selected:
+            rec_argv = [*resolve_executable("recorder_node", genv), "--output", str(recording)]
+            procs.append(
+                start_process(
+                    "recorder_node", [*rec_argv, *extra.get("recorder_node", [])], genv, logs
+                )
+            )
+        if foxglove_port is not None:
+            argv = [
+                *resolve_executable(BRIDGE_NODE, genv),
+                *("--host", str(foxglove_host), "--port", str(int(foxglove_port))),
+                *extra.get(BRIDGE_NODE, []),
+            ]
+            procs.append(start_process(BRIDGE_NODE, argv, genv, logs))
+        for name in (n for n in PROCESSING_NODES if n in selected):
             argv = [*resolve_executable(name, genv), *extra.get(name, []), *common]
             procs.append(start_process(name, argv, genv, logs))
         # The replay starts with the others (its start-up and discovery overlap theirs) and
         # plays only once the whole graph is subscribed: its own GNSS publishers matched by
         # history + recorder, and READY_SUBSCRIBERS graph-wide (+ its own battery subscription
         # (lock-step pacing, end-of-replay drain).
-        ready = dict(READY_SUBSCRIBERS)
+        ready = {t: n + (foxglove_port is not None) for t, n in READY_SUBSCRIBERS.items()}
         ready[topics.BATTERY.name] = ready.get(topics.BATTERY.name, 0) + 1  # the replay's own
         gnss = {topics.GNSS_FIX.name, topics.GNSS_VEL.name}
         replay_argv = [
@@ -265,14 +289,22 @@ def launch(
             *(["--lockstep"] if lockstep else ["--rate", str(float(rate))]),
             *extra.get("replay_node", []),
         ]
-        replay = start_process("replay_node", replay_argv, genv, logs)
+        if "replay_node" in selected:
+            replay = start_process("replay_node", replay_argv, genv, logs)
         deadline = None if run_timeout_s is None else time.monotonic() + run_timeout_s
         while True:
             try:
-                result.replay_returncode = replay.popen.wait(0.2)
-                break
+                if replay is None:  # the replay runs elsewhere: until SIGINT
+                    time.sleep(0.2)
+                else:
+                    result.replay_returncode = replay.popen.wait(0.2)
+                    break
             except subprocess.TimeoutExpired:
                 pass
+            except KeyboardInterrupt:
+                if replay is not None:
+                    raise
+                break
             dead = {p.name: p.popen.returncode for p in procs if not p.alive()}
             if dead:
                 raise RuntimeError(

@@ -34,11 +34,19 @@ RUNTIME_KEYS = {
     "launch": "launch",
     "launch_ros": "launch_ros",
 }
+# runtime modules without a rosdep key (pip: requirements.txt), with the reason
+RUNTIME_NO_ROSDEP_KEY = {
+    # rosdistro (rosdep/python.yaml, jazzy/distribution.yaml, read 2026-08) has no key for the
+    # PyPI foxglove-sdk, only the C++ ROS package foxglove_bridge; only the optional bridge
+    # node (nodes/foxglove_bridge.py) imports it
+    "foxglove": "no rosdep key; pip foxglove-sdk (the Foxglove bridge)",
+}
 # module -> rosdep key, for what only the tests import
 TEST_KEYS = {
     "pytest": "python3-pytest",
     "hypothesis": "python3-hypothesis",
     "rosbags": "python3-rosbags-pip",  # pip key
+    "websockets": "python3-websockets",  # the bridge test's WebSocket client
 }
 # test-only modules without a rosdep key (pip: requirements.txt, Makefile)
 NO_ROSDEP_KEY = {
@@ -70,23 +78,26 @@ def _depends(kind: str) -> set[str]:
 
 def test_every_runtime_import_has_an_exec_depend() -> None:
     imported = _imports(REPO / "hev_ecms_ros", REPO / "launch")
-    unmapped = sorted(imported - set(RUNTIME_KEYS))
+    unmapped = sorted(imported - set(RUNTIME_KEYS) - set(RUNTIME_NO_ROSDEP_KEY))
     assert not unmapped, f"add the rosdep key of {unmapped} to RUNTIME_KEYS and package.xml"
     exec_deps = _depends("exec_depend")
-    missing = sorted({RUNTIME_KEYS[m] for m in imported} - exec_deps)
+    missing = sorted({RUNTIME_KEYS[m] for m in imported if m in RUNTIME_KEYS} - exec_deps)
     assert not missing, f"package.xml lacks <exec_depend> {missing}"
     # and nothing stale: every exec_depend is imported (or listed as not imported)
-    stale = sorted(exec_deps - {RUNTIME_KEYS[m] for m in imported} - NOT_IMPORTED)
+    stale = sorted(
+        exec_deps - {RUNTIME_KEYS[m] for m in imported if m in RUNTIME_KEYS} - NOT_IMPORTED
+    )
     assert not stale, f"package.xml declares {stale}, which nothing imports"
 
 
 def test_every_test_import_has_a_key_or_a_reason() -> None:
     imported = _imports(REPO / "test")
-    known = set(RUNTIME_KEYS) | set(TEST_KEYS) | set(NO_ROSDEP_KEY)
+    known = set(RUNTIME_KEYS) | set(TEST_KEYS) | set(NO_ROSDEP_KEY) | set(RUNTIME_NO_ROSDEP_KEY)
     unmapped = sorted(imported - known)
     assert not unmapped, f"add {unmapped} to TEST_KEYS (or NO_ROSDEP_KEY with the reason)"
     declared = _depends("exec_depend") | _depends("test_depend")
-    keys = {({**RUNTIME_KEYS, **TEST_KEYS})[m] for m in imported if m not in NO_ROSDEP_KEY}
+    no_key = set(NO_ROSDEP_KEY) | set(RUNTIME_NO_ROSDEP_KEY)
+    keys = {({**RUNTIME_KEYS, **TEST_KEYS})[m] for m in imported if m not in no_key}
     missing = sorted(keys - declared)
     assert not missing, f"package.xml lacks <test_depend> {missing}"
 

@@ -1,7 +1,10 @@
 """`hev-ecms launch (--scenario N [--road flat|closed] | --bag PATH) --horizon 900
-[--lockstep | --rate R] [--record DIR] [--seed S]`: run the node graph as separate processes
-(hev_ecms_ros.launcher). ``--scenario N`` plays bags/scenario<N> (flat, the default) or
-bags/scenario<N>_closed (``--road closed``).
+[--lockstep | --rate R] [--record DIR [--sim-time-log]] [--seed S] [--foxglove [PORT]]
+[--nodes N,...]`: run the node graph as separate processes (hev_ecms_ros.launcher).
+``--foxglove`` also serves the graph to Foxglove (nodes/foxglove_bridge.py); ``--nodes`` starts
+only some nodes (the rest run on another host, README "The graph on two machines").
+``--scenario N`` plays bags/scenario<N> (flat, the default) or bags/scenario<N>_closed
+(``--road closed``).
 
 After the run it prints the paths and exit codes, then the summary of the recording
 (``hev_ecms_ros.recording.summarize_recording``) when one was written.
@@ -48,6 +51,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         log_dir=args.log_dir,
         run_timeout_s=args.timeout,
         on_finished=print_summary,
+        node_args={"recorder_node": ["--sim-time-log"]} if args.sim_time_log else None,
+        foxglove_port=args.foxglove,
+        foxglove_host=args.foxglove_host,
+        nodes=args.nodes.split(",") if args.nodes else None,
     )
     return 0 if result.ok else 1
 
@@ -65,7 +72,27 @@ def register(subparsers: Any) -> None:
     mode.add_argument("--lockstep", action="store_true", help="lock-step replay (default)")
     mode.add_argument("--rate", type=float, default=None, help="timed replay at R x real time")
     p.add_argument("--record", default=None, help="recording directory (must not exist)")
+    p.add_argument(
+        "--sim-time-log",
+        action="store_true",
+        help="recorder: log times = sim time (the driving timeline), not wall receive time",
+    )
     p.add_argument("--seed", type=int, default=None, help="predictor seed (-p seed:=S)")
     p.add_argument("--log-dir", default=None, help="per-node log files (default: a temp dir)")
     p.add_argument("--timeout", type=float, default=None, help="give up after S s of replay")
+    p.add_argument(
+        "--foxglove",
+        type=int,
+        nargs="?",
+        const=8765,
+        default=None,
+        metavar="PORT",
+        help="serve the graph to Foxglove on ws://HOST:PORT (default port 8765; off by default)",
+    )
+    p.add_argument("--foxglove-host", default="127.0.0.1", help="address the Foxglove bridge binds")
+    p.add_argument(
+        "--nodes",
+        default=None,
+        help="start only these comma-separated nodes (the others run on another host)",
+    )
     p.set_defaults(func=_cmd_launch)

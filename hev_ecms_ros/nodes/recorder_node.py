@@ -4,6 +4,10 @@ Subscribes (``raw=True``) to every topic in ``topics.ALL_TOPICS`` (or the comma-
 ``topics`` parameter) and writes each message as it arrives into ``output`` (metadata.yaml
 version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log time = receive time, publish
 time = the publisher's source time (both system clock, as ``ros2 bag record`` stores them).
+With ``sim_time_log`` (``--sim-time-log``) the log time is the sim time the message belongs to
+instead (hev_ecms_ros.nodes.sim_log_time), so a lock-step recording shows the driving timeline in
+Foxglove; publish time stays the source time. Messages that arrive before the first sim time
+(a node's diagnostics before /clock) are written at it; if none ever comes, at receipt.
 
 QoS. The graph's own topics are subscribed with their QoS from hev_ecms_ros.topics (reliable;
 transient-local when latched). The topics that publishers outside the graph may offer
@@ -46,6 +50,7 @@ from hev_ecms_ros.bag.writer import BagWriter
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import MessageInfoCallback
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
+from hev_ecms_ros.nodes.sim_log_time import SimLogTime
 
 NAME = "recorder_node"
 
@@ -73,6 +78,12 @@ PARAMS = (
         hi=3600.0,
         read_only=True,
     ),
+    ParamSpec(
+        "sim_time_log",
+        False,
+        "log time = sim time of the message (header stamp / time_s / newest seen), not receipt",
+        read_only=True,
+    ),
 )
 
 # Topics whose publishers may be best-effort (see the module docstring).
@@ -97,6 +108,10 @@ class RecorderNode(HevNode):
             raise InvalidParameter(f"output: {out} already exists")
         self.writer = BagWriter(out, storage_name=str(p["storage_name"]) or None)
         self.received: dict[str, int] = {t.name: 0 for t in self.selected}
+        # (topic, cdr, receive time, source time) of each message
+        self.sim_time: SimLogTime[tuple[str, bytes, int, int]] | None = (
+            SimLogTime() if bool(p["sim_time_log"]) else None
+        )
         # topic -> (subscription, reliability it was created with)
         self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
         for topic in self.selected:
@@ -171,7 +186,13 @@ class RecorderNode(HevNode):
                 self.writer.add_topic(name, topic.type, self.offered_qos(topic))
             recv = int(info.get("received_timestamp", 0)) or time.time_ns()
             sent = int(info.get("source_timestamp", 0)) or recv
-            self.writer.write(name, data, recv, sent)
+            if self.sim_time is None:
+                self.writer.write(name, data, recv, sent)
+            else:
+                for t, (n, d, _, s) in self.sim_time.timed(
+                    topic.type, data, (name, data, recv, sent)
+                ):
+                    self.writer.write(n, d, t, s)
             self.received[name] += 1
 
         return on_message
@@ -192,6 +213,9 @@ class RecorderNode(HevNode):
         if self.closed:
             return
         self.closed = True
+        if self.sim_time is not None:  # no sim time ever came: wall receive time (module doc)
+            for name, data, recv, sent in self.sim_time.pending:
+                self.writer.write(name, data, recv, sent)
         for topic in self.selected:
             if not self.writer.has_topic(topic.name):
                 self.writer.add_topic(topic.name, topic.type, self.offered_qos(topic))

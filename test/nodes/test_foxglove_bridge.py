@@ -1,0 +1,300 @@
+"""The Foxglove bridge serves a running graph, and the recorder logs in sim time (issue 12,
+"Live view").
+
+One lock-step launch (module fixture) of a short scenario-1 window with ``foxglove_port`` (a
+free port) and the recorder's ``--sim-time-log``; the bridge runs with ``--wait-for-client`` so
+the drive starts only once our client has subscribed. The client is a plain WebSocket client
+(the ``websockets`` package, not foxglove code) speaking the protocol as observed
+(subprotocol ``foxglove.sdk.v1``, JSON ops, binary data frames). What it received is compared
+with the recording, read with ``rosbags`` (a reader independent of ours), and decoded with a
+typestore built only from the schema text the bridge advertised.
+
+Isolation: the module's leased ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+(``ros_env``); the launcher stops every process it started.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("foxglove")
+websockets = pytest.importorskip("websockets")
+pytestmark = [pytest.mark.ros]
+
+N_SAMPLES = 150
+HORIZON_S = 60.0
+# The launcher's ready gate counts subscribers graph-wide, not node-to-node matches: a split
+# published before the plant matched the ecms node is lost (the start-up race of issue 11, on
+# branch graph-robust). Until that lands, give discovery a full announcement round (~3 s,
+# measured bimodal: at once or after ~3 s) before playing.
+SETTLE = ("--start-delay-s", "4.0")
+SUBPROTOCOL = "foxglove.sdk.v1"
+OP_MESSAGE_DATA = 0x01
+OP_TIME = 0x02
+# Topics the graph publishes reliably, one message per sample (compared one to one).
+RELIABLE_PER_SAMPLE = (
+    "/hev/demand",
+    "/hev/beta",
+    "/hev/torque_split",
+    "/hev/gear",
+    "/hev/battery",
+    "/hev/fuel",
+)
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+async def _client(url: str, done: threading.Event, timeout_s: float) -> dict[str, Any]:
+    """Connect (retrying until the bridge listens), subscribe every advertised channel, collect
+    every frame until the server closes or ``done`` is set and nothing arrives for 1 s."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None)
+            break
+        except (OSError, websockets.exceptions.InvalidHandshake):
+            if time.monotonic() > deadline or done.is_set():
+                raise
+            await asyncio.sleep(0.2)
+    out: dict[str, Any] = {"ops": [], "channels": {}, "data": [], "times": []}
+    out["subprotocol"] = ws.subprotocol
+    sub_of_channel: dict[int, int] = {}
+    async with ws:
+        while time.monotonic() < deadline:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), 1.0)
+            except TimeoutError:
+                if done.is_set():
+                    break
+                continue
+            except websockets.exceptions.ConnectionClosed:
+                break
+            if isinstance(frame, str):
+                msg = json.loads(frame)
+                out["ops"].append(msg["op"])
+                if msg["op"] == "serverInfo":
+                    out["server_info"] = msg
+                elif msg["op"] == "advertise":
+                    subs = []
+                    for ch in msg["channels"]:
+                        out["channels"][ch["id"]] = ch
+                        sub_id = 1000 + ch["id"]
+                        sub_of_channel[ch["id"]] = sub_id
+                        subs.append({"id": sub_id, "channelId": ch["id"]})
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                continue
+            if frame[0] == OP_MESSAGE_DATA:
+                sub_id, log_time = struct.unpack_from("<IQ", frame, 1)
+                out["data"].append((sub_id, log_time, bytes(frame[13:])))
+            elif frame[0] == OP_TIME:
+                out["times"].append(struct.unpack_from("<Q", frame, 1)[0])
+    out["topic_of_sub"] = {s: out["channels"][c]["topic"] for c, s in sub_of_channel.items()}
+    return out
+
+
+def _read_recording(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    from rosbags.rosbag2 import Reader
+
+    got: dict[str, list[tuple[int, bytes]]] = {}
+    with Reader(path) as reader:
+        for c, t, raw in reader.messages():
+            got.setdefault(c.topic, []).append((t, bytes(raw)))
+    return got
+
+
+@pytest.fixture(scope="module")
+def run(ros_env: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
+    from hev_ecms_ros.launcher import launch
+
+    tmp = tmp_path_factory.mktemp("foxglove")
+    bag = write_gnss_bag(bag_cycle("scenario1").window(0, N_SAMPLES), tmp / "short1")
+    port = free_port()
+    done = threading.Event()
+    box: dict[str, Any] = {}
+
+    def graph() -> None:
+        try:
+            box["result"] = launch(
+                bag=bag,
+                horizon_s=HORIZON_S,
+                lockstep=True,
+                record=tmp / "recording",
+                env=ros_env,
+                log_dir=tmp / "logs",
+                foxglove_port=port,
+                node_args={
+                    "foxglove_bridge": ["--wait-for-client"],
+                    "recorder_node": ["--sim-time-log"],
+                    "replay_node": [*SETTLE],
+                },
+                run_timeout_s=180.0,
+            )
+        except BaseException as exc:
+            box["error"] = exc
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=graph, daemon=True)
+    thread.start()
+    try:
+        client = asyncio.run(_client(f"ws://127.0.0.1:{port}", done, 240.0))
+    finally:
+        thread.join(300)
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp / "logs").glob("*")}
+    assert "error" not in box, f"launch raised {box.get('error')!r}; logs {logs}"
+    result = box["result"]
+    assert result.ok, f"graph run failed: {result.returncodes}; logs: {logs}"
+    assert "foxglove_bridge" in result.returncodes
+    return {
+        "client": client,
+        "recording": _read_recording(tmp / "recording"),
+        "logs": logs,
+        "port": port,
+    }
+
+
+def test_server_info_and_advertised_channels(run: dict[str, Any]) -> None:
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.bag.typesupport import message_definition
+
+    c = run["client"]
+    assert c["subprotocol"] == SUBPROTOCOL
+    assert c["ops"][0] == "serverInfo"
+    assert "time" in c["server_info"]["capabilities"]
+    by_topic = {ch["topic"]: ch for ch in c["channels"].values()}
+    assert set(t.name for t in topics.ALL_TOPICS) <= set(by_topic)
+    for t in topics.ALL_TOPICS:
+        ch = by_topic[t.name]
+        assert ch["encoding"] == "cdr"
+        assert ch["schemaEncoding"] == "ros2msg"
+        assert ch["schemaName"] == t.type
+        # the installed interface definition (what ros2 bag record stores as the schema)
+        assert ch["schema"] == message_definition(t.type)
+
+
+def _by_topic(client: dict[str, Any]) -> dict[str, list[tuple[int, bytes]]]:
+    got: dict[str, list[tuple[int, bytes]]] = {}
+    for sub_id, log_time, payload in client["data"]:
+        got.setdefault(client["topic_of_sub"][sub_id], []).append((log_time, payload))
+    return got
+
+
+def test_every_sample_arrives_byte_identical_to_the_recording(run: dict[str, Any]) -> None:
+    ws = _by_topic(run["client"])
+    rec = run["recording"]
+    for topic in RELIABLE_PER_SAMPLE:
+        assert len(rec[topic]) == N_SAMPLES, topic
+        assert [p for _, p in ws.get(topic, [])] == [p for _, p in rec[topic]], topic
+    # best-effort subscriptions (GNSS, /clock): what arrived is what was published, in order
+    for topic in ("/gnss/fix", "/gnss/vel", "/clock"):
+        recorded = [p for _, p in rec[topic]]
+        got = [p for _, p in ws.get(topic, [])]
+        assert len(got) >= N_SAMPLES // 2, topic
+        it = iter(recorded)
+        assert all(any(p == q for q in it) for p in got), f"{topic}: not a subsequence"
+    # the latched per-update topics arrive too
+    for topic in ("/hev/history", "/hev/predicted_cycle"):
+        assert [p for _, p in ws[topic]] == [p for _, p in rec[topic]], topic
+
+
+def test_messages_decode_with_the_advertised_schema(run: dict[str, Any]) -> None:
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    c = run["client"]
+    by_topic = {ch["topic"]: ch for ch in c["channels"].values()}
+    ws = _by_topic(c)
+    reference = get_typestore(Stores.ROS2_JAZZY)
+    checked = 0
+    for topic in ("/hev/battery", "/hev/torque_split", "/hev/fuel", "/hev/beta"):
+        ch = by_topic[topic]
+        store = get_typestore(Stores.EMPTY)
+        store.register(get_types_from_msg(ch["schema"], ch["schemaName"]))
+        recorded = [p for _, p in run["recording"][topic]]
+        for (_, payload), raw in list(zip(ws[topic], recorded, strict=False))[:: N_SAMPLES // 5]:
+            mine = store.deserialize_cdr(payload, ch["schemaName"])
+            ref = reference.deserialize_cdr(raw, ch["schemaName"])
+            if topic == "/hev/battery":
+                assert mine.percentage == ref.percentage and 0.0 < mine.percentage < 1.0
+                assert mine.header.stamp.sec == ref.header.stamp.sec
+            elif topic == "/hev/torque_split":
+                assert list(mine.name) == ["engine", "motor"]
+                assert list(mine.effort) == list(ref.effort)
+            elif topic == "/hev/fuel":
+                assert list(mine.data) == list(ref.data)
+                assert mine.layout.dim[0].label.startswith("time_s")
+            else:
+                assert mine.data == ref.data and mine.data > 0.0
+            checked += 1
+    assert checked >= 16
+
+
+def _stamp_ns(store: Any, topic: str, raw: bytes, type_name: str) -> int:
+    msg = store.deserialize_cdr(raw, type_name)
+    stamp = msg.clock if topic == "/clock" else msg.header.stamp
+    return int(stamp.sec) * 10**9 + int(stamp.nanosec)
+
+
+def test_recorder_sim_time_log_is_the_driving_timeline(run: dict[str, Any]) -> None:
+    """``--sim-time-log``: the recording's log times (read with rosbags) are the sample stamps,
+    not the wall times of a run that took seconds."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rec = run["recording"]
+    types = {
+        "/gnss/fix": "sensor_msgs/msg/NavSatFix",
+        "/gnss/vel": "geometry_msgs/msg/TwistStamped",
+        "/hev/torque_split": "sensor_msgs/msg/JointState",
+        "/hev/battery": "sensor_msgs/msg/BatteryState",
+        "/clock": "rosgraph_msgs/msg/Clock",
+    }
+    stamps = [_stamp_ns(store, "/gnss/fix", raw, types["/gnss/fix"]) for _, raw in rec["/gnss/fix"]]
+    assert len(stamps) == N_SAMPLES
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] == (N_SAMPLES - 1) * 10**9
+    for topic, type_name in types.items():
+        for log_time, raw in rec[topic]:
+            assert log_time == _stamp_ns(store, topic, raw, type_name), topic
+    for topic in ("/hev/demand", "/hev/fuel", "/hev/gear"):
+        for k, (log_time, raw) in enumerate(rec[topic]):
+            time_s = float(store.deserialize_cdr(raw, "std_msgs/msg/Float64MultiArray").data[0])
+            assert abs(log_time - time_s * 1e9) < 1e3, topic  # float64 s: ~0.2 us resolution
+            assert abs(log_time - stamps[k]) < 1_000, topic
+    # β has no time of its own: the newest sim time seen, i.e. its sample's (at most the next)
+    for k, (log_time, _) in enumerate(rec["/hev/beta"]):
+        assert stamps[k] - 1_000 <= log_time <= stamps[min(k + 1, N_SAMPLES - 1)], k
+    # every log time in the recording is on the drive's timeline (what came before the first
+    # sim time, e.g. a node's first diagnostics, is logged at it), not the wall time of the run
+    every = [t for msgs in rec.values() for t, _ in msgs]
+    assert stamps[0] - 1_000 <= min(every) and max(every) <= stamps[-1] + 1_000
+
+
+def test_bridge_logs_sim_time_and_broadcasts_clock(run: dict[str, Any]) -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    ws = _by_topic(run["client"])
+    for log_time, payload in ws["/hev/battery"]:
+        assert log_time == _stamp_ns(store, "/hev/battery", payload, "sensor_msgs/msg/BatteryState")
+    clocks = {_stamp_ns(store, "/clock", p, "rosgraph_msgs/msg/Clock") for _, p in ws["/clock"]}
+    times = run["client"]["times"]
+    assert times, "no time frames"
+    assert set(times) <= {
+        _stamp_ns(store, "/clock", p, "rosgraph_msgs/msg/Clock")
+        for _, p in run["recording"]["/clock"]
+    }
+    assert clocks & set(times)
