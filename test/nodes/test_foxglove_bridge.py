@@ -298,3 +298,33 @@ def test_bridge_logs_sim_time_and_broadcasts_clock(run: dict[str, Any]) -> None:
         for _, p in run["recording"]["/clock"]
     }
     assert clocks & set(times)
+
+
+def test_the_layout_plots_numbers_from_the_recording(run: dict[str, Any]) -> None:
+    """Every graph path of foxglove/hev_ecms.json, evaluated on every message of the
+    (sim-time) recording, is a finite number."""
+    import math
+
+    from rosbags.typesys import Stores, get_typestore
+
+    from hev_ecms_ros import topics
+
+    from ..test_foxglove_layout import SCRIPT_PREFIX, load_layout, plot_paths, split_path
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    evaluated = 0
+    for path in plot_paths(load_layout()):
+        topic, fields = split_path(path)
+        if topic.startswith(SCRIPT_PREFIX):
+            continue
+        msgs = run["recording"][topic]
+        assert msgs, topic
+        for _, raw in msgs:
+            value: Any = store.deserialize_cdr(raw, topics.BY_NAME[topic].type)
+            for name, index in fields:
+                value = getattr(value, name)
+                if index is not None:
+                    value = value[index]
+            assert math.isfinite(float(value)), path
+            evaluated += 1
+    assert evaluated == 6 * N_SAMPLES  # speed, SoC, β, engine and motor torque, fuel
