@@ -221,6 +221,12 @@ def launch(
         raise ValueError(f"launch: horizon must be > 0 s, got {horizon_s}")
     if not lockstep and not rate > 0:
         raise ValueError(f"launch: rate must be > 0, got {rate}")
+    selected = tuple(ALL_NODES if nodes is None else nodes)
+    bad = [n for n in selected if n not in ALL_NODES]
+    if bad or not selected:
+        raise ValueError(f"launch: unknown node(s) {bad}; nodes: {', '.join(ALL_NODES)}")
+    if record is not None and "recorder_node" not in selected:
+        raise ValueError("launch: a recording needs recorder_node among the nodes")
     bag_path = Path(bag) if bag is not None else default_bag(int(scenario or 0), road)
     if not bag_path.exists():
         raise FileNotFoundError(f"launch: bag not found: {bag_path}")
@@ -232,13 +238,13 @@ def launch(
     domain_id = int(genv["ROS_DOMAIN_ID"])
     logs = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="hev_launch_"))
     logs.mkdir(parents=True, exist_ok=True)
-    recording = Path(record) if record is not None else _fresh_dir(Path("out/runs"), bag_path.name)
-    if recording.exists():
+    recording: Path | None = None
+    if "recorder_node" in selected:
+        recording = (
+            Path(record) if record is not None else _fresh_dir(Path("out/runs"), bag_path.name)
+        )
+    if recording is not None and recording.exists():
         raise ValueError(f"launch: recording {recording} already exists")
-    selected = tuple(ALL_NODES if nodes is None else nodes)
-    bad = [n for n in selected if n not in ALL_NODES]
-    if bad or not selected:
-        raise ValueError(f"launch: unknown node(s) {bad}; nodes: {', '.join(ALL_NODES)}")
     extra = dict(node_args or {})
     common = ["--ros-args", "-p", f"horizon_s:={float(horizon_s)}"]
     if seed is not None:
@@ -247,10 +253,8 @@ def launch(
     replay: ManagedProcess | None = None
     result = LaunchResult(bag_path, recording, None, log_dir=logs, domain_id=domain_id)
     result.nodes = selected
-    if "recorder_node" not in selected:
-        result.recording = None
     try:
-        if "recorder_node" in selected:
+        if recording is not None:
             rec_argv = [*resolve_executable("recorder_node", genv), "--output", str(recording)]
             procs.append(
                 start_process(

@@ -229,3 +229,15 @@ def test_the_data_crossed_the_veth(two_hosts: dict[str, Any]) -> None:
     assert two_hosts["tx_bytes"] > 100 * N_SAMPLES
     host_a = two_hosts["logs"].get("host_a.log", "")
     assert "exit codes: predictor_node=0, ecms_node=0" in host_a
+
+
+def test_launch_checks_the_node_subset(bag: Path, tmp_path: Path) -> None:
+    """``--nodes``: unknown names and a recording without the recorder are refused before
+    anything starts."""
+    from hev_ecms_ros.launcher import launch
+
+    with pytest.raises(ValueError, match="unknown node"):
+        launch(bag=bag, nodes=["ecms_node", "bogus"], log_dir=tmp_path, record=tmp_path / "r")
+    with pytest.raises(ValueError, match="needs recorder_node"):
+        launch(bag=bag, nodes=["ecms_node"], log_dir=tmp_path, record=tmp_path / "r")
+    assert not (tmp_path / "r").exists()
