@@ -51,7 +51,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.typesupport import message_definition, normalize_type
-from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.params import (
+    InvalidParameter,
+    ParamSpec,
+    argv_overrides,
+    parse_graph_topics,
+)
 from hev_ecms_ros.nodes.pubsub import MessageInfoCallback
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
 from hev_ecms_ros.nodes.sim_log_time import SimLogTime
@@ -119,11 +124,7 @@ class FoxgloveBridge(HevNode):
     def __init__(self, argv: list[str]) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
         p = self.params
-        names = [t.strip() for t in str(p["topics"]).split(",") if t.strip()]
-        unknown = [n for n in names if n not in topics.BY_NAME]
-        if unknown:
-            raise InvalidParameter(f"topics: unknown topic(s) {', '.join(unknown)}")
-        self.selected = [topics.BY_NAME[n] for n in names] if names else list(topics.ALL_TOPICS)
+        self.selected: list[topics.Topic] = parse_graph_topics(str(p["topics"]))
         # (topic, cdr) of each message held back before the first sim time
         self.sim_time: SimLogTime[tuple[str, bytes]] | None = (
             SimLogTime() if bool(p["sim_time_log"]) else None

@@ -288,3 +288,15 @@ def parse_topic_counts(text: str, name: str = "ready_topics") -> list[tuple[str,
             raise InvalidParameter(f"{name}: expected '/topic:count', got {item!r}")
         out.append((topic, int(count)))
     return out
+
+
+def parse_graph_topics(text: str, name: str = "topics") -> list[Any]:
+    """``"/hev/beta,/hev/fuel"`` -> those ``topics.Topic``s; ``""`` -> every topic of
+    ``topics.ALL_TOPICS``. An unknown name raises :class:`InvalidParameter` naming ``name``."""
+    from hev_ecms_ros import topics
+
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [n for n in names if n not in topics.BY_NAME]
+    if unknown:
+        raise InvalidParameter(f"{name}: unknown topic(s) {', '.join(unknown)}")
+    return [topics.BY_NAME[n] for n in names] if names else list(topics.ALL_TOPICS)

@@ -47,7 +47,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
-from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.params import (
+    InvalidParameter,
+    ParamSpec,
+    argv_overrides,
+    parse_graph_topics,
+)
 from hev_ecms_ros.nodes.pubsub import MessageInfoCallback
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
 from hev_ecms_ros.nodes.sim_log_time import SimLogTime
@@ -98,11 +103,7 @@ class RecorderNode(HevNode):
     def __init__(self, argv: list[str]) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
         p = self.params
-        names = [t.strip() for t in str(p["topics"]).split(",") if t.strip()]
-        unknown = [n for n in names if n not in topics.BY_NAME]
-        if unknown:
-            raise InvalidParameter(f"topics: unknown topic(s) {', '.join(unknown)}")
-        self.selected = [topics.BY_NAME[n] for n in names] if names else list(topics.ALL_TOPICS)
+        self.selected: list[topics.Topic] = parse_graph_topics(str(p["topics"]))
         out = str(p["output"]) or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         if Path(out).exists():
             raise InvalidParameter(f"output: {out} already exists")
