@@ -39,8 +39,9 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={
-        "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
-        + [f"foxglove_bridge = {PACKAGE}.nodes.foxglove_bridge:main"]
+        # through nodes/entry.py: signals are set up before the node module's heavy imports
+        "console_scripts": [f"{n} = {PACKAGE}.nodes.entry:{n}" for n in NODES]
+        + [f"foxglove_bridge = {PACKAGE}.nodes.entry:foxglove_bridge"]
         + ["hev-ecms = hev_ecms_ros.cli:main"],
     },
 )

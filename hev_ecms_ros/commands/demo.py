@@ -29,7 +29,8 @@ def run_demo(
     env: dict[str, str] | None = None,
     road: str = "flat",
 ) -> tuple[Any, Any, Any]:
-    """Launch, record and summarise; returns (LaunchResult, GraphRun, Summary)."""
+    """Launch, record and summarise; returns (LaunchResult, GraphRun, Summary), the last two
+    None when the run failed."""
     from hev_ecms_ros import recording as rec
     from hev_ecms_ros.launcher import launch
 
@@ -49,8 +50,8 @@ def run_demo(
         log_dir=out_dir / "logs",
         node_args={"replay_node": ["--lockstep-timeout-s", str(LOCKSTEP_TIMEOUT_S)]},
     )
-    if not recording.exists():
-        raise RuntimeError(f"demo: no recording was written; node logs in {out_dir / 'logs'}")
+    if not result.ok or not (recording / "metadata.yaml").exists():
+        return result, None, None
     run = rec.read_recording(recording, name=Path(result.bag).name)
     summ = rec.summary(run)
     rec.write_results(run, summ, out_dir)
@@ -93,6 +94,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         raise ValueError("--road selects the scenario's bag; a --bag carries its own road")
     road = args.road or "flat"
     result, _run, summ = run_demo(args.scenario, args.horizon, args.out, args.bag, road=road)
+    if summ is None:
+        from hev_ecms_ros.commands.launch import print_summary
+
+        print_summary(result)
+        return 1
     where = f"bag {args.bag}" if args.bag else f"scenario {args.scenario} ({road} road)"
     title = f"{where}, H = {args.horizon:g} s, lock-step node graph"
     print(format_summary(summ, title))

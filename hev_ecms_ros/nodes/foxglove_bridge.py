@@ -24,9 +24,15 @@ subscribed its channel; for latched topics the bridge keeps the newest message a
 again when a client subscribes (the sdk drops what was logged before the subscription; a
 client subscribed earlier receives that copy too).
 
-``wait_for_client``: subscribe to the graph only once a Foxglove client subscribed a channel.
-``hev-ecms launch --foxglove`` counts the bridge among the subscribers the lock-step replay
-waits for, so the drive then starts when the viewer is connected.
+Names: the graph's topics are subscribed by their relative name (``topics.Topic.relative``), so
+the bridge follows the namespace and remaps like the other nodes; each channel carries the
+resolved name (``/car1/hev/beta`` in namespace ``/car1``), as the recorder records it.
+
+Start-up handshake (hev_ecms_ros.graph): ``hev-ecms launch --foxglove`` counts the bridge as a
+consumer of every topic, so each publisher waits for the bridge's subscription, and the bridge
+reports ready once its subscriptions matched their publishers (``wait_writers``); the replay
+plays only then. ``wait_for_client``: subscribe to the graph only once a Foxglove client
+subscribed a channel; the drive then starts when the viewer is connected.
 
 Binds 127.0.0.1 unless ``host`` says otherwise; port 0 picks a free port. The node logs the
 address it serves on (``foxglove bridge: serving ... on ws://HOST:PORT``).
@@ -125,6 +131,10 @@ class FoxgloveBridge(HevNode):
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
         p = self.params
         self.selected: list[topics.Topic] = parse_graph_topics(str(p["topics"]))
+        # topics.py name -> the resolved name (the channel's topic)
+        self.resolved = {t.name: self.resolve_topic_name(t.relative) for t in self.selected}
+        self.graph_channels = set(self.resolved.values())
+        self.clock_name = self.resolve_topic_name(topics.CLOCK.relative)
         # (topic, cdr) of each message held back before the first sim time
         self.sim_time: SimLogTime[tuple[str, bytes]] | None = (
             SimLogTime() if bool(p["sim_time_log"]) else None
@@ -133,14 +143,14 @@ class FoxgloveBridge(HevNode):
         self.channels: dict[str, Any] = {}
         self.types: dict[str, str] = {}
         self.forwarded: dict[str, int] = {}
-        self.latched: set[str] = {t.name for t in self.selected if t.latched}
+        self.latched: set[str] = {self.resolved[t.name] for t in self.selected if t.latched}
         self.newest: dict[str, tuple[bytes, int]] = {}  # latched topic -> (cdr, log time)
         self.lock = threading.Lock()
         self.subs: dict[str, Any] = {}
         self.skipped: set[str] = set()
         self.client_seen = threading.Event()
         for topic in self.selected:
-            self._add_channel(topic.name, topic.type)
+            self._add_channel(self.resolved[topic.name], topic.type)
         listener = _Listener(self)
         host, port = str(p["host"]), int(p["port"])
         try:
@@ -178,14 +188,17 @@ class FoxgloveBridge(HevNode):
         self.types[name] = type_name
         self.forwarded[name] = 0
 
-    def _subscribe(self, name: str, qos: QoSProfile) -> None:
-        self.subs[name] = self.create_subscription(
+    def _subscribe(self, name: str, qos: QoSProfile, subscribe_as: str | None = None) -> Any:
+        """Subscribe channel ``name`` (by ``subscribe_as``, a graph topic's relative name)."""
+        sub = self.create_subscription(
             topics.msg_class(self.types[name]),
-            name,
+            subscribe_as or name,
             MessageInfoCallback(self._callback(name)),
             qos,
             raw=True,
         )
+        self.subs[name] = sub
+        return sub
 
     def _subscribe_graph(self) -> None:
         for topic in self.selected:
@@ -193,7 +206,8 @@ class FoxgloveBridge(HevNode):
                 qos = best_effort_qos(topic.depth)
             else:
                 qos = topics.qos_profile(topic)
-            self._subscribe(topic.name, qos)
+            sub = self._subscribe(self.resolved[topic.name], qos, topic.relative)
+            self.endpoints["sub"][topic.relative] = sub  # the start-up handshake's wait_writers
         self.get_logger().info(f"subscribed {len(self.subs)} graph topics")
 
     def _discover(self) -> None:
@@ -229,8 +243,8 @@ class FoxgloveBridge(HevNode):
 
     def _callback(self, name: str) -> Any:
         type_name = self.types[name]
-        graph = name in topics.BY_NAME  # a discovered topic's stamps may be wall time (/rosout)
-        is_clock = name == topics.CLOCK.name
+        graph = name in self.graph_channels  # a discovered topic's stamps may be wall (/rosout)
+        is_clock = name == self.clock_name
 
         def on_message(data: bytes, info: Any) -> None:
             if self.sim_time is None:

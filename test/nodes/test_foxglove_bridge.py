@@ -33,11 +33,6 @@ pytestmark = [pytest.mark.ros]
 
 N_SAMPLES = 150
 HORIZON_S = 60.0
-# The launcher's ready gate counts subscribers graph-wide, not node-to-node matches: a split
-# published before the plant matched the ecms node is lost (the start-up race of issue 11, on
-# branch graph-robust). Until that lands, give discovery a full announcement round (~3 s,
-# measured bimodal: at once or after ~3 s) before playing.
-SETTLE = ("--start-delay-s", "4.0")
 SUBPROTOCOL = "foxglove.sdk.v1"
 OP_MESSAGE_DATA = 0x01
 OP_TIME = 0x02
@@ -137,11 +132,8 @@ def run(ros_env: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> di
                 env=ros_env,
                 log_dir=tmp / "logs",
                 foxglove_port=port,
-                node_args={
-                    "foxglove_bridge": ["--wait-for-client"],
-                    "recorder_node": ["--sim-time-log"],
-                    "replay_node": [*SETTLE],
-                },
+                sim_time_log=True,
+                node_args={"foxglove_bridge": ["--wait-for-client"]},
                 run_timeout_s=180.0,
             )
         except BaseException as exc:

@@ -29,9 +29,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 N_SAMPLES = 120
 HORIZON_S = 60.0
-# The launcher's ready gate counts subscribers graph-wide, not node-to-node matches (issue 11,
-# branch graph-robust): give discovery a full announcement round (~3 s) before playing.
-SETTLE = ["--start-delay-s", "4.0"]
 HOST_A_NODES = "predictor_node,ecms_node"
 HOST_B_NODES = ("history_node", "plant_node", "replay_node", "recorder_node")
 COMPARED = ("/hev/beta", "/hev/torque_split", "/hev/gear", "/hev/battery", "/hev/fuel")
@@ -128,7 +125,6 @@ def single_host(ros_env: dict[str, str], bag: Path, tmp_path_factory: pytest.Tem
         record=tmp / "rec",
         env=ros_env,
         log_dir=tmp / "logs",
-        node_args={"replay_node": SETTLE},
         run_timeout_s=180.0,
     )
     assert result.ok, f"single-host run failed: {result.returncodes} (logs {tmp / 'logs'})"
@@ -181,13 +177,14 @@ def two_hosts(
         env_a,
         tmp / "host_a.log",
     )
-    # host B: the rest, with the start-up settle (not a CLI option)
+    # host B: the rest (the handshake covers host A's nodes: the replay plays once they and
+    # every endpoint across the veth matched)
     script = (
         "import sys\n"
         "from hev_ecms_ros.launcher import launch\n"
         f"r = launch(bag={str(bag)!r}, horizon_s={HORIZON_S}, record={str(tmp / 'rec')!r},"
         f" log_dir={str(tmp / 'logs_b')!r}, nodes={HOST_B_NODES!r},"
-        f" node_args={{'replay_node': {SETTLE!r}}}, run_timeout_s=180.0)\n"
+        " run_timeout_s=180.0)\n"
         "print('returncodes', r.returncodes, flush=True)\n"
         "sys.exit(0 if r.ok else 1)\n"
     )

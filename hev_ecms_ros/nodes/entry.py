@@ -1,0 +1,108 @@
+"""The node executables' entry points (``setup.py`` console scripts, ``ros2 run``, and
+``python -m hev_ecms_ros.nodes.entry <node>``): signal set-up before any heavy import.
+
+A process started in the background by a non-interactive shell (``cmd &``, and every child it
+spawns) inherits SIGINT as *ignored*. Python then installs no SIGINT handler, and a SIGINT that
+arrives while the node still imports numpy/scipy/rclpy is discarded by the kernel: the node
+later spins forever (measured: 7 hangs in 60 such launches). So the very first thing here, before
+the node module is imported, is to give SIGINT Python's handler back, and a stop during the
+imports (KeyboardInterrupt, or SIGTERM) ends the process with exit code 0 and no traceback.
+
+SIGUSR1 dumps every thread's stack to stderr (the node's log): the launcher asks for it before
+it escalates to SIGKILL. After the node's main returns, stdio is flushed and the process ends
+with ``os._exit``: interpreter finalisation (which stalled for seconds in one measured run) is
+not waited for.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import importlib
+import os
+import signal
+import sys
+from collections.abc import Callable
+from typing import Any
+
+
+class _Stop(BaseException):
+    """Raised by the start-up SIGTERM handler (the node has not installed its own yet)."""
+
+
+_stop_requested = {"flag": False}
+
+
+def _on_int(signum: int, frame: Any) -> None:
+    _stop_requested["flag"] = True
+    raise KeyboardInterrupt
+
+
+def _on_term(signum: int, frame: Any) -> None:
+    _stop_requested["flag"] = True
+    raise _Stop()
+
+
+def prepare_signals() -> None:
+    """SIGINT -> KeyboardInterrupt (also when inherited as ignored), SIGTERM -> a clean stop,
+    SIGUSR1 -> stack dump. The node's runtime replaces the first two by rclpy's handlers."""
+    signal.signal(signal.SIGINT, _on_int)
+    signal.signal(signal.SIGTERM, _on_term)
+    if hasattr(signal, "SIGUSR1"):
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
+def run(node: str, argv: list[str] | None = None) -> int:
+    """Import ``hev_ecms_ros.nodes.<node>`` and run its ``main``; a stop while importing or
+    starting is exit code 0 (an interrupted C-extension import surfaces as an ImportError, so
+    any error after a stop request counts as the stop)."""
+    prepare_signals()  # first: nothing imported by this module so far is heavy
+    try:
+        from hev_ecms_ros.graph import BRIDGE, PROCESSING_NODES, RECORDER, REPLAY
+
+        nodes = (REPLAY, *PROCESSING_NODES, RECORDER, BRIDGE)
+        if node not in nodes:
+            print(f"unknown node {node!r}; nodes: {', '.join(nodes)}", file=sys.stderr)
+            return 2
+        module = importlib.import_module(f"hev_ecms_ros.nodes.{node}")
+    except BaseException:
+        if _stop_requested["flag"]:
+            return 0
+        raise
+    main: Callable[[list[str] | None], int] = module.main
+    try:
+        return int(main(argv))
+    except (KeyboardInterrupt, _Stop):
+        return 0
+
+
+def _exit(code: int) -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def _console(node: str) -> Callable[[], None]:
+    def entry() -> None:
+        _exit(run(node))
+
+    entry.__name__ = node
+    return entry
+
+
+replay_node = _console("replay_node")
+history_node = _console("history_node")
+predictor_node = _console("predictor_node")
+ecms_node = _console("ecms_node")
+plant_node = _console("plant_node")
+recorder_node = _console("recorder_node")
+foxglove_bridge = _console("foxglove_bridge")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        print("usage: python -m hev_ecms_ros.nodes.entry NODE [args]")
+        _exit(2)
+    _exit(run(sys.argv[1], sys.argv[2:]))
