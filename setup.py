@@ -41,6 +41,7 @@ setup(
     entry_points={
         # through nodes/entry.py: signals are set up before the node module's heavy imports
         "console_scripts": [f"{n} = {PACKAGE}.nodes.entry:{n}" for n in NODES]
+        + [f"foxglove_bridge = {PACKAGE}.nodes.entry:foxglove_bridge"]
         + ["hev-ecms = hev_ecms_ros.cli:main"],
     },
 )

@@ -10,6 +10,11 @@ publishers has matched as many subscriptions as the launcher started consumers o
 (``wait_readers``) and each of its subscriptions has matched the topic's publisher
 (``wait_writers``), then reports ``ready: true`` on /diagnostics; the replay waits for its own
 endpoints and for every started node's ready report (:func:`node_parameters`).
+
+The Foxglove bridge (``hev-ecms launch --foxglove``), when started, is a consumer of every topic
+like the recorder: each publisher also waits for its subscription, and it reports ready once it
+matched every publisher. "Started" means started for the whole graph, on whichever host
+(``launch --nodes`` starts part of it here, the rest elsewhere).
 """
 
 from __future__ import annotations
@@ -19,6 +24,9 @@ from hev_ecms_ros import topics
 REPLAY = "replay_node"
 RECORDER = "recorder_node"
 PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
+BRIDGE = "foxglove_bridge"  # hev_ecms_ros.nodes.foxglove_bridge: only with launch --foxglove
+# Nodes that subscribe every topic that has a producer (and /clock).
+OBSERVERS = (RECORDER, BRIDGE)
 
 # topic (relative name) -> the node that publishes it
 PRODUCER: dict[str, str] = {
@@ -55,25 +63,27 @@ def _counts(pairs: dict[str, int]) -> str:
 
 
 def wait_readers(node: str, started: tuple[str, ...], recorder: bool) -> dict[str, int]:
-    """For each topic ``node`` publishes: the consumers started (+ the recorder)."""
+    """For each topic ``node`` publishes: the consumers started (+ the recorder, + the Foxglove
+    bridge when it is among ``started``)."""
     out: dict[str, int] = {}
+    observers = int(recorder) + int(BRIDGE in started)
     for topic, producer in PRODUCER.items():
         if producer != node or topic == topics.CLOCK.relative:
             continue
-        n = sum(1 for c in CONSUMERS.get(topic, ()) if c in started) + int(recorder)
+        n = sum(1 for c in CONSUMERS.get(topic, ()) if c in started) + observers
         if n:
             out[topic] = n
     return out
 
 
 def wait_writers(node: str, started: tuple[str, ...]) -> dict[str, int]:
-    """For each topic ``node`` subscribes: its publisher, if started. The recorder subscribes
-    every topic that has a producer (and /clock)."""
+    """For each topic ``node`` subscribes: its publisher, if started. The recorder and the
+    Foxglove bridge subscribe every topic that has a producer (and /clock)."""
     out: dict[str, int] = {}
     for topic, producer in PRODUCER.items():
         if producer not in started:
             continue
-        if node == RECORDER or node in CONSUMERS.get(topic, ()):
+        if node in OBSERVERS or node in CONSUMERS.get(topic, ()):
             out[topic] = 1
     return out
 
@@ -82,7 +92,8 @@ def node_parameters(
     started: tuple[str, ...] = (REPLAY, *PROCESSING_NODES, RECORDER),
 ) -> dict[str, dict[str, str]]:
     """ROS parameters of the handshake per node: ``wait_readers``, ``wait_writers`` (every
-    node) and the replay's ``ready_nodes`` (the other nodes started)."""
+    node) and the replay's ``ready_nodes`` (the other nodes started; with :data:`BRIDGE`
+    among them, the bridge too)."""
     recorder = RECORDER in started
     out: dict[str, dict[str, str]] = {}
     for node in started:

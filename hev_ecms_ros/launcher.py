@@ -28,6 +28,13 @@ that exits before it ends the run at once (its last error lines and log are repo
 nodes, recorder last so that it drains everything): SIGINT, after ``sigint_timeout_s`` a stack
 dump (SIGUSR1) and SIGTERM, after ``term_timeout_s`` SIGKILL; which node needed which is
 reported. :attr:`LaunchResult.ok` is true only when every process exited 0 and nothing failed.
+
+``foxglove_port`` also starts the Foxglove bridge (hev_ecms_ros.nodes.foxglove_bridge), a
+consumer of every topic in the handshake (each node waits for it to match), stopped with the
+recorder. ``nodes`` starts only some nodes of the graph (the others run on another host, README
+"The graph on two machines"); the handshake still covers the whole graph, wherever each node
+runs, and the domain is then not required to be free (the rest of the graph is on it). A
+launch without the replay runs until SIGINT (or ``run_timeout_s``).
 """
 
 from __future__ import annotations
@@ -58,6 +65,8 @@ from hev_ecms_ros.domain import (
 PACKAGE = "hev_ecms_ros"
 PROCESSING_NODES = graph.PROCESSING_NODES
 ALL_NODES = (graph.REPLAY, *PROCESSING_NODES, graph.RECORDER)
+# The Foxglove WebSocket bridge (hev_ecms_ros.nodes.foxglove_bridge): only with foxglove_port.
+BRIDGE_NODE = graph.BRIDGE
 # Wall time the graph must stay ready before the replay plays (discovery settles).
 READY_SETTLE_S = 0.5
 # With a shared domain (a namespace on a domain that has participants), the replay watches the
@@ -90,7 +99,7 @@ def graph_env(
 def resolve_executable(node: str, env: Mapping[str, str] | None = None) -> list[str]:
     """The command that starts ``node`` (see module docstring for the order)."""
     e = dict(os.environ if env is None else env)
-    if node not in ALL_NODES:
+    if node not in (*ALL_NODES, BRIDGE_NODE):
         raise ValueError(f"unknown node {node!r}; nodes: {', '.join(ALL_NODES)}")
     ros2 = shutil.which("ros2", path=e.get("PATH"))
     if ros2:
@@ -139,14 +148,12 @@ class LaunchResult:
         None  # time.time() at the detection (to compare across processes)
     )
     escalations: dict[str, str] = field(default_factory=dict)  # node -> SIGTERM / SIGKILL
+    nodes: tuple[str, ...] = ALL_NODES  # the graph's nodes this launch started (``nodes=``)
 
     @property
     def ok(self) -> bool:
-        return (
-            self.failure is None
-            and self.replay_returncode == 0
-            and all(c == 0 for c in self.returncodes.values())
-        )
+        replay_ok = self.replay_returncode == 0 or graph.REPLAY not in self.nodes
+        return self.failure is None and replay_ok and all(c == 0 for c in self.returncodes.values())
 
     def log(self, node: str) -> Path:
         return self.log_dir / f"{node}.log"
@@ -314,6 +321,10 @@ def launch(
     run_timeout_s: float | None = None,
     sigint_timeout_s: float = 5.0,
     on_finished: Callable[[LaunchResult], None] | None = None,
+    sim_time_log: bool = False,
+    foxglove_port: int | None = None,
+    foxglove_host: str = "127.0.0.1",
+    nodes: Sequence[str] | None = None,
 ) -> LaunchResult:
     """Run the graph once on a bag (or scenario N's bag on ``road``, flat or closed); return
     paths, exit codes and what failed. ValueError (bad arguments, bag or config) and
@@ -324,7 +335,9 @@ def launch(
     ["--ros-args", "-p", "gamma:=2.0"]}``); ``ros_args`` (ROS arguments: ``-r from:=to``,
     ``-p name:=value``) and ``params_file`` go to every node. ``namespace``: every node in
     that namespace (topics relative to it, /clock remapped into it). ``on_finished(result)``
-    runs after every process stopped (the summary printing hook).
+    runs after every process stopped (the summary printing hook). ``sim_time_log``: the
+    recorder logs sim time. ``foxglove_port`` / ``foxglove_host``: also start the Foxglove bridge
+    there. ``nodes``: start only these nodes of the graph (module docstring).
     """
     t0 = time.monotonic()
     restore_sigint()
@@ -346,14 +359,28 @@ def launch(
         ns = "/" + namespace.strip("/")
     if params_file is not None and not Path(params_file).is_file():
         raise FileNotFoundError(f"launch: params file not found: {params_file}")
+    selected = tuple(ALL_NODES if nodes is None else nodes)
+    bad = [n for n in selected if n not in ALL_NODES]
+    if bad or not selected:
+        raise ValueError(f"launch: unknown node(s) {bad}; nodes: {', '.join(ALL_NODES)}")
+    selected = tuple(n for n in ALL_NODES if n in selected)  # graph order, no duplicates
+    if record is not None and graph.RECORDER not in selected:
+        raise ValueError("launch: a recording needs recorder_node among the nodes")
+    if foxglove_port is not None and not 0 <= int(foxglove_port) <= 65535:
+        raise ValueError(f"launch: --foxglove port must be in 0..65535, got {foxglove_port}")
+    partial = selected != ALL_NODES
     bag_path = Path(bag) if bag is not None else default_bag(int(scenario or 0), road)
     if not bag_path.exists():
         raise FileNotFoundError(f"launch: bag not found: {bag_path}")
     genv = graph_env(env)
     genv.setdefault("PYTHONFAULTHANDLER", "1")
     dt = _with_config_env(genv, lambda: check_inputs(bag_path, float(horizon_s)))
-    recording = Path(record) if record is not None else _fresh_dir(Path("out/runs"), bag_path.name)
-    if recording.exists():
+    recording: Path | None = None
+    if graph.RECORDER in selected:
+        recording = (
+            Path(record) if record is not None else _fresh_dir(Path("out/runs"), bag_path.name)
+        )
+    if recording is not None and recording.exists():
         raise ValueError(f"launch: recording {recording} already exists")
     lease: DomainLease | None = None
     settle = 0.0
@@ -364,7 +391,7 @@ def launch(
             raise ValueError(f"ROS_DOMAIN_ID={genv['ROS_DOMAIN_ID']!r} is not an integer") from None
         if ns:
             settle = SHARED_DOMAIN_SETTLE_S if participants_on_domain(domain_id) else 0.0
-        else:
+        elif not partial:  # part of a graph: the rest of it may be on the domain already
             check_domain_free(domain_id)  # DomainInUse: another graph is there
         if 1 <= domain_id <= 100:
             lease = try_lease(domain_id)  # registers our use; held by a caller is fine
@@ -389,28 +416,35 @@ def launch(
         graph_settle_s=settle,
         ready_timeout_s=ready_timeout_s,
         env=genv,
+        sim_time_log=sim_time_log,
+        foxglove_port=foxglove_port,
+        foxglove_host=foxglove_host,
     )
     result = LaunchResult(
         bag_path, recording, None, log_dir=logs, domain_id=domain_id, namespace=ns
     )
+    result.nodes = selected
+    bridge = (BRIDGE_NODE,) if foxglove_port is not None else ()
     procs: dict[str, ManagedProcess] = {}
     try:
-        for name in (graph.RECORDER, *PROCESSING_NODES, graph.REPLAY):
-            procs[name] = start_process(name, commands[name], genv, logs)
+        for name in (graph.RECORDER, *bridge, *PROCESSING_NODES, graph.REPLAY):
+            if name in selected or name in bridge:
+                procs[name] = start_process(name, commands[name], genv, logs)
         _watch(procs, result, t0, run_timeout_s)
     except KeyboardInterrupt:
-        result.failure = "interrupted (SIGINT): the run was stopped"
-        result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
+        if graph.REPLAY in procs:  # without the replay here, SIGINT is how the run ends
+            result.failure = "interrupted (SIGINT): the run was stopped"
+            result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
     finally:
         order = [
             [procs[graph.REPLAY]] if graph.REPLAY in procs else [],
             [procs[n] for n in PROCESSING_NODES if n in procs],
-            [procs[graph.RECORDER]] if graph.RECORDER in procs else [],
+            [procs[n] for n in (graph.RECORDER, BRIDGE_NODE) if n in procs],
         ]
         codes: dict[str, int | None] = {}
         for group in order:
             codes.update(stop_processes(group, sigint_timeout_s, 5.0, result.escalations))
-        result.returncodes = {n: codes[n] for n in ALL_NODES if n in codes}
+        result.returncodes = {n: codes[n] for n in (*ALL_NODES, BRIDGE_NODE) if n in codes}
         result.replay_returncode = codes.get(graph.REPLAY)
         result.wall_time_s = time.monotonic() - t0
         if lease is not None:
@@ -424,7 +458,7 @@ def launch(
 def node_commands(
     *,
     bag: Path,
-    recording: Path,
+    recording: Path | None,
     horizon_s: float,
     lockstep: bool = True,
     rate: float = 1.0,
@@ -437,13 +471,20 @@ def node_commands(
     graph_settle_s: float = 0.0,
     ready_timeout_s: float = 60.0,
     env: Mapping[str, str] | None = None,
+    sim_time_log: bool = False,
+    foxglove_port: int | None = None,
+    foxglove_host: str = "127.0.0.1",
 ) -> dict[str, list[str]]:
     """The command line of every node of a launch (``namespace`` "" or "/ns"): the node's
     options, then ``--ros-args`` with the common parameters, the start-up handshake of
     :func:`hev_ecms_ros.graph.node_parameters`, the namespace remaps, the params file and the
-    user's ROS arguments."""
+    user's ROS arguments. With ``foxglove_port``, the Foxglove bridge's too (a consumer of
+    every topic in the handshake). ``recording`` None: no recorder command (it runs on another
+    host; the handshake still counts it). The handshake is the whole graph's, whichever of
+    these commands a launch starts (``launch(nodes=...)``)."""
     extra = dict(node_args or {})
-    handshake = graph.node_parameters()
+    bridge = (BRIDGE_NODE,) if foxglove_port is not None else ()
+    handshake = graph.node_parameters((*ALL_NODES, *bridge))
     common = ["-p", f"horizon_s:={float(horizon_s)}"]
     if seed is not None:
         common += ["-p", f"seed:={int(seed)}"]
@@ -451,8 +492,16 @@ def node_commands(
         common += ["-r", f"__ns:={namespace}", "-r", f"/clock:={namespace}/clock"]
     if params_file is not None:
         common += ["--params-file", str(params_file)]
-    plain: dict[str, list[str]] = {n: [] for n in ALL_NODES}
-    plain[graph.RECORDER] = ["--output", str(recording)]
+    plain: dict[str, list[str]] = {n: [] for n in (*ALL_NODES, *bridge)}
+    if recording is None:
+        del plain[graph.RECORDER]
+    else:
+        plain[graph.RECORDER] = [
+            *("--output", str(recording)),
+            *(["--sim-time-log"] if sim_time_log else []),
+        ]
+    if foxglove_port is not None:
+        plain[BRIDGE_NODE] = ["--host", str(foxglove_host), "--port", str(int(foxglove_port))]
     plain[graph.REPLAY] = [
         "--bag",
         str(bag),
@@ -467,7 +516,7 @@ def node_commands(
         *(["--lockstep"] if lockstep else ["--rate", str(float(rate))]),
     ]
     out = {}
-    for name in ALL_NODES:
+    for name in plain:
         ros = ["--ros-args", *common, *_ros_params(handshake[name]), *ros_args]
         out[name] = [*resolve_executable(name, env), *plain[name], *extra.get(name, []), *ros]
     return out
@@ -494,16 +543,21 @@ def _watch(
     t0: float,
     run_timeout_s: float | None,
 ) -> None:
-    """Until the replay exits: a node that exits before it, or the run timeout, is a failure."""
-    replay = procs[graph.REPLAY]
+    """Until the replay exits: a node that exits before it, or the run timeout, is a failure.
+    Without the replay among ``procs`` (it runs on another host): until SIGINT (the caller's
+    KeyboardInterrupt), a node that exits (a failure) or the run timeout (the end of the run)."""
+    replay = procs.get(graph.REPLAY)
     deadline = None if run_timeout_s is None else t0 + run_timeout_s
     while True:
-        try:
-            if replay.popen.wait(0.1) != 0:
-                result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
-            return
-        except subprocess.TimeoutExpired:
-            pass
+        if replay is None:
+            time.sleep(0.1)
+        else:
+            try:
+                if replay.popen.wait(0.1) != 0:
+                    result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
+                return
+            except subprocess.TimeoutExpired:
+                pass
         for name, p in procs.items():
             if name != graph.REPLAY and not p.alive():
                 code = p.popen.returncode
@@ -514,11 +568,14 @@ def _watch(
                     if code < 0
                     else "exited"
                 )
-                result.failure = f"{name} {what} (exit code {code}) before the replay finished"
+                when = "before the replay finished" if replay is not None else "during the run"
+                result.failure = f"{name} {what} (exit code {code}) {when}"
                 result.failed_node = name
                 result.detect_s, result.detect_epoch_s = time.monotonic() - t0, time.time()
                 return
         if deadline is not None and time.monotonic() > deadline:
+            if replay is None:
+                return  # the run here lasts run_timeout_s
             result.failure = (
                 f"timeout: the run was stopped after {run_timeout_s:g} s (--timeout) before the "
                 "replay finished; the recording is incomplete"

@@ -287,3 +287,50 @@ def test_launch_refuses_a_zero_rate_and_bad_namespace() -> None:
         launcher.launch(bag="x", lockstep=False, rate=0.0)
     with pytest.raises(ValueError, match="not a ROS namespace"):
         launcher.launch(bag="x", namespace="car 1")
+
+
+def test_the_foxglove_bridge_is_a_consumer_of_every_topic_in_the_handshake(
+    tmp_path: Path,
+) -> None:
+    """``foxglove_port``: the bridge gets a command (through the entry points, with its port and
+    the handshake), every publisher waits for one more subscription, the bridge waits for every
+    publisher the recorder waits for, and the replay for the bridge's ready report."""
+    plain = launcher.node_commands(bag=Path("b"), recording=tmp_path / "rec", horizon_s=60.0)
+    fox = launcher.node_commands(
+        bag=Path("b"),
+        recording=tmp_path / "rec",
+        horizon_s=60.0,
+        foxglove_port=8799,
+        foxglove_host="0.0.0.0",
+    )
+    assert set(fox) == {*launcher.ALL_NODES, "foxglove_bridge"}
+    bridge = fox["foxglove_bridge"]
+    assert bridge[bridge.index("--port") + 1] == "8799"
+    assert bridge[bridge.index("--host") + 1] == "0.0.0.0"
+    # hand count: demand -> ecms, plant, recorder, bridge; history -> predictor, recorder, bridge
+    assert _ros_params(fox["history_node"])["wait_readers"] == "hev/demand:4,hev/history:3"
+    for name in launcher.ALL_NODES:
+        before = dict(
+            item.split(":")
+            for item in _ros_params(plain[name]).get("wait_readers", "").split(",")
+            if item
+        )
+        after = dict(
+            item.split(":")
+            for item in _ros_params(fox[name]).get("wait_readers", "").split(",")
+            if item
+        )
+        assert set(after) == set(before), name
+        assert all(int(after[t]) == int(before[t]) + 1 for t in before), name
+    assert _ros_params(bridge)["wait_writers"] == _ros_params(fox["recorder_node"])["wait_writers"]
+    assert _ros_params(fox["replay_node"])["ready_nodes"].split(",")[-1] == "foxglove_bridge"
+
+
+def test_a_node_subset_keeps_the_whole_graphs_handshake(tmp_path: Path) -> None:
+    """Without a recording here (the recorder runs on another host) there is no recorder
+    command, and the other nodes still wait for it: the handshake is the whole graph's."""
+    full = launcher.node_commands(bag=Path("b"), recording=tmp_path / "rec", horizon_s=60.0)
+    part = launcher.node_commands(bag=Path("b"), recording=None, horizon_s=60.0)
+    assert "recorder_node" not in part
+    for name in part:
+        assert _ros_params(part[name]) == _ros_params(full[name]), name

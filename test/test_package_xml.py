@@ -40,12 +40,17 @@ RUNTIME_KEYS = {
 RUNTIME_NO_ROSDEP_KEY = {
     "distributed": "no rosdep key (rosdistro rosdep/python.yaml, read 2026-12); Dask, only "
     "hev-ecms sweep imports it",
+    # rosdistro (rosdep/python.yaml, jazzy/distribution.yaml, read 2026-08) has no key for the
+    # PyPI foxglove-sdk, only the C++ ROS package foxglove_bridge; only the optional bridge
+    # node (nodes/foxglove_bridge.py) imports it
+    "foxglove": "no rosdep key; pip foxglove-sdk (the Foxglove bridge)",
 }
 # module -> rosdep key, for what only the tests import
 TEST_KEYS = {
     "pytest": "python3-pytest",
     "hypothesis": "python3-hypothesis",
     "rosbags": "python3-rosbags-pip",  # pip key
+    "websockets": "python3-websockets",  # the bridge test's WebSocket client
 }
 # test-only modules without a rosdep key (pip: requirements.txt, Makefile)
 NO_ROSDEP_KEY = {
@@ -81,10 +86,12 @@ def test_every_runtime_import_has_an_exec_depend() -> None:
     assert not unmapped, f"add the rosdep key of {unmapped} to RUNTIME_KEYS and package.xml"
     imported -= set(RUNTIME_NO_ROSDEP_KEY)
     exec_deps = _depends("exec_depend")
-    missing = sorted({RUNTIME_KEYS[m] for m in imported} - exec_deps)
+    missing = sorted({RUNTIME_KEYS[m] for m in imported if m in RUNTIME_KEYS} - exec_deps)
     assert not missing, f"package.xml lacks <exec_depend> {missing}"
     # and nothing stale: every exec_depend is imported (or listed as not imported)
-    stale = sorted(exec_deps - {RUNTIME_KEYS[m] for m in imported} - NOT_IMPORTED)
+    stale = sorted(
+        exec_deps - {RUNTIME_KEYS[m] for m in imported if m in RUNTIME_KEYS} - NOT_IMPORTED
+    )
     assert not stale, f"package.xml declares {stale}, which nothing imports"
 
 

@@ -1,8 +1,11 @@
 """`hev-ecms launch (--scenario N [--road flat|closed] | --bag PATH) --horizon 900
-[--lockstep | --rate R] [--record DIR] [--seed S] [--namespace NS] [--params-file FILE]
-[--timeout S] [--ros-args ARGS...]`: run the node graph as separate processes
-(hev_ecms_ros.launcher). ``--scenario N`` plays bags/scenario<N> (flat, the default) or
-bags/scenario<N>_closed (``--road closed``).
+[--lockstep | --rate R] [--record DIR [--sim-time-log]] [--seed S] [--namespace NS]
+[--params-file FILE] [--timeout S] [--foxglove [PORT]] [--foxglove-host HOST] [--nodes N,...]
+[--ros-args ARGS...]`: run the node graph as separate processes (hev_ecms_ros.launcher).
+``--scenario N`` plays bags/scenario<N> (flat, the default) or bags/scenario<N>_closed
+(``--road closed``). ``--foxglove`` also serves the graph to Foxglove
+(nodes/foxglove_bridge.py); ``--nodes`` starts only some nodes (the rest run on another host,
+README "The graph on two machines"; without the replay the launch runs until SIGINT).
 
 After the run it prints the paths and exit codes, then the summary of the recording
 (``hev_ecms_ros.recording.summarize_recording``) when one was written. Exit code 0 only when
@@ -91,13 +94,17 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             ros_args=args.ros_args or [],
             run_timeout_s=args.timeout,
             on_finished=finished,
+            sim_time_log=args.sim_time_log,
+            foxglove_port=args.foxglove,
+            foxglove_host=args.foxglove_host,
+            nodes=[n.strip() for n in args.nodes.split(",")] if args.nodes else None,
         )
     except DomainInUse as exc:
         print(f"hev-ecms launch: refused: {exc}")
         return EXIT_REFUSED
     if not result.ok:
         return EXIT_FAILED
-    if not complete["ok"]:
+    if result.recording is not None and not complete["ok"]:
         print("FAILED:     the recording is incomplete (see the summary above)")
         return EXIT_FAILED
     return EXIT_OK
@@ -116,6 +123,11 @@ def register(subparsers: Any) -> None:
     mode.add_argument("--lockstep", action="store_true", help="lock-step replay (default)")
     mode.add_argument("--rate", type=float, default=None, help="timed replay at R x real time")
     p.add_argument("--record", default=None, help="recording directory (must not exist)")
+    p.add_argument(
+        "--sim-time-log",
+        action="store_true",
+        help="recorder: log times = sim time (the driving timeline), not wall receive time",
+    )
     p.add_argument("--seed", type=int, default=None, help="predictor seed (-p seed:=S)")
     p.add_argument("--log-dir", default=None, help="per-node log files (default: a temp dir)")
     p.add_argument("--timeout", type=float, default=None, help="give up after S s (exit 1)")
@@ -125,6 +137,21 @@ def register(subparsers: Any) -> None:
         help="run every node in this namespace (one vehicle per namespace; /clock follows)",
     )
     p.add_argument("--params-file", default=None, help="ROS params file passed to every node")
+    p.add_argument(
+        "--foxglove",
+        type=int,
+        nargs="?",
+        const=8765,
+        default=None,
+        metavar="PORT",
+        help="serve the graph to Foxglove on ws://HOST:PORT (default port 8765; off by default)",
+    )
+    p.add_argument("--foxglove-host", default="127.0.0.1", help="address the Foxglove bridge binds")
+    p.add_argument(
+        "--nodes",
+        default=None,
+        help="start only these comma-separated nodes (the others run on another host)",
+    )
     p.add_argument(
         "--ros-args",
         nargs=argparse.REMAINDER,

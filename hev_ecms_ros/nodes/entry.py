@@ -57,9 +57,9 @@ def run(node: str, argv: list[str] | None = None) -> int:
     any error after a stop request counts as the stop)."""
     prepare_signals()  # first: nothing imported by this module so far is heavy
     try:
-        from hev_ecms_ros.graph import PROCESSING_NODES, RECORDER, REPLAY
+        from hev_ecms_ros.graph import BRIDGE, PROCESSING_NODES, RECORDER, REPLAY
 
-        nodes = (REPLAY, *PROCESSING_NODES, RECORDER)
+        nodes = (REPLAY, *PROCESSING_NODES, RECORDER, BRIDGE)
         if node not in nodes:
             print(f"unknown node {node!r}; nodes: {', '.join(nodes)}", file=sys.stderr)
             return 2
@@ -98,6 +98,7 @@ predictor_node = _console("predictor_node")
 ecms_node = _console("ecms_node")
 plant_node = _console("plant_node")
 recorder_node = _console("recorder_node")
+foxglove_bridge = _console("foxglove_bridge")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,10 @@ Subscribes (``raw=True``) to every topic in ``topics.ALL_TOPICS`` (or the comma-
 stores it; metadata.yaml version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log
 time = receive time, publish time = the publisher's source time (both system clock, as
 ``ros2 bag record`` stores them).
+With ``sim_time_log`` (``--sim-time-log``) the log time is the sim time the message belongs to
+instead (hev_ecms_ros.nodes.sim_log_time), so a lock-step recording shows the driving timeline in
+Foxglove; publish time stays the source time. Messages that arrive before the first sim time
+(a node's diagnostics before /clock) are written at it; if none ever comes, at receipt.
 
 QoS. The graph's own topics are subscribed with their QoS from hev_ecms_ros.topics (reliable;
 transient-local when latched). The topics that publishers outside the graph may offer
@@ -45,9 +49,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
-from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.params import (
+    InvalidParameter,
+    ParamSpec,
+    argv_overrides,
+    parse_graph_topics,
+)
 from hev_ecms_ros.nodes.pubsub import create_subscription
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
+from hev_ecms_ros.nodes.sim_log_time import SimLogTime
 
 NAME = "recorder_node"
 
@@ -75,6 +85,12 @@ PARAMS = (
         hi=3600.0,
         read_only=True,
     ),
+    ParamSpec(
+        "sim_time_log",
+        False,
+        "log time = sim time of the message (header stamp / time_s / newest seen), not receipt",
+        read_only=True,
+    ),
 )
 
 # Topics whose publishers may be best-effort (see the module docstring).
@@ -89,11 +105,7 @@ class RecorderNode(HevNode):
     def __init__(self, argv: list[str], **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params
-        names = [t.strip() for t in str(p["topics"]).split(",") if t.strip()]
-        unknown = [n for n in names if n not in topics.BY_NAME]
-        if unknown:
-            raise InvalidParameter(f"topics: unknown topic(s) {', '.join(unknown)}")
-        self.selected = [topics.BY_NAME[n] for n in names] if names else list(topics.ALL_TOPICS)
+        self.selected: list[topics.Topic] = parse_graph_topics(str(p["topics"]))
         out = str(p["output"]) or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         if Path(out).exists():
             raise InvalidParameter(f"output: {out} already exists")
@@ -101,6 +113,10 @@ class RecorderNode(HevNode):
         # topics.py name -> the resolved name (what is recorded)
         self.resolved = {t.name: self.resolve_topic_name(t.relative) for t in self.selected}
         self.received: dict[str, int] = {self.resolved[t.name]: 0 for t in self.selected}
+        # (resolved topic, cdr, receive time, source time) of each message
+        self.sim_time: SimLogTime[tuple[str, bytes, int, int]] | None = (
+            SimLogTime() if bool(p["sim_time_log"]) else None
+        )
         # topic -> (subscription, reliability it was created with)
         self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
         for topic in self.selected:
@@ -170,7 +186,13 @@ class RecorderNode(HevNode):
                 self.writer.add_topic(name, topic.type, self.offered_qos(topic))
             recv = int(info.get("received_timestamp", 0)) or time.time_ns()
             sent = int(info.get("source_timestamp", 0)) or recv
-            self.writer.write(name, data, recv, sent)
+            if self.sim_time is None:
+                self.writer.write(name, data, recv, sent)
+            else:
+                for t, (n, d, _, s) in self.sim_time.timed(
+                    topic.type, data, (name, data, recv, sent)
+                ):
+                    self.writer.write(n, d, t, s)
             self.received[name] += 1
 
         return on_message
@@ -191,6 +213,9 @@ class RecorderNode(HevNode):
         if self.closed:
             return
         self.closed = True
+        if self.sim_time is not None:  # no sim time ever came: wall receive time (module doc)
+            for name, data, recv, sent in self.sim_time.pending:
+                self.writer.write(name, data, recv, sent)
         for topic in self.selected:
             name = self.resolved[topic.name]
             if not self.writer.has_topic(name):
