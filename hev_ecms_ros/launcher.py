@@ -69,6 +69,10 @@ ALL_NODES = (graph.REPLAY, *PROCESSING_NODES, graph.RECORDER)
 BRIDGE_NODE = graph.BRIDGE
 # Wall time the graph must stay ready before the replay plays (discovery settles).
 READY_SETTLE_S = 0.5
+# Wall time a node gets to exit after SIGINT before SIGTERM: a node's own bounded clean-up
+# (nodes/runtime.py: executor shutdown 0.5 s + destroy_node 2 s) plus its reaction to the signal,
+# which took over 5 s on a starved 2-core machine (a fresh clone's CI run, cold caches).
+SIGINT_TIMEOUT_S = 10.0
 # With a shared domain (a namespace on a domain that has participants), the replay watches the
 # node list this long before it plays: DDS discovery shows an existing node within ~3.1 s.
 SHARED_DOMAIN_SETTLE_S = 3.5
@@ -189,7 +193,7 @@ def start_process(
 
 def stop_processes(
     procs: Sequence[ManagedProcess],
-    sigint_timeout_s: float = 5.0,
+    sigint_timeout_s: float = SIGINT_TIMEOUT_S,
     term_timeout_s: float = 5.0,
     escalations: dict[str, str] | None = None,
 ) -> dict[str, int | None]:
@@ -319,7 +323,7 @@ def launch(
     ros_args: Sequence[str] = (),
     ready_timeout_s: float = 60.0,
     run_timeout_s: float | None = None,
-    sigint_timeout_s: float = 5.0,
+    sigint_timeout_s: float = SIGINT_TIMEOUT_S,
     on_finished: Callable[[LaunchResult], None] | None = None,
     sim_time_log: bool = False,
     foxglove_port: int | None = None,

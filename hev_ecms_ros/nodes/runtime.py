@@ -370,6 +370,13 @@ def run_node(
                 executor.shutdown(timeout_sec=0.5)
             if node is None or _destroy_bounded(node, DESTROY_TIMEOUT_S):
                 try_shutdown()
+            else:
+                # rclpy's destroy hangs: so would the interpreter's exit (its context
+                # finalisers), until the traceback timer ends the process with exit code 1;
+                # leave now with the run's own code (the node's resources go with the process)
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(code)
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         finally:
