@@ -183,10 +183,31 @@ class Powertrain:
         tr, eng = self.params.transmission, self.params.engine
         ratios = np.asarray(tr.ratios, dtype=np.float64)
         n_gears = ratios.size
+        soc_min = float(self.params.battery.soc_min)
+        # First a sufficient test on the scheduled gear alone: where the engine's full-load
+        # torque covers the demand and the motor's share at soc_min is >= 0, the all-gears check
+        # below finds that gear capable (capability = engine + motor share >= the engine's), so
+        # the gear stays. The motor share is >= 0 exactly when its bisection keeps the first
+        # midpoint, torque 0 (P_em(0) <= the limit), and does not end at -inf (P_em(-lim) <= the
+        # limit). Where the test holds everywhere (the common case) the bisections over every
+        # gear are not needed; the result is the same either way.
+        sched_ratio = ratios[np.clip(gear - 1, 0, n_gears - 1)]
+        w_s = wheel_speed * sched_ratio
+        ts_s = trn.input_torque(tr, wheel_torque, sched_ratio)
+        eng_s = self.engine.max_torque(np.maximum(w_s, eng.min_speed))
+        _, p_em_max = self._motor_electric_power_range(np.asarray(soc_min, dtype=np.float64))
+        lim_s = np.where(w_s > 0.0, mot.torque_limit(self.params.motor, w_s), 0.0)
+        share_ok = (w_s <= 0.0) | (
+            (self.motor.electric_power(w_s, np.zeros_like(w_s)) <= p_em_max)
+            & (self.motor.electric_power(w_s, -lim_s) <= p_em_max)
+        )
+        surely_ok = (w_s <= eng.max_speed) & (ts_s <= eng_s) & share_ok
+        if not np.any((gear > 0) & ~surely_ok):
+            return np.asarray(gear, dtype=np.int64)
         w_all = wheel_speed[..., None] * ratios  # (..., G)
         ts_all = trn.input_torque(tr, wheel_torque[..., None], ratios)
         # motor share limited by its envelope and by the battery at the bottom of its window
-        _, motor_max = self.motor_torque_limits(w_all, self.params.battery.soc_min)
+        motor_max = self._motor_max_torque(w_all, soc_min)
         capability = self.engine.max_torque(np.maximum(w_all, eng.min_speed)) + motor_max
         numbers = np.arange(1, n_gears + 1)
         allowed = (w_all <= eng.max_speed) & (numbers <= gear[..., None])
@@ -223,6 +244,14 @@ class Powertrain:
         t_min = np.where(w > 0.0, np.maximum(-lim, t_lo), 0.0)
         t_max = np.where(w > 0.0, np.minimum(lim, t_hi), 0.0)
         return np.asarray(t_min, dtype=np.float64), np.asarray(t_max, dtype=np.float64)
+
+    def _motor_max_torque(self, w: FloatArray, soc: float) -> FloatArray:
+        """t_max of :meth:`motor_torque_limits` alone (the same arithmetic, without t_min's
+        bisection)."""
+        lim = np.where(w > 0.0, mot.torque_limit(self.params.motor, w), 0.0)
+        _, p_em_max = self._motor_electric_power_range(np.asarray(soc, dtype=np.float64))
+        t_hi = self._motor_torque_for_power(w, lim, p_em_max)
+        return np.asarray(np.where(w > 0.0, np.minimum(lim, t_hi), 0.0), dtype=np.float64)
 
     def _motor_electric_power_range(self, soc: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Motor electric power range (W) the battery allows at SoC (current and power limits)."""
