@@ -5,7 +5,9 @@
 # Every parameter is read-only: a node reads it when it starts, so a runtime set_parameters is
 # refused instead of accepted and ignored. Every node also declares wait_readers/wait_writers,
 # the start-up handshake the launcher sets (hev_ecms_ros/graph.py).
-# use_sim_time is forced on by HevNode unless given on the command line.
+# use_sim_time: on in the nodes whose class sets HevNode.USES_SIM_TIME (predictor, recorder,
+# Foxglove bridge), off in the others (their logic keys on message stamps), unless given on
+# the command line.
 # Use scalars and non-empty lists only: rcl reads an empty list [] as "not set".
 
 replay_node:

@@ -52,7 +52,9 @@ def _graph(context):  # type: ignore[no-untyped-def]
     remap = [("/clock", f"/{ns}/clock")] if ns else []
     started = (REPLAY, *PROCESSING_NODES, *((RECORDER,) if value["record"] else ()))
     handshake = node_parameters(started)
-    common = {"use_sim_time": True, "horizon_s": float(value["horizon_s"])}
+    # use_sim_time: each node's own default (HevNode.USES_SIM_TIME; the nodes that key on
+    # message stamps do not subscribe /clock)
+    common = {"horizon_s": float(value["horizon_s"])}
 
     def node(name, extra):  # type: ignore[no-untyped-def]
         p = {k: v for k, v in handshake[name].items() if v}

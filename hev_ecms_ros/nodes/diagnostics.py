@@ -57,10 +57,21 @@ class Diagnostics:
         self.message = message
 
     def reject(self, reason: str) -> None:
-        """Count a rejected input, log it (at most once a second), and set WARN with the reason."""
+        """Count a rejected input, log it (at most once a second), and set WARN with the reason.
+
+        The throttle is kept here (a monotonic time per kind, as :meth:`note`): rclpy's own
+        ``throttle_duration_sec`` inspects the caller's frame on every call, throttled or not
+        (measured ~470 us per call)."""
         self.count("rejected_inputs")
-        self.status(self.WARN, f"rejected input: {reason}")
-        self.node.get_logger().warning(f"rejected input: {reason}", throttle_duration_sec=1.0)
+        message = f"rejected input: {reason}"
+        self.status(self.WARN, message)
+        self._log_throttled("rejected_inputs", message)
+
+    def _log_throttled(self, kind: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._logged.get(kind, -1e9) >= 1.0:
+            self._logged[kind] = now
+            self.node.get_logger().warning(message)
 
     def note(self, kind: str, reason: str, amount: float = 1.0) -> None:
         """Count a repaired input under ``kind`` (``amount`` seconds also under ``kind_s`` when
@@ -69,10 +80,7 @@ class Diagnostics:
         if amount != 1.0:
             self.count(f"{kind}_s", round(amount))
         self.status(self.WARN, f"repaired input: {reason}")
-        now = time.monotonic()
-        if now - self._logged.get(kind, -1e9) >= 1.0:
-            self._logged[kind] = now
-            self.node.get_logger().warning(f"repaired input ({kind}): {reason}")
+        self._log_throttled(kind, f"repaired input ({kind}): {reason}")
 
     def fallback(self, reason: str) -> None:
         self.count("fallbacks")
@@ -114,7 +122,10 @@ class Diagnostics:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
         arr = DiagnosticArray()
-        arr.header.stamp = self.node.get_clock().now().to_msg()
+        # the node's sim time (HevNode.sim_now_ns: its clock, or its newest sample stamp)
+        sim_now = getattr(self.node, "sim_now_ns", None)
+        ns = int(sim_now()) if sim_now is not None else self.node.get_clock().now().nanoseconds
+        arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         st = DiagnosticStatus()
         st.level = bytes([self.level])
         st.name = self.name

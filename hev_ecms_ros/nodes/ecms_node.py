@@ -87,12 +87,14 @@ class EcmsNode(HevNode):
         self.replies = ReplyCache()
         self.last_demand_ns: int | None = None
         self.pub_beta = self.publisher(topics.BETA)
+        self._beta_msg = topics.msg_class(topics.BETA.type)  # looked up once, not per sample
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
         self.pub_gear = self.publisher(topics.GEAR)
         self.subscription(topics.DEMAND, self.on_demand)
         self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
         self.subscription(topics.FUEL, self.on_plant_state)
-        self.diag.set("beta", self.onboard.ems.beta)
+        self.last_beta = self.onboard.ems.beta
+        self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
 
     def on_demand(self, msg: Any) -> None:
@@ -100,6 +102,7 @@ class EcmsNode(HevNode):
         if demand is None:
             return
         ns, t, v, a, th, quality = demand
+        self.saw_stamp(ns)
         if self.replies.replay(ns):
             self.diag.count("duplicates")
             return
@@ -128,9 +131,9 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
-                beta = topics.msg_class(topics.BETA.type)(data=e.beta)
+                beta = self._beta_msg(data=e.beta)
                 self.pub_beta.publish(beta)
-                self.diag.set("beta", e.beta)
+                self.last_beta = e.beta
                 gear = pack_gear(e.split)
                 self.pub_gear.publish(gear)
                 msg = pack_torque_split(e.split)
@@ -144,6 +147,10 @@ class EcmsNode(HevNode):
                 self.report_update(e)
             else:
                 self.report(e)
+
+    def _diag_values(self) -> None:
+        # formatted when /diagnostics is published, not per sample
+        self.diag.set("beta", self.last_beta)
 
     def report_update(self, e: BetaUpdated) -> None:
         up = e.result

@@ -127,6 +127,9 @@ class _Listener(ServerListener):
 
 
 class FoxgloveBridge(HevNode):
+    # it subscribes /clock anyway (the server time); its /diagnostics carry the sim clock
+    USES_SIM_TIME = True
+
     def __init__(self, argv: list[str]) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME))
         p = self.params

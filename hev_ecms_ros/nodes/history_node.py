@@ -96,11 +96,13 @@ class HistoryNode(HevNode):
 
     def on_fix(self, msg: Any) -> None:
         ns, altitude, status = unpack_fix(msg)
+        self.saw_stamp(ns)
         if not self.duplicate(ns):
             self.emit(ns, self.onboard.add_fix(ns, altitude, status, *unpack_fix_position(msg)))
 
     def on_vel(self, msg: Any) -> None:
         ns, velocity = unpack_velocity(msg)
+        self.saw_stamp(ns)
         if not self.duplicate(ns):
             self.emit(ns, self.onboard.add_velocity(ns, velocity))
 

@@ -74,6 +74,7 @@ class PlantNode(HevNode):
         if demand is None:
             return
         ns, t, v, a, th, quality = demand
+        self.saw_stamp(ns)
         if self.duplicate(ns):
             return
         if quality & Quality.SKIPPED:

@@ -27,6 +27,10 @@ PARAMS = (ParamSpec("horizon_s", 900.0, "prediction horizon H in s", lo=1.0, hi=
 
 
 class PredictorNode(HevNode):
+    # Its only input, the history window, is on the drive-time axis (no sample stamp), so the
+    # sim time of its /diagnostics comes from /clock (one message per sample; cheap here).
+    USES_SIM_TIME = True
+
     def __init__(self, argv: list[str], **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         horizon = float(self.params["horizon_s"])

@@ -102,6 +102,9 @@ DRAIN_MAX_S = 2.0
 
 
 class RecorderNode(HevNode):
+    # it records /clock anyway; its /diagnostics are stamped with the sim clock
+    USES_SIM_TIME = True
+
     def __init__(self, argv: list[str], **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params

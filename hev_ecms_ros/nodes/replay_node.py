@@ -294,6 +294,7 @@ class ReplayNode(HevNode):
 
     def _publish_sample(self, sample: Sample) -> None:
         self.clock_pub.publish(pack_clock(sample.stamp_ns))
+        self.saw_stamp(sample.stamp_ns)
         for topic, data, _ in sample.messages:
             self.pubs[topic].publish(data)
             self.published[topic] += 1
@@ -345,6 +346,7 @@ class ReplayNode(HevNode):
         sim = self.sim_start + round((now - self.wall_start) * rate * 1e9)
         if now >= self.next_clock:
             self.clock_pub.publish(pack_clock(sim))
+            self.saw_stamp(sim)
             self.next_clock += 1.0 / float(self.params["clock_hz"])
         while self.next_index < len(self.timeline) and self.timeline[self.next_index][0] <= sim:
             _, _, topic, data = self.timeline[self.next_index]

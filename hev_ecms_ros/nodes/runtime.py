@@ -95,11 +95,19 @@ def step_from_config(build: Callable[[], T]) -> T:
 
 
 class HevNode(Node):
-    """rclpy Node with sim time on, parameters declared from specs (defaults from nodes.yaml,
-    overrides from argv/--ros-args), a Diagnostics helper (``self.diag``) and topic helpers.
+    """rclpy Node with parameters declared from specs (defaults from nodes.yaml, overrides from
+    argv/--ros-args), a Diagnostics helper (``self.diag``) and topic helpers.
 
     ``self.params`` holds the effective parameter values (a dict).
+
+    Sim time: a node whose class sets ``USES_SIM_TIME`` turns ``use_sim_time`` on (rclpy's time
+    source then subscribes ``/clock``: one more delivery per sample). The others leave it off:
+    their logic keys on message stamps, and the node's sim time (:meth:`sim_now_ns`, the stamp
+    of its /diagnostics) is the newest sample stamp it handled (:meth:`saw_stamp`; 0 before
+    the first, as a sim clock before the first /clock). ``-p use_sim_time:=...`` overrides.
     """
+
+    USES_SIM_TIME = False
 
     def __init__(
         self,
@@ -111,9 +119,10 @@ class HevNode(Node):
         **kwargs: Any,
     ) -> None:
         super().__init__(name, parameter_overrides=list(overrides), **kwargs)
-        # Sim time on unless the user set use_sim_time (``-p use_sim_time:=false``).
-        if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
+        # Sim time per USES_SIM_TIME unless the user set use_sim_time (``-p use_sim_time:=...``).
+        if self.USES_SIM_TIME and "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
             self.set_parameters([Parameter("use_sim_time", value=True)])
+        self.sim_stamp_ns = 0
         self.specs = (*tuple(specs), *COMMON_PARAMS)
         defaults = resolve_defaults(name, self.specs, nodes_yaml)
         self.params: dict[str, Any] = declare_parameters(self, self.specs, defaults)
@@ -208,8 +217,20 @@ class HevNode(Node):
         else:
             self.diag.fallback(event.reason)
 
+    def saw_stamp(self, ns: int) -> None:
+        """A sample stamped ``ns`` (ns) was handled: the node's sim time without /clock."""
+        if ns > self.sim_stamp_ns:
+            self.sim_stamp_ns = ns
+
+    def sim_now_ns(self) -> int:
+        """The node's sim time in ns: its clock with use_sim_time on, else the newest sample
+        stamp it handled (:meth:`saw_stamp`)."""
+        if bool(self.get_parameter("use_sim_time").value):
+            return int(self.get_clock().now().nanoseconds)
+        return int(self.sim_stamp_ns)
+
     def sim_now_s(self) -> float:
-        return float(self.get_clock().now().nanoseconds) * 1e-9
+        return float(self.sim_now_ns()) * 1e-9
 
     def poll(self) -> float:
         """Override: called by :func:`run_node` before every spin; returns the longest time in

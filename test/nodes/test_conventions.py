@@ -170,3 +170,80 @@ def test_parameters_are_read_only_at_runtime(short_bag: Path, tmp_path: Path) ->
         assert node.get_parameter("horizon_s").value == 900.0
     finally:
         node.destroy_node()
+
+
+# The nodes whose logic keys on message stamps leave use_sim_time off (no /clock subscription
+# by rclpy's time source); the predictor (its input has no sample stamp) and the recorder keep it.
+SIM_TIME = {
+    "replay_node": False,
+    "history_node": False,
+    "predictor_node": True,
+    "ecms_node": False,
+    "plant_node": False,
+    "recorder_node": True,
+}
+
+
+@pytest.mark.parametrize("name", sorted(SIM_TIME))
+def test_only_the_nodes_that_need_sim_time_subscribe_clock(
+    name: str, short_bag: Path, tmp_path: Path
+) -> None:
+    from hev_ecms_ros import topics
+
+    node = _build(name, short_bag, tmp_path / "rec")
+    try:
+        assert node.get_parameter("use_sim_time").value is SIM_TIME[name]
+        # every subscription of the node, rclpy's time source included
+        clock_subs = [s for s in node.subscriptions if s.topic_name == topics.CLOCK.name]
+        own = 1 if topics.CLOCK.relative in node.endpoints["sub"] else 0
+        assert len(clock_subs) == own + int(SIM_TIME[name])
+    finally:
+        if name == "recorder_node":
+            node.on_shutdown()
+        node.destroy_node()
+
+
+def test_diagnostics_without_sim_time_carry_the_newest_sample_stamp(
+    short_bag: Path, tmp_path: Path
+) -> None:
+    """Without /clock a node's /diagnostics stamp is the newest sample stamp it handled (0
+    before any), so a sim-time recording logs them on the drive's timeline."""
+    from hev_ecms_ros.codec import stamp_ns
+
+    node = _build("plant_node", short_bag, tmp_path)
+    try:
+        assert stamp_ns(node.diag.message_now().header.stamp) == 0
+        node.saw_stamp(1_700_000_000_123_456_789)
+        node.saw_stamp(1_700_000_000_000_000_000)  # an older one does not move it back
+        assert stamp_ns(node.diag.message_now().header.stamp) == 1_700_000_000_123_456_789
+    finally:
+        node.destroy_node()
+
+
+def test_rejected_inputs_are_all_counted_and_logged_once_a_second(
+    short_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from hev_ecms_ros.nodes import diagnostics
+
+    node = _build("plant_node", short_bag, tmp_path)
+    logged: list[str] = []
+
+    class Logger:
+        def warning(self, message: str, **kwargs: Any) -> None:
+            assert not kwargs  # no rclpy throttle (it inspects the caller on every call)
+            logged.append(message)
+
+    now = {"t": 100.0}
+    monkeypatch.setattr(diagnostics.time, "monotonic", lambda: now["t"])
+    monkeypatch.setattr(node, "get_logger", lambda: Logger())
+    try:
+        for k in range(5):  # five within 0.4 s: one log line
+            now["t"] = 100.0 + 0.1 * k
+            node.diag.reject(f"bad {k}")
+        now["t"] = 101.0  # a second after the logged one
+        node.diag.reject("bad 5")
+        assert node.diag.counters["rejected_inputs"] == 6
+        assert logged == ["rejected input: bad 0", "rejected input: bad 5"]
+        assert node.diag.message == "rejected input: bad 5"
+    finally:
+        node.destroy_node()
