@@ -43,7 +43,8 @@ PRODUCER: dict[str, str] = {
     topics.FUEL.relative: "plant_node",
 }
 # topic (relative name) -> the pipeline nodes that subscribe it (the recorder comes on top:
-# it subscribes every topic). /clock: every node's sim time (rclpy's time source) is not gated.
+# it subscribes every topic). /clock is not gated: rclpy's time source subscribes it only in the
+# nodes with sim time on (HevNode.USES_SIM_TIME: predictor, recorder, Foxglove bridge).
 CONSUMERS: dict[str, tuple[str, ...]] = {
     topics.GNSS_FIX.relative: ("history_node",),
     topics.GNSS_VEL.relative: ("history_node",),
