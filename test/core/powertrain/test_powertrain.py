@@ -261,3 +261,53 @@ def test_soc_limit_allows_recovery() -> None:
 def test_bad_input_raises(call: object, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         call()  # type: ignore[operator]
+
+
+def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
+    """The gear of ``demand`` on seeded random demands (many kick-downs, standstills, coasting)
+    is the documented rule worked out one sample and one gear at a time with the public maps:
+    the scheduled gear if its engine full load + motor share at soc_min covers the torque, else
+    the highest capable gear below it, else the allowed gear that falls least short in power."""
+    from hev_ecms_ros.core.powertrain import transmission as trn
+
+    p = PT.params
+    tr, eng = p.transmission, p.engine
+    rng = np.random.default_rng(11)
+    n = 400
+    v = rng.uniform(0.0, 45.0, n)
+    v[::9] = 0.0
+    a = rng.uniform(-3.0, 3.5, n)
+    slope = rng.uniform(-0.15, 0.15, n)
+    d = PT.demand(v, a, slope)
+    sched = trn.select_gear(tr, v)
+    for k in range(n):
+        one = PT.demand(v[k], a[k], slope[k])
+        assert int(one.gear) == int(d.gear[k])
+        g0 = int(sched[k])
+        if g0 == 0:
+            assert int(d.gear[k]) == 0
+            continue
+        wheel_w = float(d.wheel_speed[k])
+        wheel_t = float(d.wheel_force[k]) * p.body.wheel_radius
+        capable, margins = {}, {}
+        for g in range(1, g0 + 1):
+            ratio = float(tr.ratios[g - 1])
+            w = wheel_w * ratio
+            if w > eng.max_speed:
+                continue
+            ts = float(trn.input_torque(tr, wheel_t, ratio))
+            cap = float(PT.engine_max_torque(max(w, eng.min_speed))) + float(
+                PT.motor_torque_limits(w, p.battery.soc_min)[1]
+            )
+            capable[g] = ts <= cap
+            margins[g] = (cap - ts) * w
+        if capable.get(g0):
+            want = g0
+        elif any(capable.values()):
+            want = max(g for g, ok in capable.items() if ok)
+        elif margins:
+            want = max(margins, key=lambda g: (margins[g], -g))
+        else:
+            want = g0
+        assert int(d.gear[k]) == want, (k, v[k], a[k], slope[k])
+    assert np.count_nonzero(d.gear != sched) > 20  # the random demands do kick down
