@@ -470,16 +470,10 @@ def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
     _observe("foreign_graph_root_ns_refused", b, "none played")
     _observe("foreign_graph_same_ns_second", c, _unanswered(c))
     _observe("foreign_graph_same_ns_first", run_a, _unanswered(run_a))
-    # Both fail, neither mixes its data into a success. The node list names the foreign graph
-    # once DDS discovery shows it (~3 s); on a starved machine the second run's lock-step can
-    # stall on the mixed answers first, which its watchdog reports as a stall.
-    named = 0
     for run in (c, run_a):
         assert run.rc == 1, run.out
-        foreign = "a foreign graph joined the domain" in run.out and "appear twice" in run.out
-        assert foreign or "lock-step stalled" in run.out, run.out
-        named += foreign
-    assert named >= 1, (c.out, run_a.out)
+        assert "a foreign graph joined the domain" in run.out, run.out
+        assert "appear twice" in run.out
     assert c.wall_s < START_BOUND_S
     assert time.monotonic() - t_c < START_BOUND_S
 

@@ -323,6 +323,11 @@ class ReplayNode(HevNode):
             )
         stalled = bool(self.ready_nodes) and not busy and idle > float(p["stall_timeout_s"])
         if stalled or age > float(p["lockstep_timeout_s"]):
+            # a second graph in our namespace answers our samples with its own (the stall's
+            # usual cause then): look at the node list now, not at the next period
+            self.next_graph_check = 0.0
+            if not self._check_graph(now):
+                return
             what = "stalled" if stalled else "no answer"
             self._finish(
                 EXIT_FAILED,
