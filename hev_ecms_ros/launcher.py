@@ -163,13 +163,29 @@ class LaunchResult:
         return self.log_dir / f"{node}.log"
 
 
+# Lines of a node's traceback shown by :func:`last_error_lines` (its header included).
+TRACEBACK_LINES = 16
+
+
 def last_error_lines(log: Path, n: int = 6) -> list[str]:
-    """The last ``n`` error/warning lines of a node log (else its last ``n`` lines)."""
+    """The last ``n`` error/warning lines of a node log (else its last ``n`` lines); with a
+    Python traceback after them, that traceback's frame lines and exception line instead
+    (at most ``TRACEBACK_LINES``: where it was raised is what the reader needs)."""
     try:
         lines = log.read_text(errors="replace").splitlines()
     except OSError:
         return []
     marked = [ln for ln in lines if re.search(r"ERROR|FATAL|Traceback|Error:|\[WARN\]", ln)]
+    starts = [i for i, ln in enumerate(lines) if ln.startswith("Traceback (most recent call")]
+    if starts and n > 1:
+        block = [lines[starts[-1]]]
+        for ln in lines[starts[-1] + 1 :]:
+            if not ln.startswith(" "):  # the exception line ends the block
+                block.append(ln)
+                break
+            if ln.strip().strip("^~ "):  # not a caret marker line
+                block.append(ln)
+        return block[:1] + block[1:][-(TRACEBACK_LINES - 1) :]
     return (marked or lines)[-n:]
 
 

@@ -334,3 +334,28 @@ def test_a_node_subset_keeps_the_whole_graphs_handshake(tmp_path: Path) -> None:
     assert "recorder_node" not in part
     for name in part:
         assert _ros_params(part[name]) == _ros_params(full[name]), name
+
+
+def test_a_failed_node_shows_where_its_traceback_was_raised(tmp_path: Path) -> None:
+    from hev_ecms_ros.launcher import last_error_lines
+
+    log = tmp_path / "node.log"
+    log.write_text(
+        "[INFO] [1.0] [replay_node]: start\n"
+        "[WARN] [1.1] [replay_node]: sample 3 unanswered\n"
+        "Traceback (most recent call last):\n"
+        '  File "/x/runtime.py", line 393, in run_node\n'
+        "    try_shutdown()\n"
+        "    ^^^^^^^^^^^^^^\n"
+        "RuntimeError: failed to shutdown\n"
+        "[INFO] [1.2] [replay_node]: after\n"
+    )
+    assert last_error_lines(log) == [
+        "Traceback (most recent call last):",
+        '  File "/x/runtime.py", line 393, in run_node',
+        "    try_shutdown()",
+        "RuntimeError: failed to shutdown",
+    ]
+    assert last_error_lines(log, 1) == ["RuntimeError: failed to shutdown"]
+    log.write_text("[INFO] a\n[WARN] [1.1] [n]: b\n[INFO] c\n")
+    assert last_error_lines(log) == ["[WARN] [1.1] [n]: b"]

@@ -42,6 +42,14 @@ def _on_term(signum: int, frame: Any) -> None:
     raise _Stop()
 
 
+def stop_requested() -> bool:
+    """A SIGINT/SIGTERM arrived before the node's runtime took the signals over (its
+    KeyboardInterrupt may have been swallowed: Python ignores an exception raised in some
+    import-machinery callbacks, "Exception ignored in ... _get_module_lock"); the runtime then
+    stops at once instead of running until the launcher's next signal."""
+    return _stop_requested["flag"]
+
+
 def prepare_signals() -> None:
     """SIGINT -> KeyboardInterrupt (also when inherited as ignored), SIGTERM -> a clean stop,
     SIGUSR1 -> stack dump. The node's runtime replaces the first two by rclpy's handlers."""

@@ -7,14 +7,20 @@ callback that unpacks (``self.unpack(msg, topic, codec.unpack_...)``), calls the
 publishes what it returns (``self.report`` for what the step rejected), and has
 ``main(argv) = run_node(TheNode, argv)``.
 
-Shutdown: rclpy's own SIGINT/SIGTERM handlers shut the context down, which ends ``spin`` with
-``ExternalShutdownException`` (Jazzy). A node that must not lose queued messages (the
-recorder) sets ``drain_on_shutdown=True``: SIGINT/SIGTERM then only set a flag, the node takes
-whatever is still queued, and the context is shut down afterwards. A stop that lands while the
-node is still being built (rclpy then reports an invalid context) is a stop, exit 0; the
-clean-up after the loop is bounded (``SHUTDOWN_GRACE_S``: then every thread's stack goes to
-stderr and the process exits 1). Signals before the node module is imported:
-:mod:`hev_ecms_ros.nodes.entry`.
+Shutdown: the first SIGINT or SIGTERM only sets a flag; the node finishes the callback it is
+in, the loop ends (exit 0), ``on_shutdown()`` runs, the node is destroyed and the context shut
+down, in that order, on the main thread. rclpy's own handlers (which shut the context down from
+the signal, and raise KeyboardInterrupt wherever the main thread is) are not installed: a stop
+that lands inside a callback then made the callback's publish fail on an invalid context, made
+pybind11 raise "Unable to convert call argument" while it converted a message, or raced the
+node's own ``try_shutdown`` ("rcl_shutdown already called"), and the node exited 1 with a
+traceback (seen in CI, and 2 in 50 stressed ``--timeout`` launches here). A second signal while
+the stop is pending interrupts at once (KeyboardInterrupt: a node inside a long callback, e.g.
+a first kernel compile, still stops on the launcher's SIGTERM). A node that must not lose
+queued messages (the recorder) sets ``drain_on_shutdown=True``: after the stop it takes
+whatever is still queued before it shuts down. The clean-up after the loop is bounded
+(``SHUTDOWN_GRACE_S``: then every thread's stack goes to stderr and the process exits 1).
+Signals before the node module is imported: :mod:`hev_ecms_ros.nodes.entry`.
 
 Readiness (the lock-step start-up handshake): every node declares ``wait_readers``
 (``topic:n,...``: each of its publishers of those topics must have matched n subscriptions) and
@@ -300,56 +306,53 @@ def run_node(
     ``exit_code()``), or until an invalid parameter (exit 2, one error log line). In every
     case ``on_shutdown()`` runs, the node is destroyed and ``rclpy.try_shutdown()`` is called.
 
-    With ``drain_on_shutdown`` the signals only request the stop; the executor then keeps
-    taking messages until none arrived for ``drain_idle_s`` (nothing queued is lost).
+    A signal requests the stop, which takes effect after the current callback (a second
+    signal: at once); see the module docstring. With ``drain_on_shutdown`` the executor then
+    keeps taking messages until none arrived for ``drain_idle_s`` (nothing queued is lost).
 
-    The executor is :func:`make_executor`'s (EventsExecutor when available). Its own
-    SIGINT/SIGTERM handling replaces rclpy's: a signal stops the current ``spin_once`` and
-    shuts the context down, which ends the loop with exit 0 as in the Jazzy pattern.
+    The executor is :func:`make_executor`'s (EventsExecutor when available); the SIGINT/SIGTERM
+    handlers it installs are replaced by the node's.
     """
     args = list(sys.argv[1:] if argv is None else argv)
     add_ament_prefix()
-    stop = {"flag": False}
-    previous: dict[int, Any] = {}
+    from hev_ecms_ros.nodes.entry import stop_requested
 
-    if drain_on_shutdown:
+    stop = {"flag": stop_requested()}  # a stop during the imports is not lost
 
-        def _request(signum: int, _frame: Any) -> None:
-            stop["flag"] = True
+    def _request(signum: int, frame: Any) -> None:
+        if stop["flag"]:
+            raise KeyboardInterrupt  # the second signal: stop now
+        stop["flag"] = True
 
+    def _install() -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, _request)
-        init_options: dict[str, Any] = {"signal_handler_options": SignalHandlerOptions.NO}
-    else:
-        # A process started in the background by a non-interactive shell inherits SIGINT as
-        # ignored, and rclpy then never sees it: Python's handler first (rclpy chains to it);
-        # SIGTERM at its default, which rclpy's handler replaces.
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        init_options = {}
+            signal.signal(sig, _request)
+
+    # installed explicitly: a process started in the background by a non-interactive shell
+    # inherits SIGINT as ignored (see entry.py)
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    _install()
     try:
-        rclpy.init(args=["node", *args], **init_options)
+        rclpy.init(args=["node", *args], signal_handler_options=SignalHandlerOptions.NO)
     except KeyboardInterrupt:
         return 0
     node: Any = None
     executor: Any = None
+    close_waker: Callable[[], None] | None = None
     code = 0
     try:
         try:
             node = factory(args)
             executor = make_executor()
-        except (InvalidParameter, KeyboardInterrupt, ExternalShutdownException):
+        except (InvalidParameter, KeyboardInterrupt):
             raise
         except Exception:
             if ok() and not stop["flag"]:
                 raise
-            # a stop arrived while the node was being built (rclpy: "context is invalid")
+            # a forced stop arrived while the node was being built
             return 0
-        if drain_on_shutdown:
-            # The EventsExecutor installs its own SIGINT/SIGTERM handlers (they shut the
-            # context down); the draining node keeps the flag-only handlers instead.
-            for signum in previous:
-                signal.signal(signum, _request)
+        _install()  # the EventsExecutor installs its own SIGINT/SIGTERM handlers: ours again
+        close_waker = _wake_on_signal(executor)
         executor.add_node(node)
         finished = getattr(node, "finished", lambda: False)
         poll = getattr(node, "poll", lambda: spin_period_s)
@@ -362,7 +365,15 @@ def run_node(
             if finished():
                 code = int(getattr(node, "exit_code", lambda: 0)())
                 break
-            executor.spin_once(timeout_sec=timeout)
+            try:
+                executor.spin_once(timeout_sec=timeout)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as exc:
+                if not stop["flag"]:
+                    raise
+                _stopped_by(node, exc)  # a forced stop inside a callback
+                break
             if finished():
                 code = int(getattr(node, "exit_code", lambda: 0)())
                 break
@@ -377,6 +388,10 @@ def run_node(
     finally:
         # bounded clean-up: after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits
         faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
+        for sig in previous:  # nothing interrupts it (the recorder's flush included)
+            signal.signal(sig, _ignore)
+        if close_waker is not None:
+            close_waker()
         try:
             if node is not None:
                 hook = getattr(node, "on_shutdown", None)
@@ -403,6 +418,61 @@ def run_node(
         finally:
             faulthandler.cancel_dump_traceback_later()
     return code
+
+
+def _wake_on_signal(executor: Any) -> Callable[[], None]:
+    """Wake ``executor`` as soon as a signal arrives; returns the function that undoes it.
+
+    Python runs a signal handler only when the main thread executes Python code, so a
+    ``spin_once`` that blocks in C++ (one node of 50 stressed ``--timeout`` launches here sat in
+    it for 10 s after the stop) would never see the stop flag. ``signal.set_wakeup_fd`` has the
+    C-level handler write the signal number to a socket at once; a thread waiting on it calls
+    ``executor.wake()`` (rclpy's thread-safe wake-up, the one its own shutdown uses), the
+    ``spin_once`` returns and the main thread runs the handler."""
+    import socket
+    import threading
+
+    reader, writer = socket.socketpair()
+    writer.setblocking(False)
+    previous_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+
+    def watch() -> None:
+        while True:
+            try:
+                data = reader.recv(64)
+            except OSError:
+                return
+            if not data:  # the writer was closed: done
+                return
+            try:
+                executor.wake()
+            except Exception:  # the executor is shutting down
+                return
+
+    thread = threading.Thread(target=watch, name="signal_wake", daemon=True)
+    thread.start()
+
+    def close() -> None:
+        signal.set_wakeup_fd(previous_fd)
+        writer.close()
+        thread.join(timeout=1.0)
+        reader.close()
+
+    return close
+
+
+def _ignore(signum: int, frame: Any) -> None:
+    """A signal during the bounded clean-up: the stop is already under way."""
+
+
+def _stopped_by(node: Any, exc: Exception) -> None:
+    """A forced stop (the second signal) interrupted a callback, which raised ``exc``: one
+    warning line, and the node stops as for the signal (exit 0)."""
+    print(
+        f"[WARN] [{node.get_name()}]: stopped inside a callback ({type(exc).__name__}: {exc})",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _destroy_bounded(node: Any, timeout_s: float) -> bool:

@@ -1,0 +1,162 @@
+"""run_node's stop: a signal that lands inside a callback, in a blocked spin, or in the imports.
+
+CI once saw the replay node exit 1 with ``RuntimeError: Unable to convert call argument '0' to
+Python object`` when the launcher's SIGINT (end of a ``--timeout`` run) landed while the
+executor handed a message to a callback; stressed launches here showed the same class of
+failure as "publisher's context is invalid" inside a callback and as "rcl_shutdown already
+called" in the node's own ``try_shutdown``. The rule now (``runtime`` module docstring): the
+first SIGINT/SIGTERM only requests the stop, the callback runs to its end with a valid context,
+and the node exits 0 without a traceback; a second signal stops at once; an exception in a
+callback without any stop is still a failure (exit 1, traceback). Two more ways a stop was
+lost in stressed launches: a ``spin_once`` that does not return (the signal must wake the
+executor) and a SIGINT during the imports whose KeyboardInterrupt Python swallowed.
+
+Each case runs a probe node in its own process, with the real executor (``make_executor``)
+except the blocked-spin case.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+PROBE = '''
+import os, signal, sys, time
+from std_msgs.msg import String
+from hev_ecms_ros.nodes.runtime import HevNode, run_node, steady_clock
+
+MODE, SIG = sys.argv[1], getattr(signal, sys.argv[2])
+
+
+class Probe(HevNode):
+    """One timer callback: signals its own process in the middle of its work, then publishes."""
+
+    def __init__(self, argv):
+        super().__init__("stop_probe")
+        self.pub = self.create_publisher(String, "stop_probe_out", 10)
+        self.timer = self.create_timer(0.2, self.work, clock=steady_clock())
+        self.state = "not run"
+
+    def work(self):
+        self.timer.cancel()
+        self.state = "started"
+        if MODE == "bug":
+            raise RuntimeError("a bug in a callback")
+        os.kill(os.getpid(), SIG)
+        if MODE == "twice":
+            time.sleep(0.2)
+            os.kill(os.getpid(), SIG)
+            time.sleep(5.0)
+        time.sleep(0.3)
+        self.pub.publish(String(data="after the signal"))
+        self.state = "completed"
+
+    def on_shutdown(self):
+        print(f"RESULT {self.state}", flush=True)
+
+
+class BlockedExecutor:
+    """An executor whose spin_once blocks until woken (as a C++ spin_once that does not
+    return): the Python handler alone cannot end the wait (PEP 475 retries it)."""
+
+    def __init__(self):
+        import threading
+        self.woken = threading.Event()
+
+    def add_node(self, node):
+        pass
+
+    def remove_node(self, node):
+        pass
+
+    def shutdown(self, timeout_sec=None):
+        pass
+
+    def wake(self):
+        self.woken.set()
+
+    def spin_once(self, timeout_sec=None):
+        self.woken.wait()
+        self.woken.clear()
+
+
+if MODE == "early":
+    # a stop during the imports whose KeyboardInterrupt was swallowed (as Python does in its
+    # import machinery's callbacks): entry's handler has recorded it
+    from hev_ecms_ros.nodes import entry
+
+    entry.prepare_signals()
+    try:
+        os.kill(os.getpid(), SIG)
+        time.sleep(1.0)
+    except (KeyboardInterrupt, BaseException):
+        pass
+
+if MODE == "blocked":
+    import threading
+    from hev_ecms_ros.nodes import runtime
+
+    runtime.make_executor = lambda kind=None: BlockedExecutor()
+    threading.Timer(1.0, lambda: os.kill(os.getpid(), SIG)).start()
+
+sys.exit(run_node(Probe))
+'''
+
+
+def _run(mode: str, sig: str, env: dict[str, str], tmp_path: Path) -> tuple[int, str, float]:
+    script = tmp_path / "probe.py"
+    script.write_text(PROBE)
+    t = time.monotonic()
+    p = subprocess.run(
+        [sys.executable, str(script), mode, sig],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    return p.returncode, p.stdout + p.stderr, time.monotonic() - t
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_inside_a_callback_lets_it_finish(
+    sig: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    rc, out, _ = _run("once", sig, ros_env, tmp_path)
+    assert rc == 0, out
+    assert "Traceback" not in out, out
+    assert "RESULT completed" in out, out  # its publish after the signal worked
+
+
+def test_a_second_signal_stops_at_once(ros_env: dict[str, str], tmp_path: Path) -> None:
+    rc, out, wall = _run("twice", "SIGINT", ros_env, tmp_path)
+    assert rc == 0, out
+    assert "RESULT started" in out, out  # the 5 s sleep was cut short
+    assert wall < 5.0, (wall, out)
+
+
+def test_an_error_in_a_callback_without_a_stop_is_a_failure(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    rc, out, _ = _run("bug", "SIGINT", ros_env, tmp_path)
+    assert rc == 1, out
+    assert "Traceback" in out and "RuntimeError: a bug in a callback" in out, out
+
+
+def test_a_signal_wakes_a_blocked_spin(ros_env: dict[str, str], tmp_path: Path) -> None:
+    rc, out, wall = _run("blocked", "SIGINT", ros_env, tmp_path)
+    assert rc == 0, out
+    assert "RESULT not run" in out, out  # the executor never ran the timer: it was woken
+    assert wall < 30.0, (wall, out)
+
+
+def test_a_stop_during_the_imports_is_not_lost(ros_env: dict[str, str], tmp_path: Path) -> None:
+    rc, out, _ = _run("early", "SIGINT", ros_env, tmp_path)
+    assert rc == 0, out
+    assert "RESULT not run" in out, out  # it stopped before its first callback
+    assert "Traceback" not in out, out
