@@ -456,8 +456,11 @@ def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
     long = write_gnss_bag(bag_cycle("scenario1").window(0, 1800), tmp_path / "long")
     with lease_domain() as lease:
         env = _env(ROS_DOMAIN_ID=str(lease.domain_id))
+        # the first graph replays at 10x real time (180 s for the bag): it is still running
+        # when the second one has started, however slow the machine (in lock-step it once
+        # finished its 1800 samples before the second graph's nodes appeared)
         with Background(
-            long, tmp_path, "a", "--horizon", "900", "--namespace", "car1", env=env
+            long, tmp_path, "a", "--horizon", "900", "--namespace", "car1", "--rate", "10", env=env
         ) as a:
             _wait_playing(a.logs, a.p)
             b = launch(long, tmp_path, "b", env=env)  # root namespace: refused at once

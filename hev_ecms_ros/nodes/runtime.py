@@ -18,8 +18,11 @@ traceback (seen in CI, and 2 in 50 stressed ``--timeout`` launches here). A seco
 the stop is pending interrupts at once (KeyboardInterrupt: a node inside a long callback, e.g.
 a first kernel compile, still stops on the launcher's SIGTERM). A node that must not lose
 queued messages (the recorder) sets ``drain_on_shutdown=True``: after the stop it takes
-whatever is still queued before it shuts down. The clean-up after the loop is bounded
-(``SHUTDOWN_GRACE_S``: then every thread's stack goes to stderr and the process exits 1).
+whatever is still queued before it shuts down. The clean-up after the loop is bounded: the
+node's own ``on_shutdown`` (files closed) within ``SHUTDOWN_GRACE_S``, else every thread's
+stack goes to stderr and the process exits 1; then rclpy's teardown within
+``TEARDOWN_TIMEOUT_S``, else one warning line and the process ends with the run's own code
+(rclpy's ``destroy_node`` was seen to hang under load, the node's work being done).
 Signals before the node module is imported: :mod:`hev_ecms_ros.nodes.entry`.
 
 Readiness (the lock-step start-up handshake): every node declares ``wait_readers``
@@ -83,11 +86,12 @@ COMMON_PARAMS = (
 # Wall time between readiness checks, and of the /diagnostics heartbeat (s).
 READY_CHECK_PERIOD_S = 0.05
 HEARTBEAT_PERIOD_S = 1.0
-# Wall time the clean-up after the spin loop may take before the stacks are dumped and the
-# process ends with exit code 1 (clean exits measured <= 2.2 s on this machine).
+# Wall time the node's on_shutdown may take before the stacks are dumped and the process ends
+# with exit code 1 (clean exits measured <= 2.2 s on this machine).
 SHUTDOWN_GRACE_S = 8.0
-# Wall time node.destroy_node() may take on the way out (it returns in milliseconds normally).
-DESTROY_TIMEOUT_S = 2.0
+# Wall time rclpy's teardown (remove the node, shut the executor down, destroy the node,
+# shut the context down) may take on the way out; it takes milliseconds normally.
+TEARDOWN_TIMEOUT_S = 3.0
 
 
 def step_from_config(build: Callable[[], T]) -> T:
@@ -386,7 +390,7 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        # bounded clean-up: after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits
+        # bounded clean-up: after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits 1
         faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
         for sig in previous:  # nothing interrupts it (the recorder's flush included)
             signal.signal(sig, _ignore)
@@ -397,19 +401,13 @@ def run_node(
                 hook = getattr(node, "on_shutdown", None)
                 if hook is not None:
                     hook()
-            if executor is not None:
-                if node is not None:
-                    try:
-                        executor.remove_node(node)
-                    except Exception:  # best effort on the way out: the node may be gone
-                        pass
-                executor.shutdown(timeout_sec=0.5)
-            if node is None or _destroy_bounded(node, DESTROY_TIMEOUT_S):
-                try_shutdown()
-            else:
-                # rclpy's destroy hangs: so would the interpreter's exit (its context
-                # finalisers), until the traceback timer ends the process with exit code 1;
-                # leave now with the run's own code (the node's resources go with the process)
+            # the node's own work is done (its files closed); what is left is rclpy's, bounded
+            # by the thread below (the traceback timer stays as the backstop)
+            faulthandler.cancel_dump_traceback_later()
+            faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S + SHUTDOWN_GRACE_S, exit=True)
+            if not _teardown_bounded(node, executor, TEARDOWN_TIMEOUT_S):
+                # it hangs: so would the interpreter's exit (its context finalisers); leave
+                # now with the run's own code (the node's resources go with the process)
                 sys.stdout.flush()
                 sys.stderr.flush()
                 os._exit(code)
@@ -418,6 +416,50 @@ def run_node(
         finally:
             faulthandler.cancel_dump_traceback_later()
     return code
+
+
+def _teardown_bounded(node: Any, executor: Any, timeout_s: float) -> bool:
+    """rclpy's teardown (the node out of the executor, the executor shut down, the node
+    destroyed, the context shut down), given ``timeout_s``. True if it finished; else one
+    warning line naming the step it hangs in, and False (the caller exits without it).
+
+    Seen hanging under load: ``destroy_node``, which waits until no executor uses the node
+    (1 in ~15 cold runs in an earlier session), and a cold-cache CI run in which the steps
+    before it took more than 6 s."""
+    import threading
+
+    done = threading.Event()
+    step = {"name": "remove_node"}
+
+    def teardown() -> None:
+        try:
+            if executor is not None:
+                if node is not None:
+                    try:
+                        executor.remove_node(node)
+                    except Exception:  # best effort on the way out: the node may be gone
+                        pass
+                step["name"] = "executor shutdown"
+                executor.shutdown(timeout_sec=0.5)
+            if node is not None:
+                step["name"] = "destroy_node"
+                node.destroy_node()
+            step["name"] = "try_shutdown"
+            try_shutdown()
+        finally:
+            done.set()
+
+    threading.Thread(target=teardown, name="rclpy_teardown", daemon=True).start()
+    if done.wait(timeout_s):
+        return True
+    name = node.get_name() if node is not None else "node"
+    print(
+        f"[WARN] [{name}]: rclpy's teardown did not finish within {timeout_s:g} s (in "
+        f"{step['name']}); exiting without it",
+        file=sys.stderr,
+        flush=True,
+    )
+    return False
 
 
 def _wake_on_signal(executor: Any) -> Callable[[], None]:
@@ -473,33 +515,6 @@ def _stopped_by(node: Any, exc: Exception) -> None:
         file=sys.stderr,
         flush=True,
     )
-
-
-def _destroy_bounded(node: Any, timeout_s: float) -> bool:
-    """``node.destroy_node()``, given ``timeout_s``: rclpy's destroy waits until no executor
-    uses the node, which was seen to never happen after a stop (1 in ~15 cold runs here; the
-    process then ignored SIGINT). True if it returned; else the process ends without it (the
-    node's resources go with the process)."""
-    import threading
-
-    done = threading.Event()
-
-    def destroy() -> None:
-        try:
-            node.destroy_node()
-        finally:
-            done.set()
-
-    threading.Thread(target=destroy, name="destroy_node", daemon=True).start()
-    if done.wait(timeout_s):
-        return True
-    print(
-        f"[WARN] [{node.get_name()}]: destroy_node did not return within {timeout_s:g} s "
-        "(rclpy waits for the executor); exiting without it",
-        file=sys.stderr,
-        flush=True,
-    )
-    return False
 
 
 def _drain(node: Any, executor: Any, idle_s: float) -> None:

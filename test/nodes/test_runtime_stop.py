@@ -9,7 +9,9 @@ first SIGINT/SIGTERM only requests the stop, the callback runs to its end with a
 and the node exits 0 without a traceback; a second signal stops at once; an exception in a
 callback without any stop is still a failure (exit 1, traceback). Two more ways a stop was
 lost in stressed launches: a ``spin_once`` that does not return (the signal must wake the
-executor) and a SIGINT during the imports whose KeyboardInterrupt Python swallowed.
+executor) and a SIGINT during the imports whose KeyboardInterrupt Python swallowed. And the
+teardown after the node's work: rclpy's ``destroy_node`` hanging must not turn a clean run
+into exit 1 (a cold-cache CI run).
 
 Each case runs a probe node in its own process, with the real executor (``make_executor``)
 except the blocked-spin case.
@@ -59,6 +61,11 @@ class Probe(HevNode):
 
     def on_shutdown(self):
         print(f"RESULT {self.state}", flush=True)
+
+    def destroy_node(self):
+        if MODE == "hang":  # as rclpy's destroy_node waiting for an executor that never lets go
+            time.sleep(60.0)
+        super().destroy_node()
 
 
 class BlockedExecutor:
@@ -160,3 +167,13 @@ def test_a_stop_during_the_imports_is_not_lost(ros_env: dict[str, str], tmp_path
     assert rc == 0, out
     assert "RESULT not run" in out, out  # it stopped before its first callback
     assert "Traceback" not in out, out
+
+
+def test_a_hanging_rclpy_teardown_ends_with_the_runs_code(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    rc, out, wall = _run("hang", "SIGINT", ros_env, tmp_path)
+    assert rc == 0, out  # the run itself was stopped cleanly
+    assert "RESULT completed" in out, out  # on_shutdown ran before the teardown
+    assert "rclpy's teardown did not finish within 3 s (in destroy_node)" in out, out
+    assert wall < 30.0, (wall, out)  # not the 60 s of the hang
