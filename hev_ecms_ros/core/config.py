@@ -19,6 +19,7 @@ returns the checked value or raises ``ValueError`` naming ``section.key`` and th
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import sys
 from collections.abc import Collection
@@ -80,6 +81,18 @@ def check_keys(section: str, data: dict[str, Any], allowed: set[str]) -> None:
     missing = sorted(allowed - set(data))
     if missing:
         raise ValueError(f"{section}: missing key(s) {', '.join(missing)}")
+
+
+def parse_finite(text: str, where: str) -> float:
+    """A data file's cell ``text`` as a finite float, else a ValueError that starts with
+    ``where`` (file, line, column) and says what the cell holds."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise ValueError(f"{where}: not a number: {text.strip()!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{where}: must be finite, got {text.strip()!r}")
+    return x
 
 
 def check_range(

@@ -53,9 +53,9 @@ def test_csv_reader_resamples_by_linear_interpolation(tmp_path: Path) -> None:
 
 
 BAD = [
-    ("time_s,speed_kmh\n0,0\n1,abc\n2,3\n", 3, 2, "not a number"),
-    ("time_s,speed_kmh\n0,0\n1,nan\n2,3\n", 3, 2, "not finite"),
-    ("time_s,speed_kmh\n0,0\ninf,1\n", 3, 1, "not finite"),
+    ("time_s,speed_kmh\n0,0\n1,abc\n2,3\n", 3, 2, "not a number: 'abc'"),
+    ("time_s,speed_kmh\n0,0\n1,nan\n2,3\n", 3, 2, "must be finite, got 'nan'"),
+    ("time_s,speed_kmh\n0,0\ninf,1\n", 3, 1, "must be finite, got 'inf'"),
     ("time_s,speed_kmh\n0,0\n1,-5\n2,3\n", 3, 2, "negative speed"),
     ("time_s,speed_kmh\n0,0\n2,10\n2,3\n", 4, 1, "does not increase"),
     ("time_s,speed_kmh\n0,0\n2,10\n1,3\n", 4, 1, "does not increase"),

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.cycle import KMH, DriveCycle
 from hev_ecms_ros.core.cycles.roads import slope_from_altitude
 from hev_ecms_ros.core.types import FloatArray
@@ -66,14 +67,7 @@ def _header(path: Path, line: int, text: str) -> list[str]:
 
 
 def _value(path: Path, line: int, col: int, name: str, text: str) -> float:
-    where = f"{path}: line {line}, column {col} ({name})"
-    try:
-        x = float(text)
-    except ValueError:
-        raise ValueError(f"{where}: {text.strip()!r} is not a number") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{where}: {text.strip()!r} is not finite")
-    return x
+    return parse_finite(text, f"{path}: line {line}, column {col} ({name})")
 
 
 def read_csv_rows(path: str | Path) -> tuple[dict[str, FloatArray], list[int]]:

@@ -14,7 +14,6 @@ in torque.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.types import FloatArray, IndexArray
 
 
@@ -82,14 +82,7 @@ def read_csv_table(path: str | Path, columns: Sequence[str]) -> CsvTable:
                 f"got {len(cells)}"
             )
         for c in columns:
-            text = cells[index[c]]
-            try:
-                x = float(text)
-            except ValueError:
-                raise ValueError(f"{p}:{lineno}: column {c}: not a number: {text!r}") from None
-            if not math.isfinite(x):
-                raise ValueError(f"{p}:{lineno}: column {c}: must be finite, got {text!r}")
-            cols[c].append(x)
+            cols[c].append(parse_finite(cells[index[c]], f"{p}:{lineno}: column {c}"))
         lines.append(lineno)
     if header is None or not lines:
         raise ValueError(f"{p}: no data rows")
