@@ -237,44 +237,78 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     return pf, p_b, viol, p_em, brake, slip
 
 
-@njit(cache=True)
-def static_row(w, ts, mt, P, pf, pb, sv):  # type: ignore[no-untyped-def]
-    """Fuel power, P_b and SoC-independent violation bits of the candidates ``mt`` of one
-    sample, written into ``pf``, ``pb``, ``sv``."""
-    sc = P[0]
-    k = sample_consts(w, ts, P)
-    if sc[S_FUEL_MAP] > 0.5 or sc[S_LOSS_MAP] > 0.5:  # the measured maps (arrays per candidate)
-        e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
-        for j in range(mt.size):
-            tm, te, on, we = split_torques(ts, mt[j], k)
-            if sc[S_FUEL_MAP] > 0.5:
-                f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
-            else:
-                f = fuel_fit(te, k) if on else 0.0
-            if sc[S_LOSS_MAP] > 0.5:
-                loss = _map_value(m_mt, m_mz, k[12], k[13], tm)
-            else:
-                loss = loss_fit(tm, k)
-            r = finish(w, ts, tm, te, on, we, f, loss, k, sc)
-            pf[j], pb[j], sv[j] = r[0], r[1], r[2]
-        return
-    for j in range(mt.size):  # the fits: scalars only
-        tm, te, on, we = split_torques(ts, mt[j], k)
+@njit(cache=True, inline="always")
+def _candidate(w, ts, tm_in, k, sc, e_mt, e_mz, m_mt, m_mz):  # type: ignore[no-untyped-def]
+    """The SoC-independent part of evaluate for one candidate motor torque ``tm_in`` of a sample
+    (``k`` its sample_consts): (applied motor torque, engine torque, engine on, engine speed,
+    fuel power, P_b, SoC-independent violation bits, motor electric power, brake power, clutch
+    slip power). The map arrays are read only with the measured maps."""
+    tm, te, on, we = split_torques(ts, tm_in, k)
+    if sc[S_FUEL_MAP] > 0.5:
+        f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
+    else:
         f = fuel_fit(te, k) if on else 0.0
-        r = finish(w, ts, tm, te, on, we, f, loss_fit(tm, k), k, sc)
-        pf[j], pb[j], sv[j] = r[0], r[1], r[2]
+    if sc[S_LOSS_MAP] > 0.5:
+        loss = _map_value(m_mt, m_mz, k[12], k[13], tm)
+    else:
+        loss = loss_fit(tm, k)
+    pf, p_b, v0, p_em, brake, slip = finish(w, ts, tm, te, on, we, f, loss, k, sc)
+    return tm, te, on, we, pf, p_b, v0, p_em, brake, slip
+
+
+@njit(cache=True, inline="always")
+def _write_fields(out, q, w, tm, te, on, we, pf, p_b, p_em, brake, slip, voc, i, r, soc_n, lhv):  # type: ignore[no-untyped-def]
+    """Column q of evaluate_flat's output (kernels.FIELDS order) for one evaluated split."""
+    out[0, q] = te
+    out[1, q] = we
+    out[2, q] = 1.0 if on else 0.0
+    out[3, q] = te * we
+    out[4, q] = pf / lhv
+    out[5, q] = pf
+    out[6, q] = tm
+    out[7, q] = w
+    out[8, q] = p_em
+    out[9, q] = p_b
+    out[10, q] = i
+    out[11, q] = voc * i
+    out[12, q] = voc
+    out[13, q] = voc - r * i
+    out[14, q] = soc_n
+    out[15, q] = brake
+    out[16, q] = slip
+
+
+@njit(cache=True, inline="always")
+def _grid(w, ts, frac, sc, mt, q):  # type: ignore[no-untyped-def]
+    """Row q of candidates.build_candidates into ``mt`` (n, frac.size + 2): 0, the shaft torque,
+    then ``frac`` (linspace(0, 1, n_grid)) between the motor limits, exact end points."""
+    ng = frac.size
+    lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if w > 0.0 else 0.0
+    t_min, t_max = -lim, lim
+    mt[q, 0] = 0.0
+    mt[q, 1] = ts
+    for g in range(ng):
+        mt[q, 2 + g] = t_min + (t_max - t_min) * frac[g]
+    mt[q, 2] = t_min
+    mt[q, ng + 1] = t_max
+
+
+@njit(cache=True, inline="always")
+def _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t):  # type: ignore[no-untyped-def]
+    """battery_consts with the tables unpacked (inlined into the sample loops: no call with the
+    packed tuple per sample)."""
+    voc = interp(s, bp, voc_t)
+    r_dis = interp(s, bp, rdis_t)
+    r_chg = interp(s, bp, rchg_t)
+    i_dis = max(min(sc[S_MAX_DIS_I], (voc - sc[S_V_MIN]) / r_dis), 0.0)
+    i_chg = max(min(sc[S_MAX_CHG_I], (sc[S_V_MAX] - voc) / r_chg), 0.0)
+    return voc, r_dis, r_chg, i_dis, i_chg
 
 
 @njit(cache=True)
 def battery_consts(s, P):  # type: ignore[no-untyped-def]
     """The battery quantities of one SoC: (Voc, R_dis, R_chg, I_dis_max, I_chg_max)."""
-    sc = P[0]
-    voc = interp(s, P[15], P[16])
-    r_dis = interp(s, P[15], P[17])
-    r_chg = interp(s, P[15], P[18])
-    i_dis = max(min(sc[S_MAX_DIS_I], (voc - sc[S_V_MIN]) / r_dis), 0.0)
-    i_chg = max(min(sc[S_MAX_CHG_I], (sc[S_V_MAX] - voc) / r_chg), 0.0)
-    return voc, r_dis, r_chg, i_dis, i_chg
+    return _battery_consts(s, P[0], P[15], P[16], P[17], P[18])
 
 
 @njit(cache=True, inline="always")
@@ -309,40 +343,32 @@ def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     viol = np.empty(n, dtype=np.int64)
     lhv = sc[S_LHV]
     e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
     for q in range(n):
         k = sample_consts(w[q], ts[q], P)
-        tma, te, on, we = split_torques(ts[q], tm[q], k)
-        if sc[S_FUEL_MAP] > 0.5:
-            f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
-        else:
-            f = fuel_fit(te, k) if on else 0.0
-        if sc[S_LOSS_MAP] > 0.5:
-            loss = _map_value(m_mt, m_mz, k[12], k[13], tma)
-        else:
-            loss = loss_fit(tma, k)
-        pf, p_b, v0, p_em, brake, slip = finish(w[q], ts[q], tma, te, on, we, f, loss, k, sc)
-        b = battery_consts(s[q], P)
+        tma, te, on, we, pf, p_b, v0, p_em, brake, slip = _candidate(
+            w[q], ts[q], tm[q], k, sc, e_mt, e_mz, m_mt, m_mz
+        )
+        b = _battery_consts(s[q], sc, bp, voc_t, rdis_t, rchg_t)
         i, r, soc_n, v1 = battery_step(p_b, s[q], dt, b, sc)
-        voc = b[0]
-        out[0, q] = te
-        out[1, q] = we
-        out[2, q] = 1.0 if on else 0.0
-        out[3, q] = te * we
-        out[4, q] = pf / lhv
-        out[5, q] = pf
-        out[6, q] = tma
-        out[7, q] = w[q]
-        out[8, q] = p_em
-        out[9, q] = p_b
-        out[10, q] = i
-        out[11, q] = voc * i
-        out[12, q] = voc
-        out[13, q] = voc - r * i
-        out[14, q] = soc_n
-        out[15, q] = brake
-        out[16, q] = slip
+        _write_fields(
+            out, q, w[q], tma, te, on, we, pf, p_b, p_em, brake, slip, b[0], i, r, soc_n, lhv
+        )
         viol[q] = v0 + v1
     return out, viol
+
+
+@njit(cache=True, inline="always")
+def _static_fill(w, ts, mt, P, pf, pb, sv):  # type: ignore[no-untyped-def]
+    sc = P[0]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    n, c = mt.shape
+    for q in range(n):
+        wq, tq = w[q], ts[q]
+        k = sample_consts(wq, tq, P)
+        for j in range(c):
+            r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+            pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
 
 
 @njit(cache=True)
@@ -352,9 +378,51 @@ def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
     pf = np.empty((n, c))
     pb = np.empty((n, c))
     sv = np.empty((n, c), dtype=np.int64)
-    for q in range(n):
-        static_row(w[q], ts[q], mt[q], P, pf[q], pb[q], sv[q])
+    _static_fill(w, ts, mt, P, pf, pb, sv)
     return pf, pb, sv
+
+
+@njit(cache=True)
+def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
+    """static_table of the candidates of build_candidates (``frac`` = linspace(0, 1, n_grid)),
+    built here: (candidate motor torques (n, c), fuel power, P_b, violation bits)."""
+    sc = P[0]
+    n = w.size
+    c = frac.size + 2
+    mt = np.empty((n, c))
+    for q in range(n):
+        _grid(w[q], ts[q], frac, sc, mt, q)
+    pf = np.empty((n, c))
+    pb = np.empty((n, c))
+    sv = np.empty((n, c), dtype=np.int64)
+    _static_fill(w, ts, mt, P, pf, pb, sv)
+    return mt, pf, pb, sv
+
+
+@njit(cache=True)
+def compact(pf, pb, sv):  # type: ignore[no-untyped-def]
+    """Per row, the candidates a feasible choice can take, in candidate order: those without a
+    SoC-independent violation, each dropped when it repeats the previous kept candidate's fuel
+    power and P_b (same battery outcome, same cost, later: the earlier one wins the tie).
+    Returns (fuel power, P_b, original column, count per row)."""
+    n, c = pf.shape
+    pfc = np.empty((n, c))
+    pbc = np.empty((n, c))
+    col = np.empty((n, c), dtype=np.int64)
+    nf = np.empty(n, dtype=np.int64)
+    for q in range(n):
+        m = 0
+        for j in range(c):
+            if sv[q, j] != 0:
+                continue
+            if m > 0 and pfc[q, m - 1] == pf[q, j] and pbc[q, m - 1] == pb[q, j]:
+                continue
+            pfc[q, m] = pf[q, j]
+            pbc[q, m] = pb[q, j]
+            col[q, m] = j
+            m += 1
+        nf[q] = m
+    return pfc, pbc, col, nf
 
 
 @njit(cache=True, inline="always")
@@ -367,8 +435,9 @@ def _popcount(v):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """choose_index of one sample from its static row at SoC ``s``: (column, feasible, next SoC).
+def choose_row_ir(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """choose_index of one sample from its static row at SoC ``s``: (column, feasible, next SoC,
+    the chosen candidate's battery current, resistance and SoC-dependent violation bits).
 
     The cheapest feasible candidate (first on ties, as argmin); if none, the best effort of
     ``candidates.choose_index`` (no battery flag, fewest flags, most motor torque for traction
@@ -378,31 +447,66 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
     c = pf.size
     b = battery_consts(s, P)
     voc = b[0]
-    best, best_h, best_soc = -1, np.inf, 0.0
+    best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
     for j in range(c):
         if sv[j] != 0:
             continue
-        i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        i, r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
         if v1 != 0:
             continue
         priced = voc * i if cost == COST_ELECTROCHEMICAL else pb[j]
         h = pf[j] + beta * priced
         if h < best_h:  # strict: the first of equal costs; inf / nan never taken
-            best, best_h, best_soc = j, h, soc_n
+            best, best_h, best_soc, best_i, best_r = j, h, soc_n, i, r
     if best >= 0:
-        return best, True, best_soc
+        return best, True, best_soc, best_i, best_r, 0
     sign = -1.0 if ts > 0.0 else 1.0
     best_key = np.inf
-    best = 0
+    best, best_v = 0, 0
     for j in range(c):
-        _i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        i, r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
         v = sv[j] + v1
         battery = 1.0 if (v & bflags) != 0 else 0.0
         secondary = min(max(sign * mt[j], -1e11), 1e11)
         key = battery * 1e15 + float(_popcount(v)) * 1e12 + secondary
         if key < best_key:
-            best, best_key, best_soc = j, key, soc_n
-    return best, False, best_soc
+            best, best_key, best_soc, best_i, best_r, best_v = j, key, soc_n, i, r, v1
+    return best, False, best_soc, best_i, best_r, best_v
+
+
+@njit(cache=True)
+def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """choose_row_ir's (column, feasible, next SoC)."""
+    r = choose_row_ir(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P)
+    return r[0], r[1], r[2]
+
+
+@njit(cache=True, inline="always")
+def _choose_compact(pfc, pbc, m_count, q, s, beta, dt, cost, b, sc):  # type: ignore[no-untyped-def]
+    """The feasible choice of row q over its compact candidates (``compact``): (position in the
+    row, -1 if none is feasible; next SoC, current, resistance). The same arithmetic and order
+    as choose_row_ir's first loop."""
+    voc = b[0]
+    best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
+    for m in range(m_count):
+        p = pbc[q, m]
+        i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
+        if v1 != 0:
+            continue
+        priced = voc * i if cost == COST_ELECTROCHEMICAL else p
+        h = pfc[q, m] + beta * priced
+        if h < best_h:  # strict: the first of equal costs; inf / nan never taken
+            best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
+    return best, best_soc, best_i, best_r
+
+
+@njit(cache=True, inline="always")
+def _feedback(beta_hat, soc, speed, fb):  # type: ignore[no-untyped-def]
+    """feedback.feedback_beta with fb = (soc_target, kp, kinetic_soc_per_v2, beta_min,
+    beta_max): the same operations in the same order."""
+    soc_ref = fb[0] - fb[2] * speed * speed
+    beta = beta_hat + fb[1] * (soc_ref - soc)
+    return min(max(beta, fb[3]), fb[4])
 
 
 @njit(cache=True)
@@ -420,49 +524,114 @@ def choose_rows(pf, pb, sv, ts, mt, soc, beta, dt, cost, bflags, P):  # type: ig
 
 
 @njit(cache=True)
-def run_fixed(pf, pb, sv, ts, mt, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """The fixed-β run by its definition: sample by sample, each next SoC the chosen
-    candidate's own. Returns (columns, SoC before every sample and the final one, feasible)."""
+def run_table(  # type: ignore[no-untyped-def]
+    pfc, pbc, col, nf, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, dt, cost,
+    bflags, P,
+):  # fmt: skip
+    """The ECMS run over a static table by its definition: sample by sample, each next SoC the
+    chosen candidate's own. β of sample q is ``beta[q]``, or with ``fb_on`` the SoC feedback
+    around ``beta_hat`` at that sample's SoC and ``speed[q]`` (``_feedback``). Returns
+    (columns, SoC before every sample and the final one, feasible, β per sample)."""
+    sc = P[0]
+    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
     n = pf.shape[0]
     idx = np.empty(n, dtype=np.int64)
     ok = np.empty(n, dtype=np.bool_)
     soc = np.empty(n + 1)
+    betas = np.empty(n)
     soc[0] = soc0
     for q in range(n):
-        idx[q], ok[q], soc[q + 1] = choose_row(
-            pf[q], pb[q], sv[q], ts[q], mt[q], soc[q], beta[q], dt, cost, bflags, P
+        s = soc[q]
+        be = _feedback(beta_hat, s, speed[q], fb) if fb_on else beta[q]
+        betas[q] = be
+        b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
+        m, soc_n, _i, _r = _choose_compact(pfc, pbc, nf[q], q, s, be, dt, cost, b, sc)
+        if m >= 0:
+            idx[q], ok[q], soc[q + 1] = col[q, m], True, soc_n
+        else:  # no feasible candidate: the best effort over the whole row (rare)
+            idx[q], ok[q], soc[q + 1] = choose_row(
+                pf[q], pb[q], sv[q], ts[q], mt[q], s, be, dt, cost, bflags, P
+            )
+    return idx, soc, ok, betas
+
+
+@njit(cache=True, inline="always")
+def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # type: ignore[no-untyped-def]
+    """The whole ECMS step of one sample from its shaft demand: the candidates of
+    build_candidates (scratch row x[0]), each evaluated once (fuel power, P_b, motor electric
+    power, brake, clutch slip power into x[1] ... x[5], violation bits into sv[0]), the choice,
+    and the chosen split's evaluate_flat fields into column q of ``out`` from that one
+    evaluation. Returns (motor torque, next SoC, feasible, column, violation bits)."""
+    sc = P[0]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    _grid(w, ts, frac, sc, x, 0)
+    c = frac.size + 2
+    k = sample_consts(w, ts, P)
+    for j in range(c):
+        r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[6], r[7], r[8], r[9]
+    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
+    voc = b[0]
+    best, best_h, soc_n, i_b, r_b, v1 = -1, np.inf, 0.0, 0.0, 0.0, 0
+    for j in range(c):  # choose_row_ir's first loop
+        if sv[0, j] != 0:
+            continue
+        i, r, sn, vb = battery_step(x[2, j], s, dt, b, sc)
+        if vb != 0:
+            continue
+        priced = voc * i if cost == COST_ELECTROCHEMICAL else x[2, j]
+        h = x[1, j] + beta * priced
+        if h < best_h:  # strict: the first of equal costs; inf / nan never taken
+            best, best_h, soc_n, i_b, r_b = j, h, sn, i, r
+    ok = best >= 0
+    if not ok:  # no feasible candidate: the best effort (rare)
+        best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
+            x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
         )
-    return idx, soc, ok
+    tm_j = x[0, best]
+    tm, te, on, we = split_torques(ts, tm_j, k)  # the chosen split's torques (no maps)
+    _write_fields(
+        out, q, w, tm, te, on, we, x[1, best], x[2, best], x[3, best], x[4, best], x[5, best],
+        voc, i_b, r_b, soc_n, sc[S_LHV],
+    )  # fmt: skip
+    return tm_j, soc_n, ok, best, sv[0, best] + v1
+
+
+@njit(cache=True)
+def run_fused(w, ts, frac, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """The fixed-β run from the shaft demand alone, sample by sample (_sample_step: no table,
+    each candidate evaluated once). Returns (motor torque (n,), SoC (n + 1,), feasible (n,),
+    the chosen splits' evaluate_flat fields (N_FIELDS, n), violation bits (n,))."""
+    n = w.size
+    c = frac.size + 2
+    x = np.empty((6, c))
+    sv = np.empty((1, c), dtype=np.int64)
+    out = np.empty((N_FIELDS, n))
+    viol = np.empty(n, dtype=np.int64)
+    mto = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    soc = np.empty(n + 1)
+    soc[0] = soc0
+    for q in range(n):
+        mto[q], soc[q + 1], ok[q], _, viol[q] = _sample_step(
+            w[q], ts[q], frac, soc[q], beta[q], dt, cost, bflags, P, x, sv, out, q
+        )
+    return mto, soc, ok, out, viol
 
 
 @njit(cache=True)
 def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """The whole ECMS step of one sample (the node's): the candidates of build_candidates
-    (``frac`` = linspace(0, 1, n_grid)), their evaluation, the choice. Returns (motor
-    torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,) and
+    """The whole ECMS step of one sample (the node's), _sample_step once. Returns (motor
+    torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,),
     violation bits)."""
-    sc = P[0]
-    ng = frac.size
-    c = ng + 2
-    lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if w > 0.0 else 0.0
-    t_min, t_max = -lim, lim
-    mt = np.empty(c)
-    mt[0] = 0.0
-    mt[1] = ts
-    for g in range(ng):
-        mt[2 + g] = t_min + (t_max - t_min) * frac[g]
-    mt[2] = t_min
-    mt[c - 1] = t_max
-    pf = np.empty(c)
-    pb = np.empty(c)
-    sv = np.empty(c, dtype=np.int64)
-    static_row(w, ts, mt, P, pf, pb, sv)
-    j, ok, soc_n = choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P)
-    # the chosen split's StepResult fields (evaluate_flat's rows) for the node's message
-    fields, viol = evaluate_flat(
-        np.full(1, w), np.full(1, ts), np.full(1, mt[j]), np.full(1, s), dt, P
+    c = frac.size + 2
+    x = np.empty((6, c))
+    sv = np.empty((1, c), dtype=np.int64)
+    out = np.empty((N_FIELDS, 1))
+    mt_j, soc_n, ok, j, viol = _sample_step(
+        w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, 0
     )
-    return mt[j], soc_n, ok, j, fields[:, 0].copy(), viol[0]
+    return mt_j, soc_n, ok, j, out[:, 0].copy(), viol
 
 
 @njit(cache=True, inline="always")

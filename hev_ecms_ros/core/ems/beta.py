@@ -44,7 +44,12 @@ from hev_ecms_ros.core.ems.candidates import (
     build_candidates,
     choose_split,
 )
-from hev_ecms_ros.core.ems.ecms import FixedBetaRun, kernel_run, simulate_fixed_beta
+from hev_ecms_ros.core.ems.ecms import (
+    FixedBetaRun,
+    check_run,
+    kernel_result,
+    simulate_fixed_beta,
+)
 from hev_ecms_ros.core.ems.params import EcmsParams, load_ecms_params
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.types import FloatArray, scalar
@@ -104,27 +109,59 @@ def solve_beta_ensemble(
     target_soc: float | None = None,
     params: EcmsParams | None = None,
     dt: float = 1.0,
+    tables: Sequence[kernels.StaticTable] | None = None,
 ) -> BetaSolve:
     """β such that the mean terminal SoC of fixed-β runs on ``demands`` (each from ``soc0``)
-    equals ``target_soc`` (default ``soc0``)."""
+    equals ``target_soc`` (default ``soc0``).
+
+    ``tables`` (compiled path only) are the demands' :class:`kernels.StaticTable` of
+    ``ecms.n_candidates`` candidates when the caller has them already (e.g. rows of a whole
+    cycle's table: the same numbers); without them each demand's table is built once here.
+    Either way every β run of the solve reuses them and only prices the candidates and checks
+    the battery; only the returned β's runs are evaluated in full.
+    """
     p = params or load_ecms_params().ecms
     s0 = scalar("soc0", soc0)
     target = s0 if target_soc is None else scalar("target_soc", target_soc)
     if not demands:
         raise ValueError("solve_beta_ensemble: no demand given")
-    cands = [build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands]
-    cache: dict[float, tuple[FixedBetaRun, ...]] = {}
     pk = kernels.packed(pt)
-    # compiled path: the SoC- and β-independent table of each demand once, then every β run
-    # only prices the candidates and checks the battery (sample by sample: exact by definition)
-    tables = [] if pk is None else [kernels.static_table(pk, *_arrays(c)) for c in cands]
     flags = battery_flags(pt)
+    cache: dict[float, tuple[FixedBetaRun, ...]] = {}
+    if pk is not None:
+        if tables is None:
+            tables = [
+                kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, p.n_candidates)
+                for d in demands
+            ]
+        elif len(tables) != len(demands):
+            raise ValueError(f"tables: {len(tables)} given for {len(demands)} demands")
+        check_run(s0, dt)
+        cands: list[Candidates] = []
+        # the runs of the compiled path: (motor torque, SoC) per member; the returned β's runs
+        # are evaluated in full by result()
+        light: dict[float, tuple[tuple[FloatArray, FloatArray], ...]] = {}
+    else:
+        cands = [
+            build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands
+        ]
+
+    def lights(beta: float) -> tuple[tuple[FloatArray, FloatArray], ...]:
+        assert pk is not None and tables is not None
+        if beta not in light:
+            out = []
+            for t in tables:
+                mt, soc, _ = kernels.run_fixed(pk, t, s0, np.full(t.size, beta), dt, p.cost, flags)
+                out.append((mt, soc))
+            light[beta] = tuple(out)
+        return light[beta]
 
     def runs(beta: float) -> tuple[FixedBetaRun, ...]:
         if beta not in cache and pk is not None:
+            assert tables is not None
             cache[beta] = tuple(
-                kernel_run(pk, t, s0, np.full(t.shaft_speed.size, beta), dt, p.cost, flags)
-                for t in tables
+                kernel_result(pk, t, mt, soc, dt)
+                for t, (mt, soc) in zip(tables, lights(beta), strict=True)
             )
         if beta not in cache:
             near = min(cache, key=lambda b: abs(b - beta)) if cache else None
@@ -144,8 +181,18 @@ def solve_beta_ensemble(
             )
         return cache[beta]
 
+    def terminal(beta: float) -> list[float]:
+        if pk is not None:
+            return [float(soc[-1]) for _, soc in lights(beta)]
+        return [r.terminal_soc for r in runs(beta)]
+
+    def motor_torques(beta: float) -> list[FloatArray]:
+        if pk is not None:
+            return [mt for mt, _ in lights(beta)]
+        return [r.motor_torque for r in runs(beta)]
+
     def soc_t(beta: float) -> float:
-        return float(np.mean([r.terminal_soc for r in runs(beta)]))
+        return float(np.mean(terminal(beta)))
 
     def f(beta: float) -> float:
         return soc_t(beta) - target
@@ -160,7 +207,7 @@ def solve_beta_ensemble(
             soc_t(beta),
             target,
             ok,
-            len(cache),
+            len(cache) if pk is None else len(light),
             "" if ok else reason,
             rs[0],
             bracketed,
@@ -218,21 +265,17 @@ def solve_beta_ensemble(
         else:
             hi, f_hi = x, fx
         halved = hi - lo <= 0.5 * width
-    flips, first = _flips(runs(lo), runs(hi))
+    flips, first = _flips(motor_torques(lo), motor_torques(hi))
     step = BetaStep(lo, hi, soc_t(lo), soc_t(hi), flips, first)
     best = lo if abs(f_lo) <= abs(f_hi) else hi
     return result(best, step.describe(target), True, step)
 
 
-def _arrays(c: Candidates) -> tuple[FloatArray, FloatArray, FloatArray]:
-    return c.shaft_speed, c.shaft_torque, c.motor_torque
-
-
-def _flips(a: tuple[FixedBetaRun, ...], b: tuple[FixedBetaRun, ...]) -> tuple[int, int]:
+def _flips(a: list[FloatArray], b: list[FloatArray]) -> tuple[int, int]:
     """Samples whose choice differs between two runs (summed over members), the first one."""
     count, first = 0, -1
     for ra, rb in zip(a, b, strict=True):
-        diff = np.flatnonzero(ra.motor_torque != rb.motor_torque)
+        diff = np.flatnonzero(ra != rb)
         count += int(diff.size)
         if diff.size and (first < 0 or int(diff[0]) < first):
             first = int(diff[0])
@@ -297,20 +340,22 @@ def beta_from_demands(
     params: EcmsParams | None = None,
     target: str = "current",
     notes: Sequence[str] = (),
+    tables: Sequence[kernels.StaticTable] | None = None,
 ) -> BetaUpdate:
     """β̂ on ``demands`` (one prediction, an ensemble, or the true future) from ``soc_now``,
     then β = β̂ + γ (x_1 − x_k) (eq. 25) clipped to ``ecms.beta_limits``.
 
     Without a bracket β̂ is the limit that came closest (it pulls the SoC toward the target);
     if the solve cannot run at all (bad demand) the previous β̂ is kept and the reason says so
-    (the γ term and any feedback still pull toward the target).
+    (the γ term and any feedback still pull toward the target). ``tables``: the demands'
+    static tables if the caller has them (``solve_beta_ensemble``).
     """
     p = params or load_ecms_params().ecms
     x_k = scalar("soc_now", soc_now)
     goal = beta_hat_target(x_k, scalar("soc_initial", soc_initial), target)
     out = list(notes)
     try:
-        sol = solve_beta_ensemble(pt, demands, x_k, goal, p, dt)
+        sol = solve_beta_ensemble(pt, demands, x_k, goal, p, dt, tables)
     except ValueError as exc:
         return _kept(p, soc_now, soc_initial, gamma, previous_beta_hat, notes, exc)
     if not sol.converged:

@@ -100,7 +100,7 @@ def split_demand(
     check_cost(cost)
     pk = kernels.packed(pt)
     if pk is not None:
-        kernels.check(shaft_speed, shaft_torque, 0.0, soc, dt)
+        kernels.check_scalars(shaft_speed, shaft_torque, soc, dt)
         _, nxt, _, res = kernels.split_one(
             pk, shaft_speed, shaft_torque, n_candidates, soc, beta, dt, cost, battery_flags(pt)
         )
@@ -348,14 +348,18 @@ def simulate_fixed_beta(
     """
     s0 = scalar("soc0", soc0)
     check_cost(cost)
+    pk = kernels.packed(pt)
+    if pk is not None and candidates is None:  # compiled, from the demand: one pass, no table
+        w, t = kernels.grid_inputs(demand.shaft_speed, demand.shaft_torque, n_candidates)
+        b = _finite_beta(beta, w.size)
+        check_run(s0, dt)
+        mt, soc, res = kernels.run_fused(pk, w, t, n_candidates, s0, b, dt, cost, battery_flags(pt))
+        return FixedBetaRun(mt, soc, res, ~np.asarray(res.feasible, dtype=np.bool_), 1)
     cands = candidates or build_candidates(
         pt, demand.shaft_speed, demand.shaft_torque, n_candidates
     )
     n = cands.shaft_speed.size
-    b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
-    if not np.all(np.isfinite(b)):
-        raise ValueError("beta: must be finite")
-    pk = kernels.packed(pt)
+    b = _finite_beta(beta, n)
     if pk is not None:  # the compiled path: the definition, sample by sample
         st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
         return kernel_run(pk, st, s0, b, dt, cost, battery_flags(pt))
@@ -427,6 +431,20 @@ def simulate_fixed_beta(
     return FixedBetaRun(mt, soc, res, short, rounds)
 
 
+def _finite_beta(beta: ArrayLike, n: int) -> FloatArray:
+    b = np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)).copy()
+    if not np.all(np.isfinite(b)):
+        raise ValueError("beta: must be finite")
+    return b
+
+
+def check_run(soc0: float, dt: float) -> None:
+    """What a compiled run checks beyond its (already checked) table: start SoC, time step."""
+    if not 0.0 <= soc0 <= 1.0:
+        raise ValueError(f"soc: must lie in [0, 1], got {soc0}")
+    kernels.check_dt(dt)
+
+
 def kernel_run(
     pk: kernels.Packed,
     table: kernels.StaticTable,
@@ -437,10 +455,15 @@ def kernel_run(
     flags: int,
 ) -> FixedBetaRun:
     """The compiled fixed-β run over a :class:`kernels.StaticTable` (``iterations`` 1)."""
-    if not 0.0 <= soc0 <= 1.0:
-        raise ValueError(f"soc: must lie in [0, 1], got {soc0}")
-    kernels.check(table.shaft_speed, table.shaft_torque, table.motor_torque, soc0, dt)
+    check_run(soc0, dt)
     mt, soc, _ = kernels.run_fixed(pk, table, soc0, beta, dt, cost, flags)
+    return kernel_result(pk, table, mt, soc, dt)
+
+
+def kernel_result(
+    pk: kernels.Packed, table: kernels.StaticTable, mt: FloatArray, soc: FloatArray, dt: float
+) -> FixedBetaRun:
+    """The FixedBetaRun of the chosen motor torques ``mt`` along ``soc`` (their evaluation)."""
     res = kernels.evaluate(pk, table.shaft_speed, table.shaft_torque, mt, soc[:-1], dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_)
     return FixedBetaRun(mt, soc, res, short, 1)

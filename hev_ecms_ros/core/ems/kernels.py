@@ -32,6 +32,7 @@ writable), so a process compiles once per machine, not once per run.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -138,16 +139,45 @@ def pack(pt: Powertrain) -> Packed:
 
 def check(w: Any, ts: Any, mt: Any, soc: Any, dt: float) -> None:
     """The argument checks of ``Powertrain.evaluate`` (same messages) before a kernel runs."""
-    for name, arr in (("shaft_speed", w), ("shaft_torque", ts), ("motor_torque", mt), ("soc", soc)):
+    check_demand(w, ts, mt)
+    check_soc(soc)
+    check_dt(dt)
+
+
+def check_demand(w: Any, ts: Any, mt: Any) -> None:
+    """``check``'s tests of the shaft demand and the motor torques (once per table)."""
+    for name, arr in (("shaft_speed", w), ("shaft_torque", ts), ("motor_torque", mt)):
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name}: contains NaN or infinite values")
     if np.any(np.asarray(w) < 0.0):
         raise ValueError("shaft_speed: negative values are not allowed")
+
+
+def check_soc(soc: Any) -> None:
+    """``check``'s tests of the SoC."""
     s = np.asarray(soc)
+    if not np.all(np.isfinite(s)):
+        raise ValueError("soc: contains NaN or infinite values")
     if np.any((s < 0.0) | (s > 1.0)):
         raise ValueError("soc: must lie in [0, 1]")
-    if not (np.isfinite(dt) and dt > 0.0):
+
+
+def check_dt(dt: float) -> None:
+    """``check``'s test of the time step alone."""
+    if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt: must be a positive finite number of seconds, got {dt}")
+
+
+def check_scalars(w: float, ts: float, soc: float, dt: float) -> None:
+    """``check`` of one sample given as Python floats (the node's step: no numpy per call)."""
+    for name, x in (("shaft_speed", w), ("shaft_torque", ts), ("soc", soc)):
+        if not math.isfinite(x):
+            raise ValueError(f"{name}: contains NaN or infinite values")
+    if w < 0.0:
+        raise ValueError("shaft_speed: negative values are not allowed")
+    if not 0.0 <= soc <= 1.0:
+        raise ValueError("soc: must lie in [0, 1]")
+    check_dt(dt)
 
 
 COSTS_CODE = {"electrochemical": 0, "terminal": 1}
@@ -183,9 +213,7 @@ def evaluate(
 ) -> StepResult:
     """``Powertrain.evaluate`` of 1-D arrays of equal length (arguments already checked)."""
     out, viol = _jit().evaluate_flat(_f(w), _f(ts), _f(tm), _f(soc), float(dt), pk)
-    rows = {name: out[i] for i, name in enumerate(FIELDS)}
-    on = rows.pop("engine_on") > 0.5
-    res = StepResult(engine_on=on, feasible=viol == 0, violation=viol, **rows)
+    res = _result(out, viol)
     if shape is None:
         return res
     return StepResult(**{k: np.reshape(getattr(res, k), shape) for k in res.__dataclass_fields__})
@@ -193,7 +221,10 @@ def evaluate(
 
 @dataclass(frozen=True)
 class StaticTable:
-    """The SoC- and β-independent part of every candidate of n samples, (n, c) arrays."""
+    """The SoC- and β-independent part of every candidate of n samples, (n, c) arrays, and per
+    row the candidates a feasible choice can take (``_jit.compact``). Built by
+    :func:`static_table` / :func:`static_grid` from checked inputs (finite, shaft speed >= 0):
+    a run over it checks only its own SoC, β and time step."""
 
     fuel_power: FloatArray  # W
     battery_power: FloatArray  # W, P_b
@@ -201,14 +232,59 @@ class StaticTable:
     shaft_speed: FloatArray  # (n,)
     shaft_torque: FloatArray  # (n,)
     motor_torque: FloatArray  # (n, c), the candidates
+    compact_fuel_power: FloatArray  # (n, c), the first ``compact_count[k]`` of row k used
+    compact_battery_power: FloatArray  # (n, c)
+    compact_column: IntArray  # (n, c), their columns in the rows above
+    compact_count: IntArray  # (n,)
+
+    def rows(self, start: int, stop: int) -> StaticTable:
+        """The table of samples [start, stop) (views: a slice of a cycle's table is the table of
+        that slice of the cycle, row by row the same numbers)."""
+        return StaticTable(*(getattr(self, f)[start:stop] for f in self.__dataclass_fields__))
+
+    @property
+    def size(self) -> int:
+        return int(self.shaft_speed.size)
+
+
+def _table(
+    w1: FloatArray, t1: FloatArray, m2: FloatArray, pf: Any, pb: Any, sv: Any
+) -> StaticTable:
+    pfc, pbc, col, nf = _jit().compact(pf, pb, sv)
+    return StaticTable(pf, pb, sv, w1, t1, m2, pfc, pbc, col, nf)
 
 
 def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
     """The :class:`StaticTable` of candidates ``mt`` (n, c) for shaft speed/torque (n,)."""
     w1, t1 = _f(w), _f(ts)
     m2 = np.ascontiguousarray(np.asarray(mt, dtype=np.float64).reshape(w1.size, -1))
+    check_demand(w1, t1, m2)
     pf, pb, sv = _jit().static_table(w1, t1, m2, pk)
-    return StaticTable(pf, pb, sv, w1, t1, m2)
+    return _table(w1, t1, m2, pf, pb, sv)
+
+
+def grid_inputs(w: Any, ts: Any, n_grid: int) -> tuple[FloatArray, FloatArray]:
+    """Shaft speed and torque as the kernels' 1-D arrays, with the checks (and messages) of
+    ``candidates.build_candidates`` and ``Powertrain.evaluate``."""
+    from hev_ecms_ros.core.types import flat
+
+    if n_grid < 2:
+        raise ValueError(f"n_candidates: need at least 2 grid torques, got {n_grid}")
+    w1 = np.ascontiguousarray(flat("shaft_speed", w))
+    t1 = np.ascontiguousarray(flat("shaft_torque", ts))
+    if w1.shape != t1.shape:
+        raise ValueError(f"shaft_speed {w1.shape} and shaft_torque {t1.shape} differ in shape")
+    if np.any(w1 < 0.0):
+        raise ValueError("shaft_speed: negative values are not allowed")
+    return w1, t1
+
+
+def static_grid(pk: Packed, w: Any, ts: Any, n_grid: int) -> StaticTable:
+    """The :class:`StaticTable` of ``candidates.build_candidates(pt, w, ts, n_grid)``, the
+    candidates built in the kernel (the same torques)."""
+    w1, t1 = grid_inputs(w, ts, n_grid)
+    m2, pf, pb, sv = _jit().static_grid(w1, t1, _frac(n_grid), pk)
+    return _table(w1, t1, m2, pf, pb, sv)
 
 
 def choose(
@@ -240,6 +316,54 @@ def choose(
     return idx, ok, nxt
 
 
+NO_FEEDBACK = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def run_table(
+    pk: Packed,
+    table: StaticTable,
+    soc0: float,
+    beta: FloatArray | None,
+    dt: float,
+    cost: str,
+    battery_flags: int,
+    feedback: tuple[float, tuple[float, float, float, float, float], FloatArray] | None = None,
+) -> tuple[IntArray, FloatArray, BoolArray, FloatArray]:
+    """The run over ``table`` sample by sample: (columns (n,), SoC (n + 1,), feasible (n,), β
+    (n,)). β per sample is ``beta`` (n,), or with ``feedback`` = (β̂, (SoC target, k_p,
+    kinetic SoC per v², β_min, β_max), speed (n,)) the SoC feedback of ``ems.feedback``."""
+    n = table.size
+    if feedback is None:
+        assert beta is not None
+        b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)))
+        on, beta_hat, fb, speed = False, 0.0, NO_FEEDBACK, b
+    else:
+        on, b = True, np.zeros(1)
+        beta_hat, fb, speed = float(feedback[0]), feedback[1], _f(feedback[2])
+    idx, soc, ok, betas = _jit().run_table(
+        table.compact_fuel_power,
+        table.compact_battery_power,
+        table.compact_column,
+        table.compact_count,
+        table.fuel_power,
+        table.battery_power,
+        table.violation,
+        table.shaft_torque,
+        table.motor_torque,
+        float(soc0),
+        b,
+        on,
+        beta_hat,
+        tuple(float(x) for x in fb),
+        speed,
+        float(dt),
+        COSTS_CODE[cost],
+        int(battery_flags),
+        pk,
+    )
+    return idx, soc, ok, betas
+
+
 def run_fixed(
     pk: Packed,
     table: StaticTable,
@@ -250,23 +374,36 @@ def run_fixed(
     battery_flags: int,
 ) -> tuple[FloatArray, FloatArray, BoolArray]:
     """The fixed-β run sample by sample: (motor torque (n,), SoC (n + 1,), feasible (n,))."""
-    n = table.shaft_speed.size
-    b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)))
-    idx, soc, ok = _jit().run_fixed(
-        table.fuel_power,
-        table.battery_power,
-        table.violation,
-        table.shaft_torque,
-        table.motor_torque,
-        float(soc0),
-        b,
-        float(dt),
-        COSTS_CODE[cost],
-        int(battery_flags),
-        pk,
-    )
-    mt = table.motor_torque[np.arange(n), idx]
+    idx, soc, ok, _ = run_table(pk, table, soc0, beta, dt, cost, battery_flags)
+    mt = table.motor_torque[np.arange(table.size), idx]
     return mt, soc, ok
+
+
+def _result(out: FloatArray, viol: IntArray) -> StepResult:
+    rows = {name: out[i] for i, name in enumerate(FIELDS)}
+    on = rows.pop("engine_on") > 0.5
+    return StepResult(engine_on=on, feasible=viol == 0, violation=viol, **rows)
+
+
+def run_fused(
+    pk: Packed,
+    w: FloatArray,
+    ts: FloatArray,
+    n_grid: int,
+    soc0: float,
+    beta: FloatArray,
+    dt: float,
+    cost: str,
+    battery_flags: int,
+) -> tuple[FloatArray, FloatArray, StepResult]:
+    """The fixed-β run from the shaft demand (``grid_inputs``) in one compiled pass, each
+    candidate evaluated once: (motor torque (n,), SoC (n + 1,), the chosen splits'
+    StepResult)."""
+    b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), w.shape))
+    mt, soc, _, out, viol = _jit().run_fused(
+        w, ts, _frac(n_grid), float(soc0), b, float(dt), COSTS_CODE[cost], int(battery_flags), pk
+    )
+    return mt, soc, _result(out, viol)
 
 
 @lru_cache(maxsize=8)

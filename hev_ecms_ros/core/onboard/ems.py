@@ -15,6 +15,7 @@ from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands, beta_from_
 from hev_ecms_ros.core.ems.candidates import Candidates
 from hev_ecms_ros.core.ems.ecms import split_demand, split_sample
 from hev_ecms_ros.core.ems.feedback import FeedbackLaw
+from hev_ecms_ros.core.ems.kernels import StaticTable
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
@@ -106,9 +107,14 @@ class OnboardEms:
         )
 
     def update_from_demands(
-        self, soc: float, demands: Sequence[ShaftDemand], notes: Sequence[str] = ()
+        self,
+        soc: float,
+        demands: Sequence[ShaftDemand],
+        notes: Sequence[str] = (),
+        tables: Sequence[StaticTable] | None = None,
     ) -> BetaUpdate:
-        """β̂ on the mean of the fixed-β runs over ``demands`` (each from ``soc``)."""
+        """β̂ on the mean of the fixed-β runs over ``demands`` (each from ``soc``); ``tables``
+        their static tables if the caller has them (``ems.solve_beta_ensemble``)."""
         return self._apply(
             beta_from_demands(
                 self.pt,
@@ -121,6 +127,7 @@ class OnboardEms:
                 params=self.params.ecms,
                 target=self.params.predictive.beta_hat_target,
                 notes=notes,
+                tables=tables,
             )
         )
 

@@ -22,12 +22,14 @@ from typing import ClassVar
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
+from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands
-from hev_ecms_ros.core.ems.candidates import Candidates, build_candidates
-from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
+from hev_ecms_ros.core.ems.candidates import Candidates, battery_flags, build_candidates
+from hev_ecms_ros.core.ems.ecms import check_run, simulate_fixed_beta
 from hev_ecms_ros.core.onboard import OnboardEms, OnboardHistory, OnboardPredictor
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, Strategy, StrategyRun
+from hev_ecms_ros.core.types import FloatArray
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,14 @@ class UpdateContext:
     ems: OnboardEms
     schedule: UpdateSchedule
     predictor: OnboardPredictor  # the problem's predictor (``CyclePredictor()`` by default)
+    table: kernels.StaticTable | None = None  # the cycle's static table (compiled path)
+
+    def true_future_tables(self) -> list[kernels.StaticTable] | None:
+        """The static table of :func:`true_future` (rows of the cycle's), None without one."""
+        if self.table is None:
+            return None
+        k1 = min(self.k0 + self.schedule.steps, self.problem.cycle.n_samples)
+        return [self.table.rows(self.k0, k1)]
 
 
 @dataclass(frozen=True)
@@ -95,6 +105,7 @@ def oracle_update(ctx: UpdateContext) -> BetaUpdate:
         ctx.ems.beta_hat,
         params=p.params.ecms,
         target=p.params.predictive.beta_hat_target,
+        tables=ctx.true_future_tables(),
     )
 
 
@@ -104,7 +115,20 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
     pt, p, c, d = problem.powertrain, problem.params, problem.cycle, problem.demand
     dt, n, s0 = c.dt, c.n_samples, problem.soc_initial
     ems = OnboardEms(pt, p, s0, dt, strategy)
-    cands = build_candidates(pt, d.shaft_speed, d.shaft_torque, p.ecms.n_candidates)
+    pk = kernels.packed(pt)
+    flags = battery_flags(pt)
+    # compiled path: the cycle's static table once, for every segment and every solve on the
+    # true future (its rows); numpy path: the candidates, split sample by sample
+    table = (
+        None
+        if pk is None
+        else kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, p.ecms.n_candidates)
+    )
+    cands = (
+        build_candidates(pt, d.shaft_speed, d.shaft_torque, p.ecms.n_candidates)
+        if table is None
+        else None
+    )
     schedule = problem.schedule
     if source is not None and schedule is None:
         raise ValueError(f"{strategy}: the problem has no update schedule")
@@ -134,7 +158,7 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
             out = Outcome(None, True, f"fixed beta_hat {ems.beta_hat:g} (no prediction)")
         else:
             assert schedule is not None and history is not None and predictor is not None
-            ctx = UpdateContext(problem, j, k0, k1, soc_k, history, ems, schedule, predictor)
+            ctx = UpdateContext(problem, j, k0, k1, soc_k, history, ems, schedule, predictor, table)
             if history.ready():
                 out = source(ctx)
             else:
@@ -142,7 +166,14 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
         oracle = float("nan") if out.beta_hat_oracle is None else out.beta_hat_oracle
         if diagnose and source is not None and out.beta_hat_oracle is None:
             oracle = float(oracle_update(ctx).beta_hat)
-        if ems.law is None and not problem.per_sample:
+        if pk is not None and table is not None:
+            # compiled: the segment over the cycle's table, sample by sample (the definition, so
+            # per_sample changes nothing here), β per sample from the feedback law or fixed
+            mt[k0:k1], soc[k0 : k1 + 1], beta[k0:k1] = _table_segment(
+                pk, table.rows(k0, k1), ems, soc_k, speed[k0:k1], dt, p.ecms.cost, flags
+            )
+        elif ems.law is None and not problem.per_sample:
+            assert cands is not None
             seg = cands.rows(k0, k1)
             run = simulate_fixed_beta(
                 pt, seg, soc_k, ems.beta, dt=dt, candidates=seg, cost=p.ecms.cost
@@ -151,6 +182,7 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
             soc[k0 + 1 : k1 + 1] = run.soc[1:]
             beta[k0:k1] = ems.beta
         else:
+            assert cands is not None
             for k in range(k0, k1):
                 mt[k], soc[k + 1], beta[k] = ems.split_row(
                     cands.rows(k, k + 1), float(soc[k]), float(speed[k])
@@ -173,6 +205,35 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
             for k in range(k0, k1):
                 history.append(k, float(speed[k]), float(accel[k]), float(c.slope[k]))
     return StrategyRun(mt, soc, beta, log)
+
+
+def _table_segment(
+    pk: kernels.Packed,
+    table: kernels.StaticTable,
+    ems: OnboardEms,
+    soc0: float,
+    speed: FloatArray,
+    dt: float,
+    cost: str,
+    flags: int,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The samples of ``table`` split as ``OnboardEms.split_row`` splits them one by one (β
+    from ``ems.beta_for``, the SoC carried), in one compiled call: (motor torque, SoC from
+    ``soc0`` on (n + 1), β). ``ems.beta`` is left at the last sample's β."""
+    check_run(soc0, dt)
+    law = ems.law
+    if law is None:  # β fixed within the horizon
+        idx, soc, _, betas = kernels.run_table(
+            pk, table, soc0, np.full(table.size, ems.beta), dt, cost, flags
+        )
+    else:
+        fb = (law.soc_target, law.kp, law.kinetic_soc_per_v2, law.beta_min, law.beta_max)
+        idx, soc, _, betas = kernels.run_table(
+            pk, table, soc0, None, dt, cost, flags, (ems.beta_hat, fb, speed)
+        )
+    if betas.size:
+        ems.beta = float(betas[-1])
+    return table.motor_torque[np.arange(table.size), idx], soc, betas
 
 
 def predicted_update(ctx: UpdateContext) -> Outcome:

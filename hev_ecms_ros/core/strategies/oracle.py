@@ -18,7 +18,8 @@ from hev_ecms_ros.core.strategies.onboard_run import (
 
 def _true_future_update(ctx: UpdateContext) -> Outcome:
     p = ctx.problem
-    up = ctx.ems.update_from_demands(ctx.soc, [true_future(p, ctx.k0, ctx.schedule.steps)])
+    future = [true_future(p, ctx.k0, ctx.schedule.steps)]
+    up = ctx.ems.update_from_demands(ctx.soc, future, tables=ctx.true_future_tables())
     return Outcome(up, True, up.reason, beta_hat_oracle=float(up.beta_hat))
 
 
