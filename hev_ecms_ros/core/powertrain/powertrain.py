@@ -189,8 +189,8 @@ class Powertrain:
         # below finds that gear capable (capability = engine + motor share >= the engine's), so
         # the gear stays. The motor share is >= 0 exactly when its bisection keeps the first
         # midpoint, torque 0 (P_em(0) <= the limit), and does not end at -inf (P_em(-lim) <= the
-        # limit). Where the test holds everywhere (the common case) the bisections over every
-        # gear are not needed; the result is the same either way.
+        # limit). Only the samples where the test fails (few: hard accelerations) go through the
+        # bisections over every gear; the result is the same as checking every sample.
         sched_ratio = ratios[np.clip(gear - 1, 0, n_gears - 1)]
         w_s = wheel_speed * sched_ratio
         ts_s = trn.input_torque(tr, wheel_torque, sched_ratio)
@@ -202,8 +202,25 @@ class Powertrain:
             & (self.motor.electric_power(w_s, -lim_s) <= p_em_max)
         )
         surely_ok = (w_s <= eng.max_speed) & (ts_s <= eng_s) & share_ok
-        if not np.any((gear > 0) & ~surely_ok):
+        check = (gear > 0) & ~surely_ok
+        if not np.any(check):
             return np.asarray(gear, dtype=np.int64)
+        if np.ndim(check) > 0 and not np.all(check):
+            # the all-gears check only where the sufficient test failed (sample by sample the
+            # same arithmetic: every other sample keeps its gear, as the check would find)
+            out = np.array(gear, dtype=np.int64)
+            out[check] = self._downshift_all(gear[check], wheel_speed[check], wheel_torque[check])
+            return out
+        return self._downshift_all(gear, wheel_speed, wheel_torque)
+
+    def _downshift_all(
+        self, gear: IntArray, wheel_speed: FloatArray, wheel_torque: FloatArray
+    ) -> IntArray:
+        """The kick-down gear of :meth:`_downshift` by the check over every gear."""
+        tr, eng = self.params.transmission, self.params.engine
+        ratios = np.asarray(tr.ratios, dtype=np.float64)
+        n_gears = ratios.size
+        soc_min = float(self.params.battery.soc_min)
         w_all = wheel_speed[..., None] * ratios  # (..., G)
         ts_all = trn.input_torque(tr, wheel_torque[..., None], ratios)
         # motor share limited by its envelope and by the battery at the bottom of its window
