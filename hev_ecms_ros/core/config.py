@@ -18,6 +18,7 @@ returns the checked value or raises ``ValueError`` naming ``section.key`` and th
 
 from __future__ import annotations
 
+import copy
 import itertools
 import os
 import sys
@@ -51,15 +52,28 @@ def config_dir() -> Path:
     )
 
 
+_PARSED: dict[str, Any] = {}  # file text -> its parsed YAML (read-only: callers get a copy)
+_PARSED_MAX = 32
+
+
 def load_yaml(name_or_path: str | Path) -> dict[str, Any]:
-    """Load a YAML mapping: a bare name (``"vehicle"``) resolves inside :func:`config_dir`."""
+    """Load a YAML mapping: a bare name (``"vehicle"``) resolves inside :func:`config_dir`.
+
+    The file is read at every call; its parse is remembered by the text (the same text parses
+    to the same mapping), so a run that loads the same files many times parses each once, and
+    an edited file is parsed anew. Every call returns its own copy.
+    """
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
         path = config_dir() / f"{name_or_path}.yaml"
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
-    with path.open(encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
+    text = path.read_text(encoding="utf-8")
+    if text not in _PARSED:
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[text] = yaml.safe_load(text)
+    data = copy.deepcopy(_PARSED[text])
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a YAML mapping at top level, got {type(data).__name__}")
     return data

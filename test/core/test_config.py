@@ -168,3 +168,20 @@ def test_every_loader_rejects_float_and_bool_integers(
             errors.append(str(exc))
     expected = f"{message}: expected an integer, got {value!r}"
     assert any(expected in e for e in errors), errors
+
+
+def test_load_yaml_returns_independent_copies_and_sees_every_edit(tmp_path: Any) -> None:
+    # the parse is remembered by the file's text: a second load equals the first, a caller
+    # that mutates its mapping does not change the next one, and an edit that keeps the size
+    # and may keep the timestamp (same second) is still seen
+    file = tmp_path / "x.yaml"
+    file.write_text("a: {b: [1, 2]}\nc: 1.5\n", encoding="utf-8")
+    first = load_yaml(file)
+    assert first == {"a": {"b": [1, 2]}, "c": 1.5}
+    first["a"]["b"].append(3)
+    assert load_yaml(file) == {"a": {"b": [1, 2]}, "c": 1.5}
+    file.write_text("a: {b: [1, 2]}\nc: 2.5\n", encoding="utf-8")
+    assert load_yaml(file)["c"] == 2.5
+    file.write_text("- 1\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="expected a YAML mapping"):
+        load_yaml(file)
