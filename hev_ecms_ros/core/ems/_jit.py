@@ -58,23 +58,35 @@ N_FIELDS = 17  # float fields of evaluate_flat's output, in kernels.FIELDS order
 
 
 @njit(cache=True, inline="always")
-def interp(x, xp, fp):  # type: ignore[no-untyped-def]
-    """numpy.interp of one value (numpy's compiled algorithm: same branches, same arithmetic)."""
+def bracket(x, xp):  # type: ignore[no-untyped-def]
+    """The interval of numpy.interp's search for x: -1 below xp[0], n - 1 at or above xp[-1],
+    else j with xp[j] <= x < xp[j + 1]. One search serves every table on the grid xp."""
     n = xp.size
     if x > xp[n - 1]:
-        return fp[n - 1]
+        return n - 1
     if x < xp[0]:
-        return fp[0]
-    lo, hi = 0, n - 1  # find j with xp[j] <= x < xp[j + 1] (j = n - 1 if x == xp[-1])
+        return -1
     if x == xp[n - 1]:
-        return fp[n - 1]
+        return n - 1
+    lo, hi = 0, n - 1
     while hi - lo > 1:
         mid = (lo + hi) >> 1
         if xp[mid] <= x:
             lo = mid
         else:
             hi = mid
-    j = lo
+    return lo
+
+
+@njit(cache=True, inline="always")
+def interp_at(x, xp, fp, j):  # type: ignore[no-untyped-def]
+    """numpy.interp of one value in the interval j = bracket(x, xp) (numpy's compiled
+    algorithm: same branches, same arithmetic)."""
+    n = xp.size
+    if j < 0:
+        return fp[0]
+    if j >= n - 1:
+        return fp[n - 1]
     if xp[j] == x:
         return fp[j]
     slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
@@ -84,6 +96,12 @@ def interp(x, xp, fp):  # type: ignore[no-untyped-def]
         if math.isnan(r) and fp[j] == fp[j + 1]:
             r = fp[j]
     return r
+
+
+@njit(cache=True, inline="always")
+def interp(x, xp, fp):  # type: ignore[no-untyped-def]
+    """numpy.interp of one value."""
+    return interp_at(x, xp, fp, bracket(x, xp))
 
 
 @njit(cache=True, inline="always")
@@ -142,9 +160,10 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
         c1 = c2 = c3 = 0.0
     else:
         ei, efw = 0, 0.0
-        c1 = interp(w_run, P[3], P[4])
-        c2 = interp(w_run, P[3], P[5])
-        c3 = interp(w_run, P[3], P[6])
+        je = bracket(w_run, P[3])  # one search for the three coefficients on one grid
+        c1 = interp_at(w_run, P[3], P[4], je)
+        c2 = interp_at(w_run, P[3], P[5], je)
+        c3 = interp_at(w_run, P[3], P[6], je)
     # motor loss model at w: fit coefficients (u6, u5+, u4+, u5-, u4-) or the map column
     mu = P[11]
     if sc[S_LOSS_MAP] > 0.5:
@@ -152,11 +171,12 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
         u6 = u5p = u4p = u5m = u4m = 0.0
     else:
         mi, mfw = 0, 0.0
-        u6 = interp(w, P[10], mu[0])
-        u5p = interp(w, P[10], mu[1])
-        u4p = interp(w, P[10], mu[2])
-        u5m = interp(w, P[10], mu[3])
-        u4m = interp(w, P[10], mu[4])
+        jm = bracket(w, P[10])
+        u6 = interp_at(w, P[10], mu[0], jm)
+        u5p = interp_at(w, P[10], mu[1], jm)
+        u4p = interp_at(w, P[10], mu[2], jm)
+        u5m = interp_at(w, P[10], mu[3], jm)
+        u4m = interp_at(w, P[10], mu[4], jm)
     return (
         moving,
         w_run,
@@ -297,9 +317,10 @@ def _grid(w, ts, frac, sc, mt, q):  # type: ignore[no-untyped-def]
 def _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t):  # type: ignore[no-untyped-def]
     """battery_consts with the tables unpacked (inlined into the sample loops: no call with the
     packed tuple per sample)."""
-    voc = interp(s, bp, voc_t)
-    r_dis = interp(s, bp, rdis_t)
-    r_chg = interp(s, bp, rchg_t)
+    j = bracket(s, bp)  # one search for the three tables on the SoC grid
+    voc = interp_at(s, bp, voc_t, j)
+    r_dis = interp_at(s, bp, rdis_t, j)
+    r_chg = interp_at(s, bp, rchg_t, j)
     i_dis = max(min(sc[S_MAX_DIS_I], (voc - sc[S_V_MIN]) / r_dis), 0.0)
     i_chg = max(min(sc[S_MAX_CHG_I], (sc[S_V_MAX] - voc) / r_chg), 0.0)
     return voc, r_dis, r_chg, i_dis, i_chg
@@ -482,20 +503,55 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _choose_compact(pfc, pbc, m_count, q, s, beta, dt, cost, b, sc):  # type: ignore[no-untyped-def]
-    """The feasible choice of row q over its compact candidates (``compact``): (position in the
-    row, -1 if none is feasible; next SoC, current, resistance). The same arithmetic and order
-    as choose_row_ir's first loop."""
+def _choose(pfa, pba, sva, use_sv, q, count, s, beta, dt, cost, b, sc, lb):  # type: ignore[no-untyped-def]
+    """The feasible choice of eq. 24 among candidates 0 .. count - 1 of row q of ``pfa``
+    (fuel power) and ``pba`` (P_b), those with ``sva[q, m] != 0`` left out when ``use_sv``:
+    (position, -1 if none is feasible; its next SoC, current, resistance). The result of
+    choose_row_ir's first loop (the cheapest feasible candidate, the first of equal costs).
+
+    Candidates that cannot be the cheapest are not priced: ``h = P_f + β·P_batt`` is bounded
+    below by ``P_f + β·(P_b + P_aux)`` for β >= 0 (electrochemical cost: V_oc·I >= P_b + P_aux,
+    as I = 2P/(V_oc + sqrt(V_oc² − 4RP)) >= P/V_oc for either sign of P) and equals
+    ``P_f + β·P_b`` (terminal cost). The cheapest bound is priced first; a candidate whose bound,
+    lowered by a margin (1e-9 relative + 1e-6 W, some 10^6 times the rounding of either
+    expression), exceeds the cheapest cost found is skipped: its cost is higher, so it is never
+    the argmin. ``lb`` is scratch of at least ``count`` values."""
+    aux = sc[S_AUX]
     voc = b[0]
+    prune = beta >= 0.0
+    first = -1
+    if prune:
+        lb_min = np.inf
+        for m in range(count):
+            if use_sv and sva[q, m] != 0:
+                lb[m] = np.inf
+                continue
+            x = beta * (pba[q, m] + aux) if cost == COST_ELECTROCHEMICAL else beta * pba[q, m]
+            v = pfa[q, m] + x
+            lb[m] = v - 1e-9 * (abs(pfa[q, m]) + 2.0 * abs(x)) - 1e-6
+            if v < lb_min:
+                lb_min, first = v, m
     best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
-    for m in range(m_count):
-        p = pbc[q, m]
+    if first >= 0:
+        p = pba[q, first]
+        i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
+        if v1 == 0:
+            priced = voc * i if cost == COST_ELECTROCHEMICAL else p
+            h = pfa[q, first] + beta * priced
+            if h < best_h:  # inf / nan never taken
+                best, best_h, best_soc, best_i, best_r = first, h, soc_n, i, r
+    for m in range(count):
+        if m == first or (use_sv and sva[q, m] != 0):
+            continue
+        if prune and lb[m] > best_h:
+            continue
+        p = pba[q, m]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 != 0:
             continue
         priced = voc * i if cost == COST_ELECTROCHEMICAL else p
-        h = pfc[q, m] + beta * priced
-        if h < best_h:  # strict: the first of equal costs; inf / nan never taken
+        h = pfa[q, m] + beta * priced
+        if h < best_h or (h == best_h and m < best):  # the first of equal costs
             best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
     return best, best_soc, best_i, best_r
 
@@ -539,13 +595,14 @@ def run_table(  # type: ignore[no-untyped-def]
     ok = np.empty(n, dtype=np.bool_)
     soc = np.empty(n + 1)
     betas = np.empty(n)
+    lb = np.empty(pf.shape[1])
     soc[0] = soc0
     for q in range(n):
         s = soc[q]
         be = _feedback(beta_hat, s, speed[q], fb) if fb_on else beta[q]
         betas[q] = be
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
-        m, soc_n, _i, _r = _choose_compact(pfc, pbc, nf[q], q, s, be, dt, cost, b, sc)
+        m, soc_n, _i, _r = _choose(pfc, pbc, sv, False, q, nf[q], s, be, dt, cost, b, sc, lb)
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[q, m], True, soc_n
         else:  # no feasible candidate: the best effort over the whole row (rare)
@@ -572,17 +629,9 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
         x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[6], r[7], r[8], r[9]
     b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
     voc = b[0]
-    best, best_h, soc_n, i_b, r_b, v1 = -1, np.inf, 0.0, 0.0, 0.0, 0
-    for j in range(c):  # choose_row_ir's first loop
-        if sv[0, j] != 0:
-            continue
-        i, r, sn, vb = battery_step(x[2, j], s, dt, b, sc)
-        if vb != 0:
-            continue
-        priced = voc * i if cost == COST_ELECTROCHEMICAL else x[2, j]
-        h = x[1, j] + beta * priced
-        if h < best_h:  # strict: the first of equal costs; inf / nan never taken
-            best, best_h, soc_n, i_b, r_b = j, h, sn, i, r
+    v1 = 0
+    # x[6] is the bound scratch of _choose
+    best, soc_n, i_b, r_b = _choose(x[1:2], x[2:3], sv, True, 0, c, s, beta, dt, cost, b, sc, x[6])
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort (rare)
         best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
@@ -604,7 +653,7 @@ def run_fused(w, ts, frac, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-
     the chosen splits' evaluate_flat fields (N_FIELDS, n), violation bits (n,))."""
     n = w.size
     c = frac.size + 2
-    x = np.empty((6, c))
+    x = np.empty((7, c))
     sv = np.empty((1, c), dtype=np.int64)
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
@@ -625,7 +674,7 @@ def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-unt
     torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,),
     violation bits)."""
     c = frac.size + 2
-    x = np.empty((6, c))
+    x = np.empty((7, c))
     sv = np.empty((1, c), dtype=np.int64)
     out = np.empty((N_FIELDS, 1))
     mt_j, soc_n, ok, j, viol = _sample_step(
