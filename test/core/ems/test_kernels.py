@@ -199,3 +199,159 @@ def test_kernel_path_rejects_bad_input_like_the_reference() -> None:
         simulate_fixed_beta(PT, d, 0.7, 2.8, dt=0.0)
     with pytest.raises(ValueError, match="beta: must be finite"):
         simulate_fixed_beta(PT, d, 0.7, float("nan"))
+
+
+def _random_demand(pt: Powertrain, seed: int, n: int) -> Any:
+    rng = np.random.default_rng(seed)
+    speed = np.clip(np.cumsum(rng.normal(0.0, 1.5, n)) + rng.uniform(0, 20), 0.0, 45.0)
+    speed[rng.random(n) < 0.1] = 0.0
+    return pt.demand(speed, np.gradient(speed), rng.uniform(-0.1, 0.1, n))
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), which=st.sampled_from(["fit", "map"]))
+def test_table_built_in_the_kernel_equals_the_table_of_build_candidates(
+    seed: int, which: str
+) -> None:
+    pt = PT if which == "fit" else PT_MAP
+    d = _random_demand(pt, seed, 200)
+    pk = kernels.pack(pt)
+    fresh = kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, 61)
+    c = build_candidates(pt, d.shaft_speed, d.shaft_torque, 61)
+    ref = kernels.static_table(pk, c.shaft_speed, c.shaft_torque, c.motor_torque)
+    _assert_same_table(fresh, ref)
+    # the compact rows: the SoC-independently feasible candidates in order, repeats dropped
+    for k in range(0, 200, 17):
+        m = int(fresh.compact_count[k])
+        cols = fresh.compact_column[k, :m]
+        ok = np.flatnonzero(ref.violation[k] == 0)
+        assert set(cols) <= set(ok) and list(cols) == sorted(cols)
+        for j in set(ok) - set(cols):  # a dropped one repeats the kept one before it
+            prev = cols[cols < j].max()
+            assert ref.fuel_power[k, j] == ref.fuel_power[k, prev]
+            assert ref.battery_power[k, j] == ref.battery_power[k, prev]
+    # the rows of a table are the table of those rows
+    part = kernels.static_grid(pk, d.shaft_speed[50:120], d.shaft_torque[50:120], 61)
+    _assert_same_table(fresh.rows(50, 120), part)
+
+
+def _assert_same_table(a: kernels.StaticTable, b: kernels.StaticTable) -> None:
+    """Equal tables: every array, the compact ones up to each row's count (the rest unused)."""
+    for f in a.__dataclass_fields__:
+        if not f.startswith("compact_") or f == "compact_count":
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    for k, m in enumerate(a.compact_count):
+        for f in ("compact_fuel_power", "compact_battery_power", "compact_column"):
+            np.testing.assert_array_equal(getattr(a, f)[k, :m], getattr(b, f)[k, :m], err_msg=f)
+
+
+@pytest.mark.parametrize("cost", COSTS)
+def test_fixed_beta_run_from_given_candidates_equals_the_one_pass_run(cost: str) -> None:
+    # simulate_fixed_beta runs in one pass from the demand, or over the table of candidates
+    # the caller gives; both are the definition and must agree to the bit
+    c = cycles.observed(scenario_cycle(2))
+    d = PT.demand(c.speed[:1500], c.accel[:1500], c.slope[:1500])
+    cands = build_candidates(PT, d.shaft_speed, d.shaft_torque, 61)
+    for beta in (2.7, 3.1):
+        one = simulate_fixed_beta(PT, d, 0.62, beta, cost=cost)
+        tab = simulate_fixed_beta(PT, d, 0.62, beta, cost=cost, candidates=cands)
+        np.testing.assert_array_equal(one.motor_torque, tab.motor_torque)
+        np.testing.assert_array_equal(one.soc, tab.soc)
+        for f in one.result.__dataclass_fields__:
+            a, b = getattr(one.result, f), getattr(tab.result, f)
+            np.testing.assert_array_equal(a, b, err_msg=f)
+
+
+@pytest.mark.parametrize("beta", [-0.5, 0.0])
+def test_run_with_a_non_positive_beta_equals_reference(beta: float) -> None:
+    # the kernels skip candidates by a lower bound of the cost that holds for beta >= 0 only;
+    # below that every candidate is priced
+    c = cycles.observed(scenario_cycle(1))
+    d = PT.demand(c.speed[:600], c.accel[:600], c.slope[:600])
+    for cost in COSTS:
+        fast, ref = both(lambda cost=cost: simulate_fixed_beta(PT, d, 0.6, beta, cost=cost))
+        _assert_same_run(fast, ref)
+
+
+def test_beta_solves_reuse_a_given_table_with_the_same_result() -> None:
+    # a solve on the rows of a whole cycle's table (what a run hands to its solves on the
+    # true future) equals the solve that builds its own table, and its run at the returned
+    # beta is the reference's run at that beta
+    from hev_ecms_ros.core.ems import beta_from_demands, solve_beta_ensemble
+
+    p = load_ecms_params().ecms
+    c = cycles.observed(scenario_cycle(1))
+    d = PT.demand(c.speed, c.accel, c.slope)
+    pk = kernels.pack(PT)
+    whole = kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, p.n_candidates)
+    k0, k1 = 900, 1800
+    seg = replace(d, shaft_speed=d.shaft_speed[k0:k1], shaft_torque=d.shaft_torque[k0:k1])
+    fresh = solve_beta_ensemble(PT, [seg], 0.66, 0.68, p)
+    reused = solve_beta_ensemble(PT, [seg], 0.66, 0.68, p, tables=[whole.rows(k0, k1)])
+    assert (fresh.beta, fresh.terminal_soc, fresh.evaluations, fresh.reason) == (
+        reused.beta,
+        reused.terminal_soc,
+        reused.evaluations,
+        reused.reason,
+    )
+    np.testing.assert_array_equal(fresh.run.motor_torque, reused.run.motor_torque)
+    np.testing.assert_array_equal(fresh.run.soc, reused.run.soc)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(kernels.ENV, "numpy")
+        ref = simulate_fixed_beta(PT, seg, 0.66, reused.beta, cost=p.cost)
+    _assert_same_run(reused.run, ref)
+    up = beta_from_demands(PT, [seg], 1.0, 0.66, 0.7, 0.0, 2.8, params=p)
+    up2 = beta_from_demands(
+        PT, [seg], 1.0, 0.66, 0.7, 0.0, 2.8, params=p, tables=[whole.rows(k0, k1)]
+    )
+    assert up == up2
+    with pytest.raises(ValueError, match="tables: 2 given for 1 demands"):
+        solve_beta_ensemble(PT, [seg], 0.66, 0.68, p, tables=[whole, whole])
+
+
+def test_onboard_run_over_the_cycle_table_equals_the_reference_per_sample() -> None:
+    # aecms: the SoC feedback per sample; the compiled run splits each segment over the
+    # cycle's table in one call, the reference one sample at a time with the feedback law
+    from hev_ecms_ros.core.scenario import run_scenario
+
+    c = cycles.observed(scenario_cycle(2, road="closed"))
+    c = cycles.DriveCycle("part", c.time[:1200], c.speed[:1200], c.slope[:1200])
+    fast, ref = both(lambda: run_scenario(c, PT, "aecms"))
+    np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
+    np.testing.assert_array_equal(fast.beta, ref.beta)
+    np.testing.assert_allclose(fast.soc, ref.soc, rtol=0.0, atol=1e-9)
+    assert fast.fuel_kg == pytest.approx(ref.fuel_kg, rel=1e-9)
+
+
+def test_compiled_path_rejects_bad_demands_like_the_reference() -> None:
+    d = PT.demand(np.array([10.0, 12.0]), np.array([0.5, 0.2]), np.zeros(2))
+    bad = [
+        (replace(d, shaft_speed=np.array([1.0, np.nan])), "shaft_speed: contains NaN"),
+        (replace(d, shaft_torque=np.array([1.0, np.inf])), "shaft_torque: contains NaN"),
+        (replace(d, shaft_speed=np.array([-1.0, 2.0])), "shaft_speed: negative"),
+        (replace(d, shaft_speed=np.array([1.0, 2.0, 3.0])), "differ in shape"),
+    ]
+    for demand, message in bad:
+        for backend in kernels.BACKENDS:
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setenv(kernels.ENV, backend)
+                with pytest.raises(ValueError, match=message):
+                    simulate_fixed_beta(PT, demand, 0.7, 2.8)
+    with pytest.raises(ValueError, match="n_candidates: need at least 2"):
+        simulate_fixed_beta(PT, d, 0.7, 2.8, n_candidates=1)
+    # the node's step: one sample's checks without numpy, the reference's messages
+    from hev_ecms_ros.core.ems.ecms import split_demand
+
+    steps = [
+        ((float("nan"), 10.0, 0.7, 1.0), "shaft_speed: contains NaN"),
+        ((100.0, float("inf"), 0.7, 1.0), "shaft_torque: contains NaN"),
+        ((-1.0, 10.0, 0.7, 1.0), "shaft_speed: negative"),
+        ((100.0, 10.0, 1.5, 1.0), "soc: must lie in"),
+        ((100.0, 10.0, 0.7, 0.0), "dt: must be a positive"),
+    ]
+    for (w, t, soc, dt), message in steps:
+        for backend in kernels.BACKENDS:
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setenv(kernels.ENV, backend)
+                with pytest.raises(ValueError, match=message):
+                    split_demand(PT, w, t, soc, 2.8, 61, dt, "electrochemical")

@@ -311,3 +311,25 @@ def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
             want = g0
         assert int(d.gear[k]) == want, (k, v[k], a[k], slope[k])
     assert np.count_nonzero(d.gear != sched) > 20  # the random demands do kick down
+
+
+def test_kick_down_check_on_the_failing_samples_only_equals_the_check_on_all() -> None:
+    # demand runs the all-gears check only where the scheduled-gear test fails; on every
+    # sample of mixed random demands (some pass, some fail, standstills) the check over all
+    # samples gives the same gears
+    from hev_ecms_ros.core.powertrain import transmission as trn
+
+    rng = np.random.default_rng(3)
+    n = 600
+    v = rng.uniform(0.0, 45.0, n)
+    v[::7] = 0.0
+    a = rng.uniform(-3.0, 3.5, n)
+    slope = rng.uniform(-0.15, 0.15, n)
+    d = PT.demand(v, a, slope)
+    body = PT.params.body
+    gear = trn.select_gear(PT.params.transmission, v)
+    wheel_w = v / body.wheel_radius
+    wheel_t = np.asarray(d.wheel_force) * body.wheel_radius
+    every = PT._downshift_all(gear, wheel_w, wheel_t)
+    np.testing.assert_array_equal(d.gear, every)
+    assert 0 < np.count_nonzero(d.gear != gear) < n // 2  # both kinds of samples were there
