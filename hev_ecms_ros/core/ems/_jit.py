@@ -99,6 +99,25 @@ def interp_at(x, xp, fp, j):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
+def interp_row(x, xp, fp, row, j):  # type: ignore[no-untyped-def]
+    """interp_at of the table ``fp[row]`` (no row view per call)."""
+    n = xp.size
+    if j < 0:
+        return fp[row, 0]
+    if j >= n - 1:
+        return fp[row, n - 1]
+    if xp[j] == x:
+        return fp[row, j]
+    slope = (fp[row, j + 1] - fp[row, j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[row, j]
+    if math.isnan(r):
+        r = slope * (x - xp[j + 1]) + fp[row, j + 1]
+        if math.isnan(r) and fp[row, j] == fp[row, j + 1]:
+            r = fp[row, j]
+    return r
+
+
+@njit(cache=True, inline="always")
 def interp(x, xp, fp):  # type: ignore[no-untyped-def]
     """numpy.interp of one value."""
     return interp_at(x, xp, fp, bracket(x, xp))
@@ -172,11 +191,11 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
     else:
         mi, mfw = 0, 0.0
         jm = bracket(w, P[10])
-        u6 = interp_at(w, P[10], mu[0], jm)
-        u5p = interp_at(w, P[10], mu[1], jm)
-        u4p = interp_at(w, P[10], mu[2], jm)
-        u5m = interp_at(w, P[10], mu[3], jm)
-        u4m = interp_at(w, P[10], mu[4], jm)
+        u6 = interp_row(w, P[10], mu, 0, jm)
+        u5p = interp_row(w, P[10], mu, 1, jm)
+        u4p = interp_row(w, P[10], mu, 2, jm)
+        u5m = interp_row(w, P[10], mu, 3, jm)
+        u4m = interp_row(w, P[10], mu, 4, jm)
     return (
         moving,
         w_run,
@@ -197,6 +216,55 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
         u4p,
         u5m,
         u4m,
+    )
+
+
+N_CONSTS = 19  # the values of sample_consts, stored per row of a static table
+
+
+@njit(cache=True, inline="always")
+def _store_consts(kt, q, k):  # type: ignore[no-untyped-def]
+    """Row q of ``kt`` (n, N_CONSTS) := sample_consts' tuple ``k`` (bools and ints as exact
+    floats)."""
+    kt[q, 0] = 1.0 if k[0] else 0.0
+    kt[q, 1], kt[q, 2], kt[q, 3] = k[1], k[2], k[3]
+    kt[q, 4] = 1.0 if k[4] else 0.0
+    kt[q, 5] = 1.0 if k[5] else 0.0
+    kt[q, 6], kt[q, 7], kt[q, 8], kt[q, 9], kt[q, 10], kt[q, 11] = (
+        k[6],
+        k[7],
+        k[8],
+        k[9],
+        k[10],
+        k[11],
+    )
+    kt[q, 12], kt[q, 13], kt[q, 14], kt[q, 15] = k[12], k[13], k[14], k[15]
+    kt[q, 16], kt[q, 17], kt[q, 18] = k[16], k[17], k[18]
+
+
+@njit(cache=True, inline="always")
+def _load_consts(kt, q):  # type: ignore[no-untyped-def]
+    """The tuple of sample_consts stored in row q by _store_consts (the same values)."""
+    return (
+        kt[q, 0] > 0.5,
+        kt[q, 1],
+        kt[q, 2],
+        kt[q, 3],
+        kt[q, 4] > 0.5,
+        kt[q, 5] > 0.5,
+        kt[q, 6],
+        np.int64(kt[q, 7]),
+        kt[q, 8],
+        kt[q, 9],
+        kt[q, 10],
+        kt[q, 11],
+        np.int64(kt[q, 12]),
+        kt[q, 13],
+        kt[q, 14],
+        kt[q, 15],
+        kt[q, 16],
+        kt[q, 17],
+        kt[q, 18],
     )
 
 
@@ -355,38 +423,53 @@ def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     return i, r, soc_n, viol
 
 
+@njit(cache=True, inline="always")
+def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, P):  # type: ignore[no-untyped-def]
+    """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``."""
+    sc = P[0]
+    tma, te, on, we, pf, p_b, v0, p_em, brake, slip = _candidate(
+        w, ts, tm, k, sc, P[8], P[9], P[13], P[14]
+    )
+    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
+    i, r, soc_n, v1 = battery_step(p_b, s, dt, b, sc)
+    _write_fields(
+        out, q, w, tma, te, on, we, pf, p_b, p_em, brake, slip, b[0], i, r, soc_n, sc[S_LHV]
+    )
+    viol[q] = v0 + v1
+
+
 @njit(cache=True)
 def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation)."""
-    sc = P[0]
     n = w.size
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
-    lhv = sc[S_LHV]
-    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
-    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
     for q in range(n):
-        k = sample_consts(w[q], ts[q], P)
-        tma, te, on, we, pf, p_b, v0, p_em, brake, slip = _candidate(
-            w[q], ts[q], tm[q], k, sc, e_mt, e_mz, m_mt, m_mz
-        )
-        b = _battery_consts(s[q], sc, bp, voc_t, rdis_t, rchg_t)
-        i, r, soc_n, v1 = battery_step(p_b, s[q], dt, b, sc)
-        _write_fields(
-            out, q, w[q], tma, te, on, we, pf, p_b, p_em, brake, slip, b[0], i, r, soc_n, lhv
-        )
-        viol[q] = v0 + v1
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, sample_consts(w[q], ts[q], P), P)
+    return out, viol
+
+
+@njit(cache=True)
+def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
+    """evaluate_flat of splits of a static table's samples, from the sample constants the table
+    stored (``kt``): the same numbers without recomputing them."""
+    n = w.size
+    out = np.empty((N_FIELDS, n))
+    viol = np.empty(n, dtype=np.int64)
+    for q in range(n):
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, _load_consts(kt, q), P)
     return out, viol
 
 
 @njit(cache=True, inline="always")
-def _static_fill(w, ts, mt, P, pf, pb, sv):  # type: ignore[no-untyped-def]
+def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
     sc = P[0]
     e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
     n, c = mt.shape
     for q in range(n):
         wq, tq = w[q], ts[q]
         k = sample_consts(wq, tq, P)
+        _store_consts(kt, q, k)
         for j in range(c):
             r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
             pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
@@ -394,19 +477,22 @@ def _static_fill(w, ts, mt, P, pf, pb, sv):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
-    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c)."""
+    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), and
+    each sample's sample_consts (n, N_CONSTS)."""
     n, c = mt.shape
     pf = np.empty((n, c))
     pb = np.empty((n, c))
     sv = np.empty((n, c), dtype=np.int64)
-    _static_fill(w, ts, mt, P, pf, pb, sv)
-    return pf, pb, sv
+    kt = np.empty((n, N_CONSTS))
+    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
+    return pf, pb, sv, kt
 
 
 @njit(cache=True)
 def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
     """static_table of the candidates of build_candidates (``frac`` = linspace(0, 1, n_grid)),
-    built here: (candidate motor torques (n, c), fuel power, P_b, violation bits)."""
+    built here: (candidate motor torques (n, c), fuel power, P_b, violation bits, sample
+    constants)."""
     sc = P[0]
     n = w.size
     c = frac.size + 2
@@ -416,8 +502,9 @@ def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
     pf = np.empty((n, c))
     pb = np.empty((n, c))
     sv = np.empty((n, c), dtype=np.int64)
-    _static_fill(w, ts, mt, P, pf, pb, sv)
-    return mt, pf, pb, sv
+    kt = np.empty((n, N_CONSTS))
+    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
+    return mt, pf, pb, sv, kt
 
 
 @njit(cache=True)

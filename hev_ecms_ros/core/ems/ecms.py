@@ -464,7 +464,7 @@ def kernel_result(
     pk: kernels.Packed, table: kernels.StaticTable, mt: FloatArray, soc: FloatArray, dt: float
 ) -> FixedBetaRun:
     """The FixedBetaRun of the chosen motor torques ``mt`` along ``soc`` (their evaluation)."""
-    res = kernels.evaluate(pk, table.shaft_speed, table.shaft_torque, mt, soc[:-1], dt)
+    res = kernels.evaluate_rows(pk, table, mt, soc[:-1], dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_)
     return FixedBetaRun(mt, soc, res, short, 1)
 

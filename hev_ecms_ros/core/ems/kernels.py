@@ -219,6 +219,23 @@ def evaluate(
     return StepResult(**{k: np.reshape(getattr(res, k), shape) for k in res.__dataclass_fields__})
 
 
+def evaluate_rows(
+    pk: Packed, table: StaticTable, mt: FloatArray, soc: FloatArray, dt: float
+) -> StepResult:
+    """:func:`evaluate` of one split per sample of ``table`` (motor torque ``mt``, SoC before
+    it ``soc``), from the sample constants the table holds."""
+    out, viol = _jit().evaluate_rows(
+        table.sample_constants,
+        table.shaft_speed,
+        table.shaft_torque,
+        _f(mt),
+        _f(soc),
+        float(dt),
+        pk,
+    )
+    return _result(out, viol)
+
+
 @dataclass(frozen=True)
 class StaticTable:
     """The SoC- and β-independent part of every candidate of n samples, (n, c) arrays, and per
@@ -236,6 +253,7 @@ class StaticTable:
     compact_battery_power: FloatArray  # (n, c)
     compact_column: IntArray  # (n, c), their columns in the rows above
     compact_count: IntArray  # (n,)
+    sample_constants: FloatArray  # (n, _jit.N_CONSTS), what evaluate computes per sample
 
     def rows(self, start: int, stop: int) -> StaticTable:
         """The table of samples [start, stop) (views: a slice of a cycle's table is the table of
@@ -248,10 +266,10 @@ class StaticTable:
 
 
 def _table(
-    w1: FloatArray, t1: FloatArray, m2: FloatArray, pf: Any, pb: Any, sv: Any
+    w1: FloatArray, t1: FloatArray, m2: FloatArray, pf: Any, pb: Any, sv: Any, kt: Any
 ) -> StaticTable:
     pfc, pbc, col, nf = _jit().compact(pf, pb, sv)
-    return StaticTable(pf, pb, sv, w1, t1, m2, pfc, pbc, col, nf)
+    return StaticTable(pf, pb, sv, w1, t1, m2, pfc, pbc, col, nf, kt)
 
 
 def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
@@ -259,8 +277,8 @@ def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
     w1, t1 = _f(w), _f(ts)
     m2 = np.ascontiguousarray(np.asarray(mt, dtype=np.float64).reshape(w1.size, -1))
     check_demand(w1, t1, m2)
-    pf, pb, sv = _jit().static_table(w1, t1, m2, pk)
-    return _table(w1, t1, m2, pf, pb, sv)
+    pf, pb, sv, kt = _jit().static_table(w1, t1, m2, pk)
+    return _table(w1, t1, m2, pf, pb, sv, kt)
 
 
 def grid_inputs(w: Any, ts: Any, n_grid: int) -> tuple[FloatArray, FloatArray]:
@@ -283,8 +301,8 @@ def static_grid(pk: Packed, w: Any, ts: Any, n_grid: int) -> StaticTable:
     """The :class:`StaticTable` of ``candidates.build_candidates(pt, w, ts, n_grid)``, the
     candidates built in the kernel (the same torques)."""
     w1, t1 = grid_inputs(w, ts, n_grid)
-    m2, pf, pb, sv = _jit().static_grid(w1, t1, _frac(n_grid), pk)
-    return _table(w1, t1, m2, pf, pb, sv)
+    m2, pf, pb, sv, kt = _jit().static_grid(w1, t1, _frac(n_grid), pk)
+    return _table(w1, t1, m2, pf, pb, sv, kt)
 
 
 def choose(
