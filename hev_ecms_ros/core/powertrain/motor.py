@@ -28,6 +28,7 @@ directions.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -171,6 +172,26 @@ class Motor:
         t = np.asarray(torque, dtype=np.float64)
         p = t * w + self.loss(w, t)
         return np.asarray(np.where(w > 0.0, p, 0.0), dtype=np.float64)
+
+    def electric_power_at(self, speed: ArrayLike) -> Callable[[FloatArray], FloatArray]:
+        """``torque -> electric_power(speed, torque)`` at fixed speeds (broadcast with the
+        torques), the same numbers; with the fit the speed interpolations are done once, not per
+        call (the torque inversions call it some 60 times)."""
+        w = np.asarray(speed, dtype=np.float64)
+        if self.params.loss_model == "map":
+            return lambda t: self.electric_power(w, t)
+        u6, u5p, u4p, u5m, u4m = (np.interp(w, self.fit_speed, row) for row in self.fit_u)
+        moving = w > 0.0
+
+        def power(torque: FloatArray) -> FloatArray:
+            t = np.asarray(torque, dtype=np.float64)
+            motoring = t >= 0.0
+            u4 = np.where(motoring, u4p, u4m)
+            u5 = np.where(motoring, u5p, u5m)
+            p = t * w + (u6 + t * (u5 + u4 * t))
+            return np.asarray(np.where(moving, p, 0.0), dtype=np.float64)
+
+        return power
 
     def efficiency(self, speed: ArrayLike, torque: ArrayLike) -> FloatArray:
         """Efficiency (eq. 14) in [0, 1): mechanical/electric motoring, inverse generating.

@@ -298,11 +298,12 @@ class Powertrain:
         """
         lo_t = np.broadcast_to(-lim, np.broadcast_shapes(w.shape, lim.shape, p_em.shape)).copy()
         hi_t = np.broadcast_to(lim, lo_t.shape).copy()
-        p_hi = self.motor.electric_power(w, hi_t)
-        p_lo = self.motor.electric_power(w, lo_t)
+        power = self.motor.electric_power_at(w)  # P_em(w, ·): w fixed through the bisection
+        p_hi = power(hi_t)
+        p_lo = power(lo_t)
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (lo_t + hi_t)
-            below = self.motor.electric_power(w, mid) <= p_em
+            below = power(mid) <= p_em
             lo_t = np.where(below, mid, lo_t)
             hi_t = np.where(below, hi_t, mid)
         root = np.where(p_hi <= p_em, hi_t, lo_t)

@@ -333,3 +333,17 @@ def test_kick_down_check_on_the_failing_samples_only_equals_the_check_on_all() -
     every = PT._downshift_all(gear, wheel_w, wheel_t)
     np.testing.assert_array_equal(d.gear, every)
     assert 0 < np.count_nonzero(d.gear != gear) < n // 2  # both kinds of samples were there
+
+
+@pytest.mark.parametrize("pt", [PT, PT_MAP], ids=["fit", "map"])
+def test_electric_power_at_fixed_speeds_equals_electric_power(pt: Powertrain) -> None:
+    # the torque inversions evaluate P_em(w, ·) at fixed speeds many times; the function they
+    # use gives electric_power's numbers to the bit (standstill, both quadrants, 2-D shapes)
+    rng = np.random.default_rng(8)
+    w = rng.uniform(0.0, 900.0, (40, 6))
+    w[::5] = 0.0
+    power = pt.motor.electric_power_at(w)
+    for _ in range(5):
+        t = rng.uniform(-300.0, 300.0, w.shape)
+        t[::3, ::2] = 0.0
+        np.testing.assert_array_equal(power(t), pt.motor.electric_power(w, t))
