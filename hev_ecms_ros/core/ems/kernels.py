@@ -11,14 +11,22 @@ What is compiled
   terminal power P_b, the violation bits that do not depend on the SoC) and the battery part
   (current, next SoC, the battery and SoC-limit bits);
 * the choice of eq. 24 per sample for either cost (``electrochemical`` V_oc·I or ``terminal``
-  P_b), same candidate order, first candidate on ties, the same best-effort ranking;
+  P_b), same candidate order, first candidate on ties, the same best-effort ranking; a
+  candidate whose cost is bounded below (with a margin far beyond rounding) by more than the
+  best cost found is not priced (it cannot be the argmin);
 * the fixed-β run by its definition (sample by sample, each next SoC the chosen candidate's
-  own), used by ``simulate_fixed_beta`` and the β solves (β_opt, β̂);
+  own): from the demand in one pass (:func:`run_fused`: candidates built in the kernel, each
+  evaluated once, the chosen split's fields from that evaluation), or over a table
+  (:func:`run_table`) with β given per sample or from the SoC feedback law;
 * DP's stage cost, backward and forward passes;
-* the whole per-sample step of the node (candidates, evaluation, choice) in one call.
+* the whole per-sample step of the node (candidates, evaluation, choice, the chosen split's
+  StepResult from the same evaluation) in one call.
 
-:class:`StaticTable` holds the SoC- and β-independent part of every candidate of a demand; it is
-built once per demand, and each β run then only prices the candidates and checks the battery.
+:class:`StaticTable` holds the SoC- and β-independent part of every candidate of a demand, per
+row the candidates a feasible choice can take, and the sample constants. It is built once per
+demand (its arguments checked then) and reused: by every β run of a solve, by every segment of
+an onboard run and, as rows of the cycle's table, by the solves on the true future. A run over
+it checks only its own SoC, β and time step.
 
 The switch
 ----------
@@ -496,13 +504,16 @@ def warm() -> None:
     """Compile every kernel once (numba caches them on disk): ``make`` runs this after the
     install so that the first run of ``make demo`` or of a node loads compiled code instead of
     compiling it."""
+    from hev_ecms_ros.core.ems.beta import solve_beta_opt
     from hev_ecms_ros.core.ems.dp import solve_dp
     from hev_ecms_ros.core.ems.ecms import ecms_step, simulate_fixed_beta
     from hev_ecms_ros.core.ems.params import load_ecms_params
 
     pt = Powertrain()
     d = pt.demand(np.linspace(0.0, 20.0, 30), np.full(30, 0.3), np.zeros(30))
+    p = load_ecms_params()
     for cost in COSTS_CODE:
         simulate_fixed_beta(pt, d, 0.7, 2.8, cost=cost)
         ecms_step(pt, pt.demand(10.0, 0.1, 0.0), 0.7, 2.8, cost=cost)
-    solve_dp(pt, d, 0.7, load_ecms_params().dp)
+    solve_beta_opt(pt, d, 0.7, p.ecms)  # the table, the table runs and their evaluation
+    solve_dp(pt, d, 0.7, p.dp)
