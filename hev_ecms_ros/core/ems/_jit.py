@@ -512,25 +512,27 @@ def compact(pf, pb, sv):  # type: ignore[no-untyped-def]
     """Per row, the candidates a feasible choice can take, in candidate order: those without a
     SoC-independent violation, each dropped when it repeats the previous kept candidate's fuel
     power and P_b (same battery outcome, same cost, later: the earlier one wins the tie).
-    Returns (fuel power, P_b, original column, count per row)."""
+    Returns them row after row (CSR): (row starts (n + 1,), fuel power, P_b, original
+    column)."""
     n, c = pf.shape
-    pfc = np.empty((n, c))
-    pbc = np.empty((n, c))
-    col = np.empty((n, c), dtype=np.int64)
-    nf = np.empty(n, dtype=np.int64)
+    start = np.empty(n + 1, dtype=np.int64)
+    pfc = np.empty(n * c)
+    pbc = np.empty(n * c)
+    col = np.empty(n * c, dtype=np.int64)
+    m = 0
     for q in range(n):
-        m = 0
+        start[q] = m
         for j in range(c):
             if sv[q, j] != 0:
                 continue
-            if m > 0 and pfc[q, m - 1] == pf[q, j] and pbc[q, m - 1] == pb[q, j]:
+            if m > start[q] and pfc[m - 1] == pf[q, j] and pbc[m - 1] == pb[q, j]:
                 continue
-            pfc[q, m] = pf[q, j]
-            pbc[q, m] = pb[q, j]
-            col[q, m] = j
+            pfc[m] = pf[q, j]
+            pbc[m] = pb[q, j]
+            col[m] = j
             m += 1
-        nf[q] = m
-    return pfc, pbc, col, nf
+    start[n] = m
+    return start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
 
 
 @njit(cache=True, inline="always")
@@ -590,9 +592,10 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _choose(pfa, pba, sva, use_sv, q, count, s, beta, dt, cost, b, sc, lb):  # type: ignore[no-untyped-def]
-    """The feasible choice of eq. 24 among candidates 0 .. count - 1 of row q of ``pfa``
-    (fuel power) and ``pba`` (P_b), those with ``sva[q, m] != 0`` left out when ``use_sv``:
+def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # type: ignore[no-untyped-def]
+    """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
+    ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
+    ``use_sv``:
     (position, -1 if none is feasible; its next SoC, current, resistance). The result of
     choose_row_ir's first loop (the cheapest feasible candidate, the first of equal costs).
 
@@ -610,34 +613,34 @@ def _choose(pfa, pba, sva, use_sv, q, count, s, beta, dt, cost, b, sc, lb):  # t
     if prune:
         lb_min = np.inf
         for m in range(count):
-            if use_sv and sva[q, m] != 0:
+            if use_sv and sva[a0 + m] != 0:
                 lb[m] = np.inf
                 continue
-            x = beta * (pba[q, m] + aux) if cost == COST_ELECTROCHEMICAL else beta * pba[q, m]
-            v = pfa[q, m] + x
-            lb[m] = v - 1e-9 * (abs(pfa[q, m]) + 2.0 * abs(x)) - 1e-6
+            x = beta * (pba[a0 + m] + aux) if cost == COST_ELECTROCHEMICAL else beta * pba[a0 + m]
+            v = pfa[a0 + m] + x
+            lb[m] = v - 1e-9 * (abs(pfa[a0 + m]) + 2.0 * abs(x)) - 1e-6
             if v < lb_min:
                 lb_min, first = v, m
     best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
     if first >= 0:
-        p = pba[q, first]
+        p = pba[a0 + first]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 == 0:
             priced = voc * i if cost == COST_ELECTROCHEMICAL else p
-            h = pfa[q, first] + beta * priced
+            h = pfa[a0 + first] + beta * priced
             if h < best_h:  # inf / nan never taken
                 best, best_h, best_soc, best_i, best_r = first, h, soc_n, i, r
     for m in range(count):
-        if m == first or (use_sv and sva[q, m] != 0):
+        if m == first or (use_sv and sva[a0 + m] != 0):
             continue
         if prune and lb[m] > best_h:
             continue
-        p = pba[q, m]
+        p = pba[a0 + m]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 != 0:
             continue
         priced = voc * i if cost == COST_ELECTROCHEMICAL else p
-        h = pfa[q, m] + beta * priced
+        h = pfa[a0 + m] + beta * priced
         if h < best_h or (h == best_h and m < best):  # the first of equal costs
             best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
     return best, best_soc, best_i, best_r
@@ -668,7 +671,7 @@ def choose_rows(pf, pb, sv, ts, mt, soc, beta, dt, cost, bflags, P):  # type: ig
 
 @njit(cache=True)
 def run_table(  # type: ignore[no-untyped-def]
-    pfc, pbc, col, nf, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, dt, cost,
+    start, pfc, pbc, col, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, dt, cost,
     bflags, P,
 ):  # fmt: skip
     """The ECMS run over a static table by its definition: sample by sample, each next SoC the
@@ -689,9 +692,12 @@ def run_table(  # type: ignore[no-untyped-def]
         be = _feedback(beta_hat, s, speed[q], fb) if fb_on else beta[q]
         betas[q] = be
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
-        m, soc_n, _i, _r = _choose(pfc, pbc, sv, False, q, nf[q], s, be, dt, cost, b, sc, lb)
+        a0 = start[q]
+        m, soc_n, _i, _r = _choose(
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb
+        )
         if m >= 0:
-            idx[q], ok[q], soc[q + 1] = col[q, m], True, soc_n
+            idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
         else:  # no feasible candidate: the best effort over the whole row (rare)
             idx[q], ok[q], soc[q + 1] = choose_row(
                 pf[q], pb[q], sv[q], ts[q], mt[q], s, be, dt, cost, bflags, P
@@ -718,7 +724,7 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     voc = b[0]
     v1 = 0
     # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b = _choose(x[1:2], x[2:3], sv, True, 0, c, s, beta, dt, cost, b, sc, x[6])
+    best, soc_n, i_b, r_b = _choose(x[1], x[2], sv[0], True, 0, c, s, beta, dt, cost, b, sc, x[6])
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort (rare)
         best, _, soc_n, i_b, r_b, v1 = choose_row_ir(

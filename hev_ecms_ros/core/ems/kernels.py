@@ -257,16 +257,37 @@ class StaticTable:
     shaft_speed: FloatArray  # (n,)
     shaft_torque: FloatArray  # (n,)
     motor_torque: FloatArray  # (n, c), the candidates
-    compact_fuel_power: FloatArray  # (n, c), the first ``compact_count[k]`` of row k used
-    compact_battery_power: FloatArray  # (n, c)
-    compact_column: IntArray  # (n, c), their columns in the rows above
-    compact_count: IntArray  # (n,)
+    compact_start: IntArray  # (n + 1,), row k's compact candidates at [start[k], start[k + 1])
+    compact_fuel_power: FloatArray  # (m,), row after row
+    compact_battery_power: FloatArray  # (m,)
+    compact_column: IntArray  # (m,), their columns in the rows above
     sample_constants: FloatArray  # (n, _jit.N_CONSTS), what evaluate computes per sample
 
     def rows(self, start: int, stop: int) -> StaticTable:
         """The table of samples [start, stop) (views: a slice of a cycle's table is the table of
-        that slice of the cycle, row by row the same numbers)."""
-        return StaticTable(*(getattr(self, f)[start:stop] for f in self.__dataclass_fields__))
+        that slice of the cycle, row by row the same numbers; the compact candidates stay where
+        they are, the row starts point into them)."""
+        per_row = {
+            f: getattr(self, f)[start:stop]
+            for f in self.__dataclass_fields__
+            if not f.startswith("compact_")
+        }
+        return StaticTable(
+            compact_start=self.compact_start[start : stop + 1],
+            compact_fuel_power=self.compact_fuel_power,
+            compact_battery_power=self.compact_battery_power,
+            compact_column=self.compact_column,
+            **per_row,
+        )
+
+    def compact_row(self, k: int) -> tuple[FloatArray, FloatArray, IntArray]:
+        """Row k's compact candidates: (fuel power, P_b, columns)."""
+        a, b = int(self.compact_start[k]), int(self.compact_start[k + 1])
+        return (
+            self.compact_fuel_power[a:b],
+            self.compact_battery_power[a:b],
+            self.compact_column[a:b],
+        )
 
     @property
     def size(self) -> int:
@@ -276,8 +297,8 @@ class StaticTable:
 def _table(
     w1: FloatArray, t1: FloatArray, m2: FloatArray, pf: Any, pb: Any, sv: Any, kt: Any
 ) -> StaticTable:
-    pfc, pbc, col, nf = _jit().compact(pf, pb, sv)
-    return StaticTable(pf, pb, sv, w1, t1, m2, pfc, pbc, col, nf, kt)
+    start, pfc, pbc, col = _jit().compact(pf, pb, sv)
+    return StaticTable(pf, pb, sv, w1, t1, m2, start, pfc, pbc, col, kt)
 
 
 def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
@@ -367,10 +388,10 @@ def run_table(
         on, b = True, np.zeros(1)
         beta_hat, fb, speed = float(feedback[0]), feedback[1], _f(feedback[2])
     idx, soc, ok, betas = _jit().run_table(
+        table.compact_start,
         table.compact_fuel_power,
         table.compact_battery_power,
         table.compact_column,
-        table.compact_count,
         table.fuel_power,
         table.battery_power,
         table.violation,

@@ -222,8 +222,7 @@ def test_table_built_in_the_kernel_equals_the_table_of_build_candidates(
     _assert_same_table(fresh, ref)
     # the compact rows: the SoC-independently feasible candidates in order, repeats dropped
     for k in range(0, 200, 17):
-        m = int(fresh.compact_count[k])
-        cols = fresh.compact_column[k, :m]
+        cols = fresh.compact_row(k)[2]
         ok = np.flatnonzero(ref.violation[k] == 0)
         assert set(cols) <= set(ok) and list(cols) == sorted(cols)
         for j in set(ok) - set(cols):  # a dropped one repeats the kept one before it
@@ -236,13 +235,14 @@ def test_table_built_in_the_kernel_equals_the_table_of_build_candidates(
 
 
 def _assert_same_table(a: kernels.StaticTable, b: kernels.StaticTable) -> None:
-    """Equal tables: every array, the compact ones up to each row's count (the rest unused)."""
+    """Equal tables: every per-row array, and row by row the compact candidates."""
     for f in a.__dataclass_fields__:
-        if not f.startswith("compact_") or f == "compact_count":
+        if not f.startswith("compact_"):
             np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
-    for k, m in enumerate(a.compact_count):
-        for f in ("compact_fuel_power", "compact_battery_power", "compact_column"):
-            np.testing.assert_array_equal(getattr(a, f)[k, :m], getattr(b, f)[k, :m], err_msg=f)
+    assert a.compact_start.size == b.compact_start.size == a.size + 1
+    for k in range(a.size):
+        for x, y in zip(a.compact_row(k), b.compact_row(k), strict=True):
+            np.testing.assert_array_equal(x, y, err_msg=f"compact row {k}")
 
 
 @pytest.mark.parametrize("cost", COSTS)
