@@ -522,15 +522,14 @@ def compact(pf, pb, sv):  # type: ignore[no-untyped-def]
     m = 0
     for q in range(n):
         start[q] = m
-        for j in range(c):
-            if sv[q, j] != 0:
-                continue
-            if m > start[q] and pfc[m - 1] == pf[q, j] and pbc[m - 1] == pb[q, j]:
-                continue
-            pfc[m] = pf[q, j]
-            pbc[m] = pb[q, j]
-            col[m] = j
-            m += 1
+        prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
+        for j in range(c):  # written without branches (the pattern is data-dependent)
+            f, p = pf[q, j], pb[q, j]
+            keep = (sv[q, j] == 0) & ~((prev_f == f) & (prev_p == p))
+            pfc[m], pbc[m], col[m] = f, p, j
+            prev_f = f if keep else prev_f
+            prev_p = p if keep else prev_p
+            m += 1 if keep else 0
     start[n] = m
     return start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
 
