@@ -155,7 +155,7 @@ def _map_value(ts, z, i, fw, t):  # type: ignore[no-untyped-def]
     return a + (b - a) * fw
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # one compiled copy for its callers (compile time)
 def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
     """What evaluate computes from the shaft demand alone (one sample), as a tuple."""
     sc = P[0]
@@ -423,7 +423,7 @@ def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     return i, r, soc_n, viol
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # one compiled copy for its callers (compile time)
 def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, P):  # type: ignore[no-untyped-def]
     """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``."""
     sc = P[0]
@@ -461,7 +461,7 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     return out, viol
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # one compiled copy for its callers (compile time)
 def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
     sc = P[0]
     e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
@@ -704,7 +704,7 @@ def run_table(  # type: ignore[no-untyped-def]
     return idx, soc, ok, betas
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # one compiled copy for its callers (compile time)
 def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # type: ignore[no-untyped-def]
     """The whole ECMS step of one sample from its shaft demand: the candidates of
     build_candidates (scratch row x[0]), each evaluated once (fuel power, P_b, motor electric
@@ -769,8 +769,9 @@ def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-unt
     x = np.empty((7, c))
     sv = np.empty((1, c), dtype=np.int64)
     out = np.empty((N_FIELDS, 1))
+    q = np.int64(0)  # the type run_fused passes: the same compiled _sample_step
     mt_j, soc_n, ok, j, viol = _sample_step(
-        w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, 0
+        w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q
     )
     return mt_j, soc_n, ok, j, out[:, 0].copy(), viol
 
