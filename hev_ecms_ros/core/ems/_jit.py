@@ -716,14 +716,25 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     _grid(w, ts, frac, sc, x, 0)
     c = frac.size + 2
     k = sample_consts(w, ts, P)
-    for j in range(c):
+    moving = k[0]
+    # at standstill the motor torque applied is 0 whatever the candidate: every candidate's
+    # evaluation is the first one's (copied), and only the first can win a feasible choice (the
+    # others tie with it and come later); the copies serve the best effort's ranking
+    n_eval = c if moving else 1
+    for j in range(n_eval):
         r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
         x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[6], r[7], r[8], r[9]
+    for j in range(n_eval, c):
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+            x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
+        )  # fmt: skip
     b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
     voc = b[0]
     v1 = 0
     # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b = _choose(x[1], x[2], sv[0], True, 0, c, s, beta, dt, cost, b, sc, x[6])
+    best, soc_n, i_b, r_b = _choose(
+        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6]
+    )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort (rare)
         best, _, soc_n, i_b, r_b, v1 = choose_row_ir(

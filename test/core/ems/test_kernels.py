@@ -355,3 +355,32 @@ def test_compiled_path_rejects_bad_demands_like_the_reference() -> None:
                 mp.setenv(kernels.ENV, backend)
                 with pytest.raises(ValueError, match=message):
                     split_demand(PT, w, t, soc, 2.8, 61, dt, "electrochemical")
+
+
+@pytest.mark.parametrize("cost", COSTS)
+def test_standstill_equals_reference_also_at_the_soc_limit(cost: str) -> None:
+    # at standstill every candidate evaluates alike (the kernels evaluate one and copy it);
+    # started at the bottom of the SoC window the auxiliary load makes every candidate violate
+    # the SoC limit, so the best effort ranks the copies
+    speed = np.concatenate([np.zeros(20), np.linspace(0.0, 12.0, 15), np.zeros(25)])
+    d = PT.demand(speed, np.gradient(speed), np.zeros(speed.size))
+    lo = PT.params.battery.soc_min
+    cands = build_candidates(PT, d.shaft_speed, d.shaft_torque, 61)
+    for soc0 in (lo, lo + 0.002, 0.7):
+        fast, ref = both(lambda s=soc0: simulate_fixed_beta(PT, d, s, 2.8, cost=cost))
+        _assert_same_run(fast, ref)
+        # against the table run (every candidate evaluated): the same numbers to the bit
+        tab = simulate_fixed_beta(PT, d, soc0, 2.8, cost=cost, candidates=cands)
+        np.testing.assert_array_equal(fast.soc, tab.soc)
+        for f in tab.result.__dataclass_fields__:
+            a, b = getattr(fast.result, f), getattr(tab.result, f)
+            np.testing.assert_array_equal(a, b, err_msg=f)
+        if soc0 == lo:  # the best effort was exercised at standstill
+            assert np.any(fast.shortfall[:20])
+    step_d = PT.demand(0.0, 0.0, 0.0)
+    for s in (lo, 0.7):
+        one, ref1 = both(lambda s=s: ecms_step(PT, step_d, s, 2.8, 61, 1.0, cost))
+        for f in ref1.__dataclass_fields__:
+            np.testing.assert_array_equal(
+                np.asarray(getattr(one, f)).reshape(-1), np.asarray(getattr(ref1, f)).reshape(-1)
+            )
