@@ -58,23 +58,35 @@ N_FIELDS = 17  # float fields of evaluate_flat's output, in kernels.FIELDS order
 
 
 @njit(cache=True, inline="always")
-def interp(x, xp, fp):  # type: ignore[no-untyped-def]
-    """numpy.interp of one value (numpy's compiled algorithm: same branches, same arithmetic)."""
+def bracket(x, xp):  # type: ignore[no-untyped-def]
+    """The interval of numpy.interp's search for x: -1 below xp[0], n - 1 at or above xp[-1],
+    else j with xp[j] <= x < xp[j + 1]. One search serves every table on the grid xp."""
     n = xp.size
     if x > xp[n - 1]:
-        return fp[n - 1]
+        return n - 1
     if x < xp[0]:
-        return fp[0]
-    lo, hi = 0, n - 1  # find j with xp[j] <= x < xp[j + 1] (j = n - 1 if x == xp[-1])
+        return -1
     if x == xp[n - 1]:
-        return fp[n - 1]
+        return n - 1
+    lo, hi = 0, n - 1
     while hi - lo > 1:
         mid = (lo + hi) >> 1
         if xp[mid] <= x:
             lo = mid
         else:
             hi = mid
-    j = lo
+    return lo
+
+
+@njit(cache=True, inline="always")
+def interp_at(x, xp, fp, j):  # type: ignore[no-untyped-def]
+    """numpy.interp of one value in the interval j = bracket(x, xp) (numpy's compiled
+    algorithm: same branches, same arithmetic)."""
+    n = xp.size
+    if j < 0:
+        return fp[0]
+    if j >= n - 1:
+        return fp[n - 1]
     if xp[j] == x:
         return fp[j]
     slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
@@ -84,6 +96,31 @@ def interp(x, xp, fp):  # type: ignore[no-untyped-def]
         if math.isnan(r) and fp[j] == fp[j + 1]:
             r = fp[j]
     return r
+
+
+@njit(cache=True, inline="always")
+def interp_row(x, xp, fp, row, j):  # type: ignore[no-untyped-def]
+    """interp_at of the table ``fp[row]`` (no row view per call)."""
+    n = xp.size
+    if j < 0:
+        return fp[row, 0]
+    if j >= n - 1:
+        return fp[row, n - 1]
+    if xp[j] == x:
+        return fp[row, j]
+    slope = (fp[row, j + 1] - fp[row, j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[row, j]
+    if math.isnan(r):
+        r = slope * (x - xp[j + 1]) + fp[row, j + 1]
+        if math.isnan(r) and fp[row, j] == fp[row, j + 1]:
+            r = fp[row, j]
+    return r
+
+
+@njit(cache=True, inline="always")
+def interp(x, xp, fp):  # type: ignore[no-untyped-def]
+    """numpy.interp of one value."""
+    return interp_at(x, xp, fp, bracket(x, xp))
 
 
 @njit(cache=True, inline="always")
@@ -118,7 +155,7 @@ def _map_value(ts, z, i, fw, t):  # type: ignore[no-untyped-def]
     return a + (b - a) * fw
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # one compiled copy for its callers (compile time)
 def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
     """What evaluate computes from the shaft demand alone (one sample), as a tuple."""
     sc = P[0]
@@ -142,9 +179,10 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
         c1 = c2 = c3 = 0.0
     else:
         ei, efw = 0, 0.0
-        c1 = interp(w_run, P[3], P[4])
-        c2 = interp(w_run, P[3], P[5])
-        c3 = interp(w_run, P[3], P[6])
+        je = bracket(w_run, P[3])  # one search for the three coefficients on one grid
+        c1 = interp_at(w_run, P[3], P[4], je)
+        c2 = interp_at(w_run, P[3], P[5], je)
+        c3 = interp_at(w_run, P[3], P[6], je)
     # motor loss model at w: fit coefficients (u6, u5+, u4+, u5-, u4-) or the map column
     mu = P[11]
     if sc[S_LOSS_MAP] > 0.5:
@@ -152,11 +190,12 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
         u6 = u5p = u4p = u5m = u4m = 0.0
     else:
         mi, mfw = 0, 0.0
-        u6 = interp(w, P[10], mu[0])
-        u5p = interp(w, P[10], mu[1])
-        u4p = interp(w, P[10], mu[2])
-        u5m = interp(w, P[10], mu[3])
-        u4m = interp(w, P[10], mu[4])
+        jm = bracket(w, P[10])
+        u6 = interp_row(w, P[10], mu, 0, jm)
+        u5p = interp_row(w, P[10], mu, 1, jm)
+        u4p = interp_row(w, P[10], mu, 2, jm)
+        u5m = interp_row(w, P[10], mu, 3, jm)
+        u4m = interp_row(w, P[10], mu, 4, jm)
     return (
         moving,
         w_run,
@@ -177,6 +216,55 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
         u4p,
         u5m,
         u4m,
+    )
+
+
+N_CONSTS = 19  # the values of sample_consts, stored per row of a static table
+
+
+@njit(cache=True, inline="always")
+def _store_consts(kt, q, k):  # type: ignore[no-untyped-def]
+    """Row q of ``kt`` (n, N_CONSTS) := sample_consts' tuple ``k`` (bools and ints as exact
+    floats)."""
+    kt[q, 0] = 1.0 if k[0] else 0.0
+    kt[q, 1], kt[q, 2], kt[q, 3] = k[1], k[2], k[3]
+    kt[q, 4] = 1.0 if k[4] else 0.0
+    kt[q, 5] = 1.0 if k[5] else 0.0
+    kt[q, 6], kt[q, 7], kt[q, 8], kt[q, 9], kt[q, 10], kt[q, 11] = (
+        k[6],
+        k[7],
+        k[8],
+        k[9],
+        k[10],
+        k[11],
+    )
+    kt[q, 12], kt[q, 13], kt[q, 14], kt[q, 15] = k[12], k[13], k[14], k[15]
+    kt[q, 16], kt[q, 17], kt[q, 18] = k[16], k[17], k[18]
+
+
+@njit(cache=True, inline="always")
+def _load_consts(kt, q):  # type: ignore[no-untyped-def]
+    """The tuple of sample_consts stored in row q by _store_consts (the same values)."""
+    return (
+        kt[q, 0] > 0.5,
+        kt[q, 1],
+        kt[q, 2],
+        kt[q, 3],
+        kt[q, 4] > 0.5,
+        kt[q, 5] > 0.5,
+        kt[q, 6],
+        np.int64(kt[q, 7]),
+        kt[q, 8],
+        kt[q, 9],
+        kt[q, 10],
+        kt[q, 11],
+        np.int64(kt[q, 12]),
+        kt[q, 13],
+        kt[q, 14],
+        kt[q, 15],
+        kt[q, 16],
+        kt[q, 17],
+        kt[q, 18],
     )
 
 
@@ -237,44 +325,79 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     return pf, p_b, viol, p_em, brake, slip
 
 
-@njit(cache=True)
-def static_row(w, ts, mt, P, pf, pb, sv):  # type: ignore[no-untyped-def]
-    """Fuel power, P_b and SoC-independent violation bits of the candidates ``mt`` of one
-    sample, written into ``pf``, ``pb``, ``sv``."""
-    sc = P[0]
-    k = sample_consts(w, ts, P)
-    if sc[S_FUEL_MAP] > 0.5 or sc[S_LOSS_MAP] > 0.5:  # the measured maps (arrays per candidate)
-        e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
-        for j in range(mt.size):
-            tm, te, on, we = split_torques(ts, mt[j], k)
-            if sc[S_FUEL_MAP] > 0.5:
-                f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
-            else:
-                f = fuel_fit(te, k) if on else 0.0
-            if sc[S_LOSS_MAP] > 0.5:
-                loss = _map_value(m_mt, m_mz, k[12], k[13], tm)
-            else:
-                loss = loss_fit(tm, k)
-            r = finish(w, ts, tm, te, on, we, f, loss, k, sc)
-            pf[j], pb[j], sv[j] = r[0], r[1], r[2]
-        return
-    for j in range(mt.size):  # the fits: scalars only
-        tm, te, on, we = split_torques(ts, mt[j], k)
+@njit(cache=True, inline="always")
+def _candidate(w, ts, tm_in, k, sc, e_mt, e_mz, m_mt, m_mz):  # type: ignore[no-untyped-def]
+    """The SoC-independent part of evaluate for one candidate motor torque ``tm_in`` of a sample
+    (``k`` its sample_consts): (applied motor torque, engine torque, engine on, engine speed,
+    fuel power, P_b, SoC-independent violation bits, motor electric power, brake power, clutch
+    slip power). The map arrays are read only with the measured maps."""
+    tm, te, on, we = split_torques(ts, tm_in, k)
+    if sc[S_FUEL_MAP] > 0.5:
+        f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
+    else:
         f = fuel_fit(te, k) if on else 0.0
-        r = finish(w, ts, tm, te, on, we, f, loss_fit(tm, k), k, sc)
-        pf[j], pb[j], sv[j] = r[0], r[1], r[2]
+    if sc[S_LOSS_MAP] > 0.5:
+        loss = _map_value(m_mt, m_mz, k[12], k[13], tm)
+    else:
+        loss = loss_fit(tm, k)
+    pf, p_b, v0, p_em, brake, slip = finish(w, ts, tm, te, on, we, f, loss, k, sc)
+    return tm, te, on, we, pf, p_b, v0, p_em, brake, slip
+
+
+@njit(cache=True, inline="always")
+def _write_fields(out, q, w, tm, te, on, we, pf, p_b, p_em, brake, slip, voc, i, r, soc_n, lhv):  # type: ignore[no-untyped-def]
+    """Column q of evaluate_flat's output (kernels.FIELDS order) for one evaluated split."""
+    out[0, q] = te
+    out[1, q] = we
+    out[2, q] = 1.0 if on else 0.0
+    out[3, q] = te * we
+    out[4, q] = pf / lhv
+    out[5, q] = pf
+    out[6, q] = tm
+    out[7, q] = w
+    out[8, q] = p_em
+    out[9, q] = p_b
+    out[10, q] = i
+    out[11, q] = voc * i
+    out[12, q] = voc
+    out[13, q] = voc - r * i
+    out[14, q] = soc_n
+    out[15, q] = brake
+    out[16, q] = slip
+
+
+@njit(cache=True, inline="always")
+def _grid(w, ts, frac, sc, mt, q):  # type: ignore[no-untyped-def]
+    """Row q of candidates.build_candidates into ``mt`` (n, frac.size + 2): 0, the shaft torque,
+    then ``frac`` (linspace(0, 1, n_grid)) between the motor limits, exact end points."""
+    ng = frac.size
+    lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if w > 0.0 else 0.0
+    t_min, t_max = -lim, lim
+    mt[q, 0] = 0.0
+    mt[q, 1] = ts
+    for g in range(ng):
+        mt[q, 2 + g] = t_min + (t_max - t_min) * frac[g]
+    mt[q, 2] = t_min
+    mt[q, ng + 1] = t_max
+
+
+@njit(cache=True, inline="always")
+def _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t):  # type: ignore[no-untyped-def]
+    """battery_consts with the tables unpacked (inlined into the sample loops: no call with the
+    packed tuple per sample)."""
+    j = bracket(s, bp)  # one search for the three tables on the SoC grid
+    voc = interp_at(s, bp, voc_t, j)
+    r_dis = interp_at(s, bp, rdis_t, j)
+    r_chg = interp_at(s, bp, rchg_t, j)
+    i_dis = max(min(sc[S_MAX_DIS_I], (voc - sc[S_V_MIN]) / r_dis), 0.0)
+    i_chg = max(min(sc[S_MAX_CHG_I], (sc[S_V_MAX] - voc) / r_chg), 0.0)
+    return voc, r_dis, r_chg, i_dis, i_chg
 
 
 @njit(cache=True)
 def battery_consts(s, P):  # type: ignore[no-untyped-def]
     """The battery quantities of one SoC: (Voc, R_dis, R_chg, I_dis_max, I_chg_max)."""
-    sc = P[0]
-    voc = interp(s, P[15], P[16])
-    r_dis = interp(s, P[15], P[17])
-    r_chg = interp(s, P[15], P[18])
-    i_dis = max(min(sc[S_MAX_DIS_I], (voc - sc[S_V_MIN]) / r_dis), 0.0)
-    i_chg = max(min(sc[S_MAX_CHG_I], (sc[S_V_MAX] - voc) / r_chg), 0.0)
-    return voc, r_dis, r_chg, i_dis, i_chg
+    return _battery_consts(s, P[0], P[15], P[16], P[17], P[18])
 
 
 @njit(cache=True, inline="always")
@@ -300,61 +423,115 @@ def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     return i, r, soc_n, viol
 
 
+@njit(cache=True)  # one compiled copy for its callers (compile time)
+def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, P):  # type: ignore[no-untyped-def]
+    """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``."""
+    sc = P[0]
+    tma, te, on, we, pf, p_b, v0, p_em, brake, slip = _candidate(
+        w, ts, tm, k, sc, P[8], P[9], P[13], P[14]
+    )
+    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
+    i, r, soc_n, v1 = battery_step(p_b, s, dt, b, sc)
+    _write_fields(
+        out, q, w, tma, te, on, we, pf, p_b, p_em, brake, slip, b[0], i, r, soc_n, sc[S_LHV]
+    )
+    viol[q] = v0 + v1
+
+
 @njit(cache=True)
 def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation)."""
-    sc = P[0]
     n = w.size
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
-    lhv = sc[S_LHV]
-    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
     for q in range(n):
-        k = sample_consts(w[q], ts[q], P)
-        tma, te, on, we = split_torques(ts[q], tm[q], k)
-        if sc[S_FUEL_MAP] > 0.5:
-            f = max(0.0, _map_value(e_mt, e_mz, k[7], k[8], te)) if on else 0.0
-        else:
-            f = fuel_fit(te, k) if on else 0.0
-        if sc[S_LOSS_MAP] > 0.5:
-            loss = _map_value(m_mt, m_mz, k[12], k[13], tma)
-        else:
-            loss = loss_fit(tma, k)
-        pf, p_b, v0, p_em, brake, slip = finish(w[q], ts[q], tma, te, on, we, f, loss, k, sc)
-        b = battery_consts(s[q], P)
-        i, r, soc_n, v1 = battery_step(p_b, s[q], dt, b, sc)
-        voc = b[0]
-        out[0, q] = te
-        out[1, q] = we
-        out[2, q] = 1.0 if on else 0.0
-        out[3, q] = te * we
-        out[4, q] = pf / lhv
-        out[5, q] = pf
-        out[6, q] = tma
-        out[7, q] = w[q]
-        out[8, q] = p_em
-        out[9, q] = p_b
-        out[10, q] = i
-        out[11, q] = voc * i
-        out[12, q] = voc
-        out[13, q] = voc - r * i
-        out[14, q] = soc_n
-        out[15, q] = brake
-        out[16, q] = slip
-        viol[q] = v0 + v1
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, sample_consts(w[q], ts[q], P), P)
     return out, viol
 
 
 @njit(cache=True)
+def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
+    """evaluate_flat of splits of a static table's samples, from the sample constants the table
+    stored (``kt``): the same numbers without recomputing them."""
+    n = w.size
+    out = np.empty((N_FIELDS, n))
+    viol = np.empty(n, dtype=np.int64)
+    for q in range(n):
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, _load_consts(kt, q), P)
+    return out, viol
+
+
+@njit(cache=True)  # one compiled copy for its callers (compile time)
+def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
+    sc = P[0]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    n, c = mt.shape
+    for q in range(n):
+        wq, tq = w[q], ts[q]
+        k = sample_consts(wq, tq, P)
+        _store_consts(kt, q, k)
+        for j in range(c):
+            r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+            pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
+
+
+@njit(cache=True)
 def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
-    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c)."""
+    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), and
+    each sample's sample_consts (n, N_CONSTS)."""
     n, c = mt.shape
     pf = np.empty((n, c))
     pb = np.empty((n, c))
     sv = np.empty((n, c), dtype=np.int64)
+    kt = np.empty((n, N_CONSTS))
+    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
+    return pf, pb, sv, kt
+
+
+@njit(cache=True)
+def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
+    """static_table of the candidates of build_candidates (``frac`` = linspace(0, 1, n_grid)),
+    built here: (candidate motor torques (n, c), fuel power, P_b, violation bits, sample
+    constants)."""
+    sc = P[0]
+    n = w.size
+    c = frac.size + 2
+    mt = np.empty((n, c))
     for q in range(n):
-        static_row(w[q], ts[q], mt[q], P, pf[q], pb[q], sv[q])
-    return pf, pb, sv
+        _grid(w[q], ts[q], frac, sc, mt, q)
+    pf = np.empty((n, c))
+    pb = np.empty((n, c))
+    sv = np.empty((n, c), dtype=np.int64)
+    kt = np.empty((n, N_CONSTS))
+    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
+    return mt, pf, pb, sv, kt
+
+
+@njit(cache=True)
+def compact(pf, pb, sv):  # type: ignore[no-untyped-def]
+    """Per row, the candidates a feasible choice can take, in candidate order: those without a
+    SoC-independent violation, each dropped when it repeats the previous kept candidate's fuel
+    power and P_b (same battery outcome, same cost, later: the earlier one wins the tie).
+    Returns them row after row (CSR): (row starts (n + 1,), fuel power, P_b, original
+    column)."""
+    n, c = pf.shape
+    start = np.empty(n + 1, dtype=np.int64)
+    pfc = np.empty(n * c)
+    pbc = np.empty(n * c)
+    col = np.empty(n * c, dtype=np.int64)
+    m = 0
+    for q in range(n):
+        start[q] = m
+        prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
+        for j in range(c):  # written without branches (the pattern is data-dependent)
+            f, p = pf[q, j], pb[q, j]
+            keep = (sv[q, j] == 0) & ~((prev_f == f) & (prev_p == p))
+            pfc[m], pbc[m], col[m] = f, p, j
+            prev_f = f if keep else prev_f
+            prev_p = p if keep else prev_p
+            m += 1 if keep else 0
+    start[n] = m
+    return start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
 
 
 @njit(cache=True, inline="always")
@@ -367,8 +544,9 @@ def _popcount(v):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """choose_index of one sample from its static row at SoC ``s``: (column, feasible, next SoC).
+def choose_row_ir(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """choose_index of one sample from its static row at SoC ``s``: (column, feasible, next SoC,
+    the chosen candidate's battery current, resistance and SoC-dependent violation bits).
 
     The cheapest feasible candidate (first on ties, as argmin); if none, the best effort of
     ``candidates.choose_index`` (no battery flag, fewest flags, most motor torque for traction
@@ -378,31 +556,102 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
     c = pf.size
     b = battery_consts(s, P)
     voc = b[0]
-    best, best_h, best_soc = -1, np.inf, 0.0
+    best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
     for j in range(c):
         if sv[j] != 0:
             continue
-        i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        i, r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
         if v1 != 0:
             continue
         priced = voc * i if cost == COST_ELECTROCHEMICAL else pb[j]
         h = pf[j] + beta * priced
         if h < best_h:  # strict: the first of equal costs; inf / nan never taken
-            best, best_h, best_soc = j, h, soc_n
+            best, best_h, best_soc, best_i, best_r = j, h, soc_n, i, r
     if best >= 0:
-        return best, True, best_soc
+        return best, True, best_soc, best_i, best_r, 0
     sign = -1.0 if ts > 0.0 else 1.0
     best_key = np.inf
-    best = 0
+    best, best_v = 0, 0
     for j in range(c):
-        _i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        i, r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
         v = sv[j] + v1
         battery = 1.0 if (v & bflags) != 0 else 0.0
         secondary = min(max(sign * mt[j], -1e11), 1e11)
         key = battery * 1e15 + float(_popcount(v)) * 1e12 + secondary
         if key < best_key:
-            best, best_key, best_soc = j, key, soc_n
-    return best, False, best_soc
+            best, best_key, best_soc, best_i, best_r, best_v = j, key, soc_n, i, r, v1
+    return best, False, best_soc, best_i, best_r, best_v
+
+
+@njit(cache=True)
+def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """choose_row_ir's (column, feasible, next SoC)."""
+    r = choose_row_ir(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P)
+    return r[0], r[1], r[2]
+
+
+@njit(cache=True, inline="always")
+def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # type: ignore[no-untyped-def]
+    """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
+    ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
+    ``use_sv``:
+    (position, -1 if none is feasible; its next SoC, current, resistance). The result of
+    choose_row_ir's first loop (the cheapest feasible candidate, the first of equal costs).
+
+    Candidates that cannot be the cheapest are not priced: ``h = P_f + β·P_batt`` is bounded
+    below by ``P_f + β·(P_b + P_aux)`` for β >= 0 (electrochemical cost: V_oc·I >= P_b + P_aux,
+    as I = 2P/(V_oc + sqrt(V_oc² − 4RP)) >= P/V_oc for either sign of P) and equals
+    ``P_f + β·P_b`` (terminal cost). The cheapest bound is priced first; a candidate whose bound,
+    lowered by a margin (1e-9 relative + 1e-6 W, some 10^6 times the rounding of either
+    expression), exceeds the cheapest cost found is skipped: its cost is higher, so it is never
+    the argmin. ``lb`` is scratch of at least ``count`` values."""
+    aux = sc[S_AUX]
+    voc = b[0]
+    prune = beta >= 0.0
+    first = -1
+    if prune:
+        lb_min = np.inf
+        for m in range(count):
+            if use_sv and sva[a0 + m] != 0:
+                lb[m] = np.inf
+                continue
+            x = beta * (pba[a0 + m] + aux) if cost == COST_ELECTROCHEMICAL else beta * pba[a0 + m]
+            v = pfa[a0 + m] + x
+            lb[m] = v - 1e-9 * (abs(pfa[a0 + m]) + 2.0 * abs(x)) - 1e-6
+            if v < lb_min:
+                lb_min, first = v, m
+    best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
+    if first >= 0:
+        p = pba[a0 + first]
+        i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
+        if v1 == 0:
+            priced = voc * i if cost == COST_ELECTROCHEMICAL else p
+            h = pfa[a0 + first] + beta * priced
+            if h < best_h:  # inf / nan never taken
+                best, best_h, best_soc, best_i, best_r = first, h, soc_n, i, r
+    for m in range(count):
+        if m == first or (use_sv and sva[a0 + m] != 0):
+            continue
+        if prune and lb[m] > best_h:
+            continue
+        p = pba[a0 + m]
+        i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
+        if v1 != 0:
+            continue
+        priced = voc * i if cost == COST_ELECTROCHEMICAL else p
+        h = pfa[a0 + m] + beta * priced
+        if h < best_h or (h == best_h and m < best):  # the first of equal costs
+            best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
+    return best, best_soc, best_i, best_r
+
+
+@njit(cache=True, inline="always")
+def _feedback(beta_hat, soc, speed, fb):  # type: ignore[no-untyped-def]
+    """feedback.feedback_beta with fb = (soc_target, kp, kinetic_soc_per_v2, beta_min,
+    beta_max): the same operations in the same order."""
+    soc_ref = fb[0] - fb[2] * speed * speed
+    beta = beta_hat + fb[1] * (soc_ref - soc)
+    return min(max(beta, fb[3]), fb[4])
 
 
 @njit(cache=True)
@@ -420,49 +669,122 @@ def choose_rows(pf, pb, sv, ts, mt, soc, beta, dt, cost, bflags, P):  # type: ig
 
 
 @njit(cache=True)
-def run_fixed(pf, pb, sv, ts, mt, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """The fixed-β run by its definition: sample by sample, each next SoC the chosen
-    candidate's own. Returns (columns, SoC before every sample and the final one, feasible)."""
+def run_table(  # type: ignore[no-untyped-def]
+    start, pfc, pbc, col, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, dt, cost,
+    bflags, P,
+):  # fmt: skip
+    """The ECMS run over a static table by its definition: sample by sample, each next SoC the
+    chosen candidate's own. β of sample q is ``beta[q]``, or with ``fb_on`` the SoC feedback
+    around ``beta_hat`` at that sample's SoC and ``speed[q]`` (``_feedback``). Returns
+    (columns, SoC before every sample and the final one, feasible, β per sample)."""
+    sc = P[0]
+    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
     n = pf.shape[0]
     idx = np.empty(n, dtype=np.int64)
     ok = np.empty(n, dtype=np.bool_)
     soc = np.empty(n + 1)
+    betas = np.empty(n)
+    lb = np.empty(pf.shape[1])
     soc[0] = soc0
     for q in range(n):
-        idx[q], ok[q], soc[q + 1] = choose_row(
-            pf[q], pb[q], sv[q], ts[q], mt[q], soc[q], beta[q], dt, cost, bflags, P
+        s = soc[q]
+        be = _feedback(beta_hat, s, speed[q], fb) if fb_on else beta[q]
+        betas[q] = be
+        b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
+        a0 = start[q]
+        m, soc_n, _i, _r = _choose(
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb
         )
-    return idx, soc, ok
+        if m >= 0:
+            idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
+        else:  # no feasible candidate: the best effort over the whole row (rare)
+            idx[q], ok[q], soc[q + 1] = choose_row(
+                pf[q], pb[q], sv[q], ts[q], mt[q], s, be, dt, cost, bflags, P
+            )
+    return idx, soc, ok, betas
+
+
+@njit(cache=True)  # one compiled copy for its callers (compile time)
+def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # type: ignore[no-untyped-def]
+    """The whole ECMS step of one sample from its shaft demand: the candidates of
+    build_candidates (scratch row x[0]), each evaluated once (fuel power, P_b, motor electric
+    power, brake, clutch slip power into x[1] ... x[5], violation bits into sv[0]), the choice,
+    and the chosen split's evaluate_flat fields into column q of ``out`` from that one
+    evaluation. Returns (motor torque, next SoC, feasible, column, violation bits)."""
+    sc = P[0]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    _grid(w, ts, frac, sc, x, 0)
+    c = frac.size + 2
+    k = sample_consts(w, ts, P)
+    moving = k[0]
+    # at standstill the motor torque applied is 0 whatever the candidate: every candidate's
+    # evaluation is the first one's (copied), and only the first can win a feasible choice (the
+    # others tie with it and come later); the copies serve the best effort's ranking
+    n_eval = c if moving else 1
+    for j in range(n_eval):
+        r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[6], r[7], r[8], r[9]
+    for j in range(n_eval, c):
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+            x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
+        )  # fmt: skip
+    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
+    voc = b[0]
+    v1 = 0
+    # x[6] is the bound scratch of _choose
+    best, soc_n, i_b, r_b = _choose(
+        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6]
+    )
+    ok = best >= 0
+    if not ok:  # no feasible candidate: the best effort (rare)
+        best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
+            x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
+        )
+    tm_j = x[0, best]
+    tm, te, on, we = split_torques(ts, tm_j, k)  # the chosen split's torques (no maps)
+    _write_fields(
+        out, q, w, tm, te, on, we, x[1, best], x[2, best], x[3, best], x[4, best], x[5, best],
+        voc, i_b, r_b, soc_n, sc[S_LHV],
+    )  # fmt: skip
+    return tm_j, soc_n, ok, best, sv[0, best] + v1
+
+
+@njit(cache=True)
+def run_fused(w, ts, frac, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
+    """The fixed-β run from the shaft demand alone, sample by sample (_sample_step: no table,
+    each candidate evaluated once). Returns (motor torque (n,), SoC (n + 1,), feasible (n,),
+    the chosen splits' evaluate_flat fields (N_FIELDS, n), violation bits (n,))."""
+    n = w.size
+    c = frac.size + 2
+    x = np.empty((7, c))
+    sv = np.empty((1, c), dtype=np.int64)
+    out = np.empty((N_FIELDS, n))
+    viol = np.empty(n, dtype=np.int64)
+    mto = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    soc = np.empty(n + 1)
+    soc[0] = soc0
+    for q in range(n):
+        mto[q], soc[q + 1], ok[q], _, viol[q] = _sample_step(
+            w[q], ts[q], frac, soc[q], beta[q], dt, cost, bflags, P, x, sv, out, q
+        )
+    return mto, soc, ok, out, viol
 
 
 @njit(cache=True)
 def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """The whole ECMS step of one sample (the node's): the candidates of build_candidates
-    (``frac`` = linspace(0, 1, n_grid)), their evaluation, the choice. Returns (motor
-    torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,) and
+    """The whole ECMS step of one sample (the node's), _sample_step once. Returns (motor
+    torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,),
     violation bits)."""
-    sc = P[0]
-    ng = frac.size
-    c = ng + 2
-    lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if w > 0.0 else 0.0
-    t_min, t_max = -lim, lim
-    mt = np.empty(c)
-    mt[0] = 0.0
-    mt[1] = ts
-    for g in range(ng):
-        mt[2 + g] = t_min + (t_max - t_min) * frac[g]
-    mt[2] = t_min
-    mt[c - 1] = t_max
-    pf = np.empty(c)
-    pb = np.empty(c)
-    sv = np.empty(c, dtype=np.int64)
-    static_row(w, ts, mt, P, pf, pb, sv)
-    j, ok, soc_n = choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P)
-    # the chosen split's StepResult fields (evaluate_flat's rows) for the node's message
-    fields, viol = evaluate_flat(
-        np.full(1, w), np.full(1, ts), np.full(1, mt[j]), np.full(1, s), dt, P
+    c = frac.size + 2
+    x = np.empty((7, c))
+    sv = np.empty((1, c), dtype=np.int64)
+    out = np.empty((N_FIELDS, 1))
+    q = np.int64(0)  # the type run_fused passes: the same compiled _sample_step
+    mt_j, soc_n, ok, j, viol = _sample_step(
+        w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q
     )
-    return mt[j], soc_n, ok, j, fields[:, 0].copy(), viol[0]
+    return mt_j, soc_n, ok, j, out[:, 0].copy(), viol
 
 
 @njit(cache=True, inline="always")
