@@ -5,7 +5,7 @@ replay at --rate 50 without loss. Ratios against the offline run measured in the
   one process) and the vectorised ``per_sample=False`` run, on the cycle the bag describes;
 * lock-step scenario 1 (H = 900 s) through the launcher: wall time of the whole launch and of
   the replay alone (first to last GNSS message in the recording), as real-time factors
-  (3600 s of driving / wall s; goal >= 200x);
+  (3600 s of driving / wall s; issue 10 goal >= 300x);
 * end-to-end latency per sample, /gnss/vel -> /hev/battery, from the recorder's receive times
   of the two messages of each sample (same clock): p50 / p99 over all samples and over the
   samples without a β update;
@@ -140,6 +140,7 @@ def run(domain_id: int) -> None:
     sampler = CpuSampler()
     sampler.start()
     rec = tmp / "lockstep"
+    launch_start_ns = time.time_ns()
     res = launch(
         bag=bag,
         horizon_s=900.0,
@@ -149,6 +150,7 @@ def run(domain_id: int) -> None:
         log_dir=tmp / "logs_lockstep",
         node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
     )
+    launch_end_ns = time.time_ns()
     sampler.stop.set()
     sampler.join()
     if not res.ok:
@@ -164,17 +166,23 @@ def run(domain_id: int) -> None:
     plain = lat[k % 900 != 0]
     print(
         f"lock-step graph, whole launch:  {res.wall_time_s:7.2f} s  "
-        f"({drive_s / res.wall_time_s:6.0f}x real time, goal >= 200x; "
+        f"({drive_s / res.wall_time_s:6.0f}x real time, goal >= 300x; "
         f"{res.wall_time_s / t_offline:.2f}x the offline per-sample run)"
     )
     print(
         f"lock-step graph, replay only:   {replay_s:7.2f} s  "
         f"({drive_s / replay_s:6.0f}x real time; {replay_s / t_offline:.2f}x offline)"
     )
+    startup_s = (min(vel.values()) - launch_start_ns) * 1e-9
+    shutdown_s = (launch_end_ns - max(bat.values())) * 1e-9
+    print(
+        f"  start-up (launch() called -> first /gnss/vel recorded): {startup_s:6.2f} s; "
+        f"shutdown (last /hev/battery recorded -> launch() returned): {shutdown_s:6.2f} s"
+    )
     print(
         f"latency /gnss/vel -> /hev/battery, all {lat.size} samples: "
         f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, "
-        f"max {lat.max():.0f} ms (goal p99 <= 5 ms)"
+        f"max {lat.max():.0f} ms (goal p99 <= 3 ms)"
     )
     print(
         f"  without the {lat.size - plain.size} beta-update samples: "
