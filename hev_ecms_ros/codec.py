@@ -29,14 +29,29 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
-from hev_ecms_ros.core.onboard import DemandSample, PlantSample
-from hev_ecms_ros.core.onboard import TorqueSplit as TorqueSplit
 from hev_ecms_ros.core.types import FloatArray
+
+if TYPE_CHECKING:
+    # The onboard records are imported when first used: ``hev_ecms_ros.core.onboard`` pulls in
+    # every onboard step (the predictor's scipy included), which the replay and the recorder,
+    # whose only codec use is stamps, would otherwise load at start-up (~0.4 s of CPU each).
+    from hev_ecms_ros.core.onboard import DemandSample, PlantSample
+    from hev_ecms_ros.core.onboard import TorqueSplit as TorqueSplit
+
+
+def __getattr__(name: str) -> Any:
+    """``codec.TorqueSplit`` (re-exported from ``core.onboard``), imported on first use."""
+    if name == "TorqueSplit":
+        from hev_ecms_ros.core.onboard import TorqueSplit
+
+        return TorqueSplit
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 # Column labels of the time-series topics (/hev/history, /hev/predicted_cycle).
 SERIES_COLUMNS: tuple[str, ...] = ("time_s", "speed_mps", "accel_mps2", "slope_rad")
@@ -121,6 +136,150 @@ def header_stamp_ns(cdr: bytes) -> int | None:
 
 # --------------------------------------------------------------------------------------------
 # GNSS messages
+# --------------------------------------------------------------------------------------------
+# Reading serialized CDR without rclpy (the nodes' per-sample inputs)
+# --------------------------------------------------------------------------------------------
+class _Fields:
+    """A plain record with the attributes of a ROS message field (``msg.layout.dim[0].label``,
+    ``msg.header.stamp.sec``, ...): what :func:`read_float64_multi_array` and
+    :func:`read_joint_state` return, read by the same unpack functions as a message object."""
+
+    def __init__(self, **fields: Any) -> None:
+        self.__dict__.update(fields)
+
+
+class _CdrReader:
+    """Plain CDR (XCDR1, the ROS 2 encoding) from the 4-byte encapsulation header on:
+    primitives aligned to their size, relative to the end of that header."""
+
+    __slots__ = ("data", "order", "pos")
+
+    def __init__(self, data: bytes, order: str) -> None:
+        self.data = data
+        self.order = order
+        self.pos = 4
+
+    def _take(self, fmt: str, size: int, count: int = 1) -> tuple[Any, ...]:
+        pos = 4 + (self.pos - 4 + size - 1) // size * size  # aligned
+        end = pos + size * count
+        if end > len(self.data):
+            raise ValueError(f"serialized message truncated ({len(self.data)} bytes)")
+        self.pos = end
+        return struct.unpack_from(f"{self.order}{count}{fmt}", self.data, pos)
+
+    def uint32(self) -> int:
+        return int(self._take("I", 4)[0])
+
+    def int32(self) -> int:
+        return int(self._take("i", 4)[0])
+
+    def string(self) -> str:
+        n = self.uint32()  # length including the terminating NUL
+        end = self.pos + n
+        if n < 1 or end > len(self.data):
+            raise ValueError(f"serialized message: bad string length {n}")
+        raw = bytes(self.data[self.pos : end - 1])
+        self.pos = end
+        try:
+            return raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"serialized message: string is not UTF-8 ({exc})") from None
+
+    def float64s(self) -> tuple[float, ...]:
+        n = self.uint32()
+        return self._take("d", 8, n) if n else ()
+
+    def float64(self) -> float:
+        return float(self._take("d", 8)[0])
+
+    def header(self) -> _Fields:
+        sec = self.int32()
+        stamp = _Fields(sec=sec, nanosec=self.uint32())
+        return _Fields(stamp=stamp, frame_id=self.string())
+
+
+def _cdr_reader(cdr: bytes) -> _CdrReader | None:
+    order = _CDR_BYTE_ORDER.get(bytes(cdr[:2]))
+    return None if order is None else _CdrReader(cdr, order)
+
+
+def read_float64_multi_array(cdr: bytes) -> Any | None:
+    """A serialized std_msgs/Float64MultiArray as a record with its fields (``layout.dim[i]``
+    ``.label/.size/.stride``, ``layout.data_offset``, ``data``), for :func:`unpack_sample`
+    and the functions built on it; None when the encapsulation is not plain CDR (the caller
+    deserializes then). ValueError when the bytes end early."""
+    r = _cdr_reader(cdr)
+    if r is None:
+        return None
+    dims = []
+    for _ in range(r.uint32()):
+        label = r.string()
+        size = r.uint32()
+        dims.append(_Fields(label=label, size=size, stride=r.uint32()))
+    layout = _Fields(dim=dims, data_offset=r.uint32())
+    return _Fields(layout=layout, data=r.float64s())
+
+
+def read_joint_state(cdr: bytes) -> Any | None:
+    """A serialized sensor_msgs/JointState as a record with its fields (``header.stamp``
+    ``.sec/.nanosec``, ``header.frame_id``, ``name``, ``position``, ``velocity``, ``effort``);
+    None when the encapsulation is not plain CDR. ValueError when the bytes end early."""
+    r = _cdr_reader(cdr)
+    if r is None:
+        return None
+    header = r.header()
+    names = [r.string() for _ in range(r.uint32())]
+    position = r.float64s()
+    velocity = r.float64s()
+    return _Fields(
+        header=header, name=names, position=position, velocity=velocity, effort=r.float64s()
+    )
+
+
+def read_nav_sat_fix(cdr: bytes) -> Any | None:
+    """A serialized sensor_msgs/NavSatFix as a record with its fields (``header``, ``status``
+    ``.status/.service``, ``latitude``, ``longitude``, ``altitude``, ``position_covariance``,
+    ``position_covariance_type``); None when not plain CDR; ValueError when truncated."""
+    r = _cdr_reader(cdr)
+    if r is None:
+        return None
+    header = r.header()
+    fix_status = int(r._take("b", 1)[0])
+    status = _Fields(status=fix_status, service=int(r._take("H", 2)[0]))
+    lat, lon, alt = r._take("d", 8, 3)
+    covariance = r._take("d", 8, 9)
+    return _Fields(
+        header=header,
+        status=status,
+        latitude=lat,
+        longitude=lon,
+        altitude=alt,
+        position_covariance=covariance,
+        position_covariance_type=int(r._take("B", 1)[0]),
+    )
+
+
+def read_twist_stamped(cdr: bytes) -> Any | None:
+    """A serialized geometry_msgs/TwistStamped as a record (``header``, ``twist.linear``
+    ``.x/.y/.z``, ``twist.angular``); None when not plain CDR; ValueError when truncated."""
+    r = _cdr_reader(cdr)
+    if r is None:
+        return None
+    header = r.header()
+    lx, ly, lz, ax, ay, az = r._take("d", 8, 6)
+    twist = _Fields(linear=_Fields(x=lx, y=ly, z=lz), angular=_Fields(x=ax, y=ay, z=az))
+    return _Fields(header=header, twist=twist)
+
+
+# The readers above by message type (HevNode.unpack of a raw subscription).
+CDR_READERS = {
+    "std_msgs/msg/Float64MultiArray": read_float64_multi_array,
+    "sensor_msgs/msg/JointState": read_joint_state,
+    "sensor_msgs/msg/NavSatFix": read_nav_sat_fix,
+    "geometry_msgs/msg/TwistStamped": read_twist_stamped,
+}
+
+
 # --------------------------------------------------------------------------------------------
 def enu_velocity(twist: Any) -> tuple[float, float, float]:
     """The linear velocity (ENU, m/s) of a geometry_msgs/Twist: the history step and the offline
@@ -394,6 +553,8 @@ def unpack_torque_split(msg: Any, gear_msg: Any) -> TorqueSplit:
     gear_stamp, _, gear = unpack_gear(gear_msg)
     if abs(gear_stamp - stamp) > GEAR_STAMP_TOLERANCE_NS:
         raise ValueError(f"gear stamp {gear_stamp} ns is not the torque split's {stamp} ns")
+    from hev_ecms_ros.core.onboard import TorqueSplit
+
     return TorqueSplit(stamp, gear, engine_speed, motor_speed, engine_torque, motor_torque)
 
 

@@ -14,6 +14,8 @@ import textwrap
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hev_ecms_ros import codec
 from hev_ecms_ros.core.cycles import DriveCycle
@@ -76,13 +78,18 @@ def test_stamps_ns_seconds_and_time() -> None:
 def test_header_stamp_peek_matches_rclpy_serialization() -> None:
     serialization = pytest.importorskip("rclpy.serialization")
     from geometry_msgs.msg import TwistStamped
-    from sensor_msgs.msg import NavSatFix
+    from sensor_msgs.msg import BatteryState, NavSatFix
 
     for cls in (NavSatFix, TwistStamped):
         msg = cls()
         msg.header.stamp = codec.stamp_from_ns(1_700_000_042_000_000_007)
         data = serialization.serialize_message(msg)
         assert codec.header_stamp_ns(data) == 1_700_000_042_000_000_007
+    # /hev/battery as the plant sends it (the lock-step replay reads only its stamp)
+    battery = codec.pack_battery(1_700_000_042_999_999_999, 0.7, 355.5, -12.0, 6.5)
+    assert isinstance(battery, BatteryState)
+    data = serialization.serialize_message(battery)
+    assert codec.header_stamp_ns(data) == 1_700_000_042_999_999_999
     assert codec.header_stamp_ns(b"\x00\x02\x00\x00" + bytes(8)) is None  # not plain CDR
     assert codec.header_stamp_ns(b"\x00\x01\x00\x00") is None  # too short
 
@@ -207,3 +214,154 @@ def test_onboard_records_as_messages() -> None:
     assert codec.unpack_velocity(vel) == (ns, (3.0, -4.0, 0.5))
     js = codec.pack_torque_split(codec.TorqueSplit(ns, 2.0, 100.0, 100.0, 20.0, -4.0))
     assert codec.unpack_motor_torque(js) == (ns, -4.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Reading serialized CDR (the nodes' raw per-sample inputs) against rclpy's deserializer
+# --------------------------------------------------------------------------------------------
+_labels = st.text(st.characters(min_codepoint=1, max_codepoint=0xD7FF), max_size=12)  # no NUL
+_floats = st.floats(allow_nan=False, width=64)
+
+
+@given(
+    dims=st.lists(
+        st.tuples(_labels, st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1)), max_size=3
+    ),
+    offset=st.integers(0, 2**32 - 1),
+    data=st.lists(_floats, max_size=9),
+)
+@settings(max_examples=150, deadline=None)
+def test_float64_multi_array_read_from_cdr_as_rclpy_deserializes_it(
+    dims: list[tuple[str, int, int]], offset: int, data: list[float]
+) -> None:
+    serialization = pytest.importorskip("rclpy.serialization")
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=a, size=b, stride=c) for a, b, c in dims]
+    msg.layout.data_offset = offset
+    msg.data = data
+    cdr = serialization.serialize_message(msg)
+    ref = serialization.deserialize_message(cdr, Float64MultiArray)
+    got = codec.read_float64_multi_array(cdr)
+    assert [(d.label, d.size, d.stride) for d in got.layout.dim] == [
+        (d.label, d.size, d.stride) for d in ref.layout.dim
+    ]
+    assert got.layout.data_offset == ref.layout.data_offset
+    assert list(got.data) == list(ref.data)  # the same float64 bits (no NaN here)
+
+
+@given(
+    stamp=st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1)),
+    frame=_labels,
+    names=st.lists(_labels, max_size=3),
+    arrays=st.tuples(*(st.lists(_floats, max_size=3) for _ in range(3))),
+)
+@settings(max_examples=150, deadline=None)
+def test_joint_state_read_from_cdr_as_rclpy_deserializes_it(
+    stamp: tuple[int, int],
+    frame: str,
+    names: list[str],
+    arrays: tuple[list[float], list[float], list[float]],
+) -> None:
+    serialization = pytest.importorskip("rclpy.serialization")
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.header.frame_id = frame
+    msg.name = names
+    msg.position, msg.velocity, msg.effort = arrays
+    cdr = serialization.serialize_message(msg)
+    ref = serialization.deserialize_message(cdr, JointState)
+    got = codec.read_joint_state(cdr)
+    assert (got.header.stamp.sec, got.header.stamp.nanosec) == (
+        ref.header.stamp.sec,
+        ref.header.stamp.nanosec,
+    )
+    assert got.header.frame_id == ref.header.frame_id and list(got.name) == list(ref.name)
+    for field in ("position", "velocity", "effort"):
+        assert list(getattr(got, field)) == list(getattr(ref, field))
+
+
+def test_unpack_functions_give_the_same_from_cdr_and_from_the_message() -> None:
+    """The nodes' raw path (CDR read by codec) and the message path give the same values and
+    the same errors; other encodings are left to rclpy (None); truncated bytes are refused."""
+    serialization = pytest.importorskip("rclpy.serialization")
+    demand = codec.pack_sample([1.7e9 + 0.1, 12.5, -0.25, 0.01, 0.0], codec.DEMAND_COLUMNS)
+    fuel = codec.pack_sample([1.7e9, 1e-4, 0.5, 0.6999999999], codec.FUEL_COLUMNS)
+    split = codec.pack_torque_split(
+        codec.TorqueSplit(1_700_000_000_100_000_000, 3.0, 210.0, 211.0, 55.5, -12.25)
+    )
+    cases = [
+        (demand, codec.read_float64_multi_array, codec.unpack_demand_sample),
+        (fuel, codec.read_float64_multi_array, codec.unpack_fuel),
+        (split, codec.read_joint_state, codec.unpack_motor_torque),
+        (fuel, codec.read_float64_multi_array, codec.unpack_demand_sample),  # wrong layout
+    ]
+    for msg, read, unpack in cases:
+        cdr = serialization.serialize_message(msg)
+        try:
+            want: object = unpack(msg)
+        except ValueError as exc:
+            want = str(exc)
+        try:
+            got: object = unpack(read(cdr))
+        except ValueError as exc:
+            got = str(exc)
+        assert got == want
+        assert read(b"\x00\x02\x00\x00" + cdr[4:]) is None  # not plain CDR: rclpy's job
+        with pytest.raises(ValueError, match=r"truncated|string length"):
+            read(cdr[: len(cdr) // 2])
+
+
+@given(
+    stamp=st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1)),
+    frame=_labels,
+    status=st.tuples(st.integers(-128, 127), st.integers(0, 2**16 - 1)),
+    values=st.lists(_floats, min_size=12, max_size=12),
+    kind=st.integers(0, 255),
+)
+@settings(max_examples=150, deadline=None)
+def test_gnss_messages_read_from_cdr_as_rclpy_deserializes_them(
+    stamp: tuple[int, int], frame: str, status: tuple[int, int], values: list[float], kind: int
+) -> None:
+    serialization = pytest.importorskip("rclpy.serialization")
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import NavSatFix
+
+    fix = NavSatFix()
+    fix.header.stamp.sec, fix.header.stamp.nanosec = stamp
+    fix.header.frame_id = frame
+    fix.status.status, fix.status.service = status
+    fix.latitude, fix.longitude, fix.altitude = values[:3]
+    fix.position_covariance = values[3:12]
+    fix.position_covariance_type = kind
+    cdr = serialization.serialize_message(fix)
+    ref = serialization.deserialize_message(cdr, NavSatFix)
+    got = codec.read_nav_sat_fix(cdr)
+    assert codec.unpack_fix(got) == codec.unpack_fix(ref)
+    assert codec.unpack_fix_position(got) == codec.unpack_fix_position(ref)
+    assert (got.header.frame_id, got.status.service, got.position_covariance_type) == (
+        ref.header.frame_id,
+        ref.status.service,
+        ref.position_covariance_type,
+    )
+    assert list(got.position_covariance) == list(ref.position_covariance)
+
+    vel = TwistStamped()
+    vel.header.stamp.sec, vel.header.stamp.nanosec = stamp
+    vel.header.frame_id = frame
+    vel.twist.linear.x, vel.twist.linear.y, vel.twist.linear.z = values[:3]
+    vel.twist.angular.x, vel.twist.angular.y, vel.twist.angular.z = values[3:6]
+    cdr = serialization.serialize_message(vel)
+    ref_vel = serialization.deserialize_message(cdr, TwistStamped)
+    got_vel = codec.read_twist_stamped(cdr)
+    assert codec.unpack_velocity(got_vel) == codec.unpack_velocity(ref_vel)
+    assert (got_vel.twist.angular.x, got_vel.twist.angular.y, got_vel.twist.angular.z) == (
+        ref_vel.twist.angular.x,
+        ref_vel.twist.angular.y,
+        ref_vel.twist.angular.z,
+    )
+    for read in (codec.read_nav_sat_fix, codec.read_twist_stamped):
+        assert read(b"\x00\x02\x00\x00" + cdr[4:]) is None
