@@ -45,6 +45,7 @@ class Diagnostics:
         # once per publication instead of once per message)
         self.refresh: list[Callable[[], None]] = []
         self._logged: dict[str, float] = {}
+        self.last_publish = -1e9  # time.monotonic() of the last publish
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters[key] = self.counters.get(key, 0) + n
@@ -140,6 +141,7 @@ class Diagnostics:
             self.level = int(level)
         if message is not None:
             self.message = message
+        self.last_publish = time.monotonic()
         self.pub.publish(self.message_now())
 
     def start_timer(self, period_s: float = 1.0) -> None:

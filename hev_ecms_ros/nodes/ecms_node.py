@@ -90,9 +90,9 @@ class EcmsNode(HevNode):
         self._beta_msg = topics.msg_class(topics.BETA.type)  # looked up once, not per sample
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
         self.pub_gear = self.publisher(topics.GEAR)
-        self.subscription(topics.DEMAND, self.on_demand)
+        self.subscription(topics.DEMAND, self.on_demand, raw=True)
         self.subscription(topics.PREDICTED_CYCLE, self.on_prediction)
-        self.subscription(topics.FUEL, self.on_plant_state)
+        self.subscription(topics.FUEL, self.on_plant_state, raw=True)
         self.last_beta = self.onboard.ems.beta
         self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)

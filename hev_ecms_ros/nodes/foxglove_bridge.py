@@ -231,6 +231,7 @@ class FoxgloveBridge(HevNode):
             self.get_logger().info(f"{name}: discovered, served as {type_name}")
 
     def poll(self) -> float:
+        self.report_when_idle()
         if self.waiting and self.client_seen.is_set():
             self.waiting = False
             self._subscribe_graph()

@@ -120,6 +120,7 @@ class RecorderNode(HevNode):
         self.sim_time: SimLogTime[tuple[str, bytes, int, int]] | None = (
             SimLogTime() if bool(p["sim_time_log"]) else None
         )
+        self._n_received = 0
         # topic -> (subscription, reliability it was created with)
         self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
         for topic in self.selected:
@@ -183,6 +184,9 @@ class RecorderNode(HevNode):
 
     def _callback(self, topic: topics.Topic) -> Any:
         name = self.resolved[topic.name]
+        # /diagnostics do not count as activity: the recorder's own idle report (recorded
+        # too) and the other nodes' would otherwise keep re-arming it
+        counted = topic.name != topics.DIAGNOSTICS.name
 
         def on_message(data: bytes, info: Any) -> None:
             if not self.writer.has_topic(name):
@@ -197,8 +201,14 @@ class RecorderNode(HevNode):
                 ):
                     self.writer.write(n, d, t, s)
             self.received[name] += 1
+            if counted:
+                self._n_received += 1
 
         return on_message
+
+    def activity(self) -> int:
+        """Messages received so far except /diagnostics (the idle report's activity)."""
+        return self._n_received
 
     def messages_received(self) -> int:
         """The count run_node's drain watches after SIGINT/SIGTERM (its only caller): the drain

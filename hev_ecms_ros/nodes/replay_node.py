@@ -26,8 +26,10 @@ the nodes of ``ready_nodes`` publish /diagnostics every second while their execu
 so a node whose heartbeat is older than ``heartbeat_timeout_s`` is busy (a β update). A sample
 unanswered for ``stall_timeout_s`` while no node was busy is a stall: the replay ends with
 exit 1 and names what each node last reported; a busy graph gets ``lockstep_timeout_s``.
-When the last sample is answered, the replay waits (at most 3 s) for one more heartbeat of
-every node, so the recording holds their final counters.
+When the last sample is answered, the replay waits (at most 3 s) for one more /diagnostics of
+every node, so the recording holds their final counters: each node publishes one ~0.1 s after
+its input stopped (the idle report, ``runtime.HevNode.report_when_idle``), else its next 1 s
+heartbeat counts.
 
 Foreign graphs: every second the replay lists the nodes of the domain; a second node with the
 name of one of ours in our namespace (a second graph) ends the run (exit 3) before or while it
@@ -50,7 +52,7 @@ from typing import Any
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
-from hev_ecms_ros.codec import pack_clock, stamp_ns
+from hev_ecms_ros.codec import header_stamp_ns, pack_clock, stamp_ns
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import wait_for_acks
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
@@ -119,7 +121,7 @@ PARAMS = (
 
 # Lock-step: a /hev/battery stamp this close below a sample stamp acknowledges it (1 us).
 ACK_TOLERANCE_NS = 1_000
-# Wall time the replay waits at the end for one more heartbeat of every node (s).
+# Wall time the replay waits at the end for one more /diagnostics of every node (s).
 FINAL_HEARTBEAT_S = 3.0
 GRAPH_CHECK_PERIOD_S = 1.0
 
@@ -146,7 +148,8 @@ class ReplayNode(HevNode):
         self.status_text: dict[str, str] = {}
         self.subscription(topics.DIAGNOSTICS, self.on_diagnostics)
         # The plant's answers: lock-step pacing, and in timed mode the end-of-replay drain.
-        self.battery_sub = self.subscription(topics.BATTERY, self.on_battery)
+        # Raw CDR: only the header stamp is read (no BatteryState built per sample).
+        self.battery_sub = self.subscription(topics.BATTERY, self.on_battery, raw=True)
         self.state = "waiting"
         self.t_wait0 = time.monotonic()
         self.t_created = self.t_wait0
@@ -265,8 +268,14 @@ class ReplayNode(HevNode):
         return os.environ.get("ROS_DOMAIN_ID", "0")
 
     # --- lock-step ------------------------------------------------------------------------
-    def on_battery(self, msg: Any) -> None:
-        self.acked_stamp = max(self.acked_stamp, stamp_ns(msg.header.stamp))
+    def on_battery(self, data: bytes) -> None:
+        stamp = header_stamp_ns(data)
+        if stamp is None:  # not plain CDR: deserialize
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(data, topics.msg_class(topics.BATTERY.type))
+            stamp = stamp_ns(msg.header.stamp)
+        self.acked_stamp = max(self.acked_stamp, stamp)
         if self.state == "playing" and self.lockstep:
             self._lockstep_advance()
         elif self.state == "draining" and self._acked(self.samples[-1].stamp_ns):
@@ -443,7 +452,7 @@ class ReplayNode(HevNode):
         self.sent_at = time.monotonic()
 
     def _start_closing(self, message: str) -> None:
-        """Every sample answered: wait for one more heartbeat of every node (final counters)."""
+        """Every sample answered: wait for one more /diagnostics of every node (final counters)."""
         self.state = "closing"
         self.final_message = message
         self.t_final = time.monotonic()

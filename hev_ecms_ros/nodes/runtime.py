@@ -28,6 +28,10 @@ Readiness (the lock-step start-up handshake): every node declares ``wait_readers
 them from :mod:`hev_ecms_ros.graph`. The node checks them every 50 ms and reports
 ``ready: true`` on /diagnostics (at once, then with every 1 s heartbeat), which the replay
 waits for before it plays. With both empty a node is ready at once.
+
+Idle report: a node whose input stopped for ``IDLE_REPORT_S`` (0.1 s) publishes /diagnostics
+once (unless it did since), so its counters after the last sample of a run reach the replay
+(which waits for them before it ends) and the recording without waiting for the heartbeat.
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -51,7 +55,6 @@ from rclpy.utilities import ok, try_shutdown
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.ament import add_ament_prefix
-from hev_ecms_ros.core.onboard import Fallback, Rejected
 from hev_ecms_ros.nodes.diagnostics import Diagnostics
 from hev_ecms_ros.nodes.params import (
     EXIT_BAD_PARAMETER,
@@ -62,6 +65,11 @@ from hev_ecms_ros.nodes.params import (
     resolve_defaults,
 )
 from hev_ecms_ros.nodes.pubsub import create_publisher, create_subscription
+
+if TYPE_CHECKING:
+    # imported where used: ``core.onboard`` loads every onboard step (scipy included), which
+    # the replay and the recorder do not need (~0.4 s of CPU at their start-up)
+    from hev_ecms_ros.core.onboard import Fallback, Rejected
 
 T = TypeVar("T")
 
@@ -83,6 +91,10 @@ COMMON_PARAMS = (
 # Wall time between readiness checks, and of the /diagnostics heartbeat (s).
 READY_CHECK_PERIOD_S = 0.05
 HEARTBEAT_PERIOD_S = 1.0
+# A node whose input stopped this long (wall s) publishes its /diagnostics once, unless it did
+# since (the idle report: the replay's end-of-run wait for every node's final counters then
+# takes ~0.15 s instead of up to a heartbeat period; see HevNode.poll).
+IDLE_REPORT_S = 0.1
 # Wall time the clean-up after the spin loop may take before the stacks are dumped and the
 # process ends with exit code 1 (clean exits measured <= 2.2 s on this machine).
 SHUTDOWN_GRACE_S = 8.0
@@ -141,6 +153,9 @@ class HevNode(Node):
         self.diag.set("node", self.get_fully_qualified_name())
         self.diag.refresh.append(self._diag_readiness)
         self.diag.start_timer(HEARTBEAT_PERIOD_S)
+        self.inputs = 0  # messages handled (unpack, saw_stamp): the idle report's activity
+        self._activity_seen = 0
+        self._activity_at = 0.0
         self._ready_timer: Any = self.create_timer(
             READY_CHECK_PERIOD_S, self._check_ready, clock=steady_clock()
         )
@@ -209,8 +224,14 @@ class HevNode(Node):
 
     def unpack(self, msg: Any, topic: topics.Topic, reader: Callable[[Any], T]) -> T | None:
         """``reader(msg)`` (a ``codec`` unpack function), or None after rejecting a malformed
-        message (its ValueError, naming the topic, on /diagnostics)."""
+        message (its ValueError, naming the topic, on /diagnostics). ``msg`` may be the
+        serialized bytes of a raw subscription (``subscription(..., raw=True)``): they are read
+        by ``codec.CDR_READERS`` (no message object built, ~30 us less per message here), other
+        types and encodings by rclpy."""
+        self.inputs += 1
         try:
+            if isinstance(msg, bytes | bytearray | memoryview):
+                msg = _from_cdr(bytes(msg), topic)
             return reader(msg)
         except ValueError as exc:
             self.diag.reject(f"{topic.name}: {exc}")
@@ -218,6 +239,8 @@ class HevNode(Node):
 
     def report(self, event: Rejected | Fallback) -> None:
         """An input the onboard step rejected, or a fallback it took, on /diagnostics."""
+        from hev_ecms_ros.core.onboard import Rejected
+
         if isinstance(event, Rejected):
             self.diag.reject(event.reason)
         else:
@@ -225,6 +248,7 @@ class HevNode(Node):
 
     def saw_stamp(self, ns: int) -> None:
         """A sample stamped ``ns`` (ns) was handled: the node's sim time without /clock."""
+        self.inputs += 1
         if ns > self.sim_stamp_ns:
             self.sim_stamp_ns = ns
 
@@ -240,8 +264,34 @@ class HevNode(Node):
 
     def poll(self) -> float:
         """Override: called by :func:`run_node` before every spin; returns the longest time in
-        s the next ``spin_once`` may wait (work that is not triggered by a message goes here)."""
+        s the next ``spin_once`` may wait (work that is not triggered by a message goes here).
+        The default publishes the idle report (:meth:`report_when_idle`); an override that
+        wants it calls that too."""
+        self.report_when_idle()
         return 0.05
+
+    def activity(self) -> int:
+        """Override: a number that changes whenever the node handles input, 0 before any
+        (default: the inputs counted by :meth:`unpack` and :meth:`saw_stamp`, plus the sim
+        clock for a node with ``USES_SIM_TIME``)."""
+        return self.inputs + (self.sim_now_ns() if self.USES_SIM_TIME else 0)
+
+    def report_when_idle(self) -> None:
+        """Publish /diagnostics once when :meth:`activity` has not changed for IDLE_REPORT_S
+        and nothing was published since it last changed: the node's counters after its last
+        input (e.g. the run's last sample) are on /diagnostics at once, not at the next
+        heartbeat."""
+        a = self.activity()
+        now = time.monotonic()
+        if a != self._activity_seen:
+            self._activity_seen = a
+            self._activity_at = now
+        elif (
+            a
+            and now - self._activity_at >= IDLE_REPORT_S
+            and self.diag.last_publish < self._activity_at
+        ):
+            self.diag.publish()
 
     def finished(self) -> bool:
         """Override: True ends the spin loop and the process (exit 0), e.g. replay done."""
@@ -255,12 +305,60 @@ class HevNode(Node):
         """Override: called once before the context shuts down (flush files here)."""
 
 
+def _from_cdr(data: bytes, topic: topics.Topic) -> Any:
+    """The fields of a serialized message of ``topic`` (see :meth:`HevNode.unpack`)."""
+    from hev_ecms_ros import codec
+
+    read = codec.CDR_READERS.get(topic.type)
+    fields = read(data) if read is not None else None
+    if fields is None:  # another type, or not plain CDR
+        from rclpy.serialization import deserialize_message
+
+        fields = deserialize_message(data, topics.msg_class(topic.type))
+    return fields
+
+
 # Shortest wait passed to ``spin_once`` by :func:`run_node` (s). The EventsExecutor's
 # spin_once is asio ``run_one_for``, which with a zero timeout returns without running even a
 # ready callback; 1 us makes it "run one ready callback if there is one".
 MIN_SPIN_TIMEOUT_S = 1e-6
 # ``HEV_ECMS_EXECUTOR=single`` forces the SingleThreadedExecutor (default: events when available).
 EXECUTOR_ENV = "HEV_ECMS_EXECUTOR"
+# ``HEV_ECMS_PROFILE_DIR=DIR``: every node process profiles itself (cProfile, main thread, from
+# ``rclpy.init`` to the end of its clean-up) and writes ``DIR/<node>.<pid>.prof`` at exit
+# (read with ``python -m pstats``). Off when unset. ``HEV_ECMS_PROFILE_TIMER``: ``cpu`` (default:
+# the main thread's CPU time, so waiting in spin_once or being preempted costs nothing) or
+# ``wall``.
+PROFILE_ENV = "HEV_ECMS_PROFILE_DIR"
+PROFILE_TIMER_ENV = "HEV_ECMS_PROFILE_TIMER"
+
+
+def _start_profile() -> Any:
+    """A running cProfile.Profile when ``$HEV_ECMS_PROFILE_DIR`` is set, else None."""
+    if not os.environ.get(PROFILE_ENV):
+        return None
+    import cProfile
+
+    timer = os.environ.get(PROFILE_TIMER_ENV) or "cpu"
+    if timer not in ("cpu", "wall"):
+        raise ValueError(f"{PROFILE_TIMER_ENV}: must be 'cpu' or 'wall', got {timer!r}")
+    prof = cProfile.Profile(time.thread_time) if timer == "cpu" else cProfile.Profile()
+    prof.enable()
+    return prof
+
+
+def _write_profile(prof: Any, name: str) -> None:
+    """Stop ``prof`` and write it into ``$HEV_ECMS_PROFILE_DIR`` as ``<name>.<pid>.prof``
+    (best effort: a profile that cannot be written is reported on stderr, the exit code stays)."""
+    if prof is None:
+        return
+    prof.disable()
+    out = Path(os.environ[PROFILE_ENV]) / f"{name}.{os.getpid()}.prof"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(out))
+    except OSError as exc:
+        print(f"[WARN] [{name}]: profile not written to {out}: {exc}", file=sys.stderr, flush=True)
 
 
 def make_executor(kind: str | None = None) -> Any:
@@ -332,17 +430,21 @@ def run_node(
     # inherits SIGINT as ignored (see entry.py)
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     _install()
+    profile = _start_profile()
     try:
         rclpy.init(args=["node", *args], signal_handler_options=SignalHandlerOptions.NO)
     except KeyboardInterrupt:
+        _write_profile(profile, "node")
         return 0
     node: Any = None
+    node_name = "node"
     executor: Any = None
     close_waker: Callable[[], None] | None = None
     code = 0
     try:
         try:
             node = factory(args)
+            node_name = str(getattr(node, "get_name", lambda: "node")())
             executor = make_executor()
         except (InvalidParameter, KeyboardInterrupt):
             raise
@@ -406,10 +508,12 @@ def run_node(
                 executor.shutdown(timeout_sec=0.5)
             if node is None or _destroy_bounded(node, DESTROY_TIMEOUT_S):
                 try_shutdown()
+                _write_profile(profile, node_name)
             else:
                 # rclpy's destroy hangs: so would the interpreter's exit (its context
                 # finalisers), until the traceback timer ends the process with exit code 1;
                 # leave now with the run's own code (the node's resources go with the process)
+                _write_profile(profile, node_name)
                 sys.stdout.flush()
                 sys.stderr.flush()
                 os._exit(code)

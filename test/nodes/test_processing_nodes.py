@@ -527,6 +527,54 @@ def test_plant_node_applies_split() -> None:
         assert f[1] == float(r.fuel_rate) and f[2] == pytest.approx(fuel, rel=1e-12)
 
 
+def test_plant_node_rejects_malformed_inputs_it_reads_from_cdr() -> None:
+    """The plant reads /hev/demand and /hev/torque_split from their serialized bytes: a demand
+    with the wrong columns, a NaN demand and a split without the motor joint are each rejected
+    on /diagnostics (naming the problem), and a good pair after them is still answered."""
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.codec import FUEL_COLUMNS, pack_sample, stamp_from_ns
+    from hev_ecms_ros.nodes.plant_node import PlantNode
+
+    t0 = 1_700_000_000.0
+    node = PlantNode([])
+    reasons: list[str] = []
+    reject = node.diag.reject
+    node.diag.reject = lambda reason: (reasons.append(reason), reject(reason))  # type: ignore[method-assign]
+    pr = Probe(node)
+    try:
+        pr.listen(topics.BATTERY)
+        dpub = pr.publisher(topics.DEMAND)
+        spub = pr.publisher(topics.TORQUE_SPLIT)
+        pr.settle()
+        dpub.publish(pack_sample([t0, 0.0, 0.0, 0.0], FUEL_COLUMNS))  # /hev/fuel's layout
+        bad = _demand_msg(t0, 1.0, 0.0, 0.0)
+        bad.data = [t0, float("nan"), 0.0, 0.0, 0.0]
+        dpub.publish(bad)
+        js = topics.msg_class(topics.TORQUE_SPLIT.type)()
+        js.header.stamp = stamp_from_ns(round(t0 * 1e9))
+        js.name = ["engine"]
+        js.effort = [10.0]
+        spub.publish(js)
+        assert pr.spin_until(lambda: node.diag.counters["rejected_inputs"] == 3)
+        assert sorted(reasons) == [
+            "/hev/demand: sample: contains NaN or infinite values",
+            "/hev/demand: sample: expected columns "
+            "['time_s', 'speed_mps', 'accel_mps2', 'slope_rad', 'quality'], "
+            "got ['time_s', 'fuel_rate_kgps', 'fuel_cumulative_kg', 'soc']",
+            "/hev/torque_split: no motor effort in names ['engine']",
+        ]
+        good = topics.msg_class(topics.TORQUE_SPLIT.type)()
+        good.header.stamp = stamp_from_ns(round((t0 + 1) * 1e9))
+        good.name = ["engine", "motor"]
+        good.effort = [0.0, 0.0]
+        dpub.publish(_demand_msg(t0 + 1, 0.0, 0.0, 0.0))
+        spub.publish(good)
+        assert pr.spin_until(lambda: len(pr.got["/hev/battery"]) == 1)
+    finally:
+        pr.close()
+    assert node.diag.counters["rejected_inputs"] == 3
+
+
 # --------------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     "node, args, key",
