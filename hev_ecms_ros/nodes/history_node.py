@@ -80,9 +80,8 @@ class HistoryNode(HevNode):
         self.replies = ReplyCache()
         self.pub_demand = self.publisher(topics.DEMAND)
         self.pub_history = self.publisher(topics.HISTORY)
-        # raw: the fields are read from the CDR (HevNode.unpack), no message objects built
-        self.sensor_subscription(topics.GNSS_FIX, self.on_fix, raw=True)
-        self.sensor_subscription(topics.GNSS_VEL, self.on_vel, raw=True)
+        self.sensor_subscription(topics.GNSS_FIX, self.on_fix)
+        self.sensor_subscription(topics.GNSS_VEL, self.on_vel)
         lim = self.onboard.limits
         d = self.diag
         d.set("horizon_s", self.onboard.schedule.horizon_s)
@@ -96,19 +95,13 @@ class HistoryNode(HevNode):
         d.start_timer(1.0)
 
     def on_fix(self, msg: Any) -> None:
-        fix = self.unpack(msg, topics.GNSS_FIX, _unpack_fix)
-        if fix is None:
-            return
-        ns, altitude, status, position = fix
+        ns, altitude, status = unpack_fix(msg)
         self.saw_stamp(ns)
         if not self.duplicate(ns):
-            self.emit(ns, self.onboard.add_fix(ns, altitude, status, *position))
+            self.emit(ns, self.onboard.add_fix(ns, altitude, status, *unpack_fix_position(msg)))
 
     def on_vel(self, msg: Any) -> None:
-        vel = self.unpack(msg, topics.GNSS_VEL, unpack_velocity)
-        if vel is None:
-            return
-        ns, velocity = vel
+        ns, velocity = unpack_velocity(msg)
         self.saw_stamp(ns)
         if not self.duplicate(ns):
             self.emit(ns, self.onboard.add_velocity(ns, velocity))
@@ -139,11 +132,6 @@ class HistoryNode(HevNode):
                 self.diag.publish()
             else:
                 self.report(e)
-
-
-def _unpack_fix(msg: Any) -> tuple[int, float, int, tuple[float, float]]:
-    """(stamp ns, altitude m, status, (latitude, longitude)) of a NavSatFix."""
-    return (*unpack_fix(msg), unpack_fix_position(msg))
 
 
 def main(argv: list[str] | None = None) -> int:

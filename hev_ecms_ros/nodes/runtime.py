@@ -182,12 +182,10 @@ class HevNode(Node):
         self.endpoints["sub"][topic.relative] = sub
         return sub
 
-    def sensor_subscription(
-        self, topic: topics.Topic, callback: Callable[[Any], None], *, raw: bool = False
-    ) -> Any:
+    def sensor_subscription(self, topic: topics.Topic, callback: Callable[[Any], None]) -> Any:
         """A subscription of a sensor input that accepts best-effort publishers as well as
         reliable ones (``topics.sensor_qos``: what GNSS drivers publish with)."""
-        return self.subscription(topic, callback, raw=raw, qos=topics.sensor_qos(topic))
+        return self.subscription(topic, callback, qos=topics.sensor_qos(topic))
 
     # --- readiness --------------------------------------------------------------------------
     def readiness_missing(self) -> list[str]:
