@@ -135,6 +135,7 @@ class RecorderNode(HevNode):
         self._drain_started: float | None = None
         self._drain_count = 0
         self.diag.set("output", out)
+        self.diag.refresh.append(self._diag_received)
         self.get_logger().info(
             f"recording {len(self.selected)} topics to {out} "
             f"(flushed every {float(p['flush_period_s'])} s)"
@@ -205,6 +206,11 @@ class RecorderNode(HevNode):
                 self._n_received += 1
 
         return on_message
+
+    def _diag_received(self) -> None:
+        # messages received per resolved topic, ``topic:n,...`` (the lock-step replay confirms
+        # from it that every GNSS message it published was recorded)
+        self.diag.set("received", ",".join(f"{t}:{n}" for t, n in self.received.items()))
 
     def activity(self) -> int:
         """Messages received so far except /diagnostics (the idle report's activity)."""

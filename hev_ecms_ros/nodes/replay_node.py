@@ -49,6 +49,7 @@ import sys
 import time
 from typing import Any
 
+from hev_ecms_ros import graph as graph_names
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
@@ -457,10 +458,29 @@ class ReplayNode(HevNode):
         self.final_message = message
         self.t_final = time.monotonic()
 
+    def _recorded(self, topic: str, pub: Any) -> bool:
+        """Every message published on ``topic`` is in the recorder's last report, and the
+        topic has no reader beyond the ones the handshake expects (``wait_readers``)."""
+        expected = dict(self.wait_readers).get(topics.BY_NAME[topic].relative)
+        report = self.reports.get(graph_names.RECORDER)
+        if expected is None or report is None or pub.get_subscription_count() > expected:
+            return False
+        counts: dict[str, str] = {}
+        for item in report.get("received", "").split(","):
+            name, _, n = item.rpartition(":")
+            counts[name] = n
+        n = counts.get(self.resolve_topic_name(topics.BY_NAME[topic].relative), "")
+        return n.isdigit() and int(n) >= self.published[topic]
+
     def _finish(self, code: int, message: str) -> None:
         if self.state == "done":
             return
-        wait_for_acks(list(self.pubs.values()), 2.0)  # reliable delivery of all published
+        # Reliable delivery of all published. A reliable writer learns of the acks only at its
+        # next heartbeat (Fast DDS: up to 3 s, ros2/rmw_fastrtps#844): a topic whose readers
+        # are the graph's and whose every message the recorder reported received (its
+        # /diagnostics ``received``) needs no wait.
+        pending = [pub for t, pub in self.pubs.items() if not self._recorded(t, pub)]
+        wait_for_acks(pending, 2.0)
         self.state = "done"
         self.code = code
         d = self.diag
