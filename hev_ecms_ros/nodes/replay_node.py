@@ -49,7 +49,6 @@ import sys
 import time
 from typing import Any
 
-from hev_ecms_ros import graph as graph_names
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
@@ -125,6 +124,8 @@ ACK_TOLERANCE_NS = 1_000
 # Wall time the replay waits at the end for one more /diagnostics of every node (s).
 FINAL_HEARTBEAT_S = 3.0
 GRAPH_CHECK_PERIOD_S = 1.0
+# The recorder's node name (recorder_node.NAME; its /diagnostics report what it received).
+RECORDER_NAME = "recorder_node"
 
 
 class ReplayNode(HevNode):
@@ -462,7 +463,7 @@ class ReplayNode(HevNode):
         """Every message published on ``topic`` is in the recorder's last report, and the
         topic has no reader beyond the ones the handshake expects (``wait_readers``)."""
         expected = dict(self.wait_readers).get(topics.BY_NAME[topic].relative)
-        report = self.reports.get(graph_names.RECORDER)
+        report = self.reports.get(RECORDER_NAME)
         if expected is None or report is None or pub.get_subscription_count() > expected:
             return False
         counts: dict[str, str] = {}

@@ -247,3 +247,10 @@ def test_rejected_inputs_are_all_counted_and_logged_once_a_second(
         assert node.diag.message == "rejected input: bad 5"
     finally:
         node.destroy_node()
+
+
+def test_the_replay_knows_the_recorder_by_its_name() -> None:
+    """The replay reads the recorder's ``received`` counts from its /diagnostics by name."""
+    from hev_ecms_ros.nodes import recorder_node, replay_node
+
+    assert replay_node.RECORDER_NAME == recorder_node.NAME
