@@ -120,6 +120,7 @@ class RecorderNode(HevNode):
         self.sim_time: SimLogTime[tuple[str, bytes, int, int]] | None = (
             SimLogTime() if bool(p["sim_time_log"]) else None
         )
+        self._n_received = 0
         # topic -> (subscription, reliability it was created with)
         self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
         for topic in self.selected:
@@ -134,6 +135,7 @@ class RecorderNode(HevNode):
         self._drain_started: float | None = None
         self._drain_count = 0
         self.diag.set("output", out)
+        self.diag.refresh.append(self._diag_received)
         self.get_logger().info(
             f"recording {len(self.selected)} topics to {out} "
             f"(flushed every {float(p['flush_period_s'])} s)"
@@ -183,6 +185,9 @@ class RecorderNode(HevNode):
 
     def _callback(self, topic: topics.Topic) -> Any:
         name = self.resolved[topic.name]
+        # /diagnostics do not count as activity: the recorder's own idle report (recorded
+        # too) and the other nodes' would otherwise keep re-arming it
+        counted = topic.name != topics.DIAGNOSTICS.name
 
         def on_message(data: bytes, info: Any) -> None:
             if not self.writer.has_topic(name):
@@ -197,8 +202,19 @@ class RecorderNode(HevNode):
                 ):
                     self.writer.write(n, d, t, s)
             self.received[name] += 1
+            if counted:
+                self._n_received += 1
 
         return on_message
+
+    def _diag_received(self) -> None:
+        # messages received per resolved topic, ``topic:n,...`` (the lock-step replay confirms
+        # from it that every GNSS message it published was recorded)
+        self.diag.set("received", ",".join(f"{t}:{n}" for t, n in self.received.items()))
+
+    def activity(self) -> int:
+        """Messages received so far except /diagnostics (the idle report's activity)."""
+        return self._n_received
 
     def messages_received(self) -> int:
         """The count run_node's drain watches after SIGINT/SIGTERM (its only caller): the drain

@@ -26,8 +26,10 @@ the nodes of ``ready_nodes`` publish /diagnostics every second while their execu
 so a node whose heartbeat is older than ``heartbeat_timeout_s`` is busy (a β update). A sample
 unanswered for ``stall_timeout_s`` while no node was busy is a stall: the replay ends with
 exit 1 and names what each node last reported; a busy graph gets ``lockstep_timeout_s``.
-When the last sample is answered, the replay waits (at most 3 s) for one more heartbeat of
-every node, so the recording holds their final counters.
+When the last sample is answered, the replay waits (at most 3 s) for one more /diagnostics of
+every node, so the recording holds their final counters: each node publishes one ~0.1 s after
+its input stopped (the idle report, ``runtime.HevNode.report_when_idle``), else its next 1 s
+heartbeat counts.
 
 Foreign graphs: every second the replay lists the nodes of the domain; a second node with the
 name of one of ours in our namespace (a second graph) ends the run (exit 3) before or while it
@@ -50,7 +52,7 @@ from typing import Any
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
-from hev_ecms_ros.codec import pack_clock, stamp_ns
+from hev_ecms_ros.codec import header_stamp_ns, pack_clock, stamp_ns
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import wait_for_acks
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
@@ -119,9 +121,11 @@ PARAMS = (
 
 # Lock-step: a /hev/battery stamp this close below a sample stamp acknowledges it (1 us).
 ACK_TOLERANCE_NS = 1_000
-# Wall time the replay waits at the end for one more heartbeat of every node (s).
+# Wall time the replay waits at the end for one more /diagnostics of every node (s).
 FINAL_HEARTBEAT_S = 3.0
 GRAPH_CHECK_PERIOD_S = 1.0
+# The recorder's node name (recorder_node.NAME; its /diagnostics report what it received).
+RECORDER_NAME = "recorder_node"
 
 
 class ReplayNode(HevNode):
@@ -146,7 +150,8 @@ class ReplayNode(HevNode):
         self.status_text: dict[str, str] = {}
         self.subscription(topics.DIAGNOSTICS, self.on_diagnostics)
         # The plant's answers: lock-step pacing, and in timed mode the end-of-replay drain.
-        self.battery_sub = self.subscription(topics.BATTERY, self.on_battery)
+        # Raw CDR: only the header stamp is read (no BatteryState built per sample).
+        self.battery_sub = self.subscription(topics.BATTERY, self.on_battery, raw=True)
         self.state = "waiting"
         self.t_wait0 = time.monotonic()
         self.t_created = self.t_wait0
@@ -265,8 +270,14 @@ class ReplayNode(HevNode):
         return os.environ.get("ROS_DOMAIN_ID", "0")
 
     # --- lock-step ------------------------------------------------------------------------
-    def on_battery(self, msg: Any) -> None:
-        self.acked_stamp = max(self.acked_stamp, stamp_ns(msg.header.stamp))
+    def on_battery(self, data: bytes) -> None:
+        stamp = header_stamp_ns(data)
+        if stamp is None:  # not plain CDR: deserialize
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(data, topics.msg_class(topics.BATTERY.type))
+            stamp = stamp_ns(msg.header.stamp)
+        self.acked_stamp = max(self.acked_stamp, stamp)
         if self.state == "playing" and self.lockstep:
             self._lockstep_advance()
         elif self.state == "draining" and self._acked(self.samples[-1].stamp_ns):
@@ -443,15 +454,34 @@ class ReplayNode(HevNode):
         self.sent_at = time.monotonic()
 
     def _start_closing(self, message: str) -> None:
-        """Every sample answered: wait for one more heartbeat of every node (final counters)."""
+        """Every sample answered: wait for one more /diagnostics of every node (final counters)."""
         self.state = "closing"
         self.final_message = message
         self.t_final = time.monotonic()
 
+    def _recorded(self, topic: str, pub: Any) -> bool:
+        """Every message published on ``topic`` is in the recorder's last report, and the
+        topic has no reader beyond the ones the handshake expects (``wait_readers``)."""
+        expected = dict(self.wait_readers).get(topics.BY_NAME[topic].relative)
+        report = self.reports.get(RECORDER_NAME)
+        if expected is None or report is None or pub.get_subscription_count() > expected:
+            return False
+        counts: dict[str, str] = {}
+        for item in report.get("received", "").split(","):
+            name, _, n = item.rpartition(":")
+            counts[name] = n
+        n = counts.get(self.resolve_topic_name(topics.BY_NAME[topic].relative), "")
+        return n.isdigit() and int(n) >= self.published[topic]
+
     def _finish(self, code: int, message: str) -> None:
         if self.state == "done":
             return
-        wait_for_acks(list(self.pubs.values()), 2.0)  # reliable delivery of all published
+        # Reliable delivery of all published. A reliable writer learns of the acks only at its
+        # next heartbeat (Fast DDS: up to 3 s, ros2/rmw_fastrtps#844): a topic whose readers
+        # are the graph's and whose every message the recorder reported received (its
+        # /diagnostics ``received``) needs no wait.
+        pending = [pub for t, pub in self.pubs.items() if not self._recorded(t, pub)]
+        wait_for_acks(pending, 2.0)
         self.state = "done"
         self.code = code
         d = self.diag
