@@ -340,10 +340,12 @@ def test_bad_input_is_refused_before_anything_starts(
     assert run.wall_s < REFUSE_BOUND_S
 
 
-def test_timeout_ends_the_run_with_a_failure(cycle: Any, tmp_path: Path) -> None:
-    from hev_ecms_ros.bag.gnss import write_gnss_bag
+def test_timeout_ends_the_run_with_a_failure(tmp_path: Path) -> None:
+    from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
 
-    bag = write_gnss_bag(cycle, tmp_path / "bag")
+    # the whole of scenario 1 (3601 samples): no run of it fits in 4 s (a 400-sample bag once
+    # did, after the graph got faster, and the run then rightly ended with exit 0)
+    bag = write_gnss_bag(bag_cycle("scenario1"), tmp_path / "bag")
     run = launch(bag, tmp_path, "timeout", "--timeout", "4")
     _observe("timeout_4s", run, _unanswered(run))
     assert run.rc == 1, run.out
@@ -418,10 +420,11 @@ class Background:
     "node",
     ["history_node", "predictor_node", "ecms_node", "plant_node", "recorder_node", "replay_node"],
 )
-def test_a_killed_node_fails_the_run_at_once(node: str, cycle: Any, tmp_path: Path) -> None:
-    from hev_ecms_ros.bag.gnss import write_gnss_bag
+def test_a_killed_node_fails_the_run_at_once(node: str, tmp_path: Path) -> None:
+    from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
 
-    bag = write_gnss_bag(cycle, tmp_path / "bag")
+    # 1800 samples: still playing 1 s after the start, however fast the graph gets
+    bag = write_gnss_bag(bag_cycle("scenario1").window(0, 1800), tmp_path / "bag")
     with Background(bag, tmp_path, "kill", env=_env()) as bg:
         _wait_playing(bg.logs, bg.p)
         time.sleep(1.0)  # playing (0.5 s after the graph is ready)
