@@ -1,5 +1,5 @@
 """Node-graph benchmark: lock-step real-time factor, per-sample latency, CPU per node, timed
-replay at --rate 50 without loss. Ratios against the offline run measured in the same run.
+replay at --rate 100 without loss. Ratios against the offline run measured in the same run.
 
 * baseline: ``run_scenario(cycle, pt, "predictive", per_sample=True)`` (the same core calls in
   one process) and the vectorised ``per_sample=False`` run, on the cycle the bag describes;
@@ -11,8 +11,8 @@ replay at --rate 50 without loss. Ratios against the offline run measured in the
   samples without a β update;
 * CPU per node: user+system seconds of every node process, sampled from /proc/<pid>/stat
   while the graph runs (last sample before the process ends);
-* timed replay of the NEDC bag at --rate 50: every GNSS sample must come out as a demand, a
-  split, a battery and a fuel message (counts from the recording).
+* timed replay of the NEDC bag at --rate 100 (issue 10 goal): every GNSS sample must come out
+  as a demand, a split, a battery and a fuel message (counts from the recording).
 
 Nothing is asserted on time; the figures are printed.
 """
@@ -30,6 +30,8 @@ import numpy as np
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.launcher import ALL_NODES as NODES
+
+TIMED_RATE = 100.0  # issue 10: timed replay at --rate 100 loses nothing
 
 
 class CpuSampler(threading.Thread):
@@ -194,23 +196,24 @@ def run(domain_id: int) -> None:
         print(f"  CPU {name:15s} {cpu[name]:7.2f} s  ({100 * cpu[name] / total:4.1f} %)")
 
     nedc = write_gnss_bag(bag_cycle("nedc"), tmp / "nedc")
-    rec50 = tmp / "rate50"
-    res50 = launch(
+    rec_timed = tmp / f"rate{TIMED_RATE:g}"
+    res_timed = launch(
         bag=nedc,
         horizon_s=900.0,
         lockstep=False,
-        rate=50.0,
-        record=rec50,
+        rate=TIMED_RATE,
+        record=rec_timed,
         env=_env(domain_id),
-        log_dir=tmp / "logs_rate50",
+        log_dir=tmp / f"logs_rate{TIMED_RATE:g}",
     )
-    counts = _counts(rec50) if rec50.exists() else {}
+    counts = _counts(rec_timed) if rec_timed.exists() else {}
     n = cycle_from_gnss_bag(nedc).n_samples
     want = [t.name for t in topics.PER_SAMPLE]
     lost = {t: n - counts.get(t, 0) for t in want if counts.get(t, 0) != n}
     print(
-        f"timed replay NEDC at --rate 50 ({n} samples, {res50.wall_time_s:.1f} s wall, "
-        f"exit {'ok' if res50.ok else res50.returncodes}): "
+        f"timed replay NEDC at --rate {TIMED_RATE:g} ({n} samples, "
+        f"{res_timed.wall_time_s:.1f} s wall, "
+        f"exit {'ok' if res_timed.ok else res_timed.returncodes}): "
         + ("no message lost" if not lost else f"LOST {lost}")
     )
     print(f"(recordings and logs in {tmp})")
