@@ -21,8 +21,14 @@ import importlib
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable
 from typing import Any
+
+# ``HEV_ECMS_STARTUP_TRACE=1``: every node writes ``startup-trace: <phase> <epoch s>`` lines to
+# stderr (its log) at each start-up phase (``python -m benchmarks graph`` prints them as a
+# timeline). Off when unset.
+TRACE_ENV = "HEV_ECMS_STARTUP_TRACE"
 
 
 class _Stop(BaseException):
@@ -40,6 +46,27 @@ def _on_int(signum: int, frame: Any) -> None:
 def _on_term(signum: int, frame: Any) -> None:
     _stop_requested["flag"] = True
     raise _Stop()
+
+
+def trace(phase: str, detail: str = "") -> None:
+    """One ``startup-trace: <phase> <epoch s> [detail]`` line (see ``TRACE_ENV``); nothing when
+    the variable is unset."""
+    if os.environ.get(TRACE_ENV):
+        text = f"startup-trace: {phase} {time.time():.6f} {detail}".rstrip()
+        print(text, file=sys.stderr, flush=True)
+
+
+def _process_start_epoch() -> float | None:
+    """When the kernel created this process (epoch s, clock-tick resolution), Linux only."""
+    try:
+        with open("/proc/self/stat") as fh:
+            stat = fh.read()
+        with open("/proc/uptime") as fh:
+            uptime = float(fh.read().split()[0])
+        ticks = int(stat[stat.rindex(")") + 2 :].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+    return time.time() - (uptime - ticks / os.sysconf("SC_CLK_TCK"))
 
 
 def stop_requested() -> bool:
@@ -64,6 +91,11 @@ def run(node: str, argv: list[str] | None = None) -> int:
     starting is exit code 0 (an interrupted C-extension import surfaces as an ImportError, so
     any error after a stop request counts as the stop)."""
     prepare_signals()  # first: nothing imported by this module so far is heavy
+    if os.environ.get(TRACE_ENV):
+        start = _process_start_epoch()
+        if start is not None:
+            print(f"startup-trace: exec {start:.6f}", file=sys.stderr, flush=True)
+        trace("entry")
     try:
         from hev_ecms_ros.graph import BRIDGE, PROCESSING_NODES, RECORDER, REPLAY
 
@@ -72,6 +104,7 @@ def run(node: str, argv: list[str] | None = None) -> int:
             print(f"unknown node {node!r}; nodes: {', '.join(nodes)}", file=sys.stderr)
             return 2
         module = importlib.import_module(f"hev_ecms_ros.nodes.{node}")
+        trace("imported")
     except BaseException:
         if _stop_requested["flag"]:
             return 0

@@ -53,6 +53,7 @@ from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
 from hev_ecms_ros.codec import header_stamp_ns, pack_clock, stamp_ns
+from hev_ecms_ros.nodes.entry import trace
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import wait_for_acks
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
@@ -405,6 +406,7 @@ class ReplayNode(HevNode):
                 )
                 self.state = "delay"
                 self.t_wait0 = now
+                trace("graph_ready")
             elif now - self.t_wait0 > float(self.params["wait_timeout_s"]):
                 self._finish(
                     EXIT_FAILED,
@@ -416,6 +418,7 @@ class ReplayNode(HevNode):
         if self.state == "delay":
             if now - self.t_wait0 >= float(self.params["start_delay_s"]):
                 self.state = "playing"
+                trace("playing")
                 self.wall_start = time.monotonic()
                 self.next_clock = self.wall_start
                 self.sim_start = self.timeline[0][0] if self.timeline else 0

@@ -59,6 +59,7 @@ from rclpy.utilities import ok, try_shutdown
 from hev_ecms_ros import topics
 from hev_ecms_ros.ament import add_ament_prefix
 from hev_ecms_ros.nodes.diagnostics import Diagnostics
+from hev_ecms_ros.nodes.entry import trace
 from hev_ecms_ros.nodes.params import (
     EXIT_BAD_PARAMETER,
     InvalidParameter,
@@ -212,9 +213,13 @@ class HevNode(Node):
             return
         missing = self.readiness_missing()
         if missing:
-            self.diag.set("waiting_for", "; ".join(missing))
+            text = "; ".join(missing)
+            if text != self.diag.values.get("waiting_for"):
+                trace("waiting", text)
+            self.diag.set("waiting_for", text)
             return
         self.ready = True
+        trace("ready")
         self._ready_timer.cancel()
         self.diag.values.pop("waiting_for", None)
         if self.wait_readers or self.wait_writers:
@@ -437,6 +442,7 @@ def run_node(
     profile = _start_profile()
     try:
         rclpy.init(args=["node", *args], signal_handler_options=SignalHandlerOptions.NO)
+        trace("rclpy_init")
     except KeyboardInterrupt:
         _write_profile(profile, "node")
         return 0
@@ -448,6 +454,7 @@ def run_node(
     try:
         try:
             node = factory(args)
+            trace("node_built")
             node_name = str(getattr(node, "get_name", lambda: "node")())
             executor = make_executor()
         except (InvalidParameter, KeyboardInterrupt):
