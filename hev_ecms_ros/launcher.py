@@ -10,7 +10,9 @@ own process, started as
 4. ``python -m hev_ecms_ros.nodes.<node>``.
 
 The environment gets AMENT_PREFIX_PATH (the interpreter prefix added: the wheels' ament index
-lives there), a ROS_DOMAIN_ID (unless set: one leased for the run and verified free of DDS
+lives there), FASTRTPS_DEFAULT_PROFILES_FILE = config/fastdds_discovery.xml (longer initial
+participant announcements: the graph's processes start over 1-3 s; with Fast DDS and no
+profile of the user's), a ROS_DOMAIN_ID (unless set: one leased for the run and verified free of DDS
 participants, ``hev_ecms_ros.domain``, so two graphs on this machine never share a domain) and
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the user set them. A domain the user set is
 refused when another graph's participants are on it (in the root namespace; a graph in its own
@@ -67,8 +69,12 @@ PROCESSING_NODES = graph.PROCESSING_NODES
 ALL_NODES = (graph.REPLAY, *PROCESSING_NODES, graph.RECORDER)
 # The Foxglove WebSocket bridge (hev_ecms_ros.nodes.foxglove_bridge): only with foxglove_port.
 BRIDGE_NODE = graph.BRIDGE
-# Wall time the graph must stay ready before the replay plays (discovery settles).
-READY_SETTLE_S = 0.5
+# Wall time between "every node ready" and the replay's first sample (its start_delay_s). None:
+# every publisher -> consumer pair of the graph is in the handshake, matched on both sides
+# (each node checks its publishers' and its subscriptions' counts before it reports ready), so
+# a reliable writer holds each first sample for a reader it has matched. (It was 0.5 s, "for
+# discovery to settle", from before the handshake covered every pair.)
+READY_SETTLE_S = 0.0
 # Wall time a node gets to exit after SIGINT before SIGTERM: a node's own bounded clean-up
 # (nodes/runtime.py: executor shutdown 0.5 s + destroy_node 2 s) plus its reaction to the signal,
 # which took over 5 s on a starved 2-core machine (a fresh clone's CI run, cold caches).
@@ -76,6 +82,11 @@ SIGINT_TIMEOUT_S = 10.0
 # With a shared domain (a namespace on a domain that has participants), the replay watches the
 # node list this long before it plays: DDS discovery shows an existing node within ~3.1 s.
 SHARED_DOMAIN_SETTLE_S = 3.5
+# Fast DDS discovery timing of the graph (config/fastdds_discovery.xml, see graph_env), given
+# to Fast DDS through its standard profiles variable (Fast DDS 2.x: Jazzy's); the RMWs that read it.
+DISCOVERY_PROFILE = "fastdds_discovery.xml"
+FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+FASTDDS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
 # Exit codes of ``hev-ecms launch``
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -97,7 +108,26 @@ def graph_env(
         env["ROS_DOMAIN_ID"] = str(int(domain_id))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("PYTHONUNBUFFERED", "1")
+    profile = discovery_profile(env)
+    if profile is not None:
+        env[FASTDDS_PROFILES_ENV] = str(profile)
     return env
+
+
+def discovery_profile(env: Mapping[str, str]) -> Path | None:
+    """config/fastdds_discovery.xml (Fast DDS discovery timing of the graph, reasons in the
+    file), for an environment that uses Fast DDS and has no XML profile of its own; else None.
+    Looked for in HEV_ECMS_CONFIG_DIR, then next to the package's config."""
+    if env.get("RMW_IMPLEMENTATION", "") not in FASTDDS_RMWS:
+        return None
+    if env.get(FASTDDS_PROFILES_ENV) or env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        return None  # the user's own profile
+    dirs = [Path(env["HEV_ECMS_CONFIG_DIR"])] if env.get("HEV_ECMS_CONFIG_DIR") else []
+    dirs.append(Path(__file__).resolve().parents[1] / "config")  # the source tree
+    for prefix in (sys.prefix, *env.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        if prefix:
+            dirs.append(Path(prefix) / "share" / PACKAGE / "config")
+    return next((d / DISCOVERY_PROFILE for d in dirs if (d / DISCOVERY_PROFILE).is_file()), None)
 
 
 def resolve_executable(node: str, env: Mapping[str, str] | None = None) -> list[str]:

@@ -36,14 +36,23 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 PACKAGE = "hev_ecms_ros"
 PROCESSING_NODES = ("history_node", "predictor_node", "ecms_node", "plant_node")
-# the launcher's settle time between "every node ready" and the first sample (s)
-READY_SETTLE_S = 0.5
+# the launcher's wait between "every node ready" and the first sample (s): none, the handshake
+# covers every publisher -> consumer pair (hev_ecms_ros.launcher.READY_SETTLE_S)
+READY_SETTLE_S = 0.0
 
 
 def _graph(context):  # type: ignore[no-untyped-def]
     from hev_ecms_ros.graph import RECORDER, REPLAY, node_parameters
+    from hev_ecms_ros.launcher import FASTDDS_PROFILES_ENV, discovery_profile
 
-    params = os.path.join(FindPackageShare(PACKAGE).find(PACKAGE), "config", "nodes.yaml")
+    share = FindPackageShare(PACKAGE).find(PACKAGE)
+    params = os.path.join(share, "config", "nodes.yaml")
+    # Fast DDS discovery timing of the graph, as `hev-ecms launch` sets it (launcher.graph_env;
+    # not when the user has a profile of their own or another RMW)
+    base = dict(os.environ)
+    base.setdefault("HEV_ECMS_CONFIG_DIR", os.path.join(share, "config"))
+    profile = discovery_profile(base)
+    env = {FASTDDS_PROFILES_ENV: str(profile)} if profile is not None else {}
     value = {
         k: LaunchConfiguration(k).perform(context)
         for k in ("bag", "horizon_s", "lockstep", "rate", "record", "namespace")
@@ -65,6 +74,7 @@ def _graph(context):  # type: ignore[no-untyped-def]
             namespace=ns or None,
             parameters=[params, {**common, **p, **extra}],
             remappings=remap,
+            additional_env=env,
             output="screen",
         )
 

@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import pytest
 
@@ -43,6 +44,32 @@ def test_graph_env_defaults_and_user_values() -> None:
     assert user["ROS_DOMAIN_ID"] == "42"
     assert user["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
     assert user["AMENT_PREFIX_PATH"].split(os.pathsep)[0] == "/a"
+
+
+def test_graph_env_gives_fast_dds_the_discovery_profile_unless_the_user_has_one(
+    tmp_path: Path,
+) -> None:
+    """Fast DDS gets config/fastdds_discovery.xml through its standard profiles variable; a
+    profile of the user's and another RMW are left alone."""
+    key = launcher.FASTDDS_PROFILES_ENV
+    env = launcher.graph_env({"PATH": "/usr/bin"})
+    profile = Path(env[key])
+    assert profile.name == launcher.DISCOVERY_PROFILE and profile.is_file()
+    tree = ElementTree.parse(profile)  # well-formed, a default participant profile
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    part = tree.getroot().find("d:profiles/d:participant", ns)
+    assert part is not None and part.get("is_default_profile") == "true"
+    ann = part.find("d:rtps/d:builtin/d:discovery_config/d:initialAnnouncements/d:count", ns)
+    assert ann is not None and int(str(ann.text)) > 5  # more than Fast DDS's default
+    assert launcher.graph_env({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"})[key] == str(profile)
+    mine = str(tmp_path / "mine.xml")
+    assert launcher.graph_env({key: mine})[key] == mine
+    assert key not in launcher.graph_env({"FASTDDS_DEFAULT_PROFILES_FILE": mine})
+    assert key not in launcher.graph_env({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    # a config directory of the user's that has the file wins
+    (tmp_path / launcher.DISCOVERY_PROFILE).write_text(profile.read_text())
+    own = launcher.graph_env({"HEV_ECMS_CONFIG_DIR": str(tmp_path)})[key]
+    assert own == str(tmp_path / launcher.DISCOVERY_PROFILE)
 
 
 def test_resolution_prefers_ros2_then_ament_then_console_script(tmp_path: Path) -> None:
@@ -246,6 +273,8 @@ def test_launch_file_uses_the_launchers_handshake(
     fake = _fake_launch_modules()
     for name, mod in fake["modules"].items():
         monkeypatch.setitem(sys.modules, name, mod)
+    for key in (launcher.FASTDDS_PROFILES_ENV, "FASTDDS_DEFAULT_PROFILES_FILE"):
+        monkeypatch.delenv(key, raising=False)
     spec = importlib.util.spec_from_file_location(
         "hev_graph_launch", REPO / "launch" / "hev_graph.launch.py"
     )
@@ -275,6 +304,15 @@ def test_launch_file_uses_the_launchers_handshake(
         assert built[name]["namespace"] == "car1" and "__ns:=/car1" in argv
         assert built[name]["remappings"] == [("/clock", "/car1/clock")]
         assert "/clock:=/car1/clock" in argv
+        # the same Fast DDS discovery profile as hev-ecms launch gives its processes
+        assert built[name]["additional_env"] == {
+            launcher.FASTDDS_PROFILES_ENV: launcher.graph_env()[launcher.FASTDDS_PROFILES_ENV]
+        }
+    # the replay's wait between "every node ready" and the first sample is the launcher's
+    replay_argv = cli["replay_node"]
+    i = replay_argv.index("--start-delay-s")
+    assert float(replay_argv[i + 1]) == launcher.READY_SETTLE_S
+    assert built["replay_node"]["parameters"][1]["start_delay_s"] == launcher.READY_SETTLE_S
     # the handshake is not empty: e.g. history's demand publisher waits for ecms, plant, recorder
     assert _ros_params(cli["history_node"])["wait_readers"] == "hev/demand:3,hev/history:2"
     assert _ros_params(cli["replay_node"])["ready_nodes"] == (

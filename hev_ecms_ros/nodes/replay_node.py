@@ -414,8 +414,9 @@ class ReplayNode(HevNode):
                     f"{float(self.params['wait_timeout_s']):g} s, waiting for "
                     f"{'; '.join(missing)}",
                 )
-            return 0.01
-        if self.state == "delay":
+            if self.state != "delay":
+                return 0.01
+        if self.state == "delay":  # (at once when start_delay_s is 0)
             if now - self.t_wait0 >= float(self.params["start_delay_s"]):
                 self.state = "playing"
                 trace("playing")
