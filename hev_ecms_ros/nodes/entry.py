@@ -26,8 +26,9 @@ from collections.abc import Callable
 from typing import Any
 
 # ``HEV_ECMS_STARTUP_TRACE=1``: every node writes ``startup-trace: <phase> <epoch s>`` lines to
-# stderr (its log) at each start-up phase (``python -m benchmarks graph`` prints them as a
-# timeline). Off when unset.
+# stderr (its log) at each start-up phase and, on the way out, at the stop (``signal``: the first
+# SIGINT/SIGTERM; ``stopping``: the spin loop ended; ``on_shutdown_done``; ``torn_down``: rclpy's
+# teardown done). ``python -m benchmarks graph`` prints them as a timeline. Off when unset.
 TRACE_ENV = "HEV_ECMS_STARTUP_TRACE"
 
 
@@ -48,11 +49,12 @@ def _on_term(signum: int, frame: Any) -> None:
     raise _Stop()
 
 
-def trace(phase: str, detail: str = "") -> None:
-    """One ``startup-trace: <phase> <epoch s> [detail]`` line (see ``TRACE_ENV``); nothing when
-    the variable is unset."""
+def trace(phase: str, detail: str = "", at: float | None = None) -> None:
+    """One ``startup-trace: <phase> <epoch s> [detail]`` line (see ``TRACE_ENV``), the time
+    ``at`` or now; nothing when the variable is unset."""
     if os.environ.get(TRACE_ENV):
-        text = f"startup-trace: {phase} {time.time():.6f} {detail}".rstrip()
+        when = time.time() if at is None else at
+        text = f"startup-trace: {phase} {when:.6f} {detail}".rstrip()
         print(text, file=sys.stderr, flush=True)
 
 

@@ -462,6 +462,7 @@ class ReplayNode(HevNode):
         self.state = "closing"
         self.final_message = message
         self.t_final = time.monotonic()
+        trace("last_answered")
 
     def _recorded(self, topic: str, pub: Any) -> bool:
         """Every message published on ``topic`` is in the recorder's last report, and the
@@ -487,6 +488,7 @@ class ReplayNode(HevNode):
         pending = [pub for t, pub in self.pubs.items() if not self._recorded(t, pub)]
         wait_for_acks(pending, 2.0)
         self.state = "done"
+        trace("done")
         self.code = code
         d = self.diag
         d.set("published", sum(self.published.values()))

@@ -29,8 +29,9 @@ Readiness (the lock-step start-up handshake): every node declares ``wait_readers
 (``topic:n,...``: each of its publishers of those topics must have matched n subscriptions) and
 ``wait_writers`` (each of its subscriptions must have matched n publishers); the launcher sets
 them from :mod:`hev_ecms_ros.graph`. The node checks them every 50 ms and reports
-``ready: true`` on /diagnostics (at once, then with every 1 s heartbeat), which the replay
-waits for before it plays. With both empty a node is ready at once.
+``ready: true`` on /diagnostics (at once, again whenever a new /diagnostics reader matched
+until its first input, and with every 1 s heartbeat), which the replay waits for before it
+plays. With both empty a node is ready at once.
 
 Idle report: a node whose input stopped for ``IDLE_REPORT_S`` (0.1 s) publishes /diagnostics
 once (unless it did since), so its counters after the last sample of a run reach the replay
@@ -153,6 +154,7 @@ class HevNode(Node):
         self.wait_readers = parse_topic_counts(str(self.params["wait_readers"]), "wait_readers")
         self.wait_writers = parse_topic_counts(str(self.params["wait_writers"]), "wait_writers")
         self.ready = False
+        self._diag_readers = 0  # /diagnostics readers matched when last looked (after ready)
         self._t_created = time.monotonic()
         self.diag = Diagnostics(self)
         self.diag.set("node", self.get_fully_qualified_name())
@@ -210,6 +212,7 @@ class HevNode(Node):
 
     def _check_ready(self) -> None:
         if self.ready:
+            self._report_to_new_readers()
             return
         missing = self.readiness_missing()
         if missing:
@@ -220,13 +223,29 @@ class HevNode(Node):
             return
         self.ready = True
         trace("ready")
-        self._ready_timer.cancel()
         self.diag.values.pop("waiting_for", None)
         if self.wait_readers or self.wait_writers:
             self.get_logger().info(
                 f"ready: every endpoint matched after {time.monotonic() - self._t_created:.2f} s"
             )
+        self._diag_readers = self._diag_reader_count()
         self.diag.publish()
+
+    def _report_to_new_readers(self) -> None:
+        """After ready, until the node's first input: publish /diagnostics again when a new
+        reader matched it. /diagnostics is volatile, so a reader that matched after the ready
+        report (the replay's, which waits for it) would otherwise get it only with the next
+        1 s heartbeat (measured: the replay's start 0.3-2.8 s after the last node was ready)."""
+        if self.activity():
+            self._ready_timer.cancel()  # the run started: the replay had every report
+            return
+        n = self._diag_reader_count()
+        if n > self._diag_readers:
+            self.diag.publish()
+        self._diag_readers = n
+
+    def _diag_reader_count(self) -> int:
+        return int(self.diag.pub.get_subscription_count())
 
     def _diag_readiness(self) -> None:
         self.diag.set("ready", "true" if self.ready else "false")
@@ -426,10 +445,13 @@ def run_node(
 
     stop = {"flag": stop_requested()}  # a stop during the imports is not lost
 
+    signalled: list[float] = []  # when the first signal came (the start-up trace)
+
     def _request(signum: int, frame: Any) -> None:
         if stop["flag"]:
             raise KeyboardInterrupt  # the second signal: stop now
         stop["flag"] = True
+        signalled.append(time.time())
 
     def _install() -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -503,6 +525,9 @@ def run_node(
         faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
         for sig in previous:  # nothing interrupts it (the recorder's flush included)
             signal.signal(sig, _ignore)
+        if signalled:
+            trace("signal", at=signalled[0])
+        trace("stopping")
         if close_waker is not None:
             close_waker()
         try:
@@ -510,6 +535,7 @@ def run_node(
                 hook = getattr(node, "on_shutdown", None)
                 if hook is not None:
                     hook()
+            trace("on_shutdown_done")
             _write_profile(profile, node_name)  # (HEV_ECMS_PROFILE_DIR only)
             # the node's own work is done (its files closed); what is left is rclpy's, bounded
             # by the thread below (the traceback timer stays as the backstop)
@@ -521,6 +547,7 @@ def run_node(
                 sys.stdout.flush()
                 sys.stderr.flush()
                 os._exit(code)
+            trace("torn_down")
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         finally:
@@ -628,14 +655,46 @@ def _stopped_by(node: Any, exc: Exception) -> None:
 
 
 def _drain(node: Any, executor: Any, idle_s: float) -> None:
-    """Keep executing callbacks until none ran for ``idle_s`` seconds."""
+    """Keep executing callbacks until no message arrived for ``idle_s`` seconds, or, once no
+    publisher is left on any of the node's subscriptions (its own publishers not counted),
+    for ``DRAIN_QUIET_S``.
+
+    Without a matched publisher nothing more can arrive (a reader takes samples only from
+    writers it has matched), so what is left is what is queued, taken within the quiet time.
+    At the end of a launch every other node has exited before the recorder's stop, and its
+    drain ends ~0.05 s after the stop instead of 0.3 s; a publisher still alive (the graph, a
+    ``ros2 topic pub``) or one whose participant vanished without notice (matched until its
+    lease expires) keeps the ``idle_s`` rule."""
     counter = getattr(node, "messages_received", None)
     last = counter() if callable(counter) else None
     idle_since = time.monotonic()
-    while time.monotonic() - idle_since < idle_s:
+    while True:
+        idle = time.monotonic() - idle_since
+        if idle >= idle_s or (idle >= DRAIN_QUIET_S and _publishers_left(node) == 0):
+            return
         executor.spin_once(timeout_sec=0.02)
         if callable(counter):
             now = counter()
             if now != last:
                 last = now
                 idle_since = time.monotonic()
+
+
+# The drain's quiet time once no publisher is left (s): several spins of the executor, each
+# taking one ready callback, with nothing received.
+DRAIN_QUIET_S = 0.05
+
+
+def _publishers_left(node: Any) -> int:
+    """Publishers matched by ``node``'s subscriptions, the node's own publishers not counted
+    (a node's subscription matches its own publisher of the topic); -1 if unknown."""
+    try:
+        own: dict[str, int] = {}
+        for pub in node.publishers:
+            own[pub.topic_name] = own.get(pub.topic_name, 0) + 1
+        return sum(
+            max(0, int(sub.get_publisher_count()) - own.get(sub.topic_name, 0))
+            for sub in node.subscriptions
+        )
+    except Exception:  # a node without rclpy's endpoint lists: keep the idle rule
+        return -1

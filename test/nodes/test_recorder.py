@@ -146,6 +146,33 @@ def test_recorder_stops_cleanly_nothing_lost(
     )
 
 
+def test_recorder_stopped_after_its_publishers_left_keeps_every_message(
+    procs: Procs, ctx: Any, tmp_path: Path
+) -> None:
+    """The end of a launch: every publisher is gone when the recorder gets its SIGINT (its
+    drain then ends without the 0.3 s idle wait, runtime._drain); the bag still holds every
+    message, in order, including those the recorder had not taken yet."""
+    rec, recorder, node = _start(procs, ctx, tmp_path, "left")
+    n = 800  # within the topic's keep-last depth (1000)
+    try:
+        demand = _publisher(node, topics.DEMAND)
+        _wait_matched([demand])
+        for k in range(n):
+            demand.publish(_demand(k))
+        from rclpy.duration import Duration
+
+        assert demand.wait_for_all_acked(Duration(seconds=10))  # in the recorder's reader
+    finally:
+        node.destroy_node()  # the publisher leaves (its writer is deleted: unmatched)
+    recorder.send_signal(signal.SIGINT)
+    assert recorder.wait(20) == 0, procs.log(recorder)
+    r = BagReader(rec)
+    assert r.complete, r.problems()
+    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
+    assert values == [float(k) for k in range(n)]
+    assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
+
+
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
 def test_recorder_stops_while_the_graph_keeps_publishing(
     procs: Procs, ctx: Any, tmp_path: Path, stop_signal: int
