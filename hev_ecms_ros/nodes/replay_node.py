@@ -26,10 +26,11 @@ the nodes of ``ready_nodes`` publish /diagnostics every second while their execu
 so a node whose heartbeat is older than ``heartbeat_timeout_s`` is busy (a β update). A sample
 unanswered for ``stall_timeout_s`` while no node was busy is a stall: the replay ends with
 exit 1 and names what each node last reported; a busy graph gets ``lockstep_timeout_s``.
-When the last sample is answered, the replay waits (at most 3 s) for one more /diagnostics of
+When the last sample is answered, the replay waits (at most 3 s) for the final /diagnostics of
 every node, so the recording holds their final counters: each node publishes one ~0.1 s after
-its input stopped (the idle report, ``runtime.HevNode.report_when_idle``), else its next 1 s
-heartbeat counts.
+its input stopped (the idle report, ``runtime.HevNode.report_when_idle``, ``idle: true``); a
+report after the answer counts, and so does an idle report stamped at the last sample that came
+before it; else the node's next 1 s heartbeat counts.
 
 Foreign graphs: every second the replay lists the nodes of the domain; a second node with the
 name of one of ours in our namespace (a second graph) ends the run (exit 3) before or while it
@@ -148,6 +149,7 @@ class ReplayNode(HevNode):
         # what the other nodes last said on /diagnostics: wall receive time and key/values
         self.heard: dict[str, float] = {}
         self.reports: dict[str, dict[str, str]] = {}
+        self.report_stamps: dict[str, int] = {}  # the header stamp (sim time) of each report
         self.status_text: dict[str, str] = {}
         self.subscription(topics.DIAGNOSTICS, self.on_diagnostics)
         # The plant's answers: lock-step pacing, and in timed mode the end-of-replay drain.
@@ -208,6 +210,7 @@ class ReplayNode(HevNode):
                 continue  # another namespace's node of that name (a shared /diagnostics)
             self.heard[name] = now
             self.reports[name] = values
+            self.report_stamps[name] = stamp_ns(msg.header.stamp)
             self.status_text[name] = str(st.message)
 
     def _fqn(self, name: str) -> str:
@@ -442,11 +445,24 @@ class ReplayNode(HevNode):
                 )
             return 0.05
         if self.state == "closing":
-            fresh = all(self.heard.get(n, 0.0) > self.t_final for n in self.ready_nodes)
+            fresh = all(self._final_report(n) for n in self.ready_nodes)
             if fresh or now - self.t_final > FINAL_HEARTBEAT_S:
                 self._finish(0, self.final_message)
             return 0.05
         return 0.0
+
+    def _final_report(self, name: str) -> bool:
+        """Node ``name``'s last report holds its final counters: it came after the last sample
+        was answered, or it is an idle report (``idle: true``: no input for the idle time,
+        runtime.HevNode.report_when_idle) stamped at the last sample or later. (At an update
+        sample the history node's input ends long before the answer: its idle report then
+        comes before it, and waiting for a later report meant its next 1 s heartbeat.)"""
+        if self.heard.get(name, 0.0) > self.t_final:
+            return True
+        report = self.reports.get(name, {})
+        last = self.samples[-1].stamp_ns if self.samples else 0
+        stamp = self.report_stamps.get(name, -1)
+        return report.get("idle") == "true" and stamp >= last - ACK_TOLERANCE_NS
 
     def _start_drain(self) -> None:
         """Timed mode, all published: with a plant in the graph, wait until it has answered the

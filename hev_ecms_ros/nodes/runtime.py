@@ -306,20 +306,21 @@ class HevNode(Node):
 
     def report_when_idle(self) -> None:
         """Publish /diagnostics once when :meth:`activity` has not changed for IDLE_REPORT_S
-        and nothing was published since it last changed: the node's counters after its last
-        input (e.g. the run's last sample) are on /diagnostics at once, not at the next
-        heartbeat."""
+        and nothing was published since it became idle, marked ``idle: true`` (until the next
+        input): the node's counters after its last input (e.g. the run's last sample) are on
+        /diagnostics at once, not at the next heartbeat."""
         a = self.activity()
         now = time.monotonic()
         if a != self._activity_seen:
             self._activity_seen = a
             self._activity_at = now
-        elif (
-            a
-            and now - self._activity_at >= IDLE_REPORT_S
-            and self.diag.last_publish < self._activity_at
-        ):
-            self.diag.publish()
+            self.diag.values.pop("idle", None)
+        elif a and now - self._activity_at >= IDLE_REPORT_S:
+            # ``idle: true`` from here until the next input (this report and the heartbeats):
+            # with a stamp at the run's last sample it is the node's final report (the replay)
+            self.diag.set("idle", "true")
+            if self.diag.last_publish < self._activity_at + IDLE_REPORT_S:
+                self.diag.publish()
 
     def finished(self) -> bool:
         """Override: True ends the spin loop and the process (exit 0), e.g. replay done."""
