@@ -12,7 +12,11 @@ replay at --rate 100 without loss. Ratios against the offline run measured in th
 * CPU per node: user+system seconds of every node process, sampled from /proc/<pid>/stat
   while the graph runs (last sample before the process ends);
 * timed replay of the NEDC bag at --rate 100 (issue 10 goal): every GNSS sample must come out
-  as a demand, a split, a battery and a fuel message (counts from the recording).
+  as a demand, a split, a battery and a fuel message (counts from the recording);
+* the lock-step launch's start-up and shutdown per node and phase, from the nodes' start-up
+  trace (``HEV_ECMS_STARTUP_TRACE``, hev_ecms_ros.nodes.entry): process created, imports done,
+  rclpy initialised, node built, every endpoint matched (ready); the replay's graph ready and
+  first sample; at the end the stop signal, the end of the spin loop, rclpy's teardown done.
 
 Nothing is asserted on time; the figures are printed.
 """
@@ -96,6 +100,51 @@ def _counts(path: Path) -> dict[str, int]:
         return {c.topic: c.msgcount for c in reader.connections}
 
 
+START_PHASES = ("exec", "imported", "rclpy_init", "node_built", "ready")
+STOP_PHASES = ("signal", "stopping", "torn_down")
+
+
+def _trace(log: Path) -> dict[str, float]:
+    """phase -> epoch s of its first ``startup-trace:`` line in a node log."""
+    out: dict[str, float] = {}
+    try:
+        text = log.read_text(errors="replace")
+    except OSError:
+        return out
+    for line in text.splitlines():
+        if line.startswith("startup-trace: "):
+            parts = line.split()
+            out.setdefault(parts[1], float(parts[2]))
+    return out
+
+
+def _print_phases(logs: Path, start_s: float, end_s: float) -> None:
+    """Per node, the start-up phases (s after ``start_s``) and the stop phases (s after
+    ``end_s``, the last /hev/battery recorded)."""
+    traces = {n: _trace(logs / f"{n}.log") for n in NODES}
+    head = "".join(f"{p:>11s}" for p in START_PHASES)
+    print(f"  start-up per node, s after launch() was called:  {head}")
+    for n, tr in traces.items():
+        cells = "".join(
+            f"{tr[p] - start_s:11.2f}" if p in tr else f"{'-':>11s}" for p in START_PHASES
+        )
+        print(f"    {n:46s}{cells}")
+    replay = traces.get("replay_node", {})
+    if "graph_ready" in replay and "playing" in replay:
+        print(
+            f"    replay: graph ready {replay['graph_ready'] - start_s:.2f} s, first sample "
+            f"{replay['playing'] - start_s:.2f} s"
+        )
+    head = "".join(f"{p:>11s}" for p in STOP_PHASES)
+    print(f"  shutdown per node, s after the last /hev/battery: {head}")
+    for n, tr in traces.items():
+        phases = ("done", "stopping", "torn_down") if n == "replay_node" else STOP_PHASES
+        cells = "".join(f"{tr[p] - end_s:11.2f}" if p in tr else f"{'-':>11s}" for p in phases)
+        print(
+            f"    {n:46s}{cells}" + ("  (signal: its own end, done)" if n == "replay_node" else "")
+        )
+
+
 def _env(domain_id: int) -> dict[str, str]:
     """The graph's environment on the leased domain, discovery on this machine only."""
     from hev_ecms_ros.launcher import graph_env
@@ -148,7 +197,7 @@ def run(domain_id: int) -> None:
         horizon_s=900.0,
         lockstep=True,
         record=rec,
-        env=_env(domain_id),
+        env={**_env(domain_id), "HEV_ECMS_STARTUP_TRACE": "1"},
         log_dir=tmp / "logs_lockstep",
         node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
     )
@@ -181,6 +230,7 @@ def run(domain_id: int) -> None:
         f"  start-up (launch() called -> first /gnss/vel recorded): {startup_s:6.2f} s; "
         f"shutdown (last /hev/battery recorded -> launch() returned): {shutdown_s:6.2f} s"
     )
+    _print_phases(tmp / "logs_lockstep", launch_start_ns * 1e-9, max(bat.values()) * 1e-9)
     print(
         f"latency /gnss/vel -> /hev/battery, all {lat.size} samples: "
         f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, "
