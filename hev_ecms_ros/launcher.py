@@ -304,7 +304,14 @@ def _fresh_dir(base: Path, stem: str) -> Path:
 def restore_sigint() -> None:
     """Give this process Python's SIGINT handler if it inherited SIGINT as ignored (a
     background job of a non-interactive shell): the nodes it starts then get SIGINT at its
-    default from exec on, instead of inheriting the ignore."""
+    default from exec on, instead of inheriting the ignore. Only from the main thread (Python
+    sets handlers there only; the nodes install their own SIGINT handler anyway, entry.py):
+    a launch() from another thread (a test fixture, in a suite run as a background job) raised
+    "signal only works in main thread"."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 

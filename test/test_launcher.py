@@ -46,6 +46,31 @@ def test_graph_env_defaults_and_user_values() -> None:
     assert user["AMENT_PREFIX_PATH"].split(os.pathsep)[0] == "/a"
 
 
+def test_restore_sigint_from_another_thread_leaves_the_handler_alone() -> None:
+    """launch() from a thread of a process that ignores SIGINT (a background job) must not
+    fail: Python sets signal handlers only from the main thread."""
+    import threading
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    errors: list[BaseException] = []
+
+    def call() -> None:
+        try:
+            launcher.restore_sigint()
+        except BaseException as exc:
+            errors.append(exc)
+
+    try:
+        t = threading.Thread(target=call)
+        t.start()
+        t.join()
+        assert errors == [] and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        launcher.restore_sigint()  # from the main thread: Python's handler back
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_graph_env_gives_fast_dds_the_discovery_profile_unless_the_user_has_one(
     tmp_path: Path,
 ) -> None:
