@@ -1,18 +1,29 @@
 """The plant node's step: pair each demand sample with its torque split, apply it to the
-``Plant`` (the plant of the offline per-sample runs), report SoC, fuel and battery state."""
+``Plant`` (the plant of the offline per-sample runs), report SoC, fuel and battery state.
+
+The shaft demand of a sample is computed when its demand arrives (``Powertrain.demand``: the
+plant's own model of the vehicle), so that only the evaluation of the split is left for when
+the split arrives: in the graph the plant works on the demand while the ecms node chooses the
+split. The evaluation is ``Powertrain.evaluate`` (the numpy reference) or, with the compiled
+kernels selected (``core.ems.kernels.backend()``), the kernel's evaluation of one split, which
+repeats its arithmetic operation for operation (the same SoC, fuel and battery values; the
+tests compare both).
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.pairing import Paired, StampPairer
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
 from hev_ecms_ros.core.powertrain.plant import Plant
 from hev_ecms_ros.core.types import scalar
 
-DemandValues = tuple[float, float, float, float]  # time_s, speed m/s, accel m/s², slope rad
+# time_s and the sample's shaft speed (rad/s) and torque (N·m), or why its demand failed
+DemandValues = tuple[float, float, float, str | None]
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,7 @@ class OnboardPlant:
         self.plant = Plant(pt, soc_initial, dt)
         self.capacity_ah = float(capacity_ah)
         self.pairer: StampPairer[DemandValues, float] = StampPairer(max_unpaired)
+        self._kernel = kernels.packed(pt)  # None: the numpy reference (Powertrain.evaluate)
 
     @classmethod
     def from_config(cls, dt: float, max_unpaired: int = 100000) -> OnboardPlant:
@@ -67,7 +79,20 @@ class OnboardPlant:
     def add_demand(
         self, ns: int, time_s: float, speed: float, accel: float, slope: float
     ) -> list[PlantEvent]:
-        return self._apply(self.pairer.add_first(ns, (time_s, speed, accel, slope)))
+        return self._apply(self.pairer.add_first(ns, self._shaft(time_s, speed, accel, slope)))
+
+    def _shaft(self, time_s: float, speed: float, accel: float, slope: float) -> DemandValues:
+        """The shaft demand of a sample, computed ahead of its split (its error kept for then)."""
+        try:
+            d = self.pt.demand(speed, accel, slope)
+            return (
+                time_s,
+                scalar("shaft_speed", d.shaft_speed),
+                scalar("shaft_torque", d.shaft_torque),
+                None,
+            )
+        except ValueError as exc:
+            return time_s, math.nan, math.nan, str(exc)
 
     def add_split(self, ns: int, motor_torque: float) -> list[PlantEvent]:
         if not math.isfinite(motor_torque):
@@ -78,9 +103,11 @@ class OnboardPlant:
         out: list[PlantEvent] = [
             Rejected(d.message("input")) for d in paired.drops if d.reason != "unpaired"
         ]
-        for ns, (t, v, a, th), mt in paired.pairs:
+        for ns, (t, w, ts, error), mt in paired.pairs:
             try:
-                out.append(self.step(ns, t, v, a, th, mt))
+                if error is not None:
+                    raise ValueError(error)
+                out.append(self._step(ns, t, w, ts, mt))
             except ValueError as exc:
                 out.append(Rejected(f"sample at {t} s: {exc}"))
                 continue
@@ -108,16 +135,29 @@ class OnboardPlant:
         self, ns: int, time_s: float, speed: float, accel: float, slope: float, mt: float
     ) -> PlantSample:
         """Apply the motor torque ``mt`` to the demand of one sample."""
-        d = self.pt.demand(speed, accel, slope)
-        r = self.plant.step(
-            scalar("shaft_speed", d.shaft_speed), scalar("shaft_torque", d.shaft_torque), mt
-        )
+        t, w, ts, error = self._shaft(time_s, speed, accel, slope)
+        if error is not None:
+            raise ValueError(error)
+        return self._step(ns, t, w, ts, mt)
+
+    def _step(self, ns: int, time_s: float, w: float, ts: float, mt: float) -> PlantSample:
+        """Apply the motor torque ``mt`` to the shaft demand (``w``, ``ts``) of one sample."""
+        p = self.plant
+        if self._kernel is None:
+            r = p.step(w, ts, mt)
+        else:  # Plant.step with the compiled evaluation of the split (the same arithmetic)
+            kernels.check_scalars(w, ts, p.soc, p.dt)
+            if not math.isfinite(mt):
+                raise ValueError("motor_torque: contains NaN or infinite values")
+            r = kernels.evaluate(self._kernel, w, ts, mt, p.soc, p.dt)
+            p.soc = float(r.soc_next[0])
+            p.fuel_mass += float(r.fuel_rate[0]) * p.dt
         return PlantSample(
             ns,
             time_s,
             scalar("fuel_rate", r.fuel_rate),
-            self.plant.fuel_mass,
-            self.plant.soc,
+            p.fuel_mass,
+            p.soc,
             scalar("battery_voltage", r.battery_voltage),
             scalar("battery_current", r.battery_current),
             self.capacity_ah,

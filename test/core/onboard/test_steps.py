@@ -274,6 +274,40 @@ def test_onboard_plant_equals_the_plant_in_any_arrival_order():
         assert e.battery_voltage == float(r.battery_voltage) and e.capacity_ah == 6.5
 
 
+def test_onboard_plant_compiled_evaluation_equals_the_numpy_reference(monkeypatch):
+    """The plant step with the compiled kernels (the default) gives exactly what the numpy
+    reference (``HEV_ECMS_KERNELS=numpy``: ``Plant.step``) gives: SoC, fuel, battery values,
+    feasibility and violation bits, over a road with motor torques inside and beyond the motor's
+    envelope (so that infeasible splits are compared too), and the same rejection."""
+    from hev_ecms_ros.core.ems import kernels
+
+    pt = Powertrain()
+    road = cycles.observed(short_cycle(1200))  # a short cycle on a sloped road
+    rng = np.random.default_rng(7)
+    inputs = []
+    for k in range(road.n_samples):
+        v, a, th = float(road.speed[k]), float(road.accel[k]), float(road.slope[k])
+        d = pt.demand(v, a, th)
+        lo, hi = pt.motor_torque_limits(d.shaft_speed)
+        mt = float(rng.uniform(1.3 * float(lo), 1.3 * float(hi))) if float(hi) > 0 else 0.0
+        inputs.append((T0 + k * S, (v, a, th), mt))
+    runs = {}
+    for backend in ("numpy", "numba"):
+        monkeypatch.setenv(kernels.ENV, backend)
+        plant = OnboardPlant(pt, 0.6, 1.0, 6.5)
+        assert (plant._kernel is None) == (backend == "numpy")
+        out: list[Any] = []
+        for ns, (v, a, th), mt in inputs:
+            out += plant.add_demand(ns, ns * 1e-9, v, a, th) + plant.add_split(ns, mt)
+        out += plant.add_demand(T0 + 10**6 * S, 0.0, -1.0, 0.0, 0.0)  # negative speed
+        out += plant.add_split(T0 + 10**6 * S, 0.0)
+        runs[backend] = out
+    assert len(runs["numpy"]) == len(inputs) + 1
+    assert any(not e.feasible for e in runs["numpy"][:-1])  # infeasible splits compared too
+    assert isinstance(runs["numpy"][-1], Rejected) and "speed" in runs["numpy"][-1].reason
+    assert runs["numba"] == runs["numpy"]  # frozen dataclasses: every field equal
+
+
 def test_onboard_plant_drops():
     plant = OnboardPlant(Powertrain(), 0.7, 1.0, 6.5, max_unpaired=2)
     (r,) = plant.add_split(T0, math.nan)
