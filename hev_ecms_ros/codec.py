@@ -281,6 +281,177 @@ CDR_READERS = {
 
 
 # --------------------------------------------------------------------------------------------
+# Writing serialized CDR without rclpy (the nodes' per-sample outputs, published as bytes)
+# --------------------------------------------------------------------------------------------
+# The per-sample messages are published pre-serialized (rclpy's publish of bytes): no message
+# object is built and converted per sample. The bytes are those rclpy's serializer gives for
+# the message the matching ``pack_*`` function builds (tested byte for byte, hypothesis-
+# generated values included): plain little-endian CDR (XCDR1), primitives aligned to their
+# size relative to the end of the 4-byte encapsulation header, strings with their NUL.
+_CDR_LE = b"\x00\x01\x00\x00"
+
+
+class _CdrWriter:
+    __slots__ = ("buf",)
+
+    def __init__(self) -> None:
+        self.buf = bytearray(_CDR_LE)
+
+    def align(self, size: int) -> None:
+        """Zero padding up to a multiple of ``size`` bytes after the encapsulation header."""
+        pad = -(len(self.buf) - 4) % size
+        if pad:
+            self.buf += bytes(pad)
+
+    def _put(self, fmt: str, size: int, *values: Any) -> None:
+        """``values`` packed by the struct format ``fmt`` (little-endian, no padding inside),
+        aligned to ``size`` bytes (the size of its first primitive)."""
+        self.align(size)
+        self.buf += struct.pack("<" + fmt, *values)
+
+    def uint32(self, x: int) -> None:
+        self._put("I", 4, x)
+
+    def string(self, text: str) -> None:
+        raw = text.encode("utf-8")
+        self.uint32(len(raw) + 1)
+        self.buf += raw + b"\x00"
+
+    def float64s(self, values: Sequence[float]) -> None:
+        self.uint32(len(values))
+        if values:
+            self._put(f"{len(values)}d", 8, *values)
+
+    def stamp(self, ns: int) -> None:
+        sec, nanosec = divmod(int(ns), NS_PER_S)
+        self._put("iI", 4, sec, nanosec)
+
+    def header(self, ns: int, frame_id: str) -> None:
+        self.stamp(ns)
+        self.string(frame_id)
+
+
+def _finite_values(values: Sequence[float], n: int, what: str) -> list[float]:
+    out = [float(x) for x in values]
+    if len(out) != n:
+        raise ValueError(f"{what}: expected {n} values, got shape ({len(out)},)")
+    if not all(math.isfinite(x) for x in out):
+        raise ValueError(f"{what}: values contain NaN or infinite values")
+    return out
+
+
+def pack_sample_cdr(values: Sequence[float], columns: Sequence[str]) -> bytes:
+    """:func:`pack_sample` serialized (the same checks, the bytes of its message)."""
+    data = _finite_values(values, len(columns), "pack_sample")
+    w = _CdrWriter()
+    w.uint32(1)  # layout.dim: one dimension
+    w.string(",".join(columns))
+    w.uint32(len(columns))  # size
+    w.uint32(len(columns))  # stride
+    w.uint32(0)  # layout.data_offset
+    w.float64s(data)
+    return bytes(w.buf)
+
+
+def pack_float64_cdr(value: float) -> bytes:
+    """std_msgs/Float64 ``data = value`` serialized (/hev/beta)."""
+    w = _CdrWriter()
+    w._put("d", 8, float(value))
+    return bytes(w.buf)
+
+
+def pack_clock_cdr(ns: int) -> bytes:
+    """:func:`pack_clock` serialized."""
+    if int(ns) < 0:
+        raise ValueError(f"clock: negative time {ns} ns")
+    w = _CdrWriter()
+    w.stamp(ns)
+    return bytes(w.buf)
+
+
+def pack_demand_cdr(sample: DemandSample) -> bytes:
+    """:func:`pack_demand` serialized."""
+    values = [sample.time_s, sample.speed, sample.accel, sample.slope, float(sample.quality)]
+    return pack_sample_cdr(values, DEMAND_COLUMNS)
+
+
+def pack_fuel_cdr(sample: PlantSample) -> bytes:
+    """:func:`pack_fuel` serialized."""
+    values = [sample.time_s, sample.fuel_rate, sample.fuel_mass, sample.soc]
+    return pack_sample_cdr(values, FUEL_COLUMNS)
+
+
+def pack_gear_cdr(split: TorqueSplit) -> bytes:
+    """:func:`pack_gear` serialized."""
+    return pack_sample_cdr([seconds_from_ns(split.stamp_ns), split.gear], GEAR_COLUMNS)
+
+
+def pack_torque_split_cdr(split: TorqueSplit) -> bytes:
+    """:func:`pack_torque_split` serialized."""
+    w = _CdrWriter()
+    w.header(split.stamp_ns, SPLIT_FRAME)
+    w.uint32(len(SPLIT_JOINTS))
+    for name in SPLIT_JOINTS:
+        w.string(name)
+    w.float64s(())  # position: empty
+    w.float64s((float(split.engine_speed), float(split.motor_speed)))
+    w.float64s((float(split.engine_torque), float(split.motor_torque)))
+    return bytes(w.buf)
+
+
+# sensor_msgs/BatteryState constants (the values of its message definition)
+_SUPPLY_STATUS_CHARGING = 1
+_SUPPLY_STATUS_DISCHARGING = 2
+_SUPPLY_STATUS_NOT_CHARGING = 3
+_SUPPLY_HEALTH_GOOD = 1
+_SUPPLY_TECHNOLOGY_LION = 2
+
+
+def _float32(x: float) -> bytes:
+    """``x`` as a little-endian float32 rounded to nearest, as the message's conversion does:
+    a value beyond the float32 range becomes an infinity of its sign."""
+    try:
+        return struct.pack("<f", x)
+    except OverflowError:
+        return struct.pack("<f", math.copysign(math.inf, x))
+
+
+def pack_battery_cdr(
+    stamp: int, soc: float, voltage: float, current: float, capacity_ah: float
+) -> bytes:
+    """:func:`pack_battery` serialized."""
+    status = (
+        _SUPPLY_STATUS_DISCHARGING
+        if current < 0.0
+        else _SUPPLY_STATUS_CHARGING
+        if current > 0.0
+        else _SUPPLY_STATUS_NOT_CHARGING
+    )
+    w = _CdrWriter()
+    w.header(stamp, BATTERY_FRAME)
+    w.align(4)
+    floats = (voltage, math.nan, current, soc * capacity_ah, capacity_ah, capacity_ah, soc)
+    w.buf += b"".join(_float32(float(x)) for x in floats)
+    w._put("4B", 1, status, _SUPPLY_HEALTH_GOOD, _SUPPLY_TECHNOLOGY_LION, 1)  # ..., present
+    w.uint32(0)  # cell_voltage: empty
+    w.uint32(0)  # cell_temperature: empty
+    w.string("")  # location
+    w.string("")  # serial_number
+    return bytes(w.buf)
+
+
+def pack_battery_sample_cdr(sample: PlantSample) -> bytes:
+    """:func:`pack_battery_sample` serialized."""
+    return pack_battery_cdr(
+        sample.stamp_ns,
+        sample.soc,
+        sample.battery_voltage,
+        -sample.battery_current,
+        sample.capacity_ah,
+    )
+
+
+# --------------------------------------------------------------------------------------------
 def enu_velocity(twist: Any) -> tuple[float, float, float]:
     """The linear velocity (ENU, m/s) of a geometry_msgs/Twist: the history step and the offline
     bag reader turn it into a speed with the same core rule (``core.onboard.GnssDemand``)."""

@@ -7,10 +7,12 @@ rclpy cannot be imported.
 
 from __future__ import annotations
 
+import functools
 import re
 import subprocess
 import sys
 import textwrap
+from typing import Any
 
 import numpy as np
 import pytest
@@ -365,3 +367,93 @@ def test_gnss_messages_read_from_cdr_as_rclpy_deserializes_them(
     )
     for read in (codec.read_nav_sat_fix, codec.read_twist_stamped):
         assert read(b"\x00\x02\x00\x00" + cdr[4:]) is None
+
+
+# --------------------------------------------------------------------------------------------
+# Writing serialized CDR (the nodes' per-sample outputs, published as bytes)
+# --------------------------------------------------------------------------------------------
+def _same_fields(a: object, b: object) -> bool:
+    """A ROS message (rclpy) and a message read back (rclpy's or rosbags' class) field by field:
+    NaN equal to NaN, arrays as lists."""
+    fields = getattr(a, "get_fields_and_field_types", None)
+    if fields is not None:
+        return all(_same_fields(getattr(a, f), getattr(b, f)) for f in fields())
+    if isinstance(a, float):
+        return float(b) == a or (a != a and float(b) != float(b))  # type: ignore[arg-type]
+    if isinstance(a, list | tuple) or hasattr(a, "tolist"):
+        la, lb = list(a), list(b)  # type: ignore[call-overload]
+        return len(la) == len(lb) and all(_same_fields(x, y) for x, y in zip(la, lb, strict=True))
+    return bool(a == b)
+
+
+@functools.cache
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+_stamps = st.integers(0, (2**31 - 1) * 10**9)
+_any_float = st.one_of(st.floats(), st.floats(-4e38, 4e38))  # float32 range and beyond
+
+
+@given(
+    stamp=_stamps,
+    values=st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=6, max_size=6),
+    quality=st.integers(0, 2**31 - 1),
+    gear=st.integers(0, 8),
+    battery=st.tuples(st.floats(0.0, 1.0), _any_float, _any_float, st.floats(0.1, 1000.0)),
+)
+@settings(max_examples=150, deadline=None)
+def test_cdr_writers_give_what_rclpy_and_rosbags_read_as_the_message(
+    stamp: int,
+    values: list[float],
+    quality: int,
+    gear: int,
+    battery: tuple[float, float, float, float],
+) -> None:
+    """Each ``pack_*_cdr`` against the message its ``pack_*`` builds: rclpy's deserializer
+    gives that message back field for field, and so does rosbags (an independent CDR reader)."""
+    serialization = pytest.importorskip("rclpy.serialization")
+    from std_msgs.msg import Float64
+
+    from hev_ecms_ros.core.onboard import DemandSample, PlantSample
+
+    t = stamp * 1e-9
+    split = codec.TorqueSplit(stamp, float(gear), *values[:4])
+    demand = DemandSample(0, t, 0.0, *values[:3], None, quality=quality)
+    soc, voltage, current, cap = battery
+    plant = PlantSample(stamp, t, *values[:2], soc, voltage, current, cap, True, 0)
+    cases = [
+        (codec.pack_demand(demand), codec.pack_demand_cdr(demand)),
+        (codec.pack_fuel(plant), codec.pack_fuel_cdr(plant)),
+        (codec.pack_gear(split), codec.pack_gear_cdr(split)),
+        (codec.pack_torque_split(split), codec.pack_torque_split_cdr(split)),
+        (codec.pack_battery_sample(plant), codec.pack_battery_sample_cdr(plant)),
+        (codec.pack_clock(stamp), codec.pack_clock_cdr(stamp)),
+        (Float64(data=values[5]), codec.pack_float64_cdr(values[5])),
+        (codec.pack_sample(values, "abcdef"), codec.pack_sample_cdr(values, "abcdef")),
+    ]
+    for msg, cdr in cases:
+        assert isinstance(cdr, bytes)
+        ref = serialization.serialize_message(msg)
+        # the message as it goes over the wire (BatteryState's float32 fields rounded)
+        want = serialization.deserialize_message(ref, type(msg))
+        assert _same_fields(want, serialization.deserialize_message(cdr, type(msg))), msg
+        msgtype = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+        # rosbags checks that the bytes end where the message does
+        assert _same_fields(want, _typestore().deserialize_cdr(cdr, msgtype)), msg
+        # as long as rclpy's serialization (whose padding bytes are not initialised), except
+        # for its JointState, which carries 8 bytes past the last field (rosbags refuses those)
+        assert len(cdr) == len(ref) - (8 if msgtype == "sensor_msgs/msg/JointState" else 0), msg
+
+
+def test_cdr_sample_writer_refuses_what_pack_sample_refuses() -> None:
+    import math
+
+    for bad in ([1.0, math.nan], [1.0, math.inf], [1.0]):
+        with pytest.raises(ValueError) as want:
+            codec.pack_sample(bad, ("a", "b"))
+        with pytest.raises(ValueError) as got:
+            codec.pack_sample_cdr(bad, ("a", "b"))
+        assert str(got.value) == str(want.value)

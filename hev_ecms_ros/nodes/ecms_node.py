@@ -34,8 +34,9 @@ from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
-    pack_gear,
-    pack_torque_split,
+    pack_float64_cdr,
+    pack_gear_cdr,
+    pack_torque_split_cdr,
     unpack_demand_sample,
     unpack_fuel,
     unpack_prediction,
@@ -87,7 +88,6 @@ class EcmsNode(HevNode):
         self.replies = ReplyCache()
         self.last_demand_ns: int | None = None
         self.pub_beta = self.publisher(topics.BETA)
-        self._beta_msg = topics.msg_class(topics.BETA.type)  # looked up once, not per sample
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
         self.pub_gear = self.publisher(topics.GEAR)
         self.subscription(topics.DEMAND, self.on_demand, raw=True)
@@ -131,12 +131,13 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
-                beta = self._beta_msg(data=e.beta)
+                # serialized here (codec): rclpy publishes the bytes as they are
+                beta = pack_float64_cdr(e.beta)
                 self.pub_beta.publish(beta)
                 self.last_beta = e.beta
-                gear = pack_gear(e.split)
+                gear = pack_gear_cdr(e.split)
                 self.pub_gear.publish(gear)
-                msg = pack_torque_split(e.split)
+                msg = pack_torque_split_cdr(e.split)
                 self.pub_split.publish(msg)
                 # a re-sent sample gets all three again, in the same order (a recording pairs
                 # the i-th beta with the i-th split, then keeps one per stamp)

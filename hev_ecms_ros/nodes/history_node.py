@@ -31,7 +31,7 @@ from typing import Any
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
     pack_cycle,
-    pack_demand,
+    pack_demand_cdr,
     unpack_fix,
     unpack_fix_position,
     unpack_velocity,
@@ -117,7 +117,7 @@ class HistoryNode(HevNode):
         """Publish what the message stamped ``ns`` released (the answer to that sample)."""
         for e in events:
             if isinstance(e, DemandSample):
-                msg = pack_demand(e)
+                msg = pack_demand_cdr(e)  # serialized here: rclpy publishes the bytes
                 self.pub_demand.publish(msg)
                 self.replies.record(ns, self.pub_demand, msg)
                 if not e.quality & Quality.SKIPPED:

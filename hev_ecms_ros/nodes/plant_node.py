@@ -28,8 +28,8 @@ from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
-    pack_battery_sample,
-    pack_fuel,
+    pack_battery_sample_cdr,
+    pack_fuel_cdr,
     unpack_demand_sample,
     unpack_motor_torque,
 )
@@ -109,7 +109,9 @@ class PlantNode(HevNode):
                 self.report(e)
 
     def answer(self, e: PlantSample) -> None:
-        for pub, msg in ((self.pub_fuel, pack_fuel(e)), (self.pub_battery, pack_battery_sample(e))):
+        # serialized here (codec): rclpy publishes the bytes as they are
+        fuel, battery = pack_fuel_cdr(e), pack_battery_sample_cdr(e)
+        for pub, msg in ((self.pub_fuel, fuel), (self.pub_battery, battery)):
             pub.publish(msg)
             self.replies.record(e.stamp_ns, pub, msg)
 

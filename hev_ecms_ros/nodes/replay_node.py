@@ -52,7 +52,7 @@ from typing import Any
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
-from hev_ecms_ros.codec import header_stamp_ns, pack_clock, stamp_ns
+from hev_ecms_ros.codec import header_stamp_ns, pack_clock_cdr, stamp_ns
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import wait_for_acks
 from hev_ecms_ros.nodes.runtime import HevNode, run_node
@@ -304,7 +304,7 @@ class ReplayNode(HevNode):
             self._start_closing("lock-step replay finished")
 
     def _publish_sample(self, sample: Sample) -> None:
-        self.clock_pub.publish(pack_clock(sample.stamp_ns))
+        self.clock_pub.publish(pack_clock_cdr(sample.stamp_ns))  # serialized (codec)
         self.saw_stamp(sample.stamp_ns)
         for topic, data, _ in sample.messages:
             self.pubs[topic].publish(data)
@@ -361,7 +361,7 @@ class ReplayNode(HevNode):
         now = time.monotonic()
         sim = self.sim_start + round((now - self.wall_start) * rate * 1e9)
         if now >= self.next_clock:
-            self.clock_pub.publish(pack_clock(sim))
+            self.clock_pub.publish(pack_clock_cdr(sim))
             self.saw_stamp(sim)
             self.next_clock += 1.0 / float(self.params["clock_hz"])
         while self.next_index < len(self.timeline) and self.timeline[self.next_index][0] <= sim:
