@@ -44,11 +44,13 @@ from typing import Any
 
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
+from hev_ecms_ros.codec import header_stamp_ns
 from hev_ecms_ros.nodes.params import (
     InvalidParameter,
     ParamSpec,
@@ -102,13 +104,18 @@ DRAIN_MAX_S = 2.0
 
 
 class RecorderNode(HevNode):
-    # it records /clock anyway; its /diagnostics are stamped with the sim clock
-    USES_SIM_TIME = True
+    # Sim time (the stamp of its /diagnostics) from the /clock messages it records
+    # (HevNode.saw_stamp), not from rclpy's time source, whose own /clock subscription would
+    # take every /clock message a second time; only when /clock is not recorded does the time
+    # source provide it (use_sim_time on, unless the user set it).
+    USES_SIM_TIME = False
 
     def __init__(self, argv: list[str], **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params
         self.selected: list[topics.Topic] = parse_graph_topics(str(p["topics"]))
+        if topics.CLOCK not in self.selected and "use_sim_time" not in self._parameter_overrides:
+            self.set_parameters([Parameter("use_sim_time", value=True)])
         out = str(p["output"]) or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         if Path(out).exists():
             raise InvalidParameter(f"output: {out} already exists")
@@ -188,10 +195,15 @@ class RecorderNode(HevNode):
         # /diagnostics do not count as activity: the recorder's own idle report (recorded
         # too) and the other nodes' would otherwise keep re-arming it
         counted = topic.name != topics.DIAGNOSTICS.name
+        is_clock = topic.name == topics.CLOCK.name
 
         def on_message(data: bytes, info: Any) -> None:
             if not self.writer.has_topic(name):
                 self.writer.add_topic(name, topic.type, self.offered_qos(topic))
+            if is_clock:  # the node's sim time (see USES_SIM_TIME)
+                ns = header_stamp_ns(data)  # Clock's first field is the time, as a header's
+                if ns is not None:
+                    self.saw_stamp(ns)
             recv = int(info.get("received_timestamp", 0)) or time.time_ns()
             sent = int(info.get("source_timestamp", 0)) or recv
             if self.sim_time is None:

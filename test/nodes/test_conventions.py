@@ -173,14 +173,15 @@ def test_parameters_are_read_only_at_runtime(short_bag: Path, tmp_path: Path) ->
 
 
 # The nodes whose logic keys on message stamps leave use_sim_time off (no /clock subscription
-# by rclpy's time source); the predictor (its input has no sample stamp) and the recorder keep it.
+# by rclpy's time source); the predictor (its input has no sample stamp) keeps it; the recorder
+# takes its sim time from the /clock it records.
 SIM_TIME = {
     "replay_node": False,
     "history_node": False,
     "predictor_node": True,
     "ecms_node": False,
     "plant_node": False,
-    "recorder_node": True,
+    "recorder_node": False,
 }
 
 
@@ -254,3 +255,32 @@ def test_the_replay_knows_the_recorder_by_its_name() -> None:
     from hev_ecms_ros.nodes import recorder_node, replay_node
 
     assert replay_node.RECORDER_NAME == recorder_node.NAME
+
+
+def test_recorder_sim_time_is_the_clock_it_records(short_bag: Path, tmp_path: Path) -> None:
+    """The recorder's sim time (its /diagnostics stamp) is the newest /clock it recorded, without
+    a time source of its own; recording no /clock, it turns the time source on instead."""
+    from hev_ecms_ros import codec, topics
+
+    node = _build("recorder_node", short_bag, tmp_path / "rec")
+    try:
+        on_clock = node._callback(topics.CLOCK)
+        for ns in (5_000_000_123, 7_000_000_456, 6_000_000_000):
+            on_clock(codec.pack_clock_cdr(ns), {"received_timestamp": 1, "source_timestamp": 1})
+        assert node.sim_now_ns() == 7_000_000_456
+        assert codec.stamp_ns(node.diag.message_now().header.stamp) == 7_000_000_456
+        assert node.received[topics.CLOCK.name] == 3
+    finally:
+        node.on_shutdown()
+        node.destroy_node()
+    argv = ["--output", str(tmp_path / "rec2"), "--topics", topics.DEMAND.name]
+    from hev_ecms_ros.nodes.recorder_node import RecorderNode
+
+    node = RecorderNode(argv)
+    try:
+        assert node.get_parameter("use_sim_time").value is True
+        clock_subs = [s for s in node.subscriptions if s.topic_name == topics.CLOCK.name]
+        assert len(clock_subs) == 1  # the time source's
+    finally:
+        node.on_shutdown()
+        node.destroy_node()

@@ -263,8 +263,9 @@ def test_recorder_records_best_effort_publishers(procs: Procs, ctx: Any, tmp_pat
         clock = node.create_publisher(Clock, "/clock", clock_qos)
         fix = node.create_publisher(NavSatFix, "/gnss/fix", qos_profile_sensor_data)
         vel = _publisher(node, topics.GNSS_VEL)  # reliable
-        # /clock: the recorder's own sim-time subscription (best-effort) matches as well
-        _wait_matched([clock, fix, vel], [2, 1, 1])
+        # /clock: the recording subscription only (the recorder's sim time is the /clock it
+        # records: no time-source subscription of its own)
+        _wait_matched([clock, fix, vel], [1, 1, 1])
         time.sleep(1.0)  # best-effort: the reader side must have matched too (no resend)
 
         def send(k: int) -> None:
