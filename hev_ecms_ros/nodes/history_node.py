@@ -20,8 +20,9 @@ node could not use: the step (``core.onboard.quality``) holds, interpolates or s
 it in the demand's ``quality`` column; each repair is counted under its case on ``/diagnostics``
 and logged. A GNSS message whose stamp the node has answered already (the replay re-sends an
 unanswered sample) is answered with the same demand(s) again. Unpaired and stale messages and a
-missing window go to ``/diagnostics``. The GNSS subscriptions accept best-effort publishers
-(sensor-data QoS, what GNSS drivers use).
+missing window go to ``/diagnostics``, and so does a GNSS message that cannot be read (the
+fields are read from the serialized message, ``codec.read_nav_sat_fix`` / ``read_twist_stamped``).
+The GNSS subscriptions accept best-effort publishers (sensor-data QoS, what GNSS drivers use).
 """
 
 from __future__ import annotations
@@ -80,8 +81,10 @@ class HistoryNode(HevNode):
         self.replies = ReplyCache()
         self.pub_demand = self.publisher(topics.DEMAND)
         self.pub_history = self.publisher(topics.HISTORY)
-        self.sensor_subscription(topics.GNSS_FIX, self.on_fix)
-        self.sensor_subscription(topics.GNSS_VEL, self.on_vel)
+        # sensor QoS (best-effort publishers accepted, as HevNode.sensor_subscription), raw: the
+        # fields are read from the CDR (HevNode.unpack), no message objects built per sample
+        for topic, callback in ((topics.GNSS_FIX, self.on_fix), (topics.GNSS_VEL, self.on_vel)):
+            self.subscription(topic, callback, raw=True, qos=topics.sensor_qos(topic))
         lim = self.onboard.limits
         d = self.diag
         d.set("horizon_s", self.onboard.schedule.horizon_s)
@@ -95,13 +98,19 @@ class HistoryNode(HevNode):
         d.start_timer(1.0)
 
     def on_fix(self, msg: Any) -> None:
-        ns, altitude, status = unpack_fix(msg)
+        fix = self.unpack(msg, topics.GNSS_FIX, _unpack_fix)
+        if fix is None:
+            return
+        ns, altitude, status, position = fix
         self.saw_stamp(ns)
         if not self.duplicate(ns):
-            self.emit(ns, self.onboard.add_fix(ns, altitude, status, *unpack_fix_position(msg)))
+            self.emit(ns, self.onboard.add_fix(ns, altitude, status, *position))
 
     def on_vel(self, msg: Any) -> None:
-        ns, velocity = unpack_velocity(msg)
+        vel = self.unpack(msg, topics.GNSS_VEL, unpack_velocity)
+        if vel is None:
+            return
+        ns, velocity = vel
         self.saw_stamp(ns)
         if not self.duplicate(ns):
             self.emit(ns, self.onboard.add_velocity(ns, velocity))
@@ -132,6 +141,11 @@ class HistoryNode(HevNode):
                 self.diag.publish()
             else:
                 self.report(e)
+
+
+def _unpack_fix(msg: Any) -> tuple[int, float, int, tuple[float, float]]:
+    """(stamp ns, altitude m, status, (latitude, longitude)) of a NavSatFix."""
+    return (*unpack_fix(msg), unpack_fix_position(msg))
 
 
 def main(argv: list[str] | None = None) -> int:
