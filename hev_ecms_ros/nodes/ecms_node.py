@@ -2,10 +2,11 @@
 (SoC feedback); demand + β -> torque split.
 
 Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes, per demand
-sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used), ``/hev/gear``
-(the sample's gear, ``time_s,gear``) and then ``/hev/torque_split`` (JointState, names
-``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s at the gearbox input,
-stamped with the demand sample's time): the i-th β belongs to the i-th split. β̂ of each update
+sample, ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort`` torque N·m,
+``velocity`` speed rad/s at the gearbox input, stamped with the demand sample's time; first, so
+that the plant, which waits for it, gets it first), then ``/hev/beta`` (Float64,
+transient-local: the β that sample's split used) and ``/hev/gear`` (the sample's gear,
+``time_s,gear``): the i-th β belongs to the i-th split. β̂ of each update
 (and the update's validity, reason, compute time) goes to ``/diagnostics``. The update law is
 the ``strategy`` parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
@@ -131,17 +132,18 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
-                # serialized here (codec): rclpy publishes the bytes as they are
+                # serialized here (codec): rclpy publishes the bytes as they are; the split
+                # first (the plant waits for it)
+                msg = pack_torque_split_cdr(e.split)
+                self.pub_split.publish(msg)
                 beta = pack_float64_cdr(e.beta)
                 self.pub_beta.publish(beta)
                 self.last_beta = e.beta
                 gear = pack_gear_cdr(e.split)
                 self.pub_gear.publish(gear)
-                msg = pack_torque_split_cdr(e.split)
-                self.pub_split.publish(msg)
                 # a re-sent sample gets all three again, in the same order (a recording pairs
                 # the i-th beta with the i-th split, then keeps one per stamp)
-                for pub, m in ((self.pub_beta, beta), (self.pub_gear, gear), (self.pub_split, msg)):
+                for pub, m in ((self.pub_split, msg), (self.pub_beta, beta), (self.pub_gear, gear)):
                     self.replies.record(e.split.stamp_ns, pub, m)
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
