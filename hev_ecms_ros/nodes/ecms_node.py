@@ -31,6 +31,7 @@ still waiting is ignored.
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 from hev_ecms_ros import topics
@@ -97,6 +98,10 @@ class EcmsNode(HevNode):
         self.last_beta = self.onboard.ems.beta
         self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
+        # the kernels loaded now, not at the first sample; then the start-up's objects are left
+        # out of the garbage collector's passes (fewer and shorter pauses per sample)
+        self.onboard.warm()
+        gc.freeze()
 
     def on_demand(self, msg: Any) -> None:
         demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)

@@ -24,6 +24,7 @@ split of a sample answered already (a re-sent sample) is answered again with the
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 from hev_ecms_ros import topics
@@ -68,6 +69,10 @@ class PlantNode(HevNode):
         self.diag.set("soc", self.onboard.plant.soc)
         self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
+        # the kernel loaded now, not at the first sample; then the start-up's objects are left
+        # out of the garbage collector's passes (fewer and shorter pauses per sample)
+        self.onboard.warm()
+        gc.freeze()
 
     def on_demand(self, msg: Any) -> None:
         demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)

@@ -13,6 +13,7 @@ Validity, failed criteria, tries, seed and compute time also go to ``/diagnostic
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 from hev_ecms_ros import topics
@@ -41,6 +42,7 @@ class PredictorNode(HevNode):
         self.subscription(topics.HISTORY, self.on_history)
         self.diag.set("horizon_s", horizon)
         self.diag.start_timer(1.0)
+        gc.freeze()  # the start-up's objects left out of the garbage collector's passes
 
     def on_history(self, msg: Any) -> None:
         window = self.unpack(msg, topics.HISTORY, lambda m: unpack_cycle(m, "history"))

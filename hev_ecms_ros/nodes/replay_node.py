@@ -45,6 +45,7 @@ ROS parameter (``--ros-args -p bag:=...``), defaults in config/nodes.yaml ``repl
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from typing import Any
@@ -193,6 +194,7 @@ class ReplayNode(HevNode):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
+        gc.freeze()  # the start-up's objects (the bag's samples) out of the collector's passes
 
     # --- the other nodes' reports ----------------------------------------------------------
     def on_diagnostics(self, msg: Any) -> None:

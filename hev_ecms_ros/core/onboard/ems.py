@@ -3,6 +3,7 @@ ecms node's step that orders demands, predictions and the plant's SoC into those
 
 from __future__ import annotations
 
+import copy
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -247,6 +248,20 @@ class EmsSequencer:
         )
         schedule = UpdateSchedule(horizon_s, dt, p.predictive.base_seed, min_steps=1)
         return cls(ems, schedule, predictive, max_buffered)
+
+    def warm(self) -> None:
+        """Make a split and (when ``predictive``) a β update on a copy of the energy
+        management, so that the compiled kernels they call are loaded now (numba loads a
+        kernel from its cache at its first call in a process: ~0.3-0.6 s) rather than at the
+        first sample. Nothing of this step changes."""
+        probe = copy.deepcopy(self.ems)
+        soc = probe.soc_initial
+        if self.predictive:
+            n = 120  # samples: what the kernels are loaded for, not a real horizon
+            speed = 10.0 + 5.0 * np.sin(np.arange(n) / 30.0)
+            time_s = np.arange(n, dtype=np.float64) * probe.dt
+            probe.update(soc, DriveCycle("warm-up", time_s, speed), True)
+        probe.split(probe.pt.demand(10.0, 0.5, 0.0), soc, 10.0)
 
     def add_demand(
         self, ns: int, time_s: float, speed: float, accel: float, slope: float

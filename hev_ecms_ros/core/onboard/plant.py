@@ -76,6 +76,16 @@ class OnboardPlant:
         soc = load_scenario_config().initial_soc
         return cls(pt, soc, dt, pt.params.battery.capacity_ah, max_unpaired)
 
+    def warm(self) -> None:
+        """Compute one shaft demand and evaluate one split, so that the compiled kernel (loaded
+        from numba's cache at its first call in a process: ~0.3 s) is loaded now rather than at
+        the first sample. Nothing of this step changes."""
+        _, w, ts, _ = self._shaft(0.0, 10.0, 0.5, 0.0)
+        if self._kernel is not None:
+            kernels.evaluate(self._kernel, w, ts, 0.0, self.plant.soc, self.plant.dt)
+        else:
+            self.pt.evaluate(w, ts, 0.0, self.plant.soc, self.plant.dt)
+
     def add_demand(
         self, ns: int, time_s: float, speed: float, accel: float, slope: float
     ) -> list[PlantEvent]:

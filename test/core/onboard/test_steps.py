@@ -195,8 +195,10 @@ def test_ems_sequencer_splits_in_order_whatever_the_arrival_order():
         ecms_step(pt, pt.demand(*dem[2]), socs[1], betas[2], n_c, 1.0, cost),
     ]
 
-    def feed(order: list[tuple[str, int]]) -> list[Any]:
+    def feed(order: list[tuple[str, int]], warm: bool = False) -> list[Any]:
         seq, _, _ = _sequencer()
+        if warm:
+            seq.warm()  # a split and an update on a copy: nothing of the step changes
         out: list[Any] = []
         for what, i in order:
             ns = T0 + i * S
@@ -210,7 +212,11 @@ def test_ems_sequencer_splits_in_order_whatever_the_arrival_order():
 
     first = feed([("d", 0), ("d", 1), ("d", 2), ("s", 0), ("s", 1), ("p", 1), ("p", 0)])
     second = feed([("p", 0), ("d", 0), ("s", 0), ("d", 1), ("p", 1), ("s", 1), ("d", 2)])
-    for out in (first, second):
+    warmed = feed([("p", 0), ("d", 0), ("s", 0), ("d", 1), ("p", 1), ("s", 1), ("d", 2)], True)
+    assert [(type(e), getattr(e, "split", None)) for e in warmed] == [
+        (type(e), getattr(e, "split", None)) for e in second
+    ]
+    for out in (first, second, warmed):
         assert _kinds(out) == ["BetaUpdated", "Split", "Split", "BetaUpdated", "Split"]
         ups = [e for e in out if isinstance(e, BetaUpdated)]
         assert [(u.update, u.soc, u.valid, u.tries) for u in ups] == [
@@ -296,6 +302,8 @@ def test_onboard_plant_compiled_evaluation_equals_the_numpy_reference(monkeypatc
         monkeypatch.setenv(kernels.ENV, backend)
         plant = OnboardPlant(pt, 0.6, 1.0, 6.5)
         assert (plant._kernel is None) == (backend == "numpy")
+        if backend == "numba":
+            plant.warm()  # loads the kernel; changes nothing (compared below)
         out: list[Any] = []
         for ns, (v, a, th), mt in inputs:
             out += plant.add_demand(ns, ns * 1e-9, v, a, th) + plant.add_split(ns, mt)
