@@ -26,6 +26,7 @@ speed of an ENU velocity) stay in the core: this module only moves fields.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Sequence
@@ -340,17 +341,25 @@ def _finite_values(values: Sequence[float], n: int, what: str) -> list[float]:
     return out
 
 
-def pack_sample_cdr(values: Sequence[float], columns: Sequence[str]) -> bytes:
-    """:func:`pack_sample` serialized (the same checks, the bytes of its message)."""
-    data = _finite_values(values, len(columns), "pack_sample")
+@functools.lru_cache(maxsize=64)
+def _sample_prefix(columns: tuple[str, ...]) -> bytes:
+    """The bytes of a :func:`pack_sample` message up to its first value (the same for every
+    sample of these columns): the layout, the data count and the padding before the values."""
     w = _CdrWriter()
     w.uint32(1)  # layout.dim: one dimension
     w.string(",".join(columns))
     w.uint32(len(columns))  # size
     w.uint32(len(columns))  # stride
     w.uint32(0)  # layout.data_offset
-    w.float64s(data)
+    w.uint32(len(columns))  # data: the count, then the values (aligned to 8)
+    w.align(8)
     return bytes(w.buf)
+
+
+def pack_sample_cdr(values: Sequence[float], columns: Sequence[str]) -> bytes:
+    """:func:`pack_sample` serialized (the same checks, the bytes of its message)."""
+    data = _finite_values(values, len(columns), "pack_sample")
+    return _sample_prefix(tuple(columns)) + struct.pack(f"<{len(data)}d", *data)
 
 
 def pack_float64_cdr(value: float) -> bytes:
@@ -555,16 +564,21 @@ def pack_sample(values: Sequence[float], columns: Sequence[str]) -> Any:
 
 def unpack_sample(msg: Any, columns: Sequence[str] | None) -> FloatArray:
     """Inverse of :func:`pack_sample` (1-D float64 array); ValueError on a layout mismatch."""
-    dims = list(msg.layout.dim)
+    return np.asarray(_sample_values(msg, columns), dtype=np.float64)
+
+
+def _sample_values(msg: Any, columns: Sequence[str] | None) -> list[float]:
+    """:func:`unpack_sample` as a list of floats (the per-sample readers: no array built)."""
+    dims = msg.layout.dim
     if len(dims) != 1:
         raise ValueError(f"sample: expected 1 dim, got {len(dims)}")
     labels = tuple(dims[0].label.split(","))
     if columns is not None and labels != tuple(columns):
         raise ValueError(f"sample: expected columns {list(columns)}, got {list(labels)}")
-    data = np.asarray(msg.data, dtype=np.float64)
-    if data.size != len(labels) or int(dims[0].size) != len(labels):
-        raise ValueError(f"sample: {data.size} values for {len(labels)} columns")
-    if not np.all(np.isfinite(data)):
+    data = [float(x) for x in msg.data]
+    if len(data) != len(labels) or int(dims[0].size) != len(labels):
+        raise ValueError(f"sample: {len(data)} values for {len(labels)} columns")
+    if not all(math.isfinite(x) for x in data):
         raise ValueError("sample: contains NaN or infinite values")
     return data
 
@@ -581,9 +595,9 @@ def unpack_demand_sample(msg: Any) -> tuple[int, float, float, float, float, int
     message; a message without the quality column (an earlier recording) has quality 0."""
     labels = tuple(msg.layout.dim[0].label.split(",")) if len(msg.layout.dim) == 1 else ()
     if labels == DEMAND_COLUMNS_V1:
-        t, v, a, th = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS_V1))
+        t, v, a, th = _sample_values(msg, DEMAND_COLUMNS_V1)
         return ns_from_seconds(t), t, v, a, th, 0
-    t, v, a, th, q = (float(x) for x in unpack_sample(msg, DEMAND_COLUMNS))
+    t, v, a, th, q = _sample_values(msg, DEMAND_COLUMNS)
     if not (q.is_integer() and 0 <= q < 2**31):
         raise ValueError(f"demand: quality must be a non-negative integer, got {q}")
     return ns_from_seconds(t), t, v, a, th, int(q)
@@ -602,7 +616,7 @@ def pack_fuel(sample: PlantSample) -> Any:
 
 def unpack_fuel(msg: Any) -> tuple[int, float, float]:
     """(stamp ns, time_s, SoC after the sample) of a /hev/fuel message."""
-    t, _, _, soc = (float(x) for x in unpack_sample(msg, FUEL_COLUMNS))
+    t, _, _, soc = _sample_values(msg, FUEL_COLUMNS)
     return ns_from_seconds(t), t, soc
 
 
@@ -705,7 +719,7 @@ def pack_gear(split: TorqueSplit) -> Any:
 def unpack_gear(msg: Any) -> tuple[int, float, float]:
     """(stamp ns, time_s, gear) of a /hev/gear message; ValueError when the gear is not a
     whole number >= 0."""
-    t, gear = (float(x) for x in unpack_sample(msg, GEAR_COLUMNS))
+    t, gear = _sample_values(msg, GEAR_COLUMNS)
     if gear < 0.0 or gear != math.floor(gear):
         raise ValueError(f"gear: expected a whole number >= 0, got {gear}")
     return ns_from_seconds(t), t, gear
