@@ -3,7 +3,10 @@
 Subscribes ``/hev/demand`` and ``/hev/torque_split``; the core step ``core.onboard.OnboardPlant``
 pairs them by sample time (demand ``time_s`` = split header stamp) and, for each pair in time
 order, applies the split's motor torque to the shaft demand through the core
-``powertrain.plant.Plant`` (the plant of the offline runs). The node publishes, per sample:
+``powertrain.plant.Plant`` (the plant of the offline runs; its evaluation by the compiled kernel
+when the kernels are selected, bit-identical to the numpy reference). The shaft demand of a
+sample is computed when its demand arrives, while the ecms node still chooses the split. The
+node publishes, per sample (pre-serialized, ``codec.pack_*_cdr``):
 
 * ``/hev/fuel`` ``[time_s, fuel_rate_kgps, fuel_cumulative_kg, soc]``: the plant's float64 state
   after the sample (``soc`` is the SoC feedback of the ecms node, in full precision);
