@@ -371,8 +371,6 @@ def pack_float64_cdr(value: float) -> bytes:
 
 def pack_clock_cdr(ns: int) -> bytes:
     """:func:`pack_clock` serialized."""
-    if int(ns) < 0:
-        raise ValueError(f"clock: negative time {ns} ns")
     w = _CdrWriter()
     w.stamp(ns)
     return bytes(w.buf)

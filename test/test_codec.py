@@ -393,7 +393,7 @@ def _typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-_stamps = st.integers(0, (2**31 - 1) * 10**9)
+_stamps = st.integers(-(2**31) * 10**9, (2**31 - 1) * 10**9)
 _any_float = st.one_of(st.floats(), st.floats(-4e38, 4e38))  # float32 range and beyond
 
 

@@ -100,7 +100,10 @@ class EcmsNode(HevNode):
         self.diag.start_timer(1.0)
         # the kernels loaded now, not at the first sample; then the start-up's objects are left
         # out of the garbage collector's passes (fewer and shorter pauses per sample)
-        self.onboard.warm()
+        try:
+            self.onboard.warm()
+        except ValueError as exc:  # the first sample meets it again and reports it
+            self.get_logger().warning(f"kernel warm-up failed: {exc}")
         gc.freeze()
 
     def on_demand(self, msg: Any) -> None:
