@@ -2,10 +2,11 @@
 (SoC feedback); demand + β -> torque split.
 
 Subscribes ``/hev/demand``, ``/hev/predicted_cycle`` and ``/hev/fuel``; publishes, per demand
-sample, ``/hev/beta`` (Float64, transient-local: the β that sample's split used), ``/hev/gear``
-(the sample's gear, ``time_s,gear``) and then ``/hev/torque_split`` (JointState, names
-``[engine, motor]``: ``effort`` torque N·m, ``velocity`` speed rad/s at the gearbox input,
-stamped with the demand sample's time): the i-th β belongs to the i-th split. β̂ of each update
+sample, ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort`` torque N·m,
+``velocity`` speed rad/s at the gearbox input, stamped with the demand sample's time; first, so
+that the plant, which waits for it, gets it first), then ``/hev/beta`` (Float64,
+transient-local: the β that sample's split used) and ``/hev/gear`` (the sample's gear,
+``time_s,gear``): the i-th β belongs to the i-th split. β̂ of each update
 (and the update's validity, reason, compute time) goes to ``/diagnostics``. The update law is
 the ``strategy`` parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
@@ -30,12 +31,14 @@ still waiting is ignored.
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
-    pack_gear,
-    pack_torque_split,
+    pack_float64_cdr,
+    pack_gear_cdr,
+    pack_torque_split_cdr,
     unpack_demand_sample,
     unpack_fuel,
     unpack_prediction,
@@ -87,7 +90,6 @@ class EcmsNode(HevNode):
         self.replies = ReplyCache()
         self.last_demand_ns: int | None = None
         self.pub_beta = self.publisher(topics.BETA)
-        self._beta_msg = topics.msg_class(topics.BETA.type)  # looked up once, not per sample
         self.pub_split = self.publisher(topics.TORQUE_SPLIT)
         self.pub_gear = self.publisher(topics.GEAR)
         self.subscription(topics.DEMAND, self.on_demand, raw=True)
@@ -96,6 +98,13 @@ class EcmsNode(HevNode):
         self.last_beta = self.onboard.ems.beta
         self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
+        # the kernels loaded now, not at the first sample; then the start-up's objects are left
+        # out of the garbage collector's passes (fewer and shorter pauses per sample)
+        try:
+            self.onboard.warm()
+        except ValueError as exc:  # the first sample meets it again and reports it
+            self.get_logger().warning(f"kernel warm-up failed: {exc}")
+        gc.freeze()
 
     def on_demand(self, msg: Any) -> None:
         demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)
@@ -131,16 +140,18 @@ class EcmsNode(HevNode):
                 if not e.feasible:
                     self.shortfalls += 1
                     self.diag.set("shortfalls", self.shortfalls)
-                beta = self._beta_msg(data=e.beta)
+                # serialized here (codec): rclpy publishes the bytes as they are; the split
+                # first (the plant waits for it)
+                msg = pack_torque_split_cdr(e.split)
+                self.pub_split.publish(msg)
+                beta = pack_float64_cdr(e.beta)
                 self.pub_beta.publish(beta)
                 self.last_beta = e.beta
-                gear = pack_gear(e.split)
+                gear = pack_gear_cdr(e.split)
                 self.pub_gear.publish(gear)
-                msg = pack_torque_split(e.split)
-                self.pub_split.publish(msg)
                 # a re-sent sample gets all three again, in the same order (a recording pairs
                 # the i-th beta with the i-th split, then keeps one per stamp)
-                for pub, m in ((self.pub_beta, beta), (self.pub_gear, gear), (self.pub_split, msg)):
+                for pub, m in ((self.pub_split, msg), (self.pub_beta, beta), (self.pub_gear, gear)):
                     self.replies.record(e.split.stamp_ns, pub, m)
                 self.samples += 1
             elif isinstance(e, BetaUpdated):

@@ -3,7 +3,10 @@
 Subscribes ``/hev/demand`` and ``/hev/torque_split``; the core step ``core.onboard.OnboardPlant``
 pairs them by sample time (demand ``time_s`` = split header stamp) and, for each pair in time
 order, applies the split's motor torque to the shaft demand through the core
-``powertrain.plant.Plant`` (the plant of the offline runs). The node publishes, per sample:
+``powertrain.plant.Plant`` (the plant of the offline runs; its evaluation by the compiled kernel
+when the kernels are selected, bit-identical to the numpy reference). The shaft demand of a
+sample is computed when its demand arrives, while the ecms node still chooses the split. The
+node publishes, per sample (pre-serialized, ``codec.pack_*_cdr``):
 
 * ``/hev/fuel`` ``[time_s, fuel_rate_kgps, fuel_cumulative_kg, soc]``: the plant's float64 state
   after the sample (``soc`` is the SoC feedback of the ecms node, in full precision);
@@ -24,12 +27,13 @@ split of a sample answered already (a re-sent sample) is answered again with the
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import (
-    pack_battery_sample,
-    pack_fuel,
+    pack_battery_sample_cdr,
+    pack_fuel_cdr,
     unpack_demand_sample,
     unpack_motor_torque,
 )
@@ -68,6 +72,13 @@ class PlantNode(HevNode):
         self.diag.set("soc", self.onboard.plant.soc)
         self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
+        # the kernel loaded now, not at the first sample; then the start-up's objects are left
+        # out of the garbage collector's passes (fewer and shorter pauses per sample)
+        try:
+            self.onboard.warm()
+        except ValueError as exc:  # the first sample meets it again and reports it
+            self.get_logger().warning(f"kernel warm-up failed: {exc}")
+        gc.freeze()
 
     def on_demand(self, msg: Any) -> None:
         demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)
@@ -109,7 +120,9 @@ class PlantNode(HevNode):
                 self.report(e)
 
     def answer(self, e: PlantSample) -> None:
-        for pub, msg in ((self.pub_fuel, pack_fuel(e)), (self.pub_battery, pack_battery_sample(e))):
+        # serialized here (codec): rclpy publishes the bytes as they are
+        fuel, battery = pack_fuel_cdr(e), pack_battery_sample_cdr(e)
+        for pub, msg in ((self.pub_fuel, fuel), (self.pub_battery, battery)):
             pub.publish(msg)
             self.replies.record(e.stamp_ns, pub, msg)
 
