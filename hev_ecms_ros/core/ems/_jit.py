@@ -462,10 +462,13 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
-def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
+def _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col):  # type: ignore[no-untyped-def]
+    """Rows of the static table and, row by row while they are at hand, their compact
+    candidates (``_compact_row``). Returns the number of compact candidates."""
     sc = P[0]
     e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
     n, c = mt.shape
+    m = 0
     for q in range(n):
         wq, tq = w[q], ts[q]
         k = sample_consts(wq, tq, P)
@@ -473,65 +476,76 @@ def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
         for j in range(c):
             r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
             pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
+        start[q] = m
+        m = _compact_row(pf, pb, sv, q, pfc, pbc, col, m)
+    start[n] = m
+    return m
 
 
-@njit(cache=True)
-def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
-    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), and
-    each sample's sample_consts (n, N_CONSTS)."""
-    n, c = mt.shape
+@njit(cache=True, inline="always")
+def _tables_jit(n, c):  # type: ignore[no-untyped-def]
+    """The arrays _static_fill fills."""
     pf = np.empty((n, c))
     pb = np.empty((n, c))
     sv = np.empty((n, c), dtype=np.int64)
     kt = np.empty((n, N_CONSTS))
-    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
-    return pf, pb, sv, kt
+    start = np.empty(n + 1, dtype=np.int64)
+    pfc = np.empty(n * c)
+    pbc = np.empty(n * c)
+    col = np.empty(n * c, dtype=np.int64)
+    return pf, pb, sv, kt, start, pfc, pbc, col
+
+
+@njit(cache=True)
+def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
+    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), each
+    sample's sample_consts (n, N_CONSTS) and the compact candidates of ``compact``."""
+    n, c = mt.shape
+    pf, pb, sv, kt, start, pfc, pbc, col = _tables_jit(n, c)
+    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col)
+    return pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
 
 
 @njit(cache=True)
 def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
     """static_table of the candidates of build_candidates (``frac`` = linspace(0, 1, n_grid)),
-    built here: (candidate motor torques (n, c), fuel power, P_b, violation bits, sample
-    constants)."""
+    built here: (candidate motor torques (n, c), then static_table's arrays)."""
     sc = P[0]
     n = w.size
     c = frac.size + 2
     mt = np.empty((n, c))
     for q in range(n):
         _grid(w[q], ts[q], frac, sc, mt, q)
-    pf = np.empty((n, c))
-    pb = np.empty((n, c))
-    sv = np.empty((n, c), dtype=np.int64)
-    kt = np.empty((n, N_CONSTS))
-    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
-    return mt, pf, pb, sv, kt
+    pf, pb, sv, kt, start, pfc, pbc, col = _tables_jit(n, c)
+    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col)
+    return mt, pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
 
 
-@njit(cache=True)
-def compact(pf, pb, sv):  # type: ignore[no-untyped-def]
-    """Per row, the candidates a feasible choice can take, in candidate order: those without a
-    SoC-independent violation, each dropped when it repeats the previous kept candidate's fuel
-    power and P_b (same battery outcome, same cost, later: the earlier one wins the tie).
-    Returns them row after row (CSR): (row starts (n + 1,), fuel power, P_b, original
-    column)."""
-    n, c = pf.shape
-    start = np.empty(n + 1, dtype=np.int64)
-    pfc = np.empty(n * c)
-    pbc = np.empty(n * c)
-    col = np.empty(n * c, dtype=np.int64)
-    m = 0
-    for q in range(n):
-        start[q] = m
-        prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
-        for j in range(c):  # written without branches (the pattern is data-dependent)
-            f, p = pf[q, j], pb[q, j]
-            keep = (sv[q, j] == 0) & ~((prev_f == f) & (prev_p == p))
-            pfc[m], pbc[m], col[m] = f, p, j
-            prev_f = f if keep else prev_f
-            prev_p = p if keep else prev_p
-            m += 1 if keep else 0
-    start[n] = m
-    return start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
+@njit(cache=True, inline="always")
+def _compact_row(pf, pb, sv, q, pfc, pbc, col, m):  # type: ignore[no-untyped-def]
+    """Row q's compact candidates, written into ``pfc``/``pbc``/``col`` from position m on;
+    returns the position after them. The candidates a feasible choice can take, in candidate
+    order: those without a SoC-independent violation, each dropped when it repeats the fuel
+    power and P_b of an earlier kept candidate (same battery outcome, same cost at every β and
+    SoC: the earlier one wins the tie). Repeats are of the previous kept candidate (the grid is
+    monotone) or of the two exact points of build_candidates' columns 0 and 1 (motor torque 0
+    repeats the grid's middle torque while moving)."""
+    c = pf.shape[1]
+    prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
+    f0, p0, f1, p1 = np.nan, np.nan, np.nan, np.nan  # columns 0 and 1 if kept
+    for j in range(c):  # written without branches (the pattern is data-dependent)
+        f, p = pf[q, j], pb[q, j]
+        rep = ((prev_f == f) & (prev_p == p)) | ((f0 == f) & (p0 == p)) | ((f1 == f) & (p1 == p))
+        keep = (sv[q, j] == 0) & ~rep
+        pfc[m], pbc[m], col[m] = f, p, j
+        prev_f = f if keep else prev_f
+        prev_p = p if keep else prev_p
+        if j == 0 and keep:
+            f0, p0 = f, p
+        elif j == 1 and keep:
+            f1, p1 = f, p
+        m += 1 if keep else 0
+    return m
 
 
 @njit(cache=True, inline="always")
@@ -591,12 +605,13 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # type: ignore[no-untyped-def]
+def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, hs, cs):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
     ``use_sv``:
-    (position, -1 if none is feasible; its next SoC, current, resistance). The result of
-    choose_row_ir's first loop (the cheapest feasible candidate, the first of equal costs).
+    (position, -1 if none is feasible; its next SoC, current, resistance; the β interval of
+    ``track``). The result of choose_row_ir's first loop (the cheapest feasible candidate, the
+    first of equal costs).
 
     Candidates that cannot be the cheapest are not priced: ``h = P_f + β·P_batt`` is bounded
     below by ``P_f + β·(P_b + P_aux)`` for β >= 0 (electrochemical cost: V_oc·I >= P_b + P_aux,
@@ -604,7 +619,18 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
     ``P_f + β·P_b`` (terminal cost). The cheapest bound is priced first; a candidate whose bound,
     lowered by a margin (1e-9 relative + 1e-6 W, some 10^6 times the rounding of either
     expression), exceeds the cheapest cost found is skipped: its cost is higher, so it is never
-    the argmin. ``lb`` is scratch of at least ``count`` values."""
+    the argmin. ``lb`` is scratch of at least ``count`` values.
+
+    ``track`` (β > 0; ``hs``, ``cs`` more scratch): the interval [lo, hi] of β' within
+    [β/2, 2β] over which, from this state, the chosen candidate is still the strict argmin by
+    more than a margin (1e-8 of the magnitudes |P_f| + |β·P_batt| of both + 1e-6 W, some 10^7
+    times the rounding of h there), so that the run at β' makes the same choice; empty
+    (lo > hi) when the margin fails at β itself (a near tie). At a given state P_f and P_batt do
+    not depend on β: each candidate's cost, and the bound standing for a skipped one's, is a
+    line in β, and the interval is where every other line stays above the chosen one by the
+    margin. Infeasible candidates stay infeasible at any β (the feasibility depends on the
+    state only); without a feasible candidate the interval is [0, ∞) (the best effort does
+    not depend on β). Without ``track``: (0, 0)."""
     aux = sc[S_AUX]
     voc = b[0]
     prune = beta >= 0.0
@@ -621,6 +647,11 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
             if v < lb_min:
                 lb_min, first = v, m
     best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
+    # track: hs[m] the cost of a priced feasible candidate (its slope P_batt in cs[m]), -inf
+    # for an infeasible one, nan for a skipped one (its bound in lb[m])
+    if track:
+        for m in range(count):
+            hs[m] = np.nan
     if first >= 0:
         p = pba[a0 + first]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
@@ -629,20 +660,65 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
             h = pfa[a0 + first] + beta * priced
             if h < best_h:  # inf / nan never taken
                 best, best_h, best_soc, best_i, best_r = first, h, soc_n, i, r
+            if track:
+                hs[first], cs[first] = h, priced
+        elif track:
+            hs[first] = -np.inf
     for m in range(count):
-        if m == first or (use_sv and sva[a0 + m] != 0):
+        if m == first:
+            continue
+        if use_sv and sva[a0 + m] != 0:
+            if track:
+                hs[m] = -np.inf
             continue
         if prune and lb[m] > best_h:
             continue
         p = pba[a0 + m]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 != 0:
+            if track:
+                hs[m] = -np.inf
             continue
         priced = voc * i if cost == COST_ELECTROCHEMICAL else p
         h = pfa[a0 + m] + beta * priced
         if h < best_h or (h == best_h and m < best):  # the first of equal costs
             best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
-    return best, best_soc, best_i, best_r
+        if track:
+            hs[m], cs[m] = h, priced
+    lo, hi = 0.0, 0.0
+    if track:
+        if best < 0:
+            lo, hi = 0.0, np.inf
+        elif not beta > 0.0:
+            lo, hi = np.inf, -np.inf
+        else:
+            lo, hi = 0.5 * beta, 2.0 * beta
+            c_b = cs[best]
+            mag_b = abs(pfa[a0 + best]) + abs(beta * c_b)
+            for m in range(count):
+                if m == best or hs[m] == -np.inf:
+                    continue
+                if math.isnan(hs[m]):  # skipped: its bound, slope P_b (+ P_aux)
+                    slope = pba[a0 + m] + aux if cost == COST_ELECTROCHEMICAL else pba[a0 + m]
+                    val = lb[m]
+                    mag = abs(pfa[a0 + m]) + abs(beta * slope)
+                else:
+                    slope, val = cs[m], hs[m]
+                    mag = abs(pfa[a0 + m]) + abs(beta * slope)
+                g = val - best_h - (1e-8 * (mag + mag_b) + 1e-6)
+                if not g > 0.0:
+                    lo, hi = np.inf, -np.inf
+                    break
+                ds = slope - c_b
+                # this line meets the chosen one's margin at β' = β − g / ds: below β if it is
+                # steeper (ds > 0), above if it is flatter; divided only where that narrows
+                if ds > 0.0:
+                    if g < (beta - lo) * ds:
+                        lo = beta - g / ds
+                elif ds < 0.0:
+                    if g < (beta - hi) * ds:
+                        hi = beta - g / ds
+    return best, best_soc, best_i, best_r, lo, hi
 
 
 @njit(cache=True, inline="always")
@@ -692,8 +768,8 @@ def run_table(  # type: ignore[no-untyped-def]
         betas[q] = be
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
-        m, soc_n, _i, _r = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb
+        m, soc_n, _i, _r, _lo, _hi = _choose(
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, lb, lb
         )
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
@@ -702,6 +778,64 @@ def run_table(  # type: ignore[no-untyped-def]
                 pf[q], pb[q], sv[q], ts[q], mt[q], s, be, dt, cost, bflags, P
             )
     return idx, soc, ok, betas
+
+
+@njit(cache=True)
+def run_from(  # type: ignore[no-untyped-def]
+    start, pfc, pbc, col, pf, pb, sv, ts, mt, q0, idx, soc, lo, hi, beta, dt, cost, bflags, P
+):  # fmt: skip
+    """run_table's fixed-β run (β > 0, the same choices) continued from sample ``q0``:
+    ``idx[:q0]`` and ``soc[:q0 + 1]`` hold its first samples already; fills ``idx[q0:]``,
+    ``soc[q0 + 1:]`` and per sample the β interval [``lo``, ``hi``] over which its choice holds
+    (``_choose``'s ``track``)."""
+    sc = P[0]
+    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
+    n = pf.shape[0]
+    lb = np.empty(pf.shape[1])
+    hs = np.empty(pf.shape[1])
+    cs = np.empty(pf.shape[1])
+    for q in range(q0, n):
+        s = soc[q]
+        b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
+        a0 = start[q]
+        m, soc_n, _i, _r, lo[q], hi[q] = _choose(
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, hs, cs
+        )
+        if m >= 0:
+            idx[q], soc[q + 1] = col[a0 + m], soc_n
+        else:  # no feasible candidate: the best effort over the whole row (rare)
+            idx[q], _, soc[q + 1] = choose_row(
+                pf[q], pb[q], sv[q], ts[q], mt[q], s, beta, dt, cost, bflags, P
+            )
+
+
+@njit(cache=True)
+def shared_prefix(cols, los, his, beta):  # type: ignore[no-untyped-def]
+    """The number of leading samples over which the fixed-β run at ``beta`` is known from the
+    runs ``cols`` (K, n) with the β intervals [``los``, ``his``] of their choices (run_from),
+    all from the same SoC over the same table.
+
+    Runs that chose the same columns so far are at the same state; at sample q, one of them
+    whose interval holds ``beta`` gives the choice at ``beta``, and the runs that chose
+    otherwise leave the set. The first sample where none does ends the prefix. Returns (its
+    length, per sample of it the run that gave the choice)."""
+    k, n = cols.shape
+    alive = np.ones(k, dtype=np.bool_)
+    src = np.empty(n, dtype=np.int64)
+    for q in range(n):
+        found = -1
+        for r in range(k):
+            if alive[r] and los[r, q] <= beta <= his[r, q]:
+                found = r
+                break
+        if found < 0:
+            return q, src[:q]
+        j = cols[found, q]
+        src[q] = found
+        for r in range(k):
+            if alive[r] and cols[r, q] != j:
+                alive[r] = False
+    return n, src
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
@@ -732,8 +866,8 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     voc = b[0]
     v1 = 0
     # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b = _choose(
-        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6]
+    best, soc_n, i_b, r_b, _lo, _hi = _choose(
+        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x[6], x[6]
     )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort (rare)

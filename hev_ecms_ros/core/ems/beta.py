@@ -141,6 +141,9 @@ def solve_beta_ensemble(
         # the runs of the compiled path: (motor torque, SoC) per member; the returned β's runs
         # are evaluated in full by result()
         light: dict[float, tuple[tuple[FloatArray, FloatArray], ...]] = {}
+        # per member, every run so far by β: a run between two of them reuses the samples
+        # where both made the same certified choice (kernels.run_between: the same numbers)
+        done: list[dict[float, kernels.CertifiedRun]] = [{} for _ in demands]
     else:
         cands = [
             build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands
@@ -150,9 +153,10 @@ def solve_beta_ensemble(
         assert pk is not None and tables is not None
         if beta not in light:
             out = []
-            for t in tables:
-                mt, soc, _ = kernels.run_fixed(pk, t, s0, np.full(t.size, beta), dt, p.cost, flags)
-                out.append((mt, soc))
+            for t, runs_t in zip(tables, done, strict=True):
+                r = kernels.run_between(pk, t, s0, beta, dt, p.cost, flags, list(runs_t.values()))
+                runs_t[beta] = r
+                out.append((r.motor_torque(t), r.soc))
             light[beta] = tuple(out)
         return light[beta]
 

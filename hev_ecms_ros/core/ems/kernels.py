@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -247,7 +248,7 @@ def evaluate_rows(
 @dataclass(frozen=True)
 class StaticTable:
     """The SoC- and β-independent part of every candidate of n samples, (n, c) arrays, and per
-    row the candidates a feasible choice can take (``_jit.compact``). Built by
+    row the candidates a feasible choice can take (``_jit._compact_row``). Built by
     :func:`static_table` / :func:`static_grid` from checked inputs (finite, shaft speed >= 0):
     a run over it checks only its own SoC, β and time step."""
 
@@ -294,10 +295,8 @@ class StaticTable:
         return int(self.shaft_speed.size)
 
 
-def _table(
-    w1: FloatArray, t1: FloatArray, m2: FloatArray, pf: Any, pb: Any, sv: Any, kt: Any
-) -> StaticTable:
-    start, pfc, pbc, col = _jit().compact(pf, pb, sv)
+def _table(w1: FloatArray, t1: FloatArray, m2: FloatArray, arrays: tuple[Any, ...]) -> StaticTable:
+    pf, pb, sv, kt, start, pfc, pbc, col = arrays  # the table kernels' (compacted as filled)
     return StaticTable(pf, pb, sv, w1, t1, m2, start, pfc, pbc, col, kt)
 
 
@@ -306,8 +305,7 @@ def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
     w1, t1 = _f(w), _f(ts)
     m2 = np.ascontiguousarray(np.asarray(mt, dtype=np.float64).reshape(w1.size, -1))
     check_demand(w1, t1, m2)
-    pf, pb, sv, kt = _jit().static_table(w1, t1, m2, pk)
-    return _table(w1, t1, m2, pf, pb, sv, kt)
+    return _table(w1, t1, m2, _jit().static_table(w1, t1, m2, pk))
 
 
 def grid_inputs(w: Any, ts: Any, n_grid: int) -> tuple[FloatArray, FloatArray]:
@@ -330,8 +328,8 @@ def static_grid(pk: Packed, w: Any, ts: Any, n_grid: int) -> StaticTable:
     """The :class:`StaticTable` of ``candidates.build_candidates(pt, w, ts, n_grid)``, the
     candidates built in the kernel (the same torques)."""
     w1, t1 = grid_inputs(w, ts, n_grid)
-    m2, pf, pb, sv, kt = _jit().static_grid(w1, t1, _frac(n_grid), pk)
-    return _table(w1, t1, m2, pf, pb, sv, kt)
+    m2, *arrays = _jit().static_grid(w1, t1, _frac(n_grid), pk)
+    return _table(w1, t1, m2, tuple(arrays))
 
 
 def choose(
@@ -424,6 +422,83 @@ def run_fixed(
     idx, soc, ok, _ = run_table(pk, table, soc0, beta, dt, cost, battery_flags)
     mt = table.motor_torque[np.arange(table.size), idx]
     return mt, soc, ok
+
+
+@dataclass(frozen=True)
+class CertifiedRun:
+    """A fixed-β run over a table from a start SoC (:func:`run_between`): per sample the chosen
+    column and the β interval [lo, hi] over which that choice, from that state, is the strict
+    argmin by a margin (``_jit._choose``), the SoC trajectory."""
+
+    beta: float
+    column: IntArray  # (n,)
+    soc: FloatArray  # (n + 1,)
+    lo: FloatArray  # (n,)
+    hi: FloatArray  # (n,)
+
+    def motor_torque(self, table: StaticTable) -> FloatArray:
+        return table.motor_torque[np.arange(table.size), self.column]
+
+
+def run_between(
+    pk: Packed,
+    table: StaticTable,
+    soc0: float,
+    beta: float,
+    dt: float,
+    cost: str,
+    battery_flags: int,
+    known: Sequence[CertifiedRun] = (),
+) -> CertifiedRun:
+    """The fixed-β run of :func:`run_fixed` (the same columns and SoC, bit for bit), reusing
+    the ``known`` runs (same table, same start SoC) where it can: while a run at the same state
+    (the same choices so far) holds ``beta`` in the β interval of its choice, the run at
+    ``beta`` makes that choice too (same state, same choice, same next SoC;
+    ``_jit.shared_prefix``); it is computed from the first other sample on."""
+    n = table.size
+    col = np.empty(n, dtype=np.int64)
+    soc = np.empty(n + 1)
+    lo = np.empty(n)
+    hi = np.empty(n)
+    soc[0] = soc0
+    q0 = 0
+    jit = _jit()
+    if known and beta > 0.0:
+        if any(r.soc[0] != soc0 or r.column.size != n for r in known):
+            raise ValueError("run_between: a known run is not of this table and start SoC")
+        cols = np.stack([r.column for r in known])
+        los = np.stack([r.lo for r in known])
+        his = np.stack([r.hi for r in known])
+        q, src = jit.shared_prefix(cols, los, his, float(beta))
+        q0 = int(q)
+        if q0:
+            rows = np.arange(q0)
+            col[:q0] = cols[src, rows]
+            lo[:q0] = los[src, rows]  # the same state and choice: the same interval holds
+            hi[:q0] = his[src, rows]
+            soc[1 : q0 + 1] = known[int(src[-1])].soc[1 : q0 + 1]
+    jit.run_from(
+        table.compact_start,
+        table.compact_fuel_power,
+        table.compact_battery_power,
+        table.compact_column,
+        table.fuel_power,
+        table.battery_power,
+        table.violation,
+        table.shaft_torque,
+        table.motor_torque,
+        q0,
+        col,
+        soc,
+        lo,
+        hi,
+        float(beta),
+        float(dt),
+        COSTS_CODE[cost],
+        int(battery_flags),
+        pk,
+    )
+    return CertifiedRun(float(beta), col, soc, lo, hi)
 
 
 def _result(out: FloatArray, viol: IntArray) -> StepResult:

@@ -3,6 +3,7 @@ fuel and SoC (to 1e-9) on the scenarios and on generated demands, the switch."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator
 from dataclasses import replace
 from typing import Any
@@ -23,6 +24,7 @@ from hev_ecms_ros.core.ems import (
     solve_dp,
     split_sample,
 )
+from hev_ecms_ros.core.ems.candidates import battery_flags
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
 from hev_ecms_ros.core.scenario import scenario_cycle
 
@@ -225,10 +227,17 @@ def test_table_built_in_the_kernel_equals_the_table_of_build_candidates(
         cols = fresh.compact_row(k)[2]
         ok = np.flatnonzero(ref.violation[k] == 0)
         assert set(cols) <= set(ok) and list(cols) == sorted(cols)
-        for j in set(ok) - set(cols):  # a dropped one repeats the kept one before it
-            prev = cols[cols < j].max()
-            assert ref.fuel_power[k, j] == ref.fuel_power[k, prev]
-            assert ref.battery_power[k, j] == ref.battery_power[k, prev]
+        for j in set(ok) - set(cols):  # a dropped one repeats a kept one before it
+            before = cols[cols < j]
+            assert np.any(
+                (ref.fuel_power[k, before] == ref.fuel_power[k, j])
+                & (ref.battery_power[k, before] == ref.battery_power[k, j])
+            )
+        for a_, b_ in itertools.combinations(cols, 2):  # and no kept one repeats another
+            assert (ref.fuel_power[k, a_], ref.battery_power[k, a_]) != (
+                ref.fuel_power[k, b_],
+                ref.battery_power[k, b_],
+            )
     # the rows of a table are the table of those rows
     part = kernels.static_grid(pk, d.shaft_speed[50:120], d.shaft_torque[50:120], 61)
     _assert_same_table(fresh.rows(50, 120), part)
@@ -307,6 +316,52 @@ def test_beta_solves_reuse_a_given_table_with_the_same_result() -> None:
     assert up == up2
     with pytest.raises(ValueError, match="tables: 2 given for 1 demands"):
         solve_beta_ensemble(PT, [seg], 0.66, 0.68, p, tables=[whole, whole])
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    cost=st.sampled_from(COSTS),
+    betas=st.lists(st.floats(2.0, 3.5), min_size=2, max_size=6),
+    near=st.floats(-1e-6, 1e-6),
+)
+def test_runs_reusing_known_runs_equal_the_plain_run(
+    seed: int, cost: str, betas: list[float], near: float
+) -> None:
+    # a solve's run reuses the samples its known runs certify: bit for bit the plain run
+    d = _random_demand(PT, seed, 400)
+    pk = kernels.pack(PT)
+    table = kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, 61)
+    flags = battery_flags(PT)
+    known: list[kernels.CertifiedRun] = []
+    for b in [*betas, betas[-1] * (1.0 + near)]:
+        r = kernels.run_between(pk, table, 0.6, b, 1.0, cost, flags, known)
+        mt, soc, _ = kernels.run_fixed(pk, table, 0.6, np.full(table.size, b), 1.0, cost, flags)
+        np.testing.assert_array_equal(r.motor_torque(table), mt)
+        np.testing.assert_array_equal(r.soc, soc)
+        known.append(r)
+
+
+@pytest.mark.parametrize("cost", COSTS)
+def test_the_beta_interval_of_a_choice_holds_at_its_ends(cost: str) -> None:
+    # the interval run_between records per sample: at its ends, from the same SoC, the full
+    # row's choice (choose_row, no bound, no skipping) is the same column; intervals are not
+    # empty but at near ties, so a run at a nearby beta reuses almost the whole run
+    c = cycles.observed(scenario_cycle(1))
+    d = PT.demand(c.speed[:1500], c.accel[:1500], c.slope[:1500])
+    pk = kernels.pack(PT)
+    table = kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, 61)
+    flags = battery_flags(PT)
+    r = kernels.run_between(pk, table, 0.7, 2.9, 1.0, cost, flags)
+    soc = r.soc[:-1]
+    assert np.all(r.lo <= 2.9) and np.all(r.hi >= 2.9)
+    for end in (r.lo, r.hi):
+        col, _, _ = kernels.choose(pk, table, soc, end, 1.0, cost, flags)
+        np.testing.assert_array_equal(col, r.column)
+    assert np.mean(r.hi - r.lo > 1e-4) > 0.95
+    again = kernels.run_between(pk, table, 0.7, 2.9 * (1.0 + 1e-7), 1.0, cost, flags, [r])
+    np.testing.assert_array_equal(again.column, r.column)
+    assert np.array_equal(again.lo, r.lo)  # every sample reused: the same intervals copied
 
 
 def test_onboard_run_over_the_cycle_table_equals_the_reference_per_sample() -> None:
