@@ -54,6 +54,8 @@ V_DEMAND = 128
 COST_ELECTROCHEMICAL = 0
 COST_TERMINAL = 1
 
+NO_BOUNDS = (0.0, 0.0, 0.0)  # _choose without track: no row bounds
+
 N_FIELDS = 17  # float fields of evaluate_flat's output, in kernels.FIELDS order
 
 
@@ -423,7 +425,7 @@ def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     return i, r, soc_n, viol
 
 
-@njit(cache=True)  # one compiled copy for its callers (compile time)
+@njit(cache=True, inline="always")  # inlined: no reference counting of P per sample
 def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, P):  # type: ignore[no-untyped-def]
     """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``."""
     sc = P[0]
@@ -462,7 +464,7 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
-def _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col):  # type: ignore[no-untyped-def]
+def _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds):  # type: ignore[no-untyped-def]
     """Rows of the static table and, row by row while they are at hand, their compact
     candidates (``_compact_row``). Returns the number of compact candidates."""
     sc = P[0]
@@ -477,7 +479,7 @@ def _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col):  # type: i
             r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
             pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
         start[q] = m
-        m = _compact_row(pf, pb, sv, q, pfc, pbc, col, m)
+        m = _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds)
     start[n] = m
     return m
 
@@ -493,7 +495,8 @@ def _tables_jit(n, c):  # type: ignore[no-untyped-def]
     pfc = np.empty(n * c)
     pbc = np.empty(n * c)
     col = np.empty(n * c, dtype=np.int64)
-    return pf, pb, sv, kt, start, pfc, pbc, col
+    bounds = np.empty((n, 3))
+    return pf, pb, sv, kt, start, pfc, pbc, col, bounds
 
 
 @njit(cache=True)
@@ -501,9 +504,9 @@ def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
     """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), each
     sample's sample_consts (n, N_CONSTS) and the compact candidates of ``compact``."""
     n, c = mt.shape
-    pf, pb, sv, kt, start, pfc, pbc, col = _tables_jit(n, c)
-    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col)
-    return pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
+    pf, pb, sv, kt, start, pfc, pbc, col, bounds = _tables_jit(n, c)
+    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds)
+    return pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy(), bounds
 
 
 @njit(cache=True)
@@ -516,23 +519,26 @@ def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
     mt = np.empty((n, c))
     for q in range(n):
         _grid(w[q], ts[q], frac, sc, mt, q)
-    pf, pb, sv, kt, start, pfc, pbc, col = _tables_jit(n, c)
-    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col)
-    return mt, pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
+    pf, pb, sv, kt, start, pfc, pbc, col, bounds = _tables_jit(n, c)
+    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds)
+    return mt, pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy(), bounds
 
 
 @njit(cache=True, inline="always")
-def _compact_row(pf, pb, sv, q, pfc, pbc, col, m):  # type: ignore[no-untyped-def]
+def _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds):  # type: ignore[no-untyped-def]
     """Row q's compact candidates, written into ``pfc``/``pbc``/``col`` from position m on;
     returns the position after them. The candidates a feasible choice can take, in candidate
     order: those without a SoC-independent violation, each dropped when it repeats the fuel
     power and P_b of an earlier kept candidate (same battery outcome, same cost at every β and
     SoC: the earlier one wins the tie). Repeats are of the previous kept candidate (the grid is
     monotone) or of the two exact points of build_candidates' columns 0 and 1 (motor torque 0
-    repeats the grid's middle torque while moving)."""
+    repeats the grid's middle torque while moving). ``bounds[q]`` := the kept candidates'
+    (min P_b, max P_b, max |P_f|) (0, 0, 0 for none)."""
     c = pf.shape[1]
     prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
     f0, p0, f1, p1 = np.nan, np.nan, np.nan, np.nan  # columns 0 and 1 if kept
+    m0 = m
+    pb_lo, pb_hi, pf_abs = np.inf, -np.inf, 0.0
     for j in range(c):  # written without branches (the pattern is data-dependent)
         f, p = pf[q, j], pb[q, j]
         rep = ((prev_f == f) & (prev_p == p)) | ((f0 == f) & (p0 == p)) | ((f1 == f) & (p1 == p))
@@ -544,7 +550,12 @@ def _compact_row(pf, pb, sv, q, pfc, pbc, col, m):  # type: ignore[no-untyped-de
             f0, p0 = f, p
         elif j == 1 and keep:
             f1, p1 = f, p
+        if keep:
+            pb_lo, pb_hi, pf_abs = min(pb_lo, p), max(pb_hi, p), max(pf_abs, abs(f))
         m += 1 if keep else 0
+    if m == m0:
+        pb_lo, pb_hi = 0.0, 0.0
+    bounds[q, 0], bounds[q, 1], bounds[q, 2] = pb_lo, pb_hi, pf_abs
     return m
 
 
@@ -605,7 +616,7 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, hs, cs):  # type: ignore[no-untyped-def]
+def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
     ``use_sv``:
@@ -621,16 +632,19 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
     expression), exceeds the cheapest cost found is skipped: its cost is higher, so it is never
     the argmin. ``lb`` is scratch of at least ``count`` values.
 
-    ``track`` (β > 0; ``hs``, ``cs`` more scratch): the interval [lo, hi] of β' within
-    [β/2, 2β] over which, from this state, the chosen candidate is still the strict argmin by
-    more than a margin (1e-8 of the magnitudes |P_f| + |β·P_batt| of both + 1e-6 W, some 10^7
-    times the rounding of h there), so that the run at β' makes the same choice; empty
-    (lo > hi) when the margin fails at β itself (a near tie). At a given state P_f and P_batt do
-    not depend on β: each candidate's cost, and the bound standing for a skipped one's, is a
-    line in β, and the interval is where every other line stays above the chosen one by the
-    margin. Infeasible candidates stay infeasible at any β (the feasibility depends on the
-    state only); without a feasible candidate the interval is [0, ∞) (the best effort does
-    not depend on β). Without ``track``: (0, 0)."""
+    ``track`` (``tr`` scratch (3, count), ``rb`` the row's (min P_b, max P_b, max |P_f|) over
+    these candidates): the interval [lo, hi] of β' within [β/2, 2β] over which, from this
+    state, the chosen candidate is still the strict argmin by more than a margin (1e-8 of the
+    magnitudes |P_f| + |β·P_batt| of both + 1e-6 W, some 10^7 times the rounding of h there),
+    so that the run at β' makes the same choice; empty (lo > hi) when the margin fails at β
+    itself (a near tie). At a given state P_f and P_batt do not depend on β: each priced
+    candidate's cost is a line in β, and every skipped one's cost lies above the line of its
+    bound, whose slope P_b (+ P_aux) lies within the row's range: the interval is where all
+    those lines stay above the chosen one's by the margin (the skipped ones taken together:
+    their least bound, the row's extreme slopes and magnitudes). Infeasible candidates stay
+    infeasible at any β (the feasibility depends on the state only); without a feasible
+    candidate the interval is [0, ∞) (the best effort does not depend on β). Without
+    ``track``: (0, 0)."""
     aux = sc[S_AUX]
     voc = b[0]
     prune = beta >= 0.0
@@ -647,12 +661,12 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
             if v < lb_min:
                 lb_min, first = v, m
     best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
-    # track: hs[m] the cost of a priced feasible candidate (its slope P_batt in cs[m]), -inf
-    # for an infeasible one, nan for a skipped one (its bound in lb[m])
-    if track:
-        for m in range(count):
-            hs[m] = np.nan
+    # track: the priced feasible candidates' (cost, P_batt, position) in tr[:, :n_priced]; lb
+    # keeps the bounds of the skipped ones only (nan: priced or infeasible)
+    n_priced = 0
     if first >= 0:
+        if track:
+            lb[first] = np.nan
         p = pba[a0 + first]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 == 0:
@@ -661,64 +675,74 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
             if h < best_h:  # inf / nan never taken
                 best, best_h, best_soc, best_i, best_r = first, h, soc_n, i, r
             if track:
-                hs[first], cs[first] = h, priced
-        elif track:
-            hs[first] = -np.inf
+                tr[0, 0], tr[1, 0], tr[2, 0] = h, priced, first
+                n_priced = 1
     for m in range(count):
-        if m == first:
-            continue
-        if use_sv and sva[a0 + m] != 0:
-            if track:
-                hs[m] = -np.inf
+        if m == first or (use_sv and sva[a0 + m] != 0):
             continue
         if prune and lb[m] > best_h:
             continue
+        if track:
+            lb[m] = np.nan
         p = pba[a0 + m]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 != 0:
-            if track:
-                hs[m] = -np.inf
             continue
         priced = voc * i if cost == COST_ELECTROCHEMICAL else p
         h = pfa[a0 + m] + beta * priced
         if h < best_h or (h == best_h and m < best):  # the first of equal costs
             best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
         if track:
-            hs[m], cs[m] = h, priced
+            tr[0, n_priced], tr[1, n_priced], tr[2, n_priced] = h, priced, m
+            n_priced += 1
     lo, hi = 0.0, 0.0
     if track:
-        if best < 0:
-            lo, hi = 0.0, np.inf
-        elif not beta > 0.0:
-            lo, hi = np.inf, -np.inf
-        else:
-            lo, hi = 0.5 * beta, 2.0 * beta
-            c_b = cs[best]
-            mag_b = abs(pfa[a0 + best]) + abs(beta * c_b)
-            for m in range(count):
-                if m == best or hs[m] == -np.inf:
-                    continue
-                if math.isnan(hs[m]):  # skipped: its bound, slope P_b (+ P_aux)
-                    slope = pba[a0 + m] + aux if cost == COST_ELECTROCHEMICAL else pba[a0 + m]
-                    val = lb[m]
-                    mag = abs(pfa[a0 + m]) + abs(beta * slope)
-                else:
-                    slope, val = cs[m], hs[m]
-                    mag = abs(pfa[a0 + m]) + abs(beta * slope)
-                g = val - best_h - (1e-8 * (mag + mag_b) + 1e-6)
-                if not g > 0.0:
-                    lo, hi = np.inf, -np.inf
-                    break
-                ds = slope - c_b
-                # this line meets the chosen one's margin at β' = β − g / ds: below β if it is
-                # steeper (ds > 0), above if it is flatter; divided only where that narrows
-                if ds > 0.0:
-                    if g < (beta - lo) * ds:
-                        lo = beta - g / ds
-                elif ds < 0.0:
-                    if g < (beta - hi) * ds:
-                        hi = beta - g / ds
+        lo, hi = _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_priced)
     return best, best_soc, best_i, best_r, lo, hi
+
+
+@njit(cache=True, inline="always")
+def _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_priced):  # type: ignore[no-untyped-def]
+    """``_choose``'s β interval of its choice ``best`` (see there): the priced candidates'
+    lines from ``tr``, the skipped ones' bound lines from ``lb`` (nan elsewhere; a bound
+    carries its own margin, 1e-9 of its magnitude + 1e-6 W)."""
+    if best < 0:
+        return 0.0, np.inf
+    if not beta > 0.0:
+        return np.inf, -np.inf
+    lo, hi = 0.5 * beta, 2.0 * beta
+    c_b = 0.0
+    for k in range(n_priced):
+        if tr[2, k] == best:
+            c_b = tr[1, k]
+    mag_b = abs(pfa[a0 + best]) + abs(beta * c_b)
+    top = best_h + 1e-8 * mag_b + 1e-6  # the chosen line, raised by its margin
+    for k in range(n_priced):  # the priced candidates: their own lines
+        if tr[2, k] == best:
+            continue
+        slope = tr[1, k]
+        mag = abs(pfa[a0 + np.int64(tr[2, k])]) + abs(beta * slope)
+        g = tr[0, k] - top - 1e-8 * mag
+        if not g > 0.0:
+            return np.inf, -np.inf
+        # it meets the chosen line's margin at β' = β − g / (slope − c_b): below β if it is
+        # steeper, above if it is flatter; divided only where that narrows the interval
+        ds = slope - c_b
+        if ds > 0.0 and g < (beta - lo) * ds:
+            lo = beta - g / ds
+        elif ds < 0.0 and g < (beta - hi) * ds:
+            hi = beta - g / ds
+    ea = aux if cost == COST_ELECTROCHEMICAL else 0.0
+    for m in range(count):  # the skipped ones: their bounds' lines, slope P_b (+ P_aux)
+        g = lb[m] - top  # nan (not skipped) fails every test below
+        if g <= 0.0:
+            return np.inf, -np.inf
+        ds = pba[a0 + m] + ea - c_b
+        if ds > 0.0 and g < (beta - lo) * ds:
+            lo = beta - g / ds
+        elif ds < 0.0 and g < (beta - hi) * ds:
+            hi = beta - g / ds
+    return lo, hi
 
 
 @njit(cache=True, inline="always")
@@ -761,6 +785,7 @@ def run_table(  # type: ignore[no-untyped-def]
     soc = np.empty(n + 1)
     betas = np.empty(n)
     lb = np.empty(pf.shape[1])
+    tr = np.empty((3, 1))  # _choose's track scratch, unused here
     soc[0] = soc0
     for q in range(n):
         s = soc[q]
@@ -769,8 +794,9 @@ def run_table(  # type: ignore[no-untyped-def]
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
         m, soc_n, _i, _r, _lo, _hi = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, lb, lb
-        )
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, tr,
+            NO_BOUNDS,
+        )  # fmt: skip
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
         else:  # no feasible candidate: the best effort over the whole row (rare)
@@ -781,61 +807,59 @@ def run_table(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def run_from(  # type: ignore[no-untyped-def]
-    start, pfc, pbc, col, pf, pb, sv, ts, mt, q0, idx, soc, lo, hi, beta, dt, cost, bflags, P
+def run_stored(  # type: ignore[no-untyped-def]
+    start, pfc, pbc, col, bounds, pf, pb, sv, ts, mt, cols, socs, los, his, k, beta, dt, cost,
+    bflags, P,
 ):  # fmt: skip
-    """run_table's fixed-β run (β > 0, the same choices) continued from sample ``q0``:
-    ``idx[:q0]`` and ``soc[:q0 + 1]`` hold its first samples already; fills ``idx[q0:]``,
-    ``soc[q0 + 1:]`` and per sample the β interval [``lo``, ``hi``] over which its choice holds
-    (``_choose``'s ``track``)."""
+    """run_table's fixed-β run (the same choices) into row k of ``cols`` (column), ``socs``
+    (SoC, ``socs[k, 0]`` the start SoC set by the caller), ``los``/``his`` (per sample the β
+    interval over which its choice holds, ``_choose``'s ``track``), reusing rows 0 ... k - 1:
+    runs over the same table (``bounds`` its row bounds of _compact_row) from the same SoC.
+
+    Runs that chose the same columns so far are at the same state; at sample q a run at that
+    state whose interval holds ``beta`` gives the choice at ``beta`` (and its next SoC, its
+    interval). From the first sample where none does, the run is computed. Returns the number
+    of samples taken over."""
     sc = P[0]
     bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
     n = pf.shape[0]
+    out, soc, lo, hi = cols[k], socs[k], los[k], his[k]
+    q, src = 0, -1
+    while q < n:
+        if not (src >= 0 and los[src, q] <= beta <= his[src, q]):
+            src = -1  # another run at this state (the same columns so far) that holds beta
+            for r in range(k):
+                if los[r, q] <= beta <= his[r, q]:
+                    same = True
+                    for t in range(q - 1, -1, -1):
+                        if cols[r, t] != out[t]:
+                            same = False
+                            break
+                    if same:
+                        src = r
+                        break
+            if src < 0:
+                break
+        out[q], soc[q + 1], lo[q], hi[q] = cols[src, q], socs[src, q + 1], los[src, q], his[src, q]
+        q += 1
+    q0 = q
     lb = np.empty(pf.shape[1])
-    hs = np.empty(pf.shape[1])
-    cs = np.empty(pf.shape[1])
+    tr = np.empty((3, pf.shape[1]))
     for q in range(q0, n):
         s = soc[q]
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
+        rb = (bounds[q, 0], bounds[q, 1], bounds[q, 2])
         m, soc_n, _i, _r, lo[q], hi[q] = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, hs, cs
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, tr, rb
         )
         if m >= 0:
-            idx[q], soc[q + 1] = col[a0 + m], soc_n
+            out[q], soc[q + 1] = col[a0 + m], soc_n
         else:  # no feasible candidate: the best effort over the whole row (rare)
-            idx[q], _, soc[q + 1] = choose_row(
+            out[q], _, soc[q + 1] = choose_row(
                 pf[q], pb[q], sv[q], ts[q], mt[q], s, beta, dt, cost, bflags, P
             )
-
-
-@njit(cache=True)
-def shared_prefix(cols, los, his, beta):  # type: ignore[no-untyped-def]
-    """The number of leading samples over which the fixed-β run at ``beta`` is known from the
-    runs ``cols`` (K, n) with the β intervals [``los``, ``his``] of their choices (run_from),
-    all from the same SoC over the same table.
-
-    Runs that chose the same columns so far are at the same state; at sample q, one of them
-    whose interval holds ``beta`` gives the choice at ``beta``, and the runs that chose
-    otherwise leave the set. The first sample where none does ends the prefix. Returns (its
-    length, per sample of it the run that gave the choice)."""
-    k, n = cols.shape
-    alive = np.ones(k, dtype=np.bool_)
-    src = np.empty(n, dtype=np.int64)
-    for q in range(n):
-        found = -1
-        for r in range(k):
-            if alive[r] and los[r, q] <= beta <= his[r, q]:
-                found = r
-                break
-        if found < 0:
-            return q, src[:q]
-        j = cols[found, q]
-        src[q] = found
-        for r in range(k):
-            if alive[r] and cols[r, q] != j:
-                alive[r] = False
-    return n, src
+    return q0
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
@@ -867,7 +891,7 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     v1 = 0
     # x[6] is the bound scratch of _choose
     best, soc_n, i_b, r_b, _lo, _hi = _choose(
-        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x[6], x[6]
+        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS
     )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort (rare)

@@ -141,9 +141,9 @@ def solve_beta_ensemble(
         # the runs of the compiled path: (motor torque, SoC) per member; the returned β's runs
         # are evaluated in full by result()
         light: dict[float, tuple[tuple[FloatArray, FloatArray], ...]] = {}
-        # per member, every run so far by β: a run between two of them reuses the samples
-        # where both made the same certified choice (kernels.run_between: the same numbers)
-        done: list[dict[float, kernels.CertifiedRun]] = [{} for _ in demands]
+        # per member, every run so far: a run reuses their samples where the β interval of
+        # a choice holds its β (kernels.RunStore: the same numbers)
+        stores = [kernels.RunStore(t, s0) for t in tables]
     else:
         cands = [
             build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands
@@ -153,9 +153,8 @@ def solve_beta_ensemble(
         assert pk is not None and tables is not None
         if beta not in light:
             out = []
-            for t, runs_t in zip(tables, done, strict=True):
-                r = kernels.run_between(pk, t, s0, beta, dt, p.cost, flags, list(runs_t.values()))
-                runs_t[beta] = r
+            for t, store in zip(tables, stores, strict=True):
+                r = store.run(pk, beta, dt, p.cost, flags)
                 out.append((r.motor_torque(t), r.soc))
             light[beta] = tuple(out)
         return light[beta]

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -263,6 +262,7 @@ class StaticTable:
     compact_battery_power: FloatArray  # (m,)
     compact_column: IntArray  # (m,), their columns in the rows above
     sample_constants: FloatArray  # (n, _jit.N_CONSTS), what evaluate computes per sample
+    row_bounds: FloatArray  # (n, 3), per row its compact candidates' min P_b, max P_b, max |P_f|
 
     def rows(self, start: int, stop: int) -> StaticTable:
         """The table of samples [start, stop) (views: a slice of a cycle's table is the table of
@@ -296,8 +296,10 @@ class StaticTable:
 
 
 def _table(w1: FloatArray, t1: FloatArray, m2: FloatArray, arrays: tuple[Any, ...]) -> StaticTable:
-    pf, pb, sv, kt, start, pfc, pbc, col = arrays  # the table kernels' (compacted as filled)
-    return StaticTable(pf, pb, sv, w1, t1, m2, start, pfc, pbc, col, kt)
+    pf, pb, sv, kt, start, pfc, pbc, col, bounds = (
+        arrays  # the table kernels' (compacted as filled)
+    )
+    return StaticTable(pf, pb, sv, w1, t1, m2, start, pfc, pbc, col, kt, bounds)
 
 
 def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
@@ -426,79 +428,72 @@ def run_fixed(
 
 @dataclass(frozen=True)
 class CertifiedRun:
-    """A fixed-β run over a table from a start SoC (:func:`run_between`): per sample the chosen
-    column and the β interval [lo, hi] over which that choice, from that state, is the strict
-    argmin by a margin (``_jit._choose``), the SoC trajectory."""
+    """A fixed-β run over a table from a start SoC (:meth:`RunStore.run`): per sample the
+    chosen column and the β interval [lo, hi] over which that choice, from that state, is the
+    strict argmin by a margin (``_jit._choose``), the SoC trajectory."""
 
     beta: float
     column: IntArray  # (n,)
     soc: FloatArray  # (n + 1,)
     lo: FloatArray  # (n,)
     hi: FloatArray  # (n,)
+    reused: int  # leading samples taken over from earlier runs of the store
 
     def motor_torque(self, table: StaticTable) -> FloatArray:
         return table.motor_torque[np.arange(table.size), self.column]
 
 
-def run_between(
-    pk: Packed,
-    table: StaticTable,
-    soc0: float,
-    beta: float,
-    dt: float,
-    cost: str,
-    battery_flags: int,
-    known: Sequence[CertifiedRun] = (),
-) -> CertifiedRun:
-    """The fixed-β run of :func:`run_fixed` (the same columns and SoC, bit for bit), reusing
-    the ``known`` runs (same table, same start SoC) where it can: while a run at the same state
-    (the same choices so far) holds ``beta`` in the β interval of its choice, the run at
-    ``beta`` makes that choice too (same state, same choice, same next SoC;
-    ``_jit.shared_prefix``); it is computed from the first other sample on."""
-    n = table.size
-    col = np.empty(n, dtype=np.int64)
-    soc = np.empty(n + 1)
-    lo = np.empty(n)
-    hi = np.empty(n)
-    soc[0] = soc0
-    q0 = 0
-    jit = _jit()
-    if known and beta > 0.0:
-        if any(r.soc[0] != soc0 or r.column.size != n for r in known):
-            raise ValueError("run_between: a known run is not of this table and start SoC")
-        cols = np.stack([r.column for r in known])
-        los = np.stack([r.lo for r in known])
-        his = np.stack([r.hi for r in known])
-        q, src = jit.shared_prefix(cols, los, his, float(beta))
-        q0 = int(q)
-        if q0:
-            rows = np.arange(q0)
-            col[:q0] = cols[src, rows]
-            lo[:q0] = los[src, rows]  # the same state and choice: the same interval holds
-            hi[:q0] = his[src, rows]
-            soc[1 : q0 + 1] = known[int(src[-1])].soc[1 : q0 + 1]
-    jit.run_from(
-        table.compact_start,
-        table.compact_fuel_power,
-        table.compact_battery_power,
-        table.compact_column,
-        table.fuel_power,
-        table.battery_power,
-        table.violation,
-        table.shaft_torque,
-        table.motor_torque,
-        q0,
-        col,
-        soc,
-        lo,
-        hi,
-        float(beta),
-        float(dt),
-        COSTS_CODE[cost],
-        int(battery_flags),
-        pk,
-    )
-    return CertifiedRun(float(beta), col, soc, lo, hi)
+class RunStore:
+    """Fixed-β runs over one table from one start SoC (a solve's), each reusing the earlier
+    ones where it can: while a run at the same state (the same choices so far) holds the new β
+    in the β interval of its choice, the new run makes that choice too (same state, same choice,
+    same next SoC; ``_jit.run_stored``). Every run is :func:`run_fixed`'s, bit for bit."""
+
+    def __init__(self, table: StaticTable, soc0: float, capacity: int = 16) -> None:
+        n = table.size
+        self.table, self.soc0, self.count = table, float(soc0), 0
+        self._cols = np.empty((capacity, n), dtype=np.int64)
+        self._socs = np.empty((capacity, n + 1))
+        self._los = np.empty((capacity, n))
+        self._his = np.empty((capacity, n))
+
+    def run(
+        self, pk: Packed, beta: float, dt: float, cost: str, battery_flags: int
+    ) -> CertifiedRun:
+        k = self.count
+        if k == self._cols.shape[0]:  # full: twice the rows, the runs so far kept
+            self._cols, self._socs, self._los, self._his = (
+                np.concatenate([a, np.empty_like(a)])
+                for a in (self._cols, self._socs, self._los, self._his)
+            )
+        self._socs[k, 0] = self.soc0
+        t = self.table
+        q0 = _jit().run_stored(
+            t.compact_start,
+            t.compact_fuel_power,
+            t.compact_battery_power,
+            t.compact_column,
+            t.row_bounds,
+            t.fuel_power,
+            t.battery_power,
+            t.violation,
+            t.shaft_torque,
+            t.motor_torque,
+            self._cols,
+            self._socs,
+            self._los,
+            self._his,
+            k,
+            float(beta),
+            float(dt),
+            COSTS_CODE[cost],
+            int(battery_flags),
+            pk,
+        )
+        self.count = k + 1
+        return CertifiedRun(
+            float(beta), self._cols[k], self._socs[k], self._los[k], self._his[k], int(q0)
+        )
 
 
 def _result(out: FloatArray, viol: IntArray) -> StepResult:

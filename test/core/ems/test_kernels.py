@@ -328,23 +328,22 @@ def test_beta_solves_reuse_a_given_table_with_the_same_result() -> None:
 def test_runs_reusing_known_runs_equal_the_plain_run(
     seed: int, cost: str, betas: list[float], near: float
 ) -> None:
-    # a solve's run reuses the samples its known runs certify: bit for bit the plain run
+    # a solve's run takes over the samples its earlier runs certify: bit for bit the plain run
     d = _random_demand(PT, seed, 400)
     pk = kernels.pack(PT)
     table = kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, 61)
     flags = battery_flags(PT)
-    known: list[kernels.CertifiedRun] = []
+    store = kernels.RunStore(table, 0.6, capacity=2)  # grows on the way
     for b in [*betas, betas[-1] * (1.0 + near)]:
-        r = kernels.run_between(pk, table, 0.6, b, 1.0, cost, flags, known)
+        r = store.run(pk, b, 1.0, cost, flags)
         mt, soc, _ = kernels.run_fixed(pk, table, 0.6, np.full(table.size, b), 1.0, cost, flags)
         np.testing.assert_array_equal(r.motor_torque(table), mt)
         np.testing.assert_array_equal(r.soc, soc)
-        known.append(r)
 
 
 @pytest.mark.parametrize("cost", COSTS)
 def test_the_beta_interval_of_a_choice_holds_at_its_ends(cost: str) -> None:
-    # the interval run_between records per sample: at its ends, from the same SoC, the full
+    # the interval a RunStore run records per sample: at its ends, from the same SoC, the full
     # row's choice (choose_row, no bound, no skipping) is the same column; intervals are not
     # empty but at near ties, so a run at a nearby beta reuses almost the whole run
     c = cycles.observed(scenario_cycle(1))
@@ -352,16 +351,18 @@ def test_the_beta_interval_of_a_choice_holds_at_its_ends(cost: str) -> None:
     pk = kernels.pack(PT)
     table = kernels.static_grid(pk, d.shaft_speed, d.shaft_torque, 61)
     flags = battery_flags(PT)
-    r = kernels.run_between(pk, table, 0.7, 2.9, 1.0, cost, flags)
+    store = kernels.RunStore(table, 0.7)
+    r = store.run(pk, 2.9, 1.0, cost, flags)
+    assert r.reused == 0
     soc = r.soc[:-1]
     assert np.all(r.lo <= 2.9) and np.all(r.hi >= 2.9)
     for end in (r.lo, r.hi):
         col, _, _ = kernels.choose(pk, table, soc, end, 1.0, cost, flags)
         np.testing.assert_array_equal(col, r.column)
     assert np.mean(r.hi - r.lo > 1e-4) > 0.95
-    again = kernels.run_between(pk, table, 0.7, 2.9 * (1.0 + 1e-7), 1.0, cost, flags, [r])
+    again = store.run(pk, 2.9 * (1.0 + 1e-7), 1.0, cost, flags)
     np.testing.assert_array_equal(again.column, r.column)
-    assert np.array_equal(again.lo, r.lo)  # every sample reused: the same intervals copied
+    assert again.reused == table.size  # every sample taken over
 
 
 def test_onboard_run_over_the_cycle_table_equals_the_reference_per_sample() -> None:
