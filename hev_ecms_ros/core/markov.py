@@ -52,6 +52,7 @@ number of samples.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -363,10 +364,13 @@ class MarkovChain:
         succ = self.successors
         if mode == "precise":
             start_of, count_of = self._sample_start, self._sample_count
-            cur = np.full(candidates, s0, dtype=np.intp)
-            for t in range(length):
-                cur = succ[start_of[cur] + (u[t] * count_of[cur]).astype(np.intp)]
-                src[t] = cur
+            if _compiled():  # the same draws, one compiled loop
+                src = _precise_walk()(succ, start_of, count_of, u, s0)
+            else:
+                cur = np.full(candidates, s0, dtype=np.intp)
+                for t in range(length):
+                    cur = succ[start_of[cur] + (u[t] * count_of[cur]).astype(np.intp)]
+                    src[t] = cur
             if self.end_escapes:  # steps taken from the last sample used the escape row
                 fallbacks += np.sum(src[:-1] == n_hist - 1, axis=0) + (s0 == n_hist - 1)
             if time_major:
@@ -418,3 +422,17 @@ class MarkovChain:
             source=np.ascontiguousarray(src_c),
             fallbacks=fallbacks,
         )
+
+
+def _compiled() -> bool:
+    """The compiled walk is used: the switch of the energy-management kernels
+    (``core.ems.kernels.backend``: $HEV_ECMS_KERNELS, else ``ecms.kernels``)."""
+    from hev_ecms_ros.core.ems import kernels
+
+    return kernels.backend() == "numba"
+
+
+def _precise_walk() -> Any:
+    from hev_ecms_ros.core._markov_jit import precise_walk
+
+    return precise_walk

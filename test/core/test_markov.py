@@ -120,6 +120,26 @@ def test_precise_generation_uses_only_recorded_transitions(
     np.testing.assert_array_equal(gen.source, again.source)
 
 
+@settings(deadline=None, max_examples=40)
+@given(histories(), st.integers(1, 150), st.integers(1, 9), st.integers(0, 2**31), st.booleans())
+def test_compiled_precise_walk_draws_what_the_numpy_walk_draws(
+    h: tuple, length: int, candidates: int, seed: int, time_major: bool
+) -> None:
+    # the switch of the energy-management kernels also selects the compiled walk: the same
+    # seed gives the same chains, sample for sample
+    from hev_ecms_ros.core.ems import kernels
+
+    ch = _chain(h)
+    out = {}
+    with pytest.MonkeyPatch.context() as mp:
+        for backend in kernels.BACKENDS:
+            mp.setenv(kernels.ENV, backend)
+            out[backend] = ch.generate(length, candidates, seed=seed, time_major=time_major)
+    fast, ref = out["numba"], out["numpy"]
+    for f in ("source", "speed", "accel", "slope", "fallbacks"):
+        np.testing.assert_array_equal(getattr(fast, f), getattr(ref, f), err_msg=f)
+
+
 @settings(deadline=None, max_examples=30)
 @given(histories(), st.integers(1, 150), st.integers(0, 2**31))
 def test_integrated_generation_integrates_the_drawn_acceleration(

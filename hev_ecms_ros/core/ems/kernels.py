@@ -608,3 +608,7 @@ def warm() -> None:
         ecms_step(pt, pt.demand(10.0, 0.1, 0.0), 0.7, 2.8, cost=cost)
     solve_beta_opt(pt, d, 0.7, p.ecms)  # the table, the table runs and their evaluation
     solve_dp(pt, d, 0.7, p.dp)
+    from hev_ecms_ros.core.markov import MarkovChain
+
+    v = np.linspace(0.0, 20.0, 30)
+    MarkovChain(v, np.gradient(v), np.zeros(30), 1.0, 0.2, 0.5).generate(5, 2)  # the walk
