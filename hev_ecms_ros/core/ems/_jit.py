@@ -302,7 +302,7 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     """The rest of the SoC-independent part of evaluate (scalars only: no array argument, so no
     reference counting in the candidate loops). Returns (fuel power, P_b, SoC-independent
     violation bits, motor electric power, brake power, clutch slip power)."""
-    moving, te_max, t_lim, over_speed, demand_bad, p_wheel = k[0], k[2], k[3], k[4], k[5], k[6]
+    p_wheel = k[6]
     if not on:
         pf = 0.0
     eta_gb = sc[S_ETA_GB]
@@ -313,6 +313,14 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     p_em = tm * w + loss if w > 0.0 else 0.0
     eta_mb = sc[S_ETA_MB]
     p_b = p_em / eta_mb if p_em >= 0.0 else p_em * eta_mb
+    return pf, p_b, static_bits(ts, tm, te, on, k), p_em, brake, slip
+
+
+@njit(cache=True, inline="always")
+def static_bits(ts, tm, te, on, k):  # type: ignore[no-untyped-def]
+    """The SoC-independent violation bits of a candidate (applied motor torque ``tm``, engine
+    torque ``te``, engine on; ``k`` the sample_consts): torques, engine speed, demand."""
+    moving, te_max, t_lim, over_speed, demand_bad = k[0], k[2], k[3], k[4], k[5]
     viol = 0
     if abs(tm) > t_lim + TORQUE_TOL:
         viol += V_MOTOR_TORQUE
@@ -324,7 +332,7 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
         viol += V_ENGINE_SPEED
     if demand_bad:
         viol += V_DEMAND
-    return pf, p_b, viol, p_em, brake, slip
+    return viol
 
 
 @njit(cache=True, inline="always")
@@ -879,13 +887,15 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     # evaluation is the first one's (copied), and only the first can win a feasible choice (the
     # others tie with it and come later); the copies serve the best effort's ranking
     n_eval = c if moving else 1
+    # a candidate with a SoC-independent violation is not evaluated further (its torques
+    # tell): a feasible choice never takes it; the best effort, which ranks them all, has them
+    # evaluated in full first
     for j in range(n_eval):
-        r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
-        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[6], r[7], r[8], r[9]
-    for j in range(n_eval, c):
-        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
-            x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
-        )  # fmt: skip
+        tm, te, on, _we = split_torques(ts, x[0, j], k)
+        sv[0, j] = static_bits(ts, tm, te, on, k)
+        if sv[0, j] == 0:
+            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+            x[1, j], x[2, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[7], r[8], r[9]
     b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
     voc = b[0]
     v1 = 0
@@ -894,7 +904,16 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
         x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS
     )
     ok = best >= 0
-    if not ok:  # no feasible candidate: the best effort (rare)
+    if not ok:  # no feasible candidate: the best effort over them all (rare)
+        for j in range(n_eval):
+            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+                r[4], r[5], r[6], r[7], r[8], r[9],
+            )  # fmt: skip
+        for j in range(n_eval, c):
+            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+                x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
+            )  # fmt: skip
         best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
             x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
         )
