@@ -4,7 +4,10 @@ Figures: fixed-β 3600 s run (scenario 1, flat and closed road), β_opt solve, p
 (H = 900 s), DP (dp.soc_step of config/ecms.yaml), one ecms-node step; each as the best of a few
 calls (steady state, compiled code loaded), with the ratio numpy / numba. First-call cost is
 reported separately: a fresh process with an empty numba cache (compile) and one with the
-cache filled (load). Nothing is asserted.
+cache filled (load). The external anchor: FASTSim 3's HEV on the same speed trace
+(``bench_ecms._fastsim_seconds``: fastsim importable here or $FASTSIM_PYTHON, e.g. the
+.venv-fastsim of ``make bench``), its time per simulated second against the compiled fixed-β
+run's. Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -110,8 +113,9 @@ def main() -> None:
             "-",
         ),
     ]
+    measured: dict[str, dict[str, float]] = {}
     for name, fn, repeat, goal in cases:
-        times = {}
+        times = measured.setdefault(name, {})
         for backend in ("numba", "numpy"):
             os.environ[kernels.ENV] = backend
             fn()  # warm: compiled code loaded, caches filled
@@ -123,7 +127,27 @@ def main() -> None:
             f"{name}: numba {fast:.1f} {unit}, numpy {ref:.1f} {unit}, ratio numpy/numba "
             f"{ref / fast:.1f} (goal {goal})" + (" [per step]" if unit == "us" else "")
         )
+    print(_fastsim_line(flat.speed, measured["fixed-beta 3600 s (flat)"]["numba"]))
     del np
+
+
+def _fastsim_line(speed: Any, numba_s: float) -> str:
+    """FASTSim 3's HEV on ``speed`` (1 s samples) against the compiled fixed-β run that took
+    ``numba_s`` on the same trace, per simulated second."""
+    from benchmarks.bench_ecms import _fastsim_seconds
+
+    fs = _fastsim_seconds(speed)
+    if isinstance(fs, str):
+        return f"FASTSim 3 anchor: not run ({fs})"
+    best, version = fs
+    n = len(speed)
+    ours, theirs = numba_s / n, best / n
+    return (
+        f"FASTSim {version} anchor (2016 Prius, its own HEV controller, the scenario-1 speed "
+        f"trace, {n} s): {best * 1e3:.1f} ms = {theirs * 1e6:.2f} us per simulated s; numba "
+        f"fixed-beta (flat) {ours * 1e6:.2f} us per simulated s; ratio FASTSim/numba "
+        f"{theirs / ours:.1f} (goal >= 25)"
+    )
 
 
 if __name__ == "__main__":
