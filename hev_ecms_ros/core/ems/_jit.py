@@ -434,13 +434,15 @@ def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")  # inlined: no reference counting of P per sample
-def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, P):  # type: ignore[no-untyped-def]
-    """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``."""
-    sc = P[0]
+def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, sc, A):  # type: ignore[no-untyped-def]
+    """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``;
+    ``A`` = (engine map torques and values, motor map torques and values, SoC grid, V_oc,
+    R_dis, R_chg) taken out of the packed tuple once by the caller (no reference counting of
+    them per sample)."""
     tma, te, on, we, pf, p_b, v0, p_em, brake, slip = _candidate(
-        w, ts, tm, k, sc, P[8], P[9], P[13], P[14]
+        w, ts, tm, k, sc, A[0], A[1], A[2], A[3]
     )
-    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
+    b = _battery_consts(s, sc, A[4], A[5], A[6], A[7])
     i, r, soc_n, v1 = battery_step(p_b, s, dt, b, sc)
     _write_fields(
         out, q, w, tma, te, on, we, pf, p_b, p_em, brake, slip, b[0], i, r, soc_n, sc[S_LHV]
@@ -454,8 +456,10 @@ def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     n = w.size
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
+    sc, A = P[0], (P[8], P[9], P[13], P[14], P[15], P[16], P[17], P[18])
     for q in range(n):
-        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, sample_consts(w[q], ts[q], P), P)
+        k = sample_consts(w[q], ts[q], P)
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, k, sc, A)
     return out, viol
 
 
@@ -466,8 +470,9 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     n = w.size
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
+    sc, A = P[0], (P[8], P[9], P[13], P[14], P[15], P[16], P[17], P[18])
     for q in range(n):
-        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, _load_consts(kt, q), P)
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, _load_consts(kt, q), sc, A)
     return out, viol
 
 
