@@ -629,7 +629,7 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb):  # type: ignore[no-untyped-def]
+def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
     ``use_sv``:
@@ -643,7 +643,10 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
     ``P_f + β·P_b`` (terminal cost). The cheapest bound is priced first; a candidate whose bound,
     lowered by a margin (1e-9 relative + 1e-6 W, some 10^6 times the rounding of either
     expression), exceeds the cheapest cost found is skipped: its cost is higher, so it is never
-    the argmin. ``lb`` is scratch of at least ``count`` values.
+    the argmin. ``lb`` is scratch of at least ``count`` values. ``hint`` (>= 0, not with
+    ``use_sv``): a position to price first instead of the cheapest bound's (e.g. another run's
+    choice in this row), the bounds then computed in the same pass: the same result (the skip
+    never drops the argmin, whichever candidate is priced first), one pass instead of two.
 
     ``track`` (``tr`` scratch (3, count), ``rb`` the row's (min P_b, max P_b, max |P_f|) over
     these candidates): the interval [lo, hi] of β' within [β/2, 2β] over which, from this
@@ -662,7 +665,10 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
     voc = b[0]
     prune = beta >= 0.0
     first = -1
-    if prune:
+    one_pass = prune and hint >= 0 and not use_sv
+    if one_pass:
+        first = hint
+    elif prune:
         lb_min = np.inf
         for m in range(count):
             if use_sv and sva[a0 + m] != 0:
@@ -693,6 +699,10 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
     for m in range(count):
         if m == first or (use_sv and sva[a0 + m] != 0):
             continue
+        if one_pass:
+            x = beta * (pba[a0 + m] + aux) if cost == COST_ELECTROCHEMICAL else beta * pba[a0 + m]
+            v = pfa[a0 + m] + x
+            lb[m] = v - 1e-9 * (abs(pfa[a0 + m]) + 2.0 * abs(x)) - 1e-6
         if prune and lb[m] > best_h:
             continue
         if track:
@@ -808,7 +818,7 @@ def run_table(  # type: ignore[no-untyped-def]
         a0 = start[q]
         m, soc_n, _i, _r, _lo, _hi = _choose(
             pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, tr,
-            NO_BOUNDS,
+            NO_BOUNDS, -1,
         )  # fmt: skip
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
@@ -821,8 +831,8 @@ def run_table(  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def run_stored(  # type: ignore[no-untyped-def]
-    start, pfc, pbc, col, bounds, pf, pb, sv, ts, mt, cols, socs, los, his, k, beta, dt, cost,
-    bflags, P,
+    start, pfc, pbc, col, bounds, pf, pb, sv, ts, mt, cols, poss, socs, los, his, betas, k, beta,
+    dt, cost, bflags, P,
 ):  # fmt: skip
     """run_table's fixed-β run (the same choices) into row k of ``cols`` (column), ``socs``
     (SoC, ``socs[k, 0]`` the start SoC set by the caller), ``los``/``his`` (per sample the β
@@ -831,12 +841,15 @@ def run_stored(  # type: ignore[no-untyped-def]
 
     Runs that chose the same columns so far are at the same state; at sample q a run at that
     state whose interval holds ``beta`` gives the choice at ``beta`` (and its next SoC, its
-    interval). From the first sample where none does, the run is computed. Returns the number
-    of samples taken over."""
+    interval). From the first sample where none does, the run is computed, each row priced
+    first at the choice of the earlier run nearest in β (``betas``; ``poss`` the choices'
+    positions among the row's compact candidates, -1 for a best effort). Returns the number of
+    samples taken over."""
     sc = P[0]
     bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
     n = pf.shape[0]
-    out, soc, lo, hi = cols[k], socs[k], los[k], his[k]
+    out, pos, soc, lo, hi = cols[k], poss[k], socs[k], los[k], his[k]
+    betas[k] = beta
     q, src = 0, -1
     while q < n:
         if not (src >= 0 and los[src, q] <= beta <= his[src, q]):
@@ -854,8 +867,13 @@ def run_stored(  # type: ignore[no-untyped-def]
             if src < 0:
                 break
         out[q], soc[q + 1], lo[q], hi[q] = cols[src, q], socs[src, q + 1], los[src, q], his[src, q]
+        pos[q] = poss[src, q]
         q += 1
     q0 = q
+    near = -1  # the earlier run nearest in beta: its choices are the hints
+    for r in range(k):
+        if near < 0 or abs(betas[r] - beta) < abs(betas[near] - beta):
+            near = r
     lb = np.empty(pf.shape[1])
     tr = np.empty((3, pf.shape[1]))
     for q in range(q0, n):
@@ -863,9 +881,12 @@ def run_stored(  # type: ignore[no-untyped-def]
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
         rb = (bounds[q, 0], bounds[q, 1], bounds[q, 2])
+        hint = poss[near, q] if near >= 0 else -1
         m, soc_n, _i, _r, lo[q], hi[q] = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, tr, rb
-        )
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, tr, rb,
+            hint,
+        )  # fmt: skip
+        pos[q] = m
         if m >= 0:
             out[q], soc[q + 1] = col[a0 + m], soc_n
         else:  # no feasible candidate: the best effort over the whole row (rare)
@@ -906,7 +927,7 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     v1 = 0
     # x[6] is the bound scratch of _choose
     best, soc_n, i_b, r_b, _lo, _hi = _choose(
-        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS
+        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS, -1
     )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort over them all (rare)

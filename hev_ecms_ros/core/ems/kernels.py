@@ -453,18 +453,20 @@ class RunStore:
         n = table.size
         self.table, self.soc0, self.count = table, float(soc0), 0
         self._cols = np.empty((capacity, n), dtype=np.int64)
+        self._poss = np.empty((capacity, n), dtype=np.int64)  # positions in the compact rows
         self._socs = np.empty((capacity, n + 1))
         self._los = np.empty((capacity, n))
         self._his = np.empty((capacity, n))
+        self._betas = np.empty(capacity)
 
     def run(
         self, pk: Packed, beta: float, dt: float, cost: str, battery_flags: int
     ) -> CertifiedRun:
         k = self.count
         if k == self._cols.shape[0]:  # full: twice the rows, the runs so far kept
-            self._cols, self._socs, self._los, self._his = (
+            self._cols, self._poss, self._socs, self._los, self._his, self._betas = (
                 np.concatenate([a, np.empty_like(a)])
-                for a in (self._cols, self._socs, self._los, self._his)
+                for a in (self._cols, self._poss, self._socs, self._los, self._his, self._betas)
             )
         self._socs[k, 0] = self.soc0
         t = self.table
@@ -480,9 +482,11 @@ class RunStore:
             t.shaft_torque,
             t.motor_torque,
             self._cols,
+            self._poss,
             self._socs,
             self._los,
             self._his,
+            self._betas,
             k,
             float(beta),
             float(dt),
