@@ -118,7 +118,9 @@ def solve_beta_ensemble(
     ``ecms.n_candidates`` candidates when the caller has them already (e.g. rows of a whole
     cycle's table: the same numbers); without them each demand's table is built once here.
     Either way every β run of the solve reuses them and only prices the candidates and checks
-    the battery; only the returned β's runs are evaluated in full.
+    the battery, and takes over from the solve's earlier runs the leading samples whose choice
+    their β intervals certify (``kernels.RunStore``: the same numbers, bit for bit); only the
+    returned β's runs are evaluated in full.
     """
     p = params or load_ecms_params().ecms
     s0 = scalar("soc0", soc0)

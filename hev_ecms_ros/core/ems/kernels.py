@@ -18,6 +18,10 @@ What is compiled
   own): from the demand in one pass (:func:`run_fused`: candidates built in the kernel, each
   evaluated once, the chosen split's fields from that evaluation), or over a table
   (:func:`run_table`) with β given per sample or from the SoC feedback law;
+* the runs of a β solve (:class:`RunStore`): each records per sample the β interval over which
+  its choice is the strict argmin by a margin (every cost is a line in β at a given state), and
+  a later run at a β inside those intervals takes the samples over instead of pricing them,
+  as long as it is at the same state (the same choices so far);
 * DP's stage cost, backward and forward passes;
 * the whole per-sample step of the node (candidates, evaluation, choice, the chosen split's
   StepResult from the same evaluation) in one call.
