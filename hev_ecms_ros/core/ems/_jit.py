@@ -54,6 +54,8 @@ V_DEMAND = 128
 COST_ELECTROCHEMICAL = 0
 COST_TERMINAL = 1
 
+NO_BOUNDS = (0.0, 0.0, 0.0)  # _choose without track: no row bounds
+
 N_FIELDS = 17  # float fields of evaluate_flat's output, in kernels.FIELDS order
 
 
@@ -300,7 +302,7 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     """The rest of the SoC-independent part of evaluate (scalars only: no array argument, so no
     reference counting in the candidate loops). Returns (fuel power, P_b, SoC-independent
     violation bits, motor electric power, brake power, clutch slip power)."""
-    moving, te_max, t_lim, over_speed, demand_bad, p_wheel = k[0], k[2], k[3], k[4], k[5], k[6]
+    p_wheel = k[6]
     if not on:
         pf = 0.0
     eta_gb = sc[S_ETA_GB]
@@ -311,6 +313,14 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     p_em = tm * w + loss if w > 0.0 else 0.0
     eta_mb = sc[S_ETA_MB]
     p_b = p_em / eta_mb if p_em >= 0.0 else p_em * eta_mb
+    return pf, p_b, static_bits(ts, tm, te, on, k), p_em, brake, slip
+
+
+@njit(cache=True, inline="always")
+def static_bits(ts, tm, te, on, k):  # type: ignore[no-untyped-def]
+    """The SoC-independent violation bits of a candidate (applied motor torque ``tm``, engine
+    torque ``te``, engine on; ``k`` the sample_consts): torques, engine speed, demand."""
+    moving, te_max, t_lim, over_speed, demand_bad = k[0], k[2], k[3], k[4], k[5]
     viol = 0
     if abs(tm) > t_lim + TORQUE_TOL:
         viol += V_MOTOR_TORQUE
@@ -322,7 +332,7 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
         viol += V_ENGINE_SPEED
     if demand_bad:
         viol += V_DEMAND
-    return pf, p_b, viol, p_em, brake, slip
+    return viol
 
 
 @njit(cache=True, inline="always")
@@ -423,14 +433,16 @@ def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     return i, r, soc_n, viol
 
 
-@njit(cache=True)  # one compiled copy for its callers (compile time)
-def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, P):  # type: ignore[no-untyped-def]
-    """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``."""
-    sc = P[0]
+@njit(cache=True, inline="always")  # inlined: no reference counting of P per sample
+def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, sc, A):  # type: ignore[no-untyped-def]
+    """Powertrain.evaluate of one split (``k`` its sample_consts) into column q of ``out``;
+    ``A`` = (engine map torques and values, motor map torques and values, SoC grid, V_oc,
+    R_dis, R_chg) taken out of the packed tuple once by the caller (no reference counting of
+    them per sample)."""
     tma, te, on, we, pf, p_b, v0, p_em, brake, slip = _candidate(
-        w, ts, tm, k, sc, P[8], P[9], P[13], P[14]
+        w, ts, tm, k, sc, A[0], A[1], A[2], A[3]
     )
-    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
+    b = _battery_consts(s, sc, A[4], A[5], A[6], A[7])
     i, r, soc_n, v1 = battery_step(p_b, s, dt, b, sc)
     _write_fields(
         out, q, w, tma, te, on, we, pf, p_b, p_em, brake, slip, b[0], i, r, soc_n, sc[S_LHV]
@@ -444,8 +456,10 @@ def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     n = w.size
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
+    sc, A = P[0], (P[8], P[9], P[13], P[14], P[15], P[16], P[17], P[18])
     for q in range(n):
-        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, sample_consts(w[q], ts[q], P), P)
+        k = sample_consts(w[q], ts[q], P)
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, k, sc, A)
     return out, viol
 
 
@@ -456,16 +470,20 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     n = w.size
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
+    sc, A = P[0], (P[8], P[9], P[13], P[14], P[15], P[16], P[17], P[18])
     for q in range(n):
-        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, _load_consts(kt, q), P)
+        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, _load_consts(kt, q), sc, A)
     return out, viol
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
-def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
+def _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds):  # type: ignore[no-untyped-def]
+    """Rows of the static table and, row by row while they are at hand, their compact
+    candidates (``_compact_row``). Returns the number of compact candidates."""
     sc = P[0]
     e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
     n, c = mt.shape
+    m = 0
     for q in range(n):
         wq, tq = w[q], ts[q]
         k = sample_consts(wq, tq, P)
@@ -473,65 +491,85 @@ def _static_fill(w, ts, mt, P, pf, pb, sv, kt):  # type: ignore[no-untyped-def]
         for j in range(c):
             r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
             pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
+        start[q] = m
+        m = _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds)
+    start[n] = m
+    return m
 
 
-@njit(cache=True)
-def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
-    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), and
-    each sample's sample_consts (n, N_CONSTS)."""
-    n, c = mt.shape
+@njit(cache=True, inline="always")
+def _tables_jit(n, c):  # type: ignore[no-untyped-def]
+    """The arrays _static_fill fills."""
     pf = np.empty((n, c))
     pb = np.empty((n, c))
     sv = np.empty((n, c), dtype=np.int64)
     kt = np.empty((n, N_CONSTS))
-    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
-    return pf, pb, sv, kt
+    start = np.empty(n + 1, dtype=np.int64)
+    pfc = np.empty(n * c)
+    pbc = np.empty(n * c)
+    col = np.empty(n * c, dtype=np.int64)
+    bounds = np.empty((n, 3))
+    return pf, pb, sv, kt, start, pfc, pbc, col, bounds
+
+
+@njit(cache=True)
+def static_table(w, ts, mt, P):  # type: ignore[no-untyped-def]
+    """Fuel power, P_b and the SoC-independent violation bits of every candidate (n, c), each
+    sample's sample_consts (n, N_CONSTS) and the compact candidates of ``compact``."""
+    n, c = mt.shape
+    pf, pb, sv, kt, start, pfc, pbc, col, bounds = _tables_jit(n, c)
+    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds)
+    return pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy(), bounds
 
 
 @njit(cache=True)
 def static_grid(w, ts, frac, P):  # type: ignore[no-untyped-def]
     """static_table of the candidates of build_candidates (``frac`` = linspace(0, 1, n_grid)),
-    built here: (candidate motor torques (n, c), fuel power, P_b, violation bits, sample
-    constants)."""
+    built here: (candidate motor torques (n, c), then static_table's arrays)."""
     sc = P[0]
     n = w.size
     c = frac.size + 2
     mt = np.empty((n, c))
     for q in range(n):
         _grid(w[q], ts[q], frac, sc, mt, q)
-    pf = np.empty((n, c))
-    pb = np.empty((n, c))
-    sv = np.empty((n, c), dtype=np.int64)
-    kt = np.empty((n, N_CONSTS))
-    _static_fill(w, ts, mt, P, pf, pb, sv, kt)
-    return mt, pf, pb, sv, kt
+    pf, pb, sv, kt, start, pfc, pbc, col, bounds = _tables_jit(n, c)
+    m = _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds)
+    return mt, pf, pb, sv, kt, start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy(), bounds
 
 
-@njit(cache=True)
-def compact(pf, pb, sv):  # type: ignore[no-untyped-def]
-    """Per row, the candidates a feasible choice can take, in candidate order: those without a
-    SoC-independent violation, each dropped when it repeats the previous kept candidate's fuel
-    power and P_b (same battery outcome, same cost, later: the earlier one wins the tie).
-    Returns them row after row (CSR): (row starts (n + 1,), fuel power, P_b, original
-    column)."""
-    n, c = pf.shape
-    start = np.empty(n + 1, dtype=np.int64)
-    pfc = np.empty(n * c)
-    pbc = np.empty(n * c)
-    col = np.empty(n * c, dtype=np.int64)
-    m = 0
-    for q in range(n):
-        start[q] = m
-        prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
-        for j in range(c):  # written without branches (the pattern is data-dependent)
-            f, p = pf[q, j], pb[q, j]
-            keep = (sv[q, j] == 0) & ~((prev_f == f) & (prev_p == p))
-            pfc[m], pbc[m], col[m] = f, p, j
-            prev_f = f if keep else prev_f
-            prev_p = p if keep else prev_p
-            m += 1 if keep else 0
-    start[n] = m
-    return start, pfc[:m].copy(), pbc[:m].copy(), col[:m].copy()
+@njit(cache=True, inline="always")
+def _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds):  # type: ignore[no-untyped-def]
+    """Row q's compact candidates, written into ``pfc``/``pbc``/``col`` from position m on;
+    returns the position after them. The candidates a feasible choice can take, in candidate
+    order: those without a SoC-independent violation, each dropped when it repeats the fuel
+    power and P_b of an earlier kept candidate (same battery outcome, same cost at every β and
+    SoC: the earlier one wins the tie). Repeats are of the previous kept candidate (the grid is
+    monotone) or of the two exact points of build_candidates' columns 0 and 1 (motor torque 0
+    repeats the grid's middle torque while moving). ``bounds[q]`` := the kept candidates'
+    (min P_b, max P_b, max |P_f|) (0, 0, 0 for none)."""
+    c = pf.shape[1]
+    prev_f, prev_p = np.nan, np.nan  # no previous kept candidate in this row
+    f0, p0, f1, p1 = np.nan, np.nan, np.nan, np.nan  # columns 0 and 1 if kept
+    m0 = m
+    pb_lo, pb_hi, pf_abs = np.inf, -np.inf, 0.0
+    for j in range(c):  # written without branches (the pattern is data-dependent)
+        f, p = pf[q, j], pb[q, j]
+        rep = ((prev_f == f) & (prev_p == p)) | ((f0 == f) & (p0 == p)) | ((f1 == f) & (p1 == p))
+        keep = (sv[q, j] == 0) & ~rep
+        pfc[m], pbc[m], col[m] = f, p, j
+        prev_f = f if keep else prev_f
+        prev_p = p if keep else prev_p
+        if j == 0 and keep:
+            f0, p0 = f, p
+        elif j == 1 and keep:
+            f1, p1 = f, p
+        if keep:
+            pb_lo, pb_hi, pf_abs = min(pb_lo, p), max(pb_hi, p), max(pf_abs, abs(f))
+        m += 1 if keep else 0
+    if m == m0:
+        pb_lo, pb_hi = 0.0, 0.0
+    bounds[q, 0], bounds[q, 1], bounds[q, 2] = pb_lo, pb_hi, pf_abs
+    return m
 
 
 @njit(cache=True, inline="always")
@@ -591,12 +629,13 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # type: ignore[no-untyped-def]
+def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
     ``use_sv``:
-    (position, -1 if none is feasible; its next SoC, current, resistance). The result of
-    choose_row_ir's first loop (the cheapest feasible candidate, the first of equal costs).
+    (position, -1 if none is feasible; its next SoC, current, resistance; the β interval of
+    ``track``). The result of choose_row_ir's first loop (the cheapest feasible candidate, the
+    first of equal costs).
 
     Candidates that cannot be the cheapest are not priced: ``h = P_f + β·P_batt`` is bounded
     below by ``P_f + β·(P_b + P_aux)`` for β >= 0 (electrochemical cost: V_oc·I >= P_b + P_aux,
@@ -604,12 +643,32 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
     ``P_f + β·P_b`` (terminal cost). The cheapest bound is priced first; a candidate whose bound,
     lowered by a margin (1e-9 relative + 1e-6 W, some 10^6 times the rounding of either
     expression), exceeds the cheapest cost found is skipped: its cost is higher, so it is never
-    the argmin. ``lb`` is scratch of at least ``count`` values."""
+    the argmin. ``lb`` is scratch of at least ``count`` values. ``hint`` (>= 0, not with
+    ``use_sv``): a position to price first instead of the cheapest bound's (e.g. another run's
+    choice in this row), the bounds then computed in the same pass: the same result (the skip
+    never drops the argmin, whichever candidate is priced first), one pass instead of two.
+
+    ``track`` (``tr`` scratch (3, count), ``rb`` the row's (min P_b, max P_b, max |P_f|) over
+    these candidates): the interval [lo, hi] of β' within [β/2, 2β] over which, from this
+    state, the chosen candidate is still the strict argmin by more than a margin (1e-8 of the
+    magnitudes |P_f| + |β·P_batt| of both + 1e-6 W, some 10^7 times the rounding of h there),
+    so that the run at β' makes the same choice; empty (lo > hi) when the margin fails at β
+    itself (a near tie). At a given state P_f and P_batt do not depend on β: each priced
+    candidate's cost is a line in β, and every skipped one's cost lies above the line of its
+    bound, whose slope P_b (+ P_aux) lies within the row's range: the interval is where all
+    those lines stay above the chosen one's by the margin (the skipped ones taken together:
+    their least bound, the row's extreme slopes and magnitudes). Infeasible candidates stay
+    infeasible at any β (the feasibility depends on the state only); without a feasible
+    candidate the interval is [0, ∞) (the best effort does not depend on β). Without
+    ``track``: (0, 0)."""
     aux = sc[S_AUX]
     voc = b[0]
     prune = beta >= 0.0
     first = -1
-    if prune:
+    one_pass = prune and hint >= 0 and not use_sv
+    if one_pass:
+        first = hint
+    elif prune:
         lb_min = np.inf
         for m in range(count):
             if use_sv and sva[a0 + m] != 0:
@@ -621,7 +680,12 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
             if v < lb_min:
                 lb_min, first = v, m
     best, best_h, best_soc, best_i, best_r = -1, np.inf, 0.0, 0.0, 0.0
+    # track: the priced feasible candidates' (cost, P_batt, position) in tr[:, :n_priced]; lb
+    # keeps the bounds of the skipped ones only (nan: priced or infeasible)
+    n_priced = 0
     if first >= 0:
+        if track:
+            lb[first] = np.nan
         p = pba[a0 + first]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 == 0:
@@ -629,11 +693,20 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
             h = pfa[a0 + first] + beta * priced
             if h < best_h:  # inf / nan never taken
                 best, best_h, best_soc, best_i, best_r = first, h, soc_n, i, r
+            if track:
+                tr[0, 0], tr[1, 0], tr[2, 0] = h, priced, first
+                n_priced = 1
     for m in range(count):
         if m == first or (use_sv and sva[a0 + m] != 0):
             continue
+        if one_pass:
+            x = beta * (pba[a0 + m] + aux) if cost == COST_ELECTROCHEMICAL else beta * pba[a0 + m]
+            v = pfa[a0 + m] + x
+            lb[m] = v - 1e-9 * (abs(pfa[a0 + m]) + 2.0 * abs(x)) - 1e-6
         if prune and lb[m] > best_h:
             continue
+        if track:
+            lb[m] = np.nan
         p = pba[a0 + m]
         i, r, soc_n, v1 = battery_step(p, s, dt, b, sc)
         if v1 != 0:
@@ -642,7 +715,57 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb):  # 
         h = pfa[a0 + m] + beta * priced
         if h < best_h or (h == best_h and m < best):  # the first of equal costs
             best, best_h, best_soc, best_i, best_r = m, h, soc_n, i, r
-    return best, best_soc, best_i, best_r
+        if track:
+            tr[0, n_priced], tr[1, n_priced], tr[2, n_priced] = h, priced, m
+            n_priced += 1
+    lo, hi = 0.0, 0.0
+    if track:
+        lo, hi = _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_priced)
+    return best, best_soc, best_i, best_r, lo, hi
+
+
+@njit(cache=True, inline="always")
+def _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_priced):  # type: ignore[no-untyped-def]
+    """``_choose``'s β interval of its choice ``best`` (see there): the priced candidates'
+    lines from ``tr``, the skipped ones' bound lines from ``lb`` (nan elsewhere; a bound
+    carries its own margin, 1e-9 of its magnitude + 1e-6 W)."""
+    if best < 0:
+        return 0.0, np.inf
+    if not beta > 0.0:
+        return np.inf, -np.inf
+    lo, hi = 0.5 * beta, 2.0 * beta
+    c_b = 0.0
+    for k in range(n_priced):
+        if tr[2, k] == best:
+            c_b = tr[1, k]
+    mag_b = abs(pfa[a0 + best]) + abs(beta * c_b)
+    top = best_h + 1e-8 * mag_b + 1e-6  # the chosen line, raised by its margin
+    for k in range(n_priced):  # the priced candidates: their own lines
+        if tr[2, k] == best:
+            continue
+        slope = tr[1, k]
+        mag = abs(pfa[a0 + np.int64(tr[2, k])]) + abs(beta * slope)
+        g = tr[0, k] - top - 1e-8 * mag
+        if not g > 0.0:
+            return np.inf, -np.inf
+        # it meets the chosen line's margin at β' = β − g / (slope − c_b): below β if it is
+        # steeper, above if it is flatter; divided only where that narrows the interval
+        ds = slope - c_b
+        if ds > 0.0 and g < (beta - lo) * ds:
+            lo = beta - g / ds
+        elif ds < 0.0 and g < (beta - hi) * ds:
+            hi = beta - g / ds
+    ea = aux if cost == COST_ELECTROCHEMICAL else 0.0
+    for m in range(count):  # the skipped ones: their bounds' lines, slope P_b (+ P_aux)
+        g = lb[m] - top  # nan (not skipped) fails every test below
+        if g <= 0.0:
+            return np.inf, -np.inf
+        ds = pba[a0 + m] + ea - c_b
+        if ds > 0.0 and g < (beta - lo) * ds:
+            lo = beta - g / ds
+        elif ds < 0.0 and g < (beta - hi) * ds:
+            hi = beta - g / ds
+    return lo, hi
 
 
 @njit(cache=True, inline="always")
@@ -685,6 +808,7 @@ def run_table(  # type: ignore[no-untyped-def]
     soc = np.empty(n + 1)
     betas = np.empty(n)
     lb = np.empty(pf.shape[1])
+    tr = np.empty((3, 1))  # _choose's track scratch, unused here
     soc[0] = soc0
     for q in range(n):
         s = soc[q]
@@ -692,9 +816,10 @@ def run_table(  # type: ignore[no-untyped-def]
         betas[q] = be
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
-        m, soc_n, _i, _r = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb
-        )
+        m, soc_n, _i, _r, _lo, _hi = _choose(
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, tr,
+            NO_BOUNDS, -1,
+        )  # fmt: skip
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
         else:  # no feasible candidate: the best effort over the whole row (rare)
@@ -702,6 +827,73 @@ def run_table(  # type: ignore[no-untyped-def]
                 pf[q], pb[q], sv[q], ts[q], mt[q], s, be, dt, cost, bflags, P
             )
     return idx, soc, ok, betas
+
+
+@njit(cache=True)
+def run_stored(  # type: ignore[no-untyped-def]
+    start, pfc, pbc, col, bounds, pf, pb, sv, ts, mt, cols, poss, socs, los, his, betas, k, beta,
+    dt, cost, bflags, P,
+):  # fmt: skip
+    """run_table's fixed-β run (the same choices) into row k of ``cols`` (column), ``socs``
+    (SoC, ``socs[k, 0]`` the start SoC set by the caller), ``los``/``his`` (per sample the β
+    interval over which its choice holds, ``_choose``'s ``track``), reusing rows 0 ... k - 1:
+    runs over the same table (``bounds`` its row bounds of _compact_row) from the same SoC.
+
+    Runs that chose the same columns so far are at the same state; at sample q a run at that
+    state whose interval holds ``beta`` gives the choice at ``beta`` (and its next SoC, its
+    interval). From the first sample where none does, the run is computed, each row priced
+    first at the choice of the earlier run nearest in β (``betas``; ``poss`` the choices'
+    positions among the row's compact candidates, -1 for a best effort). Returns the number of
+    samples taken over."""
+    sc = P[0]
+    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
+    n = pf.shape[0]
+    out, pos, soc, lo, hi = cols[k], poss[k], socs[k], los[k], his[k]
+    betas[k] = beta
+    q, src = 0, -1
+    while q < n:
+        if not (src >= 0 and los[src, q] <= beta <= his[src, q]):
+            src = -1  # another run at this state (the same columns so far) that holds beta
+            for r in range(k):
+                if los[r, q] <= beta <= his[r, q]:
+                    same = True
+                    for t in range(q - 1, -1, -1):
+                        if cols[r, t] != out[t]:
+                            same = False
+                            break
+                    if same:
+                        src = r
+                        break
+            if src < 0:
+                break
+        out[q], soc[q + 1], lo[q], hi[q] = cols[src, q], socs[src, q + 1], los[src, q], his[src, q]
+        pos[q] = poss[src, q]
+        q += 1
+    q0 = q
+    near = -1  # the earlier run nearest in beta: its choices are the hints
+    for r in range(k):
+        if near < 0 or abs(betas[r] - beta) < abs(betas[near] - beta):
+            near = r
+    lb = np.empty(pf.shape[1])
+    tr = np.empty((3, pf.shape[1]))
+    for q in range(q0, n):
+        s = soc[q]
+        b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
+        a0 = start[q]
+        rb = (bounds[q, 0], bounds[q, 1], bounds[q, 2])
+        hint = poss[near, q] if near >= 0 else -1
+        m, soc_n, _i, _r, lo[q], hi[q] = _choose(
+            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, tr, rb,
+            hint,
+        )  # fmt: skip
+        pos[q] = m
+        if m >= 0:
+            out[q], soc[q + 1] = col[a0 + m], soc_n
+        else:  # no feasible candidate: the best effort over the whole row (rare)
+            out[q], _, soc[q + 1] = choose_row(
+                pf[q], pb[q], sv[q], ts[q], mt[q], s, beta, dt, cost, bflags, P
+            )
+    return q0
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
@@ -721,22 +913,33 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     # evaluation is the first one's (copied), and only the first can win a feasible choice (the
     # others tie with it and come later); the copies serve the best effort's ranking
     n_eval = c if moving else 1
+    # a candidate with a SoC-independent violation is not evaluated further (its torques
+    # tell): a feasible choice never takes it; the best effort, which ranks them all, has them
+    # evaluated in full first
     for j in range(n_eval):
-        r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
-        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[6], r[7], r[8], r[9]
-    for j in range(n_eval, c):
-        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
-            x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
-        )  # fmt: skip
+        tm, te, on, _we = split_torques(ts, x[0, j], k)
+        sv[0, j] = static_bits(ts, tm, te, on, k)
+        if sv[0, j] == 0:
+            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+            x[1, j], x[2, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[7], r[8], r[9]
     b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
     voc = b[0]
     v1 = 0
     # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b = _choose(
-        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6]
+    best, soc_n, i_b, r_b, _lo, _hi = _choose(
+        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS, -1
     )
     ok = best >= 0
-    if not ok:  # no feasible candidate: the best effort (rare)
+    if not ok:  # no feasible candidate: the best effort over them all (rare)
+        for j in range(n_eval):
+            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+                r[4], r[5], r[6], r[7], r[8], r[9],
+            )  # fmt: skip
+        for j in range(n_eval, c):
+            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+                x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
+            )  # fmt: skip
         best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
             x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
         )

@@ -118,7 +118,9 @@ def solve_beta_ensemble(
     ``ecms.n_candidates`` candidates when the caller has them already (e.g. rows of a whole
     cycle's table: the same numbers); without them each demand's table is built once here.
     Either way every β run of the solve reuses them and only prices the candidates and checks
-    the battery; only the returned β's runs are evaluated in full.
+    the battery, and takes over from the solve's earlier runs the leading samples whose choice
+    their β intervals certify (``kernels.RunStore``: the same numbers, bit for bit); only the
+    returned β's runs are evaluated in full.
     """
     p = params or load_ecms_params().ecms
     s0 = scalar("soc0", soc0)
@@ -141,6 +143,9 @@ def solve_beta_ensemble(
         # the runs of the compiled path: (motor torque, SoC) per member; the returned β's runs
         # are evaluated in full by result()
         light: dict[float, tuple[tuple[FloatArray, FloatArray], ...]] = {}
+        # per member, every run so far: a run reuses their samples where the β interval of
+        # a choice holds its β (kernels.RunStore: the same numbers)
+        stores = [kernels.RunStore(t, s0) for t in tables]
     else:
         cands = [
             build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands
@@ -150,9 +155,9 @@ def solve_beta_ensemble(
         assert pk is not None and tables is not None
         if beta not in light:
             out = []
-            for t in tables:
-                mt, soc, _ = kernels.run_fixed(pk, t, s0, np.full(t.size, beta), dt, p.cost, flags)
-                out.append((mt, soc))
+            for t, store in zip(tables, stores, strict=True):
+                r = store.run(pk, beta, dt, p.cost, flags)
+                out.append((r.motor_torque(t), r.soc))
             light[beta] = tuple(out)
         return light[beta]
 

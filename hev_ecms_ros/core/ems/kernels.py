@@ -18,6 +18,10 @@ What is compiled
   own): from the demand in one pass (:func:`run_fused`: candidates built in the kernel, each
   evaluated once, the chosen split's fields from that evaluation), or over a table
   (:func:`run_table`) with β given per sample or from the SoC feedback law;
+* the runs of a β solve (:class:`RunStore`): each records per sample the β interval over which
+  its choice is the strict argmin by a margin (every cost is a line in β at a given state), and
+  a later run at a β inside those intervals takes the samples over instead of pricing them,
+  as long as it is at the same state (the same choices so far);
 * DP's stage cost, backward and forward passes;
 * the whole per-sample step of the node (candidates, evaluation, choice, the chosen split's
   StepResult from the same evaluation) in one call.
@@ -247,7 +251,7 @@ def evaluate_rows(
 @dataclass(frozen=True)
 class StaticTable:
     """The SoC- and β-independent part of every candidate of n samples, (n, c) arrays, and per
-    row the candidates a feasible choice can take (``_jit.compact``). Built by
+    row the candidates a feasible choice can take (``_jit._compact_row``). Built by
     :func:`static_table` / :func:`static_grid` from checked inputs (finite, shaft speed >= 0):
     a run over it checks only its own SoC, β and time step."""
 
@@ -262,6 +266,7 @@ class StaticTable:
     compact_battery_power: FloatArray  # (m,)
     compact_column: IntArray  # (m,), their columns in the rows above
     sample_constants: FloatArray  # (n, _jit.N_CONSTS), what evaluate computes per sample
+    row_bounds: FloatArray  # (n, 3), per row its compact candidates' min P_b, max P_b, max |P_f|
 
     def rows(self, start: int, stop: int) -> StaticTable:
         """The table of samples [start, stop) (views: a slice of a cycle's table is the table of
@@ -294,11 +299,11 @@ class StaticTable:
         return int(self.shaft_speed.size)
 
 
-def _table(
-    w1: FloatArray, t1: FloatArray, m2: FloatArray, pf: Any, pb: Any, sv: Any, kt: Any
-) -> StaticTable:
-    start, pfc, pbc, col = _jit().compact(pf, pb, sv)
-    return StaticTable(pf, pb, sv, w1, t1, m2, start, pfc, pbc, col, kt)
+def _table(w1: FloatArray, t1: FloatArray, m2: FloatArray, arrays: tuple[Any, ...]) -> StaticTable:
+    pf, pb, sv, kt, start, pfc, pbc, col, bounds = (
+        arrays  # the table kernels' (compacted as filled)
+    )
+    return StaticTable(pf, pb, sv, w1, t1, m2, start, pfc, pbc, col, kt, bounds)
 
 
 def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
@@ -306,8 +311,7 @@ def static_table(pk: Packed, w: Any, ts: Any, mt: Any) -> StaticTable:
     w1, t1 = _f(w), _f(ts)
     m2 = np.ascontiguousarray(np.asarray(mt, dtype=np.float64).reshape(w1.size, -1))
     check_demand(w1, t1, m2)
-    pf, pb, sv, kt = _jit().static_table(w1, t1, m2, pk)
-    return _table(w1, t1, m2, pf, pb, sv, kt)
+    return _table(w1, t1, m2, _jit().static_table(w1, t1, m2, pk))
 
 
 def grid_inputs(w: Any, ts: Any, n_grid: int) -> tuple[FloatArray, FloatArray]:
@@ -330,8 +334,8 @@ def static_grid(pk: Packed, w: Any, ts: Any, n_grid: int) -> StaticTable:
     """The :class:`StaticTable` of ``candidates.build_candidates(pt, w, ts, n_grid)``, the
     candidates built in the kernel (the same torques)."""
     w1, t1 = grid_inputs(w, ts, n_grid)
-    m2, pf, pb, sv, kt = _jit().static_grid(w1, t1, _frac(n_grid), pk)
-    return _table(w1, t1, m2, pf, pb, sv, kt)
+    m2, *arrays = _jit().static_grid(w1, t1, _frac(n_grid), pk)
+    return _table(w1, t1, m2, tuple(arrays))
 
 
 def choose(
@@ -424,6 +428,80 @@ def run_fixed(
     idx, soc, ok, _ = run_table(pk, table, soc0, beta, dt, cost, battery_flags)
     mt = table.motor_torque[np.arange(table.size), idx]
     return mt, soc, ok
+
+
+@dataclass(frozen=True)
+class CertifiedRun:
+    """A fixed-β run over a table from a start SoC (:meth:`RunStore.run`): per sample the
+    chosen column and the β interval [lo, hi] over which that choice, from that state, is the
+    strict argmin by a margin (``_jit._choose``), the SoC trajectory."""
+
+    beta: float
+    column: IntArray  # (n,)
+    soc: FloatArray  # (n + 1,)
+    lo: FloatArray  # (n,)
+    hi: FloatArray  # (n,)
+    reused: int  # leading samples taken over from earlier runs of the store
+
+    def motor_torque(self, table: StaticTable) -> FloatArray:
+        return table.motor_torque[np.arange(table.size), self.column]
+
+
+class RunStore:
+    """Fixed-β runs over one table from one start SoC (a solve's), each reusing the earlier
+    ones where it can: while a run at the same state (the same choices so far) holds the new β
+    in the β interval of its choice, the new run makes that choice too (same state, same choice,
+    same next SoC; ``_jit.run_stored``). Every run is :func:`run_fixed`'s, bit for bit."""
+
+    def __init__(self, table: StaticTable, soc0: float, capacity: int = 16) -> None:
+        n = table.size
+        self.table, self.soc0, self.count = table, float(soc0), 0
+        self._cols = np.empty((capacity, n), dtype=np.int64)
+        self._poss = np.empty((capacity, n), dtype=np.int64)  # positions in the compact rows
+        self._socs = np.empty((capacity, n + 1))
+        self._los = np.empty((capacity, n))
+        self._his = np.empty((capacity, n))
+        self._betas = np.empty(capacity)
+
+    def run(
+        self, pk: Packed, beta: float, dt: float, cost: str, battery_flags: int
+    ) -> CertifiedRun:
+        k = self.count
+        if k == self._cols.shape[0]:  # full: twice the rows, the runs so far kept
+            self._cols, self._poss, self._socs, self._los, self._his, self._betas = (
+                np.concatenate([a, np.empty_like(a)])
+                for a in (self._cols, self._poss, self._socs, self._los, self._his, self._betas)
+            )
+        self._socs[k, 0] = self.soc0
+        t = self.table
+        q0 = _jit().run_stored(
+            t.compact_start,
+            t.compact_fuel_power,
+            t.compact_battery_power,
+            t.compact_column,
+            t.row_bounds,
+            t.fuel_power,
+            t.battery_power,
+            t.violation,
+            t.shaft_torque,
+            t.motor_torque,
+            self._cols,
+            self._poss,
+            self._socs,
+            self._los,
+            self._his,
+            self._betas,
+            k,
+            float(beta),
+            float(dt),
+            COSTS_CODE[cost],
+            int(battery_flags),
+            pk,
+        )
+        self.count = k + 1
+        return CertifiedRun(
+            float(beta), self._cols[k], self._socs[k], self._los[k], self._his[k], int(q0)
+        )
 
 
 def _result(out: FloatArray, viol: IntArray) -> StepResult:
@@ -538,3 +616,7 @@ def warm() -> None:
         ecms_step(pt, pt.demand(10.0, 0.1, 0.0), 0.7, 2.8, cost=cost)
     solve_beta_opt(pt, d, 0.7, p.ecms)  # the table, the table runs and their evaluation
     solve_dp(pt, d, 0.7, p.dp)
+    from hev_ecms_ros.core.markov import MarkovChain
+
+    v = np.linspace(0.0, 20.0, 30)
+    MarkovChain(v, np.gradient(v), np.zeros(30), 1.0, 0.2, 0.5).generate(5, 2)  # the walk
