@@ -20,8 +20,8 @@ from hev_ecms_ros.core.ems.kernels import StaticTable
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
-from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
-from hev_ecms_ros.core.powertrain.powertrain import StepResult
+from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand, demand_of_sample
+from hev_ecms_ros.core.powertrain.powertrain import SampleDemand, StepResult
 from hev_ecms_ros.core.types import scalar
 
 # The update laws the vehicle can run (the onboard strategies), by strategy name:
@@ -145,7 +145,9 @@ class OnboardEms:
         self.beta = beta
         return mt, soc_next, beta
 
-    def split(self, demand: ShaftDemand, soc: float, speed: float) -> tuple[StepResult, float]:
+    def split(
+        self, demand: ShaftDemand | SampleDemand, soc: float, speed: float
+    ) -> tuple[StepResult, float]:
         """The split of one demand sample: its powertrain StepResult and the β used."""
         w = scalar("demand.shaft_speed", demand.shaft_speed)
         t = scalar("demand.shaft_torque", demand.shaft_torque)
@@ -322,7 +324,7 @@ class EmsSequencer:
         return out
 
     def _split(self, ns: int, v: float, a: float, th: float, soc: float) -> Split:
-        demand = self.ems.pt.demand(v, a, th)
+        demand = demand_of_sample(self.ems.pt, v, a, th)
         r, beta = self.ems.split(demand, soc, v)
         split = TorqueSplit(
             ns,

@@ -1,13 +1,13 @@
 """The plant node's step: pair each demand sample with its torque split, apply it to the
 ``Plant`` (the plant of the offline per-sample runs), report SoC, fuel and battery state.
 
-The shaft demand of a sample is computed when its demand arrives (``Powertrain.demand``: the
-plant's own model of the vehicle), so that only the evaluation of the split is left for when
-the split arrives: in the graph the plant works on the demand while the ecms node chooses the
-split. The evaluation is ``Powertrain.evaluate`` (the numpy reference) or, with the compiled
-kernels selected (``core.ems.kernels.backend()``), the kernel's evaluation of one split, which
-repeats its arithmetic operation for operation (the same SoC, fuel and battery values; the
-tests compare both).
+The shaft demand of a sample is computed when its demand arrives (``Powertrain.demand_sample``:
+the plant's own model of the vehicle, the numbers of ``Powertrain.demand``), so that only the
+evaluation of the split is left for when the split arrives: in the graph the plant works on the
+demand while the ecms node chooses the split. The evaluation is ``Powertrain.evaluate`` (the
+numpy reference) or, with the compiled kernels selected (``core.ems.kernels.backend()``), the
+kernel's evaluation of one split, which repeats its arithmetic operation for operation (the same
+SoC, fuel and battery values; the tests compare both).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.pairing import Paired, StampPairer
-from hev_ecms_ros.core.powertrain.interface import PowertrainLike
+from hev_ecms_ros.core.powertrain.interface import PowertrainLike, demand_of_sample
 from hev_ecms_ros.core.powertrain.plant import Plant
 from hev_ecms_ros.core.types import scalar
 
@@ -94,7 +94,7 @@ class OnboardPlant:
     def _shaft(self, time_s: float, speed: float, accel: float, slope: float) -> DemandValues:
         """The shaft demand of a sample, computed ahead of its split (its error kept for then)."""
         try:
-            d = self.pt.demand(speed, accel, slope)
+            d = demand_of_sample(self.pt, speed, accel, slope)
             return (
                 time_s,
                 scalar("shaft_speed", d.shaft_speed),

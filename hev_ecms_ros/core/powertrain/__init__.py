@@ -1,9 +1,10 @@
 """Backward powertrain model of the parallel HEV (paper section 3, eq. 11-20).
 
-Public API: :class:`Powertrain` (``demand``, ``evaluate``, ``motor_torque_limits``,
-``fuel_coefficients``; its ``engine`` and ``motor`` components), its :class:`Demand` /
-:class:`StepResult` / :class:`Violation`, and the parameters :class:`VehicleParams` loaded by
-:func:`load_vehicle_params` from ``config/vehicle.yaml``.
+Public API: :class:`Powertrain` (``demand``, ``demand_sample``, ``evaluate``,
+``motor_torque_limits``, ``fuel_coefficients``; its ``engine`` and ``motor`` components), its
+:class:`Demand` / :class:`SampleDemand` / :class:`StepResult` / :class:`Violation`, and the
+parameters :class:`VehicleParams` loaded by :func:`load_vehicle_params` from
+``config/vehicle.yaml``.
 """
 
 from __future__ import annotations
@@ -16,7 +17,13 @@ from hev_ecms_ros.core.powertrain.params import (
     load_vehicle_params,
     parse_vehicle_params,
 )
-from hev_ecms_ros.core.powertrain.powertrain import Demand, Powertrain, StepResult, Violation
+from hev_ecms_ros.core.powertrain.powertrain import (
+    Demand,
+    Powertrain,
+    SampleDemand,
+    StepResult,
+    Violation,
+)
 from hev_ecms_ros.core.powertrain.transmission import TransmissionParams
 from hev_ecms_ros.core.powertrain.vehicle import (
     BodyParams,
@@ -35,6 +42,7 @@ __all__ = [
     "Motor",
     "MotorParams",
     "Powertrain",
+    "SampleDemand",
     "StepResult",
     "TransmissionParams",
     "VehicleParams",

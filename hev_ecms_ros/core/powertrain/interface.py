@@ -11,7 +11,7 @@ from typing import Protocol
 
 from numpy.typing import ArrayLike
 
-from hev_ecms_ros.core.powertrain.powertrain import Demand, StepResult
+from hev_ecms_ros.core.powertrain.powertrain import Demand, Powertrain, SampleDemand, StepResult
 from hev_ecms_ros.core.types import FloatArray
 
 
@@ -41,3 +41,14 @@ class ShaftDemand(Protocol):
 
     @property
     def shaft_torque(self) -> FloatArray: ...
+
+
+def demand_of_sample(
+    pt: PowertrainLike, speed: float, accel: float, slope: float
+) -> Demand | SampleDemand:
+    """The demand of one sample: :meth:`Powertrain.demand_sample` (Python floats, the same
+    numbers and errors as ``demand``) for the model itself, ``pt.demand`` for any other
+    ``PowertrainLike`` (a test double)."""
+    if isinstance(pt, Powertrain):
+        return pt.demand_sample(speed, accel, slope)
+    return pt.demand(speed, accel, slope)

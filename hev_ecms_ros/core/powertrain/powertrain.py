@@ -42,7 +42,10 @@ Energy ledger (closes exactly, see test/core/powertrain/test_energy_balance.py):
 
 from __future__ import annotations
 
+import bisect
 import enum
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,6 +93,19 @@ class Demand:
 
 
 @dataclass(frozen=True)
+class SampleDemand:
+    """:class:`Demand` of one sample as Python numbers (:meth:`Powertrain.demand_sample`)."""
+
+    wheel_force: float
+    wheel_speed: float
+    wheel_power: float
+    gear: int
+    shaft_speed: float
+    shaft_torque: float
+    power_request: float
+
+
+@dataclass(frozen=True)
 class StepResult:
     """Outcome of one candidate split (arrays of the broadcast input shape)."""
 
@@ -119,6 +135,20 @@ def _finite(name: str, arr: FloatArray) -> None:
         raise ValueError(f"{name}: contains NaN or infinite values")
 
 
+def _interp(x: float, xp: list[float], fp: list[float]) -> float:
+    """numpy.interp of one finite x on increasing breakpoints xp, the same operations (ends
+    held, a breakpoint's own value at a breakpoint, else slope·(x − xp[j]) + fp[j])."""
+    if x > xp[-1]:
+        return fp[-1]
+    if x < xp[0]:
+        return fp[0]
+    j = bisect.bisect_right(xp, x) - 1  # xp[j] <= x < xp[j + 1], or j = n - 1 at x == xp[-1]
+    if j == len(xp) - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
 class Powertrain:
     """Vectorised backward model built from :class:`VehicleParams` (default: vehicle.yaml)."""
 
@@ -131,6 +161,15 @@ class Powertrain:
         self._voc = np.asarray(b.open_circuit_voltage, dtype=np.float64)
         self._r_dis = np.asarray(b.resistance_discharge, dtype=np.float64)
         self._r_chg = np.asarray(b.resistance_charge, dtype=np.float64)
+        # tables of demand_sample (Python floats)
+        self._ratios = [float(r) for r in self.params.transmission.ratios]
+        self._upshift = [float(v) for v in self.params.transmission.upshift_speeds]
+        self._fl_w = [float(x) for x in self.engine._fl_w]
+        self._fl_t = [float(x) for x in self.engine._fl_t]
+        self._fit_w = [float(x) for x in self.motor.fit_speed]
+        self._fit_u = [[float(x) for x in row] for row in self.motor.fit_u]
+        soc_min = np.asarray(float(b.soc_min), dtype=np.float64)
+        self._p_em_max_soc_min = float(self._motor_electric_power_range(soc_min)[1])
 
     # --- demand ---------------------------------------------------------------------------
     def demand(self, speed: ArrayLike, accel: ArrayLike, slope: ArrayLike) -> Demand:
@@ -167,6 +206,152 @@ class Powertrain:
             shaft_torque=shaft_torque,
             power_request=np.asarray(shaft_torque * shaft_speed, dtype=np.float64),
         )
+
+    def demand_sample(self, speed: float, accel: float, slope: float) -> SampleDemand:
+        """:meth:`demand` of one sample in Python floats: the same operations in the same order
+        (bit-identical results and the same errors, see test_demand_sample.py), without numpy's
+        per-call overhead on 0-d arrays. With the motor's measured loss map (``loss_model:
+        map``) the kick-down check is the array code's."""
+        v, a, th = float(speed), float(accel), float(slope)
+        for name, x in (("speed", v), ("accel", a), ("slope", th)):
+            if not math.isfinite(x):
+                raise ValueError(f"{name}: contains NaN or infinite values")
+        if v < 0.0:
+            raise ValueError("speed: negative values are not allowed")
+        if abs(th) >= np.pi / 2:
+            raise ValueError("slope: |slope| must be < pi/2 rad")
+        p = self.params
+        body, tr = p.body, p.transmission
+        # vehicle.road_load_force
+        m, g = body.mass, body.gravity
+        f_acc = m * a
+        f_grav = m * g * math.sin(th)
+        f_roll = body.rolling_coefficient * m * g * math.cos(th) if v > 0.0 else 0.0
+        f_drag = 0.5 * body.air_density * body.drag_coefficient * body.frontal_area * (v * v)
+        force = f_acc + f_grav + f_roll + f_drag
+        wheel_speed = v / body.wheel_radius
+        wheel_torque = force * body.wheel_radius
+        gear = 1 + bisect.bisect_right(self._upshift, v) if v > 0.0 else 0
+        if tr.power_downshift and gear > 0:
+            if p.motor.loss_model != "fit":  # the measured loss map: the array code
+                gear = int(
+                    self._downshift(
+                        np.asarray(gear, dtype=np.int64),
+                        np.asarray(wheel_speed, dtype=np.float64),
+                        np.asarray(wheel_torque, dtype=np.float64),
+                    )
+                )
+            elif not self._gear_surely_ok(gear, wheel_speed, wheel_torque):
+                gear = self._downshift_sample(gear, wheel_speed, wheel_torque)
+        eta = tr.efficiency
+        if gear > 0:
+            ratio = self._ratios[gear - 1]
+            shaft_speed = wheel_speed * ratio
+            if wheel_torque > 0.0:
+                shaft_torque = wheel_torque / (ratio * eta)
+            else:
+                shaft_torque = wheel_torque * eta / ratio
+        else:
+            shaft_speed = wheel_speed * 0.0
+            shaft_torque = 0.0
+        return SampleDemand(
+            wheel_force=force,
+            wheel_speed=wheel_speed,
+            wheel_power=force * v,
+            gear=gear,
+            shaft_speed=shaft_speed,
+            shaft_torque=shaft_torque,
+            power_request=shaft_torque * shaft_speed,
+        )
+
+    def _engine_max_torque_sample(self, w: float) -> float:
+        """Engine.max_torque of one speed (the same operations)."""
+        eng = self.params.engine
+        curve = _interp(w, self._fl_w, self._fl_t)
+        power_limit = eng.max_power / max(w, 1e-9)
+        if (w >= eng.min_speed - 1e-9) and (w <= eng.max_speed + 1e-9):
+            return min(curve, power_limit)
+        return 0.0
+
+    def _motor_power_fit(self, w: float) -> Callable[[float], float]:
+        """Motor.electric_power_at of one speed with the eq. 15 fit (the same operations)."""
+        u6, u5p, u4p, u5m, u4m = (_interp(w, self._fit_w, row) for row in self._fit_u)
+        moving = w > 0.0
+
+        def power(t: float) -> float:
+            if t >= 0.0:
+                u4, u5 = u4p, u5p
+            else:
+                u4, u5 = u4m, u5m
+            p = t * w + (u6 + t * (u5 + u4 * t))
+            return p if moving else 0.0
+
+        return power
+
+    def _motor_limit_sample(self, w: float) -> float:
+        """motor.torque_limit of one speed, 0 at standstill (the same operations)."""
+        mp = self.params.motor
+        return min(mp.max_torque, mp.max_power / max(abs(w), 1e-12)) if w > 0.0 else 0.0
+
+    def _gear_surely_ok(self, gear: int, wheel_speed: float, wheel_torque: float) -> bool:
+        """The sufficient test of :meth:`_downshift` on the scheduled gear, for one sample."""
+        eng, tr = self.params.engine, self.params.transmission
+        ratio = self._ratios[min(max(gear - 1, 0), len(self._ratios) - 1)]
+        w_s = wheel_speed * ratio
+        eta = tr.efficiency
+        ts_s = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
+        eng_s = self._engine_max_torque_sample(max(w_s, eng.min_speed))
+        if not (w_s <= eng.max_speed and ts_s <= eng_s):
+            return False
+        if w_s <= 0.0:
+            return True
+        p_max = self._p_em_max_soc_min
+        power = self._motor_power_fit(w_s)
+        return power(0.0) <= p_max and power(-self._motor_limit_sample(w_s)) <= p_max
+
+    def _downshift_sample(self, gear: int, wheel_speed: float, wheel_torque: float) -> int:
+        """:meth:`_downshift_all` of one sample (the same operations, gear by gear)."""
+        eng, tr = self.params.engine, self.params.transmission
+        eta = tr.efficiency
+        p_em = self._p_em_max_soc_min
+        ok: list[bool] = []
+        allowed: list[bool] = []
+        margin: list[float] = []
+        for number, ratio in enumerate(self._ratios, start=1):
+            w = wheel_speed * ratio
+            ts = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
+            # _motor_max_torque: _motor_torque_for_power at the battery's soc_min limit
+            lim = self._motor_limit_sample(w)
+            lo_t, hi_t = -lim, lim
+            power = self._motor_power_fit(w)
+            p_hi = power(hi_t)
+            p_lo = power(lo_t)
+            for _ in range(BISECTION_STEPS):
+                mid = 0.5 * (lo_t + hi_t)
+                if power(mid) <= p_em:
+                    lo_t = mid
+                else:
+                    hi_t = mid
+            root = hi_t if p_hi <= p_em else lo_t
+            t_hi = -math.inf if p_lo > p_em else root
+            motor_max = min(lim, t_hi) if w > 0.0 else 0.0
+            capability = self._engine_max_torque_sample(max(w, eng.min_speed)) + motor_max
+            allow = w <= eng.max_speed and number <= gear
+            allowed.append(allow)
+            ok.append(allow and ts <= capability)
+            margin.append((capability - ts) * w if allow else -math.inf)
+        best = max((k + 1 for k, o in enumerate(ok) if o), default=0)
+        arg = 0  # numpy.argmax: the first maximum, a NaN counting as the maximum
+        for k, m in enumerate(margin):
+            if math.isnan(m):
+                arg = k
+                break
+            if m > margin[arg]:
+                arg = k
+        if best == 0 and any(allowed):
+            best = arg + 1
+        sched_ok = ok[max(gear - 1, 0)]
+        return best if (gear > 0 and not sched_ok and best > 0) else gear
 
     def _downshift(
         self, gear: IntArray, wheel_speed: FloatArray, wheel_torque: FloatArray
