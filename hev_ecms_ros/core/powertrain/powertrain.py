@@ -319,6 +319,12 @@ class Powertrain:
         margin: list[float] = []
         for number, ratio in enumerate(self._ratios, start=1):
             w = wheel_speed * ratio
+            allow = w <= eng.max_speed and number <= gear
+            allowed.append(allow)
+            if not allow:  # neither capable nor a candidate: its capability does not matter
+                ok.append(False)
+                margin.append(-math.inf)
+                continue
             ts = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
             # _motor_max_torque: _motor_torque_for_power at the battery's soc_min limit
             lim = self._motor_limit_sample(w)
@@ -336,10 +342,8 @@ class Powertrain:
             t_hi = -math.inf if p_lo > p_em else root
             motor_max = min(lim, t_hi) if w > 0.0 else 0.0
             capability = self._engine_max_torque_sample(max(w, eng.min_speed)) + motor_max
-            allow = w <= eng.max_speed and number <= gear
-            allowed.append(allow)
-            ok.append(allow and ts <= capability)
-            margin.append((capability - ts) * w if allow else -math.inf)
+            ok.append(ts <= capability)
+            margin.append((capability - ts) * w)
         best = max((k + 1 for k, o in enumerate(ok) if o), default=0)
         arg = 0  # numpy.argmax: the first maximum, a NaN counting as the maximum
         for k, m in enumerate(margin):
