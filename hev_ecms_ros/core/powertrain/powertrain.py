@@ -222,11 +222,12 @@ class Powertrain:
             raise ValueError("slope: |slope| must be < pi/2 rad")
         p = self.params
         body, tr = p.body, p.transmission
-        # vehicle.road_load_force
+        # vehicle.road_load_force. sin and cos are numpy's (on a scalar, the same loop as on the
+        # array path): math.sin and numpy's SIMD sin may round differently on another CPU
         m, g = body.mass, body.gravity
         f_acc = m * a
-        f_grav = m * g * math.sin(th)
-        f_roll = body.rolling_coefficient * m * g * math.cos(th) if v > 0.0 else 0.0
+        f_grav = m * g * float(np.sin(th))
+        f_roll = body.rolling_coefficient * m * g * float(np.cos(th)) if v > 0.0 else 0.0
         f_drag = 0.5 * body.air_density * body.drag_coefficient * body.frontal_area * (v * v)
         force = f_acc + f_grav + f_roll + f_drag
         wheel_speed = v / body.wheel_radius
