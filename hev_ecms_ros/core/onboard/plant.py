@@ -160,8 +160,7 @@ class OnboardPlant:
             if not math.isfinite(mt):
                 raise ValueError("motor_torque: contains NaN or infinite values")
             r = kernels.evaluate(self._kernel, w, ts, mt, p.soc, p.dt)
-            p.soc = float(r.soc_next[0])
-            p.fuel_mass += float(r.fuel_rate[0]) * p.dt
+            p.advance(r)
         return PlantSample(
             ns,
             time_s,

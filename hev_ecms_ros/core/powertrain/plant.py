@@ -35,6 +35,12 @@ class Plant:
             self.soc,
             self.dt,
         )
+        self.advance(r)
+        return r
+
+    def advance(self, r: StepResult) -> None:
+        """SoC and cumulative fuel after the sample whose outcome (at the current SoC) is ``r``:
+        the one update of the plant's state, also for an outcome evaluated elsewhere (the
+        compiled evaluation of the plant node)."""
         self.soc = float(np.asarray(r.soc_next).reshape(-1)[0])
         self.fuel_mass += float(np.asarray(r.fuel_rate).reshape(-1)[0]) * self.dt
-        return r
