@@ -17,12 +17,15 @@ linear fits. :func:`smoothing_matrix` builds S once per (length, span) and cache
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import sparse
 
 from hev_ecms_ros.core.types import FloatArray, IndexArray
+
+if TYPE_CHECKING:  # scipy is imported where the operator is built: the ecms, plant and history
+    from scipy import sparse  # nodes import this module (core.onboard) but never smooth
 
 
 def window_starts(n: int, span: int) -> IndexArray:
@@ -58,6 +61,8 @@ def _kernel(rel: FloatArray) -> FloatArray:
 @lru_cache(maxsize=64)
 def smoothing_matrix(n: int, span: int) -> sparse.csr_matrix:
     """The n×n banded operator S of eq. 9 for a trace of n samples (cached; do not modify)."""
+    from scipy import sparse
+
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
     if span < 2:

@@ -72,3 +72,22 @@ def test_core_imports_and_runs_with_rclpy_blocked() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "core-ok" in proc.stdout
+
+
+def test_onboard_steps_and_codec_import_without_scipy() -> None:
+    """The history, ecms and plant nodes import core.onboard and codec but never smooth, build a
+    transition table or fit a road: scipy (~0.1 s per process at start-up) is imported only where
+    it is used, so it is absent after these imports and present once a cycle is smoothed."""
+    code = textwrap.dedent(
+        """
+        import sys
+        import numpy as np
+        import hev_ecms_ros.codec, hev_ecms_ros.core.onboard  # noqa: F401
+        before = "scipy" in sys.modules
+        from hev_ecms_ros.core.smoothing import smoothing_matrix
+        smoothing_matrix(10, 3)
+        print(before, "scipy" in sys.modules)
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
