@@ -243,7 +243,11 @@ def run(domain_id: int) -> None:
     cpu = sampler.per_node()
     total = sum(cpu.values()) or 1.0
     for name in sorted(cpu):
-        print(f"  CPU {name:15s} {cpu[name]:7.2f} s  ({100 * cpu[name] / total:4.1f} %)")
+        per_sample_ms = 1e3 * cpu[name] / max(lat.size, 1)
+        print(
+            f"  CPU {name:15s} {cpu[name]:7.2f} s  ({100 * cpu[name] / total:4.1f} %, "
+            f"{per_sample_ms:.2f} ms per sample, start-up included)"
+        )
 
     nedc = write_gnss_bag(bag_cycle("nedc"), tmp / "nedc")
     rec_timed = tmp / f"rate{TIMED_RATE:g}"
