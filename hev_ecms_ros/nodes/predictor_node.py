@@ -42,6 +42,12 @@ class PredictorNode(HevNode):
         self.subscription(topics.HISTORY, self.on_history)
         self.diag.set("horizon_s", horizon)
         self.diag.start_timer(1.0)
+        # what the first prediction loads, loaded now: the ecms node waits for the prediction of
+        # sample 0 (it took ~0.6 s there, the largest latency of the run)
+        try:
+            self.onboard.warm()
+        except ValueError as exc:  # the first window meets it again and reports it
+            self.get_logger().warning(f"predictor warm-up failed: {exc}")
         gc.freeze()  # the start-up's objects left out of the garbage collector's passes
 
     def on_history(self, msg: Any) -> None:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.predictor import Prediction, PredictorLike
@@ -40,6 +42,17 @@ class OnboardPredictor:
 
         seed = load_ecms_params().predictive.base_seed
         return cls(CyclePredictor(load_predictor_params()), horizon_s, seed)
+
+    def warm(self) -> None:
+        """One prediction of a synthetic window, discarded, so that what a process's first
+        prediction loads (the compiled Markov walk from numba's cache, scipy's sparse matrices)
+        is loaded now rather than at sample 0, where the ecms node waits for the first
+        prediction. Nothing of this step changes: a prediction is a function of its window and
+        seed only."""
+        n = round(2.0 * self.horizon_s) + 1  # a window of 2H s at 1 s
+        time_s = np.arange(n, dtype=np.float64)
+        speed = 10.0 + 5.0 * np.sin(time_s / 30.0)
+        self.predictor.predict(DriveCycle("warm-up", time_s, speed), self.horizon_s, 0)
 
     def schedule(self, dt: float) -> UpdateSchedule:
         """The update schedule of samples every ``dt`` s (ValueError if H is no multiple)."""

@@ -150,6 +150,22 @@ def test_onboard_predictor_seeds_by_the_window_update():
     assert op.forecast(off, 7).seed == 1007  # the strategy names j itself
 
 
+def test_onboard_predictor_warm_up_predicts_once_and_changes_no_prediction():
+    """The predictor node's warm-up is one discarded prediction (a 2H s window) and leaves every
+    later prediction as it would be without it (the real predictor: same seed, same cycle)."""
+    rec = RecordingPredictor([])
+    OnboardPredictor(rec, 60.0, base_seed=1000).warm()
+    assert [c[1:] for c in rec.calls] == [(60.0, 0)]
+    window = cycles.observed(short_cycle(400)).window(0, 240)
+    cold = OnboardPredictor.from_config(60.0)
+    warm = OnboardPredictor.from_config(60.0)
+    warm.warm()
+    a, b = cold.forecast(window, 3).prediction, warm.forecast(window, 3).prediction
+    assert np.array_equal(a.cycle.speed, b.cycle.speed)
+    assert np.array_equal(a.cycle.slope, b.cycle.slope)
+    assert (a.valid, a.tries) == (b.valid, b.tries)
+
+
 # --- ecms step --------------------------------------------------------------------------------
 def _sequencer(h: float = 2.0) -> tuple[EmsSequencer, Any, Any]:
     pt = FakePowertrain()
