@@ -337,6 +337,7 @@ class MarkovChain:
         seed: int | np.random.Generator | None = 0,
         mode: str = "precise",
         time_major: bool = False,
+        compiled: bool | None = None,
     ) -> Generation:
         """Draw ``candidates`` chains of exactly ``length`` samples following sample ``start``.
 
@@ -344,7 +345,9 @@ class MarkovChain:
         sample itself is not part of the output. Randomness: one (candidates, length) block
         of uniforms from ``np.random.default_rng(seed)``, so the output is a function of the
         seed (and of ``candidates``). ``time_major=True`` returns (length, candidates) arrays
-        (no transposing copies; what the batch smoother wants).
+        (no transposing copies; what the batch smoother wants). ``compiled``: the precise walk
+        as one compiled loop (True) or numpy's loop (False; the same draws, tested), None: the
+        kernels' switch (``core.ems.kernels.backend``).
         """
         if mode not in VELOCITY_MODES:
             raise ValueError(f"mode must be one of {VELOCITY_MODES}, got {mode!r}")
@@ -364,7 +367,7 @@ class MarkovChain:
         succ = self.successors
         if mode == "precise":
             start_of, count_of = self._sample_start, self._sample_count
-            if _compiled():  # the same draws, one compiled loop
+            if _compiled() if compiled is None else compiled:  # the same draws, one loop
                 src = _precise_walk()(succ, start_of, count_of, u, s0)
             else:
                 cur = np.full(candidates, s0, dtype=np.intp)

@@ -173,10 +173,19 @@ def smooth_and_score(
     span: int,
     start: int | None = None,
     timings: dict[str, float] | None = None,
+    compiled_walk: bool | None = None,
 ) -> Candidates:
     """Generate, smooth (eq. 9) and score a batch of candidates (shared with the study)."""
     t0 = _time.perf_counter()
-    gen = chain.generate(length, candidates, start=start, seed=seed, mode=mode, time_major=True)
+    gen = chain.generate(
+        length,
+        candidates,
+        start=start,
+        seed=seed,
+        mode=mode,
+        time_major=True,
+        compiled=compiled_walk,
+    )
     t1 = _time.perf_counter()
     # time-major (length, 2·candidates) block: one sparse product smooths speed and slope
     both = smoothing_matrix(length, span) @ np.concatenate([gen.speed, gen.slope], axis=1)
@@ -203,9 +212,17 @@ class PredictorLike(Protocol):
 class CyclePredictor:
     """Predicts the next ``horizon_s`` of driving from a history (paper section 2.1)."""
 
-    def __init__(self, params: PredictorParams | None = None, body: BodyParams | None = None):
+    def __init__(
+        self,
+        params: PredictorParams | None = None,
+        body: BodyParams | None = None,
+        compiled_walk: bool | None = None,
+    ):
+        """``compiled_walk``: the Markov walk compiled or numpy's (the same draws, so the same
+        predictions); None follows the kernels' switch (``core.ems.kernels.backend``)."""
         self.params = params if params is not None else load_predictor_params()
         self.body = body if body is not None else default_body()
+        self.compiled_walk = compiled_walk
 
     def check_history(self, history: DriveCycle, horizon_s: float) -> int:
         """Validate the inputs; return the horizon in samples."""
@@ -277,6 +294,7 @@ class CyclePredictor:
                 mode=p.velocity_mode,
                 span=p.span,
                 timings=timings,
+                compiled_walk=self.compiled_walk,
             )
             t0 = _time.perf_counter()
             rel = np.abs(relative_differences(cand.signature, ref[None, :]))

@@ -35,7 +35,12 @@ class PredictorNode(HevNode):
     def __init__(self, argv: list[str], **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         horizon = float(self.params["horizon_s"])
-        self.onboard = step_from_config(lambda: OnboardPredictor.from_config(horizon))
+        # numpy's Markov walk: the node predicts once per H s, where the compiled walk saves ~5 ms
+        # a prediction but costs the process ~0.6 s of CPU at start-up (numba's import and the
+        # kernel's load, beside the ecms and plant nodes' on 2 cores); the same draws either way
+        self.onboard = step_from_config(
+            lambda: OnboardPredictor.from_config(horizon, compiled_walk=False)
+        )
         self.predictions = 0
         self.invalid = 0
         self.pub = self.publisher(topics.PREDICTED_CYCLE)

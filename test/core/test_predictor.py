@@ -91,6 +91,16 @@ def test_same_seed_same_prediction(history: DriveCycle, predictor: CyclePredicto
     assert not np.array_equal(a.cycle.speed, c.cycle.speed)
 
 
+def test_compiled_and_numpy_walks_predict_the_same_cycle(history: DriveCycle) -> None:
+    """The predictor node uses numpy's walk (``compiled_walk=False``), the offline runs the
+    compiled one: the same seed gives the same prediction on both."""
+    a = CyclePredictor(compiled_walk=True).predict(history, 300.0, seed=11)
+    b = CyclePredictor(compiled_walk=False).predict(history, 300.0, seed=11)
+    assert np.array_equal(a.cycle.speed, b.cycle.speed)
+    assert np.array_equal(a.cycle.slope, b.cycle.slope)
+    assert (a.valid, a.tries, a.fallbacks) == (b.valid, b.tries, b.fallbacks)
+
+
 def test_first_valid_try_wins_regardless_of_max_tries(history: DriveCycle) -> None:
     p = load_predictor_params()
     short = CyclePredictor(dataclasses.replace(p, max_tries=p.batch_size * 3), BODY)

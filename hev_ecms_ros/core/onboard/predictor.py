@@ -35,13 +35,15 @@ class OnboardPredictor:
         self._schedules: dict[float, UpdateSchedule] = {}
 
     @classmethod
-    def from_config(cls, horizon_s: float) -> OnboardPredictor:
-        """``CyclePredictor`` with config/predictor.yaml; base seed of config/ecms.yaml."""
+    def from_config(cls, horizon_s: float, compiled_walk: bool | None = None) -> OnboardPredictor:
+        """``CyclePredictor`` with config/predictor.yaml; base seed of config/ecms.yaml.
+        ``compiled_walk``: see :class:`CyclePredictor` (the same predictions either way)."""
         from hev_ecms_ros.core.ems.params import load_ecms_params
         from hev_ecms_ros.core.predictor import CyclePredictor, load_predictor_params
 
         seed = load_ecms_params().predictive.base_seed
-        return cls(CyclePredictor(load_predictor_params()), horizon_s, seed)
+        predictor = CyclePredictor(load_predictor_params(), compiled_walk=compiled_walk)
+        return cls(predictor, horizon_s, seed)
 
     def warm(self) -> None:
         """One prediction of a synthetic window, discarded, so that what a process's first
