@@ -616,6 +616,12 @@ def warm() -> None:
         ecms_step(pt, pt.demand(10.0, 0.1, 0.0), 0.7, 2.8, cost=cost)
     solve_beta_opt(pt, d, 0.7, p.ecms)  # the table, the table runs and their evaluation
     solve_dp(pt, d, 0.7, p.dp)
+    pk = packed(pt)
+    if pk is not None:  # the table run of the onboard strategies' segments (predictive)
+        from hev_ecms_ros.core.ems.candidates import battery_flags
+
+        t = static_grid(pk, d.shaft_speed, d.shaft_torque, p.ecms.n_candidates)
+        run_table(pk, t, 0.7, np.full(t.size, 2.8), 1.0, "electrochemical", battery_flags(pt))
     from hev_ecms_ros.core.markov import MarkovChain
 
     v = np.linspace(0.0, 20.0, 30)
