@@ -270,7 +270,7 @@ def _load_consts(kt, q):  # type: ignore[no-untyped-def]
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def split_torques(ts, tm_in, k):  # type: ignore[no-untyped-def]
     """Applied motor torque, engine torque, engine on, engine speed of a candidate."""
     moving, w_run = k[0], k[1]
@@ -282,14 +282,14 @@ def split_torques(ts, tm_in, k):  # type: ignore[no-untyped-def]
     return tm, te, on, we
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def fuel_fit(te, k):  # type: ignore[no-untyped-def]
     """Eq. 18 fuel power of a running engine at the sample's engine speed."""
     pe = te * k[1]
     return max(0.0, k[9] + pe * (k[10] + k[11] * pe))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def loss_fit(tm, k):  # type: ignore[no-untyped-def]
     """Eq. 15 motor loss at the sample's shaft speed."""
     if tm >= 0.0:
@@ -297,7 +297,7 @@ def loss_fit(tm, k):  # type: ignore[no-untyped-def]
     return k[14] + tm * (k[17] + k[18] * tm)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-def]
     """The rest of the SoC-independent part of evaluate (scalars only: no array argument, so no
     reference counting in the candidate loops). Returns (fuel power, P_b, SoC-independent
@@ -316,7 +316,7 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     return pf, p_b, static_bits(ts, tm, te, on, k), p_em, brake, slip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def static_bits(ts, tm, te, on, k):  # type: ignore[no-untyped-def]
     """The SoC-independent violation bits of a candidate (applied motor torque ``tm``, engine
     torque ``te``, engine on; ``k`` the sample_consts): torques, engine speed, demand."""
@@ -410,7 +410,7 @@ def battery_consts(s, P):  # type: ignore[no-untyped-def]
     return _battery_consts(s, P[0], P[15], P[16], P[17], P[18])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     """The SoC-dependent part of evaluate: (current, resistance, next SoC, violation bits)."""
     voc, r_dis, r_chg, i_dis_max, i_chg_max = b
@@ -572,7 +572,7 @@ def _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds):  # type: ignore[no-un
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def _popcount(v):  # type: ignore[no-untyped-def]
     n = 0
     while v:
@@ -628,7 +628,7 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
     return r[0], r[1], r[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # one compiled copy for its three callers (compile time)
 def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
@@ -768,7 +768,7 @@ def _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_pric
     return lo, hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def _feedback(beta_hat, soc, speed, fb):  # type: ignore[no-untyped-def]
     """feedback.feedback_beta with fb = (soc_target, kp, kinetic_soc_per_v2, beta_min,
     beta_max): the same operations in the same order."""
@@ -1063,7 +1063,10 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
             fb_t, fb_c, fb_soc = fuel, q, soc_n
     extra_mt = 0.0
     if not any_feas:  # the best effort over all candidates, β = 0 (as dp._stage)
-        jj, _, soc_n = choose_row(pf, pb, sv, ts, mt, s, 0.0, dt, COST_ELECTROCHEMICAL, bflags, P)
+        # np.int64(...): an int64 argument, not the literal 0 (one compiled choose_row, not two)
+        jj, _, soc_n = choose_row(
+            pf, pb, sv, ts, mt, s, 0.0, dt, np.int64(COST_ELECTROCHEMICAL), bflags, P
+        )
         fuel = pf[jj] * dt
         extra_mt = mt[jj]
         total = fuel + _interp_j(j_next, soc_n, s_min, step)
