@@ -896,6 +896,28 @@ def run_stored(  # type: ignore[no-untyped-def]
     return q0
 
 
+@njit(cache=True)  # out of line: rare, and one inlined _candidate less to compile
+def _best_effort_step(w, ts, k, s, beta, dt, cost, bflags, P, x, sv, n_eval, c):  # type: ignore[no-untyped-def]
+    """_sample_step without a feasible candidate: every candidate evaluated in full into x[1]
+    ... x[5] and sv[0] (at standstill the first one's evaluation copied to the others), then
+    choose_row_ir's best effort: (column, next SoC, current, resistance, SoC-dependent bits)."""
+    sc = P[0]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    for j in range(n_eval):
+        r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+            r[4], r[5], r[6], r[7], r[8], r[9],
+        )  # fmt: skip
+    for j in range(n_eval, c):
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+            x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
+        )  # fmt: skip
+    best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
+        x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
+    )
+    return best, soc_n, i_b, r_b, v1
+
+
 @njit(cache=True)  # one compiled copy for its callers (compile time)
 def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # type: ignore[no-untyped-def]
     """The whole ECMS step of one sample from its shaft demand: the candidates of
@@ -931,17 +953,8 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort over them all (rare)
-        for j in range(n_eval):
-            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
-            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
-                r[4], r[5], r[6], r[7], r[8], r[9],
-            )  # fmt: skip
-        for j in range(n_eval, c):
-            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
-                x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
-            )  # fmt: skip
-        best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
-            x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
+        best, soc_n, i_b, r_b, v1 = _best_effort_step(
+            w, ts, k, s, beta, dt, cost, bflags, P, x, sv, n_eval, c
         )
     tm_j = x[0, best]
     tm, te, on, we = split_torques(ts, tm_j, k)  # the chosen split's torques (no maps)
