@@ -452,15 +452,14 @@ def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, sc, A):  # type: ignore[no-
 
 @njit(cache=True)
 def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
-    """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation)."""
+    """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation).
+    evaluate_rows of the samples' sample_consts (stored exactly: the same numbers), so that the
+    evaluation is compiled once for both."""
     n = w.size
-    out = np.empty((N_FIELDS, n))
-    viol = np.empty(n, dtype=np.int64)
-    sc, A = P[0], (P[8], P[9], P[13], P[14], P[15], P[16], P[17], P[18])
+    kt = np.empty((n, N_CONSTS))
     for q in range(n):
-        k = sample_consts(w[q], ts[q], P)
-        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, k, sc, A)
-    return out, viol
+        _store_consts(kt, q, sample_consts(w[q], ts[q], P))
+    return evaluate_rows(kt, w, ts, tm, s, dt, P)
 
 
 @njit(cache=True)
@@ -626,6 +625,12 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
     """choose_row_ir's (column, feasible, next SoC)."""
     r = choose_row_ir(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P)
     return r[0], r[1], r[2]
+
+
+# _choose's flags and positions as its callers pass them: typed bool / int64, not literals, so
+# that its three callers share one compiled copy (a literal argument compiles a copy of its own)
+_YES, _NO = np.bool_(True), np.bool_(False)
+_ZERO, _NONE = np.int64(0), np.int64(-1)
 
 
 @njit(cache=True)  # one compiled copy for its three callers (compile time)
@@ -817,8 +822,8 @@ def run_table(  # type: ignore[no-untyped-def]
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
         m, soc_n, _i, _r, _lo, _hi = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, tr,
-            NO_BOUNDS, -1,
+            pfc, pbc, col, _NO, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, _NO, tr,
+            NO_BOUNDS, _NONE,
         )  # fmt: skip
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
@@ -883,7 +888,7 @@ def run_stored(  # type: ignore[no-untyped-def]
         rb = (bounds[q, 0], bounds[q, 1], bounds[q, 2])
         hint = poss[near, q] if near >= 0 else -1
         m, soc_n, _i, _r, lo[q], hi[q] = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, tr, rb,
+            pfc, pbc, col, _NO, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, _YES, tr, rb,
             hint,
         )  # fmt: skip
         pos[q] = m
@@ -949,7 +954,23 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     v1 = 0
     # x[6] is the bound scratch of _choose
     best, soc_n, i_b, r_b, _lo, _hi = _choose(
-        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS, -1
+        x[1],
+        x[2],
+        sv[0],
+        _YES,
+        _ZERO,
+        n_eval,
+        s,
+        beta,
+        dt,
+        cost,
+        b,
+        sc,
+        x[6],
+        _NO,
+        x,
+        NO_BOUNDS,
+        _NONE,
     )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort over them all (rare)
