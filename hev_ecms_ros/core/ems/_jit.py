@@ -1111,6 +1111,39 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
 
 
 @njit(cache=True)
+def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
+    """dp.solve_dp's candidate columns of every row as CSR (ptr (n + 1,), idx): the columns
+    without a SoC-independent violation (all of them where none is left), each dropped when
+    its motor torque equals (==) that of an earlier kept one; in column order. The columns of
+    numpy.unique's first occurrences, sorted (finite torques)."""
+    n, c = mt.shape
+    ptr = np.empty(n + 1, dtype=np.int64)
+    idx = np.empty(n * c, dtype=np.int64)
+    m = 0
+    for k in range(n):
+        ptr[k] = m
+        any_ok = False
+        for j in range(c):
+            if sv[k, j] == 0:
+                any_ok = True
+                break
+        for j in range(c):
+            if any_ok and sv[k, j] != 0:
+                continue
+            t = mt[k, j]
+            dup = False
+            for e in range(ptr[k], m):
+                if mt[k, idx[e]] == t:
+                    dup = True
+                    break
+            if not dup:
+                idx[m] = j
+                m += 1
+    ptr[n] = m
+    return ptr, idx[:m].copy()
+
+
+@njit(cache=True)
 def dp_backward(pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
     """The cost-to-go table (n + 1, G) of dp.solve_dp (``col_ptr``/``col_idx``: each sample's
     candidate columns, CSR)."""

@@ -149,14 +149,19 @@ def solve_dp(
     # candidates infeasible for SoC-independent reasons (one evaluation at SoC_0) and duplicate
     # torques are left out; rows with none left keep all (their best effort is chosen in _stage)
     pk = kernels.packed(pt)
-    st = None
-    if pk is not None:
+    if pk is not None:  # the compiled stages (same arithmetic, the same columns)
         kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s0, dt)
         st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
-        static_ok = st.violation == 0  # the table holds the SoC-independent bits only
-    else:
-        vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
-        static_ok = (np.asarray(vi, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
+        flags = battery_flags(pt)
+        jt, mt, soc = kernels.dp_passes(
+            pk, st, kernels.dp_columns(st), grid, j, s0, p.soc_min, p.soc_step, dt, flags
+        )
+        j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step)[0])
+        _check_j0(j0, s0, target, p)
+        res = kernels.evaluate(pk, cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
+        return _result(mt, soc, res, dt, grid, j0, target)
+    vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
+    static_ok = (np.asarray(vi, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
     columns: list[IntArray] = []
     for k in range(n):
         ok = np.flatnonzero(static_ok[k])
@@ -164,15 +169,6 @@ def solve_dp(
             ok = np.arange(cands.motor_torque.shape[1])
         _, first = np.unique(cands.motor_torque[k, ok], return_index=True)
         columns.append(ok[np.sort(first)].astype(np.int64))
-    if pk is not None and st is not None:  # the compiled stages (same arithmetic)
-        flags = battery_flags(pt)
-        jt, mt, soc = kernels.dp_passes(
-            pk, st, columns, grid, j, s0, p.soc_min, p.soc_step, dt, flags
-        )
-        j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step)[0])
-        _check_j0(j0, s0, target, p)
-        res = kernels.evaluate(pk, cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
-        return _result(mt, soc, res, dt, grid, j0, target)
     jtab = np.empty((n + 1, n_grid))
     jtab[n] = j
     for k in range(n - 1, -1, -1):

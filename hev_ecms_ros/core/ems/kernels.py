@@ -569,10 +569,18 @@ def split_one(
     return float(mt), float(nxt), bool(ok), res
 
 
+def dp_columns(table: StaticTable) -> tuple[IntArray, IntArray]:
+    """dp.solve_dp's candidate columns per row of ``table`` as CSR (row start (n + 1,),
+    columns): those without a SoC-independent violation (all where none is left), the first
+    of equal motor torques kept, in column order."""
+    ptr, idx = _jit().dp_columns(table.violation, table.motor_torque)
+    return ptr, idx
+
+
 def dp_passes(
     pk: Packed,
     table: StaticTable,
-    columns: list[IntArray],
+    columns: tuple[IntArray, IntArray],
     grid: FloatArray,
     j_end: FloatArray,
     soc0: float,
@@ -583,9 +591,7 @@ def dp_passes(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """DP's backward pass (the cost-to-go table) and forward pass: (table, motor torque, SoC)."""
     jit = _jit()
-    ptr = np.zeros(len(columns) + 1, dtype=np.int64)
-    ptr[1:] = np.cumsum([c.size for c in columns])
-    idx = np.ascontiguousarray(np.concatenate(columns).astype(np.int64))
+    ptr, idx = columns
     args = (table.fuel_power, table.battery_power, table.violation)
     args2 = (table.shaft_torque, table.motor_torque, ptr, idx)
     jtab = jit.dp_backward(

@@ -440,3 +440,30 @@ def test_standstill_equals_reference_also_at_the_soc_limit(cost: str) -> None:
             np.testing.assert_array_equal(
                 np.asarray(getattr(one, f)).reshape(-1), np.asarray(getattr(ref1, f)).reshape(-1)
             )
+
+
+def test_dp_columns_are_the_numpy_columns() -> None:
+    """kernels.dp_columns against solve_dp's numpy construction (flatnonzero, numpy.unique's
+    first occurrences) on scenario 1's candidates, with rows forced to have no feasible
+    candidate and repeated torques."""
+    from hev_ecms_ros.core.cycles import observed
+    from hev_ecms_ros.core.ems.candidates import build_candidates
+    from hev_ecms_ros.core.scenario import scenario_cycle
+
+    pt = Powertrain()
+    pk = kernels.pack(pt)
+    c = observed(scenario_cycle(1))
+    d = pt.demand(c.speed[:600], c.accel[:600], c.slope[:600])
+    cands = build_candidates(pt, d.shaft_speed, d.shaft_torque, 61)
+    st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+    sv = st.violation.copy()
+    sv[::7] = 1  # rows without a SoC-independently feasible candidate: all columns kept
+    mt = st.motor_torque.copy()
+    mt[::5, 3:9] = mt[::5, 2:3]  # repeats of an earlier torque
+    ptr, idx = kernels._jit().dp_columns(sv, mt)
+    for k in range(mt.shape[0]):
+        ok = np.flatnonzero(sv[k] == 0)
+        if ok.size == 0:
+            ok = np.arange(mt.shape[1])
+        _, first = np.unique(mt[k, ok], return_index=True)
+        np.testing.assert_array_equal(idx[ptr[k] : ptr[k + 1]], ok[np.sort(first)])
