@@ -633,8 +633,7 @@ _YES, _NO = np.bool_(True), np.bool_(False)
 _ZERO, _NONE = np.int64(0), np.int64(-1)
 
 
-@njit(cache=True)  # one compiled copy for its three callers (compile time)
-def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
+def _choose_fn(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
     ``use_sv``:
@@ -727,6 +726,12 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
     if track:
         lo, hi = _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_priced)
     return best, best_soc, best_i, best_r, lo, hi
+
+
+# one compiled copy for the table runs (compile time); inlined into the per-sample step of
+# the fused run and the node (their hot loop: no call with array arguments per sample)
+_choose = njit(cache=True)(_choose_fn)
+_choose_inline = njit(cache=True, inline="always")(_choose_fn)
 
 
 @njit(cache=True, inline="always")
@@ -953,7 +958,7 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     voc = b[0]
     v1 = 0
     # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b, _lo, _hi = _choose(
+    best, soc_n, i_b, r_b, _lo, _hi = _choose_inline(
         x[1],
         x[2],
         sv[0],
