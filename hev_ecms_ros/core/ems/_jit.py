@@ -270,7 +270,7 @@ def _load_consts(kt, q):  # type: ignore[no-untyped-def]
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def split_torques(ts, tm_in, k):  # type: ignore[no-untyped-def]
     """Applied motor torque, engine torque, engine on, engine speed of a candidate."""
     moving, w_run = k[0], k[1]
@@ -282,14 +282,14 @@ def split_torques(ts, tm_in, k):  # type: ignore[no-untyped-def]
     return tm, te, on, we
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def fuel_fit(te, k):  # type: ignore[no-untyped-def]
     """Eq. 18 fuel power of a running engine at the sample's engine speed."""
     pe = te * k[1]
     return max(0.0, k[9] + pe * (k[10] + k[11] * pe))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def loss_fit(tm, k):  # type: ignore[no-untyped-def]
     """Eq. 15 motor loss at the sample's shaft speed."""
     if tm >= 0.0:
@@ -297,7 +297,7 @@ def loss_fit(tm, k):  # type: ignore[no-untyped-def]
     return k[14] + tm * (k[17] + k[18] * tm)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-def]
     """The rest of the SoC-independent part of evaluate (scalars only: no array argument, so no
     reference counting in the candidate loops). Returns (fuel power, P_b, SoC-independent
@@ -316,7 +316,7 @@ def finish(w, ts, tm, te, on, we, pf, loss, k, sc):  # type: ignore[no-untyped-d
     return pf, p_b, static_bits(ts, tm, te, on, k), p_em, brake, slip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def static_bits(ts, tm, te, on, k):  # type: ignore[no-untyped-def]
     """The SoC-independent violation bits of a candidate (applied motor torque ``tm``, engine
     torque ``te``, engine on; ``k`` the sample_consts): torques, engine speed, demand."""
@@ -410,7 +410,7 @@ def battery_consts(s, P):  # type: ignore[no-untyped-def]
     return _battery_consts(s, P[0], P[15], P[16], P[17], P[18])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     """The SoC-dependent part of evaluate: (current, resistance, next SoC, violation bits)."""
     voc, r_dis, r_chg, i_dis_max, i_chg_max = b
@@ -452,15 +452,14 @@ def _evaluate_one(out, viol, q, w, ts, tm, s, dt, k, sc, A):  # type: ignore[no-
 
 @njit(cache=True)
 def evaluate_flat(w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
-    """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation)."""
+    """Powertrain.evaluate over 1-D arrays of equal length: (floats (N_FIELDS, n), violation).
+    evaluate_rows of the samples' sample_consts (stored exactly: the same numbers), so that the
+    evaluation is compiled once for both."""
     n = w.size
-    out = np.empty((N_FIELDS, n))
-    viol = np.empty(n, dtype=np.int64)
-    sc, A = P[0], (P[8], P[9], P[13], P[14], P[15], P[16], P[17], P[18])
+    kt = np.empty((n, N_CONSTS))
     for q in range(n):
-        k = sample_consts(w[q], ts[q], P)
-        _evaluate_one(out, viol, q, w[q], ts[q], tm[q], s[q], dt, k, sc, A)
-    return out, viol
+        _store_consts(kt, q, sample_consts(w[q], ts[q], P))
+    return evaluate_rows(kt, w, ts, tm, s, dt, P)
 
 
 @njit(cache=True)
@@ -572,7 +571,7 @@ def _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds):  # type: ignore[no-un
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def _popcount(v):  # type: ignore[no-untyped-def]
     n = 0
     while v:
@@ -628,8 +627,13 @@ def choose_row(pf, pb, sv, ts, mt, s, beta, dt, cost, bflags, P):  # type: ignor
     return r[0], r[1], r[2]
 
 
-@njit(cache=True, inline="always")
-def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
+# _choose's flags and positions as its callers pass them: typed bool / int64, not literals, so
+# that its three callers share one compiled copy (a literal argument compiles a copy of its own)
+_YES, _NO = np.bool_(True), np.bool_(False)
+_ZERO, _NONE = np.int64(0), np.int64(-1)
+
+
+def _choose_fn(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, track, tr, rb, hint):  # type: ignore[no-untyped-def]
     """The feasible choice of eq. 24 among the ``count`` candidates from position ``a0`` of
     ``pfa`` (fuel power) and ``pba`` (P_b), those with ``sva[a0 + m] != 0`` left out when
     ``use_sv``:
@@ -724,6 +728,12 @@ def _choose(pfa, pba, sva, use_sv, a0, count, s, beta, dt, cost, b, sc, lb, trac
     return best, best_soc, best_i, best_r, lo, hi
 
 
+# one compiled copy for the table runs (compile time); inlined into the per-sample step of
+# the fused run and the node (their hot loop: no call with array arguments per sample)
+_choose = njit(cache=True)(_choose_fn)
+_choose_inline = njit(cache=True, inline="always")(_choose_fn)
+
+
 @njit(cache=True, inline="always")
 def _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_priced):  # type: ignore[no-untyped-def]
     """``_choose``'s β interval of its choice ``best`` (see there): the priced candidates'
@@ -768,7 +778,7 @@ def _interval(pfa, pba, a0, count, beta, cost, aux, best, best_h, lb, tr, n_pric
     return lo, hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def _feedback(beta_hat, soc, speed, fb):  # type: ignore[no-untyped-def]
     """feedback.feedback_beta with fb = (soc_target, kp, kinetic_soc_per_v2, beta_min,
     beta_max): the same operations in the same order."""
@@ -817,8 +827,8 @@ def run_table(  # type: ignore[no-untyped-def]
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
         m, soc_n, _i, _r, _lo, _hi = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, False, tr,
-            NO_BOUNDS, -1,
+            pfc, pbc, col, _NO, a0, start[q + 1] - a0, s, be, dt, cost, b, sc, lb, _NO, tr,
+            NO_BOUNDS, _NONE,
         )  # fmt: skip
         if m >= 0:
             idx[q], ok[q], soc[q + 1] = col[a0 + m], True, soc_n
@@ -883,7 +893,7 @@ def run_stored(  # type: ignore[no-untyped-def]
         rb = (bounds[q, 0], bounds[q, 1], bounds[q, 2])
         hint = poss[near, q] if near >= 0 else -1
         m, soc_n, _i, _r, lo[q], hi[q] = _choose(
-            pfc, pbc, col, False, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, True, tr, rb,
+            pfc, pbc, col, _NO, a0, start[q + 1] - a0, s, beta, dt, cost, b, sc, lb, _YES, tr, rb,
             hint,
         )  # fmt: skip
         pos[q] = m
@@ -894,6 +904,28 @@ def run_stored(  # type: ignore[no-untyped-def]
                 pf[q], pb[q], sv[q], ts[q], mt[q], s, beta, dt, cost, bflags, P
             )
     return q0
+
+
+@njit(cache=True)  # out of line: rare, and one inlined _candidate less to compile
+def _best_effort_step(w, ts, k, s, beta, dt, cost, bflags, P, x, sv, n_eval, c):  # type: ignore[no-untyped-def]
+    """_sample_step without a feasible candidate: every candidate evaluated in full into x[1]
+    ... x[5] and sv[0] (at standstill the first one's evaluation copied to the others), then
+    choose_row_ir's best effort: (column, next SoC, current, resistance, SoC-dependent bits)."""
+    sc = P[0]
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    for j in range(n_eval):
+        r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+            r[4], r[5], r[6], r[7], r[8], r[9],
+        )  # fmt: skip
+    for j in range(n_eval, c):
+        x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
+            x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
+        )  # fmt: skip
+    best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
+        x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
+    )
+    return best, soc_n, i_b, r_b, v1
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
@@ -926,22 +958,29 @@ def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # t
     voc = b[0]
     v1 = 0
     # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b, _lo, _hi = _choose(
-        x[1], x[2], sv[0], True, 0, n_eval, s, beta, dt, cost, b, sc, x[6], False, x, NO_BOUNDS, -1
+    best, soc_n, i_b, r_b, _lo, _hi = _choose_inline(
+        x[1],
+        x[2],
+        sv[0],
+        _YES,
+        _ZERO,
+        n_eval,
+        s,
+        beta,
+        dt,
+        cost,
+        b,
+        sc,
+        x[6],
+        _NO,
+        x,
+        NO_BOUNDS,
+        _NONE,
     )
     ok = best >= 0
     if not ok:  # no feasible candidate: the best effort over them all (rare)
-        for j in range(n_eval):
-            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
-            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
-                r[4], r[5], r[6], r[7], r[8], r[9],
-            )  # fmt: skip
-        for j in range(n_eval, c):
-            x[1, j], x[2, j], sv[0, j], x[3, j], x[4, j], x[5, j] = (
-                x[1, 0], x[2, 0], sv[0, 0], x[3, 0], x[4, 0], x[5, 0],
-            )  # fmt: skip
-        best, _, soc_n, i_b, r_b, v1 = choose_row_ir(
-            x[1], x[2], sv[0], ts, x[0], s, beta, dt, cost, bflags, P
+        best, soc_n, i_b, r_b, v1 = _best_effort_step(
+            w, ts, k, s, beta, dt, cost, bflags, P, x, sv, n_eval, c
         )
     tm_j = x[0, best]
     tm, te, on, we = split_torques(ts, tm_j, k)  # the chosen split's torques (no maps)
@@ -1063,7 +1102,10 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
             fb_t, fb_c, fb_soc = fuel, q, soc_n
     extra_mt = 0.0
     if not any_feas:  # the best effort over all candidates, β = 0 (as dp._stage)
-        jj, _, soc_n = choose_row(pf, pb, sv, ts, mt, s, 0.0, dt, COST_ELECTROCHEMICAL, bflags, P)
+        # np.int64(...): an int64 argument, not the literal 0 (one compiled choose_row, not two)
+        jj, _, soc_n = choose_row(
+            pf, pb, sv, ts, mt, s, 0.0, dt, np.int64(COST_ELECTROCHEMICAL), bflags, P
+        )
         fuel = pf[jj] * dt
         extra_mt = mt[jj]
         total = fuel + _interp_j(j_next, soc_n, s_min, step)
@@ -1071,6 +1113,39 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
             best_t, best_c, best_soc = total, cols.size, soc_n
         fb_t, fb_c, fb_soc = fuel, cols.size, soc_n
     return best_t, best_c, best_soc, extra_mt, fb_c, fb_soc
+
+
+@njit(cache=True)
+def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
+    """dp.solve_dp's candidate columns of every row as CSR (ptr (n + 1,), idx): the columns
+    without a SoC-independent violation (all of them where none is left), each dropped when
+    its motor torque equals (==) that of an earlier kept one; in column order. The columns of
+    numpy.unique's first occurrences, sorted (finite torques)."""
+    n, c = mt.shape
+    ptr = np.empty(n + 1, dtype=np.int64)
+    idx = np.empty(n * c, dtype=np.int64)
+    m = 0
+    for k in range(n):
+        ptr[k] = m
+        any_ok = False
+        for j in range(c):
+            if sv[k, j] == 0:
+                any_ok = True
+                break
+        for j in range(c):
+            if any_ok and sv[k, j] != 0:
+                continue
+            t = mt[k, j]
+            dup = False
+            for e in range(ptr[k], m):
+                if mt[k, idx[e]] == t:
+                    dup = True
+                    break
+            if not dup:
+                idx[m] = j
+                m += 1
+    ptr[n] = m
+    return ptr, idx[:m].copy()
 
 
 @njit(cache=True)
