@@ -256,7 +256,9 @@ class EmsSequencer:
         management, so that the compiled kernels they call are loaded now (numba loads a
         kernel from its cache at its first call in a process: ~0.3-0.6 s) rather than at the
         first sample. Nothing of this step changes."""
-        probe = copy.deepcopy(self.ems)
+        # the powertrain shared, not copied: its packed arrays are read-only, a deep copy's are
+        # writable, and numba compiles (~18 s, cached) a specialisation for every array flag
+        probe = copy.deepcopy(self.ems, {id(self.ems.pt): self.ems.pt})
         soc = probe.soc_initial
         if self.predictive:
             n = 120  # samples: what the kernels are loaded for, not a real horizon
