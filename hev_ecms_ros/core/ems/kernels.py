@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -229,6 +230,23 @@ def evaluate(
     if shape is None:
         return res
     return StepResult(**{k: np.reshape(getattr(res, k), shape) for k in res.__dataclass_fields__})
+
+
+def sample_evaluator(pt: PowertrainLike) -> Callable[..., StepResult]:
+    """``evaluate(shaft_speed, shaft_torque, motor_torque, soc, dt)`` of one sample given as
+    floats: the compiled evaluation when the kernels are selected (``Powertrain.evaluate``'s
+    arithmetic and its input checks), else ``pt.evaluate`` itself (the plant's evaluation)."""
+    pk = packed(pt)
+    if pk is None:
+        return pt.evaluate
+
+    def compiled(w: float, ts: float, tm: float, soc: float, dt: float) -> StepResult:
+        check_scalars(w, ts, soc, dt)
+        if not math.isfinite(tm):
+            raise ValueError("motor_torque: contains NaN or infinite values")
+        return evaluate(pk, w, ts, tm, soc, dt)
+
+    return compiled
 
 
 def evaluate_rows(

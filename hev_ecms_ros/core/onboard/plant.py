@@ -4,10 +4,11 @@
 The shaft demand of a sample is computed when its demand arrives (``Powertrain.demand_sample``:
 the plant's own model of the vehicle, the numbers of ``Powertrain.demand``), so that only the
 evaluation of the split is left for when the split arrives: in the graph the plant works on the
-demand while the ecms node chooses the split. The evaluation is ``Powertrain.evaluate`` (the
-numpy reference) or, with the compiled kernels selected (``core.ems.kernels.backend()``), the
-kernel's evaluation of one split, which repeats its arithmetic operation for operation (the same
-SoC, fuel and battery values; the tests compare both).
+demand while the ecms node chooses the split. The ``Plant`` evaluates the split with
+``core.ems.kernels.sample_evaluator``: ``Powertrain.evaluate`` (the numpy reference) or, with
+the compiled kernels selected, the kernel's evaluation of one split, which repeats its
+arithmetic operation for operation (the same SoC, fuel and battery values; the tests compare
+both).
 """
 
 from __future__ import annotations
@@ -61,10 +62,9 @@ class OnboardPlant:
         max_unpaired: int = 100000,
     ) -> None:
         self.pt = pt
-        self.plant = Plant(pt, soc_initial, dt)
+        self.plant = Plant(pt, soc_initial, dt, kernels.sample_evaluator(pt))
         self.capacity_ah = float(capacity_ah)
         self.pairer: StampPairer[DemandValues, float] = StampPairer(max_unpaired)
-        self._kernel = kernels.packed(pt)  # None: the numpy reference (Powertrain.evaluate)
 
     @classmethod
     def from_config(cls, dt: float, max_unpaired: int = 100000) -> OnboardPlant:
@@ -81,10 +81,7 @@ class OnboardPlant:
         from numba's cache at its first call in a process: ~0.3 s) is loaded now rather than at
         the first sample. Nothing of this step changes."""
         _, w, ts, _ = self._shaft(0.0, 10.0, 0.5, 0.0)
-        if self._kernel is not None:
-            kernels.evaluate(self._kernel, w, ts, 0.0, self.plant.soc, self.plant.dt)
-        else:
-            self.pt.evaluate(w, ts, 0.0, self.plant.soc, self.plant.dt)
+        self.plant.evaluate(w, ts, 0.0, self.plant.soc, self.plant.dt)
 
     def add_demand(
         self, ns: int, time_s: float, speed: float, accel: float, slope: float
@@ -153,14 +150,7 @@ class OnboardPlant:
     def _step(self, ns: int, time_s: float, w: float, ts: float, mt: float) -> PlantSample:
         """Apply the motor torque ``mt`` to the shaft demand (``w``, ``ts``) of one sample."""
         p = self.plant
-        if self._kernel is None:
-            r = p.step(w, ts, mt)
-        else:  # Plant.step with the compiled evaluation of the split (the same arithmetic)
-            kernels.check_scalars(w, ts, p.soc, p.dt)
-            if not math.isfinite(mt):
-                raise ValueError("motor_torque: contains NaN or infinite values")
-            r = kernels.evaluate(self._kernel, w, ts, mt, p.soc, p.dt)
-            p.advance(r)
+        r = p.step(w, ts, mt)
         return PlantSample(
             ns,
             time_s,

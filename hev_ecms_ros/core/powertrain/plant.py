@@ -6,6 +6,8 @@ the physics is ``Powertrain.evaluate`` (eq. 11-20), the SoC follows eq. 17.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
@@ -16,8 +18,17 @@ from hev_ecms_ros.core.types import scalar
 class Plant:
     """Applies a split through ``pt.evaluate`` and carries the SoC and the cumulative fuel."""
 
-    def __init__(self, pt: PowertrainLike, soc0: float, dt: float = 1.0) -> None:
+    def __init__(
+        self,
+        pt: PowertrainLike,
+        soc0: float,
+        dt: float = 1.0,
+        evaluate: Callable[..., StepResult] | None = None,
+    ) -> None:
+        """``evaluate``: the evaluation of one split, ``pt.evaluate`` unless given (the plant
+        node passes the compiled one, ``core.ems.kernels.sample_evaluator``: the same numbers)."""
         self.pt = pt
+        self.evaluate = pt.evaluate if evaluate is None else evaluate
         self.soc = scalar("soc0", soc0)
         if not 0.0 <= self.soc <= 1.0:
             raise ValueError(f"soc0: must be within [0, 1], got {self.soc}")
@@ -28,19 +39,13 @@ class Plant:
 
     def step(self, shaft_speed: float, shaft_torque: float, motor_torque: float) -> StepResult:
         """The outcome of one sample at the current SoC; then SoC and fuel advance."""
-        r = self.pt.evaluate(
+        r = self.evaluate(
             scalar("shaft_speed", shaft_speed),
             scalar("shaft_torque", shaft_torque),
             scalar("motor_torque", motor_torque),
             self.soc,
             self.dt,
         )
-        self.advance(r)
-        return r
-
-    def advance(self, r: StepResult) -> None:
-        """SoC and cumulative fuel after the sample whose outcome (at the current SoC) is ``r``:
-        the one update of the plant's state, also for an outcome evaluated elsewhere (the
-        compiled evaluation of the plant node)."""
         self.soc = float(np.asarray(r.soc_next).reshape(-1)[0])
         self.fuel_mass += float(np.asarray(r.fuel_rate).reshape(-1)[0]) * self.dt
+        return r

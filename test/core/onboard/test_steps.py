@@ -338,7 +338,7 @@ def test_onboard_plant_compiled_evaluation_equals_the_numpy_reference(monkeypatc
     for backend in ("numpy", "numba"):
         monkeypatch.setenv(kernels.ENV, backend)
         plant = OnboardPlant(pt, 0.6, 1.0, 6.5)
-        assert (plant._kernel is None) == (backend == "numpy")
+        assert (plant.plant.evaluate == pt.evaluate) == (backend == "numpy")  # the path chosen
         if backend == "numba":
             plant.warm()  # loads the kernel; changes nothing (compared below)
         out: list[Any] = []
