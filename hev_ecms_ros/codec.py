@@ -378,19 +378,17 @@ def pack_clock_cdr(ns: int) -> bytes:
 
 def pack_demand_cdr(sample: DemandSample) -> bytes:
     """:func:`pack_demand` serialized."""
-    values = [sample.time_s, sample.speed, sample.accel, sample.slope, float(sample.quality)]
-    return pack_sample_cdr(values, DEMAND_COLUMNS)
+    return pack_sample_cdr(_demand_values(sample), DEMAND_COLUMNS)
 
 
 def pack_fuel_cdr(sample: PlantSample) -> bytes:
     """:func:`pack_fuel` serialized."""
-    values = [sample.time_s, sample.fuel_rate, sample.fuel_mass, sample.soc]
-    return pack_sample_cdr(values, FUEL_COLUMNS)
+    return pack_sample_cdr(_fuel_values(sample), FUEL_COLUMNS)
 
 
 def pack_gear_cdr(split: TorqueSplit) -> bytes:
     """:func:`pack_gear` serialized."""
-    return pack_sample_cdr([seconds_from_ns(split.stamp_ns), split.gear], GEAR_COLUMNS)
+    return pack_sample_cdr(_gear_values(split), GEAR_COLUMNS)
 
 
 def pack_torque_split_cdr(split: TorqueSplit) -> bytes:
@@ -414,6 +412,13 @@ _SUPPLY_HEALTH_GOOD = 1
 _SUPPLY_TECHNOLOGY_LION = 2
 
 
+def _supply_status(current: float) -> int:
+    """BatteryState's power supply status from the sign of the current (negative: discharging)."""
+    if current < 0.0:
+        return _SUPPLY_STATUS_DISCHARGING
+    return _SUPPLY_STATUS_CHARGING if current > 0.0 else _SUPPLY_STATUS_NOT_CHARGING
+
+
 def _float32(x: float) -> bytes:
     """``x`` as a little-endian float32 rounded to nearest, as the message's conversion does:
     a value beyond the float32 range becomes an infinity of its sign."""
@@ -427,18 +432,12 @@ def pack_battery_cdr(
     stamp: int, soc: float, voltage: float, current: float, capacity_ah: float
 ) -> bytes:
     """:func:`pack_battery` serialized."""
-    status = (
-        _SUPPLY_STATUS_DISCHARGING
-        if current < 0.0
-        else _SUPPLY_STATUS_CHARGING
-        if current > 0.0
-        else _SUPPLY_STATUS_NOT_CHARGING
-    )
     w = _CdrWriter()
     w.header(stamp, BATTERY_FRAME)
     w.align(4)
     floats = (voltage, math.nan, current, soc * capacity_ah, capacity_ah, capacity_ah, soc)
     w.buf += b"".join(_float32(float(x)) for x in floats)
+    status = _supply_status(current)
     w._put("4B", 1, status, _SUPPLY_HEALTH_GOOD, _SUPPLY_TECHNOLOGY_LION, 1)  # ..., present
     w.uint32(0)  # cell_voltage: empty
     w.uint32(0)  # cell_temperature: empty
@@ -449,13 +448,7 @@ def pack_battery_cdr(
 
 def pack_battery_sample_cdr(sample: PlantSample) -> bytes:
     """:func:`pack_battery_sample` serialized."""
-    return pack_battery_cdr(
-        sample.stamp_ns,
-        sample.soc,
-        sample.battery_voltage,
-        -sample.battery_current,
-        sample.capacity_ah,
-    )
+    return pack_battery_cdr(*_battery_fields(sample))
 
 
 # --------------------------------------------------------------------------------------------
@@ -584,8 +577,11 @@ def _sample_values(msg: Any, columns: Sequence[str] | None) -> list[float]:
 def pack_demand(sample: DemandSample) -> Any:
     """The /hev/demand message of one sample: ``[time_s (stamp), speed, accel, slope,
     quality]`` (quality: the ``core.onboard.Quality`` bits as a number, 0 = as measured)."""
-    values = [sample.time_s, sample.speed, sample.accel, sample.slope, float(sample.quality)]
-    return pack_sample(values, DEMAND_COLUMNS)
+    return pack_sample(_demand_values(sample), DEMAND_COLUMNS)
+
+
+def _demand_values(sample: DemandSample) -> list[float]:
+    return [sample.time_s, sample.speed, sample.accel, sample.slope, float(sample.quality)]
 
 
 def unpack_demand_sample(msg: Any) -> tuple[int, float, float, float, float, int]:
@@ -608,8 +604,11 @@ def unpack_demand(msg: Any) -> tuple[int, float, float, float, float]:
 
 def pack_fuel(sample: PlantSample) -> Any:
     """The /hev/fuel message of a plant sample: ``[time_s, fuel_rate, fuel_cumulative, soc]``."""
-    values = [sample.time_s, sample.fuel_rate, sample.fuel_mass, sample.soc]
-    return pack_sample(values, FUEL_COLUMNS)
+    return pack_sample(_fuel_values(sample), FUEL_COLUMNS)
+
+
+def _fuel_values(sample: PlantSample) -> list[float]:
+    return [sample.time_s, sample.fuel_rate, sample.fuel_mass, sample.soc]
 
 
 def unpack_fuel(msg: Any) -> tuple[int, float, float]:
@@ -711,7 +710,11 @@ def unpack_joint_split(msg: Any) -> tuple[int, float, float, float, float]:
 
 def pack_gear(split: TorqueSplit) -> Any:
     """The /hev/gear message of a split: ``[time_s, gear]`` (time_s = the split's stamp)."""
-    return pack_sample([seconds_from_ns(split.stamp_ns), split.gear], GEAR_COLUMNS)
+    return pack_sample(_gear_values(split), GEAR_COLUMNS)
+
+
+def _gear_values(split: TorqueSplit) -> list[float]:
+    return [seconds_from_ns(split.stamp_ns), split.gear]
 
 
 def unpack_gear(msg: Any) -> tuple[int, float, float]:
@@ -771,13 +774,7 @@ def pack_battery(stamp: int, soc: float, voltage: float, current: float, capacit
     msg.capacity = capacity_ah
     msg.design_capacity = capacity_ah
     msg.percentage = soc
-    msg.power_supply_status = (
-        msg.POWER_SUPPLY_STATUS_DISCHARGING
-        if current < 0.0
-        else msg.POWER_SUPPLY_STATUS_CHARGING
-        if current > 0.0
-        else msg.POWER_SUPPLY_STATUS_NOT_CHARGING
-    )
+    msg.power_supply_status = _supply_status(current)
     msg.power_supply_health = msg.POWER_SUPPLY_HEALTH_GOOD
     msg.power_supply_technology = msg.POWER_SUPPLY_TECHNOLOGY_LION
     msg.present = True
@@ -787,7 +784,12 @@ def pack_battery(stamp: int, soc: float, voltage: float, current: float, capacit
 def pack_battery_sample(sample: PlantSample) -> Any:
     """The /hev/battery message of a plant sample: SoC after it, terminal voltage, current
     −I (the plant's I is + when discharging, sensor_msgs' current negative), capacity."""
-    return pack_battery(
+    return pack_battery(*_battery_fields(sample))
+
+
+def _battery_fields(sample: PlantSample) -> tuple[int, float, float, float, float]:
+    """:func:`pack_battery`'s arguments for a plant sample (the current's sign flipped)."""
+    return (
         sample.stamp_ns,
         sample.soc,
         sample.battery_voltage,
