@@ -31,7 +31,6 @@ still waiting is ignored.
 
 from __future__ import annotations
 
-import gc
 from typing import Any
 
 from hev_ecms_ros import topics
@@ -98,13 +97,10 @@ class EcmsNode(HevNode):
         self.last_beta = self.onboard.ems.beta
         self.diag.refresh.append(self._diag_values)
         self.diag.start_timer(1.0)
-        # the kernels loaded now, not at the first sample; then the start-up's objects are left
-        # out of the garbage collector's passes (fewer and shorter pauses per sample)
-        try:
-            self.onboard.warm()
-        except ValueError as exc:  # the first sample meets it again and reports it
-            self.get_logger().warning(f"kernel warm-up failed: {exc}")
-        gc.freeze()
+
+    def warm_up(self) -> None:
+        """The kernels loaded now (run_node calls this at start-up), not at the first sample."""
+        self.onboard.warm()
 
     def on_demand(self, msg: Any) -> None:
         demand = self.unpack(msg, topics.DEMAND, unpack_demand_sample)

@@ -96,7 +96,7 @@ def run(node: str, argv: list[str] | None = None) -> int:
     if os.environ.get(TRACE_ENV):
         start = _process_start_epoch()
         if start is not None:
-            print(f"startup-trace: exec {start:.6f}", file=sys.stderr, flush=True)
+            trace("exec", at=start)
         trace("entry")
     try:
         from hev_ecms_ros.graph import BRIDGE, PROCESSING_NODES, RECORDER, REPLAY

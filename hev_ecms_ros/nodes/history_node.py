@@ -27,7 +27,6 @@ The GNSS subscriptions accept best-effort publishers (sensor-data QoS, what GNSS
 
 from __future__ import annotations
 
-import gc
 from typing import Any
 
 from hev_ecms_ros import topics
@@ -97,7 +96,6 @@ class HistoryNode(HevNode):
         )
         d.count("duplicates", 0)
         d.start_timer(1.0)
-        gc.freeze()  # the start-up's objects left out of the garbage collector's passes
 
     def on_fix(self, msg: Any) -> None:
         fix = self.unpack(msg, topics.GNSS_FIX, _unpack_fix)

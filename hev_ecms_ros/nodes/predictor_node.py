@@ -13,7 +13,6 @@ Validity, failed criteria, tries, seed and compute time also go to ``/diagnostic
 
 from __future__ import annotations
 
-import gc
 from typing import Any
 
 from hev_ecms_ros import topics
@@ -47,13 +46,12 @@ class PredictorNode(HevNode):
         self.subscription(topics.HISTORY, self.on_history)
         self.diag.set("horizon_s", horizon)
         self.diag.start_timer(1.0)
-        # what the first prediction loads, loaded now: the ecms node waits for the prediction of
-        # sample 0 (it took ~0.6 s there, the largest latency of the run)
-        try:
-            self.onboard.warm()
-        except ValueError as exc:  # the first window meets it again and reports it
-            self.get_logger().warning(f"predictor warm-up failed: {exc}")
-        gc.freeze()  # the start-up's objects left out of the garbage collector's passes
+
+    def warm_up(self) -> None:
+        """What the first prediction loads, loaded at start-up (run_node calls this): the ecms
+        node waits for the prediction of sample 0 (it took ~0.6 s there, the run's largest
+        latency)."""
+        self.onboard.warm()
 
     def on_history(self, msg: Any) -> None:
         window = self.unpack(msg, topics.HISTORY, lambda m: unpack_cycle(m, "history"))

@@ -37,7 +37,6 @@ Run: ``recorder_node --output run1`` (or ``--ros-args -p output:=run1``).
 
 from __future__ import annotations
 
-import gc
 import sys
 import time
 from pathlib import Path
@@ -148,7 +147,6 @@ class RecorderNode(HevNode):
             f"recording {len(self.selected)} topics to {out} "
             f"(flushed every {float(p['flush_period_s'])} s)"
         )
-        gc.freeze()  # the start-up's objects left out of the garbage collector's passes
 
     def _subscribe(self, topic: topics.Topic, qos: QoSProfile) -> Any:
         sub = create_subscription(self, topic, self._callback(topic), raw=True, qos=qos)

@@ -46,7 +46,6 @@ ROS parameter (``--ros-args -p bag:=...``), defaults in config/nodes.yaml ``repl
 
 from __future__ import annotations
 
-import gc
 import sys
 import time
 from typing import Any
@@ -197,7 +196,6 @@ class ReplayNode(HevNode):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
-        gc.freeze()  # the start-up's objects (the bag's samples) out of the collector's passes
 
     # --- the other nodes' reports ----------------------------------------------------------
     def on_diagnostics(self, msg: Any) -> None:

@@ -41,6 +41,7 @@ once (unless it did since), so its counters after the last sample of a run reach
 from __future__ import annotations
 
 import faulthandler
+import gc
 import os
 import signal
 import sys
@@ -209,6 +210,10 @@ class HevNode(Node):
                     kind = "subscriptions" if side == "pub" else "publishers"
                     out.append(f"{name} {have}/{n} {kind}")
         return out
+
+    def warm_up(self) -> None:
+        """Load at start-up what the first input would load otherwise (compiled kernels, a
+        first prediction); :func:`run_node` calls it once the node is built. Nothing here."""
 
     def _check_ready(self) -> None:
         if self.ready:
@@ -390,6 +395,19 @@ def _write_profile(prof: Any, name: str) -> None:
         print(f"[WARN] [{name}]: profile not written to {out}: {exc}", file=sys.stderr, flush=True)
 
 
+def _finish_start_up(node: Any) -> None:
+    """What a built node does before it spins: its ``warm_up`` (a failure is logged; the first
+    input meets it again and reports it), then the start-up's objects are left out of the
+    garbage collector's passes (``gc.freeze``: fewer and shorter pauses per sample)."""
+    warm_up = getattr(node, "warm_up", None)
+    if warm_up is not None:
+        try:
+            warm_up()
+        except ValueError as exc:
+            node.get_logger().warning(f"warm-up failed: {exc}")
+    gc.freeze()
+
+
 def make_executor(kind: str | None = None) -> Any:
     """The executor :func:`run_node` spins: ``rclpy.experimental.EventsExecutor`` (callbacks
     dispatched from middleware events in C++, no wait-set rebuild per spin; measured here at
@@ -477,6 +495,7 @@ def run_node(
     try:
         try:
             node = factory(args)
+            _finish_start_up(node)
             trace("node_built")
             node_name = str(getattr(node, "get_name", lambda: "node")())
             executor = make_executor()
