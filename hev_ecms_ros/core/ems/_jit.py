@@ -157,14 +157,28 @@ def _map_value(ts, z, i, fw, t):  # type: ignore[no-untyped-def]
     return a + (b - a) * fw
 
 
+@njit(cache=True, inline="always")
+def consts_arrays(P):  # type: ignore[no-untyped-def]
+    """The tables _sample_consts reads, out of the packed tuple: taken once before a loop over
+    samples (an array taken out of ``P`` per sample costs a reference count)."""
+    return (P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[10], P[11], P[12])
+
+
 @njit(cache=True)  # one compiled copy for its callers (compile time)
 def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
     """What evaluate computes from the shaft demand alone (one sample), as a tuple."""
-    sc = P[0]
+    return _sample_consts(w, ts, P[0], consts_arrays(P))
+
+
+@njit(cache=True)  # one compiled copy for its callers (compile time)
+def _sample_consts(w, ts, sc, C):  # type: ignore[no-untyped-def]
+    """sample_consts with the scalars ``sc`` and the tables ``C`` = consts_arrays(P) taken out
+    of the packed tuple by the caller, once before its loop over samples."""
+    fl_w, fl_t, e_fs, e_c1, e_c2, e_c3, e_mw, m_fs, mu, m_mw = C
     moving = w > 0.0
     w_run = max(w, sc[S_ENG_MIN_SPEED])
     # engine.max_torque(w_run)
-    curve = interp(w_run, P[1], P[2])
+    curve = interp(w_run, fl_w, fl_t)
     power_limit = sc[S_ENG_MAX_POWER] / max(w_run, 1e-9)
     inside = (w_run >= sc[S_ENG_MIN_SPEED] - 1e-9) and (w_run <= sc[S_ENG_MAX_SPEED] + 1e-9)
     te_max = min(curve, power_limit) if inside else 0.0
@@ -177,27 +191,26 @@ def sample_consts(w, ts, P):  # type: ignore[no-untyped-def]
     p_wheel = eta_gb * ts * w if ts > 0.0 else ts * w / eta_gb
     # engine fuel model at w_run: fit coefficients or the map column
     if sc[S_FUEL_MAP] > 0.5:
-        ei, efw = _map_speed(P[7], w_run)
+        ei, efw = _map_speed(e_mw, w_run)
         c1 = c2 = c3 = 0.0
     else:
         ei, efw = 0, 0.0
-        je = bracket(w_run, P[3])  # one search for the three coefficients on one grid
-        c1 = interp_at(w_run, P[3], P[4], je)
-        c2 = interp_at(w_run, P[3], P[5], je)
-        c3 = interp_at(w_run, P[3], P[6], je)
+        je = bracket(w_run, e_fs)  # one search for the three coefficients on one grid
+        c1 = interp_at(w_run, e_fs, e_c1, je)
+        c2 = interp_at(w_run, e_fs, e_c2, je)
+        c3 = interp_at(w_run, e_fs, e_c3, je)
     # motor loss model at w: fit coefficients (u6, u5+, u4+, u5-, u4-) or the map column
-    mu = P[11]
     if sc[S_LOSS_MAP] > 0.5:
-        mi, mfw = _map_speed(P[12], w)
+        mi, mfw = _map_speed(m_mw, w)
         u6 = u5p = u4p = u5m = u4m = 0.0
     else:
         mi, mfw = 0, 0.0
-        jm = bracket(w, P[10])
-        u6 = interp_row(w, P[10], mu, 0, jm)
-        u5p = interp_row(w, P[10], mu, 1, jm)
-        u4p = interp_row(w, P[10], mu, 2, jm)
-        u5m = interp_row(w, P[10], mu, 3, jm)
-        u4m = interp_row(w, P[10], mu, 4, jm)
+        jm = bracket(w, m_fs)
+        u6 = interp_row(w, m_fs, mu, 0, jm)
+        u5p = interp_row(w, m_fs, mu, 1, jm)
+        u4p = interp_row(w, m_fs, mu, 2, jm)
+        u5m = interp_row(w, m_fs, mu, 3, jm)
+        u4m = interp_row(w, m_fs, mu, 4, jm)
     return (
         moving,
         w_run,
@@ -377,18 +390,24 @@ def _write_fields(out, q, w, tm, te, on, we, pf, p_b, p_em, brake, slip, voc, i,
 
 
 @njit(cache=True, inline="always")
-def _grid(w, ts, frac, sc, mt, q):  # type: ignore[no-untyped-def]
-    """Row q of candidates.build_candidates into ``mt`` (n, frac.size + 2): 0, the shaft torque,
-    then ``frac`` (linspace(0, 1, n_grid)) between the motor limits, exact end points."""
+def _grid_row(w, ts, frac, sc, xm):  # type: ignore[no-untyped-def]
+    """_grid into the 1-D row ``xm`` (frac.size + 2,)."""
     ng = frac.size
     lim = min(sc[S_MOT_MAX_TORQUE], sc[S_MOT_MAX_POWER] / max(abs(w), 1e-12)) if w > 0.0 else 0.0
     t_min, t_max = -lim, lim
-    mt[q, 0] = 0.0
-    mt[q, 1] = ts
+    xm[0] = 0.0
+    xm[1] = ts
     for g in range(ng):
-        mt[q, 2 + g] = t_min + (t_max - t_min) * frac[g]
-    mt[q, 2] = t_min
-    mt[q, ng + 1] = t_max
+        xm[2 + g] = t_min + (t_max - t_min) * frac[g]
+    xm[2] = t_min
+    xm[ng + 1] = t_max
+
+
+@njit(cache=True, inline="always")
+def _grid(w, ts, frac, sc, mt, q):  # type: ignore[no-untyped-def]
+    """Row q of candidates.build_candidates into ``mt`` (n, frac.size + 2): 0, the shaft torque,
+    then ``frac`` (linspace(0, 1, n_grid)) between the motor limits, exact end points."""
+    _grid_row(w, ts, frac, sc, mt[q])
 
 
 @njit(cache=True, inline="always")
@@ -475,21 +494,69 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     return out, viol
 
 
+@njit(cache=True)  # out of line: its loops are vectorised (SIMD) on their own
+def _eval_fit(w, ts, k, sc, xm, pf, pb, svr):  # type: ignore[no-untyped-def]
+    """static_bits, fuel power and P_b of the candidates ``xm`` of a moving sample (``k`` its
+    sample_consts) with the fitted engine and motor models (eq. 18, eq. 15) into ``svr``,
+    ``pf``, ``pb``: _candidate's formulas in its order, written without branches so that the
+    compiler evaluates several candidates per instruction (the same IEEE operations, so the
+    same numbers as one by one)."""
+    c = xm.size
+    w_run, te_max, t_lim, over_speed, demand_bad = k[1], k[2], k[3], k[4], k[5]
+    c1, c2, c3 = k[9], k[10], k[11]
+    u6, u5p, u4p, u5m, u4m = k[14], k[15], k[16], k[17], k[18]
+    eta_mb = sc[S_ETA_MB]
+    t_lim_tol, te_max_tol = t_lim + TORQUE_TOL, te_max + TORQUE_TOL
+    ts_tol = max(ts, 0.0) + TORQUE_TOL
+    base = V_DEMAND if demand_bad else 0
+    speed_bit = V_ENGINE_SPEED if over_speed else 0
+    for j in range(c):
+        tm = xm[j]
+        te_req = ts - tm
+        on = te_req > ENGINE_ON_TORQUE
+        te = te_req if on else 0.0
+        v = base
+        v += V_MOTOR_TORQUE if abs(tm) > t_lim_tol else 0
+        v += V_ENGINE_TORQUE if (on and te > te_max_tol) else 0
+        v += V_ENGINE_NEGATIVE if tm > ts_tol else 0
+        v += speed_bit if on else 0
+        svr[j] = v
+    wet = w > 0.0
+    for j in range(c):
+        tm = xm[j]
+        te_req = ts - tm
+        on = te_req > ENGINE_ON_TORQUE
+        te = te_req if on else 0.0
+        pe = te * w_run
+        f = max(0.0, c1 + pe * (c2 + c3 * pe))
+        loss_p = u6 + tm * (u5p + u4p * tm)
+        loss_m = u6 + tm * (u5m + u4m * tm)
+        loss = loss_p if tm >= 0.0 else loss_m
+        p_em = tm * w + loss
+        p_em = p_em if wet else 0.0
+        pf[j] = f if on else 0.0
+        pb[j] = p_em / eta_mb if p_em >= 0.0 else p_em * eta_mb
+
+
 @njit(cache=True)  # one compiled copy for its callers (compile time)
 def _static_fill(w, ts, mt, P, pf, pb, sv, kt, start, pfc, pbc, col, bounds):  # type: ignore[no-untyped-def]
     """Rows of the static table and, row by row while they are at hand, their compact
     candidates (``_compact_row``). Returns the number of compact candidates."""
-    sc = P[0]
+    sc, C = P[0], consts_arrays(P)
     e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    fit = sc[S_FUEL_MAP] < 0.5 and sc[S_LOSS_MAP] < 0.5
     n, c = mt.shape
     m = 0
     for q in range(n):
         wq, tq = w[q], ts[q]
-        k = sample_consts(wq, tq, P)
+        k = _sample_consts(wq, tq, sc, C)
         _store_consts(kt, q, k)
-        for j in range(c):
-            r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
-            pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
+        if k[0] and fit:  # moving, fitted models: the vectorised evaluation
+            _eval_fit(wq, tq, k, sc, mt[q], pf[q], pb[q], sv[q])
+        else:
+            for j in range(c):
+                r = _candidate(wq, tq, mt[q, j], k, sc, e_mt, e_mz, m_mt, m_mz)
+                pf[q, j], pb[q, j], sv[q, j] = r[4], r[5], r[6]
         start[q] = m
         m = _compact_row(pf, pb, sv, q, pfc, pbc, col, m, bounds)
     start[n] = m
@@ -928,74 +995,16 @@ def _best_effort_step(w, ts, k, s, beta, dt, cost, bflags, P, x, sv, n_eval, c):
     return best, soc_n, i_b, r_b, v1
 
 
-@njit(cache=True)  # one compiled copy for its callers (compile time)
-def _sample_step(w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q):  # type: ignore[no-untyped-def]
-    """The whole ECMS step of one sample from its shaft demand: the candidates of
-    build_candidates (scratch row x[0]), each evaluated once (fuel power, P_b, motor electric
-    power, brake, clutch slip power into x[1] ... x[5], violation bits into sv[0]), the choice,
-    and the chosen split's evaluate_flat fields into column q of ``out`` from that one
-    evaluation. Returns (motor torque, next SoC, feasible, column, violation bits)."""
-    sc = P[0]
-    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
-    _grid(w, ts, frac, sc, x, 0)
-    c = frac.size + 2
-    k = sample_consts(w, ts, P)
-    moving = k[0]
-    # at standstill the motor torque applied is 0 whatever the candidate: every candidate's
-    # evaluation is the first one's (copied), and only the first can win a feasible choice (the
-    # others tie with it and come later); the copies serve the best effort's ranking
-    n_eval = c if moving else 1
-    # a candidate with a SoC-independent violation is not evaluated further (its torques
-    # tell): a feasible choice never takes it; the best effort, which ranks them all, has them
-    # evaluated in full first
-    for j in range(n_eval):
-        tm, te, on, _we = split_torques(ts, x[0, j], k)
-        sv[0, j] = static_bits(ts, tm, te, on, k)
-        if sv[0, j] == 0:
-            r = _candidate(w, ts, x[0, j], k, sc, e_mt, e_mz, m_mt, m_mz)
-            x[1, j], x[2, j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[7], r[8], r[9]
-    b = _battery_consts(s, sc, P[15], P[16], P[17], P[18])
-    voc = b[0]
-    v1 = 0
-    # x[6] is the bound scratch of _choose
-    best, soc_n, i_b, r_b, _lo, _hi = _choose_inline(
-        x[1],
-        x[2],
-        sv[0],
-        _YES,
-        _ZERO,
-        n_eval,
-        s,
-        beta,
-        dt,
-        cost,
-        b,
-        sc,
-        x[6],
-        _NO,
-        x,
-        NO_BOUNDS,
-        _NONE,
-    )
-    ok = best >= 0
-    if not ok:  # no feasible candidate: the best effort over them all (rare)
-        best, soc_n, i_b, r_b, v1 = _best_effort_step(
-            w, ts, k, s, beta, dt, cost, bflags, P, x, sv, n_eval, c
-        )
-    tm_j = x[0, best]
-    tm, te, on, we = split_torques(ts, tm_j, k)  # the chosen split's torques (no maps)
-    _write_fields(
-        out, q, w, tm, te, on, we, x[1, best], x[2, best], x[3, best], x[4, best], x[5, best],
-        voc, i_b, r_b, soc_n, sc[S_LHV],
-    )  # fmt: skip
-    return tm_j, soc_n, ok, best, sv[0, best] + v1
-
-
 @njit(cache=True)
 def run_fused(w, ts, frac, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """The fixed-β run from the shaft demand alone, sample by sample (_sample_step: no table,
-    each candidate evaluated once). Returns (motor torque (n,), SoC (n + 1,), feasible (n,),
-    the chosen splits' evaluate_flat fields (N_FIELDS, n), violation bits (n,))."""
+    """The fixed-β run from the shaft demand alone, sample by sample, no table: per sample the
+    candidates of build_candidates (scratch row x[0]), each evaluated once (fuel power, P_b,
+    motor electric power, brake, clutch slip power into x[1] ... x[5], violation bits into
+    sv[0]; with the fitted models only fuel power, P_b and the bits, vectorised, the chosen
+    split's other fields after the choice), the choice, and the chosen split's evaluate_flat
+    fields into column q of ``out``. The tables are taken out of ``P`` once, before the loop.
+    Returns (motor torque (n,), SoC (n + 1,), feasible (n,), column (n,), the chosen splits'
+    fields (N_FIELDS, n), violation bits (n,))."""
     n = w.size
     c = frac.size + 2
     x = np.empty((7, c))
@@ -1003,30 +1012,70 @@ def run_fused(w, ts, frac, soc0, beta, dt, cost, bflags, P):  # type: ignore[no-
     out = np.empty((N_FIELDS, n))
     viol = np.empty(n, dtype=np.int64)
     mto = np.empty(n)
-    ok = np.empty(n, dtype=np.bool_)
+    ok_all = np.empty(n, dtype=np.bool_)
+    cols = np.empty(n, dtype=np.int64)
     soc = np.empty(n + 1)
     soc[0] = soc0
+    sc, C = P[0], consts_arrays(P)
+    e_mt, e_mz, m_mt, m_mz = P[8], P[9], P[13], P[14]
+    bp, voc_t, rdis_t, rchg_t = P[15], P[16], P[17], P[18]
+    xm, pf, pb, lb, svr = x[0], x[1], x[2], x[6], sv[0]  # x[6]: the bound scratch of _choose
+    fit = sc[S_FUEL_MAP] < 0.5 and sc[S_LOSS_MAP] < 0.5
     for q in range(n):
-        mto[q], soc[q + 1], ok[q], _, viol[q] = _sample_step(
-            w[q], ts[q], frac, soc[q], beta[q], dt, cost, bflags, P, x, sv, out, q
-        )
-    return mto, soc, ok, out, viol
+        wq, tq, s, be = w[q], ts[q], soc[q], beta[q]
+        _grid_row(wq, tq, frac, sc, xm)
+        k = _sample_consts(wq, tq, sc, C)
+        moving = k[0]
+        # at standstill the motor torque applied is 0 whatever the candidate: every
+        # candidate's evaluation is the first one's, and only the first can win a feasible
+        # choice (the others tie with it and come later); the best effort has them copied
+        n_eval = c if moving else 1
+        if moving and fit:
+            _eval_fit(wq, tq, k, sc, xm, pf, pb, svr)
+        else:
+            # a candidate with a SoC-independent violation is not evaluated further (its
+            # torques tell): a feasible choice never takes it; the best effort, which ranks
+            # them all, has them evaluated in full first
+            for j in range(n_eval):
+                tm, te, on, _we = split_torques(tq, xm[j], k)
+                svr[j] = static_bits(tq, tm, te, on, k)
+                if svr[j] == 0:
+                    r = _candidate(wq, tq, xm[j], k, sc, e_mt, e_mz, m_mt, m_mz)
+                    pf[j], pb[j], x[3, j], x[4, j], x[5, j] = r[4], r[5], r[7], r[8], r[9]
+        b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
+        v1 = 0
+        best, soc_n, i_b, r_b, _lo, _hi = _choose_inline(
+            pf, pb, svr, _YES, _ZERO, n_eval, s, be, dt, cost, b, sc, lb, _NO, x, NO_BOUNDS,
+            _NONE,
+        )  # fmt: skip
+        ok = best >= 0
+        if not ok:  # no feasible candidate: the best effort over them all (rare)
+            best, soc_n, i_b, r_b, v1 = _best_effort_step(
+                wq, tq, k, s, be, dt, cost, bflags, P, x, sv, n_eval, c
+            )
+        tm_j = xm[best]
+        tm, te, on, we = split_torques(tq, tm_j, k)  # the chosen split's torques (no maps)
+        if ok and moving and fit:  # the chosen split's fields _eval_fit left out
+            r = finish(wq, tq, tm, te, on, we, pf[best], loss_fit(tm, k), k, sc)
+            x[3, best], x[4, best], x[5, best] = r[3], r[4], r[5]
+        _write_fields(
+            out, q, wq, tm, te, on, we, pf[best], pb[best], x[3, best], x[4, best], x[5, best],
+            b[0], i_b, r_b, soc_n, sc[S_LHV],
+        )  # fmt: skip
+        mto[q], soc[q + 1], ok_all[q], cols[q], viol[q] = tm_j, soc_n, ok, best, svr[best] + v1
+    return mto, soc, ok_all, cols, out, viol
 
 
 @njit(cache=True)
 def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-untyped-def]
-    """The whole ECMS step of one sample (the node's), _sample_step once. Returns (motor
-    torque, next SoC, feasible, column, the chosen split's evaluate_flat fields (N_FIELDS,),
-    violation bits)."""
-    c = frac.size + 2
-    x = np.empty((7, c))
-    sv = np.empty((1, c), dtype=np.int64)
-    out = np.empty((N_FIELDS, 1))
-    q = np.int64(0)  # the type run_fused passes: the same compiled _sample_step
-    mt_j, soc_n, ok, j, viol = _sample_step(
-        w, ts, frac, s, beta, dt, cost, bflags, P, x, sv, out, q
-    )
-    return mt_j, soc_n, ok, j, out[:, 0].copy(), viol
+    """The whole ECMS step of one sample (the node's): run_fused over that one sample.
+    Returns (motor torque, next SoC, feasible, column, the chosen split's evaluate_flat fields
+    (N_FIELDS,), violation bits)."""
+    one = np.empty(1)
+    wa, ta, ba = one.copy(), one.copy(), one.copy()
+    wa[0], ta[0], ba[0] = w, ts, beta
+    mt, soc, ok, col, out, viol = run_fused(wa, ta, frac, s, ba, dt, cost, bflags, P)
+    return mt[0], soc[1], ok[0], col[0], out[:, 0].copy(), viol[0]
 
 
 @njit(cache=True, inline="always")

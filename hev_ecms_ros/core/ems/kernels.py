@@ -542,8 +542,9 @@ def run_fused(
     """The fixed-β run from the shaft demand (``grid_inputs``) in one compiled pass, each
     candidate evaluated once: (motor torque (n,), SoC (n + 1,), the chosen splits'
     StepResult)."""
-    b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), w.shape))
-    mt, soc, _, out, viol = _jit().run_fused(
+    # a writable copy: the array type split_one passes (one compiled run_fused for both)
+    b = np.array(np.broadcast_to(np.asarray(beta, dtype=np.float64), w.shape))
+    mt, soc, _, _, out, viol = _jit().run_fused(
         w, ts, _frac(n_grid), float(soc0), b, float(dt), COSTS_CODE[cost], int(battery_flags), pk
     )
     return mt, soc, _result(out, viol)
