@@ -90,6 +90,14 @@ def _assert_same_run(fast: Any, ref: Any) -> None:
     fuel_r = float(np.sum(ref.result.fuel_rate))
     assert fuel_f == pytest.approx(fuel_r, rel=1e-9, abs=1e-12)
     np.testing.assert_array_equal(fast.shortfall, ref.shortfall)
+    for f in ref.result.__dataclass_fields__:  # every field of the chosen splits' evaluation
+        np.testing.assert_allclose(
+            np.asarray(getattr(fast.result, f), dtype=np.float64),
+            np.asarray(getattr(ref.result, f), dtype=np.float64),
+            rtol=1e-12,
+            atol=1e-9,
+            err_msg=f,
+        )
 
 
 @pytest.mark.parametrize(
