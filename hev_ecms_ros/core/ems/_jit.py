@@ -93,11 +93,10 @@ def interp_at(x, xp, fp, j):  # type: ignore[no-untyped-def]
         return fp[j]
     slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
     r = slope * (x - xp[j]) + fp[j]
-    if math.isnan(r):
-        r = slope * (x - xp[j + 1]) + fp[j + 1]
-        if math.isnan(r) and fp[j] == fp[j + 1]:
-            r = fp[j]
-    return r
+    # numpy's fallbacks for a nan r, as selects: a branch here costs more than the rest
+    r2 = slope * (x - xp[j + 1]) + fp[j + 1]
+    r3 = fp[j] if (math.isnan(r2) and fp[j] == fp[j + 1]) else r2
+    return r3 if math.isnan(r) else r
 
 
 @njit(cache=True, inline="always")
@@ -112,11 +111,9 @@ def interp_row(x, xp, fp, row, j):  # type: ignore[no-untyped-def]
         return fp[row, j]
     slope = (fp[row, j + 1] - fp[row, j]) / (xp[j + 1] - xp[j])
     r = slope * (x - xp[j]) + fp[row, j]
-    if math.isnan(r):
-        r = slope * (x - xp[j + 1]) + fp[row, j + 1]
-        if math.isnan(r) and fp[row, j] == fp[row, j + 1]:
-            r = fp[row, j]
-    return r
+    r2 = slope * (x - xp[j + 1]) + fp[row, j + 1]  # interp_at's nan fallbacks
+    r3 = fp[row, j] if (math.isnan(r2) and fp[row, j] == fp[row, j + 1]) else r2
+    return r3 if math.isnan(r) else r
 
 
 @njit(cache=True, inline="always")

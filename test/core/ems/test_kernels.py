@@ -475,3 +475,34 @@ def test_dp_columns_are_the_numpy_columns() -> None:
             ok = np.arange(mt.shape[1])
         _, first = np.unique(mt[k, ok], return_index=True)
         np.testing.assert_array_equal(idx[ptr[k] : ptr[k + 1]], ok[np.sort(first)])
+
+
+_SPECIAL = st.sampled_from([np.inf, -np.inf, np.nan, 0.0, -0.0, 1e308, -1e308])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    steps=st.lists(st.floats(1e-6, 1e3), min_size=1, max_size=8),
+    x0=st.floats(-1e3, 1e3),
+    fp=st.lists(st.floats(-1e6, 1e6) | _SPECIAL, min_size=9, max_size=9),
+    at=st.floats(-0.2, 1.2) | st.integers(-1, 8),
+)
+def test_compiled_interp_is_numpy_interp_bit_for_bit(
+    steps: list[float], x0: float, fp: list[float], at: float | int
+) -> None:
+    """The kernels' table lookup (_jit.interp) against numpy.interp, also where numpy's
+    fallbacks for a nan intermediate decide (infinite or huge table values) and at the grid
+    points and ends exactly."""
+    jit = kernels._jit()
+    xp = x0 + np.concatenate([[0.0], np.cumsum(steps)])
+    if np.any(np.diff(xp) <= 0.0):
+        return  # rounding merged two grid points: not a valid grid
+    f = np.array(fp[: xp.size])
+    x = (
+        float(xp[at])
+        if isinstance(at, int) and at < xp.size
+        else float(xp[0] + (xp[-1] - xp[0]) * float(at))
+    )
+    ref = np.interp(x, xp, f)
+    got = jit.interp(x, xp, f)
+    assert (np.isnan(ref) and np.isnan(got)) or (got == ref and np.signbit(got) == np.signbit(ref))
