@@ -55,22 +55,57 @@ class HistoryBuffer:
 
     def append(self, time: float, speed: float, accel: float, slope: float) -> None:
         """Add one observed sample; rejects non-finite values and non-increasing time."""
-        vals = {"time": time, "speed": speed, "accel": accel, "slope": slope}
-        for name, v in vals.items():
-            if not math.isfinite(float(v)):
-                raise ValueError(f"history sample: {name} must be finite, got {v}")
-        if speed < 0:
+        t, v, a, s = float(time), float(speed), float(accel), float(slope)
+        if not (math.isfinite(t) and math.isfinite(v) and math.isfinite(a) and math.isfinite(s)):
+            for name, x in (("time", time), ("speed", speed), ("accel", accel), ("slope", slope)):
+                if not math.isfinite(float(x)):
+                    raise ValueError(f"history sample: {name} must be finite, got {x}")
+        if v < 0:
             raise ValueError(f"history sample: speed must be >= 0, got {speed} m/s")
-        if abs(slope) >= math.pi / 2:
+        if abs(s) >= math.pi / 2:
             raise ValueError(f"history sample: |slope| must be < pi/2 rad, got {slope}")
-        if self._time and not time > self._time[-1]:
+        times = self._time
+        if times and not t > times[-1]:
             raise ValueError(
-                f"history sample: time {time} s does not increase (last {self._time[-1]} s)"
+                f"history sample: time {time} s does not increase (last {times[-1]} s)"
             )
-        self._time.append(float(time))
-        self._speed.append(float(speed))
-        self._accel.append(float(accel))
-        self._slope.append(float(slope))
+        times.append(t)
+        self._speed.append(v)
+        self._accel.append(a)
+        self._slope.append(s)
+        if len(times) > self.capacity:
+            drop = len(times) - self.capacity
+            del times[:drop], self._speed[:drop], self._accel[:drop], self._slope[:drop]
+            self._dropped += drop
+
+    def extend(
+        self, time: FloatArray, speed: FloatArray, accel: FloatArray, slope: FloatArray
+    ) -> None:
+        """:meth:`append` of each sample in order (arrays of equal length), checked at once;
+        with a bad sample the samples before it are appended and the same error is raised."""
+        t, v, a, s = (np.asarray(x, dtype=np.float64) for x in (time, speed, accel, slope))
+        if not t.shape == v.shape == a.shape == s.shape or t.ndim != 1:
+            raise ValueError(
+                "history samples: time, speed, accel and slope must be 1-D of one length"
+            )
+        if t.size == 0:
+            return
+        last = self._time[-1] if self._time else -math.inf
+        ok = (
+            np.all(np.isfinite(t) & np.isfinite(v) & np.isfinite(a) & np.isfinite(s))
+            and np.all(v >= 0)
+            and np.all(np.abs(s) < math.pi / 2)
+            and t[0] > last
+            and np.all(np.diff(t) > 0)
+        )
+        if not ok:  # the sample-by-sample path finds the first bad sample and says why
+            for k in range(t.size):
+                self.append(float(t[k]), float(v[k]), float(a[k]), float(s[k]))
+            return
+        self._time.extend(t.tolist())
+        self._speed.extend(v.tolist())
+        self._accel.extend(a.tolist())
+        self._slope.extend(s.tolist())
         if len(self._time) > self.capacity:
             drop = len(self._time) - self.capacity
             del self._time[:drop], self._speed[:drop], self._accel[:drop], self._slope[:drop]

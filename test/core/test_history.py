@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.history import HistoryBuffer
@@ -51,3 +53,45 @@ def test_bad_samples_are_rejected_with_a_named_reason():
         h.window(5.0)
     with pytest.raises(ValueError, match="dt"):
         HistoryBuffer(1.0, prior=DriveCycle("p", np.arange(5) * 0.5, np.zeros(5)))
+
+
+def _state(h: HistoryBuffer) -> tuple[list[float], ...]:
+    return (h._time, h._speed, h._accel, h._slope)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 30),
+    capacity=st.integers(1, 25),
+    bad_at=st.none() | st.integers(0, 29),
+    bad=st.sampled_from(["speed", "accel", "slope", "time"]),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_extend_is_append_of_each_sample(
+    n: int, capacity: int, bad_at: int | None, bad: str, seed: int
+) -> None:
+    """Samples given at once keep what one append per sample keeps, and a bad sample among
+    them raises the same error after the samples before it."""
+    rng = np.random.default_rng(seed)
+    t = 3.0 + np.arange(n, dtype=float)
+    v, a, s = rng.uniform(0, 30, n), rng.normal(0, 1, n), rng.uniform(-0.1, 0.1, n)
+    if bad_at is not None and bad_at < n:
+        {"speed": v, "accel": a, "slope": s, "time": t}[bad].__setitem__(
+            bad_at, {"speed": -1.0, "accel": np.nan, "slope": 2.0, "time": 0.0}[bad]
+        )
+    one, many = HistoryBuffer(1.0, float(capacity)), HistoryBuffer(1.0, float(capacity))
+    for h in (one, many):
+        h.append(2.0, 1.0, 0.0, 0.0)
+    err_one = err_many = None
+    try:
+        for k in range(n):
+            one.append(float(t[k]), float(v[k]), float(a[k]), float(s[k]))
+    except ValueError as exc:
+        err_one = str(exc)
+    try:
+        many.extend(t, v, a, s)
+    except ValueError as exc:
+        err_many = str(exc)
+    assert err_many == err_one
+    assert _state(many) == _state(one)
+    assert len(many) == len(one) and many._dropped == one._dropped

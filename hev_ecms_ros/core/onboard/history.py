@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.history import HistoryBuffer
@@ -33,6 +35,7 @@ from hev_ecms_ros.core.onboard.quality import (
     speed_problem,
 )
 from hev_ecms_ros.core.onboard.schedule import NS, UpdateSchedule
+from hev_ecms_ros.core.types import FloatArray
 
 
 class OnboardHistory:
@@ -66,6 +69,11 @@ class OnboardHistory:
     def append(self, k: int, speed: float, accel: float, slope: float) -> None:
         """Sample k (drive time k·dt) has been observed."""
         self.buffer.append(k * self.schedule.dt, speed, accel, slope)
+
+    def extend(self, k0: int, speed: FloatArray, accel: FloatArray, slope: FloatArray) -> None:
+        """Samples k0, k0 + 1, ... have been observed (:meth:`append` of each, at once)."""
+        k = np.arange(k0, k0 + np.asarray(speed).size, dtype=np.float64)
+        self.buffer.extend(k * self.schedule.dt, speed, accel, slope)
 
 
 # --- the history node's step ------------------------------------------------------------------
