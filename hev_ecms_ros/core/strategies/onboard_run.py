@@ -145,8 +145,11 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
     if source is not None and schedule is not None:
         from hev_ecms_ros.core.predictor import CyclePredictor
 
+        # the default predictor checks candidates against the road load of the vehicle being
+        # run (its body), not the configured vehicle's read again from config/
+        body = getattr(getattr(pt, "params", None), "body", None)
         predictor = OnboardPredictor(
-            problem.predictor or CyclePredictor(), schedule.horizon_s, schedule.base_seed
+            problem.predictor or CyclePredictor(body=body), schedule.horizon_s, schedule.base_seed
         )
     mt, soc, beta = np.empty(n), np.empty(n + 1), np.empty(n)
     soc[0] = s0
@@ -202,8 +205,7 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
             )
         )
         if history is not None:
-            for k in range(k0, k1):
-                history.append(k, float(speed[k]), float(accel[k]), float(c.slope[k]))
+            history.extend(k0, speed[k0:k1], accel[k0:k1], c.slope[k0:k1])
     return StrategyRun(mt, soc, beta, log)
 
 
