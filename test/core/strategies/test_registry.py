@@ -74,3 +74,30 @@ def test_predictive_family_needs_its_schedule(name: str):
     problem = Problem(pt, c, pt.demand(c.speed, c.accel, c.slope), 0.7, _fake_params())
     with pytest.raises(ValueError, match="update schedule"):
         get_strategy(name).run(problem)
+
+
+def test_default_predictor_checks_against_the_road_load_of_the_vehicle_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without a predictor in the problem the onboard run's CyclePredictor gets the body of
+    the powertrain being run (its mass, drag...), not the configured vehicle's."""
+    from dataclasses import replace
+
+    from hev_ecms_ros.core import predictor as pred
+    from hev_ecms_ros.core.cycles import observed
+    from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+    from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+
+    vp = load_vehicle_params()
+    heavy = Powertrain(replace(vp, body=replace(vp.body, mass=1.5 * vp.body.mass)))
+    seen = []
+    init = pred.CyclePredictor.__init__
+
+    def spy(self: pred.CyclePredictor, *args: object, **kwargs: object) -> None:
+        init(self, *args, **kwargs)  # type: ignore[arg-type]
+        seen.append(self.body)
+
+    monkeypatch.setattr(pred.CyclePredictor, "__init__", spy)
+    run_scenario(observed(scenario_cycle(1)), heavy, "predictive", horizon_s=900.0)
+    assert seen and all(b == heavy.params.body for b in seen)
+    assert heavy.params.body != vp.body
