@@ -1194,62 +1194,108 @@ def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
     return ptr, idx[:m].copy()
 
 
+@njit(cache=True, error_model="numpy")  # numpy's division: no zero check, so vectorised
+def _dp_next(p_tot, grid, voc, rr, idis, ichg, s_min, step, dt, sc, pcs, use):  # type: ignore[no-untyped-def]
+    """battery_step of one candidate (P_b + P_aux = ``p_tot``) at every grid SoC at once, the
+    battery tables per grid point (``rr``: R_dis or R_chg, the one of the sign of p_tot), and
+    where its next SoC lies: ``use[x]`` 0 infeasible, 1 feasible with the next SoC on the grid
+    (``pcs[x]`` its position, clamped), 2 feasible off the grid (cost-to-go ∞). battery_step's
+    formulas in its order, without branches: several grid points per instruction."""
+    g = grid.size
+    top = g - 1 + 1e-9
+    cap = 3600.0 * sc[S_CAPACITY_AH]
+    smin, smax = sc[S_SOC_MIN], sc[S_SOC_MAX]
+    for x in range(g):
+        s, v, r = grid[x], voc[x], rr[x]
+        disc = v * v - 4.0 * r * p_tot
+        i_ok = 2.0 * p_tot / (v + math.sqrt(max(disc, 0.0)))
+        i = i_ok if disc >= 0.0 else v / (2.0 * r)
+        soc_n = s - dt * i / cap
+        bad = (
+            (i > idis[x] + CURRENT_TOL)
+            | (i < -ichg[x] - CURRENT_TOL)
+            | (disc < 0.0)
+            | ((soc_n < smin) & (soc_n < s))
+            | ((soc_n > smax) & (soc_n > s))
+        )
+        pos = (soc_n - s_min) / step
+        inside = (pos >= -1e-9) & (pos <= top)
+        pcs[x] = min(max(pos, 0.0), g - 1.0) if inside else 0.0
+        use[x] = 0 if bad else (1 if inside else 2)
+
+
+@njit(cache=True)
+def _dp_min(fuel, j_next, pcs, use, best, feasible):  # type: ignore[no-untyped-def]
+    """Lowers ``best[x]`` to the candidate's total cost (its fuel energy + J_{k+1} at its next
+    SoC, _interp_j's interpolation) where that is lower; ``feasible[x]`` where it is feasible."""
+    g = j_next.size
+    for x in range(g):
+        u = use[x]
+        if u == 0:
+            continue
+        feasible[x] = True
+        if u == 2:  # off the grid: ∞, never below best
+            continue
+        pos = pcs[x]
+        i0 = min(np.int64(math.floor(pos)), g - 2)
+        f = pos - i0
+        if f < 1e-9:
+            f = 0.0
+        elif f > 1.0 - 1e-9:
+            f = 1.0
+        if f <= 0.0:
+            val = j_next[i0]
+        elif f >= 1.0:
+            val = j_next[i0 + 1]
+        else:
+            val = j_next[i0] * (1.0 - f) + j_next[i0 + 1] * f
+        if math.isnan(val):
+            val = np.inf
+        total = fuel + val
+        if total < best[x]:
+            best[x] = total
+
+
 @njit(cache=True)
 def dp_backward(pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
     """The cost-to-go table (n + 1, G) of dp.solve_dp (``col_ptr``/``col_idx``: each sample's
-    candidate columns, CSR)."""
+    candidate columns, CSR): per sample, candidate by candidate over all grid SoCs at once
+    (_dp_next, _dp_min; the minimum over the candidates is the same whatever the order), the
+    best effort of stage() where no candidate is feasible."""
     sc = P[0]
     n = pf.shape[0]
     g = grid.size
     jtab = np.empty((n + 1, g))
     jtab[n] = j_end
-    bs = np.empty((g, 5))
+    voc, r_dis, r_chg = np.empty(g), np.empty(g), np.empty(g)
+    i_dis, i_chg = np.empty(g), np.empty(g)
     for x in range(g):
-        bs[x, 0], bs[x, 1], bs[x, 2], bs[x, 3], bs[x, 4] = battery_consts(grid[x], P)
+        voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x] = battery_consts(grid[x], P)
+    feasible = np.empty(g, dtype=np.bool_)
+    pcs = np.empty(g)
+    use = np.empty(g, dtype=np.int64)
+    aux = sc[S_AUX]
     for k in range(n - 1, -1, -1):
         cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
         j_next = jtab[k + 1]
-        pfk, pbk, svk, mtk = pf[k], pb[k], sv[k], mt[k]
         row = jtab[k]
+        row[:] = np.inf
+        feasible[:] = False
+        for q in range(cols.size):
+            jc = cols[q]
+            if sv[k, jc] != 0:  # infeasible at every SoC
+                continue
+            p_tot = pb[k, jc] + aux
+            rr = r_dis if p_tot > 0.0 else r_chg
+            _dp_next(p_tot, grid, voc, rr, i_dis, i_chg, s_min, step, dt, sc, pcs, use)
+            _dp_min(pf[k, jc] * dt, j_next, pcs, use, row, feasible)
         for x in range(g):
-            # stage()'s candidate loop written out here: no call with array arguments per
-            # (sample, SoC) pair, whose reference counting would cost more than the stage
-            b = (bs[x, 0], bs[x, 1], bs[x, 2], bs[x, 3], bs[x, 4])
-            s = grid[x]
-            best_t = np.inf
-            any_feas = False
-            for q in range(cols.size):
-                jc = cols[q]
-                _i, _r, soc_n, v1 = battery_step(pbk[jc], s, dt, b, sc)
-                if svk[jc] + v1 != 0:
-                    continue
-                any_feas = True
-                pos = (soc_n - s_min) / step
-                val = np.inf
-                if (pos >= -1e-9) and (pos <= g - 1 + 1e-9):
-                    pos = min(max(pos, 0.0), g - 1.0)
-                    i0 = min(np.int64(math.floor(pos)), g - 2)
-                    f = pos - i0
-                    if f < 1e-9:
-                        f = 0.0
-                    elif f > 1.0 - 1e-9:
-                        f = 1.0
-                    if f <= 0.0:
-                        val = j_next[i0]
-                    elif f >= 1.0:
-                        val = j_next[i0 + 1]
-                    else:
-                        val = j_next[i0] * (1.0 - f) + j_next[i0 + 1] * f
-                    if math.isnan(val):
-                        val = np.inf
-                total = pfk[jc] * dt + val
-                if total < best_t:
-                    best_t = total
-            if not any_feas:  # rare: the best effort, as stage() computes it
-                best_t = stage(
-                    pfk, pbk, svk, ts[k], mtk, cols, s, b, j_next, s_min, step, dt, bflags, P
-                )[0]
-            row[x] = best_t
+            if not feasible[x]:  # rare: the best effort, as stage() computes it
+                b = (voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
+                row[x] = stage(
+                    pf[k], pb[k], sv[k], ts[k], mt[k], cols, grid[x], b, j_next, s_min, step, dt,
+                    bflags, P,
+                )[0]  # fmt: skip
     return jtab
 
 
