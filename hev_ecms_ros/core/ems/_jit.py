@@ -13,9 +13,18 @@ voc, r_dis, r_chg)``, ``sc`` the scalars indexed by the ``S_*`` constants below.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit as _numba_njit
+
+
+def njit(*args: Any, **kwargs: Any) -> Any:
+    """numba.njit with numpy's error model: a float division by zero gives inf / nan as in the
+    numpy reference, instead of a zero check per division raising ZeroDivisionError (the check
+    is a branch that keeps a loop from being vectorised)."""
+    kwargs.setdefault("error_model", "numpy")
+    return _numba_njit(*args, **kwargs)
 
 # indices into the scalar vector sc (kernels.pack fills it)
 S_ENG_MIN_SPEED = 0
@@ -1194,7 +1203,7 @@ def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
     return ptr, idx[:m].copy()
 
 
-@njit(cache=True, error_model="numpy")  # numpy's division: no zero check, so vectorised
+@njit(cache=True)
 def _dp_next(p_tot, grid, voc, rr, idis, ichg, s_min, step, dt, sc, pcs, use):  # type: ignore[no-untyped-def]
     """battery_step of one candidate (P_b + P_aux = ``p_tot``) at every grid SoC at once, the
     battery tables per grid point (``rr``: R_dis or R_chg, the one of the sign of p_tot), and
