@@ -26,6 +26,7 @@ def njit(*args: Any, **kwargs: Any) -> Any:
     kwargs.setdefault("error_model", "numpy")
     return _numba_njit(*args, **kwargs)
 
+
 # indices into the scalar vector sc (kernels.pack fills it)
 S_ENG_MIN_SPEED = 0
 S_ENG_MAX_SPEED = 1
