@@ -41,7 +41,11 @@ class Topic:
 CLOCK_NAME = "/clock"
 
 
-CLOCK = Topic(CLOCK_NAME, "rosgraph_msgs/msg/Clock", False, 100, "sim time from replay")
+# depth 1000 like the other per-sample topics: with 100 a recorder that stalled 0.3 s under load
+# fell more than 100 samples behind a lock-step replay (~2 ms per sample) and the replay's
+# keep-last writer dropped /clock messages the recorder had not acknowledged (151 of 3641 in
+# one test run)
+CLOCK = Topic(CLOCK_NAME, "rosgraph_msgs/msg/Clock", False, 1000, "sim time from replay")
 GNSS_FIX = Topic(
     "/gnss/fix", "sensor_msgs/msg/NavSatFix", False, 1000, "GNSS position; altitude in m", True
 )
