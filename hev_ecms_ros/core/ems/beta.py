@@ -140,9 +140,9 @@ def solve_beta_ensemble(
             raise ValueError(f"tables: {len(tables)} given for {len(demands)} demands")
         check_run(s0, dt)
         cands: list[Candidates] = []
-        # the runs of the compiled path: (motor torque, SoC) per member; the returned β's runs
-        # are evaluated in full by result()
-        light: dict[float, tuple[tuple[FloatArray, FloatArray], ...]] = {}
+        # the runs of the compiled path, per member (their motor torques taken from the table
+        # only where asked for); the returned β's runs are evaluated in full by result()
+        light: dict[float, tuple[kernels.CertifiedRun, ...]] = {}
         # per member, every run so far: a run reuses their samples where the β interval of
         # a choice holds its β (kernels.RunStore: the same numbers)
         stores = [kernels.RunStore(t, s0) for t in tables]
@@ -151,22 +151,18 @@ def solve_beta_ensemble(
             build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates) for d in demands
         ]
 
-    def lights(beta: float) -> tuple[tuple[FloatArray, FloatArray], ...]:
+    def lights(beta: float) -> tuple[kernels.CertifiedRun, ...]:
         assert pk is not None and tables is not None
         if beta not in light:
-            out = []
-            for t, store in zip(tables, stores, strict=True):
-                r = store.run(pk, beta, dt, p.cost, flags)
-                out.append((r.motor_torque(t), r.soc))
-            light[beta] = tuple(out)
+            light[beta] = tuple(store.run(pk, beta, dt, p.cost, flags) for store in stores)
         return light[beta]
 
     def runs(beta: float) -> tuple[FixedBetaRun, ...]:
         if beta not in cache and pk is not None:
             assert tables is not None
             cache[beta] = tuple(
-                kernel_result(pk, t, mt, soc, dt)
-                for t, (mt, soc) in zip(tables, lights(beta), strict=True)
+                kernel_result(pk, t, r.motor_torque(t), r.soc, dt)
+                for t, r in zip(tables, lights(beta), strict=True)
             )
         if beta not in cache:
             near = min(cache, key=lambda b: abs(b - beta)) if cache else None
@@ -188,12 +184,13 @@ def solve_beta_ensemble(
 
     def terminal(beta: float) -> list[float]:
         if pk is not None:
-            return [float(soc[-1]) for _, soc in lights(beta)]
+            return [float(r.soc[-1]) for r in lights(beta)]
         return [r.terminal_soc for r in runs(beta)]
 
     def motor_torques(beta: float) -> list[FloatArray]:
         if pk is not None:
-            return [mt for mt, _ in lights(beta)]
+            assert tables is not None
+            return [r.motor_torque(t) for t, r in zip(tables, lights(beta), strict=True)]
         return [r.motor_torque for r in runs(beta)]
 
     def soc_t(beta: float) -> float:
