@@ -691,7 +691,12 @@ def _drain(node: Any, executor: Any, idle_s: float) -> None:
     while True:
         idle = time.monotonic() - idle_since
         if idle >= idle_s or (idle >= DRAIN_QUIET_S and _publishers_left(node) == 0):
-            return
+            # the idle time is wall time: a process the scheduler left out for longer (a loaded
+            # machine) ends up here with messages still queued, so they are taken now; only
+            # when none was left is the drain over
+            if _take_queued(node) == 0:
+                return
+            idle_since = time.monotonic()
         executor.spin_once(timeout_sec=0.02)
         if callable(counter):
             now = counter()
@@ -703,6 +708,33 @@ def _drain(node: Any, executor: Any, idle_s: float) -> None:
 # The drain's quiet time once no publisher is left (s): several spins of the executor, each
 # taking one ready callback, with nothing received.
 DRAIN_QUIET_S = 0.05
+
+
+def _take_queued(node: Any) -> int:
+    """Run the callback of every message still queued on ``node``'s subscriptions, taken from
+    them directly (as rclpy's executors take one: ``handle.take_message``) until none is left;
+    returns how many. (A subscription destroyed meanwhile is skipped.)"""
+    from rclpy.exceptions import InvalidHandle
+    from rclpy.subscription import Subscription
+
+    taken, more = 0, True
+    while more:
+        more = False
+        for sub in list(node.subscriptions):
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except InvalidHandle:
+                continue
+            if got is None:
+                continue
+            if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                sub.callback(got[0])
+            else:
+                sub.callback(*got)
+            taken += 1
+            more = True
+    return taken
 
 
 def _publishers_left(node: Any) -> int:

@@ -177,3 +177,56 @@ def test_a_hanging_rclpy_teardown_ends_with_the_runs_code(
     assert "RESULT completed" in out, out  # on_shutdown ran before the teardown
     assert "rclpy's teardown did not finish within 3 s (in destroy_node)" in out, out
     assert wall < 30.0, (wall, out)  # not the 60 s of the hang
+
+
+def test_a_drain_left_out_by_the_scheduler_still_takes_every_queued_message() -> None:
+    """The drain's idle time is wall time: a process the scheduler leaves out longer than it
+    (a loaded machine), or with no publisher left longer than the quiet time, must still take
+    the messages queued on its subscriptions before the drain ends. Here the executor runs
+    nothing (starved) and the subscriptions hold queued messages: every one reaches its
+    callback, in order, and the drain ends."""
+    from rclpy.subscription import Subscription
+
+    from hev_ecms_ros.nodes import runtime
+
+    class Handle:
+        def __init__(self, queue: list[int]) -> None:
+            self.queue = queue
+
+        def __enter__(self) -> Handle:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            return None
+
+        def take_message(self, msg_type: object, raw: bool) -> tuple[int, str] | None:
+            return (self.queue.pop(0), "info") if self.queue else None
+
+    class Sub:
+        msg_type, raw = object, True
+
+        def __init__(self, name: str, queue: list[int], got: list[tuple[str, int]]) -> None:
+            self.topic_name = name
+            self.handle = Handle(queue)
+            self._callback_type = Subscription.CallbackType.WithMessageInfo
+            self.callback = lambda m, info: got.append((name, m))
+
+        def get_publisher_count(self) -> int:
+            return 0  # every publisher has left
+
+    class Node:
+        def __init__(self, subs: list[Sub], got: list[tuple[str, int]]) -> None:
+            self.subscriptions, self.publishers, self.got = subs, [], got
+
+        def messages_received(self) -> int:
+            return len(self.got)
+
+    class StarvedExecutor:
+        def spin_once(self, timeout_sec: float) -> None:
+            time.sleep(0.4)  # longer than the idle time: nothing runs
+
+    got: list[tuple[str, int]] = []
+    node = Node([Sub("/a", [1, 2, 3], got), Sub("/b", [10, 20], got)], got)
+    runtime._drain(node, StarvedExecutor(), 0.3)
+    assert sorted(got) == [("/a", 1), ("/a", 2), ("/a", 3), ("/b", 10), ("/b", 20)]
+    assert [m for t, m in got if t == "/a"] == [1, 2, 3]  # each topic in its order
