@@ -44,8 +44,9 @@ PRODUCER: dict[str, str] = {
 }
 # topic (relative name) -> the pipeline nodes that subscribe it (the recorder comes on top:
 # it subscribes every topic). /clock is not gated: rclpy's time source subscribes it only in the
-# nodes with sim time on (HevNode.USES_SIM_TIME: predictor, Foxglove bridge; the recorder takes
-# its sim time from the /clock it records, and turns the time source on only without it).
+# nodes with sim time on (HevNode.USES_SIM_TIME: the Foxglove bridge); the predictor takes its
+# sim time from a raw /clock subscription of its own, the recorder from the /clock it records
+# (it turns the time source on only without it).
 CONSUMERS: dict[str, tuple[str, ...]] = {
     topics.GNSS_FIX.relative: ("history_node",),
     topics.GNSS_VEL.relative: ("history_node",),

@@ -16,9 +16,10 @@ from __future__ import annotations
 from typing import Any
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.codec import pack_prediction, unpack_cycle
+from hev_ecms_ros.codec import header_stamp_ns, pack_prediction, stamp_ns, unpack_cycle
 from hev_ecms_ros.core.onboard import OnboardPredictor
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
+from hev_ecms_ros.nodes.pubsub import create_subscription
 from hev_ecms_ros.nodes.runtime import HevNode, run_node, step_from_config
 
 NAME = "predictor_node"
@@ -28,8 +29,10 @@ PARAMS = (ParamSpec("horizon_s", 900.0, "prediction horizon H in s", lo=1.0, hi=
 
 class PredictorNode(HevNode):
     # Its only input, the history window, is on the drive-time axis (no sample stamp), so the
-    # sim time of its /diagnostics comes from /clock (one message per sample; cheap here).
-    USES_SIM_TIME = True
+    # sim time of its /diagnostics is the newest /clock: read from the serialized message by
+    # a raw subscription of its own (HevNode.saw_stamp, as the recorder does), not by rclpy's
+    # time source, which builds a Clock message and sets the node's clock for every sample.
+    USES_SIM_TIME = False
 
     def __init__(self, argv: list[str], **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
@@ -44,6 +47,11 @@ class PredictorNode(HevNode):
         self.invalid = 0
         self.pub = self.publisher(topics.PREDICTED_CYCLE)
         self.subscription(topics.HISTORY, self.on_history)
+        # /clock as rclpy's time source subscribes it (best effort, keep-last 1: only the newest
+        # matters) and, like it, outside the start-up handshake (hev_ecms_ros.graph)
+        self.clock_sub = create_subscription(
+            self, topics.CLOCK, self.on_clock, raw=True, qos=_clock_qos()
+        )
         self.diag.set("horizon_s", horizon)
         self.diag.start_timer(1.0)
 
@@ -52,6 +60,15 @@ class PredictorNode(HevNode):
         node waits for the prediction of sample 0 (it took ~0.6 s there, the run's largest
         latency)."""
         self.onboard.warm()
+
+    def on_clock(self, data: bytes) -> None:
+        ns = header_stamp_ns(data)  # Clock's first field is the time, as a header's
+        if ns is None:  # not plain CDR: deserialize
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(data, topics.msg_class(topics.CLOCK.type))
+            ns = stamp_ns(msg.clock)
+        self.saw_stamp(ns)
 
     def on_history(self, msg: Any) -> None:
         window = self.unpack(msg, topics.HISTORY, lambda m: unpack_cycle(m, "history"))
@@ -84,6 +101,12 @@ class PredictorNode(HevNode):
             d.set("invalid_predictions", self.invalid)
             d.status(d.WARN, f"prediction {f.update}: no valid candidate in {pred.tries} tries")
         d.publish()
+
+
+def _clock_qos() -> Any:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def main(argv: list[str] | None = None) -> int:

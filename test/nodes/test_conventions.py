@@ -172,20 +172,21 @@ def test_parameters_are_read_only_at_runtime(short_bag: Path, tmp_path: Path) ->
         node.destroy_node()
 
 
-# The nodes whose logic keys on message stamps leave use_sim_time off (no /clock subscription
-# by rclpy's time source); the predictor (its input has no sample stamp) keeps it; the recorder
-# takes its sim time from the /clock it records.
-SIM_TIME = {
-    "replay_node": False,
-    "history_node": False,
-    "predictor_node": True,
-    "ecms_node": False,
-    "plant_node": False,
-    "recorder_node": False,
+# No node turns use_sim_time on (no /clock subscription by rclpy's time source): the nodes whose
+# logic keys on message stamps take their sim time from those; the predictor (its input has no
+# sample stamp) and the recorder read it from a raw /clock subscription of their own (the
+# recorder's is made once /clock has a publisher: none here).
+CLOCK_SUBSCRIPTIONS = {
+    "replay_node": 0,
+    "history_node": 0,
+    "predictor_node": 1,
+    "ecms_node": 0,
+    "plant_node": 0,
+    "recorder_node": 0,
 }
 
 
-@pytest.mark.parametrize("name", sorted(SIM_TIME))
+@pytest.mark.parametrize("name", sorted(CLOCK_SUBSCRIPTIONS))
 def test_only_the_nodes_that_need_sim_time_subscribe_clock(
     name: str, short_bag: Path, tmp_path: Path
 ) -> None:
@@ -193,14 +194,41 @@ def test_only_the_nodes_that_need_sim_time_subscribe_clock(
 
     node = _build(name, short_bag, tmp_path / "rec")
     try:
-        assert node.get_parameter("use_sim_time").value is SIM_TIME[name]
+        assert node.get_parameter("use_sim_time").value is False
         # every subscription of the node, rclpy's time source included
         clock_subs = [s for s in node.subscriptions if s.topic_name == topics.CLOCK.name]
-        own = 1 if topics.CLOCK.relative in node.endpoints["sub"] else 0
-        assert len(clock_subs) == own + int(SIM_TIME[name])
+        assert len(clock_subs) == CLOCK_SUBSCRIPTIONS[name]
+        if clock_subs:  # raw: the stamp is read from the CDR bytes
+            assert clock_subs[0].raw
     finally:
         if name == "recorder_node":
             node.on_shutdown()
+        node.destroy_node()
+
+
+def test_predictor_sim_time_is_the_newest_clock(short_bag: Path, tmp_path: Path) -> None:
+    """The predictor's sim time (its /diagnostics stamp, and the idle report's activity, which
+    the replay's end-of-run wait reads) follows the /clock it takes, as rclpy's time source
+    did: 0 before the first, then the newest stamp; the activity moves with every /clock."""
+    from hev_ecms_ros import codec
+
+    node = _build("predictor_node", short_bag, tmp_path)
+    try:
+        assert node.sim_now_ns() == 0
+        assert node.activity() == 0
+        seen = []
+        for ns in (5_000_000_123, 7_000_000_456):
+            node.on_clock(codec.pack_clock_cdr(ns))
+            seen.append(node.activity())
+        assert node.sim_now_ns() == 7_000_000_456
+        assert codec.stamp_ns(node.diag.message_now().header.stamp) == 7_000_000_456
+        assert 0 < seen[0] < seen[1]
+        # rclpy's own serialization of a Clock message reads the same
+        from rclpy.serialization import serialize_message
+
+        node.on_clock(serialize_message(codec.pack_clock(9_000_000_000)))
+        assert node.sim_now_ns() == 9_000_000_000
+    finally:
         node.destroy_node()
 
 
