@@ -93,6 +93,63 @@ def _log_times(path: Path) -> dict[str, list[tuple[int, int]]]:
     return out
 
 
+# The latency chain per sample, hop by hop: (node, the topic it takes, the topic it publishes).
+CHAIN = (
+    ("history", "/gnss/vel", "/hev/demand"),
+    ("ecms", "/hev/demand", "/hev/torque_split"),
+    ("plant", "/hev/torque_split", "/hev/battery"),
+)
+
+
+def _send_receive(path: Path) -> dict[str, dict[int, tuple[int, int]]]:
+    """topic -> {sample stamp in ms: (send ns, receive ns)} for the topics of :data:`CHAIN`: the
+    publisher's source time and the recorder's receive time as recorded (rosbag2 send and
+    receive timestamps, read by hev_ecms_ros.bag.reader; the sample's stamp decoded by
+    rosbags). The stamp is rounded to ms: /hev/demand carries it as float64 seconds."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hev_ecms_ros.bag.reader import BagReader
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    wanted = {t for _, a, b in CHAIN for t in (a, b)}
+    out: dict[str, dict[int, tuple[int, int]]] = {t: {} for t in wanted}
+    for m in BagReader(path).messages(sorted(wanted)):
+        msg: Any = store.deserialize_cdr(m.data, m.type)
+        if m.topic == "/hev/demand":
+            key = round(float(msg.data[0]) * 1e3)
+        else:
+            key = round((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) * 1e-6)
+        out[m.topic][key] = (m.publish_time_ns, m.log_time_ns)
+    return out
+
+
+def _print_hops(path: Path) -> None:
+    """The latency split by hop (added to the end-to-end figure above, which it does not
+    replace): each node's share from the send of its input to the send of its output (delivery
+    to it, its callback, up to its publish call), the deliveries to the recorder at both ends,
+    and the end-to-end latency on the publishers' clocks alone (no recorder receipt in it)."""
+    sr = _send_receive(path)
+    first, last = CHAIN[0][1], CHAIN[-1][2]
+    keys = sorted(set.intersection(*(set(v) for v in sr.values())))
+    if not keys:
+        return
+    send = {t: np.array([sr[t][k][0] for k in keys]) for t in sr}
+    recv = {t: np.array([sr[t][k][1] for k in keys]) for t in sr}
+    rows = [(f"{first} send -> recorder receive", recv[first] - send[first])]
+    rows += [(f"{node}: {a} send -> {b} send", send[b] - send[a]) for node, a, b in CHAIN]
+    rows.append((f"{last} send -> recorder receive", recv[last] - send[last]))
+    rows.append((f"{first} send -> {last} send (publishers only)", send[last] - send[first]))
+    print(
+        f"  per hop over {len(keys)} samples (send: publisher's source time; receive: recorder's)"
+    )
+    for label, ns in rows:
+        a = ns * 1e-6
+        print(
+            f"    {label:54s} p50 {np.percentile(a, 50):5.2f}, p99 {np.percentile(a, 99):5.2f}, "
+            f"max {a.max():6.1f} ms"
+        )
+
+
 def _counts(path: Path) -> dict[str, int]:
     from rosbags.rosbag2 import Reader
 
@@ -240,6 +297,7 @@ def run(domain_id: int) -> None:
         f"  without the {lat.size - plain.size} beta-update samples: "
         f"p50 {np.percentile(plain, 50):.2f} ms, p99 {np.percentile(plain, 99):.2f} ms"
     )
+    _print_hops(rec)
     cpu = sampler.per_node()
     total = sum(cpu.values()) or 1.0
     for name in sorted(cpu):
