@@ -39,35 +39,52 @@ TIMED_RATE = 100.0  # issue 10: timed replay at --rate 100 loses nothing
 
 
 class CpuSampler(threading.Thread):
-    """Samples user+system CPU time of this process's children (the node processes)."""
+    """Samples user+system CPU time of this process's children (the node processes).
 
-    def __init__(self, period_s: float = 0.25) -> None:
+    Every ``period_s`` it reads the stat file of each child it knows; it looks for new children
+    (a scan of /proc) only every ``scan_period_s``, and at every tick until it has found one per
+    node. The scan costs ~1.6 ms of CPU on this machine (all of /proc), a burst that competes
+    with the graph it measures; reading the children's files alone costs a fraction of that."""
+
+    def __init__(self, period_s: float = 0.25, scan_period_s: float = 2.0) -> None:
         super().__init__(daemon=True)
         self.period = period_s
+        self.scan_period = scan_period_s
         self.cpu: dict[int, tuple[str, float]] = {}
         self.stop = threading.Event()
         self.tick = os.sysconf("SC_CLK_TCK")
 
+    def _read(self, d: Path, me: int) -> None:
+        """Record the CPU time of /proc/<pid> ``d`` if it is a child of ``me``."""
+        try:
+            stat = (d / "stat").read_text()
+            fields = stat[stat.rindex(")") + 2 :].split()
+            if int(fields[1]) != me:  # ppid
+                return
+            pid = int(d.name)
+            # an exited, not yet reaped process has an empty cmdline: keep its name
+            known = self.cpu.get(pid, ("?", 0.0))[0]
+            if known == "?":
+                cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+                known = next((n for n in NODES if n in cmd), known)
+            cpu = (int(fields[11]) + int(fields[12])) / self.tick
+            self.cpu[pid] = (known, cpu)
+        except (OSError, ValueError, IndexError):
+            return
+
     def run(self) -> None:
         me = os.getpid()
+        next_scan = 0.0
         while not self.stop.is_set():
-            for d in Path("/proc").iterdir():
-                if not d.name.isdigit():
-                    continue
-                try:
-                    stat = (d / "stat").read_text()
-                    fields = stat[stat.rindex(")") + 2 :].split()
-                    if int(fields[1]) != me:  # ppid
-                        continue
-                    cmd = (d / "cmdline").read_bytes().decode(errors="replace")
-                    pid = int(d.name)
-                    # an exited, not yet reaped process has an empty cmdline: keep its name
-                    known = self.cpu.get(pid, ("?", 0.0))[0]
-                    name = next((n for n in NODES if n in cmd), known)
-                    cpu = (int(fields[11]) + int(fields[12])) / self.tick
-                    self.cpu[pid] = (name, cpu)
-                except (OSError, ValueError, IndexError):
-                    continue
+            now = time.monotonic()
+            named = {name for name, _ in self.cpu.values()}
+            if now >= next_scan or not named >= set(NODES):
+                next_scan = now + self.scan_period
+                dirs = [d for d in Path("/proc").iterdir() if d.name.isdigit()]
+            else:
+                dirs = [Path(f"/proc/{pid}") for pid in self.cpu]
+            for d in dirs:
+                self._read(d, me)
             self.stop.wait(self.period)
 
     def per_node(self) -> dict[str, float]:
