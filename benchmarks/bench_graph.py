@@ -39,35 +39,52 @@ TIMED_RATE = 100.0  # issue 10: timed replay at --rate 100 loses nothing
 
 
 class CpuSampler(threading.Thread):
-    """Samples user+system CPU time of this process's children (the node processes)."""
+    """Samples user+system CPU time of this process's children (the node processes).
 
-    def __init__(self, period_s: float = 0.25) -> None:
+    Every ``period_s`` it reads the stat file of each child it knows; it looks for new children
+    (a scan of /proc) only every ``scan_period_s``, and at every tick until it has found one per
+    node. The scan costs ~1.6 ms of CPU on this machine (all of /proc), a burst that competes
+    with the graph it measures; reading the children's files alone costs a fraction of that."""
+
+    def __init__(self, period_s: float = 0.25, scan_period_s: float = 2.0) -> None:
         super().__init__(daemon=True)
         self.period = period_s
+        self.scan_period = scan_period_s
         self.cpu: dict[int, tuple[str, float]] = {}
         self.stop = threading.Event()
         self.tick = os.sysconf("SC_CLK_TCK")
 
+    def _read(self, d: Path, me: int) -> None:
+        """Record the CPU time of /proc/<pid> ``d`` if it is a child of ``me``."""
+        try:
+            stat = (d / "stat").read_text()
+            fields = stat[stat.rindex(")") + 2 :].split()
+            if int(fields[1]) != me:  # ppid
+                return
+            pid = int(d.name)
+            # an exited, not yet reaped process has an empty cmdline: keep its name
+            known = self.cpu.get(pid, ("?", 0.0))[0]
+            if known == "?":
+                cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+                known = next((n for n in NODES if n in cmd), known)
+            cpu = (int(fields[11]) + int(fields[12])) / self.tick
+            self.cpu[pid] = (known, cpu)
+        except (OSError, ValueError, IndexError):
+            return
+
     def run(self) -> None:
         me = os.getpid()
+        next_scan = 0.0
         while not self.stop.is_set():
-            for d in Path("/proc").iterdir():
-                if not d.name.isdigit():
-                    continue
-                try:
-                    stat = (d / "stat").read_text()
-                    fields = stat[stat.rindex(")") + 2 :].split()
-                    if int(fields[1]) != me:  # ppid
-                        continue
-                    cmd = (d / "cmdline").read_bytes().decode(errors="replace")
-                    pid = int(d.name)
-                    # an exited, not yet reaped process has an empty cmdline: keep its name
-                    known = self.cpu.get(pid, ("?", 0.0))[0]
-                    name = next((n for n in NODES if n in cmd), known)
-                    cpu = (int(fields[11]) + int(fields[12])) / self.tick
-                    self.cpu[pid] = (name, cpu)
-                except (OSError, ValueError, IndexError):
-                    continue
+            now = time.monotonic()
+            named = {name for name, _ in self.cpu.values()}
+            if now >= next_scan or not named >= set(NODES):
+                next_scan = now + self.scan_period
+                dirs = [d for d in Path("/proc").iterdir() if d.name.isdigit()]
+            else:
+                dirs = [Path(f"/proc/{pid}") for pid in self.cpu]
+            for d in dirs:
+                self._read(d, me)
             self.stop.wait(self.period)
 
     def per_node(self) -> dict[str, float]:
@@ -91,6 +108,63 @@ def _log_times(path: Path) -> dict[str, list[tuple[int, int]]]:
             ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
             out.setdefault(c.topic, []).append((ns, t))
     return out
+
+
+# The latency chain per sample, hop by hop: (node, the topic it takes, the topic it publishes).
+CHAIN = (
+    ("history", "/gnss/vel", "/hev/demand"),
+    ("ecms", "/hev/demand", "/hev/torque_split"),
+    ("plant", "/hev/torque_split", "/hev/battery"),
+)
+
+
+def _send_receive(path: Path) -> dict[str, dict[int, tuple[int, int]]]:
+    """topic -> {sample stamp in ms: (send ns, receive ns)} for the topics of :data:`CHAIN`: the
+    publisher's source time and the recorder's receive time as recorded (rosbag2 send and
+    receive timestamps, read by hev_ecms_ros.bag.reader; the sample's stamp decoded by
+    rosbags). The stamp is rounded to ms: /hev/demand carries it as float64 seconds."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hev_ecms_ros.bag.reader import BagReader
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    wanted = {t for _, a, b in CHAIN for t in (a, b)}
+    out: dict[str, dict[int, tuple[int, int]]] = {t: {} for t in wanted}
+    for m in BagReader(path).messages(sorted(wanted)):
+        msg: Any = store.deserialize_cdr(m.data, m.type)
+        if m.topic == "/hev/demand":
+            key = round(float(msg.data[0]) * 1e3)
+        else:
+            key = round((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) * 1e-6)
+        out[m.topic][key] = (m.publish_time_ns, m.log_time_ns)
+    return out
+
+
+def _print_hops(path: Path) -> None:
+    """The latency split by hop (added to the end-to-end figure above, which it does not
+    replace): each node's share from the send of its input to the send of its output (delivery
+    to it, its callback, up to its publish call), the deliveries to the recorder at both ends,
+    and the end-to-end latency on the publishers' clocks alone (no recorder receipt in it)."""
+    sr = _send_receive(path)
+    first, last = CHAIN[0][1], CHAIN[-1][2]
+    keys = sorted(set.intersection(*(set(v) for v in sr.values())))
+    if not keys:
+        return
+    send = {t: np.array([sr[t][k][0] for k in keys]) for t in sr}
+    recv = {t: np.array([sr[t][k][1] for k in keys]) for t in sr}
+    rows = [(f"{first} send -> recorder receive", recv[first] - send[first])]
+    rows += [(f"{node}: {a} send -> {b} send", send[b] - send[a]) for node, a, b in CHAIN]
+    rows.append((f"{last} send -> recorder receive", recv[last] - send[last]))
+    rows.append((f"{first} send -> {last} send (publishers only)", send[last] - send[first]))
+    print(
+        f"  per hop over {len(keys)} samples (send: publisher's source time; receive: recorder's)"
+    )
+    for label, ns in rows:
+        a = ns * 1e-6
+        print(
+            f"    {label:54s} p50 {np.percentile(a, 50):5.2f}, p99 {np.percentile(a, 99):5.2f}, "
+            f"max {a.max():6.1f} ms"
+        )
 
 
 def _counts(path: Path) -> dict[str, int]:
@@ -240,6 +314,7 @@ def run(domain_id: int) -> None:
         f"  without the {lat.size - plain.size} beta-update samples: "
         f"p50 {np.percentile(plain, 50):.2f} ms, p99 {np.percentile(plain, 99):.2f} ms"
     )
+    _print_hops(rec)
     cpu = sampler.per_node()
     total = sum(cpu.values()) or 1.0
     for name in sorted(cpu):
