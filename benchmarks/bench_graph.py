@@ -174,6 +174,18 @@ def _counts(path: Path) -> dict[str, int]:
         return {c.topic: c.msgcount for c in reader.connections}
 
 
+def _loss_line(path: Path, n: int, clock: bool = False) -> str:
+    """Whether the recording at ``path`` holds ``n`` messages of every per-sample topic (with
+    ``clock``, the lock-step replay's, also at least ``n`` of /clock, one per sample): "no
+    message lost" or the shortfall per topic."""
+    counts = _counts(path) if path.exists() else {}
+    want = [t.name for t in topics.PER_SAMPLE]
+    lost = {t: n - counts.get(t, 0) for t in want if counts.get(t, 0) != n}
+    if clock and counts.get(topics.CLOCK.name, 0) < n:
+        lost[topics.CLOCK.name] = n - counts.get(topics.CLOCK.name, 0)
+    return "no message lost" if not lost else f"LOST {lost}"
+
+
 START_PHASES = ("exec", "imported", "rclpy_init", "node_built", "ready")
 STOP_PHASES = ("signal", "stopping", "torn_down")
 
@@ -298,6 +310,7 @@ def run(domain_id: int) -> None:
         f"lock-step graph, replay only:   {replay_s:7.2f} s  "
         f"({drive_s / replay_s:6.0f}x real time; {replay_s / t_offline:.2f}x offline)"
     )
+    print("lock-step recording: " + _loss_line(rec, cycle.n_samples, clock=True))
     startup_s = (min(vel.values()) - launch_start_ns) * 1e-9
     shutdown_s = (launch_end_ns - max(bat.values())) * 1e-9
     print(
@@ -335,15 +348,11 @@ def run(domain_id: int) -> None:
         env=_env(domain_id),
         log_dir=tmp / f"logs_rate{TIMED_RATE:g}",
     )
-    counts = _counts(rec_timed) if rec_timed.exists() else {}
     n = cycle_from_gnss_bag(nedc).n_samples
-    want = [t.name for t in topics.PER_SAMPLE]
-    lost = {t: n - counts.get(t, 0) for t in want if counts.get(t, 0) != n}
     print(
         f"timed replay NEDC at --rate {TIMED_RATE:g} ({n} samples, "
         f"{res_timed.wall_time_s:.1f} s wall, "
-        f"exit {'ok' if res_timed.ok else res_timed.returncodes}): "
-        + ("no message lost" if not lost else f"LOST {lost}")
+        f"exit {'ok' if res_timed.ok else res_timed.returncodes}): " + _loss_line(rec_timed, n)
     )
     print(f"(recordings and logs in {tmp})")
 
