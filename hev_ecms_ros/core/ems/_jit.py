@@ -1085,6 +1085,31 @@ def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-unt
     return mt[0], soc[1], ok[0], col[0], out[:, 0].copy(), viol[0]
 
 
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
+def _grid_cell(pos, g):  # type: ignore[no-untyped-def]
+    """The cell of dp._interp at a grid position already clamped to [0, g - 1]: (lower node
+    i0, fraction f, snapped to 0 or 1 within 1e-9)."""
+    i0 = min(np.int64(math.floor(pos)), g - 2)
+    f = pos - i0
+    if f < 1e-9:
+        f = 0.0
+    elif f > 1.0 - 1e-9:
+        f = 1.0
+    return i0, f
+
+
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
+def _lerp_j(a, b, f):  # type: ignore[no-untyped-def]
+    """dp._interp between the nodes' J values a and b at fraction f: ∞ next to an ∞ node."""
+    if f <= 0.0:
+        val = a
+    elif f >= 1.0:
+        val = b
+    else:
+        val = a * (1.0 - f) + b * f
+    return np.inf if math.isnan(val) else val
+
+
 @njit(cache=True, inline="always")
 def _interp_j(j_next, soc, s_min, step):  # type: ignore[no-untyped-def]
     """dp._interp of one value: ∞ outside the grid or next to an ∞ node."""
@@ -1092,24 +1117,8 @@ def _interp_j(j_next, soc, s_min, step):  # type: ignore[no-untyped-def]
     pos = (soc - s_min) / step
     if not ((pos >= -1e-9) and (pos <= g - 1 + 1e-9)):
         return np.inf
-    pos = min(max(pos, 0.0), g - 1.0)
-    i0 = min(np.int64(math.floor(pos)), g - 2)
-    f = pos - i0
-    if f < 1e-9:
-        f = 0.0
-    elif f > 1.0 - 1e-9:
-        f = 1.0
-    a = j_next[i0]
-    b = j_next[i0 + 1]
-    if f <= 0.0:
-        val = a
-    elif f >= 1.0:
-        val = b
-    else:
-        val = a * (1.0 - f) + b * f
-    if math.isnan(val):
-        return np.inf
-    return val
+    i0, f = _grid_cell(min(max(pos, 0.0), g - 1.0), g)
+    return _lerp_j(j_next[i0], j_next[i0 + 1], f)
 
 
 @njit(cache=True)
@@ -1131,26 +1140,13 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
             continue
         any_feas = True
         fuel = pf[j] * dt
-        # _interp_j written out: an array argument of an inlined call costs a reference count
-        # per candidate
+        # _interp_j written out with its scalar parts: an array argument of an inlined call
+        # costs a reference count per candidate
         pos = (soc_n - s_min) / step
         val = np.inf
         if (pos >= -1e-9) and (pos <= g - 1 + 1e-9):
-            pos = min(max(pos, 0.0), g - 1.0)
-            i0 = min(np.int64(math.floor(pos)), g - 2)
-            f = pos - i0
-            if f < 1e-9:
-                f = 0.0
-            elif f > 1.0 - 1e-9:
-                f = 1.0
-            if f <= 0.0:
-                val = j_next[i0]
-            elif f >= 1.0:
-                val = j_next[i0 + 1]
-            else:
-                val = j_next[i0] * (1.0 - f) + j_next[i0 + 1] * f
-            if math.isnan(val):
-                val = np.inf
+            i0, f = _grid_cell(min(max(pos, 0.0), g - 1.0), g)
+            val = _lerp_j(j_next[i0], j_next[i0 + 1], f)
         total = fuel + val
         if total < best_t:
             best_t, best_c, best_soc = total, q, soc_n
@@ -1246,22 +1242,8 @@ def _dp_min(fuel, j_next, pcs, use, best, feasible):  # type: ignore[no-untyped-
         feasible[x] = True
         if u == 2:  # off the grid: ∞, never below best
             continue
-        pos = pcs[x]
-        i0 = min(np.int64(math.floor(pos)), g - 2)
-        f = pos - i0
-        if f < 1e-9:
-            f = 0.0
-        elif f > 1.0 - 1e-9:
-            f = 1.0
-        if f <= 0.0:
-            val = j_next[i0]
-        elif f >= 1.0:
-            val = j_next[i0 + 1]
-        else:
-            val = j_next[i0] * (1.0 - f) + j_next[i0 + 1] * f
-        if math.isnan(val):
-            val = np.inf
-        total = fuel + val
+        i0, f = _grid_cell(pcs[x], g)
+        total = fuel + _lerp_j(j_next[i0], j_next[i0 + 1], f)
         if total < best[x]:
             best[x] = total
 
