@@ -1201,33 +1201,21 @@ def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _dp_next(p_tot, grid, voc, rr, idis, ichg, s_min, step, dt, sc, pcs, use):  # type: ignore[no-untyped-def]
-    """battery_step of one candidate (P_b + P_aux = ``p_tot``) at every grid SoC at once, the
-    battery tables per grid point (``rr``: R_dis or R_chg, the one of the sign of p_tot), and
-    where its next SoC lies: ``use[x]`` 0 infeasible, 1 feasible with the next SoC on the grid
-    (``pcs[x]`` its position, clamped), 2 feasible off the grid (cost-to-go ∞). battery_step's
-    formulas in its order, without branches: several grid points per instruction."""
+def _dp_next(p_b, grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pcs, use):  # type: ignore[no-untyped-def]
+    """battery_step of one candidate (battery power ``p_b``) at every grid SoC at once (the
+    battery tables per grid point), and where its next SoC lies: ``use[x]`` 0 infeasible, 1
+    feasible with the next SoC on the grid (``pcs[x]`` its position, clamped), 2 feasible off
+    the grid (cost-to-go ∞). The loop has no branch left once battery_step is inlined: several
+    grid points per instruction."""
     g = grid.size
     top = g - 1 + 1e-9
-    cap = 3600.0 * sc[S_CAPACITY_AH]
-    smin, smax = sc[S_SOC_MIN], sc[S_SOC_MAX]
     for x in range(g):
-        s, v, r = grid[x], voc[x], rr[x]
-        disc = v * v - 4.0 * r * p_tot
-        i_ok = 2.0 * p_tot / (v + math.sqrt(max(disc, 0.0)))
-        i = i_ok if disc >= 0.0 else v / (2.0 * r)
-        soc_n = s - dt * i / cap
-        bad = (
-            (i > idis[x] + CURRENT_TOL)
-            | (i < -ichg[x] - CURRENT_TOL)
-            | (disc < 0.0)
-            | ((soc_n < smin) & (soc_n < s))
-            | ((soc_n > smax) & (soc_n > s))
-        )
+        b = (voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
+        _i, _r, soc_n, v1 = battery_step(p_b, grid[x], dt, b, sc)
         pos = (soc_n - s_min) / step
         inside = (pos >= -1e-9) & (pos <= top)
         pcs[x] = min(max(pos, 0.0), g - 1.0) if inside else 0.0
-        use[x] = 0 if bad else (1 if inside else 2)
+        use[x] = 0 if v1 != 0 else (1 if inside else 2)
 
 
 @njit(cache=True)
@@ -1266,7 +1254,6 @@ def dp_backward(pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, 
     feasible = np.empty(g, dtype=np.bool_)
     pcs = np.empty(g)
     use = np.empty(g, dtype=np.int64)
-    aux = sc[S_AUX]
     for k in range(n - 1, -1, -1):
         cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
         j_next = jtab[k + 1]
@@ -1277,9 +1264,9 @@ def dp_backward(pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, 
             jc = cols[q]
             if sv[k, jc] != 0:  # infeasible at every SoC
                 continue
-            p_tot = pb[k, jc] + aux
-            rr = r_dis if p_tot > 0.0 else r_chg
-            _dp_next(p_tot, grid, voc, rr, i_dis, i_chg, s_min, step, dt, sc, pcs, use)
+            _dp_next(
+                pb[k, jc], grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pcs, use
+            )
             _dp_min(pf[k, jc] * dt, j_next, pcs, use, row, feasible)
         for x in range(g):
             if not feasible[x]:  # rare: the best effort, as stage() computes it
