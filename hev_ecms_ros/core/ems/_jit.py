@@ -501,48 +501,18 @@ def evaluate_rows(kt, w, ts, tm, s, dt, P):  # type: ignore[no-untyped-def]
     return out, viol
 
 
-@njit(cache=True)  # out of line: its loops are vectorised (SIMD) on their own
+@njit(cache=True)  # out of line: its loop is vectorised (SIMD) on its own
 def _eval_fit(w, ts, k, sc, xm, pf, pb, svr):  # type: ignore[no-untyped-def]
-    """static_bits, fuel power and P_b of the candidates ``xm`` of a moving sample (``k`` its
-    sample_consts) with the fitted engine and motor models (eq. 18, eq. 15) into ``svr``,
-    ``pf``, ``pb``: _candidate's formulas in its order, written without branches so that the
-    compiler evaluates several candidates per instruction (the same IEEE operations, so the
-    same numbers as one by one)."""
-    c = xm.size
-    w_run, te_max, t_lim, over_speed, demand_bad = k[1], k[2], k[3], k[4], k[5]
-    c1, c2, c3 = k[9], k[10], k[11]
-    u6, u5p, u4p, u5m, u4m = k[14], k[15], k[16], k[17], k[18]
-    eta_mb = sc[S_ETA_MB]
-    t_lim_tol, te_max_tol = t_lim + TORQUE_TOL, te_max + TORQUE_TOL
-    ts_tol = max(ts, 0.0) + TORQUE_TOL
-    base = V_DEMAND if demand_bad else 0
-    speed_bit = V_ENGINE_SPEED if over_speed else 0
-    for j in range(c):
-        tm = xm[j]
-        te_req = ts - tm
-        on = te_req > ENGINE_ON_TORQUE
-        te = te_req if on else 0.0
-        v = base
-        v += V_MOTOR_TORQUE if abs(tm) > t_lim_tol else 0
-        v += V_ENGINE_TORQUE if (on and te > te_max_tol) else 0
-        v += V_ENGINE_NEGATIVE if tm > ts_tol else 0
-        v += speed_bit if on else 0
-        svr[j] = v
-    wet = w > 0.0
-    for j in range(c):
-        tm = xm[j]
-        te_req = ts - tm
-        on = te_req > ENGINE_ON_TORQUE
-        te = te_req if on else 0.0
-        pe = te * w_run
-        f = max(0.0, c1 + pe * (c2 + c3 * pe))
-        loss_p = u6 + tm * (u5p + u4p * tm)
-        loss_m = u6 + tm * (u5m + u4m * tm)
-        loss = loss_p if tm >= 0.0 else loss_m
-        p_em = tm * w + loss
-        p_em = p_em if wet else 0.0
-        pf[j] = f if on else 0.0
-        pb[j] = p_em / eta_mb if p_em >= 0.0 else p_em * eta_mb
+    """Fuel power, P_b and static_bits of the candidates ``xm`` of a moving sample (``k`` its
+    sample_consts) with the fitted engine and motor models (eq. 18, eq. 15) into ``pf``,
+    ``pb``, ``svr``: _candidate's helpers, which once inlined leave the loop without a branch,
+    so that the compiler evaluates several candidates per instruction (the same IEEE
+    operations, so the same numbers as one by one)."""
+    for j in range(xm.size):
+        tm, te, on, we = split_torques(ts, xm[j], k)
+        f = fuel_fit(te, k) if on else 0.0
+        r = finish(w, ts, tm, te, on, we, f, loss_fit(tm, k), k, sc)
+        pf[j], pb[j], svr[j] = r[0], r[1], r[2]
 
 
 @njit(cache=True)  # one compiled copy for its callers (compile time)
