@@ -73,10 +73,7 @@ class HistoryBuffer:
         self._speed.append(v)
         self._accel.append(a)
         self._slope.append(s)
-        if len(times) > self.capacity:
-            drop = len(times) - self.capacity
-            del times[:drop], self._speed[:drop], self._accel[:drop], self._slope[:drop]
-            self._dropped += drop
+        self._trim()
 
     def extend(
         self, time: FloatArray, speed: FloatArray, accel: FloatArray, slope: FloatArray
@@ -106,8 +103,12 @@ class HistoryBuffer:
         self._speed.extend(v.tolist())
         self._accel.extend(a.tolist())
         self._slope.extend(s.tolist())
-        if len(self._time) > self.capacity:
-            drop = len(self._time) - self.capacity
+        self._trim()
+
+    def _trim(self) -> None:
+        """Drop the oldest observed samples beyond the capacity (counted in ``_dropped``)."""
+        drop = len(self._time) - self.capacity
+        if drop > 0:
             del self._time[:drop], self._speed[:drop], self._accel[:drop], self._slope[:drop]
             self._dropped += drop
 
