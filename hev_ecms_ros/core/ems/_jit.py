@@ -1048,9 +1048,7 @@ def split_one(w, ts, frac, s, beta, dt, cost, bflags, P):  # type: ignore[no-unt
     """The whole ECMS step of one sample (the node's): run_fused over that one sample.
     Returns (motor torque, next SoC, feasible, column, the chosen split's evaluate_flat fields
     (N_FIELDS,), violation bits)."""
-    one = np.empty(1)
-    wa, ta, ba = one.copy(), one.copy(), one.copy()
-    wa[0], ta[0], ba[0] = w, ts, beta
+    wa, ta, ba = np.full(1, w), np.full(1, ts), np.full(1, beta)
     mt, soc, ok, col, out, viol = run_fused(wa, ta, frac, s, ba, dt, cost, bflags, P)
     return mt[0], soc[1], ok[0], col[0], out[:, 0].copy(), viol[0]
 
