@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.codec import header_stamp_ns, pack_prediction, stamp_ns, unpack_cycle
+from hev_ecms_ros.codec import pack_prediction, unpack_cycle
 from hev_ecms_ros.core.onboard import OnboardPredictor
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import create_subscription
@@ -50,7 +50,7 @@ class PredictorNode(HevNode):
         # /clock as rclpy's time source subscribes it (best effort, keep-last 1: only the newest
         # matters) and, like it, outside the start-up handshake (hev_ecms_ros.graph)
         self.clock_sub = create_subscription(
-            self, topics.CLOCK, self.on_clock, raw=True, qos=_clock_qos()
+            self, topics.CLOCK, self.saw_clock, raw=True, qos=_clock_qos()
         )
         self.diag.set("horizon_s", horizon)
         self.diag.start_timer(1.0)
@@ -60,15 +60,6 @@ class PredictorNode(HevNode):
         node waits for the prediction of sample 0 (it took ~0.6 s there, the run's largest
         latency)."""
         self.onboard.warm()
-
-    def on_clock(self, data: bytes) -> None:
-        ns = header_stamp_ns(data)  # Clock's first field is the time, as a header's
-        if ns is None:  # not plain CDR: deserialize
-            from rclpy.serialization import deserialize_message
-
-            msg = deserialize_message(data, topics.msg_class(topics.CLOCK.type))
-            ns = stamp_ns(msg.clock)
-        self.saw_stamp(ns)
 
     def on_history(self, msg: Any) -> None:
         window = self.unpack(msg, topics.HISTORY, lambda m: unpack_cycle(m, "history"))

@@ -50,7 +50,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from hev_ecms_ros import topics
 from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
-from hev_ecms_ros.codec import header_stamp_ns
 from hev_ecms_ros.nodes.params import (
     InvalidParameter,
     ParamSpec,
@@ -201,9 +200,7 @@ class RecorderNode(HevNode):
             if not self.writer.has_topic(name):
                 self.writer.add_topic(name, topic.type, self.offered_qos(topic))
             if is_clock:  # the node's sim time (see USES_SIM_TIME)
-                ns = header_stamp_ns(data)  # Clock's first field is the time, as a header's
-                if ns is not None:
-                    self.saw_stamp(ns)
+                self.saw_clock(data)
             recv = int(info.get("received_timestamp", 0)) or time.time_ns()
             sent = int(info.get("source_timestamp", 0)) or recv
             if self.sim_time is None:

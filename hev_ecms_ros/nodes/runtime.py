@@ -60,6 +60,7 @@ from rclpy.utilities import ok, try_shutdown
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.ament import add_ament_prefix
+from hev_ecms_ros.codec import header_stamp_ns, stamp_ns
 from hev_ecms_ros.nodes.diagnostics import Diagnostics
 from hev_ecms_ros.nodes.entry import trace
 from hev_ecms_ros.nodes.params import (
@@ -284,6 +285,16 @@ class HevNode(Node):
         self.inputs += 1
         if ns > self.sim_stamp_ns:
             self.sim_stamp_ns = ns
+
+    def saw_clock(self, data: bytes) -> None:
+        """A serialized /clock message (a raw subscription's): :meth:`saw_stamp` of its time,
+        read from the bytes (deserialized only when they are not plain CDR)."""
+        ns = header_stamp_ns(data)  # Clock's first field is the time, as a header's
+        if ns is None:
+            from rclpy.serialization import deserialize_message
+
+            ns = stamp_ns(deserialize_message(data, topics.msg_class(topics.CLOCK.type)).clock)
+        self.saw_stamp(ns)
 
     def sim_now_ns(self) -> int:
         """The node's sim time in ns: its clock with use_sim_time on, else the newest sample

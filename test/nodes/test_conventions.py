@@ -218,7 +218,7 @@ def test_predictor_sim_time_is_the_newest_clock(short_bag: Path, tmp_path: Path)
         assert node.activity() == 0
         seen = []
         for ns in (5_000_000_123, 7_000_000_456):
-            node.on_clock(codec.pack_clock_cdr(ns))
+            node.saw_clock(codec.pack_clock_cdr(ns))
             seen.append(node.activity())
         assert node.sim_now_ns() == 7_000_000_456
         assert codec.stamp_ns(node.diag.message_now().header.stamp) == 7_000_000_456
@@ -226,7 +226,7 @@ def test_predictor_sim_time_is_the_newest_clock(short_bag: Path, tmp_path: Path)
         # rclpy's own serialization of a Clock message reads the same
         from rclpy.serialization import serialize_message
 
-        node.on_clock(serialize_message(codec.pack_clock(9_000_000_000)))
+        node.saw_clock(serialize_message(codec.pack_clock(9_000_000_000)))
         assert node.sim_now_ns() == 9_000_000_000
     finally:
         node.destroy_node()
