@@ -219,6 +219,52 @@ def last_error_lines(log: Path, n: int = 6) -> list[str]:
     return (marked or lines)[-n:]
 
 
+# faulthandler's dump (SIGUSR1 before the launcher's SIGTERM, or a node's own clean-up bound):
+# one header per thread, then its frames, innermost first
+_DUMP_HEADER = re.compile(r"^(Current thread|Thread) (0x[0-9a-fA-F]+) \(most recent call first\):$")
+_DUMP_FRAME = re.compile(r'^  File "(.*)", line (\d+) in (.+)$')
+
+
+def stack_dump_lines(log: Path, frames: int = 3) -> list[str]:
+    """The last stack dump in a node log, one line per thread: its innermost ``frames`` frames
+    as ``function (file:line)``, innermost first; "(current)" marks the thread the dump ran on
+    (a SIGUSR1 dump: the main thread, which took the signal). Empty when the log holds no
+    dump."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return []
+    heads = [i for i, ln in enumerate(lines) if _DUMP_HEADER.match(ln)]
+    if not heads:
+        return []
+    start = heads[-1]  # back over the dump's own lines to its first thread
+    while start > 0 and (
+        _DUMP_HEADER.match(lines[start - 1])
+        or _DUMP_FRAME.match(lines[start - 1])
+        or not lines[start - 1].strip()
+    ):
+        start -= 1
+    out: list[str] = []
+    thread: list[str] = []
+    label = ""
+    for ln in [*lines[start:], ""]:
+        head = _DUMP_HEADER.match(ln)
+        frame = _DUMP_FRAME.match(ln)
+        if frame is not None:
+            path, line, func = frame.groups()
+            thread.append(f"{func} ({Path(path).name}:{line})")
+            continue
+        if label:
+            out.append(f"{label}: {' < '.join(thread[:frames]) or '(no Python frame)'}")
+            label, thread = "", []
+        if head is not None:
+            current = " (current)" if head.group(1) == "Current thread" else ""
+            label = f"thread {head.group(2)}{current}"
+        elif ln.strip():
+            break  # the dump ended
+    return out
+
+
 def start_process(
     name: str, argv: Sequence[str], env: Mapping[str, str], log_dir: Path
 ) -> ManagedProcess:

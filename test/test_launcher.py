@@ -422,3 +422,40 @@ def test_a_failed_node_shows_where_its_traceback_was_raised(tmp_path: Path) -> N
     assert last_error_lines(log, 1) == ["RuntimeError: failed to shutdown"]
     log.write_text("[INFO] a\n[WARN] [1.1] [n]: b\n[INFO] c\n")
     assert last_error_lines(log) == ["[WARN] [1.1] [n]: b"]
+
+
+def _blocked_in_teardown(release: Any) -> None:
+    release.wait(10.0)
+
+
+def test_a_stack_dump_in_a_node_log_names_where_each_thread_is(tmp_path: Path) -> None:
+    """faulthandler's own dump (what SIGUSR1 writes into a node's log before the launcher's
+    SIGTERM) is read back as one line per thread, innermost frame first."""
+    import faulthandler
+    import threading
+
+    from hev_ecms_ros.launcher import stack_dump_lines
+
+    log = tmp_path / "plant_node.log"
+    assert stack_dump_lines(log) == []  # no log
+    release = threading.Event()
+    helper = threading.Thread(target=_blocked_in_teardown, args=(release,), daemon=True)
+    helper.start()
+    try:
+        with log.open("w") as fh:
+            fh.write("[INFO] [1.0] [plant_node]: ready\n")
+            fh.flush()
+            faulthandler.dump_traceback(fh, all_threads=True)
+            fh.write("[INFO] [2.0] [plant_node]: after the dump\n")
+    finally:
+        release.set()
+        helper.join()
+    lines = stack_dump_lines(log)  # 3 frames: Event.wait, Condition.wait, the helper
+    assert any(ln.startswith("thread 0x") and "_blocked_in_teardown" in ln for ln in lines), lines
+    current = [ln for ln in lines if "(current)" in ln]
+    assert len(current) == 1, lines
+    assert "test_a_stack_dump_in_a_node_log_names_where_each_thread_is" in current[0], lines
+    assert all(ln.count(" < ") == 2 for ln in lines), lines
+    assert all(" < " not in ln for ln in stack_dump_lines(log, frames=1))
+    log.write_text("[INFO] a\n[WARN] b\n")
+    assert stack_dump_lines(log) == []

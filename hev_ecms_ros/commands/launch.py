@@ -27,7 +27,7 @@ from hev_ecms_ros.launcher import EXIT_FAILED, EXIT_OK, EXIT_REFUSED
 def print_summary(result: Any) -> bool:
     """Default on_finished hook: paths, exit codes, what failed, then the scenario summary if
     recorded. True when the recording is complete."""
-    from hev_ecms_ros.launcher import last_error_lines
+    from hev_ecms_ros.launcher import last_error_lines, stack_dump_lines
     from hev_ecms_ros.recording import format_summary as fmt
     from hev_ecms_ros.recording import read_recording, summary
 
@@ -41,6 +41,11 @@ def print_summary(result: Any) -> bool:
     print("exit codes: " + ", ".join(f"{k}={v}" for k, v in result.returncodes.items()))
     for node, sig in result.escalations.items():
         print(f"stopping:   {node} did not stop on SIGINT: {sig} was needed (see its log)")
+        dump = stack_dump_lines(result.log(node))
+        if dump:  # where it was stuck (the SIGUSR1 dump before the SIGTERM)
+            print(f"  {node} stacks at the last dump in {result.log(node)}:")
+            for line in dump:
+                print(f"    {line}")
     if result.failure is not None:
         print(f"FAILED:     {result.failure}")
         if result.detect_s is not None:
