@@ -599,20 +599,25 @@ def _teardown_bounded(node: Any, executor: Any, timeout_s: float) -> bool:
     done = threading.Event()
     step = {"name": "remove_node"}
 
+    def at(name: str) -> None:  # the step now under way (the warning and the start-up trace)
+        step["name"] = name
+        trace("teardown", name)
+
     def teardown() -> None:
         try:
             if executor is not None:
                 if node is not None:
+                    at("remove_node")
                     try:
                         executor.remove_node(node)
                     except Exception:  # best effort on the way out: the node may be gone
                         pass
-                step["name"] = "executor shutdown"
+                at("executor shutdown")
                 executor.shutdown(timeout_sec=0.5)
             if node is not None:
-                step["name"] = "destroy_node"
+                at("destroy_node")
                 node.destroy_node()
-            step["name"] = "try_shutdown"
+            at("try_shutdown")
             try_shutdown()
         finally:
             done.set()
