@@ -59,6 +59,7 @@ recorder_node:
     storage_name: ""         # stem of the .mcap file; "" = directory name (ros2 bag record)
     topics: ""               # comma-separated topics to record; "" = every topic in topics.py
     flush_period_s: 0.5      # s, wall clock; a SIGKILL loses <= ~0.5 s (measured: docs/reliability.md)
+    take_period_s: 0.01      # s, wall clock: queued messages taken and written in batches (0: one callback each)
     sim_time_log: false      # true: log time = sim time of the message (launch --sim-time-log)
 
 foxglove_bridge:

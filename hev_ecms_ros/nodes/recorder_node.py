@@ -1,11 +1,14 @@
 """recorder_node: records the graph's topics as raw CDR into a rosbag2 directory.
 
 Subscribes (``raw=True``) to every topic in ``topics.ALL_TOPICS`` (or the comma-separated
-``topics`` parameter) by its relative name and writes each message as it arrives into
-``output`` under the resolved name (namespace and remaps applied, as ``ros2 bag record``
-stores it; metadata.yaml version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log
-time = receive time, publish time = the publisher's source time (both system clock, as
-``ros2 bag record`` stores them).
+``topics`` parameter) by its relative name and writes each message into ``output`` under the
+resolved name (namespace and remaps applied, as ``ros2 bag record`` stores it; metadata.yaml
+version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log time = receive time, publish
+time = the publisher's source time (both system clock, as ``ros2 bag record`` stores them).
+The messages are taken in batches, every ``take_period_s`` (0.01 s) of wall time, and written
+in the order they arrived (HevNode.detach): the subscriptions are not dispatched by the
+executor, so an arriving message wakes only the middleware's receive thread, which also stamps
+its receive time. ``take_period_s: 0`` takes each one in its own executor callback instead.
 With ``sim_time_log`` (``--sim-time-log``) the log time is the sim time the message belongs to
 instead (hev_ecms_ros.nodes.sim_log_time), so a lock-step recording shows the driving timeline in
 Foxglove; publish time stays the source time. Messages that arrive before the first sim time
@@ -87,6 +90,15 @@ PARAMS = (
         read_only=True,
     ),
     ParamSpec(
+        "take_period_s",
+        0.01,
+        "wall-clock period in s at which every queued message is taken and written, in order "
+        "of arrival; 0 = one executor callback per message as it arrives",
+        lo=0.0,
+        hi=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
         "sim_time_log",
         False,
         "log time = sim time of the message (header stamp / time_s / newest seen), not receipt",
@@ -113,6 +125,9 @@ class RecorderNode(HevNode):
         super().__init__(NAME, PARAMS, argv_overrides(argv, PARAMS, NAME), **kwargs)
         p = self.params
         self.selected: list[topics.Topic] = parse_graph_topics(str(p["topics"]))
+        # Batched takes (see poll): a message arriving then wakes only the middleware's receive
+        # thread, not this one as well (~9 messages per sample in a lock-step run, each woke it)
+        self.take_period_s = float(p["take_period_s"])
         if topics.CLOCK not in self.selected and "use_sim_time" not in self._parameter_overrides:
             self.set_parameters([Parameter("use_sim_time", value=True)])
         out = str(p["output"]) or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
@@ -150,7 +165,18 @@ class RecorderNode(HevNode):
     def _subscribe(self, topic: topics.Topic, qos: QoSProfile) -> Any:
         sub = create_subscription(self, topic, self._callback(topic), raw=True, qos=qos)
         self.endpoints["sub"][topic.relative] = sub  # the start-up handshake's wait_writers
+        if self.take_period_s > 0.0:  # taken in poll(), every take_period_s
+            self.detach(sub)
         return sub
+
+    def poll(self) -> float:
+        """Take and write what arrived since the last call (with ``take_period_s`` > 0), then
+        the idle report; the next spin waits at most ``take_period_s``."""
+        if self.take_period_s <= 0.0:
+            return super().poll()
+        self.take_detached()
+        self.report_when_idle()
+        return self.take_period_s
 
     def _adapt(self) -> None:
         """Subscribe the adaptive topics to the reliability their publishers offer."""

@@ -153,6 +153,7 @@ class HevNode(Node):
         defaults = resolve_defaults(name, self.specs, nodes_yaml)
         self.params: dict[str, Any] = declare_parameters(self, self.specs, defaults)
         self.endpoints: dict[str, dict[str, Any]] = {"pub": {}, "sub": {}}
+        self.detached_subscriptions: list[Any] = []  # see detach()
         self.wait_readers = parse_topic_counts(str(self.params["wait_readers"]), "wait_readers")
         self.wait_writers = parse_topic_counts(str(self.params["wait_writers"]), "wait_writers")
         self.ready = False
@@ -348,6 +349,32 @@ class HevNode(Node):
 
     def on_shutdown(self) -> None:
         """Override: called once before the context shuts down (flush files here)."""
+
+    def detach(self, sub: Any) -> None:
+        """Take ``sub``'s messages in batches, from :meth:`take_detached` (e.g. in
+        :meth:`poll`), instead of one executor callback per message: the executor no longer
+        dispatches it (it is out of the node's subscription list that executors read), so a
+        message that arrives does not wake the main thread. The subscription stays matched
+        and keeps its queue (its QoS depth); the drain at a stop and the teardown include it.
+        Call it right after creating ``sub``, before control returns to the executor."""
+        self._subscriptions.remove(sub)  # rclpy's Node: the list its executors dispatch from
+        self.detached_subscriptions.append(sub)
+
+    def take_detached(self) -> int:
+        """Every message queued on the detached subscriptions, each through its callback, in
+        arrival order per subscription; returns how many."""
+        return take_queued(self.detached_subscriptions)
+
+    def destroy_subscription(self, subscription: Any) -> bool:
+        if subscription in self.detached_subscriptions:  # back under rclpy's, to be destroyed
+            self.detached_subscriptions.remove(subscription)
+            self._subscriptions.append(subscription)
+        return bool(super().destroy_subscription(subscription))
+
+    def destroy_node(self) -> None:
+        while self.detached_subscriptions:
+            self._subscriptions.append(self.detached_subscriptions.pop())
+        super().destroy_node()  # type: ignore[no-untyped-call]
 
 
 def _from_cdr(data: bytes, topic: topics.Topic) -> Any:
@@ -714,6 +741,9 @@ def _drain(node: Any, executor: Any, idle_s: float) -> None:
                 return
             idle_since = time.monotonic()
         executor.spin_once(timeout_sec=0.02)
+        take = getattr(node, "take_detached", None)
+        if take is not None:
+            take()
         if callable(counter):
             now = counter()
             if now != last:
@@ -726,31 +756,56 @@ def _drain(node: Any, executor: Any, idle_s: float) -> None:
 DRAIN_QUIET_S = 0.05
 
 
+def _subscriptions(node: Any) -> list[Any]:
+    """``node``'s subscriptions, the detached ones (:meth:`HevNode.detach`) included."""
+    return [*node.subscriptions, *getattr(node, "detached_subscriptions", ())]
+
+
 def _take_queued(node: Any) -> int:
-    """Run the callback of every message still queued on ``node``'s subscriptions, taken from
-    them directly (as rclpy's executors take one: ``handle.take_message``) until none is left;
-    returns how many. (A subscription destroyed meanwhile is skipped.)"""
+    """Run the callback of every message still queued on ``node``'s subscriptions (the
+    detached ones included); returns how many (:func:`take_queued`)."""
+    return take_queued(_subscriptions(node))
+
+
+# Messages one take_queued call collects before it dispatches them (a bound on its memory and
+# on how long it keeps sweeping while messages keep arriving)
+TAKE_BATCH_MAX = 100000
+
+
+def take_queued(subscriptions: Sequence[Any]) -> int:
+    """Run the callback of every message queued on ``subscriptions``, taken from them directly
+    (as rclpy's executors take one: ``handle.take_message``) until none is left; returns how
+    many. The queues are swept until one sweep finds all of them empty, then everything taken
+    is dispatched in the order it arrived (the middleware's receive timestamp), as the
+    executor would have, one at a time: whatever arrives after that sweep arrived after every
+    message taken, so successive calls keep the order too. (A subscription destroyed
+    meanwhile is skipped.)"""
     from rclpy.exceptions import InvalidHandle
     from rclpy.subscription import Subscription
 
-    taken, more = 0, True
-    while more:
+    batch: list[tuple[int, int, Any, Any]] = []
+    more = True
+    while more and len(batch) < TAKE_BATCH_MAX:
         more = False
-        for sub in list(node.subscriptions):
-            try:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, sub.raw)
-            except InvalidHandle:
-                continue
-            if got is None:
-                continue
-            if sub._callback_type is Subscription.CallbackType.MessageOnly:
-                sub.callback(got[0])
-            else:
-                sub.callback(*got)
-            taken += 1
-            more = True
-    return taken
+        for sub in list(subscriptions):
+            while True:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    break
+                if got is None:
+                    break
+                more = True
+                info = got[1] if len(got) > 1 and isinstance(got[1], dict) else {}
+                batch.append((int(info.get("received_timestamp", 0)), len(batch), sub, got))
+    batch.sort(key=lambda b: (b[0], b[1]))  # per subscription its queue order when equal
+    for _, _, sub, got in batch:
+        if sub._callback_type is Subscription.CallbackType.MessageOnly:
+            sub.callback(got[0])
+        else:
+            sub.callback(*got)
+    return len(batch)
 
 
 def _publishers_left(node: Any) -> int:
@@ -762,7 +817,7 @@ def _publishers_left(node: Any) -> int:
             own[pub.topic_name] = own.get(pub.topic_name, 0) + 1
         return sum(
             max(0, int(sub.get_publisher_count()) - own.get(sub.topic_name, 0))
-            for sub in node.subscriptions
+            for sub in _subscriptions(node)
         )
     except Exception:  # a node without rclpy's endpoint lists: keep the idle rule
         return -1

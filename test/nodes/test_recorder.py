@@ -35,12 +35,12 @@ KILL_LOSS_BOUND_S = 1.0
 
 
 def _start(
-    procs: Procs, ctx: Any, tmp_path: Path, name: str
+    procs: Procs, ctx: Any, tmp_path: Path, name: str, *extra: str
 ) -> tuple[Path, subprocess.Popen[bytes], Any]:
-    """The recorder writing tmp_path/rec, and an in-process node named ``name`` to publish
-    from (the caller destroys it)."""
+    """The recorder writing tmp_path/rec (with the options ``extra``), and an in-process node
+    named ``name`` to publish from (the caller destroys it)."""
     rec = tmp_path / "rec"
-    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec)])
+    recorder = procs.start([*node_cmd("recorder_node"), "--output", str(rec), *extra])
     return rec, recorder, rclpy.create_node(name, context=ctx, start_parameter_services=False)
 
 
@@ -101,14 +101,25 @@ def _offered(reader: BagReader, topic: str) -> list[str]:
     return [str(q["reliability"]) for q in reader.topics[topic].offered_qos_profiles]
 
 
+def _file_order_log_times(rec: Path) -> list[int]:
+    """The log times of a recording's messages in the order they are in its .mcap file."""
+    from mcap.reader import make_reader
+
+    with open(next(rec.glob("*.mcap")), "rb") as fh:
+        return [m.log_time for _, _, m in make_reader(fh).iter_messages(log_time_order=False)]
+
+
+# take_period_s: nodes.yaml's batched takes, and 0 (one executor callback per message)
+@pytest.mark.parametrize("take_period", ["default", "0"])
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
 def test_recorder_stops_cleanly_nothing_lost(
-    procs: Procs, ctx: Any, tmp_path: Path, stop_signal: int
+    procs: Procs, ctx: Any, tmp_path: Path, stop_signal: int, take_period: str
 ) -> None:
     from rclpy.duration import Duration
     from sensor_msgs.msg import NavSatFix
 
-    rec, recorder, node = _start(procs, ctx, tmp_path, "burst")
+    extra = () if take_period == "default" else ("--take-period-s", take_period)
+    rec, recorder, node = _start(procs, ctx, tmp_path, "burst", *extra)
     n = 500
     try:
         demand = _publisher(node, topics.DEMAND)
@@ -131,6 +142,9 @@ def test_recorder_stops_cleanly_nothing_lost(
     assert values == [float(k) for k in range(n)]
     lats = [m.latitude for _, m in r.decoded(["/gnss/fix"])]
     assert lats == [float(k) * 1e-3 for k in range(n)]
+    # written as they arrived: the two topics interleaved in receive-time order in the file
+    written = _file_order_log_times(rec)
+    assert len(written) >= 2 * n and written == sorted(written)
     # the independent reader sees the same, and every topic of the graph with its type
     assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
     counts = _rosbags_counts(rec)
@@ -317,3 +331,45 @@ def test_recorder_records_best_effort_publishers(procs: Procs, ctx: Any, tmp_pat
     counts = _rosbags_counts(rec)
     assert {t: counts[t] for t in got} == got
     print(f"\nrecorder: best-effort /clock and /gnss/fix, reliable /gnss/vel: {got} of {n} each")
+
+
+def test_a_detached_subscription_is_taken_only_in_batches(ctx: Any) -> None:
+    """HevNode.detach takes a subscription out of what the executor dispatches (rclpy's node
+    list): spinning runs no callback of it, its messages stay queued, take_detached runs
+    them in order, and destroy_node still destroys it."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from hev_ecms_ros.nodes.pubsub import create_subscription
+    from hev_ecms_ros.nodes.runtime import HevNode
+
+    node = HevNode("detach_probe", context=ctx)
+    pub_node = rclpy.create_node("detach_pub", context=ctx, start_parameter_services=False)
+    executor = SingleThreadedExecutor(context=ctx)
+    got: list[float] = []
+    try:
+        sub = create_subscription(
+            node, topics.DEMAND, lambda m: got.append(float(m.data[0])), raw=False
+        )
+        node.detach(sub)
+        assert sub not in list(node.subscriptions) and node.detached_subscriptions == [sub]
+        executor.add_node(node)
+        pub = _publisher(pub_node, topics.DEMAND)
+        _wait_matched([pub])
+        for k in range(5):
+            pub.publish(Float64MultiArray(data=[float(k)]))
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert got == []  # nothing dispatched by the executor
+        assert node.take_detached() == 5
+        assert got == [0.0, 1.0, 2.0, 3.0, 4.0]
+        handle = sub.handle
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        pub_node.destroy_node()
+    from rclpy.exceptions import InvalidHandle
+
+    with pytest.raises(InvalidHandle), handle:  # destroyed with the node
+        pass

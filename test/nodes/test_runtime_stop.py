@@ -23,6 +23,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -230,3 +231,58 @@ def test_a_drain_left_out_by_the_scheduler_still_takes_every_queued_message() ->
     runtime._drain(node, StarvedExecutor(), 0.3)
     assert sorted(got) == [("/a", 1), ("/a", 2), ("/a", 3), ("/b", 10), ("/b", 20)]
     assert [m for t, m in got if t == "/a"] == [1, 2, 3]  # each topic in its order
+
+
+def test_batched_takes_dispatch_in_arrival_order_across_subscriptions() -> None:
+    """take_queued (the recorder's batched takes, HevNode.detach) sweeps every queue until all
+    are empty and dispatches in receive-time order: a message that arrives on one subscription
+    while another is being taken still comes out in its place."""
+    from rclpy.subscription import Subscription
+
+    from hev_ecms_ros.nodes import runtime
+
+    got: list[tuple[str, int]] = []
+
+    class Handle:
+        def __init__(self, queue: list[int], on_take: Any = None) -> None:
+            self.queue, self.on_take = queue, on_take
+
+        def __enter__(self) -> Handle:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            return None
+
+        def take_message(self, msg_type: object, raw: bool) -> Any:
+            if self.on_take is not None:
+                self.on_take()
+            if not self.queue:
+                return None
+            ts = self.queue.pop(0)
+            return (f"m{ts}", {"received_timestamp": ts, "source_timestamp": ts - 1})
+
+    class Sub:
+        msg_type, raw = object, True
+
+        def __init__(self, name: str, handle: Handle, with_info: bool = True) -> None:
+            self.handle = handle
+            kind = Subscription.CallbackType
+            self._callback_type = kind.WithMessageInfo if with_info else kind.MessageOnly
+            if with_info:
+                self.callback = lambda m, info: got.append((name, info["received_timestamp"]))
+            else:
+                self.callback = lambda m: got.append((name, int(m[1:])))
+
+    a_queue = [1, 4, 7]
+    late = {"sent": False}
+
+    def arrives_on_a() -> None:  # while /b is taken, 8 arrives on /a (already swept)
+        if not late["sent"]:
+            late["sent"] = True
+            a_queue.append(8)
+
+    subs = [Sub("/a", Handle(a_queue)), Sub("/b", Handle([2, 3, 9], arrives_on_a), False)]
+    assert runtime.take_queued(subs) == 7
+    assert [ts for _, ts in got] == [1, 2, 3, 4, 7, 8, 9]
+    assert [t for t, _ in got] == ["/a", "/b", "/b", "/a", "/a", "/a", "/b"]
+    assert runtime.take_queued(subs) == 0
