@@ -52,8 +52,17 @@ class PredictorNode(HevNode):
         self.clock_sub = create_subscription(
             self, topics.CLOCK, self.saw_clock, raw=True, qos=_clock_qos()
         )
+        # taken in poll() (HevNode.detach), not one executor callback per sample: with
+        # keep-last 1 the newest /clock is what is there, and an arriving one no longer wakes
+        # the node between predictions
+        self.detach(self.clock_sub)
         self.diag.set("horizon_s", horizon)
         self.diag.start_timer(1.0)
+
+    def sim_now_ns(self) -> int:
+        """The newest /clock, the one still queued included (its /diagnostics stamp)."""
+        self.take_detached()
+        return super().sim_now_ns()
 
     def warm_up(self) -> None:
         """What the first prediction loads, loaded at start-up (run_node calls this): the ecms

@@ -310,8 +310,11 @@ class HevNode(Node):
     def poll(self) -> float:
         """Override: called by :func:`run_node` before every spin; returns the longest time in
         s the next ``spin_once`` may wait (work that is not triggered by a message goes here).
-        The default publishes the idle report (:meth:`report_when_idle`); an override that
-        wants it calls that too."""
+        The default takes what the detached subscriptions hold (:meth:`detach`), then
+        publishes the idle report (:meth:`report_when_idle`); an override that wants these
+        calls them too."""
+        if self.detached_subscriptions:
+            self.take_detached()
         self.report_when_idle()
         return 0.05
 

@@ -195,8 +195,9 @@ def test_only_the_nodes_that_need_sim_time_subscribe_clock(
     node = _build(name, short_bag, tmp_path / "rec")
     try:
         assert node.get_parameter("use_sim_time").value is False
-        # every subscription of the node, rclpy's time source included
-        clock_subs = [s for s in node.subscriptions if s.topic_name == topics.CLOCK.name]
+        # every subscription of the node, rclpy's time source and the detached ones included
+        subs = [*node.subscriptions, *node.detached_subscriptions]
+        clock_subs = [s for s in subs if s.topic_name == topics.CLOCK.name]
         assert len(clock_subs) == CLOCK_SUBSCRIPTIONS[name]
         if clock_subs:  # raw: the stamp is read from the CDR bytes
             assert clock_subs[0].raw
@@ -229,6 +230,37 @@ def test_predictor_sim_time_is_the_newest_clock(short_bag: Path, tmp_path: Path)
         node.saw_clock(serialize_message(codec.pack_clock(9_000_000_000)))
         assert node.sim_now_ns() == 9_000_000_000
     finally:
+        node.destroy_node()
+
+
+def test_predictor_takes_its_clock_without_a_callback_per_sample(
+    short_bag: Path, tmp_path: Path
+) -> None:
+    """The predictor's /clock subscription is detached (no executor callback per sample): with
+    nothing spinning, its sim time is still the newest /clock published, taken when asked."""
+    import rclpy
+
+    from hev_ecms_ros import codec, topics
+    from hev_ecms_ros.nodes.predictor_node import _clock_qos
+
+    node = _build("predictor_node", short_bag, tmp_path)
+    peer = rclpy.create_node("clock_peer", start_parameter_services=False)
+    try:
+        assert node.clock_sub in node.detached_subscriptions
+        assert node.clock_sub not in list(node.subscriptions)
+        pub = peer.create_publisher(
+            topics.msg_class(topics.CLOCK.type), topics.CLOCK.name, _clock_qos()
+        )
+        deadline = time.monotonic() + 20.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        for ns in (1_000_000_000, 2_000_000_000, 3_000_000_007):
+            pub.publish(codec.pack_clock_cdr(ns))
+        while node.sim_now_ns() != 3_000_000_007 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert node.sim_now_ns() == 3_000_000_007
+    finally:
+        peer.destroy_node()
         node.destroy_node()
 
 
