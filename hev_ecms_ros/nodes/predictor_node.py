@@ -30,7 +30,7 @@ PARAMS = (ParamSpec("horizon_s", 900.0, "prediction horizon H in s", lo=1.0, hi=
 class PredictorNode(HevNode):
     # Its only input, the history window, is on the drive-time axis (no sample stamp), so the
     # sim time of its /diagnostics is the newest /clock: read from the serialized message by
-    # a raw subscription of its own (HevNode.saw_stamp, as the recorder does), not by rclpy's
+    # a raw subscription of its own (HevNode.saw_clock, as the recorder does), not by rclpy's
     # time source, which builds a Clock message and sets the node's clock for every sample.
     USES_SIM_TIME = False
 

@@ -170,13 +170,10 @@ class RecorderNode(HevNode):
         return sub
 
     def poll(self) -> float:
-        """Take and write what arrived since the last call (with ``take_period_s`` > 0), then
-        the idle report; the next spin waits at most ``take_period_s``."""
-        if self.take_period_s <= 0.0:
-            return super().poll()
-        self.take_detached()
-        self.report_when_idle()
-        return self.take_period_s
+        """HevNode.poll (it takes and writes what arrived since the last call, then the idle
+        report); with batched takes the next spin waits at most ``take_period_s``."""
+        wait = super().poll()
+        return self.take_period_s if self.take_period_s > 0.0 else wait
 
     def _adapt(self) -> None:
         """Subscribe the adaptive topics to the reliability their publishers offer."""

@@ -365,7 +365,7 @@ class HevNode(Node):
 
     def take_detached(self) -> int:
         """Every message queued on the detached subscriptions, each through its callback, in
-        arrival order per subscription; returns how many."""
+        the order they arrived (:func:`take_queued`); returns how many."""
         return take_queued(self.detached_subscriptions)
 
     def destroy_subscription(self, subscription: Any) -> bool:
