@@ -103,15 +103,48 @@ def test_bag_cycle_recovered_like_observed(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.slope, cycles.observed(cycle).slope, rtol=0, atol=1e-12)
 
 
+def _bag_values(path: Path) -> list[tuple[str, int, int, tuple[float, ...]]]:
+    """Every message of a GNSS bag as (topic, log time, header stamp, numeric fields), read by
+    the independent rosbags reader."""
+    out = []
+    with rosbags_highlevel.AnyReader([path]) as reader:
+        for conn, log_ns, raw in reader.messages():
+            m = reader.deserialize(raw, conn.msgtype)
+            stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+            if conn.topic == "/gnss/fix":
+                fields = (m.latitude, m.longitude, m.altitude, float(m.status.status))
+                fields += tuple(m.position_covariance)
+            else:
+                lin, ang = m.twist.linear, m.twist.angular
+                fields = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+            out.append((conn.topic, log_ns, stamp, tuple(float(x) for x in fields)))
+    return out
+
+
 def test_committed_bags_match_make_bags(tmp_path: Path) -> None:
-    """Every committed bag is what `make-bags` writes now, byte for byte."""
+    """Every committed bag is what `make-bags` writes now: byte for byte, or, where numpy's
+    vectorised sin/cos (dispatched per CPU: SIMD variants differ in the last bit) gave another
+    last bit, the same messages with every value within 4 ulp (4 * 2.2e-16 relative)."""
     committed = REPO / "bags"
     gnss.make_bags(tmp_path)
     for name in gnss.BAG_NAMES:
-        for f in ("metadata.yaml", f"{name}_0.mcap"):
-            assert (tmp_path / name / f).read_bytes() == (committed / name / f).read_bytes(), (
-                f"bags/{name}/{f} is stale: run `hev-ecms make-bags`"
-            )
+        meta = "metadata.yaml"
+        assert (tmp_path / name / meta).read_bytes() == (committed / name / meta).read_bytes(), (
+            f"bags/{name}/{meta} is stale: run `hev-ecms make-bags`"
+        )
+        mcap = f"{name}_0.mcap"
+        if (tmp_path / name / mcap).read_bytes() == (committed / name / mcap).read_bytes():
+            continue
+        made, kept = _bag_values(tmp_path / name), _bag_values(committed / name)
+        stale = f"bags/{name}/{mcap} is stale: run `hev-ecms make-bags`"
+        assert [m[:3] for m in made] == [m[:3] for m in kept], stale
+        np.testing.assert_allclose(
+            np.concatenate([m[3] for m in made]),
+            np.concatenate([m[3] for m in kept]),
+            rtol=4 * np.finfo(float).eps,
+            atol=0.0,
+            err_msg=stale,
+        )
 
 
 def test_bag_reader_rejects_what_the_history_node_rejects(tmp_path: Path) -> None:
