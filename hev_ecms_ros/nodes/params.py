@@ -4,7 +4,7 @@
 Parameter defaults come from ``config/nodes.yaml`` (``<node_name>: ros__parameters: {...}``,
 the format ``--params-file`` reads), ROS overrides (``--ros-args -p k:=v``, ``--params-file``)
 win over them; every value is checked against its descriptor's range and a bad one raises
-:class:`InvalidParameter`, which :func:`hev_ecms_ros.nodes.runtime.run_node` turns into a log
+:class:`InvalidParameter`, which :func:`hev_ecms_ros.nodes.process.run_node` turns into a log
 line naming the parameter and exit code :data:`EXIT_BAD_PARAMETER`.
 """
 

@@ -1,6 +1,7 @@
 """Publishers and subscriptions with the topic's type, relative name and QoS (from
-hev_ecms_ros.topics), the message-info callback adapter both executors accept, and waits on
-matching and delivery.
+hev_ecms_ros.topics), the message-info callback adapter both executors accept, waits on
+matching and delivery, and :func:`take_queued` (every queued message of some subscriptions,
+taken directly in arrival order: a node's detached subscriptions, the drain at a stop).
 
 Every endpoint logs an incompatible-QoS event (a peer that can never match, e.g. a reliable
 subscription next to a best-effort publisher) instead of silently receiving nothing."""
@@ -55,7 +56,7 @@ def create_subscription(
     reliable profile, :func:`topics.qos_profile`); ``raw=True`` delivers serialized CDR bytes.
 
     A ``callback(msg, info)`` (message-info form) is wrapped by :class:`MessageInfoCallback`,
-    so it works under both executors ``runtime.make_executor`` may pick."""
+    so it works under both executors ``process.make_executor`` may pick."""
     from rclpy.event_handler import SubscriptionEventCallbacks
 
     if _wants_message_info(callback):
@@ -132,3 +133,44 @@ def wait_for_acks(publishers: Sequence[Any], timeout_s: float = 2.0) -> bool:
     while pending and time.monotonic() < deadline:
         pending = [p for p in pending if not p.wait_for_all_acked(step)]
     return not pending
+
+
+# Messages one take_queued call collects before it dispatches them (a bound on its memory and
+# on how long it keeps sweeping while messages keep arriving)
+TAKE_BATCH_MAX = 100000
+
+
+def take_queued(subscriptions: Sequence[Any]) -> int:
+    """Run the callback of every message queued on ``subscriptions``, taken from them directly
+    (as rclpy's executors take one: ``handle.take_message``) until none is left; returns how
+    many. The queues are swept until one sweep finds all of them empty, then everything taken
+    is dispatched in the order it arrived (the middleware's receive timestamp), as the
+    executor would have, one at a time: whatever arrives after that sweep arrived after every
+    message taken, so successive calls keep the order too. (A subscription destroyed
+    meanwhile is skipped.)"""
+    from rclpy.exceptions import InvalidHandle
+    from rclpy.subscription import Subscription
+
+    batch: list[tuple[int, int, Any, Any]] = []
+    more = True
+    while more and len(batch) < TAKE_BATCH_MAX:
+        more = False
+        for sub in list(subscriptions):
+            while True:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    break
+                if got is None:
+                    break
+                more = True
+                info = got[1] if len(got) > 1 and isinstance(got[1], dict) else {}
+                batch.append((int(info.get("received_timestamp", 0)), len(batch), sub, got))
+    batch.sort(key=lambda b: (b[0], b[1]))  # per subscription its queue order when equal
+    for _, _, sub, got in batch:
+        if sub._callback_type is Subscription.CallbackType.MessageOnly:
+            sub.callback(got[0])
+        else:
+            sub.callback(*got)
+    return len(batch)

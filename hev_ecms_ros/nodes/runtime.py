@@ -1,29 +1,14 @@
-"""Node runtime: the :class:`HevNode` base class, the executor and the process main loop
-:func:`run_node` (which sets the ament prefix the PyPI wheels do not set, ``hev_ecms_ros.ament``).
+"""What a node module is built from: the :class:`HevNode` base class (parameters from specs,
+topic endpoints, readiness, the idle report, detached subscriptions, sim time) and
+:func:`step_from_config`; :func:`run_node`, the process around a node (signals, bounded
+clean-up, drain, executor, profiling), is :mod:`hev_ecms_ros.nodes.process`'s and is imported
+here so that a node module takes everything from one place.
 
 A node module (``predictor_node.py`` is the shortest) declares its ``PARAMS``, subclasses
 :class:`HevNode`, builds its onboard step with :func:`step_from_config`, subscribes with a
 callback that unpacks (``self.unpack(msg, topic, codec.unpack_...)``), calls the step and
 publishes what it returns (``self.report`` for what the step rejected), and has
 ``main(argv) = run_node(TheNode, argv)``.
-
-Shutdown: the first SIGINT or SIGTERM only sets a flag; the node finishes the callback it is
-in, the loop ends (exit 0), ``on_shutdown()`` runs, the node is destroyed and the context shut
-down, in that order, on the main thread. rclpy's own handlers (which shut the context down from
-the signal, and raise KeyboardInterrupt wherever the main thread is) are not installed: a stop
-that lands inside a callback then made the callback's publish fail on an invalid context, made
-pybind11 raise "Unable to convert call argument" while it converted a message, or raced the
-node's own ``try_shutdown`` ("rcl_shutdown already called"), and the node exited 1 with a
-traceback (seen in CI, and 2 in 50 stressed ``--timeout`` launches here). A second signal while
-the stop is pending interrupts at once (KeyboardInterrupt: a node inside a long callback, e.g.
-a first kernel compile, still stops on the launcher's SIGTERM). A node that must not lose
-queued messages (the recorder) sets ``drain_on_shutdown=True``: after the stop it takes
-whatever is still queued before it shuts down. The clean-up after the loop is bounded: the
-node's own ``on_shutdown`` (files closed) within ``SHUTDOWN_GRACE_S``, else every thread's
-stack goes to stderr and the process exits 1; then rclpy's teardown within
-``TEARDOWN_TIMEOUT_S``, else one warning line and the process ends with the run's own code
-(rclpy's ``destroy_node`` was seen to hang under load, the node's work being done).
-Signals before the node module is imported: :mod:`hev_ecms_ros.nodes.entry`.
 
 Readiness (the lock-step start-up handshake): every node declares ``wait_readers``
 (``topic:n,...``: each of its publishers of those topics must have matched n subscriptions) and
@@ -40,38 +25,28 @@ once (unless it did since), so its counters after the last sample of a run reach
 
 from __future__ import annotations
 
-import faulthandler
-import gc
-import os
-import signal
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import ok, try_shutdown
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.ament import add_ament_prefix
 from hev_ecms_ros.codec import header_stamp_ns, stamp_ns
 from hev_ecms_ros.nodes.diagnostics import Diagnostics
 from hev_ecms_ros.nodes.entry import trace
 from hev_ecms_ros.nodes.params import (
-    EXIT_BAD_PARAMETER,
     InvalidParameter,
     ParamSpec,
     declare_parameters,
     parse_topic_counts,
     resolve_defaults,
 )
-from hev_ecms_ros.nodes.pubsub import create_publisher, create_subscription
+from hev_ecms_ros.nodes.process import run_node as run_node
+from hev_ecms_ros.nodes.pubsub import create_publisher, create_subscription, take_queued
 
 if TYPE_CHECKING:
     # imported where used: ``core.onboard`` loads every onboard step (scipy included), which
@@ -102,12 +77,6 @@ HEARTBEAT_PERIOD_S = 1.0
 # since (the idle report: the replay's end-of-run wait for every node's final counters then
 # takes ~0.15 s instead of up to a heartbeat period; see HevNode.poll).
 IDLE_REPORT_S = 0.1
-# Wall time the node's on_shutdown may take before the stacks are dumped and the process ends
-# with exit code 1 (clean exits measured <= 2.2 s on this machine).
-SHUTDOWN_GRACE_S = 8.0
-# Wall time rclpy's teardown (remove the node, shut the executor down, destroy the node,
-# shut the context down) may take on the way out; it takes milliseconds normally.
-TEARDOWN_TIMEOUT_S = 3.0
 
 
 def step_from_config(build: Callable[[], T]) -> T:
@@ -393,434 +362,9 @@ def _from_cdr(data: bytes, topic: topics.Topic) -> Any:
     return fields
 
 
-# Shortest wait passed to ``spin_once`` by :func:`run_node` (s). The EventsExecutor's
-# spin_once is asio ``run_one_for``, which with a zero timeout returns without running even a
-# ready callback; 1 us makes it "run one ready callback if there is one".
-MIN_SPIN_TIMEOUT_S = 1e-6
-# ``HEV_ECMS_EXECUTOR=single`` forces the SingleThreadedExecutor (default: events when available).
-EXECUTOR_ENV = "HEV_ECMS_EXECUTOR"
-# ``HEV_ECMS_PROFILE_DIR=DIR``: every node process profiles itself (cProfile, main thread, from
-# ``rclpy.init`` to the end of its clean-up) and writes ``DIR/<node>.<pid>.prof`` at exit
-# (read with ``python -m pstats``). Off when unset. ``HEV_ECMS_PROFILE_TIMER``: ``cpu`` (default:
-# the main thread's CPU time, so waiting in spin_once or being preempted costs nothing) or
-# ``wall``.
-PROFILE_ENV = "HEV_ECMS_PROFILE_DIR"
-PROFILE_TIMER_ENV = "HEV_ECMS_PROFILE_TIMER"
-
-
-def _start_profile() -> Any:
-    """A running cProfile.Profile when ``$HEV_ECMS_PROFILE_DIR`` is set, else None."""
-    if not os.environ.get(PROFILE_ENV):
-        return None
-    import cProfile
-
-    timer = os.environ.get(PROFILE_TIMER_ENV) or "cpu"
-    if timer not in ("cpu", "wall"):
-        raise ValueError(f"{PROFILE_TIMER_ENV}: must be 'cpu' or 'wall', got {timer!r}")
-    prof = cProfile.Profile(time.thread_time) if timer == "cpu" else cProfile.Profile()
-    prof.enable()
-    return prof
-
-
-def _write_profile(prof: Any, name: str) -> None:
-    """Stop ``prof`` and write it into ``$HEV_ECMS_PROFILE_DIR`` as ``<name>.<pid>.prof``
-    (best effort: a profile that cannot be written is reported on stderr, the exit code stays)."""
-    if prof is None:
-        return
-    prof.disable()
-    out = Path(os.environ[PROFILE_ENV]) / f"{name}.{os.getpid()}.prof"
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        prof.dump_stats(str(out))
-    except OSError as exc:
-        print(f"[WARN] [{name}]: profile not written to {out}: {exc}", file=sys.stderr, flush=True)
-
-
-def _finish_start_up(node: Any) -> None:
-    """What a built node does before it spins: its ``warm_up`` (a failure is logged; the first
-    input meets it again and reports it), then the start-up's objects are left out of the
-    garbage collector's passes (``gc.freeze``: fewer and shorter pauses per sample)."""
-    warm_up = getattr(node, "warm_up", None)
-    if warm_up is not None:
-        try:
-            warm_up()
-        except ValueError as exc:
-            node.get_logger().warning(f"warm-up failed: {exc}")
-    gc.freeze()
-
-
-def make_executor(kind: str | None = None) -> Any:
-    """The executor :func:`run_node` spins: ``rclpy.experimental.EventsExecutor`` (callbacks
-    dispatched from middleware events in C++, no wait-set rebuild per spin; measured here at
-    about 0.7x the SingleThreadedExecutor's round-trip time) when rclpy has it, otherwise the
-    SingleThreadedExecutor. ``kind`` (default ``$HEV_ECMS_EXECUTOR``, else ``events``):
-    ``events`` or ``single``."""
-    kind = (os.environ.get(EXECUTOR_ENV) or "events") if kind is None else kind
-    if kind not in ("events", "single"):
-        raise ValueError(f"{EXECUTOR_ENV}: must be 'events' or 'single', got {kind!r}")
-    if kind == "events":
-        try:
-            from rclpy.experimental.events_executor import EventsExecutor
-        except ImportError:
-            pass
-        else:
-            return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
 def steady_clock() -> Any:
     """A wall (steady) clock for timers that must run independently of sim time."""
     from rclpy.clock import Clock
     from rclpy.clock_type import ClockType
 
     return Clock(clock_type=ClockType.STEADY_TIME)
-
-
-def run_node(
-    factory: Callable[[list[str]], Any],
-    argv: Sequence[str] | None = None,
-    *,
-    drain_on_shutdown: bool = False,
-    drain_idle_s: float = 0.3,
-    spin_period_s: float = 0.05,
-) -> int:
-    """The Jazzy main pattern for one node process; returns the exit code.
-
-    ``factory(argv)`` builds the node after ``rclpy.init`` (argv without the program name, ROS
-    args included; use :func:`argv_overrides` to turn plain options into parameters). The node
-    spins until SIGINT/SIGTERM (exit 0), until its ``finished()`` returns True (exit
-    ``exit_code()``), or until an invalid parameter (exit 2, one error log line). In every
-    case ``on_shutdown()`` runs, the node is destroyed and ``rclpy.try_shutdown()`` is called.
-
-    A signal requests the stop, which takes effect after the current callback (a second
-    signal: at once); see the module docstring. With ``drain_on_shutdown`` the executor then
-    keeps taking messages until none arrived for ``drain_idle_s`` (nothing queued is lost).
-
-    The executor is :func:`make_executor`'s (EventsExecutor when available); the SIGINT/SIGTERM
-    handlers it installs are replaced by the node's.
-    """
-    args = list(sys.argv[1:] if argv is None else argv)
-    add_ament_prefix()
-    from hev_ecms_ros.nodes.entry import stop_requested
-
-    stop = {"flag": stop_requested()}  # a stop during the imports is not lost
-
-    signalled: list[float] = []  # when the first signal came (the start-up trace)
-
-    def _request(signum: int, frame: Any) -> None:
-        if stop["flag"]:
-            raise KeyboardInterrupt  # the second signal: stop now
-        stop["flag"] = True
-        signalled.append(time.time())
-
-    def _install() -> None:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, _request)
-
-    # installed explicitly: a process started in the background by a non-interactive shell
-    # inherits SIGINT as ignored (see entry.py)
-    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    _install()
-    profile = _start_profile()
-    try:
-        rclpy.init(args=["node", *args], signal_handler_options=SignalHandlerOptions.NO)
-        trace("rclpy_init")
-    except KeyboardInterrupt:
-        _write_profile(profile, "node")
-        return 0
-    node: Any = None
-    node_name = "node"
-    executor: Any = None
-    close_waker: Callable[[], None] | None = None
-    code = 0
-    try:
-        try:
-            node = factory(args)
-            _finish_start_up(node)
-            trace("node_built")
-            node_name = str(getattr(node, "get_name", lambda: "node")())
-            executor = make_executor()
-        except (InvalidParameter, KeyboardInterrupt):
-            raise
-        except Exception:
-            if ok() and not stop["flag"]:
-                raise
-            # a forced stop arrived while the node was being built
-            return 0
-        _install()  # the EventsExecutor installs its own SIGINT/SIGTERM handlers: ours again
-        close_waker = _wake_on_signal(executor)
-        executor.add_node(node)
-        finished = getattr(node, "finished", lambda: False)
-        poll = getattr(node, "poll", lambda: spin_period_s)
-        while ok() and not stop["flag"]:
-            if finished():
-                code = int(getattr(node, "exit_code", lambda: 0)())
-                break
-            # >= MIN_SPIN_TIMEOUT_S: the EventsExecutor's spin_once(0) runs nothing at all
-            timeout = max(MIN_SPIN_TIMEOUT_S, min(float(poll()), spin_period_s))
-            if finished():
-                code = int(getattr(node, "exit_code", lambda: 0)())
-                break
-            try:
-                executor.spin_once(timeout_sec=timeout)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                raise
-            except Exception as exc:
-                if not stop["flag"]:
-                    raise
-                _stopped_by(node, exc)  # a forced stop inside a callback
-                break
-            if finished():
-                code = int(getattr(node, "exit_code", lambda: 0)())
-                break
-        if drain_on_shutdown and ok():
-            _drain(node, executor, drain_idle_s)
-    except InvalidParameter as exc:
-        name = node.get_name() if node is not None else "node"
-        print(f"[ERROR] [{name}]: invalid parameter: {exc}", file=sys.stderr, flush=True)
-        code = EXIT_BAD_PARAMETER
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    finally:
-        # bounded clean-up: after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits 1
-        faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
-        for sig in previous:  # nothing interrupts it (the recorder's flush included)
-            signal.signal(sig, _ignore)
-        if signalled:
-            trace("signal", at=signalled[0])
-        trace("stopping")
-        if close_waker is not None:
-            close_waker()
-        try:
-            if node is not None:
-                hook = getattr(node, "on_shutdown", None)
-                if hook is not None:
-                    hook()
-            trace("on_shutdown_done")
-            _write_profile(profile, node_name)  # (HEV_ECMS_PROFILE_DIR only)
-            # the node's own work is done (its files closed); what is left is rclpy's, bounded
-            # by the thread below (the traceback timer stays as the backstop)
-            faulthandler.cancel_dump_traceback_later()
-            faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S + SHUTDOWN_GRACE_S, exit=True)
-            if not _teardown_bounded(node, executor, TEARDOWN_TIMEOUT_S):
-                # it hangs: so would the interpreter's exit (its context finalisers); leave
-                # now with the run's own code (the node's resources go with the process)
-                sys.stdout.flush()
-                sys.stderr.flush()
-                os._exit(code)
-            trace("torn_down")
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
-        finally:
-            faulthandler.cancel_dump_traceback_later()
-    return code
-
-
-def _teardown_bounded(node: Any, executor: Any, timeout_s: float) -> bool:
-    """rclpy's teardown (the node out of the executor, the executor shut down, the node
-    destroyed, the context shut down), given ``timeout_s``. True if it finished; else one
-    warning line naming the step it hangs in, and False (the caller exits without it).
-
-    Seen hanging under load: ``destroy_node``, which waits until no executor uses the node
-    (1 in ~15 cold runs in an earlier session), and a cold-cache CI run in which the steps
-    before it took more than 6 s."""
-    import threading
-
-    done = threading.Event()
-    step = {"name": "remove_node"}
-
-    def at(name: str) -> None:  # the step now under way (the warning and the start-up trace)
-        step["name"] = name
-        trace("teardown", name)
-
-    def teardown() -> None:
-        try:
-            if executor is not None:
-                if node is not None:
-                    at("remove_node")
-                    try:
-                        executor.remove_node(node)
-                    except Exception:  # best effort on the way out: the node may be gone
-                        pass
-                at("executor shutdown")
-                executor.shutdown(timeout_sec=0.5)
-            if node is not None:
-                at("destroy_node")
-                node.destroy_node()
-            at("try_shutdown")
-            try_shutdown()
-        finally:
-            done.set()
-
-    threading.Thread(target=teardown, name="rclpy_teardown", daemon=True).start()
-    if done.wait(timeout_s):
-        return True
-    name = node.get_name() if node is not None else "node"
-    print(
-        f"[WARN] [{name}]: rclpy's teardown did not finish within {timeout_s:g} s (in "
-        f"{step['name']}); exiting without it",
-        file=sys.stderr,
-        flush=True,
-    )
-    return False
-
-
-def _wake_on_signal(executor: Any) -> Callable[[], None]:
-    """Wake ``executor`` as soon as a signal arrives; returns the function that undoes it.
-
-    Python runs a signal handler only when the main thread executes Python code, so a
-    ``spin_once`` that blocks in C++ (one node of 50 stressed ``--timeout`` launches here sat in
-    it for 10 s after the stop) would never see the stop flag. ``signal.set_wakeup_fd`` has the
-    C-level handler write the signal number to a socket at once; a thread waiting on it calls
-    ``executor.wake()`` (rclpy's thread-safe wake-up, the one its own shutdown uses), the
-    ``spin_once`` returns and the main thread runs the handler."""
-    import socket
-    import threading
-
-    reader, writer = socket.socketpair()
-    writer.setblocking(False)
-    previous_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
-
-    def watch() -> None:
-        while True:
-            try:
-                data = reader.recv(64)
-            except OSError:
-                return
-            if not data:  # the writer was closed: done
-                return
-            try:
-                executor.wake()
-            except Exception:  # the executor is shutting down
-                return
-
-    thread = threading.Thread(target=watch, name="signal_wake", daemon=True)
-    thread.start()
-
-    def close() -> None:
-        signal.set_wakeup_fd(previous_fd)
-        writer.close()
-        thread.join(timeout=1.0)
-        reader.close()
-
-    return close
-
-
-def _ignore(signum: int, frame: Any) -> None:
-    """A signal during the bounded clean-up: the stop is already under way."""
-
-
-def _stopped_by(node: Any, exc: Exception) -> None:
-    """A forced stop (the second signal) interrupted a callback, which raised ``exc``: one
-    warning line, and the node stops as for the signal (exit 0)."""
-    print(
-        f"[WARN] [{node.get_name()}]: stopped inside a callback ({type(exc).__name__}: {exc})",
-        file=sys.stderr,
-        flush=True,
-    )
-
-
-def _drain(node: Any, executor: Any, idle_s: float) -> None:
-    """Keep executing callbacks until no message arrived for ``idle_s`` seconds, or, once no
-    publisher is left on any of the node's subscriptions (its own publishers not counted),
-    for ``DRAIN_QUIET_S``.
-
-    Without a matched publisher nothing more can arrive (a reader takes samples only from
-    writers it has matched), so what is left is what is queued, taken within the quiet time.
-    At the end of a launch every other node has exited before the recorder's stop, and its
-    drain ends ~0.05 s after the stop instead of 0.3 s; a publisher still alive (the graph, a
-    ``ros2 topic pub``) or one whose participant vanished without notice (matched until its
-    lease expires) keeps the ``idle_s`` rule."""
-    counter = getattr(node, "messages_received", None)
-    last = counter() if callable(counter) else None
-    idle_since = time.monotonic()
-    while True:
-        idle = time.monotonic() - idle_since
-        if idle >= idle_s or (idle >= DRAIN_QUIET_S and _publishers_left(node) == 0):
-            # the idle time is wall time: a process the scheduler left out for longer (a loaded
-            # machine) ends up here with messages still queued, so they are taken now; only
-            # when none was left is the drain over
-            if _take_queued(node) == 0:
-                return
-            idle_since = time.monotonic()
-        executor.spin_once(timeout_sec=0.02)
-        take = getattr(node, "take_detached", None)
-        if take is not None:
-            take()
-        if callable(counter):
-            now = counter()
-            if now != last:
-                last = now
-                idle_since = time.monotonic()
-
-
-# The drain's quiet time once no publisher is left (s): several spins of the executor, each
-# taking one ready callback, with nothing received.
-DRAIN_QUIET_S = 0.05
-
-
-def _subscriptions(node: Any) -> list[Any]:
-    """``node``'s subscriptions, the detached ones (:meth:`HevNode.detach`) included."""
-    return [*node.subscriptions, *getattr(node, "detached_subscriptions", ())]
-
-
-def _take_queued(node: Any) -> int:
-    """Run the callback of every message still queued on ``node``'s subscriptions (the
-    detached ones included); returns how many (:func:`take_queued`)."""
-    return take_queued(_subscriptions(node))
-
-
-# Messages one take_queued call collects before it dispatches them (a bound on its memory and
-# on how long it keeps sweeping while messages keep arriving)
-TAKE_BATCH_MAX = 100000
-
-
-def take_queued(subscriptions: Sequence[Any]) -> int:
-    """Run the callback of every message queued on ``subscriptions``, taken from them directly
-    (as rclpy's executors take one: ``handle.take_message``) until none is left; returns how
-    many. The queues are swept until one sweep finds all of them empty, then everything taken
-    is dispatched in the order it arrived (the middleware's receive timestamp), as the
-    executor would have, one at a time: whatever arrives after that sweep arrived after every
-    message taken, so successive calls keep the order too. (A subscription destroyed
-    meanwhile is skipped.)"""
-    from rclpy.exceptions import InvalidHandle
-    from rclpy.subscription import Subscription
-
-    batch: list[tuple[int, int, Any, Any]] = []
-    more = True
-    while more and len(batch) < TAKE_BATCH_MAX:
-        more = False
-        for sub in list(subscriptions):
-            while True:
-                try:
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, sub.raw)
-                except InvalidHandle:
-                    break
-                if got is None:
-                    break
-                more = True
-                info = got[1] if len(got) > 1 and isinstance(got[1], dict) else {}
-                batch.append((int(info.get("received_timestamp", 0)), len(batch), sub, got))
-    batch.sort(key=lambda b: (b[0], b[1]))  # per subscription its queue order when equal
-    for _, _, sub, got in batch:
-        if sub._callback_type is Subscription.CallbackType.MessageOnly:
-            sub.callback(got[0])
-        else:
-            sub.callback(*got)
-    return len(batch)
-
-
-def _publishers_left(node: Any) -> int:
-    """Publishers matched by ``node``'s subscriptions, the node's own publishers not counted
-    (a node's subscription matches its own publisher of the topic); -1 if unknown."""
-    try:
-        own: dict[str, int] = {}
-        for pub in node.publishers:
-            own[pub.topic_name] = own.get(pub.topic_name, 0) + 1
-        return sum(
-            max(0, int(sub.get_publisher_count()) - own.get(sub.topic_name, 0))
-            for sub in _subscriptions(node)
-        )
-    except Exception:  # a node without rclpy's endpoint lists: keep the idle rule
-        return -1

@@ -164,7 +164,7 @@ def test_recorder_stopped_after_its_publishers_left_keeps_every_message(
     procs: Procs, ctx: Any, tmp_path: Path
 ) -> None:
     """The end of a launch: every publisher is gone when the recorder gets its SIGINT (its
-    drain then ends without the 0.3 s idle wait, runtime._drain); the bag still holds every
+    drain then ends without the 0.3 s idle wait, process._drain); the bag still holds every
     message, in order, including those the recorder had not taken yet."""
     rec, recorder, node = _start(procs, ctx, tmp_path, "left")
     n = 800  # within the topic's keep-last depth (1000)

@@ -4,7 +4,7 @@ CI once saw the replay node exit 1 with ``RuntimeError: Unable to convert call a
 Python object`` when the launcher's SIGINT (end of a ``--timeout`` run) landed while the
 executor handed a message to a callback; stressed launches here showed the same class of
 failure as "publisher's context is invalid" inside a callback and as "rcl_shutdown already
-called" in the node's own ``try_shutdown``. The rule now (``runtime`` module docstring): the
+called" in the node's own ``try_shutdown``. The rule (``nodes/process.py`` module docstring): the
 first SIGINT/SIGTERM only requests the stop, the callback runs to its end with a valid context,
 and the node exits 0 without a traceback; a second signal stops at once; an exception in a
 callback without any stop is still a failure (exit 1, traceback). Two more ways a stop was
@@ -108,9 +108,9 @@ if MODE == "early":
 
 if MODE == "blocked":
     import threading
-    from hev_ecms_ros.nodes import runtime
+    from hev_ecms_ros.nodes import process
 
-    runtime.make_executor = lambda kind=None: BlockedExecutor()
+    process.make_executor = lambda kind=None: BlockedExecutor()
     threading.Timer(1.0, lambda: os.kill(os.getpid(), SIG)).start()
 
 sys.exit(run_node(Probe))
@@ -188,7 +188,7 @@ def test_a_drain_left_out_by_the_scheduler_still_takes_every_queued_message() ->
     callback, in order, and the drain ends."""
     from rclpy.subscription import Subscription
 
-    from hev_ecms_ros.nodes import runtime
+    from hev_ecms_ros.nodes import process
 
     class Handle:
         def __init__(self, queue: list[int]) -> None:
@@ -228,7 +228,7 @@ def test_a_drain_left_out_by_the_scheduler_still_takes_every_queued_message() ->
 
     got: list[tuple[str, int]] = []
     node = Node([Sub("/a", [1, 2, 3], got), Sub("/b", [10, 20], got)], got)
-    runtime._drain(node, StarvedExecutor(), 0.3)
+    process._drain(node, StarvedExecutor(), 0.3)
     assert sorted(got) == [("/a", 1), ("/a", 2), ("/a", 3), ("/b", 10), ("/b", 20)]
     assert [m for t, m in got if t == "/a"] == [1, 2, 3]  # each topic in its order
 
@@ -239,7 +239,7 @@ def test_batched_takes_dispatch_in_arrival_order_across_subscriptions() -> None:
     while another is being taken still comes out in its place."""
     from rclpy.subscription import Subscription
 
-    from hev_ecms_ros.nodes import runtime
+    from hev_ecms_ros.nodes import pubsub
 
     got: list[tuple[str, int]] = []
 
@@ -282,7 +282,7 @@ def test_batched_takes_dispatch_in_arrival_order_across_subscriptions() -> None:
             a_queue.append(8)
 
     subs = [Sub("/a", Handle(a_queue)), Sub("/b", Handle([2, 3, 9], arrives_on_a), False)]
-    assert runtime.take_queued(subs) == 7
+    assert pubsub.take_queued(subs) == 7
     assert [ts for _, ts in got] == [1, 2, 3, 4, 7, 8, 9]
     assert [t for t, _ in got] == ["/a", "/b", "/b", "/a", "/a", "/a", "/b"]
-    assert runtime.take_queued(subs) == 0
+    assert pubsub.take_queued(subs) == 0
