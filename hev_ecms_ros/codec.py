@@ -17,7 +17,11 @@ without an rclpy Node. Used by the nodes, the recording reader and the commands.
   BatteryState).
 * The GNSS inputs (NavSatFix, TwistStamped): stamp, altitude, status, ENU velocity; their frame
   ids (:data:`GNSS_FIX_FRAME`, :data:`GNSS_VELOCITY_FRAME`).
-* :func:`header_stamp_ns`: the header stamp of serialized CDR bytes without deserializing.
+* Each per-sample layout also as CDR bytes (``pack_*_cdr``, the bytes rclpy would serialize the
+  ``pack_*`` message to), built on :mod:`hev_ecms_ros.cdr` (the wire encoding: reader, writer,
+  header stamp peek). The CDR functions a node needs are named here too
+  (:func:`header_stamp_ns`, :data:`CDR_READERS`, ...), so that a node reaches messages through
+  this module alone.
 
 The records the onboard steps take and give (``core.onboard``: ``DemandSample``,
 ``PlantSample``, ``TorqueSplit``) are packed and unpacked here; the numerical rules (e.g. the
@@ -34,6 +38,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hev_ecms_ros.cdr import CDR_READERS as CDR_READERS
+from hev_ecms_ros.cdr import NS_PER_S as NS_PER_S
+from hev_ecms_ros.cdr import CdrWriter, float32_le
+from hev_ecms_ros.cdr import header_stamp_ns as header_stamp_ns
+from hev_ecms_ros.cdr import pack_clock_cdr as pack_clock_cdr
+from hev_ecms_ros.cdr import pack_float64_cdr as pack_float64_cdr
+from hev_ecms_ros.cdr import read_float64_multi_array as read_float64_multi_array
+from hev_ecms_ros.cdr import read_joint_state as read_joint_state
+from hev_ecms_ros.cdr import read_nav_sat_fix as read_nav_sat_fix
+from hev_ecms_ros.cdr import read_twist_stamped as read_twist_stamped
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.types import FloatArray
 
@@ -77,8 +91,6 @@ GEAR_COLUMNS: tuple[str, ...] = ("time_s", "gear")
 GNSS_FIX_FRAME = "gnss_link"
 GNSS_VELOCITY_FRAME = "map"
 
-NS_PER_S = 1_000_000_000
-
 
 # --------------------------------------------------------------------------------------------
 # time stamps
@@ -120,218 +132,11 @@ def pack_clock(ns: int) -> Any:
     return Clock(clock=stamp_from_ns(ns))
 
 
-_CDR_BYTE_ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}  # CDR big / little endian
-
-
-def header_stamp_ns(cdr: bytes) -> int | None:
-    """The header stamp (ns) of a serialized message whose first field is std_msgs/Header
-    (NavSatFix, TwistStamped), read from the CDR bytes without deserializing the message:
-    4-byte encapsulation, then stamp.sec (int32) and stamp.nanosec (uint32). None when the
-    encapsulation is not plain CDR (the caller deserializes then)."""
-    order = _CDR_BYTE_ORDER.get(bytes(cdr[:2]))
-    if order is None or len(cdr) < 12:
-        return None
-    sec, nanosec = struct.unpack_from(order + "iI", cdr, 4)
-    return int(sec) * NS_PER_S + int(nanosec)
-
-
 # --------------------------------------------------------------------------------------------
-# GNSS messages
+# The per-sample layouts serialized (the nodes' per-sample outputs, published as bytes: no
+# message object is built and converted per sample; tested byte for byte against rclpy's
+# serialization of the matching ``pack_*`` message)
 # --------------------------------------------------------------------------------------------
-# Reading serialized CDR without rclpy (the nodes' per-sample inputs)
-# --------------------------------------------------------------------------------------------
-class _Fields:
-    """A plain record with the attributes of a ROS message field (``msg.layout.dim[0].label``,
-    ``msg.header.stamp.sec``, ...): what :func:`read_float64_multi_array` and
-    :func:`read_joint_state` return, read by the same unpack functions as a message object."""
-
-    def __init__(self, **fields: Any) -> None:
-        self.__dict__.update(fields)
-
-
-class _CdrReader:
-    """Plain CDR (XCDR1, the ROS 2 encoding) from the 4-byte encapsulation header on:
-    primitives aligned to their size, relative to the end of that header."""
-
-    __slots__ = ("data", "order", "pos")
-
-    def __init__(self, data: bytes, order: str) -> None:
-        self.data = data
-        self.order = order
-        self.pos = 4
-
-    def _take(self, fmt: str, size: int, count: int = 1) -> tuple[Any, ...]:
-        pos = 4 + (self.pos - 4 + size - 1) // size * size  # aligned
-        end = pos + size * count
-        if end > len(self.data):
-            raise ValueError(f"serialized message truncated ({len(self.data)} bytes)")
-        self.pos = end
-        return struct.unpack_from(f"{self.order}{count}{fmt}", self.data, pos)
-
-    def uint32(self) -> int:
-        return int(self._take("I", 4)[0])
-
-    def int32(self) -> int:
-        return int(self._take("i", 4)[0])
-
-    def string(self) -> str:
-        n = self.uint32()  # length including the terminating NUL
-        end = self.pos + n
-        if n < 1 or end > len(self.data):
-            raise ValueError(f"serialized message: bad string length {n}")
-        raw = bytes(self.data[self.pos : end - 1])
-        self.pos = end
-        try:
-            return raw.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ValueError(f"serialized message: string is not UTF-8 ({exc})") from None
-
-    def float64s(self) -> tuple[float, ...]:
-        n = self.uint32()
-        return self._take("d", 8, n) if n else ()
-
-    def float64(self) -> float:
-        return float(self._take("d", 8)[0])
-
-    def header(self) -> _Fields:
-        sec = self.int32()
-        stamp = _Fields(sec=sec, nanosec=self.uint32())
-        return _Fields(stamp=stamp, frame_id=self.string())
-
-
-def _cdr_reader(cdr: bytes) -> _CdrReader | None:
-    order = _CDR_BYTE_ORDER.get(bytes(cdr[:2]))
-    return None if order is None else _CdrReader(cdr, order)
-
-
-def read_float64_multi_array(cdr: bytes) -> Any | None:
-    """A serialized std_msgs/Float64MultiArray as a record with its fields (``layout.dim[i]``
-    ``.label/.size/.stride``, ``layout.data_offset``, ``data``), for :func:`unpack_sample`
-    and the functions built on it; None when the encapsulation is not plain CDR (the caller
-    deserializes then). ValueError when the bytes end early."""
-    r = _cdr_reader(cdr)
-    if r is None:
-        return None
-    dims = []
-    for _ in range(r.uint32()):
-        label = r.string()
-        size = r.uint32()
-        dims.append(_Fields(label=label, size=size, stride=r.uint32()))
-    layout = _Fields(dim=dims, data_offset=r.uint32())
-    return _Fields(layout=layout, data=r.float64s())
-
-
-def read_joint_state(cdr: bytes) -> Any | None:
-    """A serialized sensor_msgs/JointState as a record with its fields (``header.stamp``
-    ``.sec/.nanosec``, ``header.frame_id``, ``name``, ``position``, ``velocity``, ``effort``);
-    None when the encapsulation is not plain CDR. ValueError when the bytes end early."""
-    r = _cdr_reader(cdr)
-    if r is None:
-        return None
-    header = r.header()
-    names = [r.string() for _ in range(r.uint32())]
-    position = r.float64s()
-    velocity = r.float64s()
-    return _Fields(
-        header=header, name=names, position=position, velocity=velocity, effort=r.float64s()
-    )
-
-
-def read_nav_sat_fix(cdr: bytes) -> Any | None:
-    """A serialized sensor_msgs/NavSatFix as a record with its fields (``header``, ``status``
-    ``.status/.service``, ``latitude``, ``longitude``, ``altitude``, ``position_covariance``,
-    ``position_covariance_type``); None when not plain CDR; ValueError when truncated."""
-    r = _cdr_reader(cdr)
-    if r is None:
-        return None
-    header = r.header()
-    fix_status = int(r._take("b", 1)[0])
-    status = _Fields(status=fix_status, service=int(r._take("H", 2)[0]))
-    lat, lon, alt = r._take("d", 8, 3)
-    covariance = r._take("d", 8, 9)
-    return _Fields(
-        header=header,
-        status=status,
-        latitude=lat,
-        longitude=lon,
-        altitude=alt,
-        position_covariance=covariance,
-        position_covariance_type=int(r._take("B", 1)[0]),
-    )
-
-
-def read_twist_stamped(cdr: bytes) -> Any | None:
-    """A serialized geometry_msgs/TwistStamped as a record (``header``, ``twist.linear``
-    ``.x/.y/.z``, ``twist.angular``); None when not plain CDR; ValueError when truncated."""
-    r = _cdr_reader(cdr)
-    if r is None:
-        return None
-    header = r.header()
-    lx, ly, lz, ax, ay, az = r._take("d", 8, 6)
-    twist = _Fields(linear=_Fields(x=lx, y=ly, z=lz), angular=_Fields(x=ax, y=ay, z=az))
-    return _Fields(header=header, twist=twist)
-
-
-# The readers above by message type (HevNode.unpack of a raw subscription).
-CDR_READERS = {
-    "std_msgs/msg/Float64MultiArray": read_float64_multi_array,
-    "sensor_msgs/msg/JointState": read_joint_state,
-    "sensor_msgs/msg/NavSatFix": read_nav_sat_fix,
-    "geometry_msgs/msg/TwistStamped": read_twist_stamped,
-}
-
-
-# --------------------------------------------------------------------------------------------
-# Writing serialized CDR without rclpy (the nodes' per-sample outputs, published as bytes)
-# --------------------------------------------------------------------------------------------
-# The per-sample messages are published pre-serialized (rclpy's publish of bytes): no message
-# object is built and converted per sample. The bytes are those rclpy's serializer gives for
-# the message the matching ``pack_*`` function builds (tested byte for byte, hypothesis-
-# generated values included): plain little-endian CDR (XCDR1), primitives aligned to their
-# size relative to the end of the 4-byte encapsulation header, strings with their NUL.
-_CDR_LE = b"\x00\x01\x00\x00"
-
-
-class _CdrWriter:
-    __slots__ = ("buf",)
-
-    def __init__(self) -> None:
-        self.buf = bytearray(_CDR_LE)
-
-    def align(self, size: int) -> None:
-        """Zero padding up to a multiple of ``size`` bytes after the encapsulation header."""
-        pad = -(len(self.buf) - 4) % size
-        if pad:
-            self.buf += bytes(pad)
-
-    def _put(self, fmt: str, size: int, *values: Any) -> None:
-        """``values`` packed by the struct format ``fmt`` (little-endian, no padding inside),
-        aligned to ``size`` bytes (the size of its first primitive)."""
-        self.align(size)
-        self.buf += struct.pack("<" + fmt, *values)
-
-    def uint32(self, x: int) -> None:
-        self._put("I", 4, x)
-
-    def string(self, text: str) -> None:
-        raw = text.encode("utf-8")
-        self.uint32(len(raw) + 1)
-        self.buf += raw + b"\x00"
-
-    def float64s(self, values: Sequence[float]) -> None:
-        self.uint32(len(values))
-        if values:
-            self._put(f"{len(values)}d", 8, *values)
-
-    def stamp(self, ns: int) -> None:
-        sec, nanosec = divmod(int(ns), NS_PER_S)
-        self._put("iI", 4, sec, nanosec)
-
-    def header(self, ns: int, frame_id: str) -> None:
-        self.stamp(ns)
-        self.string(frame_id)
-
-
 def _finite_values(values: Sequence[float], n: int, what: str) -> list[float]:
     out = [float(x) for x in values]
     if len(out) != n:
@@ -345,7 +150,7 @@ def _finite_values(values: Sequence[float], n: int, what: str) -> list[float]:
 def _sample_prefix(columns: tuple[str, ...]) -> bytes:
     """The bytes of a :func:`pack_sample` message up to its first value (the same for every
     sample of these columns): the layout, the data count and the padding before the values."""
-    w = _CdrWriter()
+    w = CdrWriter()
     w.uint32(1)  # layout.dim: one dimension
     w.string(",".join(columns))
     w.uint32(len(columns))  # size
@@ -360,20 +165,6 @@ def pack_sample_cdr(values: Sequence[float], columns: Sequence[str]) -> bytes:
     """:func:`pack_sample` serialized (the same checks, the bytes of its message)."""
     data = _finite_values(values, len(columns), "pack_sample")
     return _sample_prefix(tuple(columns)) + struct.pack(f"<{len(data)}d", *data)
-
-
-def pack_float64_cdr(value: float) -> bytes:
-    """std_msgs/Float64 ``data = value`` serialized (/hev/beta)."""
-    w = _CdrWriter()
-    w._put("d", 8, float(value))
-    return bytes(w.buf)
-
-
-def pack_clock_cdr(ns: int) -> bytes:
-    """:func:`pack_clock` serialized."""
-    w = _CdrWriter()
-    w.stamp(ns)
-    return bytes(w.buf)
 
 
 def pack_demand_cdr(sample: DemandSample) -> bytes:
@@ -393,7 +184,7 @@ def pack_gear_cdr(split: TorqueSplit) -> bytes:
 
 def pack_torque_split_cdr(split: TorqueSplit) -> bytes:
     """:func:`pack_torque_split` serialized."""
-    w = _CdrWriter()
+    w = CdrWriter()
     w.header(split.stamp_ns, SPLIT_FRAME)
     w.uint32(len(SPLIT_JOINTS))
     for name in SPLIT_JOINTS:
@@ -419,26 +210,17 @@ def _supply_status(current: float) -> int:
     return _SUPPLY_STATUS_CHARGING if current > 0.0 else _SUPPLY_STATUS_NOT_CHARGING
 
 
-def _float32(x: float) -> bytes:
-    """``x`` as a little-endian float32 rounded to nearest, as the message's conversion does:
-    a value beyond the float32 range becomes an infinity of its sign."""
-    try:
-        return struct.pack("<f", x)
-    except OverflowError:
-        return struct.pack("<f", math.copysign(math.inf, x))
-
-
 def pack_battery_cdr(
     stamp: int, soc: float, voltage: float, current: float, capacity_ah: float
 ) -> bytes:
     """:func:`pack_battery` serialized."""
-    w = _CdrWriter()
+    w = CdrWriter()
     w.header(stamp, BATTERY_FRAME)
     w.align(4)
     floats = (voltage, math.nan, current, soc * capacity_ah, capacity_ah, capacity_ah, soc)
-    w.buf += b"".join(_float32(float(x)) for x in floats)
+    w.buf += b"".join(float32_le(float(x)) for x in floats)
     status = _supply_status(current)
-    w._put("4B", 1, status, _SUPPLY_HEALTH_GOOD, _SUPPLY_TECHNOLOGY_LION, 1)  # ..., present
+    w.put("4B", 1, status, _SUPPLY_HEALTH_GOOD, _SUPPLY_TECHNOLOGY_LION, 1)  # ..., present
     w.uint32(0)  # cell_voltage: empty
     w.uint32(0)  # cell_temperature: empty
     w.string("")  # location
