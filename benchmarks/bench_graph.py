@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.launcher import ALL_NODES as NODES
+from hev_ecms_ros.launch_options import ALL_NODES as NODES
 
 TIMED_RATE = 100.0  # issue 10: timed replay at --rate 100 loses nothing
 
@@ -252,6 +252,7 @@ def run(domain_id: int) -> None:
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
@@ -279,13 +280,15 @@ def run(domain_id: int) -> None:
     rec = tmp / "lockstep"
     launch_start_ns = time.time_ns()
     res = launch(
-        bag=bag,
-        horizon_s=900.0,
-        lockstep=True,
-        record=rec,
-        env={**_env(domain_id), "HEV_ECMS_STARTUP_TRACE": "1"},
-        log_dir=tmp / "logs_lockstep",
-        node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
+        LaunchOptions(
+            bag=bag,
+            horizon_s=900.0,
+            lockstep=True,
+            record=rec,
+            env={**_env(domain_id), "HEV_ECMS_STARTUP_TRACE": "1"},
+            log_dir=tmp / "logs_lockstep",
+            node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
+        )
     )
     launch_end_ns = time.time_ns()
     sampler.stop.set()
@@ -340,13 +343,15 @@ def run(domain_id: int) -> None:
     nedc = write_gnss_bag(bag_cycle("nedc"), tmp / "nedc")
     rec_timed = tmp / f"rate{TIMED_RATE:g}"
     res_timed = launch(
-        bag=nedc,
-        horizon_s=900.0,
-        lockstep=False,
-        rate=TIMED_RATE,
-        record=rec_timed,
-        env=_env(domain_id),
-        log_dir=tmp / f"logs_rate{TIMED_RATE:g}",
+        LaunchOptions(
+            bag=nedc,
+            horizon_s=900.0,
+            lockstep=False,
+            rate=TIMED_RATE,
+            record=rec_timed,
+            env=_env(domain_id),
+            log_dir=tmp / f"logs_rate{TIMED_RATE:g}",
+        )
     )
     n = cycle_from_gnss_bag(nedc).n_samples
     print(

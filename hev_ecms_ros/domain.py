@@ -28,6 +28,8 @@ import fcntl
 import os
 import random
 import tempfile
+from collections.abc import MutableMapping
+from dataclasses import dataclass
 from pathlib import Path
 
 DOMAIN_MIN = 1
@@ -38,6 +40,9 @@ PORT_BASE = 7400
 DOMAIN_GAIN = 250
 UNICAST_OFFSET = 10
 PORT_RANGE_FILE = "/proc/sys/net/ipv4/ip_local_port_range"
+# With a shared domain (a namespace on a domain that has participants), the replay watches the
+# node list this long before it plays: DDS discovery shows an existing node within ~3.1 s.
+SHARED_DOMAIN_SETTLE_S = 3.5
 
 
 def domain_port_span(domain_id: int) -> range:
@@ -173,3 +178,44 @@ def lease_domain(rng: random.Random | None = None, *, verify: bool = True) -> Do
         f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{top}: every id is leased by another graph on "
         f"this machine (locks in {lock_dir()}) or has DDS participants ({busy})"
     )
+
+
+@dataclass
+class GraphDomain:
+    """The domain a graph runs on: its id, the lease this process holds on it (None: a domain
+    outside the leased range, or one leased by another process of ours) and how long the replay
+    watches the node list before it plays (``SHARED_DOMAIN_SETTLE_S`` on a shared domain)."""
+
+    domain_id: int
+    lease: DomainLease | None
+    settle_s: float = 0.0
+
+    def release(self) -> None:
+        if self.lease is not None:
+            self.lease.release()
+
+
+def graph_domain(env: MutableMapping[str, str], *, namespaced: bool, partial: bool) -> GraphDomain:
+    """The domain policy of a launch. With ``ROS_DOMAIN_ID`` in ``env`` (the user's): in a
+    namespace the domain may be shared (other graphs in other namespaces; the replay watches
+    the node list for ``SHARED_DOMAIN_SETTLE_S`` when participants are there); in the root
+    namespace it must be free (:func:`check_domain_free`: DomainInUse) unless the launch
+    starts only ``partial``-ly the graph (the rest of it may be on the domain already); an id
+    in the leased range is leased too when no other process holds it. Without it: a free
+    domain is leased (:func:`lease_domain`) and set in ``env``. The caller releases the lease
+    once every process of the graph has stopped. ValueError for an id that is no integer."""
+    if env.get("ROS_DOMAIN_ID"):
+        try:
+            domain_id = int(env["ROS_DOMAIN_ID"])
+        except ValueError:
+            raise ValueError(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']!r} is not an integer") from None
+        settle = 0.0
+        if namespaced:
+            settle = SHARED_DOMAIN_SETTLE_S if participants_on_domain(domain_id) else 0.0
+        elif not partial:
+            check_domain_free(domain_id)
+        lease = try_lease(domain_id) if DOMAIN_MIN <= domain_id <= DOMAIN_MAX else None
+        return GraphDomain(domain_id, lease, settle)
+    lease = lease_domain()
+    env["ROS_DOMAIN_ID"] = str(lease.domain_id)
+    return GraphDomain(lease.domain_id, lease)

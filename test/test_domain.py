@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -48,3 +49,51 @@ def test_every_lease_is_a_different_domain_and_exhaustion_is_an_error(lock_dir: 
 def test_out_of_range_domain_is_rejected(lock_dir: Path) -> None:
     with pytest.raises(ValueError, match="outside"):
         domain.try_lease(150)
+
+
+def _bind_participant_port(domain_id: int) -> socket.socket:
+    """A UDP socket on the first unicast port of ``domain_id``: what a DDS participant of that
+    domain binds on this host (RTPS default port mapping)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", domain.domain_port_span(domain_id).start))
+    return sock
+
+
+def test_graph_domain_leases_one_when_none_is_set(lock_dir: Path) -> None:
+    env: dict[str, str] = {}
+    chosen = domain.graph_domain(env, namespaced=False, partial=False)
+    try:
+        assert env["ROS_DOMAIN_ID"] == str(chosen.domain_id)
+        assert chosen.lease is not None and chosen.settle_s == 0.0
+        assert not _other_process_can_lease(chosen.domain_id, lock_dir)
+    finally:
+        chosen.release()
+    assert _other_process_can_lease(chosen.domain_id, lock_dir)
+
+
+def test_graph_domain_of_the_user_follows_the_namespace_and_the_node_subset(
+    lock_dir: Path,
+) -> None:
+    free = domain.lease_domain()
+    d = free.domain_id
+    free.release()
+    sock = _bind_participant_port(d)  # another graph's participant is on the domain
+    try:
+        env = {"ROS_DOMAIN_ID": str(d)}
+        with pytest.raises(domain.DomainInUse, match=f"ROS_DOMAIN_ID={d} is in use"):
+            domain.graph_domain(dict(env), namespaced=False, partial=False)
+        shared = domain.graph_domain(dict(env), namespaced=True, partial=False)
+        assert shared.settle_s == domain.SHARED_DOMAIN_SETTLE_S and shared.domain_id == d
+        shared.release()
+        part = domain.graph_domain(dict(env), namespaced=False, partial=True)
+        assert part.settle_s == 0.0 and part.lease is not None
+        part.release()
+    finally:
+        sock.close()
+    alone = domain.graph_domain({"ROS_DOMAIN_ID": str(d)}, namespaced=True, partial=False)
+    assert alone.settle_s == 0.0  # nobody there: no node-list watch
+    alone.release()
+    outside = domain.graph_domain({"ROS_DOMAIN_ID": "150"}, namespaced=True, partial=False)
+    assert outside.domain_id == 150 and outside.lease is None  # outside 1..100: not leased
+    with pytest.raises(ValueError, match="ROS_DOMAIN_ID='x1' is not an integer"):
+        domain.graph_domain({"ROS_DOMAIN_ID": "x1"}, namespaced=False, partial=False)

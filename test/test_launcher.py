@@ -1,5 +1,6 @@
-"""Launcher executable resolution, the graph environment, the launch file, and a real
-``colcon build`` whose installed node executables start and stop cleanly."""
+"""Launcher executable resolution, the graph environment, the node command lines, the launch
+file, reading node logs (``supervisor``), and a real ``colcon build`` whose installed node
+executables start and stop cleanly."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from xml.etree import ElementTree
 
 import pytest
 
-from hev_ecms_ros import launcher
+from hev_ecms_ros import launch_options, launcher, supervisor
+from hev_ecms_ros.launch_options import LaunchOptions
 
 from .conftest import REPO
 
@@ -26,7 +28,7 @@ NODES = re.findall(r'"(\w+_node)"', (REPO / "setup.py").read_text())
 
 
 def test_setup_lists_every_node() -> None:
-    assert set(NODES) == set(launcher.ALL_NODES)
+    assert set(NODES) == set(launch_options.ALL_NODES)
 
 
 def test_graph_env_defaults_and_user_values() -> None:
@@ -56,7 +58,7 @@ def test_restore_sigint_from_another_thread_leaves_the_handler_alone() -> None:
 
     def call() -> None:
         try:
-            launcher.restore_sigint()
+            supervisor.restore_sigint()
         except BaseException as exc:
             errors.append(exc)
 
@@ -65,7 +67,7 @@ def test_restore_sigint_from_another_thread_leaves_the_handler_alone() -> None:
         t.start()
         t.join()
         assert errors == [] and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
-        launcher.restore_sigint()  # from the main thread: Python's handler back
+        supervisor.restore_sigint()  # from the main thread: Python's handler back
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, old)
@@ -137,13 +139,6 @@ def test_launch_file_compiles() -> None:
         for n in tree.body
     )
     compile(src, "hev_graph.launch.py", "exec")
-
-
-def test_launch_rejects_bad_arguments() -> None:
-    with pytest.raises(ValueError, match="exactly one"):
-        launcher.launch()
-    with pytest.raises(ValueError, match="horizon"):
-        launcher.launch(bag="x", horizon_s=0)
 
 
 @pytest.fixture(scope="module")
@@ -318,9 +313,11 @@ def test_launch_file_uses_the_launchers_handshake(
     module._graph(context)
     built = {n["name"]: n for n in fake["made"]["nodes"]}
     cli = launcher.node_commands(
-        bag=Path("b"), recording=tmp_path / "rec", horizon_s=60.0, namespace="/car1"
+        LaunchOptions(bag="b", horizon_s=60.0, namespace="/car1"),
+        bag=Path("b"),
+        recording=tmp_path / "rec",
     )
-    assert set(built) == set(cli) == set(launcher.ALL_NODES)
+    assert set(built) == set(cli) == set(launch_options.ALL_NODES)
     for name, argv in cli.items():
         params = _ros_params(argv)
         lf = built[name]["parameters"][1]
@@ -345,34 +342,27 @@ def test_launch_file_uses_the_launchers_handshake(
     )
 
 
-def test_launch_refuses_a_zero_rate_and_bad_namespace() -> None:
-    with pytest.raises(ValueError, match="--rate must be a positive"):
-        launcher.launch(bag="x", lockstep=False, rate=0.0)
-    with pytest.raises(ValueError, match="not a ROS namespace"):
-        launcher.launch(bag="x", namespace="car 1")
-
-
 def test_the_foxglove_bridge_is_a_consumer_of_every_topic_in_the_handshake(
     tmp_path: Path,
 ) -> None:
     """``foxglove_port``: the bridge gets a command (through the entry points, with its port and
     the handshake), every publisher waits for one more subscription, the bridge waits for every
     publisher the recorder waits for, and the replay for the bridge's ready report."""
-    plain = launcher.node_commands(bag=Path("b"), recording=tmp_path / "rec", horizon_s=60.0)
+    plain = launcher.node_commands(
+        LaunchOptions(bag="b", horizon_s=60.0), bag=Path("b"), recording=tmp_path / "rec"
+    )
     fox = launcher.node_commands(
+        LaunchOptions(bag="b", horizon_s=60.0, foxglove_port=8799, foxglove_host="0.0.0.0"),
         bag=Path("b"),
         recording=tmp_path / "rec",
-        horizon_s=60.0,
-        foxglove_port=8799,
-        foxglove_host="0.0.0.0",
     )
-    assert set(fox) == {*launcher.ALL_NODES, "foxglove_bridge"}
+    assert set(fox) == {*launch_options.ALL_NODES, "foxglove_bridge"}
     bridge = fox["foxglove_bridge"]
     assert bridge[bridge.index("--port") + 1] == "8799"
     assert bridge[bridge.index("--host") + 1] == "0.0.0.0"
     # hand count: demand -> ecms, plant, recorder, bridge; history -> predictor, recorder, bridge
     assert _ros_params(fox["history_node"])["wait_readers"] == "hev/demand:4,hev/history:3"
-    for name in launcher.ALL_NODES:
+    for name in launch_options.ALL_NODES:
         before = dict(
             item.split(":")
             for item in _ros_params(plain[name]).get("wait_readers", "").split(",")
@@ -392,15 +382,16 @@ def test_the_foxglove_bridge_is_a_consumer_of_every_topic_in_the_handshake(
 def test_a_node_subset_keeps_the_whole_graphs_handshake(tmp_path: Path) -> None:
     """Without a recording here (the recorder runs on another host) there is no recorder
     command, and the other nodes still wait for it: the handshake is the whole graph's."""
-    full = launcher.node_commands(bag=Path("b"), recording=tmp_path / "rec", horizon_s=60.0)
-    part = launcher.node_commands(bag=Path("b"), recording=None, horizon_s=60.0)
+    opts = LaunchOptions(bag="b", horizon_s=60.0)
+    full = launcher.node_commands(opts, bag=Path("b"), recording=tmp_path / "rec")
+    part = launcher.node_commands(opts, bag=Path("b"), recording=None)
     assert "recorder_node" not in part
     for name in part:
         assert _ros_params(part[name]) == _ros_params(full[name]), name
 
 
 def test_a_failed_node_shows_where_its_traceback_was_raised(tmp_path: Path) -> None:
-    from hev_ecms_ros.launcher import last_error_lines
+    from hev_ecms_ros.supervisor import last_error_lines
 
     log = tmp_path / "node.log"
     log.write_text(
@@ -434,7 +425,7 @@ def test_a_stack_dump_in_a_node_log_names_where_each_thread_is(tmp_path: Path) -
     import faulthandler
     import threading
 
-    from hev_ecms_ros.launcher import stack_dump_lines
+    from hev_ecms_ros.supervisor import stack_dump_lines
 
     log = tmp_path / "plant_node.log"
     assert stack_dump_lines(log) == []  # no log

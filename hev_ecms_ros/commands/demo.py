@@ -32,6 +32,7 @@ def run_demo(
     """Launch, record and summarise; returns (LaunchResult, GraphRun, Summary), the last two
     None when the run failed."""
     from hev_ecms_ros import recording as rec
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     out_dir = Path(out)
@@ -39,7 +40,7 @@ def run_demo(
     if recording.exists():
         shutil.rmtree(recording)  # the demo's own output of a previous run
     out_dir.mkdir(parents=True, exist_ok=True)
-    result = launch(
+    options = LaunchOptions(
         bag=bag,
         scenario=None if bag is not None else scenario,
         road=road,
@@ -50,6 +51,7 @@ def run_demo(
         log_dir=out_dir / "logs",
         node_args={"replay_node": ["--lockstep-timeout-s", str(LOCKSTEP_TIMEOUT_S)]},
     )
+    result = launch(options)
     if not result.ok or not (recording / "metadata.yaml").exists():
         return result, None, None
     run = rec.read_recording(recording, name=Path(result.bag).name)

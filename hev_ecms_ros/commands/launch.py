@@ -27,9 +27,9 @@ from hev_ecms_ros.launcher import EXIT_FAILED, EXIT_OK, EXIT_REFUSED
 def print_summary(result: Any) -> bool:
     """Default on_finished hook: paths, exit codes, what failed, then the scenario summary if
     recorded. True when the recording is complete."""
-    from hev_ecms_ros.launcher import last_error_lines, stack_dump_lines
     from hev_ecms_ros.recording import format_summary as fmt
     from hev_ecms_ros.recording import read_recording, summary
+    from hev_ecms_ros.supervisor import last_error_lines, stack_dump_lines
 
     print(f"bag:        {result.bag}")
     print(f"recording:  {result.recording}")
@@ -71,6 +71,7 @@ def print_summary(result: Any) -> bool:
 
 def _cmd_launch(args: argparse.Namespace) -> int:
     from hev_ecms_ros.domain import DomainInUse
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     if args.rate is not None and args.lockstep:
@@ -84,7 +85,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         complete["ok"] = print_summary(result)
 
     try:
-        result = launch(
+        options = LaunchOptions(
             bag=args.bag,
             scenario=args.scenario,
             road=args.road or "flat",
@@ -98,12 +99,12 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             params_file=args.params_file,
             ros_args=args.ros_args or [],
             run_timeout_s=args.timeout,
-            on_finished=finished,
             sim_time_log=args.sim_time_log,
             foxglove_port=args.foxglove,
             foxglove_host=args.foxglove_host,
             nodes=[n.strip() for n in args.nodes.split(",")] if args.nodes else None,
         )
+        result = launch(options, on_finished=finished)
     except DomainInUse as exc:
         print(f"hev-ecms launch: refused: {exc}")
         return EXIT_REFUSED

@@ -114,6 +114,7 @@ def _read_recording(path: Path) -> dict[str, list[tuple[int, bytes]]]:
 @pytest.fixture(scope="module")
 def run(ros_env: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     tmp = tmp_path_factory.mktemp("foxglove")
@@ -125,16 +126,18 @@ def run(ros_env: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> di
     def graph() -> None:
         try:
             box["result"] = launch(
-                bag=bag,
-                horizon_s=HORIZON_S,
-                lockstep=True,
-                record=tmp / "recording",
-                env=ros_env,
-                log_dir=tmp / "logs",
-                foxglove_port=port,
-                sim_time_log=True,
-                node_args={"foxglove_bridge": ["--wait-for-client"]},
-                run_timeout_s=180.0,
+                LaunchOptions(
+                    bag=bag,
+                    horizon_s=HORIZON_S,
+                    lockstep=True,
+                    record=tmp / "recording",
+                    env=ros_env,
+                    log_dir=tmp / "logs",
+                    foxglove_port=port,
+                    sim_time_log=True,
+                    node_args={"foxglove_bridge": ["--wait-for-client"]},
+                    run_timeout_s=180.0,
+                )
             )
         except BaseException as exc:
             box["error"] = exc

@@ -116,16 +116,19 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def single_host(ros_env: dict[str, str], bag: Path, tmp_path_factory: pytest.TempPathFactory):
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     tmp = tmp_path_factory.mktemp("single")
     result = launch(
-        bag=bag,
-        horizon_s=HORIZON_S,
-        record=tmp / "rec",
-        env=ros_env,
-        log_dir=tmp / "logs",
-        run_timeout_s=180.0,
+        LaunchOptions(
+            bag=bag,
+            horizon_s=HORIZON_S,
+            record=tmp / "rec",
+            env=ros_env,
+            log_dir=tmp / "logs",
+            run_timeout_s=180.0,
+        )
     )
     assert result.ok, f"single-host run failed: {result.returncodes} (logs {tmp / 'logs'})"
     return _read(tmp / "rec")
@@ -181,10 +184,11 @@ def two_hosts(
     # every endpoint across the veth matched)
     script = (
         "import sys\n"
+        "from hev_ecms_ros.launch_options import LaunchOptions\n"
         "from hev_ecms_ros.launcher import launch\n"
-        f"r = launch(bag={str(bag)!r}, horizon_s={HORIZON_S}, record={str(tmp / 'rec')!r},"
-        f" log_dir={str(tmp / 'logs_b')!r}, nodes={HOST_B_NODES!r},"
-        " run_timeout_s=180.0)\n"
+        f"r = launch(LaunchOptions(bag={str(bag)!r}, horizon_s={HORIZON_S},"
+        f" record={str(tmp / 'rec')!r}, log_dir={str(tmp / 'logs_b')!r},"
+        f" nodes={HOST_B_NODES!r}, run_timeout_s=180.0))\n"
         "print('returncodes', r.returncodes, flush=True)\n"
         "sys.exit(0 if r.ok else 1)\n"
     )
@@ -231,10 +235,12 @@ def test_the_data_crossed_the_veth(two_hosts: dict[str, Any]) -> None:
 def test_launch_checks_the_node_subset(bag: Path, tmp_path: Path) -> None:
     """``--nodes``: unknown names and a recording without the recorder are refused before
     anything starts."""
-    from hev_ecms_ros.launcher import launch
+    from hev_ecms_ros.launch_options import LaunchOptions
 
     with pytest.raises(ValueError, match="unknown node"):
-        launch(bag=bag, nodes=["ecms_node", "bogus"], log_dir=tmp_path, record=tmp_path / "r")
+        LaunchOptions(
+            bag=bag, nodes=["ecms_node", "bogus"], log_dir=tmp_path, record=tmp_path / "r"
+        )
     with pytest.raises(ValueError, match="needs recorder_node"):
-        launch(bag=bag, nodes=["ecms_node"], log_dir=tmp_path, record=tmp_path / "r")
+        LaunchOptions(bag=bag, nodes=["ecms_node"], log_dir=tmp_path, record=tmp_path / "r")
     assert not (tmp_path / "r").exists()

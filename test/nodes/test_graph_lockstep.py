@@ -87,6 +87,7 @@ def _graph_and_offline(
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     source = bag_cycle(f"scenario{scenario}")
@@ -97,14 +98,16 @@ def _graph_and_offline(
     if config is not None:
         env["HEV_ECMS_CONFIG_DIR"] = str(config)
     result = launch(
-        bag=bag,
-        horizon_s=horizon_s,
-        lockstep=True,
-        record=tmp / "recording",
-        env=env,
-        log_dir=tmp / "logs",
-        node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
-        run_timeout_s=900.0,
+        LaunchOptions(
+            bag=bag,
+            horizon_s=horizon_s,
+            lockstep=True,
+            record=tmp / "recording",
+            env=env,
+            log_dir=tmp / "logs",
+            node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
+            run_timeout_s=900.0,
+        )
     )
     logs = {p.name: p.read_text(errors="replace")[-2000:] for p in (tmp / "logs").glob("*")}
     assert result.ok, f"graph run failed: {result.returncodes}; logs: {logs}"

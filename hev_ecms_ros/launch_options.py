@@ -1,0 +1,131 @@
+"""What a launch of the node graph is given (:class:`LaunchOptions`), checked when it is built:
+a bad option raises ValueError (FileNotFoundError for a missing params file) with one line
+naming the option and the rule, before anything is looked up or started. What needs the
+filesystem or the config (the bag, the recording directory, the config files, the domain) is
+checked by :func:`hev_ecms_ros.launcher.launch` before the first process starts.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from hev_ecms_ros import graph
+from hev_ecms_ros.supervisor import SIGINT_TIMEOUT_S
+
+PROCESSING_NODES = graph.PROCESSING_NODES
+# The graph's nodes in their order (replay first, recorder last).
+ALL_NODES = (graph.REPLAY, *PROCESSING_NODES, graph.RECORDER)
+# The Foxglove WebSocket bridge (hev_ecms_ros.nodes.foxglove_bridge): only with foxglove_port.
+BRIDGE_NODE = graph.BRIDGE
+NAMESPACE_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def _positive(x: object) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """One run of the graph on a bag (or scenario N's bag on ``road``, flat or closed).
+
+    ``horizon_s``: the prediction horizon H. ``lockstep`` (default) or a timed replay at
+    ``rate`` × real time. ``record``: the rosbag2 directory of the recording (must not exist);
+    None records into ``out/runs/<bag>_<n>``. ``seed``: the predictor's. ``env``: the
+    environment the graph's environment is built from (default: this process's). ``log_dir``:
+    the per-node logs (default: a temp dir). ``node_args`` adds argv per node (e.g.
+    ``{"ecms_node": ["--ros-args", "-p", "gamma:=2.0"]}``); ``ros_args`` (ROS arguments:
+    ``-r from:=to``, ``-p name:=value``) and ``params_file`` go to every node. ``namespace``:
+    every node in that namespace (topics relative to it, /clock remapped into it).
+    ``ready_timeout_s``: how long the replay waits for every node's ready report;
+    ``run_timeout_s``: the whole run's bound (the run fails past it; without the replay it is
+    the run's length); ``sigint_timeout_s``: a node's time to exit after SIGINT.
+    ``sim_time_log``: the recorder logs sim time. ``foxglove_port`` / ``foxglove_host``: also
+    start the Foxglove bridge there. ``nodes``: start only these nodes of the graph (the others
+    run on another host; the handshake still covers the whole graph).
+    """
+
+    bag: str | Path | None = None
+    scenario: int | None = None
+    road: str = "flat"
+    horizon_s: float = 900.0
+    lockstep: bool = True
+    rate: float = 1.0
+    record: str | Path | None = None
+    seed: int | None = None
+    env: Mapping[str, str] | None = None
+    log_dir: str | Path | None = None
+    node_args: Mapping[str, Sequence[str]] | None = None
+    namespace: str | None = None
+    params_file: str | Path | None = None
+    ros_args: Sequence[str] = ()
+    ready_timeout_s: float = 60.0
+    run_timeout_s: float | None = None
+    sigint_timeout_s: float = SIGINT_TIMEOUT_S
+    sim_time_log: bool = False
+    foxglove_port: int | None = None
+    foxglove_host: str = "127.0.0.1"
+    nodes: Sequence[str] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.bag is None) == (self.scenario is None):
+            raise ValueError("launch: give exactly one of bag or scenario")
+        if not _positive(self.horizon_s):
+            raise ValueError(f"launch: horizon must be > 0 s, got {self.horizon_s}")
+        if not self.lockstep and not (math.isfinite(self.rate) and self.rate > 0):
+            raise ValueError(
+                f"launch: --rate must be a positive real-time factor, got {self.rate:g} (a rate "
+                "of 0 would never play; use --lockstep to run as fast as the graph allows)"
+            )
+        if self.run_timeout_s is not None and not self.run_timeout_s > 0:
+            raise ValueError(f"launch: --timeout must be > 0 s, got {self.run_timeout_s}")
+        if not _positive(self.ready_timeout_s):
+            raise ValueError(f"launch: ready_timeout_s must be > 0 s, got {self.ready_timeout_s}")
+        if not (math.isfinite(self.sigint_timeout_s) and self.sigint_timeout_s >= 0):
+            raise ValueError(
+                f"launch: sigint_timeout_s must be >= 0 s, got {self.sigint_timeout_s}"
+            )
+        if self.namespace and not NAMESPACE_RE.match(self.namespace):
+            raise ValueError(f"launch: --namespace {self.namespace!r} is not a ROS namespace")
+        if self.params_file is not None and not Path(self.params_file).is_file():
+            raise FileNotFoundError(f"launch: params file not found: {self.params_file}")
+        chosen = tuple(ALL_NODES if self.nodes is None else self.nodes)
+        bad = [n for n in chosen if n not in ALL_NODES]
+        if bad or not chosen:
+            raise ValueError(f"launch: unknown node(s) {bad}; nodes: {', '.join(ALL_NODES)}")
+        if self.record is not None and graph.RECORDER not in chosen:
+            raise ValueError("launch: a recording needs recorder_node among the nodes")
+        if self.foxglove_port is not None and not 0 <= int(self.foxglove_port) <= 65535:
+            raise ValueError(
+                f"launch: --foxglove port must be in 0..65535, got {self.foxglove_port}"
+            )
+        unknown = [n for n in self.node_args or {} if n not in (*ALL_NODES, BRIDGE_NODE)]
+        if unknown:
+            raise ValueError(
+                f"launch: node_args for unknown node(s) {unknown}; nodes: "
+                f"{', '.join((*ALL_NODES, BRIDGE_NODE))}"
+            )
+
+    @property
+    def ns(self) -> str:
+        """The namespace as the nodes get it: "" (none) or "/ns"."""
+        return "/" + self.namespace.strip("/") if self.namespace else ""
+
+    @property
+    def selected(self) -> tuple[str, ...]:
+        """The graph's nodes this launch starts, in graph order, without duplicates."""
+        chosen = ALL_NODES if self.nodes is None else tuple(self.nodes)
+        return tuple(n for n in ALL_NODES if n in chosen)
+
+    @property
+    def partial(self) -> bool:
+        """True when only part of the graph starts here (the rest runs on another host)."""
+        return self.selected != ALL_NODES
+
+    @property
+    def bridge(self) -> tuple[str, ...]:
+        """The Foxglove bridge, when it starts (``foxglove_port``)."""
+        return (BRIDGE_NODE,) if self.foxglove_port is not None else ()
