@@ -82,7 +82,7 @@ METHOD = """\
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core import cycles, report
     from hev_ecms_ros.core import evaluate as ev
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
     from hev_ecms_ros.core.report import markdown_table, write_csv
@@ -114,8 +114,15 @@ def run_evaluate(args: argparse.Namespace) -> int:
     write_csv(rows, out / "evaluate.csv")
     if updates:
         write_csv(updates, out / "evaluate_updates.csv")
-    figures = [ev.soc_figure(cr, out / f"soc_{cr.case.label}.png") for cr in results]
-    figures.append(ev.gap_figure(rows, out / "fuel_gap.png"))
+    figures = [
+        report.soc_figure(
+            [(ev.run_label(run), run.result) for run in cr.runs],
+            f"{cr.case.label} ({cr.case.road})",
+            out / f"soc_{cr.case.label}.png",
+        )
+        for cr in results
+    ]
+    figures.append(report.gap_figure(rows, out / "fuel_gap.png"))
     inputs = [
         {
             "cycle": cr.case.label,

@@ -40,7 +40,6 @@ import math
 import statistics
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,7 +50,7 @@ from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_params
 from hev_ecms_ros.core.powertrain import Powertrain
 from hev_ecms_ros.core.predictor import CyclePredictor, Prediction
-from hev_ecms_ros.core.report import fuel_kg_per_soc, label
+from hev_ecms_ros.core.report import fuel_kg_per_soc, label, row_label
 from hev_ecms_ros.core.scenario import ScenarioResult, prior_history, run_scenario
 from hev_ecms_ros.core.strategies import PredictorLike, get_strategy
 from hev_ecms_ros.core.types import FloatArray
@@ -343,12 +342,6 @@ def run_label(run: Run) -> str:
     return label(run.result)
 
 
-def row_label(row: dict[str, Any]) -> str:
-    """The strategy label of a :func:`run_row` row (``predictive H=900``, ``aecms``)."""
-    h = row["horizon_s"]
-    return f"{row['strategy']} H={h:g}" if h != "" else str(row["strategy"])
-
-
 @dataclass(frozen=True)
 class RunFigures:
     """The scalars of one run that its table row is made of (what a sweep cell sends back).
@@ -536,66 +529,3 @@ def summary_rows(rows: Sequence[dict[str, Any]], by: Sequence[str] = ()) -> list
         row["shortfall_samples"] = max(int(r["shortfall_samples"]) for r in rs)
         out.append(row)
     return out
-
-
-# --- figures ------------------------------------------------------------------------------
-def soc_figure(cr: CaseResult, path: Path) -> Path:
-    """SoC over time of every run on the cycle (seeds of one strategy in one colour)."""
-    from hev_ecms_ros.core.report import _pyplot
-
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 3.6))
-    colours: dict[str, Any] = {}
-    for run in cr.runs:
-        name = run_label(run)
-        first = name not in colours
-        style: dict[str, Any] = {"lw": 0.9 if first else 0.6, "alpha": 1.0 if first else 0.6}
-        if not first:
-            style["color"] = colours[name]
-        (line,) = ax.plot(
-            run.result.time, 100 * run.result.soc, label=name if first else None, **style
-        )
-        colours.setdefault(name, line.get_color())
-    ax.axhline(100 * cr.runs[0].result.soc_initial, color="grey", lw=0.6, ls="--")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("SoC (%)")
-    ax.set_title(f"{cr.case.label} ({cr.case.road})")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
-def gap_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
-    """SoC-corrected fuel gap to DP per cycle and strategy: mean bar, min…max whisker."""
-    from hev_ecms_ros.core.report import _pyplot
-
-    plt = _pyplot()
-    cycles = list(dict.fromkeys(r["cycle"] for r in rows))
-    labels = list(dict.fromkeys(row_label(r) for r in rows if r["strategy"] != "dp"))
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(cycles) * max(1, len(labels)) / 3), 3.8))
-    width = 0.8 / max(1, len(labels))
-    for j, name in enumerate(labels):
-        xs, means, lo, hi = [], [], [], []
-        for i, cyc in enumerate(cycles):
-            vals = [
-                float(r["gap_to_dp_pct"])
-                for r in rows
-                if r["cycle"] == cyc and row_label(r) == name
-            ]
-            if vals:
-                m = statistics.fmean(vals)
-                xs.append(i + (j - (len(labels) - 1) / 2) * width)
-                means.append(m)
-                lo.append(m - min(vals))
-                hi.append(max(vals) - m)
-        ax.bar(xs, means, width, yerr=[lo, hi], capsize=2, label=name)
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_xticks(range(len(cycles)), cycles, rotation=20, fontsize=7)
-    ax.set_ylabel("SoC-corrected fuel gap to DP (%)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path

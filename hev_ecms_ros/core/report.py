@@ -9,6 +9,7 @@ lists of row mappings written as CSV and Markdown (:func:`write_csv`, :func:`mar
 from __future__ import annotations
 
 import csv
+import statistics
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,13 @@ PAPER_TABLE2 = {  # the paper's improved ECMS is eq. 25 as printed: predictive-p
 
 def label(r: ScenarioResult) -> str:
     return f"{r.strategy} H={r.horizon_s:g}" if r.horizon_s else r.strategy
+
+
+def row_label(row: Mapping[str, Any]) -> str:
+    """The strategy label of an evaluation row (``evaluate.run_row``: ``predictive H=900``,
+    ``aecms``), as :func:`label` of its run."""
+    h = row["horizon_s"]
+    return f"{row['strategy']} H={h:g}" if h != "" else str(row["strategy"])
 
 
 def corrected_fuel_kg(r: ScenarioResult, fuel_kg_per_soc: float) -> float:
@@ -346,3 +354,60 @@ def sensitivity_figure(rows: list[tuple[str, Any, Any]], path: Path) -> Path:
     ax.set_ylabel("terminal SoC (%)")
     ax.legend()
     return _save(fig, path)
+
+
+def soc_figure(runs: Sequence[tuple[str, ScenarioResult]], title: str, path: Path) -> Path:
+    """SoC over time of labelled runs on one cycle (runs of one label, e.g. the seeds of a
+    strategy, in one colour; the first run's initial SoC dashed)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    colours: dict[str, Any] = {}
+    for name, result in runs:
+        first = name not in colours
+        style: dict[str, Any] = {"lw": 0.9 if first else 0.6, "alpha": 1.0 if first else 0.6}
+        if not first:
+            style["color"] = colours[name]
+        (line,) = ax.plot(result.time, 100 * result.soc, label=name if first else None, **style)
+        colours.setdefault(name, line.get_color())
+    ax.axhline(100 * runs[0][1].soc_initial, color="grey", lw=0.6, ls="--")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("SoC (%)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def gap_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """SoC-corrected fuel gap to DP per cycle and strategy (evaluation rows, ``evaluate.run_row``):
+    mean bar, min…max whisker."""
+    plt = _pyplot()
+    cycles = list(dict.fromkeys(r["cycle"] for r in rows))
+    labels = list(dict.fromkeys(row_label(r) for r in rows if r["strategy"] != "dp"))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(cycles) * max(1, len(labels)) / 3), 3.8))
+    width = 0.8 / max(1, len(labels))
+    for j, name in enumerate(labels):
+        xs, means, lo, hi = [], [], [], []
+        for i, cyc in enumerate(cycles):
+            vals = [
+                float(r["gap_to_dp_pct"])
+                for r in rows
+                if r["cycle"] == cyc and row_label(r) == name
+            ]
+            if vals:
+                m = statistics.fmean(vals)
+                xs.append(i + (j - (len(labels) - 1) / 2) * width)
+                means.append(m)
+                lo.append(m - min(vals))
+                hi.append(max(vals) - m)
+        ax.bar(xs, means, width, yerr=[lo, hi], capsize=2, label=name)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xticks(range(len(cycles)), cycles, rotation=20, fontsize=7)
+    ax.set_ylabel("SoC-corrected fuel gap to DP (%)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

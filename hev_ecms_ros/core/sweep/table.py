@@ -24,7 +24,7 @@ from typing import Any
 import yaml
 
 from hev_ecms_ros.core import evaluate as ev
-from hev_ecms_ros.core.report import markdown_table, write_csv
+from hev_ecms_ros.core.report import gap_figure, markdown_table, row_label, write_csv
 from hev_ecms_ros.core.sweep.cells import Cell, figures_of
 from hev_ecms_ros.core.sweep.run import Plan, SweepRun
 from hev_ecms_ros.core.sweep.spec import base_value, base_vehicle_data
@@ -150,8 +150,8 @@ def _group_label(row: dict[str, Any], several_vehicles: bool) -> str:
 
 
 def colours(rows: Sequence[dict[str, Any]]) -> dict[str, str]:
-    """One colour per strategy label, as ``evaluate.gap_figure`` assigns them (dp last)."""
-    labels = list(dict.fromkeys(ev.row_label(r) for r in rows if r["strategy"] != "dp"))
+    """One colour per strategy label, as ``report.gap_figure`` assigns them (dp last)."""
+    labels = list(dict.fromkeys(row_label(r) for r in rows if r["strategy"] != "dp"))
     if any(r["strategy"] == "dp" for r in rows):
         labels.append("dp")
     return {name: f"C{i % 10}" for i, name in enumerate(labels)}
@@ -173,7 +173,7 @@ def soc_spread_figure(rows: Sequence[dict[str, Any]], several: bool, path: Path)
             vals = [
                 float(r["terminal_soc_pct"])
                 for r in rows
-                if _group_label(r, several) == g and ev.row_label(r) == name
+                if _group_label(r, several) == g and row_label(r) == name
             ]
             xs += [i + (j - (len(labels) - 1) / 2) * width] * len(vals)
             ys += vals
@@ -247,7 +247,7 @@ def summary_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     failed: dict[tuple[Any, ...], int] = {}
     for r in rows:
         if r["status"] != "ok":
-            k = (r["cycle"], r["vehicle"], ev.row_label(r))
+            k = (r["cycle"], r["vehicle"], row_label(r))
             failed[k] = failed.get(k, 0) + 1
     for s in out:
         s["failed"] = failed.pop((s["cycle"], s["vehicle"], s["strategy"]), 0)
@@ -272,7 +272,7 @@ def write_outputs(run: SweepRun, out: Path) -> list[Path]:
     with_gap = [r for r in ok if r["gap_to_dp_pct"] != ""]
     if with_gap:
         fig_rows = [{**r, "cycle": _group_label(r, several)} for r in with_gap]
-        written.append(ev.gap_figure(fig_rows, out / "fuel_gap.png"))
+        written.append(gap_figure(fig_rows, out / "fuel_gap.png"))
     if ok:
         written.append(soc_spread_figure(ok, several, out / "terminal_soc.png"))
     fig = beta_hat_figure(updates, several, out / "beta_hat_error.png", colours(ok))
