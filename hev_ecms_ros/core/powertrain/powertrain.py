@@ -170,6 +170,13 @@ class Powertrain:
         self._fit_u = [[float(x) for x in row] for row in self.motor.fit_u]
         soc_min = np.asarray(float(b.soc_min), dtype=np.float64)
         self._p_em_max_soc_min = float(self._motor_electric_power_range(soc_min)[1])
+        self._drive = _KickDownDrive(self)  # what the gear selection may count on
+
+    @property
+    def drive_capability(self) -> trn.DriveCapability:
+        """What engine and motor can put on the gearbox input as the kick-down counts it
+        (``transmission.kick_down``): the motor's share at the battery's ``soc_min`` limit."""
+        return self._drive
 
     # --- demand ---------------------------------------------------------------------------
     def demand(self, speed: ArrayLike, accel: ArrayLike, slope: ArrayLike) -> Demand:
@@ -193,7 +200,7 @@ class Powertrain:
         wheel_torque = force * body.wheel_radius
         gear = trn.select_gear(tr, v)
         if tr.power_downshift:
-            gear = self._downshift(gear, wheel_speed, wheel_torque)
+            gear = trn.kick_down(tr, gear, wheel_speed, wheel_torque, self._drive)
         ratio = trn.gear_ratio(tr, gear)
         shaft_speed = wheel_speed * ratio
         shaft_torque = trn.input_torque(tr, wheel_torque, ratio)
@@ -232,18 +239,22 @@ class Powertrain:
         force = f_acc + f_grav + f_roll + f_drag
         wheel_speed = v / body.wheel_radius
         wheel_torque = force * body.wheel_radius
-        gear = 1 + bisect.bisect_right(self._upshift, v) if v > 0.0 else 0
+        gear = trn.select_gear_sample(self._upshift, v)
         if tr.power_downshift and gear > 0:
             if p.motor.loss_model != "fit":  # the measured loss map: the array code
                 gear = int(
-                    self._downshift(
+                    trn.kick_down(
+                        tr,
                         np.asarray(gear, dtype=np.int64),
                         np.asarray(wheel_speed, dtype=np.float64),
                         np.asarray(wheel_torque, dtype=np.float64),
+                        self._drive,
                     )
                 )
-            elif not self._gear_surely_ok(gear, wheel_speed, wheel_torque):
-                gear = self._downshift_sample(gear, wheel_speed, wheel_torque)
+            else:
+                gear = trn.kick_down_sample(
+                    tr, self._ratios, gear, wheel_speed, wheel_torque, self._drive
+                )
         eta = tr.efficiency
         if gear > 0:
             ratio = self._ratios[gear - 1]
@@ -294,140 +305,24 @@ class Powertrain:
         mp = self.params.motor
         return min(mp.max_torque, mp.max_power / max(abs(w), 1e-12)) if w > 0.0 else 0.0
 
-    def _gear_surely_ok(self, gear: int, wheel_speed: float, wheel_torque: float) -> bool:
-        """The sufficient test of :meth:`_downshift` on the scheduled gear, for one sample."""
-        eng, tr = self.params.engine, self.params.transmission
-        ratio = self._ratios[min(max(gear - 1, 0), len(self._ratios) - 1)]
-        w_s = wheel_speed * ratio
-        eta = tr.efficiency
-        ts_s = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
-        eng_s = self._engine_max_torque_sample(max(w_s, eng.min_speed))
-        if not (w_s <= eng.max_speed and ts_s <= eng_s):
-            return False
-        if w_s <= 0.0:
-            return True
-        p_max = self._p_em_max_soc_min
-        power = self._motor_power_fit(w_s)
-        return power(0.0) <= p_max and power(-self._motor_limit_sample(w_s)) <= p_max
-
-    def _downshift_sample(self, gear: int, wheel_speed: float, wheel_torque: float) -> int:
-        """:meth:`_downshift_all` of one sample (the same operations, gear by gear)."""
-        eng, tr = self.params.engine, self.params.transmission
-        eta = tr.efficiency
+    def _motor_max_torque_sample(self, w: float) -> float:
+        """:meth:`_motor_max_torque` of one speed at the battery's ``soc_min`` limit, with the
+        eq. 15 fit (the same operations)."""
         p_em = self._p_em_max_soc_min
-        ok: list[bool] = []
-        allowed: list[bool] = []
-        margin: list[float] = []
-        for number, ratio in enumerate(self._ratios, start=1):
-            w = wheel_speed * ratio
-            allow = w <= eng.max_speed and number <= gear
-            allowed.append(allow)
-            if not allow:  # neither capable nor a candidate: its capability does not matter
-                ok.append(False)
-                margin.append(-math.inf)
-                continue
-            ts = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
-            # _motor_max_torque: _motor_torque_for_power at the battery's soc_min limit
-            lim = self._motor_limit_sample(w)
-            lo_t, hi_t = -lim, lim
-            power = self._motor_power_fit(w)
-            p_hi = power(hi_t)
-            p_lo = power(lo_t)
-            for _ in range(BISECTION_STEPS):
-                mid = 0.5 * (lo_t + hi_t)
-                if power(mid) <= p_em:
-                    lo_t = mid
-                else:
-                    hi_t = mid
-            root = hi_t if p_hi <= p_em else lo_t
-            t_hi = -math.inf if p_lo > p_em else root
-            motor_max = min(lim, t_hi) if w > 0.0 else 0.0
-            capability = self._engine_max_torque_sample(max(w, eng.min_speed)) + motor_max
-            ok.append(ts <= capability)
-            margin.append((capability - ts) * w)
-        best = max((k + 1 for k, o in enumerate(ok) if o), default=0)
-        arg = 0  # numpy.argmax: the first maximum, a NaN counting as the maximum
-        for k, m in enumerate(margin):
-            if math.isnan(m):
-                arg = k
-                break
-            if m > margin[arg]:
-                arg = k
-        if best == 0 and any(allowed):
-            best = arg + 1
-        sched_ok = ok[max(gear - 1, 0)]
-        return best if (gear > 0 and not sched_ok and best > 0) else gear
-
-    def _downshift(
-        self, gear: IntArray, wheel_speed: FloatArray, wheel_torque: FloatArray
-    ) -> IntArray:
-        """Kick-down: the highest gear <= the scheduled one whose engine + motor can deliver.
-
-        The motor's share counts with its envelope and the battery's discharge limits at
-        ``soc_min`` (the worst case of the SoC window), so the chosen gear does not depend on
-        the SoC. Where no gear suffices, the allowed gear that falls least short in power is
-        used (evaluate then flags ``Violation.DEMAND`` if the envelope cannot deliver either).
-        Applied only where the scheduled gear cannot supply the traction torque; gears that
-        would turn the engine above its maximum speed are never chosen.
-        """
-        tr, eng = self.params.transmission, self.params.engine
-        ratios = np.asarray(tr.ratios, dtype=np.float64)
-        n_gears = ratios.size
-        soc_min = float(self.params.battery.soc_min)
-        # First a sufficient test on the scheduled gear alone: where the engine's full-load
-        # torque covers the demand and the motor's share at soc_min is >= 0, the all-gears check
-        # below finds that gear capable (capability = engine + motor share >= the engine's), so
-        # the gear stays. The motor share is >= 0 exactly when its bisection keeps the first
-        # midpoint, torque 0 (P_em(0) <= the limit), and does not end at -inf (P_em(-lim) <= the
-        # limit). Only the samples where the test fails (few: hard accelerations) go through the
-        # bisections over every gear; the result is the same as checking every sample.
-        sched_ratio = ratios[np.clip(gear - 1, 0, n_gears - 1)]
-        w_s = wheel_speed * sched_ratio
-        ts_s = trn.input_torque(tr, wheel_torque, sched_ratio)
-        eng_s = self.engine.max_torque(np.maximum(w_s, eng.min_speed))
-        _, p_em_max = self._motor_electric_power_range(np.asarray(soc_min, dtype=np.float64))
-        lim_s = np.where(w_s > 0.0, mot.torque_limit(self.params.motor, w_s), 0.0)
-        share_ok = (w_s <= 0.0) | (
-            (self.motor.electric_power(w_s, np.zeros_like(w_s)) <= p_em_max)
-            & (self.motor.electric_power(w_s, -lim_s) <= p_em_max)
-        )
-        surely_ok = (w_s <= eng.max_speed) & (ts_s <= eng_s) & share_ok
-        check = (gear > 0) & ~surely_ok
-        if not np.any(check):
-            return np.asarray(gear, dtype=np.int64)
-        if np.ndim(check) > 0 and not np.all(check):
-            # the all-gears check only where the sufficient test failed (sample by sample the
-            # same arithmetic: every other sample keeps its gear, as the check would find)
-            out = np.array(gear, dtype=np.int64)
-            out[check] = self._downshift_all(gear[check], wheel_speed[check], wheel_torque[check])
-            return out
-        return self._downshift_all(gear, wheel_speed, wheel_torque)
-
-    def _downshift_all(
-        self, gear: IntArray, wheel_speed: FloatArray, wheel_torque: FloatArray
-    ) -> IntArray:
-        """The kick-down gear of :meth:`_downshift` by the check over every gear."""
-        tr, eng = self.params.transmission, self.params.engine
-        ratios = np.asarray(tr.ratios, dtype=np.float64)
-        n_gears = ratios.size
-        soc_min = float(self.params.battery.soc_min)
-        w_all = wheel_speed[..., None] * ratios  # (..., G)
-        ts_all = trn.input_torque(tr, wheel_torque[..., None], ratios)
-        # motor share limited by its envelope and by the battery at the bottom of its window
-        motor_max = self._motor_max_torque(w_all, soc_min)
-        capability = self.engine.max_torque(np.maximum(w_all, eng.min_speed)) + motor_max
-        numbers = np.arange(1, n_gears + 1)
-        allowed = (w_all <= eng.max_speed) & (numbers <= gear[..., None])
-        ok = allowed & (ts_all <= capability)
-        # highest capable gear number <= scheduled gear (0 if none)
-        best = np.max(np.where(ok, numbers, 0), axis=-1)
-        # if no gear is capable: the allowed gear with the largest power margin (least short)
-        margin = np.where(allowed, (capability - ts_all) * w_all, -np.inf)
-        least_short = np.argmax(margin, axis=-1) + 1
-        best = np.where((best == 0) & np.any(allowed, axis=-1), least_short, best)
-        sched_ok = np.take_along_axis(ok, np.maximum(gear - 1, 0)[..., None], axis=-1)[..., 0]
-        need = (gear > 0) & ~sched_ok & (best > 0)
-        return np.asarray(np.where(need, best, gear), dtype=np.int64)
+        lim = self._motor_limit_sample(w)
+        lo_t, hi_t = -lim, lim
+        power = self._motor_power_fit(w)
+        p_hi = power(hi_t)
+        p_lo = power(lo_t)
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo_t + hi_t)
+            if power(mid) <= p_em:
+                lo_t = mid
+            else:
+                hi_t = mid
+        root = hi_t if p_hi <= p_em else lo_t
+        t_hi = -math.inf if p_lo > p_em else root
+        return min(lim, t_hi) if w > 0.0 else 0.0
 
     # --- component maps exposed for the energy management -----------------------------------
     def motor_torque_limits(
@@ -632,3 +527,52 @@ class Powertrain:
     ) -> StepResult:
         """Convenience: :meth:`evaluate` on a :class:`Demand`."""
         return self.evaluate(demand.shaft_speed, demand.shaft_torque, motor_torque, soc, dt)
+
+
+class _KickDownDrive:
+    """:class:`~hev_ecms_ros.core.powertrain.transmission.DriveCapability` of a powertrain:
+    the engine's full-load torque, and the motor's share within its envelope and the battery's
+    discharge limits at ``soc_min`` (the worst case of the SoC window, so the chosen gear does
+    not depend on the SoC). The ``_at`` functions use the eq. 15 fit (``loss_model: fit``)."""
+
+    def __init__(self, pt: Powertrain) -> None:
+        self._pt = pt
+        self._soc_min = float(pt.params.battery.soc_min)
+
+    @property
+    def engine_min_speed(self) -> float:
+        return float(self._pt.params.engine.min_speed)
+
+    @property
+    def engine_max_speed(self) -> float:
+        return float(self._pt.params.engine.max_speed)
+
+    def engine_max_torque(self, speed: FloatArray) -> FloatArray:
+        return self._pt.engine.max_torque(speed)
+
+    def motor_max_torque(self, speed: FloatArray) -> FloatArray:
+        return self._pt._motor_max_torque(speed, self._soc_min)
+
+    def motor_share_ok(self, speed: FloatArray) -> BoolArray:
+        """The motor's largest share is >= 0 exactly when its bisection keeps the first
+        midpoint, torque 0 (P_em(0) <= the limit), and does not end at -inf (P_em(-lim) <= the
+        limit)."""
+        pt = self._pt
+        _, p_em_max = pt._motor_electric_power_range(np.asarray(self._soc_min, dtype=np.float64))
+        lim = np.where(speed > 0.0, mot.torque_limit(pt.params.motor, speed), 0.0)
+        return np.asarray(
+            (pt.motor.electric_power(speed, np.zeros_like(speed)) <= p_em_max)
+            & (pt.motor.electric_power(speed, -lim) <= p_em_max),
+            dtype=np.bool_,
+        )
+
+    def engine_max_torque_at(self, speed: float) -> float:
+        return self._pt._engine_max_torque_sample(speed)
+
+    def motor_max_torque_at(self, speed: float) -> float:
+        return self._pt._motor_max_torque_sample(speed)
+
+    def motor_share_ok_at(self, speed: float) -> bool:
+        p_max = self._pt._p_em_max_soc_min
+        power = self._pt._motor_power_fit(speed)
+        return power(0.0) <= p_max and power(-self._pt._motor_limit_sample(speed)) <= p_max

@@ -330,7 +330,7 @@ def test_kick_down_check_on_the_failing_samples_only_equals_the_check_on_all() -
     gear = trn.select_gear(PT.params.transmission, v)
     wheel_w = v / body.wheel_radius
     wheel_t = np.asarray(d.wheel_force) * body.wheel_radius
-    every = PT._downshift_all(gear, wheel_w, wheel_t)
+    every = trn.kick_down_all(PT.params.transmission, gear, wheel_w, wheel_t, PT.drive_capability)
     np.testing.assert_array_equal(d.gear, every)
     assert 0 < np.count_nonzero(d.gear != gear) < n // 2  # both kinds of samples were there
 
