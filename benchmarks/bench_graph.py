@@ -5,14 +5,15 @@ replay at --rate 100 without loss. Ratios against the offline run measured in th
   one process) and the vectorised ``per_sample=False`` run, on the cycle the bag describes;
 * lock-step scenario 1 (H = 900 s) through the launcher: wall time of the whole launch and of
   the replay alone (first to last GNSS message in the recording), as real-time factors
-  (3600 s of driving / wall s; issue 10 goal >= 300x);
+  (3600 s of driving / wall s; goal >= 300x, docs/results.md "Speed");
 * end-to-end latency per sample, /gnss/vel -> /hev/battery, from the recorder's receive times
   of the two messages of each sample (same clock): p50 / p99 over all samples and over the
   samples without a β update;
 * CPU per node: user+system seconds of every node process, sampled from /proc/<pid>/stat
   while the graph runs (last sample before the process ends);
-* timed replay of the NEDC bag at --rate 100 (issue 10 goal): every GNSS sample must come out
-  as a demand, a split, a battery and a fuel message (counts from the recording);
+* timed replay of the NEDC bag at --rate 100 (a speed goal, docs/results.md): every GNSS
+  sample must come out as a demand, a split, a battery and a fuel message (counts from the
+  recording);
 * the lock-step launch's start-up and shutdown per node and phase, from the nodes' start-up
   trace (``HEV_ECMS_STARTUP_TRACE``, hev_ecms_ros.nodes.entry): process created, imports done,
   rclpy initialised, node built, every endpoint matched (ready); the replay's graph ready and
@@ -35,7 +36,7 @@ import numpy as np
 from hev_ecms_ros import topics
 from hev_ecms_ros.launch_options import ALL_NODES as NODES
 
-TIMED_RATE = 100.0  # issue 10: timed replay at --rate 100 loses nothing
+TIMED_RATE = 100.0  # the goal: a timed replay at --rate 100 loses nothing
 
 
 class CpuSampler(threading.Thread):

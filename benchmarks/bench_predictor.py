@@ -1,4 +1,4 @@
-"""Predictor speed (issue 3): T build, one candidate, full predict, compression study, vs naive.
+"""Predictor speed: T build, one candidate, full predict, compression study, vs naive.
 
 The naive reference is a plain per-sample Python implementation of the same algorithm (dict of
 successor lists, one ``random.random()`` per step, a per-point tricube weighted line, scalar

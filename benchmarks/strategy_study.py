@@ -1,4 +1,4 @@
-"""Strategy measurements behind docs/design_decisions.md (issue 9): flat scenarios, every
+"""Strategy measurements behind docs/design_decisions.md: flat scenarios, every
 strategy, the cost, the gains and the β̂ error. Slow (minutes to an hour): not part of
 ``python -m benchmarks``; run one part at a time, e.g.
 

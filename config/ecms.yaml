@@ -25,7 +25,8 @@ ecms:
   # is that poor; the clip is recorded in the update log.
   beta_limits: [1.0, 6.0]
   bracket_expansions: 6
-  # Terminal-SoC tolerance of the beta_opt solve: 0.01 percentage points (issue 4).
+  # Terminal-SoC tolerance of the beta_opt solve: 0.01 percentage points (the references'
+  # resolution, docs/design_decisions.md).
   soc_tolerance: 1.0e-4
   # brentq stopping tolerance on beta (absolute).
   beta_xtol: 1.0e-5
@@ -40,8 +41,9 @@ ecms:
 predictive:
   # The update every H s shared by the predictive strategies (predictive, predictive-paper,
   # predictive-ensemble, oracle).
-  # predictive-paper only: eq. 25 as written in DESIGN.md, beta_{k+1} = beta_hat_{k+1} +
-  # gamma * (x_1 - x_k), x in SoC fraction. The paper does not state gamma; assumed so that
+  # predictive-paper only: eq. 25 (paper section 4.2) with beta_k replaced by the new
+  # beta_hat, beta_{k+1} = beta_hat_{k+1} + gamma * (x_1 - x_k), x in SoC fraction (that
+  # reading: docs/design_decisions.md). The paper does not state gamma; assumed so that
   # 1 pp of SoC deficit raises beta by 0.02 (~1 % of beta); 20 was tried and drove the 6 Ah
   # pack limit to limit.
   gamma: 2.0
@@ -56,8 +58,9 @@ predictive:
   # Seed of the k-th prediction = base_seed + k (k = 0 at t = 0).
   base_seed: 1000
   # End-of-horizon SoC the beta_hat solve aims at on the prediction: "current" = the SoC now
-  # (DESIGN.md: charge sustaining over the horizon, eq. 25 corrects the drift); "initial" =
-  # back to x_1 by the end of the horizon (alternative; measured in docs/results.md).
+  # (charge sustaining over the horizon, eq. 25's term corrects the drift;
+  # docs/design_decisions.md); "initial" = back to x_1 by the end of the horizon (alternative;
+  # measured in docs/results.md).
   beta_hat_target: current
   # predictive-ensemble: beta_hat from this many valid predicted candidates per update (the
   # paper's Monte Carlo reading); seeds base_seed + j + i * 100000 for member i of update j.
@@ -73,8 +76,8 @@ feedback:
   # ecms.beta_limits, SoC as a fraction; SoC_ref(t) = x_1 - kinetic_recovery * 0.5 m v(t)^2 /
   # (V_oc(x_1) Q 3600), x_1 the run's initial SoC (no knowledge of the trip's end).
   # kp in beta per unit SoC; kinetic_recovery (eta): share of the vehicle's kinetic energy
-  # expected back in the battery when it stops. Both tuned on scenario 1 (flat) only, as issue 9
-  # asks, scenario 2 is the validation: grid kp in {0, 5, 10, 20, 40, 80} x eta in
+  # expected back in the battery when it stops. Both tuned on scenario 1 (flat) only,
+  # scenario 2 is the validation: grid kp in {0, 5, 10, 20, 40, 80} x eta in
   # {0, 0.2, 0.25, 0.3, 0.5, 1.0}, predictive at H = 900 and 450 over 3 predictor seeds
   # (`python -m benchmarks.strategy_study tune`), criterion: the smallest worst-case
   # |SoC_T - 70 %| whose SoC-corrected fuel stays within +1 % of beta_opt. kp = 20, eta = 0.2:
@@ -92,7 +95,7 @@ aecms:
 dp:
   # SoC grid of the backward DP (fractions): the whole usable window of vehicle.yaml (0.3-0.9);
   # a narrower grid constrains DP more than the ECMS and it stops being a lower bound.
-  # 0.001 = 0.1 % SoC resolution (issue 4 target).
+  # 0.001 = 0.1 % SoC resolution (the references' resolution, docs/design_decisions.md).
   soc_min: 0.30
   soc_max: 0.90
   soc_step: 0.001

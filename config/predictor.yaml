@@ -30,7 +30,8 @@ validity:
   # Relative tolerance of each criterion (MTF, mean, max and std of speed). Source: paper
   # section 2.1.3 ("15% error between the predicted speed and the reference speed").
   tolerance: 0.15
-  # Candidates tried before giving up and returning the best one (DESIGN.md default).
+  # Candidates tried before giving up and returning the best one (our bound: the paper retries
+  # without one; docs/design_decisions.md).
   max_tries: 200
 
 history:

@@ -9,11 +9,11 @@
 # The database's random road: slope piecewise constant over segments of random length in
 # travelled distance, blended by a raised cosine centred on each segment boundary. The paper
 # (Zhao, Lv, Hofman 2019, section 2.1.1) revises WLTP3 "using random slope information within
-# -10 deg to 10 deg"; the segment lengths and the blend are DESIGN.md's assumptions (the paper
-# does not give them).
+# -10 deg to 10 deg"; the segment lengths and the blend are our assumptions (the paper does
+# not give them; docs/design_decisions.md).
 road:
-  segment_length_min: 100.0   # m, DESIGN.md assumption
-  segment_length_max: 500.0   # m, DESIGN.md assumption
+  segment_length_min: 100.0   # m, our assumption
+  segment_length_max: 500.0   # m, our assumption
   slope_min_deg: -10.0        # deg, paper section 2.1.1
   slope_max_deg: 10.0         # deg, paper section 2.1.1
   blend_length: 50.0          # m, our assumption; must not exceed segment_length_min
@@ -63,4 +63,4 @@ scenarios:
     cycles: [wltc3b, nedc, jn1015]    # 3640 s (the paper rounds to 3600 s)
     seed: 2
 
-initial_soc: 0.70   # -, paper section 5.1 (DESIGN.md: initial SoC 70 %)
+initial_soc: 0.70   # -, paper section 5.1 ("an initial SoC of 70%")

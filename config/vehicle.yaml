@@ -35,7 +35,7 @@ transmission:
   # 2363 rpm at 120 km/h.
   gear_ratios: [4.212, 2.637, 1.800, 1.386, 1.000, 0.772]
   final_drive_ratio: 2.885
-  efficiency: 0.95                  # gearbox + final drive (DESIGN.md)
+  efficiency: 0.95                  # gearbox + final drive, assumed (docs/design_decisions.md)
   # Speed-only schedule, gear g+1 from upshift_speed_kmh[g] on: ADVISOR's parallel-HEV control
   # file PTC_PAR.m upshifts at light load (load 0) where the current gear turns the engine at
   # w_min + 0.20 (w_max - w_min) of the fuel map's speed range, here 111.0 + 0.20 (708.2 - 111.0)
@@ -66,8 +66,8 @@ engine:
   max_torque: 183.0                 # N m, Table 1 (peak of the scaled full-load curve)
   # fit: eq. 18 quadratic per map speed (relative least squares, c3 >= 0); map: the map itself.
   fuel_model: fit
-  lower_heating_value_mj_per_kg: 42.5   # gasoline (DESIGN.md)
-  fuel_density_kg_per_l: 0.75           # gasoline (DESIGN.md)
+  lower_heating_value_mj_per_kg: 42.5   # gasoline, assumed (docs/design_decisions.md)
+  fuel_density_kg_per_l: 0.75           # gasoline, within EN 228's 0.720-0.775 kg/l at 15 C
 
 motor:
   # ADVISOR 2003 data file MC_PM49.m: Honda 49 kW (continuous) PM motor + controller, data from
@@ -87,7 +87,7 @@ battery:
   # (ess_validation=2), 25 C row: open-circuit voltage, discharge and charge resistance over SoC.
   cell_data: data/battery_cell.csv
   # Sizing choice, not data: 66 cells in series give Voc 229-253 V over the 30-90 % window (the
-  # 230-257 V pack of DESIGN.md).
+  # 230-257 V pack of docs/design_decisions.md).
   cells_in_series: 66
   capacity_ah: 6.0                  # Q, Table 1 (the cell file: 7.0 Ah at C/3, 25 C)
   cell_min_voltage: 2.0             # V, ess_min_volts of ESS_LI7_temp.m (per cell)

@@ -1,4 +1,4 @@
-# The paper-scale sweep (issue 12): both paper scenarios on the flat road (the paper's test case,
+# The paper-scale sweep: both paper scenarios on the flat road (the paper's test case,
 # section 5.1) x every strategy of the registry x H in {450, 900} s x 10 seeds.
 #   hev-ecms sweep --spec examples/sweep_paper.yaml --out out/sweep_paper
 # Strategies that do not use H run once per cycle, deterministic ones once (not per seed); the

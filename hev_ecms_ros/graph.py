@@ -1,4 +1,4 @@
-"""Who publishes and who consumes which topic (DESIGN.md "Data flow of the node graph"), and the
+"""Who publishes and who consumes which topic (README "Topics"), and the
 start-up handshake derived from it: one source for ``hev-ecms launch`` (hev_ecms_ros.launcher)
 and ``launch/hev_graph.launch.py``. rclpy-free.
 

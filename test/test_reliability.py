@@ -1,4 +1,4 @@
-"""Reliability of the node graph (issue 11), one test per row of docs/reliability.md: bad input,
+"""Reliability of the node graph, one test per row of docs/reliability.md: bad input,
 faults, kills, foreign graphs, start-up races, through the real ``hev-ecms launch`` CLI.
 
 Every launch runs on a domain the launcher leases and verifies free (or, where a test forces
@@ -526,7 +526,7 @@ def test_two_namespaced_vehicles_share_a_domain_and_match_offline(tmp_path: Path
 
 # --------------------------------------------------------------------------------------------
 def test_cold_cache_start_ups_lose_no_sample(cycle: Any, tmp_path: Path) -> None:
-    """The start-up race of issue 11 showed most with an empty bytecode cache (slow imports):
+    """A start-up race (docs/reliability.md) shows most with an empty bytecode cache (slow imports):
     several launches, each with a fresh PYTHONPYCACHEPREFIX, all complete with every message."""
     from hev_ecms_ros.bag.gnss import write_gnss_bag
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-# Published figures (issue 2): WLTC class 3b from UNECE GTR No. 15 (duration, distance, mean
+# Published figures: WLTC class 3b from UNECE GTR No. 15 (duration, distance, mean
 # and max speed); NEDC from UNECE R83; JN1015 from the 10-15 mode definition. None = not given.
 PUBLISHED: dict[str, dict[str, float]] = {
     "wltc3b": {"duration": 1800, "distance_km": 23.27, "mean_kmh": 46.5, "max_kmh": 131.3},

@@ -76,8 +76,8 @@ METHOD = """\
   SoC sits at a limit). `oracle_converged` False with a bracket: SoC(β) steps over the
   0.01 pp tolerance and the closest side is taken.
 - History at the start: until 2H s have been driven, the predictor's window is filled from the
-  prior (the tail of the database cycle, DESIGN.md); the update table gives prior + observed
-  seconds of every window.
+  prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
+  prior + observed seconds of every window.
 """
 
 

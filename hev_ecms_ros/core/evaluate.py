@@ -29,8 +29,8 @@ One run at a time (what a sweep cell runs, ``core.sweep``): :func:`reference_run
 scalars (:class:`RunFigures`) and those of the references (:func:`figure_columns`), so the rows
 of ``evaluate`` and of a sweep are one computation.
 
-History at the start (DESIGN.md): before 2H s have been driven the predictor's window is filled
-from the prior, the tail of the database cycle (``scenario.prior_history``);
+History at the start (docs/design_decisions.md): before 2H s have been driven the predictor's
+window is filled from the prior, the tail of the database cycle (``scenario.prior_history``);
 :func:`history_fill` says how many seconds of each update's window are prior and observed.
 """
 

@@ -3,8 +3,8 @@
 The ROS history node and the offline scenario loop both append one observed sample at a time
 (time, speed, acceleration, slope) and ask for the last ``length_s`` seconds as a DriveCycle to
 feed the predictor. Before enough driving has been observed the window is filled from the tail
-of a *prior* cycle (DESIGN.md: at t = 0 the history is the database cycle), so the window always
-has the requested length once prior + observed samples suffice.
+of a *prior* cycle (at t = 0 the history is the database cycle, docs/design_decisions.md), so
+the window always has the requested length once prior + observed samples suffice.
 
 The window's time axis restarts at 0 (``time = dt·arange(n)``): the predictor uses the shape of
 the history, not its clock. Its acceleration is the DriveCycle's backward difference of the

@@ -1,7 +1,7 @@
 """Tractive force, mean tractive force (paper eq. 8), speed statistics and validity criteria.
 
 A predicted cycle is *valid* when four properties are each within a relative tolerance of the
-history's (DESIGN.md, "Validity"): the mean tractive force (MTF, eq. 8), the mean speed, the
+history's (paper section 2.1.3): the mean tractive force (MTF, eq. 8), the mean speed, the
 maximum speed and the speed standard deviation. The relative difference of a criterion is
 ``(candidate - reference) / reference``; when the reference is zero it is 0 if the candidate is
 zero too and +inf otherwise (a zero reference cannot be matched "within 15 %" by anything else).

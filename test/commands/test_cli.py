@@ -16,8 +16,9 @@ def test_cycles_table_matches_published_figures(capsys: pytest.CaptureFixture[st
     assert main(["cycles"]) == 0
     out = capsys.readouterr().out
     rows = {line.split()[0]: line for line in out.splitlines() if line.strip()}
-    # Published figures (issue 2): WLTC3b 1800 s, 23.27 km, mean 46.5 km/h, max 131.3 km/h;
-    # NEDC 1180 s, 11.01 km, 33.6 / 120 km/h; JN1015 660 s, 4.16 km, 22.7 / 70 km/h.
+    # Published figures (UNECE GTR 15, UNECE R83, MLIT 10-15 mode): WLTC3b 1800 s, 23.27 km,
+    # mean 46.5 km/h, max 131.3 km/h; NEDC 1180 s, 11.01 km, 33.6 / 120 km/h; JN1015 660 s,
+    # 4.16 km, 22.7 / 70 km/h.
     for name, duration, km, mean, vmax in (
         ("wltc3b", 1800, 23.27, 46.5, 131.3),
         ("nedc", 1180, 11.01, 33.6, 120.0),

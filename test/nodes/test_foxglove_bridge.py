@@ -1,5 +1,5 @@
-"""The Foxglove bridge serves a running graph, and the recorder logs in sim time (issue 12,
-"Live view").
+"""The Foxglove bridge serves a running graph, and the recorder logs in sim time (README,
+"Live view in Foxglove").
 
 One lock-step launch (module fixture) of a short scenario-1 window with ``foxglove_port`` (a
 free port) and the recorder's ``--sim-time-log``; the bridge runs with ``--wait-for-client`` so

@@ -1,9 +1,10 @@
-"""The graph across hosts (issue 12): two network namespaces joined by a veth pair stand for two
-computers. "Host A" runs the predictor and ECMS nodes (``hev-ecms launch --nodes
-predictor_node,ecms_node``), "host B" history, plant, replay and recorder; discovery is opened
-to their subnet (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, ROS_STATIC_PEERS = the other address)
-and Fast DDS uses UDPv4 only (no shared memory: the data must cross the veth). The lock-step
-result must equal a single-host run of the same bag, sample for sample and bit for bit.
+"""The graph across hosts (README "The graph on two machines"): two network namespaces joined
+by a veth pair stand for two computers. "Host A" runs the predictor and ECMS nodes
+(``hev-ecms launch --nodes predictor_node,ecms_node``), "host B" history, plant, replay and
+recorder; discovery is opened to their subnet (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET,
+ROS_STATIC_PEERS = the other address) and Fast DDS uses UDPv4 only (no shared memory: the data
+must cross the veth). The lock-step result must equal a single-host run of the same bag, sample
+for sample and bit for bit.
 
 Needs root and ``ip netns`` (iproute2); skipped with the reason otherwise. The namespaces are
 deleted in every case (which also removes the veth pair). The ROS_DOMAIN_ID is the module's

@@ -1,4 +1,4 @@
-"""Lock-step runs of the whole node graph reproduce the offline run (issue 5 acceptance).
+"""Lock-step runs of the whole node graph reproduce the offline run.
 
 Each scenario is launched once (module fixture): every node its own process, isolated on an own
 ROS_DOMAIN_ID (leased by the launcher for the run) with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,

@@ -46,8 +46,8 @@ def nedc() -> DriveCycle:
     return _load_csv_kmh("nedc")
 
 
-# Japanese 10-15 mode as (duration s, start km/h, end km/h) segments (issue 2 segment list,
-# after the Japanese MLIT 10-15 mode test procedure).
+# Japanese 10-15 mode as (duration s, start km/h, end km/h) segments, after the Japanese MLIT
+# 10-15 mode test procedure.
 _JN10_BODY: tuple[tuple[int, float, float], ...] = (
     (7, 0, 20), (15, 20, 20), (7, 20, 0), (16, 0, 0), (14, 0, 40), (15, 40, 40),
     (10, 40, 20), (2, 20, 20), (12, 20, 40), (10, 40, 20), (7, 20, 0),

@@ -146,7 +146,8 @@ def scenario(number: int, road: str = "flat", seed: int | None = None) -> DriveC
 def prior_history(
     horizon_s: float, params: EnergyManagementParams | None = None
 ) -> DriveCycle | None:
-    """The history at t = 0 (DESIGN.md): the last history_factor·H s of the database cycle.
+    """The history at t = 0 (docs/design_decisions.md): the last history_factor·H s of the
+    database cycle.
 
     None when ``predictive.prior`` is "none". The ROS history node seeds its buffer with this.
     """

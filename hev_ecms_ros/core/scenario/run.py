@@ -1,8 +1,10 @@
 """Offline scenario runs: ``run_scenario(cycle, vehicle, strategy, ...) -> ScenarioResult``.
 
 ``strategy`` names one of ``core.strategies`` (``ecms-opt``: β_opt solved on the full known
-cycle, the paper's conventional ECMS; ``predictive``: section 4.2 / eq. 25 with the Markov
-predictor every H s; ``aecms``: SoC feedback; ``dp``: the global optimum with SoC_T = SoC_0).
+cycle, the paper's conventional ECMS; ``predictive``: β̂ from the Markov prediction every H s
+(section 4.2) with continuous SoC feedback inside the horizon; ``predictive-paper``: eq. 25's
+once-per-horizon update instead; ``aecms``: the same SoC feedback without prediction; ``dp``:
+the global optimum with SoC_T = SoC_0; the registry lists the others).
 The cycle is the *observed* one (``cycles.observed``: slope re-derived from altitude as the
 history node does). A strategy that follows the onboard schedule runs the onboard step of
 ``core.onboard`` (update schedule, history windows, β update, split, in the nodes' order); its

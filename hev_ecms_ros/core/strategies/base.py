@@ -7,7 +7,7 @@ follows the onboard update schedule (``uses_horizon``) gets the schedule and the
 in the problem. ``scenario.run_scenario`` turns a run into a ``ScenarioResult``.
 
 A new strategy is one file in this package with a ``Strategy`` subclass, named in the registry
-(``strategies/__init__.py``).
+(``strategies/registry.py``).
 """
 
 from __future__ import annotations

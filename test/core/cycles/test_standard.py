@@ -1,7 +1,7 @@
 """The standard cycles against the regulations' figures and JRC's ``wltp`` tables.
 
-Expected values come from outside the code under test: the regulation figures quoted in issue 2
-(UNECE GTR 15 for WLTC3b, UNECE R83 for NEDC, the 10-15 mode segment list), JRC's ``wltp``
+Expected values come from outside the code under test: the regulations' figures (UNECE GTR
+15 for WLTC3b, UNECE R83 for NEDC, the MLIT 10-15 mode segment list), JRC's ``wltp``
 package tables, and hand calculations written out below.
 """
 
