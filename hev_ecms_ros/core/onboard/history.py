@@ -17,7 +17,7 @@ import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
-from hev_ecms_ros.core.history import HistoryBuffer
+from hev_ecms_ros.core.history_buffer import HistoryBuffer
 from hev_ecms_ros.core.onboard.demand import (
     DemandSample,
     GnssDemand,

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hev_ecms_ros.core.cycles import DriveCycle
-from hev_ecms_ros.core.history import HistoryBuffer
+from hev_ecms_ros.core.history_buffer import HistoryBuffer
 
 
 def _prior(n: int = 10) -> DriveCycle:
