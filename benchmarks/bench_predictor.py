@@ -17,11 +17,15 @@ from collections.abc import Callable
 
 import numpy as np
 
+from hev_ecms_ros.core.cycle_predictor import (
+    CyclePredictor,
+    load_predictor_params,
+    smooth_and_score,
+)
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.markov import MarkovChain
 from hev_ecms_ros.core.powertrain import load_vehicle_params
 from hev_ecms_ros.core.powertrain.vehicle import BodyParams
-from hev_ecms_ros.core.predictor import CyclePredictor, load_predictor_params, smooth_and_score
 from hev_ecms_ros.core.scenario import database_cycle
 from hev_ecms_ros.core.studies import compression_study, load_study_params
 

@@ -238,10 +238,10 @@ def seeds(args: argparse.Namespace) -> None:
 def ensemble(args: argparse.Namespace) -> None:
     """β̂ error against the true-future β̂ as the ensemble grows, scenario 1 flat, along the
     predictive run of each seed (same history windows and SoC at every update)."""
+    from hev_ecms_ros.core.cycle_predictor import CyclePredictor
     from hev_ecms_ros.core.ems import beta_from_demands
     from hev_ecms_ros.core.onboard import OnboardHistory, UpdateSchedule
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.predictor import CyclePredictor
     from hev_ecms_ros.core.scenario import prior_history, run_scenario
     from hev_ecms_ros.core.strategies.ensemble import ENSEMBLE_SEED_STRIDE
 

@@ -203,10 +203,10 @@ def check_inputs(bag: Path, horizon_s: float) -> float:
     """Every config file loads and the bag can be played at the graph's sample period (which
     is returned); ValueError (one line) otherwise. No process is started before this."""
     from hev_ecms_ros.bag.replay_input import load_replay_samples
+    from hev_ecms_ros.core.cycle_predictor import load_predictor_params
     from hev_ecms_ros.core.ems.params import load_ecms_params
     from hev_ecms_ros.core.onboard import InputLimits, UpdateSchedule
     from hev_ecms_ros.core.powertrain import load_vehicle_params
-    from hev_ecms_ros.core.predictor import load_predictor_params
     from hev_ecms_ros.core.scenario import load_scenario_config
     from hev_ecms_ros.nodes.params import node_defaults
 

@@ -193,8 +193,8 @@ def write_figures(result: Any, out: Path) -> list[Path]:
 
 
 def run_compression(args: argparse.Namespace) -> int:
+    from hev_ecms_ros.core.cycle_predictor import load_predictor_params
     from hev_ecms_ros.core.powertrain import load_vehicle_params
-    from hev_ecms_ros.core.predictor import load_predictor_params
     from hev_ecms_ros.core.scenario import database_cycle
     from hev_ecms_ros.core.studies import compression_study, load_study_params
 

@@ -44,12 +44,12 @@ from typing import Any
 
 import numpy as np
 
+from hev_ecms_ros.core.cycle_predictor import CyclePredictor, Prediction
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.beta import solve_beta
 from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_params
 from hev_ecms_ros.core.powertrain import Powertrain
-from hev_ecms_ros.core.predictor import CyclePredictor, Prediction
 from hev_ecms_ros.core.report import fuel_kg_per_soc, label, row_label
 from hev_ecms_ros.core.scenario import ScenarioResult, prior_history, run_scenario
 from hev_ecms_ros.core.strategies import PredictorLike, get_strategy

@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 
 from hev_ecms_ros.core.config import check_int, check_keys, load_yaml
+from hev_ecms_ros.core.cycle_predictor import PredictorParams, smooth_and_score
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.markov import VELOCITY_MODES, MarkovChain
 from hev_ecms_ros.core.metrics import CRITERIA, relative_differences, signature_batch
 from hev_ecms_ros.core.powertrain.vehicle import BodyParams
-from hev_ecms_ros.core.predictor import PredictorParams, smooth_and_score
 from hev_ecms_ros.core.types import FloatArray
 
 TYPICAL_LENGTHS: tuple[int, ...] = (900, 1440, 1800)  # Fig. 7

@@ -144,9 +144,9 @@ def test_every_loader_rejects_float_and_bool_integers(
 ) -> None:
     import yaml
 
+    from hev_ecms_ros.core.cycle_predictor import load_predictor_params
     from hev_ecms_ros.core.ems import load_ecms_params
     from hev_ecms_ros.core.powertrain import load_vehicle_params
-    from hev_ecms_ros.core.predictor import load_predictor_params
     from hev_ecms_ros.core.scenario import load_scenario_config
     from hev_ecms_ros.core.studies import load_study_params
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hev_ecms_ros.cli import main as cli_main
+from hev_ecms_ros.core.cycle_predictor import load_predictor_params
 from hev_ecms_ros.core.powertrain.vehicle import BodyParams
-from hev_ecms_ros.core.predictor import load_predictor_params
 from hev_ecms_ros.core.scenario import database_cycle
 from hev_ecms_ros.core.studies import (
     StudyParams,

@@ -22,8 +22,8 @@ import pytest
 from hev_ecms_ros.commands.sweep import load_case
 from hev_ecms_ros.core import evaluate as ev
 from hev_ecms_ros.core import sweep
+from hev_ecms_ros.core.cycle_predictor import CyclePredictor
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-from hev_ecms_ros.core.predictor import CyclePredictor
 
 TRIP = "time_s,speed_kmh\n0,0\n20,40\n60,40\n80,0\n100,0\n"
 BROKEN = "time_s,speed_kmh\n0,0\n1,abc\n2,3\n"

@@ -204,9 +204,9 @@ def test_predictor_node_matches_core_prediction() -> None:
     from hev_ecms_ros import topics
     from hev_ecms_ros.codec import pack_series, unpack_prediction, unpack_series
     from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.cycle_predictor import CyclePredictor
     from hev_ecms_ros.core.ems import load_ecms_params
     from hev_ecms_ros.core.history_buffer import HistoryBuffer
-    from hev_ecms_ros.core.predictor import CyclePredictor
     from hev_ecms_ros.core.scenario import database_cycle, scenario_cycle
     from hev_ecms_ros.nodes.predictor_node import PredictorNode
 

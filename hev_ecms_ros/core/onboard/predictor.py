@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hev_ecms_ros.core.cycle_predictor import Prediction, PredictorLike
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
-from hev_ecms_ros.core.predictor import Prediction, PredictorLike
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,8 @@ class OnboardPredictor:
     def from_config(cls, horizon_s: float, compiled_walk: bool | None = None) -> OnboardPredictor:
         """``CyclePredictor`` with config/predictor.yaml; base seed of config/ecms.yaml.
         ``compiled_walk``: see :class:`CyclePredictor` (the same predictions either way)."""
+        from hev_ecms_ros.core.cycle_predictor import CyclePredictor, load_predictor_params
         from hev_ecms_ros.core.ems.params import load_ecms_params
-        from hev_ecms_ros.core.predictor import CyclePredictor, load_predictor_params
 
         seed = load_ecms_params().predictive.base_seed
         predictor = CyclePredictor(load_predictor_params(), compiled_walk=compiled_walk)

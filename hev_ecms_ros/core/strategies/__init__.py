@@ -6,7 +6,7 @@
 onboard update law shared by the predictive family and aecms), ``registry`` (the names).
 """
 
-from hev_ecms_ros.core.predictor import PredictorLike
+from hev_ecms_ros.core.cycle_predictor import PredictorLike
 from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, Strategy, StrategyRun
 from hev_ecms_ros.core.strategies.registry import (
     DEFAULT_STRATEGY,

@@ -16,12 +16,12 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from hev_ecms_ros.core.cycle_predictor import PredictorLike
 from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
 from hev_ecms_ros.core.powertrain.powertrain import Demand
-from hev_ecms_ros.core.predictor import PredictorLike
 from hev_ecms_ros.core.types import FloatArray
 
 

@@ -11,7 +11,7 @@ N = ``predictive.ensemble_size``.
 
 from __future__ import annotations
 
-from hev_ecms_ros.core.predictor import Prediction
+from hev_ecms_ros.core.cycle_predictor import Prediction
 from hev_ecms_ros.core.strategies.onboard_run import (
     OnboardStrategy,
     Outcome,

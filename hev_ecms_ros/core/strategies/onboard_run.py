@@ -143,7 +143,7 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
         diagnose = p.predictive.oracle_diagnostic
     predictor = None
     if source is not None and schedule is not None:
-        from hev_ecms_ros.core.predictor import CyclePredictor
+        from hev_ecms_ros.core.cycle_predictor import CyclePredictor
 
         # the default predictor checks candidates against the road load of the vehicle being
         # run (its body), not the configured vehicle's read again from config/

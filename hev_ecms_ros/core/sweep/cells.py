@@ -28,10 +28,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from hev_ecms_ros.core.cycle_predictor import CyclePredictor
     from hev_ecms_ros.core.ems.params import EnergyManagementParams
     from hev_ecms_ros.core.evaluate import EvalCycle, RunFigures
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.predictor import CyclePredictor
 
 FORMAT = 1  # of the keys and records; a change of meaning bumps it (old cells then re-run)
 
@@ -128,7 +128,7 @@ def _ecms_params(config_sha: str) -> EnergyManagementParams:
 @functools.lru_cache(maxsize=8)
 def _predictor(config_sha: str, overrides: str) -> CyclePredictor:
     """The Markov predictor with the variant's road-load body (what its onboard unit knows)."""
-    from hev_ecms_ros.core.predictor import CyclePredictor
+    from hev_ecms_ros.core.cycle_predictor import CyclePredictor
 
     return CyclePredictor(body=_powertrain(config_sha, overrides).params.body)
 

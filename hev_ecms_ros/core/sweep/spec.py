@@ -235,9 +235,9 @@ def _horizon(i: int, h: Any) -> float:
 
 def _check_history(horizons: tuple[float, ...]) -> None:
     """The predictor's window (history_factor·H) must hold its least history."""
+    from hev_ecms_ros.core.cycle_predictor import load_predictor_params
     from hev_ecms_ros.core.cycles import MODEL_DT
     from hev_ecms_ros.core.ems.params import load_ecms_params
-    from hev_ecms_ros.core.predictor import load_predictor_params
 
     factor = load_ecms_params().predictive.history_factor
     least = load_predictor_params().min_history_samples

@@ -148,6 +148,7 @@ def test_node_style_loop_of_public_calls_reproduces_run_scenario(setup, results)
     """What the ROS graph does, call by call, reproduces the offline predictive run exactly:
     β̂ per update from the prediction, β per sample from the SoC feedback, the split, the
     plant."""
+    from hev_ecms_ros.core.cycle_predictor import CyclePredictor
     from hev_ecms_ros.core.ems import (
         beta_from_prediction,
         ecms_step,
@@ -156,7 +157,6 @@ def test_node_style_loop_of_public_calls_reproduces_run_scenario(setup, results)
     )
     from hev_ecms_ros.core.onboard import OnboardHistory, UpdateSchedule
     from hev_ecms_ros.core.powertrain.plant import Plant
-    from hev_ecms_ros.core.predictor import CyclePredictor
     from hev_ecms_ros.core.scenario import prior_history
 
     pt, c, p = setup

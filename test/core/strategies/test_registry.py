@@ -83,7 +83,7 @@ def test_default_predictor_checks_against_the_road_load_of_the_vehicle_run(
     the powertrain being run (its mass, drag...), not the configured vehicle's."""
     from dataclasses import replace
 
-    from hev_ecms_ros.core import predictor as pred
+    from hev_ecms_ros.core import cycle_predictor as pred
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
     from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle

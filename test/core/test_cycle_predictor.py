@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 import yaml
 
-from hev_ecms_ros.core.cycles import DriveCycle
-from hev_ecms_ros.core.powertrain.vehicle import BodyParams
-from hev_ecms_ros.core.predictor import (
+from hev_ecms_ros.core.cycle_predictor import (
     CyclePredictor,
     PredictorParams,
     load_predictor_params,
     parse_predictor_params,
 )
+from hev_ecms_ros.core.cycles import DriveCycle
+from hev_ecms_ros.core.powertrain.vehicle import BodyParams
 from hev_ecms_ros.core.scenario import database_cycle
 
 BODY = BodyParams(1590.0, 0.013, 0.32, 2.2, 1.2, 9.81, 0.3)  # paper Table 1
