@@ -49,7 +49,7 @@ def test_core_sources_import_only_the_core_and_never_ros() -> None:
 
 def test_core_imports_and_runs_with_rclpy_blocked() -> None:
     modules = _core_modules()
-    for m in ("cycles", "ems", "onboard", "strategies", "scenario", "powertrain.plant"):
+    for m in ("cycles", "ems", "onboard", "strategies", "scenario", "powertrain.plant_model"):
         assert f"hev_ecms_ros.core.{m}" in modules, m
     code = BLOCK_ROS + textwrap.dedent(
         f"""

@@ -470,7 +470,7 @@ def test_plant_node_applies_split() -> None:
     from hev_ecms_ros.codec import stamp_from_ns, unpack_sample
     from hev_ecms_ros.core import cycles
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.powertrain.plant import Plant
+    from hev_ecms_ros.core.powertrain.plant_model import Plant
     from hev_ecms_ros.core.scenario import load_scenario_config, scenario_cycle
     from hev_ecms_ros.nodes.plant_node import PlantNode
 

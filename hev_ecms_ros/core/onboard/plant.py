@@ -20,7 +20,7 @@ from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.pairing import Paired, StampPairer
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, demand_of_sample
-from hev_ecms_ros.core.powertrain.plant import Plant
+from hev_ecms_ros.core.powertrain.plant_model import Plant
 from hev_ecms_ros.core.types import scalar
 
 # time_s and the sample's shaft speed (rad/s) and torque (N·m), or why its demand failed

@@ -19,7 +19,7 @@ from hev_ecms_ros.core.ems import (
     simulate_fixed_beta,
     simulate_per_sample,
 )
-from hev_ecms_ros.core.powertrain.plant import Plant
+from hev_ecms_ros.core.powertrain.plant_model import Plant
 from test.core.ems.fakes import FakeDemand, FakePowertrain
 
 

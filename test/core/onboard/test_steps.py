@@ -35,7 +35,7 @@ from hev_ecms_ros.core.onboard import (
     Window,
 )
 from hev_ecms_ros.core.powertrain import Powertrain
-from hev_ecms_ros.core.powertrain.plant import Plant
+from hev_ecms_ros.core.powertrain.plant_model import Plant
 from test.core.ems.fakes import FakePowertrain, short_cycle
 
 S = 1_000_000_000  # ns per s

@@ -156,7 +156,7 @@ def test_node_style_loop_of_public_calls_reproduces_run_scenario(setup, results)
         kinetic_soc_per_v2,
     )
     from hev_ecms_ros.core.onboard import OnboardHistory, UpdateSchedule
-    from hev_ecms_ros.core.powertrain.plant import Plant
+    from hev_ecms_ros.core.powertrain.plant_model import Plant
     from hev_ecms_ros.core.scenario import prior_history
 
     pt, c, p = setup
