@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from hev_ecms_ros.core.strategies.aecms import AecmsStrategy
 from hev_ecms_ros.core.strategies.base import Strategy
-from hev_ecms_ros.core.strategies.dp import DpStrategy
+from hev_ecms_ros.core.strategies.dp_strategy import DpStrategy
 from hev_ecms_ros.core.strategies.ecms_opt import EcmsOptStrategy
 from hev_ecms_ros.core.strategies.ensemble import PredictiveEnsembleStrategy
 from hev_ecms_ros.core.strategies.oracle import OracleStrategy
