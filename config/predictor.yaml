@@ -1,5 +1,5 @@
 # Driving-cycle predictor: 3-D Markov chain (paper section 2.1) and its validity check.
-# Loaded by hev_ecms_ros.core.predictor.load_predictor_params; unknown or missing keys and
+# Loaded by hev_ecms_ros.core.cycle_predictor.load_predictor_params; unknown or missing keys and
 # out-of-range values are rejected with a message naming the key.
 
 grid:

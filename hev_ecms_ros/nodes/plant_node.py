@@ -3,8 +3,8 @@
 Subscribes ``/hev/demand`` and ``/hev/torque_split``; the core step ``core.onboard.OnboardPlant``
 pairs them by sample time (demand ``time_s`` = split header stamp) and, for each pair in time
 order, applies the split's motor torque to the shaft demand through the core
-``powertrain.plant.Plant`` (the plant of the offline runs; its evaluation by the compiled kernel
-when the kernels are selected, bit-identical to the numpy reference). The shaft demand of a
+``powertrain.plant_model.Plant`` (the plant of the offline runs; its evaluation by the compiled
+kernel when the kernels are selected, bit-identical to the numpy reference). The shaft demand of a
 sample is computed when its demand arrives, while the ecms node still chooses the split. The
 node publishes, per sample (pre-serialized, ``codec.pack_*_cdr``):
 
