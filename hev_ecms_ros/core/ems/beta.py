@@ -21,8 +21,8 @@ limit that came closest is returned (it pulls the SoC toward the target as far a
 The update at the start of horizon k+1 (eq. 25)
 -----------------------------------------------
 The paper: ``β_{k+1} = β_k + γ (x_1 − x_k)``, x_1 the initial SoC, x_k the SoC at the end of
-horizon k. As DESIGN.md takes it, :func:`beta_from_prediction` replaces β_k by β̂_{k+1}, the
-charge-sustaining β on the *predicted* next horizon starting from x_k:
+horizon k. As we read it (docs/design_decisions.md), :func:`beta_from_prediction` replaces
+β_k by β̂_{k+1}, the charge-sustaining β on the *predicted* next horizon starting from x_k:
 ``β_{k+1} = β̂_{k+1} + γ (x_1 − x_k)``, clipped to ``ecms.beta_limits`` (``predictive-paper``;
 with γ = 0 it is β̂ alone, what the feedback strategies start from). The order at sample k with
 ``k % (H/dt) == 0`` (``onboard.UpdateSchedule``): the history window of the samples *before* k
@@ -414,8 +414,8 @@ def beta_from_prediction(
 ) -> BetaUpdate:
     """β̂ on the predicted DriveCycle from ``soc_now``, then β = β̂ + γ (x_1 − x_k) (eq. 25).
 
-    ``target="current"`` (DESIGN.md): β̂ makes the prediction end at ``soc_now`` (charge
-    sustaining over the horizon). ``target="initial"``: β̂ brings the SoC back to
+    ``target="current"`` (docs/design_decisions.md): β̂ makes the prediction end at
+    ``soc_now`` (charge sustaining over the horizon). ``target="initial"``: β̂ brings the SoC back to
     ``soc_initial`` by the end of the horizon. An invalid prediction is used anyway
     (``invalid_policy="use"``) or the previous β is kept (``"keep"``, the reason says so).
     """

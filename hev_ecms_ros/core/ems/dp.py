@@ -14,8 +14,8 @@ with J = ∞ everywhere because of the driving cycle).
 
 The forward pass starts at the true initial SoC and, at every sample, evaluates the candidates at
 the actual SoC, adds the interpolated cost-to-go and applies the best one through the same
-arithmetic as the :class:`~hev_ecms_ros.core.powertrain.plant.Plant` (``pt.evaluate``), so the
-reported trajectory is a real trajectory of the model, not of the grid.
+arithmetic as the :class:`~hev_ecms_ros.core.powertrain.plant_model.Plant` (``pt.evaluate``), so
+the reported trajectory is a real trajectory of the model, not of the grid.
 """
 
 from __future__ import annotations
