@@ -5,14 +5,15 @@ replay at --rate 100 without loss. Ratios against the offline run measured in th
   one process) and the vectorised ``per_sample=False`` run, on the cycle the bag describes;
 * lock-step scenario 1 (H = 900 s) through the launcher: wall time of the whole launch and of
   the replay alone (first to last GNSS message in the recording), as real-time factors
-  (3600 s of driving / wall s; issue 10 goal >= 300x);
+  (3600 s of driving / wall s; goal >= 300x, docs/results.md "Speed");
 * end-to-end latency per sample, /gnss/vel -> /hev/battery, from the recorder's receive times
   of the two messages of each sample (same clock): p50 / p99 over all samples and over the
   samples without a β update;
 * CPU per node: user+system seconds of every node process, sampled from /proc/<pid>/stat
   while the graph runs (last sample before the process ends);
-* timed replay of the NEDC bag at --rate 100 (issue 10 goal): every GNSS sample must come out
-  as a demand, a split, a battery and a fuel message (counts from the recording);
+* timed replay of the NEDC bag at --rate 100 (a speed goal, docs/results.md): every GNSS
+  sample must come out as a demand, a split, a battery and a fuel message (counts from the
+  recording);
 * the lock-step launch's start-up and shutdown per node and phase, from the nodes' start-up
   trace (``HEV_ECMS_STARTUP_TRACE``, hev_ecms_ros.nodes.entry): process created, imports done,
   rclpy initialised, node built, every endpoint matched (ready); the replay's graph ready and
@@ -33,9 +34,9 @@ from typing import Any
 import numpy as np
 
 from hev_ecms_ros import topics
-from hev_ecms_ros.launcher import ALL_NODES as NODES
+from hev_ecms_ros.launch_options import ALL_NODES as NODES
 
-TIMED_RATE = 100.0  # issue 10: timed replay at --rate 100 loses nothing
+TIMED_RATE = 100.0  # the goal: a timed replay at --rate 100 loses nothing
 
 
 class CpuSampler(threading.Thread):
@@ -252,6 +253,7 @@ def run(domain_id: int) -> None:
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
@@ -279,13 +281,15 @@ def run(domain_id: int) -> None:
     rec = tmp / "lockstep"
     launch_start_ns = time.time_ns()
     res = launch(
-        bag=bag,
-        horizon_s=900.0,
-        lockstep=True,
-        record=rec,
-        env={**_env(domain_id), "HEV_ECMS_STARTUP_TRACE": "1"},
-        log_dir=tmp / "logs_lockstep",
-        node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
+        LaunchOptions(
+            bag=bag,
+            horizon_s=900.0,
+            lockstep=True,
+            record=rec,
+            env={**_env(domain_id), "HEV_ECMS_STARTUP_TRACE": "1"},
+            log_dir=tmp / "logs_lockstep",
+            node_args={"replay_node": ["--lockstep-timeout-s", "300"]},
+        )
     )
     launch_end_ns = time.time_ns()
     sampler.stop.set()
@@ -340,13 +344,15 @@ def run(domain_id: int) -> None:
     nedc = write_gnss_bag(bag_cycle("nedc"), tmp / "nedc")
     rec_timed = tmp / f"rate{TIMED_RATE:g}"
     res_timed = launch(
-        bag=nedc,
-        horizon_s=900.0,
-        lockstep=False,
-        rate=TIMED_RATE,
-        record=rec_timed,
-        env=_env(domain_id),
-        log_dir=tmp / f"logs_rate{TIMED_RATE:g}",
+        LaunchOptions(
+            bag=nedc,
+            horizon_s=900.0,
+            lockstep=False,
+            rate=TIMED_RATE,
+            record=rec_timed,
+            env=_env(domain_id),
+            log_dir=tmp / f"logs_rate{TIMED_RATE:g}",
+        )
     )
     n = cycle_from_gnss_bag(nedc).n_samples
     print(

@@ -1,5 +1,5 @@
 # Driving-cycle predictor: 3-D Markov chain (paper section 2.1) and its validity check.
-# Loaded by hev_ecms_ros.core.predictor.load_predictor_params; unknown or missing keys and
+# Loaded by hev_ecms_ros.core.cycle_predictor.load_predictor_params; unknown or missing keys and
 # out-of-range values are rejected with a message naming the key.
 
 grid:
@@ -30,7 +30,8 @@ validity:
   # Relative tolerance of each criterion (MTF, mean, max and std of speed). Source: paper
   # section 2.1.3 ("15% error between the predicted speed and the reference speed").
   tolerance: 0.15
-  # Candidates tried before giving up and returning the best one (DESIGN.md default).
+  # Candidates tried before giving up and returning the best one (our bound: the paper retries
+  # without one; docs/design_decisions.md).
   max_tries: 200
 
 history:

@@ -76,13 +76,13 @@ METHOD = """\
   SoC sits at a limit). `oracle_converged` False with a bracket: SoC(β) steps over the
   0.01 pp tolerance and the closest side is taken.
 - History at the start: until 2H s have been driven, the predictor's window is filled from the
-  prior (the tail of the database cycle, DESIGN.md); the update table gives prior + observed
-  seconds of every window.
+  prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
+  prior + observed seconds of every window.
 """
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core import cycles, report
     from hev_ecms_ros.core import evaluate as ev
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
     from hev_ecms_ros.core.report import markdown_table, write_csv
@@ -114,8 +114,15 @@ def run_evaluate(args: argparse.Namespace) -> int:
     write_csv(rows, out / "evaluate.csv")
     if updates:
         write_csv(updates, out / "evaluate_updates.csv")
-    figures = [ev.soc_figure(cr, out / f"soc_{cr.case.label}.png") for cr in results]
-    figures.append(ev.gap_figure(rows, out / "fuel_gap.png"))
+    figures = [
+        report.soc_figure(
+            [(ev.run_label(run), run.result) for run in cr.runs],
+            f"{cr.case.label} ({cr.case.road})",
+            out / f"soc_{cr.case.label}.png",
+        )
+        for cr in results
+    ]
+    figures.append(report.gap_figure(rows, out / "fuel_gap.png"))
     inputs = [
         {
             "cycle": cr.case.label,

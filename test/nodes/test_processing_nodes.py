@@ -204,9 +204,9 @@ def test_predictor_node_matches_core_prediction() -> None:
     from hev_ecms_ros import topics
     from hev_ecms_ros.codec import pack_series, unpack_prediction, unpack_series
     from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.cycle_predictor import CyclePredictor
     from hev_ecms_ros.core.ems import load_ecms_params
-    from hev_ecms_ros.core.history import HistoryBuffer
-    from hev_ecms_ros.core.predictor import CyclePredictor
+    from hev_ecms_ros.core.history_buffer import HistoryBuffer
     from hev_ecms_ros.core.scenario import database_cycle, scenario_cycle
     from hev_ecms_ros.nodes.predictor_node import PredictorNode
 
@@ -470,7 +470,7 @@ def test_plant_node_applies_split() -> None:
     from hev_ecms_ros.codec import stamp_from_ns, unpack_sample
     from hev_ecms_ros.core import cycles
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.powertrain.plant import Plant
+    from hev_ecms_ros.core.powertrain.plant_model import Plant
     from hev_ecms_ros.core.scenario import load_scenario_config, scenario_cycle
     from hev_ecms_ros.nodes.plant_node import PlantNode
 
