@@ -8,9 +8,20 @@
 # road adhesion of dry asphalt and concrete 0.8-0.9 (J. Y. Wong, Theory of Ground Vehicles,
 # 4th ed., Wiley 2008, Table 1.3); the upper end is taken so that only the impossible is flagged.
 road_adhesion_peak: 0.9
-# |grade| <= this between two fixes: the steepest public road on record, Ffordd Pen Llech,
+# |grade| <= this between two fixes, and the clip of every slope derived from altitude
+# (hev_ecms_ros/core/cycles/grade.py): the steepest public road on record, Ffordd Pen Llech,
 # Harlech, Wales, 37.45 % (Guinness World Records, 2019).
 max_grade_pct: 37.45
+# m: distance window of the road grade derived from GNSS altitude (core/cycles/grade.py: a
+# causal least-squares line of altitude over travelled distance, the last grade_window_m
+# metres; delay half the window). NREL's GradeIT (Road Grade Inference Tool, github.com/NREL/
+# gradeit, gradeit/elevation/filtering.py) filters elevation with a cubic Savitzky-Golay
+# filter whose default window is set to remove elevation spikes up to filter_width = 2500 ft
+# (762 m) wide; that width is taken here as the window, so a spike or settling excursion
+# narrower than it is averaged over it. GradeIT's own window (5 x that width, centred,
+# non-causal) cannot be used onboard: a causal window of that span would lag the road by
+# ~1.9 km, about the shortest hill of config/scenario.yaml closed_road (2000 m).
+grade_window_m: 762.0
 # Position accuracy of a GNSS fix, 95 %, global average: <= 9 m horizontal, <= 15 m vertical
 # (GPS Standard Positioning Service Performance Standard, 4th ed., 2008, Table 3.8-1). An
 # altitude step larger than the grade allows plus altitude_accuracy_m is implausible; the

@@ -300,7 +300,7 @@ def test_long_dropouts_are_reported_with_the_skipped_updates(cycle: Any, tmp_pat
     ("case", "message"),
     [
         ("topic_missing", "no /gnss/vel topic"),
-        ("rate_5hz", "0.2 s apart (5 Hz)"),
+        ("rate_0.1hz", "10 s apart (median), more than the longest gap"),
         ("bad_config", "gnss.max_gap_s: must be >= 0.0"),
         ("rate_0", "--rate must be a positive real-time factor"),
     ],
@@ -318,8 +318,8 @@ def test_bad_input_is_refused_before_anything_starts(
     extra: list[str] = []
     if case == "topic_missing":
         bag = write_fault_bag(c, tmp_path / "bag", drop_topic="/gnss/vel")
-    elif case == "rate_5hz":
-        bag = write_rate_bag(c, tmp_path / "bag", 5.0)
+    elif case == "rate_0.1hz":
+        bag = write_rate_bag(c, tmp_path / "bag", 0.1)
     else:
         bag = write_gnss_bag(c, tmp_path / "bag")
     if case == "bad_config":

@@ -143,49 +143,67 @@ def write_gnss_bag(cycle: DriveCycle, path: str | Path, *, overwrite: bool = Tru
 
 
 def cycle_from_gnss_bag(
-    path: str | Path, name: str | None = None, speed_mode: SpeedMode = "norm"
+    path: str | Path,
+    name: str | None = None,
+    speed_mode: SpeedMode = "norm",
+    sample_period_s: float = 1.0,
 ) -> DriveCycle:
     """The DriveCycle a GNSS bag describes, derived as the history node derives it: the fix and
-    the velocity of each header stamp paired, then sample by sample in stamp order the core
-    ``core.onboard.GnssDemand`` (speed from the ENU velocity, slope from the altitude over the
-    travelled distance) on the sample grid of the first two stamps; time = drive time (stamp −
-    first stamp), altitude from the fix. A sample the history node would reject (no fix,
-    non-finite, off the grid) raises ValueError naming it."""
+    the velocity of each header stamp paired; fixes of any rate onto the model grid of
+    ``sample_period_s`` (``core.onboard.FixGrid``: the nearest fix within half a period of
+    each grid time); then sample by sample the core ``core.onboard.GnssDemand`` (speed from the
+    ENU velocity, slope by the grade rule of ``core.cycles.grade``); time = drive time (grid
+    stamp − first stamp), altitude from the fix. A sample the history node would have to
+    repair (no fix, non-finite, a grid time without a fix) raises ValueError naming the bag,
+    the time and the rule."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
-    from hev_ecms_ros.codec import unpack_fix, unpack_velocity
+    from hev_ecms_ros.codec import unpack_fix, unpack_fix_position, unpack_velocity
     from hev_ecms_ros.core import cycles
-    from hev_ecms_ros.core.onboard import GnssDemand, SampleGrid
+    from hev_ecms_ros.core.onboard import DemandSample, FixGrid, GnssDemand, SampleGrid
 
     reader = BagReader(path)
-    fixes: dict[int, tuple[float, int]] = {}
+    fixes: dict[int, tuple[float, int, float, float]] = {}
     velocities: dict[int, tuple[float, float, float]] = {}
     for m, msg in reader.decoded([topics.GNSS_FIX.name, topics.GNSS_VEL.name]):
         if m.topic == topics.GNSS_FIX.name:
             ns, altitude, status = unpack_fix(msg)
-            fixes[ns] = (altitude, status)
+            fixes[ns] = (altitude, status, *unpack_fix_position(msg))
         else:
             ns, velocity = unpack_velocity(msg)
             velocities[ns] = velocity
     stamps = sorted(set(fixes) & set(velocities))
     if len(stamps) < 2:
         raise ValueError(f"{path}: fewer than 2 paired GNSS samples")
-    demand = GnssDemand(SampleGrid(SampleGrid.drive_time(stamps[1], stamps[0])), speed_mode)
-    samples = []
+    grid: FixGrid[int] = FixGrid(sample_period_s)
+    demand = GnssDemand(SampleGrid(sample_period_s), speed_mode)
+    samples: list[DemandSample] = []
+    altitudes: list[float] = []
     for ns in stamps:
-        try:
-            d = demand.sample(ns, velocities[ns], *fixes[ns])
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-        demand.commit(d)
-        samples.append(d)
+        for r in grid.add(ns, ns):
+            if samples and r.k != samples[-1].k + 1:
+                gap = (r.k - samples[-1].k) * sample_period_s
+                raise ValueError(
+                    f"{path}: no GNSS fix within {0.5 * sample_period_s:g} s of drive time "
+                    f"{(samples[-1].k + 1) * sample_period_s:g} s ({gap:g} s gap): an offline "
+                    "cycle is not repaired; play the bag through the graph (the history node "
+                    "interpolates or reports the gap)"
+                )
+            f = r.value
+            try:
+                d = demand.sample(r.ns, velocities[f], *fixes[f])
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+            demand.commit(d)
+            samples.append(d)
+            altitudes.append(fixes[f][0])
     return cycles.DriveCycle(
         name or Path(path).name,
         np.array([d.drive_time_s for d in samples]),
         np.array([d.speed for d in samples]),
         np.array([d.slope for d in samples]),
-        np.array([fixes[ns][0] for ns in stamps]),
+        np.array(altitudes),
     )
 
 

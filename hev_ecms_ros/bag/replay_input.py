@@ -5,9 +5,13 @@ Refused (ValueError, one line naming the bag and what to do):
 
 * a GNSS topic missing: the history node pairs a fix and a velocity per sample; with one of them
   absent no sample is ever complete;
-* a sample period (median stamp step) other than the graph's ``sample_period_s``: the history,
-  ecms and plant nodes integrate on that grid (a 5 Hz bag is not resampled: resample it first);
+* fixes further apart (median stamp step) than the longest gap the history node bridges
+  (config/gnss.yaml ``max_gap_s``): every model sample would be a dropout, nothing simulated;
 * fewer than two samples.
+
+Any other rate plays (1-10 Hz receivers, irregular steps, jittered stamps): the history node
+puts the fixes onto the model grid of ``sample_period_s`` (``core.onboard.FixGrid``) and the
+lock-step pacer groups the fixes of one model sample (``core.onboard.pacer``).
 
 Repaired and counted (:class:`LoadReport`, logged and on the replay's /diagnostics):
 
@@ -27,9 +31,6 @@ from pathlib import Path
 
 from hev_ecms_ros.bag.gnss import GNSS_TOPICS, Sample, read_gnss_samples
 
-# A bag's sample period matches the graph's within this fraction (stamps are integer ns).
-PERIOD_TOLERANCE = 1e-6
-
 
 @dataclass(frozen=True)
 class LoadReport:
@@ -44,7 +45,8 @@ class LoadReport:
         return bool(self.duplicates or self.incomplete or self.out_of_order)
 
     def describe(self) -> str:
-        parts = [f"{self.samples} samples every {self.period_s:g} s"]
+        hz = f" ({1.0 / self.period_s:g} Hz)" if self.period_s > 0 else ""
+        parts = [f"{self.samples} samples every {self.period_s:g} s{hz}"]
         if self.duplicates:
             parts.append(f"{self.duplicates} duplicate message(s) dropped (first kept)")
         if self.incomplete:
@@ -57,6 +59,12 @@ class LoadReport:
 def _median_step_ns(stamps: list[int]) -> int:
     steps = sorted(b - a for a, b in itertools.pairwise(stamps))
     return steps[len(steps) // 2]
+
+
+def _max_gap_s() -> float:
+    from hev_ecms_ros.core.config import load_yaml
+
+    return float(load_yaml("gnss")["max_gap_s"])
 
 
 def load_replay_samples(
@@ -97,12 +105,12 @@ def load_replay_samples(
         raise ValueError(f"bag {path}: fewer than 2 complete GNSS samples ({len(played)})")
     step_ns = _median_step_ns([s.stamp_ns for s in played])
     period = step_ns * 1e-9
-    want = float(sample_period_s)
-    if step_ns <= 0 or abs(period - want) > PERIOD_TOLERANCE * want:
+    max_gap = _max_gap_s()
+    if period > max_gap:
         raise ValueError(
-            f"bag {path}: its samples are {period:g} s apart ({1.0 / period:g} Hz) but the graph "
-            f"runs at sample_period_s {want:g} s; resample the bag to {1.0 / want:g} Hz (the "
-            "replay does not resample)"
+            f"bag {path}: its fixes are {period:g} s apart (median), more than the longest gap "
+            f"the history node bridges (config/gnss.yaml max_gap_s {max_gap:g} s): every "
+            f"{float(sample_period_s):g} s model sample would be a dropout"
         )
     report = LoadReport(len(played), period, duplicates, incomplete, out_of_order)
     return played, types, report

@@ -6,13 +6,16 @@ Two modes:
     log time; /clock is published at ``clock_hz`` (wall). When a plant is in the graph (a
     /hev/battery publisher), the replay ends only once the plant reported the last sample, or
     after ``lockstep_timeout_s`` with a warning: a graph lagging behind is not cut off.
-  * ``--lockstep``: the messages are grouped into samples by header stamp; /clock is set to
-    the sample's stamp, the sample is published, and sample k+1 follows only once
-    /hev/battery reported a header stamp >= sample k's stamp (the plant's answer). As fast as
-    the graph allows, and deterministic.
+  * ``--lockstep``: the GNSS samples (fix + velocity per header stamp, any rate) are grouped
+    per model sample by the history node's grid rule, and paced by the ROS-free
+    ``core.onboard.pacer.LockstepPacer`` (this node only drives it): /clock is set to each
+    sample's stamp, the samples of a group are published, and the next group follows only once
+    /hev/battery reported the group's model sample (its grid stamp: the plant's answer). A 1 Hz
+    bag on the grid is one sample per group; a 5 Hz bag five. As fast as the graph allows,
+    and deterministic.
 
-The bag is checked when it loads (``bag.replay_input``): a missing GNSS topic or a sample
-period other than ``sample_period_s`` is refused (exit 2, one line); duplicate messages,
+The bag is checked when it loads (``bag.replay_input``): a missing GNSS topic or fixes further
+apart than the history node bridges are refused (exit 2, one line); duplicate messages,
 incomplete samples and out-of-order stamps are dropped/sorted and counted on /diagnostics.
 
 Start-up: the replay plays only when its own endpoints matched (``wait_readers``,
@@ -20,8 +23,9 @@ Start-up: the replay plays only when its own endpoints matched (``wait_readers``
 reported ``ready: true`` on /diagnostics (``hev_ecms_ros.graph``: each of them has matched all
 its publishers and subscriptions), after ``start_delay_s``.
 
-Lock-step robustness: a sample unanswered for ``resend_after_s`` is sent again (every node
-answers a duplicate stamp with the answer it gave, or ignores it while it is still working);
+Lock-step robustness (the pacer's rules): a group unanswered for ``resend_after_s`` is sent
+again, its last sample (every node answers a duplicate stamp with the answer it gave, or
+ignores it while it is still working);
 the nodes of ``ready_nodes`` publish /diagnostics every second while their executor is free,
 so a node whose heartbeat is older than ``heartbeat_timeout_s`` is busy (a β update). A sample
 unanswered for ``stall_timeout_s`` while no node was busy is a stall: the replay ends with
@@ -54,6 +58,15 @@ from hev_ecms_ros import topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import load_replay_samples
 from hev_ecms_ros.codec import header_stamp_ns, pack_clock_cdr, stamp_ns
+from hev_ecms_ros.core.onboard.pacer import (
+    ACK_TOLERANCE_NS,
+    Done,
+    LockstepPacer,
+    PacerTiming,
+    Send,
+    Stalled,
+    make_groups,
+)
 from hev_ecms_ros.nodes.entry import trace
 from hev_ecms_ros.nodes.params import InvalidParameter, ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.pubsub import wait_for_acks
@@ -121,8 +134,6 @@ PARAMS = (
 )
 
 
-# Lock-step: a /hev/battery stamp this close below a sample stamp acknowledges it (1 us).
-ACK_TOLERANCE_NS = 1_000
 # Wall time the replay waits at the end for one more /diagnostics of every node (s).
 FINAL_HEARTBEAT_S = 3.0
 GRAPH_CHECK_PERIOD_S = 1.0
@@ -158,13 +169,27 @@ class ReplayNode(HevNode):
         self.state = "waiting"
         self.t_wait0 = time.monotonic()
         self.t_created = self.t_wait0
-        self.next_index = 0  # next sample to publish
+        self.next_index = 0  # timed mode: next message of the timeline to publish
         self.acked_stamp = -1  # newest /hev/battery stamp
         self.sent_at = 0.0
-        self.busy_seen = 0.0  # last wall time a node of ready_nodes was busy
-        self.resends = 0
-        self.resends_pending = 0  # of the sample in flight
-        self.max_answer_s = 0.0
+        # lock-step: the GNSS samples grouped per model sample (core.onboard.pacer), paced on
+        # the monotonic clock; its answers are grid stamps, so the last answer expected is the
+        # last group's (also in timed mode: the end-of-replay drain)
+        groups = make_groups(
+            [x.stamp_ns for x in self.samples],
+            float(p["sample_period_s"]),
+            float(p["horizon_s"]),
+        )
+        answers = [g.answer_ns for g in groups if g.answer_ns is not None]
+        self.last_answer_ns = answers[-1] if answers else self.samples[-1].stamp_ns
+        timing = PacerTiming(
+            float(p["resend_after_s"]),
+            float(p["stall_timeout_s"]),
+            float(p["heartbeat_timeout_s"]),
+            float(p["lockstep_timeout_s"]),
+            watch_nodes=bool(self.ready_nodes),
+        )
+        self.pacer = LockstepPacer(groups, timing, time.monotonic)
         self.code = 0
         self.published = {t: 0 for t in types}
         self.foreign: set[str] = set()
@@ -188,6 +213,7 @@ class ReplayNode(HevNode):
         d.count("bag_incomplete_samples", self.load.incomplete)
         d.count("bag_out_of_order", self.load.out_of_order)
         d.count("resends", 0)
+        d.set("model_samples_expected", len(answers))
         text = (
             f"{len(self.samples)} samples from {p['bag']} "
             f"({'lockstep' if self.lockstep else 'rate ' + str(p['rate'])}): {self.load.describe()}"
@@ -283,8 +309,8 @@ class ReplayNode(HevNode):
             stamp = stamp_ns(msg.header.stamp)
         self.acked_stamp = max(self.acked_stamp, stamp)
         if self.state == "playing" and self.lockstep:
-            self._lockstep_advance()
-        elif self.state == "draining" and self._acked(self.samples[-1].stamp_ns):
+            self._act(self.pacer.answered(stamp))
+        elif self.state == "draining" and self._acked(self.last_answer_ns):
             self._start_closing("timed replay finished, the plant reported the last sample")
 
     def _acked(self, stamp: int) -> bool:
@@ -292,20 +318,24 @@ class ReplayNode(HevNode):
         # epoch magnitude resolves ~0.24 us: accept an answer within ACK_TOLERANCE_NS.
         return self.acked_stamp >= stamp - ACK_TOLERANCE_NS
 
-    def _lockstep_advance(self) -> None:
-        # sample next_index - 1 is in flight until the battery reports its stamp
-        while self.next_index < len(self.samples):
-            if self.next_index > 0:
-                pending = self.samples[self.next_index - 1].stamp_ns
-                if not self._acked(pending):
-                    return
-                self.max_answer_s = max(self.max_answer_s, time.monotonic() - self.sent_at)
-            self._publish_sample(self.samples[self.next_index])
-            self.next_index += 1
-            self.sent_at = time.monotonic()
-            self.resends_pending = 0
-        if self._acked(self.samples[-1].stamp_ns):
-            self._start_closing("lock-step replay finished")
+    def _act(self, actions: list[Any]) -> None:
+        """Carry out what the pacer decided."""
+        for a in actions:
+            if isinstance(a, Send):
+                for i in range(a.first, a.last + 1):
+                    self._publish_sample(self.samples[i])
+                if a.resend:
+                    self.diag.count("resends")
+                    self.get_logger().warning(
+                        f"sample {a.last} unanswered for "
+                        f"{time.monotonic() - self.pacer.sent_at:.1f} s: sent again "
+                        f"({a.resend}x)",
+                        throttle_duration_sec=1.0,
+                    )
+            elif isinstance(a, Done):
+                self._start_closing("lock-step replay finished")
+            elif isinstance(a, Stalled):
+                self._stalled(a)
 
     def _publish_sample(self, sample: Sample) -> None:
         self.clock_pub.publish(pack_clock_cdr(sample.stamp_ns))  # serialized (codec)
@@ -314,50 +344,21 @@ class ReplayNode(HevNode):
             self.pubs[topic].publish(data)
             self.published[topic] += 1
 
-    def _lockstep_watch(self, now: float) -> None:
-        """Resend an unanswered sample; end the run on a stall or an unresponsive graph."""
-        k = self.next_index - 1
-        busy = self._busy(now)
-        if busy:
-            self.busy_seen = now
-        age = now - self.sent_at
-        idle = now - max(self.sent_at, self.busy_seen)
-        p = self.params
-        first_after = float(p["resend_after_s"])
-        if self._is_update(k):
-            first_after += float(p["heartbeat_timeout_s"])
-        resend_at = first_after + float(p["resend_after_s"]) * self.resends_pending
-        if not busy and idle > resend_at:
-            self._publish_sample(self.samples[k])
-            self.resends += 1
-            self.resends_pending += 1
-            self.diag.count("resends")
-            self.get_logger().warning(
-                f"sample {k} unanswered for {age:.1f} s: sent again ({self.resends_pending}x)",
-                throttle_duration_sec=1.0,
-            )
-        stalled = bool(self.ready_nodes) and not busy and idle > float(p["stall_timeout_s"])
-        if stalled or age > float(p["lockstep_timeout_s"]):
-            # a second graph in our namespace answers our samples with its own (the stall's
-            # usual cause then): look at the node list now, not at the next period
-            self.next_graph_check = 0.0
-            if not self._check_graph(now):
-                return
-            what = "stalled" if stalled else "no answer"
-            self._finish(
-                EXIT_FAILED,
-                f"lock-step {what}: no /hev/battery for sample {k} of {len(self.samples)} "
-                f"(stamp {self.samples[k].stamp_ns} ns) after {age:.1f} s and "
-                f"{self.resends_pending} resend(s); nodes: {self._graph_report() or 'none known'}",
-            )
-
-    def _is_update(self, k: int) -> bool:
-        """Sample k starts a horizon (the history, predictor and ecms nodes work longer)."""
-        h, dt = float(self.params["horizon_s"]), float(self.params["sample_period_s"])
-        if h <= 0:
-            return False
-        drive = (self.samples[k].stamp_ns - self.samples[0].stamp_ns) * 1e-9
-        return round(drive / dt) % max(1, round(h / dt)) == 0
+    def _stalled(self, a: Stalled) -> None:
+        # a second graph in our namespace answers our samples with its own (the stall's usual
+        # cause then): look at the node list now, not at the next period
+        self.next_graph_check = 0.0
+        if not self._check_graph(time.monotonic()):
+            return
+        g = self.pacer.groups[a.group]
+        what = "stalled" if a.reason == "stalled" else "no answer"
+        stamp = g.answer_ns if g.answer_ns is not None else self.samples[g.last].stamp_ns
+        self._finish(
+            EXIT_FAILED,
+            f"lock-step {what}: no /hev/battery for sample {g.last} of {len(self.samples)} "
+            f"(stamp {stamp} ns) after {a.age_s:.1f} s and {a.resends} resend(s); "
+            f"nodes: {self._graph_report() or 'none known'}",
+        )
 
     # --- timed ----------------------------------------------------------------------------
     def _timed_step(self) -> float:
@@ -428,15 +429,15 @@ class ReplayNode(HevNode):
                 self.sim_start = self.timeline[0][0] if self.timeline else 0
                 self.sent_at = self.wall_start
                 if self.lockstep:
-                    self._lockstep_advance()
+                    self._act(self.pacer.start())
             return 0.01
         if self.state == "playing":
             if self.lockstep:
-                self._lockstep_watch(now)
+                self._act(self.pacer.tick(bool(self._busy(now))))
                 return 0.05
             return self._timed_step()
         if self.state == "draining":
-            if self._acked(self.samples[-1].stamp_ns):
+            if self._acked(self.last_answer_ns):
                 self._start_closing("timed replay finished, the plant reported the last sample")
             elif now - self.sent_at > float(self.params["lockstep_timeout_s"]):
                 self._start_closing(
@@ -460,7 +461,7 @@ class ReplayNode(HevNode):
         if self.heard.get(name, 0.0) > self.t_final:
             return True
         report = self.reports.get(name, {})
-        last = self.samples[-1].stamp_ns if self.samples else 0
+        last = self.last_answer_ns
         stamp = self.report_stamps.get(name, -1)
         return report.get("idle") == "true" and stamp >= last - ACK_TOLERANCE_NS
 
@@ -508,9 +509,9 @@ class ReplayNode(HevNode):
         self.code = code
         d = self.diag
         d.set("published", sum(self.published.values()))
-        d.set("max_answer_s", f"{self.max_answer_s:.3f}")
+        d.set("max_answer_s", f"{self.pacer.max_answer_s:.3f}")
         d.publish(d.OK if code == 0 else d.ERROR, message)
-        text = f"{message}: published {self.published}, resends {self.resends}"
+        text = f"{message}: published {self.published}, resends {self.pacer.resends}"
         if code == 0:
             self.get_logger().info(text)
         else:

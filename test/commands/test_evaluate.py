@@ -47,9 +47,9 @@ def test_csv_reader_resamples_by_linear_interpolation(tmp_path: Path) -> None:
     c = cycles.read_cycle_csv(_write(tmp_path, text))
     np.testing.assert_allclose(c.speed * 3.6, [0, 9, 18, 13.5, 4.5], atol=1e-12)
     np.testing.assert_allclose(c.altitude, [10, 10.5, 11, 11, 11], atol=1e-12)
-    # slope from altitude over travelled distance: asin(0.5 m / (2.5 m/s · 1 s)) at sample 1
-    assert c.slope[1] == pytest.approx(math.asin(0.5 / 2.5), abs=1e-12)
-    assert c.slope[3] == 0.0
+    # slope from altitude over travelled distance (core/cycles/grade.py): 12.5 m travelled, less
+    # than one grade window (config/gnss.yaml grade_window_m): held at 0 throughout
+    assert np.all(c.slope == 0.0)
 
 
 BAD = [

@@ -16,13 +16,19 @@ from hev_ecms_ros.core.cycles.cycle import (
     travelled_distance,
 )
 from hev_ecms_ros.core.cycles.files import MODEL_DT, RESAMPLING, read_cycle_csv, resample
-from hev_ecms_ros.core.cycles.roads import (
+from hev_ecms_ros.core.cycles.grade import (
     MIN_STEP,
+    GradeEstimator,
+    GradeParams,
+    load_grade_params,
+    parse_grade_params,
+    slope_from_altitude,
+)
+from hev_ecms_ros.core.cycles.roads import (
     ClosedRoad,
     ClosedRoadParams,
     RandomRoad,
     RoadParams,
-    SlopeEstimator,
     closed_road,
     load_closed_road_params,
     load_road_params,
@@ -30,7 +36,6 @@ from hev_ecms_ros.core.cycles.roads import (
     parse_closed_road_params,
     parse_road_params,
     random_slope_road,
-    slope_from_altitude,
 )
 from hev_ecms_ros.core.cycles.standard import (
     STANDARD_CYCLES,
@@ -54,9 +59,10 @@ __all__ = [
     "ClosedRoadParams",
     "CycleStats",
     "DriveCycle",
+    "GradeEstimator",
+    "GradeParams",
     "RandomRoad",
     "RoadParams",
-    "SlopeEstimator",
     "accel_from_speed",
     "altitude_from_slope",
     "closed_road",
@@ -66,10 +72,12 @@ __all__ = [
     "jn1015",
     "jn1015_segments",
     "load_closed_road_params",
+    "load_grade_params",
     "load_road_params",
     "nedc",
     "observed",
     "parse_closed_road_params",
+    "parse_grade_params",
     "parse_road_params",
     "random_slope_road",
     "read_cycle_csv",

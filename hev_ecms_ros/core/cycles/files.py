@@ -18,8 +18,10 @@ the first row's time and ends at the last grid point not after the last row's ti
 interpolated between the rows that enclose ``t_k`` (``numpy.interp``); the cycle's time
 starts at 0 (drive time). A file that lasts less than one period gives fewer than 2 samples
 and is rejected. With an altitude column the slope is what the onboard history derives from
-the altitude (``roads.slope_from_altitude``: asin(Δh / (v·dt)), held while standing); without
-one the road is flat.
+the altitude (``grade.slope_from_altitude``: the least-squares grade of altitude over the last
+``grade_window_m`` metres travelled, clipped to the steepest road, held while standing;
+config/gnss.yaml), so a receiver's altitude noise never makes an impossible slope; without one
+the road is flat.
 
 Every error is a ``ValueError`` whose message names the file, the line and, for a value, the
 column (number and name).
@@ -34,7 +36,7 @@ import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.cycle import KMH, DriveCycle
-from hev_ecms_ros.core.cycles.roads import slope_from_altitude
+from hev_ecms_ros.core.cycles.grade import slope_from_altitude
 from hev_ecms_ros.core.types import FloatArray
 
 MODEL_DT = 1.0  # s: the standard cycles', the database's and the prior history's sample period

@@ -8,9 +8,8 @@ Two seeded roads, both functions of the travelled distance ``s``:
   whose altitude returns exactly to its start at the end of the trip and whose grade never
   exceeds a road-design maximum; :func:`closed_road` puts a cycle's speed trace on one.
 
-:func:`slope_from_altitude` inverts the cycle's altitude recursion (see ``cycle.py``) and
-:class:`SlopeEstimator` is its per-sample form, which the onboard history uses;
-:func:`observed` is a cycle as the onboard history sees it.
+:func:`observed` is a cycle as the onboard history sees it: its slope re-derived from the
+altitude by the grade rule of ``grade.py`` (the one the history node applies per sample).
 """
 
 from __future__ import annotations
@@ -30,10 +29,9 @@ from hev_ecms_ros.core.config import (
     check_range,
     load_yaml,
 )
-from hev_ecms_ros.core.cycles.cycle import DriveCycle, _as_1d, travelled_distance
+from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
+from hev_ecms_ros.core.cycles.grade import MIN_STEP, GradeParams, slope_from_altitude
 from hev_ecms_ros.core.types import FloatArray
-
-MIN_STEP = 1e-9  # m: below this travelled distance per sample the slope is held
 
 
 @dataclass(frozen=True)
@@ -284,94 +282,18 @@ def load_closed_road_params(path: str | Path | None = None) -> ClosedRoadParams:
     return parse_closed_road_params(section, "scenario.closed_road")
 
 
-# --- slope from altitude ----------------------------------------------------------------------
+# --- the cycle as observed onboard ---------------------------------------------------------
 
 
-def slope_from_altitude(
-    speed: ArrayLike, altitude: ArrayLike, dt: float, initial_slope: float = 0.0
-) -> FloatArray:
-    """Invert ``h[k] = h[k-1] + speed[k]·dt·sin(slope[k])``.
+def observed(
+    cycle: DriveCycle, initial_slope: float = 0.0, params: GradeParams | None = None
+) -> DriveCycle:
+    """The cycle as the onboard history node sees it: slope re-derived from the altitude by
+    ``grade.slope_from_altitude`` (``params``: config/gnss.yaml by default).
 
-    ``slope[k] = arcsin(clip((h[k] - h[k-1]) / (speed[k]·dt), -1, 1))`` when the step
-    ``speed[k]·dt`` exceeds 1e-9 m. At standstill the altitude says nothing about the road, so
-    the previous slope is held; before the first movement (and at k = 0, which has no interval
-    behind it) the slope is ``initial_slope``. A road slope that changes while the vehicle
-    stands is therefore invisible: the estimate is the slope of the last travelled interval.
-    Element by element identical to :class:`SlopeEstimator`.
+    The altitude is kept unchanged; on a flat road (constant altitude) the slope is exactly 0
+    (``initial_slope`` before the window first fills); on a graded road it is the causal
+    least-squares grade over the distance window, held while the vehicle stands.
     """
-    v = _as_1d("speed", speed)
-    h = _as_1d("altitude", altitude)
-    if v.size != h.size:
-        raise ValueError(f"mismatched lengths: speed {v.size}, altitude {h.size}")
-    if not dt > 0:
-        raise ValueError(f"dt: must be > 0, got {dt}")
-    out = np.full(v.size, float(initial_slope))
-    if v.size < 2:
-        return out
-    step = v[1:] * dt
-    moving = step > MIN_STEP
-    ratio = np.diff(h)[moving] / step[moving]
-    raw = np.arcsin(np.clip(ratio, -1.0, 1.0))
-    idx = np.flatnonzero(moving) + 1
-    # forward fill: each sample takes the value of the last moving sample at or before it
-    last = np.zeros(v.size, dtype=np.intp)
-    last[idx] = np.arange(1, idx.size + 1)
-    last = np.maximum.accumulate(last)
-    values = np.concatenate([[float(initial_slope)], raw])
-    return np.asarray(values[last], dtype=np.float64)
-
-
-class SlopeEstimator:
-    """Per-sample slope from (speed, altitude): the onboard form of :func:`slope_from_altitude`.
-
-    ``update`` gives bit-identical results to the batch function on the same samples.
-    """
-
-    def __init__(self, dt: float, initial_slope: float = 0.0) -> None:
-        if not dt > 0:
-            raise ValueError(f"dt: must be > 0, got {dt}")
-        self.dt = float(dt)
-        self.initial_slope = float(initial_slope)
-        self.reset()
-
-    def reset(self) -> None:
-        self.slope = self.initial_slope
-        self._altitude: float | None = None
-
-    @property
-    def altitude(self) -> float | None:
-        """The altitude of the previous sample (the next interval starts there)."""
-        return self._altitude
-
-    def rebase(self, altitude: float) -> None:
-        """Start the next interval at ``altitude`` and keep the slope (after an altitude step or a
-        gap the difference to the previous altitude says nothing about the road)."""
-        h = float(altitude)
-        if not math.isfinite(h):
-            raise ValueError(f"SlopeEstimator.rebase: non-finite altitude {h}")
-        self._altitude = h
-
-    def update(self, speed: float, altitude: float) -> float:
-        """Slope in rad of the interval ending at this sample."""
-        v, h = float(speed), float(altitude)
-        if not (math.isfinite(v) and math.isfinite(h)):
-            raise ValueError(f"SlopeEstimator.update: non-finite speed {v} or altitude {h}")
-        if v < 0:
-            raise ValueError(f"SlopeEstimator.update: negative speed {v} m/s")
-        if self._altitude is not None:
-            step = np.float64(v) * self.dt
-            if step > MIN_STEP:
-                ratio = (np.float64(h) - np.float64(self._altitude)) / step
-                self.slope = float(np.arcsin(np.clip(ratio, -1.0, 1.0)))
-        self._altitude = h
-        return self.slope
-
-
-def observed(cycle: DriveCycle, initial_slope: float = 0.0) -> DriveCycle:
-    """The cycle as the onboard history node sees it: slope re-derived from the altitude.
-
-    The altitude is kept unchanged; the slope equals the road slope wherever the vehicle moved
-    and is held (``initial_slope`` before the first movement) while it stands.
-    """
-    slope = slope_from_altitude(cycle.speed, cycle.altitude, cycle.dt, initial_slope)
+    slope = slope_from_altitude(cycle.speed, cycle.altitude, cycle.dt, initial_slope, params)
     return DriveCycle(cycle.name, cycle.time, cycle.speed, slope, cycle.altitude)

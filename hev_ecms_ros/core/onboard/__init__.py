@@ -21,7 +21,8 @@ header stamp (integer nanoseconds) and :class:`GnssDemand` turns a pair into the
 demand (speed, acceleration, slope), sample index and update index. The plant node pairs the
 demand and the torque split with the same :class:`StampPairer`.
 
-Modules: ``schedule`` (:class:`UpdateSchedule`, :class:`SampleGrid`), ``pairing``
+Modules: ``schedule`` (:class:`UpdateSchedule`, :class:`SampleGrid`, :class:`FixGrid`: GNSS
+fixes of any rate onto the sample grid), ``pairing``
 (:class:`StampPairer`), ``demand`` (:class:`GnssDemand`), ``history`` (:class:`OnboardHistory`;
 the history node's :class:`GnssHistory`), ``predictor`` (the predictor node's and the strategy's
 :class:`OnboardPredictor`), ``ems`` (:class:`OnboardEms`; the ecms node's
@@ -57,7 +58,15 @@ from hev_ecms_ros.core.onboard.pairing import Drop, Paired, StampPairer
 from hev_ecms_ros.core.onboard.plant import OnboardPlant, PlantEvent, PlantSample
 from hev_ecms_ros.core.onboard.predictor import Forecast, OnboardPredictor
 from hev_ecms_ros.core.onboard.quality import InputLimits, Quality
-from hev_ecms_ros.core.onboard.schedule import GRID_TOLERANCE, NS, SampleGrid, UpdateSchedule
+from hev_ecms_ros.core.onboard.schedule import (
+    GRID_TOLERANCE,
+    NS,
+    FixGrid,
+    GridRelease,
+    SampleGrid,
+    UpdateSchedule,
+    grid_groups,
+)
 
 __all__ = [
     "GRID_TOLERANCE",
@@ -70,9 +79,11 @@ __all__ = [
     "EmsSequencer",
     "Fallback",
     "Fix",
+    "FixGrid",
     "Forecast",
     "GnssDemand",
     "GnssHistory",
+    "GridRelease",
     "HistoryEvent",
     "InputLimits",
     "OnboardEms",
@@ -93,5 +104,6 @@ __all__ = [
     "UpdateSchedule",
     "Velocity",
     "Window",
+    "grid_groups",
     "speed_from_velocity",
 ]

@@ -11,7 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from hev_ecms_ros.core.cycles import SlopeEstimator
+from hev_ecms_ros.core.cycles import GradeEstimator, GradeParams
+from hev_ecms_ros.core.onboard.quality import fix_usable
 from hev_ecms_ros.core.onboard.schedule import NS, SampleGrid, UpdateSchedule
 
 SpeedMode = Literal["norm", "horizontal"]
@@ -36,7 +37,7 @@ class DemandSample:
     drive_time_s: float  # s since the first sample's stamp
     speed: float  # m/s
     accel: float  # m/s², backward difference (cycles.accel_from_speed)
-    slope: float  # rad, from altitude over travelled distance (cycles.SlopeEstimator)
+    slope: float  # rad, from altitude over travelled distance (cycles.GradeEstimator)
     update: int | None  # j if sample k starts horizon j (None without an update schedule)
     quality: int = 0  # core.onboard.quality.Quality bits (0: as measured)
 
@@ -46,8 +47,9 @@ class GnssDemand:
 
     :meth:`sample` turns (stamp, ENU velocity, altitude, fix status) into a
     :class:`DemandSample`: drive time from the first sample's stamp, sample index on the dt grid,
-    speed (:func:`speed_from_velocity`), slope (``SlopeEstimator``: the per-sample form of
-    ``cycles.observed``), acceleration (v[k] − v[k−1]) / dt, 0 for the first sample: the same
+    speed (:func:`speed_from_velocity`), slope (``GradeEstimator``: the grade rule of
+    ``cycles.grade``, the per-sample form of ``cycles.observed``), acceleration
+    (v[k] − v[k−1]) / dt, 0 for the first sample: the same
     IEEE operations as ``cycles.accel_from_speed``. A sample that cannot be used raises
     ``ValueError`` with the reason. :meth:`commit` makes it the previous sample of the next.
 
@@ -60,21 +62,29 @@ class GnssDemand:
         schedule: UpdateSchedule | SampleGrid,
         speed_mode: SpeedMode = "norm",
         initial_slope: float = 0.0,
+        grade: GradeParams | None = None,
     ) -> None:
         speed_from_velocity(0.0, 0.0, 0.0, speed_mode)  # rejects an unknown mode now
         self.schedule = schedule
         self.speed_mode: SpeedMode = speed_mode
-        self.slope_estimator = SlopeEstimator(schedule.dt, initial_slope)
+        self.slope_estimator = GradeEstimator(schedule.dt, initial_slope, grade)
         self.first_ns: int | None = None
         self.last_speed: float | None = None
 
     def sample(
-        self, ns: int, velocity: tuple[float, float, float], altitude: float, status: int = 0
+        self,
+        ns: int,
+        velocity: tuple[float, float, float],
+        altitude: float,
+        status: int = 0,
+        latitude: float = math.nan,
+        longitude: float = math.nan,
     ) -> DemandSample:
-        """The demand of the sample stamped ``ns``; ``status`` < 0 is NavSatStatus NO_FIX."""
+        """The demand of the sample stamped ``ns``; a fix without a position
+        (``quality.fix_usable``: NO_FIX, STATUS_UNKNOWN without latitude/longitude) raises."""
         speed = speed_from_velocity(*velocity, self.speed_mode)
         h = float(altitude)
-        if int(status) < 0:
+        if not fix_usable(status, latitude, longitude):
             raise ValueError(f"GNSS fix at {ns} ns has no fix (status {status})")
         if not (math.isfinite(speed) and math.isfinite(h)):
             raise ValueError(f"non-finite speed {speed} or altitude {h} at {ns} ns")

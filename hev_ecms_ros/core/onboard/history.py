@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hev_ecms_ros.core.cycles import DriveCycle
+from hev_ecms_ros.core.cycles import DriveCycle, GradeParams
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.history import HistoryBuffer
 from hev_ecms_ros.core.onboard.demand import (
@@ -31,10 +31,11 @@ from hev_ecms_ros.core.onboard.quality import (
     Quality,
     altitude_step,
     displacement_en,
+    fix_usable,
     reversed_velocity,
     speed_problem,
 )
-from hev_ecms_ros.core.onboard.schedule import NS, UpdateSchedule
+from hev_ecms_ros.core.onboard.schedule import NS, FixGrid, UpdateSchedule
 from hev_ecms_ros.core.types import FloatArray
 
 
@@ -77,7 +78,8 @@ class OnboardHistory:
 
 
 # --- the history node's step ------------------------------------------------------------------
-# altitude m, NavSatStatus status (< 0: no fix), latitude and longitude in degrees (NaN: unknown)
+# altitude m, NavSatStatus status (quality.fix_usable), latitude and longitude in degrees
+# (NaN: unknown)
 Fix = tuple[float, int, float, float]
 Velocity = tuple[float, float, float]  # ENU, m/s
 # Without limits (tests, a step built by hand): nothing is implausible, nothing is bridged.
@@ -112,11 +114,15 @@ class GnssHistory:
         speed_mode: SpeedMode = "norm",
         max_unpaired: int = 1000,
         limits: InputLimits = NO_LIMITS,
+        grade: GradeParams | None = None,
     ) -> None:
         self.schedule = schedule
         self.limits = limits
         self.pairer: StampPairer[Fix, Velocity] = StampPairer(max_unpaired)
-        self.demand = GnssDemand(schedule, speed_mode)
+        # fixes of any rate onto the model's sample grid (FixGrid: the nearest fix within
+        # ±dt/2 of each grid time); the step sees one paired fix per model sample, on the grid
+        self.grid: FixGrid[tuple[Fix, Velocity]] = FixGrid(schedule.dt)
+        self.demand = GnssDemand(schedule, speed_mode, grade=grade)
         self.history = OnboardHistory(schedule, history_factor, prior)
         self.last_ns: int | None = None  # the last answered stamp
         self.last_answered_k: int | None = None  # its sample index (simulated or skipped)
@@ -166,7 +172,10 @@ class GnssHistory:
     def _release(self, paired: Paired[Fix, Velocity]) -> list[HistoryEvent]:
         out: list[HistoryEvent] = [Rejected(d.message("GNSS message")) for d in paired.drops]
         for ns, fix, velocity in paired.pairs:
-            out += self.step(ns, velocity, fix)
+            for r in self.grid.add(ns, (fix, velocity)):
+                out += self.step(r.ns, r.value[1], r.value[0])
+            # later messages stamped up to this fix are stale (also when it was no sample)
+            self.pairer.processed(ns)
         return out
 
     def step(self, ns: int, velocity: Velocity, fix: Fix) -> list[HistoryEvent]:
@@ -180,7 +189,7 @@ class GnssHistory:
         vel = (float(velocity[0]), float(velocity[1]), float(velocity[2]))
         speed = speed_from_velocity(*vel, dem.speed_mode)
         h = float(altitude)
-        fix_ok = int(status) >= 0
+        fix_ok = fix_usable(status, latitude, longitude)
         problem = "no_fix" if not fix_ok else speed_problem(lim, speed, self.good, t)
         position = (latitude, longitude) if math.isfinite(latitude + longitude) else None
         if problem is None and position is not None and self.last_fix is not None:
@@ -267,24 +276,21 @@ class GnssHistory:
                 )
                 notes += self._updates_skipped(self.last_answered_k + 1, k, "in a dropout")
             flags |= Quality.AFTER_GAP
-        # the estimator's altitude is not the previous sample's (that one's was unusable): the
-        # interval to this sample is longer than one step, so this slope is held too
-        stale = self.altitude_k is not None and self.altitude_k != self.last_k
-        plain = not flags and not out and alt_problem is None and not stale
+        # (a sample whose altitude was unusable added distance but no point to the grade window:
+        # the window simply lacks it, so the next usable altitude is measured as usual)
+        plain = not flags and not out and alt_problem is None
         if plain:
-            d = dem.sample(ns, vel, h, int(status))  # as measured: the offline reader's rule
+            d = dem.sample(ns, vel, h, int(status), latitude, longitude)  # the offline rule
         else:
             est = dem.slope_estimator
             if alt_problem is None:
-                if after_gap or stale:
+                if after_gap:  # the distance across the dropout is unknown: a new window
                     est.rebase(h)
                     slope = est.slope
-                    if not after_gap:
-                        flags |= Quality.HELD_SLOPE
                 else:
                     slope = est.update(v, h)
             else:
-                slope = est.slope
+                slope = est.skip(v)
                 flags |= Quality.HELD_SLOPE
                 if alt_problem != problem:  # a NO_FIX is one repair of both
                     notes.append(
@@ -323,7 +329,7 @@ class GnssHistory:
                 slope = dem.slope_estimator.update(vi, h0 + (h1 - h0) * frac)
                 self.altitude_ns, self.altitude_k = ns_i, ki
             else:
-                slope = dem.slope_estimator.slope
+                slope = dem.slope_estimator.skip(vi)
             accel = (vi - float(dem.last_speed or 0.0)) / sch.dt
             q = int(Quality.INTERPOLATED)
             d = DemandSample(ki, ns_i * NS, ki * sch.dt, vi, accel, slope, sch.update_index(ki), q)

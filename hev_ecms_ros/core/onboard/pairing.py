@@ -70,8 +70,9 @@ class StampPairer(Generic[A, B]):
         return out
 
     def processed(self, ns: int) -> None:
-        """The pair at ``ns`` was processed: refuse stamps up to it from now on."""
-        self.last_ns = ns
+        """The pair at ``ns`` was processed: refuse stamps up to it (and up to every stamp
+        processed before) from now on."""
+        self.last_ns = ns if self.last_ns is None else max(self.last_ns, ns)
 
     def waiting(self) -> int:
         """Messages held without a partner."""

@@ -8,7 +8,8 @@ run summary). The policy per case (docs/reliability.md):
 
 * speed unusable: non-finite, above the vehicle's top speed, an acceleration beyond the tyre
   adhesion limit since the last good speed, a velocity pointing against the displacement
-  between fixes (reversed), or the fix says NO_FIX: the last good speed is **held**
+  between fixes (reversed), or the fix has none (NO_FIX, or STATUS_UNKNOWN without a
+  position: :func:`fix_usable`): the last good speed is **held**
   (``HELD_SPEED``) for at most ``max_gap_s`` after it; later, or with nothing to hold (the
   first sample), the sample is **skipped** (``SKIPPED``: acknowledged by the plant, not
   simulated);
@@ -78,6 +79,7 @@ class InputLimits:
             "altitude_accuracy_m",
             "horizontal_accuracy_m",
             "max_gap_s",
+            "grade_window_m",  # the grade rule's (core.cycles.grade.load_grade_params)
         }
         try:
             check_keys("gnss", data, keys)
@@ -93,6 +95,26 @@ class InputLimits:
         ratio = min(vehicle.transmission.ratios)
         top = vehicle.engine.max_speed / ratio * vehicle.body.wheel_radius
         return cls(top, mu * vehicle.body.gravity, math.atan(grade / 100.0), alt, hor, gap)
+
+
+# sensor_msgs/NavSatStatus: STATUS_UNKNOWN (-2, ROS 2 Jazzy's default value of the field),
+# STATUS_NO_FIX (-1), STATUS_FIX (0), SBAS (1), GBAS (2).
+STATUS_UNKNOWN = -2
+STATUS_NO_FIX = -1
+
+
+def fix_usable(status: int, latitude: float, longitude: float) -> bool:
+    """The fix holds a position: its status is a fix (>= 0), or STATUS_UNKNOWN (a driver that
+    leaves the field at its default) with a finite latitude in [-90, 90] and longitude in
+    [-180, 180] (NavSatFix: a receiver without a fix has no position to report). NO_FIX and
+    any other negative status: no fix."""
+    st = int(status)
+    if st >= 0:
+        return True
+    if st != STATUS_UNKNOWN:
+        return False
+    lat, lon = float(latitude), float(longitude)
+    return math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0
 
 
 def displacement_en(lat0: float, lon0: float, lat1: float, lon1: float) -> tuple[float, float]:

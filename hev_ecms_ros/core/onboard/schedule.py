@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Generic, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -141,3 +142,106 @@ class UpdateSchedule:
                 f"{what} drive time {shown} s is not at an update (every {self.horizon_s} s)"
             )
         return j
+
+
+# --- GNSS fixes of any rate onto the model's sample grid -----------------------------------
+_V = TypeVar("_V")
+
+
+@dataclass(frozen=True)
+class GridRelease(Generic[_V]):
+    """Model sample ``k`` (grid stamp ``ns``: the origin + k·dt) is the fix stamped ``fix_ns``
+    (its ``value``)."""
+
+    k: int
+    ns: int
+    fix_ns: int
+    value: _V
+
+
+class FixGrid(Generic[_V]):
+    """GNSS fixes at any rate (1-10 Hz, irregular, clock-stamped with jitter) onto the model's
+    grid t_k = t_0 + k·dt, t_0 the first fix's stamp; in stamp order, causal.
+
+    The rule (docs/design_decisions.md, "GNSS of any rate"): model sample k is the fix
+    **nearest** its grid time t_k among the fixes within ±dt/2 of it, taken as measured (its
+    speed, altitude, status; no interpolation). It is decided by the first fix at or after t_k
+    (within ``GRID_TOLERANCE``·dt): a fix on the grid time is sample k at once (the 1 Hz bags:
+    every fix, at once, as before); an earlier fix within dt/2 is held as the candidate and
+    compared with the first fix at or after t_k, so an early fix is answered one fix period
+    later. Fixes between (a 5 Hz receiver's four of five) are not model samples. A grid time
+    with no fix within dt/2 is a missing sample: nothing is released for it (the history step's
+    gap rule interpolates or reports it).
+
+    :meth:`add` returns the model samples a fix releases (none, one, or two: a held candidate
+    and the fix itself); a stamp not after the last one releases nothing (the caller refuses
+    it).
+    """
+
+    def __init__(self, dt: float) -> None:
+        self.dt = check_seconds("dt", dt)
+        self.origin_ns: int | None = None
+        self.last_ns: int | None = None
+        self.next_k = 0  # the first grid sample not yet released
+        self._candidate: tuple[int, _V] | None = None  # (ns, value) early fix for next_k
+        self.between = 0  # fixes that were no model sample
+
+    def grid_ns(self, k: int) -> int:
+        assert self.origin_ns is not None
+        return self.origin_ns + round(k * self.dt * 1e9)
+
+    def add(self, ns: int, value: _V) -> list[GridRelease[_V]]:
+        if self.origin_ns is None:
+            self.origin_ns = self.last_ns = ns
+            self.next_k = 1
+            return [GridRelease(0, ns, ns, value)]
+        if self.last_ns is not None and ns <= self.last_ns:
+            return []
+        self.last_ns = ns
+        dt, half, tol = self.dt, 0.5 * self.dt, GRID_TOLERANCE * self.dt
+        tau = (ns - self.origin_ns) * NS
+        out: list[GridRelease[_V]] = []
+        # grid times whose ±dt/2 window this fix has passed: their candidate (if any) is theirs
+        while tau > self.next_k * dt + half + tol:
+            if self._candidate is not None:
+                out.append(self._release(*self._candidate))
+            else:
+                self.next_k += 1
+        t_k = self.next_k * dt
+        if tau >= t_k - tol:
+            cand = self._candidate
+            if cand is not None and t_k - (cand[0] - self.origin_ns) * NS <= tau - t_k:
+                out.append(self._release(*cand))  # the early fix is nearer
+                if tau >= self.next_k * dt - half - tol:
+                    self._candidate = (ns, value)  # and this one may be the next sample's
+                else:
+                    self.between += 1
+            else:
+                if cand is not None:
+                    self.between += 1
+                self._candidate = None
+                out.append(self._release(ns, value))
+        elif tau >= t_k - half - tol:
+            if self._candidate is not None:
+                self.between += 1  # a later early fix is nearer
+            self._candidate = (ns, value)
+        else:
+            self.between += 1
+        return out
+
+    def _release(self, fix_ns: int, value: _V) -> GridRelease[_V]:
+        k = self.next_k
+        self._candidate = None
+        self.next_k += 1
+        return GridRelease(k, self.grid_ns(k), fix_ns, value)
+
+
+def grid_groups(stamps: list[int], dt: float) -> list[tuple[int, int | None]]:
+    """Per fix stamp (in order): the number of model samples it releases under :class:`FixGrid`
+    and the grid stamp of the last of them (None if none): what a lock-step pacer waits for."""
+    grid: FixGrid[None] = FixGrid(dt)
+    out: list[tuple[int, int | None]] = []
+    for ns in stamps:
+        rel = grid.add(ns, None)
+        out.append((len(rel), rel[-1].ns if rel else None))
+    return out

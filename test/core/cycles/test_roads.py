@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from hev_ecms_ros.core import cycles as cy
 from hev_ecms_ros.core.cycles import DriveCycle
@@ -58,96 +56,6 @@ def test_random_road_segments_and_blend():
     step = cy.RandomRoad.generate(cy.RoadParams(100, 500, -0.1, 0.1, 0.0), 11, 5000.0)
     assert step.slope_at(step.boundaries[0] - 1e-9) == step.values[0]
     assert step.slope_at(step.boundaries[0]) == step.values[1]
-
-
-# --- slope from altitude ----------------------------------------------------------------------
-def test_slope_from_altitude_hand_example():
-    speed = [0.0, 10.0, 10.0, 0.0, 0.0, 5.0]
-    altitude = [0.0, 1.0, 1.0, 1.0, 1.0, 0.5]
-    th = cy.slope_from_altitude(speed, altitude, 1.0, initial_slope=0.02)
-    expected = [0.02, math.asin(0.1), 0.0, 0.0, 0.0, math.asin(-0.1)]
-    np.testing.assert_allclose(th, expected, rtol=0, atol=1e-15)
-    # before the first movement the initial slope is held
-    th = cy.slope_from_altitude([0.0, 0.0, 2.0], [5.0, 5.0, 6.0], 1.0, initial_slope=-0.05)
-    np.testing.assert_allclose(th, [-0.05, -0.05, math.asin(0.5)], atol=1e-15)
-    # an altitude step larger than the travelled distance is clipped to ±90°
-    th = cy.slope_from_altitude([0.0, 1.0], [0.0, 3.0], 1.0)
-    assert th[1] == pytest.approx(math.pi / 2)
-
-
-def _observed_moving(road: DriveCycle, atol: float) -> tuple[DriveCycle, np.ndarray]:
-    """``observed(road)`` recovers the road's slope wherever it moved; (observed, moved)."""
-    obs = cy.observed(road)
-    moved = road.speed * road.dt > 1e-9
-    moved[0] = False
-    np.testing.assert_allclose(obs.slope[moved], road.slope[moved], rtol=0, atol=atol)
-    np.testing.assert_array_equal(obs.altitude, road.altitude)
-    return obs, moved
-
-
-def test_observed_round_trip_on_road():
-    road = cy.random_slope_road(cy.wltc3b(), 5, PARAMS)
-    obs, moved = _observed_moving(road, 1e-9)
-    np.testing.assert_array_equal(obs.speed, road.speed)
-    # standstill: held value of the last moving sample; before any motion: initial slope 0
-    first = int(np.flatnonzero(moved)[0])
-    assert np.all(obs.slope[:first] == 0.0)
-    idx = np.flatnonzero(~moved[first:]) + first
-    np.testing.assert_array_equal(obs.slope[idx], obs.slope[idx - 1])
-
-
-def test_slope_estimator_bit_identical_to_batch():
-    road = cy.random_slope_road(cy.nedc(), 8, PARAMS)
-    batch = cy.slope_from_altitude(road.speed, road.altitude, road.dt, 0.01)
-    est = cy.SlopeEstimator(road.dt, initial_slope=0.01)
-    inc = np.array([est.update(v, h) for v, h in zip(road.speed, road.altitude, strict=True)])
-    assert np.array_equal(inc, batch)
-    est.reset()
-    assert est.update(3.0, 100.0) == 0.01
-    with pytest.raises(ValueError, match="negative speed"):
-        est.update(-1.0, 0.0)
-    with pytest.raises(ValueError, match="non-finite"):
-        est.update(float("nan"), 0.0)
-
-
-@settings(deadline=None, max_examples=60)
-@given(
-    st.lists(
-        st.tuples(
-            st.one_of(st.just(0.0), st.floats(0.1, 40.0)),
-            st.floats(-0.35, 0.35),
-        ),
-        min_size=2,
-        max_size=300,
-    ),
-    st.floats(-0.2, 0.2),
-    st.sampled_from([0.1, 0.5, 1.0]),
-)
-def test_property_altitude_slope_round_trip(samples, initial, dt):
-    speed = np.array([s[0] for s in samples])
-    slope = np.array([s[1] for s in samples])
-    c = DriveCycle("p", dt * np.arange(speed.size), speed, slope)
-    th = cy.slope_from_altitude(c.speed, c.altitude, dt, initial)
-    moved = speed > 0
-    moved[0] = False
-    np.testing.assert_allclose(th[moved], slope[moved], rtol=0, atol=1e-9)
-    # standstill holds the previous estimate; never moved yet -> initial slope
-    for k in np.flatnonzero(~moved):
-        assert th[k] == (th[k - 1] if k > 0 else initial)
-    est = cy.SlopeEstimator(dt, initial)
-    inc = np.array([est.update(v, h) for v, h in zip(c.speed, c.altitude, strict=True)])
-    assert np.array_equal(inc, th)
-
-
-def test_bad_slope_from_altitude_input():
-    with pytest.raises(ValueError, match="mismatched lengths"):
-        cy.slope_from_altitude([0, 1, 2], [0, 1], 1.0)
-    with pytest.raises(ValueError, match="altitude: contains NaN"):
-        cy.slope_from_altitude([0, 1], [0, float("nan")], 1.0)
-    with pytest.raises(ValueError, match="dt: must be > 0"):
-        cy.slope_from_altitude([0, 1], [0, 0], 0.0)
-    with pytest.raises(ValueError, match="dt: must be > 0"):
-        cy.SlopeEstimator(-1.0)
 
 
 # --- closed road ------------------------------------------------------------------------------
@@ -211,9 +119,13 @@ def test_closed_road_is_deterministic_per_seed():
 
 def test_closed_road_observed_and_standing():
     c = cy.closed_road(cy.jn1015(), 2, CLOSED)
-    _, moved = _observed_moving(c, 1e-12)
-    # a standing vehicle feels the road's grade where it stands
+    # a moving sample's slope is the road's over its interval: asin(Δh / Δs)
     s = cy.travelled_distance(c.speed, c.dt)
+    moved = np.concatenate([[False], np.diff(s) > 1e-9])
+    k = np.flatnonzero(moved)
+    ratio = (c.altitude[k] - c.altitude[k - 1]) / (s[k] - s[k - 1])
+    np.testing.assert_allclose(c.slope[k], np.arcsin(ratio), rtol=0, atol=1e-12)
+    # a standing vehicle feels the road's grade where it stands
     road = cy.ClosedRoad.generate(CLOSED, 2, float(s[-1]))
     standing = ~moved
     np.testing.assert_allclose(

@@ -154,7 +154,8 @@ def test_speed_from_enu_velocity():
 
 
 def test_gnss_demand_on_a_hand_made_sequence():
-    g = GnssDemand(UpdateSchedule(2.0, 1.0))
+    # a grade window shorter than one sample's travel: each interval's own slope
+    g = GnssDemand(UpdateSchedule(2.0, 1.0), grade=cycles.GradeParams(1e-3, 0.3745))
     t0 = 7 * S
     # (stamp, ENU velocity, altitude): 5 m/s, 10 m/s up 1 m in 10 m, standing, 5 m/s down 0.5 m
     seq = [

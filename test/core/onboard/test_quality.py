@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hev_ecms_ros.core.cycles import DriveCycle
+from hev_ecms_ros.core.cycles import DriveCycle, GradeParams
 from hev_ecms_ros.core.onboard import (
     DemandSample,
     Fallback,
@@ -57,9 +57,14 @@ def _track(n: int, speed: float = 15.0, slope: float = 0.02) -> dict[str, Any]:
     return {"v": v, "h": h, "lon": lon, "vel": vel}
 
 
+# A grade window shorter than one sample's travel: the slope of each sample's own interval, so
+# these tests see the step's repair logic alone (the window rule: test/core/cycles/test_grade.py).
+ONE_STEP = GradeParams(window_m=1e-3, max_grade=0.3745)
+
+
 def _history(limits: InputLimits, horizon: float = 60.0) -> GnssHistory:
     prior = DriveCycle("prior", np.arange(200.0), np.full(200, 8.0))
-    return GnssHistory(UpdateSchedule(horizon, 1.0), 2.0, prior, limits=limits)
+    return GnssHistory(UpdateSchedule(horizon, 1.0), 2.0, prior, limits=limits, grade=ONE_STEP)
 
 
 def _feed(h: GnssHistory, k: int, vel: Any, alt: float, lon: float, status: int = 0) -> list:
@@ -167,10 +172,8 @@ def test_an_unusable_altitude_holds_the_slope(limits: InputLimits) -> None:
     (d9,), (d10,), (d11,) = (_demands(out[k]) for k in (9, 10, 11))
     assert _kinds(out[10]) == ["nonfinite_altitude"] and d10.quality == Quality.HELD_SLOPE
     assert d10.slope == d9.slope and d10.speed == d9.speed
-    # the next interval reaches back 2 samples: its slope is held too, then measured again
-    assert d11.slope == d9.slope and d11.quality == Quality.HELD_SLOPE
-    (d12,) = _demands(out[12])
-    assert d12.slope == pytest.approx(0.03, rel=1e-9) and d12.quality == 0
+    # the grade window lacks sample 10's point; sample 11 is measured over the rest, as usual
+    assert d11.slope == pytest.approx(0.03, rel=1e-9) and d11.quality == 0
     # a 200 m step at sample 20: slope held, the new level is the reference from then on
     (d19,), (d20,), (d21,) = (_demands(out[k]) for k in (19, 20, 21))
     assert _kinds(out[20]) == ["altitude_step"] and d20.slope == d19.slope
@@ -223,6 +226,8 @@ def test_a_first_sample_without_speed_is_skipped_and_not_the_origin(limits: Inpu
     assert _demands(first)[0].quality == Quality.SKIPPED
     (d,) = [e for e in _feed(h, 1, (5.0, 0.0, 0.0), 100.0, LON0) if isinstance(e, DemandSample)]
     assert (d.k, d.drive_time_s, d.update) == (0, 0.0, 0)  # the drive-time origin
-    # a stamp off the 1 s grid is skipped
+    # a fix half a period after its grid time is that model sample, stamped on the grid
     out = h.add_fix(T0 + 2 * S + S // 2, 100.0, 0) + h.add_velocity(T0 + 2 * S + S // 2, (5, 0, 0))
-    assert _kinds(out) == ["off_grid", "skipped"]
+    assert _kinds(out) == []
+    (d,) = _demands(out)
+    assert (d.k, d.time_s, d.quality) == (1, (T0 + 2 * S) * 1e-9, 0)
