@@ -185,3 +185,23 @@ def test_settling_at_low_speed_does_not_raise_and_is_repaired(limits):
         slopes += [e.slope for e in out if isinstance(e, DemandSample)]
     assert kinds.count("altitude_step") == 2  # the jump up and the jump back
     assert len(slopes) == 43 and all(s == 0.0 for s in slopes)
+
+
+@pytest.mark.parametrize("hz", [1.0, 5.0, 10.0])
+def test_clock_stamped_driver_every_model_sample_simulated(limits, hz):
+    """A live driver stamping with the clock's now: an arbitrary phase, ±5 ms of jitter and a
+    50 ppm drift, 600 s at 1/5/10 Hz, best-effort order. Every 1 s model sample is simulated."""
+    rng = np.random.default_rng(int(hz))
+    n = int(600 * hz)
+    t = 0.37 + np.arange(n) / hz * (1 + 50e-6) + rng.uniform(-0.005, 0.005, n)
+    h = GnssHistory(UpdateSchedule(60.0, 1.0), 2.0, None, limits=limits)
+    check = Checker(limits)
+    ds: list[DemandSample] = []
+    for ti in t:
+        ns = T0 + round(float(ti) * 1e9)
+        x = 10.0 * ti
+        ds += check(h.add_fix(ns, 20.0, -2, LAT, LON0 + x / M_PER_DEG_LON))
+        ds += check(h.add_velocity(ns, (10.0, 0.0, 0.0)))
+    assert [d.k for d in ds] == list(range(len(ds)))
+    assert len(ds) >= 599 and all(d.quality == 0 for d in ds)
+    assert check.repairs == 0
