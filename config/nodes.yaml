@@ -16,7 +16,7 @@ replay_node:
     rate: 1.0                # timed playback speed factor (like `ros2 bag play --rate`)
     lockstep: false          # publish sample k+1 only after /hev/battery reported sample k
     clock_hz: 40.0           # /clock publication rate of timed playback (ros2 bag play: 40 Hz)
-    sample_period_s: 1.0     # the graph's sample period: a bag at another rate is refused
+    sample_period_s: 1.0     # the model grid the pacer groups a bag of any GNSS rate onto
     expected_subscribers: 0  # wait until each GNSS publisher has this many subscriptions
     wait_timeout_s: 30.0     # wall time allowed for the start-up wait (endpoints, ready nodes)
     ready_nodes: ""          # node,...: wait for their ready: true on /diagnostics (launcher sets it)
@@ -31,7 +31,7 @@ replay_node:
 history_node:
   ros__parameters:
     horizon_s: 900.0         # H: a history window every H s of drive time (launch --horizon)
-    sample_period_s: 1.0     # GNSS sample period (the cycles are 1 Hz, paper section 3)
+    sample_period_s: 1.0     # model sample period (1 Hz cycles, paper section 3); GNSS any rate
     speed_mode: norm         # norm = |ENU velocity| (speed along the road); or horizontal
     max_unpaired: 1000       # unpaired /gnss/fix or /gnss/vel messages kept while waiting
 

@@ -19,8 +19,8 @@ refused when another graph's participants are on it (in the root namespace; a gr
 namespace may share a domain, and the replay's node-list check refuses a second graph in the
 same namespace).
 
-Before any process starts, the bag is checked (``bag.replay_input``: a missing GNSS topic or a
-sample period other than the graph's is refused) and every config file is loaded: bad input is
+Before any process starts, the bag is checked (``bag.replay_input``: a missing GNSS topic or
+fixes too far apart to bridge are refused) and every config file is loaded: bad input is
 one error line, exit code 2, nothing started. Then every node starts at once, with the start-up
 handshake of :mod:`hev_ecms_ros.graph` (each publisher -> consumer pair matched before the
 replay plays), ``--namespace`` (``-r __ns:=/NS`` and ``/clock`` remapped into it), a params

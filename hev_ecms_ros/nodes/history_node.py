@@ -2,9 +2,11 @@
 
 Subscribes ``/gnss/fix`` (NavSatFix: altitude, status) and ``/gnss/vel`` (TwistStamped, ENU
 velocity). The core step ``core.onboard.GnssHistory`` pairs them by header stamp (exact
-nanoseconds) and, per sample in stamp order, derives the demand with ``GnssDemand`` (speed:
-the norm of the ENU velocity, ``speed_mode: norm``, or its horizontal part; slope from the
-altitude over the travelled distance; acceleration the backward difference: the rule the
+nanoseconds), puts the fixes of any rate (1-10 Hz, clock-stamped with jitter) onto the model
+grid of ``sample_period_s`` (``FixGrid``: the fix nearest each grid time within half a period;
+the others are no model sample) and, per model sample, derives the demand with ``GnssDemand``
+(speed: the norm of the ENU velocity, ``speed_mode: norm``, or its horizontal part; slope by
+the grade rule of ``core.cycles.grade``; acceleration the backward difference: the rules the
 offline bag reader ``bag.gnss.cycle_from_gnss_bag`` uses too). This node publishes what the
 step hands out, in that order:
 
@@ -53,7 +55,9 @@ NAME = "history_node"
 
 PARAMS = (
     ParamSpec("horizon_s", 900.0, "prediction horizon H in s (update period)", lo=1.0, hi=7200.0),
-    ParamSpec("sample_period_s", 1.0, "GNSS sample period in s", lo=0.001, hi=60.0),
+    ParamSpec(
+        "sample_period_s", 1.0, "model sample period in s (GNSS of any rate)", lo=0.001, hi=60.0
+    ),
     ParamSpec(
         "speed_mode",
         "norm",

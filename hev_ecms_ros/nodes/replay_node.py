@@ -175,11 +175,14 @@ class ReplayNode(HevNode):
         # lock-step: the GNSS samples grouped per model sample (core.onboard.pacer), paced on
         # the monotonic clock; its answers are grid stamps, so the last answer expected is the
         # last group's (also in timed mode: the end-of-replay drain)
-        groups = make_groups(
-            [x.stamp_ns for x in self.samples],
-            float(p["sample_period_s"]),
-            float(p["horizon_s"]),
-        )
+        try:
+            groups = make_groups(
+                [x.stamp_ns for x in self.samples],
+                float(p["sample_period_s"]),
+                float(p["horizon_s"]),
+            )
+        except ValueError as exc:
+            raise InvalidParameter(str(exc)) from None
         answers = [g.answer_ns for g in groups if g.answer_ns is not None]
         self.last_answer_ns = answers[-1] if answers else self.samples[-1].stamp_ns
         timing = PacerTiming(

@@ -184,10 +184,10 @@ def test_history_node_answers_bad_gnss_flagged_and_duplicates_again() -> None:
         got = [unpack_demand_sample(m) for m in pr.got["/hev/demand"]]
         assert len(got) == 6
         held = int(Quality.HELD_SPEED | Quality.HELD_SLOPE)
-        # sample 4's interval reaches back over the unusable altitude of 3: its slope is held
-        assert [q for *_, q in got] == [0, 0, Quality.HELD_SLOPE, held, Quality.HELD_SLOPE, 0]
+        # sample 4 is measured again (the grade window simply lacks the points of 2 and 3)
+        assert [q for *_, q in got] == [0, 0, Quality.HELD_SLOPE, held, 0, 0]
         assert got[3][2] == got[2][2]  # the speed of 2 held at 3
-        assert got[2][4] == got[3][4] == got[4][4] == got[1][4]  # the slope of 1 held
+        assert got[2][4] == got[3][4] == got[1][4]  # the slope of 1 held
         c = node.diag.counters
         assert (c["rejected_inputs"], c["nonfinite_altitude"], c["no_fix"]) == (0, 1, 1)
         # the same sample again (a lock-step resend) is answered with the same demand
@@ -195,6 +195,51 @@ def test_history_node_answers_bad_gnss_flagged_and_duplicates_again() -> None:
         assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) == 7)
         assert list(pr.got["/hev/demand"][6].data) == list(pr.got["/hev/demand"][5].data)
         assert c["duplicates"] == 1
+    finally:
+        pr.close()
+
+
+def test_history_node_takes_a_10hz_clock_stamped_receiver() -> None:
+    """A driver at 10 Hz stamping with the clock's now (jittered), status left at
+    STATUS_UNKNOWN, altitude noise of ±30 m: one demand per 1 s model sample, on the grid, none
+    skipped; the other nine fixes of a second answer nothing."""
+    import numpy as np
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import NavSatFix
+
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.codec import stamp_from_ns, unpack_demand_sample
+    from hev_ecms_ros.nodes.history_node import HistoryNode
+
+    rng = np.random.default_rng(5)
+    t0 = 1_700_000_000 * 10**9
+    t = np.arange(101) / 10.0 + rng.uniform(-0.03, 0.03, 101)
+    t[0] = 0.0
+    node = HistoryNode(["--horizon-s", "900"])
+    pr = Probe(node)
+    try:
+        pr.listen(topics.DEMAND)
+        fix_pub = pr.publisher(topics.GNSS_FIX)
+        vel_pub = pr.publisher(topics.GNSS_VEL)
+        pr.settle()
+        for k, tk in enumerate(t):
+            ns = t0 + round(float(tk) * 1e9)
+            fix, vel = NavSatFix(), TwistStamped()
+            fix.header.stamp = vel.header.stamp = stamp_from_ns(ns)
+            fix.status.status = -2
+            fix.latitude, fix.longitude = 51.4486, 5.4907 + 1e-5 * k
+            fix.altitude = 10.0 + float(rng.uniform(-30.0, 30.0))
+            vel.twist.linear.x = 8.0
+            fix_pub.publish(fix)
+            vel_pub.publish(vel)
+            pr.spin_until(lambda: False, 0.005)
+        assert pr.spin_until(lambda: len(pr.got["/hev/demand"]) >= 10)
+        pr.spin_until(lambda: False, 0.3)
+        got = [unpack_demand_sample(m) for m in pr.got["/hev/demand"]]
+        assert len(got) in (10, 11)  # sample 10 is decided by a fix at or after 10 s
+        assert [round((g[0] - t0) * 1e-9, 6) for g in got] == [float(k) for k in range(len(got))]
+        assert all(g[2] == 8.0 for g in got)
+        assert node.diag.counters.get("skipped", 0) == 0
     finally:
         pr.close()
 

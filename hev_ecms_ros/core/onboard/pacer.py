@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hev_ecms_ros.core.onboard.schedule import grid_groups
+from hev_ecms_ros.core.onboard.schedule import UpdateSchedule, grid_groups
 
 # A /hev/battery stamp this close below a grid stamp acknowledges it (1 us): the plant's stamp
 # has passed through float64 seconds (/hev/demand time_s), ~0.24 us at epoch magnitude.
@@ -86,8 +86,9 @@ Action = Send | Done | Stalled
 
 def make_groups(stamps: list[int], sample_period_s: float, horizon_s: float = 0.0) -> list[Group]:
     """The groups of the samples stamped ``stamps`` (in order) on the grid of
-    ``sample_period_s``; ``horizon_s`` (0: unknown) marks the groups that hold an update."""
-    steps = round(horizon_s / sample_period_s) if horizon_s > 0 else 0
+    ``sample_period_s``; ``horizon_s`` (0: unknown) marks the groups that hold an update (the
+    update rule of :class:`UpdateSchedule`; ValueError for a horizon it refuses)."""
+    schedule = UpdateSchedule(horizon_s, sample_period_s, min_steps=1) if horizon_s > 0 else None
     origin = stamps[0] if stamps else 0
     groups: list[Group] = []
     start = 0
@@ -96,10 +97,10 @@ def make_groups(stamps: list[int], sample_period_s: float, horizon_s: float = 0.
             continue
         assert last_ns is not None
         update = False
-        if steps:
-            k_last = round((last_ns - origin) * 1e-9 / sample_period_s)
-            k_first = k_last - n + 1
-            update = any(k % steps == 0 for k in range(k_first, k_last + 1))
+        if schedule is not None:
+            k_last = schedule.grid.nearest_sample((last_ns - origin) * 1e-9)
+            ks = range(k_last - n + 1, k_last + 1)
+            update = any(schedule.update_index(k) is not None for k in ks)
         groups.append(Group(start, i, last_ns, update))
         start = i + 1
     if start < len(stamps):
