@@ -26,6 +26,8 @@ distance of that sample, is noise at low speed (|Δh| > v·dt: no angle has that
 On a road of constant grade the estimate is exact once the window is full (a line fits a line);
 on a flat road (constant altitude) it is exactly 0. :func:`slope_from_altitude` applies the
 same :class:`GradeEstimator` to a whole trace, so batch and per-sample results are identical.
+An importer of a drive log calls ``cycles.resample`` (any time base: onto the 1 s grid, then
+this rule) or :func:`slope_from_altitude` on a trace already on a uniform grid.
 """
 
 from __future__ import annotations
