@@ -26,6 +26,11 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <!-- hev-ecms sweep: the progress bar (Dask's distributed has no rosdep key: pip) -->
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- hev-ecms import: GPX and NMEA readers, WGS-84 geodesics (fitdecode has no rosdep key:
+       pip, requirements.txt) -->
+  <exec_depend>python3-gpxpy</exec_depend>
+  <exec_depend>python3-pynmea2</exec_depend>
+  <exec_depend>python3-pyproj</exec_depend>
   <!-- launch/hev_graph.launch.py -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "hev_ecms_ros.commands.sweep",  # sweep
     "hev_ecms_ros.commands.study",  # study compression
     "hev_ecms_ros.commands.bags",  # make-bags, bag-info, bag-repair
+    "hev_ecms_ros.commands.gnss_import",  # import
     "hev_ecms_ros.commands.echo",  # echo
     "hev_ecms_ros.commands.launch",  # launch
 ]

@@ -35,6 +35,10 @@ RUNTIME_KEYS = {
     "launch": "launch",
     "launch_ros": "launch_ros",
     "tqdm": "python3-tqdm",  # the sweep's progress bar
+    # hev-ecms import (rosdistro rosdep/python.yaml, read 2026-12)
+    "gpxpy": "python3-gpxpy",
+    "pynmea2": "python3-pynmea2",
+    "pyproj": "python3-pyproj",
 }
 # run-time modules without a rosdep key (pip: requirements.txt), with the reason
 RUNTIME_NO_ROSDEP_KEY = {
@@ -44,6 +48,8 @@ RUNTIME_NO_ROSDEP_KEY = {
     # PyPI foxglove-sdk, only the C++ ROS package foxglove_bridge; only the optional bridge
     # node (nodes/foxglove_bridge.py) imports it
     "foxglove": "no rosdep key; pip foxglove-sdk (the Foxglove bridge)",
+    "fitdecode": "no rosdep key (rosdistro rosdep/python.yaml, read 2026-12); the FIT reader "
+    "of hev-ecms import",
 }
 # module -> rosdep key, for what only the tests import
 TEST_KEYS = {

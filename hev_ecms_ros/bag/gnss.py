@@ -32,8 +32,11 @@ from typing import TYPE_CHECKING, Any
 from hev_ecms_ros import topics
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from hev_ecms_ros.core.cycles import DriveCycle
     from hev_ecms_ros.core.onboard import SpeedMode
+    from hev_ecms_ros.gnsslog import ImportedDrive
 
 BAG_START_NS = 1_700_000_000 * 1_000_000_000  # 2023-11-14T22:13:20Z, an arbitrary fixed epoch
 # Route origin: TU/e campus, Eindhoven (the paper's authors' institution); altitude 0 m so that
@@ -91,10 +94,6 @@ def bag_cycle(name: str, seed: int | None = None) -> DriveCycle:
 def gnss_messages(cycle: DriveCycle, start_ns: int = BAG_START_NS) -> list[tuple[int, Any, Any]]:
     """(stamp ns, NavSatFix, TwistStamped) for every sample of ``cycle``."""
     import numpy as np
-    from geometry_msgs.msg import TwistStamped
-    from sensor_msgs.msg import NavSatFix, NavSatStatus
-
-    from hev_ecms_ros.codec import stamp_from_ns
 
     v = np.asarray(cycle.speed)
     th = np.asarray(cycle.slope)
@@ -108,38 +107,109 @@ def gnss_messages(cycle: DriveCycle, start_ns: int = BAG_START_NS) -> list[tuple
     out = []
     for k in range(cycle.n_samples):
         ns = start_ns + round(float(cycle.time[k] - cycle.time[0]) * 1e9)
-        stamp = stamp_from_ns(ns)
-        fix = NavSatFix()
-        fix.header.stamp = stamp
-        fix.header.frame_id = FIX_FRAME
-        fix.status.status = NavSatStatus.STATUS_FIX
-        fix.status.service = NavSatStatus.SERVICE_GPS
-        fix.latitude = float(lat)
-        fix.longitude = float(lon[k])
-        fix.altitude = ORIGIN_ALT_M + float(cycle.altitude[k])
-        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
-        vel = TwistStamped()
-        vel.header.stamp = stamp
-        vel.header.frame_id = VEL_FRAME
-        vel.twist.linear.x = float(east_v[k])
-        vel.twist.linear.z = float(up_v[k])
+        fix, vel = gnss_sample_messages(
+            ns,
+            lat,
+            float(lon[k]),
+            ORIGIN_ALT_M + float(cycle.altitude[k]),
+            float(east_v[k]),
+            0.0,
+            float(up_v[k]),
+        )
         out.append((ns, fix, vel))
     return out
 
 
-def write_gnss_bag(cycle: DriveCycle, path: str | Path, *, overwrite: bool = True) -> Path:
-    """Write ``cycle`` as a GNSS rosbag2 directory at ``path``."""
+def gnss_sample_messages(
+    ns: int,
+    lat: float,
+    lon: float,
+    altitude: float,
+    east: float,
+    north: float,
+    up: float,
+    status: int = 0,
+) -> tuple[Any, Any]:
+    """The NavSatFix (frame FIX_FRAME, ``status``: NavSatStatus.status, service GPS, covariance
+    unknown) and TwistStamped (frame VEL_FRAME, ENU m/s) of one GNSS sample stamped ``ns``."""
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import NavSatFix, NavSatStatus
+
+    from hev_ecms_ros.codec import stamp_from_ns
+
+    stamp = stamp_from_ns(ns)
+    fix = NavSatFix()
+    fix.header.stamp = stamp
+    fix.header.frame_id = FIX_FRAME
+    fix.status.status = int(status)
+    fix.status.service = NavSatStatus.SERVICE_GPS
+    fix.latitude = float(lat)
+    fix.longitude = float(lon)
+    fix.altitude = float(altitude)
+    fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+    vel = TwistStamped()
+    vel.header.stamp = stamp
+    vel.header.frame_id = VEL_FRAME
+    vel.twist.linear.x = float(east)
+    vel.twist.linear.y = float(north)
+    vel.twist.linear.z = float(up)
+    return fix, vel
+
+
+def write_gnss_messages(
+    path: str | Path,
+    messages: Iterable[tuple[int, Any, Any]],
+    *,
+    overwrite: bool = True,
+    custom_data: dict[str, str] | None = None,
+) -> Path:
+    """Write (stamp ns, NavSatFix, TwistStamped) samples as a GNSS rosbag2 directory at
+    ``path``, each message logged at its header stamp (as ``ros2 bag record`` of a driver)."""
     from hev_ecms_ros.bag.typesupport import qos_for_topic
     from hev_ecms_ros.bag.writer import BagWriter
 
     path = Path(path)
-    with BagWriter(path, overwrite=overwrite) as w:
+    with BagWriter(path, overwrite=overwrite, custom_data=custom_data) as w:
         for t in (topics.GNSS_FIX, topics.GNSS_VEL):
             w.add_topic(t.name, t.type, qos_for_topic(t))
-        for ns, fix, vel in gnss_messages(cycle):
+        for ns, fix, vel in messages:
             w.write_message(topics.GNSS_FIX.name, fix, ns)
             w.write_message(topics.GNSS_VEL.name, vel, ns)
     return path
+
+
+def write_gnss_bag(cycle: DriveCycle, path: str | Path, *, overwrite: bool = True) -> Path:
+    """Write ``cycle`` as a GNSS rosbag2 directory at ``path``."""
+    return write_gnss_messages(path, gnss_messages(cycle), overwrite=overwrite)
+
+
+def write_drive_bag(drive: ImportedDrive, path: str | Path, *, overwrite: bool = False) -> Path:
+    """Write an imported drive (``hev-ecms import``) as a GNSS rosbag2 directory: every sample
+    at the log's own time and position, its height (NaN when the fix has none, as a driver
+    publishes an RMC-only fix), ENU velocity without a vertical part; the log, its format and
+    the height reference in the bag's ``custom_data``."""
+    messages = (
+        (
+            int(drive.time_ns[k]),
+            *gnss_sample_messages(
+                int(drive.time_ns[k]),
+                float(drive.lat_deg[k]),
+                float(drive.lon_deg[k]),
+                float(drive.height_m[k]),
+                float(drive.east_mps[k]),
+                float(drive.north_mps[k]),
+                0.0,
+                int(drive.status[k]),
+            ),
+        )
+        for k in range(drive.n)
+    )
+    info = {
+        "hev_ecms_import_source": Path(drive.source).name,
+        "hev_ecms_import_format": drive.format,
+        "hev_ecms_import_heights": drive.height_ref,
+    }
+    return write_gnss_messages(path, messages, overwrite=overwrite, custom_data=info)
 
 
 def cycle_from_gnss_bag(

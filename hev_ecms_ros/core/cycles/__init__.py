@@ -15,7 +15,13 @@ from hev_ecms_ros.core.cycles.cycle import (
     repeat,
     travelled_distance,
 )
-from hev_ecms_ros.core.cycles.files import MODEL_DT, RESAMPLING, read_cycle_csv, resample
+from hev_ecms_ros.core.cycles.files import (
+    MODEL_DT,
+    RESAMPLING,
+    read_cycle_csv,
+    resample,
+    write_cycle_csv,
+)
 from hev_ecms_ros.core.cycles.roads import (
     MIN_STEP,
     ClosedRoad,
@@ -79,4 +85,5 @@ __all__ = [
     "standard_cycle",
     "travelled_distance",
     "wltc3b",
+    "write_cycle_csv",
 ]

@@ -178,3 +178,30 @@ def read_cycle_csv(path: str | Path, dt: float = MODEL_DT, name: str | None = No
     return resample(
         name or p.stem, cols["time_s"], cols["speed_kmh"] * KMH, cols.get("altitude_m"), dt
     )
+
+
+def write_cycle_csv(
+    path: str | Path,
+    time_s: FloatArray,
+    speed_kmh: FloatArray,
+    altitude_m: FloatArray | None = None,
+    comments: tuple[str, ...] = (),
+) -> Path:
+    """Write a cycle file that :func:`read_cycle_csv` reads: ``# comment`` lines, the header
+    ``time_s,speed_kmh[,altitude_m]``, one row per sample (``repr`` precision: the file reads
+    back to the same numbers). ValueError when the rows break the format's rules."""
+    p = Path(path)
+    t = np.asarray(time_s, dtype=np.float64)
+    v = np.asarray(speed_kmh, dtype=np.float64)
+    cols = [t, v] if altitude_m is None else [t, v, np.asarray(altitude_m, dtype=np.float64)]
+    names = list(REQUIRED) + ([] if altitude_m is None else list(OPTIONAL))
+    if any(c.shape != t.shape for c in cols) or t.ndim != 1 or t.size < 2:
+        raise ValueError(f"{p}: a cycle needs at least 2 rows of equal-length columns")
+    if not all(np.isfinite(c).all() for c in cols):
+        raise ValueError(f"{p}: every value of a cycle file must be a finite number")
+    if (v < 0).any() or not (np.diff(t) > 0).all():
+        raise ValueError(f"{p}: speeds must be >= 0 and times strictly increasing")
+    lines = [f"# {c}" for c in comments] + [",".join(names)]
+    lines += [",".join(repr(float(x)) for x in row) for row in zip(*cols, strict=True)]
+    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return p

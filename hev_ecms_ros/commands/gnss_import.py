@@ -1,0 +1,70 @@
+"""`hev-ecms import FILE --out DIR`: a real drive's GNSS log as a GNSS bag and a cycle file.
+
+The log (GPX, NMEA 0183, FIT, TCX or CSV: :mod:`hev_ecms_ros.gnsslog.readers` says what each
+reader takes) becomes ``DIR``, a rosbag2 directory as ``ros2 bag record`` of a receiver driver
+holds it: /gnss/fix (sensor_msgs/NavSatFix) and /gnss/vel (geometry_msgs/TwistStamped, ENU) per
+sample, stamped and logged at the log's own UTC times, with the log's positions; logger gaps
+that hide a stop filled in, dropouts left as gaps (:mod:`hev_ecms_ros.gnsslog.drive`). Beside
+the bag's files ``DIR/<name>.csv`` is the cycle file ``--cycle`` reads (time_s from 0,
+speed_kmh, altitude_m; the reader resamples it to 1 s and interpolates linearly across a
+dropout). ``hev-ecms launch --bag DIR`` plays the bag, ``hev-ecms bag-info DIR`` reads it.
+The summary says what was done; a log that cannot be read is one error line (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def import_log(
+    log: str | Path, out: str | Path, fmt: str | None = None, overwrite: bool = False
+) -> str:
+    """Import ``log`` into the bag directory ``out``; the summary text."""
+    from hev_ecms_ros.bag.gnss import write_drive_bag
+    from hev_ecms_ros.core.cycles import write_cycle_csv
+    from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+    from hev_ecms_ros.gnsslog.drive import summary_text
+
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise ValueError(f"output {out} already exists (give --overwrite to replace the bag)")
+    drive = build_drive(read_log(log, fmt), ImportRules.from_config())
+    bag = write_drive_bag(drive, out, overwrite=overwrite)
+    t, v, h = drive.cycle_columns()
+    cycle = write_cycle_csv(
+        out / f"{out.name}.csv",
+        t,
+        v,
+        h,
+        (
+            f"imported by hev-ecms import from {Path(log).name} ({drive.format})",
+            f"{drive.summary.fixes} fixes + {drive.summary.filled} filled in "
+            f"{len(drive.summary.stops)} stop(s); {len(drive.summary.dropouts)} dropout(s) left "
+            "as gaps (the reader interpolates across them)",
+            f"altitude_m: {drive.height_ref} heights"
+            + ("" if h is None else "; heights missing at a sample linear in time"),
+        ),
+    )
+    return summary_text(drive, bag, cycle)
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    print(import_log(args.file, args.out, args.format, args.overwrite))
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    from hev_ecms_ros.gnsslog.readers import FORMATS
+
+    p = subparsers.add_parser(
+        "import",
+        help="a GNSS log (GPX, NMEA, FIT, TCX, CSV) as a GNSS bag and a cycle file",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    p.add_argument("file", help="the log: .gpx, .nmea, .fit, .tcx or .csv (or give --format)")
+    p.add_argument("--out", required=True, help="the bag directory to write")
+    p.add_argument("--format", choices=FORMATS, help="the log's format (default: its extension)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out bag")
+    p.set_defaults(func=_cmd_import)

@@ -1,0 +1,289 @@
+"""The drive a receiver driver would have published from a :class:`GnssTrack`.
+
+* Gaps (:class:`ImportRules`, config/gnss_import.yaml): a step longer than ``gap_factor`` x the
+  log's step (its most frequent one). A gap whose end fixes are within the horizontal accuracy
+  of a fix of each other and that lasts at most ``stop_max_gap_s`` is a **stop** (a logger
+  that writes nothing while the car stands): samples at the log's step are filled in at the
+  first fix's position and height, speed 0. Every other gap is a **dropout**: nothing is filled in.
+* Speed: the log's speed over ground where it has one; elsewhere from the positions, the
+  geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
+  over the time between them (both neighbours when there are two, never across a dropout).
+* Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
+  along the geodesic azimuth to the next (or from the previous) fix; no vertical component (NMEA,
+  GPX, FIT and TCX carry none).
+* Distance: the sum of the geodesic distances between consecutive fixes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from hev_ecms_ros.gnsslog.track import FloatArray, GnssTrack, HeightReference, IntArray, iso_time
+
+NS_PER_S = 1_000_000_000
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class ImportRules:
+    gap_factor: float
+    stop_max_gap_s: float
+    stop_displacement_m: float  # config/gnss.yaml horizontal_accuracy_m
+
+    @classmethod
+    def from_config(cls) -> ImportRules:
+        from hev_ecms_ros.core.config import check_keys, check_range, load_yaml
+
+        data = load_yaml("gnss_import")
+        check_keys("gnss_import", data, {"gap_factor", "stop_max_gap_s"})
+        gnss = load_yaml("gnss")
+        return cls(
+            check_range("gnss_import", "gap_factor", data["gap_factor"], 1.0, 100.0),
+            check_range("gnss_import", "stop_max_gap_s", data["stop_max_gap_s"], 0.0, 86400.0),
+            check_range("gnss", "horizontal_accuracy_m", gnss["horizontal_accuracy_m"], 0.0, 1e4),
+        )
+
+
+@dataclass(frozen=True)
+class Stop:
+    start_ns: int
+    duration_s: float
+    displacement_m: float
+    filled: int
+
+
+@dataclass(frozen=True)
+class Dropout:
+    start_ns: int
+    duration_s: float
+    displacement_m: float
+
+
+@dataclass(frozen=True)
+class ImportSummary:
+    fixes: int
+    filled: int
+    duration_s: float
+    distance_m: float
+    step_s: float  # the most frequent step
+    steps: dict[float, int]  # step (s, rounded to ms) -> count, the 5 most frequent
+    speed_from: str  # "log", "positions", "log and positions"
+    max_speed_mps: float
+    mean_speed_mps: float
+    accel_p99_mps2: float
+    stops: tuple[Stop, ...]
+    dropouts: tuple[Dropout, ...]
+    skipped: dict[str, int]
+    first_skipped: dict[str, int]
+
+
+@dataclass(frozen=True)
+class ImportedDrive:
+    """Samples as a receiver driver publishes them (filled stop samples included)."""
+
+    source: str
+    format: str
+    time_ns: IntArray
+    lat_deg: FloatArray
+    lon_deg: FloatArray
+    height_m: FloatArray  # NaN: the fix has no height
+    speed_mps: FloatArray
+    east_mps: FloatArray
+    north_mps: FloatArray
+    status: IntArray
+    filled: BoolArray  # a stop sample filled in, not a fix of the log
+    height_ref: HeightReference
+    summary: ImportSummary
+
+    @property
+    def n(self) -> int:
+        return int(self.time_ns.size)
+
+    def cycle_columns(self) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+        """time_s from 0, speed km/h, altitude m (NaN heights linear in time between the
+        neighbouring ones; None without any height) of every sample, for a cycle file."""
+        t = (self.time_ns - self.time_ns[0]).astype(np.float64) / NS_PER_S
+        ok = np.isfinite(self.height_m)
+        h = None if not ok.any() else np.interp(t, t[ok], self.height_m[ok])
+        return t, self.speed_mps * 3.6, h
+
+
+def geodesic(
+    lat1: FloatArray, lon1: FloatArray, lat2: FloatArray, lon2: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Forward azimuth (deg from north) and distance (m) on the WGS-84 ellipsoid."""
+    from pyproj import Geod
+
+    az, _, dist = Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)
+    return np.asarray(az, dtype=np.float64), np.asarray(dist, dtype=np.float64)
+
+
+def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
+    t = track.time_ns
+    dt = np.diff(t).astype(np.float64) / NS_PER_S
+    steps_ms, counts_ms = np.unique(np.round(dt, 3), return_counts=True)
+    step = float(steps_ms[np.argmax(counts_ms)])  # the log's rate: its most frequent step
+    step_ns = round(step * NS_PER_S)
+    _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
+    stops: list[Stop] = []
+    dropouts: list[Dropout] = []
+    insert_after: dict[int, int] = {}
+    for i in (int(j) for j in np.flatnonzero(dt > rules.gap_factor * step)):
+        if dt[i] <= rules.stop_max_gap_s and dist[i] <= rules.stop_displacement_m:
+            n_fill = max(round(dt[i] / step) - 1, 0)
+            insert_after[i] = n_fill
+            stops.append(Stop(int(t[i]), float(dt[i]), float(dist[i]), n_fill))
+        else:
+            dropouts.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
+    # the samples: every fix, filled stop samples after the fix that starts a stop
+    src = np.repeat(np.arange(track.n), [1 + insert_after.get(k, 0) for k in range(track.n)])
+    offset = np.concatenate([np.arange(1 + insert_after.get(k, 0)) for k in range(track.n)]).astype(
+        np.int64
+    )
+    filled = offset > 0
+    time_ns = t[src] + offset * step_ns
+    lat, lon, h = track.lat_deg[src], track.lon_deg[src], track.height_m[src]
+    speed = np.where(filled, 0.0, track.speed_mps[src])
+    course = np.where(filled, np.nan, track.course_deg[src])
+    # segments: split at dropouts (no speed or azimuth across them)
+    n = time_ns.size
+    az, d = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
+    dts = np.diff(time_ns).astype(np.float64) / NS_PER_S
+    joined = dts <= rules.gap_factor * step + 1e-9
+    joined |= np.isin(time_ns[:-1], [s.start_ns for s in stops]) | filled[1:] | filled[:-1]
+    back = np.full(n, np.nan)
+    fwd = np.full(n, np.nan)
+    back[1:] = np.where(joined, d, np.nan)
+    fwd[:-1] = np.where(joined, d, np.nan)
+    back_t = np.full(n, np.nan)
+    fwd_t = np.full(n, np.nan)
+    back_t[1:] = np.where(joined, dts, np.nan)
+    fwd_t[:-1] = np.where(joined, dts, np.nan)
+    num = np.nansum(np.vstack([back, fwd]), axis=0)
+    den = np.nansum(np.vstack([back_t, fwd_t]), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        from_pos = np.where(den > 0, num / den, np.nan)
+    missing = ~np.isfinite(speed)
+    speed = np.where(missing, from_pos, speed)
+    speed = np.where(np.isfinite(speed), speed, 0.0)
+    az_fwd = np.full(n, np.nan)
+    az_back = np.full(n, np.nan)
+    az_fwd[:-1] = np.where(joined & (d > 0), az, np.nan)
+    az_back[1:] = np.where(joined & (d > 0), az, np.nan)
+    heading = np.where(np.isfinite(course), course, np.where(np.isfinite(az_fwd), az_fwd, az_back))
+    heading = np.where(np.isfinite(heading), heading, 0.0)
+    rad = np.radians(heading)
+    east = np.where(speed > 0, speed * np.sin(rad), 0.0)
+    north = np.where(speed > 0, speed * np.cos(rad), 0.0)
+    fixes = track.n
+    had = np.isfinite(track.speed_mps)
+    speed_from = "log" if had.all() else ("positions" if not had.any() else "log and positions")
+    accel = np.abs(np.diff(speed)) / np.where(dts > 0, dts, np.nan)
+    accel = accel[joined & np.isfinite(accel)]
+    order = np.argsort(-counts_ms, kind="stable")[:5]
+    top = {float(steps_ms[i]): int(counts_ms[i]) for i in order}
+    summary = ImportSummary(
+        fixes,
+        int(filled.sum()),
+        float(t[-1] - t[0]) / NS_PER_S,
+        float(dist.sum()),
+        step,
+        top,
+        speed_from,
+        float(speed.max()),
+        float(speed.mean()),
+        float(np.percentile(accel, 99)) if accel.size else 0.0,
+        tuple(stops),
+        tuple(dropouts),
+        dict(track.skipped),
+        dict(track.first_skipped),
+    )
+    return ImportedDrive(
+        track.source,
+        track.format,
+        time_ns,
+        lat,
+        lon,
+        h,
+        speed,
+        east,
+        north,
+        track.status[src],
+        filled,
+        track.height_ref,
+        summary,
+    )
+
+
+HEIGHT_TEXT = {
+    "ellipsoid": "WGS-84 ellipsoidal (as sensor_msgs/NavSatFix.altitude is defined)",
+    "msl": "above mean sea level, as logged (the log gives no geoid separation; NavSatFix "
+    "wants ellipsoidal heights: they differ by the geoid undulation, which changes by well "
+    "under 1 m per km and so leaves the slope as it is)",
+    "unknown": "reference unknown",
+}
+
+
+SHOWN = 5  # stops and dropouts listed in the summary (the longest)
+
+
+def _hms(s: float) -> str:
+    s = round(s)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | None = None) -> str:
+    """The import summary in the layout of ``hev-ecms bag-info``."""
+    s = drive.summary
+    pad = " " * 19
+    lines = [
+        f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes)",
+        f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops)",
+        f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
+        f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}",
+        f"Distance:          {s.distance_m / 1000:.3f} km (geodesic between consecutive fixes, "
+        "WGS-84)",
+        f"Rate:              {1 / s.step_s:.2f} Hz (most frequent step {s.step_s:g} s; steps "
+        + ", ".join(f"{k:g} s x{v}" for k, v in s.steps.items())
+        + ")",
+        f"Speed:             from the {s.speed_from}; max {s.max_speed_mps * 3.6:.1f} km/h, "
+        f"mean {s.mean_speed_mps * 3.6:.1f} km/h, |acceleration| p99 {s.accel_p99_mps2:.2f} "
+        "m/s^2",
+        f"Heights:           {HEIGHT_TEXT[drive.height_ref]}; "
+        f"{int(np.isfinite(drive.height_m).sum())} of {drive.n} samples have one",
+    ]
+    lines.append(
+        f"Stops:             {len(s.stops)} logger gap(s) turned into stops"
+        + (f" ({s.filled} samples filled)" if s.stops else "")
+    )
+    for st in sorted(s.stops, key=lambda x: -x.duration_s)[:SHOWN]:
+        lines.append(
+            f"{pad}{st.duration_s:g} s from {iso_time(st.start_ns)} "
+            f"(moved {st.displacement_m:.1f} m)"
+        )
+    lost = sum(d.duration_s for d in s.dropouts)
+    lines.append(
+        f"Dropouts:          {len(s.dropouts)}, {lost:g} s in all (left as gaps: nothing filled "
+        "in)" + (f"; the {SHOWN} longest:" if len(s.dropouts) > SHOWN else "")
+    )
+    for dr in sorted(s.dropouts, key=lambda x: -x.duration_s)[:SHOWN]:
+        lines.append(
+            f"{pad}{dr.duration_s:g} s from {iso_time(dr.start_ns)} (moved "
+            f"{dr.displacement_m:.0f} m)"
+        )
+    total = sum(s.skipped.values())
+    lines.append(f"Skipped:           {total} row(s)" + ("" if total else " (none)"))
+    for reason, count in s.skipped.items():
+        lines.append(f"{pad}{count} {reason} (first at line/record {s.first_skipped[reason]})")
+    if bag is not None:
+        lines.append(
+            f"Bag:               {bag} (/gnss/fix NavSatFix + /gnss/vel TwistStamped, {drive.n} "
+            "each)"
+        )
+    if cycle is not None:
+        lines.append(f"Cycle:             {cycle} (time_s,speed_kmh[,altitude_m], {drive.n} rows)")
+    return "\n".join(lines)

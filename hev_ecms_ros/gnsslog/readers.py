@@ -1,0 +1,582 @@
+"""One reader per log format, each giving a :class:`~hev_ecms_ros.gnsslog.track.GnssTrack`.
+
+* **GPX** 1.0/1.1 (gpxpy): every ``<trkpt>`` of every track and segment, in file order, with its
+  ``<time>`` (UTC; a point without one is skipped and counted, a file without any is refused),
+  ``<ele>`` (orthometric: the GPX schema's "elevation", which receivers write above mean sea
+  level), ``<speed>`` (GPX 1.0) or a ``speed`` extension (Garmin TrackPointExtension, OsmAnd),
+  m/s; ``<fix>none</fix>`` points are skipped.
+* **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
+  position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
+  level + geoid separation), VTG (speed km/h, course; it carries no time and belongs to the epoch
+  of the sentence before it). An epoch is a fix when its RMC status is A (and its mode not N)
+  and its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead
+  reckoning, ...). A sentence whose checksum is wrong is skipped and counted; other sentences
+  (GSV, GSA, proprietary) are ignored. The date comes from RMC (a day is added when the time of
+  day goes back); a log without RMC counts from 1970-01-01. Heights are ellipsoidal (altitude +
+  geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives the separation,
+  otherwise the altitudes as logged (mean sea level).
+* **FIT** (fitdecode): ``record`` messages with a timestamp and a position (semicircles);
+  ``enhanced_altitude``/``altitude`` (m), ``enhanced_speed``/``speed`` (m/s).
+* **TCX** (ElementTree): ``Trackpoint`` with ``Time`` and ``Position``; ``AltitudeMeters``;
+  the ``Speed`` of the ActivityExtension TPX (m/s).
+* **CSV**: a header line, then one fix per line (comma or semicolon separated; ``#`` lines and
+  blank lines skipped). Column names, case-insensitive (:data:`CSV_COLUMNS`): a time (seconds
+  since the Unix epoch or since the start, ``*_ms``/``unixtimemillis`` in milliseconds, or an
+  ISO 8601 date-time), latitude and longitude (degrees), optionally altitude (m above mean sea
+  level; ``ellipsoid_height_m`` for WGS-84 ellipsoidal heights), speed (unit from the name:
+  ``_kmh``/``_kph`` km/h, ``_mph``, ``_knots``, ``_mps``/``_ms``, plain ``speed`` m/s) and course
+  (degrees from north). Other columns are ignored.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hev_ecms_ros.gnsslog.track import (
+    STATUS_FIX,
+    STATUS_GBAS_FIX,
+    STATUS_SBAS_FIX,
+    GnssTrack,
+    HeightReference,
+    TrackBuilder,
+)
+
+KNOT = 1852.0 / 3600.0  # m/s
+KMH = 1.0 / 3.6  # m/s
+MPH = 1609.344 / 3600.0  # m/s
+NS_PER_S = 1_000_000_000
+
+
+def _ns(t: dt.datetime) -> int:
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=dt.UTC)
+    delta = t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
+    return (delta.days * 86400 + delta.seconds) * NS_PER_S + delta.microseconds * 1000
+
+
+def _text(path: Path) -> str:
+    if not path.is_file():
+        raise FileNotFoundError(f"log file not found: {path}")
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
+
+
+# --- GPX -----------------------------------------------------------------------------------------
+def read_gpx(path: Path) -> GnssTrack:
+    import gpxpy
+    import gpxpy.gpx
+
+    try:
+        gpx = gpxpy.parse(_text(path))
+    except gpxpy.gpx.GPXException as exc:
+        raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
+    b = TrackBuilder(str(path), "gpx", "trackpoint")
+    k = 0
+    for track in gpx.tracks:
+        for segment in track.segments:
+            for p in segment.points:
+                k += 1
+                if p.time is None:
+                    b.skip("no <time>", k)
+                    continue
+                if (p.type_of_gpx_fix or "").lower() == "none":
+                    b.skip("<fix>none</fix>", k)
+                    continue
+                speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
+                b.add(
+                    k,
+                    _ns(p.time),
+                    float(p.latitude),
+                    float(p.longitude),
+                    math.nan if p.elevation is None else float(p.elevation),
+                    math.nan if speed is None else float(speed),
+                    math.nan if p.course is None else float(p.course),
+                )
+    if k == 0:
+        raise ValueError(
+            f"{path}: trackpoint 0: no <trkpt> in the file (a route or waypoints "
+            "only?); a drive needs a track"
+        )
+    return b.build("msl")
+
+
+def _extension_speed(elements: list[Any]) -> float | None:
+    for e in elements:
+        for sub in e.iter():
+            if str(sub.tag).rsplit("}", 1)[-1].lower() == "speed" and sub.text:
+                try:
+                    return float(sub.text)
+                except ValueError:
+                    return None
+    return None
+
+
+# --- NMEA 0183 ----------------------------------------------------------------------------------
+class _Epoch:
+    __slots__ = ("gga", "gga_line", "line", "rmc", "tod", "vtg")
+
+    def __init__(self, tod: str, line: int) -> None:
+        self.tod = tod
+        self.line = line
+        self.rmc: Any = None
+        self.gga: Any = None
+        self.gga_line = 0
+        self.vtg: Any = None
+
+
+def _checksum_ok(sentence: str) -> bool | None:
+    """True/False when the sentence carries a checksum, None when it has none."""
+    star = sentence.rfind("*")
+    if star < 0:
+        return None
+    want = sentence[star + 1 : star + 3]
+    got = 0
+    for ch in sentence[1:star]:
+        got ^= ord(ch)
+    return want.upper() == f"{got:02X}"
+
+
+def read_nmea(path: Path) -> GnssTrack:
+    import pynmea2
+
+    text = _text(path)
+    b = TrackBuilder(str(path), "nmea")
+    epochs: list[_Epoch] = []
+    current: _Epoch | None = None
+    sentences = 0
+    for number, raw in enumerate(text.splitlines(), start=1):
+        start = raw.find("$")
+        if start < 0:
+            continue
+        s = raw[start:].strip()
+        star = s.rfind("*")
+        if star >= 0:
+            s = s[: star + 3]
+        kind = s[3:6]
+        if kind not in ("RMC", "GGA", "VTG"):
+            continue
+        ok = _checksum_ok(s)
+        if ok is False:
+            b.skip("bad checksum", number)
+            continue
+        try:
+            msg = pynmea2.parse(s, check=False)
+        except (pynmea2.ParseError, ValueError) as exc:
+            raise b.error(number, f"malformed {kind} sentence ({exc})") from None
+        sentences += 1
+        if kind == "VTG":
+            if current is not None:
+                current.vtg = msg
+            continue
+        tod = msg.data[0]
+        if not tod:
+            b.skip(f"{kind} without time", number)
+            continue
+        if current is None or current.tod != tod:
+            current = _Epoch(tod, number)
+            epochs.append(current)
+        if kind == "RMC":
+            current.rmc = msg
+        else:
+            current.gga, current.gga_line = msg, number
+    if sentences == 0:
+        raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
+    date: dt.date | None = None
+    last_tod: dt.time | None = None
+    day_offset = 0
+    ellipsoidal = True
+    seps: list[float] = []
+    for e in epochs:
+        try:
+            tod = dt.datetime.strptime(e.tod.split(".")[0], "%H%M%S").time()
+        except ValueError:
+            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]") from None
+        frac = float("0." + e.tod.split(".")[1]) if "." in e.tod else 0.0
+        if e.rmc is not None and e.rmc.data[8]:
+            try:
+                new_date = dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date()
+            except ValueError:
+                raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
+            if date is None or new_date != date:
+                day_offset = 0
+            date = new_date
+        elif last_tod is not None and tod < last_tod:
+            day_offset += 1
+        last_tod = tod
+        base = date or dt.date(1970, 1, 1)
+        stamp = dt.datetime.combine(base, tod, tzinfo=dt.UTC) + dt.timedelta(days=day_offset)
+        ns = _ns(stamp) + round(frac * NS_PER_S)
+        reason = _nmea_no_fix(e)
+        if reason is not None:
+            b.skip(reason, e.line)
+            continue
+        try:
+            fields = _nmea_fields(e)
+        except ValueError as exc:
+            raise b.error(e.line, f"malformed sentence of this epoch ({exc})") from None
+        if fields is None:
+            b.skip("no position", e.line)
+            continue
+        lat, lon, height, alt, sep, speed, course, status = fields
+        if alt is not None:
+            if sep is not None:
+                seps.append(sep)
+            else:
+                ellipsoidal = False
+        b.add(e.line, ns, lat, lon, height, speed, course, status)
+    if ellipsoidal and seps:
+        return b.build("ellipsoid")
+    track = b.build("msl")
+    # some GGA lack the geoid separation: every height as logged (above mean sea level)
+    return _heights_as_logged(track, epochs) if seps else track
+
+
+def _heights_as_logged(track: GnssTrack, epochs: list[_Epoch]) -> GnssTrack:
+    """The track with each height the GGA altitude as logged (no geoid separation added)."""
+    import dataclasses
+
+    import numpy as np
+
+    alt = {e.line: float(e.gga.data[8]) for e in epochs if e.gga is not None and e.gga.data[8]}
+    h = np.array([alt.get(int(ln), math.nan) for ln in track.line], dtype=np.float64)
+    return dataclasses.replace(track, height_m=h)
+
+
+def _nmea_fields(
+    e: _Epoch,
+) -> tuple[float, float, float, float | None, float | None, float, float, int] | None:
+    """lat, lon, height, GGA altitude, geoid separation, speed, course, status of an epoch
+    (None without a position); ValueError when a field is not a number."""
+    src = e.gga if e.gga is not None and e.gga.lat else e.rmc
+    if src is None or not src.lat or not src.lon:
+        return None
+    lat, lon = float(src.latitude), float(src.longitude)
+    status = STATUS_FIX
+    height = math.nan
+    alt = sep = None
+    if e.gga is not None:
+        q = int(e.gga.data[5] or 0)
+        status = STATUS_SBAS_FIX if q == 2 else (STATUS_GBAS_FIX if q in (4, 5) else STATUS_FIX)
+        if e.gga.data[8]:
+            alt = float(e.gga.data[8])
+            sep = float(e.gga.data[10]) if e.gga.data[10] else None
+            height = alt + (sep or 0.0)
+    speed = course = math.nan
+    if e.rmc is not None and e.rmc.data[6]:
+        speed = float(e.rmc.data[6]) * KNOT
+        course = float(e.rmc.data[7]) if e.rmc.data[7] else math.nan
+    elif e.vtg is not None and e.vtg.data[6]:
+        speed = float(e.vtg.data[6]) * KMH
+        course = float(e.vtg.data[0]) if e.vtg.data[0] else math.nan
+    return lat, lon, height, alt, sep, speed, course, status
+
+
+def _nmea_no_fix(e: _Epoch) -> str | None:
+    """Why the epoch is no fix, or None."""
+    if e.rmc is None and e.gga is None:
+        return "no RMC or GGA"
+    if e.rmc is not None:
+        if e.rmc.data[1] != "A":
+            return f"no fix (RMC status {e.rmc.data[1] or 'empty'})"
+        if len(e.rmc.data) > 11 and e.rmc.data[11] == "N":
+            return "no fix (RMC mode N)"
+    if e.gga is not None:
+        q = e.gga.data[5]
+        if q in ("", "0"):
+            return "no fix (GGA quality 0)"
+        if q == "6":
+            return "dead reckoning (GGA quality 6)"
+        if q not in ("1", "2", "3", "4", "5"):
+            return f"not a measured fix (GGA quality {q})"
+    return None
+
+
+# --- FIT -----------------------------------------------------------------------------------------
+SEMICIRCLE_DEG = 180.0 / 2**31
+
+
+def read_fit(path: Path) -> GnssTrack:
+    import fitdecode
+
+    if not path.is_file():
+        raise FileNotFoundError(f"log file not found: {path}")
+    b = TrackBuilder(str(path), "fit", "record")
+    k = 0
+    try:
+        with fitdecode.FitReader(str(path), check_crc=fitdecode.CrcCheck.ENABLED) as fit:
+            for frame in fit:
+                if not isinstance(frame, fitdecode.FitDataMessage) or frame.name != "record":
+                    continue
+                k += 1
+                f = {fd.name: fd.value for fd in frame.fields}
+                t, lat, lon = f.get("timestamp"), f.get("position_lat"), f.get("position_long")
+                if t is None:
+                    b.skip("no timestamp", k)
+                    continue
+                if lat is None or lon is None:
+                    b.skip("no position", k)
+                    continue
+                h = f.get("enhanced_altitude", f.get("altitude"))
+                v = f.get("enhanced_speed", f.get("speed"))
+                b.add(
+                    k,
+                    _ns(t),
+                    float(lat) * SEMICIRCLE_DEG,
+                    float(lon) * SEMICIRCLE_DEG,
+                    math.nan if h is None else float(h),
+                    math.nan if v is None else float(v),
+                )
+    except fitdecode.FitError as exc:
+        raise ValueError(f"{path}: record {k + 1}: not a valid FIT file ({exc})") from None
+    return b.build("msl")
+
+
+# --- TCX -----------------------------------------------------------------------------------------
+def read_tcx(path: Path) -> GnssTrack:
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(_text(path))
+    except ET.ParseError as exc:
+        line = exc.position[0]
+        raise ValueError(f"{path}: line {line}: not well-formed XML ({exc})") from None
+    b = TrackBuilder(str(path), "tcx", "trackpoint")
+
+    def child(e: ET.Element, name: str) -> ET.Element | None:
+        for c in e:
+            if str(c.tag).rsplit("}", 1)[-1] == name:
+                return c
+        return None
+
+    def number(e: ET.Element | None, k: int, what: str) -> float:
+        if e is None or e.text is None:
+            return math.nan
+        try:
+            return float(e.text)
+        except ValueError:
+            raise b.error(k, f"{what} {e.text!r} is not a number") from None
+
+    k = 0
+    for tp in root.iter():
+        if str(tp.tag).rsplit("}", 1)[-1] != "Trackpoint":
+            continue
+        k += 1
+        t, pos = child(tp, "Time"), child(tp, "Position")
+        if t is None or not t.text:
+            b.skip("no Time", k)
+            continue
+        if pos is None:
+            b.skip("no Position", k)
+            continue
+        try:
+            when = dt.datetime.fromisoformat(t.text.strip())
+        except ValueError:
+            raise b.error(k, f"Time {t.text!r} is not an ISO 8601 date-time") from None
+        speed = math.nan
+        for e in tp.iter():
+            if str(e.tag).rsplit("}", 1)[-1] == "Speed":
+                speed = number(e, k, "Speed")
+        b.add(
+            k,
+            _ns(when),
+            number(child(pos, "LatitudeDegrees"), k, "LatitudeDegrees"),
+            number(child(pos, "LongitudeDegrees"), k, "LongitudeDegrees"),
+            number(child(tp, "AltitudeMeters"), k, "AltitudeMeters"),
+            speed,
+        )
+    if k == 0:
+        raise ValueError(f"{path}: trackpoint 0: no <Trackpoint> in the file")
+    return b.build("msl")
+
+
+# --- CSV -----------------------------------------------------------------------------------------
+# role -> {column name: factor to SI (s, deg, m, m/s)}
+CSV_COLUMNS: dict[str, dict[str, float]] = {
+    "time": {
+        "time_s": 1.0,
+        "time": 1.0,
+        "time_seconds": 1.0,
+        "timestamp": 1.0,
+        "utc": 1.0,
+        "unix_time_s": 1.0,
+        "time_ms": 1e-3,
+        "unixtimemillis": 1e-3,
+        "timestamp_ms": 1e-3,
+    },
+    "lat": {"lat": 1.0, "latitude": 1.0, "lat_deg": 1.0, "latitudedegrees": 1.0},
+    "lon": {
+        "lon": 1.0,
+        "lng": 1.0,
+        "long": 1.0,
+        "longitude": 1.0,
+        "lon_deg": 1.0,
+        "longitudedegrees": 1.0,
+    },
+    "height": {
+        "altitude_m": 1.0,
+        "altitude": 1.0,
+        "alt": 1.0,
+        "alt_m": 1.0,
+        "elevation": 1.0,
+        "elevation_m": 1.0,
+        "ele": 1.0,
+        "altitudemeters": 1.0,
+    },
+    "ellipsoid_height": {"ellipsoid_height_m": 1.0, "height_above_ellipsoid_m": 1.0},
+    "speed": {
+        "speed": 1.0,
+        "speed_mps": 1.0,
+        "speed_ms": 1.0,
+        "speed_m_s": 1.0,
+        "speedmps": 1.0,
+        "speed_kmh": KMH,
+        "speed_kph": KMH,
+        "speed_mph": MPH,
+        "speed_knots": KNOT,
+        "speed_kn": KNOT,
+    },
+    "course": {
+        "course": 1.0,
+        "course_deg": 1.0,
+        "bearing": 1.0,
+        "bearing_deg": 1.0,
+        "bearingdegrees": 1.0,
+        "heading_deg": 1.0,
+    },
+}
+
+
+def read_csv(path: Path) -> GnssTrack:
+    text = _text(path)
+    b = TrackBuilder(str(path), "csv")
+    cols: dict[str, tuple[int, float, str]] | None = None
+    sep = ","
+    width = 0
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        if cols is None:
+            sep = ";" if line.count(";") > line.count(",") else ","
+            names = [c.strip().strip('"').lower() for c in line.split(sep)]
+            width = len(names)
+            cols = _csv_header(path, number, names)
+            continue
+        fields = [f.strip().strip('"') for f in line.split(sep)]
+        if len(fields) != width:
+            raise b.error(number, f"{len(fields)} values, the header has {width} columns")
+        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]])
+        v = {role: _csv_value(b, number, cols, fields, role) for role in cols if role != "time"}
+        height = v.get("ellipsoid_height", v.get("height", math.nan))
+        b.add(
+            number,
+            ns,
+            v["lat"],
+            v["lon"],
+            height,
+            v.get("speed", math.nan),
+            v.get("course", math.nan),
+        )
+    if cols is None:
+        raise ValueError(f"{path}: line 1: no header line (time, latitude, longitude columns)")
+    ref: HeightReference = "ellipsoid" if "ellipsoid_height" in cols else "msl"
+    return b.build(ref)
+
+
+def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
+    found: dict[str, tuple[int, float, str]] = {}
+    for i, name in enumerate(names):
+        for role, known in CSV_COLUMNS.items():
+            if name in known:
+                if role in found:
+                    raise ValueError(
+                        f"{path}: line {line}, column {i + 1}: {name!r} is a second {role} "
+                        f"column (column {found[role][0] + 1} is {found[role][2]!r})"
+                    )
+                found[role] = (i, known[name], name)
+    for role in ("time", "lat", "lon"):
+        if role not in found:
+            raise ValueError(
+                f"{path}: line {line}: no {role} column; accepted names: "
+                f"{', '.join(CSV_COLUMNS[role])} (the header has {', '.join(names)})"
+            )
+    return found
+
+
+def _csv_value(
+    b: TrackBuilder,
+    line: int,
+    cols: dict[str, tuple[int, float, str]],
+    fields: list[str],
+    role: str,
+) -> float:
+    i, factor, name = cols[role]
+    text = fields[i]
+    if text == "" and role not in ("time", "lat", "lon"):
+        return math.nan
+    try:
+        x = float(text)
+    except ValueError:
+        raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a finite number")
+    return x * factor
+
+
+def _csv_time(b: TrackBuilder, line: int, col: tuple[int, float, str], text: str) -> int:
+    i, factor, name = col
+    try:
+        x = float(text)
+    except ValueError:
+        try:
+            return _ns(dt.datetime.fromisoformat(text))
+        except ValueError:
+            raise b.error(
+                line,
+                f"column {i + 1} ({name}): {text!r} is neither seconds nor an ISO 8601 date-time",
+            ) from None
+    if not math.isfinite(x):
+        raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a finite time")
+    return round(x * factor * NS_PER_S)
+
+
+# --- dispatch ------------------------------------------------------------------------------------
+READERS: dict[str, Callable[[Path], GnssTrack]] = {
+    "gpx": read_gpx,
+    "nmea": read_nmea,
+    "fit": read_fit,
+    "tcx": read_tcx,
+    "csv": read_csv,
+}
+FORMATS = tuple(READERS)
+EXTENSIONS = {
+    ".gpx": "gpx",
+    ".nmea": "nmea",
+    ".nma": "nmea",
+    ".fit": "fit",
+    ".tcx": "tcx",
+    ".csv": "csv",
+}
+
+
+def read_log(path: str | Path, fmt: str | None = None) -> GnssTrack:
+    """The track of a log; the format from ``fmt`` or the file extension."""
+    p = Path(path)
+    if fmt is None:
+        fmt = EXTENSIONS.get(p.suffix.lower())
+        if fmt is None:
+            raise ValueError(
+                f"{p}: unknown log format {p.suffix!r}; name it with --format "
+                f"({', '.join(FORMATS)}) or use an extension ({', '.join(EXTENSIONS)})"
+            )
+    if fmt not in READERS:
+        raise ValueError(f"format {fmt!r}: choose from {', '.join(FORMATS)}")
+    if not p.is_file():
+        raise FileNotFoundError(f"log file not found: {p}")
+    return READERS[fmt](p)
