@@ -11,6 +11,10 @@
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
   along the geodesic azimuth to the next (or from the previous) fix; no vertical component (NMEA,
   GPX, FIT and TCX carry none).
+* Heights: a sample without one (an RMC-only NMEA epoch: many receivers send GGA less often)
+  gets the height linear in time between the samples around it when those are at most
+  config/gnss.yaml ``max_gap_s`` apart (the gap the history node itself bridges); otherwise it
+  stays NaN (what a driver publishes without a height).
 * Distance: the sum of the geodesic distances between consecutive fixes.
 """
 
@@ -33,6 +37,7 @@ class ImportRules:
     gap_factor: float
     stop_max_gap_s: float
     stop_displacement_m: float  # config/gnss.yaml horizontal_accuracy_m
+    height_bridge_s: float  # config/gnss.yaml max_gap_s
 
     @classmethod
     def from_config(cls) -> ImportRules:
@@ -45,6 +50,7 @@ class ImportRules:
             check_range("gnss_import", "gap_factor", data["gap_factor"], 1.0, 100.0),
             check_range("gnss_import", "stop_max_gap_s", data["stop_max_gap_s"], 0.0, 86400.0),
             check_range("gnss", "horizontal_accuracy_m", gnss["horizontal_accuracy_m"], 0.0, 1e4),
+            check_range("gnss", "max_gap_s", gnss["max_gap_s"], 0.0, 3600.0),
         )
 
 
@@ -72,6 +78,7 @@ class ImportSummary:
     step_s: float  # the most frequent step
     steps: dict[float, int]  # step (s, rounded to ms) -> count, the 5 most frequent
     speed_from: str  # "log", "positions", "log and positions"
+    heights_bridged: int  # samples whose height is interpolated between fixes that have one
     max_speed_mps: float
     mean_speed_mps: float
     accel_p99_mps2: float
@@ -179,6 +186,7 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
     rad = np.radians(heading)
     east = np.where(speed > 0, speed * np.sin(rad), 0.0)
     north = np.where(speed > 0, speed * np.cos(rad), 0.0)
+    h, bridged = bridge_heights(time_ns, h, rules.height_bridge_s)
     fixes = track.n
     had = np.isfinite(track.speed_mps)
     speed_from = "log" if had.all() else ("positions" if not had.any() else "log and positions")
@@ -194,6 +202,7 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         step,
         top,
         speed_from,
+        bridged,
         float(speed.max()),
         float(speed.mean()),
         float(np.percentile(accel, 99)) if accel.size else 0.0,
@@ -217,6 +226,27 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         track.height_ref,
         summary,
     )
+
+
+def bridge_heights(time_ns: IntArray, h: FloatArray, max_gap_s: float) -> tuple[FloatArray, int]:
+    """Heights missing at a sample (an RMC-only NMEA epoch between GGA epochs) linear in time
+    between the samples around it that have one, when those are at most ``max_gap_s`` apart
+    (the gap the history node bridges, config/gnss.yaml); the heights and how many were
+    filled."""
+    ok = np.isfinite(h)
+    if ok.all() or not ok.any():
+        return h, 0
+    t = (time_ns - time_ns[0]).astype(np.float64) / NS_PER_S
+    idx = np.flatnonzero(ok)
+    pos = np.searchsorted(idx, np.arange(h.size))
+    inner = (~ok) & (pos > 0) & (pos < idx.size)
+    prev = idx[np.clip(pos - 1, 0, idx.size - 1)]
+    nxt = idx[np.clip(pos, 0, idx.size - 1)]
+    span = t[nxt] - t[prev]
+    fill = inner & (span <= max_gap_s + 1e-9)
+    out = h.copy()
+    out[fill] = np.interp(t[fill], t[ok], h[ok])
+    return out, int(fill.sum())
 
 
 HEIGHT_TEXT = {
@@ -254,7 +284,12 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         f"mean {s.mean_speed_mps * 3.6:.1f} km/h, |acceleration| p99 {s.accel_p99_mps2:.2f} "
         "m/s^2",
         f"Heights:           {HEIGHT_TEXT[drive.height_ref]}; "
-        f"{int(np.isfinite(drive.height_m).sum())} of {drive.n} samples have one",
+        f"{int(np.isfinite(drive.height_m).sum())} of {drive.n} samples have one"
+        + (
+            f" ({s.heights_bridged} interpolated between fixes at most the bridged gap apart)"
+            if s.heights_bridged
+            else ""
+        ),
     ]
     lines.append(
         f"Stops:             {len(s.stops)} logger gap(s) turned into stops"

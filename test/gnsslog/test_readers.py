@@ -15,7 +15,9 @@ from hev_ecms_ros.gnsslog.readers import KNOT
 
 from .logs import T0, Row, drive_rows, nmea, write_fit, write_gpx, write_nmea, write_tcx
 
-RULES = ImportRules(gap_factor=1.5, stop_max_gap_s=180.0, stop_displacement_m=9.0)
+RULES = ImportRules(
+    gap_factor=1.5, stop_max_gap_s=180.0, stop_displacement_m=9.0, height_bridge_s=5.0
+)
 WRITERS = {"gpx": write_gpx, "tcx": write_tcx, "fit": write_fit, "nmea": write_nmea}
 
 

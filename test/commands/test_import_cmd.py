@@ -1,0 +1,219 @@
+"""``hev-ecms import`` end to end on the real drives of test/data/drives: the bag read back by
+an independent reader (rosbags), the cycle file by the cycle reader, ``bag-info``,
+``simulate --cycle`` and the graph in lock-step; bad logs are one error line with exit 2."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+
+from ..conftest import run_cli
+
+DRIVES = Path(__file__).resolve().parents[1] / "data" / "drives"
+ALL_DRIVES = (
+    "genivi_z205_chablais.nmea",
+    "genivi_munich_petuelring.nmea",
+    "genivi_geko_regensburg.nmea",
+    "nrel_gradeit_sample_trip_1.csv",
+)
+SLOPE_RULE = (
+    "the slope rule of the history and of cycle files (core/history.py, core/cycles/roads.py: "
+    "asin(dh / (v dt)) must be < pi/2) refuses receiver altitude noise at low speed"
+)
+RATE_RULE = "the graph refuses a bag whose samples are not 1 s apart (this log: 0.5 Hz)"
+# the drives with a height refused by the slope rule on this branch's main
+OFFLINE_XFAIL = {
+    "genivi_z205_chablais.nmea": SLOPE_RULE,
+    "genivi_munich_petuelring.nmea": SLOPE_RULE,
+    "genivi_geko_regensburg.nmea": SLOPE_RULE,
+}
+GRAPH_XFAIL = {**OFFLINE_XFAIL, "genivi_geko_regensburg.nmea": f"{RATE_RULE}; {SLOPE_RULE}"}
+
+
+class RuleRefusal(Exception):
+    """The run was refused by the rule its xfail mark names (any other failure fails)."""
+
+
+SLOPE_MESSAGE = "|slope| must be < pi/2"
+RATE_MESSAGE = "samples are 2 s apart"
+
+
+def _xfail(table: dict[str, str]) -> list[Any]:
+    return [
+        pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=table[n], raises=RuleRefusal))
+        if n in table
+        else n
+        for n in ALL_DRIVES
+    ]
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("imported")
+    bags = {}
+    for name in ALL_DRIVES:
+        bag = out / Path(name).stem
+        r = run_cli("import", str(DRIVES / name), "--out", str(bag))
+        assert r.returncode == 0, r.stderr
+        assert "Samples:" in r.stdout and "Distance:" in r.stdout and "Dropouts:" in r.stdout
+        bags[name] = bag
+    return bags
+
+
+def _rosbags(path: Path) -> dict[str, list[Any]]:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list[Any]] = {}
+    with Reader(path) as reader:
+        for c, t, raw in reader.messages():
+            out.setdefault(c.topic, []).append((t, store.deserialize_cdr(raw, c.msgtype)))
+    return out
+
+
+@pytest.mark.parametrize("name", ALL_DRIVES)
+def test_the_bag_holds_the_logs_fixes_as_a_driver_publishes_them(
+    imported: dict[str, Path], name: str
+) -> None:
+    drive = build_drive(read_log(DRIVES / name), ImportRules.from_config())
+    msgs = _rosbags(imported[name])
+    fixes, vels = msgs["/gnss/fix"], msgs["/gnss/vel"]
+    assert len(fixes) == len(vels) == drive.n
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in fixes]
+    assert stamps == drive.time_ns.tolist()
+    assert [t for t, _ in fixes] == stamps  # logged at the stamp, as a recording of a driver
+    assert {m.header.frame_id for _, m in fixes} == {"gnss"}
+    assert {m.header.frame_id for _, m in vels} == {"enu"}
+    lat = np.array([m.latitude for _, m in fixes])
+    np.testing.assert_array_equal(lat, drive.lat_deg)
+    speed = np.hypot([m.twist.linear.x for _, m in vels], [m.twist.linear.y for _, m in vels])
+    np.testing.assert_allclose(speed, drive.speed_mps, atol=1e-9)
+    assert all(m.twist.linear.z == 0.0 for _, m in vels)
+
+
+def test_the_first_fix_of_munich_is_the_logs(imported: dict[str, Path]) -> None:
+    """Line 1-2: 124022.00 on 010409, 4810.8509N 01133.9095E, GGA altitude -704.5 m + geoid
+    separation 46.3 m; RMC 8.5 kn towards 171.1 deg."""
+    import datetime as dt
+
+    fix = _rosbags(imported["genivi_munich_petuelring.nmea"])["/gnss/fix"][0][1]
+    vel = _rosbags(imported["genivi_munich_petuelring.nmea"])["/gnss/vel"][0][1]
+    when = dt.datetime(2009, 4, 1, 12, 40, 22, tzinfo=dt.UTC).timestamp()
+    assert fix.header.stamp.sec == int(when) and fix.header.stamp.nanosec == 0
+    assert fix.latitude == pytest.approx(48 + 10.8509 / 60, abs=1e-12)
+    assert fix.longitude == pytest.approx(11 + 33.9095 / 60, abs=1e-12)
+    assert fix.altitude == pytest.approx(-704.5 + 46.3)
+    assert fix.status.status == 0
+    v = 8.5 * 1852 / 3600
+    assert vel.twist.linear.x == pytest.approx(v * np.sin(np.radians(171.1)))
+    assert vel.twist.linear.y == pytest.approx(v * np.cos(np.radians(171.1)))
+
+
+@pytest.mark.parametrize("name", ALL_DRIVES)
+def test_the_cycle_file_is_read_by_the_cycle_reader(imported: dict[str, Path], name: str) -> None:
+    from hev_ecms_ros.core.cycles.files import read_csv_rows
+
+    drive = build_drive(read_log(DRIVES / name), ImportRules.from_config())
+    bag = imported[name]
+    cols, _ = read_csv_rows(bag / f"{bag.name}.csv")
+    assert cols["time_s"][0] == 0.0
+    assert cols["time_s"].size == drive.n
+    np.testing.assert_allclose(cols["speed_kmh"], drive.speed_mps * 3.6, rtol=1e-15)
+    assert ("altitude_m" in cols) == bool(np.isfinite(drive.height_m).any())
+
+
+def test_bag_info_reads_the_imported_bag(imported: dict[str, Path]) -> None:
+    r = run_cli("bag-info", str(imported["genivi_z205_chablais.nmea"]))
+    assert r.returncode == 0, r.stderr
+    assert "Topic: /gnss/fix | Type: sensor_msgs/msg/NavSatFix | Count: 1665" in r.stdout
+    assert "Topic: /gnss/vel | Type: geometry_msgs/msg/TwistStamped | Count: 1665" in r.stdout
+
+
+@pytest.mark.parametrize("name", _xfail(OFFLINE_XFAIL))
+def test_simulate_runs_the_imported_cycle(imported: dict[str, Path], name: str) -> None:
+    bag = imported[name]
+    r = run_cli("simulate", "--cycle", str(bag / f"{bag.name}.csv"), "--strategy", "aecms")
+    if r.returncode != 0 and SLOPE_MESSAGE in r.stderr:
+        raise RuleRefusal(r.stderr)
+    assert r.returncode == 0, r.stderr
+    values = dict(line.split(": ", 1) for line in r.stdout.splitlines() if ": " in line)
+    assert 30.0 <= float(values["terminal_soc_pct"]) <= 90.0  # config/ecms.yaml soc window
+    assert float(values["fuel_l_per_100km"]) > 0
+
+
+def test_an_existing_output_is_refused_unless_overwrite(tmp_path: Path) -> None:
+    src = DRIVES / "nrel_gradeit_sample_trip_1.csv"
+    out = tmp_path / "bag"
+    assert run_cli("import", str(src), "--out", str(out)).returncode == 0
+    r = run_cli("import", str(src), "--out", str(out))
+    assert r.returncode == 2 and "already exists" in r.stderr
+    assert run_cli("import", str(src), "--out", str(out), "--overwrite").returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "expect"),
+    [
+        ("bad.csv", "time_s,lat,lon\n0,51,5\n1,51,five\n", "line 3: column 3 (lon)"),
+        ("bad.nmea", "not nmea at all\n", "line 1: no NMEA 0183"),
+        ("bad.gpx", "<gpx", "not a valid GPX file"),
+        ("bad.fit", "\x00\x01", "not a valid FIT file"),
+    ],
+)
+def test_a_bad_log_is_one_error_line_and_exit_2(
+    tmp_path: Path, name: str, text: str, expect: str
+) -> None:
+    p = tmp_path / name
+    p.write_text(text)
+    r = run_cli("import", str(p), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"hev-ecms import: error: {p}") and expect in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("ROS_DOMAIN_ID", None)  # the launcher leases a free one for the run
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _xfail(GRAPH_XFAIL))
+def test_the_graph_runs_the_imported_bag(
+    imported: dict[str, Path], tmp_path: Path, name: str
+) -> None:
+    pytest.importorskip("rclpy")
+    from hev_ecms_ros.launcher import launch
+
+    try:
+        result = launch(
+            bag=imported[name],
+            horizon_s=900.0,
+            lockstep=True,
+            record=tmp_path / "recording",
+            env=_env(),
+            log_dir=tmp_path / "logs",
+            node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
+            run_timeout_s=900.0,
+        )
+    except ValueError as exc:
+        if RATE_MESSAGE in str(exc):
+            raise RuleRefusal(str(exc)) from exc
+        raise
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp_path / "logs").glob("*")}
+    if not result.ok and SLOPE_MESSAGE in logs.get("history_node.log", ""):
+        raise RuleRefusal(logs["history_node.log"])
+    assert result.ok, f"graph run failed: {result.returncodes} {result.failure}; logs: {logs}"
+    soc = _rosbags(tmp_path / "recording")["/hev/battery"]
+    assert len(soc) > 0

@@ -1,0 +1,172 @@
+"""The real car drives of test/data/drives (README there: sources, licences, trimming) through
+the readers and the drive rules, against an independent reading of each file: the fixes counted
+by a plain parser of the sentences or rows, the duration, the distance on a sphere (haversine,
+IUGG mean radius: within 0.5 % of the WGS-84 geodesic at these latitudes) and the distance the
+log's own speeds give. And each is a car drive by its speeds."""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+
+DRIVES = Path(__file__).resolve().parents[1] / "data" / "drives"
+NMEA_DRIVES = (
+    "genivi_z205_chablais.nmea",
+    "genivi_munich_petuelring.nmea",
+    "genivi_geko_regensburg.nmea",
+)
+ALL_DRIVES = (*NMEA_DRIVES, "nrel_gradeit_sample_trip_1.csv")
+R_MEAN = 6_371_008.8  # m, IUGG mean Earth radius
+
+
+def haversine(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+    p, q = np.radians(lat), np.radians(lon)
+    a = np.sin(np.diff(p) / 2) ** 2 + np.cos(p[:-1]) * np.cos(p[1:]) * np.sin(np.diff(q) / 2) ** 2
+    return 2 * R_MEAN * np.arcsin(np.sqrt(a))
+
+
+def _deg(text: str, hemi: str) -> float:
+    d = 2 if hemi in "NS" else 3
+    x = float(text[:d]) + float(text[d:]) / 60
+    return -x if hemi in "SW" else x
+
+
+def plain_nmea(path: Path) -> dict[str, np.ndarray]:
+    """Epochs: consecutive RMC/GGA sentences of one time; a fix when RMC says A and GGA quality
+    is 1-5, kept when its time is after the last kept one. Times of day only (every log here
+    lies within one day)."""
+    epochs: list[tuple[str, dict[str, list[str]]]] = []
+    for line in path.read_text().splitlines():
+        f = line.split("*")[0].split(",")
+        kind = f[0][3:]
+        if kind not in ("RMC", "GGA") or not f[1]:
+            continue
+        if not epochs or epochs[-1][0] != f[1]:
+            epochs.append((f[1], {}))
+        epochs[-1][1][kind] = f
+    t, lat, lon, v = [], [], [], []
+    for tod, e in epochs:
+        if "RMC" in e and e["RMC"][2] != "A":
+            continue
+        if "GGA" in e and e["GGA"][6] not in ("1", "2", "3", "4", "5"):
+            continue
+        secs = int(tod[:2]) * 3600 + int(tod[2:4]) * 60 + float(tod[4:])
+        if t and secs <= t[-1]:
+            continue
+        src = e.get("GGA", e.get("RMC"))
+        assert src is not None
+        i = 2 if src[0].endswith("GGA") else 3
+        t.append(secs)
+        lat.append(_deg(src[i], src[i + 1]))
+        lon.append(_deg(src[i + 2], src[i + 3]))
+        v.append(float(e["RMC"][7]) * 1852 / 3600 if "RMC" in e and e["RMC"][7] else math.nan)
+    return {"t": np.array(t), "lat": np.array(lat), "lon": np.array(lon), "v": np.array(v)}
+
+
+def plain_csv(path: Path) -> dict[str, np.ndarray]:
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return {
+        "t": np.array([float(r["time_seconds"]) for r in rows]),
+        "lat": np.array([float(r["latitude"]) for r in rows]),
+        "lon": np.array([float(r["longitude"]) for r in rows]),
+        "v": np.array([float(r["speed_kph"]) / 3.6 for r in rows]),
+    }
+
+
+def plain(name: str) -> dict[str, np.ndarray]:
+    p = DRIVES / name
+    return plain_nmea(p) if name.endswith(".nmea") else plain_csv(p)
+
+
+@pytest.fixture(scope="module")
+def rules() -> ImportRules:
+    return ImportRules.from_config()
+
+
+@pytest.mark.parametrize("name", ALL_DRIVES)
+def test_fixes_duration_and_distance_match_an_independent_reading(
+    name: str, rules: ImportRules
+) -> None:
+    ref = plain(name)
+    track = read_log(DRIVES / name)
+    drive = build_drive(track, rules)
+    assert track.n == ref["t"].size
+    assert drive.summary.duration_s == pytest.approx(ref["t"][-1] - ref["t"][0], abs=1e-6)
+    np.testing.assert_allclose(track.lat_deg, ref["lat"], atol=1e-9)
+    np.testing.assert_allclose(track.lon_deg, ref["lon"], atol=1e-9)
+    sphere = haversine(ref["lat"], ref["lon"]).sum()
+    assert drive.summary.distance_m == pytest.approx(sphere, rel=5e-3)
+
+
+# measured: distance of the positions / distance of the speeds, steps above 8 m/s: Chablais
+# 1.003, Regensburg 1.003, gradeit 1.017, Munich 1.073 (a 2009 receiver in the city, 5-7
+# satellites, HDOP up to 2.8: its positions zig-zag). A unit mistake is a factor (1.94 for
+# knots as m/s, 3.6 for km/h).
+SPEED_TOLERANCE = {"genivi_munich_petuelring.nmea": 0.10}
+
+
+@pytest.mark.parametrize("name", ALL_DRIVES)
+def test_positions_agree_with_the_logs_own_speeds(name: str, rules: ImportRules) -> None:
+    """Over consecutive steps of at most 2 s between fixes above 8 m/s, the distance between
+    the positions and the log's speeds integrated (trapezoid) agree within 3 % (10 % for the
+    noisy Munich receiver): positions and speeds are read with the right units."""
+    ref = plain(name)
+    drive = build_drive(read_log(DRIVES / name), rules)
+    fixes = ~drive.filled
+    t = (drive.time_ns[fixes] - drive.time_ns[0]) / 1e9
+    d = haversine(drive.lat_deg[fixes], drive.lon_deg[fixes])
+    dt_s = np.diff(t)
+    v = ref["v"]
+    ok = (dt_s <= 2.0) & (v[:-1] > 8.0) & (v[1:] > 8.0)
+    integrated = float(np.sum((v[:-1] + v[1:])[ok] / 2 * dt_s[ok]))
+    assert float(d[ok].sum()) == pytest.approx(integrated, rel=SPEED_TOLERANCE.get(name, 0.03))
+
+
+@pytest.mark.parametrize("name", ALL_DRIVES)
+def test_each_drive_is_a_car_drive(name: str, rules: ImportRules) -> None:
+    """At least 60 s above 50 km/h (no walker or cyclist in traffic holds that), a top speed
+    below 200 km/h and a median |acceleration| while moving below 1 m/s² (a car cruising)."""
+    drive = build_drive(read_log(DRIVES / name), rules)
+    t = drive.time_ns / 1e9
+    v = drive.speed_mps
+    dt_s = np.diff(t)
+    assert float(dt_s[(v[:-1] > 50 / 3.6) & (dt_s <= 5)].sum()) >= 60.0
+    assert v.max() < 200 / 3.6
+    a = np.abs(np.diff(v)) / dt_s
+    assert float(np.median(a[(dt_s <= 2.5) & (v[:-1] > 5)])) < 1.0
+
+
+def test_chablais_a_12_s_logger_gap_at_a_stop_is_filled(rules: ImportRules) -> None:
+    """Lines 597-598: 13:10:21.000 and 13:10:32.877, both at 0.00 kn, 4618.9415N 00656.1365E
+    and 4618.9395N 00656.1347E: 0.0020' north (3.70 m) and 0.0018' east (x cos 46.316 deg:
+    2.30 m), 4.36 m apart, within the 9 m accuracy: a stop, 11 samples at 1 s filled."""
+    drive = build_drive(read_log(DRIVES / "genivi_z205_chablais.nmea"), rules)
+    (stop,) = drive.summary.stops
+    assert stop.start_ns == int(
+        dt.datetime(2010, 4, 3, 13, 10, 21, tzinfo=dt.UTC).timestamp() * 1e9
+    )
+    assert stop.duration_s == pytest.approx(11.877)
+    assert stop.displacement_m == pytest.approx(4.36, abs=0.02)
+    assert stop.filled == 11
+    # the receiver off for 208 s (13:14:16 -> 13:17:43.621 after a status-V epoch) and 12 m
+    # of restart wander: not a stop (longer than stop_max_gap_s), a dropout
+    longest = max(drive.summary.dropouts, key=lambda d: d.duration_s)
+    assert longest.duration_s == pytest.approx(207.621)
+    assert drive.summary.skipped["no fix (RMC status V)"] == 38
+
+
+def test_munich_heights_are_ellipsoidal_with_the_settling_receiver(rules: ImportRules) -> None:
+    """Line 2: GGA altitude -704.5 m above mean sea level, geoid separation 46.3 m:
+    ellipsoidal height -658.2 m, the receiver's first (4 satellites, HDOP 23.9) fix kept."""
+    track = read_log(DRIVES / "genivi_munich_petuelring.nmea")
+    assert track.height_ref == "ellipsoid"
+    assert track.height_m[0] == pytest.approx(-704.5 + 46.3)
+    assert track.skipped == {"time not after the previous fix": 2}
