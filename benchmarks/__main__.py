@@ -1,5 +1,5 @@
 """Run every benchmark: ``python -m benchmarks [NAME ...]``
-(names: predictor, ecms, kernels, graph, sweep).
+(names: predictor, ecms, kernels, graph, sweep, import).
 
 Each benchmark module exposes ``main() -> None`` and prints its figures with ratios against a
 baseline measured in the same run. Nothing here asserts on time: figures are for reading.
@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-BENCHMARKS = ["predictor", "ecms", "kernels", "graph", "sweep"]
+BENCHMARKS = ["predictor", "ecms", "kernels", "graph", "sweep", "import"]
 
 
 def main(argv: list[str]) -> int:

@@ -26,6 +26,7 @@ every run.
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -48,6 +49,8 @@ WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
 WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
 FIX_FRAME = "gnss"
 VEL_FRAME = "enu"
+SERVICE_GPS = 1  # sensor_msgs/NavSatStatus.SERVICE_GPS
+COVARIANCE_TYPE_UNKNOWN = 0  # sensor_msgs/NavSatFix.COVARIANCE_TYPE_UNKNOWN
 
 BAG_NAMES = (
     "wltp3",
@@ -156,6 +159,55 @@ def gnss_sample_messages(
     return fix, vel
 
 
+class _Cdr:
+    """Little-endian CDR (encapsulation CDR_LE), alignment relative to the end of the 4-byte
+    encapsulation header, padding zero: the bytes ``bag.typesupport.serialize`` gives."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray(b"\x00\x01\x00\x00")
+
+    def put(self, fmt: str, *values: Any) -> None:
+        size = struct.calcsize("<" + fmt.lstrip("0123456789")[0])
+        pad = (-(len(self.buf) - 4)) % size
+        self.buf += b"\x00" * pad + struct.pack("<" + fmt, *values)
+
+    def string(self, text: str) -> None:
+        data = text.encode("utf-8") + b"\x00"
+        self.put("I", len(data))
+        self.buf += data
+
+    def header(self, ns: int, frame: str) -> None:
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        self.put("iI", sec, nanosec)
+        self.string(frame)
+
+
+def gnss_sample_cdr(
+    ns: int,
+    lat: float,
+    lon: float,
+    altitude: float,
+    east: float,
+    north: float,
+    up: float,
+    status: int = 0,
+) -> tuple[bytes, bytes]:
+    """The CDR bytes of :func:`gnss_sample_messages` (the same bytes, tested), packed
+    directly: a long drive serializes in a fraction of the time messages take."""
+    fix = _Cdr()
+    fix.header(ns, FIX_FRAME)
+    fix.put("b", int(status))
+    fix.put("H", SERVICE_GPS)
+    fix.put("ddd", float(lat), float(lon), float(altitude))
+    fix.put("9d", *([0.0] * 9))
+    fix.put("B", COVARIANCE_TYPE_UNKNOWN)
+    vel = _Cdr()
+    vel.header(ns, VEL_FRAME)
+    vel.put("ddd", float(east), float(north), float(up))
+    vel.put("ddd", 0.0, 0.0, 0.0)
+    return bytes(fix.buf), bytes(vel.buf)
+
+
 def write_gnss_messages(
     path: str | Path,
     messages: Iterable[tuple[int, Any, Any]],
@@ -164,7 +216,7 @@ def write_gnss_messages(
     custom_data: dict[str, str] | None = None,
 ) -> Path:
     """Write (stamp ns, NavSatFix, TwistStamped) samples as a GNSS rosbag2 directory at
-    ``path``, each message logged at its header stamp (as ``ros2 bag record`` of a driver)."""
+    ``path``, each message logged at its header stamp."""
     from hev_ecms_ros.bag.typesupport import qos_for_topic
     from hev_ecms_ros.bag.writer import BagWriter
 
@@ -186,30 +238,36 @@ def write_gnss_bag(cycle: DriveCycle, path: str | Path, *, overwrite: bool = Tru
 def write_drive_bag(drive: ImportedDrive, path: str | Path, *, overwrite: bool = False) -> Path:
     """Write an imported drive (``hev-ecms import``) as a GNSS rosbag2 directory: every sample
     at the log's own time and position, its height (NaN when the fix has none, as a driver
-    publishes an RMC-only fix), ENU velocity without a vertical part; the log, its format and
-    the height reference in the bag's ``custom_data``."""
-    messages = (
-        (
-            int(drive.time_ns[k]),
-            *gnss_sample_messages(
-                int(drive.time_ns[k]),
-                float(drive.lat_deg[k]),
-                float(drive.lon_deg[k]),
-                float(drive.height_m[k]),
-                float(drive.east_mps[k]),
-                float(drive.north_mps[k]),
-                0.0,
-                int(drive.status[k]),
-            ),
-        )
-        for k in range(drive.n)
-    )
+    publishes an RMC-only fix), ENU velocity without a vertical part, each message logged at
+    its header stamp (as ``ros2 bag record`` of a driver); the log, its format and the height
+    reference in the bag's ``custom_data``."""
+    from hev_ecms_ros.bag.typesupport import qos_for_topic
+    from hev_ecms_ros.bag.writer import BagWriter
+
     info = {
         "hev_ecms_import_source": Path(drive.source).name,
         "hev_ecms_import_format": drive.format,
         "hev_ecms_import_heights": drive.height_ref,
     }
-    return write_gnss_messages(path, messages, overwrite=overwrite, custom_data=info)
+    path = Path(path)
+    rows = zip(
+        drive.time_ns.tolist(),
+        drive.lat_deg.tolist(),
+        drive.lon_deg.tolist(),
+        drive.height_m.tolist(),
+        drive.east_mps.tolist(),
+        drive.north_mps.tolist(),
+        drive.status.tolist(),
+        strict=True,
+    )
+    with BagWriter(path, overwrite=overwrite, custom_data=info) as w:
+        for t in (topics.GNSS_FIX, topics.GNSS_VEL):
+            w.add_topic(t.name, t.type, qos_for_topic(t))
+        for ns, lat, lon, h, east, north, status in rows:
+            fix, vel = gnss_sample_cdr(ns, lat, lon, h, east, north, 0.0, status)
+            w.write(topics.GNSS_FIX.name, fix, ns)
+            w.write(topics.GNSS_VEL.name, vel, ns)
+    return path
 
 
 def cycle_from_gnss_bag(
