@@ -2,9 +2,11 @@
 
 * Gaps (:class:`ImportRules`, config/gnss_import.yaml): a step longer than ``gap_factor`` x the
   log's step (its most frequent one). A gap whose end fixes are within the horizontal accuracy
-  of a fix of each other and that lasts at most ``stop_max_gap_s`` is a **stop** (a logger
-  that writes nothing while the car stands): samples at the log's step are filled in at the
-  first fix's position and height, speed 0. Every other gap is a **dropout**: nothing is filled in.
+  of a fix of each other (and, when the log has speeds, whose end speeds held over the gap
+  would cover no more than that either) and that lasts at most ``stop_max_gap_s`` is a
+  **stop** (a logger that writes nothing while the car stands): samples at the log's step are
+  filled in at the first fix's position and height, speed 0. Every other gap is a
+  **dropout**: nothing is filled in.
 * Speed: the log's speed over ground where it has one; elsewhere from the positions, the
   geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
   over the time between them (both neighbours when there are two, never across a dropout).
@@ -139,8 +141,11 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
     insert_after: dict[int, int] = {}
+    v_end = np.maximum(track.speed_mps[:-1], track.speed_mps[1:])  # NaN without log speeds
     for i in (int(j) for j in np.flatnonzero(dt > rules.gap_factor * step)):
-        if dt[i] <= rules.stop_max_gap_s and dist[i] <= rules.stop_displacement_m:
+        rolled = v_end[i] * dt[i]  # the log's own speed at the gap's ends, held over it
+        still = dist[i] <= rules.stop_displacement_m and not rolled > rules.stop_displacement_m
+        if dt[i] <= rules.stop_max_gap_s and still:
             n_fill = max(round(dt[i] / step) - 1, 0)
             insert_after[i] = n_fill
             stops.append(Stop(int(t[i]), float(dt[i]), float(dist[i]), n_fill))
@@ -283,12 +288,16 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         f"Speed:             from the {s.speed_from}; max {s.max_speed_mps * 3.6:.1f} km/h, "
         f"mean {s.mean_speed_mps * 3.6:.1f} km/h, |acceleration| p99 {s.accel_p99_mps2:.2f} "
         "m/s^2",
-        f"Heights:           {HEIGHT_TEXT[drive.height_ref]}; "
-        f"{int(np.isfinite(drive.height_m).sum())} of {drive.n} samples have one"
-        + (
-            f" ({s.heights_bridged} interpolated between fixes at most the bridged gap apart)"
-            if s.heights_bridged
-            else ""
+        (
+            "Heights:           none in the log (a flat road)"
+            if not np.isfinite(drive.height_m).any()
+            else f"Heights:           {HEIGHT_TEXT[drive.height_ref]}; "
+            f"{int(np.isfinite(drive.height_m).sum())} of {drive.n} samples have one"
+            + (
+                f" ({s.heights_bridged} interpolated between fixes at most the bridged gap apart)"
+                if s.heights_bridged
+                else ""
+            )
         ),
     ]
     lines.append(

@@ -109,6 +109,18 @@ def test_a_gap_the_car_cannot_have_stood_in_is_a_dropout(
     assert drive.n == 20 and not drive.filled.any()  # nothing invented
 
 
+def test_a_short_gap_at_a_crawl_is_not_a_stop(tmp_path: Path) -> None:
+    """7 m in 2 s (within the 9 m accuracy) but the log says 10 and 20 km/h at its ends: held
+    over the gap those speeds cover 11 m, more than the accuracy: the car rolled, a dropout."""
+    rows = [
+        (t, la, lo, h, 10 / 3.6 if k <= 10 else 20 / 3.6)
+        for k, (t, la, lo, h, _) in enumerate(drive_rows(20, v=3.5))
+    ]
+    rows = _with_gap(rows, 10, 1.0, 0.0)  # 2 s, 7 m
+    drive = build_drive(read_log(write_gpx(tmp_path / "c.gpx", rows)), RULES)
+    assert not drive.summary.stops and len(drive.summary.dropouts) == 1
+
+
 def test_speed_from_positions_when_the_log_has_none(tmp_path: Path) -> None:
     rows = drive_rows(40, v=15.0)
     drive = build_drive(read_log(write_gpx(tmp_path / "p.gpx", rows, speed=False)), RULES)
