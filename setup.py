@@ -29,6 +29,10 @@ setup(
             f"share/{PACKAGE}/config/data",
             [*glob("config/data/*.csv"), *glob("config/data/*.md"), *glob("config/data/*.txt")],
         ),
+        (
+            f"share/{PACKAGE}/config/routes",
+            [*glob("config/routes/*.csv"), *glob("config/routes/*.md")],
+        ),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],

@@ -3,8 +3,9 @@ back as the cycle it describes or as the samples the replay node plays.
 
 :func:`make_bags` writes one rosbag2 directory per cycle into ``--out`` (default ``bags/``):
 ``wltp3`` (WLTC class 3b), ``nedc``, ``jn1015``, ``scenario1``, ``scenario2`` (flat, as the
-paper tests them) and ``scenario1_closed``, ``scenario2_closed`` (the scenarios on their closed
-road, the stress case), each with
+paper tests them), ``scenario1_closed``, ``scenario2_closed`` (the scenarios on their closed
+road, the stress case) and ``scenario<N>_pass``, ``_descent``, ``_rolling`` (on the hilly routes
+of config/routes.yaml), each with
 
 * ``/gnss/fix`` (sensor_msgs/NavSatFix, 1 Hz): the vehicle drives due east along the parallel
   of the origin (ORIGIN_LAT_DEG, ORIGIN_LON_DEG, altitude 0 m): east position
@@ -18,9 +19,10 @@ road, the stress case), each with
 
 Roads: ``scenario<N>`` is ``scenario.scenario_cycle(N)`` on the flat road (altitude 0 m
 throughout), ``scenario<N>_closed`` is ``scenario_cycle(N, road="closed")`` (closed-road seed
-from config/scenario.yaml); the single-cycle bags are the standard cycles, flat. Header stamps
-and log times are BAG_START_NS + cycle time: no wall clock, so the bags are byte-identical on
-every run.
+from config/scenario.yaml), ``scenario<N>_<route>`` is ``scenario_cycle(N, road=<route>)``
+(a real road's altitude along distance); the single-cycle bags are the standard cycles, flat.
+Header stamps and log times are BAG_START_NS + cycle time: no wall clock, so the bags are
+byte-identical on every run.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
 FIX_FRAME = "gnss"
 VEL_FRAME = "enu"
 
+ROUTE_ROADS = ("pass", "descent", "rolling")  # = core.cycles.routes.ROUTE_NAMES (tested)
 BAG_NAMES = (
     "wltp3",
     "nedc",
@@ -54,15 +57,16 @@ BAG_NAMES = (
     "scenario2",
     "scenario1_closed",
     "scenario2_closed",
+    *(f"scenario{n}_{route}" for n in (1, 2) for route in ROUTE_ROADS),
 )
-CLOSED_SUFFIX = "_closed"
 
 
 def scenario_bag_name(scenario: int, road: str = "flat") -> str:
-    """The bag of scenario N on ``road``: ``scenario<N>`` (flat) or ``scenario<N>_closed``."""
+    """The bag of scenario N on ``road``: ``scenario<N>`` (flat) or ``scenario<N>_<road>``
+    (``_closed``, ``_pass``, ``_descent``, ``_rolling``)."""
     from hev_ecms_ros.core.scenario import check_road
 
-    return f"scenario{int(scenario)}" + (CLOSED_SUFFIX if check_road(road) == "closed" else "")
+    return f"scenario{int(scenario)}" + ("" if check_road(road) == "flat" else f"_{road}")
 
 
 def prime_vertical_radius(lat_deg: float) -> float:
@@ -78,12 +82,10 @@ def bag_cycle(name: str, seed: int | None = None) -> DriveCycle:
     from hev_ecms_ros.core.scenario import scenario_cycle
 
     if name.startswith("scenario"):
-        stem = name.removeprefix("scenario")
-        road = "closed" if stem.endswith(CLOSED_SUFFIX) else "flat"
-        number = stem.removesuffix(CLOSED_SUFFIX)
-        if not number.isdigit():
-            raise ValueError(f"bag {name!r}: expected scenario<N> or scenario<N>{CLOSED_SUFFIX}")
-        return scenario_cycle(int(number), road=road, seed=seed)
+        number, _, road = name.removeprefix("scenario").partition("_")
+        if not number.isdigit() or road == "flat":
+            raise ValueError(f"bag {name!r}: expected scenario<N> or scenario<N>_<road>")
+        return scenario_cycle(int(number), road=road or "flat", seed=seed)
     base = cycles.standard_cycle("wltc3b" if name == "wltp3" else name)
     return cycles.DriveCycle(name, base.time, base.speed)
 

@@ -8,16 +8,17 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-ROADS = ("flat", "closed")
+ROADS = ("flat", "closed", "pass", "descent", "rolling")
 ROAD_HELP = (
     "flat = the paper's test case (standard cycles without slope); closed = the seeded closed "
     "road of config/scenario.yaml (altitude back to its start, grade <= closed_road."
-    "max_grade_pct: the stress case)"
+    "max_grade_pct: the stress case); pass, descent, rolling = real roads' altitude along "
+    "distance (config/routes.yaml: a pass climbed then descended, a descent first, rolling hills)"
 )
 
 
 def add_road_argument(parser: argparse.ArgumentParser, default: str | None, what: str) -> Any:
-    """``--road flat|closed`` selecting the road of ``what``."""
+    """``--road flat|closed|pass|descent|rolling`` selecting the road of ``what``."""
     return parser.add_argument(
         "--road", choices=ROADS, default=default, help=f"road of {what}: {ROAD_HELP}"
     )

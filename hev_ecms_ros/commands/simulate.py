@@ -17,8 +17,8 @@ from hev_ecms_ros.commands.options import ROAD_HELP, ROADS, add_road_argument
 
 
 def _road(args: argparse.Namespace) -> str:
-    if args.flat and args.road == "closed":
-        raise ValueError("--flat and --road closed exclude each other")
+    if args.flat and args.road != "flat":
+        raise ValueError(f"--flat and --road {args.road} exclude each other")
     return "flat" if args.flat else str(args.road)
 
 

@@ -2,7 +2,9 @@
 
 Scenario 1 = WLTC3b x 2 (3600 s), scenario 2 = WLTC3b + NEDC + JN1015 (3640 s), on a flat road
 by default (the paper's test scenarios, section 5.1) or on their seeded closed road
-(``road="closed"``, the stress case: ``cycles.ClosedRoad``); the database (the Markov prior) is
+(``road="closed"``, the stress case: ``cycles.ClosedRoad``) or on a hilly route of
+config/routes.yaml (``road="pass"|"descent"|"rolling"``: a real road's altitude along distance,
+``cycles.routes``); the database (the Markov prior) is
 WLTC3b on the ±10° random road with its own seed (paper section 2.1.1). :func:`scenario` is a
 scenario as the onboard history observes it; :func:`on_road` puts any cycle on a road.
 """
@@ -27,9 +29,12 @@ from hev_ecms_ros.core.cycles import (
     random_slope_road,
     standard_cycle,
 )
+from hev_ecms_ros.core.cycles.routes import ROUTE_NAMES, load_route, on_route
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_params
 
-ROADS = ("flat", "closed")  # the roads a scenario or a standard cycle runs on (default flat)
+# the roads a scenario or a standard cycle runs on (default flat): the flat road, the seeded
+# closed road, and the hilly routes of config/routes.yaml
+ROADS = ("flat", "closed", *ROUTE_NAMES)
 
 
 @dataclass(frozen=True)
@@ -106,13 +111,17 @@ def on_road(
     seed: int | None = None,
     config: ScenarioConfig | None = None,
 ) -> DriveCycle:
-    """``cycle``'s speed trace on the flat road (slope 0, altitude 0) or on its closed road.
+    """``cycle``'s speed trace on the flat road (slope 0, altitude 0), on its closed road or on
+    a route of config/routes.yaml.
 
     ``seed`` is the closed road's (default scenario.yaml ``closed_road.seed``); the closed
-    road's name says it: ``<name>@closed<seed>``.
+    road's name says it: ``<name>@closed<seed>``; a route's: ``<name>@<route>`` (a route has no
+    seed: ``seed`` is ignored).
     """
     if check_road(road) == "flat":
         return DriveCycle(cycle.name, cycle.time, cycle.speed)
+    if road in ROUTE_NAMES:
+        return on_route(cycle, load_route(road), name=f"{cycle.name}@{road}")
     cfg = config if config is not None else load_scenario_config()
     s = cfg.closed_road.seed if seed is None else int(seed)
     return closed_road(cycle, s, cfg.closed_road, name=f"{cycle.name}@closed{s}")
@@ -129,6 +138,8 @@ def scenario_cycle(
     ``road="flat"`` (default): the standard cycles without slope, as the paper tests them.
     ``road="closed"``: one closed road over the whole scenario (its altitude returns to the
     start, grade within the design maximum; seed from scenario.yaml unless given).
+    ``road="pass"|"descent"|"rolling"``: the route of config/routes.yaml along the scenario's
+    travelled distance.
     """
     cfg = config if config is not None else load_scenario_config()
     if number not in cfg.scenarios:

@@ -1,0 +1,244 @@
+"""Hilly routes: real roads' altitude along travelled distance, and a speed trace placed on one.
+
+A route is a file ``config/routes/<name>.csv`` of ``distance_m,altitude_m`` (distance along the
+road from the route's start, strictly increasing from 0; the altitude of the road there),
+registered in ``config/routes.yaml`` with its title, source, licence and what lies past its
+end. ``config/routes/README.md`` says where each profile comes from and how it was made
+(``tools/route_profile.py``).
+
+:func:`on_route` puts a cycle's speed trace on a route as :func:`roads.closed_road` puts it on
+the closed road: the altitude of sample k is the route's altitude at the distance travelled up
+to k (linear interpolation between the file's points); the slope of a moving sample is
+asin(Δh / Δs) of its interval (what the altitude says, so ``roads.observed`` recovers it), a
+standing sample takes the grade of the profile segment where it stands. Past the last point a
+route either holds its last altitude (``past_end: hold``, a level road) or, when it ends at
+its start's altitude (an out-and-back), is driven again from its start (``past_end: repeat``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hev_ecms_ros.core.config import (
+    check_choice,
+    check_keys,
+    check_mapping,
+    config_dir,
+    load_yaml,
+    parse_finite,
+)
+from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
+from hev_ecms_ros.core.cycles.roads import MIN_STEP, slope_from_altitude
+from hev_ecms_ros.core.types import FloatArray
+
+# The routes of config/routes.yaml (a test keeps them equal; the command line's --road lists
+# them without reading the file).
+ROUTE_NAMES = ("pass", "descent", "rolling")
+PAST_END = ("hold", "repeat")
+COLUMNS = ("distance_m", "altitude_m")
+CLOSED_TOLERANCE_M = 0.01  # m: a "repeat" route must end within this of its start altitude
+MAX_GRADE = 0.30  # -: a profile steeper than 30 % between two points is refused (not a road)
+
+
+@dataclass(frozen=True)
+class Route:
+    """A road's altitude profile along distance, with where it comes from."""
+
+    name: str
+    title: str
+    source: str
+    licence: str
+    past_end: str  # "hold" or "repeat"
+    distance: FloatArray  # m along the road, strictly increasing from 0
+    altitude: FloatArray  # m
+
+    @property
+    def length(self) -> float:
+        """m from the first to the last point."""
+        return float(self.distance[-1])
+
+    def altitude_at(self, distance: ArrayLike) -> FloatArray:
+        """Altitude in m at travelled distance(s) s ≥ 0 (past the end: held or repeated)."""
+        s = self._on_profile(distance)
+        return np.asarray(np.interp(s, self.distance, self.altitude), dtype=np.float64)
+
+    def grade_at(self, distance: ArrayLike) -> FloatArray:
+        """dh/ds of the profile segment at s (the later segment at a point; 0 past a held end)."""
+        raw = np.asarray(distance, dtype=np.float64)
+        s = self._on_profile(raw)
+        seg = np.diff(self.altitude) / np.diff(self.distance)
+        j = np.clip(np.searchsorted(self.distance, s, side="right") - 1, 0, seg.size - 1)
+        g = seg[j]
+        if self.past_end == "hold":
+            g = np.where(raw >= self.length, 0.0, g)
+        return np.asarray(g, dtype=np.float64)
+
+    def _on_profile(self, distance: ArrayLike) -> FloatArray:
+        s = np.asarray(distance, dtype=np.float64)
+        if np.any(s < 0):
+            raise ValueError(f"route {self.name}: negative distance {float(np.min(s))} m")
+        if self.past_end == "repeat":
+            s = np.mod(s, self.length)
+        return np.asarray(np.minimum(s, self.length), dtype=np.float64)
+
+
+def read_profile(path: str | Path) -> tuple[FloatArray, FloatArray]:
+    """(distance, altitude) of a ``distance_m,altitude_m`` CSV; ValueError naming file and line.
+
+    ``#`` lines and blank lines are skipped; the header names exactly the two columns in that
+    order; distance starts at 0 and strictly increases; at least 2 rows; no step steeper than
+    :data:`MAX_GRADE`.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"route file not found: {p}")
+    header: int | None = None
+    rows: list[tuple[float, float]] = []
+    lines: list[int] = []
+    for number, raw in enumerate(p.read_text(encoding="utf-8-sig").splitlines(), start=1):
+        text = raw.strip()
+        if not text or text.startswith("#"):
+            continue
+        fields = [f.strip() for f in text.split(",")]
+        if header is None:
+            if tuple(fields) != COLUMNS:
+                raise ValueError(f"{p}: line {number}: header must be {','.join(COLUMNS)}")
+            header = number
+            continue
+        if len(fields) != 2:
+            raise ValueError(f"{p}: line {number}: expected 2 values, got {len(fields)}")
+        s = parse_finite(fields[0], f"{p}: line {number}, column 1 (distance_m)")
+        h = parse_finite(fields[1], f"{p}: line {number}, column 2 (altitude_m)")
+        if not rows and s != 0.0:
+            raise ValueError(f"{p}: line {number}: the first distance must be 0, got {s:g} m")
+        if rows:
+            ds = s - rows[-1][0]
+            if not ds > 0:
+                raise ValueError(
+                    f"{p}: line {number}: distance {s:g} m does not increase "
+                    f"(line {lines[-1]}: {rows[-1][0]:g} m)"
+                )
+            if abs(h - rows[-1][1]) > MAX_GRADE * ds:
+                raise ValueError(
+                    f"{p}: line {number}: grade {100 * (h - rows[-1][1]) / ds:.1f} % from line "
+                    f"{lines[-1]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
+                )
+        rows.append((s, h))
+        lines.append(number)
+    if header is None:
+        raise ValueError(f"{p}: no header line; expected {','.join(COLUMNS)}")
+    if len(rows) < 2:
+        raise ValueError(f"{p}: {len(rows)} data row(s); a route needs at least 2")
+    arr = np.asarray(rows, dtype=np.float64)
+    return arr[:, 0].copy(), arr[:, 1].copy()
+
+
+def load_route(name: str, path: str | Path | None = None) -> Route:
+    """Route ``name`` of config/routes.yaml (or of ``path``), its profile read and checked."""
+    data = load_yaml(path if path is not None else "routes")
+    check_keys("routes", data, {"routes"})
+    table = check_mapping("routes.routes", data["routes"])
+    if name not in table:
+        raise ValueError(f"unknown route {name!r}; configured: {', '.join(table)}")
+    section = f"routes.routes.{name}"
+    entry = check_mapping(section, table[name])
+    check_keys(section, entry, {"file", "title", "source", "licence", "past_end"})
+    for key in ("file", "title", "source", "licence"):
+        if not isinstance(entry[key], str) or not entry[key].strip():
+            raise ValueError(f"{section}.{key}: expected a non-empty string")
+    past_end = check_choice(section, "past_end", entry["past_end"], PAST_END)
+    base = Path(path).parent if path is not None else config_dir()
+    distance, altitude = read_profile(base / entry["file"])
+    if past_end == "repeat" and abs(altitude[-1] - altitude[0]) > CLOSED_TOLERANCE_M:
+        raise ValueError(
+            f"{section}.past_end: repeat needs a route that ends at its start's altitude; "
+            f"{entry['file']} starts at {altitude[0]:g} m and ends at {altitude[-1]:g} m"
+        )
+    return Route(
+        name, entry["title"], entry["source"], entry["licence"], past_end, distance, altitude
+    )
+
+
+def on_route(cycle: DriveCycle, route: Route, name: str | None = None) -> DriveCycle:
+    """The cycle's speed trace on ``route`` (altitude = the route's at the travelled distance).
+
+    Moving samples take asin(Δh / Δs) of their interval (``roads.slope_from_altitude``),
+    standing samples the grade of the profile segment where they stand.
+    """
+    s = travelled_distance(cycle.speed, cycle.dt)
+    h = route.altitude_at(s)
+    standing_slope = np.arcsin(np.clip(route.grade_at(s), -1.0, 1.0))
+    slope = slope_from_altitude(cycle.speed, h, cycle.dt, float(standing_slope[0]))
+    step = np.diff(s)
+    standing = np.concatenate([[True], step <= MIN_STEP])
+    slope = np.where(standing, standing_slope, slope)
+    return DriveCycle(name or f"{cycle.name}@{route.name}", cycle.time, cycle.speed, slope, h)
+
+
+@dataclass(frozen=True)
+class ProfileStats:
+    """Figures of an altitude profile, computed point to point."""
+
+    length_m: float
+    start_m: float
+    end_m: float
+    min_m: float
+    max_m: float
+    ascent_m: float  # sum of the rises between consecutive points
+    descent_m: float  # sum of the falls
+    max_grade: float  # steepest rise between consecutive points (dh/ds)
+    min_grade: float  # steepest fall (negative)
+
+
+def profile_stats(distance: ArrayLike, altitude: ArrayLike) -> ProfileStats:
+    s = np.asarray(distance, dtype=np.float64)
+    h = np.asarray(altitude, dtype=np.float64)
+    dh = np.diff(h)
+    grade = dh / np.diff(s)
+    return ProfileStats(
+        length_m=float(s[-1] - s[0]),
+        start_m=float(h[0]),
+        end_m=float(h[-1]),
+        min_m=float(np.min(h)),
+        max_m=float(np.max(h)),
+        ascent_m=float(np.sum(np.clip(dh, 0.0, None))),
+        descent_m=float(np.sum(np.clip(-dh, 0.0, None))),
+        max_grade=float(np.max(grade)),
+        min_grade=float(np.min(grade)),
+    )
+
+
+def describe(route: Route) -> str:
+    """One line: title, length, altitudes, climb, grades."""
+    st = profile_stats(route.distance, route.altitude)
+    return (
+        f"{route.name}: {route.title}; {st.length_m / 1e3:.1f} km, {st.start_m:.0f} m -> "
+        f"{st.end_m:.0f} m (min {st.min_m:.0f}, max {st.max_m:.0f}), ascent {st.ascent_m:.0f} m, "
+        f"descent {st.descent_m:.0f} m, grade {100 * st.min_grade:+.1f} .. "
+        f"{100 * st.max_grade:+.1f} %; past the end: {route.past_end}"
+    )
+
+
+def check_route_name(name: str) -> str:
+    if name not in ROUTE_NAMES:
+        raise ValueError(f"route: must be one of {', '.join(ROUTE_NAMES)}, got {name!r}")
+    return name
+
+
+__all__ = [
+    "MAX_GRADE",
+    "PAST_END",
+    "ROUTE_NAMES",
+    "ProfileStats",
+    "Route",
+    "check_route_name",
+    "describe",
+    "load_route",
+    "on_route",
+    "profile_stats",
+    "read_profile",
+]
