@@ -1,9 +1,9 @@
-"""`hev-ecms launch (--scenario N [--road flat|closed] | --bag PATH) --horizon 900
-[--lockstep | --rate R] [--record DIR [--sim-time-log]] [--seed S] [--namespace NS]
+"""`hev-ecms launch (--scenario N [--road flat|closed|pass|descent|rolling] | --bag PATH)
+--horizon 900 [--lockstep | --rate R] [--record DIR [--sim-time-log]] [--seed S] [--namespace NS]
 [--params-file FILE] [--timeout S] [--foxglove [PORT]] [--foxglove-host HOST] [--nodes N,...]
 [--ros-args ARGS...]`: run the node graph as separate processes (hev_ecms_ros.launcher).
-``--scenario N`` plays bags/scenario<N> (flat, the default) or bags/scenario<N>_closed
-(``--road closed``). ``--foxglove`` also serves the graph to Foxglove
+``--scenario N`` plays bags/scenario<N> (flat, the default) or bags/scenario<N>_<road>
+(``--road closed`` or a hilly route). ``--foxglove`` also serves the graph to Foxglove
 (nodes/foxglove_bridge.py); ``--nodes`` starts only some nodes (the rest run on another host,
 README "The graph on two machines"; without the replay the launch runs until SIGINT).
 
@@ -121,7 +121,7 @@ def register(subparsers: Any) -> None:
     src.add_argument("--scenario", type=int, choices=(1, 2), help="play bags/scenario<N>")
     src.add_argument("--bag", help="play this rosbag2 directory or .mcap file")
     add_road_argument(
-        p, None, "the --scenario bag (flat: bags/scenario<N>, default; closed: <N>_closed)"
+        p, None, "the --scenario bag (flat: bags/scenario<N>, default; other roads: <N>_<road>)"
     )
     p.add_argument("--horizon", type=float, default=900.0, help="prediction horizon H in s")
     mode = p.add_mutually_exclusive_group()

@@ -208,3 +208,11 @@ def test_route_bags_carry_the_route_altitude(name: str) -> None:
             for c, _, raw in reader.messages(connections=conns)
         ]
     np.testing.assert_array_equal(alts, scenario_cycle(1, road=name).altitude)
+
+
+def test_flat_and_a_route_exclude_each_other(capsys: pytest.CaptureFixture[str]) -> None:
+    from hev_ecms_ros.cli import main
+
+    argv = ["simulate", "--scenario", "1", "--flat", "--road", "pass", "--strategy", "aecms"]
+    assert main(argv) == 2
+    assert "--flat and --road pass exclude each other" in capsys.readouterr().err
