@@ -3,7 +3,8 @@
 ``cycle`` (DriveCycle, the acceleration and altitude conventions, composition), ``standard``
 (WLTC3b, NEDC, JN1015), ``roads`` (the database's random-slope road, the closed road, slope
 from altitude, the observed cycle), ``files`` (cycle files: CSV read and resampled),
-``statistics`` (CycleStats). The names below are the package's public API.
+``statistics`` (CycleStats), ``routes`` (hilly routes: real roads' altitude along distance). The
+names below are the package's public API.
 """
 
 from hev_ecms_ros.core.cycles.cycle import (
@@ -32,6 +33,7 @@ from hev_ecms_ros.core.cycles.roads import (
     random_slope_road,
     slope_from_altitude,
 )
+from hev_ecms_ros.core.cycles.routes import ROUTE_NAMES, Route, load_route, on_route
 from hev_ecms_ros.core.cycles.standard import (
     STANDARD_CYCLES,
     cycle_from_segments,
@@ -49,6 +51,7 @@ __all__ = [
     "MIN_STEP",
     "MODEL_DT",
     "RESAMPLING",
+    "ROUTE_NAMES",
     "STANDARD_CYCLES",
     "ClosedRoad",
     "ClosedRoadParams",
@@ -56,6 +59,7 @@ __all__ = [
     "DriveCycle",
     "RandomRoad",
     "RoadParams",
+    "Route",
     "SlopeEstimator",
     "accel_from_speed",
     "altitude_from_slope",
@@ -67,8 +71,10 @@ __all__ = [
     "jn1015_segments",
     "load_closed_road_params",
     "load_road_params",
+    "load_route",
     "nedc",
     "observed",
+    "on_route",
     "parse_closed_road_params",
     "parse_road_params",
     "random_slope_road",

@@ -212,31 +212,12 @@ def profile_stats(distance: ArrayLike, altitude: ArrayLike) -> ProfileStats:
     )
 
 
-def describe(route: Route) -> str:
-    """One line: title, length, altitudes, climb, grades."""
-    st = profile_stats(route.distance, route.altitude)
-    return (
-        f"{route.name}: {route.title}; {st.length_m / 1e3:.1f} km, {st.start_m:.0f} m -> "
-        f"{st.end_m:.0f} m (min {st.min_m:.0f}, max {st.max_m:.0f}), ascent {st.ascent_m:.0f} m, "
-        f"descent {st.descent_m:.0f} m, grade {100 * st.min_grade:+.1f} .. "
-        f"{100 * st.max_grade:+.1f} %; past the end: {route.past_end}"
-    )
-
-
-def check_route_name(name: str) -> str:
-    if name not in ROUTE_NAMES:
-        raise ValueError(f"route: must be one of {', '.join(ROUTE_NAMES)}, got {name!r}")
-    return name
-
-
 __all__ = [
     "MAX_GRADE",
     "PAST_END",
     "ROUTE_NAMES",
     "ProfileStats",
     "Route",
-    "check_route_name",
-    "describe",
     "load_route",
     "on_route",
     "profile_stats",

@@ -17,19 +17,21 @@ from typing import Any
 
 from hev_ecms_ros.core.config import check_int, check_keys, check_mapping, check_range, load_yaml
 from hev_ecms_ros.core.cycles import (
+    ROUTE_NAMES,
     STANDARD_CYCLES,
     ClosedRoadParams,
     DriveCycle,
     RoadParams,
     closed_road,
     concatenate,
+    load_route,
     observed,
+    on_route,
     parse_closed_road_params,
     parse_road_params,
     random_slope_road,
     standard_cycle,
 )
-from hev_ecms_ros.core.cycles.routes import ROUTE_NAMES, load_route, on_route
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_params
 
 # the roads a scenario or a standard cycle runs on (default flat): the flat road, the seeded
