@@ -3,7 +3,8 @@
 ``cycle`` (DriveCycle, the acceleration and altitude conventions, composition), ``standard``
 (WLTC3b, NEDC, JN1015), ``roads`` (the database's random-slope road, the closed road, slope
 from altitude, the observed cycle), ``files`` (cycle files: CSV read and resampled),
-``statistics`` (CycleStats). The names below are the package's public API.
+``statistics`` (CycleStats), ``routes`` (hilly routes: real roads' altitude along distance). The
+names below are the package's public API.
 """
 
 from hev_ecms_ros.core.cycles.cycle import (
@@ -43,6 +44,7 @@ from hev_ecms_ros.core.cycles.roads import (
     parse_road_params,
     random_slope_road,
 )
+from hev_ecms_ros.core.cycles.routes import ROUTE_NAMES, Route, load_route, on_route
 from hev_ecms_ros.core.cycles.standard import (
     STANDARD_CYCLES,
     cycle_from_segments,
@@ -60,6 +62,7 @@ __all__ = [
     "MIN_STEP",
     "MODEL_DT",
     "RESAMPLING",
+    "ROUTE_NAMES",
     "STANDARD_CYCLES",
     "ClosedRoad",
     "ClosedRoadParams",
@@ -69,6 +72,7 @@ __all__ = [
     "GradeParams",
     "RandomRoad",
     "RoadParams",
+    "Route",
     "accel_from_speed",
     "altitude_from_slope",
     "closed_road",
@@ -80,8 +84,10 @@ __all__ = [
     "load_closed_road_params",
     "load_grade_params",
     "load_road_params",
+    "load_route",
     "nedc",
     "observed",
+    "on_route",
     "parse_closed_road_params",
     "parse_grade_params",
     "parse_road_params",
