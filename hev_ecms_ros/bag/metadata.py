@@ -1,5 +1,12 @@
 """The rosbag2 metadata format: ``metadata.yaml`` version 9 (``rosbag2_bagfile_information``),
-the per-topic record, and the YAML the offered QoS profiles are stored in."""
+the per-topic record, the per-file record of a split bag, and the YAML the offered QoS profiles
+are stored in.
+
+A bag split into several files (``ros2 bag record --max-bag-size / --max-bag-duration``) lists
+them in recording order in ``relative_file_paths`` and again under ``files``, each with the log
+time of its first message (``starting_time``), the span to its last (``duration``) and its
+message count; the bag's own ``starting_time``, ``duration`` and ``message_count`` cover every
+file (rosbag2_storage's ``BagMetadata`` and ``FileInformation``)."""
 
 from __future__ import annotations
 
@@ -25,6 +32,17 @@ class TopicInfo:
     type_description_hash: str = ""
 
 
+@dataclass(frozen=True)
+class BagFile:
+    """One file of a bag as metadata.yaml lists it (``files:``): its path relative to the bag
+    directory, the log time of its first message, the span to its last and its message count."""
+
+    path: str
+    start_ns: int
+    duration_ns: int
+    message_count: int
+
+
 def dump_yaml(data: Any) -> str:
     """YAML as rosbag2 writes it: keys in insertion order, block style, no line wrapping."""
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=False, width=1000)
@@ -40,9 +58,10 @@ def parse_qos(text_or_list: Any) -> list[dict[str, Any]]:
 
 
 def bagfile_information(
-    topics: Sequence[TopicInfo], file_name: str, start_ns: int, duration_ns: int
+    topics: Sequence[TopicInfo], files: Sequence[BagFile], start_ns: int, duration_ns: int
 ) -> dict[str, Any]:
-    """The ``metadata.yaml`` mapping of a one-file MCAP bag (``topics`` with their counts)."""
+    """The ``metadata.yaml`` mapping of an MCAP bag of ``files`` (in recording order; one for
+    a bag that was not split), ``topics`` with their counts over every file."""
     count = sum(t.message_count for t in topics)
     return {
         INFORMATION_KEY: {
@@ -66,14 +85,15 @@ def bagfile_information(
             ],
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [file_name],
+            "relative_file_paths": [f.path for f in files],
             "files": [
                 {
-                    "path": file_name,
-                    "starting_time": {"nanoseconds_since_epoch": start_ns},
-                    "duration": {"nanoseconds": duration_ns},
-                    "message_count": count,
+                    "path": f.path,
+                    "starting_time": {"nanoseconds_since_epoch": f.start_ns},
+                    "duration": {"nanoseconds": f.duration_ns},
+                    "message_count": f.message_count,
                 }
+                for f in files
             ],
             "custom_data": None,
             "ros_distro": ROS_DISTRO,

@@ -68,7 +68,7 @@ class BagReader:
                 if missing:
                     raise ValueError(f"{self.path}: metadata lists missing file(s) {missing}")
             else:
-                self.files = sorted(self.path.glob("*.mcap"), key=_split_index)
+                self.files = sorted(self.path.glob("*.mcap"), key=split_index)
                 if not self.files:
                     db3 = list(self.path.glob("*.db3"))
                     what = "SQLite3 (.db3) bags are not supported" if db3 else "no .mcap files"
@@ -358,6 +358,7 @@ def _check_profile(f: Path, profile: str | None) -> None:
         raise ValueError(f"{f}: MCAP profile {profile!r} is not ros2")
 
 
-def _split_index(path: Path) -> tuple[str, int]:
+def split_index(path: Path) -> tuple[str, int]:
+    """Sort key of a split bag's files: ``name_10.mcap`` after ``name_9.mcap``."""
     stem, _, idx = path.stem.rpartition("_")
     return (stem, int(idx)) if idx.isdigit() else (path.stem, 0)

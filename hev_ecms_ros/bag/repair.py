@@ -15,7 +15,15 @@ the original is renamed ``<name>_0.mcap.orig`` (a stale ``metadata.yaml`` become
 ``metadata.yaml.orig``); with ``out`` the repaired bag is written to a new directory and the
 original bag is left untouched. A bag whose file is complete but has no ``metadata.yaml`` gets
 only the metadata file. A complete bag, a directory without an MCAP file, a file that is not
-MCAP, an empty file and split bags (more than one file) are refused with a message.
+MCAP and an empty file are refused with a message.
+
+A split bag (``<name>_0.mcap``, ``<name>_1.mcap``, …, hev_ecms_ros.bag.writer) whose recorder was
+killed has every file but the last complete (each finished when the next began) and no
+metadata.yaml. Every unfinished file is rewritten as above under its own name (the original kept
+as ``.orig``; with ``out`` the complete files are copied there beside it); a last file that
+holds nothing (killed between its creation and its header reaching the disk) is set aside as
+``.orig`` and not listed. metadata.yaml then lists every file in split order with its start,
+duration and message count.
 """
 
 from __future__ import annotations
@@ -24,8 +32,21 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hev_ecms_ros.bag.metadata import dump_yaml, parse_qos, read_metadata
-from hev_ecms_ros.bag.reader import BagReader, UnfinishedFile, ends_with_magic, read_unfinished
+from hev_ecms_ros.bag.metadata import (
+    INFORMATION_KEY,
+    BagFile,
+    bagfile_information,
+    dump_yaml,
+    parse_qos,
+    read_metadata,
+)
+from hev_ecms_ros.bag.reader import (
+    BagReader,
+    UnfinishedFile,
+    ends_with_magic,
+    read_unfinished,
+    split_index,
+)
 from hev_ecms_ros.bag.writer import BagWriter
 
 ORIG_SUFFIX = ".orig"
@@ -62,7 +83,7 @@ class RepairResult:
         return "\n".join(lines)
 
 
-def _bag_file(bag: Path) -> Path:
+def _bag_files(bag: Path) -> list[Path]:
     if not bag.exists():
         raise FileNotFoundError(f"bag not found: {bag}")
     if not bag.is_dir():
@@ -74,26 +95,26 @@ def _bag_file(bag: Path) -> Path:
             listed = read_metadata(meta).get("relative_file_paths", [])
         except ValueError:
             listed = []
-        files = sorted({*files, *(bag / str(p) for p in listed if (bag / str(p)).is_file())})
+        files = [*files, *(bag / str(p) for p in listed if (bag / str(p)).is_file())]
     if not files:
         what = (
             "SQLite3 (.db3) bags are not supported" if list(bag.glob("*.db3")) else "no .mcap file"
         )
         raise ValueError(f"{bag}: not a bag: {what}")
-    if len(files) > 1:
-        raise ValueError(
-            f"{bag}: {len(files)} .mcap files (a split bag): bag-repair handles one-file bags only"
-        )
-    return files[0]
+    return sorted(set(files), key=split_index)
 
 
 def repair_bag(bag: str | Path, out: str | Path | None = None) -> RepairResult:
-    """Repair the one-file MCAP bag ``bag`` in place, or into the new directory ``out``."""
+    """Repair the MCAP bag ``bag`` (one file or split) in place, or into the new directory
+    ``out``."""
     bag = Path(bag)
-    f = _bag_file(bag)
+    files = _bag_files(bag)
     out_dir = None if out is None else Path(out)
     if out_dir is not None and out_dir.exists():
         raise ValueError(f"--out {out_dir} already exists")
+    if len(files) > 1:
+        return _repair_split(bag, files, out_dir)
+    f = files[0]
     if ends_with_magic(f):
         reader = BagReader(bag)
         if reader.unfinished:
@@ -112,15 +133,14 @@ def _rebuild_metadata(
     reader: BagReader, f: Path, out_dir: Path | None, counts: dict[str, int]
 ) -> RepairResult:
     """A complete MCAP file without metadata.yaml: write the metadata (``ros2 bag reindex``)."""
-    from hev_ecms_ros.bag.metadata import bagfile_information
-
     target = reader.path
     if out_dir is not None:
         out_dir.mkdir(parents=True)
         shutil.copy2(f, out_dir / f.name)
         target = out_dir
+    entry = BagFile(f.name, reader.start_ns, reader.duration_ns, reader.message_count)
     info = bagfile_information(
-        list(reader.topics.values()), f.name, reader.start_ns, reader.duration_ns
+        list(reader.topics.values()), [entry], reader.start_ns, reader.duration_ns
     )
     (target / "metadata.yaml").write_text(dump_yaml(info), encoding="utf-8")
     check = BagReader(target)
@@ -128,30 +148,21 @@ def _rebuild_metadata(
     return RepairResult("metadata", target, check.message_count, counts)
 
 
-def _rewrite(bag: Path, f: Path, u: UnfinishedFile, out_dir: Path | None) -> RepairResult:
+def _check_rosbag2(f: Path, u: UnfinishedFile) -> None:
     for ch in u.channels.values():
         schema = u.schemas.get(ch.schema_id)
         if ch.message_encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
             raise ValueError(
                 f"{f}: topic {ch.topic} is not cdr with a ros2msg schema: not a rosbag2 MCAP"
             )
-    kept: list[Path] = []
-    in_place = out_dir is None
-    if in_place:
-        for old in (f, bag / "metadata.yaml"):
-            orig = old.with_name(old.name + ORIG_SUFFIX)
-            if old.exists() and orig.exists():
-                raise ValueError(
-                    f"{orig} exists: move it away first (an earlier repair's original)"
-                )
-        target = bag / TMP_DIR
-        if target.exists():
-            raise ValueError(f"{target} exists (an interrupted repair?): remove it first")
-    else:
-        assert out_dir is not None
-        target = out_dir
-    custom = {"repaired_by": REPAIRED_BY, "repaired_from": f.name, "read_stopped_at": u.stop}
-    with BagWriter(target, file_name=f.name if in_place else None, custom_data=custom) as w:
+
+
+def _write_salvaged(
+    f: Path, u: UnfinishedFile, target: Path, file_name: str | None, custom: dict[str, str]
+) -> dict[str, int]:
+    """The salvaged records of ``f`` written as the one-file bag ``target`` (its file named
+    ``file_name``, default the writer's): same channels, messages in log-time order."""
+    with BagWriter(target, file_name=file_name, custom_data=custom) as w:
         for ch in sorted(u.channels.values(), key=lambda c: c.id):
             schema = u.schemas[ch.schema_id]
             w.add_topic(
@@ -168,7 +179,28 @@ def _rewrite(bag: Path, f: Path, u: UnfinishedFile, out_dir: Path | None) -> Rep
             if ch is None:
                 raise ValueError(f"{f}: a message of channel {m.channel_id}, which has no record")
             w.write(ch.topic, m.data, m.log_time, m.publish_time, sequence=m.sequence)
-        counts = w.counts()
+        return w.counts()
+
+
+def _rewrite(bag: Path, f: Path, u: UnfinishedFile, out_dir: Path | None) -> RepairResult:
+    _check_rosbag2(f, u)
+    kept: list[Path] = []
+    in_place = out_dir is None
+    if in_place:
+        for old in (f, bag / "metadata.yaml"):
+            orig = old.with_name(old.name + ORIG_SUFFIX)
+            if old.exists() and orig.exists():
+                raise ValueError(
+                    f"{orig} exists: move it away first (an earlier repair's original)"
+                )
+        target = bag / TMP_DIR
+        if target.exists():
+            raise ValueError(f"{target} exists (an interrupted repair?): remove it first")
+    else:
+        assert out_dir is not None
+        target = out_dir
+    custom = {"repaired_by": REPAIRED_BY, "repaired_from": f.name, "read_stopped_at": u.stop}
+    counts = _write_salvaged(f, u, target, f.name if in_place else None, custom)
     if in_place:
         for old, new in ((f, target / f.name), (bag / "metadata.yaml", target / "metadata.yaml")):
             if old.exists():
@@ -181,6 +213,100 @@ def _rewrite(bag: Path, f: Path, u: UnfinishedFile, out_dir: Path | None) -> Rep
     check = BagReader(target)
     _verify(check, u.message_count)
     return RepairResult("rewritten", target, check.message_count, counts, u.stop, tuple(kept))
+
+
+def _repair_split(bag: Path, files: list[Path], out_dir: Path | None) -> RepairResult:
+    """A split bag (module docstring): rewrite its unfinished files, then list every file."""
+    meta = bag / "metadata.yaml"
+    unfinished: dict[Path, UnfinishedFile] = {}
+    dropped: list[Path] = []
+    for k, f in enumerate(files):
+        if ends_with_magic(f):
+            continue
+        last = k == len(files) - 1
+        if last and f.stat().st_size == 0:
+            dropped.append(f)
+            continue
+        u = read_unfinished(f, keep=True)
+        if u.profile is None:
+            if last:
+                dropped.append(f)
+                continue
+            raise ValueError(f"{f}: the MCAP header is cut: nothing to salvage")
+        _check_rosbag2(f, u)
+        unfinished[f] = u
+    if not unfinished and not dropped:
+        reader = BagReader(bag)  # every file complete: metadata.yaml present or rebuilt
+        counts = {t.name: t.message_count for t in reader.topics.values()}
+        if reader.metadata is not None and not reader.unfinished:
+            return RepairResult("none", bag, reader.message_count, counts)
+    in_place = out_dir is None
+    if in_place:
+        for old in [*unfinished, *dropped, meta]:
+            orig = old.with_name(old.name + ORIG_SUFFIX)
+            if old.exists() and orig.exists():
+                raise ValueError(
+                    f"{orig} exists: move it away first (an earlier repair's original)"
+                )
+        staging = bag / TMP_DIR
+        if staging.exists():
+            raise ValueError(f"{staging} exists (an interrupted repair?): remove it first")
+        target = bag
+    else:
+        assert out_dir is not None
+        target = out_dir
+        staging = out_dir / TMP_DIR
+    staging.mkdir(parents=True)
+    kept: list[Path] = []
+    stops: list[str] = []
+    for f, u in unfinished.items():
+        custom = {"repaired_by": REPAIRED_BY, "repaired_from": f.name, "read_stopped_at": u.stop}
+        _write_salvaged(f, u, staging / f.stem, f.name, custom)
+        stops.append(f"{f.name}: {u.stop}")
+    if in_place:
+        for old in [*unfinished, *dropped, meta]:
+            if old.exists():
+                orig = old.with_name(old.name + ORIG_SUFFIX)
+                old.rename(orig)
+                kept.append(orig)
+    else:
+        for f in files:
+            if f not in unfinished and f not in dropped:
+                shutil.copy2(f, target / f.name)
+    for f in unfinished:
+        (staging / f.stem / f.name).rename(target / f.name)
+    shutil.rmtree(staging)
+    listed = [target / f.name for f in files if f not in dropped]
+    _write_split_metadata(target, listed, stops)
+    check = BagReader(target)
+    expected = sum(BagReader(f).message_count for f in listed)
+    _verify(check, expected)
+    counts = {t.name: t.message_count for t in check.topics.values()}
+    action = "rewritten" if unfinished else "metadata"
+    return RepairResult(action, target, check.message_count, counts, "; ".join(stops), tuple(kept))
+
+
+def _write_split_metadata(bag: Path, files: list[Path], stops: list[str]) -> None:
+    """metadata.yaml of the complete files ``files`` of ``bag`` (in split order)."""
+    readers = [BagReader(f) for f in files]
+    entries = [
+        BagFile(f.name, r.start_ns, r.duration_ns, r.message_count)
+        for f, r in zip(files, readers, strict=True)
+    ]
+    whole = BagReader(bag)  # no metadata.yaml yet: every .mcap of the directory, split order
+    if [f.name for f in whole.files] != [f.name for f in files]:
+        raise ValueError(f"{bag}: unexpected .mcap files {[f.name for f in whole.files]}")
+    info = bagfile_information(
+        list(whole.topics.values()), entries, whole.start_ns, whole.duration_ns
+    )
+    if stops:
+        info[INFORMATION_KEY]["custom_data"] = {
+            "repaired_by": REPAIRED_BY,
+            "read_stopped_at": "; ".join(stops),
+        }
+    tmp = bag / "metadata.yaml.tmp"
+    tmp.write_text(dump_yaml(info), encoding="utf-8")
+    tmp.replace(bag / "metadata.yaml")
 
 
 def _verify(reader: BagReader, expected: int) -> None:
