@@ -58,8 +58,10 @@ recorder_node:
     output: ""               # rosbag2 directory to create (must not exist); "" = rosbag2_<n>
     storage_name: ""         # stem of the .mcap file; "" = directory name (ros2 bag record)
     topics: ""               # comma-separated topics to record; "" = every topic in topics.py
-    flush_period_s: 0.5      # s, wall clock; a SIGKILL loses <= ~0.5 s (measured: docs/reliability.md)
+    flush_period_s: 0.25     # s, wall clock; a SIGKILL loses about this much (<= 0.5 s goal; measured: docs/reliability.md)
     take_period_s: 0.01      # s, wall clock: queued messages taken and written in batches (0: one callback each)
+    max_bag_size: 0          # bytes: split into <name>_1.mcap, ... when a file reaches it (ros2 bag record --max-bag-size); 0 = off
+    max_bag_duration: 0.0    # s of log time a file may span before the next begins (ros2 bag record --max-bag-duration); 0 = off
     sim_time_log: false      # true: log time = sim time of the message (launch --sim-time-log)
 
 foxglove_bridge:

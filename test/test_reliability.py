@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from .conftest import REPO, VENV_BIN
+from .conftest import REPO, VENV_BIN, run_cli
 
 pytest.importorskip("rclpy")
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -605,3 +605,87 @@ def _catches_sigint(pid: int) -> bool:
 
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+# --------------------------------------------------------------------------------------------
+def _recorder_periods() -> tuple[float, float]:
+    """recorder_node's flush and take periods in s, from config/nodes.yaml."""
+    import yaml
+
+    nodes = yaml.safe_load((REPO / "config" / "nodes.yaml").read_text())
+    p = nodes["recorder_node"]["ros__parameters"]
+    return float(p["flush_period_s"]), float(p["take_period_s"])
+
+
+def test_a_recorder_killed_mid_drive_keeps_all_but_the_last_flush(tmp_path: Path) -> None:
+    """SIGKILL recorder_node inside a full lock-step launch that records split files: every file
+    but the last is complete, the last is repaired, the recording is a gap-free prefix of the
+    drive, and what it lost is the receive time after its last flush.
+
+    The bound on the loss follows from the recorder's periods (config/nodes.yaml): a message
+    is written at the take after its arrival (take_period_s) and on disk at the next flush
+    (flush_period_s); one more flush period allows for the timer firing late on a loaded
+    machine (the flush and the takes share the node's executor)."""
+    from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
+    from hev_ecms_ros.bag.reader import BagReader
+    from hev_ecms_ros.codec import unpack_demand_sample
+
+    flush_s, take_s = _recorder_periods()
+    bound_s = 2.0 * flush_s + take_s
+    bag = write_gnss_bag(bag_cycle("scenario1"), tmp_path / "bag")  # 3600 samples
+    split = ("--max-bag-duration", "1", "--max-bag-size", "400000")
+    with Background(bag, tmp_path, "reckill", *split, env=_env()) as bg:
+        _wait_playing(bg.logs, bg.p)
+        # mid-drive, two files after the one the drive began in (the files before it hold
+        # the start-up's /diagnostics, split by the 1 s limit while the graph got ready)
+        third = bg.record / f"rec_reckill_{len(list(bg.record.glob('*.mcap'))) + 1}.mcap"
+        deadline = time.monotonic() + 120.0
+        while not third.exists():
+            assert bg.p.poll() is None and time.monotonic() < deadline, f"no {third.name}"
+            time.sleep(0.05)
+        pid = _children(bg.p.pid)["recorder_node"]
+        t_kill = time.time()  # the recorder's log times are receive times, epoch s
+        os.kill(pid, signal.SIGKILL)
+        run = bg.finish()
+    assert run.rc == 1, run.out
+    assert "FAILED:     recorder_node was killed by signal 9 (exit code -9)" in run.out
+    assert "did not stop on SIGINT" not in run.out, run.out
+    assert not _children(bg.p.pid)
+    r = BagReader(run.record)
+    names = [f.name for f in r.files]
+    assert len(names) >= 3 and names == [f"rec_reckill_{i}.mcap" for i in range(len(names))]
+    # each file was finished when the next began: only the last one is unfinished
+    assert [f.name for f in r.unfinished] == [names[-1]]
+    # what was kept: the demand samples 0, 1, 2, ... without a gap or a repeat, across files
+    demands = [
+        (raw.log_time_ns, unpack_demand_sample(m)[1]) for raw, m in r.decoded(["/hev/demand"])
+    ]
+    times = [t for _, t in demands]
+    assert times and times == [times[0] + k for k in range(len(times))]
+    lost_s = t_kill - r.end_ns * 1e-9
+    kept = {t.name: t.message_count for t in r.topics.values()}
+    # the independent reader, after bag-repair, reads the same counts
+
+    fixed = run_cli("bag-repair", str(run.record))
+    assert fixed.returncode == 0, fixed.stderr
+    from rosbags.rosbag2 import Reader
+
+    with Reader(run.record) as rb:
+        assert {c.topic: c.msgcount for c in rb.connections} == kept
+    assert BagReader(run.record).metadata["relative_file_paths"] == names  # type: ignore[index]
+    span_s = (demands[-1][0] - demands[0][0]) * 1e-9  # the drive's pace while recorded
+    sim_per_wall = (times[-1] - times[0]) / span_s if span_s > 0 else float("nan")
+    _observe(
+        "kill_recorder_split",
+        run,
+        f"{lost_s:.3f} s of receive time",
+        files=len(names),
+        samples_kept=len(times),
+        sim_s_lost_at_this_pace=round(lost_s * sim_per_wall, 1),
+    )
+    print(
+        f"\nrecorder killed mid-drive: {len(names)} files, {len(times)} samples kept, lost "
+        f"{lost_s:.3f} s of receive time (bound {bound_s:.2f} s; at this run's "
+        f"{sim_per_wall:.0f} samples/s that is {lost_s * sim_per_wall:.0f} s of drive)"
+    )
+    assert -0.01 <= lost_s <= bound_s, (lost_s, bound_s)

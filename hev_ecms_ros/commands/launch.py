@@ -1,11 +1,14 @@
 """`hev-ecms launch (--scenario N [--road flat|closed] | --bag PATH) --horizon 900
-[--lockstep | --rate R] [--record DIR [--sim-time-log]] [--seed S] [--namespace NS]
+[--lockstep | --rate R] [--record DIR [--sim-time-log] [--max-bag-size BYTES]
+[--max-bag-duration S]] [--seed S] [--namespace NS]
 [--params-file FILE] [--timeout S] [--foxglove [PORT]] [--foxglove-host HOST] [--nodes N,...]
 [--ros-args ARGS...]`: run the node graph as separate processes (hev_ecms_ros.launcher).
 ``--scenario N`` plays bags/scenario<N> (flat, the default) or bags/scenario<N>_closed
 (``--road closed``). ``--foxglove`` also serves the graph to Foxglove
 (nodes/foxglove_bridge.py); ``--nodes`` starts only some nodes (the rest run on another host,
 README "The graph on two machines"; without the replay the launch runs until SIGINT).
+``--max-bag-size`` / ``--max-bag-duration`` split the recording into several files as
+``ros2 bag record`` does (recorder_node's parameters of the same names).
 
 After the run it prints the paths and exit codes, then the summary of the recording
 (``hev_ecms_ros.recording.summarize_recording``) when one was written. Exit code 0 only when
@@ -79,6 +82,12 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         raise ValueError("--road selects a scenario's bag; a --bag carries its own road")
     lockstep = args.rate is None
     complete = {"ok": False}
+    split = [
+        *(["--max-bag-size", str(args.max_bag_size)] if args.max_bag_size else []),
+        *(["--max-bag-duration", str(args.max_bag_duration)] if args.max_bag_duration else []),
+    ]
+    if split and args.nodes and "recorder_node" not in args.nodes:
+        raise ValueError("--max-bag-size / --max-bag-duration split the recording of recorder_node")
 
     def finished(result: Any) -> None:
         complete["ok"] = print_summary(result)
@@ -103,6 +112,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             foxglove_port=args.foxglove,
             foxglove_host=args.foxglove_host,
             nodes=[n.strip() for n in args.nodes.split(",")] if args.nodes else None,
+            node_args={"recorder_node": split} if split else None,
         )
     except DomainInUse as exc:
         print(f"hev-ecms launch: refused: {exc}")
@@ -113,6 +123,21 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         print("FAILED:     the recording is incomplete (see the summary above)")
         return EXIT_FAILED
     return EXIT_OK
+
+
+def _non_negative(kind: type[int] | type[float]) -> Any:
+    """An argparse type: a finite number of ``kind`` >= 0."""
+
+    def parse(text: str) -> int | float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (value >= 0 and value != float("inf")):
+            raise argparse.ArgumentTypeError(f"must be >= 0 (0: no split), got {text}")
+        return value
+
+    return parse
 
 
 def register(subparsers: Any) -> None:
@@ -132,6 +157,20 @@ def register(subparsers: Any) -> None:
         "--sim-time-log",
         action="store_true",
         help="recorder: log times = sim time (the driving timeline), not wall receive time",
+    )
+    p.add_argument(
+        "--max-bag-size",
+        type=_non_negative(int),
+        default=None,
+        metavar="BYTES",
+        help="split the recording when a file reaches BYTES (0: no split; ros2 bag record's)",
+    )
+    p.add_argument(
+        "--max-bag-duration",
+        type=_non_negative(float),
+        default=None,
+        metavar="S",
+        help="split the recording when a file spans more than S s of log time (0: no split)",
     )
     p.add_argument("--seed", type=int, default=None, help="predictor seed (-p seed:=S)")
     p.add_argument("--log-dir", default=None, help="per-node log files (default: a temp dir)")

@@ -3,7 +3,9 @@
 Subscribes (``raw=True``) to every topic in ``topics.ALL_TOPICS`` (or the comma-separated
 ``topics`` parameter) by its relative name and writes each message into ``output`` under the
 resolved name (namespace and remaps applied, as ``ros2 bag record`` stores it; metadata.yaml
-version 9 + ``<name>_0.mcap``; see hev_ecms_ros.bag.writer). Log time = receive time, publish
+version 9 + ``<name>_0.mcap``, and ``<name>_1.mcap``, … when split by ``max_bag_size`` /
+``max_bag_duration`` as ``ros2 bag record --max-bag-size / --max-bag-duration`` split; see
+hev_ecms_ros.bag.writer). Log time = receive time, publish
 time = the publisher's source time (both system clock, as ``ros2 bag record`` stores them).
 The messages are taken in batches, every ``take_period_s`` (0.01 s) of wall time, and written
 in the order they arrived (HevNode.detach): the subscriptions are not dispatched by the
@@ -28,12 +30,12 @@ at close (with the QoS in topics.py when no publisher was seen).
 
 Crash safety. The MCAP header is written at start; every ``flush_period_s`` of wall time the
 chunk in progress is written out and the file flushed (hev_ecms_ros.bag.writer), so a SIGKILL
-loses at most the messages of the last period (docs/reliability.md has the measured loss). The
-unfinished file is readable by hev_ecms_ros.bag.reader and ``hev-ecms bag-info``;
-``hev-ecms bag-repair`` completes it. On SIGINT/SIGTERM the node keeps taking messages until
-none arrived for 0.3 s (at most about DRAIN_MAX_S while the graph keeps publishing), then closes
-the bag (MCAP summary + metadata.yaml): nothing that reached the process before the stop is
-lost.
+loses at most the messages of the last period (docs/reliability.md has the measured loss); in
+a split bag every file but the last is complete. The unfinished file is readable by
+hev_ecms_ros.bag.reader and ``hev-ecms bag-info``; ``hev-ecms bag-repair`` completes it. On
+SIGINT/SIGTERM the node keeps taking messages until none arrived for 0.3 s (at most about
+DRAIN_MAX_S while the graph keeps publishing), then closes the bag (MCAP summary +
+metadata.yaml): nothing that reached the process before the stop is lost.
 
 Run: ``recorder_node --output run1`` (or ``--ros-args -p output:=run1``).
 """
@@ -83,7 +85,7 @@ PARAMS = (
     ),
     ParamSpec(
         "flush_period_s",
-        0.5,
+        0.25,
         "wall-clock period of the MCAP flush in s: a SIGKILL loses at most about this much",
         lo=0.01,
         hi=3600.0,
@@ -96,6 +98,22 @@ PARAMS = (
         "of arrival; 0 = one executor callback per message as it arrives",
         lo=0.0,
         hi=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "max_bag_size",
+        0,
+        "split the bag when its file reaches this many bytes (ros2 bag record --max-bag-size); "
+        "0 = no split by size",
+        lo=0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "max_bag_duration",
+        0.0,
+        "split the bag when a file spans more than this many s of log time (ros2 bag record "
+        "--max-bag-duration); 0 = no split by duration",
+        lo=0.0,
         read_only=True,
     ),
     ParamSpec(
@@ -133,7 +151,12 @@ class RecorderNode(HevNode):
         out = str(p["output"]) or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         if Path(out).exists():
             raise InvalidParameter(f"output: {out} already exists")
-        self.writer = BagWriter(out, storage_name=str(p["storage_name"]) or None)
+        self.writer = BagWriter(
+            out,
+            storage_name=str(p["storage_name"]) or None,
+            max_bag_size=int(p["max_bag_size"]),
+            max_bag_duration_s=float(p["max_bag_duration"]),
+        )
         # topics.py name -> the resolved name (what is recorded)
         self.resolved = {t.name: self.resolve_topic_name(t.relative) for t in self.selected}
         self.received: dict[str, int] = {self.resolved[t.name]: 0 for t in self.selected}
@@ -159,7 +182,14 @@ class RecorderNode(HevNode):
         self.diag.refresh.append(self._diag_received)
         self.get_logger().info(
             f"recording {len(self.selected)} topics to {out} "
-            f"(flushed every {float(p['flush_period_s'])} s)"
+            f"(flushed every {float(p['flush_period_s'])} s"
+            + (f", split at {int(p['max_bag_size'])} bytes" if int(p["max_bag_size"]) else "")
+            + (
+                f", split every {float(p['max_bag_duration'])} s"
+                if float(p["max_bag_duration"])
+                else ""
+            )
+            + ")"
         )
 
     def _subscribe(self, topic: topics.Topic, qos: QoSProfile) -> Any:

@@ -29,7 +29,7 @@ rclpy = pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros
 
 RATE_HZ = 200.0  # publication rate of the SIGKILL case
-# Messages a SIGKILL may lose, in seconds of publication: the flush period (0.5 s) plus
+# Messages a SIGKILL may lose, in seconds of publication: the flush period (nodes.yaml) plus
 # delivery and scheduling on a loaded machine; generous on purpose (no timing assertion).
 KILL_LOSS_BOUND_S = 1.0
 
@@ -158,6 +158,40 @@ def test_recorder_stops_cleanly_nothing_lost(
         f"\nrecorder: {signal.Signals(stop_signal).name}: published {2 * n}, recorded "
         f"{r.message_count}, lost {2 * n - r.message_count}, complete"
     )
+
+
+@pytest.mark.parametrize(
+    "split", [("--max-bag-duration", "0.5"), ("--max-bag-size", "3000")], ids=["duration", "size"]
+)
+def test_recorder_splits_and_keeps_every_message_once(
+    procs: Procs, ctx: Any, tmp_path: Path, split: tuple[str, str]
+) -> None:
+    rec, recorder, node = _start(procs, ctx, tmp_path, "split", *split)
+    try:
+        pub = _publisher(node, topics.DEMAND)
+        _wait_matched([pub])
+        published = _publish_paced(lambda k: pub.publish(_demand(k)), RATE_HZ, 3.0)
+        from rclpy.duration import Duration
+
+        assert pub.wait_for_all_acked(Duration(seconds=10))
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(20) == 0, procs.log(recorder)
+    finally:
+        node.destroy_node()
+    r = BagReader(rec)
+    assert r.complete, r.problems()
+    names = [f.name for f in r.files]
+    # 3 s of receive times against a 0.5 s limit, or 600 messages (~30 kB of CDR) against
+    # 3000 bytes, flushed every flush_period_s: several files either way
+    assert len(names) >= 2 and names == [f"rec_{i}.mcap" for i in range(len(names))]
+    # every message exactly once, in order, across the files: ours and the independent reader
+    values = [m.data[0] for _, m in r.decoded(["/hev/demand"])]
+    assert values == [float(k) for k in range(published)]
+    assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
+    meta = r.metadata or {}
+    assert meta["relative_file_paths"] == names
+    assert sum(int(f["message_count"]) for f in meta["files"]) == r.message_count
+    print(f"\nrecorder: split {' '.join(split)}: published {published}, {len(names)} files")
 
 
 def test_recorder_stopped_after_its_publishers_left_keeps_every_message(
