@@ -18,6 +18,14 @@ closer to the target is returned, and :class:`BetaStep` records β and the termi
 sides and the samples whose choice differs across it. Without a bracket inside the limits the
 limit that came closest is returned (it pulls the SoC toward the target as far as allowed).
 
+When no β reaches the target because the battery window binds (:func:`window_binds`: even the
+limit that came closest drives every run to within one of its own SoC steps of ``soc_min`` or
+``soc_max``), the SoC at the end of the horizon is set by the window, not by β: the predicted
+road demands more charge than the window holds, or returns more than it can take (a long climb
+or descent: m·g·Δh beyond the pack's usable energy). That limit is no estimate of the
+equivalence factor, so :func:`beta_from_demands` keeps the previous β̂ and says so; the SoC
+feedback then acts on the SoC as it is (docs/design_decisions.md, "Long drives").
+
 The update at the start of horizon k+1 (eq. 25)
 -----------------------------------------------
 The paper: ``β_{k+1} = β_k + γ (x_1 − x_k)``, x_1 the initial SoC, x_k the SoC at the end of
@@ -43,6 +51,7 @@ from hev_ecms_ros.core.ems.candidates import (
     battery_flags,
     build_candidates,
     choose_split,
+    soc_window,
 )
 from hev_ecms_ros.core.ems.ecms import (
     FixedBetaRun,
@@ -362,7 +371,28 @@ def beta_from_demands(
         return _kept(p, soc_now, soc_initial, gamma, previous_beta_hat, notes, exc)
     if not sol.converged:
         out.append(sol.reason if not sol.bracketed else f"solve inexact: {sol.reason}")
+    if not sol.bracketed and window_binds(sol, soc_window(pt)):
+        prev = scalar("previous_beta_hat", previous_beta_hat)
+        out.append(f"the SoC window binds at any beta: previous beta_hat {prev:.4f} kept")
+        return _eq25(p, prev, False, False, soc_now, soc_initial, gamma, out)
     return _eq25(p, sol.beta, sol.converged, True, soc_now, soc_initial, gamma, out)
+
+
+def window_binds(sol: BetaSolve, window: tuple[float, float]) -> bool:
+    """True when every run of ``sol`` (at the limit that came closest to the target) comes
+    within one of its own largest per-sample SoC steps of the window bound on the side of its
+    miss (``soc_min`` when it ends below the target, ``soc_max`` above): the window, not β,
+    decides where the horizon ends."""
+    below = sol.terminal_soc < sol.target_soc
+    for run in sol.runs or (sol.run,):
+        soc = np.asarray(run.soc, dtype=np.float64)
+        if soc.size < 2:
+            return False
+        step = float(np.max(np.abs(np.diff(soc))))
+        gap = float(np.min(soc)) - window[0] if below else window[1] - float(np.max(soc))
+        if not gap <= step:
+            return False
+    return True
 
 
 def _eq25(
