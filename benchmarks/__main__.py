@@ -1,8 +1,10 @@
 """Run every benchmark: ``python -m benchmarks [NAME ...]``
-(names: predictor, ecms, kernels, graph, sweep).
+(names: predictor, ecms, kernels, graph, sweep), or one with its options:
+``python -m benchmarks soak [--hours 24]`` (the soak runs for minutes: only when named).
 
-Each benchmark module exposes ``main() -> None`` and prints its figures with ratios against a
-baseline measured in the same run. Nothing here asserts on time: figures are for reading.
+Each benchmark module exposes ``main() -> None`` (``main(argv)`` when it takes options) and
+prints its figures with ratios against a baseline measured in the same run. Nothing here
+asserts on time: figures are for reading.
 """
 
 from __future__ import annotations
@@ -11,13 +13,19 @@ import importlib
 import sys
 
 BENCHMARKS = ["predictor", "ecms", "kernels", "graph", "sweep"]
+NAMED_ONLY = ["soak"]  # long: run only when asked for by name
+WITH_OPTIONS = {"soak"}
 
 
 def main(argv: list[str]) -> int:
-    names = argv or BENCHMARKS
+    cut = next((i for i, a in enumerate(argv) if a.startswith("-")), len(argv))
+    names, options = argv[:cut] or BENCHMARKS, argv[cut:]
+    if options and (len(names) != 1 or names[0] not in WITH_OPTIONS):
+        print(f"options {' '.join(options)} go to one benchmark of {', '.join(WITH_OPTIONS)}")
+        return 2
     for name in names:
-        if name not in BENCHMARKS:
-            print(f"unknown benchmark {name!r}; choose from {', '.join(BENCHMARKS)}")
+        if name not in BENCHMARKS + NAMED_ONLY:
+            print(f"unknown benchmark {name!r}; choose from {', '.join(BENCHMARKS + NAMED_ONLY)}")
             return 2
         try:
             module = importlib.import_module(f"benchmarks.bench_{name}")
@@ -25,7 +33,10 @@ def main(argv: list[str]) -> int:
             print(f"== {name}: not available ({exc})")
             continue
         print(f"== {name}")
-        module.main()
+        if name in WITH_OPTIONS:
+            module.main(options)
+        else:
+            module.main()
     return 0
 
 
