@@ -608,6 +608,9 @@ def _ignore_sigint() -> None:
 
 
 # --------------------------------------------------------------------------------------------
+KILL_MARGIN_S = 1.0  # scheduling of a starved recorder (the margin of test_recorder's kill bound)
+
+
 def _recorder_periods() -> tuple[float, float]:
     """recorder_node's flush and take periods in s, from config/nodes.yaml."""
     import yaml
@@ -622,16 +625,19 @@ def test_a_recorder_killed_mid_drive_keeps_all_but_the_last_flush(tmp_path: Path
     but the last is complete, the last is repaired, the recording is a gap-free prefix of the
     drive, and what it lost is the receive time after its last flush.
 
-    The bound on the loss follows from the recorder's periods (config/nodes.yaml): a message
-    is written at the take after its arrival (take_period_s) and on disk at the next flush
-    (flush_period_s); one more flush period allows for the timer firing late on a loaded
-    machine (the flush and the takes share the node's executor)."""
+    The loss is measured as the kill's wall time minus the last recorded receive time (an upper
+    bound: it also counts any pause of the graph just before the kill). Its bound follows from
+    the recorder's periods (config/nodes.yaml): a message is written at the take after its
+    arrival (take_period_s) and on disk at the next flush (flush_period_s); KILL_MARGIN_S more
+    allows for a recorder starved of CPU on a loaded machine (its timers fire late; at load 24
+    a lock-step graph ran at 15 samples/s and the gap reached 0.48 s). The goal of 0.5 s is
+    reported (docs/reliability.md), not asserted."""
     from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
     from hev_ecms_ros.bag.reader import BagReader
     from hev_ecms_ros.codec import unpack_demand_sample
 
     flush_s, take_s = _recorder_periods()
-    bound_s = 2.0 * flush_s + take_s
+    bound_s = flush_s + take_s + KILL_MARGIN_S
     bag = write_gnss_bag(bag_cycle("scenario1"), tmp_path / "bag")  # 3600 samples
     split = ("--max-bag-duration", "1", "--max-bag-size", "400000")
     with Background(bag, tmp_path, "reckill", *split, env=_env()) as bg:
