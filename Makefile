@@ -15,7 +15,7 @@ $(STAMP): requirements.txt setup.py setup.cfg
 	$(PY) -m pip install -q --no-deps wltp==0.1.2a0
 	$(PY) -m pip install -q --no-deps -e .
 	# compile the numba kernels once into their on-disk cache (not on the first demo run)
-	HEV_ECMS_KERNELS=numba $(PY) -c "from hev_ecms_ros.core.ems import kernels; kernels.warm()"
+	HEV_ECMS_KERNELS=numba $(PY) -c "from hev_ecms_ros.core.ems.warmup import warm; warm()"
 	touch $(STAMP)
 
 demo: $(STAMP)

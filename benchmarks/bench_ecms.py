@@ -27,7 +27,8 @@ def main() -> None:
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.ems import dp_table_bytes, solve_dp
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-    from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+    from hev_ecms_ros.core.scenario import scenario_cycle
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     pt = Powertrain(load_vehicle_params())
     p = ecms.load_ecms_params()

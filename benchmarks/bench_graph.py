@@ -251,7 +251,7 @@ def main() -> None:
 def run(domain_id: int) -> None:
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.launcher import launch
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))

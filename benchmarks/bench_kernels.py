@@ -62,7 +62,8 @@ def main() -> None:
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.ems import kernels
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-    from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+    from hev_ecms_ros.core.scenario import scenario_cycle
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
         imp, cold = _first_call(tmp)

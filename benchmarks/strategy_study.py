@@ -39,7 +39,7 @@ class Bench:
     def __init__(self, number: int, params: Any) -> None:
         from hev_ecms_ros.core import report
         from hev_ecms_ros.core.powertrain import Powertrain
-        from hev_ecms_ros.core.scenario import run_scenario
+        from hev_ecms_ros.core.scenario.run import run_scenario
 
         self.number, self.params = number, params
         self.pt = Powertrain()
@@ -132,7 +132,8 @@ def kinetic(args: argparse.Namespace) -> None:
     flat scenarios."""
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import database_cycle, run_scenario
+    from hev_ecms_ros.core.scenario import database_cycle
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     pt = Powertrain()
     m = pt.params.body.mass
@@ -169,7 +170,7 @@ def _params(kp: float | None = None, eta: float | None = None, base_seed: int | 
 def _strategy_rows(
     b: Bench, strategy: str, horizons: list[float], seeds: int, p: Any, **extra: Any
 ) -> list[dict[str, Any]]:
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.core.strategies import get_strategy
 
     s = get_strategy(strategy)
@@ -242,7 +243,8 @@ def ensemble(args: argparse.Namespace) -> None:
     from hev_ecms_ros.core.onboard import OnboardHistory, UpdateSchedule
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.predictor import CyclePredictor
-    from hev_ecms_ros.core.scenario import prior_history, run_scenario
+    from hev_ecms_ros.core.scenario import prior_history
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.core.strategies.ensemble import ENSEMBLE_SEED_STRIDE
 
     pt = Powertrain()

@@ -487,7 +487,7 @@ def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
 def test_two_namespaced_vehicles_share_a_domain_and_match_offline(tmp_path: Path) -> None:
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.domain import lease_domain
 
     bags = {

@@ -62,7 +62,7 @@ def offline_check(bag: str | Path, horizon_s: float, summ: Any) -> str:
     """The offline ``run_scenario`` on the cycle the bag describes, beside the graph's figures."""
     from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     off = run_scenario(
         cycle_from_gnss_bag(bag),

@@ -43,7 +43,8 @@ def _run(args: argparse.Namespace) -> int:
     from hev_ecms_ros.core.ems import load_ecms_params
     from hev_ecms_ros.core.evaluate import history_fill
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-    from hev_ecms_ros.core.scenario import prior_history, run_scenario
+    from hev_ecms_ros.core.scenario import prior_history
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.core.strategies import get_strategy
 
     strat = get_strategy(args.strategy)
@@ -93,7 +94,8 @@ def _report(args: argparse.Namespace) -> int:
     from hev_ecms_ros.core import report
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-    from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+    from hev_ecms_ros.core.scenario import scenario_cycle
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.core.strategies import get_strategy
 
     out = Path(args.out)

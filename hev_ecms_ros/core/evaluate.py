@@ -52,7 +52,8 @@ from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_param
 from hev_ecms_ros.core.powertrain import Powertrain
 from hev_ecms_ros.core.predictor import CyclePredictor, Prediction
 from hev_ecms_ros.core.report import fuel_kg_per_soc, label
-from hev_ecms_ros.core.scenario import ScenarioResult, prior_history, run_scenario
+from hev_ecms_ros.core.scenario import prior_history
+from hev_ecms_ros.core.scenario.run import ScenarioResult, run_scenario
 from hev_ecms_ros.core.strategies import PredictorLike, get_strategy
 from hev_ecms_ros.core.types import FloatArray
 

@@ -17,9 +17,8 @@ import math
 
 import numpy as np
 
+from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.types import FloatArray
-
-from .cycles import DriveCycle
 
 
 class HistoryBuffer:

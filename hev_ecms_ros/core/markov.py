@@ -429,10 +429,10 @@ class MarkovChain:
 
 def _compiled() -> bool:
     """The compiled walk is used: the switch of the energy-management kernels
-    (``core.ems.kernels.backend``: $HEV_ECMS_KERNELS, else ``ecms.kernels``)."""
-    from hev_ecms_ros.core.ems import kernels
+    (``core.backend.backend``: $HEV_ECMS_KERNELS, else ``ecms.kernels``)."""
+    from hev_ecms_ros.core.backend import backend
 
-    return kernels.backend() == "numba"
+    return backend() == "numba"
 
 
 def _precise_walk() -> Any:

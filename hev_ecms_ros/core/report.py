@@ -16,9 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from hev_ecms_ros.core.scenario.run import ScenarioResult
 from hev_ecms_ros.core.types import FloatArray
-
-from .scenario import ScenarioResult
 
 PAPER_TABLE2 = {  # the paper's improved ECMS is eq. 25 as printed: predictive-paper here
     "ecms-opt": (70.01, 4.41),
@@ -48,7 +47,7 @@ def corrected_l_per_100km(r: ScenarioResult, fuel_kg_per_soc: float) -> float:
 
 def fuel_kg_per_soc(pt: Any, soc0: float, beta_opt: float) -> float:
     """kg of fuel per unit SoC: β_opt · Q[Ah]·3600·Voc(SoC_0) / LHV."""
-    from .powertrain import battery
+    from hev_ecms_ros.core.powertrain import battery
 
     b = pt.params.battery
     voc = float(battery.open_circuit_voltage(b, soc0))
@@ -322,7 +321,7 @@ def beta_sensitivity(
     pt: Any, cycle: Any, soc0: float, betas: Any, n_candidates: int = 61
 ) -> tuple[Any, Any, Any]:
     """Terminal SoC, fuel (kg) and minimum SoC of fixed-β ECMS over ``betas`` (diagnostic)."""
-    from .ems import build_candidates, simulate_fixed_beta
+    from hev_ecms_ros.core.ems import build_candidates, simulate_fixed_beta
 
     d = pt.demand(cycle.speed, cycle.accel, cycle.slope)
     cands = build_candidates(pt, d.shaft_speed, d.shaft_torque, n_candidates)

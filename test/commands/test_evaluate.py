@@ -139,7 +139,7 @@ def test_simulate_cycle_from_a_gnss_bag(
     """The bag is read as the history node reads it: the run equals the run on the cycle the
     bag was written from, as observed."""
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     from ..conftest import short_cycle
 

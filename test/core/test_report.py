@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hev_ecms_ros.core import report
-from hev_ecms_ros.core.scenario import BetaLogEntry, ScenarioResult
+from hev_ecms_ros.core.scenario.run import BetaLogEntry, ScenarioResult
 
 
 def _result(strategy: str, fuel_kg: float, soc_end: float, horizon=None) -> ScenarioResult:

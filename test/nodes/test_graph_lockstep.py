@@ -86,7 +86,7 @@ def _graph_and_offline(
 ) -> dict[str, Any]:
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.launcher import launch
 
     source = bag_cycle(f"scenario{scenario}")
@@ -256,7 +256,7 @@ def test_invalid_prediction_keep_is_exercised(keep_invalid: dict[str, Any]) -> N
     the equality above would not show that validity reaches the ecms node); the kept β differs
     from what the same prediction gives under the default ``use``."""
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     log = keep_invalid["offline"].beta_log
     kept = [i for i, e in enumerate(log) if e.reason == "prediction not valid: previous beta kept"]

@@ -34,8 +34,9 @@ it checks only its own SoC, β and time step.
 
 The switch
 ----------
-:func:`backend` is ``"numba"`` or ``"numpy"``: the environment variable ``HEV_ECMS_KERNELS``
-if set, else ``ecms.kernels`` of config/ecms.yaml. The kernels serve the package's own
+:func:`backend` (:mod:`hev_ecms_ros.core.backend`, shared with the Markov walk) is ``"numba"``
+or ``"numpy"``: the environment variable ``HEV_ECMS_KERNELS`` if set, else ``ecms.kernels`` of
+config/ecms.yaml. The kernels serve the package's own
 :class:`~hev_ecms_ros.core.powertrain.Powertrain` only; any other ``PowertrainLike`` (a test
 double) takes the numpy path. Compiled code is cached on disk by numba (``cache=True``, numba's
 default place: ``__pycache__`` beside this package, or numba's user cache where that is not
@@ -45,7 +46,6 @@ writable), so a process compiles once per machine, not once per run.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -53,31 +53,14 @@ from typing import Any
 
 import numpy as np
 
+from hev_ecms_ros.core.backend import BACKENDS, ENV, backend
+from hev_ecms_ros.core.ems import kernel_layout as layout
+from hev_ecms_ros.core.ems.kernel_layout import FeedbackGains, Packed
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
 from hev_ecms_ros.core.powertrain.powertrain import Powertrain, StepResult
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray
 
-BACKENDS = ("numba", "numpy")
-ENV = "HEV_ECMS_KERNELS"
-
-Packed = tuple[Any, ...]
-
-
-@lru_cache(maxsize=1)
-def _configured() -> str:
-    from hev_ecms_ros.core.ems.params import load_ecms_params
-
-    return load_ecms_params().ecms.kernels
-
-
-def backend() -> str:
-    """``"numba"`` or ``"numpy"``: $HEV_ECMS_KERNELS if set, else ``ecms.kernels``."""
-    env = os.environ.get(ENV, "").strip()
-    if env:
-        if env not in BACKENDS:
-            raise ValueError(f"{ENV}: must be one of {', '.join(BACKENDS)}, got {env!r}")
-        return env
-    return _configured()
+__all__ = ["BACKENDS", "ENV", "FeedbackGains", "Packed", "backend"]
 
 
 def _jit() -> Any:
@@ -99,35 +82,34 @@ def packed(pt: PowertrainLike) -> Packed | None:
 
 
 def pack(pt: Powertrain) -> Packed:
-    """The powertrain's parameters and tables as the tuple of arrays the kernels take."""
-    jit = _jit()
+    """The powertrain's parameters and tables as the named tuple the kernels take."""
     p = pt.params
     eng, mot, bat = p.engine, p.motor, p.battery
-    sc = np.zeros(jit.N_SCALARS)
-    sc[jit.S_ENG_MIN_SPEED] = eng.min_speed
-    sc[jit.S_ENG_MAX_SPEED] = eng.max_speed
-    sc[jit.S_ENG_MAX_POWER] = eng.max_power
-    sc[jit.S_MOT_MAX_TORQUE] = mot.max_torque
-    sc[jit.S_MOT_MAX_POWER] = mot.max_power
-    sc[jit.S_ETA_GB] = p.transmission.efficiency
-    sc[jit.S_ETA_MB] = p.converter_efficiency
-    sc[jit.S_AUX] = p.aux_power
-    sc[jit.S_CAPACITY_AH] = bat.capacity_ah
-    sc[jit.S_MAX_DIS_I] = bat.max_discharge_current
-    sc[jit.S_MAX_CHG_I] = bat.max_charge_current
-    sc[jit.S_V_MIN] = bat.min_voltage
-    sc[jit.S_V_MAX] = bat.max_voltage
-    sc[jit.S_SOC_MIN] = bat.soc_min
-    sc[jit.S_SOC_MAX] = bat.soc_max
-    sc[jit.S_FUEL_MAP] = 1.0 if eng.fuel_model == "map" else 0.0
-    sc[jit.S_LOSS_MAP] = 1.0 if mot.loss_model == "map" else 0.0
-    sc[jit.S_LHV] = eng.lower_heating_value
+    sc = np.zeros(layout.N_SCALARS)
+    sc[layout.S_ENG_MIN_SPEED] = eng.min_speed
+    sc[layout.S_ENG_MAX_SPEED] = eng.max_speed
+    sc[layout.S_ENG_MAX_POWER] = eng.max_power
+    sc[layout.S_MOT_MAX_TORQUE] = mot.max_torque
+    sc[layout.S_MOT_MAX_POWER] = mot.max_power
+    sc[layout.S_ETA_GB] = p.transmission.efficiency
+    sc[layout.S_ETA_MB] = p.converter_efficiency
+    sc[layout.S_AUX] = p.aux_power
+    sc[layout.S_CAPACITY_AH] = bat.capacity_ah
+    sc[layout.S_MAX_DIS_I] = bat.max_discharge_current
+    sc[layout.S_MAX_CHG_I] = bat.max_charge_current
+    sc[layout.S_V_MIN] = bat.min_voltage
+    sc[layout.S_V_MAX] = bat.max_voltage
+    sc[layout.S_SOC_MIN] = bat.soc_min
+    sc[layout.S_SOC_MAX] = bat.soc_max
+    sc[layout.S_FUEL_MAP] = 1.0 if eng.fuel_model == "map" else 0.0
+    sc[layout.S_LOSS_MAP] = 1.0 if mot.loss_model == "map" else 0.0
+    sc[layout.S_LHV] = eng.lower_heating_value
     e, m = pt.engine, pt.motor
 
     def a(x: Any) -> FloatArray:
         return np.ascontiguousarray(np.asarray(x, dtype=np.float64))
 
-    return (
+    return Packed(
         tuple(float(x) for x in sc),  # a tuple of floats: no reference counting in the kernels
         a(e._fl_w),
         a(e._fl_t),
@@ -385,7 +367,7 @@ def choose(
     return idx, ok, nxt
 
 
-NO_FEEDBACK = (0.0, 0.0, 0.0, 0.0, 0.0)
+NO_FEEDBACK = FeedbackGains(0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def run_table(
@@ -408,7 +390,8 @@ def run_table(
         on, beta_hat, fb, speed = False, 0.0, NO_FEEDBACK, b
     else:
         on, b = True, np.zeros(1)
-        beta_hat, fb, speed = float(feedback[0]), feedback[1], _f(feedback[2])
+        beta_hat, speed = float(feedback[0]), _f(feedback[2])
+        fb = FeedbackGains(*(float(x) for x in feedback[1]))
     idx, soc, ok, betas = _jit().run_table(
         table.compact_start,
         table.compact_fuel_power,
@@ -423,7 +406,7 @@ def run_table(
         b,
         on,
         beta_hat,
-        tuple(float(x) for x in fb),
+        fb,
         speed,
         float(dt),
         COSTS_CODE[cost],
@@ -622,32 +605,3 @@ def dp_passes(
         int(battery_flags), pk,
     )  # fmt: skip
     return jtab, mt, soc
-
-
-def warm() -> None:
-    """Compile every kernel once (numba caches them on disk): ``make`` runs this after the
-    install so that the first run of ``make demo`` or of a node loads compiled code instead of
-    compiling it."""
-    from hev_ecms_ros.core.ems.beta import solve_beta_opt
-    from hev_ecms_ros.core.ems.dp import solve_dp
-    from hev_ecms_ros.core.ems.ecms import ecms_step, simulate_fixed_beta
-    from hev_ecms_ros.core.ems.params import load_ecms_params
-
-    pt = Powertrain()
-    d = pt.demand(np.linspace(0.0, 20.0, 30), np.full(30, 0.3), np.zeros(30))
-    p = load_ecms_params()
-    for cost in COSTS_CODE:
-        simulate_fixed_beta(pt, d, 0.7, 2.8, cost=cost)
-        ecms_step(pt, pt.demand(10.0, 0.1, 0.0), 0.7, 2.8, cost=cost)
-    solve_beta_opt(pt, d, 0.7, p.ecms)  # the table, the table runs and their evaluation
-    solve_dp(pt, d, 0.7, p.dp)
-    pk = packed(pt)
-    if pk is not None:  # the table run of the onboard strategies' segments (predictive)
-        from hev_ecms_ros.core.ems.candidates import battery_flags
-
-        t = static_grid(pk, d.shaft_speed, d.shaft_torque, p.ecms.n_candidates)
-        run_table(pk, t, 0.7, np.full(t.size, 2.8), 1.0, "electrochemical", battery_flags(pt))
-    from hev_ecms_ros.core.markov import MarkovChain
-
-    v = np.linspace(0.0, 20.0, 30)
-    MarkovChain(v, np.gradient(v), np.zeros(30), 1.0, 0.2, 0.5).generate(5, 2)  # the walk

@@ -1,4 +1,7 @@
-"""The paper's scenarios: their configuration and roads (``config``), offline runs (``run``)."""
+"""The paper's scenarios: their configuration and roads (``config``, re-exported here); their
+offline runs are :mod:`hev_ecms_ros.core.scenario.run` (``run_scenario``), which this package
+does not import: the onboard step's ``from_config`` factories read the configuration from here,
+and the runs are built on the onboard step."""
 
 from hev_ecms_ros.core.scenario.config import (
     ROADS,
@@ -12,22 +15,16 @@ from hev_ecms_ros.core.scenario.config import (
     scenario,
     scenario_cycle,
 )
-from hev_ecms_ros.core.scenario.run import STRATEGIES, ScenarioResult, run_scenario
-from hev_ecms_ros.core.strategies import BetaLogEntry
 
 __all__ = [
     "ROADS",
-    "STRATEGIES",
-    "BetaLogEntry",
     "ScenarioConfig",
-    "ScenarioResult",
     "ScenarioSpec",
     "check_road",
     "database_cycle",
     "load_scenario_config",
     "on_road",
     "prior_history",
-    "run_scenario",
     "scenario",
     "scenario_cycle",
 ]

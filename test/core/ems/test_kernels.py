@@ -376,7 +376,7 @@ def test_the_beta_interval_of_a_choice_holds_at_its_ends(cost: str) -> None:
 def test_onboard_run_over_the_cycle_table_equals_the_reference_per_sample() -> None:
     # aecms: the SoC feedback per sample; the compiled run splits each segment over the
     # cycle's table in one call, the reference one sample at a time with the feedback law
-    from hev_ecms_ros.core.scenario import run_scenario
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     c = cycles.observed(scenario_cycle(2, road="closed"))
     c = cycles.DriveCycle("part", c.time[:1200], c.speed[:1200], c.slope[:1200])

@@ -166,19 +166,18 @@ def test_onboard_predictor_warm_up_predicts_once_and_changes_no_prediction():
     assert (a.valid, a.tries) == (b.valid, b.tries)
 
 
-def test_node_warm_ups_compile_no_kernel_beyond_kernels_warm(monkeypatch):
-    """``make`` fills numba's cache with ``kernels.warm()``; the ecms and plant nodes' warm-ups
+def test_node_warm_ups_compile_no_kernel_beyond_warmup(monkeypatch):
+    """``make`` fills numba's cache with ``warmup.warm()``; the ecms and plant nodes' warm-ups
     must then only load kernels, not compile new specialisations (a deep copy's writable
     arrays, say, against the pack's read-only ones: ~18 s of compiling at a node's start-up)."""
     monkeypatch.setenv("HEV_ECMS_KERNELS", "numba")
-    from numba.core.registry import CPUDispatcher
+    from hev_ecms_ros.core.ems import _jit
+    from hev_ecms_ros.core.ems.warmup import warm
 
-    from hev_ecms_ros.core.ems import _jit, kernels
-
-    kernels.warm()
+    warm()
 
     def signatures() -> dict[str, int]:
-        return {n: len(f.signatures) for n, f in vars(_jit).items() if isinstance(f, CPUDispatcher)}
+        return {n: len(f.signatures) for n, f in _jit.dispatchers().items()}
 
     before = signatures()
     EmsSequencer.from_config(900.0, 1.0, True, 100000, "predictive").warm()

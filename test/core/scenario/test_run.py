@@ -10,7 +10,7 @@ import pytest
 from hev_ecms_ros.core import cycles
 from hev_ecms_ros.core.ems import load_ecms_params
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-from hev_ecms_ros.core.scenario import run_scenario
+from hev_ecms_ros.core.scenario.run import run_scenario
 
 
 @pytest.fixture(scope="module", params=["numba", "numpy"])

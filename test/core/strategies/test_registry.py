@@ -86,7 +86,8 @@ def test_default_predictor_checks_against_the_road_load_of_the_vehicle_run(
     from hev_ecms_ros.core import predictor as pred
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-    from hev_ecms_ros.core.scenario import run_scenario, scenario_cycle
+    from hev_ecms_ros.core.scenario import scenario_cycle
+    from hev_ecms_ros.core.scenario.run import run_scenario
 
     vp = load_vehicle_params()
     heavy = Powertrain(replace(vp, body=replace(vp.body, mass=1.5 * vp.body.mass)))

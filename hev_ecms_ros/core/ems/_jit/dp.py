@@ -1,0 +1,229 @@
+"""Dynamic programming over the SoC grid, compiled: the stage cost (``stage``, with the best
+effort where no candidate is feasible), each sample's candidate columns, the backward pass
+(every candidate over all grid SoCs at once) and the forward pass from the true SoC. The
+interpolation of the cost-to-go is ``dp._interp``'s, operation for operation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hev_ecms_ros.core.ems._jit.base import njit
+from hev_ecms_ros.core.ems._jit.choice import choose_row
+from hev_ecms_ros.core.ems._jit.physics import battery_consts, battery_step
+from hev_ecms_ros.core.ems.kernel_layout import COST_ELECTROCHEMICAL, BatteryConsts
+
+
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
+def _grid_cell(pos, g):  # type: ignore[no-untyped-def]
+    """The cell of dp._interp at a grid position already clamped to [0, g - 1]: (lower node
+    i0, fraction f, snapped to 0 or 1 within 1e-9)."""
+    i0 = min(np.int64(math.floor(pos)), g - 2)
+    f = pos - i0
+    if f < 1e-9:
+        f = 0.0
+    elif f > 1.0 - 1e-9:
+        f = 1.0
+    return i0, f
+
+
+@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
+def _lerp_j(a, b, f):  # type: ignore[no-untyped-def]
+    """dp._interp between the nodes' J values a and b at fraction f: ∞ next to an ∞ node."""
+    if f <= 0.0:
+        val = a
+    elif f >= 1.0:
+        val = b
+    else:
+        val = a * (1.0 - f) + b * f
+    return np.inf if math.isnan(val) else val
+
+
+@njit(cache=True, inline="always")
+def _interp_j(j_next, soc, s_min, step):  # type: ignore[no-untyped-def]
+    """dp._interp of one value: ∞ outside the grid or next to an ∞ node."""
+    g = j_next.size
+    pos = (soc - s_min) / step
+    if not ((pos >= -1e-9) and (pos <= g - 1 + 1e-9)):
+        return np.inf
+    i0, f = _grid_cell(min(max(pos, 0.0), g - 1.0), g)
+    return _lerp_j(j_next[i0], j_next[i0 + 1], f)
+
+
+@njit(cache=True)
+def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """DP's stage (dp._stage) at one SoC for the candidate columns ``cols`` of one sample (all
+    SoC-independently feasible), with the best effort over all candidates where none of them
+    is feasible. Returns (min total cost, its position in cols (cols.size: the best effort),
+    its next SoC, the best effort's motor torque, the fuel-only choice's position and next
+    SoC)."""
+    sc = P.sc
+    best_t, best_c, best_soc = np.inf, -1, 0.0
+    any_feas = False
+    fb_t, fb_c, fb_soc = np.inf, -1, 0.0  # the forward pass's fallback: fuel alone
+    g = j_next.size
+    for q in range(cols.size):
+        j = cols[q]
+        _i, _r, soc_n, v1 = battery_step(pb[j], s, dt, b, sc)
+        if sv[j] + v1 != 0:
+            continue
+        any_feas = True
+        fuel = pf[j] * dt
+        # _interp_j written out with its scalar parts: an array argument of an inlined call
+        # costs a reference count per candidate
+        pos = (soc_n - s_min) / step
+        val = np.inf
+        if (pos >= -1e-9) and (pos <= g - 1 + 1e-9):
+            i0, f = _grid_cell(min(max(pos, 0.0), g - 1.0), g)
+            val = _lerp_j(j_next[i0], j_next[i0 + 1], f)
+        total = fuel + val
+        if total < best_t:
+            best_t, best_c, best_soc = total, q, soc_n
+        if fuel < fb_t:
+            fb_t, fb_c, fb_soc = fuel, q, soc_n
+    extra_mt = 0.0
+    if not any_feas:  # the best effort over all candidates, β = 0 (as dp._stage)
+        # np.int64(...): an int64 argument, not the literal 0 (one compiled choose_row, not two)
+        jj, _, soc_n = choose_row(
+            pf, pb, sv, ts, mt, s, 0.0, dt, np.int64(COST_ELECTROCHEMICAL), bflags, P
+        )
+        fuel = pf[jj] * dt
+        extra_mt = mt[jj]
+        total = fuel + _interp_j(j_next, soc_n, s_min, step)
+        if total < best_t:
+            best_t, best_c, best_soc = total, cols.size, soc_n
+        fb_t, fb_c, fb_soc = fuel, cols.size, soc_n
+    return best_t, best_c, best_soc, extra_mt, fb_c, fb_soc
+
+
+@njit(cache=True)
+def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
+    """dp.solve_dp's candidate columns of every row as CSR (ptr (n + 1,), idx): the columns
+    without a SoC-independent violation (all of them where none is left), each dropped when
+    its motor torque equals (==) that of an earlier kept one; in column order. The columns of
+    numpy.unique's first occurrences, sorted (finite torques)."""
+    n, c = mt.shape
+    ptr = np.empty(n + 1, dtype=np.int64)
+    idx = np.empty(n * c, dtype=np.int64)
+    m = 0
+    for k in range(n):
+        ptr[k] = m
+        any_ok = False
+        for j in range(c):
+            if sv[k, j] == 0:
+                any_ok = True
+                break
+        for j in range(c):
+            if any_ok and sv[k, j] != 0:
+                continue
+            t = mt[k, j]
+            dup = False
+            for e in range(ptr[k], m):
+                if mt[k, idx[e]] == t:
+                    dup = True
+                    break
+            if not dup:
+                idx[m] = j
+                m += 1
+    ptr[n] = m
+    return ptr, idx[:m].copy()
+
+
+@njit(cache=True)
+def _dp_next(p_b, grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pcs, use):  # type: ignore[no-untyped-def]
+    """battery_step of one candidate (battery power ``p_b``) at every grid SoC at once (the
+    battery tables per grid point), and where its next SoC lies: ``use[x]`` 0 infeasible, 1
+    feasible with the next SoC on the grid (``pcs[x]`` its position, clamped), 2 feasible off
+    the grid (cost-to-go ∞). The loop has no branch left once battery_step is inlined: several
+    grid points per instruction."""
+    g = grid.size
+    top = g - 1 + 1e-9
+    for x in range(g):
+        b = BatteryConsts(voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
+        _i, _r, soc_n, v1 = battery_step(p_b, grid[x], dt, b, sc)
+        pos = (soc_n - s_min) / step
+        inside = (pos >= -1e-9) & (pos <= top)
+        pcs[x] = min(max(pos, 0.0), g - 1.0) if inside else 0.0
+        use[x] = 0 if v1 != 0 else (1 if inside else 2)
+
+
+@njit(cache=True)
+def _dp_min(fuel, j_next, pcs, use, best, feasible):  # type: ignore[no-untyped-def]
+    """Lowers ``best[x]`` to the candidate's total cost (its fuel energy + J_{k+1} at its next
+    SoC, _interp_j's interpolation) where that is lower; ``feasible[x]`` where it is feasible."""
+    g = j_next.size
+    for x in range(g):
+        u = use[x]
+        if u == 0:
+            continue
+        feasible[x] = True
+        if u == 2:  # off the grid: ∞, never below best
+            continue
+        i0, f = _grid_cell(pcs[x], g)
+        total = fuel + _lerp_j(j_next[i0], j_next[i0 + 1], f)
+        if total < best[x]:
+            best[x] = total
+
+
+@njit(cache=True)
+def dp_backward(pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """The cost-to-go table (n + 1, G) of dp.solve_dp (``col_ptr``/``col_idx``: each sample's
+    candidate columns, CSR): per sample, candidate by candidate over all grid SoCs at once
+    (_dp_next, _dp_min; the minimum over the candidates is the same whatever the order), the
+    best effort of stage() where no candidate is feasible."""
+    sc = P.sc
+    n = pf.shape[0]
+    g = grid.size
+    jtab = np.empty((n + 1, g))
+    jtab[n] = j_end
+    voc, r_dis, r_chg = np.empty(g), np.empty(g), np.empty(g)
+    i_dis, i_chg = np.empty(g), np.empty(g)
+    for x in range(g):
+        voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x] = battery_consts(grid[x], P)
+    feasible = np.empty(g, dtype=np.bool_)
+    pcs = np.empty(g)
+    use = np.empty(g, dtype=np.int64)
+    for k in range(n - 1, -1, -1):
+        cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
+        j_next = jtab[k + 1]
+        row = jtab[k]
+        row[:] = np.inf
+        feasible[:] = False
+        for q in range(cols.size):
+            jc = cols[q]
+            if sv[k, jc] != 0:  # infeasible at every SoC
+                continue
+            _dp_next(
+                pb[k, jc], grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pcs, use
+            )
+            _dp_min(pf[k, jc] * dt, j_next, pcs, use, row, feasible)
+        for x in range(g):
+            if not feasible[x]:  # rare: the best effort, as stage() computes it
+                b = BatteryConsts(voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
+                row[x] = stage(
+                    pf[k], pb[k], sv[k], ts[k], mt[k], cols, grid[x], b, j_next, s_min, step, dt,
+                    bflags, P,
+                )[0]  # fmt: skip
+    return jtab
+
+
+@njit(cache=True)
+def dp_forward(pf, pb, sv, ts, mt, col_ptr, col_idx, jtab, soc0, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """dp.solve_dp's forward pass from the true SoC: (motor torque (n,), SoC (n + 1,))."""
+    n = pf.shape[0]
+    out = np.empty(n)
+    soc = np.empty(n + 1)
+    soc[0] = soc0
+    for k in range(n):
+        cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
+        b = battery_consts(soc[k], P)
+        best_t, c, nxt, extra, fb_c, fb_soc = stage(
+            pf[k], pb[k], sv[k], ts[k], mt[k], cols, soc[k], b, jtab[k + 1], s_min, step, dt,
+            bflags, P,
+        )  # fmt: skip
+        if not np.isfinite(best_t):
+            c, nxt = fb_c, fb_soc
+        out[k] = mt[k, cols[c]] if c < cols.size else extra
+        soc[k + 1] = nxt
+    return out, soc
