@@ -1,11 +1,12 @@
-# Two entry points: `make demo` (main job) and `make test` (whole suite).
+# Two entry points: `make demo` (main job) and `make test` (whole suite); `make unit-fast` is
+# the quick tier of the suite.
 # Both create .venv if missing and install everything from requirements.txt.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck unit bench clean
+.PHONY: demo test lint typecheck unit unit-fast bench clean
 
 $(STAMP): requirements.txt setup.py setup.cfg
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,6 +33,11 @@ unit: $(STAMP)
 	$(PY) -m pytest -q
 
 test: lint typecheck unit
+
+# the fast tier: no ROS processes, no slow tests (test/conftest.py marks every test that uses
+# the ROS isolation fixtures as ros)
+unit-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not ros and not slow" -p no:cacheprovider
 
 # FASTSim (benchmark-only anchor) lives in its own venv so it cannot move the pinned stack.
 FASTSIM_VENV := .venv-fastsim

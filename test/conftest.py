@@ -140,3 +140,15 @@ def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Complet
         cwd=REPO,
         env=env,
     )
+
+
+# The fixtures every test that starts ROS 2 processes or an in-process rclpy graph goes through
+# (the isolation above is mandatory for them): such a test is marked ``ros`` even where its
+# module does not say so, so that ``-m "not ros"`` (``make unit-fast``) starts no ROS process.
+ROS_FIXTURES = frozenset({"ros_env", "ros_domain", "ctx", "procs"})
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if ROS_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.ros)

@@ -60,6 +60,7 @@ def test_route_is_consistent_with_distance(gnss_bag: tuple[Path, object]) -> Non
     assert np.all(np.diff(lons) >= 0)  # due east, never backwards
 
 
+@pytest.mark.slow
 def test_make_bags_deterministic_and_small(tmp_path: Path) -> None:
     """Two runs in separate processes give byte-identical bags; sizes stay commit-sized."""
     outs = []
@@ -103,6 +104,7 @@ def test_bag_cycle_recovered_like_observed(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.slope, cycles.observed(cycle).slope, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_committed_bags_match_make_bags(tmp_path: Path) -> None:
     """Every committed bag is what `make-bags` writes now, byte for byte."""
     committed = REPO / "bags"

@@ -113,6 +113,7 @@ def test_header_is_on_disk_before_the_first_message(tmp_path: Path) -> None:
     w.close()
 
 
+@pytest.mark.slow
 def test_repair_in_place_keeps_the_original_and_rosbags_reads_it(tmp_path: Path) -> None:
     bag = _killed(tmp_path)
     original = (bag / "rec_0.mcap").read_bytes()
@@ -184,6 +185,7 @@ def test_cut_anywhere_salvages_the_complete_chunks(tmp_path: Path) -> None:
             assert _rosbags(d)["values"] == [float(k) for k in range(expected)]
 
 
+@pytest.mark.slow
 def test_repair_refuses_what_it_cannot_or_need_not_repair(tmp_path: Path) -> None:
     # a complete bag: nothing to do (exit 0, nothing written)
     _write(tmp_path / "ok", 12, close=True)

@@ -7,6 +7,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 CORE = Path(__file__).resolve().parents[2] / "hev_ecms_ros" / "core"
 
 # A child interpreter in which every ROS 2 Python package is unimportable.
@@ -47,6 +49,7 @@ def test_core_sources_import_only_the_core_and_never_ros() -> None:
     assert {k: v for k, v in bad.items() if v} == {}
 
 
+@pytest.mark.slow
 def test_core_imports_and_runs_with_rclpy_blocked() -> None:
     modules = _core_modules()
     for m in ("cycles", "ems", "onboard", "strategies", "scenario", "powertrain.plant"):
@@ -74,6 +77,7 @@ def test_core_imports_and_runs_with_rclpy_blocked() -> None:
     assert "core-ok" in proc.stdout
 
 
+@pytest.mark.slow
 def test_onboard_steps_and_codec_import_without_scipy() -> None:
     """The history, ecms and plant nodes import core.onboard and codec but never smooth, build a
     transition table or fit a road: scipy (~0.1 s per process at start-up) is imported only where

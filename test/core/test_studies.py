@@ -83,6 +83,7 @@ def test_study_params_validation() -> None:
         compression_study(database_cycle(), BODY, load_predictor_params(), SMALL, modes=["exact"])
 
 
+@pytest.mark.slow
 def test_command_writes_csv_figures_and_table(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -25,6 +25,8 @@ from hev_ecms_ros.core import sweep
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
 from hev_ecms_ros.core.predictor import CyclePredictor
 
+pytestmark = pytest.mark.slow  # Dask clusters of worker processes
+
 TRIP = "time_s,speed_kmh\n0,0\n20,40\n60,40\n80,0\n100,0\n"
 BROKEN = "time_s,speed_kmh\n0,0\n1,abc\n2,3\n"
 TINY = 0.001  # Ah: accepted by the loader (> 0), every run fails

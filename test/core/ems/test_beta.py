@@ -66,6 +66,7 @@ def test_solve_beta_is_charge_sustaining_or_stops_on_the_step(
     assert betas[1] > betas[0]  # a higher target needs a dearer battery
 
 
+@pytest.mark.slow
 def test_solve_beta_reports_unreachable_target(fake: FakePowertrain, demand: FakeDemand):
     """No bracket: the end that came closest is returned (it pulls the SoC toward the target),
     never a β that moves it away, and the reason says so."""

@@ -47,6 +47,7 @@ class GridFriendlyPowertrain(FakePowertrain):
         return np.full(w.shape, -20.0), np.full(w.shape, 20.0)
 
 
+@pytest.mark.slow
 def test_dp_equals_exhaustive_search_on_a_tiny_problem():
     pt = GridFriendlyPowertrain()
     shaft_speed = np.array([200.0, 250.0, 150.0, 300.0, 220.0])
@@ -106,6 +107,7 @@ def _fuel_j(run) -> float:
     return float(np.sum(np.asarray(run.result.fuel_power)))
 
 
+@pytest.mark.slow
 def test_no_causal_strategy_beats_dp(setup):
     """Comparison at equal terminal SoC: DP is re-solved with each strategy's own end SoC.
 

@@ -104,6 +104,7 @@ def _assert_same_run(fast: Any, ref: Any) -> None:
     ("scenario", "road", "n"),
     [(1, "flat", 3601), (2, "flat", 1200), (1, "closed", 1800)],
 )
+@pytest.mark.slow
 @pytest.mark.parametrize("cost", COSTS)
 def test_fixed_beta_run_equals_reference_on_the_scenarios(
     scenario: int, road: str, n: int, cost: str
@@ -180,6 +181,7 @@ def test_beta_opt_equals_reference_on_a_stretch() -> None:
     _assert_same_run(fast.run, at_fast_beta)
 
 
+@pytest.mark.slow
 def test_dp_equals_reference_on_a_stretch() -> None:
     p = load_ecms_params().dp
     c = cycles.observed(scenario_cycle(1, road="closed"))
@@ -506,3 +508,23 @@ def test_compiled_interp_is_numpy_interp_bit_for_bit(
     ref = np.interp(x, xp, f)
     got = jit.interp(x, xp, f)
     assert (np.isnan(ref) and np.isnan(got)) or (got == ref and np.signbit(got) == np.signbit(ref))
+
+
+def test_the_kernels_read_the_powertrains_tolerances_and_bits() -> None:
+    """One place for each fact: the kernels' tolerances are the powertrain module's objects,
+    their violation bits its ``Violation`` values, their layouts the sizes the tables use."""
+    from hev_ecms_ros.core.ems import _jit, kernel_layout
+    from hev_ecms_ros.core.ems._jit import physics
+    from hev_ecms_ros.core.powertrain import powertrain
+
+    for name in ("ENGINE_ON_TORQUE", "TORQUE_TOL", "CURRENT_TOL"):
+        assert getattr(kernel_layout, name) is getattr(powertrain, name)
+        assert getattr(physics, name) is getattr(powertrain, name)
+    for v in powertrain.Violation:
+        assert getattr(kernel_layout, f"V_{v.name}") == int(v)
+    assert kernel_layout.N_CONSTS == len(kernel_layout.SampleConsts._fields)
+    assert kernel_layout.N_FIELDS == len(kernels.FIELDS)
+    assert len(kernel_layout.Packed._fields) == len(kernels.pack(PT))
+    assert _jit.N_SCALARS == 1 + max(
+        v for k, v in vars(kernel_layout).items() if k.startswith("S_")
+    )

@@ -88,6 +88,7 @@ def test_gear_shift_boundaries() -> None:
     assert gears == set(range(len(PT.params.transmission.ratios) + 1))
 
 
+@pytest.mark.slow
 def test_kick_down_boundaries() -> None:
     """Accelerations on both sides of where the scheduled gear stops being capable (found by
     bisection on the reference), and beyond what any gear can deliver (the least-short gear),

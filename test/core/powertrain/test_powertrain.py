@@ -263,6 +263,7 @@ def test_bad_input_raises(call: object, message: str) -> None:
         call()  # type: ignore[operator]
 
 
+@pytest.mark.slow
 def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
     """The gear of ``demand`` on seeded random demands (many kick-downs, standstills, coasting)
     is the documented rule worked out one sample and one gear at a time with the public maps:

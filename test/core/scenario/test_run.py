@@ -45,6 +45,7 @@ def results(setup):
     return out
 
 
+@pytest.mark.slow
 def test_every_registered_strategy_ran(results):
     from hev_ecms_ros.core.strategies import strategy_names
 
@@ -101,6 +102,7 @@ def test_no_strategy_violates_component_limits(setup, results):
         assert np.all(r.battery_current[ok] >= -b.max_charge_current - 1e-6), name
 
 
+@pytest.mark.slow
 def test_dp_is_not_beaten_by_any_strategy_at_equal_terminal_soc(setup, results):
     """DP (with at least the ECMS's candidates) against every strategy, each compared with DP
     re-solved for that strategy's own end SoC (rounded to the DP grid, the rest priced at
@@ -125,6 +127,7 @@ def test_dp_is_not_beaten_by_any_strategy_at_equal_terminal_soc(setup, results):
         assert dp_kg <= r.fuel_kg + slack, (name, dp_kg, r.fuel_kg)
 
 
+@pytest.mark.slow
 def test_predictive_run_is_reproducible_and_per_sample_equal(setup, results):
     pt, c, p = setup
     again = run_scenario(c, pt, "predictive", soc_initial=0.7, params=p, horizon_s=150.0)
@@ -144,6 +147,7 @@ def test_unknown_strategy_is_rejected(setup):
         run_scenario(c, pt, "magic")
 
 
+@pytest.mark.slow
 def test_node_style_loop_of_public_calls_reproduces_run_scenario(setup, results):
     """What the ROS graph does, call by call, reproduces the offline predictive run exactly:
     β̂ per update from the prediction, β per sample from the SoC feedback, the split, the
@@ -198,6 +202,7 @@ def test_node_style_loop_of_public_calls_reproduces_run_scenario(setup, results)
     np.testing.assert_array_equal(betas, ref.beta)
 
 
+@pytest.mark.slow
 def test_a_cycle_shorter_than_two_horizons_still_gets_its_updates(setup):
     """600 s with H = 450: the windows of both updates (0 s, 450 s) reach back before the start
     and the prior (the database tail) fills them; without a prior the β̂ of the start value is
