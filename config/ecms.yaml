@@ -83,6 +83,16 @@ feedback:
   # Measured table in docs/results.md.
   kp: 20.0
   kinetic_recovery: 0.2
+  # aecms-terrain: x_ref(t) = x_1 - rho m g (h(t) - h(0)) / (V_oc(x_1) Q 3600), clipped to the
+  # battery's SoC window, h(0) the altitude at the start of the trip. rho, the share of the
+  # potential energy that comes back into the battery, is not a tuned number: the powertrain's
+  # own model evaluated on a steady descent (engine off, all of the shaft torque through the
+  # motor: road load, gearbox, motor loss, converter, charge resistance), chemical energy into
+  # the battery over m g v sin(theta). The descent: 50 km/h (the speed limit of most rural
+  # mountain roads in the EU) on a 5 % grade (within the 4-8 % that road design guidelines
+  # typically allow main roads by class). rho = 0.45 for config/vehicle.yaml.
+  terrain_reference_speed_kmh: 50.0
+  terrain_reference_grade: 0.05
 
 aecms:
   # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no

@@ -193,7 +193,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--strategies",
         nargs="+",
         choices=StrategyNames(),
-        default=["predictive", "predictive-paper", "oracle", "aecms", "dp"],
+        default=["predictive", "predictive-paper", "oracle", "aecms", "aecms-terrain", "dp"],
         help="strategies besides ecms-opt (always run: the SoC correction prices with its "
         "beta); those on the update schedule run with H = 900 and 450 s",
     )

@@ -17,10 +17,17 @@ offline run and the ecms node call for every sample).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
 
 from hev_ecms_ros.core.ems.params import FeedbackParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
+from hev_ecms_ros.core.types import FloatArray
+
+G = 9.80665  # m/s², standard gravity
 
 
 def feedback_beta(
@@ -85,12 +92,15 @@ class FeedbackLaw:
         c = kinetic_soc_per_v2(pt, params.kinetic_recovery, soc_target)
         return cls(float(soc_target), params.kp, c, float(limits[0]), float(limits[1]))
 
-    def beta(self, beta_hat: float, soc: float, speed: float) -> float:
+    def beta(
+        self, beta_hat: float, soc: float, speed: float, reference: float | None = None
+    ) -> float:
+        """β of one sample; ``reference`` x_ref of the sample (None: the constant target)."""
         return feedback_beta(
             beta_hat,
             soc,
             speed,
-            self.soc_target,
+            self.soc_target if reference is None else reference,
             self.kp,
             self.kinetic_soc_per_v2,
             self.beta_min,
@@ -99,3 +109,114 @@ class FeedbackLaw:
 
     def soc_reference(self, speed: float) -> float:
         return self.soc_target - self.kinetic_soc_per_v2 * speed * speed
+
+
+# --- the SoC reference: the target the feedback holds, per sample ------------------------------
+class SocReference(Protocol):
+    """x_ref(t), the SoC the feedback holds before the kinetic term: SoC_ref(t) = x_ref(t) −
+    c·v(t)². Evaluated per segment into an array the kernels read (:meth:`values`) and per
+    sample (:meth:`value`) with the same arithmetic, from the altitude the vehicle measured
+    relative to the start of the trip (:func:`relative_altitude`)."""
+
+    def values(self, altitude: FloatArray) -> FloatArray: ...
+
+    def value(self, altitude: float) -> float: ...
+
+
+@dataclass(frozen=True)
+class ConstantReference:
+    """x_ref(t) = x_1, the run's initial SoC (``aecms``, the predictive family)."""
+
+    soc_target: float
+
+    def values(self, altitude: FloatArray) -> FloatArray:
+        return np.full(np.shape(altitude), self.soc_target)
+
+    def value(self, altitude: float) -> float:
+        return self.soc_target
+
+
+@dataclass(frozen=True)
+class TerrainReference:
+    """x_ref(t) = clip(x_1 − ρ·m·g·(h(t) − h_ref) / E, soc_min, soc_max): the potential energy
+    the vehicle gained since the start of the trip, the share ρ of it the powertrain would
+    bring back into the battery on the way down (:func:`recoverable_share`), is room left
+    free below the target; below the start altitude the reference rises by the same measure
+    (the climb back will need it). E = V_oc(x_1)·Q·3600 as in the kinetic term; h_ref is the
+    altitude at the start of the trip (causal, and the reference of a charge-sustaining trip:
+    a trip that ends where it started owes no potential energy). ``soc_per_m`` = ρ·m·g / E."""
+
+    soc_target: float
+    soc_per_m: float
+    soc_min: float
+    soc_max: float
+
+    def values(self, altitude: FloatArray) -> FloatArray:
+        r = self.soc_target - self.soc_per_m * np.asarray(altitude, dtype=np.float64)
+        return np.minimum(np.maximum(r, self.soc_min), self.soc_max)
+
+    def value(self, altitude: float) -> float:
+        return min(max(self.soc_target - self.soc_per_m * altitude, self.soc_min), self.soc_max)
+
+
+def relative_altitude(speed: FloatArray, slope: FloatArray, dt: float) -> FloatArray:
+    """h(t) − h(0) from what the vehicle measures, the cycle's altitude recursion
+    h[k] = h[k−1] + v[k]·dt·sin(θ[k]) (θ the slope the vehicle derives from its GNSS altitude)
+    from h[0] = 0, sample by sample with :func:`altitude_step` (the ecms node's step makes the
+    same calls, so both give the same numbers)."""
+    v = np.asarray(speed, dtype=np.float64)
+    th = np.asarray(slope, dtype=np.float64)
+    h = np.zeros(v.size)
+    for k in range(1, v.size):
+        h[k] = altitude_step(float(h[k - 1]), float(v[k]), float(th[k]), dt)
+    return h
+
+
+def altitude_step(h: float, speed: float, slope: float, dt: float) -> float:
+    """One step of :func:`relative_altitude`."""
+    return h + speed * dt * math.sin(slope)
+
+
+def recoverable_share(pt: PowertrainLike, speed: float, grade: float, soc: float) -> float:
+    """ρ: the share of the potential energy released on a steady descent (speed in m/s, grade
+    = −tan θ > 0, at SoC ``soc``) that reaches the battery as chemical energy, from the
+    powertrain's own model: the shaft torque of the descent net of the road load (rolling,
+    aero), all of it through the motor (engine off), then gearbox, motor loss, converter and
+    the battery's charge resistance (``Powertrain.evaluate``); ρ = −V_oc·I / (m·g·v·sin θ),
+    clipped to [0, 1]. The powertrain must expose ``params.body.mass``."""
+    params = getattr(pt, "params", None)
+    body = getattr(params, "body", None)
+    if body is None:
+        raise ValueError("a terrain reference needs the vehicle mass (params.body)")
+    theta = -math.atan(grade)
+    d = pt.demand(speed, 0.0, theta)
+    r = pt.evaluate(d.shaft_speed, d.shaft_torque, d.shaft_torque, soc, 1.0)
+    released = body.mass * G * speed * math.sin(-theta)
+    chem = float(np.asarray(r.chemical_power).reshape(-1)[0])
+    return float(min(max(-chem / released, 0.0), 1.0))
+
+
+def terrain_reference(
+    pt: PowertrainLike, soc_target: float, speed: float, grade: float
+) -> TerrainReference:
+    """The :class:`TerrainReference` of the powertrain around ``soc_target``: ρ of
+    :func:`recoverable_share` at the reference descent (``speed`` m/s, ``grade``), the pack's
+    energy and SoC window."""
+    from hev_ecms_ros.core.powertrain import battery
+
+    params = getattr(pt, "params", None)
+    body = getattr(params, "body", None)
+    pack = getattr(params, "battery", None)
+    if body is None or pack is None:
+        raise ValueError(
+            "a terrain reference needs the vehicle mass and the battery of the powertrain "
+            "(params.body, params.battery)"
+        )
+    rho = recoverable_share(pt, speed, grade, soc_target)
+    energy = float(battery.open_circuit_voltage(pack, soc_target)) * pack.capacity_ah * 3600.0
+    return TerrainReference(
+        float(soc_target),
+        float(rho * body.mass * G / energy),
+        float(pack.soc_min),
+        float(pack.soc_max),
+    )

@@ -213,9 +213,9 @@ class Choice(NamedTuple):
 
 
 class FeedbackGains(NamedTuple):
-    """The SoC feedback law's constants (``feedback.feedback_beta``)."""
+    """The SoC feedback law's constants (``feedback.feedback_beta``; its SoC reference per
+    sample is an array of its own)."""
 
-    soc_target: Any
     kp: Any
     kinetic_soc_per_v2: Any
     beta_min: Any

@@ -367,7 +367,7 @@ def choose(
     return idx, ok, nxt
 
 
-NO_FEEDBACK = FeedbackGains(0.0, 0.0, 0.0, 0.0, 0.0)
+NO_FEEDBACK = FeedbackGains(0.0, 0.0, 0.0, 0.0)
 
 
 def run_table(
@@ -378,20 +378,23 @@ def run_table(
     dt: float,
     cost: str,
     battery_flags: int,
-    feedback: tuple[float, tuple[float, float, float, float, float], FloatArray] | None = None,
+    feedback: tuple[float, FeedbackGains, FloatArray, FloatArray] | None = None,
 ) -> tuple[IntArray, FloatArray, BoolArray, FloatArray]:
     """The run over ``table`` sample by sample: (columns (n,), SoC (n + 1,), feasible (n,), β
-    (n,)). β per sample is ``beta`` (n,), or with ``feedback`` = (β̂, (SoC target, k_p,
-    kinetic SoC per v², β_min, β_max), speed (n,)) the SoC feedback of ``ems.feedback``."""
+    (n,)). β per sample is ``beta`` (n,), or with ``feedback`` = (β̂, the gains (k_p, kinetic
+    SoC per v², β_min, β_max), speed (n,), SoC reference x_ref (n,)) the SoC feedback of
+    ``ems.feedback``."""
     n = table.size
     if feedback is None:
         assert beta is not None
         b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)))
-        on, beta_hat, fb, speed = False, 0.0, NO_FEEDBACK, b
+        on, beta_hat, fb, speed, target = False, 0.0, NO_FEEDBACK, b, b
     else:
         on, b = True, np.zeros(1)
-        beta_hat, speed = float(feedback[0]), _f(feedback[2])
+        beta_hat, speed, target = float(feedback[0]), _f(feedback[2]), _f(feedback[3])
         fb = FeedbackGains(*(float(x) for x in feedback[1]))
+        if target.size != speed.size:
+            raise ValueError(f"SoC reference: {target.size} samples for {speed.size}")
     idx, soc, ok, betas = _jit().run_table(
         table.compact_start,
         table.compact_fuel_power,
@@ -408,6 +411,7 @@ def run_table(
         beta_hat,
         fb,
         speed,
+        target,
         float(dt),
         COSTS_CODE[cost],
         int(battery_flags),

@@ -58,6 +58,10 @@ class FeedbackParams:
 
     kp: float  # β per unit SoC
     kinetic_recovery: float  # η: share of the kinetic energy expected back in the battery
+    # the steady descent at which the terrain reference takes the powertrain's recoverable
+    # share of potential energy (``feedback.recoverable_share``)
+    terrain_speed: float = 50.0 / 3.6  # m/s
+    terrain_grade: float = 0.05  # −tan θ of the descent
 
 
 @dataclass(frozen=True)
@@ -149,11 +153,22 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ensemble_size=check_int("predictive", "ensemble_size", p["ensemble_size"], 1, 256),
         oracle_diagnostic=check_bool("predictive", "oracle_diagnostic", p["oracle_diagnostic"]),
     )
-    check_keys("feedback", f, {"kp", "kinetic_recovery"})
+    check_keys(
+        "feedback",
+        f,
+        {"kp", "kinetic_recovery", "terrain_reference_speed_kmh", "terrain_reference_grade"},
+    )
     feedback = FeedbackParams(
         kp=check_range("feedback", "kp", f["kp"], 0.0, 1e4),
         kinetic_recovery=check_range(
             "feedback", "kinetic_recovery", f["kinetic_recovery"], 0.0, 1.0
+        ),
+        terrain_speed=check_range(
+            "feedback", "terrain_reference_speed_kmh", f["terrain_reference_speed_kmh"], 1.0, 200.0
+        )
+        / 3.6,
+        terrain_grade=check_range(
+            "feedback", "terrain_reference_grade", f["terrain_reference_grade"], 0.005, 0.3
         ),
     )
     check_keys("aecms", a, {"beta0"})

@@ -15,20 +15,48 @@ from hev_ecms_ros.core.cycles import DriveCycle
 from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands, beta_from_prediction
 from hev_ecms_ros.core.ems.candidates import Candidates
 from hev_ecms_ros.core.ems.ecms import split_demand, split_sample
-from hev_ecms_ros.core.ems.feedback import FeedbackLaw
+from hev_ecms_ros.core.ems.feedback import (
+    ConstantReference,
+    FeedbackLaw,
+    SocReference,
+    altitude_step,
+    terrain_reference,
+)
 from hev_ecms_ros.core.ems.kernels import StaticTable
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand, demand_of_sample
 from hev_ecms_ros.core.powertrain.powertrain import SampleDemand, StepResult
-from hev_ecms_ros.core.types import scalar
+from hev_ecms_ros.core.types import FloatArray, scalar
+
+
+@dataclass(frozen=True)
+class UpdateLaw:
+    """What an onboard strategy's law is: where β̂ comes from, how β of a sample follows from
+    it, and the SoC reference the feedback holds."""
+
+    name: str
+    feedback: bool  # β per sample from the SoC feedback; else eq. 25's β, fixed per horizon
+    uses_prediction: bool  # β̂ per update from a prediction; else the fixed β̂ = aecms.beta0
+    terrain: bool  # the SoC reference follows the altitude (feedback.TerrainReference)
+
 
 # The update laws the vehicle can run (the onboard strategies), by strategy name:
 # "predictive": β̂ per update from the prediction, β per sample from the SoC feedback;
 # "predictive-paper": eq. 25 as printed, β = β̂ + γ (x_1 − x_k), fixed within the horizon;
-# "aecms": the same feedback as "predictive" around a fixed β̂ = aecms.beta0, no prediction.
-ONBOARD_STRATEGIES = ("predictive", "predictive-paper", "aecms")
+# "aecms": the same feedback as "predictive" around a fixed β̂ = aecms.beta0, no prediction;
+# "aecms-terrain": aecms whose SoC reference leaves room for the potential energy gained.
+UPDATE_LAWS = {
+    law.name: law
+    for law in (
+        UpdateLaw("predictive", feedback=True, uses_prediction=True, terrain=False),
+        UpdateLaw("predictive-paper", feedback=False, uses_prediction=True, terrain=False),
+        UpdateLaw("aecms", feedback=True, uses_prediction=False, terrain=False),
+        UpdateLaw("aecms-terrain", feedback=True, uses_prediction=False, terrain=True),
+    )
+}
+ONBOARD_STRATEGIES = tuple(UPDATE_LAWS)
 
 
 class OnboardEms:
@@ -60,20 +88,33 @@ class OnboardEms:
         self.pt = pt
         self.params = params
         self.strategy = strategy
+        self.update_law = UPDATE_LAWS[strategy]
         self.soc_initial = float(soc_initial)
         self.dt = float(dt)
         e = params.ecms
-        self.beta_hat = float(params.aecms.beta0 if strategy == "aecms" else e.beta_initial)
+        ul = self.update_law
+        self.beta_hat = float(e.beta_initial if ul.uses_prediction else params.aecms.beta0)
         self.beta = self.beta_hat
         self.law: FeedbackLaw | None = (
-            None
-            if strategy == "predictive-paper"
-            else FeedbackLaw.build(pt, params.feedback, self.soc_initial, e.beta_limits)
+            FeedbackLaw.build(pt, params.feedback, self.soc_initial, e.beta_limits)
+            if ul.feedback
+            else None
+        )
+        f = params.feedback
+        self.reference: SocReference = (
+            terrain_reference(pt, self.soc_initial, f.terrain_speed, f.terrain_grade)
+            if ul.terrain
+            else ConstantReference(self.soc_initial)
         )
 
     @property
     def uses_prediction(self) -> bool:
-        return self.strategy != "aecms"
+        return self.update_law.uses_prediction
+
+    def reference_over(self, altitude: FloatArray) -> FloatArray:
+        """x_ref of the samples of a segment at their altitudes relative to the start of the
+        trip (``feedback.relative_altitude``), as the kernels read it."""
+        return self.reference.values(altitude)
 
     @property
     def gamma(self) -> float:
@@ -132,27 +173,34 @@ class OnboardEms:
             )
         )
 
-    def beta_for(self, soc: float, speed: float) -> float:
-        """β of a sample that starts at ``soc`` with the vehicle at ``speed`` (m/s)."""
+    def beta_for(self, soc: float, speed: float, altitude: float = 0.0) -> float:
+        """β of a sample that starts at ``soc`` with the vehicle at ``speed`` (m/s) and
+        ``altitude`` (m, relative to the start of the trip)."""
         if self.law is None:
             return self.beta
-        return self.law.beta(self.beta_hat, soc, speed)
+        return self.law.beta(self.beta_hat, soc, speed, self.reference.value(altitude))
 
-    def split_row(self, cands: Candidates, soc: float, speed: float) -> tuple[float, float, float]:
+    def split_row(
+        self, cands: Candidates, soc: float, speed: float, altitude: float = 0.0
+    ) -> tuple[float, float, float]:
         """The split of one sample from its candidates: (motor torque, next SoC, β used)."""
-        beta = self.beta_for(soc, speed)
+        beta = self.beta_for(soc, speed, altitude)
         mt, soc_next, _ = split_sample(self.pt, cands, soc, beta, self.dt, self.params.ecms.cost)
         self.beta = beta
         return mt, soc_next, beta
 
     def split(
-        self, demand: ShaftDemand | SampleDemand, soc: float, speed: float
+        self,
+        demand: ShaftDemand | SampleDemand,
+        soc: float,
+        speed: float,
+        altitude: float = 0.0,
     ) -> tuple[StepResult, float]:
         """The split of one demand sample: its powertrain StepResult and the β used."""
         w = scalar("demand.shaft_speed", demand.shaft_speed)
         t = scalar("demand.shaft_torque", demand.shaft_torque)
         s = scalar("soc", soc)
-        beta = self.beta_for(s, scalar("speed", speed))
+        beta = self.beta_for(s, scalar("speed", speed), altitude)
         e = self.params.ecms
         r, _ = split_demand(self.pt, w, t, s, beta, e.n_candidates, self.dt, e.cost)
         self.beta = beta
@@ -228,6 +276,7 @@ class EmsSequencer:
         self.soc_after: dict[int, float] = {}  # sample stamp ns -> the plant's SoC after it
         self.first_ns: int | None = None
         self.prev_ns: int | None = None  # the last sample split
+        self.altitude = 0.0  # m, relative to the first sample (feedback.relative_altitude)
 
     @classmethod
     def from_config(
@@ -327,7 +376,9 @@ class EmsSequencer:
 
     def _split(self, ns: int, v: float, a: float, th: float, soc: float) -> Split:
         demand = demand_of_sample(self.ems.pt, v, a, th)
-        r, beta = self.ems.split(demand, soc, v)
+        h = 0.0 if self.prev_ns is None else altitude_step(self.altitude, v, th, self.ems.dt)
+        r, beta = self.ems.split(demand, soc, v, h)
+        self.altitude = h
         split = TorqueSplit(
             ns,
             scalar("gear", demand.gear),

@@ -15,3 +15,16 @@ class AecmsStrategy(OnboardStrategy):
 
     def beta_hat_source(self) -> Source | None:
         return None
+
+
+class AecmsTerrainStrategy(OnboardStrategy):
+    """``aecms`` whose SoC reference leaves room for the potential energy gained since the
+    start of the trip (``feedback.TerrainReference``, from the altitude the vehicle measures):
+    β(t) = β₀ + k_p (x_ref(h(t)) − c·v(t)² − SoC(t)), clipped to ``ecms.beta_limits``."""
+
+    name = "aecms-terrain"
+    law = "aecms-terrain"
+    description = "aecms with a terrain-aware SoC reference (potential energy), no prediction"
+
+    def beta_hat_source(self) -> Source | None:
+        return None

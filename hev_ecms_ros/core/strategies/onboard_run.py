@@ -26,6 +26,7 @@ from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands
 from hev_ecms_ros.core.ems.candidates import Candidates, battery_flags, build_candidates
 from hev_ecms_ros.core.ems.ecms import check_run, simulate_fixed_beta
+from hev_ecms_ros.core.ems.feedback import relative_altitude
 from hev_ecms_ros.core.onboard import OnboardEms, OnboardHistory, OnboardPredictor
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, Strategy, StrategyRun
@@ -155,6 +156,9 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
     soc[0] = s0
     log: list[BetaLogEntry] = []
     speed, accel = c.speed, c.accel
+    # the altitude the vehicle measured, relative to the start of the trip (the terrain
+    # reference reads it; the others' reference is constant)
+    altitude = relative_altitude(speed, c.slope, dt) if ems.update_law.terrain else np.zeros(n)
     for j, k0, k1 in segments:
         soc_k = float(soc[k0])
         if source is None:
@@ -173,7 +177,15 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
             # compiled: the segment over the cycle's table, sample by sample (the definition, so
             # per_sample changes nothing here), β per sample from the feedback law or fixed
             mt[k0:k1], soc[k0 : k1 + 1], beta[k0:k1] = _table_segment(
-                pk, table.rows(k0, k1), ems, soc_k, speed[k0:k1], dt, p.ecms.cost, flags
+                pk,
+                table.rows(k0, k1),
+                ems,
+                soc_k,
+                speed[k0:k1],
+                altitude[k0:k1],
+                dt,
+                p.ecms.cost,
+                flags,
             )
         elif ems.law is None and not problem.per_sample:
             assert cands is not None
@@ -188,7 +200,7 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
             assert cands is not None
             for k in range(k0, k1):
                 mt[k], soc[k + 1], beta[k] = ems.split_row(
-                    cands.rows(k, k + 1), float(soc[k]), float(speed[k])
+                    cands.rows(k, k + 1), float(soc[k]), float(speed[k]), float(altitude[k])
                 )
         log.append(
             BetaLogEntry(
@@ -215,6 +227,7 @@ def _table_segment(
     ems: OnboardEms,
     soc0: float,
     speed: FloatArray,
+    altitude: FloatArray,
     dt: float,
     cost: str,
     flags: int,
@@ -229,9 +242,10 @@ def _table_segment(
             pk, table, soc0, np.full(table.size, ems.beta), dt, cost, flags
         )
     else:
-        fb = (law.soc_target, law.kp, law.kinetic_soc_per_v2, law.beta_min, law.beta_max)
+        fb = kernels.FeedbackGains(law.kp, law.kinetic_soc_per_v2, law.beta_min, law.beta_max)
+        target = ems.reference_over(altitude)  # x_ref per sample (the SoC reference)
         idx, soc, _, betas = kernels.run_table(
-            pk, table, soc0, None, dt, cost, flags, (ems.beta_hat, fb, speed)
+            pk, table, soc0, None, dt, cost, flags, (ems.beta_hat, fb, speed, target)
         )
     if betas.size:
         ems.beta = float(betas[-1])

@@ -3,7 +3,7 @@ pick from."""
 
 from __future__ import annotations
 
-from hev_ecms_ros.core.strategies.aecms import AecmsStrategy
+from hev_ecms_ros.core.strategies.aecms import AecmsStrategy, AecmsTerrainStrategy
 from hev_ecms_ros.core.strategies.base import Strategy
 from hev_ecms_ros.core.strategies.dp import DpStrategy
 from hev_ecms_ros.core.strategies.ecms_opt import EcmsOptStrategy
@@ -21,6 +21,7 @@ STRATEGIES: dict[str, Strategy] = {
         PredictiveEnsembleStrategy(),
         OracleStrategy(),
         AecmsStrategy(),
+        AecmsTerrainStrategy(),
         DpStrategy(),
     )
 }

@@ -25,6 +25,7 @@ def test_registry_names_the_strategies():
         "predictive-ensemble",
         "oracle",
         "aecms",
+        "aecms-terrain",
         "dp",
     )
     for name in strategy_names():

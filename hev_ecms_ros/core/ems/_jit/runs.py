@@ -48,22 +48,23 @@ _FUSED = ChoiceOptions(_YES, _NO, NO_BOUNDS, _NONE)  # a scratch row and its vio
 
 
 @njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
-def _feedback(beta_hat, soc, speed, fb):  # type: ignore[no-untyped-def]
-    """feedback.feedback_beta with fb the FeedbackGains: the same operations in the same
-    order."""
-    soc_ref = fb.soc_target - fb.kinetic_soc_per_v2 * speed * speed
+def _feedback(beta_hat, soc, speed, target, fb):  # type: ignore[no-untyped-def]
+    """feedback.feedback_beta with the sample's SoC reference ``target`` (x_ref, before the
+    kinetic term) and fb the FeedbackGains: the same operations in the same order."""
+    soc_ref = target - fb.kinetic_soc_per_v2 * speed * speed
     beta = beta_hat + fb.kp * (soc_ref - soc)
     return min(max(beta, fb.beta_min), fb.beta_max)
 
 
 @njit(cache=True)
 def run_table(  # type: ignore[no-untyped-def]
-    start, pfc, pbc, col, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, dt, cost,
-    bflags, P,
+    start, pfc, pbc, col, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, target, dt,
+    cost, bflags, P,
 ):  # fmt: skip
     """The ECMS run over a static table by its definition: sample by sample, each next SoC the
     chosen candidate's own. β of sample q is ``beta[q]``, or with ``fb_on`` the SoC feedback
-    around ``beta_hat`` at that sample's SoC and ``speed[q]`` (``_feedback``). Returns
+    around ``beta_hat`` at that sample's SoC, ``speed[q]`` and SoC reference ``target[q]``
+    (``_feedback``). Returns
     (columns, SoC before every sample and the final one, feasible, β per sample)."""
     sc = P.sc
     bp, voc_t, rdis_t, rchg_t = P.soc_bp, P.voc, P.r_dis, P.r_chg
@@ -77,7 +78,7 @@ def run_table(  # type: ignore[no-untyped-def]
     soc[0] = soc0
     for q in range(n):
         s = soc[q]
-        be = _feedback(beta_hat, s, speed[q], fb) if fb_on else beta[q]
+        be = _feedback(beta_hat, s, speed[q], target[q], fb) if fb_on else beta[q]
         betas[q] = be
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]

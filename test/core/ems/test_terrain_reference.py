@@ -1,0 +1,140 @@
+"""The terrain-aware SoC reference (``aecms-terrain``): hand-checked on simple altitude
+profiles, the recoverable share against the powertrain's efficiencies, nothing changed on a
+flat road, numba == numpy on a hilly one."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.core import cycles
+from hev_ecms_ros.core.ems import kernels, load_ecms_params
+from hev_ecms_ros.core.ems.feedback import (
+    ConstantReference,
+    G,
+    TerrainReference,
+    recoverable_share,
+    relative_altitude,
+    terrain_reference,
+)
+from hev_ecms_ros.core.powertrain import Powertrain, battery, load_vehicle_params
+from hev_ecms_ros.core.scenario import scenario_cycle
+from hev_ecms_ros.core.scenario.run import run_scenario
+
+PT = Powertrain(load_vehicle_params())
+
+
+def test_relative_altitude_is_the_cycles_recursion_by_hand() -> None:
+    # 10 s at 10 m/s on a constant 3 % grade, then 5 s flat, 1 s samples
+    th = math.atan(0.03)
+    v = np.full(16, 10.0)
+    slope = np.r_[np.full(11, th), np.zeros(5)]
+    h = relative_altitude(v, slope, 1.0)
+    rise = 10.0 * math.sin(th)  # per sample
+    assert h[0] == 0.0
+    np.testing.assert_allclose(h[:11], rise * np.arange(11), rtol=1e-12)
+    np.testing.assert_allclose(h[11:], 10 * rise, rtol=1e-12)
+
+
+def test_the_reference_on_two_altitudes_by_hand() -> None:
+    """A start at h = 0 and a plateau 100 m up (then 400 m up, and 100 m below the start):
+    x_ref = x_1 − ρ m g Δh / (V_oc(x_1) Q 3600), clipped to the SoC window."""
+    p = PT.params
+    rho = recoverable_share(PT, 50.0 / 3.6, 0.05, 0.7)
+    ref = terrain_reference(PT, 0.7, 50.0 / 3.6, 0.05)
+    e = float(battery.open_circuit_voltage(p.battery, 0.7)) * p.battery.capacity_ah * 3600.0
+    h = np.array([0.0, 100.0, 400.0, -100.0])
+    by_hand = [
+        0.7,
+        0.7 - rho * p.body.mass * G * 100.0 / e,
+        p.battery.soc_min,  # 400 m of potential energy is more than the window holds
+        0.7 + rho * p.body.mass * G * 100.0 / e,
+    ]
+    np.testing.assert_allclose(ref.values(h), by_hand, rtol=1e-12)
+    assert [ref.value(float(x)) for x in h] == list(ref.values(h))  # the same arithmetic
+    assert 0.3 < by_hand[1] < 0.7 < by_hand[3] < 0.9
+    assert ConstantReference(0.7).values(h).tolist() == [0.7] * 4
+
+
+def test_the_recoverable_share_lies_below_the_drive_efficiencies() -> None:
+    """ρ = chemical energy into the battery / potential energy released on a steady descent:
+    below the product of the gearbox and converter efficiencies (the motor, the battery's
+    resistance and the road load take more), above zero; steeper descents at the same speed
+    lose a smaller share to the road load."""
+    p = PT.params
+    eta = p.transmission.efficiency * p.converter_efficiency
+    shares = [recoverable_share(PT, 50.0 / 3.6, g, 0.7) for g in (0.03, 0.05, 0.07)]
+    assert all(0.0 < r < eta for r in shares)
+    assert shares[0] < shares[1] < shares[2]
+    # a hand estimate of the road load's part at 5 %: the shaft sees m g v sinθ − F_road v
+    th = math.atan(0.05)
+    v = 50.0 / 3.6
+    d = PT.demand(v, 0.0, -th)
+    released = p.body.mass * G * v * math.sin(th)
+    shaft = -float(np.asarray(d.shaft_torque * d.shaft_speed).reshape(-1)[0])
+    assert shares[1] < shaft / released < 1.0
+
+
+def test_aecms_terrain_equals_aecms_on_a_flat_road() -> None:
+    flat = cycles.observed(scenario_cycle(1))
+    assert np.all(flat.slope == 0.0)
+    a = run_scenario(flat, PT, "aecms")
+    b = run_scenario(flat, PT, "aecms-terrain")
+    assert np.array_equal(a.soc, b.soc) and np.array_equal(a.beta, b.beta)
+    assert np.array_equal(a.motor_torque, b.motor_torque)
+
+
+@pytest.mark.slow
+def test_aecms_terrain_numba_equals_numpy_on_a_hilly_road(monkeypatch: pytest.MonkeyPatch) -> None:
+    c = cycles.observed(scenario_cycle(1, road="closed")).window(0, 1200)
+    runs = {}
+    for backend in kernels.BACKENDS:
+        monkeypatch.setenv(kernels.ENV, backend)
+        runs[backend] = run_scenario(c, PT, "aecms-terrain")
+    a, b = runs["numba"], runs["numpy"]
+    assert np.array_equal(a.beta, b.beta) and np.array_equal(a.soc, b.soc)
+    # the reference moved: the run differs from aecms's on this road
+    monkeypatch.setenv(kernels.ENV, "numba")
+    plain = run_scenario(c, PT, "aecms")
+    assert not np.array_equal(plain.beta, a.beta)
+
+
+def test_terrain_reference_needs_the_vehicle_mass() -> None:
+    from test.core.ems.fakes import FakePowertrain
+
+    with pytest.raises(ValueError, match="vehicle mass"):
+        terrain_reference(FakePowertrain(), 0.7, 10.0, 0.05)
+    assert isinstance(terrain_reference(PT, 0.7, 10.0, 0.05), TerrainReference)
+    p = load_ecms_params()
+    assert replace(p.feedback).terrain_grade == 0.05
+
+
+def test_the_ecms_nodes_step_reproduces_the_offline_aecms_terrain_run() -> None:
+    """The ecms node's step (``EmsSequencer``) integrates the altitude from the demand samples
+    as the offline run does: the same β per sample on a hilly road, the plant's SoC fed back."""
+    from hev_ecms_ros.core.onboard import EmsSequencer, OnboardEms, Split, UpdateSchedule
+    from hev_ecms_ros.core.powertrain.plant import Plant
+
+    c = cycles.observed(scenario_cycle(1, road="closed")).window(0, 600)
+    offline = run_scenario(c, PT, "aecms-terrain")
+    p = load_ecms_params()
+    seq = EmsSequencer(
+        OnboardEms(PT, p, 0.7, c.dt, "aecms-terrain"),
+        UpdateSchedule(900.0, c.dt, p.predictive.base_seed, min_steps=1),
+        predictive=False,
+    )
+    plant = Plant(PT, 0.7, c.dt)
+    betas = []
+    accel = c.accel
+    for k in range(c.n_samples):
+        ns = k * 1_000_000_000  # 1 s samples from t = 0
+        (ev,) = [e for e in seq.add_demand(ns, c.time[k], c.speed[k], accel[k], c.slope[k])]
+        assert isinstance(ev, Split)
+        betas.append(ev.beta)
+        d = PT.demand_sample(c.speed[k], accel[k], c.slope[k])
+        plant.step(d.shaft_speed, d.shaft_torque, ev.split.motor_torque)
+        seq.add_soc(ns, c.time[k], plant.soc)
+    assert np.array_equal(np.array(betas), offline.beta)
