@@ -138,13 +138,16 @@ class ConstantReference:
 
 @dataclass(frozen=True)
 class TerrainReference:
-    """x_ref(t) = clip(x_1 − ρ·m·g·(h(t) − h_ref) / E, soc_min, soc_max): the potential energy
-    the vehicle gained since the start of the trip, the share ρ of it the powertrain would
-    bring back into the battery on the way down (:func:`recoverable_share`), is room left
-    free below the target; below the start altitude the reference rises by the same measure
-    (the climb back will need it). E = V_oc(x_1)·Q·3600 as in the kinetic term; h_ref is the
-    altitude at the start of the trip (causal, and the reference of a charge-sustaining trip:
-    a trip that ends where it started owes no potential energy). ``soc_per_m`` = ρ·m·g / E."""
+    """x_ref(t) = clip(x_1 − ρ·m·g·max(h(t) − h_ref, 0) / E, soc_min, soc_max): the potential
+    energy the vehicle gained above the start of the trip, the share ρ of it the powertrain
+    would bring back into the battery on the way down (:func:`recoverable_share`), is room left
+    free below the target. E = V_oc(x_1)·Q·3600 as in the kinetic term; h_ref is the altitude
+    at the start of the trip (causal, and the reference of a charge-sustaining trip: a trip
+    that ends where it started owes no potential energy). Below the start the reference stays
+    at x_1: raising it would store energy for a climb back that nothing the vehicle has
+    measured announces (a trip that descends and ends below its start is charged for nothing;
+    measured: +16 % over DP instead of aecms's +6.9 % on such a route). ``soc_per_m`` =
+    ρ·m·g / E."""
 
     soc_target: float
     soc_per_m: float
@@ -152,11 +155,13 @@ class TerrainReference:
     soc_max: float
 
     def values(self, altitude: FloatArray) -> FloatArray:
-        r = self.soc_target - self.soc_per_m * np.asarray(altitude, dtype=np.float64)
+        above = np.maximum(np.asarray(altitude, dtype=np.float64), 0.0)
+        r = self.soc_target - self.soc_per_m * above
         return np.minimum(np.maximum(r, self.soc_min), self.soc_max)
 
     def value(self, altitude: float) -> float:
-        return min(max(self.soc_target - self.soc_per_m * altitude, self.soc_min), self.soc_max)
+        r = self.soc_target - self.soc_per_m * max(altitude, 0.0)
+        return min(max(r, self.soc_min), self.soc_max)
 
 
 def relative_altitude(speed: FloatArray, slope: FloatArray, dt: float) -> FloatArray:

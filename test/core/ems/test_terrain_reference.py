@@ -41,7 +41,7 @@ def test_relative_altitude_is_the_cycles_recursion_by_hand() -> None:
 
 def test_the_reference_on_two_altitudes_by_hand() -> None:
     """A start at h = 0 and a plateau 100 m up (then 400 m up, and 100 m below the start):
-    x_ref = x_1 − ρ m g Δh / (V_oc(x_1) Q 3600), clipped to the SoC window."""
+    x_ref = x_1 − ρ m g max(Δh, 0) / (V_oc(x_1) Q 3600), clipped to the SoC window."""
     p = PT.params
     rho = recoverable_share(PT, 50.0 / 3.6, 0.05, 0.7)
     ref = terrain_reference(PT, 0.7, 50.0 / 3.6, 0.05)
@@ -51,11 +51,11 @@ def test_the_reference_on_two_altitudes_by_hand() -> None:
         0.7,
         0.7 - rho * p.body.mass * G * 100.0 / e,
         p.battery.soc_min,  # 400 m of potential energy is more than the window holds
-        0.7 + rho * p.body.mass * G * 100.0 / e,
+        0.7,  # below the start: nothing is known about a climb to come
     ]
     np.testing.assert_allclose(ref.values(h), by_hand, rtol=1e-12)
     assert [ref.value(float(x)) for x in h] == list(ref.values(h))  # the same arithmetic
-    assert 0.3 < by_hand[1] < 0.7 < by_hand[3] < 0.9
+    assert 0.3 < by_hand[1] < 0.7
     assert ConstantReference(0.7).values(h).tolist() == [0.7] * 4
 
 
