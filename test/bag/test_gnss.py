@@ -60,6 +60,7 @@ def test_route_is_consistent_with_distance(gnss_bag: tuple[Path, object]) -> Non
     assert np.all(np.diff(lons) >= 0)  # due east, never backwards
 
 
+@pytest.mark.slow
 def test_make_bags_deterministic_and_small(tmp_path: Path) -> None:
     """Two runs in separate processes give byte-identical bags; sizes stay commit-sized."""
     outs = []
@@ -121,6 +122,7 @@ def _bag_values(path: Path) -> list[tuple[str, int, int, tuple[float, ...]]]:
     return out
 
 
+@pytest.mark.slow
 def test_committed_bags_match_make_bags(tmp_path: Path) -> None:
     """Every committed bag is what `make-bags` writes now: byte for byte, or, where numpy's
     vectorised sin/cos (dispatched per CPU: SIMD variants differ in the last bit) gave another
