@@ -50,7 +50,6 @@ from hev_ecms_ros.core.ems.beta import solve_beta
 from hev_ecms_ros.core.ems.ecms import simulate_fixed_beta
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_params
 from hev_ecms_ros.core.powertrain import Powertrain
-from hev_ecms_ros.core.cycle_predictor import CyclePredictor, Prediction
 from hev_ecms_ros.core.report import fuel_kg_per_soc, label, row_label
 from hev_ecms_ros.core.scenario import prior_history
 from hev_ecms_ros.core.scenario.run import ScenarioResult, run_scenario

@@ -116,7 +116,7 @@ def test_the_ecms_nodes_step_reproduces_the_offline_aecms_terrain_run() -> None:
     """The ecms node's step (``EmsSequencer``) integrates the altitude from the demand samples
     as the offline run does: the same β per sample on a hilly road, the plant's SoC fed back."""
     from hev_ecms_ros.core.onboard import EmsSequencer, OnboardEms, Split, UpdateSchedule
-    from hev_ecms_ros.core.powertrain.plant import Plant
+    from hev_ecms_ros.core.powertrain.plant_model import Plant
 
     c = cycles.observed(scenario_cycle(1, road="closed")).window(0, 600)
     offline = run_scenario(c, PT, "aecms-terrain")
