@@ -18,7 +18,7 @@ finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 @settings(max_examples=60, deadline=None)
 @given(
-    ns=st.integers(0, 2**62),
+    ns=st.integers(0, (2**31 - 1) * 10**9),  # builtin_interfaces/Time: int32 seconds
     lat=st.floats(-90, 90),
     lon=st.floats(-180, 180),
     alt=st.one_of(finite, st.just(math.nan)),

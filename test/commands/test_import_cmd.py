@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from hev_ecms_ros.core.config import load_yaml
 from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
 
 from ..conftest import run_cli
@@ -22,35 +23,6 @@ ALL_DRIVES = (
     "genivi_geko_regensburg.nmea",
     "nrel_gradeit_sample_trip_1.csv",
 )
-SLOPE_RULE = (
-    "the slope rule of the history and of cycle files (core/history.py, core/cycles/roads.py: "
-    "asin(dh / (v dt)) must be < pi/2) refuses receiver altitude noise at low speed"
-)
-RATE_RULE = "the graph refuses a bag whose samples are not 1 s apart (this log: 0.5 Hz)"
-# the drives with a height refused by the slope rule on this branch's main
-OFFLINE_XFAIL = {
-    "genivi_z205_chablais.nmea": SLOPE_RULE,
-    "genivi_munich_petuelring.nmea": SLOPE_RULE,
-    "genivi_geko_regensburg.nmea": SLOPE_RULE,
-}
-GRAPH_XFAIL = {**OFFLINE_XFAIL, "genivi_geko_regensburg.nmea": f"{RATE_RULE}; {SLOPE_RULE}"}
-
-
-class RuleRefusal(Exception):
-    """The run was refused by the rule its xfail mark names (any other failure fails)."""
-
-
-SLOPE_MESSAGE = "|slope| must be < pi/2"
-RATE_MESSAGE = "samples are 2 s apart"
-
-
-def _xfail(table: dict[str, str]) -> list[Any]:
-    return [
-        pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=table[n], raises=RuleRefusal))
-        if n in table
-        else n
-        for n in ALL_DRIVES
-    ]
 
 
 @pytest.fixture(scope="module")
@@ -136,12 +108,10 @@ def test_bag_info_reads_the_imported_bag(imported: dict[str, Path]) -> None:
     assert "Topic: /gnss/vel | Type: geometry_msgs/msg/TwistStamped | Count: 1665" in r.stdout
 
 
-@pytest.mark.parametrize("name", _xfail(OFFLINE_XFAIL))
+@pytest.mark.parametrize("name", ALL_DRIVES)
 def test_simulate_runs_the_imported_cycle(imported: dict[str, Path], name: str) -> None:
     bag = imported[name]
     r = run_cli("simulate", "--cycle", str(bag / f"{bag.name}.csv"), "--strategy", "aecms")
-    if r.returncode != 0 and SLOPE_MESSAGE in r.stderr:
-        raise RuleRefusal(r.stderr)
     assert r.returncode == 0, r.stderr
     values = dict(line.split(": ", 1) for line in r.stdout.splitlines() if ": " in line)
     assert 30.0 <= float(values["terminal_soc_pct"]) <= 90.0  # config/ecms.yaml soc window
@@ -189,15 +159,16 @@ def _env() -> dict[str, str]:
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize("name", _xfail(GRAPH_XFAIL))
+@pytest.mark.parametrize("name", ALL_DRIVES)
 def test_the_graph_runs_the_imported_bag(
     imported: dict[str, Path], tmp_path: Path, name: str
 ) -> None:
     pytest.importorskip("rclpy")
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
-    try:
-        result = launch(
+    result = launch(
+        LaunchOptions(
             bag=imported[name],
             horizon_s=900.0,
             lockstep=True,
@@ -207,13 +178,20 @@ def test_the_graph_runs_the_imported_bag(
             node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
             run_timeout_s=900.0,
         )
-    except ValueError as exc:
-        if RATE_MESSAGE in str(exc):
-            raise RuleRefusal(str(exc)) from exc
-        raise
+    )
     logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp_path / "logs").glob("*")}
-    if not result.ok and SLOPE_MESSAGE in logs.get("history_node.log", ""):
-        raise RuleRefusal(logs["history_node.log"])
     assert result.ok, f"graph run failed: {result.returncodes} {result.failure}; logs: {logs}"
-    soc = _rosbags(tmp_path / "recording")["/hev/battery"]
-    assert len(soc) > 0
+    # Every model sample answered: the 1 s grid from the log's first fix to its last, less the
+    # grid points inside a dropout (a gap longer than config/gnss.yaml's max_gap_s, which the
+    # history node does not bridge; shorter gaps are interpolated), counted from the cycle
+    # file's own times, not from the graph.
+    bag = imported[name]
+    rows = [r for r in (bag / f"{bag.name}.csv").read_text().splitlines() if not r.startswith("#")]
+    t = np.array([float(r.split(",")[0]) for r in rows[1:]])
+    grid = t[0] + np.arange(int(np.floor(t[-1] - t[0] + 1e-9)) + 1)
+    max_gap_s = float(load_yaml("gnss")["max_gap_s"])
+    dropped = np.zeros(grid.size, dtype=bool)
+    for i in np.flatnonzero(np.diff(t) > max_gap_s):
+        dropped |= (grid > t[i] + 0.5) & (grid < t[i + 1] - 0.5)
+    battery = _rosbags(tmp_path / "recording")["/hev/battery"]
+    assert len(battery) == grid.size - int(dropped.sum())

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from hev_ecms_ros.core.cycles import routes
+from hev_ecms_ros.core.cycles.grade import load_grade_params
 from hev_ecms_ros.core.cycles.roads import observed
 
 REPO = Path(__file__).resolve().parents[3]
@@ -130,9 +131,22 @@ def test_scenario_altitude_at_distance_is_the_profile(name: str, number: int) ->
         on = dist
     expected = np.interp(on, s_file, h_file)
     np.testing.assert_allclose(c.altitude, expected, rtol=0, atol=1e-9)
-    # what the onboard history derives from that altitude is the cycle's slope where it moves
+    # What the onboard history derives from that altitude (a least-squares line over the
+    # grade window behind the vehicle) is a positively weighted mean of the pairwise slopes of
+    # the window's points, so once the window is full its grade lies within the range of the
+    # road's grades over that stretch (and the window spans at most one sample step more).
+    window = load_grade_params().window_m
+    grade_obs = np.tan(observed(c).slope)
+    grade_road = np.tan(c.slope)
     moving = np.concatenate([[False], np.diff(dist) > 1e-9])
-    np.testing.assert_allclose(observed(c).slope[moving], c.slope[moving], rtol=0, atol=1e-12)
+    step = float(np.max(np.diff(dist)))
+    checked = 0
+    for k in np.flatnonzero(moving & (dist >= dist[np.argmax(moving)] + window + step)):
+        behind = moving & (dist > dist[k] - window - step) & (dist <= dist[k])
+        lo, hi = grade_road[behind].min(), grade_road[behind].max()
+        assert lo - 1e-9 <= grade_obs[k] <= hi + 1e-9, (k, lo, grade_obs[k], hi)
+        checked += 1
+    assert checked > 0.5 * c.n_samples
 
 
 def test_past_the_end_held_or_repeated() -> None:
