@@ -178,6 +178,11 @@ class _Cdr:
 
     def header(self, ns: int, frame: str) -> None:
         sec, nanosec = divmod(ns, 1_000_000_000)
+        if not -(2**31) <= sec < 2**31:
+            raise ValueError(
+                f"stamp {ns} ns: builtin_interfaces/Time holds int32 seconds "
+                "(1901-12-13 .. 2038-01-19 UTC)"
+            )
         self.put("iI", sec, nanosec)
         self.string(frame)
 

@@ -18,7 +18,7 @@ finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 @settings(max_examples=60, deadline=None)
 @given(
-    ns=st.integers(0, 2**62),
+    ns=st.integers(0, (2**31 - 1) * 10**9),  # builtin_interfaces/Time: int32 seconds
     lat=st.floats(-90, 90),
     lon=st.floats(-180, 180),
     alt=st.one_of(finite, st.just(math.nan)),
@@ -50,3 +50,10 @@ def test_packed_cdr_equals_the_serialized_messages(
     assert packed_vel == serialize(vel)
     back = deserialize_message(packed_fix, NavSatFix)
     assert (back.latitude, back.longitude, back.status.status) == (lat, lon, status)
+
+
+def test_a_stamp_beyond_int32_seconds_is_a_clear_error() -> None:
+    from hev_ecms_ros.bag.gnss import gnss_sample_cdr
+
+    with pytest.raises(ValueError, match="int32 seconds"):
+        gnss_sample_cdr(2**31 * 10**9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
