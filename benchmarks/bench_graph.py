@@ -17,7 +17,7 @@ replay at --rate 100 without loss. Ratios against the offline run measured in th
 * the lock-step launch's start-up and shutdown per node and phase, from the nodes' start-up
   trace (``HEV_ECMS_STARTUP_TRACE``, hev_ecms_ros.nodes.entry): process created, imports done,
   rclpy initialised, node built, every endpoint matched (ready); the replay's graph ready and
-  first sample; at the end the stop signal, the end of the spin loop, rclpy's teardown done.
+  first sample; at the end the stop signal, the end of the spin loop, the process's exit.
 
 Nothing is asserted on time; the figures are printed.
 """
@@ -188,7 +188,7 @@ def _loss_line(path: Path, n: int, clock: bool = False) -> str:
 
 
 START_PHASES = ("exec", "imported", "rclpy_init", "node_built", "ready")
-STOP_PHASES = ("signal", "stopping", "torn_down")
+STOP_PHASES = ("signal", "stopping", "exit")
 
 
 def _trace(log: Path) -> dict[str, float]:
@@ -225,7 +225,7 @@ def _print_phases(logs: Path, start_s: float, end_s: float) -> None:
     head = "".join(f"{p:>11s}" for p in STOP_PHASES)
     print(f"  shutdown per node, s after the last /hev/battery: {head}")
     for n, tr in traces.items():
-        phases = ("done", "stopping", "torn_down") if n == "replay_node" else STOP_PHASES
+        phases = ("done", "stopping", "exit") if n == "replay_node" else STOP_PHASES
         cells = "".join(f"{tr[p] - end_s:11.2f}" if p in tr else f"{'-':>11s}" for p in phases)
         print(
             f"    {n:46s}{cells}" + ("  (signal: its own end, done)" if n == "replay_node" else "")

@@ -27,8 +27,8 @@ from typing import Any
 
 # ``HEV_ECMS_STARTUP_TRACE=1``: every node writes ``startup-trace: <phase> <epoch s>`` lines to
 # stderr (its log) at each start-up phase and, on the way out, at the stop (``signal``: the first
-# SIGINT/SIGTERM; ``stopping``: the spin loop ended; ``on_shutdown_done``; ``teardown <step>``: a
-# step of rclpy's teardown starts; ``torn_down``: rclpy's teardown done). ``python -m benchmarks
+# SIGINT/SIGTERM; ``stopping``: the spin loop ended; ``on_shutdown_done``; ``exit``: the process
+# ends, without rclpy's teardown, nodes/process.py). ``python -m benchmarks
 # graph`` prints them as a timeline. Off when unset.
 TRACE_ENV = "HEV_ECMS_STARTUP_TRACE"
 

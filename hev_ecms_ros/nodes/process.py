@@ -7,8 +7,8 @@ The node itself (parameters, endpoints, readiness, diagnostics) is
 calls ``rclpy.init`` without rclpy's signal handlers, builds the node, warms it up and spins it.
 
 Shutdown: the first SIGINT or SIGTERM only sets a flag; the node finishes the callback it is
-in, the loop ends (exit 0), ``on_shutdown()`` runs, the node is destroyed and the context shut
-down, in that order, on the main thread. rclpy's own handlers are not installed: they shut the
+in, the loop ends (exit 0), ``on_shutdown()`` runs on the main thread and the process ends.
+rclpy's own handlers are not installed: they shut the
 context down from the signal and raise KeyboardInterrupt wherever the main thread is, so a stop
 that lands inside a callback would make the callback's publish fail on an invalid context, make
 pybind11 raise "Unable to convert call argument" while it converts a message, or race the
@@ -19,9 +19,9 @@ compile, still stops on the launcher's SIGTERM). A node that must not lose queue
 (the recorder) passes ``drain_on_shutdown=True``: after the stop it takes whatever is still
 queued before it shuts down. The clean-up after the loop is bounded: the node's own
 ``on_shutdown`` (files closed) within ``SHUTDOWN_GRACE_S``, else every thread's stack goes to
-stderr and the process exits 1; then rclpy's teardown within ``TEARDOWN_TIMEOUT_S``, else one
-warning line and the process ends with the run's own code (rclpy's ``destroy_node`` can hang
-under load after the node's work is done). Signals before the node module is imported:
+stderr and the process exits 1; then the process ends at once with the run's own code, without
+rclpy's teardown (``destroy_node`` can hang holding the GIL, or segfault, after the node's work
+is done: docs/reliability.md, "Stops under load"). Signals before the node module is imported:
 :mod:`hev_ecms_ros.nodes.entry`.
 """
 
@@ -40,7 +40,7 @@ from typing import Any
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import ok, try_shutdown
+from rclpy.utilities import ok
 
 from hev_ecms_ros.ament import add_ament_prefix
 from hev_ecms_ros.nodes.entry import trace
@@ -50,9 +50,6 @@ from hev_ecms_ros.nodes.pubsub import take_queued
 # Wall time the node's on_shutdown may take before the stacks are dumped and the process ends
 # with exit code 1 (a clean exit takes a few seconds at most, docs/reliability.md).
 SHUTDOWN_GRACE_S = 8.0
-# Wall time rclpy's teardown (remove the node, shut the executor down, destroy the node,
-# shut the context down) may take on the way out; it takes milliseconds normally.
-TEARDOWN_TIMEOUT_S = 3.0
 
 # Shortest wait passed to ``spin_once`` by :func:`run_node` (s). The EventsExecutor's
 # spin_once is asio ``run_one_for``, which with a zero timeout returns without running even a
@@ -137,13 +134,14 @@ def run_node(
     drain_idle_s: float = 0.3,
     spin_period_s: float = 0.05,
 ) -> int:
-    """The Jazzy main pattern for one node process; returns the exit code.
+    """The Jazzy main pattern for one node process: it ends the process with its exit code.
 
     ``factory(argv)`` builds the node after ``rclpy.init`` (argv without the program name, ROS
     args included; use :func:`argv_overrides` to turn plain options into parameters). The node
     spins until SIGINT/SIGTERM (exit 0), until its ``finished()`` returns True (exit
     ``exit_code()``), or until an invalid parameter (exit 2, one error log line). In every
-    case ``on_shutdown()`` runs, the node is destroyed and ``rclpy.try_shutdown()`` is called.
+    case ``on_shutdown()`` runs and the process ends with that code (``os._exit``: rclpy's
+    teardown is not run, see the module docstring); it does not return.
 
     A signal requests the stop, which takes effect after the current callback (a second
     signal: at once); see the module docstring. With ``drain_on_shutdown`` the executor then
@@ -251,71 +249,20 @@ def run_node(
                     hook()
             trace("on_shutdown_done")
             _write_profile(profile, node_name)  # (HEV_ECMS_PROFILE_DIR only)
-            # the node's own work is done (its files closed); what is left is rclpy's, bounded
-            # by the thread below (the traceback timer stays as the backstop)
-            faulthandler.cancel_dump_traceback_later()
-            faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S + SHUTDOWN_GRACE_S, exit=True)
-            if not _teardown_bounded(node, executor, TEARDOWN_TIMEOUT_S):
-                # it hangs: so would the interpreter's exit (its context finalisers); leave
-                # now with the run's own code (the node's resources go with the process)
-                sys.stdout.flush()
-                sys.stderr.flush()
-                os._exit(code)
-            trace("torn_down")
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
+            # The node's own work is done (its files closed, nothing left to publish). rclpy's
+            # teardown (remove the node, shut the executor down, destroy the node, shut the
+            # context down) is not run: under load it can hang holding the GIL, so no Python
+            # timer can end it, and it has segfaulted in destroy_node (docs/reliability.md,
+            # "Stops under load"). The process ends here with the run's own code; the kernel
+            # frees its sockets and memory, and peers drop its DDS participant at the end of
+            # its lease (config/fastdds_discovery.xml).
+            trace("exit")
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
         finally:
             faulthandler.cancel_dump_traceback_later()
     return code
-
-
-def _teardown_bounded(node: Any, executor: Any, timeout_s: float) -> bool:
-    """rclpy's teardown (the node out of the executor, the executor shut down, the node
-    destroyed, the context shut down), given ``timeout_s``. True if it finished; else one
-    warning line naming the step it hangs in, and False (the caller exits without it).
-
-    Under load it can hang: ``destroy_node`` waits until no executor uses the node, and on a
-    cold cache the steps before it can take seconds (docs/reliability.md, "Stops under
-    load")."""
-    import threading
-
-    done = threading.Event()
-    step = {"name": "remove_node"}
-
-    def at(name: str) -> None:  # the step now under way (the warning and the start-up trace)
-        step["name"] = name
-        trace("teardown", name)
-
-    def teardown() -> None:
-        try:
-            if executor is not None:
-                if node is not None:
-                    at("remove_node")
-                    try:
-                        executor.remove_node(node)
-                    except Exception:  # best effort on the way out: the node may be gone
-                        pass
-                at("executor shutdown")
-                executor.shutdown(timeout_sec=0.5)
-            if node is not None:
-                at("destroy_node")
-                node.destroy_node()
-            at("try_shutdown")
-            try_shutdown()
-        finally:
-            done.set()
-
-    threading.Thread(target=teardown, name="rclpy_teardown", daemon=True).start()
-    if done.wait(timeout_s):
-        return True
-    name = node.get_name() if node is not None else "node"
-    print(
-        f"[WARN] [{name}]: rclpy's teardown did not finish within {timeout_s:g} s (in "
-        f"{step['name']}); exiting without it",
-        file=sys.stderr,
-        flush=True,
-    )
-    return False
 
 
 def _wake_on_signal(executor: Any) -> Callable[[], None]:

@@ -10,8 +10,8 @@ and the node exits 0 without a traceback; a second signal stops at once; an exce
 callback without any stop is still a failure (exit 1, traceback). Two more ways a stop was
 lost in stressed launches: a ``spin_once`` that does not return (the signal must wake the
 executor) and a SIGINT during the imports whose KeyboardInterrupt Python swallowed. And the
-teardown after the node's work: rclpy's ``destroy_node`` hanging must not turn a clean run
-into exit 1 (a cold-cache CI run).
+teardown after the node's work: rclpy's ``destroy_node`` can hang (holding the GIL) or
+segfault after the node's work is done, so the process ends with the run's code without it.
 
 Each case runs a probe node in its own process, with the real executor (``make_executor``)
 except the blocked-spin case.
@@ -65,6 +65,7 @@ class Probe(HevNode):
 
     def destroy_node(self):
         if MODE == "hang":  # as rclpy's destroy_node waiting for an executor that never lets go
+            print("DESTROY called", flush=True)
             time.sleep(60.0)
         super().destroy_node()
 
@@ -175,8 +176,8 @@ def test_a_hanging_rclpy_teardown_ends_with_the_runs_code(
 ) -> None:
     rc, out, wall = _run("hang", "SIGINT", ros_env, tmp_path)
     assert rc == 0, out  # the run itself was stopped cleanly
-    assert "RESULT completed" in out, out  # on_shutdown ran before the teardown
-    assert "rclpy's teardown did not finish within 3 s (in destroy_node)" in out, out
+    assert "RESULT completed" in out, out  # on_shutdown ran
+    assert "DESTROY called" not in out, out  # rclpy's teardown is not run at all
     assert wall < 30.0, (wall, out)  # not the 60 s of the hang
 
 
