@@ -33,6 +33,7 @@ import os
 import signal
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -233,6 +234,8 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
+        # an exception on its way out of the loop (a bug in a callback) is the run's failure
+        failure = sys.exc_info()[1]
         # bounded clean-up: after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits 1
         faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
         for sig in previous:  # nothing interrupts it (the recorder's flush included)
@@ -257,6 +260,9 @@ def run_node(
             # frees its sockets and memory, and peers drop its DDS participant at the end of
             # its lease (config/fastdds_discovery.xml).
             trace("exit")
+            if failure is not None:
+                traceback.print_exception(failure)
+                code = 1
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(code)
