@@ -98,12 +98,14 @@ class GraphRun:
         return float(np.sum(self.speed) * self.dt)
 
     def beta_at_updates(self) -> FloatArray:
-        """β of the update samples (nan where the update's split is missing)."""
+        """β of each update's sample: the first demand sample at or after the update's drive
+        time (the update time itself on a drive without gaps; after a dropout, the sample the
+        update was applied to), nan where that sample's split is missing."""
         on = self._on_samples(self.split_time[: self.beta.size], self.beta[: self.split_time.size])
         out = np.full(self.update_time.size, np.nan)
-        for i, t in enumerate(self.update_time):
-            k = round(float(t) / self.dt) if self.time.size else -1
-            if 0 <= k < on.size:
+        first = np.searchsorted(self.time, self.update_time - 1e-6 * self.dt)
+        for i, k in enumerate(first.tolist()):
+            if k < on.size:
                 out[i] = on[k]
         return out
 

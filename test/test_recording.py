@@ -164,3 +164,18 @@ def test_recording_of_two_namespaces_needs_one_named(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="several namespaces: /car1, /car2"):
         recording.read_recording(tmp_path / "two")
     assert recording.read_recording(path, namespace="/car1").namespace == "/car1"
+
+
+def test_beta_at_an_update_after_a_dropout_is_the_updates_own_sample(tmp_path: Path) -> None:
+    """With a sample missing before an update (a dropout: no demand at drive time 1 s), the
+    β of the update at 2 s is the one published with the sample at 2 s, not the third
+    sample's (a lookup by index k = t / dt)."""
+    import dataclasses
+
+    run = recording.read_recording(_write(tmp_path / "rec"))
+    times = np.array([0.0, 2.0, 3.0, 4.0])  # the same four messages, one second missing
+    gappy = dataclasses.replace(run, time=times, split_time=times)
+    np.testing.assert_array_equal(gappy.beta_at_updates(), [BETA[0], BETA[1]])
+    # an update inside a dropout takes the first sample after it
+    late = dataclasses.replace(gappy, update_time=np.array([0.0, 1.0]))
+    np.testing.assert_array_equal(late.beta_at_updates(), [BETA[0], BETA[1]])
