@@ -139,15 +139,13 @@ class ConstantReference:
 @dataclass(frozen=True)
 class TerrainReference:
     """x_ref(t) = clip(x_1 − ρ·m·g·max(h(t) − h_ref, 0) / E, soc_min, soc_max): the potential
-    energy the vehicle gained above the start of the trip, the share ρ of it the powertrain
+    energy the vehicle holds above its reference altitude, the share ρ of it the powertrain
     would bring back into the battery on the way down (:func:`recoverable_share`), is room left
-    free below the target. E = V_oc(x_1)·Q·3600 as in the kinetic term; h_ref is the altitude
-    at the start of the trip (causal, and the reference of a charge-sustaining trip: a trip
-    that ends where it started owes no potential energy). Below the start the reference stays
-    at x_1: raising it would store energy for a climb back that nothing the vehicle has
-    measured announces (a trip that descends and ends below its start is charged for nothing;
-    measured: +16 % over DP instead of aecms's +6.9 % on such a route). ``soc_per_m`` =
-    ρ·m·g / E."""
+    free below the target. E = V_oc(x_1)·Q·3600 as in the kinetic term. ``altitude`` is h(t) −
+    h_ref, h_ref the lowest altitude reached so far (:func:`height_above_lowest`): causal, and
+    the level a descent back brings the energy above it from; never below it, so the reference
+    never rises above x_1 (raising it would store energy for a climb that nothing the vehicle
+    has measured announces). ``soc_per_m`` = ρ·m·g / E."""
 
     soc_target: float
     soc_per_m: float
@@ -180,6 +178,13 @@ def relative_altitude(speed: FloatArray, slope: FloatArray, dt: float) -> FloatA
 def altitude_step(h: float, speed: float, slope: float, dt: float) -> float:
     """One step of :func:`relative_altitude`."""
     return h + speed * dt * math.sin(slope)
+
+
+def height_above_lowest(altitude: FloatArray) -> FloatArray:
+    """h(t) − min over s ≤ t of h(s): the reference altitude h_ref of the terrain reference is
+    the lowest altitude reached so far (the ecms node's step keeps the same running minimum)."""
+    h = np.asarray(altitude, dtype=np.float64)
+    return h - np.minimum.accumulate(h) if h.size else h.copy()
 
 
 def recoverable_share(pt: PowertrainLike, speed: float, grade: float, soc: float) -> float:

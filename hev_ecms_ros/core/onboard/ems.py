@@ -112,8 +112,8 @@ class OnboardEms:
         return self.update_law.uses_prediction
 
     def reference_over(self, altitude: FloatArray) -> FloatArray:
-        """x_ref of the samples of a segment at their altitudes relative to the start of the
-        trip (``feedback.relative_altitude``), as the kernels read it."""
+        """x_ref of the samples of a segment at their heights above the reference altitude
+        (``feedback.height_above_lowest``), as the kernels read it."""
         return self.reference.values(altitude)
 
     @property
@@ -175,7 +175,7 @@ class OnboardEms:
 
     def beta_for(self, soc: float, speed: float, altitude: float = 0.0) -> float:
         """β of a sample that starts at ``soc`` with the vehicle at ``speed`` (m/s) and
-        ``altitude`` (m, relative to the start of the trip)."""
+        ``altitude`` (m above the reference altitude, ``feedback.height_above_lowest``)."""
         if self.law is None:
             return self.beta
         return self.law.beta(self.beta_hat, soc, speed, self.reference.value(altitude))
@@ -277,6 +277,7 @@ class EmsSequencer:
         self.first_ns: int | None = None
         self.prev_ns: int | None = None  # the last sample split
         self.altitude = 0.0  # m, relative to the first sample (feedback.relative_altitude)
+        self.lowest = 0.0  # m, the lowest altitude so far (feedback.height_above_lowest)
 
     @classmethod
     def from_config(
@@ -377,8 +378,9 @@ class EmsSequencer:
     def _split(self, ns: int, v: float, a: float, th: float, soc: float) -> Split:
         demand = demand_of_sample(self.ems.pt, v, a, th)
         h = 0.0 if self.prev_ns is None else altitude_step(self.altitude, v, th, self.ems.dt)
-        r, beta = self.ems.split(demand, soc, v, h)
-        self.altitude = h
+        lowest = min(self.lowest, h)
+        r, beta = self.ems.split(demand, soc, v, h - lowest)
+        self.altitude, self.lowest = h, lowest
         split = TorqueSplit(
             ns,
             scalar("gear", demand.gear),

@@ -26,7 +26,7 @@ from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands
 from hev_ecms_ros.core.ems.candidates import Candidates, battery_flags, build_candidates
 from hev_ecms_ros.core.ems.ecms import check_run, simulate_fixed_beta
-from hev_ecms_ros.core.ems.feedback import relative_altitude
+from hev_ecms_ros.core.ems.feedback import height_above_lowest, relative_altitude
 from hev_ecms_ros.core.onboard import OnboardEms, OnboardHistory, OnboardPredictor
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.strategies.base import BetaLogEntry, Problem, Strategy, StrategyRun
@@ -156,9 +156,13 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
     soc[0] = s0
     log: list[BetaLogEntry] = []
     speed, accel = c.speed, c.accel
-    # the altitude the vehicle measured, relative to the start of the trip (the terrain
-    # reference reads it; the others' reference is constant)
-    altitude = relative_altitude(speed, c.slope, dt) if ems.update_law.terrain else np.zeros(n)
+    # the altitude the vehicle measured above the lowest point so far (the terrain reference
+    # reads it; the others' reference is constant)
+    altitude = (
+        height_above_lowest(relative_altitude(speed, c.slope, dt))
+        if ems.update_law.terrain
+        else np.zeros(n)
+    )
     for j, k0, k1 in segments:
         soc_k = float(soc[k0])
         if source is None:

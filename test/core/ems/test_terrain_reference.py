@@ -138,3 +138,10 @@ def test_the_ecms_nodes_step_reproduces_the_offline_aecms_terrain_run() -> None:
         plant.step(d.shaft_speed, d.shaft_torque, ev.split.motor_torque)
         seq.add_soc(ns, c.time[k], plant.soc)
     assert np.array_equal(np.array(betas), offline.beta)
+
+
+def test_the_reference_altitude_is_the_lowest_so_far_by_hand() -> None:
+    from hev_ecms_ros.core.ems.feedback import height_above_lowest
+
+    h = np.array([0.0, 50.0, -20.0, 30.0, -40.0, -10.0])
+    assert height_above_lowest(h).tolist() == [0.0, 50.0, 0.0, 50.0, 0.0, 30.0]
