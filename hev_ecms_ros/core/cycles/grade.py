@@ -56,6 +56,9 @@ class GradeParams:
 
     window_m: float  # m, distance window of the least-squares line
     max_grade: float  # -, rise/run of the steepest road (tan θ)
+    # m, vertical accuracy of a fix: an altitude step larger than the steepest road allows
+    # plus this is implausible (:func:`altitude_step`); inf: no such check
+    altitude_accuracy_m: float = math.inf
 
     @property
     def max_sine(self) -> float:
@@ -69,13 +72,30 @@ class GradeParams:
 
 
 def parse_grade_params(data: dict[str, object], where: str = "gnss") -> GradeParams:
-    """``grade_window_m`` and ``max_grade_pct`` of a config/gnss.yaml mapping."""
-    for key in ("grade_window_m", "max_grade_pct"):
+    """``grade_window_m``, ``max_grade_pct`` and ``altitude_accuracy_m`` of a config/gnss.yaml
+    mapping."""
+    for key in ("grade_window_m", "max_grade_pct", "altitude_accuracy_m"):
         if key not in data:
             raise ValueError(f"{where}: missing key {key!r}")
     window = check_range(where, "grade_window_m", data["grade_window_m"], 1.0, 1e5)
     grade = check_range(where, "max_grade_pct", data["max_grade_pct"], 1.0, 100.0)
-    return GradeParams(window, grade / 100.0)
+    accuracy = check_range(where, "altitude_accuracy_m", data["altitude_accuracy_m"], 0.0, 1e3)
+    return GradeParams(window, grade / 100.0, accuracy)
+
+
+def altitude_step(
+    altitude: float,
+    reference: float,
+    speed: float,
+    dt_s: float,
+    max_sine: float,
+    accuracy_m: float,
+) -> bool:
+    """The altitude moved more since ``reference`` (``dt_s`` earlier, at most ``speed`` m/s)
+    than the steepest road allows (``max_sine``: its sin θ) plus the altitude accuracy: a
+    receiver settling after its fix or jumping, not the road."""
+    allowed = max(speed, 0.0) * max(dt_s, 0.0) * max_sine
+    return abs(altitude - reference) > allowed + accuracy_m
 
 
 def load_grade_params(path: str | Path | None = None) -> GradeParams:
@@ -225,7 +245,20 @@ def slope_from_altitude(
             "altitude finite"
         )
     est = GradeEstimator(dt, initial_slope, params)
+    p = est.params
     out = np.empty(v.size)
+    last_v = 0.0
     for k, (vk, hk) in enumerate(zip(v.tolist(), h.tolist(), strict=True)):
-        out[k] = est.update(vk, hk)
+        ref = est.altitude
+        if (
+            k > 0
+            and ref is not None
+            and altitude_step(hk, ref, max(vk, last_v), dt, p.max_sine, p.altitude_accuracy_m)
+        ):
+            # as the history node: the slope held, a new window from the new altitude
+            out[k] = est.skip(vk)
+            est.rebase(hk)
+        else:
+            out[k] = est.update(vk, hk)
+        last_v = vk
     return out

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from hev_ecms_ros.core.config import check_keys, check_range, load_yaml
+from hev_ecms_ros.core.cycles.grade import altitude_step as grade_altitude_step
 
 # IUGG mean Earth radius (m): the local flat-Earth displacement between two fixes, whose only
 # use is the sign of the velocity against it (metres of error at these distances do not matter).
@@ -164,6 +165,8 @@ def altitude_step(
     limits: InputLimits, altitude: float, reference: float, speed: float, dt_s: float
 ) -> bool:
     """The altitude moved more since ``reference`` (``dt_s`` earlier, at most ``speed`` m/s)
-    than the steepest road allows plus the altitude accuracy."""
-    allowed = max(speed, 0.0) * max(dt_s, 0.0) * math.sin(limits.max_grade)
-    return abs(altitude - reference) > allowed + limits.altitude_accuracy
+    than the steepest road allows plus the altitude accuracy (``cycles.grade.altitude_step``,
+    the rule the offline slope applies too)."""
+    return grade_altitude_step(
+        altitude, reference, speed, dt_s, math.sin(limits.max_grade), limits.altitude_accuracy
+    )

@@ -143,3 +143,33 @@ def test_skip_advances_the_distance_without_a_point():
         if k != 15:
             assert sa == pytest.approx(sb, abs=1e-12)
     assert a.distance == b.distance
+
+
+def test_a_receiver_settling_jump_is_not_a_climb() -> None:
+    """A fix that starts 658 m too low and settles onto a flat road at 10 m/s (the Munich log's
+    receiver): the step of 658 m in 1 s is beyond any road (37.45 % of 10 m plus the 15 m
+    accuracy), so the slope is held (0) and a new window starts at the settled altitude; the
+    flat road then reads exactly 0. Without the check the window would see a climb."""
+    params = cy.load_grade_params()
+    assert params.altitude_accuracy_m == 15.0  # config/gnss.yaml
+    v = np.full(200, 10.0)
+    h = np.where(np.arange(200) < 5, -658.0, 0.0)
+    np.testing.assert_array_equal(cy.slope_from_altitude(v, h, 1.0, 0.0, params), 0.0)
+    no_check = cy.GradeParams(params.window_m, params.max_grade)  # accuracy inf: no check
+    assert np.max(cy.slope_from_altitude(v, h, 1.0, 0.0, no_check)) > 0.1
+
+
+def test_the_offline_altitude_step_is_the_history_nodes() -> None:
+    """One rule: the offline check (grade.altitude_step) and the history node's
+    (quality.altitude_step with config/gnss.yaml's limits) agree on steps around the bound."""
+    from hev_ecms_ros.core.onboard.quality import InputLimits
+    from hev_ecms_ros.core.onboard.quality import altitude_step as node_step
+
+    limits = InputLimits.from_config()
+    params = cy.load_grade_params()
+    for dh in np.linspace(0.0, 30.0, 301):
+        for speed in (0.0, 5.0, 20.0):
+            offline = cy.grade.altitude_step(
+                dh, 0.0, speed, 1.0, params.max_sine, params.altitude_accuracy_m
+            )
+            assert offline == node_step(limits, dh, 0.0, speed, 1.0), (dh, speed)
