@@ -142,9 +142,14 @@ def test_recorder_stops_cleanly_nothing_lost(
     assert values == [float(k) for k in range(n)]
     lats = [m.latitude for _, m in r.decoded(["/gnss/fix"])]
     assert lats == [float(k) * 1e-3 for k in range(n)]
-    # written as they arrived: the two topics interleaved in receive-time order in the file
+    # written as they arrived: with batched takes (the default) the two topics interleaved in
+    # receive-time order in the file; one executor callback per message (take period 0) keeps
+    # each topic's order, but the executor picks which ready topic goes first (under load a
+    # burst of one topic can be written before the other's earlier messages)
     written = _file_order_log_times(rec)
-    assert len(written) >= 2 * n and written == sorted(written)
+    assert len(written) >= 2 * n
+    if take_period == "default":
+        assert written == sorted(written)
     # the independent reader sees the same, and every topic of the graph with its type
     assert _rosbags_values(rec, "/hev/demand", lambda m: float(m.data[0])) == values
     counts = _rosbags_counts(rec)
