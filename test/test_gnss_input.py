@@ -217,19 +217,21 @@ def test_a_5hz_bag_in_the_graph_equals_the_offline_run(tmp_path: Path) -> None:
     from hev_ecms_ros.bag.faults import write_rate_bag
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
-    from hev_ecms_ros.core.scenario import run_scenario
-    from hev_ecms_ros.launcher import launch
+    from hev_ecms_ros.core.scenario.run import run_scenario
+    from hev_ecms_ros.launcher import LaunchOptions, launch
 
     source = bag_cycle("scenario1_closed").window(0, 300)
     bag = write_rate_bag(source, tmp_path / "bag5", 5.0)
     result = launch(
-        bag=bag,
-        horizon_s=60.0,
-        lockstep=True,
-        record=tmp_path / "recording",
-        env=_env(),
-        log_dir=tmp_path / "logs",
-        run_timeout_s=600.0,
+        LaunchOptions(
+            bag=bag,
+            horizon_s=60.0,
+            lockstep=True,
+            record=tmp_path / "recording",
+            env=_env(),
+            log_dir=tmp_path / "logs",
+            run_timeout_s=600.0,
+        )
     )
     assert result.ok, result.returncodes
     cycle = cycle_from_gnss_bag(bag)
