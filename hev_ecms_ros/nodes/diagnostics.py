@@ -74,12 +74,12 @@ class Diagnostics:
             self._logged[kind] = now
             self.node.get_logger().warning(message)
 
-    def note(self, kind: str, reason: str, amount: float = 1.0) -> None:
-        """Count a repaired input under ``kind`` (``amount`` seconds also under ``kind_s`` when
-        it is not 1), set WARN and log it (each kind at most once a second)."""
+    def note(self, kind: str, reason: str, seconds: float | None = None) -> None:
+        """Count a repaired input under ``kind`` (the ``seconds`` of a span repair also under
+        ``kind_s``), set WARN and log it (each kind at most once a second)."""
         self.count(kind)
-        if amount != 1.0:
-            self.count(f"{kind}_s", round(amount))
+        if seconds is not None:
+            self.count(f"{kind}_s", round(seconds))
         self.status(self.WARN, f"repaired input: {reason}")
         self._log_throttled(kind, f"repaired input ({kind}): {reason}")
 

@@ -136,7 +136,7 @@ class HistoryNode(HevNode):
                 if not e.quality & Quality.SKIPPED:
                     self.samples += 1
             elif isinstance(e, Repaired):
-                self.diag.note(e.kind, e.reason, e.amount)
+                self.diag.note(e.kind, e.reason, e.seconds)
             elif isinstance(e, Window):
                 self.pub_history.publish(pack_cycle(e.cycle))
                 self.windows += 1

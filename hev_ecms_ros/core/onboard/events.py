@@ -24,8 +24,10 @@ class Fallback:
 class Repaired:
     """The step repaired an input instead of using it as measured (held a value, interpolated a
     gap, skipped a sample it had nothing to hold for, ...): ``kind`` names the policy case
-    (a /diagnostics counter), ``amount`` what it adds to it (1, or seconds for a dropout)."""
+    (a /diagnostics counter, one per event); ``seconds`` the span of the sample grid a span
+    repair covers (a dropout's or an interpolation's missing samples × dt; also counted, under
+    ``<kind>_s``), None for a repair of one sample."""
 
     kind: str
     reason: str
-    amount: float = 1.0
+    seconds: float | None = None

@@ -5,7 +5,10 @@ samples behind the prior, a window per update. :class:`GnssHistory` is the whole
 step of the history node: pair the GNSS fix and velocity (:class:`StampPairer`), check and if
 needed repair the sample (:mod:`hev_ecms_ros.core.onboard.quality`), derive the demand
 (:class:`GnssDemand`), hand out the window of an update before the update sample is appended,
-then the sample's demand. Every paired sample gets a demand (a skipped one too, flagged).
+then the sample's demand. Every paired sample gets a demand (a skipped one too, flagged), and
+every grid point from the first usable sample to the last answered one is answered (simulated,
+interpolated or skipped) or counted once in a dropout (a gap next to a skipped sample is one:
+the policy in :mod:`hev_ecms_ros.core.onboard.quality`).
 """
 
 from __future__ import annotations
@@ -259,22 +262,13 @@ class GnssHistory:
                 Repaired(
                     "interpolated",
                     f"{missing} missing sample(s) before {t:.3f} s interpolated",
-                    missing,
+                    missing * sch.dt,
                 )
             )
         elif after_gap and self.last_k is not None:
-            if missing > 0 and self.last_answered_k is not None:
-                gap = missing * sch.dt
-                notes.append(
-                    Repaired(
-                        "dropout",
-                        f"no GNSS for {gap:g} s before {t:.3f} s "
-                        f"(longer than {lim.max_gap_s:g} s: not "
-                        "interpolated, not simulated)",
-                        gap,
-                    )
-                )
-                notes += self._updates_skipped(self.last_answered_k + 1, k, "in a dropout")
+            if missing > 0:
+                why = f"longer than {lim.max_gap_s:g} s" if contiguous else "after a skipped sample"
+                notes += self._dropout(k, t, why)
             flags |= Quality.AFTER_GAP
         # (a sample whose altitude was unusable added distance but no point to the grade window:
         # the window simply lacks it, so the next usable altitude is measured as usual)
@@ -359,11 +353,26 @@ class GnssHistory:
         d = DemandSample(kk, ns * NS, drive_time, held, 0.0, slope, None, int(Quality.SKIPPED))
         notes: list[HistoryEvent] = [Repaired(kind, reason), Repaired("skipped", reason)]
         if k is not None:
+            # the missing samples before a skipped one have no good sample after them to
+            # interpolate to: a dropout
+            notes += self._dropout(k, ns * NS, "before a skipped sample")
             notes += self._updates_skipped(k, k + 1, "at a skipped sample")
             self.last_answered_k = k
         self.last_ns = ns
         self.pairer.processed(ns)
         return [*notes, d]
+
+    def _dropout(self, k: int, t: float, why: str) -> list[HistoryEvent]:
+        """The samples missing between the last answered one and sample k (at stamp time t s),
+        none of them simulated: a dropout of their count × dt, and the β updates in it."""
+        if self.last_answered_k is None or k - self.last_answered_k <= 1:
+            return []
+        gap = (k - self.last_answered_k - 1) * self.schedule.dt
+        reason = f"no GNSS for {gap:g} s before {t:.3f} s ({why}: not interpolated, not simulated)"
+        return [
+            Repaired("dropout", reason, gap),
+            *self._updates_skipped(self.last_answered_k + 1, k, "in a dropout"),
+        ]
 
     def _updates_skipped(self, k0: int, k1: int, where: str) -> list[HistoryEvent]:
         """The β updates whose sample lies in [k0, k1): none will happen (reported)."""

@@ -15,11 +15,19 @@ run summary). The policy per case (docs/reliability.md):
   simulated);
 * altitude unusable: non-finite, NO_FIX, or a step larger than the steepest road allows: the
   last slope is **held** (``HELD_SLOPE``); after a step the new altitude becomes the reference;
-* a gap of missing samples of at most ``max_gap_s``: **interpolated** linearly
-  (``INTERPOLATED`` samples, published before the sample that ended the gap); a longer gap is a
-  **dropout**: nothing is invented, the next sample starts afresh (``AFTER_GAP``: acceleration
-  0, the altitude reference reset) and every β update whose sample fell in the gap is reported
-  as skipped;
+* a gap of missing samples of at most ``max_gap_s`` between two simulated samples:
+  **interpolated** linearly (``INTERPOLATED`` samples, published before the sample that ended
+  the gap); a longer gap is a **dropout**: nothing is invented, the next sample starts afresh
+  (``AFTER_GAP``: acceleration 0, the altitude reference reset) and every β update whose sample
+  fell in the gap is reported as skipped;
+* a gap next to a skipped sample is a **dropout** whatever its length: before the skipped
+  sample there is no good sample to interpolate to, and after it the last good speed is more
+  than ``max_gap_s`` old (that is why the sample was skipped), so a line across would bridge
+  more than ``max_gap_s``. The dropout is reported at the sample that ends it (the skipped one,
+  or the next simulated one);
+* so every point of the sample grid from the first usable sample to the last answered one is
+  exactly one of: simulated (as measured, repaired or interpolated), skipped, or in a dropout,
+  whose ``Repaired.seconds`` are its missing samples × dt (``dropout_s`` on /diagnostics);
 * a stamp off the sample grid: **skipped**; a stamp not after the last answered one: rejected
   (the lock-step replay never sends one; a resent duplicate is answered by the node from its
   reply cache before it reaches the step).

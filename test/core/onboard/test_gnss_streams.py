@@ -3,7 +3,9 @@ altitude noise of ±30 m, a settling jump after the fix, dropouts, jittered stam
 NaN values, statuses -2/-1/0 with and without a position, and (live) duplicate and
 out-of-order messages. Nothing may raise; in lock-step terms (the replay's sorted, complete
 samples) every model sample the pacer waits for is answered by the message it waits on; every
-demand that is not as measured comes with the repair that made it; every slope is a road's."""
+demand that is not as measured comes with the repair that made it; every slope is a road's;
+every point of the model's grid from the first usable sample to the last answered one is
+answered (simulated, interpolated or skipped) or counted in a dropout, exactly once."""
 
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from hev_ecms_ros.core.onboard import (
     DemandSample,
     GnssHistory,
     InputLimits,
+    Quality,
     Repaired,
     UpdateSchedule,
 )
@@ -205,3 +208,78 @@ def test_clock_stamped_driver_every_model_sample_simulated(limits, hz):
     assert [d.k for d in ds] == list(range(len(ds)))
     assert len(ds) >= 599 and all(d.quality == 0 for d in ds)
     assert check.repairs == 0
+
+
+def faulty_stream(seed: int, hz: float, seconds: int) -> list[dict[str, Any]]:
+    """A drive east with runs of 1-12 bad samples (NaN, implausible or reversed velocity, no
+    fix, NaN altitude: runs longer than max_gap_s are skipped) and gaps of 1-12 s, some of them
+    next to a bad run, stamps jittered by up to 30 % of a period."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * hz)
+    t = np.arange(n) / hz + rng.uniform(-0.3, 0.3, n) / hz
+    t[0] = 0.0
+    v = np.clip(8.0 + np.cumsum(rng.normal(0.0, 0.5, n) / hz), 0.5, 30.0)
+    x = np.cumsum(v / hz)
+    fault = ["" for _ in range(n)]
+    i = int(rng.integers(0, 3 * hz))
+    while i < n:
+        run = int(rng.integers(1, 13) * hz)
+        kind = str(rng.choice(["nan", "fast", "reversed", "no_fix", "nan_alt", "gap"]))
+        fault[i : i + run] = [kind] * len(fault[i : i + run])
+        if rng.uniform() < 0.5 and i + run < n:  # a gap right after the run
+            end = min(n, i + run + int(rng.integers(1, 13) * hz))
+            fault[i + run : end] = ["gap"] * (end - i - run)
+        i += run + int(rng.integers(1, 20) * hz)
+    out = []
+    for i in range(n):
+        if fault[i] == "gap":
+            continue
+        speed = float(v[i])
+        bad = {"nan": math.nan, "fast": 200.0, "reversed": -speed}  # m/s east
+        out.append(
+            {
+                "ns": T0 + round(float(t[i]) * 1e9),
+                "vel": (bad.get(fault[i], speed), 0.0, 0.0),
+                "alt": math.nan if fault[i] == "nan_alt" else 10.0 + 0.01 * float(x[i]),
+                "status": -1 if fault[i] == "no_fix" else 0,
+                "lat": LAT,
+                "lon": LON0 + float(x[i]) / M_PER_DEG_LON,
+            }
+        )
+    return out
+
+
+@settings(deadline=None, max_examples=80)
+@given(st.integers(0, 2**31), st.sampled_from([1.0, 2.0, 5.0]))
+def test_every_grid_point_answered_or_counted_once(limits, seed, hz):
+    """Conservation of the model's grid: walking the step's events in order, the points between
+    two answered samples (simulated, interpolated or skipped) are exactly the seconds of the
+    dropouts reported between them, so answered + dropout samples = the grid from the first
+    usable sample to the last answered one, none counted twice."""
+    h = GnssHistory(UpdateSchedule(30.0, 1.0), 2.0, None, limits=limits)
+    dt = h.schedule.dt
+    answered: list[int] = []
+    skipped = 0
+    dropout_s = 0.0  # reported since the last answered sample
+    total_dropout_s = 0.0
+    for s in faulty_stream(seed, hz, 240):
+        events = h.add_fix(s["ns"], s["alt"], s["status"], s["lat"], s["lon"])
+        events += h.add_velocity(s["ns"], s["vel"])
+        for e in events:
+            if isinstance(e, Repaired) and e.kind == "dropout":
+                assert e.seconds is not None and e.seconds > 0.0
+                dropout_s += e.seconds
+            elif isinstance(e, DemandSample) and e.k >= 0:  # k -1: before the drive-time origin
+                missing = e.k - (answered[-1] if answered else -1) - 1
+                assert missing >= 0, (e, answered[-3:])  # each grid point answered once
+                assert dropout_s == pytest.approx(missing * dt), (e, answered[-3:], events)
+                total_dropout_s += dropout_s
+                dropout_s = 0.0
+                answered.append(e.k)
+                skipped += bool(e.quality & Quality.SKIPPED)
+            else:
+                assert not (isinstance(e, DemandSample) and answered), e  # no origin after k 0
+    assert dropout_s == 0.0  # nothing counted after the last answered sample
+    if answered:
+        assert answered[0] == 0
+        assert len(answered) + round(total_dropout_s / dt) == answered[-1] + 1

@@ -197,7 +197,7 @@ def test_short_gaps_are_interpolated_long_ones_are_dropouts(limits: InputLimits)
     (d80,) = _demands(out[80])
     assert d80.quality == Quality.AFTER_GAP and d80.accel == 0.0 and d80.k == 80
     rep = [e for e in out[80] if isinstance(e, Repaired)]
-    assert [(e.kind, e.amount) for e in rep] == [("dropout", 30.0), ("update_skipped", 1.0)]
+    assert [(e.kind, e.seconds) for e in rep] == [("dropout", 30.0), ("update_skipped", None)]
     assert any(isinstance(e, Fallback) and "beta update 1" in e.reason for e in out[80])
     # 120 s across updates 1 and 2 (samples 50..169 missing)
     out = _run(limits, tr, skip=frozenset(range(50, 170)))
@@ -217,6 +217,29 @@ def test_holding_is_bounded_then_samples_are_skipped(limits: InputLimits) -> Non
     # the last good speed is at 9 s: held up to 5 s later (10..14), then skipped (15, 16)
     assert q == [0, held, held, held, held, held, skipped, skipped, Quality.AFTER_GAP]
     assert _kinds(out[15]) == ["nonfinite_speed", "skipped"]
+
+
+def test_gaps_next_to_skipped_samples_are_counted_dropouts(limits: InputLimits) -> None:
+    """NaN speed 10..19 s (last good at 9 s: held 10..14, later skipped), samples 16, 17, 20, 21
+    missing. By hand: 15 skipped; 16-17 before the skipped 18 have no good sample after them,
+    a 2 s dropout; 18, 19 skipped; 20-21 follow a skipped sample, more than 5 s after the last
+    good speed: a 2 s dropout, 22 starts afresh. Every grid point once."""
+    tr = _track(40)
+
+    def edit(k: int, vel: Any, alt: float, lon: float, st: int) -> Any:
+        return ((math.nan, 0.0, 0.0) if 10 <= k < 20 else vel), alt, lon, st
+
+    out = _run(limits, tr, edit, skip=frozenset({16, 17, 20, 21}))
+    assert _kinds(out[18]) == ["nonfinite_speed", "skipped", "dropout"]
+    drop18 = [e for e in out[18] if isinstance(e, Repaired) and e.kind == "dropout"]
+    drop22 = [e for e in out[22] if isinstance(e, Repaired) and e.kind == "dropout"]
+    assert [e.seconds for e in drop18] == [2.0] and "before a skipped sample" in drop18[0].reason
+    assert [e.seconds for e in drop22] == [2.0] and "after a skipped sample" in drop22[0].reason
+    assert _kinds(out[19]) == ["nonfinite_speed", "skipped"]
+    (d22,) = _demands(out[22])
+    assert d22.quality == Quality.AFTER_GAP and d22.accel == 0.0
+    ks = [d.k for k in sorted(out) for d in _demands(out[k])]
+    assert ks == [k for k in range(40) if k not in {16, 17, 20, 21}]
 
 
 def test_a_first_sample_without_speed_is_skipped_and_not_the_origin(limits: InputLimits) -> None:
