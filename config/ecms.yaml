@@ -9,8 +9,8 @@ ecms:
   # power of eq. 24 as the paper prints it. Measured in docs/design_decisions.md.
   cost: electrochemical
   # Motor-torque grid between the motor limits at the current shaft speed (paper eq. 21-24 are
-  # minimised over this grid plus the exact pure-electric and engine-only points). Issue 4 asks
-  # for 41-81; 61 keeps the torque step near 4 N·m for a 130 N·m / -130 N·m motor.
+  # minimised over this grid plus the exact pure-electric and engine-only points). 61 keeps the
+  # torque step near 4 N·m for a 130 N·m / -130 N·m motor (41-81 was the range considered).
   n_candidates: 61
   # Equivalence factor used before any solve has succeeded (predictive / A-ECMS start value).
   # Assumed: 1 / (eta_engine * eta_electric) ~ 1 / (0.35 * 0.9) ~ 2.8 is the usual order.

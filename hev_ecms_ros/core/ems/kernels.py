@@ -1,5 +1,10 @@
 """Compiled kernels (numba) for the hot paths of the energy management, and the switch.
 
+This module is the Python face of every compiled kernel (packing the powertrain, the input
+checks, the static tables, the runs, the DP passes) so that callers have one place to call and
+one numba/numpy switch; at ~600 lines it is at the size limit the package keeps, the kernels
+themselves live in :mod:`._jit`, one module per concern.
+
 The numpy implementation (``Powertrain.evaluate``, ``candidates.choose_index``, the vectorised
 fixed-β run, ``dp._stage``) is the reference; the kernels of :mod:`._jit` repeat its arithmetic
 operation for operation, sample by sample, so that the choices, fuel and SoC are the same (the
