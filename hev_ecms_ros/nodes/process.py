@@ -260,6 +260,8 @@ def run_node(
             # frees its sockets and memory, and peers drop its DDS participant at the end of
             # its lease (config/fastdds_discovery.xml).
             trace("exit")
+            if isinstance(failure, SystemExit):
+                raise failure  # argparse's --help (0) or usage error (2): its own code
             if failure is not None:
                 traceback.print_exception(failure)
                 code = 1
