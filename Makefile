@@ -37,7 +37,7 @@ test: lint typecheck unit
 # the fast tier: no ROS processes, no slow tests (test/conftest.py marks every test that uses
 # the ROS isolation fixtures as ros)
 unit-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not ros and not slow" -p no:cacheprovider
+	$(PY) -m pytest -q -m "not ros and not slow" -p no:cacheprovider -n 2
 
 # FASTSim (benchmark-only anchor) lives in its own venv so it cannot move the pinned stack.
 FASTSIM_VENV := .venv-fastsim
