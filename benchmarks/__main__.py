@@ -1,6 +1,7 @@
 """Run every benchmark: ``python -m benchmarks [NAME ...]``
 (names: predictor, ecms, kernels, graph, sweep, import), or one with its options:
-``python -m benchmarks soak [--hours 24]`` (the soak runs for minutes: only when named).
+``python -m benchmarks soak [--hours 24]`` (the soak runs for minutes: only when named),
+``python -m benchmarks live [--rates 1 5 10] [--seconds 60]`` (real time: only when named).
 
 Each benchmark module exposes ``main() -> None`` (``main(argv)`` when it takes options) and
 prints its figures with ratios against a baseline measured in the same run. Nothing here
@@ -13,8 +14,8 @@ import importlib
 import sys
 
 BENCHMARKS = ["predictor", "ecms", "kernels", "graph", "sweep", "import"]
-NAMED_ONLY = ["soak"]  # long: run only when asked for by name
-WITH_OPTIONS = {"soak"}
+NAMED_ONLY = ["soak", "live"]  # long: run only when asked for by name
+WITH_OPTIONS = {"soak", "live"}
 
 
 def main(argv: list[str]) -> int:

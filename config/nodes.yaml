@@ -34,6 +34,12 @@ history_node:
     sample_period_s: 1.0     # model sample period (1 Hz cycles, paper section 3); GNSS any rate
     speed_mode: norm         # norm = |ENU velocity| (speed along the road); or horizontal
     max_unpaired: 1000       # unpaired /gnss/fix or /gnss/vel messages kept while waiting
+    # a fix and the velocity nearest its stamp within this are one epoch: nmea_navsat_driver
+    # stamps each sentence with the clock as it reads it (GGA -> fix, RMC/VTG -> vel, one after
+    # the other on the line); half the 0.1 s epoch of a 10 Hz receiver, the fastest accepted,
+    # so two epochs are never paired. A 1 Hz receiver at 9600 baud sends a ~75-byte GGA in
+    # ~78 ms: raise it there (-p pair_tolerance_s:=0.3)
+    pair_tolerance_s: 0.05
 
 predictor_node:
   ros__parameters:

@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "hev_ecms_ros.commands.gnss_import",  # import
     "hev_ecms_ros.commands.echo",  # echo
     "hev_ecms_ros.commands.launch",  # launch
+    "hev_ecms_ros.commands.play_nmea",  # play-nmea
 ]
 
 

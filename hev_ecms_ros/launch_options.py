@@ -46,6 +46,11 @@ class LaunchOptions:
     ``sim_time_log``: the recorder logs sim time. ``foxglove_port`` / ``foxglove_host``: also
     start the Foxglove bridge there. ``nodes``: start only these nodes of the graph (the others
     run on another host; the handshake still covers the whole graph).
+
+    ``live``: no bag and no replay: the graph runs on the system clock (no /clock), fed by a
+    GNSS receiver driver's NavSatFix on ``fix_topic`` and TwistStamped on ``vel_topic``
+    (remapped onto the graph's gnss/fix and gnss/vel; default: the graph's own names), until
+    SIGINT (or ``run_timeout_s``).
     """
 
     bag: str | Path | None = None
@@ -69,10 +74,17 @@ class LaunchOptions:
     foxglove_port: int | None = None
     foxglove_host: str = "127.0.0.1"
     nodes: Sequence[str] | None = None
+    live: bool = False
+    fix_topic: str | None = None
+    vel_topic: str | None = None
 
     def __post_init__(self) -> None:
-        if (self.bag is None) == (self.scenario is None):
+        if self.live:
+            self._check_live()
+        elif (self.bag is None) == (self.scenario is None):
             raise ValueError("launch: give exactly one of bag or scenario")
+        elif self.fix_topic is not None or self.vel_topic is not None:
+            raise ValueError("launch: --fix / --vel name a driver's topics of a --live run")
         if not _positive(self.horizon_s):
             raise ValueError(f"launch: horizon must be > 0 s, got {self.horizon_s}")
         if not self.lockstep and not (math.isfinite(self.rate) and self.rate > 0):
@@ -109,6 +121,20 @@ class LaunchOptions:
                 f"{', '.join((*ALL_NODES, BRIDGE_NODE))}"
             )
 
+    def _check_live(self) -> None:
+        if self.bag is not None or self.scenario is not None:
+            raise ValueError("launch: --live takes no bag or scenario (a GNSS driver feeds it)")
+        if self.nodes is not None and graph.REPLAY in self.nodes:
+            raise ValueError("launch: --live runs without replay_node (a GNSS driver feeds it)")
+        if self.sim_time_log:
+            raise ValueError(
+                "launch: --sim-time-log: a --live run has no sim time (no /clock); its log "
+                "times are the receive times on the system clock already"
+            )
+        for option, name in (("--fix", self.fix_topic), ("--vel", self.vel_topic)):
+            if name is not None and not NAMESPACE_RE.match(name):
+                raise ValueError(f"launch: {option} {name!r} is not a ROS topic name")
+
     @property
     def ns(self) -> str:
         """The namespace as the nodes get it: "" (none) or "/ns"."""
@@ -118,12 +144,17 @@ class LaunchOptions:
     def selected(self) -> tuple[str, ...]:
         """The graph's nodes this launch starts, in graph order, without duplicates."""
         chosen = ALL_NODES if self.nodes is None else tuple(self.nodes)
-        return tuple(n for n in ALL_NODES if n in chosen)
+        return tuple(n for n in self.graph if n in chosen)
+
+    @property
+    def graph(self) -> tuple[str, ...]:
+        """The nodes of the whole graph (on whichever host): without the replay when live."""
+        return tuple(n for n in ALL_NODES if not (self.live and n == graph.REPLAY))
 
     @property
     def partial(self) -> bool:
         """True when only part of the graph starts here (the rest runs on another host)."""
-        return self.selected != ALL_NODES
+        return self.selected != self.graph
 
     @property
     def bridge(self) -> tuple[str, ...]:

@@ -55,7 +55,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hev_ecms_ros import graph
+from hev_ecms_ros import graph, topics
 from hev_ecms_ros.ament import add_ament_prefix
 from hev_ecms_ros.domain import graph_domain
 from hev_ecms_ros.launch_options import ALL_NODES, BRIDGE_NODE, PROCESSING_NODES, LaunchOptions
@@ -76,6 +76,10 @@ PACKAGE = "hev_ecms_ros"
 # (each node checks its publishers' and its subscriptions' counts before it reports ready), so
 # a reliable writer holds each first sample for a reader it has matched.
 READY_SETTLE_S = 0.0
+# A live run's recording under out/runs/ (no bag to name it after), and its domain when the
+# user set none: ROS 2's default domain, where a driver started without ROS_DOMAIN_ID publishes.
+LIVE_RECORDING_STEM = "live"
+LIVE_DEFAULT_DOMAIN = "0"
 # Fast DDS discovery timing of the graph (config/fastdds_discovery.xml, see graph_env), given
 # to Fast DDS through its standard profiles variable (Fast DDS 2.x: Jazzy's); the RMWs that read it.
 DISCOVERY_PROFILE = "fastdds_discovery.xml"
@@ -149,7 +153,7 @@ def resolve_executable(node: str, env: Mapping[str, str] | None = None) -> list[
 
 @dataclass
 class LaunchResult:
-    bag: Path
+    bag: Path | None  # None: a live run (LaunchOptions.live)
     recording: Path | None
     replay_returncode: int | None
     returncodes: dict[str, int | None] = field(default_factory=dict)
@@ -199,9 +203,10 @@ def _fresh_dir(base: Path, stem: str) -> Path:
     return base / f"{stem}_{k}"
 
 
-def check_inputs(bag: Path, horizon_s: float) -> float:
-    """Every config file loads and the bag can be played at the graph's sample period (which
-    is returned); ValueError (one line) otherwise. No process is started before this."""
+def check_inputs(bag: Path | None, horizon_s: float) -> float:
+    """Every config file loads and the bag (None: a live run, no bag) can be played at the
+    graph's sample period (which is returned); ValueError (one line) otherwise. No process is
+    started before this."""
     from hev_ecms_ros.bag.replay_input import load_replay_samples
     from hev_ecms_ros.core.cycle_predictor import load_predictor_params
     from hev_ecms_ros.core.ems.params import load_ecms_params
@@ -228,7 +233,8 @@ def check_inputs(bag: Path, horizon_s: float) -> float:
         raise ValueError(f"config: nodes.yaml sample_period_s differs between nodes: {periods}")
     dt = periods.pop()
     UpdateSchedule(horizon_s, dt)  # H a multiple of dt (ValueError naming horizon_s)
-    load_replay_samples(bag, dt)
+    if bag is not None:
+        load_replay_samples(bag, dt)
     return dt
 
 
@@ -252,24 +258,31 @@ def launch(
     restore_sigint()
     opts = options
     selected = opts.selected
-    bag_path = (
-        Path(opts.bag) if opts.bag is not None else default_bag(int(opts.scenario or 0), opts.road)
-    )
-    if not bag_path.exists():
-        raise FileNotFoundError(f"launch: bag not found: {bag_path}")
+    bag_path: Path | None = None
+    if not opts.live:
+        bag_path = (
+            Path(opts.bag)
+            if opts.bag is not None
+            else default_bag(int(opts.scenario or 0), opts.road)
+        )
+        if not bag_path.exists():
+            raise FileNotFoundError(f"launch: bag not found: {bag_path}")
     genv = graph_env(opts.env)
     genv.setdefault("PYTHONFAULTHANDLER", "1")
     dt = _with_config_env(genv, lambda: check_inputs(bag_path, float(opts.horizon_s)))
     recording: Path | None = None
     if graph.RECORDER in selected:
+        stem = bag_path.name if bag_path is not None else LIVE_RECORDING_STEM
         recording = (
-            Path(opts.record)
-            if opts.record is not None
-            else _fresh_dir(Path("out/runs"), bag_path.name)
+            Path(opts.record) if opts.record is not None else _fresh_dir(Path("out/runs"), stem)
         )
     if recording is not None and recording.exists():
         raise ValueError(f"launch: recording {recording} already exists")
-    domain = graph_domain(genv, namespaced=bool(opts.ns), partial=opts.partial)
+    if opts.live:
+        # the driver is a participant of the domain: ROS's own default domain unless the user
+        # set one, and never required free (as a partial graph: the driver is on it)
+        genv.setdefault("ROS_DOMAIN_ID", LIVE_DEFAULT_DOMAIN)
+    domain = graph_domain(genv, namespaced=bool(opts.ns), partial=opts.partial or opts.live)
     logs = (
         Path(opts.log_dir)
         if opts.log_dir is not None
@@ -322,7 +335,7 @@ def launch(
 def node_commands(
     options: LaunchOptions,
     *,
-    bag: Path,
+    bag: Path | None,
     recording: Path | None,
     sample_period_s: float = 1.0,
     graph_settle_s: float = 0.0,
@@ -339,15 +352,17 @@ def node_commands(
     o = options
     extra = dict(o.node_args or {})
     bridge = o.bridge
-    handshake = graph.node_parameters((*ALL_NODES, *bridge))
+    handshake = graph.node_parameters((*o.graph, *bridge))
     common = ["-p", f"horizon_s:={float(o.horizon_s)}"]
+    if o.live:
+        common += live_ros_args(o)
     if o.seed is not None:
         common += ["-p", f"seed:={int(o.seed)}"]
     if o.ns:
         common += ["-r", f"__ns:={o.ns}", "-r", f"/clock:={o.ns}/clock"]
     if o.params_file is not None:
         common += ["--params-file", str(o.params_file)]
-    plain: dict[str, list[str]] = {n: [] for n in (*ALL_NODES, *bridge)}
+    plain: dict[str, list[str]] = {n: [] for n in (*o.graph, *bridge)}
     if recording is None:
         del plain[graph.RECORDER]
     else:
@@ -357,7 +372,33 @@ def node_commands(
         ]
     if o.foxglove_port is not None:
         plain[BRIDGE_NODE] = ["--host", str(o.foxglove_host), "--port", str(int(o.foxglove_port))]
-    plain[graph.REPLAY] = [
+    if bag is None:
+        plain.pop(graph.REPLAY, None)
+    else:
+        plain[graph.REPLAY] = _replay_args(o, bag, sample_period_s, graph_settle_s)
+    out = {}
+    for name in plain:
+        ros = ["--ros-args", *common, *_ros_params(handshake[name]), *o.ros_args]
+        out[name] = [*resolve_executable(name, env), *plain[name], *extra.get(name, []), *ros]
+    return out
+
+
+def live_ros_args(options: LaunchOptions) -> list[str]:
+    """The ROS arguments of every node of a live run: the system clock (``use_sim_time``
+    off, ``wall_clock`` on: no /clock is published, so the predictor's and the recorder's time
+    is not the newest /clock but the system clock) and the driver's topics remapped onto the
+    graph's GNSS topics (relative names, so a namespace applies to both)."""
+    out = ["-p", "use_sim_time:=false", "-p", "wall_clock:=true"]
+    for topic, name in ((topics.GNSS_FIX, options.fix_topic), (topics.GNSS_VEL, options.vel_topic)):
+        if name is not None and name.strip("/") != topic.relative:
+            out += ["-r", f"{topic.relative}:={name}"]
+    return out
+
+
+def _replay_args(
+    o: LaunchOptions, bag: Path, sample_period_s: float, graph_settle_s: float
+) -> list[str]:
+    return [
         "--bag",
         str(bag),
         "--wait-timeout-s",
@@ -370,11 +411,6 @@ def node_commands(
         str(float(graph_settle_s)),
         *(["--lockstep"] if o.lockstep else ["--rate", str(float(o.rate))]),
     ]
-    out = {}
-    for name in plain:
-        ros = ["--ros-args", *common, *_ros_params(handshake[name]), *o.ros_args]
-        out[name] = [*resolve_executable(name, env), *plain[name], *extra.get(name, []), *ros]
-    return out
 
 
 def _with_config_env(env: Mapping[str, str], fn: Callable[[], float]) -> float:

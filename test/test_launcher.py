@@ -390,6 +390,46 @@ def test_a_node_subset_keeps_the_whole_graphs_handshake(tmp_path: Path) -> None:
         assert _ros_params(part[name]) == _ros_params(full[name]), name
 
 
+def test_a_live_launch_has_no_replay_and_runs_on_the_system_clock(tmp_path: Path) -> None:
+    """--live: no replay command and no node waiting for it (the driver is no graph node),
+    every node on the system clock, the driver's topics remapped onto the graph's."""
+    opts = LaunchOptions(live=True, fix_topic="fix", vel_topic="/receiver/vel", horizon_s=60.0)
+    assert opts.selected == (
+        "history_node",
+        "predictor_node",
+        "ecms_node",
+        "plant_node",
+        "recorder_node",
+    )
+    assert not opts.partial
+    cmds = launcher.node_commands(opts, bag=None, recording=tmp_path / "rec")
+    assert set(cmds) == set(opts.selected)
+    for name, argv in cmds.items():
+        ros = argv[argv.index("--ros-args") :]
+        for arg in (
+            "use_sim_time:=false",
+            "wall_clock:=true",
+            "gnss/fix:=fix",
+            "gnss/vel:=/receiver/vel",
+        ):
+            assert arg in ros, (name, arg)
+        params = _ros_params(argv)
+        assert "replay_node" not in params.get("wait_writers", ""), name
+        assert "gnss" not in params.get("wait_writers", ""), name  # nothing waits for a driver
+    assert _ros_params(cmds["plant_node"])["wait_readers"] == "hev/battery:1,hev/fuel:2"
+    plain = launcher.node_commands(LaunchOptions(live=True), bag=None, recording=None)
+    assert not any(a.startswith("gnss/") for a in plain["history_node"])  # the graph's names
+    for bad, rule in (
+        (dict(live=True, bag="b"), "no bag or scenario"),
+        (dict(live=True, nodes=["replay_node", "history_node"]), "without replay_node"),
+        (dict(live=True, sim_time_log=True), "no sim time"),
+        (dict(live=True, fix_topic="bad topic"), "not a ROS topic name"),
+        (dict(bag="b", fix_topic="fix"), "--live"),
+    ):
+        with pytest.raises(ValueError, match=rule):
+            LaunchOptions(**bad)  # type: ignore[arg-type]
+
+
 def test_a_failed_node_shows_where_its_traceback_was_raised(tmp_path: Path) -> None:
     from hev_ecms_ros.supervisor import last_error_lines
 

@@ -54,7 +54,7 @@ def run_demo(
     result = launch(options)
     if not result.ok or not (recording / "metadata.yaml").exists():
         return result, None, None
-    run = rec.read_recording(recording, name=Path(result.bag).name)
+    run = rec.read_recording(recording, name=Path(result.bag or recording).name)
     summ = rec.summary(run)
     rec.write_results(run, summ, out_dir)
     return result, run, summ

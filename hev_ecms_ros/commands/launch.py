@@ -1,12 +1,16 @@
-"""`hev-ecms launch (--scenario N [--road flat|closed|pass|descent|rolling] | --bag PATH)
---horizon 900 [--lockstep | --rate R] [--record DIR [--sim-time-log] [--max-bag-size BYTES]
-[--max-bag-duration S]] [--seed S] [--namespace NS]
+"""`hev-ecms launch (--scenario N [--road flat|closed|pass|descent|rolling] | --bag PATH |
+--live [--fix TOPIC] [--vel TOPIC]) --horizon 900 [--lockstep | --rate R] [--record DIR
+[--sim-time-log] [--max-bag-size BYTES] [--max-bag-duration S]] [--seed S] [--namespace NS]
 [--params-file FILE] [--timeout S] [--foxglove [PORT]] [--foxglove-host HOST] [--nodes N,...]
 [--ros-args ARGS...]`: run the node graph as separate processes (hev_ecms_ros.launcher).
 ``--scenario N`` plays bags/scenario<N> (flat, the default) or bags/scenario<N>_<road>
 (``--road closed`` or a hilly route). ``--foxglove`` also serves the graph to Foxglove
 (nodes/foxglove_bridge.py); ``--nodes`` starts only some nodes (the rest run on another host,
 README "The graph on two machines"; without the replay the launch runs until SIGINT).
+``--live`` runs the graph without the replay on the system clock, fed by a GNSS receiver
+driver's NavSatFix and TwistStamped (``--fix`` / ``--vel``: its topics, e.g. nmea_navsat_driver's
+``fix`` and ``vel``; default the graph's gnss/fix and gnss/vel), until SIGINT (Ctrl-C), on the
+user's ROS_DOMAIN_ID (default 0, where a driver started without one publishes).
 ``--max-bag-size`` / ``--max-bag-duration`` split the recording into several files as
 ``ros2 bag record`` does (recorder_node's parameters of the same names).
 
@@ -34,7 +38,7 @@ def print_summary(result: Any) -> bool:
     from hev_ecms_ros.recording import read_recording, summary
     from hev_ecms_ros.supervisor import last_error_lines, stack_dump_lines
 
-    print(f"bag:        {result.bag}")
+    print(f"bag:        {result.bag if result.bag is not None else 'none (live)'}")
     print(f"recording:  {result.recording}")
     where = f"ROS_DOMAIN_ID={result.domain_id}" + (
         f", namespace {result.namespace}" if result.namespace else ""
@@ -81,6 +85,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         raise ValueError("--lockstep and --rate exclude each other")
     if args.road is not None and args.bag is not None:
         raise ValueError("--road selects a scenario's bag; a --bag carries its own road")
+    if args.road is not None and args.live:
+        raise ValueError("--road selects a scenario's bag; a --live run is on the road it drives")
+    if args.live and (args.rate is not None or args.lockstep):
+        raise ValueError("--live runs on the system clock: --lockstep and --rate pace a replay")
     lockstep = args.rate is None
     complete = {"ok": False}
     split = [
@@ -113,6 +121,9 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             foxglove_host=args.foxglove_host,
             nodes=[n.strip() for n in args.nodes.split(",")] if args.nodes else None,
             node_args={"recorder_node": split} if split else None,
+            live=args.live,
+            fix_topic=args.fix,
+            vel_topic=args.vel,
         )
         result = launch(options, on_finished=finished)
     except DomainInUse as exc:
@@ -146,6 +157,13 @@ def register(subparsers: Any) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", type=int, choices=(1, 2), help="play bags/scenario<N>")
     src.add_argument("--bag", help="play this rosbag2 directory or .mcap file")
+    src.add_argument(
+        "--live",
+        action="store_true",
+        help="no replay: a GNSS driver's topics feed the graph on the system clock until Ctrl-C",
+    )
+    p.add_argument("--fix", default=None, metavar="TOPIC", help="--live: the driver's NavSatFix")
+    p.add_argument("--vel", default=None, metavar="TOPIC", help="--live: its TwistStamped")
     add_road_argument(
         p, None, "the --scenario bag (flat: bags/scenario<N>, default; other roads: <N>_<road>)"
     )

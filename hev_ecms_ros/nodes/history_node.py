@@ -1,9 +1,10 @@
 """history_node: GNSS fix + velocity -> per-sample demand and the driving-history windows.
 
 Subscribes ``/gnss/fix`` (NavSatFix: altitude, status) and ``/gnss/vel`` (TwistStamped, ENU
-velocity). The core step ``core.onboard.GnssHistory`` pairs them by header stamp (exact
-nanoseconds), puts the fixes of any rate (1-10 Hz, clock-stamped with jitter) onto the model
-grid of ``sample_period_s`` (``FixGrid``: the fix nearest each grid time within half a period;
+velocity). The core step ``core.onboard.GnssHistory`` pairs them by header stamp (a fix with the
+velocity nearest its stamp within ``pair_tolerance_s``; the pair takes the fix's stamp), puts
+the fixes of any rate (1-10 Hz, clock-stamped with jitter) onto the model grid of
+``sample_period_s`` (``FixGrid``: the fix nearest each grid time within half a period;
 the others are no model sample) and, per model sample, derives the demand with ``GnssDemand``
 (speed: the norm of the ENU velocity, ``speed_mode: norm``, or its horizontal part; slope by
 the grade rule of ``core.cycles.grade``; acceleration the backward difference: the rules the
@@ -65,6 +66,14 @@ PARAMS = (
         choices=("norm", "horizontal"),
     ),
     ParamSpec("max_unpaired", 1000, "unpaired GNSS messages kept while waiting", lo=1, hi=100000),
+    ParamSpec(
+        "pair_tolerance_s",
+        0.05,
+        "a fix and a velocity stamped at most this far apart are one epoch (drivers stamp "
+        "each NMEA sentence when read)",
+        lo=0.0,
+        hi=30.0,
+    ),
 )
 
 
@@ -78,6 +87,7 @@ class HistoryNode(HevNode):
                 float(p["sample_period_s"]),
                 p["speed_mode"],
                 int(p["max_unpaired"]),
+                pair_tolerance_s=float(p["pair_tolerance_s"]),
             )
         )
         self.samples = 0

@@ -58,6 +58,12 @@ T = TypeVar("T")
 # Parameters every node declares (the start-up handshake, see the module docstring).
 COMMON_PARAMS = (
     ParamSpec(
+        "wall_clock",
+        False,
+        "no /clock in the graph (launch --live): the node's time is the system clock, not the "
+        "newest /clock or sample stamp (set by the launcher)",
+    ),
+    ParamSpec(
         "wait_readers",
         "",
         "topic:n,... this node's publisher of each topic must have matched n subscriptions "
@@ -267,9 +273,9 @@ class HevNode(Node):
         self.saw_stamp(ns)
 
     def sim_now_ns(self) -> int:
-        """The node's sim time in ns: its clock with use_sim_time on, else the newest sample
-        stamp it handled (:meth:`saw_stamp`)."""
-        if bool(self.get_parameter("use_sim_time").value):
+        """The node's sim time in ns: its clock with use_sim_time on or ``wall_clock`` (a live
+        run: the system clock), else the newest sample stamp it handled (:meth:`saw_stamp`)."""
+        if bool(self.get_parameter("use_sim_time").value) or self.params["wall_clock"]:
             return int(self.get_clock().now().nanoseconds)
         return int(self.sim_stamp_ns)
 

@@ -115,10 +115,20 @@ class GnssHistory:
         max_unpaired: int = 1000,
         limits: InputLimits = NO_LIMITS,
         grade: GradeParams | None = None,
+        pair_tolerance_s: float = 0.0,
     ) -> None:
         self.schedule = schedule
         self.limits = limits
-        self.pairer: StampPairer[Fix, Velocity] = StampPairer(max_unpaired)
+        if not (math.isfinite(pair_tolerance_s) and 0.0 <= pair_tolerance_s < schedule.dt / 2):
+            raise ValueError(
+                f"pair_tolerance_s: must be >= 0 s and below half the sample period "
+                f"({schedule.dt / 2:g} s), got {pair_tolerance_s}"
+            )
+        # a fix and the velocity nearest its stamp within the tolerance are one epoch (the
+        # pair carries the fix's stamp): drivers stamp each sentence as they read it
+        self.pairer: StampPairer[Fix, Velocity] = StampPairer(
+            max_unpaired, round(pair_tolerance_s * 1e9)
+        )
         # fixes of any rate onto the model's sample grid (FixGrid: the nearest fix within
         # ±dt/2 of each grid time); the step sees one paired fix per model sample, on the grid
         self.grid: FixGrid[tuple[Fix, Velocity]] = FixGrid(schedule.dt)
@@ -142,6 +152,7 @@ class GnssHistory:
         max_unpaired: int = 1000,
         params: EnergyManagementParams | None = None,
         limits: InputLimits | None = None,
+        pair_tolerance_s: float = 0.0,
     ) -> GnssHistory:
         """With config/ecms.yaml ``predictive`` (history_factor, prior, base_seed), the prior
         of config/scenario.yaml (``scenario.prior_history``) and the input limits of
@@ -153,7 +164,15 @@ class GnssHistory:
         schedule = UpdateSchedule(horizon_s, dt, p.predictive.base_seed)
         prior = prior_history(horizon_s, p)
         lim = limits or InputLimits.from_config()
-        return cls(schedule, p.predictive.history_factor, prior, speed_mode, max_unpaired, lim)
+        return cls(
+            schedule,
+            p.predictive.history_factor,
+            prior,
+            speed_mode,
+            max_unpaired,
+            lim,
+            pair_tolerance_s=pair_tolerance_s,
+        )
 
     def add_fix(
         self,

@@ -1,7 +1,11 @@
-"""Pairing two stamped streams by equal integer-nanosecond stamps, in stamp order, bounded.
+"""Pairing two stamped streams by integer-nanosecond stamps, in stamp order, bounded: equal
+stamps, or stamps within a tolerance.
 
-The history step pairs the GNSS fix and velocity; the plant step pairs the demand and the
-torque split (:mod:`hev_ecms_ros.core.onboard`).
+The history step pairs the GNSS fix and velocity (within a tolerance: a receiver driver may
+stamp the fix and the velocity of one epoch apart, nmea_navsat_driver stamps each NMEA sentence
+with the clock when it reads it, and the GGA that gives the fix and the RMC or VTG that gives
+the velocity arrive one after the other); the plant step pairs the demand and the torque split
+(equal stamps: the split carries the demand's) (:mod:`hev_ecms_ros.core.onboard`).
 """
 
 from __future__ import annotations
@@ -42,17 +46,23 @@ class Paired(Generic[A, B]):
 
 
 class StampPairer(Generic[A, B]):
-    """Pairs two streams by equal integer-nanosecond stamps, in stamp order, bounded.
+    """Pairs two streams by integer-nanosecond stamps, in stamp order, bounded.
 
     ``add_first`` / ``add_second`` store a message and return every pair it completes (oldest
-    first) and what was dropped. The caller reports a processed pair with :meth:`processed`:
-    later messages whose stamp is not after it are refused as stale.
+    first) and what was dropped. A pair is a first-stream message and the second-stream
+    message nearest to its stamp within ``tolerance_ns`` (0: equal stamps only), taken as
+    soon as both are there, the oldest first-stream message first; the pair carries the
+    first-stream stamp. The caller reports a processed pair with :meth:`processed`: later
+    messages whose stamp is not after it are refused as stale.
     """
 
-    def __init__(self, max_unpaired: int) -> None:
+    def __init__(self, max_unpaired: int, tolerance_ns: int = 0) -> None:
         if isinstance(max_unpaired, bool) or not isinstance(max_unpaired, int) or max_unpaired < 1:
             raise ValueError(f"max_unpaired: must be an integer >= 1, got {max_unpaired!r}")
+        if isinstance(tolerance_ns, bool) or not isinstance(tolerance_ns, int) or tolerance_ns < 0:
+            raise ValueError(f"tolerance_ns: must be an integer >= 0, got {tolerance_ns!r}")
         self.max_unpaired = max_unpaired
+        self.tolerance_ns = tolerance_ns
         self.first: dict[int, A] = {}
         self.second: dict[int, B] = {}
         self.last_ns: int | None = None
@@ -91,12 +101,25 @@ class StampPairer(Generic[A, B]):
 
     def _drain(self, out: Paired[A, B]) -> None:
         while True:
-            both = self.first.keys() & self.second.keys()
-            if not both:
+            match = self._match()
+            if match is None:
                 return
-            ns = min(both)
-            for box in (self.first, self.second):
-                for old in sorted(k for k in box if k < ns):
+            a, b = match
+            for box, cut in ((self.first, a), (self.second, b)):
+                for old in sorted(k for k in box if k < cut):
                     del box[old]
                     out.drops.append(Drop(old, "unpaired"))
-            out.pairs.append((ns, self.first.pop(ns), self.second.pop(ns)))
+            out.pairs.append((a, self.first.pop(a), self.second.pop(b)))
+
+    def _match(self) -> tuple[int, int] | None:
+        """(first stamp, second stamp) of the oldest pair there is, or None."""
+        if self.tolerance_ns == 0:
+            both = self.first.keys() & self.second.keys()
+            return (min(both), min(both)) if both else None
+        if not self.second:
+            return None
+        for a in sorted(self.first):
+            b = min(self.second, key=lambda k: (abs(k - a), k))
+            if abs(b - a) <= self.tolerance_ns:
+                return a, b
+        return None

@@ -96,6 +96,34 @@ def test_pairs_in_stamp_order_and_drops_what_cannot_pair():
     assert p.waiting() == 0
 
 
+def test_pairing_within_a_tolerance_as_drivers_stamp_one_epoch():
+    """nmea_navsat_driver stamps the GGA (fix) and the RMC/VTG (velocity) of one epoch as it
+    reads each: a 5 Hz epoch's two stamps 12 ms apart, either one first."""
+    ms = 1_000_000
+    p: StampPairer[str, str] = StampPairer(max_unpaired=10, tolerance_ns=50 * ms)
+    assert p.add_first(1000 * ms, "f0").pairs == []
+    out = p.add_second(1012 * ms, "v0")  # the velocity 12 ms after its fix
+    assert out.pairs == [(1000 * ms, "f0", "v0")] and out.drops == []  # the fix's stamp
+    p.processed(1000 * ms)
+    assert p.add_second(1190 * ms, "v1").pairs == []  # the velocity first, 10 ms early
+    assert p.add_first(1200 * ms, "f1").pairs == [(1200 * ms, "f1", "v1")]
+    p.processed(1200 * ms)
+    # an epoch whose velocity was lost: its fix does not pair with the next epoch's velocity
+    # (200 ms on), which pairs with its own fix; the lone fix goes as unpaired
+    p.add_first(1400 * ms, "f2")
+    assert p.add_second(1611 * ms, "v3").pairs == []
+    out = p.add_first(1600 * ms, "f3")
+    assert out.pairs == [(1600 * ms, "f3", "v3")] and out.drops == [Drop(1400 * ms, "unpaired")]
+    # the nearest velocity wins when two are within the tolerance
+    q: StampPairer[str, str] = StampPairer(max_unpaired=10, tolerance_ns=50 * ms)
+    q.add_second(960 * ms, "far")
+    q.add_second(990 * ms, "near")
+    out = q.add_first(1000 * ms, "f")
+    assert out.pairs == [(1000 * ms, "f", "near")] and out.drops == [Drop(960 * ms, "unpaired")]
+    with pytest.raises(ValueError, match="tolerance_ns"):
+        StampPairer(10, -1)
+
+
 def test_pairer_is_bounded_and_reports_the_overflow():
     p: StampPairer[int, int] = StampPairer(max_unpaired=2)
     p.add_first(10, 10)

@@ -1,0 +1,165 @@
+"""Live-mode benchmark: ``python -m benchmarks live [--rates 1 5 10] [--seconds 60]``.
+
+For each receiver rate: ``hev-ecms launch --live`` fed by ``hev-ecms play-nmea`` (a real NMEA
+log, test/data/drives/genivi_munich_petuelring.nmea, MPL-2.0, played in real time, each message
+stamped with the system clock when sent, send jitter up to 20 ms, the velocity 10 ms after its
+fix) for ``--seconds`` s, then SIGINT. From the recording (hev_ecms_ros.bag.reader: the
+publishers' source times and the recorder's receive times):
+
+* GNSS-to-split latency: each /hev/torque_split's send time minus the send time of the last
+  /gnss/vel sent before it (the message that released the model sample: the history node
+  decides a grid sample on the first fix at or after its grid time). It includes the delivery of
+  /gnss/vel to the history node, so it bounds "history receive -> split publish" from above;
+* the same from the sample's own epoch (its fix's velocity): what the grid rule adds (the wait
+  for the next fix when the sample's fix came early);
+* losses: epochs sent vs /gnss/fix and /gnss/vel recorded, 1 Hz model samples of the time fed
+  vs /hev/battery, simulated /hev/demand vs /hev/battery.
+
+Figures for reading (no assertion), with the load average.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+NMEA = REPO / "test" / "data" / "drives" / "genivi_munich_petuelring.nmea"
+NODES = ("history_node", "predictor_node", "ecms_node", "plant_node", "recorder_node")
+SKIPPED = 16  # Quality.SKIPPED of the /hev/demand quality column
+
+
+def _hev() -> str:
+    return str(Path(sys.executable).parent / "hev-ecms")
+
+
+def _wait_ready(logs: Path, timeout_s: float = 180.0) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        logs_ready = [
+            n
+            for n in NODES
+            if (logs / f"{n}.log").exists()
+            and "ready: every endpoint matched" in (logs / f"{n}.log").read_text(errors="replace")
+        ]
+        if len(logs_ready) == len(NODES):
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def run_once(env: dict[str, str], rate_hz: float, seconds: float, out: Path) -> dict[str, Any]:
+    rec, logs = out / "rec", out / "logs"
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "launch.out").open("wb") as fh:
+        launch = subprocess.Popen(
+            [_hev(), "launch", "--live", "--record", str(rec), "--log-dir", str(logs)],
+            env=env,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        if not _wait_ready(logs):
+            raise RuntimeError(f"live graph not ready (logs {logs})")
+        player = subprocess.run(
+            [_hev(), "play-nmea", str(NMEA), "--rate-hz", str(rate_hz), "--duration",
+             str(seconds), "--start", "60", "--jitter-ms", "20", "--vel-delay-ms", "10",
+             "--fix", "/gnss/fix", "--vel", "/gnss/vel", "--wait-subscribers", "2"],
+            env=env, capture_output=True, text=True, timeout=seconds + 120, check=True,
+        )  # fmt: skip
+        time.sleep(2.0)
+    finally:
+        launch.send_signal(signal.SIGINT)
+        code = launch.wait(120)
+    report = dict(line.split(": ", 1) for line in player.stdout.splitlines() if ": " in line)
+    return {"code": code, "report": report, **_analyse(rec, report)}
+
+
+def _analyse(rec: Path, report: dict[str, str]) -> dict[str, Any]:
+    from rosbags.typesys import Stores, get_typestore
+
+    from hev_ecms_ros.bag.reader import BagReader
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    sends: dict[str, list[tuple[int, int]]] = {}  # topic -> [(stamp ns, send ns)]
+    simulated = 0
+    for m in BagReader(rec).messages(["/gnss/fix", "/gnss/vel", "/hev/torque_split",
+                                      "/hev/battery", "/hev/demand"]):  # fmt: skip
+        msg: Any = store.deserialize_cdr(m.data, m.type)
+        if m.topic == "/hev/demand":
+            simulated += not int(msg.data[4]) & SKIPPED
+            continue
+        ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        sends.setdefault(m.topic, []).append((ns, m.publish_time_ns))
+    vel = np.array(sorted(s for _, s in sends.get("/gnss/vel", [])), dtype=np.int64)
+    vel_by_stamp = np.array(sorted(sends.get("/gnss/vel", [])), dtype=np.int64).reshape(-1, 2)
+    split = np.array(sends.get("/hev/torque_split", []), dtype=np.int64).reshape(-1, 2)
+    trig, own = [], []
+    for stamp, send in split:
+        i = np.searchsorted(vel, send, side="right") - 1
+        if i >= 0:
+            trig.append(send - vel[i])
+        j = np.searchsorted(vel_by_stamp[:, 0], stamp)  # the epoch's velocity: after its fix
+        if j < len(vel_by_stamp):
+            own.append(send - vel_by_stamp[j, 1])
+    first, last = int(report["first_stamp_ns"]), int(report["last_stamp_ns"])
+    return {
+        "epochs": int(report["epochs"]),
+        "fix": len(sends.get("/gnss/fix", [])),
+        "vel": len(vel),
+        "grid": (last - first) // 10**9 + 1,
+        "battery": len(sends.get("/hev/battery", [])),
+        "simulated": simulated,
+        "trigger_ms": np.array(trig, dtype=float) * 1e-6,
+        "own_ms": np.array(own, dtype=float) * 1e-6,
+    }
+
+
+def _pct(a: Any) -> str:
+    if len(a) == 0:
+        return "no samples"
+    return (
+        f"p50 {np.percentile(a, 50):6.2f}, p99 {np.percentile(a, 99):6.2f}, max {a.max():7.2f} ms"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    from hev_ecms_ros.domain import lease_domain
+    from hev_ecms_ros.launcher import graph_env
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks live")
+    ap.add_argument("--rates", type=float, nargs="+", default=[1.0, 5.0, 10.0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--out", default=None, help="keep the runs here (default: a temp dir)")
+    args = ap.parse_args(argv or [])
+    out = Path(args.out or tempfile.mkdtemp(prefix="bench_live_"))
+    with lease_domain() as lease:
+        env = graph_env(dict(os.environ), domain_id=lease.domain_id)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        for rate in args.rates:
+            r = run_once(env, rate, args.seconds, out / f"rate_{rate:g}hz")
+            load = os.getloadavg()
+            print(f"  {rate:g} Hz for {args.seconds:g} s (load {load[0]:.2f} {load[1]:.2f}):")
+            print(
+                f"    exit {r['code']}; epochs sent {r['epochs']}, recorded fix {r['fix']} vel "
+                f"{r['vel']}; model samples {r['grid']} (1 s grid of the time fed), "
+                f"/hev/battery {r['battery']}, simulated /hev/demand {r['simulated']}"
+            )
+            print(
+                f"    /gnss/vel send -> /hev/torque_split send (last vel): {_pct(r['trigger_ms'])}"
+            )
+            print(f"    the sample's own epoch vel send -> split send:     {_pct(r['own_ms'])}")
+    print(f"  runs in {out}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
