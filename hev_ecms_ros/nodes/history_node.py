@@ -109,9 +109,21 @@ class HistoryNode(HevNode):
             f"grade <= {lim.max_grade:.4f} rad, gaps bridged <= {lim.max_gap_s:g} s",
         )
         d.count("duplicates", 0)
+        d.count("before_ready", 0)
         d.start_timer(1.0)
 
+    def early(self) -> bool:
+        """In a live run (``wall_clock``), a GNSS message before the node is ready (a driver
+        publishes from before the graph is up): dropped and counted, as its demand would reach
+        no consumer yet. (The replay plays only once every node is ready.)"""
+        if self.ready or not self.params["wall_clock"]:
+            return False
+        self.diag.count("before_ready")
+        return True
+
     def on_fix(self, msg: Any) -> None:
+        if self.early():
+            return
         fix = self.unpack(msg, topics.GNSS_FIX, _unpack_fix)
         if fix is None:
             return
@@ -121,6 +133,8 @@ class HistoryNode(HevNode):
             self.emit(ns, self.onboard.add_fix(ns, altitude, status, *position))
 
     def on_vel(self, msg: Any) -> None:
+        if self.early():
+            return
         vel = self.unpack(msg, topics.GNSS_VEL, unpack_velocity)
         if vel is None:
             return
