@@ -1,9 +1,10 @@
 """history_node: GNSS fix + velocity -> per-sample demand and the driving-history windows.
 
 Subscribes ``/gnss/fix`` (NavSatFix: altitude, status) and ``/gnss/vel`` (TwistStamped, ENU
-velocity). The core step ``core.onboard.GnssHistory`` pairs them by header stamp (exact
-nanoseconds), puts the fixes of any rate (1-10 Hz, clock-stamped with jitter) onto the model
-grid of ``sample_period_s`` (``FixGrid``: the fix nearest each grid time within half a period;
+velocity). The core step ``core.onboard.GnssHistory`` pairs them by header stamp (a fix with the
+velocity nearest its stamp within ``pair_tolerance_s``; the pair takes the fix's stamp), puts
+the fixes of any rate (1-10 Hz, clock-stamped with jitter) onto the model grid of
+``sample_period_s`` (``FixGrid``: the fix nearest each grid time within half a period;
 the others are no model sample) and, per model sample, derives the demand with ``GnssDemand``
 (speed: the norm of the ENU velocity, ``speed_mode: norm``, or its horizontal part; slope by
 the grade rule of ``core.cycles.grade``; acceleration the backward difference: the rules the
@@ -65,6 +66,14 @@ PARAMS = (
         choices=("norm", "horizontal"),
     ),
     ParamSpec("max_unpaired", 1000, "unpaired GNSS messages kept while waiting", lo=1, hi=100000),
+    ParamSpec(
+        "pair_tolerance_s",
+        0.05,
+        "a fix and a velocity stamped at most this far apart are one epoch (drivers stamp "
+        "each NMEA sentence when read)",
+        lo=0.0,
+        hi=30.0,
+    ),
 )
 
 
@@ -78,6 +87,7 @@ class HistoryNode(HevNode):
                 float(p["sample_period_s"]),
                 p["speed_mode"],
                 int(p["max_unpaired"]),
+                pair_tolerance_s=float(p["pair_tolerance_s"]),
             )
         )
         self.samples = 0
@@ -99,9 +109,21 @@ class HistoryNode(HevNode):
             f"grade <= {lim.max_grade:.4f} rad, gaps bridged <= {lim.max_gap_s:g} s",
         )
         d.count("duplicates", 0)
+        d.count("before_ready", 0)
         d.start_timer(1.0)
 
+    def early(self) -> bool:
+        """In a live run (``wall_clock``), a GNSS message before the node is ready (a driver
+        publishes from before the graph is up): dropped and counted, as its demand would reach
+        no consumer yet. (The replay plays only once every node is ready.)"""
+        if self.ready or not self.params["wall_clock"]:
+            return False
+        self.diag.count("before_ready")
+        return True
+
     def on_fix(self, msg: Any) -> None:
+        if self.early():
+            return
         fix = self.unpack(msg, topics.GNSS_FIX, _unpack_fix)
         if fix is None:
             return
@@ -111,6 +133,8 @@ class HistoryNode(HevNode):
             self.emit(ns, self.onboard.add_fix(ns, altitude, status, *position))
 
     def on_vel(self, msg: Any) -> None:
+        if self.early():
+            return
         vel = self.unpack(msg, topics.GNSS_VEL, unpack_velocity)
         if vel is None:
             return
