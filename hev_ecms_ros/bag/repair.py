@@ -182,32 +182,46 @@ def _write_salvaged(
         return w.counts()
 
 
+def _check_in_place(bag: Path, originals: list[Path]) -> Path:
+    """Before an in-place repair: no earlier repair's original of ``originals`` is in the way
+    and no interrupted repair's staging directory; returns the staging directory."""
+    for old in originals:
+        orig = old.with_name(old.name + ORIG_SUFFIX)
+        if old.exists() and orig.exists():
+            raise ValueError(f"{orig} exists: move it away first (an earlier repair's original)")
+    staging = bag / TMP_DIR
+    if staging.exists():
+        raise ValueError(f"{staging} exists (an interrupted repair?): remove it first")
+    return staging
+
+
+def _set_aside(originals: list[Path]) -> list[Path]:
+    """Rename each existing file of ``originals`` to ``<name>.orig``; the new names."""
+    kept = []
+    for old in originals:
+        if old.exists():
+            orig = old.with_name(old.name + ORIG_SUFFIX)
+            old.rename(orig)
+            kept.append(orig)
+    return kept
+
+
 def _rewrite(bag: Path, f: Path, u: UnfinishedFile, out_dir: Path | None) -> RepairResult:
     _check_rosbag2(f, u)
     kept: list[Path] = []
     in_place = out_dir is None
     if in_place:
-        for old in (f, bag / "metadata.yaml"):
-            orig = old.with_name(old.name + ORIG_SUFFIX)
-            if old.exists() and orig.exists():
-                raise ValueError(
-                    f"{orig} exists: move it away first (an earlier repair's original)"
-                )
-        target = bag / TMP_DIR
-        if target.exists():
-            raise ValueError(f"{target} exists (an interrupted repair?): remove it first")
+        target = _check_in_place(bag, [f, bag / "metadata.yaml"])
     else:
         assert out_dir is not None
         target = out_dir
     custom = {"repaired_by": REPAIRED_BY, "repaired_from": f.name, "read_stopped_at": u.stop}
     counts = _write_salvaged(f, u, target, f.name if in_place else None, custom)
     if in_place:
-        for old, new in ((f, target / f.name), (bag / "metadata.yaml", target / "metadata.yaml")):
-            if old.exists():
-                orig = old.with_name(old.name + ORIG_SUFFIX)
-                old.rename(orig)
-                kept.append(orig)
-            new.rename(old)
+        originals = [f, bag / "metadata.yaml"]
+        kept += _set_aside(originals)
+        for old in originals:
+            (target / old.name).rename(old)
         target.rmdir()
         target = bag
     check = BagReader(target)
@@ -242,15 +256,7 @@ def _repair_split(bag: Path, files: list[Path], out_dir: Path | None) -> RepairR
             return RepairResult("none", bag, reader.message_count, counts)
     in_place = out_dir is None
     if in_place:
-        for old in [*unfinished, *dropped, meta]:
-            orig = old.with_name(old.name + ORIG_SUFFIX)
-            if old.exists() and orig.exists():
-                raise ValueError(
-                    f"{orig} exists: move it away first (an earlier repair's original)"
-                )
-        staging = bag / TMP_DIR
-        if staging.exists():
-            raise ValueError(f"{staging} exists (an interrupted repair?): remove it first")
+        staging = _check_in_place(bag, [*unfinished, *dropped, meta])
         target = bag
     else:
         assert out_dir is not None
@@ -264,11 +270,7 @@ def _repair_split(bag: Path, files: list[Path], out_dir: Path | None) -> RepairR
         _write_salvaged(f, u, staging / f.stem, f.name, custom)
         stops.append(f"{f.name}: {u.stop}")
     if in_place:
-        for old in [*unfinished, *dropped, meta]:
-            if old.exists():
-                orig = old.with_name(old.name + ORIG_SUFFIX)
-                old.rename(orig)
-                kept.append(orig)
+        kept += _set_aside([*unfinished, *dropped, meta])
     else:
         for f in files:
             if f not in unfinished and f not in dropped:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -49,6 +49,20 @@ def feedback_beta(
     return min(max(beta, beta_min), beta_max)
 
 
+def _body_and_pack(pt: PowertrainLike, what: str) -> tuple[Any, Any]:
+    """The vehicle body (its mass) and the battery pack of ``pt`` (``params.body``,
+    ``params.battery``, as ``Powertrain`` has them); ValueError naming ``what`` needs them."""
+    params = getattr(pt, "params", None)
+    body = getattr(params, "body", None)
+    pack = getattr(params, "battery", None)
+    if body is None or pack is None:
+        raise ValueError(
+            f"{what} needs the vehicle mass and the battery of the powertrain "
+            "(params.body, params.battery)"
+        )
+    return body, pack
+
+
 def kinetic_soc_per_v2(pt: PowertrainLike, recovery: float, soc_target: float) -> float:
     """c = η·½ m / (V_oc(x_1)·Q·3600): SoC per (m/s)² of speed the reference leaves free.
 
@@ -59,14 +73,7 @@ def kinetic_soc_per_v2(pt: PowertrainLike, recovery: float, soc_target: float) -
         return 0.0
     from hev_ecms_ros.core.powertrain import battery
 
-    params = getattr(pt, "params", None)
-    body = getattr(params, "body", None)
-    pack = getattr(params, "battery", None)
-    if body is None or pack is None:
-        raise ValueError(
-            "feedback.kinetic_recovery > 0 needs the vehicle mass and the battery of the "
-            "powertrain (params.body, params.battery)"
-        )
+    body, pack = _body_and_pack(pt, "feedback.kinetic_recovery > 0")
     voc = float(battery.open_circuit_voltage(pack, soc_target))
     return float(recovery * 0.5 * body.mass / (voc * pack.capacity_ah * 3600.0))
 
@@ -214,14 +221,7 @@ def terrain_reference(
     energy and SoC window."""
     from hev_ecms_ros.core.powertrain import battery
 
-    params = getattr(pt, "params", None)
-    body = getattr(params, "body", None)
-    pack = getattr(params, "battery", None)
-    if body is None or pack is None:
-        raise ValueError(
-            "a terrain reference needs the vehicle mass and the battery of the powertrain "
-            "(params.body, params.battery)"
-        )
+    body, pack = _body_and_pack(pt, "a terrain reference")
     rho = recoverable_share(pt, speed, grade, soc_target)
     energy = float(battery.open_circuit_voltage(pack, soc_target)) * pack.capacity_ah * 3600.0
     return TerrainReference(
