@@ -86,16 +86,26 @@ feedback:
   # Measured table in docs/results.md.
   kp: 20.0
   kinetic_recovery: 0.2
-  # aecms-terrain: x_ref(t) = x_1 - rho m g (h(t) - h(0)) / (V_oc(x_1) Q 3600), clipped to the
-  # battery's SoC window, h(0) the altitude at the start of the trip. rho, the share of the
-  # potential energy that comes back into the battery, is not a tuned number: the powertrain's
-  # own model evaluated on a steady descent (engine off, all of the shaft torque through the
-  # motor: road load, gearbox, motor loss, converter, charge resistance), chemical energy into
-  # the battery over m g v sin(theta). The descent: 50 km/h (the speed limit of most rural
-  # mountain roads in the EU) on a 5 % grade (within the 4-8 % that road design guidelines
-  # typically allow main roads by class). rho = 0.45 for config/vehicle.yaml.
+  # aecms-terrain: x_ref(t) = clip(x_1 - rho m g (h(t) - h_ref(t)) / (V_oc(x_1) Q 3600),
+  # soc_min + reserve, soc_max), h_ref(t) the lowest altitude reached so far. rho, the share of
+  # the potential energy that comes back into the battery, is not a tuned number: the
+  # powertrain's own model evaluated on a steady descent (engine off, all of the shaft torque
+  # through the motor: road load, gearbox, motor loss, converter, charge resistance), chemical
+  # energy into the battery over m g v sin(theta). The descent: 50 km/h (the speed limit of most
+  # rural mountain roads in the EU) on a 5 % grade (within the 4-8 % that road design
+  # guidelines typically allow main roads by class). rho = 0.45 for config/vehicle.yaml.
   terrain_reference_speed_kmh: 50.0
   terrain_reference_grade: 0.05
+  # The reserve the terrain reference keeps above the window's bottom: t seconds of discharge at
+  # the pack's current limit (vehicle.yaml battery.max_discharge_current, the most the motor can
+  # draw), reserve = I_max t / (3600 Q) = 100 A x 55 s / 21600 A s = 25.5 pp. The gear
+  # schedule's kick-down counts on the motor (powertrain.drive_capability): on a steep climb at
+  # speed the engine alone falls short of the demand and the motor must supply the rest, which
+  # a pack held at soc_min cannot (a shortfall sample: the engine driven beyond its full load).
+  # t is tuned on one case, scenario 1 on the pass road (aecms-terrain): the smallest t on a
+  # 5 s grid with no shortfall sample there (45 s: 16 samples, 50 s: 7, 55 s: 0); the other
+  # scenario/road pairs are the validation (docs/results.md, "Where prediction pays").
+  terrain_reserve_s: 55.0
 
 aecms:
   # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no

@@ -153,7 +153,9 @@ class TerrainReference:
     h_ref, h_ref the lowest altitude reached so far (:func:`height_above_lowest`): causal, and
     the level a descent back brings the energy above it from; never below it, so the reference
     never rises above x_1 (raising it would store energy for a climb that nothing the vehicle
-    has measured announces). ``soc_per_m`` = ρ·m·g / E."""
+    has measured announces). ``soc_per_m`` = ρ·m·g / E. ``soc_min`` is the floor of the
+    reference: the window's bottom plus the reserve the motor needs where the engine alone
+    cannot meet the demand (:func:`terrain_reserve_soc`), at most x_1."""
 
     soc_target: float
     soc_per_m: float
@@ -236,20 +238,34 @@ def recoverable_share(pt: PowertrainLike, speed: float, grade: float, soc: float
     return float(min(max(-chem / released, 0.0), 1.0))
 
 
+def terrain_reserve_soc(pt: PowertrainLike, seconds: float) -> float:
+    """The SoC the pack gives in ``seconds`` of discharge at its current limit:
+    I_max·t / (3600·Q), I_max = ``battery.max_discharge_current`` (the most the motor can draw).
+
+    The gear schedule's kick-down counts on the motor (``Powertrain.drive_capability``): on a
+    steep climb at speed the engine alone falls short of the demand and the motor supplies the
+    rest, which a pack held at the window's bottom cannot. The terrain reference keeps this
+    much above ``soc_min`` for it."""
+    _, pack = _body_and_pack(pt, "a terrain reserve")
+    return float(pack.max_discharge_current * seconds / (3600.0 * pack.capacity_ah))
+
+
 def terrain_reference(
-    pt: PowertrainLike, soc_target: float, speed: float, grade: float
+    pt: PowertrainLike, soc_target: float, speed: float, grade: float, reserve_s: float = 0.0
 ) -> TerrainReference:
     """The :class:`TerrainReference` of the powertrain around ``soc_target``: ρ of
     :func:`recoverable_share` at the reference descent (``speed`` m/s, ``grade``), the pack's
-    energy and SoC window."""
+    energy and SoC window, its floor raised by the reserve of ``reserve_s`` s of discharge at
+    the pack's current limit (:func:`terrain_reserve_soc`; never above ``soc_target``)."""
     from hev_ecms_ros.core.powertrain import battery
 
     body, pack = _body_and_pack(pt, "a terrain reference")
     rho = recoverable_share(pt, speed, grade, soc_target)
     energy = float(battery.open_circuit_voltage(pack, soc_target)) * pack.capacity_ah * 3600.0
+    floor = min(float(pack.soc_min) + terrain_reserve_soc(pt, reserve_s), float(soc_target))
     return TerrainReference(
         float(soc_target),
         float(rho * body.mass * G / energy),
-        float(pack.soc_min),
+        max(floor, float(pack.soc_min)),
         float(pack.soc_max),
     )

@@ -62,6 +62,9 @@ class FeedbackParams:
     # share of potential energy (``feedback.recoverable_share``)
     terrain_speed: float = 50.0 / 3.6  # m/s
     terrain_grade: float = 0.05  # −tan θ of the descent
+    # s of discharge at the pack's current limit the terrain reference keeps above the
+    # window's bottom (``feedback.terrain_reserve_soc``)
+    terrain_reserve: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -162,7 +165,13 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
     check_keys(
         "feedback",
         f,
-        {"kp", "kinetic_recovery", "terrain_reference_speed_kmh", "terrain_reference_grade"},
+        {
+            "kp",
+            "kinetic_recovery",
+            "terrain_reference_speed_kmh",
+            "terrain_reference_grade",
+            "terrain_reserve_s",
+        },
     )
     feedback = FeedbackParams(
         kp=check_range("feedback", "kp", f["kp"], 0.0, 1e4),
@@ -175,6 +184,9 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         / 3.6,
         terrain_grade=check_range(
             "feedback", "terrain_reference_grade", f["terrain_reference_grade"], 0.005, 0.3
+        ),
+        terrain_reserve=check_range(
+            "feedback", "terrain_reserve_s", f["terrain_reserve_s"], 0.0, 3600.0
         ),
     )
     check_keys("aecms", a, {"beta0"})

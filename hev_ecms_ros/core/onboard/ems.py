@@ -113,7 +113,9 @@ class OnboardEms:
             FeedbackLaw.build(pt, f, self.soc_initial, e.beta_limits) if ul.feedback else None
         )
         self.reference: SocReference = (
-            terrain_reference(pt, self.soc_initial, f.terrain_speed, f.terrain_grade)
+            terrain_reference(
+                pt, self.soc_initial, f.terrain_speed, f.terrain_grade, f.terrain_reserve
+            )
             if ul.terrain
             else ConstantReference(self.soc_initial)
         )

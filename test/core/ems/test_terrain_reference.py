@@ -145,3 +145,80 @@ def test_the_reference_altitude_is_the_lowest_so_far_by_hand() -> None:
 
     h = np.array([0.0, 50.0, -20.0, 30.0, -40.0, -10.0])
     assert height_above_lowest(h).tolist() == [0.0, 50.0, 0.0, 50.0, 0.0, 30.0]
+
+
+def test_the_reserve_is_the_discharge_at_the_current_limit_by_hand() -> None:
+    """The floor of the reference: soc_min + I_max·t / (3600 Q), with I_max = 100 A and
+    Q = 6 Ah of config/vehicle.yaml: 55 s give 100·55 / 21600 = 0.254630 of SoC. Above a
+    climb that asks more than the window holds, the reference sits at that floor; below it,
+    the reserve changes nothing."""
+    from hev_ecms_ros.core.ems.feedback import terrain_reserve_soc
+
+    b = PT.params.battery
+    assert (b.max_discharge_current, b.capacity_ah, b.soc_min) == (100.0, 6.0, 0.3)
+    assert terrain_reserve_soc(PT, 55.0) == pytest.approx(100.0 * 55.0 / 21600.0, rel=1e-12)
+    assert terrain_reserve_soc(PT, 0.0) == 0.0
+    plain = terrain_reference(PT, 0.7, 50.0 / 3.6, 0.05)
+    kept = terrain_reference(PT, 0.7, 50.0 / 3.6, 0.05, 55.0)
+    floor = 0.3 + 100.0 * 55.0 / 21600.0
+    assert kept.soc_min == pytest.approx(floor, rel=1e-12)
+    assert kept.soc_per_m == plain.soc_per_m
+    # 10 m: 1.3 pp below x_1, above the floor either way; 400 m: the floor
+    h = np.array([0.0, 10.0, 400.0])
+    np.testing.assert_allclose(kept.values(h)[:2], plain.values(h)[:2], rtol=0, atol=0)
+    assert kept.values(h)[2] == pytest.approx(floor, rel=1e-12)
+    assert plain.values(h)[2] == 0.3
+    # a reserve beyond the target never raises the reference above x_1
+    assert terrain_reference(PT, 0.7, 50.0 / 3.6, 0.05, 3600.0).values(h).tolist() == [0.7] * 3
+
+
+def test_the_reserve_covers_a_climb_the_engine_alone_cannot_drive() -> None:
+    """A steady 8 % climb at 75 km/h (the pass road's steepest stretches at its speed): the
+    scheduled gear's engine at full load falls short of the demand (the gear schedule counts on
+    the motor), so a pack held at the window's bottom gives a shortfall at every sample. From
+    the configured reserve's floor the pack covers the motor's share for at least as long as
+    the hand figure of the reserve over the motor's chemical power says."""
+    from hev_ecms_ros.core.ems.feedback import terrain_reserve_soc
+    from hev_ecms_ros.core.powertrain.plant_model import Plant
+
+    th = math.atan(0.08)
+    d = PT.demand_sample(75.0 / 3.6, 0.0, th)
+    drive = PT.drive_capability
+    full = float(drive.engine_max_torque(np.array([d.shaft_speed]))[0])
+    need = d.shaft_torque - full  # what the motor must add
+    assert need > 0.0  # the engine alone cannot drive this climb in this gear
+    p = load_ecms_params()
+    floor = 0.3 + terrain_reserve_soc(PT, p.feedback.terrain_reserve)
+    r = PT.evaluate(d.shaft_speed, d.shaft_torque, need, floor, 1.0)
+    chem = float(np.asarray(r.chemical_power).reshape(-1)[0])  # W drawn from the pack
+    b = PT.params.battery
+    # hand figure of the time the reserve lasts: V_oc at the window's bottom, the lowest on
+    # the way down, gives the most current for this chemical power (a lower bound)
+    energy = float(battery.open_circuit_voltage(b, 0.3)) * b.capacity_ah * 3600.0
+    seconds = int((floor - 0.3) * energy / chem)
+    assert seconds > 30
+    cases = ((0.3, 1, True), (floor, seconds, False), (floor, 3 * seconds, True))
+    for soc0, n, expect_short in cases:
+        plant = Plant(PT, soc0, 1.0)
+        short = []
+        for _ in range(n):
+            step = plant.step(d.shaft_speed, d.shaft_torque, need)
+            short.append(not bool(np.asarray(step.feasible).reshape(-1)[0]))
+            if short[-1]:  # the pack is at its floor: the motor's share cannot be drawn
+                break
+        assert any(short) == expect_short, (soc0, n)
+
+
+@pytest.mark.slow
+def test_aecms_terrain_meets_the_demand_on_a_validation_case() -> None:
+    """Scenario 2 on the pass road (not the case the reserve was tuned on): with the terrain
+    term the SoC reaches the window's bottom region, yet no sample goes short, as none does
+    for aecms; without the reserve the same run goes short (the test can fail)."""
+    c = cycles.observed(scenario_cycle(2, road="pass"))
+    plain = run_scenario(c, PT, "aecms")
+    kept = run_scenario(c, PT, "aecms-terrain")
+    assert plain.shortfall_count == 0 and kept.shortfall_count == 0
+    assert kept.soc.min() < plain.soc.min() - 0.05  # the terrain term did lower the SoC
+    p = load_ecms_params()
+    bare = replace(p, feedback=replace(p.feedback, terrain_reserve=0.0))
+    assert run_scenario(c, PT, "aecms-terrain", params=bare).shortfall_count > 0
