@@ -25,3 +25,14 @@ def test_config_loader_rejects_unknown_and_out_of_range():
     bad = {**data, "dp": {**data["dp"], "soc_min": 0.9}}
     with pytest.raises(ValueError, match="soc_min"):
         parse_ecms_params(bad)
+
+
+def test_the_terrain_reserve_is_read_in_seconds_and_checked():
+    data = load_yaml("ecms")
+    fb = data["feedback"]
+    assert parse_ecms_params(data).feedback.terrain_reserve == fb["terrain_reserve_s"]
+    with pytest.raises(ValueError, match="terrain_reserve_s"):
+        parse_ecms_params({**data, "feedback": {**fb, "terrain_reserve_s": -1.0}})
+    missing = {k: v for k, v in fb.items() if k != "terrain_reserve_s"}
+    with pytest.raises(ValueError, match=r"missing key.*terrain_reserve_s"):
+        parse_ecms_params({**data, "feedback": missing})
