@@ -1,12 +1,16 @@
 """ros2 launch hev_ecms_ros hev_graph.launch.py bag:=<dir> [horizon_s:=900.0] [lockstep:=true]
-[rate:=1.0] [record:=<dir>] [namespace:=<ns>]
+[rate:=1.0] [record:=<dir>] [namespace:=<ns>] [strategy:=<law>] [route:=<file>]
 
 The node graph for a full ROS 2 Jazzy install (launch, launch_ros): every node its own process,
 parameters from the installed config/nodes.yaml, and the same start-up handshake as
 `hev-ecms launch` (hev_ecms_ros.graph.node_parameters: every node waits until each of its
 publishers has matched the consumers started and each subscription its publisher, the replay
 plays only when every node reported ready). ``namespace`` puts the whole vehicle into one
-namespace (topics are relative; /clock is remapped into it). Without ros2launch (the PyPI
+namespace (topics are relative; /clock is remapped into it). ``strategy`` and ``route`` are
+`hev-ecms launch --strategy/--route`: the ecms node's update law (empty: the node's default), and
+a route file the replay publishes once on /hev/route_preview; without a route, a strategy that
+plans over a preview gets the bag's own road (the replay's ``route_preview``), as the launcher
+decides (hev_ecms_ros.launch_options.LaunchOptions). Without ros2launch (the PyPI
 wheels) use `hev-ecms launch`, which does the same from hev_ecms_ros.launcher. The imports are
 guarded so that this file can be compiled and imported where launch is absent.
 """
@@ -14,6 +18,7 @@ guarded so that this file can be compiled and imported where launch is absent.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 try:  # launch / launch_ros exist only on a full ROS 2 install
     from launch.actions import (
@@ -42,7 +47,8 @@ READY_SETTLE_S = 0.0
 
 
 def _graph(context):  # type: ignore[no-untyped-def]
-    from hev_ecms_ros.graph import RECORDER, REPLAY, node_parameters
+    from hev_ecms_ros.graph import ECMS, RECORDER, REPLAY, node_parameters
+    from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import FASTDDS_PROFILES_ENV, discovery_profile
 
     share = FindPackageShare(PACKAGE).find(PACKAGE)
@@ -55,8 +61,29 @@ def _graph(context):  # type: ignore[no-untyped-def]
     env = {FASTDDS_PROFILES_ENV: str(profile)} if profile is not None else {}
     value = {
         k: LaunchConfiguration(k).perform(context)
-        for k in ("bag", "horizon_s", "lockstep", "rate", "record", "namespace")
+        for k in (
+            "bag",
+            "horizon_s",
+            "lockstep",
+            "rate",
+            "record",
+            "namespace",
+            "strategy",
+            "route",
+        )
     }
+    # the launcher's checks and its rule for the preview (a bad strategy or a live-only
+    # combination: ValueError before any process starts)
+    options = LaunchOptions(
+        bag=value["bag"],
+        horizon_s=float(value["horizon_s"]),
+        strategy=value["strategy"] or None,
+        route=value["route"] or None,
+    )
+    if options.route is not None:
+        from hev_ecms_ros.commands.route_input import read_route_file
+
+        read_route_file(options.route)  # a bad route file: one line now, before any process
     ns = value["namespace"].strip("/")
     remap = [("/clock", f"/{ns}/clock")] if ns else []
     started = (REPLAY, *PROCESSING_NODES, *((RECORDER,) if value["record"] else ()))
@@ -78,7 +105,10 @@ def _graph(context):  # type: ignore[no-untyped-def]
             output="screen",
         )
 
-    actions = [node(name, {}) for name in PROCESSING_NODES]
+    per_node = {name: {} for name in PROCESSING_NODES}
+    if options.strategy is not None:
+        per_node[ECMS] = {"strategy": options.strategy}
+    actions = [node(name, per_node[name]) for name in PROCESSING_NODES]
     if value["record"]:
         actions.append(node(RECORDER, {"output": value["record"]}))
     replay = node(
@@ -88,6 +118,8 @@ def _graph(context):  # type: ignore[no-untyped-def]
             "lockstep": value["lockstep"].lower() == "true",
             "rate": float(value["rate"]),
             "start_delay_s": READY_SETTLE_S,
+            "route": str(Path(options.route).resolve()) if options.route is not None else "",
+            "route_preview": options.route is None and options.uses_preview,
         },
     )
     actions.append(replay)
@@ -110,6 +142,12 @@ def generate_launch_description():  # type: ignore[no-untyped-def]
             DeclareLaunchArgument("rate", default_value="1.0"),
             DeclareLaunchArgument("record", default_value=""),
             DeclareLaunchArgument("namespace", default_value=""),
+            DeclareLaunchArgument(
+                "strategy", default_value="", description="the ecms node's update law"
+            ),
+            DeclareLaunchArgument(
+                "route", default_value="", description="route file (GPX, CSV) of the preview"
+            ),
             OpaqueFunction(function=_graph),
         ]
     )

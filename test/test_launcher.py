@@ -309,6 +309,8 @@ def test_launch_file_uses_the_launchers_handshake(
         "rate": "1.0",
         "record": str(tmp_path / "rec"),
         "namespace": "car1",
+        "strategy": "",
+        "route": "",
     }
     module._graph(context)
     built = {n["name"]: n for n in fake["made"]["nodes"]}
@@ -547,3 +549,120 @@ def test_a_live_launch_lowers_the_priority_of_the_nodes_off_the_control_path() -
     ):
         with pytest.raises(ValueError, match=rule):
             LaunchOptions(**bad)  # type: ignore[arg-type]
+
+
+def _load_launch_file(monkeypatch: pytest.MonkeyPatch) -> tuple[Any, dict[str, Any]]:
+    import importlib.util
+
+    fake = _fake_launch_modules()
+    for name, mod in fake["modules"].items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    spec = importlib.util.spec_from_file_location(
+        "hev_graph_launch", REPO / "launch" / "hev_graph.launch.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module, fake["made"]
+
+
+def _effective_cli_params(name: str, argv: list[str]) -> dict[str, Any]:
+    """What node ``name`` reads from its command line: the ``-p`` values (YAML, as rcl parses
+    them) overridden by its plain options, parsed by the node's own option parser."""
+    import importlib
+
+    import yaml
+
+    from hev_ecms_ros.nodes.params import argv_overrides
+
+    specs = importlib.import_module(f"hev_ecms_ros.nodes.{name}").PARAMS
+    out: dict[str, Any] = {k: yaml.safe_load(v) for k, v in _ros_params(argv).items()}
+    out.update({p.name: p.value for p in argv_overrides(argv, specs, name)})
+    return out
+
+
+def _changed(base: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
+    return {k: other.get(k) for k in {*base, *other} if base.get(k) != other.get(k)}
+
+
+@pytest.mark.parametrize(
+    ("strategy", "route"),
+    [
+        ("lookahead", None),
+        ("lookahead", "config/routes/pass_santa_cruz_mountains.csv"),
+        ("aecms", None),
+        ("aecms", "config/routes/descent_sa_calobra.csv"),
+        (None, "config/routes/rolling_ragbrai_iowa.csv"),
+        ("predictive", None),
+    ],
+)
+def test_launch_file_strategy_and_route_set_what_the_launcher_sets(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, strategy: str | None, route: str | None
+) -> None:
+    """``strategy:=`` and ``route:=`` of the launch file change, on every node, exactly the
+    parameters that ``hev-ecms launch --strategy/--route`` change on the node's command line
+    (read by the node's own parser), to the same values: the ecms node's law, the replay's
+    route file (resolved) and its ``route_preview`` (the bag's own road for a law that plans
+    over a preview and no route file)."""
+    monkeypatch.chdir(REPO)
+    module, made = _load_launch_file(monkeypatch)
+
+    def launch_file(strategy: str | None, route: str | None) -> dict[str, dict[str, Any]]:
+        made["nodes"].clear()
+        module._graph(
+            {
+                "bag": "b",
+                "horizon_s": "60.0",
+                "lockstep": "true",
+                "rate": "1.0",
+                "record": str(tmp_path / "rec"),
+                "namespace": "",
+                "strategy": strategy or "",
+                "route": route or "",
+            }
+        )
+        return {n["name"]: dict(n["parameters"][1]) for n in made["nodes"]}
+
+    def cli(strategy: str | None, route: str | None) -> dict[str, dict[str, Any]]:
+        cmds = launcher.node_arguments(
+            LaunchOptions(bag="b", horizon_s=60.0, strategy=strategy, route=route),
+            bag=Path("b"),
+            recording=tmp_path / "rec",
+        )
+        return {name: _effective_cli_params(name, argv) for name, argv in cmds.items()}
+
+    lf_base, lf = launch_file(None, None), launch_file(strategy, route)
+    cli_base, cl = cli(None, None), cli(strategy, route)
+    assert set(lf) == set(cl) == set(launch_options.ALL_NODES)
+    changes = {}
+    for name in cl:
+        want = _changed(cli_base[name], cl[name])
+        assert _changed(lf_base[name], lf[name]) == want, name
+        changes.update({f"{name}.{k}": v for k, v in want.items()})
+    # what the launcher passes, written out by hand (the comparison above is not vacuous)
+    hand: dict[str, Any] = {}
+    if strategy is not None:
+        hand["ecms_node.strategy"] = strategy
+    if route is not None:
+        hand["replay_node.route"] = str((REPO / route).resolve())
+    elif strategy == "lookahead":
+        hand["replay_node.route_preview"] = True
+    assert changes == hand
+
+
+def test_launch_file_refuses_what_the_launcher_refuses(monkeypatch: pytest.MonkeyPatch) -> None:
+    module, _ = _load_launch_file(monkeypatch)
+    context = {
+        "bag": "b",
+        "horizon_s": "60.0",
+        "lockstep": "true",
+        "rate": "1.0",
+        "record": "",
+        "namespace": "",
+        "strategy": "nope",
+        "route": "",
+    }
+    with pytest.raises(ValueError, match="--strategy must be one of"):
+        module._graph(context)
+    with pytest.raises((ValueError, FileNotFoundError), match=r"missing\.csv"):
+        module._graph({**context, "strategy": "", "route": "missing.csv"})
