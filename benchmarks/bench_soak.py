@@ -26,9 +26,11 @@ kept in DIR.
   per demand sample: first hour, last hour, min and max over the hours);
 * the drive: samples played and answered (every per-sample topic, one message per sample),
   SoC range (against the battery window of config/vehicle.yaml) and terminal SoC (against
-  the initial SoC of config/scenario.yaml, the charge-sustaining target), the β updates whose
-  solve found no bracket inside ``ecms.beta_limits`` and whether the SoC window bound them
-  (``core.ems.beta.window_binds``: the previous β̂ kept), from the ecms node's /diagnostics;
+  the initial SoC of config/scenario.yaml, the charge-sustaining target), the β updates by
+  outcome (``core.ems.beta.update_outcome`` of the ecms node's ``update_note`` on
+  /diagnostics) and those whose solve found no bracket inside ``ecms.beta_limits``: the SoC
+  window bound them (``core.ems.beta.window_binds``) or their prediction was flagged invalid
+  (either keeps the previous β̂), else unexplained;
   the recording's files.
 
 Nothing is asserted; the figures are printed (docs/reliability.md, "Soak")."""
@@ -213,6 +215,58 @@ def _read_recording(rec: Path) -> Recorded:
     )
 
 
+@dataclass(frozen=True)
+class UpdateTally:
+    """The β updates of a run by outcome (``core.ems.beta.update_outcome`` of each
+    ``update_note``), and the updates whose solve found no bracket inside the limits."""
+
+    total: int
+    by_outcome: dict[str, list[str]]  # outcome -> the update indices, in order
+    no_bracket: list[str]  # the updates whose note has a solve without a bracket
+    clipped: list[str]  # eq. 25's β clipped to the limits
+
+    def of(self, outcome: str) -> list[str]:
+        return self.by_outcome.get(outcome, [])
+
+
+def tally_updates(updates: list[dict[str, str]]) -> UpdateTally:
+    from hev_ecms_ros.core.ems.beta import NOTE_NO_BRACKET, update_outcome
+
+    by: dict[str, list[str]] = {}
+    hits, clipped = [], []
+    for u in updates:
+        note, j = u.get("update_note", ""), u.get("update_index", "?")
+        by.setdefault(update_outcome(note), []).append(j)
+        if NOTE_NO_BRACKET in note:
+            hits.append(j)
+        if "clipped" in note:
+            clipped.append(j)
+    return UpdateTally(len(updates), by, hits, clipped)
+
+
+def update_lines(updates: list[dict[str, str]]) -> list[str]:
+    """The report's lines on the β updates: the count of each outcome, then the updates
+    without a bracket: those the SoC window bound or whose prediction was flagged invalid
+    (both keep the previous β̂, the ecms node says so), and the rest (β̂ at the limit that came
+    closest on a valid prediction, or a note no outcome reads): unexplained."""
+    from hev_ecms_ros.core.ems.beta import INVALID_NO_FIT_KEPT, UNRECOGNISED, WINDOW_BINDS_KEPT
+
+    t = tally_updates(updates)
+    outcomes = ", ".join(f"{k} {len(v)}" for k, v in t.by_outcome.items())
+    binds = [j for j in t.no_bracket if j in t.of(WINDOW_BINDS_KEPT)]
+    invalid = [j for j in t.no_bracket if j in t.of(INVALID_NO_FIT_KEPT)]
+    unexplained = [j for j in t.no_bracket if j not in binds and j not in invalid]
+    unread = t.of(UNRECOGNISED)
+    return [
+        f"beta updates: {t.total} ({outcomes or 'none'})",
+        f"no bracket inside the limits at {len(t.no_bracket)} (updates "
+        f"{', '.join(t.no_bracket) or '-'}), of them {len(binds)} where the SoC window binds "
+        f"and {len(invalid)} on a prediction flagged invalid (previous beta_hat kept), "
+        f"{len(unexplained)} unexplained ({', '.join(unexplained) or '-'}); eq. 25 clipped at "
+        f"{len(t.clipped)}; notes no outcome reads: {len(unread)} ({', '.join(unread) or '-'})",
+    ]
+
+
 def _mb(x: float) -> str:
     return f"{x / 2**20:6.1f}"
 
@@ -263,16 +317,8 @@ def report(
         f"{100 * soc[-1]:.2f} % ({100 * (soc[-1] - target):+.2f} pp from the {100 * target:g} % "
         "target)"
     )
-    ups = got.updates
-    hits = [u for u in ups if "no bracket" in u.get("update_note", "")]
-    binds = [u for u in hits if "window binds" in u.get("update_note", "")]
-    clipped = [u for u in ups if "clipped" in u.get("update_note", "")]
-    print(
-        f"  beta updates: {len(ups)}; no bracket inside the limits at {len(hits)} "
-        f"(updates {', '.join(u['update_index'] for u in hits) or '-'}), of them "
-        f"{len(binds)} where the SoC window binds (previous beta_hat kept), "
-        f"{len(hits) - len(binds)} unexplained; eq. 25 clipped at {len(clipped)}"
-    )
+    for line in update_lines(got.updates):
+        print(f"  {line}")
     edges = np.arange(0.0, np.floor(reached_h + 1e-6) + 1e-9, 1.0)
     print(
         "  per node: RSS MB after warm-up (drive h 1) -> end, growth after warm-up "

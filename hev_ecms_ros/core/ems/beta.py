@@ -238,7 +238,7 @@ def solve_beta_ensemble(
             why = "even the lowest" if f_lo > 0 else "even the highest"
             return result(
                 best,
-                f"no bracket: {why} beta in [{lo:.4g}, {hi:.4g}] ends at SoC "
+                f"{NOTE_NO_BRACKET}: {why} beta in [{lo:.4g}, {hi:.4g}] ends at SoC "
                 f"{soc_t(best):.5f} vs target {target:.5f}; beta = {best:.4g}, the end that "
                 "came closest",
                 False,
@@ -332,6 +332,52 @@ class BetaUpdate:
     reason: str  # what went wrong / which fallback was taken ("" if all fine)
 
 
+# The phrases of a β update's reason (``BetaUpdate.reason``, the ecms node's ``update_note``),
+# written by this module and by ``OnboardEms.plan``, read back by :func:`update_outcome`.
+NOTE_NO_BRACKET = "no bracket"
+NOTE_INEXACT = "solve inexact"
+NOTE_WINDOW_BINDS = "the SoC window binds at any beta"
+NOTE_INVALID_NO_FIT = "no beta in the limits fits an invalid prediction"
+NOTE_SOLVE_FAILED = "solve failed"
+NOTE_INVALID_KEPT = "prediction not valid: previous beta kept"
+NOTE_INVALID_USED = "prediction not valid: used anyway"
+NOTE_CLIPPED = "eq. 25 gave"
+NOTE_PLAN = "look-ahead plan on"
+NOTE_PLAN_INVALID = "(the prediction was flagged invalid; planned on it all the same)"
+NOTE_NO_COSTATE = "no finite costate: previous beta_hat kept"
+
+SOLVED = "solved"
+UNRECOGNISED = "unrecognised note"
+WINDOW_BINDS_KEPT = "no bracket: the SoC window binds, previous beta_hat kept"
+INVALID_NO_FIT_KEPT = "no bracket: invalid prediction, previous beta_hat kept"
+# What an update's reason says happened, the most decisive first (a reason holds several notes:
+# an invalid prediction used, then its solve's miss, then what was kept): (outcome, phrase).
+UPDATE_OUTCOMES = (
+    ("solve failed: previous beta_hat kept", NOTE_SOLVE_FAILED),
+    ("invalid prediction: previous beta kept", NOTE_INVALID_KEPT),
+    (WINDOW_BINDS_KEPT, NOTE_WINDOW_BINDS),
+    (INVALID_NO_FIT_KEPT, NOTE_INVALID_NO_FIT),
+    ("look-ahead plan: no finite costate, previous beta_hat kept", NOTE_NO_COSTATE),
+    ("no bracket: the limit that came closest", NOTE_NO_BRACKET),
+    ("solve inexact: the bracket closed on a step", NOTE_INEXACT),
+    ("look-ahead plan on a prediction flagged invalid", NOTE_PLAN_INVALID),
+    ("look-ahead plan", NOTE_PLAN),
+    ("solved on a prediction flagged invalid", NOTE_INVALID_USED),
+)
+
+
+def update_outcome(reason: str) -> str:
+    """The outcome of a β update from its reason (``BetaUpdate.reason``; "ok" or "" when
+    solved): one of :data:`UPDATE_OUTCOMES`, :data:`SOLVED`, or :data:`UNRECOGNISED` for a
+    reason none of the phrases above wrote. Eq. 25's clip is no outcome of its own (it follows
+    any of them): ``"clipped" in reason`` says it."""
+    rest = [n for n in reason.split("; ") if n and n != "ok" and not n.startswith(NOTE_CLIPPED)]
+    if not rest:
+        return SOLVED
+    text = "; ".join(rest)
+    return next((out for out, phrase in UPDATE_OUTCOMES if phrase in text), UNRECOGNISED)
+
+
 def beta_hat_target(soc_now: float, soc_initial: float, target: str) -> float:
     """End-of-horizon SoC the β̂ solve aims at: the SoC now ("current") or x_1 ("initial")."""
     if target not in ("current", "initial"):
@@ -376,16 +422,14 @@ def beta_from_demands(
     except ValueError as exc:
         return _kept(p, soc_now, soc_initial, gamma, previous_beta_hat, notes, exc)
     if not sol.converged:
-        out.append(sol.reason if not sol.bracketed else f"solve inexact: {sol.reason}")
+        out.append(sol.reason if not sol.bracketed else f"{NOTE_INEXACT}: {sol.reason}")
     if not sol.bracketed and window_binds(sol, soc_window(pt)):
         prev = scalar("previous_beta_hat", previous_beta_hat)
-        out.append(f"the SoC window binds at any beta: previous beta_hat {prev:.4f} kept")
+        out.append(f"{NOTE_WINDOW_BINDS}: previous beta_hat {prev:.4f} kept")
         return _eq25(p, prev, False, False, soc_now, soc_initial, gamma, out)
     if not sol.bracketed and not valid:
         prev = scalar("previous_beta_hat", previous_beta_hat)
-        out.append(
-            f"no beta in the limits fits an invalid prediction: previous beta_hat {prev:.4f} kept"
-        )
+        out.append(f"{NOTE_INVALID_NO_FIT}: previous beta_hat {prev:.4f} kept")
         return _eq25(p, prev, False, False, soc_now, soc_initial, gamma, out)
     return _eq25(p, sol.beta, sol.converged, True, soc_now, soc_initial, gamma, out)
 
@@ -420,7 +464,7 @@ def _eq25(
     beta = beta_hat + float(gamma) * (float(soc_initial) - float(soc_now))
     lo, hi = p.beta_limits
     if not lo <= beta <= hi:
-        notes.append(f"eq. 25 gave {beta:.4f}: clipped to [{lo:g}, {hi:g}]")
+        notes.append(f"{NOTE_CLIPPED} {beta:.4f}: clipped to [{lo:g}, {hi:g}]")
         beta = min(max(beta, lo), hi)
     return BetaUpdate(beta, beta_hat, solved, used, "; ".join(notes))
 
@@ -437,7 +481,7 @@ def _kept(
     """The update when the solve cannot run: the previous β̂, the reason."""
     p = params or load_ecms_params().ecms
     prev = scalar("previous_beta_hat", previous_beta_hat)
-    out = [*notes, f"solve failed: {exc}; previous beta_hat {prev:.4f} kept"]
+    out = [*notes, f"{NOTE_SOLVE_FAILED}: {exc}; previous beta_hat {prev:.4f} kept"]
     return _eq25(p, prev, False, False, soc_now, soc_initial, gamma, out)
 
 
@@ -467,10 +511,8 @@ def beta_from_prediction(
         raise ValueError(f"invalid_policy: must be 'use' or 'keep', got {invalid_policy!r}")
     prev = scalar("previous_beta", previous_beta)
     if not valid and invalid_policy == "keep":
-        return BetaUpdate(
-            prev, float("nan"), False, False, "prediction not valid: previous beta kept"
-        )
-    notes = [] if valid else ["prediction not valid: used anyway"]
+        return BetaUpdate(prev, float("nan"), False, False, NOTE_INVALID_KEPT)
+    notes = [] if valid else [NOTE_INVALID_USED]
     try:
         demand = pt.demand(predicted.speed, predicted.accel, predicted.slope)
     except ValueError as exc:

@@ -13,7 +13,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview
-from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands, beta_from_prediction
+from hev_ecms_ros.core.ems.beta import (
+    NOTE_NO_COSTATE,
+    NOTE_PLAN,
+    NOTE_PLAN_INVALID,
+    BetaUpdate,
+    beta_from_demands,
+    beta_from_prediction,
+)
 from hev_ecms_ros.core.ems.candidates import Candidates
 from hev_ecms_ros.core.ems.ecms import split_demand, split_sample
 from hev_ecms_ros.core.ems.feedback import (
@@ -211,13 +218,13 @@ class OnboardEms:
         if solved:
             self.beta_hat = plan.beta_hat
         reason = (
-            f"look-ahead plan on {what}: SoC {100 * soc:.2f} -> target "
+            f"{NOTE_PLAN} {what}: SoC {100 * soc:.2f} -> target "
             f"{100 * plan.target_soc:.2f} % (planned {100 * plan.terminal_soc:.2f} %)"
         )
         if not valid:
-            reason += " (the prediction was flagged invalid; planned on it all the same)"
+            reason += f" {NOTE_PLAN_INVALID}"
         if not solved:
-            reason += "; no finite costate: previous beta_hat kept"
+            reason += f"; {NOTE_NO_COSTATE}"
         # used_prediction: the plan (on this speed) gave β̂ and the SoC reference
         return BetaUpdate(self.beta_hat, plan.beta_hat, solved, solved, reason)
 
