@@ -164,6 +164,14 @@ class GridRelease(Generic[_V]):
 # fix intervals the receiver period is observed over (:class:`FixGrid`): a rate change or one
 # glitch of two close stamps ages out within this many fixes
 PERIOD_WINDOW = 8
+# The receiver radius before PERIOD_WINDOW intervals are observed (:class:`FixGrid`), s: half
+# the shortest fix interval any accepted receiver gives, whatever its cold start looks like:
+# the fastest receiver accepted is 10 Hz (0.1 s epochs; history_node's pair_tolerance_s in
+# config/nodes.yaml is half of it) and a driver's stamps jitter by milliseconds; with at most
+# 10 ms per stamp (10 % of the 10 Hz epoch, the jitter the grid tests hold the nearest-fix
+# rule to) two fixes are >= 0.1 - 2 * 0.01 = 0.08 s apart, so a fix within 0.04 s of a grid
+# time is the nearest that can come
+COLD_RADIUS_S = 0.5 * (0.1 - 2 * 0.01)
 
 
 class FixGrid(Generic[_V]):
@@ -172,8 +180,10 @@ class FixGrid(Generic[_V]):
 
     The rule (docs/design_decisions.md, "GNSS of any rate"), for grid time t_k and a fix at τ
     with the receiver radius r = min(dt/2, P/2), P the smallest of the last
-    :data:`PERIOD_WINDOW` fix intervals up to and including this fix's (r = 0 before that
-    many fixes):
+    :data:`PERIOD_WINDOW` fix intervals up to and including this fix's (before that many
+    intervals, r = min(dt/2, :data:`COLD_RADIUS_S`, P/2) over the intervals so far: a cold
+    start's first intervals need not be the receiver's period, but no accepted receiver gives
+    two fixes closer than 2·COLD_RADIUS_S):
 
     * the first fix with |τ − t_k| ≤ r is model sample k, at once. No closer fix can still come
       while the receiver keeps its observed period: the next one is ≥ P later, so at least as far
@@ -206,12 +216,13 @@ class FixGrid(Generic[_V]):
         return self.origin_ns + round(k * self.dt * 1e9)
 
     def radius(self) -> float:
-        """r in s: half the observed receiver period, at most dt/2 (0 until
-        :data:`PERIOD_WINDOW` intervals are observed: a cold start's first intervals need not
-        be the receiver's period)."""
-        if len(self._intervals) < PERIOD_WINDOW:
+        """r in s: half the observed receiver period, at most dt/2 (at most
+        :data:`COLD_RADIUS_S` until :data:`PERIOD_WINDOW` intervals are observed: a cold
+        start's first intervals need not be the receiver's period)."""
+        if not self._intervals:
             return 0.0
-        return min(0.5 * self.dt, 0.5 * min(self._intervals) * NS)
+        r = min(0.5 * self.dt, 0.5 * min(self._intervals) * NS)
+        return r if len(self._intervals) >= PERIOD_WINDOW else min(r, COLD_RADIUS_S)
 
     def add(self, ns: int, value: _V) -> list[GridRelease[_V]]:
         if self.origin_ns is None:

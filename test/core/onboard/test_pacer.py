@@ -38,14 +38,19 @@ def nearest_within_half(stamps: list[int], dt: float, beyond: float = 0.0) -> di
 
 def grid_rule(stamps: list[int], dt: float) -> dict[int, int]:
     """Brute force of FixGrid's rule, from its definition: r_i = min(dt/2, half the smallest
-    of the last 8 fix intervals up to fix i; 0 for the first 8 fixes after the first); sample
+    of the last 8 fix intervals up to fix i; for the first 8 fixes after the first, of the
+    intervals so far and at most 0.04 s: half the 0.08 s that a 10 Hz receiver's fixes are
+    apart at least with 10 ms of stamp jitter); sample
     k is the first fix i with |t_i − t_k| <= r_i, else the fix nearest t_k within dt/2 once
     some fix i lies beyond t_k + r_i (k = 0: the first stamp)."""
     tol = 1e-6 * dt
     t = (np.array(stamps) - stamps[0]) * 1e-9
     iv = np.diff(np.array(stamps)) * 1e-9
     n = len(stamps)
-    r = [0.0 if i < 8 else min(dt / 2, iv[i - 8 : i].min() / 2) for i in range(n)]
+    r = [
+        0.0 if i == 0 else min(dt / 2, iv[max(i - 8, 0) : i].min() / 2, 0.04 if i < 8 else dt)
+        for i in range(n)
+    ]
     out = {0: stamps[0]}
     for k in range(1, int(t[-1] / dt) + 2):
         tk = k * dt
@@ -91,9 +96,15 @@ def test_early_fix_within_the_receiver_radius_is_taken_at_once():
     stamps = [T0 + k * S for k in range(9)] + [T0 + 9 * S - 30_000_000, T0 + 10 * S]
     assert grid_groups(stamps, 1.0) == [(1, T0 + k * S) for k in range(11)]
     assert released(stamps, 1.0)[9] == T0 + 9 * S - 30_000_000
-    # before 8 intervals are observed, the radius is 0: an early fix waits for the next one
+    # before 8 intervals are observed the radius is 0.04 s (no accepted receiver, 10 Hz with
+    # 10 ms of jitter, gives two fixes closer than 0.08 s): a 1 Hz driver's fix 30 ms early is
+    # its sample at once, one 60 ms early waits for the next fix (which is farther: it is taken)
     early = [T0, T0 + S, T0 + 2 * S - 30_000_000, T0 + 3 * S]
-    assert grid_groups(early, 1.0) == [(1, T0), (1, T0 + S), (0, None), (2, T0 + 3 * S)]
+    assert grid_groups(early, 1.0) == [(1, T0 + k * S) for k in range(4)]
+    assert released(early, 1.0)[2] == T0 + 2 * S - 30_000_000
+    late = [T0, T0 + S, T0 + 2 * S - 60_000_000, T0 + 3 * S]
+    assert grid_groups(late, 1.0) == [(1, T0), (1, T0 + S), (0, None), (2, T0 + 3 * S)]
+    assert released(late, 1.0)[2] == T0 + 2 * S - 60_000_000
 
 
 def test_early_fix_beyond_the_radius_waits_for_the_next_one():
@@ -125,6 +136,23 @@ def test_property_a_driver_jitter_costs_no_fix_period(hz, jitter, seed):
         for rel in g.add(ns, ns):
             assert i <= 8 or rel.value == ns, (rel.k, rel.value, ns)
     # the last grid time too, when the last fix is within a fix period's half of it
+    assert released(stamps, 1.0) == nearest_within_half(stamps, 1.0, min(1.0, 1 / hz) / 2)
+
+
+@settings(deadline=None, max_examples=60)
+@given(st.sampled_from([1.0, 2.0, 5.0, 10.0]), st.floats(0.0, 0.01), st.integers(0, 2**31))
+def test_property_a_cold_start_waits_for_no_fix(hz, jitter_s, seed):
+    """A receiver on the grid's rate (1-10 Hz) whose driver stamps with up to 10 ms of jitter:
+    from the first fix on, every model sample is released by its own fix (no wait for the next
+    one, before the receiver period is observed too), and it is the nearest fix."""
+    rng = np.random.default_rng(seed)
+    n = int(20 * hz)
+    t = np.arange(n) / hz + rng.uniform(-jitter_s, jitter_s, n)
+    stamps = [T0 + round(x * 1e9) for x in t]
+    g: FixGrid[int] = FixGrid(1.0)
+    for ns in stamps:
+        for rel in g.add(ns, ns):
+            assert rel.value == ns, (rel.k, rel.value, ns)
     assert released(stamps, 1.0) == nearest_within_half(stamps, 1.0, min(1.0, 1 / hz) / 2)
 
 
