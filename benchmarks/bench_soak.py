@@ -1,13 +1,16 @@
 """Soak benchmark: a day-long drive through the lock-step graph, memory and CPU per node over
 time. ``python -m benchmarks soak [--hours 24] [--seed S] [--period-s 1] [--out DIR]
-[--one-file] [--compose]``; ``python -m benchmarks soak --report DIR``: the figures of the run
-kept in DIR.
+[--one-file] [--compose] [--rate R]``; ``python -m benchmarks soak --report DIR``: the figures
+of the run kept in DIR.
 
 * the drive: ``core.cycles.long_drive.long_drive(hours, seed)`` (WLTC3b, NEDC and JN10-15 in
   turn on the closed road; deterministic), written as a GNSS bag (``bag.gnss``);
 * the graph: ``hev-ecms launch`` in lock-step with H = 900 s, recorded with the sim time as log
   time (``--sim-time-log``) and split every 3600 s of it (``--max-bag-duration``): a file per
   drive hour, as a drive recorded in real time is split (``--one-file``: no split);
+  ``--rate R``: a timed replay at R x real time instead (``launch --rate``; ``--rate 1``: the
+  drive at real time, so every timer of the graph, the heap trims included, fires as often as
+  onboard);
 * ``--compose``: the graph as one process (``launch --compose``, hev_ecms_ros.nodes.container)
   instead of one per node; its figures are the ``container`` row;
 * sampling: every ``period_s`` of wall time, the resident set (``VmRSS`` of
@@ -340,12 +343,21 @@ def main(argv: list[str] | None = None) -> None:
         "--compose", action="store_true", help="the graph in one process (launch --compose)"
     )
     ap.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="R",
+        help="timed replay at R x real time (default: lock-step, as fast as the graph goes)",
+    )
+    ap.add_argument(
         "--report",
         metavar="DIR",
         default=None,
         help="only print the figures of the run kept in DIR (--out), finished or cut short",
     )
     args = ap.parse_args(argv or [])
+    if args.rate is not None and not args.rate > 0:
+        ap.error(f"--rate must be > 0 (got {args.rate:g})")
     if args.report is not None:
         out = Path(args.report)
         run, series = _load_run(out)
@@ -378,6 +390,7 @@ def run_soak(args: argparse.Namespace) -> None:
                 "samples": int(cycle.time.size),
                 "split": split,
                 "compose": bool(args.compose),
+                "rate": args.rate,
             }
         ),
         encoding="utf-8",
@@ -391,14 +404,15 @@ def run_soak(args: argparse.Namespace) -> None:
         LaunchOptions(
             bag=bag,
             horizon_s=900.0,
-            lockstep=True,
+            lockstep=args.rate is None,
+            rate=1.0 if args.rate is None else args.rate,
             record=rec,
             env=env,
             log_dir=tmp / "logs",
             sim_time_log=True,
             # a long run on a loaded machine: no bound on the whole run
             node_args={
-                "replay_node": ["--lockstep-timeout-s", "300"],
+                "replay_node": ["--lockstep-timeout-s", "300"] if args.rate is None else [],
                 "recorder_node": split,
             },
             compose=args.compose,
