@@ -22,11 +22,21 @@ MCAP storage the size is that of the file on disk, which grows by whole chunks: 
 the limit by at most one chunk (``chunk_size`` before compression). A file holds at least one
 message. metadata.yaml, written at :meth:`close`, lists every file with its start, duration and
 message count (hev_ecms_ros.bag.metadata).
+
+Memory over a long recording: the MCAP summary holds one Chunk Index record per chunk, and the
+recorder writes a chunk at every flush (four a second with ``flush_period_s`` 0.25), so a day
+at real time is ~350 000 chunks. The ``mcap`` writer keeps each as a Python object until
+``finish`` (~1.3 kB with a dozen channels: ~19 MB per hour of recording). Here each one is
+serialized as it is made and kept in an unnamed temporary file beside the bag (``_SpilledIndex``;
+nothing is left behind if the process dies), and read back into the summary at ``finish``:
+the file's bytes are those the ``mcap`` writer writes without it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import struct
+import tempfile
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -48,6 +58,56 @@ from hev_ecms_ros.bag.typesupport import (
 )
 
 LIBRARY = "hev_ecms_ros rosbag writer"
+
+_RECORD_HEAD = struct.Struct("<BQ")  # an MCAP record: opcode, then the body's length
+
+
+class _RawRecord:
+    """One serialized MCAP record that writes its bytes into a summary as they are."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def write(self, builder: Any) -> None:
+        builder.write(self.data)
+
+
+class _SpilledIndex:
+    """The ``mcap`` writer's list of Chunk Index records, kept on disk instead of in memory.
+
+    ``append`` serializes the record into an unnamed temporary file in ``directory``;
+    iterating reads the records back in order (the writer does both and nothing else with
+    its list: ``mcap`` 1.6, requirements.txt). Memory stays constant however many chunks."""
+
+    def __init__(self, directory: Path) -> None:
+        from mcap.data_stream import RecordBuilder
+
+        self._file = tempfile.TemporaryFile(dir=directory, prefix=".chunk_index_")
+        self._builder = RecordBuilder()
+        self._count = 0
+
+    def append(self, record: Any) -> None:
+        record.write(self._builder)
+        self._file.write(self._builder.end())
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __iter__(self) -> Iterator[_RawRecord]:
+        f = self._file
+        f.flush()
+        f.seek(0)
+        for _ in range(self._count):
+            head = f.read(_RECORD_HEAD.size)
+            _, length = _RECORD_HEAD.unpack(head)
+            yield _RawRecord(head + f.read(length))
+        f.seek(0, 2)
+
+    def close(self) -> None:
+        self._file.close()
 
 
 @dataclass
@@ -156,6 +216,9 @@ class BagWriter:
             compression=self._compression,
             use_chunking=True,
         )
+        self._index = _SpilledIndex(self.path)
+        # the writer's own list of Chunk Index records (name-mangled), replaced by one on disk
+        self._writer._Writer__chunk_indices = self._index  # type: ignore[attr-defined]
         self._writer.start(profile="ros2", library=LIBRARY)
         self._stream.flush()  # the header on disk: never a 0-byte file
         self._files.append(_FileStats(name))
@@ -192,6 +255,7 @@ class BagWriter:
         self._writer.finish()
         self._stream.flush()
         self._stream.close()
+        self._index.close()
 
     def _should_split(self, log_time_ns: int) -> bool:
         current = self._files[-1]
