@@ -5,7 +5,8 @@
 ``python -m benchmarks stops [--launches 200] [--busy 2] [--executor events|single]`` (hundreds
 of launches: only when named),
 ``python -m benchmarks peerdeath [--trials 16] [--transport graph|udp-loopback]`` (publishes
-after a reader's process is gone: only when named).
+after a reader's process is gone: only when named),
+``python -m benchmarks lookahead [--plan-steps M ...]`` (the study of a coarser plan step).
 
 Each benchmark module exposes ``main() -> None`` (``main(argv)`` when it takes options) and
 prints its figures with ratios against a baseline measured in the same run. Nothing here
@@ -19,7 +20,7 @@ import sys
 
 BENCHMARKS = ["predictor", "ecms", "kernels", "lookahead", "graph", "sweep", "import"]
 NAMED_ONLY = ["soak", "live", "stops", "peerdeath"]  # long: run only when asked for by name
-WITH_OPTIONS = {"soak", "live", "stops", "peerdeath"}
+WITH_OPTIONS = {"soak", "live", "stops", "peerdeath", "lookahead"}
 
 
 def main(argv: list[str]) -> int:

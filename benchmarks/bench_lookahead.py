@@ -8,18 +8,93 @@ numpy: one call (the reference is slow). Prints both, the ratio numpy / numba, t
 calls' median CPU time of this process (on a shared machine the wall time also holds the
 waits for a core) and the load average; the goal of the look-ahead plan is stated beside the
 figure, nothing is asserted.
+
+``--plan-steps M [M ...]``: instead, the study of a coarser plan step. The same plan with the
+speed ahead averaged over blocks of M samples (each block's mean speed, so the distance at every
+block's end is the 1 s trace's) and a time step of M s, on the benchmark's case and on plans
+started elsewhere (later on ``pass``, on ``rolling``, scenario 2), compiled: per case and M the
+median CPU time, the planned fuel and its change against M = 1, β̂ and the largest difference
+of the planned SoC from the 1 s plan's along distance. The criterion is the SoC grid's
+(config/ecms.yaml, ``lookahead``): planned fuel within 0.5 % of the 1 s plan's on the first case.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import statistics
 import time
+from typing import Any
 
 GOAL_S = 0.030  # one plan over 900 s, compiled
 
 
-def main() -> None:
+# (scenario, road, first sample, SoC now): the benchmark's plan first, the criterion's case
+CASES = ((1, "descent", 0, 0.7), (1, "pass", 0, 0.7), (1, "pass", 900, 0.6),
+         (1, "rolling", 300, 0.65), (2, "pass", 600, 0.55))  # fmt: skip
+
+
+def block_mean(speed: Any, m: int) -> Any:
+    """The speed trace on a step of m samples: the first sample, then the mean of each block of
+    m samples that follows it (travelled_distance of it at step m·dt is the 1 s trace's at every
+    block's end); a last partial block is left out."""
+    import numpy as np
+
+    v = np.asarray(speed, dtype=np.float64)
+    nb = (v.size - 1) // m
+    return np.concatenate((v[:1], v[1 : nb * m + 1].reshape(nb, m).mean(axis=1)))
+
+
+def plan_steps(steps: list[int]) -> None:
+    import numpy as np
+
+    from hev_ecms_ros.core.cycles import RoutePreview, observed, travelled_distance
+    from hev_ecms_ros.core.ems import kernels, load_ecms_params
+    from hev_ecms_ros.core.ems.lookahead import plan_lookahead
+    from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+    from hev_ecms_ros.core.scenario import scenario_cycle
+
+    os.environ[kernels.ENV] = "numba"
+    pt = Powertrain(load_vehicle_params())
+    p = load_ecms_params()
+    for scenario, road, start, soc in CASES:
+        c = observed(scenario_cycle(scenario, road=road))
+        preview = RoutePreview.from_cycle(c)
+        d0 = float(travelled_distance(c.speed, c.dt)[start])
+        plans = {}
+        for m in sorted({1, *steps}):
+            v = block_mean(c.speed[start : start + 900], m)
+            cpu = []
+            for _ in range(4):
+                c0 = time.process_time()
+                plans[m] = plan_lookahead(pt, p, v, c.dt * m, soc, 0.7, preview, d0)
+                cpu.append(time.process_time() - c0)
+            r, r1 = plans[m], plans[1]
+            ref = r1.reference
+            soc_m = np.interp(ref.distance, r.reference.distance, r.reference.soc)
+            print(
+                f"scenario {scenario} on {road} from {start} s, SoC {100 * soc:.0f} %, step "
+                f"{m * c.dt:g} s: CPU {1e3 * statistics.median(cpu[1:]):.1f} ms, planned fuel "
+                f"{r.fuel_energy / 1e3:.1f} kJ ({100 * (r.fuel_energy / r1.fuel_energy - 1):+.2f} "
+                f"%), beta_hat {r.beta_hat:.4f} ({r.beta_hat - r1.beta_hat:+.4f}), planned SoC "
+                f"off the 1 s plan by <= {100 * np.max(np.abs(soc_m - ref.soc)):.2f} pp"
+            )
+    load = os.getloadavg()
+    print(f"(load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks lookahead")
+    ap.add_argument(
+        "--plan-steps", type=int, nargs="+", metavar="M",
+        help="study plan steps of M samples instead (the speed averaged over M samples)",
+    )  # fmt: skip
+    args = ap.parse_args(argv or [])
+    if args.plan_steps:
+        if min(args.plan_steps) < 1:
+            ap.error("--plan-steps: each step is a whole number of samples >= 1")
+        plan_steps(args.plan_steps)
+        return
     from hev_ecms_ros.core.cycles import RoutePreview, observed
     from hev_ecms_ros.core.ems import kernels, load_ecms_params
     from hev_ecms_ros.core.ems.lookahead import plan_lookahead
