@@ -143,4 +143,7 @@ lookahead:
   # speed, from 70 %): 0.002 planned 12.5 % more fuel (281.0 -> 316.2 kJ; the DP's floor
   # rises one grid step per standstill sample, so a coarser grid loses more of the window)
   # and 0.005 found no admissible plan at all. So the reference's own resolution.
+  # The plan's time step is the cycle's: by the same criterion on the same case a 2 s step (the
+  # speed ahead averaged over 2 samples) planned 15.3 % more fuel (281.0 -> 323.9 kJ) and 3 s
+  # 183 % more (python -m benchmarks lookahead --plan-steps 2 3 4 5).
   soc_step: 0.001
