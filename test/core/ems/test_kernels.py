@@ -234,6 +234,34 @@ def test_dp_band_holds_the_whole_grid_values_and_a_too_narrow_band_is_reported()
     assert not inside_narrow
 
 
+def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every node of the compiled cost-to-go table (the runs of consecutive cells that
+    _jit.dp._dp_min prices together, the nodes off the grid and the infeasible ones) against
+    the numpy reference's stage and interpolation (dp._stage, dp._interp), row by row."""
+    from hev_ecms_ros.core.ems.candidates import Candidates
+    from hev_ecms_ros.core.ems.dp import _interp, _stage
+
+    pk, table, cols, grid, j_end, p = _dp_stretch(0.001)
+    n = table.size
+    whole, inside = kernels.dp_backward(
+        pk, table, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
+        kernels.whole_grid(n, grid.size),
+    )  # fmt: skip
+    assert inside
+    monkeypatch.setenv(kernels.ENV, "numpy")
+    cands = Candidates(table.shaft_speed, table.shaft_torque, table.motor_torque)
+    ptr, idx = cols
+    ref = np.empty_like(whole)
+    ref[n] = j_end
+    for k in range(n - 1, -1, -1):
+        fuel, nxt, feas, _ = _stage(PT, cands, k, grid, 1.0, idx[ptr[k] : ptr[k + 1]])
+        total = np.where(feas, fuel + _interp(ref[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
+        ref[k] = np.min(total, axis=1)
+    # the stretch has all three kinds of nodes: finite, off the grid (inf) at the window's ends
+    assert np.isfinite(ref).mean() > 0.5 and np.isinf(ref).any()
+    np.testing.assert_array_equal(whole.view(np.int64), ref.view(np.int64))
+
+
 def test_dp_with_a_too_narrow_band_repeats_the_passes_over_the_whole_grid(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -174,22 +174,48 @@ def _dp_next(p_b, grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pc
 
 
 @njit(cache=True)
+def _dp_min_run(fuel, jn, pcs, base, best, feasible):  # type: ignore[no-untyped-def]
+    """_dp_min over a run of nodes whose cells are consecutive: node t reads the cell
+    ``base + t`` (``jn`` the cost-to-go from node ``base`` on), with _grid_cell's fraction and
+    _lerp_j's interpolation written as selects (contiguous reads: several nodes per
+    instruction)."""
+    for t in range(best.size):
+        f = pcs[t] - (base + t)
+        f = 0.0 if f < 1e-9 else (1.0 if f > 1.0 - 1e-9 else f)
+        a, b = jn[t], jn[t + 1]
+        val = a if f <= 0.0 else (b if f >= 1.0 else a * (1.0 - f) + b * f)
+        total = fuel + (np.inf if math.isnan(val) else val)
+        best[t] = total if total < best[t] else best[t]
+        feasible[t] = True
+
+
+@njit(cache=True)
 def _dp_min(fuel, j_next, pcs, use, best, feasible):  # type: ignore[no-untyped-def]
     """Lowers ``best[x]`` to the candidate's total cost (its fuel energy + J_{k+1} at its next
-    SoC, _interp_j's interpolation) where that is lower; ``feasible[x]`` where it is
-    feasible."""
-    g = j_next.size
-    for x in range(best.size):
+    SoC, _interp_j's interpolation) where that is lower; ``feasible[x]`` where it is feasible.
+    The nodes whose next SoC lies on the grid come in runs whose cells are consecutive (the
+    next SoC of one candidate moves by about one node per node), each priced by _dp_min_run."""
+    top = j_next.size - 2.0  # the highest cell's lower node
+    nb = best.size
+    x = 0
+    while x < nb:
         u = use[x]
-        if u == 0:
+        if u != 1:  # infeasible, or off the grid (∞, never below best)
+            if u != 0:
+                feasible[x] = True
+            x += 1
             continue
-        feasible[x] = True
-        if u == 2:  # off the grid: ∞, never below best
-            continue
-        i0, f = _grid_cell(pcs[x], g)
-        total = fuel + _lerp_j(j_next[i0], j_next[i0 + 1], f)
-        if total < best[x]:
-            best[x] = total
+        c = min(math.floor(pcs[x]), top)  # _grid_cell's lower node
+        x1 = x + 1
+        while x1 < nb and use[x1] == 1:  # the run: node x1 reads cell c + (x1 - x)
+            lo = c + (x1 - x)
+            p = pcs[x1]
+            if not ((p >= lo) and (p < lo + 1.0) and (lo <= top)):
+                break
+            x1 += 1
+        i0 = np.int64(c)
+        _dp_min_run(fuel, j_next[i0 : i0 + x1 - x + 1], pcs[x:x1], c, best[x:x1], feasible[x:x1])
+        x = x1
 
 
 @njit(cache=True)
