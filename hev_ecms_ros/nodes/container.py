@@ -61,17 +61,18 @@ from rclpy.utilities import ok
 
 from hev_ecms_ros import graph
 from hev_ecms_ros.ament import add_ament_prefix
+from hev_ecms_ros.nodes import stalldump
 from hev_ecms_ros.nodes.entry import trace
 from hev_ecms_ros.nodes.params import EXIT_BAD_PARAMETER, InvalidParameter
 from hev_ecms_ros.nodes.process import (
     DRAIN_IDLE_S,
     MIN_SPIN_TIMEOUT_S,
+    StopGuard,
     _finish_start_up,
     _start_profile,
-    _take_queued,
-    _wake_on_signal,
     _write_profile,
     begin_stop,
+    drain_alone,
     make_executor,
     stop_signal_handlers,
 )
@@ -89,8 +90,6 @@ NODE_CLASSES: dict[str, tuple[str, str]] = {
 }
 # The longest wait of one spin (s), as run_node's spin_period_s.
 SPIN_PERIOD_S = 0.05
-# The drain's pause between two looks at the queues when nothing was there (s).
-DRAIN_POLL_S = 0.01
 
 
 @dataclass
@@ -171,8 +170,15 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
         return 0
     parts: list[Component] = []
     executor: Any = None
-    close_waker: Callable[[], None] | None = None
+    guard: StopGuard | None = None
     code = 0
+
+    def finish() -> int:
+        """Every node's shutdown, on whichever thread stops the process (StopGuard)."""
+        clean = _stop_all(parts)
+        trace("on_shutdown_done")
+        return 0 if clean else 1
+
     building = ""
     try:
         try:
@@ -185,6 +191,7 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
             for part in parts:
                 _finish_start_up(part.node)
             trace("node_built")
+            stalldump.start_from_env(graph.CONTAINER)  # (HEV_ECMS_STALL_DUMP only)
             executor = make_executor()
         except (InvalidParameter, KeyboardInterrupt):
             raise
@@ -193,7 +200,7 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
                 raise
             return 0  # a forced stop arrived while the nodes were being built
         _install()  # the EventsExecutor installs its own SIGINT/SIGTERM handlers: ours again
-        close_waker = _wake_on_signal(executor)
+        guard = StopGuard(executor, finish, signalled)
         for part in parts:
             executor.add_node(part.node)
         code = _spin(parts, executor, stop)
@@ -204,10 +211,11 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
         code = 0
     finally:
         failure = sys.exc_info()[1]
-        begin_stop(previous, signalled, close_waker)
+        if guard is not None:
+            guard.claim_or_wait()  # the main thread stops the process from here on
+        begin_stop(previous, signalled, guard.close if guard is not None else None)
         try:
-            clean = _stop_all(parts)
-            trace("on_shutdown_done")
+            clean = finish() == 0
             _write_profile(profile, graph.CONTAINER)
             trace("exit")
             if isinstance(failure, SystemExit):
@@ -270,7 +278,7 @@ def _finished(parts: Sequence[Component]) -> int | None:
 def _stop_all(parts: Sequence[Component]) -> bool:
     """Every node's ``on_shutdown`` in :func:`stop_order`, the executor no longer spun (no
     node handles input or fires a timer after the stop, as a stopped process); a node that
-    drains (the recorder) first takes what is still queued for it (:func:`_drain_alone`).
+    drains (the recorder) first takes what is still queued for it (process.drain_alone).
     One node's failure there (its traceback on stderr) does not skip the others' shutdown;
     returns False when there was one."""
     by_name = {p.name: p.node for p in parts}
@@ -279,7 +287,7 @@ def _stop_all(parts: Sequence[Component]) -> bool:
         node = by_name[name]
         try:
             if _drains(name):
-                _drain_alone(node, DRAIN_IDLE_S)
+                drain_alone(node, DRAIN_IDLE_S)
             hook = getattr(node, "on_shutdown", None)
             if hook is not None:
                 hook()
@@ -288,25 +296,6 @@ def _stop_all(parts: Sequence[Component]) -> bool:
             traceback.print_exception(exc)
             clean = False
     return clean
-
-
-def _drain_alone(node: Any, idle_s: float) -> None:
-    """Take every message queued on ``node``'s subscriptions, through its callbacks, until none
-    arrived for ``idle_s``: run_node's drain without the executor, so that only this node's
-    callbacks run (the replay, were it spun, would play on as the plant's answers come in).
-    The node's ``messages_received`` (the recorder's) bounds it while a publisher outside the
-    process keeps sending."""
-    counter = getattr(node, "messages_received", None)
-    last = counter() if callable(counter) else None
-    idle_since = time.monotonic()
-    while time.monotonic() - idle_since < idle_s:
-        taken = _take_queued(node)
-        now = counter() if callable(counter) else None
-        if (taken and counter is None) or now != last:
-            last = now
-            idle_since = time.monotonic()
-        if not taken:
-            time.sleep(DRAIN_POLL_S)
 
 
 def _drains(name: str) -> bool:

@@ -27,6 +27,16 @@ stderr and the process exits 1; then the process ends at once with the run's own
 rclpy's teardown (``destroy_node`` can hang holding the GIL, or segfault, after the node's work
 is done: docs/reliability.md, "Stops under load"). Signals before the node module is imported:
 :mod:`hev_ecms_ros.nodes.entry`.
+
+A stop that the main thread cannot begin: Python runs a signal handler only when the main
+thread executes Python code, and a call into the middleware can block it for whole seconds (a
+publish towards a process that has just died, in Fast DDS's shared-memory transport:
+docs/reliability.md, "Stops: the campaign"). The process's signal thread (:class:`StopGuard`)
+sees every signal at once; if the main thread has not begun the stop within ``TAKEOVER_S`` of
+the first SIGINT/SIGTERM, the signal thread does the node's own shutdown itself (the drain, then
+``on_shutdown``: the recording closed) and ends the process with exit code 0, leaving the
+blocked call behind. That needs the blocked call to have released the GIL, which the nodes'
+publishers do (:class:`hev_ecms_ros.nodes.pubsub.GilFreePublisher`).
 """
 
 from __future__ import annotations
@@ -35,7 +45,9 @@ import faulthandler
 import gc
 import os
 import signal
+import socket
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -48,6 +60,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok
 
 from hev_ecms_ros.ament import add_ament_prefix
+from hev_ecms_ros.nodes import stalldump
 from hev_ecms_ros.nodes.entry import request_stop, trace
 from hev_ecms_ros.nodes.memtrace import MemTrace, start_from_env
 from hev_ecms_ros.nodes.params import EXIT_BAD_PARAMETER, InvalidParameter
@@ -59,6 +72,15 @@ SHUTDOWN_GRACE_S = 8.0
 
 # The drain's idle time at a stop (s): no message arrived for this long, nothing is left.
 DRAIN_IDLE_S = 0.3
+
+# Time after the first SIGINT/SIGTERM by which the main thread must have begun the stop, else
+# the signal thread stops the node (StopGuard), s. A stop begins within one spin period
+# (0.05 s) plus the callback under way (milliseconds; the slowest node of a 135-run stop
+# campaign was down 0.69 s after the stop, exit included); the blocking it bounds is whole
+# seconds (the shared-memory health check, 1 s each, docs/reliability.md "Stops: the campaign").
+TAKEOVER_S = 0.5
+# Poll period of drain_alone when nothing was queued, s.
+DRAIN_POLL_S = 0.01
 
 # Shortest wait passed to ``spin_once`` by :func:`run_node` (s). The EventsExecutor's
 # spin_once is asio ``run_one_for``, which with a zero timeout returns without running even a
@@ -166,6 +188,7 @@ def begin_stop(
     clean-up is bounded (after SHUTDOWN_GRACE_S the stacks go to stderr and the process exits
     1), no signal interrupts it any more (the recorder's flush included), the start-up trace
     gets the first signal's time and ``stopping``, and the executor's signal waker is closed."""
+    stalldump.stop_running()  # (HEV_ECMS_STALL_DUMP only) before the bound takes the timer
     faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
     for sig in signals:
         signal.signal(sig, _ignore)
@@ -224,8 +247,21 @@ def run_node(
     node_name = "node"
     memtrace: MemTrace | None = None
     executor: Any = None
-    close_waker: Callable[[], None] | None = None
+    guard: StopGuard | None = None
     code = 0
+
+    def finish() -> int:
+        """The node's own shutdown, on whichever thread stops the process (StopGuard)."""
+        if drain_on_shutdown and guard is not None and guard.taken_over:
+            drain_alone(node, drain_idle_s)  # the executor is the blocked main thread's
+        hook = getattr(node, "on_shutdown", None)
+        if hook is not None:
+            hook()
+        trace("on_shutdown_done")
+        if memtrace is not None:
+            memtrace.finish()
+        return 0
+
     try:
         try:
             node = factory(args)
@@ -233,6 +269,7 @@ def run_node(
             trace("node_built")
             node_name = str(getattr(node, "get_name", lambda: "node")())
             memtrace = start_from_env(node_name)  # (HEV_ECMS_MEMTRACE only)
+            stalldump.start_from_env(node_name)  # (HEV_ECMS_STALL_DUMP only)
             executor = make_executor()
         except (InvalidParameter, KeyboardInterrupt):
             raise
@@ -242,7 +279,7 @@ def run_node(
             # a forced stop arrived while the node was being built
             return 0
         _install()  # the EventsExecutor installs its own SIGINT/SIGTERM handlers: ours again
-        close_waker = _wake_on_signal(executor)
+        guard = StopGuard(executor, finish, signalled)
         executor.add_node(node)
         finished = getattr(node, "finished", lambda: False)
         poll = getattr(node, "poll", lambda: spin_period_s)
@@ -267,6 +304,7 @@ def run_node(
             if finished():
                 code = int(getattr(node, "exit_code", lambda: 0)())
                 break
+        guard.claim_or_wait()  # the main thread stops the process from here on
         if drain_on_shutdown and ok():
             # no further signal cuts the drain short (it is bounded by its idle rule)
             for sig in previous:
@@ -281,15 +319,11 @@ def run_node(
     finally:
         # an exception on its way out of the loop (a bug in a callback) is the run's failure
         failure = sys.exc_info()[1]
-        begin_stop(previous, signalled, close_waker)
+        if guard is not None:
+            guard.claim_or_wait()
+        begin_stop(previous, signalled, guard.close if guard is not None else None)
         try:
-            if node is not None:
-                hook = getattr(node, "on_shutdown", None)
-                if hook is not None:
-                    hook()
-            trace("on_shutdown_done")
-            if memtrace is not None:
-                memtrace.finish()
+            finish()
             _write_profile(profile, node_name)  # (HEV_ECMS_PROFILE_DIR only)
             # The node's own work is done (its files closed, nothing left to publish). rclpy's
             # teardown (remove the node, shut the executor down, destroy the node, shut the
@@ -312,44 +346,117 @@ def run_node(
     return code
 
 
-def _wake_on_signal(executor: Any) -> Callable[[], None]:
-    """Wake ``executor`` as soon as a signal arrives; returns the function that undoes it.
+class StopGuard:
+    """The process's signal thread (module docstring), from the executor's creation to the
+    stop: ``signal.set_wakeup_fd`` has the C-level handler write each signal's number to a
+    socket at once, whatever the main thread is doing; this thread reads it and
 
-    Python runs a signal handler only when the main thread executes Python code, so a
-    ``spin_once`` that blocks in C++ would not see the stop flag until it returns.
-    ``signal.set_wakeup_fd`` has the C-level handler write the signal number to a socket at
-    once; a thread waiting on it calls ``executor.wake()`` (rclpy's thread-safe wake-up, the
-    one its own shutdown uses), the ``spin_once`` returns and the main thread runs the handler."""
-    import socket
-    import threading
+    * wakes the executor (``executor.wake()``, rclpy's thread-safe wake-up), so that a
+      ``spin_once`` blocked in C++ returns and the main thread runs the Python handler;
+    * at the first SIGINT/SIGTERM, gives the main thread ``TAKEOVER_S`` to begin the stop
+      (:meth:`claim_or_wait`); if it has not, it runs ``finish`` (the node's own shutdown,
+      returning the exit code) itself and ends the process with that code, without waiting
+      for the main thread's blocked call. Whoever claims first does the stop; the other waits
+      for the process to end.
 
-    reader, writer = socket.socketpair()
-    writer.setblocking(False)
-    previous_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    Signals land on this thread only when it can take the GIL: a call that blocks holding it
+    blocks this thread too (the nodes' publishers release it, pubsub.GilFreePublisher)."""
 
-    def watch() -> None:
+    def __init__(
+        self, executor: Any, finish: Callable[[], int], signalled: Sequence[float]
+    ) -> None:
+        self.executor, self.finish, self.signalled = executor, finish, signalled
+        self.taken_over = False
+        self._claim = threading.Lock()
+        self._mine = False  # the main thread claimed the stop
+        self._reader, self._writer = socket.socketpair()
+        self._writer.setblocking(False)
+        self._previous_fd = signal.set_wakeup_fd(self._writer.fileno(), warn_on_full_buffer=False)
+        self._first: float | None = None
+        self._thread = threading.Thread(target=self._watch, name="signal_guard", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        stops = {int(signal.SIGINT), int(signal.SIGTERM)}
         while True:
             try:
-                data = reader.recv(64)
+                data = self._reader.recv(64)
             except OSError:
                 return
             if not data:  # the writer was closed: done
                 return
             try:
-                executor.wake()
+                self.executor.wake()
             except Exception:  # the executor is shutting down
-                return
+                pass
+            if self._first is None and stops.intersection(data):
+                self._first = time.time()
+                threading.Thread(target=self._deadline, name="stop_deadline", daemon=True).start()
 
-    thread = threading.Thread(target=watch, name="signal_wake", daemon=True)
-    thread.start()
+    def _deadline(self) -> None:
+        time.sleep(TAKEOVER_S)
+        if not self._claim.acquire(blocking=False):
+            return  # the main thread is stopping the process
+        self.taken_over = True
+        stalldump.stop_running()
+        faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
+        request_stop()  # no report from here on (Diagnostics.publish)
+        trace("signal", at=self.signalled[0] if self.signalled else self._first)
+        trace("stopping", "signal thread")
+        print(
+            f"[WARN] [process]: the main thread did not begin the stop within {TAKEOVER_S} s of "
+            "the signal (a blocked call); the signal thread stops the node",
+            file=sys.stderr,
+            flush=True,
+        )
+        code = 1
+        try:
+            code = self.finish()
+        except BaseException:
+            traceback.print_exc()
+        trace("exit")
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
 
-    def close() -> None:
-        signal.set_wakeup_fd(previous_fd)
-        writer.close()
-        thread.join(timeout=1.0)
-        reader.close()
+    def claim_or_wait(self) -> None:
+        """The main thread begins the stop: it claims it (again: nothing), or, when the signal
+        thread has, waits for it to end the process."""
+        if self._mine:
+            return
+        if self._claim.acquire(blocking=False):
+            self._mine = True
+            return
+        threading.Event().wait()  # the signal thread ends the process (os._exit)
 
-    return close
+    def close(self) -> None:
+        """Undo the wake-up (the main thread's stop, :func:`begin_stop`)."""
+        signal.set_wakeup_fd(self._previous_fd)
+        self._writer.close()
+        self._thread.join(timeout=1.0)
+        self._reader.close()
+
+
+def drain_alone(node: Any, idle_s: float) -> None:
+    """Take every message queued on ``node``'s subscriptions, through its callbacks, until none
+    arrived for ``idle_s``: the drain without the executor (the container's, whose other
+    nodes must not run meanwhile, and the signal thread's, whose executor is the blocked
+    main thread's). The node's ``messages_received`` (the recorder's) bounds it while a
+    publisher outside the process keeps sending."""
+    counter = getattr(node, "messages_received", None)
+    last = counter() if callable(counter) else None
+    idle_since = time.monotonic()
+    while time.monotonic() - idle_since < idle_s:
+        taken = _take_queued(node)
+        now = counter() if callable(counter) else None
+        if (taken and counter is None) or now != last:
+            last = now
+            idle_since = time.monotonic()
+        if not taken:
+            time.sleep(DRAIN_POLL_S)
 
 
 def _ignore(signum: int, frame: Any) -> None:

@@ -4,10 +4,19 @@ matching and delivery, and :func:`take_queued` (every queued message of some sub
 taken directly in arrival order: a node's detached subscriptions, the drain at a stop).
 
 Every endpoint logs an incompatible-QoS event (a peer that can never match, e.g. a reliable
-subscription next to a best-effort publisher) instead of silently receiving nothing."""
+subscription next to a best-effort publisher) instead of silently receiving nothing.
+
+Every publisher made here is a :class:`GilFreePublisher`: it serializes the message while it
+holds the GIL and hands the bytes to ``rcl_publish_serialized_message`` through ctypes, which
+releases the GIL for the call. rclpy's own ``publish`` holds the GIL for the whole call, and a
+publish towards a process that has just died can block in Fast DDS's shared-memory transport
+for whole seconds (docs/reliability.md, "Stops: the campaign": measured, no other Python
+thread ran during such a stall); with the GIL released, the process's signal thread can still
+stop the node meanwhile (nodes/process.py, :class:`~hev_ecms_ros.nodes.process.StopGuard`)."""
 
 from __future__ import annotations
 
+import ctypes
 import inspect
 import time
 from collections.abc import Callable, Sequence
@@ -15,6 +24,8 @@ from typing import Any
 
 import rclpy
 from rclpy.duration import Duration
+from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
 
 from hev_ecms_ros import topics
 
@@ -29,8 +40,76 @@ def _incompatible_qos_logger(node: Any, topic: topics.Topic, side: str) -> Calla
     return on_incompatible
 
 
+class _Allocator(ctypes.Structure):  # rcutils_allocator_t
+    _fields_ = [
+        (name, ctypes.c_void_p)
+        for name in ("allocate", "deallocate", "reallocate", "zero_allocate", "state")
+    ]
+
+
+class _SerializedMessage(ctypes.Structure):  # rcl_serialized_message_t (rcutils_uint8_array_t)
+    _fields_ = [
+        ("buffer", ctypes.c_void_p),
+        ("buffer_length", ctypes.c_size_t),
+        ("buffer_capacity", ctypes.c_size_t),
+        ("allocator", _Allocator),
+    ]
+
+
+class _ErrorString(ctypes.Structure):  # rcutils_error_string_t
+    _fields_ = [("str", ctypes.c_char * 1024)]  # RCUTILS_ERROR_MESSAGE_MAX_LENGTH
+
+
+_RCL: list[Any] = []  # librcl, as rclpy loaded it (once)
+
+
+def _rcl() -> Any:
+    if not _RCL:  # librcl is loaded already, by rclpy's extension (rclpy.publisher)
+        with open("/proc/self/maps") as fh:
+            paths = {line.split()[-1] for line in fh if line.rstrip().endswith("/librcl.so")}
+        lib = ctypes.CDLL(paths.pop() if paths else "librcl.so")  # CDLL: the GIL released
+        lib.rcl_publish_serialized_message.argtypes = [
+            ctypes.c_void_p,
+            ctypes.POINTER(_SerializedMessage),
+            ctypes.c_void_p,
+        ]
+        lib.rcl_publish_serialized_message.restype = ctypes.c_int32
+        rcutils = ctypes.CDLL(lib._name.replace("librcl.so", "librcutils.so"))
+        rcutils.rcutils_get_error_string.restype = _ErrorString
+        rcutils.rcutils_reset_error.restype = None
+        _RCL.extend((lib, rcutils))
+    return _RCL
+
+
+class GilFreePublisher(Publisher):
+    """rclpy's Publisher whose ``publish`` releases the GIL while the middleware sends (module
+    docstring): the message (or serialized CDR ``bytes``) is serialized first, then published
+    with ``rcl_publish_serialized_message``. Same errors as rclpy's: TypeError for a wrong
+    message type, RuntimeError naming rcl's error otherwise."""
+
+    def publish(self, msg: Any) -> None:
+        msg_type: Any = self.msg_type
+        if isinstance(msg, bytes):
+            data = msg
+        elif isinstance(msg, msg_type):
+            data = serialize_message(msg)
+        else:
+            raise TypeError(f"Expected {self.msg_type}, got {type(msg)}")
+        lib, rcutils = _rcl()
+        ser = _SerializedMessage()
+        ser.buffer = ctypes.cast(ctypes.c_char_p(data), ctypes.c_void_p)  # ``data`` stays alive
+        ser.buffer_length = ser.buffer_capacity = len(data)
+        with self.handle:
+            ret = lib.rcl_publish_serialized_message(self.handle.pointer, ctypes.byref(ser), None)
+        if ret != 0:
+            text = rcutils.rcutils_get_error_string().str.decode(errors="replace")
+            rcutils.rcutils_reset_error()
+            raise RuntimeError(f"{self.topic_name}: publish failed (rcl {ret}): {text}")
+
+
 def create_publisher(node: Any, topic: topics.Topic) -> Any:
-    """Publisher with the topic's message type, relative name and QoS (hev_ecms_ros.topics)."""
+    """Publisher with the topic's message type, relative name and QoS (hev_ecms_ros.topics), a
+    :class:`GilFreePublisher` (module docstring)."""
     from rclpy.event_handler import PublisherEventCallbacks
 
     events = PublisherEventCallbacks(
@@ -41,6 +120,7 @@ def create_publisher(node: Any, topic: topics.Topic) -> Any:
         topic.relative,
         topics.qos_profile(topic),
         event_callbacks=events,
+        publisher_class=GilFreePublisher,
     )
 
 

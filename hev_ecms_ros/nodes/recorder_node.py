@@ -49,6 +49,7 @@ Run: ``recorder_node --output run1`` (or ``--ros-args -p output:=run1``).
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -183,6 +184,11 @@ class RecorderNode(HevNode):
             SimLogTime() if bool(p["sim_time_log"]) else None
         )
         self._n_received = 0
+        # the writer's lock: a message is written, the file flushed or the recording closed by
+        # one thread at a time (the stop may run on the signal thread, process.StopGuard),
+        # and nothing is written once it is closed
+        self._lock = threading.Lock()
+        self.closed = False
         # topic -> (subscription, reliability it was created with)
         self.subs: dict[str, tuple[Any, ReliabilityPolicy]] = {}
         for topic in self.selected:
@@ -190,11 +196,10 @@ class RecorderNode(HevNode):
                 qos = topics.qos_profile(topic)
                 self.subs[topic.name] = (self._subscribe(topic, qos), qos.reliability)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(float(p["flush_period_s"]), self.writer.flush, clock=steady)
+        self.create_timer(float(p["flush_period_s"]), self._flush, clock=steady)
         self.create_timer(DISCOVERY_PERIOD_S, self._adapt, clock=steady)
         self.trim_heap_every(float(p["trim_period_s"]))
         self._adapt()
-        self.closed = False
         self._drain_started: float | None = None
         self._drain_count = 0
         self.diag.set("output", out)
@@ -269,6 +274,11 @@ class RecorderNode(HevNode):
         is_clock = topic.name == topics.CLOCK.name
 
         def on_message(data: bytes, info: Any) -> None:
+            with self._lock:
+                if not self.closed:
+                    write(data, info)
+
+        def write(data: bytes, info: Any) -> None:
             if not self.writer.has_topic(name):
                 self.writer.add_topic(name, topic.type, self.offered_qos(topic))
             if is_clock:  # the node's sim time (see USES_SIM_TIME)
@@ -309,7 +319,16 @@ class RecorderNode(HevNode):
             self._drain_count = sum(self.received.values())
         return self._drain_count
 
+    def _flush(self) -> None:
+        with self._lock:
+            if not self.closed:
+                self.writer.flush()
+
     def on_shutdown(self) -> None:
+        with self._lock:
+            self._close()
+
+    def _close(self) -> None:
         if self.closed:
             return
         self.closed = True

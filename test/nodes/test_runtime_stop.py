@@ -58,6 +58,19 @@ class Probe(HevNode):
         self.state = "started"
         if MODE == "bug":
             raise RuntimeError("a bug in a callback")
+        if MODE == "cstall":  # a call into C that blocks for 30 s with the GIL released, as a
+            # publish towards a dead peer's shared-memory port (pubsub.GilFreePublisher): a
+            # timed wait on a condition variable, which a signal does not interrupt
+            import ctypes, threading
+
+            libc = ctypes.CDLL(None)
+            mutex, cond = ctypes.create_string_buffer(64), ctypes.create_string_buffer(64)
+            deadline = (ctypes.c_long * 2)(int(time.time()) + 30, 0)  # CLOCK_REALTIME
+            libc.pthread_mutex_lock(mutex)
+            threading.Timer(0.3, lambda: os.kill(os.getpid(), SIG)).start()
+            libc.pthread_cond_timedwait(cond, mutex, deadline)
+            self.state = "returned from the blocked call"
+            return
         if MODE == "report":  # count what reaches the /diagnostics publisher
             sent = []
             publish = self.diag.pub.publish
@@ -208,6 +221,21 @@ def test_a_signal_wakes_a_blocked_spin(ros_env: dict[str, str], tmp_path: Path) 
     assert rc == 0, out
     assert "RESULT not run" in out, out  # the executor never ran the timer: it was woken
     assert wall < 30.0, (wall, out)
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_a_blocked_call_still_stops_the_node(
+    sig: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """The main thread is inside a C call that does not return for 30 s when the signal comes
+    (so the Python handler cannot run): the signal thread runs the node's on_shutdown and ends
+    the process with exit code 0 within the launcher's 2 s bound, not after the call."""
+    rc, out, wall = _run("cstall", sig, ros_env, tmp_path)
+    assert rc == 0, out
+    assert "RESULT started" in out, out  # on_shutdown ran while the callback was blocked
+    assert "the signal thread stops the node" in out, out
+    assert "Traceback" not in out, out
+    assert wall < 20.0, (wall, out)  # the process start-up included; not the 30 s call
 
 
 def test_a_stop_during_the_imports_is_not_lost(ros_env: dict[str, str], tmp_path: Path) -> None:
