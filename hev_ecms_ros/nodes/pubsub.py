@@ -49,7 +49,7 @@ class _Allocator(ctypes.Structure):  # rcutils_allocator_t
 
 class _SerializedMessage(ctypes.Structure):  # rcl_serialized_message_t (rcutils_uint8_array_t)
     _fields_ = [
-        ("buffer", ctypes.c_void_p),
+        ("buffer", ctypes.c_char_p),  # set from ``bytes``: points at its data, no copy
         ("buffer_length", ctypes.c_size_t),
         ("buffer_capacity", ctypes.c_size_t),
         ("allocator", _Allocator),
@@ -87,23 +87,30 @@ class GilFreePublisher(Publisher):
     with ``rcl_publish_serialized_message``. Same errors as rclpy's: TypeError for a wrong
     message type, RuntimeError naming rcl's error otherwise."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        lib, self._rcutils = _rcl()
+        self._send = lib.rcl_publish_serialized_message
+        # one message struct per publisher: a node publishes from its executor thread only
+        self._ser = _SerializedMessage()
+        self._ser_ref = ctypes.byref(self._ser)
+        self._msg_type: Any = self.msg_type
+
     def publish(self, msg: Any) -> None:
-        msg_type: Any = self.msg_type
         if isinstance(msg, bytes):
             data = msg
-        elif isinstance(msg, msg_type):
+        elif isinstance(msg, self._msg_type):
             data = serialize_message(msg)
         else:
             raise TypeError(f"Expected {self.msg_type}, got {type(msg)}")
-        lib, rcutils = _rcl()
-        ser = _SerializedMessage()
-        ser.buffer = ctypes.cast(ctypes.c_char_p(data), ctypes.c_void_p)  # ``data`` stays alive
+        ser = self._ser
+        ser.buffer = data  # ``data`` stays alive through the call
         ser.buffer_length = ser.buffer_capacity = len(data)
         with self.handle:
-            ret = lib.rcl_publish_serialized_message(self.handle.pointer, ctypes.byref(ser), None)
+            ret = self._send(self.handle.pointer, self._ser_ref, None)
         if ret != 0:
-            text = rcutils.rcutils_get_error_string().str.decode(errors="replace")
-            rcutils.rcutils_reset_error()
+            text = self._rcutils.rcutils_get_error_string().str.decode(errors="replace")
+            self._rcutils.rcutils_reset_error()
             raise RuntimeError(f"{self.topic_name}: publish failed (rcl {ret}): {text}")
 
 
