@@ -128,7 +128,9 @@ def run(node: str, argv: list[str] | None = None) -> int:
         return 0
 
 
-def _exit(code: int) -> None:
+def exit_process(code: int) -> None:
+    """Flush stdout and stderr, then end the process with ``code`` at once (``os._exit``: no
+    interpreter teardown, no rclpy teardown)."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
@@ -139,7 +141,7 @@ def _exit(code: int) -> None:
 
 def _console(node: str) -> Callable[[], None]:
     def entry() -> None:
-        _exit(run(node))
+        exit_process(run(node))
 
     entry.__name__ = node
     return entry
@@ -157,5 +159,5 @@ foxglove_bridge = _console("foxglove_bridge")
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         print("usage: python -m hev_ecms_ros.nodes.entry NODE [args]")
-        _exit(2)
-    _exit(run(sys.argv[1], sys.argv[2:]))
+        exit_process(2)
+    exit_process(run(sys.argv[1], sys.argv[2:]))

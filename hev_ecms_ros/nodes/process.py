@@ -61,7 +61,7 @@ from rclpy.utilities import ok
 
 from hev_ecms_ros.ament import add_ament_prefix
 from hev_ecms_ros.nodes import stalldump
-from hev_ecms_ros.nodes.entry import request_stop, trace
+from hev_ecms_ros.nodes.entry import exit_process, request_stop, trace
 from hev_ecms_ros.nodes.memtrace import MemTrace, start_from_env
 from hev_ecms_ros.nodes.params import EXIT_BAD_PARAMETER, InvalidParameter
 from hev_ecms_ros.nodes.pubsub import take_queued
@@ -415,12 +415,7 @@ class StopGuard:
         except BaseException:
             traceback.print_exc()
         trace("exit")
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
+        exit_process(code)
 
     def claim_or_wait(self) -> None:
         """The main thread begins the stop: it claims it (again: nothing), or, when the signal
