@@ -404,6 +404,8 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv or [])
     if args.rate is not None and not args.rate > 0:
         ap.error(f"--rate must be > 0 (got {args.rate:g})")
+    if not args.hours > 0:
+        ap.error(f"--hours must be > 0 (got {args.hours:g})")
     if args.report is not None:
         out = Path(args.report)
         run, series = _load_run(out)
@@ -419,10 +421,13 @@ def run_soak(args: argparse.Namespace) -> None:
     from hev_ecms_ros.launch_options import LaunchOptions
     from hev_ecms_ros.launcher import launch
 
+    t = time.perf_counter()
+    try:
+        cycle = long_drive(args.hours, args.seed)
+    except ValueError as e:  # a drive too short for the closed road's hills, a bad seed
+        raise SystemExit(f"python -m benchmarks soak: --hours {args.hours:g}: {e}") from None
     tmp = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_soak_"))
     tmp.mkdir(parents=True, exist_ok=True)
-    t = time.perf_counter()
-    cycle = long_drive(args.hours, args.seed)
     bag = write_gnss_bag(cycle, tmp / "bag")
     print(
         f"  bag: {cycle.name}, {cycle.time.size} samples, {cycle.distance / 1e3:.0f} km, "

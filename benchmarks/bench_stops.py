@@ -66,6 +66,7 @@ POLL_S = 0.01  # /proc poll period of the down times
 DUMP_AT_S = 1.5  # a node still running then is asked for a stack dump (DownWatch)
 KILL_MARGIN_S = 1.0  # a starved recorder's timers fire late (test_reliability's kill bound)
 RUN_TIMEOUT_S = 180.0  # a launch that has not ended by then is killed and judged "hung"
+STOP_GRACE_S = 10.0  # an interrupted campaign waits this long for the current launch to stop
 HORIZON_S = 60.0
 # the per-sample topics in pipeline order: replay, history, ecms, plant
 PIPELINE = (
@@ -320,6 +321,24 @@ def _kill_all(p: subprocess.Popen[bytes]) -> None:
     p.wait()
 
 
+def _stop_launch(p: subprocess.Popen[bytes]) -> None:
+    """An orderly stop of a launch (SIGINT to its process group: the launcher stops its nodes
+    and releases its domain lease), killed if it is not down within STOP_GRACE_S."""
+    if p.poll() is not None:
+        return
+    try:
+        os.killpg(p.pid, signal.SIGINT)
+        p.wait(STOP_GRACE_S)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        _kill_all(p)
+
+
+def _exit_on_signal(signum: int, _frame: object) -> None:
+    """SIGTERM / SIGHUP end the campaign like Ctrl-C: through the ``finally`` clauses that stop
+    the current launch and the busy loops (the default action would orphan them)."""
+    raise SystemExit(128 + signum)
+
+
 def _launcher_lines(out: str) -> tuple[dict[str, int | None], str, list[str]]:
     """exit codes, the FAILED line and the "stopping:" lines of a launch's output."""
     codes: dict[str, int | None] = {}
@@ -431,6 +450,9 @@ def one_run(
         if p.poll() is None:
             _kill_all(p)
         reader.join(10)
+    except BaseException:  # the benchmark itself is stopped: the launch goes with it
+        _stop_launch(p)
+        raise
     o.launcher_rc = p.returncode
     out = b"".join(out_chunks).decode(errors="replace")
     o.codes, o.failed_line, o.escalations = _launcher_lines(out)
@@ -557,6 +579,8 @@ def main(argv: list[str] | None = None) -> None:
     env["HEV_ECMS_EXECUTOR"] = args.executor
     env["HEV_ECMS_STARTUP_TRACE"] = "1"  # each node's stop phases in its log (_stop_phases)
     env["PYTHONUNBUFFERED"] = "1"  # a launcher killed as hung keeps what it printed
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _exit_on_signal)
     busy = [_busy() for _ in range(args.busy)]
     rows: list[dict[str, Any]] = []
     jsonl = out / "runs.jsonl"
@@ -603,7 +627,7 @@ def main(argv: list[str] | None = None) -> None:
         for b in busy:
             b.kill()
             b.wait()
-    print("\n".join(summarize(rows)))
+        print("\n".join(summarize(rows)), flush=True)  # the runs done, also when interrupted
 
 
 if __name__ == "__main__":

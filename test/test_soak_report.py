@@ -8,6 +8,7 @@ plan's notes written out as ``OnboardEms.plan`` writes them."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,3 +102,19 @@ def test_the_report_explains_window_binds_and_invalid_predictions(notes: dict[st
         "binds and 1 on a prediction flagged invalid (previous beta_hat kept), 1 unexplained "
         "(6); eq. 25 clipped at 1; notes no outcome reads: 1 (5)"
     ) == lines[1]
+
+
+@pytest.mark.parametrize("hours", ["0.05", "0", "-1"])
+def test_a_drive_too_short_or_empty_is_refused_in_one_line(
+    hours: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """0.05 h of driving (898 m) holds no hill of the closed road's band: a one-line refusal
+    naming the option, not a traceback, and nothing written."""
+    from benchmarks import bench_soak
+
+    with pytest.raises(SystemExit) as exc:
+        bench_soak.main(["--hours", hours, "--out", str(tmp_path / "out")])
+    text = str(exc.value.code) if exc.value.code not in (None, 2) else capsys.readouterr().err
+    assert "--hours" in text, text
+    assert "Traceback" not in text
+    assert not (tmp_path / "out").exists()
