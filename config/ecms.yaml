@@ -138,6 +138,20 @@ dp:
   # Penalty in J of fuel energy per unit SoC (only for terminal: penalty); 1e8 J = 100 MJ per
   # unit SoC, ~40x the fuel energy a 6 Ah / 240 V pack is worth.
   penalty_j_per_soc: 1.0e8
+  # The demand is a hard constraint. Where no split is feasible at a SoC (the pack at its floor
+  # on a climb), the best effort delivers the demand only by driving the engine past its
+  # full-load torque: shaft work the vehicle cannot deliver. Its stage cost adds this price in J
+  # per joule of that excess work, a big-M so that DP minimises undelivered work first and fuel
+  # second. The dearest joule DP can deliver feasibly instead: through the pack and a lower
+  # terminal SoC, penalty_j_per_soc over the pack's energy per unit SoC (6 Ah x 3600 s x
+  # V_oc(30 %) 229.4 V = 4.95 MJ) = 20.2 J per J of chemical energy, over the converter (0.95)
+  # and the motor's lowest full-torque efficiency (0.49 at 50 rad/s, its map): 43.5 J. Through
+  # the pack charged by the engine: eq. 18's marginal fuel per J of engine work, c2 + 2 c3 P,
+  # is at most 19.0 up to the engine's 130 kW, over that chain both ways (0.49 x 0.95 each,
+  # battery losses aside): ~91 J. 1e3 is ~10x the dearest, so no trade of fuel or terminal SoC
+  # buys a joule of shortfall, and J stays below 1e12 J (the cost-to-go kernel's margin) up to
+  # 1 GJ of undelivered work.
+  shortfall_j_per_j: 1.0e3
 
 lookahead:
   # lookahead / lookahead-oracle: at every update, the DP of `dp` (same candidates, terminal

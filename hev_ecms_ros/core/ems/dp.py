@@ -2,15 +2,22 @@
 
 Backward DP over a uniform SoC grid with the same powertrain (``pt.evaluate``), the same sample
 period and the same motor-torque candidates as the ECMS (:func:`candidates.build_candidates`). Stage
-cost = fuel energy ``fuel_power·dt`` (J). The cost-to-go ``J_{k+1}`` is linearly interpolated at
-the exact next SoC of every (grid SoC, candidate) pair; next SoC outside the grid or an
-infeasible candidate costs ∞. Terminal cost (``dp.terminal``): ``penalty`` =
-``penalty_j_per_soc·|SoC_N − SoC_target|`` (exact under linear interpolation when the target is
-on the grid) or ``hard`` = 0 within one grid step of the target, ∞ elsewhere.
+cost = fuel energy ``fuel_power·dt`` (J), plus ``dp.shortfall_j_per_j`` J per joule of shaft work
+the engine delivers beyond its full-load torque (:func:`overload_power`, the best effort below).
+The cost-to-go ``J_{k+1}`` is linearly interpolated at the exact next SoC of every (grid SoC,
+candidate) pair; next SoC outside the grid or an infeasible candidate costs ∞. Terminal cost
+(``dp.terminal``): ``penalty`` = ``penalty_j_per_soc·|SoC_N − SoC_target|`` (exact under linear
+interpolation when the target is on the grid) or ``hard`` = 0 within one grid step of the
+target, ∞ elsewhere.
 
 A sample where no candidate is feasible at a grid SoC (demand beyond engine + motor) admits the
 same best-effort split as the ECMS (so DP and ECMS face the same shortfall, and DP never ends up
-with J = ∞ everywhere because of the driving cycle).
+with J = ∞ everywhere because of the driving cycle). Such a split delivers the demand only by
+driving the engine past its full load: demand the vehicle cannot deliver. Its stage cost adds
+the big-M price ``dp.shortfall_j_per_j`` per joule of that excess work, far above the price DP
+puts on any joule delivered feasibly (config/ecms.yaml has the argument), so that DP minimises
+the undelivered work first and fuel second, and leans on a shortfall only where no feasible
+path avoids it.
 
 The forward pass starts at the true initial SoC and, at every sample, evaluates the candidates at
 the actual SoC, adds the interpolated cost-to-go and applies the best one through the same
@@ -35,7 +42,7 @@ from hev_ecms_ros.core.ems.candidates import (
 )
 from hev_ecms_ros.core.ems.params import DpParams, load_ecms_params
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
-from hev_ecms_ros.core.powertrain.powertrain import StepResult
+from hev_ecms_ros.core.powertrain.powertrain import TORQUE_TOL, StepResult
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray, scalar
 
 
@@ -72,6 +79,21 @@ def _interp(j_next: FloatArray, soc: FloatArray, s_min: float, step: float) -> F
     return np.where(inside, val, np.inf)
 
 
+def overload_power(pt: PowertrainLike, r: StepResult) -> FloatArray:
+    """Shaft power the engine delivers beyond its full-load torque in evaluated splits ``r``
+    (W, >= 0): (T_e − T_max(ω_e))·ω_e where a running engine exceeds its full load by more than
+    the evaluation's torque tolerance (the ``ENGINE_TORQUE`` violation), else 0. A powertrain
+    without a full-load curve (no ``engine_max_torque``) has none."""
+    te = np.asarray(r.engine_torque, dtype=np.float64)
+    full_load = getattr(pt, "engine_max_torque", None)
+    if full_load is None:
+        return np.zeros(te.shape)
+    we = np.asarray(r.engine_speed, dtype=np.float64)
+    te_max = np.asarray(full_load(we), dtype=np.float64)
+    over = np.asarray(r.engine_on, dtype=np.bool_) & (te > te_max + TORQUE_TOL)
+    return np.asarray(np.where(over, (te - te_max) * we, 0.0), dtype=np.float64)
+
+
 def _stage(
     pt: PowertrainLike,
     cands: Candidates,
@@ -79,12 +101,14 @@ def _stage(
     soc: FloatArray,
     dt: float,
     cols: IntArray,
+    shortfall_price: float,
 ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray]:
     """Stage cost (J), next SoC, admissibility for SoC values ``soc`` (G,) × (``cols`` + 1).
 
     The extra last column is the best-effort split (chosen over *all* candidates, exactly as
     the ECMS does) for the SoC values where no candidate is feasible, inadmissible elsewhere;
-    its motor torque per SoC value is the fourth result.
+    its stage cost adds ``shortfall_price`` J per joule of :func:`overload_power`; its motor
+    torque per SoC value is the fourth result.
     """
     g = soc.size
     r = pt.evaluate(
@@ -117,7 +141,11 @@ def _stage(
             table, full.motor_torque, full.shaft_torque, np.zeros(m), battery_flags(pt)
         )
         rows = np.arange(m)
-        fuel[none, -1] = table.fuel_power[rows, idx] * dt
+        r = pt.evaluate(
+            full.shaft_speed, full.shaft_torque, full.motor_torque[rows, idx], soc[none], dt
+        )
+        over = overload_power(pt, r)
+        fuel[none, -1] = (table.fuel_power[rows, idx] + shortfall_price * over) * dt
         nxt[none, -1] = table.soc_next[rows, idx]
         feas[none, -1] = True
         extra[none] = full.motor_torque[rows, idx]
@@ -153,6 +181,7 @@ def solve_dp(
     if pk is not None:  # the compiled stages (same arithmetic, the same columns)
         kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s0, dt)
         st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+        st = kernels.with_stage_power(st, p.shortfall_j_per_j)
         flags = battery_flags(pt)
         jt, mt, soc = kernels.dp_passes(
             pk, st, kernels.dp_columns(st), grid, j, s0, p.soc_min, p.soc_step, dt, flags
@@ -173,7 +202,7 @@ def solve_dp(
     jtab = np.empty((n + 1, n_grid))
     jtab[n] = j
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k])
+        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k], p.shortfall_j_per_j)
         total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
         jtab[k] = np.min(total, axis=1)
     j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step)[0])
@@ -184,7 +213,7 @@ def solve_dp(
     mt = np.empty(n)
     for k in range(n):
         s = soc[k : k + 1]
-        fuel, nxt, feas, extra = _stage(pt, cands, k, s, dt, columns[k])
+        fuel, nxt, feas, extra = _stage(pt, cands, k, s, dt, columns[k], p.shortfall_j_per_j)
         total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
         if not np.isfinite(total).any():  # drifted off the admissible set: stay feasible
             total = np.where(feas, fuel, np.inf)
@@ -239,4 +268,4 @@ def dp_table_bytes(n_samples: int, params: DpParams) -> int:
     return int((n_samples + 1) * n_grid * 8)
 
 
-__all__ = ["DpResult", "costate", "dp_table_bytes", "solve_dp"]
+__all__ = ["DpResult", "costate", "dp_table_bytes", "overload_power", "solve_dp"]

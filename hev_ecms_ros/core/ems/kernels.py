@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any
 
@@ -578,6 +578,18 @@ def split_one(
     v = np.asarray(np.int64(viol))
     res = StepResult(engine_on=on, feasible=np.asarray(v == 0), violation=v, **rows)
     return float(mt), float(nxt), bool(ok), res
+
+
+def with_stage_power(table: StaticTable, shortfall_price: float) -> StaticTable:
+    """``table`` with DP's stage power in place of the fuel power: + ``shortfall_price`` W per
+    watt the engine delivers beyond its full load (``dp.overload_power`` of every candidate,
+    from the sample constants: (T_s − T_m − T_max)·ω_run where the ENGINE_TORQUE bit is set).
+    Only candidates with that SoC-independent bit change: the best effort's stage cost."""
+    kt = table.sample_constants
+    te = table.shaft_torque[:, None] - table.motor_torque  # the engine runs: moving, T_m applied
+    over = (table.violation & layout.V_ENGINE_TORQUE) != 0
+    p_over = np.where(over, (te - kt[:, 2:3]) * kt[:, 1:2], 0.0)  # SampleConsts te_max, w_run
+    return replace(table, fuel_power=table.fuel_power + shortfall_price * p_over)
 
 
 def dp_columns(table: StaticTable) -> tuple[IntArray, IntArray]:

@@ -80,6 +80,7 @@ class DpParams:
     n_candidates: int
     terminal: str  # "penalty" | "hard"
     penalty_j_per_soc: float
+    shortfall_j_per_j: float  # J per joule of shaft work the engine delivers beyond full load
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,17 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             f"aecms.beta0: {aecms.beta0} lies outside ecms.beta_limits {list(ecms.beta_limits)}"
         )
     check_keys(
-        "dp", d, {"soc_min", "soc_max", "soc_step", "n_candidates", "terminal", "penalty_j_per_soc"}
+        "dp",
+        d,
+        {
+            "soc_min",
+            "soc_max",
+            "soc_step",
+            "n_candidates",
+            "terminal",
+            "penalty_j_per_soc",
+            "shortfall_j_per_j",
+        },
     )
     soc_min = check_range("dp", "soc_min", d["soc_min"], 0.0, 1.0)
     soc_max = check_range("dp", "soc_max", d["soc_max"], 0.0, 1.0)
@@ -218,6 +229,9 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         terminal=check_choice("dp", "terminal", d["terminal"], ("penalty", "hard")),
         penalty_j_per_soc=check_range(
             "dp", "penalty_j_per_soc", d["penalty_j_per_soc"], 0.0, lo_open=True
+        ),
+        shortfall_j_per_j=check_range(
+            "dp", "shortfall_j_per_j", d["shortfall_j_per_j"], 0.0, lo_open=True
         ),
     )
     check_keys("lookahead", la, {"soc_step"})

@@ -61,6 +61,7 @@ def test_dp_equals_exhaustive_search_on_a_tiny_problem():
         n_candidates=5,
         terminal="hard",
         penalty_j_per_soc=1e8,
+        shortfall_j_per_j=1e3,
     )
     dp = solve_dp(pt, d, 0.50, params)
     # exhaustive: every sequence of candidates, through the exact plant, ending at 0.50
@@ -142,3 +143,41 @@ def test_dp_rejects_bad_grid(setup):
     pt, d, _p, dpp = setup
     with pytest.raises(ValueError, match="outside the DP SoC grid"):
         solve_dp(pt, d, 0.95, dpp)
+
+
+def test_overload_power_is_the_work_beyond_the_engines_full_load():
+    """By hand on the real powertrain at 300 rad/s: an engine-only split 20 N·m above the
+    full-load torque delivers 20 N·m × 300 rad/s = 6 kW beyond it; a split within it none."""
+    from hev_ecms_ros.core.ems.dp import overload_power
+    from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+
+    pt = Powertrain(load_vehicle_params())
+    w = 300.0
+    full = float(pt.engine_max_torque(np.array([w]))[0])
+    r = pt.evaluate(np.array([w, w]), np.array([full + 20.0, full - 5.0]), 0.0, 0.6)
+    assert list(np.asarray(r.feasible)) == [False, True]
+    np.testing.assert_allclose(overload_power(pt, r), [20.0 * w, 0.0], rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_dp_delivers_the_demand_where_a_feasible_path_exists():
+    """200 s of the climb of scenario 1 on the pass route from 42.95 % down to 31.1 %: priced
+    at fuel alone (a vanishing shortfall price) DP drives the engine past its full load in 44
+    samples with the pack at its floor; at the config's price it keeps enough charge for the
+    climb's steepest part and goes short nowhere, paying fuel for it (the stage cost is fuel
+    plus the price of undelivered work, so the fuel-only optimum is cheaper in fuel)."""
+    from hev_ecms_ros.core import cycles
+    from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+    from hev_ecms_ros.core.scenario import scenario_cycle
+
+    pt = Powertrain(load_vehicle_params())
+    p = load_ecms_params().dp
+    c = cycles.observed(scenario_cycle(1, road="pass"))
+    a, b = 1550, 1750
+    d = pt.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
+    fuel_only = solve_dp(pt, d, 0.4295, replace(p, shortfall_j_per_j=1e-9), target_soc=0.311)
+    priced = solve_dp(pt, d, 0.4295, p, target_soc=0.311)
+    assert int(fuel_only.shortfall.sum()) == 44
+    assert not priced.shortfall.any()
+    assert abs(priced.terminal_soc - 0.311) <= p.soc_step
+    assert priced.fuel_energy > fuel_only.fuel_energy

@@ -182,21 +182,35 @@ def test_beta_opt_equals_reference_on_a_stretch() -> None:
 
 
 @pytest.mark.slow
-def test_dp_equals_reference_on_a_stretch() -> None:
+@pytest.mark.parametrize(
+    ("road", "samples", "soc0", "target"),
+    [("closed", (0, 400), 0.7, None), ("pass", (1550, 1750), 0.4295, 0.311)],
+    ids=["closed", "climb-at-the-floor"],
+)
+def test_dp_equals_reference_on_a_stretch(
+    road: str, samples: tuple[int, int], soc0: float, target: float | None
+) -> None:
+    """Also on the pass route's climb towards the window's bottom, where the backward pass
+    prices best efforts beyond the engine's full load (dp.shortfall_j_per_j)."""
     p = load_ecms_params().dp
-    c = cycles.observed(scenario_cycle(1, road="closed"))
-    d = PT.demand(c.speed[:400], c.accel[:400], c.slope[:400])
-    fast, ref = both(lambda: solve_dp(PT, d, 0.7, p))
+    c = cycles.observed(scenario_cycle(1, road=road))
+    a, b = samples
+    d = PT.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
+    fast, ref = both(lambda: solve_dp(PT, d, soc0, p, target_soc=target))
     np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
     np.testing.assert_array_equal(fast.soc, ref.soc)
     assert fast.cost_to_go0 == ref.cost_to_go0 and fast.fuel_energy == ref.fuel_energy
 
 
-def _dp_stretch(soc_step: float) -> tuple[Any, ...]:
-    """The DP inputs of 400 s of scenario 1 on the descent route on a ``soc_step`` grid."""
+def _dp_stretch(
+    soc_step: float, road: str = "descent", samples: tuple[int, int] = (0, 400)
+) -> tuple[Any, ...]:
+    """The DP inputs of scenario 1's samples ``samples`` on ``road`` (400 s of the descent
+    route by default) on a ``soc_step`` grid."""
     p = replace(load_ecms_params().dp, soc_step=soc_step)
-    c = cycles.observed(scenario_cycle(1, road="descent"))
-    d = PT.demand(c.speed[:400], c.accel[:400], c.slope[:400])
+    c = cycles.observed(scenario_cycle(1, road=road))
+    a, b = samples
+    d = PT.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
     cands = build_candidates(PT, d.shaft_speed, d.shaft_torque, p.n_candidates)
     pk = kernels.packed(PT)
     assert pk is not None
@@ -234,17 +248,26 @@ def test_dp_band_holds_the_whole_grid_values_and_a_too_narrow_band_is_reported()
     assert not inside_narrow
 
 
-def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize(
+    ("road", "samples"), [("descent", (0, 400)), ("pass", (1550, 1750))], ids=["descent", "climb"]
+)
+def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch, road: str, samples: tuple[int, int]
+) -> None:
     """Every node of the compiled cost-to-go table (the runs of consecutive cells that
-    _jit.dp._dp_min prices together, the nodes off the grid and the infeasible ones) against
-    the numpy reference's stage and interpolation (dp._stage, dp._interp), row by row."""
+    _jit.dp._dp_min prices together, the nodes off the grid and the infeasible ones, and on the
+    pass route's climb the best efforts with their shortfall price) against the numpy
+    reference's stage and interpolation (dp._stage, dp._interp), row by row."""
     from hev_ecms_ros.core.ems.candidates import Candidates
     from hev_ecms_ros.core.ems.dp import _interp, _stage
 
-    pk, table, cols, grid, j_end, p = _dp_stretch(0.001)
+    pk, table, cols, grid, j_end, p = _dp_stretch(0.001, road, samples)
     n = table.size
+    staged = kernels.with_stage_power(table, p.shortfall_j_per_j)
+    if road == "pass":  # the climb has candidates beyond the engine's full load: priced
+        assert np.any(staged.fuel_power > table.fuel_power)
     whole, inside = kernels.dp_backward(
-        pk, table, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
+        pk, staged, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
         kernels.whole_grid(n, grid.size),
     )  # fmt: skip
     assert inside
@@ -254,11 +277,15 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(monkeypatch: pytest.M
     ref = np.empty_like(whole)
     ref[n] = j_end
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(PT, cands, k, grid, 1.0, idx[ptr[k] : ptr[k + 1]])
+        fuel, nxt, feas, _ = _stage(
+            PT, cands, k, grid, 1.0, idx[ptr[k] : ptr[k + 1]], p.shortfall_j_per_j
+        )
         total = np.where(feas, fuel + _interp(ref[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
         ref[k] = np.min(total, axis=1)
-    # the stretch has all three kinds of nodes: finite, off the grid (inf) at the window's ends
-    assert np.isfinite(ref).mean() > 0.5 and np.isinf(ref).any()
+    if road == "descent":  # all three kinds of nodes: finite, off the grid (inf) at the ends
+        assert np.isfinite(ref).mean() > 0.5 and np.isinf(ref).any()
+    else:  # nodes that price a shortfall: above all the fuel 200 s at 130 kW could burn
+        assert np.max(ref[0]) > 200 * 130e3 / 0.2
     np.testing.assert_array_equal(whole.view(np.int64), ref.view(np.int64))
 
 
