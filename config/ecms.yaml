@@ -154,6 +154,20 @@ dp:
   shortfall_j_per_j: 1.0e3
 
 lookahead:
+  # keep_reserve: the plan keeps aecms-terrain's reserve (feedback.terrain_reserve_s, the same
+  # floor, feedback.terrain_reserve_soc): its end condition x_T never below soc_min + reserve,
+  # and the planned SoC the feedback tracks held at that floor where the plan goes lower (the
+  # plan's DP keeps the whole window). The plan itself delivers the demand (DP prices a
+  # shortfall, dp.shortfall_j_per_j), but the feedback tracks it with a lag: on scenario 1
+  # descent the vehicle met the climb back 6-8 pp below the plan's 38 %, at the floor. Measured
+  # (`hev-ecms evaluate --scenario 1 2 --road flat descent pass rolling --strategy aecms
+  # aecms-terrain lookahead lookahead-oracle --seeds 5 --horizon 900`, docs/results.md "With a
+  # route preview"), shortfall samples of the worst seed without / with it: descent 102 / 22
+  # and 81 / 21, pass 194 / 19 and 79 / 11 (the oracle 29 / 1, 27 / 1, 0 / 0, 0 / 0); recovered
+  # share of A-ECMS's gap 83.8 -> 66.9 % and 71.3 -> 56.2 % on descent, 81.5 -> 41.8 % and
+  # 74.0 -> 38.8 % on pass, flat rows unchanged. Kept: a gain bought with demand the vehicle
+  # cannot deliver is not a gain, and both terrain-aware strategies then keep the same floor.
+  keep_reserve: true
   # lookahead / lookahead-oracle: at every update, the DP of `dp` (same candidates, terminal
   # penalty) over the next H s on the predicted (or true) speed and the route preview's slope at
   # the predicted distance; the feedback tracks its SoC trajectory (along distance), beta_hat is

@@ -17,6 +17,12 @@ can still bring back, and at x_1 where nothing lies below (a level road, the rou
 speed trace that would drive past the preview's end is cut there: the route ends at its
 destination, and the plan reaches x_1 there.
 
+With ``lookahead.keep_reserve`` the plan keeps aecms-terrain's reserve (the terrain
+reference's floor, soc_min + ``feedback.terrain_reserve_s`` of discharge at the pack's current
+limit, ``feedback.terrain_reserve_soc``): x_T never below it, and the planned SoC the feedback
+tracks held at it where the plan goes lower. The plan's DP itself keeps the whole window (a
+climb that needs more than the reserve can still draw on it).
+
 The plan gives the SoC trajectory along distance (the feedback's reference,
 ``feedback.PlannedReference``) and β̂ from the same solve: the costate −∂J₀/∂SoC at the SoC now
 over the pack's energy per unit SoC V_oc(SoC)·Q·3600 (Pontryagin's principle: the equivalence
@@ -83,9 +89,10 @@ def plan_lookahead(
     _, slope = preview.along(d)
     cycle = DriveCycle("look-ahead", dt * np.arange(v.size, dtype=np.float64), v, slope)
     demand = pt.demand(cycle.speed, cycle.accel, cycle.slope)
-    dp = replace(params.dp, soc_step=params.lookahead.soc_step)
     f = params.feedback
-    ref = terrain_reference(pt, soc_target, f.terrain_speed, f.terrain_grade)
+    reserve = f.terrain_reserve if params.lookahead.keep_reserve else 0.0
+    ref = terrain_reference(pt, soc_target, f.terrain_speed, f.terrain_grade, reserve)
+    dp = replace(params.dp, soc_step=params.lookahead.soc_step)
     end = float(d[-1])
     target = ref.value(float(preview.altitude_at(end)) - preview.lowest_after(end))
     top = dp.soc_min + dp.soc_step * np.floor((dp.soc_max - dp.soc_min) / dp.soc_step + 1e-9)
@@ -100,7 +107,10 @@ def plan_lookahead(
     beta_hat = -res.costate0 / energy
     beta_hat = float(min(max(beta_hat, lo), hi)) if np.isfinite(beta_hat) else float("nan")
     keep = np.concatenate(([True], np.diff(d) > 0))
-    planned = PlannedReference(d[keep].copy(), res.soc[: v.size][keep].copy())
+    planned_soc = res.soc[: v.size][keep]
+    if params.lookahead.keep_reserve:  # the feedback tracks the plan, never below the floor
+        planned_soc = np.maximum(planned_soc, ref.soc_min)
+    planned = PlannedReference(d[keep].copy(), planned_soc.copy())
     return LookaheadPlan(
         planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope)
     )

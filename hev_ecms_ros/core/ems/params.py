@@ -86,6 +86,8 @@ class DpParams:
 @dataclass(frozen=True)
 class LookaheadParams:
     soc_step: float  # SoC grid step of the look-ahead DP (fraction)
+    # the plan keeps aecms-terrain's reserve above the window's bottom (feedback.terrain_reserve)
+    keep_reserve: bool
 
 
 @dataclass(frozen=True)
@@ -234,11 +236,16 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "dp", "shortfall_j_per_j", d["shortfall_j_per_j"], 0.0, lo_open=True
         ),
     )
-    check_keys("lookahead", la, {"soc_step"})
+    check_keys("lookahead", la, {"soc_step", "keep_reserve"})
+    if not isinstance(la["keep_reserve"], bool):
+        raise ValueError(
+            f"lookahead.keep_reserve: must be true or false, got {la['keep_reserve']!r}"
+        )
     lookahead = LookaheadParams(
         soc_step=check_range(
             "lookahead", "soc_step", la["soc_step"], 0.0, (soc_max - soc_min) / 2, lo_open=True
-        )
+        ),
+        keep_reserve=la["keep_reserve"],
     )
     return EnergyManagementParams(
         ecms=ecms, predictive=predictive, feedback=feedback, aecms=aecms, dp=dp, lookahead=lookahead

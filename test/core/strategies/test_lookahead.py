@@ -134,3 +134,31 @@ def test_lookahead_needs_a_preview() -> None:
     )
     with pytest.raises(ValueError, match="no route preview"):
         get_strategy("lookahead-oracle").run(problem)
+
+
+def test_a_plan_that_keeps_the_reserve_ends_and_tracks_above_the_floor() -> None:
+    """lookahead.keep_reserve: the floor is aecms-terrain's (soc_min + I_max·t / (3600 Q),
+    feedback.terrain_reserve_s): a 400 m descent after the horizon's end asks for
+    0.7 − ρ m g 400 m / E, below that floor, so the plan ends at the floor instead, and its
+    SoC trajectory, the feedback's reference, never goes below it (also from a SoC below
+    it); without it the end condition is the terrain reference's own."""
+    from hev_ecms_ros.core.ems.feedback import terrain_reserve_soc
+
+    v = np.full(60, 10.0)
+    down = RoutePreview("hand", np.array([0.0, 1000.0, 5000.0]), np.array([400.0, 400.0, 0.0]))
+    f = P.feedback
+    ref = terrain_reference(PT, 0.7, f.terrain_speed, f.terrain_grade)
+    floor = 0.3 + PT.params.battery.max_discharge_current * f.terrain_reserve / (3600.0 * 6.0)
+    assert floor == pytest.approx(0.3 + terrain_reserve_soc(PT, f.terrain_reserve), abs=1e-15)
+    assert 0.7 - ref.soc_per_m * 400.0 < floor  # the case asks for room below the floor
+    keep = replace(P, lookahead=replace(P.lookahead, keep_reserve=True))
+    plan = plan_lookahead(PT, keep, v, 1.0, floor + 0.01, 0.7, down, 0.0)
+    assert plan.target_soc == pytest.approx(floor, abs=1e-12)
+    assert np.min(plan.reference.soc) >= floor - 1e-12
+    # from below the floor (the plan starts at the SoC now): the reference holds the floor
+    low = plan_lookahead(PT, keep, v, 1.0, floor - 0.05, 0.7, down, 0.0)
+    assert low.reference.soc[0] == floor and np.min(low.reference.soc) >= floor
+    free = replace(P, lookahead=replace(P.lookahead, keep_reserve=False))
+    assert plan_lookahead(PT, free, v, 1.0, floor + 0.01, 0.7, down, 0.0).target_soc == (
+        pytest.approx(max(0.7 - ref.soc_per_m * 400.0, 0.3), abs=1e-12)
+    )
