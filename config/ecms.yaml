@@ -138,8 +138,36 @@ dp:
   # Penalty in J of fuel energy per unit SoC (only for terminal: penalty); 1e8 J = 100 MJ per
   # unit SoC, ~40x the fuel energy a 6 Ah / 240 V pack is worth.
   penalty_j_per_soc: 1.0e8
+  # The demand is a hard constraint. Where no split is feasible at a SoC (the pack at its floor
+  # on a climb), the best effort delivers the demand only by driving the engine past its
+  # full-load torque: shaft work the vehicle cannot deliver. Its stage cost adds this price in J
+  # per joule of that excess work, a big-M so that DP minimises undelivered work first and fuel
+  # second. The dearest joule DP can deliver feasibly instead: through the pack and a lower
+  # terminal SoC, penalty_j_per_soc over the pack's energy per unit SoC (6 Ah x 3600 s x
+  # V_oc(30 %) 229.4 V = 4.95 MJ) = 20.2 J per J of chemical energy, over the converter (0.95)
+  # and the motor's lowest full-torque efficiency (0.49 at 50 rad/s, its map): 43.5 J. Through
+  # the pack charged by the engine: eq. 18's marginal fuel per J of engine work, c2 + 2 c3 P,
+  # is at most 19.0 up to the engine's 130 kW, over that chain both ways (0.49 x 0.95 each,
+  # battery losses aside): ~91 J. 1e3 is ~10x the dearest, so no trade of fuel or terminal SoC
+  # buys a joule of shortfall, and J stays below 1e12 J (the cost-to-go kernel's margin) up to
+  # 1 GJ of undelivered work.
+  shortfall_j_per_j: 1.0e3
 
 lookahead:
+  # keep_reserve: the plan keeps aecms-terrain's reserve (feedback.terrain_reserve_s, the same
+  # floor, feedback.terrain_reserve_soc): its end condition x_T never below soc_min + reserve,
+  # and the planned SoC the feedback tracks held at that floor where the plan goes lower (the
+  # plan's DP keeps the whole window). The plan itself delivers the demand (DP prices a
+  # shortfall, dp.shortfall_j_per_j), but the feedback tracks it with a lag: on scenario 1
+  # descent the vehicle met the climb back 6-8 pp below the plan's 38 %, at the floor. Measured
+  # (`hev-ecms evaluate --scenario 1 2 --road flat descent pass rolling --strategy aecms
+  # aecms-terrain lookahead lookahead-oracle --seeds 5 --horizon 900`, docs/results.md "With a
+  # route preview"), shortfall samples of the worst seed without / with it: descent 102 / 22
+  # and 81 / 21, pass 194 / 19 and 79 / 11 (the oracle 29 / 1, 27 / 1, 0 / 0, 0 / 0); recovered
+  # share of A-ECMS's gap 83.8 -> 66.9 % and 71.3 -> 56.2 % on descent, 81.5 -> 41.8 % and
+  # 74.0 -> 38.8 % on pass, flat rows unchanged. Kept: a gain bought with demand the vehicle
+  # cannot deliver is not a gain, and both terrain-aware strategies then keep the same floor.
+  keep_reserve: true
   # lookahead / lookahead-oracle: at every update, the DP of `dp` (same candidates, terminal
   # penalty) over the next H s on the predicted (or true) speed and the route preview's slope at
   # the predicted distance; the feedback tracks its SoC trajectory (along distance), beta_hat is

@@ -80,11 +80,14 @@ class DpParams:
     n_candidates: int
     terminal: str  # "penalty" | "hard"
     penalty_j_per_soc: float
+    shortfall_j_per_j: float  # J per joule of shaft work the engine delivers beyond full load
 
 
 @dataclass(frozen=True)
 class LookaheadParams:
     soc_step: float  # SoC grid step of the look-ahead DP (fraction)
+    # the plan keeps aecms-terrain's reserve above the window's bottom (feedback.terrain_reserve)
+    keep_reserve: bool
 
 
 @dataclass(frozen=True)
@@ -196,7 +199,17 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             f"aecms.beta0: {aecms.beta0} lies outside ecms.beta_limits {list(ecms.beta_limits)}"
         )
     check_keys(
-        "dp", d, {"soc_min", "soc_max", "soc_step", "n_candidates", "terminal", "penalty_j_per_soc"}
+        "dp",
+        d,
+        {
+            "soc_min",
+            "soc_max",
+            "soc_step",
+            "n_candidates",
+            "terminal",
+            "penalty_j_per_soc",
+            "shortfall_j_per_j",
+        },
     )
     soc_min = check_range("dp", "soc_min", d["soc_min"], 0.0, 1.0)
     soc_max = check_range("dp", "soc_max", d["soc_max"], 0.0, 1.0)
@@ -219,12 +232,20 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         penalty_j_per_soc=check_range(
             "dp", "penalty_j_per_soc", d["penalty_j_per_soc"], 0.0, lo_open=True
         ),
+        shortfall_j_per_j=check_range(
+            "dp", "shortfall_j_per_j", d["shortfall_j_per_j"], 0.0, lo_open=True
+        ),
     )
-    check_keys("lookahead", la, {"soc_step"})
+    check_keys("lookahead", la, {"soc_step", "keep_reserve"})
+    if not isinstance(la["keep_reserve"], bool):
+        raise ValueError(
+            f"lookahead.keep_reserve: must be true or false, got {la['keep_reserve']!r}"
+        )
     lookahead = LookaheadParams(
         soc_step=check_range(
             "lookahead", "soc_step", la["soc_step"], 0.0, (soc_max - soc_min) / 2, lo_open=True
-        )
+        ),
+        keep_reserve=la["keep_reserve"],
     )
     return EnergyManagementParams(
         ecms=ecms, predictive=predictive, feedback=feedback, aecms=aecms, dp=dp, lookahead=lookahead
