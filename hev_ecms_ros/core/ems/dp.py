@@ -4,9 +4,29 @@ Backward DP over a uniform SoC grid with the same powertrain (``pt.evaluate``), 
 period and the same motor-torque candidates as the ECMS (:func:`candidates.build_candidates`). Stage
 cost = fuel energy ``fuel_power·dt`` (J). The cost-to-go ``J_{k+1}`` is linearly interpolated at
 the exact next SoC of every (grid SoC, candidate) pair; next SoC outside the grid or an
-infeasible candidate costs ∞. Terminal cost (``dp.terminal``): ``penalty`` =
+infeasible candidate costs ∞, and so does a point of a cell with an ∞ node, except at the
+feasible floor (below). Terminal cost (``dp.terminal``): ``penalty`` =
 ``penalty_j_per_soc·|SoC_N − SoC_target|`` (exact under linear interpolation when the target is
 on the grid) or ``hard`` = 0 within one grid step of the target, ∞ elsewhere.
+
+The feasible floor. Near the window's bottom J is ∞ below some SoC b_k (from there the pack
+cannot reach the end within the window) and finite above. A cell whose lower node is ∞ and
+upper node finite holds b_k somewhere; interpolating "∞ next to an ∞ node" would make every
+point of it ∞, so at a standstill sample (the only split drains the aux load, a next SoC a
+little below the node) the lowest finite node would climb one grid step per sample going
+backwards, however small the drain. Instead the backward pass carries b_k itself, a
+continuous SoC (:func:`_floors`): b_N the lowest finite node of the terminal cost, and
+
+    b_k = max(grid[0], b_{k+1} + (b_{k+1} − max_c SoC_next,c(b_{k+1})))
+
+over the candidates c without a violation other than the SoC limit at b_{k+1} (the pack's
+current at b_{k+1}: the SoC a step must start from to end at b_{k+1} with the candidate that
+charges most, or drains least; grid[0] where none qualifies). A point of such a cell at or
+above b_{k+1} takes the upper (finite) node's value. Near the floor J falls with SoC (more
+charge, less fuel to come), so that value is at most J at the point: the rule only lowers the
+cost-to-go where the old one said ∞, and DP stays a lower bound. b_k is exact up to the change
+of the drain between b_{k+1} and b_k (the open-circuit voltage over one sample's ΔSoC), which
+errs to the safe side: the pack's current at the higher SoC is smaller.
 
 A sample where no candidate is feasible at a grid SoC (demand beyond engine + motor) admits the
 same best-effort split as the ECMS (so DP and ECMS face the same shortfall, and DP never ends up
@@ -34,6 +54,7 @@ from hev_ecms_ros.core.ems.candidates import (
     soc_dependent_flags,
 )
 from hev_ecms_ros.core.ems.params import DpParams, load_ecms_params
+from hev_ecms_ros.core.powertrain import Violation
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.powertrain.powertrain import StepResult
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray, scalar
@@ -56,8 +77,12 @@ class DpResult:
         return float(self.soc[-1])
 
 
-def _interp(j_next: FloatArray, soc: FloatArray, s_min: float, step: float) -> FloatArray:
-    """Linear interpolation of J on the uniform grid; ∞ outside it or next to an ∞ node."""
+def _interp(
+    j_next: FloatArray, soc: FloatArray, s_min: float, step: float, floor: float
+) -> FloatArray:
+    """Linear interpolation of J on the uniform grid; ∞ outside it or next to an ∞ node, except
+    in a cell whose lower node is ∞ at a point at or above ``floor`` (the row's feasible floor
+    b, module docstring): there the upper node's value."""
     g = j_next.size
     pos = (soc - s_min) / step
     inside = (pos >= -1e-9) & (pos <= g - 1 + 1e-9)
@@ -66,10 +91,44 @@ def _interp(j_next: FloatArray, soc: FloatArray, s_min: float, step: float) -> F
     f = pos - i0
     f = np.where(f < 1e-9, 0.0, np.where(f > 1.0 - 1e-9, 1.0, f))  # on a node: that node only
     a, b = j_next[i0], j_next[i0 + 1]
+    above = (a == np.inf) & (pos >= (floor - s_min) / step)  # the floor's cell, above it
     with np.errstate(invalid="ignore"):
-        val = np.where(f <= 0.0, a, np.where(f >= 1.0, b, a * (1.0 - f) + b * f))
+        val = np.where(f <= 0.0, a, np.where((f >= 1.0) | above, b, a * (1.0 - f) + b * f))
     val = np.where(np.isnan(val), np.inf, val)
     return np.where(inside, val, np.inf)
+
+
+def floor_step(floor: float, soc_next_max: float, lowest: float) -> float:
+    """b_k from b_{k+1} (``floor``) and the highest next SoC of the qualifying candidates at
+    it (-∞: none qualifies), module docstring; ``lowest`` the grid's lowest node."""
+    if soc_next_max == -np.inf:
+        return lowest
+    return max(lowest, floor + (floor - soc_next_max))
+
+
+def _floors(
+    pt: PowertrainLike,
+    cands: Candidates,
+    columns: list[IntArray],
+    grid: FloatArray,
+    j_end: FloatArray,
+    dt: float,
+) -> FloatArray:
+    """The feasible floor b_k of every cost-to-go row (n + 1,), module docstring."""
+    n = len(columns)
+    fl = np.empty(n + 1)
+    fl[n] = kernels.end_floor(j_end, grid)
+    others = ~int(Violation.SOC_LIMIT)
+    for k in range(n - 1, -1, -1):
+        b = float(fl[k + 1])
+        cols = columns[k]
+        r = pt.evaluate(
+            cands.shaft_speed[k], cands.shaft_torque[k], cands.motor_torque[k, cols], b, dt
+        )
+        ok = (np.asarray(r.violation, dtype=np.int64).reshape(-1) & others) == 0
+        nxt = np.broadcast_to(np.asarray(r.soc_next, dtype=np.float64), (cols.size,))[ok]
+        fl[k] = floor_step(b, float(np.max(nxt)) if nxt.size else -np.inf, float(grid[0]))
+    return fl
 
 
 def _stage(
@@ -154,10 +213,10 @@ def solve_dp(
         kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s0, dt)
         st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
         flags = battery_flags(pt)
-        jt, mt, soc = kernels.dp_passes(
+        jt, fl, mt, soc = kernels.dp_passes(
             pk, st, kernels.dp_columns(st), grid, j, s0, p.soc_min, p.soc_step, dt, flags
         )
-        j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step)[0])
+        j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
         _check_j0(j0, s0, target, p)
         res = kernels.evaluate(pk, cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
         return _result(mt, soc, res, dt, grid, j0, target, costate(jt[0], s0, p))
@@ -170,13 +229,14 @@ def solve_dp(
             ok = np.arange(cands.motor_torque.shape[1])
         _, first = np.unique(cands.motor_torque[k, ok], return_index=True)
         columns.append(ok[np.sort(first)].astype(np.int64))
+    fl = _floors(pt, cands, columns, grid, j, dt)
     jtab = np.empty((n + 1, n_grid))
     jtab[n] = j
     for k in range(n - 1, -1, -1):
         fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k])
-        total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
-        jtab[k] = np.min(total, axis=1)
-    j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step)[0])
+        jn = _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
+        jtab[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
+    j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
     _check_j0(j0, s0, target, p)
     # forward pass through the true plant arithmetic
     soc = np.empty(n + 1)
@@ -185,7 +245,8 @@ def solve_dp(
     for k in range(n):
         s = soc[k : k + 1]
         fuel, nxt, feas, extra = _stage(pt, cands, k, s, dt, columns[k])
-        total = np.where(feas, fuel + _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
+        jn = _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
+        total = np.where(feas, fuel + jn, np.inf)
         if not np.isfinite(total).any():  # drifted off the admissible set: stay feasible
             total = np.where(feas, fuel, np.inf)
         c = int(np.argmin(total[0]))
@@ -239,4 +300,4 @@ def dp_table_bytes(n_samples: int, params: DpParams) -> int:
     return int((n_samples + 1) * n_grid * 8)
 
 
-__all__ = ["DpResult", "costate", "dp_table_bytes", "solve_dp"]
+__all__ = ["DpResult", "costate", "dp_table_bytes", "floor_step", "solve_dp"]

@@ -613,6 +613,30 @@ def whole_grid(n: int, n_grid: int) -> tuple[IntArray, IntArray]:
     return np.zeros(n + 1, dtype=np.int64), np.full(n + 1, n_grid - 1, dtype=np.int64)
 
 
+def end_floor(j_end: FloatArray, grid: FloatArray) -> float:
+    """DP's feasible floor at the end, b_N: the lowest node of finite terminal cost (the lowest
+    node when there is none)."""
+    fin = np.flatnonzero(np.isfinite(j_end))
+    return float(grid[fin[0]] if fin.size else grid[0])
+
+
+def dp_floor(
+    pk: Packed,
+    table: StaticTable,
+    columns: tuple[IntArray, IntArray],
+    grid: FloatArray,
+    j_end: FloatArray,
+    dt: float,
+) -> FloatArray:
+    """The feasible floor of every cost-to-go row (n + 1,), dp._floors compiled."""
+    ptr, idx = columns
+    fl: FloatArray = _jit().dp_floor(
+        table.battery_power, table.violation, ptr, idx, _f(grid),
+        end_floor(_f(j_end), _f(grid)), float(dt), pk,
+    )  # fmt: skip
+    return fl
+
+
 def dp_backward(
     pk: Packed,
     table: StaticTable,
@@ -624,13 +648,16 @@ def dp_backward(
     dt: float,
     battery_flags: int,
     band: tuple[IntArray, IntArray],
+    floor: FloatArray | None = None,
 ) -> tuple[FloatArray, bool]:
-    """DP's backward pass over the rows' ``band`` (``_jit.dp.OUTSIDE`` outside it): (the
-    cost-to-go table, whether no value in the band depends on a node outside it)."""
+    """DP's backward pass over the rows' ``band`` (``_jit.dp.OUTSIDE`` outside it) with the
+    rows' feasible floors ``floor`` (:func:`dp_floor` when not given): (the cost-to-go table,
+    whether no value in the band depends on a node outside it)."""
     ptr, idx = columns
+    fl = dp_floor(pk, table, columns, grid, j_end, dt) if floor is None else floor
     jtab, inside = _jit().dp_backward(
         table.fuel_power, table.battery_power, table.violation, table.shaft_torque,
-        table.motor_torque, ptr, idx, _f(grid), _f(j_end), float(s_min), float(step),
+        table.motor_torque, ptr, idx, _f(grid), _f(j_end), _f(fl), float(s_min), float(step),
         float(dt), int(battery_flags), pk, band[0], band[1],
     )  # fmt: skip
     return jtab, bool(inside)
@@ -647,27 +674,29 @@ def dp_passes(
     step: float,
     dt: float,
     battery_flags: int,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """DP's backward pass (the cost-to-go table) and forward pass: (table, motor torque, SoC).
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """DP's backward pass (the cost-to-go table and its rows' feasible floors, :func:`dp_floor`)
+    and forward pass: (table, floors, motor torque, SoC).
     The backward pass covers the band reachable from ``soc0`` (:func:`dp_band`); where a value
     of either pass depended on a node outside it, both are repeated over the whole grid, so the
     choices, the SoC and the table in the band are the whole-grid passes' bit for bit either
     way (outside the band the table holds ``_jit.dp.OUTSIDE``)."""
     ptr, idx = columns
     band = dp_band(pk, table, columns, grid, soc0, s_min, step, dt)
+    fl = dp_floor(pk, table, columns, grid, j_end, dt)
     for attempt in range(2):
         if attempt:
             band = whole_grid(table.size, grid.size)
         jtab, inside = dp_backward(
-            pk, table, columns, grid, j_end, s_min, step, dt, battery_flags, band
+            pk, table, columns, grid, j_end, s_min, step, dt, battery_flags, band, fl
         )
         if not inside:
             continue
         mt, soc, inside = _jit().dp_forward(
             table.fuel_power, table.battery_power, table.violation, table.shaft_torque,
-            table.motor_torque, ptr, idx, jtab, float(soc0), float(s_min), float(step),
+            table.motor_torque, ptr, idx, jtab, fl, float(soc0), float(s_min), float(step),
             float(dt), int(battery_flags), pk,
         )  # fmt: skip
         if inside:
             break
-    return jtab, mt, soc
+    return jtab, fl, mt, soc

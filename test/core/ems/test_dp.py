@@ -142,3 +142,37 @@ def test_dp_rejects_bad_grid(setup):
     pt, d, _p, dpp = setup
     with pytest.raises(ValueError, match="outside the DP SoC grid"):
         solve_dp(pt, d, 0.95, dpp)
+
+
+# a standstill sample drains the pack by the aux load alone: 300 W (config/vehicle.yaml) at the
+# pack's open-circuit voltage, 229-253 V over the 30-90 % window, and Q = 6 Ah; the I²R term
+# adds below 1 % (a 0.1 Ω pack at 1.3 A: 0.17 W)
+_AUX_W, _VOC_LO, _VOC_HI, _Q_AS = 300.0, 229.0, 253.0, 6.0 * 3600.0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_dp_floor_does_not_climb_through_a_long_standstill(
+    backend: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """120 s at standstill on the reference grid (0.05 %): the pack drains ~0.06 pp of SoC per
+    second while a grid step is 0.05 pp. From 31 % it ends near 30.27 %, inside the window, so
+    DP must find that trajectory; under the rule "∞ next to an ∞ node" the lowest finite node
+    climbed one step per sample (30 % + 120 × 0.05 % = 36 % at the start) and DP refused 31 %.
+    From 30.33 % (half the drain's lower bound above the floor) the pack would leave the window:
+    DP must still refuse it."""
+    from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+
+    monkeypatch.setenv("HEV_ECMS_KERNELS", backend)
+    pt = Powertrain(load_vehicle_params())
+    n = 120
+    d = pt.demand(np.zeros(n), np.zeros(n), np.zeros(n))
+    dpp = load_ecms_params().dp
+    assert dpp.soc_step == 0.0005 and dpp.soc_min == 0.30
+    drain_lo, drain_hi = n * _AUX_W / (_VOC_HI * _Q_AS), 1.01 * n * _AUX_W / (_VOC_LO * _Q_AS)
+    assert 0.31 - drain_hi > 0.30 > 0.30 + 0.5 * drain_lo - drain_lo
+    dp = solve_dp(pt, d, 0.31, dpp)
+    assert 0.31 - drain_hi <= dp.terminal_soc <= 0.31 - drain_lo
+    assert dp.soc.min() >= 0.30 and not dp.shortfall.any()
+    assert dp.fuel_energy == 0.0  # stop-start: no fuel at standstill
+    with pytest.raises(ValueError, match="no admissible trajectory"):
+        solve_dp(pt, d, 0.30 + 0.5 * drain_lo, dpp)

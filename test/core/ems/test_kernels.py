@@ -239,7 +239,7 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(monkeypatch: pytest.M
     _jit.dp._dp_min prices together, the nodes off the grid and the infeasible ones) against
     the numpy reference's stage and interpolation (dp._stage, dp._interp), row by row."""
     from hev_ecms_ros.core.ems.candidates import Candidates
-    from hev_ecms_ros.core.ems.dp import _interp, _stage
+    from hev_ecms_ros.core.ems.dp import _floors, _interp, _stage
 
     pk, table, cols, grid, j_end, p = _dp_stretch(0.001)
     n = table.size
@@ -251,12 +251,15 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(monkeypatch: pytest.M
     monkeypatch.setenv(kernels.ENV, "numpy")
     cands = Candidates(table.shaft_speed, table.shaft_torque, table.motor_torque)
     ptr, idx = cols
+    columns = [idx[ptr[k] : ptr[k + 1]] for k in range(n)]
+    fl = _floors(PT, cands, columns, grid, j_end, 1.0)
+    np.testing.assert_array_equal(kernels.dp_floor(pk, table, cols, grid, j_end, 1.0), fl)
     ref = np.empty_like(whole)
     ref[n] = j_end
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(PT, cands, k, grid, 1.0, idx[ptr[k] : ptr[k + 1]])
-        total = np.where(feas, fuel + _interp(ref[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
-        ref[k] = np.min(total, axis=1)
+        fuel, nxt, feas, _ = _stage(PT, cands, k, grid, 1.0, columns[k])
+        jn = _interp(ref[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
+        ref[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
     # the stretch has all three kinds of nodes: finite, off the grid (inf) at the window's ends
     assert np.isfinite(ref).mean() > 0.5 and np.isinf(ref).any()
     np.testing.assert_array_equal(whole.view(np.int64), ref.view(np.int64))

@@ -30,7 +30,14 @@ from typing import Any
 from hev_ecms_ros.core.ems import kernel_layout as layout
 from hev_ecms_ros.core.ems._jit import base, choice, dp, physics, runs, table
 from hev_ecms_ros.core.ems._jit.choice import choose_row, choose_row_ir, choose_rows
-from hev_ecms_ros.core.ems._jit.dp import dp_backward, dp_band, dp_columns, dp_forward, stage
+from hev_ecms_ros.core.ems._jit.dp import (
+    dp_backward,
+    dp_band,
+    dp_columns,
+    dp_floor,
+    dp_forward,
+    stage,
+)
 from hev_ecms_ros.core.ems._jit.physics import (
     battery_consts,
     battery_step,
@@ -104,6 +111,7 @@ __all__ = [
     "dp_backward",
     "dp_band",
     "dp_columns",
+    "dp_floor",
     "dp_forward",
     "evaluate_flat",
     "evaluate_rows",

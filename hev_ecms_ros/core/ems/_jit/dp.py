@@ -31,6 +31,7 @@ from hev_ecms_ros.core.ems.kernel_layout import (
     S_CAPACITY_AH,
     S_MAX_CHG_I,
     S_MAX_DIS_I,
+    V_SOC_LIMIT,
     BatteryConsts,
 )
 
@@ -55,11 +56,12 @@ def _grid_cell(pos, g):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
-def _lerp_j(a, b, f):  # type: ignore[no-untyped-def]
-    """dp._interp between the nodes' J values a and b at fraction f: ∞ next to an ∞ node."""
+def _lerp_j(a, b, f, above):  # type: ignore[no-untyped-def]
+    """dp._interp between the nodes' J values a and b at fraction f: ∞ next to an ∞ node, but
+    b where a is ∞ and the point lies at or above the row's feasible floor (``above``)."""
     if f <= 0.0:
         val = a
-    elif f >= 1.0:
+    elif f >= 1.0 or (above and a == np.inf):
         val = b
     else:
         val = a * (1.0 - f) + b * f
@@ -67,23 +69,24 @@ def _lerp_j(a, b, f):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _interp_j(j_next, soc, s_min, step):  # type: ignore[no-untyped-def]
-    """dp._interp of one value: ∞ outside the grid or next to an ∞ node."""
+def _interp_j(j_next, fpos, soc, s_min, step):  # type: ignore[no-untyped-def]
+    """dp._interp of one value (``fpos`` the grid position of the row's feasible floor)."""
     g = j_next.size
     pos = (soc - s_min) / step
     if not ((pos >= -1e-9) and (pos <= g - 1 + 1e-9)):
         return np.inf
-    i0, f = _grid_cell(min(max(pos, 0.0), g - 1.0), g)
-    return _lerp_j(j_next[i0], j_next[i0 + 1], f)
+    pc = min(max(pos, 0.0), g - 1.0)
+    i0, f = _grid_cell(pc, g)
+    return _lerp_j(j_next[i0], j_next[i0 + 1], f, pc >= fpos)
 
 
 @njit(cache=True)
-def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, fpos, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
     """DP's stage (dp._stage) at one SoC for the candidate columns ``cols`` of one sample (all
     SoC-independently feasible), with the best effort over all candidates where none of them
-    is feasible. Returns (min total cost, its position in cols (cols.size: the best effort),
-    its next SoC, the best effort's motor torque, the fuel-only choice's position and next
-    SoC)."""
+    is feasible; ``fpos`` the grid position of ``j_next``'s feasible floor. Returns (min total
+    cost, its position in cols (cols.size: the best effort), its next SoC, the best effort's
+    motor torque, the fuel-only choice's position and next SoC)."""
     sc = P.sc
     best_t, best_c, best_soc = np.inf, -1, 0.0
     any_feas = False
@@ -101,8 +104,9 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
         pos = (soc_n - s_min) / step
         val = np.inf
         if (pos >= -1e-9) and (pos <= g - 1 + 1e-9):
-            i0, f = _grid_cell(min(max(pos, 0.0), g - 1.0), g)
-            val = _lerp_j(j_next[i0], j_next[i0 + 1], f)
+            pc = min(max(pos, 0.0), g - 1.0)
+            i0, f = _grid_cell(pc, g)
+            val = _lerp_j(j_next[i0], j_next[i0 + 1], f, pc >= fpos)
         total = fuel + val
         if total < best_t:
             best_t, best_c, best_soc = total, q, soc_n
@@ -116,7 +120,7 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, s_min, step, dt, bflags, P):  
         )
         fuel = pf[jj] * dt
         extra_mt = mt[jj]
-        total = fuel + _interp_j(j_next, soc_n, s_min, step)
+        total = fuel + _interp_j(j_next, fpos, soc_n, s_min, step)
         if total < best_t:
             best_t, best_c, best_soc = total, cols.size, soc_n
         fb_t, fb_c, fb_soc = fuel, cols.size, soc_n
@@ -174,25 +178,28 @@ def _dp_next(p_b, grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pc
 
 
 @njit(cache=True)
-def _dp_min_run(fuel, jn, pcs, base, best, feasible):  # type: ignore[no-untyped-def]
+def _dp_min_run(fuel, jn, pcs, base, best, feasible, fpos):  # type: ignore[no-untyped-def]
     """_dp_min over a run of nodes whose cells are consecutive: node t reads the cell
     ``base + t`` (``jn`` the cost-to-go from node ``base`` on), with _grid_cell's fraction and
     _lerp_j's interpolation written as selects (contiguous reads: several nodes per
     instruction)."""
     for t in range(best.size):
-        f = pcs[t] - (base + t)
+        p = pcs[t]
+        f = p - (base + t)
         f = 0.0 if f < 1e-9 else (1.0 if f > 1.0 - 1e-9 else f)
         a, b = jn[t], jn[t + 1]
-        val = a if f <= 0.0 else (b if f >= 1.0 else a * (1.0 - f) + b * f)
+        up = (f >= 1.0) | ((a == np.inf) & (p >= fpos))  # selects, no branch
+        val = a if f <= 0.0 else (b if up else a * (1.0 - f) + b * f)
         total = fuel + (np.inf if math.isnan(val) else val)
         best[t] = total if total < best[t] else best[t]
         feasible[t] = True
 
 
 @njit(cache=True)
-def _dp_min(fuel, j_next, pcs, use, best, feasible):  # type: ignore[no-untyped-def]
+def _dp_min(fuel, j_next, fpos, pcs, use, best, feasible):  # type: ignore[no-untyped-def]
     """Lowers ``best[x]`` to the candidate's total cost (its fuel energy + J_{k+1} at its next
-    SoC, _interp_j's interpolation) where that is lower; ``feasible[x]`` where it is feasible.
+    SoC, _interp_j's interpolation, ``fpos`` the floor's grid position) where that is lower;
+    ``feasible[x]`` where it is feasible.
     The nodes whose next SoC lies on the grid come in runs whose cells are consecutive (the
     next SoC of one candidate moves by about one node per node), each priced by _dp_min_run."""
     top = j_next.size - 2.0  # the highest cell's lower node
@@ -214,7 +221,9 @@ def _dp_min(fuel, j_next, pcs, use, best, feasible):  # type: ignore[no-untyped-
                 break
             x1 += 1
         i0 = np.int64(c)
-        _dp_min_run(fuel, j_next[i0 : i0 + x1 - x + 1], pcs[x:x1], c, best[x:x1], feasible[x:x1])
+        _dp_min_run(
+            fuel, j_next[i0 : i0 + x1 - x + 1], pcs[x:x1], c, best[x:x1], feasible[x:x1], fpos
+        )
         x = x1
 
 
@@ -256,11 +265,37 @@ def dp_band(pb, sv, col_ptr, col_idx, grid, soc0, s_min, step, dt, P):  # type: 
 
 
 @njit(cache=True)
+def dp_floor(pb, sv, col_ptr, col_idx, grid, b_end, dt, P):  # type: ignore[no-untyped-def]
+    """The feasible floor of every cost-to-go row (n + 1,) (dp._floors, dp.floor_step): from
+    ``b_end`` (dp.end_floor) backwards, b_k from b_{k+1} and the highest next SoC at b_{k+1} of
+    the sample's columns without a violation other than the SoC limit."""
+    sc = P.sc
+    n = pb.shape[0]
+    fl = np.empty(n + 1)
+    fl[n] = b_end
+    lowest = grid[0]
+    for k in range(n - 1, -1, -1):
+        b = fl[k + 1]
+        bc = battery_consts(b, P)
+        hi = -np.inf
+        for e in range(col_ptr[k], col_ptr[k + 1]):
+            jc = col_idx[e]
+            if sv[k, jc] != 0:
+                continue
+            _i, _r, soc_n, v1 = battery_step(pb[k, jc], b, dt, bc, sc)
+            if (v1 & ~V_SOC_LIMIT) == 0 and soc_n > hi:
+                hi = soc_n
+        fl[k] = lowest if hi == -np.inf else max(lowest, b + (b - hi))
+    return fl
+
+
+@njit(cache=True)
 def dp_backward(  # type: ignore[no-untyped-def]
-    pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, s_min, step, dt, bflags, P, lo, hi
+    pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, fl, s_min, step, dt, bflags, P, lo, hi
 ):
     """The cost-to-go table (n + 1, G) of dp.solve_dp (``col_ptr``/``col_idx``: each sample's
-    candidate columns, CSR) over each row's band lo[k]..hi[k] (OUTSIDE elsewhere): per sample,
+    candidate columns, CSR; ``fl`` each row's feasible floor, dp_floor) over each row's band
+    lo[k]..hi[k] (OUTSIDE elsewhere): per sample,
     candidate by candidate over the band at once (_dp_next, _dp_min; the minimum over the
     candidates is the same whatever the order), the best effort of stage() where no candidate
     is feasible. Returns (table, whether no band node depends on a node outside its band)."""
@@ -280,6 +315,7 @@ def dp_backward(  # type: ignore[no-untyped-def]
     for k in range(n - 1, -1, -1):
         cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
         j_next = jtab[k + 1]
+        fpos = (fl[k + 1] - s_min) / step
         a, e = lo[k], hi[k] + 1
         row = jtab[k, a:e]  # views of the band: loops from 0 (those numba vectorises)
         row[:] = np.inf
@@ -292,22 +328,23 @@ def dp_backward(  # type: ignore[no-untyped-def]
             if sv[k, jc] != 0:  # infeasible at every SoC
                 continue
             _dp_next(pb[k, jc], gs, vs, rd, rc, idis, ichg, s_min, step, dt, sc, pcs, use, g)
-            _dp_min(pf[k, jc] * dt, j_next, pcs, use, row, fs)
+            _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, row, fs)
         for x in range(e - a):
             if not fs[x]:  # rare: the best effort, as stage() computes it
                 bc = BatteryConsts(vs[x], rd[x], rc[x], idis[x], ichg[x])
                 row[x] = stage(
-                    pf[k], pb[k], sv[k], ts[k], mt[k], cols, gs[x], bc, j_next, s_min, step, dt,
-                    bflags, P,
+                    pf[k], pb[k], sv[k], ts[k], mt[k], cols, gs[x], bc, j_next, fpos, s_min, step,
+                    dt, bflags, P,
                 )[0]  # fmt: skip
             inside &= not row[x] < OUTSIDE_READ
     return jtab, inside
 
 
 @njit(cache=True)
-def dp_forward(pf, pb, sv, ts, mt, col_ptr, col_idx, jtab, soc0, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
-    """dp.solve_dp's forward pass from the true SoC: (motor torque (n,), SoC (n + 1,), whether
-    no choice depended on a node of the table outside its band)."""
+def dp_forward(pf, pb, sv, ts, mt, col_ptr, col_idx, jtab, fl, soc0, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """dp.solve_dp's forward pass from the true SoC (``fl`` the rows' feasible floors): (motor
+    torque (n,), SoC (n + 1,), whether no choice depended on a node of the table outside its
+    band)."""
     n = pf.shape[0]
     out = np.empty(n)
     soc = np.empty(n + 1)
@@ -317,8 +354,8 @@ def dp_forward(pf, pb, sv, ts, mt, col_ptr, col_idx, jtab, soc0, s_min, step, dt
         cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
         b = battery_consts(soc[k], P)
         best_t, c, nxt, extra, fb_c, fb_soc = stage(
-            pf[k], pb[k], sv[k], ts[k], mt[k], cols, soc[k], b, jtab[k + 1], s_min, step, dt,
-            bflags, P,
+            pf[k], pb[k], sv[k], ts[k], mt[k], cols, soc[k], b, jtab[k + 1],
+            (fl[k + 1] - s_min) / step, s_min, step, dt, bflags, P,
         )  # fmt: skip
         inside &= not best_t < OUTSIDE_READ
         if not np.isfinite(best_t):
