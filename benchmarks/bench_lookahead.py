@@ -14,8 +14,10 @@ speed ahead averaged over blocks of M samples (each block's mean speed, so the d
 block's end is the 1 s trace's) and a time step of M s, on the benchmark's case and on plans
 started elsewhere (later on ``pass``, on ``rolling``, scenario 2), compiled: per case and M the
 median CPU time, the planned fuel and its change against M = 1, β̂ and the largest difference
-of the planned SoC from the 1 s plan's along distance. The criterion is the SoC grid's
-(config/ecms.yaml, ``lookahead``): planned fuel within 0.5 % of the 1 s plan's on the first case.
+of the planned SoC from the 1 s plan's along distance. ``--soc-steps S [S ...]`` adds SoC grids
+of step S to the study (each with every plan step; the reference plan stays the 1 s plan on the
+configured grid). The criterion is the SoC grid's (config/ecms.yaml, ``lookahead``): planned fuel
+within 0.5 % of the reference plan's on the first case.
 """
 
 from __future__ import annotations
@@ -45,8 +47,8 @@ def block_mean(speed: Any, m: int) -> Any:
     return np.concatenate((v[:1], v[1 : nb * m + 1].reshape(nb, m).mean(axis=1)))
 
 
-def plan_steps(steps: list[int]) -> None:
-    import numpy as np
+def plan_steps(steps: list[int], soc_steps: list[float]) -> None:
+    from dataclasses import replace
 
     from hev_ecms_ros.core.cycles import RoutePreview, observed, travelled_distance
     from hev_ecms_ros.core.ems import kernels, load_ecms_params
@@ -56,31 +58,51 @@ def plan_steps(steps: list[int]) -> None:
 
     os.environ[kernels.ENV] = "numba"
     pt = Powertrain(load_vehicle_params())
-    p = load_ecms_params()
+    p0 = load_ecms_params()
+    grids = [p0.lookahead.soc_step, *[g for g in soc_steps if g != p0.lookahead.soc_step]]
     for scenario, road, start, soc in CASES:
         c = observed(scenario_cycle(scenario, road=road))
         preview = RoutePreview.from_cycle(c)
         d0 = float(travelled_distance(c.speed, c.dt)[start])
-        plans = {}
-        for m in sorted({1, *steps}):
-            v = block_mean(c.speed[start : start + 900], m)
-            cpu = []
-            for _ in range(4):
-                c0 = time.process_time()
-                plans[m] = plan_lookahead(pt, p, v, c.dt * m, soc, 0.7, preview, d0)
-                cpu.append(time.process_time() - c0)
-            r, r1 = plans[m], plans[1]
-            ref = r1.reference
-            soc_m = np.interp(ref.distance, r.reference.distance, r.reference.soc)
-            print(
-                f"scenario {scenario} on {road} from {start} s, SoC {100 * soc:.0f} %, step "
-                f"{m * c.dt:g} s: CPU {1e3 * statistics.median(cpu[1:]):.1f} ms, planned fuel "
-                f"{r.fuel_energy / 1e3:.1f} kJ ({100 * (r.fuel_energy / r1.fuel_energy - 1):+.2f} "
-                f"%), beta_hat {r.beta_hat:.4f} ({r.beta_hat - r1.beta_hat:+.4f}), planned SoC "
-                f"off the 1 s plan by <= {100 * np.max(np.abs(soc_m - ref.soc)):.2f} pp"
-            )
+        r1 = None
+        for g in grids:
+            p = replace(p0, lookahead=replace(p0.lookahead, soc_step=g))
+            for m in sorted({1, *steps}):
+                v = block_mean(c.speed[start : start + 900], m)
+                cpu = []
+                for _ in range(4):
+                    c0 = time.process_time()
+                    try:
+                        r = plan_lookahead(pt, p, v, c.dt * m, soc, 0.7, preview, d0)
+                    except ValueError as e:  # no admissible plan on this grid
+                        r = None
+                        print(f"scenario {scenario} on {road} from {start} s, grid {g:g}, step "
+                              f"{m * c.dt:g} s: {e}")  # fmt: skip
+                        break
+                    cpu.append(time.process_time() - c0)
+                if r is None:
+                    continue
+                r1 = r if r1 is None else r1
+                _print_plan(scenario, road, start, soc, g, m * c.dt, cpu, r, r1)
     load = os.getloadavg()
     print(f"(load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})")
+
+
+def _print_plan(
+    scenario: int, road: str, start: int, soc: float, grid: float, step: float,
+    cpu: list[float], r: Any, r1: Any,
+) -> None:  # fmt: skip
+    import numpy as np
+
+    ref = r1.reference
+    soc_m = np.interp(ref.distance, r.reference.distance, r.reference.soc)
+    print(
+        f"scenario {scenario} on {road} from {start} s, SoC {100 * soc:.0f} %, grid "
+        f"{grid:g}, step {step:g} s: CPU {1e3 * statistics.median(cpu[1:]):.1f} ms, planned fuel "
+        f"{r.fuel_energy / 1e3:.1f} kJ ({100 * (r.fuel_energy / r1.fuel_energy - 1):+.2f} "
+        f"%), beta_hat {r.beta_hat:.4f} ({r.beta_hat - r1.beta_hat:+.4f}), planned SoC "
+        f"off the reference plan by <= {100 * np.max(np.abs(soc_m - ref.soc)):.2f} pp"
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -89,11 +111,19 @@ def main(argv: list[str] | None = None) -> None:
         "--plan-steps", type=int, nargs="+", metavar="M",
         help="study plan steps of M samples instead (the speed averaged over M samples)",
     )  # fmt: skip
+    ap.add_argument(
+        "--soc-steps", type=float, nargs="+", metavar="S", default=[],
+        help="with --plan-steps: also study SoC grids of step S (fractions)",
+    )  # fmt: skip
     args = ap.parse_args(argv or [])
+    if args.soc_steps and not args.plan_steps:
+        ap.error("--soc-steps: only with --plan-steps (e.g. --plan-steps 1 2)")
     if args.plan_steps:
         if min(args.plan_steps) < 1:
             ap.error("--plan-steps: each step is a whole number of samples >= 1")
-        plan_steps(args.plan_steps)
+        if args.soc_steps and not all(0.0 < g < 0.3 for g in args.soc_steps):
+            ap.error("--soc-steps: each step is a SoC fraction in (0, 0.3)")
+        plan_steps(args.plan_steps, args.soc_steps)
         return
     from hev_ecms_ros.core.cycles import RoutePreview, observed
     from hev_ecms_ros.core.ems import kernels, load_ecms_params

@@ -118,11 +118,12 @@ dp:
   # soc_step: the coarsest step (0.1 % halved until) at which halving it again changes DP's
   # fuel by < 0.1 % on every scenario road and every real drive of test/data/drives
   # (a numerical-convergence criterion, test/core/ems/test_dp_resolution.py). 0.1 % failed it
-  # on the Chablais drive (0.82 %: at every standstill sample the lowest finite node of the
-  # cost-to-go climbs one grid step, docs/design_decisions.md "The DP's floor rises at
-  # standstill", so over its long stops DP saw the lower window as infeasible, charged early
-  # for nothing and lost 0.66 % to beta_opt); 0.05 % halves that climb and changes by
-  # <= 0.03 % when halved again. A finer grid bounds the effect; it does not remove it.
+  # on the Chablais drive (0.82 %), when the lowest finite node of the cost-to-go still climbed
+  # one grid step per standstill sample (DP saw the lower window as infeasible over its long
+  # stops, charged early for nothing and lost 0.66 % to beta_opt); 0.05 % halved that climb and
+  # changes by <= 0.03 % when halved again. The backward pass now carries the feasible floor
+  # per stage (docs/design_decisions.md "The DP's floor at standstill"): 0.1 % is then within
+  # 0.01 % of 0.05 % on Chablais (1388.74 / 1388.66 g), and 0.05 % moved on no case.
   soc_min: 0.30
   soc_max: 0.90
   soc_step: 0.0005
@@ -150,10 +151,12 @@ lookahead:
   # the window. soc_step: the SoC grid of that DP (dp.soc_step is the reference's resolution).
   # Criterion: the coarsest step whose plan costs no more than 0.5 % above the plan on
   # 0.001 (then dp.soc_step) on one case, the first 900 s of scenario 1 on the descent route (true
-  # speed, from 70 %): 0.002 planned 12.5 % more fuel (281.0 -> 316.2 kJ; the DP's floor
-  # rises one grid step per standstill sample, so a coarser grid loses more of the window)
-  # and 0.005 found no admissible plan at all. So the reference's own resolution.
-  # The plan's time step is the cycle's: by the same criterion on the same case a 2 s step (the
-  # speed ahead averaged over 2 samples) planned 15.3 % more fuel (281.0 -> 323.9 kJ) and 3 s
-  # 183 % more (python -m benchmarks lookahead --plan-steps 2 3 4 5).
+  # speed, from 70 %). Re-run with DP's feasible floor per stage (python -m benchmarks lookahead
+  # --plan-steps 2 3 --soc-steps 0.002 0.0025 0.005): 0.002, 0.0025 and 0.005 all plan 12.5 %
+  # more fuel (281.0 -> 316.2 kJ; before the floor 0.002 planned the same 316.2 kJ and 0.005 found
+  # no plan), a 2 s step +15.3 % (0.001), +40 % (0.002), +65 % (0.0025, 0.005), a 3 s step
+  # +179-218 %. So no coarser plan passes and the grid stays the reference's. The cause is not the
+  # floor (this plan stays above 42.6 %): its fuel is 7-10 engine-on samples of ~31 kJ each, so
+  # a step moves it by whole samples, and the 0.001 plan is itself not converged (0.0005: 245.5
+  # kJ, 0.00025: 214.1 kJ). The plan's time step is the cycle's (same study).
   soc_step: 0.001

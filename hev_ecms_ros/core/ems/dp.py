@@ -25,8 +25,9 @@ charges most, or drains least; grid[0] where none qualifies). A point of such a 
 above b_{k+1} takes the upper (finite) node's value. Near the floor J falls with SoC (more
 charge, less fuel to come), so that value is at most J at the point: the rule only lowers the
 cost-to-go where the old one said ∞, and DP stays a lower bound. b_k is exact up to the change
-of the drain between b_{k+1} and b_k (the open-circuit voltage over one sample's ΔSoC), which
-errs to the safe side: the pack's current at the higher SoC is smaller.
+of the current between b_{k+1} and b_k (the open-circuit voltage over one sample's ΔSoC), and
+errs to the safe side: for a drain b_{k+1} is the lower SoC (the current for the same power
+higher), for a charge the higher (the charge current lower).
 
 A sample where no candidate is feasible at a grid SoC (demand beyond engine + motor) admits the
 same best-effort split as the ECMS (so DP and ECMS face the same shortfall, and DP never ends up
