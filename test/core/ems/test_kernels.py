@@ -254,6 +254,12 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(monkeypatch: pytest.M
     columns = [idx[ptr[k] : ptr[k + 1]] for k in range(n)]
     fl = _floors(PT, cands, columns, grid, j_end, 1.0)
     np.testing.assert_array_equal(kernels.dp_floor(pk, table, cols, grid, j_end, 1.0), fl)
+    # the floor's rule is exercised: without it (a floor above every point) nodes turn ∞
+    no_floor, _ = kernels.dp_backward(
+        pk, table, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
+        kernels.whole_grid(n, grid.size), np.full(n + 1, np.inf),
+    )  # fmt: skip
+    assert (np.isfinite(whole) & np.isinf(no_floor)).sum() > 100
     ref = np.empty_like(whole)
     ref[n] = j_end
     for k in range(n - 1, -1, -1):

@@ -267,7 +267,7 @@ def dp_band(pb, sv, col_ptr, col_idx, grid, soc0, s_min, step, dt, P):  # type: 
 @njit(cache=True)
 def dp_floor(pb, sv, col_ptr, col_idx, grid, b_end, dt, P):  # type: ignore[no-untyped-def]
     """The feasible floor of every cost-to-go row (n + 1,) (dp._floors, dp.floor_step): from
-    ``b_end`` (dp.end_floor) backwards, b_k from b_{k+1} and the highest next SoC at b_{k+1} of
+    ``b_end`` (kernels.end_floor) backwards, b_k from b_{k+1} and the highest next SoC at b_{k+1} of
     the sample's columns without a violation other than the SoC limit."""
     sc = P.sc
     n = pb.shape[0]
