@@ -259,7 +259,7 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
     pass route's climb the best efforts with their shortfall price) against the numpy
     reference's stage and interpolation (dp._stage, dp._interp), row by row."""
     from hev_ecms_ros.core.ems.candidates import Candidates
-    from hev_ecms_ros.core.ems.dp import _interp, _stage
+    from hev_ecms_ros.core.ems.dp import _floors, _interp, _stage
 
     pk, table, cols, grid, j_end, p = _dp_stretch(0.001, road, samples)
     n = table.size
@@ -274,14 +274,22 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
     monkeypatch.setenv(kernels.ENV, "numpy")
     cands = Candidates(table.shaft_speed, table.shaft_torque, table.motor_torque)
     ptr, idx = cols
+    columns = [idx[ptr[k] : ptr[k + 1]] for k in range(n)]
+    fl = _floors(PT, cands, columns, grid, j_end, 1.0)
+    np.testing.assert_array_equal(kernels.dp_floor(pk, table, cols, grid, j_end, 1.0), fl)
+    # the floor's rule is exercised: without it (a floor above every point) nodes turn ∞
+    no_floor, _ = kernels.dp_backward(
+        pk, staged, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
+        kernels.whole_grid(n, grid.size), np.full(n + 1, np.inf),
+    )  # fmt: skip
+    if road == "descent":
+        assert (np.isfinite(whole) & np.isinf(no_floor)).sum() > 100
     ref = np.empty_like(whole)
     ref[n] = j_end
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(
-            PT, cands, k, grid, 1.0, idx[ptr[k] : ptr[k + 1]], p.shortfall_j_per_j
-        )
-        total = np.where(feas, fuel + _interp(ref[k + 1], nxt, p.soc_min, p.soc_step), np.inf)
-        ref[k] = np.min(total, axis=1)
+        fuel, nxt, feas, _ = _stage(PT, cands, k, grid, 1.0, columns[k], p.shortfall_j_per_j)
+        jn = _interp(ref[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
+        ref[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
     if road == "descent":  # all three kinds of nodes: finite, off the grid (inf) at the ends
         assert np.isfinite(ref).mean() > 0.5 and np.isinf(ref).any()
     else:  # nodes that price a shortfall: above all the fuel 200 s at 130 kW could burn
