@@ -15,9 +15,17 @@ The Foxglove bridge (``hev-ecms launch --foxglove``), when started, is a consume
 like the recorder: each publisher also waits for its subscription, and it reports ready once it
 matched every publisher. "Started" means started for the whole graph, on whichever host
 (``launch --nodes`` starts part of it here, the rest elsewhere).
+
+Foreign data: each topic of :data:`PRODUCER` has one publisher in a graph, so a second
+publisher's message on it is a foreign graph's (:class:`PublisherTally`; the recorder checks
+every message it records by the publisher's GID).
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import UTC, datetime
 
 from hev_ecms_ros import topics
 
@@ -112,3 +120,54 @@ def node_parameters(
     if REPLAY in out:
         out[REPLAY]["ready_nodes"] = ",".join(n for n in started if n != REPLAY)
     return out
+
+
+# Exit code of a run that a foreign graph joined (the replay's, and the recorder's when it
+# recorded a foreign graph's data): hev-ecms launch reports "a foreign graph joined the domain".
+EXIT_FOREIGN_GRAPH = 3
+# How a foreign graph's data is reported (ForeignData.describe; the launcher finds it in logs).
+FOREIGN_DATA = "a foreign graph's data reached"
+
+
+@dataclass(frozen=True)
+class ForeignData:
+    """A message on a topic this graph publishes once (:data:`PRODUCER`) from a second
+    publisher: a foreign graph's data (two graphs on one domain and namespace)."""
+
+    topic: str  # the resolved name
+    producer: str  # this graph's node that publishes it
+    received_ns: int  # receive time, epoch ns
+    publisher_gid: bytes  # the second publisher's
+    first_gid: bytes  # the first one's
+
+    def describe(self) -> str:
+        at = datetime.fromtimestamp(self.received_ns / 1e9, tz=UTC)
+        return (
+            f"{FOREIGN_DATA} {self.topic} at "
+            f"{at.isoformat(timespec='milliseconds')} (received): a second publisher (GID "
+            f"{self.publisher_gid.hex()}, the first {self.first_gid.hex()}) on a topic this graph "
+            f"publishes once ({self.producer}); its data is in the recording and the run fails"
+        )
+
+
+class PublisherTally:
+    """The publishers seen per topic of this graph, by GID (rclpy-free). ``producers``: the
+    resolved name of each topic whose producer this graph started -> that node. The first
+    publisher a topic's messages come from is taken as the graph's (which of two is foreign
+    cannot be told: both graphs run the same nodes under the same names), any other one is a
+    foreign graph's: :meth:`seen` returns it."""
+
+    def __init__(self, producers: Mapping[str, str]) -> None:
+        self.producers = dict(producers)
+        self.first: dict[str, bytes] = {}
+
+    def seen(self, topic: str, gid: bytes, received_ns: int) -> ForeignData | None:
+        """A message on ``topic`` from the publisher with ``gid``, received at ``received_ns``:
+        None, or the :class:`ForeignData` it is."""
+        producer = self.producers.get(topic)
+        if producer is None:
+            return None
+        first = self.first.setdefault(topic, gid)
+        if first == gid:
+            return None
+        return ForeignData(topic, producer, received_ns, gid, first)

@@ -544,8 +544,18 @@ def _judge(
 REPLAY_EXITS = {
     1: "the replay failed (start-up wait, stall or no answer)",
     2: "the replay refused its input",
-    3: "a foreign graph joined the domain",
+    graph.EXIT_FOREIGN_GRAPH: "a foreign graph joined the domain",
 }
+
+
+def _foreign_data_line(log: Path) -> str:
+    """The recorder's foreign-data error line in its log (graph.ForeignData.describe), or ''."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    found = [ln.strip() for ln in lines if graph.FOREIGN_DATA in ln]
+    return found[0] if found else ""
 
 
 def _explain(result: LaunchResult) -> None:
@@ -560,6 +570,16 @@ def _explain(result: LaunchResult) -> None:
         lines = last_error_lines(result.log(lead), 1)
         result.failure = f"{what}: {lines[-1] if lines else ''}".rstrip(": ")
         result.failed_node = lead
+        if result.detect_s is None:
+            result.detect_s = result.wall_time_s
+    if (
+        result.failure is None
+        and result.returncodes.get(graph.RECORDER) == graph.EXIT_FOREIGN_GRAPH
+    ):
+        # the recorder recorded a foreign graph's data after the replay's last look
+        what = REPLAY_EXITS[graph.EXIT_FOREIGN_GRAPH]
+        result.failure = f"{what}: {_foreign_data_line(result.log(graph.RECORDER))}".rstrip(": ")
+        result.failed_node = graph.RECORDER
         if result.detect_s is None:
             result.detect_s = result.wall_time_s
     if result.failure is None:

@@ -47,7 +47,14 @@ def imported_modules(source: str) -> set[str]:
 
 def node_offenders(name: str, source: str) -> list[str]:
     """The imports a node file may not make."""
-    allowed = ["hev_ecms_ros.core.onboard", "hev_ecms_ros.codec", "hev_ecms_ros.topics"]
+    # the onboard step, the message codec and the graph's tables (topics: names and QoS;
+    # graph: who publishes what, and the foreign-data rule on it), all rclpy-free
+    allowed = [
+        "hev_ecms_ros.core.onboard",
+        "hev_ecms_ros.codec",
+        "hev_ecms_ros.topics",
+        "hev_ecms_ros.graph",
+    ]
     if name in BAG_USERS:
         allowed.append("hev_ecms_ros.bag")
     bad = []

@@ -433,9 +433,15 @@ def test_a_killed_node_fails_the_run_at_once(node: str, tmp_path: Path) -> None:
 # --------------------------------------------------------------------------------------------
 def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
     """A foreign graph on the chosen domain: refused before start (root namespace: the UDP
-    port scan), or found by the node list while the run goes on (a second graph in the same
-    namespace) and then both runs end with a failure instead of mixing their data."""
-    from hev_ecms_ros.bag.gnss import bag_cycle, write_gnss_bag
+    port scan), or found while the run goes on (a second graph in the same namespace): by the
+    node list, or, when the other graph has left already, by its data in ours (the recorder's
+    GID check). The first graph always sees the second's nodes and fails. The second one fails
+    too, or, when none of the first graph's data reached it, runs to the end with a recording
+    of its own data only: one message per sample on every per-sample topic (the independent
+    reader's counts), and the beta of every sample equal to its offline run."""
+    from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.core.scenario.run import run_scenario
     from hev_ecms_ros.domain import lease_domain
 
     long = write_gnss_bag(bag_cycle("scenario1").window(0, 1800), tmp_path / "long")
@@ -456,14 +462,38 @@ def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
             c = launch(long, tmp_path, "c", "--horizon", "900", "--namespace", "car1", env=env)
             run_a = a.finish()
     _observe("foreign_graph_root_ns_refused", b, "none played")
-    _observe("foreign_graph_same_ns_second", c, _unanswered(c))
     _observe("foreign_graph_same_ns_first", run_a, _unanswered(run_a))
-    for run in (c, run_a):
-        assert run.rc == 1, run.out
-        assert "a foreign graph joined the domain" in run.out, run.out
-        assert "appear twice" in run.out
+    assert run_a.rc == 1, run_a.out
+    assert "a foreign graph joined the domain" in run_a.out, run_a.out
+    assert "appear twice" in run_a.out
     assert c.wall_s < START_BOUND_S
     assert time.monotonic() - t_c < START_BOUND_S
+    if c.rc != 0:  # found: by the node list (both ran at once), or by the first graph's data
+        how = "node list" if "appear twice" in c.out else "foreign data"
+        _observe("foreign_graph_same_ns_second", c, _unanswered(c), found_by=how)
+        assert c.rc == 1, c.out
+        assert "a foreign graph joined the domain" in c.out, c.out
+        assert "appear twice" in c.out or "a foreign graph's data reached /car1/" in c.out
+        return
+    # nothing of the first graph reached the second: its recording is its own run's
+    s = c.summary()
+    counts = c.counts()
+    played = 1800
+    _observe("foreign_graph_same_ns_second", c, _missing(c, played, "/car1"), found_by="none")
+    interpolated = s.flags.get("interpolated", 0)
+    want = {"/gnss/fix": played, "/gnss/vel": played}
+    want.update({t: played + interpolated for t in ("/hev/demand", "/hev/battery", "/hev/fuel")})
+    want.update({t: s.samples for t in ("/hev/torque_split", "/hev/beta", "/hev/gear")})
+    got = {t: counts.get("/car1" + t, 0) for t in want}
+    if c.counters("replay_node").get("resends", "0") == "0":
+        assert got == want, c.out
+    else:  # a re-sent sample is answered again (recorded twice): a beta goes with each split
+        assert all(got[t] >= n for t, n in want.items()), (got, want)
+        assert got["/hev/beta"] == got["/hev/torque_split"], got
+    off = run_scenario(
+        cycle_from_gnss_bag(long), Powertrain(), "predictive", horizon_s=900.0, per_sample=True
+    )
+    np.testing.assert_array_equal(c.recording().beta, off.beta)
 
 
 def test_two_namespaced_vehicles_share_a_domain_and_match_offline(tmp_path: Path) -> None:

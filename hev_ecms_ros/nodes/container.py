@@ -32,7 +32,7 @@ finished (the replay's: 0 done, 1 stalled or start-up timeout, 2 bad bag, 3 fore
 0 after SIGINT/SIGTERM, once every node's ``on_shutdown`` ran; 1 when a node's callback or
 ``on_shutdown`` raised (its traceback in the log; every other node's ``on_shutdown`` still
 ran: the recorder took what was queued and closed its recording); 2 for an invalid parameter
-of any node.
+of any node; 3 also when the recorder recorded a foreign graph's data (its ``failure_code``).
 
 Run: ``python -m hev_ecms_ros.nodes.entry container --spec JSON``, JSON a list of
 ``[node, [argv...]]`` (what the launcher writes: :func:`hev_ecms_ros.launcher.node_arguments`'s
@@ -174,10 +174,15 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
     code = 0
 
     def finish() -> int:
-        """Every node's shutdown, on whichever thread stops the process (StopGuard)."""
+        """Every node's shutdown, on whichever thread stops the process (StopGuard): 1 when
+        one did not stop cleanly, else the first nonzero ``failure_code`` of a node (the
+        recorder's foreign data), else 0."""
         clean = _stop_all(parts)
         trace("on_shutdown_done")
-        return 0 if clean else 1
+        if not clean:
+            return 1
+        codes = (int(getattr(p.node, "failure_code", lambda: 0)()) for p in parts)
+        return next((c for c in codes if c), 0)
 
     building = ""
     try:
@@ -215,7 +220,7 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
             guard.claim_or_wait()  # the main thread stops the process from here on
         begin_stop(previous, signalled, guard.close if guard is not None else None)
         try:
-            clean = finish() == 0
+            stopped = finish()
             _write_profile(profile, graph.CONTAINER)
             trace("exit")
             if isinstance(failure, SystemExit):
@@ -223,8 +228,10 @@ def run_container(spec: Sequence[tuple[str, Sequence[str]]]) -> int:
             if failure is not None:
                 traceback.print_exception(failure)
                 code = 1
-            if not clean:
+            if stopped == 1:
                 code = 1
+            elif stopped:
+                code = code or stopped
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(code)

@@ -34,9 +34,10 @@ publish towards a process that has just died, in Fast DDS's shared-memory transp
 docs/reliability.md, "Stops: the campaign"). The process's signal thread (:class:`StopGuard`)
 sees every signal at once; if the main thread has not begun the stop within ``TAKEOVER_S`` of
 the first SIGINT/SIGTERM, the signal thread does the node's own shutdown itself (the drain, then
-``on_shutdown``: the recording closed) and ends the process with exit code 0, leaving the
-blocked call behind. That needs the blocked call to have released the GIL, which the nodes'
-publishers do (:class:`hev_ecms_ros.nodes.pubsub.GilFreePublisher`).
+``on_shutdown``: the recording closed) and ends the process with exit code 0 (or the node's
+``failure_code``), leaving the blocked call behind. That needs the blocked call to have
+released the GIL, which the nodes' publishers do
+(:class:`hev_ecms_ros.nodes.pubsub.GilFreePublisher`).
 """
 
 from __future__ import annotations
@@ -213,8 +214,9 @@ def run_node(
     args included; use :func:`argv_overrides` to turn plain options into parameters). The node
     spins until SIGINT/SIGTERM (exit 0), until its ``finished()`` returns True (exit
     ``exit_code()``), or until an invalid parameter (exit 2, one error log line). In every
-    case ``on_shutdown()`` runs and the process ends with that code (``os._exit``: rclpy's
-    teardown is not run, see the module docstring); it does not return.
+    case ``on_shutdown()`` runs and the process ends with that code, or with the node's
+    ``failure_code()`` when that is nonzero and the code 0 (``os._exit``: rclpy's teardown is
+    not run, see the module docstring); it does not return.
 
     A signal requests the stop, which takes effect after the current callback (a SIGTERM
     after it: at once); see the module docstring. With ``drain_on_shutdown`` the executor then
@@ -260,7 +262,7 @@ def run_node(
         trace("on_shutdown_done")
         if memtrace is not None:
             memtrace.finish()
-        return 0
+        return int(getattr(node, "failure_code", lambda: 0)())
 
     try:
         try:
@@ -323,7 +325,7 @@ def run_node(
             guard.claim_or_wait()
         begin_stop(previous, signalled, guard.close if guard is not None else None)
         try:
-            finish()
+            code = finish() or code
             _write_profile(profile, node_name)  # (HEV_ECMS_PROFILE_DIR only)
             # The node's own work is done (its files closed, nothing left to publish). rclpy's
             # teardown (remove the node, shut the executor down, destroy the node, shut the

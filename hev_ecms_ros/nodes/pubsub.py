@@ -1,7 +1,8 @@
 """Publishers and subscriptions with the topic's type, relative name and QoS (from
 hev_ecms_ros.topics), the message-info callback adapter both executors accept, waits on
 matching and delivery, and :func:`take_queued` (every queued message of some subscriptions,
-taken directly in arrival order: a node's detached subscriptions, the drain at a stop).
+taken directly in arrival order: a node's detached subscriptions, the drain at a stop; a raw
+subscription's message info there also holds the publisher's GID, :func:`take_serialized`).
 
 Every endpoint logs an incompatible-QoS event (a peer that can never match, e.g. a reliable
 subscription next to a best-effort publisher) instead of silently receiving nothing.
@@ -79,6 +80,112 @@ def _rcl() -> Any:
         rcutils.rcutils_reset_error.restype = None
         _RCL.extend((lib, rcutils))
     return _RCL
+
+
+class _TakeBuffer(ctypes.Structure):  # rcl_serialized_message_t whose buffer rcutils owns
+    _fields_ = [
+        ("buffer", ctypes.c_void_p),
+        ("buffer_length", ctypes.c_size_t),
+        ("buffer_capacity", ctypes.c_size_t),
+        ("allocator", _Allocator),
+    ]
+
+
+GID_SIZE = 16  # RMW_GID_STORAGE_SIZE (rmw/types.h, Jazzy)
+
+
+class _Gid(ctypes.Structure):  # rmw_gid_t
+    _fields_ = [
+        ("implementation_identifier", ctypes.c_char_p),
+        ("data", ctypes.c_uint8 * GID_SIZE),
+    ]
+
+
+class _MessageInfo(ctypes.Structure):  # rmw_message_info_t (rmw/types.h, Jazzy)
+    _fields_ = [
+        ("source_timestamp", ctypes.c_int64),
+        ("received_timestamp", ctypes.c_int64),
+        ("publication_sequence_number", ctypes.c_uint64),
+        ("reception_sequence_number", ctypes.c_uint64),
+        ("publisher_gid", _Gid),
+        ("from_intra_process", ctypes.c_bool),
+    ]
+
+
+RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401  # rcl/types.h: nothing to take
+
+
+_TAKE: list[Any] = []  # rcl_take_serialized_message and rcutils' array calls (set up once)
+
+
+def _take_lib() -> Any:
+    if not _TAKE:
+        lib, rcutils = _rcl()
+        take = lib.rcl_take_serialized_message
+        take.argtypes = [
+            ctypes.c_void_p,
+            ctypes.POINTER(_TakeBuffer),
+            ctypes.POINTER(_MessageInfo),
+            ctypes.c_void_p,
+        ]
+        take.restype = ctypes.c_int32
+        rcutils.rcutils_get_default_allocator.restype = _Allocator
+        rcutils.rcutils_uint8_array_init.argtypes = [
+            ctypes.POINTER(_TakeBuffer),
+            ctypes.c_size_t,
+            ctypes.POINTER(_Allocator),
+        ]
+        rcutils.rcutils_uint8_array_init.restype = ctypes.c_int32
+        rcutils.rcutils_uint8_array_fini.argtypes = [ctypes.POINTER(_TakeBuffer)]
+        rcutils.rcutils_uint8_array_fini.restype = ctypes.c_int32
+        _TAKE.extend((take, rcutils))
+    return _TAKE
+
+
+class SerializedTake:
+    """Takes the serialized messages of raw subscriptions with ``rcl_take_serialized_message``
+    (through ctypes, the GIL released for the call), one reused buffer (resized by the
+    middleware as needed; freed by :meth:`close`). The message info is rclpy's
+    (``source_timestamp``, ``received_timestamp``, ``publication_sequence_number``,
+    ``reception_sequence_number``) plus ``publisher_gid``: the 16 bytes of the sending
+    publisher's GID, as ``Node.get_publishers_info_by_topic`` lists it (``endpoint_gid``),
+    which rclpy's own take (rclpy 7.1) leaves out. Same cost per message as rclpy's take
+    (docs/reliability.md, "Foreign data")."""
+
+    def __init__(self) -> None:
+        self._take, self._rcutils = _take_lib()
+        self._buf = _TakeBuffer()
+        self._info = _MessageInfo()
+        allocator = self._rcutils.rcutils_get_default_allocator()
+        if self._rcutils.rcutils_uint8_array_init(ctypes.byref(self._buf), 0, allocator) != 0:
+            raise MemoryError("rcutils_uint8_array_init failed")
+        self._open = True
+
+    def __call__(self, sub: Any) -> tuple[bytes, dict[str, Any]] | None:
+        """The next message of raw subscription ``sub`` (CDR bytes, message info), or None
+        when none is queued; RuntimeError naming rcl's error otherwise."""
+        buf, info = self._buf, self._info
+        with sub.handle:
+            ret = self._take(sub.handle.pointer, ctypes.byref(buf), ctypes.byref(info), None)
+        if ret != 0:
+            text = self._rcutils.rcutils_get_error_string().str.decode(errors="replace")
+            self._rcutils.rcutils_reset_error()
+            if ret == RCL_RET_SUBSCRIPTION_TAKE_FAILED:
+                return None
+            raise RuntimeError(f"{sub.topic_name}: take failed (rcl {ret}): {text}")
+        data = ctypes.string_at(buf.buffer, buf.buffer_length)
+        return data, {
+            "source_timestamp": info.source_timestamp,
+            "received_timestamp": info.received_timestamp,
+            "publication_sequence_number": info.publication_sequence_number,
+            "reception_sequence_number": info.reception_sequence_number,
+            "publisher_gid": bytes(info.publisher_gid.data),
+        }
+
+    def close(self) -> None:
+        if self._open:
+            self._open = False
+            self._rcutils.rcutils_uint8_array_fini(ctypes.byref(self._buf))
 
 
 class GilFreePublisher(Publisher):
@@ -234,26 +341,37 @@ def take_queued(subscriptions: Sequence[Any]) -> int:
     is dispatched in the order it arrived (the middleware's receive timestamp), as the
     executor would have, one at a time: whatever arrives after that sweep arrived after every
     message taken, so successive calls keep the order too. (A subscription destroyed
-    meanwhile is skipped.)"""
+    meanwhile is skipped.) Raw subscriptions are taken by :class:`SerializedTake`: their
+    message info holds the publisher's GID too."""
     from rclpy.exceptions import InvalidHandle
     from rclpy.subscription import Subscription
 
     batch: list[tuple[int, int, Any, Any]] = []
     more = True
-    while more and len(batch) < TAKE_BATCH_MAX:
-        more = False
-        for sub in list(subscriptions):
-            while True:
-                try:
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, sub.raw)
-                except InvalidHandle:
-                    break
-                if got is None:
-                    break
-                more = True
-                info = got[1] if len(got) > 1 and isinstance(got[1], dict) else {}
-                batch.append((int(info.get("received_timestamp", 0)), len(batch), sub, got))
+    taker: SerializedTake | None = None
+    try:
+        while more and len(batch) < TAKE_BATCH_MAX:
+            more = False
+            for sub in list(subscriptions):
+                if sub.raw and taker is None:
+                    taker = SerializedTake()
+                while True:
+                    try:
+                        if sub.raw and taker is not None:
+                            got: Any = taker(sub)
+                        else:
+                            with sub.handle:
+                                got = sub.handle.take_message(sub.msg_type, sub.raw)
+                    except InvalidHandle:
+                        break
+                    if got is None:
+                        break
+                    more = True
+                    info = got[1] if len(got) > 1 and isinstance(got[1], dict) else {}
+                    batch.append((int(info.get("received_timestamp", 0)), len(batch), sub, got))
+    finally:
+        if taker is not None:
+            taker.close()
     batch.sort(key=lambda b: (b[0], b[1]))  # per subscription its queue order when equal
     for _, _, sub, got in batch:
         if sub._callback_type is Subscription.CallbackType.MessageOnly:

@@ -37,6 +37,15 @@ SIGINT/SIGTERM the node keeps taking messages until none arrived for 0.3 s (at m
 DRAIN_MAX_S while the graph keeps publishing), then closes the bag (MCAP summary +
 metadata.yaml): nothing that reached the process before the stop is lost.
 
+Foreign data. Each topic whose producer this graph started (the handshake's ``wait_writers``)
+has one publisher in the graph; every message taken in a batch carries its publisher's GID
+(pubsub.SerializedTake), and a second publisher on such a topic (hev_ecms_ros.graph.
+PublisherTally: a foreign graph on the same domain and namespace, also one that has left
+already) is logged as one error line naming the topic, the time and the rule, reported on
+/diagnostics (``foreign_data``; the replay ends the run on it, exit 3) and makes the
+recorder's own exit code 3. The message is recorded (which of the two publishers is foreign
+cannot be told). ``take_period_s: 0`` (rclpy's executor takes, no GID) has no such check.
+
 Memory. Every ``trim_period_s`` (60 s) of wall time the free pages of malloc's heaps go back to
 the kernel (glibc ``malloc_trim``): over a long recording the recorder's live data stays flat
 while the heap's free space grows (the chunk buffers of every flush, the take batches, the
@@ -59,7 +68,7 @@ from rclpy.clock_type import ClockType
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from hev_ecms_ros import topics
+from hev_ecms_ros import graph, topics
 from hev_ecms_ros.bag.typesupport import qos_dict_from_profile, qos_for_topic
 from hev_ecms_ros.bag.writer import BagWriter
 from hev_ecms_ros.nodes.params import (
@@ -184,6 +193,15 @@ class RecorderNode(HevNode):
             SimLogTime() if bool(p["sim_time_log"]) else None
         )
         self._n_received = 0
+        # the topics this graph publishes once (graph.PRODUCER, producer started): by GID
+        self.tally = graph.PublisherTally(
+            {
+                self.resolve_topic_name(t): graph.PRODUCER[t]
+                for t, _ in self.wait_writers
+                if t in graph.PRODUCER
+            }
+        )
+        self.foreign: graph.ForeignData | None = None
         # the writer's lock: a message is written, the file flushed or the recording closed by
         # one thread at a time (the stop may run on the signal thread, process.StopGuard),
         # and nothing is written once it is closed
@@ -285,6 +303,11 @@ class RecorderNode(HevNode):
                 self.saw_clock(data)
             recv = int(info.get("received_timestamp", 0)) or time.time_ns()
             sent = int(info.get("source_timestamp", 0)) or recv
+            gid = info.get("publisher_gid")
+            if gid is not None and self.foreign is None:
+                found = self.tally.seen(name, gid, recv)
+                if found is not None:
+                    self._foreign_data(found)
             if self.sim_time is None:
                 self.writer.write(name, data, recv, sent)
             else:
@@ -297,6 +320,19 @@ class RecorderNode(HevNode):
                 self._n_received += 1
 
         return on_message
+
+    def _foreign_data(self, found: graph.ForeignData) -> None:
+        """A foreign graph's data (module docstring): one error line, /diagnostics at once."""
+        self.foreign = found
+        text = found.describe()
+        self.get_logger().error(text)
+        self.diag.set("foreign_data", text)
+        self.diag.publish(self.diag.ERROR, text)
+
+    def failure_code(self) -> int:
+        """The exit code however the recorder stops: 3 once it recorded a foreign graph's data
+        (graph.EXIT_FOREIGN_GRAPH), else 0."""
+        return graph.EXIT_FOREIGN_GRAPH if self.foreign is not None else 0
 
     def _diag_received(self) -> None:
         # messages received per resolved topic, ``topic:n,...`` (the lock-step replay confirms

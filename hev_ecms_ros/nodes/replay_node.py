@@ -47,7 +47,11 @@ Foreign graphs: every second the replay lists the nodes of the domain; a second 
 name of one of ours in our namespace (a second graph) ends the run (exit 3) before or while it
 plays; other unknown nodes in our namespace are warned about and counted. ``graph_settle_s``
 holds the start until the node list has been watched that long (the launcher sets 3.5 s when
-it shares a domain: DDS discovery can take ~3 s to show an existing node).
+it shares a domain: DDS discovery can take ~3 s to show an existing node). A second graph that
+has left again is no longer in the node list, but its data may have reached ours (a latched
+message, or one sent while both ran): the recorder reports it on /diagnostics
+(``foreign_data``, recorder_node's "Foreign data"), and the run ends on that report too (exit
+3), in every state until the replay is done.
 
 Exit codes: 0 done, 1 timed out / stalled, 2 bad parameter or bag, 3 foreign graph.
 
@@ -62,7 +66,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-from hev_ecms_ros import topics
+from hev_ecms_ros import graph, topics
 from hev_ecms_ros.bag.gnss import Sample
 from hev_ecms_ros.bag.replay_input import (
     SampleWindow,
@@ -87,7 +91,7 @@ from hev_ecms_ros.nodes.runtime import HevNode, run_node
 
 NAME = "replay_node"
 EXIT_FAILED = 1
-EXIT_FOREIGN_GRAPH = 3
+EXIT_FOREIGN_GRAPH = graph.EXIT_FOREIGN_GRAPH
 
 PARAMS = (
     ParamSpec("bag", "", "rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap file"),
@@ -139,7 +143,11 @@ PARAMS = (
         lo=0.0,
         hi=7200.0,
     ),
-    ParamSpec("graph_check", True, "end the run when a second graph joins our namespace"),
+    ParamSpec(
+        "graph_check",
+        True,
+        "end the run when a second graph joins our namespace or the recorder reports its data",
+    ),
     ParamSpec(
         "graph_settle_s", 0.0, "watch the node list this long before playing", lo=0.0, hi=60.0
     ),
@@ -162,8 +170,8 @@ PARAMS = (
 # Wall time the replay waits at the end for one more /diagnostics of every node (s).
 FINAL_HEARTBEAT_S = 3.0
 GRAPH_CHECK_PERIOD_S = 1.0
-# The recorder's node name (recorder_node.NAME; its /diagnostics report what it received).
-RECORDER_NAME = "recorder_node"
+# The recorder's node name (its /diagnostics report what it received).
+RECORDER_NAME = graph.RECORDER
 
 
 class ReplayNode(HevNode):
@@ -340,6 +348,16 @@ class ReplayNode(HevNode):
             self.get_logger().warning(f"a node this graph did not start is in {ns}: {n}")
         return True
 
+    def _foreign_data(self) -> bool:
+        """True (and the run ended) when the recorder reported a foreign graph's data."""
+        if not bool(self.params["graph_check"]):
+            return False
+        text = self.reports.get(RECORDER_NAME, {}).get("foreign_data")
+        if not text:
+            return False
+        self._finish(EXIT_FOREIGN_GRAPH, text)
+        return True
+
     def _domain(self) -> str:
         import os
 
@@ -444,6 +462,8 @@ class ReplayNode(HevNode):
     def poll(self) -> float:
         now = time.monotonic()
         if self.state not in ("done", "closing") and not self._check_graph(now):
+            return 0.0
+        if self.state != "done" and self._foreign_data():
             return 0.0
         if self.state == "waiting":
             missing = self._waiting_for()

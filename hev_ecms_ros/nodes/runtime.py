@@ -347,6 +347,11 @@ class HevNode(Node):
         """Override: the process exit code once :meth:`finished` is True (default 0)."""
         return 0
 
+    def failure_code(self) -> int:
+        """Override: a nonzero exit code the process ends with however it stops (after its
+        :meth:`on_shutdown`; a signal's stop included), e.g. the recorder's foreign data."""
+        return 0
+
     def on_shutdown(self) -> None:
         """Override: called once before the context shuts down (flush files here)."""
 

@@ -412,3 +412,108 @@ def test_a_detached_subscription_is_taken_only_in_batches(ctx: Any) -> None:
 
     with pytest.raises(InvalidHandle), handle:  # destroyed with the node
         pass
+
+
+def test_the_serialized_take_gives_each_messages_publisher_gid(ctx: Any) -> None:
+    """pubsub.SerializedTake (the recorder's batched takes): the same CDR bytes and timestamps as
+    rclpy's own take, and the sending publisher's GID, which the graph lists for it
+    (``get_publishers_info_by_topic``'s endpoint_gid: the middleware's, not the code under
+    test's)."""
+    from rclpy.duration import Duration
+    from std_msgs.msg import Float64
+
+    from hev_ecms_ros.nodes.pubsub import SerializedTake, create_subscription, take_queued
+
+    node = rclpy.create_node("gid_probe", context=ctx, start_parameter_services=False)
+    try:
+        pubs = [_publisher(node, topics.BETA) for _ in range(2)]
+        got: list[tuple[bytes, dict[str, Any]]] = []
+        sub = create_subscription(node, topics.BETA, lambda d, i: got.append((d, i)), raw=True)
+        _wait_matched(pubs)
+        for k, pub in enumerate([*pubs, pubs[0]]):
+            pub.publish(Float64(data=float(k)))
+        for pub in pubs:
+            assert pub.wait_for_all_acked(Duration(seconds=10))
+        listed = {bytes(i.endpoint_gid) for i in node.get_publishers_info_by_topic(sub.topic_name)}
+        assert len(listed) == 2
+        # one by one, against rclpy's take of the same kind of message
+        take = SerializedTake()
+        try:
+            taken = [take(sub) for _ in range(3)]
+            assert take(sub) is None  # nothing left
+        finally:
+            take.close()
+        assert all(t is not None for t in taken)
+        from rclpy.serialization import deserialize_message
+
+        values = [deserialize_message(t[0], Float64).data for t in taken if t is not None]
+        assert values == [0.0, 1.0, 2.0]
+        gids = [t[1]["publisher_gid"] for t in taken if t is not None]
+        assert gids[0] != gids[1] and gids[2] == gids[0] and set(gids) == listed
+        for _, info in (t for t in taken if t is not None):
+            assert 0 < info["source_timestamp"] <= info["received_timestamp"]
+        # take_queued passes the GID on to a raw subscription's callback
+        pubs[1].publish(Float64(data=3.0))
+        assert pubs[1].wait_for_all_acked(Duration(seconds=10))
+        assert take_queued([sub]) == 1
+        assert got[-1][1]["publisher_gid"] == gids[1]
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize("publishers", [1, 2])
+def test_a_second_publisher_on_a_graph_topic_is_a_foreign_graphs_data(
+    procs: Procs, ctx: Any, tmp_path: Path, publishers: int
+) -> None:
+    """The handshake says the graph has one /hev/beta publisher (wait_writers): the latched
+    message of a second one (a foreign graph's ecms node, gone before ours started) fails the
+    recorder (exit 3, one error line naming the topic and the rule, ``foreign_data`` on
+    /diagnostics); both messages are recorded. One publisher sending the same: exit 0."""
+    from rclpy.duration import Duration
+    from std_msgs.msg import Float64
+
+    rec, recorder, node = _start(
+        procs, ctx, tmp_path, "beta", "--ros-args", "-p", "wait_writers:=hev/beta:1"
+    )
+    seen: list[str] = []
+
+    def on_diag(msg: Any) -> None:
+        for st in msg.status:
+            seen.extend(kv.value for kv in st.values if kv.key == "foreign_data")
+
+    try:
+        from hev_ecms_ros.nodes.pubsub import create_subscription
+
+        create_subscription(node, topics.DIAGNOSTICS, on_diag)
+        pubs = [_publisher(node, topics.BETA) for _ in range(publishers)]
+        _wait_matched(pubs)
+        for k in range(2):
+            pubs[k % publishers].publish(Float64(data=float(k)))
+            time.sleep(0.2)
+        for pub in pubs:
+            assert pub.wait_for_all_acked(Duration(seconds=10))
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while publishers == 2 and not seen and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        recorder.send_signal(signal.SIGINT)
+        code = recorder.wait(20)
+    finally:
+        node.destroy_node()
+    log = procs.log(recorder)
+    assert _rosbags_counts(rec).get("/hev/beta") == 2, log
+    if publishers == 1:
+        assert code == 0, log
+        assert "foreign" not in log
+        return
+    assert code == 3, log
+    errors = [ln for ln in log.splitlines() if "a foreign graph's data reached" in ln]
+    assert len(errors) == 1, log
+    assert (
+        "/hev/beta at " in errors[0]
+        and "a topic this graph publishes once (ecms_node)" in (errors[0])
+    )
+    assert seen and seen[0] in errors[0], (seen, log)
