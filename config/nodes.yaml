@@ -24,7 +24,7 @@ replay_node:
     resend_after_s: 1.0      # an unanswered lock-step sample is sent again after this (wall s)
     stall_timeout_s: 5.0     # unanswered this long while no node is busy: a stall, exit 1
     heartbeat_timeout_s: 2.5 # a ready node silent this long on /diagnostics (1 s heartbeat) is busy
-    graph_check: true        # end the run (exit 3) when a second graph joins our namespace
+    graph_check: true        # end the run (exit 3) when a second graph joins our namespace or the recorder reports its data
     graph_settle_s: 0.0      # watch the node list this long before playing (launcher: 3.5 on a shared domain)
     start_delay_s: 0.2       # wall time between matching and the first message
     route: ""                # route file (GPX, CSV) published once on /hev/route_preview (launch --route)

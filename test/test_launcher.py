@@ -666,3 +666,26 @@ def test_launch_file_refuses_what_the_launcher_refuses(monkeypatch: pytest.Monke
         module._graph(context)
     with pytest.raises((ValueError, FileNotFoundError), match=r"missing\.csv"):
         module._graph({**context, "strategy": "", "route": "missing.csv"})
+
+
+def test_a_recorder_that_recorded_a_foreign_graphs_data_fails_the_run(tmp_path: Path) -> None:
+    """The replay finished (0) but the recorder exited 3 (a foreign graph's data taken after the
+    replay's last look): the run fails with the launcher's foreign-graph text and the
+    recorder's error line; any other nonzero recorder code stays 'did not exit cleanly'."""
+    from hev_ecms_ros import graph
+    from hev_ecms_ros.launcher import LaunchResult, _explain
+
+    line = (
+        "[ERROR] [1.0] [car1.recorder_node]: a foreign graph's data reached /car1/hev/beta at "
+        "1970-01-01T00:00:01.000+00:00 (received): a second publisher ..."
+    )
+    (tmp_path / "recorder_node.log").write_text(f"[INFO] [0.5] [x]: recording\n{line}\n[WARN] w\n")
+    codes = {n: 0 for n in graph.PROCESSING_NODES}
+    r = LaunchResult(None, None, 0, {**codes, "recorder_node": 3}, log_dir=tmp_path)
+    r.nodes = (graph.REPLAY, *graph.PROCESSING_NODES, graph.RECORDER)
+    _explain(r)
+    assert r.failure == f"a foreign graph joined the domain: {line}"
+    assert r.failed_node == "recorder_node" and not r.ok
+    other = LaunchResult(None, None, 0, {**codes, "recorder_node": 1}, log_dir=tmp_path)
+    _explain(other)
+    assert other.failure == "node(s) did not exit cleanly: {'recorder_node': 1}"

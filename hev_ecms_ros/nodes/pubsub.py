@@ -156,8 +156,11 @@ class SerializedTake:
         self._take, self._rcutils = _take_lib()
         self._buf = _TakeBuffer()
         self._info = _MessageInfo()
+        self._buf_ref, self._info_ref = ctypes.byref(self._buf), ctypes.byref(self._info)
+        self._gid_at = ctypes.addressof(self._info) + _MessageInfo.publisher_gid.offset
+        self._gid_at += _Gid.data.offset
         allocator = self._rcutils.rcutils_get_default_allocator()
-        if self._rcutils.rcutils_uint8_array_init(ctypes.byref(self._buf), 0, allocator) != 0:
+        if self._rcutils.rcutils_uint8_array_init(self._buf_ref, 0, allocator) != 0:
             raise MemoryError("rcutils_uint8_array_init failed")
         self._open = True
 
@@ -166,7 +169,7 @@ class SerializedTake:
         when none is queued; RuntimeError naming rcl's error otherwise."""
         buf, info = self._buf, self._info
         with sub.handle:
-            ret = self._take(sub.handle.pointer, ctypes.byref(buf), ctypes.byref(info), None)
+            ret = self._take(sub.handle.pointer, self._buf_ref, self._info_ref, None)
         if ret != 0:
             text = self._rcutils.rcutils_get_error_string().str.decode(errors="replace")
             self._rcutils.rcutils_reset_error()
@@ -179,13 +182,13 @@ class SerializedTake:
             "received_timestamp": info.received_timestamp,
             "publication_sequence_number": info.publication_sequence_number,
             "reception_sequence_number": info.reception_sequence_number,
-            "publisher_gid": bytes(info.publisher_gid.data),
+            "publisher_gid": ctypes.string_at(self._gid_at, GID_SIZE),
         }
 
     def close(self) -> None:
         if self._open:
             self._open = False
-            self._rcutils.rcutils_uint8_array_fini(ctypes.byref(self._buf))
+            self._rcutils.rcutils_uint8_array_fini(self._buf_ref)
 
 
 class GilFreePublisher(Publisher):
