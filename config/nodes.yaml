@@ -39,8 +39,9 @@ history_node:
     max_unpaired: 1000       # unpaired /gnss/fix or /gnss/vel messages kept while waiting
     # a fix and the velocity nearest its stamp within this are one epoch: nmea_navsat_driver
     # stamps each sentence with the clock as it reads it (GGA -> fix, RMC/VTG -> vel, one after
-    # the other on the line); half the 0.1 s epoch of a 10 Hz receiver, the fastest accepted,
-    # so two epochs are never paired. A 1 Hz receiver at 9600 baud sends a ~75-byte GGA in
+    # the other on the line); half the 0.1 s epoch of a 10 Hz receiver; for a faster one the
+    # pairer holds it below half the observed epoch (core.onboard.pairing), so two epochs are
+    # never paired. A 1 Hz receiver at 9600 baud sends a ~75-byte GGA in
     # ~78 ms: raise it there (-p pair_tolerance_s:=0.3)
     pair_tolerance_s: 0.05
 

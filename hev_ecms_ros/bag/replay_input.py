@@ -9,9 +9,10 @@ Refused (ValueError, one line naming the bag and what to do):
   (config/gnss.yaml ``max_gap_s``): every model sample would be a dropout, nothing simulated;
 * fewer than two samples.
 
-Any other rate plays (1-10 Hz receivers, irregular steps, jittered stamps): the history node
-puts the fixes onto the model grid of ``sample_period_s`` (``core.onboard.FixGrid``) and the
-lock-step pacer groups the fixes of one model sample (``core.onboard.pacer``).
+Any other rate plays (1-10 Hz receivers and faster ones, irregular steps, jittered stamps): the
+history node puts the fixes onto the model grid of ``sample_period_s``
+(``core.onboard.FixGrid``) and the lock-step pacer groups the fixes of one model sample
+(``core.onboard.pacer``).
 
 Repaired and counted (:class:`LoadReport`, logged and on the replay's /diagnostics):
 

@@ -3,13 +3,13 @@
 Subscribes ``/gnss/fix`` (NavSatFix: altitude, status) and ``/gnss/vel`` (TwistStamped, ENU
 velocity). The core step ``core.onboard.GnssHistory`` pairs them by header stamp (a fix with the
 velocity nearest its stamp within ``pair_tolerance_s``; the pair takes the fix's stamp), puts the
-fixes of any rate (1-10 Hz, clock-stamped with jitter) onto the model grid of ``sample_period_s``
-(``FixGrid``: the first fix within half the receiver's period of each grid time, else the nearest
-within half a model period; the others are no model sample) and, per model sample, derives the
-demand with ``GnssDemand`` (speed: the norm of the ENU velocity, ``speed_mode: norm``, or its
-horizontal part; slope by the grade rule of ``core.cycles.grade``; acceleration the backward
-difference: the rules the offline bag reader ``bag.gnss.cycle_from_gnss_bag`` uses too). This
-node publishes what the step hands out, in that order:
+fixes of any rate (1-10 Hz receivers and faster, clock-stamped with jitter) onto the model grid of
+``sample_period_s`` (``FixGrid``: the first fix within half the receiver's period of each grid time,
+else the nearest within half a model period; the others are no model sample) and, per model sample,
+derives the demand with ``GnssDemand`` (speed: the norm of the ENU velocity, ``speed_mode: norm``,
+or its horizontal part; slope by the grade rule of ``core.cycles.grade``; acceleration the backward
+difference: the rules the offline bag reader ``bag.gnss.cycle_from_gnss_bag`` uses too). This node
+publishes what the step hands out, in that order:
 
 * at every update (every H s of drive time; drive time = stamp − the first sample's stamp),
   before the update sample: the window of the last ``history_factor``·H s (config/ecms.yaml

@@ -30,3 +30,37 @@ def test_epochs_at_5hz_are_the_logs_fixes_on_whole_seconds_and_between_them() ->
         assert lo - 1e-12 <= e.lat_deg <= hi + 1e-12
     # the real-time length: the log's own duration, five epochs a second
     assert abs(t[-1] - tt[-1]) < 0.2 + 1e-9 and len(epochs) <= 5 * tt[-1] + 1
+
+
+def _demands(epochs: list, seed: int, jitter_ns: int, vel_after_ns: int) -> list[tuple]:
+    """The history step's demand samples of ``epochs`` published as play-nmea does (fix, then
+    velocity), stamped on a clock with up to ±jitter_ns of jitter, the velocity vel_after_ns
+    after its fix (a driver stamps each NMEA sentence as it reads it)."""
+    from hev_ecms_ros.core.onboard import DemandSample, GnssHistory
+
+    rng = np.random.default_rng(seed)
+    h = GnssHistory.from_config(60.0, 1.0, pair_tolerance_s=0.05)
+    out = []
+    t0 = 1_700_000_000 * 10**9
+    for e in epochs:
+        ns = t0 + round(e.t_s * 1e9) + int(rng.integers(-jitter_ns, jitter_ns + 1))
+        events = h.add_fix(ns, e.height_m, e.status, e.lat_deg, e.lon_deg)
+        events += h.add_velocity(ns + vel_after_ns, (e.east_mps, e.north_mps, 0.0))
+        out += [(d.k, d.speed, d.accel, d.slope) for d in events if isinstance(d, DemandSample)]
+    return out
+
+
+def test_receivers_faster_than_10hz_give_the_1hz_logs_samples() -> None:
+    """play-nmea's epochs at 20, 25 and 50 Hz (the log's own fixes on whole seconds, linear
+    between) through the history step with a driver's clock (±2 ms per stamp, the velocity
+    3 ms after its fix): every model sample is the log's fix of that second, as at 1 Hz (the
+    fix nearest each grid time is the one on the whole second: its neighbours are 20-50 ms
+    away); the demands equal the 1 Hz ones sample for sample."""
+    reference = _demands(drive_epochs(str(NMEA), 1.0)[:300], 1, 2_000_000, 3_000_000)
+    assert len(reference) >= 290
+    for hz in (20.0, 25.0, 50.0):
+        epochs = [e for e in drive_epochs(str(NMEA), hz) if e.t_s < 300.0]
+        fast = _demands(epochs, 2, 2_000_000, 3_000_000)
+        n = min(len(reference), len(fast))
+        assert n >= len(reference) - 1, (hz, len(fast), len(reference))
+        assert fast[:n] == reference[:n], hz

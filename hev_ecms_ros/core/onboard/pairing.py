@@ -10,12 +10,18 @@ the velocity arrive one after the other); the plant step pairs the demand and th
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Generic, Literal, TypeVar
 
 A = TypeVar("A")
 B = TypeVar("B")
 _V = TypeVar("_V")
+
+# First-stream intervals the epoch period is observed over (StampPairer's tolerance cap): a rate
+# change or one glitch of two close stamps ages out within this many messages (FixGrid's
+# PERIOD_WINDOW, the same reasoning)
+EPOCH_WINDOW = 8
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,15 @@ class StampPairer(Generic[A, B]):
     soon as both are there, the oldest first-stream message first; the pair carries the
     first-stream stamp. The caller reports a processed pair with :meth:`processed`: later
     messages whose stamp is not after it are refused as stale.
+
+    Two epochs are never paired, whatever the rate: the tolerance is also held below half the
+    smallest of the last :data:`EPOCH_WINDOW` intervals of either stream (the epoch period P),
+    so a message, a few ms from its own epoch's partner, is never within it of a neighbouring
+    epoch's (P away). Without that cap a 20-50 Hz receiver (P 20-50 ms, under a 0.05 s
+    tolerance) that lost one velocity paired every later fix with the next epoch's. Before
+    either stream has shown an interval (one message each) the epoch is unknown: the first
+    pair may then be of neighbouring epochs, when one of them lost a message and the
+    tolerance exceeds half the epoch.
     """
 
     def __init__(self, max_unpaired: int, tolerance_ns: int = 0) -> None:
@@ -66,18 +81,36 @@ class StampPairer(Generic[A, B]):
         self.first: dict[int, A] = {}
         self.second: dict[int, B] = {}
         self.last_ns: int | None = None
+        # the newest stamp of each stream, and the intervals between the stamps of each
+        self._newest: dict[int, int] = {}
+        self._intervals: deque[int] = deque(maxlen=EPOCH_WINDOW)
+
+    def tolerance_now(self) -> int:
+        """The tolerance in force, ns: ``tolerance_ns``, below half the observed epoch."""
+        if not self._intervals:
+            return self.tolerance_ns
+        return min(self.tolerance_ns, (min(self._intervals) - 1) // 2)
 
     def add_first(self, ns: int, value: A) -> Paired[A, B]:
         out: Paired[A, B] = Paired()
         if self._store(self.first, ns, value, out):
+            self._observe(0, ns)
             self._drain(out)
         return out
 
     def add_second(self, ns: int, value: B) -> Paired[A, B]:
         out: Paired[A, B] = Paired()
         if self._store(self.second, ns, value, out):
+            self._observe(1, ns)
             self._drain(out)
         return out
+
+    def _observe(self, stream: int, ns: int) -> None:
+        last = self._newest.get(stream)
+        if last is None or ns > last:
+            if last is not None:
+                self._intervals.append(ns - last)
+            self._newest[stream] = ns
 
     def processed(self, ns: int) -> None:
         """The pair at ``ns`` was processed: refuse stamps up to it (and up to every stamp
@@ -118,8 +151,9 @@ class StampPairer(Generic[A, B]):
             return (min(both), min(both)) if both else None
         if not self.second:
             return None
+        tolerance = self.tolerance_now()
         for a in sorted(self.first):
             b = min(self.second, key=lambda k: (abs(k - a), k))
-            if abs(b - a) <= self.tolerance_ns:
+            if abs(b - a) <= tolerance:
                 return a, b
         return None

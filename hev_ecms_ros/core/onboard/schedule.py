@@ -165,17 +165,19 @@ class GridRelease(Generic[_V]):
 # glitch of two close stamps ages out within this many fixes
 PERIOD_WINDOW = 8
 # The receiver radius before PERIOD_WINDOW intervals are observed (:class:`FixGrid`), s: half
-# the shortest fix interval any accepted receiver gives, whatever its cold start looks like:
-# the fastest receiver accepted is 10 Hz (0.1 s epochs; history_node's pair_tolerance_s in
-# config/nodes.yaml is half of it) and a driver's stamps jitter by milliseconds; with at most
-# 10 ms per stamp (10 % of the 10 Hz epoch, the jitter the grid tests hold the nearest-fix
-# rule to) two fixes are >= 0.1 - 2 * 0.01 = 0.08 s apart, so a fix within 0.04 s of a grid
-# time is the nearest that can come
+# the shortest fix interval a 10 Hz receiver gives, whatever its cold start looks like (0.1 s
+# epochs, a driver's stamps jittering by at most 10 ms: 10 % of the epoch, the jitter the grid
+# tests hold the nearest-fix rule to; two fixes >= 0.1 - 2 * 0.01 = 0.08 s apart), so for
+# receivers up to 10 Hz a fix within 0.04 s of a grid time is the nearest that can come. A
+# faster receiver's intervals (< 0.08 s) make r = P/2 smaller than this from its first
+# interval on; for it, and for any rate and jitter, the fix taken is at most 4x the stamp
+# jitter farther from t_k than the nearest (docs/design_decisions.md, "GNSS of any rate")
 COLD_RADIUS_S = 0.5 * (0.1 - 2 * 0.01)
 
 
 class FixGrid(Generic[_V]):
-    """GNSS fixes at any rate (1-10 Hz, irregular, clock-stamped with jitter) onto the model's
+    """GNSS fixes at any rate (1-10 Hz, 20-50 Hz and faster receivers, irregular, clock-stamped
+    with jitter) onto the model's
     grid t_k = t_0 + k·dt, t_0 the first fix's stamp; in stamp order, causal.
 
     The rule (docs/design_decisions.md, "GNSS of any rate"), for grid time t_k and a fix at τ

@@ -120,8 +120,13 @@ def test_early_fix_beyond_the_radius_waits_for_the_next_one():
     assert released(stamps, 1.0) == {0: T0, 1: T0 + S, 2: T0 + 1850 * ms}
 
 
-@settings(deadline=None, max_examples=60)
-@given(st.sampled_from([1.0, 2.0, 5.0, 10.0]), st.floats(0.0, 0.1), st.integers(0, 2**31))
+# receiver rates of the properties: 1-10 Hz (consumer receivers) and faster ones (20, 25, 50
+# Hz: survey and automotive receivers)
+RATES_HZ = [1.0, 2.0, 5.0, 10.0, 20.0, 25.0, 50.0]
+
+
+@settings(deadline=None, max_examples=80)
+@given(st.sampled_from(RATES_HZ), st.floats(0.0, 0.1), st.integers(0, 2**31))
 def test_property_a_driver_jitter_costs_no_fix_period(hz, jitter, seed):
     """A driver stamping with jitter up to 10 % of the fix period: every model sample is
     released by its own fix (no wait for the next one) once the receiver period is observed
@@ -156,6 +161,32 @@ def test_property_a_cold_start_waits_for_no_fix(hz, jitter_s, seed):
     assert released(stamps, 1.0) == nearest_within_half(stamps, 1.0, min(1.0, 1 / hz) / 2)
 
 
+@settings(deadline=None, max_examples=120)
+@given(st.sampled_from([*RATES_HZ, 100.0]), st.floats(0.0, 0.01), st.integers(0, 2**31))
+def test_property_any_rate_the_fix_taken_is_within_four_jitters_of_the_nearest(hz, jitter_s, seed):
+    """Any rate, a driver's stamp jitter of up to ±10 ms (at 50-100 Hz as large as the period:
+    stamps may even swap), no fix lost: every grid time with a fix within dt/2 gets a sample
+    (but the last, which may still wait for the fix that decides it), and the fix taken is at
+    most 4·jitter farther from t_k than the nearest fix (brute force). The bound, from the
+    rule: a fix a taken within r of t_k while a nearer b came later is, with a and b on either
+    side of t_k, 2|a − t_k| − (b − a) ≤ 2r − (b − a) farther; 2r ≤ the smallest of the last 8
+    intervals ≤ P + 2·jitter, and b − a ≥ P − 2·jitter (0 when the jitter swaps stamps,
+    then 2r ≤ P + 2·jitter < 4·jitter); with both on one side b − a < r, the same bound."""
+    rng = np.random.default_rng(seed)
+    n = int(20 * hz)
+    t = np.arange(n) / hz + rng.uniform(-jitter_s, jitter_s, n)
+    stamps = sorted({T0 + int(x) for x in np.round(t * 1e9).astype(np.int64)})
+    got = released(stamps, 1.0)
+    want = nearest_within_half(stamps, 1.0)
+    last = max(want)
+    assert set(want) - {last} <= set(got)
+    for k, nearest in want.items():
+        if k in got:
+            grid = stamps[0] + k * S
+            excess = abs(got[k] - grid) - abs(nearest - grid)
+            assert excess <= 4 * jitter_s * 1e9 + 1, (k, got[k], nearest, excess)
+
+
 def test_a_gap_leaves_the_sample_missing():
     stamps = [T0, T0 + S, T0 + 4 * S]
     assert sorted(released(stamps, 1.0)) == [0, 1, 4]
@@ -163,7 +194,7 @@ def test_a_gap_leaves_the_sample_missing():
 
 @settings(deadline=None, max_examples=150)
 @given(
-    st.sampled_from([1.0, 2.0, 5.0, 10.0]),
+    st.sampled_from(RATES_HZ),
     st.floats(0.01, 0.45),  # a jitter: no fix exactly half a period from two grid times
     st.integers(0, 2**31),
     st.floats(0.0, 0.2),
@@ -181,9 +212,9 @@ def test_property_causal_rule_is_its_definition(hz, jitter, seed, drop):
     assert released(stamps, 1.0) == grid_rule(stamps, 1.0)
 
 
-@settings(deadline=None, max_examples=60)
+@settings(deadline=None, max_examples=80)
 @given(
-    st.sampled_from([0.5, 1.0, 2.0, 5.0, 10.0]),
+    st.sampled_from([0.5, *RATES_HZ]),
     st.floats(0.0, 0.999),
     st.integers(0, 2**31),
     st.floats(0.0, 0.2),

@@ -11,6 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hev_ecms_ros.core import cycles
 from hev_ecms_ros.core.ems import beta_from_prediction, ecms_step, load_ecms_params
@@ -122,6 +124,75 @@ def test_pairing_within_a_tolerance_as_drivers_stamp_one_epoch():
     assert out.pairs == [(1000 * ms, "f", "near")] and out.drops == [Drop(960 * ms, "unpaired")]
     with pytest.raises(ValueError, match="tolerance_ns"):
         StampPairer(10, -1)
+
+
+def test_a_fast_receiver_that_lost_a_velocity_pairs_no_two_epochs():
+    """25 Hz (40 ms epochs) under the 0.05 s tolerance, the velocity 3 ms after its fix:
+    epoch 2's velocity lost. Its fix must not take epoch 3's velocity (43 ms on: within the
+    tolerance, but over half the 40 ms epoch); every later fix pairs with its own."""
+    ms = 1_000_000
+    p: StampPairer[int, int] = StampPairer(max_unpaired=10, tolerance_ns=50 * ms)
+    pairs = []
+    for n in range(6):
+        pairs += p.add_first(n * 40 * ms, n).pairs
+        if n != 2:
+            pairs += p.add_second(n * 40 * ms + 3 * ms, n).pairs
+    assert [(f, v) for _, f, v in pairs] == [(0, 0), (1, 1), (3, 3), (4, 4), (5, 5)]
+    assert p.tolerance_now() == (40 * ms - 1) // 2  # below half the epoch
+    # a 1 Hz receiver keeps the whole tolerance (half its 1 s epoch is more)
+    q: StampPairer[int, int] = StampPairer(max_unpaired=10, tolerance_ns=300 * ms)
+    q.add_first(0, 0)
+    q.add_first(S, 1)
+    assert q.tolerance_now() == 300 * ms
+
+
+@settings(deadline=None, max_examples=150)
+@given(
+    st.sampled_from([1.0, 5.0, 10.0, 20.0, 25.0, 50.0]),
+    st.integers(-4, 4),  # ms the velocity is stamped after its fix (either first)
+    st.floats(0.0, 0.3),  # share of messages lost
+    st.booleans(),  # the velocity published first
+    st.integers(0, 2**31),
+)
+def test_property_any_rate_pairs_only_one_epochs_fix_and_velocity(
+    hz, skew_ms, loss, vel_first, seed
+):
+    """Any rate up to 50 Hz, a driver's skew of a few ms between an epoch's fix and velocity,
+    messages lost at random: once the pairer has seen the epoch period (two consecutive
+    epochs' messages of one stream), every pair is one epoch's fix and velocity (the epoch
+    numbers are the reference), and every later epoch with both messages is paired, but the
+    last (it may still wait for its partner). Before that the epoch is unknown (losses make
+    the first intervals multiples of it): a pair within the tolerance may be of neighbours."""
+    rng = np.random.default_rng(seed)
+    period = round(S / hz)
+    p: StampPairer[int, int] = StampPairer(max_unpaired=100, tolerance_ns=50_000_000)
+    late = []  # the pairs released once the period was seen
+    both = []
+    seen: list[set[int]] = [set(), set()]
+    known: int | None = None  # the epoch at which the period was first seen
+    for n in range(60):
+        fix, vel = rng.uniform(size=2) >= loss
+        if fix and vel:
+            both.append(n)
+        sends = [
+            (0, p.add_first, n * period, fix),
+            (1, p.add_second, n * period + skew_ms * 10**6, vel),
+        ]
+        for stream, add, ns, kept in reversed(sends) if vel_first else sends:
+            if not kept:
+                continue
+            out = add(ns, n)
+            for a, _, _ in out.pairs:
+                p.processed(a)
+            if known is not None:
+                late += out.pairs
+            seen[stream].add(n)
+            if known is None and n - 1 in seen[stream]:
+                known = n
+    assert all(f == v for _, f, v in late), late
+    if known is not None:
+        paired = {f for _, f, _ in late}
+        assert {n for n in both[:-1] if n > known + 1} <= paired, (known, both, late)
 
 
 def test_pairer_is_bounded_and_reports_the_overflow():
