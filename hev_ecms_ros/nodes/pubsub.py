@@ -356,11 +356,13 @@ def take_queued(subscriptions: Sequence[Any]) -> int:
         while more and len(batch) < TAKE_BATCH_MAX:
             more = False
             for sub in list(subscriptions):
-                if sub.raw and taker is None:
+                # an rcl subscription (its handle has the pointer): the take with the GID
+                with_gid = sub.raw and hasattr(type(sub.handle), "pointer")
+                if with_gid and taker is None:
                     taker = SerializedTake()
                 while True:
                     try:
-                        if sub.raw and taker is not None:
+                        if with_gid and taker is not None:
                             got: Any = taker(sub)
                         else:
                             with sub.handle:
