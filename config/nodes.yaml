@@ -24,7 +24,7 @@ replay_node:
     resend_after_s: 1.0      # an unanswered lock-step sample is sent again after this (wall s)
     stall_timeout_s: 5.0     # unanswered this long while no node is busy: a stall, exit 1
     heartbeat_timeout_s: 2.5 # a ready node silent this long on /diagnostics (1 s heartbeat) is busy
-    graph_check: true        # end the run (exit 3) when a second graph joins our namespace
+    graph_check: true        # end the run (exit 3) when a second graph joins our namespace or the recorder reports its data
     graph_settle_s: 0.0      # watch the node list this long before playing (launcher: 3.5 on a shared domain)
     start_delay_s: 0.2       # wall time between matching and the first message
     route: ""                # route file (GPX, CSV) published once on /hev/route_preview (launch --route)
@@ -39,8 +39,9 @@ history_node:
     max_unpaired: 1000       # unpaired /gnss/fix or /gnss/vel messages kept while waiting
     # a fix and the velocity nearest its stamp within this are one epoch: nmea_navsat_driver
     # stamps each sentence with the clock as it reads it (GGA -> fix, RMC/VTG -> vel, one after
-    # the other on the line); half the 0.1 s epoch of a 10 Hz receiver, the fastest accepted,
-    # so two epochs are never paired. A 1 Hz receiver at 9600 baud sends a ~75-byte GGA in
+    # the other on the line); half the 0.1 s epoch of a 10 Hz receiver; for a faster one the
+    # pairer holds it below half the observed epoch (core.onboard.pairing), so two epochs are
+    # never paired. A 1 Hz receiver at 9600 baud sends a ~75-byte GGA in
     # ~78 ms: raise it there (-p pair_tolerance_s:=0.3)
     pair_tolerance_s: 0.05
 
