@@ -15,11 +15,18 @@ $(STAMP): requirements.txt setup.py setup.cfg
 	# JRC's wltp package: only as the independent reference for the shipped cycle tables.
 	$(PY) -m pip install -q --no-deps wltp==0.1.2a0
 	$(PY) -m pip install -q --no-deps -e .
-	# compile the numba kernels once into their on-disk cache (not on the first demo run)
-	HEV_ECMS_KERNELS=numba $(PY) -c "from hev_ecms_ros.core.ems.warmup import warm; warm()"
 	touch $(STAMP)
 
-demo: $(STAMP)
+# compile the numba kernels into their on-disk cache (not on the first demo run, not in every
+# node at start-up): again whenever a file that defines a kernel changes, as after a checkout
+KERNEL_SRC := $(wildcard hev_ecms_ros/core/ems/_jit/*.py) hev_ecms_ros/core/_markov_jit.py \
+	hev_ecms_ros/core/ems/kernel_layout.py
+KERNELS := $(VENV)/.kernels
+$(KERNELS): $(STAMP) $(KERNEL_SRC)
+	HEV_ECMS_KERNELS=numba $(PY) -c "from hev_ecms_ros.core.ems.warmup import warm; warm()"
+	touch $(KERNELS)
+
+demo: $(KERNELS)
 	$(VENV)/bin/hev-ecms demo
 
 lint: $(STAMP)
@@ -29,14 +36,14 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
-unit: $(STAMP)
+unit: $(KERNELS)
 	$(PY) -m pytest -q --durations=20
 
 test: lint typecheck unit
 
 # the fast tier: no ROS processes, no slow tests (test/conftest.py marks every test that uses
 # the ROS isolation fixtures as ros)
-unit-fast: $(STAMP)
+unit-fast: $(KERNELS)
 	$(PY) -m pytest -q -m "not ros and not slow" -p no:cacheprovider -n 2
 
 # FASTSim (benchmark-only anchor) lives in its own venv so it cannot move the pinned stack.
@@ -46,7 +53,7 @@ $(FASTSIM_VENV)/.installed: benchmarks/requirements-fastsim.txt
 	$(FASTSIM_VENV)/bin/python -m pip install -q -r benchmarks/requirements-fastsim.txt
 	touch $@
 
-bench: $(STAMP) $(FASTSIM_VENV)/.installed
+bench: $(KERNELS) $(FASTSIM_VENV)/.installed
 	FASTSIM_PYTHON=$(FASTSIM_VENV)/bin/python $(PY) -m benchmarks
 
 clean:
