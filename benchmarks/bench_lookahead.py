@@ -26,6 +26,7 @@ import argparse
 import os
 import statistics
 import time
+from dataclasses import replace
 from typing import Any
 
 GOAL_S = 0.030  # one plan over 900 s, compiled
@@ -115,6 +116,14 @@ def main(argv: list[str] | None = None) -> None:
         "--soc-steps", type=float, nargs="+", metavar="S", default=[],
         help="with --plan-steps: also study SoC grids of step S (fractions)",
     )  # fmt: skip
+    ap.add_argument(
+        "--soc-step", type=float, metavar="S",
+        help="the plan's SoC grid instead of lookahead.soc_step (a fraction)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--n-candidates", type=int, metavar="N",
+        help="the plan's motor-torque grid instead of lookahead.n_candidates",
+    )  # fmt: skip
     args = ap.parse_args(argv or [])
     if args.soc_steps and not args.plan_steps:
         ap.error("--soc-steps: only with --plan-steps (e.g. --plan-steps 1 2)")
@@ -133,6 +142,14 @@ def main(argv: list[str] | None = None) -> None:
 
     pt = Powertrain(load_vehicle_params())
     p = load_ecms_params()
+    la = replace(
+        p.lookahead,
+        soc_step=p.lookahead.soc_step if args.soc_step is None else args.soc_step,
+        n_candidates=p.lookahead.n_candidates if args.n_candidates is None else args.n_candidates,
+    )
+    if not 0.0 < la.soc_step < 0.3 or la.n_candidates < 3:
+        ap.error("--soc-step: a SoC fraction in (0, 0.3); --n-candidates: at least 3")
+    p = replace(p, lookahead=la)
     c = observed(scenario_cycle(1, road="descent"))
     preview = RoutePreview.from_cycle(c)
     speed = c.speed[:900]
@@ -161,7 +178,8 @@ def main(argv: list[str] | None = None) -> None:
     med = statistics.median(fast)
     load = os.getloadavg()
     print(
-        f"look-ahead plan, 900 s horizon, SoC grid {p.lookahead.soc_step:g}: compiled median "
+        f"look-ahead plan, 900 s horizon, SoC grid {la.soc_step:g}, {la.n_candidates} "
+        f"candidates: compiled median "
         f"{1e3 * med:.1f} ms (min {1e3 * min(fast):.1f}, max {1e3 * max(fast):.1f}, 7 calls), "
         f"CPU {1e3 * cpu_med:.1f} ms; numpy reference {ref:.2f} s, ratio {ref / med:.0f}x; "
         f"goal <= {1e3 * GOAL_S:.0f} ms "

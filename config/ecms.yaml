@@ -188,3 +188,6 @@ lookahead:
   # a step moves it by whole samples, and the 0.001 plan is itself not converged (0.0005: 245.5
   # kJ, 0.00025: 214.1 kJ). The plan's time step is the cycle's (same study).
   soc_step: 0.001
+  # n_candidates: the motor-torque grid of the plan's DP, a subset of the ECMS's
+  # (ecms.n_candidates - 1 a multiple of it minus 1).
+  n_candidates: 61

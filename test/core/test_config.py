@@ -133,6 +133,7 @@ def _set(data: dict[str, Any], path: tuple[str, ...], value: Any) -> dict[str, A
         ("ecms", ("ecms", "n_candidates"), "ecms.n_candidates"),
         ("ecms", ("predictive", "base_seed"), "predictive.base_seed"),
         ("ecms", ("dp", "n_candidates"), "dp.n_candidates"),
+        ("ecms", ("lookahead", "n_candidates"), "lookahead.n_candidates"),
         ("predictor", ("generation", "batch_size"), "generation.batch_size"),
         ("predictor", ("study", "generations"), "study.generations"),
         ("vehicle", ("battery", "cells_in_series"), "battery.cells_in_series"),

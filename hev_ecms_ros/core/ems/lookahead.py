@@ -92,7 +92,8 @@ def plan_lookahead(
     f = params.feedback
     reserve = f.terrain_reserve if params.lookahead.keep_reserve else 0.0
     ref = terrain_reference(pt, soc_target, f.terrain_speed, f.terrain_grade, reserve)
-    dp = replace(params.dp, soc_step=params.lookahead.soc_step)
+    la = params.lookahead
+    dp = replace(params.dp, soc_step=la.soc_step, n_candidates=la.n_candidates)
     end = float(d[-1])
     target = ref.value(float(preview.altitude_at(end)) - preview.lowest_after(end))
     top = dp.soc_min + dp.soc_step * np.floor((dp.soc_max - dp.soc_min) / dp.soc_step + 1e-9)

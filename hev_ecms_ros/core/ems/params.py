@@ -88,6 +88,8 @@ class LookaheadParams:
     soc_step: float  # SoC grid step of the look-ahead DP (fraction)
     # the plan keeps aecms-terrain's reserve above the window's bottom (feedback.terrain_reserve)
     keep_reserve: bool
+    # motor-torque grid of the plan's DP: a subset of the ECMS's (n - 1 divides ecms n - 1)
+    n_candidates: int
 
 
 @dataclass(frozen=True)
@@ -236,7 +238,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "dp", "shortfall_j_per_j", d["shortfall_j_per_j"], 0.0, lo_open=True
         ),
     )
-    check_keys("lookahead", la, {"soc_step", "keep_reserve"})
+    check_keys("lookahead", la, {"soc_step", "keep_reserve", "n_candidates"})
     if not isinstance(la["keep_reserve"], bool):
         raise ValueError(
             f"lookahead.keep_reserve: must be true or false, got {la['keep_reserve']!r}"
@@ -246,7 +248,15 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "lookahead", "soc_step", la["soc_step"], 0.0, (soc_max - soc_min) / 2, lo_open=True
         ),
         keep_reserve=la["keep_reserve"],
+        n_candidates=check_int("lookahead", "n_candidates", la["n_candidates"], 3, 4001),
     )
+    if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
+        raise ValueError(
+            f"lookahead.n_candidates: {lookahead.n_candidates} torques on the motor limits are "
+            f"not a subset of the ECMS's {ecms.n_candidates} (need ecms.n_candidates - 1 a "
+            f"multiple of lookahead.n_candidates - 1, e.g. {ecms.n_candidates}): the plan decides "
+            f"among what the ECMS can do"
+        )
     return EnergyManagementParams(
         ecms=ecms, predictive=predictive, feedback=feedback, aecms=aecms, dp=dp, lookahead=lookahead
     )

@@ -36,9 +36,12 @@ def _both(fn):  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
-def test_compiled_plan_equals_the_numpy_reference_bit_for_bit() -> None:
+@pytest.mark.parametrize("n_candidates", [P.dp.n_candidates, 31])
+def test_compiled_plan_equals_the_numpy_reference_bit_for_bit(n_candidates: int) -> None:
     c, preview = _descent()
-    p = replace(P, lookahead=replace(P.lookahead, soc_step=0.002))  # a faster numpy DP
+    # a faster numpy DP; the reference's candidates and a subset of the ECMS's
+    la = replace(P.lookahead, soc_step=0.002, n_candidates=n_candidates)
+    p = replace(P, lookahead=la)
     d0 = float(cycles.travelled_distance(c.speed[:601], c.dt)[-1])
     fast, ref = _both(lambda: plan_lookahead(PT, p, c.speed[600:900], c.dt, 0.62, 0.7, preview, d0))
     np.testing.assert_array_equal(fast.reference.distance, ref.reference.distance)
@@ -59,6 +62,23 @@ def test_lookahead_runs_equal_the_numpy_reference_bit_for_bit() -> None:
         np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
         np.testing.assert_array_equal(fast.beta, ref.beta)
         np.testing.assert_allclose(fast.soc, ref.soc, rtol=0.0, atol=1e-9)
+
+
+def test_the_plans_candidates_must_be_a_subset_of_the_ecms() -> None:
+    import copy
+
+    from hev_ecms_ros.core.config import load_yaml
+    from hev_ecms_ros.core.ems.params import parse_ecms_params
+
+    data = copy.deepcopy(load_yaml("ecms"))
+    data["ecms"]["n_candidates"] = 61  # torques every 1/60 of the motor's range
+    for n, ok in ((61, True), (31, True), (21, True), (25, False), (41, False)):  # 60 / (n - 1)
+        data["lookahead"]["n_candidates"] = n
+        if ok:
+            assert parse_ecms_params(copy.deepcopy(data)).lookahead.n_candidates == n
+        else:
+            with pytest.raises(ValueError, match=f"lookahead.n_candidates: {n} torques .* not a"):
+                parse_ecms_params(copy.deepcopy(data))
 
 
 def test_the_horizon_end_condition_by_hand() -> None:
