@@ -169,25 +169,38 @@ lookahead:
   # 74.0 -> 38.8 % on pass, flat rows unchanged. Kept: a gain bought with demand the vehicle
   # cannot deliver is not a gain, and both terrain-aware strategies then keep the same floor.
   keep_reserve: true
-  # lookahead / lookahead-oracle: at every update, the DP of `dp` (same candidates, terminal
-  # penalty) over the next H s on the predicted (or true) speed and the route preview's slope at
-  # the predicted distance; the feedback tracks its SoC trajectory (along distance), beta_hat is
-  # its costate at the SoC now. The horizon's end condition is not a free parameter: the SoC the
-  # terrain reference of aecms-terrain gives at the horizon's end, x_1 - rho m g (h_end -
-  # h_low) / E with h_low the lowest altitude of the preview from the horizon's end to the end
-  # of the route (the potential energy the rest of the route can still bring back), clipped to
-  # the window. soc_step: the SoC grid of that DP (dp.soc_step is the reference's resolution).
-  # Criterion: the coarsest step whose plan costs no more than 0.5 % above the plan on
-  # 0.001 (then dp.soc_step) on one case, the first 900 s of scenario 1 on the descent route (true
-  # speed, from 70 %). Re-run with DP's feasible floor per stage (python -m benchmarks lookahead
-  # --plan-steps 2 3 --soc-steps 0.002 0.0025 0.005): 0.002, 0.0025 and 0.005 all plan 12.5 %
-  # more fuel (281.0 -> 316.2 kJ; before the floor 0.002 planned the same 316.2 kJ and 0.005 found
-  # no plan), a 2 s step +15.3 % (0.001), +40 % (0.002), +65 % (0.0025, 0.005), a 3 s step
-  # +179-218 %. So no coarser plan passes and the grid stays the reference's. The cause is not the
-  # floor (this plan stays above 42.6 %): its fuel is 7-10 engine-on samples of ~31 kJ each, so
-  # a step moves it by whole samples, and the 0.001 plan is itself not converged (0.0005: 245.5
-  # kJ, 0.00025: 214.1 kJ). The plan's time step is the cycle's (same study).
-  soc_step: 0.001
-  # n_candidates: the motor-torque grid of the plan's DP, a subset of the ECMS's
-  # (ecms.n_candidates - 1 a multiple of it minus 1).
+  # lookahead / lookahead-oracle: at every update, the DP of `dp` (same stage cost, terminal
+  # penalty; its own grids, below) over the next H s on the predicted (or true) speed and the route
+  # preview's slope at the predicted distance; the feedback tracks its SoC trajectory (along
+  # distance), beta_hat is its costate at the SoC now. The horizon's end condition is not a free
+  # parameter: the SoC the terrain reference of aecms-terrain gives at the horizon's end, x_1 - rho
+  # m g (h_end - h_low) / E with h_low the lowest altitude of the preview from the horizon's end to
+  # the end of the route (the potential energy the rest of the route can still bring back), clipped
+  # to the window. soc_step and n_candidates: the SoC grid and the motor-torque grid of that DP
+  # (dp.soc_step / dp.n_candidates are the reference's resolution; the plan is not a bound, it is
+  # what the feedback tracks, so what counts is the run).
+  # Criterion (closed loop): the cheapest plan whose SoC-corrected gap to DP of
+  # lookahead-oracle (deterministic) on one tuning case, scenario 1 on descent, H = 900 s
+  # (`hev-ecms evaluate --scenario 1 --road descent --strategy lookahead-oracle --horizon 900`,
+  # config copies), is no more than 0.060 pp above that of the plan on 0.001 with 61
+  # candidates; 0.060 pp is what refining that plan to 0.0005 moves it (+1.946 -> +2.006 %):
+  # the plan's own grid error. Validated on the other seven cases (scenario 1 flat, rolling,
+  # pass; scenario 2 flat, rolling, pass, descent), each held to the same 0.060 pp.
+  # Measured 2026-12-24 (the `--scenario 1 2 --road flat descent pass rolling` command,
+  # gap moves against 0.001/61, tuning case first, then the largest validation move):
+  #   0.002 / 61: -0.116, +0.022    0.0025 / 61: -0.090, +0.025    0.003 / 61: -0.145, +0.025
+  #   0.004 / 61: -0.215, +0.040    0.005 / 61: -0.180, +0.099 (pass; s2 pass +0.073)
+  #   31 candidates (a subset of the ECMS's 61): 0.001 -0.046, +0.155; 0.002 -0.110, +0.161;
+  #   0.0025 -0.071, +0.151; 0.005 -0.019, +0.230 (always scenario 1 / 2 on pass, +0.14-0.23:
+  #   the climb needs the finer torque grid, at any SoC grid).
+  # The tuning case admits every plan tried (a coarser plan is no worse on the descent); the
+  # validation rejects the 31-candidate plans and 0.005, and passes 0.004 / 61 (largest move
+  # +0.040 pp, scenario 1 pass), the cheapest that passes: CPU per plan 35.6 ms against 92.3
+  # ms on 0.001 (`python -m benchmarks lookahead --soc-step S --n-candidates N`, load 3.7).
+  # The grid holds 70 % (the initial SoC) as a node. `lookahead` over 5 seeds with it: docs/
+  # results.md "With a route preview". The plan's time step is the cycle's (a 2 s step fails
+  # even the plan's own fuel, +15 %: docs/results.md).
+  soc_step: 0.004
+  # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
+  # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).
   n_candidates: 61

@@ -5,8 +5,9 @@ At an update the vehicle knows its SoC, the distance it has travelled and the ro
 the next H s (the Markov prediction for ``lookahead``, the true future for ``lookahead-oracle``),
 places it on the preview from the distance now (``RoutePreview.along``: the slope at the
 predicted distance, as ``routes.on_route`` places a cycle on a route), and solves the project's
-DP (``dp.solve_dp``: the same candidates, stage cost and terminal penalty as the reference,
-on the grid of ``lookahead.soc_step``) from the SoC now to the horizon's end condition:
+DP (``dp.solve_dp``: the same candidate construction, stage cost and terminal penalty as the
+reference, on the SoC grid ``lookahead.soc_step`` with ``lookahead.n_candidates`` motor
+torques) from the SoC now to the horizon's end condition:
 
     x_T = x_ref(h(d_T) − h_low(d_T)),   h_low(d_T) = min of the preview's altitude over [d_T, end]
 
