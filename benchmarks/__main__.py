@@ -6,8 +6,9 @@
 of launches: only when named),
 ``python -m benchmarks peerdeath [--trials 16] [--transport graph|udp-loopback]`` (publishes
 after a reader's process is gone: only when named),
-``python -m benchmarks lookahead [--plan-steps M ... [--soc-steps S ...]]`` (the study of a coarser
-plan step and SoC grid).
+``python -m benchmarks lookahead [--soc-step S] [--n-candidates N]`` (the plan on another SoC grid
+or torque grid), ``python -m benchmarks lookahead --plan-steps M ... [--soc-steps S ...]`` (the
+study of a coarser plan step and SoC grid).
 
 Each benchmark module exposes ``main() -> None`` (``main(argv)`` when it takes options) and
 prints its figures with ratios against a baseline measured in the same run. Nothing here

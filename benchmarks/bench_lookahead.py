@@ -3,7 +3,9 @@
 
 The plan: scenario 1 on the descent route (config/routes.yaml), the true speed of its first
 900 s placed on the route's own preview from 70 % SoC, the SoC grid of ``lookahead.soc_step``
-(config/ecms.yaml). Compiled: the median of several calls (code loaded by one call before);
+and the ``lookahead.n_candidates`` torques (config/ecms.yaml; ``--soc-step S`` and
+``--n-candidates N`` replace them, to time the plans the closed-loop criterion there compares).
+Compiled: the median of several calls (code loaded by one call before);
 numpy: one call (the reference is slow). Prints both, the ratio numpy / numba, the compiled
 calls' median CPU time of this process (on a shared machine the wall time also holds the
 waits for a core) and the load average; the goal of the look-ahead plan is stated beside the
@@ -16,8 +18,9 @@ started elsewhere (later on ``pass``, on ``rolling``, scenario 2), compiled: per
 median CPU time, the planned fuel and its change against M = 1, β̂ and the largest difference
 of the planned SoC from the 1 s plan's along distance. ``--soc-steps S [S ...]`` adds SoC grids
 of step S to the study (each with every plan step; the reference plan stays the 1 s plan on the
-configured grid). The criterion is the SoC grid's (config/ecms.yaml, ``lookahead``): planned fuel
-within 0.5 % of the reference plan's on the first case.
+configured grid). The plan's own fuel is what this study compares; the grid in config/ecms.yaml
+(``lookahead``) is chosen by the closed loop instead, since that fuel is a few engine-on
+samples and moves by whole samples with the grid.
 """
 
 from __future__ import annotations
@@ -128,6 +131,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.soc_steps and not args.plan_steps:
         ap.error("--soc-steps: only with --plan-steps (e.g. --plan-steps 1 2)")
     if args.plan_steps:
+        if args.soc_step is not None or args.n_candidates is not None:
+            ap.error("--soc-step / --n-candidates: not with --plan-steps (use --soc-steps)")
         if min(args.plan_steps) < 1:
             ap.error("--plan-steps: each step is a whole number of samples >= 1")
         if args.soc_steps and not all(0.0 < g < 0.3 for g in args.soc_steps):
@@ -149,6 +154,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     if not 0.0 < la.soc_step < 0.3 or la.n_candidates < 3:
         ap.error("--soc-step: a SoC fraction in (0, 0.3); --n-candidates: at least 3")
+    if (p.ecms.n_candidates - 1) % (la.n_candidates - 1):
+        ap.error(
+            f"--n-candidates: {la.n_candidates} is not a subset of the ECMS's "
+            f"{p.ecms.n_candidates} torques (lookahead.n_candidates in config/ecms.yaml)"
+        )
     p = replace(p, lookahead=la)
     c = observed(scenario_cycle(1, road="descent"))
     preview = RoutePreview.from_cycle(c)

@@ -195,8 +195,9 @@ lookahead:
   #   the climb needs the finer torque grid, at any SoC grid).
   # The tuning case admits every plan tried (a coarser plan is no worse on the descent); the
   # validation rejects the 31-candidate plans and 0.005, and passes 0.004 / 61 (largest move
-  # +0.040 pp, scenario 1 pass), the cheapest that passes: CPU per plan 35.6 ms against 92.3
-  # ms on 0.001 (`python -m benchmarks lookahead --soc-step S --n-candidates N`, load 3.7).
+  # +0.040 pp, scenario 1 pass), the cheapest that passes: CPU per plan 34-54 ms against 85-127
+  # ms on 0.001, 0.40-0.57 of it pair by pair (`python -m benchmarks lookahead --soc-step S
+  # --n-candidates N`, load 0.3-1.7).
   # The grid holds 70 % (the initial SoC) as a node. `lookahead` over 5 seeds with it: docs/
   # results.md "With a route preview". The plan's time step is the cycle's (a 2 s step fails
   # even the plan's own fuel, +15 %: docs/results.md).
