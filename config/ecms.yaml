@@ -179,25 +179,26 @@ lookahead:
   # to the window. soc_step and n_candidates: the SoC grid and the motor-torque grid of that DP
   # (dp.soc_step / dp.n_candidates are the reference's resolution; the plan is not a bound, it is
   # what the feedback tracks, so what counts is the run).
-  # Criterion (closed loop): the cheapest plan whose SoC-corrected gap to DP of
-  # lookahead-oracle (deterministic) on one tuning case, scenario 1 on descent, H = 900 s
-  # (`hev-ecms evaluate --scenario 1 --road descent --strategy lookahead-oracle --horizon 900`,
-  # config copies), is no more than 0.060 pp above that of the plan on 0.001 with 61
-  # candidates; 0.060 pp is what refining that plan to 0.0005 moves it (+1.946 -> +2.006 %):
-  # the plan's own grid error. Validated on the other seven cases (scenario 1 flat, rolling,
-  # pass; scenario 2 flat, rolling, pass, descent), each held to the same 0.060 pp.
-  # Measured 2026-12-24 (the `--scenario 1 2 --road flat descent pass rolling` command,
-  # gap moves against 0.001/61, tuning case first, then the largest validation move):
+  # Criterion (closed loop; a numerical-convergence criterion over every case, as dp.soc_step's
+  # is): the cheapest plan whose SoC-corrected gap to DP of lookahead-oracle (deterministic), H =
+  # 900 s, is no more than 0.060 pp above that of the plan on 0.001 with 61 candidates on each
+  # of eight cases, scenarios 1 and 2 on flat, rolling, pass and descent (`hev-ecms evaluate
+  # --scenario 1 2 --road flat descent pass rolling --strategy lookahead-oracle --horizon 900`,
+  # config copies); 0.060 pp is what refining that plan to 0.0005 moves it on scenario 1
+  # descent (+1.946 -> +2.006 %): the plan's own grid error. Measured 2026-12-24 (gap moves
+  # against 0.001/61: scenario 1 descent first, then the largest move on the other seven):
   #   0.002 / 61: -0.116, +0.022    0.0025 / 61: -0.090, +0.025    0.003 / 61: -0.145, +0.025
   #   0.004 / 61: -0.215, +0.040    0.005 / 61: -0.180, +0.099 (pass; s2 pass +0.073)
   #   31 candidates (a subset of the ECMS's 61): 0.001 -0.046, +0.155; 0.002 -0.110, +0.161;
   #   0.0025 -0.071, +0.151; 0.005 -0.019, +0.230 (always scenario 1 / 2 on pass, +0.14-0.23:
   #   the climb needs the finer torque grid, at any SoC grid).
-  # The tuning case admits every plan tried (a coarser plan is no worse on the descent); the
-  # validation rejects the 31-candidate plans and 0.005, and passes 0.004 / 61 (largest move
-  # +0.040 pp, scenario 1 pass), the cheapest that passes: CPU per plan 34-54 ms against 85-127
-  # ms on 0.001, 0.40-0.57 of it pair by pair (`python -m benchmarks lookahead --soc-step S
-  # --n-candidates N`, load 0.3-1.7).
+  # Scenario 1 descent admits every plan tried (a coarser plan is no worse there); pass rejects
+  # the 31-candidate plans and 0.005; 0.004 / 61 passes (largest move +0.040 pp, scenario 1
+  # pass), the cheapest that does: CPU per plan 34-54 ms against 85-127 ms on 0.001, 0.40-0.57
+  # of it pair by pair (`python -m benchmarks lookahead --soc-step S --n-candidates N`, load
+  # 0.3-1.7). The check, not used to choose: `lookahead` over 5 seeds moves by -0.087 ...
+  # +0.067 pp (scenario 2 descent just over the 0.060 pp), refining to 0.0005 by -0.022 ...
+  # +0.032 pp.
   # The grid holds 70 % (the initial SoC) as a node. `lookahead` over 5 seeds with it: docs/
   # results.md "With a route preview". The plan's time step is the cycle's (a 2 s step fails
   # even the plan's own fuel, +15 %: docs/results.md).
