@@ -292,6 +292,11 @@ def _hms(s: float) -> str:
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
+def _undated(drive: ImportedDrive) -> bool:
+    """An NMEA log without a dated RMC (GGA only): its stamps count from 1970-01-01."""
+    return drive.format == "nmea" and int(drive.time_ns[0]) < 2 * 86_400 * NS_PER_S
+
+
 def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | None = None) -> str:
     """The import summary in the layout of ``hev-ecms bag-info``."""
     s = drive.summary
@@ -300,7 +305,8 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes)",
         f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops)",
         f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
-        f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}",
+        f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}"
+        + (" (the log gives no date: UTC times of day from 1970-01-01)" if _undated(drive) else ""),
         f"Distance:          {s.distance_m / 1000:.3f} km (geodesic between consecutive fixes, "
         "WGS-84)",
         f"Rate:              {1 / s.step_s:.2f} Hz (most frequent step {s.step_s:g} s; steps "

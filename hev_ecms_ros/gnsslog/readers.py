@@ -12,7 +12,8 @@
   and its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead
   reckoning, ...). A sentence whose checksum is wrong is skipped and counted; other sentences
   (GSV, GSA, proprietary) are ignored. The date comes from RMC (a day is added when the time of
-  day goes back); a log without RMC counts from 1970-01-01. Heights are ellipsoidal (altitude +
+  day goes back; the epochs before the first dated RMC take its date); a log without a dated
+  RMC counts from 1970-01-01 (the import summary says so). Heights are ellipsoidal (altitude +
   geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives the separation,
   otherwise the altitudes as logged (mean sea level).
 * **FIT** (fitdecode): ``gps_metadata`` messages (the receiver's fixes at its own rate, e.g.
@@ -193,30 +194,28 @@ def read_nmea(path: Path) -> GnssTrack:
             current.gga, current.gga_line = msg, number
     if sentences == 0:
         raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
-    date: dt.date | None = None
+    tods, dates = _nmea_times(b, epochs)
+    # the epochs before the first dated RMC (a log that starts mid-epoch, or before the receiver
+    # had a date) take its date, a day earlier for each midnight passed between them and it
+    first = next((i for i, d in enumerate(dates) if d is not None), None)
+    date = dt.date(1970, 1, 1)
+    if first is not None:
+        midnights = sum(tods[i] < tods[i - 1] for i in range(1, first + 1))
+        date = (dates[first] or date) - dt.timedelta(days=midnights)
     last_tod: dt.time | None = None
     day_offset = 0
     ellipsoidal = True
     seps: list[float] = []
-    for e in epochs:
-        try:
-            tod = dt.datetime.strptime(e.tod.split(".")[0], "%H%M%S").time()
-        except ValueError:
-            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]") from None
+    for e, tod, new_date in zip(epochs, tods, dates, strict=True):
         frac = float("0." + e.tod.split(".")[1]) if "." in e.tod else 0.0
-        if e.rmc is not None and e.rmc.data[8]:
-            try:
-                new_date = dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date()
-            except ValueError:
-                raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
-            if date is None or new_date != date:
+        if new_date is not None:
+            if new_date != date:
                 day_offset = 0
             date = new_date
         elif last_tod is not None and tod < last_tod:
             day_offset += 1
         last_tod = tod
-        base = date or dt.date(1970, 1, 1)
-        stamp = dt.datetime.combine(base, tod, tzinfo=dt.UTC) + dt.timedelta(days=day_offset)
+        stamp = dt.datetime.combine(date, tod, tzinfo=dt.UTC) + dt.timedelta(days=day_offset)
         ns = _ns(stamp) + round(frac * NS_PER_S)
         reason = _nmea_no_fix(e)
         if reason is not None:
@@ -241,6 +240,27 @@ def read_nmea(path: Path) -> GnssTrack:
     track = b.build("msl")
     # some GGA lack the geoid separation: every height as logged (above mean sea level)
     return _heights_as_logged(track, epochs) if seps else track
+
+
+def _nmea_times(
+    b: TrackBuilder, epochs: list[_Epoch]
+) -> tuple[list[dt.time], list[dt.date | None]]:
+    """Each epoch's time of day and its RMC date (None where it has none)."""
+    tods: list[dt.time] = []
+    dates: list[dt.date | None] = []
+    for e in epochs:
+        try:
+            tods.append(dt.datetime.strptime(e.tod.split(".")[0], "%H%M%S").time())
+        except ValueError:
+            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]") from None
+        if e.rmc is not None and e.rmc.data[8]:
+            try:
+                dates.append(dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date())
+            except ValueError:
+                raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
+        else:
+            dates.append(None)
+    return tods, dates
 
 
 def _heights_as_logged(track: GnssTrack, epochs: list[_Epoch]) -> GnssTrack:

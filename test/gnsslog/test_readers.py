@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+from hev_ecms_ros.gnsslog.drive import summary_text
 from hev_ecms_ros.gnsslog.readers import KNOT
 
 from .logs import T0, Row, drive_rows, nmea, write_fit, write_gpx, write_nmea, write_tcx
@@ -274,3 +275,36 @@ def test_a_fit_message_cut_short_is_one_error_line(tmp_path: Path) -> None:
         read_log(p)
     msg = str(exc.value)
     assert msg.startswith(f"{p}: message 1: not a valid FIT file") and "\n" not in msg
+
+
+def _gga(tod: str) -> str:
+    return nmea(f"GPGGA,{tod},5100.0000,N,00500.0000,E,1,08,1.0,10.0,M,47.0,M,,")
+
+
+def _rmc(tod: str, date: str) -> str:
+    return nmea(f"GPRMC,{tod},A,5100.0000,N,00500.0000,E,0.00,0.0,{date},,,A")
+
+
+def test_nmea_epochs_before_the_first_dated_rmc_take_its_date_across_midnight(
+    tmp_path: Path,
+) -> None:
+    # a log that starts mid-epoch, GGA only until the first RMC after midnight (2 May 2026)
+    lines = [_gga("235958.00"), _gga("235959.00"), _gga("000000.00"), _rmc("000000.00", "020526")]
+    lines += [_gga("000001.00"), _rmc("000001.00", "020526")]
+    p = tmp_path / "m.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    # 2026-05-01T23:59:58Z is 1777679998 s after the Unix epoch (20574 days + 86398 s)
+    assert 20574 * 86400 + 86398 == 1777679998
+    assert track.time_ns.tolist() == [(1777679998 + k) * 10**9 for k in range(4)]
+
+
+def test_an_undated_nmea_log_is_said_to_count_from_1970(tmp_path: Path) -> None:
+    p = tmp_path / "g.nmea"
+    p.write_text("\n".join(_gga(f"1200{k:02d}.00") for k in range(5)) + "\n")
+    drive = build_drive(read_log(p), RULES)
+    assert int(drive.time_ns[0]) == 12 * 3600 * 10**9
+    text = summary_text(drive)
+    assert "the log gives no date: UTC times of day from 1970-01-01" in text
+    p2 = write_nmea(tmp_path / "d.nmea", drive_rows(5))
+    assert "no date" not in summary_text(build_drive(read_log(p2), RULES))
