@@ -546,6 +546,12 @@ REPLAY_EXITS = {
     2: "the replay refused its input",
     graph.EXIT_FOREIGN_GRAPH: "a foreign graph joined the domain",
 }
+# the container's code (nodes/container.py): the replay's, or what stopped one of its nodes
+COMPOSED_EXITS = {
+    1: "the replay failed (start-up wait, stall or no answer), or a node's callback raised",
+    2: "the replay refused its input, or a node's parameter is invalid",
+    graph.EXIT_FOREIGN_GRAPH: REPLAY_EXITS[graph.EXIT_FOREIGN_GRAPH],
+}
 
 
 def _foreign_data_line(log: Path) -> str:
@@ -564,10 +570,15 @@ def _explain(result: LaunchResult) -> None:
     if result.failure is None and code not in (0, None):
         what = REPLAY_EXITS.get(int(code), f"the replay exited with code {code}")
         lead = graph.REPLAY
-        if result.composed:  # the container's code: the replay's, or a node's failure (1)
+        if result.composed:
             lead = graph.CONTAINER
-            what = f"the composed graph exited with code {code} ({what}, or a node failed)"
+            why = COMPOSED_EXITS.get(int(code), "a node failed")
+            what = f"the composed graph exited with code {code} ({why})"
         lines = last_error_lines(result.log(lead), 1)
+        if result.composed and code == graph.EXIT_FOREIGN_GRAPH:
+            # the recorder's line names the topic and the publisher, when it was the witness
+            found = _foreign_data_line(result.log(lead))
+            lines = [found] if found else lines
         result.failure = f"{what}: {lines[-1] if lines else ''}".rstrip(": ")
         result.failed_node = lead
         if result.detect_s is None:

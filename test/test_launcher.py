@@ -689,3 +689,34 @@ def test_a_recorder_that_recorded_a_foreign_graphs_data_fails_the_run(tmp_path: 
     other = LaunchResult(None, None, 0, {**codes, "recorder_node": 1}, log_dir=tmp_path)
     _explain(other)
     assert other.failure == "node(s) did not exit cleanly: {'recorder_node': 1}"
+
+
+def test_a_composed_graphs_exit_code_is_explained_by_what_gives_that_code(tmp_path: Path) -> None:
+    """The container's code is the replay's or what stopped a node (nodes/container.py): 3 only
+    ever means a foreign graph, with the recorder's line when it was the witness."""
+    from hev_ecms_ros import graph
+    from hev_ecms_ros.launcher import LaunchResult, _explain
+
+    line = "[ERROR] [1.0] [recorder_node]: a foreign graph's data reached /hev/beta at ..."
+    log = tmp_path / f"{graph.CONTAINER}.log"
+    log.write_text(f"[INFO] [0.5] [x]: up\n{line}\n[WARN] [1.1] [replay_node]: later\n")
+    nodes = (graph.REPLAY, *graph.PROCESSING_NODES, graph.RECORDER)
+
+    def explained(code: int) -> str:
+        r = LaunchResult(None, None, code, {graph.CONTAINER: code}, log_dir=tmp_path)
+        r.nodes, r.composed = nodes, nodes
+        _explain(r)
+        assert r.failed_node == graph.CONTAINER and not r.ok
+        return str(r.failure)
+
+    assert explained(3) == (
+        f"the composed graph exited with code 3 (a foreign graph joined the domain): {line}"
+    )
+    assert explained(2).startswith(
+        "the composed graph exited with code 2 (the replay refused its input, or a node's "
+        "parameter is invalid): [WARN] [1.1]"
+    )
+    assert "(the replay failed (start-up wait, stall or no answer), or a node's callback" in (
+        explained(1)
+    )
+    assert explained(9).startswith("the composed graph exited with code 9 (a node failed)")
