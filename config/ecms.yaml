@@ -169,6 +169,17 @@ lookahead:
   # 74.0 -> 38.8 % on pass, flat rows unchanged. Kept: a gain bought with demand the vehicle
   # cannot deliver is not a gain, and both terrain-aware strategies then keep the same floor.
   keep_reserve: true
+  # release_reserve_at_end: a plan whose horizon reaches the route's end (a navigation system's
+  # destination, the cycle's own road offline) holds that floor in the tracked SoC only up to
+  # its last sample where the engine alone cannot meet the demand (full-load torque exceeded
+  # with the motor off, dp.overload_power: the motor's assist the reserve is kept for); past
+  # it the plan is tracked as solved, down to its end at x_1. No number: the rule is the
+  # reserve's own purpose. Measured cause (lookahead-oracle, scenario 1 descent, last plan from
+  # t = 2700 s, 86.37 % -> 70.00 % as planned): the plan dips to 32.6 % before recharging on
+  # the last 200 s, the floor held the tracked SoC at 55.46 % and the vehicle at 42-53 %, and
+  # the plan's own recharge then ended the trip at 75.70 %; with the release 71.84 % (docs/
+  # results.md "With a route preview", both runs of the table's command).
+  release_reserve_at_end: true
   # lookahead / lookahead-oracle: at every update, the DP of `dp` (same stage cost, terminal
   # penalty; its own grids, below) over the next H s on the predicted (or true) speed and the route
   # preview's slope at the predicted distance; the feedback tracks its SoC trajectory (along

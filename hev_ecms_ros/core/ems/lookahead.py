@@ -22,7 +22,12 @@ With ``lookahead.keep_reserve`` the plan keeps aecms-terrain's reserve (the terr
 reference's floor, soc_min + ``feedback.terrain_reserve_s`` of discharge at the pack's current
 limit, ``feedback.terrain_reserve_soc``): x_T never below it, and the planned SoC the feedback
 tracks held at it where the plan goes lower. The plan's DP itself keeps the whole window (a
-climb that needs more than the reserve can still draw on it).
+climb that needs more than the reserve can still draw on it). With
+``lookahead.release_reserve_at_end``, a plan that reaches the route's end holds the floor only
+up to the last sample where the engine alone cannot meet the demand (the motor's assist the
+reserve is kept for, :func:`reserve_needed_until`); past it the plan is tracked as solved, down
+to where it ends at x_1: the floor held there lifts the vehicle above the plan, and the plan's
+own recharge on the way to x_1 (regeneration, engine charging) then ends the trip above x_1.
 
 The plan gives the SoC trajectory along distance (the feedback's reference,
 ``feedback.PlannedReference``) and β̂ from the same solve: the costate −∂J₀/∂SoC at the SoC now
@@ -43,7 +48,7 @@ from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview, tr
 from hev_ecms_ros.core.ems.dp import solve_dp
 from hev_ecms_ros.core.ems.feedback import PlannedReference, terrain_reference
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
-from hev_ecms_ros.core.powertrain.interface import PowertrainLike
+from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.types import FloatArray
 
 
@@ -57,6 +62,33 @@ class LookaheadPlan:
     terminal_soc: float  # the plan's own SoC at the horizon's end
     fuel_energy: float  # J over the horizon, as planned
     slope: FloatArray  # rad, the slope the plan saw per sample (the preview at its distance)
+
+
+def reserve_needed_until(
+    pt: PowertrainLike,
+    params: EnergyManagementParams,
+    demand: ShaftDemand,
+    soc: float,
+    dt: float,
+    end: float,
+    preview: RoutePreview,
+) -> int:
+    """The number of leading samples of a plan over ``demand`` (ending ``end`` m along
+    ``preview``) whose tracked SoC holds the reserve: all of them, unless
+    ``lookahead.release_reserve_at_end`` and the plan reaches the route's end; then those up to
+    the last sample where the engine alone cannot deliver the demand (its full-load torque
+    exceeded with the motor off, ``dp.overload_power``), the motor's assist the reserve is
+    kept for. Past it nothing left of the trip needs the reserve."""
+    n = demand.shaft_speed.size
+    # the end reached up to the rounding of the distance sums (the update's distance plus the
+    # plan's own steps against the route's whole length: ~1e-16 of it)
+    if not params.lookahead.release_reserve_at_end or end < preview.length * (1.0 - 1e-12):
+        return n
+    from hev_ecms_ros.core.ems.dp import overload_power
+
+    alone = pt.evaluate(demand.shaft_speed, demand.shaft_torque, np.zeros(n), soc, dt)
+    need = np.flatnonzero(overload_power(pt, alone) > 0.0)
+    return int(need[-1]) + 1 if need.size else 0
 
 
 def plan_lookahead(
@@ -111,11 +143,14 @@ def plan_lookahead(
     keep = np.concatenate(([True], np.diff(d) > 0))
     planned_soc = res.soc[: v.size][keep]
     if params.lookahead.keep_reserve:  # the feedback tracks the plan, never below the floor
-        planned_soc = np.maximum(planned_soc, ref.soc_min)
+        held = np.arange(v.size)[keep] < reserve_needed_until(
+            pt, params, demand, s0, dt, end, preview
+        )
+        planned_soc = np.where(held, np.maximum(planned_soc, ref.soc_min), planned_soc)
     planned = PlannedReference(d[keep].copy(), planned_soc.copy())
     return LookaheadPlan(
         planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope)
     )
 
 
-__all__ = ["LookaheadPlan", "plan_lookahead"]
+__all__ = ["LookaheadPlan", "plan_lookahead", "reserve_needed_until"]

@@ -88,6 +88,9 @@ class LookaheadParams:
     soc_step: float  # SoC grid step of the look-ahead DP (fraction)
     # the plan keeps aecms-terrain's reserve above the window's bottom (feedback.terrain_reserve)
     keep_reserve: bool
+    # a plan that reaches the route's end holds that reserve only up to its last sample where
+    # the engine alone cannot meet the demand (ems.lookahead.reserve_needed_until)
+    release_reserve_at_end: bool
     # motor-torque grid of the plan's DP: a subset of the ECMS's (n - 1 divides ecms n - 1)
     n_candidates: int
 
@@ -238,16 +241,18 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "dp", "shortfall_j_per_j", d["shortfall_j_per_j"], 0.0, lo_open=True
         ),
     )
-    check_keys("lookahead", la, {"soc_step", "keep_reserve", "n_candidates"})
-    if not isinstance(la["keep_reserve"], bool):
-        raise ValueError(
-            f"lookahead.keep_reserve: must be true or false, got {la['keep_reserve']!r}"
-        )
+    check_keys(
+        "lookahead", la, {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates"}
+    )
+    for key in ("keep_reserve", "release_reserve_at_end"):
+        if not isinstance(la[key], bool):
+            raise ValueError(f"lookahead.{key}: must be true or false, got {la[key]!r}")
     lookahead = LookaheadParams(
         soc_step=check_range(
             "lookahead", "soc_step", la["soc_step"], 0.0, (soc_max - soc_min) / 2, lo_open=True
         ),
         keep_reserve=la["keep_reserve"],
+        release_reserve_at_end=la["release_reserve_at_end"],
         n_candidates=check_int("lookahead", "n_candidates", la["n_candidates"], 3, 4001),
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):

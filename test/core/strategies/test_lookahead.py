@@ -182,3 +182,41 @@ def test_a_plan_that_keeps_the_reserve_ends_and_tracks_above_the_floor() -> None
     assert plan_lookahead(PT, free, v, 1.0, floor + 0.01, 0.7, down, 0.0).target_soc == (
         pytest.approx(max(0.7 - ref.soc_per_m * 400.0, 0.3), abs=1e-12)
     )
+
+
+def test_a_plan_that_reaches_the_route_end_holds_the_reserve_up_to_the_last_assist() -> None:
+    """lookahead.release_reserve_at_end: on a level road that ends 1 200 m on, a plan from
+    below the reserve floor to x_1 at the route's end holds the floor in the tracked SoC up to
+    the last sample where the engine alone exceeds its full-load torque at the shaft (a hard
+    acceleration, counted here from the demand and the full-load curve), and past it tracks
+    the plan as solved (the plan without the reserve in its reference: the same DP, the same
+    end condition x_1); a plan whose horizon ends before the route's end holds it throughout."""
+    v = np.concatenate((np.full(20, 8.0), np.linspace(8.0, 20.0, 5), np.full(175, 20.0)))
+    preview = RoutePreview("level", np.array([0.0, 1200.0]), np.array([100.0, 100.0]))
+    longer = RoutePreview("level", np.array([0.0, 9000.0]), np.array([100.0, 100.0]))
+    f = P.feedback
+    floor = terrain_reference(PT, 0.7, f.terrain_speed, f.terrain_grade, f.terrain_reserve).soc_min
+    s0 = floor - 0.05
+
+    def plan(keep: bool, release: bool, pv: RoutePreview = preview):  # type: ignore[no-untyped-def]
+        la = replace(P.lookahead, keep_reserve=keep, release_reserve_at_end=release)
+        return plan_lookahead(PT, replace(P, lookahead=la), v, 1.0, s0, 0.7, pv, 0.0)
+
+    released, held, free = plan(True, True), plan(True, False), plan(False, False)
+    assert released.target_soc == held.target_soc == free.target_soc == pytest.approx(0.7)
+    # the samples the plan kept (cut where the route ends), by hand: distance from the speed
+    d = cycles.travelled_distance(v, 1.0)
+    n = int(np.flatnonzero(d >= 1200.0)[0]) + 1
+    assert released.reference.distance.size == n
+    dem = PT.demand(v[:n], cycles.DriveCycle("v", np.arange(n, dtype=float), v[:n]).accel, 0.0)
+    over = dem.shaft_torque > np.asarray(PT.engine_max_torque(dem.shaft_speed)) + 1e-6
+    assert over.any() and not over[30:].any()  # the acceleration needs the motor, then not
+    last = int(np.flatnonzero(over)[-1])
+    k = np.arange(n)
+    want = np.where(k <= last, held.reference.soc, free.reference.soc)
+    np.testing.assert_array_equal(released.reference.soc, want)
+    assert np.min(released.reference.soc[last + 1 :]) < floor  # the release does something
+    assert np.min(held.reference.soc) >= floor
+    # the same trace on a route that goes on: the floor held throughout
+    on = plan(True, True, longer)
+    np.testing.assert_array_equal(on.reference.soc, plan(True, False, longer).reference.soc)
