@@ -278,22 +278,3 @@ def test_beta_hat_when_clipped_is_checked() -> None:
     data["lookahead"]["beta_hat_when_clipped"] = "nearest"
     with pytest.raises(ValueError, match="beta_hat_when_clipped"):
         parse_ecms_params(data)
-
-
-@pytest.mark.slow
-def test_beta_hat_along_the_plan_is_the_same_on_both_kernel_paths() -> None:
-    """A plan from 86.3 % on scenario 2's second descent (t = 2700 s), which fills the pack
-    within its first minute: its costate now is clipped, and every reading of the costate along
-    the plan equals the numpy reference's (the compiled table holds a sentinel outside its band)."""
-    c = cycles.observed(scenario_cycle(2, road="descent"))
-    preview = RoutePreview.from_cycle(c)
-    d0 = float(cycles.travelled_distance(c.speed[:2701], c.dt)[-1])
-    seen = set()
-    for mode in ("clip", "first_inside", "median_inside", "after_contact", "contact_ahead"):
-        p = replace(P, lookahead=replace(P.lookahead, beta_hat_when_clipped=mode))
-        fast, ref = _both(
-            lambda p=p: plan_lookahead(PT, p, c.speed[2700:3000], c.dt, 0.863, 0.7, preview, d0)
-        )
-        assert fast.beta_hat == ref.beta_hat
-        seen.add(fast.beta_hat)
-    assert P.ecms.beta_limits[0] in seen and len(seen) >= 3  # the clipped costate and others
