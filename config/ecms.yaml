@@ -180,41 +180,6 @@ lookahead:
   # the plan's own recharge then ended the trip at 75.70 %; with the release 71.84 % (docs/
   # results.md "With a route preview", both runs of the table's command).
   release_reserve_at_end: true
-  # beta_hat_when_clipped: beta_hat of a plan whose costate at the SoC now lies outside
-  # ecms.beta_limits (clipped to a limit: the 30-90 % window binds ahead, a joule now changes
-  # nothing until the pack is full or empty). "clip": the limit. The others read the costate
-  # along the plan's own trajectory (the same solve's cost-to-go) where it lies strictly inside
-  # the limits (the window no longer binding): "first_inside" its first sample, "median_inside"
-  # their median, "after_contact" their median after the plan's first sample within a grid step
-  # of a window bound (Pontryagin: the costate is constant off the bounds and jumps at a
-  # contact), "contact_ahead" that for a plan that does not start within a step of a bound. No
-  # number: the limits are ecms.beta_limits (ems.lookahead.plan_beta_hat).
-  # Measured cause (lookahead-oracle, scenario 2 descent, plan from t = 2700 s at 86.30 %): the
-  # costate 0.32 clips to 1.00; the plan fills the pack to 90 % in 60 s, its costate rises
-  # across the contact (0.2 -> 3.4 over samples 64-91) and stays 3.39-3.45 to sample 840; the
-  # vehicle settles at beta ~3.4, 10.1 pp (mean) and 12.1 pp (end) below the plan.
-  # Criterion, stated before measuring: kept only if the mean SoC-corrected gap to DP of
-  # lookahead (5 seeds) and lookahead-oracle over the eight scenario/road cases is no worse
-  # (`hev-ecms evaluate --scenario 1 2 --road flat descent pass rolling --strategy aecms
-  # aecms-terrain lookahead lookahead-oracle --seeds 5 --horizon 900`, the same code, config
-  # copies; 2026-12-24 23:07-23:14 UTC, load 3-4). Mean gap lookahead / oracle / both, and the
-  # descent rows (lookahead s1, s2; oracle s1, s2), the other six cases equal to every digit:
-  #   clip           +2.603 / +1.464 / +2.033   +2.84 +3.46; +1.35 +2.06
-  #   first_inside   +2.615 / +1.479 / +2.047   +2.88 +3.52; +1.45 +2.08  (its first sample
-  #                  inside lies on the rise across the contact: 1.15 at t = 2700 s)
-  #   median_inside  +3.383 / +2.095 / +2.739   +5.82 +6.72; +3.92 +4.54  (on the descents the
-  #                  costate is ~0 over the whole horizon; only the penalty's end comes inside)
-  #   after_contact  +3.324 / +1.368 / +2.346   +5.60 +6.47; +1.35 +1.29  (the oracle as
-  #                  diagnosed: t = 2700 s 3.44, drift -0.04 pp mean, ends 68.37 % not 62.80 %;
-  #                  lookahead plans from 90 % on the predicted speed take beta ~3 on the climb
-  #                  and meet the next descent full)
-  #   contact_ahead  +2.651 / +1.368 / +2.009   +3.23 +3.46; +1.35 +1.29  (SoC_T s2 descent
-  #                  lookahead 54.04 -> 61.18 %, oracle 62.80 -> 68.37 %)
-  # Not kept: contact_ahead passes the criterion only on the mean of both rows, and was chosen
-  # after the other three on the same cases (the six cases it leaves equal cannot validate it);
-  # lookahead itself, the strategy the vehicle can run, is worse (s1 descent 66.4 -> 61.9 %
-  # recovered), and only its bound gains.
-  beta_hat_when_clipped: clip
   # lookahead / lookahead-oracle: at every update, the DP of `dp` (same stage cost, terminal
   # penalty; its own grids, below) over the next H s on the predicted (or true) speed and the route
   # preview's slope at the predicted distance; the feedback tracks its SoC trajectory (along

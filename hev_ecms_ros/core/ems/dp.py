@@ -79,8 +79,6 @@ class DpResult:
     target_soc: float
     fuel_energy: float  # J, forward pass
     costate0: float  # dJ_0/dSoC at the initial SoC (J per unit SoC; nan: no finite cell)
-    # (n + 1, G) J_k on the grid (the compiled pass: _jit.dp.OUTSIDE outside the band it covered)
-    cost_to_go: FloatArray
 
     @property
     def terminal_soc(self) -> float:
@@ -251,7 +249,7 @@ def solve_dp(
         j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
         _check_j0(j0, s0, target, p)
         res = kernels.evaluate(pk, cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
-        return _result(mt, soc, res, dt, grid, j0, target, costate(jt[0], s0, p), jt)
+        return _result(mt, soc, res, dt, grid, j0, target, costate(jt[0], s0, p))
     vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
     static_ok = (np.asarray(vi, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
     columns: list[IntArray] = []
@@ -286,7 +284,7 @@ def solve_dp(
         mt[k] = cands.motor_torque[k, cols[c]] if c < cols.size else extra[0]
         soc[k + 1] = float(nxt[0, c])  # the plant's next SoC of that split (same evaluate)
     res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
-    return _result(mt, soc, res, dt, grid, j0, target, costate(jtab[0], s0, p), jtab)
+    return _result(mt, soc, res, dt, grid, j0, target, costate(jtab[0], s0, p))
 
 
 def costate(j_row: FloatArray, soc: float, p: DpParams) -> float:
@@ -320,11 +318,10 @@ def _result(
     j0: float,
     target: float,
     lam: float,
-    table: FloatArray,
 ) -> DpResult:
     fuel_energy = float(np.sum(np.asarray(res.fuel_power, dtype=np.float64)) * dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
-    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy, lam, table)
+    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy, lam)
 
 
 def dp_table_bytes(n_samples: int, params: DpParams) -> int:

@@ -35,8 +35,7 @@ over the pack's energy per unit SoC V_oc(SoC)·Q·3600 (Pontryagin's principle: 
 factor of the electrochemical cost is the costate of the SoC, ``ecms.cost``), clipped to
 ``ecms.beta_limits``, for the whole horizon (the costate along the plan is not followed: near
 the horizon's end it is the terminal penalty's slope, and on a predicted speed it moves with
-stops that do not come; docs/design_decisions.md has both measured, and the costate along the
-plan for an update whose costate now is clipped, ``lookahead.beta_hat_when_clipped``).
+stops that do not come; docs/design_decisions.md has both measured).
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview, travelled_distance
-from hev_ecms_ros.core.ems.dp import DpResult, solve_dp
+from hev_ecms_ros.core.ems.dp import solve_dp
 from hev_ecms_ros.core.ems.feedback import PlannedReference, terrain_reference
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
@@ -92,61 +91,6 @@ def reserve_needed_until(
     return int(need[-1]) + 1 if need.size else 0
 
 
-def plan_beta_hat(pt: PowertrainLike, params: EnergyManagementParams, res: DpResult) -> float:
-    """β̂ of a plan ``res``: its costate −∂J₀/∂SoC at the SoC now over the pack's energy per unit
-    SoC, clipped to ``ecms.beta_limits`` (nan: no finite costate).
-
-    A costate outside the limits says the window binds ahead (a joule now changes nothing until
-    the pack is full or empty). ``lookahead.beta_hat_when_clipped`` other than ``"clip"`` then
-    reads the costate −∂J_k/∂SoC along the plan's own SoC (samples 1 … n − 1, the same solve's
-    cost-to-go; the terminal penalty's slope and the compiled table's band edge lie outside the
-    limits) over the samples where it lies strictly inside them: ``"first_inside"`` the first,
-    ``"median_inside"`` the median, ``"after_contact"`` the median over those after the plan's
-    first sample within a grid step of a window bound (Pontryagin: the costate is constant off
-    the bounds and jumps at a contact), ``"contact_ahead"`` the same for a plan that does not
-    start within a step of a bound. None: the limit. config/ecms.yaml has them measured."""
-    from hev_ecms_ros.core.ems.dp import costate
-    from hev_ecms_ros.core.powertrain import battery
-
-    pack = pt.params.battery  # type: ignore[attr-defined]
-    lo, hi = params.ecms.beta_limits
-    la = params.lookahead
-    grid = replace(params.dp, soc_step=la.soc_step, n_candidates=la.n_candidates)
-
-    def beta(lam: float, soc: float) -> float:
-        energy = float(battery.open_circuit_voltage(pack, soc)) * pack.capacity_ah * 3600.0
-        return float(-lam / energy)
-
-    b0 = beta(res.costate0, float(res.soc[0]))
-    if not np.isfinite(b0):
-        return float("nan")
-    if la.beta_hat_when_clipped != "clip" and not lo < b0 < hi:
-        path = np.array(
-            [
-                beta(costate(res.cost_to_go[k], float(res.soc[k]), grid), float(res.soc[k]))
-                for k in range(1, res.soc.size - 1)
-            ]
-        )
-        ok = (path > lo) & (path < hi)
-        if la.beta_hat_when_clipped in ("after_contact", "contact_ahead"):
-            # the samples after the plan's first one at a window bound (within a grid step)
-            x = res.soc[1:-1]
-            at = np.flatnonzero(
-                (x >= grid.soc_max - grid.soc_step) | (x <= grid.soc_min + grid.soc_step)
-            )
-            ok &= np.arange(x.size) > (at[0] if at.size else x.size)
-            if la.beta_hat_when_clipped == "contact_ahead":  # not a plan from a bound
-                s_now = float(res.soc[0])
-                if not grid.soc_min + grid.soc_step < s_now < grid.soc_max - grid.soc_step:
-                    ok[:] = False
-        inside = path[ok]
-        if inside.size:
-            if la.beta_hat_when_clipped == "first_inside":
-                return float(inside[0])
-            return float(np.median(inside))
-    return float(min(max(b0, lo), hi))
-
-
 def plan_lookahead(
     pt: PowertrainLike,
     params: EnergyManagementParams,
@@ -189,7 +133,13 @@ def plan_lookahead(
     target = float(min(max(target, dp.soc_min), top))
     s0 = float(min(max(soc, dp.soc_min), top))
     res = solve_dp(pt, demand, s0, dp, target_soc=target, dt=dt)
-    beta_hat = plan_beta_hat(pt, params, res)
+    pack = pt.params.battery  # type: ignore[attr-defined]
+    from hev_ecms_ros.core.powertrain import battery
+
+    energy = float(battery.open_circuit_voltage(pack, s0)) * pack.capacity_ah * 3600.0
+    lo, hi = params.ecms.beta_limits
+    beta_hat = -res.costate0 / energy
+    beta_hat = float(min(max(beta_hat, lo), hi)) if np.isfinite(beta_hat) else float("nan")
     keep = np.concatenate(([True], np.diff(d) > 0))
     planned_soc = res.soc[: v.size][keep]
     if params.lookahead.keep_reserve:  # the feedback tracks the plan, never below the floor
@@ -203,4 +153,4 @@ def plan_lookahead(
     )
 
 
-__all__ = ["LookaheadPlan", "plan_beta_hat", "plan_lookahead", "reserve_needed_until"]
+__all__ = ["LookaheadPlan", "plan_lookahead", "reserve_needed_until"]

@@ -91,10 +91,6 @@ class LookaheadParams:
     # a plan that reaches the route's end holds that reserve only up to its last sample where
     # the engine alone cannot meet the demand (ems.lookahead.reserve_needed_until)
     release_reserve_at_end: bool
-    # β̂ of a plan whose costate at the SoC now lies outside ecms.beta_limits: "clip" (to them),
-    # "first_inside" or "median_inside" of the costate along the plan where it lies strictly
-    # inside them (ems.lookahead.plan_beta_hat)
-    beta_hat_when_clipped: str
     # motor-torque grid of the plan's DP: a subset of the ECMS's (n - 1 divides ecms n - 1)
     n_candidates: int
 
@@ -246,15 +242,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
     )
     check_keys(
-        "lookahead",
-        la,
-        {
-            "soc_step",
-            "keep_reserve",
-            "release_reserve_at_end",
-            "beta_hat_when_clipped",
-            "n_candidates",
-        },
+        "lookahead", la, {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates"}
     )
     for key in ("keep_reserve", "release_reserve_at_end"):
         if not isinstance(la[key], bool):
@@ -265,12 +253,6 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
         keep_reserve=la["keep_reserve"],
         release_reserve_at_end=la["release_reserve_at_end"],
-        beta_hat_when_clipped=check_choice(
-            "lookahead",
-            "beta_hat_when_clipped",
-            la["beta_hat_when_clipped"],
-            ("clip", "first_inside", "median_inside", "after_contact", "contact_ahead"),
-        ),
         n_candidates=check_int("lookahead", "n_candidates", la["n_candidates"], 3, 4001),
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):

@@ -11,7 +11,7 @@ import pytest
 
 from hev_ecms_ros.core import cycles
 from hev_ecms_ros.core.cycles import RoutePreview
-from hev_ecms_ros.core.ems import dp, kernels, load_ecms_params
+from hev_ecms_ros.core.ems import kernels, load_ecms_params
 from hev_ecms_ros.core.ems.feedback import terrain_reference
 from hev_ecms_ros.core.ems.lookahead import plan_lookahead
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
@@ -220,61 +220,3 @@ def test_a_plan_that_reaches_the_route_end_holds_the_reserve_up_to_the_last_assi
     # the same trace on a route that goes on: the floor held throughout
     on = plan(True, True, longer)
     np.testing.assert_array_equal(on.reference.soc, plan(True, False, longer).reference.soc)
-
-
-def _plan_result(betas: list[float], soc: list[float]) -> dp.DpResult:
-    """A plan whose cost-to-go row k is linear in SoC with the slope that makes β at sample k
-    ``betas[k]`` (β_k = −λ_k / (V_oc(SoC_k)·Q·3600), λ_k the row's slope), along ``soc``."""
-    from hev_ecms_ros.core.powertrain import battery
-
-    pack = PT.params.battery
-    step = P.lookahead.soc_step
-    grid = P.dp.soc_min + step * np.arange(round((P.dp.soc_max - P.dp.soc_min) / step) + 1)
-    lam = [
-        -b * float(battery.open_circuit_voltage(pack, s)) * pack.capacity_ah * 3600.0
-        for b, s in zip(betas, soc, strict=True)
-    ]
-    table = np.array([lam_k * grid for lam_k in lam] + [np.zeros_like(grid)])
-    n = len(soc) - 1
-    return dp.DpResult(
-        np.zeros(n), np.array(soc), None, np.zeros(n, bool), grid, 0.0, soc[-1], 0.0,  # type: ignore[arg-type]
-        lam[0], table,
-    )  # fmt: skip
-
-
-@pytest.mark.parametrize(
-    ("mode", "soc0", "beta0", "expected"),
-    [
-        ("clip", 0.86, 0.3, 1.0),  # the lower limit
-        ("first_inside", 0.86, 0.3, 2.0),  # sample 1, before the contact
-        ("median_inside", 0.86, 0.3, 2.7),  # median of 2.0, 1.5, 3.4, 3.4
-        ("after_contact", 0.86, 0.3, 3.4),  # median of 1.5, 3.4, 3.4 (after sample 2 at 90 %)
-        ("contact_ahead", 0.86, 0.3, 3.4),
-        ("contact_ahead", 0.899, 0.3, 1.0),  # the plan starts at the bound: clipped
-        ("after_contact", 0.899, 0.3, 3.4),
-        ("clip", 0.86, 19.0, 6.0),  # the upper limit
-        ("after_contact", 0.86, 19.0, 3.4),
-        ("after_contact", 0.86, 2.5, 2.5),  # inside the limits: the costate at the SoC now
-        ("median_inside", 0.86, 2.5, 2.5),
-    ],
-)
-def test_beta_hat_of_a_clipped_costate_by_hand(
-    mode: str, soc0: float, beta0: float, expected: float
-) -> None:
-    from hev_ecms_ros.core.ems.lookahead import plan_beta_hat
-
-    assert P.ecms.beta_limits == (1.0, 6.0)
-    soc = [soc0, 0.88, 0.90, 0.899, 0.85, 0.80, 0.75]  # samples 2 and 3 within a step of 90 %
-    res = _plan_result([beta0, 2.0, 0.5, 1.5, 3.4, 3.4, 19.0], soc)
-    params = replace(P, lookahead=replace(P.lookahead, beta_hat_when_clipped=mode))
-    assert plan_beta_hat(PT, params, res) == pytest.approx(expected, rel=1e-9)
-
-
-def test_beta_hat_when_clipped_is_checked() -> None:
-    from hev_ecms_ros.core.config import load_yaml
-    from hev_ecms_ros.core.ems.params import parse_ecms_params
-
-    data = load_yaml("ecms")
-    data["lookahead"]["beta_hat_when_clipped"] = "nearest"
-    with pytest.raises(ValueError, match="beta_hat_when_clipped"):
-        parse_ecms_params(data)
