@@ -61,6 +61,7 @@ from hev_ecms_ros.core.ems.candidates import (
     evaluate_table,
     soc_dependent_flags,
 )
+from hev_ecms_ros.core.ems.heap import keep_freed_blocks
 from hev_ecms_ros.core.ems.params import DpParams, load_ecms_params
 from hev_ecms_ros.core.powertrain import Violation
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
@@ -222,6 +223,7 @@ def solve_dp(
 ) -> DpResult:
     """Global optimum of fuel energy subject to the terminal SoC (default: SoC_0)."""
     p = params or load_ecms_params().dp
+    keep_freed_blocks()  # a process solves many: their tables reuse freed memory (ems.heap)
     s0 = scalar("soc0", soc0)
     target = s0 if target_soc is None else scalar("target_soc", target_soc)
     n_grid = int(np.floor((p.soc_max - p.soc_min) / p.soc_step + 1e-9)) + 1

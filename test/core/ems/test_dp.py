@@ -215,3 +215,37 @@ def test_dp_floor_does_not_climb_through_a_long_standstill(
     assert dp.fuel_energy == 0.0  # stop-start: no fuel at standstill
     with pytest.raises(ValueError, match="no admissible trajectory"):
         solve_dp(pt, d, 0.30 + 0.5 * drain_lo, dpp)
+
+
+def test_keep_freed_blocks_lets_repeated_plans_reuse_their_memory():
+    """ems.heap: four 1 MB arrays allocated and freed over and over (a plan's tables) cost
+    each round fresh pages from the kernel with glibc's default thresholds (4 MB / 4 kB pages:
+    ~1000 page faults) and none once keep_freed_blocks has raised them. In a child process:
+    the setting is process-wide."""
+    import subprocess
+    import sys
+
+    code = (
+        "import resource\n"
+        "import numpy as np\n"
+        "from hev_ecms_ros.core.ems.heap import keep_freed_blocks\n"
+        "def per_round():\n"
+        "    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+        "    for _ in range(20):\n"
+        "        blocks = [np.ones(131072) for _ in range(4)]\n"
+        "        del blocks\n"
+        "    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 20\n"
+        "per_round()\n"
+        "before = per_round()\n"
+        "ok = keep_freed_blocks()\n"
+        "per_round()\n"
+        "print(ok, before, per_round())\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
+    ).stdout.split()
+    if out[0] != "True":
+        pytest.skip("not glibc: keep_freed_blocks has no thresholds to set")
+    before, after = float(out[1]), float(out[2])
+    assert before > 500  # 4 MB of fresh pages per round
+    assert after < 10
