@@ -41,7 +41,7 @@ import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview, travelled_distance
 from hev_ecms_ros.core.ems.dp import solve_dp
-from hev_ecms_ros.core.ems.feedback import PlannedReference, terrain_reference
+from hev_ecms_ros.core.ems.feedback import PlannedReference, TerrainReference, terrain_reference
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
 from hev_ecms_ros.core.types import FloatArray
@@ -92,7 +92,7 @@ def plan_lookahead(
     demand = pt.demand(cycle.speed, cycle.accel, cycle.slope)
     f = params.feedback
     reserve = f.terrain_reserve if params.lookahead.keep_reserve else 0.0
-    ref = terrain_reference(pt, soc_target, f.terrain_speed, f.terrain_grade, reserve)
+    ref = _terrain_reference(pt, soc_target, f.terrain_speed, f.terrain_grade, reserve)
     la = params.lookahead
     dp = replace(params.dp, soc_step=la.soc_step, n_candidates=la.n_candidates)
     end = float(d[-1])
@@ -116,6 +116,23 @@ def plan_lookahead(
     return LookaheadPlan(
         planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope)
     )
+
+
+def _terrain_reference(
+    pt: PowertrainLike, soc_target: float, speed: float, grade: float, reserve_s: float
+) -> TerrainReference:
+    """``feedback.terrain_reference``, kept on the powertrain per arguments (a function of the
+    powertrain's model and these numbers only, the same for every plan of a run: ~0.6 ms of
+    the model's evaluations not repeated per plan)."""
+    store = getattr(pt, "__dict__", None)
+    key = (float(soc_target), float(speed), float(grade), float(reserve_s))
+    if store is None:  # a powertrain without instance attributes: computed each time
+        return terrain_reference(pt, *key)
+    refs = store.setdefault("_terrain_references", {})
+    if key not in refs:
+        refs[key] = terrain_reference(pt, *key)
+    ref: TerrainReference = refs[key]
+    return ref
 
 
 __all__ = ["LookaheadPlan", "plan_lookahead"]

@@ -178,12 +178,12 @@ def _dp_next(p_b, grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pc
 
 
 @njit(cache=True)
-def _dp_min_run(fuel, jn, pcs, base, best, feasible, fpos):  # type: ignore[no-untyped-def]
+def _dp_min_run(fuel, jn, pcs, base, best, lower, feasible, fpos):  # type: ignore[no-untyped-def]
     """_dp_min over a run of nodes whose cells are consecutive: node t reads the cell
     ``base + t`` (``jn`` the cost-to-go from node ``base`` on), with _grid_cell's fraction and
     _lerp_j's interpolation written as selects (contiguous reads: several nodes per
-    instruction)."""
-    for t in range(best.size):
+    instruction), ``lower[t]`` the lower of it and ``best[t]``."""
+    for t in range(lower.size):
         p = pcs[t]
         f = p - (base + t)
         f = 0.0 if f < 1e-9 else (1.0 if f > 1.0 - 1e-9 else f)
@@ -191,25 +191,28 @@ def _dp_min_run(fuel, jn, pcs, base, best, feasible, fpos):  # type: ignore[no-u
         up = (f >= 1.0) | ((a == np.inf) & (p >= fpos))  # selects, no branch
         val = a if f <= 0.0 else (b if up else a * (1.0 - f) + b * f)
         total = fuel + (np.inf if math.isnan(val) else val)
-        best[t] = total if total < best[t] else best[t]
+        bt = best[t]
+        lower[t] = total if total < bt else bt
         feasible[t] = True
 
 
 @njit(cache=True)
-def _dp_min(fuel, j_next, fpos, pcs, use, best, feasible):  # type: ignore[no-untyped-def]
-    """Lowers ``best[x]`` to the candidate's total cost (its fuel energy + J_{k+1} at its next
-    SoC, _interp_j's interpolation, ``fpos`` the floor's grid position) where that is lower;
-    ``feasible[x]`` where it is feasible.
+def _dp_min(fuel, j_next, fpos, pcs, use, best, lower, feasible):  # type: ignore[no-untyped-def]
+    """``lower[x]`` := the lower of ``best[x]`` and the candidate's total cost (its fuel energy
+    + J_{k+1} at its next SoC, _interp_j's interpolation, ``fpos`` the floor's grid position);
+    ``feasible[x]`` set where it is feasible. Into another array than ``best``: a store of
+    every node, where an update in place is a masked store (slower, several per run).
     The nodes whose next SoC lies on the grid come in runs whose cells are consecutive (the
     next SoC of one candidate moves by about one node per node), each priced by _dp_min_run."""
     top = j_next.size - 2.0  # the highest cell's lower node
-    nb = best.size
+    nb = lower.size
     x = 0
     while x < nb:
         u = use[x]
         if u != 1:  # infeasible, or off the grid (∞, never below best)
             if u != 0:
                 feasible[x] = True
+            lower[x] = best[x]
             x += 1
             continue
         c = min(math.floor(pcs[x]), top)  # _grid_cell's lower node
@@ -222,8 +225,9 @@ def _dp_min(fuel, j_next, fpos, pcs, use, best, feasible):  # type: ignore[no-un
             x1 += 1
         i0 = np.int64(c)
         _dp_min_run(
-            fuel, j_next[i0 : i0 + x1 - x + 1], pcs[x:x1], c, best[x:x1], feasible[x:x1], fpos
-        )
+            fuel, j_next[i0 : i0 + x1 - x + 1], pcs[x:x1], c, best[x:x1], lower[x:x1],
+            feasible[x:x1], fpos,
+        )  # fmt: skip
         x = x1
 
 
@@ -311,6 +315,7 @@ def dp_backward(  # type: ignore[no-untyped-def]
     feasible = np.empty(g, dtype=np.bool_)
     pcs = np.empty(g)
     use = np.empty(g, dtype=np.int64)
+    alt = np.empty(g)  # _dp_min writes the lower costs into the other of row and alt
     inside = True
     for k in range(n - 1, -1, -1):
         cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
@@ -319,6 +324,8 @@ def dp_backward(  # type: ignore[no-untyped-def]
         a, e = lo[k], hi[k] + 1
         row = jtab[k, a:e]  # views of the band: loops from 0 (those numba vectorises)
         row[:] = np.inf
+        other = alt[: e - a]
+        in_row = True  # the lowest costs so far are in row (else in other)
         fs = feasible[a:e]
         fs[:] = False
         gs, vs, rd, rc = grid[a:e], voc[a:e], r_dis[a:e], r_chg[a:e]
@@ -328,7 +335,13 @@ def dp_backward(  # type: ignore[no-untyped-def]
             if sv[k, jc] != 0:  # infeasible at every SoC
                 continue
             _dp_next(pb[k, jc], gs, vs, rd, rc, idis, ichg, s_min, step, dt, sc, pcs, use, g)
-            _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, row, fs)
+            if in_row:
+                _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, row, other, fs)
+            else:
+                _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, other, row, fs)
+            in_row = not in_row
+        if not in_row:
+            row[:] = other
         for x in range(e - a):
             if not fs[x]:  # rare: the best effort, as stage() computes it
                 bc = BatteryConsts(vs[x], rd[x], rc[x], idis[x], ichg[x])
