@@ -231,8 +231,6 @@ def solve_dp(
     for name, v in (("soc0", s0), ("target_soc", target)):
         if not grid[0] <= v <= grid[-1]:
             raise ValueError(f"{name}: {v} lies outside the DP SoC grid [{grid[0]}, {grid[-1]}]")
-    cands = build_candidates(pt, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
-    n = cands.shaft_speed.size
     if p.terminal == "penalty":
         j = p.penalty_j_per_soc * np.abs(grid - target)
     else:
@@ -241,8 +239,10 @@ def solve_dp(
     # torques are left out; rows with none left keep all (their best effort is chosen in _stage)
     pk = kernels.packed(pt)
     if pk is not None:  # the compiled stages (same arithmetic, the same columns)
-        kernels.check(cands.shaft_speed, cands.shaft_torque, cands.motor_torque, s0, dt)
-        st = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
+        # build_candidates' torques built in the kernel (kernels.static_grid), then the checks
+        st = kernels.static_grid(pk, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
+        kernels.check(st.shaft_speed, st.shaft_torque, st.motor_torque, s0, dt)
+        n = st.size
         st = kernels.with_stage_power(st, p.shortfall_j_per_j)
         flags = battery_flags(pt)
         jt, fl, mt, soc = kernels.dp_passes(
@@ -250,8 +250,10 @@ def solve_dp(
         )
         j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
         _check_j0(j0, s0, target, p)
-        res = kernels.evaluate(pk, cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
+        res = kernels.evaluate(pk, st.shaft_speed, st.shaft_torque, mt, soc[:n], dt)
         return _result(mt, soc, res, dt, grid, j0, target, costate(jt[0], s0, p))
+    cands = build_candidates(pt, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
+    n = cands.shaft_speed.size
     vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
     static_ok = (np.asarray(vi, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
     columns: list[IntArray] = []
