@@ -585,11 +585,12 @@ def with_stage_power(table: StaticTable, shortfall_price: float) -> StaticTable:
     watt the engine delivers beyond its full load (``dp.overload_power`` of every candidate,
     from the sample constants: (T_s − T_m − T_max)·ω_run where the ENGINE_TORQUE bit is set).
     Only candidates with that SoC-independent bit change: the best effort's stage cost."""
-    kt = table.sample_constants
-    te = table.shaft_torque[:, None] - table.motor_torque  # the engine runs: moving, T_m applied
-    over = (table.violation & layout.V_ENGINE_TORQUE) != 0
-    p_over = np.where(over, (te - kt[:, 2:3]) * kt[:, 1:2], 0.0)  # SampleConsts te_max, w_run
-    return replace(table, fuel_power=table.fuel_power + shortfall_price * p_over)
+    # the engine runs (moving, T_m applied): over = (T_s − T_m − te_max)·w_run (SampleConsts)
+    fuel = _jit().stage_power(
+        table.fuel_power, table.violation, table.shaft_torque, table.motor_torque,
+        table.sample_constants, float(shortfall_price), int(layout.V_ENGINE_TORQUE),
+    )  # fmt: skip
+    return replace(table, fuel_power=fuel)
 
 
 def dp_columns(table: StaticTable) -> tuple[IntArray, IntArray]:

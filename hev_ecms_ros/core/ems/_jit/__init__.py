@@ -37,6 +37,7 @@ from hev_ecms_ros.core.ems._jit.dp import (
     dp_floor,
     dp_forward,
     stage,
+    stage_power,
 )
 from hev_ecms_ros.core.ems._jit.physics import (
     battery_consts,
@@ -122,6 +123,7 @@ __all__ = [
     "sample_consts",
     "split_one",
     "stage",
+    "stage_power",
     "static_grid",
     "static_table",
 ]

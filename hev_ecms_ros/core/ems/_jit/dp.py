@@ -128,6 +128,21 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, fpos, s_min, step, dt, bflags,
 
 
 @njit(cache=True)
+def stage_power(pf, sv, ts, mt, kt, price, bit):  # type: ignore[no-untyped-def]
+    """kernels.with_stage_power's fuel power (n, c): pf + price·(T_s − T_m − T_max)·ω_run where
+    the violation bit ``bit`` (ENGINE_TORQUE) is set, pf + price·0 elsewhere (kt: the sample
+    constants, te_max at 2, w_run at 1); numpy's operations in numpy's order."""
+    n, c = pf.shape
+    out = np.empty((n, c))
+    for k in range(n):
+        te_max, w_run, tsk = kt[k, 2], kt[k, 1], ts[k]
+        for j in range(c):
+            p_over = (tsk - mt[k, j] - te_max) * w_run if (sv[k, j] & bit) != 0 else 0.0
+            out[k, j] = pf[k, j] + price * p_over
+    return out
+
+
+@njit(cache=True)
 def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
     """dp.solve_dp's candidate columns of every row as CSR (ptr (n + 1,), idx): the columns
     without a SoC-independent violation (all of them where none is left), each dropped when
