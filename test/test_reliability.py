@@ -586,7 +586,9 @@ def _stop_while_starting(env: dict[str, str], delay: float, ignore: bool) -> tup
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
-        preexec_fn=_ignore_sigint if ignore else None,
+        # SIGINT ignored as a background job inherits it, or at the default as the launcher
+        # starts its children (whatever this test process inherited)
+        preexec_fn=_ignore_sigint if ignore else _default_sigint,
     )
     if ignore:
         # until the node's first line has run (its SIGINT handler shows in /proc): a SIGINT
@@ -617,6 +619,10 @@ def _catches_sigint(pid: int) -> bool:
 
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 # --------------------------------------------------------------------------------------------
