@@ -36,8 +36,12 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
+# the whole suite on both cores (pytest-xdist): first every test not marked ros, then the ROS
+# tier; --dist loadfile keeps a module on one worker, so its module-scoped set-up (a leased
+# domain, an imported bag, an offline run) is made once, as in a serial run
 unit: $(KERNELS)
-	$(PY) -m pytest -q --durations=20
+	$(PY) -m pytest -q --durations=20 -m "not ros" -n 2 --dist loadfile
+	$(PY) -m pytest -q --durations=20 -m ros -n 2 --dist loadfile
 
 test: lint typecheck unit
 

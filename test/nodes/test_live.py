@@ -28,7 +28,7 @@ from test.conftest import REPO, VENV_BIN, Procs
 NMEA = REPO / "test" / "data" / "drives" / "genivi_munich_petuelring.nmea"
 NODES = ("history_node", "predictor_node", "ecms_node", "plant_node", "recorder_node")
 RATE_HZ = 5.0
-FED_S = 25.0
+FED_S = 15.0  # s of the log fed: the checks are per sample (15 model samples, 75 epochs)
 SKIPPED = 16  # Quality.SKIPPED of the /hev/demand quality column
 
 
