@@ -435,10 +435,11 @@ def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
     """A foreign graph on the chosen domain: refused before start (root namespace: the UDP
     port scan), or found while the run goes on (a second graph in the same namespace): by the
     node list, or, when the other graph has left already, by its data in ours (the recorder's
-    GID check). The first graph always sees the second's nodes and fails. The second one fails
-    too, or, when none of the first graph's data reached it, runs to the end with a recording
-    of its own data only: one message per sample on every per-sample topic (the independent
-    reader's counts), and the beta of every sample equal to its offline run."""
+    GID check). The first graph always fails: it sees the second's nodes, or its recorder the
+    second's data first (the recorder takes a message before the node list's next look). The
+    second one fails too, or, when none of the first graph's data reached it, runs to the end
+    with a recording of its own data only: one message per sample on every per-sample topic
+    (the independent reader's counts), and the beta of every sample equal to its offline run."""
     from hev_ecms_ros.bag.gnss import bag_cycle, cycle_from_gnss_bag, write_gnss_bag
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario.run import run_scenario
@@ -465,7 +466,7 @@ def test_two_graphs_forced_onto_one_domain(cycle: Any, tmp_path: Path) -> None:
     _observe("foreign_graph_same_ns_first", run_a, _unanswered(run_a))
     assert run_a.rc == 1, run_a.out
     assert "a foreign graph joined the domain" in run_a.out, run_a.out
-    assert "appear twice" in run_a.out
+    assert "appear twice" in run_a.out or "a foreign graph's data reached /car1/" in run_a.out
     assert c.wall_s < START_BOUND_S
     assert time.monotonic() - t_c < START_BOUND_S
     if c.rc != 0:  # found: by the node list (both ran at once), or by the first graph's data
