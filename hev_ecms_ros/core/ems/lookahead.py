@@ -45,7 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview, travelled_distance
-from hev_ecms_ros.core.ems.dp import solve_dp
+from hev_ecms_ros.core.ems.dp import overload_power, solve_dp
 from hev_ecms_ros.core.ems.feedback import PlannedReference, TerrainReference, terrain_reference
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
@@ -84,8 +84,6 @@ def reserve_needed_until(
     # plan's own steps against the route's whole length: ~1e-16 of it)
     if not params.lookahead.release_reserve_at_end or end < preview.length * (1.0 - 1e-12):
         return n
-    from hev_ecms_ros.core.ems.dp import overload_power
-
     alone = pt.evaluate(demand.shaft_speed, demand.shaft_torque, np.zeros(n), soc, dt)
     need = np.flatnonzero(overload_power(pt, alone) > 0.0)
     return int(need[-1]) + 1 if need.size else 0
