@@ -46,6 +46,11 @@ transmission:
   # motor cannot deliver the traction torque (steep climbs at speed), use the highest lower gear
   # that can without exceeding the engine's highest speed.
   power_downshift: true
+  # What the kick-down counts on. true: engine + motor, the motor's share at the battery's
+  # soc_min discharge limits (a pack at the window's bottom cannot give it: the demand then goes
+  # short). false: the highest gear in which the engine alone delivers where one exists, engine
+  # + motor only where none does (docs/results.md, "The reserve", measures both).
+  kick_down_counts_motor: true
 
 engine:
   # Measured map of the US EPA NVFEL ALPHA package "2014 Mazda 2.0L SKYACTIV Engine LEV III

@@ -298,9 +298,17 @@ def _transmission(
     check_keys(
         s,
         sec,
-        {"gear_ratios", "final_drive_ratio", "efficiency", "upshift_speed_kmh", "power_downshift"},
+        {
+            "gear_ratios",
+            "final_drive_ratio",
+            "efficiency",
+            "upshift_speed_kmh",
+            "power_downshift",
+            "kick_down_counts_motor",
+        },
     )
     power_downshift = check_bool(s, "power_downshift", sec["power_downshift"])
+    counts_motor = check_bool(s, "kick_down_counts_motor", sec["kick_down_counts_motor"])
     gears = check_table(s, "gear_ratios", sec["gear_ratios"], 0, 100, lo_open=True)
     if any(b >= a for a, b in itertools.pairwise(gears)):
         raise ValueError(
@@ -343,6 +351,7 @@ def _transmission(
         efficiency=check_range(s, "efficiency", sec["efficiency"], 0.5, 1.0),
         upshift_speeds=upshift,
         power_downshift=power_downshift,
+        kick_down_counts_motor=counts_motor,
     )
 
 

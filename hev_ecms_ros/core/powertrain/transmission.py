@@ -7,9 +7,12 @@ decides: gear g >= 1 is used for vehicle speeds in [upshift[g-2], upshift[g-1]) 
 :func:`kick_down`), where the scheduled gear's engine + motor cannot deliver the traction
 torque, the highest lower gear that can is used, without exceeding the engine's maximum speed;
 what engine and motor can deliver comes from the powertrain (:class:`DriveCapability`), so the
-gear then depends on (speed, accel, slope) but still not on the split. The efficiency acts in
-the direction of the power flow: traction loses (1 - eta) of the input power, recuperation
-delivers eta times the wheel power to the shaft.
+gear then depends on (speed, accel, slope) but still not on the split. With
+``kick_down_counts_motor`` false the kick-down first looks for the highest such gear in which the
+engine alone delivers (the pack need not assist, so a pack at the window's bottom does not leave
+the demand short) and counts on the motor only where no gear lets the engine alone deliver.
+The efficiency acts in the direction of the power flow: traction loses (1 - eta) of the input
+power, recuperation delivers eta times the wheel power to the shaft.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ class TransmissionParams:
     efficiency: float
     upshift_speeds: tuple[float, ...]  # m/s, len(ratios) - 1 thresholds
     power_downshift: bool = True  # kick-down when the scheduled gear cannot deliver
+    kick_down_counts_motor: bool = True  # False: the engine alone first (:func:`kick_down`)
 
 
 def select_gear(params: TransmissionParams, speed: ArrayLike) -> IntArray:
@@ -111,7 +115,76 @@ class DriveCapability(Protocol):
     def motor_share_ok_at(self, speed: float) -> bool: ...
 
 
+class EngineAlone:
+    """The :class:`DriveCapability` of ``drive``'s engine alone: the motor's share is 0."""
+
+    def __init__(self, drive: DriveCapability) -> None:
+        self._drive = drive
+
+    @property
+    def engine_min_speed(self) -> float:
+        return self._drive.engine_min_speed
+
+    @property
+    def engine_max_speed(self) -> float:
+        return self._drive.engine_max_speed
+
+    def engine_max_torque(self, speed: FloatArray) -> FloatArray:
+        return self._drive.engine_max_torque(speed)
+
+    def motor_max_torque(self, speed: FloatArray) -> FloatArray:
+        return np.zeros_like(speed, dtype=np.float64)
+
+    def motor_share_ok(self, speed: FloatArray) -> BoolArray:
+        return np.ones_like(speed, dtype=np.bool_)
+
+    def engine_max_torque_at(self, speed: float) -> float:
+        return self._drive.engine_max_torque_at(speed)
+
+    def motor_max_torque_at(self, speed: float) -> float:
+        return 0.0
+
+    def motor_share_ok_at(self, speed: float) -> bool:
+        return True
+
+
 def kick_down(
+    params: TransmissionParams,
+    gear: IntArray,
+    wheel_speed: FloatArray,
+    wheel_torque: FloatArray,
+    drive: DriveCapability,
+) -> IntArray:
+    """The kicked-down gear of the scheduled ``gear`` (:func:`kick_down_with`). With
+    ``params.kick_down_counts_motor`` (the default) the rule counts on engine + motor
+    (``drive``); without it, the gear the rule picks for the engine alone (:class:`EngineAlone`)
+    wherever the engine alone delivers in that gear, else the gear of engine + motor."""
+    with_motor = kick_down_with(params, gear, wheel_speed, wheel_torque, drive)
+    if params.kick_down_counts_motor:
+        return with_motor
+    alone = kick_down_with(params, gear, wheel_speed, wheel_torque, EngineAlone(drive))
+    met = engine_alone_delivers(params, alone, wheel_speed, wheel_torque, drive)
+    return np.asarray(np.where(met, alone, with_motor), dtype=np.int64)
+
+
+def engine_alone_delivers(
+    params: TransmissionParams,
+    gear: IntArray,
+    wheel_speed: FloatArray,
+    wheel_torque: FloatArray,
+    drive: DriveCapability,
+) -> BoolArray:
+    """True where ``gear`` is neutral, or turns the engine no faster than its highest speed with
+    the gearbox input torque within the engine's full load (a slipping clutch below its lowest
+    speed, as the kick-down counts it)."""
+    ratio = gear_ratio(params, gear)
+    w = wheel_speed * ratio
+    ts = input_torque(params, wheel_torque, ratio)
+    full = drive.engine_max_torque(np.maximum(w, drive.engine_min_speed))
+    return np.asarray((gear == 0) | ((w <= drive.engine_max_speed) & (ts <= full)), dtype=np.bool_)
+
+
+def kick_down_with(
     params: TransmissionParams,
     gear: IntArray,
     wheel_speed: FloatArray,
@@ -158,7 +231,7 @@ def kick_down_all(
     wheel_torque: FloatArray,
     drive: DriveCapability,
 ) -> IntArray:
-    """The gear of :func:`kick_down` by the check over every gear."""
+    """The gear of :func:`kick_down_with` by the check over every gear."""
     ratios = np.asarray(params.ratios, dtype=np.float64)
     n_gears = ratios.size
     w_all = wheel_speed[..., None] * ratios  # (..., G)
@@ -189,6 +262,33 @@ def kick_down_sample(
 ) -> int:
     """:func:`kick_down` of one sample in Python floats (``ratios``: ``params.ratios`` as
     floats), the same operations: the sufficient test, then the check over every gear."""
+    if params.kick_down_counts_motor:
+        return _kick_down_with_sample(params, ratios, gear, wheel_speed, wheel_torque, drive)
+    alone = _kick_down_with_sample(
+        params, ratios, gear, wheel_speed, wheel_torque, EngineAlone(drive)
+    )
+    if alone == 0:
+        return alone
+    ratio = ratios[alone - 1]
+    w = wheel_speed * ratio
+    eta = params.efficiency
+    ts = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
+    if w <= drive.engine_max_speed and ts <= drive.engine_max_torque_at(
+        max(w, drive.engine_min_speed)
+    ):
+        return alone
+    return _kick_down_with_sample(params, ratios, gear, wheel_speed, wheel_torque, drive)
+
+
+def _kick_down_with_sample(
+    params: TransmissionParams,
+    ratios: Sequence[float],
+    gear: int,
+    wheel_speed: float,
+    wheel_torque: float,
+    drive: DriveCapability,
+) -> int:
+    """:func:`kick_down_with` of one sample (the same operations)."""
     if _gear_surely_ok_sample(params, ratios, gear, wheel_speed, wheel_torque, drive):
         return gear
     return _kick_down_all_sample(params, ratios, gear, wheel_speed, wheel_torque, drive)

@@ -24,6 +24,9 @@ PT_MAPS = with_maps(PT)
 PT_NO_KICKDOWN = Powertrain(
     replace(PT.params, transmission=replace(PT.params.transmission, power_downshift=False))
 )
+PT_ENGINE_ALONE = Powertrain(
+    replace(PT.params, transmission=replace(PT.params.transmission, kick_down_counts_motor=False))
+)
 FLOATS = ("wheel_force", "wheel_speed", "wheel_power", "shaft_speed", "shaft_torque")
 FLOATS += ("power_request",)
 MAX_SLOPE = math.nextafter(math.pi / 2, 0.0)
@@ -73,6 +76,7 @@ def test_generated_samples_with_the_measured_maps_and_without_kick_down(
 ) -> None:
     _check(PT_MAPS, v, a, th)
     _check(PT_NO_KICKDOWN, v, a, th)
+    _check(PT_ENGINE_ALONE, v, a, th)
 
 
 def test_gear_shift_boundaries() -> None:
@@ -117,6 +121,20 @@ def test_every_scenario_sample_equals_the_reference(scenario: int, road: str) ->
     ref = PT.demand(c.speed, c.accel, c.slope)
     for k in range(c.speed.size):
         fast = PT.demand_sample(float(c.speed[k]), float(c.accel[k]), float(c.slope[k]))
+        _assert_same(fast, ref, k)
+
+
+@pytest.mark.parametrize("road", ["pass", "descent"])
+def test_engine_alone_kick_down_sample_equals_the_reference(road: str) -> None:
+    """The kick-down that counts on the engine alone first, on every sample of scenario 1 on
+    the hilly roads (where it picks other gears than the default)."""
+    c = cycles.observed(scenario_cycle(1, road=road))
+    ref = PT_ENGINE_ALONE.demand(c.speed, c.accel, c.slope)
+    assert np.count_nonzero(ref.gear != PT.demand(c.speed, c.accel, c.slope).gear) > 0
+    for k in range(c.speed.size):
+        fast = PT_ENGINE_ALONE.demand_sample(
+            float(c.speed[k]), float(c.accel[k]), float(c.slope[k])
+        )
         _assert_same(fast, ref, k)
 
 

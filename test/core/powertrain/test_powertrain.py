@@ -13,7 +13,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hev_ecms_ros.core.cycles import observed
 from hev_ecms_ros.core.powertrain import Powertrain, Violation
+from hev_ecms_ros.core.powertrain import transmission as trn
+from hev_ecms_ros.core.scenario import scenario_cycle
 from test.core.powertrain import reference as ref
 from test.core.powertrain.models import with_maps
 
@@ -175,6 +178,56 @@ def test_kick_down_on_steep_climb() -> None:
     assert int(d.gear) == 2 and float(d.shaft_speed) == pytest.approx(w[1])
     r = PT.evaluate(d.shaft_speed, d.shaft_torque, 0.0, 0.7)
     assert bool(r.feasible)
+
+
+def test_kick_down_counting_on_the_engine_alone_by_hand() -> None:
+    """8 % at 75 km/h, steady: fifth is scheduled (62.24 <= 75 < 86.27 km/h); the engine alone
+    falls short in fifth but not in fourth. The default rule (engine + motor) keeps fifth; with
+    ``kick_down_counts_motor: false`` the demand is fourth's, which the engine alone meets."""
+    v, slope = 75.0 / 3.6, math.atan(0.08)
+    f = 1590 * 9.81 * math.sin(slope) + 0.013 * 1590 * 9.81 * math.cos(slope) + 0.4224 * v**2
+    ratios = ref.overall_ratios()
+    w = [v / 0.3 * g for g in ratios]
+    t = [f * 0.3 / (g * 0.95) for g in ratios]
+    assert t[4] > _full_load(w[4])  # fifth: 178 N·m against ~144 N·m
+    assert t[3] <= _full_load(w[3]) and w[3] <= ref.engine_speeds()[-1]  # fourth: within
+    assert PT.params.transmission.kick_down_counts_motor  # the default config
+    assert int(PT.demand(v, 0.0, slope).gear) == 5
+    alone = Powertrain(
+        replace(
+            PT.params,
+            transmission=replace(PT.params.transmission, kick_down_counts_motor=False),
+        )
+    )
+    d = alone.demand(v, 0.0, slope)
+    assert int(d.gear) == 4
+    assert float(d.shaft_speed) == pytest.approx(w[3], rel=1e-12)
+    assert float(d.shaft_torque) == pytest.approx(t[3], rel=1e-12)
+    # near the window's bottom the engine alone delivers there: feasible with the motor idle
+    assert bool(alone.evaluate(d.shaft_speed, d.shaft_torque, 0.0, 0.31).feasible)
+    d5 = PT.demand(v, 0.0, slope)
+    r5 = PT.evaluate(d5.shaft_speed, d5.shaft_torque, 0.0, 0.31)
+    assert int(r5.violation) & Violation.ENGINE_TORQUE
+
+
+@pytest.mark.parametrize(("scenario", "road"), [(1, "pass"), (2, "descent")])
+def test_default_kick_down_is_the_engine_and_motor_rule(scenario: int, road: str) -> None:
+    """The default demand is the kick-down that counts on engine + motor, by the check over
+    every gear on every sample (``kick_down_all``), bit for bit; the engine-alone rule differs."""
+    c = observed(scenario_cycle(scenario, road=road))
+    d = PT.demand(c.speed, c.accel, c.slope)
+    tr = PT.params.transmission
+    wheel_speed = c.speed / 0.3
+    wheel_torque = d.wheel_force * 0.3
+    with np.errstate(invalid="ignore"):
+        gear = trn.kick_down_all(
+            tr, trn.select_gear(tr, c.speed), wheel_speed, wheel_torque, PT.drive_capability
+        )
+    np.testing.assert_array_equal(d.gear, gear)
+    ratio = np.concatenate(([0.0], ref.overall_ratios()))[gear]
+    np.testing.assert_array_equal(d.shaft_speed, wheel_speed * ratio)
+    alone = Powertrain(replace(PT.params, transmission=replace(tr, kick_down_counts_motor=False)))
+    assert np.count_nonzero(alone.demand(c.speed, c.accel, c.slope).gear != gear) > 0
 
 
 @pytest.mark.parametrize(("soc", "max_charge_current"), [(0.5, 125.0), (0.7, 125.0), (0.7, 30.0)])

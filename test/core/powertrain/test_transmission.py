@@ -5,6 +5,7 @@ one-sample form equals the array form."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -104,3 +105,58 @@ def test_select_gear_sample_equals_select_gear() -> None:
     got = [trn.select_gear_sample(list(TR.upshift_speeds), float(x)) for x in v]
     np.testing.assert_array_equal(trn.select_gear(TR, v), got)
     assert got[0] == 0 and trn.select_gear_sample([5.0, 10.0], 5.0) == 2
+
+
+ALONE = replace(TR, kick_down_counts_motor=False)
+
+
+def _gear_alone(gear: int, wheel_speed: float, wheel_torque: float, drive: Flat) -> int:
+    out = trn.kick_down(
+        ALONE, np.array([gear]), np.array([wheel_speed]), np.array([wheel_torque]), drive
+    )
+    return int(out[0])
+
+
+def test_engine_alone_kick_down_by_hand() -> None:
+    drive = Flat(motor=20.0)
+    # wheel 10 rad/s; the engine alone (100 N·m) carries T_wheel <= 100·ratio·0.8: gear 3
+    # <= 200 N·m, gear 2 <= 400, gear 1 <= 800 (engine + motor: 240, 480, 960, above)
+    assert _gear_alone(3, 10.0, 200.0, drive) == 3
+    assert _gear(3, 10.0, 220.0, drive) == 3 and _gear_alone(3, 10.0, 220.0, drive) == 2
+    assert _gear(3, 10.0, 450.0, drive) == 2 and _gear_alone(3, 10.0, 450.0, drive) == 1
+    # no gear lets the engine alone deliver 850 N·m: engine + motor, gear 1 (<= 960)
+    assert _gear_alone(3, 10.0, 850.0, drive) == 1
+    # nor engine + motor 2000 N·m: their least-short gear, 1 (the hand case above)
+    assert _gear_alone(3, 10.0, 2000.0, drive) == 1
+    # the engine's highest speed still binds: at wheel 50 rad/s gear 1 turns 500 rad/s, so
+    # 450 N·m (engine alone in gear 2: <= 400) falls back to engine + motor in gear 2 (<= 480)
+    assert _gear_alone(3, 50.0, 450.0, drive) == 2
+    assert _gear_alone(3, 50.0, 230.0, drive) == 2  # engine + motor: 3 (230 <= 240)
+    assert _gear(3, 50.0, 230.0, drive) == 3
+    # recuperation and standstill keep the scheduled gear
+    assert _gear_alone(3, 10.0, -5000.0, drive) == 3
+    assert _gear_alone(0, 0.0, 300.0, drive) == 0
+    # a motor that cannot cover its losses does not lower what the engine alone carries
+    weak = Flat(motor=-30.0)
+    assert _gear(3, 10.0, 150.0, weak) == 2 and _gear_alone(3, 10.0, 150.0, weak) == 3
+
+
+@pytest.mark.parametrize("motor", [20.0, -30.0, -math.inf])
+def test_engine_alone_one_sample_equals_the_arrays(motor: float) -> None:
+    drive = Flat(motor)
+    rng = np.random.default_rng(7)
+    n = 400
+    wheel_speed = rng.uniform(0.0, 60.0, n)
+    wheel_speed[::9] = 0.0
+    wheel_torque = rng.uniform(-3000.0, 3000.0, n)
+    gear = np.where(wheel_speed > 0.0, rng.integers(1, 4, n), 0)
+    with np.errstate(invalid="ignore"):  # -inf·0 at standstill, as above
+        arrays = trn.kick_down(ALONE, gear, wheel_speed, wheel_torque, drive)
+        with_motor = trn.kick_down(TR, gear, wheel_speed, wheel_torque, drive)
+    ratios = [float(r) for r in TR.ratios]
+    one = [
+        trn.kick_down_sample(ALONE, ratios, int(g), float(w), float(t), drive) if g > 0 else 0
+        for g, w, t in zip(gear, wheel_speed, wheel_torque, strict=True)
+    ]
+    np.testing.assert_array_equal(arrays, one)
+    assert np.count_nonzero(arrays != with_motor) > 0
