@@ -10,10 +10,14 @@
   level + geoid separation), VTG (speed km/h, course; it carries no time and belongs to the epoch
   of the sentence before it). An epoch is a fix when its RMC status is A (and its mode not N)
   and its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead
-  reckoning, ...). A sentence whose checksum is wrong is skipped and counted; other sentences
-  (GSV, GSA, proprietary) are ignored. The date comes from RMC (a day is added when the time of
-  day goes back; the epochs before the first dated RMC take its date); a log without a dated
-  RMC counts from 1970-01-01 (the import summary says so). Heights are ellipsoidal (altitude +
+  reckoning, ...). Sentences are found anywhere in a line (a logger's time stamp before them,
+  u-blox UBX binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong
+  is skipped and counted, as is one cut short (no checksum in a log that has them, or too few
+  fields); other sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else
+  ZDA (a day is added when the time of day goes back by more than half a day; the epochs
+  before the first date take it); a log without a date counts from 1970-01-01 (the import
+  summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
+  ellipsoidal (altitude +
   geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives the separation,
   otherwise the altitudes as logged (mean sea level).
 * **FIT** (fitdecode): ``gps_metadata`` messages (the receiver's fixes at its own rate, e.g.
@@ -37,6 +41,7 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,9 +129,21 @@ def _extension_speed(elements: list[Any]) -> float | None:
     return None
 
 
-# --- NMEA 0183 ----------------------------------------------------------------------------------
+# --- NMEA 0183 ---------------------------------------------------------------------------------
+# A sentence: ``$`` + talker (2 letters) + type (3) + its fields, up to ``*hh`` (the XOR checksum,
+# hex) or the end of the line. Found anywhere in a line of bytes: what lies around a sentence (a
+# logger's time stamp, a u-blox receiver's binary UBX frames, NUL padding) is not NMEA.
+_SENTENCE = re.compile(
+    rb"\$([A-Z]{2})([A-Z]{3}),([\x20-\x23\x25-\x29\x2B-\x7E]*)(\*[0-9A-Fa-f]{2})?"
+)
+# the fewest fields of each sentence the reader uses (NMEA 0183 2.0; later versions add more):
+# RMC time .. date, GGA time .. geoid separation, VTG course .. km/h, ZDA time .. year
+_NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4}
+SECONDS_PER_DAY = 86_400
+
+
 class _Epoch:
-    __slots__ = ("gga", "gga_line", "line", "rmc", "tod", "vtg")
+    __slots__ = ("gga", "gga_line", "line", "rmc", "tod", "vtg", "zda")
 
     def __init__(self, tod: str, line: int) -> None:
         self.tod = tod
@@ -135,6 +152,7 @@ class _Epoch:
         self.gga: Any = None
         self.gga_line = 0
         self.vtg: Any = None
+        self.zda: Any = None
 
 
 def _checksum_ok(sentence: str) -> bool | None:
@@ -149,34 +167,51 @@ def _checksum_ok(sentence: str) -> bool | None:
     return want.upper() == f"{got:02X}"
 
 
+def _nmea_sentences(path: Path) -> list[tuple[int, str, str]]:
+    """(line, type, sentence) of every RMC, GGA, VTG and ZDA sentence of the file, in order."""
+    if not path.is_file():
+        raise FileNotFoundError(f"log file not found: {path}")
+    out: list[tuple[int, str, str]] = []
+    for number, raw in enumerate(path.read_bytes().split(b"\n"), start=1):
+        for m in _SENTENCE.finditer(raw):
+            kind = m.group(2).decode("ascii")
+            if kind in _NMEA_FIELDS:
+                out.append((number, kind, m.group(0).decode("ascii")))
+    return out
+
+
 def read_nmea(path: Path) -> GnssTrack:
     import pynmea2
 
-    text = _text(path)
+    found = _nmea_sentences(path)
     b = TrackBuilder(str(path), "nmea")
+    # a log whose receiver writes checksums: a sentence without one is a line cut short (a power
+    # cut, a full card); a log without any checksum is read as it is
+    checksummed = any("*" in s for _, _, s in found)
     epochs: list[_Epoch] = []
     current: _Epoch | None = None
-    sentences = 0
-    for number, raw in enumerate(text.splitlines(), start=1):
-        start = raw.find("$")
-        if start < 0:
-            continue
-        s = raw[start:].strip()
-        star = s.rfind("*")
-        if star >= 0:
-            s = s[: star + 3]
-        kind = s[3:6]
-        if kind not in ("RMC", "GGA", "VTG"):
-            continue
+    for number, kind, s in found:
         ok = _checksum_ok(s)
         if ok is False:
             b.skip("bad checksum", number)
             continue
+        if ok is None and checksummed:
+            b.skip("sentence cut short (no checksum)", number)
+            continue
+        n_fields = s.split("*", 1)[0].count(",")
+        if n_fields < _NMEA_FIELDS[kind]:
+            if ok is None:
+                b.skip("sentence cut short (too few fields)", number)
+                continue
+            raise b.error(
+                number,
+                f"{kind} sentence with {n_fields} fields; NMEA 0183 gives it at least "
+                f"{_NMEA_FIELDS[kind]}",
+            )
         try:
             msg = pynmea2.parse(s, check=False)
         except (pynmea2.ParseError, ValueError) as exc:
             raise b.error(number, f"malformed {kind} sentence ({exc})") from None
-        sentences += 1
         if kind == "VTG":
             if current is not None:
                 current.vtg = msg
@@ -190,19 +225,21 @@ def read_nmea(path: Path) -> GnssTrack:
             epochs.append(current)
         if kind == "RMC":
             current.rmc = msg
+        elif kind == "ZDA":
+            current.zda = msg
         else:
             current.gga, current.gga_line = msg, number
-    if sentences == 0:
+    if not found:
         raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
     tods, dates = _nmea_times(b, epochs)
-    # the epochs before the first dated RMC (a log that starts mid-epoch, or before the receiver
-    # had a date) take its date, a day earlier for each midnight passed between them and it
+    # the epochs before the first dated RMC or ZDA (a log that starts mid-epoch, or before the
+    # receiver had a date) take its date, a day earlier for each midnight passed between them
     first = next((i for i, d in enumerate(dates) if d is not None), None)
     date = dt.date(1970, 1, 1)
     if first is not None:
-        midnights = sum(tods[i] < tods[i - 1] for i in range(1, first + 1))
+        midnights = sum(_midnight(tods[i - 1], tods[i]) for i in range(1, first + 1))
         date = (dates[first] or date) - dt.timedelta(days=midnights)
-    last_tod: dt.time | None = None
+    last_tod: int | None = None
     day_offset = 0
     ellipsoidal = True
     seps: list[float] = []
@@ -212,11 +249,17 @@ def read_nmea(path: Path) -> GnssTrack:
             if new_date != date:
                 day_offset = 0
             date = new_date
-        elif last_tod is not None and tod < last_tod:
+        elif last_tod is not None and _midnight(last_tod, tod):
             day_offset += 1
         last_tod = tod
-        stamp = dt.datetime.combine(date, tod, tzinfo=dt.UTC) + dt.timedelta(days=day_offset)
-        ns = _ns(stamp) + round(frac * NS_PER_S)
+        if e.rmc is None and e.gga is None:
+            continue  # a ZDA alone: the date, no fix
+        if tod == SECONDS_PER_DAY:
+            # 23:59:60, a leap second (UTC): Unix time, and so a ROS stamp, has no such second
+            b.skip("leap second 23:59:60 (no Unix time)", e.line)
+            continue
+        days = (date - dt.date(1970, 1, 1)).days + day_offset
+        ns = (days * SECONDS_PER_DAY + tod) * NS_PER_S + round(frac * NS_PER_S)
         reason = _nmea_no_fix(e)
         if reason is not None:
             b.skip(reason, e.line)
@@ -242,25 +285,42 @@ def read_nmea(path: Path) -> GnssTrack:
     return _heights_as_logged(track, epochs) if seps else track
 
 
-def _nmea_times(
-    b: TrackBuilder, epochs: list[_Epoch]
-) -> tuple[list[dt.time], list[dt.date | None]]:
-    """Each epoch's time of day and its RMC date (None where it has none)."""
-    tods: list[dt.time] = []
+def _midnight(before: int, after: int) -> bool:
+    """Whether the time of day going from ``before`` to ``after`` (s) passed midnight: it goes
+    back by more than half a day (a receiver whose clock steps back by less, e.g. after a reset,
+    stays on its day; its fixes are not after the previous ones and are skipped)."""
+    return before - after > SECONDS_PER_DAY // 2
+
+
+def _nmea_times(b: TrackBuilder, epochs: list[_Epoch]) -> tuple[list[int], list[dt.date | None]]:
+    """Each epoch's time of day (whole seconds; 86400 for a leap second 23:59:60) and its RMC
+    or ZDA date (None where it has none)."""
+    tods: list[int] = []
     dates: list[dt.date | None] = []
     for e in epochs:
-        try:
-            tods.append(dt.datetime.strptime(e.tod.split(".")[0], "%H%M%S").time())
-        except ValueError:
-            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]") from None
+        hms = e.tod.split(".")[0]
+        h, m, sec = (int(hms[i : i + 2]) for i in (0, 2, 4)) if _HHMMSS.match(hms) else (-1,) * 3
+        leap = (h, m, sec) == (23, 59, 60)
+        if not (leap or (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60)):
+            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]")
+        tods.append(h * 3600 + m * 60 + sec)
         if e.rmc is not None and e.rmc.data[8]:
             try:
                 dates.append(dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date())
             except ValueError:
                 raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
+        elif e.zda is not None and all(e.zda.data[1:4]):
+            try:
+                dates.append(dt.date(*(int(x) for x in reversed(e.zda.data[1:4]))))
+            except ValueError:
+                day = ",".join(e.zda.data[1:4])
+                raise b.error(e.line, f"ZDA date {day!r} is not dd,mm,yyyy") from None
         else:
             dates.append(None)
     return tods, dates
+
+
+_HHMMSS = re.compile(r"^[0-9]{6}$")
 
 
 def _heights_as_logged(track: GnssTrack, epochs: list[_Epoch]) -> GnssTrack:

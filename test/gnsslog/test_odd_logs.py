@@ -1,0 +1,126 @@
+"""Logs as real receivers and apps write them, beyond the plain ones of test_readers: u-blox
+binary frames between the sentences, cut lines, dates from ZDA, a leap second, a clock stepping
+back; each against times and positions worked out by hand."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.gnsslog import read_log
+
+from .logs import T0, _dm, drive_rows, nmea
+
+# 2020-09-13T12:26:40Z is T0 = 1 600 000 000 s after the Unix epoch (18518 days + 44800 s)
+assert 18518 * 86400 + 12 * 3600 + 26 * 60 + 40 == T0
+
+
+def _epoch(k: int, lat: float, date: str | None = "130920", tod0: int = 122640) -> list[str]:
+    """RMC (dated unless ``date`` is None: then none) + GGA of second k after 12:26:40."""
+    h, m, s = tod0 // 10000, tod0 // 100 % 100, tod0 % 100 + k
+    tod = f"{h:02d}{m + s // 60:02d}{s % 60:02d}.00"
+    gga = nmea(f"GPGGA,{tod},{_dm(lat, True)},{_dm(5.0, False)},1,08,1.0,10.0,M,47.0,M,,")
+    if date is None:
+        return [gga]
+    rmc = nmea(f"GPRMC,{tod},A,{_dm(lat, True)},{_dm(5.0, False)},19.44,0.0,{date},,,A")
+    return [rmc, gga]
+
+
+def _ubx(payload: bytes) -> bytes:
+    """A u-blox UBX frame (sync 0xB5 0x62, class, id, length, payload, Fletcher checksum)."""
+    body = struct.pack("<BBH", 0x01, 0x07, len(payload)) + payload
+    a = b = 0
+    for x in body:
+        a = (a + x) & 0xFF
+        b = (b + a) & 0xFF
+    return b"\xb5\x62" + body + bytes([a, b])
+
+
+def test_ubx_binary_frames_between_the_sentences_are_not_nmea(tmp_path: Path) -> None:
+    """A u-blox receiver's raw log: NAV-PVT frames (bytes that are not text, a '$', line feeds)
+    between the sentences and glued to them; every epoch is read."""
+    rows = drive_rows(10)
+    blob = b""
+    for k, (_, la, _, _, _) in enumerate(rows):
+        junk = bytes((k * 37 + i * 11) % 256 for i in range(92)) + b"$GP\n\x85\xff"
+        blob += _ubx(junk)  # glued before the RMC, no line feed in between
+        blob += b"\r\n".join(s.encode() for s in _epoch(k, la)) + b"\r\n"
+    p = tmp_path / "ublox.nmea"
+    p.write_bytes(blob)
+    track = read_log(p)
+    assert track.n == 10 and not track.skipped
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(10)]
+    np.testing.assert_allclose(track.lat_deg, [r[1] for r in rows], atol=2e-6)
+
+
+def test_a_cut_last_line_and_nul_padding_are_skipped_and_counted(tmp_path: Path) -> None:
+    """A logger that lost power: NUL bytes where the card had not been written, and a last line
+    cut in the middle of an RMC (no checksum: the receiver writes one on every sentence)."""
+    lines = [s for k in range(10) for s in _epoch(k, 51.0 + k * 1e-4)]
+    cut = lines[0][:25]  # '$GPRMC,122640.00,A,5100.0'
+    text = "\r\n".join(lines[:10]) + "\r\n" + "\x00" * 300 + "\r\n".join(lines[10:]) + "\r\n" + cut
+    p = tmp_path / "cut.nmea"
+    p.write_bytes(text.encode("ascii"))
+    track = read_log(p)
+    assert track.n == 10
+    assert track.skipped == {"sentence cut short (no checksum)": 1}
+    assert track.first_skipped["sentence cut short (no checksum)"] == 21
+
+
+def test_a_checksummed_sentence_with_too_few_fields_is_one_error_line(tmp_path: Path) -> None:
+    lines = [*_epoch(0, 51.0), nmea("GPRMC,122641.00,A,5100.0000,N"), *_epoch(2, 51.0)]
+    p = tmp_path / "short.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    msg = str(exc.value)
+    assert msg == f"{p}: line 3: RMC sentence with 4 fields; NMEA 0183 gives it at least 9"
+
+
+def test_a_gga_and_zda_log_takes_the_date_of_zda(tmp_path: Path) -> None:
+    lines = []
+    for k in range(5):
+        gga = _epoch(k, 51.0 + k * 1e-4, date=None)[0]
+        tod = gga.split(",")[1]
+        lines += [gga, nmea(f"GPZDA,{tod},13,09,2020,00,00")]
+    p = tmp_path / "zda.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)]
+    assert not track.skipped
+
+
+def test_a_leap_second_is_skipped_and_the_day_after_it_is_dated(tmp_path: Path) -> None:
+    """2016-12-31T23:59:60Z (IERS Bulletin C 52): 23:59:58, :59, :60, 00:00:00, :01. Unix time
+    has no 23:59:60; 2017-01-01T00:00:00Z is 1 483 228 800 s (17167 days)."""
+    assert 17167 * 86400 == 1_483_228_800
+    tods = [("235958.00", "311216"), ("235959.00", "311216"), ("235960.00", "311216")]
+    tods += [("000000.00", "010117"), ("000001.00", "010117")]
+    lines = [
+        nmea(f"GPRMC,{tod},A,5100.0000,N,00500.0000,E,0.00,0.0,{date},,,A") for tod, date in tods
+    ]
+    p = tmp_path / "leap.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    t = 1_483_228_800
+    assert track.time_ns.tolist() == [(t + dt) * 10**9 for dt in (-2, -1, 0, 1)]
+    assert track.skipped == {"leap second 23:59:60 (no Unix time)": 1}
+    assert track.first_skipped["leap second 23:59:60 (no Unix time)"] == 3
+
+
+def test_a_clock_stepping_back_in_an_undated_log_is_no_midnight(tmp_path: Path) -> None:
+    """GGA only (no date): 12:26:40 .. :49, then a receiver reset sends 12:26:45 .. :54 again.
+    Going back 5 s is not a new day: those fixes are not after the previous ones (skipped until
+    the clock passes 12:26:49), not stamped a day later."""
+    lines = [s for k in range(10) for s in _epoch(k, 51.0, date=None)]
+    lines += [s for k in range(5, 15) for s in _epoch(k, 51.001, date=None)]
+    p = tmp_path / "reset.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    day0 = (12 * 3600 + 26 * 60 + 40) * 10**9  # undated: from 1970-01-01
+    want = [day0 + k * 10**9 for k in range(10)] + [day0 + k * 10**9 for k in range(10, 15)]
+    assert track.time_ns.tolist() == want
+    assert track.skipped == {"time not after the previous fix": 5}
