@@ -53,7 +53,8 @@ def drive_epochs(path: str, rate_hz: float, start_s: float = 0.0) -> list[Epoch]
 
     from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
 
-    drive = build_drive(read_log(path), ImportRules.from_config())
+    # an NMEA log whatever its name ends in (.nmea, .log, .txt, a u-blox .ubx)
+    drive = build_drive(read_log(path, "nmea"), ImportRules.from_config())
     t = (drive.time_ns - drive.time_ns[0]).astype(np.float64) / NS_PER_S
     tau = np.arange(start_s, t[-1] + 1e-9, 1.0 / rate_hz)
     gaps = [

@@ -29,7 +29,7 @@ from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.preview import RoutePreview
 from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, read_profile
 from hev_ecms_ros.gnsslog.drive import geodesic
-from hev_ecms_ros.gnsslog.readers import CSV_COLUMNS
+from hev_ecms_ros.gnsslog.readers import CSV_COLUMNS, xml_text
 
 # (where: "line 12" / "trackpoint 3", latitude, longitude, altitude)
 Point = tuple[str, float, float, float]
@@ -47,7 +47,7 @@ def _gpx_points(path: Path) -> list[Point]:
     import gpxpy.gpx
 
     try:
-        gpx = gpxpy.parse(_text(path))
+        gpx = gpxpy.parse(xml_text(path))
     except gpxpy.gpx.GPXException as exc:
         raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
     pts: list[Any] = [p for t in gpx.tracks for seg in t.segments for p in seg.points]

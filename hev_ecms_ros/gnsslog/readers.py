@@ -1,10 +1,12 @@
 """One reader per log format, each giving a :class:`~hev_ecms_ros.gnsslog.track.GnssTrack`.
 
-* **GPX** 1.0/1.1 (gpxpy): every ``<trkpt>`` of every track and segment, in file order, with its
+* **GPX** 1.0/1.1 (gpxpy): every ``<trkpt>`` of every track and segment (segments in the order
+  of their first time, a segment's points in file order), with its
   ``<time>`` (UTC; a point without one is skipped and counted, a file without any is refused),
   ``<ele>`` (orthometric: the GPX schema's "elevation", which receivers write above mean sea
   level), ``<speed>`` (GPX 1.0) or a ``speed`` extension (Garmin TrackPointExtension, OsmAnd),
-  m/s; ``<fix>none</fix>`` points are skipped.
+  m/s; ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
+  order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
   position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
   level + geoid separation), VTG (speed km/h, course; it carries no time and belongs to the epoch
@@ -79,43 +81,93 @@ def _text(path: Path) -> str:
         raise ValueError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
 
 
+# XML 1.0 (section 4.3.3, appendix F): a byte order mark, else the declaration's encoding, names
+# the encoding; without either the file is UTF-8
+_XML_BOMS = (
+    (b"\xef\xbb\xbf", "utf-8-sig"),
+    (b"\xff\xfe\x00\x00", "utf-32"),
+    (b"\x00\x00\xfe\xff", "utf-32"),
+    (b"\xff\xfe", "utf-16"),
+    (b"\xfe\xff", "utf-16"),
+)
+_XML_ENCODING = re.compile(rb"""\s*<\?xml[^>]*?encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")
+
+
+def xml_text(path: Path) -> str:
+    """An XML file's text, decoded as its byte order mark or declaration says (GPX and TCX files
+    of Windows tools are often ISO-8859-1 or UTF-16)."""
+    import codecs
+
+    if not path.is_file():
+        raise FileNotFoundError(f"log file not found: {path}")
+    data = path.read_bytes()
+    encoding = next((codec for bom, codec in _XML_BOMS if data.startswith(bom)), None)
+    if encoding is None:
+        m = _XML_ENCODING.match(data[:1024])
+        encoding = m.group(1).decode("ascii") if m else "utf-8"
+        try:
+            codecs.lookup(encoding)
+        except LookupError:
+            raise ValueError(
+                f"{path}: line 1: the XML declaration names an unknown encoding {encoding!r}"
+            ) from None
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path}: not {encoding} text as its XML declaration (or its absence) says "
+            f"({exc.reason} at byte {exc.start})"
+        ) from None
+
+
 # --- GPX -----------------------------------------------------------------------------------------
 def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
 
     try:
-        gpx = gpxpy.parse(_text(path))
+        gpx = gpxpy.parse(xml_text(path))
     except gpxpy.gpx.GPXException as exc:
         raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
     b = TrackBuilder(str(path), "gpx", "trackpoint")
+    # the segments of every track, each point with its number in the file; GPX does not order
+    # tracks in time (an export may list the newest first): segments go in the order of their
+    # first time, the points of a segment as they are
+    segments: list[list[tuple[int, Any]]] = []
     k = 0
     for track in gpx.tracks:
         for segment in track.segments:
-            for p in segment.points:
-                k += 1
-                if p.time is None:
-                    b.skip("no <time>", k)
-                    continue
-                if (p.type_of_gpx_fix or "").lower() == "none":
-                    b.skip("<fix>none</fix>", k)
-                    continue
-                speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
-                b.add(
-                    k,
-                    _ns(p.time),
-                    float(p.latitude),
-                    float(p.longitude),
-                    math.nan if p.elevation is None else float(p.elevation),
-                    math.nan if speed is None else float(speed),
-                    math.nan if p.course is None else float(p.course),
-                )
+            segments.append([(k + i, p) for i, p in enumerate(segment.points, start=1)])
+            k += len(segment.points)
+    segments.sort(key=_gpx_segment_start)
+    for number, p in (x for seg in segments for x in seg):
+        if p.time is None:
+            b.skip("no <time>", number)
+            continue
+        if (p.type_of_gpx_fix or "").lower() == "none":
+            b.skip("<fix>none</fix>", number)
+            continue
+        speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
+        b.add(
+            number,
+            _ns(p.time),
+            float(p.latitude),
+            float(p.longitude),
+            math.nan if p.elevation is None else float(p.elevation),
+            math.nan if speed is None else float(speed),
+            math.nan if p.course is None else float(p.course),
+        )
     if k == 0:
         raise ValueError(
             f"{path}: trackpoint 0: no <trkpt> in the file (a route or waypoints "
             "only?); a drive needs a track"
         )
     return b.build("msl")
+
+
+def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
+    """A segment's first time (ns; a segment without any time sorts last)."""
+    return next((_ns(p.time) for _, p in segment if p.time is not None), 2**63 - 1)
 
 
 def _extension_speed(elements: list[Any]) -> float | None:
@@ -496,7 +548,7 @@ def read_tcx(path: Path) -> GnssTrack:
     import xml.etree.ElementTree as ET
 
     try:
-        root = ET.fromstring(_text(path))
+        root = ET.fromstring(xml_text(path))
     except ET.ParseError as exc:
         line = exc.position[0]
         raise ValueError(f"{path}: line {line}: not well-formed XML ({exc})") from None

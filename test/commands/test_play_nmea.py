@@ -4,6 +4,8 @@ test/data/drives/genivi_munich_petuelring.nmea, MPL-2.0, see the README there)."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from hev_ecms_ros.commands.play_nmea import drive_epochs
@@ -64,3 +66,13 @@ def test_receivers_faster_than_10hz_give_the_1hz_logs_samples() -> None:
         n = min(len(reference), len(fast))
         assert n >= len(reference) - 1, (hz, len(fast), len(reference))
         assert fast[:n] == reference[:n], hz
+
+
+def test_a_log_named_txt_or_log_is_played_as_nmea(tmp_path: Path) -> None:
+    """A logger's own file name (drive.txt, u-blox .ubx, .log): play-nmea takes NMEA only and
+    has no --format, so the name does not decide (the same epochs as the .nmea file)."""
+    want = [e.t_s for e in drive_epochs(str(NMEA), 1.0)[:30]]
+    for name in ("drive.txt", "drive.log", "drive.ubx"):
+        p = tmp_path / name
+        p.write_bytes(NMEA.read_bytes())
+        assert [e.t_s for e in drive_epochs(str(p), 1.0)[:30]] == want, name

@@ -146,3 +146,13 @@ def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> N
         ("lookahead-oracle", "True"),
         ("aecms", "False"),
     ]
+
+
+def test_a_gpx_route_in_iso_8859_1(tmp_path: Path) -> None:
+    """A planner's export in the encoding its XML declaration names, with a non-ASCII name."""
+    text = _gpx(_points("rtept"), "rte").replace("<rte>", "<rte><name>Straße</name>")
+    text = text.replace('<?xml version="1.0"?>', '<?xml version="1.0" encoding="ISO-8859-1"?>')
+    p = tmp_path / "latin1.gpx"
+    p.write_bytes(text.encode("latin-1"))
+    r = read_route_file(p)
+    np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)

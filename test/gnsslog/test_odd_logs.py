@@ -124,3 +124,62 @@ def test_a_clock_stepping_back_in_an_undated_log_is_no_midnight(tmp_path: Path) 
     want = [day0 + k * 10**9 for k in range(10)] + [day0 + k * 10**9 for k in range(10, 15)]
     assert track.time_ns.tolist() == want
     assert track.skipped == {"time not after the previous fix": 5}
+
+
+def _gpx_points(rows: list[tuple[float, float, float, float, float]]) -> str:
+    from .logs import iso
+
+    return "".join(
+        f'<trkpt lat="{la:.8f}" lon="{lo:.8f}"><ele>{h:.2f}</ele><time>{iso(t)}</time></trkpt>'
+        for t, la, lo, h, _ in rows
+    )
+
+
+_GPX = '<gpx version="1.1" creator="hand" xmlns="http://www.topografix.com/GPX/1/1">'
+
+
+@pytest.mark.parametrize(
+    ("encoding", "declared"),
+    [("latin-1", "ISO-8859-1"), ("cp1252", "windows-1252"), ("utf-16", "UTF-16")],
+)
+def test_gpx_and_tcx_in_the_encoding_their_declaration_names(
+    tmp_path: Path, encoding: str, declared: str
+) -> None:
+    """XML 1.0 section 4.3.3: the declaration (or a byte order mark) names the encoding; a
+    Windows tool's file with an umlaut in its name is not UTF-8."""
+    from .logs import iso
+
+    rows = drive_rows(5)
+    head = f'<?xml version="1.0" encoding="{declared}"?>\n'
+    gpx = head + _GPX + "<trk><name>Fahrt über Köln</name><trkseg>"
+    gpx += _gpx_points(rows) + "</trkseg></trk></gpx>\n"
+    tcx = head + (
+        '<TrainingCenterDatabase xmlns="http://www.garmin.com/xmlschemas/TrainingCenterDatabase/v2">'
+        '<Activities><Activity Sport="Other"><Notes>Straße</Notes><Lap><Track>'
+    )
+    tcx += "".join(
+        f"<Trackpoint><Time>{iso(t)}</Time><Position><LatitudeDegrees>{la}</LatitudeDegrees>"
+        f"<LongitudeDegrees>{lo}</LongitudeDegrees></Position></Trackpoint>"
+        for t, la, lo, _, _ in rows
+    )
+    tcx += "</Track></Lap></Activity></Activities></TrainingCenterDatabase>\n"
+    for name, text in (("a.gpx", gpx), ("a.tcx", tcx)):
+        p = tmp_path / name
+        p.write_bytes(text.encode(encoding))
+        track = read_log(p)
+        assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)], name
+        np.testing.assert_allclose(track.lat_deg, [r[1] for r in rows], atol=1e-8)
+
+
+def test_gpx_tracks_listed_newest_first_are_read_in_time_order(tmp_path: Path) -> None:
+    """An export with the drive's second half as its first <trk>: every point is kept (none is
+    'not after the previous fix'), in time order, each named by its place in the file."""
+    rows = drive_rows(20)
+    body = f"<trk><trkseg>{_gpx_points(rows[10:])}</trkseg></trk>"
+    body += f"<trk><trkseg>{_gpx_points(rows[:10])}</trkseg></trk>"
+    p = tmp_path / "two.gpx"
+    p.write_text(f'<?xml version="1.0"?>{_GPX}{body}</gpx>')
+    track = read_log(p)
+    assert not track.skipped
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(20)]
+    assert track.line.tolist() == list(range(11, 21)) + list(range(1, 11))
