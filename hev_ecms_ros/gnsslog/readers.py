@@ -30,8 +30,14 @@
   power-on, FIT SDK type date_time), mapped to UTC by the file's ``timestamp_correlation``.
 * **TCX** (ElementTree): ``Trackpoint`` with ``Time`` and ``Position``; ``AltitudeMeters``;
   the ``Speed`` of the ActivityExtension TPX (m/s).
-* **CSV**: a header line, then one fix per line (comma or semicolon separated; ``#`` lines and
-  blank lines skipped). Column names, case-insensitive (:data:`CSV_COLUMNS`): a time (seconds
+* **CSV**: a header line, then one fix per line (comma, semicolon or tab separated, quoted
+  values as the csv module reads them; in a ``;`` or tab separated file ``3,5`` is 3.5, a
+  decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped). A row without a
+  time or position (empty, ``nan``, ``null``: :data:`CSV_MISSING`) is no fix, skipped and
+  counted; such an optional value is absent. Column names, case-insensitive
+  (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
+  ``latitude [deg]`` is ``latitude``; a unit the reader does not take is refused); a role
+  with several columns takes the name listed first. A time (seconds
   since the Unix epoch or since the start, ``*_ms``/``unixtimemillis`` in milliseconds, or an
   ISO 8601 date-time), latitude and longitude (degrees), optionally altitude (m above mean sea
   level; ``ellipsoid_height_m`` for WGS-84 ellipsoidal heights), speed (unit from the name:
@@ -658,7 +664,43 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
 }
 
 
+# a unit in a header, ``speed (km/h)`` or ``Alt [m]``: the name then reads as ``speed_kmh``,
+# ``alt_m``; a role's own unit (:data:`CSV_SI_UNIT`) may also be left off (``latitude (deg)``)
+_CSV_UNIT = re.compile(r"^(.*?)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$")
+CSV_UNITS = {
+    "s": "s",
+    "sec": "s",
+    "ms": "ms",
+    "m": "m",
+    "deg": "deg",
+    "°": "deg",
+    "degrees": "deg",
+    "km/h": "kmh",
+    "kmh": "kmh",
+    "kph": "kph",
+    "m/s": "mps",
+    "mps": "mps",
+    "mph": "mph",
+    "kn": "knots",
+    "kt": "knots",
+    "knots": "knots",
+}
+CSV_SI_UNIT = {
+    "time": "s",
+    "lat": "deg",
+    "lon": "deg",
+    "height": "m",
+    "ellipsoid_height": "m",
+    "speed": "mps",
+    "course": "deg",
+}
+# a missing value of a row (what spreadsheets and pandas write for one)
+CSV_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
+
+
 def read_csv(path: Path) -> GnssTrack:
+    import csv
+
     text = _text(path)
     b = TrackBuilder(str(path), "csv")
     cols: dict[str, tuple[int, float, str]] | None = None
@@ -669,14 +711,21 @@ def read_csv(path: Path) -> GnssTrack:
         if not line or line.startswith("#"):
             continue
         if cols is None:
-            sep = ";" if line.count(";") > line.count(",") else ","
-            names = [c.strip().strip('"').lower() for c in line.split(sep)]
+            sep = max((",", ";", "\t"), key=line.count)
+            names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
             width = len(names)
             cols = _csv_header(path, number, names)
             continue
-        fields = [f.strip().strip('"') for f in line.split(sep)]
+        fields = [f.strip() for f in next(csv.reader([line], delimiter=sep))]
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
+        if sep != ",":
+            # a ';' or tab separated file from a spreadsheet in a decimal-comma locale
+            fields = [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in fields]
+        missing = [r for r in ("time", "lat", "lon") if fields[cols[r][0]].lower() in CSV_MISSING]
+        if missing:
+            b.skip("no time" if "time" in missing else "no position", number)
+            continue
         ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]])
         v = {role: _csv_value(b, number, cols, fields, role) for role in cols if role != "time"}
         height = v.get("ellipsoid_height", v.get("height", math.nan))
@@ -695,24 +744,54 @@ def read_csv(path: Path) -> GnssTrack:
     return b.build(ref)
 
 
+_DECIMAL_COMMA = re.compile(r"^[+-]?[0-9]*,[0-9]+$")
+
+
 def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
+    """role -> (column, factor to SI, name). A role named by several columns (GPSLogger for
+    Android writes ``time`` and ``timestamp_ms``) takes the one whose name comes first in
+    :data:`CSV_COLUMNS`."""
     found: dict[str, tuple[int, float, str]] = {}
+    rank: dict[str, int] = {}
     for i, name in enumerate(names):
-        for role, known in CSV_COLUMNS.items():
-            if name in known:
-                if role in found:
-                    raise ValueError(
-                        f"{path}: line {line}, column {i + 1}: {name!r} is a second {role} "
-                        f"column (column {found[role][0] + 1} is {found[role][2]!r})"
-                    )
-                found[role] = (i, known[name], name)
+        for role, known, key in _csv_roles(path, line, i, name):
+            order = list(known).index(key)
+            if role not in found or order < rank[role]:
+                found[role], rank[role] = (i, known[key], name), order
     for role in ("time", "lat", "lon"):
         if role not in found:
             raise ValueError(
                 f"{path}: line {line}: no {role} column; accepted names: "
-                f"{', '.join(CSV_COLUMNS[role])} (the header has {', '.join(names)})"
+                f"{', '.join(CSV_COLUMNS[role])}, with a unit in brackets or not (the header has "
+                f"{', '.join(names)})"
             )
     return found
+
+
+def _csv_roles(
+    path: Path, line: int, column: int, name: str
+) -> list[tuple[str, dict[str, float], str]]:
+    """The (role, its names, the name matched) a header name stands for: itself, or its base +
+    its unit (``speed (km/h)`` is ``speed_kmh``); ValueError for a known name in a unit the
+    reader does not take (``altitude (ft)``)."""
+    m = _CSV_UNIT.match(name)
+    if m is None:
+        return [(role, known, name) for role, known in CSV_COLUMNS.items() if name in known]
+    base, unit = m.group(1).strip(), m.group(2).strip()
+    suffix = CSV_UNITS.get(unit)
+    out = []
+    for role, known in CSV_COLUMNS.items():
+        for key in (f"{base}_{suffix}", base if suffix == CSV_SI_UNIT[role] else None):
+            if key in known:
+                out.append((role, known, key))
+                break
+        else:
+            if base in known:
+                raise ValueError(
+                    f"{path}: line {line}, column {column + 1}: {name!r}: the unit {unit!r} is "
+                    f"not one the reader takes for {role} (names: {', '.join(known)})"
+                )
+    return out
 
 
 def _csv_value(
@@ -724,7 +803,7 @@ def _csv_value(
 ) -> float:
     i, factor, name = cols[role]
     text = fields[i]
-    if text == "" and role not in ("time", "lat", "lon"):
+    if text.lower() in CSV_MISSING:
         return math.nan
     try:
         x = float(text)

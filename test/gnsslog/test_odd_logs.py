@@ -183,3 +183,65 @@ def test_gpx_tracks_listed_newest_first_are_read_in_time_order(tmp_path: Path) -
     assert not track.skipped
     assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(20)]
     assert track.line.tolist() == list(range(11, 21)) + list(range(1, 11))
+
+
+def _csv(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_a_semicolon_csv_with_decimal_commas(tmp_path: Path) -> None:
+    """A spreadsheet of a decimal-comma locale: ';' between the values, ',' in them."""
+    text = "time_s;lat;lon;altitude_m;speed_kmh\n0,0;51,0;5,0;20,5;36,0\n0,5;51,00005;5,0;20,7;54\n"
+    t = read_log(_csv(tmp_path, "de.csv", text))
+    assert t.time_ns.tolist() == [0, 500_000_000]
+    np.testing.assert_allclose(t.lat_deg, [51.0, 51.00005], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t.height_m, [20.5, 20.7], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t.speed_mps, [10.0, 15.0], rtol=1e-12)  # 36 and 54 km/h
+
+
+def test_csv_headers_with_units_in_brackets(tmp_path: Path) -> None:
+    head = "Time (s),Latitude (deg),Longitude [°],Alt [m],Speed (km/h),Course (deg)\n"
+    t = read_log(_csv(tmp_path, "u.csv", head + "0,51,5,10,72,90\n1,51,5.0001,11,72,90\n"))
+    np.testing.assert_allclose(t.speed_mps, 20.0, rtol=1e-12)  # 72 km/h
+    np.testing.assert_allclose(t.height_m, [10.0, 11.0])
+    np.testing.assert_allclose(t.course_deg, 90.0)
+    p = _csv(tmp_path, "ft.csv", "time_s,lat,lon,elevation (ft)\n0,51,5,100\n1,51,5,101\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: line 1, column 4: 'elevation (ft)': the unit 'ft' is not")
+    assert "\n" not in msg
+
+
+def test_csv_rows_without_a_position_are_skipped_and_missing_values_are_absent(
+    tmp_path: Path,
+) -> None:
+    """Rows a logger wrote before its fix (empty or NaN latitude/longitude) are no fix; an empty,
+    NaN or null speed or altitude is absent (speed then from the positions)."""
+    rows = [
+        "0,,,,",
+        "1,nan,NaN,,",
+        "2,51.0,5.0,10,10",
+        "3,51.00008988,5.0,NaN,null",  # 10.0 m further north (111.25 km per degree at 51 N)
+        "4,51.00017977,5.0,12,10",
+    ]
+    t = read_log(_csv(tmp_path, "m.csv", "time_s,lat,lon,altitude_m,speed_mps\n" + "\n".join(rows)))
+    assert t.n == 3 and t.skipped == {"no position": 2} and t.first_skipped["no position"] == 2
+    assert np.isnan(t.height_m[1]) and np.isnan(t.speed_mps[1])
+    assert t.height_m[[0, 2]].tolist() == [10.0, 12.0]
+
+
+def test_a_gpslogger_csv_with_two_time_columns_and_quoted_commas(tmp_path: Path) -> None:
+    """GPSLogger for Android writes an ISO 8601 ``time`` and ``timestamp_ms`` (the same instant):
+    the first time name of CSV_COLUMNS is taken; a quoted annotation holds a comma."""
+    head = "time,lat,lon,elevation,accuracy,bearing,speed,annotation,timestamp_ms\n"
+    rows = [
+        f'2020-09-13T12:26:{40 + k}.000Z,{51.0 + k * 1e-4},5.0,20,4,0,10,"a, b",'
+        f"{(1_600_000_000 + k) * 1000}"
+        for k in range(3)
+    ]
+    t = read_log(_csv(tmp_path, "gpslogger.csv", head + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(3)]
+    np.testing.assert_allclose(t.speed_mps, 10.0)
