@@ -9,19 +9,19 @@
   order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
   position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
-  level + geoid separation), VTG (speed km/h, course; it carries no time and belongs to the epoch
-  of the sentence before it). An epoch is a fix when its RMC status is A (and its mode not N)
-  and its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead
-  reckoning, ...). Sentences are found anywhere in a line (a logger's time stamp before them,
-  u-blox UBX binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong
-  is skipped and counted, as is one cut short (no checksum in a log that has them, or too few
+  level + geoid separation; a GNS sentence where an epoch has no GGA), ZDA (date), VTG (speed
+  km/h, course; it carries no time and belongs to the epoch of the sentence before it). An
+  epoch is a fix when its RMC status is A (and its mode not N, E dead reckoning, M or S) and
+  its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead reckoning,
+  ...). Sentences are found anywhere in a line (a logger's time stamp before them, u-blox UBX
+  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is
+  skipped and counted, as is one cut short (no checksum in a log that has them, or too few
   fields); other sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else
   ZDA (a day is added when the time of day goes back by more than half a day; the epochs
   before the first date take it); a log without a date counts from 1970-01-01 (the import
   summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
-  ellipsoidal (altitude +
-  geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives the separation,
-  otherwise the altitudes as logged (mean sea level).
+  ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA
+  gives the separation, otherwise the altitudes as logged (mean sea level).
 * **FIT** (fitdecode): ``gps_metadata`` messages (the receiver's fixes at its own rate, e.g.
   10 Hz in an action camera's file) when the file has any with a position, else ``record``
   messages (a sport device's once-a-second summary): timestamp (+ ``timestamp_ms``), position
@@ -196,7 +196,12 @@ _SENTENCE = re.compile(
 )
 # the fewest fields of each sentence the reader uses (NMEA 0183 2.0; later versions add more):
 # RMC time .. date, GGA time .. geoid separation, VTG course .. km/h, ZDA time .. year
-_NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4}
+# (GNS, NMEA 4.x's fix data, in place of GGA: time .. geoid separation)
+_NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4, "GNS": 10}
+# GNS gives a mode letter per constellation; as GGA's fix quality (NMEA 0183 4.10): the best
+# letter of the sentence counts (R RTK, F float RTK, P precise, D differential, A autonomous,
+# E estimated = dead reckoning, M manual, S simulator, N no fix)
+_GNS_QUALITY = {"R": "4", "F": "5", "P": "3", "D": "2", "A": "1", "E": "6", "M": "7", "S": "8"}
 SECONDS_PER_DAY = 86_400
 
 
@@ -283,6 +288,9 @@ def read_nmea(path: Path) -> GnssTrack:
             epochs.append(current)
         if kind == "RMC":
             current.rmc = msg
+        elif kind == "GNS":
+            if current.gga is None:  # a GGA of the epoch is read before its GNS
+                current.gga, current.gga_line = _gns_as_gga(msg), number
         elif kind == "ZDA":
             current.zda = msg
         else:
@@ -341,6 +349,17 @@ def read_nmea(path: Path) -> GnssTrack:
     track = b.build("msl")
     # some GGA lack the geoid separation: every height as logged (above mean sea level)
     return _heights_as_logged(track, epochs) if seps else track
+
+
+def _gns_as_gga(msg: Any) -> Any:
+    """A GNS sentence as the GGA it stands for (the same position, altitude, separation; its
+    best mode letter as the fix quality)."""
+    import pynmea2
+
+    d = msg.data
+    q = next((_GNS_QUALITY[c] for c in _GNS_QUALITY if c in d[5]), "0")
+    fields = [d[0], d[1], d[2], d[3], d[4], q, d[6], d[7], d[8], "M", d[9], "M", "", ""]
+    return pynmea2.GGA(msg.talker, "GGA", fields)
 
 
 def _midnight(before: int, after: int) -> bool:
@@ -428,8 +447,13 @@ def _nmea_no_fix(e: _Epoch) -> str | None:
     if e.rmc is not None:
         if e.rmc.data[1] != "A":
             return f"no fix (RMC status {e.rmc.data[1] or 'empty'})"
-        if len(e.rmc.data) > 11 and e.rmc.data[11] == "N":
+        mode = e.rmc.data[11] if len(e.rmc.data) > 11 else ""
+        if mode == "N":
             return "no fix (RMC mode N)"
+        if mode == "E":
+            return "dead reckoning (RMC mode E)"
+        if mode in ("M", "S"):
+            return f"not a measured fix (RMC mode {mode})"
     if e.gga is not None:
         q = e.gga.data[5]
         if q in ("", "0"):

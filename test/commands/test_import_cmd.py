@@ -106,8 +106,8 @@ def test_the_cycle_file_is_read_by_the_cycle_reader(imported: dict[str, Path], n
 def test_bag_info_reads_the_imported_bag(imported: dict[str, Path]) -> None:
     r = run_cli("bag-info", str(imported["genivi_z205_chablais.nmea"]))
     assert r.returncode == 0, r.stderr
-    assert "Topic: /gnss/fix | Type: sensor_msgs/msg/NavSatFix | Count: 1665" in r.stdout
-    assert "Topic: /gnss/vel | Type: geometry_msgs/msg/TwistStamped | Count: 1665" in r.stdout
+    assert "Topic: /gnss/fix | Type: sensor_msgs/msg/NavSatFix | Count: 1645" in r.stdout
+    assert "Topic: /gnss/vel | Type: geometry_msgs/msg/TwistStamped | Count: 1645" in r.stdout
 
 
 @pytest.mark.parametrize("name", ALL_DRIVES)

@@ -245,3 +245,37 @@ def test_a_gpslogger_csv_with_two_time_columns_and_quoted_commas(tmp_path: Path)
     t = read_log(_csv(tmp_path, "gpslogger.csv", head + "\n".join(rows) + "\n"))
     assert t.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(3)]
     np.testing.assert_allclose(t.speed_mps, 10.0)
+
+
+def test_gns_in_place_of_gga_gives_the_height_and_its_modes_decide_the_fix(
+    tmp_path: Path,
+) -> None:
+    """NMEA 4.x receivers may send GNS instead of GGA: altitude 12.5 m above mean sea level +
+    47.0 m geoid separation = 59.5 m above the ellipsoid; mode letters per constellation (GPS,
+    GLONASS, Galileo): 'AAN' and 'DAN' are fixes, 'NNN' none, 'ENN' dead reckoning."""
+    lines = []
+    for k, mode in enumerate(("AAN", "DAN", "NNN", "ENN", "AAN")):
+        tod = f"1226{40 + k}.00"
+        lines.append(nmea(f"GNRMC,{tod},A,5100.0000,N,00500.0000,E,0.0,0.0,130920,,,A"))
+        lines.append(nmea(f"GNGNS,{tod},5100.0000,N,00500.0000,E,{mode},10,0.9,12.5,47.0,,,V"))
+    p = tmp_path / "gns.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in (0, 1, 4)]
+    assert track.height_ref == "ellipsoid"
+    np.testing.assert_allclose(track.height_m, 59.5)
+    assert track.status.tolist() == [0, 1, 0]  # NavSatStatus FIX, SBAS_FIX (differential), FIX
+    assert track.skipped == {"no fix (GGA quality 0)": 1, "dead reckoning (GGA quality 6)": 1}
+
+
+def test_an_rmc_only_log_skips_dead_reckoning_as_gga_quality_6_does(tmp_path: Path) -> None:
+    """NMEA 0183 2.3 RMC mode E (estimated: dead reckoning in a tunnel) is no measured fix."""
+    lines = [
+        nmea(f"GPRMC,1226{40 + k}.00,A,5100.0000,N,00500.0000,E,10.0,0.0,130920,,,{mode}")
+        for k, mode in enumerate("AAEED")
+    ]
+    p = tmp_path / "dr.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in (0, 1, 4)]
+    assert track.skipped == {"dead reckoning (RMC mode E)": 2}

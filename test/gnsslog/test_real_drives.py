@@ -48,9 +48,9 @@ def _deg(text: str, hemi: str) -> float:
 
 
 def plain_nmea(path: Path) -> dict[str, np.ndarray]:
-    """Epochs: consecutive RMC/GGA sentences of one time; a fix when RMC says A and GGA quality
-    is 1-5, kept when its time is after the last kept one. Times of day only (every log here
-    lies within one day)."""
+    """Epochs: consecutive RMC/GGA sentences of one time; a fix when RMC says A (its mode not
+    N, E, M or S) and GGA quality is 1-5, kept when its time is after the last kept one. Times
+    of day only (every log here lies within one day)."""
     epochs: list[tuple[str, dict[str, list[str]]]] = []
     for line in path.read_text().splitlines():
         f = line.split("*")[0].split(",")
@@ -63,6 +63,9 @@ def plain_nmea(path: Path) -> dict[str, np.ndarray]:
     t, lat, lon, v = [], [], [], []
     for tod, e in epochs:
         if "RMC" in e and e["RMC"][2] != "A":
+            continue
+        # NMEA 0183 2.3 mode: N no fix, E estimated (dead reckoning), M manual, S simulator
+        if "RMC" in e and len(e["RMC"]) > 12 and e["RMC"][12] in ("N", "E", "M", "S"):
             continue
         if "GGA" in e and e["GGA"][6] not in ("1", "2", "3", "4", "5"):
             continue
