@@ -131,8 +131,9 @@ def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
 
+    text = xml_text(path)
     try:
-        gpx = gpxpy.parse(xml_text(path))
+        gpx = gpxpy.parse(text)
     except gpxpy.gpx.GPXException as exc:
         raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
     b = TrackBuilder(str(path), "gpx", "trackpoint")
@@ -145,6 +146,7 @@ def read_gpx(path: Path) -> GnssTrack:
         for segment in track.segments:
             segments.append([(k + i, p) for i, p in enumerate(segment.points, start=1)])
             k += len(segment.points)
+    _gpx_times_gpxpy_left_out(b, text, segments)
     segments.sort(key=_gpx_segment_start)
     for number, p in (x for seg in segments for x in seg):
         if p.time is None:
@@ -169,6 +171,42 @@ def read_gpx(path: Path) -> GnssTrack:
             "only?); a drive needs a track"
         )
     return b.build("msl")
+
+
+def _gpx_times_gpxpy_left_out(
+    b: TrackBuilder, text: str, segments: list[list[tuple[int, Any]]]
+) -> None:
+    """gpxpy leaves a ``<time>`` it cannot parse out (None, as if there were none): such a time
+    is read as ISO 8601 (``12:26:40,5Z``, ``12:26Z``: xsd:dateTime's forms), else it is one
+    error naming the trackpoint."""
+    import xml.etree.ElementTree as ET
+
+    if all(p.time is not None for seg in segments for _, p in seg):
+        return
+
+    def local(e: ET.Element) -> str:
+        return str(e.tag).rsplit("}", 1)[-1]
+
+    raw = [
+        next((c.text for c in pt if local(c) == "time"), None)
+        for trk in ET.fromstring(text)
+        if local(trk) == "trk"
+        for seg in trk
+        if local(seg) == "trkseg"
+        for pt in seg
+        if local(pt) == "trkpt"
+    ]
+    if len(raw) != sum(len(seg) for seg in segments):
+        return  # not the points gpxpy read: leave its reading as it is
+    for number, p in (x for seg in segments for x in seg):
+        t = (raw[number - 1] or "").strip()
+        if p.time is None and t:
+            try:
+                p.time = dt.datetime.fromisoformat(t)
+            except ValueError:
+                raise b.error(
+                    number, f"<time> {t!r} is not an ISO 8601 date-time (xsd:dateTime)"
+                ) from None
 
 
 def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:

@@ -279,3 +279,25 @@ def test_an_rmc_only_log_skips_dead_reckoning_as_gga_quality_6_does(tmp_path: Pa
     track = read_log(p)
     assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in (0, 1, 4)]
     assert track.skipped == {"dead reckoning (RMC mode E)": 2}
+
+
+def test_gpx_times_gpxpy_does_not_parse_are_read_or_refused_by_name(tmp_path: Path) -> None:
+    """xsd:dateTime forms gpxpy returns None for (a decimal comma, no seconds) are the times
+    they say, not points 'without <time>'; a time that is no date-time is one error line."""
+    times = ("2020-09-13T12:26:40Z", "2020-09-13T12:26:41,5Z", "2020-09-13T12:27Z")
+    pts = "".join(
+        f'<trkpt lat="51.0" lon="{5 + k * 1e-4}"><time>{t}</time></trkpt>'
+        for k, t in enumerate(times)
+    )
+    p = tmp_path / "t.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{pts}</trkseg></trk></gpx>")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [T0 * 10**9, (T0 + 1) * 10**9 + 500_000_000, (T0 + 20) * 10**9]
+    assert not track.skipped
+    p.write_text(p.read_text().replace("2020-09-13T12:27Z", "13.09.2020 12:27:00"))
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value) == (
+        f"{p}: trackpoint 3: <time> '13.09.2020 12:27:00' is not an ISO 8601 date-time "
+        "(xsd:dateTime)"
+    )
