@@ -5,7 +5,8 @@
 * a **GPX** file (gpxpy): the points of every ``<trk>`` (``<trkpt>``, in file order), else of
   every ``<rte>`` (``<rtept>``), each with an ``<ele>``; times are not needed (a planned route
   has none);
-* a **CSV** with a header line (comma separated; ``#`` lines and blank lines skipped), either
+* a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
+  or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped), either
   ``distance_m,altitude_m`` (a profile, as ``config/routes/``: ``routes.read_profile``) or a
   latitude, a longitude and an altitude column (names as the GNSS CSV reader takes them,
   case-insensitive: ``readers.CSV_COLUMNS``; other columns ignored).
@@ -29,7 +30,7 @@ from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.preview import RoutePreview
 from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, read_profile
 from hev_ecms_ros.gnsslog.drive import geodesic
-from hev_ecms_ros.gnsslog.readers import CSV_COLUMNS, xml_text
+from hev_ecms_ros.gnsslog.readers import CSV_COLUMNS, csv_fields, csv_separator, xml_text
 
 # (where: "line 12" / "trackpoint 3", latitude, longitude, altitude)
 Point = tuple[str, float, float, float]
@@ -137,11 +138,14 @@ def read_route_file(path: str | Path) -> RoutePreview:
             f"{p}: a route file is a .gpx track or a .csv ({','.join(COLUMNS)}, or latitude, "
             f"longitude and altitude columns); got {suffix or 'no suffix'}"
         )
-    lines = []
+    lines: list[tuple[int, list[str]]] = []
+    sep = ","
     for number, raw in enumerate(_text(p).splitlines(), start=1):
         text = raw.strip()
         if text and not text.startswith("#"):
-            lines.append((number, [f.strip() for f in text.split(",")]))
+            if not lines:
+                sep = csv_separator(text)  # as the GNSS CSV reader: ',', ';' or tab
+            lines.append((number, csv_fields(text, sep)))
     if not lines:
         raise ValueError(f"{p}: no header line; expected {','.join(COLUMNS)} or lat/lon/altitude")
     if [n.lower() for n in lines[0][1]] == list(COLUMNS):

@@ -773,17 +773,14 @@ def read_csv(path: Path) -> GnssTrack:
         if not line or line.startswith("#"):
             continue
         if cols is None:
-            sep = max((",", ";", "\t"), key=line.count)
+            sep = csv_separator(line)
             names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
             width = len(names)
             cols = _csv_header(path, number, names)
             continue
-        fields = [f.strip() for f in next(csv.reader([line], delimiter=sep))]
+        fields = csv_fields(line, sep)
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
-        if sep != ",":
-            # a ';' or tab separated file from a spreadsheet in a decimal-comma locale
-            fields = [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in fields]
         missing = [r for r in ("time", "lat", "lon") if fields[cols[r][0]].lower() in CSV_MISSING]
         if missing:
             b.skip("no time" if "time" in missing else "no position", number)
@@ -807,6 +804,22 @@ def read_csv(path: Path) -> GnssTrack:
 
 
 _DECIMAL_COMMA = re.compile(r"^[+-]?[0-9]*,[0-9]+$")
+
+
+def csv_separator(header: str) -> str:
+    """The separator of a CSV file from its header line: ``,``, ``;`` or tab, the most used."""
+    return max((",", ";", "\t"), key=header.count)
+
+
+def csv_fields(line: str, sep: str) -> list[str]:
+    """A CSV line's values (quoted ones as the csv module reads them), stripped; in a ``;`` or
+    tab separated file ``3,5`` is 3.5 (a spreadsheet of a decimal-comma locale)."""
+    import csv
+
+    fields = [f.strip() for f in next(csv.reader([line], delimiter=sep))]
+    if sep == ",":
+        return fields
+    return [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in fields]
 
 
 def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:

@@ -156,3 +156,15 @@ def test_a_gpx_route_in_iso_8859_1(tmp_path: Path) -> None:
     p.write_bytes(text.encode("latin-1"))
     r = read_route_file(p)
     np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
+
+
+def test_a_semicolon_lat_lon_route_with_decimal_commas(tmp_path: Path) -> None:
+    """A route from a spreadsheet of a decimal-comma locale, read as the GNSS CSV reader reads
+    such a file."""
+    rows = "".join(
+        f"{str(lat).replace('.', ',')};7,0;{str(h).replace('.', ',')}\n"
+        for lat, h in zip(LATS, ALTS, strict=True)
+    )
+    r = read_route_file(_write(tmp_path, "de.csv", "lat;lon;ele\n" + rows))
+    np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == list(ALTS)
