@@ -321,7 +321,8 @@ def read_nmea(path: Path) -> GnssTrack:
         if not tod:
             b.skip(f"{kind} without time", number)
             continue
-        if current is None or current.tod != tod:
+        # one epoch: the same time, however many decimals each sentence writes it with
+        if current is None or not _same_time(current.tod, tod):
             current = _Epoch(tod, number)
             epochs.append(current)
         if kind == "RMC":
@@ -398,6 +399,14 @@ def _gns_as_gga(msg: Any) -> Any:
     q = next((_GNS_QUALITY[c] for c in _GNS_QUALITY if c in d[5]), "0")
     fields = [d[0], d[1], d[2], d[3], d[4], q, d[6], d[7], d[8], "M", d[9], "M", "", ""]
     return pynmea2.GGA(msg.talker, "GGA", fields)
+
+
+def _same_time(a: str, b: str) -> bool:
+    """Whether two NMEA times of day are the same instant (``123456.00`` and ``123456.000``)."""
+    try:
+        return float(a) == float(b)
+    except ValueError:
+        return a == b
 
 
 def _midnight(before: int, after: int) -> bool:

@@ -301,3 +301,24 @@ def test_gpx_times_gpxpy_does_not_parse_are_read_or_refused_by_name(tmp_path: Pa
         f"{p}: trackpoint 3: <time> '13.09.2020 12:27:00' is not an ISO 8601 date-time "
         "(xsd:dateTime)"
     )
+
+
+def test_an_epoch_whose_sentences_write_its_time_with_different_decimals_is_one(
+    tmp_path: Path,
+) -> None:
+    """GGA at 12:26:40.000 and RMC at 12:26:40.00 are one epoch: its height and the RMC's 10 kn
+    (5.144 m/s) are both kept, none is a second fix 'not after the previous'."""
+    from hev_ecms_ros.gnsslog.readers import KNOT
+
+    lines = []
+    for k in range(5):
+        lines.append(
+            nmea(f"GPGGA,1226{40 + k}.000,5100.0000,N,00500.0000,E,1,08,1.0,10.0,M,47.0,M,,")
+        )
+        lines.append(nmea(f"GPRMC,1226{40 + k}.00,A,5100.0000,N,00500.0000,E,10.00,0.0,130920,,,A"))
+    p = tmp_path / "dec.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)] and not track.skipped
+    np.testing.assert_allclose(track.speed_mps, 10 * KNOT, rtol=1e-12)
+    np.testing.assert_allclose(track.height_m, 57.0)
