@@ -37,7 +37,8 @@
   counted; such an optional value is absent. Column names, case-insensitive
   (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
   ``latitude [deg]`` is ``latitude``; a unit the reader does not take is refused); a role
-  with several columns takes the name listed first. A time (seconds
+  with several columns takes the name listed first. Rows in time order, or all newest first
+  (an export's order: read from the last). A time (seconds
   since the Unix epoch or since the start, ``*_ms``/``unixtimemillis`` in milliseconds, or an
   ISO 8601 date-time), latitude and longitude (degrees), optionally altitude (m above mean sea
   level; ``ellipsoid_height_m`` for WGS-84 ellipsoidal heights), speed (unit from the name:
@@ -48,6 +49,7 @@
 from __future__ import annotations
 
 import datetime as dt
+import itertools
 import math
 import re
 from collections.abc import Callable
@@ -774,6 +776,8 @@ def read_csv(path: Path) -> GnssTrack:
 
     text = _text(path)
     b = TrackBuilder(str(path), "csv")
+    nan = math.nan
+    rows: list[tuple[int, int, float, float, float, float, float]] = []
     cols: dict[str, tuple[int, float, str]] | None = None
     sep = ","
     width = 0
@@ -797,17 +801,16 @@ def read_csv(path: Path) -> GnssTrack:
         ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]])
         v = {role: _csv_value(b, number, cols, fields, role) for role in cols if role != "time"}
         height = v.get("ellipsoid_height", v.get("height", math.nan))
-        b.add(
-            number,
-            ns,
-            v["lat"],
-            v["lon"],
-            height,
-            v.get("speed", math.nan),
-            v.get("course", math.nan),
+        rows.append(
+            (number, ns, v["lat"], v["lon"], height, v.get("speed", nan), v.get("course", nan))
         )
     if cols is None:
         raise ValueError(f"{path}: line 1: no header line (time, latitude, longitude columns)")
+    steps = [later[1] - row[1] for row, later in itertools.pairwise(rows)]
+    if steps and max(steps) <= 0 < -min(steps):
+        rows.reverse()  # an export that lists the newest fix first
+    for row in rows:
+        b.add(*row)
     ref: HeightReference = "ellipsoid" if "ellipsoid_height" in cols else "msl"
     return b.build(ref)
 

@@ -322,3 +322,13 @@ def test_an_epoch_whose_sentences_write_its_time_with_different_decimals_is_one(
     assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)] and not track.skipped
     np.testing.assert_allclose(track.speed_mps, 10 * KNOT, rtol=1e-12)
     np.testing.assert_allclose(track.height_m, 57.0)
+
+
+def test_a_csv_listing_the_newest_fix_first_is_read_from_its_last_row(tmp_path: Path) -> None:
+    """Every row earlier than the one above it (an export's order): the drive, in time order,
+    each fix named by its line; not one fix and 'not after the previous' for the rest."""
+    rows = [f"{2 - k},{51.0 + (2 - k) * 1e-4},5.0" for k in range(3)]  # t = 2, 1, 0 s
+    t = read_log(_csv(tmp_path, "desc.csv", "time_s,lat,lon\n" + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [0, 10**9, 2 * 10**9] and not t.skipped
+    assert t.line.tolist() == [4, 3, 2]
+    np.testing.assert_allclose(t.lat_deg, [51.0, 51.0001, 51.0002], rtol=0, atol=1e-12)
