@@ -243,6 +243,7 @@ _NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4, "GNS": 10}
 # E estimated = dead reckoning, M manual, S simulator, N no fix)
 _GNS_QUALITY = {"R": "4", "F": "5", "P": "3", "D": "2", "A": "1", "E": "6", "M": "7", "S": "8"}
 SECONDS_PER_DAY = 86_400
+_LINE_BREAK = re.compile(rb"\r\n|\r|\n")  # NMEA 0183 ends a sentence with CR LF; loggers, either
 
 
 class _Epoch:
@@ -275,7 +276,7 @@ def _nmea_sentences(path: Path) -> list[tuple[int, str, str]]:
     if not path.is_file():
         raise FileNotFoundError(f"log file not found: {path}")
     out: list[tuple[int, str, str]] = []
-    for number, raw in enumerate(path.read_bytes().split(b"\n"), start=1):
+    for number, raw in enumerate(_LINE_BREAK.split(path.read_bytes()), start=1):
         for m in _SENTENCE.finditer(raw):
             kind = m.group(2).decode("ascii")
             if kind in _NMEA_FIELDS:

@@ -332,3 +332,14 @@ def test_a_csv_listing_the_newest_fix_first_is_read_from_its_last_row(tmp_path: 
     assert t.time_ns.tolist() == [0, 10**9, 2 * 10**9] and not t.skipped
     assert t.line.tolist() == [4, 3, 2]
     np.testing.assert_allclose(t.lat_deg, [51.0, 51.0001, 51.0002], rtol=0, atol=1e-12)
+
+
+def test_nmea_lines_ended_by_cr_alone_are_counted_as_lines(tmp_path: Path) -> None:
+    """A logger that ends each sentence with CR only: the fixes, and the line of a skipped one."""
+    lines = [s for k in range(3) for s in _epoch(k, 51.0)]
+    lines[2] = lines[2][:-2] + ("00" if not lines[2].endswith("00") else "01")  # bad checksum
+    p = tmp_path / "cr.nmea"
+    p.write_bytes("\r".join(lines).encode("ascii") + b"\r")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(3)]
+    assert track.skipped == {"bad checksum": 1} and track.first_skipped["bad checksum"] == 3
