@@ -81,12 +81,22 @@ def _ns(t: dt.datetime) -> int:
 
 
 def _text(path: Path) -> str:
+    """A CSV file's text: UTF-8, else Windows-1252 (what a spreadsheet in a western locale saves;
+    the values the reader takes are ASCII either way, only other text differs); a file with NUL
+    bytes or bytes neither encoding has is not a text file."""
     if not path.is_file():
         raise FileNotFoundError(f"log file not found: {path}")
+    data = path.read_bytes()
     try:
-        return path.read_text(encoding="utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
+        where = f"{exc.reason} at byte {exc.start}"
+    if b"\x00" not in data:
+        try:
+            return data.decode("cp1252")
+        except UnicodeDecodeError:
+            pass
+    raise ValueError(f"{path}: not a text file ({where})")
 
 
 # XML 1.0 (section 4.3.3, appendix F): a byte order mark, else the declaration's encoding, names

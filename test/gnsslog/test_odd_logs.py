@@ -343,3 +343,18 @@ def test_nmea_lines_ended_by_cr_alone_are_counted_as_lines(tmp_path: Path) -> No
     track = read_log(p)
     assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(3)]
     assert track.skipped == {"bad checksum": 1} and track.first_skipped["bad checksum"] == 3
+
+
+def test_a_csv_saved_by_a_spreadsheet_in_windows_1252(tmp_path: Path) -> None:
+    """A note column with 'Straße' in Windows-1252 (byte 0xDF, no UTF-8): the fixes are read;
+    a file with NUL bytes stays 'not a text file'."""
+    p = tmp_path / "w.csv"
+    p.write_bytes(
+        "time_s;lat;lon;Bemerkung\n0;51,0;5,0;Straße\n1;51,0001;5,0;Straße\n".encode("cp1252")
+    )
+    t = read_log(p)
+    assert t.time_ns.tolist() == [0, 10**9]
+    np.testing.assert_allclose(t.lat_deg, [51.0, 51.0001], rtol=0, atol=1e-12)
+    p.write_bytes(b"time_s,lat,lon\n0,51,5\n\x00\xff\n")
+    with pytest.raises(ValueError, match="not a text file"):
+        read_log(p)
