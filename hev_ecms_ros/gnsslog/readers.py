@@ -38,7 +38,8 @@
   (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
   ``latitude [deg]`` is ``latitude``; a unit the reader does not take is refused); a role
   with several columns takes the name listed first. Rows in time order, or all newest first
-  (an export's order: read from the last). A time (seconds
+  (an export's order: read from the last). With a ``date`` column (ISO 8601 YYYY-MM-DD) the
+  time may be a time of day, hh:mm:ss[.f] or hhmmss[.f] UTC. A time (seconds
   since the Unix epoch or since the start, ``*_ms``/``unixtimemillis`` in milliseconds, or an
   ISO 8601 date-time), latitude and longitude (degrees), optionally altitude (m above mean sea
   level; ``ellipsoid_height_m`` for WGS-84 ellipsoidal heights), speed (unit from the name:
@@ -705,6 +706,8 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "unixtimemillis": 1e-3,
         "timestamp_ms": 1e-3,
     },
+    # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)
+    "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0},
     "lat": {"lat": 1.0, "latitude": 1.0, "lat_deg": 1.0, "latitudedegrees": 1.0},
     "lon": {
         "lon": 1.0,
@@ -771,6 +774,7 @@ CSV_UNITS = {
 }
 CSV_SI_UNIT = {
     "time": "s",
+    "date": "",
     "lat": "deg",
     "lon": "deg",
     "height": "m",
@@ -805,12 +809,14 @@ def read_csv(path: Path) -> GnssTrack:
         fields = csv_fields(line, sep)
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
-        missing = [r for r in ("time", "lat", "lon") if fields[cols[r][0]].lower() in CSV_MISSING]
+        need = ("time", "date", "lat", "lon") if "date" in cols else ("time", "lat", "lon")
+        missing = [r for r in need if fields[cols[r][0]].lower() in CSV_MISSING]
         if missing:
-            b.skip("no time" if "time" in missing else "no position", number)
+            b.skip("no position" if missing[0] in ("lat", "lon") else "no time", number)
             continue
-        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]])
-        v = {role: _csv_value(b, number, cols, fields, role) for role in cols if role != "time"}
+        date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
+        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
+        v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in ("time", "date")}
         height = v.get("ellipsoid_height", v.get("height", math.nan))
         rows.append(
             (number, ns, v["lat"], v["lon"], height, v.get("speed", nan), v.get("course", nan))
@@ -912,8 +918,33 @@ def _csv_value(
     return x * factor
 
 
-def _csv_time(b: TrackBuilder, line: int, col: tuple[int, float, str], text: str) -> int:
+_TIME_OF_DAY = re.compile(r"^([0-9]{2}):?([0-9]{2}):?([0-9]{2}(?:\.[0-9]+)?)$")
+
+
+def _csv_time(
+    b: TrackBuilder,
+    line: int,
+    col: tuple[int, float, str],
+    text: str,
+    date: tuple[tuple[int, float, str], str] | None = None,
+) -> int:
+    """The row's time (ns): seconds, an ISO 8601 date-time, or with a date column a time of
+    day (hh:mm:ss[.f] or hhmmss[.f], UTC) on that date (ISO 8601 YYYY-MM-DD)."""
     i, factor, name = col
+    tod = _TIME_OF_DAY.match(text) if date is not None else None
+    if date is not None and tod is not None:
+        (j, _, date_name), date_text = date
+        try:
+            day = dt.date.fromisoformat(date_text)
+        except ValueError:
+            raise b.error(
+                line, f"column {j + 1} ({date_name}): {date_text!r} is not an ISO 8601 date"
+            ) from None
+        h, m, sec = int(tod.group(1)), int(tod.group(2)), float(tod.group(3))
+        if not (h < 24 and m < 60 and sec < 60):
+            raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a time of day")
+        days = (day - dt.date(1970, 1, 1)).days
+        return (days * SECONDS_PER_DAY + h * 3600 + m * 60) * NS_PER_S + round(sec * NS_PER_S)
     try:
         x = float(text)
     except ValueError:

@@ -358,3 +358,17 @@ def test_a_csv_saved_by_a_spreadsheet_in_windows_1252(tmp_path: Path) -> None:
     p.write_bytes(b"time_s,lat,lon\n0,51,5\n\x00\xff\n")
     with pytest.raises(ValueError, match="not a text file"):
         read_log(p)
+
+
+@pytest.mark.parametrize("tod", ["12:26:{s:02d}", "1226{s:02d}", "1226{s:02d}.0"])
+def test_a_csv_with_a_date_column_and_a_time_of_day(tmp_path: Path, tod: str) -> None:
+    """``date,time`` (a logger's columns): 2020-09-13 + 12:26:40 is T0; '122640' is that time
+    of day, not 122 640 s since the start."""
+    rows = [f"2020-09-13,{tod.format(s=40 + k)},{51.0 + k * 1e-4},5.0" for k in range(3)]
+    rows.append(f"2020-09-13,{tod.format(s=59)},51.0003,5.0")
+    t = read_log(_csv(tmp_path, "dt.csv", "date,time,lat,lon\n" + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [(T0 + s) * 10**9 for s in (0, 1, 2, 19)]
+    p = _csv(tmp_path, "bad.csv", "date,time,lat,lon\n13.09.2020,12:26:40,51,5\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value) == f"{p}: line 2: column 1 (date): '13.09.2020' is not an ISO 8601 date"
