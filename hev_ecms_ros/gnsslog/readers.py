@@ -1,21 +1,27 @@
 """One reader per log format, each giving a :class:`~hev_ecms_ros.gnsslog.track.GnssTrack`.
 
-* **GPX** 1.0/1.1 (gpxpy): every ``<trkpt>`` of every track and segment, in file order, with its
+* **GPX** 1.0/1.1 (gpxpy): every ``<trkpt>`` of every track and segment (segments in the order
+  of their first time, a segment's points in file order), with its
   ``<time>`` (UTC; a point without one is skipped and counted, a file without any is refused),
   ``<ele>`` (orthometric: the GPX schema's "elevation", which receivers write above mean sea
   level), ``<speed>`` (GPX 1.0) or a ``speed`` extension (Garmin TrackPointExtension, OsmAnd),
-  m/s; ``<fix>none</fix>`` points are skipped.
+  m/s; ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
+  order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
   position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
-  level + geoid separation), VTG (speed km/h, course; it carries no time and belongs to the epoch
-  of the sentence before it). An epoch is a fix when its RMC status is A (and its mode not N)
-  and its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead
-  reckoning, ...). A sentence whose checksum is wrong is skipped and counted; other sentences
-  (GSV, GSA, proprietary) are ignored. The date comes from RMC (a day is added when the time of
-  day goes back; the epochs before the first dated RMC take its date); a log without a dated
-  RMC counts from 1970-01-01 (the import summary says so). Heights are ellipsoidal (altitude +
-  geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives the separation,
-  otherwise the altitudes as logged (mean sea level).
+  level + geoid separation; a GNS sentence where an epoch has no GGA), ZDA (date), VTG (speed
+  km/h, course; it carries no time and belongs to the epoch of the sentence before it). An
+  epoch is a fix when its RMC status is A (and its mode not N, E dead reckoning, M or S) and
+  its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead reckoning,
+  ...). Sentences are found anywhere in a line (a logger's time stamp before them, u-blox UBX
+  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is
+  skipped and counted, as is one cut short (no checksum in a log that has them, or too few
+  fields); other sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else
+  ZDA (a day is added when the time of day goes back by more than half a day; the epochs
+  before the first date take it); a log without a date counts from 1970-01-01 (the import
+  summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
+  ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA
+  gives the separation, otherwise the altitudes as logged (mean sea level).
 * **FIT** (fitdecode): ``gps_metadata`` messages (the receiver's fixes at its own rate, e.g.
   10 Hz in an action camera's file) when the file has any with a position, else ``record``
   messages (a sport device's once-a-second summary): timestamp (+ ``timestamp_ms``), position
@@ -24,8 +30,16 @@
   power-on, FIT SDK type date_time), mapped to UTC by the file's ``timestamp_correlation``.
 * **TCX** (ElementTree): ``Trackpoint`` with ``Time`` and ``Position``; ``AltitudeMeters``;
   the ``Speed`` of the ActivityExtension TPX (m/s).
-* **CSV**: a header line, then one fix per line (comma or semicolon separated; ``#`` lines and
-  blank lines skipped). Column names, case-insensitive (:data:`CSV_COLUMNS`): a time (seconds
+* **CSV**: a header line, then one fix per line (comma, semicolon or tab separated, quoted
+  values as the csv module reads them; in a ``;`` or tab separated file ``3,5`` is 3.5, a
+  decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped). A row without a
+  time or position (empty, ``nan``, ``null``: :data:`CSV_MISSING`) is no fix, skipped and
+  counted; such an optional value is absent. Column names, case-insensitive
+  (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
+  ``latitude [deg]`` is ``latitude``; a unit the reader does not take is refused); a role
+  with several columns takes the name listed first. Rows in time order, or all newest first
+  (an export's order: read from the last). With a ``date`` column (ISO 8601 YYYY-MM-DD) the
+  time may be a time of day, hh:mm:ss[.f] or hhmmss[.f] UTC. A time (seconds
   since the Unix epoch or since the start, ``*_ms``/``unixtimemillis`` in milliseconds, or an
   ISO 8601 date-time), latitude and longitude (degrees), optionally altitude (m above mean sea
   level; ``ellipsoid_height_m`` for WGS-84 ellipsoidal heights), speed (unit from the name:
@@ -36,7 +50,9 @@
 from __future__ import annotations
 
 import datetime as dt
+import itertools
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,12 +82,61 @@ def _ns(t: dt.datetime) -> int:
 
 
 def _text(path: Path) -> str:
+    """A CSV file's text: UTF-8, else Windows-1252 (what a spreadsheet in a western locale saves;
+    the values the reader takes are ASCII either way, only other text differs); a file with NUL
+    bytes or bytes neither encoding has is not a text file."""
     if not path.is_file():
         raise FileNotFoundError(f"log file not found: {path}")
+    data = path.read_bytes()
     try:
-        return path.read_text(encoding="utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
+        where = f"{exc.reason} at byte {exc.start}"
+    if b"\x00" not in data:
+        try:
+            return data.decode("cp1252")
+        except UnicodeDecodeError:
+            pass
+    raise ValueError(f"{path}: not a text file ({where})")
+
+
+# XML 1.0 (section 4.3.3, appendix F): a byte order mark, else the declaration's encoding, names
+# the encoding; without either the file is UTF-8
+_XML_BOMS = (
+    (b"\xef\xbb\xbf", "utf-8-sig"),
+    (b"\xff\xfe\x00\x00", "utf-32"),
+    (b"\x00\x00\xfe\xff", "utf-32"),
+    (b"\xff\xfe", "utf-16"),
+    (b"\xfe\xff", "utf-16"),
+)
+_XML_ENCODING = re.compile(rb"""\s*<\?xml[^>]*?encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")
+
+
+def xml_text(path: Path) -> str:
+    """An XML file's text, decoded as its byte order mark or declaration says (GPX and TCX files
+    of Windows tools are often ISO-8859-1 or UTF-16)."""
+    import codecs
+
+    if not path.is_file():
+        raise FileNotFoundError(f"log file not found: {path}")
+    data = path.read_bytes()
+    encoding = next((codec for bom, codec in _XML_BOMS if data.startswith(bom)), None)
+    if encoding is None:
+        m = _XML_ENCODING.match(data[:1024])
+        encoding = m.group(1).decode("ascii") if m else "utf-8"
+        try:
+            codecs.lookup(encoding)
+        except LookupError:
+            raise ValueError(
+                f"{path}: line 1: the XML declaration names an unknown encoding {encoding!r}"
+            ) from None
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path}: not {encoding} text as its XML declaration (or its absence) says "
+            f"({exc.reason} at byte {exc.start})"
+        ) from None
 
 
 # --- GPX -----------------------------------------------------------------------------------------
@@ -79,38 +144,87 @@ def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
 
+    text = xml_text(path)
     try:
-        gpx = gpxpy.parse(_text(path))
+        gpx = gpxpy.parse(text)
     except gpxpy.gpx.GPXException as exc:
         raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
     b = TrackBuilder(str(path), "gpx", "trackpoint")
+    # the segments of every track, each point with its number in the file; GPX does not order
+    # tracks in time (an export may list the newest first): segments go in the order of their
+    # first time, the points of a segment as they are
+    segments: list[list[tuple[int, Any]]] = []
     k = 0
     for track in gpx.tracks:
         for segment in track.segments:
-            for p in segment.points:
-                k += 1
-                if p.time is None:
-                    b.skip("no <time>", k)
-                    continue
-                if (p.type_of_gpx_fix or "").lower() == "none":
-                    b.skip("<fix>none</fix>", k)
-                    continue
-                speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
-                b.add(
-                    k,
-                    _ns(p.time),
-                    float(p.latitude),
-                    float(p.longitude),
-                    math.nan if p.elevation is None else float(p.elevation),
-                    math.nan if speed is None else float(speed),
-                    math.nan if p.course is None else float(p.course),
-                )
+            segments.append([(k + i, p) for i, p in enumerate(segment.points, start=1)])
+            k += len(segment.points)
+    _gpx_times_gpxpy_left_out(b, text, segments)
+    segments.sort(key=_gpx_segment_start)
+    for number, p in (x for seg in segments for x in seg):
+        if p.time is None:
+            b.skip("no <time>", number)
+            continue
+        if (p.type_of_gpx_fix or "").lower() == "none":
+            b.skip("<fix>none</fix>", number)
+            continue
+        speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
+        b.add(
+            number,
+            _ns(p.time),
+            float(p.latitude),
+            float(p.longitude),
+            math.nan if p.elevation is None else float(p.elevation),
+            math.nan if speed is None else float(speed),
+            math.nan if p.course is None else float(p.course),
+        )
     if k == 0:
         raise ValueError(
             f"{path}: trackpoint 0: no <trkpt> in the file (a route or waypoints "
             "only?); a drive needs a track"
         )
     return b.build("msl")
+
+
+def _gpx_times_gpxpy_left_out(
+    b: TrackBuilder, text: str, segments: list[list[tuple[int, Any]]]
+) -> None:
+    """gpxpy leaves a ``<time>`` it cannot parse out (None, as if there were none): such a time
+    is read as ISO 8601 (``12:26:40,5Z``, ``12:26Z``: xsd:dateTime's forms), else it is one
+    error naming the trackpoint."""
+    import xml.etree.ElementTree as ET
+
+    if all(p.time is not None for seg in segments for _, p in seg):
+        return
+
+    def local(e: ET.Element) -> str:
+        return str(e.tag).rsplit("}", 1)[-1]
+
+    raw = [
+        next((c.text for c in pt if local(c) == "time"), None)
+        for trk in ET.fromstring(text)
+        if local(trk) == "trk"
+        for seg in trk
+        if local(seg) == "trkseg"
+        for pt in seg
+        if local(pt) == "trkpt"
+    ]
+    if len(raw) != sum(len(seg) for seg in segments):
+        return  # not the points gpxpy read: leave its reading as it is
+    for number, p in (x for seg in segments for x in seg):
+        t = (raw[number - 1] or "").strip()
+        if p.time is None and t:
+            try:
+                p.time = dt.datetime.fromisoformat(t)
+            except ValueError:
+                raise b.error(
+                    number, f"<time> {t!r} is not an ISO 8601 date-time (xsd:dateTime)"
+                ) from None
+
+
+def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
+    """A segment's first time (ns; a segment without any time sorts last)."""
+    return next((_ns(p.time) for _, p in segment if p.time is not None), 2**63 - 1)
 
 
 def _extension_speed(elements: list[Any]) -> float | None:
@@ -124,9 +238,27 @@ def _extension_speed(elements: list[Any]) -> float | None:
     return None
 
 
-# --- NMEA 0183 ----------------------------------------------------------------------------------
+# --- NMEA 0183 ---------------------------------------------------------------------------------
+# A sentence: ``$`` + talker (2 letters) + type (3) + its fields, up to ``*hh`` (the XOR checksum,
+# hex) or the end of the line. Found anywhere in a line of bytes: what lies around a sentence (a
+# logger's time stamp, a u-blox receiver's binary UBX frames, NUL padding) is not NMEA.
+_SENTENCE = re.compile(
+    rb"\$([A-Z]{2})([A-Z]{3}),([\x20-\x23\x25-\x29\x2B-\x7E]*)(\*[0-9A-Fa-f]{2})?"
+)
+# the fewest fields of each sentence the reader uses (NMEA 0183 2.0; later versions add more):
+# RMC time .. date, GGA time .. geoid separation, VTG course .. km/h, ZDA time .. year
+# (GNS, NMEA 4.x's fix data, in place of GGA: time .. geoid separation)
+_NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4, "GNS": 10}
+# GNS gives a mode letter per constellation; as GGA's fix quality (NMEA 0183 4.10): the best
+# letter of the sentence counts (R RTK, F float RTK, P precise, D differential, A autonomous,
+# E estimated = dead reckoning, M manual, S simulator, N no fix)
+_GNS_QUALITY = {"R": "4", "F": "5", "P": "3", "D": "2", "A": "1", "E": "6", "M": "7", "S": "8"}
+SECONDS_PER_DAY = 86_400
+_LINE_BREAK = re.compile(rb"\r\n|\r|\n")  # NMEA 0183 ends a sentence with CR LF; loggers, either
+
+
 class _Epoch:
-    __slots__ = ("gga", "gga_line", "line", "rmc", "tod", "vtg")
+    __slots__ = ("gga", "gga_line", "line", "rmc", "tod", "vtg", "zda")
 
     def __init__(self, tod: str, line: int) -> None:
         self.tod = tod
@@ -135,6 +267,7 @@ class _Epoch:
         self.gga: Any = None
         self.gga_line = 0
         self.vtg: Any = None
+        self.zda: Any = None
 
 
 def _checksum_ok(sentence: str) -> bool | None:
@@ -149,34 +282,51 @@ def _checksum_ok(sentence: str) -> bool | None:
     return want.upper() == f"{got:02X}"
 
 
+def _nmea_sentences(path: Path) -> list[tuple[int, str, str]]:
+    """(line, type, sentence) of every RMC, GGA, VTG and ZDA sentence of the file, in order."""
+    if not path.is_file():
+        raise FileNotFoundError(f"log file not found: {path}")
+    out: list[tuple[int, str, str]] = []
+    for number, raw in enumerate(_LINE_BREAK.split(path.read_bytes()), start=1):
+        for m in _SENTENCE.finditer(raw):
+            kind = m.group(2).decode("ascii")
+            if kind in _NMEA_FIELDS:
+                out.append((number, kind, m.group(0).decode("ascii")))
+    return out
+
+
 def read_nmea(path: Path) -> GnssTrack:
     import pynmea2
 
-    text = _text(path)
+    found = _nmea_sentences(path)
     b = TrackBuilder(str(path), "nmea")
+    # a log whose receiver writes checksums: a sentence without one is a line cut short (a power
+    # cut, a full card); a log without any checksum is read as it is
+    checksummed = any("*" in s for _, _, s in found)
     epochs: list[_Epoch] = []
     current: _Epoch | None = None
-    sentences = 0
-    for number, raw in enumerate(text.splitlines(), start=1):
-        start = raw.find("$")
-        if start < 0:
-            continue
-        s = raw[start:].strip()
-        star = s.rfind("*")
-        if star >= 0:
-            s = s[: star + 3]
-        kind = s[3:6]
-        if kind not in ("RMC", "GGA", "VTG"):
-            continue
+    for number, kind, s in found:
         ok = _checksum_ok(s)
         if ok is False:
             b.skip("bad checksum", number)
             continue
+        if ok is None and checksummed:
+            b.skip("sentence cut short (no checksum)", number)
+            continue
+        n_fields = s.split("*", 1)[0].count(",")
+        if n_fields < _NMEA_FIELDS[kind]:
+            if ok is None:
+                b.skip("sentence cut short (too few fields)", number)
+                continue
+            raise b.error(
+                number,
+                f"{kind} sentence with {n_fields} fields; NMEA 0183 gives it at least "
+                f"{_NMEA_FIELDS[kind]}",
+            )
         try:
             msg = pynmea2.parse(s, check=False)
         except (pynmea2.ParseError, ValueError) as exc:
             raise b.error(number, f"malformed {kind} sentence ({exc})") from None
-        sentences += 1
         if kind == "VTG":
             if current is not None:
                 current.vtg = msg
@@ -185,24 +335,30 @@ def read_nmea(path: Path) -> GnssTrack:
         if not tod:
             b.skip(f"{kind} without time", number)
             continue
-        if current is None or current.tod != tod:
+        # one epoch: the same time, however many decimals each sentence writes it with
+        if current is None or not _same_time(current.tod, tod):
             current = _Epoch(tod, number)
             epochs.append(current)
         if kind == "RMC":
             current.rmc = msg
+        elif kind == "GNS":
+            if current.gga is None:  # a GGA of the epoch is read before its GNS
+                current.gga, current.gga_line = _gns_as_gga(msg), number
+        elif kind == "ZDA":
+            current.zda = msg
         else:
             current.gga, current.gga_line = msg, number
-    if sentences == 0:
+    if not found:
         raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
     tods, dates = _nmea_times(b, epochs)
-    # the epochs before the first dated RMC (a log that starts mid-epoch, or before the receiver
-    # had a date) take its date, a day earlier for each midnight passed between them and it
+    # the epochs before the first dated RMC or ZDA (a log that starts mid-epoch, or before the
+    # receiver had a date) take its date, a day earlier for each midnight passed between them
     first = next((i for i, d in enumerate(dates) if d is not None), None)
     date = dt.date(1970, 1, 1)
     if first is not None:
-        midnights = sum(tods[i] < tods[i - 1] for i in range(1, first + 1))
+        midnights = sum(_midnight(tods[i - 1], tods[i]) for i in range(1, first + 1))
         date = (dates[first] or date) - dt.timedelta(days=midnights)
-    last_tod: dt.time | None = None
+    last_tod: int | None = None
     day_offset = 0
     ellipsoidal = True
     seps: list[float] = []
@@ -212,11 +368,17 @@ def read_nmea(path: Path) -> GnssTrack:
             if new_date != date:
                 day_offset = 0
             date = new_date
-        elif last_tod is not None and tod < last_tod:
+        elif last_tod is not None and _midnight(last_tod, tod):
             day_offset += 1
         last_tod = tod
-        stamp = dt.datetime.combine(date, tod, tzinfo=dt.UTC) + dt.timedelta(days=day_offset)
-        ns = _ns(stamp) + round(frac * NS_PER_S)
+        if e.rmc is None and e.gga is None:
+            continue  # a ZDA alone: the date, no fix
+        if tod == SECONDS_PER_DAY:
+            # 23:59:60, a leap second (UTC): Unix time, and so a ROS stamp, has no such second
+            b.skip("leap second 23:59:60 (no Unix time)", e.line)
+            continue
+        days = (date - dt.date(1970, 1, 1)).days + day_offset
+        ns = (days * SECONDS_PER_DAY + tod) * NS_PER_S + round(frac * NS_PER_S)
         reason = _nmea_no_fix(e)
         if reason is not None:
             b.skip(reason, e.line)
@@ -242,25 +404,61 @@ def read_nmea(path: Path) -> GnssTrack:
     return _heights_as_logged(track, epochs) if seps else track
 
 
-def _nmea_times(
-    b: TrackBuilder, epochs: list[_Epoch]
-) -> tuple[list[dt.time], list[dt.date | None]]:
-    """Each epoch's time of day and its RMC date (None where it has none)."""
-    tods: list[dt.time] = []
+def _gns_as_gga(msg: Any) -> Any:
+    """A GNS sentence as the GGA it stands for (the same position, altitude, separation; its
+    best mode letter as the fix quality)."""
+    import pynmea2
+
+    d = msg.data
+    q = next((_GNS_QUALITY[c] for c in _GNS_QUALITY if c in d[5]), "0")
+    fields = [d[0], d[1], d[2], d[3], d[4], q, d[6], d[7], d[8], "M", d[9], "M", "", ""]
+    return pynmea2.GGA(msg.talker, "GGA", fields)
+
+
+def _same_time(a: str, b: str) -> bool:
+    """Whether two NMEA times of day are the same instant (``123456.00`` and ``123456.000``)."""
+    try:
+        return float(a) == float(b)
+    except ValueError:
+        return a == b
+
+
+def _midnight(before: int, after: int) -> bool:
+    """Whether the time of day going from ``before`` to ``after`` (s) passed midnight: it goes
+    back by more than half a day (a receiver whose clock steps back by less, e.g. after a reset,
+    stays on its day; its fixes are not after the previous ones and are skipped)."""
+    return before - after > SECONDS_PER_DAY // 2
+
+
+def _nmea_times(b: TrackBuilder, epochs: list[_Epoch]) -> tuple[list[int], list[dt.date | None]]:
+    """Each epoch's time of day (whole seconds; 86400 for a leap second 23:59:60) and its RMC
+    or ZDA date (None where it has none)."""
+    tods: list[int] = []
     dates: list[dt.date | None] = []
     for e in epochs:
-        try:
-            tods.append(dt.datetime.strptime(e.tod.split(".")[0], "%H%M%S").time())
-        except ValueError:
-            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]") from None
+        hms = e.tod.split(".")[0]
+        h, m, sec = (int(hms[i : i + 2]) for i in (0, 2, 4)) if _HHMMSS.match(hms) else (-1,) * 3
+        leap = (h, m, sec) == (23, 59, 60)
+        if not (leap or (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60)):
+            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]")
+        tods.append(h * 3600 + m * 60 + sec)
         if e.rmc is not None and e.rmc.data[8]:
             try:
                 dates.append(dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date())
             except ValueError:
                 raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
+        elif e.zda is not None and all(e.zda.data[1:4]):
+            try:
+                dates.append(dt.date(*(int(x) for x in reversed(e.zda.data[1:4]))))
+            except ValueError:
+                day = ",".join(e.zda.data[1:4])
+                raise b.error(e.line, f"ZDA date {day!r} is not dd,mm,yyyy") from None
         else:
             dates.append(None)
     return tods, dates
+
+
+_HHMMSS = re.compile(r"^[0-9]{6}$")
 
 
 def _heights_as_logged(track: GnssTrack, epochs: list[_Epoch]) -> GnssTrack:
@@ -310,8 +508,13 @@ def _nmea_no_fix(e: _Epoch) -> str | None:
     if e.rmc is not None:
         if e.rmc.data[1] != "A":
             return f"no fix (RMC status {e.rmc.data[1] or 'empty'})"
-        if len(e.rmc.data) > 11 and e.rmc.data[11] == "N":
+        mode = e.rmc.data[11] if len(e.rmc.data) > 11 else ""
+        if mode == "N":
             return "no fix (RMC mode N)"
+        if mode == "E":
+            return "dead reckoning (RMC mode E)"
+        if mode in ("M", "S"):
+            return f"not a measured fix (RMC mode {mode})"
     if e.gga is not None:
         q = e.gga.data[5]
         if q in ("", "0"):
@@ -436,7 +639,7 @@ def read_tcx(path: Path) -> GnssTrack:
     import xml.etree.ElementTree as ET
 
     try:
-        root = ET.fromstring(_text(path))
+        root = ET.fromstring(xml_text(path))
     except ET.ParseError as exc:
         line = exc.position[0]
         raise ValueError(f"{path}: line {line}: not well-formed XML ({exc})") from None
@@ -503,6 +706,8 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "unixtimemillis": 1e-3,
         "timestamp_ms": 1e-3,
     },
+    # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)
+    "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0},
     "lat": {"lat": 1.0, "latitude": 1.0, "lat_deg": 1.0, "latitudedegrees": 1.0},
     "lon": {
         "lon": 1.0,
@@ -546,9 +751,48 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
 }
 
 
+# a unit in a header, ``speed (km/h)`` or ``Alt [m]``: the name then reads as ``speed_kmh``,
+# ``alt_m``; a role's own unit (:data:`CSV_SI_UNIT`) may also be left off (``latitude (deg)``)
+_CSV_UNIT = re.compile(r"^(.*?)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$")
+CSV_UNITS = {
+    "s": "s",
+    "sec": "s",
+    "ms": "ms",
+    "m": "m",
+    "deg": "deg",
+    "°": "deg",
+    "degrees": "deg",
+    "km/h": "kmh",
+    "kmh": "kmh",
+    "kph": "kph",
+    "m/s": "mps",
+    "mps": "mps",
+    "mph": "mph",
+    "kn": "knots",
+    "kt": "knots",
+    "knots": "knots",
+}
+CSV_SI_UNIT = {
+    "time": "s",
+    "date": "",
+    "lat": "deg",
+    "lon": "deg",
+    "height": "m",
+    "ellipsoid_height": "m",
+    "speed": "mps",
+    "course": "deg",
+}
+# a missing value of a row (what spreadsheets and pandas write for one)
+CSV_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
+
+
 def read_csv(path: Path) -> GnssTrack:
+    import csv
+
     text = _text(path)
     b = TrackBuilder(str(path), "csv")
+    nan = math.nan
+    rows: list[tuple[int, int, float, float, float, float, float]] = []
     cols: dict[str, tuple[int, float, str]] | None = None
     sep = ","
     width = 0
@@ -557,50 +801,101 @@ def read_csv(path: Path) -> GnssTrack:
         if not line or line.startswith("#"):
             continue
         if cols is None:
-            sep = ";" if line.count(";") > line.count(",") else ","
-            names = [c.strip().strip('"').lower() for c in line.split(sep)]
+            sep = csv_separator(line)
+            names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
             width = len(names)
             cols = _csv_header(path, number, names)
             continue
-        fields = [f.strip().strip('"') for f in line.split(sep)]
+        fields = csv_fields(line, sep)
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
-        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]])
-        v = {role: _csv_value(b, number, cols, fields, role) for role in cols if role != "time"}
+        need = ("time", "date", "lat", "lon") if "date" in cols else ("time", "lat", "lon")
+        missing = [r for r in need if fields[cols[r][0]].lower() in CSV_MISSING]
+        if missing:
+            b.skip("no position" if missing[0] in ("lat", "lon") else "no time", number)
+            continue
+        date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
+        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
+        v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in ("time", "date")}
         height = v.get("ellipsoid_height", v.get("height", math.nan))
-        b.add(
-            number,
-            ns,
-            v["lat"],
-            v["lon"],
-            height,
-            v.get("speed", math.nan),
-            v.get("course", math.nan),
+        rows.append(
+            (number, ns, v["lat"], v["lon"], height, v.get("speed", nan), v.get("course", nan))
         )
     if cols is None:
         raise ValueError(f"{path}: line 1: no header line (time, latitude, longitude columns)")
+    steps = [later[1] - row[1] for row, later in itertools.pairwise(rows)]
+    if steps and max(steps) <= 0 < -min(steps):
+        rows.reverse()  # an export that lists the newest fix first
+    for row in rows:
+        b.add(*row)
     ref: HeightReference = "ellipsoid" if "ellipsoid_height" in cols else "msl"
     return b.build(ref)
 
 
+_DECIMAL_COMMA = re.compile(r"^[+-]?[0-9]*,[0-9]+$")
+
+
+def csv_separator(header: str) -> str:
+    """The separator of a CSV file from its header line: ``,``, ``;`` or tab, the most used."""
+    return max((",", ";", "\t"), key=header.count)
+
+
+def csv_fields(line: str, sep: str) -> list[str]:
+    """A CSV line's values (quoted ones as the csv module reads them), stripped; in a ``;`` or
+    tab separated file ``3,5`` is 3.5 (a spreadsheet of a decimal-comma locale)."""
+    import csv
+
+    fields = [f.strip() for f in next(csv.reader([line], delimiter=sep))]
+    if sep == ",":
+        return fields
+    return [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in fields]
+
+
 def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
+    """role -> (column, factor to SI, name). A role named by several columns (GPSLogger for
+    Android writes ``time`` and ``timestamp_ms``) takes the one whose name comes first in
+    :data:`CSV_COLUMNS`."""
     found: dict[str, tuple[int, float, str]] = {}
+    rank: dict[str, int] = {}
     for i, name in enumerate(names):
-        for role, known in CSV_COLUMNS.items():
-            if name in known:
-                if role in found:
-                    raise ValueError(
-                        f"{path}: line {line}, column {i + 1}: {name!r} is a second {role} "
-                        f"column (column {found[role][0] + 1} is {found[role][2]!r})"
-                    )
-                found[role] = (i, known[name], name)
+        for role, known, key in _csv_roles(path, line, i, name):
+            order = list(known).index(key)
+            if role not in found or order < rank[role]:
+                found[role], rank[role] = (i, known[key], name), order
     for role in ("time", "lat", "lon"):
         if role not in found:
             raise ValueError(
                 f"{path}: line {line}: no {role} column; accepted names: "
-                f"{', '.join(CSV_COLUMNS[role])} (the header has {', '.join(names)})"
+                f"{', '.join(CSV_COLUMNS[role])}, with a unit in brackets or not (the header has "
+                f"{', '.join(names)})"
             )
     return found
+
+
+def _csv_roles(
+    path: Path, line: int, column: int, name: str
+) -> list[tuple[str, dict[str, float], str]]:
+    """The (role, its names, the name matched) a header name stands for: itself, or its base +
+    its unit (``speed (km/h)`` is ``speed_kmh``); ValueError for a known name in a unit the
+    reader does not take (``altitude (ft)``)."""
+    m = _CSV_UNIT.match(name)
+    if m is None:
+        return [(role, known, name) for role, known in CSV_COLUMNS.items() if name in known]
+    base, unit = m.group(1).strip(), m.group(2).strip()
+    suffix = CSV_UNITS.get(unit)
+    out = []
+    for role, known in CSV_COLUMNS.items():
+        for key in (f"{base}_{suffix}", base if suffix == CSV_SI_UNIT[role] else None):
+            if key in known:
+                out.append((role, known, key))
+                break
+        else:
+            if base in known:
+                raise ValueError(
+                    f"{path}: line {line}, column {column + 1}: {name!r}: the unit {unit!r} is "
+                    f"not one the reader takes for {role} (names: {', '.join(known)})"
+                )
+    return out
 
 
 def _csv_value(
@@ -612,7 +907,7 @@ def _csv_value(
 ) -> float:
     i, factor, name = cols[role]
     text = fields[i]
-    if text == "" and role not in ("time", "lat", "lon"):
+    if text.lower() in CSV_MISSING:
         return math.nan
     try:
         x = float(text)
@@ -623,8 +918,33 @@ def _csv_value(
     return x * factor
 
 
-def _csv_time(b: TrackBuilder, line: int, col: tuple[int, float, str], text: str) -> int:
+_TIME_OF_DAY = re.compile(r"^([0-9]{2}):?([0-9]{2}):?([0-9]{2}(?:\.[0-9]+)?)$")
+
+
+def _csv_time(
+    b: TrackBuilder,
+    line: int,
+    col: tuple[int, float, str],
+    text: str,
+    date: tuple[tuple[int, float, str], str] | None = None,
+) -> int:
+    """The row's time (ns): seconds, an ISO 8601 date-time, or with a date column a time of
+    day (hh:mm:ss[.f] or hhmmss[.f], UTC) on that date (ISO 8601 YYYY-MM-DD)."""
     i, factor, name = col
+    tod = _TIME_OF_DAY.match(text) if date is not None else None
+    if date is not None and tod is not None:
+        (j, _, date_name), date_text = date
+        try:
+            day = dt.date.fromisoformat(date_text)
+        except ValueError:
+            raise b.error(
+                line, f"column {j + 1} ({date_name}): {date_text!r} is not an ISO 8601 date"
+            ) from None
+        h, m, sec = int(tod.group(1)), int(tod.group(2)), float(tod.group(3))
+        if not (h < 24 and m < 60 and sec < 60):
+            raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a time of day")
+        days = (day - dt.date(1970, 1, 1)).days
+        return (days * SECONDS_PER_DAY + h * 3600 + m * 60) * NS_PER_S + round(sec * NS_PER_S)
     try:
         x = float(text)
     except ValueError:

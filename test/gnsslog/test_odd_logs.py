@@ -1,0 +1,374 @@
+"""Logs as real receivers and apps write them, beyond the plain ones of test_readers: u-blox
+binary frames between the sentences, cut lines, dates from ZDA, a leap second, a clock stepping
+back; each against times and positions worked out by hand."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.gnsslog import read_log
+
+from .logs import T0, _dm, drive_rows, nmea
+
+# 2020-09-13T12:26:40Z is T0 = 1 600 000 000 s after the Unix epoch (18518 days + 44800 s)
+assert 18518 * 86400 + 12 * 3600 + 26 * 60 + 40 == T0
+
+
+def _epoch(k: int, lat: float, date: str | None = "130920", tod0: int = 122640) -> list[str]:
+    """RMC (dated unless ``date`` is None: then none) + GGA of second k after 12:26:40."""
+    h, m, s = tod0 // 10000, tod0 // 100 % 100, tod0 % 100 + k
+    tod = f"{h:02d}{m + s // 60:02d}{s % 60:02d}.00"
+    gga = nmea(f"GPGGA,{tod},{_dm(lat, True)},{_dm(5.0, False)},1,08,1.0,10.0,M,47.0,M,,")
+    if date is None:
+        return [gga]
+    rmc = nmea(f"GPRMC,{tod},A,{_dm(lat, True)},{_dm(5.0, False)},19.44,0.0,{date},,,A")
+    return [rmc, gga]
+
+
+def _ubx(payload: bytes) -> bytes:
+    """A u-blox UBX frame (sync 0xB5 0x62, class, id, length, payload, Fletcher checksum)."""
+    body = struct.pack("<BBH", 0x01, 0x07, len(payload)) + payload
+    a = b = 0
+    for x in body:
+        a = (a + x) & 0xFF
+        b = (b + a) & 0xFF
+    return b"\xb5\x62" + body + bytes([a, b])
+
+
+def test_ubx_binary_frames_between_the_sentences_are_not_nmea(tmp_path: Path) -> None:
+    """A u-blox receiver's raw log: NAV-PVT frames (bytes that are not text, a '$', line feeds)
+    between the sentences and glued to them; every epoch is read."""
+    rows = drive_rows(10)
+    blob = b""
+    for k, (_, la, _, _, _) in enumerate(rows):
+        junk = bytes((k * 37 + i * 11) % 256 for i in range(92)) + b"$GP\n\x85\xff"
+        blob += _ubx(junk)  # glued before the RMC, no line feed in between
+        blob += b"\r\n".join(s.encode() for s in _epoch(k, la)) + b"\r\n"
+    p = tmp_path / "ublox.nmea"
+    p.write_bytes(blob)
+    track = read_log(p)
+    assert track.n == 10 and not track.skipped
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(10)]
+    np.testing.assert_allclose(track.lat_deg, [r[1] for r in rows], atol=2e-6)
+
+
+def test_a_cut_last_line_and_nul_padding_are_skipped_and_counted(tmp_path: Path) -> None:
+    """A logger that lost power: NUL bytes where the card had not been written, and a last line
+    cut in the middle of an RMC (no checksum: the receiver writes one on every sentence)."""
+    lines = [s for k in range(10) for s in _epoch(k, 51.0 + k * 1e-4)]
+    cut = lines[0][:25]  # '$GPRMC,122640.00,A,5100.0'
+    text = "\r\n".join(lines[:10]) + "\r\n" + "\x00" * 300 + "\r\n".join(lines[10:]) + "\r\n" + cut
+    p = tmp_path / "cut.nmea"
+    p.write_bytes(text.encode("ascii"))
+    track = read_log(p)
+    assert track.n == 10
+    assert track.skipped == {"sentence cut short (no checksum)": 1}
+    assert track.first_skipped["sentence cut short (no checksum)"] == 21
+
+
+def test_a_checksummed_sentence_with_too_few_fields_is_one_error_line(tmp_path: Path) -> None:
+    lines = [*_epoch(0, 51.0), nmea("GPRMC,122641.00,A,5100.0000,N"), *_epoch(2, 51.0)]
+    p = tmp_path / "short.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    msg = str(exc.value)
+    assert msg == f"{p}: line 3: RMC sentence with 4 fields; NMEA 0183 gives it at least 9"
+
+
+def test_a_gga_and_zda_log_takes_the_date_of_zda(tmp_path: Path) -> None:
+    lines = []
+    for k in range(5):
+        gga = _epoch(k, 51.0 + k * 1e-4, date=None)[0]
+        tod = gga.split(",")[1]
+        lines += [gga, nmea(f"GPZDA,{tod},13,09,2020,00,00")]
+    p = tmp_path / "zda.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)]
+    assert not track.skipped
+
+
+def test_a_leap_second_is_skipped_and_the_day_after_it_is_dated(tmp_path: Path) -> None:
+    """2016-12-31T23:59:60Z (IERS Bulletin C 52): 23:59:58, :59, :60, 00:00:00, :01. Unix time
+    has no 23:59:60; 2017-01-01T00:00:00Z is 1 483 228 800 s (17167 days)."""
+    assert 17167 * 86400 == 1_483_228_800
+    tods = [("235958.00", "311216"), ("235959.00", "311216"), ("235960.00", "311216")]
+    tods += [("000000.00", "010117"), ("000001.00", "010117")]
+    lines = [
+        nmea(f"GPRMC,{tod},A,5100.0000,N,00500.0000,E,0.00,0.0,{date},,,A") for tod, date in tods
+    ]
+    p = tmp_path / "leap.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    t = 1_483_228_800
+    assert track.time_ns.tolist() == [(t + dt) * 10**9 for dt in (-2, -1, 0, 1)]
+    assert track.skipped == {"leap second 23:59:60 (no Unix time)": 1}
+    assert track.first_skipped["leap second 23:59:60 (no Unix time)"] == 3
+
+
+def test_a_clock_stepping_back_in_an_undated_log_is_no_midnight(tmp_path: Path) -> None:
+    """GGA only (no date): 12:26:40 .. :49, then a receiver reset sends 12:26:45 .. :54 again.
+    Going back 5 s is not a new day: those fixes are not after the previous ones (skipped until
+    the clock passes 12:26:49), not stamped a day later."""
+    lines = [s for k in range(10) for s in _epoch(k, 51.0, date=None)]
+    lines += [s for k in range(5, 15) for s in _epoch(k, 51.001, date=None)]
+    p = tmp_path / "reset.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    day0 = (12 * 3600 + 26 * 60 + 40) * 10**9  # undated: from 1970-01-01
+    want = [day0 + k * 10**9 for k in range(10)] + [day0 + k * 10**9 for k in range(10, 15)]
+    assert track.time_ns.tolist() == want
+    assert track.skipped == {"time not after the previous fix": 5}
+
+
+def _gpx_points(rows: list[tuple[float, float, float, float, float]]) -> str:
+    from .logs import iso
+
+    return "".join(
+        f'<trkpt lat="{la:.8f}" lon="{lo:.8f}"><ele>{h:.2f}</ele><time>{iso(t)}</time></trkpt>'
+        for t, la, lo, h, _ in rows
+    )
+
+
+_GPX = '<gpx version="1.1" creator="hand" xmlns="http://www.topografix.com/GPX/1/1">'
+
+
+@pytest.mark.parametrize(
+    ("encoding", "declared"),
+    [("latin-1", "ISO-8859-1"), ("cp1252", "windows-1252"), ("utf-16", "UTF-16")],
+)
+def test_gpx_and_tcx_in_the_encoding_their_declaration_names(
+    tmp_path: Path, encoding: str, declared: str
+) -> None:
+    """XML 1.0 section 4.3.3: the declaration (or a byte order mark) names the encoding; a
+    Windows tool's file with an umlaut in its name is not UTF-8."""
+    from .logs import iso
+
+    rows = drive_rows(5)
+    head = f'<?xml version="1.0" encoding="{declared}"?>\n'
+    gpx = head + _GPX + "<trk><name>Fahrt über Köln</name><trkseg>"
+    gpx += _gpx_points(rows) + "</trkseg></trk></gpx>\n"
+    tcx = head + (
+        '<TrainingCenterDatabase xmlns="http://www.garmin.com/xmlschemas/TrainingCenterDatabase/v2">'
+        '<Activities><Activity Sport="Other"><Notes>Straße</Notes><Lap><Track>'
+    )
+    tcx += "".join(
+        f"<Trackpoint><Time>{iso(t)}</Time><Position><LatitudeDegrees>{la}</LatitudeDegrees>"
+        f"<LongitudeDegrees>{lo}</LongitudeDegrees></Position></Trackpoint>"
+        for t, la, lo, _, _ in rows
+    )
+    tcx += "</Track></Lap></Activity></Activities></TrainingCenterDatabase>\n"
+    for name, text in (("a.gpx", gpx), ("a.tcx", tcx)):
+        p = tmp_path / name
+        p.write_bytes(text.encode(encoding))
+        track = read_log(p)
+        assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)], name
+        np.testing.assert_allclose(track.lat_deg, [r[1] for r in rows], atol=1e-8)
+
+
+def test_gpx_tracks_listed_newest_first_are_read_in_time_order(tmp_path: Path) -> None:
+    """An export with the drive's second half as its first <trk>: every point is kept (none is
+    'not after the previous fix'), in time order, each named by its place in the file."""
+    rows = drive_rows(20)
+    body = f"<trk><trkseg>{_gpx_points(rows[10:])}</trkseg></trk>"
+    body += f"<trk><trkseg>{_gpx_points(rows[:10])}</trkseg></trk>"
+    p = tmp_path / "two.gpx"
+    p.write_text(f'<?xml version="1.0"?>{_GPX}{body}</gpx>')
+    track = read_log(p)
+    assert not track.skipped
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(20)]
+    assert track.line.tolist() == list(range(11, 21)) + list(range(1, 11))
+
+
+def _csv(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_a_semicolon_csv_with_decimal_commas(tmp_path: Path) -> None:
+    """A spreadsheet of a decimal-comma locale: ';' between the values, ',' in them."""
+    text = "time_s;lat;lon;altitude_m;speed_kmh\n0,0;51,0;5,0;20,5;36,0\n0,5;51,00005;5,0;20,7;54\n"
+    t = read_log(_csv(tmp_path, "de.csv", text))
+    assert t.time_ns.tolist() == [0, 500_000_000]
+    np.testing.assert_allclose(t.lat_deg, [51.0, 51.00005], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t.height_m, [20.5, 20.7], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t.speed_mps, [10.0, 15.0], rtol=1e-12)  # 36 and 54 km/h
+
+
+def test_csv_headers_with_units_in_brackets(tmp_path: Path) -> None:
+    head = "Time (s),Latitude (deg),Longitude [°],Alt [m],Speed (km/h),Course (deg)\n"
+    t = read_log(_csv(tmp_path, "u.csv", head + "0,51,5,10,72,90\n1,51,5.0001,11,72,90\n"))
+    np.testing.assert_allclose(t.speed_mps, 20.0, rtol=1e-12)  # 72 km/h
+    np.testing.assert_allclose(t.height_m, [10.0, 11.0])
+    np.testing.assert_allclose(t.course_deg, 90.0)
+    p = _csv(tmp_path, "ft.csv", "time_s,lat,lon,elevation (ft)\n0,51,5,100\n1,51,5,101\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: line 1, column 4: 'elevation (ft)': the unit 'ft' is not")
+    assert "\n" not in msg
+
+
+def test_csv_rows_without_a_position_are_skipped_and_missing_values_are_absent(
+    tmp_path: Path,
+) -> None:
+    """Rows a logger wrote before its fix (empty or NaN latitude/longitude) are no fix; an empty,
+    NaN or null speed or altitude is absent (speed then from the positions)."""
+    rows = [
+        "0,,,,",
+        "1,nan,NaN,,",
+        "2,51.0,5.0,10,10",
+        "3,51.00008988,5.0,NaN,null",  # 10.0 m further north (111.25 km per degree at 51 N)
+        "4,51.00017977,5.0,12,10",
+    ]
+    t = read_log(_csv(tmp_path, "m.csv", "time_s,lat,lon,altitude_m,speed_mps\n" + "\n".join(rows)))
+    assert t.n == 3 and t.skipped == {"no position": 2} and t.first_skipped["no position"] == 2
+    assert np.isnan(t.height_m[1]) and np.isnan(t.speed_mps[1])
+    assert t.height_m[[0, 2]].tolist() == [10.0, 12.0]
+
+
+def test_a_gpslogger_csv_with_two_time_columns_and_quoted_commas(tmp_path: Path) -> None:
+    """GPSLogger for Android writes an ISO 8601 ``time`` and ``timestamp_ms`` (the same instant):
+    the first time name of CSV_COLUMNS is taken; a quoted annotation holds a comma."""
+    head = "time,lat,lon,elevation,accuracy,bearing,speed,annotation,timestamp_ms\n"
+    rows = [
+        f'2020-09-13T12:26:{40 + k}.000Z,{51.0 + k * 1e-4},5.0,20,4,0,10,"a, b",'
+        f"{(1_600_000_000 + k) * 1000}"
+        for k in range(3)
+    ]
+    t = read_log(_csv(tmp_path, "gpslogger.csv", head + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(3)]
+    np.testing.assert_allclose(t.speed_mps, 10.0)
+
+
+def test_gns_in_place_of_gga_gives_the_height_and_its_modes_decide_the_fix(
+    tmp_path: Path,
+) -> None:
+    """NMEA 4.x receivers may send GNS instead of GGA: altitude 12.5 m above mean sea level +
+    47.0 m geoid separation = 59.5 m above the ellipsoid; mode letters per constellation (GPS,
+    GLONASS, Galileo): 'AAN' and 'DAN' are fixes, 'NNN' none, 'ENN' dead reckoning."""
+    lines = []
+    for k, mode in enumerate(("AAN", "DAN", "NNN", "ENN", "AAN")):
+        tod = f"1226{40 + k}.00"
+        lines.append(nmea(f"GNRMC,{tod},A,5100.0000,N,00500.0000,E,0.0,0.0,130920,,,A"))
+        lines.append(nmea(f"GNGNS,{tod},5100.0000,N,00500.0000,E,{mode},10,0.9,12.5,47.0,,,V"))
+    p = tmp_path / "gns.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in (0, 1, 4)]
+    assert track.height_ref == "ellipsoid"
+    np.testing.assert_allclose(track.height_m, 59.5)
+    assert track.status.tolist() == [0, 1, 0]  # NavSatStatus FIX, SBAS_FIX (differential), FIX
+    assert track.skipped == {"no fix (GGA quality 0)": 1, "dead reckoning (GGA quality 6)": 1}
+
+
+def test_an_rmc_only_log_skips_dead_reckoning_as_gga_quality_6_does(tmp_path: Path) -> None:
+    """NMEA 0183 2.3 RMC mode E (estimated: dead reckoning in a tunnel) is no measured fix."""
+    lines = [
+        nmea(f"GPRMC,1226{40 + k}.00,A,5100.0000,N,00500.0000,E,10.0,0.0,130920,,,{mode}")
+        for k, mode in enumerate("AAEED")
+    ]
+    p = tmp_path / "dr.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in (0, 1, 4)]
+    assert track.skipped == {"dead reckoning (RMC mode E)": 2}
+
+
+def test_gpx_times_gpxpy_does_not_parse_are_read_or_refused_by_name(tmp_path: Path) -> None:
+    """xsd:dateTime forms gpxpy returns None for (a decimal comma, no seconds) are the times
+    they say, not points 'without <time>'; a time that is no date-time is one error line."""
+    times = ("2020-09-13T12:26:40Z", "2020-09-13T12:26:41,5Z", "2020-09-13T12:27Z")
+    pts = "".join(
+        f'<trkpt lat="51.0" lon="{5 + k * 1e-4}"><time>{t}</time></trkpt>'
+        for k, t in enumerate(times)
+    )
+    p = tmp_path / "t.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{pts}</trkseg></trk></gpx>")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [T0 * 10**9, (T0 + 1) * 10**9 + 500_000_000, (T0 + 20) * 10**9]
+    assert not track.skipped
+    p.write_text(p.read_text().replace("2020-09-13T12:27Z", "13.09.2020 12:27:00"))
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value) == (
+        f"{p}: trackpoint 3: <time> '13.09.2020 12:27:00' is not an ISO 8601 date-time "
+        "(xsd:dateTime)"
+    )
+
+
+def test_an_epoch_whose_sentences_write_its_time_with_different_decimals_is_one(
+    tmp_path: Path,
+) -> None:
+    """GGA at 12:26:40.000 and RMC at 12:26:40.00 are one epoch: its height and the RMC's 10 kn
+    (5.144 m/s) are both kept, none is a second fix 'not after the previous'."""
+    from hev_ecms_ros.gnsslog.readers import KNOT
+
+    lines = []
+    for k in range(5):
+        lines.append(
+            nmea(f"GPGGA,1226{40 + k}.000,5100.0000,N,00500.0000,E,1,08,1.0,10.0,M,47.0,M,,")
+        )
+        lines.append(nmea(f"GPRMC,1226{40 + k}.00,A,5100.0000,N,00500.0000,E,10.00,0.0,130920,,,A"))
+    p = tmp_path / "dec.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(5)] and not track.skipped
+    np.testing.assert_allclose(track.speed_mps, 10 * KNOT, rtol=1e-12)
+    np.testing.assert_allclose(track.height_m, 57.0)
+
+
+def test_a_csv_listing_the_newest_fix_first_is_read_from_its_last_row(tmp_path: Path) -> None:
+    """Every row earlier than the one above it (an export's order): the drive, in time order,
+    each fix named by its line; not one fix and 'not after the previous' for the rest."""
+    rows = [f"{2 - k},{51.0 + (2 - k) * 1e-4},5.0" for k in range(3)]  # t = 2, 1, 0 s
+    t = read_log(_csv(tmp_path, "desc.csv", "time_s,lat,lon\n" + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [0, 10**9, 2 * 10**9] and not t.skipped
+    assert t.line.tolist() == [4, 3, 2]
+    np.testing.assert_allclose(t.lat_deg, [51.0, 51.0001, 51.0002], rtol=0, atol=1e-12)
+
+
+def test_nmea_lines_ended_by_cr_alone_are_counted_as_lines(tmp_path: Path) -> None:
+    """A logger that ends each sentence with CR only: the fixes, and the line of a skipped one."""
+    lines = [s for k in range(3) for s in _epoch(k, 51.0)]
+    lines[2] = lines[2][:-2] + ("00" if not lines[2].endswith("00") else "01")  # bad checksum
+    p = tmp_path / "cr.nmea"
+    p.write_bytes("\r".join(lines).encode("ascii") + b"\r")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(T0 + k) * 10**9 for k in range(3)]
+    assert track.skipped == {"bad checksum": 1} and track.first_skipped["bad checksum"] == 3
+
+
+def test_a_csv_saved_by_a_spreadsheet_in_windows_1252(tmp_path: Path) -> None:
+    """A note column with 'Straße' in Windows-1252 (byte 0xDF, no UTF-8): the fixes are read;
+    a file with NUL bytes stays 'not a text file'."""
+    p = tmp_path / "w.csv"
+    p.write_bytes(
+        "time_s;lat;lon;Bemerkung\n0;51,0;5,0;Straße\n1;51,0001;5,0;Straße\n".encode("cp1252")
+    )
+    t = read_log(p)
+    assert t.time_ns.tolist() == [0, 10**9]
+    np.testing.assert_allclose(t.lat_deg, [51.0, 51.0001], rtol=0, atol=1e-12)
+    p.write_bytes(b"time_s,lat,lon\n0,51,5\n\x00\xff\n")
+    with pytest.raises(ValueError, match="not a text file"):
+        read_log(p)
+
+
+@pytest.mark.parametrize("tod", ["12:26:{s:02d}", "1226{s:02d}", "1226{s:02d}.0"])
+def test_a_csv_with_a_date_column_and_a_time_of_day(tmp_path: Path, tod: str) -> None:
+    """``date,time`` (a logger's columns): 2020-09-13 + 12:26:40 is T0; '122640' is that time
+    of day, not 122 640 s since the start."""
+    rows = [f"2020-09-13,{tod.format(s=40 + k)},{51.0 + k * 1e-4},5.0" for k in range(3)]
+    rows.append(f"2020-09-13,{tod.format(s=59)},51.0003,5.0")
+    t = read_log(_csv(tmp_path, "dt.csv", "date,time,lat,lon\n" + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [(T0 + s) * 10**9 for s in (0, 1, 2, 19)]
+    p = _csv(tmp_path, "bad.csv", "date,time,lat,lon\n13.09.2020,12:26:40,51,5\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value) == f"{p}: line 2: column 1 (date): '13.09.2020' is not an ISO 8601 date"
