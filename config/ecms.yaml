@@ -219,16 +219,3 @@ lookahead:
   # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
   # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).
   n_candidates: 61
-  # integral_time_s: T_i of integral action on lookahead's tracking error, beta = beta_hat +
-  # kp e + I, I += (kp / T_i) dt e, e = x_plan(s) - SoC; I held where beta is clipped or the SoC
-  # is within soc_step (the plan's own SoC resolution) of the window edge e pushes towards, and
-  # reset to 0 at each plan (feedback.IntegralAction). 0: none (the proportional law alone).
-  # Criterion, written before measuring: T_i from {400, 200, 100, 50} s, the one with the
-  # smallest SoC-corrected gap to DP of lookahead-oracle on scenario 2 descent (H = 900 s,
-  # deterministic; `hev-ecms simulate --gap-to-dp`, config copies); kept only if, in the table's
-  # command (`hev-ecms evaluate --scenario 1 2 --road flat descent pass rolling --strategy
-  # aecms aecms-terrain lookahead lookahead-oracle --seeds 5 --horizon 900`, off and on, the
-  # same code), the mean gap of lookahead over the eight cases is no worse than off (to 0.001
-  # pp) and no case's worst-seed shortfall count of lookahead or lookahead-oracle grows by more
-  # than 5 samples.
-  integral_time_s: 0.0

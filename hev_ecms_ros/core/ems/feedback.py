@@ -12,8 +12,7 @@ because braking will bring it back. η = ``feedback.kinetic_recovery``; m is the
 config/vehicle.yaml, V_oc(x_1) and Q the pack's. k_p is in β per unit SoC.
 
 :func:`feedback_beta` is the whole per-sample computation (a small pure function, what the
-offline run and the ecms node call for every sample). ``lookahead`` may add integral action on
-its error (:class:`IntegralAction`, :func:`feedback_step`; ``lookahead.integral_time_s``).
+offline run and the ecms node call for every sample).
 """
 
 from __future__ import annotations
@@ -48,70 +47,6 @@ def feedback_beta(
     soc_ref = soc_target - kinetic_soc_per_v2 * speed * speed
     beta = beta_hat + kp * (soc_ref - soc)
     return min(max(beta, beta_min), beta_max)
-
-
-@dataclass(frozen=True)
-class IntegralAction:
-    """The integral term of the feedback: β = β̂ + k_p e + I, e = SoC_ref − SoC, and after the
-    sample I ← I + k_i·e with k_i = k_p·dt / T_i (β per unit SoC per sample). I is held
-    (conditional integration, the usual anti-windup) where acting on e is out of the law's
-    reach: β clipped at a limit in the direction e asks for (e > 0 wants more charge, a
-    higher β), or the SoC at the window edge e pushes towards (within ``edge`` of
-    ``soc_min`` / ``soc_max``: the ECMS then cannot move the SoC that way whatever β is).
-    ``per_sample`` 0: no integral action (I stays 0, β is :func:`feedback_beta`'s)."""
-
-    per_sample: float  # k_i = k_p dt / T_i
-    soc_min: float
-    soc_max: float
-    edge: float  # SoC
-
-    @classmethod
-    def build(
-        cls, kp: float, integral_time_s: float, dt: float, window: tuple[float, float], edge: float
-    ) -> IntegralAction:
-        per_sample = 0.0 if integral_time_s == 0.0 else kp * dt / integral_time_s
-        return cls(float(per_sample), float(window[0]), float(window[1]), float(edge))
-
-
-NO_INTEGRAL = IntegralAction(0.0, -math.inf, math.inf, 0.0)
-
-
-def integral_action(
-    pt: PowertrainLike, kp: float, integral_time_s: float, dt: float, edge: float
-) -> IntegralAction:
-    """The :class:`IntegralAction` of T_i = ``integral_time_s`` (0: :data:`NO_INTEGRAL`) on the
-    SoC window of the powertrain's pack (``params.battery``)."""
-    if integral_time_s == 0.0:
-        return NO_INTEGRAL
-    _, pack = _body_and_pack(pt, "integral action")
-    window = (float(pack.soc_min), float(pack.soc_max))
-    return IntegralAction.build(kp, integral_time_s, dt, window, edge)
-
-
-def feedback_step(
-    beta_hat: float,
-    integral: float,
-    soc: float,
-    speed: float,
-    soc_target: float,
-    kp: float,
-    kinetic_soc_per_v2: float,
-    beta_min: float,
-    beta_max: float,
-    ia: IntegralAction,
-) -> tuple[float, float]:
-    """(β of the sample, I after it): :func:`feedback_beta` with the integral term I of
-    :class:`IntegralAction` added before the clip. With I = 0 and k_i = 0, β is
-    :func:`feedback_beta`'s bit for bit (x + 0.0 = x)."""
-    soc_ref = soc_target - kinetic_soc_per_v2 * speed * speed
-    e = soc_ref - soc
-    raw = beta_hat + kp * e + integral
-    beta = min(max(raw, beta_min), beta_max)
-    if e > 0.0:
-        held = raw > beta_max or soc >= ia.soc_max - ia.edge
-    else:
-        held = raw < beta_min or soc <= ia.soc_min + ia.edge
-    return beta, (integral if held else integral + ia.per_sample * e)
 
 
 def _body_and_pack(pt: PowertrainLike, what: str) -> tuple[Any, Any]:
@@ -152,7 +87,6 @@ class FeedbackLaw:
     kinetic_soc_per_v2: float
     beta_min: float
     beta_max: float
-    integral: IntegralAction = NO_INTEGRAL
 
     @classmethod
     def build(
@@ -178,23 +112,6 @@ class FeedbackLaw:
             self.kinetic_soc_per_v2,
             self.beta_min,
             self.beta_max,
-        )
-
-    def step(
-        self, beta_hat: float, integral: float, soc: float, speed: float, reference: float
-    ) -> tuple[float, float]:
-        """(β, I after the sample) of :func:`feedback_step` with SoC reference x_ref."""
-        return feedback_step(
-            beta_hat,
-            integral,
-            soc,
-            speed,
-            reference,
-            self.kp,
-            self.kinetic_soc_per_v2,
-            self.beta_min,
-            self.beta_max,
-            self.integral,
         )
 
     def soc_reference(self, speed: float) -> float:

@@ -213,14 +213,10 @@ class Choice(NamedTuple):
 
 
 class FeedbackGains(NamedTuple):
-    """The SoC feedback law's constants (``feedback.feedback_step``; its SoC reference per
-    sample is an array of its own), its integral action's (``feedback.IntegralAction``) last."""
+    """The SoC feedback law's constants (``feedback.feedback_beta``; its SoC reference per
+    sample is an array of its own)."""
 
     kp: Any
     kinetic_soc_per_v2: Any
     beta_min: Any
     beta_max: Any
-    ki: Any  # β per unit SoC per sample (0: no integral action)
-    soc_min: Any
-    soc_max: Any
-    edge: Any

@@ -372,7 +372,7 @@ def choose(
     return idx, ok, nxt
 
 
-NO_FEEDBACK = FeedbackGains(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+NO_FEEDBACK = FeedbackGains(0.0, 0.0, 0.0, 0.0)
 
 
 def run_table(
@@ -383,26 +383,24 @@ def run_table(
     dt: float,
     cost: str,
     battery_flags: int,
-    feedback: tuple[float, FeedbackGains, FloatArray, FloatArray, float] | None = None,
-) -> tuple[IntArray, FloatArray, BoolArray, FloatArray, float]:
+    feedback: tuple[float, FeedbackGains, FloatArray, FloatArray] | None = None,
+) -> tuple[IntArray, FloatArray, BoolArray, FloatArray]:
     """The run over ``table`` sample by sample: (columns (n,), SoC (n + 1,), feasible (n,), β
-    (n,), the feedback's integral after the last sample). β per sample is ``beta`` (n,), or
-    with ``feedback`` = (β̂, the gains (k_p, kinetic SoC per v², β_min, β_max, and the integral
-    action's k_i, SoC window and edge), speed (n,), SoC reference x_ref (n,), the integral
-    before the first sample) the SoC feedback of ``ems.feedback`` (``feedback_step``)."""
+    (n,)). β per sample is ``beta`` (n,), or with ``feedback`` = (β̂, the gains (k_p, kinetic
+    SoC per v², β_min, β_max), speed (n,), SoC reference x_ref (n,)) the SoC feedback of
+    ``ems.feedback``."""
     n = table.size
     if feedback is None:
         assert beta is not None
         b = np.ascontiguousarray(np.broadcast_to(np.asarray(beta, dtype=np.float64), (n,)))
-        on, beta_hat, fb, speed, target, integral = False, 0.0, NO_FEEDBACK, b, b, 0.0
+        on, beta_hat, fb, speed, target = False, 0.0, NO_FEEDBACK, b, b
     else:
         on, b = True, np.zeros(1)
         beta_hat, speed, target = float(feedback[0]), _f(feedback[2]), _f(feedback[3])
         fb = FeedbackGains(*(float(x) for x in feedback[1]))
-        integral = float(feedback[4])
         if target.size != speed.size:
             raise ValueError(f"SoC reference: {target.size} samples for {speed.size}")
-    idx, soc, ok, betas, integral = _jit().run_table(
+    idx, soc, ok, betas = _jit().run_table(
         table.compact_start,
         table.compact_fuel_power,
         table.compact_battery_power,
@@ -419,13 +417,12 @@ def run_table(
         fb,
         speed,
         target,
-        integral,
         float(dt),
         COSTS_CODE[cost],
         int(battery_flags),
         pk,
     )
-    return idx, soc, ok, betas, float(integral)
+    return idx, soc, ok, betas
 
 
 def run_fixed(
@@ -438,7 +435,7 @@ def run_fixed(
     battery_flags: int,
 ) -> tuple[FloatArray, FloatArray, BoolArray]:
     """The fixed-β run sample by sample: (motor torque (n,), SoC (n + 1,), feasible (n,))."""
-    idx, soc, ok, _, _ = run_table(pk, table, soc0, beta, dt, cost, battery_flags)
+    idx, soc, ok, _ = run_table(pk, table, soc0, beta, dt, cost, battery_flags)
     mt = table.motor_torque[np.arange(table.size), idx]
     return mt, soc, ok
 

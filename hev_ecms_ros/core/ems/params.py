@@ -93,9 +93,6 @@ class LookaheadParams:
     release_reserve_at_end: bool
     # motor-torque grid of the plan's DP: a subset of the ECMS's (n - 1 divides ecms n - 1)
     n_candidates: int
-    # T_i of the integral action on the tracking error of the plan (feedback.IntegralAction),
-    # s; 0: none
-    integral_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -245,9 +242,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
     )
     check_keys(
-        "lookahead",
-        la,
-        {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates", "integral_time_s"},
+        "lookahead", la, {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates"}
     )
     for key in ("keep_reserve", "release_reserve_at_end"):
         if not isinstance(la[key], bool):
@@ -259,7 +254,6 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         keep_reserve=la["keep_reserve"],
         release_reserve_at_end=la["release_reserve_at_end"],
         n_candidates=check_int("lookahead", "n_candidates", la["n_candidates"], 3, 4001),
-        integral_time_s=check_range("lookahead", "integral_time_s", la["integral_time_s"], 0.0),
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(

@@ -28,7 +28,6 @@ from hev_ecms_ros.core.ems.feedback import (
     FeedbackLaw,
     SocReference,
     altitude_step,
-    integral_action,
     terrain_reference,
 )
 from hev_ecms_ros.core.ems.kernels import StaticTable
@@ -120,12 +119,6 @@ class OnboardEms:
         self.law: FeedbackLaw | None = (
             FeedbackLaw.build(pt, f, self.soc_initial, e.beta_limits) if ul.feedback else None
         )
-        if ul.preview and self.law is not None:
-            la = params.lookahead
-            ia = integral_action(pt, f.kp, la.integral_time_s, self.dt, la.soc_step)
-            self.law = replace(self.law, integral=ia)
-        # I of the feedback's integral action (FeedbackLaw.integral), 0 from each plan on
-        self.integral = 0.0
         self.reference: SocReference = (
             terrain_reference(
                 pt, self.soc_initial, f.terrain_speed, f.terrain_grade, f.terrain_reserve
@@ -223,10 +216,6 @@ class OnboardEms:
             self.pt, self.params, speed, self.dt, soc, self.soc_initial, preview, distance0
         )
         self.reference = plan.reference
-        # the integral corrects this plan's β̂ (the offset between its costate and the β that
-        # holds the vehicle on its trajectory); the next plan starts from the vehicle's SoC
-        # (error 0) with a β̂ of its own, whose offset is its own
-        self.integral = 0.0
         solved = bool(np.isfinite(plan.beta_hat))
         if solved:
             self.beta_hat = plan.beta_hat
@@ -247,16 +236,9 @@ class OnboardEms:
         """β of a sample that starts at ``soc`` with the vehicle at ``speed`` (m/s),
         ``altitude`` (m above the reference altitude, ``feedback.height_above_lowest``) and
         ``distance`` travelled (m; what a planned reference reads)."""
-        return self._feedback(soc, speed, altitude, distance)[0]
-
-    def _feedback(
-        self, soc: float, speed: float, altitude: float, distance: float | None
-    ) -> tuple[float, float]:
-        """(β of the sample, the integral after it) as :meth:`beta_for` describes."""
         if self.law is None:
-            return self.beta, self.integral
-        ref = self.reference.value(altitude, distance)
-        return self.law.step(self.beta_hat, self.integral, soc, speed, ref)
+            return self.beta
+        return self.law.beta(self.beta_hat, soc, speed, self.reference.value(altitude, distance))
 
     def split_row(
         self,
@@ -267,9 +249,9 @@ class OnboardEms:
         distance: float | None = None,
     ) -> tuple[float, float, float]:
         """The split of one sample from its candidates: (motor torque, next SoC, β used)."""
-        beta, integral = self._feedback(soc, speed, altitude, distance)
+        beta = self.beta_for(soc, speed, altitude, distance)
         mt, soc_next, _ = split_sample(self.pt, cands, soc, beta, self.dt, self.params.ecms.cost)
-        self.beta, self.integral = beta, integral
+        self.beta = beta
         return mt, soc_next, beta
 
     def split(
@@ -284,10 +266,10 @@ class OnboardEms:
         w = scalar("demand.shaft_speed", demand.shaft_speed)
         t = scalar("demand.shaft_torque", demand.shaft_torque)
         s = scalar("soc", soc)
-        beta, integral = self._feedback(s, scalar("speed", speed), altitude, distance)
+        beta = self.beta_for(s, scalar("speed", speed), altitude, distance)
         e = self.params.ecms
         r, _ = split_demand(self.pt, w, t, s, beta, e.n_candidates, self.dt, e.cost)
-        self.beta, self.integral = beta, integral
+        self.beta = beta
         return r, beta
 
 

@@ -252,31 +252,19 @@ def _table_segment(
     flags: int,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The samples of ``table`` split as ``OnboardEms.split_row`` splits them one by one (β
-    from ``ems.beta_for``, the SoC and the feedback's integral carried), in one compiled call:
-    (motor torque, SoC from ``soc0`` on (n + 1), β). ``ems.beta`` is left at the last sample's
-    β, ``ems.integral`` at the integral after it."""
+    from ``ems.beta_for``, the SoC carried), in one compiled call: (motor torque, SoC from
+    ``soc0`` on (n + 1), β). ``ems.beta`` is left at the last sample's β."""
     check_run(soc0, dt)
     law = ems.law
     if law is None:  # β fixed within the horizon
-        idx, soc, _, betas, _ = kernels.run_table(
+        idx, soc, _, betas = kernels.run_table(
             pk, table, soc0, np.full(table.size, ems.beta), dt, cost, flags
         )
     else:
-        ia = law.integral
-        fb = kernels.FeedbackGains(
-            law.kp,
-            law.kinetic_soc_per_v2,
-            law.beta_min,
-            law.beta_max,
-            ia.per_sample,
-            ia.soc_min,
-            ia.soc_max,
-            ia.edge,
-        )
+        fb = kernels.FeedbackGains(law.kp, law.kinetic_soc_per_v2, law.beta_min, law.beta_max)
         target = ems.reference_over(altitude, distance)  # x_ref per sample (the SoC reference)
-        fbk = (ems.beta_hat, fb, speed, target, ems.integral)
-        idx, soc, _, betas, ems.integral = kernels.run_table(
-            pk, table, soc0, None, dt, cost, flags, fbk
+        idx, soc, _, betas = kernels.run_table(
+            pk, table, soc0, None, dt, cost, flags, (ems.beta_hat, fb, speed, target)
         )
     if betas.size:
         ems.beta = float(betas[-1])

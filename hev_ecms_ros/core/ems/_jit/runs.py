@@ -48,31 +48,24 @@ _FUSED = ChoiceOptions(_YES, _NO, NO_BOUNDS, _NONE)  # a scratch row and its vio
 
 
 @njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
-def _feedback(beta_hat, integral, soc, speed, target, fb):  # type: ignore[no-untyped-def]
-    """feedback.feedback_step with the sample's SoC reference ``target`` (x_ref, before the
-    kinetic term), I = ``integral`` and fb the FeedbackGains: the same operations in the same
-    order. Returns (β, I after the sample)."""
+def _feedback(beta_hat, soc, speed, target, fb):  # type: ignore[no-untyped-def]
+    """feedback.feedback_beta with the sample's SoC reference ``target`` (x_ref, before the
+    kinetic term) and fb the FeedbackGains: the same operations in the same order."""
     soc_ref = target - fb.kinetic_soc_per_v2 * speed * speed
-    e = soc_ref - soc
-    raw = beta_hat + fb.kp * e + integral
-    beta = min(max(raw, fb.beta_min), fb.beta_max)
-    if e > 0.0:
-        held = raw > fb.beta_max or soc >= fb.soc_max - fb.edge
-    else:
-        held = raw < fb.beta_min or soc <= fb.soc_min + fb.edge
-    return beta, (integral if held else integral + fb.ki * e)
+    beta = beta_hat + fb.kp * (soc_ref - soc)
+    return min(max(beta, fb.beta_min), fb.beta_max)
 
 
 @njit(cache=True)
 def run_table(  # type: ignore[no-untyped-def]
-    start, pfc, pbc, col, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, target,
-    integral, dt, cost, bflags, P,
+    start, pfc, pbc, col, pf, pb, sv, ts, mt, soc0, beta, fb_on, beta_hat, fb, speed, target, dt,
+    cost, bflags, P,
 ):  # fmt: skip
     """The ECMS run over a static table by its definition: sample by sample, each next SoC the
     chosen candidate's own. β of sample q is ``beta[q]``, or with ``fb_on`` the SoC feedback
     around ``beta_hat`` at that sample's SoC, ``speed[q]`` and SoC reference ``target[q]``
-    with the integral term from ``integral`` on (``_feedback``). Returns (columns, SoC before
-    every sample and the final one, feasible, β per sample, the integral after the last)."""
+    (``_feedback``). Returns
+    (columns, SoC before every sample and the final one, feasible, β per sample)."""
     sc = P.sc
     bp, voc_t, rdis_t, rchg_t = P.soc_bp, P.voc, P.r_dis, P.r_chg
     n = pf.shape[0]
@@ -85,10 +78,7 @@ def run_table(  # type: ignore[no-untyped-def]
     soc[0] = soc0
     for q in range(n):
         s = soc[q]
-        if fb_on:
-            be, integral = _feedback(beta_hat, integral, s, speed[q], target[q], fb)
-        else:
-            be = beta[q]
+        be = _feedback(beta_hat, s, speed[q], target[q], fb) if fb_on else beta[q]
         betas[q] = be
         b = _battery_consts(s, sc, bp, voc_t, rdis_t, rchg_t)
         a0 = start[q]
@@ -102,7 +92,7 @@ def run_table(  # type: ignore[no-untyped-def]
             idx[q], ok[q], soc[q + 1] = choose_row(
                 pf[q], pb[q], sv[q], ts[q], mt[q], s, be, dt, cost, bflags, P
             )
-    return idx, soc, ok, betas, integral
+    return idx, soc, ok, betas
 
 
 @njit(cache=True)
