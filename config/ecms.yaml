@@ -180,6 +180,34 @@ lookahead:
   # the plan's own recharge then ended the trip at 75.70 %; with the release 71.84 % (docs/
   # results.md "With a route preview", both runs of the table's command).
   release_reserve_at_end: true
+  # ceiling_spare: the SoC the feedback tracks before a ceiling contact of the plan (a run of
+  # samples where the plan sits within one grid step of soc_max and throws regeneration away:
+  # the most-charging split that burns no fuel would end above soc_max; what it would have
+  # added beyond the plan's own step is thrown away, from the plan's SoC and the powertrain's
+  # model, no number). A vehicle below the plan before such a contact regenerates what the plan
+  # throws away there and ends the contact at the plan's SoC, so following the plan there with
+  # the engine buys nothing (scenario 2 descent, lookahead seed 0, t = 141-164 s: 62.6 % with
+  # the plan ~9 pp above, 11.5 g burnt charging the pack the descent then filled anyway).
+  #   none: the plan as solved (with the reserve above);
+  #   thrown_away: the plan less spare(k), the SoC thrown away from sample k up to the end of
+  #     its next contact (0 past the last), never below the window's bottom (nor the reserve
+  #     floor where it is held);
+  #   no_rise: min(plan, SoC now) before the plan's first contact (the simplest rival).
+  # Criterion, written before measuring (the table's command, `hev-ecms evaluate --scenario 1 2
+  # --road flat descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle
+  # --seeds 5 --horizon 900`, the same code with each value): kept if lookahead's mean gap to
+  # DP over the eight cases is no worse than with none and no case's worst-seed shortfall count
+  # grows (lookahead-oracle reported, not chosen on).
+  # Measured 2026-12-25 01:42-01:44 UTC (load 1.5-3.1, the same code, config copies): mean gap
+  # over the eight cases none +2.603 %, thrown_away +2.595 %, no_rise +2.569 %; only the two
+  # descents move (none / thrown_away / no_rise: scenario 1 +2.843 / +2.809 / +2.717 %, worst
+  # seed 24 / 23 / 24 shortfall samples; scenario 2 +3.458 / +3.430 / +3.316 %, 22 / 21 / 22);
+  # the other 6 x 5 runs and every lookahead-oracle run equal to every digit. Both pass; the tie
+  # broken after measuring by the criterion's own figure, the mean gap: no_rise. Why the rule
+  # from the plan's own solve does less: a plan on the predicted speed throws away less than
+  # the true descent does (scenario 2 seed 0, the plan from 0 m peaks at 89.60 % for one
+  # sample and throws nothing away; the vehicle still ends that descent at the ceiling).
+  ceiling_spare: no_rise
   # lookahead / lookahead-oracle: at every update, the DP of `dp` (same stage cost, terminal
   # penalty; its own grids, below) over the next H s on the predicted (or true) speed and the route
   # preview's slope at the predicted distance; the feedback tracks its SoC trajectory (along

@@ -45,11 +45,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview, travelled_distance
+from hev_ecms_ros.core.ems.candidates import build_candidates, evaluate_table
 from hev_ecms_ros.core.ems.dp import overload_power, solve_dp
 from hev_ecms_ros.core.ems.feedback import PlannedReference, TerrainReference, terrain_reference
-from hev_ecms_ros.core.ems.params import EnergyManagementParams
+from hev_ecms_ros.core.ems.params import EnergyManagementParams, LookaheadParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
-from hev_ecms_ros.core.types import FloatArray
+from hev_ecms_ros.core.powertrain.powertrain import Violation
+from hev_ecms_ros.core.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -139,7 +141,12 @@ def plan_lookahead(
     beta_hat = -res.costate0 / energy
     beta_hat = float(min(max(beta_hat, lo), hi)) if np.isfinite(beta_hat) else float("nan")
     keep = np.concatenate(([True], np.diff(d) > 0))
-    planned_soc = res.soc[: v.size][keep]
+    planned_soc = res.soc[: v.size]
+    if la.ceiling_spare != "none":  # the deficit a ceiling contact ahead erases
+        planned_soc = tracked_before_ceiling(
+            pt, la.ceiling_spare, demand, res.soc, s0, float(top), dp.soc_step, dp.soc_min, dt, la
+        )
+    planned_soc = planned_soc[keep]
     if params.lookahead.keep_reserve:  # the feedback tracks the plan, never below the floor
         held = np.arange(v.size)[keep] < reserve_needed_until(
             pt, params, demand, s0, dt, end, preview
@@ -149,6 +156,93 @@ def plan_lookahead(
     return LookaheadPlan(
         planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope)
     )
+
+
+@dataclass(frozen=True)
+class CeilingContacts:
+    """Where a plan meets the window's top and what it throws away there, per sample k of the
+    plan (the step from its SoC before k to its SoC before k + 1)."""
+
+    thrown_away: FloatArray  # (n,) SoC the most-charging regeneration would have added beyond
+    # what the plan added, at a capped sample of a contact; 0 elsewhere
+    start: IntArray  # first sample of each contact (that throws something away)
+    end: IntArray  # last sample of each contact, inclusive
+
+
+def ceiling_contacts(
+    pt: PowertrainLike,
+    demand: ShaftDemand,
+    soc: FloatArray,
+    top: float,
+    soc_step: float,
+    n_candidates: int,
+    dt: float,
+) -> CeilingContacts:
+    """The ceiling contacts of a plan with SoC ``soc`` (n + 1 values, before every sample and
+    at the end, ``dp.DpResult.soc``) over ``demand`` (n samples) on a grid whose top node is
+    ``top``. A contact is a run of samples that end within one grid step of the top (the plan
+    pinned there, brief discharges between braking included) in which the plan throws
+    regeneration away: at a sample of it, the most-charging split that burns no fuel
+    (regeneration and the pack's own, ``dp.build_candidates`` on ``n_candidates`` motor
+    torques, evaluated from the planned SoC) and violates nothing but the SoC window would end
+    above the top; what it would have added beyond the plan's own step is thrown away."""
+    n = demand.shaft_speed.size
+    at_top = np.asarray(soc[1 : n + 1] >= top - soc_step * (1.0 + 1e-9))
+    w = np.zeros(n)
+    idx = np.flatnonzero(at_top)
+    if idx.size:
+        cands = build_candidates(
+            pt, demand.shaft_speed[idx], demand.shaft_torque[idx], n_candidates
+        )
+        table = evaluate_table(pt, cands, soc[idx], dt)
+        free = ((table.violation & ~int(Violation.SOC_LIMIT)) == 0) & (table.fuel_power == 0.0)
+        best = np.max(np.where(free, table.soc_next, -np.inf), axis=1)
+        capped = best > top
+        w[idx] = np.where(capped, np.maximum(best - soc[idx + 1], 0.0), 0.0)
+    edges = np.diff(np.concatenate(([0], at_top.astype(np.int64), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    thrown = [w[a : b + 1].sum() > 0.0 for a, b in zip(starts, ends, strict=True)]
+    real = np.array(thrown, dtype=bool)
+    return CeilingContacts(w, starts[real], ends[real])
+
+
+def tracked_before_ceiling(
+    pt: PowertrainLike,
+    mode: str,
+    demand: ShaftDemand,
+    soc: FloatArray,
+    soc_now: float,
+    top: float,
+    soc_step: float,
+    soc_min: float,
+    dt: float,
+    la: LookaheadParams,
+) -> FloatArray:
+    """The SoC the feedback tracks before each sample of a plan (``soc``, n + 1 values) that
+    meets the window's top (``lookahead.ceiling_spare``):
+
+    - ``thrown_away``: x_plan(k) − spare(k), spare(k) the SoC the plan throws away at the top
+      (:func:`ceiling_contacts`) from sample k up to the end of its next contact (the one
+      that holds k, else the first after it; 0 past the last), never below ``soc_min``. A
+      vehicle that far below the plan regenerates what the plan throws away and ends the
+      contact at the plan's SoC: following the plan there with the engine buys nothing.
+    - ``no_rise``: min(x_plan(k), SoC now) before the plan's first contact.
+
+    The plan as solved (``soc[:n]``) where no contact lies ahead."""
+    n = demand.shaft_speed.size
+    x = np.asarray(soc[:n], dtype=np.float64)
+    c = ceiling_contacts(pt, demand, soc, top, soc_step, la.n_candidates, dt)
+    if not c.start.size:
+        return x
+    if mode == "no_rise":
+        k = np.arange(n)
+        return np.where(k < c.start[0], np.minimum(x, soc_now), x)
+    spare = np.zeros(n)
+    first = 0
+    for b in c.end:  # samples first..b: what the contact ending at b still throws away
+        spare[first : b + 1] = np.cumsum(c.thrown_away[first : b + 1][::-1])[::-1]
+        first = int(b) + 1
+    return np.maximum(x - spare, soc_min)
 
 
 def _terrain_reference(
@@ -168,4 +262,11 @@ def _terrain_reference(
     return ref
 
 
-__all__ = ["LookaheadPlan", "plan_lookahead", "reserve_needed_until"]
+__all__ = [
+    "CeilingContacts",
+    "LookaheadPlan",
+    "ceiling_contacts",
+    "plan_lookahead",
+    "reserve_needed_until",
+    "tracked_before_ceiling",
+]

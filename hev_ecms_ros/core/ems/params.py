@@ -93,6 +93,9 @@ class LookaheadParams:
     release_reserve_at_end: bool
     # motor-torque grid of the plan's DP: a subset of the ECMS's (n - 1 divides ecms n - 1)
     n_candidates: int
+    # the SoC tracked before a ceiling contact of the plan (ems.lookahead.tracked_before_ceiling):
+    # "none" (the plan), "thrown_away" (less what the contact throws away), "no_rise"
+    ceiling_spare: str
 
 
 @dataclass(frozen=True)
@@ -242,7 +245,9 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
     )
     check_keys(
-        "lookahead", la, {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates"}
+        "lookahead",
+        la,
+        {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates", "ceiling_spare"},
     )
     for key in ("keep_reserve", "release_reserve_at_end"):
         if not isinstance(la[key], bool):
@@ -254,6 +259,9 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         keep_reserve=la["keep_reserve"],
         release_reserve_at_end=la["release_reserve_at_end"],
         n_candidates=check_int("lookahead", "n_candidates", la["n_candidates"], 3, 4001),
+        ceiling_spare=check_choice(
+            "lookahead", "ceiling_spare", la["ceiling_spare"], ("none", "thrown_away", "no_rise")
+        ),
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(

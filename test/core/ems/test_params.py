@@ -36,3 +36,15 @@ def test_the_terrain_reserve_is_read_in_seconds_and_checked():
     missing = {k: v for k, v in fb.items() if k != "terrain_reserve_s"}
     with pytest.raises(ValueError, match=r"missing key.*terrain_reserve_s"):
         parse_ecms_params({**data, "feedback": missing})
+
+
+def test_the_ceiling_spare_is_one_of_its_named_rules():
+    data = load_yaml("ecms")
+    la = data["lookahead"]
+    for rule in ("none", "thrown_away", "no_rise"):
+        parsed = parse_ecms_params({**data, "lookahead": {**la, "ceiling_spare": rule}})
+        assert parsed.lookahead.ceiling_spare == rule
+    # YAML reads a bare off / false as a boolean: refused with the rule's names
+    for bad in (False, "off", "thrown-away"):
+        with pytest.raises(ValueError, match=r"lookahead\.ceiling_spare: must be one of none"):
+            parse_ecms_params({**data, "lookahead": {**la, "ceiling_spare": bad}})

@@ -4,7 +4,7 @@ route preview of a cycle by hand, and the run needs a preview."""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -220,3 +220,95 @@ def test_a_plan_that_reaches_the_route_end_holds_the_reserve_up_to_the_last_assi
     # the same trace on a route that goes on: the floor held throughout
     on = plan(True, True, longer)
     np.testing.assert_array_equal(on.reference.soc, plan(True, False, longer).reference.soc)
+
+
+@dataclass(frozen=True)
+class _Shaft:
+    shaft_speed: np.ndarray
+    shaft_torque: np.ndarray
+
+
+def test_the_spare_before_a_ceiling_contact_by_hand() -> None:
+    """lookahead.ceiling_spare on a hand-built plan near the top (0.9): braking samples whose
+    whole braking torque the motor takes (the most-charging split that burns no fuel; its SoC
+    gain g from the plant's step) and two driving samples. A contact is a run of samples
+    ending within one grid step (0.004) of the top that throws something away; there the
+    plan's step falls short of g where SoC + g would pass the top. By hand: samples 1-5 end at
+    or above 0.896 (the first contact; sample 1 from 0.8955 + g < 0.9 throws nothing away),
+    sample 6 ends at 0.88, samples 7-8 the second contact."""
+    from hev_ecms_ros.core.ems.lookahead import ceiling_contacts, tracked_before_ceiling
+
+    brake, drive = -20.0, 40.0  # N·m at 200 rad/s: within the charge current near the top
+    torque = np.array([brake, brake, brake, brake, drive, brake, drive, -5.0, brake])
+    speed = np.full(9, 200.0)
+    soc = np.array([0.895, 0.8955, 0.8995, 0.9, 0.9, 0.8999, 0.9, 0.88, 0.8998, 0.9])
+    demand = _Shaft(speed, torque)
+    # g: the pure regenerative step from each planned SoC (motor torque = shaft torque; more
+    # negative needs the engine, less leaves torque to the friction brake)
+    step = PT.evaluate(speed, torque, torque, soc[:9], 1.0)
+    ok = (np.asarray(step.violation) & ~64) == 0  # feasible but for the SoC window
+    assert ok[torque < 0].all() and (step.fuel_rate[torque < 0] == 0).all()
+    g = step.soc_next - soc[:9]
+    assert 0.0 < g[1] < 0.9 - 0.8955 and soc[2] + g[2] > 0.9  # 1 fits under the top, 2 not
+    want_w = np.zeros(9)
+    for k in (2, 3, 5, 8):
+        want_w[k] = soc[k] + g[k] - soc[k + 1]
+    assert (want_w[[2, 3, 5, 8]] > 0).all()
+    la = P.lookahead
+    c = ceiling_contacts(PT, demand, soc, 0.9, 0.004, la.n_candidates, 1.0)
+    np.testing.assert_allclose(c.thrown_away, want_w, rtol=0, atol=1e-15)
+    assert list(c.start) == [1, 7] and list(c.end) == [5, 8]
+    spare = np.zeros(9)
+    for k in range(9):
+        end = 5 if k <= 5 else 8
+        spare[k] = want_w[k : end + 1].sum()
+    x = tracked_before_ceiling(PT, "thrown_away", demand, soc, 0.85, 0.9, 0.004, 0.3, 1.0, la)
+    np.testing.assert_allclose(x, soc[:9] - spare, rtol=0, atol=1e-15)
+    # the window's bottom bounds it (a bottom above x_plan - spare at sample 0)
+    bottom = float(soc[0] - spare[0] / 2)
+    low = tracked_before_ceiling(PT, "thrown_away", demand, soc, 0.85, 0.9, 0.004, bottom, 1.0, la)
+    assert low[0] == bottom
+    # no_rise: min(plan, SoC now) before the first contact (sample 1) only
+    x = tracked_before_ceiling(PT, "no_rise", demand, soc, 0.85, 0.9, 0.004, 0.3, 1.0, la)
+    np.testing.assert_array_equal(x, np.concatenate(([0.85], soc[1:9])))
+    # a plan that stays a grid step below the top throws nothing away: the plan as solved
+    below = soc - 0.02
+    x = tracked_before_ceiling(PT, "thrown_away", demand, below, 0.85, 0.9, 0.004, 0.3, 1.0, la)
+    np.testing.assert_array_equal(x, below[:9])
+
+
+def test_the_plan_without_a_ceiling_spare_is_the_plan_as_solved() -> None:
+    """lookahead.ceiling_spare none (and no reserve): the reference is the plan's own SoC
+    before each sample (``dp.solve_dp`` on the plan's grid, from the SoC now to x_T); with
+    thrown_away the same plan's reference lies at or below it, lower before a contact, and
+    equal past the plan's last one."""
+    from hev_ecms_ros.core.ems.dp import solve_dp
+
+    c, preview = _descent()
+    k0, s0 = 400, 0.9  # scenario 1 descent from t = 400 s at the top: braking ahead on it
+    v = c.speed[k0 : k0 + 300]
+    d0 = float(cycles.travelled_distance(c.speed, 1.0)[k0])
+
+    def plan(mode: str):  # type: ignore[no-untyped-def]
+        la = replace(P.lookahead, keep_reserve=False, ceiling_spare=mode)
+        return plan_lookahead(PT, replace(P, lookahead=la), v, 1.0, s0, 0.7, preview, d0)
+
+    none, spare = plan("none"), plan("thrown_away")
+    d = d0 + cycles.travelled_distance(v, 1.0)
+    _, slope = preview.along(d)
+    cyc = cycles.DriveCycle("v", np.arange(v.size, dtype=float), v, slope)
+    dem = PT.demand(cyc.speed, cyc.accel, cyc.slope)
+    la = P.lookahead
+    dp = replace(P.dp, soc_step=la.soc_step, n_candidates=la.n_candidates)
+    start = float(none.reference.soc[0])  # the grid's top node (0.9 to rounding)
+    assert start == pytest.approx(s0, abs=1e-12)
+    res = solve_dp(PT, dem, start, dp, target_soc=none.target_soc, dt=1.0)
+    keep = np.concatenate(([True], np.diff(d) > 0))
+    np.testing.assert_array_equal(none.reference.soc, res.soc[: v.size][keep])
+    assert np.max(res.soc) >= 0.9 - 1e-9  # the case meets the top
+    assert (spare.reference.soc <= none.reference.soc).all()
+    lower = np.flatnonzero(spare.reference.soc < none.reference.soc)
+    assert lower.size
+    np.testing.assert_array_equal(
+        spare.reference.soc[lower[-1] + 1 :], none.reference.soc[lower[-1] + 1 :]
+    )
