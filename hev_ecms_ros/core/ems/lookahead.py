@@ -29,6 +29,13 @@ reserve is kept for, :func:`reserve_needed_until`); past it the plan is tracked 
 to where it ends at x_1: the floor held there lifts the vehicle above the plan, and the plan's
 own recharge on the way to x_1 (regeneration, engine charging) then ends the trip above x_1.
 
+Before a ceiling contact of the plan (:func:`ceiling_contacts`: the plan at the window's top
+throwing regeneration away) the SoC tracked follows ``lookahead.ceiling_spare``
+(:func:`tracked_before_ceiling`): ``no_rise``, never above the SoC at the update before the
+first contact (a vehicle below the plan there still ends the contact at the top, so charging
+it up to the plan with the engine buys nothing); ``thrown_away``, the plan less what it throws
+away from each sample to the end of its next contact; ``none``, the plan as solved.
+
 The plan gives the SoC trajectory along distance (the feedback's reference,
 ``feedback.PlannedReference``) and β̂ from the same solve: the costate −∂J₀/∂SoC at the SoC now
 over the pack's energy per unit SoC V_oc(SoC)·Q·3600 (Pontryagin's principle: the equivalence
