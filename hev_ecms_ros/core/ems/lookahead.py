@@ -196,7 +196,8 @@ def ceiling_contacts(
     n = demand.shaft_speed.size
     at_top = np.asarray(soc[1 : n + 1] >= top - soc_step * (1.0 + 1e-9))
     w = np.zeros(n)
-    idx = np.flatnonzero(at_top)
+    # only braking at the shaft can charge without fuel (else the motor drives: a discharge)
+    idx = np.flatnonzero(at_top & (np.asarray(demand.shaft_torque) < 0.0))
     if idx.size:
         cands = build_candidates(
             pt, demand.shaft_speed[idx], demand.shaft_torque[idx], n_candidates
