@@ -98,14 +98,15 @@ feedback:
   terrain_reference_grade: 0.05
   # The reserve the terrain reference keeps above the window's bottom: t seconds of discharge at
   # the pack's current limit (vehicle.yaml battery.max_discharge_current, the most the motor can
-  # draw), reserve = I_max t / (3600 Q) = 100 A x 55 s / 21600 A s = 25.5 pp. The gear
-  # schedule's kick-down counts on the motor (powertrain.drive_capability): on a steep climb at
-  # speed the engine alone falls short of the demand and the motor must supply the rest, which
-  # a pack held at soc_min cannot (a shortfall sample: the engine driven beyond its full load).
-  # t is tuned on one case, scenario 1 on the pass road (aecms-terrain): the smallest t on a
-  # 5 s grid with no shortfall sample there (45 s: 16 samples, 50 s: 7, 55 s: 0); the other
-  # scenario/road pairs are the validation (docs/results.md, "Where prediction pays").
-  terrain_reserve_s: 55.0
+  # draw), reserve = I_max t / (3600 Q) = 100 A x 15 s / 21600 A s = 6.94 pp (a floor at
+  # 36.9 %). The kick-down takes a gear in which the engine alone delivers wherever one exists
+  # (vehicle.yaml transmission.kick_down_counts_motor), so the reserve is for what the pack must
+  # still give at the window's bottom: the 300 W auxiliary load, and the motor's assist where no
+  # gear lets the engine alone deliver (a shortfall sample: the engine driven beyond its full
+  # load). t is tuned on one case, scenario 1 on the pass road (aecms-terrain): the smallest t on
+  # a 5 s grid with no shortfall sample there (0 s: 5 samples, 5 s: 6, 10 s: 1, 15 s: 0); the
+  # other scenario/road pairs are the validation (docs/results.md, "Where prediction pays").
+  terrain_reserve_s: 15.0
 
 aecms:
   # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no
@@ -166,8 +167,10 @@ lookahead:
   # route preview"), shortfall samples of the worst seed without / with it: descent 102 / 22
   # and 81 / 21, pass 194 / 19 and 79 / 11 (the oracle 29 / 1, 27 / 1, 0 / 0, 0 / 0); recovered
   # share of A-ECMS's gap 83.8 -> 66.9 % and 71.3 -> 56.2 % on descent, 81.5 -> 41.8 % and
-  # 74.0 -> 38.8 % on pass, flat rows unchanged. Kept: a gain bought with demand the vehicle
-  # cannot deliver is not a gain, and both terrain-aware strategies then keep the same floor.
+  # 74.0 -> 38.8 % on pass, flat rows unchanged (these figures were measured with the earlier
+  # kick-down that counts on engine + motor, transmission.kick_down_counts_motor: true, and a
+  # 55 s reserve). Kept: a gain bought with demand the vehicle cannot deliver is not a gain,
+  # and both terrain-aware strategies then keep the same floor.
   keep_reserve: true
   # release_reserve_at_end: a plan whose horizon reaches the route's end (a navigation system's
   # destination, the cycle's own road offline) holds that floor in the tracked SoC only up to
@@ -178,7 +181,8 @@ lookahead:
   # t = 2700 s, 86.37 % -> 70.00 % as planned): the plan dips to 32.6 % before recharging on
   # the last 200 s, the floor held the tracked SoC at 55.46 % and the vehicle at 42-53 %, and
   # the plan's own recharge then ended the trip at 75.70 %; with the release 71.84 % (docs/
-  # results.md "With a route preview", both runs of the table's command).
+  # results.md "With a route preview", both runs of the table's command; measured with the
+  # earlier engine + motor kick-down and the 55 s reserve).
   release_reserve_at_end: true
   # ceiling_spare: the SoC the feedback tracks before a ceiling contact of the plan (a run of
   # samples where the plan sits within one grid step of soc_max and throws regeneration away:

@@ -42,15 +42,22 @@ transmission:
   # = 230.4 rad/s (2201 rpm); v = 230.4 rad/s x 0.3 m / overall ratio. (PTC_PAR.m adds the
   # unscaled w_min to the scaled range; we scale both ends of the engine actually fitted.)
   upshift_speed_kmh: [20.48, 32.71, 47.93, 62.24, 86.27]
-  # Kick-down (assumed, as a driver or shift logic would): where the scheduled gear's engine +
-  # motor cannot deliver the traction torque (steep climbs at speed), use the highest lower gear
-  # that can without exceeding the engine's highest speed.
+  # Kick-down (assumed, as a driver or shift logic would): where the scheduled gear cannot
+  # deliver the traction torque (steep climbs at speed), use the highest lower gear that can
+  # (what it counts on: below) without exceeding the engine's highest speed.
   power_downshift: true
-  # What the kick-down counts on. true: engine + motor, the motor's share at the battery's
-  # soc_min discharge limits (a pack at the window's bottom cannot give it: the demand then goes
-  # short). false: the highest gear in which the engine alone delivers where one exists, engine
-  # + motor only where none does (docs/results.md, "The reserve", measures both).
-  kick_down_counts_motor: true
+  # What the kick-down counts on. false: the highest gear (<= the scheduled one, within the
+  # engine's speeds) in which the engine alone delivers the traction torque at full load, where
+  # one exists; engine + motor only where none does. It is the optimum's own choice: given both
+  # rules' gears as candidates wherever they differ, DP takes the engine-alone gear at 95-100 %
+  # of those samples on pass/descent (every ECMS likewise, every one on the flat scenarios),
+  # and DP with the choice is within 0.00-0.12 % of this rule's fuel; against the engine + motor
+  # rule DP burns 5.3-6.2 % less on pass/descent (1.35 / 0.87 % less on flat scenario 1 / 2), and
+  # no sample leaves the engine alone short in its gear (docs/results.md, the paragraphs after
+  # "The reserve"). true: the kick-down counts on engine + motor, the motor's share at the
+  # battery's soc_min discharge limits, so the higher gear is kept where the motor must assist
+  # (a pack at the window's bottom cannot give it: the demand then goes short).
+  kick_down_counts_motor: false
 
 engine:
   # Measured map of the US EPA NVFEL ALPHA package "2014 Mazda 2.0L SKYACTIV Engine LEV III

@@ -1,7 +1,8 @@
 """The soak report's reading of the β updates (benchmarks/bench_soak.py, ``update_lines``) and
 the outcome of each update note (``core.ems.beta.update_outcome``): the notes come from the
 core's own solves on horizons whose outcome is known by hand (test/core/ems/test_beta_window.py
-has the same shapes: 900 s climbing 4.13 % at 87 km/h is several times the window's energy;
+has the same shapes: 900 s climbing 4.13 % at 87 km/h is several times the window's energy,
+and with the kick-down counting on engine + motor, sixth is kept and the motor must assist;
 standing still on a 4.3° slope the SoC falls at any β, far from the window), the look-ahead
 plan's notes written out as ``OnboardEms.plan`` writes them."""
 
@@ -25,6 +26,7 @@ from hev_ecms_ros.core.ems.beta import (
     update_outcome,
 )
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
+from test.core.powertrain.models import with_kick_down_counting_motor
 
 H = 900
 
@@ -32,15 +34,16 @@ H = 900
 @pytest.fixture(scope="module")
 def notes() -> dict[str, str]:
     pt = Powertrain(load_vehicle_params())
+    with_motor = with_kick_down_counting_motor(pt)
 
-    def steady(speed_kmh: float, slope_rad: float, n: int = H) -> object:
-        return pt.demand(np.full(n, speed_kmh / 3.6), np.zeros(n), np.full(n, slope_rad))
+    def steady(speed_kmh: float, slope_rad: float, n: int = H, on: Powertrain = pt) -> object:
+        return on.demand(np.full(n, speed_kmh / 3.6), np.zeros(n), np.full(n, slope_rad))
 
-    climb = steady(87.0, math.atan(0.0413))
+    climb = steady(87.0, math.atan(0.0413), on=with_motor)
     parked = steady(0.0, math.radians(4.3))
     gentle = steady(50.0, math.atan(0.01))
     out = {
-        "binds": beta_from_demands(pt, [climb], 1.0, 0.66, 0.70, 0.0, 2.9).reason,
+        "binds": beta_from_demands(with_motor, [climb], 1.0, 0.66, 0.70, 0.0, 2.9).reason,
         "invalid": beta_from_demands(pt, [parked], 1.0, 0.66, 0.70, 0.0, 2.9, valid=False).reason,
         "limit": beta_from_demands(pt, [parked], 1.0, 0.66, 0.70, 0.0, 2.9).reason,
         "inexact": beta_from_demands(pt, [gentle], 1.0, 0.66, 0.70, 0.0, 2.9).reason,

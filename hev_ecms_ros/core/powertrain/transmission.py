@@ -37,7 +37,7 @@ class TransmissionParams:
     efficiency: float
     upshift_speeds: tuple[float, ...]  # m/s, len(ratios) - 1 thresholds
     power_downshift: bool = True  # kick-down when the scheduled gear cannot deliver
-    kick_down_counts_motor: bool = True  # False: the engine alone first (:func:`kick_down`)
+    kick_down_counts_motor: bool = False  # False: the engine alone first (:func:`kick_down`)
 
 
 def select_gear(params: TransmissionParams, speed: ArrayLike) -> IntArray:
@@ -155,10 +155,10 @@ def kick_down(
     wheel_torque: FloatArray,
     drive: DriveCapability,
 ) -> IntArray:
-    """The kicked-down gear of the scheduled ``gear`` (:func:`kick_down_with`). With
-    ``params.kick_down_counts_motor`` (the default) the rule counts on engine + motor
-    (``drive``); without it, the gear the rule picks for the engine alone (:class:`EngineAlone`)
-    wherever the engine alone delivers in that gear, else the gear of engine + motor."""
+    """The kicked-down gear of the scheduled ``gear`` (:func:`kick_down_with`). Without
+    ``params.kick_down_counts_motor`` (the default), the gear the rule picks for the engine
+    alone (:class:`EngineAlone`) wherever the engine alone delivers in that gear, else the gear
+    of engine + motor (``drive``); with it, the rule counts on engine + motor everywhere."""
     with_motor = kick_down_with(params, gear, wheel_speed, wheel_torque, drive)
     if params.kick_down_counts_motor:
         return with_motor

@@ -17,6 +17,7 @@ import pytest
 from hev_ecms_ros.core.ems import load_ecms_params, simulate_fixed_beta, solve_beta
 from hev_ecms_ros.core.ems.beta import beta_from_demands, window_binds
 from hev_ecms_ros.core.powertrain import Powertrain, battery, load_vehicle_params
+from test.core.powertrain.models import with_kick_down_counting_motor
 
 G = 9.81
 H = 900  # samples of 1 s
@@ -40,13 +41,23 @@ def _window_energy_j(pt: Powertrain) -> float:
 
 
 @pytest.mark.parametrize(
-    ("speed_kmh", "grade", "bound"),
-    [(87.0, 0.0413, "soc_min"), (70.0, -0.0436, "soc_max"), (106.0, -0.049, "soc_max")],
+    ("speed_kmh", "grade", "bound", "counts_motor"),
+    [
+        (87.0, 0.0413, "soc_min", True),
+        (70.0, -0.0436, "soc_max", False),
+        (106.0, -0.049, "soc_max", False),
+    ],
     ids=["climb", "descent", "fast-descent"],
 )
 def test_a_horizon_beyond_the_window_keeps_the_previous_beta_hat(
-    pt: Powertrain, speed_kmh: float, grade: float, bound: str
+    pt: Powertrain, speed_kmh: float, grade: float, bound: str, counts_motor: bool
 ) -> None:
+    """The climb binds at soc_min at any beta only where the motor must assist: with the
+    kick-down counting on engine + motor (``kick_down_counts_motor: true``) sixth is kept at
+    87 km/h on 4.13 %, beyond the engine's full load alone; the default kick-down takes a gear
+    in which the engine alone carries the climb, and a high beta then holds the SoC."""
+    if counts_motor:
+        pt = with_kick_down_counting_motor(pt)
     b = pt.params.battery
     rise_m = speed_kmh / 3.6 * H * math.sin(math.atan(grade))
     # the horizon's potential energy is several times what the window holds (hand calculation)

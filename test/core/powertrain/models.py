@@ -17,3 +17,11 @@ def with_maps(pt: Powertrain) -> Powertrain:
             motor=replace(p.motor, loss_model="map"),
         )
     )
+
+
+def with_kick_down_counting_motor(pt: Powertrain) -> Powertrain:
+    """``pt``'s vehicle with ``transmission.kick_down_counts_motor = true``: the kick-down
+    counts on engine + motor (the motor's share at soc_min), so a climb the engine alone
+    delivers in a lower gear stays in the higher gear and needs the motor's assist."""
+    p = pt.params
+    return Powertrain(replace(p, transmission=replace(p.transmission, kick_down_counts_motor=True)))

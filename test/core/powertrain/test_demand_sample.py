@@ -17,16 +17,14 @@ from hev_ecms_ros.core import cycles
 from hev_ecms_ros.core.powertrain import Demand, Powertrain, SampleDemand
 from hev_ecms_ros.core.powertrain import transmission as trn
 from hev_ecms_ros.core.scenario import scenario_cycle
-from test.core.powertrain.models import with_maps
+from test.core.powertrain.models import with_kick_down_counting_motor, with_maps
 
 PT = Powertrain()
 PT_MAPS = with_maps(PT)
 PT_NO_KICKDOWN = Powertrain(
     replace(PT.params, transmission=replace(PT.params.transmission, power_downshift=False))
 )
-PT_ENGINE_ALONE = Powertrain(
-    replace(PT.params, transmission=replace(PT.params.transmission, kick_down_counts_motor=False))
-)
+PT_ENGINE_AND_MOTOR = with_kick_down_counting_motor(PT)
 FLOATS = ("wheel_force", "wheel_speed", "wheel_power", "shaft_speed", "shaft_torque")
 FLOATS += ("power_request",)
 MAX_SLOPE = math.nextafter(math.pi / 2, 0.0)
@@ -76,7 +74,7 @@ def test_generated_samples_with_the_measured_maps_and_without_kick_down(
 ) -> None:
     _check(PT_MAPS, v, a, th)
     _check(PT_NO_KICKDOWN, v, a, th)
-    _check(PT_ENGINE_ALONE, v, a, th)
+    _check(PT_ENGINE_AND_MOTOR, v, a, th)
 
 
 def test_gear_shift_boundaries() -> None:
@@ -93,28 +91,30 @@ def test_gear_shift_boundaries() -> None:
 
 
 @pytest.mark.slow
-def test_kick_down_boundaries() -> None:
+@pytest.mark.parametrize("pt", [PT, PT_ENGINE_AND_MOTOR], ids=["engine-alone", "engine+motor"])
+def test_kick_down_boundaries(pt: Powertrain) -> None:
     """Accelerations on both sides of where the scheduled gear stops being capable (found by
     bisection on the reference), and beyond what any gear can deliver (the least-short gear),
-    so every branch of the kick-down is compared."""
+    so every branch of the kick-down is compared, under either rule."""
     n_kicked = 0
     for v in (6.0, 8.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0):
-        scheduled = int(trn.select_gear(PT.params.transmission, v))
+        scheduled = int(trn.select_gear(pt.params.transmission, v))
         lo, hi = 0.0, 8.0
-        assert int(PT.demand(v, hi, 0.0).gear) < scheduled  # the kick-down happens below hi
+        assert int(pt.demand(v, hi, 0.0).gear) < scheduled  # the kick-down happens below hi
         for _ in range(80):
             mid = 0.5 * (lo + hi)
-            if int(PT.demand(v, mid, 0.0).gear) == scheduled:
+            if int(pt.demand(v, mid, 0.0).gear) == scheduled:
                 lo = mid
             else:
                 hi = mid
         for a in (lo, hi, math.nextafter(lo, -1.0), math.nextafter(hi, 9.0), 7.0, 10.0, 20.0):
-            n_kicked += _check(PT, v, a, 0.0).gear != scheduled
+            n_kicked += _check(pt, v, a, 0.0).gear != scheduled
     assert n_kicked >= 40  # hi and beyond kick down at every speed
 
 
 @pytest.mark.parametrize(
-    ("scenario", "road"), [(1, "flat"), (1, "closed"), (2, "flat"), (2, "closed")]
+    ("scenario", "road"),
+    [(1, "flat"), (1, "closed"), (2, "flat"), (2, "closed"), (1, "pass"), (1, "descent")],
 )
 def test_every_scenario_sample_equals_the_reference(scenario: int, road: str) -> None:
     c = cycles.observed(scenario_cycle(scenario, road=road))
@@ -125,14 +125,14 @@ def test_every_scenario_sample_equals_the_reference(scenario: int, road: str) ->
 
 
 @pytest.mark.parametrize("road", ["pass", "descent"])
-def test_engine_alone_kick_down_sample_equals_the_reference(road: str) -> None:
-    """The kick-down that counts on the engine alone first, on every sample of scenario 1 on
-    the hilly roads (where it picks other gears than the default)."""
+def test_engine_and_motor_kick_down_sample_equals_the_reference(road: str) -> None:
+    """The kick-down that counts on engine + motor (``kick_down_counts_motor: true``), on every
+    sample of scenario 1 on the hilly roads (where it picks other gears than the default)."""
     c = cycles.observed(scenario_cycle(1, road=road))
-    ref = PT_ENGINE_ALONE.demand(c.speed, c.accel, c.slope)
+    ref = PT_ENGINE_AND_MOTOR.demand(c.speed, c.accel, c.slope)
     assert np.count_nonzero(ref.gear != PT.demand(c.speed, c.accel, c.slope).gear) > 0
     for k in range(c.speed.size):
-        fast = PT_ENGINE_ALONE.demand_sample(
+        fast = PT_ENGINE_AND_MOTOR.demand_sample(
             float(c.speed[k]), float(c.accel[k]), float(c.slope[k])
         )
         _assert_same(fast, ref, k)

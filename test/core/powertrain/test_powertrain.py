@@ -18,10 +18,11 @@ from hev_ecms_ros.core.powertrain import Powertrain, Violation
 from hev_ecms_ros.core.powertrain import transmission as trn
 from hev_ecms_ros.core.scenario import scenario_cycle
 from test.core.powertrain import reference as ref
-from test.core.powertrain.models import with_maps
+from test.core.powertrain.models import with_kick_down_counting_motor, with_maps
 
 PT = Powertrain()
 PT_MAP = with_maps(PT)
+PT_WITH_MOTOR = with_kick_down_counting_motor(PT)  # kick_down_counts_motor: true
 R3 = ref.overall_ratios()[2]  # 36 km/h is in third gear (32.71 <= 36 < 47.93 km/h)
 # 36 km/h on the flat at constant speed
 F_36 = 0.013 * 1590 * 9.81 + 0.5 * 1.2 * 0.32 * 2.2 * 10.0**2  # 202.77 + 42.24 N
@@ -182,8 +183,8 @@ def test_kick_down_on_steep_climb() -> None:
 
 def test_kick_down_counting_on_the_engine_alone_by_hand() -> None:
     """8 % at 75 km/h, steady: fifth is scheduled (62.24 <= 75 < 86.27 km/h); the engine alone
-    falls short in fifth but not in fourth. The default rule (engine + motor) keeps fifth; with
-    ``kick_down_counts_motor: false`` the demand is fourth's, which the engine alone meets."""
+    falls short in fifth but not in fourth. The default rule (``kick_down_counts_motor:
+    false``) takes fourth, which the engine alone meets; the engine + motor rule keeps fifth."""
     v, slope = 75.0 / 3.6, math.atan(0.08)
     f = 1590 * 9.81 * math.sin(slope) + 0.013 * 1590 * 9.81 * math.cos(slope) + 0.4224 * v**2
     ratios = ref.overall_ratios()
@@ -191,43 +192,40 @@ def test_kick_down_counting_on_the_engine_alone_by_hand() -> None:
     t = [f * 0.3 / (g * 0.95) for g in ratios]
     assert t[4] > _full_load(w[4])  # fifth: 178 N·m against ~144 N·m
     assert t[3] <= _full_load(w[3]) and w[3] <= ref.engine_speeds()[-1]  # fourth: within
-    assert PT.params.transmission.kick_down_counts_motor  # the default config
-    assert int(PT.demand(v, 0.0, slope).gear) == 5
-    alone = Powertrain(
-        replace(
-            PT.params,
-            transmission=replace(PT.params.transmission, kick_down_counts_motor=False),
-        )
-    )
-    d = alone.demand(v, 0.0, slope)
+    assert not PT.params.transmission.kick_down_counts_motor  # the default config
+    d = PT.demand(v, 0.0, slope)
     assert int(d.gear) == 4
     assert float(d.shaft_speed) == pytest.approx(w[3], rel=1e-12)
     assert float(d.shaft_torque) == pytest.approx(t[3], rel=1e-12)
     # near the window's bottom the engine alone delivers there: feasible with the motor idle
-    assert bool(alone.evaluate(d.shaft_speed, d.shaft_torque, 0.0, 0.31).feasible)
-    d5 = PT.demand(v, 0.0, slope)
-    r5 = PT.evaluate(d5.shaft_speed, d5.shaft_torque, 0.0, 0.31)
+    assert bool(PT.evaluate(d.shaft_speed, d.shaft_torque, 0.0, 0.31).feasible)
+    d5 = PT_WITH_MOTOR.demand(v, 0.0, slope)
+    assert int(d5.gear) == 5
+    r5 = PT_WITH_MOTOR.evaluate(d5.shaft_speed, d5.shaft_torque, 0.0, 0.31)
     assert int(r5.violation) & Violation.ENGINE_TORQUE
 
 
 @pytest.mark.parametrize(("scenario", "road"), [(1, "pass"), (2, "descent")])
-def test_default_kick_down_is_the_engine_and_motor_rule(scenario: int, road: str) -> None:
-    """The default demand is the kick-down that counts on engine + motor, by the check over
-    every gear on every sample (``kick_down_all``), bit for bit; the engine-alone rule differs."""
+def test_engine_and_motor_kick_down_is_the_all_gears_check(scenario: int, road: str) -> None:
+    """The engine + motor rule's demand is the kick-down by the check over every gear on every
+    sample (``kick_down_all``), bit for bit; the default (engine alone first) differs."""
     c = observed(scenario_cycle(scenario, road=road))
-    d = PT.demand(c.speed, c.accel, c.slope)
-    tr = PT.params.transmission
+    d = PT_WITH_MOTOR.demand(c.speed, c.accel, c.slope)
+    tr = PT_WITH_MOTOR.params.transmission
     wheel_speed = c.speed / 0.3
     wheel_torque = d.wheel_force * 0.3
     with np.errstate(invalid="ignore"):
         gear = trn.kick_down_all(
-            tr, trn.select_gear(tr, c.speed), wheel_speed, wheel_torque, PT.drive_capability
+            tr,
+            trn.select_gear(tr, c.speed),
+            wheel_speed,
+            wheel_torque,
+            PT_WITH_MOTOR.drive_capability,
         )
     np.testing.assert_array_equal(d.gear, gear)
     ratio = np.concatenate(([0.0], ref.overall_ratios()))[gear]
     np.testing.assert_array_equal(d.shaft_speed, wheel_speed * ratio)
-    alone = Powertrain(replace(PT.params, transmission=replace(tr, kick_down_counts_motor=False)))
-    assert np.count_nonzero(alone.demand(c.speed, c.accel, c.slope).gear != gear) > 0
+    assert np.count_nonzero(PT.demand(c.speed, c.accel, c.slope).gear != gear) > 0
 
 
 @pytest.mark.parametrize(("soc", "max_charge_current"), [(0.5, 125.0), (0.7, 125.0), (0.7, 30.0)])
@@ -317,14 +315,18 @@ def test_bad_input_raises(call: object, message: str) -> None:
 
 
 @pytest.mark.slow
-def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
+@pytest.mark.parametrize("pt", [PT, PT_WITH_MOTOR], ids=["engine-alone", "engine+motor"])
+def test_kick_down_gear_is_the_rule_gear_by_gear(pt: Powertrain) -> None:
     """The gear of ``demand`` on seeded random demands (many kick-downs, standstills, coasting)
-    is the documented rule worked out one sample and one gear at a time with the public maps:
-    the scheduled gear if its engine full load + motor share at soc_min covers the torque, else
-    the highest capable gear below it, else the allowed gear that falls least short in power."""
+    is the documented rule worked out one sample and one gear at a time with the public maps.
+    Engine + motor: the scheduled gear if its engine full load + motor share at soc_min covers
+    the torque, else the highest capable gear below it, else the allowed gear that falls least
+    short in power. Engine alone first (the default): the highest gear up to the scheduled one
+    whose engine full load alone covers the torque, where one exists; else the engine + motor
+    rule's gear."""
     from hev_ecms_ros.core.powertrain import transmission as trn
 
-    p = PT.params
+    p = pt.params
     tr, eng = p.transmission, p.engine
     rng = np.random.default_rng(11)
     n = 400
@@ -332,10 +334,11 @@ def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
     v[::9] = 0.0
     a = rng.uniform(-3.0, 3.5, n)
     slope = rng.uniform(-0.15, 0.15, n)
-    d = PT.demand(v, a, slope)
+    d = pt.demand(v, a, slope)
     sched = trn.select_gear(tr, v)
+    n_alone = 0
     for k in range(n):
-        one = PT.demand(v[k], a[k], slope[k])
+        one = pt.demand(v[k], a[k], slope[k])
         assert int(one.gear) == int(d.gear[k])
         g0 = int(sched[k])
         if g0 == 0:
@@ -343,18 +346,18 @@ def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
             continue
         wheel_w = float(d.wheel_speed[k])
         wheel_t = float(d.wheel_force[k]) * p.body.wheel_radius
-        capable, margins = {}, {}
+        capable, margins, alone = {}, {}, {}
         for g in range(1, g0 + 1):
             ratio = float(tr.ratios[g - 1])
             w = wheel_w * ratio
             if w > eng.max_speed:
                 continue
             ts = float(trn.input_torque(tr, wheel_t, ratio))
-            cap = float(PT.engine_max_torque(max(w, eng.min_speed))) + float(
-                PT.motor_torque_limits(w, p.battery.soc_min)[1]
-            )
+            full = float(PT.engine_max_torque(max(w, eng.min_speed)))
+            cap = full + float(PT.motor_torque_limits(w, p.battery.soc_min)[1])
             capable[g] = ts <= cap
             margins[g] = (cap - ts) * w
+            alone[g] = ts <= full
         if capable.get(g0):
             want = g0
         elif any(capable.values()):
@@ -363,14 +366,21 @@ def test_kick_down_gear_is_the_rule_gear_by_gear() -> None:
             want = max(margins, key=lambda g: (margins[g], -g))
         else:
             want = g0
+        if not tr.kick_down_counts_motor and any(alone.values()):
+            best_alone = max(g for g, ok in alone.items() if ok)
+            n_alone += best_alone != want
+            want = best_alone
         assert int(d.gear[k]) == want, (k, v[k], a[k], slope[k])
     assert np.count_nonzero(d.gear != sched) > 20  # the random demands do kick down
+    if not tr.kick_down_counts_motor:
+        assert n_alone > 0  # and the two rules differ on some of them
 
 
 def test_kick_down_check_on_the_failing_samples_only_equals_the_check_on_all() -> None:
     # demand runs the all-gears check only where the scheduled-gear test fails; on every
     # sample of mixed random demands (some pass, some fail, standstills) the check over all
-    # samples gives the same gears
+    # samples gives the same gears, for engine + motor (kick_down_counts_motor: true) and for
+    # the engine alone (the default's first check)
     from hev_ecms_ros.core.powertrain import transmission as trn
 
     rng = np.random.default_rng(3)
@@ -379,14 +389,20 @@ def test_kick_down_check_on_the_failing_samples_only_equals_the_check_on_all() -
     v[::7] = 0.0
     a = rng.uniform(-3.0, 3.5, n)
     slope = rng.uniform(-0.15, 0.15, n)
-    d = PT.demand(v, a, slope)
+    d = PT_WITH_MOTOR.demand(v, a, slope)
     body = PT.params.body
-    gear = trn.select_gear(PT.params.transmission, v)
+    tr = PT_WITH_MOTOR.params.transmission
+    gear = trn.select_gear(tr, v)
     wheel_w = v / body.wheel_radius
     wheel_t = np.asarray(d.wheel_force) * body.wheel_radius
-    every = trn.kick_down_all(PT.params.transmission, gear, wheel_w, wheel_t, PT.drive_capability)
+    every = trn.kick_down_all(tr, gear, wheel_w, wheel_t, PT_WITH_MOTOR.drive_capability)
     np.testing.assert_array_equal(d.gear, every)
     assert 0 < np.count_nonzero(d.gear != gear) < n // 2  # both kinds of samples were there
+    alone = trn.EngineAlone(PT.drive_capability)
+    np.testing.assert_array_equal(
+        trn.kick_down_with(tr, gear, wheel_w, wheel_t, alone),
+        trn.kick_down_all(tr, gear, wheel_w, wheel_t, alone),
+    )
 
 
 @pytest.mark.parametrize("pt", [PT, PT_MAP], ids=["fit", "map"])

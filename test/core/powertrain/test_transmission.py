@@ -14,7 +14,12 @@ from hev_ecms_ros.core.powertrain import transmission as trn
 from hev_ecms_ros.core.types import BoolArray, FloatArray
 
 # three gears, overall ratios 10, 5, 2.5; eta 0.8 (traction: T_in = T_wheel / (ratio·0.8))
-TR = trn.TransmissionParams(ratios=(10.0, 5.0, 2.5), efficiency=0.8, upshift_speeds=(5.0, 10.0))
+TR = trn.TransmissionParams(
+    ratios=(10.0, 5.0, 2.5),
+    efficiency=0.8,
+    upshift_speeds=(5.0, 10.0),
+    kick_down_counts_motor=True,
+)
 
 
 class Flat:
