@@ -161,16 +161,19 @@ def test_overload_power_is_the_work_beyond_the_engines_full_load():
 
 @pytest.mark.slow
 def test_dp_delivers_the_demand_where_a_feasible_path_exists():
-    """200 s of the climb of scenario 1 on the pass route from 42.95 % down to 31.1 %: priced
-    at fuel alone (a vanishing shortfall price) DP drives the engine past its full load in 44
-    samples with the pack at its floor; at the config's price it keeps enough charge for the
-    climb's steepest part and goes short nowhere, paying fuel for it (the stage cost is fuel
-    plus the price of undelivered work, so the fuel-only optimum is cheaper in fuel)."""
+    """200 s of the climb of scenario 1 on the pass route from 42.95 % down to 31.1 %, with
+    the kick-down counting on engine + motor (``kick_down_counts_motor: true``: the climb's
+    gears need the motor's assist; the default's engine-alone gears leave nothing short):
+    priced at fuel alone (a vanishing shortfall price) DP drives the engine past its full load
+    in 44 samples with the pack at its floor; at the config's price it keeps enough charge for
+    the climb's steepest part and goes short nowhere, paying fuel for it (the stage cost is
+    fuel plus the price of undelivered work, so the fuel-only optimum is cheaper in fuel)."""
     from hev_ecms_ros.core import cycles
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
     from hev_ecms_ros.core.scenario import scenario_cycle
+    from test.core.powertrain.models import with_kick_down_counting_motor
 
-    pt = Powertrain(load_vehicle_params())
+    pt = with_kick_down_counting_motor(Powertrain(load_vehicle_params()))
     p = load_ecms_params().dp
     c = cycles.observed(scenario_cycle(1, road="pass"))
     a, b = 1550, 1750

@@ -27,8 +27,12 @@ from hev_ecms_ros.core.ems import (
 from hev_ecms_ros.core.ems.candidates import battery_flags
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
 from hev_ecms_ros.core.scenario import scenario_cycle
+from test.core.powertrain.models import with_kick_down_counting_motor
 
 PT = Powertrain(load_vehicle_params())
+# the kick-down counting on engine + motor: the pass route's climb stays in gears where the
+# engine alone falls short, so a pack near the window's bottom leaves best efforts to price
+PT_WITH_MOTOR = with_kick_down_counting_motor(PT)
 COSTS = ("electrochemical", "terminal")
 
 
@@ -167,7 +171,9 @@ def test_node_step_equals_reference(w: float, t: float, soc: float, beta: float,
 def test_beta_opt_equals_reference_on_a_stretch() -> None:
     p = load_ecms_params().ecms
     c = cycles.observed(scenario_cycle(1))
-    d = PT.demand(c.speed[:900], c.accel[:900], c.slope[:900])
+    # 1000 s: on the first 900 s the terminal SoC is a step function of β (4 samples flip
+    # across it, the first at k = 649), which no false-position step closes to the tolerance
+    d = PT.demand(c.speed[:1000], c.accel[:1000], c.slope[:1000])
     fast, ref = both(lambda: solve_beta_opt(PT, d, 0.7, p))
     # the terminal SoC of the two paths differs by rounding (~1e-15: the reference's vectorised
     # trajectory), so the false-position steps may differ by as much: both must converge to
@@ -183,36 +189,43 @@ def test_beta_opt_equals_reference_on_a_stretch() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("road", "samples", "soc0", "target"),
-    [("closed", (0, 400), 0.7, None), ("pass", (1550, 1750), 0.4295, 0.311)],
+    ("road", "samples", "soc0", "target", "pt"),
+    [
+        ("closed", (0, 400), 0.7, None, PT),
+        ("pass", (1550, 1750), 0.4295, 0.311, PT_WITH_MOTOR),
+    ],
     ids=["closed", "climb-at-the-floor"],
 )
 def test_dp_equals_reference_on_a_stretch(
-    road: str, samples: tuple[int, int], soc0: float, target: float | None
+    road: str, samples: tuple[int, int], soc0: float, target: float | None, pt: Powertrain
 ) -> None:
-    """Also on the pass route's climb towards the window's bottom, where the backward pass
-    prices best efforts beyond the engine's full load (dp.shortfall_j_per_j)."""
+    """Also on the pass route's climb towards the window's bottom with the kick-down counting
+    on engine + motor, where the backward pass prices best efforts beyond the engine's full
+    load (dp.shortfall_j_per_j)."""
     p = load_ecms_params().dp
     c = cycles.observed(scenario_cycle(1, road=road))
     a, b = samples
-    d = PT.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
-    fast, ref = both(lambda: solve_dp(PT, d, soc0, p, target_soc=target))
+    d = pt.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
+    fast, ref = both(lambda: solve_dp(pt, d, soc0, p, target_soc=target))
     np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
     np.testing.assert_array_equal(fast.soc, ref.soc)
     assert fast.cost_to_go0 == ref.cost_to_go0 and fast.fuel_energy == ref.fuel_energy
 
 
 def _dp_stretch(
-    soc_step: float, road: str = "descent", samples: tuple[int, int] = (0, 400)
+    soc_step: float,
+    road: str = "descent",
+    samples: tuple[int, int] = (0, 400),
+    pt: Powertrain = PT,
 ) -> tuple[Any, ...]:
     """The DP inputs of scenario 1's samples ``samples`` on ``road`` (400 s of the descent
-    route by default) on a ``soc_step`` grid."""
+    route by default) on a ``soc_step`` grid, the demand of ``pt``."""
     p = replace(load_ecms_params().dp, soc_step=soc_step)
     c = cycles.observed(scenario_cycle(1, road=road))
     a, b = samples
-    d = PT.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
-    cands = build_candidates(PT, d.shaft_speed, d.shaft_torque, p.n_candidates)
-    pk = kernels.packed(PT)
+    d = pt.demand(c.speed[a:b], c.accel[a:b], c.slope[a:b])
+    cands = build_candidates(pt, d.shaft_speed, d.shaft_torque, p.n_candidates)
+    pk = kernels.packed(pt)
     assert pk is not None
     table = kernels.static_table(pk, cands.shaft_speed, cands.shaft_torque, cands.motor_torque)
     g = int(np.floor((p.soc_max - p.soc_min) / p.soc_step + 1e-9)) + 1
@@ -249,25 +262,28 @@ def test_dp_band_holds_the_whole_grid_values_and_a_too_narrow_band_is_reported()
 
 
 @pytest.mark.parametrize(
-    ("road", "samples"), [("descent", (0, 400)), ("pass", (1550, 1750))], ids=["descent", "climb"]
+    ("road", "samples", "pt"),
+    [("descent", (0, 400), PT), ("pass", (1550, 1750), PT_WITH_MOTOR)],
+    ids=["descent", "climb"],
 )
 def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
-    monkeypatch: pytest.MonkeyPatch, road: str, samples: tuple[int, int]
+    monkeypatch: pytest.MonkeyPatch, road: str, samples: tuple[int, int], pt: Powertrain
 ) -> None:
     """Every node of the compiled cost-to-go table (the runs of consecutive cells that
     _jit.dp._dp_min prices together, the nodes off the grid and the infeasible ones, and on the
-    pass route's climb the best efforts with their shortfall price) against the numpy
-    reference's stage and interpolation (dp._stage, dp._interp), row by row."""
+    pass route's climb, with the kick-down counting on engine + motor, the best efforts with
+    their shortfall price) against the numpy reference's stage and interpolation (dp._stage,
+    dp._interp), row by row."""
     from hev_ecms_ros.core.ems.candidates import Candidates
     from hev_ecms_ros.core.ems.dp import _floors, _interp, _stage
 
-    pk, table, cols, grid, j_end, p = _dp_stretch(0.001, road, samples)
+    pk, table, cols, grid, j_end, p = _dp_stretch(0.001, road, samples, pt)
     n = table.size
     staged = kernels.with_stage_power(table, p.shortfall_j_per_j)
     if road == "pass":  # the climb has candidates beyond the engine's full load: priced
         assert np.any(staged.fuel_power > table.fuel_power)
     whole, inside = kernels.dp_backward(
-        pk, staged, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
+        pk, staged, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(pt),
         kernels.whole_grid(n, grid.size),
     )  # fmt: skip
     assert inside
@@ -275,11 +291,11 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
     cands = Candidates(table.shaft_speed, table.shaft_torque, table.motor_torque)
     ptr, idx = cols
     columns = [idx[ptr[k] : ptr[k + 1]] for k in range(n)]
-    fl = _floors(PT, cands, columns, grid, j_end, 1.0)
+    fl = _floors(pt, cands, columns, grid, j_end, 1.0)
     np.testing.assert_array_equal(kernels.dp_floor(pk, table, cols, grid, j_end, 1.0), fl)
     # the floor's rule is exercised: without it (a floor above every point) nodes turn ∞
     no_floor, _ = kernels.dp_backward(
-        pk, staged, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(PT),
+        pk, staged, cols, grid, j_end, p.soc_min, p.soc_step, 1.0, battery_flags(pt),
         kernels.whole_grid(n, grid.size), np.full(n + 1, np.inf),
     )  # fmt: skip
     if road == "descent":
@@ -287,7 +303,7 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
     ref = np.empty_like(whole)
     ref[n] = j_end
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(PT, cands, k, grid, 1.0, columns[k], p.shortfall_j_per_j)
+        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, 1.0, columns[k], p.shortfall_j_per_j)
         jn = _interp(ref[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
         ref[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
     if road == "descent":  # all three kinds of nodes: finite, off the grid (inf) at the ends

@@ -23,6 +23,7 @@ from hev_ecms_ros.core.ems.feedback import (
 from hev_ecms_ros.core.powertrain import Powertrain, battery, load_vehicle_params
 from hev_ecms_ros.core.scenario import scenario_cycle
 from hev_ecms_ros.core.scenario.run import run_scenario
+from test.core.powertrain.models import with_kick_down_counting_motor
 
 PT = Powertrain(load_vehicle_params())
 
@@ -173,25 +174,27 @@ def test_the_reserve_is_the_discharge_at_the_current_limit_by_hand() -> None:
 
 
 def test_the_reserve_covers_a_climb_the_engine_alone_cannot_drive() -> None:
-    """A steady 8 % climb at 75 km/h (the pass road's steepest stretches at its speed): the
-    scheduled gear's engine at full load falls short of the demand (the gear schedule counts on
-    the motor), so a pack held at the window's bottom gives a shortfall at every sample. From
-    the configured reserve's floor the pack covers the motor's share for at least as long as
-    the hand figure of the reserve over the motor's chemical power says."""
+    """A steady 8 % climb at 75 km/h (the pass road's steepest stretches at its speed) with
+    the kick-down counting on engine + motor (``kick_down_counts_motor: true``; the default
+    takes fourth, where the engine alone delivers): fifth's engine at full load falls short
+    of the demand, so a pack held at the window's bottom gives a shortfall at every sample.
+    From the configured reserve's floor the pack covers the motor's share for at least as long
+    as the hand figure of the reserve over the motor's chemical power says."""
     from hev_ecms_ros.core.ems.feedback import terrain_reserve_soc
     from hev_ecms_ros.core.powertrain.plant_model import Plant
 
+    pt = with_kick_down_counting_motor(PT)
     th = math.atan(0.08)
-    d = PT.demand_sample(75.0 / 3.6, 0.0, th)
-    drive = PT.drive_capability
+    d = pt.demand_sample(75.0 / 3.6, 0.0, th)
+    drive = pt.drive_capability
     full = float(drive.engine_max_torque(np.array([d.shaft_speed]))[0])
     need = d.shaft_torque - full  # what the motor must add
     assert need > 0.0  # the engine alone cannot drive this climb in this gear
     p = load_ecms_params()
-    floor = 0.3 + terrain_reserve_soc(PT, p.feedback.terrain_reserve)
-    r = PT.evaluate(d.shaft_speed, d.shaft_torque, need, floor, 1.0)
+    floor = 0.3 + terrain_reserve_soc(pt, p.feedback.terrain_reserve)
+    r = pt.evaluate(d.shaft_speed, d.shaft_torque, need, floor, 1.0)
     chem = float(np.asarray(r.chemical_power).reshape(-1)[0])  # W drawn from the pack
-    b = PT.params.battery
+    b = pt.params.battery
     # hand figure of the time the reserve lasts: V_oc at the window's bottom, the lowest on
     # the way down, gives the most current for this chemical power (a lower bound)
     energy = float(battery.open_circuit_voltage(b, 0.3)) * b.capacity_ah * 3600.0
@@ -199,7 +202,7 @@ def test_the_reserve_covers_a_climb_the_engine_alone_cannot_drive() -> None:
     assert seconds > 30
     cases = ((0.3, 1, True), (floor, seconds, False), (floor, 3 * seconds, True))
     for soc0, n, expect_short in cases:
-        plant = Plant(PT, soc0, 1.0)
+        plant = Plant(pt, soc0, 1.0)
         short = []
         for _ in range(n):
             step = plant.step(d.shaft_speed, d.shaft_torque, need)

@@ -191,7 +191,9 @@ def test_a_plan_that_reaches_the_route_end_holds_the_reserve_up_to_the_last_assi
     acceleration, counted here from the demand and the full-load curve), and past it tracks
     the plan as solved (the plan without the reserve in its reference: the same DP, the same
     end condition x_1); a plan whose horizon ends before the route's end holds it throughout."""
-    v = np.concatenate((np.full(20, 8.0), np.linspace(8.0, 20.0, 5), np.full(175, 20.0)))
+    # 5 s at 8 m/s before the acceleration: the plan charges there (~0.3 pp/s), so a longer
+    # lead-in would lift it above the floor before the last assist and leave nothing to release
+    v = np.concatenate((np.full(5, 8.0), np.linspace(8.0, 20.0, 5), np.full(190, 20.0)))
     preview = RoutePreview("level", np.array([0.0, 1200.0]), np.array([100.0, 100.0]))
     longer = RoutePreview("level", np.array([0.0, 9000.0]), np.array([100.0, 100.0]))
     f = P.feedback
@@ -210,7 +212,7 @@ def test_a_plan_that_reaches_the_route_end_holds_the_reserve_up_to_the_last_assi
     assert released.reference.distance.size == n
     dem = PT.demand(v[:n], cycles.DriveCycle("v", np.arange(n, dtype=float), v[:n]).accel, 0.0)
     over = dem.shaft_torque > np.asarray(PT.engine_max_torque(dem.shaft_speed)) + 1e-6
-    assert over.any() and not over[30:].any()  # the acceleration needs the motor, then not
+    assert over.any() and not over[15:].any()  # the acceleration needs the motor, then not
     last = int(np.flatnonzero(over)[-1])
     k = np.arange(n)
     want = np.where(k <= last, held.reference.soc, free.reference.soc)
