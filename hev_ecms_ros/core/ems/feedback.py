@@ -242,9 +242,9 @@ def terrain_reserve_soc(pt: PowertrainLike, seconds: float) -> float:
     """The SoC the pack gives in ``seconds`` of discharge at its current limit:
     I_max·t / (3600·Q), I_max = ``battery.max_discharge_current`` (the most the motor can draw).
 
-    The gear schedule's kick-down counts on the motor (``Powertrain.drive_capability``): on a
-    steep climb at speed the engine alone falls short of the demand and the motor supplies the
-    rest, which a pack held at the window's bottom cannot. The terrain reference keeps this
+    A pack held at the window's bottom cannot give what the drive still needs from it: the
+    auxiliary load, and the motor's assist where the gear the kick-down takes leaves the engine
+    alone short of the demand (``transmission.kick_down``). The terrain reference keeps this
     much above ``soc_min`` for it."""
     _, pack = _body_and_pack(pt, "a terrain reserve")
     return float(pack.max_discharge_current * seconds / (3600.0 * pack.capacity_ah))

@@ -8,9 +8,10 @@ decides: gear g >= 1 is used for vehicle speeds in [upshift[g-2], upshift[g-1]) 
 torque, the highest lower gear that can is used, without exceeding the engine's maximum speed;
 what engine and motor can deliver comes from the powertrain (:class:`DriveCapability`), so the
 gear then depends on (speed, accel, slope) but still not on the split. With
-``kick_down_counts_motor`` false the kick-down first looks for the highest such gear in which the
-engine alone delivers (the pack need not assist, so a pack at the window's bottom does not leave
-the demand short) and counts on the motor only where no gear lets the engine alone deliver.
+``kick_down_counts_motor`` false (the default) the kick-down first looks for the highest such
+gear in which the engine alone delivers (the pack need not assist, so a pack at the window's
+bottom does not leave the demand short) and counts on the motor only where no gear lets the
+engine alone deliver.
 The efficiency acts in the direction of the power flow: traction loses (1 - eta) of the input
 power, recuperation delivers eta times the wheel power to the shaft.
 """
