@@ -56,7 +56,11 @@ def test_a_horizon_beyond_the_window_keeps_the_previous_beta_hat(
     kick-down counting on engine + motor (``kick_down_counts_motor: true``) sixth is kept at
     87 km/h on 4.13 %, beyond the engine's full load alone; the default kick-down takes a gear
     in which the engine alone carries the climb, and a high beta then holds the SoC."""
+    lo, hi = load_ecms_params().ecms.beta_limits
     if counts_motor:
+        alone = _steady(pt, speed_kmh, grade)  # the default: the engine alone carries it
+        steered = [simulate_fixed_beta(pt, alone, 0.66, beta).terminal_soc for beta in (lo, hi)]
+        assert steered[1] - steered[0] > 0.3, steered
         pt = with_kick_down_counting_motor(pt)
     b = pt.params.battery
     rise_m = speed_kmh / 3.6 * H * math.sin(math.atan(grade))
@@ -64,7 +68,6 @@ def test_a_horizon_beyond_the_window_keeps_the_previous_beta_hat(
     assert abs(pt.params.body.mass * G * rise_m) > 3.0 * _window_energy_j(pt)
     d = _steady(pt, speed_kmh, grade)
     soc0, prev = 0.66, 2.9
-    lo, hi = load_ecms_params().ecms.beta_limits
     # every β of the limits ends the horizon at the same window bound: β does not steer it
     ends = [simulate_fixed_beta(pt, d, soc0, beta).terminal_soc for beta in (lo, 3.0, hi)]
     edge = getattr(b, bound)
