@@ -83,7 +83,11 @@ feedback:
   # |SoC_T - 70 %| whose SoC-corrected fuel stays within +1 % of beta_opt. kp = 20, eta = 0.2:
   # worst 0.47 pp, corrected fuel -0.08 ... -0.11 % against beta_opt (eta = 0: 2.8 pp, the final
   # stop from 130 km/h charges the pack; eta = 0.25: 0.78 pp; kp = 10: 1.8 pp; kp = 40: 1.06 pp).
-  # Measured table in docs/results.md.
+  # Re-checked with the engine-alone kick-down (transmission.kick_down_counts_motor: false,
+  # terrain_reserve_s 15), 2026-12-25, same grid, seeds and criterion: it still picks kp = 20,
+  # eta = 0.2: worst 0.27 pp, corrected fuel +0.04 ... +0.17 % against beta_opt (eta = 0:
+  # 2.57 pp; eta = 0.25: 0.99 pp; kp = 10: 1.44 pp; kp = 40: 0.88 pp; next best kp = 40,
+  # eta = 0.3: 0.29 pp at +0.36 ... +0.44 %). Measured table in docs/results.md.
   kp: 20.0
   kinetic_recovery: 0.2
   # aecms-terrain: x_ref(t) = clip(x_1 - rho m g (h(t) - h_ref(t)) / (V_oc(x_1) Q 3600),
