@@ -87,7 +87,8 @@ feedback:
   # terrain_reserve_s 15), 2026-12-25, same grid, seeds and criterion: it still picks kp = 20,
   # eta = 0.2: worst 0.27 pp, corrected fuel +0.04 ... +0.17 % against beta_opt (eta = 0:
   # 2.57 pp; eta = 0.25: 0.99 pp; kp = 10: 1.44 pp; kp = 40: 0.88 pp; next best kp = 40,
-  # eta = 0.3: 0.29 pp at +0.36 ... +0.44 %). Measured table in docs/results.md.
+  # eta = 0.3: 0.29 pp at +0.36 ... +0.44 %). Both runs: docs/design_decisions.md, "Feedback
+  # gains tuned on scenario 1 only".
   kp: 20.0
   kinetic_recovery: 0.2
   # aecms-terrain: x_ref(t) = clip(x_1 - rho m g (h(t) - h_ref(t)) / (V_oc(x_1) Q 3600),
