@@ -80,9 +80,10 @@ feedback:
   # scenario 2 is the validation: grid kp in {0, 5, 10, 20, 40, 80} x eta in
   # {0, 0.2, 0.25, 0.3, 0.5, 1.0}, predictive at H = 900 and 450 over 3 predictor seeds
   # (`python -m benchmarks.strategy_study tune`), criterion: the smallest worst-case
-  # |SoC_T - 70 %| whose SoC-corrected fuel stays within +1 % of beta_opt. kp = 20, eta = 0.2:
-  # worst 0.47 pp, corrected fuel -0.08 ... -0.11 % against beta_opt (eta = 0: 2.8 pp, the final
-  # stop from 130 km/h charges the pack; eta = 0.25: 0.78 pp; kp = 10: 1.8 pp; kp = 40: 1.06 pp).
+  # |SoC_T - 70 %| whose SoC-corrected fuel stays within +1 % of beta_opt. With the earlier
+  # kick-down (engine + motor) kp = 20, eta = 0.2: worst 0.47 pp, corrected fuel -0.08 ...
+  # -0.11 % against beta_opt (eta = 0: 2.8 pp, the final stop from 130 km/h charges the pack;
+  # eta = 0.25: 0.78 pp; kp = 10: 1.8 pp; kp = 40: 1.06 pp).
   # Re-checked with the engine-alone kick-down (transmission.kick_down_counts_motor: false,
   # terrain_reserve_s 15), 2026-12-25, same grid, seeds and criterion: it still picks kp = 20,
   # eta = 0.2: worst 0.27 pp, corrected fuel +0.04 ... +0.17 % against beta_opt (eta = 0:
