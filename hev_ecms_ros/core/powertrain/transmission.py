@@ -270,15 +270,27 @@ def kick_down_sample(
     )
     if alone == 0:
         return alone
-    ratio = ratios[alone - 1]
+    if _engine_carries_sample(params, ratios[alone - 1], wheel_speed, wheel_torque, drive):
+        return alone
+    return _kick_down_with_sample(params, ratios, gear, wheel_speed, wheel_torque, drive)
+
+
+def _engine_carries_sample(
+    params: TransmissionParams,
+    ratio: float,
+    wheel_speed: float,
+    wheel_torque: float,
+    drive: DriveCapability,
+) -> bool:
+    """True where the gear of ``ratio`` turns the engine no faster than its highest speed and
+    its full load (at its lowest speed below it: a slipping clutch) covers the gearbox input
+    torque of one sample (:func:`engine_alone_delivers`, the operations of ``input_torque``)."""
     w = wheel_speed * ratio
     eta = params.efficiency
     ts = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
-    if w <= drive.engine_max_speed and ts <= drive.engine_max_torque_at(
+    return w <= drive.engine_max_speed and ts <= drive.engine_max_torque_at(
         max(w, drive.engine_min_speed)
-    ):
-        return alone
-    return _kick_down_with_sample(params, ratios, gear, wheel_speed, wheel_torque, drive)
+    )
 
 
 def _kick_down_with_sample(
@@ -305,12 +317,9 @@ def _gear_surely_ok_sample(
 ) -> bool:
     """The sufficient test of :func:`kick_down` on the scheduled gear, for one sample."""
     ratio = ratios[min(max(gear - 1, 0), len(ratios) - 1)]
-    w_s = wheel_speed * ratio
-    eta = params.efficiency
-    ts_s = wheel_torque / (ratio * eta) if wheel_torque > 0.0 else wheel_torque * eta / ratio
-    eng_s = drive.engine_max_torque_at(max(w_s, drive.engine_min_speed))
-    if not (w_s <= drive.engine_max_speed and ts_s <= eng_s):
+    if not _engine_carries_sample(params, ratio, wheel_speed, wheel_torque, drive):
         return False
+    w_s = wheel_speed * ratio
     if w_s <= 0.0:
         return True
     return drive.motor_share_ok_at(w_s)
