@@ -283,7 +283,7 @@ def _checksum_ok(sentence: str) -> bool | None:
 
 
 def _nmea_sentences(path: Path) -> list[tuple[int, str, str]]:
-    """(line, type, sentence) of every RMC, GGA, VTG and ZDA sentence of the file, in order."""
+    """(line, type, sentence) of every RMC, GGA, VTG, ZDA and GNS sentence of the file, in order."""
     if not path.is_file():
         raise FileNotFoundError(f"log file not found: {path}")
     out: list[tuple[int, str, str]] = []
