@@ -253,6 +253,10 @@ lookahead:
   # The grid holds 70 % (the initial SoC) as a node. `lookahead` over 5 seeds with it: docs/
   # results.md "With a route preview". The plan's time step is the cycle's (a 2 s step fails
   # even the plan's own fuel, +15 %: docs/results.md).
+  # Re-checked with the engine-alone kick-down and the 15 s reserve (2026-12-25 02:40 UTC, the
+  # same command, one config copy per grid): moves against 0.001 / 61 on the eight cases
+  # 0.004: -0.006 ... +0.044 pp (scenario 1 descent), 0.005: -0.008 ... +0.068 pp (scenario 1
+  # descent, over 0.060): 0.004 is still the cheapest that passes (31 candidates not re-run).
   soc_step: 0.004
   # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
   # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).
