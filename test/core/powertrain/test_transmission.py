@@ -83,24 +83,40 @@ def test_kick_down_by_hand() -> None:
     assert _gear(3, 10.0, 141.0, weak) == 2
 
 
-@pytest.mark.parametrize("motor", [20.0, -30.0, -math.inf])
-def test_one_sample_equals_the_arrays(motor: float) -> None:
-    drive = Flat(motor)
-    rng = np.random.default_rng(5)
+def _random_samples(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """400 (scheduled gear, wheel speed, wheel torque) samples, every ninth at standstill."""
+    rng = np.random.default_rng(seed)
     n = 400
     wheel_speed = rng.uniform(0.0, 60.0, n)
     wheel_speed[::9] = 0.0
     wheel_torque = rng.uniform(-3000.0, 3000.0, n)
     gear = np.where(wheel_speed > 0.0, rng.integers(1, 4, n), 0)
+    return gear, wheel_speed, wheel_torque
+
+
+def _sample_by_sample(
+    params: trn.TransmissionParams,
+    gear: np.ndarray,
+    wheel_speed: np.ndarray,
+    wheel_torque: np.ndarray,
+    drive: Flat,
+) -> list[int]:
+    ratios = [float(r) for r in params.ratios]
+    return [
+        trn.kick_down_sample(params, ratios, int(g), float(w), float(t), drive) if g > 0 else 0
+        for g, w, t in zip(gear, wheel_speed, wheel_torque, strict=True)
+    ]
+
+
+@pytest.mark.parametrize("motor", [20.0, -30.0, -math.inf])
+def test_one_sample_equals_the_arrays(motor: float) -> None:
+    drive = Flat(motor)
+    gear, wheel_speed, wheel_torque = _random_samples(5)
     with np.errstate(invalid="ignore"):  # -inf·0 at standstill: a NaN margin, as numpy ranks it
         arrays = trn.kick_down(TR, gear, wheel_speed, wheel_torque, drive)
         every = trn.kick_down_all(TR, gear, wheel_speed, wheel_torque, drive)
     np.testing.assert_array_equal(arrays, every)
-    ratios = [float(r) for r in TR.ratios]
-    one = [
-        trn.kick_down_sample(TR, ratios, int(g), float(w), float(t), drive) if g > 0 else 0
-        for g, w, t in zip(gear, wheel_speed, wheel_torque, strict=True)
-    ]
+    one = _sample_by_sample(TR, gear, wheel_speed, wheel_torque, drive)
     np.testing.assert_array_equal(arrays, one)
     assert np.count_nonzero(arrays != gear) > 0
 
@@ -149,19 +165,10 @@ def test_engine_alone_kick_down_by_hand() -> None:
 @pytest.mark.parametrize("motor", [20.0, -30.0, -math.inf])
 def test_engine_alone_one_sample_equals_the_arrays(motor: float) -> None:
     drive = Flat(motor)
-    rng = np.random.default_rng(7)
-    n = 400
-    wheel_speed = rng.uniform(0.0, 60.0, n)
-    wheel_speed[::9] = 0.0
-    wheel_torque = rng.uniform(-3000.0, 3000.0, n)
-    gear = np.where(wheel_speed > 0.0, rng.integers(1, 4, n), 0)
+    gear, wheel_speed, wheel_torque = _random_samples(7)
     with np.errstate(invalid="ignore"):  # -inf·0 at standstill, as above
         arrays = trn.kick_down(ALONE, gear, wheel_speed, wheel_torque, drive)
         with_motor = trn.kick_down(TR, gear, wheel_speed, wheel_torque, drive)
-    ratios = [float(r) for r in TR.ratios]
-    one = [
-        trn.kick_down_sample(ALONE, ratios, int(g), float(w), float(t), drive) if g > 0 else 0
-        for g, w, t in zip(gear, wheel_speed, wheel_torque, strict=True)
-    ]
+    one = _sample_by_sample(ALONE, gear, wheel_speed, wheel_torque, drive)
     np.testing.assert_array_equal(arrays, one)
     assert np.count_nonzero(arrays != with_motor) > 0
