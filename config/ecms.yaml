@@ -258,6 +258,27 @@ lookahead:
   # 0.004: -0.006 ... +0.044 pp (scenario 1 descent), 0.005: -0.008 ... +0.068 pp (scenario 1
   # descent, over 0.060): 0.004 is still the cheapest that passes (31 candidates not re-run).
   soc_step: 0.004
+  # replan_s: the period of re-plans between updates (0: none). The prediction (and the
+  # paper's chain) stays every H s, its update period (the paper's section on it); every
+  # replan_s s within an update the plan is solved again from the MEASURED SoC at the distance
+  # travelled, on the rest of that update's speed (its Markov prediction for lookahead, the
+  # true remainder for lookahead-oracle) to the same horizon end, with the end condition of
+  # the plan (above) at the distance that rest reaches (the route's end where it lies within),
+  # and the feedback tracks that plan and its costate (model-predictive control: the plan
+  # refreshed from the measured state). Cause it answers: between updates the vehicle drifts
+  # from a plan solved once (lookahead-oracle, the plan on the true next H s, ends the trip
+  # 3-6 pp from x_1: scenario 1 flat 67.56 %, pass 71.71 %, scenario 2 pass 76.45 %).
+  # Criterion, written before measuring (tuned on ONE case, lookahead-oracle on scenario 1
+  # descent, `hev-ecms evaluate --scenario 1 --road descent --strategy lookahead-oracle
+  # --horizon 900`, config copies, the periods 150, 120, 90, 60, 30 s): the longest period (the
+  # fewest plans) at which its terminal SoC is within +-1 pp of 70 %, its gap to DP no more than
+  # 0.05 pp above that without re-plans and its shortfall samples no more. Validated on the
+  # table's command (`hev-ecms evaluate --scenario 1 2 --road flat descent pass rolling
+  # --strategy aecms aecms-terrain lookahead lookahead-oracle --seeds 5 --horizon 900`): kept on
+  # only if lookahead and lookahead-oracle end within +-1 pp of 70 % on every route (+-0.5 pp on
+  # flat), with a mean gap to DP on no road more than 0.05 pp above that without re-plans and
+  # no more shortfall samples; else 0.
+  replan_s: 0
   # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
   # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).
   n_candidates: 61

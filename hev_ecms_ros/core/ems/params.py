@@ -96,6 +96,9 @@ class LookaheadParams:
     # the SoC tracked before a ceiling contact of the plan (ems.lookahead.tracked_before_ceiling):
     # "none" (the plan), "thrown_away" (less what the contact throws away), "no_rise"
     ceiling_spare: str
+    # s between re-plans from the measured SoC within an update (0: none, the update's plan
+    # tracked to the next update; OnboardEms.replan)
+    replan_s: float
 
 
 @dataclass(frozen=True)
@@ -247,7 +250,14 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
     check_keys(
         "lookahead",
         la,
-        {"soc_step", "keep_reserve", "release_reserve_at_end", "n_candidates", "ceiling_spare"},
+        {
+            "soc_step",
+            "keep_reserve",
+            "release_reserve_at_end",
+            "n_candidates",
+            "ceiling_spare",
+            "replan_s",
+        },
     )
     for key in ("keep_reserve", "release_reserve_at_end"):
         if not isinstance(la[key], bool):
@@ -262,6 +272,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ceiling_spare=check_choice(
             "lookahead", "ceiling_spare", la["ceiling_spare"], ("none", "thrown_away", "no_rise")
         ),
+        replan_s=check_range("lookahead", "replan_s", la["replan_s"], 0.0),
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(

@@ -76,6 +76,16 @@ UPDATE_LAWS = {
 ONBOARD_STRATEGIES = tuple(UPDATE_LAWS)
 
 
+@dataclass(frozen=True)
+class PlanInput:
+    """What an update's look-ahead plan was solved on (its re-plans solve on the rest of it)."""
+
+    speed: FloatArray  # m/s, the samples ahead from the update sample on
+    valid: bool  # the predictor's verdict on that speed
+    preview: RoutePreview
+    what: str  # whose speed it is ("the predicted speed", "the TRUE future speed")
+
+
 class OnboardEms:
     """The energy management of the vehicle for one of :data:`ONBOARD_STRATEGIES`.
 
@@ -126,6 +136,10 @@ class OnboardEms:
             if ul.terrain
             else ConstantReference(self.soc_initial)
         )
+        # the last update's plan input (re-planned every lookahead.replan_s within the update)
+        self.planned: PlanInput | None = None
+        la = params.lookahead.replan_s
+        self.replan_steps = max(1, round(la / self.dt)) if ul.preview and la > 0.0 else 0
 
     @property
     def uses_prediction(self) -> bool:
@@ -209,9 +223,45 @@ class OnboardEms:
         samples ahead from the update sample on: ``what`` says whose) from SoC ``soc`` at
         ``distance0`` m along ``preview``: the plan's SoC becomes the SoC reference and its
         costate β̂ (kept when it has none)."""
+        check_preview(preview, f"{self.strategy}: preview")
+        up = self._solve_plan(soc, speed, valid, preview, distance0, what)
+        v = np.array(speed, dtype=np.float64).reshape(-1)  # a copy: the caller's may change
+        self.planned = PlanInput(v, bool(valid), preview, what)
+        return up
+
+    def replan_due(self, offset: int) -> bool:
+        """Whether the sample ``offset`` samples after the last update's sample re-plans
+        (``lookahead.replan_s``; at least 2 of that update's samples left to plan on)."""
+        n = self.replan_steps
+        return (
+            n > 0
+            and self.planned is not None
+            and 0 < offset
+            and offset % n == 0
+            and self.planned.speed.size - offset >= 2
+        )
+
+    def replan(self, soc: float, offset: int, distance0: float) -> BetaUpdate:
+        """The last update's plan solved again from the measured ``soc`` at ``distance0`` m, on
+        its speed from ``offset`` samples after the update sample on (the same horizon end):
+        the new plan's SoC becomes the reference and its costate β̂, as :meth:`plan`."""
+        p = self.planned
+        if p is None or not 0 < offset <= p.speed.size - 2:
+            raise ValueError(f"{self.strategy}: no plan to re-solve at {offset} samples")
+        what = f"the rest (from +{offset * self.dt:g} s) of {p.what}"
+        return self._solve_plan(soc, p.speed[offset:], p.valid, p.preview, distance0, what)
+
+    def _solve_plan(
+        self,
+        soc: float,
+        speed: FloatArray,
+        valid: bool,
+        preview: RoutePreview,
+        distance0: float,
+        what: str,
+    ) -> BetaUpdate:
         from hev_ecms_ros.core.ems.lookahead import plan_lookahead
 
-        check_preview(preview, f"{self.strategy}: preview")
         plan = plan_lookahead(
             self.pt, self.params, speed, self.dt, soc, self.soc_initial, preview, distance0
         )
@@ -327,7 +377,9 @@ class EmsSequencer:
     A law that plans over a route preview (``UpdateLaw.preview``: ``lookahead``) splits no
     sample before the preview came (:meth:`add_preview`); at an update it plans on the
     prediction's speed from the update sample's travelled distance (``OnboardEms.plan``, as
-    the offline run), and each sample's reference is read at its distance.
+    the offline run), re-plans from the plant's SoC on the rest of that speed every
+    ``lookahead.replan_s`` (``OnboardEms.replan``, before the sample is split), and each
+    sample's reference is read at its distance.
 
     A demand that cannot be split yet waits (at most ``max_buffered``), so β and SoC never
     depend on the order in which the messages arrive. Each ``add_*`` returns what it released.
@@ -362,6 +414,8 @@ class EmsSequencer:
         self.pending: deque[tuple[int, float, float, float, float, float]] = deque()
         self.needs_preview = ems.update_law.preview
         self.preview: RoutePreview | None = None
+        # the update sample of the plan the re-plans solve again (None: no plan to re-solve)
+        self.plan_k: int | None = None
         self.predictions: dict[int, tuple[DriveCycle, bool, int]] = {}  # update j -> ...
         self.soc_after: dict[int, float] = {}  # sample stamp ns -> the plant's SoC after it
         self.first_ns: int | None = None
@@ -491,10 +545,13 @@ class EmsSequencer:
                     break  # wait for the prediction of this update
                 self.late, j = (j, soc, dist), None  # split now, update when the prediction comes
                 self.passed = self.late[0]
+                self.plan_k = None  # the previous update's plan is not re-solved in this one
             if j is not None:
                 predicted, valid, tries = self.predictions.pop(j)
                 self.passed, self.late = j, None
                 out.append(self._update(j, soc, dist, predicted, valid, tries))
+            elif self.plan_k is not None and self.ems.replan_due(k - self.plan_k):
+                self.ems.replan(soc, k - self.plan_k, dist)
             self.pending.popleft()
             try:
                 out.append(self._split(ns, v, a, th, soc, dist))
@@ -521,6 +578,7 @@ class EmsSequencer:
         if self.preview is not None and self.needs_preview:
             speed = predicted.speed
             up = self.ems.plan(soc, speed, valid, self.preview, dist, "the predicted speed")
+            self.plan_k = self.schedule.update_sample(j)
         else:
             up = self.ems.update(soc, predicted, valid)
         return BetaUpdated(j, soc, up, valid, tries, time.perf_counter() - t0, late=late)

@@ -15,6 +15,7 @@ the true next H s from the same SoC.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
@@ -186,40 +187,52 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
         oracle = float("nan") if out.beta_hat_oracle is None else out.beta_hat_oracle
         if diagnose and source is not None and out.beta_hat_oracle is None:
             oracle = float(oracle_update(ctx).beta_hat)
-        if pk is not None and table is not None:
-            # compiled: the segment over the cycle's table, sample by sample (the definition, so
-            # per_sample changes nothing here), β per sample from the feedback law or fixed
-            mt[k0:k1], soc[k0 : k1 + 1], beta[k0:k1] = _table_segment(
-                pk,
-                table.rows(k0, k1),
-                ems,
-                soc_k,
-                speed[k0:k1],
-                altitude[k0:k1],
-                None if distance is None else distance[k0:k1],
-                dt,
-                p.ecms.cost,
-                flags,
-            )
-        elif ems.law is None and not problem.per_sample:
-            assert cands is not None
-            seg = cands.rows(k0, k1)
-            run = simulate_fixed_beta(
-                pt, seg, soc_k, ems.beta, dt=dt, candidates=seg, cost=p.ecms.cost
-            )
-            mt[k0:k1] = run.motor_torque
-            soc[k0 + 1 : k1 + 1] = run.soc[1:]
-            beta[k0:k1] = ems.beta
-        else:
-            assert cands is not None
-            for k in range(k0, k1):
-                mt[k], soc[k + 1], beta[k] = ems.split_row(
-                    cands.rows(k, k + 1),
-                    float(soc[k]),
-                    float(speed[k]),
-                    float(altitude[k]),
-                    None if distance is None else float(distance[k]),
+        # within an update that planned, the plan solved again from the measured SoC every
+        # lookahead.replan_s (OnboardEms.replan): the segment split at those samples
+        stops = (
+            [k for k in range(k0 + 1, k1) if ems.replan_due(k - k0)]
+            if out.update is not None and ems.update_law.preview
+            else []
+        )
+        for a, b in itertools.pairwise([k0, *stops, k1]):
+            soc_a = float(soc[a])
+            if a > k0:
+                assert distance is not None
+                ems.replan(soc_a, a - k0, float(distance[a]))
+            if pk is not None and table is not None:
+                # compiled: the segment over the cycle's table, sample by sample (the definition, so
+                # per_sample changes nothing here), β per sample from the feedback law or fixed
+                mt[a:b], soc[a : b + 1], beta[a:b] = _table_segment(
+                    pk,
+                    table.rows(a, b),
+                    ems,
+                    soc_a,
+                    speed[a:b],
+                    altitude[a:b],
+                    None if distance is None else distance[a:b],
+                    dt,
+                    p.ecms.cost,
+                    flags,
                 )
+            elif ems.law is None and not problem.per_sample:
+                assert cands is not None
+                seg = cands.rows(a, b)
+                run = simulate_fixed_beta(
+                    pt, seg, soc_a, ems.beta, dt=dt, candidates=seg, cost=p.ecms.cost
+                )
+                mt[a:b] = run.motor_torque
+                soc[a + 1 : b + 1] = run.soc[1:]
+                beta[a:b] = ems.beta
+            else:
+                assert cands is not None
+                for k in range(a, b):
+                    mt[k], soc[k + 1], beta[k] = ems.split_row(
+                        cands.rows(k, k + 1),
+                        float(soc[k]),
+                        float(speed[k]),
+                        float(altitude[k]),
+                        None if distance is None else float(distance[k]),
+                    )
         log.append(
             BetaLogEntry(
                 float(c.time[k0]),

@@ -48,3 +48,21 @@ def test_the_ceiling_spare_is_one_of_its_named_rules():
     for bad in (False, "off", "thrown-away"):
         with pytest.raises(ValueError, match=r"lookahead\.ceiling_spare: must be one of none"):
             parse_ecms_params({**data, "lookahead": {**la, "ceiling_spare": bad}})
+
+
+def test_the_replan_period_is_seconds_and_zero_turns_it_off():
+    from hev_ecms_ros.core.onboard import OnboardEms
+    from hev_ecms_ros.core.powertrain import Powertrain
+
+    data = load_yaml("ecms")
+    la = data["lookahead"]
+    pt = Powertrain()
+    for period, dt, steps in ((0, 1.0, 0), (30, 1.0, 30), (30.0, 0.5, 60), (0.2, 1.0, 1)):
+        p = parse_ecms_params({**data, "lookahead": {**la, "replan_s": period}})
+        assert p.lookahead.replan_s == period
+        assert OnboardEms(pt, p, 0.7, dt, "lookahead").replan_steps == steps
+        # only a law that plans re-plans
+        assert OnboardEms(pt, p, 0.7, dt, "aecms-terrain").replan_steps == 0
+    for bad in (-1.0, True, "60 s"):
+        with pytest.raises(ValueError, match=r"lookahead\.replan_s: "):
+            parse_ecms_params({**data, "lookahead": {**la, "replan_s": bad}})

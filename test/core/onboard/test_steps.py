@@ -324,22 +324,35 @@ def test_ems_sequencer_rejects_bad_inputs():
     assert _kinds(fixed.add_demand(T0, 1.7e9, 1.0, 0.0, 0.0)) == ["Split"]
 
 
-def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run():
+@pytest.mark.parametrize("replan_s", [0.0, 60.0])
+def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run(replan_s: float):
     """The ecms node's step for ``lookahead``: fed the samples of 1200 s of scenario 1 on the
     pass route (H = 300 s) with their travelled distance, the offline run's predictions and
     the SoC it reached, it splits nothing before the route preview came, then chooses the
-    offline run's β and motor torque of every sample bit for bit. (aecms differs on that
-    window: the check can fail.)"""
+    offline run's β and motor torque of every sample bit for bit, without re-plans and with
+    one every 60 s (``lookahead.replan_s``: 4 per update, from the plant's SoC). (aecms
+    differs on that window, and the re-plans from the run without: the check can fail.)"""
     from hev_ecms_ros.core.scenario import scenario_cycle
     from hev_ecms_ros.core.scenario.run import run_scenario
 
     c = scenario_cycle(1, road="pass").window(0, 1200)
     assert np.ptp(c.altitude) > 100.0  # hilly: the plan's slope matters
     pt = Powertrain()
-    off = run_scenario(c, pt, "lookahead", horizon_s=300.0, per_sample=True, keep_predictions=True)
+    base = load_ecms_params()
+    p = replace(base, lookahead=replace(base.lookahead, replan_s=replan_s))
+    off = run_scenario(
+        c, pt, "lookahead", horizon_s=300.0, params=p, per_sample=True, keep_predictions=True
+    )
     aecms = run_scenario(c, pt, "aecms", horizon_s=300.0, per_sample=True)
     assert np.max(np.abs(off.beta - aecms.beta)) > 0.1
-    seq = EmsSequencer.from_config(300.0, 1.0, strategy="lookahead")
+    if replan_s:
+        once = replace(base, lookahead=replace(base.lookahead, replan_s=0.0))
+        plain = run_scenario(c, pt, "lookahead", horizon_s=300.0, params=once, per_sample=True)
+        assert np.max(np.abs(off.beta - plain.beta)) > 0.01
+    from hev_ecms_ros.core.scenario import load_scenario_config
+
+    ems = OnboardEms(pt, p, load_scenario_config().initial_soc, 1.0, "lookahead")
+    seq = EmsSequencer(ems, UpdateSchedule(300.0, 1.0, p.predictive.base_seed, min_steps=1))
     distance = cycles.travelled_distance(c.speed, c.dt)
     betas: list[float] = []
     torques: list[float] = []

@@ -56,9 +56,11 @@ def test_lookahead_runs_equal_the_numpy_reference_bit_for_bit() -> None:
 
     c, _ = _descent()
     part = cycles.DriveCycle("part", c.time[:500], c.speed[:500], c.slope[:500], c.altitude[:500])
-    p = replace(P, lookahead=replace(P.lookahead, soc_step=0.002))
-    for name in ("lookahead-oracle", "lookahead"):
-        fast, ref = _both(lambda n=name: run_scenario(part, PT, n, params=p, horizon_s=200.0))
+    # and with re-plans (lookahead.replan_s): the compiled segment cut at them
+    for name, replan_s in (("lookahead-oracle", 0.0), ("lookahead", 0.0), ("lookahead", 100.0)):
+        la = replace(P.lookahead, soc_step=0.002, replan_s=replan_s)
+        p = replace(P, lookahead=la)
+        fast, ref = _both(lambda n=name, p=p: run_scenario(part, PT, n, params=p, horizon_s=200.0))
         np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
         np.testing.assert_array_equal(fast.beta, ref.beta)
         np.testing.assert_allclose(fast.soc, ref.soc, rtol=0.0, atol=1e-9)
@@ -314,3 +316,47 @@ def test_the_plan_without_a_ceiling_spare_is_the_plan_as_solved() -> None:
     np.testing.assert_array_equal(
         spare.reference.soc[lower[-1] + 1 :], none.reference.soc[lower[-1] + 1 :]
     )
+
+
+def test_a_replan_is_the_plan_on_the_rest_of_the_update_speed_from_the_measured_soc() -> None:
+    """lookahead.replan_s: every replan_s s after the update sample (not at it, and not with
+    fewer than 2 of the update's samples left) the plan is solved again from the SoC then, at
+    the distance then, on the rest of the same speed (the same horizon end); the re-plan's SoC
+    is the reference and its costate β̂. A re-plan never replaces the update's speed: a second
+    one still plans on the rest of it."""
+    from hev_ecms_ros.core.onboard import OnboardEms
+
+    c, preview = _descent()
+    k0 = 600
+    v = c.speed[k0 : k0 + 300].copy()
+    dist = cycles.travelled_distance(c.speed, c.dt)
+    p = replace(P, lookahead=replace(P.lookahead, replan_s=40.0))
+    ems = OnboardEms(PT, p, 0.7, 1.0, "lookahead")
+    with pytest.raises(ValueError, match="no plan to re-solve"):
+        ems.replan(0.6, 40, float(dist[k0 + 40]))
+    assert not ems.replan_due(40)  # no plan yet
+    ems.plan(0.62, v, True, preview, float(dist[k0]), "the TRUE future speed")
+    whole = ems.reference
+    assert [m for m in range(400) if ems.replan_due(m)] == [40, 80, 120, 160, 200, 240, 280]
+    for m, soc in ((80, 0.55), (160, 0.66)):
+        up = ems.replan(soc, m, float(dist[k0 + m]))
+        alone = plan_lookahead(PT, p, v[m:], 1.0, soc, 0.7, preview, float(dist[k0 + m]))
+        np.testing.assert_array_equal(ems.reference.soc, alone.reference.soc)
+        np.testing.assert_array_equal(ems.reference.distance, alone.reference.distance)
+        assert ems.beta_hat == alone.beta_hat == up.beta_hat
+        assert f"from +{m:g} s" in up.reason
+        # on the true speed the re-plan ends where the update's plan ends (to rounding)
+        assert ems.reference.distance[-1] == pytest.approx(whole.distance[-1], rel=1e-12)
+        assert ems.reference.soc[0] == pytest.approx(soc, abs=P.lookahead.soc_step)
+    # 299 samples left at offset 1 with a 1 s period: the last re-plan leaves 2 samples
+    ones = OnboardEms(
+        PT, replace(P, lookahead=replace(P.lookahead, replan_s=1.0)), 0.7, 1.0, "lookahead"
+    )
+    ones.plan(0.62, v, True, preview, float(dist[k0]), "the TRUE future speed")
+    due = [m for m in range(301) if ones.replan_due(m)]
+    assert due[0] == 1 and due[-1] == 298 and len(due) == 298
+    # off (0): never
+    no_replan = replace(P, lookahead=replace(P.lookahead, replan_s=0.0))
+    off = OnboardEms(PT, no_replan, 0.7, 1.0, "lookahead")
+    off.plan(0.62, v, True, preview, float(dist[k0]), "the TRUE future speed")
+    assert not any(off.replan_due(m) for m in range(301))
