@@ -278,6 +278,14 @@ lookahead:
   # only if lookahead and lookahead-oracle end within +-1 pp of 70 % on every route (+-0.5 pp on
   # flat), with a mean gap to DP on no road more than 0.05 pp above that without re-plans and
   # no more shortfall samples; else 0.
+  # Measured 2026-12-25 03:34-03:40 UTC (load 0.7-3.2, config copies). Tuning case, terminal
+  # SoC / gap / shortfall: without 67.52 % / +0.453 % / 3; 150 s 70.64 / +0.722 / 0; 120 s
+  # 70.22 / +0.795 / 0; 90 s 70.71 / +0.809 / 0; 60 s 71.28 / +0.489 / 0; 30 s 70.88 / +0.377
+  # / 0: 30 s. Validation with 30 s fails (docs/results.md "Re-plans between updates"):
+  # lookahead-oracle ends within the band on scenario 1's four roads only (scenario 2 72.42 %
+  # flat, 75.08 / 68.51 / 72.57 % pass / descent / rolling: its last 41 s lie past the last
+  # 900 s horizon), and lookahead's mean gap grows by 0.18-0.43 pp on flat, rolling and
+  # scenario 1 pass (both descents gain 0.07 / 0.71 pp). So 0: the update's plan alone.
   replan_s: 0
   # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
   # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).

@@ -305,9 +305,13 @@ def costate(j_row: FloatArray, soc: float, p: DpParams) -> float:
     return float("nan")
 
 
+class NoAdmissibleTrajectory(ValueError):
+    """No trajectory of the DP's grid keeps the window from the SoC it starts at."""
+
+
 def _check_j0(j0: float, s0: float, target: float, p: DpParams) -> None:
     if not np.isfinite(j0):
-        raise ValueError(
+        raise NoAdmissibleTrajectory(
             f"DP: no admissible trajectory from SoC {s0} to {target} on the grid "
             f"[{p.soc_min}, {p.soc_max}] (widen dp.soc_min/soc_max or use terminal: penalty)"
         )
@@ -336,6 +340,7 @@ def dp_table_bytes(n_samples: int, params: DpParams) -> int:
 
 __all__ = [
     "DpResult",
+    "NoAdmissibleTrajectory",
     "costate",
     "dp_table_bytes",
     "floor_step",

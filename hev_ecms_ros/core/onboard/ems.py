@@ -244,12 +244,21 @@ class OnboardEms:
     def replan(self, soc: float, offset: int, distance0: float) -> BetaUpdate:
         """The last update's plan solved again from the measured ``soc`` at ``distance0`` m, on
         its speed from ``offset`` samples after the update sample on (the same horizon end):
-        the new plan's SoC becomes the reference and its costate β̂, as :meth:`plan`."""
+        the new plan's SoC becomes the reference and its costate β̂, as :meth:`plan`. A
+        re-plan with no admissible trajectory keeps the plan tracked until then."""
         p = self.planned
         if p is None or not 0 < offset <= p.speed.size - 2:
             raise ValueError(f"{self.strategy}: no plan to re-solve at {offset} samples")
         what = f"the rest (from +{offset * self.dt:g} s) of {p.what}"
-        return self._solve_plan(soc, p.speed[offset:], p.valid, p.preview, distance0, what)
+        from hev_ecms_ros.core.ems.dp import NoAdmissibleTrajectory
+
+        try:
+            return self._solve_plan(soc, p.speed[offset:], p.valid, p.preview, distance0, what)
+        except NoAdmissibleTrajectory as exc:
+            # e.g. the pack at the window's bottom at standstill (the auxiliary load): the
+            # update's plan (or the last re-plan) is kept and tracked
+            reason = f"re-plan on {what} from SoC {100 * soc:.2f} %: {exc}; previous plan kept"
+            return BetaUpdate(self.beta_hat, math.nan, False, False, reason)
 
     def _solve_plan(
         self,

@@ -360,3 +360,23 @@ def test_a_replan_is_the_plan_on_the_rest_of_the_update_speed_from_the_measured_
     off = OnboardEms(PT, no_replan, 0.7, 1.0, "lookahead")
     off.plan(0.62, v, True, preview, float(dist[k0]), "the TRUE future speed")
     assert not any(off.replan_due(m) for m in range(301))
+
+
+def test_a_replan_with_no_admissible_trajectory_keeps_the_plan_tracked() -> None:
+    """The pack at the window's bottom at standstill: the auxiliary load discharges it at
+    every step, so the plan's DP has no admissible trajectory from there; a re-plan then keeps
+    the plan it tracked (and β̂), with the reason, rather than stopping the run."""
+    from hev_ecms_ros.core.ems.dp import NoAdmissibleTrajectory
+    from hev_ecms_ros.core.onboard import OnboardEms
+
+    v = np.concatenate([np.full(40, 10.0), np.zeros(40)])
+    road = RoutePreview("level", np.array([0.0, 1e4]), np.array([0.0, 0.0]))
+    p = replace(P, lookahead=replace(P.lookahead, replan_s=40.0))
+    with pytest.raises(NoAdmissibleTrajectory, match="no admissible trajectory"):
+        plan_lookahead(PT, p, v[40:], 1.0, P.dp.soc_min, 0.7, road, 400.0)
+    ems = OnboardEms(PT, p, 0.7, 1.0, "lookahead")
+    ems.plan(0.5, v, True, road, 0.0, "a hand speed")
+    reference, beta_hat = ems.reference, ems.beta_hat
+    up = ems.replan(P.dp.soc_min, 40, 400.0)
+    assert ems.reference is reference and ems.beta_hat == beta_hat == up.beta
+    assert not up.solved and "previous plan kept" in up.reason
