@@ -224,9 +224,10 @@ class OnboardEms:
         ``distance0`` m along ``preview``: the plan's SoC becomes the SoC reference and its
         costate β̂ (kept when it has none)."""
         check_preview(preview, f"{self.strategy}: preview")
-        up = self._solve_plan(soc, speed, valid, preview, distance0, what)
+        up = self._solve_or_keep(soc, speed, valid, preview, distance0, what)
         v = np.array(speed, dtype=np.float64).reshape(-1)  # a copy: the caller's may change
-        self.planned = PlanInput(v, bool(valid), preview, what)
+        # a plan that was not solved is not re-solved between updates either
+        self.planned = PlanInput(v, bool(valid), preview, what) if up.solved else None
         return up
 
     def replan_due(self, offset: int) -> bool:
@@ -250,14 +251,27 @@ class OnboardEms:
         if p is None or not 0 < offset <= p.speed.size - 2:
             raise ValueError(f"{self.strategy}: no plan to re-solve at {offset} samples")
         what = f"the rest (from +{offset * self.dt:g} s) of {p.what}"
+        return self._solve_or_keep(soc, p.speed[offset:], p.valid, p.preview, distance0, what)
+
+    def _solve_or_keep(
+        self,
+        soc: float,
+        speed: FloatArray,
+        valid: bool,
+        preview: RoutePreview,
+        distance0: float,
+        what: str,
+    ) -> BetaUpdate:
+        """:meth:`_solve_plan`, or, where the plan's DP has no admissible trajectory from
+        ``soc`` (e.g. the pack at the window's bottom with a standstill ahead: the auxiliary
+        load discharges it at every step), the SoC reference and β̂ tracked until then kept,
+        with the reason."""
         from hev_ecms_ros.core.ems.dp import NoAdmissibleTrajectory
 
         try:
-            return self._solve_plan(soc, p.speed[offset:], p.valid, p.preview, distance0, what)
+            return self._solve_plan(soc, speed, valid, preview, distance0, what)
         except NoAdmissibleTrajectory as exc:
-            # e.g. the pack at the window's bottom at standstill (the auxiliary load): the
-            # update's plan (or the last re-plan) is kept and tracked
-            reason = f"re-plan on {what} from SoC {100 * soc:.2f} %: {exc}; previous plan kept"
+            reason = f"plan on {what} from SoC {100 * soc:.2f} %: {exc}; previous reference kept"
             return BetaUpdate(self.beta_hat, math.nan, False, False, reason)
 
     def _solve_plan(

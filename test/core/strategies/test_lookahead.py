@@ -379,4 +379,22 @@ def test_a_replan_with_no_admissible_trajectory_keeps_the_plan_tracked() -> None
     reference, beta_hat = ems.reference, ems.beta_hat
     up = ems.replan(P.dp.soc_min, 40, 400.0)
     assert ems.reference is reference and ems.beta_hat == beta_hat == up.beta
-    assert not up.solved and "previous plan kept" in up.reason
+    assert not up.solved and "previous reference kept" in up.reason
+
+
+def test_an_update_plan_with_no_admissible_trajectory_keeps_the_reference() -> None:
+    """The same case at an update: the update's plan cannot be solved from the window's bottom
+    with a standstill ahead, so the run keeps the SoC reference and β̂ it had (here the
+    initial ones), says why, and has no plan to re-solve before the next update."""
+    from hev_ecms_ros.core.onboard import OnboardEms
+
+    v = np.zeros(40)
+    road = RoutePreview("level", np.array([0.0, 1e4]), np.array([0.0, 0.0]))
+    p = replace(P, lookahead=replace(P.lookahead, replan_s=10.0))
+    ems = OnboardEms(PT, p, 0.7, 1.0, "lookahead")
+    reference, beta_hat = ems.reference, ems.beta_hat
+    up = ems.plan(P.dp.soc_min, v, True, road, 400.0, "a hand speed")
+    assert ems.reference is reference and ems.beta_hat == beta_hat == up.beta
+    assert not up.solved and "no admissible trajectory" in up.reason
+    assert "previous reference kept" in up.reason
+    assert not ems.replan_due(10)
