@@ -160,6 +160,18 @@ dp:
   # buys a joule of shortfall, and J stays below 1e12 J (the cost-to-go kernel's margin) up to
   # 1 GJ of undelivered work.
   shortfall_j_per_j: 1.0e3
+  # Where that price applies. avoidable: only at the samples where some SoC of the DP grid has
+  # a feasible split (a path could have avoided the shortfall there); at a sample where no grid
+  # SoC has one, every path goes short, the best effort's size depends only on the SoC (the
+  # pack's power limit through V_oc and R), and its stage cost is its fuel alone, as the ECMS
+  # books a best effort (candidates.choose_index: no price on the shortfall). So DP does not
+  # buy SoC at up to 1e3 J per J to shrink overload no path avoids. every: the price at every
+  # shortfall sample (the rule before; reproduces the earlier real-drive figures). Criteria,
+  # measured (docs/results.md "Real drives"): (1) every DP figure on the routes and the flat and
+  # closed scenarios unchanged to the last digit (none has such a sample); (2) DP <= ecms-opt on
+  # the real drives (Munich and Regensburg have 8 and 2 such samples: DP was 3.6 / 3.5 % above
+  # ecms-opt with every); (3) the look-ahead table, re-run.
+  price_shortfall: avoidable
 
 lookahead:
   # keep_reserve: the plan keeps aecms-terrain's reserve (feedback.terrain_reserve_s, the same

@@ -38,7 +38,14 @@ driving the engine past its full load: demand the vehicle cannot deliver. Its st
 the big-M price ``dp.shortfall_j_per_j`` per joule of that excess work, far above the price DP
 puts on any joule delivered feasibly (config/ecms.yaml has the argument), so that DP minimises
 the undelivered work first and fuel second, and leans on a shortfall only where no feasible
-path avoids it.
+path avoids it. The price applies where a path could avoid the shortfall: at the samples where
+some SoC of the grid has a feasible candidate (:func:`stage_prices`, ``dp.price_shortfall:
+avoidable``). At a sample where no grid SoC has one (:func:`unavoidable_shortfall`) every path
+goes short; the best effort's size still depends on the SoC (the pack's power limit through
+V_oc and R), but the stage cost is its fuel alone, as the ECMS books a best effort (its choice
+puts no price on a shortfall, :func:`candidates.choose_index`), so DP does not buy SoC at the
+big-M's rate to shrink overload that no path avoids. Where the optimum goes short nowhere,
+every such sample is absent and the stage costs are the price-everywhere rule's bit for bit.
 
 The forward pass starts at the true initial SoC and, at every sample, evaluates the candidates at
 the actual SoC, adds the interpolated cost-to-go and applies the best one through the same
@@ -80,6 +87,7 @@ class DpResult:
     target_soc: float
     fuel_energy: float  # J, forward pass
     costate0: float  # dJ_0/dSoC at the initial SoC (J per unit SoC; nan: no finite cell)
+    unavoidable: BoolArray  # (n,) samples without a feasible split at any grid SoC
 
     @property
     def terminal_soc(self) -> float:
@@ -153,6 +161,38 @@ def _floors(
         nxt = np.broadcast_to(np.asarray(r.soc_next, dtype=np.float64), (cols.size,))[ok]
         fl[k] = floor_step(b, float(np.max(nxt)) if nxt.size else -np.inf, float(grid[0]))
     return fl
+
+
+def unavoidable_shortfall(
+    pt: PowertrainLike, cands: Candidates, columns: list[IntArray], grid: FloatArray, dt: float
+) -> BoolArray:
+    """Per sample (n,): whether none of its candidate ``columns`` is feasible at any SoC of
+    ``grid`` (so every path of the grid goes short there). Every sample's columns at the grid's
+    middle node first (one evaluation), then every node for the samples left."""
+    n = len(columns)
+    mid = np.full(n, grid[grid.size // 2])
+    feasible_mid = np.asarray(evaluate_table(pt, cands, mid, dt).feasible, dtype=np.bool_)
+    out = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        if feasible_mid[k, columns[k]].any():
+            continue
+        cols = columns[k]
+        r = pt.evaluate(
+            cands.shaft_speed[k], cands.shaft_torque[k], cands.motor_torque[k, cols][None, :],
+            grid[:, None], dt,
+        )  # fmt: skip
+        out[k] = not np.asarray(r.feasible, dtype=np.bool_).any()
+    return out
+
+
+def stage_prices(unavoidable: BoolArray, p: DpParams) -> FloatArray:
+    """The shortfall price of every sample's stage cost (J per J, (n,)): ``dp.shortfall_j_per_j``,
+    but 0 at the ``unavoidable`` samples under ``dp.price_shortfall: avoidable`` (the best effort
+    there costs its fuel alone, module docstring)."""
+    price = np.full(unavoidable.shape, p.shortfall_j_per_j)
+    if p.price_shortfall == "avoidable":
+        price[unavoidable] = 0.0
+    return price
 
 
 def _stage(
@@ -243,15 +283,18 @@ def solve_dp(
         st = kernels.static_grid(pk, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
         kernels.check(st.shaft_speed, st.shaft_torque, st.motor_torque, s0, dt)
         n = st.size
-        st = kernels.with_stage_power(st, p.shortfall_j_per_j)
+        csr = kernels.dp_columns(st)
+        unavoidable = kernels.unavoidable_shortfall(pk, st, csr, grid, dt)
+        st = kernels.with_stage_power(st, stage_prices(unavoidable, p))
         flags = battery_flags(pt)
         jt, fl, mt, soc = kernels.dp_passes(
-            pk, st, kernels.dp_columns(st), grid, j, s0, p.soc_min, p.soc_step, dt, flags
+            pk, st, csr, grid, j, s0, p.soc_min, p.soc_step, dt, flags
         )
         j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
         _check_j0(j0, s0, target, p)
         res = kernels.evaluate(pk, st.shaft_speed, st.shaft_torque, mt, soc[:n], dt)
-        return _result(mt, soc, res, dt, grid, j0, target, costate(jt[0], s0, p))
+        lam = costate(jt[0], s0, p)
+        return _result(mt, soc, res, dt, grid, j0, target, lam, unavoidable)
     cands = build_candidates(pt, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
     n = cands.shaft_speed.size
     vi = evaluate_table(pt, cands, np.full(n, s0), dt).violation
@@ -264,10 +307,12 @@ def solve_dp(
         _, first = np.unique(cands.motor_torque[k, ok], return_index=True)
         columns.append(ok[np.sort(first)].astype(np.int64))
     fl = _floors(pt, cands, columns, grid, j, dt)
+    unavoidable = unavoidable_shortfall(pt, cands, columns, grid, dt)
+    price = stage_prices(unavoidable, p)
     jtab = np.empty((n + 1, n_grid))
     jtab[n] = j
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k], p.shortfall_j_per_j)
+        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k], float(price[k]))
         jn = _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
         jtab[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
     j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
@@ -278,7 +323,7 @@ def solve_dp(
     mt = np.empty(n)
     for k in range(n):
         s = soc[k : k + 1]
-        fuel, nxt, feas, extra = _stage(pt, cands, k, s, dt, columns[k], p.shortfall_j_per_j)
+        fuel, nxt, feas, extra = _stage(pt, cands, k, s, dt, columns[k], float(price[k]))
         jn = _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
         total = np.where(feas, fuel + jn, np.inf)
         if not np.isfinite(total).any():  # drifted off the admissible set: stay feasible
@@ -288,7 +333,8 @@ def solve_dp(
         mt[k] = cands.motor_torque[k, cols[c]] if c < cols.size else extra[0]
         soc[k + 1] = float(nxt[0, c])  # the plant's next SoC of that split (same evaluate)
     res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
-    return _result(mt, soc, res, dt, grid, j0, target, costate(jtab[0], s0, p))
+    lam = costate(jtab[0], s0, p)
+    return _result(mt, soc, res, dt, grid, j0, target, lam, unavoidable)
 
 
 def costate(j_row: FloatArray, soc: float, p: DpParams) -> float:
@@ -322,10 +368,11 @@ def _result(
     j0: float,
     target: float,
     lam: float,
+    unavoidable: BoolArray,
 ) -> DpResult:
     fuel_energy = float(np.sum(np.asarray(res.fuel_power, dtype=np.float64)) * dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
-    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy, lam)
+    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy, lam, unavoidable)
 
 
 def dp_table_bytes(n_samples: int, params: DpParams) -> int:
@@ -341,4 +388,6 @@ __all__ = [
     "floor_step",
     "overload_power",
     "solve_dp",
+    "stage_prices",
+    "unavoidable_shortfall",
 ]

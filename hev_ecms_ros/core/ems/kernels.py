@@ -580,17 +580,31 @@ def split_one(
     return float(mt), float(nxt), bool(ok), res
 
 
-def with_stage_power(table: StaticTable, shortfall_price: float) -> StaticTable:
+def with_stage_power(table: StaticTable, shortfall_price: float | FloatArray) -> StaticTable:
     """``table`` with DP's stage power in place of the fuel power: + ``shortfall_price`` W per
     watt the engine delivers beyond its full load (``dp.overload_power`` of every candidate,
-    from the sample constants: (T_s − T_m − T_max)·ω_run where the ENGINE_TORQUE bit is set).
-    Only candidates with that SoC-independent bit change: the best effort's stage cost."""
+    from the sample constants: (T_s − T_m − T_max)·ω_run where the ENGINE_TORQUE bit is set;
+    one price, or one per sample: ``dp.stage_prices``). Only candidates with that
+    SoC-independent bit change: the best effort's stage cost."""
+    price = np.ascontiguousarray(np.broadcast_to(_f(shortfall_price), (table.size,)))
     # the engine runs (moving, T_m applied): over = (T_s − T_m − te_max)·w_run (SampleConsts)
     fuel = _jit().stage_power(
         table.fuel_power, table.violation, table.shaft_torque, table.motor_torque,
-        table.sample_constants, float(shortfall_price), int(layout.V_ENGINE_TORQUE),
+        table.sample_constants, price, int(layout.V_ENGINE_TORQUE),
     )  # fmt: skip
     return replace(table, fuel_power=fuel)
+
+
+def unavoidable_shortfall(
+    pk: Packed, table: StaticTable, columns: tuple[IntArray, IntArray], grid: FloatArray, dt: float
+) -> BoolArray:
+    """dp.unavoidable_shortfall compiled: per row of ``table``, whether no candidate of its
+    ``columns`` (:func:`dp_columns`) is feasible at any SoC of ``grid``."""
+    ptr, idx = columns
+    out: BoolArray = _jit().unavoidable(
+        table.battery_power, table.violation, ptr, idx, _f(grid), float(dt), pk
+    )
+    return out
 
 
 def dp_columns(table: StaticTable) -> tuple[IntArray, IntArray]:

@@ -24,6 +24,7 @@ from hev_ecms_ros.core.config import (
 
 COSTS = ("electrochemical", "terminal")  # what the Hamiltonian prices (candidates.py)
 KERNELS = ("numba", "numpy")  # implementation of the hot paths (kernels.py)
+PRICE_SHORTFALL = ("avoidable", "every")  # where DP prices a shortfall (dp.stage_prices)
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,9 @@ class DpParams:
     terminal: str  # "penalty" | "hard"
     penalty_j_per_soc: float
     shortfall_j_per_j: float  # J per joule of shaft work the engine delivers beyond full load
+    # where that price applies: "avoidable" (the samples where some grid SoC has a feasible
+    # split, dp.stage_prices) or "every" (every shortfall sample)
+    price_shortfall: str
 
 
 @dataclass(frozen=True)
@@ -217,6 +221,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "terminal",
             "penalty_j_per_soc",
             "shortfall_j_per_j",
+            "price_shortfall",
         },
     )
     soc_min = check_range("dp", "soc_min", d["soc_min"], 0.0, 1.0)
@@ -242,6 +247,9 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
         shortfall_j_per_j=check_range(
             "dp", "shortfall_j_per_j", d["shortfall_j_per_j"], 0.0, lo_open=True
+        ),
+        price_shortfall=check_choice(
+            "dp", "price_shortfall", d["price_shortfall"], PRICE_SHORTFALL
         ),
     )
     check_keys(

@@ -62,6 +62,7 @@ def test_dp_equals_exhaustive_search_on_a_tiny_problem():
         terminal="hard",
         penalty_j_per_soc=1e8,
         shortfall_j_per_j=1e3,
+        price_shortfall="avoidable",
     )
     dp = solve_dp(pt, d, 0.50, params)
     # exhaustive: every sequence of candidates, through the exact plant, ending at 0.50
@@ -252,3 +253,68 @@ def test_keep_freed_blocks_lets_repeated_plans_reuse_their_memory():
     before, after = float(out[1]), float(out[2])
     assert before > 500  # 4 MB of fresh pages per round
     assert after < 10
+
+
+def _demand_with_an_overload(pt, n: int = 121, at: int = 60):
+    """``n`` samples at 300 rad/s of the shaft: 60 N·m (the engine alone delivers it), but
+    260 N·m at sample ``at``."""
+    torque = np.full(n, 60.0)
+    torque[at] = 260.0
+    d = pt.demand(np.zeros(n), np.zeros(n), np.zeros(n))
+    return replace(d, shaft_speed=np.full(n, 300.0), shaft_torque=torque)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_dp_buys_no_soc_to_shrink_a_shortfall_no_soc_avoids(
+    backend: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """One sample that no split delivers at any SoC: the motor would have to give the shaft
+    (260 N·m − the engine's full load) × 300 rad/s, more than the pack's terminal power can be
+    at any SoC of the window (at most I_max × the highest V_oc, before the converter's loss),
+    yet the best effort's motor torque grows with the SoC (the pack's power limit through
+    V_oc and R). Priced at every shortfall sample (``every``), DP charges the pack before
+    that sample to shrink the overload and burns > 2 % more fuel for it; priced only where a
+    path avoids the shortfall (``avoidable``, the config's), it does not, and it is then not
+    above ecms-opt (β_opt) at equal terminal SoC, where the old rule is."""
+    from hev_ecms_ros.core import report
+    from hev_ecms_ros.core.ems.beta import solve_beta_opt
+    from hev_ecms_ros.core.ems.dp import overload_power
+    from hev_ecms_ros.core.powertrain import Powertrain, battery, load_vehicle_params
+
+    monkeypatch.setenv("HEV_ECMS_KERNELS", backend)
+    pt = Powertrain(load_vehicle_params())
+    p = load_ecms_params()
+    assert p.dp.price_shortfall == "avoidable"
+    d = _demand_with_an_overload(pt)
+    b = pt.params.battery
+    grid = np.arange(p.dp.soc_min, p.dp.soc_max + 1e-12, p.dp.soc_step)
+    motor_shaft_w = (260.0 - float(pt.engine_max_torque(np.array([300.0]))[0])) * 300.0
+    pack_max_w = b.max_discharge_current * float(np.max(battery.open_circuit_voltage(b, grid)))
+    assert motor_shaft_w / pt.params.converter_efficiency > pack_max_w * 1.1
+
+    new = solve_dp(pt, d, 0.6, p.dp)
+    old = solve_dp(pt, d, 0.6, replace(p.dp, price_shortfall="every"))
+    for r in (new, old):
+        assert np.flatnonzero(r.unavoidable).tolist() == [60]
+        assert np.flatnonzero(r.shortfall).tolist() == [60]
+        assert abs(r.terminal_soc - 0.6) <= p.dp.soc_step
+    over_new = float(overload_power(pt, new.result)[60])
+    over_old = float(overload_power(pt, old.result)[60])
+    assert over_old < over_new  # the old rule shrinks the overload ...
+    assert old.soc[60] > new.soc[60] + 0.03  # ... by charging the pack before it ...
+    assert old.fuel_energy > 1.02 * new.fuel_energy  # ... and pays fuel for it
+
+    # against ecms-opt, DP re-solved for its terminal SoC (rounded to the grid, the rest priced
+    # at β_opt), with the fuel value of half a grid step as slack (test_run's comparison)
+    ecms = solve_beta_opt(pt, d, 0.6, p.ecms)
+    lhv = pt.params.engine.lower_heating_value
+    ecms_kg = float(np.sum(np.asarray(ecms.run.result.fuel_power))) / lhv
+    kg_per_soc = report.fuel_kg_per_soc(pt, 0.6, ecms.beta)
+    slack = kg_per_soc * p.dp.soc_step / 2
+    target = round(ecms.run.terminal_soc / p.dp.soc_step) * p.dp.soc_step
+    kg = {}
+    for rule in ("avoidable", "every"):
+        r = solve_dp(pt, d, 0.6, replace(p.dp, price_shortfall=rule), target_soc=target)
+        kg[rule] = r.fuel_energy / lhv + kg_per_soc * (ecms.run.terminal_soc - r.terminal_soc)
+    assert kg["avoidable"] <= ecms_kg + slack
+    assert kg["every"] > ecms_kg + slack

@@ -212,6 +212,25 @@ def test_dp_equals_reference_on_a_stretch(
     assert fast.cost_to_go0 == ref.cost_to_go0 and fast.fuel_energy == ref.fuel_energy
 
 
+@pytest.mark.parametrize("rule", ["avoidable", "every"])
+def test_dp_equals_reference_where_no_soc_avoids_a_shortfall(rule: str) -> None:
+    """A sample (260 N·m at 300 rad/s) that no split delivers at any SoC among samples the
+    engine alone delivers: the same unavoidable samples, choices, SoC, cost-to-go and fuel on
+    both paths, with the shortfall priced where a path avoids it (dp.stage_prices) or at every
+    shortfall sample."""
+    p = replace(load_ecms_params().dp, price_shortfall=rule)
+    torque = np.full(61, 60.0)
+    torque[30] = 260.0
+    d = PT.demand(np.zeros(61), np.zeros(61), np.zeros(61))
+    d = replace(d, shaft_speed=np.full(61, 300.0), shaft_torque=torque)
+    fast, ref = both(lambda: solve_dp(PT, d, 0.6, p))
+    assert np.flatnonzero(fast.unavoidable).tolist() == [30]
+    np.testing.assert_array_equal(fast.unavoidable, ref.unavoidable)
+    np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
+    np.testing.assert_array_equal(fast.soc, ref.soc)
+    assert fast.cost_to_go0 == ref.cost_to_go0 and fast.fuel_energy == ref.fuel_energy
+
+
 def _dp_stretch(
     soc_step: float,
     road: str = "descent",

@@ -48,3 +48,17 @@ def test_the_ceiling_spare_is_one_of_its_named_rules():
     for bad in (False, "off", "thrown-away"):
         with pytest.raises(ValueError, match=r"lookahead\.ceiling_spare: must be one of none"):
             parse_ecms_params({**data, "lookahead": {**la, "ceiling_spare": bad}})
+
+
+def test_where_dp_prices_a_shortfall_is_one_of_its_named_rules():
+    data = load_yaml("ecms")
+    dp = data["dp"]
+    for rule in ("avoidable", "every"):
+        parsed = parse_ecms_params({**data, "dp": {**dp, "price_shortfall": rule}})
+        assert parsed.dp.price_shortfall == rule
+    for bad in (True, "always", "Avoidable"):
+        with pytest.raises(ValueError, match=r"dp\.price_shortfall: must be one of avoidable"):
+            parse_ecms_params({**data, "dp": {**dp, "price_shortfall": bad}})
+    missing = {k: v for k, v in dp.items() if k != "price_shortfall"}
+    with pytest.raises(ValueError, match=r"missing key.*price_shortfall"):
+        parse_ecms_params({**data, "dp": missing})

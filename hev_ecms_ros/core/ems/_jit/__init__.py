@@ -38,6 +38,7 @@ from hev_ecms_ros.core.ems._jit.dp import (
     dp_forward,
     stage,
     stage_power,
+    unavoidable,
 )
 from hev_ecms_ros.core.ems._jit.physics import (
     battery_consts,
@@ -126,6 +127,7 @@ __all__ = [
     "stage_power",
     "static_grid",
     "static_table",
+    "unavoidable",
 ]
 
 

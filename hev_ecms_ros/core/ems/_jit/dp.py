@@ -129,16 +129,50 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, fpos, s_min, step, dt, bflags,
 
 @njit(cache=True)
 def stage_power(pf, sv, ts, mt, kt, price, bit):  # type: ignore[no-untyped-def]
-    """kernels.with_stage_power's fuel power (n, c): pf + price·(T_s − T_m − T_max)·ω_run where
-    the violation bit ``bit`` (ENGINE_TORQUE) is set, pf + price·0 elsewhere (kt: the sample
-    constants, te_max at 2, w_run at 1); numpy's operations in numpy's order."""
+    """kernels.with_stage_power's fuel power (n, c): pf + price[k]·(T_s − T_m − T_max)·ω_run
+    where the violation bit ``bit`` (ENGINE_TORQUE) is set, pf + price[k]·0 elsewhere (kt: the
+    sample constants, te_max at 2, w_run at 1; ``price`` per sample); numpy's operations in
+    numpy's order."""
     n, c = pf.shape
     out = np.empty((n, c))
     for k in range(n):
-        te_max, w_run, tsk = kt[k, 2], kt[k, 1], ts[k]
+        te_max, w_run, tsk, pk = kt[k, 2], kt[k, 1], ts[k], price[k]
         for j in range(c):
             p_over = (tsk - mt[k, j] - te_max) * w_run if (sv[k, j] & bit) != 0 else 0.0
-            out[k, j] = pf[k, j] + price * p_over
+            out[k, j] = pf[k, j] + pk * p_over
+    return out
+
+
+@njit(cache=True)
+def unavoidable(pb, sv, col_ptr, col_idx, grid, dt, P):  # type: ignore[no-untyped-def]
+    """dp.unavoidable_shortfall: per sample (n,), whether no candidate column is feasible at
+    any SoC of ``grid`` (stage()'s test: no SoC-independent violation and none from the battery
+    step). The nodes from the grid's middle on, wrapping round: a sample with a feasible split
+    usually has one there, and the search stops at the first."""
+    sc = P.sc
+    n = pb.shape[0]
+    g = grid.size
+    voc, r_dis, r_chg = np.empty(g), np.empty(g), np.empty(g)
+    i_dis, i_chg = np.empty(g), np.empty(g)
+    for x in range(g):
+        voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x] = battery_consts(grid[x], P)
+    out = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        found = False
+        for i in range(g):
+            x = (g // 2 + i) % g
+            b = BatteryConsts(voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
+            for e in range(col_ptr[k], col_ptr[k + 1]):
+                jc = col_idx[e]
+                if sv[k, jc] != 0:
+                    continue
+                v1 = battery_step(pb[k, jc], grid[x], dt, b, sc)[3]
+                if v1 == 0:
+                    found = True
+                    break
+            if found:
+                break
+        out[k] = not found
     return out
 
 
