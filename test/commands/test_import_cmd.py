@@ -120,6 +120,33 @@ def test_simulate_runs_the_imported_cycle(imported: dict[str, Path], name: str) 
     assert float(values["fuel_l_per_100km"]) > 0
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "short"), [("genivi_munich_petuelring.nmea", 8), ("genivi_geko_regensburg.nmea", 2)]
+)
+def test_dp_is_not_above_beta_opt_on_the_drives_with_shortfall(
+    imported: dict[str, Path], name: str, short: int, tmp_path: Path
+) -> None:
+    """The two real drives with samples that no split delivers, the same ones for DP and
+    ecms-opt: DP's SoC-corrected fuel is at most β_opt's (``gap_to_dp_pct`` of ecms-opt >= 0;
+    with DP pricing those samples' overload at 1000 J per J, ``dp.price_shortfall: every``,
+    β_opt came out 3.5 % below DP)."""
+    import csv
+
+    bag = imported[name]
+    r = run_cli(
+        "evaluate", "--cycle", str(bag / f"{bag.name}.csv"), "--strategy", "ecms-opt",
+        "--out", str(tmp_path / "eval"),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "eval" / "evaluate.csv", newline="") as f:
+        rows = {row["strategy"]: row for row in csv.DictReader(f)}
+    assert int(rows["dp"]["shortfall_samples"]) == int(rows["ecms-opt"]["shortfall_samples"])
+    assert int(rows["dp"]["shortfall_samples"]) == short
+    assert abs(float(rows["dp"]["terminal_soc_pct"]) - 70.0) <= 0.05  # dp.soc_step: 0.05 pp
+    assert float(rows["ecms-opt"]["gap_to_dp_pct"]) >= 0.0
+
+
 def test_an_existing_output_is_refused_unless_overwrite(tmp_path: Path) -> None:
     src = DRIVES / "nrel_gradeit_sample_trip_1.csv"
     out = tmp_path / "bag"
