@@ -166,11 +166,14 @@ dp:
   # pack's power limit through V_oc and R), and its stage cost is its fuel alone, as the ECMS
   # books a best effort (candidates.choose_index: no price on the shortfall). So DP does not
   # buy SoC at up to 1e3 J per J to shrink overload no path avoids. every: the price at every
-  # shortfall sample (the rule before; reproduces the earlier real-drive figures). Criteria,
+  # shortfall sample (the real-drive figures of docs/results.md marked with it). Criteria,
   # measured (docs/results.md "Real drives"): (1) every DP figure on the routes and the flat and
-  # closed scenarios unchanged to the last digit (none has such a sample); (2) DP <= ecms-opt on
-  # the real drives (Munich and Regensburg have 8 and 2 such samples: DP was 3.6 / 3.5 % above
-  # ecms-opt with every); (3) the look-ahead table, re-run.
+  # closed scenarios unchanged to the last digit (none has such a sample): met; (2) DP <=
+  # ecms-opt on the real drives: met (Munich and Regensburg have 8 and 2 such samples: DP 0.29 /
+  # 1.15 % below ecms-opt, 3.6 / 3.5 % above with every); (3) the look-ahead table re-run: one
+  # seed of one case moved (scenario 2 descent, seed 1: gap to DP +1.746 -> +1.748 %; the plans
+  # at 1800 s of seed 1 on both descents, whose predicted speed has such samples, moved their
+  # beta_hat), every other row to every digit.
   price_shortfall: avoidable
 
 lookahead:

@@ -44,8 +44,9 @@ avoidable``). At a sample where no grid SoC has one (:func:`unavoidable_shortfal
 goes short; the best effort's size still depends on the SoC (the pack's power limit through
 V_oc and R), but the stage cost is its fuel alone, as the ECMS books a best effort (its choice
 puts no price on a shortfall, :func:`candidates.choose_index`), so DP does not buy SoC at the
-big-M's rate to shrink overload that no path avoids. Where the optimum goes short nowhere,
-every such sample is absent and the stage costs are the price-everywhere rule's bit for bit.
+big-M's rate to shrink overload that no path avoids. On a demand without such a sample the
+stage costs are those of ``dp.price_shortfall: every`` (the price at every shortfall) bit for
+bit.
 
 The forward pass starts at the true initial SoC and, at every sample, evaluates the candidates at
 the actual SoC, adds the interpolated cost-to-go and applies the best one through the same
