@@ -66,3 +66,17 @@ def test_the_replan_period_is_seconds_and_zero_turns_it_off():
     for bad in (-1.0, True, "60 s"):
         with pytest.raises(ValueError, match=r"lookahead\.replan_s: "):
             parse_ecms_params({**data, "lookahead": {**la, "replan_s": bad}})
+
+
+def test_where_dp_prices_a_shortfall_is_one_of_its_named_rules():
+    data = load_yaml("ecms")
+    dp = data["dp"]
+    for rule in ("avoidable", "every"):
+        parsed = parse_ecms_params({**data, "dp": {**dp, "price_shortfall": rule}})
+        assert parsed.dp.price_shortfall == rule
+    for bad in (True, "always", "Avoidable"):
+        with pytest.raises(ValueError, match=r"dp\.price_shortfall: must be one of avoidable"):
+            parse_ecms_params({**data, "dp": {**dp, "price_shortfall": bad}})
+    missing = {k: v for k, v in dp.items() if k != "price_shortfall"}
+    with pytest.raises(ValueError, match=r"missing key.*price_shortfall"):
+        parse_ecms_params({**data, "dp": missing})
