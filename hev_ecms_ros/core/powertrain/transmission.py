@@ -159,13 +159,22 @@ def kick_down(
     """The kicked-down gear of the scheduled ``gear`` (:func:`kick_down_with`). Without
     ``params.kick_down_counts_motor`` (the default), the gear the rule picks for the engine
     alone (:class:`EngineAlone`) wherever the engine alone delivers in that gear, else the gear
-    of engine + motor (``drive``); with it, the rule counts on engine + motor everywhere."""
-    with_motor = kick_down_with(params, gear, wheel_speed, wheel_torque, drive)
+    of engine + motor (``drive``); with it, the rule counts on engine + motor everywhere.
+    Engine + motor's gear is computed only for the samples that need it (sample by sample the
+    same arithmetic as over the whole array)."""
     if params.kick_down_counts_motor:
-        return with_motor
+        return kick_down_with(params, gear, wheel_speed, wheel_torque, drive)
     alone = kick_down_with(params, gear, wheel_speed, wheel_torque, EngineAlone(drive))
     met = engine_alone_delivers(params, alone, wheel_speed, wheel_torque, drive)
-    return np.asarray(np.where(met, alone, with_motor), dtype=np.int64)
+    if np.all(met):
+        return np.asarray(alone, dtype=np.int64)
+    if np.ndim(met) == 0:
+        return kick_down_with(params, gear, wheel_speed, wheel_torque, drive)
+    g, w, t = np.broadcast_arrays(gear, wheel_speed, wheel_torque)
+    out = np.array(alone, dtype=np.int64)
+    miss = ~met
+    out[miss] = kick_down_with(params, g[miss], w[miss], t[miss], drive)
+    return out
 
 
 def engine_alone_delivers(

@@ -172,3 +172,18 @@ def test_engine_alone_one_sample_equals_the_arrays(motor: float) -> None:
     one = _sample_by_sample(ALONE, gear, wheel_speed, wheel_torque, drive)
     np.testing.assert_array_equal(arrays, one)
     assert np.count_nonzero(arrays != with_motor) > 0
+
+
+@pytest.mark.parametrize("motor", [20.0, -30.0])
+def test_engine_alone_arrays_are_the_rule_applied_to_every_sample(motor: float) -> None:
+    # the rule as the docstring states it, both gears over the whole array, then the choice
+    drive = Flat(motor)
+    gear, wheel_speed, wheel_torque = _random_samples(11)
+    alone = trn.kick_down_with(ALONE, gear, wheel_speed, wheel_torque, trn.EngineAlone(drive))
+    met = trn.engine_alone_delivers(ALONE, alone, wheel_speed, wheel_torque, drive)
+    with_motor = trn.kick_down_with(ALONE, gear, wheel_speed, wheel_torque, drive)
+    assert met.any() and not met.all()  # both kinds of sample in one array
+    np.testing.assert_array_equal(
+        trn.kick_down(ALONE, gear, wheel_speed, wheel_torque, drive),
+        np.where(met, alone, with_motor),
+    )
