@@ -246,7 +246,9 @@ lookahead:
   # pass), the cheapest that does: CPU per plan 34-54 ms against 85-127 ms on 0.001, 0.40-0.57
   # of it pair by pair (`python -m benchmarks lookahead --soc-step S --n-candidates N`, load
   # 0.3-1.7); 27.6-27.7 ms compiled median on later kernels, the same plan (load 1.0, against
-  # 30.5-31.8 ms before them in turn; docs/results.md "Where the plan's time goes"). The check,
+  # 30.5-31.8 ms before them in turn; docs/results.md "Where the plan's time goes"); 29.7-31.2
+  # ms with the engine-alone kick-down, 45-50 ms in the shared machine's slow phases (2026-12-25,
+  # load 1.9; docs/results.md "The plan's time with the engine-alone kick-down"). The check,
   # not used to choose: `lookahead` over 5 seeds moves by -0.087 ...
   # +0.067 pp (scenario 2 descent just over the 0.060 pp), refining to 0.0005 by -0.022 ...
   # +0.032 pp.
