@@ -151,10 +151,12 @@ def test_failed_cells_are_recorded_and_do_not_stop_the_sweep(
     assert [r["strategy"] for r in tiny] == ["ecms-opt", "dp", "predictive", "aecms"]
     assert tiny[0]["vehicle.battery.capacity_ah"] == str(TINY)
     for r in tiny:
-        want = "no admissible trajectory" if r["strategy"] == "dp" else "soc: must lie in [0, 1]"
+        dp = r["strategy"] == "dp"
+        want = "no admissible trajectory" if dp else "soc: must lie in [0, 1]"
         assert r["status"] == "failed" and want in r["error"], r["error"]
         tb = (d / r["traceback_file"]).read_text(encoding="utf-8")
-        assert tb.startswith("Traceback") and "ValueError: " in tb and want in tb
+        kind = "NoAdmissibleTrajectory: " if dp else "ValueError: "
+        assert tb.startswith("Traceback") and kind in tb and want in tb
     base = [r for r in rows if r["cycle"] == "trip" and r["vehicle"] == "base"]
     assert base[0]["vehicle.battery.capacity_ah"] == "6.0"
     summary = _read(d / "summary.csv")
