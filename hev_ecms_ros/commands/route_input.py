@@ -28,19 +28,18 @@ import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.preview import RoutePreview
-from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, read_profile
+from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, profile_from_rows
 from hev_ecms_ros.gnsslog.drive import geodesic
-from hev_ecms_ros.gnsslog.readers import CSV_COLUMNS, csv_fields, csv_separator, xml_text
+from hev_ecms_ros.gnsslog.readers import (
+    CSV_COLUMNS,
+    csv_fields,
+    csv_separator,
+    csv_text,
+    xml_text,
+)
 
 # (where: "line 12" / "trackpoint 3", latitude, longitude, altitude)
 Point = tuple[str, float, float, float]
-
-
-def _text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
 
 
 def _gpx_points(path: Path) -> list[Point]:
@@ -140,7 +139,7 @@ def read_route_file(path: str | Path) -> RoutePreview:
         )
     lines: list[tuple[int, list[str]]] = []
     sep = ","
-    for number, raw in enumerate(_text(p).splitlines(), start=1):
+    for number, raw in enumerate(csv_text(p).splitlines(), start=1):
         text = raw.strip()
         if text and not text.startswith("#"):
             if not lines:
@@ -148,8 +147,9 @@ def read_route_file(path: str | Path) -> RoutePreview:
             lines.append((number, csv_fields(text, sep)))
     if not lines:
         raise ValueError(f"{p}: no header line; expected {','.join(COLUMNS)} or lat/lon/altitude")
-    if [n.lower() for n in lines[0][1]] == list(COLUMNS):
-        s, h = read_profile(p)
+    header = [n.lower() for n in lines[0][1]]
+    if header == list(COLUMNS):
+        s, h = profile_from_rows(p, [(lines[0][0], header), *lines[1:]])
     else:
         s, h = profile_of_points(p, _csv_points(p, lines))
     return RoutePreview(str(p), s, h)

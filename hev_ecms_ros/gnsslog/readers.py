@@ -81,7 +81,7 @@ def _ns(t: dt.datetime) -> int:
     return (delta.days * 86400 + delta.seconds) * NS_PER_S + delta.microseconds * 1000
 
 
-def _text(path: Path) -> str:
+def csv_text(path: Path) -> str:
     """A CSV file's text: UTF-8, else Windows-1252 (what a spreadsheet in a western locale saves;
     the values the reader takes are ASCII either way, only other text differs); a file with NUL
     bytes or bytes neither encoding has is not a text file."""
@@ -789,7 +789,7 @@ CSV_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
 def read_csv(path: Path) -> GnssTrack:
     import csv
 
-    text = _text(path)
+    text = csv_text(path)
     b = TrackBuilder(str(path), "csv")
     nan = math.nan
     rows: list[tuple[int, int, float, float, float, float, float]] = []

@@ -168,3 +168,32 @@ def test_a_semicolon_lat_lon_route_with_decimal_commas(tmp_path: Path) -> None:
     r = read_route_file(_write(tmp_path, "de.csv", "lat;lon;ele\n" + rows))
     np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
     assert r.altitude.tolist() == list(ALTS)
+
+
+def test_a_windows_1252_lat_lon_route_with_a_non_ascii_comment(tmp_path: Path) -> None:
+    """A spreadsheet of a western locale saves Windows-1252: the GNSS CSV reader's decoding,
+    so the comment's 'Straße' does not make the file 'not a text file'."""
+    rows = "".join(f"{lat},7.0,{h}\n" for lat, h in zip(LATS, ALTS, strict=True))
+    p = tmp_path / "cp1252.csv"
+    p.write_bytes(("# Höhenprofil Straße\nlat,lon,ele\n" + rows).encode("cp1252"))
+    r = read_route_file(p)
+    np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == list(ALTS)
+
+
+def test_a_profile_route_with_semicolons_decimal_commas_and_a_capitalised_header(
+    tmp_path: Path,
+) -> None:
+    """The distance_m,altitude_m form in a decimal-comma locale's CSV reads as the comma form
+    (the header's case aside), with the profile's rules."""
+    p = _write(
+        tmp_path,
+        "profile.csv",
+        "Distance_m;Altitude_m\n0;100,5\n250,25;110\n600;103,25\n",
+    )
+    r = read_route_file(p)
+    assert r.distance.tolist() == [0.0, 250.25, 600.0]
+    assert r.altitude.tolist() == [100.5, 110.0, 103.25]
+    bad = _write(tmp_path, "bad.csv", "distance_m;altitude_m\n0;100\n0;101\n")
+    with pytest.raises(ValueError, match=r"bad\.csv: line 3: distance 0 m does not increase"):
+        read_route_file(bad)

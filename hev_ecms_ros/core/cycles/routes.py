@@ -17,6 +17,7 @@ its start's altitude (an out-and-back), is driven again from its start (``past_e
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,50 +91,57 @@ def read_profile(path: str | Path) -> tuple[FloatArray, FloatArray]:
     """(distance, altitude) of a ``distance_m,altitude_m`` CSV; ValueError naming file and line.
 
     ``#`` lines and blank lines are skipped; the header names exactly the two columns in that
-    order; distance starts at 0 and strictly increases; at least 2 rows; no step steeper than
-    :data:`MAX_GRADE`.
+    order; the rules of the rows: :func:`profile_from_rows`.
     """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"route file not found: {p}")
-    header: int | None = None
-    rows: list[tuple[float, float]] = []
-    lines: list[int] = []
+    rows: list[tuple[int, list[str]]] = []
     for number, raw in enumerate(p.read_text(encoding="utf-8-sig").splitlines(), start=1):
         text = raw.strip()
-        if not text or text.startswith("#"):
-            continue
-        fields = [f.strip() for f in text.split(",")]
-        if header is None:
-            if tuple(fields) != COLUMNS:
-                raise ValueError(f"{p}: line {number}: header must be {','.join(COLUMNS)}")
-            header = number
-            continue
+        if text and not text.startswith("#"):
+            rows.append((number, [f.strip() for f in text.split(",")]))
+    return profile_from_rows(p, rows)
+
+
+def profile_from_rows(
+    path: Path, rows: Sequence[tuple[int, Sequence[str]]]
+) -> tuple[FloatArray, FloatArray]:
+    """(distance, altitude) of a profile's lines, each (line number, its values), the header
+    first: the header names exactly ``distance_m, altitude_m``; distance starts at 0 and
+    strictly increases; at least 2 rows; no step steeper than :data:`MAX_GRADE`. ValueError
+    naming ``path`` and the line."""
+    if not rows:
+        raise ValueError(f"{path}: no header line; expected {','.join(COLUMNS)}")
+    number, names = rows[0]
+    if tuple(names) != COLUMNS:
+        raise ValueError(f"{path}: line {number}: header must be {','.join(COLUMNS)}")
+    out: list[tuple[float, float]] = []
+    lines: list[int] = []
+    for number, fields in rows[1:]:
         if len(fields) != 2:
-            raise ValueError(f"{p}: line {number}: expected 2 values, got {len(fields)}")
-        s = parse_finite(fields[0], f"{p}: line {number}, column 1 (distance_m)")
-        h = parse_finite(fields[1], f"{p}: line {number}, column 2 (altitude_m)")
-        if not rows and s != 0.0:
-            raise ValueError(f"{p}: line {number}: the first distance must be 0, got {s:g} m")
-        if rows:
-            ds = s - rows[-1][0]
+            raise ValueError(f"{path}: line {number}: expected 2 values, got {len(fields)}")
+        s = parse_finite(fields[0], f"{path}: line {number}, column 1 (distance_m)")
+        h = parse_finite(fields[1], f"{path}: line {number}, column 2 (altitude_m)")
+        if not out and s != 0.0:
+            raise ValueError(f"{path}: line {number}: the first distance must be 0, got {s:g} m")
+        if out:
+            ds = s - out[-1][0]
             if not ds > 0:
                 raise ValueError(
-                    f"{p}: line {number}: distance {s:g} m does not increase "
-                    f"(line {lines[-1]}: {rows[-1][0]:g} m)"
+                    f"{path}: line {number}: distance {s:g} m does not increase "
+                    f"(line {lines[-1]}: {out[-1][0]:g} m)"
                 )
-            if abs(h - rows[-1][1]) > MAX_GRADE * ds:
+            if abs(h - out[-1][1]) > MAX_GRADE * ds:
                 raise ValueError(
-                    f"{p}: line {number}: grade {100 * (h - rows[-1][1]) / ds:.1f} % from line "
+                    f"{path}: line {number}: grade {100 * (h - out[-1][1]) / ds:.1f} % from line "
                     f"{lines[-1]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
                 )
-        rows.append((s, h))
+        out.append((s, h))
         lines.append(number)
-    if header is None:
-        raise ValueError(f"{p}: no header line; expected {','.join(COLUMNS)}")
-    if len(rows) < 2:
-        raise ValueError(f"{p}: {len(rows)} data row(s); a route needs at least 2")
-    arr = np.asarray(rows, dtype=np.float64)
+    if len(out) < 2:
+        raise ValueError(f"{path}: {len(out)} data row(s); a route needs at least 2")
+    arr = np.asarray(out, dtype=np.float64)
     return arr[:, 0].copy(), arr[:, 1].copy()
 
 
@@ -231,6 +239,7 @@ __all__ = [
     "load_route",
     "on_route",
     "placed_on_profile",
+    "profile_from_rows",
     "profile_stats",
     "read_profile",
 ]
