@@ -223,11 +223,17 @@ class OnboardEms:
         samples ahead from the update sample on: ``what`` says whose) from SoC ``soc`` at
         ``distance0`` m along ``preview``: the plan's SoC becomes the SoC reference and its
         costate β̂ (kept when it has none)."""
+        from hev_ecms_ros.core.ems.dp import NoAdmissibleTrajectory
+
         check_preview(preview, f"{self.strategy}: preview")
-        up = self._solve_or_keep(soc, speed, valid, preview, distance0, what)
         v = np.array(speed, dtype=np.float64).reshape(-1)  # a copy: the caller's may change
-        # a plan that was not solved is not re-solved between updates either
-        self.planned = PlanInput(v, bool(valid), preview, what) if up.solved else None
+        given = PlanInput(v, bool(valid), preview, what)
+        try:
+            up = self._solve_plan(soc, given, distance0)
+        except NoAdmissibleTrajectory as exc:
+            self.planned = None  # no plan of this update to re-solve between updates
+            return self._kept(soc, what, exc)
+        self.planned = given
         return up
 
     def replan_due(self, offset: int) -> bool:
@@ -250,43 +256,36 @@ class OnboardEms:
         p = self.planned
         if p is None or not 0 < offset <= p.speed.size - 2:
             raise ValueError(f"{self.strategy}: no plan to re-solve at {offset} samples")
-        what = f"the rest (from +{offset * self.dt:g} s) of {p.what}"
-        return self._solve_or_keep(soc, p.speed[offset:], p.valid, p.preview, distance0, what)
-
-    def _solve_or_keep(
-        self,
-        soc: float,
-        speed: FloatArray,
-        valid: bool,
-        preview: RoutePreview,
-        distance0: float,
-        what: str,
-    ) -> BetaUpdate:
-        """:meth:`_solve_plan`, or, where the plan's DP has no admissible trajectory from
-        ``soc`` (e.g. the pack at the window's bottom with a standstill ahead: the auxiliary
-        load discharges it at every step), the SoC reference and β̂ tracked until then kept,
-        with the reason."""
         from hev_ecms_ros.core.ems.dp import NoAdmissibleTrajectory
 
+        what = f"the rest (from +{offset * self.dt:g} s) of {p.what}"
         try:
-            return self._solve_plan(soc, speed, valid, preview, distance0, what)
+            return self._solve_plan(soc, replace(p, speed=p.speed[offset:], what=what), distance0)
         except NoAdmissibleTrajectory as exc:
-            reason = f"plan on {what} from SoC {100 * soc:.2f} %: {exc}; previous reference kept"
-            return BetaUpdate(self.beta_hat, math.nan, False, False, reason)
+            return self._kept(soc, what, exc)
 
-    def _solve_plan(
-        self,
-        soc: float,
-        speed: FloatArray,
-        valid: bool,
-        preview: RoutePreview,
-        distance0: float,
-        what: str,
-    ) -> BetaUpdate:
+    def _kept(self, soc: float, what: str, exc: Exception) -> BetaUpdate:
+        """The update of a plan whose DP has no admissible trajectory from ``soc`` (e.g. the
+        pack at the window's bottom with a standstill ahead: the auxiliary load discharges it at
+        every step): the SoC reference and β̂ tracked until then are kept, with the reason."""
+        reason = f"plan on {what} from SoC {100 * soc:.2f} %: {exc}; previous reference kept"
+        return BetaUpdate(self.beta_hat, math.nan, False, False, reason)
+
+    def _solve_plan(self, soc: float, given: PlanInput, distance0: float) -> BetaUpdate:
+        """The plan on ``given`` from ``soc`` at ``distance0`` m: its SoC becomes the reference
+        and its costate β̂ (kept when it has none)."""
         from hev_ecms_ros.core.ems.lookahead import plan_lookahead
 
+        what, valid = given.what, given.valid
         plan = plan_lookahead(
-            self.pt, self.params, speed, self.dt, soc, self.soc_initial, preview, distance0
+            self.pt,
+            self.params,
+            given.speed,
+            self.dt,
+            soc,
+            self.soc_initial,
+            given.preview,
+            distance0,
         )
         self.reference = plan.reference
         solved = bool(np.isfinite(plan.beta_hat))
