@@ -263,7 +263,9 @@ lookahead:
   # 0.3-1.7); 27.6-27.7 ms compiled median on later kernels, the same plan (load 1.0, against
   # 30.5-31.8 ms before them in turn; docs/results.md "Where the plan's time goes"); 29.7-31.2
   # ms with the engine-alone kick-down, 45-50 ms in the shared machine's slow phases (2026-12-25,
-  # load 1.9; docs/results.md "The plan's time with the engine-alone kick-down"). The check,
+  # load 1.9; docs/results.md "The plan's time with the engine-alone kick-down"); serial: its
+  # backward pass on both CPUs gained 0-20 % in the fast state and lost up to 15x under load
+  # (docs/results.md "Both CPUs for the backward pass"). The check,
   # not used to choose: `lookahead` over 5 seeds moves by -0.087 ...
   # +0.067 pp (scenario 2 descent just over the 0.060 pp), refining to 0.0005 by -0.022 ...
   # +0.032 pp.
