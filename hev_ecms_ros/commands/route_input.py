@@ -6,21 +6,26 @@
   every ``<rte>`` (``<rtept>``), each with an ``<ele>``; times are not needed (a planned route
   has none);
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
-  or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped), either
-  ``distance_m,altitude_m`` (a profile, as ``config/routes/``: ``routes.read_profile``) or a
-  latitude, a longitude and an altitude column (names as the GNSS CSV reader takes them,
-  case-insensitive: ``readers.CSV_COLUMNS``; other columns ignored).
+  or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
+  separator ending every line ignored), either a profile, a distance and an altitude column
+  (``distance_m``, ``distance``, ``distance_km``; the altitude names of ``readers.CSV_COLUMNS``;
+  in any order, other columns ignored, read by the rules of ``routes.profile_from_rows``: as
+  ``config/routes/``), or a latitude, a longitude and an altitude column (names as the GNSS CSV
+  reader takes them, case-insensitive, a unit in brackets or not: ``altitude (m)``; a file
+  with both reads the positions).
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
-sqrt(Δx² + Δh²) (the simulation's distance is along the road, sin θ = Δh / Δs). A step steeper
-than ``routes.MAX_GRADE`` is refused (not a road), as in a profile. Errors name the file, the
-line or point, and the rule.
+sqrt(Δx² + Δh²) (the simulation's distance is along the road, sin θ = Δh / Δs), the grade of
+points closer than :data:`GRADE_BASE_M` taken over runs that long (:func:`along_the_road`). A
+step steeper than a road (``routes.too_steep``) is refused, as in a profile. Errors name the
+file, the line or point, and the rule.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -28,15 +33,23 @@ import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.preview import RoutePreview
-from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, profile_from_rows
+from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, profile_from_rows, too_steep
 from hev_ecms_ros.gnsslog.drive import geodesic
 from hev_ecms_ros.gnsslog.readers import (
     CSV_COLUMNS,
     csv_fields,
+    csv_roles,
     csv_separator,
     csv_text,
     xml_text,
 )
+
+# the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
+# reader takes one: ``distance (km)`` reads as ``distance_km``)
+# m: the shortest stretch whose grade lengthens the road (along_the_road): the point spacing of
+# the configured profiles (config/routes/README.md: resampled every 10 m, written every 20 m)
+GRADE_BASE_M = 20.0
+DISTANCE_COLUMNS = {"distance_m": 1.0, "distance": 1.0, "distance_km": 1000.0}
 
 # (where: "line 12" / "trackpoint 3", latitude, longitude, altitude)
 Point = tuple[str, float, float, float]
@@ -54,20 +67,37 @@ def _gpx_points(path: Path) -> list[Point]:
     kind = "trackpoint"
     if not pts:
         pts, kind = [p for r in gpx.routes for p in r.points], "routepoint"
+    if not pts:
+        raise ValueError(
+            f"{path}: no <trkpt> or <rtept> in the file ({len(gpx.waypoints)} <wpt>: waypoints "
+            "are places, not a road in order); a route is a <trk> or an <rte>"
+        )
     out: list[Point] = []
     for k, p in enumerate(pts, start=1):
         if p.elevation is None:
             raise ValueError(f"{path}: {kind} {k}: no <ele>; a route preview needs the altitude")
+        if not math.isfinite(p.elevation):
+            raise ValueError(f"{path}: {kind} {k}: <ele> {p.elevation} is not a finite altitude")
         out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), float(p.elevation)))
     return out
 
 
+def _roles(path: Path, number: int, names: list[str]) -> dict[str, list[int]]:
+    """role -> the columns that name it (``readers.csv_roles``: ``altitude (m)`` is
+    ``altitude_m``, ``altitude (ft)`` a ValueError naming the unit)."""
+    found: dict[str, list[int]] = {}
+    for i, name in enumerate(names):
+        for role, _, _ in csv_roles(path, number, i, name):
+            found.setdefault(role, []).append(i)
+    return found
+
+
 def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
     number, names = lines[0]
-    lowered = [n.strip().lower() for n in names]
+    roles = _roles(path, number, names)
     cols: dict[str, int] = {}
     for key in ("lat", "lon", "height"):
-        found = [i for i, n in enumerate(lowered) if n in CSV_COLUMNS[key]]
+        found = roles.get(key, [])
         if not found:
             names_ok = ", ".join(CSV_COLUMNS[key])
             raise ValueError(
@@ -103,29 +133,51 @@ def profile_of_points(path: Path, points: list[Point]) -> tuple[np.ndarray, np.n
     lon = np.array([p[2] for p in points])
     h = np.array([p[3] for p in points])
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
-    s, alt, last = [0.0], [float(h[0])], 0
+    x, alt, last = [0.0], [float(h[0])], 0
     for i in range(1, len(points)):
-        if dx[i - 1] <= 0.0 and i - 1 == last:
-            continue  # the same place again: one point
+        if dx[i - 1] <= 0.0:
+            continue  # the same place as the point before (hence as the last kept one): one point
         # horizontal distance from the last kept point (those in between were 0 m apart)
         step_x = float(np.sum(dx[last:i]))
         dh = float(h[i] - h[last])
-        if step_x <= 0.0 or abs(dh) > MAX_GRADE * step_x:
+        if too_steep(dh, step_x):
             raise ValueError(
                 f"{path}: {points[i][0]}: {dh:+.1f} m of altitude over {step_x:.1f} m from "
                 f"{points[last][0]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
             )
-        s.append(s[-1] + math.hypot(step_x, dh))
+        x.append(x[-1] + step_x)
         alt.append(float(h[i]))
         last = i
-    if len(s) < 2:
+    if len(x) < 2:
         raise ValueError(f"{path}: every point is at the same place; a route needs 2 or more")
-    return np.asarray(s), np.asarray(alt)
+    return along_the_road(np.asarray(x), np.asarray(alt)), np.asarray(alt)
+
+
+def along_the_road(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Distance along the road at points of horizontal distance ``x`` (strictly increasing) and
+    altitude ``h``: sqrt(Δx² + Δh²) between points :data:`GRADE_BASE_M` or more apart; points
+    closer than that are taken in runs of at least that length, each at the run's mean grade
+    (the grade between two close points of a rounded altitude, a step of one unit over a few
+    metres, is the rounding's, and sqrt(1 + g²) of it lengthens the road: 2 % on a 5 % road
+    written to 0.1 m every 0.1 m)."""
+    s = np.zeros_like(x)
+    a = 0
+    while a < x.size - 1:
+        b = int(np.searchsorted(x, x[a] + GRADE_BASE_M, side="left"))
+        b = min(max(b, a + 1), x.size - 1)
+        if x.size - 1 - b > 0 and x[-1] - x[b] < GRADE_BASE_M:
+            b = x.size - 1  # the last run takes the remainder rather than leave one too short
+        stretch = math.hypot(x[b] - x[a], h[b] - h[a]) / (x[b] - x[a])
+        s[a + 1 : b + 1] = s[a] + (x[a + 1 : b + 1] - x[a]) * stretch
+        a = b
+    return s
 
 
 def read_route_file(path: str | Path) -> RoutePreview:
     """The route preview of a GPX or CSV route file; ValueError naming file, line and rule."""
     p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{p}: a directory, not a route file")
     if not p.is_file():
         raise FileNotFoundError(f"route file not found: {p}")
     suffix = p.suffix.lower()
@@ -147,12 +199,57 @@ def read_route_file(path: str | Path) -> RoutePreview:
             lines.append((number, csv_fields(text, sep)))
     if not lines:
         raise ValueError(f"{p}: no header line; expected {','.join(COLUMNS)} or lat/lon/altitude")
-    header = [n.lower() for n in lines[0][1]]
-    if header == list(COLUMNS):
-        s, h = profile_from_rows(p, [(lines[0][0], header), *lines[1:]])
+    if lines[0][1] and not lines[0][1][-1]:
+        # a separator at the end of every line (a spreadsheet's empty last column)
+        lines = [(n, f[:-1] if f and not f[-1] else f) for n, f in lines]
+    names = [n.lower() for n in lines[0][1]]
+    distance = [i for i, n in enumerate(names) if _distance_factor(p, lines[0][0], i, n)]
+    roles = _roles(p, lines[0][0], names)
+    if distance and not ("lat" in roles and "lon" in roles):
+        s, h = _profile(p, lines, distance)
     else:
-        s, h = profile_of_points(p, _csv_points(p, lines))
+        s, h = profile_of_points(p, _csv_points(p, [(lines[0][0], names), *lines[1:]]))
     return RoutePreview(str(p), s, h)
+
+
+def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
+    """The factor to m of a distance column's name (``distance (km)``: 1000), 0 for another
+    column; ValueError for a distance in a unit not taken."""
+    m = re.match(r"^(distance)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$", name)
+    key = f"distance_{m.group(2)}" if m else name
+    if m and key not in DISTANCE_COLUMNS:
+        raise ValueError(
+            f"{path}: line {number}, column {column + 1}: {name!r}: a distance in m or km "
+            f"(names: {', '.join(DISTANCE_COLUMNS)})"
+        )
+    return DISTANCE_COLUMNS.get(key, 0.0)
+
+
+def _profile(
+    path: Path, lines: list[tuple[int, list[str]]], distance: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """A profile CSV whose columns are found by name (any order, other columns ignored, units
+    in brackets), read by the profile's rules (``routes.profile_from_rows``)."""
+    number, names = lines[0]
+    heights = _roles(path, number, [n.lower() for n in names]).get("height", [])
+    if len(distance) > 1 or len(heights) != 1:
+        raise ValueError(
+            f"{path}: line {number}: a profile has one distance and one altitude column "
+            f"({', '.join(DISTANCE_COLUMNS)}; {', '.join(CSV_COLUMNS['height'])}); the header "
+            f"has {', '.join(names)}"
+        )
+    d, a = distance[0], heights[0]
+    factor = _distance_factor(path, number, d, names[d].lower())
+    rows: list[tuple[int, list[str]]] = [(number, list(COLUMNS))]
+    for k, fields in lines[1:]:
+        if len(fields) != len(names):
+            raise ValueError(
+                f"{path}: line {k}: expected {len(names)} values (the header's), got {len(fields)}"
+            )
+        s = factor * parse_finite(fields[d], f"{path}: line {k}, column {d + 1} ({names[d]})")
+        h = parse_finite(fields[a], f"{path}: line {k}, column {a + 1} ({names[a]})")
+        rows.append((k, [repr(s), repr(h)]))
+    return profile_from_rows(path, rows)
 
 
 __all__ = ["profile_of_points", "read_route_file"]

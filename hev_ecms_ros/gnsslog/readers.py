@@ -858,7 +858,7 @@ def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int,
     found: dict[str, tuple[int, float, str]] = {}
     rank: dict[str, int] = {}
     for i, name in enumerate(names):
-        for role, known, key in _csv_roles(path, line, i, name):
+        for role, known, key in csv_roles(path, line, i, name):
             order = list(known).index(key)
             if role not in found or order < rank[role]:
                 found[role], rank[role] = (i, known[key], name), order
@@ -872,7 +872,7 @@ def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int,
     return found
 
 
-def _csv_roles(
+def csv_roles(
     path: Path, line: int, column: int, name: str
 ) -> list[tuple[str, dict[str, float], str]]:
     """The (role, its names, the name matched) a header name stands for: itself, or its base +

@@ -86,6 +86,29 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
             _gpx('<trkpt lat="45" lon="7"><ele>1</ele></trkpt><trkpt lat="45.001" lon="7"/>'),
             "trackpoint 2: no <ele>",
         ),
+        (
+            "l.gpx",
+            _gpx(
+                '<trkpt lat="45" lon="7"><ele>1</ele></trkpt>'
+                '<trkpt lat="45.001" lon="7"><ele>NaN</ele></trkpt>'
+            ),
+            "trackpoint 2: <ele> nan is not a finite altitude",
+        ),
+        (
+            "m.gpx",
+            _gpx("").replace("<trk><trkseg></trkseg></trk>", '<wpt lat="45" lon="7"/>' * 2),
+            "no <trkpt> or <rtept> in the file (2 <wpt>: waypoints are places",
+        ),
+        (
+            "n.csv",
+            "distance_m,altitude (ft)\n0,1\n5,1\n",
+            "column 2: 'altitude (ft)': the unit 'ft'",
+        ),
+        (
+            "o.csv",
+            "distance (mi),altitude_m\n0,1\n5,1\n",
+            "column 1: 'distance (mi)': a distance in m",
+        ),
     ],
 )
 def test_bad_route_files_name_file_line_and_rule(
@@ -101,6 +124,54 @@ def test_bad_route_files_name_file_line_and_rule(
 def test_a_missing_route_file(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="route file not found"):
         read_route_file(tmp_path / "none.gpx")
+    (tmp_path / "dir.csv").mkdir()
+    with pytest.raises(ValueError, match=r"dir\.csv: a directory, not a route file"):
+        read_route_file(tmp_path / "dir.csv")
+
+
+def test_a_point_repeated_three_times_is_one_point(tmp_path: Path) -> None:
+    """A logger that writes a point per second while standing repeats a place many times: each
+    run of equal points is one point, however long."""
+    pts = "".join(
+        f'<trkpt lat="{lat}" lon="7.0"><ele>{h}</ele></trkpt>' * 3
+        for lat, h in zip(LATS, ALTS, strict=True)
+    )
+    r = read_route_file(_write(tmp_path, "stand.gpx", _gpx(pts)))
+    np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == list(ALTS)
+
+
+def test_a_dem_profile_of_close_points_in_whole_metres(tmp_path: Path) -> None:
+    """A planner's route on a DEM: a point every 0.00001° (1.111 m) of a 4.5 % road, the altitude
+    in whole metres (1 m up every 20 points). Each 1 m step over 1.1 m is the rounding, not a
+    90 % grade: the file is a road, and its length along the road is the smooth road's,
+    sqrt(X² + 5²) for X = 100 steps of DX / 100 (to 0.1 m; point to point the five 1 m steps
+    would add 5 · (sqrt(1.111² + 1) - 1.111) = 1.9 m). A real spike (2 m over 1.1 m) is still
+    not a road."""
+    rows = "".join(f"{45 + k * 1e-5:.5f},7.0,{100 + k // 20}\n" for k in range(101))
+    r = read_route_file(_write(tmp_path, "dem.csv", "lat,lon,ele\n" + rows))
+    assert r.distance.size == 101 and r.altitude[-1] == 105.0
+    assert r.distance[-1] == pytest.approx(math.hypot(DX, 5.0), abs=0.1)
+    spike = "lat,lon,ele\n45,7,100\n45.00001,7,102\n45.00002,7,100\n"
+    with pytest.raises(ValueError, match=r"line 3: \+2\.0 m of altitude over 1\.1 m"):
+        read_route_file(_write(tmp_path, "spike.csv", spike))
+
+
+def test_a_profile_csv_by_column_names_units_and_a_trailing_separator(tmp_path: Path) -> None:
+    """distance and altitude found by name in any order, units in brackets (km converted),
+    other columns ignored, a separator at the end of every line (a spreadsheet's export)."""
+    text = "Altitude (m),note,Distance (km),\n10,a,0,\n12,b,0.05,\n11,c,0.08,\n"
+    r = read_route_file(_write(tmp_path, "p.csv", text))
+    assert r.distance.tolist() == [0.0, 50.0, 80.0] and r.altitude.tolist() == [10.0, 12.0, 11.0]
+    bad = _write(tmp_path, "bad.csv", "altitude_m,distance_m\n10,0\n12,x\n")
+    with pytest.raises(ValueError, match=r"bad\.csv: line 3, column 2 \(distance_m\)"):
+        read_route_file(bad)
+
+
+def test_a_lat_lon_csv_with_the_altitude_unit_in_brackets(tmp_path: Path) -> None:
+    rows = "".join(f"{lat},7.0,{h}\n" for lat, h in zip(LATS, ALTS, strict=True))
+    r = read_route_file(_write(tmp_path, "u.csv", "Latitude (deg),Longitude,Altitude (m)\n" + rows))
+    np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
 
 
 def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -43,6 +43,18 @@ PAST_END = ("hold", "repeat")
 COLUMNS = ("distance_m", "altitude_m")
 CLOSED_TOLERANCE_M = 0.01  # m: a "repeat" route must end within this of its start altitude
 MAX_GRADE = 0.30  # -: a profile steeper than 30 % between two points is refused (not a road)
+# m: the altitude step of a digital elevation model, whose heights route planners write: SRTM's
+# are whole metres (NASA, SRTM v3 user guide: 16-bit signed integer metres). Between points
+# closer than ALTITUDE_STEP_M / MAX_GRADE (3.3 m) one such step alone reads steeper than a road,
+# so a step of up to one ALTITUDE_STEP_M is taken there (see too_steep).
+ALTITUDE_STEP_M = 1.0
+
+
+def too_steep(rise: float, run: float) -> bool:
+    """Whether ``rise`` m of altitude over ``run`` m of road is steeper than a road: more than
+    :data:`MAX_GRADE` · run, and more than one :data:`ALTITUDE_STEP_M` (points closer than
+    3.3 m of a rounded profile)."""
+    return abs(rise) > max(MAX_GRADE * run, ALTITUDE_STEP_M)
 
 
 @dataclass(frozen=True)
@@ -109,7 +121,7 @@ def profile_from_rows(
 ) -> tuple[FloatArray, FloatArray]:
     """(distance, altitude) of a profile's lines, each (line number, its values), the header
     first: the header names exactly ``distance_m, altitude_m``; distance starts at 0 and
-    strictly increases; at least 2 rows; no step steeper than :data:`MAX_GRADE`. ValueError
+    strictly increases; at least 2 rows; no step steeper than a road (:func:`too_steep`). ValueError
     naming ``path`` and the line."""
     if not rows:
         raise ValueError(f"{path}: no header line; expected {','.join(COLUMNS)}")
@@ -132,7 +144,7 @@ def profile_from_rows(
                     f"{path}: line {number}: distance {s:g} m does not increase "
                     f"(line {lines[-1]}: {out[-1][0]:g} m)"
                 )
-            if abs(h - out[-1][1]) > MAX_GRADE * ds:
+            if too_steep(h - out[-1][1], ds):
                 raise ValueError(
                     f"{path}: line {number}: grade {100 * (h - out[-1][1]) / ds:.1f} % from line "
                     f"{lines[-1]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
@@ -231,6 +243,7 @@ def profile_stats(distance: ArrayLike, altitude: ArrayLike) -> ProfileStats:
 
 
 __all__ = [
+    "ALTITUDE_STEP_M",
     "MAX_GRADE",
     "PAST_END",
     "ROUTE_NAMES",
@@ -242,4 +255,5 @@ __all__ = [
     "profile_from_rows",
     "profile_stats",
     "read_profile",
+    "too_steep",
 ]

@@ -183,6 +183,18 @@ def test_bad_profile_is_a_one_line_error_naming_file_and_line(
     assert str(path) in str(exc.value) and "\n" not in str(exc.value)
 
 
+def test_a_profile_of_close_points_rounded_to_whole_metres(tmp_path: Path) -> None:
+    """1 m up over 2 m (a DEM's whole metres on a 10 % road, points every 2 m) is the rounding,
+    not a 50 % grade; 1.5 m over 2 m, or 4 m over 10 m, is steeper than a road."""
+    path = tmp_path / "dem.csv"
+    path.write_text("distance_m,altitude_m\n0,10\n2,10\n4,11\n6,11\n8,12\n", encoding="utf-8")
+    s, h = routes.read_profile(path)
+    assert s.tolist() == [0.0, 2.0, 4.0, 6.0, 8.0] and h.tolist() == [10.0, 10.0, 11.0, 11.0, 12.0]
+    path.write_text("distance_m,altitude_m\n0,10\n2,11.5\n", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"line 3: grade 75\.0 %"):
+        routes.read_profile(path)
+
+
 def test_repeat_needs_a_route_back_at_its_start(tmp_path: Path) -> None:
     (tmp_path / "open.csv").write_text("distance_m,altitude_m\n0,10\n100,12\n", encoding="utf-8")
     entry = "file: open.csv\n    title: t\n    source: s\n    licence: l\n    past_end: repeat\n"
