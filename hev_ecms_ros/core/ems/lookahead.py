@@ -16,7 +16,9 @@ with x_ref the terrain reference of ``aecms-terrain`` (``feedback.terrain_refere
 at the horizon's end: the pack ends the horizon with room for the energy the rest of the route
 can still bring back, and at x_1 where nothing lies below (a level road, the route's end). A
 speed trace that would drive past the preview's end is cut there: the route ends at its
-destination, and the plan reaches x_1 there.
+destination, and the plan reaches x_1 there. A plan from past the end (a route shorter than
+the drive) is not cut: its whole horizon lies on the level road the preview holds past its
+end (``RoutePreview``), with x_T = x_1.
 
 With ``lookahead.keep_reserve`` the plan keeps aecms-terrain's reserve (the terrain
 reference's floor, soc_min + ``feedback.terrain_reserve_s`` of discharge at the pack's current
@@ -121,9 +123,11 @@ def plan_lookahead(
         raise ValueError(f"plan_lookahead: needs at least 2 samples ahead, got {v.size}")
     d = float(distance0) + travelled_distance(v, dt)
     # the route ends where its preview ends (a navigation system knows the destination): a
-    # speed trace that would drive past it is cut at the first sample that reaches it
+    # speed trace that would drive past it is cut at the first sample that reaches it. A
+    # vehicle already past the end (a route shorter than the drive) has no destination ahead:
+    # it plans its whole horizon on the level road the preview holds past its end.
     past = np.flatnonzero(d >= preview.length)
-    if past.size and past[0] + 1 < v.size:
+    if d[0] < preview.length and past.size and past[0] + 1 < v.size:
         n_end = max(int(past[0]) + 1, 2)
         v, d = v[:n_end], d[:n_end]
     _, slope = preview.along(d)

@@ -106,6 +106,22 @@ def test_the_horizon_end_condition_by_hand() -> None:
     assert later.target_soc == pytest.approx(0.7 - ref.soc_per_m * (200 - 54.5 - 100), abs=1e-9)
 
 
+def test_a_plan_from_past_the_routes_end_is_the_plan_on_the_level_road_held_there() -> None:
+    """A route shorter than the drive: past its end the preview holds its last altitude (a
+    level road), so a plan from 3500 m along a 3000 m route is the plan on a level road that
+    goes on at 100 m (x_T = x_1, 60 s at 10 m/s: 590 m, every slope 0), not one cut at the
+    passed destination."""
+    v = np.full(60, 10.0)
+    short = RoutePreview("hand", np.array([0.0, 1000.0, 3000.0]), np.array([200.0, 200.0, 100.0]))
+    level = RoutePreview("hand", np.array([0.0, 9000.0]), np.array([100.0, 100.0]))
+    past = plan_lookahead(PT, P, v, 1.0, 0.65, 0.7, short, 3500.0)
+    on = plan_lookahead(PT, P, v, 1.0, 0.65, 0.7, level, 3500.0)
+    assert past.reference.distance[-1] == 3500.0 + 590.0 and np.all(past.slope == 0.0)
+    assert past.target_soc == pytest.approx(0.7, abs=1e-12)
+    np.testing.assert_array_equal(past.reference.soc, on.reference.soc)
+    assert past.terminal_soc == on.terminal_soc and past.fuel_energy == on.fuel_energy
+
+
 def test_a_preview_is_not_the_drive() -> None:
     c, preview = _descent()
     with pytest.raises(TypeError, match="expected a RoutePreview, got DriveCycle"):
