@@ -236,7 +236,7 @@ def register(subparsers: Any) -> None:
         "--route",
         default=None,
         metavar="FILE",
-        help="route preview (GPX, or CSV of distance or lat/lon with altitude) the replay "
+        help="route preview (GPX, TCX, or CSV of distance or lat/lon with altitude) the replay "
         "publishes once on the latched /hev/route_preview; a lookahead strategy without it "
         "plans over the bag's own road",
     )

@@ -26,8 +26,9 @@ def add_road_argument(parser: argparse.ArgumentParser, default: str | None, what
 
 ROUTE_HELP = (
     "route preview of the lookahead strategies (the road ahead as a navigation system knows "
-    "it): a GPX track or route with <ele>, or a CSV of distance_m,altitude_m or of latitude, "
-    "longitude and altitude columns (default: the cycle's own road, its altitude along distance)"
+    "it): a GPX track or route with <ele>, a TCX course, or a CSV of distance_m,altitude_m or of "
+    "latitude, longitude and altitude columns (default: the cycle's own road, its altitude "
+    "along distance)"
 )
 
 

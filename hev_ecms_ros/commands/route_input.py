@@ -3,8 +3,9 @@
 ``read_route_file(path)`` reads
 
 * a **GPX** file (gpxpy): the points of every ``<trk>`` (``<trkpt>``, in file order), else of
-  every ``<rte>`` (``<rtept>``), each with an ``<ele>``; times are not needed (a planned route
-  has none);
+  every ``<rte>`` (``<rtept>``), with their ``<ele>`` (metres, as the GPX schema defines it);
+  times are not needed (a planned route has none);
+* a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``;
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
   or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
   separator ending every line ignored), either a profile, a distance and an altitude column
@@ -13,6 +14,10 @@
   ``config/routes/``), or a latitude, a longitude and an altitude column (names as the GNSS CSV
   reader takes them, case-insensitive, a unit in brackets or not: ``altitude (m)``; a file
   with both reads the positions).
+
+A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
+interpolated along distance between the points around it, over a gap of up to
+:data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error.
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
@@ -37,6 +42,7 @@ from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, profile_from_row
 from hev_ecms_ros.gnsslog.drive import geodesic
 from hev_ecms_ros.gnsslog.readers import (
     CSV_COLUMNS,
+    CSV_MISSING,
     csv_fields,
     csv_roles,
     csv_separator,
@@ -46,6 +52,10 @@ from hev_ecms_ros.gnsslog.readers import (
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
+# m: the longest stretch without altitude that is interpolated between the points around it: the
+# width of the moving average of the configured profiles (config/routes/README.md: centred
+# 200 m), so a filled gap holds no less of the road's shape than they do
+MAX_ALTITUDE_GAP_M = 200.0
 # m: the shortest stretch whose grade lengthens the road (along_the_road): the point spacing of
 # the configured profiles (config/routes/README.md: resampled every 10 m, written every 20 m)
 GRADE_BASE_M = 20.0
@@ -74,12 +84,78 @@ def _gpx_points(path: Path) -> list[Point]:
         )
     out: list[Point] = []
     for k, p in enumerate(pts, start=1):
-        if p.elevation is None:
-            raise ValueError(f"{path}: {kind} {k}: no <ele>; a route preview needs the altitude")
-        if not math.isfinite(p.elevation):
-            raise ValueError(f"{path}: {kind} {k}: <ele> {p.elevation} is not a finite altitude")
-        out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), float(p.elevation)))
+        h = math.nan if p.elevation is None else float(p.elevation)  # nan: none (filled later)
+        if math.isinf(h):
+            raise ValueError(f"{path}: {kind} {k}: <ele> {h} is not a finite altitude")
+        out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), h))
     return out
+
+
+def _tcx_points(path: Path) -> list[Point]:
+    """The positioned ``<Trackpoint>`` of a TCX file (a Garmin course or activity), in file
+    order, each with its ``<AltitudeMeters>``; a trackpoint without ``<Position>`` is no place on
+    the road (a pause) and is left out."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(xml_text(path))
+    except ET.ParseError as exc:
+        raise ValueError(f"{path}: line {exc.position[0]}: not well-formed XML ({exc})") from None
+
+    def child(e: ET.Element, name: str) -> ET.Element | None:
+        return next((c for c in e if str(c.tag).rsplit("}", 1)[-1] == name), None)
+
+    out: list[Point] = []
+    k = 0
+    for tp in root.iter():
+        if str(tp.tag).rsplit("}", 1)[-1] != "Trackpoint":
+            continue
+        k += 1
+        pos = child(tp, "Position")
+        if pos is None:
+            continue
+        values = []
+        for e, name in (
+            (child(pos, "LatitudeDegrees"), "LatitudeDegrees"),
+            (child(pos, "LongitudeDegrees"), "LongitudeDegrees"),
+            (child(tp, "AltitudeMeters"), "AltitudeMeters"),
+        ):
+            text = (e.text or "").strip() if e is not None else ""
+            if not text and name == "AltitudeMeters":
+                values.append(math.nan)  # none (filled later)
+                continue
+            values.append(parse_finite(text, f"{path}: trackpoint {k}: {name}"))
+        out.append((f"trackpoint {k}", values[0], values[1], values[2]))
+    if k == 0:
+        raise ValueError(f"{path}: no <Trackpoint> in the file; a route is a course's track")
+    return out
+
+
+def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Altitudes ``h`` of the points named ``where`` with those missing (nan) filled linearly
+    along the distance ``x`` between the nearest points that have one, over gaps of up to
+    :data:`MAX_ALTITUDE_GAP_M`; ValueError naming the gap's first point otherwise."""
+    h = np.array(h, dtype=np.float64)
+    gone = np.isnan(h)
+    if not gone.any():
+        return h
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], gone.astype(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):  # points a .. b - 1 have none
+        if a == 0 or b == h.size:
+            side = "before" if a == 0 else "after"
+            raise ValueError(
+                f"{path}: {where[a]}: no altitude, and no point {side} it has one to "
+                "interpolate from; a route preview needs the altitude"
+            )
+        span = float(x[b] - x[a - 1])
+        if span > MAX_ALTITUDE_GAP_M:
+            raise ValueError(
+                f"{path}: {where[a]}: no altitude over {span:.0f} m (to {where[b - 1]}); "
+                f"gaps of up to {MAX_ALTITUDE_GAP_M:.0f} m between points with one are "
+                "interpolated"
+            )
+        h[a:b] = np.interp(x[a:b], [x[a - 1], x[b]], [h[a - 1], h[b]])
+    return h
 
 
 def _roles(path: Path, number: int, names: list[str]) -> dict[str, list[int]]:
@@ -113,7 +189,9 @@ def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
                 f"{len(fields)}"
             )
         lat, lon, h = (
-            parse_finite(fields[cols[key]], f"{path}: line {number}, column {cols[key] + 1}")
+            math.nan
+            if key == "height" and fields[cols[key]].lower() in CSV_MISSING
+            else parse_finite(fields[cols[key]], f"{path}: line {number}, column {cols[key] + 1}")
             for key in ("lat", "lon", "height")
         )
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
@@ -131,8 +209,9 @@ def profile_of_points(path: Path, points: list[Point]) -> tuple[np.ndarray, np.n
         raise ValueError(f"{path}: {len(points)} point(s); a route needs at least 2")
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])
-    h = np.array([p[3] for p in points])
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
+    x_all = np.concatenate(([0.0], np.cumsum(dx)))
+    h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
     x, alt, last = [0.0], [float(h[0])], 0
     for i in range(1, len(points)):
         if dx[i - 1] <= 0.0:
@@ -181,13 +260,15 @@ def read_route_file(path: str | Path) -> RoutePreview:
     if not p.is_file():
         raise FileNotFoundError(f"route file not found: {p}")
     suffix = p.suffix.lower()
-    if suffix == ".gpx":
-        s, h = profile_of_points(p, _gpx_points(p))
+    if suffix in (".gpx", ".tcx"):
+        points = _gpx_points(p) if suffix == ".gpx" else _tcx_points(p)
+        s, h = profile_of_points(p, points)
         return RoutePreview(str(p), s, h)
     if suffix != ".csv":
         raise ValueError(
-            f"{p}: a route file is a .gpx track or a .csv ({','.join(COLUMNS)}, or latitude, "
-            f"longitude and altitude columns); got {suffix or 'no suffix'}"
+            f"{p}: a route file is a .gpx track or route, a .tcx course or a .csv "
+            f"({','.join(COLUMNS)}, or latitude, longitude and altitude columns); got "
+            f"{suffix or 'no suffix'}"
         )
     lines: list[tuple[int, list[str]]] = []
     sep = ","
@@ -240,15 +321,27 @@ def _profile(
         )
     d, a = distance[0], heights[0]
     factor = _distance_factor(path, number, d, names[d].lower())
-    rows: list[tuple[int, list[str]]] = [(number, list(COLUMNS))]
+    values: list[tuple[int, float, float]] = []
     for k, fields in lines[1:]:
         if len(fields) != len(names):
             raise ValueError(
                 f"{path}: line {k}: expected {len(names)} values (the header's), got {len(fields)}"
             )
         s = factor * parse_finite(fields[d], f"{path}: line {k}, column {d + 1} ({names[d]})")
-        h = parse_finite(fields[a], f"{path}: line {k}, column {a + 1} ({names[a]})")
-        rows.append((k, [repr(s), repr(h)]))
+        h = (
+            math.nan
+            if fields[a].lower() in CSV_MISSING
+            else parse_finite(fields[a], f"{path}: line {k}, column {a + 1} ({names[a]})")
+        )
+        values.append((k, s, h))
+    filled = _fill_altitude(
+        path,
+        [f"line {k}" for k, _, _ in values],
+        np.array([h for _, _, h in values]),
+        np.array([s for _, s, _ in values]),
+    )
+    rows: list[tuple[int, list[str]]] = [(number, list(COLUMNS))]
+    rows += [(k, [repr(s), repr(float(h))]) for (k, s, _), h in zip(values, filled, strict=True)]
     return profile_from_rows(path, rows)
 
 

@@ -79,20 +79,24 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
         ("f.csv", "lat,lon,ele\n45,7,100\n", "1 point(s); a route needs at least 2"),
         ("g.csv", "# only a comment\n", "no header line"),
         ("h.csv", "distance_m,altitude_m\n0,1\n0,2\n", "line 3: distance 0 m does not increase"),
-        ("i.txt", "distance_m,altitude_m\n0,1\n5,1\n", "a route file is a .gpx track or a .csv"),
+        (
+            "i.txt",
+            "distance_m,altitude_m\n0,1\n5,1\n",
+            "a route file is a .gpx track or route, a .tcx course or a .csv",
+        ),
         ("j.gpx", "<gpx", "not a valid GPX file"),
         (
             "k.gpx",
             _gpx('<trkpt lat="45" lon="7"><ele>1</ele></trkpt><trkpt lat="45.001" lon="7"/>'),
-            "trackpoint 2: no <ele>",
+            "trackpoint 2: no altitude, and no point after it has one to interpolate from",
         ),
         (
             "l.gpx",
             _gpx(
                 '<trkpt lat="45" lon="7"><ele>1</ele></trkpt>'
-                '<trkpt lat="45.001" lon="7"><ele>NaN</ele></trkpt>'
+                '<trkpt lat="45.001" lon="7"><ele>inf</ele></trkpt>'
             ),
-            "trackpoint 2: <ele> nan is not a finite altitude",
+            "trackpoint 2: <ele> inf is not a finite altitude",
         ),
         (
             "m.gpx",
@@ -127,6 +131,43 @@ def test_a_missing_route_file(tmp_path: Path) -> None:
     (tmp_path / "dir.csv").mkdir()
     with pytest.raises(ValueError, match=r"dir\.csv: a directory, not a route file"):
         read_route_file(tmp_path / "dir.csv")
+
+
+def test_a_missing_altitude_is_interpolated_over_a_short_gap(tmp_path: Path) -> None:
+    """The middle point without an altitude, halfway along (DX / 2 from each neighbour): 102 m
+    between 100 and 104, in a GPX (no <ele>), a TCX course (no AltitudeMeters, and a
+    trackpoint without a position left out), a lat/lon CSV (an empty cell) and a profile
+    (nan: 10 + 4 · 50 / 150 m); 250 m without one is too long a gap."""
+    lats = (45.0, 45.0005, 45.001)
+    half = [0.0, math.hypot(DX / 2, 2.0), 2 * math.hypot(DX / 2, 2.0)]
+    pts = "".join(
+        f'<trkpt lat="{lat}" lon="7.0">{"" if k == 1 else f"<ele>{h}</ele>"}</trkpt>'
+        for k, (lat, h) in enumerate(zip(lats, (100.0, 0.0, 104.0), strict=True))
+    )
+    tcx = "".join(
+        f"<Trackpoint><Position><LatitudeDegrees>{lat}</LatitudeDegrees><LongitudeDegrees>7"
+        f"</LongitudeDegrees></Position>{'' if k == 1 else f'<AltitudeMeters>{h}</AltitudeMeters>'}"
+        "</Trackpoint>"
+        for k, (lat, h) in enumerate(zip(lats, (100.0, 0.0, 104.0), strict=True))
+    )
+    tcx = (
+        '<?xml version="1.0"?><TrainingCenterDatabase xmlns="http://www.garmin.com/xmlschemas/'
+        'TrainingCenterDatabase/v2"><Courses><Course><Track><Trackpoint><Time>x</Time>'
+        f"</Trackpoint>{tcx}</Track></Course></Courses></TrainingCenterDatabase>"
+    )
+    csv = "lat,lon,ele\n" + "".join(
+        f"{lat},7.0,{'' if k == 1 else h}\n"
+        for k, (lat, h) in enumerate(zip(lats, (100, 0, 104), strict=True))
+    )
+    for name, text in (("gap.gpx", _gpx(pts)), ("gap.tcx", tcx), ("gap.csv", csv)):
+        r = read_route_file(_write(tmp_path, name, text))
+        np.testing.assert_allclose(r.distance, half, rtol=0, atol=1e-3)
+        assert r.altitude[1] == pytest.approx(102.0, abs=1e-6), name  # M varies by 2e-7
+    r = read_route_file(_write(tmp_path, "p.csv", "distance_m,altitude_m\n0,10\n50,nan\n150,14\n"))
+    assert r.altitude[1] == pytest.approx(10 + 4 * 50 / 150, abs=1e-12)
+    long = _write(tmp_path, "long.csv", "distance_m,altitude_m\n0,10\n100,\n250,12\n")
+    with pytest.raises(ValueError, match=r"long\.csv: line 3: no altitude over 250 m"):
+        read_route_file(long)
 
 
 def test_a_point_repeated_three_times_is_one_point(tmp_path: Path) -> None:
