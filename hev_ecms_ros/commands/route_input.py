@@ -139,6 +139,8 @@ def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -
     gone = np.isnan(h)
     if not gone.any():
         return h
+    if gone.all():
+        raise ValueError(f"{path}: no point has an altitude; a route preview needs the altitude")
     edges = np.flatnonzero(np.diff(np.concatenate(([0], gone.astype(np.int8), [0]))))
     for a, b in zip(edges[::2], edges[1::2], strict=True):  # points a .. b - 1 have none
         if a == 0 or b == h.size:

@@ -108,6 +108,7 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
             "distance_m,altitude (ft)\n0,1\n5,1\n",
             "column 2: 'altitude (ft)': the unit 'ft'",
         ),
+        ("p.csv", "lat,lon,ele\n45,7,\n45.001,7,nan\n", "no point has an altitude"),
         (
             "o.csv",
             "distance (mi),altitude_m\n0,1\n5,1\n",
