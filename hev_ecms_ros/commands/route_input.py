@@ -38,7 +38,13 @@ import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.preview import RoutePreview
-from hev_ecms_ros.core.cycles.routes import COLUMNS, MAX_GRADE, profile_from_rows, too_steep
+from hev_ecms_ros.core.cycles.routes import (
+    COLUMNS,
+    MAX_GRADE,
+    profile_from_rows,
+    road_points,
+    too_steep,
+)
 from hev_ecms_ros.gnsslog.drive import geodesic
 from hev_ecms_ros.gnsslog.readers import (
     CSV_COLUMNS,
@@ -265,7 +271,7 @@ def read_route_file(path: str | Path) -> RoutePreview:
     if suffix in (".gpx", ".tcx"):
         points = _gpx_points(p) if suffix == ".gpx" else _tcx_points(p)
         s, h = profile_of_points(p, points)
-        return RoutePreview(str(p), s, h)
+        return _preview(p, s, h)
     if suffix != ".csv":
         raise ValueError(
             f"{p}: a route file is a .gpx track or route, a .tcx course or a .csv "
@@ -292,7 +298,14 @@ def read_route_file(path: str | Path) -> RoutePreview:
         s, h = _profile(p, lines, distance)
     else:
         s, h = profile_of_points(p, _csv_points(p, [(lines[0][0], names), *lines[1:]]))
-    return RoutePreview(str(p), s, h)
+    return _preview(p, s, h)
+
+
+def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:
+    """The preview of a profile read, at the points that make a road (``routes.road_points``:
+    the close points of a rounded altitude, taken above, step steeper than the road)."""
+    road = road_points(s, h)
+    return RoutePreview(str(path), s[road], h[road])
 
 
 def _distance_factor(path: Path, number: int, column: int, name: str) -> float:

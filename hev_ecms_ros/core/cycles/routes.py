@@ -99,6 +99,31 @@ class Route:
         return np.asarray(np.minimum(s, self.length), dtype=np.float64)
 
 
+def road_points(distance: ArrayLike, altitude: ArrayLike) -> np.ndarray:
+    """Which points of a profile (distance strictly increasing) to keep so that no step is
+    steeper than :data:`MAX_GRADE`: the first, then each point within that grade of the last
+    one kept, and the last point (the points before it given up where it is steeper from them).
+    A measured altitude (a receiver's, while the vehicle creeps a few centimetres)
+    or a rounded one between close points steps by more than the road does; what is left is
+    the road at the distances where the altitude says how it climbs."""
+    s = np.asarray(distance, dtype=np.float64)
+    h = np.asarray(altitude, dtype=np.float64)
+    keep = np.zeros(s.size, dtype=bool)
+    keep[0] = True
+    last = 0
+    for k in range(1, s.size):
+        if abs(h[k] - h[last]) <= MAX_GRADE * (s[k] - s[last]):
+            keep[k] = True
+            last = k
+    # the road ends where it ends: the end kept, the points before it that it is too steep from
+    # given up instead (never the first)
+    while last > 0 and last < s.size - 1 and abs(h[-1] - h[last]) > MAX_GRADE * (s[-1] - s[last]):
+        keep[last] = False
+        last = int(np.flatnonzero(keep[:last])[-1])
+    keep[-1] = True
+    return keep
+
+
 def read_profile(path: str | Path) -> tuple[FloatArray, FloatArray]:
     """(distance, altitude) of a ``distance_m,altitude_m`` CSV; ValueError naming file and line.
 
@@ -255,5 +280,6 @@ __all__ = [
     "profile_from_rows",
     "profile_stats",
     "read_profile",
+    "road_points",
     "too_steep",
 ]

@@ -155,6 +155,25 @@ def test_the_preview_of_a_cycle_by_hand() -> None:
     assert float(p.altitude_at(40.0)) == 101.5  # held past the end
 
 
+def test_the_preview_of_a_creeping_cycle_with_a_receivers_altitude() -> None:
+    """0, 0.5, 0.5, 10, 10 m/s: 0, 0.5, 1, 11, 21 m; the receiver's altitude 100, 101, 100,
+    100.5, 101 m. 1 m over the first 0.5 m is no road (200 %): that point goes, the rest are
+    within 30 % of the one before. A plan that creeps there (0.5 m/s from 0 m) runs: its
+    slopes are the road's (on the raw altitude the creeping sample's grade is 2, asin of it
+    none)."""
+    c = cycles.DriveCycle(
+        "creep",
+        np.arange(5.0),
+        np.array([0.0, 0.5, 0.5, 10.0, 10.0]),
+        altitude=np.array([100.0, 101.0, 100.0, 100.5, 101.0]),
+    )
+    p = RoutePreview.from_cycle(c)
+    assert p.distance.tolist() == [0.0, 1.0, 11.0, 21.0]
+    assert p.altitude.tolist() == [100.0, 100.0, 100.5, 101.0]
+    plan = plan_lookahead(PT, P, np.array([0.0, 0.5, 0.5, 0.5]), 1.0, 0.7, 0.7, p, 0.0)
+    assert np.all(np.abs(plan.slope) <= np.arcsin(0.3))
+
+
 def test_lookahead_needs_a_preview() -> None:
     from hev_ecms_ros.core.strategies import Problem, get_strategy
 
