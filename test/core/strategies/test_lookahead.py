@@ -106,6 +106,22 @@ def test_the_horizon_end_condition_by_hand() -> None:
     assert later.target_soc == pytest.approx(0.7 - ref.soc_per_m * (200 - 54.5 - 100), abs=1e-9)
 
 
+def test_a_plan_from_past_the_routes_end_is_the_plan_on_the_level_road_held_there() -> None:
+    """A route shorter than the drive: past its end the preview holds its last altitude (a
+    level road), so a plan from 3500 m along a 3000 m route is the plan on a level road that
+    goes on at 100 m (x_T = x_1, 60 s at 10 m/s: 590 m, every slope 0), not one cut at the
+    passed destination."""
+    v = np.full(60, 10.0)
+    short = RoutePreview("hand", np.array([0.0, 1000.0, 3000.0]), np.array([200.0, 200.0, 100.0]))
+    level = RoutePreview("hand", np.array([0.0, 9000.0]), np.array([100.0, 100.0]))
+    past = plan_lookahead(PT, P, v, 1.0, 0.65, 0.7, short, 3500.0)
+    on = plan_lookahead(PT, P, v, 1.0, 0.65, 0.7, level, 3500.0)
+    assert past.reference.distance[-1] == 3500.0 + 590.0 and np.all(past.slope == 0.0)
+    assert past.target_soc == pytest.approx(0.7, abs=1e-12)
+    np.testing.assert_array_equal(past.reference.soc, on.reference.soc)
+    assert past.terminal_soc == on.terminal_soc and past.fuel_energy == on.fuel_energy
+
+
 def test_a_preview_is_not_the_drive() -> None:
     c, preview = _descent()
     with pytest.raises(TypeError, match="expected a RoutePreview, got DriveCycle"):
@@ -137,6 +153,25 @@ def test_the_preview_of_a_cycle_by_hand() -> None:
     assert p.lowest_after(5.0) == pytest.approx(100.5)
     assert p.lowest_after(12.0) == pytest.approx(101.2)
     assert float(p.altitude_at(40.0)) == 101.5  # held past the end
+
+
+def test_the_preview_of_a_creeping_cycle_with_a_receivers_altitude() -> None:
+    """0, 0.5, 0.5, 10, 10 m/s: 0, 0.5, 1, 11, 21 m; the receiver's altitude 100, 101, 100,
+    100.5, 101 m. 1 m over the first 0.5 m is no road (200 %): that point goes, the rest are
+    within 30 % of the one before. A plan that creeps there (0.5 m/s from 0 m) runs: its
+    slopes are the road's (on the raw altitude the creeping sample's grade is 2, asin of it
+    none)."""
+    c = cycles.DriveCycle(
+        "creep",
+        np.arange(5.0),
+        np.array([0.0, 0.5, 0.5, 10.0, 10.0]),
+        altitude=np.array([100.0, 101.0, 100.0, 100.5, 101.0]),
+    )
+    p = RoutePreview.from_cycle(c)
+    assert p.distance.tolist() == [0.0, 1.0, 11.0, 21.0]
+    assert p.altitude.tolist() == [100.0, 100.0, 100.5, 101.0]
+    plan = plan_lookahead(PT, P, np.array([0.0, 0.5, 0.5, 0.5]), 1.0, 0.7, 0.7, p, 0.0)
+    assert np.all(np.abs(plan.slope) <= np.arcsin(0.3))
 
 
 def test_lookahead_needs_a_preview() -> None:
