@@ -282,6 +282,7 @@ def cycle_from_gnss_bag(
     name: str | None = None,
     speed_mode: SpeedMode = "norm",
     sample_period_s: float = 1.0,
+    bridge_gaps: bool = False,
 ) -> DriveCycle:
     """The DriveCycle a GNSS bag describes, derived as the history node derives it: the fix and
     the velocity of each header stamp paired; fixes of any rate onto the model grid of
@@ -290,7 +291,10 @@ def cycle_from_gnss_bag(
     ``core.onboard.GnssDemand`` (speed from the ENU velocity, slope by the grade rule of
     ``core.cycles.grade``); time = drive time (grid stamp − first stamp), altitude from the fix. A
     sample the history node would have to repair (no fix, non-finite, a grid time without a fix)
-    raises ValueError naming the bag, the time and the rule."""
+    raises ValueError naming the bag, the time and the rule; with ``bridge_gaps`` a grid time
+    without a fix takes speed, slope and altitude linearly interpolated between the samples
+    around it instead (what a road needs: the bag's own road of a receiver slower than the model
+    grid, or with dropouts; not an offline run of the drive)."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
@@ -317,7 +321,7 @@ def cycle_from_gnss_bag(
     altitudes: list[float] = []
     for ns in stamps:
         for r in grid.add(ns, ns):
-            if samples and r.k != samples[-1].k + 1:
+            if samples and r.k != samples[-1].k + 1 and not bridge_gaps:
                 gap = (r.k - samples[-1].k) * sample_period_s
                 raise ValueError(
                     f"{path}: no GNSS fix within {0.5 * sample_period_s:g} s of drive time "
@@ -333,13 +337,15 @@ def cycle_from_gnss_bag(
             demand.commit(d)
             samples.append(d)
             altitudes.append(fixes[f][0])
-    return cycles.DriveCycle(
-        name or Path(path).name,
-        np.array([d.drive_time_s for d in samples]),
-        np.array([d.speed for d in samples]),
-        np.array([d.slope for d in samples]),
-        np.array(altitudes),
-    )
+    k = np.array([d.k for d in samples], dtype=np.float64)
+    time = np.array([d.drive_time_s for d in samples])
+    speed = np.array([d.speed for d in samples])
+    slope = np.array([d.slope for d in samples])
+    alt = np.array(altitudes)
+    full = np.arange(k[0], k[-1] + 1.0)
+    if full.size != k.size:  # gaps bridged (only with bridge_gaps: refused above otherwise)
+        time, speed, slope, alt = (np.interp(full, k, x) for x in (time, speed, slope, alt))
+    return cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
 
 
 def make_bags(out: str | Path, names: tuple[str, ...] = BAG_NAMES) -> list[Path]:

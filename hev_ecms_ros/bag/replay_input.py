@@ -289,8 +289,8 @@ def replay_route_preview(
     """The route preview a replay publishes (/hev/route_preview): the route file ``route``
     (GPX or CSV, ``commands.route_input.read_route_file``), else the bag's own road, as an
     offline run takes a cycle's (``RoutePreview.from_cycle`` of the cycle the bag describes,
-    ``bag.gnss.cycle_from_gnss_bag``). ValueError / FileNotFoundError naming the file and the
-    rule."""
+    ``bag.gnss.cycle_from_gnss_bag``, its grid times without a fix bridged: a road, not a run).
+    ValueError / FileNotFoundError naming the file and the rule."""
     if route is not None and str(route):
         from hev_ecms_ros.commands.route_input import read_route_file
 
@@ -298,5 +298,5 @@ def replay_route_preview(
     from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag
     from hev_ecms_ros.core.cycles.preview import RoutePreview
 
-    cycle = cycle_from_gnss_bag(bag, sample_period_s=sample_period_s)
+    cycle = cycle_from_gnss_bag(bag, sample_period_s=sample_period_s, bridge_gaps=True)
     return RoutePreview.from_cycle(cycle, f"the road of {bag}")

@@ -196,3 +196,38 @@ def test_scenario_bags_flat_and_closed() -> None:
     assert gnss.scenario_bag_name(2, "closed") == "scenario2_closed"
     with pytest.raises(ValueError, match="road"):
         gnss.scenario_bag_name(1, "hilly")
+
+
+def test_a_receiver_slower_than_the_model_grid_has_its_own_road(tmp_path: Path) -> None:
+    """A bag with fixes every 2 s (a 0.5 Hz receiver): as an offline cycle it is refused (the
+    history node would repair the grid times between), but its road, the route preview a
+    replay publishes for ``lookahead``, bridges them: speed and altitude at the odd seconds
+    halfway between the fixes around them (hand: a level ramp at 10 m/s, altitude 100 + 0.5 t)."""
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.bag.typesupport import qos_for_topic
+    from hev_ecms_ros.bag.writer import BagWriter
+    from hev_ecms_ros.core import cycles
+
+    t = np.arange(0.0, 21.0)
+    cycle = cycles.DriveCycle(
+        "ramp", t, np.full(t.size, 10.0), np.full(t.size, 0.05), altitude=100.0 + 0.5 * t
+    )
+    msgs = gnss.gnss_messages(cycle)
+    path = tmp_path / "half_hz"
+    with BagWriter(path) as w:
+        for tp in (topics.GNSS_FIX, topics.GNSS_VEL):
+            w.add_topic(tp.name, tp.type, qos_for_topic(tp))
+        for ns, fix, vel in msgs[::2]:
+            w.write_message(topics.GNSS_FIX.name, fix, ns)
+            w.write_message(topics.GNSS_VEL.name, vel, ns)
+    with pytest.raises(ValueError, match=r"half_hz: no GNSS fix within 0.5 s of drive time 1 s"):
+        gnss.cycle_from_gnss_bag(path)
+    bridged = gnss.cycle_from_gnss_bag(path, bridge_gaps=True)
+    np.testing.assert_allclose(bridged.time, t, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(bridged.altitude, 100.0 + 0.5 * t, rtol=0, atol=1e-6)
+    road = replay_route_preview(path, None)
+    # 20 s at 10 m/s: the road is 200 m long (the preview's distance is along the road)
+    assert road.length == pytest.approx(cycles.travelled_distance(bridged.speed, 1.0)[-1])
+    assert road.length == pytest.approx(200.0, rel=0.02)
+    assert float(road.altitude_at(100.0)) == pytest.approx(105.0, abs=0.1)
