@@ -293,8 +293,10 @@ def cycle_from_gnss_bag(
     sample the history node would have to repair (no fix, non-finite, a grid time without a fix)
     raises ValueError naming the bag, the time and the rule; with ``bridge_gaps`` a grid time
     without a fix takes speed, slope and altitude linearly interpolated between the samples
-    around it instead (what a road needs: the bag's own road of a receiver slower than the model
-    grid, or with dropouts; not an offline run of the drive)."""
+    around it instead, and a fix without a height the altitude interpolated between those with
+    one (all level where none has one) (what a road needs: the bag's own road of a receiver
+    slower than the model grid, with dropouts or without heights; not an offline run of the
+    drive)."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
@@ -330,8 +332,13 @@ def cycle_from_gnss_bag(
                     "interpolates or reports the gap)"
                 )
             f = r.value
+            fix = fixes[f]
+            if bridge_gaps and not math.isfinite(fix[0]):
+                # a fix without a height: the road's altitude there is bridged below, the
+                # demand sample gets the last height (no step for the grade rule)
+                fix = (next((a for a in reversed(altitudes) if math.isfinite(a)), 0.0), *fix[1:])
             try:
-                d = demand.sample(r.ns, velocities[f], *fixes[f])
+                d = demand.sample(r.ns, velocities[f], *fix)
             except ValueError as exc:
                 raise ValueError(f"{path}: {exc}") from None
             demand.commit(d)
@@ -342,6 +349,11 @@ def cycle_from_gnss_bag(
     speed = np.array([d.speed for d in samples])
     slope = np.array([d.slope for d in samples])
     alt = np.array(altitudes)
+    known = np.isfinite(alt)  # every height when bridge_gaps is off (refused above)
+    if not known.any():  # a receiver without heights: a level road, as a cycle file without one
+        alt = np.zeros(alt.size)
+    elif not known.all():
+        alt = np.interp(k, k[known], alt[known])
     full = np.arange(k[0], k[-1] + 1.0)
     if full.size != k.size:  # gaps bridged (only with bridge_gaps: refused above otherwise)
         time, speed, slope, alt = (np.interp(full, k, x) for x in (time, speed, slope, alt))

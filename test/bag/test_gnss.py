@@ -231,3 +231,45 @@ def test_a_receiver_slower_than_the_model_grid_has_its_own_road(tmp_path: Path) 
     assert road.length == pytest.approx(cycles.travelled_distance(bridged.speed, 1.0)[-1])
     assert road.length == pytest.approx(200.0, rel=0.02)
     assert float(road.altitude_at(100.0)) == pytest.approx(105.0, abs=0.1)
+
+
+def test_the_road_of_a_bag_with_fixes_without_heights(tmp_path: Path) -> None:
+    """A fix without a height (NaN altitude: a receiver that reports none, or not for every
+    fix): the bag's road takes the altitude interpolated between the fixes with one; a bag in
+    which no fix has one is a level road (as a cycle file without altitude)."""
+    from hev_ecms_ros import topics
+    from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.bag.typesupport import qos_for_topic
+    from hev_ecms_ros.bag.writer import BagWriter
+    from hev_ecms_ros.core import cycles
+
+    t = np.arange(0.0, 21.0)
+    cycle = cycles.DriveCycle(
+        "ramp", t, np.full(t.size, 10.0), np.full(t.size, 0.05), altitude=100.0 + 0.5 * t
+    )
+
+    def bag(name: str, without: range) -> Path:
+        msgs = gnss.gnss_messages(cycle)
+        for i in without:
+            msgs[i][1].altitude = float("nan")
+        path = tmp_path / name
+        with BagWriter(path) as w:
+            for tp in (topics.GNSS_FIX, topics.GNSS_VEL):
+                w.add_topic(tp.name, tp.type, qos_for_topic(tp))
+            for ns, fix, vel in msgs:
+                w.write_message(topics.GNSS_FIX.name, fix, ns)
+                w.write_message(topics.GNSS_VEL.name, vel, ns)
+        return path
+
+    some = bag("some", range(8, 12))
+    with pytest.raises(ValueError, match=r"some: non-finite speed .* or altitude nan"):
+        gnss.cycle_from_gnss_bag(some)
+    np.testing.assert_allclose(
+        gnss.cycle_from_gnss_bag(some, bridge_gaps=True).altitude, 100.0 + 0.5 * t, atol=1e-6
+    )
+    assert float(replay_route_preview(some, None).altitude_at(100.0)) == pytest.approx(
+        105.0, abs=0.1
+    )
+    level = replay_route_preview(bag("none", range(t.size)), None)
+    assert level.altitude.tolist() == [0.0] * level.altitude.size
+    assert level.length == pytest.approx(200.0, rel=0.02)
