@@ -42,7 +42,7 @@ from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
     MAX_GRADE,
     profile_from_rows,
-    road_points,
+    road_profile,
     too_steep,
 )
 from hev_ecms_ros.gnsslog.drive import geodesic
@@ -302,10 +302,9 @@ def read_route_file(path: str | Path) -> RoutePreview:
 
 
 def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:
-    """The preview of a profile read, at the points that make a road (``routes.road_points``:
+    """The preview of a profile read, at the points that make a road (``routes.road_profile``:
     the close points of a rounded altitude, taken above, step steeper than the road)."""
-    road = road_points(s, h)
-    return RoutePreview(str(path), s[road], h[road])
+    return RoutePreview(str(path), *road_profile(s, h))
 
 
 def _distance_factor(path: Path, number: int, column: int, name: str) -> float:

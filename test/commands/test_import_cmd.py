@@ -224,3 +224,25 @@ def test_the_graph_runs_the_imported_bag(
     # grid point, one stamp
     answered = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in battery}
     assert len(answered) + round(dropout_s) == grid_points, run.diagnostics.get("history_node")
+
+
+@pytest.mark.parametrize("name", ALL_DRIVES)
+def test_every_imported_bag_has_its_own_road(imported: dict[str, Path], name: str) -> None:
+    """The route preview a replay publishes for ``lookahead`` without --route: the bag's own
+    road, on every real drive (a 0.5 Hz receiver, dropouts, fixes without heights, a receiver
+    settling): as long as the cycle file's drive (its trapezoidal distance, within 0.5 %), no
+    step steeper than a road, level where the log has no heights."""
+    from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.core.cycles.files import read_csv_rows
+    from hev_ecms_ros.core.cycles.routes import MAX_GRADE
+
+    bag = imported[name]
+    road = replay_route_preview(bag, None)
+    cols, _ = read_csv_rows(bag / f"{bag.name}.csv")
+    t, v = cols["time_s"], cols["speed_kmh"] / 3.6
+    assert road.length == pytest.approx(
+        float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t))), rel=5e-3
+    )
+    assert np.all(np.abs(np.diff(road.altitude)) <= MAX_GRADE * np.diff(road.distance) + 1e-9)
+    if "altitude_m" not in cols:
+        assert not np.any(road.altitude)

@@ -192,7 +192,7 @@ def test_a_dem_profile_of_close_points_in_whole_metres(tmp_path: Path) -> None:
     not a road."""
     rows = "".join(f"{45 + k * 1e-5:.5f},7.0,{100 + k // 20}\n" for k in range(101))
     r = read_route_file(_write(tmp_path, "dem.csv", "lat,lon,ele\n" + rows))
-    # the preview keeps the points that make a road (routes.road_points): a 1 m step needs
+    # the preview keeps the points that make a road (routes.road_profile): a 1 m step needs
     # 1 / 0.3 = 3.33 m, 3 points on (3.334 m), so the 2 points after each of the first four
     # steps go, and the 2 before the last one (the route's end is kept): 101 - 10 points
     assert r.distance.size == 91 and r.altitude[-1] == 105.0

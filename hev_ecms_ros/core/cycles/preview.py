@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
-from hev_ecms_ros.core.cycles.routes import Route, placed_on_profile, road_points
+from hev_ecms_ros.core.cycles.routes import Route, placed_on_profile, road_profile
 from hev_ecms_ros.core.types import FloatArray
 
 
@@ -52,13 +52,12 @@ class RoutePreview:
     def from_cycle(cls, cycle: DriveCycle, source: str | None = None) -> RoutePreview:
         """The road of a cycle: its altitude at its travelled distance (the first sample at
         each distance: a standing vehicle adds no point), at the points that make a road
-        (``routes.road_points``: none steeper than ``routes.MAX_GRADE`` from the one before)."""
+        (``routes.road_profile``: none steeper than ``routes.MAX_GRADE`` from the one before)."""
         s = travelled_distance(cycle.speed, cycle.dt)
         keep = np.concatenate(([True], np.diff(s) > 0))
-        s, h = s[keep], cycle.altitude[keep]
-        # a receiver's altitude while creeping steps by more than a road climbs
-        road = road_points(s, h)
-        return cls(source or f"the road of {cycle.name}", s[road], h[road])
+        # a receiver's altitude while creeping or settling steps by more than a road climbs
+        s, h = road_profile(s[keep], cycle.altitude[keep])
+        return cls(source or f"the road of {cycle.name}", s, h)
 
     @classmethod
     def from_route(cls, route: Route) -> RoutePreview:

@@ -99,15 +99,9 @@ class Route:
         return np.asarray(np.minimum(s, self.length), dtype=np.float64)
 
 
-def road_points(distance: ArrayLike, altitude: ArrayLike) -> np.ndarray:
-    """Which points of a profile (distance strictly increasing) to keep so that no step is
-    steeper than :data:`MAX_GRADE`: the first, then each point within that grade of the last
-    one kept, and the last point (the points before it given up where it is steeper from them).
-    A measured altitude (a receiver's, while the vehicle creeps a few centimetres)
-    or a rounded one between close points steps by more than the road does; what is left is
-    the road at the distances where the altitude says how it climbs."""
-    s = np.asarray(distance, dtype=np.float64)
-    h = np.asarray(altitude, dtype=np.float64)
+def _forward_chain(s: FloatArray, h: FloatArray) -> np.ndarray:
+    """The first point, then each point within :data:`MAX_GRADE` of the last one kept, and the
+    last point (the points before it that it is steeper from given up; never the first)."""
     keep = np.zeros(s.size, dtype=bool)
     keep[0] = True
     last = 0
@@ -115,13 +109,43 @@ def road_points(distance: ArrayLike, altitude: ArrayLike) -> np.ndarray:
         if abs(h[k] - h[last]) <= MAX_GRADE * (s[k] - s[last]):
             keep[k] = True
             last = k
-    # the road ends where it ends: the end kept, the points before it that it is too steep from
-    # given up instead (never the first)
     while last > 0 and last < s.size - 1 and abs(h[-1] - h[last]) > MAX_GRADE * (s[-1] - s[last]):
         keep[last] = False
         last = int(np.flatnonzero(keep[:last])[-1])
     keep[-1] = True
     return keep
+
+
+def _backward_chain(s: FloatArray, h: FloatArray) -> np.ndarray:
+    """The last point, then back to the first each point within :data:`MAX_GRADE` of the one
+    kept after it."""
+    keep = np.zeros(s.size, dtype=bool)
+    keep[-1] = True
+    last = s.size - 1
+    for k in range(s.size - 2, -1, -1):
+        if abs(h[last] - h[k]) <= MAX_GRADE * (s[last] - s[k]):
+            keep[k] = True
+            last = k
+    return keep
+
+
+def road_profile(distance: ArrayLike, altitude: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """A profile (distance strictly increasing from 0) at the points that make a road: no step
+    steeper than :data:`MAX_GRADE`. A measured altitude (a receiver's, while the vehicle creeps
+    a few centimetres, or while it settles after a cold start) or a rounded one between close
+    points steps by more than a road does. Of the two chains of points each within that grade
+    of the one kept before it, from the first point on and from the last point back, the one
+    that keeps more points is the road (the forward one on a tie); where the backward chain
+    leaves the first points out (an altitude wrong at the start), the road starts level at the
+    first altitude it keeps, from distance 0."""
+    s = np.asarray(distance, dtype=np.float64)
+    h = np.array(altitude, dtype=np.float64)
+    forward, backward = _forward_chain(s, h), _backward_chain(s, h)
+    keep = forward if forward.sum() >= backward.sum() else backward
+    if not keep[0]:
+        h[0] = h[int(np.flatnonzero(keep)[0])]
+        keep[0] = True
+    return s[keep], h[keep]
 
 
 def read_profile(path: str | Path) -> tuple[FloatArray, FloatArray]:
@@ -280,6 +304,6 @@ __all__ = [
     "profile_from_rows",
     "profile_stats",
     "read_profile",
-    "road_points",
+    "road_profile",
     "too_steep",
 ]

@@ -242,3 +242,21 @@ def test_flat_and_a_route_exclude_each_other(capsys: pytest.CaptureFixture[str])
     argv = ["simulate", "--scenario", "1", "--flat", "--road", "pass", "--strategy", "aecms"]
     assert main(argv) == 2
     assert "--flat and --road pass exclude each other" in capsys.readouterr().err
+
+
+def test_the_road_of_a_receiver_settling_after_a_cold_start() -> None:
+    """A receiver's first altitudes far from the road (-600 m, -100 m, then the road at 500 m
+    rising 0.5 m per 10 m): the chain from the last point back keeps the road from 500 m on
+    (more points than the chain from the first one, which would climb 30 % for 3.7 km), and
+    the road starts level at 500 m from distance 0."""
+    s = np.arange(0.0, 100.0, 10.0)
+    h = np.concatenate(([-600.0, -100.0], 500.0 + 0.05 * (s[2:] - 20.0)))
+    rs, rh = routes.road_profile(s, h)
+    assert rs.tolist() == [0.0, *s[2:].tolist()]
+    np.testing.assert_allclose(rh, [500.0, *(500.0 + 0.05 * (s[2:] - 20.0)).tolist()])
+    # a road without such points is kept whole; a spike in the middle goes
+    spike = 500.0 + 0.05 * s
+    spike[5] += 40.0
+    rs, rh = routes.road_profile(s, spike)
+    assert rs.tolist() == np.delete(s, 5).tolist()
+    assert rh.tolist() == np.delete(spike, 5).tolist()
