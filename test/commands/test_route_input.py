@@ -314,3 +314,34 @@ def test_a_profile_route_with_semicolons_decimal_commas_and_a_capitalised_header
     bad = _write(tmp_path, "bad.csv", "distance_m;altitude_m\n0;100\n0;101\n")
     with pytest.raises(ValueError, match=r"bad\.csv: line 3: distance 0 m does not increase"):
         read_route_file(bad)
+
+
+def test_simulate_says_how_much_of_the_drive_the_preview_covers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``route_coverage:`` of a drive travelled by hand: 1..10 m/s at 1 s steps (55 m), 590 s
+    at 10 m/s (5900 m), 9..0 m/s (45 m): 6000 m; a 2500 m route leaves the last 3500 m on the
+    level road, a 9000 m route covers it, the cycle's own road is the drive's 6000 m; a
+    strategy that plans over no preview prints no such line."""
+    from hev_ecms_ros.cli import main
+
+    speeds = [*range(11), *([10] * 590), *range(9, -1, -1)]
+    rows = "".join(f"{k},{3.6 * v!r}\n" for k, v in enumerate(speeds))
+    trip = _write(tmp_path, "trip.csv", "time_s,speed_kmh\n" + rows)
+    short = _write(tmp_path, "short.csv", "distance_m,altitude_m\n0,300\n2500,250\n")
+    long_ = _write(tmp_path, "long.csv", "distance_m,altitude_m\n0,300\n9000,250\n")
+    argv = ["simulate", "--cycle", str(trip), "--horizon", "120", "--strategy"]
+    expected = {
+        str(short): "2.50 km (drive 6.00 km; past 2.50 km the level road)",
+        str(long_): "9.00 km (drive 6.00 km)",
+        None: "6.00 km (drive 6.00 km)",
+    }
+    for route, coverage in expected.items():
+        extra = [] if route is None else ["--route", route]
+        assert main([*argv, "lookahead-oracle", *extra]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert f"route_preview: {route or 'the road of the cycle'}" in lines
+        assert f"route_coverage: {coverage}" in lines
+        assert "distance_km: 6.0" in lines  # the simulate line the drive is compared with
+    assert main([*argv, "aecms", "--route", str(short)]) == 0
+    assert "route_coverage" not in capsys.readouterr().out

@@ -69,6 +69,16 @@ class RoutePreview:
     def length(self) -> float:
         return float(self.distance[-1])
 
+    def coverage(self, drive_m: float) -> str:
+        """How much of a drive of ``drive_m`` (m travelled) this preview covers, for a summary
+        line: ``10.00 km (drive 46.50 km; past 10.00 km the level road)`` when the drive is
+        longer (past the last point the road holds its last altitude), else
+        ``10.00 km (drive 9.00 km)``."""
+        text = f"{self.length / 1e3:.2f} km (drive {drive_m / 1e3:.2f} km"
+        if drive_m > self.length:
+            text += f"; past {self.length / 1e3:.2f} km the level road"
+        return text + ")"
+
     def altitude_at(self, distance: ArrayLike) -> FloatArray:
         """Altitude in m at distance(s) (linear between points; held before 0 and past the end)."""
         s = np.asarray(distance, dtype=np.float64)
