@@ -53,6 +53,7 @@ from hev_ecms_ros.gnsslog.readers import (
     csv_roles,
     csv_separator,
     csv_text,
+    gpx_bad_number,
     xml_text,
 )
 
@@ -75,10 +76,12 @@ def _gpx_points(path: Path) -> list[Point]:
     import gpxpy
     import gpxpy.gpx
 
+    text = xml_text(path)
     try:
-        gpx = gpxpy.parse(xml_text(path))
+        gpx = gpxpy.parse(text)
     except gpxpy.gpx.GPXException as exc:
-        raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
+        bad = gpx_bad_number(text)  # gpxpy names the value, not the point
+        raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
     pts: list[Any] = [p for t in gpx.tracks for seg in t.segments for p in seg.points]
     kind = "trackpoint"
     if not pts:

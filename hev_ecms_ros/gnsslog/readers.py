@@ -140,6 +140,64 @@ def xml_text(path: Path) -> str:
 
 
 # --- GPX -----------------------------------------------------------------------------------------
+# the decimals of a GPX point (wptType of https://www.topografix.com/GPX/1/1/gpx.xsd: the
+# attributes lat and lon, the elements below; speed and course of GPX 1.0), as gpxpy reads them
+GPX_POINTS = {"trkpt": "trackpoint", "rtept": "routepoint", "wpt": "waypoint"}
+GPX_DECIMALS = (
+    "ele",
+    "magvar",
+    "geoidheight",
+    "hdop",
+    "vdop",
+    "pdop",
+    "ageofdgpsdata",
+    "speed",
+    "course",
+)
+GPX_UNITS = {
+    "lat": "the latitude in decimal degrees",
+    "lon": "the longitude in decimal degrees",
+    "<ele>": "the altitude in m, a decimal",
+}
+
+
+def gpx_bad_number(text: str) -> str | None:
+    """``trackpoint 3: <ele> 'abc' is not a number ...`` for the first point (trackpoints,
+    routepoints and waypoints counted apart, in file order) whose lat, lon or a decimal element
+    is not a number (gpxpy's error names the value, not the point); None when every one is a
+    number or the XML is not well-formed."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError:
+        return None
+    count = dict.fromkeys(GPX_POINTS, 0)
+    for e in root.iter():
+        tag = str(e.tag).rsplit("}", 1)[-1]
+        if tag not in GPX_POINTS:
+            continue
+        count[tag] += 1
+        values = [(name, e.get(name, "")) for name in ("lat", "lon")]
+        values += [
+            (f"<{t}>", c.text or "")
+            for c in e
+            if (t := str(c.tag).rsplit("}", 1)[-1]) in GPX_DECIMALS
+        ]
+        for name, value in values:
+            if not value and name.startswith("<"):
+                continue  # an empty element: no value, as gpxpy reads it (blanks are an error)
+            try:
+                float(value)
+            except ValueError:
+                unit = GPX_UNITS.get(name, "a decimal")
+                return (
+                    f"{GPX_POINTS[tag]} {count[tag]}: {name} {value.strip()!r} is not a number "
+                    f"(GPX: {unit})"
+                )
+    return None
+
+
 def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
@@ -148,7 +206,8 @@ def read_gpx(path: Path) -> GnssTrack:
     try:
         gpx = gpxpy.parse(text)
     except gpxpy.gpx.GPXException as exc:
-        raise ValueError(f"{path}: not a valid GPX file ({exc})") from None
+        bad = gpx_bad_number(text)  # gpxpy names the value, not the point
+        raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
     b = TrackBuilder(str(path), "gpx", "trackpoint")
     # the segments of every track, each point with its number in the file; GPX does not order
     # tracks in time (an export may list the newest first): segments go in the order of their

@@ -99,6 +99,29 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
             "trackpoint 2: <ele> inf is not a finite altitude",
         ),
         (
+            "q.gpx",
+            _gpx(
+                '<trkpt lat="45" lon="7"><ele>1</ele></trkpt>'
+                '<trkpt lat="45.001" lon="7"><ele>abc</ele></trkpt>'
+            ),
+            "trackpoint 2: <ele> 'abc' is not a number (GPX: the altitude in m",
+        ),
+        (
+            "r.gpx",
+            _gpx(
+                '<rtept lat="45" lon="7"><ele>1</ele></rtept>'
+                '<rtept lat="45.001" lon="7"><ele>2</ele></rtept>'
+                '<rtept lat="45.002" lon="7"><ele>3 m</ele></rtept>',
+                kind="rte",
+            ),
+            "routepoint 3: <ele> '3 m' is not a number",
+        ),
+        (
+            "s.gpx",
+            _gpx('<trkpt lat="45" lon="7"><ele>1</ele></trkpt><trkpt lat="45,001" lon="7"/>'),
+            "trackpoint 2: lat '45,001' is not a number (GPX: the latitude in decimal",
+        ),
+        (
             "m.gpx",
             _gpx("").replace("<trk><trkseg></trkseg></trk>", '<wpt lat="45" lon="7"/>' * 2),
             "no <trkpt> or <rtept> in the file (2 <wpt>: waypoints are places",

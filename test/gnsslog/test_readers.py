@@ -182,6 +182,14 @@ def test_csv_columns_and_units(tmp_path: Path) -> None:
         ),
         ("e.nmea", "hello\n", "line 1: no NMEA 0183 RMC, GGA or VTG sentence"),
         ("f.gpx", "<gpx><trk>", "not a valid GPX file"),
+        (
+            "k.gpx",
+            '<gpx version="1.1" xmlns="http://www.topografix.com/GPX/1/1"><trk><trkseg>'
+            '<trkpt lat="51" lon="5"><time>2020-01-01T12:00:00Z</time></trkpt>'
+            '<trkpt lat="51.001" lon="5"><ele>abc</ele><time>2020-01-01T12:00:01Z</time>'
+            "</trkpt></trkseg></trk></gpx>",
+            "trackpoint 2: <ele> 'abc' is not a number (GPX: the altitude in m",
+        ),
         ("g.tcx", "<a><b></a>", "line 1: not well-formed XML"),
         ("h.fit", "not a fit file", "not a valid FIT file"),
         ("i.txt", "x", "unknown log format '.txt'"),
