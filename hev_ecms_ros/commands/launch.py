@@ -36,10 +36,12 @@ from hev_ecms_ros.commands.options import add_road_argument
 from hev_ecms_ros.launcher import EXIT_FAILED, EXIT_OK, EXIT_REFUSED
 
 
-def print_summary(result: Any) -> str | None:
+def print_summary(result: Any, route: str | None = None, uses_preview: bool = False) -> str | None:
     """Default on_finished hook: paths, exit codes, what failed, then the scenario summary if
-    recorded. Returns what is wrong with the recording (:func:`recording_failure`), None when
-    it is complete."""
+    recorded (with ``uses_preview``, a strategy that plans over a route preview, a ``route
+    preview:`` line: the route file ``route`` or the bag's own road, its length against the
+    recorded drive's). Returns what is wrong with the recording (:func:`recording_failure`),
+    None when it is complete."""
     from hev_ecms_ros.recording import format_summary as fmt
     from hev_ecms_ros.recording import read_recording, summary
     from hev_ecms_ros.supervisor import last_error_lines, stack_dump_lines
@@ -75,12 +77,30 @@ def print_summary(result: Any) -> str | None:
     if result.recording is None or not (result.recording / "metadata.yaml").exists():
         return "the recording was not written"
     try:
-        s = summary(read_recording(result.recording))
+        run = read_recording(result.recording)
+        s = summary(run)
     except ValueError as exc:
         print(f"recording:  unreadable or empty: {exc}")
         return "the recording is unreadable or empty (see above)"
     print(fmt(s, title=f"recording {result.recording}"))
+    if uses_preview and (route is not None or result.bag is not None) and run.speed.size:
+        print(f"route preview: {_route_coverage(result.bag, route, run)}")
     return recording_failure(s)
+
+
+def _route_coverage(bag: Any, route: str | None, run: Any) -> str:
+    """``FILE, 2.50 km (drive 6.00 km; past 2.50 km the level road)``: the preview the replay
+    published (``bag.replay_input.replay_route_preview``: the route file, else the bag's own
+    road) against the distance the recorded drive travelled."""
+    from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.core.cycles import travelled_distance
+
+    try:
+        ahead = replay_route_preview(bag, route, run.dt)
+    except (ValueError, FileNotFoundError) as exc:
+        return f"unreadable ({exc})"
+    drive_m = float(travelled_distance(run.speed, run.dt)[-1])
+    return f"{ahead.source}, {ahead.coverage(drive_m)}"
 
 
 def recording_failure(s: Any) -> str | None:
@@ -121,7 +141,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         raise ValueError("--max-bag-size / --max-bag-duration split the recording of recorder_node")
 
     def finished(result: Any) -> None:
-        failure["recording"] = print_summary(result)
+        failure["recording"] = print_summary(result, args.route, options.uses_preview)
 
     try:
         options = LaunchOptions(

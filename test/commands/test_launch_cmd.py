@@ -98,3 +98,26 @@ def test_a_complete_recording_exits_0(
     code, lines = _run(rec, capsys)
     assert code == 0, lines
     assert not any(line.startswith("FAILED:") for line in lines)
+
+
+@pytest.mark.parametrize(("strategy", "says"), [("lookahead", True), ("aecms", False)])
+def test_the_route_preview_line_against_the_recorded_drive(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    strategy: str,
+    says: bool,
+) -> None:
+    """401 recorded samples 1 s apart at 5 m/s travel 400 s x 5 m/s = 2000 m (the first sample
+    is the start): a 1500 m route leaves the last 500 m on the level road; a strategy that
+    plans over no preview gets no such line."""
+    rec = tmp_path / "rec"
+    route = tmp_path / "r.csv"
+    route.write_text("distance_m,altitude_m\n0,300\n1500,290\n", encoding="utf-8")
+    _launch_writing(monkeypatch, rec, samples=401)
+    argv = ["launch", "--bag", str(tmp_path / "b"), "--record", str(rec), "--route", str(route)]
+    assert main([*argv, "--strategy", strategy]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    line = f"route preview: {route}, 1.50 km (drive 2.00 km; past 1.50 km the level road)"
+    assert (line in lines) is says, lines
+    assert any(x.startswith("samples:       401 (400 s, 2.005 km)") for x in lines)
