@@ -203,24 +203,14 @@ def test_a_receiver_slower_than_the_model_grid_has_its_own_road(tmp_path: Path) 
     history node would repair the grid times between), but its road, the route preview a
     replay publishes for ``lookahead``, bridges them: speed and altitude at the odd seconds
     halfway between the fixes around them (hand: a level ramp at 10 m/s, altitude 100 + 0.5 t)."""
-    from hev_ecms_ros import topics
     from hev_ecms_ros.bag.replay_input import replay_route_preview
-    from hev_ecms_ros.bag.typesupport import qos_for_topic
-    from hev_ecms_ros.bag.writer import BagWriter
     from hev_ecms_ros.core import cycles
 
     t = np.arange(0.0, 21.0)
     cycle = cycles.DriveCycle(
         "ramp", t, np.full(t.size, 10.0), np.full(t.size, 0.05), altitude=100.0 + 0.5 * t
     )
-    msgs = gnss.gnss_messages(cycle)
-    path = tmp_path / "half_hz"
-    with BagWriter(path) as w:
-        for tp in (topics.GNSS_FIX, topics.GNSS_VEL):
-            w.add_topic(tp.name, tp.type, qos_for_topic(tp))
-        for ns, fix, vel in msgs[::2]:
-            w.write_message(topics.GNSS_FIX.name, fix, ns)
-            w.write_message(topics.GNSS_VEL.name, vel, ns)
+    path = gnss.write_gnss_messages(tmp_path / "half_hz", gnss.gnss_messages(cycle)[::2])
     with pytest.raises(ValueError, match=r"half_hz: no GNSS fix within 0.5 s of drive time 1 s"):
         gnss.cycle_from_gnss_bag(path)
     bridged = gnss.cycle_from_gnss_bag(path, bridge_gaps=True)
@@ -237,10 +227,7 @@ def test_the_road_of_a_bag_with_fixes_without_heights(tmp_path: Path) -> None:
     """A fix without a height (NaN altitude: a receiver that reports none, or not for every
     fix): the bag's road takes the altitude interpolated between the fixes with one; a bag in
     which no fix has one is a level road (as a cycle file without altitude)."""
-    from hev_ecms_ros import topics
     from hev_ecms_ros.bag.replay_input import replay_route_preview
-    from hev_ecms_ros.bag.typesupport import qos_for_topic
-    from hev_ecms_ros.bag.writer import BagWriter
     from hev_ecms_ros.core import cycles
 
     t = np.arange(0.0, 21.0)
@@ -252,14 +239,7 @@ def test_the_road_of_a_bag_with_fixes_without_heights(tmp_path: Path) -> None:
         msgs = gnss.gnss_messages(cycle)
         for i in without:
             msgs[i][1].altitude = float("nan")
-        path = tmp_path / name
-        with BagWriter(path) as w:
-            for tp in (topics.GNSS_FIX, topics.GNSS_VEL):
-                w.add_topic(tp.name, tp.type, qos_for_topic(tp))
-            for ns, fix, vel in msgs:
-                w.write_message(topics.GNSS_FIX.name, fix, ns)
-                w.write_message(topics.GNSS_VEL.name, vel, ns)
-        return path
+        return gnss.write_gnss_messages(tmp_path / name, msgs)
 
     some = bag("some", range(8, 12))
     with pytest.raises(ValueError, match=r"some: non-finite speed .* or altitude nan"):
