@@ -47,12 +47,11 @@ class StrategyNames:
 def _run(args: argparse.Namespace) -> int:
     from hev_ecms_ros.commands import cycle_input
     from hev_ecms_ros.core.cycles import travelled_distance
-    from hev_ecms_ros.core.cycles.preview import RoutePreview
     from hev_ecms_ros.core.ems import load_ecms_params
     from hev_ecms_ros.core.evaluate import history_fill
     from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
     from hev_ecms_ros.core.scenario import prior_history
-    from hev_ecms_ros.core.scenario.run import run_scenario
+    from hev_ecms_ros.core.scenario.run import road_ahead, run_scenario
     from hev_ecms_ros.core.strategies import get_strategy
 
     strat = get_strategy(args.strategy)
@@ -78,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"distance_km: {cycle.distance / 1e3}")
     if strat.uses_preview:
         print(f"route_preview: {args.route or 'the road of the cycle'}")
-        ahead = preview if preview is not None else RoutePreview.from_cycle(cycle)
+        ahead = road_ahead(cycle, preview)
         drive_m = float(travelled_distance(cycle.speed, cycle.dt)[-1])  # as the plan looks up
         print(f"route_coverage: {ahead.coverage(drive_m)}")
     p = load_ecms_params()

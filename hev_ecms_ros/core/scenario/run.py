@@ -149,6 +149,12 @@ def _result(
     )
 
 
+def road_ahead(cycle: DriveCycle, preview: RoutePreview | None = None) -> RoutePreview:
+    """The route preview a run of ``cycle`` plans over: ``preview`` (a route file's, a
+    configured route's), else the cycle's own road (``RoutePreview.from_cycle``)."""
+    return preview if preview is not None else RoutePreview.from_cycle(cycle)
+
+
 def run_scenario(
     cycle: DriveCycle,
     vehicle: Powertrain,
@@ -193,7 +199,7 @@ def run_scenario(
         predictor=predictor,
         per_sample=per_sample,
         keep_predictions=keep_predictions,
-        preview=preview if preview is not None else RoutePreview.from_cycle(cycle),
+        preview=road_ahead(cycle, preview),
     )
     run = strat.run(problem)
     horizon = horizon_s if strat.uses_horizon else None
