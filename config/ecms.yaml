@@ -102,6 +102,18 @@ feedback:
   # guidelines typically allow main roads by class). rho = 0.45 for config/vehicle.yaml.
   terrain_reference_speed_kmh: 50.0
   terrain_reference_grade: 0.05
+  # Candidate, written before it was measured: room only where the pack lacks it. The pack
+  # takes the reference descent's regeneration current only below x_top, the SoC at which the
+  # charge limit of the voltage window (battery.current_limits: (V_max - V_oc) / R_charge)
+  # falls to that current (the powertrain model at the descent above: ~19.5 A, x_top ~0.84);
+  # x_1 already leaves x_top - x_1 of room, so x_ref = clip(min(x_1, x_top - rho m g (h -
+  # h_ref) / E), soc_min + reserve, soc_max): the reference drops below x_1 only for the
+  # potential energy that would not fit below x_top (no free parameter; nothing tuned).
+  # Criterion, fixed before measuring (`hev-ecms evaluate --scenario 1 2 --road flat closed
+  # pass descent rolling --strategy aecms aecms-terrain`): kept only if aecms-terrain's
+  # SoC-corrected gap to DP falls on rolling in both scenarios, no other scenario/road pair's
+  # gap grows by more than 0.05 pp, no pair has more shortfall samples, and the SoC stays
+  # inside the window.
   # The reserve the terrain reference keeps above the window's bottom: t seconds of discharge at
   # the pack's current limit (vehicle.yaml battery.max_discharge_current, the most the motor can
   # draw), reserve = I_max t / (3600 Q) = 100 A x 15 s / 21600 A s = 6.94 pp (a floor at
