@@ -102,18 +102,20 @@ feedback:
   # guidelines typically allow main roads by class). rho = 0.45 for config/vehicle.yaml.
   terrain_reference_speed_kmh: 50.0
   terrain_reference_grade: 0.05
-  # Candidate, written before it was measured: room only where the pack lacks it. The pack
-  # takes the reference descent's regeneration current only below x_top, the SoC at which the
-  # charge limit of the voltage window (battery.current_limits: (V_max - V_oc) / R_charge)
-  # falls to that current (the powertrain model at the descent above: ~19.5 A, x_top ~0.84);
-  # x_1 already leaves x_top - x_1 of room, so x_ref = clip(min(x_1, x_top - rho m g (h -
-  # h_ref) / E), soc_min + reserve, soc_max): the reference drops below x_1 only for the
-  # potential energy that would not fit below x_top (no free parameter; nothing tuned).
-  # Criterion, fixed before measuring (`hev-ecms evaluate --scenario 1 2 --road flat closed
-  # pass descent rolling --strategy aecms aecms-terrain`): kept only if aecms-terrain's
-  # SoC-corrected gap to DP falls on rolling in both scenarios, no other scenario/road pair's
-  # gap grows by more than 0.05 pp, no pair has more shortfall samples, and the SoC stays
-  # inside the window.
+  # Measured and not kept (docs/results.md, "With the engine-alone kick-down", the rolling
+  # item): room only where the pack lacks it. The pack takes the reference descent's
+  # regeneration current (~19.4 A) only below x_top ~0.848, where the charge limit of the
+  # voltage window (battery.current_limits: (V_max - V_oc) / R_charge) falls to it; x_1 already
+  # leaves x_top - x_1 of room, so x_ref = clip(min(x_1, x_top - rho m g (h - h_ref) / E),
+  # soc_min + reserve, soc_max) (no free parameter). Criterion, written here before measuring:
+  # kept only if aecms-terrain's SoC-corrected gap to DP falls on rolling in both scenarios, no
+  # other scenario/road pair's gap grows by more than 0.05 pp, no pair has more shortfall
+  # samples, the SoC stays inside the window. Measured (a prototype outside the repo, the
+  # cases of `hev-ecms evaluate --scenario 1 2 --road flat closed pass descent rolling
+  # --strategy aecms aecms-terrain`, 2026-12-25): rolling +0.870 / +1.149 -> +0.808 / +1.136 %
+  # (aecms's to the digit: no hill there rises 111 m above its lowest point), descent -1.00 /
+  # -1.38 pp, but closed +0.39 / +0.12 pp and pass +0.40 / +0.32 pp (recovered 76.0 / 80.4 ->
+  # 68.7 / 74.6 %): fails; the lowest-point-so-far form stays.
   # The reserve the terrain reference keeps above the window's bottom: t seconds of discharge at
   # the pack's current limit (vehicle.yaml battery.max_discharge_current, the most the motor can
   # draw), reserve = I_max t / (3600 Q) = 100 A x 15 s / 21600 A s = 6.94 pp (a floor at
