@@ -116,6 +116,16 @@ feedback:
   # (aecms's to the digit: no hill there rises 111 m above its lowest point), descent -1.00 /
   # -1.38 pp, but closed +0.39 / +0.12 pp and pass +0.40 / +0.32 pp (recovered 76.0 / 80.4 ->
   # 68.7 / 74.6 %): fails; the lowest-point-so-far form stays.
+  # Candidate, written before its validation runs (measured so far on rolling only, the case
+  # it was thought of on): a dead band. A SoC below x_1 by no more than the recoverable
+  # potential energy above the lowest point is what the descent back to that point refills,
+  # the same assumption as the reference's; Pontryagin's principle keeps the costate constant
+  # while no constraint binds, so inside [x_ref, x_1] (both less the kinetic term) beta =
+  # beta_hat: no pull down on a climb, no recharge; above x_1 and below x_ref the proportional
+  # law as it is (no free parameter; on a flat road x_ref = x_1 and it is aecms's law).
+  # Criterion: kept only if, against aecms-terrain, no scenario/road pair of flat, closed, pass
+  # and descent has a SoC-corrected gap to DP worse by more than 0.05 pp or more shortfall
+  # samples, the SoC stays inside the window, and rolling improves in both scenarios.
   # The reserve the terrain reference keeps above the window's bottom: t seconds of discharge at
   # the pack's current limit (vehicle.yaml battery.max_discharge_current, the most the motor can
   # draw), reserve = I_max t / (3600 Q) = 100 A x 15 s / 21600 A s = 6.94 pp (a floor at
