@@ -116,16 +116,20 @@ feedback:
   # (aecms's to the digit: no hill there rises 111 m above its lowest point), descent -1.00 /
   # -1.38 pp, but closed +0.39 / +0.12 pp and pass +0.40 / +0.32 pp (recovered 76.0 / 80.4 ->
   # 68.7 / 74.6 %): fails; the lowest-point-so-far form stays.
-  # Candidate, written before its validation runs (measured so far on rolling only, the case
-  # it was thought of on): a dead band. A SoC below x_1 by no more than the recoverable
-  # potential energy above the lowest point is what the descent back to that point refills,
-  # the same assumption as the reference's; Pontryagin's principle keeps the costate constant
-  # while no constraint binds, so inside [x_ref, x_1] (both less the kinetic term) beta =
-  # beta_hat: no pull down on a climb, no recharge; above x_1 and below x_ref the proportional
-  # law as it is (no free parameter; on a flat road x_ref = x_1 and it is aecms's law).
-  # Criterion: kept only if, against aecms-terrain, no scenario/road pair of flat, closed, pass
-  # and descent has a SoC-corrected gap to DP worse by more than 0.05 pp or more shortfall
-  # samples, the SoC stays inside the window, and rolling improves in both scenarios.
+  # Measured and not kept (docs/results.md, the same item): a dead band. A SoC below x_1 by no
+  # more than the recoverable potential energy above the lowest point is what the descent
+  # back to that point refills (the reference's own assumption), and Pontryagin's principle
+  # keeps the costate constant while no constraint binds, so inside [x_ref, x_1] (both less
+  # the kinetic term) beta = beta_hat; above x_1 and below x_ref the proportional law (no free
+  # parameter; on a flat road it is aecms's law). Thought of on rolling and measured there
+  # first; the criterion written here before the validation runs: kept only if, against
+  # aecms-terrain, no pair of flat, closed, pass and descent is worse by more than 0.05 pp or
+  # has more shortfall samples, the SoC stays inside the window, and rolling improves in both
+  # scenarios. Measured (a numpy-path prototype outside the repo, 2026-12-25): rolling +0.870 /
+  # +1.149 -> +0.520 / +0.731 % (35.6 / 35.6 % of aecms's gap), closed -0.19 / -0.13 pp, flat
+  # equal, no shortfall, but pass +1.84 / +0.44 pp and descent +2.30 / +1.78 pp (where the
+  # window binds the pack must be drained, not left to drift): fails. It would also need a
+  # lower and an upper reference in the compiled feedback.
   # The reserve the terrain reference keeps above the window's bottom: t seconds of discharge at
   # the pack's current limit (vehicle.yaml battery.max_discharge_current, the most the motor can
   # draw), reserve = I_max t / (3600 Q) = 100 A x 15 s / 21600 A s = 6.94 pp (a floor at
