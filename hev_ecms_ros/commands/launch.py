@@ -36,12 +36,12 @@ from hev_ecms_ros.commands.options import add_road_argument
 from hev_ecms_ros.launcher import EXIT_FAILED, EXIT_OK, EXIT_REFUSED
 
 
-def print_summary(result: Any, route: str | None = None, uses_preview: bool = False) -> str | None:
+def print_summary(result: Any, uses_preview: bool = False) -> str | None:
     """Default on_finished hook: paths, exit codes, what failed, then the scenario summary if
     recorded (with ``uses_preview``, a strategy that plans over a route preview, a ``route
-    preview:`` line: the route file ``route`` or the bag's own road, its length against the
-    recorded drive's). Returns what is wrong with the recording (:func:`recording_failure`),
-    None when it is complete."""
+    preview:`` line: the route file or the bag's own road the ecms node planned over, its
+    length against the recorded drive's). Returns what is wrong with the recording
+    (:func:`recording_failure`), None when it is complete."""
     from hev_ecms_ros.recording import format_summary as fmt
     from hev_ecms_ros.recording import read_recording, summary
     from hev_ecms_ros.supervisor import last_error_lines, stack_dump_lines
@@ -83,24 +83,25 @@ def print_summary(result: Any, route: str | None = None, uses_preview: bool = Fa
         print(f"recording:  unreadable or empty: {exc}")
         return "the recording is unreadable or empty (see above)"
     print(fmt(s, title=f"recording {result.recording}"))
-    if uses_preview and (route is not None or result.bag is not None) and run.speed.size:
-        print(f"route preview: {_route_coverage(result.bag, route, run)}")
+    if uses_preview and run.speed.size:
+        print(f"route preview: {_route_coverage(run)}")
     return recording_failure(s)
 
 
-def _route_coverage(bag: Any, route: str | None, run: Any) -> str:
-    """``FILE, 2.50 km (drive 6.00 km; past 2.50 km the level road)``: the preview the replay
-    published (``bag.replay_input.replay_route_preview``: the route file, else the bag's own
-    road) against the distance the recorded drive travelled."""
-    from hev_ecms_ros.bag.replay_input import replay_route_preview
-    from hev_ecms_ros.core.cycles import travelled_distance
+def _route_coverage(run: Any) -> str:
+    """``FILE, 2.50 km (drive 6.00 km; past 2.50 km the level road)``: the route preview as the
+    graph reported it on /diagnostics (the replay's ``route_preview``, ``SOURCE: LENGTH m``:
+    what it published; the ecms node's ``route_preview_m``: the length of the preview it
+    planned over) against the distance the recorded drive travelled."""
+    from hev_ecms_ros.core.cycles import preview_coverage, travelled_distance
 
-    try:
-        ahead = replay_route_preview(bag, route, run.dt)
-    except (ValueError, FileNotFoundError) as exc:
-        return f"unreadable ({exc})"
+    published = run.diagnostics.get("replay_node", {}).get("route_preview")
+    received = run.diagnostics.get("ecms_node", {}).get("route_preview_m")
+    source = published.rsplit(": ", 1)[0] if published else "no replay_node route_preview"
+    if received is None:
+        return f"{source}: not received by ecms_node (none in its /diagnostics)"
     drive_m = float(travelled_distance(run.speed, run.dt)[-1])
-    return f"{ahead.source}, {ahead.coverage(drive_m)}"
+    return f"{source}, {preview_coverage(float(received), drive_m)}"
 
 
 def recording_failure(s: Any) -> str | None:
@@ -141,7 +142,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         raise ValueError("--max-bag-size / --max-bag-duration split the recording of recorder_node")
 
     def finished(result: Any) -> None:
-        failure["recording"] = print_summary(result, args.route, options.uses_preview)
+        failure["recording"] = print_summary(result, options.uses_preview)
 
     try:
         options = LaunchOptions(

@@ -18,10 +18,22 @@ from hev_ecms_ros.cli import main
 T0_NS = 1_700_000_000 * 10**9
 
 
-def _recording(path: Path, samples: int, skipped: int = 0) -> Path:
+def _status(node: str, values: dict[str, str]) -> Any:
+    """A /diagnostics message of one node's status with ``values``."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    st = DiagnosticStatus(name=node, message="ok", hardware_id="hev_ecms_ros")
+    st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    return DiagnosticArray(status=[st])
+
+
+def _recording(
+    path: Path, samples: int, skipped: int = 0, diagnostics: dict[str, dict[str, str]] | None = None
+) -> Path:
     """Every topic the graph records; ``skipped`` SKIPPED demands (each acknowledged by the
     plant with a battery and a fuel message), then ``samples`` simulated ones each with its
-    split, gear, battery, fuel and β."""
+    split, gear, battery, fuel and β; then one /diagnostics status per node of
+    ``diagnostics`` (node -> key -> value)."""
     from std_msgs.msg import Float64
 
     with BagWriter(path) as w:
@@ -44,10 +56,13 @@ def _recording(path: Path, samples: int, skipped: int = 0) -> Path:
             w.write(topics.TORQUE_SPLIT.name, serialize(codec.pack_torque_split(split)), log + 2)
             w.write(topics.BATTERY.name, serialize(battery), log + 3)
             w.write(topics.FUEL.name, serialize(fuel), log + 4)
+        end = T0_NS + (skipped + samples) * 10**9
+        for node, values in (diagnostics or {}).items():
+            w.write(topics.DIAGNOSTICS.name, serialize(_status(node, values)), end)
     return path
 
 
-def _launch_writing(monkeypatch: pytest.MonkeyPatch, rec: Path, **kw: int) -> None:
+def _launch_writing(monkeypatch: pytest.MonkeyPatch, rec: Path, **kw: Any) -> None:
     """The launcher replaced: every node exits 0 and the recording holds what ``kw`` says."""
 
     def fake_launch(options: Any, on_finished: Any = None) -> Any:
@@ -100,24 +115,35 @@ def test_a_complete_recording_exits_0(
     assert not any(line.startswith("FAILED:") for line in lines)
 
 
-@pytest.mark.parametrize(("strategy", "says"), [("lookahead", True), ("aecms", False)])
+@pytest.mark.parametrize(
+    ("strategy", "ecms_got", "says"),
+    [
+        ("lookahead", "1500.0", "r.csv, 1.50 km (drive 2.00 km; past 1.50 km the level road)"),
+        ("lookahead", None, "r.csv: not received by ecms_node (none in its /diagnostics)"),
+        ("aecms", None, None),
+    ],
+)
 def test_the_route_preview_line_against_the_recorded_drive(
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
     strategy: str,
-    says: bool,
+    ecms_got: str | None,
+    says: str | None,
 ) -> None:
     """401 recorded samples 1 s apart at 5 m/s travel 400 s x 5 m/s = 2000 m (the first sample
-    is the start): a 1500 m route leaves the last 500 m on the level road; a strategy that
-    plans over no preview gets no such line."""
+    is the start): the 1500 m preview the ecms node reports it planned over leaves the last
+    500 m on the level road; a preview the replay published but the ecms node never got is
+    said so; a strategy that plans over no preview gets no such line."""
     rec = tmp_path / "rec"
     route = tmp_path / "r.csv"
-    route.write_text("distance_m,altitude_m\n0,300\n1500,290\n", encoding="utf-8")
-    _launch_writing(monkeypatch, rec, samples=401)
+    diagnostics = {"replay_node": {"route_preview": f"{route}: 1500.0 m"}}
+    if ecms_got is not None:
+        diagnostics["ecms_node"] = {"route_preview_m": ecms_got}
+    _launch_writing(monkeypatch, rec, samples=401, diagnostics=diagnostics)
     argv = ["launch", "--bag", str(tmp_path / "b"), "--record", str(rec), "--route", str(route)]
     assert main([*argv, "--strategy", strategy]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    line = f"route preview: {route}, 1.50 km (drive 2.00 km; past 1.50 km the level road)"
-    assert (line in lines) is says, lines
+    found = [x for x in lines if x.startswith("route preview:")]
+    assert found == ([] if says is None else [f"route preview: {tmp_path}/{says}"]), lines
     assert any(x.startswith("samples:       401 (400 s, 2.005 km)") for x in lines)

@@ -324,9 +324,11 @@ def test_lookahead_plans_over_the_replayed_preview_and_the_demand_distance(
     lookahead: dict[str, Any],
 ) -> None:
     """The preview the replay published is the bag's own road (the offline run's preview of
-    that cycle), bit for bit; every demand sample carries the offline travelled distance; and
+    that cycle), bit for bit, and the ecms node reports its length on /diagnostics; every
+    demand sample carries the offline travelled distance; and
     the offline lookahead run differs from aecms on this window, so the equality above shows
     the plan reached the ecms node."""
+    from hev_ecms_ros import recording
     from hev_ecms_ros.core.cycles import RoutePreview, travelled_distance
     from hev_ecms_ros.core.powertrain import Powertrain
     from hev_ecms_ros.core.scenario.run import run_scenario
@@ -340,6 +342,11 @@ def test_lookahead_plans_over_the_replayed_preview_and_the_demand_distance(
     np.testing.assert_array_equal(data[:, 0], road.distance)
     np.testing.assert_array_equal(data[:, 1], road.altitude)
     assert np.ptp(road.altitude) > 100.0
+    # what launch's "route preview:" line reads: the ecms node's received length, the
+    # replay's source (the bag's own road of the offline run, the same length)
+    diag = recording.read_recording(lookahead["recording"]).diagnostics
+    assert float(diag["ecms_node"]["route_preview_m"]) == road.length
+    assert diag["replay_node"]["route_preview"].endswith(f": {road.length:.1f} m")
     demand = msgs["/hev/demand"]
     labels = str(demand[0].layout.dim[0].label).split(",")
     distance = np.array([m.data[labels.index("distance_m")] for m in demand])

@@ -32,7 +32,7 @@ from hev_ecms_ros.core.cycles.grade import (
     parse_grade_params,
     slope_from_altitude,
 )
-from hev_ecms_ros.core.cycles.preview import RoutePreview, check_preview
+from hev_ecms_ros.core.cycles.preview import RoutePreview, check_preview, preview_coverage
 from hev_ecms_ros.core.cycles.roads import (
     ClosedRoad,
     ClosedRoadParams,
@@ -96,6 +96,7 @@ __all__ = [
     "parse_closed_road_params",
     "parse_grade_params",
     "parse_road_params",
+    "preview_coverage",
     "random_slope_road",
     "read_cycle_csv",
     "repeat",

@@ -73,10 +73,7 @@ class RoutePreview:
         line: ``10.00 km (drive 46.50 km; past 10.00 km the level road)`` when the drive is
         longer (past the last point the road holds its last altitude), else
         ``10.00 km (drive 9.00 km)``."""
-        text = f"{self.length / 1e3:.2f} km (drive {drive_m / 1e3:.2f} km"
-        if drive_m > self.length:
-            text += f"; past {self.length / 1e3:.2f} km the level road"
-        return text + ")"
+        return preview_coverage(self.length, drive_m)
 
     def altitude_at(self, distance: ArrayLike) -> FloatArray:
         """Altitude in m at distance(s) (linear between points; held before 0 and past the end)."""
@@ -114,3 +111,11 @@ def check_preview(preview: object, what: str) -> RoutePreview:
 
 
 __all__ = ["RoutePreview", "check_preview"]
+
+
+def preview_coverage(length_m: float, drive_m: float) -> str:
+    """:meth:`RoutePreview.coverage` of a preview ``length_m`` long."""
+    text = f"{length_m / 1e3:.2f} km (drive {drive_m / 1e3:.2f} km"
+    if drive_m > length_m:
+        text += f"; past {length_m / 1e3:.2f} km the level road"
+    return text + ")"
