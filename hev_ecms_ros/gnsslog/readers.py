@@ -39,7 +39,8 @@
   ``latitude [deg]`` is ``latitude``; a unit the reader does not take is refused); a role
   with several columns takes the name listed first. Rows in time order, or all newest first
   (an export's order: read from the last). With a ``date`` column (ISO 8601 YYYY-MM-DD) the
-  time may be a time of day, hh:mm:ss[.f] or hhmmss[.f] UTC. A time (seconds
+  time may be a time of day, hh:mm:ss[.f] or hhmmss[.f] UTC (without one such clock times
+  are refused, not read as seconds: ``_refuse_undated_hhmmss``). A time (seconds
   since the Unix epoch or since the start, ``*_ms``/``unixtimemillis`` in milliseconds, or an
   ISO 8601 date-time), latitude and longitude (degrees), optionally altitude (m above mean sea
   level; ``ellipsoid_height_m`` for WGS-84 ellipsoidal heights), speed (unit from the name:
@@ -882,6 +883,8 @@ def read_csv(path: Path) -> GnssTrack:
         )
     if cols is None:
         raise ValueError(f"{path}: line 1: no header line (time, latitude, longitude columns)")
+    if "date" not in cols:
+        _refuse_undated_hhmmss(b, cols["time"], [(r[0], r[1]) for r in rows])
     steps = [later[1] - row[1] for row, later in itertools.pairwise(rows)]
     if steps and max(steps) <= 0 < -min(steps):
         rows.reverse()  # an export that lists the newest fix first
@@ -978,6 +981,34 @@ def _csv_value(
 
 
 _TIME_OF_DAY = re.compile(r"^([0-9]{2}):?([0-9]{2}):?([0-9]{2}(?:\.[0-9]+)?)$")
+# what adding a date column or another time form gives a time of day without one
+_DATE_NEEDED = (
+    "add a date column (YYYY-MM-DD), or write the time as seconds or as an ISO 8601 date-time"
+)
+
+
+def _refuse_undated_hhmmss(
+    b: TrackBuilder, col: tuple[int, float, str], times: list[tuple[int, int]]
+) -> None:
+    """ValueError where the times of a CSV without a date column, read as seconds, are hhmmss
+    times of day (a GPS logger's UTC clock written without its colons): every value a whole
+    or fractional second of a day in hhmmss form, passing a multiple of 100 with no last two
+    digits of 60 or more (seconds counted at any step up to 40 s take such values on the way
+    from one hundred to the next; a clock's seconds go from 59 to 00). ``times``: (line, ns)."""
+    i, factor, name = col
+    if factor != 1.0 or len(times) < 2:
+        return
+    secs = [t / NS_PER_S for _, t in times]
+    if any(not 0.0 <= x < 240000.0 or x % 100 >= 60 or (x // 100) % 100 >= 60 for x in secs):
+        return
+    for (_, a), (line, c) in itertools.pairwise(zip((n for n, _ in times), secs, strict=True)):
+        if c // 100 > a // 100:
+            raise b.error(
+                line,
+                f"column {i + 1} ({name}): {a:g} then {c:g}: hhmmss times of day, not "
+                f"seconds (no time's last two digits are 60 or more, though they pass "
+                f"{100 * (c // 100):g}): " + _DATE_NEEDED,
+            )
 
 
 def _csv_time(
@@ -1010,6 +1041,10 @@ def _csv_time(
         try:
             return _ns(dt.datetime.fromisoformat(text))
         except ValueError:
+            if _TIME_OF_DAY.match(text):
+                raise b.error(
+                    line, f"column {i + 1} ({name}): {text!r} is a time of day: " + _DATE_NEEDED
+                ) from None
             raise b.error(
                 line,
                 f"column {i + 1} ({name}): {text!r} is neither seconds nor an ISO 8601 date-time",

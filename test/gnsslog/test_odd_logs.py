@@ -372,3 +372,40 @@ def test_a_csv_with_a_date_column_and_a_time_of_day(tmp_path: Path, tod: str) ->
     with pytest.raises(ValueError) as exc:
         read_log(p)
     assert str(exc.value) == f"{p}: line 2: column 1 (date): '13.09.2020' is not an ISO 8601 date"
+
+
+def _clock_rows(first_s: int, n: int, form: str) -> str:
+    """n rows one second apart from ``first_s`` s after midnight, the time as a UTC clock
+    writes it (hhmmss or hh:mm:ss, no date)."""
+    out = []
+    for k in range(n):
+        h, rest = divmod(first_s + k, 3600)
+        t = f"{h:02d}{rest // 60:02d}{rest % 60:02d}"
+        out.append(f"{t if form == 'hhmmss' else t[:2] + ':' + t[2:4] + ':' + t[4:]},51.0,5.0")
+    return "time,lat,lon\n" + "\n".join(out) + "\n"
+
+
+def test_an_undated_csv_of_clock_times_is_refused_not_read_as_seconds(tmp_path: Path) -> None:
+    """12:30:00 .. 12:31:39 UTC written hhmmss without a date: read as seconds the log would
+    jump 41 s from 123059 to 123100 (a gap every minute); its line 62 is where a clock's
+    seconds go from 59 to 00. Written hh:mm:ss, the first row already says what is missing."""
+    p = _csv(tmp_path, "clock.csv", _clock_rows(12 * 3600 + 30 * 60, 100, "hhmmss"))
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value).startswith(
+        f"{p}: line 62: column 1 (time): 123059 then 123100: hhmmss times of day, not seconds"
+    )
+    assert str(exc.value).endswith("add a date column (YYYY-MM-DD), or write the time as "
+                                   "seconds or as an ISO 8601 date-time")  # fmt: skip
+    p = _csv(tmp_path, "colons.csv", _clock_rows(12 * 3600 + 30 * 60, 3, "colons"))
+    with pytest.raises(ValueError, match=r"line 2: column 1 \(time\): '12:30:00' is a time of day"):
+        read_log(p)
+
+
+@pytest.mark.parametrize("step", [1, 7, 40])
+def test_seconds_since_the_start_are_seconds_at_any_step(tmp_path: Path, step: int) -> None:
+    """A counter from 0 at steps up to 40 s passes 100 by values that end in 60-99 (60 at 1 s
+    and 7 s steps: 63, 70; 40 s: 80): never taken for clock times."""
+    rows = "\n".join(f"{k * step},{51.0 + k * 1e-4},5.0" for k in range(300 // step + 1))
+    t = read_log(_csv(tmp_path, "s.csv", "time,lat,lon\n" + rows + "\n"))
+    assert t.time_ns[-1] == (300 // step) * step * 10**9
