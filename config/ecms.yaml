@@ -113,6 +113,17 @@ feedback:
   # a 5 s grid with no shortfall sample there (0 s: 5 samples, 5 s: 6, 10 s: 1, 15 s: 0); the
   # other scenario/road pairs are the validation (docs/results.md, "Where prediction pays").
   terrain_reserve_s: 15.0
+  # The reference stop of the stop recovery E_rec(v), the energy a stop from v brings back into
+  # the pack by the powertrain's own model (feedback.stop_recovery: road load, gear schedule,
+  # gearbox, the motor's torque/power envelope and the battery's charge limits at x_1,
+  # converter, charge resistance, auxiliary load; the friction brake takes what the motor
+  # cannot), a stop at a constant deceleration from v to 0 on a level road. The deceleration is
+  # not tuned: the mean deceleration of the three standard cycles shipped in config/data (WLTC
+  # class 3b of UN GTR No. 15, NEDC of UNECE Regulation No. 83, Japan 10-15 mode), every sample
+  # with a backward-difference acceleration below 0 pooled: 0.534 m/s^2 (1051 samples; per
+  # cycle 0.445 / 0.789 / 0.647). E_rec / (0.5 m v^2) for config/vehicle.yaml: 0.48 at
+  # 50 km/h, 0.46 at 70, 0.30 at 131. Read by lookahead.end_kinetic.
+  stop_reference_decel: 0.534
 
 aecms:
   # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no
@@ -309,3 +320,18 @@ lookahead:
   # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
   # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).
   n_candidates: 61
+  # end_kinetic: the plan's end condition also leaves room for the kinetic energy the rest of
+  # the trip brings back: x_T = x_1 - [rho m g (h_end - h_low) + E_rec(v_end)] / E, clipped to
+  # the window (never below the reserve's floor where it is kept), E_rec the stop recovery of
+  # feedback.stop_reference_decel and v_end the speed the plan was solved on at the horizon's
+  # end (the Markov-predicted one for lookahead, the true one for lookahead-oracle): a vehicle
+  # moving there stops later (at the destination at the latest) and its braking charges the
+  # pack by E_rec. A plan that reaches the route's end stops there: x_T = x_1 as without it.
+  # Criterion, written before measuring (the table's command, `hev-ecms evaluate --scenario 1 2
+  # --road flat descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle
+  # --seeds 5 --horizon 900`, main's code against this one's; no tuned number): kept on if for
+  # both lookahead (5-seed means) and lookahead-oracle the mean |terminal SoC - 70 %| over the
+  # eight cases is smaller than without it, no road's mean gap to DP (both scenarios, every
+  # seed) more than 0.05 pp above that without it (the issue's tolerance for the flat roads),
+  # and no case's worst-seed shortfall count grows; every case reported either way.
+  end_kinetic: false

@@ -11,6 +11,9 @@ kinetic energy the vehicle has now: a moving vehicle is allowed to sit η·E_kin
 because braking will bring it back. η = ``feedback.kinetic_recovery``; m is the vehicle mass of
 config/vehicle.yaml, V_oc(x_1) and Q the pack's. k_p is in β per unit SoC.
 
+:func:`stop_recovery` tabulates E_rec(v), the energy a stop from v brings back into the pack by
+the powertrain's own model (the look-ahead plan's end condition, ``lookahead.end_kinetic``).
+
 :func:`feedback_beta` is the whole per-sample computation (a small pure function, what the
 offline run and the ecms node call for every sample).
 """
@@ -19,9 +22,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hev_ecms_ros.core.ems.params import FeedbackParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike
@@ -269,3 +273,93 @@ def terrain_reference(
         max(floor, float(pack.soc_min)),
         float(pack.soc_max),
     )
+
+
+# --- the stop recovery: the energy a stop from a speed brings back, by the powertrain's model --
+# the speed step of the reference stop's integration and of its table (m/s)
+STOP_SPEED_STEP = 0.05
+
+
+@dataclass(frozen=True)
+class StopRecovery:
+    """The SoC a stop from speed v brings back into the pack, E_rec(v) / (V_oc(x_1)·Q·3600),
+    tabulated on a speed grid (:func:`stop_recovery`) and read by linear interpolation (held
+    above the grid's top). ``speed`` (m/s) strictly increasing from 0."""
+
+    speed: FloatArray
+    soc: FloatArray
+
+    def value(self, speed: float) -> float:
+        return float(np.interp(speed, self.speed, self.soc))
+
+
+class _ChargeLimited(Protocol):
+    """A powertrain whose motor torque limits include the battery's at an SoC
+    (``Powertrain.motor_torque_limits``)."""
+
+    def motor_torque_limits(
+        self, shaft_speed: ArrayLike, soc: ArrayLike | None = None, /
+    ) -> tuple[FloatArray, FloatArray]: ...
+
+
+def stop_energy(
+    pt: PowertrainLike, soc: float, decel: float, top_speed: float, step: float = STOP_SPEED_STEP
+) -> tuple[FloatArray, FloatArray]:
+    """E_rec(v) in J on the grid v = 0, step, …, ≥ ``top_speed`` (m/s): the chemical energy a
+    stop from v at the constant deceleration ``decel`` (m/s²) on a level road brings into the
+    battery, from the powertrain's own model. At each speed u of the stop the shaft demand of
+    (u, −decel, 0) (road load, gear schedule, gearbox), the motor taking as much of the braking
+    torque as its envelope and the battery's charge limits at ``soc`` allow
+    (``motor_torque_limits``), the friction brake the rest, the engine off; the battery's
+    chemical power −V_oc·I (converter, charge resistance and the auxiliary load included,
+    ``Powertrain.evaluate``). With dt = du / decel, E_rec(v) = ∫₀^v −V_oc I(u) du / decel
+    (trapezoidal on the grid), at least 0. A speed whose road load alone decelerates the
+    vehicle faster than ``decel`` (the demand there is traction) adds nothing: the vehicle
+    coasts there."""
+    if not (math.isfinite(decel) and decel > 0.0):
+        raise ValueError(f"stop recovery: the deceleration must be > 0 m/s², got {decel}")
+    n = math.ceil(top_speed / step) + 1
+    u = step * np.arange(n, dtype=np.float64)
+    d = pt.demand(u, np.full(n, -decel), np.zeros(n))
+    try:
+        t_min, _ = cast(_ChargeLimited, pt).motor_torque_limits(d.shaft_speed, np.full(n, soc))
+    except TypeError:
+        raise ValueError(
+            "a stop recovery needs the motor's torque limits at an SoC (the battery's charge "
+            "limits included: Powertrain.motor_torque_limits(shaft_speed, soc))"
+        ) from None
+    ts = np.asarray(d.shaft_torque, dtype=np.float64)
+    braking = ts < 0.0
+    tm = np.where(braking, np.maximum(ts, t_min), 0.0)
+    r = pt.evaluate(d.shaft_speed, ts, tm, np.full(n, soc))
+    p_in = np.where(braking, -np.asarray(r.chemical_power, dtype=np.float64), 0.0)
+    e = np.concatenate(([0.0], np.cumsum(0.5 * (p_in[1:] + p_in[:-1]) * step))) / decel
+    return u, np.maximum(e, 0.0)
+
+
+def top_speed(pt: PowertrainLike) -> float:
+    """The vehicle's top speed by its gearing (m/s): the engine's highest speed in the top gear
+    (``params.engine.max_speed``, ``params.transmission.ratios``, ``params.body.wheel_radius``)."""
+    p = getattr(pt, "params", None)
+    try:
+        w = float(p.engine.max_speed)  # type: ignore[union-attr]
+        ratio = float(p.transmission.ratios[-1])  # type: ignore[union-attr]
+        radius = float(p.body.wheel_radius)  # type: ignore[union-attr]
+    except AttributeError:
+        raise ValueError(
+            "a stop recovery needs the engine's highest speed, the gear ratios and the wheel "
+            "radius of the powertrain (params.engine, params.transmission, params.body)"
+        ) from None
+    return w * radius / ratio
+
+
+def stop_recovery(pt: PowertrainLike, soc_target: float, decel: float) -> StopRecovery:
+    """The :class:`StopRecovery` of the powertrain around ``soc_target``: :func:`stop_energy`
+    at SoC ``soc_target`` up to the vehicle's :func:`top_speed`, over E = V_oc(x_1)·Q·3600 as
+    in the kinetic and terrain terms."""
+    from hev_ecms_ros.core.powertrain import battery
+
+    _, pack = _body_and_pack(pt, "a stop recovery")
+    u, e = stop_energy(pt, soc_target, decel, top_speed(pt))
+    energy = float(battery.open_circuit_voltage(pack, soc_target)) * pack.capacity_ah * 3600.0
+    return StopRecovery(u, e / energy)

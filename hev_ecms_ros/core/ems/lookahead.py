@@ -14,7 +14,11 @@ torques) from the SoC now to the horizon's end condition:
 with x_ref the terrain reference of ``aecms-terrain`` (``feedback.terrain_reference``: the share
 ρ of the potential energy the powertrain brings back, from its own model) and d_T the distance
 at the horizon's end: the pack ends the horizon with room for the energy the rest of the route
-can still bring back, and at x_1 where nothing lies below (a level road, the route's end). A
+can still bring back, and at x_1 where nothing lies below (a level road, the route's end).
+With ``lookahead.end_kinetic`` it also leaves room for the kinetic energy of the speed the plan
+ends at: x_T − E_rec(v_T) / E (:func:`end_condition`; E_rec the energy a stop from v_T brings
+back by the powertrain's model, ``feedback.stop_recovery``), since the vehicle stops later (at
+its destination at the latest); a plan that ends at the route's end stops there. A
 speed trace that would drive past the preview's end is cut there: the route ends at its
 destination, and the plan reaches x_1 there. A plan from past the end (a route shorter than
 the drive) is not cut: its whole horizon lies on the level road the preview holds past its
@@ -56,7 +60,13 @@ import numpy as np
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview, travelled_distance
 from hev_ecms_ros.core.ems.candidates import build_candidates, evaluate_table
 from hev_ecms_ros.core.ems.dp import overload_power, solve_dp
-from hev_ecms_ros.core.ems.feedback import PlannedReference, TerrainReference, terrain_reference
+from hev_ecms_ros.core.ems.feedback import (
+    PlannedReference,
+    StopRecovery,
+    TerrainReference,
+    stop_recovery,
+    terrain_reference,
+)
 from hev_ecms_ros.core.ems.params import EnergyManagementParams, LookaheadParams
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.powertrain.powertrain import Violation
@@ -100,6 +110,33 @@ def reserve_needed_until(
     return int(need[-1]) + 1 if need.size else 0
 
 
+def reaches_route_end(preview: RoutePreview, start: float, end: float) -> bool:
+    """Whether a plan from ``start`` m to ``end`` m along ``preview`` ends at the route's end
+    (its destination; up to the rounding of the distance sums, ~1e-16 of the route's length).
+    A plan from past the end (a route shorter than the drive) has no destination ahead."""
+    return start < preview.length and end >= preview.length * (1.0 - 1e-12)
+
+
+def end_condition(
+    ref: TerrainReference,
+    recovery: StopRecovery | None,
+    preview: RoutePreview,
+    start: float,
+    end: float,
+    speed_end: float,
+) -> float:
+    """x_T of a plan from ``start`` m to ``end`` m along ``preview`` that ends at ``speed_end``
+    m/s: the terrain reference at the height above the lowest altitude still ahead,
+    x_1 − ρ m g (h(end) − h_low(end)) / E (clipped to the reference's window and floor), less
+    with a ``recovery`` (``lookahead.end_kinetic``) the stop recovery E_rec(speed_end) / E the
+    vehicle's braking brings back before the trip ends (never below the reference's floor); at
+    the route's end (:func:`reaches_route_end`) the vehicle stops there and nothing is left."""
+    x = ref.value(float(preview.altitude_at(end)) - preview.lowest_after(end))
+    if recovery is None or reaches_route_end(preview, start, end):
+        return x
+    return max(x - recovery.value(speed_end), ref.soc_min)
+
+
 def plan_lookahead(
     pt: PowertrainLike,
     params: EnergyManagementParams,
@@ -139,8 +176,9 @@ def plan_lookahead(
     la = params.lookahead
     dp = replace(params.dp, soc_step=la.soc_step, n_candidates=la.n_candidates)
     end = float(d[-1])
-    target = ref.value(float(preview.altitude_at(end)) - preview.lowest_after(end))
     top = dp.soc_min + dp.soc_step * np.floor((dp.soc_max - dp.soc_min) / dp.soc_step + 1e-9)
+    rec = _stop_recovery(pt, soc_target, f.stop_decel) if la.end_kinetic else None
+    target = end_condition(ref, rec, preview, float(d[0]), end, float(v[-1]))
     target = float(min(max(target, dp.soc_min), top))
     s0 = float(min(max(soc, dp.soc_min), top))
     res = solve_dp(pt, demand, s0, dp, target_soc=target, dt=dt)
@@ -274,11 +312,27 @@ def _terrain_reference(
     return ref
 
 
+def _stop_recovery(pt: PowertrainLike, soc_target: float, decel: float) -> StopRecovery:
+    """``feedback.stop_recovery``, kept on the powertrain per arguments as
+    :func:`_terrain_reference` is (the same for every plan of a run)."""
+    store = getattr(pt, "__dict__", None)
+    key = (float(soc_target), float(decel))
+    if store is None:
+        return stop_recovery(pt, *key)
+    recs = store.setdefault("_stop_recoveries", {})
+    if key not in recs:
+        recs[key] = stop_recovery(pt, *key)
+    rec: StopRecovery = recs[key]
+    return rec
+
+
 __all__ = [
     "CeilingContacts",
     "LookaheadPlan",
     "ceiling_contacts",
+    "end_condition",
     "plan_lookahead",
+    "reaches_route_end",
     "reserve_needed_until",
     "tracked_before_ceiling",
 ]

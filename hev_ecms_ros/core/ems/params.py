@@ -66,6 +66,9 @@ class FeedbackParams:
     # s of discharge at the pack's current limit the terrain reference keeps above the
     # window's bottom (``feedback.terrain_reserve_soc``)
     terrain_reserve: float = 0.0
+    # m/s², the constant deceleration of the reference stop of the stop recovery E_rec(v)
+    # (``feedback.stop_recovery``, ``feedback.stop_reference_decel``)
+    stop_decel: float = 0.534
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,9 @@ class LookaheadParams:
     # s between re-plans from the measured SoC within an update (0: none, the update's plan
     # tracked to the next update; OnboardEms.replan)
     replan_s: float
+    # the plan's end condition also leaves room for the stop recovery E_rec of the speed at the
+    # horizon's end (``ems.lookahead.end_condition``)
+    end_kinetic: bool = False
 
 
 @dataclass(frozen=True)
@@ -189,6 +195,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "terrain_reference_speed_kmh",
             "terrain_reference_grade",
             "terrain_reserve_s",
+            "stop_reference_decel",
         },
     )
     feedback = FeedbackParams(
@@ -205,6 +212,9 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
         terrain_reserve=check_range(
             "feedback", "terrain_reserve_s", f["terrain_reserve_s"], 0.0, 3600.0
+        ),
+        stop_decel=check_range(
+            "feedback", "stop_reference_decel", f["stop_reference_decel"], 0.0, 10.0, lo_open=True
         ),
     )
     check_keys("aecms", a, {"beta0"})
@@ -265,9 +275,10 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "n_candidates",
             "ceiling_spare",
             "replan_s",
+            "end_kinetic",
         },
     )
-    for key in ("keep_reserve", "release_reserve_at_end"):
+    for key in ("keep_reserve", "release_reserve_at_end", "end_kinetic"):
         if not isinstance(la[key], bool):
             raise ValueError(f"lookahead.{key}: must be true or false, got {la[key]!r}")
     lookahead = LookaheadParams(
@@ -281,6 +292,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "lookahead", "ceiling_spare", la["ceiling_spare"], ("none", "thrown_away", "no_rise")
         ),
         replan_s=check_range("lookahead", "replan_s", la["replan_s"], 0.0),
+        end_kinetic=la["end_kinetic"],
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(

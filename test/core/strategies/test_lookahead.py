@@ -12,8 +12,13 @@ import pytest
 from hev_ecms_ros.core import cycles
 from hev_ecms_ros.core.cycles import RoutePreview
 from hev_ecms_ros.core.ems import kernels, load_ecms_params
-from hev_ecms_ros.core.ems.feedback import terrain_reference
-from hev_ecms_ros.core.ems.lookahead import plan_lookahead
+from hev_ecms_ros.core.ems.feedback import (
+    StopRecovery,
+    TerrainReference,
+    stop_recovery,
+    terrain_reference,
+)
+from hev_ecms_ros.core.ems.lookahead import end_condition, plan_lookahead
 from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
 from hev_ecms_ros.core.scenario import scenario_cycle
 
@@ -91,33 +96,75 @@ def test_the_horizon_end_condition_by_hand() -> None:
     level = RoutePreview("hand", np.array([0.0, 3000.0]), np.array([200.0, 200.0]))
     f = P.feedback
     ref = terrain_reference(PT, 0.7, f.terrain_speed, f.terrain_grade)
-    plan = plan_lookahead(PT, P, v, 1.0, 0.7, 0.7, down, 0.0)
+    # the terrain term alone (the stop recovery of the end speed: the tests below)
+    p = replace(P, lookahead=replace(P.lookahead, end_kinetic=False))
+    plan = plan_lookahead(PT, p, v, 1.0, 0.7, 0.7, down, 0.0)
     assert plan.target_soc == pytest.approx(0.7 - ref.soc_per_m * 100.0, abs=1e-12)
     # 60 s cannot drain 13 pp (the pack's current limit): the plan drains, the penalty prices
     # the rest
     assert plan.target_soc < plan.terminal_soc < 0.7 - 0.01
-    flat = plan_lookahead(PT, P, v, 1.0, 0.7, 0.7, level, 0.0)
+    flat = plan_lookahead(PT, p, v, 1.0, 0.7, 0.7, level, 0.0)
     assert flat.target_soc == pytest.approx(0.7, abs=1e-12)
     assert np.all(np.diff(plan.reference.distance) > 0)
     assert plan.reference.distance[0] == 0.0 and plan.reference.distance[-1] == 590.0
     # the same plan from 1500 m on: the descent is inside the horizon's reach no more than
     # its end: 590 m on from 1500 m the road is at 200 - 100·1090/2000 m
-    later = plan_lookahead(PT, P, v, 1.0, 0.7, 0.7, down, 1500.0)
+    later = plan_lookahead(PT, p, v, 1.0, 0.7, 0.7, down, 1500.0)
     assert later.target_soc == pytest.approx(0.7 - ref.soc_per_m * (200 - 54.5 - 100), abs=1e-9)
+
+
+def test_the_end_condition_with_the_stop_recovery_by_hand() -> None:
+    """x_T = x_1 − ρ m g (h_end − h_low) / E − E_rec(v_end) / E on hand-made numbers: a
+    reference of 1e-4 SoC per m (floor 0.37), a stop recovery of 0.2 pp per m/s; a route that
+    descends 100 m after 1000 m. Moving at 10 m/s at 500 m: 0.7 − 0.01 − 0.02; at the route's
+    end the vehicle stops there: x_1 whatever the speed; the floor holds."""
+    ref = TerrainReference(0.7, 1e-4, 0.37, 0.9)
+    rec = StopRecovery(np.array([0.0, 20.0]), np.array([0.0, 0.04]))
+    down = RoutePreview("hand", np.array([0.0, 1000.0, 3000.0]), np.array([200.0, 200.0, 100.0]))
+    assert end_condition(ref, None, down, 0.0, 500.0, 10.0) == pytest.approx(0.69, abs=1e-12)
+    assert end_condition(ref, rec, down, 0.0, 500.0, 10.0) == pytest.approx(0.67, abs=1e-12)
+    assert end_condition(ref, rec, down, 0.0, 500.0, 0.0) == pytest.approx(0.69, abs=1e-12)
+    assert end_condition(ref, rec, down, 0.0, 3000.0, 10.0) == pytest.approx(0.7, abs=1e-12)
+    # a plan from past the end (a route shorter than the drive) has no destination ahead
+    assert end_condition(ref, rec, down, 3100.0, 3600.0, 10.0) == pytest.approx(0.68, abs=1e-12)
+    steep = RoutePreview("hand", np.array([0.0, 1000.0, 9000.0]), np.array([3200.0, 3200.0, 0.0]))
+    assert end_condition(ref, rec, steep, 0.0, 500.0, 10.0) == 0.37  # at the floor already
+    near = TerrainReference(0.7, 1e-4, 0.68, 0.9)
+    assert end_condition(near, rec, down, 0.0, 500.0, 10.0) == 0.68  # never below it
+
+
+def test_the_plan_ends_lower_by_the_stop_recovery_of_its_end_speed() -> None:
+    """lookahead.end_kinetic in the plan: 60 s at 10 m/s on a level road (590 m on) ends the
+    horizon at x_1 − E_rec(10 m/s) / E (the powertrain's own stop recovery, at the reference
+    deceleration); the same speed on a 300 m route reaches the destination: x_1."""
+    p = replace(P, lookahead=replace(P.lookahead, end_kinetic=True))
+    off = replace(P, lookahead=replace(P.lookahead, end_kinetic=False))
+    v = np.full(60, 10.0)
+    level = RoutePreview("hand", np.array([0.0, 3000.0]), np.array([200.0, 200.0]))
+    rec = stop_recovery(PT, 0.7, P.feedback.stop_decel)
+    assert 0.005 < rec.value(10.0) < 0.02  # a stop from 36 km/h: ~1 pp
+    plan = plan_lookahead(PT, p, v, 1.0, 0.7, 0.7, level, 0.0)
+    assert plan.target_soc == pytest.approx(0.7 - rec.value(10.0), abs=1e-12)
+    assert plan_lookahead(PT, off, v, 1.0, 0.7, 0.7, level, 0.0).target_soc == 0.7
+    short = RoutePreview("hand", np.array([0.0, 300.0]), np.array([200.0, 200.0]))
+    cut = plan_lookahead(PT, p, v, 1.0, 0.7, 0.7, short, 0.0)
+    assert cut.reference.distance[-1] >= 300.0 and cut.target_soc == 0.7
 
 
 def test_a_plan_from_past_the_routes_end_is_the_plan_on_the_level_road_held_there() -> None:
     """A route shorter than the drive: past its end the preview holds its last altitude (a
     level road), so a plan from 3500 m along a 3000 m route is the plan on a level road that
-    goes on at 100 m (x_T = x_1, 60 s at 10 m/s: 590 m, every slope 0), not one cut at the
-    passed destination."""
+    goes on at 100 m (x_T = x_1, less the stop recovery of its 10 m/s with
+    ``lookahead.end_kinetic``: no destination ahead; 60 s at 10 m/s: 590 m, every slope 0),
+    not one cut at the passed destination."""
     v = np.full(60, 10.0)
     short = RoutePreview("hand", np.array([0.0, 1000.0, 3000.0]), np.array([200.0, 200.0, 100.0]))
     level = RoutePreview("hand", np.array([0.0, 9000.0]), np.array([100.0, 100.0]))
     past = plan_lookahead(PT, P, v, 1.0, 0.65, 0.7, short, 3500.0)
     on = plan_lookahead(PT, P, v, 1.0, 0.65, 0.7, level, 3500.0)
     assert past.reference.distance[-1] == 3500.0 + 590.0 and np.all(past.slope == 0.0)
-    assert past.target_soc == pytest.approx(0.7, abs=1e-12)
+    kinetic = stop_recovery(PT, 0.7, P.feedback.stop_decel).value(10.0)
+    assert past.target_soc == pytest.approx(0.7 - P.lookahead.end_kinetic * kinetic, abs=1e-12)
     np.testing.assert_array_equal(past.reference.soc, on.reference.soc)
     assert past.terminal_soc == on.terminal_soc and past.fuel_energy == on.fuel_energy
 
