@@ -334,4 +334,20 @@ lookahead:
   # eight cases is smaller than without it, no road's mean gap to DP (both scenarios, every
   # seed) more than 0.05 pp above that without it (the issue's tolerance for the flat roads),
   # and no case's worst-seed shortfall count grows; every case reported either way.
-  end_kinetic: false
+  # Measured 2026-12-25 06:18-06:20 UTC (load 1.7-5.6; off reproduces docs/figures/evaluate/
+  # lookahead_engine_alone/evaluate.csv in every column but compute time), terminal SoC
+  # off -> on (lookahead 5-seed mean / lookahead-oracle), scenario 1 then 2:
+  #   flat     71.91 -> 69.03, 71.81 -> 71.94 / 67.56 -> 67.75, 71.87 -> 69.95
+  #   descent  67.84 -> 67.84, 67.10 -> 66.06 / 67.52 -> 67.52, 65.08 -> 62.43
+  #   pass     75.39 -> 73.66, 80.39 -> 80.39 / 71.71 -> 71.69, 76.45 -> 76.45
+  #   rolling  71.40 -> 68.28, 72.12 -> 71.19 / 66.74 -> 67.29, 71.99 -> 70.04
+  # mean |SoC - 70 %| 3.508 -> 3.246 pp (lookahead), 3.140 -> 2.904 pp (oracle); mean gap to
+  # DP per road, lookahead / oracle: flat -0.059 / -0.080 pp, pass -0.053 / -0.056, rolling
+  # -0.050 / -0.055, descent +0.013 / +0.016 (scenario 2 descent the one case that ends
+  # further from 70 %); worst-seed shortfall samples unchanged on every case. Passes: on.
+  # What it leaves (docs/results.md "The plan's end condition and the stop it leaves"): the
+  # vehicle's drift from the plan within a horizon (lookahead-oracle ends its last plan of
+  # scenario 1 flat 2.4 pp below it, scenario 2 pass 7.6 pp above the plan's end at 3600 s),
+  # and the plan over the route's last samples throws regeneration away (friction braking to
+  # end at x_1) where a vehicle above it regenerates at any beta > 0.
+  end_kinetic: true
