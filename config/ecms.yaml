@@ -251,7 +251,8 @@ lookahead:
   # parameter: the SoC the terrain reference of aecms-terrain gives at the horizon's end, x_1 - rho
   # m g (h_end - h_low) / E with h_low the lowest altitude of the preview from the horizon's end to
   # the end of the route (the potential energy the rest of the route can still bring back), clipped
-  # to the window. soc_step and n_candidates: the SoC grid and the motor-torque grid of that DP
+  # to the window; with end_kinetic (below) also less the stop recovery of the plan's end speed.
+  # soc_step and n_candidates: the SoC grid and the motor-torque grid of that DP
   # (dp.soc_step / dp.n_candidates are the reference's resolution; the plan is not a bound, it is
   # what the feedback tracks, so what counts is the run).
   # Criterion (closed loop; a numerical-convergence criterion over every case, as dp.soc_step's

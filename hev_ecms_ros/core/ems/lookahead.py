@@ -101,20 +101,25 @@ def reserve_needed_until(
     exceeded with the motor off, ``dp.overload_power``), the motor's assist the reserve is
     kept for. Past it nothing left of the trip needs the reserve."""
     n = demand.shaft_speed.size
-    # the end reached up to the rounding of the distance sums (the update's distance plus the
-    # plan's own steps against the route's whole length: ~1e-16 of it)
-    if not params.lookahead.release_reserve_at_end or end < preview.length * (1.0 - 1e-12):
+    if not params.lookahead.release_reserve_at_end or not _at_route_end(preview, end):
         return n
     alone = pt.evaluate(demand.shaft_speed, demand.shaft_torque, np.zeros(n), soc, dt)
     need = np.flatnonzero(overload_power(pt, alone) > 0.0)
     return int(need[-1]) + 1 if need.size else 0
 
 
+def _at_route_end(preview: RoutePreview, end: float) -> bool:
+    """``end`` m lies at (or past) the route's end, up to the rounding of the distance sums (the
+    update's distance plus the plan's own steps against the route's whole length: ~1e-16 of
+    it)."""
+    return end >= preview.length * (1.0 - 1e-12)
+
+
 def reaches_route_end(preview: RoutePreview, start: float, end: float) -> bool:
-    """Whether a plan from ``start`` m to ``end`` m along ``preview`` ends at the route's end
-    (its destination; up to the rounding of the distance sums, ~1e-16 of the route's length).
-    A plan from past the end (a route shorter than the drive) has no destination ahead."""
-    return start < preview.length and end >= preview.length * (1.0 - 1e-12)
+    """Whether a plan from ``start`` m to ``end`` m along ``preview`` ends at the route's end,
+    its destination. A plan from past the end (a route shorter than the drive) has no
+    destination ahead."""
+    return start < preview.length and _at_route_end(preview, end)
 
 
 def end_condition(
