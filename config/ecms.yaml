@@ -141,6 +141,17 @@ feedback:
   # a 5 s grid with no shortfall sample there (0 s: 5 samples, 5 s: 6, 10 s: 1, 15 s: 0); the
   # other scenario/road pairs are the validation (docs/results.md, "Where prediction pays").
   terrain_reserve_s: 15.0
+  # The reference stop of the stop recovery E_rec(v), the energy a stop from v brings back into
+  # the pack by the powertrain's own model (feedback.stop_recovery: road load, gear schedule,
+  # gearbox, the motor's torque/power envelope and the battery's charge limits at x_1,
+  # converter, charge resistance, auxiliary load; the friction brake takes what the motor
+  # cannot), a stop at a constant deceleration from v to 0 on a level road. The deceleration is
+  # not tuned: the mean deceleration of the three standard cycles shipped in config/data (WLTC
+  # class 3b of UN GTR No. 15, NEDC of UNECE Regulation No. 83, Japan 10-15 mode), every sample
+  # with a backward-difference acceleration below 0 pooled: 0.534 m/s^2 (1051 samples; per
+  # cycle 0.445 / 0.789 / 0.647). E_rec / (0.5 m v^2) for config/vehicle.yaml: 0.48 at
+  # 50 km/h, 0.46 at 70, 0.30 at 131. Read by lookahead.end_kinetic.
+  stop_reference_decel: 0.534
 
 aecms:
   # The fair rival of predictive: the same feedback law with a fixed beta_hat = beta0 and no
@@ -268,7 +279,8 @@ lookahead:
   # parameter: the SoC the terrain reference of aecms-terrain gives at the horizon's end, x_1 - rho
   # m g (h_end - h_low) / E with h_low the lowest altitude of the preview from the horizon's end to
   # the end of the route (the potential energy the rest of the route can still bring back), clipped
-  # to the window. soc_step and n_candidates: the SoC grid and the motor-torque grid of that DP
+  # to the window; with end_kinetic (below) also less the stop recovery of the plan's end speed.
+  # soc_step and n_candidates: the SoC grid and the motor-torque grid of that DP
   # (dp.soc_step / dp.n_candidates are the reference's resolution; the plan is not a bound, it is
   # what the feedback tracks, so what counts is the run).
   # Criterion (closed loop; a numerical-convergence criterion over every case, as dp.soc_step's
@@ -337,3 +349,34 @@ lookahead:
   # n_candidates: a subset of the ECMS's grid (ecms.n_candidates - 1 a multiple of it minus 1),
   # so the plan decides among what the ECMS can do; 61, the ECMS's own (31 failed, above).
   n_candidates: 61
+  # end_kinetic: the plan's end condition also leaves room for the kinetic energy the rest of
+  # the trip brings back: x_T = x_1 - [rho m g (h_end - h_low) + E_rec(v_end)] / E, clipped to
+  # the window (never below the reserve's floor where it is kept), E_rec the stop recovery of
+  # feedback.stop_reference_decel and v_end the speed the plan was solved on at the horizon's
+  # end (the Markov-predicted one for lookahead, the true one for lookahead-oracle): a vehicle
+  # moving there stops later (at the destination at the latest) and its braking charges the
+  # pack by E_rec. A plan that reaches the route's end stops there: x_T = x_1 as without it.
+  # Criterion, written before measuring (the table's command, `hev-ecms evaluate --scenario 1 2
+  # --road flat descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle
+  # --seeds 5 --horizon 900`, main's code against this one's; no tuned number): kept on if for
+  # both lookahead (5-seed means) and lookahead-oracle the mean |terminal SoC - 70 %| over the
+  # eight cases is smaller than without it, no road's mean gap to DP (both scenarios, every
+  # seed) more than 0.05 pp above that without it (the issue's tolerance for the flat roads),
+  # and no case's worst-seed shortfall count grows; every case reported either way.
+  # Measured 2026-12-25 06:18-06:20 UTC (load 1.7-5.6; off reproduces docs/figures/evaluate/
+  # lookahead_engine_alone/evaluate.csv in every column but compute time), terminal SoC
+  # off -> on (lookahead 5-seed mean / lookahead-oracle), scenario 1 then 2:
+  #   flat     71.91 -> 69.03, 71.81 -> 71.94 / 67.56 -> 67.75, 71.87 -> 69.95
+  #   descent  67.84 -> 67.84, 67.10 -> 66.06 / 67.52 -> 67.52, 65.08 -> 62.43
+  #   pass     75.39 -> 73.66, 80.39 -> 80.39 / 71.71 -> 71.69, 76.45 -> 76.45
+  #   rolling  71.40 -> 68.28, 72.12 -> 71.19 / 66.74 -> 67.29, 71.99 -> 70.04
+  # mean |SoC - 70 %| 3.508 -> 3.246 pp (lookahead), 3.140 -> 2.904 pp (oracle); mean gap to
+  # DP per road, lookahead / oracle: flat -0.059 / -0.080 pp, pass -0.053 / -0.056, rolling
+  # -0.050 / -0.055, descent +0.013 / +0.016 (scenario 2 descent the one case that ends
+  # further from 70 %); worst-seed shortfall samples unchanged on every case. Passes: on.
+  # What it leaves (docs/results.md "The plan's end condition and the stop it leaves"): the
+  # vehicle's drift from the plan within a horizon (lookahead-oracle ends its last plan of
+  # scenario 1 flat 2.4 pp below it, scenario 2 pass 7.6 pp above the plan's end at 3600 s),
+  # and the plan over the route's last samples throws regeneration away (friction braking to
+  # end at x_1) where a vehicle above it regenerates at any beta > 0.
+  end_kinetic: true
