@@ -72,8 +72,9 @@ from hev_ecms_ros.core.ems.candidates import (
 from hev_ecms_ros.core.ems.heap import keep_freed_blocks
 from hev_ecms_ros.core.ems.params import DpParams, load_ecms_params
 from hev_ecms_ros.core.powertrain import Violation
+from hev_ecms_ros.core.powertrain import battery as bat
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
-from hev_ecms_ros.core.powertrain.powertrain import TORQUE_TOL, StepResult
+from hev_ecms_ros.core.powertrain.powertrain import CURRENT_TOL, TORQUE_TOL, Powertrain, StepResult
 from hev_ecms_ros.core.types import BoolArray, FloatArray, IntArray, scalar
 
 
@@ -101,19 +102,88 @@ def _interp(
     """Linear interpolation of J on the uniform grid; ∞ outside it or next to an ∞ node, except
     in a cell whose lower node is ∞ at a point at or above ``floor`` (the row's feasible floor
     b, module docstring): there the upper node's value."""
+    return _interp_pos(j_next, (soc - s_min) / step, (floor - s_min) / step)
+
+
+def _interp_pos(j_next: FloatArray, pos: FloatArray, floor_pos: float) -> FloatArray:
+    """:func:`_interp` at grid positions ``pos`` (the floor's position ``floor_pos``)."""
     g = j_next.size
-    pos = (soc - s_min) / step
     inside = (pos >= -1e-9) & (pos <= g - 1 + 1e-9)
     pos = np.clip(pos, 0.0, g - 1.0)
     i0 = np.minimum(np.floor(pos).astype(np.int64), g - 2)
     f = pos - i0
     f = np.where(f < 1e-9, 0.0, np.where(f > 1.0 - 1e-9, 1.0, f))  # on a node: that node only
     a, b = j_next[i0], j_next[i0 + 1]
-    above = (a == np.inf) & (pos >= (floor - s_min) / step)  # the floor's cell, above it
+    above = (a == np.inf) & (pos >= floor_pos)  # the floor's cell, above it
     with np.errstate(invalid="ignore"):
         val = np.where(f <= 0.0, a, np.where((f >= 1.0) | above, b, a * (1.0 - f) + b * f))
     val = np.where(np.isnan(val), np.inf, val)
     return np.where(inside, val, np.inf)
+
+
+def grid_step(
+    pt: Powertrain,
+    battery_power: FloatArray,
+    soc: FloatArray,
+    pos: FloatArray,
+    dt: float,
+    s_min: float,
+    step: float,
+) -> tuple[FloatArray, IntArray]:
+    """The backward pass's battery step at grid nodes (SoC ``soc``, grid position ``pos`` of
+    the grid ``s_min`` + ``step``·node) for terminal powers ``battery_power`` (all three
+    broadcast): (the next SoC as a grid position, the SoC-dependent violation bits).
+    ``Powertrain.evaluate``'s eq. 16-17 in an algebraically equal form without a division per
+    split, I = (V_oc − sqrt(V_oc² − 4·R·P))·h with h = 1/(2R) per node, position
+    pos − dt·I/(3600·Q·step); equal to the plant's up to rounding (``_jit.dp``'s module
+    docstring has the bound), and to ``_jit.dp.node_step`` bit for bit. Where the battery
+    cannot deliver the power (the BATTERY_POWER bit) the current is taken as 0, not the
+    plant's maximum-power current: the split is infeasible either way."""
+    b = pt.params.battery
+    s = np.asarray(soc, dtype=np.float64)
+    xp = np.asarray(pos, dtype=np.float64)
+    voc = np.interp(s, b.soc_breakpoints, b.open_circuit_voltage)
+    r_dis = np.interp(s, b.soc_breakpoints, b.resistance_discharge)
+    r_chg = np.interp(s, b.soc_breakpoints, b.resistance_charge)
+    i_dis, i_chg = bat.current_limits(b, voc, r_dis, r_chg)
+    p_tot = np.asarray(battery_power, dtype=np.float64) + pt.params.aux_power
+    dis = p_tot > 0.0
+    r = np.where(dis, r_dis, r_chg)
+    h = np.where(dis, 1.0 / (2.0 * r_dis), 1.0 / (2.0 * r_chg))
+    disc = voc * voc - 4.0 * r * p_tot
+    ok = disc >= 0.0
+    i = np.where(ok, (voc - np.sqrt(np.maximum(disc, 0.0))) * h, 0.0)
+    c = dt / (3600.0 * b.capacity_ah * step)
+    nxt = xp - c * i
+    lim_lo, lim_hi = (b.soc_min - s_min) / step, (b.soc_max - s_min) / step
+    bits = (
+        ((i > i_dis + CURRENT_TOL) | (i < -i_chg - CURRENT_TOL)) * int(Violation.BATTERY_CURRENT)
+        + (~ok) * int(Violation.BATTERY_POWER)
+        + (((nxt < lim_lo) & (nxt < xp)) | ((nxt > lim_hi) & (nxt > xp))) * int(Violation.SOC_LIMIT)
+    )
+    return np.asarray(nxt, dtype=np.float64), np.asarray(bits, dtype=np.int64)
+
+
+def _at_nodes(
+    pt: PowertrainLike,
+    r: StepResult,
+    soc: FloatArray,
+    pos: FloatArray,
+    dt: float,
+    s_min: float,
+    step: float,
+) -> tuple[FloatArray, BoolArray]:
+    """Splits ``r`` evaluated at grid nodes (SoC ``soc``, grid position ``pos``, broadcast to
+    ``r``'s shape): (the next SoC's grid position, feasible). The model itself through
+    :func:`grid_step` (as the compiled backward pass); any other ``PowertrainLike`` through
+    its evaluate's next SoC and feasibility."""
+    shape = np.shape(r.violation)
+    if isinstance(pt, Powertrain):
+        nxt, bits = grid_step(pt, r.battery_power, soc, pos, dt, s_min, step)
+        static = (np.asarray(r.violation, dtype=np.int64) & ~soc_dependent_flags(pt)) == 0
+        return np.broadcast_to(nxt, shape), static & (np.broadcast_to(bits, shape) == 0)
+    nxt = (np.asarray(r.soc_next, dtype=np.float64) - s_min) / step
+    return np.broadcast_to(nxt, shape), np.broadcast_to(np.asarray(r.feasible), shape)
 
 
 def overload_power(pt: PowertrainLike, r: StepResult) -> FloatArray:
@@ -165,15 +235,28 @@ def _floors(
 
 
 def unavoidable_shortfall(
-    pt: PowertrainLike, cands: Candidates, columns: list[IntArray], grid: FloatArray, dt: float
+    pt: PowertrainLike,
+    cands: Candidates,
+    columns: list[IntArray],
+    grid: FloatArray,
+    s_min: float,
+    step: float,
+    dt: float,
 ) -> BoolArray:
-    """Per sample (n,): whether none of its candidate ``columns`` is feasible at any SoC of
-    ``grid`` (so every path of the grid goes short there). Every sample's columns at the grid's
-    middle node first (one evaluation), then every node for the samples left."""
+    """Per sample (n,): whether none of its candidate ``columns`` is feasible at any node of
+    ``grid`` (``s_min`` + ``step``·node; the backward pass's test, :func:`_at_nodes`), so every
+    path of the grid goes short there. Every sample's columns at the grid's middle node first
+    (one evaluation), then every node for the samples left."""
     n = len(columns)
-    mid = np.full(n, grid[grid.size // 2])
-    feasible_mid = np.asarray(evaluate_table(pt, cands, mid, dt).feasible, dtype=np.bool_)
+    m = grid.size // 2
+    mid = np.full(n, grid[m])
+    r_mid = pt.evaluate(
+        cands.shaft_speed[:, None], cands.shaft_torque[:, None], cands.motor_torque,
+        mid[:, None], dt,
+    )  # fmt: skip
+    _, feasible_mid = _at_nodes(pt, r_mid, mid[:, None], np.full((n, 1), float(m)), dt, s_min, step)
     out = np.zeros(n, dtype=np.bool_)
+    nodes = np.arange(grid.size, dtype=np.float64)[:, None]
     for k in range(n):
         if feasible_mid[k, columns[k]].any():
             continue
@@ -182,7 +265,7 @@ def unavoidable_shortfall(
             cands.shaft_speed[k], cands.shaft_torque[k], cands.motor_torque[k, cols][None, :],
             grid[:, None], dt,
         )  # fmt: skip
-        out[k] = not np.asarray(r.feasible, dtype=np.bool_).any()
+        out[k] = not _at_nodes(pt, r, grid[:, None], nodes, dt, s_min, step)[1].any()
     return out
 
 
@@ -196,6 +279,35 @@ def stage_prices(unavoidable: BoolArray, p: DpParams) -> FloatArray:
     return price
 
 
+def _best_effort(
+    pt: PowertrainLike,
+    cands: Candidates,
+    k: int,
+    soc: FloatArray,
+    dt: float,
+    shortfall_price: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The best-effort split of sample ``k`` at SoC values ``soc`` (m,): chosen over *all*
+    candidates, exactly as the ECMS does, through the plant's arithmetic; (its stage cost with
+    ``shortfall_price`` J per joule of :func:`overload_power`, its next SoC, its motor
+    torque)."""
+    m = soc.size
+    full = Candidates(
+        np.full(m, cands.shaft_speed[k]),
+        np.full(m, cands.shaft_torque[k]),
+        np.broadcast_to(cands.motor_torque[k], (m, cands.motor_torque.shape[1])),
+    )
+    table = evaluate_table(pt, full, soc, dt)
+    idx, _ = choose_index(
+        table, full.motor_torque, full.shaft_torque, np.zeros(m), battery_flags(pt)
+    )
+    rows = np.arange(m)
+    r = pt.evaluate(full.shaft_speed, full.shaft_torque, full.motor_torque[rows, idx], soc, dt)
+    over = overload_power(pt, r)
+    fuel = (table.fuel_power[rows, idx] + shortfall_price * over) * dt
+    return fuel, table.soc_next[rows, idx], full.motor_torque[rows, idx]
+
+
 def _stage(
     pt: PowertrainLike,
     cands: Candidates,
@@ -205,12 +317,11 @@ def _stage(
     cols: IntArray,
     shortfall_price: float,
 ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray]:
-    """Stage cost (J), next SoC, admissibility for SoC values ``soc`` (G,) × (``cols`` + 1).
+    """Stage cost (J), next SoC, admissibility for SoC values ``soc`` (G,) × (``cols`` + 1),
+    through the plant's arithmetic (the forward pass).
 
-    The extra last column is the best-effort split (chosen over *all* candidates, exactly as
-    the ECMS does) for the SoC values where no candidate is feasible, inadmissible elsewhere;
-    its stage cost adds ``shortfall_price`` J per joule of :func:`overload_power`; its motor
-    torque per SoC value is the fourth result.
+    The extra last column is :func:`_best_effort` for the SoC values where no candidate is
+    feasible, inadmissible elsewhere; its motor torque per SoC value is the fourth result.
     """
     g = soc.size
     r = pt.evaluate(
@@ -232,26 +343,46 @@ def _stage(
     extra = np.zeros(g)
     none = np.flatnonzero(~feas[:, :-1].any(axis=1))
     if none.size:
-        m = none.size
-        full = Candidates(
-            np.full(m, cands.shaft_speed[k]),
-            np.full(m, cands.shaft_torque[k]),
-            np.broadcast_to(cands.motor_torque[k], (m, cands.motor_torque.shape[1])),
+        fuel[none, -1], nxt[none, -1], extra[none] = _best_effort(
+            pt, cands, k, soc[none], dt, shortfall_price
         )
-        table = evaluate_table(pt, full, soc[none], dt)
-        idx, _ = choose_index(
-            table, full.motor_torque, full.shaft_torque, np.zeros(m), battery_flags(pt)
-        )
-        rows = np.arange(m)
-        r = pt.evaluate(
-            full.shaft_speed, full.shaft_torque, full.motor_torque[rows, idx], soc[none], dt
-        )
-        over = overload_power(pt, r)
-        fuel[none, -1] = (table.fuel_power[rows, idx] + shortfall_price * over) * dt
-        nxt[none, -1] = table.soc_next[rows, idx]
         feas[none, -1] = True
-        extra[none] = full.motor_torque[rows, idx]
     return fuel, nxt, feas, extra
+
+
+def backward_row(
+    pt: PowertrainLike,
+    cands: Candidates,
+    k: int,
+    grid: FloatArray,
+    dt: float,
+    cols: IntArray,
+    shortfall_price: float,
+    j_next: FloatArray,
+    floor: float,
+    s_min: float,
+    step: float,
+) -> FloatArray:
+    """The cost-to-go row J_k at every node of ``grid`` (``s_min`` + ``step``·node) from the
+    next row ``j_next`` and its feasible floor ``floor``: the minimum over the feasible
+    candidates ``cols`` of fuel energy + J_{k+1} at the next SoC (the node step,
+    :func:`_at_nodes`), the best effort (:func:`_best_effort`) where none is feasible."""
+    g = grid.size
+    r = pt.evaluate(
+        cands.shaft_speed[k], cands.shaft_torque[k], cands.motor_torque[k, cols][None, :],
+        grid[:, None], dt,
+    )  # fmt: skip
+    nodes = np.arange(g, dtype=np.float64)[:, None]
+    nxt, feas = _at_nodes(pt, r, grid[:, None], nodes, dt, s_min, step)
+    fuel = np.broadcast_to(np.asarray(r.fuel_power, dtype=np.float64), feas.shape) * dt
+    fpos = (floor - s_min) / step
+    jn = _interp_pos(j_next, nxt, fpos)
+    row = np.asarray(np.min(np.where(feas, fuel + jn, np.inf), axis=1), dtype=np.float64)
+    none = np.flatnonzero(~feas.any(axis=1))
+    if none.size:
+        f, soc_n, _ = _best_effort(pt, cands, k, grid[none], dt, shortfall_price)
+        row[none] = f + _interp_pos(j_next, (soc_n - s_min) / step, fpos)
+    return row
 
 
 def solve_dp(
@@ -285,7 +416,7 @@ def solve_dp(
         kernels.check(st.shaft_speed, st.shaft_torque, st.motor_torque, s0, dt)
         n = st.size
         csr = kernels.dp_columns(st)
-        unavoidable = kernels.unavoidable_shortfall(pk, st, csr, grid, dt)
+        unavoidable = kernels.unavoidable_shortfall(pk, st, csr, grid, p.soc_min, p.soc_step, dt)
         st = kernels.with_stage_power(st, stage_prices(unavoidable, p))
         flags = battery_flags(pt)
         jt, fl, mt, soc = kernels.dp_passes(
@@ -308,14 +439,15 @@ def solve_dp(
         _, first = np.unique(cands.motor_torque[k, ok], return_index=True)
         columns.append(ok[np.sort(first)].astype(np.int64))
     fl = _floors(pt, cands, columns, grid, j, dt)
-    unavoidable = unavoidable_shortfall(pt, cands, columns, grid, dt)
+    unavoidable = unavoidable_shortfall(pt, cands, columns, grid, p.soc_min, p.soc_step, dt)
     price = stage_prices(unavoidable, p)
     jtab = np.empty((n + 1, n_grid))
     jtab[n] = j
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, dt, columns[k], float(price[k]))
-        jn = _interp(jtab[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
-        jtab[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
+        jtab[k] = backward_row(
+            pt, cands, k, grid, dt, columns[k], float(price[k]), jtab[k + 1], float(fl[k + 1]),
+            p.soc_min, p.soc_step,
+        )  # fmt: skip
     j0 = float(_interp(jtab[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
     _check_j0(j0, s0, target, p)
     # forward pass through the true plant arithmetic
@@ -389,9 +521,11 @@ def dp_table_bytes(n_samples: int, params: DpParams) -> int:
 __all__ = [
     "DpResult",
     "NoAdmissibleTrajectory",
+    "backward_row",
     "costate",
     "dp_table_bytes",
     "floor_step",
+    "grid_step",
     "overload_power",
     "solve_dp",
     "stage_prices",

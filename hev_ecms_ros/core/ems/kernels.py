@@ -596,14 +596,22 @@ def with_stage_power(table: StaticTable, shortfall_price: float | FloatArray) ->
 
 
 def unavoidable_shortfall(
-    pk: Packed, table: StaticTable, columns: tuple[IntArray, IntArray], grid: FloatArray, dt: float
+    pk: Packed,
+    table: StaticTable,
+    columns: tuple[IntArray, IntArray],
+    grid: FloatArray,
+    s_min: float,
+    step: float,
+    dt: float,
 ) -> BoolArray:
     """dp.unavoidable_shortfall compiled: per row of ``table``, whether no candidate of its
-    ``columns`` (:func:`dp_columns`) is feasible at any SoC of ``grid``."""
+    ``columns`` (:func:`dp_columns`) is feasible at any node of ``grid`` (``s_min`` + ``step``
+    · node)."""
     ptr, idx = columns
     out: BoolArray = _jit().unavoidable(
-        table.battery_power, table.violation, ptr, idx, _f(grid), float(dt), pk
-    )
+        table.battery_power, table.violation, ptr, idx, _f(grid), float(s_min), float(step),
+        float(dt), pk,
+    )  # fmt: skip
     return out
 
 

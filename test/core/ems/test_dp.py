@@ -318,3 +318,56 @@ def test_dp_buys_no_soc_to_shrink_a_shortfall_no_soc_avoids(
         kg[rule] = r.fuel_energy / lhv + kg_per_soc * (ecms.run.terminal_soc - r.terminal_soc)
     assert kg["avoidable"] <= ecms_kg + slack
     assert kg["every"] > ecms_kg + slack
+
+
+@pytest.mark.parametrize("step", [0.0005, 0.004])
+def test_grid_step_is_the_plants_battery_step_up_to_rounding(step: float) -> None:
+    """DP's node step (dp.grid_step: eq. 16 in its textbook form with 1/(2R) per node, eq. 17
+    in grid positions) against the plant's battery step (battery.current, battery.soc_next and
+    evaluate's violation rules) at every node of the window's grid, for terminal powers over
+    the pack's whole range and beyond its maximum power: the same violation bits, and next
+    positions within the bound of their rounding, by hand: the root's cancellation
+    |ΔI| <= u·V_oc/(2R) + 8u·|I| (u = 2⁻⁵³), c·|ΔI| as a position (c = dt/(3600·Q·step)),
+    plus a few roundings of each position (8u·(nodes + 1/step))."""
+    from hev_ecms_ros.core.ems.dp import grid_step
+    from hev_ecms_ros.core.powertrain import Powertrain, Violation, load_vehicle_params
+    from hev_ecms_ros.core.powertrain import battery as bat
+
+    pt = Powertrain(load_vehicle_params())
+    b = pt.params.battery
+    g = int(np.floor((b.soc_max - b.soc_min) / step + 1e-9)) + 1
+    grid = b.soc_min + step * np.arange(g, dtype=np.float64)
+    rng = np.random.default_rng(7)
+    p_b = np.concatenate((rng.uniform(-60e3, 60e3, 400), [-300.0, 0.0, 1e-3, -1e-3, 80e3]))
+    s = grid[:, None]
+    voc = np.interp(s, b.soc_breakpoints, b.open_circuit_voltage)
+    r_dis = np.interp(s, b.soc_breakpoints, b.resistance_discharge)
+    r_chg = np.interp(s, b.soc_breakpoints, b.resistance_charge)
+    p_tot = p_b[None, :] + pt.params.aux_power
+    rr = np.where(p_tot > 0.0, r_dis, r_chg)
+    i_plant, ok = bat.current(voc, rr, p_tot)
+    soc_plant = bat.soc_next(b, s, i_plant, 1.0)
+    pos_plant = (soc_plant - b.soc_min) / step
+    nodes = np.arange(g, dtype=np.float64)[:, None]
+    pos, bits = grid_step(pt, p_b[None, :], s, nodes, 1.0, b.soc_min, step)
+    u = 2.0**-53
+    c = 1.0 / (3600.0 * b.capacity_ah * step)
+    bound = c * (u * voc / (2.0 * rr) + 8 * u * np.abs(i_plant)) + 8 * u * (g + 1.0 / step)
+    assert ok.any() and not ok.all()  # powers beyond the pack's maximum power are in the set
+    assert np.all(np.abs(pos - pos_plant)[ok] <= bound[ok])
+    i_dis, i_chg = bat.current_limits(b, voc, r_dis, r_chg)
+    plant_bits = (
+        ((i_plant > i_dis + 1e-9) | (i_plant < -i_chg - 1e-9)) * int(Violation.BATTERY_CURRENT)
+        + (~ok) * int(Violation.BATTERY_POWER)
+        + (
+            ((soc_plant < b.soc_min) & (soc_plant < s))
+            | ((soc_plant > b.soc_max) & (soc_plant > s))
+        )
+        * int(Violation.SOC_LIMIT)
+    )
+    for bit in (Violation.BATTERY_CURRENT, Violation.SOC_LIMIT):  # both rules are exercised
+        assert np.any(plant_bits & int(bit))
+    # beyond the maximum power both set BATTERY_POWER (infeasible either way); the plant then
+    # reports the maximum-power current and its bits, the node step a current of 0
+    np.testing.assert_array_equal(bits[ok], plant_bits[ok])
+    assert np.all(bits[~ok] & plant_bits[~ok] & int(Violation.BATTERY_POWER))

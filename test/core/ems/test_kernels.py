@@ -291,10 +291,10 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
     """Every node of the compiled cost-to-go table (the runs of consecutive cells that
     _jit.dp._dp_min prices together, the nodes off the grid and the infeasible ones, and on the
     pass route's climb, with the kick-down counting on engine + motor, the best efforts with
-    their shortfall price) against the numpy reference's stage and interpolation (dp._stage,
-    dp._interp), row by row."""
+    their shortfall price) against the numpy reference's row (dp.backward_row: its node step,
+    dp.grid_step, and interpolation), row by row."""
     from hev_ecms_ros.core.ems.candidates import Candidates
-    from hev_ecms_ros.core.ems.dp import _floors, _interp, _stage
+    from hev_ecms_ros.core.ems.dp import _floors, backward_row
 
     pk, table, cols, grid, j_end, p = _dp_stretch(0.001, road, samples, pt)
     n = table.size
@@ -322,9 +322,10 @@ def test_dp_backward_table_is_the_numpy_stages_bit_for_bit(
     ref = np.empty_like(whole)
     ref[n] = j_end
     for k in range(n - 1, -1, -1):
-        fuel, nxt, feas, _ = _stage(pt, cands, k, grid, 1.0, columns[k], p.shortfall_j_per_j)
-        jn = _interp(ref[k + 1], nxt, p.soc_min, p.soc_step, fl[k + 1])
-        ref[k] = np.min(np.where(feas, fuel + jn, np.inf), axis=1)
+        ref[k] = backward_row(
+            pt, cands, k, grid, 1.0, columns[k], p.shortfall_j_per_j, ref[k + 1], fl[k + 1],
+            p.soc_min, p.soc_step,
+        )  # fmt: skip
     if road == "descent":  # all three kinds of nodes: finite, off the grid (inf) at the ends
         assert np.isfinite(ref).mean() > 0.5 and np.isinf(ref).any()
     else:  # nodes that price a shortfall: above all the fuel 200 s at 130 kW could burn

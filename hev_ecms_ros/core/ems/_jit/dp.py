@@ -10,7 +10,22 @@ That band is checked, not assumed: every other node holds OUTSIDE, a value so ne
 any cost that depends on it comes out below OUTSIDE_READ; the passes report such a cost, and
 ``kernels.dp_passes`` then repeats them over the whole grid. Otherwise the values in the band
 are the whole-grid pass's bit for bit (the same arithmetic on the same values), and so is the
-forward pass."""
+forward pass.
+
+The node step (``node_step``): at a grid node the backward pass, ``unavoidable`` and the best
+effort's test take the battery step in an algebraically equal form of the plant's
+(``physics._battery_step``) without a division per (node, candidate) pair: the current
+I = (V_oc − sqrt(V_oc² − 4·R·P))·h with h = 1/(2R) per node and sign (eq. 16 in its
+textbook form), and the next SoC as a grid position, x − c·I with c = dt/(3600·Q·step) and x
+the node's own position (eq. 17 over the grid step). Its results differ from the plant's by
+rounding only: the root's cancellation leaves |ΔI| <= u·V_oc/(2R) + a few u·|I| (u = 2⁻⁵³;
+with this pack's V_oc <= 257.3 V and R >= 0.29 Ω below 5e-14 A + 1e-15·|I|, i.e. below 1e-16 of
+SoC per 1 s step for a 6 Ah pack), and the position carries one rounding of x where the
+plant's carries one of the SoC divided by the step (about 2e-13 of a grid step either way).
+``dp.grid_step`` is the numpy reference's node step, operation for operation. The forward
+pass, the floors (``dp_floor``) and the band (``dp_band``) step from SoCs off the grid with the
+plant's arithmetic: the forward pass's trajectory is the plant's, the floors are the same
+numbers on both paths, and the band is an estimate the passes check."""
 
 from __future__ import annotations
 
@@ -23,16 +38,19 @@ from hev_ecms_ros.core.ems._jit.choice import choose_row
 from hev_ecms_ros.core.ems._jit.physics import (
     battery_consts,
     battery_step,
-    battery_step_if_feasible,
 )
 from hev_ecms_ros.core.ems.kernel_layout import (
     COST_ELECTROCHEMICAL,
     CURRENT_TOL,
+    S_AUX,
     S_CAPACITY_AH,
     S_MAX_CHG_I,
     S_MAX_DIS_I,
+    S_SOC_MAX,
+    S_SOC_MIN,
+    V_BATTERY_CURRENT,
+    V_BATTERY_POWER,
     V_SOC_LIMIT,
-    BatteryConsts,
 )
 
 # the value of the cost-to-go table outside a row's band: a read of it that the interpolation
@@ -114,17 +132,26 @@ def stage(pf, pb, sv, ts, mt, cols, s, b, j_next, fpos, s_min, step, dt, bflags,
             fb_t, fb_c, fb_soc = fuel, q, soc_n
     extra_mt = 0.0
     if not any_feas:  # the best effort over all candidates, β = 0 (as dp._stage)
-        # np.int64(...): an int64 argument, not the literal 0 (one compiled choose_row, not two)
-        jj, _, soc_n = choose_row(
-            pf, pb, sv, ts, mt, s, 0.0, dt, np.int64(COST_ELECTROCHEMICAL), bflags, P
+        total, soc_n, extra_mt = best_effort(
+            pf, pb, sv, ts, mt, s, j_next, fpos, s_min, step, dt, bflags, P
         )
-        fuel = pf[jj] * dt
-        extra_mt = mt[jj]
-        total = fuel + _interp_j(j_next, fpos, soc_n, s_min, step)
         if total < best_t:
             best_t, best_c, best_soc = total, cols.size, soc_n
-        fb_t, fb_c, fb_soc = fuel, cols.size, soc_n
+        fb_c, fb_soc = cols.size, soc_n
     return best_t, best_c, best_soc, extra_mt, fb_c, fb_soc
+
+
+@njit(cache=True)
+def best_effort(pf, pb, sv, ts, mt, s, j_next, fpos, s_min, step, dt, bflags, P):  # type: ignore[no-untyped-def]
+    """The best effort of a sample at SoC ``s`` (dp._best_effort): the split the ECMS chooses
+    over all candidates at β = 0, through the plant's arithmetic; (its fuel energy + J_{k+1}
+    at its next SoC, that next SoC, its motor torque)."""
+    # np.int64(...): an int64 argument, not the literal 0 (one compiled choose_row, not two)
+    jj, _, soc_n = choose_row(
+        pf, pb, sv, ts, mt, s, 0.0, dt, np.int64(COST_ELECTROCHEMICAL), bflags, P
+    )
+    total = pf[jj] * dt + _interp_j(j_next, fpos, soc_n, s_min, step)
+    return total, soc_n, mt[jj]
 
 
 @njit(cache=True)
@@ -144,29 +171,74 @@ def stage_power(pf, sv, ts, mt, kt, price, bit):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def unavoidable(pb, sv, col_ptr, col_idx, grid, dt, P):  # type: ignore[no-untyped-def]
-    """dp.unavoidable_shortfall: per sample (n,), whether no candidate column is feasible at
-    any SoC of ``grid`` (stage()'s test: no SoC-independent violation and none from the battery
-    step). The nodes from the grid's middle on, wrapping round: a sample with a feasible split
-    usually has one there, and the search stops at the first."""
-    sc = P.sc
-    n = pb.shape[0]
+def grid_nodes(grid, P):  # type: ignore[no-untyped-def]
+    """The battery quantities of every node of ``grid`` that node_step reads: (V_oc, R_dis,
+    R_chg, 1/(2·R_dis), 1/(2·R_chg), the discharge and charge current limits), each (G,);
+    battery_consts per node."""
     g = grid.size
     voc, r_dis, r_chg = np.empty(g), np.empty(g), np.empty(g)
     i_dis, i_chg = np.empty(g), np.empty(g)
     for x in range(g):
         voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x] = battery_consts(grid[x], P)
+    h_dis = 1.0 / (2.0 * r_dis)
+    h_chg = 1.0 / (2.0 * r_chg)
+    return voc, r_dis, r_chg, h_dis, h_chg, i_dis, i_chg
+
+
+@njit(cache=True)
+def grid_scales(s_min, step, dt, sc):  # type: ignore[no-untyped-def]
+    """node_step's constants: (c = dt/(3600·Q·step), the window's bottom and top as grid
+    positions)."""
+    c = dt / (3600.0 * sc[S_CAPACITY_AH] * step)
+    return c, (sc[S_SOC_MIN] - s_min) / step, (sc[S_SOC_MAX] - s_min) / step
+
+
+@njit(cache=True, inline="always")
+def node_step(p_tot, xp, voc, r, h, i_dis_max, i_chg_max, c, lim_lo, lim_hi):  # type: ignore[no-untyped-def]
+    """The battery step at the grid node of position ``xp`` (module docstring): (next SoC as a
+    grid position, the SoC-dependent violation bits); ``p_tot`` P_b + P_aux, ``r`` and ``h``
+    the node's R and 1/(2R) of its sign. A current of 0 where the battery cannot deliver the
+    power (the V_BATTERY_POWER bit set)."""
+    disc = voc * voc - 4.0 * r * p_tot
+    ok = disc >= 0.0
+    i = (voc - math.sqrt(max(disc, 0.0))) * h if ok else 0.0
+    pos = xp - c * i
+    viol = 0
+    if (i > i_dis_max + CURRENT_TOL) or (i < -i_chg_max - CURRENT_TOL):
+        viol += V_BATTERY_CURRENT
+    if not ok:
+        viol += V_BATTERY_POWER
+    if ((pos < lim_lo) and (pos < xp)) or ((pos > lim_hi) and (pos > xp)):
+        viol += V_SOC_LIMIT
+    return pos, viol
+
+
+@njit(cache=True)
+def unavoidable(pb, sv, col_ptr, col_idx, grid, s_min, step, dt, P):  # type: ignore[no-untyped-def]
+    """dp.unavoidable_shortfall: per sample (n,), whether no candidate column is feasible at
+    any node of ``grid`` (the backward pass's test: no SoC-independent violation and none from
+    node_step). The nodes from the grid's middle on, wrapping round: a sample with a feasible
+    split usually has one there, and the search stops at the first."""
+    sc = P.sc
+    n = pb.shape[0]
+    g = grid.size
+    voc, r_dis, r_chg, h_dis, h_chg, i_dis, i_chg = grid_nodes(grid, P)
+    c, lim_lo, lim_hi = grid_scales(s_min, step, dt, sc)
     out = np.zeros(n, dtype=np.bool_)
     for k in range(n):
         found = False
         for i in range(g):
             x = (g // 2 + i) % g
-            b = BatteryConsts(voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
             for e in range(col_ptr[k], col_ptr[k + 1]):
                 jc = col_idx[e]
                 if sv[k, jc] != 0:
                     continue
-                v1 = battery_step(pb[k, jc], grid[x], dt, b, sc)[3]
+                p_tot = pb[k, jc] + sc[S_AUX]
+                dis = p_tot > 0.0
+                v1 = node_step(
+                    p_tot, float(x), voc[x], r_dis[x] if dis else r_chg[x],
+                    h_dis[x] if dis else h_chg[x], i_dis[x], i_chg[x], c, lim_lo, lim_hi,
+                )[1]  # fmt: skip
                 if v1 == 0:
                     found = True
                     break
@@ -210,17 +282,23 @@ def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _dp_next(p_b, grid, voc, r_dis, r_chg, i_dis, i_chg, s_min, step, dt, sc, pcs, use, g):  # type: ignore[no-untyped-def]
-    """battery_step of one candidate (battery power ``p_b``) at the grid SoCs ``grid`` (a band
-    of the g-node grid) at once (the battery tables per grid point), and where its next SoC
-    lies: ``use[x]`` 0 infeasible, 1 feasible with the next SoC on the grid (``pcs[x]`` its
-    position, clamped), 2 feasible off the grid (cost-to-go ∞). The loop has no branch left
-    once the battery step is inlined: several grid points per instruction."""
+def _dp_next(p_b, xpos, voc, r_dis, r_chg, h_dis, h_chg, i_dis, i_chg, cs, sc, pcs, use, g):  # type: ignore[no-untyped-def]
+    """node_step of one candidate (battery power ``p_b``) at the grid nodes of positions
+    ``xpos`` (a band of the g-node grid) at once (their battery quantities, grid_nodes; ``cs``
+    grid_scales), and where its next SoC lies: ``use[x]`` 0 infeasible, 1 feasible with the
+    next SoC on the grid (``pcs[x]`` its position, clamped), 2 feasible off the grid
+    (cost-to-go ∞). The loop has no branch and no division left once node_step is inlined:
+    several nodes per instruction."""
+    c, lim_lo, lim_hi = cs
     top = g - 1 + 1e-9
-    for x in range(grid.size):
-        b = BatteryConsts(voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x])
-        _i, _r, soc_n, v1 = battery_step_if_feasible(p_b, grid[x], dt, b, sc)
-        pos = (soc_n - s_min) / step
+    p_tot = p_b + sc[S_AUX]
+    dis = p_tot > 0.0
+    rr = r_dis if dis else r_chg
+    hh = h_dis if dis else h_chg
+    for x in range(xpos.size):
+        pos, v1 = node_step(
+            p_tot, xpos[x], voc[x], rr[x], hh[x], i_dis[x], i_chg[x], c, lim_lo, lim_hi
+        )
         inside = (pos >= -1e-9) & (pos <= top)
         pcs[x] = min(max(pos, 0.0), g - 1.0) if inside else 0.0
         use[x] = 0 if v1 != 0 else (1 if inside else 2)
@@ -350,17 +428,17 @@ def dp_backward(  # type: ignore[no-untyped-def]
     candidate columns, CSR; ``fl`` each row's feasible floor, dp_floor) over each row's band
     lo[k]..hi[k] (OUTSIDE elsewhere): per sample,
     candidate by candidate over the band at once (_dp_next, _dp_min; the minimum over the
-    candidates is the same whatever the order), the best effort of stage() where no candidate
-    is feasible. Returns (table, whether no band node depends on a node outside its band)."""
+    candidates is the same whatever the order), the best effort where no candidate is
+    feasible at a node (node_step's test). Returns (table, whether no band node depends on a
+    node outside its band)."""
     sc = P.sc
     n = pf.shape[0]
     g = grid.size
     jtab = np.full((n + 1, g), OUTSIDE)
     jtab[n, lo[n] : hi[n] + 1] = j_end[lo[n] : hi[n] + 1]
-    voc, r_dis, r_chg = np.empty(g), np.empty(g), np.empty(g)
-    i_dis, i_chg = np.empty(g), np.empty(g)
-    for x in range(g):
-        voc[x], r_dis[x], r_chg[x], i_dis[x], i_chg[x] = battery_consts(grid[x], P)
+    voc, r_dis, r_chg, h_dis, h_chg, i_dis, i_chg = grid_nodes(grid, P)
+    cs = grid_scales(s_min, step, dt, sc)
+    xpos = np.arange(g).astype(np.float64)  # the nodes' own grid positions
     feasible = np.empty(g, dtype=np.bool_)
     pcs = np.empty(g)
     use = np.empty(g, dtype=np.int64)
@@ -377,13 +455,13 @@ def dp_backward(  # type: ignore[no-untyped-def]
         in_row = True  # the lowest costs so far are in row (else in other)
         fs = feasible[a:e]
         fs[:] = False
-        gs, vs, rd, rc = grid[a:e], voc[a:e], r_dis[a:e], r_chg[a:e]
-        idis, ichg = i_dis[a:e], i_chg[a:e]
+        xs, vs, rd, rc = xpos[a:e], voc[a:e], r_dis[a:e], r_chg[a:e]
+        hd, hc, idis, ichg = h_dis[a:e], h_chg[a:e], i_dis[a:e], i_chg[a:e]
         for q in range(cols.size):
             jc = cols[q]
             if sv[k, jc] != 0:  # infeasible at every SoC
                 continue
-            _dp_next(pb[k, jc], gs, vs, rd, rc, idis, ichg, s_min, step, dt, sc, pcs, use, g)
+            _dp_next(pb[k, jc], xs, vs, rd, rc, hd, hc, idis, ichg, cs, sc, pcs, use, g)
             if in_row:
                 _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, row, other, fs)
             else:
@@ -392,10 +470,9 @@ def dp_backward(  # type: ignore[no-untyped-def]
         if not in_row:
             row[:] = other
         for x in range(e - a):
-            if not fs[x]:  # rare: the best effort, as stage() computes it
-                bc = BatteryConsts(vs[x], rd[x], rc[x], idis[x], ichg[x])
-                row[x] = stage(
-                    pf[k], pb[k], sv[k], ts[k], mt[k], cols, gs[x], bc, j_next, fpos, s_min, step,
+            if not fs[x]:  # rare: no candidate feasible at the node, the best effort
+                row[x] = best_effort(
+                    pf[k], pb[k], sv[k], ts[k], mt[k], grid[a + x], j_next, fpos, s_min, step,
                     dt, bflags, P,
                 )[0]  # fmt: skip
             inside &= not row[x] < OUTSIDE_READ

@@ -419,20 +419,11 @@ def battery_consts(s, P):  # type: ignore[no-untyped-def]
 @njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
 def battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     """The SoC-dependent part of evaluate (``b`` the BatteryConsts of ``s``): BatteryStep."""
-    return _battery_step(p_b, s, dt, b, sc, True)
-
-
-@njit(cache=True)  # scalars only: LLVM inlines it (compiled once, not per call site)
-def battery_step_if_feasible(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
-    """battery_step for a caller that uses the current and next SoC of a feasible split only:
-    the same numbers where the battery can deliver the power; where it cannot (the
-    V_BATTERY_POWER bit set), a current of 0 instead of the power-limit current (a division
-    fewer in a vectorised loop)."""
-    return _battery_step(p_b, s, dt, b, sc, False)
+    return _battery_step(p_b, s, dt, b, sc)
 
 
 @njit(cache=True, inline="always")
-def _battery_step(p_b, s, dt, b, sc, power_limit_current):  # type: ignore[no-untyped-def]
+def _battery_step(p_b, s, dt, b, sc):  # type: ignore[no-untyped-def]
     voc, r_dis, r_chg, i_dis_max, i_chg_max = b
     p_tot = p_b + sc[S_AUX]
     r = r_dis if p_tot > 0.0 else r_chg
@@ -440,10 +431,8 @@ def _battery_step(p_b, s, dt, b, sc, power_limit_current):  # type: ignore[no-un
     ok = disc >= 0.0
     if ok:
         i = 2.0 * p_tot / (voc + math.sqrt(max(disc, 0.0)))
-    elif power_limit_current:
-        i = voc / (2.0 * r)
     else:
-        i = 0.0
+        i = voc / (2.0 * r)
     soc_n = s - dt * i / (3600.0 * sc[S_CAPACITY_AH])
     viol = 0
     if (i > i_dis_max + CURRENT_TOL) or (i < -i_chg_max - CURRENT_TOL):
