@@ -324,6 +324,27 @@ def _dp_min_run(fuel, jn, pcs, base, best, lower, feasible, fpos):  # type: igno
 
 
 @njit(cache=True)
+def _one_run(pcs, use, c, top):  # type: ignore[no-untyped-def]
+    """Whether the nodes ``pcs``/``use`` (from a run's first node, whose cell is ``c``) are
+    all one run of _dp_min's scan: every one on the grid, node t reading cell c + t."""
+    bad = 0
+    for t in range(1, pcs.size):
+        lo = c + t
+        p = pcs[t]
+        bad |= (use[t] != 1) | (p < lo) | (p >= lo + 1.0) | (lo > top)
+    return bad == 0
+
+
+@njit(cache=True, inline="always")
+def _off_run(use, best, lower, feasible, a, e):  # type: ignore[no-untyped-def]
+    """_dp_min at the nodes a..e - 1, each infeasible or off the grid (∞, never below best)."""
+    for x in range(a, e):
+        if use[x] != 0:
+            feasible[x] = True
+        lower[x] = best[x]
+
+
+@njit(cache=True)
 def _dp_min(fuel, j_next, fpos, pcs, use, best, lower, feasible):  # type: ignore[no-untyped-def]
     """``lower[x]`` := the lower of ``best[x]`` and the candidate's total cost (its fuel energy
     + J_{k+1} at its next SoC, _interp_j's interpolation, ``fpos`` the floor's grid position);
@@ -333,6 +354,24 @@ def _dp_min(fuel, j_next, fpos, pcs, use, best, lower, feasible):  # type: ignor
     next SoC of one candidate moves by about one node per node), each priced by _dp_min_run."""
     top = j_next.size - 2.0  # the highest cell's lower node
     nb = lower.size
+    # the usual case: the nodes from the first on the grid to the last are one run (checked
+    # at once, several nodes per instruction), the others off the grid or infeasible
+    x0, xe = 0, nb
+    while x0 < nb and use[x0] != 1:
+        x0 += 1
+    while xe > x0 and use[xe - 1] != 1:
+        xe -= 1
+    if x0 < xe:
+        c = min(math.floor(pcs[x0]), top)
+        if _one_run(pcs[x0:xe], use[x0:xe], c, top):
+            _off_run(use, best, lower, feasible, 0, x0)
+            _off_run(use, best, lower, feasible, xe, nb)
+            i0 = np.int64(c)
+            _dp_min_run(
+                fuel, j_next[i0 : i0 + xe - x0 + 1], pcs[x0:xe], c, best[x0:xe],
+                lower[x0:xe], feasible[x0:xe], fpos,
+            )  # fmt: skip
+            return
     x = 0
     while x < nb:
         u = use[x]
