@@ -265,7 +265,10 @@ lookahead:
   # ms with the engine-alone kick-down, 45-50 ms in the shared machine's slow phases (2026-12-25,
   # load 1.9; docs/results.md "The plan's time with the engine-alone kick-down"); serial: its
   # backward pass on both CPUs gained 0-20 % in the fast state and lost up to 15x under load
-  # (docs/results.md "Both CPUs for the backward pass"). The check,
+  # (docs/results.md "Both CPUs for the backward pass"); 21.8-23.4 ms with the battery step
+  # without divisions and one check per run of cells (2026-12-25, load 2.9-4.2, against
+  # 28.6-30.0 ms before in turn; docs/results.md "The plan's time without the battery step's
+  # divisions"). The check,
   # not used to choose: `lookahead` over 5 seeds moves by -0.087 ...
   # +0.067 pp (scenario 2 descent just over the 0.060 pp), refining to 0.0005 by -0.022 ...
   # +0.032 pp.
