@@ -6,9 +6,10 @@ one numba/numpy switch; at ~600 lines it is at the size limit the package keeps,
 themselves live in :mod:`._jit`, one module per concern.
 
 The numpy implementation (``Powertrain.evaluate``, ``candidates.choose_index``, the vectorised
-fixed-β run, ``dp._stage``) is the reference; the kernels of :mod:`._jit` repeat its arithmetic
-operation for operation, sample by sample, so that the choices, fuel and SoC are the same (the
-tests compare both paths on the scenarios and on generated demands).
+fixed-β run, ``dp._stage``, DP's node step ``dp.grid_step``) is the reference; the kernels of
+:mod:`._jit` repeat its arithmetic operation for operation, sample by sample, so that the
+choices, fuel and SoC are the same (the tests compare both paths on the scenarios and on
+generated demands).
 
 What is compiled
 ----------------

@@ -2,9 +2,9 @@
 :mod:`hev_ecms_ros.core.ems.kernels` calls these.
 
 Every function repeats, operation for operation, the numpy reference (``Powertrain.evaluate``,
-``candidates.choose_index``, ``dp._interp``): same formulas in the same order, no fast-math and
-no fused multiply-add, so the floating-point results are the reference's bit for bit (tests
-compare both paths).
+``candidates.choose_index``, ``dp._interp``, ``dp.grid_step``): same formulas in the same order,
+no fast-math and no fused multiply-add, so the floating-point results are the reference's bit
+for bit (tests compare both paths).
 
 Modules, by concern: ``base`` (njit as they compile with it), ``physics`` (one sample:
 table lookups, sample constants, a candidate's powers, the battery step, evaluate),
