@@ -6,9 +6,10 @@ one numba/numpy switch; at ~600 lines it is at the size limit the package keeps,
 themselves live in :mod:`._jit`, one module per concern.
 
 The numpy implementation (``Powertrain.evaluate``, ``candidates.choose_index``, the vectorised
-fixed-β run, ``dp._stage``) is the reference; the kernels of :mod:`._jit` repeat its arithmetic
-operation for operation, sample by sample, so that the choices, fuel and SoC are the same (the
-tests compare both paths on the scenarios and on generated demands).
+fixed-β run, ``dp._stage``, DP's node step ``dp.grid_step``) is the reference; the kernels of
+:mod:`._jit` repeat its arithmetic operation for operation, sample by sample, so that the
+choices, fuel and SoC are the same (the tests compare both paths on the scenarios and on
+generated demands).
 
 What is compiled
 ----------------
@@ -596,14 +597,22 @@ def with_stage_power(table: StaticTable, shortfall_price: float | FloatArray) ->
 
 
 def unavoidable_shortfall(
-    pk: Packed, table: StaticTable, columns: tuple[IntArray, IntArray], grid: FloatArray, dt: float
+    pk: Packed,
+    table: StaticTable,
+    columns: tuple[IntArray, IntArray],
+    grid: FloatArray,
+    s_min: float,
+    step: float,
+    dt: float,
 ) -> BoolArray:
     """dp.unavoidable_shortfall compiled: per row of ``table``, whether no candidate of its
-    ``columns`` (:func:`dp_columns`) is feasible at any SoC of ``grid``."""
+    ``columns`` (:func:`dp_columns`) is feasible at any node of ``grid`` (``s_min`` + ``step``
+    · node)."""
     ptr, idx = columns
     out: BoolArray = _jit().unavoidable(
-        table.battery_power, table.violation, ptr, idx, _f(grid), float(dt), pk
-    )
+        table.battery_power, table.violation, ptr, idx, _f(grid), float(s_min), float(step),
+        float(dt), pk,
+    )  # fmt: skip
     return out
 
 
