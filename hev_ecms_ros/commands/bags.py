@@ -49,7 +49,7 @@ def _cmd_bag_repair(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "make-bags",
-        help="write the GNSS rosbag2 bags of the cycles and scenarios (flat and closed road)",
+        help="write the GNSS rosbag2 bags of the standard cycles and the scenarios on every road",
     )
     p.add_argument("--out", default="bags", help="output directory (default bags/)")
     p.add_argument("--only", nargs="*", choices=BAG_NAMES, help="write only these bags")

@@ -19,14 +19,16 @@ def register(subparsers: Any) -> None:
         "cycles",
         help="standard cycle statistics vs the published figures",
         description="Print WLTC3b, NEDC and JN1015 statistics (ours) next to the published "
-        "figures, and optionally those of the two scenarios (flat and on their closed roads) "
-        "and of the Markov database (WLTC3b on its random road).",
+        "figures, and optionally those of the two scenarios (flat, on their closed roads and on "
+        "the hilly routes pass, descent, rolling) and of the Markov database (WLTC3b on its "
+        "random road).",
     )
     p.add_argument("--vehicle", default=None, help="vehicle YAML (default config/vehicle.yaml)")
     p.add_argument(
         "--scenarios",
         action="store_true",
-        help="also the scenario cycles (flat and closed road) and the database",
+        help="also the scenario cycles (every road: flat, closed, pass, descent, rolling) "
+        "and the database",
     )
     p.set_defaults(func=run)
 
