@@ -118,9 +118,13 @@ def register(subparsers: Any) -> None:
         "demo",
         help="run scenario 1 (flat) through the node graph (lock-step), record and summarise",
     )
-    p.add_argument("--scenario", type=int, choices=(1, 2), default=1)
-    p.add_argument("--horizon", type=float, default=900.0, help="prediction horizon H in s")
-    p.add_argument("--out", default="out/demo", help="output directory (table, figures, bag)")
+    p.add_argument("--scenario", type=int, choices=(1, 2), default=1, help="default 1")
+    p.add_argument(
+        "--horizon", type=float, default=900.0, help="prediction horizon H in s (default 900)"
+    )
+    p.add_argument(
+        "--out", default="out/demo", help="output directory (table, figures, bag; default out/demo)"
+    )
     p.add_argument("--bag", default=None, help="play this GNSS bag instead of the scenario's")
     add_road_argument(p, None, "the scenario's bag (default flat, as the paper tests it)")
     p.add_argument(

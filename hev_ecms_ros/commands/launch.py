@@ -221,7 +221,9 @@ def register(subparsers: Any) -> None:
     add_road_argument(
         p, None, "the --scenario bag (flat: bags/scenario<N>, default; other roads: <N>_<road>)"
     )
-    p.add_argument("--horizon", type=float, default=900.0, help="prediction horizon H in s")
+    p.add_argument(
+        "--horizon", type=float, default=900.0, help="prediction horizon H in s (default 900)"
+    )
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="lock-step replay (default)")
     mode.add_argument("--rate", type=float, default=None, help="timed replay at R x real time")

@@ -168,13 +168,23 @@ def register(subparsers: Any) -> None:
         "play-nmea", help="play an NMEA log as a GNSS driver's topics in real time (live tests)"
     )
     p.add_argument("file", help="an NMEA 0183 log (RMC/GGA/VTG)")
-    p.add_argument("--rate-hz", type=_positive, default=5.0, help="epochs per second")
+    p.add_argument("--rate-hz", type=_positive, default=5.0, help="epochs per second (default 5)")
     p.add_argument("--fix", default="fix", help="NavSatFix topic (nmea_navsat_driver's: fix)")
     p.add_argument("--vel", default="vel", help="TwistStamped topic (nmea_navsat_driver's: vel)")
     p.add_argument("--duration", type=_positive, default=None, help="stop after S s")
     p.add_argument("--start", type=_non_negative, default=0.0, help="from S s into the drive")
-    p.add_argument("--jitter-ms", type=_non_negative, default=5.0, help="send-time jitter")
-    p.add_argument("--vel-delay-ms", type=_non_negative, default=10.0, help="vel after fix")
+    p.add_argument(
+        "--jitter-ms",
+        type=_non_negative,
+        default=5.0,
+        help="each epoch sent up to J ms late, uniform (default 5)",
+    )
+    p.add_argument(
+        "--vel-delay-ms",
+        type=_non_negative,
+        default=10.0,
+        help="ms from an epoch's fix to its vel (default 10)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the jitter")
     p.add_argument(
         "--wait-subscribers", type=int, default=0, help="start once N subscriptions matched"

@@ -186,7 +186,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "simulate", help="run one strategy on a scenario or a cycle file and print a summary"
     )
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--scenario", type=int, choices=(1, 2), default=1)
+    src.add_argument("--scenario", type=int, choices=(1, 2), default=1, help="default 1")
     src.add_argument("--cycle", default=None, metavar="FILE", help=FILE_HELP)
     p.add_argument(
         "--strategy",
@@ -194,7 +194,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="predictive",
         help="a registered strategy (core/strategies; default predictive)",
     )
-    p.add_argument("--horizon", type=float, default=900.0)
+    p.add_argument(
+        "--horizon", type=float, default=900.0, help="prediction horizon H in s (default 900)"
+    )
     add_road_argument(p, "flat", "the scenario (default flat)")
     p.add_argument("--flat", action="store_true", help="the flat road (the default; = --road flat)")
     p.add_argument(
@@ -204,8 +206,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     add_route_argument(p)
     p.set_defaults(func=_run)
     r = sub.add_parser("report", help="all strategies on both scenarios: tables and figures")
-    r.add_argument("--out", required=True)
-    r.add_argument("--scenarios", type=int, nargs="+", default=[1, 2])
+    r.add_argument("--out", required=True, help="output directory (tables, figures)")
+    r.add_argument("--scenarios", type=int, nargs="+", default=[1, 2], help="default 1 2")
     r.add_argument(
         "--strategies",
         nargs="+",

@@ -31,7 +31,12 @@ def register(subparsers: Any) -> None:
         "compare their statistics with the database (paper section 2.2).",
     )
     c.add_argument("--generations", type=int, default=None, help="per L (default: config, 200)")
-    c.add_argument("--out", type=Path, default=Path("docs/figures/compression"), help="output dir")
+    c.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs/figures/compression"),
+        help="output dir (default docs/figures/compression: the committed figures)",
+    )
     c.add_argument("--seed", type=int, default=None, help="generation seed (default: config)")
     c.add_argument(
         "--modes",
