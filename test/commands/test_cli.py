@@ -89,3 +89,28 @@ def test_simulate_prints_the_key_value_lines_for_every_strategy(
     for k in ("terminal_soc_pct", "fuel_l_per_100km", "compute_time_s"):
         assert math.isfinite(float(keys[k])), (k, out)
     assert keys["strategy"] == strategy
+
+
+def test_a_reader_that_stops_reading_ends_the_command_without_a_traceback() -> None:
+    """`hev-ecms echo /gnss/fix --bag bags/jn1015 | head -1`: the reader closes the pipe after
+    one line; the command then ends (exit 141, as a process killed by SIGPIPE shows in a shell)
+    with nothing on stderr, not with a BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    from ..conftest import REPO
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hev_ecms_ros.cli", "echo", "/gnss/fix", "--bag", "bags/jn1015"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()  # as `head -1` does after its line
+    err = proc.stderr.read().decode()
+    code = proc.wait(timeout=60)
+    assert first.startswith(b"header:")
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert code == 141, (code, err)
