@@ -26,10 +26,14 @@ WITH_OPTIONS = {"soak", "live", "stops", "peerdeath", "lookahead"}
 
 
 def main(argv: list[str]) -> int:
+    if argv[:1] in (["-h"], ["--help"]):
+        print(__doc__)
+        return 0
     cut = next((i for i, a in enumerate(argv) if a.startswith("-")), len(argv))
     names, options = argv[:cut] or BENCHMARKS, argv[cut:]
     if options and (len(names) != 1 or names[0] not in WITH_OPTIONS):
-        print(f"options {' '.join(options)} go to one benchmark of {', '.join(WITH_OPTIONS)}")
+        takers = ", ".join(sorted(WITH_OPTIONS))
+        print(f"options {' '.join(options)} go to one benchmark of {takers}")
         return 2
     for name in names:
         if name not in BENCHMARKS + NAMED_ONLY:
