@@ -227,7 +227,12 @@ def register(subparsers: Any) -> None:
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="lock-step replay (default)")
     mode.add_argument("--rate", type=float, default=None, help="timed replay at R x real time")
-    p.add_argument("--record", default=None, help="recording directory (must not exist)")
+    p.add_argument(
+        "--record",
+        default=None,
+        help="recording directory (must not exist; default out/runs/<bag>_<n>, --live: "
+        "out/runs/live_<n>, the first n not taken)",
+    )
     p.add_argument(
         "--sim-time-log",
         action="store_true",
