@@ -14,6 +14,7 @@ The summary says what was done; a log that cannot be read is one error line (exi
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 from typing import Any
 
@@ -55,13 +56,18 @@ def _cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plain(rst: str) -> str:
+    """A docstring paragraph as terminal text: ``x`` and :role:`x` become x."""
+    return re.sub(r"``([^`]+)``", r"\1", re.sub(r":\w+:`([^`]+)`", r"\1", rst))
+
+
 def register(subparsers: Any) -> None:
     from hev_ecms_ros.gnsslog.readers import FORMATS
 
     p = subparsers.add_parser(
         "import",
         help="a GNSS log (GPX, NMEA, FIT, TCX, CSV) as a GNSS bag and a cycle file",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
+        description=_plain(__doc__.split("\n\n")[1]) if __doc__ else None,
     )
     p.add_argument("file", help="the log: .gpx, .nmea, .fit, .tcx or .csv (or give --format)")
     p.add_argument("--out", required=True, help="the bag directory to write")

@@ -114,3 +114,23 @@ def test_a_reader_that_stops_reading_ends_the_command_without_a_traceback() -> N
     assert first.startswith(b"header:")
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
     assert code == 141, (code, err)
+
+
+def test_every_help_text_is_plain_text() -> None:
+    """`hev-ecms <cmd> -h` is read in a terminal: no reStructuredText markup of a docstring
+    (``literal``, :mod:`role`) in any command's help."""
+    import argparse
+
+    from hev_ecms_ros.cli import build_parser
+
+    def parsers(p: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+        found = [p]
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    found += parsers(sub)
+        return found
+
+    for p in parsers(build_parser()):
+        text = p.format_help()
+        assert "``" not in text and not re.search(r":\w+:`", text), (p.prog, text)
