@@ -216,8 +216,18 @@ def register(subparsers: Any) -> None:
         help="nice(1) increment of the predictor, plant, recorder and Foxglove bridge processes "
         "(default 10 with --live, else 0; not with --compose: one process)",
     )
-    p.add_argument("--fix", default=None, metavar="TOPIC", help="--live: the driver's NavSatFix")
-    p.add_argument("--vel", default=None, metavar="TOPIC", help="--live: its TwistStamped")
+    p.add_argument(
+        "--fix",
+        default=None,
+        metavar="TOPIC",
+        help="--live: the driver's NavSatFix (default the graph's gnss/fix)",
+    )
+    p.add_argument(
+        "--vel",
+        default=None,
+        metavar="TOPIC",
+        help="--live: its TwistStamped (default the graph's gnss/vel)",
+    )
     add_road_argument(
         p, None, "the --scenario bag (flat: bags/scenario<N>, default; other roads: <N>_<road>)"
     )
@@ -284,7 +294,11 @@ def register(subparsers: Any) -> None:
         metavar="PORT",
         help="serve the graph to Foxglove on ws://HOST:PORT (default port 8765; off by default)",
     )
-    p.add_argument("--foxglove-host", default="127.0.0.1", help="address the Foxglove bridge binds")
+    p.add_argument(
+        "--foxglove-host",
+        default="127.0.0.1",
+        help="address the Foxglove bridge binds (default 127.0.0.1)",
+    )
     p.add_argument(
         "--nodes",
         default=None,
