@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hev_ecms_ros import topics
+from hev_ecms_ros.codec import GNSS_FIX_FRAME, GNSS_VELOCITY_FRAME
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -49,8 +50,8 @@ ORIGIN_LON_DEG = 5.4907
 ORIGIN_ALT_M = 0.0
 WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
 WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
-FIX_FRAME = "gnss"
-VEL_FRAME = "enu"
+FIX_FRAME = GNSS_FIX_FRAME  # the frame ids of the GNSS messages (REP-105 names: codec.py)
+VEL_FRAME = GNSS_VELOCITY_FRAME
 SERVICE_GPS = 1  # sensor_msgs/NavSatStatus.SERVICE_GPS
 COVARIANCE_TYPE_UNKNOWN = 0  # sensor_msgs/NavSatFix.COVARIANCE_TYPE_UNKNOWN
 

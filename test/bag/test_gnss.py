@@ -253,3 +253,24 @@ def test_the_road_of_a_bag_with_fixes_without_heights(tmp_path: Path) -> None:
     level = replay_route_preview(bag("none", range(t.size)), None)
     assert level.altitude.tolist() == [0.0] * level.altitude.size
     assert level.length == pytest.approx(200.0, rel=0.02)
+
+
+@pytest.mark.parametrize("bag", ["scenario1", "scenario2_pass"])
+def test_gnss_messages_carry_the_rep105_frame_ids(bag: str) -> None:
+    """NavSatFix in the antenna frame on the vehicle (REP-105's sensor frame below base_link,
+    named ``gnss_link`` as README's Topics section states), the east-north-up velocity
+    (REP-103) in the world-fixed ENU frame REP-105 calls ``map``: in the committed bags (read
+    by rosbags) and in what play-nmea and hev-ecms import send (``gnss_sample_cdr``)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    frames: dict[str, set[str]] = {}
+    with rosbags_highlevel.AnyReader([REPO / "bags" / bag]) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic in ("/gnss/fix", "/gnss/vel"):
+                msg = reader.deserialize(raw, conn.msgtype)
+                frames.setdefault(conn.topic, set()).add(msg.header.frame_id)
+    assert frames == {"/gnss/fix": {"gnss_link"}, "/gnss/vel": {"map"}}
+    store = get_typestore(Stores.ROS2_JAZZY)
+    fix, vel = gnss.gnss_sample_cdr(10**18, 51.0, 5.0, 10.0, 1.0, 2.0, 0.0)
+    assert store.deserialize_cdr(fix, "sensor_msgs/msg/NavSatFix").header.frame_id == "gnss_link"
+    assert store.deserialize_cdr(vel, "geometry_msgs/msg/TwistStamped").header.frame_id == "map"

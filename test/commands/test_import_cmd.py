@@ -63,8 +63,8 @@ def test_the_bag_holds_the_logs_fixes_as_a_driver_publishes_them(
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in fixes]
     assert stamps == drive.time_ns.tolist()
     assert [t for t, _ in fixes] == stamps  # logged at the stamp, as a recording of a driver
-    assert {m.header.frame_id for _, m in fixes} == {"gnss"}
-    assert {m.header.frame_id for _, m in vels} == {"enu"}
+    assert {m.header.frame_id for _, m in fixes} == {"gnss_link"}
+    assert {m.header.frame_id for _, m in vels} == {"map"}
     lat = np.array([m.latitude for _, m in fixes])
     np.testing.assert_array_equal(lat, drive.lat_deg)
     speed = np.hypot([m.twist.linear.x for _, m in vels], [m.twist.linear.y for _, m in vels])
