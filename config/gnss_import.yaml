@@ -14,3 +14,8 @@ gap_factor: 1.5
 # taken as a parked car, not part of the drive. Every other gap is a dropout, left as it is
 # (nothing invented); the history node bridges at most config/gnss.yaml max_gap_s of it.
 stop_max_gap_s: 180.0
+# s: a gap between fixes at least this long ends a drive: the break a driver must take after
+# 4.5 h of driving (Regulation (EC) No 561/2006, Article 7: 45 min). A log holding several
+# drives (a logger left on for days) is refused naming the first such gap: one import is one
+# drive, and the cycle file's reader would interpolate across the gap second by second.
+drive_max_gap_s: 2700.0

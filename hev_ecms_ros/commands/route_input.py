@@ -49,6 +49,7 @@ from hev_ecms_ros.gnsslog.drive import geodesic
 from hev_ecms_ros.gnsslog.readers import (
     CSV_COLUMNS,
     CSV_MISSING,
+    csv_coordinate,
     csv_fields,
     csv_roles,
     csv_separator,
@@ -179,6 +180,18 @@ def _roles(path: Path, number: int, names: list[str]) -> dict[str, list[int]]:
     return found
 
 
+def _coordinate(
+    path: Path, number: int, fields: list[str], roles: dict[str, list[int]], i: int, role: str
+) -> float:
+    """A latitude or longitude cell, its hemisphere letter or column read as the GNSS CSV
+    reader reads them (``readers.csv_coordinate``)."""
+    side = roles.get(f"{role}_hemisphere")
+    try:
+        return csv_coordinate(fields[i], role, None if not side else fields[side[0]])
+    except ValueError as exc:
+        raise ValueError(f"{path}: line {number}, column {i + 1}: {exc}") from None
+
+
 def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
     number, names = lines[0]
     roles = _roles(path, number, names)
@@ -199,11 +212,15 @@ def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
                 f"{path}: line {number}: expected {len(names)} values (the header's), got "
                 f"{len(fields)}"
             )
-        lat, lon, h = (
+        h = (
             math.nan
-            if key == "height" and fields[cols[key]].lower() in CSV_MISSING
-            else parse_finite(fields[cols[key]], f"{path}: line {number}, column {cols[key] + 1}")
-            for key in ("lat", "lon", "height")
+            if fields[cols["height"]].lower() in CSV_MISSING
+            else parse_finite(
+                fields[cols["height"]], f"{path}: line {number}, column {cols['height'] + 1}"
+            )
+        )
+        lat, lon = (
+            _coordinate(path, number, fields, roles, cols[key], key) for key in ("lat", "lon")
         )
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise ValueError(

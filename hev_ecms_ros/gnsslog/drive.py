@@ -45,6 +45,8 @@ class ImportRules:
     stop_displacement_m: float  # config/gnss.yaml horizontal_accuracy_m
     height_bridge_s: float  # config/gnss.yaml max_gap_s
     max_accel_mps2: float = math.inf  # tyre adhesion limit (core.onboard.quality.InputLimits)
+    max_speed_mps: float = math.inf  # the vehicle's top speed (core.onboard.quality.InputLimits)
+    drive_max_gap_s: float = math.inf  # a longer gap ends the drive (config/gnss_import.yaml)
 
     @classmethod
     def from_config(cls) -> ImportRules:
@@ -52,14 +54,17 @@ class ImportRules:
         from hev_ecms_ros.core.onboard.quality import InputLimits
 
         data = load_yaml("gnss_import")
-        check_keys("gnss_import", data, {"gap_factor", "stop_max_gap_s"})
+        check_keys("gnss_import", data, {"gap_factor", "stop_max_gap_s", "drive_max_gap_s"})
         gnss = load_yaml("gnss")
+        limits = InputLimits.from_config()
         return cls(
             check_range("gnss_import", "gap_factor", data["gap_factor"], 1.0, 100.0),
             check_range("gnss_import", "stop_max_gap_s", data["stop_max_gap_s"], 0.0, 86400.0),
             check_range("gnss", "horizontal_accuracy_m", gnss["horizontal_accuracy_m"], 0.0, 1e4),
             check_range("gnss", "max_gap_s", gnss["max_gap_s"], 0.0, 3600.0),
-            InputLimits.from_config().max_accel,
+            limits.max_accel,
+            limits.max_speed,
+            check_range("gnss_import", "drive_max_gap_s", data["drive_max_gap_s"], 0.0, 1e6),
         )
 
 
@@ -95,6 +100,7 @@ class ImportSummary:
     dropouts: tuple[Dropout, ...]
     skipped: dict[str, int]
     first_skipped: dict[str, int]
+    jumps: tuple[Dropout, ...] = ()  # steps whose positions imply more than the top speed
 
 
 @dataclass(frozen=True)
@@ -143,8 +149,25 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
     dt = np.diff(t).astype(np.float64) / NS_PER_S
     steps_ms, counts_ms = np.unique(np.round(dt, 3), return_counts=True)
     step = float(steps_ms[np.argmax(counts_ms)])  # the log's rate: its most frequent step
+    if step <= 0:
+        i = int(np.argmax(np.round(dt, 3) <= 0))
+        raise ValueError(
+            f"{track.source}: at {iso_time(int(t[i]))}: the log's most frequent step between "
+            f"fixes is {dt[i]:.3g} s, under 1 ms (above 1 kHz, no GNSS receiver's rate): its "
+            "times are not seconds"
+        )
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
+    long = np.flatnonzero(dt > rules.drive_max_gap_s)
+    if long.size:
+        i = int(long[0])
+        raise ValueError(
+            f"{track.source}: at {iso_time(int(t[i]))}: a gap of {_hms(dt[i])} between fixes, "
+            f"longer than a driver's break ({rules.drive_max_gap_s / 60:g} min, "
+            f"config/gnss_import.yaml drive_max_gap_s): the log holds {long.size + 1} drives; "
+            "import each on its own"
+        )
+    jumps = _position_jumps(track, dt, dist, rules)
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
     insert_after: dict[int, int] = {}
@@ -236,6 +259,7 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         tuple(dropouts),
         dict(track.skipped),
         dict(track.first_skipped),
+        jumps,
     )
     return ImportedDrive(
         track.source,
@@ -252,6 +276,26 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         track.height_ref,
         summary,
     )
+
+
+def _position_jumps(
+    track: GnssTrack, dt: FloatArray, dist: FloatArray, rules: ImportRules
+) -> tuple[Dropout, ...]:
+    """The steps whose positions imply more than the vehicle's top speed, beyond the position
+    accuracy of both fixes (a receiver's jump: multipath, a settling fix). When most steps do,
+    the log is not one vehicle's track or its times are not seconds: ValueError."""
+    moved = np.maximum(dist - 2.0 * rules.stop_displacement_m, 0.0)
+    fast = np.flatnonzero(moved > rules.max_speed_mps * dt)
+    if 2 * fast.size > dt.size:
+        i = int(fast[0])
+        raise ValueError(
+            f"{track.source}: at {iso_time(int(track.time_ns[i]))}: {fast.size} of {dt.size} "
+            f"steps between fixes move faster than the vehicle's top speed "
+            f"({rules.max_speed_mps * 3.6:.0f} km/h, config/vehicle.yaml; e.g. "
+            f"{dist[i]:.0f} m in {dt[i]:.3g} s): not one vehicle's track, or its times are not "
+            "seconds"
+        )
+    return tuple(Dropout(int(track.time_ns[i]), float(dt[i]), float(dist[i])) for i in fast)
 
 
 def bridge_heights(time_ns: IntArray, h: FloatArray, max_gap_s: float) -> tuple[FloatArray, int]:
@@ -346,6 +390,15 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
             f"{pad}{dr.duration_s:g} s from {iso_time(dr.start_ns)} (moved "
             f"{dr.displacement_m:.0f} m)"
         )
+    if s.jumps:
+        lines.append(
+            f"Jumps:             {len(s.jumps)} step(s) whose positions move faster than the "
+            "vehicle's top speed (kept as logged)"
+        )
+        for j in s.jumps[:SHOWN]:
+            lines.append(
+                f"{pad}{j.displacement_m:.0f} m in {j.duration_s:g} s from {iso_time(j.start_ns)}"
+            )
     total = sum(s.skipped.values())
     lines.append(f"Skipped:           {total} row(s)" + ("" if total else " (none)"))
     for reason, count in s.skipped.items():

@@ -767,8 +767,19 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
     },
     # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)
     "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0},
-    "lat": {"lat": 1.0, "latitude": 1.0, "lat_deg": 1.0, "latitudedegrees": 1.0},
+    "lat": {
+        "lat": 1.0,
+        "latitude": 1.0,
+        "lat_deg": 1.0,
+        "latitudedegrees": 1.0,
+        "latitude n/s": 1.0,  # Columbus V-900: 31.765973N
+    },
+    # the hemisphere of a latitude or longitude in a column of its own (N/S, E/W), as iBlue /
+    # Holux loggers and NMEA-derived exports write it beside an unsigned value
+    "lat_hemisphere": {"n/s": 1.0, "ns": 1.0, "lat_hemisphere": 1.0},
+    "lon_hemisphere": {"e/w": 1.0, "ew": 1.0, "lon_hemisphere": 1.0},
     "lon": {
+        "longitude e/w": 1.0,
         "lon": 1.0,
         "lng": 1.0,
         "long": 1.0,
@@ -836,6 +847,8 @@ CSV_SI_UNIT = {
     "date": "",
     "lat": "deg",
     "lon": "deg",
+    "lat_hemisphere": "",
+    "lon_hemisphere": "",
     "height": "m",
     "ellipsoid_height": "m",
     "speed": "mps",
@@ -863,9 +876,13 @@ def read_csv(path: Path) -> GnssTrack:
             sep = csv_separator(line)
             names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
             width = len(names)
+            while width and not names[width - 1]:
+                width -= 1  # a separator at the end of the header: no column
             cols = _csv_header(path, number, names)
             continue
         fields = csv_fields(line, sep)
+        if len(fields) > width and not any(fields[width:]):
+            fields = fields[:width]  # a separator (or empty cells) at the end of the row
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
         need = ("time", "date", "lat", "lon") if "date" in cols else ("time", "lat", "lon")
@@ -875,7 +892,15 @@ def read_csv(path: Path) -> GnssTrack:
             continue
         date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
         ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
-        v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in ("time", "date")}
+        plain = ("time", "date", "lat", "lon", "lat_hemisphere", "lon_hemisphere")
+        v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in plain}
+        for role in ("lat", "lon"):
+            i, _, name = cols[role]
+            side = cols.get(f"{role}_hemisphere")
+            try:
+                v[role] = csv_coordinate(fields[i], role, None if side is None else fields[side[0]])
+            except ValueError as exc:
+                raise b.error(number, f"column {i + 1} ({name}): {exc}") from None
         height = v.get("ellipsoid_height", v.get("height", math.nan))
         rows.append(
             (number, ns, v["lat"], v["lon"], height, v.get("speed", nan), v.get("course", nan))
@@ -889,6 +914,42 @@ def read_csv(path: Path) -> GnssTrack:
         b.add(*row)
     ref: HeightReference = "ellipsoid" if "ellipsoid_height" in cols else "msl"
     return b.build(ref)
+
+
+# a coordinate with its hemisphere letter before or after it (31.765973N, W 0.5)
+_HEMISPHERE = re.compile(r"^([NSEW])?\s*([+-]?[0-9.]+)\s*([NSEW])?$", re.IGNORECASE)
+HEMISPHERES = {"lat": {"N": 1.0, "S": -1.0}, "lon": {"E": 1.0, "W": -1.0}}
+
+
+def csv_coordinate(text: str, role: str, hemisphere: str | None = None) -> float:
+    """A latitude (``role`` "lat") or longitude ("lon") cell in degrees: a signed number, an
+    unsigned one with its hemisphere letter before or after it, or an unsigned one with the
+    ``hemisphere`` of its own column; ValueError naming the rule (the caller adds where)."""
+    letters = HEMISPHERES[role]
+    m = _HEMISPHERE.match(text.strip())
+    letter = None
+    if m is not None and (m.group(1) or m.group(3)) and not (m.group(1) and m.group(3)):
+        text, letter = m.group(2), (m.group(1) or m.group(3)).upper()
+    if hemisphere is not None:
+        if letter is not None:
+            raise ValueError(f"{text!r} has its hemisphere twice (the cell and its column)")
+        letter = hemisphere.strip().upper()
+    try:
+        x = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{text!r} is not a finite number")
+    if letter is None:
+        return x
+    if letter not in letters:
+        raise ValueError(
+            f"hemisphere {letter!r} is not one of a {'latitude' if role == 'lat' else 'longitude'}"
+            f" ({'/'.join(letters)})"
+        )
+    if x < 0:
+        raise ValueError(f"{x:g} is signed and has a hemisphere {letter}: one of the two")
+    return x * letters[letter]
 
 
 _DECIMAL_COMMA = re.compile(r"^[+-]?[0-9]*,[0-9]+$")
@@ -994,10 +1055,15 @@ def _csv_time(
     if date is not None and tod is not None:
         (j, _, date_name), date_text = date
         try:
-            day = dt.date.fromisoformat(date_text)
+            # ISO 8601, or year first with slashes (GPSBabel's unicsv, MTK / iBlue loggers);
+            # the orders that start with the day or the month are ambiguous and refused
+            ymd = re.fullmatch(r"([0-9]{4})/([0-9]{2})/([0-9]{2})", date_text)
+            day = dt.date.fromisoformat("-".join(ymd.groups()) if ymd else date_text)
         except ValueError:
             raise b.error(
-                line, f"column {j + 1} ({date_name}): {date_text!r} is not an ISO 8601 date"
+                line,
+                f"column {j + 1} ({date_name}): {date_text!r} is not a date YYYY-MM-DD "
+                "(ISO 8601) or YYYY/MM/DD",
             ) from None
         h, m, sec = int(tod.group(1)), int(tod.group(2)), float(tod.group(3))
         if not (h < 24 and m < 60 and sec < 60):

@@ -21,6 +21,10 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 HeightReference = Literal["ellipsoid", "msl", "unknown"]
 
+# the times a GNSS bag holds: a rosbag2 log time is unsigned (ns since the Unix epoch) and a
+# header stamp (builtin_interfaces/Time) has int32 seconds, so 1970-01-01 .. 2038-01-19 UTC
+LAST_TIME_NS = 2**31 * 1_000_000_000 - 1
+
 # sensor_msgs/NavSatStatus.status values (the fix kinds a track keeps; NO_FIX is skipped)
 STATUS_FIX = 0
 STATUS_SBAS_FIX = 1
@@ -87,6 +91,17 @@ class TrackBuilder:
             raise self.error(line, "height, speed and course must be finite numbers or absent")
         if speed < 0:
             raise self.error(line, f"negative speed {speed:g} m/s")
+        if not 0 <= time_ns <= LAST_TIME_NS:
+            raise self.error(
+                line,
+                f"time {time_ns / 1e9:.17g} s since 1970-01-01 UTC is outside what a GNSS bag "
+                "holds (1970-01-01 .. 2038-01-19 UTC: an unsigned log time, int32 stamp seconds)"
+                + (
+                    f" (read as ms it is {_iso(time_ns // 1000)})"
+                    if time_ns > LAST_TIME_NS and 0 <= time_ns // 1000 <= LAST_TIME_NS
+                    else ""
+                ),
+            )
         if self.rows and time_ns <= self.rows[-1][0]:
             # a receiver whose clock stepped back (or two fixes of one epoch): the fix cannot be
             # placed in time; it is skipped and counted

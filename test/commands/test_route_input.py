@@ -55,6 +55,24 @@ def test_a_lat_lon_csv_by_hand(tmp_path: Path) -> None:
     assert r.altitude.tolist() == list(ALTS)
 
 
+def test_a_lat_lon_csv_with_hemisphere_columns_and_letters(tmp_path: Path) -> None:
+    # across the equator: 0.002 S, 0.001 S, 0.001 N (an iBlue / Holux logger's unsigned values
+    # with N/S and E/W columns; a Columbus V-900's letters after the digits); at the equator the
+    # meridian radius of curvature is a (1 - e²), so the steps are 0.001° and 0.002° of it
+    d = A * (1 - E2) * math.pi / 180 * 0.001
+    hand = [0.0, d, 3 * d]
+    rows = "".join(
+        f"{la},{ns},7.0,E,100\n" for la, ns in (("0.002", "S"), ("0.001", "S"), ("0.001", "N"))
+    )
+    r = read_route_file(_write(tmp_path, "ns.csv", "lat,n/s,lon,e/w,altitude_m\n" + rows))
+    np.testing.assert_allclose(r.distance, hand, rtol=0, atol=1e-3)
+    rows = "".join(f"{la},7.0E,100\n" for la in ("0.002S", "0.001S", "0.001N"))
+    r = read_route_file(
+        _write(tmp_path, "v900.csv", "latitude n/s,longitude e/w,altitude_m\n" + rows)
+    )
+    np.testing.assert_allclose(r.distance, hand, rtol=0, atol=1e-3)
+
+
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
     for kind, tag in (("trk", "trkpt"), ("rte", "rtept")):
         r = read_route_file(_write(tmp_path, f"{kind}.gpx", _gpx(_points(tag), kind)))

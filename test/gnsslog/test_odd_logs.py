@@ -371,4 +371,7 @@ def test_a_csv_with_a_date_column_and_a_time_of_day(tmp_path: Path, tod: str) ->
     p = _csv(tmp_path, "bad.csv", "date,time,lat,lon\n13.09.2020,12:26:40,51,5\n")
     with pytest.raises(ValueError) as exc:
         read_log(p)
-    assert str(exc.value) == f"{p}: line 2: column 1 (date): '13.09.2020' is not an ISO 8601 date"
+    assert str(exc.value) == (
+        f"{p}: line 2: column 1 (date): '13.09.2020' is not a date YYYY-MM-DD (ISO 8601) or "
+        "YYYY/MM/DD"
+    )

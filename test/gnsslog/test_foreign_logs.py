@@ -1,0 +1,163 @@
+"""Classes of input found in other projects' test data (GPSBabel's reference files: Columbus
+V-900, iBlue 747 and unicsv CSVs, spreadsheets' day-number times, a logger left on for days,
+synthetic tracks that jump across a continent): each against hand-worked values, or one error
+line naming the file and the line or time and the rule."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+from hev_ecms_ros.gnsslog.drive import summary_text
+
+from .logs import T0, drive_rows, write_gpx
+
+RULES = ImportRules(
+    gap_factor=1.5,
+    stop_max_gap_s=180.0,
+    stop_displacement_m=9.0,
+    height_bridge_s=5.0,
+    max_accel_mps2=0.9 * 9.80665,
+    max_speed_mps=95.0,  # 342 km/h, about config/vehicle.yaml's top speed
+    drive_max_gap_s=2700.0,
+)
+
+
+def _csv(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _one_line_error(p: Path, *parts: str) -> str:
+    with pytest.raises(ValueError) as exc:
+        build_drive(read_log(p), RULES)
+    msg = str(exc.value)
+    assert msg.startswith(str(p)) and "\n" not in msg, msg
+    for part in parts:
+        assert part in msg, msg
+    return msg
+
+
+def test_hemisphere_letters_after_the_value_give_its_sign(tmp_path: Path) -> None:
+    # Columbus V-900: LATITUDE N/S and LONGITUDE E/W with the letter after the digits, the
+    # date YYMMDD is not taken (ambiguous), so the time is given as ISO 8601 here
+    p = _csv(
+        tmp_path,
+        "v900.csv",
+        "INDEX,TAG,TIME,LATITUDE N/S,LONGITUDE E/W,HEIGHT,SPEED\n"
+        "1,T,2009-04-04T06:35:10Z,31.765973S,035.206901W,827,12\n"
+        "2,T,2009-04-04T06:35:11Z,31.766016S,035.206889W,827,14\n",
+    )
+    t = read_log(p)
+    np.testing.assert_array_equal(t.lat_deg, [-31.765973, -31.766016])
+    np.testing.assert_array_equal(t.lon_deg, [-35.206901, -35.206889])
+
+
+def test_hemisphere_columns_and_a_separator_ending_the_header(tmp_path: Path) -> None:
+    # iBlue 747: unsigned values with N/S and E/W columns, a header that ends in a comma,
+    # the date year first with slashes; 2005-05-01 is day 12904 after 1970-01-01
+    p = _csv(
+        tmp_path,
+        "iblue.csv",
+        "INDEX,RCR,DATE,TIME,VALID,LATITUDE,N/S,LONGITUDE,E/W,HEIGHT,SPEED,DISTANCE,\n"
+        "1,T,2005/05/01,10:12:47,Unknown,51.311770,S,12.413179,W,146,0.0,0.000000\n"
+        "2,T,2005/05/01,10:13:04,Unknown,51.311807,N,12.412898,E,146,4.2,0.019979\n",
+    )
+    t = read_log(p)
+    np.testing.assert_array_equal(t.lat_deg, [-51.311770, 51.311807])
+    np.testing.assert_array_equal(t.lon_deg, [-12.413179, 12.412898])
+    day = 12904 * 86400
+    assert t.time_ns.tolist() == [
+        (day + 10 * 3600 + 12 * 60 + 47) * 10**9,
+        (day + 10 * 3600 + 13 * 60 + 4) * 10**9,
+    ]
+    np.testing.assert_allclose(t.speed_mps, [0.0, 4.2])  # plain ``speed``: m/s
+
+
+@pytest.mark.parametrize(
+    ("cells", "rule"),
+    [
+        ("51.3E,12.4E", "hemisphere 'E' is not one of a latitude (N/S)"),
+        ("-51.3S,12.4E", "signed and has a hemisphere S"),
+        ("51.3,12.4Q", "'12.4Q' is not a number"),
+    ],
+)
+def test_a_wrong_hemisphere_is_one_error_line(tmp_path: Path, cells: str, rule: str) -> None:
+    p = _csv(
+        tmp_path,
+        "bad.csv",
+        f"time_s,latitude,longitude\n0,51.0,12.0\n1,{cells}\n",
+    )
+    _one_line_error(p, "line 3", rule)
+
+
+def test_a_day_first_or_month_first_date_is_refused(tmp_path: Path) -> None:
+    p = _csv(tmp_path, "us.csv", "date,time,lat,lon\n05/01/2005,10:12:47,51.0,12.0\n")
+    _one_line_error(p, "line 2", "'05/01/2005' is not a date YYYY-MM-DD (ISO 8601) or YYYY/MM/DD")
+
+
+@pytest.mark.parametrize(
+    ("first", "rule"),
+    [
+        # a time in ms read as seconds: 2002-05-25T17:06:00Z in ms
+        ("1022346360000", "(read as ms it is 2002-05-25T17:06:00.000Z)"),
+        ("-3", "time -3 s since 1970-01-01 UTC is outside what a GNSS bag holds"),
+        ("2147483648", "outside what a GNSS bag holds (1970-01-01 .. 2038-01-19 UTC"),
+    ],
+)
+def test_a_time_a_bag_cannot_hold_is_one_error_line(tmp_path: Path, first: str, rule: str) -> None:
+    p = _csv(tmp_path, "t.csv", f"time,lat,lon\n{first},51.0,5.0\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: line 2: ") and rule in msg and "\n" not in msg, msg
+
+
+def test_times_in_days_are_refused_not_imported(tmp_path: Path) -> None:
+    # a spreadsheet's day numbers (days since 1899-12-30) in a column read as seconds: 1 s is
+    # 1/86400 = 1.16e-5 "s", under the 1 ms the summary's steps are counted in
+    rows = "".join(f"{38542.5 + k / 86400:.8f},{48.0 + k * 1e-4:.6f},9.0\n" for k in range(5))
+    p = _csv(tmp_path, "days.csv", "time,lat,lon\n" + rows)
+    _one_line_error(p, "at 1970-01-01T", "under 1 ms", "its times are not seconds")
+    # with 3 decimals the steps are 1 ms (86 s of day numbers), and the positions move 111 m
+    # per step: 111 km/s, beyond the top speed at every step
+    rows = "".join(f"{38542.5 + k * 0.001:.3f},{48.0 + k * 1e-3:.6f},9.0\n" for k in range(5))
+    p = _csv(tmp_path, "days4.csv", "time,lat,lon\n" + rows)
+    _one_line_error(p, "4 of 4 steps between fixes move faster than the vehicle's top speed")
+
+
+def test_one_position_jump_is_kept_and_listed(tmp_path: Path) -> None:
+    # 20 fixes at 10 m/s due north, the 11th 5 km east of the road: two steps (there and
+    # back) of ~5 km in 1 s, beyond 95 m/s + the 2 x 9 m position accuracy
+    rows = drive_rows(20)
+    t, la, lo, h, v = rows[10]
+    rows[10] = (t, la, lo + 5000.0 / (111_320.0 * np.cos(np.radians(la))), h, v)
+    p = write_gpx(tmp_path / "jump.gpx", rows)
+    drive = build_drive(read_log(p), RULES)
+    assert [j.start_ns for j in drive.summary.jumps] == [
+        round((T0 + 9) * 1e9),
+        round((T0 + 10) * 1e9),
+    ]
+    assert all(4900 < j.displacement_m < 5100 for j in drive.summary.jumps)
+    assert "Jumps:             2 step(s)" in summary_text(drive)
+    assert drive.n == 20  # nothing dropped
+
+
+def test_a_log_of_several_drives_is_refused_naming_the_gap(tmp_path: Path) -> None:
+    # a logger left on: a drive, 10 h parked, another drive
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(10)]
+    p = write_gpx(tmp_path / "days.gpx", rows)
+    _one_line_error(
+        p,
+        "at 2020-09-13T12:26:49.000Z: a gap of 9:59:51 between fixes",
+        "longer than a driver's break (45 min",
+        "the log holds 2 drives",
+    )
+    # a 44 min gap is a dropout of one drive
+    rows = drive_rows(10) + [(t + 2640.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(10)]
+    drive = build_drive(read_log(write_gpx(tmp_path / "one.gpx", rows)), RULES)
+    assert [round(d.duration_s) for d in drive.summary.dropouts] == [2631]
