@@ -23,8 +23,12 @@ Distance from points: the geodesic distance on the WGS-84 ellipsoid between cons
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
 sqrt(Δx² + Δh²) (the simulation's distance is along the road, sin θ = Δh / Δs), the grade of
 points closer than :data:`GRADE_BASE_M` taken over runs that long (:func:`along_the_road`). A
-step steeper than a road (``routes.too_steep``) is refused, as in a profile. Errors name the
-file, the line or point, and the rule.
+step steeper than a road (``routes.too_steep``) is refused, as in a profile; but a recorded
+track (a GPX track whose every point has a ``<time>``, a TCX activity) holds a receiver's
+measured altitude, which steps by more than a road between close points: its road is taken as
+a drive's own road is (``routes.road_profile``), and it is refused only when fewer than half its
+points are within a road's grade (a path, a flight). A GPX point with ``<fix>none</fix>`` (no
+fix) is left out. Errors name the file, the line or point, and the rule.
 """
 
 from __future__ import annotations
@@ -73,7 +77,9 @@ DISTANCE_COLUMNS = {"distance_m": 1.0, "distance": 1.0, "distance_km": 1000.0}
 Point = tuple[str, float, float, float]
 
 
-def _gpx_points(path: Path) -> list[Point]:
+def _gpx_points(path: Path) -> tuple[list[Point], bool]:
+    """The points of a GPX file, and whether it is a recorded track (every point has a
+    ``<time>``: its altitudes are a receiver's measurement)."""
     import gpxpy
     import gpxpy.gpx
 
@@ -94,17 +100,20 @@ def _gpx_points(path: Path) -> list[Point]:
         )
     out: list[Point] = []
     for k, p in enumerate(pts, start=1):
+        if p.type_of_gpx_fix == "none":
+            continue  # the receiver had no fix (GPX <fix>none</fix>): no place on the road
         h = math.nan if p.elevation is None else float(p.elevation)  # nan: none (filled later)
         if math.isinf(h):
             raise ValueError(f"{path}: {kind} {k}: <ele> {h} is not a finite altitude")
         out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), h))
-    return out
+    return out, all(p.time is not None for p in pts)
 
 
-def _tcx_points(path: Path) -> list[Point]:
+def _tcx_points(path: Path) -> tuple[list[Point], bool]:
     """The positioned ``<Trackpoint>`` of a TCX file (a Garmin course or activity), in file
     order, each with its ``<AltitudeMeters>``; a trackpoint without ``<Position>`` is no place on
-    the road (a pause) and is left out."""
+    the road (a pause) and is left out. And whether it is a recorded activity (under
+    ``<Activities>``: its altitudes are a receiver's or a barometer's measurement)."""
     import xml.etree.ElementTree as ET
 
     try:
@@ -138,7 +147,7 @@ def _tcx_points(path: Path) -> list[Point]:
         out.append((f"trackpoint {k}", values[0], values[1], values[2]))
     if k == 0:
         raise ValueError(f"{path}: no <Trackpoint> in the file; a route is a course's track")
-    return out
+    return out, child(root, "Activities") is not None
 
 
 def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -231,8 +240,13 @@ def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
     return out
 
 
-def profile_of_points(path: Path, points: list[Point]) -> tuple[np.ndarray, np.ndarray]:
-    """(distance along the road, altitude) of the points (see the module docstring)."""
+def profile_of_points(
+    path: Path, points: list[Point], measured: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """(distance along the road, altitude) of the points (see the module docstring). A step
+    steeper than a road is refused, unless the altitudes are ``measured`` (a recorded track):
+    then it is kept here and the road is taken as a drive's own road is
+    (``routes.road_profile``, in :func:`_preview`)."""
     if len(points) < 2:
         raise ValueError(f"{path}: {len(points)} point(s); a route needs at least 2")
     lat = np.array([p[1] for p in points])
@@ -247,7 +261,7 @@ def profile_of_points(path: Path, points: list[Point]) -> tuple[np.ndarray, np.n
         # horizontal distance from the last kept point (those in between were 0 m apart)
         step_x = float(np.sum(dx[last:i]))
         dh = float(h[i] - h[last])
-        if too_steep(dh, step_x):
+        if too_steep(dh, step_x) and not measured:
             raise ValueError(
                 f"{path}: {points[i][0]}: {dh:+.1f} m of altitude over {step_x:.1f} m from "
                 f"{points[last][0]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
@@ -289,9 +303,17 @@ def read_route_file(path: str | Path) -> RoutePreview:
         raise FileNotFoundError(f"route file not found: {p}")
     suffix = p.suffix.lower()
     if suffix in (".gpx", ".tcx"):
-        points = _gpx_points(p) if suffix == ".gpx" else _tcx_points(p)
-        s, h = profile_of_points(p, points)
-        return _preview(p, s, h)
+        points, measured = _gpx_points(p) if suffix == ".gpx" else _tcx_points(p)
+        s, h = profile_of_points(p, points, measured)
+        preview = _preview(p, s, h)
+        if measured and 2 * preview.distance.size < s.size:
+            # the road keeps the points within a road's grade of the one before: a receiver's
+            # altitude errors give up a few, a path or a flight most
+            raise ValueError(
+                f"{p}: {preview.distance.size} of {s.size} points within {100 * MAX_GRADE:.0f} % "
+                "of the one before: not a road (a path, a flight, or altitudes not in metres)"
+            )
+        return preview
     if suffix != ".csv":
         raise ValueError(
             f"{p}: a route file is a .gpx track or route, a .tcx course or a .csv "

@@ -833,6 +833,7 @@ CSV_UNITS = {
     "°": "deg",
     "degrees": "deg",
     "km/h": "kmh",
+    "km/hr": "kmh",  # GPSBabel's CSV headers: speed(km/hr)
     "kmh": "kmh",
     "kph": "kph",
     "m/s": "mps",

@@ -73,6 +73,56 @@ def test_a_lat_lon_csv_with_hemisphere_columns_and_letters(tmp_path: Path) -> No
     np.testing.assert_allclose(r.distance, hand, rtol=0, atol=1e-3)
 
 
+def _recorded(points: list[tuple[float, float, float, str]]) -> str:
+    """A recorded GPX track: (lat, lon, ele, extra element) per point, one second apart."""
+    return _gpx(
+        "".join(
+            f'<trkpt lat="{la}" lon="{lo}"><ele>{h}</ele>'
+            f"<time>2020-09-13T12:26:{40 + k:02d}Z</time>{extra}</trkpt>"
+            for k, (la, lo, h, extra) in enumerate(points)
+        )
+    )
+
+
+def test_a_recorded_track_is_a_road_despite_a_receivers_altitude_step(tmp_path: Path) -> None:
+    # a logger's altitude steps 1.5 m over the first 2.2 m (67 %: a receiver's error, not a
+    # road): the road is the drive's own road would be (routes.road_profile), the point left
+    # out; the first 20 m run (to 45.001) is level, so the road is [0, DX, 2 DX] at 100 m
+    pts = [(45.0, 7.0, 100, ""), (45.00002, 7.0, 101.5, ""), (45.001, 7.0, 100, "")]
+    r = read_route_file(_write(tmp_path, "rec.gpx", _recorded([*pts, (45.002, 7.0, 100, "")])))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == [100.0, 100.0, 100.0]
+    # the same points planned (no times: a DEM's altitudes) are refused at that step
+    with pytest.raises(ValueError, match=r"trackpoint 2: .* steeper than 30 %: not a road"):
+        read_route_file(_write(tmp_path, "plan.gpx", _gpx(_points_of(pts))))
+
+
+def _points_of(pts: list[tuple[float, float, float, str]]) -> str:
+    return "".join(f'<trkpt lat="{la}" lon="{lo}"><ele>{h}</ele></trkpt>' for la, lo, h, _ in pts)
+
+
+def test_a_recorded_point_without_a_fix_is_no_place_on_the_road(tmp_path: Path) -> None:
+    # <fix>none</fix>: a cold start's position, 79 m east of the road; left out
+    pts = [
+        (45.0, 7.0, 100, ""),
+        (45.0005, 7.001, 100, "<fix>none</fix>"),
+        (45.001, 7.0, 100, ""),
+        (45.002, 7.0, 100, ""),
+    ]
+    r = read_route_file(_write(tmp_path, "cold.gpx", _recorded(pts)))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+
+
+def test_a_recorded_path_steeper_than_a_road_is_refused(tmp_path: Path) -> None:
+    # a hike: 5 m up every 0.0001° (11.1 m): 45 %, every step
+    pts = [(45.0 + 1e-4 * k, 7.0, 100 + 5 * k, "") for k in range(10)]
+    with pytest.raises(ValueError) as exc:
+        read_route_file(_write(tmp_path, "hike.gpx", _recorded(pts)))
+    msg = str(exc.value)
+    assert msg.startswith(str(tmp_path / "hike.gpx")) and "of 10 points within 30 %" in msg, msg
+    assert "not a road (a path, a flight, or altitudes not in metres)" in msg, msg
+
+
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
     for kind, tag in (("trk", "trkpt"), ("rte", "rtept")):
         r = read_route_file(_write(tmp_path, f"{kind}.gpx", _gpx(_points(tag), kind)))

@@ -161,3 +161,9 @@ def test_a_log_of_several_drives_is_refused_naming_the_gap(tmp_path: Path) -> No
     rows = drive_rows(10) + [(t + 2640.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(10)]
     drive = build_drive(read_log(write_gpx(tmp_path / "one.gpx", rows)), RULES)
     assert [round(d.duration_s) for d in drive.summary.dropouts] == [2631]
+
+
+def test_gpsbabel_speed_in_km_per_hr(tmp_path: Path) -> None:
+    # GPSBabel's CSV header ``speed(km/hr)``: 36 km/hr is 10 m/s
+    p = _csv(tmp_path, "s.csv", "time,lat,lon,speed(km/hr)\n0,51.0,5.0,36\n1,51.0001,5.0,72\n")
+    np.testing.assert_allclose(read_log(p).speed_mps, [10.0, 20.0])
