@@ -19,9 +19,14 @@ from typing import Any
 
 
 def import_log(
-    log: str | Path, out: str | Path, fmt: str | None = None, overwrite: bool = False
+    log: str | Path,
+    out: str | Path,
+    fmt: str | None = None,
+    overwrite: bool = False,
+    drive: int | None = None,
 ) -> str:
-    """Import ``log`` into the bag directory ``out``; the summary text."""
+    """Import ``log`` (its ``drive``-th drive, from 1, when it holds several) into the bag
+    directory ``out``; the summary text."""
     from hev_ecms_ros.bag.gnss import write_drive_bag
     from hev_ecms_ros.core.cycles import write_cycle_csv
     from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
@@ -30,28 +35,29 @@ def import_log(
     out = Path(out)
     if out.exists() and not overwrite:
         raise ValueError(f"output {out} already exists (give --overwrite to replace the bag)")
-    drive = build_drive(read_log(log, fmt), ImportRules.from_config())
-    bag = write_drive_bag(drive, out, overwrite=overwrite)
-    t, v, h = drive.cycle_columns()
+    imported = build_drive(read_log(log, fmt), ImportRules.from_config(), drive)
+    bag = write_drive_bag(imported, out, overwrite=overwrite)
+    t, v, h = imported.cycle_columns()
     cycle = write_cycle_csv(
         out / f"{out.name}.csv",
         t,
         v,
         h,
         (
-            f"imported by hev-ecms import from {Path(log).name} ({drive.format})",
-            f"{drive.summary.fixes} fixes + {drive.summary.filled} filled in "
-            f"{len(drive.summary.stops)} stop(s); {len(drive.summary.dropouts)} dropout(s) left "
-            "as gaps (the reader interpolates across them)",
-            f"altitude_m: {drive.height_ref} heights"
+            f"imported by hev-ecms import from {Path(log).name} ({imported.format})"
+            + (f", drive {drive}" if drive is not None else ""),
+            f"{imported.summary.fixes} fixes + {imported.summary.filled} filled in "
+            f"{len(imported.summary.stops)} stop(s); {len(imported.summary.dropouts)} dropout(s) "
+            "left as gaps (the reader interpolates across them)",
+            f"altitude_m: {imported.height_ref} heights"
             + ("" if h is None else "; heights missing at a sample linear in time"),
         ),
     )
-    return summary_text(drive, bag, cycle)
+    return summary_text(imported, bag, cycle)
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    print(import_log(args.file, args.out, args.format, args.overwrite))
+    print(import_log(args.file, args.out, args.format, args.overwrite, args.drive))
     return 0
 
 
@@ -67,4 +73,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", required=True, help="the bag directory to write")
     p.add_argument("--format", choices=FORMATS, help="the log's format (default: its extension)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out bag")
+    p.add_argument(
+        "--drive",
+        type=int,
+        metavar="N",
+        help="of a log that holds several drives (fixes more than a driver's break apart, "
+        "config/gnss_import.yaml drive_max_gap_s), the N-th, from 1",
+    )
     p.set_defaults(func=_cmd_import)

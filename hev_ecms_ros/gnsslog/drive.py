@@ -25,6 +25,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,6 +102,7 @@ class ImportSummary:
     skipped: dict[str, int]
     first_skipped: dict[str, int]
     jumps: tuple[Dropout, ...] = ()  # steps whose positions imply more than the top speed
+    drive_of: tuple[int, int] = (1, 1)  # this drive, of the drives of the log
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,53 @@ def geodesic(
     return np.asarray(az, dtype=np.float64), np.asarray(dist, dtype=np.float64)
 
 
-def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
+def split_drives(track: GnssTrack, rules: ImportRules) -> list[GnssTrack]:
+    """The drives of a log: its fixes split at every gap longer than a driver's break
+    (``rules.drive_max_gap_s``), each with the log's skipped counts."""
+    import dataclasses
+
+    cuts = np.flatnonzero(np.diff(track.time_ns) > rules.drive_max_gap_s * NS_PER_S) + 1
+    if not cuts.size:
+        return [track]
+    bounds = [0, *(int(c) for c in cuts), track.n]
+    arrays = ("time_ns", "lat_deg", "lon_deg", "height_m", "speed_mps", "course_deg", "status")
+    return [
+        dataclasses.replace(track, **{f: getattr(track, f)[a:b] for f in (*arrays, "line")})
+        for a, b in itertools.pairwise(bounds)
+    ]
+
+
+def _drives_text(parts: list[GnssTrack]) -> str:
+    shown = [
+        f"{k}: {iso_time(int(p.time_ns[0]))}, {_hms((p.time_ns[-1] - p.time_ns[0]) / NS_PER_S)}, "
+        f"{p.n} fix(es)"
+        for k, p in enumerate(parts[:SHOWN], start=1)
+    ]
+    return "; ".join(shown) + ("; ..." if len(parts) > SHOWN else "")
+
+
+def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) -> ImportedDrive:
+    """The drive of ``track`` (the ``drive``-th, from 1, of a log that holds several: fixes
+    more than a driver's break apart, :func:`split_drives`)."""
+    parts = split_drives(track, rules)
+    if drive is None and len(parts) > 1:
+        raise ValueError(
+            f"{track.source}: the log holds {len(parts)} drives, fixes more than a driver's break "
+            f"apart ({rules.drive_max_gap_s / 60:g} min, config/gnss_import.yaml "
+            f"drive_max_gap_s): {_drives_text(parts)}; choose one with --drive N"
+        )
+    if drive is not None and not 1 <= drive <= len(parts):
+        raise ValueError(
+            f"{track.source}: --drive {drive}: the log holds {len(parts)} drive(s) "
+            f"({_drives_text(parts)})"
+        )
+    track = parts[0 if drive is None else drive - 1]
+    if track.n < 2:
+        raise ValueError(
+            f"{track.source}: drive {drive} is {track.n} fix at {iso_time(int(track.time_ns[0]))}"
+            "; a drive needs at least 2"
+        )
+    of = (1 if drive is None else drive, len(parts))
     t = track.time_ns
     dt = np.diff(t).astype(np.float64) / NS_PER_S
     steps_ms, counts_ms = np.unique(np.round(dt, 3), return_counts=True)
@@ -158,15 +206,6 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         )
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
-    long = np.flatnonzero(dt > rules.drive_max_gap_s)
-    if long.size:
-        i = int(long[0])
-        raise ValueError(
-            f"{track.source}: at {iso_time(int(t[i]))}: a gap of {_hms(dt[i])} between fixes, "
-            f"longer than a driver's break ({rules.drive_max_gap_s / 60:g} min, "
-            f"config/gnss_import.yaml drive_max_gap_s): the log holds {long.size + 1} drives; "
-            "import each on its own"
-        )
     jumps = _position_jumps(track, dt, dist, rules)
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
@@ -260,6 +299,7 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         dict(track.skipped),
         dict(track.first_skipped),
         jumps,
+        of,
     )
     return ImportedDrive(
         track.source,
@@ -346,7 +386,9 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
     s = drive.summary
     pad = " " * 19
     lines = [
-        f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes)",
+        f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes"
+        + (f"; drive {s.drive_of[0]} of {s.drive_of[1]}" if s.drive_of[1] > 1 else "")
+        + ")",
         f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops)",
         f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
         f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}"

@@ -147,16 +147,22 @@ def test_one_position_jump_is_kept_and_listed(tmp_path: Path) -> None:
     assert drive.n == 20  # nothing dropped
 
 
-def test_a_log_of_several_drives_is_refused_naming_the_gap(tmp_path: Path) -> None:
-    # a logger left on: a drive, 10 h parked, another drive
-    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(10)]
+def test_a_log_of_several_drives_is_refused_listing_them(tmp_path: Path) -> None:
+    # a logger left on: 10 fixes, 10 h parked, 12 fixes
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
     p = write_gpx(tmp_path / "days.gpx", rows)
     _one_line_error(
         p,
-        "at 2020-09-13T12:26:49.000Z: a gap of 9:59:51 between fixes",
-        "longer than a driver's break (45 min",
-        "the log holds 2 drives",
+        "the log holds 2 drives, fixes more than a driver's break apart (45 min",
+        "1: 2020-09-13T12:26:40.000Z, 0:00:09, 10 fix(es); "
+        "2: 2020-09-13T22:26:40.000Z, 0:00:11, 12 fix(es); choose one with --drive N",
     )
+    second = build_drive(read_log(p), RULES, drive=2)
+    assert second.n == 12 and second.time_ns[0] == round((T0 + 36_000) * 1e9)
+    assert second.summary.drive_of == (2, 2) and not second.summary.dropouts
+    assert "(gpx, 12 fixes; drive 2 of 2)" in summary_text(second)
+    with pytest.raises(ValueError, match="--drive 3: the log holds 2 drive"):
+        build_drive(read_log(p), RULES, drive=3)
     # a 44 min gap is a dropout of one drive
     rows = drive_rows(10) + [(t + 2640.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(10)]
     drive = build_drive(read_log(write_gpx(tmp_path / "one.gpx", rows)), RULES)
@@ -167,3 +173,17 @@ def test_gpsbabel_speed_in_km_per_hr(tmp_path: Path) -> None:
     # GPSBabel's CSV header ``speed(km/hr)``: 36 km/hr is 10 m/s
     p = _csv(tmp_path, "s.csv", "time,lat,lon,speed(km/hr)\n0,51.0,5.0,36\n1,51.0001,5.0,72\n")
     np.testing.assert_allclose(read_log(p).speed_mps, [10.0, 20.0])
+
+
+def test_the_import_command_takes_the_drive_asked_for(tmp_path: Path) -> None:
+    from hev_ecms_ros.cli import main
+
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
+    p = write_gpx(tmp_path / "days.gpx", rows)
+    assert main(["import", str(p), "--out", str(tmp_path / "all")]) == 2
+    assert not (tmp_path / "all").exists()
+    assert main(["import", str(p), "--out", str(tmp_path / "d2"), "--drive", "2"]) == 0
+    cycle = (tmp_path / "d2" / "d2.csv").read_text().splitlines()
+    assert "drive 2" in cycle[0]
+    body = [r for r in cycle if r and not r.startswith("#")][1:]
+    assert [float(r.split(",")[0]) for r in body] == [float(k) for k in range(12)]
