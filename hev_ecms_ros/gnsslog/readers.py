@@ -764,9 +764,10 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "time_ms": 1e-3,
         "unixtimemillis": 1e-3,
         "timestamp_ms": 1e-3,
+        "utc_t": 1.0,  # GPSBabel's unicsv: utc_d (YYYY/MM/DD) + utc_t (hh:mm:ss[.f])
     },
     # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)
-    "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0},
+    "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0, "utc_d": 1.0},
     "lat": {
         "lat": 1.0,
         "latitude": 1.0,

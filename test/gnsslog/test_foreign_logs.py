@@ -187,3 +187,18 @@ def test_the_import_command_takes_the_drive_asked_for(tmp_path: Path) -> None:
     assert "drive 2" in cycle[0]
     body = [r for r in cycle if r and not r.startswith("#")][1:]
     assert [float(r.split(",")[0]) for r in body] == [float(k) for k in range(12)]
+
+
+def test_gpsbabel_unicsv_utc_date_and_time(tmp_path: Path) -> None:
+    # GPSBabel's unicsv: utc_d + utc_t; 2011-07-02 is day 15157 after 1970-01-01
+    p = _csv(
+        tmp_path,
+        "u.csv",
+        "No,Latitude,Longitude,Altitude,Speed,utc_d,utc_t\n"
+        "1,49.794688,9.834015,289.2,13.82,2011/07/02,17:47:25.200\n"
+        "2,49.794714,9.833948,289.3,13.55,2011/07/02,17:47:25.400\n",
+    )
+    t = read_log(p)
+    s0 = 15157 * 86400 + 17 * 3600 + 47 * 60 + 25
+    assert t.time_ns.tolist() == [s0 * 10**9 + 200_000_000, s0 * 10**9 + 400_000_000]
+    np.testing.assert_array_equal(t.height_m, [289.2, 289.3])
