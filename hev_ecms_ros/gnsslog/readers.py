@@ -14,14 +14,15 @@
   epoch is a fix when its RMC status is A (and its mode not N, E dead reckoning, M or S) and
   its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead reckoning,
   ...). Sentences are found anywhere in a line (a logger's time stamp before them, u-blox UBX
-  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is
-  skipped and counted, as is one cut short (no checksum in a log that has them, or too few
-  fields); other sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else
-  ZDA (a day is added when the time of day goes back by more than half a day; the epochs
-  before the first date take it); a log without a date counts from 1970-01-01 (the import
+  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is skipped
+  and counted, as is one cut short (no checksum in a log that has them, or too few fields
+  without one) and an epoch with a corrupt field under a right checksum (a time of day, a date
+  or a number that is none); other sentences (GSV, GSA, proprietary) are ignored. The date comes
+  from RMC, else ZDA (a day is added when the time of day goes back by more than half a day; the
+  epochs before the first date take it); a log without a date counts from 1970-01-01 (the import
   summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
-  ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA
-  gives the separation, otherwise the altitudes as logged (mean sea level).
+  ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives
+  the separation, otherwise the altitudes as logged (mean sea level).
 * **FIT** (fitdecode): ``gps_metadata`` messages (the receiver's fixes at its own rate, e.g.
   10 Hz in an action camera's file) when the file has any with a position, else ``record``
   messages (a sport device's once-a-second summary): timestamp (+ ``timestamp_ms``), position
@@ -384,8 +385,11 @@ def read_nmea(path: Path) -> GnssTrack:
             )
         try:
             msg = pynmea2.parse(s, check=False)
-        except (pynmea2.ParseError, ValueError) as exc:
-            raise b.error(number, f"malformed {kind} sentence ({exc})") from None
+        except (pynmea2.ParseError, ValueError):
+            # a field the receiver wrote wrong (its checksum right): the sentence is skipped
+            # and counted, the rest of the log read
+            b.skip(f"malformed {kind} sentence", number)
+            continue
         if kind == "VTG":
             if current is not None:
                 current.vtg = msg
@@ -409,7 +413,7 @@ def read_nmea(path: Path) -> GnssTrack:
             current.gga, current.gga_line = msg, number
     if not found:
         raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
-    tods, dates = _nmea_times(b, epochs)
+    epochs, tods, dates = _nmea_times(b, epochs)
     # the epochs before the first dated RMC or ZDA (a log that starts mid-epoch, or before the
     # receiver had a date) take its date, a day earlier for each midnight passed between them
     first = next((i for i, d in enumerate(dates) if d is not None), None)
@@ -444,8 +448,9 @@ def read_nmea(path: Path) -> GnssTrack:
             continue
         try:
             fields = _nmea_fields(e)
-        except ValueError as exc:
-            raise b.error(e.line, f"malformed sentence of this epoch ({exc})") from None
+        except ValueError:
+            b.skip("malformed field (position, speed, course, height)", e.line)
+            continue
         if fields is None:
             b.skip("no position", e.line)
             continue
@@ -489,32 +494,38 @@ def _midnight(before: int, after: int) -> bool:
     return before - after > SECONDS_PER_DAY // 2
 
 
-def _nmea_times(b: TrackBuilder, epochs: list[_Epoch]) -> tuple[list[int], list[dt.date | None]]:
-    """Each epoch's time of day (whole seconds; 86400 for a leap second 23:59:60) and its RMC
-    or ZDA date (None where it has none)."""
+def _nmea_times(
+    b: TrackBuilder, epochs: list[_Epoch]
+) -> tuple[list[_Epoch], list[int], list[dt.date | None]]:
+    """The epochs whose time (and date, where they give one) can be read, each one's time of
+    day (whole seconds; 86400 for a leap second 23:59:60) and its RMC or ZDA date (None where
+    it has none). An epoch whose time of day is not hhmmss[.ss] or whose date is not a date
+    (a receiver's corrupt field, its checksum right) is skipped and counted."""
+    kept: list[_Epoch] = []
     tods: list[int] = []
     dates: list[dt.date | None] = []
     for e in epochs:
-        hms = e.tod.split(".")[0]
+        hms, _, frac = e.tod.partition(".")
         h, m, sec = (int(hms[i : i + 2]) for i in (0, 2, 4)) if _HHMMSS.match(hms) else (-1,) * 3
         leap = (h, m, sec) == (23, 59, 60)
-        if not (leap or (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60)):
-            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]")
+        if not (leap or (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60)) or not (
+            frac.isdigit() or not frac
+        ):
+            b.skip("time of day not hhmmss[.ss]", e.line)
+            continue
+        date: dt.date | None = None
+        try:
+            if e.rmc is not None and e.rmc.data[8]:
+                date = dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date()
+            elif e.zda is not None and all(e.zda.data[1:4]):
+                date = dt.date(*(int(x) for x in reversed(e.zda.data[1:4])))
+        except ValueError:
+            b.skip("date not ddmmyy (RMC) or dd,mm,yyyy (ZDA)", e.line)
+            continue
+        kept.append(e)
         tods.append(h * 3600 + m * 60 + sec)
-        if e.rmc is not None and e.rmc.data[8]:
-            try:
-                dates.append(dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date())
-            except ValueError:
-                raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
-        elif e.zda is not None and all(e.zda.data[1:4]):
-            try:
-                dates.append(dt.date(*(int(x) for x in reversed(e.zda.data[1:4]))))
-            except ValueError:
-                day = ",".join(e.zda.data[1:4])
-                raise b.error(e.line, f"ZDA date {day!r} is not dd,mm,yyyy") from None
-        else:
-            dates.append(None)
-    return tods, dates
+        dates.append(date)
+    return kept, tods, dates
 
 
 _HHMMSS = re.compile(r"^[0-9]{6}$")

@@ -111,7 +111,13 @@ class TrackBuilder:
 
     def build(self, height_ref: HeightReference) -> GnssTrack:
         if len(self.rows) < 2:
-            skipped = ", ".join(f"{r} {c}" for r, c in self.skipped.items()) or "none skipped"
+            skipped = (
+                ", ".join(
+                    f"{r} {c} (first at {self.where} {self.first_skipped[r]})"
+                    for r, c in self.skipped.items()
+                )
+                or "none skipped"
+            )
             raise ValueError(
                 f"{self.source}: {len(self.rows)} usable fix(es) ({skipped}); a drive needs at "
                 "least 2"

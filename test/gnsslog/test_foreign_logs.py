@@ -13,7 +13,7 @@ import pytest
 from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
 from hev_ecms_ros.gnsslog.drive import summary_text
 
-from .logs import T0, drive_rows, write_gpx
+from .logs import T0, _dm, drive_rows, nmea, write_gpx
 
 RULES = ImportRules(
     gap_factor=1.5,
@@ -202,3 +202,31 @@ def test_gpsbabel_unicsv_utc_date_and_time(tmp_path: Path) -> None:
     s0 = 15157 * 86400 + 17 * 3600 + 47 * 60 + 25
     assert t.time_ns.tolist() == [s0 * 10**9 + 200_000_000, s0 * 10**9 + 400_000_000]
     np.testing.assert_array_equal(t.height_m, [289.2, 289.3])
+
+
+@pytest.mark.parametrize(
+    ("bad", "reason"),
+    [
+        # gpsd's april6_2019.log: a receiver's RMC date '2208-1', its checksum right
+        ("GPRMC,122642.00,A,{lat},{lon},19.44,0.0,2208-1,,,A", "date not ddmmyy (RMC)"),
+        # gpsd's tcp-torture.log: a time of day broken by the transport, re-checksummed
+        ("GPRMC,|122642|.00,A,{lat},{lon},19.44,0.0,130920,,,A", "time of day not hhmmss"),
+        # pynmeagps's nmeafoo2.log: a speed 'X.138'
+        ("GPRMC,122642.00,A,{lat},{lon},X.138,0.0,130920,,,A", "malformed field"),
+    ],
+)
+def test_one_corrupt_nmea_sentence_is_skipped_and_counted(
+    tmp_path: Path, bad: str, reason: str
+) -> None:
+    # 5 epochs of RMC 1 s apart from 12:26:40 on 2020-09-13 (T0), the third corrupt
+    lines = []
+    for k in range(5):
+        lat, lon = _dm(51.0 + k * 1e-4, True), _dm(5.0, False)
+        body = f"GPRMC,1226{40 + k:02d}.00,A,{lat},{lon},19.44,0.0,130920,,,A"
+        lines.append(nmea(bad.format(lat=lat, lon=lon) if k == 2 else body))
+    p = tmp_path / "one_bad.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    t = read_log(p)
+    assert t.time_ns.tolist() == [round((T0 + k) * 1e9) for k in (0, 1, 3, 4)]
+    ((why, count),) = t.skipped.items()
+    assert why.startswith(reason) and count == 1 and t.first_skipped[why] == 3
