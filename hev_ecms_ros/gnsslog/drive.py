@@ -255,6 +255,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     den = np.nansum(np.vstack([back_t, fwd_t]), axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         from_pos = np.where(den > 0, num / den, np.nan)
+    _check_speed_unit(track, time_ns, speed, from_pos, num, rules)
     missing = ~np.isfinite(speed)
     speed = np.where(missing, from_pos, speed)
     speed = np.where(np.isfinite(speed), speed, 0.0)
@@ -315,6 +316,53 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         filled,
         track.height_ref,
         summary,
+    )
+
+
+# The log's speed and the speed its positions give measure the same motion: their median
+# ratio near the factor between two units is a speed logged in another unit than the one read
+# (iBlue / MTK loggers write km/h in a plain SPEED column). "Near": within half the closest
+# pair of factors' separation, knots and mph (1.944, 2.237: sqrt of their ratio, 7.3 %), so each
+# is told from the others; a ratio elsewhere (a walker's position noise) is not a unit.
+SPEED_UNITS = {
+    "km/h read as m/s": 3.6,
+    "mph read as m/s": 2.23694,
+    "knots read as m/s": 1.94384,
+    "m/s read as km/h": 1 / 3.6,
+    "m/s read as mph": 1 / 2.23694,
+    "m/s read as knots": 1 / 1.94384,
+}
+SPEED_UNIT_TOLERANCE = math.log(2.23694 / 1.94384) / 2
+# samples the median is taken over at least (assumed: the ratio of one fix is a position's
+# noise over a step; GPSBabel's two-point test tracks give medians anywhere)
+SPEED_UNIT_MIN_SAMPLES = 10
+
+
+def _check_speed_unit(
+    track: GnssTrack,
+    time_ns: IntArray,
+    speed: FloatArray,
+    from_pos: FloatArray,
+    moved_m: FloatArray,
+    rules: ImportRules,
+) -> None:
+    """ValueError when the log's speeds are its positions' speeds in another unit (median
+    ratio, over the samples whose neighbouring fixes moved more than the accuracy of both)."""
+    ok = np.isfinite(speed) & np.isfinite(from_pos) & (from_pos > 0)
+    ok &= moved_m > 2.0 * rules.stop_displacement_m
+    if ok.sum() < SPEED_UNIT_MIN_SAMPLES:
+        return
+    ratio = float(np.median(speed[ok] / from_pos[ok]))
+    if ratio <= 0:
+        return
+    unit = min(SPEED_UNITS, key=lambda k: abs(math.log(ratio / SPEED_UNITS[k])))
+    if abs(math.log(ratio / SPEED_UNITS[unit])) > SPEED_UNIT_TOLERANCE:
+        return
+    raise ValueError(
+        f"{track.source}: at {iso_time(int(time_ns[np.flatnonzero(ok)[0]]))}: the log's speeds "
+        f"are {ratio:.3g} x the speeds its positions give (median of {int(ok.sum())} samples; "
+        f"{unit} gives {SPEED_UNITS[unit]:.3g}): a speed in another unit than the one read (a "
+        "CSV names it in the column: speed_kmh, speed_mph, speed_knots, speed_mps)"
     )
 
 

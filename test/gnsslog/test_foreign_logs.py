@@ -230,3 +230,26 @@ def test_one_corrupt_nmea_sentence_is_skipped_and_counted(
     assert t.time_ns.tolist() == [round((T0 + k) * 1e9) for k in (0, 1, 3, 4)]
     ((why, count),) = t.skipped.items()
     assert why.startswith(reason) and count == 1 and t.first_skipped[why] == 3
+
+
+@pytest.mark.parametrize(
+    ("column", "factor", "guess"),
+    [
+        ("speed", 3.6, "km/h read as m/s gives 3.6"),  # iBlue 747 / MTK loggers' SPEED
+        ("speed", 2.23694, "mph read as m/s gives 2.24"),
+        ("speed_kmh", 1.0, "m/s read as km/h gives 0.278"),
+    ],
+)
+def test_a_speed_in_another_unit_than_the_one_read_is_refused(
+    tmp_path: Path, column: str, factor: float, guess: str
+) -> None:
+    # 30 fixes at 10 m/s due north (drive_rows), the speed column written in another unit
+    rows = "".join(
+        f"{t - T0:g},{la:.8f},{lo},{v * factor:.4f}\n" for t, la, lo, _, v in drive_rows(30)
+    )
+    p = _csv(tmp_path, "v.csv", f"time_s,lat,lon,{column}\n" + rows)
+    _one_line_error(p, "the log's speeds are", guess, "a speed in another unit than the one read")
+    # written in the unit its name says, it is read
+    ok = "".join(f"{t - T0:g},{la:.8f},{lo},{v * 3.6:.4f}\n" for t, la, lo, _, v in drive_rows(30))
+    drive = build_drive(read_log(_csv(tmp_path, "k.csv", "time_s,lat,lon,speed_kmh\n" + ok)), RULES)
+    np.testing.assert_allclose(drive.speed_mps, 10.0)
