@@ -46,15 +46,18 @@ class Epoch:
     status: int
 
 
-def drive_epochs(path: str, rate_hz: float, start_s: float = 0.0) -> list[Epoch]:
-    """The epochs of the log at ``rate_hz`` from ``start_s`` s of drive time on (see the module
-    docstring); ValueError (naming the file) for a log the reader refuses."""
+def drive_epochs(
+    path: str, rate_hz: float, start_s: float = 0.0, drive_number: int | None = None
+) -> list[Epoch]:
+    """The epochs of the log (its ``drive_number``-th drive, from 1, when it holds several) at
+    ``rate_hz`` from ``start_s`` s of drive time on (see the module docstring); ValueError
+    (naming the file) for a log the reader refuses."""
     import numpy as np
 
     from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
 
     # an NMEA log whatever its name ends in (.nmea, .log, .txt, a u-blox .ubx)
-    drive = build_drive(read_log(path, "nmea"), ImportRules.from_config())
+    drive = build_drive(read_log(path, "nmea"), ImportRules.from_config(), drive_number)
     t = (drive.time_ns - drive.time_ns[0]).astype(np.float64) / NS_PER_S
     tau = np.arange(start_s, t[-1] + 1e-9, 1.0 / rate_hz)
     gaps = [
@@ -90,7 +93,7 @@ def play(args: argparse.Namespace) -> int:
     from hev_ecms_ros.bag.gnss import gnss_sample_cdr
     from hev_ecms_ros.topics import GNSS_FIX, GNSS_VEL, msg_class
 
-    epochs = drive_epochs(args.file, args.rate_hz, args.start)
+    epochs = drive_epochs(args.file, args.rate_hz, args.start, args.drive)
     if args.duration is not None:
         epochs = [e for e in epochs if e.t_s - args.start < args.duration]
     rng = random.Random(args.seed)
@@ -173,6 +176,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--vel", default="vel", help="TwistStamped topic (nmea_navsat_driver's: vel)")
     p.add_argument("--duration", type=_positive, default=None, help="stop after S s")
     p.add_argument("--start", type=_non_negative, default=0.0, help="from S s into the drive")
+    p.add_argument(
+        "--drive",
+        type=int,
+        metavar="N",
+        help="of a log that holds several drives (as hev-ecms import --drive), the N-th",
+    )
     p.add_argument("--jitter-ms", type=_non_negative, default=5.0, help="send-time jitter")
     p.add_argument("--vel-delay-ms", type=_non_negative, default=10.0, help="vel after fix")
     p.add_argument("--seed", type=int, default=0, help="seed of the jitter")

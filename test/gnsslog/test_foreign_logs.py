@@ -253,3 +253,17 @@ def test_a_speed_in_another_unit_than_the_one_read_is_refused(
     ok = "".join(f"{t - T0:g},{la:.8f},{lo},{v * 3.6:.4f}\n" for t, la, lo, _, v in drive_rows(30))
     drive = build_drive(read_log(_csv(tmp_path, "k.csv", "time_s,lat,lon,speed_kmh\n" + ok)), RULES)
     np.testing.assert_allclose(drive.speed_mps, 10.0)
+
+
+def test_play_nmea_takes_the_drive_asked_for(tmp_path: Path) -> None:
+    from hev_ecms_ros.commands.play_nmea import drive_epochs
+
+    from .logs import write_nmea
+
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
+    p = write_nmea(tmp_path / "days.nmea", rows)
+    with pytest.raises(ValueError, match="the log holds 2 drives"):
+        drive_epochs(str(p), 1.0)
+    assert [e.t_s for e in drive_epochs(str(p), 1.0, drive_number=2)] == [
+        float(k) for k in range(12)
+    ]
