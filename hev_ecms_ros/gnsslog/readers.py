@@ -810,6 +810,8 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "altitudemeters": 1.0,
     },
     "ellipsoid_height": {"ellipsoid_height_m": 1.0, "height_above_ellipsoid_m": 1.0},
+    # a height that says no reference (iBlue / MTK, Columbus V-900 loggers' HEIGHT, in m)
+    "other_height": {"height": 1.0, "height_m": 1.0},
     "speed": {
         "speed": 1.0,
         "speed_mps": 1.0,
@@ -864,6 +866,7 @@ CSV_SI_UNIT = {
     "lon_hemisphere": "",
     "height": "m",
     "ellipsoid_height": "m",
+    "other_height": "m",
     "speed": "mps",
     "course": "deg",
 }
@@ -914,7 +917,7 @@ def read_csv(path: Path) -> GnssTrack:
                 v[role] = csv_coordinate(fields[i], role, None if side is None else fields[side[0]])
             except ValueError as exc:
                 raise b.error(number, f"column {i + 1} ({name}): {exc}") from None
-        height = v.get("ellipsoid_height", v.get("height", math.nan))
+        height = v.get("ellipsoid_height", v.get("height", v.get("other_height", math.nan)))
         rows.append(
             (number, ns, v["lat"], v["lon"], height, v.get("speed", nan), v.get("course", nan))
         )
@@ -925,7 +928,13 @@ def read_csv(path: Path) -> GnssTrack:
         rows.reverse()  # an export that lists the newest fix first
     for row in rows:
         b.add(*row)
-    ref: HeightReference = "ellipsoid" if "ellipsoid_height" in cols else "msl"
+    ref: HeightReference = (
+        "ellipsoid"
+        if "ellipsoid_height" in cols
+        else "unknown"
+        if "other_height" in cols and "height" not in cols
+        else "msl"
+    )
     return b.build(ref)
 
 

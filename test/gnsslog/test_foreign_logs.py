@@ -53,6 +53,8 @@ def test_hemisphere_letters_after_the_value_give_its_sign(tmp_path: Path) -> Non
         "2,T,2009-04-04T06:35:11Z,31.766016S,035.206889W,827,14\n",
     )
     t = read_log(p)
+    np.testing.assert_array_equal(t.height_m, [827.0, 827.0])  # HEIGHT: m, reference unsaid
+    assert t.height_ref == "unknown"
     np.testing.assert_array_equal(t.lat_deg, [-31.765973, -31.766016])
     np.testing.assert_array_equal(t.lon_deg, [-35.206901, -35.206889])
 
