@@ -11,7 +11,8 @@
   Every other gap is a **dropout**: nothing is filled in.
 * Speed: the log's speed over ground where it has one; elsewhere from the positions, the
   geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
-  over the time between them (both neighbours when there are two, never across a dropout).
+  over the time between them (both neighbours when there are two, never across a dropout; a
+  fix alone between two dropouts takes the mean speed across them).
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
   along the geodesic azimuth to the next (or from the previous) fix, across a dropout for a fix
   with no neighbour on its side of it; no vertical component (NMEA, GPX, FIT and TCX carry
@@ -256,6 +257,16 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     with np.errstate(invalid="ignore", divide="ignore"):
         from_pos = np.where(den > 0, num / den, np.nan)
     _check_speed_unit(track, time_ns, speed, from_pos, num, rules)
+    # a fix alone between two dropouts: the mean speed across the gaps around it (the only
+    # speed the log gives; 0 would be a standstill the positions deny), as its azimuth below
+    span_d = np.zeros(n)
+    span_t = np.zeros(n)
+    span_d[1:] += d
+    span_d[:-1] += d
+    span_t[1:] += dts
+    span_t[:-1] += dts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        from_pos = np.where(np.isfinite(from_pos) | ~(span_t > 0), from_pos, span_d / span_t)
     missing = ~np.isfinite(speed)
     speed = np.where(missing, from_pos, speed)
     speed = np.where(np.isfinite(speed), speed, 0.0)

@@ -269,3 +269,15 @@ def test_play_nmea_takes_the_drive_asked_for(tmp_path: Path) -> None:
     assert [e.t_s for e in drive_epochs(str(p), 1.0, drive_number=2)] == [
         float(k) for k in range(12)
     ]
+
+
+def test_a_fix_alone_between_dropouts_takes_the_speed_across_them(tmp_path: Path) -> None:
+    # positions only, 10 m/s due north: 3 fixes 1 s apart, a 10 s dropout, a fix alone, a
+    # 10 s dropout, 3 fixes (a logger's "smart recording" leaves such fixes); the lone fix
+    # moved 100 m in each 10 s around it: 10 m/s, not the standstill 0
+    rows = drive_rows(25)
+    keep = [0, 1, 2, 12, 22, 23, 24]
+    p = write_gpx(tmp_path / "lone.gpx", [rows[k] for k in keep], speed=False)
+    drive = build_drive(read_log(p), RULES)
+    assert [round(d.duration_s) for d in drive.summary.dropouts] == [10, 10]
+    np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=1e-3)
