@@ -27,7 +27,8 @@ step steeper than a road (``routes.too_steep``) is refused, as in a profile; but
 track (a GPX track whose every point has a ``<time>``, a TCX activity) holds a receiver's
 measured altitude, which steps by more than a road between close points: its road is taken as
 a drive's own road is (``routes.road_profile``), and it is refused only when fewer than half its
-points are within a road's grade (a path, a flight). A GPX point with ``<fix>none</fix>`` (no
+points are within a road's grade (a path, a flight); so is a CSV with a time column (a logger's
+export). A GPX point with ``<fix>none</fix>`` (no
 fix) is left out. Errors name the file, the line or point, and the rule.
 """
 
@@ -206,7 +207,8 @@ def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
     roles = _roles(path, number, names)
     cols: dict[str, int] = {}
     for key in ("lat", "lon", "height"):
-        found = roles.get(key, [])
+        # a plain ``height`` (reference unsaid) is as good as any for a profile's differences
+        found = roles.get(key, []) or (roles.get("other_height", []) if key == "height" else [])
         if not found:
             names_ok = ", ".join(CSV_COLUMNS[key])
             raise ValueError(
@@ -304,16 +306,7 @@ def read_route_file(path: str | Path) -> RoutePreview:
     suffix = p.suffix.lower()
     if suffix in (".gpx", ".tcx"):
         points, measured = _gpx_points(p) if suffix == ".gpx" else _tcx_points(p)
-        s, h = profile_of_points(p, points, measured)
-        preview = _preview(p, s, h)
-        if measured and 2 * preview.distance.size < s.size:
-            # the road keeps the points within a road's grade of the one before: a receiver's
-            # altitude errors give up a few, a path or a flight most
-            raise ValueError(
-                f"{p}: {preview.distance.size} of {s.size} points within {100 * MAX_GRADE:.0f} % "
-                "of the one before: not a road (a path, a flight, or altitudes not in metres)"
-            )
-        return preview
+        return _track_preview(p, points, measured)
     if suffix != ".csv":
         raise ValueError(
             f"{p}: a route file is a .gpx track or route, a .tcx course or a .csv "
@@ -339,8 +332,26 @@ def read_route_file(path: str | Path) -> RoutePreview:
     if distance and not ("lat" in roles and "lon" in roles):
         s, h = _profile(p, lines, distance)
     else:
-        s, h = profile_of_points(p, _csv_points(p, [(lines[0][0], names), *lines[1:]]))
+        # a CSV with a time column is a recorded track (a logger's export)
+        points = _csv_points(p, [(lines[0][0], names), *lines[1:]])
+        return _track_preview(p, points, "time" in roles)
     return _preview(p, s, h)
+
+
+def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePreview:
+    """The preview of a track's points; a recorded one (``measured``) is refused when fewer
+    than half its points are within a road's grade of the one kept before."""
+    s, h = profile_of_points(path, points, measured)
+    preview = _preview(path, s, h)
+    if measured and 2 * preview.distance.size < s.size:
+        # the road keeps the points within a road's grade of the one before: a receiver's
+        # altitude errors give up a few, a path or a flight most
+        raise ValueError(
+            f"{path}: {preview.distance.size} of {s.size} points within "
+            f"{100 * MAX_GRADE:.0f} % of the one before: not a road (a path, a flight, or "
+            "altitudes not in metres)"
+        )
+    return preview
 
 
 def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:

@@ -101,6 +101,23 @@ def _points_of(pts: list[tuple[float, float, float, str]]) -> str:
     return "".join(f'<trkpt lat="{la}" lon="{lo}"><ele>{h}</ele></trkpt>' for la, lo, h, _ in pts)
 
 
+def test_a_logger_csv_is_a_recorded_track(tmp_path: Path) -> None:
+    # an iBlue 747 export: a time column, unsigned values with N/S and E/W, a plain HEIGHT in
+    # whole metres stepping 1.5 m over the first 2.2 m: read as the recorded GPX track above
+    rows = [
+        ("10:12:47", "45.0", 100),
+        ("10:12:48", "45.00002", 101.5),
+        ("10:12:49", "45.001", 100),
+        ("10:12:50", "45.002", 100),
+    ]
+    text = "INDEX,DATE,TIME,LATITUDE,N/S,LONGITUDE,E/W,HEIGHT\n" + "".join(
+        f"{k},2005/05/01,{t},{la},N,7.0,E,{h}\n" for k, (t, la, h) in enumerate(rows, start=1)
+    )
+    r = read_route_file(_write(tmp_path, "iblue.csv", text))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == [100.0, 100.0, 100.0]
+
+
 def test_a_recorded_point_without_a_fix_is_no_place_on_the_road(tmp_path: Path) -> None:
     # <fix>none</fix>: a cold start's position, 79 m east of the road; left out
     pts = [
