@@ -809,6 +809,8 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "ele": 1.0,
         "altitudemeters": 1.0,
     },
+    # the fix kind of a row (MTK loggers' exports: No fix, SPS, DGPS, ...; CSV_FIX_KINDS)
+    "valid": {"valid": 1.0},
     "ellipsoid_height": {"ellipsoid_height_m": 1.0, "height_above_ellipsoid_m": 1.0},
     # a height that says no reference (iBlue / MTK, Columbus V-900 loggers' HEIGHT, in m)
     "other_height": {"height": 1.0, "height_m": 1.0},
@@ -867,8 +869,25 @@ CSV_SI_UNIT = {
     "height": "m",
     "ellipsoid_height": "m",
     "other_height": "m",
+    "valid": "",
     "speed": "mps",
     "course": "deg",
+}
+# a ``valid`` column's values: a fix (True) or none (False: skipped and counted, as the NMEA
+# reader skips no fix, dead reckoning, manual input and simulation)
+CSV_FIX_KINDS = {
+    "sps": True,
+    "dgps": True,
+    "pps": True,
+    "rtk": True,
+    "frtk": True,
+    "float rtk": True,
+    "unknown": True,  # the logger did not record it (iBlue 747): read as a file without it
+    "no fix": False,
+    "estimated (dead reckoning)": False,
+    "estimated": False,
+    "manual input": False,
+    "simulator": False,
 }
 # a missing value of a row (what spreadsheets and pandas write for one)
 CSV_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
@@ -901,6 +920,18 @@ def read_csv(path: Path) -> GnssTrack:
             fields = fields[:width]  # a separator (or empty cells) at the end of the row
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
+        if "valid" in cols:
+            kind = fields[cols["valid"][0]].lower()
+            if kind not in CSV_FIX_KINDS:
+                i = cols["valid"][0]
+                raise b.error(
+                    number,
+                    f"column {i + 1} ({cols['valid'][2]}): {fields[i]!r} is not a fix kind the "
+                    f"reader knows ({', '.join(CSV_FIX_KINDS)})",
+                )
+            if not CSV_FIX_KINDS[kind]:
+                b.skip(f"no fix ({fields[cols['valid'][0]]})", number)
+                continue
         need = ("time", "date", "lat", "lon") if "date" in cols else ("time", "lat", "lon")
         missing = [r for r in need if fields[cols[r][0]].lower() in CSV_MISSING]
         if missing:
@@ -908,7 +939,7 @@ def read_csv(path: Path) -> GnssTrack:
             continue
         date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
         ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
-        plain = ("time", "date", "lat", "lon", "lat_hemisphere", "lon_hemisphere")
+        plain = ("time", "date", "lat", "lon", "lat_hemisphere", "lon_hemisphere", "valid")
         v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in plain}
         for role in ("lat", "lon"):
             i, _, name = cols[role]
@@ -1051,6 +1082,24 @@ def _csv_value(
     text = fields[i]
     if text.lower() in CSV_MISSING:
         return math.nan
+    m = _VALUE_UNIT.match(text)
+    if m is not None:
+        # a value written with its unit (MTK loggers' exports: ``98.470 m``, ``2.081 km/h``)
+        text, unit = m.group(1), m.group(2)
+        suffix = CSV_UNITS.get(unit.lower())
+        known = CSV_COLUMNS[role]
+        unit_factor = (
+            1.0
+            if suffix == CSV_SI_UNIT[role]
+            else next((f for k, f in known.items() if k.endswith(f"_{suffix}")), None)
+        )
+        if suffix is None or unit_factor is None:
+            raise b.error(
+                line,
+                f"column {i + 1} ({name}): {fields[i]!r}: the unit {unit!r} is not one "
+                f"the reader takes for {role}",
+            )
+        factor = unit_factor
     try:
         x = float(text)
     except ValueError:
@@ -1059,6 +1108,8 @@ def _csv_value(
         raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a finite number")
     return x * factor
 
+
+_VALUE_UNIT = re.compile(r"^([+-]?[0-9]*\.?[0-9]+)\s+([a-z/°]+)$", re.IGNORECASE)
 
 _TIME_OF_DAY = re.compile(r"^([0-9]{2}):?([0-9]{2}):?([0-9]{2}(?:\.[0-9]+)?)$")
 

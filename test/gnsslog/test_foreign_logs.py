@@ -281,3 +281,26 @@ def test_a_fix_alone_between_dropouts_takes_the_speed_across_them(tmp_path: Path
     drive = build_drive(read_log(p), RULES)
     assert [round(d.duration_s) for d in drive.summary.dropouts] == [10, 10]
     np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=1e-3)
+
+
+def test_an_mtk_logger_export_with_units_in_its_values(tmp_path: Path) -> None:
+    # Holux M-241 / Qstarz BT-Q1000XT (BT747's CSV): VALID (No fix rows skipped), N/S and E/W
+    # columns, HEIGHT and SPEED written with their units, a header that ends in a comma
+    p = _csv(
+        tmp_path,
+        "mtk.csv",
+        "INDEX,RCR,DATE,TIME,VALID,LATITUDE,N/S,LONGITUDE,E/W,HEIGHT,SPEED,DISTANCE,\n"
+        "1,T,2008/05/04,12:52:46.000,No fix,41.805592,N,12.679832,E,374.812 m,0.865 km/h,0 m,\n"
+        "2,T,2008/05/04,12:52:47.000,SPS,41.805592,N,12.679832,E,374.812 m,0.865 km/h,0 m,\n"
+        "3,T,2008/05/04,12:52:52.000,DGPS,41.805626,S,12.679758,W,-1.5 m,36 km/h,7 m,\n",
+    )
+    t = read_log(p)
+    np.testing.assert_array_equal(t.lat_deg, [41.805592, -41.805626])
+    np.testing.assert_array_equal(t.lon_deg, [12.679832, -12.679758])
+    np.testing.assert_array_equal(t.height_m, [374.812, -1.5])
+    np.testing.assert_allclose(t.speed_mps, [0.865 / 3.6, 10.0])
+    assert t.skipped == {"no fix (No fix)": 1} and t.first_skipped["no fix (No fix)"] == 2
+    bad = _csv(tmp_path, "bad.csv", "time_s,lat,lon,speed,valid\n0,41.8,12.6,3 furlongs,SPS\n")
+    _one_line_error(bad, "line 2", "'3 furlongs': the unit 'furlongs' is not one the reader")
+    bad = _csv(tmp_path, "bad2.csv", "time_s,lat,lon,valid\n0,41.8,12.6,maybe\n")
+    _one_line_error(bad, "line 2", "'maybe' is not a fix kind the reader knows")
