@@ -11,7 +11,8 @@
   Every other gap is a **dropout**: nothing is filled in.
 * Speed: the log's speed over ground where it has one; elsewhere from the positions, the
   geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
-  over the time between them (both neighbours when there are two, never across a dropout).
+  over the time between them (both neighbours when there are two, never across a dropout; a
+  fix alone between two dropouts takes the mean speed across them).
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
   along the geodesic azimuth to the next (or from the previous) fix, across a dropout for a fix
   with no neighbour on its side of it; no vertical component (NMEA, GPX, FIT and TCX carry
@@ -25,6 +26,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +47,8 @@ class ImportRules:
     stop_displacement_m: float  # config/gnss.yaml horizontal_accuracy_m
     height_bridge_s: float  # config/gnss.yaml max_gap_s
     max_accel_mps2: float = math.inf  # tyre adhesion limit (core.onboard.quality.InputLimits)
+    max_speed_mps: float = math.inf  # the vehicle's top speed (core.onboard.quality.InputLimits)
+    drive_max_gap_s: float = math.inf  # a longer gap ends the drive (config/gnss_import.yaml)
 
     @classmethod
     def from_config(cls) -> ImportRules:
@@ -52,14 +56,17 @@ class ImportRules:
         from hev_ecms_ros.core.onboard.quality import InputLimits
 
         data = load_yaml("gnss_import")
-        check_keys("gnss_import", data, {"gap_factor", "stop_max_gap_s"})
+        check_keys("gnss_import", data, {"gap_factor", "stop_max_gap_s", "drive_max_gap_s"})
         gnss = load_yaml("gnss")
+        limits = InputLimits.from_config()
         return cls(
             check_range("gnss_import", "gap_factor", data["gap_factor"], 1.0, 100.0),
             check_range("gnss_import", "stop_max_gap_s", data["stop_max_gap_s"], 0.0, 86400.0),
             check_range("gnss", "horizontal_accuracy_m", gnss["horizontal_accuracy_m"], 0.0, 1e4),
             check_range("gnss", "max_gap_s", gnss["max_gap_s"], 0.0, 3600.0),
-            InputLimits.from_config().max_accel,
+            limits.max_accel,
+            limits.max_speed,
+            check_range("gnss_import", "drive_max_gap_s", data["drive_max_gap_s"], 0.0, 1e6),
         )
 
 
@@ -95,6 +102,8 @@ class ImportSummary:
     dropouts: tuple[Dropout, ...]
     skipped: dict[str, int]
     first_skipped: dict[str, int]
+    jumps: tuple[Dropout, ...] = ()  # steps whose positions imply more than the top speed
+    drive_of: tuple[int, int] = (1, 1)  # this drive, of the drives of the log
 
 
 @dataclass(frozen=True)
@@ -138,13 +147,67 @@ def geodesic(
     return np.asarray(az, dtype=np.float64), np.asarray(dist, dtype=np.float64)
 
 
-def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
+def split_drives(track: GnssTrack, rules: ImportRules) -> list[GnssTrack]:
+    """The drives of a log: its fixes split at every gap longer than a driver's break
+    (``rules.drive_max_gap_s``), each with the log's skipped counts."""
+    import dataclasses
+
+    cuts = np.flatnonzero(np.diff(track.time_ns) > rules.drive_max_gap_s * NS_PER_S) + 1
+    if not cuts.size:
+        return [track]
+    bounds = [0, *(int(c) for c in cuts), track.n]
+    arrays = ("time_ns", "lat_deg", "lon_deg", "height_m", "speed_mps", "course_deg", "status")
+    return [
+        dataclasses.replace(track, **{f: getattr(track, f)[a:b] for f in (*arrays, "line")})
+        for a, b in itertools.pairwise(bounds)
+    ]
+
+
+def _drives_text(parts: list[GnssTrack]) -> str:
+    shown = [
+        f"{k}: {iso_time(int(p.time_ns[0]))}, {_hms((p.time_ns[-1] - p.time_ns[0]) / NS_PER_S)}, "
+        f"{p.n} fix(es)"
+        for k, p in enumerate(parts[:SHOWN], start=1)
+    ]
+    return "; ".join(shown) + ("; ..." if len(parts) > SHOWN else "")
+
+
+def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) -> ImportedDrive:
+    """The drive of ``track`` (the ``drive``-th, from 1, of a log that holds several: fixes
+    more than a driver's break apart, :func:`split_drives`)."""
+    parts = split_drives(track, rules)
+    if drive is None and len(parts) > 1:
+        raise ValueError(
+            f"{track.source}: the log holds {len(parts)} drives, fixes more than a driver's break "
+            f"apart ({rules.drive_max_gap_s / 60:g} min, config/gnss_import.yaml "
+            f"drive_max_gap_s): {_drives_text(parts)}; choose one with --drive N"
+        )
+    if drive is not None and not 1 <= drive <= len(parts):
+        raise ValueError(
+            f"{track.source}: --drive {drive}: the log holds {len(parts)} drive(s) "
+            f"({_drives_text(parts)})"
+        )
+    track = parts[0 if drive is None else drive - 1]
+    if track.n < 2:
+        raise ValueError(
+            f"{track.source}: drive {drive} is {track.n} fix at {iso_time(int(track.time_ns[0]))}"
+            "; a drive needs at least 2"
+        )
+    of = (1 if drive is None else drive, len(parts))
     t = track.time_ns
     dt = np.diff(t).astype(np.float64) / NS_PER_S
     steps_ms, counts_ms = np.unique(np.round(dt, 3), return_counts=True)
     step = float(steps_ms[np.argmax(counts_ms)])  # the log's rate: its most frequent step
+    if step <= 0:
+        i = int(np.argmax(np.round(dt, 3) <= 0))
+        raise ValueError(
+            f"{track.source}: at {iso_time(int(t[i]))}: the log's most frequent step between "
+            f"fixes is {dt[i]:.3g} s, under 1 ms (above 1 kHz, no GNSS receiver's rate): its "
+            "times are not seconds"
+        )
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
+    jumps = _position_jumps(track, dt, dist, rules)
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
     insert_after: dict[int, int] = {}
@@ -193,6 +256,17 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
     den = np.nansum(np.vstack([back_t, fwd_t]), axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         from_pos = np.where(den > 0, num / den, np.nan)
+    _check_speed_unit(track, time_ns, speed, from_pos, num, rules)
+    # a fix alone between two dropouts: the mean speed across the gaps around it (the only
+    # speed the log gives; 0 would be a standstill the positions deny), as its azimuth below
+    span_d = np.zeros(n)
+    span_t = np.zeros(n)
+    span_d[1:] += d
+    span_d[:-1] += d
+    span_t[1:] += dts
+    span_t[:-1] += dts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        from_pos = np.where(np.isfinite(from_pos) | ~(span_t > 0), from_pos, span_d / span_t)
     missing = ~np.isfinite(speed)
     speed = np.where(missing, from_pos, speed)
     speed = np.where(np.isfinite(speed), speed, 0.0)
@@ -236,6 +310,8 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         tuple(dropouts),
         dict(track.skipped),
         dict(track.first_skipped),
+        jumps,
+        of,
     )
     return ImportedDrive(
         track.source,
@@ -252,6 +328,73 @@ def build_drive(track: GnssTrack, rules: ImportRules) -> ImportedDrive:
         track.height_ref,
         summary,
     )
+
+
+# The log's speed and the speed its positions give measure the same motion: their median
+# ratio near the factor between two units is a speed logged in another unit than the one read
+# (iBlue / MTK loggers write km/h in a plain SPEED column). "Near": within half the closest
+# pair of factors' separation, knots and mph (1.944, 2.237: sqrt of their ratio, 7.3 %), so each
+# is told from the others; a ratio elsewhere (a walker's position noise) is not a unit.
+SPEED_UNITS = {
+    "km/h read as m/s": 3.6,
+    "mph read as m/s": 2.23694,
+    "knots read as m/s": 1.94384,
+    "m/s read as km/h": 1 / 3.6,
+    "m/s read as mph": 1 / 2.23694,
+    "m/s read as knots": 1 / 1.94384,
+}
+SPEED_UNIT_TOLERANCE = math.log(2.23694 / 1.94384) / 2
+# samples the median is taken over at least (assumed: the ratio of one fix is a position's
+# noise over a step; GPSBabel's two-point test tracks give medians anywhere)
+SPEED_UNIT_MIN_SAMPLES = 10
+
+
+def _check_speed_unit(
+    track: GnssTrack,
+    time_ns: IntArray,
+    speed: FloatArray,
+    from_pos: FloatArray,
+    moved_m: FloatArray,
+    rules: ImportRules,
+) -> None:
+    """ValueError when the log's speeds are its positions' speeds in another unit (median
+    ratio, over the samples whose neighbouring fixes moved more than the accuracy of both)."""
+    ok = np.isfinite(speed) & np.isfinite(from_pos) & (from_pos > 0)
+    ok &= moved_m > 2.0 * rules.stop_displacement_m
+    if ok.sum() < SPEED_UNIT_MIN_SAMPLES:
+        return
+    ratio = float(np.median(speed[ok] / from_pos[ok]))
+    if ratio <= 0:
+        return
+    unit = min(SPEED_UNITS, key=lambda k: abs(math.log(ratio / SPEED_UNITS[k])))
+    if abs(math.log(ratio / SPEED_UNITS[unit])) > SPEED_UNIT_TOLERANCE:
+        return
+    raise ValueError(
+        f"{track.source}: at {iso_time(int(time_ns[np.flatnonzero(ok)[0]]))}: the log's speeds "
+        f"are {ratio:.3g} x the speeds its positions give (median of {int(ok.sum())} samples; "
+        f"{unit} gives {SPEED_UNITS[unit]:.3g}): a speed in another unit than the one read (a "
+        "CSV names it in the column: speed_kmh, speed_mph, speed_knots, speed_mps)"
+    )
+
+
+def _position_jumps(
+    track: GnssTrack, dt: FloatArray, dist: FloatArray, rules: ImportRules
+) -> tuple[Dropout, ...]:
+    """The steps whose positions imply more than the vehicle's top speed, beyond the position
+    accuracy of both fixes (a receiver's jump: multipath, a settling fix). When most steps do,
+    the log is not one vehicle's track or its times are not seconds: ValueError."""
+    moved = np.maximum(dist - 2.0 * rules.stop_displacement_m, 0.0)
+    fast = np.flatnonzero(moved > rules.max_speed_mps * dt)
+    if 2 * fast.size > dt.size:
+        i = int(fast[0])
+        raise ValueError(
+            f"{track.source}: at {iso_time(int(track.time_ns[i]))}: {fast.size} of {dt.size} "
+            f"steps between fixes move faster than the vehicle's top speed "
+            f"({rules.max_speed_mps * 3.6:.0f} km/h, config/vehicle.yaml; e.g. "
+            f"{dist[i]:.0f} m in {dt[i]:.3g} s): not one vehicle's track, or its times are not "
+            "seconds"
+        )
+    return tuple(Dropout(int(track.time_ns[i]), float(dt[i]), float(dist[i])) for i in fast)
 
 
 def bridge_heights(time_ns: IntArray, h: FloatArray, max_gap_s: float) -> tuple[FloatArray, int]:
@@ -302,7 +445,9 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
     s = drive.summary
     pad = " " * 19
     lines = [
-        f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes)",
+        f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes"
+        + (f"; drive {s.drive_of[0]} of {s.drive_of[1]}" if s.drive_of[1] > 1 else "")
+        + ")",
         f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops)",
         f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
         f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}"
@@ -346,6 +491,15 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
             f"{pad}{dr.duration_s:g} s from {iso_time(dr.start_ns)} (moved "
             f"{dr.displacement_m:.0f} m)"
         )
+    if s.jumps:
+        lines.append(
+            f"Jumps:             {len(s.jumps)} step(s) whose positions move faster than the "
+            "vehicle's top speed (kept as logged)"
+        )
+        for j in s.jumps[:SHOWN]:
+            lines.append(
+                f"{pad}{j.displacement_m:.0f} m in {j.duration_s:g} s from {iso_time(j.start_ns)}"
+            )
     total = sum(s.skipped.values())
     lines.append(f"Skipped:           {total} row(s)" + ("" if total else " (none)"))
     for reason, count in s.skipped.items():

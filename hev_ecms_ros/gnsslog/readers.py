@@ -14,14 +14,15 @@
   epoch is a fix when its RMC status is A (and its mode not N, E dead reckoning, M or S) and
   its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead reckoning,
   ...). Sentences are found anywhere in a line (a logger's time stamp before them, u-blox UBX
-  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is
-  skipped and counted, as is one cut short (no checksum in a log that has them, or too few
-  fields); other sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else
-  ZDA (a day is added when the time of day goes back by more than half a day; the epochs
-  before the first date take it); a log without a date counts from 1970-01-01 (the import
+  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is skipped
+  and counted, as is one cut short (no checksum in a log that has them, or too few fields
+  without one) and an epoch with a corrupt field under a right checksum (a time of day, a date
+  or a number that is none); other sentences (GSV, GSA, proprietary) are ignored. The date comes
+  from RMC, else ZDA (a day is added when the time of day goes back by more than half a day; the
+  epochs before the first date take it); a log without a date counts from 1970-01-01 (the import
   summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
-  ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA
-  gives the separation, otherwise the altitudes as logged (mean sea level).
+  ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives
+  the separation, otherwise the altitudes as logged (mean sea level).
 * **FIT** (fitdecode): ``gps_metadata`` messages (the receiver's fixes at its own rate, e.g.
   10 Hz in an action camera's file) when the file has any with a position, else ``record``
   messages (a sport device's once-a-second summary): timestamp (+ ``timestamp_ms``), position
@@ -385,8 +386,11 @@ def read_nmea(path: Path) -> GnssTrack:
             )
         try:
             msg = pynmea2.parse(s, check=False)
-        except (pynmea2.ParseError, ValueError) as exc:
-            raise b.error(number, f"malformed {kind} sentence ({exc})") from None
+        except (pynmea2.ParseError, ValueError):
+            # a field the receiver wrote wrong (its checksum right): the sentence is skipped
+            # and counted, the rest of the log read
+            b.skip(f"malformed {kind} sentence", number)
+            continue
         if kind == "VTG":
             if current is not None:
                 current.vtg = msg
@@ -410,7 +414,7 @@ def read_nmea(path: Path) -> GnssTrack:
             current.gga, current.gga_line = msg, number
     if not found:
         raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
-    tods, dates = _nmea_times(b, epochs)
+    epochs, tods, dates = _nmea_times(b, epochs)
     # the epochs before the first dated RMC or ZDA (a log that starts mid-epoch, or before the
     # receiver had a date) take its date, a day earlier for each midnight passed between them
     first = next((i for i, d in enumerate(dates) if d is not None), None)
@@ -445,8 +449,9 @@ def read_nmea(path: Path) -> GnssTrack:
             continue
         try:
             fields = _nmea_fields(e)
-        except ValueError as exc:
-            raise b.error(e.line, f"malformed sentence of this epoch ({exc})") from None
+        except ValueError:
+            b.skip("malformed field (position, speed, course, height)", e.line)
+            continue
         if fields is None:
             b.skip("no position", e.line)
             continue
@@ -490,32 +495,38 @@ def _midnight(before: int, after: int) -> bool:
     return before - after > SECONDS_PER_DAY // 2
 
 
-def _nmea_times(b: TrackBuilder, epochs: list[_Epoch]) -> tuple[list[int], list[dt.date | None]]:
-    """Each epoch's time of day (whole seconds; 86400 for a leap second 23:59:60) and its RMC
-    or ZDA date (None where it has none)."""
+def _nmea_times(
+    b: TrackBuilder, epochs: list[_Epoch]
+) -> tuple[list[_Epoch], list[int], list[dt.date | None]]:
+    """The epochs whose time (and date, where they give one) can be read, each one's time of
+    day (whole seconds; 86400 for a leap second 23:59:60) and its RMC or ZDA date (None where
+    it has none). An epoch whose time of day is not hhmmss[.ss] or whose date is not a date
+    (a receiver's corrupt field, its checksum right) is skipped and counted."""
+    kept: list[_Epoch] = []
     tods: list[int] = []
     dates: list[dt.date | None] = []
     for e in epochs:
-        hms = e.tod.split(".")[0]
+        hms, _, frac = e.tod.partition(".")
         h, m, sec = (int(hms[i : i + 2]) for i in (0, 2, 4)) if _HHMMSS.match(hms) else (-1,) * 3
         leap = (h, m, sec) == (23, 59, 60)
-        if not (leap or (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60)):
-            raise b.error(e.line, f"time of day {e.tod!r} is not hhmmss[.ss]")
+        if not (leap or (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60)) or not (
+            frac.isdigit() or not frac
+        ):
+            b.skip("time of day not hhmmss[.ss]", e.line)
+            continue
+        date: dt.date | None = None
+        try:
+            if e.rmc is not None and e.rmc.data[8]:
+                date = dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date()
+            elif e.zda is not None and all(e.zda.data[1:4]):
+                date = dt.date(*(int(x) for x in reversed(e.zda.data[1:4])))
+        except ValueError:
+            b.skip("date not ddmmyy (RMC) or dd,mm,yyyy (ZDA)", e.line)
+            continue
+        kept.append(e)
         tods.append(h * 3600 + m * 60 + sec)
-        if e.rmc is not None and e.rmc.data[8]:
-            try:
-                dates.append(dt.datetime.strptime(e.rmc.data[8], "%d%m%y").date())
-            except ValueError:
-                raise b.error(e.line, f"RMC date {e.rmc.data[8]!r} is not ddmmyy") from None
-        elif e.zda is not None and all(e.zda.data[1:4]):
-            try:
-                dates.append(dt.date(*(int(x) for x in reversed(e.zda.data[1:4]))))
-            except ValueError:
-                day = ",".join(e.zda.data[1:4])
-                raise b.error(e.line, f"ZDA date {day!r} is not dd,mm,yyyy") from None
-        else:
-            dates.append(None)
-    return tods, dates
+        dates.append(date)
+    return kept, tods, dates
 
 
 _HHMMSS = re.compile(r"^[0-9]{6}$")
@@ -765,11 +776,23 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "time_ms": 1e-3,
         "unixtimemillis": 1e-3,
         "timestamp_ms": 1e-3,
+        "utc_t": 1.0,  # GPSBabel's unicsv: utc_d (YYYY/MM/DD) + utc_t (hh:mm:ss[.f])
     },
     # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)
-    "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0},
-    "lat": {"lat": 1.0, "latitude": 1.0, "lat_deg": 1.0, "latitudedegrees": 1.0},
+    "date": {"date": 1.0, "utc_date": 1.0, "gps_date": 1.0, "utc_d": 1.0},
+    "lat": {
+        "lat": 1.0,
+        "latitude": 1.0,
+        "lat_deg": 1.0,
+        "latitudedegrees": 1.0,
+        "latitude n/s": 1.0,  # Columbus V-900: 31.765973N
+    },
+    # the hemisphere of a latitude or longitude in a column of its own (N/S, E/W), as iBlue /
+    # Holux loggers and NMEA-derived exports write it beside an unsigned value
+    "lat_hemisphere": {"n/s": 1.0, "ns": 1.0, "lat_hemisphere": 1.0},
+    "lon_hemisphere": {"e/w": 1.0, "ew": 1.0, "lon_hemisphere": 1.0},
     "lon": {
+        "longitude e/w": 1.0,
         "lon": 1.0,
         "lng": 1.0,
         "long": 1.0,
@@ -787,7 +810,11 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "ele": 1.0,
         "altitudemeters": 1.0,
     },
+    # the fix kind of a row (MTK loggers' exports: No fix, SPS, DGPS, ...; CSV_FIX_KINDS)
+    "valid": {"valid": 1.0},
     "ellipsoid_height": {"ellipsoid_height_m": 1.0, "height_above_ellipsoid_m": 1.0},
+    # a height that says no reference (iBlue / MTK, Columbus V-900 loggers' HEIGHT, in m)
+    "other_height": {"height": 1.0, "height_m": 1.0},
     "speed": {
         "speed": 1.0,
         "speed_mps": 1.0,
@@ -823,6 +850,7 @@ CSV_UNITS = {
     "°": "deg",
     "degrees": "deg",
     "km/h": "kmh",
+    "km/hr": "kmh",  # GPSBabel's CSV headers: speed(km/hr)
     "kmh": "kmh",
     "kph": "kph",
     "m/s": "mps",
@@ -837,10 +865,30 @@ CSV_SI_UNIT = {
     "date": "",
     "lat": "deg",
     "lon": "deg",
+    "lat_hemisphere": "",
+    "lon_hemisphere": "",
     "height": "m",
     "ellipsoid_height": "m",
+    "other_height": "m",
+    "valid": "",
     "speed": "mps",
     "course": "deg",
+}
+# a ``valid`` column's values: a fix (True) or none (False: skipped and counted, as the NMEA
+# reader skips no fix, dead reckoning, manual input and simulation)
+CSV_FIX_KINDS = {
+    "sps": True,
+    "dgps": True,
+    "pps": True,
+    "rtk": True,
+    "frtk": True,
+    "float rtk": True,
+    "unknown": True,  # the logger did not record it (iBlue 747): read as a file without it
+    "no fix": False,
+    "estimated (dead reckoning)": False,
+    "estimated": False,
+    "manual input": False,
+    "simulator": False,
 }
 # a missing value of a row (what spreadsheets and pandas write for one)
 CSV_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
@@ -864,11 +912,27 @@ def read_csv(path: Path) -> GnssTrack:
             sep = csv_separator(line)
             names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
             width = len(names)
+            while width and not names[width - 1]:
+                width -= 1  # a separator at the end of the header: no column
             cols = _csv_header(path, number, names)
             continue
         fields = csv_fields(line, sep)
+        if len(fields) > width and not any(fields[width:]):
+            fields = fields[:width]  # a separator (or empty cells) at the end of the row
         if len(fields) != width:
             raise b.error(number, f"{len(fields)} values, the header has {width} columns")
+        if "valid" in cols:
+            kind = fields[cols["valid"][0]].lower()
+            if kind not in CSV_FIX_KINDS:
+                i = cols["valid"][0]
+                raise b.error(
+                    number,
+                    f"column {i + 1} ({cols['valid'][2]}): {fields[i]!r} is not a fix kind the "
+                    f"reader knows ({', '.join(CSV_FIX_KINDS)})",
+                )
+            if not CSV_FIX_KINDS[kind]:
+                b.skip(f"no fix ({fields[cols['valid'][0]]})", number)
+                continue
         need = ("time", "date", "lat", "lon") if "date" in cols else ("time", "lat", "lon")
         missing = [r for r in need if fields[cols[r][0]].lower() in CSV_MISSING]
         if missing:
@@ -876,8 +940,16 @@ def read_csv(path: Path) -> GnssTrack:
             continue
         date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
         ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
-        v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in ("time", "date")}
-        height = v.get("ellipsoid_height", v.get("height", math.nan))
+        plain = ("time", "date", "lat", "lon", "lat_hemisphere", "lon_hemisphere", "valid")
+        v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in plain}
+        for role in ("lat", "lon"):
+            i, _, name = cols[role]
+            side = cols.get(f"{role}_hemisphere")
+            try:
+                v[role] = csv_coordinate(fields[i], role, None if side is None else fields[side[0]])
+            except ValueError as exc:
+                raise b.error(number, f"column {i + 1} ({name}): {exc}") from None
+        height = v.get("ellipsoid_height", v.get("height", v.get("other_height", math.nan)))
         rows.append(
             (number, ns, v["lat"], v["lon"], height, v.get("speed", nan), v.get("course", nan))
         )
@@ -890,8 +962,50 @@ def read_csv(path: Path) -> GnssTrack:
         rows.reverse()  # an export that lists the newest fix first
     for row in rows:
         b.add(*row)
-    ref: HeightReference = "ellipsoid" if "ellipsoid_height" in cols else "msl"
+    ref: HeightReference = (
+        "ellipsoid"
+        if "ellipsoid_height" in cols
+        else "unknown"
+        if "other_height" in cols and "height" not in cols
+        else "msl"
+    )
     return b.build(ref)
+
+
+# a coordinate with its hemisphere letter before or after it (31.765973N, W 0.5)
+_HEMISPHERE = re.compile(r"^([NSEW])?\s*([+-]?[0-9.]+)\s*([NSEW])?$", re.IGNORECASE)
+HEMISPHERES = {"lat": {"N": 1.0, "S": -1.0}, "lon": {"E": 1.0, "W": -1.0}}
+
+
+def csv_coordinate(text: str, role: str, hemisphere: str | None = None) -> float:
+    """A latitude (``role`` "lat") or longitude ("lon") cell in degrees: a signed number, an
+    unsigned one with its hemisphere letter before or after it, or an unsigned one with the
+    ``hemisphere`` of its own column; ValueError naming the rule (the caller adds where)."""
+    letters = HEMISPHERES[role]
+    m = _HEMISPHERE.match(text.strip())
+    letter = None
+    if m is not None and (m.group(1) or m.group(3)) and not (m.group(1) and m.group(3)):
+        text, letter = m.group(2), (m.group(1) or m.group(3)).upper()
+    if hemisphere is not None:
+        if letter is not None:
+            raise ValueError(f"{text!r} has its hemisphere twice (the cell and its column)")
+        letter = hemisphere.strip().upper()
+    try:
+        x = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{text!r} is not a finite number")
+    if letter is None:
+        return x
+    if letter not in letters:
+        raise ValueError(
+            f"hemisphere {letter!r} is not one of a {'latitude' if role == 'lat' else 'longitude'}"
+            f" ({'/'.join(letters)})"
+        )
+    if x < 0:
+        raise ValueError(f"{x:g} is signed and has a hemisphere {letter}: one of the two")
+    return x * letters[letter]
 
 
 _DECIMAL_COMMA = re.compile(r"^[+-]?[0-9]*,[0-9]+$")
@@ -971,6 +1085,24 @@ def _csv_value(
     text = fields[i]
     if text.lower() in CSV_MISSING:
         return math.nan
+    m = _VALUE_UNIT.match(text)
+    if m is not None:
+        # a value written with its unit (MTK loggers' exports: ``98.470 m``, ``2.081 km/h``)
+        text, unit = m.group(1), m.group(2)
+        suffix = CSV_UNITS.get(unit.lower())
+        known = CSV_COLUMNS[role]
+        unit_factor = (
+            1.0
+            if suffix == CSV_SI_UNIT[role]
+            else next((f for k, f in known.items() if k.endswith(f"_{suffix}")), None)
+        )
+        if suffix is None or unit_factor is None:
+            raise b.error(
+                line,
+                f"column {i + 1} ({name}): {fields[i]!r}: the unit {unit!r} is not one "
+                f"the reader takes for {role}",
+            )
+        factor = unit_factor
     try:
         x = float(text)
     except ValueError:
@@ -979,6 +1111,8 @@ def _csv_value(
         raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a finite number")
     return x * factor
 
+
+_VALUE_UNIT = re.compile(r"^([+-]?[0-9]*\.?[0-9]+)\s+([a-z/°]+)$", re.IGNORECASE)
 
 _TIME_OF_DAY = re.compile(r"^([0-9]{2}):?([0-9]{2}):?([0-9]{2}(?:\.[0-9]+)?)$")
 # what adding a date column or another time form gives a time of day without one
@@ -1025,10 +1159,15 @@ def _csv_time(
     if date is not None and tod is not None:
         (j, _, date_name), date_text = date
         try:
-            day = dt.date.fromisoformat(date_text)
+            # ISO 8601, or year first with slashes (GPSBabel's unicsv, MTK / iBlue loggers);
+            # the orders that start with the day or the month are ambiguous and refused
+            ymd = re.fullmatch(r"([0-9]{4})/([0-9]{2})/([0-9]{2})", date_text)
+            day = dt.date.fromisoformat("-".join(ymd.groups()) if ymd else date_text)
         except ValueError:
             raise b.error(
-                line, f"column {j + 1} ({date_name}): {date_text!r} is not an ISO 8601 date"
+                line,
+                f"column {j + 1} ({date_name}): {date_text!r} is not a date YYYY-MM-DD "
+                "(ISO 8601) or YYYY/MM/DD",
             ) from None
         h, m, sec = int(tod.group(1)), int(tod.group(2)), float(tod.group(3))
         if not (h < 24 and m < 60 and sec < 60):

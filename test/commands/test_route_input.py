@@ -55,6 +55,91 @@ def test_a_lat_lon_csv_by_hand(tmp_path: Path) -> None:
     assert r.altitude.tolist() == list(ALTS)
 
 
+def test_a_lat_lon_csv_with_hemisphere_columns_and_letters(tmp_path: Path) -> None:
+    # across the equator: 0.002 S, 0.001 S, 0.001 N (an iBlue / Holux logger's unsigned values
+    # with N/S and E/W columns; a Columbus V-900's letters after the digits); at the equator the
+    # meridian radius of curvature is a (1 - e²), so the steps are 0.001° and 0.002° of it
+    d = A * (1 - E2) * math.pi / 180 * 0.001
+    hand = [0.0, d, 3 * d]
+    rows = "".join(
+        f"{la},{ns},7.0,E,100\n" for la, ns in (("0.002", "S"), ("0.001", "S"), ("0.001", "N"))
+    )
+    r = read_route_file(_write(tmp_path, "ns.csv", "lat,n/s,lon,e/w,altitude_m\n" + rows))
+    np.testing.assert_allclose(r.distance, hand, rtol=0, atol=1e-3)
+    rows = "".join(f"{la},7.0E,100\n" for la in ("0.002S", "0.001S", "0.001N"))
+    r = read_route_file(
+        _write(tmp_path, "v900.csv", "latitude n/s,longitude e/w,altitude_m\n" + rows)
+    )
+    np.testing.assert_allclose(r.distance, hand, rtol=0, atol=1e-3)
+
+
+def _recorded(points: list[tuple[float, float, float, str]]) -> str:
+    """A recorded GPX track: (lat, lon, ele, extra element) per point, one second apart."""
+    return _gpx(
+        "".join(
+            f'<trkpt lat="{la}" lon="{lo}"><ele>{h}</ele>'
+            f"<time>2020-09-13T12:26:{40 + k:02d}Z</time>{extra}</trkpt>"
+            for k, (la, lo, h, extra) in enumerate(points)
+        )
+    )
+
+
+def test_a_recorded_track_is_a_road_despite_a_receivers_altitude_step(tmp_path: Path) -> None:
+    # a logger's altitude steps 1.5 m over the first 2.2 m (67 %: a receiver's error, not a
+    # road): the road is the drive's own road would be (routes.road_profile), the point left
+    # out; the first 20 m run (to 45.001) is level, so the road is [0, DX, 2 DX] at 100 m
+    pts = [(45.0, 7.0, 100, ""), (45.00002, 7.0, 101.5, ""), (45.001, 7.0, 100, "")]
+    r = read_route_file(_write(tmp_path, "rec.gpx", _recorded([*pts, (45.002, 7.0, 100, "")])))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == [100.0, 100.0, 100.0]
+    # the same points planned (no times: a DEM's altitudes) are refused at that step
+    with pytest.raises(ValueError, match=r"trackpoint 2: .* steeper than 30 %: not a road"):
+        read_route_file(_write(tmp_path, "plan.gpx", _gpx(_points_of(pts))))
+
+
+def _points_of(pts: list[tuple[float, float, float, str]]) -> str:
+    return "".join(f'<trkpt lat="{la}" lon="{lo}"><ele>{h}</ele></trkpt>' for la, lo, h, _ in pts)
+
+
+def test_a_logger_csv_is_a_recorded_track(tmp_path: Path) -> None:
+    # an iBlue 747 export: a time column, unsigned values with N/S and E/W, a plain HEIGHT in
+    # whole metres stepping 1.5 m over the first 2.2 m: read as the recorded GPX track above
+    rows = [
+        ("10:12:47", "45.0", 100),
+        ("10:12:48", "45.00002", 101.5),
+        ("10:12:49", "45.001", 100),
+        ("10:12:50", "45.002", 100),
+    ]
+    text = "INDEX,DATE,TIME,LATITUDE,N/S,LONGITUDE,E/W,HEIGHT\n" + "".join(
+        f"{k},2005/05/01,{t},{la},N,7.0,E,{h}\n" for k, (t, la, h) in enumerate(rows, start=1)
+    )
+    r = read_route_file(_write(tmp_path, "iblue.csv", text))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == [100.0, 100.0, 100.0]
+
+
+def test_a_recorded_point_without_a_fix_is_no_place_on_the_road(tmp_path: Path) -> None:
+    # <fix>none</fix>: a cold start's position, 79 m east of the road; left out
+    pts = [
+        (45.0, 7.0, 100, ""),
+        (45.0005, 7.001, 100, "<fix>none</fix>"),
+        (45.001, 7.0, 100, ""),
+        (45.002, 7.0, 100, ""),
+    ]
+    r = read_route_file(_write(tmp_path, "cold.gpx", _recorded(pts)))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+
+
+def test_a_recorded_path_steeper_than_a_road_is_refused(tmp_path: Path) -> None:
+    # a hike: 5 m up every 0.0001° (11.1 m): 45 %, every step
+    pts = [(45.0 + 1e-4 * k, 7.0, 100 + 5 * k, "") for k in range(10)]
+    with pytest.raises(ValueError) as exc:
+        read_route_file(_write(tmp_path, "hike.gpx", _recorded(pts)))
+    msg = str(exc.value)
+    assert msg.startswith(str(tmp_path / "hike.gpx")) and "of 10 points within 30 %" in msg, msg
+    assert "not a road (a path, a flight, or altitudes not in metres)" in msg, msg
+
+
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
     for kind, tag in (("trk", "trkpt"), ("rte", "rtept")):
         r = read_route_file(_write(tmp_path, f"{kind}.gpx", _gpx(_points(tag), kind)))

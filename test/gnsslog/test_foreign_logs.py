@@ -1,0 +1,306 @@
+"""Classes of input found in other projects' test data (GPSBabel's reference files: Columbus
+V-900, iBlue 747 and unicsv CSVs, spreadsheets' day-number times, a logger left on for days,
+synthetic tracks that jump across a continent): each against hand-worked values, or one error
+line naming the file and the line or time and the rule."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+from hev_ecms_ros.gnsslog.drive import summary_text
+
+from .logs import T0, _dm, drive_rows, nmea, write_gpx
+
+RULES = ImportRules(
+    gap_factor=1.5,
+    stop_max_gap_s=180.0,
+    stop_displacement_m=9.0,
+    height_bridge_s=5.0,
+    max_accel_mps2=0.9 * 9.80665,
+    max_speed_mps=95.0,  # 342 km/h, about config/vehicle.yaml's top speed
+    drive_max_gap_s=2700.0,
+)
+
+
+def _csv(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _one_line_error(p: Path, *parts: str) -> str:
+    with pytest.raises(ValueError) as exc:
+        build_drive(read_log(p), RULES)
+    msg = str(exc.value)
+    assert msg.startswith(str(p)) and "\n" not in msg, msg
+    for part in parts:
+        assert part in msg, msg
+    return msg
+
+
+def test_hemisphere_letters_after_the_value_give_its_sign(tmp_path: Path) -> None:
+    # Columbus V-900: LATITUDE N/S and LONGITUDE E/W with the letter after the digits, the
+    # date YYMMDD is not taken (ambiguous), so the time is given as ISO 8601 here
+    p = _csv(
+        tmp_path,
+        "v900.csv",
+        "INDEX,TAG,TIME,LATITUDE N/S,LONGITUDE E/W,HEIGHT,SPEED\n"
+        "1,T,2009-04-04T06:35:10Z,31.765973S,035.206901W,827,12\n"
+        "2,T,2009-04-04T06:35:11Z,31.766016S,035.206889W,827,14\n",
+    )
+    t = read_log(p)
+    np.testing.assert_array_equal(t.height_m, [827.0, 827.0])  # HEIGHT: m, reference unsaid
+    assert t.height_ref == "unknown"
+    np.testing.assert_array_equal(t.lat_deg, [-31.765973, -31.766016])
+    np.testing.assert_array_equal(t.lon_deg, [-35.206901, -35.206889])
+
+
+def test_hemisphere_columns_and_a_separator_ending_the_header(tmp_path: Path) -> None:
+    # iBlue 747: unsigned values with N/S and E/W columns, a header that ends in a comma,
+    # the date year first with slashes; 2005-05-01 is day 12904 after 1970-01-01
+    p = _csv(
+        tmp_path,
+        "iblue.csv",
+        "INDEX,RCR,DATE,TIME,VALID,LATITUDE,N/S,LONGITUDE,E/W,HEIGHT,SPEED,DISTANCE,\n"
+        "1,T,2005/05/01,10:12:47,Unknown,51.311770,S,12.413179,W,146,0.0,0.000000\n"
+        "2,T,2005/05/01,10:13:04,Unknown,51.311807,N,12.412898,E,146,4.2,0.019979\n",
+    )
+    t = read_log(p)
+    np.testing.assert_array_equal(t.lat_deg, [-51.311770, 51.311807])
+    np.testing.assert_array_equal(t.lon_deg, [-12.413179, 12.412898])
+    day = 12904 * 86400
+    assert t.time_ns.tolist() == [
+        (day + 10 * 3600 + 12 * 60 + 47) * 10**9,
+        (day + 10 * 3600 + 13 * 60 + 4) * 10**9,
+    ]
+    np.testing.assert_allclose(t.speed_mps, [0.0, 4.2])  # plain ``speed``: m/s
+
+
+@pytest.mark.parametrize(
+    ("cells", "rule"),
+    [
+        ("51.3E,12.4E", "hemisphere 'E' is not one of a latitude (N/S)"),
+        ("-51.3S,12.4E", "signed and has a hemisphere S"),
+        ("51.3,12.4Q", "'12.4Q' is not a number"),
+    ],
+)
+def test_a_wrong_hemisphere_is_one_error_line(tmp_path: Path, cells: str, rule: str) -> None:
+    p = _csv(
+        tmp_path,
+        "bad.csv",
+        f"time_s,latitude,longitude\n0,51.0,12.0\n1,{cells}\n",
+    )
+    _one_line_error(p, "line 3", rule)
+
+
+def test_a_day_first_or_month_first_date_is_refused(tmp_path: Path) -> None:
+    p = _csv(tmp_path, "us.csv", "date,time,lat,lon\n05/01/2005,10:12:47,51.0,12.0\n")
+    _one_line_error(p, "line 2", "'05/01/2005' is not a date YYYY-MM-DD (ISO 8601) or YYYY/MM/DD")
+
+
+@pytest.mark.parametrize(
+    ("first", "rule"),
+    [
+        # a time in ms read as seconds: 2002-05-25T17:06:00Z in ms
+        ("1022346360000", "(read as ms it is 2002-05-25T17:06:00.000Z)"),
+        ("-3", "time -3 s since 1970-01-01 UTC is outside what a GNSS bag holds"),
+        ("2147483648", "outside what a GNSS bag holds (1970-01-01 .. 2038-01-19 UTC"),
+    ],
+)
+def test_a_time_a_bag_cannot_hold_is_one_error_line(tmp_path: Path, first: str, rule: str) -> None:
+    p = _csv(tmp_path, "t.csv", f"time,lat,lon\n{first},51.0,5.0\n")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: line 2: ") and rule in msg and "\n" not in msg, msg
+
+
+def test_times_in_days_are_refused_not_imported(tmp_path: Path) -> None:
+    # a spreadsheet's day numbers (days since 1899-12-30) in a column read as seconds: 1 s is
+    # 1/86400 = 1.16e-5 "s", under the 1 ms the summary's steps are counted in
+    rows = "".join(f"{38542.5 + k / 86400:.8f},{48.0 + k * 1e-4:.6f},9.0\n" for k in range(5))
+    p = _csv(tmp_path, "days.csv", "time,lat,lon\n" + rows)
+    _one_line_error(p, "at 1970-01-01T", "under 1 ms", "its times are not seconds")
+    # with 3 decimals the steps are 1 ms (86 s of day numbers), and the positions move 111 m
+    # per step: 111 km/s, beyond the top speed at every step
+    rows = "".join(f"{38542.5 + k * 0.001:.3f},{48.0 + k * 1e-3:.6f},9.0\n" for k in range(5))
+    p = _csv(tmp_path, "days4.csv", "time,lat,lon\n" + rows)
+    _one_line_error(p, "4 of 4 steps between fixes move faster than the vehicle's top speed")
+
+
+def test_one_position_jump_is_kept_and_listed(tmp_path: Path) -> None:
+    # 20 fixes at 10 m/s due north, the 11th 5 km east of the road: two steps (there and
+    # back) of ~5 km in 1 s, beyond 95 m/s + the 2 x 9 m position accuracy
+    rows = drive_rows(20)
+    t, la, lo, h, v = rows[10]
+    rows[10] = (t, la, lo + 5000.0 / (111_320.0 * np.cos(np.radians(la))), h, v)
+    p = write_gpx(tmp_path / "jump.gpx", rows)
+    drive = build_drive(read_log(p), RULES)
+    assert [j.start_ns for j in drive.summary.jumps] == [
+        round((T0 + 9) * 1e9),
+        round((T0 + 10) * 1e9),
+    ]
+    assert all(4900 < j.displacement_m < 5100 for j in drive.summary.jumps)
+    assert "Jumps:             2 step(s)" in summary_text(drive)
+    assert drive.n == 20  # nothing dropped
+
+
+def test_a_log_of_several_drives_is_refused_listing_them(tmp_path: Path) -> None:
+    # a logger left on: 10 fixes, 10 h parked, 12 fixes
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
+    p = write_gpx(tmp_path / "days.gpx", rows)
+    _one_line_error(
+        p,
+        "the log holds 2 drives, fixes more than a driver's break apart (45 min",
+        "1: 2020-09-13T12:26:40.000Z, 0:00:09, 10 fix(es); "
+        "2: 2020-09-13T22:26:40.000Z, 0:00:11, 12 fix(es); choose one with --drive N",
+    )
+    second = build_drive(read_log(p), RULES, drive=2)
+    assert second.n == 12 and second.time_ns[0] == round((T0 + 36_000) * 1e9)
+    assert second.summary.drive_of == (2, 2) and not second.summary.dropouts
+    assert "(gpx, 12 fixes; drive 2 of 2)" in summary_text(second)
+    with pytest.raises(ValueError, match="--drive 3: the log holds 2 drive"):
+        build_drive(read_log(p), RULES, drive=3)
+    # a 44 min gap is a dropout of one drive
+    rows = drive_rows(10) + [(t + 2640.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(10)]
+    drive = build_drive(read_log(write_gpx(tmp_path / "one.gpx", rows)), RULES)
+    assert [round(d.duration_s) for d in drive.summary.dropouts] == [2631]
+
+
+def test_gpsbabel_speed_in_km_per_hr(tmp_path: Path) -> None:
+    # GPSBabel's CSV header ``speed(km/hr)``: 36 km/hr is 10 m/s
+    p = _csv(tmp_path, "s.csv", "time,lat,lon,speed(km/hr)\n0,51.0,5.0,36\n1,51.0001,5.0,72\n")
+    np.testing.assert_allclose(read_log(p).speed_mps, [10.0, 20.0])
+
+
+def test_the_import_command_takes_the_drive_asked_for(tmp_path: Path) -> None:
+    from hev_ecms_ros.cli import main
+
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
+    p = write_gpx(tmp_path / "days.gpx", rows)
+    assert main(["import", str(p), "--out", str(tmp_path / "all")]) == 2
+    assert not (tmp_path / "all").exists()
+    assert main(["import", str(p), "--out", str(tmp_path / "d2"), "--drive", "2"]) == 0
+    cycle = (tmp_path / "d2" / "d2.csv").read_text().splitlines()
+    assert "drive 2" in cycle[0]
+    body = [r for r in cycle if r and not r.startswith("#")][1:]
+    assert [float(r.split(",")[0]) for r in body] == [float(k) for k in range(12)]
+
+
+def test_gpsbabel_unicsv_utc_date_and_time(tmp_path: Path) -> None:
+    # GPSBabel's unicsv: utc_d + utc_t; 2011-07-02 is day 15157 after 1970-01-01
+    p = _csv(
+        tmp_path,
+        "u.csv",
+        "No,Latitude,Longitude,Altitude,Speed,utc_d,utc_t\n"
+        "1,49.794688,9.834015,289.2,13.82,2011/07/02,17:47:25.200\n"
+        "2,49.794714,9.833948,289.3,13.55,2011/07/02,17:47:25.400\n",
+    )
+    t = read_log(p)
+    s0 = 15157 * 86400 + 17 * 3600 + 47 * 60 + 25
+    assert t.time_ns.tolist() == [s0 * 10**9 + 200_000_000, s0 * 10**9 + 400_000_000]
+    np.testing.assert_array_equal(t.height_m, [289.2, 289.3])
+
+
+@pytest.mark.parametrize(
+    ("bad", "reason"),
+    [
+        # gpsd's april6_2019.log: a receiver's RMC date '2208-1', its checksum right
+        ("GPRMC,122642.00,A,{lat},{lon},19.44,0.0,2208-1,,,A", "date not ddmmyy (RMC)"),
+        # gpsd's tcp-torture.log: a time of day broken by the transport, re-checksummed
+        ("GPRMC,|122642|.00,A,{lat},{lon},19.44,0.0,130920,,,A", "time of day not hhmmss"),
+        # pynmeagps's nmeafoo2.log: a speed 'X.138'
+        ("GPRMC,122642.00,A,{lat},{lon},X.138,0.0,130920,,,A", "malformed field"),
+    ],
+)
+def test_one_corrupt_nmea_sentence_is_skipped_and_counted(
+    tmp_path: Path, bad: str, reason: str
+) -> None:
+    # 5 epochs of RMC 1 s apart from 12:26:40 on 2020-09-13 (T0), the third corrupt
+    lines = []
+    for k in range(5):
+        lat, lon = _dm(51.0 + k * 1e-4, True), _dm(5.0, False)
+        body = f"GPRMC,1226{40 + k:02d}.00,A,{lat},{lon},19.44,0.0,130920,,,A"
+        lines.append(nmea(bad.format(lat=lat, lon=lon) if k == 2 else body))
+    p = tmp_path / "one_bad.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    t = read_log(p)
+    assert t.time_ns.tolist() == [round((T0 + k) * 1e9) for k in (0, 1, 3, 4)]
+    ((why, count),) = t.skipped.items()
+    assert why.startswith(reason) and count == 1 and t.first_skipped[why] == 3
+
+
+@pytest.mark.parametrize(
+    ("column", "factor", "guess"),
+    [
+        ("speed", 3.6, "km/h read as m/s gives 3.6"),  # iBlue 747 / MTK loggers' SPEED
+        ("speed", 2.23694, "mph read as m/s gives 2.24"),
+        ("speed_kmh", 1.0, "m/s read as km/h gives 0.278"),
+    ],
+)
+def test_a_speed_in_another_unit_than_the_one_read_is_refused(
+    tmp_path: Path, column: str, factor: float, guess: str
+) -> None:
+    # 30 fixes at 10 m/s due north (drive_rows), the speed column written in another unit
+    rows = "".join(
+        f"{t - T0:g},{la:.8f},{lo},{v * factor:.4f}\n" for t, la, lo, _, v in drive_rows(30)
+    )
+    p = _csv(tmp_path, "v.csv", f"time_s,lat,lon,{column}\n" + rows)
+    _one_line_error(p, "the log's speeds are", guess, "a speed in another unit than the one read")
+    # written in the unit its name says, it is read
+    ok = "".join(f"{t - T0:g},{la:.8f},{lo},{v * 3.6:.4f}\n" for t, la, lo, _, v in drive_rows(30))
+    drive = build_drive(read_log(_csv(tmp_path, "k.csv", "time_s,lat,lon,speed_kmh\n" + ok)), RULES)
+    np.testing.assert_allclose(drive.speed_mps, 10.0)
+
+
+def test_play_nmea_takes_the_drive_asked_for(tmp_path: Path) -> None:
+    from hev_ecms_ros.commands.play_nmea import drive_epochs
+
+    from .logs import write_nmea
+
+    rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
+    p = write_nmea(tmp_path / "days.nmea", rows)
+    with pytest.raises(ValueError, match="the log holds 2 drives"):
+        drive_epochs(str(p), 1.0)
+    assert [e.t_s for e in drive_epochs(str(p), 1.0, drive_number=2)] == [
+        float(k) for k in range(12)
+    ]
+
+
+def test_a_fix_alone_between_dropouts_takes_the_speed_across_them(tmp_path: Path) -> None:
+    # positions only, 10 m/s due north: 3 fixes 1 s apart, a 10 s dropout, a fix alone, a
+    # 10 s dropout, 3 fixes (a logger's "smart recording" leaves such fixes); the lone fix
+    # moved 100 m in each 10 s around it: 10 m/s, not the standstill 0
+    rows = drive_rows(25)
+    keep = [0, 1, 2, 12, 22, 23, 24]
+    p = write_gpx(tmp_path / "lone.gpx", [rows[k] for k in keep], speed=False)
+    drive = build_drive(read_log(p), RULES)
+    assert [round(d.duration_s) for d in drive.summary.dropouts] == [10, 10]
+    np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=1e-3)
+
+
+def test_an_mtk_logger_export_with_units_in_its_values(tmp_path: Path) -> None:
+    # Holux M-241 / Qstarz BT-Q1000XT (BT747's CSV): VALID (No fix rows skipped), N/S and E/W
+    # columns, HEIGHT and SPEED written with their units, a header that ends in a comma
+    p = _csv(
+        tmp_path,
+        "mtk.csv",
+        "INDEX,RCR,DATE,TIME,VALID,LATITUDE,N/S,LONGITUDE,E/W,HEIGHT,SPEED,DISTANCE,\n"
+        "1,T,2008/05/04,12:52:46.000,No fix,41.805592,N,12.679832,E,374.812 m,0.865 km/h,0 m,\n"
+        "2,T,2008/05/04,12:52:47.000,SPS,41.805592,N,12.679832,E,374.812 m,0.865 km/h,0 m,\n"
+        "3,T,2008/05/04,12:52:52.000,DGPS,41.805626,S,12.679758,W,-1.5 m,36 km/h,7 m,\n",
+    )
+    t = read_log(p)
+    np.testing.assert_array_equal(t.lat_deg, [41.805592, -41.805626])
+    np.testing.assert_array_equal(t.lon_deg, [12.679832, -12.679758])
+    np.testing.assert_array_equal(t.height_m, [374.812, -1.5])
+    np.testing.assert_allclose(t.speed_mps, [0.865 / 3.6, 10.0])
+    assert t.skipped == {"no fix (No fix)": 1} and t.first_skipped["no fix (No fix)"] == 2
+    bad = _csv(tmp_path, "bad.csv", "time_s,lat,lon,speed,valid\n0,41.8,12.6,3 furlongs,SPS\n")
+    _one_line_error(bad, "line 2", "'3 furlongs': the unit 'furlongs' is not one the reader")
+    bad = _csv(tmp_path, "bad2.csv", "time_s,lat,lon,valid\n0,41.8,12.6,maybe\n")
+    _one_line_error(bad, "line 2", "'maybe' is not a fix kind the reader knows")
