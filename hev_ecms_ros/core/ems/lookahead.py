@@ -53,7 +53,9 @@ stops that do not come; docs/design_decisions.md has both measured).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -303,32 +305,34 @@ def tracked_before_ceiling(
 def _terrain_reference(
     pt: PowertrainLike, soc_target: float, speed: float, grade: float, reserve_s: float
 ) -> TerrainReference:
-    """``feedback.terrain_reference``, kept on the powertrain per arguments (a function of the
-    powertrain's model and these numbers only, the same for every plan of a run: ~0.6 ms of
-    the model's evaluations not repeated per plan)."""
-    store = getattr(pt, "__dict__", None)
+    """``feedback.terrain_reference``, kept on the powertrain (:func:`_kept`: ~0.6 ms of the
+    model's evaluations not repeated per plan)."""
     key = (float(soc_target), float(speed), float(grade), float(reserve_s))
-    if store is None:  # a powertrain without instance attributes: computed each time
-        return terrain_reference(pt, *key)
-    refs = store.setdefault("_terrain_references", {})
-    if key not in refs:
-        refs[key] = terrain_reference(pt, *key)
-    ref: TerrainReference = refs[key]
+    ref: TerrainReference = _kept(pt, "_terrain_references", key, terrain_reference)
     return ref
 
 
 def _stop_recovery(pt: PowertrainLike, soc_target: float, decel: float) -> StopRecovery:
-    """``feedback.stop_recovery``, kept on the powertrain per arguments as
-    :func:`_terrain_reference` is (the same for every plan of a run)."""
-    store = getattr(pt, "__dict__", None)
-    key = (float(soc_target), float(decel))
-    if store is None:
-        return stop_recovery(pt, *key)
-    recs = store.setdefault("_stop_recoveries", {})
-    if key not in recs:
-        recs[key] = stop_recovery(pt, *key)
-    rec: StopRecovery = recs[key]
+    """``feedback.stop_recovery``, kept on the powertrain (:func:`_kept`)."""
+    rec: StopRecovery = _kept(
+        pt, "_stop_recoveries", (float(soc_target), float(decel)), stop_recovery
+    )
     return rec
+
+
+def _kept(
+    pt: PowertrainLike, store_name: str, key: tuple[float, ...], build: Callable[..., Any]
+) -> Any:
+    """``build(pt, *key)``, kept on the powertrain object per arguments in its attribute
+    ``store_name`` (a function of the powertrain's model and these numbers only, the same for
+    every plan of a run); a powertrain without instance attributes builds it each time."""
+    store = getattr(pt, "__dict__", None)
+    if store is None:
+        return build(pt, *key)
+    kept = store.setdefault(store_name, {})
+    if key not in kept:
+        kept[key] = build(pt, *key)
+    return kept[key]
 
 
 __all__ = [
