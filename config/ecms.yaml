@@ -348,7 +348,7 @@ lookahead:
   # flat, 75.08 / 68.51 / 72.57 % pass / descent / rolling: its last 41 s lie past the last
   # 900 s horizon), and lookahead's mean gap grows by 0.18-0.43 pp on flat, rolling and
   # scenario 1 pass (both descents gain 0.07 / 0.71 pp). So 0: the update's plan alone.
-  # Re-measured with end_kinetic (below) on, 2026-12-25 07:25-07:29 UTC (load 0.8-3): the oracle
+  # Re-measured with end_kinetic (below) on, 2026-12-25 07:24-07:26 UTC: the oracle
   # within +-1 pp on 7 of 8 cases (both flat within +-0.5: 69.96 / 69.99 %), not scenario 2
   # pass (75.03 %); lookahead's mean gap +0.17-0.42 pp worse on flat, rolling and scenario 1
   # pass: fails again, 0.
