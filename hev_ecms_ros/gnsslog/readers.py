@@ -13,8 +13,11 @@
   km/h, course; it carries no time and belongs to the epoch of the sentence before it). An
   epoch is a fix when its RMC status is A (and its mode not N, E dead reckoning, M or S) and
   its GGA quality is 1-5; otherwise it is skipped with the reason (cold start, dead reckoning,
-  ...). Sentences are found anywhere in a line (a logger's time stamp before them, u-blox UBX
-  binary frames or NUL bytes between them are not NMEA); one whose checksum is wrong is skipped
+  ...). A log with none of RMC, GGA and GNS is read from its GLL sentences (time of day and
+  position: a fix when the status is A and the mode, NMEA 0183 2.3 on, is none or A, D, P, R,
+  F; an undated log, its speeds from the positions). Sentences are found anywhere in a line (a
+  logger's time stamp before them, u-blox UBX binary frames or NUL bytes between them are not
+  NMEA); one whose checksum is wrong is skipped
   and counted, as is one cut short (no checksum in a log that has them, or too few fields
   without one) and an epoch with a corrupt field under a right checksum (a time of day, a date
   or a number that is none); other sentences (GSV, GSA, proprietary) are ignored. The date comes
@@ -308,8 +311,10 @@ _SENTENCE = re.compile(
 )
 # the fewest fields of each sentence the reader uses (NMEA 0183 2.0; later versions add more):
 # RMC time .. date, GGA time .. geoid separation, VTG course .. km/h, ZDA time .. year
-# (GNS, NMEA 4.x's fix data, in place of GGA: time .. geoid separation)
-_NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4, "GNS": 10}
+# (GNS, NMEA 4.x's fix data, in place of GGA: time .. geoid separation; GLL latitude .. status)
+_NMEA_FIELDS = {"RMC": 9, "GGA": 11, "VTG": 7, "ZDA": 4, "GNS": 10, "GLL": 6}
+# the field that holds the time of day (GLL writes it after the position)
+_NMEA_TIME_FIELD = {"GLL": 4}
 # GNS gives a mode letter per constellation; as GGA's fix quality (NMEA 0183 4.10): the best
 # letter of the sentence counts (R RTK, F float RTK, P precise, D differential, A autonomous,
 # E estimated = dead reckoning, M manual, S simulator, N no fix)
@@ -319,7 +324,7 @@ _LINE_BREAK = re.compile(rb"\r\n|\r|\n")  # NMEA 0183 ends a sentence with CR LF
 
 
 class _Epoch:
-    __slots__ = ("gga", "gga_line", "line", "rmc", "tod", "vtg", "zda")
+    __slots__ = ("gga", "gga_line", "gll", "line", "rmc", "tod", "vtg", "zda")
 
     def __init__(self, tod: str, line: int) -> None:
         self.tod = tod
@@ -327,6 +332,7 @@ class _Epoch:
         self.rmc: Any = None
         self.gga: Any = None
         self.gga_line = 0
+        self.gll: Any = None
         self.vtg: Any = None
         self.zda: Any = None
 
@@ -344,7 +350,8 @@ def _checksum_ok(sentence: str) -> bool | None:
 
 
 def _nmea_sentences(path: Path) -> list[tuple[int, str, str]]:
-    """(line, type, sentence) of every RMC, GGA, VTG, ZDA and GNS sentence of the file, in order."""
+    """(line, type, sentence) of every RMC, GGA, VTG, ZDA, GNS and GLL sentence of the file, in
+    order."""
     if not path.is_file():
         raise FileNotFoundError(f"log file not found: {path}")
     out: list[tuple[int, str, str]] = []
@@ -360,6 +367,10 @@ def read_nmea(path: Path) -> GnssTrack:
     import pynmea2
 
     found = _nmea_sentences(path)
+    # GLL (position and time of day) is read in a log that has no RMC, GGA or GNS (a receiver
+    # set to send GLL alone); beside those it adds nothing they do not give
+    if any(kind in ("RMC", "GGA", "GNS") for _, kind, _ in found):
+        found = [f for f in found if f[1] != "GLL"]
     b = TrackBuilder(str(path), "nmea")
     # a log whose receiver writes checksums: a sentence without one is a line cut short (a power
     # cut, a full card); a log without any checksum is read as it is
@@ -376,6 +387,9 @@ def read_nmea(path: Path) -> GnssTrack:
             continue
         n_fields = s.split("*", 1)[0].count(",")
         if n_fields < _NMEA_FIELDS[kind]:
+            if kind == "GLL":  # NMEA 0183 1.x: position only, no time or status
+                b.skip("GLL without time (NMEA 0183 1.x)", number)
+                continue
             if ok is None:
                 b.skip("sentence cut short (too few fields)", number)
                 continue
@@ -395,7 +409,7 @@ def read_nmea(path: Path) -> GnssTrack:
             if current is not None:
                 current.vtg = msg
             continue
-        tod = msg.data[0]
+        tod = msg.data[_NMEA_TIME_FIELD.get(kind, 0)]
         if not tod:
             b.skip(f"{kind} without time", number)
             continue
@@ -410,10 +424,12 @@ def read_nmea(path: Path) -> GnssTrack:
                 current.gga, current.gga_line = _gns_as_gga(msg), number
         elif kind == "ZDA":
             current.zda = msg
+        elif kind == "GLL":
+            current.gll = msg
         else:
             current.gga, current.gga_line = msg, number
     if not found:
-        raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA or VTG sentence in the file")
+        raise ValueError(f"{path}: line 1: no NMEA 0183 RMC, GGA, GLL or VTG sentence in the file")
     epochs, tods, dates = _nmea_times(b, epochs)
     # the epochs before the first dated RMC or ZDA (a log that starts mid-epoch, or before the
     # receiver had a date) take its date, a day earlier for each midnight passed between them
@@ -435,7 +451,7 @@ def read_nmea(path: Path) -> GnssTrack:
         elif last_tod is not None and _midnight(last_tod, tod):
             day_offset += 1
         last_tod = tod
-        if e.rmc is None and e.gga is None:
+        if e.rmc is None and e.gga is None and e.gll is None:
             continue  # a ZDA alone: the date, no fix
         if tod == SECONDS_PER_DAY:
             # 23:59:60, a leap second (UTC): Unix time, and so a ROS stamp, has no such second
@@ -548,7 +564,7 @@ def _nmea_fields(
 ) -> tuple[float, float, float, float | None, float | None, float, float, int] | None:
     """lat, lon, height, GGA altitude, geoid separation, speed, course, status of an epoch
     (None without a position); ValueError when a field is not a number."""
-    src = e.gga if e.gga is not None and e.gga.lat else e.rmc
+    src = e.gga if e.gga is not None and e.gga.lat else (e.rmc if e.rmc is not None else e.gll)
     if src is None or not src.lat or not src.lon:
         return None
     lat, lon = float(src.latitude), float(src.longitude)
@@ -575,7 +591,21 @@ def _nmea_fields(
 def _nmea_no_fix(e: _Epoch) -> str | None:
     """Why the epoch is no fix, or None."""
     if e.rmc is None and e.gga is None:
-        return "no RMC or GGA"
+        if e.gll is None:
+            return "no RMC, GGA or GLL"
+        # an epoch of GLL alone: its status (A valid, V not) and, from NMEA 0183 2.3 on, its mode
+        # (A autonomous, D differential; 4.x adds P precise, R RTK, F float RTK; E dead
+        # reckoning, M manual, S simulator, N no fix)
+        if e.gll.data[5] != "A":
+            return f"no fix (GLL status {e.gll.data[5] or 'empty'})"
+        mode = e.gll.data[6] if len(e.gll.data) > 6 else ""
+        if mode == "N":
+            return "no fix (GLL mode N)"
+        if mode == "E":
+            return "dead reckoning (GLL mode E)"
+        if mode not in ("", "A", "D", "P", "R", "F"):
+            return f"not a measured fix (GLL mode {mode})"
+        return None
     if e.rmc is not None:
         if e.rmc.data[1] != "A":
             return f"no fix (RMC status {e.rmc.data[1] or 'empty'})"

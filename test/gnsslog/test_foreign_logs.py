@@ -304,3 +304,49 @@ def test_an_mtk_logger_export_with_units_in_its_values(tmp_path: Path) -> None:
     _one_line_error(bad, "line 2", "'3 furlongs': the unit 'furlongs' is not one the reader")
     bad = _csv(tmp_path, "bad2.csv", "time_s,lat,lon,valid\n0,41.8,12.6,maybe\n")
     _one_line_error(bad, "line 2", "'maybe' is not a fix kind the reader knows")
+
+
+def _gll(tod: str, lat_min: float, status: str = "A", mode: str | None = "A") -> str:
+    tail = "" if mode is None else f",{mode}"
+    return nmea(f"GPGLL,51{lat_min:07.4f},N,00500.0000,E,{tod},{status}{tail}")
+
+
+def test_an_nmea_log_of_gll_sentences_only(tmp_path: Path) -> None:
+    # GLL alone (gpsd's sounder.log, receivers set to send it only): time of day and position,
+    # no date, no speed. Due north 0.0054 arc minutes a second: 0.0054 / 60 deg x 111 254 m/deg
+    # (the WGS-84 meridian degree at 51 deg N) = 10.01 m/s. Status V, mode N (no fix), E (dead
+    # reckoning) and S (simulator) are no fixes; NMEA 2.0's GLL has no mode field.
+    lines = [_gll(f"1200{k:02d}.00", k * 0.0054) for k in range(6)]
+    lines.insert(2, _gll("120001.50", 0.0081, status="V"))
+    lines += [_gll("120006.00", 6 * 0.0054, mode="N"), _gll("120007.00", 7 * 0.0054, mode="E")]
+    lines += [_gll("120008.00", 8 * 0.0054, mode="S")]
+    lines += [_gll(f"1200{k:02d}.00", k * 0.0054, mode=None) for k in (9, 10)]
+    p = tmp_path / "gll.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    track = read_log(p)
+    assert track.time_ns.tolist() == [(12 * 3600 + k) * 10**9 for k in (0, 1, 2, 3, 4, 5, 9, 10)]
+    np.testing.assert_allclose(track.lat_deg[:6], 51 + np.arange(6) * 0.0054 / 60, atol=1e-9)
+    np.testing.assert_array_equal(track.lon_deg, 5.0)
+    assert track.skipped == {
+        "no fix (GLL status V)": 1,
+        "no fix (GLL mode N)": 1,
+        "dead reckoning (GLL mode E)": 1,
+        "not a measured fix (GLL mode S)": 1,
+    }
+    drive = build_drive(track, RULES)
+    np.testing.assert_allclose(drive.speed_mps[:6], 10.01, atol=0.01)
+    text = summary_text(drive)
+    assert "the log gives no date: UTC times of day from 1970-01-01" in text
+    assert "Speed:             from the positions" in text
+    # NMEA 0183 1.x's GLL (position only) is no fix; beside RMC, GLL is not read (a GLL between
+    # two RMC epochs would be a fix of its own)
+    p2 = tmp_path / "gll1.nmea"
+    p2.write_text(nmea("GPGLL,5100.0000,N,00500.0000,E") + "\n" + "\n".join(lines) + "\n")
+    assert read_log(p2).skipped["GLL without time (NMEA 0183 1.x)"] == 1
+    rmc = [
+        nmea(f"GPRMC,1200{k:02d}.00,A,5100.0000,N,00500.0000,E,0.00,0.0,010120,,,A") for k in (0, 2)
+    ]
+    p3 = tmp_path / "rmc_gll.nmea"
+    p3.write_text("\n".join([rmc[0], _gll("120001.00", 0.0), rmc[1]]) + "\n")
+    mixed = read_log(p3)
+    assert mixed.n == 2 and not mixed.skipped

@@ -180,7 +180,7 @@ def test_csv_columns_and_units(tmp_path: Path) -> None:
             nmea("GPRMC,120000.00,A,51xx.0000,N,00500.0000,E,1.0,0.0,010120,,,A") + "\n",
             "malformed field (position, speed, course, height) 1 (first at line 1)",
         ),
-        ("e.nmea", "hello\n", "line 1: no NMEA 0183 RMC, GGA or VTG sentence"),
+        ("e.nmea", "hello\n", "line 1: no NMEA 0183 RMC, GGA, GLL or VTG sentence"),
         ("f.gpx", "<gpx><trk>", "not a valid GPX file"),
         (
             "k.gpx",
