@@ -12,7 +12,10 @@
 * Speed: the log's speed over ground where it has one; elsewhere from the positions, the
   geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
   over the time between them (both neighbours when there are two, never across a dropout; a
-  fix alone between two dropouts takes the mean speed across them).
+  fix alone between two dropouts takes the mean speed across them). A step faster than the
+  vehicle's top speed beyond the accuracy of both fixes (a jump: a position error) gives no
+  speed or azimuth, as a dropout; a fix between two jumps takes the speed linear in time
+  between the samples around it.
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
   along the geodesic azimuth to the next (or from the previous) fix, across a dropout for a fix
   with no neighbour on its side of it; no vertical component (NMEA, GPX, FIT and TCX carry
@@ -104,6 +107,7 @@ class ImportSummary:
     first_skipped: dict[str, int]
     jumps: tuple[Dropout, ...] = ()  # steps whose positions imply more than the top speed
     drive_of: tuple[int, int] = (1, 1)  # this drive, of the drives of the log
+    jump_speeds: int = 0  # samples between two jumps whose speed is interpolated
 
 
 @dataclass(frozen=True)
@@ -207,7 +211,8 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         )
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
-    jumps = _position_jumps(track, dt, dist, rules)
+    jump_steps = _position_jumps(track, dt, dist, rules)
+    jumps = tuple(Dropout(int(t[i]), float(dt[i]), float(dist[i])) for i in jump_steps)
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
     insert_after: dict[int, int] = {}
@@ -244,14 +249,19 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     dts = np.diff(time_ns).astype(np.float64) / NS_PER_S
     joined = dts <= rules.gap_factor * step + 1e-9
     joined |= np.isin(time_ns[:-1], [s.start_ns for s in stops]) | filled[1:] | filled[:-1]
+    # a jump (a position error) gives no speed and no direction: as a dropout does
+    jump = np.zeros(max(track.n - 1, 0), dtype=np.bool_)
+    jump[jump_steps] = True
+    jumped = (src[1:] != src[:-1]) & jump[np.minimum(src[:-1], jump.size - 1)]
+    moving = joined & ~jumped
     back = np.full(n, np.nan)
     fwd = np.full(n, np.nan)
-    back[1:] = np.where(joined, d, np.nan)
-    fwd[:-1] = np.where(joined, d, np.nan)
+    back[1:] = np.where(moving, d, np.nan)
+    fwd[:-1] = np.where(moving, d, np.nan)
     back_t = np.full(n, np.nan)
     fwd_t = np.full(n, np.nan)
-    back_t[1:] = np.where(joined, dts, np.nan)
-    fwd_t[:-1] = np.where(joined, dts, np.nan)
+    back_t[1:] = np.where(moving, dts, np.nan)
+    fwd_t[:-1] = np.where(moving, dts, np.nan)
     num = np.nansum(np.vstack([back, fwd]), axis=0)
     den = np.nansum(np.vstack([back_t, fwd_t]), axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -261,27 +271,48 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     # speed the log gives; 0 would be a standstill the positions deny), as its azimuth below
     span_d = np.zeros(n)
     span_t = np.zeros(n)
-    span_d[1:] += d
-    span_d[:-1] += d
-    span_t[1:] += dts
-    span_t[:-1] += dts
+    d_ok = np.where(jumped, 0.0, d)
+    dts_ok = np.where(jumped, 0.0, dts)
+    span_d[1:] += d_ok
+    span_d[:-1] += d_ok
+    span_t[1:] += dts_ok
+    span_t[:-1] += dts_ok
     with np.errstate(invalid="ignore", divide="ignore"):
         from_pos = np.where(np.isfinite(from_pos) | ~(span_t > 0), from_pos, span_d / span_t)
     missing = ~np.isfinite(speed)
     speed = np.where(missing, from_pos, speed)
+    # a fix between two jumps (a position error) has no speed of its own: linear in time
+    # between the samples around that have one (as the history node fills a short dropout)
+    astray = np.zeros(n, dtype=np.bool_)
+    astray[1:] |= jumped
+    astray[:-1] |= jumped
+    astray &= ~np.isfinite(speed)
+    known = np.isfinite(speed)
+    if astray.any() and known.any():
+        ts = (time_ns - time_ns[0]).astype(np.float64)
+        speed = np.where(astray, np.interp(ts, ts[known], speed[known]), speed)
+    speed_interpolated = int(astray.sum()) if known.any() else 0
     speed = np.where(np.isfinite(speed), speed, 0.0)
     az_fwd = np.full(n, np.nan)
     az_back = np.full(n, np.nan)
-    az_fwd[:-1] = np.where(joined & (d > 0), az, np.nan)
-    az_back[1:] = np.where(joined & (d > 0), az, np.nan)
+    az_fwd[:-1] = np.where(moving & (d > 0), az, np.nan)
+    az_back[1:] = np.where(moving & (d > 0), az, np.nan)
     # a fix alone between two dropouts: the azimuth across the gap (to the next fix, else from
     # the previous), the only direction of travel the log gives
     az_gap = np.full(n, np.nan)
-    az_gap[:-1] = np.where(d > 0, az, np.nan)
-    az_gap[1:] = np.where(np.isfinite(az_gap[1:]), az_gap[1:], np.where(d > 0, az, np.nan))
+    az_gap[:-1] = np.where((d > 0) & ~jumped, az, np.nan)
+    az_gap[1:] = np.where(
+        np.isfinite(az_gap[1:]), az_gap[1:], np.where((d > 0) & ~jumped, az, np.nan)
+    )
     heading = course
     for fallback in (az_fwd, az_back, az_gap):
         heading = np.where(np.isfinite(heading), heading, fallback)
+    if astray.any() and np.isfinite(heading).any():
+        # a fix between two jumps: the direction of the sample before it (else after it)
+        ok_h = np.isfinite(heading)
+        last = np.maximum.accumulate(np.where(ok_h, np.arange(n), -1))
+        first_ok = int(np.argmax(ok_h))
+        heading = np.where(astray, heading[np.where(last >= 0, last, first_ok)], heading)
     heading = np.where(np.isfinite(heading), heading, 0.0)
     rad = np.radians(heading)
     east = np.where(speed > 0, speed * np.sin(rad), 0.0)
@@ -312,6 +343,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         dict(track.first_skipped),
         jumps,
         of,
+        speed_interpolated,
     )
     return ImportedDrive(
         track.source,
@@ -379,7 +411,7 @@ def _check_speed_unit(
 
 def _position_jumps(
     track: GnssTrack, dt: FloatArray, dist: FloatArray, rules: ImportRules
-) -> tuple[Dropout, ...]:
+) -> IntArray:
     """The steps whose positions imply more than the vehicle's top speed, beyond the position
     accuracy of both fixes (a receiver's jump: multipath, a settling fix). When most steps do,
     the log is not one vehicle's track or its times are not seconds: ValueError."""
@@ -394,7 +426,7 @@ def _position_jumps(
             f"{dist[i]:.0f} m in {dt[i]:.3g} s): not one vehicle's track, or its times are not "
             "seconds"
         )
-    return tuple(Dropout(int(track.time_ns[i]), float(dt[i]), float(dist[i])) for i in fast)
+    return fast.astype(np.int64)
 
 
 def bridge_heights(time_ns: IntArray, h: FloatArray, max_gap_s: float) -> tuple[FloatArray, int]:
@@ -494,7 +526,19 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
     if s.jumps:
         lines.append(
             f"Jumps:             {len(s.jumps)} step(s) whose positions move faster than the "
-            "vehicle's top speed (kept as logged)"
+            "vehicle's top speed (positions kept as logged"
+            + (
+                "; a position error: no speed from them"
+                if s.speed_from != "log"
+                else "; the speeds are the log's"
+            )
+            + (
+                f"; the speed of {s.jump_speeds} sample(s) between two jumps linear in time "
+                "between the samples around"
+                if s.jump_speeds
+                else ""
+            )
+            + ")"
         )
         for j in s.jumps[:SHOWN]:
             lines.append(

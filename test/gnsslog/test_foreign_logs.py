@@ -149,6 +149,34 @@ def test_one_position_jump_is_kept_and_listed(tmp_path: Path) -> None:
     assert drive.n == 20  # nothing dropped
 
 
+def test_a_jump_gives_no_speed_from_the_positions(tmp_path: Path) -> None:
+    # positions only, 10 m/s due north (drive_rows): the 11th fix 5 km east of the road, a
+    # position error (gpsbabel's kalman_complex_zinger_in.gpx: 103 869 km/h in the cycle). The
+    # jump fix gets the speed linear in time between the fixes around it (10 m/s), each of those
+    # its speed from its other neighbour (10 m/s), as at a dropout; the fixes stay as logged.
+    rows = drive_rows(20)
+    t, la, lo, h, v = rows[10]
+    rows[10] = (t, la, lo + 5000.0 / (111_320.0 * np.cos(np.radians(la))), h, v)
+    p = write_gpx(tmp_path / "zinger.gpx", rows, speed=False)
+    drive = build_drive(read_log(p), RULES)
+    assert len(drive.summary.jumps) == 2
+    np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=2e-3)
+    assert drive.lon_deg[10] == pytest.approx(rows[10][2], abs=1e-6)  # kept as logged
+    east = drive.east_mps[9:12]
+    np.testing.assert_allclose(east, 0.0, atol=0.05)  # no velocity towards the jump
+    text = summary_text(drive)
+    assert "no speed from them; the speed of 1 sample(s) between two jumps linear in time" in text
+    # a jump that does not come back (a position offset): each end fix's speed from its other
+    # neighbour, nothing interpolated
+    rows = drive_rows(20)
+    rows[10:] = [(t, la, lo + 0.1, h, v) for t, la, lo, h, v in rows[10:]]
+    p = write_gpx(tmp_path / "offset.gpx", rows, speed=False)
+    drive = build_drive(read_log(p), RULES)
+    assert len(drive.summary.jumps) == 1
+    np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=2e-3)
+    assert "between two jumps" not in summary_text(drive)
+
+
 def test_a_log_of_several_drives_is_refused_listing_them(tmp_path: Path) -> None:
     # a logger left on: 10 fixes, 10 h parked, 12 fixes
     rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
