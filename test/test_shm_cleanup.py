@@ -2,7 +2,7 @@
 without rclpy's teardown (``supervisor.remove_stale_shm_segments``), on a directory the test
 makes: a segment is removed only when no process holds its ``_el`` lock and it is old enough;
 then the same rule on the real /dev/shm against a live rclpy participant and after its
-``os._exit``."""
+``os._exit`` (its own segment goes; a port's segment another live process holds stays)."""
 
 from __future__ import annotations
 
@@ -82,7 +82,33 @@ def test_a_live_participants_segment_stays_and_a_dead_ones_goes() -> None:
         finally:
             p.kill()
             p.wait()
+    # a port's segment (fastrtps_port<N>) is shared by every participant on this host that uses
+    # the port: one a graph of another test still holds stays, by the same rule
+    others = _open_elsewhere(mine)
     _age(mine)
     remove_stale_shm_segments(shm)
-    assert not any(lock.exists() for lock in mine)
-    assert not any(lock.with_name(lock.name.removesuffix("_el")).exists() for lock in mine)
+    gone = [lock for lock in mine if lock not in others]
+    assert gone, f"every segment of the probe is held by another process: {mine}"
+    assert not any(lock.exists() for lock in gone)
+    assert not any(lock.with_name(lock.name.removesuffix("_el")).exists() for lock in gone)
+
+
+def _open_elsewhere(locks: list[Path]) -> set[Path]:
+    """The ``locks`` some live process other than this one has open (``/proc/<pid>/fd``)."""
+    wanted = {str(lock): lock for lock in locks}
+    held: set[Path] = set()
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit() or int(proc.name) == os.getpid():
+            continue
+        try:
+            fds = list((proc / "fd").iterdir())
+        except OSError:  # gone, or not ours to read
+            continue
+        for fd in fds:
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target in wanted:
+                held.add(wanted[target])
+    return held
