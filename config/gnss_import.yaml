@@ -19,3 +19,12 @@ stop_max_gap_s: 180.0
 # drives (a logger left on for days) is refused naming the first such gap: one import is one
 # drive, and the cycle file's reader would interpolate across the gap second by second.
 drive_max_gap_s: 2700.0
+# s: a step faster than the vehicle's top speed beyond the horizontal accuracy of both its fixes
+# (config/gnss.yaml horizontal_accuracy_m) is a position jump. The accuracy is a distance that
+# two fixes may be apart at most once, not once per step: judged over one step of a 10 Hz log
+# it would allow 2 x 9 m in 0.1 s, 180 m/s above the top speed. So the positions are also
+# judged from each fix to the first fix at least jump_span_s later: over 1 s, the step of a
+# 1 Hz receiver (NMEA 0183's usual rate, the rate the step rule alone was checked at), the
+# allowance adds at most 18 m/s at any rate. A longer span would let a vehicle at top speed
+# hide a larger position error.
+jump_span_s: 1.0

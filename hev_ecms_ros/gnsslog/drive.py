@@ -13,9 +13,11 @@
   geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
   over the time between them (both neighbours when there are two, never across a dropout; a
   fix alone between two dropouts takes the mean speed across them). A step faster than the
-  vehicle's top speed beyond the accuracy of both fixes (a jump: a position error) gives no
-  speed or azimuth, as a dropout; a fix between two jumps takes the speed linear in time
-  between the samples around it.
+  vehicle's top speed beyond the accuracy of both fixes, over the step or over a span of at
+  least config/gnss_import.yaml ``jump_span_s``, and both steps of a fix farther off the line
+  between its neighbours than the accuracy and the tyre adhesion allow (a jump: a position
+  error) give no speed or azimuth, as a dropout; a fix between two jumps takes the speed linear
+  in time between the samples around it.
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
   along the geodesic azimuth to the next (or from the previous) fix, across a dropout for a fix
   with no neighbour on its side of it; no vertical component (NMEA, GPX, FIT and TCX carry
@@ -52,6 +54,7 @@ class ImportRules:
     max_accel_mps2: float = math.inf  # tyre adhesion limit (core.onboard.quality.InputLimits)
     max_speed_mps: float = math.inf  # the vehicle's top speed (core.onboard.quality.InputLimits)
     drive_max_gap_s: float = math.inf  # a longer gap ends the drive (config/gnss_import.yaml)
+    jump_span_s: float = 1.0  # shortest span a position jump is also judged over (same file)
 
     @classmethod
     def from_config(cls) -> ImportRules:
@@ -59,7 +62,9 @@ class ImportRules:
         from hev_ecms_ros.core.onboard.quality import InputLimits
 
         data = load_yaml("gnss_import")
-        check_keys("gnss_import", data, {"gap_factor", "stop_max_gap_s", "drive_max_gap_s"})
+        check_keys(
+            "gnss_import", data, {"gap_factor", "stop_max_gap_s", "drive_max_gap_s", "jump_span_s"}
+        )
         gnss = load_yaml("gnss")
         limits = InputLimits.from_config()
         return cls(
@@ -70,6 +75,7 @@ class ImportRules:
             limits.max_accel,
             limits.max_speed,
             check_range("gnss_import", "drive_max_gap_s", data["drive_max_gap_s"], 0.0, 1e6),
+            check_range("gnss_import", "jump_span_s", data["jump_span_s"], 0.0, 3600.0),
         )
 
 
@@ -413,20 +419,69 @@ def _position_jumps(
     track: GnssTrack, dt: FloatArray, dist: FloatArray, rules: ImportRules
 ) -> IntArray:
     """The steps whose positions imply more than the vehicle's top speed, beyond the position
-    accuracy of both fixes (a receiver's jump: multipath, a settling fix). When most steps do,
-    the log is not one vehicle's track or its times are not seconds: ValueError."""
-    moved = np.maximum(dist - 2.0 * rules.stop_displacement_m, 0.0)
-    fast = np.flatnonzero(moved > rules.max_speed_mps * dt)
-    if 2 * fast.size > dt.size:
-        i = int(fast[0])
+    accuracy of both fixes, or lead to and from a fix off its neighbours' line (a receiver's
+    jump: multipath, a settling fix). The accuracy is a distance that fixes may be apart once,
+    not once per step, so a step is judged three ways: over itself; over the span from each
+    fix to the first fix at least ``jump_span_s`` later (at 10 Hz a step may be 2 x 9 m off in
+    0.1 s, 180 m/s; over 1 s that allowance is 18 m/s at any rate): in a span whose ends are
+    farther apart than the top speed covers plus the accuracy, the steps themselves faster
+    than the top speed are jumps; and by the tyre adhesion limit, which keeps a vehicle within
+    a_max t1 t2 / 2 of the line between its positions t1 before and t2 after (a few cm at 10 Hz):
+    the fix farthest off among its neighbours, off by more than that and the accuracy, between
+    neighbours not a jump apart, is a stray one, both its steps jumps.
+    When most steps are faster than the top speed, the log is not one vehicle's track or its
+    times are not seconds: ValueError."""
+    allowance = 2.0 * rules.stop_displacement_m
+    fast = np.maximum(dist - allowance, 0.0) > rules.max_speed_mps * dt
+    t = (track.time_ns - track.time_ns[0]).astype(np.float64) / NS_PER_S
+    end = np.searchsorted(t, t + rules.jump_span_s - 1e-9, side="left")  # span j..end[j]
+    has = np.flatnonzero(end < track.n)
+    if has.size:
+        b = end[has]
+        _, span_m = geodesic(
+            track.lat_deg[has], track.lon_deg[has], track.lat_deg[b], track.lon_deg[b]
+        )
+        over = span_m - allowance > rules.max_speed_mps * (t[b] - t[has])
+        # the steps inside a span that moves too far: +1 at its first step, -1 after its last
+        cover = np.zeros(track.n, dtype=np.int64)
+        np.add.at(cover, has[over], 1)
+        np.add.at(cover, b[over], -1)
+        inside = np.cumsum(cover)[:-1] > 0
+        fast |= inside & (dist > rules.max_speed_mps * dt)
+    too_fast = np.flatnonzero(fast)
+    if 2 * too_fast.size > dt.size:
+        i = int(too_fast[0])
         raise ValueError(
-            f"{track.source}: at {iso_time(int(track.time_ns[i]))}: {fast.size} of {dt.size} "
+            f"{track.source}: at {iso_time(int(track.time_ns[i]))}: {too_fast.size} of {dt.size} "
             f"steps between fixes move faster than the vehicle's top speed "
             f"({rules.max_speed_mps * 3.6:.0f} km/h, config/vehicle.yaml; e.g. "
             f"{dist[i]:.0f} m in {dt[i]:.3g} s): not one vehicle's track, or its times are not "
             "seconds"
         )
-    return fast.astype(np.int64)
+    if track.n >= 3:
+        # a fix off the line between its neighbours: over t1 then t2 the vehicle leaves that
+        # line by at most a_max t1 t2 / 2 (tyre adhesion), its fix by the accuracy more, its
+        # neighbours' mean by the accuracy too: both its steps are jumps
+        t1, t2 = dt[:-1], dt[1:]
+        w = np.divide(t1, t1 + t2, out=np.zeros_like(t1), where=t1 + t2 > 0)
+        lat = track.lat_deg[:-2] + w * (track.lat_deg[2:] - track.lat_deg[:-2])
+        lon = track.lon_deg[:-2] + w * (track.lon_deg[2:] - track.lon_deg[:-2])
+        _, off_m = geodesic(track.lat_deg[1:-1], track.lon_deg[1:-1], lat, lon)
+        # the fixes next to a stray one are off the line through it by half as much: the fix
+        # farthest off among neighbours whose neighbours are not a jump apart is the stray one
+        # (a track that moves and stays there is a jump of one step)
+        pad = np.concatenate([[-np.inf], off_m, [-np.inf]])
+        peak = (off_m >= pad[:-2]) & (off_m >= pad[2:])
+        _, across_m = geodesic(
+            track.lat_deg[:-2], track.lon_deg[:-2], track.lat_deg[2:], track.lon_deg[2:]
+        )
+        linked = across_m - allowance <= rules.max_speed_mps * (t1 + t2)
+        off_max = allowance + rules.max_accel_mps2 * t1 * t2 / 2.0
+        astray = peak & linked & (off_m > off_max)
+        fast[:-1] |= astray
+        fast[1:] |= astray
+    jumps = np.flatnonzero(fast)
+    return jumps.astype(np.int64)
 
 
 def bridge_heights(time_ns: IntArray, h: FloatArray, max_gap_s: float) -> tuple[FloatArray, int]:
@@ -526,7 +581,7 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
     if s.jumps:
         lines.append(
             f"Jumps:             {len(s.jumps)} step(s) whose positions move faster than the "
-            "vehicle's top speed (positions kept as logged"
+            "vehicle's top speed or to a fix off its neighbours' line (positions kept as logged"
             + (
                 "; a position error: no speed from them"
                 if s.speed_from != "log"

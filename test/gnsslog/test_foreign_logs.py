@@ -177,6 +177,74 @@ def test_a_jump_gives_no_speed_from_the_positions(tmp_path: Path) -> None:
     assert "between two jumps" not in summary_text(drive)
 
 
+M_PER_DEG_LAT = 111_250.0  # at 51 N, as drive_rows takes it
+
+
+def _east(la: float, m: float) -> float:
+    return m / (111_320.0 * np.cos(np.radians(la)))
+
+
+def test_a_stray_fix_at_10_hz_is_a_jump(tmp_path: Path) -> None:
+    # 10 Hz, 30 m/s due north, the 26th fix 22 m east of the road: each of its steps is
+    # sqrt(22^2 + 3^2) = 22.2 m in 0.1 s, within 95 m/s x 0.1 s + 2 x 9 m = 27.5 m, but the fix
+    # is 22 m off the line between its neighbours, beyond 2 x 9 m + 8.83 m/s^2 x 0.1 s x 0.1 s
+    # / 2 = 18.04 m: both its steps are jumps, its speed linear in time between its neighbours
+    rows = drive_rows(50, v=30.0, dt_s=0.1)
+    t, la, lo, h, v = rows[25]
+    rows[25] = (t, la, lo + _east(la, 22.0), h, v)
+    drive = build_drive(read_log(write_gpx(tmp_path / "stray.gpx", rows, speed=False)), RULES)
+    assert [j.start_ns for j in drive.summary.jumps] == [
+        round((T0 + 2.4) * 1e9),
+        round((T0 + 2.5) * 1e9),
+    ]
+    assert all(22.0 < j.displacement_m < 22.5 for j in drive.summary.jumps)
+    np.testing.assert_allclose(drive.speed_mps, 30.0, rtol=2e-3)
+    assert drive.lon_deg[25] == pytest.approx(rows[25][2], abs=1e-7)  # kept as logged
+    # 17 m off stays a fix of the road: within the 18.04 m the accuracy and the tyres allow
+    rows[25] = (t, la, lo + _east(la, 17.0), h, v)
+    drive = build_drive(read_log(write_gpx(tmp_path / "near.gpx", rows, speed=False)), RULES)
+    assert drive.summary.jumps == ()
+
+
+def test_positions_faster_than_the_top_speed_at_10_hz_are_jumps(tmp_path: Path) -> None:
+    # 10 Hz due north: 6 s at 30 m/s, 2 s at 150 m/s (540 km/h, GPSBabel's synthetic 4 Hz
+    # simint250m.csv tops 523 km/h), 6 s at 30 m/s. Each 150 m/s step is 15 m in 0.1 s, within
+    # 95 m/s x 0.1 s + 2 x 9 m = 27.5 m; over 1 s the positions move 150 m, beyond 95 m + 18 m:
+    # the 20 steps faster than 95 m/s (9.5 m in 0.1 s) are jumps, none of the 30 m/s steps
+    speeds = [30.0] * 60 + [150.0] * 20 + [30.0] * 60
+    north = np.concatenate([[0.0], np.cumsum(np.array(speeds) * 0.1)])
+    rows = [(T0 + 0.1 * k, 51.0 + y / M_PER_DEG_LAT, 5.0, 20.0, 0.0) for k, y in enumerate(north)]
+    drive = build_drive(read_log(write_gpx(tmp_path / "fast.gpx", rows, speed=False)), RULES)
+    assert [j.start_ns for j in drive.summary.jumps] == [
+        round((T0 + 0.1 * k) * 1e9) for k in range(60, 80)
+    ]
+    assert all(14.9 < j.displacement_m < 15.1 for j in drive.summary.jumps)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_clean_10_hz_track_with_metre_noise_has_no_jump(tmp_path: Path, seed: int) -> None:
+    # 10 Hz at 190 km/h: 10 s straight, then a 400 m radius bend (6.97 m/s^2 lateral, within
+    # the 8.83 m/s^2 tyre limit) for 20 s; every fix 1-3 m off in a random direction. A step
+    # moves at most 5.3 m + 2 x 3 m < 27.5 m, no fix leaves the line between its neighbours by
+    # more than 2 x 3 m + 0.04 m < 18 m, and 1 s moves at most 52.8 m + 6 m < 113 m: no jump
+    rng = np.random.default_rng(seed)
+    v, r = 190 / 3.6, 400.0
+    s = v * 0.1 * np.arange(301)
+    bend = np.maximum(s - 10 * v, 0.0) / r  # heading change, rad
+    x = np.where(bend > 0, r * (1 - np.cos(bend)), 0.0)
+    y = np.where(bend > 0, 10 * v + r * np.sin(bend), s)
+    off = rng.uniform(1.0, 3.0, s.size)
+    ang = rng.uniform(0.0, 2 * np.pi, s.size)
+    x, y = x + off * np.cos(ang), y + off * np.sin(ang)
+    rows = [
+        (T0 + 0.1 * k, 51.0 + y[k] / M_PER_DEG_LAT, 5.0 + _east(51.0, x[k]), 20.0, v)
+        for k in range(s.size)
+    ]
+    drive = build_drive(read_log(write_gpx(tmp_path / "lap.gpx", rows, speed=False)), RULES)
+    assert drive.summary.jumps == ()
+    assert drive.n == s.size
+
+
 def test_a_log_of_several_drives_is_refused_listing_them(tmp_path: Path) -> None:
     # a logger left on: 10 fixes, 10 h parked, 12 fixes
     rows = drive_rows(10) + [(t + 36_000.0, la, lo, h, v) for t, la, lo, h, v in drive_rows(12)]
