@@ -206,6 +206,22 @@ def test_a_stray_fix_at_10_hz_is_a_jump(tmp_path: Path) -> None:
     assert drive.summary.jumps == ()
 
 
+def test_stray_fixes_are_no_reason_to_refuse_a_log(tmp_path: Path) -> None:
+    # 8 fixes at 1 Hz, 10 m/s due north, the 3rd and 6th 50 m east (GPSBabel's zinger and
+    # ozitracks files, a few fixes with several astray): 4 of the 7 steps lead to or from a
+    # stray fix (50 m off the line, beyond 2 x 9 m + 8.83 m/s^2 x 1 s x 1 s / 2 = 22.4 m), none
+    # faster than 95 m/s + 18 m: jumps, but not "most steps faster than the top speed"
+    rows = drive_rows(8)
+    for k in (2, 5):
+        t, la, lo, h, v = rows[k]
+        rows[k] = (t, la, lo + _east(la, 50.0), h, v)
+    drive = build_drive(read_log(write_gpx(tmp_path / "zingers.gpx", rows, speed=False)), RULES)
+    assert [j.start_ns for j in drive.summary.jumps] == [
+        round((T0 + k) * 1e9) for k in (1, 2, 4, 5)
+    ]
+    np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=2e-3)
+
+
 def test_positions_faster_than_the_top_speed_at_10_hz_are_jumps(tmp_path: Path) -> None:
     # 10 Hz due north: 6 s at 30 m/s, 2 s at 150 m/s (540 km/h, GPSBabel's synthetic 4 Hz
     # simint250m.csv tops 523 km/h), 6 s at 30 m/s. Each 150 m/s step is 15 m in 0.1 s, within
