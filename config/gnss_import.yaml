@@ -28,3 +28,18 @@ drive_max_gap_s: 2700.0
 # allowance adds at most 18 m/s at any rate. A longer span would let a vehicle at top speed
 # hide a larger position error.
 jump_span_s: 1.0
+# s: a speed from positions (a log without speeds: GPX 1.1 tracks, GGA/GLL-only NMEA, CSVs of
+# lat/lon) is the geodesic path from the last fix at least speed_span_s / 2 = T before to the
+# first fix at least T after, through the fix itself, over the time between (shorter near a
+# dropout or jump; hev_ecms_ros/gnsslog/drive.py span_speeds). 2 s is the span a 1 Hz log's two
+# neighbours already give (NMEA 0183's usual rate), so a 1 Hz log's speeds are as they were; at
+# 10 Hz two neighbours would span 0.2 s. A fix's position error, sigma per axis, gives a speed
+# error of sigma sqrt(2) / speed_span_s RMS whatever the rate (the error of the middle fix
+# cancels along the track): 0.71-2.1 m/s for sigma 1-3 m, and at most 2 x 9 m / 2 s = 9 m/s for
+# fixes within config/gnss.yaml horizontal_accuracy_m; the error across the track adds
+# sigma^2 / (v T^2), 0.9 m/s at 10 m/s and sigma 3 m. Over +-T the difference is exact for
+# constant acceleration; an acceleration varying within |a| <= a_max (tyre adhesion, 0.9 g) over
+# the span biases it by at most a_max T / 2 = 4.4 m/s (braking to a standstill and pulling away
+# at the limit; a span cut one-sided at a segment's end: the same bound). A longer span halves
+# the noise and doubles that bias.
+speed_span_s: 2.0

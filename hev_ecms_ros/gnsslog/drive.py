@@ -9,24 +9,30 @@
   most ``stop_max_gap_s`` is a **stop** (a logger that writes nothing while the car stands):
   samples at the log's step are filled in at the first fix's position and height, speed 0.
   Every other gap is a **dropout**: nothing is filled in.
-* Speed: the log's speed over ground where it has one; elsewhere from the positions, the
-  geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
-  over the time between them (both neighbours when there are two, never across a dropout; a
-  fix alone between two dropouts takes the mean speed across them). A step faster than the
+* Speed: the log's speed over ground where it has one; elsewhere from the positions over a
+  span of at least config/gnss_import.yaml ``speed_span_s`` (2 s, T either side): the geodesic
+  distances on the WGS-84 ellipsoid (pyproj ``Geod.inv``) from the last fix at least T before
+  to the fix and from it to the first fix at least T after, over the time between them
+  (:func:`span_speeds`: at 1 Hz its two neighbours, the two steps' sum; at 10 Hz 10 fixes
+  either side, not 0.2 s of position noise). The span never reaches across a dropout or a
+  jump, so it is shortened, down to one side, towards a segment's ends; a fix alone between
+  two dropouts takes the mean speed across them. A step faster than the
   vehicle's top speed beyond the accuracy of both fixes, over the step or over a span of at
   least config/gnss_import.yaml ``jump_span_s``, and both steps of a fix farther off the line
   between its neighbours than the accuracy and the tyre adhesion allow (a jump: a position
   error) give no speed or azimuth, as a dropout; a fix between two jumps takes the speed linear
   in time between the samples around it.
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
-  along the geodesic azimuth to the next (or from the previous) fix, across a dropout for a fix
-  with no neighbour on its side of it; no vertical component (NMEA, GPX, FIT and TCX carry
-  none).
+  along the geodesic azimuth of the chord between the span's ends (centred on the fix), else
+  to the next (or from the previous) fix, across a dropout for a fix alone between two; no
+  vertical component (NMEA, GPX, FIT and TCX carry none).
 * Heights: a sample without one (an RMC-only NMEA epoch: many receivers send GGA less often)
   gets the height linear in time between the samples around it when those are at most
   config/gnss.yaml ``max_gap_s`` apart (the gap the history node itself bridges); otherwise it
   stays NaN (what a driver publishes without a height).
-* Distance: the sum of the geodesic distances between consecutive fixes.
+* Distance: the speeds integrated (trapezoidal, as the cycle file's reader drives them), and
+  the sum of the geodesic distances between consecutive fixes, which at 5-10 Hz also sums the
+  positions' noise (a 10 Hz track with 3 m of noise: 3.2 x its length).
 """
 
 from __future__ import annotations
@@ -55,6 +61,7 @@ class ImportRules:
     max_speed_mps: float = math.inf  # the vehicle's top speed (core.onboard.quality.InputLimits)
     drive_max_gap_s: float = math.inf  # a longer gap ends the drive (config/gnss_import.yaml)
     jump_span_s: float = 1.0  # shortest span a position jump is also judged over (same file)
+    speed_span_s: float = 2.0  # shortest span a speed from positions is taken over (same file)
 
     @classmethod
     def from_config(cls) -> ImportRules:
@@ -63,7 +70,9 @@ class ImportRules:
 
         data = load_yaml("gnss_import")
         check_keys(
-            "gnss_import", data, {"gap_factor", "stop_max_gap_s", "drive_max_gap_s", "jump_span_s"}
+            "gnss_import",
+            data,
+            {"gap_factor", "stop_max_gap_s", "drive_max_gap_s", "jump_span_s", "speed_span_s"},
         )
         gnss = load_yaml("gnss")
         limits = InputLimits.from_config()
@@ -76,6 +85,7 @@ class ImportRules:
             limits.max_speed,
             check_range("gnss_import", "drive_max_gap_s", data["drive_max_gap_s"], 0.0, 1e6),
             check_range("gnss_import", "jump_span_s", data["jump_span_s"], 0.0, 3600.0),
+            check_range("gnss_import", "speed_span_s", data["speed_span_s"], 0.0, 60.0),
         )
 
 
@@ -114,6 +124,7 @@ class ImportSummary:
     jumps: tuple[Dropout, ...] = ()  # steps whose positions imply more than the top speed
     drive_of: tuple[int, int] = (1, 1)  # this drive, of the drives of the log
     jump_speeds: int = 0  # samples between two jumps whose speed is interpolated
+    travelled_m: float = math.nan  # the speeds integrated over every step (trapezoidal)
 
 
 @dataclass(frozen=True)
@@ -155,6 +166,55 @@ def geodesic(
 
     az, _, dist = Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)
     return np.asarray(az, dtype=np.float64), np.asarray(dist, dtype=np.float64)
+
+
+# s: a receiver's time stamps jitter by a few ms (the Delft log's 1 Hz steps are 0.998-1.002 s,
+# the Everland lap's 10 Hz steps 0.099-0.101 s), so a span's end is the first fix at least
+# this much short of its half span away: a 1 Hz log's span stays its two neighbours
+SPAN_JITTER_S = 0.01
+
+
+def span_ends(time_ns: IntArray, moving: BoolArray, span_s: float) -> tuple[IntArray, IntArray]:
+    """The ends (j0, j1) of the span each sample's speed from positions is taken over: the
+    last sample at least ``span_s`` / 2 before it and the first at least that after it (to
+    :data:`SPAN_JITTER_S`; at least its neighbours), within its segment (the samples joined by
+    ``moving`` steps, no dropout or jump between them), so shortened towards a segment's
+    ends; j0 = j1 for a sample alone in its segment."""
+    n = time_ns.size
+    idx = np.arange(n)
+    seg = np.concatenate([[0], np.cumsum(~moving)])
+    first = np.searchsorted(seg, seg, side="left")
+    last = np.searchsorted(seg, seg, side="right") - 1
+    half_ns = max(round(span_s / 2 * NS_PER_S) - round(SPAN_JITTER_S * NS_PER_S), 1)
+    j0 = np.searchsorted(time_ns, time_ns - half_ns, side="right") - 1
+    j1 = np.searchsorted(time_ns, time_ns + half_ns, side="left")
+    j0 = np.clip(np.minimum(j0, idx - 1), first, idx)
+    j1 = np.clip(np.maximum(j1, idx + 1), idx, last)
+    return j0.astype(np.int64), j1.astype(np.int64)
+
+
+def span_speeds(
+    time_ns: IntArray, lat: FloatArray, lon: FloatArray, j0: IntArray, j1: IntArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Speed (m/s; NaN for a sample alone in its segment), the metres it is taken over and the
+    azimuth (deg; NaN without a chord) of each sample from the positions of its span j0..j1
+    (:func:`span_ends`): the geodesics j0 -> i -> j1 over the time j0 -> j1 (the path through
+    the sample itself: with a sample's neighbours as the ends, the rule of a 1 Hz log's two
+    steps; a position's error along the track cancels in the sum), and the azimuth of the
+    chord j0 -> j1 (centred on the sample: the tangent there on a bend driven at constant speed
+    and yaw rate, with half the noise of a half-span leg)."""
+    i = np.arange(time_ns.size)
+    back_ok, fwd_ok = j0 < i, j1 > i
+    _, back = geodesic(lat[j0], lon[j0], lat, lon)
+    _, fwd = geodesic(lat, lon, lat[j1], lon[j1])
+    back_s = (time_ns - time_ns[j0]).astype(np.float64) / NS_PER_S
+    fwd_s = (time_ns[j1] - time_ns).astype(np.float64) / NS_PER_S
+    num = np.where(back_ok, back, 0.0) + np.where(fwd_ok, fwd, 0.0)
+    den = np.where(back_ok, back_s, 0.0) + np.where(fwd_ok, fwd_s, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        speed = np.where(den > 0, num / den, np.nan)
+    az, chord = geodesic(lat[j0], lon[j0], lat[j1], lon[j1])
+    return speed, num, np.where((j1 > j0) & (chord > 0), az, np.nan)
 
 
 def split_drives(track: GnssTrack, rules: ImportRules) -> list[GnssTrack]:
@@ -260,18 +320,8 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     jump[jump_steps] = True
     jumped = (src[1:] != src[:-1]) & jump[np.minimum(src[:-1], jump.size - 1)]
     moving = joined & ~jumped
-    back = np.full(n, np.nan)
-    fwd = np.full(n, np.nan)
-    back[1:] = np.where(moving, d, np.nan)
-    fwd[:-1] = np.where(moving, d, np.nan)
-    back_t = np.full(n, np.nan)
-    fwd_t = np.full(n, np.nan)
-    back_t[1:] = np.where(moving, dts, np.nan)
-    fwd_t[:-1] = np.where(moving, dts, np.nan)
-    num = np.nansum(np.vstack([back, fwd]), axis=0)
-    den = np.nansum(np.vstack([back_t, fwd_t]), axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        from_pos = np.where(den > 0, num / den, np.nan)
+    j0, j1 = span_ends(time_ns, moving, rules.speed_span_s)
+    from_pos, num, az_span = span_speeds(time_ns, lat, lon, j0, j1)
     _check_speed_unit(track, time_ns, speed, from_pos, num, rules)
     # a fix alone between two dropouts: the mean speed across the gaps around it (the only
     # speed the log gives; 0 would be a standstill the positions deny), as its azimuth below
@@ -311,7 +361,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         np.isfinite(az_gap[1:]), az_gap[1:], np.where((d > 0) & ~jumped, az, np.nan)
     )
     heading = course
-    for fallback in (az_fwd, az_back, az_gap):
+    for fallback in (az_span, az_fwd, az_back, az_gap):
         heading = np.where(np.isfinite(heading), heading, fallback)
     if astray.any() and np.isfinite(heading).any():
         # a fix between two jumps: the direction of the sample before it (else after it)
@@ -350,6 +400,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         jumps,
         of,
         speed_interpolated,
+        float(np.sum((speed[:-1] + speed[1:]) / 2.0 * dts)),
     )
     return ImportedDrive(
         track.source,
@@ -539,8 +590,10 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
         f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}"
         + (" (the log gives no date: UTC times of day from 1970-01-01)" if _undated(drive) else ""),
-        f"Distance:          {s.distance_m / 1000:.3f} km (geodesic between consecutive fixes, "
-        "WGS-84)",
+        f"Distance:          {s.travelled_m / 1000:.3f} km (the speeds integrated, trapezoidal, "
+        "as the cycle file drives it)",
+        f"{pad}{s.distance_m / 1000:.3f} km geodesic between consecutive fixes (WGS-84; "
+        "position noise adds its zig-zag)",
         f"Rate:              {1 / s.step_s:.2f} Hz (most frequent step {s.step_s:g} s; steps "
         + ", ".join(f"{k:g} s x{v}" for k, v in s.steps.items())
         + ")",
