@@ -32,7 +32,7 @@ from pyproj import Geod
 from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
 from hev_ecms_ros.gnsslog.drive import ImportedDrive
 
-from .logs import T0, write_gpx
+from .logs import T0, nmea, write_gpx
 
 GEOD = Geod(ellps="WGS84")
 LAT0, LON0 = 48.137, 11.575
@@ -214,3 +214,43 @@ def test_the_distance_is_the_speeds_integrated(tmp_path: Path, rules: ImportRule
     half = rules.speed_span_s / 2
     bias_m = sigma**2 / (float(v.min()) * half**2) * DURATION_S
     assert abs(drive.summary.travelled_m - true_m) <= 2 * rules.stop_displacement_m + bias_m
+
+
+def _gga_only(path: Path, t: np.ndarray, lat: np.ndarray, lon: np.ndarray) -> Path:
+    """GGA sentences only (no speed, no date: times of day from 12:00:00), as a receiver set
+    to position output alone writes them; minutes to 1e-6 (0.2 mm)."""
+
+    def dm(x: float, width: int, hemi: str) -> str:
+        d = int(abs(x))
+        return f"{d:0{width}d}{(abs(x) - d) * 60:09.6f},{hemi}"
+
+    lines = []
+    for x, la, lo in zip(t, lat, lon, strict=True):
+        cs = round(float(x) * 100)
+        tod = f"12{cs // 6000:02d}{cs // 100 % 60:02d}.{cs % 100:02d}"
+        lines.append(
+            nmea(
+                f"GPGGA,{tod},{dm(la, 2, 'N' if la >= 0 else 'S')},"
+                f"{dm(lo, 3, 'E' if lo >= 0 else 'W')},1,08,1.0,500.0,M,47.0,M,,"
+            )
+        )
+    path.write_text("\n".join(lines) + "\n", encoding="ascii")
+    return path
+
+
+def test_the_live_players_velocities_of_a_gga_only_10_hz_log(
+    tmp_path: Path, rules: ImportRules
+) -> None:
+    """`hev-ecms play-nmea` of a GGA-only 10 Hz log plays the velocities the import's rule
+    gives (the live graph's history node takes its speed from them): within the same bound."""
+    from hev_ecms_ros.commands.play_nmea import drive_epochs
+
+    sigma = 2.0
+    t, v, lat, lon = true_track(10)
+    la, lo = noisy(lat, lon, sigma, 9)
+    epochs = drive_epochs(str(_gga_only(tmp_path / "gga.nmea", t, la, lo)), 10.0)
+    assert len(epochs) == t.size
+    speed = np.hypot([e.east_mps for e in epochs], [e.north_mps for e in epochs])
+    np.testing.assert_allclose([e.t_s for e in epochs], t, atol=1e-6)
+    rms = float(np.sqrt(np.mean((speed - v) ** 2)))
+    assert rms <= 1.15 * rms_bound(sigma, rules)
