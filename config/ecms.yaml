@@ -387,3 +387,51 @@ lookahead:
   # and the plan over the route's last samples throws regeneration away (friction braking to
   # end at x_1) where a vehicle above it regenerates at any beta > 0.
   end_kinetic: true
+  # replan_final_s: the period of re-plans (replan_s, above) within an update whose plan
+  # reaches the route's end (its horizon holds the destination; 0: replan_s there too). Only
+  # the last horizon re-plans from the measured SoC, so the drift from the plan is corrected
+  # where the trip's end is planned and nowhere else (where replan_s cost lookahead 0.17-0.42 pp
+  # of gap). The period is replan_s's own tuning (30 s, lookahead-oracle on scenario 1
+  # descent), not tuned again.
+  # Criterion, written before measuring (the table's command, `hev-ecms evaluate --scenario 1 2
+  # --road flat descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle
+  # --seeds 5 --horizon 900`, 0 against 30 s, config copies): kept on only if (i) the mean
+  # |terminal SoC - 70 %| over the eight cases falls for both lookahead (5-seed means) and
+  # lookahead-oracle, (ii) no road's mean gap to DP (both scenarios, every seed) is worse by
+  # more than 0.05 pp, (iii) no case's worst-seed shortfall count grows, (iv) the SoC stays
+  # inside 30-90 %; every case reported either way.
+  # Measured 2026-12-25 08:38-08:41 UTC (load 2.0-4.0, config copies, against docs/figures/
+  # evaluate/lookahead_engine_alone/evaluate.csv, which both off reproduce), terminal SoC off ->
+  # 30 s (lookahead 5-seed mean / lookahead-oracle), then with extend_to_end (below) too:
+  #   s1 flat     69.03 -> 69.03 -> 69.03 / 67.75 -> 69.93 -> 69.93
+  #   s1 descent  67.84 -> 67.84 -> 67.84 / 67.52 -> 70.88 -> 70.88
+  #   s1 pass     73.66 -> 73.66 -> 73.66 / 71.69 -> 70.90 -> 70.90
+  #   s1 rolling  68.28 -> 68.28 -> 68.28 / 67.29 -> 70.17 -> 70.17
+  #   s2 flat     71.94 -> 72.24 -> 72.24 / 69.95 -> 69.95 -> 70.09
+  #   s2 descent  66.06 -> 69.15 -> 69.15 / 62.43 -> 62.43 -> 68.65
+  #   s2 pass     80.39 -> 78.41 -> 78.41 / 76.45 -> 76.45 -> 73.28
+  #   s2 rolling  71.19 -> 70.09 -> 70.09 / 70.04 -> 70.04 -> 70.94
+  # mean |SoC - 70 %| lookahead 3.245 -> 2.513 pp, oracle 2.904 -> 2.016 (-> 0.962 with
+  # extend_to_end); mean gap to DP per road, lookahead: flat +0.131 pp (scenario 2 +0.725 ->
+  # +0.987 %: the re-plans solve again on the same Markov prediction of the rest), descent
+  # -0.042, pass -0.211, rolling +0.014; oracle flat +0.009, descent +0.077, pass -0.080,
+  # rolling +0.020 (with extend_to_end -0.027 / -0.294 / -0.361 / -0.006); worst-seed
+  # shortfall counts unchanged. lookahead's scenario 1 plans never reach the route's end (the
+  # plan from 2700 s ends where its predicted speed has driven, short of it), so nothing
+  # changes there. Fails (ii) on lookahead's flat road (+0.131 pp, with or without
+  # extend_to_end) and alone on the oracle's descent (+0.077 pp): 0.
+  replan_final_s: 0
+  # extend_to_end: an update whose horizon ends less than one update period before the trip's
+  # end plans to the trip's end (lookahead-oracle: the true speed to the end; lookahead keeps
+  # the prediction's horizon), so the last full plan holds the destination (x_T = x_1 there)
+  # instead of leaving the last samples to a short plan from a SoC that plan did not aim at
+  # (scenario 2: updates at 0, 900, 1800, 2700 and 3600 s of 3641). Criterion: that of
+  # replan_final_s (above), measured with it and without.
+  # Measured with replan_final_s 0 (the same run's table): lookahead unchanged on every case
+  # (it keeps its horizon), so (i) fails; the oracle's scenario 2 flat 69.95 -> 69.55 %,
+  # descent 62.43 -> 65.04, pass 76.45 -> 74.02, rolling 70.04 -> 70.28 % (mean |SoC - 70 %|
+  # 2.904 -> 2.355 pp), every road's mean gap lower (flat -0.040, descent -0.016, pass -0.217,
+  # rolling -0.011 pp) but scenario 2 pass's shortfall 0 -> 1 sample (iii). With
+  # replan_final_s 30 the figures above (the oracle's mean |SoC - 70 %| 0.962 pp, within the
+  # band on 6 of 8 cases, not scenario 2 descent / pass): fails on lookahead's flat gap. Off.
+  extend_to_end: false

@@ -124,6 +124,13 @@ def reaches_route_end(preview: RoutePreview, start: float, end: float) -> bool:
     return start < preview.length and _at_route_end(preview, end)
 
 
+def plan_reaches_end(plan: LookaheadPlan, preview: RoutePreview) -> bool:
+    """Whether ``plan`` (along ``preview``) ends at the route's end (:func:`reaches_route_end`
+    over the distances of its reference)."""
+    d = plan.reference.distance
+    return reaches_route_end(preview, float(d[0]), float(d[-1]))
+
+
 def end_condition(
     ref: TerrainReference,
     recovery: StopRecovery | None,
@@ -341,6 +348,7 @@ __all__ = [
     "ceiling_contacts",
     "end_condition",
     "plan_lookahead",
+    "plan_reaches_end",
     "reaches_route_end",
     "reserve_needed_until",
     "tracked_before_ceiling",

@@ -109,6 +109,12 @@ class LookaheadParams:
     # the plan's end condition also leaves room for the stop recovery E_rec of the speed at the
     # horizon's end (``ems.lookahead.end_condition``)
     end_kinetic: bool = False
+    # s between re-plans within an update whose plan reaches the route's end (0: replan_s
+    # there too; ems.lookahead.reaches_route_end, OnboardEms.replan_due)
+    replan_final_s: float = 0.0
+    # the last full update's plan extended to the trip's end when that end lies less than one
+    # update period past its horizon (lookahead-oracle: the true speed to the end)
+    extend_to_end: bool = False
 
 
 @dataclass(frozen=True)
@@ -276,9 +282,11 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "ceiling_spare",
             "replan_s",
             "end_kinetic",
+            "replan_final_s",
+            "extend_to_end",
         },
     )
-    for key in ("keep_reserve", "release_reserve_at_end", "end_kinetic"):
+    for key in ("keep_reserve", "release_reserve_at_end", "end_kinetic", "extend_to_end"):
         if not isinstance(la[key], bool):
             raise ValueError(f"lookahead.{key}: must be true or false, got {la[key]!r}")
     lookahead = LookaheadParams(
@@ -293,6 +301,8 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         ),
         replan_s=check_range("lookahead", "replan_s", la["replan_s"], 0.0),
         end_kinetic=la["end_kinetic"],
+        replan_final_s=check_range("lookahead", "replan_final_s", la["replan_final_s"], 0.0),
+        extend_to_end=la["extend_to_end"],
     )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(

@@ -9,6 +9,7 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +38,9 @@ from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand, demand_of_sample
 from hev_ecms_ros.core.powertrain.powertrain import SampleDemand, StepResult
 from hev_ecms_ros.core.types import FloatArray, scalar
+
+if TYPE_CHECKING:
+    from hev_ecms_ros.core.ems.lookahead import LookaheadPlan
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,7 @@ class PlanInput:
     valid: bool  # the predictor's verdict on that speed
     preview: RoutePreview
     what: str  # whose speed it is ("the predicted speed", "the TRUE future speed")
+    reaches_end: bool = False  # the plan ends at the route's end (ems.lookahead.reaches_route_end)
 
 
 class OnboardEms:
@@ -138,8 +143,15 @@ class OnboardEms:
         )
         # the last update's plan input (re-planned every lookahead.replan_s within the update)
         self.planned: PlanInput | None = None
-        la = params.lookahead.replan_s
-        self.replan_steps = max(1, round(la / self.dt)) if ul.preview and la > 0.0 else 0
+        # (lookahead.replan_final_s instead within an update whose plan reaches the route's end)
+        self.replan_steps = self._steps(params.lookahead.replan_s)
+        self.replan_final_steps = self._steps(params.lookahead.replan_final_s)
+        self.replan_final_steps = self.replan_final_steps or self.replan_steps
+
+    def _steps(self, period_s: float) -> int:
+        """Samples between re-plans of period ``period_s`` s (0: none, or no preview)."""
+        ul = self.update_law
+        return max(1, round(period_s / self.dt)) if ul.preview and period_s > 0.0 else 0
 
     @property
     def uses_prediction(self) -> bool:
@@ -229,24 +241,23 @@ class OnboardEms:
         v = np.array(speed, dtype=np.float64).reshape(-1)  # a copy: the caller's may change
         given = PlanInput(v, bool(valid), preview, what)
         try:
-            up = self._solve_plan(soc, given, distance0)
+            up, plan = self._solve_plan(soc, given, distance0)
         except NoAdmissibleTrajectory as exc:
             self.planned = None  # no plan of this update to re-solve between updates
             return self._kept(soc, what, exc)
-        self.planned = given
+        from hev_ecms_ros.core.ems.lookahead import plan_reaches_end
+
+        self.planned = replace(given, reaches_end=plan_reaches_end(plan, preview))
         return up
 
     def replan_due(self, offset: int) -> bool:
         """Whether the sample ``offset`` samples after the last update's sample re-plans
-        (``lookahead.replan_s``; at least 2 of that update's samples left to plan on)."""
-        n = self.replan_steps
-        return (
-            n > 0
-            and self.planned is not None
-            and 0 < offset
-            and offset % n == 0
-            and self.planned.speed.size - offset >= 2
-        )
+        (``lookahead.replan_s``, ``lookahead.replan_final_s`` where the update's plan reaches
+        the route's end; at least 2 of that update's samples left to plan on)."""
+        if self.planned is None:
+            return False
+        n = self.replan_final_steps if self.planned.reaches_end else self.replan_steps
+        return n > 0 and 0 < offset and offset % n == 0 and self.planned.speed.size - offset >= 2
 
     def replan(self, soc: float, offset: int, distance0: float) -> BetaUpdate:
         """The last update's plan solved again from the measured ``soc`` at ``distance0`` m, on
@@ -260,7 +271,8 @@ class OnboardEms:
 
         what = f"the rest (from +{offset * self.dt:g} s) of {p.what}"
         try:
-            return self._solve_plan(soc, replace(p, speed=p.speed[offset:], what=what), distance0)
+            up, _ = self._solve_plan(soc, replace(p, speed=p.speed[offset:], what=what), distance0)
+            return up
         except NoAdmissibleTrajectory as exc:
             return self._kept(soc, what, exc)
 
@@ -271,9 +283,11 @@ class OnboardEms:
         reason = f"plan on {what} from SoC {100 * soc:.2f} %: {exc}; previous reference kept"
         return BetaUpdate(self.beta_hat, math.nan, False, False, reason)
 
-    def _solve_plan(self, soc: float, given: PlanInput, distance0: float) -> BetaUpdate:
+    def _solve_plan(
+        self, soc: float, given: PlanInput, distance0: float
+    ) -> tuple[BetaUpdate, LookaheadPlan]:
         """The plan on ``given`` from ``soc`` at ``distance0`` m: its SoC becomes the reference
-        and its costate β̂ (kept when it has none)."""
+        and its costate β̂ (kept when it has none); the update and the plan."""
         from hev_ecms_ros.core.ems.lookahead import plan_lookahead
 
         what, valid = given.what, given.valid
@@ -300,7 +314,7 @@ class OnboardEms:
         if not solved:
             reason += f"; {NOTE_NO_COSTATE}"
         # used_prediction: the plan (on this speed) gave β̂ and the SoC reference
-        return BetaUpdate(self.beta_hat, plan.beta_hat, solved, solved, reason)
+        return BetaUpdate(self.beta_hat, plan.beta_hat, solved, solved, reason), plan
 
     def beta_for(
         self, soc: float, speed: float, altitude: float = 0.0, distance: float | None = None

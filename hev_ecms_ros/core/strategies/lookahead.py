@@ -44,6 +44,10 @@ def predicted_plan(ctx: UpdateContext) -> Outcome:
 def true_future_plan(ctx: UpdateContext) -> Outcome:
     c = ctx.problem.cycle
     k1 = min(ctx.k0 + ctx.schedule.steps, c.n_samples)
+    if ctx.problem.params.lookahead.extend_to_end and c.n_samples - k1 < ctx.schedule.steps:
+        # lookahead.extend_to_end: the trip ends within one update period past the horizon,
+        # so this plan runs to the end (a later, shorter update re-plans the last samples)
+        k1 = c.n_samples
     if k1 - ctx.k0 < 2:
         return Outcome(None, True, "fewer than 2 samples ahead: previous plan kept")
     return _plan(ctx, c.speed[ctx.k0 : k1], True, "the TRUE future speed")

@@ -480,3 +480,51 @@ def test_an_update_plan_with_no_admissible_trajectory_keeps_the_reference() -> N
     assert not up.solved and "no admissible trajectory" in up.reason
     assert "previous reference kept" in up.reason
     assert not ems.replan_due(10)
+
+
+def test_replan_final_s_re_plans_only_a_plan_that_reaches_the_routes_end() -> None:
+    """lookahead.replan_final_s: the re-plan period within an update whose plan ends at the
+    route's end (here 40 s), replan_s's elsewhere (here none). 100 s at 10 m/s from 0 m ends
+    at 990 m: on a 990 m route it reaches the destination, on a 5 km route it does not."""
+    from hev_ecms_ros.core.onboard import OnboardEms
+
+    v = np.full(100, 10.0)
+    short = RoutePreview("short", np.array([0.0, 990.0]), np.array([0.0, 0.0]))
+    long = RoutePreview("long", np.array([0.0, 5000.0]), np.array([0.0, 0.0]))
+    p = replace(P, lookahead=replace(P.lookahead, replan_s=0.0, replan_final_s=40.0))
+    ems = OnboardEms(PT, p, 0.7, 1.0, "lookahead")
+    ems.plan(0.7, v, True, short, 0.0, "a hand speed")
+    assert ems.planned is not None and ems.planned.reaches_end
+    assert [m for m in range(101) if ems.replan_due(m)] == [40, 80]
+    ems.plan(0.7, v, True, long, 0.0, "a hand speed")
+    assert ems.planned is not None and not ems.planned.reaches_end
+    assert not any(ems.replan_due(m) for m in range(101))
+    # 0: replan_s's period there too (here 30 s, on both routes)
+    both = replace(P, lookahead=replace(P.lookahead, replan_s=30.0, replan_final_s=0.0))
+    for road in (short, long):
+        e = OnboardEms(PT, both, 0.7, 1.0, "lookahead")
+        e.plan(0.7, v, True, road, 0.0, "a hand speed")
+        assert [m for m in range(101) if e.replan_due(m)] == [30, 60, 90]
+
+
+def test_extend_to_end_plans_the_oracle_to_the_trips_end() -> None:
+    """lookahead.extend_to_end: with H = 200 s a 500-sample trip updates at 0, 200 and 400 s;
+    the horizon from 200 s ends 100 s before the trip's end (less than one update period), so
+    that plan runs on the true speed to the end (300 samples) and aims at x_1 there; the
+    others are unchanged."""
+    from hev_ecms_ros.core.scenario.run import run_scenario
+
+    c, _ = _descent()
+    part = cycles.DriveCycle("part", c.time[:500], c.speed[:500], c.slope[:500], c.altitude[:500])
+    reasons = {}
+    for on in (False, True):
+        la = replace(P.lookahead, soc_step=0.004, extend_to_end=on)
+        run = run_scenario(part, PT, "lookahead-oracle", params=replace(P, lookahead=la),
+                           horizon_s=200.0)  # fmt: skip
+        reasons[on] = [e.reason for e in run.beta_log]
+    assert len(reasons[True]) == len(reasons[False]) == 3
+    assert reasons[True][0] == reasons[False][0] and reasons[True][2] == reasons[False][2]
+    # the plan from 200 s: to the trip's end (standstill at the route's end) its target is x_1;
+    # to 400 s (7.1 m/s, the road lower ahead) the end condition's lower SoC
+    assert "-> target 70.00 %" in reasons[True][1]
+    assert "-> target 70.00 %" not in reasons[False][1]
