@@ -435,3 +435,8 @@ lookahead:
   # replan_final_s 30 the figures above (the oracle's mean |SoC - 70 %| 0.962 pp, within the
   # band on 6 of 8 cases, not scenario 2 descent / pass): fails on lookahead's flat gap. Off.
   extend_to_end: false
+  # A plan whose DP offers a braking sample only what an ECMS does there at any beta >= 1 (the
+  # feasible fuel-free split of the highest next SoC) was measured with the same criterion and
+  # removed: mean |SoC - 70 %| 3.245 -> 4.793 pp (lookahead), 2.904 -> 3.346 pp (oracle), pass
+  # +0.631 pp of gap (docs/results.md "Re-plans on the final approach and a plan the ECMS can
+  # follow when braking").
