@@ -420,6 +420,13 @@ lookahead:
   # plan from 2700 s ends where its predicted speed has driven, short of it), so nothing
   # changes there. Fails (ii) on lookahead's flat road (+0.131 pp, with or without
   # extend_to_end) and alone on the oracle's descent (+0.077 pp): 0.
+  # Second criterion, written before measuring (the period tuned on ONE case, lookahead on
+  # scenario 2 flat, where 30 s failed: `hev-ecms evaluate --scenario 2 --road flat --strategy
+  # lookahead --seeds 5 --horizon 900`, config copies with extend_to_end on, the periods 60,
+  # 90, 120, 150, 300 s): the shortest period whose 5-seed mean gap to DP is no more than
+  # 0.05 pp above that without these re-plans (+0.725 %) and whose mean |SoC_T - 70 %| is no
+  # larger (1.94 pp); none: stays 0. Validated on the table's command with the four parts of
+  # the criterion above (extend_to_end on in the "on" arm).
   replan_final_s: 0
   # extend_to_end: an update whose horizon ends less than one update period before the trip's
   # end plans to the trip's end (lookahead-oracle: the true speed to the end; lookahead keeps
