@@ -324,14 +324,19 @@ def test_ems_sequencer_rejects_bad_inputs():
     assert _kinds(fixed.add_demand(T0, 1.7e9, 1.0, 0.0, 0.0)) == ["Split"]
 
 
-@pytest.mark.parametrize("replan_s", [0.0, 60.0])
-def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run(replan_s: float):
+@pytest.mark.parametrize(("replan_s", "replan_final_s"), [(0.0, 0.0), (60.0, 0.0), (0.0, 60.0)])
+def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run(
+    replan_s: float, replan_final_s: float
+):
     """The ecms node's step for ``lookahead``: fed the samples of 1200 s of scenario 1 on the
     pass route (H = 300 s) with their travelled distance, the offline run's predictions and
     the SoC it reached, it splits nothing before the route preview came, then chooses the
-    offline run's β and motor torque of every sample bit for bit, without re-plans and with
-    one every 60 s (``lookahead.replan_s``: 4 per update, from the plant's SoC). (aecms
-    differs on that window, and the re-plans from the run without: the check can fail.)"""
+    offline run's β and motor torque of every sample bit for bit, without re-plans, with one
+    every 60 s (``lookahead.replan_s``: 4 per update, from the plant's SoC) and with one every
+    60 s only within updates whose plan reaches the route's end (``lookahead.replan_final_s``,
+    on a route that ends where the window's 1000th second is: the plan from 900 s reaches
+    it). (aecms differs on that window, and the re-plans from the run without: the check can
+    fail.)"""
     from hev_ecms_ros.core.scenario import scenario_cycle
     from hev_ecms_ros.core.scenario.run import run_scenario
 
@@ -339,15 +344,20 @@ def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run(rep
     assert np.ptp(c.altitude) > 100.0  # hilly: the plan's slope matters
     pt = Powertrain()
     base = load_ecms_params()
-    p = replace(base, lookahead=replace(base.lookahead, replan_s=replan_s))
+    la = replace(base.lookahead, replan_s=replan_s, replan_final_s=replan_final_s)
+    p = replace(base, lookahead=la)
+    road = RoutePreview.from_cycle(c.window(0, 1000) if replan_final_s else c)
     off = run_scenario(
-        c, pt, "lookahead", horizon_s=300.0, params=p, per_sample=True, keep_predictions=True
-    )
+        c, pt, "lookahead", horizon_s=300.0, params=p, per_sample=True, keep_predictions=True,
+        preview=road,
+    )  # fmt: skip
     aecms = run_scenario(c, pt, "aecms", horizon_s=300.0, per_sample=True)
     assert np.max(np.abs(off.beta - aecms.beta)) > 0.1
-    if replan_s:
-        once = replace(base, lookahead=replace(base.lookahead, replan_s=0.0))
-        plain = run_scenario(c, pt, "lookahead", horizon_s=300.0, params=once, per_sample=True)
+    if replan_s or replan_final_s:
+        once = replace(base, lookahead=replace(base.lookahead, replan_s=0.0, replan_final_s=0.0))
+        plain = run_scenario(
+            c, pt, "lookahead", horizon_s=300.0, params=once, per_sample=True, preview=road
+        )
         assert np.max(np.abs(off.beta - plain.beta)) > 0.01
     from hev_ecms_ros.core.scenario import load_scenario_config
 
@@ -374,7 +384,7 @@ def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run(rep
         take(seq.add_demand(ns, ns * 1e-9, *d))
         if k == 2:
             assert betas == []  # no preview yet: every sample waits
-            take(seq.add_preview(RoutePreview.from_cycle(c)))
+            take(seq.add_preview(road))
             assert len(betas) == 3  # samples 0-2 split (the SoCs after 0 and 1 are in)
         take(seq.add_soc(ns, ns * 1e-9, float(off.soc[k])))
     assert len(betas) == c.n_samples
