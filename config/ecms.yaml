@@ -427,6 +427,10 @@ lookahead:
   # 0.05 pp above that without these re-plans (+0.725 %) and whose mean |SoC_T - 70 %| is no
   # larger (1.94 pp); none: stays 0. Validated on the table's command with the four parts of
   # the criterion above (extend_to_end on in the "on" arm).
+  # Measured 2026-12-25 08:52-08:56 UTC (load 4.6-12.2), 5-seed mean SoC_T / gap to DP:
+  # 60 s 72.07 % / +0.968 %, 90 s 74.87 / +0.879, 120 s 73.87 / +0.864, 150 s 71.94 / +0.858,
+  # 300 s 72.42 % / +0.663 % (the seeds 69.69-81.57 %): none both within +0.05 pp of the gap
+  # and no further from 70 % (300 s meets the gap, ends 2.42 pp off): 0, not validated.
   replan_final_s: 0
   # extend_to_end: an update whose horizon ends less than one update period before the trip's
   # end plans to the trip's end (lookahead-oracle: the true speed to the end; lookahead keeps
