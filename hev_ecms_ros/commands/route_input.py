@@ -23,7 +23,11 @@ Distance from points: the geodesic distance on the WGS-84 ellipsoid between cons
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
 sqrt(Δx² + Δh²) (the simulation's distance is along the road, sin θ = Δh / Δs), the grade of
 points closer than :data:`GRADE_BASE_M` taken over runs that long (:func:`along_the_road`). A
-step steeper than a road (``routes.too_steep``) is refused, as in a profile; but a recorded
+planned route's altitudes are a digital elevation model's, which beside a road deck or a
+cutting step by more than a road: a point steeper than a road (``routes.too_steep``) from the
+last one kept is left out as a missing altitude is, between points on the road over up to
+:data:`MAX_ALTITUDE_GAP_M` (longer, or at the route's end, it is refused); a profile CSV's step
+steeper than a road is refused (``routes.profile_from_rows``). A recorded
 track (a GPX track whose every point has a ``<time>``, a TCX activity) holds a receiver's
 measured altitude, which steps by more than a road between close points: its road is taken as
 a drive's own road is (``routes.road_profile``), and it is refused only when fewer than half its
@@ -257,23 +261,50 @@ def profile_of_points(
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
     h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
     x, alt, last = [0.0], [float(h[0])], 0
+    off = 0  # the first point of a run steeper than a road from the last kept one (0: none)
     for i in range(1, len(points)):
         if dx[i - 1] <= 0.0:
             continue  # the same place as the point before (hence as the last kept one): one point
         # horizontal distance from the last kept point (those in between were 0 m apart)
         step_x = float(np.sum(dx[last:i]))
-        dh = float(h[i] - h[last])
-        if too_steep(dh, step_x) and not measured:
-            raise ValueError(
-                f"{path}: {points[i][0]}: {dh:+.1f} m of altitude over {step_x:.1f} m from "
-                f"{points[last][0]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
-            )
+        if too_steep(float(h[i] - h[last]), step_x) and not measured:
+            off = off or i  # an altitude off the road: left out, the road straight across it
+            continue
+        if off:
+            _off_the_road(path, points, h, dx, last, off, i)
+            off = 0
         x.append(x[-1] + step_x)
         alt.append(float(h[i]))
         last = i
+    if off:
+        _off_the_road(path, points, h, dx, last, off, len(points))
     if len(x) < 2:
         raise ValueError(f"{path}: every point is at the same place; a route needs 2 or more")
     return along_the_road(np.asarray(x), np.asarray(alt)), np.asarray(alt)
+
+
+def _off_the_road(
+    path: Path, points: list[Point], h: np.ndarray, dx: np.ndarray, last: int, off: int, back: int
+) -> None:
+    """Points ``off`` .. ``back`` - 1 of a planned route each steeper than a road from point
+    ``last``, the last one kept (``back``: the next point within a road's grade of it, or the
+    number of points when none is): a digital elevation model's altitude beside the road (a
+    bridge, a cutting, a road deck above a valley), left out as a missing altitude is, between
+    points on the road over up to :data:`MAX_ALTITUDE_GAP_M`; ValueError naming the first of
+    them over a longer stretch or at the route's end (no point after them to go on from)."""
+    span = float(np.sum(dx[last:back]))
+    if back < len(points) and span <= MAX_ALTITUDE_GAP_M:
+        return
+    back_at = (
+        f"only {span:.0f} m on (at {points[back][0]})" if back < len(points) else "nowhere after it"
+    )
+    raise ValueError(
+        f"{path}: {points[off][0]}: {h[off] - h[last]:+.1f} m of altitude over "
+        f"{float(np.sum(dx[last:off])):.1f} m from {points[last][0]} is steeper than "
+        f"{100 * MAX_GRADE:.0f} %, and the road is back within that grade of it {back_at}: "
+        f"not a road (an altitude off the road is left out between points on it over up to "
+        f"{MAX_ALTITUDE_GAP_M:.0f} m)"
+    )
 
 
 def along_the_road(x: np.ndarray, h: np.ndarray) -> np.ndarray:

@@ -92,9 +92,12 @@ def test_a_recorded_track_is_a_road_despite_a_receivers_altitude_step(tmp_path: 
     r = read_route_file(_write(tmp_path, "rec.gpx", _recorded([*pts, (45.002, 7.0, 100, "")])))
     np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
     assert r.altitude.tolist() == [100.0, 100.0, 100.0]
-    # the same points planned (no times: a DEM's altitudes) are refused at that step
-    with pytest.raises(ValueError, match=r"trackpoint 2: .* steeper than 30 %: not a road"):
-        read_route_file(_write(tmp_path, "plan.gpx", _gpx(_points_of(pts))))
+    # the same points planned (no times: a DEM's altitudes): the step is left out as an
+    # altitude off the road, the road straight from the first point to the third
+    plan = _gpx(_points_of([*pts, (45.002, 7.0, 100, "")]))
+    r = read_route_file(_write(tmp_path, "plan.gpx", plan))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == [100.0, 100.0, 100.0]
 
 
 def _points_of(pts: list[tuple[float, float, float, str]]) -> str:
@@ -138,6 +141,56 @@ def test_a_recorded_path_steeper_than_a_road_is_refused(tmp_path: Path) -> None:
     msg = str(exc.value)
     assert msg.startswith(str(tmp_path / "hike.gpx")) and "of 10 points within 30 %" in msg, msg
     assert "not a road (a path, a flight, or altitudes not in metres)" in msg, msg
+
+
+def test_a_planned_routes_altitude_off_the_road_is_left_out_over_up_to_200_m(
+    tmp_path: Path,
+) -> None:
+    """A route planner's altitudes come from a digital elevation model, which beside a road
+    deck or a cutting steps by more than a road (Ride with GPS route 50912722, the source of
+    config/routes' ``pass``: +5.5 m over 15.7 m at its trackpoint 360). A point steeper than a
+    road from the last one kept is left out, as a missing altitude is, between points on the
+    road over up to 200 m: here a road climbing 5 % every 0.0005° (DX / 2 = 55.6 m) with one point
+    40 m too high (77 % from the one before). Three points 120 m too high (the road back within
+    30 % of trackpoint 2 only 222 m on), or a last point 40 m too high (no point after it),
+    are not a road, naming the first point off it."""
+
+    def route(alts: list[float], kind: str = "trk") -> str:
+        tag = "trkpt" if kind == "trk" else "rtept"
+        return _gpx(
+            "".join(
+                f'<{tag} lat="{45 + 0.0005 * k:.4f}" lon="7.0"><ele>{h}</ele></{tag}>'
+                for k, h in enumerate(alts)
+            ),
+            kind,
+        )
+
+    road = [100.0 + 0.05 * DX / 2 * k for k in range(6)]
+    step = math.hypot(DX / 2, 0.05 * DX / 2)  # along the road per point
+    spiked = [*road[:2], road[2] + 40.0, *road[3:]]
+    for kind in ("trk", "rte"):
+        r = read_route_file(_write(tmp_path, f"spike_{kind}.gpx", route(spiked, kind)))
+        np.testing.assert_allclose(r.distance, [0, step, 3 * step, 4 * step, 5 * step], atol=1e-3)
+        np.testing.assert_allclose(r.altitude, [road[k] for k in (0, 1, 3, 4, 5)], atol=1e-9)
+    for name, alts, what in (
+        (
+            "off.gpx",
+            [*road[:2], *(h + 120.0 for h in road[2:5]), road[5]],
+            "trackpoint 3: +122.8 m of altitude over 55.6 m from trackpoint 2 is steeper than "
+            "30 %, and the road is back within that grade of it only 222 m on (at trackpoint 6)"
+            ": not a road",
+        ),
+        (
+            "end.gpx",
+            [*road[:5], road[5] + 40.0],
+            "trackpoint 6: +42.8 m of altitude over 55.6 m from trackpoint 5 is steeper than "
+            "30 %, and the road is back within that grade of it nowhere after it: not a road",
+        ),
+    ):
+        bad = _write(tmp_path, name, route(alts))
+        with pytest.raises(ValueError) as exc:
+            read_route_file(bad)
+        assert str(exc.value).startswith(f"{bad}: {what}"), str(exc.value)
 
 
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
@@ -306,9 +359,11 @@ def test_a_dem_profile_of_close_points_in_whole_metres(tmp_path: Path) -> None:
     assert r.distance.size == 91 and r.altitude[-1] == 105.0
     assert np.all(np.abs(np.diff(r.altitude)) <= 0.3 * np.diff(r.distance))
     assert r.distance[-1] == pytest.approx(math.hypot(DX, 5.0), abs=0.1)
+    # a real spike (2 m over 1.1 m) is off the road: left out, the road level across it
     spike = "lat,lon,ele\n45,7,100\n45.00001,7,102\n45.00002,7,100\n"
-    with pytest.raises(ValueError, match=r"line 3: \+2\.0 m of altitude over 1\.1 m"):
-        read_route_file(_write(tmp_path, "spike.csv", spike))
+    r = read_route_file(_write(tmp_path, "spike.csv", spike))
+    assert r.altitude.tolist() == [100.0, 100.0]
+    np.testing.assert_allclose(r.distance, [0.0, DX / 50], rtol=0, atol=1e-4)
 
 
 def test_a_profile_csv_by_column_names_units_and_a_trailing_separator(tmp_path: Path) -> None:
