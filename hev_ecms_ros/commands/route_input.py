@@ -4,7 +4,9 @@
 
 * a **GPX** file (gpxpy): the points of every ``<trk>`` (``<trkpt>``, in file order), else of
   every ``<rte>`` (``<rtept>``), with their ``<ele>`` (metres, as the GPX schema defines it);
-  times are not needed (a planned route has none);
+  times are not needed (a planned route has none). A planned route is one road to its
+  destination: a file of several ``<rte>``, or of several ``<trk>`` without times, is refused,
+  listing them (a recorded track's ``<trk>`` are read in file order);
 * a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``;
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
   or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
@@ -94,15 +96,22 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
     except gpxpy.gpx.GPXException as exc:
         bad = gpx_bad_number(text)  # gpxpy names the value, not the point
         raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
-    pts: list[Any] = [p for t in gpx.tracks for seg in t.segments for p in seg.points]
+    parts: list[Any] = [t for t in gpx.tracks if any(seg.points for seg in t.segments)]
+    pts: list[Any] = [p for t in parts for seg in t.segments for p in seg.points]
     kind = "trackpoint"
     if not pts:
-        pts, kind = [p for r in gpx.routes for p in r.points], "routepoint"
+        parts = [r for r in gpx.routes if r.points]
+        pts, kind = [p for r in parts for p in r.points], "routepoint"
     if not pts:
         raise ValueError(
             f"{path}: no <trkpt> or <rtept> in the file ({len(gpx.waypoints)} <wpt>: waypoints "
             "are places, not a road in order); a route is a <trk> or an <rte>"
         )
+    # a recorded track: a receiver's, every point with a time (a <rte> is planned, GPX 1.1:
+    # "turn points leading to a destination", whatever times a planner writes on its points)
+    measured = kind == "trackpoint" and all(p.time is not None for p in pts)
+    if len(parts) > 1 and not measured:
+        _several_routes(path, kind, parts)
     out: list[Point] = []
     for k, p in enumerate(pts, start=1):
         if p.type_of_gpx_fix == "none":
@@ -111,7 +120,28 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
         if math.isinf(h):
             raise ValueError(f"{path}: {kind} {k}: <ele> {h} is not a finite altitude")
         out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), h))
-    return out, all(p.time is not None for p in pts)
+    return out, measured
+
+
+def _several_routes(path: Path, kind: str, parts: list[Any]) -> None:
+    """ValueError listing the planned routes (``<rte>``, or ``<trk>`` without times) of a file
+    that holds more than one: each leads to its own destination (a planner's alternatives, or
+    sections), and the road ahead is one of them, not all joined end to start."""
+    tag = "<rte>" if kind == "routepoint" else "<trk>"
+    listed = []
+    for k, part in enumerate(parts, start=1):
+        points = (
+            part.points if kind == "routepoint" else [p for s in part.segments for p in s.points]
+        )
+        lat = np.array([p.latitude for p in points], dtype=np.float64)
+        lon = np.array([p.longitude for p in points], dtype=np.float64)
+        length = float(np.sum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1]))
+        name = f" {part.name!r}" if part.name else ""
+        listed.append(f"{k}{name}: {len(points)} points, {length / 1e3:.2f} km")
+    raise ValueError(
+        f"{path}: {len(parts)} planned routes ({tag}): {'; '.join(listed)}; a route preview is "
+        f"one road to its destination: keep the one to drive in the file"
+    )
 
 
 def _tcx_points(path: Path) -> tuple[list[Point], bool]:

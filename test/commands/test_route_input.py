@@ -193,6 +193,51 @@ def test_a_planned_routes_altitude_off_the_road_is_left_out_over_up_to_200_m(
         assert str(exc.value).startswith(f"{bad}: {what}"), str(exc.value)
 
 
+def test_a_file_of_several_planned_routes_is_refused_listing_them(tmp_path: Path) -> None:
+    """GaiaGPS exports a file's routes as one <rte> each (coursepointer's cptr007.gpx: 'Second
+    Route', 102 points, then 'First Route', 64 points, the first ending 1.96 km from where the
+    second starts); joined end to start they were one 6.71 km road with a straight 1.96 km
+    across. Several <rte>, or several <trk> without times, are refused, each listed; a planner's
+    times on route points (GaiaGPS writes them) do not make a route a recording."""
+
+    def part(kind: str, name: str, lon: float, time: str = "") -> str:
+        tag = "rtept" if kind == "rte" else "trkpt"
+        pts = "".join(
+            f'<{tag} lat="{lat}" lon="{lon}"><ele>{h}</ele>{time}</{tag}>'
+            for lat, h in zip(LATS, ALTS, strict=True)
+        )
+        if kind == "rte":
+            return f"<rte><name>{name}</name>{pts}</rte>"
+        return f"<trk><name>{name}</name><trkseg>{pts}</trkseg></trk>"
+
+    def two(kind: str, time: str = "") -> str:
+        body = part(kind, "Second Route", 7.0, time) + part(kind, "First Route", 7.1, time)
+        return _gpx("").replace("<trk><trkseg></trkseg></trk>", body)
+
+    length = 2 * DX / 1e3
+    for kind in ("rte", "trk"):
+        path = _write(tmp_path, f"{kind}.gpx", two(kind))
+        with pytest.raises(ValueError) as exc:
+            read_route_file(path)
+        msg = str(exc.value)
+        head = f"{path}: 2 planned routes (<{kind}>): 1 'Second Route': 3 points, {length:.2f} km"
+        assert msg.startswith(head) and "; 2 'First Route': 3 points, " in msg, msg
+        assert "keep the one to drive in the file" in msg and "\n" not in msg, msg
+    # the same two tracks recorded (every point with a time) are one drive's, read in order
+    timed = _write(tmp_path, "timed.gpx", two("trk", "<time>2020-09-13T12:26:40Z</time>"))
+    assert read_route_file(timed).distance.size > 3
+    # a route whose points carry a planner's times is still planned: a point off the road is
+    # left out by the planned route's rule (a recorded track's would keep the chain of points)
+    rte = "".join(
+        f'<rtept lat="{45 + 0.0005 * k:.4f}" lon="7.0"><ele>{100 + (120 if 2 <= k <= 4 else 0)}'
+        f"</ele><time>2025-06-24T05:31:08Z</time></rtept>"
+        for k in range(6)
+    )
+    path = _write(tmp_path, "gaia.gpx", _gpx(rte, "rte"))
+    with pytest.raises(ValueError, match=r"routepoint 3: \+120\.0 m of altitude over 55\.6 m"):
+        read_route_file(path)
+
+
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
     for kind, tag in (("trk", "trkpt"), ("rte", "rtept")):
         r = read_route_file(_write(tmp_path, f"{kind}.gpx", _gpx(_points(tag), kind)))
