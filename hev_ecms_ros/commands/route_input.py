@@ -79,6 +79,9 @@ MAX_ALTITUDE_GAP_M = 200.0
 # the configured profiles (config/routes/README.md: resampled every 10 m, written every 20 m)
 GRADE_BASE_M = 20.0
 DISTANCE_COLUMNS = {"distance_m": 1.0, "distance": 1.0, "distance_km": 1000.0}
+# a distance column named with a unit not taken, as a suffix (``distance_ft``): refused by name
+# rather than read as some other column (a profile in feet then lacked "a lat column")
+IMPERIAL_DISTANCE = ("ft", "feet", "mi", "miles", "yd", "yards", "nmi")
 
 # (where: "line 12" / "trackpoint 3", latitude, longitude, altitude)
 Point = tuple[str, float, float, float]
@@ -424,7 +427,9 @@ def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:
 def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
     """The factor to m of a distance column's name (``distance (km)``: 1000), 0 for another
     column; ValueError for a distance in a unit not taken."""
-    m = re.match(r"^(distance)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$", name)
+    m = re.match(r"^(distance)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$", name) or re.match(
+        r"^(distance)[_ ]?(" + "|".join(IMPERIAL_DISTANCE) + r")$", name
+    )
     key = f"distance_{m.group(2)}" if m else name
     if m and key not in DISTANCE_COLUMNS:
         raise ValueError(

@@ -320,6 +320,9 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
             "distance (mi),altitude_m\n0,1\n5,1\n",
             "column 1: 'distance (mi)': a distance in m",
         ),
+        # a profile in feet: it was "the header has no lat column"
+        ("ft.csv", "distance_ft,elevation\n0,1\n5,1\n", "column 1: 'distance_ft': a distance in m"),
+        ("mi.csv", "Distance mi;ele\n0;1\n5;1\n", "column 1: 'distance mi': a distance in m"),
     ],
 )
 def test_bad_route_files_name_file_line_and_rule(
