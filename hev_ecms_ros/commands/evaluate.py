@@ -65,8 +65,8 @@ METHOD = """\
   A CSV is resampled to {dt:g} s by {resampling}; a GNSS bag is read with the history
   node's own rule (`bag.gnss.cycle_from_gnss_bag`). `--road` applies to scenarios and
   standard cycles; a file carries its own road (its altitude; flat without one).
-- Route preview (the strategies with `lookahead` in their name, column `uses_preview`): the
-  cycle's own road, its altitude along distance, unless `--route FILE` names another.
+- Route preview (the strategies with `lookahead` in their name, column `uses_preview`):
+  {preview}.
 - References on every cycle: `ecms-opt` (β_opt: the charge-sustaining β on the whole known
   cycle) and `dp` (the global optimum with SoC_T = SoC_0).
 - SoC-corrected fuel: `fuel − (SoC_T − SoC_0)·fuel_kg_per_soc`, fuel_kg_per_soc =
@@ -84,6 +84,14 @@ METHOD = """\
   prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
   prior + observed seconds of every window.
 """
+
+
+def _preview_text(preview: Any) -> str:
+    """What the lookahead strategies planned over, for the method: the route file of
+    ``--route`` (every cycle's) with its length, else each cycle's own road."""
+    if preview is None:
+        return "each cycle's own road, its altitude along distance (no `--route FILE`)"
+    return f"`{preview.source}` (`--route`, on every cycle), {preview.length / 1e3:.2f} km long"
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -152,6 +160,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
             resampling=cycles.RESAMPLING,
             seeds=args.seeds,
             stride=ev.SEED_STRIDE,
+            preview=_preview_text(cases[0].preview),
         ),
         "## Cycles",
         "",

@@ -474,6 +474,12 @@ def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> N
         ("lookahead-oracle", "True"),
         ("aecms", "False"),
     ]
+    # the results name the route file the preview came from (hypot(3000, 150) m long)
+    md = (out / "evaluate.md").read_text(encoding="utf-8")
+    assert f"`{good}` (`--route`, on every cycle), 3.00 km long" in md, md
+    assert main([*argv, "--horizon", "120", "--out", str(tmp_path / "own")]) == 0
+    md = (tmp_path / "own" / "evaluate.md").read_text(encoding="utf-8")
+    assert "each cycle's own road, its altitude along distance (no `--route FILE`)" in md, md
 
 
 def test_a_gpx_route_in_iso_8859_1(tmp_path: Path) -> None:
