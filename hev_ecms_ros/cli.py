@@ -64,6 +64,21 @@ def main(argv: list[str] | None = None) -> int:
         # the interpreter's final flush must not raise again on the closed pipe
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + signal.SIGPIPE  # as a shell shows a process killed by SIGPIPE
+    except OSError as exc:
+        # a path the system refused (an output directory that is a file, no permission, a full
+        # disk): the path and the system's reason, not a traceback
+        print(f"hev-ecms {args.command}: error: {_os_error(exc)}", file=sys.stderr)
+        return 2
+
+
+def _os_error(exc: OSError) -> str:
+    """``PATH: REASON`` of an OSError (a file where a directory is to be made said so)."""
+    if exc.filename is None:
+        return str(exc)
+    path = str(exc.filename)
+    if isinstance(exc, FileExistsError) and not os.path.isdir(path):
+        return f"{path}: a file exists there, not a directory (an output directory)"
+    return f"{path}: {exc.strerror or exc}"
 
 
 if __name__ == "__main__":

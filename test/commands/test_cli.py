@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -47,6 +48,29 @@ def test_bad_input_gives_a_clear_error(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "error" in err and message in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["make-bags", "--only", "jn1015", "--out"],
+        ["evaluate", "--standard", "jn1015", "--strategy", "aecms", "--out"],
+        ["study", "compression", "--generations", "1", "--out"],
+    ],
+)
+def test_an_output_directory_that_is_a_file_is_one_error_line(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # it was a FileExistsError traceback from mkdir
+    path = tmp_path / "notes.txt"
+    path.write_text("mine\n", encoding="utf-8")
+    assert main([*argv, str(path)]) == 2
+    err = capsys.readouterr().err.splitlines()[-1]  # after the study's progress bar
+    assert err == (
+        f"hev-ecms {argv[0]}: error: {path}: a file exists there, not a directory (an output "
+        "directory)"
+    ), err
+    assert path.read_text(encoding="utf-8") == "mine\n"
 
 
 def test_unknown_choice_is_rejected_by_the_parser(capsys: pytest.CaptureFixture[str]) -> None:
