@@ -18,7 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from hev_ecms_ros.commands.cycle_input import FILE_HELP
-from hev_ecms_ros.commands.options import ROAD_HELP, ROADS, add_route_argument, route_preview
+from hev_ecms_ros.commands.options import (
+    ROAD_HELP,
+    ROADS,
+    add_route_argument,
+    preview_text,
+    route_preview,
+)
 
 SHORT_COLUMNS = (
     "cycle",
@@ -84,14 +90,6 @@ METHOD = """\
   prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
   prior + observed seconds of every window.
 """
-
-
-def _preview_text(preview: Any) -> str:
-    """What the lookahead strategies planned over, for the method: the route file of
-    ``--route`` (every cycle's) with its length, else each cycle's own road."""
-    if preview is None:
-        return "each cycle's own road, its altitude along distance (no `--route FILE`)"
-    return f"`{preview.source}` (`--route`, on every cycle), {preview.length / 1e3:.2f} km long"
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -160,7 +158,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
             resampling=cycles.RESAMPLING,
             seeds=args.seeds,
             stride=ev.SEED_STRIDE,
-            preview=_preview_text(cases[0].preview),
+            preview=preview_text(cases[0].preview),
         ),
         "## Cycles",
         "",

@@ -44,3 +44,11 @@ def route_preview(args: argparse.Namespace) -> Any:
     from hev_ecms_ros.commands.route_input import read_route_file
 
     return read_route_file(args.route)
+
+
+def preview_text(preview: Any, cycles: str = "cycle") -> str:
+    """What the lookahead strategies planned over, for a results file: the route file of
+    ``--route`` (every ``cycles``'s) with its length, else each one's own road."""
+    if preview is None:
+        return f"each {cycles}'s own road, its altitude along distance (no `--route FILE`)"
+    return f"`{preview.source}` (`--route`, on every {cycles}), {preview.length / 1e3:.2f} km long"

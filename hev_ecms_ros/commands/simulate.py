@@ -18,6 +18,7 @@ from hev_ecms_ros.commands.options import (
     ROADS,
     add_road_argument,
     add_route_argument,
+    preview_text,
     route_preview,
 )
 
@@ -117,6 +118,11 @@ def _report(args: argparse.Namespace) -> int:
     preview = route_preview(args)
     roads = list(dict.fromkeys([*args.road, *(["flat"] if args.with_flat else [])]))
     summary = ["# hev-ecms report", ""]
+    if any(get_strategy(n).uses_preview for n in args.strategies):
+        summary += [
+            f"Route preview of the lookahead strategies: {preview_text(preview, 'scenario')}.",
+            "",
+        ]
     for number in args.scenarios:
         for road in roads:
             tag = f"s{number}{'' if road == 'flat' else '_' + road}"
