@@ -86,9 +86,11 @@ METHOD = """\
   e.g. at the SoC floor) and is unique (`oracle_unique` False: β·(1 ± 5 %) also holds it, the
   SoC sits at a limit). `oracle_converged` False with a bracket: SoC(β) steps over the
   0.01 pp tolerance and the closest side is taken.
-- History at the start: until 2H s have been driven, the predictor's window is filled from the
-  prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
-  prior + observed seconds of every window.
+- History at the start: until {factor:g}H s have been driven, the predictor's window is filled
+  from the prior (the tail of the database cycle, docs/design_decisions.md); the update table
+  gives prior + observed seconds of every window. The database cycle is {prior:g} s long: with
+  H above {longest:g} s the window cannot be filled at the first update, which keeps the initial
+  β (`not enough history`), as do the updates after it until {factor:g}H s are.
 """
 
 
@@ -145,6 +147,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
         }
         for cr in results
     ]
+    from hev_ecms_ros.core.ems import load_ecms_params
+    from hev_ecms_ros.core.scenario import database_cycle
+
+    factor = load_ecms_params().predictive.history_factor
+    prior_s = database_cycle().duration
     md = [
         "# hev-ecms evaluate",
         "",
@@ -159,6 +166,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
             seeds=args.seeds,
             stride=ev.SEED_STRIDE,
             preview=preview_text(cases[0].preview),
+            factor=factor,
+            prior=prior_s,
+            longest=prior_s / factor,
         ),
         "## Cycles",
         "",

@@ -194,6 +194,20 @@ def test_evaluate_three_row_csv(evaluated: tuple[Path, Path]) -> None:
     assert (out / "fuel_gap.png").stat().st_size > 0 and (out / "soc_trip.png").stat().st_size > 0
 
 
+def test_evaluate_says_a_horizon_beyond_the_prior_keeps_the_initial_beta(tmp_path: Path) -> None:
+    """The prior is the database cycle, WLTC class 3b: 1800 s (UNECE GTR 15); the window is 2H
+    (the paper's section 5.1). With H = 1800 s it cannot be filled at t = 0: the update keeps
+    the initial β, and the method says so (it said the window is filled from the prior)."""
+    out = tmp_path / "out"
+    argv = ["evaluate", "--cycle", str(_write(tmp_path, THREE_ROWS)), "--strategy", "predictive"]
+    assert main([*argv, "--seeds", "1", "--horizon", "1800", "--out", str(out)]) == 0
+    (row,) = [r for r in _read_csv(out / "evaluate.csv") if r["strategy"] == "predictive"]
+    assert row["updates"] == "1" and row["beta_hat_updates"] == "0"
+    md = " ".join((out / "evaluate.md").read_text(encoding="utf-8").split())
+    assert "The database cycle is 1800 s long: with H above 900 s the window cannot be " in md
+    assert "keeps the initial β (`not enough history`)" in md, md
+
+
 def test_evaluate_beta_hat_errors_against_the_charge_sustaining_oracle(
     evaluated: tuple[Path, Path],
 ) -> None:
