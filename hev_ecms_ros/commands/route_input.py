@@ -7,7 +7,8 @@
   times are not needed (a planned route has none). A planned route is one road to its
   destination: a file of several ``<rte>``, or of several ``<trk>`` without times, is refused,
   listing them (a recorded track's ``<trk>`` are read in file order);
-* a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``;
+* a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``
+  (a file of several ``<Course>`` is refused as a GPX of several routes is);
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
   or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
   separator ending every line ignored), either a profile, a distance and an altitude column
@@ -114,7 +115,24 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
     # "turn points leading to a destination", whatever times a planner writes on its points)
     measured = kind == "trackpoint" and all(p.time is not None for p in pts)
     if len(parts) > 1 and not measured:
-        _several_routes(path, kind, parts)
+        _several_routes(
+            path,
+            "<rte>" if kind == "routepoint" else "<trk>",
+            [
+                (
+                    part.name or "",
+                    [
+                        (p.latitude, p.longitude)
+                        for p in (
+                            part.points
+                            if kind == "routepoint"
+                            else [q for seg in part.segments for q in seg.points]
+                        )
+                    ],
+                )
+                for part in parts
+            ],
+        )
     out: list[Point] = []
     for k, p in enumerate(pts, start=1):
         if p.type_of_gpx_fix == "none":
@@ -126,21 +144,19 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
     return out, measured
 
 
-def _several_routes(path: Path, kind: str, parts: list[Any]) -> None:
-    """ValueError listing the planned routes (``<rte>``, or ``<trk>`` without times) of a file
-    that holds more than one: each leads to its own destination (a planner's alternatives, or
-    sections), and the road ahead is one of them, not all joined end to start."""
-    tag = "<rte>" if kind == "routepoint" else "<trk>"
+def _several_routes(
+    path: Path, tag: str, parts: list[tuple[str, list[tuple[float, float]]]]
+) -> None:
+    """ValueError listing the planned routes of a file that holds more than one (``tag``: GPX
+    ``<rte>``, ``<trk>`` without times, TCX ``<Course>``), each (its name, its points' latitude
+    and longitude): each leads to its own destination (a planner's alternatives, or sections),
+    and the road ahead is one of them, not all joined end to start."""
     listed = []
-    for k, part in enumerate(parts, start=1):
-        points = (
-            part.points if kind == "routepoint" else [p for s in part.segments for p in s.points]
-        )
-        lat = np.array([p.latitude for p in points], dtype=np.float64)
-        lon = np.array([p.longitude for p in points], dtype=np.float64)
+    for k, (name, points) in enumerate(parts, start=1):
+        lat, lon = (np.array(c, dtype=np.float64) for c in zip(*points, strict=True))
         length = float(np.sum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1]))
-        name = f" {part.name!r}" if part.name else ""
-        listed.append(f"{k}{name}: {len(points)} points, {length / 1e3:.2f} km")
+        label = f" {name!r}" if name else ""
+        listed.append(f"{k}{label}: {len(points)} points, {length / 1e3:.2f} km")
     raise ValueError(
         f"{path}: {len(parts)} planned routes ({tag}): {'; '.join(listed)}; a route preview is "
         f"one road to its destination: keep the one to drive in the file"
@@ -185,7 +201,27 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
         out.append((f"trackpoint {k}", values[0], values[1], values[2]))
     if k == 0:
         raise ValueError(f"{path}: no <Trackpoint> in the file; a route is a course's track")
-    return out, child(root, "Activities") is not None
+    measured = child(root, "Activities") is not None
+    courses: list[tuple[str, list[tuple[float, float]]]] = []
+    for course in root.iter():
+        if str(course.tag).rsplit("}", 1)[-1] != "Course":
+            continue
+        where = []
+        for tp in course.iter():
+            pos = child(tp, "Position") if str(tp.tag).endswith("Trackpoint") else None
+            lat, lon = (
+                (None, None)
+                if pos is None
+                else (child(pos, "LatitudeDegrees"), child(pos, "LongitudeDegrees"))
+            )
+            if lat is not None and lon is not None:
+                where.append((float(lat.text or "nan"), float(lon.text or "nan")))
+        title = child(course, "Name")
+        if where:
+            courses.append(((title.text or "").strip() if title is not None else "", where))
+    if len(courses) > 1 and not measured:
+        _several_routes(path, "<Course>", courses)
+    return out, measured
 
 
 def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -> np.ndarray:

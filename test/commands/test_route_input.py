@@ -197,7 +197,8 @@ def test_a_file_of_several_planned_routes_is_refused_listing_them(tmp_path: Path
     """GaiaGPS exports a file's routes as one <rte> each (coursepointer's cptr007.gpx: 'Second
     Route', 102 points, then 'First Route', 64 points, the first ending 1.96 km from where the
     second starts); joined end to start they were one 6.71 km road with a straight 1.96 km
-    across. Several <rte>, or several <trk> without times, are refused, each listed; a planner's
+    across. Several <rte>, several <trk> without times or several TCX <Course> are refused, each
+    listed; a planner's
     times on route points (GaiaGPS writes them) do not make a route a recording."""
 
     def part(kind: str, name: str, lon: float, time: str = "") -> str:
@@ -223,6 +224,25 @@ def test_a_file_of_several_planned_routes_is_refused_listing_them(tmp_path: Path
         head = f"{path}: 2 planned routes (<{kind}>): 1 'Second Route': 3 points, {length:.2f} km"
         assert msg.startswith(head) and "; 2 'First Route': 3 points, " in msg, msg
         assert "keep the one to drive in the file" in msg and "\n" not in msg, msg
+    # a TCX of two courses likewise
+    course = "".join(
+        f"<Trackpoint><Position><LatitudeDegrees>{lat}</LatitudeDegrees><LongitudeDegrees>7.0"
+        f"</LongitudeDegrees></Position><AltitudeMeters>{h}</AltitudeMeters></Trackpoint>"
+        for lat, h in zip(LATS, ALTS, strict=True)
+    )
+    path = _write(
+        tmp_path,
+        "two.tcx",
+        '<?xml version="1.0"?><TrainingCenterDatabase xmlns="http://www.garmin.com/xmlschemas/'
+        f'TrainingCenterDatabase/v2"><Courses><Course><Name>Out</Name><Track>{course}</Track>'
+        f"</Course><Course><Name>Back</Name><Track>{course}</Track></Course></Courses>"
+        "</TrainingCenterDatabase>",
+    )
+    with pytest.raises(ValueError) as exc:
+        read_route_file(path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}: 2 planned routes (<Course>): 1 'Out': 3 points, "), msg
+    assert f"{length:.2f} km; 2 'Back': 3 points, {length:.2f} km" in msg, msg
     # the same two tracks recorded (every point with a time) are one drive's, read in order
     timed = _write(tmp_path, "timed.gpx", two("trk", "<time>2020-09-13T12:26:40Z</time>"))
     assert read_route_file(timed).distance.size > 3
