@@ -90,7 +90,11 @@ class GraphRun:
 
     @property
     def dt(self) -> float:
-        return float(self.time[1] - self.time[0]) if self.time.size > 1 else 1.0
+        """s, the sample period: the shortest step between consecutive demand samples (a
+        dropout leaves a longer one, also between the first two)."""
+        steps = np.diff(self.time)
+        steps = steps[steps > 0]
+        return float(np.min(steps)) if steps.size else 1.0
 
     @property
     def distance(self) -> float:

@@ -190,3 +190,18 @@ def test_beta_at_an_update_after_a_dropout_is_the_updates_own_sample(tmp_path: P
     # an update inside a dropout takes the first sample after it
     late = dataclasses.replace(gappy, update_time=np.array([0.0, 1.0]))
     np.testing.assert_array_equal(late.beta_at_updates(), [BETA[0], BETA[1]])
+
+
+def test_distance_after_a_dropout_at_the_start_counts_the_samples_period(tmp_path: Path) -> None:
+    """A real drive's bag whose receiver lost its fix 508 s after the first sample
+    (GPXKit's Sa Calobra ride imported): the summary's distance is still Σ speed · 1 s, not the
+    first step's 509 s per sample (launch printed 5883 km for an 11.6 km drive)."""
+    import dataclasses
+
+    run = recording.read_recording(_write(tmp_path / "rec"))
+    times = np.array([0.0, 509.0, 510.0, 511.0])  # the same four samples, 508 s missing
+    gappy = dataclasses.replace(run, time=times, split_time=times, fuel_time=times)
+    assert gappy.dt == 1.0
+    s = recording.summary(gappy, initial_soc=0.7, fuel_density=750.0)
+    assert s.distance_km == pytest.approx(0.010)  # (0 + 2 + 4 + 4) m/s · 1 s
+    assert s.fuel_l_per_100km == pytest.approx(0.004 / 0.75 / 0.01 * 100.0)
