@@ -105,6 +105,10 @@ def echo_live(topic: str, field: str | None, count: int, timeout_s: float, out: 
     finally:
         node.destroy_node()
         try_shutdown()
+    if not received["n"] and time.monotonic() >= deadline:
+        # the time given ran out with nothing to print: say so (no publisher, another domain)
+        print(f"echo: no message on {topic} within {timeout_s:g} s", file=sys.stderr)
+        return 1
     return 0 if received["n"] or not count else 1
 
 

@@ -276,6 +276,20 @@ def test_echo_live_yaml(procs: Procs, ctx: Any) -> None:
         node.destroy_node()
 
 
+def test_echo_that_times_out_without_a_message_says_so(ros_env: dict[str, str]) -> None:
+    # nothing publishes /hev/beta on this leased domain: it ended with exit 0 and no word
+    out = subprocess.run(
+        [sys.executable, "-m", "hev_ecms_ros.cli", "echo", "/hev/beta", "--timeout", "1"],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+    )
+    assert out.returncode == 1 and out.stdout == "", out
+    assert out.stderr == "echo: no message on /hev/beta within 1 s\n", out.stderr
+
+
 def test_echo_from_bag(short_bag: Path) -> None:
     out = subprocess.run(
         [
