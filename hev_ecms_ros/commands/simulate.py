@@ -81,6 +81,8 @@ def _run(args: argparse.Namespace) -> int:
         ahead = road_ahead(cycle, preview)
         drive_m = float(travelled_distance(cycle.speed, cycle.dt)[-1])  # as the plan looks up
         print(f"route_coverage: {ahead.coverage(drive_m)}")
+    elif args.route is not None:
+        print(f"route_preview: unused ({strat.name} plans over no route preview)")
     p = load_ecms_params()
     if strat.uses_horizon:
         prior = prior_history(args.horizon, p)

@@ -559,7 +559,7 @@ def test_simulate_says_how_much_of_the_drive_the_preview_covers(
     """``route_coverage:`` of a drive travelled by hand: 1..10 m/s at 1 s steps (55 m), 590 s
     at 10 m/s (5900 m), 9..0 m/s (45 m): 6000 m; a 2500 m route leaves the last 3500 m on the
     level road, a 9000 m route covers it, the cycle's own road is the drive's 6000 m; a
-    strategy that plans over no preview prints no such line."""
+    strategy that plans over no preview prints no coverage, and that the route is unused."""
     from hev_ecms_ros.cli import main
 
     speeds = [*range(11), *([10] * 590), *range(9, -1, -1)]
@@ -581,4 +581,7 @@ def test_simulate_says_how_much_of_the_drive_the_preview_covers(
         assert f"route_coverage: {coverage}" in lines
         assert "distance_km: 6.0" in lines  # the simulate line the drive is compared with
     assert main([*argv, "aecms", "--route", str(short)]) == 0
-    assert "route_coverage" not in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # the route given is said to be unused (it was silently ignored)
+    assert "route_coverage" not in out, out
+    assert "route_preview: unused (aecms plans over no route preview)" in out.splitlines(), out
