@@ -75,7 +75,9 @@ class BagReader:
                     raise ValueError(f"{self.path}: {what}")
         else:
             if self.path.suffix != ".mcap":
-                raise ValueError(f"{self.path}: expected a bag directory or a .mcap file")
+                raise ValueError(
+                    f"{self.path}: expected a bag directory or a .mcap file{_log_hint(self.path)}"
+                )
             self.files = [self.path]
         if not self.files:
             raise ValueError(f"{self.path}: the bag lists no files")
@@ -362,3 +364,18 @@ def split_index(path: Path) -> tuple[str, int]:
     """Sort key of a split bag's files: ``name_10.mcap`` after ``name_9.mcap``."""
     stem, _, idx = path.stem.rpartition("_")
     return (stem, int(idx)) if idx.isdigit() else (path.stem, 0)
+
+
+def _log_hint(path: Path) -> str:
+    """What to do with a GNSS log given where a bag is wanted (its extension says it is one)."""
+    from hev_ecms_ros.gnsslog.readers import EXTENSIONS
+
+    log = EXTENSIONS.get(path.suffix.lower())
+    if log is None:
+        return ""
+    if log == "csv":
+        return (
+            f"; a GNSS log CSV becomes one with `hev-ecms import {path} --out DIR`, a cycle CSV "
+            "(time_s,speed_kmh) runs offline as `--cycle`"
+        )
+    return f"; a {log.upper()} GNSS log becomes one with `hev-ecms import {path} --out DIR`"

@@ -38,6 +38,14 @@ def read_cycle_file(path: str | Path) -> EvalCycle:
     if not p.exists():
         raise FileNotFoundError(f"cycle file not found: {p}")
     if not is_bag(p):
+        from hev_ecms_ros.gnsslog.readers import EXTENSIONS
+
+        log = EXTENSIONS.get(p.suffix.lower())
+        if log not in (None, "csv"):
+            raise ValueError(
+                f"{p}: a {log.upper()} GNSS log, not a cycle file: `hev-ecms import {p} --out DIR` "
+                "writes its bag DIR and its cycle file DIR/<name>.csv, either of them a --cycle"
+            )
         c = cycles.read_cycle_csv(p, cycles.MODEL_DT)
         return EvalCycle(p.stem, f"csv {p}", "file", cycles.observed(c))
     from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag

@@ -73,6 +73,33 @@ def test_an_output_directory_that_is_a_file_is_one_error_line(
     assert path.read_text(encoding="utf-8") == "mine\n"
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["simulate", "--cycle"],
+            "{}: a GPX GNSS log, not a cycle file: `hev-ecms import {} --out DIR` writes its bag "
+            "DIR and its cycle file DIR/<name>.csv, either of them a --cycle",
+        ),
+        (
+            ["launch", "--bag"],
+            "{}: expected a bag directory or a .mcap file; a GPX GNSS log becomes one with "
+            "`hev-ecms import {} --out DIR`",
+        ),
+        (["bag-info"], "{}: expected a bag directory or a .mcap file; a GPX GNSS log becomes"),
+    ],
+)
+def test_a_gnss_log_given_for_a_cycle_or_a_bag_says_to_import_it(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # it was "unknown column '<?xml version=...'" (simulate) or only the bag rule (launch)
+    log = tmp_path / "ride.gpx"
+    log.write_text('<?xml version="1.0"?><gpx version="1.1"></gpx>\n', encoding="utf-8")
+    assert main([*argv, str(log)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"hev-ecms {argv[0]}: error: " + message.format(log, log)), err
+
+
 def test_unknown_choice_is_rejected_by_the_parser(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--scenario", "3", "--strategy", "dp"])
