@@ -214,6 +214,7 @@ def run_compression(args: argparse.Namespace) -> int:
             raise ValueError(f"--seed must be >= 0, got {args.seed}")
         sp = dataclasses.replace(sp, seed=args.seed)
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # refused before the study, not after
     database = database_cycle()
     body = load_vehicle_params().body
     result = compression_study(database, body, pred, sp, modes=modes, progress=_Progress())

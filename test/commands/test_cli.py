@@ -65,10 +65,11 @@ def test_an_output_directory_that_is_a_file_is_one_error_line(
     path = tmp_path / "notes.txt"
     path.write_text("mine\n", encoding="utf-8")
     assert main([*argv, str(path)]) == 2
-    err = capsys.readouterr().err.splitlines()[-1]  # after the study's progress bar
+    err = capsys.readouterr().err
+    # one line, before any work (the study's progress bar ran its whole study first)
     assert err == (
         f"hev-ecms {argv[0]}: error: {path}: a file exists there, not a directory (an output "
-        "directory)"
+        "directory)\n"
     ), err
     assert path.read_text(encoding="utf-8") == "mine\n"
 
