@@ -18,7 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from hev_ecms_ros.commands.cycle_input import FILE_HELP
-from hev_ecms_ros.commands.options import ROAD_HELP, ROADS, add_route_argument, route_preview
+from hev_ecms_ros.commands.options import (
+    ROAD_HELP,
+    ROADS,
+    add_route_argument,
+    preview_text,
+    route_preview,
+)
 
 SHORT_COLUMNS = (
     "cycle",
@@ -65,8 +71,8 @@ METHOD = """\
   A CSV is resampled to {dt:g} s by {resampling}; a GNSS bag is read with the history
   node's own rule (`bag.gnss.cycle_from_gnss_bag`). `--road` applies to scenarios and
   standard cycles; a file carries its own road (its altitude; flat without one).
-- Route preview (the strategies with `lookahead` in their name, column `uses_preview`): the
-  cycle's own road, its altitude along distance, unless `--route FILE` names another.
+- Route preview (the strategies with `lookahead` in their name, column `uses_preview`):
+  {preview}.
 - References on every cycle: `ecms-opt` (β_opt: the charge-sustaining β on the whole known
   cycle) and `dp` (the global optimum with SoC_T = SoC_0).
 - SoC-corrected fuel: `fuel − (SoC_T − SoC_0)·fuel_kg_per_soc`, fuel_kg_per_soc =
@@ -80,9 +86,11 @@ METHOD = """\
   e.g. at the SoC floor) and is unique (`oracle_unique` False: β·(1 ± 5 %) also holds it, the
   SoC sits at a limit). `oracle_converged` False with a bracket: SoC(β) steps over the
   0.01 pp tolerance and the closest side is taken.
-- History at the start: until 2H s have been driven, the predictor's window is filled from the
-  prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
-  prior + observed seconds of every window.
+- History at the start: until {factor:g}H s have been driven, the predictor's window is filled
+  from the prior (the tail of the database cycle, docs/design_decisions.md); the update table
+  gives prior + observed seconds of every window. The database cycle is {prior:g} s long: with
+  H above {longest:g} s the window cannot be filled at the first update, which keeps the initial
+  β (`not enough history`), as do the updates after it until {factor:g}H s are.
 """
 
 
@@ -139,6 +147,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
         }
         for cr in results
     ]
+    from hev_ecms_ros.core.ems import load_ecms_params
+    from hev_ecms_ros.core.scenario import database_cycle
+
+    factor = load_ecms_params().predictive.history_factor
+    prior_s = database_cycle().duration
     md = [
         "# hev-ecms evaluate",
         "",
@@ -152,6 +165,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
             resampling=cycles.RESAMPLING,
             seeds=args.seeds,
             stride=ev.SEED_STRIDE,
+            preview=preview_text(cases[0].preview),
+            factor=factor,
+            prior=prior_s,
+            longest=prior_s / factor,
         ),
         "## Cycles",
         "",

@@ -4,8 +4,11 @@
 
 * a **GPX** file (gpxpy): the points of every ``<trk>`` (``<trkpt>``, in file order), else of
   every ``<rte>`` (``<rtept>``), with their ``<ele>`` (metres, as the GPX schema defines it);
-  times are not needed (a planned route has none);
-* a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``;
+  times are not needed (a planned route has none). A planned route is one road to its
+  destination: a file of several ``<rte>``, or of several ``<trk>`` without times, is refused,
+  listing them (a recorded track's ``<trk>`` are read in file order);
+* a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``
+  (a file of several ``<Course>`` is refused as a GPX of several routes is);
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
   or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
   separator ending every line ignored), either a profile, a distance and an altitude column
@@ -23,7 +26,11 @@ Distance from points: the geodesic distance on the WGS-84 ellipsoid between cons
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
 sqrt(Δx² + Δh²) (the simulation's distance is along the road, sin θ = Δh / Δs), the grade of
 points closer than :data:`GRADE_BASE_M` taken over runs that long (:func:`along_the_road`). A
-step steeper than a road (``routes.too_steep``) is refused, as in a profile; but a recorded
+planned route's altitudes are a digital elevation model's, which beside a road deck or a
+cutting step by more than a road: a point steeper than a road (``routes.too_steep``) from the
+last one kept is left out as a missing altitude is, between points on the road over up to
+:data:`MAX_ALTITUDE_GAP_M` (longer, or at the route's end, it is refused); a profile CSV's step
+steeper than a road is refused (``routes.profile_from_rows``). A recorded
 track (a GPX track whose every point has a ``<time>``, a TCX activity) holds a receiver's
 measured altitude, which steps by more than a road between close points: its road is taken as
 a drive's own road is (``routes.road_profile``), and it is refused only when fewer than half its
@@ -73,6 +80,9 @@ MAX_ALTITUDE_GAP_M = 200.0
 # the configured profiles (config/routes/README.md: resampled every 10 m, written every 20 m)
 GRADE_BASE_M = 20.0
 DISTANCE_COLUMNS = {"distance_m": 1.0, "distance": 1.0, "distance_km": 1000.0}
+# a distance column named with a unit not taken, as a suffix (``distance_ft``): refused by name
+# rather than read as some other column (a profile in feet then lacked "a lat column")
+IMPERIAL_DISTANCE = ("ft", "feet", "mi", "miles", "yd", "yards", "nmi")
 
 # (where: "line 12" / "trackpoint 3", latitude, longitude, altitude)
 Point = tuple[str, float, float, float]
@@ -90,14 +100,38 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
     except gpxpy.gpx.GPXException as exc:
         bad = gpx_bad_number(text)  # gpxpy names the value, not the point
         raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
-    pts: list[Any] = [p for t in gpx.tracks for seg in t.segments for p in seg.points]
+    parts: list[Any] = [t for t in gpx.tracks if any(seg.points for seg in t.segments)]
+    pts: list[Any] = [p for t in parts for seg in t.segments for p in seg.points]
     kind = "trackpoint"
     if not pts:
-        pts, kind = [p for r in gpx.routes for p in r.points], "routepoint"
+        parts = [r for r in gpx.routes if r.points]
+        pts, kind = [p for r in parts for p in r.points], "routepoint"
     if not pts:
         raise ValueError(
             f"{path}: no <trkpt> or <rtept> in the file ({len(gpx.waypoints)} <wpt>: waypoints "
             "are places, not a road in order); a route is a <trk> or an <rte>"
+        )
+    # a recorded track: a receiver's, every point with a time (a <rte> is planned, GPX 1.1:
+    # "turn points leading to a destination", whatever times a planner writes on its points)
+    measured = kind == "trackpoint" and all(p.time is not None for p in pts)
+    if len(parts) > 1 and not measured:
+        _several_routes(
+            path,
+            "<rte>" if kind == "routepoint" else "<trk>",
+            [
+                (
+                    part.name or "",
+                    [
+                        (p.latitude, p.longitude)
+                        for p in (
+                            part.points
+                            if kind == "routepoint"
+                            else [q for seg in part.segments for q in seg.points]
+                        )
+                    ],
+                )
+                for part in parts
+            ],
         )
     out: list[Point] = []
     for k, p in enumerate(pts, start=1):
@@ -107,7 +141,26 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
         if math.isinf(h):
             raise ValueError(f"{path}: {kind} {k}: <ele> {h} is not a finite altitude")
         out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), h))
-    return out, all(p.time is not None for p in pts)
+    return out, measured
+
+
+def _several_routes(
+    path: Path, tag: str, parts: list[tuple[str, list[tuple[float, float]]]]
+) -> None:
+    """ValueError listing the planned routes of a file that holds more than one (``tag``: GPX
+    ``<rte>``, ``<trk>`` without times, TCX ``<Course>``), each (its name, its points' latitude
+    and longitude): each leads to its own destination (a planner's alternatives, or sections),
+    and the road ahead is one of them, not all joined end to start."""
+    listed = []
+    for k, (name, points) in enumerate(parts, start=1):
+        lat, lon = (np.array(c, dtype=np.float64) for c in zip(*points, strict=True))
+        length = float(np.sum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1]))
+        label = f" {name!r}" if name else ""
+        listed.append(f"{k}{label}: {len(points)} points, {length / 1e3:.2f} km")
+    raise ValueError(
+        f"{path}: {len(parts)} planned routes ({tag}): {'; '.join(listed)}; a route preview is "
+        f"one road to its destination: keep the one to drive in the file"
+    )
 
 
 def _tcx_points(path: Path) -> tuple[list[Point], bool]:
@@ -148,7 +201,27 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
         out.append((f"trackpoint {k}", values[0], values[1], values[2]))
     if k == 0:
         raise ValueError(f"{path}: no <Trackpoint> in the file; a route is a course's track")
-    return out, child(root, "Activities") is not None
+    measured = child(root, "Activities") is not None
+    courses: list[tuple[str, list[tuple[float, float]]]] = []
+    for course in root.iter():
+        if str(course.tag).rsplit("}", 1)[-1] != "Course":
+            continue
+        where = []
+        for tp in course.iter():
+            pos = child(tp, "Position") if str(tp.tag).endswith("Trackpoint") else None
+            lat, lon = (
+                (None, None)
+                if pos is None
+                else (child(pos, "LatitudeDegrees"), child(pos, "LongitudeDegrees"))
+            )
+            if lat is not None and lon is not None:
+                where.append((float(lat.text or "nan"), float(lon.text or "nan")))
+        title = child(course, "Name")
+        if where:
+            courses.append(((title.text or "").strip() if title is not None else "", where))
+    if len(courses) > 1 and not measured:
+        _several_routes(path, "<Course>", courses)
+    return out, measured
 
 
 def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -257,23 +330,50 @@ def profile_of_points(
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
     h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
     x, alt, last = [0.0], [float(h[0])], 0
+    off = 0  # the first point of a run steeper than a road from the last kept one (0: none)
     for i in range(1, len(points)):
         if dx[i - 1] <= 0.0:
             continue  # the same place as the point before (hence as the last kept one): one point
         # horizontal distance from the last kept point (those in between were 0 m apart)
         step_x = float(np.sum(dx[last:i]))
-        dh = float(h[i] - h[last])
-        if too_steep(dh, step_x) and not measured:
-            raise ValueError(
-                f"{path}: {points[i][0]}: {dh:+.1f} m of altitude over {step_x:.1f} m from "
-                f"{points[last][0]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
-            )
+        if too_steep(float(h[i] - h[last]), step_x) and not measured:
+            off = off or i  # an altitude off the road: left out, the road straight across it
+            continue
+        if off:
+            _off_the_road(path, points, h, dx, last, off, i)
+            off = 0
         x.append(x[-1] + step_x)
         alt.append(float(h[i]))
         last = i
+    if off:
+        _off_the_road(path, points, h, dx, last, off, len(points))
     if len(x) < 2:
         raise ValueError(f"{path}: every point is at the same place; a route needs 2 or more")
     return along_the_road(np.asarray(x), np.asarray(alt)), np.asarray(alt)
+
+
+def _off_the_road(
+    path: Path, points: list[Point], h: np.ndarray, dx: np.ndarray, last: int, off: int, back: int
+) -> None:
+    """Points ``off`` .. ``back`` - 1 of a planned route each steeper than a road from point
+    ``last``, the last one kept (``back``: the next point within a road's grade of it, or the
+    number of points when none is): a digital elevation model's altitude beside the road (a
+    bridge, a cutting, a road deck above a valley), left out as a missing altitude is, between
+    points on the road over up to :data:`MAX_ALTITUDE_GAP_M`; ValueError naming the first of
+    them over a longer stretch or at the route's end (no point after them to go on from)."""
+    span = float(np.sum(dx[last:back]))
+    if back < len(points) and span <= MAX_ALTITUDE_GAP_M:
+        return
+    back_at = (
+        f"only {span:.0f} m on (at {points[back][0]})" if back < len(points) else "nowhere after it"
+    )
+    raise ValueError(
+        f"{path}: {points[off][0]}: {h[off] - h[last]:+.1f} m of altitude over "
+        f"{float(np.sum(dx[last:off])):.1f} m from {points[last][0]} is steeper than "
+        f"{100 * MAX_GRADE:.0f} %, and the road is back within that grade of it {back_at}: "
+        f"not a road (an altitude off the road is left out between points on it over up to "
+        f"{MAX_ALTITUDE_GAP_M:.0f} m)"
+    )
 
 
 def along_the_road(x: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -363,7 +463,9 @@ def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:
 def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
     """The factor to m of a distance column's name (``distance (km)``: 1000), 0 for another
     column; ValueError for a distance in a unit not taken."""
-    m = re.match(r"^(distance)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$", name)
+    m = re.match(r"^(distance)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]$", name) or re.match(
+        r"^(distance)[_ ]?(" + "|".join(IMPERIAL_DISTANCE) + r")$", name
+    )
     key = f"distance_{m.group(2)}" if m else name
     if m and key not in DISTANCE_COLUMNS:
         raise ValueError(

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -47,6 +48,57 @@ def test_bad_input_gives_a_clear_error(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "error" in err and message in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["make-bags", "--only", "jn1015", "--out"],
+        ["evaluate", "--standard", "jn1015", "--strategy", "aecms", "--out"],
+        ["study", "compression", "--generations", "1", "--out"],
+    ],
+)
+def test_an_output_directory_that_is_a_file_is_one_error_line(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # it was a FileExistsError traceback from mkdir
+    path = tmp_path / "notes.txt"
+    path.write_text("mine\n", encoding="utf-8")
+    assert main([*argv, str(path)]) == 2
+    err = capsys.readouterr().err
+    # one line, before any work (the study's progress bar ran its whole study first)
+    assert err == (
+        f"hev-ecms {argv[0]}: error: {path}: a file exists there, not a directory (an output "
+        "directory)\n"
+    ), err
+    assert path.read_text(encoding="utf-8") == "mine\n"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["simulate", "--cycle"],
+            "{}: a GPX GNSS log, not a cycle file: `hev-ecms import {} --out DIR` writes its bag "
+            "DIR and its cycle file DIR/<name>.csv, either of them a --cycle",
+        ),
+        (
+            ["launch", "--bag"],
+            "{}: expected a bag directory or a .mcap file; a GPX GNSS log becomes one with "
+            "`hev-ecms import {} --out DIR`",
+        ),
+        (["bag-info"], "{}: expected a bag directory or a .mcap file; a GPX GNSS log becomes"),
+    ],
+)
+def test_a_gnss_log_given_for_a_cycle_or_a_bag_says_to_import_it(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # it was "unknown column '<?xml version=...'" (simulate) or only the bag rule (launch)
+    log = tmp_path / "ride.gpx"
+    log.write_text('<?xml version="1.0"?><gpx version="1.1"></gpx>\n', encoding="utf-8")
+    assert main([*argv, str(log)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"hev-ecms {argv[0]}: error: " + message.format(log, log)), err
 
 
 def test_unknown_choice_is_rejected_by_the_parser(capsys: pytest.CaptureFixture[str]) -> None:

@@ -92,9 +92,12 @@ def test_a_recorded_track_is_a_road_despite_a_receivers_altitude_step(tmp_path: 
     r = read_route_file(_write(tmp_path, "rec.gpx", _recorded([*pts, (45.002, 7.0, 100, "")])))
     np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
     assert r.altitude.tolist() == [100.0, 100.0, 100.0]
-    # the same points planned (no times: a DEM's altitudes) are refused at that step
-    with pytest.raises(ValueError, match=r"trackpoint 2: .* steeper than 30 %: not a road"):
-        read_route_file(_write(tmp_path, "plan.gpx", _gpx(_points_of(pts))))
+    # the same points planned (no times: a DEM's altitudes): the step is left out as an
+    # altitude off the road, the road straight from the first point to the third
+    plan = _gpx(_points_of([*pts, (45.002, 7.0, 100, "")]))
+    r = read_route_file(_write(tmp_path, "plan.gpx", plan))
+    np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
+    assert r.altitude.tolist() == [100.0, 100.0, 100.0]
 
 
 def _points_of(pts: list[tuple[float, float, float, str]]) -> str:
@@ -138,6 +141,121 @@ def test_a_recorded_path_steeper_than_a_road_is_refused(tmp_path: Path) -> None:
     msg = str(exc.value)
     assert msg.startswith(str(tmp_path / "hike.gpx")) and "of 10 points within 30 %" in msg, msg
     assert "not a road (a path, a flight, or altitudes not in metres)" in msg, msg
+
+
+def test_a_planned_routes_altitude_off_the_road_is_left_out_over_up_to_200_m(
+    tmp_path: Path,
+) -> None:
+    """A route planner's altitudes come from a digital elevation model, which beside a road
+    deck or a cutting steps by more than a road (Ride with GPS route 50912722, the source of
+    config/routes' ``pass``: +5.5 m over 15.7 m at its trackpoint 360). A point steeper than a
+    road from the last one kept is left out, as a missing altitude is, between points on the
+    road over up to 200 m: here a road climbing 5 % every 0.0005° (DX / 2 = 55.6 m) with one point
+    40 m too high (77 % from the one before). Three points 120 m too high (the road back within
+    30 % of trackpoint 2 only 222 m on), or a last point 40 m too high (no point after it),
+    are not a road, naming the first point off it."""
+
+    def route(alts: list[float], kind: str = "trk") -> str:
+        tag = "trkpt" if kind == "trk" else "rtept"
+        return _gpx(
+            "".join(
+                f'<{tag} lat="{45 + 0.0005 * k:.4f}" lon="7.0"><ele>{h}</ele></{tag}>'
+                for k, h in enumerate(alts)
+            ),
+            kind,
+        )
+
+    road = [100.0 + 0.05 * DX / 2 * k for k in range(6)]
+    step = math.hypot(DX / 2, 0.05 * DX / 2)  # along the road per point
+    spiked = [*road[:2], road[2] + 40.0, *road[3:]]
+    for kind in ("trk", "rte"):
+        r = read_route_file(_write(tmp_path, f"spike_{kind}.gpx", route(spiked, kind)))
+        np.testing.assert_allclose(r.distance, [0, step, 3 * step, 4 * step, 5 * step], atol=1e-3)
+        np.testing.assert_allclose(r.altitude, [road[k] for k in (0, 1, 3, 4, 5)], atol=1e-9)
+    for name, alts, what in (
+        (
+            "off.gpx",
+            [*road[:2], *(h + 120.0 for h in road[2:5]), road[5]],
+            "trackpoint 3: +122.8 m of altitude over 55.6 m from trackpoint 2 is steeper than "
+            "30 %, and the road is back within that grade of it only 222 m on (at trackpoint 6)"
+            ": not a road",
+        ),
+        (
+            "end.gpx",
+            [*road[:5], road[5] + 40.0],
+            "trackpoint 6: +42.8 m of altitude over 55.6 m from trackpoint 5 is steeper than "
+            "30 %, and the road is back within that grade of it nowhere after it: not a road",
+        ),
+    ):
+        bad = _write(tmp_path, name, route(alts))
+        with pytest.raises(ValueError) as exc:
+            read_route_file(bad)
+        assert str(exc.value).startswith(f"{bad}: {what}"), str(exc.value)
+
+
+def test_a_file_of_several_planned_routes_is_refused_listing_them(tmp_path: Path) -> None:
+    """GaiaGPS exports a file's routes as one <rte> each (coursepointer's cptr007.gpx: 'Second
+    Route', 102 points, then 'First Route', 64 points, the first ending 1.96 km from where the
+    second starts); joined end to start they were one 6.71 km road with a straight 1.96 km
+    across. Several <rte>, several <trk> without times or several TCX <Course> are refused, each
+    listed; a planner's
+    times on route points (GaiaGPS writes them) do not make a route a recording."""
+
+    def part(kind: str, name: str, lon: float, time: str = "") -> str:
+        tag = "rtept" if kind == "rte" else "trkpt"
+        pts = "".join(
+            f'<{tag} lat="{lat}" lon="{lon}"><ele>{h}</ele>{time}</{tag}>'
+            for lat, h in zip(LATS, ALTS, strict=True)
+        )
+        if kind == "rte":
+            return f"<rte><name>{name}</name>{pts}</rte>"
+        return f"<trk><name>{name}</name><trkseg>{pts}</trkseg></trk>"
+
+    def two(kind: str, time: str = "") -> str:
+        body = part(kind, "Second Route", 7.0, time) + part(kind, "First Route", 7.1, time)
+        return _gpx("").replace("<trk><trkseg></trkseg></trk>", body)
+
+    length = 2 * DX / 1e3
+    for kind in ("rte", "trk"):
+        path = _write(tmp_path, f"{kind}.gpx", two(kind))
+        with pytest.raises(ValueError) as exc:
+            read_route_file(path)
+        msg = str(exc.value)
+        head = f"{path}: 2 planned routes (<{kind}>): 1 'Second Route': 3 points, {length:.2f} km"
+        assert msg.startswith(head) and "; 2 'First Route': 3 points, " in msg, msg
+        assert "keep the one to drive in the file" in msg and "\n" not in msg, msg
+    # a TCX of two courses likewise
+    course = "".join(
+        f"<Trackpoint><Position><LatitudeDegrees>{lat}</LatitudeDegrees><LongitudeDegrees>7.0"
+        f"</LongitudeDegrees></Position><AltitudeMeters>{h}</AltitudeMeters></Trackpoint>"
+        for lat, h in zip(LATS, ALTS, strict=True)
+    )
+    path = _write(
+        tmp_path,
+        "two.tcx",
+        '<?xml version="1.0"?><TrainingCenterDatabase xmlns="http://www.garmin.com/xmlschemas/'
+        f'TrainingCenterDatabase/v2"><Courses><Course><Name>Out</Name><Track>{course}</Track>'
+        f"</Course><Course><Name>Back</Name><Track>{course}</Track></Course></Courses>"
+        "</TrainingCenterDatabase>",
+    )
+    with pytest.raises(ValueError) as exc:
+        read_route_file(path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}: 2 planned routes (<Course>): 1 'Out': 3 points, "), msg
+    assert f"{length:.2f} km; 2 'Back': 3 points, {length:.2f} km" in msg, msg
+    # the same two tracks recorded (every point with a time) are one drive's, read in order
+    timed = _write(tmp_path, "timed.gpx", two("trk", "<time>2020-09-13T12:26:40Z</time>"))
+    assert read_route_file(timed).distance.size > 3
+    # a route whose points carry a planner's times is still planned: a point off the road is
+    # left out by the planned route's rule (a recorded track's would keep the chain of points)
+    rte = "".join(
+        f'<rtept lat="{45 + 0.0005 * k:.4f}" lon="7.0"><ele>{100 + (120 if 2 <= k <= 4 else 0)}'
+        f"</ele><time>2025-06-24T05:31:08Z</time></rtept>"
+        for k in range(6)
+    )
+    path = _write(tmp_path, "gaia.gpx", _gpx(rte, "rte"))
+    with pytest.raises(ValueError, match=r"routepoint 3: \+120\.0 m of altitude over 55\.6 m"):
+        read_route_file(path)
 
 
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
@@ -222,6 +340,9 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
             "distance (mi),altitude_m\n0,1\n5,1\n",
             "column 1: 'distance (mi)': a distance in m",
         ),
+        # a profile in feet: it was "the header has no lat column"
+        ("ft.csv", "distance_ft,elevation\n0,1\n5,1\n", "column 1: 'distance_ft': a distance in m"),
+        ("mi.csv", "Distance mi;ele\n0;1\n5;1\n", "column 1: 'distance mi': a distance in m"),
     ],
 )
 def test_bad_route_files_name_file_line_and_rule(
@@ -306,9 +427,11 @@ def test_a_dem_profile_of_close_points_in_whole_metres(tmp_path: Path) -> None:
     assert r.distance.size == 91 and r.altitude[-1] == 105.0
     assert np.all(np.abs(np.diff(r.altitude)) <= 0.3 * np.diff(r.distance))
     assert r.distance[-1] == pytest.approx(math.hypot(DX, 5.0), abs=0.1)
+    # a real spike (2 m over 1.1 m) is off the road: left out, the road level across it
     spike = "lat,lon,ele\n45,7,100\n45.00001,7,102\n45.00002,7,100\n"
-    with pytest.raises(ValueError, match=r"line 3: \+2\.0 m of altitude over 1\.1 m"):
-        read_route_file(_write(tmp_path, "spike.csv", spike))
+    r = read_route_file(_write(tmp_path, "spike.csv", spike))
+    assert r.altitude.tolist() == [100.0, 100.0]
+    np.testing.assert_allclose(r.distance, [0.0, DX / 50], rtol=0, atol=1e-4)
 
 
 def test_a_profile_csv_by_column_names_units_and_a_trailing_separator(tmp_path: Path) -> None:
@@ -371,6 +494,12 @@ def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> N
         ("lookahead-oracle", "True"),
         ("aecms", "False"),
     ]
+    # the results name the route file the preview came from (hypot(3000, 150) m long)
+    md = (out / "evaluate.md").read_text(encoding="utf-8")
+    assert f"`{good}` (`--route`, on every cycle), 3.00 km long" in md, md
+    assert main([*argv, "--horizon", "120", "--out", str(tmp_path / "own")]) == 0
+    md = (tmp_path / "own" / "evaluate.md").read_text(encoding="utf-8")
+    assert "each cycle's own road, its altitude along distance (no `--route FILE`)" in md, md
 
 
 def test_a_gpx_route_in_iso_8859_1(tmp_path: Path) -> None:
@@ -430,7 +559,7 @@ def test_simulate_says_how_much_of_the_drive_the_preview_covers(
     """``route_coverage:`` of a drive travelled by hand: 1..10 m/s at 1 s steps (55 m), 590 s
     at 10 m/s (5900 m), 9..0 m/s (45 m): 6000 m; a 2500 m route leaves the last 3500 m on the
     level road, a 9000 m route covers it, the cycle's own road is the drive's 6000 m; a
-    strategy that plans over no preview prints no such line."""
+    strategy that plans over no preview prints no coverage, and that the route is unused."""
     from hev_ecms_ros.cli import main
 
     speeds = [*range(11), *([10] * 590), *range(9, -1, -1)]
@@ -452,4 +581,7 @@ def test_simulate_says_how_much_of_the_drive_the_preview_covers(
         assert f"route_coverage: {coverage}" in lines
         assert "distance_km: 6.0" in lines  # the simulate line the drive is compared with
     assert main([*argv, "aecms", "--route", str(short)]) == 0
-    assert "route_coverage" not in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # the route given is said to be unused (it was silently ignored)
+    assert "route_coverage" not in out, out
+    assert "route_preview: unused (aecms plans over no route preview)" in out.splitlines(), out
