@@ -41,5 +41,8 @@ jump_span_s: 1.0
 # constant acceleration; an acceleration varying within |a| <= a_max (tyre adhesion, 0.9 g) over
 # the span biases it by at most a_max T / 2 = 4.4 m/s (braking to a standstill and pulling away
 # at the limit; a span cut one-sided at a segment's end: the same bound). A longer span halves
-# the noise and doubles that bias.
+# the noise and doubles that bias. On a bend the legs to the span's ends are chords of the arc
+# driven: short by 1 - sin(x) / x, x = a_lat T / (2 v); at the adhesion limit 3 % at 36 km/h,
+# 1 % at 72 km/h (GPSBabel's kalman_q_scale_sim_input.csv, a right-angle corner taken at
+# 36 km/h in no time, which no car can, reads 30.7 km/h there).
 speed_span_s: 2.0
