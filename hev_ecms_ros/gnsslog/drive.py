@@ -114,6 +114,7 @@ class ImportSummary:
     jumps: tuple[Dropout, ...] = ()  # steps whose positions imply more than the top speed
     drive_of: tuple[int, int] = (1, 1)  # this drive, of the drives of the log
     jump_speeds: int = 0  # samples between two jumps whose speed is interpolated
+    damage: str = ""  # what of a damaged file was lost, and where (GnssTrack.damage)
 
 
 @dataclass(frozen=True)
@@ -350,6 +351,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         jumps,
         of,
         speed_interpolated,
+        track.damage,
     )
     return ImportedDrive(
         track.source,
@@ -535,6 +537,7 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         f"Log:               {drive.source} ({drive.format}, {s.fixes} fixes"
         + (f"; drive {s.drive_of[0]} of {s.drive_of[1]}" if s.drive_of[1] > 1 else "")
         + ")",
+        *([f"Damaged:           {s.damage}"] if s.damage else []),
         f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops)",
         f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
         f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}"

@@ -32,6 +32,9 @@
   (semicircles), ``enhanced_altitude``/``altitude`` (m), ``enhanced_speed``/``speed`` (m/s),
   ``heading`` (degrees). A timestamp below 0x10000000 is the device's system time (seconds since
   power-on, FIT SDK type date_time), mapped to UTC by the file's ``timestamp_correlation``.
+  A damaged file (cut short by a device that lost power or crashed, a corrupt byte, a header
+  whose data size its device never wrote) gives every complete message before the damage; the
+  import summary says what was lost and where (:func:`read_fit`).
 * **TCX** (ElementTree): ``Trackpoint`` with ``Time`` and ``Position``; ``AltitudeMeters``;
   the ``Speed`` of the ActivityExtension TPX (m/s).
 * **CSV**: a header line, then one fix per line (comma, semicolon or tab separated, quoted
@@ -64,12 +67,14 @@ from pathlib import Path
 from typing import Any
 
 from hev_ecms_ros.gnsslog.track import (
+    LAST_TIME_NS,
     STATUS_FIX,
     STATUS_GBAS_FIX,
     STATUS_SBAS_FIX,
     GnssTrack,
     HeightReference,
     TrackBuilder,
+    iso_time,
 )
 
 KNOT = 1852.0 / 3600.0  # m/s
@@ -634,6 +639,18 @@ SEMICIRCLE_DEG = 180.0 / 2**31
 FIT_SYSTEM_TIME_MAX = 0x10000000
 
 
+# the fields a fix is read from (a timestamp is a datetime or, in system time, a number)
+FIT_FIX_FIELDS = (
+    "position_lat",
+    "position_long",
+    "enhanced_altitude",
+    "altitude",
+    "enhanced_speed",
+    "speed",
+    "heading",
+)
+
+
 @dataclass(frozen=True)
 class _FitFix:
     message: int  # the data message's number in the file (1-based)
@@ -655,72 +672,206 @@ def _fit_time(t: Any, ms: Any) -> dt.datetime | float | None:
     return None
 
 
-def read_fit(path: Path) -> GnssTrack:
-    """Fixes from ``gps_metadata`` messages (the receiver's own fixes at its rate, as action
-    cameras write them) when the file has any with a position, else from ``record`` messages
-    (the once-a-second summary of sport devices). System times are mapped to UTC by the file's
-    ``timestamp_correlation`` message."""
+@dataclass(frozen=True)
+class _FitDecoded:
+    """What fitdecode decodes of a file, up to the first byte it cannot decode."""
+
+    frames: list[Any]  # header, definition, data and CRC frames in file order
+    end: int  # the byte after the last decoded frame
+    error: str  # why decoding stopped at ``end`` ("" when the whole file decoded)
+    eof: bool = False  # it stopped because the file ends (cut short)
+
+
+def _fit_decode(data: bytes) -> _FitDecoded:
+    """Every frame fitdecode decodes, in order, until the data end or it fails. It fails on a
+    file cut short (its read past the end), on bytes that are no FIT structure (a message type
+    never defined, a bad field size) and, on some corrupt bytes, with its own TypeError or
+    AssertionError: any exception out of its iterator is the end of what can be read. The
+    CRCs are computed but not enforced (CrcCheck.READONLY): the caller reports a mismatch."""
     import warnings
 
     import fitdecode
 
+    frames: list[Any] = []
+    end = 0
+    with warnings.catch_warnings():
+        # fitdecode warns of developer fields without a definition; they carry no fix data
+        warnings.simplefilter("ignore", UserWarning)
+        reader = fitdecode.FitReader(
+            data, check_crc=fitdecode.CrcCheck.READONLY, keep_raw_chunks=True
+        )
+        it = iter(reader)
+        while True:
+            try:
+                frame = next(it)
+            except StopIteration:
+                return _FitDecoded(frames, end, "")
+            except Exception as exc:  # fitdecode's failure on damaged data, whatever its kind
+                reason = str(exc).replace("\n", " ") or type(exc).__name__
+                if isinstance(exc, fitdecode.FitEOFError):
+                    return _FitDecoded(frames, end, "the file ends", eof=True)
+                if isinstance(exc, fitdecode.FitParseError):
+                    reason = reason.split(": ", 1)[-1]
+                elif not isinstance(exc, fitdecode.FitError):
+                    reason = f"undecodable ({type(exc).__name__}: {reason})"
+                return _FitDecoded(frames, end, reason)
+            frames.append(frame)
+            end = frame.chunk.offset + len(frame.chunk.bytes)
+
+
+def _fit_sized(data: bytes) -> tuple[bytes, str]:
+    """A file whose header gives a data size of 0 with data after it, as a device leaves a file
+    it never closed (it writes the size at the end; Garmin Edge 1000 files with size and
+    header CRC 0: fitdecode's issue 27), with the size of the data up to its end (its last 2
+    bytes taken as the file CRC when they are the CRC of what precedes them), and the sentence
+    saying so; any other file as it is and ""."""
+    from fitdecode.utils import compute_crc
+
+    if len(data) < 12 or data[8:12] != b".FIT" or int.from_bytes(data[4:8], "little") != 0:
+        return data, ""
+    size = data[0]
+    if len(data) <= size + 2 or size < 12:
+        return data, ""
+    has_crc = compute_crc(data, end=len(data) - 2) == int.from_bytes(data[-2:], "little")
+    body = len(data) - size - (2 if has_crc else 0)
+    header = data[:4] + body.to_bytes(4, "little") + data[8:12]
+    header += bytes(size - 12)  # a header CRC of 0: none (FIT protocol); it covered size 0
+    return header + data[size:], (
+        f"its header gives a data size of 0 (a file its device never closed: the size is "
+        f"written at the end), read as the {body} bytes up to the file's end"
+        + (" and its CRC" if has_crc else "")
+    )
+
+
+def _fit_damage(d: _FitDecoded, size: int, messages: int) -> str:
+    """One sentence on what of a FIT file could not be read or checked ("" for a sound one):
+    where decoding stopped and why, what its header announced, a CRC that does not match."""
+    import fitdecode
+
+    headers = [f for f in d.frames if isinstance(f, fitdecode.FitHeader)]
+    crcs = [f for f in d.frames if isinstance(f, fitdecode.FitCRC)]
+    said: list[str] = []
+    if d.error:
+        last = d.frames[-1]
+        h = headers[-1]
+        data_end = h.chunk.offset + h.header_size + h.body_size  # where its CRC begins
+        if isinstance(last, fitdecode.FitCRC) and d.error.startswith("not a FIT file"):
+            where = "after the file's CRC: not another FIT file"
+        elif d.eof and d.end == data_end:
+            where = "the file ends " + (
+                f"{size - d.end} byte(s) into its 2-byte CRC" if size > d.end else "before its CRC"
+            )
+        elif d.eof and size > d.end:
+            where = f"the file ends {size - d.end} byte(s) into the next message"
+        elif d.eof:
+            where = "the file ends there"
+        else:
+            where = d.error
+        said.append(
+            f"decoded up to byte {d.end} of {size} ({where}); {messages} complete data "
+            "message(s) before it read"
+            + (f", the {size - d.end} byte(s) from there lost" if size > d.end else "")
+        )
+        if not isinstance(last, fitdecode.FitCRC) and data_end > d.end:
+            said.append(
+                f"the file is cut short: its header announces {data_end + 2} bytes (a device "
+                "that lost power or crashed mid-activity leaves such a file)"
+            )
+        if not isinstance(last, fitdecode.FitCRC):
+            said.append("no CRC to check the data read against")
+    for h in headers:
+        if h.crc_matched is False:
+            said.append(
+                f"the header at byte {h.chunk.offset} does not match its CRC (its data size may "
+                "be wrong)"
+            )
+    for c in crcs:
+        if not c.matched:
+            said.append(
+                f"the CRC at byte {c.chunk.offset} (0x{c.crc:04X}) does not match the data "
+                "before it: a byte of it is corrupt, which one a CRC cannot tell; its messages "
+                "are imported as decoded (the import's time and position rules check them, not "
+                "its speeds)"
+            )
+    return "; ".join(said)
+
+
+def read_fit(path: Path) -> GnssTrack:
+    """Fixes from ``gps_metadata`` messages (the receiver's own fixes at its rate, as action
+    cameras write them) when the file has any with a position, else from ``record`` messages
+    (the once-a-second summary of sport devices). System times are mapped to UTC by the file's
+    ``timestamp_correlation`` message.
+
+    A damaged file (cut short by a device that lost power, a corrupt byte: fitdecode stops
+    where it cannot decode, or a CRC does not match) gives the fixes of every complete message
+    before the damage, and :attr:`GnssTrack.damage` says what was lost and where; its fixes
+    whose time or position is out of range (no CRC vouches for them) are skipped and counted,
+    not refused. A file without a complete data message is refused naming the byte."""
+    import fitdecode
+
     if not path.is_file():
         raise FileNotFoundError(f"log file not found: {path}")
+    data, unsized = _fit_sized(path.read_bytes())
+    decoded = _fit_decode(data)
     b = TrackBuilder(str(path), "fit", "message")
     fixes: dict[str, list[_FitFix]] = {"gps_metadata": [], "record": []}
     skipped: dict[str, list[tuple[str, int]]] = {"gps_metadata": [], "record": []}
     system_to_utc: dt.datetime | None = None  # the UTC time of system time 0
     k = 0
-    try:
-        with warnings.catch_warnings():
-            # fitdecode warns of developer fields without a definition; they carry no fix data
-            warnings.simplefilter("ignore", UserWarning)
-            with fitdecode.FitReader(str(path), check_crc=fitdecode.CrcCheck.ENABLED) as fit:
-                for frame in fit:
-                    if not isinstance(frame, fitdecode.FitDataMessage):
-                        continue
-                    k += 1
-                    f = {fd.name: fd.value for fd in frame.fields}
-                    if frame.name == "timestamp_correlation" and system_to_utc is None:
-                        utc = _fit_time(f.get("timestamp"), f.get("timestamp_ms"))
-                        sys_t = _fit_time(f.get("system_timestamp"), f.get("system_timestamp_ms"))
-                        if isinstance(utc, dt.datetime) and isinstance(sys_t, float):
-                            system_to_utc = utc - dt.timedelta(seconds=sys_t)
-                        continue
-                    if frame.name not in fixes:
-                        continue
-                    t = _fit_time(f.get("timestamp"), f.get("timestamp_ms"))
-                    lat, lon = f.get("position_lat"), f.get("position_long")
-                    if t is None:
-                        skipped[frame.name].append(("no timestamp", k))
-                        continue
-                    if lat is None or lon is None:
-                        skipped[frame.name].append(("no position", k))
-                        continue
-                    h = f.get("enhanced_altitude", f.get("altitude"))
-                    v = f.get("enhanced_speed", f.get("speed"))
-                    c = f.get("heading")
-                    fixes[frame.name].append(
-                        _FitFix(
-                            k,
-                            t,
-                            float(lat) * SEMICIRCLE_DEG,
-                            float(lon) * SEMICIRCLE_DEG,
-                            math.nan if h is None else float(h),
-                            math.nan if v is None else float(v),
-                            math.nan if c is None else float(c) % 360.0,
-                        )
-                    )
-    except fitdecode.FitError as exc:
-        raise ValueError(f"{path}: message {k + 1}: not a valid FIT file ({exc})") from None
-    except (ValueError, EOFError):  # fitdecode's reads past the end of the data
+    for frame in decoded.frames:
+        if not isinstance(frame, fitdecode.FitDataMessage):
+            continue
+        k += 1
+        f = {fd.name: fd.value for fd in frame.fields}
+        if frame.name == "timestamp_correlation" and system_to_utc is None:
+            utc = _fit_time(f.get("timestamp"), f.get("timestamp_ms"))
+            sys_t = _fit_time(f.get("system_timestamp"), f.get("system_timestamp_ms"))
+            if isinstance(utc, dt.datetime) and isinstance(sys_t, float):
+                system_to_utc = utc - dt.timedelta(seconds=sys_t)
+            continue
+        if frame.name not in fixes:
+            continue
+        if any(
+            not isinstance(f.get(name), int | float | type(None))
+            for name in (*FIT_FIX_FIELDS, "timestamp_ms")
+        ):
+            # e.g. a corrupt definition's field size: fitdecode then decodes a tuple of numbers
+            skipped[frame.name].append(("a fix field that is not one number", k))
+            continue
+        t = _fit_time(f.get("timestamp"), f.get("timestamp_ms"))
+        lat, lon = f.get("position_lat"), f.get("position_long")
+        if t is None:
+            skipped[frame.name].append(("no timestamp", k))
+            continue
+        if lat is None or lon is None:
+            skipped[frame.name].append(("no position", k))
+            continue
+        h = f.get("enhanced_altitude", f.get("altitude"))
+        v = f.get("enhanced_speed", f.get("speed"))
+        c = f.get("heading")
+        fixes[frame.name].append(
+            _FitFix(
+                k,
+                t,
+                float(lat) * SEMICIRCLE_DEG,
+                float(lon) * SEMICIRCLE_DEG,
+                math.nan if h is None else float(h),
+                math.nan if v is None else float(v),
+                math.nan if c is None else float(c) % 360.0,
+            )
+        )
+    if k == 0:
         raise ValueError(
-            f"{path}: message {k + 1}: not a valid FIT file (the message runs past the end of "
-            "the data, or does not match its definition)"
-        ) from None
+            f"{path}: message 1: not a valid FIT file (at byte {decoded.end}: "
+            f"{decoded.error or 'the data end'}): no "
+            "complete data message (FIT protocol: a 12- or 14-byte header, definition and data "
+            "messages, a 2-byte CRC)"
+        )
+    b.damage = "; ".join(x for x in (unsized, _fit_damage(decoded, len(data), k)) if x)
     kind = "gps_metadata" if fixes["gps_metadata"] else "record"
     for reason, at in skipped[kind]:
         b.skip(reason, at)
+    placed: list[tuple[dt.datetime, _FitFix]] = []
     for x in fixes[kind]:
         if isinstance(x.time, dt.datetime):
             when = x.time
@@ -731,8 +882,48 @@ def read_fit(path: Path) -> GnssTrack:
         else:
             b.skip("system time without a timestamp_correlation message", x.message)
             continue
+        if b.damage and not _fit_in_range(when, x):
+            b.skip("time or position out of range in a damaged file (a corrupt message)", x.message)
+            continue
+        placed.append((when, x))
+    lone = _time_outliers([w for w, _ in placed]) if b.damage else set()
+    for i, (when, x) in enumerate(placed):
+        if i in lone:
+            b.skip(
+                "time out of order with both neighbours in a damaged file (a corrupt time)",
+                x.message,
+            )
+            continue
         b.add(x.message, _ns(when), x.lat, x.lon, x.height, x.speed, x.course)
+    if b.damage and b.rows:
+        b.damage += f"; the last fix read: {iso_time(b.rows[-1][0])}, message {b.rows[-1][-1]}"
     return b.build("msl")
+
+
+def _time_outliers(times: list[dt.datetime]) -> set[int]:
+    """The fixes whose time breaks the order of neighbours that are in order themselves: the
+    time of one corrupt message (a flipped byte moves it by up to 2^32 s). Kept, a time ahead
+    of the next fixes would make them all "not after the previous fix" (skipped), one behind
+    would split the drive; the first fix counts as one when it is not before the next two."""
+    out: set[int] = set()
+    for i in range(1, len(times) - 1):
+        a, x, c = times[i - 1], times[i], times[i + 1]
+        if a < c and not a <= x <= c:  # a time equal to a neighbour's: TrackBuilder's rule
+            out.add(i)
+    if len(times) >= 3 and times[1] < times[2] < times[0]:
+        out.add(0)
+    return out
+
+
+def _fit_in_range(when: dt.datetime, x: _FitFix) -> bool:
+    """A fix TrackBuilder would take: latitude, longitude, time in what a bag holds, finite."""
+    ns = _ns(when)
+    return (
+        -90.0 <= x.lat <= 90.0
+        and -180.0 <= x.lon <= 180.0
+        and 0 <= ns <= LAST_TIME_NS
+        and not (math.isinf(x.height) or math.isinf(x.speed) or x.speed < 0)
+    )
 
 
 # --- TCX -----------------------------------------------------------------------------------------

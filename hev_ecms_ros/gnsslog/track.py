@@ -48,6 +48,7 @@ class GnssTrack:
     height_ref: HeightReference
     skipped: dict[str, int] = field(default_factory=dict)
     first_skipped: dict[str, int] = field(default_factory=dict)  # reason -> first line
+    damage: str = ""  # what of a damaged file (cut short, a corrupt byte) was lost, and where
 
     @property
     def n(self) -> int:
@@ -64,6 +65,7 @@ class TrackBuilder:
         self.rows: list[tuple[int, float, float, float, float, float, int, int]] = []
         self.skipped: dict[str, int] = {}
         self.first_skipped: dict[str, int] = {}
+        self.damage = ""  # set by a reader that read a damaged file up to the damage
 
     def skip(self, reason: str, line: int) -> None:
         self.skipped[reason] = self.skipped.get(reason, 0) + 1
@@ -120,7 +122,7 @@ class TrackBuilder:
             )
             raise ValueError(
                 f"{self.source}: {len(self.rows)} usable fix(es) ({skipped}); a drive needs at "
-                "least 2"
+                "least 2" + (f" (the file is damaged: {self.damage})" if self.damage else "")
             )
         cols = list(zip(*self.rows, strict=True))
         return GnssTrack(
@@ -137,6 +139,7 @@ class TrackBuilder:
             height_ref,
             dict(self.skipped),
             dict(self.first_skipped),
+            self.damage,
         )
 
 
