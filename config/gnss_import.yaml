@@ -1,7 +1,28 @@
 # hev-ecms import (hev_ecms_ros/gnsslog/drive.py): how a GNSS log's gaps are read.
-# A gap is a step longer than gap_factor x the log's step (its most frequent one): at least one
-# fix missing. Unknown or missing keys and out-of-range values are rejected naming the key.
+# A gap is a step longer than gap_factor x the log's step: at least one fix missing. The log's
+# step is its most frequent one, except in a log whose steps are all whole seconds: there it is
+# the shortest (a variable-rate recorder stamps its points at its clock's 1 s; a 2 s logger's
+# steps are all 2 s, so its step stays 2 s). Unknown or missing keys and out-of-range values are
+# rejected naming the key.
 gap_factor: 1.5
+# Variable-rate logs. Garmin's "smart recording" (the default of its Edge and Forerunner
+# devices) "records key points where you change direction, speed, or heart rate" (Garmin Edge
+# 820 owner's manual, Data Recording): the points it leaves out are where the motion did not
+# change, 1-10 s apart (a Garmin Edge 500 ride, fitdecode's test file sample-activity.fit: 1-10
+# s while moving; an Edge 200: 1-22 s). Read by the gap rule alone, 65 % of that ride's time
+# was dropouts. So a gap that is no stop is read by what its fixes say: when the distance
+# between them is within the accuracy of both (2 x config/gnss.yaml horizontal_accuracy_m) of
+# the mean of the speeds at its ends held over it (the log's speeds; without them the mean
+# speeds of the steps before and after), and the speed change is within the tyre adhesion
+# limit, the vehicle went straight at speeds linear between the ends as far as the fixes can
+# tell, and the samples between are interpolated at the log's step, every field linear in time
+# (as the history node bridges up to config/gnss.yaml max_gap_s). Otherwise it is a dropout:
+# a standstill of t s inside it at the ends' speed v leaves the distance short by v t (over 18 m
+# for t > 1.2 s at 15 m/s), a bend leaves the chord shorter than the path, a change of speed
+# not linear in time leaves the distance off the held mean. No maximum step: the allowance
+# bounds the mean speed's error over a step of T s by 18 m / T, tighter the longer the step.
+# Measured on the Edge 500 ride: |distance - held mean| median 0.7-1.0 m, 90th percentile 2.8 m,
+# over its 1-10 s moving steps.
 # A gap whose two fixes are no farther apart than the horizontal accuracy of a fix
 # (config/gnss.yaml horizontal_accuracy_m), and whose end speeds (when the log has speeds) held
 # over the gap would not cover more than that either, and in which the car can brake from its

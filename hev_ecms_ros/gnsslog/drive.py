@@ -8,7 +8,11 @@
   ``road_adhesion_peak``: a 0.2 s gap at 50 km/h in a 10 Hz log is no stop) and that lasts at
   most ``stop_max_gap_s`` is a **stop** (a logger that writes nothing while the car stands):
   samples at the log's step are filled in at the first fix's position and height, speed 0.
-  Every other gap is a **dropout**: nothing is filled in.
+  A gap over which the fixes say the vehicle went straight at speeds linear between its ends
+  (:func:`linear_steps`: a variable-rate log's step, e.g. Garmin's smart recording, which
+  writes a point only where speed or direction changes) is **interpolated** at the log's step
+  (:func:`nominal_step`), every field linear in time. Every other gap is a **dropout**:
+  nothing is filled in.
 * Speed: the log's speed over ground where it has one; elsewhere from the positions, the
   geodesic distance on the WGS-84 ellipsoid (pyproj ``Geod.inv``) to the neighbouring fixes
   over the time between them (both neighbours when there are two, never across a dropout; a
@@ -115,6 +119,8 @@ class ImportSummary:
     drive_of: tuple[int, int] = (1, 1)  # this drive, of the drives of the log
     jump_speeds: int = 0  # samples between two jumps whose speed is interpolated
     damage: str = ""  # what of a damaged file was lost, and where (GnssTrack.damage)
+    bridged: tuple[Dropout, ...] = ()  # variable-rate steps interpolated at the log's step
+    interpolated: int = 0  # samples interpolated in them
 
 
 @dataclass(frozen=True)
@@ -131,7 +137,7 @@ class ImportedDrive:
     east_mps: FloatArray
     north_mps: FloatArray
     status: IntArray
-    filled: BoolArray  # a stop sample filled in, not a fix of the log
+    filled: BoolArray  # not a fix of the log: a stop sample, or one of a variable-rate step
     height_ref: HeightReference
     summary: ImportSummary
 
@@ -216,14 +222,19 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
             f"fixes is {dt[i]:.3g} s, under 1 ms (above 1 kHz, no GNSS receiver's rate): its "
             "times are not seconds"
         )
+    step = nominal_step(dt, step)
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
     jump_steps = _position_jumps(track, dt, dist, rules)
     jumps = tuple(Dropout(int(t[i]), float(dt[i]), float(dist[i])) for i in jump_steps)
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
+    var_steps: list[Dropout] = []
     insert_after: dict[int, int] = {}
     v_end = np.maximum(track.speed_mps[:-1], track.speed_mps[1:])  # NaN without log speeds
+    v0, v1 = step_end_speeds(track.speed_mps, dt, dist, jump_steps)
+    linear = linear_steps(dt, dist, v0, v1, rules)
+    linear[jump_steps] = False
     for i in (int(j) for j in np.flatnonzero(dt > rules.gap_factor * step)):
         rolled = v_end[i] * dt[i]  # the log's own speed at the gap's ends, held over it
         # braking from the start speed to 0 and regaining the end speed at the adhesion limit
@@ -238,6 +249,9 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
             n_fill = max(round(dt[i] / step) - 1, 0)
             insert_after[i] = n_fill
             stops.append(Stop(int(t[i]), float(dt[i]), float(dist[i]), n_fill))
+        elif linear[i] and not still:
+            insert_after[i] = max(round(dt[i] / step) - 1, 0)
+            var_steps.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
         else:
             dropouts.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
     # the samples: every fix, filled stop samples after the fix that starts a stop
@@ -247,8 +261,17 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     )
     filled = offset > 0
     time_ns = t[src] + offset * step_ns
-    lat, lon, h = track.lat_deg[src], track.lon_deg[src], track.height_m[src]
-    speed = np.where(filled, 0.0, track.speed_mps[src])
+    # a variable-rate step's samples: every field linear in time between its fixes (what the
+    # log's recorder left out as unchanged); a stop's: the standing position, speed 0
+    between = filled & np.isin(src, [int(np.searchsorted(t, b.start_ns)) for b in var_steps])
+    nxt = np.minimum(src + 1, track.n - 1)
+    w = np.where(between, (offset * step_ns) / np.maximum(t[nxt] - t[src], 1), 0.0)
+
+    def lerp(x: FloatArray) -> FloatArray:
+        return np.where(between, x[src] + w * (x[nxt] - x[src]), x[src])
+
+    lat, lon, h = lerp(track.lat_deg), lerp(track.lon_deg), lerp(track.height_m)
+    speed = np.where(filled & ~between, 0.0, lerp(track.speed_mps))
     course = np.where(filled, np.nan, track.course_deg[src])
     # segments: split at dropouts (no speed or azimuth across them)
     n = time_ns.size
@@ -334,7 +357,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     top = {float(steps_ms[i]): int(counts_ms[i]) for i in order}
     summary = ImportSummary(
         fixes,
-        int(filled.sum()),
+        int((filled & ~between).sum()),
         float(t[-1] - t[0]) / NS_PER_S,
         float(dist.sum()),
         step,
@@ -352,6 +375,8 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         of,
         speed_interpolated,
         track.damage,
+        tuple(var_steps),
+        int(between.sum()),
     )
     return ImportedDrive(
         track.source,
@@ -368,6 +393,46 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         track.height_ref,
         summary,
     )
+
+
+def nominal_step(dt: FloatArray, most_frequent: float) -> float:
+    """The log's step: its most frequent one, except in a log whose steps are all whole seconds
+    (to 1 ms), as a recorder that writes a point only when speed or direction changes stamps
+    them (Garmin's smart recording: 1-10 s apart): there the shortest step, the rate its
+    clock records at (a 2 s logger's steps are all 2 s: its step stays 2 s)."""
+    whole = bool(np.all(np.abs(dt - np.round(dt)) <= 1e-3))
+    return float(np.round(dt.min())) if whole and dt.size else most_frequent
+
+
+def step_end_speeds(
+    speed: FloatArray, dt: FloatArray, dist: FloatArray, jump_steps: IntArray
+) -> tuple[FloatArray, FloatArray]:
+    """The speeds at the start and the end of each step: the log's at its fixes; without one
+    the mean speed of the step before (at the start) or after (at the end), NaN at the log's
+    ends and next to a position jump (no speed from a position error)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = dist / dt
+    mean[jump_steps] = np.nan
+    before = np.concatenate([[np.nan], mean[:-1]])
+    after = np.concatenate([mean[1:], [np.nan]])
+    v0 = np.where(np.isfinite(speed[:-1]), speed[:-1], before)
+    v1 = np.where(np.isfinite(speed[1:]), speed[1:], after)
+    return v0, v1
+
+
+def linear_steps(
+    dt: FloatArray, dist: FloatArray, v0: FloatArray, v1: FloatArray, rules: ImportRules
+) -> BoolArray:
+    """The steps over which the vehicle moved as a straight line at speeds linear in time
+    between its ends, as far as the fixes tell (config/gnss_import.yaml, variable-rate logs):
+    the distance between the fixes is within the accuracy of both of the end speeds' mean held
+    over the step, and the speed change is within the tyre adhesion limit. False where an end
+    speed is unknown."""
+    with np.errstate(invalid="ignore"):
+        held = (v0 + v1) / 2.0 * dt
+        return (np.abs(dist - held) <= 2.0 * rules.stop_displacement_m) & (
+            np.abs(v1 - v0) <= rules.max_accel_mps2 * dt
+        )
 
 
 # The log's speed and the speed its positions give measure the same motion: their median
@@ -538,13 +603,21 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         + (f"; drive {s.drive_of[0]} of {s.drive_of[1]}" if s.drive_of[1] > 1 else "")
         + ")",
         *([f"Damaged:           {s.damage}"] if s.damage else []),
-        f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops)",
+        f"Samples:           {drive.n} ({s.fixes} fixes + {s.filled} filled in stops"
+        + (f" + {s.interpolated} interpolated in variable-rate steps" if s.bridged else "")
+        + ")",
         f"Duration:          {s.duration_s:.1f} s ({_hms(s.duration_s)}), "
         f"{iso_time(int(drive.time_ns[0]))} .. {iso_time(int(drive.time_ns[-1]))}"
         + (" (the log gives no date: UTC times of day from 1970-01-01)" if _undated(drive) else ""),
         f"Distance:          {s.distance_m / 1000:.3f} km (geodesic between consecutive fixes, "
         "WGS-84)",
-        f"Rate:              {1 / s.step_s:.2f} Hz (most frequent step {s.step_s:g} s; steps "
+        f"Rate:              {1 / s.step_s:.2f} Hz ("
+        + (
+            f"most frequent step {s.step_s:g} s"
+            if s.step_s == next(iter(s.steps), s.step_s)
+            else f"step {s.step_s:g} s, the shortest of a log stamped in whole seconds"
+        )
+        + "; steps "
         + ", ".join(f"{k:g} s x{v}" for k, v in s.steps.items())
         + ")",
         f"Speed:             from the {s.speed_from}; max {s.max_speed_mps * 3.6:.1f} km/h, "
@@ -570,6 +643,13 @@ def summary_text(drive: ImportedDrive, bag: Path | None = None, cycle: Path | No
         lines.append(
             f"{pad}{st.duration_s:g} s from {iso_time(st.start_ns)} "
             f"(moved {st.displacement_m:.1f} m)"
+        )
+    if s.bridged:
+        lines.append(
+            f"Variable rate:     {len(s.bridged)} step(s) with points left out whose "
+            "fixes say the vehicle went straight at speeds linear between their ends (distance "
+            "within the fixes' accuracy of the end speeds held): interpolated at the "
+            f"{s.step_s:g} s step ({s.interpolated} samples), not dropouts"
         )
     lost = sum(d.duration_s for d in s.dropouts)
     lines.append(

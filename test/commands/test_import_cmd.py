@@ -104,10 +104,12 @@ def test_the_cycle_file_is_read_by_the_cycle_reader(imported: dict[str, Path], n
 
 
 def test_bag_info_reads_the_imported_bag(imported: dict[str, Path]) -> None:
+    # 1634 fixes + 11 filled in a stop + 65 interpolated in the two dead-reckoning stretches
+    # (18 s and 49 s), whose end fixes say the car went straight at speeds linear between them
     r = run_cli("bag-info", str(imported["genivi_z205_chablais.nmea"]))
     assert r.returncode == 0, r.stderr
-    assert "Topic: /gnss/fix | Type: sensor_msgs/msg/NavSatFix | Count: 1645" in r.stdout
-    assert "Topic: /gnss/vel | Type: geometry_msgs/msg/TwistStamped | Count: 1645" in r.stdout
+    assert "Topic: /gnss/fix | Type: sensor_msgs/msg/NavSatFix | Count: 1710" in r.stdout
+    assert "Topic: /gnss/vel | Type: geometry_msgs/msg/TwistStamped | Count: 1710" in r.stdout
 
 
 @pytest.mark.parametrize("name", ALL_DRIVES)

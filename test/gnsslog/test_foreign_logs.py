@@ -383,16 +383,32 @@ def test_play_nmea_takes_the_drive_asked_for(tmp_path: Path) -> None:
     ]
 
 
-def test_a_fix_alone_between_dropouts_takes_the_speed_across_them(tmp_path: Path) -> None:
-    # positions only, 10 m/s due north: 3 fixes 1 s apart, a 10 s dropout, a fix alone, a
-    # 10 s dropout, 3 fixes (a logger's "smart recording" leaves such fixes); the lone fix
-    # moved 100 m in each 10 s around it: 10 m/s, not the standstill 0
+def test_a_fix_alone_between_left_out_fixes_takes_the_speed_across_them(tmp_path: Path) -> None:
+    # positions only, 10 m/s due north: 3 fixes 1 s apart, 10 s left out, a fix alone, 10 s
+    # left out, 3 fixes (a logger's "smart recording" leaves such fixes); 100 m in each 10 s,
+    # the 10 m/s of the steps around: variable-rate steps, interpolated at 1 s, 10 m/s
     rows = drive_rows(25)
     keep = [0, 1, 2, 12, 22, 23, 24]
     p = write_gpx(tmp_path / "lone.gpx", [rows[k] for k in keep], speed=False)
     drive = build_drive(read_log(p), RULES)
-    assert [round(d.duration_s) for d in drive.summary.dropouts] == [10, 10]
+    assert not drive.summary.dropouts and drive.n == 25
+    assert [round(d.duration_s) for d in drive.summary.bridged] == [10, 10]
     np.testing.assert_allclose(drive.speed_mps, 10.0, rtol=1e-3)
+
+
+def test_a_fix_alone_between_dropouts_takes_the_speed_across_them(tmp_path: Path) -> None:
+    # positions only: 3 fixes 1 s apart at 20 m/s, 10 s in which the car covered only 100 m
+    # (the 20 m/s around say 200 m: it slowed, something is missing), a fix alone, the same
+    # again, 3 fixes at 20 m/s: two dropouts; the lone fix moved 100 m in each 10 s around it:
+    # 10 m/s, not the standstill 0
+    deg = 1 / 111_250.0  # drive_rows' degrees per metre of latitude
+    t = [0, 1, 2, 12, 22, 23, 24]
+    y = [0, 20, 40, 140, 240, 260, 280]
+    rows = [(T0 + tk, 51.0 + yk * deg, 5.0, 20.0, 0.0) for tk, yk in zip(t, y, strict=True)]
+    p = write_gpx(tmp_path / "lone.gpx", rows, speed=False)
+    drive = build_drive(read_log(p), RULES)
+    assert [round(d.duration_s) for d in drive.summary.dropouts] == [10, 10]
+    assert drive.speed_mps[3] == pytest.approx(10.0, rel=1e-2)
 
 
 def test_an_mtk_logger_export_with_units_in_its_values(tmp_path: Path) -> None:

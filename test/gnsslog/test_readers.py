@@ -118,14 +118,19 @@ def test_a_gap_the_car_cannot_have_stood_in_is_a_dropout(
 
 def test_a_short_gap_at_a_crawl_is_not_a_stop(tmp_path: Path) -> None:
     """7 m in 2 s (within the 9 m accuracy) but the log says 10 and 20 km/h at its ends: held
-    over the gap those speeds cover 11 m, more than the accuracy: the car rolled, a dropout."""
+    over the gap those speeds cover 11 m, more than the accuracy: the car rolled, no stop. The
+    mean of the end speeds held over it, 8.3 m, is within the fixes' accuracy of the 7 m: a
+    variable-rate step, its second interpolated at 15 km/h."""
     rows = [
         (t, la, lo, h, 10 / 3.6 if k <= 10 else 20 / 3.6)
         for k, (t, la, lo, h, _) in enumerate(drive_rows(20, v=3.5))
     ]
     rows = _with_gap(rows, 10, 1.0, 0.0)  # 2 s, 7 m
     drive = build_drive(read_log(write_gpx(tmp_path / "c.gpx", rows)), RULES)
-    assert not drive.summary.stops and len(drive.summary.dropouts) == 1
+    assert not drive.summary.stops and not drive.summary.dropouts
+    assert len(drive.summary.bridged) == 1 and drive.summary.interpolated == 1
+    (k,) = np.flatnonzero(drive.filled)
+    assert drive.speed_mps[k] == pytest.approx(15 / 3.6, abs=1e-3)
 
 
 def test_speed_from_positions_when_the_log_has_none(tmp_path: Path) -> None:
@@ -212,15 +217,16 @@ def test_bad_logs_are_one_error_naming_the_file_and_the_place(
     assert "\n" not in msg
 
 
-def test_a_fix_alone_between_dropouts_points_along_the_track(tmp_path: Path) -> None:
+def test_a_fix_alone_between_left_out_fixes_points_along_the_track(tmp_path: Path) -> None:
     """Due east at 20 m/s with the log's speed but no course (GPX): fixes 9 and 11 left out
-    leave fix 10 with a dropout on each side. Its velocity points along the track (the azimuth
-    across the gaps), not north: the direction a heading of 0 would invent."""
+    leave fix 10 with a 2 s step on each side, each 40 m at 20 m/s: variable-rate steps, a
+    sample interpolated in each. Every velocity points along the track, not north: the
+    direction a heading of 0 would invent."""
     deg_per_m = 1 / (111_320.0 * math.cos(math.radians(51.0)))  # ~ east at 51 N
     rows = [(T0 + k, 51.0, 5.0 + 20.0 * k * deg_per_m, 20.0, 20.0) for k in range(20)]
     rows = [r for k, r in enumerate(rows) if k not in (9, 11)]
     drive = build_drive(read_log(write_gpx(tmp_path / "e.gpx", rows)), RULES)
-    assert len(drive.summary.dropouts) == 2 and drive.n == 18
+    assert not drive.summary.dropouts and len(drive.summary.bridged) == 2 and drive.n == 20
     np.testing.assert_allclose(drive.speed_mps, 20.0, atol=1e-3)
     # every fix, the lone one (index 9 of the drive) too: east at 20 m/s, the geodesic azimuth
     # of an east-going parallel bending 0.01 deg over 40 m
@@ -231,7 +237,8 @@ def test_a_fix_alone_between_dropouts_points_along_the_track(tmp_path: Path) -> 
 def test_a_missing_epoch_of_a_10_hz_log_at_speed_is_not_a_stop(tmp_path: Path) -> None:
     """10 Hz at 15 m/s, one epoch missing: 0.2 s and 3 m between the fixes, within the 9 m
     accuracy, and 15 m/s held over 0.2 s covers 3 m; but braking from 15 m/s to 0 and back at
-    0.9 g (8.83 m/s^2) takes 30 / 8.83 = 3.4 s: the car cannot have stood, a dropout."""
+    0.9 g (8.83 m/s^2) takes 30 / 8.83 = 3.4 s: the car cannot have stood. It went on at 15
+    m/s (3 m in 0.2 s): the missing epoch is interpolated, no dropout."""
     rules = ImportRules(
         gap_factor=1.5,
         stop_max_gap_s=180.0,
@@ -242,10 +249,10 @@ def test_a_missing_epoch_of_a_10_hz_log_at_speed_is_not_a_stop(tmp_path: Path) -
     rows = drive_rows(40, v=15.0, dt_s=0.1)
     del rows[20]
     drive = build_drive(read_log(write_gpx(tmp_path / "r.gpx", rows)), rules)
-    assert not drive.summary.stops and not drive.filled.any()
-    (gap,) = drive.summary.dropouts
-    assert gap.duration_s == pytest.approx(0.2)
-    assert (drive.speed_mps == 15.0).all()
+    assert not drive.summary.stops and not drive.summary.dropouts
+    (gap,) = drive.summary.bridged
+    assert gap.duration_s == pytest.approx(0.2) and drive.n == 40
+    np.testing.assert_allclose(drive.speed_mps, 15.0)
 
 
 def test_fit_system_times_without_a_correlation_are_refused_in_one_line(tmp_path: Path) -> None:

@@ -245,13 +245,16 @@ def test_munich_heights_are_ellipsoidal_with_the_settling_receiver(rules: Import
 def test_delft_gpx_no_fix_points_are_skipped(rules: ImportRules) -> None:
     """73 points say <fix>none</fix>: the first 62 (12:31:38.545 to 12:34:03, 3-4 satellites:
     a cold start) and 11 more in four runs of 1-4 (12:34:15, 12:37:55, 12:39:43, 12:40:03),
-    each a dropout of the drive; the first fix is 2010-02-01T12:34:04.537Z."""
+    each a step of 2-5 s over which the fixes around say the car went straight at speeds
+    linear between them: interpolated (a variable-rate step), not a dropout; the first fix is
+    2010-02-01T12:34:04.537Z."""
     track = read_log(DRIVES / "gpsbabel_sbn_delft.gpx")
     assert track.skipped == {"<fix>none</fix>": 73}
     first = dt.datetime(2010, 2, 1, 12, 34, 4, tzinfo=dt.UTC)
     assert track.time_ns[0] == int(first.timestamp()) * 10**9 + 537_000_000
     drive = build_drive(track, rules)
-    starts = sorted(d.start_ns for d in drive.summary.dropouts)
+    assert not drive.summary.dropouts
+    starts = sorted(d.start_ns for d in drive.summary.bridged)
     at = [dt.datetime.fromtimestamp(s // 10**9, dt.UTC).strftime("%H:%M:%S") for s in starts]
     assert at == ["12:34:14", "12:37:53", "12:39:42", "12:40:02"]
 
