@@ -408,8 +408,9 @@ def step_end_speeds(
     speed: FloatArray, dt: FloatArray, dist: FloatArray, jump_steps: IntArray
 ) -> tuple[FloatArray, FloatArray]:
     """The speeds at the start and the end of each step: the log's at its fixes; without one
-    the mean speed of the step before (at the start) or after (at the end), NaN at the log's
-    ends and next to a position jump (no speed from a position error)."""
+    the mean speed of the step before (at the start) or after (at the end); at the log's first
+    or last step, or next to a position jump (no speed from a position error), the other end's
+    (a speed held over the step); NaN when neither end has one."""
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = dist / dt
     mean[jump_steps] = np.nan
@@ -417,7 +418,7 @@ def step_end_speeds(
     after = np.concatenate([mean[1:], [np.nan]])
     v0 = np.where(np.isfinite(speed[:-1]), speed[:-1], before)
     v1 = np.where(np.isfinite(speed[1:]), speed[1:], after)
-    return v0, v1
+    return np.where(np.isfinite(v0), v0, v1), np.where(np.isfinite(v1), v1, v0)
 
 
 def linear_steps(
