@@ -48,8 +48,16 @@ def import_log(
             f"imported by hev-ecms import from {Path(log).name} ({imported.format})"
             + (f", drive {drive}" if drive is not None else ""),
             f"{imported.summary.fixes} fixes + {imported.summary.filled} filled in "
-            f"{len(imported.summary.stops)} stop(s); {len(imported.summary.dropouts)} dropout(s) "
-            "left as gaps (the reader interpolates across them)",
+            f"{len(imported.summary.stops)} stop(s)"
+            + (
+                f" + {imported.summary.interpolated} interpolated in "
+                f"{len(imported.summary.bridged)} variable-rate step(s)"
+                if imported.summary.bridged
+                else ""
+            )
+            + f"; {len(imported.summary.dropouts)} dropout(s) left as gaps (the reader "
+            "interpolates across them)",
+            *([f"damaged file: {imported.summary.damage}"] if imported.summary.damage else []),
             f"altitude_m: {imported.height_ref} heights"
             + ("" if h is None else "; heights missing at a sample linear in time"),
         ),

@@ -270,7 +270,12 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     def lerp(x: FloatArray) -> FloatArray:
         return np.where(between, x[src] + w * (x[nxt] - x[src]), x[src])
 
-    lat, lon, h = lerp(track.lat_deg), lerp(track.lon_deg), lerp(track.height_m)
+    lat, h = lerp(track.lat_deg), lerp(track.height_m)
+    # longitude the short way round (a step across the antimeridian), back into [-180, 180)
+    dlon = (track.lon_deg[nxt] - track.lon_deg[src] + 180.0) % 360.0 - 180.0
+    lon = np.where(
+        between, (track.lon_deg[src] + w * dlon + 180.0) % 360.0 - 180.0, track.lon_deg[src]
+    )
     speed = np.where(filled & ~between, 0.0, lerp(track.speed_mps))
     course = np.where(filled, np.nan, track.course_deg[src])
     # segments: split at dropouts (no speed or azimuth across them)
@@ -533,7 +538,8 @@ def _position_jumps(
         t1, t2 = dt[:-1], dt[1:]
         w = np.divide(t1, t1 + t2, out=np.zeros_like(t1), where=t1 + t2 > 0)
         lat = track.lat_deg[:-2] + w * (track.lat_deg[2:] - track.lat_deg[:-2])
-        lon = track.lon_deg[:-2] + w * (track.lon_deg[2:] - track.lon_deg[:-2])
+        dlon = (track.lon_deg[2:] - track.lon_deg[:-2] + 180.0) % 360.0 - 180.0  # short way
+        lon = (track.lon_deg[:-2] + w * dlon + 180.0) % 360.0 - 180.0
         _, off_m = geodesic(track.lat_deg[1:-1], track.lon_deg[1:-1], lat, lon)
         # the fixes next to a stray one are off the line through it by half as much: the fix
         # farthest off among neighbours whose neighbours are not a jump apart is the stray one

@@ -191,3 +191,17 @@ def test_a_real_1_hz_drive_thinned_as_a_smart_recorder_does_is_rebuilt_within_th
 @pytest.fixture(scope="module")
 def rules() -> ImportRules:
     return ImportRules.from_config()
+
+
+def test_a_step_across_the_antimeridian_is_interpolated_the_short_way(tmp_path: Path) -> None:
+    """Due east along the equator at 20 m/s across 180 deg, fix 5 left out: the sample put
+    back lies between its neighbours (the 40 m step), not across the globe at 0 deg; no fix
+    is a stray one off its neighbours' line (that line also taken the short way)."""
+    deg = 20.0 / 111_319.5  # degrees of longitude per 20 m at the equator
+    rows = [
+        (T0 + k, 0.0, (179.99995 + (k - 5) * deg + 180.0) % 360.0 - 180.0, 5.0, 20.0)
+        for k in range(10)
+    ]
+    drive = build_drive(read_log(write_gpx(tmp_path / "am.gpx", [*rows[:5], *rows[6:]])), RULES)
+    assert len(drive.summary.bridged) == 1 and drive.n == 10 and not drive.summary.jumps
+    assert drive.lon_deg[5] == pytest.approx(rows[5][2], abs=1e-7)
