@@ -230,6 +230,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
     var_steps: list[Dropout] = []
+    var_at: list[int] = []  # the steps of var_steps
     insert_after: dict[int, int] = {}
     v_end = np.maximum(track.speed_mps[:-1], track.speed_mps[1:])  # NaN without log speeds
     v0, v1 = step_end_speeds(track.speed_mps, dt, dist, jump_steps)
@@ -252,9 +253,11 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
         elif linear[i] and not still:
             insert_after[i] = max(round(dt[i] / step) - 1, 0)
             var_steps.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
+            var_at.append(i)
         else:
             dropouts.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
-    # the samples: every fix, filled stop samples after the fix that starts a stop
+    # the samples: every fix, filled samples after the fix that starts a stop or a variable-rate
+    # step
     src = np.repeat(np.arange(track.n), [1 + insert_after.get(k, 0) for k in range(track.n)])
     offset = np.concatenate([np.arange(1 + insert_after.get(k, 0)) for k in range(track.n)]).astype(
         np.int64
@@ -263,7 +266,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     time_ns = t[src] + offset * step_ns
     # a variable-rate step's samples: every field linear in time between its fixes (what the
     # log's recorder left out as unchanged); a stop's: the standing position, speed 0
-    between = filled & np.isin(src, [int(np.searchsorted(t, b.start_ns)) for b in var_steps])
+    between = filled & np.isin(src, var_at)
     nxt = np.minimum(src + 1, track.n - 1)
     w = np.where(between, (offset * step_ns) / np.maximum(t[nxt] - t[src], 1), 0.0)
 
