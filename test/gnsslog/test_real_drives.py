@@ -274,3 +274,42 @@ def test_everland_is_one_closed_lap_at_10_hz(rules: ImportRules) -> None:
     left_s = (151_518 - 151_350 + 50) / 1000
     closing = float(haversine(track.lat_deg[[-1, 0]], track.lon_deg[[-1, 0]])[0])
     assert 147.5 / 3.6 * left_s <= closing + 0.1 and closing - 0.1 <= 150.2 / 3.6 * left_s
+
+
+@pytest.mark.parametrize(
+    ("name", "steps", "samples", "dropouts"),
+    [
+        # NREL: 1 Hz with points left out (1-12 s steps); the two dropouts left are the two
+        # steps of its stray fix (position jumps)
+        ("nrel_gradeit_sample_trip_1.csv", 700, 1379, 2),
+        # Chablais: the two dead-reckoning stretches (18 s, 49 s); the 207.6 s gap at a stop
+        # (12 m of restart wander, longer than a stop) stays a dropout
+        ("genivi_z205_chablais.nmea", 2, 65, 1),
+        # Delft: the four no-fix runs of 2-5 s
+        ("gpsbabel_sbn_delft.gpx", 4, 11, 0),
+    ],
+)
+def test_variable_rate_steps_of_the_shipped_drives_change_no_1_s_cycle_sample(
+    rules: ImportRules, name: str, steps: int, samples: int, dropouts: int
+) -> None:
+    """The steps whose fixes say the car went straight at speeds linear between them are
+    interpolated at 1 s; the cycle the cycle reader resamples from the drive (linear in time
+    across every gap, core.cycles.files.resample) is the one it resamples from the fixes and
+    stop samples alone: the interpolated rows add nothing it did not already read."""
+    from hev_ecms_ros.core.cycles.files import resample
+
+    drive = build_drive(read_log(DRIVES / name), rules)
+    s = drive.summary
+    assert (len(s.bridged), s.interpolated, len(s.dropouts)) == (steps, samples, dropouts)
+    if name.startswith("nrel"):
+        assert {d.start_ns for d in s.dropouts} == {j.start_ns for j in s.jumps}
+    t, v, h = drive.cycle_columns()
+    inside = np.zeros(drive.n, dtype=bool)
+    for b in s.bridged:
+        inside |= (drive.time_ns > b.start_ns) & (drive.time_ns < b.start_ns + b.duration_s * 1e9)
+    assert inside.sum() == samples
+    a = resample(name, t, v / 3.6, h)
+    b = resample(name, t[~inside], v[~inside] / 3.6, None if h is None else h[~inside])
+    np.testing.assert_allclose(a.speed, b.speed, atol=1e-9)
+    if h is not None:
+        np.testing.assert_allclose(a.altitude, b.altitude, atol=1e-9)
