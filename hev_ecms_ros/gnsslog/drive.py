@@ -246,14 +246,20 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
             and not rolled > rules.stop_displacement_m
             and not stop_and_go_s > dt[i]
         )
-        if dt[i] <= rules.stop_max_gap_s and still:
-            n_fill = max(round(dt[i] / step) - 1, 0)
-            insert_after[i] = n_fill
-            stops.append(Stop(int(t[i]), float(dt[i]), float(dist[i]), n_fill))
-        elif linear[i] and not still:
+        # a step both a stop and straight driving could explain (a crawl, a walk: a few m in a
+        # few s, within the accuracy) is the one whose distance fits better: driven at the
+        # ends' mean speed, or braking to 0 and back at the adhesion limit (v0^2 + v1^2) / 2a
+        stop_m = (v0[i] ** 2 + v1[i] ** 2) / (2.0 * rules.max_accel_mps2)
+        held_m = (v0[i] + v1[i]) / 2.0 * dt[i]
+        driven = linear[i] and (not still or abs(dist[i] - held_m) < abs(dist[i] - stop_m))
+        if driven:
             insert_after[i] = max(round(dt[i] / step) - 1, 0)
             var_steps.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
             var_at.append(i)
+        elif dt[i] <= rules.stop_max_gap_s and still:
+            n_fill = max(round(dt[i] / step) - 1, 0)
+            insert_after[i] = n_fill
+            stops.append(Stop(int(t[i]), float(dt[i]), float(dist[i]), n_fill))
         else:
             dropouts.append(Dropout(int(t[i]), float(dt[i]), float(dist[i])))
     # the samples: every fix, filled samples after the fix that starts a stop or a variable-rate

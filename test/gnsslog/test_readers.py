@@ -116,6 +116,21 @@ def test_a_gap_the_car_cannot_have_stood_in_is_a_dropout(
     assert drive.n == 20 and not drive.filled.any()  # nothing invented
 
 
+def test_a_crawl_the_stop_rule_also_allows_is_driven_when_its_speeds_fit_better(
+    tmp_path: Path,
+) -> None:
+    """10 km/h (2.76 m/s, as NREL's trip at 00:24:07) with one fix left out: 5.5 m in 2 s,
+    within the 9 m accuracy, its end speeds held cover 5.5 m, and braking to 0 and back takes
+    0.6 s: the stop rule allows a stand, but the distance is the end speeds' to the cm, a stop
+    and go's (v0^2 + v1^2) / 2a = 0.9 m: driven, the sample between at 2.76 m/s, not 0."""
+    rows = drive_rows(20, v=2.76)
+    del rows[10]
+    drive = build_drive(read_log(write_gpx(tmp_path / "crawl.gpx", rows)), RULES)
+    assert not drive.summary.stops and not drive.summary.dropouts
+    assert len(drive.summary.bridged) == 1 and drive.n == 20
+    np.testing.assert_allclose(drive.speed_mps, 2.76, atol=1e-3)
+
+
 def test_a_short_gap_at_a_crawl_is_not_a_stop(tmp_path: Path) -> None:
     """7 m in 2 s (within the 9 m accuracy) but the log says 10 and 20 km/h at its ends: held
     over the gap those speeds cover 11 m, more than the accuracy: the car rolled, no stop. The

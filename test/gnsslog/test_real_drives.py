@@ -280,8 +280,9 @@ def test_everland_is_one_closed_lap_at_10_hz(rules: ImportRules) -> None:
     ("name", "steps", "samples", "dropouts"),
     [
         # NREL: 1 Hz with points left out (1-12 s steps); the two dropouts left are the two
-        # steps of its stray fix (position jumps)
-        ("nrel_gradeit_sample_trip_1.csv", 700, 1379, 2),
+        # steps of its stray fix (position jumps); 5 of them crawls at 1-10 km/h that the stop
+        # rule alone took as stops
+        ("nrel_gradeit_sample_trip_1.csv", 705, 1388, 2),
         # Chablais: the two dead-reckoning stretches (18 s, 49 s); the 207.6 s gap at a stop
         # (12 m of restart wander, longer than a stop) stays a dropout
         ("genivi_z205_chablais.nmea", 2, 65, 1),
