@@ -722,9 +722,9 @@ def _fit_decode(data: bytes) -> _FitDecoded:
 def _fit_sized(data: bytes) -> tuple[bytes, str]:
     """A file whose header gives a data size of 0 with data after it, as a device leaves a file
     it never closed (it writes the size at the end; Garmin Edge 1000 files with size and
-    header CRC 0: fitdecode's issue 27), with the size of the data up to its end (its last 2
-    bytes taken as the file CRC when they are the CRC of what precedes them), and the sentence
-    saying so; any other file as it is and ""."""
+    header CRC 0: github.com/polyvertex/fitdecode/issues/27), with the size of the data up to
+    its end (its last 2 bytes taken as the file CRC when they are the CRC of what precedes
+    them), and the sentence saying so; any other file as it is and ""."""
     from fitdecode.utils import compute_crc
 
     if len(data) < 12 or data[8:12] != b".FIT" or int.from_bytes(data[4:8], "little") != 0:

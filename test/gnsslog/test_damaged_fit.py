@@ -212,8 +212,9 @@ def test_a_file_whose_header_gives_data_size_0_is_read_to_its_end(
     tmp_path: Path, fit_bytes: bytes, with_crc: bool
 ) -> None:
     """A file its device never closed: the header's data size (bytes 4-7) and its CRC are 0
-    (Garmin Edge 1000 files, fitdecode's issue 27), the data intact, with or without the file
-    CRC. Every fix is read; the Damaged line says how the size was taken."""
+    (Garmin Edge 1000 files: github.com/polyvertex/fitdecode/issues/27), the data intact,
+    with or without the file CRC. Every fix is read; the Damaged line says how the size was
+    taken."""
     from .logs import fit_crc
 
     body = fit_bytes[HEADER:-CRC]
