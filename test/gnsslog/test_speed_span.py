@@ -191,9 +191,10 @@ def test_a_1_hz_log_keeps_its_two_neighbour_speeds_bit_for_bit(tmp_path: Path) -
 
 def test_the_span_never_crosses_a_dropout(tmp_path: Path) -> None:
     """10 Hz due east at 10 m/s, a 3 s dropout, then 20 m/s (no noise): every speed is its own
-    side's (the span shortened towards the dropout, one-sided at it)."""
+    side's (the span shortened towards the dropout, one-sided at it). The gap covers 101 m, 55 m
+    more than its end speeds' mean held over it, so no variable-rate step explains it."""
     t = np.concatenate([np.arange(0.0, 5.0, 0.1), np.arange(8.0, 13.0, 0.1)])
-    s = np.where(t < 6.0, 10.0 * t, 50.0 + 20.0 * (t - 8.0) + 30.0)
+    s = np.where(t < 6.0, 10.0 * t, 150.0 + 20.0 * (t - 8.0))
     lon, lat, _ = GEOD.fwd(np.full(t.size, LON0), np.full(t.size, LAT0), np.full(t.size, 90.0), s)
     drive = imported(tmp_path / "gap.gpx", t, np.asarray(lat), np.asarray(lon))
     assert len(drive.summary.dropouts) == 1
