@@ -2,11 +2,12 @@
 
 A cycle file is a CSV of ``time_s,speed_kmh[,altitude_m]`` (``core.cycles.files``: any sample
 period, resampled to 1 s by linear interpolation of speed and altitude) or a GNSS bag (a rosbag2
-directory or an ``.mcap`` file, read by ``bag.gnss.cycle_from_gnss_bag``, the history node's own
-rule: speed = norm of the ENU velocity, slope from altitude over travelled distance; a bag not
-at 1 s is resampled the same way). Every cycle is returned as the onboard history observes it
-(``cycles.observed``). A file carries its own road (its altitude; flat without one):
-``--road`` applies to scenarios and standard cycles only.
+directory or an ``.mcap`` file, read by ``bag.gnss.read_gnss_bag_as_history``: the samples the
+lock-step graph simulates, made by the history node's own step with its repairs, so an offline
+run of the bag equals the graph's; a bag with a dropout or a skipped sample, which the graph
+leaves out, is refused). Every cycle is returned as the onboard history observes it
+(``cycles.observed``; a bag's slope is the history step's). A file carries its own road (its
+altitude; flat without one): ``--road`` applies to scenarios and standard cycles only.
 """
 
 from __future__ import annotations
@@ -40,17 +41,22 @@ def read_cycle_file(path: str | Path) -> EvalCycle:
     if not is_bag(p):
         c = cycles.read_cycle_csv(p, cycles.MODEL_DT)
         return EvalCycle(p.stem, f"csv {p}", "file", cycles.observed(c))
-    from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag
+    from hev_ecms_ros.bag.gnss import read_gnss_bag_as_history
 
     try:
-        c = cycle_from_gnss_bag(p, name=p.stem)
+        reading = read_gnss_bag_as_history(p, name=p.stem)
     except (ValueError, FileNotFoundError):
         raise
     except Exception as exc:  # a damaged bag: say so instead of a traceback
         raise ValueError(f"{p}: not a readable GNSS bag ({type(exc).__name__}: {exc})") from exc
+    c = reading.cycle
     if abs(c.dt - cycles.MODEL_DT) > 1e-9:
-        c = cycles.resample(c.name, c.time, c.speed, c.altitude, cycles.MODEL_DT)
-    return EvalCycle(p.stem, f"bag {p}", "file", cycles.observed(c))
+        raise ValueError(
+            f"{p}: the history node's sample_period_s (config/nodes.yaml) is {c.dt:g} s; an "
+            f"offline run takes the model's {cycles.MODEL_DT:g} s samples"
+        )
+    # already observed: the slope is the history step's (held where it repaired the altitude)
+    return EvalCycle(p.stem, f"bag {p}", "file", c)
 
 
 def scenario_input(number: int, road: str, seed: int | None = None) -> EvalCycle:

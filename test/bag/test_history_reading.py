@@ -1,0 +1,166 @@
+"""A real drive's bag offline as the lock-step graph sees it (``read_gnss_bag_as_history``).
+
+The drives are the public logs of test/data/drives (sources and licences in its README), imported
+as ``hev-ecms import`` does (``gnsslog.build_drive`` + ``bag.gnss.write_drive_bag``). The history
+node repairs them (Munich: a reversed velocity held, the receiver's settling altitude steps;
+Delft: four short no-fix gaps interpolated; Everland, 10 Hz: braking beyond the adhesion bound
+held), so the strict reading of the bag (``cycle_from_gnss_bag``) is not what the graph
+simulates. The reference of the graph test is the graph itself: the recording read by
+``rosbags`` (an independent reader) and the launch summary's figures.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag, read_gnss_bag_as_history, write_drive_bag
+from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+
+from ..conftest import run_cli
+
+DRIVES = Path(__file__).resolve().parents[1] / "data" / "drives"
+# the shipped drives the history step simulates without a gap (no dropout, no skipped sample)
+CONTIGUOUS = (
+    "genivi_munich_petuelring.nmea",
+    "gpsbabel_sbn_delft.gpx",
+    "korellas_everland_lap.csv",
+)
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("drives")
+    names = (*CONTIGUOUS, "genivi_geko_regensburg.nmea")
+    return {
+        n: write_drive_bag(build_drive(read_log(DRIVES / n), ImportRules.from_config()), out / n)
+        for n in names
+    }
+
+
+def test_munich_holds_the_reversed_velocity_as_the_history_step_does(
+    bags: dict[str, Path],
+) -> None:
+    """The one sample whose velocity points against the displacement carries the previous
+    sample's speed (held); the strict reading has the bag's own speed there, and every other
+    sample is the same in both readings."""
+    bag = bags["genivi_munich_petuelring.nmea"]
+    reading = read_gnss_bag_as_history(bag)
+    strict = cycle_from_gnss_bag(bag)
+    assert reading.repairs.get("reversed_velocity") == 1
+    assert reading.repairs.get("altitude_step", 0) > 0  # the receiver settling (real_drives.md)
+    assert reading.cycle.n_samples == strict.n_samples == 1198
+    differ = np.flatnonzero(reading.cycle.speed != strict.speed)
+    assert differ.size == 1, differ
+    k = int(differ[0])
+    assert reading.cycle.speed[k] == strict.speed[k - 1]  # the last good speed, held
+    # the acceleration the graph's plant gets is the cycle's backward difference
+    accel = np.array([d.accel for d in reading.demands])
+    np.testing.assert_array_equal(accel, reading.cycle.accel)
+    # the road is the fixes' heights, as the strict reading (and the replay's preview) has it
+    np.testing.assert_array_equal(reading.cycle.altitude, strict.altitude)
+
+
+def test_a_dropout_is_refused_naming_the_bag_and_its_time(bags: dict[str, Path]) -> None:
+    """Regensburg (0.5 Hz) has gaps longer than config/gnss.yaml max_gap_s, which the graph
+    does not simulate: offline that is one error line naming the first one's drive time,
+    found here from the fixes' own stamps."""
+    from hev_ecms_ros.core.onboard import InputLimits
+
+    bag = bags["genivi_geko_regensburg.nmea"]
+    drive = build_drive(read_log(DRIVES / "genivi_geko_regensburg.nmea"), ImportRules.from_config())
+    t = (drive.time_ns - drive.time_ns[0]) / 1e9
+    missing = np.round(np.diff(t)) - 1.0  # 1 s samples without a fix between two fixes
+    first = int(np.flatnonzero(missing > InputLimits.from_config().max_gap_s)[0]) + 1
+    gap = f"{missing[first - 1]:g} s dropout before drive time {t[first]:g} s"
+    with pytest.raises(ValueError, match=gap):
+        read_gnss_bag_as_history(bag)
+    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "aecms")
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert str(bag) in lines[0] and gap in lines[0], lines
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("ROS_DOMAIN_ID", None)  # the launcher leases a free one for the run
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+def _rosbags(path: Path) -> dict[str, list[Any]]:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list[Any]] = {}
+    with Reader(path) as reader:
+        for c, _t, raw in reader.messages():
+            if c.topic in ("/hev/fuel", "/hev/beta"):
+                out.setdefault(c.topic, []).append(store.deserialize_cdr(raw, c.msgtype))
+    return out
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("name", CONTIGUOUS)
+def test_simulate_on_a_real_drive_bag_equals_the_lockstep_graph(
+    bags: dict[str, Path], tmp_path: Path, name: str
+) -> None:
+    """``simulate --cycle BAG`` prints the terminal SoC and fuel of the lock-step graph's
+    summary (to its digits); β of every sample is the graph's, SoC and cumulative fuel after
+    every sample to 1e-9 relative; the repairs are the history node's counters."""
+    pytest.importorskip("rclpy")
+    from hev_ecms_ros import recording
+    from hev_ecms_ros.commands.cycle_input import read_cycle_file
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.core.scenario.run import run_scenario
+    from hev_ecms_ros.launch_options import LaunchOptions
+    from hev_ecms_ros.launcher import launch
+
+    bag = bags[name]
+    result = launch(
+        LaunchOptions(
+            bag=bag,
+            horizon_s=900.0,
+            lockstep=True,
+            record=tmp_path / "recording",
+            env=_env(),
+            log_dir=tmp_path / "logs",
+            node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
+            run_timeout_s=900.0,
+        )
+    )
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp_path / "logs").glob("*")}
+    assert result.ok, f"graph run failed: {result.returncodes} {result.failure}; logs: {logs}"
+    msgs = _rosbags(tmp_path / "recording")
+    soc = np.array([m.data[3] for m in msgs["/hev/fuel"]])
+    fuel = np.array([m.data[2] for m in msgs["/hev/fuel"]])
+    beta = np.array([m.data for m in msgs["/hev/beta"]])
+
+    cycle = read_cycle_file(bag).cycle
+    off = run_scenario(cycle, Powertrain(), "predictive", horizon_s=900.0, per_sample=True)
+    assert soc.size == cycle.n_samples
+    np.testing.assert_array_equal(beta, off.beta)
+    np.testing.assert_allclose(soc, off.soc, rtol=1e-9, atol=0.0)
+    np.testing.assert_allclose(fuel, off.cumulative_fuel, rtol=1e-9, atol=0.0)
+
+    run = recording.read_recording(tmp_path / "recording")
+    s = recording.summary(run)
+    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "predictive", "--horizon", "900")
+    assert r.returncode == 0, r.stderr
+    keys = dict(line.split(": ", 1) for line in r.stdout.splitlines() if ": " in line)
+    assert f"{float(keys['terminal_soc_pct']):.3f}" == f"{100 * s.terminal_soc:.3f}"
+    assert f"{float(keys['fuel_l_per_100km']):.3f}" == f"{s.fuel_l_per_100km:.3f}"
+    assert int(keys["samples"]) == s.samples
+    # what the offline reading repaired is what the history node counted
+    counters = run.diagnostics["history_node"]
+    reading = read_gnss_bag_as_history(bag)
+    assert reading.repairs, "no repair fired: the test would not tell the readings apart"
+    for kind, n in reading.repairs.items():
+        assert int(float(counters[kind])) == n, (kind, counters)
