@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -40,7 +39,7 @@ if TYPE_CHECKING:
     from collections.abc import Iterable
 
     from hev_ecms_ros.core.cycles import DriveCycle
-    from hev_ecms_ros.core.onboard import DemandSample, SpeedMode
+    from hev_ecms_ros.core.onboard import SpeedMode
     from hev_ecms_ros.gnsslog import ImportedDrive
 
 BAG_START_NS = 1_700_000_000 * 1_000_000_000  # 2023-11-14T22:13:20Z, an arbitrary fixed epoch
@@ -304,7 +303,7 @@ def cycle_from_gnss_bag(
     from hev_ecms_ros.bag.reader import BagReader
     from hev_ecms_ros.codec import unpack_fix, unpack_fix_position, unpack_velocity
     from hev_ecms_ros.core import cycles
-    from hev_ecms_ros.core.onboard import FixGrid, GnssDemand, SampleGrid
+    from hev_ecms_ros.core.onboard import DemandSample, FixGrid, GnssDemand, SampleGrid
 
     reader = BagReader(path)
     fixes: dict[int, tuple[float, int, float, float]] = {}
@@ -360,135 +359,6 @@ def cycle_from_gnss_bag(
     if full.size != k.size:  # gaps bridged (only with bridge_gaps: refused above otherwise)
         time, speed, slope, alt = (np.interp(full, k, x) for x in (time, speed, slope, alt))
     return cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
-
-
-@dataclass(frozen=True)
-class HistoryReading:
-    """A GNSS bag as the history node's step answers it (:func:`read_gnss_bag_as_history`)."""
-
-    cycle: DriveCycle  # the simulated demand samples (drive time, speed, slope)
-    demands: tuple[DemandSample, ...]  # every demand the step gave, skipped ones too
-    repairs: dict[str, int]  # Repaired events by kind (the history node's /diagnostics counters)
-
-
-def history_node_settings() -> dict[str, Any]:
-    """The history node's ``horizon_s``, ``speed_mode``, ``sample_period_s`` and
-    ``pair_tolerance_s`` of config/nodes.yaml (the graph's defaults; read here without rclpy)."""
-    from hev_ecms_ros.core.config import load_yaml
-
-    params = (load_yaml("nodes").get("history_node") or {}).get("ros__parameters") or {}
-    return {
-        "horizon_s": float(params.get("horizon_s", 900.0)),
-        "speed_mode": str(params.get("speed_mode", "norm")),
-        "sample_period_s": float(params.get("sample_period_s", 1.0)),
-        "pair_tolerance_s": float(params.get("pair_tolerance_s", 0.0)),
-    }
-
-
-def read_gnss_bag_as_history(path: str | Path, name: str | None = None) -> HistoryReading:
-    """The demand samples the lock-step graph simulates for a GNSS bag: the samples the replay
-    plays (``bag.replay_input.load_replay_samples``: stamp order, fix then velocity) fed to the
-    history node's own step (``core.onboard.GnssHistory.from_config`` with the history node's
-    settings of config/nodes.yaml), which pairs, grids, checks and repairs them
-    (``core.onboard.quality``: held speeds and slopes, short gaps interpolated). The cycle is the
-    simulated samples in order: time = drive time (k·dt), speed and slope as the step gave them (the
-    acceleration of a cycle, the backward difference, is the step's on contiguous samples),
-    altitude the fixes' heights (bridged where a sample has none: the road the replay
-    previews).
-
-    The graph does not simulate a sample it skips nor a dropout (a gap longer than
-    config/gnss.yaml ``max_gap_s``): a uniform cycle cannot leave them out as the graph does,
-    so such a bag raises ValueError naming the bag, the time and the rule (a skipped fix
-    before the first usable one is no sample of the drive, as in the graph)."""
-    from collections import Counter
-
-    import numpy as np
-
-    from hev_ecms_ros.bag.replay_input import load_replay_samples
-    from hev_ecms_ros.bag.typesupport import deserialize
-    from hev_ecms_ros.codec import (
-        CDR_READERS,
-        unpack_fix,
-        unpack_fix_position,
-        unpack_velocity,
-    )
-    from hev_ecms_ros.core import cycles
-    from hev_ecms_ros.core.onboard import DemandSample, GnssHistory, Quality, Repaired
-
-    node = history_node_settings()
-    dt = node["sample_period_s"]
-    played, types, _report = load_replay_samples(path, dt)
-    # the samples do not depend on the horizon (it places the windows, not read here)
-    step = GnssHistory.from_config(
-        node["horizon_s"], dt, node["speed_mode"], pair_tolerance_s=node["pair_tolerance_s"]
-    )
-    demands: list[DemandSample] = []
-    repairs: Counter[str] = Counter()
-    heights: dict[int, float] = {}  # fix stamp ns -> its altitude
-    gap_s: float | None = None  # the last dropout's missing samples x dt
-    for sample in played:
-        for topic, data, _log_ns in sample.messages:
-            read = CDR_READERS.get(types[topic])
-            try:
-                msg = read(data) if read is not None else None
-                if msg is None:
-                    msg = deserialize(data, types[topic])
-                if topic == topics.GNSS_FIX.name:
-                    ns, altitude, status = unpack_fix(msg)
-                    heights[ns] = float(altitude)
-                    events = step.add_fix(ns, altitude, status, *unpack_fix_position(msg))
-                else:
-                    ns, velocity = unpack_velocity(msg)
-                    events = step.add_velocity(ns, velocity)
-            except ValueError as exc:
-                raise ValueError(f"{path}: {topic} at {sample.stamp_ns} ns: {exc}") from None
-            for e in events:
-                if isinstance(e, Repaired):
-                    repairs[e.kind] += 1
-                    if e.kind == "dropout":
-                        gap_s = e.seconds
-                elif isinstance(e, DemandSample):
-                    demands.append(e)
-                    if e.quality & Quality.SKIPPED and e.k >= 0:
-                        what = f"skips the sample at drive time {e.drive_time_s:g} s"
-                    elif e.quality & Quality.AFTER_GAP:
-                        span = "" if gap_s is None else f"{gap_s:g} s "
-                        what = (
-                            f"leaves out a {span}dropout before drive time "
-                            f"{e.drive_time_s:g} s (config/gnss.yaml max_gap_s exceeded)"
-                        )
-                    else:
-                        continue
-                    raise ValueError(
-                        f"{path}: the history step {what}: the graph does not simulate it and "
-                        "a cycle cannot leave it out; play the bag through the graph "
-                        "(hev-ecms launch --bag)"
-                    )
-    simulated = [d for d in demands if not d.quality & Quality.SKIPPED]
-    if len(simulated) < 2:
-        raise ValueError(f"{path}: fewer than 2 GNSS samples the history step simulates")
-    # the sample grid's drive times (k·dt; consecutive k: gaps refused above)
-    time = np.array([d.k for d in simulated], dtype=np.float64) * dt
-    speed = np.array([d.speed for d in simulated])
-    slope = np.array([d.slope for d in simulated])
-    # the road's altitude: the height of the fix each sample was made of (the nearest fix stamp
-    # within half a sample), bridged linearly where a sample has none (interpolated, a fix
-    # without a height), level where no fix has one: the road the replay previews
-    # (cycle_from_gnss_bag with bridge_gaps)
-    fix_ns = np.array(sorted(heights), dtype=np.int64)
-    fix_h = np.array([heights[n] for n in fix_ns.tolist()])
-    stamp = np.array([round(d.time_s * 1e9) for d in simulated], dtype=np.int64)
-    i = np.clip(np.searchsorted(fix_ns, stamp), 1, fix_ns.size - 1) if fix_ns.size > 1 else 0
-    near = np.where(np.abs(fix_ns[i - 1] - stamp) < np.abs(fix_ns[i] - stamp), i - 1, i)
-    alt = np.where(np.abs(fix_ns[near] - stamp) <= round(0.5 * dt * 1e9), fix_h[near], np.nan)
-    known = np.isfinite(alt)
-    if not known.any():
-        alt = np.zeros(alt.size)
-    elif not known.all():
-        k = np.arange(alt.size, dtype=np.float64)
-        alt = np.interp(k, k[known], alt[known])
-    cycle = cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
-    return HistoryReading(cycle, tuple(demands), dict(repairs))
 
 
 def make_bags(out: str | Path, names: tuple[str, ...] = BAG_NAMES) -> list[Path]:

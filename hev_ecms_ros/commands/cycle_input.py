@@ -2,7 +2,7 @@
 
 A cycle file is a CSV of ``time_s,speed_kmh[,altitude_m]`` (``core.cycles.files``: any sample
 period, resampled to 1 s by linear interpolation of speed and altitude) or a GNSS bag (a rosbag2
-directory or an ``.mcap`` file, read by ``bag.gnss.read_gnss_bag_as_history``: the samples the
+directory or an ``.mcap`` file, read by ``bag.steps.read_gnss_bag_as_history``: the samples the
 lock-step graph simulates, made by the history node's own step with its repairs, so an offline
 run of the bag equals the graph's; a bag with a dropout or a skipped sample, which the graph
 leaves out, is refused). Every cycle is returned as the onboard history observes it
@@ -41,7 +41,7 @@ def read_cycle_file(path: str | Path) -> EvalCycle:
     if not is_bag(p):
         c = cycles.read_cycle_csv(p, cycles.MODEL_DT)
         return EvalCycle(p.stem, f"csv {p}", "file", cycles.observed(c))
-    from hev_ecms_ros.bag.gnss import read_gnss_bag_as_history
+    from hev_ecms_ros.bag.steps import read_gnss_bag_as_history
 
     try:
         reading = read_gnss_bag_as_history(p, name=p.stem)

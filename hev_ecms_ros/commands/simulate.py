@@ -59,7 +59,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.cycle is not None:
         if args.road != "flat" or args.flat or args.seed is not None:
             raise ValueError("--road/--flat/--seed select a scenario's road; a --cycle has its own")
-        case = cycle_input.read_cycle_file(args.cycle)
+        from hev_ecms_ros.bag.steps import LeftOut
+
+        try:
+            case = cycle_input.read_cycle_file(args.cycle)
+        except LeftOut as left_out:
+            return _run_bag_steps(args, strat.name, strat.uses_preview, left_out)
     else:
         case = cycle_input.scenario_input(args.scenario, road, args.seed)
     cycle = case.cycle
@@ -100,6 +105,49 @@ def _run(args: argparse.Namespace) -> int:
             prior_s, observed_s = history_fill(k0, args.horizon, cycle.dt, p)
             line += f" [history {prior_s:g} s prior + {observed_s:g} s observed]"
         print(line.rstrip())
+    return 0
+
+
+def _run_bag_steps(
+    args: argparse.Namespace, strategy: str, uses_preview: bool, left_out: ValueError
+) -> int:
+    """A bag the history step leaves samples out of, run through the graph's steps
+    (``bag.steps.run_bag_steps``: the lock-step graph's run); the same summary keys."""
+    import time
+
+    from hev_ecms_ros.bag.steps import run_bag_steps
+    from hev_ecms_ros.core.onboard import ONBOARD_STRATEGIES
+
+    if strategy not in ONBOARD_STRATEGIES or uses_preview or args.gap_to_dp or args.route:
+        raise ValueError(
+            f"{left_out}; offline such a bag runs only through the graph's steps, with an update "
+            f"law of the ecms node without a route preview and without --gap-to-dp/--route"
+        )
+    t0 = time.perf_counter()
+    r = run_bag_steps(args.cycle, strategy, args.horizon)
+    summary = {
+        "strategy": strategy,
+        "cycle": Path(args.cycle).stem,
+        "horizon_s": r.horizon_s,
+        "terminal_soc_pct": 100.0 * r.terminal_soc,
+        "fuel_l_per_100km": r.fuel_l_per_100km,
+        "fuel_kg": r.fuel_kg,
+        "shortfall_count": int((r.feasible == 0.0).sum()),
+        "compute_time_s": time.perf_counter() - t0,
+    }
+    for k, v in summary.items():
+        print(f"{k}: {v}")
+    print(f"source: bag {args.cycle} (the graph's steps: samples left out)")
+    print("road: file")
+    print(f"samples: {r.soc.size}")
+    print(f"skipped_samples: {r.skipped}")
+    print(f"distance_km: {r.distance_m / 1e3}")
+    for e in r.updates:
+        up = e.result
+        print(
+            f"update t={e.update * r.horizon_s:.0f} s soc={100 * e.soc:.3f} % "
+            f"beta_hat={up.beta_hat:.4f} beta={up.beta:.4f} valid={e.valid} {up.reason}".rstrip()
+        )
     return 0
 
 

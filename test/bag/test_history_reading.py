@@ -1,12 +1,15 @@
-"""A real drive's bag offline as the lock-step graph sees it (``read_gnss_bag_as_history``).
+"""A real drive's bag offline as the lock-step graph sees it (``read_gnss_bag_as_history``, and
+``bag.steps.run_bag_steps`` for a bag with dropouts).
 
 The drives are the public logs of test/data/drives (sources and licences in its README), imported
 as ``hev-ecms import`` does (``gnsslog.build_drive`` + ``bag.gnss.write_drive_bag``). The history
 node repairs them (Munich: a reversed velocity held, the receiver's settling altitude steps;
 Delft: four short no-fix gaps interpolated; Everland, 10 Hz: braking beyond the adhesion bound
 held), so the strict reading of the bag (``cycle_from_gnss_bag``) is not what the graph
-simulates. The reference of the graph test is the graph itself: the recording read by
-``rosbags`` (an independent reader) and the launch summary's figures.
+simulates. Regensburg (0.5 Hz) has two dropouts longer than config/gnss.yaml max_gap_s, which
+the graph leaves out: no cycle holds that run, the graph's steps in one process do. The
+reference of the graph tests is the graph itself: the recording read by ``rosbags`` (an
+independent reader) and the launch summary's figures.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag, read_gnss_bag_as_history, write_drive_bag
+from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag, write_drive_bag
+from hev_ecms_ros.bag.steps import read_gnss_bag_as_history
 from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
 
 from ..conftest import run_cli
@@ -65,10 +69,13 @@ def test_munich_holds_the_reversed_velocity_as_the_history_step_does(
     np.testing.assert_array_equal(reading.cycle.altitude, strict.altitude)
 
 
-def test_a_dropout_is_refused_naming_the_bag_and_its_time(bags: dict[str, Path]) -> None:
+def test_a_dropout_is_refused_as_a_cycle_naming_the_bag_and_its_time(
+    bags: dict[str, Path],
+) -> None:
     """Regensburg (0.5 Hz) has gaps longer than config/gnss.yaml max_gap_s, which the graph
-    does not simulate: offline that is one error line naming the first one's drive time,
-    found here from the fixes' own stamps."""
+    does not simulate: as a cycle (and for a strategy that is no update law of the ecms node)
+    that is one error line naming the first one's drive time, found here from the fixes' own
+    stamps."""
     from hev_ecms_ros.core.onboard import InputLimits
 
     bag = bags["genivi_geko_regensburg.nmea"]
@@ -79,10 +86,30 @@ def test_a_dropout_is_refused_naming_the_bag_and_its_time(bags: dict[str, Path])
     gap = f"{missing[first - 1]:g} s dropout before drive time {t[first]:g} s"
     with pytest.raises(ValueError, match=gap):
         read_gnss_bag_as_history(bag)
-    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "aecms")
+    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "ecms-opt")
     lines = r.stderr.strip().splitlines()
     assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert str(bag) in lines[0] and gap in lines[0], lines
+
+
+def test_the_graphs_steps_equal_the_offline_run_on_a_drive_without_gaps(
+    bags: dict[str, Path],
+) -> None:
+    """On Munich the two offline paths, the strategy's run of the cycle (``run_scenario``) and
+    the node steps chained (``run_bag_steps``), give the same β, SoC and fuel per sample."""
+    pytest.importorskip("rclpy")
+    from hev_ecms_ros.bag.steps import run_bag_steps
+    from hev_ecms_ros.core.powertrain import Powertrain
+    from hev_ecms_ros.core.scenario.run import run_scenario
+
+    bag = bags["genivi_munich_petuelring.nmea"]
+    steps = run_bag_steps(bag, "predictive", 900.0)
+    cycle = read_gnss_bag_as_history(bag).cycle
+    off = run_scenario(cycle, Powertrain(), "predictive", horizon_s=900.0, per_sample=True)
+    np.testing.assert_array_equal(steps.beta, off.beta)
+    np.testing.assert_allclose(steps.soc, off.soc, rtol=1e-9, atol=0.0)
+    np.testing.assert_allclose(steps.fuel_mass, off.cumulative_fuel, rtol=1e-9, atol=0.0)
+    assert steps.distance_m == pytest.approx(cycle.distance, rel=1e-12)
 
 
 def _env() -> dict[str, str]:
@@ -164,3 +191,52 @@ def test_simulate_on_a_real_drive_bag_equals_the_lockstep_graph(
     assert reading.repairs, "no repair fired: the test would not tell the readings apart"
     for kind, n in reading.repairs.items():
         assert int(float(counters[kind])) == n, (kind, counters)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_simulate_on_a_bag_with_dropouts_equals_the_lockstep_graph(
+    bags: dict[str, Path], tmp_path: Path
+) -> None:
+    """Regensburg: ``simulate --cycle BAG`` runs the graph's steps (two dropouts left out, 771
+    samples interpolated) and prints the graph summary's terminal SoC, fuel and samples; β,
+    SoC and fuel of every sample are the recording's."""
+    pytest.importorskip("rclpy")
+    from hev_ecms_ros import recording
+    from hev_ecms_ros.bag.steps import run_bag_steps
+    from hev_ecms_ros.launch_options import LaunchOptions
+    from hev_ecms_ros.launcher import launch
+
+    bag = bags["genivi_geko_regensburg.nmea"]
+    result = launch(
+        LaunchOptions(
+            bag=bag,
+            horizon_s=900.0,
+            lockstep=True,
+            record=tmp_path / "recording",
+            env=_env(),
+            log_dir=tmp_path / "logs",
+            node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
+            run_timeout_s=900.0,
+        )
+    )
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp_path / "logs").glob("*")}
+    assert result.ok, f"graph run failed: {result.returncodes} {result.failure}; logs: {logs}"
+    msgs = _rosbags(tmp_path / "recording")
+    run = recording.read_recording(tmp_path / "recording")
+    s = recording.summary(run)
+    assert float(run.diagnostics["history_node"]["dropout"]) > 0  # the case this test is for
+
+    steps = run_bag_steps(bag, "predictive", 900.0)
+    np.testing.assert_array_equal(np.array([m.data for m in msgs["/hev/beta"]]), steps.beta)
+    soc = np.array([m.data[3] for m in msgs["/hev/fuel"]])
+    fuel = np.array([m.data[2] for m in msgs["/hev/fuel"]])
+    np.testing.assert_allclose(soc, steps.soc, rtol=1e-9, atol=0.0)
+    np.testing.assert_allclose(fuel, steps.fuel_mass, rtol=1e-9, atol=0.0)
+    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "predictive", "--horizon", "900")
+    assert r.returncode == 0, r.stderr
+    keys = dict(line.split(": ", 1) for line in r.stdout.splitlines() if ": " in line)
+    assert f"{float(keys['terminal_soc_pct']):.3f}" == f"{100 * s.terminal_soc:.3f}"
+    assert f"{float(keys['fuel_l_per_100km']):.3f}" == f"{s.fuel_l_per_100km:.3f}"
+    assert f"{float(keys['distance_km']):.3f}" == f"{s.distance_km:.3f}"
+    assert int(keys["samples"]) == s.samples and int(keys["skipped_samples"]) == s.skipped
