@@ -240,3 +240,59 @@ def test_simulate_on_a_bag_with_dropouts_equals_the_lockstep_graph(
     assert f"{float(keys['fuel_l_per_100km']):.3f}" == f"{s.fuel_l_per_100km:.3f}"
     assert f"{float(keys['distance_km']):.3f}" == f"{s.distance_km:.3f}"
     assert int(keys["samples"]) == s.samples and int(keys["skipped_samples"]) == s.skipped
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_graphs_steps_equal_the_graph_on_a_bag_with_skipped_samples(tmp_path: Path) -> None:
+    """Every repair case of the history step on 400 s of scenario 1 (``bag.faults``): single
+    bad samples held, a reversed velocity held for max_gap_s and then skipped, a no-fix stretch
+    held then skipped, a 30 s dropout with the β updates in it skipped (H = 60 s). The steps'
+    run equals the recorded graph's sample for sample, skipped samples included."""
+    pytest.importorskip("rclpy")
+    from hev_ecms_ros import recording
+    from hev_ecms_ros.bag.faults import Fault, write_fault_bag
+    from hev_ecms_ros.bag.gnss import bag_cycle
+    from hev_ecms_ros.bag.steps import run_bag_steps
+    from hev_ecms_ros.launch_options import LaunchOptions
+    from hev_ecms_ros.launcher import launch
+
+    faults = [
+        Fault("speed_nan", 20.0),
+        Fault("speed_absurd", 80.0),
+        Fault("altitude_step", 170.0),
+        Fault("dropout", 180.0),
+        Fault("reversed", 214.0, 8.0),
+        Fault("dropout", 275.0, 30.0),  # the update at 300 s in it
+        Fault("no_fix", 320.0, 10.0),
+    ]
+    bag = write_fault_bag(bag_cycle("scenario1").window(0, 400), tmp_path / "bag", faults)
+    result = launch(
+        LaunchOptions(
+            bag=bag,
+            horizon_s=60.0,
+            lockstep=True,
+            record=tmp_path / "recording",
+            env=_env(),
+            log_dir=tmp_path / "logs",
+            node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
+            run_timeout_s=900.0,
+        )
+    )
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp_path / "logs").glob("*")}
+    assert result.ok, f"graph run failed: {result.returncodes} {result.failure}; logs: {logs}"
+    run = recording.read_recording(tmp_path / "recording")
+    s = recording.summary(run)
+    h = run.diagnostics["history_node"]
+    assert s.skipped > 0 and float(h.get("update_skipped", 0)) > 0, h
+    msgs = _rosbags(tmp_path / "recording")
+    # /hev/fuel holds the acknowledgements of the skipped samples too: the simulated ones are
+    # those with a split (one β each)
+    steps = run_bag_steps(bag, "predictive", 60.0)
+    assert (steps.soc.size, steps.skipped) == (s.samples, s.skipped)
+    np.testing.assert_array_equal(np.array([m.data for m in msgs["/hev/beta"]]), steps.beta)
+    simulated = np.isin(run.fuel_time, run.time)
+    np.testing.assert_allclose(run.soc[simulated], steps.soc, rtol=1e-9, atol=0.0)
+    np.testing.assert_allclose(run.fuel_cumulative[simulated], steps.fuel_mass, rtol=1e-9)
+    for kind, n in steps.repairs.items():
+        assert int(float(run.diagnostics["history_node"][kind])) == n, kind
