@@ -4,6 +4,9 @@ simulate runs one strategy on scenario N (flat by default, ``--road closed`` for
 case) or on a cycle file (``--cycle FILE``: CSV or GNSS bag, see ``commands.cycle_input``) and
 prints ``key: value`` lines (``terminal_soc_pct``, ``fuel_l_per_100km``, ``compute_time_s``, ...),
 then one line per β update with how its history window was filled (prior + observed seconds).
+A GNSS bag the history node leaves samples out of (a dropout, a skipped sample) is no cycle: with
+an update law of the ecms node it runs through the lock-step graph's steps in one process
+(``bag.steps.run_bag_steps``), printing the same keys plus ``skipped_samples``.
 """
 
 from __future__ import annotations
