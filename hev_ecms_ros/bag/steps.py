@@ -69,16 +69,21 @@ class HistoryReading:
 
 def history_node_settings() -> dict[str, Any]:
     """The history node's ``horizon_s``, ``speed_mode``, ``sample_period_s`` and
-    ``pair_tolerance_s`` of config/nodes.yaml (the graph's defaults; read here without rclpy)."""
+    ``pair_tolerance_s`` of config/nodes.yaml (the graph's defaults; read here without rclpy);
+    ValueError naming the file when one is missing."""
     from hev_ecms_ros.core.config import load_yaml
 
     params = (load_yaml("nodes").get("history_node") or {}).get("ros__parameters") or {}
-    return {
-        "horizon_s": float(params.get("horizon_s", 900.0)),
-        "speed_mode": str(params.get("speed_mode", "norm")),
-        "sample_period_s": float(params.get("sample_period_s", 1.0)),
-        "pair_tolerance_s": float(params.get("pair_tolerance_s", 0.0)),
+    keys: dict[str, type] = {
+        "horizon_s": float,
+        "speed_mode": str,
+        "sample_period_s": float,
+        "pair_tolerance_s": float,
     }
+    missing = sorted(set(keys) - set(params))
+    if missing:
+        raise ValueError(f"nodes.yaml: history_node: {', '.join(missing)} not set")
+    return {k: cast(params[k]) for k, cast in keys.items()}
 
 
 @dataclass
