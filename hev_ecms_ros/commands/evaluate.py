@@ -82,7 +82,11 @@ METHOD = """\
   0.01 pp tolerance and the closest side is taken.
 - History at the start: until 2H s have been driven, the predictor's window is filled from the
   prior (the tail of the database cycle, docs/design_decisions.md); the update table gives
-  prior + observed seconds of every window.
+  prior + observed seconds of every window. With H > 900 s the 1800 s database cannot fill a
+  2H window: a strategy on the Markov prediction (`predictive*`, `lookahead`) keeps its
+  previous β̂ at those updates ("not enough history") until prior + observed fill one; the
+  ones that read no history (`oracle`, `lookahead-oracle`: the true future; `aecms*`,
+  `ecms-opt`, `dp`) are not held back.
 """
 
 

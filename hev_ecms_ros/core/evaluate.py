@@ -31,7 +31,8 @@ of ``evaluate`` and of a sweep are one computation.
 
 History at the start (docs/design_decisions.md): before 2H s have been driven the predictor's
 window is filled from the prior, the tail of the database cycle (``scenario.prior_history``);
-:func:`history_fill` says how many seconds of each update's window are prior and observed.
+:func:`history_fill` says how many seconds of each update's window are prior and observed. A
+strategy that reads no history (``OnboardStrategy.reads_history`` False) never waits for it.
 """
 
 from __future__ import annotations

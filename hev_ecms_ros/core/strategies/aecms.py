@@ -12,6 +12,7 @@ class AecmsStrategy(OnboardStrategy):
     name = "aecms"
     law = "aecms"
     description = "the same SoC feedback around a fixed beta0, no prediction"
+    reads_history = False
 
     def beta_hat_source(self) -> Source | None:
         return None
@@ -25,6 +26,7 @@ class AecmsTerrainStrategy(OnboardStrategy):
     name = "aecms-terrain"
     law = "aecms-terrain"
     description = "aecms with a terrain-aware SoC reference (potential energy), no prediction"
+    reads_history = False
 
     def beta_hat_source(self) -> Source | None:
         return None

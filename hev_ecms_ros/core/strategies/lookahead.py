@@ -68,6 +68,7 @@ class LookaheadOracleStrategy(OnboardStrategy):
     law = "lookahead"
     uses_horizon = True
     description = "diagnostic bound: the look-ahead plan on the TRUE next H s + the same feedback"
+    reads_history = False  # the true future: updates from t = 0 at any H
 
     def beta_hat_source(self) -> Source | None:
         return true_future_plan

@@ -79,6 +79,10 @@ class OnboardStrategy(Strategy):
     from :meth:`beta_hat_source` every H s."""
 
     law: ClassVar[str] = "predictive"
+    # β̂ from a prediction of the history window (the Markov chain): an update waits until the
+    # prior + observed samples fill a window. A source on the true future or on nothing reads
+    # no history and updates from t = 0 at any H.
+    reads_history: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs: object) -> None:
         # whether the strategy plans over a route preview is its law's (one fact: the ecms
@@ -91,7 +95,7 @@ class OnboardStrategy(Strategy):
         return predicted_update
 
     def run(self, problem: Problem) -> StrategyRun:
-        return run_onboard(problem, self.law, self.beta_hat_source())
+        return run_onboard(problem, self.law, self.beta_hat_source(), self.reads_history)
 
 
 def true_future(problem: Problem, k0: int, steps: int) -> Candidates:
@@ -118,9 +122,13 @@ def oracle_update(ctx: UpdateContext) -> BetaUpdate:
     )
 
 
-def run_onboard(problem: Problem, strategy: str, source: Source | None) -> StrategyRun:
+def run_onboard(
+    problem: Problem, strategy: str, source: Source | None, reads_history: bool = True
+) -> StrategyRun:
     """Run ``strategy`` (one of ``onboard.ONBOARD_STRATEGIES``) with β̂ from ``source`` every
-    H s (``source`` None: no updates, one segment, as aecms)."""
+    H s (``source`` None: no updates, one segment, as aecms). A source that ``reads_history``
+    (the history window) is called only once prior + observed samples fill a window
+    (``OnboardHistory.ready``); until then the update keeps the previous β̂ and says so."""
     pt, p, c, d = problem.powertrain, problem.params, problem.cycle, problem.demand
     dt, n, s0 = c.dt, c.n_samples, problem.soc_initial
     ems = OnboardEms(pt, p, s0, dt, strategy)
@@ -180,7 +188,7 @@ def run_onboard(problem: Problem, strategy: str, source: Source | None) -> Strat
         else:
             assert schedule is not None and history is not None and predictor is not None
             ctx = UpdateContext(problem, j, k0, k1, soc_k, history, ems, schedule, predictor, table)
-            if history.ready():
+            if history.ready() or not reads_history:
                 out = source(ctx)
             else:
                 out = Outcome(None, False, "not enough history: previous beta_hat kept")

@@ -29,6 +29,7 @@ class OracleStrategy(OnboardStrategy):
     name = "oracle"
     uses_horizon = True
     description = "diagnostic bound: beta_hat from the TRUE next H s + the same feedback"
+    reads_history = False  # the true future: updates from t = 0 at any H
 
     def beta_hat_source(self) -> Source | None:
         return _true_future_update

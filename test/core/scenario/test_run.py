@@ -218,6 +218,32 @@ def test_a_cycle_shorter_than_two_horizons_still_gets_its_updates(setup):
     assert len(set(r.beta.tolist())) > 1  # β still moves with the SoC
 
 
+@pytest.mark.slow
+def test_past_the_prior_only_the_strategies_that_predict_wait_for_history(setup):
+    """H = 1800 s: the database prior (1801 s) cannot fill a 2H window at t = 0. A strategy on
+    the true future reads no history, so its update at t = 0 is the one at H = 900 s (on this
+    600 s cycle both see the whole cycle ahead, prior-filled or not): the same run sample for
+    sample. A strategy on the Markov prediction keeps β̂ and says why, its oracle diagnostic
+    is still solved, and equals the oracle's β̂."""
+    pt, c, p = setup
+    runs = {}
+    for name in ("oracle", "lookahead-oracle", "predictive", "lookahead"):
+        for h in (900.0, 1800.0):
+            runs[name, h] = run_scenario(c, pt, name, soc_initial=0.7, params=p, horizon_s=h)
+    for name in ("oracle", "lookahead-oracle"):
+        a, b = runs[name, 900.0], runs[name, 1800.0]
+        assert [e.time for e in b.beta_log] == [0.0], name
+        assert np.isfinite(b.beta_log[0].beta_hat) and "history" not in b.beta_log[0].reason
+        np.testing.assert_array_equal(b.beta, a.beta, err_msg=name)
+        np.testing.assert_array_equal(b.soc, a.soc, err_msg=name)
+    for name in ("predictive", "lookahead"):
+        (e,) = runs[name, 1800.0].beta_log
+        assert np.isnan(e.beta_hat) and "not enough history" in e.reason, name
+        assert "not enough history" not in runs[name, 900.0].beta_log[0].reason, name
+    oracle = runs["oracle", 1800.0].beta_log[0].beta_hat
+    assert runs["predictive", 1800.0].beta_log[0].beta_hat_oracle == oracle
+
+
 def test_oracle_beta_hat_is_charge_sustaining_on_its_own_horizon(setup, results):
     """Each oracle β̂, run fixed over the true next H s from the update's SoC, ends at that SoC
     (within ecms.soc_tolerance, or within the step the log reports: one 1 Hz decision); where
