@@ -21,7 +21,10 @@ The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the of
    is at drive time k·dt), then updates β̂ with the predictor's verdict carried on the
    message and the config/ecms.yaml ``predictive`` settings. With ``wait_for_prediction``
    false (``hev-ecms launch --live``) the update sample is split at once with the previous
-   β̂, and β̂ of that update (from the same SoC) applies from the next sample on;
+   β̂, and β̂ of that update (from the same SoC) applies from the next sample on. An update
+   whose history cannot fill a window yet (the prior + the samples split so far, e.g. H > 900 s
+   before 2H s are held: the history node publishes none) waits for nothing: β̂ is kept, as
+   offline;
 3. it computes β of the sample (``predictive``: β̂ + k_p (SoC_ref − SoC), config/ecms.yaml
    ``feedback``) and splits the sample (eq. 24) with it; the node publishes β and the split.
 

@@ -24,6 +24,10 @@ the preview of a cycle with altitude), the history node puts the distance travel
 /hev/demand sample, and the ecms node plans on the prediction over that preview at each update;
 the graph equals the offline ``lookahead`` run (which differs from aecms on that window).
 
+A sixth run plays 1900 s of scenario 1 with H = 1800 s: the prior cannot fill the window of
+update 0, the history node publishes none, and the ecms node keeps β̂ there as the offline run
+does (it does not wait for a prediction that never comes); update 1 uses its prediction.
+
 A third, short run (1200 s of scenario 1, H = 300) uses a config directory whose only change is
 ``predictive.invalid_prediction: keep`` (HEV_ECMS_CONFIG_DIR for the graph and the offline run):
 the predictor's validity must reach the ecms node so that the graph keeps β exactly where the
@@ -181,7 +185,19 @@ def lookahead(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return _graph_and_offline(tmp, 1, 300.0, n_samples=1200, road="pass", strategy="lookahead")
 
 
-RUNS = ["scenario1", "scenario2", "keep_invalid", "terrain", "lookahead"]
+@pytest.fixture(scope="module")
+def past_prior(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """1900 s of scenario 1, H = 1800: the prior (the database cycle's 1801 s) cannot fill the
+    3600 s window of update 0, so the history node publishes no window then; the ecms node
+    keeps β̂ at update 0 as the offline run does (instead of waiting for a prediction that
+    never comes) and uses the prediction of update 1 (1801 + 1800 s held)."""
+    tmp = tmp_path_factory.mktemp("graph_past_prior")
+    run = _graph_and_offline(tmp, 1, 1800.0, n_samples=1900)
+    run["windows"] = 1  # by hand: update 0 has 1801 of 3600 s, update 1 has 3601 s
+    return run
+
+
+RUNS = ["scenario1", "scenario2", "keep_invalid", "terrain", "lookahead", "past_prior"]
 
 
 def _config_with_keep(dest: Path) -> Path:
@@ -264,8 +280,9 @@ def test_recording_holds_every_topic_with_counts_and_types(
     counts = {k: len(v) for k, v in bag["log_times"].items()}
     for t in PER_SAMPLE_TOPICS:
         assert counts[t] == n, (t, counts[t], n)
+    windows = run.get("windows", updates)  # an update without a window has no prediction
     for t in PER_UPDATE_TOPICS:
-        assert counts[t] == updates, (t, counts[t], updates)
+        assert counts.get(t, 0) == windows, (t, counts.get(t, 0), windows)
     assert counts["/clock"] >= n  # lock-step replay sets the clock once per sample
     # the route preview: once, latched, when the strategy plans over one
     assert counts.get("/hev/route_preview", 0) == (1 if name == "lookahead" else 0)

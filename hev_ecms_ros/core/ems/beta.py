@@ -345,6 +345,8 @@ NOTE_CLIPPED = "eq. 25 gave"
 NOTE_PLAN = "look-ahead plan on"
 NOTE_PLAN_INVALID = "(the prediction was flagged invalid; planned on it all the same)"
 NOTE_NO_COSTATE = "no finite costate: previous beta_hat kept"
+# an update of a strategy on the prediction before prior + observed samples fill a window
+NOTE_NO_HISTORY = "not enough history: previous beta_hat kept"
 
 SOLVED = "solved"
 UNRECOGNISED = "unrecognised note"
@@ -353,6 +355,7 @@ INVALID_NO_FIT_KEPT = "no bracket: invalid prediction, previous beta_hat kept"
 # What an update's reason says happened, the most decisive first (a reason holds several notes:
 # an invalid prediction used, then its solve's miss, then what was kept): (outcome, phrase).
 UPDATE_OUTCOMES = (
+    ("not enough history: previous beta_hat kept", NOTE_NO_HISTORY),
     ("solve failed: previous beta_hat kept", NOTE_SOLVE_FAILED),
     ("invalid prediction: previous beta kept", NOTE_INVALID_KEPT),
     (WINDOW_BINDS_KEPT, NOTE_WINDOW_BINDS),

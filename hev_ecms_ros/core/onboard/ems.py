@@ -15,6 +15,7 @@ import numpy as np
 from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview, check_preview
 from hev_ecms_ros.core.ems.beta import (
     NOTE_NO_COSTATE,
+    NOTE_NO_HISTORY,
     NOTE_PLAN,
     NOTE_PLAN_INVALID,
     BetaUpdate,
@@ -33,6 +34,7 @@ from hev_ecms_ros.core.ems.feedback import (
 from hev_ecms_ros.core.ems.kernels import StaticTable
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
 from hev_ecms_ros.core.onboard.events import Rejected
+from hev_ecms_ros.core.onboard.history import OnboardHistory
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand, demand_of_sample
 from hev_ecms_ros.core.powertrain.powertrain import SampleDemand, StepResult
@@ -264,6 +266,13 @@ class OnboardEms:
         except NoAdmissibleTrajectory as exc:
             return self._kept(soc, what, exc)
 
+    def no_history(self) -> BetaUpdate:
+        """The update of a law on the prediction before prior + observed samples fill a history
+        window (``OnboardHistory.ready``): nothing to predict from, β̂ (and predictive-paper's
+        β) kept."""
+        kept = self.beta if self.law is None else self.beta_hat
+        return BetaUpdate(kept, math.nan, False, False, NOTE_NO_HISTORY)
+
     def _kept(self, soc: float, what: str, exc: Exception) -> BetaUpdate:
         """The update of a plan whose DP has no admissible trajectory from ``soc`` (e.g. the
         pack at the window's bottom with a standstill ahead: the auxiliary load discharges it at
@@ -396,6 +405,12 @@ class EmsSequencer:
     3. with β of that sample (``OnboardEms.beta_for``: the SoC feedback around β̂ for the
        default ``predictive``).
 
+    With ``history`` (the history the history node holds, counted here from the samples
+    split: the prior of config/scenario.yaml plus every sample simulated), an update whose
+    prior + observed samples cannot fill a window (``OnboardHistory.ready``: the history node
+    publishes none, so no prediction comes) keeps β̂ and says so, as the offline run does,
+    instead of waiting; without it every update waits for its prediction.
+
     A law that plans over a route preview (``UpdateLaw.preview``: ``lookahead``) splits no
     sample before the preview came (:meth:`add_preview`); at an update it plans on the
     prediction's speed from the update sample's travelled distance (``OnboardEms.plan``, as
@@ -422,10 +437,12 @@ class EmsSequencer:
         predictive: bool = True,
         max_buffered: int = 100000,
         wait_for_prediction: bool = True,
+        history: OnboardHistory | None = None,
     ) -> None:
         self.ems = ems
         self.schedule = schedule
         self.predictive = bool(predictive) and ems.uses_prediction
+        self.history = history if self.predictive else None
         self.max_buffered = int(max_buffered)
         self.wait_for_prediction = bool(wait_for_prediction)
         # (update j, its SoC, its distance travelled): an update sample split before its
@@ -459,14 +476,16 @@ class EmsSequencer:
         config/scenario.yaml, running ``strategy`` (one of ``ONBOARD_STRATEGIES``)."""
         from hev_ecms_ros.core.ems.params import load_ecms_params
         from hev_ecms_ros.core.powertrain import Powertrain, load_vehicle_params
-        from hev_ecms_ros.core.scenario import load_scenario_config
+        from hev_ecms_ros.core.scenario import load_scenario_config, prior_history
 
         p = load_ecms_params()
         ems = OnboardEms(
             Powertrain(load_vehicle_params()), p, load_scenario_config().initial_soc, dt, strategy
         )
         schedule = UpdateSchedule(horizon_s, dt, p.predictive.base_seed, min_steps=1)
-        return cls(ems, schedule, predictive, max_buffered, wait_for_prediction)
+        # the history node's (GnssHistory.from_config): the same prior, the same window
+        history = OnboardHistory(schedule, p.predictive.history_factor, prior_history(horizon_s, p))
+        return cls(ems, schedule, predictive, max_buffered, wait_for_prediction, history)
 
     def warm(self) -> None:
         """Make a split and (when ``predictive``) a β update on a copy of the energy
@@ -562,6 +581,10 @@ class EmsSequencer:
                 break  # wait for the plant's SoC after the previous sample
             j = s.update_index(k) if self.predictive else None
             soc = self.ems.soc_initial if self.prev_ns is None else self.soc_after[self.prev_ns]
+            if j is not None and self.history is not None and not self.history.ready():
+                # no window, so no prediction will come: β̂ kept (the offline run's update)
+                out.append(BetaUpdated(j, soc, self.ems.no_history(), False, 0, 0.0))
+                self.passed, self.late, self.plan_k, j = j, None, None, None
             if j is not None and j not in self.predictions:
                 if self.wait_for_prediction:
                     break  # wait for the prediction of this update
@@ -576,6 +599,8 @@ class EmsSequencer:
                 self.ems.replan(soc, k - self.plan_k, dist)
             self.pending.popleft()
             try:
+                if self.history is not None:  # simulated: the history node holds it
+                    self.history.append(k, v, a, th)
                 out.append(self._split(ns, v, a, th, soc, dist))
             except ValueError as exc:
                 out.append(Rejected(f"demand at {t} s: {exc}"))

@@ -24,7 +24,7 @@ import numpy as np
 
 from hev_ecms_ros.core.cycles import DriveCycle, travelled_distance
 from hev_ecms_ros.core.ems import kernels
-from hev_ecms_ros.core.ems.beta import BetaUpdate, beta_from_demands
+from hev_ecms_ros.core.ems.beta import NOTE_NO_HISTORY, BetaUpdate, beta_from_demands
 from hev_ecms_ros.core.ems.candidates import Candidates, battery_flags, build_candidates
 from hev_ecms_ros.core.ems.ecms import check_run, simulate_fixed_beta
 from hev_ecms_ros.core.ems.feedback import height_above_lowest, relative_altitude
@@ -191,7 +191,7 @@ def run_onboard(
             if history.ready() or not reads_history:
                 out = source(ctx)
             else:
-                out = Outcome(None, False, "not enough history: previous beta_hat kept")
+                out = Outcome(None, False, NOTE_NO_HISTORY)
         oracle = float("nan") if out.beta_hat_oracle is None else out.beta_hat_oracle
         if diagnose and source is not None and out.beta_hat_oracle is None:
             oracle = float(oracle_update(ctx).beta_hat)

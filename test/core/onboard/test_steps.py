@@ -387,6 +387,57 @@ def test_ems_sequencer_with_a_route_preview_equals_the_offline_lookahead_run(rep
     assert isinstance(r, Rejected) and "the first kept" in r.reason
 
 
+@pytest.mark.parametrize("strategy", ["predictive", "lookahead"])
+def test_ems_sequencer_past_the_prior_keeps_beta_hat_as_the_offline_run(strategy: str):
+    """H = 1800 s: the prior (the database cycle's 1801 s) cannot fill the 3600 s window of
+    update 0, so the history node publishes none and no prediction comes. The ecms node's step
+    (from the config files, as the node builds it) keeps β̂ at update 0 and says why, then at
+    update 1 (1801 + 1800 samples held) waits for and uses the prediction: β and the motor
+    torque of every sample are the offline run's, bit for bit, and the history node's step
+    agrees on which updates have a window."""
+    from hev_ecms_ros.core.scenario import scenario_cycle
+    from hev_ecms_ros.core.scenario.run import run_scenario
+
+    h = 1800.0
+    c = scenario_cycle(1, road="pass").window(0, 1900)
+    pt = Powertrain()
+    off = run_scenario(c, pt, strategy, horizon_s=h, per_sample=True, keep_predictions=True)
+    assert [e.time for e in off.beta_log] == [0.0, 1800.0]
+    assert "not enough history" in off.beta_log[0].reason and off.beta_log[1].valid
+    seq = EmsSequencer.from_config(h, 1.0, strategy=strategy)
+    hist = GnssHistory.from_config(h, 1.0)
+    assert not hist.history.ready()  # update 0: no window
+    if strategy == "lookahead":
+        assert seq.add_preview(RoutePreview.from_cycle(c)) == []
+    distance = cycles.travelled_distance(c.speed, c.dt)
+    betas: list[float] = []
+    torques: list[float] = []
+    updates: list[BetaUpdated] = []
+    for k in range(c.n_samples):
+        ns = T0 + k * S
+        if k == 1800:
+            assert hist.history.ready()  # update 1: a window, its prediction comes
+            entry = off.beta_log[1]
+            assert entry.prediction is not None
+            assert seq.add_prediction(entry.prediction, entry.valid, 1) == []
+        hist.history.append(k, float(c.speed[k]), float(c.accel[k]), float(c.slope[k]))
+        d = (float(c.speed[k]), float(c.accel[k]), float(c.slope[k]), float(distance[k]))
+        for e in seq.add_demand(ns, ns * 1e-9, *d) + seq.add_soc(ns, ns * 1e-9, float(off.soc[k])):
+            assert isinstance(e, BetaUpdated | Split), e
+            if isinstance(e, Split):
+                betas.append(e.beta)
+                torques.append(e.split.motor_torque)
+            else:
+                updates.append(e)
+    assert [u.update for u in updates] == [0, 1]
+    assert not updates[0].result.used_prediction and np.isnan(updates[0].result.beta_hat)
+    assert updates[0].result.reason == off.beta_log[0].reason
+    assert updates[1].result.beta_hat == off.beta_log[1].beta_hat
+    assert len(betas) == c.n_samples
+    np.testing.assert_array_equal(betas, off.beta)
+    np.testing.assert_array_equal(torques, off.motor_torque)
+
+
 # --- plant step -------------------------------------------------------------------------------
 def test_onboard_plant_equals_the_plant_in_any_arrival_order():
     pt = Powertrain()
