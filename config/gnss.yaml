@@ -8,9 +8,10 @@
 # road adhesion of dry asphalt and concrete 0.8-0.9 (J. Y. Wong, Theory of Ground Vehicles,
 # 4th ed., Wiley 2008, Table 1.3); the upper end is taken so that only the impossible is flagged.
 road_adhesion_peak: 0.9
-# |grade| <= this between two fixes, and the clip of every slope derived from altitude
-# (hev_ecms_ros/core/cycles/grade.py): the steepest public road on record, Ffordd Pen Llech,
-# Harlech, Wales, 37.45 % (Guinness World Records, 2019).
+# |grade| <= this between two fixes, the clip of every slope derived from altitude
+# (hev_ecms_ros/core/cycles/grade.py), and the steepest step of a route profile or preview, a
+# cycle's own road included (hev_ecms_ros/core/cycles/routes.py): the steepest public road on
+# record, Ffordd Pen Llech, Harlech, Wales, 37.45 % (Guinness World Records, 2019).
 max_grade_pct: 37.45
 # m: distance window of the road grade derived from GNSS altitude (core/cycles/grade.py: a
 # causal least-squares line of altitude over travelled distance, the last grade_window_m

@@ -42,12 +42,13 @@ from typing import Any
 import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
+from hev_ecms_ros.core.cycles.grade import load_grade_params
 from hev_ecms_ros.core.cycles.preview import RoutePreview
 from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
-    MAX_GRADE,
     profile_from_rows,
     road_profile,
+    steepest_text,
     too_steep,
 )
 from hev_ecms_ros.gnsslog.drive import geodesic
@@ -256,6 +257,7 @@ def profile_of_points(
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
     h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
+    grade = load_grade_params()
     x, alt, last = [0.0], [float(h[0])], 0
     for i in range(1, len(points)):
         if dx[i - 1] <= 0.0:
@@ -263,10 +265,11 @@ def profile_of_points(
         # horizontal distance from the last kept point (those in between were 0 m apart)
         step_x = float(np.sum(dx[last:i]))
         dh = float(h[i] - h[last])
-        if too_steep(dh, step_x) and not measured:
+        # the bound is along the road: sqrt(Δx² + Δh²) of the horizontal step
+        if too_steep(dh, math.hypot(step_x, dh), grade) and not measured:
             raise ValueError(
                 f"{path}: {points[i][0]}: {dh:+.1f} m of altitude over {step_x:.1f} m from "
-                f"{points[last][0]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
+                f"{points[last][0]} is steeper than {steepest_text(grade)}: not a road"
             )
         x.append(x[-1] + step_x)
         alt.append(float(h[i]))
@@ -347,9 +350,9 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
         # the road keeps the points within a road's grade of the one before: a receiver's
         # altitude errors give up a few, a path or a flight most
         raise ValueError(
-            f"{path}: {preview.distance.size} of {s.size} points within "
-            f"{100 * MAX_GRADE:.0f} % of the one before: not a road (a path, a flight, or "
-            "altitudes not in metres)"
+            f"{path}: {preview.distance.size} of {s.size} points within the grade of "
+            f"{steepest_text(load_grade_params())} of the one before: not a road (a "
+            "path, a flight, or altitudes not in metres)"
         )
     return preview
 

@@ -233,8 +233,8 @@ def test_every_imported_bag_has_its_own_road(imported: dict[str, Path], name: st
     settling): as long as the cycle file's drive (its trapezoidal distance, within 0.5 %), no
     step steeper than a road, level where the log has no heights."""
     from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.core.cycles import load_grade_params
     from hev_ecms_ros.core.cycles.files import read_csv_rows
-    from hev_ecms_ros.core.cycles.routes import MAX_GRADE
 
     bag = imported[name]
     road = replay_route_preview(bag, None)
@@ -243,6 +243,8 @@ def test_every_imported_bag_has_its_own_road(imported: dict[str, Path], name: st
     assert road.length == pytest.approx(
         float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t))), rel=5e-3
     )
-    assert np.all(np.abs(np.diff(road.altitude)) <= MAX_GRADE * np.diff(road.distance) + 1e-9)
+    # dh/ds along the road: sin θ of config/gnss.yaml's steepest road
+    limit = load_grade_params().max_sine
+    assert np.all(np.abs(np.diff(road.altitude)) <= limit * np.diff(road.distance) + 1e-9)
     if "altitude_m" not in cols:
         assert not np.any(road.altitude)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from hev_ecms_ros.commands.route_input import read_route_file
+from hev_ecms_ros.core.cycles import load_grade_params
 
 # WGS-84: a = 6 378 137 m, f = 1/298.257223563 (NIMA TR8350.2); the meridian radius of
 # curvature M = a (1 - e²) / (1 - e² sin² φ)^1.5 at 45° N, so 0.001° of latitude is
@@ -93,7 +94,7 @@ def test_a_recorded_track_is_a_road_despite_a_receivers_altitude_step(tmp_path: 
     np.testing.assert_allclose(r.distance, [0.0, DX, 2 * DX], rtol=0, atol=1e-3)
     assert r.altitude.tolist() == [100.0, 100.0, 100.0]
     # the same points planned (no times: a DEM's altitudes) are refused at that step
-    with pytest.raises(ValueError, match=r"trackpoint 2: .* steeper than 30 %: not a road"):
+    with pytest.raises(ValueError, match=r"trackpoint 2: .* steeper than the steepest road "):
         read_route_file(_write(tmp_path, "plan.gpx", _gpx(_points_of(pts))))
 
 
@@ -136,7 +137,8 @@ def test_a_recorded_path_steeper_than_a_road_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError) as exc:
         read_route_file(_write(tmp_path, "hike.gpx", _recorded(pts)))
     msg = str(exc.value)
-    assert msg.startswith(str(tmp_path / "hike.gpx")) and "of 10 points within 30 %" in msg, msg
+    assert msg.startswith(str(tmp_path / "hike.gpx")) and "of 10 points within" in msg, msg
+    assert "the steepest road (37.45 %, config/gnss.yaml max_grade_pct)" in msg, msg
     assert "not a road (a path, a flight, or altitudes not in metres)" in msg, msg
 
 
@@ -301,10 +303,12 @@ def test_a_dem_profile_of_close_points_in_whole_metres(tmp_path: Path) -> None:
     rows = "".join(f"{45 + k * 1e-5:.5f},7.0,{100 + k // 20}\n" for k in range(101))
     r = read_route_file(_write(tmp_path, "dem.csv", "lat,lon,ele\n" + rows))
     # the preview keeps the points that make a road (routes.road_profile): a 1 m step needs
-    # 1 / 0.3 = 3.33 m, 3 points on (3.334 m), so the 2 points after each of the first four
-    # steps go, and the 2 before the last one (the route's end is kept): 101 - 10 points
+    # 1 m / sin(atan(0.3745)) = 2.85 m along the road (config/gnss.yaml's 37.45 %), 3 points
+    # on (3.334 m), so the 2 points after each of the first four steps go, and the 2 before
+    # the last one (the route's end is kept): 101 - 10 points
     assert r.distance.size == 91 and r.altitude[-1] == 105.0
-    assert np.all(np.abs(np.diff(r.altitude)) <= 0.3 * np.diff(r.distance))
+    sin_max = load_grade_params().max_sine
+    assert np.all(np.abs(np.diff(r.altitude)) <= sin_max * np.diff(r.distance))
     assert r.distance[-1] == pytest.approx(math.hypot(DX, 5.0), abs=0.1)
     spike = "lat,lon,ele\n45,7,100\n45.00001,7,102\n45.00002,7,100\n"
     with pytest.raises(ValueError, match=r"line 3: \+2\.0 m of altitude over 1\.1 m"):
@@ -453,3 +457,34 @@ def test_simulate_says_how_much_of_the_drive_the_preview_covers(
         assert "distance_km: 6.0" in lines  # the simulate line the drive is compared with
     assert main([*argv, "aecms", "--route", str(short)]) == 0
     assert "route_coverage" not in capsys.readouterr().out
+
+
+def test_a_cycle_files_own_road_with_a_35_percent_ramp_is_its_preview(tmp_path: Path) -> None:
+    """A cycle file (time_s, speed_kmh, altitude_m) that climbs a 35 % ramp (rise/run: 3.3035 m
+    per 10 m along the road, sin(atan(0.35)) = 0.33035) at a steady 36 km/h: a road (the
+    steepest on record, config/gnss.yaml max_grade_pct, is steeper), so its own-road preview,
+    what the lookahead strategies plan on, holds every point the drive passes, at the cycle's
+    altitude and travelled distance: the preview is the road driven."""
+    from hev_ecms_ros.commands.cycle_input import read_cycle_file
+    from hev_ecms_ros.core.cycles import RoutePreview, travelled_distance
+
+    rise = 10.0 * math.sin(math.atan(0.35))  # m per 10 m along the road
+    assert 0.35 < load_grade_params().max_grade  # a road by the configured bound
+    rows = []
+    h = 100.0
+    for k in range(91):
+        v = min(4.0 * k, 36.0, 4.0 * (90 - k))  # km/h: up in 9 s, 36 km/h, down to 0
+        if 20 <= k < 40:
+            h += rise  # 20 s at 10 m/s: 200 m of ramp, 66.07 m up
+        rows.append(f"{k},{v:g},{h:.4f}\n")
+    path = _write(tmp_path, "ramp35.csv", "time_s,speed_kmh,altitude_m\n" + "".join(rows))
+    c = read_cycle_file(path).cycle
+    assert np.max(c.altitude) - np.min(c.altitude) == pytest.approx(20 * rise, abs=1e-3)
+    s = travelled_distance(c.speed, c.dt)
+    moving = np.concatenate(([True], np.diff(s) > 0))  # the first sample at each distance
+    assert np.max(np.diff(c.altitude[moving]) / np.diff(s[moving])) == pytest.approx(
+        0.33035, abs=1e-4
+    )
+    preview = RoutePreview.from_cycle(c)
+    np.testing.assert_array_equal(preview.distance, s[moving])
+    np.testing.assert_array_equal(preview.altitude, c.altitude[moving])

@@ -52,7 +52,8 @@ class RoutePreview:
     def from_cycle(cls, cycle: DriveCycle, source: str | None = None) -> RoutePreview:
         """The road of a cycle: its altitude at its travelled distance (the first sample at
         each distance: a standing vehicle adds no point), at the points that make a road
-        (``routes.road_profile``: none steeper than ``routes.MAX_GRADE`` from the one before)."""
+        (``routes.road_profile``: none steeper from the one before than the steepest road of
+        config/gnss.yaml, the bound the cycle's own grade is clipped to)."""
         s = travelled_distance(cycle.speed, cycle.dt)
         keep = np.concatenate(([True], np.diff(s) > 0))
         # a receiver's altitude while creeping or settling steps by more than a road climbs

@@ -17,6 +17,7 @@ its start's altitude (an out-and-back), is driven again from its start (``past_e
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +34,7 @@ from hev_ecms_ros.core.config import (
     parse_finite,
 )
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
-from hev_ecms_ros.core.cycles.grade import MIN_STEP
+from hev_ecms_ros.core.cycles.grade import MIN_STEP, GradeParams, load_grade_params
 from hev_ecms_ros.core.types import FloatArray
 
 # The routes of config/routes.yaml (a test keeps them equal; the command line's --road lists
@@ -42,19 +43,35 @@ ROUTE_NAMES = ("pass", "descent", "rolling")
 PAST_END = ("hold", "repeat")
 COLUMNS = ("distance_m", "altitude_m")
 CLOSED_TOLERANCE_M = 0.01  # m: a "repeat" route must end within this of its start altitude
-MAX_GRADE = 0.30  # -: a profile steeper than 30 % between two points is refused (not a road)
+# No step of a profile is steeper than the steepest road: config/gnss.yaml ``max_grade_pct``
+# (rise/run, its source there), the bound the cycles' grade from altitude is clipped to
+# (``grade.GradeParams``), so a profile and a drive on it are held to one bound. Along the
+# road (a profile's distance) the bound is dh/ds = sin(atan(max_grade)) (``max_sine``).
 # m: the altitude step of a digital elevation model, whose heights route planners write: SRTM's
 # are whole metres (NASA, SRTM v3 user guide: 16-bit signed integer metres). Between points
-# closer than ALTITUDE_STEP_M / MAX_GRADE (3.3 m) one such step alone reads steeper than a road,
-# so a step of up to one ALTITUDE_STEP_M is taken there (see too_steep).
+# closer than ALTITUDE_STEP_M / max_sine (2.85 m at 37.45 %) one such step alone reads steeper
+# than a road, so a step of up to one ALTITUDE_STEP_M is taken there (see too_steep).
 ALTITUDE_STEP_M = 1.0
 
 
-def too_steep(rise: float, run: float) -> bool:
-    """Whether ``rise`` m of altitude over ``run`` m of road is steeper than a road: more than
-    :data:`MAX_GRADE` · run, and more than one :data:`ALTITUDE_STEP_M` (points closer than
-    3.3 m of a rounded profile)."""
-    return abs(rise) > max(MAX_GRADE * run, ALTITUDE_STEP_M)
+def too_steep(rise: float, along: float, grade: GradeParams) -> bool:
+    """Whether ``rise`` m of altitude over ``along`` m of road (distance along it) is steeper
+    than the steepest road of ``grade`` (``load_grade_params()``): more than
+    ``grade.max_sine`` · along, and more than one :data:`ALTITUDE_STEP_M` (points closer than
+    2.85 m of a rounded profile)."""
+    return abs(rise) > max(grade.max_sine * along, ALTITUDE_STEP_M)
+
+
+def grade_pct(rise: float, along: float) -> float:
+    """The grade in % (rise/run) of ``rise`` m over ``along`` m of road (inf: vertical or
+    beyond, |rise| >= along)."""
+    run2 = along * along - rise * rise
+    return math.copysign(math.inf, rise) if run2 <= 0.0 else 100.0 * rise / math.sqrt(run2)
+
+
+def steepest_text(grade: GradeParams) -> str:
+    """The bound in an error message: ``the steepest road (37.45 %, config/gnss.yaml)``."""
+    return f"the steepest road ({100 * grade.max_grade:g} %, config/gnss.yaml max_grade_pct)"
 
 
 @dataclass(frozen=True)
@@ -99,48 +116,52 @@ class Route:
         return np.asarray(np.minimum(s, self.length), dtype=np.float64)
 
 
-def _forward_chain(s: FloatArray, h: FloatArray) -> np.ndarray:
-    """The first point, then each point within :data:`MAX_GRADE` of the last one kept, and the
+def _forward_chain(s: FloatArray, h: FloatArray, limit: float) -> np.ndarray:
+    """The first point, then each point within ``limit`` (dh/ds) of the last one kept, and the
     last point (the points before it that it is steeper from given up; never the first)."""
     keep = np.zeros(s.size, dtype=bool)
     keep[0] = True
     last = 0
     for k in range(1, s.size):
-        if abs(h[k] - h[last]) <= MAX_GRADE * (s[k] - s[last]):
+        if abs(h[k] - h[last]) <= limit * (s[k] - s[last]):
             keep[k] = True
             last = k
-    while last > 0 and last < s.size - 1 and abs(h[-1] - h[last]) > MAX_GRADE * (s[-1] - s[last]):
+    while last > 0 and last < s.size - 1 and abs(h[-1] - h[last]) > limit * (s[-1] - s[last]):
         keep[last] = False
         last = int(np.flatnonzero(keep[:last])[-1])
     keep[-1] = True
     return keep
 
 
-def _backward_chain(s: FloatArray, h: FloatArray) -> np.ndarray:
-    """The last point, then back to the first each point within :data:`MAX_GRADE` of the one
+def _backward_chain(s: FloatArray, h: FloatArray, limit: float) -> np.ndarray:
+    """The last point, then back to the first each point within ``limit`` (dh/ds) of the one
     kept after it."""
     keep = np.zeros(s.size, dtype=bool)
     keep[-1] = True
     last = s.size - 1
     for k in range(s.size - 2, -1, -1):
-        if abs(h[last] - h[k]) <= MAX_GRADE * (s[last] - s[k]):
+        if abs(h[last] - h[k]) <= limit * (s[last] - s[k]):
             keep[k] = True
             last = k
     return keep
 
 
-def road_profile(distance: ArrayLike, altitude: ArrayLike) -> tuple[FloatArray, FloatArray]:
+def road_profile(
+    distance: ArrayLike, altitude: ArrayLike, grade: GradeParams | None = None
+) -> tuple[FloatArray, FloatArray]:
     """A profile (distance strictly increasing from 0) at the points that make a road: no step
-    steeper than :data:`MAX_GRADE`. A measured altitude (a receiver's, while the vehicle creeps
-    a few centimetres, or while it settles after a cold start) or a rounded one between close
-    points steps by more than a road does. Of the two chains of points each within that grade
-    of the one kept before it, from the first point on and from the last point back, the one
-    that keeps more points is the road (the forward one on a tie); where the backward chain
-    leaves the first points out (an altitude wrong at the start), the road starts level at the
-    first altitude it keeps, from distance 0."""
+    steeper than the steepest road (``grade``, default config/gnss.yaml: ``load_grade_params``,
+    the bound the drive's own grade is clipped to). A measured altitude (a receiver's, while
+    the vehicle creeps a few centimetres, or while it settles after a cold start) or a rounded
+    one between close points steps by more than a road does. Of the two chains of points each
+    within that grade of the one kept before it, from the first point on and from the last
+    point back, the one that keeps more points is the road (the forward one on a tie); where
+    the backward chain leaves the first points out (an altitude wrong at the start), the road
+    starts level at the first altitude it keeps, from distance 0."""
     s = np.asarray(distance, dtype=np.float64)
     h = np.array(altitude, dtype=np.float64)
-    forward, backward = _forward_chain(s, h), _backward_chain(s, h)
+    limit = (grade or load_grade_params()).max_sine
+    forward, backward = _forward_chain(s, h, limit), _backward_chain(s, h, limit)
     keep = forward if forward.sum() >= backward.sum() else backward
     if not keep[0]:
         h[0] = h[int(np.flatnonzero(keep)[0])]
@@ -172,6 +193,7 @@ def profile_from_rows(
     first: the header names exactly ``distance_m, altitude_m``; distance starts at 0 and
     strictly increases; at least 2 rows; no step steeper than a road (:func:`too_steep`). ValueError
     naming ``path`` and the line."""
+    grade = load_grade_params()
     if not rows:
         raise ValueError(f"{path}: no header line; expected {','.join(COLUMNS)}")
     number, names = rows[0]
@@ -193,10 +215,10 @@ def profile_from_rows(
                     f"{path}: line {number}: distance {s:g} m does not increase "
                     f"(line {lines[-1]}: {out[-1][0]:g} m)"
                 )
-            if too_steep(h - out[-1][1], ds):
+            if too_steep(h - out[-1][1], ds, grade):
                 raise ValueError(
-                    f"{path}: line {number}: grade {100 * (h - out[-1][1]) / ds:.1f} % from line "
-                    f"{lines[-1]} is steeper than {100 * MAX_GRADE:.0f} %: not a road"
+                    f"{path}: line {number}: grade {grade_pct(h - out[-1][1], ds):.1f} % from "
+                    f"line {lines[-1]} is steeper than {steepest_text(grade)}: not a road"
                 )
         out.append((s, h))
         lines.append(number)
@@ -293,11 +315,11 @@ def profile_stats(distance: ArrayLike, altitude: ArrayLike) -> ProfileStats:
 
 __all__ = [
     "ALTITUDE_STEP_M",
-    "MAX_GRADE",
     "PAST_END",
     "ROUTE_NAMES",
     "ProfileStats",
     "Route",
+    "grade_pct",
     "load_route",
     "on_route",
     "placed_on_profile",
@@ -305,5 +327,6 @@ __all__ = [
     "profile_stats",
     "read_profile",
     "road_profile",
+    "steepest_text",
     "too_steep",
 ]

@@ -168,7 +168,8 @@ def test_past_the_end_held_or_repeated() -> None:
         ("s,h\n0,10\n10,11\n", "line 1: header must be distance_m,altitude_m"),
         ("# c\ndistance_m,altitude_m\n5,10\n10,11\n", "line 3: the first distance must be 0"),
         ("distance_m,altitude_m\n0,10\n10,11\n10,12\n", "line 4: distance 10 m does not increase"),
-        ("distance_m,altitude_m\n0,10\n10,14\n", "line 3: grade 40.0 % .* not a road"),
+        # 4 m up over 10 m along the road: rise/run 4 / sqrt(10² - 4²) = 43.6 %
+        ("distance_m,altitude_m\n0,10\n10,14\n", "line 3: grade 43.6 % .* not a road"),
         ("distance_m,altitude_m\n0,10\n10,x\n", "line 3, column 2"),
         ("distance_m,altitude_m\n0,10\n10\n", "line 3: expected 2 values"),
     ],
@@ -185,13 +186,14 @@ def test_bad_profile_is_a_one_line_error_naming_file_and_line(
 
 def test_a_profile_of_close_points_rounded_to_whole_metres(tmp_path: Path) -> None:
     """1 m up over 2 m (a DEM's whole metres on a 10 % road, points every 2 m) is the rounding,
-    not a 50 % grade; 1.5 m over 2 m, or 4 m over 10 m, is steeper than a road."""
+    not a 57.7 % grade (rise/run: 1 / sqrt(2² - 1²)); 1.5 m over 2 m (113.4 %: 1.5 / sqrt(2² -
+    1.5²)), or 4 m over 10 m (43.6 %), is steeper than a road."""
     path = tmp_path / "dem.csv"
     path.write_text("distance_m,altitude_m\n0,10\n2,10\n4,11\n6,11\n8,12\n", encoding="utf-8")
     s, h = routes.read_profile(path)
     assert s.tolist() == [0.0, 2.0, 4.0, 6.0, 8.0] and h.tolist() == [10.0, 10.0, 11.0, 11.0, 12.0]
     path.write_text("distance_m,altitude_m\n0,10\n2,11.5\n", encoding="utf-8")
-    with pytest.raises(ValueError, match=r"line 3: grade 75\.0 %"):
+    with pytest.raises(ValueError, match=r"line 3: grade 113\.4 %"):
         routes.read_profile(path)
 
 
