@@ -405,8 +405,8 @@ class EmsSequencer:
     3. with β of that sample (``OnboardEms.beta_for``: the SoC feedback around β̂ for the
        default ``predictive``).
 
-    With ``history`` (the history the history node holds, counted here from the samples
-    split: the prior of config/scenario.yaml plus every sample simulated), an update whose
+    With ``history`` (the history the history node holds, kept here from the samples split:
+    the prior, ``scenario.prior_history``, plus every sample simulated), an update whose
     prior + observed samples cannot fill a window (``OnboardHistory.ready``: the history node
     publishes none, so no prediction comes) keeps β̂ and says so, as the offline run does,
     instead of waiting; without it every update waits for its prediction.
