@@ -89,8 +89,10 @@ METHOD = """\
 - History at the start: until {factor:g}H s have been driven, the predictor's window is filled
   from the prior (the tail of the database cycle, docs/design_decisions.md); the update table
   gives prior + observed seconds of every window. The database cycle is {prior:g} s long: with
-  H above {longest:g} s the window cannot be filled at the first update, which keeps the initial
-  β (`not enough history`), as do the updates after it until {factor:g}H s are.
+  H above {longest:g} s it cannot fill a window at the first update, so a strategy on the Markov
+  prediction (`predictive*`, `lookahead`) keeps its previous β̂ at those updates ("not enough
+  history") until prior + observed fill one; the ones that read no history (`oracle`,
+  `lookahead-oracle`: the true future; `aecms*`, `ecms-opt`, `dp`) are not held back.
 """
 
 

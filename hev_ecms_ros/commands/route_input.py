@@ -49,12 +49,13 @@ from typing import Any
 import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
+from hev_ecms_ros.core.cycles.grade import load_grade_params
 from hev_ecms_ros.core.cycles.preview import RoutePreview
 from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
-    MAX_GRADE,
     profile_from_rows,
     road_profile,
+    steepest_text,
     too_steep,
 )
 from hev_ecms_ros.gnsslog.drive import geodesic
@@ -329,6 +330,7 @@ def profile_of_points(
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
     h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
+    grade = load_grade_params()
     x, alt, last = [0.0], [float(h[0])], 0
     off = 0  # the first point of a run steeper than a road from the last kept one (0: none)
     for i in range(1, len(points)):
@@ -336,7 +338,9 @@ def profile_of_points(
             continue  # the same place as the point before (hence as the last kept one): one point
         # horizontal distance from the last kept point (those in between were 0 m apart)
         step_x = float(np.sum(dx[last:i]))
-        if too_steep(float(h[i] - h[last]), step_x) and not measured:
+        dh = float(h[i] - h[last])
+        # the bound is along the road: sqrt(Δx² + Δh²) of the horizontal step
+        if too_steep(dh, math.hypot(step_x, dh), grade) and not measured:
             off = off or i  # an altitude off the road: left out, the road straight across it
             continue
         if off:
@@ -370,7 +374,8 @@ def _off_the_road(
     raise ValueError(
         f"{path}: {points[off][0]}: {h[off] - h[last]:+.1f} m of altitude over "
         f"{float(np.sum(dx[last:off])):.1f} m from {points[last][0]} is steeper than "
-        f"{100 * MAX_GRADE:.0f} %, and the road is back within that grade of it {back_at}: "
+        f"{steepest_text(load_grade_params())}, and the road is back within that grade of it "
+        f"{back_at}: "
         f"not a road (an altitude off the road is left out between points on it over up to "
         f"{MAX_ALTITUDE_GAP_M:.0f} m)"
     )
@@ -447,9 +452,9 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
         # the road keeps the points within a road's grade of the one before: a receiver's
         # altitude errors give up a few, a path or a flight most
         raise ValueError(
-            f"{path}: {preview.distance.size} of {s.size} points within "
-            f"{100 * MAX_GRADE:.0f} % of the one before: not a road (a path, a flight, or "
-            "altitudes not in metres)"
+            f"{path}: {preview.distance.size} of {s.size} points within the grade of "
+            f"{steepest_text(load_grade_params())} of the one before: not a road (a "
+            "path, a flight, or altitudes not in metres)"
         )
     return preview
 

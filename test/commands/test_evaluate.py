@@ -204,8 +204,8 @@ def test_evaluate_says_a_horizon_beyond_the_prior_keeps_the_initial_beta(tmp_pat
     (row,) = [r for r in _read_csv(out / "evaluate.csv") if r["strategy"] == "predictive"]
     assert row["updates"] == "1" and row["beta_hat_updates"] == "0"
     md = " ".join((out / "evaluate.md").read_text(encoding="utf-8").split())
-    assert "The database cycle is 1800 s long: with H above 900 s the window cannot be " in md
-    assert "keeps the initial β (`not enough history`)" in md, md
+    assert "The database cycle is 1800 s long: with H above 900 s it cannot fill a window " in md
+    assert 'keeps its previous β̂ at those updates ("not enough history")' in md, md
 
 
 def test_evaluate_beta_hat_errors_against_the_charge_sustaining_oracle(
