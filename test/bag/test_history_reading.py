@@ -4,8 +4,8 @@
 The drives are the public logs of test/data/drives (sources and licences in its README), imported
 as ``hev-ecms import`` does (``gnsslog.build_drive`` + ``bag.gnss.write_drive_bag``). The history
 node repairs them (Munich: a reversed velocity held, the receiver's settling altitude steps;
-Delft: four short no-fix gaps interpolated; Everland, 10 Hz: braking beyond the adhesion bound
-held), so the strict reading of the bag (``cycle_from_gnss_bag``) is not what the graph
+Everland, 10 Hz: braking beyond the adhesion bound held; Delft's four short no-fix gaps the
+import itself interpolates as variable-rate steps, so no repair fires there), so the strict reading of the bag (``cycle_from_gnss_bag``) is not what the graph
 simulates. Regensburg (0.5 Hz) has two dropouts longer than config/gnss.yaml max_gap_s, which
 the graph leaves out: no cycle holds that run, the graph's steps in one process do. The
 reference of the graph tests is the graph itself: the recording read by ``rosbags`` (an
@@ -31,7 +31,6 @@ DRIVES = Path(__file__).resolve().parents[1] / "data" / "drives"
 # the shipped drives the history step simulates without a gap (no dropout, no skipped sample)
 CONTIGUOUS = (
     "genivi_munich_petuelring.nmea",
-    "gpsbabel_sbn_delft.gpx",
     "korellas_everland_lap.csv",
 )
 
