@@ -244,7 +244,9 @@ class StepsRun:
 
     @property
     def fuel_l_per_100km(self) -> float:
-        return self.fuel_kg / self.fuel_density * 1e3 / (self.distance_m / 1e5)
+        from hev_ecms_ros.core.scenario.run import litres_per_100km
+
+        return litres_per_100km(self.fuel_kg, self.fuel_density, self.distance_m)
 
 
 def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun:

@@ -53,7 +53,7 @@ from hev_ecms_ros.core.ems.params import EnergyManagementParams, load_ecms_param
 from hev_ecms_ros.core.powertrain import Powertrain
 from hev_ecms_ros.core.report import fuel_kg_per_soc, label, row_label
 from hev_ecms_ros.core.scenario import prior_history
-from hev_ecms_ros.core.scenario.run import ScenarioResult, run_scenario
+from hev_ecms_ros.core.scenario.run import ScenarioResult, litres_per_100km, run_scenario
 from hev_ecms_ros.core.strategies import PredictorLike, get_strategy
 from hev_ecms_ros.core.types import FloatArray
 
@@ -401,7 +401,7 @@ class RunFigures:
 
     def l_per_100km(self, fuel_kg: float) -> float:
         """``fuel_kg`` over this run's distance in L/100 km."""
-        return fuel_kg / self.fuel_density * 1e3 / (self.distance_m / 1e5)
+        return litres_per_100km(fuel_kg, self.fuel_density, self.distance_m)
 
 
 def case_columns(case: EvalCycle) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hev_ecms_ros.core.scenario.run import ScenarioResult
+from hev_ecms_ros.core.scenario.run import ScenarioResult, litres_per_100km
 from hev_ecms_ros.core.types import FloatArray
 
 PAPER_TABLE2 = {  # the paper's improved ECMS is eq. 25 as printed: predictive-paper here
@@ -50,7 +50,7 @@ def corrected_fuel_kg(r: ScenarioResult, fuel_kg_per_soc: float) -> float:
 
 def corrected_l_per_100km(r: ScenarioResult, fuel_kg_per_soc: float) -> float:
     """:func:`corrected_fuel_kg` in L/100 km over the run's distance."""
-    return corrected_fuel_kg(r, fuel_kg_per_soc) / r.fuel_density * 1e3 / (r.distance_m / 1e5)
+    return litres_per_100km(corrected_fuel_kg(r, fuel_kg_per_soc), r.fuel_density, r.distance_m)
 
 
 def fuel_kg_per_soc(pt: Any, soc0: float, beta_opt: float) -> float:

@@ -41,6 +41,11 @@ from hev_ecms_ros.core.types import FloatArray
 STRATEGIES = strategy_names()
 
 
+def litres_per_100km(fuel_kg: float, fuel_density: float, distance_m: float) -> float:
+    """``fuel_kg`` of fuel of ``fuel_density`` kg/m³ over ``distance_m`` m in L/100 km."""
+    return fuel_kg / fuel_density * 1e3 / (distance_m / 1e5)
+
+
 @dataclass(frozen=True)
 class ScenarioResult:
     strategy: str
@@ -78,7 +83,7 @@ class ScenarioResult:
 
     @property
     def fuel_l_per_100km(self) -> float:
-        return self.fuel_kg / self.fuel_density * 1e3 / (self.distance_m / 1e5)
+        return litres_per_100km(self.fuel_kg, self.fuel_density, self.distance_m)
 
     @property
     def shortfall_count(self) -> int:
