@@ -5,11 +5,12 @@ The drives are the public logs of test/data/drives (sources and licences in its 
 as ``hev-ecms import`` does (``gnsslog.build_drive`` + ``bag.gnss.write_drive_bag``). The history
 node repairs them (Munich: a reversed velocity held, the receiver's settling altitude steps;
 Everland, 10 Hz: braking beyond the adhesion bound held; Delft's four short no-fix gaps the
-import itself interpolates as variable-rate steps, so no repair fires there), so the strict reading of the bag (``cycle_from_gnss_bag``) is not what the graph
-simulates. Regensburg (0.5 Hz) has two dropouts longer than config/gnss.yaml max_gap_s, which
-the graph leaves out: no cycle holds that run, the graph's steps in one process do. The
-reference of the graph tests is the graph itself: the recording read by ``rosbags`` (an
-independent reader) and the launch summary's figures.
+import itself interpolates as variable-rate steps, so no repair fires there), so the strict
+reading of the bag (``cycle_from_gnss_bag``) is not what the graph simulates. Regensburg
+(0.5 Hz) has two dropouts longer than config/gnss.yaml max_gap_s, which the graph leaves out:
+no cycle holds that run, the graph's steps in one process do. The reference of the graph tests
+is the graph itself: the recording read by ``rosbags`` (an independent reader) and the launch
+summary's figures.
 """
 
 from __future__ import annotations
