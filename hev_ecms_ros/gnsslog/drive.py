@@ -282,10 +282,12 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
             f"fixes is {dt[i]:.3g} s, under 1 ms (above 1 kHz, no GNSS receiver's rate): its "
             "times are not seconds"
         )
+    most_frequent = step
     step = nominal_step(dt, step)
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
     jump_steps = _position_jumps(track, dt, dist, rules)
+    _check_fix_speed_unit(track, dt, dist, jump_steps, most_frequent, rules)
     jumps = tuple(Dropout(int(t[i]), float(dt[i]), float(dist[i])) for i in jump_steps)
     stops: list[Stop] = []
     dropouts: list[Dropout] = []
@@ -546,6 +548,29 @@ def _check_speed_unit(
         f"{unit} gives {SPEED_UNITS[unit]:.3g}): a speed in another unit than the one read (a "
         "CSV names it in the column: speed_kmh, speed_mph, speed_knots, speed_mps)"
     )
+
+
+def _check_fix_speed_unit(
+    track: GnssTrack,
+    dt: FloatArray,
+    dist: FloatArray,
+    jump_steps: IntArray,
+    most_frequent: float,
+    rules: ImportRules,
+) -> None:
+    """:func:`_check_speed_unit` on the log's own fixes, before any sample is filled in: the
+    position speed of a fix over its neighbouring steps at the log's most frequent rate (within
+    ``gap_factor``, no jump). A variable-rate log's samples are built at its shortest step, so
+    the samples' spans may all lie under the accuracy's distance while its fixes' do not."""
+    ok = dt <= rules.gap_factor * most_frequent + 1e-9
+    ok[jump_steps] = False
+    d = np.where(ok, dist, 0.0)
+    s = np.where(ok, dt, 0.0)
+    num = np.concatenate([[0.0], d]) + np.concatenate([d, [0.0]])
+    den = np.concatenate([[0.0], s]) + np.concatenate([s, [0.0]])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        from_pos = np.where(den > 0, num / den, np.nan)
+    _check_speed_unit(track, track.time_ns, track.speed_mps, from_pos, num, rules)
 
 
 def _position_jumps(

@@ -369,6 +369,19 @@ def test_a_speed_in_another_unit_than_the_one_read_is_refused(
     np.testing.assert_allclose(drive.speed_mps, 10.0)
 
 
+def test_a_variable_rate_logs_speed_in_another_unit_is_refused(tmp_path: Path) -> None:
+    """A logger that writes a point every 5 s, now and then 1 s after the last (whole seconds:
+    the samples are built at 1 s), at 3 m/s with its speed column in km/h under a plain name
+    (iBlue 747 / MTK loggers' SPEED, GPSBabel's iblue747.csv): its 1 s sample spans move under
+    the fixes' accuracy, its fixes' own steps 30 m; the unit is judged on the fixes."""
+    gaps = [1.0 if k % 7 == 3 else 5.0 for k in range(40)]
+    t = np.concatenate([[0.0], np.cumsum(gaps)])
+    lat = 51.0 + 3.0 * t / 111_250.0
+    rows = "".join(f"{tk:g},{la:.8f},5.0,{3.0 * 3.6:.4f}\n" for tk, la in zip(t, lat, strict=True))
+    p = _csv(tmp_path, "vr.csv", "time_s,lat,lon,speed\n" + rows)
+    _one_line_error(p, "the log's speeds are", "km/h read as m/s gives 3.6", "another unit")
+
+
 def test_play_nmea_takes_the_drive_asked_for(tmp_path: Path) -> None:
     from hev_ecms_ros.commands.play_nmea import drive_epochs
 
