@@ -68,8 +68,9 @@ def _fmt_table(rows: list[dict[str, Any]], columns: tuple[str, ...]) -> str:
 
 METHOD = """\
 - Cycles are run as the onboard history observes them (slope re-derived from altitude).
-  A CSV is resampled to {dt:g} s by {resampling}; a GNSS bag is read with the history
-  node's own rule (`bag.gnss.cycle_from_gnss_bag`). `--road` applies to scenarios and
+  A CSV is resampled to {dt:g} s by {resampling}; a GNSS bag is read through the history
+  node's own step, its repairs included (`bag.steps.read_gnss_bag_as_history`; a bag with
+  dropouts, which no cycle holds, is refused with its drive time). `--road` applies to scenarios and
   standard cycles; a file carries its own road (its altitude; flat without one).
 - Route preview (the strategies with `lookahead` in their name, column `uses_preview`):
   {preview}.
