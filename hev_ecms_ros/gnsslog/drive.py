@@ -361,8 +361,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     jumped = (src[1:] != src[:-1]) & jump[np.minimum(src[:-1], jump.size - 1)]
     moving = joined & ~jumped
     j0, j1 = span_ends(time_ns, moving, rules.speed_span_s)
-    from_pos, num, az_span = span_speeds(time_ns, lat, lon, j0, j1)
-    _check_speed_unit(track, time_ns, speed, from_pos, num, rules)
+    from_pos, _, az_span = span_speeds(time_ns, lat, lon, j0, j1)
     # a fix alone between two dropouts: the mean speed across the gaps around it (the only
     # speed the log gives; 0 would be a standstill the positions deny), as its azimuth below
     span_d = np.zeros(n)
@@ -558,19 +557,17 @@ def _check_fix_speed_unit(
     most_frequent: float,
     rules: ImportRules,
 ) -> None:
-    """:func:`_check_speed_unit` on the log's own fixes, before any sample is filled in: the
-    position speed of a fix over its neighbouring steps at the log's most frequent rate (within
-    ``gap_factor``, no jump). A variable-rate log's samples are built at its shortest step, so
-    the samples' spans may all lie under the accuracy's distance while its fixes' do not."""
-    ok = dt <= rules.gap_factor * most_frequent + 1e-9
-    ok[jump_steps] = False
-    d = np.where(ok, dist, 0.0)
-    s = np.where(ok, dt, 0.0)
-    num = np.concatenate([[0.0], d]) + np.concatenate([d, [0.0]])
-    den = np.concatenate([[0.0], s]) + np.concatenate([s, [0.0]])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        from_pos = np.where(den > 0, num / den, np.nan)
-    _check_speed_unit(track, track.time_ns, track.speed_mps, from_pos, num, rules)
+    """:func:`_check_speed_unit` on the log's own fixes, before any sample is filled in: each
+    fix's speed from the positions over the span of :func:`span_speeds` (at least
+    ``speed_span_s``), within the steps at the log's most frequent rate (``gap_factor``) and
+    no jump. A variable-rate log's samples are built at its shortest step, where a span may
+    move less than the accuracy's distance while its fixes' own steps do not."""
+    moving = dt <= rules.gap_factor * most_frequent + 1e-9
+    moving[jump_steps] = False
+    t = track.time_ns
+    j0, j1 = span_ends(t, moving, rules.speed_span_s)
+    from_pos, moved, _ = span_speeds(t, track.lat_deg, track.lon_deg, j0, j1)
+    _check_speed_unit(track, t, track.speed_mps, from_pos, moved, rules)
 
 
 def _position_jumps(
