@@ -9,8 +9,21 @@ import struct
 from collections.abc import Sequence
 from pathlib import Path
 
+from hev_ecms_ros.gnsslog import ImportRules
+
 Row = tuple[float, float, float, float, float]  # t (s since the epoch), lat, lon, h, v
 T0 = 1_600_000_000.0  # 2020-09-13T12:26:40Z
+# import rules fixed in the tests (config/gnss_import.yaml's gaps and stops, the tyre adhesion
+# limit 0.9 g, a 200 km/h top speed), so a config change does not move a hand-built case
+RULES = ImportRules(
+    gap_factor=1.5,
+    stop_max_gap_s=180.0,
+    stop_displacement_m=9.0,
+    height_bridge_s=5.0,
+    max_accel_mps2=0.9 * 9.80665,
+    max_speed_mps=200 / 3.6,
+    drive_max_gap_s=2700.0,
+)
 
 
 def iso(t: float) -> str:

@@ -16,26 +16,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hev_ecms_ros.gnsslog import ImportRules, build_drive, read_log
+from hev_ecms_ros.gnsslog import build_drive, read_log
 from hev_ecms_ros.gnsslog.drive import summary_text
 
 from ..conftest import run_cli
-from .logs import drive_rows, write_fit
+from .logs import RULES, drive_rows, write_fit
 
 HEADER = 14
 DEFINITION = 1 + 5 + 3 * 5
 MESSAGE = 1 + 5 * 4
 CRC = 2
 N = 12
-RULES = ImportRules(
-    gap_factor=1.5,
-    stop_max_gap_s=180.0,
-    stop_displacement_m=9.0,
-    height_bridge_s=5.0,
-    max_accel_mps2=0.9 * 9.80665,
-    max_speed_mps=200 / 3.6,
-    drive_max_gap_s=2700.0,
-)
 ROWS = drive_rows(N)
 
 

@@ -20,18 +20,9 @@ import pytest
 
 from hev_ecms_ros.gnsslog import GnssTrack, ImportRules, build_drive, read_log
 
-from .logs import T0, write_gpx
+from .logs import RULES, T0, write_gpx
 
 DRIVES = Path(__file__).resolve().parents[1] / "data" / "drives"
-RULES = ImportRules(
-    gap_factor=1.5,
-    stop_max_gap_s=180.0,
-    stop_displacement_m=9.0,
-    height_bridge_s=5.0,
-    max_accel_mps2=0.9 * 9.80665,
-    max_speed_mps=200 / 3.6,
-    drive_max_gap_s=2700.0,
-)
 DV = 0.5  # m/s: the speed change that makes the recorder keep a point
 DH = 5.0  # degrees: the heading change that does
 MAX_STEP = 7  # s: the longest step it leaves
