@@ -43,8 +43,10 @@ def window_starts(n: int, span: int) -> IndexArray:
     return lefts
 
 
-def _kernel(rel: FloatArray) -> FloatArray:
-    """Coefficients c with fit(x=0) = sum c_k y_k for neighbours at relative positions ``rel``."""
+def local_linear_weights(rel: FloatArray) -> FloatArray:
+    """Coefficients c with fit(x=0) = sum c_k y_k of eq. 9 for neighbours at positions ``rel``
+    relative to the output point (any unit, any spacing; the neighbourhood's farthest point
+    gets weight 0; without a spread of weighted positions the weighted mean)."""
     d = np.abs(rel)
     radius = float(d.max())
     w = np.clip(1.0 - (d / radius) ** 3, 0.0, None) ** 3 if radius > 0 else np.ones_like(d)
@@ -72,7 +74,10 @@ def smoothing_matrix(n: int, span: int) -> sparse.csr_matrix:
         return sparse.csr_matrix(sparse.identity(n, format="csr", dtype=np.float64))
     lefts = window_starts(n, eff)
     rel0 = lefts - np.arange(n)  # the kernel depends only on the window's relative position
-    kernels = {int(r): _kernel(np.arange(r, r + eff, dtype=np.float64)) for r in set(rel0.tolist())}
+    kernels = {
+        int(r): local_linear_weights(np.arange(r, r + eff, dtype=np.float64))
+        for r in set(rel0.tolist())
+    }
     rows = np.repeat(np.arange(n), eff)
     cols = (lefts[:, None] + np.arange(eff)[None, :]).ravel()
     vals = np.concatenate([kernels[int(r)] for r in rel0])
