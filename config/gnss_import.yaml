@@ -66,4 +66,44 @@ jump_span_s: 1.0
 # driven: short by 1 - sin(x) / x, x = a_lat T / (2 v); at the adhesion limit 3 % at 36 km/h,
 # 1 % at 72 km/h (GPSBabel's kalman_q_scale_sim_input.csv, a right-angle corner taken at
 # 36 km/h in no time, which no car can, reads 30.7 km/h there).
+# Where a half-span holds more than one step (5-10 Hz) that is not enough: the next sample's
+# span has two new end fixes, so consecutive speeds differ by their noise, an acceleration
+# noise of sigma / (T dt) sd (10 sigma m/s^2 at 10 Hz, 20 m/s^2 at sigma 2 m: twice the tyre
+# adhesion limit; p99 25.5 and 51.9 m/s^2 at sigma 1 and 2 m, table below). There each position
+# the path is taken through is first smoothed over its own span (drive.py smoothed_positions:
+# a local line in time with tricube weights, the paper's eq. 9 rule of core/smoothing.py, over
+# the same span: no other window), within its segment; a 1 Hz or 2 s log's spans are its
+# neighbours and its positions are used as logged, to the bit. Inside a segment the line's value
+# is the tricube-weighted mean l of the fixes within T (sum l^2 = 0.071 at 10 Hz, 0.142 at 5 Hz;
+# the slope of a line fitted over one span instead would carry 0.59 sigma m/s of noise and 2.0
+# sigma m/s^2, three and six times as much). Derived, for white noise of sigma per axis
+# (test/gnsslog/test_speed_span.py holds the import to them):
+# - speed RMS along the track sigma sqrt(2 sum l^2) / 2T: 0.19 sigma (10 Hz), 0.27 sigma (5 Hz);
+# - acceleration sd sigma sqrt(2 sum dl^2) / (2T dt) (dl the change of l by one step): 0.33 and
+#   0.46 sigma m/s^2: at sigma 1-3 m 0.33-1.0 and 0.46-1.4 m/s^2, p99 (2.58 sd) at most 2.6 and
+#   3.6 m/s^2, under half the adhesion limit; for fixes scattered as horizontal_accuracy_m says
+#   (9 m at 95 %: sigma 3.7 m) p99 3.2 and 4.4 m/s^2. Every fix off by up to 9 m at worst:
+#   speed 9 m/s as before, acceleration 2 x 9 m x 2 max(l) / (2T dt) = 15.6 m/s^2 (was 180);
+# - a standing car: two legs between smoothed positions T apart (their weights overlap by half),
+#   per axis sd s = sigma sqrt(2 sum l^2 - 2 sum l_m l_(m+K)), mean speed s sqrt(pi / 2) / T:
+#   0.42 sigma (10 Hz), 0.59 sigma (5 Hz) (as logged sigma sqrt(pi) = 1.77 sigma);
+# - bias: the speed is a positive-weighted mean of the true speeds over +-2T (the span's box
+#   convolved with l): exact for constant acceleration; within |a| <= a_max at most a_max E|U +
+#   S| = 0.57 a_max T = 5.1 m/s (the V of braking to a standstill at the limit and pulling away
+#   at once; 0.5 a_max T as logged); a hard stop at the limit reads 0.29 a_max T = 2.5 m/s at
+#   the moment it stops and 0 from 2T after; the start of such braking reads 2.5 m/s low;
+#   a bend: the smoothed arc lies inside the arc driven, at the adhesion limit 8.5 % short at
+#   36 km/h, 2.2 % at 72 km/h (the chords alone: 3 %, 1 %). Measured on noise-free 10 and 5 Hz
+#   tracks: 5.05 m/s, 2.2-2.4 m/s, -2.53 m/s, 8.5 %, 2.2 %.
+# Time-correlated noise (first-order Gauss-Markov) of correlation time tau >> T moves a span's
+# ends together: the speed error has sd about sigma / sqrt(T tau) (0.13 sigma at tau = 60 s,
+# assumed from D. L. Wilson, "Correlation of errors": the autocorrelation of a Garmin 12XL's
+# horizontal errors bends at about 1 minute), with or without the smoothing.
+# Measured (python -m benchmarks noisy --before <checkout of the rule as logged>: the
+# Regensburg drive's longest part, 1110 s with five stops, driven along its fixes at its logged
+# speeds at 10 and 5 Hz, fixes displaced by noise of sigma per axis, GPX without speeds;
+# hev-ecms simulate --cycle X.csv --strategy aecms; docs/real_drives.md has the table):
+# fuel L/100 km, true speeds 5.084; white sigma 1 m: 7.519 as logged -> 4.996 smoothed (10 Hz),
+# 7.760 -> 5.219 (5 Hz); sigma 2 m: 12.884 -> 5.651, 13.744 -> 6.310; Gauss-Markov 60 s, sigma
+# 2 m: 5.059 -> 4.932, 5.024 -> 4.884. Standing mean at sigma 2 m 12.9 -> 2.8 km/h (10 Hz).
 speed_span_s: 2.0

@@ -18,16 +18,21 @@
   distances on the WGS-84 ellipsoid (pyproj ``Geod.inv``) from the last fix at least T before
   to the fix and from it to the first fix at least T after, over the time between them
   (:func:`span_speeds`: at 1 Hz its two neighbours, the two steps' sum; at 10 Hz 10 fixes
-  either side, not 0.2 s of position noise). The span never reaches across a dropout or a
-  jump, so it is shortened, down to one side, towards a segment's ends; a fix alone between
-  two dropouts takes the mean speed across them. A step faster than the
+  either side, not 0.2 s of position noise). Where a half-span holds more than one step (5-10
+  Hz) the positions it is taken between are first smoothed over each sample's own span by a
+  local line in time (:func:`smoothed_positions`, the tricube rule of core/smoothing.py), so
+  that consecutive speeds do not differ by the noise of two new span ends (10 sigma m/s^2 at
+  10 Hz); a 1 Hz or 2 s log's positions are used as logged. The span never reaches across a
+  dropout or a jump, so it is shortened, down to one side, towards a segment's ends; a fix
+  alone between two dropouts takes the mean speed across them. A step faster than the
   vehicle's top speed beyond the accuracy of both fixes, over the step or over a span of at
   least config/gnss_import.yaml ``jump_span_s``, and both steps of a fix farther off the line
   between its neighbours than the accuracy and the tyre adhesion allow (a jump: a position
   error) give no speed or azimuth, as a dropout; a fix between two jumps takes the speed linear
   in time between the samples around it.
 * Velocity (ENU, m/s, as a receiver driver publishes it): speed along the log's course, else
-  along the geodesic azimuth of the chord between the span's ends (centred on the fix), else
+  along the geodesic azimuth of the chord between the span's ends (centred on the fix; the
+  smoothed positions' where the speed takes them), else
   to the next (or from the previous) fix, across a dropout for a fix alone between two; no
   vertical component (NMEA, GPX, FIT and TCX carry none).
 * Heights: a sample without one (an RMC-only NMEA epoch: many receivers send GGA less often)
@@ -200,6 +205,54 @@ def span_ends(time_ns: IntArray, moving: BoolArray, span_s: float) -> tuple[IntA
     return j0.astype(np.int64), j1.astype(np.int64)
 
 
+def smoothed_positions(
+    time_ns: IntArray, lat: FloatArray, lon: FloatArray, j0: IntArray, j1: IntArray
+) -> tuple[FloatArray, FloatArray]:
+    """The positions :func:`span_speeds` takes a speed and a direction from: each sample's own
+    span j0..j1 (:func:`span_ends`, within its segment) fitted by a local line in time with
+    tricube weights, east and north (m, on the plane of azimuth and geodesic distance from the
+    sample), the line's value at the sample (the paper's eq. 9 rule,
+    :func:`hev_ecms_ros.core.smoothing.local_linear_weights`, on the fixes' times), where a
+    half-span holds more than one step (at 5-10 Hz: 5-10 fixes either side); elsewhere (a 1 Hz
+    or 2 s log, whose spans are its neighbours, a segment of at most 3 samples) the positions
+    as logged, to the bit. The speeds from the smoothed positions differ from sample to sample
+    by the smoothed noise's change, not by the noise of the two new span ends
+    (config/gnss_import.yaml speed_span_s)."""
+    from pyproj import Geod
+
+    from hev_ecms_ros.core.smoothing import local_linear_weights
+
+    i = np.arange(time_ns.size)
+    at = np.flatnonzero(np.maximum(i - j0, j1 - i) > 1)
+    if not at.size:
+        return lat, lon
+    counts = j1[at] - j0[at] + 1
+    starts = np.cumsum(counts) - counts
+    centre = np.repeat(at, counts)
+    member = np.repeat(j0[at], counts) + np.arange(int(counts.sum())) - np.repeat(starts, counts)
+    rel_s = (time_ns[member] - time_ns[centre]).astype(np.float64) / NS_PER_S
+    az, dist = geodesic(lat[centre], lon[centre], lat[member], lon[member])
+    east = dist * np.sin(np.radians(az))
+    north = dist * np.cos(np.radians(az))
+    coef = np.empty(member.size)
+    weights: dict[bytes, FloatArray] = {}  # a uniform rate repeats the same relative times
+    for a, b in zip(starts.tolist(), (starts + counts).tolist(), strict=True):
+        rel = rel_s[a:b]
+        key = rel.tobytes()
+        if key not in weights:
+            weights[key] = local_linear_weights(rel)
+        coef[a:b] = weights[key]
+    de = np.add.reduceat(coef * east, starts)
+    dn = np.add.reduceat(coef * north, starts)
+    lon_s, lat_s, _ = Geod(ellps="WGS84").fwd(
+        lon[at], lat[at], np.degrees(np.arctan2(de, dn)), np.hypot(de, dn)
+    )
+    out_lat, out_lon = lat.copy(), lon.copy()
+    out_lat[at] = lat_s
+    out_lon[at] = lon_s
+    return out_lat, out_lon
+
+
 def span_speeds(
     time_ns: IntArray, lat: FloatArray, lon: FloatArray, j0: IntArray, j1: IntArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -361,7 +414,8 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     jumped = (src[1:] != src[:-1]) & jump[np.minimum(src[:-1], jump.size - 1)]
     moving = joined & ~jumped
     j0, j1 = span_ends(time_ns, moving, rules.speed_span_s)
-    from_pos, _, az_span = span_speeds(time_ns, lat, lon, j0, j1)
+    lat_fit, lon_fit = smoothed_positions(time_ns, lat, lon, j0, j1)
+    from_pos, _, az_span = span_speeds(time_ns, lat_fit, lon_fit, j0, j1)
     # a fix alone between two dropouts: the mean speed across the gaps around it (the only
     # speed the log gives; 0 would be a standstill the positions deny), as its azimuth below
     span_d = np.zeros(n)

@@ -17,6 +17,11 @@ the path j0 -> i -> j1 over t(j1) - t(j0) differs from the true speed by
 
 The three added in quadrature give the RMS bound; the RMS of 4 seeds x 100 s (about 200
 independent spans) is held within 15 % of it (3 x its sampling error, 1 / sqrt(2 x 200)).
+At 5-10 Hz the positions the path is taken through are first smoothed over their own spans
+(drive.py smoothed_positions): the noise along the track falls to sigma sqrt(2 sum l^2) / 2T
+(0.19-0.27 sigma for the 0.71 sigma above) while a step in acceleration is spread over 4T, not
+2T; the bound above still holds them, and the tests after it hold what the smoothing is for:
+the acceleration noise and a standing car's speed.
 """
 
 from __future__ import annotations
@@ -169,15 +174,20 @@ def test_velocity_direction_from_noisy_positions(
     assert float(np.sqrt(np.mean(err**2))) <= 1.15 * bound
 
 
-def test_a_1_hz_log_keeps_its_two_neighbour_speeds_bit_for_bit(tmp_path: Path) -> None:
-    """At 1 Hz (steps jittered 0.998-1.002 s as a receiver's stamps are) the span is the two
-    neighbours: the geodesic to each over the time between, the two steps' sum, one-sided at
-    the ends (the rule before the span), computed here directly with pyproj."""
-    t, _, lat, lon = true_track(1)
+@pytest.mark.parametrize("rate_hz", [1.0, 0.5])
+def test_a_1_hz_log_keeps_its_two_neighbour_speeds_bit_for_bit(
+    tmp_path: Path, rate_hz: float
+) -> None:
+    """At 1 Hz and 0.5 Hz (steps jittered by up to 2 ms as a receiver's stamps are) the span
+    is the two neighbours, its positions the fixes as logged: the geodesic to each over the
+    time between, the two steps' sum, one-sided at the ends (the rule before the span),
+    computed here directly with pyproj."""
+    t, _, lat, lon = true_track(rate_hz)
     rng = np.random.default_rng(3)
     t = t + np.concatenate([[0.0], rng.uniform(-0.002, 0.002, t.size - 2), [0.0]])
     la, lo = noisy(lat, lon, 2.0, 11)
     drive = imported(tmp_path / "one.gpx", t, la, lo)
+    assert drive.n == t.size
     tn = drive.time_ns
     _, _, d = GEOD.inv(drive.lon_deg[:-1], drive.lat_deg[:-1], drive.lon_deg[1:], drive.lat_deg[1:])
     d = np.asarray(d)
@@ -187,6 +197,84 @@ def test_a_1_hz_log_keeps_its_two_neighbour_speeds_bit_for_bit(tmp_path: Path) -
     want[-1] = d[-1] / dt[-1]
     want[1:-1] = (d[:-1] + d[1:]) / (dt[:-1] + dt[1:])
     assert np.array_equal(drive.speed_mps, want)
+
+
+def level_weights(rate_hz: float, rules: ImportRules) -> np.ndarray:
+    """The weights of the local line's value at a sample inside a 5-10 Hz segment (uniform
+    steps, the span's ends T away): symmetric, so its slope term vanishes and the value is the
+    tricube-weighted mean, w = (1 - |s / T|^3)^3 (the ends weigh 0)."""
+    k = round(rules.speed_span_s / 2 * rate_hz)
+    w = (1.0 - np.abs(np.arange(-k, k + 1) / k) ** 3) ** 3
+    return np.asarray(w / w.sum())
+
+
+def interior(t: np.ndarray, rules: ImportRules) -> np.ndarray:
+    """The samples whose span and whose span ends' own spans lie inside the track (2T from
+    its ends; nearer, the local line is fitted to one side)."""
+    return np.asarray((t >= t[0] + rules.speed_span_s) & (t <= t[-1] - rules.speed_span_s))
+
+
+@pytest.mark.parametrize("rate_hz", [10, 5])
+@pytest.mark.parametrize("sigma", [1.0, 3.0])
+def test_the_acceleration_noise_of_a_noisy_5_10_hz_track_is_within_its_derived_bound(
+    tmp_path: Path, rules: ImportRules, rate_hz: int, sigma: float
+) -> None:
+    """Along the track a speed is (p(j1) - p(j0)) / 2T of the smoothed positions p, each the
+    weighted mean sum l_m e_m of the noise around it; the next sample's moves both ends by one
+    step, so consecutive speeds differ by two independent changes of sd sigma sqrt(sum (l_m -
+    l_(m-1))^2): an acceleration noise of sd sigma sqrt(2 sum dl^2) / (2T dt) (10 Hz: 0.33
+    sigma m/s^2; with the fixes as logged it was the change of two fixes' noise, sigma /
+    (T dt), 10 sigma m/s^2). The estimate without noise is a positive-weighted mean of the
+    true speeds, so its acceleration never exceeds the profile's largest (2.5 m/s^2); the
+    p99 of |acceleration| is held within that plus 2.576 sd (the 99th percentile of a
+    Gaussian's magnitude), 15 % more for the sampling of 4 seeds; the noise's part, at sigma =
+    3 m, within half the tyre adhesion limit."""
+    t, _, lat, lon = true_track(rate_hz)
+    dl = np.diff(np.concatenate([[0.0], level_weights(rate_hz, rules), [0.0]]))
+    dt = 1.0 / rate_hz
+    sd = sigma * math.sqrt(2.0 * float(np.sum(dl**2))) / (rules.speed_span_s * dt)
+    a_true = max(abs(a) for _, a in PHASES)
+    accel = []
+    for seed in SEEDS:
+        la, lo = noisy(lat, lon, sigma, seed)
+        drive = imported(tmp_path / f"a{seed}.gpx", t, la, lo)
+        a = np.diff(drive.speed_mps) / (np.diff(drive.time_ns) / 1e9)
+        inner = interior(t, rules)
+        accel.append(np.abs(a[inner[:-1] & inner[1:]]))
+    p99 = float(np.percentile(np.concatenate(accel), 99))
+    bound = 1.15 * (a_true + 2.576 * sd)
+    assert p99 <= bound
+    if sigma == 3.0:
+        assert 2.576 * sd <= rules.max_accel_mps2 / 2
+
+
+@pytest.mark.parametrize("rate_hz", [10, 5])
+def test_a_standing_cars_speed_from_noisy_5_10_hz_positions_is_its_derived_mean(
+    tmp_path: Path, rules: ImportRules, rate_hz: int
+) -> None:
+    """A car standing 60 s, its fixes scattered by sigma per axis: each leg of the path
+    j0 -> i -> j1 is the difference of two smoothed positions T apart, whose weights overlap
+    by half, per axis of sd s = sigma sqrt(2 sum l^2 - 2 sum l_m l_(m+K)); its length is
+    Rayleigh, mean s sqrt(pi / 2); the speed, two legs over 2T, has mean s sqrt(pi / 2) / T
+    (10 Hz: 0.42 sigma; with the fixes as logged sigma sqrt(pi), 1.77 sigma). Held within 15
+    % (the spans are 2T long: about 120 independent ones over 4 seeds, the Rayleigh mean's
+    sampling error 0.52 / sqrt(120), 5 %, three times)."""
+    sigma = 2.0
+    t = np.arange(0.0, 60.0 + 1e-9, 1.0 / rate_hz)
+    lat, lon = np.full(t.size, LAT0), np.full(t.size, LON0)
+    weights = level_weights(rate_hz, rules)
+    k = (weights.size - 1) // 2
+    overlap = float(np.sum(weights[k:] * weights[: k + 1]))
+    s = sigma * math.sqrt(2.0 * float(np.sum(weights**2)) - 2.0 * overlap)
+    want = s * math.sqrt(math.pi / 2.0) / (rules.speed_span_s / 2.0)
+    speeds = []
+    for seed in SEEDS:
+        la, lo = noisy(lat, lon, sigma, seed)
+        drive = imported(tmp_path / f"s{seed}.gpx", t, la, lo)
+        assert drive.n == t.size and not drive.summary.jumps
+        speeds.append(drive.speed_mps[interior(t, rules)])
+    mean = float(np.mean(np.concatenate(speeds)))
+    assert 0.85 * want <= mean <= 1.15 * want
 
 
 def test_the_span_never_crosses_a_dropout(tmp_path: Path) -> None:
