@@ -6,6 +6,8 @@
 of launches: only when named),
 ``python -m benchmarks peerdeath [--trials 16] [--transport graph|udp-loopback]`` (publishes
 after a reader's process is gone: only when named),
+``python -m benchmarks noisy [--drive NAME] [--before DIR]`` (speeds from noisy 5-10 Hz
+positions: 18 imports and simulations, minutes: only when named),
 ``python -m benchmarks lookahead [--soc-step S] [--n-candidates N]`` (the plan on another SoC grid
 or torque grid), ``python -m benchmarks lookahead --plan-steps M ... [--soc-steps S ...]`` (the
 study of a coarser plan step and SoC grid).
@@ -21,8 +23,9 @@ import importlib
 import sys
 
 BENCHMARKS = ["predictor", "ecms", "kernels", "lookahead", "graph", "sweep", "import"]
-NAMED_ONLY = ["soak", "live", "stops", "peerdeath"]  # long: run only when asked for by name
-WITH_OPTIONS = {"soak", "live", "stops", "peerdeath", "lookahead"}
+# long: run only when asked for by name
+NAMED_ONLY = ["soak", "live", "stops", "peerdeath", "noisy"]
+WITH_OPTIONS = {"soak", "live", "stops", "peerdeath", "lookahead", "noisy"}
 
 
 def main(argv: list[str]) -> int:
