@@ -208,18 +208,17 @@ def span_ends(time_ns: IntArray, moving: BoolArray, span_s: float) -> tuple[IntA
 def smoothed_positions(
     time_ns: IntArray, lat: FloatArray, lon: FloatArray, j0: IntArray, j1: IntArray
 ) -> tuple[FloatArray, FloatArray]:
-    """The positions :func:`span_speeds` takes a speed and a direction from: each sample's own
-    span j0..j1 (:func:`span_ends`, within its segment) fitted by a local line in time with
-    tricube weights, east and north (m, on the plane of azimuth and geodesic distance from the
-    sample), the line's value at the sample (the paper's eq. 9 rule,
-    :func:`hev_ecms_ros.core.smoothing.local_linear_weights`, on the fixes' times), where a
-    half-span holds more than one step (at 5-10 Hz: 5-10 fixes either side); elsewhere (a 1 Hz
-    or 2 s log, whose spans are its neighbours, a segment of at most 3 samples) the positions
-    as logged, to the bit. The speeds from the smoothed positions differ from sample to sample
-    by the smoothed noise's change, not by the noise of the two new span ends
-    (config/gnss_import.yaml speed_span_s)."""
-    from pyproj import Geod
-
+    """The positions :func:`span_speeds` takes a speed and a direction from: where a half-span
+    holds more than one step (at 5-10 Hz: 5-10 fixes either side), each sample's position is
+    the value at the sample of a local line in time fitted to the fixes of its own span j0..j1
+    (:func:`span_ends`, within its segment) with tricube weights (the paper's eq. 9 rule,
+    :func:`hev_ecms_ros.core.smoothing.local_linear_weights`, on the fixes' times), latitude
+    and longitude each (the short way round; over the tens of metres of a span the ellipsoid
+    is a plane to well under a millimetre, so this is the line fitted to east and north);
+    elsewhere (a 1 Hz or 2 s log, whose spans are its neighbours; a segment of at most 3
+    samples) the positions as logged, to the bit. The speeds from the smoothed positions
+    differ from sample to sample by the smoothed noise's change, not by the noise of the two
+    new span ends (config/gnss_import.yaml speed_span_s)."""
     from hev_ecms_ros.core.smoothing import local_linear_weights
 
     i = np.arange(time_ns.size)
@@ -231,9 +230,6 @@ def smoothed_positions(
     centre = np.repeat(at, counts)
     member = np.repeat(j0[at], counts) + np.arange(int(counts.sum())) - np.repeat(starts, counts)
     rel_s = (time_ns[member] - time_ns[centre]).astype(np.float64) / NS_PER_S
-    az, dist = geodesic(lat[centre], lon[centre], lat[member], lon[member])
-    east = dist * np.sin(np.radians(az))
-    north = dist * np.cos(np.radians(az))
     coef = np.empty(member.size)
     weights: dict[bytes, FloatArray] = {}  # a uniform rate repeats the same relative times
     for a, b in zip(starts.tolist(), (starts + counts).tolist(), strict=True):
@@ -242,14 +238,11 @@ def smoothed_positions(
         if key not in weights:
             weights[key] = local_linear_weights(rel)
         coef[a:b] = weights[key]
-    de = np.add.reduceat(coef * east, starts)
-    dn = np.add.reduceat(coef * north, starts)
-    lon_s, lat_s, _ = Geod(ellps="WGS84").fwd(
-        lon[at], lat[at], np.degrees(np.arctan2(de, dn)), np.hypot(de, dn)
-    )
+    dlat = lat[member] - lat[centre]
+    dlon = (lon[member] - lon[centre] + 180.0) % 360.0 - 180.0
     out_lat, out_lon = lat.copy(), lon.copy()
-    out_lat[at] = lat_s
-    out_lon[at] = lon_s
+    out_lat[at] = lat[at] + np.add.reduceat(coef * dlat, starts)
+    out_lon[at] = (lon[at] + np.add.reduceat(coef * dlon, starts) + 180.0) % 360.0 - 180.0
     return out_lat, out_lon
 
 
