@@ -120,6 +120,37 @@ def test_node_files_reach_the_core_only_through_the_onboard_step() -> None:
     assert {k: v for k, v in bad.items() if v} == {}
 
 
+def skipped_flag_readers(source: str, function: str | None = None) -> list[int]:
+    """Lines of ``source`` (of its function ``function`` only, when given) that read the
+    ``SKIPPED`` quality flag themselves."""
+    tree: ast.AST = ast.parse(source)
+    if function is not None:
+        (tree,) = [
+            n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function
+        ]
+    return sorted(
+        n.lineno for n in ast.walk(tree) if isinstance(n, ast.Attribute) and n.attr == "SKIPPED"
+    )
+
+
+def test_the_skipped_sample_rules_are_the_steps_not_their_callers() -> None:
+    """What the ecms and plant nodes do with a skipped demand (not split; acknowledged) is the
+    steps' rule (``EmsSequencer.add_demand``, ``OnboardPlant.add_demand``): the nodes and the
+    offline chain of their steps (``bag.steps.run_bag_steps``) pass the quality bits on and read
+    no flag themselves, so the two cannot drift apart."""
+    assert skipped_flag_readers("if q & Quality.SKIPPED:\n    pass\n") == [1]
+    callers = {
+        "ecms_node": (PACKAGE / "nodes" / "ecms_node.py", None),
+        "plant_node": (PACKAGE / "nodes" / "plant_node.py", None),
+        "run_bag_steps": (PACKAGE / "bag" / "steps.py", "run_bag_steps"),
+    }
+    found = {
+        name: skipped_flag_readers(path.read_text(encoding="utf-8"), fn)
+        for name, (path, fn) in callers.items()
+    }
+    assert {k: v for k, v in found.items() if v} == {}
+
+
 # --- import cycles ----------------------------------------------------------------------------
 def package_modules(package: Path = PACKAGE) -> dict[str, Path]:
     """Every module of the package by its dotted name (a package by its ``__init__``)."""

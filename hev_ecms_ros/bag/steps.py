@@ -17,10 +17,10 @@ fields, the same stamps: ``codec.pack_*`` / ``unpack_*``):
   settings of config/nodes.yaml: ``bag.gnss.history_node_settings``);
 * a history window to the predictor node's step (``OnboardPredictor.predict``), its prediction
   to the ecms node's step (``EmsSequencer.add_prediction``);
-* a demand sample to the ecms node's step (``add_demand``; a SKIPPED one is not split) and to
-  the plant node's (``OnboardPlant.add_demand``; a SKIPPED one is acknowledged); a torque split
-  to the plant (``add_split``); the plant's state after a sample back to the ecms node
-  (``add_soc``).
+* a demand sample, with its quality bits, to the ecms node's step (``add_demand``: a SKIPPED
+  one is not split) and to the plant node's (``OnboardPlant.add_demand``: a SKIPPED one is
+  acknowledged), the rules the nodes call; a torque split to the plant (``add_split``); the
+  plant's state after a sample back to the ecms node (``add_soc``).
 
 So the run is the lock-step graph's, sample for sample (tested against a recorded graph run on a
 real drive with dropouts, ``test/bag/test_history_reading.py``); the graph's summary figures
@@ -263,9 +263,9 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
         OnboardPlant,
         OnboardPredictor,
         PlantSample,
-        Quality,
         Rejected,
         Repaired,
+        Skipped,
         Split,
         Window,
     )
@@ -283,6 +283,7 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
     if ems.needs_preview:
         raise ValueError(f"{path}: {strategy} plans over a route preview, not run here")
     plant = OnboardPlant.from_config(dt)
+    drive: dict[int, tuple[float, float]] = {}  # demand stamp ns -> (drive time s, speed m/s)
     time: list[float] = []
     speed: list[float] = []
     beta: list[float] = []
@@ -295,10 +296,17 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
         return ValueError(f"{path}: {e.reason}")
 
     def to_plant(events: list[PlantEvent]) -> None:
+        nonlocal skipped
         for e in events:
             if isinstance(e, Rejected):
                 raise refused(e)
-            state.append(e)
+            t_v = drive.pop(e.stamp_ns)
+            if e.simulated:
+                state.append(e)
+                time.append(t_v[0])
+                speed.append(t_v[1])
+            else:
+                skipped += 1  # a skipped sample acknowledged (its state), not simulated
             fuel = read_float64_multi_array(codec.pack_fuel_cdr(e))
             to_ems(ems.add_soc(*codec.unpack_fuel(fuel)))
 
@@ -309,6 +317,8 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
             if isinstance(e, BetaUpdated):
                 updates.append(e)
                 continue
+            if isinstance(e, Skipped):
+                continue  # no split: the plant acknowledges the sample
             assert isinstance(e, Split)
             beta.append(e.beta)
             split = read_joint_state(codec.pack_torque_split_cdr(e.split))
@@ -326,17 +336,13 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
             msg_p = codec.pack_prediction(p.cycle, bool(p.valid), int(p.tries), e.origin_ns)
             to_ems(ems.add_prediction(*codec.unpack_prediction(msg_p)))
         elif isinstance(e, DemandSample):
+            # the demand message both nodes read, each given to its step with the quality
+            # bits: the steps' own rules (a skipped sample is not split, it is acknowledged)
             demand = read_float64_multi_array(codec.pack_demand_cdr(e))
             ns_d, t, v, a, th, quality, distance = codec.unpack_demand_travelled(demand)
-            if quality & Quality.SKIPPED:
-                skipped += 1  # answered by the plant (its state), not simulated
-                ack = read_float64_multi_array(codec.pack_fuel_cdr(plant.acknowledge(ns_d, t)))
-                to_ems(ems.add_soc(*codec.unpack_fuel(ack)))
-                continue
-            time.append(e.drive_time_s)
-            speed.append(v)
-            to_ems(ems.add_demand(ns_d, t, v, a, th, distance))
-            to_plant(plant.add_demand(ns_d, t, v, a, th))
+            drive[ns_d] = (e.drive_time_s, v)
+            to_ems(ems.add_demand(ns_d, t, v, a, th, distance, quality))
+            to_plant(plant.add_demand(ns_d, t, v, a, th, quality))
     if len(state) < 2 or len(beta) != len(state):
         raise ValueError(f"{path}: {len(state)} samples simulated, {len(beta)} split")
     return StepsRun(

@@ -33,7 +33,8 @@ arrived; at an update it plans on the prediction's speed from the demand's ``dis
 
 Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
 depends on message arrival order. A demand flagged ``SKIPPED`` (``core.onboard.Quality``: the
-history node had nothing usable) is not split; the plant acknowledges it. A demand whose stamp
+history node had nothing usable) is not split (the step's rule, ``EmsSequencer.add_demand``);
+the plant acknowledges it. A demand whose stamp
 was split already (the replay re-sent the sample) is answered with the same split again; one
 still waiting is ignored.
 """
@@ -57,7 +58,7 @@ from hev_ecms_ros.core.onboard import (
     BetaUpdated,
     EmsEvent,
     EmsSequencer,
-    Quality,
+    Skipped,
     Split,
 )
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
@@ -133,10 +134,7 @@ class EcmsNode(HevNode):
             self.diag.count("duplicates")  # still waiting for its SoC or prediction
             return
         self.last_demand_ns = ns
-        if quality & Quality.SKIPPED:
-            self.diag.count("skipped_samples")
-            return
-        self.emit(self.onboard.add_demand(ns, t, v, a, th, distance))
+        self.emit(self.onboard.add_demand(ns, t, v, a, th, distance, quality))
 
     def on_prediction(self, msg: Any) -> None:
         prediction = self.unpack(msg, topics.PREDICTED_CYCLE, unpack_prediction)
@@ -176,6 +174,8 @@ class EcmsNode(HevNode):
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
                 self.report_update(e)
+            elif isinstance(e, Skipped):
+                self.diag.count("skipped_samples")
             else:
                 self.report(e)
 

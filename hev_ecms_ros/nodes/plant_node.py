@@ -21,7 +21,8 @@ ecms node needs for the next sample is already on its way when the next sample i
 The initial SoC is config/scenario.yaml ``initial_soc``.
 
 A demand flagged ``SKIPPED`` (``core.onboard.Quality``) is acknowledged at once with the
-unchanged state (fuel rate 0, voltage and current NaN), so the replay moves on; a demand or
+unchanged state (fuel rate 0, voltage and current NaN: the step's rule,
+``OnboardPlant.add_demand``), so the replay moves on; a demand or
 split of a sample answered already (a re-sent sample) is answered again with the same messages.
 """
 
@@ -36,7 +37,7 @@ from hev_ecms_ros.codec import (
     unpack_demand_sample,
     unpack_motor_torque,
 )
-from hev_ecms_ros.core.onboard import OnboardPlant, PlantEvent, PlantSample, Quality
+from hev_ecms_ros.core.onboard import OnboardPlant, PlantEvent, PlantSample
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
 from hev_ecms_ros.nodes.replies import ReplyCache
 from hev_ecms_ros.nodes.runtime import HevNode, run_node, step_from_config
@@ -84,12 +85,7 @@ class PlantNode(HevNode):
         self.saw_stamp(ns)
         if self.duplicate(ns):
             return
-        if quality & Quality.SKIPPED:
-            self.skipped += 1
-            self.diag.set("skipped_samples", self.skipped)
-            self.answer(self.onboard.acknowledge(ns, t))
-            return
-        self.emit(self.onboard.add_demand(ns, t, v, a, th))
+        self.emit(self.onboard.add_demand(ns, t, v, a, th, quality))
 
     def on_split(self, msg: Any) -> None:
         split = self.unpack(msg, topics.TORQUE_SPLIT, unpack_motor_torque)
@@ -105,7 +101,11 @@ class PlantNode(HevNode):
 
     def emit(self, events: list[PlantEvent]) -> None:
         for e in events:
-            if isinstance(e, PlantSample):
+            if isinstance(e, PlantSample) and not e.simulated:
+                self.skipped += 1
+                self.diag.set("skipped_samples", self.skipped)
+                self.answer(e)
+            elif isinstance(e, PlantSample):
                 self.samples += 1
                 if not e.feasible:
                     self.shortfalls += 1

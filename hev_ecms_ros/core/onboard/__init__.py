@@ -27,7 +27,8 @@ fixes of any rate onto the sample grid), ``pairing``
 the history node's :class:`GnssHistory`), ``predictor`` (the predictor node's and the strategy's
 :class:`OnboardPredictor`), ``ems`` (:class:`OnboardEms`; the ecms node's
 :class:`EmsSequencer`), ``plant`` (the plant node's :class:`OnboardPlant`), ``events``
-(:class:`Rejected`, :class:`Fallback`: what a step could not use, and why).
+(:class:`Rejected`, :class:`Fallback`: what a step could not use, and why; :class:`Skipped`: a
+demand sample the history step skipped, which the ecms step does not split).
 """
 
 from hev_ecms_ros.core.onboard.demand import (
@@ -45,7 +46,7 @@ from hev_ecms_ros.core.onboard.ems import (
     Split,
     TorqueSplit,
 )
-from hev_ecms_ros.core.onboard.events import Fallback, Rejected, Repaired
+from hev_ecms_ros.core.onboard.events import Fallback, Rejected, Repaired, Skipped
 from hev_ecms_ros.core.onboard.history import (
     Fix,
     GnssHistory,
@@ -97,6 +98,7 @@ __all__ = [
     "Rejected",
     "Repaired",
     "SampleGrid",
+    "Skipped",
     "SpeedMode",
     "Split",
     "StampPairer",

@@ -34,8 +34,9 @@ from hev_ecms_ros.core.ems.feedback import (
 )
 from hev_ecms_ros.core.ems.kernels import StaticTable
 from hev_ecms_ros.core.ems.params import EnergyManagementParams
-from hev_ecms_ros.core.onboard.events import Rejected
+from hev_ecms_ros.core.onboard.events import Rejected, Skipped
 from hev_ecms_ros.core.onboard.history import OnboardHistory
+from hev_ecms_ros.core.onboard.quality import Quality
 from hev_ecms_ros.core.onboard.schedule import UpdateSchedule
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand, demand_of_sample
 from hev_ecms_ros.core.powertrain.powertrain import SampleDemand, StepResult
@@ -405,7 +406,7 @@ class Split:
     beta: float
 
 
-EmsEvent = Rejected | BetaUpdated | Split
+EmsEvent = Rejected | Skipped | BetaUpdated | Split
 
 
 class EmsSequencer:
@@ -529,9 +530,14 @@ class EmsSequencer:
         accel: float,
         slope: float,
         distance: float = math.nan,
+        quality: int = 0,
     ) -> list[EmsEvent]:
         """A demand sample stamped ``ns`` (``time_s`` the same instant in s) at ``distance``
-        m travelled (what a law with a route preview reads; NaN: unknown)."""
+        m travelled (what a law with a route preview reads; NaN: unknown), with its
+        ``core.onboard.Quality`` bits: one flagged ``SKIPPED`` is not split (:class:`Skipped`;
+        the plant step acknowledges it, ``OnboardPlant.add_demand``), nor held in the history."""
+        if quality & Quality.SKIPPED:
+            return [Skipped(ns, time_s)]
         if len(self.pending) >= self.max_buffered:
             n = len(self.pending)
             return [Rejected(f"demand at {time_s} s dropped: {n} samples buffered")]

@@ -31,3 +31,12 @@ class Repaired:
     kind: str
     reason: str
     seconds: float | None = None
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A demand sample the history step flagged ``Quality.SKIPPED`` (it had nothing usable to
+    hold): the ecms step does not split it (no β, no split is published for it)."""
+
+    stamp_ns: int
+    time_s: float

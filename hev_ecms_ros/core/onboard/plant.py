@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from hev_ecms_ros.core.ems import kernels
 from hev_ecms_ros.core.onboard.events import Rejected
 from hev_ecms_ros.core.onboard.pairing import Paired, StampPairer
+from hev_ecms_ros.core.onboard.quality import Quality
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, demand_of_sample
 from hev_ecms_ros.core.powertrain.plant_model import Plant
 from hev_ecms_ros.core.types import scalar
@@ -41,6 +42,7 @@ class PlantSample:
     capacity_ah: float
     feasible: bool
     violation: int  # bitmask of powertrain.Violation
+    simulated: bool = True  # False: the acknowledgement of a skipped sample (``acknowledge``)
 
 
 PlantEvent = Rejected | PlantSample
@@ -84,8 +86,19 @@ class OnboardPlant:
         self.plant.evaluate(w, ts, 0.0, self.plant.soc, self.plant.dt)
 
     def add_demand(
-        self, ns: int, time_s: float, speed: float, accel: float, slope: float
+        self,
+        ns: int,
+        time_s: float,
+        speed: float,
+        accel: float,
+        slope: float,
+        quality: int = 0,
     ) -> list[PlantEvent]:
+        """A demand sample with its ``core.onboard.Quality`` bits: one flagged ``SKIPPED`` is
+        answered at once (:meth:`acknowledge`: no split comes for it), any other waits for its
+        split."""
+        if quality & Quality.SKIPPED:
+            return [self.acknowledge(ns, time_s)]
         return self._apply(self.pairer.add_first(ns, self._shaft(time_s, speed, accel, slope)))
 
     def _shaft(self, time_s: float, speed: float, accel: float, slope: float) -> DemandValues:
@@ -136,6 +149,7 @@ class OnboardPlant:
             self.capacity_ah,
             True,
             0,
+            simulated=False,
         )
 
     def step(

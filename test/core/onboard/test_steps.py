@@ -31,6 +31,7 @@ from hev_ecms_ros.core.onboard import (
     PlantSample,
     Quality,
     Rejected,
+    Skipped,
     Split,
     UpdateSchedule,
     Window,
@@ -527,6 +528,29 @@ def test_onboard_plant_drops():
     for i in (2, 3, 4):
         out = plant.add_demand(T0 + i * S, 1.7e9 + i, 0.0, 0.0, 0.0)
     assert _kinds(out) == ["Rejected"] and "overflow" in out[0].reason  # type: ignore[union-attr]
+
+
+def test_a_skipped_demand_is_not_split_and_is_acknowledged_by_the_steps():
+    """The rules of a demand the history step flagged SKIPPED live in the steps (the nodes and
+    ``bag.steps.run_bag_steps`` pass the quality bits on): the ecms step answers
+    :class:`Skipped` and holds nothing (the next demand is its first sample), the plant step
+    answers with its unchanged state, not simulated."""
+    seq, _, _ = _sequencer()
+    fixed = EmsSequencer(seq.ems, seq.schedule, predictive=False)
+    flags = int(Quality.SKIPPED | Quality.HELD_SPEED)
+    (e,) = fixed.add_demand(T0, 1.7e9, 5.0, 0.0, 0.0, math.nan, flags)
+    assert e == Skipped(T0, 1.7e9)
+    assert not fixed.pending and fixed.first_ns is None and fixed.prev_ns is None
+    held = int(Quality.HELD_SPEED)
+    (split,) = fixed.add_demand(T0 + S, 1.7e9 + 1, 5.0, 0.0, 0.0, math.nan, held)
+    assert isinstance(split, Split) and split.split.stamp_ns == T0 + S
+    plant = OnboardPlant(Powertrain(), 0.7, 1.0, 6.5)
+    (ack,) = plant.add_demand(T0, 1.7e9, 5.0, 0.0, 0.0, flags)
+    assert isinstance(ack, PlantSample) and not ack.simulated
+    assert (ack.stamp_ns, ack.soc, ack.fuel_mass, ack.fuel_rate) == (T0, 0.7, 0.0, 0.0)
+    assert math.isnan(ack.battery_voltage) and math.isnan(ack.battery_current)
+    out = plant.add_demand(T0 + S, 1.7e9 + 1, 5.0, 0.0, 0.0) + plant.add_split(T0 + S, 0.0)
+    assert _kinds(out) == ["PlantSample"] and out[0].simulated  # type: ignore[union-attr]
 
 
 def test_fallback_and_rejected_carry_their_reason():
