@@ -42,6 +42,7 @@ from hev_ecms_ros.codec import (
 from hev_ecms_ros.core.onboard import Quality
 from hev_ecms_ros.core.report import RunSeries, write_run_results
 from hev_ecms_ros.core.types import FloatArray
+from hev_ecms_ros.graph import ECMS
 
 # The topics a GraphRun is read from.
 READ_TOPICS: tuple[topics.Topic, ...] = (
@@ -79,7 +80,8 @@ class GraphRun:
     fuel_cumulative: FloatArray  # kg
     soc: FloatArray  # after each sample (0..1, float64 from /hev/fuel)
     beta: FloatArray  # β of each split, in publication order (the i-th belongs to the i-th split)
-    update_time: FloatArray  # s, drive time of each history window's update (k·H)
+    # s, drive time (k·H) of each β update the ecms node made (``update_times``)
+    update_time: FloatArray
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
     quality: FloatArray = field(default_factory=lambda: np.zeros(0))  # demand quality bits
     skipped_time: FloatArray = field(default_factory=lambda: np.zeros(0))  # s, skipped samples
@@ -184,7 +186,8 @@ def read_recording(
     battery: list[tuple[int, float, float]] = []
     fuel: list[np.ndarray] = []
     beta: list[float] = []
-    updates: list[float] = []
+    windows: list[float] = []  # the update time of each history window
+    updates: dict[int, float] = {}  # update index -> drive time, from the ecms node's reports
     diagnostics: dict[str, dict[str, str]] = {}
     for m, msg in reader.decoded(wanted):
         topic = name_of[m.topic]
@@ -207,13 +210,15 @@ def read_recording(
             # three dims (the time origin's metadata); two in recordings of earlier versions
             window = unpack_series(msg, meta_dim=len(msg.layout.dim) == 3)
             dt = float(window[1, 0] - window[0, 0]) if window.shape[0] > 1 else 0.0
-            updates.append(float(window[-1, 0]) + dt)
+            windows.append(float(window[-1, 0]) + dt)
         elif topic is topics.DIAGNOSTICS:
             for st in msg.status:
                 values = {kv.key: kv.value for kv in st.values}
                 values["message"] = str(st.message)
                 values["level"] = str(int.from_bytes(bytes(st.level), "little"))
                 diagnostics[str(st.name)] = values
+                if str(st.name) == ECMS and "update_time_s" in values:
+                    updates[int(values["update_index"])] = float(values["update_time_s"])
     # a re-sent sample is answered again with the same messages: one per stamp is kept
     all_d = _first_per_time(np.array(demand).reshape(-1, 5))
     skip = (all_d[:, 4].astype(np.int64) & int(Quality.SKIPPED)) != 0
@@ -253,7 +258,7 @@ def read_recording(
         fuel_cumulative=f_sim[:, 2].copy(),
         soc=f_sim[:, 3].copy(),
         beta=_arr([b for _, (_, b) in split_beta if not math.isnan(b)]),
-        update_time=_arr(sorted(updates)),
+        update_time=update_times(updates, windows),
         counts={name: info.message_count for name, info in reader.topics.items()},
         quality=d[:, 4].copy(),
         skipped_time=all_d[skip, 0] - t0,
@@ -261,6 +266,21 @@ def read_recording(
         diagnostics=diagnostics,
         namespace=ns,
     )
+
+
+def update_times(reported: dict[int, float], windows: list[float]) -> FloatArray:
+    """s, the drive times of a run's β updates, in order. An update is what the ecms node did
+    at a drive time k·H (``core.onboard.EmsSequencer``, one ``BetaUpdated``): β̂ updated from
+    the prediction, or kept (an invalid prediction; a history that cannot fill a window yet,
+    e.g. H > 900 s before 2H s are held, where the history node publishes no window). These
+    are the offline run's β log entries, one each. ``reported``: update index -> drive time
+    from the status the ecms node publishes at each update (/diagnostics ``update_index``,
+    ``update_time_s``); a recording without those (made before the ecms node reported them)
+    has only its history windows (``windows``: each window's update time), which miss a kept
+    update that had no window."""
+    if reported:
+        return _arr([reported[j] for j in sorted(reported)])
+    return _arr(sorted(windows))
 
 
 def _first_per_time(rows: FloatArray) -> FloatArray:
@@ -315,7 +335,7 @@ def summary(
         terminal_soc=float(run.soc[-1]) if run.soc.size else float("nan"),
         fuel_kg=fuel_kg,
         fuel_l_per_100km=litres / km * 100.0 if km > 0 else float("nan"),
-        beta_updates=int(run.update_time.size),
+        beta_updates=int(run.update_time.size),  # β̂ updated or kept (``update_times``)
         beta=tuple(float(b) for b in run.beta_at_updates()),
         update_time_s=tuple(float(t) for t in run.update_time),
         complete=run.split_time.size == n
@@ -387,6 +407,8 @@ def format_summary(s: Summary, title: str = "") -> str:
         f"{100 * (s.terminal_soc - s.initial_soc):+.3f} pp)"
     )
     lines.append(f"fuel:          {s.fuel_l_per_100km:.3f} L/100 km ({1000 * s.fuel_kg:.1f} g)")
+    # an update: a drive time k·H at which the ecms node updated β̂ or kept it (one entry of
+    # the offline run's β log; ``update_times``), not a history window
     lines.append(f"beta updates:  {s.beta_updates} (beta at each update sample)")
     for i, b in enumerate(s.beta):
         t = f"t = {s.update_time_s[i]:6.0f} s" if i < len(s.update_time_s) else "t = ?"

@@ -7,6 +7,7 @@ published for 4 samples, H = 2 s), so every figure of the summary and of the tab
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -31,11 +32,16 @@ def _write(
     namespace: str = "",
     resent: int | None = None,
     history_origin: bool = True,
+    first_window: bool = True,
+    ecms_reports: bool = False,
 ) -> Path:
     """``columns``: the demand layout (the current one, or DEMAND_COLUMNS_V1 of an earlier
     recording); ``namespace``: the topics under it; ``resent``: sample answered twice (a
     re-sent sample: every per-sample message again); ``history_origin=False``: the history
-    windows without their time origin (two dims, recordings of earlier versions)."""
+    windows without their time origin (two dims, recordings of earlier versions);
+    ``first_window=False``: no window for update 0 (a history that cannot fill one: β̂ kept);
+    ``ecms_reports``: the ecms node's /diagnostics status at each update (its index and drive
+    time), each published again by its heartbeat."""
     from std_msgs.msg import Float64
 
     from hev_ecms_ros.core.cycles import DriveCycle
@@ -46,7 +52,12 @@ def _write(
         log = T0_NS
         for k, v in enumerate(SPEED):
             ns = T0_NS + k * 10**9
-            if k % 2 == 0:  # the window before update k/2: [k - 2, k) in drive time
+            if ecms_reports and k % 2 == 0:
+                report = _ecms_status(k // 2, float(k))
+                for d in range(2):  # the update's status, then the heartbeat's (the same)
+                    w.write(namespace + topics.DIAGNOSTICS.name, serialize(report), log + d)
+            if k % 2 == 0 and (first_window or k > 0):
+                # the window before update k/2: [k - 2, k) in drive time
                 cycle = DriveCycle("w", np.arange(k - 2.0, k), np.ones(2), np.zeros(2))
                 if history_origin:
                     history = codec.pack_cycle(cycle, T0_NS)
@@ -73,6 +84,33 @@ def _write(
                 w.write(namespace + topics.FUEL.name, serialize(state), log + 5)
                 log += 10
     return path
+
+
+def _ecms_status(update: int, time_s: float) -> object:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    values = {"beta_updates": update + 1, "update_index": update, "update_time_s": time_s}
+    st = DiagnosticStatus(name="ecms_node", message="ok", hardware_id="hev_ecms_ros")
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    return DiagnosticArray(status=[st])
+
+
+def test_a_kept_update_without_a_window_is_counted_as_offline(tmp_path: Path) -> None:
+    """Update 0 without a history window (H > 900 s: the prior cannot fill 2H s, β̂ kept, one
+    entry of the offline β log): the summary counts the ecms node's updates (its /diagnostics
+    report at each), 2 here, not the windows (1); a recording without those reports (an
+    earlier version) has only its windows."""
+    run = recording.read_recording(_write(tmp_path / "rec", first_window=False, ecms_reports=True))
+    np.testing.assert_array_equal(run.update_time, [0.0, 2.0])
+    s = recording.summary(run, initial_soc=0.7, fuel_density=750.0)
+    assert s.beta_updates == 2 and s.beta == (2.5, 2.75) and s.update_time_s == (0.0, 2.0)
+    text = recording.format_summary(s, "t")
+    assert "beta updates:  2 (beta at each update sample)" in text
+    assert "  0: t =      0 s  beta = 2.50000" in text
+    ref = recording.summary(recording.read_recording(_write(tmp_path / "ref")), 0.7, 750.0)
+    assert dataclasses.replace(s, counters={}) == dataclasses.replace(ref, counters={})
+    old = recording.read_recording(_write(tmp_path / "old", first_window=False))
+    np.testing.assert_array_equal(old.update_time, [2.0])
 
 
 def test_recording_summary_and_results(tmp_path: Path) -> None:
@@ -181,7 +219,6 @@ def test_beta_at_an_update_after_a_dropout_is_the_updates_own_sample(tmp_path: P
     """With a sample missing before an update (a dropout: no demand at drive time 1 s), the
     β of the update at 2 s is the one published with the sample at 2 s, not the third
     sample's (a lookup by index k = t / dt)."""
-    import dataclasses
 
     run = recording.read_recording(_write(tmp_path / "rec"))
     times = np.array([0.0, 2.0, 3.0, 4.0])  # the same four messages, one second missing
@@ -196,7 +233,6 @@ def test_distance_after_a_dropout_at_the_start_counts_the_samples_period(tmp_pat
     """A real drive's bag whose receiver lost its fix 508 s after the first sample
     (GPXKit's Sa Calobra ride imported): the summary's distance is still Σ speed · 1 s, not the
     first step's 509 s per sample (launch printed 5883 km for an 11.6 km drive)."""
-    import dataclasses
 
     run = recording.read_recording(_write(tmp_path / "rec"))
     times = np.array([0.0, 509.0, 510.0, 511.0])  # the same four samples, 508 s missing

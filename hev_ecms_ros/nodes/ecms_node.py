@@ -8,7 +8,9 @@ sample, ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort``
 that the plant, which waits for it, gets it first), then ``/hev/beta`` (Float64,
 transient-local: the β that sample's split used) and ``/hev/gear`` (the sample's gear,
 ``time_s,gear``): the i-th β belongs to the i-th split. β̂ of each update
-(and the update's validity, reason, compute time) goes to ``/diagnostics``. The update law is
+(and the update's index and drive time, validity, reason, compute time) goes to
+``/diagnostics``, one status published at each update (a kept β̂ included: what a recording
+counts as the run's β updates, ``recording.read_recording``). The update law is
 the ``strategy`` parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
 The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the offline run
@@ -192,6 +194,9 @@ class EcmsNode(HevNode):
         d.set("beta_after_update", up.beta)
         d.set("beta_updates", self.updates)
         d.set("update_index", e.update)
+        # the update's drive time (k·H): the recording's list of updates (recording.py)
+        schedule = self.onboard.schedule
+        d.set("update_time_s", schedule.update_sample(e.update) * schedule.dt)
         d.set("soc_at_update", e.soc)
         d.set("prediction_valid", e.valid)
         d.set("prediction_tries", e.tries)

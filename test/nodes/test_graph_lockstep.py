@@ -311,6 +311,21 @@ def test_summary_of_the_recording_matches_offline(scenario1: dict[str, Any]) -> 
     assert s.distance_km * 1000.0 == pytest.approx(off.distance_m, rel=1e-12)
 
 
+def test_summary_counts_the_kept_update_without_a_window(past_prior: dict[str, Any]) -> None:
+    """H = 1800: update 0 has no window (β̂ kept), update 1 has one. The summary counts the β
+    updates of the offline log, both (it counted the one window), each with its time and β."""
+    from hev_ecms_ros import recording
+
+    off = past_prior["offline"]
+    assert [e.time for e in off.beta_log] == [0.0, 1800.0]
+    s = recording.summary(recording.read_recording(past_prior["recording"]))
+    assert s.beta_updates == len(off.beta_log) == 2
+    assert s.update_time_s == tuple(e.time for e in off.beta_log)
+    assert s.beta == tuple(e.beta for e in off.beta_log)
+    text = recording.format_summary(s)
+    assert "beta updates:  2 (beta at each update sample)" in text
+
+
 def test_invalid_prediction_keep_is_exercised(keep_invalid: dict[str, Any]) -> None:
     """The keep run must contain an invalid prediction whose β the offline run kept (otherwise
     the equality above would not show that validity reaches the ecms node); the kept β differs
