@@ -20,7 +20,10 @@ fields, the same stamps: ``codec.pack_*`` / ``unpack_*``):
 * a demand sample, with its quality bits, to the ecms node's step (``add_demand``: a SKIPPED
   one is not split) and to the plant node's (``OnboardPlant.add_demand``: a SKIPPED one is
   acknowledged), the rules the nodes call; a torque split to the plant (``add_split``); the
-  plant's state after a sample back to the ecms node (``add_soc``).
+  plant's state after a sample back to the ecms node (``add_soc``);
+* the route preview the replay publishes before it plays
+  (``bag.replay_input.replay_route_preview``: the route file, else the bag's own road) to the
+  ecms node's step (``add_preview``), when the replay publishes one.
 
 So the run is the lock-step graph's, sample for sample (tested against a recorded graph run on a
 real drive with dropouts, ``test/bag/test_history_reading.py``); the graph's summary figures
@@ -41,7 +44,7 @@ from hev_ecms_ros import topics
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-    from hev_ecms_ros.core.cycles import DriveCycle
+    from hev_ecms_ros.core.cycles import DriveCycle, RoutePreview
     from hev_ecms_ros.core.onboard import (
         BetaUpdated,
         DemandSample,
@@ -229,6 +232,7 @@ class StepsRun:
     updates: list[BetaUpdated] = field(default_factory=list)
     skipped: int = 0  # samples acknowledged, not simulated
     repairs: dict[str, int] = field(default_factory=dict)  # the history step's, by kind
+    preview: RoutePreview | None = None  # the route preview fed to the ecms step (the replay's)
 
     @property
     def distance_m(self) -> float:
@@ -249,11 +253,17 @@ class StepsRun:
         return litres_per_100km(self.fuel_kg, self.fuel_density, self.distance_m)
 
 
-def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun:
+def run_bag_steps(
+    path: str | Path, strategy: str, horizon_s: float, route: str | Path | None = None
+) -> StepsRun:
     """Play the bag at ``path`` through the graph's steps with the ecms node's ``strategy`` (one
-    of ``core.onboard.ONBOARD_STRATEGIES`` without a route preview) and horizon ``horizon_s``.
+    of ``core.onboard.ONBOARD_STRATEGIES``) and horizon ``horizon_s``. The route preview is the
+    one the replay publishes (``bag.replay_input.replay_route_preview``: the route file
+    ``route``, else the bag's own road), fed to the ecms step when the replay would publish it
+    (a route file, or a strategy that plans over a preview: ``LaunchOptions.publishes_preview``).
     ValueError naming the bag when it cannot be played or a step refuses what it gets."""
     from hev_ecms_ros import codec
+    from hev_ecms_ros.bag.replay_input import replay_route_preview
     from hev_ecms_ros.cdr import read_float64_multi_array, read_joint_state
     from hev_ecms_ros.core.onboard import (
         ONBOARD_STRATEGIES,
@@ -280,9 +290,18 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
     dt = history.schedule.dt
     predictor = OnboardPredictor.from_config(horizon_s)
     ems = EmsSequencer.from_config(horizon_s, dt, strategy=strategy)
-    if ems.needs_preview:
-        raise ValueError(f"{path}: {strategy} plans over a route preview, not run here")
     plant = OnboardPlant.from_config(dt)
+    preview = None
+    if route is not None or ems.needs_preview:
+        # what the replay publishes once, latched, before it plays (the ecms node's add_preview)
+        try:
+            road = replay_route_preview(path, route, dt)
+        except (ValueError, FileNotFoundError) as exc:
+            raise ValueError(f"{path}: route preview: {exc}") from None
+        preview = codec.unpack_route_preview(codec.pack_route_preview(road))
+        for answer in ems.add_preview(preview):
+            if isinstance(answer, Rejected):
+                raise ValueError(f"{path}: route preview: {answer.reason}")
     drive: dict[int, tuple[float, float]] = {}  # demand stamp ns -> (drive time s, speed m/s)
     time: list[float] = []
     speed: list[float] = []
@@ -360,4 +379,5 @@ def run_bag_steps(path: str | Path, strategy: str, horizon_s: float) -> StepsRun
         updates=updates,
         skipped=skipped,
         repairs=dict(repairs),
+        preview=preview,
     )

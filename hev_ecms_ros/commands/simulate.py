@@ -6,7 +6,8 @@ prints ``key: value`` lines (``terminal_soc_pct``, ``fuel_l_per_100km``, ``compu
 then one line per β update with how its history window was filled (prior + observed seconds).
 A GNSS bag the history node leaves samples out of (a dropout, a skipped sample) is no cycle: with
 an update law of the ecms node it runs through the lock-step graph's steps in one process
-(``bag.steps.run_bag_steps``), printing the same keys plus ``skipped_samples``.
+(``bag.steps.run_bag_steps``, with the route preview the replay publishes: ``--route``, else the
+bag's own road for ``lookahead``), printing the same keys plus ``skipped_samples``.
 """
 
 from __future__ import annotations
@@ -124,13 +125,15 @@ def _run_bag_steps(
     from hev_ecms_ros.bag.steps import run_bag_steps
     from hev_ecms_ros.core.onboard import ONBOARD_STRATEGIES
 
-    if strategy not in ONBOARD_STRATEGIES or uses_preview or args.gap_to_dp or args.route:
+    if strategy not in ONBOARD_STRATEGIES or args.gap_to_dp:
         raise ValueError(
             f"{left_out}; offline such a bag runs only through the graph's steps, with an update "
-            f"law of the ecms node without a route preview and without --gap-to-dp/--route"
+            f"law of the ecms node ({', '.join(ONBOARD_STRATEGIES)}) and without --gap-to-dp"
         )
     t0 = time.perf_counter()
-    r = run_bag_steps(args.cycle, strategy, args.horizon)
+    # the route preview the replay publishes: --route, else (a strategy that plans over one)
+    # the bag's own road
+    r = run_bag_steps(args.cycle, strategy, args.horizon, args.route)
     summary = {
         "strategy": strategy,
         "cycle": Path(args.cycle).stem,
@@ -148,6 +151,14 @@ def _run_bag_steps(
     print(f"samples: {r.soc.size}")
     print(f"skipped_samples: {r.skipped}")
     print(f"distance_km: {r.distance_m / 1e3}")
+    if uses_preview and r.preview is not None:
+        from hev_ecms_ros.core.cycles import travelled_distance
+
+        print(f"route_preview: {args.route or 'the road of the bag'}")
+        drive_m = float(travelled_distance(r.speed, r.dt)[-1])
+        print(f"route_coverage: {r.preview.coverage(drive_m)}")
+    elif args.route is not None:
+        print(f"route_preview: unused ({strategy} plans over no route preview)")
     for e in r.updates:
         up = e.result
         print(

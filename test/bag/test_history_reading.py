@@ -296,3 +296,73 @@ def test_the_graphs_steps_equal_the_graph_on_a_bag_with_skipped_samples(tmp_path
     np.testing.assert_allclose(run.fuel_cumulative[simulated], steps.fuel_mass, rtol=1e-9)
     for kind, n in steps.repairs.items():
         assert int(float(run.diagnostics["history_node"][kind])) == n, kind
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_lookahead_on_a_bag_with_a_dropout_equals_the_lockstep_graph(tmp_path: Path) -> None:
+    """1200 s of scenario 1 on the pass route (a 300 m climb) with a 30 s dropout (left out:
+    longer than max_gap_s), H = 300 s, ``lookahead``: the graph's steps run with the route
+    preview the replay publishes (the bag's own road) and equal the recorded graph, β, SoC and
+    fuel of every sample; ``simulate --cycle BAG --strategy lookahead`` prints the graph
+    summary's figures; and the preview matters (``predictive`` on the same bag differs)."""
+    pytest.importorskip("rclpy")
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from hev_ecms_ros import recording
+    from hev_ecms_ros.bag.faults import Fault, write_fault_bag
+    from hev_ecms_ros.bag.gnss import bag_cycle
+    from hev_ecms_ros.bag.steps import run_bag_steps
+    from hev_ecms_ros.launch_options import LaunchOptions
+    from hev_ecms_ros.launcher import launch
+
+    source = bag_cycle("scenario1_pass").window(0, 1200)
+    bag = write_fault_bag(source, tmp_path / "bag", [Fault("dropout", 500.0, 30.0)])
+    result = launch(
+        LaunchOptions(
+            bag=bag,
+            horizon_s=300.0,
+            lockstep=True,
+            record=tmp_path / "recording",
+            env=_env(),
+            log_dir=tmp_path / "logs",
+            node_args={"replay_node": ["--lockstep-timeout-s", "120"]},
+            strategy="lookahead",
+            run_timeout_s=900.0,
+        )
+    )
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in (tmp_path / "logs").glob("*")}
+    assert result.ok, f"graph run failed: {result.returncodes} {result.failure}; logs: {logs}"
+    run = recording.read_recording(tmp_path / "recording")
+    s = recording.summary(run)
+    assert float(run.diagnostics["history_node"]["dropout"]) > 0  # the case this test is for
+    msgs = _rosbags(tmp_path / "recording")
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / "recording") as reader:
+        conns = [c for c in reader.connections if c.topic == "/hev/route_preview"]
+        (preview_msg,) = [
+            store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(conns)
+        ]
+
+    steps = run_bag_steps(bag, "lookahead", 300.0)
+    assert steps.preview is not None and np.ptp(steps.preview.altitude) > 100.0
+    road = np.asarray(preview_msg.data).reshape(-1, 2)
+    np.testing.assert_array_equal(road[:, 0], steps.preview.distance)
+    np.testing.assert_array_equal(road[:, 1], steps.preview.altitude)
+    assert all(e.result.reason.startswith("look-ahead plan") for e in steps.updates)
+    np.testing.assert_array_equal(np.array([m.data for m in msgs["/hev/beta"]]), steps.beta)
+    soc = np.array([m.data[3] for m in msgs["/hev/fuel"]])
+    fuel = np.array([m.data[2] for m in msgs["/hev/fuel"]])
+    np.testing.assert_allclose(soc, steps.soc, rtol=1e-9, atol=0.0)
+    np.testing.assert_allclose(fuel, steps.fuel_mass, rtol=1e-9, atol=0.0)
+    assert s.beta_updates == len(steps.updates)
+    predictive = run_bag_steps(bag, "predictive", 300.0)
+    assert np.max(np.abs(predictive.beta - steps.beta)) > 0.1
+    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "lookahead", "--horizon", "300")
+    assert r.returncode == 0, r.stderr
+    keys = dict(line.split(": ", 1) for line in r.stdout.splitlines() if ": " in line)
+    assert f"{float(keys['terminal_soc_pct']):.3f}" == f"{100 * s.terminal_soc:.3f}"
+    assert f"{float(keys['fuel_l_per_100km']):.3f}" == f"{s.fuel_l_per_100km:.3f}"
+    assert int(keys["samples"]) == s.samples
+    assert keys["route_preview"] == "the road of the bag"
