@@ -8,7 +8,9 @@ sample, ``/hev/torque_split`` (JointState, names ``[engine, motor]``: ``effort``
 that the plant, which waits for it, gets it first), then ``/hev/beta`` (Float64,
 transient-local: the β that sample's split used) and ``/hev/gear`` (the sample's gear,
 ``time_s,gear``): the i-th β belongs to the i-th split. β̂ of each update
-(and the update's validity, reason, compute time) goes to ``/diagnostics``. The update law is
+(and the update's index and drive time, validity, reason, compute time) goes to
+``/diagnostics``, one status published at each update (a kept β̂ included: what a recording
+counts as the run's β updates, ``recording.read_recording``). The update law is
 the ``strategy`` parameter (``core.onboard.ONBOARD_STRATEGIES``, default ``predictive``).
 
 The core step ``core.onboard.EmsSequencer`` makes the per-sample calls of the offline run
@@ -33,7 +35,8 @@ arrived; at an update it plans on the prediction's speed from the demand's ``dis
 
 Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
 depends on message arrival order. A demand flagged ``SKIPPED`` (``core.onboard.Quality``: the
-history node had nothing usable) is not split; the plant acknowledges it. A demand whose stamp
+history node had nothing usable) is not split (the step's rule, ``EmsSequencer.add_demand``);
+the plant acknowledges it. A demand whose stamp
 was split already (the replay re-sent the sample) is answered with the same split again; one
 still waiting is ignored.
 """
@@ -57,7 +60,7 @@ from hev_ecms_ros.core.onboard import (
     BetaUpdated,
     EmsEvent,
     EmsSequencer,
-    Quality,
+    Skipped,
     Split,
 )
 from hev_ecms_ros.nodes.params import ParamSpec, argv_overrides
@@ -133,10 +136,7 @@ class EcmsNode(HevNode):
             self.diag.count("duplicates")  # still waiting for its SoC or prediction
             return
         self.last_demand_ns = ns
-        if quality & Quality.SKIPPED:
-            self.diag.count("skipped_samples")
-            return
-        self.emit(self.onboard.add_demand(ns, t, v, a, th, distance))
+        self.emit(self.onboard.add_demand(ns, t, v, a, th, distance, quality))
 
     def on_prediction(self, msg: Any) -> None:
         prediction = self.unpack(msg, topics.PREDICTED_CYCLE, unpack_prediction)
@@ -176,6 +176,8 @@ class EcmsNode(HevNode):
                 self.samples += 1
             elif isinstance(e, BetaUpdated):
                 self.report_update(e)
+            elif isinstance(e, Skipped):
+                self.diag.count("skipped_samples")
             else:
                 self.report(e)
 
@@ -192,6 +194,9 @@ class EcmsNode(HevNode):
         d.set("beta_after_update", up.beta)
         d.set("beta_updates", self.updates)
         d.set("update_index", e.update)
+        # the update's drive time (k·H): the recording's list of updates (recording.py)
+        schedule = self.onboard.schedule
+        d.set("update_time_s", schedule.update_sample(e.update) * schedule.dt)
         d.set("soc_at_update", e.soc)
         d.set("prediction_valid", e.valid)
         d.set("prediction_tries", e.tries)
