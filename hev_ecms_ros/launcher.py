@@ -288,9 +288,8 @@ def launch(
     genv.setdefault("PYTHONFAULTHANDLER", "1")
     dt = _with_config_env(genv, lambda: check_inputs(bag_path, float(opts.horizon_s)))
     if opts.route is not None:
-        from hev_ecms_ros.commands.route_input import read_route_file
-
-        read_route_file(opts.route)  # a bad route file: one line now, before any process
+        # a bad route file, or a preview of another road than the bag's: one line now
+        _with_config_env(genv, lambda: check_route(opts, bag_path, dt))
     recording: Path | None = None
     if graph.RECORDER in selected:
         stem = bag_path.name if bag_path is not None else LIVE_RECORDING_STEM
@@ -487,6 +486,29 @@ def _replay_args(
         *(["--route", str(Path(o.route).resolve())] if o.route is not None else []),
         *(["--route-preview"] if o.route is None and o.uses_preview else []),
     ]
+
+
+def check_route(options: LaunchOptions, bag: Path | None, dt: float | None = None) -> float:
+    """The route file of ``options`` read (``commands.route_input``), and, when the ecms node's
+    strategy plans over it, checked against the road the ``bag`` drives
+    (``cycles.preview.check_same_road`` against the bag's own road as the replay publishes it
+    without a route file, at the sample period ``dt``, default config/nodes.yaml's); the
+    sample period. ValueError / FileNotFoundError (one line) before any process starts."""
+    from hev_ecms_ros.commands.route_input import read_route_file
+
+    if dt is None:
+        from hev_ecms_ros.nodes.params import node_defaults
+
+        dt = float(node_defaults("replay_node").get("sample_period_s", 1.0))
+    if options.route is None:
+        return dt
+    preview = read_route_file(options.route)
+    if options.uses_preview and bag is not None:
+        from hev_ecms_ros.bag.replay_input import replay_route_preview
+        from hev_ecms_ros.core.cycles.preview import check_same_road
+
+        check_same_road(preview, replay_route_preview(bag, None, dt))
+    return dt
 
 
 def _with_config_env(env: Mapping[str, str], fn: Callable[[], float]) -> float:

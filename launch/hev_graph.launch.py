@@ -49,7 +49,7 @@ READY_SETTLE_S = 0.0
 def _graph(context):  # type: ignore[no-untyped-def]
     from hev_ecms_ros.graph import ECMS, RECORDER, REPLAY, node_parameters
     from hev_ecms_ros.launch_options import LaunchOptions
-    from hev_ecms_ros.launcher import FASTDDS_PROFILES_ENV, discovery_profile
+    from hev_ecms_ros.launcher import FASTDDS_PROFILES_ENV, check_route, discovery_profile
 
     share = FindPackageShare(PACKAGE).find(PACKAGE)
     params = os.path.join(share, "config", "nodes.yaml")
@@ -80,10 +80,9 @@ def _graph(context):  # type: ignore[no-untyped-def]
         strategy=value["strategy"] or None,
         route=value["route"] or None,
     )
-    if options.route is not None:
-        from hev_ecms_ros.commands.route_input import read_route_file
-
-        read_route_file(options.route)  # a bad route file: one line now, before any process
+    # a bad route file, or a preview of another road than the bag's: one line now, before any
+    # process (the launcher's check)
+    check_route(options, Path(value["bag"]) if value["bag"] else None)
     ns = value["namespace"].strip("/")
     remap = [("/clock", f"/{ns}/clock")] if ns else []
     started = (REPLAY, *PROCESSING_NODES, *((RECORDER,) if value["record"] else ()))

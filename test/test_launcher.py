@@ -606,12 +606,14 @@ def test_launch_file_strategy_and_route_set_what_the_launcher_sets(
     over a preview and no route file)."""
     monkeypatch.chdir(REPO)
     module, made = _load_launch_file(monkeypatch)
+    # a bag on the road of the pass route (a lookahead with that route is checked against it)
+    bag = "bags/scenario1_pass"
 
     def launch_file(strategy: str | None, route: str | None) -> dict[str, dict[str, Any]]:
         made["nodes"].clear()
         module._graph(
             {
-                "bag": "b",
+                "bag": bag,
                 "horizon_s": "60.0",
                 "lockstep": "true",
                 "rate": "1.0",
@@ -625,8 +627,8 @@ def test_launch_file_strategy_and_route_set_what_the_launcher_sets(
 
     def cli(strategy: str | None, route: str | None) -> dict[str, dict[str, Any]]:
         cmds = launcher.node_arguments(
-            LaunchOptions(bag="b", horizon_s=60.0, strategy=strategy, route=route),
-            bag=Path("b"),
+            LaunchOptions(bag=bag, horizon_s=60.0, strategy=strategy, route=route),
+            bag=Path(bag),
             recording=tmp_path / "rec",
         )
         return {name: _effective_cli_params(name, argv) for name, argv in cmds.items()}
@@ -720,3 +722,20 @@ def test_a_composed_graphs_exit_code_is_explained_by_what_gives_that_code(tmp_pa
         explained(1)
     )
     assert explained(9).startswith("the composed graph exited with code 9 (a node failed)")
+
+
+def test_the_launch_refuses_a_route_of_another_road_than_the_bags(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``launcher.check_route`` (run by ``launch`` and the launch file before any process): a
+    lookahead on the flat scenario 1 bag with the Sa Calobra descent as its route is refused in
+    one line naming the file; on the bag of scenario 1 on that route it passes; a law that plans
+    over no preview is not checked (the route is only published)."""
+    monkeypatch.chdir(REPO)
+    route = "config/routes/descent_sa_calobra.csv"
+    flat, descent = Path("bags/scenario1"), Path("bags/scenario1_descent")
+    lookahead = LaunchOptions(bag=str(flat), strategy="lookahead", route=route)
+    with pytest.raises(ValueError, match=r"descent_sa_calobra\.csv: not the road driven .* at km"):
+        launcher.check_route(lookahead, flat, 1.0)
+    assert launcher.check_route(lookahead, descent, 1.0) == 1.0
+    launcher.check_route(LaunchOptions(bag=str(flat), strategy="aecms", route=route), flat, 1.0)

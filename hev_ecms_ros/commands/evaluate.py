@@ -37,7 +37,9 @@ SHORT_COLUMNS = (
 )
 
 
-def _cases(args: argparse.Namespace) -> list[Any]:
+def _cases(args: argparse.Namespace, uses_preview: bool = True) -> list[Any]:
+    """The cycles of the arguments, each with the ``--route`` preview; the preview is checked
+    against each one's road when a strategy run (``uses_preview``) plans over it."""
     from dataclasses import replace
 
     from hev_ecms_ros.commands import cycle_input
@@ -54,7 +56,7 @@ def _cases(args: argparse.Namespace) -> list[Any]:
         n = seen.get(c.label, 0)
         seen[c.label] = n + 1
         out.append(c if n == 0 else replace(c, label=f"{c.label}#{n + 1}"))
-    preview = route_preview(args)
+    preview = route_preview(args, [c.cycle for c in out] if uses_preview else [])
     return out if preview is None else [replace(c, preview=preview) for c in out]
 
 
@@ -113,7 +115,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     for h in horizons:
         if not (h > 0 and abs(h - round(h)) < 1e-9):
             raise ValueError(f"--horizon: must be a positive whole number of seconds, got {h:g}")
-    cases = _cases(args)
+    cases = _cases(args, any(get_strategy(n).uses_preview for n in names))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pt = Powertrain(load_vehicle_params())

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from typing import Any
 
 ROADS = ("flat", "closed", "pass", "descent", "rolling")
@@ -28,7 +29,8 @@ ROUTE_HELP = (
     "route preview of the lookahead strategies (the road ahead as a navigation system knows "
     "it): a GPX track or route with <ele>, a TCX course, or a CSV of distance_m,altitude_m or of "
     "latitude, longitude and altitude columns (default: the cycle's own road, its altitude "
-    "along distance)"
+    "along distance); refused when its altitude along distance is not the cycle's road's "
+    "(beyond the accuracies of config/gnss.yaml)"
 )
 
 
@@ -37,13 +39,24 @@ def add_route_argument(parser: argparse.ArgumentParser) -> Any:
     return parser.add_argument("--route", metavar="FILE", default=None, help=ROUTE_HELP)
 
 
-def route_preview(args: argparse.Namespace) -> Any:
-    """The RoutePreview of ``--route FILE`` (``commands.route_input``), None without one."""
+def route_preview(args: argparse.Namespace, driven: Sequence[Any] = ()) -> Any:
+    """The RoutePreview of ``--route FILE`` (``commands.route_input``), None without one;
+    ValueError (one line) when it is not the road of every cycle of ``driven`` (the cycles a
+    strategy plans over it on: ``cycles.preview.check_same_road`` against each one's own road)."""
     if getattr(args, "route", None) is None:
         return None
     from hev_ecms_ros.commands.route_input import read_route_file
+    from hev_ecms_ros.core.cycles.preview import RoutePreview, check_same_road
 
-    return read_route_file(args.route)
+    preview = read_route_file(args.route)
+    for cycle in driven:
+        check_same_road(preview, RoutePreview.from_cycle(cycle))
+    return preview
+
+
+def unused_preview(strategy: str) -> str:
+    """The ``route_preview:`` value of a run whose strategy plans over no route preview."""
+    return f"unused ({strategy} plans over no route preview)"
 
 
 def preview_text(preview: Any, cycles: str = "cycle") -> str:

@@ -37,6 +37,14 @@ a drive's own road is (``routes.road_profile``), and it is refused only when few
 points are within a road's grade (a path, a flight); so is a CSV with a time column (a logger's
 export). A GPX point with ``<fix>none</fix>`` (no
 fix) is left out. Errors name the file, the line or point, and the rule.
+
+The preview must be the road driven: a command whose strategy plans over it (simulate,
+evaluate, report, launch) refuses a route whose altitude along distance parts from the cycle's
+own road (its altitude; level for a cycle without one) by more than two altitudes of one road
+can differ, over the distance both cover, aligned by their median difference
+(``cycles.preview.check_same_road``: 2 x config/gnss.yaml ``altitude_accuracy_m`` + 2 x
+``horizontal_accuracy_m`` x the grade; one line naming the file, the km where they part, by
+how much, and the rule). Distance 0 of a route is where the drive starts.
 """
 
 from __future__ import annotations

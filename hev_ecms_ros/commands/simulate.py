@@ -23,6 +23,7 @@ from hev_ecms_ros.commands.options import (
     add_route_argument,
     preview_text,
     route_preview,
+    unused_preview,
 )
 
 
@@ -75,7 +76,7 @@ def _run(args: argparse.Namespace) -> int:
     if not cycle.distance > 0:
         raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
     pt = Powertrain(load_vehicle_params())
-    preview = route_preview(args)
+    preview = route_preview(args, [cycle] if strat.uses_preview else [])
     r = run_scenario(cycle, pt, strat.name, horizon_s=args.horizon, preview=preview)
     dp = run_scenario(cycle, pt, "dp") if args.gap_to_dp and strat.name != "dp" else None
     for k, v in r.summary(dp).items():
@@ -90,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
         drive_m = float(travelled_distance(cycle.speed, cycle.dt)[-1])  # as the plan looks up
         print(f"route_coverage: {ahead.coverage(drive_m)}")
     elif args.route is not None:
-        print(f"route_preview: unused ({strat.name} plans over no route preview)")
+        print(f"route_preview: {unused_preview(strat.name)}")
     p = load_ecms_params()
     if strat.uses_horizon:
         prior = prior_history(args.horizon, p)
@@ -168,10 +169,16 @@ def _report(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pt = Powertrain(load_vehicle_params())
-    preview = route_preview(args)
     roads = list(dict.fromkeys([*args.road, *(["flat"] if args.with_flat else [])]))
+    uses_preview = any(get_strategy(n).uses_preview for n in args.strategies)
+    cycles = {
+        (number, road): observed(scenario_cycle(number, road=road))
+        for number in args.scenarios
+        for road in roads
+    }
+    preview = route_preview(args, list(cycles.values()) if uses_preview else [])
     summary = ["# hev-ecms report", ""]
-    if any(get_strategy(n).uses_preview for n in args.strategies):
+    if uses_preview:
         summary += [
             f"Route preview of the lookahead strategies: {preview_text(preview, 'scenario')}.",
             "",
@@ -179,7 +186,7 @@ def _report(args: argparse.Namespace) -> int:
     for number in args.scenarios:
         for road in roads:
             tag = f"s{number}{'' if road == 'flat' else '_' + road}"
-            cycle = observed(scenario_cycle(number, road=road))
+            cycle = cycles[number, road]
             results = [run_scenario(cycle, pt, "ecms-opt")]
             for name in args.strategies:
                 if name in ("ecms-opt",):

@@ -459,13 +459,30 @@ def test_a_lat_lon_csv_with_the_altitude_unit_in_brackets(tmp_path: Path) -> Non
     np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
 
 
-def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from hev_ecms_ros.cli import main
+def _wltc_trip(tmp_path: Path, name: str = "trip.csv") -> Path:
+    """The first 241 s of WLTC class 3b as a cycle file on the road of ``GOOD`` (300 m at its
+    start, 5 % down along the road: the altitude 300 - 0.05 x the distance travelled, which a
+    1 s cycle file's rows travel as speed x 1 s each, the first row none)."""
     from hev_ecms_ros.core import cycles
 
     w = cycles.wltc3b()
-    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
-    trip = _write(tmp_path, "trip.csv", "time_s,speed_kmh\n" + rows + "\n")
+    v = w.speed[:241]
+    s = np.concatenate(([0.0], np.cumsum(v[1:] * 1.0)))
+    rows = "".join(
+        f"{k},{3.6 * float(x)!r},{300.0 - 0.05 * float(d)!r}\n"
+        for k, (x, d) in enumerate(zip(v, s, strict=True))
+    )
+    return _write(tmp_path, name, "time_s,speed_kmh,altitude_m\n" + rows)
+
+
+# the route of _wltc_trip: 150 m down over 3000 m along the road
+GOOD = "distance_m,altitude_m\n0,300\n3000,150\n"
+
+
+def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hev_ecms_ros.cli import main
+
+    trip = _wltc_trip(tmp_path)
     bad = _write(tmp_path, "bad.csv", "distance_m,altitude_m\n5,1\n9,1\n")
     for cmd in ("simulate", "evaluate"):
         args = [cmd, "--cycle", str(trip), "--strategy", "lookahead-oracle", "--route", str(bad)]
@@ -474,7 +491,7 @@ def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         assert main(args) == 2
         err = capsys.readouterr().err
         assert f"{bad}: line 2: the first distance must be 0" in err and "Traceback" not in err
-    good = _write(tmp_path, "good.csv", "distance_m,altitude_m\n0,300\n3000,150\n")
+    good = _write(tmp_path, "good.csv", GOOD)
     args = ["simulate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "--horizon"]
     assert main([*args, "120", "--route", str(good)]) == 0
     out = capsys.readouterr().out
@@ -485,12 +502,9 @@ def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> N
     import csv
 
     from hev_ecms_ros.cli import main
-    from hev_ecms_ros.core import cycles
 
-    w = cycles.wltc3b()
-    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
-    trip = _write(tmp_path, "trip.csv", "time_s,speed_kmh\n" + rows + "\n")
-    good = _write(tmp_path, "good.csv", "distance_m,altitude_m\n0,300\n3000,150\n")
+    trip = _wltc_trip(tmp_path)
+    good = _write(tmp_path, "good.csv", GOOD)
     out = tmp_path / "o"
     argv = ["evaluate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "aecms"]
     assert main([*argv, "--horizon", "120", "--route", str(good), "--out", str(out)]) == 0
@@ -624,3 +638,29 @@ def test_a_cycle_files_own_road_with_a_35_percent_ramp_is_its_preview(tmp_path: 
     preview = RoutePreview.from_cycle(c)
     np.testing.assert_array_equal(preview.distance, s[moving])
     np.testing.assert_array_equal(preview.altitude, c.altitude[moving])
+
+
+def test_a_preview_of_another_road_than_the_one_driven_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A level trip (a cycle file without altitude) with the Sa Calobra descent as its
+    preview: simulate and evaluate refuse it in one line naming the file, where the two part
+    and the rule (``cycles.preview.check_same_road``); a strategy that plans over no preview
+    runs and says the route is unused."""
+    from hev_ecms_ros.cli import main
+    from hev_ecms_ros.core import cycles
+
+    w = cycles.wltc3b()
+    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
+    level = _write(tmp_path, "level.csv", "time_s,speed_kmh\n" + rows + "\n")
+    descent = "config/routes/descent_sa_calobra.csv"
+    for cmd in ("simulate", "evaluate"):
+        args = [cmd, "--cycle", str(level), "--strategy", "lookahead", "--horizon", "120"]
+        args += ["--route", descent] + (["--out", str(tmp_path / "o")] if cmd == "evaluate" else [])
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"{descent}: not the road driven (the road of level): at km 0.00" in err, err
+        assert "altitude_accuracy_m 15 m" in err and "\n" not in err and "Traceback" not in err
+    argv = ["simulate", "--cycle", str(level), "--strategy", "aecms", "--route", descent]
+    assert main(argv) == 0
+    assert "route_preview: unused (aecms plans over no route preview)" in capsys.readouterr().out

@@ -8,15 +8,27 @@ trace, ``DriveCycle``; a preview is a different type and the functions that take
 
 Distance is along the road from the route's start (the simulation's travelled distance,
 ``cycles.travelled_distance``); past the last point the road holds its last altitude.
+
+A preview says what the vehicle expects ahead; the road it drives is the cycle's own altitude.
+:func:`check_same_road` refuses a preview of another road than the one driven: over the
+distance both cover, the two altitudes, aligned by their median difference (a receiver's and a
+digital elevation model's datums differ by tens of metres), may differ at no distance by more
+than two altitudes of one road can (:func:`road_tolerance`: the vertical accuracy of each, and
+the horizontal accuracy of the place of each along the road times the grade there;
+config/gnss.yaml). It judges the climb and descent along distance, not positions: a flat road
+against a hilly preview, a preview of another road or one that starts elsewhere on the road
+part from the driven road where their altitudes do.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hev_ecms_ros.core.config import check_range, load_yaml
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
 from hev_ecms_ros.core.cycles.routes import Route, placed_on_profile, road_profile
 from hev_ecms_ros.core.types import FloatArray
@@ -111,7 +123,120 @@ def check_preview(preview: object, what: str) -> RoutePreview:
     return preview
 
 
-__all__ = ["RoutePreview", "check_preview"]
+@dataclass(frozen=True)
+class RoadTolerance:
+    """How far apart two altitude profiles of one road can be (config/gnss.yaml, sources
+    there): each altitude within ``vertical_m`` of the road's, each place along the road within
+    ``horizontal_m`` of where it is said to be (95 % bounds of a GNSS fix)."""
+
+    vertical_m: float  # config/gnss.yaml altitude_accuracy_m
+    horizontal_m: float  # config/gnss.yaml horizontal_accuracy_m
+
+    def at(self, grade: ArrayLike) -> FloatArray:
+        """m, the largest difference of the two altitudes where the road's grade (dh/ds) is
+        ``grade``: 2 x vertical (one error each) + 2 x horizontal x |grade| (the altitude a
+        place error of each moves along the road)."""
+        g = np.abs(np.asarray(grade, dtype=np.float64))
+        return np.asarray(2.0 * self.vertical_m + 2.0 * self.horizontal_m * g, dtype=np.float64)
+
+    def text(self) -> str:
+        return (
+            f"2 x altitude_accuracy_m {self.vertical_m:g} m + 2 x horizontal_accuracy_m "
+            f"{self.horizontal_m:g} m x the grade, config/gnss.yaml"
+        )
+
+
+def road_tolerance(path: str | Path | None = None) -> RoadTolerance:
+    """The accuracies of config/gnss.yaml (or of ``path``) that bound :func:`check_same_road`.
+
+    A preview's altitudes are a receiver's (a recorded track: ``altitude_accuracy_m``, the GPS
+    SPS bound cited there) or a digital elevation model's (a planned route, the files of
+    config/routes/); no DEM accuracy is configured, so a DEM is held to the same bound
+    (assumed: SRTM's own stated absolute height accuracy, 16 m at 90 % (Rodriguez et al., An
+    assessment of the SRTM topographic products, JPL D-31639, 2005), is of that size).
+    """
+    data = load_yaml("gnss" if path is None else path)
+    where = "gnss.yaml" if path is None else str(path)
+    for key in ("altitude_accuracy_m", "horizontal_accuracy_m"):
+        if key not in data:
+            raise ValueError(f"{where}: missing key {key!r}")
+    return RoadTolerance(
+        check_range(where, "altitude_accuracy_m", data["altitude_accuracy_m"], 0.0, 1e3),
+        check_range(where, "horizontal_accuracy_m", data["horizontal_accuracy_m"], 0.0, 1e3),
+    )
+
+
+@dataclass(frozen=True)
+class RoadComparison:
+    """The driven road against a preview over the distance both cover (``check_same_road``)."""
+
+    common_m: float  # m, the distance both cover (the shorter one's length)
+    offset_m: float  # m, the median of preview - driven altitude (the datums' difference)
+    worst_m: float  # m, the largest |preview - driven - offset|
+    worst_at_m: float  # m along the road where it is
+    parted_at_m: float | None  # m, the first distance beyond the tolerance (None: nowhere)
+    parted_by_m: float  # m, the difference (preview - driven - offset) there
+    tolerance_m: float  # m, the tolerance there
+
+
+def compare_roads(
+    preview: RoutePreview, driven: RoutePreview, tolerance: RoadTolerance | None = None
+) -> RoadComparison:
+    """``preview`` against the ``driven`` road (both along distance from the drive's start)
+    over the distance both cover, on a grid of one horizontal accuracy (no place along the
+    road is known closer than that): the altitudes aligned by the median of their difference,
+    the first distance where they differ by more than ``tolerance.at`` the preview's grade."""
+    tol = tolerance or road_tolerance()
+    common = min(preview.length, driven.length)
+    step = tol.horizontal_m if tol.horizontal_m > 0 else 1.0
+    s = np.linspace(0.0, common, max(int(np.ceil(common / step)), 1) + 1)
+    diff = preview.altitude_at(s) - driven.altitude_at(s)
+    offset = float(np.median(diff))
+    dev = diff - offset
+    allowed = tol.at(preview.grade_at(s))
+    worst = int(np.argmax(np.abs(dev)))
+    beyond = np.flatnonzero(np.abs(dev) > allowed)
+    k = int(beyond[0]) if beyond.size else worst
+    return RoadComparison(
+        float(common),
+        offset,
+        float(abs(dev[worst])),
+        float(s[worst]),
+        float(s[k]) if beyond.size else None,
+        float(dev[k]),
+        float(allowed[k]),
+    )
+
+
+def check_same_road(
+    preview: RoutePreview, driven: RoutePreview, tolerance: RoadTolerance | None = None
+) -> RoadComparison:
+    """:func:`compare_roads`, and a ValueError (one line naming the preview, the distance where
+    the two part, by how much, and the rule) when the preview is not the road driven."""
+    tol = tolerance or road_tolerance()
+    c = compare_roads(preview, driven, tol)
+    if c.parted_at_m is None:
+        return c
+    side = "above" if c.parted_by_m > 0 else "below"
+    raise ValueError(
+        f"{preview.source}: not the road driven ({driven.source}): at km "
+        f"{c.parted_at_m / 1e3:.2f} the preview is {abs(c.parted_by_m):.1f} m {side} it "
+        f"(up to {c.worst_m:.1f} m at km {c.worst_at_m / 1e3:.2f}), more than the "
+        f"{c.tolerance_m:.1f} m two altitudes of one road differ by there ({tol.text()}), "
+        f"compared over the {c.common_m / 1e3:.2f} km both cover, aligned by their median "
+        f"difference {c.offset_m:+.1f} m"
+    )
+
+
+__all__ = [
+    "RoadComparison",
+    "RoadTolerance",
+    "RoutePreview",
+    "check_preview",
+    "check_same_road",
+    "compare_roads",
+    "road_tolerance",
+]
 
 
 def preview_coverage(length_m: float, drive_m: float) -> str:
