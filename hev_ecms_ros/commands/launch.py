@@ -32,7 +32,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from hev_ecms_ros.commands.options import add_road_argument
+from hev_ecms_ros.commands.options import add_road_argument, unused_preview
 from hev_ecms_ros.launcher import EXIT_FAILED, EXIT_OK, EXIT_REFUSED
 
 
@@ -172,6 +172,8 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             compose=args.compose,
             background_nice=args.background_nice,
         )
+        if args.route is not None and not options.uses_preview:
+            print(f"route_preview: {unused_preview(_strategy_name(options.strategy))}")
         result = launch(options, on_finished=finished)
     except DomainInUse as exc:
         print(f"hev-ecms launch: refused: {exc}")
@@ -182,6 +184,15 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         print(f"FAILED:     {failure['recording']}")
         return EXIT_FAILED
     return EXIT_OK
+
+
+def _strategy_name(strategy: str | None) -> str:
+    """The ecms node's update law: ``strategy``, else its default (config/nodes.yaml)."""
+    if strategy is not None:
+        return strategy
+    from hev_ecms_ros.nodes.params import node_defaults
+
+    return str(node_defaults("ecms_node").get("strategy", "predictive"))
 
 
 def _non_negative(kind: type[int] | type[float]) -> Any:

@@ -134,7 +134,8 @@ def test_the_route_preview_line_against_the_recorded_drive(
     """401 recorded samples 1 s apart at 5 m/s travel 400 s x 5 m/s = 2000 m (the first sample
     is the start): the 1500 m preview the ecms node reports it planned over leaves the last
     500 m on the level road; a preview the replay published but the ecms node never got is
-    said so; a strategy that plans over no preview gets no such line."""
+    said so; a strategy that plans over no preview gets no such line, but the line simulate
+    prints for a route it does not use."""
     rec = tmp_path / "rec"
     route = tmp_path / "r.csv"
     diagnostics = {"replay_node": {"route_preview": f"{route}: 1500.0 m"}}
@@ -146,4 +147,9 @@ def test_the_route_preview_line_against_the_recorded_drive(
     lines = capsys.readouterr().out.strip().splitlines()
     found = [x for x in lines if x.startswith("route preview:")]
     assert found == ([] if says is None else [f"route preview: {tmp_path}/{says}"]), lines
+    # a strategy that plans over no preview: the route is said unused, as simulate says it
+    unused = [x for x in lines if x.startswith("route_preview:")]
+    assert unused == (
+        [] if says else [f"route_preview: unused ({strategy} plans over no route preview)"]
+    )
     assert any(x.startswith("samples:       401 (400 s, 2.005 km)") for x in lines)
