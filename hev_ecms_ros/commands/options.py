@@ -64,4 +64,17 @@ def preview_text(preview: Any, cycles: str = "cycle") -> str:
     ``--route`` (every ``cycles``'s) with its length, else each one's own road."""
     if preview is None:
         return f"each {cycles}'s own road, its altitude along distance (no `--route FILE`)"
-    return f"`{preview.source}` (`--route`, on every {cycles}), {preview.length / 1e3:.2f} km long"
+    text = f"`{preview.source}` (`--route`, on every {cycles}), {preview.length / 1e3:.2f} km long"
+    start = route_start(preview)
+    return text if start is None else f"{text} ({start})"
+
+
+def route_start(preview: Any) -> str | None:
+    """Where on its file's distances a preview starts, when not at 0 (``RoutePreview.origin_m``:
+    a profile CSV whose first row is elsewhere), for the summary; None at 0."""
+    if not preview.origin_m:
+        return None
+    return (
+        f"the drive starts at the file's first row, distance {preview.origin_m:g} m; the "
+        "file's distances are taken from there"
+    )

@@ -14,7 +14,10 @@
   separator ending every line ignored), either a profile, a distance and an altitude column
   (``distance_m``, ``distance``, ``distance_km``; the altitude names of ``readers.CSV_COLUMNS``;
   in any order, other columns ignored, read by the rules of ``routes.profile_from_rows``: as
-  ``config/routes/``), or a latitude, a longitude and an altitude column (names as the GNSS CSV
+  ``config/routes/``, except that the first row may be at any distance: distances are places
+  along a road, the drive starts at the first row and the distances are taken from it
+  (``RoutePreview.origin_m``; simulate's ``route_start:`` line and the results files say so)),
+  or a latitude, a longitude and an altitude column (names as the GNSS CSV
   reader takes them, case-insensitive, a unit in brackets or not: ``altitude (m)``; a file
   with both reads the positions).
 
@@ -443,12 +446,12 @@ def read_route_file(path: str | Path) -> RoutePreview:
     distance = [i for i, n in enumerate(names) if _distance_factor(p, lines[0][0], i, n)]
     roles = _roles(p, lines[0][0], names)
     if distance and not ("lat" in roles and "lon" in roles):
-        s, h = _profile(p, lines, distance)
+        s, h, origin = _profile(p, lines, distance)
+        return _preview(p, s, h, origin)
     else:
         # a CSV with a time column is a recorded track (a logger's export)
         points = _csv_points(p, [(lines[0][0], names), *lines[1:]])
         return _track_preview(p, points, "time" in roles)
-    return _preview(p, s, h)
 
 
 def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePreview:
@@ -467,10 +470,11 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
     return preview
 
 
-def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:
+def _preview(path: Path, s: np.ndarray, h: np.ndarray, origin_m: float = 0.0) -> RoutePreview:
     """The preview of a profile read, at the points that make a road (``routes.road_profile``:
-    the close points of a rounded altitude, taken above, step steeper than the road)."""
-    return RoutePreview(str(path), *road_profile(s, h))
+    the close points of a rounded altitude, taken above, step steeper than the road);
+    ``origin_m``: the file's distance at its 0 (``RoutePreview.origin_m``)."""
+    return RoutePreview(str(path), *road_profile(s, h), origin_m=origin_m)
 
 
 def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
@@ -490,9 +494,11 @@ def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
 
 def _profile(
     path: Path, lines: list[tuple[int, list[str]]], distance: list[int]
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, float]:
     """A profile CSV whose columns are found by name (any order, other columns ignored, units
-    in brackets), read by the profile's rules (``routes.profile_from_rows``)."""
+    in brackets), read by the profile's rules (``routes.profile_from_rows``) with its distances
+    taken from its first row (the drive starts there): (distance, altitude, the first row's
+    distance in m)."""
     number, names = lines[0]
     heights = _roles(path, number, [n.lower() for n in names]).get("height", [])
     if len(distance) > 1 or len(heights) != 1:
@@ -524,7 +530,8 @@ def _profile(
     )
     rows: list[tuple[int, list[str]]] = [(number, list(COLUMNS))]
     rows += [(k, [repr(s), repr(float(h))]) for (k, s, _), h in zip(values, filled, strict=True)]
-    return profile_from_rows(path, rows)
+    distance_m, altitude = profile_from_rows(path, rows, from_first_row=True)
+    return distance_m, altitude, values[0][1]
 
 
 __all__ = ["profile_of_points", "read_route_file"]

@@ -23,6 +23,7 @@ from hev_ecms_ros.commands.options import (
     add_route_argument,
     preview_text,
     route_preview,
+    route_start,
     unused_preview,
 )
 
@@ -87,6 +88,9 @@ def _run(args: argparse.Namespace) -> int:
     print(f"distance_km: {cycle.distance / 1e3}")
     if strat.uses_preview:
         print(f"route_preview: {args.route or 'the road of the cycle'}")
+        start = None if preview is None else route_start(preview)
+        if start is not None:
+            print(f"route_start: {start}")
         ahead = road_ahead(cycle, preview)
         drive_m = float(travelled_distance(cycle.speed, cycle.dt)[-1])  # as the plan looks up
         print(f"route_coverage: {ahead.coverage(drive_m)}")

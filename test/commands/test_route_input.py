@@ -483,14 +483,14 @@ def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     from hev_ecms_ros.cli import main
 
     trip = _wltc_trip(tmp_path)
-    bad = _write(tmp_path, "bad.csv", "distance_m,altitude_m\n5,1\n9,1\n")
+    bad = _write(tmp_path, "bad.csv", "distance_m,altitude_m\n5,1\n5,1\n")
     for cmd in ("simulate", "evaluate"):
         args = [cmd, "--cycle", str(trip), "--strategy", "lookahead-oracle", "--route", str(bad)]
         if cmd == "evaluate":
             args += ["--out", str(tmp_path / "o")]
         assert main(args) == 2
         err = capsys.readouterr().err
-        assert f"{bad}: line 2: the first distance must be 0" in err and "Traceback" not in err
+        assert f"{bad}: line 3: distance 5 m does not increase" in err and "Traceback" not in err
     good = _write(tmp_path, "good.csv", GOOD)
     args = ["simulate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "--horizon"]
     assert main([*args, "120", "--route", str(good)]) == 0
@@ -664,3 +664,29 @@ def test_a_preview_of_another_road_than_the_one_driven_is_refused(
     argv = ["simulate", "--cycle", str(level), "--strategy", "aecms", "--route", descent]
     assert main(argv) == 0
     assert "route_preview: unused (aecms plans over no route preview)" in capsys.readouterr().out
+
+
+def test_a_profile_csv_that_starts_past_0_is_taken_from_its_first_row(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Distances are places along a road: a profile whose first row is at 5000 m (a stretch
+    cut from a longer profile) starts the drive at that row, its distances taken from there
+    (before: refused, "the first distance must be 0"); simulate says so, and the drive on
+    that road passes the road check."""
+    from hev_ecms_ros.cli import main
+
+    later = _write(tmp_path, "later.csv", "distance_m,altitude_m\n5000,300\n8000,150\n")
+    r = read_route_file(later)
+    assert r.distance.tolist() == [0.0, 3000.0] and r.altitude.tolist() == [300.0, 150.0]
+    assert r.origin_m == 5000.0 and read_route_file(_write(tmp_path, "g.csv", GOOD)).origin_m == 0
+    km = read_route_file(_write(tmp_path, "km.csv", "distance_km,altitude_m\n2.5,10\n2.6,11\n"))
+    np.testing.assert_allclose(km.distance, [0.0, 100.0], rtol=0, atol=1e-9)
+    assert km.origin_m == 2500.0
+    trip = _wltc_trip(tmp_path)
+    argv = ["simulate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "--horizon", "120"]
+    assert main([*argv, "--route", str(later)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert (
+        "route_start: the drive starts at the file's first row, distance 5000 m; the file's "
+        "distances are taken from there"
+    ) in lines, lines

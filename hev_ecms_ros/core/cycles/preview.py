@@ -41,6 +41,9 @@ class RoutePreview:
     source: str  # where the preview comes from: a file, a route name, a cycle
     distance: FloatArray
     altitude: FloatArray
+    # m: the source's own distance at the preview's 0, the drive's start (a profile CSV whose
+    # first row is not at 0: its distances are taken from that row; 0 for every other source)
+    origin_m: float = 0.0
 
     def __post_init__(self) -> None:
         s = np.array(self.distance, dtype=np.float64).reshape(-1)

@@ -187,12 +187,13 @@ def read_profile(path: str | Path) -> tuple[FloatArray, FloatArray]:
 
 
 def profile_from_rows(
-    path: Path, rows: Sequence[tuple[int, Sequence[str]]]
+    path: Path, rows: Sequence[tuple[int, Sequence[str]]], from_first_row: bool = False
 ) -> tuple[FloatArray, FloatArray]:
     """(distance, altitude) of a profile's lines, each (line number, its values), the header
-    first: the header names exactly ``distance_m, altitude_m``; distance starts at 0 and
-    strictly increases; at least 2 rows; no step steeper than a road (:func:`too_steep`). ValueError
-    naming ``path`` and the line."""
+    first: the header names exactly ``distance_m, altitude_m``; distance starts at 0 (with
+    ``from_first_row``: anywhere, the distances returned taken from the first row's) and
+    strictly increases; at least 2 rows; no step steeper than a road (:func:`too_steep`).
+    ValueError naming ``path`` and the line (and the file's own distances)."""
     grade = load_grade_params()
     if not rows:
         raise ValueError(f"{path}: no header line; expected {','.join(COLUMNS)}")
@@ -206,7 +207,7 @@ def profile_from_rows(
             raise ValueError(f"{path}: line {number}: expected 2 values, got {len(fields)}")
         s = parse_finite(fields[0], f"{path}: line {number}, column 1 (distance_m)")
         h = parse_finite(fields[1], f"{path}: line {number}, column 2 (altitude_m)")
-        if not out and s != 0.0:
+        if not out and s != 0.0 and not from_first_row:
             raise ValueError(f"{path}: line {number}: the first distance must be 0, got {s:g} m")
         if out:
             ds = s - out[-1][0]
@@ -225,7 +226,7 @@ def profile_from_rows(
     if len(out) < 2:
         raise ValueError(f"{path}: {len(out)} data row(s); a route needs at least 2")
     arr = np.asarray(out, dtype=np.float64)
-    return arr[:, 0].copy(), arr[:, 1].copy()
+    return arr[:, 0] - arr[0, 0], arr[:, 1].copy()
 
 
 def load_route(name: str, path: str | Path | None = None) -> Route:
