@@ -134,7 +134,7 @@ def test_cycle_files_of_a_noisy_receiver_run(tmp_path: Path) -> None:
 
 def test_a_bad_cycle_file_is_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
-    bad.write_text("time_s,speed_kmh,altitude_m\n0,0,10\n1,5,nan\n2,5,11\n", encoding="utf-8")
+    bad.write_text("time_s,speed_kmh,altitude_m\n0,0,10\n1,5,x\n2,5,11\n", encoding="utf-8")
     rc, out = _cli("simulate", "--cycle", str(bad), "--strategy", "ecms-opt")
     lines = [ln for ln in out.splitlines() if ln.strip()]
     assert rc != 0 and len(lines) == 1, out

@@ -23,7 +23,8 @@
 
 A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
 interpolated along distance between the points around it, over a gap of up to
-:data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error.
+:data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error
+(``cycles.gaps.fill_altitude``, the rule a cycle file's missing altitudes follow too).
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
@@ -60,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
+from hev_ecms_ros.core.cycles.gaps import MAX_ALTITUDE_GAP_M, fill_altitude
 from hev_ecms_ros.core.cycles.grade import load_grade_params
 from hev_ecms_ros.core.cycles.preview import RoutePreview
 from hev_ecms_ros.core.cycles.routes import (
@@ -84,10 +86,6 @@ from hev_ecms_ros.gnsslog.readers import (
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
-# m: the longest stretch without altitude that is interpolated between the points around it: the
-# width of the moving average of the configured profiles (config/routes/README.md: centred
-# 200 m), so a filled gap holds no less of the road's shape than they do
-MAX_ALTITUDE_GAP_M = 200.0
 # m: the shortest stretch whose grade lengthens the road (along_the_road): the point spacing of
 # the configured profiles (config/routes/README.md: resampled every 10 m, written every 20 m)
 GRADE_BASE_M = 20.0
@@ -236,35 +234,6 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
     return out, measured
 
 
-def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Altitudes ``h`` of the points named ``where`` with those missing (nan) filled linearly
-    along the distance ``x`` between the nearest points that have one, over gaps of up to
-    :data:`MAX_ALTITUDE_GAP_M`; ValueError naming the gap's first point otherwise."""
-    h = np.array(h, dtype=np.float64)
-    gone = np.isnan(h)
-    if not gone.any():
-        return h
-    if gone.all():
-        raise ValueError(f"{path}: no point has an altitude; a route preview needs the altitude")
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], gone.astype(np.int8), [0]))))
-    for a, b in zip(edges[::2], edges[1::2], strict=True):  # points a .. b - 1 have none
-        if a == 0 or b == h.size:
-            side = "before" if a == 0 else "after"
-            raise ValueError(
-                f"{path}: {where[a]}: no altitude, and no point {side} it has one to "
-                "interpolate from; a route preview needs the altitude"
-            )
-        span = float(x[b] - x[a - 1])
-        if span > MAX_ALTITUDE_GAP_M:
-            raise ValueError(
-                f"{path}: {where[a]}: no altitude over {span:.0f} m (to {where[b - 1]}); "
-                f"gaps of up to {MAX_ALTITUDE_GAP_M:.0f} m between points with one are "
-                "interpolated"
-            )
-        h[a:b] = np.interp(x[a:b], [x[a - 1], x[b]], [h[a - 1], h[b]])
-    return h
-
-
 def _roles(path: Path, number: int, names: list[str]) -> dict[str, list[int]]:
     """role -> the columns that name it (``readers.csv_roles``: ``altitude (m)`` is
     ``altitude_m``, ``altitude (ft)`` a ValueError naming the unit)."""
@@ -340,7 +309,7 @@ def profile_of_points(
     lon = np.array([p[2] for p in points])
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
-    h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
+    h = fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
     grade = load_grade_params()
     x, alt, last = [0.0], [float(h[0])], 0
     off = 0  # the first point of a run steeper than a road from the last kept one (0: none)
@@ -522,7 +491,7 @@ def _profile(
             else parse_finite(fields[a], f"{path}: line {k}, column {a + 1} ({names[a]})")
         )
         values.append((k, s, h))
-    filled = _fill_altitude(
+    filled = fill_altitude(
         path,
         [f"line {k}" for k, _, _ in values],
         np.array([h for _, _, h in values]),

@@ -66,6 +66,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hev_ecms_ros.core.cycles.gaps import MISSING
 from hev_ecms_ros.gnsslog.track import (
     LAST_TIME_NS,
     STATUS_FIX,
@@ -1112,7 +1113,7 @@ CSV_FIX_KINDS = {
     "simulator": False,
 }
 # a missing value of a row (what spreadsheets and pandas write for one)
-CSV_MISSING = frozenset({"", "nan", "na", "n/a", "null", "none"})
+CSV_MISSING = MISSING  # the cells that hold no value (cycles.gaps: route and cycle files too)
 
 
 def read_csv(path: Path) -> GnssTrack:

@@ -8,6 +8,12 @@ Format
   optionally ``altitude_m``, in any order, each once; any other name is an error.
 * One data row per sample: a finite number in every column; speed >= 0 km/h; time in s,
   strictly increasing; at least 2 rows. Any sample period, also non-uniform.
+* An ``altitude_m`` cell may be empty or ``nan`` (``cycles.gaps.MISSING``): the altitude there
+  is interpolated along the distance travelled between the rows around it that have one, over
+  a gap of up to ``gaps.MAX_ALTITUDE_GAP_M`` (200 m), the rule of the route files
+  (``gaps.fill_altitude``); a longer gap, or one at the first or last row, is an error naming
+  the line. The distance up to row k is that of :func:`cycle.travelled_distance`: the sum of
+  each row's speed times the time since the row before.
 
 Resampling (:func:`resample`)
 -----------------------------
@@ -36,12 +42,15 @@ import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.cycle import KMH, DriveCycle
+from hev_ecms_ros.core.cycles.gaps import MISSING, fill_altitude
 from hev_ecms_ros.core.cycles.grade import slope_from_altitude
 from hev_ecms_ros.core.types import FloatArray
 
 MODEL_DT = 1.0  # s: the standard cycles', the database's and the prior history's sample period
 REQUIRED = ("time_s", "speed_kmh")
 OPTIONAL = ("altitude_m",)
+# why a missing altitude must be filled, for the error of a gap too long to
+NEEDS = "an altitude column needs one at every row, or gaps between rows that have one"
 RESAMPLING = (
     "linear interpolation of speed and altitude on the uniform grid t0 + k·dt "
     "(k = 0 .. floor((t_end - t0) / dt)), time starting at 0"
@@ -108,7 +117,11 @@ def read_csv_rows(path: str | Path) -> tuple[dict[str, FloatArray], list[int]]:
                 f"the header has {len(names)} columns ({', '.join(names)})"
             )
         row = {
-            n: _value(p, number, i, n, f)
+            n: (
+                math.nan  # no altitude here: filled along distance (read_cycle_csv)
+                if n in OPTIONAL and f.strip().lower() in MISSING
+                else _value(p, number, i, n, f)
+            )
             for i, (n, f) in enumerate(zip(names, fields, strict=True), 1)
         }
         speed_col = names.index("speed_kmh") + 1
@@ -177,9 +190,14 @@ def read_cycle_csv(path: str | Path, dt: float = MODEL_DT, name: str | None = No
             f"(lines {lines[0]}-{lines[-1]}), less than one sample period ({dt:g} s): fewer "
             "than 2 samples after resampling, a cycle needs at least 2"
         )
-    return resample(
-        name or p.stem, cols["time_s"], cols["speed_kmh"] * KMH, cols.get("altitude_m"), dt
-    )
+    v = cols["speed_kmh"] * KMH
+    h = cols.get("altitude_m")
+    if h is not None:
+        # the distance travelled up to each row, as cycle.travelled_distance counts it (row k
+        # covers the time since row k - 1 at its speed)
+        s = np.concatenate(([0.0], np.cumsum(v[1:] * np.diff(t))))
+        h = fill_altitude(p, [f"line {n}" for n in lines], h, s, NEEDS)
+    return resample(name or p.stem, t, v, h, dt)
 
 
 def write_cycle_csv(

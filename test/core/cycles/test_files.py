@@ -1,0 +1,57 @@
+"""Cycle files (``cycles.files``): missing altitudes, filled by the route files' rule."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.commands.route_input import read_route_file
+from hev_ecms_ros.core.cycles import read_cycle_csv
+
+
+def _cycle(tmp_path: Path, altitudes: list[str], speed_kmh: float = 36.0) -> Path:
+    """Rows 1 s apart at ``speed_kmh`` (36 km/h: 10 m per row after the first)."""
+    rows = "".join(f"{k},{speed_kmh:g},{h}\n" for k, h in enumerate(altitudes))
+    p = tmp_path / "c.csv"
+    p.write_text("time_s,speed_kmh,altitude_m\n" + rows, encoding="utf-8")
+    return p
+
+
+def test_missing_altitudes_are_interpolated_along_distance(tmp_path: Path) -> None:
+    """An empty cell and a ``nan`` between 100 m and 130 m, 10 m of road apart each: 110, 120
+    (before: refused, a cell that is not a finite number)."""
+    c = read_cycle_csv(_cycle(tmp_path, ["100", "", "NaN", "130", "131"]))
+    np.testing.assert_allclose(c.altitude, [100.0, 110.0, 120.0, 130.0, 131.0], rtol=0, atol=1e-9)
+
+
+def test_a_gap_while_standing_holds_the_last_altitude(tmp_path: Path) -> None:
+    """0 m between the rows around the gap (speed 0): the altitude before it, held."""
+    c = read_cycle_csv(_cycle(tmp_path, ["100", "nan", "102"], speed_kmh=0.0))
+    assert c.altitude.tolist() == [100.0, 100.0, 102.0]
+
+
+@pytest.mark.parametrize(
+    ("altitudes", "says"),
+    [
+        # 22 rows of 10 m from line 2 (100 m) to line 24: 220 m without altitude
+        (["100", *[""] * 21, "120"], r"c\.csv: line 3: no altitude over 220 m \(to line 23\); "),
+        (["", "100", "101"], r"c\.csv: line 2: no altitude, and no point before it has one"),
+        (["100", "101", "nan"], r"c\.csv: line 4: no altitude, and no point after it has one"),
+        (["nan", "nan"], r"c\.csv: no point has an altitude"),
+    ],
+)
+def test_a_gap_the_rule_does_not_bridge_is_refused_as_in_a_route_file(
+    tmp_path: Path, altitudes: list[str], says: str
+) -> None:
+    """Beyond 200 m, or at the first or the last row: the route files' error (one function),
+    the same words for the same gap in a profile CSV of those distances."""
+    with pytest.raises(ValueError, match=says):
+        read_cycle_csv(_cycle(tmp_path, altitudes))
+    if len(altitudes) > 3:  # the same 220 m gap in a route file, its rows 10 m apart
+        rows = "".join(f"{10 * k},{h}\n" for k, h in enumerate(altitudes))
+        route = tmp_path / "c.csv"
+        route.write_text("distance_m,altitude_m\n" + rows, encoding="utf-8")
+        with pytest.raises(ValueError, match=says):
+            read_route_file(route)
