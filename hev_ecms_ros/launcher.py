@@ -492,8 +492,9 @@ def check_route(options: LaunchOptions, bag: Path | None, dt: float | None = Non
     """The route file of ``options`` read (``commands.route_input``), and, when the ecms node's
     strategy plans over it, checked against the road the ``bag`` drives
     (``cycles.preview.check_same_road`` against the bag's own road as the replay publishes it
-    without a route file, at the sample period ``dt``, default config/nodes.yaml's); the
-    sample period. ValueError / FileNotFoundError (one line) before any process starts."""
+    without a route file, and its fixes' places, at the sample period ``dt``, default
+    config/nodes.yaml's); the sample period. ValueError / FileNotFoundError (one line) before
+    any process starts."""
     from hev_ecms_ros.commands.route_input import read_route_file
 
     if dt is None:
@@ -504,10 +505,11 @@ def check_route(options: LaunchOptions, bag: Path | None, dt: float | None = Non
         return dt
     preview = read_route_file(options.route)
     if options.uses_preview and bag is not None:
-        from hev_ecms_ros.bag.replay_input import replay_route_preview
+        from hev_ecms_ros.bag.replay_input import bag_road
         from hev_ecms_ros.core.cycles.preview import check_same_road
 
-        check_same_road(preview, replay_route_preview(bag, None, dt))
+        road, where = bag_road(bag, dt)
+        check_same_road(preview, road, positions=where)
     return dt
 
 

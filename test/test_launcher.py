@@ -739,3 +739,22 @@ def test_the_launch_refuses_a_route_of_another_road_than_the_bags(
         launcher.check_route(lookahead, flat, 1.0)
     assert launcher.check_route(lookahead, descent, 1.0) == 1.0
     launcher.check_route(LaunchOptions(bag=str(flat), strategy="aecms", route=route), flat, 1.0)
+
+
+def test_the_launch_refuses_a_route_beside_the_bags_road(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``check_route`` compares the bag's fixes with a route that has places: a level route
+    100 m north of the level bags/jn1015 (test_route_input's) is refused, the one on it passes."""
+    from test.commands.test_route_input import _parallel_route
+
+    monkeypatch.chdir(REPO)
+    bag = Path("bags/jn1015")
+    for north, refused in ((0.0, False), (100.0, True)):
+        route = _parallel_route(tmp_path, f"r{north:g}.gpx", north)
+        options = LaunchOptions(bag=str(bag), strategy="lookahead", route=route)
+        if not refused:
+            launcher.check_route(options, bag, 1.0)
+            continue
+        with pytest.raises(ValueError, match=r"r100\.gpx: not the road driven .* 100\.0 m off"):
+            launcher.check_route(options, bag, 1.0)

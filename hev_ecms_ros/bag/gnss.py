@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import GNSS_FIX_FRAME, GNSS_VELOCITY_FRAME
+from hev_ecms_ros.core.cycles.preview import WGS84_A, WGS84_F, Positions
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -48,8 +49,6 @@ BAG_START_NS = 1_700_000_000 * 1_000_000_000  # 2023-11-14T22:13:20Z, an arbitra
 ORIGIN_LAT_DEG = 51.4486
 ORIGIN_LON_DEG = 5.4907
 ORIGIN_ALT_M = 0.0
-WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
-WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
 FIX_FRAME = GNSS_FIX_FRAME  # the frame ids of the GNSS messages (REP-105 names: codec.py)
 VEL_FRAME = GNSS_VELOCITY_FRAME
 SERVICE_GPS = 1  # sensor_msgs/NavSatStatus.SERVICE_GPS
@@ -285,6 +284,17 @@ def cycle_from_gnss_bag(
     sample_period_s: float = 1.0,
     bridge_gaps: bool = False,
 ) -> DriveCycle:
+    """:func:`gnss_bag_drive`'s cycle."""
+    return gnss_bag_drive(path, name, speed_mode, sample_period_s, bridge_gaps)[0]
+
+
+def gnss_bag_drive(
+    path: str | Path,
+    name: str | None = None,
+    speed_mode: SpeedMode = "norm",
+    sample_period_s: float = 1.0,
+    bridge_gaps: bool = False,
+) -> tuple[DriveCycle, Positions]:
     """The DriveCycle a GNSS bag describes, derived as the history node derives it: the fix and
     the velocity of each header stamp paired; fixes of any rate onto the model grid of
     ``sample_period_s`` (``core.onboard.FixGrid``: the first fix within half the receiver's period
@@ -297,7 +307,8 @@ def cycle_from_gnss_bag(
     around it instead, and a fix without a height the altitude interpolated between those with
     one (all level where none has one) (what a road needs: the bag's own road of a receiver
     slower than the model grid, with dropouts or without heights; not an offline run of the
-    drive)."""
+    drive). And the fix's place of each sample (bridged as the altitude) at its travelled
+    distance (``cycles.travelled_distance``)."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
@@ -322,6 +333,7 @@ def cycle_from_gnss_bag(
     demand = GnssDemand(SampleGrid(sample_period_s), speed_mode)
     samples: list[DemandSample] = []
     altitudes: list[float] = []
+    places: list[tuple[float, float]] = []
     for ns in stamps:
         for r in grid.add(ns, ns):
             if samples and r.k != samples[-1].k + 1 and not bridge_gaps:
@@ -345,6 +357,7 @@ def cycle_from_gnss_bag(
             demand.commit(d)
             samples.append(d)
             altitudes.append(fixes[f][0])
+            places.append(fixes[f][2:])
     k = np.array([d.k for d in samples], dtype=np.float64)
     time = np.array([d.drive_time_s for d in samples])
     speed = np.array([d.speed for d in samples])
@@ -355,10 +368,15 @@ def cycle_from_gnss_bag(
         alt = np.zeros(alt.size)
     elif not known.all():
         alt = np.interp(k, k[known], alt[known])
+    lat, lon = (np.array([p[i] for p in places]) for i in (0, 1))
     full = np.arange(k[0], k[-1] + 1.0)
     if full.size != k.size:  # gaps bridged (only with bridge_gaps: refused above otherwise)
-        time, speed, slope, alt = (np.interp(full, k, x) for x in (time, speed, slope, alt))
-    return cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
+        time, speed, slope, alt, lat, lon = (
+            np.interp(full, k, x) for x in (time, speed, slope, alt, lat, lon)
+        )
+    cycle = cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
+    where = Positions(cycles.travelled_distance(cycle.speed, cycle.dt), lat, lon)
+    return cycle, where
 
 
 def make_bags(out: str | Path, names: tuple[str, ...] = BAG_NAMES) -> list[Path]:

@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     from hev_ecms_ros.bag.reader import BagMessage
 
 if TYPE_CHECKING:  # the replay loads the core's cycles only when it publishes a preview
-    from hev_ecms_ros.core.cycles.preview import RoutePreview
+    from hev_ecms_ros.core.cycles.preview import Positions, RoutePreview
 
 
 @dataclass(frozen=True)
@@ -295,8 +295,14 @@ def replay_route_preview(
         from hev_ecms_ros.commands.route_input import read_route_file
 
         return read_route_file(route)
-    from hev_ecms_ros.bag.gnss import cycle_from_gnss_bag
+    return bag_road(bag, sample_period_s)[0]
+
+
+def bag_road(bag: str | Path, sample_period_s: float = 1.0) -> tuple[RoutePreview, Positions]:
+    """The bag's own road (``RoutePreview.from_cycle`` of the cycle the bag describes, its grid
+    times without a fix bridged) and the places its samples were at."""
+    from hev_ecms_ros.bag.gnss import gnss_bag_drive
     from hev_ecms_ros.core.cycles.preview import RoutePreview
 
-    cycle = cycle_from_gnss_bag(bag, sample_period_s=sample_period_s, bridge_gaps=True)
-    return RoutePreview.from_cycle(cycle, f"the road of {bag}")
+    cycle, where = gnss_bag_drive(bag, sample_period_s=sample_period_s, bridge_gaps=True)
+    return RoutePreview.from_cycle(cycle, f"the road of {bag}"), where

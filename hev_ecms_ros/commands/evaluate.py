@@ -45,6 +45,7 @@ def _cases(args: argparse.Namespace, uses_preview: bool = True) -> list[Any]:
     from hev_ecms_ros.commands import cycle_input
 
     cases = [cycle_input.read_cycle_file(f) for f in args.cycle or []]
+    bags = [f if cycle_input.is_bag(Path(f)) else None for f in args.cycle or []]
     for road in dict.fromkeys(args.road):
         cases += [cycle_input.standard_input(n, road) for n in args.standard or []]
         cases += [cycle_input.scenario_input(n, road) for n in args.scenario or []]
@@ -56,7 +57,9 @@ def _cases(args: argparse.Namespace, uses_preview: bool = True) -> list[Any]:
         n = seen.get(c.label, 0)
         seen[c.label] = n + 1
         out.append(c if n == 0 else replace(c, label=f"{c.label}#{n + 1}"))
-    preview = route_preview(args, [c.cycle for c in out] if uses_preview else [])
+    bags += [None] * (len(out) - len(bags))  # the standard cycles and scenarios
+    driven = [(c.cycle, b) for c, b in zip(out, bags, strict=True)]
+    preview = route_preview(args, driven if uses_preview else [])
     return out if preview is None else [replace(c, preview=preview) for c in out]
 
 

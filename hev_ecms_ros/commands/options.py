@@ -39,18 +39,25 @@ def add_route_argument(parser: argparse.ArgumentParser) -> Any:
     return parser.add_argument("--route", metavar="FILE", default=None, help=ROUTE_HELP)
 
 
-def route_preview(args: argparse.Namespace, driven: Sequence[Any] = ()) -> Any:
+def route_preview(args: argparse.Namespace, driven: Sequence[tuple[Any, Any]] = ()) -> Any:
     """The RoutePreview of ``--route FILE`` (``commands.route_input``), None without one;
-    ValueError (one line) when it is not the road of every cycle of ``driven`` (the cycles a
-    strategy plans over it on: ``cycles.preview.check_same_road`` against each one's own road)."""
+    ValueError (one line) when it is not the road of every drive of ``driven`` (the cycles a
+    strategy plans over it on, each with its GNSS bag's path or None:
+    ``cycles.preview.check_same_road`` against each one's own road, and, a bag's, against its
+    fixes' places when the route has places)."""
     if getattr(args, "route", None) is None:
         return None
     from hev_ecms_ros.commands.route_input import read_route_file
     from hev_ecms_ros.core.cycles.preview import RoutePreview, check_same_road
 
     preview = read_route_file(args.route)
-    for cycle in driven:
-        check_same_road(preview, RoutePreview.from_cycle(cycle))
+    for cycle, bag in driven:
+        where = None
+        if bag is not None and preview.path is not None:
+            from hev_ecms_ros.bag.gnss import gnss_bag_drive
+
+            where = gnss_bag_drive(bag, sample_period_s=cycle.dt, bridge_gaps=True)[1]
+        check_same_road(preview, RoutePreview.from_cycle(cycle), positions=where)
     return preview
 
 

@@ -48,13 +48,16 @@ own road (its altitude; level for a cycle without one) by more than two altitude
 can differ, over the distance both cover, aligned by their median difference
 (``cycles.preview.check_same_road``: 2 x config/gnss.yaml ``altitude_accuracy_m`` + 2 x
 ``horizontal_accuracy_m`` x the grade; one line naming the file, the km where they part, by
-how much, and the rule). Distance 0 of a route is where the drive starts.
+how much, and the rule); a route with places (GPX, TCX, lat/lon CSV: kept as
+``RoutePreview.path``) is also refused when a GNSS bag's fixes run more than 2 x
+``horizontal_accuracy_m`` off its line. Distance 0 of a route is where the drive starts.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +66,7 @@ import numpy as np
 from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.gaps import MAX_ALTITUDE_GAP_M, fill_altitude
 from hev_ecms_ros.core.cycles.grade import load_grade_params
-from hev_ecms_ros.core.cycles.preview import RoutePreview
+from hev_ecms_ros.core.cycles.preview import Positions, RoutePreview
 from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
     profile_from_rows,
@@ -427,7 +430,11 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
     """The preview of a track's points; a recorded one (``measured``) is refused when fewer
     than half its points are within a road's grade of the one kept before."""
     s, h = profile_of_points(path, points, measured)
-    preview = _preview(path, s, h)
+    lat = np.array([p[1] for p in points])
+    lon = np.array([p[2] for p in points])
+    along = np.concatenate(([0.0], np.cumsum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1])))
+    # where the road runs, for the check that it is the road driven (cycles.preview)
+    preview = replace(_preview(path, s, h), path=Positions(along, lat, lon))
     if measured and 2 * preview.distance.size < s.size:
         # the road keeps the points within a road's grade of the one before: a receiver's
         # altitude errors give up a few, a path or a flight most

@@ -77,7 +77,8 @@ def _run(args: argparse.Namespace) -> int:
     if not cycle.distance > 0:
         raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
     pt = Powertrain(load_vehicle_params())
-    preview = route_preview(args, [cycle] if strat.uses_preview else [])
+    bag = args.cycle if args.cycle is not None and cycle_input.is_bag(Path(args.cycle)) else None
+    preview = route_preview(args, [(cycle, bag)] if strat.uses_preview else [])
     r = run_scenario(cycle, pt, strat.name, horizon_s=args.horizon, preview=preview)
     dp = run_scenario(cycle, pt, "dp") if args.gap_to_dp and strat.name != "dp" else None
     for k, v in r.summary(dp).items():
@@ -180,7 +181,7 @@ def _report(args: argparse.Namespace) -> int:
         for number in args.scenarios
         for road in roads
     }
-    preview = route_preview(args, list(cycles.values()) if uses_preview else [])
+    preview = route_preview(args, [(c, None) for c in cycles.values()] if uses_preview else [])
     summary = ["# hev-ecms report", ""]
     if uses_preview:
         summary += [

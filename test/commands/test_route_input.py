@@ -690,3 +690,44 @@ def test_a_profile_csv_that_starts_past_0_is_taken_from_its_first_row(
         "route_start: the drive starts at the file's first row, distance 5000 m; the file's "
         "distances are taken from there"
     ) in lines, lines
+
+
+def _parallel_route(tmp_path: Path, name: str, north_m: float) -> Path:
+    """A planned route (GPX <rte>, level at 0 m) east along the parallel of the shipped
+    bags' origin (bag.gnss: they drive east from it, altitude 0 m), ``north_m`` north of it,
+    points every 100 m for 5 km."""
+    from hev_ecms_ros.bag.gnss import ORIGIN_LAT_DEG, ORIGIN_LON_DEG, prime_vertical_radius
+
+    e2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
+    sin = math.sin(math.radians(ORIGIN_LAT_DEG))
+    meridian = 6378137.0 * (1 - e2) / (1 - e2 * sin * sin) ** 1.5
+    lat = ORIGIN_LAT_DEG + math.degrees(north_m / meridian)
+    parallel = prime_vertical_radius(ORIGIN_LAT_DEG) * math.cos(math.radians(ORIGIN_LAT_DEG))
+    points = "".join(
+        f'<rtept lat="{lat!r}" lon="{ORIGIN_LON_DEG + math.degrees(100.0 * k / parallel)!r}">'
+        "<ele>0</ele></rtept>"
+        for k in range(51)
+    )
+    return _write(tmp_path, name, _gpx(points, "rte"))
+
+
+def test_a_route_beside_the_road_of_a_bag_is_refused_by_its_places(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """bags/jn1015 (level, east along its origin's parallel): a level route along that
+    parallel passes, the same route 100 m north (another road, the same altitude) is refused
+    by the fixes' places, in one line (the altitudes alone cannot tell them apart)."""
+    from hev_ecms_ros.cli import main
+
+    argv = ["simulate", "--cycle", "bags/jn1015", "--strategy", "lookahead-oracle"]
+    argv += ["--horizon", "120", "--route"]
+    assert main([*argv, str(_parallel_route(tmp_path, "on.gpx", 0.0))]) == 0
+    capsys.readouterr()
+    north = _parallel_route(tmp_path, "north.gpx", 100.0)
+    assert main([*argv, str(north)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert (
+        f"{north}: not the road driven (the road of jn1015): at km 0.00 the drive is 100.0 m off"
+        in err
+    ), err
+    assert "2 x horizontal_accuracy_m 9 m" in err and "\n" not in err

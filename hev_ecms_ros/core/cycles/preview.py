@@ -15,9 +15,12 @@ distance both cover, the two altitudes, aligned by their median difference (a re
 digital elevation model's datums differ by tens of metres), may differ at no distance by more
 than two altitudes of one road can (:func:`road_tolerance`: the vertical accuracy of each, and
 the horizontal accuracy of the place of each along the road times the grade there;
-config/gnss.yaml). It judges the climb and descent along distance, not positions: a flat road
-against a hilly preview, a preview of another road or one that starts elsewhere on the road
-part from the driven road where their altitudes do.
+config/gnss.yaml). It judges the climb and descent along distance: a flat road against a
+hilly preview, a preview of another road or one that starts elsewhere on the road part from
+the driven road where their altitudes do. When both have places (a GNSS bag's fixes, a GPX or
+TCX route or a lat/lon CSV: ``RoutePreview.path``), each place the drive reaches within the
+preview's length must also lie within two horizontal accuracies of the route's line
+(:func:`off_the_route`): a road beside the driven one at the same altitude is refused too.
 """
 
 from __future__ import annotations
@@ -33,6 +36,32 @@ from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
 from hev_ecms_ros.core.cycles.routes import Route, placed_on_profile, road_profile
 from hev_ecms_ros.core.types import FloatArray
 
+WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
+WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
+
+
+@dataclass(frozen=True)
+class Positions:
+    """Places on the WGS-84 ellipsoid in order (a route's points, a drive's samples), each at
+    ``distance_m`` from the first (a drive's travelled distance; a route's along its points)."""
+
+    distance_m: FloatArray
+    latitude_deg: FloatArray
+    longitude_deg: FloatArray
+
+    def __post_init__(self) -> None:
+        arrays = [
+            np.array(a, dtype=np.float64).reshape(-1)
+            for a in (self.distance_m, self.latitude_deg, self.longitude_deg)
+        ]
+        if len({a.size for a in arrays}) != 1 or arrays[0].size < 1:
+            raise ValueError("positions: distance, latitude and longitude of one size >= 1")
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise ValueError("positions: distance, latitude and longitude must be finite")
+        for name, a in zip(("distance_m", "latitude_deg", "longitude_deg"), arrays, strict=True):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
 
 @dataclass(frozen=True)
 class RoutePreview:
@@ -44,6 +73,9 @@ class RoutePreview:
     # m: the source's own distance at the preview's 0, the drive's start (a profile CSV whose
     # first row is not at 0: its distances are taken from that row; 0 for every other source)
     origin_m: float = 0.0
+    # where the road runs (a GPX/TCX route or a lat/lon CSV: its points in order), None when
+    # the source has no positions (a profile, a cycle); only check_same_road reads it
+    path: Positions | None = None
 
     def __post_init__(self) -> None:
         s = np.array(self.distance, dtype=np.float64).reshape(-1)
@@ -211,13 +243,64 @@ def compare_roads(
     )
 
 
+def off_the_route(route: Positions, drive: Positions) -> FloatArray:
+    """m, each ``drive`` position's distance from the ``route``'s line (its points joined by
+    straight segments), in the tangent plane at that position (east = N cos φ Δλ, north =
+    M Δφ, N and M the WGS-84 radii of curvature at φ: within a fraction of a per cent of the
+    geodesic over the few kilometres a nearest segment is away, and exact at 0)."""
+    e2 = WGS84_F * (2.0 - WGS84_F)
+    rlat, rlon = np.radians(route.latitude_deg), np.radians(route.longitude_deg)
+    out = np.empty(drive.distance_m.size)
+    for a in range(0, out.size, 256):  # 256 positions x every segment at a time
+        lat = np.radians(drive.latitude_deg[a : a + 256])[:, None]
+        lon = np.radians(drive.longitude_deg[a : a + 256])[:, None]
+        w = 1.0 - e2 * np.sin(lat) ** 2
+        n_radius = WGS84_A / np.sqrt(w)
+        m_radius = WGS84_A * (1.0 - e2) / w**1.5
+        dlon = (rlon[None, :] - lon + np.pi) % (2.0 * np.pi) - np.pi
+        x = n_radius * np.cos(lat) * dlon  # the route's points around each position, m
+        y = m_radius * (rlat[None, :] - lat)
+        if x.shape[1] == 1:
+            out[a : a + 256] = np.hypot(x[:, 0], y[:, 0])
+            continue
+        x0, y0, dx, dy = x[:, :-1], y[:, :-1], np.diff(x, axis=1), np.diff(y, axis=1)
+        length2 = dx * dx + dy * dy
+        t = np.where(length2 > 0, -(x0 * dx + y0 * dy) / np.where(length2 > 0, length2, 1.0), 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        out[a : a + 256] = np.min(np.hypot(x0 + t * dx, y0 + t * dy), axis=1)
+    return out
+
+
 def check_same_road(
-    preview: RoutePreview, driven: RoutePreview, tolerance: RoadTolerance | None = None
+    preview: RoutePreview,
+    driven: RoutePreview,
+    tolerance: RoadTolerance | None = None,
+    positions: Positions | None = None,
 ) -> RoadComparison:
     """:func:`compare_roads`, and a ValueError (one line naming the preview, the distance where
-    the two part, by how much, and the rule) when the preview is not the road driven."""
+    the two part, by how much, and the rule) when the preview is not the road driven. With the
+    drive's ``positions`` and a preview that has its own (``RoutePreview.path``), also each
+    position the drive reaches within the preview's length is to be within 2 x
+    ``horizontal_accuracy_m`` of the route's line (:func:`off_the_route`: the drive's and the
+    route's places each within one accuracy; a lane's offset from a planned route's line, a
+    few metres, is taken to be within that, assumed: no road width is configured)."""
     tol = tolerance or road_tolerance()
     c = compare_roads(preview, driven, tol)
+    if c.parted_at_m is None and positions is not None and preview.path is not None:
+        on = positions.distance_m <= preview.length
+        off = off_the_route(preview.path, positions)
+        beyond = np.flatnonzero(on & (off > 2.0 * tol.horizontal_m))
+        if beyond.size:
+            k = int(beyond[0])
+            worst = int(np.argmax(np.where(on, off, -1.0)))
+            raise ValueError(
+                f"{preview.source}: not the road driven ({driven.source}): at km "
+                f"{positions.distance_m[k] / 1e3:.2f} the drive is {off[k]:.1f} m off the "
+                f"route's line (up to {off[worst]:.1f} m at km "
+                f"{positions.distance_m[worst] / 1e3:.2f}), more than 2 x "
+                f"horizontal_accuracy_m {tol.horizontal_m:g} m (config/gnss.yaml: the drive's "
+                "and the route's places each within it)"
+            )
     if c.parted_at_m is None:
         return c
     side = "above" if c.parted_by_m > 0 else "below"
@@ -232,12 +315,16 @@ def check_same_road(
 
 
 __all__ = [
+    "WGS84_A",
+    "WGS84_F",
+    "Positions",
     "RoadComparison",
     "RoadTolerance",
     "RoutePreview",
     "check_preview",
     "check_same_road",
     "compare_roads",
+    "off_the_route",
     "road_tolerance",
 ]
 

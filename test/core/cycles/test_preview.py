@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from hev_ecms_ros.commands import cycle_input
 from hev_ecms_ros.commands.route_input import read_route_file
 from hev_ecms_ros.core.cycles.preview import (
+    Positions,
     RoutePreview,
     check_same_road,
     compare_roads,
+    off_the_route,
     road_tolerance,
 )
 
@@ -84,3 +88,61 @@ def test_each_shipped_route_is_the_road_of_a_cycle_placed_on_it(road: str) -> No
         for other in sorted(set(FILES) - {road}):
             with pytest.raises(ValueError, match="not the road driven"):
                 check_same_road(read_route_file(FILES[other]), driven)
+
+
+# a meridian near 45 deg N and the WGS-84 radii there, for places worked by hand
+LAT0, LON0 = 45.0, 7.0
+E2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
+N45 = 6378137.0 / math.sqrt(1 - E2 * math.sin(math.radians(LAT0)) ** 2)
+M45 = 6378137.0 * (1 - E2) / (1 - E2 * math.sin(math.radians(LAT0)) ** 2) ** 1.5
+
+
+def _north(m: float) -> float:
+    """The latitude ``m`` metres north of LAT0 (to first order, exact enough for 1 km)."""
+    return LAT0 + math.degrees(m / M45)
+
+
+def _east(m: float) -> float:
+    return LON0 + math.degrees(m / (N45 * math.cos(math.radians(LAT0))))
+
+
+def test_a_drive_beside_the_route_is_off_it_by_its_distance_east() -> None:
+    """A route north along a meridian (0 to 1000 m in two segments): a place 20 m east of its
+    middle is 20 m off it, one 30 m north of its end 30 m off (the nearest point: the end)."""
+    route = Positions(
+        np.array([0.0, 500.0, 1000.0]),
+        np.array([_north(0), _north(500), _north(1000)]),
+        np.array([LON0, LON0, LON0]),
+    )
+    drive = Positions(
+        np.array([0.0, 1.0]), np.array([LAT0, _north(1030)]), np.array([_east(20), LON0])
+    )
+    np.testing.assert_allclose(off_the_route(route, drive), [20.0, 30.0], rtol=1e-4)
+
+
+@pytest.mark.parametrize(("east_m", "refused"), [(17.0, False), (19.0, True)])
+def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_is_refused(
+    east_m: float, refused: bool
+) -> None:
+    """The same altitude (level) on both, a drive 1000 m north along the route whose second
+    half runs ``east_m`` east of it: within 2 x 9 m at 17 m, refused at 19 m, at the km where
+    it leaves the line; without the route's places the altitude alone is judged (passes)."""
+    s = np.linspace(0.0, 1000.0, 101)
+    east = np.where(s > 500.0, east_m, 0.0)
+    drive = Positions(s, np.array([_north(x) for x in s]), np.array([_east(e) for e in east]))
+    route = Positions(
+        np.array([0.0, 1000.0]), np.array([_north(0), _north(1000)]), np.array([LON0] * 2)
+    )
+    flat = _flat(1000.0)
+    preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=route)
+    check_same_road(
+        RoutePreview("r.csv", np.array([0.0, 1000.0]), np.zeros(2)), flat, positions=drive
+    )
+    if not refused:
+        check_same_road(preview, flat, positions=drive)
+        return
+    with pytest.raises(ValueError) as err:
+        check_same_road(preview, flat, positions=drive)
+    msg = str(err.value)
+    assert msg.startswith("r.gpx: not the road driven (flat): at km 0.51 the drive is 19.0 m off")
+    assert "more than 2 x horizontal_accuracy_m 9 m" in msg and "\n" not in msg
