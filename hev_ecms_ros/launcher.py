@@ -62,6 +62,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
 
 from hev_ecms_ros import graph, topics
 from hev_ecms_ros.ament import add_ament_prefix
@@ -84,6 +85,11 @@ from hev_ecms_ros.supervisor import (
     stop_processes,
     watch,
 )
+
+if TYPE_CHECKING:
+    from hev_ecms_ros.core.cycles.preview import RoadCheck
+
+T = TypeVar("T")
 
 PACKAGE = "hev_ecms_ros"
 # Wall time between "every node ready" and the replay's first sample (its start_delay_s). None:
@@ -288,8 +294,10 @@ def launch(
     genv.setdefault("PYTHONFAULTHANDLER", "1")
     dt = _with_config_env(genv, lambda: check_inputs(bag_path, float(opts.horizon_s)))
     if opts.route is not None:
-        # a bad route file, or a preview of another road than the bag's: one line now
-        _with_config_env(genv, lambda: check_route(opts, bag_path, dt))
+        # a bad route file: one line now; the preview against the bag's road: route_check:
+        check = _with_config_env(genv, lambda: check_route(opts, bag_path, dt))
+        if check is not None:
+            print(check.line, flush=True)
     recording: Path | None = None
     if graph.RECORDER in selected:
         stem = bag_path.name if bag_path is not None else LIVE_RECORDING_STEM
@@ -488,32 +496,36 @@ def _replay_args(
     ]
 
 
-def check_route(options: LaunchOptions, bag: Path | None, dt: float | None = None) -> float:
+def check_route(
+    options: LaunchOptions, bag: Path | None, dt: float | None = None
+) -> RoadCheck | None:
     """The route file of ``options`` read (``commands.route_input``), and, when the ecms node's
-    strategy plans over it, checked against the road the ``bag`` drives
-    (``cycles.preview.check_same_road`` against the bag's own road as the replay publishes it
-    without a route file, and its fixes' places, at the sample period ``dt``, default
-    config/nodes.yaml's); the sample period. ValueError / FileNotFoundError (one line) before
-    any process starts."""
+    strategy plans over it, compared with the road the ``bag`` drives
+    (``cycles.preview.compare_with_road`` against the bag's own road as the replay publishes
+    it without a route file, and its fixes' places, at the sample period ``dt``, default
+    config/nodes.yaml's): that ``RoadCheck`` (its ``line`` the ``route_check:`` line; a
+    preview that parts from the road is a warning, the run goes on), None when nothing was
+    compared. ValueError / FileNotFoundError (one line) for a bad route file, before any
+    process starts."""
     from hev_ecms_ros.commands.route_input import read_route_file
 
+    if options.route is None:
+        return None
+    preview = read_route_file(options.route)
+    if not (options.uses_preview and bag is not None):
+        return None
     if dt is None:
         from hev_ecms_ros.nodes.params import node_defaults
 
         dt = float(node_defaults("replay_node").get("sample_period_s", 1.0))
-    if options.route is None:
-        return dt
-    preview = read_route_file(options.route)
-    if options.uses_preview and bag is not None:
-        from hev_ecms_ros.bag.replay_input import bag_road
-        from hev_ecms_ros.core.cycles.preview import check_same_road
+    from hev_ecms_ros.bag.replay_input import bag_road
+    from hev_ecms_ros.core.cycles.preview import compare_with_road
 
-        road, where = bag_road(bag, dt)
-        check_same_road(preview, road, positions=where)
-    return dt
+    road, where = bag_road(bag, dt)
+    return compare_with_road(preview, road, positions=where)
 
 
-def _with_config_env(env: Mapping[str, str], fn: Callable[[], float]) -> float:
+def _with_config_env(env: Mapping[str, str], fn: Callable[[], T]) -> T:
     """``fn()`` with the graph's HEV_ECMS_CONFIG_DIR (the config the nodes will read)."""
     key = "HEV_ECMS_CONFIG_DIR"
     old = os.environ.get(key)

@@ -80,9 +80,11 @@ def _graph(context):  # type: ignore[no-untyped-def]
         strategy=value["strategy"] or None,
         route=value["route"] or None,
     )
-    # a bad route file, or a preview of another road than the bag's: one line now, before any
-    # process (the launcher's check)
-    check_route(options, Path(value["bag"]) if value["bag"] else None)
+    # a bad route file: one line now, before any process; the preview against the bag's road
+    # (the launcher's check): its route_check: line, the run goes on
+    check = check_route(options, Path(value["bag"]) if value["bag"] else None)
+    if check is not None:
+        print(check.line, flush=True)
     ns = value["namespace"].strip("/")
     remap = [("/clock", f"/{ns}/clock")] if ns else []
     started = (REPLAY, *PROCESSING_NODES, *((RECORDER,) if value["record"] else ()))

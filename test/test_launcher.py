@@ -670,6 +670,56 @@ def test_launch_file_refuses_what_the_launcher_refuses(monkeypatch: pytest.Monke
         module._graph({**context, "strategy": "", "route": "missing.csv"})
 
 
+def test_launch_and_the_launch_file_print_the_route_check_and_go_on(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A lookahead on bags/scenario1_pass: with the Sa Calobra descent as its route (another
+    road) the launch file prints the ``route_check:`` warning and still makes the graph's
+    nodes (before: ValueError), with the pass route it prints that the preview follows the
+    road; ``launcher.launch`` prints the same line before it starts anything (stopped here
+    where it picks the domain, the next step)."""
+    monkeypatch.chdir(REPO)
+    module, made = _load_launch_file(monkeypatch)
+    bag = "bags/scenario1_pass"
+    context = {
+        "bag": bag,
+        "horizon_s": "60.0",
+        "lockstep": "true",
+        "rate": "1.0",
+        "record": "",
+        "namespace": "",
+        "strategy": "lookahead",
+    }
+    descent = "config/routes/descent_sa_calobra.csv"
+    warning = f"route_check: {descent}: may not be the road driven (the road of {bag}): at km "
+    follows = "route_check: the preview follows the road driven (within "
+    for route, says in (
+        (descent, warning),
+        ("config/routes/pass_santa_cruz_mountains.csv", follows),
+    ):
+        made["nodes"].clear()
+        module._graph({**context, "route": route})
+        lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("route_check:")]
+        assert len(lines) == 1 and lines[0].startswith(says), lines
+        names = {n["name"] for n in made["nodes"]}
+        assert names == {"replay_node", *launch_options.PROCESSING_NODES}, names
+
+    class Stop(Exception):
+        pass
+
+    def stop(*_: Any, **__: Any) -> Any:
+        raise Stop
+
+    monkeypatch.setattr(launcher, "graph_domain", stop)
+    options = LaunchOptions(
+        bag=bag, strategy="lookahead", route=descent, record=str(tmp_path / "rec")
+    )
+    with pytest.raises(Stop):
+        launcher.launch(options)
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("route_check:")]
+    assert len(lines) == 1 and lines[0].startswith(warning), lines
+
+
 def test_a_recorder_that_recorded_a_foreign_graphs_data_fails_the_run(tmp_path: Path) -> None:
     """The replay finished (0) but the recorder exited 3 (a foreign graph's data taken after the
     replay's last look): the run fails with the launcher's foreign-graph text and the
@@ -724,37 +774,46 @@ def test_a_composed_graphs_exit_code_is_explained_by_what_gives_that_code(tmp_pa
     assert explained(9).startswith("the composed graph exited with code 9 (a node failed)")
 
 
-def test_the_launch_refuses_a_route_of_another_road_than_the_bags(
+def test_the_launch_warns_of_a_route_of_another_road_than_the_bags(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """``launcher.check_route`` (run by ``launch`` and the launch file before any process): a
-    lookahead on the flat scenario 1 bag with the Sa Calobra descent as its route is refused in
-    one line naming the file; on the bag of scenario 1 on that route it passes; a law that plans
-    over no preview is not checked (the route is only published)."""
+    """``launcher.check_route`` (run by ``launch`` and the launch file before any process, which
+    print its ``route_check:`` line and go on): a lookahead on the flat scenario 1 bag with the
+    Sa Calobra descent as its route warns naming the file; on the bag of scenario 1 on that
+    route the preview follows the road; a law that plans over no preview is not compared (the
+    route is only published)."""
     monkeypatch.chdir(REPO)
     route = "config/routes/descent_sa_calobra.csv"
     flat, descent = Path("bags/scenario1"), Path("bags/scenario1_descent")
     lookahead = LaunchOptions(bag=str(flat), strategy="lookahead", route=route)
-    with pytest.raises(ValueError, match=r"descent_sa_calobra\.csv: not the road driven .* at km"):
-        launcher.check_route(lookahead, flat, 1.0)
-    assert launcher.check_route(lookahead, descent, 1.0) == 1.0
-    launcher.check_route(LaunchOptions(bag=str(flat), strategy="aecms", route=route), flat, 1.0)
+    parted = launcher.check_route(lookahead, flat, 1.0)
+    assert parted is not None and parted.warning is not None
+    assert parted.line.startswith(f"route_check: {route}: may not be the road driven ("), parted
+    follows = launcher.check_route(lookahead, descent, 1.0)
+    assert follows is not None and follows.warning is None
+    assert follows.line.startswith("route_check: the preview follows the road driven (within ")
+    aecms = LaunchOptions(bag=str(flat), strategy="aecms", route=route)
+    assert launcher.check_route(aecms, flat, 1.0) is None
 
 
-def test_the_launch_refuses_a_route_beside_the_bags_road(
+def test_the_launch_warns_of_a_route_beside_the_bags_road(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``check_route`` compares the bag's fixes with a route that has places: a level route
-    100 m north of the level bags/jn1015 (test_route_input's) is refused, the one on it passes."""
+    100 m north of the level bags/jn1015 (test_route_input's) warns, the one on it follows."""
     from test.commands.test_route_input import _parallel_route
 
     monkeypatch.chdir(REPO)
     bag = Path("bags/jn1015")
-    for north, refused in ((0.0, False), (100.0, True)):
+    for north in (0.0, 100.0):
         route = _parallel_route(tmp_path, f"r{north:g}.gpx", north)
         options = LaunchOptions(bag=str(bag), strategy="lookahead", route=route)
-        if not refused:
-            launcher.check_route(options, bag, 1.0)
+        check = launcher.check_route(options, bag, 1.0)
+        assert check is not None
+        if north == 0.0:
+            assert check.warning is None, check.warning
             continue
-        with pytest.raises(ValueError, match=r"r100\.gpx: not the road driven .* 100\.0 m off"):
-            launcher.check_route(options, bag, 1.0)
+        assert check.warning is not None and " 100.0 m off the route's line" in check.warning
+        assert check.warning.startswith(
+            f"{route}: may not be the road driven (the road of bags/jn1015)"
+        )

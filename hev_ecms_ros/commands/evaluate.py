@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,9 +38,18 @@ SHORT_COLUMNS = (
 )
 
 
-def _cases(args: argparse.Namespace, uses_preview: bool = True) -> list[Any]:
-    """The cycles of the arguments, each with the ``--route`` preview; the preview is checked
-    against each one's road when a strategy run (``uses_preview``) plans over it."""
+@dataclass(frozen=True)
+class _Inputs:
+    """The cycles of the arguments, each with the ``--route`` preview, and the ``route_check:``
+    warnings of the cycles whose road that preview parts from (``options.RouteArgument``)."""
+
+    cases: list[Any]
+    warnings: list[str]
+
+
+def _cases(args: argparse.Namespace, uses_preview: bool = True) -> _Inputs:
+    """The cycles of the arguments, each with the ``--route`` preview; the preview is compared
+    with each one's road when a strategy run (``uses_preview``) plans over it."""
     from dataclasses import replace
 
     from hev_ecms_ros.commands import cycle_input
@@ -59,8 +69,10 @@ def _cases(args: argparse.Namespace, uses_preview: bool = True) -> list[Any]:
         out.append(c if n == 0 else replace(c, label=f"{c.label}#{n + 1}"))
     bags += [None] * (len(out) - len(bags))  # the standard cycles and scenarios
     driven = [(c.cycle, b) for c, b in zip(out, bags, strict=True)]
-    preview = route_preview(args, driven if uses_preview else [])
-    return out if preview is None else [replace(c, preview=preview) for c in out]
+    route = route_preview(args, driven if uses_preview else [])
+    preview = route.preview
+    cases = out if preview is None else [replace(c, preview=preview) for c in out]
+    return _Inputs(cases, route.warnings)
 
 
 def _fmt_table(rows: list[dict[str, Any]], columns: tuple[str, ...]) -> str:
@@ -118,7 +130,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     for h in horizons:
         if not (h > 0 and abs(h - round(h)) < 1e-9):
             raise ValueError(f"--horizon: must be a positive whole number of seconds, got {h:g}")
-    cases = _cases(args, any(get_strategy(n).uses_preview for n in names))
+    given = _cases(args, any(get_strategy(n).uses_preview for n in names))
+    cases = given.cases
+    for line in given.warnings:
+        print(line, flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pt = Powertrain(load_vehicle_params())
@@ -173,7 +188,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
             resampling=cycles.RESAMPLING,
             seeds=args.seeds,
             stride=ev.SEED_STRIDE,
-            preview=preview_text(cases[0].preview),
+            preview=preview_text(cases[0].preview, warnings=given.warnings),
             factor=factor,
             prior=prior_s,
             longest=prior_s / factor,

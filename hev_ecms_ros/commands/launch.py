@@ -286,8 +286,9 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="FILE",
         help="route preview (GPX, TCX, or CSV of distance or lat/lon with altitude) the replay "
-        "publishes once on the latched /hev/route_preview; a lookahead strategy without it "
-        "plans over the bag's own road",
+        "publishes once on the latched /hev/route_preview (for a lookahead strategy compared "
+        "with the bag's road first: a route_check: line, the run goes on); a lookahead "
+        "strategy without it plans over the bag's own road",
     )
     p.add_argument("--log-dir", default=None, help="per-node log files (default: a temp dir)")
     p.add_argument("--timeout", type=float, default=None, help="give up after S s (exit 1)")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 ROADS = ("flat", "closed", "pass", "descent", "rolling")
@@ -29,8 +30,8 @@ ROUTE_HELP = (
     "route preview of the lookahead strategies (the road ahead as a navigation system knows "
     "it): a GPX track or route with <ele>, a TCX course, or a CSV of distance_m,altitude_m or of "
     "latitude, longitude and altitude columns (default: the cycle's own road, its altitude "
-    "along distance); refused when its altitude along distance is not the cycle's road's "
-    "(beyond the accuracies of config/gnss.yaml)"
+    "along distance); a route_check: line says whether its altitude along distance follows "
+    "the cycle's road (within the accuracies of config/gnss.yaml) and warns where it parts"
 )
 
 
@@ -39,26 +40,44 @@ def add_route_argument(parser: argparse.ArgumentParser) -> Any:
     return parser.add_argument("--route", metavar="FILE", default=None, help=ROUTE_HELP)
 
 
-def route_preview(args: argparse.Namespace, driven: Sequence[tuple[Any, Any]] = ()) -> Any:
-    """The RoutePreview of ``--route FILE`` (``commands.route_input``), None without one;
-    ValueError (one line) when it is not the road of every drive of ``driven`` (the cycles a
-    strategy plans over it on, each with its GNSS bag's path or None:
-    ``cycles.preview.check_same_road`` against each one's own road, and, a bag's, against its
-    fixes' places when the route has places)."""
+@dataclass(frozen=True)
+class RouteArgument:
+    """``--route FILE`` read: its preview (a ``cycles.preview.RoutePreview``, None without
+    one) and, for each drive a strategy plans over it on, the preview against that drive's
+    road (``cycles.preview.RoadCheck``: its ``line`` is the ``route_check:`` line)."""
+
+    preview: Any
+    checks: tuple[Any, ...] = ()
+
+    @property
+    def warnings(self) -> list[str]:
+        """The ``route_check:`` lines of the drives whose road the preview parts from."""
+        return [c.line for c in self.checks if c.warning is not None]
+
+
+def route_preview(
+    args: argparse.Namespace, driven: Sequence[tuple[Any, Any]] = ()
+) -> RouteArgument:
+    """The RoutePreview of ``--route FILE`` (``commands.route_input``), None without one, and
+    the preview compared with the road of every drive of ``driven`` (the cycles a strategy
+    plans over it on, each with its GNSS bag's path or None): ``cycles.preview.
+    compare_with_road`` against each one's own road and, a bag's, against its fixes' places
+    when the route has places. A preview that parts from a road is a warning, never an error."""
     if getattr(args, "route", None) is None:
-        return None
+        return RouteArgument(None)
     from hev_ecms_ros.commands.route_input import read_route_file
-    from hev_ecms_ros.core.cycles.preview import RoutePreview, check_same_road
+    from hev_ecms_ros.core.cycles.preview import RoutePreview, compare_with_road
 
     preview = read_route_file(args.route)
+    checks = []
     for cycle, bag in driven:
         where = None
         if bag is not None and preview.path is not None:
             from hev_ecms_ros.bag.gnss import gnss_bag_drive
 
             where = gnss_bag_drive(bag, sample_period_s=cycle.dt, bridge_gaps=True)[1]
-        check_same_road(preview, RoutePreview.from_cycle(cycle), positions=where)
-    return preview
+        checks.append(compare_with_road(preview, RoutePreview.from_cycle(cycle), positions=where))
+    return RouteArgument(preview, tuple(checks))
 
 
 def unused_preview(strategy: str) -> str:
@@ -66,14 +85,16 @@ def unused_preview(strategy: str) -> str:
     return f"unused ({strategy} plans over no route preview)"
 
 
-def preview_text(preview: Any, cycles: str = "cycle") -> str:
+def preview_text(preview: Any, cycles: str = "cycle", warnings: Sequence[str] = ()) -> str:
     """What the lookahead strategies planned over, for a results file: the route file of
-    ``--route`` (every ``cycles``'s) with its length, else each one's own road."""
+    ``--route`` (every ``cycles``'s) with its length, else each one's own road; then the
+    ``route_check:`` ``warnings`` (``RouteArgument.warnings``), if any."""
     if preview is None:
         return f"each {cycles}'s own road, its altitude along distance (no `--route FILE`)"
     text = f"`{preview.source}` (`--route`, on every {cycles}), {preview.length / 1e3:.2f} km long"
     start = route_start(preview)
-    return text if start is None else f"{text} ({start})"
+    text = text if start is None else f"{text} ({start})"
+    return text + "".join(f"; {w}" for w in warnings)
 
 
 def route_start(preview: Any) -> str | None:

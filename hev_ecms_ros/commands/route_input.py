@@ -42,15 +42,17 @@ points are within a road's grade (a path, a flight); so is a CSV with a time col
 export). A GPX point with ``<fix>none</fix>`` (no
 fix) is left out. Errors name the file, the line or point, and the rule.
 
-The preview must be the road driven: a command whose strategy plans over it (simulate,
-evaluate, report, launch) refuses a route whose altitude along distance parts from the cycle's
-own road (its altitude; level for a cycle without one) by more than two altitudes of one road
-can differ, over the distance both cover, aligned by their median difference
-(``cycles.preview.check_same_road``: 2 x config/gnss.yaml ``altitude_accuracy_m`` + 2 x
-``horizontal_accuracy_m`` x the grade; one line naming the file, the km where they part, by
-how much, and the rule); a route with places (GPX, TCX, lat/lon CSV: kept as
-``RoutePreview.path``) is also refused when a GNSS bag's fixes run more than 2 x
-``horizontal_accuracy_m`` off its line. Distance 0 of a route is where the drive starts.
+The preview is compared with the road driven, never refused: a command whose strategy plans
+over it (simulate, evaluate, report, launch) prints a ``route_check:`` warning when the route's
+altitude along distance parts from the cycle's own road (its altitude; level for a cycle
+without one) by more than two altitudes of one road can differ, over the distance both cover,
+aligned by their median difference (``cycles.preview.compare_with_road``: 2 x config/gnss.yaml
+``altitude_accuracy_m`` + 2 x ``horizontal_accuracy_m`` x the grade; one line naming the file,
+the km where they part, by how much, and the rule), or, for a route with places (GPX, TCX,
+lat/lon CSV: kept as ``RoutePreview.path``), when a GNSS bag's fixes run more than 2 x
+``horizontal_accuracy_m`` off its line; the run goes on (another road, or the same road whose
+distances run apart from the drive's odometer). Distance 0 of a route is where the drive
+starts.
 """
 
 from __future__ import annotations

@@ -78,7 +78,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
     pt = Powertrain(load_vehicle_params())
     bag = args.cycle if args.cycle is not None and cycle_input.is_bag(Path(args.cycle)) else None
-    preview = route_preview(args, [(cycle, bag)] if strat.uses_preview else [])
+    route = route_preview(args, [(cycle, bag)] if strat.uses_preview else [])
+    preview = route.preview
     r = run_scenario(cycle, pt, strat.name, horizon_s=args.horizon, preview=preview)
     dp = run_scenario(cycle, pt, "dp") if args.gap_to_dp and strat.name != "dp" else None
     for k, v in r.summary(dp).items():
@@ -95,6 +96,8 @@ def _run(args: argparse.Namespace) -> int:
         ahead = road_ahead(cycle, preview)
         drive_m = float(travelled_distance(cycle.speed, cycle.dt)[-1])  # as the plan looks up
         print(f"route_coverage: {ahead.coverage(drive_m)}")
+        for check in route.checks:
+            print(check.line)
     elif args.route is not None:
         print(f"route_preview: {unused_preview(strat.name)}")
     p = load_ecms_params()
@@ -181,13 +184,14 @@ def _report(args: argparse.Namespace) -> int:
         for number in args.scenarios
         for road in roads
     }
-    preview = route_preview(args, [(c, None) for c in cycles.values()] if uses_preview else [])
+    route = route_preview(args, [(c, None) for c in cycles.values()] if uses_preview else [])
+    preview = route.preview
+    for line in route.warnings:
+        print(line, flush=True)
     summary = ["# hev-ecms report", ""]
     if uses_preview:
-        summary += [
-            f"Route preview of the lookahead strategies: {preview_text(preview, 'scenario')}.",
-            "",
-        ]
+        text = preview_text(preview, "scenario", route.warnings)
+        summary += [f"Route preview of the lookahead strategies: {text}.", ""]
     for number in args.scenarios:
         for road in roads:
             tag = f"s{number}{'' if road == 'flat' else '_' + road}"

@@ -496,6 +496,10 @@ def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert main([*args, "120", "--route", str(good)]) == 0
     out = capsys.readouterr().out
     assert f"route_preview: {good}" in out and "look-ahead plan on the TRUE future" in out
+    # the trip drives that road (150 m down over 3000 m): the preview follows it
+    checks = [x for x in out.splitlines() if x.startswith("route_check:")]
+    assert len(checks) == 1, out
+    assert checks[0].startswith("route_check: the preview follows the road driven (within "), out
 
 
 def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> None:
@@ -519,6 +523,7 @@ def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> N
     # the results name the route file the preview came from (hypot(3000, 150) m long)
     md = (out / "evaluate.md").read_text(encoding="utf-8")
     assert f"`{good}` (`--route`, on every cycle), 3.00 km long" in md, md
+    assert "route_check" not in md, md  # the trip drives that road: no warning
     assert main([*argv, "--horizon", "120", "--out", str(tmp_path / "own")]) == 0
     md = (tmp_path / "own" / "evaluate.md").read_text(encoding="utf-8")
     assert "each cycle's own road, its altitude along distance (no `--route FILE`)" in md, md
@@ -640,13 +645,14 @@ def test_a_cycle_files_own_road_with_a_35_percent_ramp_is_its_preview(tmp_path: 
     np.testing.assert_array_equal(preview.altitude, c.altitude[moving])
 
 
-def test_a_preview_of_another_road_than_the_one_driven_is_refused(
+def test_a_preview_of_another_road_than_the_one_driven_warns(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A level trip (a cycle file without altitude) with the Sa Calobra descent as its
-    preview: simulate and evaluate refuse it in one line naming the file, where the two part
-    and the rule (``cycles.preview.check_same_road``); a strategy that plans over no preview
-    runs and says the route is unused."""
+    preview: simulate and evaluate run over it (exit 0) and print one ``route_check:`` line
+    naming the file, where the two part and the rule (``cycles.preview.compare_with_road``);
+    evaluate's results file says it too; a strategy that plans over no preview says the
+    route is unused and compares nothing."""
     from hev_ecms_ros.cli import main
     from hev_ecms_ros.core import cycles
 
@@ -654,16 +660,100 @@ def test_a_preview_of_another_road_than_the_one_driven_is_refused(
     rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
     level = _write(tmp_path, "level.csv", "time_s,speed_kmh\n" + rows + "\n")
     descent = "config/routes/descent_sa_calobra.csv"
+    start = f"route_check: {descent}: may not be the road driven (the road of level): at km 0.00"
     for cmd in ("simulate", "evaluate"):
         args = [cmd, "--cycle", str(level), "--strategy", "lookahead", "--horizon", "120"]
         args += ["--route", descent] + (["--out", str(tmp_path / "o")] if cmd == "evaluate" else [])
-        assert main(args) == 2
-        err = capsys.readouterr().err.strip()
-        assert f"{descent}: not the road driven (the road of level): at km 0.00" in err, err
-        assert "altitude_accuracy_m 15 m" in err and "\n" not in err and "Traceback" not in err
+        assert main(args) == 0
+        captured = capsys.readouterr()
+        checks = [x for x in captured.out.splitlines() if x.startswith("route_check:")]
+        assert len(checks) == 1 and checks[0].startswith(start), captured.out
+        assert "altitude_accuracy_m 15 m" in checks[0] and "Traceback" not in captured.err
+        assert "a preview of another road, or distances that run apart" in checks[0]
+    md = (tmp_path / "o" / "evaluate.md").read_text(encoding="utf-8")
+    assert checks[0] in md, md
     argv = ["simulate", "--cycle", str(level), "--strategy", "aecms", "--route", descent]
     assert main(argv) == 0
-    assert "route_preview: unused (aecms plans over no route preview)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "route_preview: unused (aecms plans over no route preview)" in out
+    assert "route_check" not in out, out
+
+
+def test_report_warns_of_a_preview_of_another_road_and_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``report`` on scenario 1 (level) with the Sa Calobra descent as the lookahead's route:
+    exit 0, one ``route_check:`` warning printed, and the same line in report.md's route
+    preview sentence."""
+    from hev_ecms_ros.cli import main
+
+    descent = "config/routes/descent_sa_calobra.csv"
+    out = tmp_path / "rep"
+    argv = ["report", "--out", str(out), "--scenarios", "1", "--strategies", "lookahead"]
+    assert main([*argv, "--no-sensitivity", "--route", descent]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    checks = [x for x in lines if x.startswith("route_check:")]
+    assert len(checks) == 1, lines
+    assert checks[0].startswith(
+        f"route_check: {descent}: may not be the road driven (the road of scenario1): at km 0.00"
+    ), checks
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert f"Route preview of the lookahead strategies: `{descent}`" in md
+    assert checks[0] in md, md
+
+
+def _own_track_gpx(log: Path, out: Path, times: bool) -> Path:
+    """A GPX track of a GNSS log's own fixes (latitude, longitude, altitude, with or without
+    each fix's <time>), as the project's NMEA reader reads them: the road a drive recorded,
+    written as a route."""
+    import datetime as dt
+
+    from hev_ecms_ros.gnsslog.readers import read_nmea
+
+    tr = read_nmea(log)
+    points = []
+    for i in np.flatnonzero(np.isfinite(tr.lat_deg) & np.isfinite(tr.height_m)):
+        at = dt.datetime.fromtimestamp(tr.time_ns[i] / 1e9, dt.UTC)
+        stamp = f"<time>{at.strftime('%Y-%m-%dT%H:%M:%S.%fZ')}</time>" if times else ""
+        points.append(
+            f'<trkpt lat="{tr.lat_deg[i]:.7f}" lon="{tr.lon_deg[i]:.7f}">'
+            f"<ele>{tr.height_m[i]:.2f}</ele>{stamp}</trkpt>"
+        )
+    return _write(out.parent, out.name, _gpx("".join(points)))
+
+
+@pytest.mark.parametrize("times", [True, False])
+def test_a_drives_own_recorded_track_as_its_route_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], times: bool
+) -> None:
+    """The Regensburg drive (test/data/drives) imported, and its own fixes written as a GPX
+    track (with and without times) as its ``--route``: the same road by the same receiver.
+    Its altitude along the route's length and along the drive's odometer can part by more
+    than the accuracies (before: refused, exit 2, at km 11.65 / 7.08); the lookahead run goes
+    on over it (exit 0, a result) with one ``route_check:`` line about the file."""
+    from hev_ecms_ros.cli import main
+
+    log = Path("test/data/drives/genivi_geko_regensburg.nmea")
+    bag = tmp_path / "reg"
+    assert main(["import", str(log), "--out", str(bag)]) == 0
+    route = _own_track_gpx(log, tmp_path / "reg.gpx", times)
+    capsys.readouterr()
+    argv = ["simulate", "--cycle", str(bag / "reg.csv"), "--strategy", "lookahead"]
+    assert main([*argv, "--route", str(route)]) == 0
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    fuel = [x for x in lines if x.startswith("fuel_l_per_100km: ")]
+    assert len(fuel) == 1 and float(fuel[0].split(": ")[1]) > 0, lines
+    assert f"route_preview: {route}" in lines
+    checks = [x for x in lines if x.startswith("route_check: ")]
+    assert len(checks) == 1, lines
+    assert checks[0].startswith(
+        (
+            "route_check: the preview follows the road driven (within ",
+            f"route_check: {route}: may not be the road driven (the road of reg): at km ",
+        )
+    ), checks
+    assert "Traceback" not in captured.err
 
 
 def test_a_profile_csv_that_starts_past_0_is_taken_from_its_first_row(
@@ -711,23 +801,30 @@ def _parallel_route(tmp_path: Path, name: str, north_m: float) -> Path:
     return _write(tmp_path, name, _gpx(points, "rte"))
 
 
-def test_a_route_beside_the_road_of_a_bag_is_refused_by_its_places(
+def test_a_route_beside_the_road_of_a_bag_warns_by_its_places(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """bags/jn1015 (level, east along its origin's parallel): a level route along that
-    parallel passes, the same route 100 m north (another road, the same altitude) is refused
-    by the fixes' places, in one line (the altitudes alone cannot tell them apart)."""
+    parallel follows it, the same route 100 m north (another road, the same altitude) warns
+    by the fixes' places, in one line (the altitudes alone cannot tell them apart); both run."""
     from hev_ecms_ros.cli import main
 
     argv = ["simulate", "--cycle", "bags/jn1015", "--strategy", "lookahead-oracle"]
     argv += ["--horizon", "120", "--route"]
-    assert main([*argv, str(_parallel_route(tmp_path, "on.gpx", 0.0))]) == 0
-    capsys.readouterr()
+
+    def check(route: Path) -> str:
+        assert main([*argv, str(route)]) == 0
+        found = [x for x in capsys.readouterr().out.splitlines() if x.startswith("route_check:")]
+        assert len(found) == 1, found
+        return found[0]
+
+    on = check(_parallel_route(tmp_path, "on.gpx", 0.0))
+    assert on.startswith("route_check: the preview follows the road driven (within "), on
+    assert "of the route's line)" in on, on
     north = _parallel_route(tmp_path, "north.gpx", 100.0)
-    assert main([*argv, str(north)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert (
-        f"{north}: not the road driven (the road of jn1015): at km 0.00 the drive is 100.0 m off"
-        in err
-    ), err
-    assert "2 x horizontal_accuracy_m 9 m" in err and "\n" not in err
+    line = check(north)
+    assert line.startswith(
+        f"route_check: {north}: may not be the road driven (the road of jn1015): at km 0.00 "
+        "the drive is 100.0 m off"
+    ), line
+    assert "2 x horizontal_accuracy_m 9 m" in line

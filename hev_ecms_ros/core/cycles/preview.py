@@ -10,17 +10,19 @@ Distance is along the road from the route's start (the simulation's travelled di
 ``cycles.travelled_distance``); past the last point the road holds its last altitude.
 
 A preview says what the vehicle expects ahead; the road it drives is the cycle's own altitude.
-:func:`check_same_road` refuses a preview of another road than the one driven: over the
-distance both cover, the two altitudes, aligned by their median difference (a receiver's and a
-digital elevation model's datums differ by tens of metres), may differ at no distance by more
-than two altitudes of one road can (:func:`road_tolerance`: the vertical accuracy of each, and
-the horizontal accuracy of the place of each along the road times the grade there;
-config/gnss.yaml). It judges the climb and descent along distance: a flat road against a
-hilly preview, a preview of another road or one that starts elsewhere on the road part from
-the driven road where their altitudes do. When both have places (a GNSS bag's fixes, a GPX or
-TCX route or a lat/lon CSV: ``RoutePreview.path``), each place the drive reaches within the
-preview's length must also lie within two horizontal accuracies of the route's line
-(:func:`off_the_route`): a road beside the driven one at the same altitude is refused too.
+:func:`compare_with_road` says whether a preview follows the road driven (a warning, never a
+refusal): over the distance both cover, the two altitudes, aligned by their median difference (a
+receiver's and a digital elevation model's datums differ by tens of metres), differ at no
+distance by more than two altitudes of one road can (:func:`road_tolerance`: the vertical
+accuracy of each, and the horizontal accuracy of the place of each along the road times the
+grade there; config/gnss.yaml). It judges the climb and descent along distance: a flat road
+against a hilly preview, a preview of another road or one that starts elsewhere on the road
+part from the driven road where their altitudes do, and so can two profiles of one road whose
+distances run apart (a route's length along its points against a drive's integrated speeds).
+When both have places (a GNSS bag's fixes, a GPX or TCX route or a lat/lon CSV:
+``RoutePreview.path``), each place the drive reaches within the preview's length is also
+compared with the route's line (:func:`off_the_route`): a road beside the driven one at the
+same altitude parts there.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ class RoutePreview:
     # first row is not at 0: its distances are taken from that row; 0 for every other source)
     origin_m: float = 0.0
     # where the road runs (a GPX/TCX route or a lat/lon CSV: its points in order), None when
-    # the source has no positions (a profile, a cycle); only check_same_road reads it
+    # the source has no positions (a profile, a cycle); only compare_with_road reads it
     path: Positions | None = None
 
     def __post_init__(self) -> None:
@@ -182,7 +184,7 @@ class RoadTolerance:
 
 
 def road_tolerance(path: str | Path | None = None) -> RoadTolerance:
-    """The accuracies of config/gnss.yaml (or of ``path``) that bound :func:`check_same_road`.
+    """The accuracies of config/gnss.yaml (or of ``path``) that bound :func:`compare_with_road`.
 
     A preview's altitudes are a receiver's (a recorded track: ``altitude_accuracy_m``, the GPS
     SPS bound cited there) or a digital elevation model's (a planned route, the files of
@@ -203,7 +205,7 @@ def road_tolerance(path: str | Path | None = None) -> RoadTolerance:
 
 @dataclass(frozen=True)
 class RoadComparison:
-    """The driven road against a preview over the distance both cover (``check_same_road``)."""
+    """The driven road against a preview over the distance both cover (``compare_with_road``)."""
 
     common_m: float  # m, the distance both cover (the shorter one's length)
     offset_m: float  # m, the median of preview - driven altitude (the datums' difference)
@@ -271,59 +273,130 @@ def off_the_route(route: Positions, drive: Positions) -> FloatArray:
     return out
 
 
-def check_same_road(
+@dataclass(frozen=True)
+class OffRoute:
+    """A drive's places against a route's line (:func:`off_the_route`), over the places the
+    drive reaches within the route's length."""
+
+    bound_m: float  # m, 2 x horizontal_accuracy_m: the drive's and the route's places each
+    worst_m: float  # m, the largest distance of a place from the line
+    worst_at_m: float  # m travelled where it is
+    first_at_m: float | None  # m travelled, the first place beyond ``bound_m`` (None: none)
+    first_off_m: float  # m, that place's distance from the line (the worst's when none)
+
+
+@dataclass(frozen=True)
+class RoadCheck:
+    """A route preview against the road driven (:func:`compare_with_road`); :attr:`warning`
+    is the one text for a preview that parts from it, :attr:`line` what the commands print."""
+
+    preview: str  # the preview's source
+    driven: str  # the driven road's source
+    altitude: RoadComparison
+    tolerance: RoadTolerance
+    places: OffRoute | None  # None: the preview or the drive has no places
+
+    @property
+    def warning(self) -> str | None:
+        """One line: where the preview parts from the road driven, by how much, the largest
+        difference, the tolerance and its rule, and what it may be; None when it follows it."""
+        c, tol, why = self.altitude, self.tolerance, []
+        causes = ["a preview of another road"]
+        if c.parted_at_m is not None:
+            side = "above" if c.parted_by_m > 0 else "below"
+            why.append(
+                f"at km {c.parted_at_m / 1e3:.2f} the preview is {abs(c.parted_by_m):.1f} m "
+                f"{side} it (up to {c.worst_m:.1f} m at km {c.worst_at_m / 1e3:.2f}), more "
+                f"than the {c.tolerance_m:.1f} m two altitudes of one road differ by there "
+                f"({tol.text()}), compared over the {c.common_m / 1e3:.2f} km both cover, "
+                f"aligned by their median difference {c.offset_m:+.1f} m"
+            )
+            causes.append(
+                "distances that run apart from the drive's odometer (the route's length along "
+                "its points against the drive's integrated speeds)"
+            )
+        p = self.places
+        if p is not None and p.first_at_m is not None:
+            why.append(
+                f"at km {p.first_at_m / 1e3:.2f} the drive is {p.first_off_m:.1f} m off the "
+                f"route's line (up to {p.worst_m:.1f} m at km {p.worst_at_m / 1e3:.2f}), more "
+                f"than 2 x horizontal_accuracy_m {tol.horizontal_m:g} m (config/gnss.yaml: the "
+                "drive's and the route's places each within it)"
+            )
+            causes.append("a route whose points cut across the road's bends")
+        if not why:
+            return None
+        return (
+            f"{self.preview}: may not be the road driven ({self.driven}): {'; and '.join(why)}; "
+            f"it may be {', or '.join(causes)}; the run goes on with this preview"
+        )
+
+    @property
+    def agreement(self) -> str:
+        """How closely the preview follows the road driven (its largest differences)."""
+        c, p = self.altitude, self.places
+        places = "" if p is None else f"; the drive within {p.worst_m:.1f} m of the route's line"
+        return (
+            f"the preview follows the road driven (within {c.worst_m:.1f} m over "
+            f"{c.common_m / 1e3:.2f} km{places})"
+        )
+
+    @property
+    def line(self) -> str:
+        """The ``route_check:`` line: the warning, else the agreement."""
+        return f"route_check: {self.warning or self.agreement}"
+
+
+def compare_with_road(
     preview: RoutePreview,
     driven: RoutePreview,
     tolerance: RoadTolerance | None = None,
     positions: Positions | None = None,
-) -> RoadComparison:
-    """:func:`compare_roads`, and a ValueError (one line naming the preview, the distance where
-    the two part, by how much, and the rule) when the preview is not the road driven. With the
-    drive's ``positions`` and a preview that has its own (``RoutePreview.path``), also each
-    position the drive reaches within the preview's length is to be within 2 x
-    ``horizontal_accuracy_m`` of the route's line (:func:`off_the_route`: the drive's and the
+) -> RoadCheck:
+    """``preview`` against the ``driven`` road: the altitudes (:func:`compare_roads`) and,
+    with the drive's ``positions`` and a preview that has its own (``RoutePreview.path``),
+    each position the drive reaches within the preview's length against 2 x
+    ``horizontal_accuracy_m`` from the route's line (:func:`off_the_route`: the drive's and the
     route's places each within one accuracy; a lane's offset from a planned route's line, a
-    few metres, is taken to be within that, assumed: no road width is configured)."""
+    few metres, is taken to be within that, assumed: no road width is configured).
+
+    Never an error: two profiles of one road along the drive's odometer can part by more
+    than the accuracies (a route's length against the drive's integrated speeds, a receiver's
+    altitude noise), a planned route's sparse points can cut across bends, and a preview of
+    another road is itself an experiment; :attr:`RoadCheck.warning` says where they part."""
     tol = tolerance or road_tolerance()
     c = compare_roads(preview, driven, tol)
-    if c.parted_at_m is None and positions is not None and preview.path is not None:
+    places = None
+    if positions is not None and preview.path is not None:
         on = positions.distance_m <= preview.length
-        off = off_the_route(preview.path, positions)
-        beyond = np.flatnonzero(on & (off > 2.0 * tol.horizontal_m))
-        if beyond.size:
-            k = int(beyond[0])
+        if np.any(on):
+            off = off_the_route(preview.path, positions)
+            bound = 2.0 * tol.horizontal_m
+            beyond = np.flatnonzero(on & (off > bound))
             worst = int(np.argmax(np.where(on, off, -1.0)))
-            raise ValueError(
-                f"{preview.source}: not the road driven ({driven.source}): at km "
-                f"{positions.distance_m[k] / 1e3:.2f} the drive is {off[k]:.1f} m off the "
-                f"route's line (up to {off[worst]:.1f} m at km "
-                f"{positions.distance_m[worst] / 1e3:.2f}), more than 2 x "
-                f"horizontal_accuracy_m {tol.horizontal_m:g} m (config/gnss.yaml: the drive's "
-                "and the route's places each within it)"
+            k = int(beyond[0]) if beyond.size else worst
+            places = OffRoute(
+                bound,
+                float(off[worst]),
+                float(positions.distance_m[worst]),
+                float(positions.distance_m[k]) if beyond.size else None,
+                float(off[k]),
             )
-    if c.parted_at_m is None:
-        return c
-    side = "above" if c.parted_by_m > 0 else "below"
-    raise ValueError(
-        f"{preview.source}: not the road driven ({driven.source}): at km "
-        f"{c.parted_at_m / 1e3:.2f} the preview is {abs(c.parted_by_m):.1f} m {side} it "
-        f"(up to {c.worst_m:.1f} m at km {c.worst_at_m / 1e3:.2f}), more than the "
-        f"{c.tolerance_m:.1f} m two altitudes of one road differ by there ({tol.text()}), "
-        f"compared over the {c.common_m / 1e3:.2f} km both cover, aligned by their median "
-        f"difference {c.offset_m:+.1f} m"
-    )
+    return RoadCheck(preview.source, driven.source, c, tol, places)
 
 
 __all__ = [
     "WGS84_A",
     "WGS84_F",
+    "OffRoute",
     "Positions",
+    "RoadCheck",
     "RoadComparison",
     "RoadTolerance",
     "RoutePreview",
     "check_preview",
-    "check_same_road",
     "compare_roads",
+    "compare_with_road",
     "off_the_route",
     "road_tolerance",
 ]

@@ -1,4 +1,5 @@
-"""``cycles.preview.check_same_road``: a route preview against the road driven."""
+"""``cycles.preview.compare_with_road``: a route preview against the road driven (a warning where
+they part, never an error)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ from hev_ecms_ros.commands.route_input import read_route_file
 from hev_ecms_ros.core.cycles.preview import (
     Positions,
     RoutePreview,
-    check_same_road,
     compare_roads,
+    compare_with_road,
     off_the_route,
     road_tolerance,
 )
@@ -38,56 +39,61 @@ def _flat(length: float) -> RoutePreview:
     return RoutePreview("flat", np.array([0.0, length]), np.array([0.0, 0.0]))
 
 
-@pytest.mark.parametrize(("bump_m", "refused"), [(29.0, False), (31.0, True)])
+@pytest.mark.parametrize(("bump_m", "parts"), [(29.0, False), (31.0, True)])
 def test_a_datum_offset_is_aligned_and_a_bump_beyond_the_tolerance_parts(
-    bump_m: float, refused: bool
+    bump_m: float, parts: bool
 ) -> None:
     """A preview 40 m above a level 5000 m road everywhere (another datum) with a plateau
     ``bump_m`` higher from 2010 to 2500 m (10 m ramps on each side): the median difference is
     the 40 m (the plateau is a tenth of the road), the plateau is ``bump_m`` off the road
-    where the grade is 0, beyond the 30 m tolerance at 31 m, within it at 29 m."""
+    where the grade is 0, beyond the 30 m tolerance at 31 m (a warning naming where), within
+    it at 29 m (the line says it follows the road, by how much)."""
     s = np.array([0.0, 2000.0, 2010.0, 2500.0, 2510.0, 5000.0])
     h = 40.0 + np.array([0.0, 0.0, bump_m, bump_m, 0.0, 0.0])
     preview = RoutePreview("bump.csv", s, h)
     c = compare_roads(preview, _flat(5000.0))
     assert c.offset_m == pytest.approx(40.0)
     assert c.worst_m == pytest.approx(bump_m)
-    if not refused:
-        assert c.parted_at_m is None
-        check_same_road(preview, _flat(5000.0))
+    check = compare_with_road(preview, _flat(5000.0))
+    if not parts:
+        assert c.parted_at_m is None and check.warning is None
+        assert check.line == (
+            "route_check: the preview follows the road driven (within 29.0 m over 5.00 km)"
+        )
         return
     assert c.parted_at_m is not None and 2010.0 <= c.parted_at_m < 2010.0 + 9.0
-    with pytest.raises(ValueError) as err:
-        check_same_road(preview, _flat(5000.0))
-    msg = str(err.value)
-    assert msg.startswith("bump.csv: not the road driven (flat): at km 2.01 the preview is ")
+    msg = check.warning
+    assert msg is not None and check.line == f"route_check: {msg}"
+    assert msg.startswith("bump.csv: may not be the road driven (flat): at km 2.01 the preview is ")
     assert "31.0 m above it" in msg and "more than the 30.0 m" in msg
     assert "altitude_accuracy_m 15 m" in msg and "horizontal_accuracy_m 9 m" in msg
     assert "aligned by their median difference +40.0 m" in msg and "\n" not in msg
+    assert "a preview of another road, or distances that run apart from the drive's odometer" in msg
 
 
 def test_a_flat_standard_cycle_is_not_the_sa_calobra_descent() -> None:
-    """NEDC without altitude (a level road) against the descent's profile: refused at its
+    """NEDC without altitude (a level road) against the descent's profile: parts at its
     start (718 m, the top of 679 m of descent over the 11.01 km NEDC travels)."""
     nedc = cycle_input.standard_input("nedc", "flat").cycle
-    with pytest.raises(
-        ValueError, match=r"descent_sa_calobra\.csv: not the road driven .*at km 0\.00"
-    ):
-        check_same_road(read_route_file(FILES["descent"]), RoutePreview.from_cycle(nedc))
+    check = compare_with_road(read_route_file(FILES["descent"]), RoutePreview.from_cycle(nedc))
+    assert check.warning is not None
+    assert check.warning.startswith(
+        f"{FILES['descent']}: may not be the road driven (the road of nedc): at km 0.00"
+    ), check.warning
 
 
 @pytest.mark.parametrize("road", sorted(FILES))
 def test_each_shipped_route_is_the_road_of_a_cycle_placed_on_it(road: str) -> None:
     """Scenario 1 and NEDC placed on a route (``--road``) drive that route's file: the file
-    passes (to 0.5 m, the interpolation of its 20 m points against the cycle's 1 s ones), and
-    each other route's file is refused."""
+    follows it (to 0.5 m, the interpolation of its 20 m points against the cycle's 1 s ones),
+    and each other route's file warns."""
     for case in (cycle_input.scenario_input(1, road), cycle_input.standard_input("nedc", road)):
         driven = RoutePreview.from_cycle(case.cycle)
-        c = check_same_road(read_route_file(FILES[road]), driven)
-        assert c.worst_m < 0.5, (case.label, c)
+        check = compare_with_road(read_route_file(FILES[road]), driven)
+        assert check.warning is None and check.altitude.worst_m < 0.5, (case.label, check)
         for other in sorted(set(FILES) - {road}):
-            with pytest.raises(ValueError, match="not the road driven"):
-                check_same_road(read_route_file(FILES[other]), driven)
+            warning = compare_with_road(read_route_file(FILES[other]), driven).warning
+            assert warning is not None and "may not be the road driven" in warning
 
 
 # a meridian near 45 deg N and the WGS-84 radii there, for places worked by hand
@@ -120,13 +126,13 @@ def test_a_drive_beside_the_route_is_off_it_by_its_distance_east() -> None:
     np.testing.assert_allclose(off_the_route(route, drive), [20.0, 30.0], rtol=1e-4)
 
 
-@pytest.mark.parametrize(("east_m", "refused"), [(17.0, False), (19.0, True)])
-def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_is_refused(
-    east_m: float, refused: bool
+@pytest.mark.parametrize(("east_m", "parts"), [(17.0, False), (19.0, True)])
+def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_warns(
+    east_m: float, parts: bool
 ) -> None:
     """The same altitude (level) on both, a drive 1000 m north along the route whose second
-    half runs ``east_m`` east of it: within 2 x 9 m at 17 m, refused at 19 m, at the km where
-    it leaves the line; without the route's places the altitude alone is judged (passes)."""
+    half runs ``east_m`` east of it: within 2 x 9 m at 17 m, a warning at 19 m, at the km where
+    it leaves the line; without the route's places the altitude alone is judged (follows)."""
     s = np.linspace(0.0, 1000.0, 101)
     east = np.where(s > 500.0, east_m, 0.0)
     drive = Positions(s, np.array([_north(x) for x in s]), np.array([_east(e) for e in east]))
@@ -135,14 +141,24 @@ def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_is_refused(
     )
     flat = _flat(1000.0)
     preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=route)
-    check_same_road(
+    alone = compare_with_road(
         RoutePreview("r.csv", np.array([0.0, 1000.0]), np.zeros(2)), flat, positions=drive
     )
-    if not refused:
-        check_same_road(preview, flat, positions=drive)
+    assert alone.warning is None and alone.places is None
+    check = compare_with_road(preview, flat, positions=drive)
+    assert check.places is not None
+    assert check.places.worst_m == pytest.approx(east_m, rel=1e-3)
+    if not parts:
+        assert check.warning is None
+        assert check.line == (
+            "route_check: the preview follows the road driven (within 0.0 m over 1.00 km; "
+            f"the drive within {east_m:.1f} m of the route's line)"
+        )
         return
-    with pytest.raises(ValueError) as err:
-        check_same_road(preview, flat, positions=drive)
-    msg = str(err.value)
-    assert msg.startswith("r.gpx: not the road driven (flat): at km 0.51 the drive is 19.0 m off")
+    msg = check.warning
+    assert msg is not None
+    assert msg.startswith(
+        "r.gpx: may not be the road driven (flat): at km 0.51 the drive is 19.0 m off"
+    )
     assert "more than 2 x horizontal_accuracy_m 9 m" in msg and "\n" not in msg
+    assert "a route whose points cut across the road's bends" in msg
