@@ -14,13 +14,17 @@
   separator ending every line ignored), either a profile, a distance and an altitude column
   (``distance_m``, ``distance``, ``distance_km``; the altitude names of ``readers.CSV_COLUMNS``;
   in any order, other columns ignored, read by the rules of ``routes.profile_from_rows``: as
-  ``config/routes/``), or a latitude, a longitude and an altitude column (names as the GNSS CSV
+  ``config/routes/``, except that the first row may be at any distance: distances are places
+  along a road, the drive starts at the first row and the distances are taken from it
+  (``RoutePreview.origin_m``; simulate's ``route_start:`` line and the results files say so)),
+  or a latitude, a longitude and an altitude column (names as the GNSS CSV
   reader takes them, case-insensitive, a unit in brackets or not: ``altitude (m)``; a file
   with both reads the positions).
 
 A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
 interpolated along distance between the points around it, over a gap of up to
-:data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error.
+:data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error
+(``cycles.gaps.fill_altitude``, the rule a cycle file's missing altitudes follow too).
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
@@ -37,20 +41,34 @@ a drive's own road is (``routes.road_profile``), and it is refused only when few
 points are within a road's grade (a path, a flight); so is a CSV with a time column (a logger's
 export). A GPX point with ``<fix>none</fix>`` (no
 fix) is left out. Errors name the file, the line or point, and the rule.
+
+The preview is compared with the road driven, never refused: a command whose strategy plans
+over it (simulate, evaluate, report, launch) prints a ``route_check:`` warning when the route's
+altitude along distance parts from the cycle's own road (its altitude; level for a cycle
+without one) by more than two altitudes of one road can differ, over the distance both cover,
+aligned by their median difference (``cycles.preview.compare_with_road``: 2 x config/gnss.yaml
+``altitude_accuracy_m`` + 2 x ``horizontal_accuracy_m`` x the grade; one line naming the file,
+the km where they part, by how much, and the rule), or, for a route with places (GPX, TCX,
+lat/lon CSV: kept as ``RoutePreview.path``), when a GNSS bag's fixes run more than 2 x
+``horizontal_accuracy_m`` off its line; the run goes on (another road, or the same road whose
+distances run apart from the drive's odometer). Distance 0 of a route is where the drive
+starts.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hev_ecms_ros.core.config import parse_finite
+from hev_ecms_ros.core.cycles.gaps import MAX_ALTITUDE_GAP_M, fill_altitude
 from hev_ecms_ros.core.cycles.grade import load_grade_params
-from hev_ecms_ros.core.cycles.preview import RoutePreview
+from hev_ecms_ros.core.cycles.preview import Positions, RoutePreview
 from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
     profile_from_rows,
@@ -73,10 +91,6 @@ from hev_ecms_ros.gnsslog.readers import (
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
-# m: the longest stretch without altitude that is interpolated between the points around it: the
-# width of the moving average of the configured profiles (config/routes/README.md: centred
-# 200 m), so a filled gap holds no less of the road's shape than they do
-MAX_ALTITUDE_GAP_M = 200.0
 # m: the shortest stretch whose grade lengthens the road (along_the_road): the point spacing of
 # the configured profiles (config/routes/README.md: resampled every 10 m, written every 20 m)
 GRADE_BASE_M = 20.0
@@ -225,35 +239,6 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
     return out, measured
 
 
-def _fill_altitude(path: Path, where: list[str], h: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Altitudes ``h`` of the points named ``where`` with those missing (nan) filled linearly
-    along the distance ``x`` between the nearest points that have one, over gaps of up to
-    :data:`MAX_ALTITUDE_GAP_M`; ValueError naming the gap's first point otherwise."""
-    h = np.array(h, dtype=np.float64)
-    gone = np.isnan(h)
-    if not gone.any():
-        return h
-    if gone.all():
-        raise ValueError(f"{path}: no point has an altitude; a route preview needs the altitude")
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], gone.astype(np.int8), [0]))))
-    for a, b in zip(edges[::2], edges[1::2], strict=True):  # points a .. b - 1 have none
-        if a == 0 or b == h.size:
-            side = "before" if a == 0 else "after"
-            raise ValueError(
-                f"{path}: {where[a]}: no altitude, and no point {side} it has one to "
-                "interpolate from; a route preview needs the altitude"
-            )
-        span = float(x[b] - x[a - 1])
-        if span > MAX_ALTITUDE_GAP_M:
-            raise ValueError(
-                f"{path}: {where[a]}: no altitude over {span:.0f} m (to {where[b - 1]}); "
-                f"gaps of up to {MAX_ALTITUDE_GAP_M:.0f} m between points with one are "
-                "interpolated"
-            )
-        h[a:b] = np.interp(x[a:b], [x[a - 1], x[b]], [h[a - 1], h[b]])
-    return h
-
-
 def _roles(path: Path, number: int, names: list[str]) -> dict[str, list[int]]:
     """role -> the columns that name it (``readers.csv_roles``: ``altitude (m)`` is
     ``altitude_m``, ``altitude (ft)`` a ValueError naming the unit)."""
@@ -329,7 +314,7 @@ def profile_of_points(
     lon = np.array([p[2] for p in points])
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
-    h = _fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
+    h = fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
     grade = load_grade_params()
     x, alt, last = [0.0], [float(h[0])], 0
     off = 0  # the first point of a run steeper than a road from the last kept one (0: none)
@@ -435,19 +420,23 @@ def read_route_file(path: str | Path) -> RoutePreview:
     distance = [i for i, n in enumerate(names) if _distance_factor(p, lines[0][0], i, n)]
     roles = _roles(p, lines[0][0], names)
     if distance and not ("lat" in roles and "lon" in roles):
-        s, h = _profile(p, lines, distance)
+        s, h, origin = _profile(p, lines, distance)
+        return _preview(p, s, h, origin)
     else:
         # a CSV with a time column is a recorded track (a logger's export)
         points = _csv_points(p, [(lines[0][0], names), *lines[1:]])
         return _track_preview(p, points, "time" in roles)
-    return _preview(p, s, h)
 
 
 def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePreview:
     """The preview of a track's points; a recorded one (``measured``) is refused when fewer
     than half its points are within a road's grade of the one kept before."""
     s, h = profile_of_points(path, points, measured)
-    preview = _preview(path, s, h)
+    lat = np.array([p[1] for p in points])
+    lon = np.array([p[2] for p in points])
+    along = np.concatenate(([0.0], np.cumsum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1])))
+    # where the road runs, for the check that it is the road driven (cycles.preview)
+    preview = replace(_preview(path, s, h), path=Positions(along, lat, lon))
     if measured and 2 * preview.distance.size < s.size:
         # the road keeps the points within a road's grade of the one before: a receiver's
         # altitude errors give up a few, a path or a flight most
@@ -459,10 +448,11 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
     return preview
 
 
-def _preview(path: Path, s: np.ndarray, h: np.ndarray) -> RoutePreview:
+def _preview(path: Path, s: np.ndarray, h: np.ndarray, origin_m: float = 0.0) -> RoutePreview:
     """The preview of a profile read, at the points that make a road (``routes.road_profile``:
-    the close points of a rounded altitude, taken above, step steeper than the road)."""
-    return RoutePreview(str(path), *road_profile(s, h))
+    the close points of a rounded altitude, taken above, step steeper than the road);
+    ``origin_m``: the file's distance at its 0 (``RoutePreview.origin_m``)."""
+    return RoutePreview(str(path), *road_profile(s, h), origin_m=origin_m)
 
 
 def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
@@ -482,9 +472,11 @@ def _distance_factor(path: Path, number: int, column: int, name: str) -> float:
 
 def _profile(
     path: Path, lines: list[tuple[int, list[str]]], distance: list[int]
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, float]:
     """A profile CSV whose columns are found by name (any order, other columns ignored, units
-    in brackets), read by the profile's rules (``routes.profile_from_rows``)."""
+    in brackets), read by the profile's rules (``routes.profile_from_rows``) with its distances
+    taken from its first row (the drive starts there): (distance, altitude, the first row's
+    distance in m)."""
     number, names = lines[0]
     heights = _roles(path, number, [n.lower() for n in names]).get("height", [])
     if len(distance) > 1 or len(heights) != 1:
@@ -508,7 +500,7 @@ def _profile(
             else parse_finite(fields[a], f"{path}: line {k}, column {a + 1} ({names[a]})")
         )
         values.append((k, s, h))
-    filled = _fill_altitude(
+    filled = fill_altitude(
         path,
         [f"line {k}" for k, _, _ in values],
         np.array([h for _, _, h in values]),
@@ -516,7 +508,8 @@ def _profile(
     )
     rows: list[tuple[int, list[str]]] = [(number, list(COLUMNS))]
     rows += [(k, [repr(s), repr(float(h))]) for (k, s, _), h in zip(values, filled, strict=True)]
-    return profile_from_rows(path, rows)
+    distance_m, altitude = profile_from_rows(path, rows, from_first_row=True)
+    return distance_m, altitude, values[0][1]
 
 
 __all__ = ["profile_of_points", "read_route_file"]

@@ -24,6 +24,8 @@ from hev_ecms_ros.commands.options import (
     add_route_argument,
     preview_text,
     route_preview,
+    route_start,
+    unused_preview,
 )
 
 
@@ -76,7 +78,9 @@ def _run(args: argparse.Namespace) -> int:
     if not cycle.distance > 0:
         raise ValueError(f"{case.label}: the cycle travels 0 m; fuel per 100 km is undefined")
     pt = Powertrain(load_vehicle_params())
-    preview = route_preview(args)
+    bag = args.cycle if args.cycle is not None and cycle_input.is_bag(Path(args.cycle)) else None
+    route = route_preview(args, [(cycle, bag)] if strat.uses_preview else [])
+    preview = route.preview
     r = run_scenario(cycle, pt, strat.name, horizon_s=args.horizon, preview=preview)
     dp = run_scenario(cycle, pt, "dp") if args.gap_to_dp and strat.name != "dp" else None
     for k, v in r.summary(dp).items():
@@ -87,11 +91,16 @@ def _run(args: argparse.Namespace) -> int:
     print(f"distance_km: {cycle.distance / 1e3}")
     if strat.uses_preview:
         print(f"route_preview: {args.route or 'the road of the cycle'}")
+        start = None if preview is None else route_start(preview)
+        if start is not None:
+            print(f"route_start: {start}")
         ahead = road_ahead(cycle, preview)
         drive_m = float(travelled_distance(cycle.speed, cycle.dt)[-1])  # as the plan looks up
         print(f"route_coverage: {ahead.coverage(drive_m)}")
+        for check in route.checks:
+            print(check.line)
     elif args.route is not None:
-        print(f"route_preview: unused ({strat.name} plans over no route preview)")
+        print(f"route_preview: {unused_preview(strat.name)}")
     p = load_ecms_params()
     if strat.uses_horizon:
         prior = prior_history(args.horizon, p)
@@ -179,18 +188,25 @@ def _report(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pt = Powertrain(load_vehicle_params())
-    preview = route_preview(args)
     roads = list(dict.fromkeys([*args.road, *(["flat"] if args.with_flat else [])]))
+    uses_preview = any(get_strategy(n).uses_preview for n in args.strategies)
+    cycles = {
+        (number, road): observed(scenario_cycle(number, road=road))
+        for number in args.scenarios
+        for road in roads
+    }
+    route = route_preview(args, [(c, None) for c in cycles.values()] if uses_preview else [])
+    preview = route.preview
+    for line in route.warnings:
+        print(line, flush=True)
     summary = ["# hev-ecms report", ""]
-    if any(get_strategy(n).uses_preview for n in args.strategies):
-        summary += [
-            f"Route preview of the lookahead strategies: {preview_text(preview, 'scenario')}.",
-            "",
-        ]
+    if uses_preview:
+        text = preview_text(preview, "scenario", route.warnings)
+        summary += [f"Route preview of the lookahead strategies: {text}.", ""]
     for number in args.scenarios:
         for road in roads:
             tag = f"s{number}{'' if road == 'flat' else '_' + road}"
-            cycle = observed(scenario_cycle(number, road=road))
+            cycle = cycles[number, road]
             results = [run_scenario(cycle, pt, "ecms-opt")]
             for name in args.strategies:
                 if name in ("ecms-opt",):

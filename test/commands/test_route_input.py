@@ -459,38 +459,56 @@ def test_a_lat_lon_csv_with_the_altitude_unit_in_brackets(tmp_path: Path) -> Non
     np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
 
 
-def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from hev_ecms_ros.cli import main
+def _wltc_trip(tmp_path: Path, name: str = "trip.csv") -> Path:
+    """The first 241 s of WLTC class 3b as a cycle file on the road of ``GOOD`` (300 m at its
+    start, 5 % down along the road: the altitude 300 - 0.05 x the distance travelled, which a
+    1 s cycle file's rows travel as speed x 1 s each, the first row none)."""
     from hev_ecms_ros.core import cycles
 
     w = cycles.wltc3b()
-    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
-    trip = _write(tmp_path, "trip.csv", "time_s,speed_kmh\n" + rows + "\n")
-    bad = _write(tmp_path, "bad.csv", "distance_m,altitude_m\n5,1\n9,1\n")
+    v = w.speed[:241]
+    s = np.concatenate(([0.0], np.cumsum(v[1:] * 1.0)))
+    rows = "".join(
+        f"{k},{3.6 * float(x)!r},{300.0 - 0.05 * float(d)!r}\n"
+        for k, (x, d) in enumerate(zip(v, s, strict=True))
+    )
+    return _write(tmp_path, name, "time_s,speed_kmh,altitude_m\n" + rows)
+
+
+# the route of _wltc_trip: 150 m down over 3000 m along the road
+GOOD = "distance_m,altitude_m\n0,300\n3000,150\n"
+
+
+def test_the_cli_route_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hev_ecms_ros.cli import main
+
+    trip = _wltc_trip(tmp_path)
+    bad = _write(tmp_path, "bad.csv", "distance_m,altitude_m\n5,1\n5,1\n")
     for cmd in ("simulate", "evaluate"):
         args = [cmd, "--cycle", str(trip), "--strategy", "lookahead-oracle", "--route", str(bad)]
         if cmd == "evaluate":
             args += ["--out", str(tmp_path / "o")]
         assert main(args) == 2
         err = capsys.readouterr().err
-        assert f"{bad}: line 2: the first distance must be 0" in err and "Traceback" not in err
-    good = _write(tmp_path, "good.csv", "distance_m,altitude_m\n0,300\n3000,150\n")
+        assert f"{bad}: line 3: distance 5 m does not increase" in err and "Traceback" not in err
+    good = _write(tmp_path, "good.csv", GOOD)
     args = ["simulate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "--horizon"]
     assert main([*args, "120", "--route", str(good)]) == 0
     out = capsys.readouterr().out
     assert f"route_preview: {good}" in out and "look-ahead plan on the TRUE future" in out
+    # the trip drives that road (150 m down over 3000 m): the preview follows it
+    checks = [x for x in out.splitlines() if x.startswith("route_check:")]
+    assert len(checks) == 1, out
+    assert checks[0].startswith("route_check: the preview follows the road driven (within "), out
 
 
 def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> None:
     import csv
 
     from hev_ecms_ros.cli import main
-    from hev_ecms_ros.core import cycles
 
-    w = cycles.wltc3b()
-    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
-    trip = _write(tmp_path, "trip.csv", "time_s,speed_kmh\n" + rows + "\n")
-    good = _write(tmp_path, "good.csv", "distance_m,altitude_m\n0,300\n3000,150\n")
+    trip = _wltc_trip(tmp_path)
+    good = _write(tmp_path, "good.csv", GOOD)
     out = tmp_path / "o"
     argv = ["evaluate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "aecms"]
     assert main([*argv, "--horizon", "120", "--route", str(good), "--out", str(out)]) == 0
@@ -505,6 +523,7 @@ def test_evaluate_marks_the_strategies_that_use_the_preview(tmp_path: Path) -> N
     # the results name the route file the preview came from (hypot(3000, 150) m long)
     md = (out / "evaluate.md").read_text(encoding="utf-8")
     assert f"`{good}` (`--route`, on every cycle), 3.00 km long" in md, md
+    assert "route_check" not in md, md  # the trip drives that road: no warning
     assert main([*argv, "--horizon", "120", "--out", str(tmp_path / "own")]) == 0
     md = (tmp_path / "own" / "evaluate.md").read_text(encoding="utf-8")
     assert "each cycle's own road, its altitude along distance (no `--route FILE`)" in md, md
@@ -624,3 +643,188 @@ def test_a_cycle_files_own_road_with_a_35_percent_ramp_is_its_preview(tmp_path: 
     preview = RoutePreview.from_cycle(c)
     np.testing.assert_array_equal(preview.distance, s[moving])
     np.testing.assert_array_equal(preview.altitude, c.altitude[moving])
+
+
+def test_a_preview_of_another_road_than_the_one_driven_warns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A level trip (a cycle file without altitude) with the Sa Calobra descent as its
+    preview: simulate and evaluate run over it (exit 0) and print one ``route_check:`` line
+    naming the file, where the two part and the rule (``cycles.preview.compare_with_road``);
+    evaluate's results file says it too; a strategy that plans over no preview says the
+    route is unused and compares nothing."""
+    from hev_ecms_ros.cli import main
+    from hev_ecms_ros.core import cycles
+
+    w = cycles.wltc3b()
+    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:241]))
+    level = _write(tmp_path, "level.csv", "time_s,speed_kmh\n" + rows + "\n")
+    descent = "config/routes/descent_sa_calobra.csv"
+    start = f"route_check: {descent}: may not be the road driven (the road of level): at km 0.00"
+    for cmd in ("simulate", "evaluate"):
+        args = [cmd, "--cycle", str(level), "--strategy", "lookahead", "--horizon", "120"]
+        args += ["--route", descent] + (["--out", str(tmp_path / "o")] if cmd == "evaluate" else [])
+        assert main(args) == 0
+        captured = capsys.readouterr()
+        checks = [x for x in captured.out.splitlines() if x.startswith("route_check:")]
+        assert len(checks) == 1 and checks[0].startswith(start), captured.out
+        assert "altitude_accuracy_m 15 m" in checks[0] and "Traceback" not in captured.err
+        assert "a preview of another road, or distances that run apart" in checks[0]
+    md = (tmp_path / "o" / "evaluate.md").read_text(encoding="utf-8")
+    assert checks[0] in md, md
+    argv = ["simulate", "--cycle", str(level), "--strategy", "aecms", "--route", descent]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "route_preview: unused (aecms plans over no route preview)" in out
+    assert "route_check" not in out, out
+
+
+def test_report_warns_of_a_preview_of_another_road_and_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``report`` on scenario 1 (level) with the Sa Calobra descent as the lookahead's route:
+    exit 0, one ``route_check:`` warning printed, and the same line in report.md's route
+    preview sentence."""
+    from hev_ecms_ros.cli import main
+
+    descent = "config/routes/descent_sa_calobra.csv"
+    out = tmp_path / "rep"
+    argv = ["report", "--out", str(out), "--scenarios", "1", "--strategies", "lookahead"]
+    assert main([*argv, "--no-sensitivity", "--route", descent]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    checks = [x for x in lines if x.startswith("route_check:")]
+    assert len(checks) == 1, lines
+    assert checks[0].startswith(
+        f"route_check: {descent}: may not be the road driven (the road of scenario1): at km 0.00"
+    ), checks
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert f"Route preview of the lookahead strategies: `{descent}`" in md
+    assert checks[0] in md, md
+
+
+def _own_track_gpx(log: Path, out: Path, times: bool) -> Path:
+    """A GPX track of a GNSS log's own fixes (latitude, longitude, altitude, with or without
+    each fix's <time>), as the project's NMEA reader reads them: the road a drive recorded,
+    written as a route."""
+    import datetime as dt
+
+    from hev_ecms_ros.gnsslog.readers import read_nmea
+
+    tr = read_nmea(log)
+    points = []
+    for i in np.flatnonzero(np.isfinite(tr.lat_deg) & np.isfinite(tr.height_m)):
+        at = dt.datetime.fromtimestamp(tr.time_ns[i] / 1e9, dt.UTC)
+        stamp = f"<time>{at.strftime('%Y-%m-%dT%H:%M:%S.%fZ')}</time>" if times else ""
+        points.append(
+            f'<trkpt lat="{tr.lat_deg[i]:.7f}" lon="{tr.lon_deg[i]:.7f}">'
+            f"<ele>{tr.height_m[i]:.2f}</ele>{stamp}</trkpt>"
+        )
+    return _write(out.parent, out.name, _gpx("".join(points)))
+
+
+@pytest.mark.parametrize("times", [True, False])
+def test_a_drives_own_recorded_track_as_its_route_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], times: bool
+) -> None:
+    """The Regensburg drive (test/data/drives) imported, and its own fixes written as a GPX
+    track (with and without times) as its ``--route``: the same road by the same receiver.
+    Its altitude along the route's length and along the drive's odometer can part by more
+    than the accuracies (before: refused, exit 2, at km 11.65 / 7.08); the lookahead run goes
+    on over it (exit 0, a result) with one ``route_check:`` line about the file."""
+    from hev_ecms_ros.cli import main
+
+    log = Path("test/data/drives/genivi_geko_regensburg.nmea")
+    bag = tmp_path / "reg"
+    assert main(["import", str(log), "--out", str(bag)]) == 0
+    route = _own_track_gpx(log, tmp_path / "reg.gpx", times)
+    capsys.readouterr()
+    argv = ["simulate", "--cycle", str(bag / "reg.csv"), "--strategy", "lookahead"]
+    assert main([*argv, "--route", str(route)]) == 0
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    fuel = [x for x in lines if x.startswith("fuel_l_per_100km: ")]
+    assert len(fuel) == 1 and float(fuel[0].split(": ")[1]) > 0, lines
+    assert f"route_preview: {route}" in lines
+    checks = [x for x in lines if x.startswith("route_check: ")]
+    assert len(checks) == 1, lines
+    assert checks[0].startswith(
+        (
+            "route_check: the preview follows the road driven (within ",
+            f"route_check: {route}: may not be the road driven (the road of reg): at km ",
+        )
+    ), checks
+    assert "Traceback" not in captured.err
+
+
+def test_a_profile_csv_that_starts_past_0_is_taken_from_its_first_row(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Distances are places along a road: a profile whose first row is at 5000 m (a stretch
+    cut from a longer profile) starts the drive at that row, its distances taken from there
+    (before: refused, "the first distance must be 0"); simulate says so, and the drive on
+    that road passes the road check."""
+    from hev_ecms_ros.cli import main
+
+    later = _write(tmp_path, "later.csv", "distance_m,altitude_m\n5000,300\n8000,150\n")
+    r = read_route_file(later)
+    assert r.distance.tolist() == [0.0, 3000.0] and r.altitude.tolist() == [300.0, 150.0]
+    assert r.origin_m == 5000.0 and read_route_file(_write(tmp_path, "g.csv", GOOD)).origin_m == 0
+    km = read_route_file(_write(tmp_path, "km.csv", "distance_km,altitude_m\n2.5,10\n2.6,11\n"))
+    np.testing.assert_allclose(km.distance, [0.0, 100.0], rtol=0, atol=1e-9)
+    assert km.origin_m == 2500.0
+    trip = _wltc_trip(tmp_path)
+    argv = ["simulate", "--cycle", str(trip), "--strategy", "lookahead-oracle", "--horizon", "120"]
+    assert main([*argv, "--route", str(later)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert (
+        "route_start: the drive starts at the file's first row, distance 5000 m; the file's "
+        "distances are taken from there"
+    ) in lines, lines
+
+
+def _parallel_route(tmp_path: Path, name: str, north_m: float) -> Path:
+    """A planned route (GPX <rte>, level at 0 m) east along the parallel of the shipped
+    bags' origin (bag.gnss: they drive east from it, altitude 0 m), ``north_m`` north of it,
+    points every 100 m for 5 km."""
+    from hev_ecms_ros.bag.gnss import ORIGIN_LAT_DEG, ORIGIN_LON_DEG, prime_vertical_radius
+
+    e2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
+    sin = math.sin(math.radians(ORIGIN_LAT_DEG))
+    meridian = 6378137.0 * (1 - e2) / (1 - e2 * sin * sin) ** 1.5
+    lat = ORIGIN_LAT_DEG + math.degrees(north_m / meridian)
+    parallel = prime_vertical_radius(ORIGIN_LAT_DEG) * math.cos(math.radians(ORIGIN_LAT_DEG))
+    points = "".join(
+        f'<rtept lat="{lat!r}" lon="{ORIGIN_LON_DEG + math.degrees(100.0 * k / parallel)!r}">'
+        "<ele>0</ele></rtept>"
+        for k in range(51)
+    )
+    return _write(tmp_path, name, _gpx(points, "rte"))
+
+
+def test_a_route_beside_the_road_of_a_bag_warns_by_its_places(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """bags/jn1015 (level, east along its origin's parallel): a level route along that
+    parallel follows it, the same route 100 m north (another road, the same altitude) warns
+    by the fixes' places, in one line (the altitudes alone cannot tell them apart); both run."""
+    from hev_ecms_ros.cli import main
+
+    argv = ["simulate", "--cycle", "bags/jn1015", "--strategy", "lookahead-oracle"]
+    argv += ["--horizon", "120", "--route"]
+
+    def check(route: Path) -> str:
+        assert main([*argv, str(route)]) == 0
+        found = [x for x in capsys.readouterr().out.splitlines() if x.startswith("route_check:")]
+        assert len(found) == 1, found
+        return found[0]
+
+    on = check(_parallel_route(tmp_path, "on.gpx", 0.0))
+    assert on.startswith("route_check: the preview follows the road driven (within "), on
+    assert "of the route's line)" in on, on
+    north = _parallel_route(tmp_path, "north.gpx", 100.0)
+    line = check(north)
+    assert line.startswith(
+        f"route_check: {north}: may not be the road driven (the road of jn1015): at km 0.00 "
+        "the drive is 100.0 m off"
+    ), line
+    assert "2 x horizontal_accuracy_m 9 m" in line

@@ -8,18 +8,61 @@ trace, ``DriveCycle``; a preview is a different type and the functions that take
 
 Distance is along the road from the route's start (the simulation's travelled distance,
 ``cycles.travelled_distance``); past the last point the road holds its last altitude.
+
+A preview says what the vehicle expects ahead; the road it drives is the cycle's own altitude.
+:func:`compare_with_road` says whether a preview follows the road driven (a warning, never a
+refusal): over the distance both cover, the two altitudes, aligned by their median difference (a
+receiver's and a digital elevation model's datums differ by tens of metres), differ at no
+distance by more than two altitudes of one road can (:func:`road_tolerance`: the vertical
+accuracy of each, and the horizontal accuracy of the place of each along the road times the
+grade there; config/gnss.yaml). It judges the climb and descent along distance: a flat road
+against a hilly preview, a preview of another road or one that starts elsewhere on the road
+part from the driven road where their altitudes do, and so can two profiles of one road whose
+distances run apart (a route's length along its points against a drive's integrated speeds).
+When both have places (a GNSS bag's fixes, a GPX or TCX route or a lat/lon CSV:
+``RoutePreview.path``), each place the drive reaches within the preview's length is also
+compared with the route's line (:func:`off_the_route`): a road beside the driven one at the
+same altitude parts there.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hev_ecms_ros.core.config import check_range, load_yaml
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
 from hev_ecms_ros.core.cycles.routes import Route, placed_on_profile, road_profile
 from hev_ecms_ros.core.types import FloatArray
+
+WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
+WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
+
+
+@dataclass(frozen=True)
+class Positions:
+    """Places on the WGS-84 ellipsoid in order (a route's points, a drive's samples), each at
+    ``distance_m`` from the first (a drive's travelled distance; a route's along its points)."""
+
+    distance_m: FloatArray
+    latitude_deg: FloatArray
+    longitude_deg: FloatArray
+
+    def __post_init__(self) -> None:
+        arrays = [
+            np.array(a, dtype=np.float64).reshape(-1)
+            for a in (self.distance_m, self.latitude_deg, self.longitude_deg)
+        ]
+        if len({a.size for a in arrays}) != 1 or arrays[0].size < 1:
+            raise ValueError("positions: distance, latitude and longitude of one size >= 1")
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise ValueError("positions: distance, latitude and longitude must be finite")
+        for name, a in zip(("distance_m", "latitude_deg", "longitude_deg"), arrays, strict=True):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
 
 
 @dataclass(frozen=True)
@@ -29,6 +72,12 @@ class RoutePreview:
     source: str  # where the preview comes from: a file, a route name, a cycle
     distance: FloatArray
     altitude: FloatArray
+    # m: the source's own distance at the preview's 0, the drive's start (a profile CSV whose
+    # first row is not at 0: its distances are taken from that row; 0 for every other source)
+    origin_m: float = 0.0
+    # where the road runs (a GPX/TCX route or a lat/lon CSV: its points in order), None when
+    # the source has no positions (a profile, a cycle); only compare_with_road reads it
+    path: Positions | None = None
 
     def __post_init__(self) -> None:
         s = np.array(self.distance, dtype=np.float64).reshape(-1)
@@ -111,7 +160,246 @@ def check_preview(preview: object, what: str) -> RoutePreview:
     return preview
 
 
-__all__ = ["RoutePreview", "check_preview"]
+@dataclass(frozen=True)
+class RoadTolerance:
+    """How far apart two altitude profiles of one road can be (config/gnss.yaml, sources
+    there): each altitude within ``vertical_m`` of the road's, each place along the road within
+    ``horizontal_m`` of where it is said to be (95 % bounds of a GNSS fix)."""
+
+    vertical_m: float  # config/gnss.yaml altitude_accuracy_m
+    horizontal_m: float  # config/gnss.yaml horizontal_accuracy_m
+
+    def at(self, grade: ArrayLike) -> FloatArray:
+        """m, the largest difference of the two altitudes where the road's grade (dh/ds) is
+        ``grade``: 2 x vertical (one error each) + 2 x horizontal x |grade| (the altitude a
+        place error of each moves along the road)."""
+        g = np.abs(np.asarray(grade, dtype=np.float64))
+        return np.asarray(2.0 * self.vertical_m + 2.0 * self.horizontal_m * g, dtype=np.float64)
+
+    def text(self) -> str:
+        return (
+            f"2 x altitude_accuracy_m {self.vertical_m:g} m + 2 x horizontal_accuracy_m "
+            f"{self.horizontal_m:g} m x the grade, config/gnss.yaml"
+        )
+
+
+def road_tolerance(path: str | Path | None = None) -> RoadTolerance:
+    """The accuracies of config/gnss.yaml (or of ``path``) that bound :func:`compare_with_road`.
+
+    A preview's altitudes are a receiver's (a recorded track: ``altitude_accuracy_m``, the GPS
+    SPS bound cited there) or a digital elevation model's (a planned route, the files of
+    config/routes/); no DEM accuracy is configured, so a DEM is held to the same bound
+    (assumed: SRTM's own stated absolute height accuracy, 16 m at 90 % (Rodriguez et al., An
+    assessment of the SRTM topographic products, JPL D-31639, 2005), is of that size).
+    """
+    data = load_yaml("gnss" if path is None else path)
+    where = "gnss.yaml" if path is None else str(path)
+    for key in ("altitude_accuracy_m", "horizontal_accuracy_m"):
+        if key not in data:
+            raise ValueError(f"{where}: missing key {key!r}")
+    return RoadTolerance(
+        check_range(where, "altitude_accuracy_m", data["altitude_accuracy_m"], 0.0, 1e3),
+        check_range(where, "horizontal_accuracy_m", data["horizontal_accuracy_m"], 0.0, 1e3),
+    )
+
+
+@dataclass(frozen=True)
+class RoadComparison:
+    """The driven road against a preview over the distance both cover (``compare_with_road``)."""
+
+    common_m: float  # m, the distance both cover (the shorter one's length)
+    offset_m: float  # m, the median of preview - driven altitude (the datums' difference)
+    worst_m: float  # m, the largest |preview - driven - offset|
+    worst_at_m: float  # m along the road where it is
+    parted_at_m: float | None  # m, the first distance beyond the tolerance (None: nowhere)
+    parted_by_m: float  # m, the difference (preview - driven - offset) there
+    tolerance_m: float  # m, the tolerance there
+
+
+def compare_roads(
+    preview: RoutePreview, driven: RoutePreview, tolerance: RoadTolerance | None = None
+) -> RoadComparison:
+    """``preview`` against the ``driven`` road (both along distance from the drive's start)
+    over the distance both cover, on a grid of one horizontal accuracy (no place along the
+    road is known closer than that): the altitudes aligned by the median of their difference,
+    the first distance where they differ by more than ``tolerance.at`` the preview's grade."""
+    tol = tolerance or road_tolerance()
+    common = min(preview.length, driven.length)
+    step = tol.horizontal_m if tol.horizontal_m > 0 else 1.0
+    s = np.linspace(0.0, common, max(int(np.ceil(common / step)), 1) + 1)
+    diff = preview.altitude_at(s) - driven.altitude_at(s)
+    offset = float(np.median(diff))
+    dev = diff - offset
+    allowed = tol.at(preview.grade_at(s))
+    worst = int(np.argmax(np.abs(dev)))
+    beyond = np.flatnonzero(np.abs(dev) > allowed)
+    k = int(beyond[0]) if beyond.size else worst
+    return RoadComparison(
+        float(common),
+        offset,
+        float(abs(dev[worst])),
+        float(s[worst]),
+        float(s[k]) if beyond.size else None,
+        float(dev[k]),
+        float(allowed[k]),
+    )
+
+
+def off_the_route(route: Positions, drive: Positions) -> FloatArray:
+    """m, each ``drive`` position's distance from the ``route``'s line (its points joined by
+    straight segments), in the tangent plane at that position (east = N cos φ Δλ, north =
+    M Δφ, N and M the WGS-84 radii of curvature at φ: within a fraction of a per cent of the
+    geodesic over the few kilometres a nearest segment is away, and exact at 0)."""
+    e2 = WGS84_F * (2.0 - WGS84_F)
+    rlat, rlon = np.radians(route.latitude_deg), np.radians(route.longitude_deg)
+    out = np.empty(drive.distance_m.size)
+    for a in range(0, out.size, 256):  # 256 positions x every segment at a time
+        lat = np.radians(drive.latitude_deg[a : a + 256])[:, None]
+        lon = np.radians(drive.longitude_deg[a : a + 256])[:, None]
+        w = 1.0 - e2 * np.sin(lat) ** 2
+        n_radius = WGS84_A / np.sqrt(w)
+        m_radius = WGS84_A * (1.0 - e2) / w**1.5
+        dlon = (rlon[None, :] - lon + np.pi) % (2.0 * np.pi) - np.pi
+        x = n_radius * np.cos(lat) * dlon  # the route's points around each position, m
+        y = m_radius * (rlat[None, :] - lat)
+        if x.shape[1] == 1:
+            out[a : a + 256] = np.hypot(x[:, 0], y[:, 0])
+            continue
+        x0, y0, dx, dy = x[:, :-1], y[:, :-1], np.diff(x, axis=1), np.diff(y, axis=1)
+        length2 = dx * dx + dy * dy
+        t = np.where(length2 > 0, -(x0 * dx + y0 * dy) / np.where(length2 > 0, length2, 1.0), 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        out[a : a + 256] = np.min(np.hypot(x0 + t * dx, y0 + t * dy), axis=1)
+    return out
+
+
+@dataclass(frozen=True)
+class OffRoute:
+    """A drive's places against a route's line (:func:`off_the_route`), over the places the
+    drive reaches within the route's length."""
+
+    bound_m: float  # m, 2 x horizontal_accuracy_m: the drive's and the route's places each
+    worst_m: float  # m, the largest distance of a place from the line
+    worst_at_m: float  # m travelled where it is
+    first_at_m: float | None  # m travelled, the first place beyond ``bound_m`` (None: none)
+    first_off_m: float  # m, that place's distance from the line (the worst's when none)
+
+
+@dataclass(frozen=True)
+class RoadCheck:
+    """A route preview against the road driven (:func:`compare_with_road`); :attr:`warning`
+    is the one text for a preview that parts from it, :attr:`line` what the commands print."""
+
+    preview: str  # the preview's source
+    driven: str  # the driven road's source
+    altitude: RoadComparison
+    tolerance: RoadTolerance
+    places: OffRoute | None  # None: the preview or the drive has no places
+
+    @property
+    def warning(self) -> str | None:
+        """One line: where the preview parts from the road driven, by how much, the largest
+        difference, the tolerance and its rule, and what it may be; None when it follows it."""
+        c, tol, why = self.altitude, self.tolerance, []
+        causes = ["a preview of another road"]
+        if c.parted_at_m is not None:
+            side = "above" if c.parted_by_m > 0 else "below"
+            why.append(
+                f"at km {c.parted_at_m / 1e3:.2f} the preview is {abs(c.parted_by_m):.1f} m "
+                f"{side} it (up to {c.worst_m:.1f} m at km {c.worst_at_m / 1e3:.2f}), more "
+                f"than the {c.tolerance_m:.1f} m two altitudes of one road differ by there "
+                f"({tol.text()}), compared over the {c.common_m / 1e3:.2f} km both cover, "
+                f"aligned by their median difference {c.offset_m:+.1f} m"
+            )
+            causes.append(
+                "distances that run apart from the drive's odometer (the route's length along "
+                "its points against the drive's integrated speeds)"
+            )
+        p = self.places
+        if p is not None and p.first_at_m is not None:
+            why.append(
+                f"at km {p.first_at_m / 1e3:.2f} the drive is {p.first_off_m:.1f} m off the "
+                f"route's line (up to {p.worst_m:.1f} m at km {p.worst_at_m / 1e3:.2f}), more "
+                f"than 2 x horizontal_accuracy_m {tol.horizontal_m:g} m (config/gnss.yaml: the "
+                "drive's and the route's places each within it)"
+            )
+            causes.append("a route whose points cut across the road's bends")
+        if not why:
+            return None
+        return (
+            f"{self.preview}: may not be the road driven ({self.driven}): {'; and '.join(why)}; "
+            f"it may be {', or '.join(causes)}; the run goes on with this preview"
+        )
+
+    @property
+    def agreement(self) -> str:
+        """How closely the preview follows the road driven (its largest differences)."""
+        c, p = self.altitude, self.places
+        places = "" if p is None else f"; the drive within {p.worst_m:.1f} m of the route's line"
+        return (
+            f"the preview follows the road driven (within {c.worst_m:.1f} m over "
+            f"{c.common_m / 1e3:.2f} km{places})"
+        )
+
+    @property
+    def line(self) -> str:
+        """The ``route_check:`` line: the warning, else the agreement."""
+        return f"route_check: {self.warning or self.agreement}"
+
+
+def compare_with_road(
+    preview: RoutePreview,
+    driven: RoutePreview,
+    tolerance: RoadTolerance | None = None,
+    positions: Positions | None = None,
+) -> RoadCheck:
+    """``preview`` against the ``driven`` road: the altitudes (:func:`compare_roads`) and,
+    with the drive's ``positions`` and a preview that has its own (``RoutePreview.path``),
+    each position the drive reaches within the preview's length against 2 x
+    ``horizontal_accuracy_m`` from the route's line (:func:`off_the_route`: the drive's and the
+    route's places each within one accuracy; a lane's offset from a planned route's line, a
+    few metres, is taken to be within that, assumed: no road width is configured).
+
+    Never an error: two profiles of one road along the drive's odometer can part by more
+    than the accuracies (a route's length against the drive's integrated speeds, a receiver's
+    altitude noise), a planned route's sparse points can cut across bends, and a preview of
+    another road is itself an experiment; :attr:`RoadCheck.warning` says where they part."""
+    tol = tolerance or road_tolerance()
+    c = compare_roads(preview, driven, tol)
+    places = None
+    if positions is not None and preview.path is not None:
+        on = positions.distance_m <= preview.length
+        if np.any(on):
+            off = off_the_route(preview.path, positions)
+            bound = 2.0 * tol.horizontal_m
+            beyond = np.flatnonzero(on & (off > bound))
+            worst = int(np.argmax(np.where(on, off, -1.0)))
+            k = int(beyond[0]) if beyond.size else worst
+            places = OffRoute(
+                bound,
+                float(off[worst]),
+                float(positions.distance_m[worst]),
+                float(positions.distance_m[k]) if beyond.size else None,
+                float(off[k]),
+            )
+    return RoadCheck(preview.source, driven.source, c, tol, places)
+
+
+__all__ = [
+    "WGS84_A",
+    "WGS84_F",
+    "OffRoute",
+    "Positions",
+    "RoadCheck",
+    "RoadComparison",
+    "RoadTolerance",
+    "RoutePreview",
+    "check_preview",
+    "compare_roads",
+    "compare_with_road",
+    "off_the_route",
+    "road_tolerance",
+]
 
 
 def preview_coverage(length_m: float, drive_m: float) -> str:

@@ -1,0 +1,164 @@
+"""``cycles.preview.compare_with_road``: a route preview against the road driven (a warning where
+they part, never an error)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hev_ecms_ros.commands import cycle_input
+from hev_ecms_ros.commands.route_input import read_route_file
+from hev_ecms_ros.core.cycles.preview import (
+    Positions,
+    RoutePreview,
+    compare_roads,
+    compare_with_road,
+    off_the_route,
+    road_tolerance,
+)
+
+FILES = {
+    "pass": "config/routes/pass_santa_cruz_mountains.csv",
+    "descent": "config/routes/descent_sa_calobra.csv",
+    "rolling": "config/routes/rolling_ragbrai_iowa.csv",
+}
+
+
+def test_the_tolerance_is_the_configured_accuracies() -> None:
+    """config/gnss.yaml: altitude_accuracy_m 15, horizontal_accuracy_m 9: two altitudes of one
+    road differ by up to 2 x 15 = 30 m on the level, 30 + 2 x 9 x 0.1 = 31.8 m on a 10 % road
+    (dh/ds 0.1)."""
+    tol = road_tolerance()
+    assert (tol.vertical_m, tol.horizontal_m) == (15.0, 9.0)
+    np.testing.assert_allclose(tol.at([0.0, 0.1, -0.1]), [30.0, 31.8, 31.8], rtol=0, atol=1e-12)
+
+
+def _flat(length: float) -> RoutePreview:
+    return RoutePreview("flat", np.array([0.0, length]), np.array([0.0, 0.0]))
+
+
+@pytest.mark.parametrize(("bump_m", "parts"), [(29.0, False), (31.0, True)])
+def test_a_datum_offset_is_aligned_and_a_bump_beyond_the_tolerance_parts(
+    bump_m: float, parts: bool
+) -> None:
+    """A preview 40 m above a level 5000 m road everywhere (another datum) with a plateau
+    ``bump_m`` higher from 2010 to 2500 m (10 m ramps on each side): the median difference is
+    the 40 m (the plateau is a tenth of the road), the plateau is ``bump_m`` off the road
+    where the grade is 0, beyond the 30 m tolerance at 31 m (a warning naming where), within
+    it at 29 m (the line says it follows the road, by how much)."""
+    s = np.array([0.0, 2000.0, 2010.0, 2500.0, 2510.0, 5000.0])
+    h = 40.0 + np.array([0.0, 0.0, bump_m, bump_m, 0.0, 0.0])
+    preview = RoutePreview("bump.csv", s, h)
+    c = compare_roads(preview, _flat(5000.0))
+    assert c.offset_m == pytest.approx(40.0)
+    assert c.worst_m == pytest.approx(bump_m)
+    check = compare_with_road(preview, _flat(5000.0))
+    if not parts:
+        assert c.parted_at_m is None and check.warning is None
+        assert check.line == (
+            "route_check: the preview follows the road driven (within 29.0 m over 5.00 km)"
+        )
+        return
+    assert c.parted_at_m is not None and 2010.0 <= c.parted_at_m < 2010.0 + 9.0
+    msg = check.warning
+    assert msg is not None and check.line == f"route_check: {msg}"
+    assert msg.startswith("bump.csv: may not be the road driven (flat): at km 2.01 the preview is ")
+    assert "31.0 m above it" in msg and "more than the 30.0 m" in msg
+    assert "altitude_accuracy_m 15 m" in msg and "horizontal_accuracy_m 9 m" in msg
+    assert "aligned by their median difference +40.0 m" in msg and "\n" not in msg
+    assert "a preview of another road, or distances that run apart from the drive's odometer" in msg
+
+
+def test_a_flat_standard_cycle_is_not_the_sa_calobra_descent() -> None:
+    """NEDC without altitude (a level road) against the descent's profile: parts at its
+    start (718 m, the top of 679 m of descent over the 11.01 km NEDC travels)."""
+    nedc = cycle_input.standard_input("nedc", "flat").cycle
+    check = compare_with_road(read_route_file(FILES["descent"]), RoutePreview.from_cycle(nedc))
+    assert check.warning is not None
+    assert check.warning.startswith(
+        f"{FILES['descent']}: may not be the road driven (the road of nedc): at km 0.00"
+    ), check.warning
+
+
+@pytest.mark.parametrize("road", sorted(FILES))
+def test_each_shipped_route_is_the_road_of_a_cycle_placed_on_it(road: str) -> None:
+    """Scenario 1 and NEDC placed on a route (``--road``) drive that route's file: the file
+    follows it (to 0.5 m, the interpolation of its 20 m points against the cycle's 1 s ones),
+    and each other route's file warns."""
+    for case in (cycle_input.scenario_input(1, road), cycle_input.standard_input("nedc", road)):
+        driven = RoutePreview.from_cycle(case.cycle)
+        check = compare_with_road(read_route_file(FILES[road]), driven)
+        assert check.warning is None and check.altitude.worst_m < 0.5, (case.label, check)
+        for other in sorted(set(FILES) - {road}):
+            warning = compare_with_road(read_route_file(FILES[other]), driven).warning
+            assert warning is not None and "may not be the road driven" in warning
+
+
+# a meridian near 45 deg N and the WGS-84 radii there, for places worked by hand
+LAT0, LON0 = 45.0, 7.0
+E2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
+N45 = 6378137.0 / math.sqrt(1 - E2 * math.sin(math.radians(LAT0)) ** 2)
+M45 = 6378137.0 * (1 - E2) / (1 - E2 * math.sin(math.radians(LAT0)) ** 2) ** 1.5
+
+
+def _north(m: float) -> float:
+    """The latitude ``m`` metres north of LAT0 (to first order, exact enough for 1 km)."""
+    return LAT0 + math.degrees(m / M45)
+
+
+def _east(m: float) -> float:
+    return LON0 + math.degrees(m / (N45 * math.cos(math.radians(LAT0))))
+
+
+def test_a_drive_beside_the_route_is_off_it_by_its_distance_east() -> None:
+    """A route north along a meridian (0 to 1000 m in two segments): a place 20 m east of its
+    middle is 20 m off it, one 30 m north of its end 30 m off (the nearest point: the end)."""
+    route = Positions(
+        np.array([0.0, 500.0, 1000.0]),
+        np.array([_north(0), _north(500), _north(1000)]),
+        np.array([LON0, LON0, LON0]),
+    )
+    drive = Positions(
+        np.array([0.0, 1.0]), np.array([LAT0, _north(1030)]), np.array([_east(20), LON0])
+    )
+    np.testing.assert_allclose(off_the_route(route, drive), [20.0, 30.0], rtol=1e-4)
+
+
+@pytest.mark.parametrize(("east_m", "parts"), [(17.0, False), (19.0, True)])
+def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_warns(
+    east_m: float, parts: bool
+) -> None:
+    """The same altitude (level) on both, a drive 1000 m north along the route whose second
+    half runs ``east_m`` east of it: within 2 x 9 m at 17 m, a warning at 19 m, at the km where
+    it leaves the line; without the route's places the altitude alone is judged (follows)."""
+    s = np.linspace(0.0, 1000.0, 101)
+    east = np.where(s > 500.0, east_m, 0.0)
+    drive = Positions(s, np.array([_north(x) for x in s]), np.array([_east(e) for e in east]))
+    route = Positions(
+        np.array([0.0, 1000.0]), np.array([_north(0), _north(1000)]), np.array([LON0] * 2)
+    )
+    flat = _flat(1000.0)
+    preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=route)
+    alone = compare_with_road(
+        RoutePreview("r.csv", np.array([0.0, 1000.0]), np.zeros(2)), flat, positions=drive
+    )
+    assert alone.warning is None and alone.places is None
+    check = compare_with_road(preview, flat, positions=drive)
+    assert check.places is not None
+    assert check.places.worst_m == pytest.approx(east_m, rel=1e-3)
+    if not parts:
+        assert check.warning is None
+        assert check.line == (
+            "route_check: the preview follows the road driven (within 0.0 m over 1.00 km; "
+            f"the drive within {east_m:.1f} m of the route's line)"
+        )
+        return
+    msg = check.warning
+    assert msg is not None
+    assert msg.startswith(
+        "r.gpx: may not be the road driven (flat): at km 0.51 the drive is 19.0 m off"
+    )
+    assert "more than 2 x horizontal_accuracy_m 9 m" in msg and "\n" not in msg
+    assert "a route whose points cut across the road's bends" in msg
