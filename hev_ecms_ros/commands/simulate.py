@@ -166,8 +166,17 @@ def _run_bag_steps(
         print(f"route_preview: {args.route or 'the road of the bag'}")
         drive_m = float(travelled_distance(r.speed, r.dt)[-1])
         print(f"route_coverage: {r.preview.coverage(drive_m)}")
+        if args.route is not None:
+            # the route against the bag's own road and fixes, as launch --bag compares them
+            # (the file's own preview: the one through the codec carries no places)
+            from hev_ecms_ros.bag.replay_input import bag_road
+            from hev_ecms_ros.commands.route_input import read_route_file
+            from hev_ecms_ros.core.cycles.preview import compare_with_road
+
+            road, where = bag_road(Path(args.cycle), r.dt)
+            print(compare_with_road(read_route_file(args.route), road, positions=where).line)
     elif args.route is not None:
-        print(f"route_preview: unused ({strategy} plans over no route preview)")
+        print(f"route_preview: {unused_preview(strategy)}")
     for e in r.updates:
         up = e.result
         print(
