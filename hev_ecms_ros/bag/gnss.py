@@ -297,13 +297,18 @@ def cycle_from_gnss_bag(
     around it instead, and a fix without a height the altitude interpolated between those with
     one (all level where none has one) (what a road needs: the bag's own road of a receiver
     slower than the model grid, with dropouts or without heights; not an offline run of the
-    drive)."""
+    drive). Across a gap longer than config/gnss.yaml ``max_gap_s`` (a dropout of the history
+    step) the bridged samples' speed is instead the one constant speed that makes the cycle's
+    travelled distance at the sample after the gap the history step's there
+    (``core.onboard.quality.distance_across_gap``: the chord between the fixes around it), so
+    the road's distance is the one the demand samples carry."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
     from hev_ecms_ros.codec import unpack_fix, unpack_fix_position, unpack_velocity
     from hev_ecms_ros.core import cycles
     from hev_ecms_ros.core.onboard import DemandSample, FixGrid, GnssDemand, SampleGrid
+    from hev_ecms_ros.core.onboard.quality import InputLimits, RoadPoint, distance_across_gap
 
     reader = BagReader(path)
     fixes: dict[int, tuple[float, int, float, float]] = {}
@@ -322,6 +327,7 @@ def cycle_from_gnss_bag(
     demand = GnssDemand(SampleGrid(sample_period_s), speed_mode)
     samples: list[DemandSample] = []
     altitudes: list[float] = []
+    points: list[RoadPoint | None] = []  # where each sample was (None: no position)
     for ns in stamps:
         for r in grid.add(ns, ns):
             if samples and r.k != samples[-1].k + 1 and not bridge_gaps:
@@ -345,6 +351,8 @@ def cycle_from_gnss_bag(
             demand.commit(d)
             samples.append(d)
             altitudes.append(fixes[f][0])
+            lat, lon = fixes[f][2], fixes[f][3]
+            points.append(RoadPoint(lat, lon, fixes[f][0]) if math.isfinite(lat + lon) else None)
     k = np.array([d.k for d in samples], dtype=np.float64)
     time = np.array([d.drive_time_s for d in samples])
     speed = np.array([d.speed for d in samples])
@@ -357,7 +365,22 @@ def cycle_from_gnss_bag(
         alt = np.interp(k, k[known], alt[known])
     full = np.arange(k[0], k[-1] + 1.0)
     if full.size != k.size:  # gaps bridged (only with bridge_gaps: refused above otherwise)
-        time, speed, slope, alt = (np.interp(full, k, x) for x in (time, speed, slope, alt))
+        bridged_speed = np.interp(full, k, speed)
+        max_gap_s = InputLimits.from_config().max_gap_s
+        dt = sample_period_s
+        for i in np.flatnonzero(np.diff(k) > 1).tolist():
+            missing = int(k[i + 1] - k[i]) - 1
+            if missing * dt <= max_gap_s + 1e-9:
+                continue  # the history step interpolates it: speeds linear, as bridged
+            held = 0.5 * (speed[i] + speed[i + 1]) * (missing + 1) * dt
+            along = speed_mode == "norm"
+            across = distance_across_gap(points[i], points[i + 1], held, along)
+            # the samples of the gap, then the one after it at its own speed: the distance
+            inner = max(across - speed[i + 1] * dt, 0.0) / (missing * dt)
+            j0 = int(k[i] - k[0]) + 1
+            bridged_speed[j0 : j0 + missing] = inner
+        time, slope, alt = (np.interp(full, k, x) for x in (time, slope, alt))
+        speed = bridged_speed
     return cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
 
 

@@ -23,7 +23,7 @@ interpolated along distance between the points around it, over a gap of up to
 :data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error.
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
-(``drive.geodesic``; points 0 m apart are one point, the first kept), along the road
+(``core.geodesy.geodesic``; points 0 m apart are one point, the first kept), along the road
 sqrt(Δx² + Δh²) (the simulation's distance is along the road, sin θ = Δh / Δs), the grade of
 points closer than :data:`GRADE_BASE_M` taken over runs that long (:func:`along_the_road`). A
 planned route's altitudes are a digital elevation model's, which beside a road deck or a
@@ -58,7 +58,7 @@ from hev_ecms_ros.core.cycles.routes import (
     steepest_text,
     too_steep,
 )
-from hev_ecms_ros.gnsslog.drive import geodesic
+from hev_ecms_ros.core.geodesy import geodesic
 from hev_ecms_ros.gnsslog.readers import (
     CSV_COLUMNS,
     CSV_MISSING,

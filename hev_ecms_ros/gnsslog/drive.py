@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from hev_ecms_ros.core.geodesy import geodesic
 from hev_ecms_ros.gnsslog.track import FloatArray, GnssTrack, HeightReference, IntArray, iso_time
 
 NS_PER_S = 1_000_000_000
@@ -168,16 +169,6 @@ class ImportedDrive:
         ok = np.isfinite(self.height_m)
         h = None if not ok.any() else np.interp(t, t[ok], self.height_m[ok])
         return t, self.speed_mps * 3.6, h
-
-
-def geodesic(
-    lat1: FloatArray, lon1: FloatArray, lat2: FloatArray, lon2: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Forward azimuth (deg from north) and distance (m) on the WGS-84 ellipsoid."""
-    from pyproj import Geod
-
-    az, _, dist = Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)
-    return np.asarray(az, dtype=np.float64), np.asarray(dist, dtype=np.float64)
 
 
 # s: a receiver's time stamps jitter by a few ms (the Delft log's 1 Hz steps are 0.998-1.002 s,

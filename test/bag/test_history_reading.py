@@ -298,6 +298,45 @@ def test_the_graphs_steps_equal_the_graph_on_a_bag_with_skipped_samples(tmp_path
         assert int(float(run.diagnostics["history_node"][kind])) == n, kind
 
 
+def test_the_distance_after_a_dropout_is_the_road_driven_across_it(tmp_path: Path) -> None:
+    """1200 s of scenario 1 on the pass route with a 30 s dropout at 500 s in which the car
+    starts, drives 62 m and stops again (both ends stand: the end speeds' mean held says 0 m).
+    The history step's travelled distance after the dropout, and the bag's own road the replay
+    previews, are the cycle's own (``travelled_distance``) within the bound the bag's geometry
+    gives: its fixes lie due east by the horizontal part of each step, X = sum v cos(theta) dt,
+    at the route's heights (a rise dh), so the chord C = hypot(X, dh) the step adds differs from
+    the road driven, P = sum v dt, by at most P - X (the climb's share) or C - X <= dh^2 / 2X."""
+    from hev_ecms_ros.bag.faults import Fault, write_fault_bag
+    from hev_ecms_ros.bag.gnss import bag_cycle
+    from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.bag.steps import _history_events, history_step
+    from hev_ecms_ros.core.cycles import travelled_distance
+    from hev_ecms_ros.core.onboard import DemandSample, Quality
+
+    source = bag_cycle("scenario1_pass").window(0, 1200)
+    bag = write_fault_bag(source, tmp_path / "bag", [Fault("dropout", 500.0, 30.0)])
+    s = travelled_distance(source.speed, source.dt)
+    demands = [e for e in _history_events(bag, history_step(300.0)) if isinstance(e, DemandSample)]
+    (after,) = [d for d in demands if d.quality & Quality.AFTER_GAP]
+    k0, k1 = 499, after.k  # the last sample before the dropout, the first after it
+    assert k1 == 530 and not demands[k0].quality
+    v, theta = source.speed[k0 + 1 : k1 + 1], source.slope[k0 + 1 : k1 + 1]
+    road = s[k1] - s[k0]
+    assert road > 60.0 and source.speed[k0] == source.speed[k1] == 0.0  # the case
+    horizontal = float(np.sum(v * np.cos(theta)) * source.dt)
+    rise = float(source.altitude[k1] - source.altitude[k0])
+    bound = (road - horizontal) + rise**2 / (2.0 * horizontal) + 1e-6
+    before = np.array([d.distance - s[d.k] for d in demands if d.k <= k0])
+    np.testing.assert_allclose(before, 0.0, rtol=0.0, atol=1e-9)
+    assert abs(after.distance - s[k1]) <= bound
+    # added once: every later sample is the cycle's distance less that same offset
+    later = np.array([d.distance - s[d.k] for d in demands if d.k >= k1])
+    np.testing.assert_allclose(later, after.distance - s[k1], rtol=0.0, atol=1e-6)
+    # the road the replay previews carries the same distance across the dropout
+    preview = replay_route_preview(bag, None)
+    assert abs(preview.length - s[-1]) <= bound
+
+
 @pytest.mark.ros
 @pytest.mark.slow
 def test_lookahead_on_a_bag_with_a_dropout_equals_the_lockstep_graph(tmp_path: Path) -> None:

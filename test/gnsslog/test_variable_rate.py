@@ -146,7 +146,7 @@ def test_a_real_1_hz_drive_thinned_as_a_smart_recorder_does_is_rebuilt_within_th
     over each, its own 1 Hz fixes moved more than the accuracy of two fixes (2 x 9 m) farther
     than its own speeds integrated (the receiver settling, multipath in town). Read by the gap
     rule alone, 141 of its 207 steps over 1.5 s were dropouts (444 s of the 1197 s)."""
-    from hev_ecms_ros.gnsslog.drive import geodesic
+    from hev_ecms_ros.core.geodesy import geodesic
 
     full = read_log(DRIVES / "genivi_munich_petuelring.nmea")
     keep = _thin(full.speed_mps, full.course_deg)

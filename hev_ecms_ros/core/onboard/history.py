@@ -32,8 +32,10 @@ from hev_ecms_ros.core.onboard.pairing import Paired, StampPairer
 from hev_ecms_ros.core.onboard.quality import (
     InputLimits,
     Quality,
+    RoadPoint,
     altitude_step,
     displacement_en,
+    distance_across_gap,
     fix_usable,
     reversed_velocity,
     speed_problem,
@@ -144,6 +146,9 @@ class GnssHistory:
         self.last_k: int | None = None  # the last simulated sample
         self.good: tuple[float, float] | None = None  # (time s, speed) last good speed
         self.last_fix: tuple[int, float, float] | None = None  # (ns, lat, lon) last position
+        # the last simulated sample that had a position: its travelled distance and where it
+        # was (the start of the distance across the next dropout)
+        self.road: tuple[float, RoadPoint] | None = None
         # stamp and sample of the slope estimator's altitude (the start of the next interval)
         self.altitude_ns: int | None = None
         self.altitude_k: int | None = None
@@ -298,12 +303,16 @@ class GnssHistory:
         # (a sample whose altitude was unusable added distance but no point to the grade window:
         # the window simply lacks it, so the next usable altitude is measured as usual)
         plain = not flags and not out and alt_problem is None
+        here = None  # where the sample is (its height if usable)
+        if position is not None and fix_ok:
+            here = RoadPoint(*position, h if alt_problem is None else math.nan)
         if plain:
             d = dem.sample(ns, vel, h, int(status), latitude, longitude)  # the offline rule
         else:
             est = dem.slope_estimator
             if alt_problem is None:
-                if after_gap:  # the distance across the dropout is unknown: a new window
+                # the road across the dropout is unknown (its distance is a chord): a new window
+                if after_gap:
                     est.rebase(h)
                     slope = est.slope
                 else:
@@ -322,15 +331,38 @@ class GnssHistory:
                     est.rebase(h)
             after = after_gap or dem.last_speed is None
             accel = 0.0 if after else (v - float(dem.last_speed or 0.0)) / sch.dt
-            up, s_k = sch.update_index(k), dem.next_distance(v)
+            if after_gap:
+                s_k = self._distance_after_gap(k, v, here)
+            else:
+                s_k = dem.next_distance(v)
+            up = sch.update_index(k)
             d = DemandSample(k, t, drive_time, v, accel, slope, up, int(flags), s_k)
         if alt_problem is None or alt_problem == "altitude_step":
             self.altitude_ns, self.altitude_k = ns, k
         out += self._simulated(d)
+        if here is not None:
+            self.road = (d.distance, here)
         self.last_ns = ns
         self.last_answered_k = k
         self.pairer.processed(ns)
         return [*notes, *out]
+
+    def _distance_after_gap(self, k: int, v: float, here: RoadPoint | None) -> float:
+        """The travelled distance of sample k (speed v, at ``here``), the first simulated one
+        after a gap: the last simulated one's plus what was driven across the gap, added once
+        (``quality.distance_across_gap``: the chord from the last simulated sample with a
+        position; without positions the end speeds' mean held over the gap)."""
+        dem = self.demand
+        assert self.last_k is not None
+        last = float(dem.last_distance or 0.0)
+        held = 0.5 * (float(dem.last_speed or 0.0) + v) * (k - self.last_k) * self.schedule.dt
+        if self.road is None or here is None:
+            return last + distance_across_gap(None, None, held)
+        s0, start = self.road
+        along = dem.speed_mode == "norm"
+        # from an earlier sample than the last simulated one (one without a position between):
+        # never behind what the samples since added
+        return max(last, s0 + distance_across_gap(start, here, held, along))
 
     def _interpolate(self, missing: int, v1: float, h1: float | None) -> list[HistoryEvent]:
         """The ``missing`` samples between the last simulated one and the current (speed v1,
@@ -380,7 +412,9 @@ class GnssHistory:
         slope = self.demand.slope_estimator.slope
         kk = -1 if k is None else k
         q = int(Quality.SKIPPED)
-        s = self.demand.last_distance or 0.0  # not simulated: no distance added
+        # not simulated: no distance added (what is driven meanwhile is added once, at the next
+        # simulated sample: GnssHistory._distance_after_gap)
+        s = self.demand.last_distance or 0.0
         d = DemandSample(kk, ns * NS, drive_time, held, 0.0, slope, None, q, s)
         notes: list[HistoryEvent] = [Repaired(kind, reason), Repaired("skipped", reason)]
         if k is not None:

@@ -18,8 +18,10 @@ run summary). The policy per case (docs/reliability.md):
 * a gap of missing samples of at most ``max_gap_s`` between two simulated samples:
   **interpolated** linearly (``INTERPOLATED`` samples, published before the sample that ended
   the gap); a longer gap is a **dropout**: nothing is invented, the next sample starts afresh
-  (``AFTER_GAP``: acceleration 0, the altitude reference reset) and every β update whose sample
-  fell in the gap is reported as skipped;
+  (``AFTER_GAP``: acceleration 0, the altitude reference reset), its travelled distance is the
+  last simulated one's plus what the fixes say was driven across the gap
+  (:func:`distance_across_gap`), and every β update whose sample fell in the gap is reported
+  as skipped;
 * a gap next to a skipped sample is a **dropout** whatever its length: before the skipped
   sample there is no good sample to interpolate to, and after it the last good speed is more
   than ``max_gap_s`` old (that is why the sample was skipped), so a line across would bridge
@@ -132,6 +134,48 @@ def displacement_en(lat0: float, lon0: float, lat1: float, lon1: float) -> tuple
     east = math.radians(lon1 - lon0) * EARTH_RADIUS_M * math.cos(lat)
     north = math.radians(lat1 - lat0) * EARTH_RADIUS_M
     return east, north
+
+
+@dataclass(frozen=True)
+class RoadPoint:
+    """Where a sample was: latitude and longitude in degrees, altitude in m (NaN: unknown)."""
+
+    latitude: float
+    longitude: float
+    altitude: float = math.nan
+
+
+def distance_across_gap(
+    start: RoadPoint | None,
+    end: RoadPoint | None,
+    held_m: float,
+    along_road: bool = True,
+) -> float:
+    """The distance in m driven between two samples a gap apart (a dropout), from what the
+    fixes say: the chord between them, the WGS-84 geodesic (``core.geodesy``), with the height
+    difference when both heights are known and ``along_road`` (the speed is along the road,
+    speed mode ``norm``, so the distance is too); ``held_m``, the end speeds' mean held over the
+    gap, when either end has no position.
+
+    The chord, not the mean speed held: the road is never shorter than the chord and only a
+    bend makes it longer (the chord of a quarter circle is 2·√2/π = 90 % of the arc, of a half
+    circle 2/π = 64 %), while the
+    mean speed is right only at speeds linear in time and its error has no bound the fixes
+    give: across a stop between moving ends it counts the time stood as driven, across a
+    dropout between two stops (both ends at 0 m/s) it gives 0 m whatever was driven. The
+    larger of the two would take the mean speed's error whenever it is the larger. Where the
+    vehicle did go straight at speeds linear in time (the import's variable-rate rule,
+    ``gnsslog.drive.linear_steps``) the two agree within the fixes' accuracy."""
+    if start is None or end is None:
+        return held_m
+    from hev_ecms_ros.core.geodesy import geodesic
+
+    _, chord = geodesic(start.latitude, start.longitude, end.latitude, end.longitude)
+    horizontal = float(chord)
+    rise = end.altitude - start.altitude
+    if along_road and math.isfinite(rise):
+        return math.hypot(horizontal, rise)
+    return horizontal
 
 
 def speed_problem(
