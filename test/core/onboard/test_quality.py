@@ -285,3 +285,34 @@ def test_a_first_sample_without_speed_is_skipped_and_not_the_origin(limits: Inpu
     assert _kinds(out) == []
     (d,) = _demands(out)
     assert (d.k, d.time_s, d.quality) == (1, (T0 + 2 * S) * 1e-9, 0)
+
+
+def test_a_dropout_adds_the_chord_between_its_fixes_else_the_end_speeds_mean() -> None:
+    """A dropout from k = 1 to k = 10 (``NO_LIMITS``: every gap is one), at 0 m/s at both ends:
+    the sample after it carries the distance before it plus the WGS-84 meridian arc between
+    the fixes, 0.001 deg due north (M(phi) * dphi, M the meridian radius of curvature
+    a (1 - e^2) / (1 - e^2 sin^2 phi)^1.5: the road is at least this long, and the end speeds'
+    mean says 0 m), with the rise (hypot) when the speed is along the road; a fix without a
+    position leaves the end speeds' mean held over the gap (10 and 20 m/s over 9 s: 135 m)."""
+    a, f = 6378137.0, 1.0 / 298.257223563  # WGS-84
+    e2 = f * (2.0 - f)
+    phi = math.radians(LAT + 0.0005)
+    arc = a * (1.0 - e2) / (1.0 - e2 * math.sin(phi) ** 2) ** 1.5 * math.radians(0.001)
+
+    def after_gap(speeds: tuple[float, float], lat1: float, rise: float) -> DemandSample:
+        h = GnssHistory(UpdateSchedule(60.0, 1.0), 2.0, None)
+        for k in (0, 1):
+            ns = T0 + k * S
+            h.add_fix(ns, 100.0, 0, LAT, 5.0)
+            h.add_velocity(ns, (0.0, speeds[0], 0.0))
+        ns = T0 + 10 * S
+        h.add_fix(ns, 100.0 + rise, 0, lat1, math.nan if math.isnan(lat1) else 5.0)
+        out = h.add_velocity(ns, (0.0, speeds[1], 0.0))
+        (d,) = [e for e in out if isinstance(e, DemandSample)]
+        assert d.k == 10 and d.quality & Quality.AFTER_GAP
+        return d
+
+    assert after_gap((0.0, 0.0), LAT + 0.001, 0.0).distance == pytest.approx(arc, abs=1e-4)
+    climb = after_gap((0.0, 0.0), LAT + 0.001, 30.0).distance
+    assert climb == pytest.approx(math.hypot(arc, 30.0), abs=1e-4)
+    assert after_gap((10.0, 20.0), math.nan, 0.0).distance == pytest.approx(10.0 + 135.0)
