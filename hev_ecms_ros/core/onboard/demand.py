@@ -41,7 +41,8 @@ class DemandSample:
     update: int | None  # j if sample k starts horizon j (None without an update schedule)
     quality: int = 0  # core.onboard.quality.Quality bits (0: as measured)
     # m travelled since the first sample (cycles.travelled_distance of the simulated samples;
-    # a skipped sample holds the last one's)
+    # a skipped sample holds the last one's, the first simulated one after a dropout adds the
+    # distance across it: quality.distance_across_gap)
     distance: float = 0.0
 
 
