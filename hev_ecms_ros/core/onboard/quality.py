@@ -155,7 +155,8 @@ def distance_across_gap(
     fixes say: the chord between them, the WGS-84 geodesic (``core.geodesy``), with the height
     difference when both heights are known and ``along_road`` (the speed is along the road,
     speed mode ``norm``, so the distance is too); ``held_m``, the end speeds' mean held over the
-    gap, when either end has no position.
+    gap, when either end has no position or one no geodesic is defined for (a latitude beyond
+    ±90°: NaN).
 
     The chord, not the mean speed held: the road is never shorter than the chord and only a
     bend makes it longer (the chord of a quarter circle is 2·√2/π = 90 % of the arc, of a half
@@ -172,6 +173,8 @@ def distance_across_gap(
 
     _, chord = geodesic(start.latitude, start.longitude, end.latitude, end.longitude)
     horizontal = float(chord)
+    if not math.isfinite(horizontal):
+        return held_m
     rise = end.altitude - start.altitude
     if along_road and math.isfinite(rise):
         return math.hypot(horizontal, rise)

@@ -293,7 +293,8 @@ def test_a_dropout_adds_the_chord_between_its_fixes_else_the_end_speeds_mean() -
     the fixes, 0.001 deg due north (M(phi) * dphi, M the meridian radius of curvature
     a (1 - e^2) / (1 - e^2 sin^2 phi)^1.5: the road is at least this long, and the end speeds'
     mean says 0 m), with the rise (hypot) when the speed is along the road; a fix without a
-    position leaves the end speeds' mean held over the gap (10 and 20 m/s over 9 s: 135 m)."""
+    position (or one beyond the pole) leaves the end speeds' mean held over the gap (10 and
+    20 m/s over 9 s: 135 m)."""
     a, f = 6378137.0, 1.0 / 298.257223563  # WGS-84
     e2 = f * (2.0 - f)
     phi = math.radians(LAT + 0.0005)
@@ -316,3 +317,4 @@ def test_a_dropout_adds_the_chord_between_its_fixes_else_the_end_speeds_mean() -
     climb = after_gap((0.0, 0.0), LAT + 0.001, 30.0).distance
     assert climb == pytest.approx(math.hypot(arc, 30.0), abs=1e-4)
     assert after_gap((10.0, 20.0), math.nan, 0.0).distance == pytest.approx(10.0 + 135.0)
+    assert after_gap((10.0, 20.0), 95.0, 0.0).distance == pytest.approx(10.0 + 135.0)
