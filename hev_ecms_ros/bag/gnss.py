@@ -307,14 +307,19 @@ def gnss_bag_drive(
     around it instead, and a fix without a height the altitude interpolated between those with
     one (all level where none has one) (what a road needs: the bag's own road of a receiver
     slower than the model grid, with dropouts or without heights; not an offline run of the
-    drive). And the fix's place of each sample (bridged as the altitude) at its travelled
-    distance (``cycles.travelled_distance``)."""
+    drive). Across a gap longer than config/gnss.yaml ``max_gap_s`` (a dropout of the history
+    step) the bridged samples' speed is instead the one constant speed that makes the cycle's
+    travelled distance at the sample after the gap the history step's there
+    (``core.onboard.quality.distance_across_gap``: the chord between the fixes around it), so
+    the road's distance is the one the demand samples carry. And the fix's place of each sample
+    (bridged as the altitude) at its travelled distance (``cycles.travelled_distance``)."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
     from hev_ecms_ros.codec import unpack_fix, unpack_fix_position, unpack_velocity
     from hev_ecms_ros.core import cycles
     from hev_ecms_ros.core.onboard import DemandSample, FixGrid, GnssDemand, SampleGrid
+    from hev_ecms_ros.core.onboard.quality import InputLimits, RoadPoint, distance_across_gap
 
     reader = BagReader(path)
     fixes: dict[int, tuple[float, int, float, float]] = {}
@@ -334,6 +339,7 @@ def gnss_bag_drive(
     samples: list[DemandSample] = []
     altitudes: list[float] = []
     places: list[tuple[float, float]] = []
+    points: list[RoadPoint | None] = []  # where each sample was (None: no position)
     for ns in stamps:
         for r in grid.add(ns, ns):
             if samples and r.k != samples[-1].k + 1 and not bridge_gaps:
@@ -358,6 +364,10 @@ def gnss_bag_drive(
             samples.append(d)
             altitudes.append(fixes[f][0])
             places.append(fixes[f][2:])
+            at_lat, at_lon = fixes[f][2], fixes[f][3]
+            points.append(
+                RoadPoint(at_lat, at_lon, fixes[f][0]) if math.isfinite(at_lat + at_lon) else None
+            )
     k = np.array([d.k for d in samples], dtype=np.float64)
     time = np.array([d.drive_time_s for d in samples])
     speed = np.array([d.speed for d in samples])
@@ -371,9 +381,22 @@ def gnss_bag_drive(
     lat, lon = (np.array([p[i] for p in places]) for i in (0, 1))
     full = np.arange(k[0], k[-1] + 1.0)
     if full.size != k.size:  # gaps bridged (only with bridge_gaps: refused above otherwise)
-        time, speed, slope, alt, lat, lon = (
-            np.interp(full, k, x) for x in (time, speed, slope, alt, lat, lon)
-        )
+        bridged_speed = np.interp(full, k, speed)
+        max_gap_s = InputLimits.from_config().max_gap_s
+        dt = sample_period_s
+        for i in np.flatnonzero(np.diff(k) > 1).tolist():
+            missing = int(k[i + 1] - k[i]) - 1
+            if missing * dt <= max_gap_s + 1e-9:
+                continue  # the history step interpolates it: speeds linear, as bridged
+            held = 0.5 * (speed[i] + speed[i + 1]) * (missing + 1) * dt
+            along = speed_mode == "norm"
+            across = distance_across_gap(points[i], points[i + 1], held, along)
+            # the samples of the gap, then the one after it at its own speed: the distance
+            inner = max(across - speed[i + 1] * dt, 0.0) / (missing * dt)
+            j0 = int(k[i] - k[0]) + 1
+            bridged_speed[j0 : j0 + missing] = inner
+        time, slope, alt, lat, lon = (np.interp(full, k, x) for x in (time, slope, alt, lat, lon))
+        speed = bridged_speed
     cycle = cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
     where = Positions(cycles.travelled_distance(cycle.speed, cycle.dt), lat, lon)
     return cycle, where
