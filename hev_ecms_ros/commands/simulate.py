@@ -102,7 +102,10 @@ def _run(args: argparse.Namespace) -> int:
     elif args.route is not None:
         print(f"route_preview: {unused_preview(strat.name)}")
     p = load_ecms_params()
-    if strat.uses_horizon:
+    # how the history window was filled: only for a strategy that reads one (an oracle plans
+    # on the true future, aecms on nothing)
+    reads = strat.uses_horizon and strat.reads_history
+    if reads:
         prior = prior_history(args.horizon, p)
         what = "none" if prior is None else f"{prior.name} tail, {prior.n_samples * prior.dt:g} s"
         print(f"history_prior: {what}")
@@ -116,7 +119,7 @@ def _run(args: argparse.Namespace) -> int:
             f"update t={e.time:.0f} s soc={100 * e.soc:.3f} % beta_hat={e.beta_hat:.4f} "
             f"beta={e.beta:.4f}{oracle} valid={e.valid} {e.reason}"
         )
-        if strat.uses_horizon:
+        if reads:
             k0 = round((e.time - float(cycle.time[0])) / cycle.dt)
             prior_s, observed_s = history_fill(k0, args.horizon, cycle.dt, p)
             line += f" [history {prior_s:g} s prior + {observed_s:g} s observed]"

@@ -133,6 +133,24 @@ def test_simulate_cycle_file_keeps_the_key_value_output(
     assert math.isfinite(beta_hat)
 
 
+def test_simulate_says_how_the_history_was_filled_only_where_it_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The true-future strategies read no history window: no history_prior line and no
+    "[history ...]" on their update lines; predictive (the Markov window) has both."""
+    w = cycles.wltc3b()
+    rows = "\n".join(f"{k},{3.6 * float(v)!r}" for k, v in enumerate(w.speed[:601]))
+    path = _write(tmp_path, "time_s,speed_kmh\n" + rows + "\n")
+    for strategy, reads in (("oracle", False), ("aecms", False), ("predictive", True)):
+        argv = ["simulate", "--cycle", str(path), "--horizon", "300", "--strategy", strategy]
+        assert main(argv) == 0
+        out = capsys.readouterr().out
+        assert ("history_prior" in _keys(out)) is reads, (strategy, out)
+        updates = [line for line in out.splitlines() if line.startswith("update t=")]
+        assert updates or strategy == "aecms", out
+        assert all(("[history " in u) is reads for u in updates), (strategy, updates)
+
+
 def test_simulate_cycle_from_a_gnss_bag(
     short_bag: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -83,6 +83,8 @@ class Strategy(ABC):
     name: ClassVar[str]
     uses_horizon: ClassVar[bool] = False  # follows the onboard update schedule every H s
     uses_preview: ClassVar[bool] = False  # plans over the route preview (lookahead in its name)
+    # reads the onboard history window (the Markov predictor's; its updates wait for one)
+    reads_history: ClassVar[bool] = False
     description: ClassVar[str] = ""  # one line for `--strategy` help and reports
 
     @abstractmethod
