@@ -18,10 +18,15 @@ A = TypeVar("A")
 B = TypeVar("B")
 _V = TypeVar("_V")
 
-# First-stream intervals the epoch period is observed over (StampPairer's tolerance cap): a rate
-# change or one glitch of two close stamps ages out within this many messages (FixGrid's
-# PERIOD_WINDOW, the same reasoning)
-EPOCH_WINDOW = 8
+# Intervals (of either stream) the epoch period is observed over (StampPairer's tolerance cap):
+# a rate change or one glitch of two close stamps ages out within this many messages. A lost
+# message only lengthens an interval, so the window must also hold one interval of an unbroken
+# stream: where each epoch loses one message, alternately the fix and the velocity, every
+# interval of both streams is two epochs, and a window of 8 (4 epochs of each) then took 2 P as
+# the epoch and paired neighbours at a 20 Hz receiver with 25 % of its messages lost. 32 needs 16
+# epochs in a row to lose one message each, alternately: at 30 % loss per message a chance of
+# (2 x 0.3 x 0.7 / 2)^16 ~ 1e-11 per epoch.
+EPOCH_WINDOW = 32
 
 
 @dataclass(frozen=True)

@@ -195,6 +195,25 @@ def test_property_any_rate_pairs_only_one_epochs_fix_and_velocity(
         assert {n for n in both[:-1] if n > known + 1} <= paired, (known, both, late)
 
 
+def test_messages_lost_alternately_from_both_streams_pair_no_two_epochs():
+    """20 Hz (50 ms epochs) under the 0.05 s tolerance, the velocity 1 ms after its fix: after
+    six whole epochs, ten epochs each lose one message, alternately the fix and the velocity,
+    so every interval of both streams is 100 ms for ten epochs. A fix 49 ms from the previous
+    epoch's velocity must still not take it (hypothesis found this at seed 316)."""
+    ms = 1_000_000
+    p: StampPairer[int, int] = StampPairer(max_unpaired=100, tolerance_ns=50 * ms)
+    pairs = []
+    for n in range(24):
+        fix = n < 6 or n >= 16 or n % 2 == 1
+        vel = n < 6 or n >= 16 or n % 2 == 0
+        if vel:
+            pairs += p.add_second(n * 50 * ms + ms, n).pairs
+        if fix:
+            pairs += p.add_first(n * 50 * ms, n).pairs
+    assert all(f == v for _, f, v in pairs), pairs
+    assert [f for _, f, _ in pairs] == [*range(6), *range(16, 24)]
+
+
 def test_pairer_is_bounded_and_reports_the_overflow():
     p: StampPairer[int, int] = StampPairer(max_unpaired=2)
     p.add_first(10, 10)
