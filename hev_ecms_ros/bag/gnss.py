@@ -34,7 +34,8 @@ from typing import TYPE_CHECKING, Any
 
 from hev_ecms_ros import topics
 from hev_ecms_ros.codec import GNSS_FIX_FRAME, GNSS_VELOCITY_FRAME
-from hev_ecms_ros.core.cycles.preview import WGS84_A, WGS84_F, Positions
+from hev_ecms_ros.core.cycles.preview import Positions
+from hev_ecms_ros.core.geodesy import WGS84_A, WGS84_F
 
 if TYPE_CHECKING:
     from collections.abc import Iterable

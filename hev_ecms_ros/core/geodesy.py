@@ -8,6 +8,9 @@ from numpy.typing import ArrayLike
 
 from hev_ecms_ros.core.types import FloatArray
 
+WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
+WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
+
 
 def geodesic(
     lat1: ArrayLike, lon1: ArrayLike, lat2: ArrayLike, lon2: ArrayLike

@@ -36,10 +36,8 @@ from numpy.typing import ArrayLike
 from hev_ecms_ros.core.config import check_range, load_yaml
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
 from hev_ecms_ros.core.cycles.routes import Route, placed_on_profile, road_profile
+from hev_ecms_ros.core.geodesy import WGS84_A, WGS84_F
 from hev_ecms_ros.core.types import FloatArray
-
-WGS84_A = 6378137.0  # m, WGS-84 semi-major axis
-WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
 
 
 @dataclass(frozen=True)
@@ -386,8 +384,6 @@ def compare_with_road(
 
 
 __all__ = [
-    "WGS84_A",
-    "WGS84_F",
     "OffRoute",
     "Positions",
     "RoadCheck",
