@@ -446,6 +446,24 @@ lookahead:
   # replan_final_s 30 the figures above (the oracle's mean |SoC - 70 %| 0.962 pp, within the
   # band on 6 of 8 cases, not scenario 2 descent / pass): fails on lookahead's flat gap. Off.
   extend_to_end: false
+  # costate: the beta_hat the feedback adds kp (x_plan - SoC) to.
+  #   update: the plan's costate at the SoC of its update, for the whole plan (beta_hat);
+  #   along_plan: the plan's costate at each of its samples at the planned SoC (-dJ_k/dSoC over
+  #     V_oc(x_plan) Q 3600, clipped to ecms.beta_limits as beta_hat is; beta_hat where it has
+  #     no finite cell), read along distance as x_plan is: beta(t) = lambda_plan(s(t)) +
+  #     kp (x_plan(s(t)) - SoC(t)). Cause it answers: one constant beta_hat is the costate at
+  #     the update only, while the DP's varies along the plan (V_oc and R depend on SoC, the
+  #     window binds on hills), and the vehicle drifts from the plan within a horizon
+  #     (lookahead-oracle's last plan of scenario 1 ends at 70.00 % as planned, the vehicle at
+  #     67.56 / 67.52 / 71.71 / 66.74 % flat / descent / pass / rolling, kp e ~ 0.45 only).
+  # Criterion, written before measuring (the table's command, `hev-ecms evaluate --scenario 1 2
+  # --road flat descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle
+  # --seeds 5 --horizon 900`, update against along_plan, config copies, the same code; no
+  # tuned number): kept on only if (i) the mean |terminal SoC - 70 %| over the eight cases
+  # falls for both lookahead (5-seed means) and lookahead-oracle, (ii) no road's mean gap to DP
+  # (both scenarios, every seed) is worse by more than 0.05 pp, (iii) no case's worst-seed
+  # shortfall count grows; every case reported either way.
+  costate: update
   # A plan whose DP offers a braking sample only what an ECMS does there at any beta >= 1 (the
   # feasible fuel-free split of the highest next SoC) was measured with the same criterion and
   # removed: mean |SoC - 70 %| 3.245 -> 4.793 pp (lookahead), 2.904 -> 3.346 pp (oracle), pass

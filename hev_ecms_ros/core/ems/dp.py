@@ -90,6 +90,8 @@ class DpResult:
     fuel_energy: float  # J, forward pass
     costate0: float  # dJ_0/dSoC at the initial SoC (J per unit SoC; nan: no finite cell)
     unavoidable: BoolArray  # (n,) samples without a feasible split at any grid SoC
+    # (n,) dJ_k/dSoC at the planned SoC before every sample (costate_along; [0] is costate0)
+    costate: FloatArray
 
     @property
     def terminal_soc(self) -> float:
@@ -425,7 +427,9 @@ def solve_dp(
         j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
         _check_j0(j0, s0, target, p)
         res = kernels.evaluate(pk, st.shaft_speed, st.shaft_torque, mt, soc[:n], dt)
-        lam = costate(jt[0], s0, p)
+        from hev_ecms_ros.core.ems._jit.dp import OUTSIDE_READ
+
+        lam = costate_along(jt, soc, p, OUTSIDE_READ)
         return _result(mt, soc, res, dt, grid, j0, target, lam, unavoidable)
     cands = build_candidates(pt, demand.shaft_speed, demand.shaft_torque, p.n_candidates)
     n = cands.shaft_speed.size
@@ -466,7 +470,7 @@ def solve_dp(
         mt[k] = cands.motor_torque[k, cols[c]] if c < cols.size else extra[0]
         soc[k + 1] = float(nxt[0, c])  # the plant's next SoC of that split (same evaluate)
     res = pt.evaluate(cands.shaft_speed, cands.shaft_torque, mt, soc[:n], dt)
-    lam = costate(jtab[0], s0, p)
+    lam = costate_along(jtab, soc, p)
     return _result(mt, soc, res, dt, grid, j0, target, lam, unavoidable)
 
 
@@ -482,6 +486,30 @@ def costate(j_row: FloatArray, soc: float, p: DpParams) -> float:
             if np.isfinite(a) and np.isfinite(b):
                 return (b - a) / p.soc_step
     return float("nan")
+
+
+def costate_along(
+    table: FloatArray, soc: FloatArray, p: DpParams, outside: float = -np.inf
+) -> FloatArray:
+    """:func:`costate` of every row k < n of a cost-to-go ``table`` ((n + 1) × G) at
+    ``soc[k]`` (the forward pass's SoC before sample k), vectorised: dJ_k/dSoC along the plan
+    (J per unit SoC; nan where no cell next to it has both ends finite). A node at or below
+    ``outside`` counts as not finite (the compiled backward pass's nodes outside its band,
+    ``_jit.dp.OUTSIDE_READ``)."""
+    n = soc.size - 1
+    rows = np.asarray(table[:n], dtype=np.float64)
+    g = rows.shape[1]
+    i0 = np.clip(np.floor((soc[:n] - p.soc_min) / p.soc_step + 1e-9), 0, g - 2).astype(np.int64)
+    k = np.arange(n)
+    out = np.full(n, np.nan)
+    for shift in (1, -1, 0):  # the cell above, below, then the cell itself: the last one wins
+        i = i0 + shift
+        ok = (i >= 0) & (i <= g - 2)
+        ic = np.clip(i, 0, g - 2)
+        a, b = rows[k, ic], rows[k, ic + 1]
+        ok &= np.isfinite(a) & np.isfinite(b) & (a > outside) & (b > outside)
+        out = np.where(ok, (b - a) / p.soc_step, out)
+    return out
 
 
 class NoAdmissibleTrajectory(ValueError):
@@ -504,12 +532,13 @@ def _result(
     grid: FloatArray,
     j0: float,
     target: float,
-    lam: float,
+    lam: FloatArray,
     unavoidable: BoolArray,
 ) -> DpResult:
     fuel_energy = float(np.sum(np.asarray(res.fuel_power, dtype=np.float64)) * dt)
     short = ~np.asarray(res.feasible, dtype=np.bool_).reshape(-1)
-    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy, lam, unavoidable)
+    lam0 = float(lam[0]) if lam.size else float("nan")
+    return DpResult(mt, soc, res, short, grid, j0, target, fuel_energy, lam0, unavoidable, lam)
 
 
 def dp_table_bytes(n_samples: int, params: DpParams) -> int:
@@ -523,6 +552,7 @@ __all__ = [
     "NoAdmissibleTrajectory",
     "backward_row",
     "costate",
+    "costate_along",
     "dp_table_bytes",
     "floor_step",
     "grid_step",

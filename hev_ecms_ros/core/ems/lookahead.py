@@ -85,6 +85,9 @@ class LookaheadPlan:
     terminal_soc: float  # the plan's own SoC at the horizon's end
     fuel_energy: float  # J over the horizon, as planned
     slope: FloatArray  # rad, the slope the plan saw per sample (the preview at its distance)
+    # β of the plan's costate at the planned SoC at each point of ``reference`` (clipped to
+    # ecms.beta_limits; nan: no finite costate there); what lookahead.costate along_plan tracks
+    costate: FloatArray
 
 
 def reserve_needed_until(
@@ -203,6 +206,10 @@ def plan_lookahead(
     lo, hi = params.ecms.beta_limits
     beta_hat = -res.costate0 / energy
     beta_hat = float(min(max(beta_hat, lo), hi)) if np.isfinite(beta_hat) else float("nan")
+    # β of the plan's costate before each sample at the planned SoC, in β̂'s units and limits
+    soc_k = res.soc[: v.size]
+    energy_k = battery.open_circuit_voltage(pack, soc_k) * pack.capacity_ah * 3600.0
+    costate = np.clip(-res.costate[: v.size] / energy_k, lo, hi)
     keep = np.concatenate(([True], np.diff(d) > 0))
     planned_soc = res.soc[: v.size]
     if la.ceiling_spare != "none":  # the deficit a ceiling contact ahead erases
@@ -215,9 +222,15 @@ def plan_lookahead(
             pt, params, demand, s0, dt, end, preview
         )
         planned_soc = np.where(held, np.maximum(planned_soc, ref.soc_min), planned_soc)
+    costate = costate[keep]
+    if la.costate == "along_plan" and np.isfinite(beta_hat):
+        # β = β̂ + k_p (x − SoC) equals the plan's costate + k_p (x_plan − SoC) at
+        # x = x_plan + (β_plan − β̂) / k_p (β̂ where the plan has no finite costate)
+        shift = np.where(np.isfinite(costate), costate - beta_hat, 0.0) / f.kp
+        planned_soc = planned_soc + shift
     planned = PlannedReference(d[keep].copy(), planned_soc.copy())
     return LookaheadPlan(
-        planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope)
+        planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope), costate
     )
 
 

@@ -115,6 +115,10 @@ class LookaheadParams:
     # the last full update's plan extended to the trip's end when that end lies less than one
     # update period past its horizon (lookahead-oracle: the true speed to the end)
     extend_to_end: bool = False
+    # the β̂ the feedback adds k_p (x_plan − SoC) to: "update", the plan's costate at the SoC of
+    # its update for the whole plan; "along_plan", the plan's costate at each of its samples at
+    # the planned SoC, read along distance as x_plan is (ems.lookahead.plan_lookahead)
+    costate: str = "update"
 
 
 @dataclass(frozen=True)
@@ -284,6 +288,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "end_kinetic",
             "replan_final_s",
             "extend_to_end",
+            "costate",
         },
     )
     for key in ("keep_reserve", "release_reserve_at_end", "end_kinetic", "extend_to_end"):
@@ -303,7 +308,13 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         end_kinetic=la["end_kinetic"],
         replan_final_s=check_range("lookahead", "replan_final_s", la["replan_final_s"], 0.0),
         extend_to_end=la["extend_to_end"],
+        costate=check_choice("lookahead", "costate", la["costate"], ("update", "along_plan")),
     )
+    if lookahead.costate == "along_plan" and feedback.kp <= 0.0:
+        raise ValueError(
+            "lookahead.costate: along_plan follows the plan's costate through the feedback's "
+            f"reference, which needs feedback.kp > 0 (got {feedback.kp})"
+        )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(
             f"lookahead.n_candidates: {lookahead.n_candidates} torques on the motor limits are "
