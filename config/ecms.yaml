@@ -463,6 +463,21 @@ lookahead:
   # falls for both lookahead (5-seed means) and lookahead-oracle, (ii) no road's mean gap to DP
   # (both scenarios, every seed) is worse by more than 0.05 pp, (iii) no case's worst-seed
   # shortfall count grows; every case reported either way.
+  # Measured 2026-12-25 11:53 UTC (load 2.6-2.9, config copies; update reproduces docs/figures/
+  # evaluate/lookahead_engine_alone/evaluate.csv in every column but compute time), terminal
+  # SoC update -> along_plan (lookahead 5-seed mean / lookahead-oracle), scenario 1 then 2:
+  #   flat     69.03 -> 68.49, 71.94 -> 72.96 / 67.75 -> 70.74, 69.95 -> 70.26
+  #   descent  67.84 -> 67.77, 66.06 -> 69.44 / 67.52 -> 70.20, 62.43 -> 70.70
+  #   pass     73.66 -> 72.04, 80.39 -> 80.40 / 71.69 -> 70.99, 76.45 -> 74.88
+  #   rolling  68.28 -> 70.64, 71.19 -> 71.95 / 67.29 -> 69.15, 70.04 -> 69.77
+  # mean |SoC - 70 %| 3.245 -> 2.787 pp (lookahead), 2.904 -> 1.106 pp (oracle); mean gap to
+  # DP per road, lookahead / oracle: flat +1.021 / +0.271 pp, rolling +0.744 / +0.175, pass
+  # +0.321 / -0.153, descent +0.071 / -0.371; worst-seed shortfall samples 4 / 3 -> 0 / 0 on
+  # both descents, the oracle's scenario 1 pass 0 -> 1. Fails (ii) and (iii): update. The
+  # plan's costate rises along each horizon (the oracle's plan from 900 s on scenario 1 flat:
+  # 2.50 at the update, 2.99 over its last 40 %, the same on the grids 0.002 and 0.001), and
+  # following it costs fuel even on the true speed (docs/results.md "The plan's costate along
+  # it, measured and not kept").
   costate: update
   # A plan whose DP offers a braking sample only what an ECMS does there at any beta >= 1 (the
   # feasible fuel-free split of the highest next SoC) was measured with the same criterion and

@@ -508,7 +508,8 @@ def costate_along(
         ic = np.clip(i, 0, g - 2)
         a, b = rows[k, ic], rows[k, ic + 1]
         ok &= np.isfinite(a) & np.isfinite(b) & (a > outside) & (b > outside)
-        out = np.where(ok, (b - a) / p.soc_step, out)
+        with np.errstate(invalid="ignore"):  # inf − inf where not ok
+            out = np.where(ok, (b - a) / p.soc_step, out)
     return out
 
 

@@ -46,9 +46,13 @@ The plan gives the SoC trajectory along distance (the feedback's reference,
 ``feedback.PlannedReference``) and β̂ from the same solve: the costate −∂J₀/∂SoC at the SoC now
 over the pack's energy per unit SoC V_oc(SoC)·Q·3600 (Pontryagin's principle: the equivalence
 factor of the electrochemical cost is the costate of the SoC, ``ecms.cost``), clipped to
-``ecms.beta_limits``, for the whole horizon (the costate along the plan is not followed: near
-the horizon's end it is the terminal penalty's slope, and on a predicted speed it moves with
-stops that do not come; docs/design_decisions.md has both measured).
+``ecms.beta_limits``, for the whole horizon (the costate along the plan is not followed by
+default: near the horizon's end it is the terminal penalty's slope, and on a predicted speed it
+moves with stops that do not come; docs/design_decisions.md has both measured). The plan also
+keeps that costate before each of its samples at the planned SoC (``LookaheadPlan.costate``,
+``dp.costate_along``); with ``lookahead.costate: along_plan`` the feedback follows it,
+β = λ_plan(s) + k_p (x_plan(s) − SoC), through the SoC it tracks, x_plan + (λ_plan − β̂)/k_p
+(measured and not kept: config/ecms.yaml).
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ route preview of a cycle by hand, and the run needs a preview."""
 
 from __future__ import annotations
 
+import pathlib
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -48,11 +49,17 @@ def test_compiled_plan_equals_the_numpy_reference_bit_for_bit(n_candidates: int)
     la = replace(P.lookahead, soc_step=0.002, n_candidates=n_candidates)
     p = replace(P, lookahead=la)
     d0 = float(cycles.travelled_distance(c.speed[:601], c.dt)[-1])
-    fast, ref = _both(lambda: plan_lookahead(PT, p, c.speed[600:900], c.dt, 0.62, 0.7, preview, d0))
-    np.testing.assert_array_equal(fast.reference.distance, ref.reference.distance)
-    np.testing.assert_array_equal(fast.reference.soc, ref.reference.soc)
-    assert fast.beta_hat == ref.beta_hat and fast.fuel_energy == ref.fuel_energy
-    assert fast.target_soc == ref.target_soc and fast.terminal_soc == ref.terminal_soc
+    for costate in ("update", "along_plan"):  # and the costate along the plan (tracked with it)
+        pc = replace(p, lookahead=replace(la, costate=costate))
+        fast, ref = _both(
+            lambda pc=pc: plan_lookahead(PT, pc, c.speed[600:900], c.dt, 0.62, 0.7, preview, d0)
+        )
+        np.testing.assert_array_equal(fast.reference.distance, ref.reference.distance)
+        np.testing.assert_array_equal(fast.reference.soc, ref.reference.soc)
+        np.testing.assert_array_equal(fast.costate, ref.costate)
+        assert np.isfinite(fast.costate).all()
+        assert fast.beta_hat == ref.beta_hat and fast.fuel_energy == ref.fuel_energy
+        assert fast.target_soc == ref.target_soc and fast.terminal_soc == ref.terminal_soc
 
 
 @pytest.mark.slow
@@ -62,13 +69,88 @@ def test_lookahead_runs_equal_the_numpy_reference_bit_for_bit() -> None:
     c, _ = _descent()
     part = cycles.DriveCycle("part", c.time[:500], c.speed[:500], c.slope[:500], c.altitude[:500])
     # and with re-plans (lookahead.replan_s): the compiled segment cut at them
-    for name, replan_s in (("lookahead-oracle", 0.0), ("lookahead", 0.0), ("lookahead", 100.0)):
-        la = replace(P.lookahead, soc_step=0.002, replan_s=replan_s)
+    # and with the costate along the plan (lookahead.costate)
+    for name, replan_s, costate in (
+        ("lookahead-oracle", 0.0, "update"),
+        ("lookahead", 0.0, "update"),
+        ("lookahead", 100.0, "update"),
+        ("lookahead-oracle", 0.0, "along_plan"),
+        ("lookahead", 100.0, "along_plan"),
+    ):
+        la = replace(P.lookahead, soc_step=0.002, replan_s=replan_s, costate=costate)
         p = replace(P, lookahead=la)
         fast, ref = _both(lambda n=name, p=p: run_scenario(part, PT, n, params=p, horizon_s=200.0))
         np.testing.assert_array_equal(fast.motor_torque, ref.motor_torque)
         np.testing.assert_array_equal(fast.beta, ref.beta)
         np.testing.assert_allclose(fast.soc, ref.soc, rtol=0.0, atol=1e-9)
+
+
+def test_the_costate_along_the_plan_is_each_rows_slope_at_the_planned_soc() -> None:
+    """dp.costate_along: row k's cell slope at the forward pass's SoC before sample k, the
+    single-row dp.costate of every row (the numpy table, every node computed)."""
+    from hev_ecms_ros.core.ems.dp import costate, costate_along
+
+    p = P.dp
+    g = int(np.floor((p.soc_max - p.soc_min) / p.soc_step + 1e-9)) + 1
+    rng = np.random.default_rng(3)
+    table = np.cumsum(rng.uniform(-1e6, 1e6, size=(6, g)), axis=1)
+    table[1, :] = np.inf  # no finite cell: nan
+    table[2, 101:] = np.inf  # the cell itself and the one above not finite: the one below
+    table[3, :50] = -2e300  # the compiled pass's nodes outside its band (with ``outside``)
+    soc = p.soc_min + p.soc_step * np.array([10.5, 40.0, 100.3, 49.2, 0.0, g - 1.0])
+    got = costate_along(table, soc, p, outside=-1e200)
+    for k in range(5):
+        want = costate(np.where(table[k] <= -1e200, np.inf, table[k]), float(soc[k]), p)
+        np.testing.assert_equal(got[k], want)
+    assert np.isnan(got[1]) and np.isfinite(got[[0, 2, 3, 4]]).all()
+    assert got[2] == (table[2, 100] - table[2, 99]) / p.soc_step
+    assert got.size == 5  # the rows before every sample, not the terminal one
+
+
+def test_the_feedback_tracks_the_plans_costate_along_it() -> None:
+    """lookahead.costate along_plan: β of a sample at distance s is the plan's costate there
+    plus k_p (x_plan(s) − SoC), clipped (the plan's costate at its first point is β̂); with
+    update, β̂ + k_p (x_plan(s) − SoC)."""
+    from hev_ecms_ros.core.onboard import OnboardEms
+
+    c = cycles.observed(scenario_cycle(1, road="flat"))
+    preview = RoutePreview.from_cycle(c)
+    k0 = 600
+    dist = cycles.travelled_distance(c.speed, c.dt)
+    v = c.speed[k0 : k0 + 300]
+    kp = P.feedback.kp
+    lo, hi = P.ecms.beta_limits
+    plans = {}
+    for costate in ("update", "along_plan"):
+        p = replace(P, lookahead=replace(P.lookahead, costate=costate))
+        ems = OnboardEms(PT, p, 0.7, 1.0, "lookahead")
+        ems.plan(0.62, v, True, preview, float(dist[k0]), "the TRUE future speed")
+        plans[costate] = (ems, plan_lookahead(PT, p, v, 1.0, 0.62, 0.7, preview, float(dist[k0])))
+    ems, plan = plans["along_plan"]
+    _, plain = plans["update"]
+    np.testing.assert_array_equal(plan.costate, plain.costate)
+    assert plan.costate[0] == plan.beta_hat
+    lam = plan.costate
+    assert np.ptp(lam) > 0.05  # the costate moves along the plan
+    for i in range(0, lam.size, 7):
+        s = float(plan.reference.distance[i])
+        for soc in (0.55, float(plain.reference.soc[i]), 0.66):
+            want = min(max(lam[i] + kp * (plain.reference.soc[i] - soc), lo), hi)
+            assert ems.beta_for(soc, 10.0, 0.0, s) == pytest.approx(want, abs=1e-9)
+            upd = plans["update"][0]
+            want = min(max(plain.beta_hat + kp * (plain.reference.soc[i] - soc), lo), hi)
+            assert upd.beta_for(soc, 10.0, 0.0, s) == pytest.approx(want, abs=1e-9)
+
+
+def test_the_costate_along_the_plan_needs_a_feedback_gain(tmp_path: pathlib.Path) -> None:
+    from hev_ecms_ros.core.config import config_dir
+
+    text = (config_dir() / "ecms.yaml").read_text()
+    assert "  costate: update\n" in text and "  kp: 20.0\n" in text
+    text = text.replace("  costate: update\n", "  costate: along_plan\n")
+    (tmp_path / "ecms.yaml").write_text(text.replace("  kp: 20.0\n", "  kp: 0.0\n"))
+    with pytest.raises(ValueError, match=r"along_plan .* needs feedback\.kp > 0"):
+        load_ecms_params(tmp_path / "ecms.yaml")
 
 
 def test_the_plans_candidates_must_be_a_subset_of_the_ecms() -> None:
