@@ -479,6 +479,23 @@ lookahead:
   # following it costs fuel even on the true speed (docs/results.md "The plan's costate along
   # it, measured and not kept").
   costate: update
+  # kp: the feedback's gain around the plan, beta = beta_hat + kp (x_plan(s) - SoC) (null:
+  # feedback.kp, 20, tuned for the constant SoC reference of the other feedback strategies).
+  # Cause it answers: the vehicle drifts from its plan within a horizon while kp e stays small
+  # (lookahead-oracle's last plan of scenario 1 flat ends at 70.00 % as planned, the vehicle at
+  # 67.56 %, kp e ~ 0.45); a plan's SoC is a trajectory to track, not a set point to hover at.
+  # Criterion, written before measuring. Tuned on ONE case, lookahead-oracle on scenario 1 pass
+  # (`hev-ecms evaluate --scenario 1 --road pass --strategy lookahead-oracle --horizon 900`,
+  # config copies), kp in {5, 10, 20, 40, 80, 160} (feedback.kp's own grid, doubled once more
+  # upwards): the kp whose terminal SoC is nearest to 70 % among those whose gap to DP is no
+  # more than 0.05 pp above that at 20 and whose shortfall samples are no more (the smaller kp
+  # on a tie). Validated on the table's command (`hev-ecms evaluate --scenario 1 2 --road flat
+  # descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle --seeds 5
+  # --horizon 900`, null against the kp chosen): kept only if (i) the mean |terminal SoC -
+  # 70 %| over the eight cases falls for both lookahead (5-seed means) and lookahead-oracle,
+  # (ii) no road's mean gap to DP (both scenarios, every seed) is worse by more than 0.05 pp,
+  # (iii) no case's worst-seed shortfall count grows; else null.
+  kp: null
   # A plan whose DP offers a braking sample only what an ECMS does there at any beta >= 1 (the
   # feasible fuel-free split of the highest next SoC) was measured with the same criterion and
   # removed: mean |SoC - 70 %| 3.245 -> 4.793 pp (lookahead), 2.904 -> 3.346 pp (oracle), pass

@@ -73,7 +73,7 @@ from hev_ecms_ros.core.ems.feedback import (
     stop_recovery,
     terrain_reference,
 )
-from hev_ecms_ros.core.ems.params import EnergyManagementParams, LookaheadParams
+from hev_ecms_ros.core.ems.params import EnergyManagementParams, LookaheadParams, tracking_gain
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.powertrain.powertrain import Violation
 from hev_ecms_ros.core.types import FloatArray, IntArray
@@ -230,7 +230,7 @@ def plan_lookahead(
     if la.costate == "along_plan" and np.isfinite(beta_hat):
         # β = β̂ + k_p (x − SoC) equals the plan's costate + k_p (x_plan − SoC) at
         # x = x_plan + (β_plan − β̂) / k_p (β̂ where the plan has no finite costate)
-        shift = np.where(np.isfinite(costate), costate - beta_hat, 0.0) / f.kp
+        shift = np.where(np.isfinite(costate), costate - beta_hat, 0.0) / tracking_gain(params)
         planned_soc = planned_soc + shift
     planned = PlannedReference(d[keep].copy(), planned_soc.copy())
     return LookaheadPlan(

@@ -119,6 +119,8 @@ class LookaheadParams:
     # its update for the whole plan; "along_plan", the plan's costate at each of its samples at
     # the planned SoC, read along distance as x_plan is (ems.lookahead.plan_lookahead)
     costate: str = "update"
+    # the feedback's gain around the plan (β per unit SoC); None: feedback.kp (tracking_gain)
+    kp: float | None = None
 
 
 @dataclass(frozen=True)
@@ -289,6 +291,7 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
             "replan_final_s",
             "extend_to_end",
             "costate",
+            "kp",
         },
     )
     for key in ("keep_reserve", "release_reserve_at_end", "end_kinetic", "extend_to_end"):
@@ -309,11 +312,13 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
         replan_final_s=check_range("lookahead", "replan_final_s", la["replan_final_s"], 0.0),
         extend_to_end=la["extend_to_end"],
         costate=check_choice("lookahead", "costate", la["costate"], ("update", "along_plan")),
+        kp=None if la["kp"] is None else check_range("lookahead", "kp", la["kp"], 0.0, 1e4),
     )
-    if lookahead.costate == "along_plan" and feedback.kp <= 0.0:
+    gain = feedback.kp if lookahead.kp is None else lookahead.kp
+    if lookahead.costate == "along_plan" and gain <= 0.0:
         raise ValueError(
             "lookahead.costate: along_plan follows the plan's costate through the feedback's "
-            f"reference, which needs feedback.kp > 0 (got {feedback.kp})"
+            f"reference, which needs feedback.kp > 0 (lookahead.kp where set; got {gain})"
         )
     if (ecms.n_candidates - 1) % (lookahead.n_candidates - 1):
         raise ValueError(
@@ -325,6 +330,12 @@ def parse_ecms_params(data: dict[str, Any]) -> EnergyManagementParams:
     return EnergyManagementParams(
         ecms=ecms, predictive=predictive, feedback=feedback, aecms=aecms, dp=dp, lookahead=lookahead
     )
+
+
+def tracking_gain(params: EnergyManagementParams) -> float:
+    """k_p of the feedback around a look-ahead plan: ``lookahead.kp``, else ``feedback.kp``."""
+    kp = params.lookahead.kp
+    return params.feedback.kp if kp is None else kp
 
 
 def load_ecms_params(path: str | Path | None = None) -> EnergyManagementParams:

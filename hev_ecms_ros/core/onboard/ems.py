@@ -33,7 +33,7 @@ from hev_ecms_ros.core.ems.feedback import (
     terrain_reference,
 )
 from hev_ecms_ros.core.ems.kernels import StaticTable
-from hev_ecms_ros.core.ems.params import EnergyManagementParams
+from hev_ecms_ros.core.ems.params import EnergyManagementParams, tracking_gain
 from hev_ecms_ros.core.onboard.events import Rejected, Skipped
 from hev_ecms_ros.core.onboard.history import OnboardHistory
 from hev_ecms_ros.core.onboard.quality import Quality
@@ -132,8 +132,9 @@ class OnboardEms:
         f = params.feedback
         if ul.preview:
             # the plan's SoC already holds the energy of the speed it was planned on (its
-            # stops' regeneration included): no kinetic term on top of it
-            f = replace(f, kinetic_recovery=0.0)
+            # stops' regeneration included): no kinetic term on top of it; the gain around the
+            # plan is lookahead.kp where set
+            f = replace(f, kinetic_recovery=0.0, kp=tracking_gain(params))
         self.law: FeedbackLaw | None = (
             FeedbackLaw.build(pt, f, self.soc_initial, e.beta_limits) if ul.feedback else None
         )
