@@ -495,6 +495,13 @@ lookahead:
   # 70 %| over the eight cases falls for both lookahead (5-seed means) and lookahead-oracle,
   # (ii) no road's mean gap to DP (both scenarios, every seed) is worse by more than 0.05 pp,
   # (iii) no case's worst-seed shortfall count grows; else null.
+  # Measured 2026-12-25 12:02 UTC (load 5.1, config copies), terminal SoC / gap to DP /
+  # shortfall samples: kp 5 75.51 % / +0.711 % / 2; 10 73.09 / +0.541 / 1; 20 71.69 / +0.616
+  # / 0 (the table's figures); 40 71.45 / +0.976 / 1; 80 71.27 / +1.537 / 1; 160 71.12 %
+  # / +2.153 % / 0. Only 20 keeps both the gap (+0.666 % at most) and the shortfall count (10
+  # has the smaller gap and one shortfall sample): 20, feedback.kp's own, so null and nothing
+  # to validate. A tighter gain moves the terminal SoC little (71.69 -> 71.12 % at 8x) and
+  # costs fuel fast.
   kp: null
   # A plan whose DP offers a braking sample only what an ECMS does there at any beta >= 1 (the
   # feasible fuel-free split of the highest next SoC) was measured with the same criterion and

@@ -142,6 +142,26 @@ def test_the_feedback_tracks_the_plans_costate_along_it() -> None:
             assert upd.beta_for(soc, 10.0, 0.0, s) == pytest.approx(want, abs=1e-9)
 
 
+def test_the_gain_around_the_plan_is_lookahead_kp_where_set() -> None:
+    """lookahead.kp: β = β̂ + lookahead.kp (x_plan(s) − SoC); null: feedback.kp. The other
+    feedback strategies keep feedback.kp."""
+    from hev_ecms_ros.core.onboard import OnboardEms
+
+    road = RoutePreview("level", np.array([0.0, 1e4]), np.array([0.0, 0.0]))
+    v = np.full(60, 10.0)
+    lo, hi = P.ecms.beta_limits
+    for kp, want_kp in ((None, P.feedback.kp), (45.0, 45.0)):
+        p = replace(P, lookahead=replace(P.lookahead, kp=kp))
+        ems = OnboardEms(PT, p, 0.7, 1.0, "lookahead")
+        ems.plan(0.7, v, True, road, 0.0, "a hand speed")
+        x = ems.reference.value(0.0, 300.0)
+        for soc in (x - 0.01, x + 0.02):
+            want = min(max(ems.beta_hat + want_kp * (x - soc), lo), hi)
+            assert ems.beta_for(soc, 10.0, 0.0, 300.0) == pytest.approx(want, abs=1e-12)
+        other = OnboardEms(PT, p, 0.7, 1.0, "aecms")
+        assert other.law is not None and other.law.kp == P.feedback.kp
+
+
 def test_the_costate_along_the_plan_needs_a_feedback_gain(tmp_path: pathlib.Path) -> None:
     from hev_ecms_ros.core.config import config_dir
 
