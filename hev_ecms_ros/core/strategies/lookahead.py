@@ -7,12 +7,14 @@ history window (what the vehicle can know), ``lookahead-oracle`` on the TRUE nex
 diagnostic bound on what any speed predictor could give this plan; it uses the future). The
 plan's SoC along distance becomes the feedback's reference and its costate β̂; in between,
 β(t) = β̂_j + k_p (x_plan(s(t)) − SoC(t)) with the gain of every other feedback strategy
-(``feedback.kp``) and no kinetic term (the plan's SoC already holds the braking energy of the
-speed it was planned on; its end condition, ``ems.lookahead.end_condition``, leaves room for
-the terrain ahead and, with ``lookahead.end_kinetic``, for the stop from its end speed). With
-``lookahead.replan_s`` > 0 the plan is also solved again every
-replan_s s within the update, from the measured SoC on the rest of the update's speed
-(``OnboardEms.replan``; 0, the default, measured in config). Both need ``Problem.preview``.
+(``feedback.kp``; ``lookahead.kp`` where set) and no kinetic term (the plan's SoC already
+holds the braking energy of the speed it was planned on; its end condition,
+``ems.lookahead.end_condition``, leaves room for the terrain ahead and, with
+``lookahead.end_kinetic``, for the stop from its end speed); with ``lookahead.costate:
+along_plan`` the plan's costate along it in place of β̂_j. With ``lookahead.replan_s`` > 0 the
+plan is also solved again every replan_s s within the update, from the measured SoC on the
+rest of the update's speed (``OnboardEms.replan``; 0, the default, measured in config). Both
+need ``Problem.preview``.
 """
 
 from __future__ import annotations
