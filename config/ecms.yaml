@@ -446,6 +446,63 @@ lookahead:
   # replan_final_s 30 the figures above (the oracle's mean |SoC - 70 %| 0.962 pp, within the
   # band on 6 of 8 cases, not scenario 2 descent / pass): fails on lookahead's flat gap. Off.
   extend_to_end: false
+  # costate: the beta_hat the feedback adds kp (x_plan - SoC) to.
+  #   update: the plan's costate at the SoC of its update, for the whole plan (beta_hat);
+  #   along_plan: the plan's costate at each of its samples at the planned SoC (-dJ_k/dSoC over
+  #     V_oc(x_plan) Q 3600, clipped to ecms.beta_limits as beta_hat is; beta_hat where it has
+  #     no finite cell), read along distance as x_plan is: beta(t) = lambda_plan(s(t)) +
+  #     kp (x_plan(s(t)) - SoC(t)). Cause it answers: one constant beta_hat is the costate at
+  #     the update only, while the DP's varies along the plan (V_oc and R depend on SoC, the
+  #     window binds on hills), and the vehicle drifts from the plan within a horizon
+  #     (lookahead-oracle's last plan of scenario 1 ends at 70.00 % as planned, the vehicle at
+  #     67.56 / 67.52 / 71.71 / 66.74 % flat / descent / pass / rolling, kp e ~ 0.45 only).
+  # Criterion, written before measuring (the table's command, `hev-ecms evaluate --scenario 1 2
+  # --road flat descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle
+  # --seeds 5 --horizon 900`, update against along_plan, config copies, the same code; no
+  # tuned number): kept on only if (i) the mean |terminal SoC - 70 %| over the eight cases
+  # falls for both lookahead (5-seed means) and lookahead-oracle, (ii) no road's mean gap to DP
+  # (both scenarios, every seed) is worse by more than 0.05 pp, (iii) no case's worst-seed
+  # shortfall count grows; every case reported either way.
+  # Measured 2026-12-25 11:53 UTC (load 2.6-2.9, config copies; update reproduces docs/figures/
+  # evaluate/lookahead_engine_alone/evaluate.csv in every column but compute time), terminal
+  # SoC update -> along_plan (lookahead 5-seed mean / lookahead-oracle), scenario 1 then 2:
+  #   flat     69.03 -> 68.49, 71.94 -> 72.96 / 67.75 -> 70.74, 69.95 -> 70.26
+  #   descent  67.84 -> 67.77, 66.06 -> 69.44 / 67.52 -> 70.20, 62.43 -> 70.70
+  #   pass     73.66 -> 72.04, 80.39 -> 80.40 / 71.69 -> 70.99, 76.45 -> 74.88
+  #   rolling  68.28 -> 70.64, 71.19 -> 71.95 / 67.29 -> 69.15, 70.04 -> 69.77
+  # mean |SoC - 70 %| 3.245 -> 2.787 pp (lookahead), 2.904 -> 1.106 pp (oracle); mean gap to
+  # DP per road, lookahead / oracle: flat +1.021 / +0.271 pp, rolling +0.744 / +0.175, pass
+  # +0.321 / -0.153, descent +0.071 / -0.371; worst-seed shortfall samples 4 / 3 -> 0 / 0 on
+  # both descents, the oracle's scenario 1 pass 0 -> 1. Fails (ii) and (iii): update. The
+  # plan's costate rises along each horizon (the oracle's plan from 900 s on scenario 1 flat:
+  # 2.50 at the update, 2.99 over its last 40 %, the same on the grids 0.002 and 0.001), and
+  # following it costs fuel even on the true speed (docs/results.md "The plan's costate along
+  # it, measured and not kept").
+  costate: update
+  # kp: the feedback's gain around the plan, beta = beta_hat + kp (x_plan(s) - SoC) (null:
+  # feedback.kp, 20, tuned for the constant SoC reference of the other feedback strategies).
+  # Cause it answers: the vehicle drifts from its plan within a horizon while kp e stays small
+  # (lookahead-oracle's last plan of scenario 1 flat ends at 70.00 % as planned, the vehicle at
+  # 67.56 %, kp e ~ 0.45); a plan's SoC is a trajectory to track, not a set point to hover at.
+  # Criterion, written before measuring. Tuned on ONE case, lookahead-oracle on scenario 1 pass
+  # (`hev-ecms evaluate --scenario 1 --road pass --strategy lookahead-oracle --horizon 900`,
+  # config copies), kp in {5, 10, 20, 40, 80, 160} (feedback.kp's own grid, doubled once more
+  # upwards): the kp whose terminal SoC is nearest to 70 % among those whose gap to DP is no
+  # more than 0.05 pp above that at 20 and whose shortfall samples are no more (the smaller kp
+  # on a tie). Validated on the table's command (`hev-ecms evaluate --scenario 1 2 --road flat
+  # descent pass rolling --strategy aecms aecms-terrain lookahead lookahead-oracle --seeds 5
+  # --horizon 900`, null against the kp chosen): kept only if (i) the mean |terminal SoC -
+  # 70 %| over the eight cases falls for both lookahead (5-seed means) and lookahead-oracle,
+  # (ii) no road's mean gap to DP (both scenarios, every seed) is worse by more than 0.05 pp,
+  # (iii) no case's worst-seed shortfall count grows; else null.
+  # Measured 2026-12-25 12:02 UTC (load 5.1, config copies), terminal SoC / gap to DP /
+  # shortfall samples: kp 5 75.51 % / +0.711 % / 2; 10 73.09 / +0.541 / 1; 20 71.69 / +0.616
+  # / 0 (the table's figures); 40 71.45 / +0.976 / 1; 80 71.27 / +1.537 / 1; 160 71.12 %
+  # / +2.153 % / 0. Only 20 keeps both the gap (+0.666 % at most) and the shortfall count (10
+  # has the smaller gap and one shortfall sample): 20, feedback.kp's own, so null and nothing
+  # to validate. A tighter gain moves the terminal SoC little (71.69 -> 71.12 % at 8x) and
+  # costs fuel fast.
+  kp: null
   # A plan whose DP offers a braking sample only what an ECMS does there at any beta >= 1 (the
   # feasible fuel-free split of the highest next SoC) was measured with the same criterion and
   # removed: mean |SoC - 70 %| 3.245 -> 4.793 pp (lookahead), 2.904 -> 3.346 pp (oracle), pass

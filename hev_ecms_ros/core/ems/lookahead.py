@@ -46,9 +46,13 @@ The plan gives the SoC trajectory along distance (the feedback's reference,
 ``feedback.PlannedReference``) and β̂ from the same solve: the costate −∂J₀/∂SoC at the SoC now
 over the pack's energy per unit SoC V_oc(SoC)·Q·3600 (Pontryagin's principle: the equivalence
 factor of the electrochemical cost is the costate of the SoC, ``ecms.cost``), clipped to
-``ecms.beta_limits``, for the whole horizon (the costate along the plan is not followed: near
-the horizon's end it is the terminal penalty's slope, and on a predicted speed it moves with
-stops that do not come; docs/design_decisions.md has both measured).
+``ecms.beta_limits``, for the whole horizon (the costate along the plan is not followed by
+default: near the horizon's end it is the terminal penalty's slope, and on a predicted speed it
+moves with stops that do not come; docs/design_decisions.md has both measured). The plan also
+keeps that costate before each of its samples at the planned SoC (``LookaheadPlan.costate``,
+``dp.costate_along``); with ``lookahead.costate: along_plan`` the feedback follows it,
+β = λ_plan(s) + k_p (x_plan(s) − SoC), through the SoC it tracks, x_plan + (λ_plan − β̂)/k_p
+(measured and not kept: config/ecms.yaml).
 """
 
 from __future__ import annotations
@@ -69,7 +73,7 @@ from hev_ecms_ros.core.ems.feedback import (
     stop_recovery,
     terrain_reference,
 )
-from hev_ecms_ros.core.ems.params import EnergyManagementParams, LookaheadParams
+from hev_ecms_ros.core.ems.params import EnergyManagementParams, LookaheadParams, tracking_gain
 from hev_ecms_ros.core.powertrain.interface import PowertrainLike, ShaftDemand
 from hev_ecms_ros.core.powertrain.powertrain import Violation
 from hev_ecms_ros.core.types import FloatArray, IntArray
@@ -85,6 +89,9 @@ class LookaheadPlan:
     terminal_soc: float  # the plan's own SoC at the horizon's end
     fuel_energy: float  # J over the horizon, as planned
     slope: FloatArray  # rad, the slope the plan saw per sample (the preview at its distance)
+    # β of the plan's costate at the planned SoC at each point of ``reference`` (clipped to
+    # ecms.beta_limits; nan: no finite costate there); what lookahead.costate along_plan tracks
+    costate: FloatArray
 
 
 def reserve_needed_until(
@@ -203,6 +210,10 @@ def plan_lookahead(
     lo, hi = params.ecms.beta_limits
     beta_hat = -res.costate0 / energy
     beta_hat = float(min(max(beta_hat, lo), hi)) if np.isfinite(beta_hat) else float("nan")
+    # β of the plan's costate before each sample at the planned SoC, in β̂'s units and limits
+    soc_k = res.soc[: v.size]
+    energy_k = battery.open_circuit_voltage(pack, soc_k) * pack.capacity_ah * 3600.0
+    costate = np.clip(-res.costate[: v.size] / energy_k, lo, hi)
     keep = np.concatenate(([True], np.diff(d) > 0))
     planned_soc = res.soc[: v.size]
     if la.ceiling_spare != "none":  # the deficit a ceiling contact ahead erases
@@ -215,9 +226,15 @@ def plan_lookahead(
             pt, params, demand, s0, dt, end, preview
         )
         planned_soc = np.where(held, np.maximum(planned_soc, ref.soc_min), planned_soc)
+    costate = costate[keep]
+    if la.costate == "along_plan" and np.isfinite(beta_hat):
+        # β = β̂ + k_p (x − SoC) equals the plan's costate + k_p (x_plan − SoC) at
+        # x = x_plan + (β_plan − β̂) / k_p (β̂ where the plan has no finite costate)
+        shift = np.where(np.isfinite(costate), costate - beta_hat, 0.0) / tracking_gain(params)
+        planned_soc = planned_soc + shift
     planned = PlannedReference(d[keep].copy(), planned_soc.copy())
     return LookaheadPlan(
-        planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope)
+        planned, beta_hat, target, res.terminal_soc, res.fuel_energy, np.asarray(slope), costate
     )
 
 
