@@ -232,9 +232,15 @@ def test_the_graph_runs_the_imported_bag(
 def test_every_imported_bag_has_its_own_road(imported: dict[str, Path], name: str) -> None:
     """The route preview a replay publishes for ``lookahead`` without --route: the bag's own
     road, on every real drive (a 0.5 Hz receiver, dropouts, fixes without heights, a receiver
-    settling): as long as the cycle file's drive (its trapezoidal distance, within 0.5 %), no
-    step steeper than a road, level where the log has no heights."""
+    settling): as long as the cycle file's drive (its trapezoidal distance, within 0.5 %) but
+    across each dropout the history step does not bridge (longer than config/gnss.yaml
+    max_gap_s), where the road runs the chord between the fixes around it (with their rise)
+    in place of the end speeds' trapezoid; no step steeper than a road, level where the log
+    has no heights."""
+    from pyproj import Geod
+
     from hev_ecms_ros.bag.replay_input import replay_route_preview
+    from hev_ecms_ros.core.config import load_yaml
     from hev_ecms_ros.core.cycles import load_grade_params
     from hev_ecms_ros.core.cycles.files import read_csv_rows
 
@@ -242,9 +248,15 @@ def test_every_imported_bag_has_its_own_road(imported: dict[str, Path], name: st
     road = replay_route_preview(bag, None)
     cols, _ = read_csv_rows(bag / f"{bag.name}.csv")
     t, v = cols["time_s"], cols["speed_kmh"] / 3.6
-    assert road.length == pytest.approx(
-        float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t))), rel=5e-3
+    steps = 0.5 * (v[1:] + v[:-1]) * np.diff(t)
+    drive = build_drive(read_log(DRIVES / name), ImportRules.from_config())
+    gaps = np.flatnonzero(np.diff(t) > float(load_yaml("gnss")["max_gap_s"]) + 1e-9)
+    _, _, chord = Geod(ellps="WGS84").inv(
+        drive.lon_deg[gaps], drive.lat_deg[gaps], drive.lon_deg[gaps + 1], drive.lat_deg[gaps + 1]
     )
+    rise = np.nan_to_num(drive.height_m[gaps + 1] - drive.height_m[gaps])
+    steps[gaps] = np.hypot(chord, rise)
+    assert road.length == pytest.approx(float(np.sum(steps)), rel=5e-3)
     # dh/ds along the road: sin θ of config/gnss.yaml's steepest road
     limit = load_grade_params().max_sine
     assert np.all(np.abs(np.diff(road.altitude)) <= limit * np.diff(road.distance) + 1e-9)
