@@ -13,6 +13,9 @@
   writes a point only where speed or direction changes) is **interpolated** at the log's step
   (:func:`nominal_step`), every field linear in time. Every other gap is a **dropout**:
   nothing is filled in.
+* Drives: a gap longer than ``drive_max_gap_s`` ends a drive (:func:`split_drives`); a fix
+  alone at an end of the log a break away in time but one step's reach away in space is a
+  receiver clock glitch, skipped and counted (:func:`clock_glitches`).
 * Speed: the log's speed over ground where it has one; elsewhere from the positions over a
   span of at least config/gnss_import.yaml ``speed_span_s`` (2 s, T either side): the geodesic
   distances on the WGS-84 ellipsoid (pyproj ``Geod.inv``) from the last fix at least T before
@@ -261,11 +264,84 @@ def span_speeds(
     return speed, num, np.where((j1 > j0) & (chord > 0), az, np.nan)
 
 
+# the skipped line's reason for a fix :func:`clock_glitches` leaves out
+CLOCK_GLITCH = (
+    "fix alone at an end of the log, more than a driver's break from its neighbour in time but "
+    "within one step's reach of it (a receiver clock glitch)"
+)
+
+
+def log_step(dt: FloatArray) -> tuple[float, float]:
+    """The log's most frequent step (s, to 1 ms) and its step (:func:`nominal_step`)."""
+    steps_ms, counts_ms = np.unique(np.round(dt, 3), return_counts=True)
+    most_frequent = float(steps_ms[np.argmax(counts_ms)])
+    return most_frequent, nominal_step(dt, most_frequent)
+
+
+def clock_glitches(track: GnssTrack, rules: ImportRules) -> GnssTrack:
+    """``track`` without the fix at either end whose time is a receiver clock glitch (seen in
+    FIT files: the first fix stamped hours back, the last hours ahead), counted as skipped
+    (:data:`CLOCK_GLITCH`, with its line or record). Such a fix is first (last) in the file's
+    own record order too, alone: more than ``drive_max_gap_s`` from its neighbour in time, and
+    its position is one the vehicle could have reached from (or to) that neighbour in one step
+    of the log (the log's step, :func:`log_step`, of the fixes between the ends): within the
+    top speed over the step plus the horizontal accuracy of both fixes, the allowance of a
+    position jump (:func:`_position_jumps`). A fix that far in time yet no farther in space
+    than one step would have taken the vehicle was not logged a break apart from it: it is
+    the time that is wrong, and it cannot be placed. Only a single fix: a drive needs at least
+    2 fixes (:func:`build_drive`), so one fix alone beyond a driver's break can be no drive,
+    while 2 or more can be a short one (nothing in the config bounds a drive's length), and
+    stay a drive of their own (``--drive N``); so does a fix out of reach (a real second
+    drive's first fix)."""
+    import dataclasses
+
+    n = track.n
+    t = track.time_ns
+    far = np.diff(t) > rules.drive_max_gap_s * NS_PER_S
+    if n < 3 or not (far[0] or far[-1]):
+        return track
+    a = 1 if far[0] else 0
+    b = n - 1 if far[-1] else n
+    if b - a < 2:  # no step between the fixes left to judge an end by
+        return track
+    _, step = log_step(np.diff(t[a:b]).astype(np.float64) / NS_PER_S)
+    reach_m = rules.max_speed_mps * step + 2.0 * rules.stop_displacement_m
+    lat, lon, line = track.lat_deg, track.lon_deg, track.line
+    glitch: list[int] = []
+    for end, nb, in_order in (
+        (0, 1, a == 1 and line[0] < line[1:].min()),
+        (n - 1, n - 2, b == n - 1 and line[-1] > line[:-1].max()),
+    ):
+        if in_order:
+            _, d = geodesic(
+                lat[end : end + 1], lon[end : end + 1], lat[nb : nb + 1], lon[nb : nb + 1]
+            )
+            if float(d[0]) <= reach_m:
+                glitch.append(end)
+    if not glitch:
+        return track
+    keep = np.ones(n, dtype=np.bool_)
+    keep[glitch] = False
+    skipped = dict(track.skipped)
+    first_skipped = dict(track.first_skipped)
+    skipped[CLOCK_GLITCH] = skipped.get(CLOCK_GLITCH, 0) + len(glitch)
+    first_skipped.setdefault(CLOCK_GLITCH, int(line[glitch[0]]))
+    arrays = ("time_ns", "lat_deg", "lon_deg", "height_m", "speed_mps", "course_deg", "status")
+    return dataclasses.replace(
+        track,
+        **{f: getattr(track, f)[keep] for f in (*arrays, "line")},
+        skipped=skipped,
+        first_skipped=first_skipped,
+    )
+
+
 def split_drives(track: GnssTrack, rules: ImportRules) -> list[GnssTrack]:
-    """The drives of a log: its fixes split at every gap longer than a driver's break
+    """The drives of a log: its fixes (without a clock glitch at either end,
+    :func:`clock_glitches`) split at every gap longer than a driver's break
     (``rules.drive_max_gap_s``), each with the log's skipped counts."""
     import dataclasses
 
+    track = clock_glitches(track, rules)
     cuts = np.flatnonzero(np.diff(track.time_ns) > rules.drive_max_gap_s * NS_PER_S) + 1
     if not cuts.size:
         return [track]
@@ -311,7 +387,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
     t = track.time_ns
     dt = np.diff(t).astype(np.float64) / NS_PER_S
     steps_ms, counts_ms = np.unique(np.round(dt, 3), return_counts=True)
-    step = float(steps_ms[np.argmax(counts_ms)])  # the log's rate: its most frequent step
+    step, nominal = log_step(dt)  # the log's rate: its most frequent step
     if step <= 0:
         i = int(np.argmax(np.round(dt, 3) <= 0))
         raise ValueError(
@@ -320,7 +396,7 @@ def build_drive(track: GnssTrack, rules: ImportRules, drive: int | None = None) 
             "times are not seconds"
         )
     most_frequent = step
-    step = nominal_step(dt, step)
+    step = nominal
     step_ns = round(step * NS_PER_S)
     _, dist = geodesic(track.lat_deg[:-1], track.lon_deg[:-1], track.lat_deg[1:], track.lon_deg[1:])
     jump_steps = _position_jumps(track, dt, dist, rules)

@@ -121,7 +121,8 @@ def test_a_flipped_byte_in_any_data_message_keeps_every_other_fix(
     imported as logged (a time out of order with its neighbours, a position out of range are
     skipped in a damaged file), or, where the corrupt fix is kept as a position jump or a gap,
     the import says so; never an exception but a one-line ValueError, and that only where the
-    corrupt time makes a fix alone a drive (a gap longer than a driver's break)."""
+    corrupt time would make a fix alone a drive (a gap longer than a driver's break) that is
+    not within one step's reach of its neighbour (else it is skipped as a clock glitch)."""
     p = tmp_path / "flip.fit"
     split = 0
     for k in range(N):
@@ -151,9 +152,12 @@ def test_a_flipped_byte_in_any_data_message_keeps_every_other_fix(
             got = {int(t): float(la) for t, la in zip(track.time_ns, track.lat_deg, strict=True)}
             for t, la, *_ in others:
                 assert got.get(round(t * 1e9)) == pytest.approx(la, abs=1e-7), (byte, got)
-    # only a time flipped far back (the first fix) or ahead (the last), no neighbour on that
-    # side to judge it by, splits the drive: at most the 3 upper bytes of 2 timestamps
-    assert split <= 2 * 3, split
+    # a time flipped far back (the first fix) or ahead (the last), no neighbour on that side to
+    # judge it by, would split the drive; its position is a step from its neighbour's, so it is
+    # skipped as a clock glitch (here the first fix's two middle timestamp bytes, 9.7 h and 98
+    # days back; the last fix's flips put it before the previous fix, past 2038 or 4 min
+    # ahead) and no flip splits the drive
+    assert split == 0, split
 
 
 def test_a_flipped_header_or_definition_byte_is_an_import_or_one_error_line(
