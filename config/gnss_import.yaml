@@ -39,6 +39,13 @@ stop_max_gap_s: 180.0
 # 4.5 h of driving (Regulation (EC) No 561/2006, Article 7: 45 min). A log holding several
 # drives (a logger left on for days) is refused naming the first such gap: one import is one
 # drive, and the cycle file's reader would interpolate across the gap second by second.
+# A fix alone at either end of the log (first or last in the file's record order too) more
+# than this from its neighbour in time, yet no farther from it than the vehicle's top speed
+# (config/vehicle.yaml) covers in one step of the log plus the horizontal accuracy of both
+# fixes (config/gnss.yaml horizontal_accuracy_m; the allowance of a position jump) is a
+# receiver clock glitch (seen in FIT files: the first fix hours back, the last hours ahead),
+# not a drive: skipped and counted. A single fix only: a drive needs 2 fixes, and 2 or more
+# can be a short drive (drive.py clock_glitches).
 drive_max_gap_s: 2700.0
 # s: a step faster than the vehicle's top speed beyond the horizontal accuracy of both its fixes
 # (config/gnss.yaml horizontal_accuracy_m) is a position jump. The accuracy is a distance that
