@@ -22,7 +22,10 @@ distances run apart (a route's length along its points against a drive's integra
 When both have places (a GNSS bag's fixes, a GPX or TCX route or a lat/lon CSV:
 ``RoutePreview.path``), each place the drive reaches within the preview's length is also
 compared with the route's line (:func:`off_the_route`): a road beside the driven one at the
-same altitude parts there.
+same altitude parts there. A place past the route's last point, on along its last segment, is
+past its end, not off it (a drive's odometer runs short of a route's length along its points);
+and places on the line that go back along the route as the drive goes on say that the route is
+of the road driven the other way (a level road's altitudes cannot tell).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 from numpy.typing import ArrayLike
 
 from hev_ecms_ros.core.config import check_range, load_yaml
@@ -243,15 +247,28 @@ def compare_roads(
     )
 
 
-def off_the_route(route: Positions, drive: Positions) -> FloatArray:
-    """m, each ``drive`` position's distance from the ``route``'s line (its points joined by
+@dataclass(frozen=True)
+class Nearest:
+    """Each drive position's nearest point on a route's line (:func:`nearest_on_route`)."""
+
+    off_m: FloatArray  # m, the position's distance from the line
+    along_m: FloatArray  # m along the route (its points' distance_m) where that point is
+    past_end: npt.NDArray[np.bool_]  # the position lies on past the route's last point: its
+    # nearest point is the end, and it is within ``beside_m`` of the last segment carried on
+
+
+def nearest_on_route(route: Positions, drive: Positions, beside_m: float = 0.0) -> Nearest:
+    """Each ``drive`` position's nearest point on the ``route``'s line (its points joined by
     straight segments), in the tangent plane at that position (east = N cos φ Δλ, north =
     M Δφ, N and M the WGS-84 radii of curvature at φ: within a fraction of a per cent of the
-    geodesic over the few kilometres a nearest segment is away, and exact at 0)."""
+    geodesic over the few kilometres a nearest segment is away, and exact at 0): its distance,
+    where it is along the route, and whether the position lies on beyond the route's end (the
+    last segment carried on, within ``beside_m`` of it)."""
     e2 = WGS84_F * (2.0 - WGS84_F)
     rlat, rlon = np.radians(route.latitude_deg), np.radians(route.longitude_deg)
-    out = np.empty(drive.distance_m.size)
-    for a in range(0, out.size, 256):  # 256 positions x every segment at a time
+    off, along = np.empty(drive.distance_m.size), np.empty(drive.distance_m.size)
+    past = np.zeros(drive.distance_m.size, dtype=bool)
+    for a in range(0, off.size, 256):  # 256 positions x every segment at a time
         lat = np.radians(drive.latitude_deg[a : a + 256])[:, None]
         lon = np.radians(drive.longitude_deg[a : a + 256])[:, None]
         w = 1.0 - e2 * np.sin(lat) ** 2
@@ -261,14 +278,33 @@ def off_the_route(route: Positions, drive: Positions) -> FloatArray:
         x = n_radius * np.cos(lat) * dlon  # the route's points around each position, m
         y = m_radius * (rlat[None, :] - lat)
         if x.shape[1] == 1:
-            out[a : a + 256] = np.hypot(x[:, 0], y[:, 0])
+            off[a : a + 256] = np.hypot(x[:, 0], y[:, 0])
+            along[a : a + 256] = route.distance_m[0]
             continue
         x0, y0, dx, dy = x[:, :-1], y[:, :-1], np.diff(x, axis=1), np.diff(y, axis=1)
         length2 = dx * dx + dy * dy
-        t = np.where(length2 > 0, -(x0 * dx + y0 * dy) / np.where(length2 > 0, length2, 1.0), 0.0)
-        t = np.clip(t, 0.0, 1.0)
-        out[a : a + 256] = np.min(np.hypot(x0 + t * dx, y0 + t * dy), axis=1)
-    return out
+        free = np.where(
+            length2 > 0, -(x0 * dx + y0 * dy) / np.where(length2 > 0, length2, 1.0), 0.0
+        )
+        t = np.clip(free, 0.0, 1.0)
+        d = np.hypot(x0 + t * dx, y0 + t * dy)
+        j = np.argmin(d, axis=1)
+        rows = np.arange(j.size)
+        off[a : a + 256] = d[rows, j]
+        s0, s1 = route.distance_m[j], route.distance_m[j + 1]
+        along[a : a + 256] = s0 + t[rows, j] * (s1 - s0)
+        last = length2.shape[1] - 1
+        # beyond the last point along its segment, and within beside_m of that segment's line
+        lx, ly, l2 = x0[:, last], y0[:, last], length2[:, last]
+        across = np.abs(lx * dy[:, last] - ly * dx[:, last]) / np.sqrt(np.where(l2 > 0, l2, 1.0))
+        past[a : a + 256] = (j == last) & (free[:, last] > 1.0) & (l2 > 0) & (across <= beside_m)
+    return Nearest(off, along, past)
+
+
+def off_the_route(route: Positions, drive: Positions) -> FloatArray:
+    """m, each ``drive`` position's distance from the ``route``'s line (its points joined by
+    straight segments; :func:`nearest_on_route`)."""
+    return nearest_on_route(route, drive).off_m
 
 
 @dataclass(frozen=True)
@@ -281,6 +317,22 @@ class OffRoute:
     worst_at_m: float  # m travelled where it is
     first_at_m: float | None  # m travelled, the first place beyond ``bound_m`` (None: none)
     first_off_m: float  # m, that place's distance from the line (the worst's when none)
+    # the drive runs along the route's line the other way (None: the route's way, or too few
+    # places on the line to tell)
+    backwards: Backwards | None = None
+
+
+@dataclass(frozen=True)
+class Backwards:
+    """A drive whose places on a route's line (within ``OffRoute.bound_m``) go back along the
+    route as the drive goes on (the least-squares slope of the route's distance at each place
+    against the drive's is negative): the first and the last such place, each at the drive's
+    distance and the route's."""
+
+    drive_from_m: float
+    route_from_m: float
+    drive_to_m: float
+    route_to_m: float
 
 
 @dataclass(frozen=True)
@@ -322,6 +374,14 @@ class RoadCheck:
                 "drive's and the route's places each within it)"
             )
             causes.append("a route whose points cut across the road's bends")
+        b = None if p is None else p.backwards
+        if b is not None:
+            why.append(
+                f"the drive runs the route the other way (at km {b.drive_from_m / 1e3:.2f} it "
+                f"is at the route's km {b.route_from_m / 1e3:.2f}, at km "
+                f"{b.drive_to_m / 1e3:.2f} at the route's km {b.route_to_m / 1e3:.2f})"
+            )
+            causes.append("a route of the road driven in the other direction")
         if not why:
             return None
         return (
@@ -356,7 +416,10 @@ def compare_with_road(
     each position the drive reaches within the preview's length against 2 x
     ``horizontal_accuracy_m`` from the route's line (:func:`off_the_route`: the drive's and the
     route's places each within one accuracy; a lane's offset from a planned route's line, a
-    few metres, is taken to be within that, assumed: no road width is configured).
+    few metres, is taken to be within that, assumed: no road width is configured). A position
+    past the route's last point within that bound of its last segment carried on is past the
+    route's end and not judged; the positions on the line (within the bound) whose distance
+    along the route falls as the drive's grows (:class:`Backwards`) are a warning too.
 
     Never an error: two profiles of one road along the drive's odometer can part by more
     than the accuracies (a route's length against the drive's integrated speeds, a receiver's
@@ -366,10 +429,14 @@ def compare_with_road(
     c = compare_roads(preview, driven, tol)
     places = None
     if positions is not None and preview.path is not None:
-        on = positions.distance_m <= preview.length
+        bound = 2.0 * tol.horizontal_m
+        near = nearest_on_route(preview.path, positions, bound)
+        # a place the drive reaches past the route's last point, going straight on from it,
+        # is past the route's end, not off its line (the drive's odometer and the route's
+        # length along its points differ)
+        on = (positions.distance_m <= preview.length) & ~near.past_end
         if np.any(on):
-            off = off_the_route(preview.path, positions)
-            bound = 2.0 * tol.horizontal_m
+            off = near.off_m
             beyond = np.flatnonzero(on & (off > bound))
             worst = int(np.argmax(np.where(on, off, -1.0)))
             k = int(beyond[0]) if beyond.size else worst
@@ -379,12 +446,28 @@ def compare_with_road(
                 float(positions.distance_m[worst]),
                 float(positions.distance_m[k]) if beyond.size else None,
                 float(off[k]),
+                _backwards(positions.distance_m, near.along_m, on & (off <= bound)),
             )
     return RoadCheck(preview.source, driven.source, c, tol, places)
 
 
+def _backwards(
+    drive_m: FloatArray, route_m: FloatArray, on: npt.NDArray[np.bool_]
+) -> Backwards | None:
+    """:class:`Backwards` of the places ``on`` the route's line (at ``drive_m`` travelled and
+    ``route_m`` along the route), None unless at least two go back along it."""
+    k = np.flatnonzero(on)
+    if k.size < 2:
+        return None
+    s, a = drive_m[k], route_m[k]
+    if float(np.sum((s - s.mean()) * (a - a.mean()))) >= 0.0:
+        return None
+    return Backwards(float(s[0]), float(a[0]), float(s[-1]), float(a[-1]))
+
+
 __all__ = [
-    "OffRoute",
+    "Backwards",
+    "Nearest",
     "Positions",
     "RoadCheck",
     "RoadComparison",
@@ -393,6 +476,7 @@ __all__ = [
     "check_preview",
     "compare_roads",
     "compare_with_road",
+    "nearest_on_route",
     "off_the_route",
     "road_tolerance",
 ]

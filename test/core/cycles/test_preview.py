@@ -162,3 +162,54 @@ def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_warns(
     )
     assert "more than 2 x horizontal_accuracy_m 9 m" in msg and "\n" not in msg
     assert "a route whose points cut across the road's bends" in msg
+
+
+def _meridian(s: np.ndarray, east_m: float = 0.0) -> Positions:
+    """Places ``s`` m north of LAT0 along the meridian (``east_m`` east of it), each at ``s``."""
+    return Positions(s, np.array([_north(x) for x in s]), np.array([_east(east_m)] * s.size))
+
+
+def test_a_drive_on_past_the_routes_end_is_not_off_its_line() -> None:
+    """A drive 1000 m north whose odometer reads 3 % short (it says 970 m at the 1000 m place)
+    on a route of 0 to 970 m: its last 30 m run on past the route's end along its line, which
+    is past the end, not off it (the places check judges no place there); one 30 m east of the
+    route's end instead is off it, as before."""
+    route = _meridian(np.array([0.0, 970.0]))
+    preview = RoutePreview("r.gpx", np.array([0.0, 970.0]), np.zeros(2), path=route)
+    truth = np.linspace(0.0, 1000.0, 101)
+    on = Positions(truth * 0.97, _meridian(truth).latitude_deg, _meridian(truth).longitude_deg)
+    check = compare_with_road(preview, _flat(970.0), positions=on)
+    assert check.warning is None
+    assert check.places is not None and check.places.worst_m < 1.0
+    beside = Positions(
+        np.append(on.distance_m[:-1], 970.0),
+        np.append(on.latitude_deg[:-1], _north(970.0)),
+        np.append(on.longitude_deg[:-1], _east(30.0)),
+    )
+    check = compare_with_road(preview, _flat(970.0), positions=beside)
+    assert check.places is not None and check.places.first_at_m == pytest.approx(970.0)
+    assert check.places.first_off_m == pytest.approx(30.0, rel=1e-3)
+
+
+def test_a_route_of_the_road_driven_the_other_way_warns() -> None:
+    """The drive north along the meridian on a level road, the route's points the same places
+    from north to south: every place on the line, and the warning says the drive runs the
+    route the other way (at its km 0 it is at the route's km 1.00); the route's way is no
+    warning."""
+    s = np.linspace(0.0, 1000.0, 101)
+    drive = _meridian(s)
+    north = _meridian(np.array([0.0, 500.0, 1000.0]))
+    south = Positions(north.distance_m, north.latitude_deg[::-1], north.longitude_deg[::-1])
+    for path, backwards in ((north, False), (south, True)):
+        preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=path)
+        check = compare_with_road(preview, _flat(1000.0), positions=drive)
+        assert check.places is not None and check.places.first_at_m is None
+        if not backwards:
+            assert check.warning is None and check.places.backwards is None
+            continue
+        assert check.warning is not None
+        assert (
+            "the drive runs the route the other way (at km 0.00 it is at the route's km 1.00, "
+            "at km 1.00 at the route's km 0.00)" in check.warning
+        )
+        assert "a route of the road driven in the other direction" in check.warning
