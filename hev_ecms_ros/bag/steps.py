@@ -233,6 +233,10 @@ class StepsRun:
     skipped: int = 0  # samples acknowledged, not simulated
     repairs: dict[str, int] = field(default_factory=dict)  # the history step's, by kind
     preview: RoutePreview | None = None  # the route preview fed to the ecms step (the replay's)
+    # m along the road at each simulated sample, as the ecms step looks up the preview (the
+    # demand's distance: a dropout adds the road driven across it, quality.distance_across_gap;
+    # ``distance_m`` is the simulated samples' own)
+    travelled: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def distance_m(self) -> float:
@@ -302,9 +306,11 @@ def run_bag_steps(
         for answer in ems.add_preview(preview):
             if isinstance(answer, Rejected):
                 raise ValueError(f"{path}: route preview: {answer.reason}")
-    drive: dict[int, tuple[float, float]] = {}  # demand stamp ns -> (drive time s, speed m/s)
+    # demand stamp ns -> (drive time s, speed m/s, m along the road)
+    drive: dict[int, tuple[float, float, float]] = {}
     time: list[float] = []
     speed: list[float] = []
+    travelled: list[float] = []
     beta: list[float] = []
     state: list[PlantSample] = []
     updates: list[BetaUpdated] = []
@@ -324,6 +330,7 @@ def run_bag_steps(
                 state.append(e)
                 time.append(t_v[0])
                 speed.append(t_v[1])
+                travelled.append(t_v[2])
             else:
                 skipped += 1  # a skipped sample acknowledged (its state), not simulated
             fuel = read_float64_multi_array(codec.pack_fuel_cdr(e))
@@ -359,7 +366,7 @@ def run_bag_steps(
             # bits: the steps' own rules (a skipped sample is not split, it is acknowledged)
             demand = read_float64_multi_array(codec.pack_demand_cdr(e))
             ns_d, t, v, a, th, quality, distance = codec.unpack_demand_travelled(demand)
-            drive[ns_d] = (e.drive_time_s, v)
+            drive[ns_d] = (e.drive_time_s, v, distance)
             to_ems(ems.add_demand(ns_d, t, v, a, th, distance, quality))
             to_plant(plant.add_demand(ns_d, t, v, a, th, quality))
     if len(state) < 2 or len(beta) != len(state):
@@ -380,4 +387,5 @@ def run_bag_steps(
         skipped=skipped,
         repairs=dict(repairs),
         preview=preview,
+        travelled=np.array(travelled),
     )

@@ -164,11 +164,9 @@ def _run_bag_steps(
     print(f"skipped_samples: {r.skipped}")
     print(f"distance_km: {r.distance_m / 1e3}")
     if uses_preview and r.preview is not None:
-        from hev_ecms_ros.core.cycles import travelled_distance
-
         print(f"route_preview: {args.route or 'the road of the bag'}")
-        drive_m = float(travelled_distance(r.speed, r.dt)[-1])
-        print(f"route_coverage: {r.preview.coverage(drive_m)}")
+        # as the ecms step looks the preview up: the road driven across a dropout included
+        print(f"route_coverage: {r.preview.coverage(float(r.travelled[-1]))}")
         if args.route is not None:
             # the route against the bag's own road and fixes, as launch --bag compares them
             # (the file's own preview: the one through the codec carries no places)

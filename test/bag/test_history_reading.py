@@ -405,3 +405,26 @@ def test_lookahead_on_a_bag_with_a_dropout_equals_the_lockstep_graph(tmp_path: P
     assert f"{float(keys['fuel_l_per_100km']):.3f}" == f"{s.fuel_l_per_100km:.3f}"
     assert int(keys["samples"]) == s.samples
     assert keys["route_preview"] == "the road of the bag"
+
+
+def test_simulate_on_a_bag_with_a_dropout_covers_the_road_driven_across_it(
+    tmp_path: Path,
+) -> None:
+    """1200 s of scenario 1 on the pass route with a 30 s dropout at 500 s in which the car
+    drives 62 m: ``simulate --cycle BAG --strategy lookahead`` (the graph's steps) previews the
+    bag's own road, and its ``route_coverage:`` drive is the road the drive covers, the
+    cycle's own travelled distance (the dropout's road included, as the ecms step looks the
+    preview up), not the simulated samples' alone (62 m short)."""
+    from hev_ecms_ros.bag.faults import Fault, write_fault_bag
+    from hev_ecms_ros.bag.gnss import bag_cycle
+    from hev_ecms_ros.core.cycles import travelled_distance
+
+    source = bag_cycle("scenario1_pass").window(0, 1200)
+    bag = write_fault_bag(source, tmp_path / "bag", [Fault("dropout", 500.0, 30.0)])
+    driven_km = float(travelled_distance(source.speed, source.dt)[-1]) / 1e3
+    r = run_cli("simulate", "--cycle", str(bag), "--strategy", "lookahead", "--horizon", "300")
+    assert r.returncode == 0, r.stderr
+    keys = dict(line.split(": ", 1) for line in r.stdout.splitlines() if ": " in line)
+    assert keys["route_preview"] == "the road of the bag"
+    assert float(keys["distance_km"]) < driven_km - 0.05  # the simulated samples' own
+    assert f"(drive {driven_km:.2f} km)" in keys["route_coverage"], keys["route_coverage"]
