@@ -33,7 +33,7 @@ from hev_ecms_ros.codec import (
     FUEL_COLUMNS,
     ns_from_seconds,
     stamp_ns,
-    unpack_demand_sample,
+    unpack_demand_travelled,
     unpack_gear,
     unpack_joint_split,
     unpack_sample,
@@ -89,6 +89,9 @@ class GraphRun:
     # the last /diagnostics status of each node: name -> key -> value (and "message", "level")
     diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
     namespace: str = ""
+    # m along the road at each demand sample (its distance_m: a dropout adds the road driven
+    # across it; NaN in a recording of an earlier layout, which has none)
+    travelled: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def dt(self) -> float:
@@ -180,7 +183,7 @@ def read_recording(
     wanted = [n for n in name_of if n in reader.topics]
     if ns + topics.DEMAND.name not in wanted:
         raise ValueError(f"{path}: the recording has no {ns + topics.DEMAND.name} messages")
-    demand: list[tuple[float, float, float, float, float]] = []
+    demand: list[tuple[float, float, float, float, float, float]] = []
     split: list[tuple[int, float, float, float]] = []
     gears: list[tuple[int, float]] = []
     battery: list[tuple[int, float, float]] = []
@@ -192,8 +195,8 @@ def read_recording(
     for m, msg in reader.decoded(wanted):
         topic = name_of[m.topic]
         if topic is topics.DEMAND:
-            _, t, v, a, th, q = unpack_demand_sample(msg)
-            demand.append((t, v, a, th, float(q)))
+            _, t, v, a, th, q, travelled = unpack_demand_travelled(msg)
+            demand.append((t, v, a, th, float(q), travelled))
         elif topic is topics.TORQUE_SPLIT:
             stamp, engine_speed, _, engine_torque, motor_torque = unpack_joint_split(msg)
             split.append((stamp, engine_torque, motor_torque, engine_speed))
@@ -220,7 +223,7 @@ def read_recording(
                 if str(st.name) == ECMS and "update_time_s" in values:
                     updates[int(values["update_index"])] = float(values["update_time_s"])
     # a re-sent sample is answered again with the same messages: one per stamp is kept
-    all_d = _first_per_time(np.array(demand).reshape(-1, 5))
+    all_d = _first_per_time(np.array(demand).reshape(-1, 6))
     skip = (all_d[:, 4].astype(np.int64) & int(Quality.SKIPPED)) != 0
     d = all_d[~skip]
     skipped_ns = {ns_from_seconds(float(t)) for t in all_d[skip, 0]}
@@ -265,6 +268,7 @@ def read_recording(
         acknowledged=int(np.count_nonzero(acked)),
         diagnostics=diagnostics,
         namespace=ns,
+        travelled=d[:, 5].copy(),
     )
 
 

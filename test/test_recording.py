@@ -23,6 +23,9 @@ SOC = [0.70, 0.69, 0.68, 0.685]
 FUEL = [0.0, 0.001, 0.003, 0.004]  # kg, cumulative
 MOTOR = [0.0, -1.0, -2.0, -3.0]  # N·m
 BETA = [2.5, 2.6, 2.75, 2.8]  # published with each split; updates at drive time 0 and 2 s
+# m along the road of each demand (its distance_m): 0 + 2 and 2 + 4 m, then the road of a
+# dropout of the history step's (40 m, not simulated) and the last sample's 4 m
+TRAVELLED = [0.0, 2.0, 6.0, 50.0]
 
 
 def _write(
@@ -66,7 +69,7 @@ def _write(
                     history = codec.pack_series(np.column_stack(rows))
                 w.write(namespace + topics.HISTORY.name, serialize(history), log)
             for _ in range(2 if k == resent else 1):
-                values = [ns * 1e-9, v, 0.0, 0.0, 0.0, 0.0][: len(columns)]
+                values = [ns * 1e-9, v, 0.0, 0.0, 0.0, TRAVELLED[k]][: len(columns)]
                 demand = codec.pack_sample(values, columns)
                 w.write(namespace + topics.DEMAND.name, serialize(demand), log + 2)
                 if k != skip_split:
@@ -241,3 +244,24 @@ def test_distance_after_a_dropout_at_the_start_counts_the_samples_period(tmp_pat
     s = recording.summary(gappy, initial_soc=0.7, fuel_density=750.0)
     assert s.distance_km == pytest.approx(0.010)  # (0 + 2 + 4 + 4) m/s · 1 s
     assert s.fuel_l_per_100km == pytest.approx(0.004 / 0.75 / 0.01 * 100.0)
+
+
+def test_the_route_coverage_of_a_launch_is_the_road_the_demand_travelled(tmp_path: Path) -> None:
+    """launch's ``route preview:`` line reads the drive's distance where the ecms node looks
+    the preview up, the last demand's distance_m (50 m here: a dropout's road included), not
+    the simulated samples' speeds integrated (10 m); a recording whose demand has no distance
+    (an earlier layout) falls back to those."""
+    from hev_ecms_ros.commands.launch import _route_coverage
+
+    diagnostics = {
+        "replay_node": {"route_preview": "r.gpx: 60 m"},
+        "ecms_node": {"route_preview_m": "60.0"},
+    }
+    run = recording.read_recording(_write(tmp_path / "rec"))
+    np.testing.assert_array_equal(run.travelled, TRAVELLED)
+    run = dataclasses.replace(run, diagnostics=diagnostics)
+    assert _route_coverage(run) == "r.gpx, 0.06 km (drive 0.05 km)"
+    old = recording.read_recording(_write(tmp_path / "old", columns=codec.DEMAND_COLUMNS_V1))
+    assert np.all(np.isnan(old.travelled))
+    old = dataclasses.replace(old, diagnostics=diagnostics)
+    assert _route_coverage(old) == "r.gpx, 0.06 km (drive 0.01 km)"

@@ -30,6 +30,7 @@ uses).
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from hev_ecms_ros.commands.options import add_road_argument, unused_preview
@@ -92,7 +93,8 @@ def _route_coverage(run: Any) -> str:
     """``FILE, 2.50 km (drive 6.00 km; past 2.50 km the level road)``: the route preview as the
     graph reported it on /diagnostics (the replay's ``route_preview``, ``SOURCE: LENGTH m``:
     what it published; the ecms node's ``route_preview_m``: the length of the preview it
-    planned over) against the distance the recorded drive travelled."""
+    planned over) against the road the recorded drive travelled (its last demand's distance,
+    the road driven across a dropout included)."""
     from hev_ecms_ros.core.cycles import preview_coverage, travelled_distance
 
     published = run.diagnostics.get("replay_node", {}).get("route_preview")
@@ -100,7 +102,11 @@ def _route_coverage(run: Any) -> str:
     source = published.rsplit(": ", 1)[0] if published else "no replay_node route_preview"
     if received is None:
         return f"{source}: not received by ecms_node (none in its /diagnostics)"
-    drive_m = float(travelled_distance(run.speed, run.dt)[-1])
+    # as the ecms node looks the preview up: the demand's distance (a dropout adds the road
+    # driven across it); the speeds integrated in a recording whose demand has none
+    drive_m = float(run.travelled[-1]) if run.travelled.size else math.nan
+    if not math.isfinite(drive_m):
+        drive_m = float(travelled_distance(run.speed, run.dt)[-1])
     return f"{source}, {preview_coverage(float(received), drive_m)}"
 
 

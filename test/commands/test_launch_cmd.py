@@ -33,7 +33,8 @@ def _recording(
     """Every topic the graph records; ``skipped`` SKIPPED demands (each acknowledged by the
     plant with a battery and a fuel message), then ``samples`` simulated ones each with its
     split, gear, battery, fuel and β; then one /diagnostics status per node of
-    ``diagnostics`` (node -> key -> value)."""
+    ``diagnostics`` (node -> key -> value). Each demand's distance is the road travelled at its
+    5 m/s from the first simulated sample, as the history node publishes it."""
     from std_msgs.msg import Float64
 
     with BagWriter(path) as w:
@@ -42,7 +43,9 @@ def _recording(
         for k in range(skipped + samples):
             ns, log = T0_NS + k * 10**9, T0_NS + k * 10**9 + 1000
             q = 16 if k < skipped else 0  # Quality.SKIPPED
-            demand = codec.pack_sample([ns * 1e-9, 5.0, 0.0, 0.0, q, 0.0], codec.DEMAND_COLUMNS)
+            travelled = 5.0 * max(k - skipped, 0)  # m, at 5 m/s from the first simulated one
+            values = [ns * 1e-9, 5.0, 0.0, 0.0, q, travelled]
+            demand = codec.pack_sample(values, codec.DEMAND_COLUMNS)
             w.write(topics.DEMAND.name, serialize(demand), log)
             battery = codec.pack_battery(ns, 0.7, 240.0, -2.0, 6.0)
             fuel = codec.pack_sample([ns * 1e-9, 0.001, 0.001 * k, 0.7], codec.FUEL_COLUMNS)
