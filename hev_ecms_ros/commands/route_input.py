@@ -51,7 +51,8 @@ aligned by their median difference (``cycles.preview.compare_with_road``: 2 x co
 the km where they part, by how much, and the rule), or, for a route with places (GPX, TCX,
 lat/lon CSV: kept as ``RoutePreview.path``), when a GNSS bag's fixes run more than 2 x
 ``horizontal_accuracy_m`` off its line (a fix past its end is not judged) or go back along
-it (the route runs the other way); the run goes on (another road, or the same road whose
+it (the route runs the other way), or the drive starts on it away from its start; the run
+goes on (another road, or the same road whose
 distances run apart from the drive's odometer). Distance 0 of a route is where the drive
 starts.
 """

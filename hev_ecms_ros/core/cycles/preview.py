@@ -24,8 +24,10 @@ When both have places (a GNSS bag's fixes, a GPX or TCX route or a lat/lon CSV:
 compared with the route's line (:func:`off_the_route`): a road beside the driven one at the
 same altitude parts there. A place past the route's last point, on along its last segment, is
 past its end, not off it (a drive's odometer runs short of a route's length along its points);
-and places on the line that go back along the route as the drive goes on say that the route is
-of the road driven the other way (a level road's altitudes cannot tell).
+places on the line that go back along the route as the drive goes on say that the route is of
+the road driven the other way (a level road's altitudes cannot tell), and a drive whose first
+place is on the line away from the route's start that the route starts elsewhere (its 0 is
+where the drive starts).
 """
 
 from __future__ import annotations
@@ -320,14 +322,18 @@ class OffRoute:
     # the drive runs along the route's line the other way (None: the route's way, or too few
     # places on the line to tell)
     backwards: Backwards | None = None
+    # m along the route where the drive starts, when its first place judged is on the line
+    # farther than ``bound_m`` from the route's start (a route's 0 is where the drive starts)
+    starts_at_m: float | None = None
 
 
 @dataclass(frozen=True)
 class Backwards:
     """A drive whose places on a route's line (within ``OffRoute.bound_m``) go back along the
-    route as the drive goes on (the least-squares slope of the route's distance at each place
-    against the drive's is negative): the first and the last such place, each at the drive's
-    distance and the route's."""
+    route as the drive goes on (over more of the drive's distance between consecutive such
+    places the route's distance falls than rises: one jump, a loop route that starts elsewhere,
+    weighs one step): the first and the last such place, each at the drive's distance and the
+    route's."""
 
     drive_from_m: float
     route_from_m: float
@@ -374,6 +380,13 @@ class RoadCheck:
                 "drive's and the route's places each within it)"
             )
             causes.append("a route whose points cut across the road's bends")
+        if p is not None and p.starts_at_m is not None:
+            why.append(
+                f"the drive starts at the route's km {p.starts_at_m / 1e3:.2f}, more than 2 x "
+                f"horizontal_accuracy_m {tol.horizontal_m:g} m from its start (a route's "
+                "distance 0 is where the drive starts)"
+            )
+            causes.append("a route that starts elsewhere on the road")
         b = None if p is None else p.backwards
         if b is not None:
             why.append(
@@ -419,7 +432,8 @@ def compare_with_road(
     few metres, is taken to be within that, assumed: no road width is configured). A position
     past the route's last point within that bound of its last segment carried on is past the
     route's end and not judged; the positions on the line (within the bound) whose distance
-    along the route falls as the drive's grows (:class:`Backwards`) are a warning too.
+    along the route falls as the drive's grows (:class:`Backwards`) are a warning too, and so
+    is a first position on the line farther than the bound along it from the route's start.
 
     Never an error: two profiles of one road along the drive's odometer can part by more
     than the accuracies (a route's length against the drive's integrated speeds, a receiver's
@@ -447,6 +461,7 @@ def compare_with_road(
                 float(positions.distance_m[k]) if beyond.size else None,
                 float(off[k]),
                 _backwards(positions.distance_m, near.along_m, on & (off <= bound)),
+                _starts_at(near.along_m, on & (off <= bound), on, bound),
             )
     return RoadCheck(preview.source, driven.source, c, tol, places)
 
@@ -460,9 +475,21 @@ def _backwards(
     if k.size < 2:
         return None
     s, a = drive_m[k], route_m[k]
-    if float(np.sum((s - s.mean()) * (a - a.mean()))) >= 0.0:
+    ds, da = np.diff(s), np.diff(a)
+    if float(np.sum(ds[da < 0.0])) <= float(np.sum(ds[da > 0.0])):
         return None
     return Backwards(float(s[0]), float(a[0]), float(s[-1]), float(a[-1]))
+
+
+def _starts_at(
+    route_m: FloatArray, near: npt.NDArray[np.bool_], on: npt.NDArray[np.bool_], bound_m: float
+) -> float | None:
+    """m along the route of the drive's first place judged (``on``), when it is ``near`` the
+    line farther than ``bound_m`` from the route's start; None otherwise."""
+    k = np.flatnonzero(on)
+    if k.size == 0 or not near[k[0]] or route_m[k[0]] <= bound_m:
+        return None
+    return float(route_m[k[0]])
 
 
 __all__ = [

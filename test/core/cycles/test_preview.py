@@ -194,8 +194,8 @@ def test_a_drive_on_past_the_routes_end_is_not_off_its_line() -> None:
 def test_a_route_of_the_road_driven_the_other_way_warns() -> None:
     """The drive north along the meridian on a level road, the route's points the same places
     from north to south: every place on the line, and the warning says the drive runs the
-    route the other way (at its km 0 it is at the route's km 1.00); the route's way is no
-    warning."""
+    route the other way (at its km 0 it is at the route's km 1.00, so it also starts there);
+    the route's way is no warning."""
     s = np.linspace(0.0, 1000.0, 101)
     drive = _meridian(s)
     north = _meridian(np.array([0.0, 500.0, 1000.0]))
@@ -213,3 +213,43 @@ def test_a_route_of_the_road_driven_the_other_way_warns() -> None:
             "at km 1.00 at the route's km 0.00)" in check.warning
         )
         assert "a route of the road driven in the other direction" in check.warning
+        assert "the drive starts at the route's km 1.00" in check.warning
+
+
+def _square(start: int) -> Positions:
+    """The corners of a 250 m square north then east then south then west of LAT0, LON0,
+    from its corner ``start`` round to it again (a closed loop, 1000 m), each at its distance."""
+    corners = [(0.0, 0.0), (250.0, 0.0), (250.0, 250.0), (0.0, 250.0)]
+    ring = [corners[(start + i) % 4] for i in range(5)]
+    return Positions(
+        np.arange(5) * 250.0,
+        np.array([_north(n) for n, _ in ring]),
+        np.array([_east(e) for _, e in ring]),
+    )
+
+
+def test_a_loop_route_that_starts_elsewhere_is_not_run_the_other_way() -> None:
+    """One lap of the square from corner 0 (every 10 m) on the same loop as a route from
+    corner 2: the drive runs the route's way all round but one jump (its end to its start), so
+    it does not run it the other way; it starts at the route's km 0.50, more than 2 x 9 m from
+    the route's start, which the warning says (a route's 0 is where the drive starts). The
+    route from corner 0 is no warning."""
+    s = np.linspace(0.0, 1000.0, 101)
+    lap = _square(0)
+    north = np.interp(s, lap.distance_m, [0.0, 250.0, 250.0, 0.0, 0.0])
+    east = np.interp(s, lap.distance_m, [0.0, 0.0, 250.0, 250.0, 0.0])
+    drive = Positions(s, np.array([_north(n) for n in north]), np.array([_east(e) for e in east]))
+    for start, warns in ((0, False), (2, True)):
+        preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=_square(start))
+        check = compare_with_road(preview, _flat(1000.0), positions=drive)
+        assert check.places is not None and check.places.backwards is None
+        assert check.places.first_at_m is None
+        if not warns:
+            assert check.warning is None and check.places.starts_at_m is None
+            continue
+        assert check.places.starts_at_m == pytest.approx(500.0, abs=1e-6)
+        assert check.warning is not None and (
+            "the drive starts at the route's km 0.50, more than 2 x horizontal_accuracy_m 9 m "
+            "from its start" in check.warning
+        )
+        assert "other way" not in check.warning
