@@ -325,6 +325,9 @@ class OffRoute:
     # m along the route where the drive starts, when its first place judged is on the line
     # farther than ``bound_m`` from the route's start (a route's 0 is where the drive starts)
     starts_at_m: float | None = None
+    # (m travelled, m along the route) of the first place on the line, when the drive's first
+    # place judged is off it and a later one is on it (the drive joins the route there)
+    joins_at_m: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -380,13 +383,19 @@ class RoadCheck:
                 "drive's and the route's places each within it)"
             )
             causes.append("a route whose points cut across the road's bends")
+            if p.joins_at_m is not None:
+                why[-1] += (
+                    f"; the drive is first on it at km {p.joins_at_m[0] / 1e3:.2f}, at the "
+                    f"route's km {p.joins_at_m[1] / 1e3:.2f}"
+                )
+        if p is not None and (p.starts_at_m is not None or p.joins_at_m is not None):
+            causes.append("a route that starts elsewhere on the road")
         if p is not None and p.starts_at_m is not None:
             why.append(
                 f"the drive starts at the route's km {p.starts_at_m / 1e3:.2f}, more than 2 x "
                 f"horizontal_accuracy_m {tol.horizontal_m:g} m from its start (a route's "
                 "distance 0 is where the drive starts)"
             )
-            causes.append("a route that starts elsewhere on the road")
         b = None if p is None else p.backwards
         if b is not None:
             why.append(
@@ -462,6 +471,7 @@ def compare_with_road(
                 float(off[k]),
                 _backwards(positions.distance_m, near.along_m, on & (off <= bound)),
                 _starts_at(near.along_m, on & (off <= bound), on, bound),
+                _joins(positions.distance_m, near.along_m, on, off <= bound),
             )
     return RoadCheck(preview.source, driven.source, c, tol, places)
 
@@ -479,6 +489,18 @@ def _backwards(
     if float(np.sum(ds[da < 0.0])) <= float(np.sum(ds[da > 0.0])):
         return None
     return Backwards(float(s[0]), float(a[0]), float(s[-1]), float(a[-1]))
+
+
+def _joins(
+    drive_m: FloatArray, route_m: FloatArray, on: npt.NDArray[np.bool_], near: npt.NDArray[np.bool_]
+) -> tuple[float, float] | None:
+    """(m travelled, m along the route) of the first place judged (``on``) that is ``near`` the
+    line, when the first place judged is not; None otherwise (or when none is)."""
+    k = np.flatnonzero(on)
+    if k.size == 0 or near[k[0]] or not np.any(near[k]):
+        return None
+    j = int(k[np.argmax(near[k])])
+    return float(drive_m[j]), float(route_m[j])
 
 
 def _starts_at(

@@ -253,3 +253,24 @@ def test_a_loop_route_that_starts_elsewhere_is_not_run_the_other_way() -> None:
             "from its start" in check.warning
         )
         assert "other way" not in check.warning
+
+
+def test_a_drive_that_joins_the_route_later_says_where() -> None:
+    """The drive north along the meridian from 0 to 1000 m, the route its stretch from 300 m:
+    the drive's first places are off the route's line (short of its start) and the warning says
+    where the drive is first on it (the first place within 2 x 9 m of the route's start, at
+    km 0.29 of the drive, the route's km 0.00)."""
+    s = np.linspace(0.0, 1000.0, 101)
+    route = _meridian(np.array([300.0, 1000.0]))
+    route = Positions(np.array([0.0, 700.0]), route.latitude_deg, route.longitude_deg)
+    preview = RoutePreview("r.gpx", np.array([0.0, 700.0]), np.zeros(2), path=route)
+    check = compare_with_road(preview, _flat(1000.0), positions=_meridian(s))
+    assert check.places is not None and check.places.joins_at_m is not None
+    assert check.places.joins_at_m == pytest.approx((290.0, 0.0), abs=1e-6)
+    assert check.warning is not None
+    assert check.warning.startswith(
+        "r.gpx: may not be the road driven (flat): at km 0.00 the drive is 300.0 m off the "
+        "route's line"
+    )
+    assert "; the drive is first on it at km 0.29, at the route's km 0.00" in check.warning
+    assert "a route that starts elsewhere on the road" in check.warning
