@@ -27,7 +27,8 @@ past its end, not off it (a drive's odometer runs short of a route's length alon
 places on the line that go back along the route as the drive goes on say that the route is of
 the road driven the other way (a level road's altitudes cannot tell), and a drive whose first
 place is on the line away from the route's start that the route starts elsewhere (its 0 is
-where the drive starts).
+where the drive starts); a drive whose first places are off the line is told where it is first
+on it.
 """
 
 from __future__ import annotations
