@@ -185,7 +185,8 @@ def read_gnss_bag_as_history(path: str | Path, name: str | None = None) -> Histo
             raise LeftOut(
                 f"{path}: the history step {what}: the graph does not simulate it and "
                 "a cycle cannot leave it out; play the bag through the graph "
-                "(hev-ecms launch --bag)"
+                "(hev-ecms launch --bag), or through its steps offline (hev-ecms simulate "
+                "--cycle BAG with an update law of the ecms node)"
             )
     simulated = [d for d in demands if not d.quality & Quality.SKIPPED]
     if len(simulated) < 2:

@@ -70,7 +70,7 @@ def test_munich_holds_the_reversed_velocity_as_the_history_step_does(
 
 
 def test_a_dropout_is_refused_as_a_cycle_naming_the_bag_and_its_time(
-    bags: dict[str, Path],
+    bags: dict[str, Path], tmp_path: Path
 ) -> None:
     """Regensburg (0.5 Hz) has gaps longer than config/gnss.yaml max_gap_s, which the graph
     does not simulate: as a cycle (and for a strategy that is no update law of the ecms node)
@@ -90,6 +90,12 @@ def test_a_dropout_is_refused_as_a_cycle_naming_the_bag_and_its_time(
     lines = r.stderr.strip().splitlines()
     assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert str(bag) in lines[0] and gap in lines[0], lines
+    # evaluate, which runs cycles only, names both ways such a bag runs
+    r = run_cli("evaluate", "--cycle", str(bag), "--strategy", "lookahead", "--out", str(tmp_path))
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert gap in lines[0] and "hev-ecms launch --bag" in lines[0], lines
+    assert "hev-ecms simulate --cycle BAG with an update law of the ecms node" in lines[0]
 
 
 def test_the_graphs_steps_equal_the_offline_run_on_a_drive_without_gaps(
