@@ -50,7 +50,10 @@ MODEL_DT = 1.0  # s: the standard cycles', the database's and the prior history'
 REQUIRED = ("time_s", "speed_kmh")
 OPTIONAL = ("altitude_m",)
 # why a missing altitude must be filled, for the error of a gap too long to
-NEEDS = "an altitude column needs one at every row, or gaps between rows that have one"
+NEEDS = (
+    "an altitude column needs one at every row, or gaps between rows that have one (a file "
+    "without the altitude_m column is a level road)"
+)
 RESAMPLING = (
     "linear interpolation of speed and altitude on the uniform grid t0 + k·dt "
     "(k = 0 .. floor((t_end - t0) / dt)), time starting at 0"

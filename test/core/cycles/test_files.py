@@ -39,7 +39,11 @@ def test_a_gap_while_standing_holds_the_last_altitude(tmp_path: Path) -> None:
         (["100", *[""] * 21, "120"], r"c\.csv: line 3: no altitude over 220 m \(to line 23\); "),
         (["", "100", "101"], r"c\.csv: line 2: no altitude, and no point before it has one"),
         (["100", "101", "nan"], r"c\.csv: line 4: no altitude, and no point after it has one"),
-        (["nan", "nan"], r"c\.csv: no point has an altitude"),
+        (
+            ["nan", "nan"],
+            r"c\.csv: no point has an altitude; .* \(a file without the altitude_m column is a "
+            r"level road\)$",
+        ),
     ],
 )
 def test_a_gap_the_rule_does_not_bridge_is_refused_as_in_a_route_file(
