@@ -162,3 +162,115 @@ def test_a_drive_more_than_two_horizontal_accuracies_off_the_route_warns(
     )
     assert "more than 2 x horizontal_accuracy_m 9 m" in msg and "\n" not in msg
     assert "a route whose points cut across the road's bends" in msg
+
+
+def _meridian(s: np.ndarray, east_m: float = 0.0) -> Positions:
+    """Places ``s`` m north of LAT0 along the meridian (``east_m`` east of it), each at ``s``."""
+    return Positions(s, np.array([_north(x) for x in s]), np.array([_east(east_m)] * s.size))
+
+
+def test_a_drive_on_past_the_routes_end_is_not_off_its_line() -> None:
+    """A drive 1000 m north whose odometer reads 3 % short (it says 970 m at the 1000 m place)
+    on a route of 0 to 970 m: its last 30 m run on past the route's end along its line, which
+    is past the end, not off it (the places check judges no place there); one 30 m east of the
+    route's end instead is off it, as before."""
+    route = _meridian(np.array([0.0, 970.0]))
+    preview = RoutePreview("r.gpx", np.array([0.0, 970.0]), np.zeros(2), path=route)
+    truth = np.linspace(0.0, 1000.0, 101)
+    on = Positions(truth * 0.97, _meridian(truth).latitude_deg, _meridian(truth).longitude_deg)
+    check = compare_with_road(preview, _flat(970.0), positions=on)
+    assert check.warning is None
+    assert check.places is not None and check.places.worst_m < 1.0
+    beside = Positions(
+        np.append(on.distance_m[:-1], 970.0),
+        np.append(on.latitude_deg[:-1], _north(970.0)),
+        np.append(on.longitude_deg[:-1], _east(30.0)),
+    )
+    check = compare_with_road(preview, _flat(970.0), positions=beside)
+    assert check.places is not None and check.places.first_at_m == pytest.approx(970.0)
+    assert check.places.first_off_m == pytest.approx(30.0, rel=1e-3)
+
+
+def test_a_route_of_the_road_driven_the_other_way_warns() -> None:
+    """The drive north along the meridian on a level road, the route's points the same places
+    from north to south: every place on the line, and the warning says the drive runs the
+    route the other way (at its km 0 it is at the route's km 1.00, so it also starts there);
+    the route's way is no warning."""
+    s = np.linspace(0.0, 1000.0, 101)
+    drive = _meridian(s)
+    north = _meridian(np.array([0.0, 500.0, 1000.0]))
+    south = Positions(north.distance_m, north.latitude_deg[::-1], north.longitude_deg[::-1])
+    for path, backwards in ((north, False), (south, True)):
+        preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=path)
+        check = compare_with_road(preview, _flat(1000.0), positions=drive)
+        assert check.places is not None and check.places.first_at_m is None
+        if not backwards:
+            assert check.warning is None and check.places.backwards is None
+            continue
+        assert check.warning is not None
+        assert (
+            "the drive runs the route the other way (at km 0.00 it is at the route's km 1.00, "
+            "at km 1.00 at the route's km 0.00)" in check.warning
+        )
+        assert "a route of the road driven in the other direction" in check.warning
+        assert "the drive starts at the route's km 1.00" in check.warning
+
+
+def _square(start: int) -> Positions:
+    """The corners of a 250 m square north then east then south then west of LAT0, LON0,
+    from its corner ``start`` round to it again (a closed loop, 1000 m), each at its distance."""
+    corners = [(0.0, 0.0), (250.0, 0.0), (250.0, 250.0), (0.0, 250.0)]
+    ring = [corners[(start + i) % 4] for i in range(5)]
+    return Positions(
+        np.arange(5) * 250.0,
+        np.array([_north(n) for n, _ in ring]),
+        np.array([_east(e) for _, e in ring]),
+    )
+
+
+def test_a_loop_route_that_starts_elsewhere_is_not_run_the_other_way() -> None:
+    """One lap of the square from corner 0 (every 10 m) on the same loop as a route from
+    corner 2: the drive runs the route's way all round but one jump (its end to its start), so
+    it does not run it the other way; it starts at the route's km 0.50, more than 2 x 9 m from
+    the route's start, which the warning says (a route's 0 is where the drive starts). The
+    route from corner 0 is no warning."""
+    s = np.linspace(0.0, 1000.0, 101)
+    lap = _square(0)
+    north = np.interp(s, lap.distance_m, [0.0, 250.0, 250.0, 0.0, 0.0])
+    east = np.interp(s, lap.distance_m, [0.0, 0.0, 250.0, 250.0, 0.0])
+    drive = Positions(s, np.array([_north(n) for n in north]), np.array([_east(e) for e in east]))
+    for start, warns in ((0, False), (2, True)):
+        preview = RoutePreview("r.gpx", np.array([0.0, 1000.0]), np.zeros(2), path=_square(start))
+        check = compare_with_road(preview, _flat(1000.0), positions=drive)
+        assert check.places is not None and check.places.backwards is None
+        assert check.places.first_at_m is None
+        if not warns:
+            assert check.warning is None and check.places.starts_at_m is None
+            continue
+        assert check.places.starts_at_m == pytest.approx(500.0, abs=1e-6)
+        assert check.warning is not None and (
+            "the drive starts at the route's km 0.50, more than 2 x horizontal_accuracy_m 9 m "
+            "from its start" in check.warning
+        )
+        assert "other way" not in check.warning
+
+
+def test_a_drive_that_joins_the_route_later_says_where() -> None:
+    """The drive north along the meridian from 0 to 1000 m, the route its stretch from 300 m:
+    the drive's first places are off the route's line (short of its start) and the warning says
+    where the drive is first on it (the first place within 2 x 9 m of the route's start, at
+    km 0.29 of the drive, the route's km 0.00)."""
+    s = np.linspace(0.0, 1000.0, 101)
+    route = _meridian(np.array([300.0, 1000.0]))
+    route = Positions(np.array([0.0, 700.0]), route.latitude_deg, route.longitude_deg)
+    preview = RoutePreview("r.gpx", np.array([0.0, 700.0]), np.zeros(2), path=route)
+    check = compare_with_road(preview, _flat(1000.0), positions=_meridian(s))
+    assert check.places is not None and check.places.joins_at_m is not None
+    assert check.places.joins_at_m == pytest.approx((290.0, 0.0), abs=1e-6)
+    assert check.warning is not None
+    assert check.warning.startswith(
+        "r.gpx: may not be the road driven (flat): at km 0.00 the drive is 300.0 m off the "
+        "route's line"
+    )
+    assert "; the drive is first on it at km 0.29, at the route's km 0.00" in check.warning
+    assert "a route that starts elsewhere on the road" in check.warning
