@@ -87,7 +87,7 @@ from hev_ecms_ros.supervisor import (
 )
 
 if TYPE_CHECKING:
-    from hev_ecms_ros.core.cycles.preview import RoadCheck
+    from hev_ecms_ros.core.cycles.road_check import RoadCheck
 
 T = TypeVar("T")
 
@@ -501,7 +501,7 @@ def check_route(
 ) -> RoadCheck | None:
     """The route file of ``options`` read (``commands.route_input``), and, when the ecms node's
     strategy plans over it, compared with the road the ``bag`` drives
-    (``cycles.preview.compare_with_road`` against the bag's own road as the replay publishes
+    (``cycles.road_check.compare_with_road`` against the bag's own road as the replay publishes
     it without a route file, and its fixes' places, at the sample period ``dt``, default
     config/nodes.yaml's): that ``RoadCheck`` (its ``line`` the ``route_check:`` line; a
     preview that parts from the road is a warning, the run goes on), None when nothing was
@@ -519,7 +519,7 @@ def check_route(
 
         dt = float(node_defaults("replay_node").get("sample_period_s", 1.0))
     from hev_ecms_ros.bag.replay_input import bag_road
-    from hev_ecms_ros.core.cycles.preview import compare_with_road
+    from hev_ecms_ros.core.cycles.road_check import compare_with_road
 
     road, where = bag_road(bag, dt)
     return compare_with_road(preview, road, positions=where)

@@ -44,7 +44,7 @@ def add_route_argument(parser: argparse.ArgumentParser) -> Any:
 class RouteArgument:
     """``--route FILE`` read: its preview (a ``cycles.preview.RoutePreview``, None without
     one) and, for each drive a strategy plans over it on, the preview against that drive's
-    road (``cycles.preview.RoadCheck``: its ``line`` is the ``route_check:`` line)."""
+    road (``cycles.road_check.RoadCheck``: its ``line`` is the ``route_check:`` line)."""
 
     preview: Any
     checks: tuple[Any, ...] = ()
@@ -66,7 +66,8 @@ def route_preview(
     if getattr(args, "route", None) is None:
         return RouteArgument(None)
     from hev_ecms_ros.commands.route_input import read_route_file
-    from hev_ecms_ros.core.cycles.preview import RoutePreview, compare_with_road
+    from hev_ecms_ros.core.cycles.preview import RoutePreview
+    from hev_ecms_ros.core.cycles.road_check import compare_with_road
 
     preview = read_route_file(args.route)
     checks = []

@@ -46,7 +46,7 @@ The preview is compared with the road driven, never refused: a command whose str
 over it (simulate, evaluate, report, launch) prints a ``route_check:`` warning when the route's
 altitude along distance parts from the cycle's own road (its altitude; level for a cycle
 without one) by more than two altitudes of one road can differ, over the distance both cover,
-aligned by their median difference (``cycles.preview.compare_with_road``: 2 x config/gnss.yaml
+aligned by their median difference (``cycles.road_check.compare_with_road``: 2 x config/gnss.yaml
 ``altitude_accuracy_m`` + 2 x ``horizontal_accuracy_m`` x the grade; one line naming the file,
 the km where they part, by how much, and the rule), or, for a route with places (GPX, TCX,
 lat/lon CSV: kept as ``RoutePreview.path``), when a GNSS bag's fixes run more than 2 x

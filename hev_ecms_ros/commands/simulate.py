@@ -172,7 +172,7 @@ def _run_bag_steps(
             # (the file's own preview: the one through the codec carries no places)
             from hev_ecms_ros.bag.replay_input import bag_road
             from hev_ecms_ros.commands.route_input import read_route_file
-            from hev_ecms_ros.core.cycles.preview import compare_with_road
+            from hev_ecms_ros.core.cycles.road_check import compare_with_road
 
             road, where = bag_road(Path(args.cycle), r.dt)
             print(compare_with_road(read_route_file(args.route), road, positions=where).line)

@@ -650,7 +650,7 @@ def test_a_preview_of_another_road_than_the_one_driven_warns(
 ) -> None:
     """A level trip (a cycle file without altitude) with the Sa Calobra descent as its
     preview: simulate and evaluate run over it (exit 0) and print one ``route_check:`` line
-    naming the file, where the two part and the rule (``cycles.preview.compare_with_road``);
+    naming the file, where the two part and the rule (``cycles.road_check.compare_with_road``);
     evaluate's results file says it too; a strategy that plans over no preview says the
     route is unused and compares nothing."""
     from hev_ecms_ros.cli import main

@@ -1,4 +1,4 @@
-"""``cycles.preview.compare_with_road``: a route preview against the road driven (a warning where
+"""``cycles.road_check.compare_with_road``: a route preview against the road driven (a warning where
 they part, never an error)."""
 
 from __future__ import annotations
@@ -10,9 +10,8 @@ import pytest
 
 from hev_ecms_ros.commands import cycle_input
 from hev_ecms_ros.commands.route_input import read_route_file
-from hev_ecms_ros.core.cycles.preview import (
-    Positions,
-    RoutePreview,
+from hev_ecms_ros.core.cycles.preview import Positions, RoutePreview
+from hev_ecms_ros.core.cycles.road_check import (
     compare_roads,
     compare_with_road,
     off_the_route,
