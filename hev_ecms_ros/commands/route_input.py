@@ -24,7 +24,8 @@
 A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
 interpolated along distance between the points around it, over a gap of up to
 :data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error
-(``cycles.gaps.fill_altitude``, the rule a cycle file's missing altitudes follow too).
+(``cycles.gaps.fill_altitude``, the rule a cycle file's missing altitudes follow too, but
+for its first and last rows, held at the nearest altitude over as far).
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``core.geodesy.geodesic``; points 0 m apart are one point, the first kept), along the road

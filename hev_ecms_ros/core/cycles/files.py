@@ -11,7 +11,9 @@ Format
 * An ``altitude_m`` cell may be empty or ``nan`` (``cycles.gaps.MISSING``): the altitude there
   is interpolated along the distance travelled between the rows around it that have one, over
   a gap of up to ``gaps.MAX_ALTITUDE_GAP_M`` (200 m), the rule of the route files
-  (``gaps.fill_altitude``); a longer gap, or one at the first or last row, is an error naming
+  (``gaps.fill_altitude``); at the first or the last rows (a logger that starts before its
+  first altitude fix) the altitude of the nearest row with one is held over up to the same
+  200 m from the first row (to the last); a longer gap, inside or at an end, is an error naming
   the line. The distance up to row k is that of :func:`cycle.travelled_distance`: the sum of
   each row's speed times the time since the row before.
 
@@ -49,10 +51,10 @@ from hev_ecms_ros.core.types import FloatArray
 MODEL_DT = 1.0  # s: the standard cycles', the database's and the prior history's sample period
 REQUIRED = ("time_s", "speed_kmh")
 OPTIONAL = ("altitude_m",)
-# why a missing altitude must be filled, for the error of a gap too long to
+# why a missing altitude must be filled, for the error of a column without any
 NEEDS = (
-    "an altitude column needs one at every row, or gaps between rows that have one (a file "
-    "without the altitude_m column is a level road)"
+    "an altitude column needs one at a row at least every 200 m, inside or from the first or "
+    "the last row (a file without the altitude_m column is a level road)"
 )
 RESAMPLING = (
     "linear interpolation of speed and altitude on the uniform grid t0 + k·dt "
@@ -199,7 +201,7 @@ def read_cycle_csv(path: str | Path, dt: float = MODEL_DT, name: str | None = No
         # the distance travelled up to each row, as cycle.travelled_distance counts it (row k
         # covers the time since row k - 1 at its speed)
         s = np.concatenate(([0.0], np.cumsum(v[1:] * np.diff(t))))
-        h = fill_altitude(p, [f"line {n}" for n in lines], h, s, NEEDS)
+        h = fill_altitude(p, [f"line {n}" for n in lines], h, s, NEEDS, hold_ends=True)
     return resample(name or p.stem, t, v, h, dt)
 
 

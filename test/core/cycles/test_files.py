@@ -9,6 +9,7 @@ import pytest
 
 from hev_ecms_ros.commands.route_input import read_route_file
 from hev_ecms_ros.core.cycles import read_cycle_csv
+from hev_ecms_ros.core.cycles.gaps import MISSING
 
 
 def _cycle(tmp_path: Path, altitudes: list[str], speed_kmh: float = 36.0) -> Path:
@@ -32,13 +33,37 @@ def test_a_gap_while_standing_holds_the_last_altitude(tmp_path: Path) -> None:
     assert c.altitude.tolist() == [100.0, 100.0, 102.0]
 
 
+def test_missing_altitudes_at_the_ends_hold_the_nearest_one(tmp_path: Path) -> None:
+    """A logger that starts before its first altitude fix, or loses it before the end: the
+    first and the last rows take the nearest altitude (before: refused, nothing to interpolate
+    from), up to 200 m from the first row (to the last) as a gap inside is bridged."""
+    c = read_cycle_csv(_cycle(tmp_path, ["", "nan", "100", "104", "", ""]))
+    assert c.altitude.tolist() == [100.0, 100.0, 100.0, 104.0, 104.0, 104.0]
+    # 20 rows without one, the first with one 200 m from the first row (10 m a row): held
+    c = read_cycle_csv(_cycle(tmp_path, [*[""] * 20, "100", "101"]))
+    assert c.altitude[:21].tolist() == [100.0] * 21
+    c = read_cycle_csv(_cycle(tmp_path, ["100", "101", *[""] * 20]))
+    assert c.altitude[1:].tolist() == [101.0] * 21
+    # a route file's start keeps its error: nothing to plan from before its first altitude
+    route = tmp_path / "r.csv"
+    route.write_text("distance_m,altitude_m\n0,\n10,100\n20,101\n", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"r\.csv: line 2: no altitude, and no point before"):
+        read_route_file(route)
+
+
 @pytest.mark.parametrize(
     ("altitudes", "says"),
     [
         # 22 rows of 10 m from line 2 (100 m) to line 24: 220 m without altitude
         (["100", *[""] * 21, "120"], r"c\.csv: line 3: no altitude over 220 m \(to line 23\); "),
-        (["", "100", "101"], r"c\.csv: line 2: no altitude, and no point before it has one"),
-        (["100", "101", "nan"], r"c\.csv: line 4: no altitude, and no point after it has one"),
+        # 21 rows without one at the start, the first with one 210 m from the first row
+        (
+            [*[""] * 21, "100", "101"],
+            r"c\.csv: line 2: no altitude over 210 m \(to line 22\); gaps of up to 200 m "
+            r"between points with one are interpolated, and at the first or the last point held",
+        ),
+        # the last with one 210 m before the last row
+        (["100", *["nan"] * 21], r"c\.csv: line 3: no altitude over 210 m \(to line 23\); "),
         (
             ["nan", "nan"],
             r"c\.csv: no point has an altitude; .* \(a file without the altitude_m column is a "
@@ -49,11 +74,12 @@ def test_a_gap_while_standing_holds_the_last_altitude(tmp_path: Path) -> None:
 def test_a_gap_the_rule_does_not_bridge_is_refused_as_in_a_route_file(
     tmp_path: Path, altitudes: list[str], says: str
 ) -> None:
-    """Beyond 200 m, or at the first or the last row: the route files' error (one function),
-    the same words for the same gap in a profile CSV of those distances."""
+    """Beyond 200 m, inside or from the first or the last row: the route files' error (one
+    function), the same words for the same gap inside a profile CSV of those distances."""
     with pytest.raises(ValueError, match=says):
         read_cycle_csv(_cycle(tmp_path, altitudes))
-    if len(altitudes) > 3:  # the same 220 m gap in a route file, its rows 10 m apart
+    inside = altitudes[0].lower() not in MISSING and altitudes[-1].lower() not in MISSING
+    if inside and len(altitudes) > 3:  # the same 220 m gap in a route file, rows 10 m apart
         rows = "".join(f"{10 * k},{h}\n" for k, h in enumerate(altitudes))
         route = tmp_path / "c.csv"
         route.write_text("distance_m,altitude_m\n" + rows, encoding="utf-8")
