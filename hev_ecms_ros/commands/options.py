@@ -66,10 +66,16 @@ def route_preview(
     if getattr(args, "route", None) is None:
         return RouteArgument(None)
     from hev_ecms_ros.commands.route_input import read_route_file
+
+    return route_checks(read_route_file(args.route), driven)
+
+
+def route_checks(preview: Any, driven: Sequence[tuple[Any, Any]] = ()) -> RouteArgument:
+    """A RoutePreview read from a route file, compared with the road of every drive of
+    ``driven`` as :func:`route_preview` compares it (also for a sweep spec's ``route``)."""
     from hev_ecms_ros.core.cycles.preview import RoutePreview
     from hev_ecms_ros.core.cycles.road_check import compare_with_road
 
-    preview = read_route_file(args.route)
     checks = []
     for cycle, bag in driven:
         where = None

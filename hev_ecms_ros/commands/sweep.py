@@ -9,6 +9,11 @@ Records go to ``DIR/cells.jsonl`` as cells finish; a re-run with the same ``--ou
 finished cells and retries failed ones. Writes ``DIR/sweep.csv``, ``DIR/sweep_updates.csv``,
 ``DIR/summary.csv``, ``DIR/sweep.md`` and the figures (``core.sweep.table``); prints the summary
 and ``key: value`` lines (cells, ran, skipped, failed, wall time).
+
+A spec's ``route`` is read as ``evaluate --route`` reads it (``commands.route_input``) and is
+the route preview of every cycle; when a strategy of the spec plans over it, it is compared
+with the road of every cycle that loads and a ``route_check:`` line is printed for each one it
+parts from, as evaluate prints them (``options.route_checks``).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,6 +41,36 @@ def load_case(item: CycleItem, road: str) -> EvalCycle:
     return cycle_input.read_cycle_file(item.value)
 
 
+def _with_preview(preview: Any) -> Callable[[CycleItem, str], EvalCycle]:
+    """:func:`load_case` with ``preview`` as the route preview of every cycle."""
+    from dataclasses import replace
+
+    def load(item: CycleItem, road: str) -> EvalCycle:
+        return replace(load_case(item, road), preview=preview)
+
+    return load
+
+
+def _route_warnings(plan: Any, preview: Any) -> list[str]:
+    """The ``route_check:`` lines of the loaded cycles whose road ``preview`` parts from, when a
+    strategy of the spec plans over it (evaluate's rule, ``options.route_checks``)."""
+    from hev_ecms_ros.commands.cycle_input import is_bag
+    from hev_ecms_ros.commands.options import route_checks
+    from hev_ecms_ros.core.strategies import get_strategy
+
+    if preview is None or not any(get_strategy(n).uses_preview for n in plan.spec.strategies):
+        return []
+    driven = [
+        (
+            c.cycle.cycle,
+            c.item.value if c.item.kind == "file" and is_bag(Path(c.item.value)) else None,
+        )
+        for c in plan.cases.values()
+        if c.cycle is not None
+    ]
+    return route_checks(preview, driven).warnings
+
+
 def run_sweep_command(args: argparse.Namespace) -> int:
     from hev_ecms_ros.commands.evaluate import _fmt_table
     from hev_ecms_ros.core import sweep
@@ -46,7 +82,14 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         raise ValueError("--workers starts a local cluster; it does not apply to --scheduler")
     t0 = time.perf_counter()
     spec = sweep.load_spec(args.spec)
-    plan = sweep.make_plan(spec, load_case)
+    preview = None
+    if spec.route is not None:
+        from hev_ecms_ros.commands.route_input import read_route_file
+
+        preview = read_route_file(spec.route)
+    plan = sweep.make_plan(spec, load_case if preview is None else _with_preview(preview))
+    for line in _route_warnings(plan, preview):
+        print(line, flush=True)
     broken = [c for c in plan.cases.values() if c.cycle is None]
     for c in broken:
         print(

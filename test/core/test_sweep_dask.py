@@ -238,3 +238,43 @@ def test_the_command_on_a_running_scheduler(
     ]
     assert main([*args, "--no-progress"]) == 0
     assert {"ran: 0", "skipped: 3"} <= set(capsys.readouterr().out.splitlines())
+
+
+def test_a_route_gives_the_rows_of_evaluate_with_that_route(
+    two_workers: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A spec's ``route``: JN1015 (flat) with ``lookahead`` over the pass of config/routes/
+    (another road: a route_check warning) gives ``evaluate --route`` 's rows, every column but
+    the compute time, and its ``route_check:`` line (naming the file as each was given it)."""
+    from hev_ecms_ros.cli import main
+    from hev_ecms_ros.core.config import config_dir
+
+    route = tmp_path / "pass.csv"
+    shutil.copyfile(config_dir() / "routes" / "pass_santa_cruz_mountains.csv", route)
+    spec = tmp_path / "s.yaml"
+    spec.write_text(
+        "cycles: [jn1015]\nstrategies: [lookahead]\nseeds: 1\nroute: pass.csv\n", encoding="utf-8"
+    )
+    args = ["sweep", "--spec", str(spec), "--out", str(tmp_path / "sweep")]
+    assert main([*args, "--scheduler", two_workers.scheduler.address, "--no-progress"]) == 0
+    swept = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("route_check:")]
+    ev_args = ["evaluate", "--standard", "jn1015", "--strategy", "lookahead", "--seeds", "1"]
+    assert main([*ev_args, "--route", str(route), "--out", str(tmp_path / "ev")]) == 0
+    said = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("route_check:")]
+    assert len(said) == 1 and "may not be the road driven (the road of jn1015)" in said[0]
+    assert swept == [said[0].replace(str(route), str(route.resolve()))]
+    want = _read(tmp_path / "ev" / "evaluate.csv")
+    got = _read(tmp_path / "sweep" / "sweep.csv")
+    assert (
+        [r["strategy"] for r in got]
+        == [r["strategy"] for r in want]
+        == [
+            "ecms-opt",
+            "dp",
+            "lookahead",
+        ]
+    )
+    for w, g in zip(want, got, strict=True):
+        assert {k: v for k, v in w.items() if k != "compute_time_s"} == {
+            k: g[k] for k in w if k != "compute_time_s"
+        }

@@ -54,6 +54,8 @@ BAD = [
     ({"cycles": [1], "seeds": [0, -1]}, "seeds[1]: a seed index must be an integer >= 0"),
     ({"cycles": [1], "seeds": [2, 2]}, "seeds: 2 appears twice"),
     ({"cycles": [1], "seeds": 1.5}, "seeds: expected a count K"),
+    ({"cycles": [1], "route": "nowhere.gpx"}, "route: route file not found: "),
+    ({"cycles": [1], "route": ["trip.csv"]}, "route: expected the path of a route file"),
     (
         {"cycles": [1], "vehicle": [{}, {"body.mass": 1700}]},
         "vehicle[1]: unknown key 'body.mass': body has no 'mass'",
@@ -167,6 +169,21 @@ def test_keys_follow_the_inputs_and_the_config(
     ecms = cfg / "ecms.yaml"
     ecms.write_text(ecms.read_text(encoding="utf-8") + "\n# edited\n", encoding="utf-8")
     assert not set(c.key for c in sweep.make_plan(s, load_case).cells) & set(moved)
+
+
+def test_a_route_is_read_from_the_spec_directory_and_keys_its_cells(tmp_path: Path) -> None:
+    """``route``: a file beside the spec, the lookahead preview of every cycle; its content is
+    in every cell's key (another route's runs are other runs), a spec without one keeps its
+    keys."""
+    (tmp_path / "r.csv").write_text("distance_m,altitude_m\n0,10\n1000,20\n", encoding="utf-8")
+    plain = _spec(tmp_path, cycles=["trip.csv", "nedc"], strategies=["aecms"])
+    routed = _spec(tmp_path, cycles=["trip.csv", "nedc"], strategies=["aecms"], route="r.csv")
+    assert plain.route is None and routed.route == (tmp_path / "r.csv").resolve()
+    keys = [c.key for c in sweep.make_plan(plain, load_case).cells]
+    with_route = [c.key for c in sweep.make_plan(routed, load_case).cells]
+    assert not set(keys) & set(with_route)
+    (tmp_path / "r.csv").write_text("distance_m,altitude_m\n0,10\n1000,30\n", encoding="utf-8")
+    assert not set(with_route) & {c.key for c in sweep.make_plan(routed, load_case).cells}
 
 
 def test_the_store_keeps_the_last_record_and_skips_a_torn_line(tmp_path: Path) -> None:

@@ -7,7 +7,8 @@ Dask worker executes; it never raises: an error comes back as a failed record wi
 traceback, so one bad cell does not stop the sweep.
 
 The key (:func:`cell_key`) hashes what determines the result: the case (scenario number or
-standard name and road, or a file's label and content), the vehicle overrides, the strategy,
+standard name and road, or a file's label and content; the content of the spec's route file),
+the vehicle overrides, the strategy,
 the horizon, the seed index and the content of every configuration file (:func:`config_digest`).
 Seeds travel with the cell (``evaluate``: base seed + k·SEED_STRIDE), never through a global
 random state, so a cell gives the same record on any worker. A worker checks that its

@@ -24,7 +24,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -95,6 +95,8 @@ def _load_cases(spec: SweepSpec, load_case: CaseLoader) -> list[Case]:
     for item in spec.cycles:
         for road in spec.roads if item.uses_road else ("file",):
             identity: dict[str, Any] = {"kind": item.kind, "road": road}
+            if spec.route is not None:  # the lookahead strategies plan over its preview
+                identity["route_sha256"] = file_digest(spec.route)
             try:
                 if item.kind == "file":
                     identity["sha256"] = file_digest(Path(item.value))
@@ -118,7 +120,7 @@ def _load_cases(spec: SweepSpec, load_case: CaseLoader) -> list[Case]:
             label = f"{c.label}#{n + 1}"
             cyc = c.cycle
             if cyc is not None:
-                cyc = type(cyc)(label, cyc.source, cyc.road, cyc.cycle)
+                cyc = replace(cyc, label=label)  # its route preview kept
             ident = {**c.identity, "label": label}
             c = Case(label, c.item, c.road, ident, cyc, c.error, c.traceback)
         out.append(c)

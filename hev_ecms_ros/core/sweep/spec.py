@@ -7,12 +7,18 @@ strategies: all                             # registry names, or all (default)
 horizons: [450, 900]                        # s, default [900]; strategies that use H only
 seeds: 10                                   # K (seed indices 0..K-1) or a list of indices
 vehicle: [{}, {battery.capacity_ah: 8}]     # overrides of config/vehicle.yaml, default [{}]
+route: routes/commute.gpx                   # optional: the lookahead strategies' route preview
 ```
 
 A cycle is a scenario number (``1``, or ``scenario1``), a standard cycle name (``wltc3b``,
 ``nedc``, ``jn1015``) or a file as ``hev-ecms evaluate --cycle`` reads it (a CSV of
 ``time_s,speed_kmh[,altitude_m]`` or a GNSS bag), relative to the spec's directory; the
 explicit forms ``{scenario: 1}``, ``{standard: nedc}``, ``{file: PATH}`` say the same.
+
+``route`` is a route file as ``hev-ecms evaluate --route`` reads it (GPX, TCX or CSV,
+``commands.route_input``), relative to the spec's directory: the route preview of every cycle of
+the spec, as ``--route`` is of every cycle of an evaluate run (without it, each cycle's own
+road); the key checks that the file exists, the command reads it.
 
 A vehicle variant maps dotted keys of config/vehicle.yaml (``battery.capacity_ah``,
 ``mass.equivalent_inertia_mass``) to values; the variant is parsed by the vehicle loader itself
@@ -38,7 +44,7 @@ import yaml
 
 from hev_ecms_ros.core.config import load_yaml
 
-KEYS = ("cycles", "roads", "strategies", "horizons", "seeds", "vehicle")
+KEYS = ("cycles", "roads", "strategies", "horizons", "seeds", "vehicle", "route")
 CYCLE_KINDS = ("scenario", "standard", "file")
 
 
@@ -85,6 +91,7 @@ class SweepSpec:
     vehicles: tuple[VehicleVariant, ...]
     data: dict[str, Any]  # the spec as written (for the report)
     path: Path | None = None
+    route: Path | None = None  # the route preview of every cycle (None: each one's own road)
 
     @property
     def n_vehicles(self) -> int:
@@ -224,6 +231,16 @@ def _cycle_item(i: int, item: Any, base_dir: Path) -> CycleItem:
     return CycleItem("file", str(path), text)
 
 
+def _route(value: Any, base_dir: Path) -> Path:
+    if not isinstance(value, str) or not value.strip():
+        raise ValueError(f"route: expected the path of a route file (GPX, TCX, CSV), got {value!r}")
+    path = Path(value).expanduser()
+    path = (path if path.is_absolute() else base_dir / path).resolve()
+    if not path.is_file():
+        raise ValueError(f"route: route file not found: {path}")
+    return path
+
+
 def _horizon(i: int, h: Any) -> float:
     if isinstance(h, bool) or not isinstance(h, int | float) or not (h >= 2 and h == int(h)):
         raise ValueError(
@@ -318,6 +335,7 @@ def parse_spec(data: Any, base_dir: str | Path = ".", path: Path | None = None) 
         vehicles=vehicles,
         data=data,
         path=path,
+        route=None if data.get("route") is None else _route(data["route"], base),
     )
 
 
