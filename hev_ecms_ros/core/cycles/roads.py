@@ -30,7 +30,13 @@ from hev_ecms_ros.core.config import (
     load_yaml,
 )
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
-from hev_ecms_ros.core.cycles.grade import MIN_STEP, GradeParams, slope_from_altitude
+from hev_ecms_ros.core.cycles.grade import (
+    MIN_STEP,
+    GradeParams,
+    load_grade_params,
+    slope_from_altitude,
+)
+from hev_ecms_ros.core.cycles.routes import steepest_text
 from hev_ecms_ros.core.types import FloatArray
 
 
@@ -141,10 +147,18 @@ class ClosedRoadParams:
 
 
 def parse_closed_road_params(
-    data: dict[str, Any], section: str = "closed_road"
+    data: dict[str, Any], section: str = "closed_road", steepest: GradeParams | None = None
 ) -> ClosedRoadParams:
+    """The closed road's parameters; its design grade no steeper than the steepest road of
+    ``steepest`` (default config/gnss.yaml ``max_grade_pct``, its source there): the bound the
+    observed slope is clipped to (``observed``), so the road's peaks stay observable."""
     check_keys(section, data, {"max_grade_pct", "wavelength_min_m", "wavelength_max_m", "seed"})
-    grade = check_range(section, "max_grade_pct", data["max_grade_pct"], 0.0, 30.0, lo_open=True)
+    grade = check_range(section, "max_grade_pct", data["max_grade_pct"], 0.0, lo_open=True)
+    limit = steepest if steepest is not None else load_grade_params()
+    if grade / 100.0 > limit.max_grade:
+        raise ValueError(
+            f"{section}.max_grade_pct: {grade:g} % is steeper than {steepest_text(limit)}"
+        )
     lmin = check_range(section, "wavelength_min_m", data["wavelength_min_m"], 0.0, lo_open=True)
     lmax = check_range(section, "wavelength_max_m", data["wavelength_max_m"], lmin, lo_open=True)
     return ClosedRoadParams(grade / 100.0, lmin, lmax, check_int(section, "seed", data["seed"], 0))

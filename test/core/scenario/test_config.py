@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hev_ecms_ros.core import cycles as cy
+from hev_ecms_ros.core.config import config_dir
 from hev_ecms_ros.core.scenario import (
     database_cycle,
     load_scenario_config,
@@ -98,6 +100,30 @@ def test_scenario_config_loader(tmp_path):
     for text, match in bad:
         with pytest.raises(ValueError, match=match):
             load_scenario_config(_write_config(tmp_path, text))
+
+
+def test_the_closed_road_is_no_steeper_than_the_steepest_road(tmp_path, monkeypatch):
+    """The closed road's design grade is bounded by config/gnss.yaml ``max_grade_pct`` (the
+    steepest road, the clip of every observed slope), not by a bound of its own: 35 % loads
+    under the shipped 37.45 %, 40 % is refused naming that file, and with a steepest road of
+    20 % a 25 % closed road is refused (its peaks would be clipped when observed)."""
+    steep = load_scenario_config(_write_config(tmp_path, GOOD.replace("pct: 6,", "pct: 35,")))
+    assert steep.closed_road.max_grade == pytest.approx(0.35)
+    with pytest.raises(
+        ValueError,
+        match=r"^scenario\.closed_road\.max_grade_pct: 40 % is steeper than the steepest road "
+        r"\(37\.45 %, config/gnss\.yaml max_grade_pct\)$",
+    ):
+        load_scenario_config(_write_config(tmp_path, GOOD.replace("pct: 6,", "pct: 40,")))
+    cfg = tmp_path / "config"
+    shutil.copytree(config_dir(), cfg)
+    gnss = cfg / "gnss.yaml"
+    text = gnss.read_text(encoding="utf-8")
+    assert "\nmax_grade_pct: 37.45\n" in text
+    gnss.write_text(text.replace("\nmax_grade_pct: 37.45\n", "\nmax_grade_pct: 20\n"), "utf-8")
+    monkeypatch.setenv("HEV_ECMS_CONFIG_DIR", str(cfg))
+    with pytest.raises(ValueError, match=r"25 % is steeper than the steepest road \(20 %"):
+        load_scenario_config(_write_config(tmp_path, GOOD.replace("pct: 6,", "pct: 25,")))
 
 
 def test_prior_history_is_the_tail_of_the_database():
