@@ -34,7 +34,10 @@ A strategy that plans over a route preview (``lookahead``) splits nothing before
 arrived; at an update it plans on the prediction's speed from the demand's ``distance_m``.
 
 Demands that cannot be processed yet are buffered, so the split never uses a β or SoC that
-depends on message arrival order. A demand flagged ``SKIPPED`` (``core.onboard.Quality``: the
+depends on message arrival order. A demand the step rejects (its buffer full, no distance for
+a preview law) is not split, but its sample is counted in the step's history as the history
+node counts it, so both agree on which updates have a window (``EmsSequencer._hold``).
+A demand flagged ``SKIPPED`` (``core.onboard.Quality``: the
 history node had nothing usable) is not split (the step's rule, ``EmsSequencer.add_demand``);
 the plant acknowledges it. A demand whose stamp
 was split already (the replay re-sent the sample) is answered with the same split again; one

@@ -3,6 +3,7 @@ ecms node's step that orders demands, predictions and the plant's SoC into those
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -421,8 +422,9 @@ class EmsSequencer:
     3. with β of that sample (``OnboardEms.beta_for``: the SoC feedback around β̂ for the
        default ``predictive``).
 
-    With ``history`` (the history the history node holds, kept here from the samples split:
-    the prior, ``scenario.prior_history``, plus every sample simulated), an update whose
+    With ``history`` (the history the history node holds, kept here from the demands given:
+    the prior, ``scenario.prior_history``, plus every sample simulated and every one rejected
+    here that was not ``SKIPPED``, which the history node holds too), an update whose
     prior + observed samples cannot fill a window (``OnboardHistory.ready``: the history node
     publishes none, so no prediction comes) keeps β̂ and says so, as the offline run does,
     instead of waiting; without it every update waits for its prediction.
@@ -465,8 +467,11 @@ class EmsSequencer:
         # prediction came
         self.late: tuple[int, float, float] | None = None
         self.passed = -1  # the newest update whose sample was split
-        # (stamp ns, time_s, speed, accel, slope, distance travelled)
-        self.pending: deque[tuple[int, float, float, float, float, float]] = deque()
+        # (stamp ns, time_s, speed, accel, slope, distance travelled, split it): in order, the
+        # demands to split and, not to split, the ones rejected when they came that the history
+        # node holds all the same (``_hold``)
+        self.pending: deque[tuple[int, float, float, float, float, float, bool]] = deque()
+        self.held = 0  # of those in ``pending``: rejected ones, held in the history only
         self.needs_preview = ems.update_law.preview
         self.preview: RoutePreview | None = None
         # the update sample of the plan the re-plans solve again (None: no plan to re-solve)
@@ -536,21 +541,39 @@ class EmsSequencer:
         """A demand sample stamped ``ns`` (``time_s`` the same instant in s) at ``distance``
         m travelled (what a law with a route preview reads; NaN: unknown), with its
         ``core.onboard.Quality`` bits: one flagged ``SKIPPED`` is not split (:class:`Skipped`;
-        the plant step acknowledges it, ``OnboardPlant.add_demand``), nor held in the history."""
+        the plant step acknowledges it, ``OnboardPlant.add_demand``), nor held in the history.
+        One rejected here (the buffer full, no distance for a preview law) is not split but is
+        held in the history, as the history node holds it (:meth:`_hold`)."""
         if quality & Quality.SKIPPED:
             return [Skipped(ns, time_s)]
-        if len(self.pending) >= self.max_buffered:
-            n = len(self.pending)
+        if len(self.pending) - self.held >= self.max_buffered:
+            n = len(self.pending) - self.held
+            self._hold(ns, time_s, speed, accel, slope)
             return [Rejected(f"demand at {time_s} s dropped: {n} samples buffered")]
         if self.needs_preview and not math.isfinite(distance):
+            self._hold(ns, time_s, speed, accel, slope)
             return [
                 Rejected(
                     f"demand at {time_s} s: no distance travelled, which {self.ems.strategy} "
                     "needs to place the route preview"
-                )
+                ),
+                *self._progress(),
             ]
-        self.pending.append((ns, time_s, speed, accel, slope, distance))
+        self.pending.append((ns, time_s, speed, accel, slope, distance, True))
         return self._progress()
+
+    def _hold(self, ns: int, time_s: float, speed: float, accel: float, slope: float) -> None:
+        """A demand rejected here (not split) that the history node holds in its history all
+        the same (it was not ``SKIPPED``): held in this step's history too, in its turn, so
+        that both count the same samples and agree on which updates have a window (else an
+        update would keep β̂ for want of history while the history node published its window,
+        and its prediction came unused). Only while it can matter: once the history and the
+        samples buffered before it fill a window, the window is there without it."""
+        h = self.history
+        if h is None or h.buffer.available() + len(self.pending) >= h.window_samples:
+            return
+        self.pending.append((ns, time_s, speed, accel, slope, math.nan, False))
+        self.held += 1
 
     def add_preview(self, preview: RoutePreview) -> list[EmsEvent]:
         """The route preview (the road ahead from the first sample on). The first one is kept:
@@ -592,9 +615,19 @@ class EmsSequencer:
         out: list[EmsEvent] = []
         s = self.schedule
         while self.pending:
+            ns, t, v, a, th, dist, split = self.pending[0]
+            if not split:  # rejected when it came (``_hold``): a sample of the history only
+                self.pending.popleft()
+                self.held -= 1
+                if self.first_ns is None:
+                    self.first_ns = ns
+                k = s.grid.nearest_sample(s.drive_time(ns, self.first_ns))
+                if self.history is not None:
+                    with contextlib.suppress(ValueError):  # one the history cannot hold
+                        self.history.append(k, v, a, th)
+                continue
             if self.needs_preview and self.preview is None:
                 break  # wait for the route preview
-            ns, t, v, a, th, dist = self.pending[0]
             if self.first_ns is None:
                 self.first_ns = ns
             k = s.grid.nearest_sample(s.drive_time(ns, self.first_ns))

@@ -26,6 +26,7 @@ from hev_ecms_ros.core.onboard import (
     Fallback,
     GnssHistory,
     OnboardEms,
+    OnboardHistory,
     OnboardPlant,
     OnboardPredictor,
     PlantSample,
@@ -323,6 +324,60 @@ def test_ems_sequencer_rejects_bad_inputs():
     fixed = EmsSequencer(seq.ems, seq.schedule, predictive=False)
     assert fixed.add_prediction(_pred(0.0), True, 1) == []
     assert _kinds(fixed.add_demand(T0, 1.7e9, 1.0, 0.0, 0.0)) == ["Split"]
+
+
+@pytest.mark.parametrize("live", [False, True])
+def test_a_demand_the_ecms_step_drops_still_counts_in_its_history(live: bool):
+    """The ecms step keeps the history the history node holds (to know whether an update has a
+    window, so a prediction): a demand it drops (here: its buffer of 1 is full) is held there
+    all the same, so at the update whose window that sample completes the two steps agree.
+    H = 3 s, window 6 samples, prior 3: update 1 (sample 3) needs samples 0, 1 and 2. Before,
+    the ecms step counted 3 + 2 samples, kept β̂ ("not enough history") while the history step
+    published window 1, and (live) refused its prediction as late."""
+    schedule = UpdateSchedule(3.0, 1.0, min_steps=1)
+    hist = GnssHistory(schedule, 2.0, _prior(3))
+    seq, _, _ = _sequencer(3.0)
+    ems = EmsSequencer(
+        seq.ems,
+        schedule,
+        max_buffered=1,
+        wait_for_prediction=not live,
+        history=OnboardHistory(schedule, 2.0, _prior(3)),
+    )
+    demands: list[DemandSample] = []
+    windows: list[int] = []
+    for k in range(4):
+        hist.add_fix(T0 + k * S, 50.0, 0)
+        for e in hist.add_velocity(T0 + k * S, (3.0, 4.0, 0.0)):
+            if isinstance(e, Window):
+                windows.append(e.update)
+            elif isinstance(e, DemandSample):
+                demands.append(e)
+    assert windows == [1] and [d.k for d in demands] == [0, 1, 2, 3]
+
+    def demand(d: DemandSample) -> list[Any]:
+        ns = T0 + d.k * S
+        return ems.add_demand(ns, d.time_s, d.speed, d.accel, d.slope, d.distance, d.quality)
+
+    out = demand(demands[0])  # update 0: no window (3 < 6), β̂ kept, split
+    assert _kinds(out) == ["BetaUpdated", "Split"]
+    assert out[0].result.reason == "not enough history: previous beta_hat kept"
+    assert demand(demands[1]) == []  # waits for the SoC after sample 0
+    (dropped,) = demand(demands[2])
+    assert isinstance(dropped, Rejected) and "1 samples buffered" in dropped.reason
+    assert _kinds(ems.add_soc(T0, T0 * 1e-9, 0.69)) == ["Split"]  # sample 1
+    assert ems.add_soc(T0 + S, (T0 + S) * 1e-9, 0.68) == []
+    assert ems.history is not None and ems.history.ready()  # 3 + samples 0, 1, 2
+    out = demand(demands[3])  # update 1: the history node published its window
+    if live:
+        assert _kinds(out) == ["Split"]  # at once, with the previous β̂
+        (up,) = ems.add_prediction(_pred(3.0), True, 1)
+        assert isinstance(up, BetaUpdated) and up.late
+    else:
+        assert out == []  # waits for the prediction of window 1
+        up, split = ems.add_prediction(_pred(3.0), True, 1)
+        assert isinstance(up, BetaUpdated) and isinstance(split, Split)
+    assert (up.update, up.soc) == (1, 0.68) and up.result.used_prediction
 
 
 @pytest.mark.parametrize(("replan_s", "replan_final_s"), [(0.0, 0.0), (60.0, 0.0), (0.0, 60.0)])
