@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -310,6 +310,23 @@ def profile_of_points(
     steeper than a road is refused, unless the altitudes are ``measured`` (a recorded track):
     then it is kept here and the road is taken as a drive's own road is
     (``routes.road_profile``, in :func:`_preview`)."""
+    p = _points_profile(path, points, measured)
+    return p.distance_m, p.altitude_m
+
+
+@dataclass(frozen=True)
+class _PointsProfile:
+    """The points kept of a route's (:func:`profile_of_points`): each one's horizontal distance
+    from the first point (the geodesics between the points), its distance along the road and
+    its altitude."""
+
+    horizontal_m: np.ndarray
+    distance_m: np.ndarray
+    altitude_m: np.ndarray
+
+
+def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsProfile:
+    """:func:`profile_of_points` with the horizontal distance of each point kept."""
     if len(points) < 2:
         raise ValueError(f"{path}: {len(points)} point(s); a route needs at least 2")
     lat = np.array([p[1] for p in points])
@@ -340,7 +357,8 @@ def profile_of_points(
         _off_the_road(path, points, h, dx, last, off, len(points))
     if len(x) < 2:
         raise ValueError(f"{path}: every point is at the same place; a route needs 2 or more")
-    return along_the_road(np.asarray(x), np.asarray(alt)), np.asarray(alt)
+    x_m = np.asarray(x)
+    return _PointsProfile(x_m, along_the_road(x_m, np.asarray(alt)), np.asarray(alt))
 
 
 def _off_the_road(
@@ -433,11 +451,14 @@ def read_route_file(path: str | Path) -> RoutePreview:
 def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePreview:
     """The preview of a track's points; a recorded one (``measured``) is refused when fewer
     than half its points are within a road's grade of the one kept before."""
-    s, h = profile_of_points(path, points, measured)
+    profile = _points_profile(path, points, measured)
+    s, h = profile.distance_m, profile.altitude_m
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])
-    along = np.concatenate(([0.0], np.cumsum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1])))
-    # where the road runs, for the check that it is the road driven (cycles.preview)
+    across = np.concatenate(([0.0], np.cumsum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1])))
+    # where the road runs, for the check that it is the road driven (cycles.road_check): each
+    # point at the preview's distance, along the road (a point left out, straight across)
+    along = np.interp(across, profile.horizontal_m, s)
     preview = replace(_preview(path, s, h), path=Positions(along, lat, lon))
     if measured and 2 * preview.distance.size < s.size:
         # the road keeps the points within a road's grade of the one before: a receiver's

@@ -265,10 +265,15 @@ def test_a_file_of_several_planned_routes_is_refused_listing_them(tmp_path: Path
 
 
 def test_a_gpx_track_and_route_by_hand(tmp_path: Path) -> None:
+    """The distance along the road by hand, and the route's places at that distance (the
+    preview's, along the road: not the 2 x DX of the places' geodesics, which the road
+    check would read as another place along the route)."""
     for kind, tag in (("trk", "trkpt"), ("rte", "rtept")):
         r = read_route_file(_write(tmp_path, f"{kind}.gpx", _gpx(_points(tag), kind)))
         np.testing.assert_allclose(r.distance, HAND, rtol=0, atol=1e-3)
         assert r.altitude.tolist() == list(ALTS)
+        assert r.path is not None
+        np.testing.assert_allclose(r.path.distance_m, HAND, rtol=0, atol=1e-3)
 
 
 def test_a_distance_profile_csv(tmp_path: Path) -> None:
