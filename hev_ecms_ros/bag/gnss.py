@@ -313,7 +313,8 @@ def gnss_bag_drive(
     travelled distance at the sample after the gap the history step's there
     (``core.onboard.quality.distance_across_gap``: the chord between the fixes around it), so
     the road's distance is the one the demand samples carry. And the fix's place of each sample
-    (bridged as the altitude) at its travelled distance (``cycles.travelled_distance``)."""
+    (bridged as the altitude) at its travelled distance (``cycles.travelled_distance``), with
+    the height its fix measured (NaN for a sample bridged or a fix without one)."""
     import numpy as np
 
     from hev_ecms_ros.bag.reader import BagReader
@@ -374,6 +375,9 @@ def gnss_bag_drive(
     speed = np.array([d.speed for d in samples])
     slope = np.array([d.slope for d in samples])
     alt = np.array(altitudes)
+    # the heights the fixes measured, on the full grid (NaN: bridged, or a fix without one)
+    measured = np.full(int(k[-1] - k[0]) + 1, np.nan)
+    measured[(k - k[0]).astype(np.int64)] = alt
     known = np.isfinite(alt)  # every height when bridge_gaps is off (refused above)
     if not known.any():  # a receiver without heights: a level road, as a cycle file without one
         alt = np.zeros(alt.size)
@@ -399,7 +403,7 @@ def gnss_bag_drive(
         time, slope, alt, lat, lon = (np.interp(full, k, x) for x in (time, slope, alt, lat, lon))
         speed = bridged_speed
     cycle = cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
-    where = Positions(cycles.travelled_distance(cycle.speed, cycle.dt), lat, lon)
+    where = Positions(cycles.travelled_distance(cycle.speed, cycle.dt), lat, lon, measured)
     return cycle, where
 
 

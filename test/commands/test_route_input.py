@@ -761,6 +761,34 @@ def test_a_drives_own_recorded_track_as_its_route_runs(
     assert "Traceback" not in captured.err
 
 
+@pytest.mark.parametrize(
+    ("log", "name"),
+    [("genivi_geko_regensburg", "reg"), ("genivi_munich_petuelring", "mun")],
+)
+def test_a_bags_own_recorded_track_as_its_route_follows_its_road(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], log: str, name: str
+) -> None:
+    """A drive of test/data/drives imported, and its own fixes written as a GPX track (with
+    times: a recorded track) as the ``--route`` of a lookahead run on the bag: the bag's fixes
+    placed on the route's line (each on its own point) compare the drive's altitudes with the
+    route's where the drive is, and the route follows the road driven. Before, along the
+    drive's odometer, both warned (Munich's fixes run 13 % farther than its speeds integrate:
+    up to 86.8 m apart; Regensburg 31.0 m at km 7.00, more than the 30.7 m there)."""
+    from hev_ecms_ros.cli import main
+
+    bag = tmp_path / name
+    assert main(["import", f"test/data/drives/{log}.nmea", "--out", str(bag)]) == 0
+    route = _own_track_gpx(Path(f"test/data/drives/{log}.nmea"), tmp_path / f"{name}.gpx", True)
+    capsys.readouterr()
+    argv = ["simulate", "--cycle", str(bag), "--strategy", "lookahead", "--horizon", "900"]
+    assert main([*argv, "--route", str(route)]) == 0
+    checks = [x for x in capsys.readouterr().out.splitlines() if x.startswith("route_check:")]
+    assert len(checks) == 1 and checks[0].startswith(
+        "route_check: the preview follows the road driven (within "
+    ), checks
+    assert "; the drive within 0.0 m of the route's line)" in checks[0], checks
+
+
 def test_a_profile_csv_that_starts_past_0_is_taken_from_its_first_row(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

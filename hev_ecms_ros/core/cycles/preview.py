@@ -33,6 +33,9 @@ class Positions:
     distance_m: FloatArray
     latitude_deg: FloatArray
     longitude_deg: FloatArray
+    # m, the altitude measured at each place (a drive's fix), NaN where none was (a sample
+    # bridged across a dropout, a fix without a height); None: no altitudes given
+    altitude_m: FloatArray | None = None
 
     def __post_init__(self) -> None:
         arrays = [
@@ -46,6 +49,12 @@ class Positions:
         for name, a in zip(("distance_m", "latitude_deg", "longitude_deg"), arrays, strict=True):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        if self.altitude_m is not None:
+            h = np.array(self.altitude_m, dtype=np.float64).reshape(-1)
+            if h.size != arrays[0].size or np.any(np.isinf(h)):
+                raise ValueError("positions: altitude of the places' size, finite or NaN")
+            h.setflags(write=False)
+            object.__setattr__(self, "altitude_m", h)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from hev_ecms_ros.core.cycles.preview import Positions, RoutePreview
 from hev_ecms_ros.core.cycles.road_check import (
     compare_roads,
     compare_with_road,
+    match_to_route,
     off_the_route,
     road_tolerance,
 )
@@ -273,3 +274,160 @@ def test_a_drive_that_joins_the_route_later_says_where() -> None:
     )
     assert "; the drive is first on it at km 0.29, at the route's km 0.00" in check.warning
     assert "a route that starts elsewhere on the road" in check.warning
+
+
+def _hill(x: np.ndarray) -> np.ndarray:
+    """m, a 300 m hill over 5 km: up at 12 % to 2500 m, down at 12 % to 5000 m."""
+    return np.interp(x, [0.0, 2500.0, 5000.0], [0.0, 300.0, 0.0])
+
+
+def test_a_drive_whose_odometer_runs_short_follows_its_road_at_its_places() -> None:
+    """A route north along the meridian over the 5 km hill (points every 100 m) and a drive
+    on it whose fixes (every 10 m) are 5 m east of the line, each with the hill's altitude
+    there, and whose odometer reads 13 % short (it says 4350 m at the route's end): placed
+    by its fixes each is at its own distance along the route (to 1 cm) and the preview follows
+    it (worst < 1 m, over the route's 5 km); along its odometer the hill is out of step (at
+    the drive's 4350 m the preview is at 78 m, the drive at 0 m), which the drive without
+    altitudes (the odometer comparison) warns of."""
+    points = np.linspace(0.0, 5000.0, 51)
+    preview = RoutePreview("r.gpx", points, _hill(points), path=_meridian(points))
+    truth = np.linspace(0.0, 5000.0, 501)
+    fixes = _meridian(truth, east_m=5.0)
+    odometer = 0.87 * truth
+    driven = RoutePreview("drive", odometer, _hill(truth))
+    drive = Positions(odometer, fixes.latitude_deg, fixes.longitude_deg, _hill(truth))
+    matched = match_to_route(preview.path, drive, 18.0)
+    assert matched.on.all()
+    np.testing.assert_allclose(matched.along_m, truth, rtol=0, atol=0.01)
+    check = compare_with_road(preview, driven, positions=drive)
+    assert check.warning is None, check.warning
+    assert check.altitude.matched and check.altitude.worst_m < 1.0
+    assert check.altitude.common_m == pytest.approx(5000.0)
+    blind = Positions(odometer, fixes.latitude_deg, fixes.longitude_deg)
+    odo = compare_with_road(preview, driven, positions=blind)
+    assert not odo.altitude.matched and odo.warning is not None
+    assert odo.altitude.worst_m > odo.altitude.tolerance_m
+    assert "distances that run apart from the drive's odometer" in odo.warning
+
+
+def test_a_stretch_the_drive_climbs_not_as_the_route_warns_at_its_places() -> None:
+    """The same route and places, the drive's altitudes the hill's but level at 240 m from
+    the route's 3000 m to 3500 m (a road on a viaduct where the route descends at 12 %), then
+    down at 30 % back to the hill: compared at the drive's places the two part where the
+    route is more than 30 + 2 x 9 x 0.12 = 32.16 m below (the median difference 0: they differ
+    over a sixth of the route), at its km 3.27 (the first point of the 5 m grid past
+    3268 m: 32.4 m), which the warning names with the drive's odometer km there (0.87 x
+    3270 m)."""
+    points = np.linspace(0.0, 5000.0, 51)
+    preview = RoutePreview("r.gpx", points, _hill(points), path=_meridian(points))
+    truth = np.linspace(0.0, 5000.0, 501)
+    fixes = _meridian(truth)
+    rejoin = 690.0 / 0.18  # 240 - 0.3 (x - 3500) = the hill's 600 - 0.12 x
+    viaduct = np.interp(
+        truth, [0, 2500, 3000, 3500, rejoin, 5000], [0, 300, 240, 240, 600 - 0.12 * rejoin, 0]
+    )
+    drive = Positions(0.87 * truth, fixes.latitude_deg, fixes.longitude_deg, viaduct)
+    check = compare_with_road(preview, _flat(0.87 * 5000.0), positions=drive)
+    c = check.altitude
+    assert c.matched and c.offset_m == pytest.approx(0.0, abs=1e-9)
+    assert c.worst_m == pytest.approx(60.0) and c.worst_route_m == pytest.approx(3500.0)
+    assert c.parted_route_m == pytest.approx(3270.0)
+    assert c.parted_at_m == pytest.approx(0.87 * 3270.0)
+    assert c.parted_by_m == pytest.approx(-32.4) and c.tolerance_m == pytest.approx(32.16)
+    assert check.warning is not None
+    assert (
+        "at km 2.84 (the route's km 3.27) the preview is 32.4 m below the drive's altitude"
+        in check.warning
+    ), check.warning
+    assert "distances that run apart" not in check.warning
+
+
+def test_an_out_and_back_route_is_matched_each_way_in_turn() -> None:
+    """A route north 1000 m along the meridian and back south on the same line (2000 m: every
+    place passed twice) over a 60 m hill at its far end, and a drive out and back on it, its
+    odometer 10 % short: its place along the route runs from 0 to 2000 m with the drive (to
+    1 cm; the nearest point of the whole line, the way out, for every place on the way back),
+    and its own altitudes follow the preview; the way out only (a route of 1000 m) follows it
+    too, up to its end."""
+    north = np.linspace(0.0, 1000.0, 11)
+    route_m = np.concatenate((north, 2000.0 - north[-2::-1]))
+    there = np.concatenate((north, north[-2::-1]))
+    height = 60.0 * there / 1000.0
+    path = _meridian(there)
+    path = Positions(route_m, path.latitude_deg, path.longitude_deg)
+    preview = RoutePreview("r.gpx", route_m, height, path=path)
+    truth = np.linspace(0.0, 2000.0, 201)
+    out = np.where(truth <= 1000.0, truth, 2000.0 - truth)
+    fixes = _meridian(out)
+    drive = Positions(0.9 * truth, fixes.latitude_deg, fixes.longitude_deg, 60.0 * out / 1e3)
+    matched = match_to_route(path, drive, 18.0)
+    assert matched.on.all()
+    np.testing.assert_allclose(matched.along_m, truth, rtol=0, atol=0.01)
+    nearest = off_the_route(path, drive)
+    assert np.all(nearest < 1e-6)  # each way is on the line: the way alone cannot tell them
+    check = compare_with_road(preview, RoutePreview("d", 0.9 * truth, 0.06 * out), positions=drive)
+    assert check.altitude.matched and check.altitude.worst_m < 1e-6
+    assert check.warning is None or "other way" in check.warning
+
+
+def test_a_standing_drives_jittering_fixes_hold_its_place() -> None:
+    """A drive north along the meridian that stands at 500 m for 60 samples, its fixes
+    jittering 5 m north and south about the place (numpy seed 1): its place along the route
+    never goes back, stays within the jitter of 500 m while it stands, and is its own place
+    again when it drives on."""
+    rng = np.random.default_rng(1)
+    truth = np.concatenate(
+        (np.linspace(0.0, 500.0, 51), np.full(60, 500.0), np.linspace(510.0, 1000.0, 50))
+    )
+    jitter = np.zeros(truth.size)
+    jitter[51:111] = rng.uniform(-5.0, 5.0, 60)
+    fixes = _meridian(truth + jitter)
+    drive = Positions(truth, fixes.latitude_deg, fixes.longitude_deg)
+    matched = match_to_route(_meridian(np.array([0.0, 1000.0])), drive, 18.0)
+    assert matched.on.all() and np.all(np.diff(matched.along_m) >= 0.0)
+    assert np.all(np.abs(matched.along_m[51:111] - 500.0) <= 5.0)
+    assert np.max(matched.along_m[51:111]) == pytest.approx(500.0 + np.max(jitter))
+    np.testing.assert_allclose(matched.along_m[111:], truth[111:], rtol=0, atol=0.01)
+
+
+def _lap_places(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m north, m east) of places ``s`` m round the 250 m square from its corner 0."""
+    corners = np.arange(5) * 250.0
+    return (
+        np.interp(s % 1000.0, corners, [0.0, 250.0, 250.0, 0.0, 0.0]),
+        np.interp(s % 1000.0, corners, [0.0, 0.0, 250.0, 250.0, 0.0]),
+    )
+
+
+def test_a_dropout_across_a_bend_and_a_detour_off_the_route_are_found_again() -> None:
+    """Two laps of the 250 m square as the route (2000 m, every place twice): a drive of two
+    laps (a place every 10 m) whose fixes drop out from 150 to 350 m (its places bridged
+    straight across the corner at 250 m, up to 70.7 m off the line, their altitudes unknown)
+    and that leaves the route at 1100 m for a 200 m detour 100 m west of it and back: the
+    bridged places and the detour are not on the line, the drive's place along the route
+    holds there, and each place after them is its own (to 1 cm, the second lap's, not the
+    first's) and the comparison of altitudes (the route level, the drive's too) follows."""
+    corners = np.arange(9) * 250.0
+    n, e = _lap_places(corners)
+    route = Positions(corners, np.array([_north(x) for x in n]), np.array([_east(x) for x in e]))
+    preview = RoutePreview("r.gpx", corners, np.zeros(9), path=route)
+    truth = np.linspace(0.0, 2000.0, 201)
+    north, east = _lap_places(truth)
+    gap = (truth > 150.0) & (truth < 350.0)
+    north[gap] = np.interp(truth[gap], [150.0, 350.0], [150.0, 250.0])
+    east[gap] = np.interp(truth[gap], [150.0, 350.0], [0.0, 100.0])
+    away = (truth > 1100.0) & (truth < 1300.0)
+    east[away] = -100.0  # the square's first side runs north along east 0: a road beside it
+    height = np.where(gap, np.nan, 0.0)
+    drive = Positions(
+        truth, np.array([_north(x) for x in north]), np.array([_east(x) for x in east]), height
+    )
+    matched = match_to_route(route, drive, 18.0)
+    off = ~matched.on
+    assert off[away].all() and not off[~(gap | away)].any()
+    assert np.all(np.diff(matched.along_m) >= 0.0)
+    after = ~(gap | away)
+    np.testing.assert_allclose(matched.along_m[after], truth[after], rtol=0, atol=0.01)
+    np.testing.assert_allclose(matched.along_m[away], 1100.0, rtol=0, atol=0.01)
+    check = compare_with_road(preview, _flat(2000.0), positions=drive)
+    assert check.altitude.matched and check.altitude.worst_m == 0.0
