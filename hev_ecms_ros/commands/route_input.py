@@ -40,8 +40,14 @@ track (a GPX track whose every point has a ``<time>``, a TCX activity) holds a r
 measured altitude, which steps by more than a road between close points: its road is taken as
 a drive's own road is (``routes.road_profile``), and it is refused only when fewer than half its
 points are within a road's grade (a path, a flight); so is a CSV with a time column (a logger's
-export). A GPX point with ``<fix>none</fix>`` (no
-fix) is left out. Errors name the file, the line or point, and the rule.
+export). Its distance along the road is that of a road, not of its receiver's noise: a fix
+within config/gnss.yaml ``horizontal_accuracy_m`` of the place kept before it is that place
+(the import's standing rule: a standing car's jitter adds no road), and the stretch
+sqrt(1 + g²) is that of the grade of its road (the steps steeper than a road left out) over
+runs of config/gnss.yaml ``grade_window_m``, where the altitude accuracy's grade error is at
+most 3.9 % (over 20 m a noisy altitude's grades lengthened a recorded road by up to 16 %).
+A GPX point with ``<fix>none</fix>`` (no fix) is left out. Errors name the file, the line or
+point, and the rule.
 
 The preview is compared with the road driven, never refused: a command whose strategy plans
 over it (simulate, evaluate, report, launch) prints a ``route_check:`` warning when the route's
@@ -72,6 +78,7 @@ from hev_ecms_ros.core.config import parse_finite
 from hev_ecms_ros.core.cycles.gaps import MAX_ALTITUDE_GAP_M, fill_altitude
 from hev_ecms_ros.core.cycles.grade import load_grade_params
 from hev_ecms_ros.core.cycles.preview import Positions, RoutePreview
+from hev_ecms_ros.core.cycles.road_check import road_tolerance
 from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
     profile_from_rows,
@@ -324,6 +331,10 @@ class _PointsProfile:
     horizontal_m: np.ndarray
     distance_m: np.ndarray
     altitude_m: np.ndarray
+    # each of the route's points (every one, kept or not) at its horizontal distance on the
+    # line of the points kept: a point kept at its own, a recorded fix taken as the place kept
+    # before it at that place's, a planned point left out at its own geodesics' sum
+    place_m: np.ndarray
 
 
 def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsProfile:
@@ -336,13 +347,29 @@ def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsP
     x_all = np.concatenate(([0.0], np.cumsum(dx)))
     h = fill_altitude(path, [p[0] for p in points], np.array([p[3] for p in points]), x_all)
     grade = load_grade_params()
+    # m: a recorded fix no farther than this from the place kept before it is that place (the
+    # import's standing rule, config/gnss_import.yaml: two fixes within one fix's horizontal
+    # accuracy, config/gnss.yaml horizontal_accuracy_m, are a car that could have stood): a
+    # standing car's jitter is no road, and over a crawl (or between the close fixes of a 10 Hz
+    # log) the road runs straight from the place kept to the first fix beyond that accuracy
+    same_place_m = road_tolerance().horizontal_m if measured else 0.0
     x, alt, last = [0.0], [float(h[0])], 0
+    place = x_all.copy()
     off = 0  # the first point of a run steeper than a road from the last kept one (0: none)
     for i in range(1, len(points)):
+        if measured:
+            place[i] = x[-1]
         if dx[i - 1] <= 0.0:
             continue  # the same place as the point before (hence as the last kept one): one point
-        # horizontal distance from the last kept point (those in between were 0 m apart)
-        step_x = float(np.sum(dx[last:i]))
+        if measured:
+            # straight from the place kept: the fixes in between are that place
+            step_x = float(geodesic(lat[last], lon[last], lat[i], lon[i])[1])
+            if step_x <= same_place_m:
+                continue
+        else:
+            # horizontal distance from the last kept point (those in between were 0 m apart,
+            # or altitudes off the road: the road runs through their places)
+            step_x = float(np.sum(dx[last:i]))
         dh = float(h[i] - h[last])
         # the bound is along the road: sqrt(Δx² + Δh²) of the horizontal step
         if too_steep(dh, math.hypot(step_x, dh), grade) and not measured:
@@ -354,12 +381,25 @@ def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsP
         x.append(x[-1] + step_x)
         alt.append(float(h[i]))
         last = i
+        if measured:
+            place[i] = x[-1]
     if off:
         _off_the_road(path, points, h, dx, last, off, len(points))
     if len(x) < 2:
         raise ValueError(f"{path}: every point is at the same place; a route needs 2 or more")
-    x_m = np.asarray(x)
-    return _PointsProfile(x_m, along_the_road(x_m, np.asarray(alt)), np.asarray(alt))
+    x_m, alt_m = np.asarray(x), np.asarray(alt)
+    if not measured:
+        return _PointsProfile(x_m, along_the_road(x_m, alt_m), alt_m, place)
+    # a receiver's altitude: the road's stretch sqrt(1 + g^2) is that of the road it makes
+    # (routes.road_profile on the horizontal distance: its steps steeper than a road, a
+    # settling receiver's or a jump's, left out), its grade taken over runs of the window the
+    # grade from a GNSS altitude is taken over (config/gnss.yaml grade_window_m, 762 m): there
+    # two altitudes each off by altitude_accuracy_m (15 m, 95 %) the opposite ways read a grade
+    # of at most 30 m / 762 m = 3.9 %, a stretch of 0.08 %; over the 20 m of GRADE_BASE_M they
+    # read 150 % (a stretch of 80 %), and a receiver's noise lengthened the road by that much
+    road_x, road_h = road_profile(x_m, alt_m, grade)
+    road_s = along_the_road(road_x, road_h, grade.window_m)
+    return _PointsProfile(x_m, np.interp(x_m, road_x, road_s), alt_m, place)
 
 
 def _off_the_road(
@@ -387,19 +427,19 @@ def _off_the_road(
     )
 
 
-def along_the_road(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+def along_the_road(x: np.ndarray, h: np.ndarray, base_m: float = GRADE_BASE_M) -> np.ndarray:
     """Distance along the road at points of horizontal distance ``x`` (strictly increasing) and
-    altitude ``h``: sqrt(Δx² + Δh²) between points :data:`GRADE_BASE_M` or more apart; points
-    closer than that are taken in runs of at least that length, each at the run's mean grade
-    (the grade between two close points of a rounded altitude, a step of one unit over a few
-    metres, is the rounding's, and sqrt(1 + g²) of it lengthens the road: 2 % on a 5 % road
-    written to 0.1 m every 0.1 m)."""
+    altitude ``h``: sqrt(Δx² + Δh²) between points ``base_m`` (:data:`GRADE_BASE_M`) or more
+    apart; points closer than that are taken in runs of at least that length, each at the run's
+    mean grade (the grade between two close points of a rounded altitude, a step of one unit
+    over a few metres, is the rounding's, and sqrt(1 + g²) of it lengthens the road: 2 % on a
+    5 % road written to 0.1 m every 0.1 m)."""
     s = np.zeros_like(x)
     a = 0
     while a < x.size - 1:
-        b = int(np.searchsorted(x, x[a] + GRADE_BASE_M, side="left"))
+        b = int(np.searchsorted(x, x[a] + base_m, side="left"))
         b = min(max(b, a + 1), x.size - 1)
-        if x.size - 1 - b > 0 and x[-1] - x[b] < GRADE_BASE_M:
+        if x.size - 1 - b > 0 and x[-1] - x[b] < base_m:
             b = x.size - 1  # the last run takes the remainder rather than leave one too short
         stretch = math.hypot(x[b] - x[a], h[b] - h[a]) / (x[b] - x[a])
         s[a + 1 : b + 1] = s[a] + (x[a + 1 : b + 1] - x[a]) * stretch
@@ -456,10 +496,10 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
     s, h = profile.distance_m, profile.altitude_m
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])
-    across = np.concatenate(([0.0], np.cumsum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1])))
     # where the road runs, for the check that it is the road driven (cycles.road_check): each
-    # point at the preview's distance, along the road (a point left out, straight across)
-    along = np.interp(across, profile.horizontal_m, s)
+    # point at the preview's distance, along the road (a point left out, straight across; a
+    # recorded fix taken as the place before it, at that place's)
+    along = np.interp(profile.place_m, profile.horizontal_m, s)
     preview = replace(_preview(path, s, h), path=Positions(along, lat, lon))
     if measured and 2 * preview.distance.size < s.size:
         # the road keeps the points within a road's grade of the one before: a receiver's

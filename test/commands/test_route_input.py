@@ -861,3 +861,110 @@ def test_a_route_beside_the_road_of_a_bag_warns_by_its_places(
         "the drive is 100.0 m off"
     ), line
     assert "2 x horizontal_accuracy_m 9 m" in line
+
+
+@pytest.mark.parametrize(
+    "log", ["genivi_munich_petuelring", "genivi_geko_regensburg", "genivi_z205_chablais"]
+)
+def test_a_drives_own_recorded_track_is_no_longer_than_a_road_along_its_fixes(
+    tmp_path: Path, log: str
+) -> None:
+    """A drive of test/data/drives (its receiver's heights) as a recorded track: its length
+    along the road is at most its fixes' horizontal path (their geodesics: keeping a standing
+    car's fixes as one place only shortens it) stretched by the steepest road, sqrt(1 + g²) at
+    config/gnss.yaml max_grade_pct (no road along those places is steeper). Before, Munich's
+    altitude noise (a receiver settling from -658 m, steps of 60 m while standing) made its
+    7.68 km of geodesics 8.88 km of road, 8 % past that bound, against 6.77 km of its
+    odometer; now 7.54 km."""
+    from hev_ecms_ros.core.geodesy import geodesic
+    from hev_ecms_ros.gnsslog.readers import read_nmea
+
+    path = Path(f"test/data/drives/{log}.nmea")
+    route = read_route_file(_own_track_gpx(path, tmp_path / f"{log}.gpx", True))
+    tr = read_nmea(path)
+    ok = np.isfinite(tr.lat_deg) & np.isfinite(tr.height_m)
+    lat, lon = tr.lat_deg[ok], tr.lon_deg[ok]
+    horizontal = float(np.sum(geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])[1]))
+    stretch = math.hypot(1.0, load_grade_params().max_grade)
+    length = float(route.distance[-1])
+    assert length <= horizontal * stretch, (length, horizontal)
+
+
+def _gauss_markov(rng: np.random.Generator, n: int, sigma: float, tau_s: float) -> np.ndarray:
+    """A first-order Gauss-Markov error of ``sigma`` (standard deviation) and correlation time
+    ``tau_s`` sampled every second."""
+    rho = math.exp(-1.0 / tau_s)
+    e = np.empty(n)
+    e[0] = rng.normal(0.0, sigma)
+    for k in range(1, n):
+        e[k] = rho * e[k - 1] + math.sqrt(1.0 - rho * rho) * sigma * rng.normal()
+    return e
+
+
+@pytest.mark.parametrize("altitude_noise", ["gauss-markov", "white"])
+def test_a_recorded_straight_road_with_a_receivers_noise_keeps_its_length(
+    tmp_path: Path, altitude_noise: str
+) -> None:
+    """A straight road north at 45° N, 3 km at 5 % then 3 km level, driven at 15 m/s with a
+    120 s stop between, recorded at 1 Hz by a receiver within config/gnss.yaml's accuracies
+    (95 %: sigma = horizontal_accuracy_m / 2.448 per axis, the 2-D radius; altitude_accuracy_m
+    / 1.96): its positions off by a first-order Gauss-Markov error of 60 s correlation time
+    (config/gnss_import.yaml cites D. L. Wilson: a receiver's horizontal errors correlate over
+    about a minute), its altitudes off by such an error or by white noise (every fix apart:
+    the worst for a stretch from grades), and 60 m high for 10 s while standing. Seeded, five
+    tracks each. The length along the road of the true road is kept within 4 x
+    horizontal_accuracy_m (the first and the last place each within one of the truth, and the
+    stop's place left and rejoined within one each) + the stretch of the altitude accuracy's
+    grade error over grade_window_m, 2 x altitude_accuracy_m / grade_window_m (0.08 %).
+    Before: 122-201 m long (Gauss-Markov), refused as not a road (white: fewer than half the
+    points, the standing ones among them, within a road's grade)."""
+    from hev_ecms_ros.core.cycles.road_check import road_tolerance
+    from hev_ecms_ros.core.geodesy import geodesic
+
+    tol, grade = road_tolerance(), load_grade_params()
+    v = np.concatenate([np.full(200, 15.0), np.zeros(120), np.full(200, 15.0)])
+    north = np.concatenate([[0.0], np.cumsum(v[:-1])])
+    h = 500.0 + 0.05 * np.minimum(north, 3000.0)
+    n = north.size
+    lat_true = 45.0 + north / DX * 0.001
+    _, dx = geodesic(lat_true[:-1], np.full(n - 1, 7.0), lat_true[1:], np.full(n - 1, 7.0))
+    true_m = float(np.sum(np.hypot(dx, np.diff(h))))
+    sigma_h = tol.horizontal_m / math.sqrt(-2.0 * math.log(0.05))
+    sigma_v = tol.vertical_m / 1.96
+    bound = 4.0 * tol.horizontal_m + true_m * (
+        math.hypot(1.0, 2.0 * tol.vertical_m / grade.window_m) - 1.0
+    )
+    east_m = DX * math.cos(math.radians(45.0)) / 0.001  # m per degree of longitude, nearly
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        y = north + _gauss_markov(rng, n, sigma_h, 60.0)
+        x = _gauss_markov(rng, n, sigma_h, 60.0)
+        alt = h + (
+            _gauss_markov(rng, n, sigma_v, 60.0)
+            if altitude_noise == "gauss-markov"
+            else rng.normal(0.0, sigma_v, n)
+        )
+        alt[250:260] += 60.0
+        points = "".join(
+            f'<trkpt lat="{45.0 + float(b) / DX * 0.001!r}" lon="{7.0 + float(a) / east_m!r}">'
+            f"<ele>{z:.2f}</ele><time>2020-09-13T12:{k // 60:02d}:{k % 60:02d}Z</time></trkpt>"
+            for k, (a, b, z) in enumerate(zip(x, y, alt, strict=True))
+        )
+        r = read_route_file(_write(tmp_path, f"{seed}.gpx", _gpx(points)))
+        assert abs(float(r.distance[-1]) - true_m) <= bound, (seed, r.distance[-1], true_m)
+
+
+def test_a_planned_route_of_close_points_keeps_its_length(tmp_path: Path) -> None:
+    """A planned route (no times: a digital elevation model's altitudes) of points 5 m apart,
+    closer than a recorded track's standing rule (horizontal_accuracy_m), over a hill 100 m up
+    at 10 % and 100 m down: its length is the by-hand sqrt(Δx² + Δh²) of its 20 m runs, not
+    that of one recorded track's (whose stretch is taken over grade_window_m: the hill's 1 m
+    of stretch, 0.5 %, then read as level). As before."""
+    k = np.arange(41)
+    rise = np.minimum(k, 40 - k) * 0.5  # 10 % of 5 m per point, up then down
+    pts = "".join(
+        f'<rtept lat="{45.0 + 0.001 * 5.0 * i / DX!r}" lon="7.0"><ele>{z!r}</ele></rtept>'
+        for i, z in zip(k.tolist(), rise.tolist(), strict=True)
+    )
+    r = read_route_file(_write(tmp_path, "hill.gpx", _gpx(pts, "rte")))
+    np.testing.assert_allclose(r.distance[-1], 40 * math.hypot(5.0, 0.5), rtol=0, atol=1e-3)
