@@ -385,6 +385,12 @@ def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsP
             place[i] = x[-1]
     if off:
         _off_the_road(path, points, h, dx, last, off, len(points))
+    if len(x) < 2 and measured and np.any(dx > 0.0):
+        raise ValueError(
+            f"{path}: every fix is within horizontal_accuracy_m {same_place_m:g} m "
+            f"(config/gnss.yaml) of {points[0][0]}: one place (a car standing), no road; a "
+            "route needs 2 or more places"
+        )
     if len(x) < 2:
         raise ValueError(f"{path}: every point is at the same place; a route needs 2 or more")
     x_m, alt_m = np.asarray(x), np.asarray(alt)

@@ -968,3 +968,18 @@ def test_a_planned_route_of_close_points_keeps_its_length(tmp_path: Path) -> Non
     )
     r = read_route_file(_write(tmp_path, "hill.gpx", _gpx(pts, "rte")))
     np.testing.assert_allclose(r.distance[-1], 40 * math.hypot(5.0, 0.5), rtol=0, atol=1e-3)
+
+
+def test_a_recorded_track_of_a_standing_car_is_refused_as_one_place(tmp_path: Path) -> None:
+    """A recorded track whose fixes all jitter within horizontal_accuracy_m (9 m) of the first
+    (a car standing, its receiver on) is one place, not a road: a one-line error naming the
+    file, the first fix and the rule (before: a road of the jitter's 4 x 4.4 m)."""
+    pts = [(45.0 + 4e-5 * (k % 2), 7.0, 100, "") for k in range(5)]  # 4.4 m north and back
+    with pytest.raises(ValueError) as exc:
+        read_route_file(_write(tmp_path, "stand.gpx", _recorded(pts)))
+    msg = str(exc.value)
+    assert msg == (
+        f"{tmp_path / 'stand.gpx'}: every fix is within horizontal_accuracy_m 9 m "
+        "(config/gnss.yaml) of trackpoint 1: one place (a car standing), no road; a route "
+        "needs 2 or more places"
+    ), msg
