@@ -4,8 +4,9 @@
   of their first time, a segment's points in file order), with its
   ``<time>`` (UTC; a point without one is skipped and counted, a file without any is refused),
   ``<ele>`` (orthometric: the GPX schema's "elevation", which receivers write above mean sea
-  level), ``<speed>`` (GPX 1.0) or a ``speed`` extension (Garmin TrackPointExtension, OsmAnd),
-  m/s; ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
+  level), ``<speed>`` (GPX 1.0; also in a 1.1 file, where apps still write it) or a ``speed``
+  extension (Garmin TrackPointExtension, OsmAnd), m/s, and ``<course>`` (degrees; the same);
+  ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
   order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
   position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
@@ -230,6 +231,7 @@ def read_gpx(path: Path) -> GnssTrack:
             segments.append([(k + i, p) for i, p in enumerate(segment.points, start=1)])
             k += len(segment.points)
     _gpx_times_gpxpy_left_out(b, text, segments)
+    plain = _gpx_speed_course_gpxpy_left_out(b, text, segments)
     segments.sort(key=_gpx_segment_start)
     for number, p in (x for seg in segments for x in seg):
         if p.time is None:
@@ -238,7 +240,12 @@ def read_gpx(path: Path) -> GnssTrack:
         if (p.type_of_gpx_fix or "").lower() == "none":
             b.skip("<fix>none</fix>", number)
             continue
-        speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
+        left_out = plain.get(number, GpxSpeedCourse())
+        speed = next(
+            (x for x in (p.speed, left_out.speed_mps) if x is not None),
+            _extension_speed(p.extensions),
+        )
+        course = p.course if p.course is not None else left_out.course_deg
         b.add(
             number,
             _ns(p.time),
@@ -246,7 +253,7 @@ def read_gpx(path: Path) -> GnssTrack:
             float(p.longitude),
             math.nan if p.elevation is None else float(p.elevation),
             math.nan if speed is None else float(speed),
-            math.nan if p.course is None else float(p.course),
+            math.nan if course is None else float(course),
         )
     if k == 0:
         raise ValueError(
@@ -262,25 +269,12 @@ def _gpx_times_gpxpy_left_out(
     """gpxpy leaves a ``<time>`` it cannot parse out (None, as if there were none): such a time
     is read as ISO 8601 (``12:26:40,5Z``, ``12:26Z``: xsd:dateTime's forms), else it is one
     error naming the trackpoint."""
-    import xml.etree.ElementTree as ET
-
     if all(p.time is not None for seg in segments for _, p in seg):
         return
-
-    def local(e: ET.Element) -> str:
-        return str(e.tag).rsplit("}", 1)[-1]
-
-    raw = [
-        next((c.text for c in pt if local(c) == "time"), None)
-        for trk in ET.fromstring(text)
-        if local(trk) == "trk"
-        for seg in trk
-        if local(seg) == "trkseg"
-        for pt in seg
-        if local(pt) == "trkpt"
-    ]
-    if len(raw) != sum(len(seg) for seg in segments):
+    points = _gpx_trkpts(text, segments)
+    if points is None:
         return  # not the points gpxpy read: leave its reading as it is
+    raw = [next((c.text for c in pt if _local(c) == "time"), None) for pt in points]
     for number, p in (x for seg in segments for x in seg):
         t = (raw[number - 1] or "").strip()
         if p.time is None and t:
@@ -290,6 +284,71 @@ def _gpx_times_gpxpy_left_out(
                 raise b.error(
                     number, f"<time> {t!r} is not an ISO 8601 date-time (xsd:dateTime)"
                 ) from None
+
+
+def _local(e: Any) -> str:
+    """An XML element's name without its namespace."""
+    return str(e.tag).rsplit("}", 1)[-1]
+
+
+def _gpx_trkpts(text: str, segments: list[list[tuple[int, Any]]]) -> list[Any] | None:
+    """The ``<trkpt>`` elements of the file in file order (trackpoint k is element k - 1), or
+    None when they are not the points gpxpy read."""
+    import xml.etree.ElementTree as ET
+
+    points = [
+        pt
+        for trk in ET.fromstring(text)
+        if _local(trk) == "trk"
+        for seg in trk
+        if _local(seg) == "trkseg"
+        for pt in seg
+        if _local(pt) == "trkpt"
+    ]
+    return points if len(points) == sum(len(seg) for seg in segments) else None
+
+
+@dataclass(frozen=True)
+class GpxSpeedCourse:
+    """A trackpoint's ``<speed>`` (m/s) and ``<course>`` (degrees) elements; None: none."""
+
+    speed_mps: float | None = None
+    course_deg: float | None = None
+
+
+_GPX_PLAIN_SPEED = re.compile(r"<(speed|course)[\s>]")
+
+
+def _gpx_speed_course_gpxpy_left_out(
+    b: TrackBuilder, text: str, segments: list[list[tuple[int, Any]]]
+) -> dict[int, GpxSpeedCourse]:
+    """GPX 1.1 has no ``<speed>`` or ``<course>`` in ``<trkpt>`` (GPX 1.0 had them, in m/s and
+    degrees), but apps write them there in 1.1 files too, and gpxpy then leaves them out: they
+    are read from the XML, trackpoint number -> values; a value that is not a number is one
+    error naming the trackpoint."""
+    if all(p.speed is not None for seg in segments for _, p in seg):
+        return {}
+    if _GPX_PLAIN_SPEED.search(text) is None:
+        return {}  # none in the file (an unprefixed element of the GPX namespace)
+    points = _gpx_trkpts(text, segments)
+    if points is None:
+        return {}
+    out: dict[int, GpxSpeedCourse] = {}
+    for number, pt in enumerate(points, start=1):
+        values: dict[str, float] = {}
+        for c in pt:
+            name = _local(c)
+            if name not in ("speed", "course") or not (c.text or "").strip():
+                continue
+            try:
+                values[name] = float(c.text or "")
+            except ValueError:
+                raise b.error(
+                    number, f"<{name}> {(c.text or '').strip()!r} is not a number (GPX: a decimal)"
+                ) from None
+        if values:
+            out[number] = GpxSpeedCourse(values.get("speed"), values.get("course"))
+    return out
 
 
 def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
@@ -998,6 +1057,7 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "time_ms": 1e-3,
         "unixtimemillis": 1e-3,
         "timestamp_ms": 1e-3,
+        "utc_ms": 1e-3,  # Telemetry Overlay's custom CSV: utc (ms)
         "utc_t": 1.0,  # GPSBabel's unicsv: utc_d (YYYY/MM/DD) + utc_t (hh:mm:ss[.f])
     },
     # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)

@@ -412,3 +412,40 @@ def test_seconds_since_the_start_are_seconds_at_any_step(tmp_path: Path, step: i
     rows = "\n".join(f"{k * step},{51.0 + k * 1e-4},5.0" for k in range(300 // step + 1))
     t = read_log(_csv(tmp_path, "s.csv", "time,lat,lon\n" + rows + "\n"))
     assert t.time_ns[-1] == (300 // step) * step * 10**9
+
+
+def test_a_csv_time_in_ms_named_with_its_unit_in_brackets(tmp_path: Path) -> None:
+    """Telemetry Overlay's custom CSV (written e.g. by rkd-telemetry-extractor from a
+    Race-Keeper logger): ``utc (ms)`` is the Unix time in milliseconds, beside ``lat (deg)``,
+    ``speed (m/s)`` and a second speed in km/h."""
+    head = "utc (ms),lat (deg),lon (deg),speed (m/s),alt (m),heading (deg),speed (km/h)\n"
+    rows = [f"{(T0 * 1000 + 32 * k)},{51.0 + k * 1e-5},5.0,24.0,256.5,0.0,86.4" for k in range(3)]
+    t = read_log(_csv(tmp_path, "overlay.csv", head + "\n".join(rows) + "\n"))
+    # ms since the epoch as a float of seconds: to well within 1 us
+    np.testing.assert_allclose(t.time_ns - int(T0) * 10**9, [0, 32e6, 64e6], rtol=0, atol=1e3)
+    np.testing.assert_allclose(t.speed_mps, 24.0, rtol=1e-12)  # the m/s column, listed first
+    np.testing.assert_allclose(t.height_m, 256.5)
+
+
+def test_gpx_1_1_points_with_the_speed_and_course_elements_of_gpx_1_0(tmp_path: Path) -> None:
+    """GPX 1.1 dropped ``<speed>`` and ``<course>``, but apps still write them in ``<trkpt>``
+    (rkd-telemetry-extractor, the Cruiser app of OpenTracks' test file); gpxpy leaves them out
+    of a 1.1 file. They are read: 12.5 m/s and 30 degrees, where the positions (10 m/s due
+    north) would give other values."""
+    from .logs import iso
+
+    pts = "".join(
+        f'<trkpt lat="{51.0 + k * 8.988e-5:.8f}" lon="5.0"><ele>10</ele><time>{iso(T0 + k)}</time>'
+        f"<sat>19</sat><speed>12.5</speed><course>30</course></trkpt>"
+        for k in range(4)
+    )
+    p = tmp_path / "s.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{pts}</trkseg></trk></gpx>", encoding="utf-8")
+    t = read_log(p)
+    np.testing.assert_allclose(t.speed_mps, 12.5, rtol=1e-12)
+    np.testing.assert_allclose(t.course_deg, 30.0, rtol=1e-12)
+    bad = pts.replace("<speed>12.5</speed>", "<speed>fast</speed>", 1)
+    p.write_text(f"{_GPX}<trk><trkseg>{bad}</trkseg></trk></gpx>", encoding="utf-8")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value) == f"{p}: trackpoint 1: <speed> 'fast' is not a number (GPX: a decimal)"
