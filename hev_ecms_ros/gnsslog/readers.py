@@ -40,7 +40,9 @@
   the ``Speed`` of the ActivityExtension TPX (m/s).
 * **CSV**: a header line, then one fix per line (comma, semicolon or tab separated, quoted
   values as the csv module reads them; in a ``;`` or tab separated file ``3,5`` is 3.5, a
-  decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped). A row without a
+  decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped, but a ``#`` line
+  before the header that names a time, a latitude and a longitude column is the header: OpenTracks'
+  export, whose plain ``speed`` is in km/h). A row without a
   time or position (empty, ``nan``, ``null``: :data:`CSV_MISSING`) is no fix, skipped and
   counted; such an optional value is absent. Column names, case-insensitive
   (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
@@ -1188,15 +1190,20 @@ def read_csv(path: Path) -> GnssTrack:
     width = 0
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
-        if not line or line.startswith("#"):
+        if not line or (line.startswith("#") and (cols is not None or not _hash_header(line))):
             continue
         if cols is None:
+            line = line.removeprefix("#")
             sep = csv_separator(line)
             names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
             width = len(names)
             while width and not names[width - 1]:
                 width -= 1  # a separator at the end of the header: no column
             cols = _csv_header(path, number, names)
+            if "trackpoint_type" in names and cols.get("speed", (0, 0.0, ""))[2] == "speed":
+                # OpenTracks' CSV export (CSVTrackExporter) writes its plain ``speed`` in km/h
+                # (TrackPoint.getSpeed().toKMH()), its header after a '#'
+                cols["speed"] = (cols["speed"][0], KMH, "speed")
             continue
         fields = csv_fields(line, sep)
         if len(fields) > width and not any(fields[width:]):
@@ -1252,6 +1259,22 @@ def read_csv(path: Path) -> GnssTrack:
         else "msl"
     )
     return b.build(ref)
+
+
+def _hash_header(line: str) -> bool:
+    """Whether a line starting with '#' is the header (OpenTracks' CSV export writes it so):
+    it names a time, a latitude and a longitude column; else it is a comment."""
+    import csv
+
+    text = line.removeprefix("#")
+    names = [c.strip().lower() for c in next(csv.reader([text], delimiter=csv_separator(text)))]
+    roles: set[str] = set()
+    for i, name in enumerate(names):
+        try:
+            roles.update(role for role, _, _ in csv_roles(Path(), 0, i, name))
+        except ValueError:
+            continue  # a known name in a unit the reader does not take: not counted
+    return {"time", "lat", "lon"} <= roles
 
 
 # a coordinate with its hemisphere letter before or after it (31.765973N, W 0.5)

@@ -449,3 +449,25 @@ def test_gpx_1_1_points_with_the_speed_and_course_elements_of_gpx_1_0(tmp_path: 
     with pytest.raises(ValueError) as exc:
         read_log(p)
     assert str(exc.value) == f"{p}: trackpoint 1: <speed> 'fast' is not a number (GPX: a decimal)"
+
+
+def test_an_opentracks_csv_export_with_its_header_after_a_hash(tmp_path: Path) -> None:
+    """OpenTracks' CSV export (its CSVTrackExporter): the header line starts with '#', times are
+    ISO 8601 with the phone's UTC offset, rows that mark segments have no position, and the plain
+    ``speed`` column is in km/h (``TrackPoint.getSpeed().toKMH()``)."""
+    head = (
+        "#time,trackpoint_type,latitude,longitude,altitude,accuracy_horizontal,"
+        "accuracy_vertical,speed,altitude_gain,altitude_loss,sensor_distance,heartrate,cadence,"
+        "power\n"
+    )
+    rows = ['"2020-09-13T14:26:39+02:00","SEGMENT_START_MANUAL",,,,,,,,,,,,']
+    rows += [
+        f'"2020-09-13T14:26:{40 + k}+02:00","TRACKPOINT",{51.0 + k * 1.3482e-4:.7f},5.0,20.0,4,,'
+        "54,0,0,,,,"
+        for k in range(4)  # 15.0 m/s due north (111.25 km per degree of latitude at 51 N)
+    ]
+    rows += ['"2020-09-13T14:26:44+02:00","SEGMENT_END_MANUAL",,,,,,,,,,,,']
+    t = read_log(_csv(tmp_path, "opentracks.csv", head + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [(int(T0) + k) * 10**9 for k in range(4)]  # 12:26:40Z on
+    np.testing.assert_allclose(t.speed_mps, 15.0, rtol=1e-12)  # 54 km/h
+    assert t.skipped == {"no position": 2}
