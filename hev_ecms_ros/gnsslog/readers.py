@@ -5,7 +5,8 @@
   ``<time>`` (UTC; a point without one is skipped and counted, a file without any is refused),
   ``<ele>`` (orthometric: the GPX schema's "elevation", which receivers write above mean sea
   level), ``<speed>`` (GPX 1.0; also in a 1.1 file, where apps still write it) or a ``speed``
-  extension (Garmin TrackPointExtension, OsmAnd), m/s, and ``<course>`` (degrees; the same);
+  extension (Garmin TrackPointExtension, OsmAnd), m/s, and ``<course>`` (degrees; the same) or
+  a ``course`` (TrackPointExtension v2) or ``heading`` (OsmAnd) extension;
   ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
   order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
@@ -247,7 +248,10 @@ def read_gpx(path: Path) -> GnssTrack:
             (x for x in (p.speed, left_out.speed_mps) if x is not None),
             _extension_speed(p.extensions),
         )
-        course = p.course if p.course is not None else left_out.course_deg
+        course = next(
+            (x for x in (p.course, left_out.course_deg) if x is not None),
+            _extension_course(p.extensions),
+        )
         b.add(
             number,
             _ns(p.time),
@@ -358,15 +362,28 @@ def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
     return next((_ns(p.time) for _, p in segment if p.time is not None), 2**63 - 1)
 
 
-def _extension_speed(elements: list[Any]) -> float | None:
+def _extension_value(elements: list[Any], names: tuple[str, ...]) -> float | None:
+    """The first extension element (at any depth) named one of ``names`` (case-insensitive,
+    any namespace) that holds text, as a number (None: none, or not a number)."""
     for e in elements:
         for sub in e.iter():
-            if str(sub.tag).rsplit("}", 1)[-1].lower() == "speed" and sub.text:
+            if _local(sub).lower() in names and sub.text:
                 try:
                     return float(sub.text)
                 except ValueError:
                     return None
     return None
+
+
+def _extension_speed(elements: list[Any]) -> float | None:
+    """A trackpoint's speed extension, m/s (Garmin TrackPointExtension, OsmAnd)."""
+    return _extension_value(elements, ("speed",))
+
+
+def _extension_course(elements: list[Any]) -> float | None:
+    """A trackpoint's course extension, degrees (Garmin TrackPointExtension v2 ``course``,
+    OsmAnd ``heading``)."""
+    return _extension_value(elements, ("course", "heading"))
 
 
 # --- NMEA 0183 ---------------------------------------------------------------------------------

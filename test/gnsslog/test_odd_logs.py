@@ -471,3 +471,31 @@ def test_an_opentracks_csv_export_with_its_header_after_a_hash(tmp_path: Path) -
     assert t.time_ns.tolist() == [(int(T0) + k) * 10**9 for k in range(4)]  # 12:26:40Z on
     np.testing.assert_allclose(t.speed_mps, 15.0, rtol=1e-12)  # 54 km/h
     assert t.skipped == {"no position": 2}
+
+
+@pytest.mark.parametrize(
+    "extension",
+    [
+        # OsmAnd (its GPX documentation, "Details of a Track Point")
+        "<extensions><heading>30</heading><speed>12.5</speed></extensions>",
+        # Garmin TrackPointExtension v2
+        '<extensions><gpxtpx:TrackPointExtension xmlns:gpxtpx="http://www.garmin.com/xmlschemas/'
+        'TrackPointExtension/v2"><gpxtpx:speed>12.5</gpxtpx:speed><gpxtpx:course>30'
+        "</gpxtpx:course></gpxtpx:TrackPointExtension></extensions>",
+    ],
+)
+def test_gpx_course_extensions_give_the_course(tmp_path: Path, extension: str) -> None:
+    """OsmAnd writes a trackpoint's course as a ``heading`` extension, Garmin's
+    TrackPointExtension v2 as ``course``: 30 degrees where the positions go due north."""
+    from .logs import iso
+
+    pts = "".join(
+        f'<trkpt lat="{51.0 + k * 1.1236e-4:.8f}" lon="5.0"><time>{iso(T0 + k)}</time>'
+        f"{extension}</trkpt>"
+        for k in range(4)
+    )
+    p = tmp_path / "x.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{pts}</trkseg></trk></gpx>", encoding="utf-8")
+    t = read_log(p)
+    np.testing.assert_allclose(t.speed_mps, 12.5, rtol=1e-12)
+    np.testing.assert_allclose(t.course_deg, 30.0, rtol=1e-12)
