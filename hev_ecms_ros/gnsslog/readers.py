@@ -7,7 +7,8 @@
   level), ``<speed>`` (GPX 1.0; also in a 1.1 file, where apps still write it) or a ``speed``
   extension (Garmin TrackPointExtension, OsmAnd), m/s, and ``<course>`` (degrees; the same) or
   a ``course`` (TrackPointExtension v2) or ``heading`` (OsmAnd) extension;
-  ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
+  ``<fix>none</fix>`` points and My Tracks' pause/resume markers (latitude 100 or 200,
+  longitude 0) are skipped. GPX and TCX files are decoded as their byte
   order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
   position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
@@ -213,6 +214,13 @@ def gpx_bad_number(text: str) -> str | None:
     return None
 
 
+# Google's My Tracks (and OpenTracks' exports before its own format) marked a pause as a
+# trackpoint at latitude 100, longitude 0 and a resume at latitude 200, longitude 0: not
+# positions (OpenTracks' GPXTrackImporterTest, legacy_gpx_pause_resume.gpx, restores them to a
+# segment break)
+MY_TRACKS_MARKERS = ((100.0, 0.0), (200.0, 0.0))
+
+
 def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
@@ -242,6 +250,9 @@ def read_gpx(path: Path) -> GnssTrack:
             continue
         if (p.type_of_gpx_fix or "").lower() == "none":
             b.skip("<fix>none</fix>", number)
+            continue
+        if (float(p.latitude), float(p.longitude)) in MY_TRACKS_MARKERS:
+            b.skip("pause/resume marker (My Tracks: latitude 100 or 200, longitude 0)", number)
             continue
         left_out = plain.get(number, GpxSpeedCourse())
         speed = next(

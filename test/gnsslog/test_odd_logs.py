@@ -499,3 +499,26 @@ def test_gpx_course_extensions_give_the_course(tmp_path: Path, extension: str) -
     t = read_log(p)
     np.testing.assert_allclose(t.speed_mps, 12.5, rtol=1e-12)
     np.testing.assert_allclose(t.course_deg, 30.0, rtol=1e-12)
+
+
+def test_my_tracks_pause_and_resume_markers_in_a_gpx_are_skipped(tmp_path: Path) -> None:
+    """Google's My Tracks and OpenTracks before its own format wrote a pause as a trackpoint at
+    latitude 100, longitude 0 and a resume at latitude 200, longitude 0 (OpenTracks'
+    GPXTrackImporterTest restores them to a segment break): not positions, so skipped and
+    counted; any other latitude beyond 90 degrees stays an error."""
+    from .logs import iso
+
+    def pt(k: int, lat: float, lon: float = 5.0) -> str:
+        return f'<trkpt lat="{lat}" lon="{lon}"><time>{iso(T0 + k)}</time></trkpt>'
+
+    drive = [pt(k, 51.0 + k * 1e-4) for k in range(3)]
+    markers = [pt(3, 100.0, 0.0), pt(4, 200.0, 0.0)]
+    later = [pt(k, 51.0 + k * 1e-4) for k in range(5, 8)]
+    p = tmp_path / "mytracks.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{''.join(drive + markers + later)}</trkseg></trk></gpx>")
+    t = read_log(p)
+    assert t.n == 6
+    assert sum(t.skipped.values()) == 2 and list(t.first_skipped.values()) == [4]
+    p.write_text(f"{_GPX}<trk><trkseg>{''.join([*drive, pt(3, 100.0)])}</trkseg></trk></gpx>")
+    with pytest.raises(ValueError, match=r"trackpoint 4: latitude 100.0 is not a number in"):
+        read_log(p)
