@@ -21,6 +21,7 @@ NMEA_DRIVES = (
     "genivi_z205_chablais.nmea",
     "genivi_munich_petuelring.nmea",
     "genivi_geko_regensburg.nmea",
+    "dotmorten_mount_rose.nmea",
 )
 ALL_DRIVES = (
     *NMEA_DRIVES,
@@ -49,8 +50,9 @@ def _deg(text: str, hemi: str) -> float:
 
 def plain_nmea(path: Path) -> dict[str, np.ndarray]:
     """Epochs: consecutive RMC/GGA sentences of one time; a fix when RMC says A (its mode not
-    N, E, M or S) and GGA quality is 1-5, kept when its time is after the last kept one. Times
-    of day only (every log here lies within one day)."""
+    N, E, M or S) and GGA quality is 1-5, kept when its time is after the last kept one. The
+    day of an epoch is its RMC's date (ddmmyy), else that of the RMC before it (else after it:
+    a log starting with GGA), as days since the first."""
     epochs: list[tuple[str, dict[str, list[str]]]] = []
     for line in path.read_text().splitlines():
         f = line.split("*")[0].split(",")
@@ -60,8 +62,14 @@ def plain_nmea(path: Path) -> dict[str, np.ndarray]:
         if not epochs or epochs[-1][0] != f[1]:
             epochs.append((f[1], {}))
         epochs[-1][1][kind] = f
+    dates = [e["RMC"][9] if "RMC" in e and e["RMC"][9] else None for _, e in epochs]
+    known = [d for d in dates if d]
+    days, last = [], known[0]
+    for d in dates:
+        last = d or last
+        days.append(dt.datetime.strptime(last, "%d%m%y").date().toordinal())
     t, lat, lon, v = [], [], [], []
-    for tod, e in epochs:
+    for (tod, e), day in zip(epochs, days, strict=True):
         if "RMC" in e and e["RMC"][2] != "A":
             continue
         # NMEA 0183 2.3 mode: N no fix, E estimated (dead reckoning), M manual, S simulator
@@ -69,7 +77,7 @@ def plain_nmea(path: Path) -> dict[str, np.ndarray]:
             continue
         if "GGA" in e and e["GGA"][6] not in ("1", "2", "3", "4", "5"):
             continue
-        secs = int(tod[:2]) * 3600 + int(tod[2:4]) * 60 + float(tod[4:])
+        secs = (day - days[0]) * 86400 + int(tod[:2]) * 3600 + int(tod[2:4]) * 60 + float(tod[4:])
         if t and secs <= t[-1]:
             continue
         src = e.get("GGA", e.get("RMC"))
@@ -314,3 +322,22 @@ def test_variable_rate_steps_of_the_shipped_drives_change_no_1_s_cycle_sample(
     np.testing.assert_allclose(a.speed, b.speed, atol=1e-9)
     if h is not None:
         np.testing.assert_allclose(a.altitude, b.altitude, atol=1e-9)
+
+
+def test_mount_rose_crosses_midnight_dated_by_rmc_alone(rules: ImportRules) -> None:
+    """Lines 2 and 3602 of the file: RMC 235234 on 250905 and 002234 on 260905, 901 RMC at
+    2 s; line 890 the last fix of 25 September (235958) at 39.5 kn, line 894 the first of the
+    26th (000000). The track runs on across midnight at the 2 s step (no drive split, no
+    dropout, no fix skipped), its speeds the RMC knots (at most 48.9 kn)."""
+    track = read_log(DRIVES / "dotmorten_mount_rose.nmea")
+    start = dt.datetime(2005, 9, 25, 23, 52, 34, tzinfo=dt.UTC)
+    assert track.n == 901 and track.skipped == {}
+    assert track.time_ns[0] == int(start.timestamp()) * 10**9
+    assert track.time_ns[-1] == int((start + dt.timedelta(minutes=30)).timestamp()) * 10**9
+    assert set(np.diff(track.time_ns).tolist()) == {2 * 10**9}
+    midnight = int(dt.datetime(2005, 9, 26, tzinfo=dt.UTC).timestamp()) * 10**9
+    k = int(np.searchsorted(track.time_ns, midnight))
+    assert track.speed_mps[k - 1] == pytest.approx(39.5 * 1852 / 3600)
+    assert track.speed_mps.max() == pytest.approx(48.9 * 1852 / 3600)
+    drive = build_drive(track, rules)
+    assert drive.summary.dropouts == () and drive.summary.stops == ()
