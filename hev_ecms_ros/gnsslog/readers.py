@@ -43,8 +43,8 @@
 * **CSV**: a header line, then one fix per line (comma, semicolon or tab separated, quoted
   values as the csv module reads them; in a ``;`` or tab separated file ``3,5`` is 3.5, a
   decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped, but a ``#`` line
-  before the header that names a time, a latitude and a longitude column is the header: OpenTracks'
-  export, whose plain ``speed`` is in km/h). A row without a
+  that names a time, a latitude and a longitude column is the header when the line after it
+  is none: OpenTracks' export, whose plain ``speed`` is in km/h). A row without a
   time or position (empty, ``nan``, ``null``: :data:`CSV_MISSING`) is no fix, skipped and
   counted; such an optional value is absent. Column names, case-insensitive
   (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
@@ -1216,23 +1216,33 @@ def read_csv(path: Path) -> GnssTrack:
     cols: dict[str, tuple[int, float, str]] | None = None
     sep = ","
     width = 0
+    # a '#' line naming a time, a latitude and a longitude column before the header: the header
+    # when the next line is none (OpenTracks' export writes it so), else a comment
+    hash_header: tuple[int, str] | None = None
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
-        if not line or (line.startswith("#") and (cols is not None or not _hash_header(line))):
+        if not line:
+            continue
+        if line.startswith("#"):
+            if cols is None and _names_a_header(line.removeprefix("#")):
+                hash_header = (number, line.removeprefix("#"))
             continue
         if cols is None:
-            line = line.removeprefix("#")
-            sep = csv_separator(line)
-            names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
+            at, header, is_header = number, line, True
+            if hash_header is not None and not _names_a_header(line):
+                (at, header), is_header = hash_header, False
+            sep = csv_separator(header)
+            names = [c.strip().lower() for c in next(csv.reader([header], delimiter=sep))]
             width = len(names)
             while width and not names[width - 1]:
                 width -= 1  # a separator at the end of the header: no column
-            cols = _csv_header(path, number, names)
+            cols = _csv_header(path, at, names)
             if "trackpoint_type" in names and cols.get("speed", (0, 0.0, ""))[2] == "speed":
                 # OpenTracks' CSV export (CSVTrackExporter) writes its plain ``speed`` in km/h
                 # (TrackPoint.getSpeed().toKMH()), its header after a '#'
                 cols["speed"] = (cols["speed"][0], KMH, "speed")
-            continue
+            if is_header:
+                continue
         fields = csv_fields(line, sep)
         if len(fields) > width and not any(fields[width:]):
             fields = fields[:width]  # a separator (or empty cells) at the end of the row
@@ -1289,12 +1299,10 @@ def read_csv(path: Path) -> GnssTrack:
     return b.build(ref)
 
 
-def _hash_header(line: str) -> bool:
-    """Whether a line starting with '#' is the header (OpenTracks' CSV export writes it so):
-    it names a time, a latitude and a longitude column; else it is a comment."""
+def _names_a_header(text: str) -> bool:
+    """Whether a CSV line names a time, a latitude and a longitude column (a header)."""
     import csv
 
-    text = line.removeprefix("#")
     names = [c.strip().lower() for c in next(csv.reader([text], delimiter=csv_separator(text)))]
     roles: set[str] = set()
     for i, name in enumerate(names):

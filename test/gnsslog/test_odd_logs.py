@@ -522,3 +522,12 @@ def test_my_tracks_pause_and_resume_markers_in_a_gpx_are_skipped(tmp_path: Path)
     p.write_text(f"{_GPX}<trk><trkseg>{''.join([*drive, pt(3, 100.0)])}</trkseg></trk></gpx>")
     with pytest.raises(ValueError, match=r"trackpoint 4: latitude 100.0 is not a number in"):
         read_log(p)
+
+
+def test_a_comment_naming_the_columns_before_the_header_is_a_comment(tmp_path: Path) -> None:
+    """A '#' line that names the columns is the header only when no header follows it: a file
+    whose comment describes the columns and whose next line is the header reads that header."""
+    text = "# time_s,lat,lon\ntime_s,lat,lon,speed_kmh\n0,51,5,36\n1,51.0001,5,36\n"
+    t = read_log(_csv(tmp_path, "c.csv", text))
+    assert t.n == 2
+    np.testing.assert_allclose(t.speed_mps, 10.0, rtol=1e-12)
