@@ -400,6 +400,13 @@ def _nonzero_counters(diagnostics: dict[str, dict[str, str]]) -> dict[str, dict[
     return out
 
 
+def format_counters(values: dict[str, int] | dict[str, str]) -> str:
+    """A node's nonzero /diagnostics counters in :data:`COUNTER_KEYS` order, ``key value``
+    comma-separated (the launch summary's per-node line); "" when none."""
+    kept = [(k, values[k]) for k in COUNTER_KEYS if str(values.get(k, "0")) not in ("0", "")]
+    return ", ".join(f"{k} {v}" for k, v in kept)
+
+
 def format_summary(s: Summary, title: str = "") -> str:
     lines = [f"== {title}" if title else "== graph run"]
     lines.append(
@@ -427,8 +434,7 @@ def format_summary(s: Summary, title: str = "") -> str:
             f"{s.skipped} skipped (not simulated)"
         )
     for node, counters in s.counters.items():
-        text = ", ".join(f"{k} {v}" for k, v in counters.items())
-        lines.append(f"  {node}: {text}")
+        lines.append(f"  {node}: {format_counters(counters)}")
     return "\n".join(lines)
 
 

@@ -68,6 +68,24 @@ class HistoryReading:
     cycle: DriveCycle  # the simulated demand samples (drive time, speed, slope)
     demands: tuple[DemandSample, ...]  # every demand the step gave, skipped ones too
     repairs: dict[str, int]  # Repaired events by kind (the history node's /diagnostics counters)
+    # what the history node counts on /diagnostics for them (count_as_history_node)
+    counters: dict[str, int] = field(default_factory=dict)
+
+
+def count_as_history_node(counters: Counter[str], event: object) -> None:
+    """Count the history step's ``event`` as the history node counts it on /diagnostics
+    (``nodes.diagnostics.Diagnostics``): a repair under its kind and its seconds, rounded, under
+    ``<kind>_s``; a fallback under ``fallbacks``; a rejected input under ``rejected_inputs``."""
+    from hev_ecms_ros.core.onboard import Fallback, Rejected, Repaired
+
+    if isinstance(event, Repaired):
+        counters[event.kind] += 1
+        if event.seconds is not None:
+            counters[f"{event.kind}_s"] += round(event.seconds)
+    elif isinstance(event, Fallback):
+        counters["fallbacks"] += 1
+    elif isinstance(event, Rejected):
+        counters["rejected_inputs"] += 1
 
 
 def history_node_settings() -> dict[str, Any]:
@@ -164,8 +182,10 @@ def read_gnss_bag_as_history(path: str | Path, name: str | None = None) -> Histo
     fed = _Fed()
     demands: list[DemandSample] = []
     repairs: Counter[str] = Counter()
+    counters: Counter[str] = Counter()
     gap_s: float | None = None  # the last dropout's missing samples x dt
     for e in _history_events(path, step, fed):
+        count_as_history_node(counters, e)
         if isinstance(e, Repaired):
             repairs[e.kind] += 1
             if e.kind == "dropout":
@@ -212,7 +232,7 @@ def read_gnss_bag_as_history(path: str | Path, name: str | None = None) -> Histo
         k = np.arange(alt.size, dtype=np.float64)
         alt = np.interp(k, k[known], alt[known])
     cycle = cycles.DriveCycle(name or Path(path).name, time, speed, slope, alt)
-    return HistoryReading(cycle, tuple(demands), dict(repairs))
+    return HistoryReading(cycle, tuple(demands), dict(repairs), dict(counters))
 
 
 @dataclass(frozen=True)
@@ -233,6 +253,8 @@ class StepsRun:
     updates: list[BetaUpdated] = field(default_factory=list)
     skipped: int = 0  # samples acknowledged, not simulated
     repairs: dict[str, int] = field(default_factory=dict)  # the history step's, by kind
+    # what the history node counts on /diagnostics for the run (count_as_history_node)
+    counters: dict[str, int] = field(default_factory=dict)
     preview: RoutePreview | None = None  # the route preview fed to the ecms step (the replay's)
     # m along the road at each simulated sample, as the ecms step looks up the preview (the
     # demand's distance: a dropout adds the road driven across it, quality.distance_across_gap;
@@ -351,7 +373,9 @@ def run_bag_steps(
             split = read_joint_state(codec.pack_torque_split_cdr(e.split))
             to_plant(plant.add_split(*codec.unpack_motor_torque(split)))
 
+    counters: Counter[str] = Counter()
     for e in _history_events(path, history):
+        count_as_history_node(counters, e)
         if isinstance(e, Repaired):
             repairs[e.kind] += 1
         elif isinstance(e, Window):
@@ -387,6 +411,7 @@ def run_bag_steps(
         updates=updates,
         skipped=skipped,
         repairs=dict(repairs),
+        counters=dict(counters),
         preview=preview,
         travelled=np.array(travelled),
     )

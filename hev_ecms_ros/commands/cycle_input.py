@@ -65,7 +65,7 @@ def read_cycle_file(path: str | Path) -> EvalCycle:
             f"offline run takes the model's {cycles.MODEL_DT:g} s samples"
         )
     # already observed: the slope is the history step's (held where it repaired the altitude)
-    return EvalCycle(p.stem, f"bag {p}", "file", c)
+    return EvalCycle(p.stem, f"bag {p}", "file", c, history_counters=reading.counters)
 
 
 def scenario_input(number: int, road: str, seed: int | None = None) -> EvalCycle:

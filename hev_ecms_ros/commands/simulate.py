@@ -7,7 +7,9 @@ then one line per β update with how its history window was filled (prior + obse
 A GNSS bag the history node leaves samples out of (a dropout, a skipped sample) is no cycle: with
 an update law of the ecms node it runs through the lock-step graph's steps in one process
 (``bag.steps.run_bag_steps``, with the route preview the replay publishes: ``--route``, else the
-bag's own road for ``lookahead``), printing the same keys plus ``skipped_samples``.
+bag's own road for ``lookahead``), printing the same keys plus ``skipped_samples``. On a bag,
+``history_node:`` gives what the history node counts on /diagnostics in the graph's run of it
+(its repairs: the launch summary's line of that node), when it counts anything.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ def _run(args: argparse.Namespace) -> int:
     from hev_ecms_ros.core.scenario import prior_history
     from hev_ecms_ros.core.scenario.run import road_ahead, run_scenario
     from hev_ecms_ros.core.strategies import get_strategy
+    from hev_ecms_ros.recording import format_counters
 
     strat = get_strategy(args.strategy)
     road = _road(args)
@@ -88,6 +91,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"source: {case.source}")
     print(f"road: {case.road}")
     print(f"samples: {cycle.n_samples}")
+    if case.history_counters:
+        print(f"history_node: {format_counters(case.history_counters)}")
     print(f"distance_km: {cycle.distance / 1e3}")
     if strat.uses_preview:
         print(f"route_preview: {args.route or 'the road of the cycle'}")
@@ -136,6 +141,7 @@ def _run_bag_steps(
 
     from hev_ecms_ros.bag.steps import run_bag_steps
     from hev_ecms_ros.core.onboard import ONBOARD_STRATEGIES
+    from hev_ecms_ros.recording import format_counters
 
     if strategy not in ONBOARD_STRATEGIES or args.gap_to_dp:
         raise ValueError(
@@ -162,6 +168,8 @@ def _run_bag_steps(
     print("road: file")
     print(f"samples: {r.soc.size}")
     print(f"skipped_samples: {r.skipped}")
+    if r.counters:
+        print(f"history_node: {format_counters(r.counters)}")
     print(f"distance_km: {r.distance_m / 1e3}")
     if uses_preview and r.preview is not None:
         print(f"route_preview: {args.route or 'the road of the bag'}")

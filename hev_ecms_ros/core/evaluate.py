@@ -74,6 +74,8 @@ class EvalCycle:
     cycle: DriveCycle  # as the onboard history observes it (cycles.observed)
     # the route preview of the lookahead strategies (None: the cycle's own road)
     preview: RoutePreview | None = None
+    # a GNSS bag's: what the history node counts on /diagnostics for it (the graph's repairs)
+    history_counters: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -434,3 +434,20 @@ def test_simulate_on_a_bag_with_a_dropout_covers_the_road_driven_across_it(
     assert keys["route_preview"] == "the road of the bag"
     assert float(keys["distance_km"]) < driven_km - 0.05  # the simulated samples' own
     assert f"(drive {driven_km:.2f} km)" in keys["route_coverage"], keys["route_coverage"]
+
+
+def test_simulate_prints_the_history_nodes_counters_of_the_graph(bags: dict[str, Path]) -> None:
+    """``simulate --cycle BAG`` prints what the history node counts on /diagnostics in the
+    graph's run of the same bag (the launch summary's ``history_node:`` line, as measured in
+    docs/real_drives.md: Regensburg ``interpolated 771, dropout 2, dropout_s 32, altitude_step
+    1``, Munich ``reversed_velocity 1, altitude_step 28``), so that an offline run says why
+    its samples and distance differ from the log's."""
+    expected = {
+        "genivi_geko_regensburg.nmea": "interpolated 771, dropout 2, dropout_s 32, altitude_step 1",
+        "genivi_munich_petuelring.nmea": "reversed_velocity 1, altitude_step 28",
+    }
+    for name, line in expected.items():
+        r = run_cli("simulate", "--cycle", str(bags[name]), "--strategy", "predictive")
+        assert r.returncode == 0, r.stderr
+        keys = dict(s.split(": ", 1) for s in r.stdout.splitlines() if ": " in s)
+        assert keys.get("history_node") == line, name
