@@ -4,8 +4,11 @@
   of their first time, a segment's points in file order), with its
   ``<time>`` (UTC; a point without one is skipped and counted, a file without any is refused),
   ``<ele>`` (orthometric: the GPX schema's "elevation", which receivers write above mean sea
-  level), ``<speed>`` (GPX 1.0) or a ``speed`` extension (Garmin TrackPointExtension, OsmAnd),
-  m/s; ``<fix>none</fix>`` points are skipped. GPX and TCX files are decoded as their byte
+  level), ``<speed>`` (GPX 1.0; also in a 1.1 file, where apps still write it) or a ``speed``
+  extension (Garmin TrackPointExtension, OsmAnd), m/s, and ``<course>`` (degrees; the same) or
+  a ``course`` (TrackPointExtension v2) or ``heading`` (OsmAnd) extension;
+  ``<fix>none</fix>`` points and My Tracks' pause/resume markers (latitude 100 or 200,
+  longitude 0) are skipped. GPX and TCX files are decoded as their byte
   order mark or XML declaration says (ISO-8859-1, UTF-16, ...).
 * **NMEA 0183** (pynmea2): the sentences of one epoch (same UTC time) are merged: RMC (status,
   position, speed in knots, course, date), GGA (fix quality, position, altitude above mean sea
@@ -39,7 +42,9 @@
   the ``Speed`` of the ActivityExtension TPX (m/s).
 * **CSV**: a header line, then one fix per line (comma, semicolon or tab separated, quoted
   values as the csv module reads them; in a ``;`` or tab separated file ``3,5`` is 3.5, a
-  decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped). A row without a
+  decimal-comma spreadsheet's number; ``#`` lines and blank lines skipped, but a ``#`` line
+  that names a time, a latitude and a longitude column is the header when the line after it
+  is none: OpenTracks' export, whose plain ``speed`` is in km/h). A row without a
   time or position (empty, ``nan``, ``null``: :data:`CSV_MISSING`) is no fix, skipped and
   counted; such an optional value is absent. Column names, case-insensitive
   (:data:`CSV_COLUMNS`), may carry a unit in brackets (``speed (km/h)`` is ``speed_kmh``,
@@ -209,6 +214,13 @@ def gpx_bad_number(text: str) -> str | None:
     return None
 
 
+# Google's My Tracks (and OpenTracks' exports before its own format) marked a pause as a
+# trackpoint at latitude 100, longitude 0 and a resume at latitude 200, longitude 0: not
+# positions (OpenTracks' GPXTrackImporterTest, legacy_gpx_pause_resume.gpx, restores them to a
+# segment break)
+MY_TRACKS_MARKERS = ((100.0, 0.0), (200.0, 0.0))
+
+
 def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
@@ -230,6 +242,7 @@ def read_gpx(path: Path) -> GnssTrack:
             segments.append([(k + i, p) for i, p in enumerate(segment.points, start=1)])
             k += len(segment.points)
     _gpx_times_gpxpy_left_out(b, text, segments)
+    plain = _gpx_speed_course_gpxpy_left_out(b, text, segments)
     segments.sort(key=_gpx_segment_start)
     for number, p in (x for seg in segments for x in seg):
         if p.time is None:
@@ -238,7 +251,18 @@ def read_gpx(path: Path) -> GnssTrack:
         if (p.type_of_gpx_fix or "").lower() == "none":
             b.skip("<fix>none</fix>", number)
             continue
-        speed = p.speed if p.speed is not None else _extension_speed(p.extensions)
+        if (float(p.latitude), float(p.longitude)) in MY_TRACKS_MARKERS:
+            b.skip("pause/resume marker (My Tracks: latitude 100 or 200, longitude 0)", number)
+            continue
+        left_out = plain.get(number, GpxSpeedCourse())
+        speed = next(
+            (x for x in (p.speed, left_out.speed_mps) if x is not None),
+            _extension_speed(p.extensions),
+        )
+        course = next(
+            (x for x in (p.course, left_out.course_deg) if x is not None),
+            _extension_course(p.extensions),
+        )
         b.add(
             number,
             _ns(p.time),
@@ -246,7 +270,7 @@ def read_gpx(path: Path) -> GnssTrack:
             float(p.longitude),
             math.nan if p.elevation is None else float(p.elevation),
             math.nan if speed is None else float(speed),
-            math.nan if p.course is None else float(p.course),
+            math.nan if course is None else float(course),
         )
     if k == 0:
         raise ValueError(
@@ -262,25 +286,12 @@ def _gpx_times_gpxpy_left_out(
     """gpxpy leaves a ``<time>`` it cannot parse out (None, as if there were none): such a time
     is read as ISO 8601 (``12:26:40,5Z``, ``12:26Z``: xsd:dateTime's forms), else it is one
     error naming the trackpoint."""
-    import xml.etree.ElementTree as ET
-
     if all(p.time is not None for seg in segments for _, p in seg):
         return
-
-    def local(e: ET.Element) -> str:
-        return str(e.tag).rsplit("}", 1)[-1]
-
-    raw = [
-        next((c.text for c in pt if local(c) == "time"), None)
-        for trk in ET.fromstring(text)
-        if local(trk) == "trk"
-        for seg in trk
-        if local(seg) == "trkseg"
-        for pt in seg
-        if local(pt) == "trkpt"
-    ]
-    if len(raw) != sum(len(seg) for seg in segments):
+    points = _gpx_trkpts(text, segments)
+    if points is None:
         return  # not the points gpxpy read: leave its reading as it is
+    raw = [next((c.text for c in pt if _local(c) == "time"), None) for pt in points]
     for number, p in (x for seg in segments for x in seg):
         t = (raw[number - 1] or "").strip()
         if p.time is None and t:
@@ -292,20 +303,98 @@ def _gpx_times_gpxpy_left_out(
                 ) from None
 
 
+def _local(e: Any) -> str:
+    """An XML element's name without its namespace."""
+    return str(e.tag).rsplit("}", 1)[-1]
+
+
+def _gpx_trkpts(text: str, segments: list[list[tuple[int, Any]]]) -> list[Any] | None:
+    """The ``<trkpt>`` elements of the file in file order (trackpoint k is element k - 1), or
+    None when they are not the points gpxpy read."""
+    import xml.etree.ElementTree as ET
+
+    points = [
+        pt
+        for trk in ET.fromstring(text)
+        if _local(trk) == "trk"
+        for seg in trk
+        if _local(seg) == "trkseg"
+        for pt in seg
+        if _local(pt) == "trkpt"
+    ]
+    return points if len(points) == sum(len(seg) for seg in segments) else None
+
+
+@dataclass(frozen=True)
+class GpxSpeedCourse:
+    """A trackpoint's ``<speed>`` (m/s) and ``<course>`` (degrees) elements; None: none."""
+
+    speed_mps: float | None = None
+    course_deg: float | None = None
+
+
+_GPX_PLAIN_SPEED = re.compile(r"<(speed|course)[\s>]")
+
+
+def _gpx_speed_course_gpxpy_left_out(
+    b: TrackBuilder, text: str, segments: list[list[tuple[int, Any]]]
+) -> dict[int, GpxSpeedCourse]:
+    """GPX 1.1 has no ``<speed>`` or ``<course>`` in ``<trkpt>`` (GPX 1.0 had them, in m/s and
+    degrees), but apps write them there in 1.1 files too, and gpxpy then leaves them out: they
+    are read from the XML, trackpoint number -> values; a value that is not a number is one
+    error naming the trackpoint."""
+    if all(p.speed is not None for seg in segments for _, p in seg):
+        return {}
+    if _GPX_PLAIN_SPEED.search(text) is None:
+        return {}  # none in the file (an unprefixed element of the GPX namespace)
+    points = _gpx_trkpts(text, segments)
+    if points is None:
+        return {}
+    out: dict[int, GpxSpeedCourse] = {}
+    for number, pt in enumerate(points, start=1):
+        values: dict[str, float] = {}
+        for c in pt:
+            name = _local(c)
+            if name not in ("speed", "course") or not (c.text or "").strip():
+                continue
+            try:
+                values[name] = float(c.text or "")
+            except ValueError:
+                raise b.error(
+                    number, f"<{name}> {(c.text or '').strip()!r} is not a number (GPX: a decimal)"
+                ) from None
+        if values:
+            out[number] = GpxSpeedCourse(values.get("speed"), values.get("course"))
+    return out
+
+
 def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
     """A segment's first time (ns; a segment without any time sorts last)."""
     return next((_ns(p.time) for _, p in segment if p.time is not None), 2**63 - 1)
 
 
-def _extension_speed(elements: list[Any]) -> float | None:
+def _extension_value(elements: list[Any], names: tuple[str, ...]) -> float | None:
+    """The first extension element (at any depth) named one of ``names`` (case-insensitive,
+    any namespace) that holds text, as a number (None: none, or not a number)."""
     for e in elements:
         for sub in e.iter():
-            if str(sub.tag).rsplit("}", 1)[-1].lower() == "speed" and sub.text:
+            if _local(sub).lower() in names and sub.text:
                 try:
                     return float(sub.text)
                 except ValueError:
                     return None
     return None
+
+
+def _extension_speed(elements: list[Any]) -> float | None:
+    """A trackpoint's speed extension, m/s (Garmin TrackPointExtension, OsmAnd)."""
+    return _extension_value(elements, ("speed",))
+
+
+def _extension_course(elements: list[Any]) -> float | None:
+    """A trackpoint's course extension, degrees (Garmin TrackPointExtension v2 ``course``,
+    OsmAnd ``heading``)."""
+    return _extension_value(elements, ("course", "heading"))
 
 
 # --- NMEA 0183 ---------------------------------------------------------------------------------
@@ -998,6 +1087,7 @@ CSV_COLUMNS: dict[str, dict[str, float]] = {
         "time_ms": 1e-3,
         "unixtimemillis": 1e-3,
         "timestamp_ms": 1e-3,
+        "utc_ms": 1e-3,  # Telemetry Overlay's custom CSV: utc (ms)
         "utc_t": 1.0,  # GPSBabel's unicsv: utc_d (YYYY/MM/DD) + utc_t (hh:mm:ss[.f])
     },
     # a date beside a time of day (``date,time``: 2020-09-13 + 12:26:40 or 122640)
@@ -1126,18 +1216,33 @@ def read_csv(path: Path) -> GnssTrack:
     cols: dict[str, tuple[int, float, str]] | None = None
     sep = ","
     width = 0
+    # a '#' line naming a time, a latitude and a longitude column before the header: the header
+    # when the next line is none (OpenTracks' export writes it so), else a comment
+    hash_header: tuple[int, str] | None = None
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
-        if not line or line.startswith("#"):
+        if not line:
+            continue
+        if line.startswith("#"):
+            if cols is None and _names_a_header(line.removeprefix("#")):
+                hash_header = (number, line.removeprefix("#"))
             continue
         if cols is None:
-            sep = csv_separator(line)
-            names = [c.strip().lower() for c in next(csv.reader([line], delimiter=sep))]
+            at, header, is_header = number, line, True
+            if hash_header is not None and not _names_a_header(line):
+                (at, header), is_header = hash_header, False
+            sep = csv_separator(header)
+            names = [c.strip().lower() for c in next(csv.reader([header], delimiter=sep))]
             width = len(names)
             while width and not names[width - 1]:
                 width -= 1  # a separator at the end of the header: no column
-            cols = _csv_header(path, number, names)
-            continue
+            cols = _csv_header(path, at, names)
+            if "trackpoint_type" in names and cols.get("speed", (0, 0.0, ""))[2] == "speed":
+                # OpenTracks' CSV export (CSVTrackExporter) writes its plain ``speed`` in km/h
+                # (TrackPoint.getSpeed().toKMH()), its header after a '#'
+                cols["speed"] = (cols["speed"][0], KMH, "speed")
+            if is_header:
+                continue
         fields = csv_fields(line, sep)
         if len(fields) > width and not any(fields[width:]):
             fields = fields[:width]  # a separator (or empty cells) at the end of the row
@@ -1192,6 +1297,20 @@ def read_csv(path: Path) -> GnssTrack:
         else "msl"
     )
     return b.build(ref)
+
+
+def _names_a_header(text: str) -> bool:
+    """Whether a CSV line names a time, a latitude and a longitude column (a header)."""
+    import csv
+
+    names = [c.strip().lower() for c in next(csv.reader([text], delimiter=csv_separator(text)))]
+    roles: set[str] = set()
+    for i, name in enumerate(names):
+        try:
+            roles.update(role for role, _, _ in csv_roles(Path(), 0, i, name))
+        except ValueError:
+            continue  # a known name in a unit the reader does not take: not counted
+    return {"time", "lat", "lon"} <= roles
 
 
 # a coordinate with its hemisphere letter before or after it (31.765973N, W 0.5)

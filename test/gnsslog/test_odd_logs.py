@@ -412,3 +412,122 @@ def test_seconds_since_the_start_are_seconds_at_any_step(tmp_path: Path, step: i
     rows = "\n".join(f"{k * step},{51.0 + k * 1e-4},5.0" for k in range(300 // step + 1))
     t = read_log(_csv(tmp_path, "s.csv", "time,lat,lon\n" + rows + "\n"))
     assert t.time_ns[-1] == (300 // step) * step * 10**9
+
+
+def test_a_csv_time_in_ms_named_with_its_unit_in_brackets(tmp_path: Path) -> None:
+    """Telemetry Overlay's custom CSV (written e.g. by rkd-telemetry-extractor from a
+    Race-Keeper logger): ``utc (ms)`` is the Unix time in milliseconds, beside ``lat (deg)``,
+    ``speed (m/s)`` and a second speed in km/h."""
+    head = "utc (ms),lat (deg),lon (deg),speed (m/s),alt (m),heading (deg),speed (km/h)\n"
+    rows = [f"{(T0 * 1000 + 32 * k)},{51.0 + k * 1e-5},5.0,24.0,256.5,0.0,86.4" for k in range(3)]
+    t = read_log(_csv(tmp_path, "overlay.csv", head + "\n".join(rows) + "\n"))
+    # ms since the epoch as a float of seconds: to well within 1 us
+    np.testing.assert_allclose(t.time_ns - int(T0) * 10**9, [0, 32e6, 64e6], rtol=0, atol=1e3)
+    np.testing.assert_allclose(t.speed_mps, 24.0, rtol=1e-12)  # the m/s column, listed first
+    np.testing.assert_allclose(t.height_m, 256.5)
+
+
+def test_gpx_1_1_points_with_the_speed_and_course_elements_of_gpx_1_0(tmp_path: Path) -> None:
+    """GPX 1.1 dropped ``<speed>`` and ``<course>``, but apps still write them in ``<trkpt>``
+    (rkd-telemetry-extractor, the Cruiser app of OpenTracks' test file); gpxpy leaves them out
+    of a 1.1 file. They are read: 12.5 m/s and 30 degrees, where the positions (10 m/s due
+    north) would give other values."""
+    from .logs import iso
+
+    pts = "".join(
+        f'<trkpt lat="{51.0 + k * 8.988e-5:.8f}" lon="5.0"><ele>10</ele><time>{iso(T0 + k)}</time>'
+        f"<sat>19</sat><speed>12.5</speed><course>30</course></trkpt>"
+        for k in range(4)
+    )
+    p = tmp_path / "s.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{pts}</trkseg></trk></gpx>", encoding="utf-8")
+    t = read_log(p)
+    np.testing.assert_allclose(t.speed_mps, 12.5, rtol=1e-12)
+    np.testing.assert_allclose(t.course_deg, 30.0, rtol=1e-12)
+    bad = pts.replace("<speed>12.5</speed>", "<speed>fast</speed>", 1)
+    p.write_text(f"{_GPX}<trk><trkseg>{bad}</trkseg></trk></gpx>", encoding="utf-8")
+    with pytest.raises(ValueError) as exc:
+        read_log(p)
+    assert str(exc.value) == f"{p}: trackpoint 1: <speed> 'fast' is not a number (GPX: a decimal)"
+
+
+def test_an_opentracks_csv_export_with_its_header_after_a_hash(tmp_path: Path) -> None:
+    """OpenTracks' CSV export (its CSVTrackExporter): the header line starts with '#', times are
+    ISO 8601 with the phone's UTC offset, rows that mark segments have no position, and the plain
+    ``speed`` column is in km/h (``TrackPoint.getSpeed().toKMH()``)."""
+    head = (
+        "#time,trackpoint_type,latitude,longitude,altitude,accuracy_horizontal,"
+        "accuracy_vertical,speed,altitude_gain,altitude_loss,sensor_distance,heartrate,cadence,"
+        "power\n"
+    )
+    rows = ['"2020-09-13T14:26:39+02:00","SEGMENT_START_MANUAL",,,,,,,,,,,,']
+    rows += [
+        f'"2020-09-13T14:26:{40 + k}+02:00","TRACKPOINT",{51.0 + k * 1.3482e-4:.7f},5.0,20.0,4,,'
+        "54,0,0,,,,"
+        for k in range(4)  # 15.0 m/s due north (111.25 km per degree of latitude at 51 N)
+    ]
+    rows += ['"2020-09-13T14:26:44+02:00","SEGMENT_END_MANUAL",,,,,,,,,,,,']
+    t = read_log(_csv(tmp_path, "opentracks.csv", head + "\n".join(rows) + "\n"))
+    assert t.time_ns.tolist() == [(int(T0) + k) * 10**9 for k in range(4)]  # 12:26:40Z on
+    np.testing.assert_allclose(t.speed_mps, 15.0, rtol=1e-12)  # 54 km/h
+    assert t.skipped == {"no position": 2}
+
+
+@pytest.mark.parametrize(
+    "extension",
+    [
+        # OsmAnd (its GPX documentation, "Details of a Track Point")
+        "<extensions><heading>30</heading><speed>12.5</speed></extensions>",
+        # Garmin TrackPointExtension v2
+        '<extensions><gpxtpx:TrackPointExtension xmlns:gpxtpx="http://www.garmin.com/xmlschemas/'
+        'TrackPointExtension/v2"><gpxtpx:speed>12.5</gpxtpx:speed><gpxtpx:course>30'
+        "</gpxtpx:course></gpxtpx:TrackPointExtension></extensions>",
+    ],
+)
+def test_gpx_course_extensions_give_the_course(tmp_path: Path, extension: str) -> None:
+    """OsmAnd writes a trackpoint's course as a ``heading`` extension, Garmin's
+    TrackPointExtension v2 as ``course``: 30 degrees where the positions go due north."""
+    from .logs import iso
+
+    pts = "".join(
+        f'<trkpt lat="{51.0 + k * 1.1236e-4:.8f}" lon="5.0"><time>{iso(T0 + k)}</time>'
+        f"{extension}</trkpt>"
+        for k in range(4)
+    )
+    p = tmp_path / "x.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{pts}</trkseg></trk></gpx>", encoding="utf-8")
+    t = read_log(p)
+    np.testing.assert_allclose(t.speed_mps, 12.5, rtol=1e-12)
+    np.testing.assert_allclose(t.course_deg, 30.0, rtol=1e-12)
+
+
+def test_my_tracks_pause_and_resume_markers_in_a_gpx_are_skipped(tmp_path: Path) -> None:
+    """Google's My Tracks and OpenTracks before its own format wrote a pause as a trackpoint at
+    latitude 100, longitude 0 and a resume at latitude 200, longitude 0 (OpenTracks'
+    GPXTrackImporterTest restores them to a segment break): not positions, so skipped and
+    counted; any other latitude beyond 90 degrees stays an error."""
+    from .logs import iso
+
+    def pt(k: int, lat: float, lon: float = 5.0) -> str:
+        return f'<trkpt lat="{lat}" lon="{lon}"><time>{iso(T0 + k)}</time></trkpt>'
+
+    drive = [pt(k, 51.0 + k * 1e-4) for k in range(3)]
+    markers = [pt(3, 100.0, 0.0), pt(4, 200.0, 0.0)]
+    later = [pt(k, 51.0 + k * 1e-4) for k in range(5, 8)]
+    p = tmp_path / "mytracks.gpx"
+    p.write_text(f"{_GPX}<trk><trkseg>{''.join(drive + markers + later)}</trkseg></trk></gpx>")
+    t = read_log(p)
+    assert t.n == 6
+    assert sum(t.skipped.values()) == 2 and list(t.first_skipped.values()) == [4]
+    p.write_text(f"{_GPX}<trk><trkseg>{''.join([*drive, pt(3, 100.0)])}</trkseg></trk></gpx>")
+    with pytest.raises(ValueError, match=r"trackpoint 4: latitude 100.0 is not a number in"):
+        read_log(p)
+
+
+def test_a_comment_naming_the_columns_before_the_header_is_a_comment(tmp_path: Path) -> None:
+    """A '#' line that names the columns is the header only when no header follows it: a file
+    whose comment describes the columns and whose next line is the header reads that header."""
+    text = "# time_s,lat,lon\ntime_s,lat,lon,speed_kmh\n0,51,5,36\n1,51.0001,5,36\n"
+    t = read_log(_csv(tmp_path, "c.csv", text))
+    assert t.n == 2
+    np.testing.assert_allclose(t.speed_mps, 10.0, rtol=1e-12)
