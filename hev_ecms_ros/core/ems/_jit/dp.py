@@ -3,6 +3,13 @@ effort where no candidate is feasible), each sample's candidate columns, the bac
 (every candidate over the grid SoCs of a band at once) and the forward pass from the true SoC.
 The interpolation of the cost-to-go is ``dp._interp``'s, operation for operation.
 
+The backward pass prices a candidate's battery step and interpolation at every node of the band
+in one loop (``_step_min``) on the cell offset of the band's middle node, checked at every
+node; ``_dp_next`` and ``_dp_min`` price the few candidate-stages where it does not hold. The
+loop is kept in ``dp_backward`` itself (inlined) with unsigned indices: a call with arrays per
+candidate costs numba a reference count per array, and a signed index a negative-index test
+that keeps the loop from being vectorised.
+
 The band (``dp_band``): the optimal plan from the initial SoC reads the cost-to-go only at
 the grid SoCs reachable from it, so the backward pass computes each sample's row over a node
 interval [lo_k, hi_k] that holds them (from the sample's extreme candidate battery powers).
@@ -459,59 +466,148 @@ def dp_floor(pb, sv, col_ptr, col_idx, grid, b_end, dt, P):  # type: ignore[no-u
     return fl
 
 
+# dp_backward's node arrays are padded by PAD nodes past the grid: every band's loop runs over
+# whole vectors (a multiple of PAD nodes, the vector width times the compiler's unroll), no
+# scalar tail; the nodes past the band compute values no one reads
+PAD = 16
+
+
+@njit(cache=True, inline="always")
+def _pad(x, size):  # type: ignore[no-untyped-def]
+    """``x`` followed by copies of its last value up to ``size`` values."""
+    out = np.empty(size)
+    out[: x.size] = x
+    out[x.size :] = x[x.size - 1]
+    return out
+
+
+@njit(cache=True, inline="always")
+def _step_min(  # type: ignore[no-untyped-def]
+    p_tot, fuel, a, e, ep, voc, r, h, i_dis, i_chg, cs, gm, jp, base, s, fpos, buf, ob, ol, feasible
+):
+    """One candidate (P_b + P_aux ``p_tot``, stage energy ``fuel``) at the band's nodes a..e - 1
+    in one pass (the loop runs on to ``ep``, a whole number of vectors): node_step, then
+    _dp_min's interpolation and minimum on the assumption that node x reads the cell x + ``s``
+    (``jp[base + x]`` is J_{k+1} at that cell; ``r``, ``h`` the nodes' R and 1/(2R) of the
+    candidate's sign; ``cs`` grid_scales; ``gm`` the grid's last node as a float). The lower of
+    ``buf[ob + x]`` and the candidate's total into ``buf[ol + x]``, ``feasible[x]`` set where
+    it is feasible. Returns whether the assumption held: every node on the grid (use 1 of
+    _dp_next) lies in its cell x + s, at most the highest cell (then each one's cell is
+    _grid_cell's, and every node's value is _dp_min's); else the caller prices it again.
+    Indices unsigned: no negative-index test per read, so the loop is vectorised."""
+    c, lim_lo, lim_hi = cs
+    top = gm + 1e-9
+    ctop = gm - 1.0
+    bad = False
+    for x in range(a, ep):
+        xf = float(x)
+        pos, v1 = node_step(p_tot, xf, voc[x], r[x], h[x], i_dis[x], i_chg[x], c, lim_lo, lim_hi)
+        p = min(max(pos, 0.0), gm)
+        on_grid = (v1 == 0) & (pos >= -1e-9) & (pos <= top)
+        lo = xf + s
+        bad |= on_grid & ((p < lo) | (p >= lo + 1.0) | (lo > ctop)) & (x < e)
+        f = p - lo
+        f = 0.0 if f < 1e-9 else (1.0 if f > 1.0 - 1e-9 else f)
+        ja, jb = jp[base + x], jp[base + x + np.uint64(1)]
+        up = (f >= 1.0) | ((ja == np.inf) & (p >= fpos))  # selects, no branch
+        val = ja if f <= 0.0 else (jb if up else ja * (1.0 - f) + jb * f)
+        total = fuel + (np.inf if math.isnan(val) else val)
+        bt = buf[ob + x]
+        buf[ol + x] = total if (on_grid & (total < bt)) else bt
+        feasible[x] |= v1 == 0
+    return not bad
+
+
 @njit(cache=True)
 def dp_backward(  # type: ignore[no-untyped-def]
     pf, pb, sv, ts, mt, col_ptr, col_idx, grid, j_end, fl, s_min, step, dt, bflags, P, lo, hi
 ):
     """The cost-to-go table (n + 1, G) of dp.solve_dp (``col_ptr``/``col_idx``: each sample's
     candidate columns, CSR; ``fl`` each row's feasible floor, dp_floor) over each row's band
-    lo[k]..hi[k] (OUTSIDE elsewhere): per sample,
-    candidate by candidate over the band at once (_dp_next, _dp_min; the minimum over the
-    candidates is the same whatever the order), the best effort where no candidate is
-    feasible at a node (node_step's test). Returns (table, whether no band node depends on a
-    node outside its band)."""
+    lo[k]..hi[k] (OUTSIDE elsewhere): per sample, candidate by candidate over the band at once
+    (the minimum over the candidates is the same whatever the order), the best effort where no
+    candidate is feasible at a node (node_step's test). Returns (table, whether no band node
+    depends on a node outside its band).
+
+    A candidate's next SoC moves by about one node per node, so its nodes on the grid nearly
+    always read the cells x + s for one offset s (_dp_min's single run): s is taken from the
+    band's middle node and the candidate priced in one pass on it (_step_min), which checks
+    it; where it does not hold (a few candidate-stages per plan) the candidate is priced again
+    by _dp_next and _dp_min. Everything a candidate-stage touches is indexed in arrays of this
+    function (no array passed per candidate: numba counts references per array argument)."""
     sc = P.sc
     n = pf.shape[0]
     g = grid.size
+    gp = g + PAD
     jtab = np.full((n + 1, g), OUTSIDE)
     jtab[n, lo[n] : hi[n] + 1] = j_end[lo[n] : hi[n] + 1]
     voc, r_dis, r_chg, h_dis, h_chg, i_dis, i_chg = grid_nodes(grid, P)
+    voc, r_dis, r_chg = _pad(voc, gp), _pad(r_dis, gp), _pad(r_chg, gp)
+    h_dis, h_chg, i_dis, i_chg = _pad(h_dis, gp), _pad(h_chg, gp), _pad(i_dis, gp), _pad(i_chg, gp)
     cs = grid_scales(s_min, step, dt, sc)
-    xpos = np.arange(g).astype(np.float64)  # the nodes' own grid positions
-    feasible = np.empty(g, dtype=np.bool_)
+    gm = g - 1.0
+    aux = sc[S_AUX]
+    xpos = np.arange(g).astype(np.float64)  # the nodes' own grid positions (_dp_next)
+    feasible = np.zeros(gp, dtype=np.bool_)
     pcs = np.empty(g)
     use = np.empty(g, dtype=np.int64)
-    alt = np.empty(g)  # _dp_min writes the lower costs into the other of row and alt
+    # J_{k+1} with g nodes of ∞ either side: jp[g + s + x] is J_{k+1}[x + s] for any offset
+    # |s| < g of a node x < gp (the value read where the offset does not hold is never used)
+    jp = np.full(3 * g + PAD + 1, np.inf)
+    buf = np.full(2 * gp, np.inf)  # the lowest costs so far and the candidate's, by turns
     inside = True
     for k in range(n - 1, -1, -1):
         cols = col_idx[col_ptr[k] : col_ptr[k + 1]]
         j_next = jtab[k + 1]
+        jp[g : 2 * g] = j_next
         fpos = (fl[k + 1] - s_min) / step
-        a, e = lo[k], hi[k] + 1
-        row = jtab[k, a:e]  # views of the band: loops from 0 (those numba vectorises)
-        row[:] = np.inf
-        other = alt[: e - a]
-        in_row = True  # the lowest costs so far are in row (else in other)
-        fs = feasible[a:e]
-        fs[:] = False
-        xs, vs, rd, rc = xpos[a:e], voc[a:e], r_dis[a:e], r_chg[a:e]
-        hd, hc, idis, ichg = h_dis[a:e], h_chg[a:e], i_dis[a:e], i_chg[a:e]
+        la, le = lo[k], hi[k] + 1
+        a, e = np.uint64(la), np.uint64(le)
+        ep = np.uint64(la + (le - la + PAD - 1) // PAD * PAD)
+        xm = (la + le - 1) // 2  # the band's middle node
+        ob, ol = 0, gp
+        buf[la:le] = np.inf
+        feasible[la:le] = False
         for q in range(cols.size):
             jc = cols[q]
             if sv[k, jc] != 0:  # infeasible at every SoC
                 continue
-            _dp_next(pb[k, jc], xs, vs, rd, rc, hd, hc, idis, ichg, cs, sc, pcs, use, g)
-            if in_row:
-                _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, row, other, fs)
+            p_tot = pb[k, jc] + aux
+            fuel = pf[k, jc] * dt
+            dis = p_tot > 0.0
+            rm, hm = (r_dis[xm], h_dis[xm]) if dis else (r_chg[xm], h_chg[xm])
+            pm = node_step(
+                p_tot, float(xm), voc[xm], rm, hm, i_dis[xm], i_chg[xm], cs[0], cs[1], cs[2]
+            )[0]
+            cell = np.int64(min(math.floor(min(max(pm, 0.0), gm)), gm - 1.0))  # _grid_cell's
+            s = min(max(cell - xm, 1 - g), g - 1)
+            base = np.uint64(g + s)
+            if dis:
+                ok = _step_min(
+                    p_tot, fuel, a, e, ep, voc, r_dis, h_dis, i_dis, i_chg, cs, gm, jp, base,
+                    float(s), fpos, buf, np.uint64(ob), np.uint64(ol), feasible,
+                )  # fmt: skip
             else:
-                _dp_min(pf[k, jc] * dt, j_next, fpos, pcs, use, other, row, fs)
-            in_row = not in_row
-        if not in_row:
-            row[:] = other
-        for x in range(e - a):
-            if not fs[x]:  # rare: no candidate feasible at the node, the best effort
+                ok = _step_min(
+                    p_tot, fuel, a, e, ep, voc, r_chg, h_chg, i_dis, i_chg, cs, gm, jp, base,
+                    float(s), fpos, buf, np.uint64(ob), np.uint64(ol), feasible,
+                )  # fmt: skip
+            if not ok:  # the general scan, from the same lowest costs
+                _dp_next(
+                    pb[k, jc], xpos[la:le], voc[la:le], r_dis[la:le], r_chg[la:le],
+                    h_dis[la:le], h_chg[la:le], i_dis[la:le], i_chg[la:le], cs, sc, pcs, use, g,
+                )  # fmt: skip
+                _dp_min(
+                    fuel, j_next, fpos, pcs[: le - la], use[: le - la], buf[ob + la : ob + le],
+                    buf[ol + la : ol + le], feasible[la:le],
+                )  # fmt: skip
+            ob, ol = ol, ob
+        row = jtab[k]
+        for x in range(a, e):
+            row[x] = buf[np.uint64(ob) + x]
+            if not feasible[x]:  # rare: no candidate feasible at the node, the best effort
                 row[x] = best_effort(
-                    pf[k], pb[k], sv[k], ts[k], mt[k], grid[a + x], j_next, fpos, s_min, step,
+                    pf[k], pb[k], sv[k], ts[k], mt[k], grid[x], j_next, fpos, s_min, step,
                     dt, bflags, P,
                 )[0]  # fmt: skip
             inside &= not row[x] < OUTSIDE_READ
