@@ -426,7 +426,7 @@ def solve_dp(
         )
         j0 = float(_interp(jt[0], np.array([s0]), p.soc_min, p.soc_step, fl[0])[0])
         _check_j0(j0, s0, target, p)
-        res = kernels.evaluate(pk, st.shaft_speed, st.shaft_torque, mt, soc[:n], dt)
+        res = kernels.evaluate_rows(pk, st, mt, soc[:n], dt)  # from the table's sample constants
         from hev_ecms_ros.core.ems._jit.dp import OUTSIDE_READ
 
         lam = costate_along(jt, soc, p, OUTSIDE_READ)

@@ -615,7 +615,9 @@ def test_standstill_equals_reference_also_at_the_soc_limit(cost: str) -> None:
 def test_dp_columns_are_the_numpy_columns() -> None:
     """kernels.dp_columns against solve_dp's numpy construction (flatnonzero, numpy.unique's
     first occurrences) on scenario 1's candidates, with rows forced to have no feasible
-    candidate and repeated torques."""
+    candidate, repeated torques, and rows whose torques are not in rising order (reversed, or
+    an earlier torque repeated further on: the kernel's search, not its one comparison for a
+    rising row)."""
     from hev_ecms_ros.core.cycles import observed
     from hev_ecms_ros.core.ems.candidates import build_candidates
     from hev_ecms_ros.core.scenario import scenario_cycle
@@ -630,6 +632,10 @@ def test_dp_columns_are_the_numpy_columns() -> None:
     sv[::7] = 1  # rows without a SoC-independently feasible candidate: all columns kept
     mt = st.motor_torque.copy()
     mt[::5, 3:9] = mt[::5, 2:3]  # repeats of an earlier torque
+    mt[1::5] = mt[1::5, ::-1]  # falling rows
+    mt[2::5, 40] = mt[2::5, 5]  # a torque repeated after others
+    mt[3::10, 30:] = mt[3::10, 30:][:, ::-1]  # rising, then falling
+    mt[3::10, 45] = mt[3::10, 31]
     ptr, idx = kernels._jit().dp_columns(sv, mt)
     for k in range(mt.shape[0]):
         ok = np.flatnonzero(sv[k] == 0)

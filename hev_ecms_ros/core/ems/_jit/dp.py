@@ -260,7 +260,9 @@ def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
     """dp.solve_dp's candidate columns of every row as CSR (ptr (n + 1,), idx): the columns
     without a SoC-independent violation (all of them where none is left), each dropped when
     its motor torque equals (==) that of an earlier kept one; in column order. The columns of
-    numpy.unique's first occurrences, sorted (finite torques)."""
+    numpy.unique's first occurrences, sorted (finite torques). In a row whose torques do not
+    decrease (build_candidates' grid) the kept ones do not either, so a torque equal to an
+    earlier kept one equals the last kept: one comparison instead of the search."""
     n, c = mt.shape
     ptr = np.empty(n + 1, dtype=np.int64)
     idx = np.empty(n * c, dtype=np.int64)
@@ -272,15 +274,21 @@ def dp_columns(sv, mt):  # type: ignore[no-untyped-def]
             if sv[k, j] == 0:
                 any_ok = True
                 break
+        rising = True
+        for j in range(1, c):
+            rising &= mt[k, j - 1] <= mt[k, j]
         for j in range(c):
             if any_ok and sv[k, j] != 0:
                 continue
             t = mt[k, j]
             dup = False
-            for e in range(ptr[k], m):
-                if mt[k, idx[e]] == t:
-                    dup = True
-                    break
+            if rising:
+                dup = m > ptr[k] and mt[k, idx[m - 1]] == t
+            else:
+                for e in range(ptr[k], m):
+                    if mt[k, idx[e]] == t:
+                        dup = True
+                        break
             if not dup:
                 idx[m] = j
                 m += 1
