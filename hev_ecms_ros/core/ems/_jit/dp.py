@@ -491,18 +491,19 @@ def _pad(x, size):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, inline="always")
 def _step_min(  # type: ignore[no-untyped-def]
-    p_tot, fuel, a, e, ep, voc, r, h, i_dis, i_chg, cs, gm, jp, base, s, fpos, buf, ob, ol, feasible
+    p_tot, fuel, a, ep, voc, r, h, i_dis, i_chg, cs, gm, jp, base, s, fpos, buf, ob, ol, feasible
 ):
-    """One candidate (P_b + P_aux ``p_tot``, stage energy ``fuel``) at the band's nodes a..e - 1
-    in one pass (the loop runs on to ``ep``, a whole number of vectors): node_step, then
-    _dp_min's interpolation and minimum on the assumption that node x reads the cell x + ``s``
+    """One candidate (P_b + P_aux ``p_tot``, stage energy ``fuel``) at the nodes a..ep - 1 (the
+    band and its padding to a whole number of vectors) in one pass: node_step, then _dp_min's
+    interpolation and minimum on the assumption that node x reads the cell x + ``s``
     (``jp[base + x]`` is J_{k+1} at that cell; ``r``, ``h`` the nodes' R and 1/(2R) of the
     candidate's sign; ``cs`` grid_scales; ``gm`` the grid's last node as a float). The lower of
-    ``buf[ob + x]`` and the candidate's total into ``buf[ol + x]``, ``feasible[x]`` set where
-    it is feasible. Returns whether the assumption held: every node on the grid (use 1 of
+    ``buf[ob + x]`` and the candidate's total into ``buf[ol + x]``, ``feasible[x]`` set to 1
+    where it is feasible. Returns whether the assumption held: every node on the grid (use 1 of
     _dp_next) lies in its cell x + s, at most the highest cell (then each one's cell is
-    _grid_cell's, and every node's value is _dp_min's); else the caller prices it again.
-    Indices unsigned: no negative-index test per read, so the loop is vectorised."""
+    _grid_cell's, and every node's value is _dp_min's); else the caller prices it again (the
+    padding's nodes are checked too: a miss there only costs that repeat). Indices unsigned: no
+    negative-index test per read, so the loop is vectorised."""
     c, lim_lo, lim_hi = cs
     top = gm + 1e-9
     ctop = gm - 1.0
@@ -513,7 +514,7 @@ def _step_min(  # type: ignore[no-untyped-def]
         p = min(max(pos, 0.0), gm)
         on_grid = (v1 == 0) & (pos >= -1e-9) & (pos <= top)
         lo = xf + s
-        bad |= on_grid & ((p < lo) | (p >= lo + 1.0) | (lo > ctop)) & (x < e)
+        bad |= on_grid & ((p < lo) | (p >= lo + 1.0) | (lo > ctop))
         f = p - lo
         f = 0.0 if f < 1e-9 else (1.0 if f > 1.0 - 1e-9 else f)
         ja, jb = jp[base + x], jp[base + x + np.uint64(1)]
@@ -522,7 +523,7 @@ def _step_min(  # type: ignore[no-untyped-def]
         total = fuel + (np.inf if math.isnan(val) else val)
         bt = buf[ob + x]
         buf[ol + x] = total if (on_grid & (total < bt)) else bt
-        feasible[x] |= v1 == 0
+        feasible[x] |= 1 if v1 == 0 else 0  # an int64 per node: no byte-wise update
     return not bad
 
 
@@ -556,7 +557,7 @@ def dp_backward(  # type: ignore[no-untyped-def]
     gm = g - 1.0
     aux = sc[S_AUX]
     xpos = np.arange(g).astype(np.float64)  # the nodes' own grid positions (_dp_next)
-    feasible = np.zeros(gp, dtype=np.bool_)
+    feasible = np.zeros(gp, dtype=np.int64)  # 1: some candidate feasible at the node
     pcs = np.empty(g)
     use = np.empty(g, dtype=np.int64)
     # J_{k+1} with g nodes of ∞ either side: jp[g + s + x] is J_{k+1}[x + s] for any offset
@@ -575,7 +576,7 @@ def dp_backward(  # type: ignore[no-untyped-def]
         xm = (la + le - 1) // 2  # the band's middle node
         ob, ol = 0, gp
         buf[la:le] = np.inf
-        feasible[la:le] = False
+        feasible[la:le] = 0
         for q in range(cols.size):
             jc = cols[q]
             if sv[k, jc] != 0:  # infeasible at every SoC
@@ -592,12 +593,12 @@ def dp_backward(  # type: ignore[no-untyped-def]
             base = np.uint64(g + s)
             if dis:
                 ok = _step_min(
-                    p_tot, fuel, a, e, ep, voc, r_dis, h_dis, i_dis, i_chg, cs, gm, jp, base,
+                    p_tot, fuel, a, ep, voc, r_dis, h_dis, i_dis, i_chg, cs, gm, jp, base,
                     float(s), fpos, buf, np.uint64(ob), np.uint64(ol), feasible,
                 )  # fmt: skip
             else:
                 ok = _step_min(
-                    p_tot, fuel, a, e, ep, voc, r_chg, h_chg, i_dis, i_chg, cs, gm, jp, base,
+                    p_tot, fuel, a, ep, voc, r_chg, h_chg, i_dis, i_chg, cs, gm, jp, base,
                     float(s), fpos, buf, np.uint64(ob), np.uint64(ol), feasible,
                 )  # fmt: skip
             if not ok:  # the general scan, from the same lowest costs
@@ -613,7 +614,7 @@ def dp_backward(  # type: ignore[no-untyped-def]
         row = jtab[k]
         for x in range(a, e):
             row[x] = buf[np.uint64(ob) + x]
-            if not feasible[x]:  # rare: no candidate feasible at the node, the best effort
+            if feasible[x] == 0:  # rare: no candidate feasible at the node, the best effort
                 row[x] = best_effort(
                     pf[k], pb[k], sv[k], ts[k], mt[k], grid[x], j_next, fpos, s_min, step,
                     dt, bflags, P,
