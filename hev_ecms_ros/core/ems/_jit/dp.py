@@ -475,8 +475,9 @@ def dp_floor(pb, sv, col_ptr, col_idx, grid, b_end, dt, P):  # type: ignore[no-u
 
 
 # dp_backward's node arrays are padded by PAD nodes past the grid: every band's loop runs over
-# whole vectors (a multiple of PAD nodes, the vector width times the compiler's unroll), no
-# scalar tail; the nodes past the band compute values no one reads
+# a multiple of PAD nodes, whole vectors with no scalar tail (the compiled loop takes 16 nodes
+# per step with 8-wide vectors, 8 with 4-wide ones); the nodes past the band are priced into
+# values no one reads
 PAD = 16
 
 
