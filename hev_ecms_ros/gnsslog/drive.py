@@ -79,6 +79,7 @@ class ImportRules:
     @classmethod
     def from_config(cls) -> ImportRules:
         from hev_ecms_ros.core.config import check_keys, check_range, load_yaml
+        from hev_ecms_ros.core.cycles.files import drive_max_gap_s
         from hev_ecms_ros.core.onboard.quality import InputLimits
 
         data = load_yaml("gnss_import")
@@ -96,7 +97,7 @@ class ImportRules:
             check_range("gnss", "max_gap_s", gnss["max_gap_s"], 0.0, 3600.0),
             limits.max_accel,
             limits.max_speed,
-            check_range("gnss_import", "drive_max_gap_s", data["drive_max_gap_s"], 0.0, 1e6),
+            drive_max_gap_s(),
             check_range("gnss_import", "jump_span_s", data["jump_span_s"], 0.0, 3600.0),
             check_range("gnss_import", "speed_span_s", data["speed_span_s"], 0.0, 60.0),
         )
@@ -293,8 +294,6 @@ def clock_glitches(track: GnssTrack, rules: ImportRules) -> GnssTrack:
     while 2 or more can be a short one (nothing in the config bounds a drive's length), and
     stay a drive of their own (``--drive N``); so does a fix out of reach (a real second
     drive's first fix)."""
-    import dataclasses
-
     n = track.n
     t = track.time_ns
     far = np.diff(t) > rules.drive_max_gap_s * NS_PER_S
@@ -322,10 +321,62 @@ def clock_glitches(track: GnssTrack, rules: ImportRules) -> GnssTrack:
         return track
     keep = np.ones(n, dtype=np.bool_)
     keep[glitch] = False
+    return _without(track, keep, CLOCK_GLITCH)
+
+
+# the kind of place a format's ``GnssTrack.line`` counts
+WHERE = {"gpx": "trackpoint", "tcx": "trackpoint", "fit": "message"}
+
+
+def implausible_speeds(track: GnssTrack, rules: ImportRules) -> GnssTrack:
+    """``track`` without the fixes whose logged speed is above the vehicle's top speed
+    (``rules.max_speed_mps``, config/vehicle.yaml: the bound above which the onboard quality
+    check calls a speed implausible, ``core.onboard.quality``), counted as skipped with the
+    first one's line or record: no speed the vehicle drove, but a corrupt field (a flipped byte
+    of a FIT file, a spreadsheet's 1e308), which would otherwise be the cycle's speed there.
+    When more than half the fixes that have a logged speed are above it, the log is not this
+    vehicle's drive or its speeds are in another unit than the one read: ValueError naming the
+    first."""
+    v = track.speed_mps
+    with np.errstate(invalid="ignore"):
+        fast = v > rules.max_speed_mps  # NaN (no logged speed): not fast
+    if not fast.any():
+        return track
+    top_kmh = rules.max_speed_mps * 3.6
+    first = int(np.argmax(fast))
+    where = f"{WHERE.get(track.format, 'line')} {int(track.line[first])}"
+    if 2 * int(fast.sum()) > int(np.isfinite(v).sum()):
+        raise ValueError(
+            f"{track.source}: {where}: {int(fast.sum())} of {int(np.isfinite(v).sum())} fixes "
+            f"have a logged speed above the vehicle's top speed ({top_kmh:.1f} km/h, "
+            f"config/vehicle.yaml; e.g. {v[first] * 3.6:.4g} km/h): not this vehicle's drive, or "
+            "its speeds are in another unit than the one read"
+        )
+    rest = _without(
+        track,
+        ~fast,
+        f"logged speed above the vehicle's top speed ({top_kmh:.1f} km/h, config/vehicle.yaml: "
+        "a corrupt speed field)",
+    )
+    if rest.n < 2:
+        raise ValueError(
+            f"{track.source}: {where}: {rest.n} fix(es) left once the {int(fast.sum())} whose "
+            f"logged speed is above the vehicle's top speed ({top_kmh:.1f} km/h, "
+            "config/vehicle.yaml) are skipped; a drive needs at least 2"
+        )
+    return rest
+
+
+def _without(track: GnssTrack, keep: BoolArray, reason: str) -> GnssTrack:
+    """``track`` with only the fixes ``keep`` says, the others counted as skipped for
+    ``reason`` (with the first one's line or record)."""
+    import dataclasses
+
     skipped = dict(track.skipped)
     first_skipped = dict(track.first_skipped)
-    skipped[CLOCK_GLITCH] = skipped.get(CLOCK_GLITCH, 0) + len(glitch)
-    first_skipped.setdefault(CLOCK_GLITCH, int(line[glitch[0]]))
+    gone = np.flatnonzero(~keep)
+    skipped[reason] = skipped.get(reason, 0) + int(gone.size)
+    first_skipped.setdefault(reason, int(track.line[gone[0]]))
     arrays = ("time_ns", "lat_deg", "lon_deg", "height_m", "speed_mps", "course_deg", "status")
     return dataclasses.replace(
         track,
@@ -336,12 +387,13 @@ def clock_glitches(track: GnssTrack, rules: ImportRules) -> GnssTrack:
 
 
 def split_drives(track: GnssTrack, rules: ImportRules) -> list[GnssTrack]:
-    """The drives of a log: its fixes (without a clock glitch at either end,
+    """The drives of a log: its fixes (without those whose logged speed is above the top
+    speed, :func:`implausible_speeds`, and a clock glitch at either end,
     :func:`clock_glitches`) split at every gap longer than a driver's break
     (``rules.drive_max_gap_s``), each with the log's skipped counts."""
     import dataclasses
 
-    track = clock_glitches(track, rules)
+    track = clock_glitches(implausible_speeds(track, rules), rules)
     cuts = np.flatnonzero(np.diff(track.time_ns) > rules.drive_max_gap_s * NS_PER_S) + 1
     if not cuts.size:
         return [track]

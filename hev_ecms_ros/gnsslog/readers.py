@@ -92,6 +92,9 @@ def _ns(t: dt.datetime) -> int:
     return (delta.days * 86400 + delta.seconds) * NS_PER_S + delta.microseconds * 1000
 
 
+utc_ns = _ns  # a datetime (naive: UTC) as ns since the Unix epoch
+
+
 def csv_text(path: Path) -> str:
     """A CSV file's text: UTF-8, else Windows-1252 (what a spreadsheet in a western locale saves;
     the values the reader takes are ASCII either way, only other text differs); a file with NUL
@@ -165,6 +168,7 @@ GPX_DECIMALS = (
     "speed",
     "course",
 )
+GPX_INTEGERS = ("sat", "dgpsid")  # xsd:nonNegativeInteger, dgpsStationType
 GPX_UNITS = {
     "lat": "the latitude in decimal degrees",
     "lon": "the longitude in decimal degrees",
@@ -193,19 +197,62 @@ def gpx_bad_number(text: str) -> str | None:
         values += [
             (f"<{t}>", c.text or "")
             for c in e
-            if (t := str(c.tag).rsplit("}", 1)[-1]) in GPX_DECIMALS
+            if (t := str(c.tag).rsplit("}", 1)[-1]) in GPX_DECIMALS + GPX_INTEGERS
         ]
         for name, value in values:
             if not value and name.startswith("<"):
                 continue  # an empty element: no value, as gpxpy reads it (blanks are an error)
             try:
-                float(value)
+                (int if name.strip("<>") in GPX_INTEGERS else float)(value)
             except ValueError:
-                unit = GPX_UNITS.get(name, "a decimal")
+                unit = GPX_UNITS.get(
+                    name, "an integer" if name.strip("<>") in GPX_INTEGERS else "a decimal"
+                )
                 return (
                     f"{GPX_POINTS[tag]} {count[tag]}: {name} {value.strip()!r} is not a number "
                     f"(GPX: {unit})"
                 )
+    return None
+
+
+# where each element of a track or route is in a GPX file (https://www.topografix.com/GPX/1/1/
+# gpx.xsd: gpx > trk > trkseg > trkpt, gpx > rte > rtept); gpxpy reads nothing elsewhere
+GPX_PARENTS = {"trk": "gpx", "trkseg": "trk", "trkpt": "trkseg", "rte": "gpx", "rtept": "rte"}
+
+
+def gpx_misplaced(text: str) -> str | None:
+    """``trackpoint 140: a <trkpt> inside a <trkpt> ...`` for the first track or route element
+    (trackpoints and routepoints counted in file order, as the readers number them) that is not
+    where GPX puts it: gpxpy leaves such an element out, with every point under it (a line
+    swapped or a closing tag lost in an edit nests one point inside another); None when each is
+    in its place or the XML is not well-formed."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError:
+        return None
+
+    def local(e: ET.Element) -> str:
+        return str(e.tag).rsplit("}", 1)[-1]
+
+    parent = {c: p for p in root.iter() for c in p}
+    count = dict.fromkeys(GPX_PARENTS, 0)
+    for e in root.iter():
+        tag = local(e)
+        if tag not in GPX_PARENTS:
+            continue
+        count[tag] += 1
+        where = local(parent[e]) if e in parent else None
+        if where != GPX_PARENTS[tag]:
+            name = GPX_POINTS.get(tag, f"<{tag}>")
+            return (
+                f"{name} {count[tag]}: a <{tag}> "
+                + (f"inside a <{where}>" if where else "as the root element")
+                + f", not in a <{GPX_PARENTS[tag]}>: no GPX reader takes it or the points in it "
+                "(GPX 1.1: gpx > trk > trkseg > trkpt, gpx > rte > rtept; a line swapped or a "
+                "closing tag lost?)"
+            )
     return None
 
 
@@ -219,6 +266,9 @@ def read_gpx(path: Path) -> GnssTrack:
     except gpxpy.gpx.GPXException as exc:
         bad = gpx_bad_number(text)  # gpxpy names the value, not the point
         raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
+    misplaced = gpx_misplaced(text)
+    if misplaced:
+        raise ValueError(f"{path}: {misplaced}")
     b = TrackBuilder(str(path), "gpx", "trackpoint")
     # the segments of every track, each point with its number in the file; GPX does not order
     # tracks in time (an export may list the newest first): segments go in the order of their
@@ -230,7 +280,7 @@ def read_gpx(path: Path) -> GnssTrack:
             segments.append([(k + i, p) for i, p in enumerate(segment.points, start=1)])
             k += len(segment.points)
     _gpx_times_gpxpy_left_out(b, text, segments)
-    segments.sort(key=_gpx_segment_start)
+    segments.sort(key=gpx_segment_start)
     for number, p in (x for seg in segments for x in seg):
         if p.time is None:
             b.skip("no <time>", number)
@@ -270,9 +320,15 @@ def _gpx_times_gpxpy_left_out(
     def local(e: ET.Element) -> str:
         return str(e.tag).rsplit("}", 1)[-1]
 
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:  # XML gpxpy took (it drops the default namespace first)
+        raise ValueError(
+            f"{b.source}: line {exc.position[0]}: not well-formed XML ({exc})"
+        ) from None
     raw = [
         next((c.text for c in pt if local(c) == "time"), None)
-        for trk in ET.fromstring(text)
+        for trk in root
         if local(trk) == "trk"
         for seg in trk
         if local(seg) == "trkseg"
@@ -292,8 +348,9 @@ def _gpx_times_gpxpy_left_out(
                 ) from None
 
 
-def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
-    """A segment's first time (ns; a segment without any time sorts last)."""
+def gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
+    """A segment's first time (ns; a segment without any time sorts last); ``segment``: its
+    (number in the file, gpxpy point)."""
     return next((_ns(p.time) for _, p in segment if p.time is not None), 2**63 - 1)
 
 
@@ -478,6 +535,11 @@ def read_nmea(path: Path) -> GnssTrack:
             b.skip("no position", e.line)
             continue
         lat, lon, height, alt, sep, speed, course, status = fields
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            # over 90 / 180 degrees: a field the receiver wrote wrong under a right checksum,
+            # skipped as a number that is none is
+            b.skip("position out of range (a corrupt field)", e.line)
+            continue
         if alt is not None:
             if sep is not None:
                 seps.append(sep)
@@ -573,6 +635,9 @@ def _nmea_fields(
     src = e.gga if e.gga is not None and e.gga.lat else (e.rmc if e.rmc is not None else e.gll)
     if src is None or not src.lat or not src.lon:
         return None
+    for text, degrees in ((src.lat, 2), (src.lon, 3)):  # ddmm.mm, dddmm.mm
+        if not 0.0 <= float(text[degrees:] or "nan") < 60.0:
+            raise ValueError(f"{text!r}: minutes not in [0, 60)")
     lat, lon = float(src.latitude), float(src.longitude)
     status = STATUS_FIX
     height = math.nan
@@ -791,8 +856,9 @@ def _fit_damage(d: _FitDecoded, size: int, messages: int) -> str:
             said.append(
                 f"the CRC at byte {c.chunk.offset} (0x{c.crc:04X}) does not match the data "
                 "before it: a byte of it is corrupt, which one a CRC cannot tell; its messages "
-                "are imported as decoded (the import's time and position rules check them, not "
-                "its speeds)"
+                "are imported as decoded and held to the import's rules (a time or position out "
+                "of range, a logged speed above the vehicle's top speed: skipped and counted; a "
+                "position jump: listed), which miss a corrupt value within them"
             )
     return "; ".join(said)
 
@@ -1412,7 +1478,12 @@ def _csv_time(
             ) from None
     if not math.isfinite(x):
         raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a finite time")
-    return round(x * factor * NS_PER_S)
+    ns = x * factor * NS_PER_S
+    if not 0 <= ns <= LAST_TIME_NS:
+        # refused here, by TrackBuilder's rule: a number beyond the bag's range may be beyond
+        # any integer's too (1e308 ms)
+        raise b.time_error(line, x * factor)
+    return round(ns)
 
 
 # --- dispatch ------------------------------------------------------------------------------------

@@ -74,6 +74,22 @@ class TrackBuilder:
     def error(self, line: int, rule: str) -> ValueError:
         return ValueError(f"{self.source}: {self.where} {line}: {rule}")
 
+    def time_error(self, line: int, time_s: float, time_ns: int | None = None) -> ValueError:
+        """The error of a time outside what a GNSS bag holds: ``time_s`` s since the Unix epoch
+        (a float: a file's number may be beyond any integer's range, 1e308 s), ``time_ns`` the
+        same in ns where it is one."""
+        ns = round(time_s * 1e9) if time_ns is None and math.isfinite(time_s * 1e9) else time_ns
+        return self.error(
+            line,
+            f"time {time_s:.17g} s since 1970-01-01 UTC is outside what a GNSS bag "
+            "holds (1970-01-01 .. 2038-01-19 UTC: an unsigned log time, int32 stamp seconds)"
+            + (
+                f" (read as ms it is {_iso(ns // 1000)})"
+                if ns is not None and ns > LAST_TIME_NS and 0 <= ns // 1000 <= LAST_TIME_NS
+                else ""
+            ),
+        )
+
     def add(
         self,
         line: int,
@@ -94,16 +110,7 @@ class TrackBuilder:
         if speed < 0:
             raise self.error(line, f"negative speed {speed:g} m/s")
         if not 0 <= time_ns <= LAST_TIME_NS:
-            raise self.error(
-                line,
-                f"time {time_ns / 1e9:.17g} s since 1970-01-01 UTC is outside what a GNSS bag "
-                "holds (1970-01-01 .. 2038-01-19 UTC: an unsigned log time, int32 stamp seconds)"
-                + (
-                    f" (read as ms it is {_iso(time_ns // 1000)})"
-                    if time_ns > LAST_TIME_NS and 0 <= time_ns // 1000 <= LAST_TIME_NS
-                    else ""
-                ),
-            )
+            raise self.time_error(line, time_ns / 1e9, time_ns)
         if self.rows and time_ns <= self.rows[-1][0]:
             # a receiver whose clock stepped back (or two fixes of one epoch): the fix cannot be
             # placed in time; it is skipped and counted

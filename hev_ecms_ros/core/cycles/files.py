@@ -7,7 +7,9 @@ Format
 * The first other line is the header: the column names ``time_s`` and ``speed_kmh``, and
   optionally ``altitude_m``, in any order, each once; any other name is an error.
 * One data row per sample: a finite number in every column; speed >= 0 km/h; time in s,
-  strictly increasing; at least 2 rows. Any sample period, also non-uniform.
+  strictly increasing, no step longer than a driver's break (config/gnss_import.yaml
+  ``drive_max_gap_s``, 45 min: one file is one drive, as ``hev-ecms import`` splits a log);
+  at least 2 rows. Any sample period, also non-uniform.
 * An ``altitude_m`` cell may be empty or ``nan`` (``cycles.gaps.MISSING``): the altitude there
   is interpolated along the distance travelled between the rows around it that have one, over
   a gap of up to ``gaps.MAX_ALTITUDE_GAP_M`` (200 m), the rule of the route files
@@ -40,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hev_ecms_ros.core.config import parse_finite
+from hev_ecms_ros.core.config import check_range, load_yaml, parse_finite
 from hev_ecms_ros.core.cycles.cycle import KMH, DriveCycle
 from hev_ecms_ros.core.cycles.gaps import MISSING, fill_altitude
 from hev_ecms_ros.core.cycles.grade import slope_from_altitude
@@ -58,6 +60,13 @@ RESAMPLING = (
     "linear interpolation of speed and altitude on the uniform grid t0 + k·dt "
     "(k = 0 .. floor((t_end - t0) / dt)), time starting at 0"
 )
+
+
+def drive_max_gap_s() -> float:
+    """s: the longest step between two rows of one drive, config/gnss_import.yaml
+    ``drive_max_gap_s`` (a driver's break; ``hev-ecms import`` splits a log at a longer gap)."""
+    data = load_yaml("gnss_import")
+    return check_range("gnss_import", "drive_max_gap_s", data["drive_max_gap_s"], 0.0, 1e6)
 
 
 def _header(path: Path, line: int, text: str) -> list[str]:
@@ -93,6 +102,7 @@ def read_csv_rows(path: str | Path) -> tuple[dict[str, FloatArray], list[int]]:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{p}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    max_step = drive_max_gap_s()
     names: list[str] | None = None
     columns: dict[str, list[float]] = {}
     lines: list[int] = []
@@ -138,6 +148,14 @@ def read_csv_rows(path: str | Path) -> tuple[dict[str, FloatArray], list[int]]:
             raise ValueError(
                 f"{p}: line {number}, column {time_col} (time_s): time {row['time_s']:g} s "
                 f"does not increase (line {lines[-1]}: {columns['time_s'][-1]:g} s)"
+            )
+        if lines and row["time_s"] - columns["time_s"][-1] > max_step:
+            raise ValueError(
+                f"{p}: line {number}, column {time_col} (time_s): time {row['time_s']:g} s is "
+                f"{row['time_s'] - columns['time_s'][-1]:g} s after line {lines[-1]}'s "
+                f"({columns['time_s'][-1]:g} s), more than a driver's break "
+                f"({max_step / 60:g} min, config/gnss_import.yaml drive_max_gap_s): a cycle "
+                "is one drive, and the reader would interpolate across the gap second by second"
             )
         for n in names:
             columns[n].append(row[n])
