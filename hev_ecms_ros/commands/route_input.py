@@ -6,7 +6,10 @@
   every ``<rte>`` (``<rtept>``), with their ``<ele>`` (metres, as the GPX schema defines it);
   times are not needed (a planned route has none). A planned route is one road to its
   destination: a file of several ``<rte>``, or of several ``<trk>`` without times, is refused,
-  listing them (a recorded track's ``<trk>`` are read in file order);
+  listing them. A recorded track's ``<trk>`` and segments are read as ``hev-ecms import``
+  reads them, in the order of their first time; one whose times step back (an export holding
+  a climb, then an earlier descent) is refused naming the point: its file order is not the
+  order driven, and the import skips the fixes that step back;
 * a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``
   (a file of several ``<Course>`` is refused as a GPX of several routes is);
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
@@ -59,6 +62,7 @@ starts.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from dataclasses import replace
@@ -88,8 +92,12 @@ from hev_ecms_ros.gnsslog.readers import (
     csv_separator,
     csv_text,
     gpx_bad_number,
+    gpx_misplaced,
+    gpx_segment_start,
+    utc_ns,
     xml_text,
 )
+from hev_ecms_ros.gnsslog.track import iso_time
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
@@ -117,6 +125,9 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
     except gpxpy.gpx.GPXException as exc:
         bad = gpx_bad_number(text)  # gpxpy names the value, not the point
         raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
+    misplaced = gpx_misplaced(text)
+    if misplaced:
+        raise ValueError(f"{path}: {misplaced}")
     parts: list[Any] = [t for t in gpx.tracks if any(seg.points for seg in t.segments)]
     pts: list[Any] = [p for t in parts for seg in t.segments for p in seg.points]
     kind = "trackpoint"
@@ -150,8 +161,17 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
                 for part in parts
             ],
         )
+    numbered = list(enumerate(pts, start=1))
+    if measured:
+        k = 0
+        segments: list[list[tuple[int, Any]]] = []
+        for t in parts:
+            for seg in t.segments:
+                segments.append([(k + i, q) for i, q in enumerate(seg.points, start=1)])
+                k += len(seg.points)
+        numbered = _recorded_order(path, segments)
     out: list[Point] = []
-    for k, p in enumerate(pts, start=1):
+    for k, p in numbered:
         if p.type_of_gpx_fix == "none":
             continue  # the receiver had no fix (GPX <fix>none</fix>): no place on the road
         h = math.nan if p.elevation is None else float(p.elevation)  # nan: none (filled later)
@@ -159,6 +179,29 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
             raise ValueError(f"{path}: {kind} {k}: <ele> {h} is not a finite altitude")
         out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), h))
     return out, measured
+
+
+def _recorded_order(path: Path, segments: list[list[tuple[int, Any]]]) -> list[tuple[int, Any]]:
+    """The points of a recorded GPX track, each (its number in the file, the gpxpy point), in
+    the order ``hev-ecms import`` reads them: its segments in the order of their first time (an
+    export may list the newest first: ``readers.gpx_segment_start``), a segment's points in file
+    order. ValueError naming the first point whose time is before the one before it: such a
+    track steps back in time (an export that holds a climb, then an earlier descent; a
+    receiver's clock reset), its file order is not the order driven, and the import skips the
+    fixes that step back: read in file order as a road it would be another road than the
+    drive's. Points of the same time (a logger's whole-second stamps) keep their order."""
+    ordered = [x for seg in sorted(segments, key=gpx_segment_start) for x in seg]
+    for (k0, p0), (k1, p1) in itertools.pairwise(ordered):
+        t0, t1 = utc_ns(p0.time), utc_ns(p1.time)
+        if t1 < t0:
+            raise ValueError(
+                f"{path}: trackpoint {k1}: <time> {iso_time(t1)} is {(t0 - t1) / 1e9:g} s before "
+                f"trackpoint {k0}'s ({iso_time(t0)}): the recorded track steps back in time (two "
+                "drives in one export, or a receiver's clock reset), so its points are not in "
+                "the order driven, and hev-ecms import skips the fixes that step back; a route is "
+                "one road in the order driven: keep one drive's points, in time order"
+            )
+    return ordered
 
 
 def _several_routes(
@@ -312,6 +355,12 @@ def profile_of_points(
     (``routes.road_profile``, in :func:`_preview`)."""
     if len(points) < 2:
         raise ValueError(f"{path}: {len(points)} point(s); a route needs at least 2")
+    for where, la, lo, _ in points:
+        if not (-90.0 <= la <= 90.0 and -180.0 <= lo <= 180.0):  # NaN too
+            raise ValueError(
+                f"{path}: {where}: latitude {la:g} / longitude {lo:g} outside [-90, 90] / "
+                "[-180, 180] degrees"
+            )
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])
