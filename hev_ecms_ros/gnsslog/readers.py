@@ -68,7 +68,9 @@ from typing import Any
 
 from hev_ecms_ros.core.cycles.gaps import MISSING
 from hev_ecms_ros.gnsslog.track import (
+    HIGHEST_HEIGHT_M,
     LAST_TIME_NS,
+    LOWEST_HEIGHT_M,
     STATUS_FIX,
     STATUS_GBAS_FIX,
     STATUS_SBAS_FIX,
@@ -983,13 +985,15 @@ def _time_outliers(times: list[dt.datetime]) -> set[int]:
 
 
 def _fit_in_range(when: dt.datetime, x: _FitFix) -> bool:
-    """A fix TrackBuilder would take: latitude, longitude, time in what a bag holds, finite."""
+    """A fix TrackBuilder would take: latitude, longitude, time in what a bag holds, height in
+    what a receiver reports, finite."""
     ns = _ns(when)
     return (
         -90.0 <= x.lat <= 90.0
         and -180.0 <= x.lon <= 180.0
         and 0 <= ns <= LAST_TIME_NS
         and not (math.isinf(x.height) or math.isinf(x.speed) or x.speed < 0)
+        and not (x.height < LOWEST_HEIGHT_M or x.height > HIGHEST_HEIGHT_M)
     )
 
 

@@ -25,6 +25,15 @@ HeightReference = Literal["ellipsoid", "msl", "unknown"]
 # header stamp (builtin_interfaces/Time) has int32 seconds, so 1970-01-01 .. 2038-01-19 UTC
 LAST_TIME_NS = 2**31 * 1_000_000_000 - 1
 
+# m: the heights a GNSS receiver on a road vehicle reports. Above 18 000 m a receiver gives no
+# fix (the COCOM export limit every civil receiver keeps: 18 000 m altitude, 515 m/s). The
+# lowest land, the Dead Sea shore, is about 430 m below sea level, and the geoid lies at most
+# about 106 m below the ellipsoid (south of India), so no road's ellipsoidal or orthometric
+# height is below about -540 m; -1000 m leaves a receiver's vertical error (config/gnss.yaml
+# altitude_accuracy_m, 15 m) and more to spare (assumed: a round bound, not a measured one).
+HIGHEST_HEIGHT_M = 18_000.0
+LOWEST_HEIGHT_M = -1_000.0
+
 # sensor_msgs/NavSatStatus.status values (the fix kinds a track keeps; NO_FIX is skipped)
 STATUS_FIX = 0
 STATUS_SBAS_FIX = 1
@@ -107,6 +116,13 @@ class TrackBuilder:
             raise self.error(line, f"longitude {lon!r} is not a number in [-180, 180] degrees")
         if math.isinf(height) or math.isinf(speed) or math.isinf(course):
             raise self.error(line, "height, speed and course must be finite numbers or absent")
+        if not (math.isnan(height) or LOWEST_HEIGHT_M <= height <= HIGHEST_HEIGHT_M):
+            raise self.error(
+                line,
+                f"height {height:g} m is not one a GNSS receiver on a road reports "
+                f"({LOWEST_HEIGHT_M:g} .. {HIGHEST_HEIGHT_M:g} m: below the lowest land, up to "
+                "the COCOM limit above which a receiver gives no fix)",
+            )
         if speed < 0:
             raise self.error(line, f"negative speed {speed:g} m/s")
         if not 0 <= time_ns <= LAST_TIME_NS:

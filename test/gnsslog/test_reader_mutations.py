@@ -11,7 +11,8 @@ messages deleted, repeated or swapped, with the CRCs recomputed or left to fail.
 Each reader (``hev-ecms import``: ``read_log`` + ``build_drive``; ``--route``:
 ``read_route_file``; ``--cycle``: ``read_cycle_csv``) either gives a result that keeps the
 documented invariants (times strictly increasing, finite positions in range, speeds finite and
-non-negative, a log's speeds within the vehicle's top speed, every fix of the file used or
+non-negative, a log's speeds within the vehicle's top speed, heights none or ones a receiver
+reports, every fix of the file used or
 counted as skipped) or raises ValueError with one line that names the file. Anything else (a
 traceback of another type, an invariant broken) is a defect."""
 
@@ -34,6 +35,7 @@ from hypothesis import strategies as st
 from hev_ecms_ros.commands.route_input import read_route_file
 from hev_ecms_ros.core.cycles.files import read_cycle_csv
 from hev_ecms_ros.gnsslog import build_drive, read_log
+from hev_ecms_ros.gnsslog.track import HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
 
 from .logs import RULES, drive_rows, fit_crc, write_fit, write_tcx
 
@@ -455,6 +457,9 @@ def check_import(path: Path, data: bytes) -> None:
         assert (np.diff(t) > 0).all(), "times not strictly increasing"
     _positions_ok(track.lat_deg, track.lon_deg)
     _positions_ok(drive.lat_deg, drive.lon_deg)
+    for h in (track.height_m, drive.height_m):
+        known = h[~np.isnan(h)]  # NaN: no height; inf is out of range
+        assert ((known >= LOWEST_HEIGHT_M) & (known <= HIGHEST_HEIGHT_M)).all(), "height"
     v = drive.speed_mps
     assert np.isfinite(v).all() and (v >= 0).all(), "speeds not finite and >= 0"
     assert v.max() <= POSITION_SPEED_MAX, f"speed {v.max()} m/s"
@@ -769,3 +774,14 @@ def test_a_recorded_routes_tracks_listed_newest_first_are_read_in_time_order(
     preview = read_route_file(p)
     assert preview.path is not None
     np.testing.assert_allclose(preview.path.latitude_deg, [lat for lat, _ in first + then])
+
+
+@pytest.mark.parametrize("ele", ["1e308", "-1e6", "18000.5"])
+def test_a_height_no_receiver_reports_is_one_error_line(work: Path, ele: str) -> None:
+    """A GPX <ele> of 1e308 m was the bag's NavSatFix altitude and the cycle file's."""
+    gpx = source("delft.gpx")
+    k = gpx.index(b"<ele>", gpx.index(b"<trkpt", gpx.index(b"<trkpt") + 1))
+    gpx = gpx[:k] + b"<ele>" + ele.encode() + gpx[gpx.index(b"</ele>", k) :]
+    msg = _refused(_write(work / "ele.gpx", gpx), read_log)
+    assert f"trackpoint 2: height {float(ele):g} m is not one a GNSS receiver" in msg, msg
+    assert "(-1000 .. 18000 m:" in msg, msg
