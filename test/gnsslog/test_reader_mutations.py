@@ -33,7 +33,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hev_ecms_ros.commands.route_input import read_route_file
-from hev_ecms_ros.core.cycles.files import read_cycle_csv
+from hev_ecms_ros.core.cycles.files import LAND_SPEED_RECORD_KMH, read_cycle_csv
 from hev_ecms_ros.gnsslog import build_drive, read_log
 from hev_ecms_ros.gnsslog.track import HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
 
@@ -508,6 +508,7 @@ def check_cycle(path: Path, data: bytes) -> None:
         return
     assert (np.diff(cycle.time) > 0).all()
     assert np.isfinite(cycle.speed).all() and (cycle.speed >= 0).all()
+    assert (cycle.speed <= LAND_SPEED_RECORD_KMH / 3.6 + 1e-9).all()
     assert np.isfinite(cycle.slope).all() and np.isfinite(cycle.altitude).all()
 
 
@@ -785,3 +786,15 @@ def test_a_height_no_receiver_reports_is_one_error_line(work: Path, ele: str) ->
     msg = _refused(_write(work / "ele.gpx", gpx), read_log)
     assert f"trackpoint 2: height {float(ele):g} m is not one a GNSS receiver" in msg, msg
     assert "(-1000 .. 18000 m:" in msg, msg
+
+
+def test_a_cycle_speed_faster_than_any_land_vehicle_is_one_error_line(work: Path) -> None:
+    """A cycle row of 1e30 km/h was simulated: 9.4e138 L/100 km, 2.8e26 km."""
+    p = _write(work / "fast_cycle.csv", b"time_s,speed_kmh\n0,0\n1,10\n2,1e30\n3,10\n4,0\n")
+    msg = _refused(p, read_cycle_csv)
+    assert msg.endswith(
+        "line 4, column 2 (speed_kmh): speed 1e+30 km/h is faster than any land vehicle has "
+        "been driven (1227.985 km/h, ThrustSSC's record): no drive's speed"
+    ), msg
+    p = _write(work / "record.csv", b"time_s,speed_kmh\n0,0\n1,1227.985\n")
+    assert read_cycle_csv(p).speed.max() == pytest.approx(1227.985 / 3.6)

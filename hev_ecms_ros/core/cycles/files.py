@@ -6,7 +6,8 @@ Format
   with ``#`` are skipped (they still count for line numbers).
 * The first other line is the header: the column names ``time_s`` and ``speed_kmh``, and
   optionally ``altitude_m``, in any order, each once; any other name is an error.
-* One data row per sample: a finite number in every column; speed >= 0 km/h; time in s,
+* One data row per sample: a finite number in every column; speed >= 0 km/h and not above
+  the land speed record (:data:`LAND_SPEED_RECORD_KMH`); time in s,
   strictly increasing, no step longer than a driver's break (config/gnss_import.yaml
   ``drive_max_gap_s``, 45 min: one file is one drive, as ``hev-ecms import`` splits a log);
   at least 2 rows. Any sample period, also non-uniform.
@@ -49,6 +50,11 @@ from hev_ecms_ros.core.cycles.grade import slope_from_altitude
 from hev_ecms_ros.core.types import FloatArray
 
 MODEL_DT = 1.0  # s: the standard cycles', the database's and the prior history's sample period
+# km/h: the fastest a land vehicle has been driven (ThrustSSC, Black Rock Desert, 15 October
+# 1997, FIA record: 763.035 mph); a cycle row faster than that is a corrupt value (a speed of
+# 1e30 km/h gave 9e138 L/100 km), while one between the vehicle's top speed and it is a demand
+# the powertrain falls short of (the simulation counts the shortfall)
+LAND_SPEED_RECORD_KMH = 1227.985
 REQUIRED = ("time_s", "speed_kmh")
 OPTIONAL = ("altitude_m",)
 # why a missing altitude must be filled, for the error of a gap too long to
@@ -143,6 +149,12 @@ def read_csv_rows(path: str | Path) -> tuple[dict[str, FloatArray], list[int]]:
             raise ValueError(
                 f"{p}: line {number}, column {speed_col} (speed_kmh): negative speed "
                 f"{row['speed_kmh']:g} km/h"
+            )
+        if row["speed_kmh"] > LAND_SPEED_RECORD_KMH:
+            raise ValueError(
+                f"{p}: line {number}, column {speed_col} (speed_kmh): speed "
+                f"{row['speed_kmh']:g} km/h is faster than any land vehicle has been driven "
+                f"({LAND_SPEED_RECORD_KMH:.3f} km/h, ThrustSSC's record): no drive's speed"
             )
         if lines and not row["time_s"] > columns["time_s"][-1]:
             raise ValueError(
