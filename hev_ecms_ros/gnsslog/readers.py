@@ -20,9 +20,10 @@
   NMEA); one whose checksum is wrong is skipped
   and counted, as is one cut short (no checksum in a log that has them, or too few fields
   without one) and an epoch with a corrupt field under a right checksum (a time of day, a date
-  or a number that is none); other sentences (GSV, GSA, proprietary) are ignored. The date comes
-  from RMC, else ZDA (a day is added when the time of day goes back by more than half a day; the
-  epochs before the first date take it); a log without a date counts from 1970-01-01 (the import
+  or a number that is none; a position, its minutes or a height out of range); other
+  sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else ZDA (a day is
+  added when the time of day goes back by more than half a day; the epochs before the first
+  date take it); a log without a date counts from 1970-01-01 (the import
   summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
   ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives
   the separation, otherwise the altitudes as logged (mean sea level).
@@ -541,6 +542,9 @@ def read_nmea(path: Path) -> GnssTrack:
             # over 90 / 180 degrees: a field the receiver wrote wrong under a right checksum,
             # skipped as a number that is none is
             b.skip("position out of range (a corrupt field)", e.line)
+            continue
+        if not (math.isnan(height) or LOWEST_HEIGHT_M <= height <= HIGHEST_HEIGHT_M):
+            b.skip("height out of range (a corrupt field)", e.line)  # TrackBuilder's bound
             continue
         if alt is not None:
             if sep is not None:

@@ -798,3 +798,18 @@ def test_a_cycle_speed_faster_than_any_land_vehicle_is_one_error_line(work: Path
     ), msg
     p = _write(work / "record.csv", b"time_s,speed_kmh\n0,0\n1,1227.985\n")
     assert read_cycle_csv(p).speed.max() == pytest.approx(1227.985 / 3.6)
+
+
+def test_an_nmea_height_out_of_range_under_a_right_checksum_is_skipped(work: Path) -> None:
+    """As the NMEA reader skips an epoch's other corrupt fields (a GGA altitude of 1e308 m
+    refused the whole log)."""
+    from .logs import nmea
+
+    base = read_log(_write(work / "base.nmea", source("regensburg.nmea")))
+    lines = source("regensburg.nmea").decode().splitlines()
+    f = lines[101][1 : lines[101].index("*")].split(",")
+    f[9] = "1e308"
+    lines[101] = nmea(",".join(f))
+    track = read_log(_write(work / "ele.nmea", ("\n".join(lines) + "\n").encode()))
+    assert track.skipped == {**base.skipped, "height out of range (a corrupt field)": 1}
+    assert track.first_skipped["height out of range (a corrupt field)"] == 101
