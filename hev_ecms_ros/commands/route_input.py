@@ -11,7 +11,8 @@
   a climb, then an earlier descent) is refused naming the point: its file order is not the
   order driven, and the import skips the fixes that step back;
 * a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``
-  (a file of several ``<Course>`` is refused as a GPX of several routes is);
+  (a file of several ``<Course>`` is refused as a GPX of several routes is; a recorded
+  activity whose times step back is refused as a GPX track is);
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
   or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
   separator ending every line ignored), either a profile, a distance and an altitude column
@@ -62,6 +63,7 @@ starts.
 
 from __future__ import annotations
 
+import datetime as dt
 import itertools
 import math
 import re
@@ -191,17 +193,23 @@ def _recorded_order(path: Path, segments: list[list[tuple[int, Any]]]) -> list[t
     fixes that step back: read in file order as a road it would be another road than the
     drive's. Points of the same time (a logger's whole-second stamps) keep their order."""
     ordered = [x for seg in sorted(segments, key=gpx_segment_start) for x in seg]
-    for (k0, p0), (k1, p1) in itertools.pairwise(ordered):
-        t0, t1 = utc_ns(p0.time), utc_ns(p1.time)
+    _no_step_back(path, "<time>", [(k, utc_ns(p.time)) for k, p in ordered])
+    return ordered
+
+
+def _no_step_back(path: Path, tag: str, times: list[tuple[int, int]]) -> None:
+    """ValueError naming the first trackpoint of a recorded track, each (its number, its time
+    in ns) in the order read, whose time is before the one before it (see
+    :func:`_recorded_order`)."""
+    for (k0, t0), (k1, t1) in itertools.pairwise(times):
         if t1 < t0:
             raise ValueError(
-                f"{path}: trackpoint {k1}: <time> {iso_time(t1)} is {(t0 - t1) / 1e9:g} s before "
+                f"{path}: trackpoint {k1}: {tag} {iso_time(t1)} is {(t0 - t1) / 1e9:g} s before "
                 f"trackpoint {k0}'s ({iso_time(t0)}): the recorded track steps back in time (two "
                 "drives in one export, or a receiver's clock reset), so its points are not in "
                 "the order driven, and hev-ecms import skips the fixes that step back; a route is "
                 "one road in the order driven: keep one drive's points, in time order"
             )
-    return ordered
 
 
 def _several_routes(
@@ -239,6 +247,7 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
         return next((c for c in e if str(c.tag).rsplit("}", 1)[-1] == name), None)
 
     out: list[Point] = []
+    times: list[tuple[int, int]] = []  # (trackpoint, its <Time> in ns) where it has one
     k = 0
     for tp in root.iter():
         if str(tp.tag).rsplit("}", 1)[-1] != "Trackpoint":
@@ -247,6 +256,12 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
         pos = child(tp, "Position")
         if pos is None:
             continue
+        when = child(tp, "Time")
+        try:
+            text = (when.text or "") if when is not None else ""
+            times.append((k, utc_ns(dt.datetime.fromisoformat(text.strip()))))
+        except ValueError:
+            pass  # no time, or none that reads: a route needs none
         values = []
         for e, name in (
             (child(pos, "LatitudeDegrees"), "LatitudeDegrees"),
@@ -262,6 +277,8 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
     if k == 0:
         raise ValueError(f"{path}: no <Trackpoint> in the file; a route is a course's track")
     measured = child(root, "Activities") is not None
+    if measured:
+        _no_step_back(path, "<Time>", times)  # hev-ecms import reads them in file order
     courses: list[tuple[str, list[tuple[float, float]]]] = []
     for course in root.iter():
         if str(course.tag).rsplit("}", 1)[-1] != "Course":

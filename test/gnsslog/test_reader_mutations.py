@@ -813,3 +813,16 @@ def test_an_nmea_height_out_of_range_under_a_right_checksum_is_skipped(work: Pat
     track = read_log(_write(work / "ele.nmea", ("\n".join(lines) + "\n").encode()))
     assert track.skipped == {**base.skipped, "height out of range (a corrupt field)": 1}
     assert track.first_skipped["height out of range (a corrupt field)"] == 101
+
+
+def test_a_recorded_tcx_route_whose_times_step_back_is_refused_naming_the_point(
+    work: Path,
+) -> None:
+    """As a recorded GPX track (a TCX activity was read in file order, its times unread)."""
+    rows = drive_rows(20, v=12.0)
+    rows = rows[:10] + [(t - 600.0, *rest) for t, *rest in rows[10:]]
+    p = write_tcx(work / "back.tcx", rows)
+    msg = _refused(p, read_route_file)
+    assert "trackpoint 11: <Time> 2020-09-13T12:16:50.000Z is 599 s before trackpoint 10's" in msg
+    # the import skips those fixes
+    assert read_log(p).skipped == {"time not after the previous fix": 10}
