@@ -23,7 +23,9 @@
   (``RoutePreview.origin_m``; simulate's ``route_start:`` line and the results files say so)),
   or a latitude, a longitude and an altitude column (names as the GNSS CSV
   reader takes them, case-insensitive, a unit in brackets or not: ``altitude (m)``; a file
-  with both reads the positions).
+  with both reads the positions; one with a time column is a logger's export, its rows read in
+  the import's order: as they are, or from the last when all are newest first, and refused
+  where a time steps back, as a recorded GPX track).
 
 A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
 interpolated along distance between the points around it, over a gap of up to
@@ -90,16 +92,18 @@ from hev_ecms_ros.gnsslog.readers import (
     CSV_MISSING,
     csv_coordinate,
     csv_fields,
+    csv_header,
     csv_roles,
     csv_separator,
     csv_text,
+    csv_time,
     gpx_bad_number,
     gpx_misplaced,
     gpx_segment_start,
     utc_ns,
     xml_text,
 )
-from hev_ecms_ros.gnsslog.track import iso_time
+from hev_ecms_ros.gnsslog.track import TrackBuilder, iso_time
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
@@ -197,15 +201,17 @@ def _recorded_order(path: Path, segments: list[list[tuple[int, Any]]]) -> list[t
     return ordered
 
 
-def _no_step_back(path: Path, tag: str, times: list[tuple[int, int]]) -> None:
-    """ValueError naming the first trackpoint of a recorded track, each (its number, its time
-    in ns) in the order read, whose time is before the one before it (see
+def _no_step_back(
+    path: Path, tag: str, times: list[tuple[int, int]], where: str = "trackpoint"
+) -> None:
+    """ValueError naming the first point (``where`` and its number) of a recorded track, each
+    (its number, its time in ns) in the order read, whose time is before the one before it (see
     :func:`_recorded_order`)."""
     for (k0, t0), (k1, t1) in itertools.pairwise(times):
         if t1 < t0:
             raise ValueError(
-                f"{path}: trackpoint {k1}: {tag} {iso_time(t1)} is {(t0 - t1) / 1e9:g} s before "
-                f"trackpoint {k0}'s ({iso_time(t0)}): the recorded track steps back in time (two "
+                f"{path}: {where} {k1}: {tag} {iso_time(t1)} is {(t0 - t1) / 1e9:g} s before "
+                f"{where} {k0}'s ({iso_time(t0)}): the recorded track steps back in time (two "
                 "drives in one export, or a receiver's clock reset), so its points are not in "
                 "the order driven, and hev-ecms import skips the fixes that step back; a route is "
                 "one road in the order driven: keep one drive's points, in time order"
@@ -360,7 +366,34 @@ def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
                 "[-90, 90] / [-180, 180] degrees"
             )
         out.append((f"line {number}", lat, lon, h))
+    if "time" in roles:
+        out = _csv_time_order(path, lines, out)
     return out
+
+
+def _csv_time_order(
+    path: Path, lines: list[tuple[int, list[str]]], points: list[Point]
+) -> list[Point]:
+    """The points of a recorded CSV (one with a time column: a logger's export) in the order
+    ``hev-ecms import`` reads its rows: as they are, or all from the last when every time is
+    newest first; ValueError naming the first row whose time is before the one before it, as
+    a recorded GPX track's (:func:`_no_step_back`). A time the import would refuse is left
+    out of the comparison: a route needs none."""
+    number, names = lines[0]
+    cols = csv_header(path, number, names)
+    b = TrackBuilder(str(path), "csv")
+    times: list[tuple[int, int]] = []
+    for number, fields in lines[1:]:
+        date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
+        try:
+            times.append((number, csv_time(b, number, cols["time"], fields[cols["time"][0]], date)))
+        except ValueError:
+            pass
+    steps = [t1 - t0 for (_, t0), (_, t1) in itertools.pairwise(times)]
+    if steps and max(steps) <= 0 < -min(steps):
+        return points[::-1]  # an export that lists the newest fix first
+    _no_step_back(path, "time", times, "line")
+    return points
 
 
 def profile_of_points(

@@ -1210,7 +1210,7 @@ def read_csv(path: Path) -> GnssTrack:
             width = len(names)
             while width and not names[width - 1]:
                 width -= 1  # a separator at the end of the header: no column
-            cols = _csv_header(path, number, names)
+            cols = csv_header(path, number, names)
             continue
         fields = csv_fields(line, sep)
         if len(fields) > width and not any(fields[width:]):
@@ -1235,7 +1235,7 @@ def read_csv(path: Path) -> GnssTrack:
             b.skip("no position" if missing[0] in ("lat", "lon") else "no time", number)
             continue
         date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
-        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
+        ns = csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
         plain = ("time", "date", "lat", "lon", "lat_hemisphere", "lon_hemisphere", "valid")
         v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in plain}
         for role in ("lat", "lon"):
@@ -1323,7 +1323,7 @@ def csv_fields(line: str, sep: str) -> list[str]:
     return [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in fields]
 
 
-def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
+def csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
     """role -> (column, factor to SI, name). A role named by several columns (GPSLogger for
     Android writes ``time`` and ``timestamp_ms``) takes the one whose name comes first in
     :data:`CSV_COLUMNS`."""
@@ -1441,7 +1441,7 @@ def _refuse_undated_hhmmss(
             )
 
 
-def _csv_time(
+def csv_time(
     b: TrackBuilder,
     line: int,
     col: tuple[int, float, str],

@@ -826,3 +826,23 @@ def test_a_recorded_tcx_route_whose_times_step_back_is_refused_naming_the_point(
     assert "trackpoint 11: <Time> 2020-09-13T12:16:50.000Z is 599 s before trackpoint 10's" in msg
     # the import skips those fixes
     assert read_log(p).skipped == {"time not after the previous fix": 10}
+
+
+def test_a_recorded_csv_route_is_read_in_the_imports_order(work: Path) -> None:
+    """A logger's CSV (a time column) was read as a route in file order: one listing the newest
+    fix first gave the road backwards, one whose times step back another road than the drive's.
+    The import reads the first from its last row and skips the rows that step back."""
+    rows = [(1_600_000_000 + 60 * k, 45.0 + 0.001 * k) for k in range(6)]
+
+    def csv(order: list[tuple[int, float]]) -> bytes:
+        body = "".join(f"{t},{lat:.4f},7.0,100\n" for t, lat in order)
+        return ("time,latitude,longitude,altitude_m\n" + body).encode()
+
+    p = _write(work / "newest_first.csv", csv(rows[::-1]))
+    preview = read_route_file(p)
+    assert preview.path is not None
+    np.testing.assert_allclose(preview.path.latitude_deg, [lat for _, lat in rows])
+    np.testing.assert_allclose(read_log(p).lat_deg, [lat for _, lat in rows])
+    p = _write(work / "back.csv", csv(rows[3:] + rows[:3]))
+    msg = _refused(p, read_route_file)
+    assert "line 5: time 2020-09-13T12:26:40.000Z is 300 s before line 4's" in msg, msg
