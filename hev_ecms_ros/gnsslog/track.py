@@ -34,6 +34,9 @@ LAST_TIME_NS = 2**31 * 1_000_000_000 - 1
 HIGHEST_HEIGHT_M = 18_000.0
 LOWEST_HEIGHT_M = -1_000.0
 
+# the skipped line's reason for a fix at latitude 0, longitude 0
+NULL_ISLAND = "position 0, 0 (a logger's placeholder for no fix: open sea, no road)"
+
 # sensor_msgs/NavSatStatus.status values (the fix kinds a track keeps; NO_FIX is skipped)
 STATUS_FIX = 0
 STATUS_SBAS_FIX = 1
@@ -65,7 +68,8 @@ class GnssTrack:
 
 
 class TrackBuilder:
-    """Collects fixes as a reader finds them and checks each (finite, in range, time order)."""
+    """Collects fixes as a reader finds them and checks each (finite, in range, not at 0, 0,
+    time order)."""
 
     def __init__(self, source: str, fmt: str, where: str = "line") -> None:
         self.source = source
@@ -114,6 +118,11 @@ class TrackBuilder:
             raise self.error(line, f"latitude {lat!r} is not a number in [-90, 90] degrees")
         if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
             raise self.error(line, f"longitude {lon!r} is not a number in [-180, 180] degrees")
+        if lat == 0.0 and lon == 0.0:
+            # 0 N 0 E lies in open sea (the Gulf of Guinea, no road): what a logger writes for
+            # a fix it does not have; taken, it would be the bag's position there
+            self.skip(NULL_ISLAND, line)
+            return
         if math.isinf(height) or math.isinf(speed) or math.isinf(course):
             raise self.error(line, "height, speed and course must be finite numbers or absent")
         if not (math.isnan(height) or LOWEST_HEIGHT_M <= height <= HIGHEST_HEIGHT_M):

@@ -846,3 +846,28 @@ def test_a_recorded_csv_route_is_read_in_the_imports_order(work: Path) -> None:
     p = _write(work / "back.csv", csv(rows[3:] + rows[:3]))
     msg = _refused(p, read_route_file)
     assert "line 5: time 2020-09-13T12:26:40.000Z is 300 s before line 4's" in msg, msg
+
+
+@pytest.mark.parametrize("fmt", ["gpx", "fit", "csv"])
+def test_fixes_at_latitude_0_longitude_0_are_skipped_and_counted(work: Path, fmt: str) -> None:
+    """A logger's placeholder for no fix (0 N 0 E: open sea) was the bag's position for the
+    first 5 fixes, listed as one jump."""
+    from .logs import write_gpx
+
+    rows = [
+        (t, 0.0, 0.0, h, v) if k < 5 else (t, la, lo, h, v)
+        for k, (t, la, lo, h, v) in enumerate(drive_rows(60, v=12.0))
+    ]
+    p = work / f"null.{fmt}"
+    if fmt == "gpx":
+        write_gpx(p, rows)
+    elif fmt == "fit":
+        write_fit(p, rows)
+    else:
+        body = "".join(f"{t},{la},{lo},{v}\n" for t, la, lo, _, v in rows)
+        p.write_text("time,latitude,longitude,speed_mps\n" + body)
+    drive = build_drive(read_log(p), RULES)
+    reason = "position 0, 0 (a logger's placeholder for no fix: open sea, no road)"
+    assert drive.summary.skipped == {reason: 5} and drive.summary.fixes == 55
+    assert drive.summary.first_skipped[reason] == (2 if fmt == "csv" else 1)
+    assert not drive.summary.jumps and (drive.lat_deg > 50).all()
