@@ -41,6 +41,7 @@ from .logs import RULES, drive_rows, fit_crc, write_fit, write_tcx
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "drives"
 ROUTES = Path(__file__).resolve().parents[2] / "config" / "routes"
+CYCLES = Path(__file__).resolve().parents[2] / "hev_ecms_ros" / "core" / "cycles" / "data"
 SETTINGS = settings(
     max_examples=int(os.environ.get("MUTATION_EXAMPLES", "200")),
     deadline=None,
@@ -102,7 +103,7 @@ def source(name: str) -> bytes:
         if name == "profile.csv":
             return _lines(ROUTES / "descent_sa_calobra.csv", 200)
         if name == "wltc.csv":
-            return _lines(Path(read_cycle_csv.__code__.co_filename).parent / "data/wltc3b.csv", 300)
+            return _lines(CYCLES / "wltc3b.csv", 300)
         if name == "delft_cycle.csv":  # the Delft drive as a cycle file with its altitude
             _, blocks, _ = _delft_blocks()
             out = ["time_s,speed_kmh,altitude_m"]
@@ -457,6 +458,7 @@ def check_import(path: Path, data: bytes) -> None:
         assert (np.diff(t) > 0).all(), "times not strictly increasing"
     _positions_ok(track.lat_deg, track.lon_deg)
     _positions_ok(drive.lat_deg, drive.lon_deg)
+    assert not ((drive.lat_deg == 0) & (drive.lon_deg == 0)).any(), "a fix at 0, 0"
     for h in (track.height_m, drive.height_m):
         known = h[~np.isnan(h)]  # NaN: no height; inf is out of range
         assert ((known >= LOWEST_HEIGHT_M) & (known <= HIGHEST_HEIGHT_M)).all(), "height"
