@@ -46,7 +46,9 @@ measured altitude, which steps by more than a road between close points: its roa
 a drive's own road is (``routes.road_profile``), and it is refused only when fewer than half its
 points are within a road's grade (a path, a flight); so is a CSV with a time column (a logger's
 export). A GPX point with ``<fix>none</fix>`` (no
-fix) is left out. Errors name the file, the line or point, and the rule.
+fix) is left out; a point out of range, or at latitude 0, longitude 0 (a logger's placeholder
+for no fix, which the import skips), is refused naming it. Errors name the file, the line or
+point, and the rule.
 
 The preview is compared with the road driven, never refused: a command whose strategy plans
 over it (simulate, evaluate, report, launch) prints a ``route_check:`` warning when the route's
@@ -103,7 +105,7 @@ from hev_ecms_ros.gnsslog.readers import (
     utc_ns,
     xml_text,
 )
-from hev_ecms_ros.gnsslog.track import TrackBuilder, iso_time
+from hev_ecms_ros.gnsslog.track import NULL_ISLAND, TrackBuilder, iso_time
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
@@ -410,6 +412,11 @@ def profile_of_points(
             raise ValueError(
                 f"{path}: {where}: latitude {la:g} / longitude {lo:g} outside [-90, 90] / "
                 "[-180, 180] degrees"
+            )
+        if la == 0.0 and lo == 0.0:
+            raise ValueError(
+                f"{path}: {where}: {NULL_ISLAND}; hev-ecms import skips such fixes, a route "
+                "has no place there: remove the point"
             )
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])

@@ -873,3 +873,16 @@ def test_fixes_at_latitude_0_longitude_0_are_skipped_and_counted(work: Path, fmt
     assert drive.summary.skipped == {reason: 5} and drive.summary.fixes == 55
     assert drive.summary.first_skipped[reason] == (2 if fmt == "csv" else 1)
     assert not drive.summary.jumps and (drive.lat_deg > 50).all()
+
+
+def test_a_route_point_at_latitude_0_longitude_0_is_refused_naming_it(work: Path) -> None:
+    """A recorded track's placeholder fix at 0, 0 put 2 x 5 700 km of open sea in the road."""
+    lines = source("delft.gpx").splitlines(keepends=True)
+    k = next(i for i, ln in enumerate(lines) if b"<trkpt" in ln and i > 100)
+    lines[k] = re.sub(rb'lat="[^"]*" lon="[^"]*"', b'lat="0" lon="0"', lines[k])
+    number = sum(b"<trkpt" in ln for ln in lines[: k + 1])
+    msg = _refused(_write(work / "null.gpx", b"".join(lines)), read_route_file)
+    assert msg.endswith(
+        f"trackpoint {number}: position 0, 0 (a logger's placeholder for no fix: open sea, no "
+        "road); hev-ecms import skips such fixes, a route has no place there: remove the point"
+    ), msg
