@@ -6,9 +6,13 @@
   every ``<rte>`` (``<rtept>``), with their ``<ele>`` (metres, as the GPX schema defines it);
   times are not needed (a planned route has none). A planned route is one road to its
   destination: a file of several ``<rte>``, or of several ``<trk>`` without times, is refused,
-  listing them (a recorded track's ``<trk>`` are read in file order);
+  listing them. A recorded track's ``<trk>`` and segments are read as ``hev-ecms import``
+  reads them, in the order of their first time; one whose times step back (an export holding
+  a climb, then an earlier descent) is refused naming the point: its file order is not the
+  order driven, and the import skips the fixes that step back;
 * a **TCX** file (a Garmin course): its positioned ``<Trackpoint>``, with ``<AltitudeMeters>``
-  (a file of several ``<Course>`` is refused as a GPX of several routes is);
+  (a file of several ``<Course>`` is refused as a GPX of several routes is; a recorded
+  activity whose times step back is refused as a GPX track is);
 * a **CSV** with a header line (comma separated, or ``;`` or tab separated with decimal commas
   or points, as the GNSS CSV reader takes them; ``#`` lines and blank lines skipped; a
   separator ending every line ignored), either a profile, a distance and an altitude column
@@ -19,7 +23,9 @@
   (``RoutePreview.origin_m``; simulate's ``route_start:`` line and the results files say so)),
   or a latitude, a longitude and an altitude column (names as the GNSS CSV
   reader takes them, case-insensitive, a unit in brackets or not: ``altitude (m)``; a file
-  with both reads the positions).
+  with both reads the positions; one with a time column is a logger's export, its rows read in
+  the import's order: as they are, or from the last when all are newest first, and refused
+  where a time steps back, as a recorded GPX track).
 
 A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
 interpolated along distance between the points around it, over a gap of up to
@@ -46,7 +52,9 @@ within config/gnss.yaml ``horizontal_accuracy_m`` of the place kept before it is
 sqrt(1 + g²) is that of the grade of its road (the steps steeper than a road left out) over
 runs of config/gnss.yaml ``grade_window_m``, where the altitude accuracy's grade error is at
 most 3.9 % (over 20 m a noisy altitude's grades lengthened a recorded road by up to 16 %).
-A GPX point with ``<fix>none</fix>`` (no fix) is left out. Errors name the file, the line or
+A GPX point with ``<fix>none</fix>`` (no fix) is left out; a point out of range, or at
+latitude 0, longitude 0 (a logger's placeholder for no fix, which the import skips), is
+refused naming it. Errors name the file, the line or
 point, and the rule.
 
 The preview is compared with the road driven, never refused: a command whose strategy plans
@@ -66,6 +74,8 @@ starts.
 
 from __future__ import annotations
 
+import datetime as dt
+import itertools
 import math
 import re
 from dataclasses import dataclass, replace
@@ -92,12 +102,18 @@ from hev_ecms_ros.gnsslog.readers import (
     CSV_MISSING,
     csv_coordinate,
     csv_fields,
+    csv_header,
     csv_roles,
     csv_separator,
     csv_text,
+    csv_time,
     gpx_bad_number,
+    gpx_misplaced,
+    gpx_segment_start,
+    utc_ns,
     xml_text,
 )
+from hev_ecms_ros.gnsslog.track import NULL_ISLAND, TrackBuilder, iso_time
 
 # the distance column of a profile CSV: name -> factor to m (a unit in brackets as the GNSS CSV
 # reader takes one: ``distance (km)`` reads as ``distance_km``)
@@ -125,6 +141,9 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
     except gpxpy.gpx.GPXException as exc:
         bad = gpx_bad_number(text)  # gpxpy names the value, not the point
         raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
+    misplaced = gpx_misplaced(text)
+    if misplaced:
+        raise ValueError(f"{path}: {misplaced}")
     parts: list[Any] = [t for t in gpx.tracks if any(seg.points for seg in t.segments)]
     pts: list[Any] = [p for t in parts for seg in t.segments for p in seg.points]
     kind = "trackpoint"
@@ -158,8 +177,17 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
                 for part in parts
             ],
         )
+    numbered = list(enumerate(pts, start=1))
+    if measured:
+        k = 0
+        segments: list[list[tuple[int, Any]]] = []
+        for t in parts:
+            for seg in t.segments:
+                segments.append([(k + i, q) for i, q in enumerate(seg.points, start=1)])
+                k += len(seg.points)
+        numbered = _recorded_order(path, segments)
     out: list[Point] = []
-    for k, p in enumerate(pts, start=1):
+    for k, p in numbered:
         if p.type_of_gpx_fix == "none":
             continue  # the receiver had no fix (GPX <fix>none</fix>): no place on the road
         h = math.nan if p.elevation is None else float(p.elevation)  # nan: none (filled later)
@@ -167,6 +195,37 @@ def _gpx_points(path: Path) -> tuple[list[Point], bool]:
             raise ValueError(f"{path}: {kind} {k}: <ele> {h} is not a finite altitude")
         out.append((f"{kind} {k}", float(p.latitude), float(p.longitude), h))
     return out, measured
+
+
+def _recorded_order(path: Path, segments: list[list[tuple[int, Any]]]) -> list[tuple[int, Any]]:
+    """The points of a recorded GPX track, each (its number in the file, the gpxpy point), in
+    the order ``hev-ecms import`` reads them: its segments in the order of their first time (an
+    export may list the newest first: ``readers.gpx_segment_start``), a segment's points in file
+    order. ValueError naming the first point whose time is before the one before it: such a
+    track steps back in time (an export that holds a climb, then an earlier descent; a
+    receiver's clock reset), its file order is not the order driven, and the import skips the
+    fixes that step back: read in file order as a road it would be another road than the
+    drive's. Points of the same time (a logger's whole-second stamps) keep their order."""
+    ordered = [x for seg in sorted(segments, key=gpx_segment_start) for x in seg]
+    _no_step_back(path, "<time>", [(k, utc_ns(p.time)) for k, p in ordered])
+    return ordered
+
+
+def _no_step_back(
+    path: Path, tag: str, times: list[tuple[int, int]], where: str = "trackpoint"
+) -> None:
+    """ValueError naming the first point (``where`` and its number) of a recorded track, each
+    (its number, its time in ns) in the order read, whose time is before the one before it (see
+    :func:`_recorded_order`)."""
+    for (k0, t0), (k1, t1) in itertools.pairwise(times):
+        if t1 < t0:
+            raise ValueError(
+                f"{path}: {where} {k1}: {tag} {iso_time(t1)} is {(t0 - t1) / 1e9:g} s before "
+                f"{where} {k0}'s ({iso_time(t0)}): the recorded track steps back in time (two "
+                "drives in one export, or a receiver's clock reset), so its points are not in "
+                "the order driven, and hev-ecms import skips the fixes that step back; a route is "
+                "one road in the order driven: keep one drive's points, in time order"
+            )
 
 
 def _several_routes(
@@ -204,6 +263,7 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
         return next((c for c in e if str(c.tag).rsplit("}", 1)[-1] == name), None)
 
     out: list[Point] = []
+    times: list[tuple[int, int]] = []  # (trackpoint, its <Time> in ns) where it has one
     k = 0
     for tp in root.iter():
         if str(tp.tag).rsplit("}", 1)[-1] != "Trackpoint":
@@ -212,6 +272,12 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
         pos = child(tp, "Position")
         if pos is None:
             continue
+        when = child(tp, "Time")
+        try:
+            text = (when.text or "") if when is not None else ""
+            times.append((k, utc_ns(dt.datetime.fromisoformat(text.strip()))))
+        except ValueError:
+            pass  # no time, or none that reads: a route needs none
         values = []
         for e, name in (
             (child(pos, "LatitudeDegrees"), "LatitudeDegrees"),
@@ -227,6 +293,8 @@ def _tcx_points(path: Path) -> tuple[list[Point], bool]:
     if k == 0:
         raise ValueError(f"{path}: no <Trackpoint> in the file; a route is a course's track")
     measured = child(root, "Activities") is not None
+    if measured:
+        _no_step_back(path, "<Time>", times)  # hev-ecms import reads them in file order
     courses: list[tuple[str, list[tuple[float, float]]]] = []
     for course in root.iter():
         if str(course.tag).rsplit("}", 1)[-1] != "Course":
@@ -308,7 +376,34 @@ def _csv_points(path: Path, lines: list[tuple[int, list[str]]]) -> list[Point]:
                 "[-90, 90] / [-180, 180] degrees"
             )
         out.append((f"line {number}", lat, lon, h))
+    if "time" in roles:
+        out = _csv_time_order(path, lines, out)
     return out
+
+
+def _csv_time_order(
+    path: Path, lines: list[tuple[int, list[str]]], points: list[Point]
+) -> list[Point]:
+    """The points of a recorded CSV (one with a time column: a logger's export) in the order
+    ``hev-ecms import`` reads its rows: as they are, or all from the last when every time is
+    newest first; ValueError naming the first row whose time is before the one before it, as
+    a recorded GPX track's (:func:`_no_step_back`). A time the import would refuse is left
+    out of the comparison: a route needs none."""
+    number, names = lines[0]
+    cols = csv_header(path, number, names)
+    b = TrackBuilder(str(path), "csv")
+    times: list[tuple[int, int]] = []
+    for number, fields in lines[1:]:
+        date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
+        try:
+            times.append((number, csv_time(b, number, cols["time"], fields[cols["time"][0]], date)))
+        except ValueError:
+            pass
+    steps = [t1 - t0 for (_, t0), (_, t1) in itertools.pairwise(times)]
+    if steps and max(steps) <= 0 < -min(steps):
+        return points[::-1]  # an export that lists the newest fix first
+    _no_step_back(path, "time", times, "line")
+    return points
 
 
 def profile_of_points(
@@ -341,6 +436,17 @@ def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsP
     """:func:`profile_of_points` with the horizontal distance of each point kept."""
     if len(points) < 2:
         raise ValueError(f"{path}: {len(points)} point(s); a route needs at least 2")
+    for where, la, lo, _ in points:
+        if not (-90.0 <= la <= 90.0 and -180.0 <= lo <= 180.0):  # NaN too
+            raise ValueError(
+                f"{path}: {where}: latitude {la:g} / longitude {lo:g} outside [-90, 90] / "
+                "[-180, 180] degrees"
+            )
+        if la == 0.0 and lo == 0.0:
+            raise ValueError(
+                f"{path}: {where}: {NULL_ISLAND}; hev-ecms import skips such fixes, a route "
+                "has no place there: remove the point"
+            )
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])
     _, dx = geodesic(lat[:-1], lon[:-1], lat[1:], lon[1:])

@@ -23,9 +23,10 @@
   NMEA); one whose checksum is wrong is skipped
   and counted, as is one cut short (no checksum in a log that has them, or too few fields
   without one) and an epoch with a corrupt field under a right checksum (a time of day, a date
-  or a number that is none); other sentences (GSV, GSA, proprietary) are ignored. The date comes
-  from RMC, else ZDA (a day is added when the time of day goes back by more than half a day; the
-  epochs before the first date take it); a log without a date counts from 1970-01-01 (the import
+  or a number that is none; a position, its minutes or a height out of range); other
+  sentences (GSV, GSA, proprietary) are ignored. The date comes from RMC, else ZDA (a day is
+  added when the time of day goes back by more than half a day; the epochs before the first
+  date take it); a log without a date counts from 1970-01-01 (the import
   summary says so). A leap second (23:59:60) has no Unix time: skipped and counted. Heights are
   ellipsoidal (altitude + geoid separation, as sensor_msgs/NavSatFix wants) when every GGA gives
   the separation, otherwise the altitudes as logged (mean sea level).
@@ -73,7 +74,9 @@ from typing import Any
 
 from hev_ecms_ros.core.cycles.gaps import MISSING
 from hev_ecms_ros.gnsslog.track import (
+    HIGHEST_HEIGHT_M,
     LAST_TIME_NS,
+    LOWEST_HEIGHT_M,
     STATUS_FIX,
     STATUS_GBAS_FIX,
     STATUS_SBAS_FIX,
@@ -95,6 +98,9 @@ def _ns(t: dt.datetime) -> int:
         t = t.replace(tzinfo=dt.UTC)
     delta = t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
     return (delta.days * 86400 + delta.seconds) * NS_PER_S + delta.microseconds * 1000
+
+
+utc_ns = _ns  # a datetime (naive: UTC) as ns since the Unix epoch
 
 
 def csv_text(path: Path) -> str:
@@ -170,6 +176,7 @@ GPX_DECIMALS = (
     "speed",
     "course",
 )
+GPX_INTEGERS = ("sat", "dgpsid")  # xsd:nonNegativeInteger, dgpsStationType
 GPX_UNITS = {
     "lat": "the latitude in decimal degrees",
     "lon": "the longitude in decimal degrees",
@@ -198,15 +205,17 @@ def gpx_bad_number(text: str) -> str | None:
         values += [
             (f"<{t}>", c.text or "")
             for c in e
-            if (t := str(c.tag).rsplit("}", 1)[-1]) in GPX_DECIMALS
+            if (t := str(c.tag).rsplit("}", 1)[-1]) in GPX_DECIMALS + GPX_INTEGERS
         ]
         for name, value in values:
             if not value and name.startswith("<"):
                 continue  # an empty element: no value, as gpxpy reads it (blanks are an error)
             try:
-                float(value)
+                (int if name.strip("<>") in GPX_INTEGERS else float)(value)
             except ValueError:
-                unit = GPX_UNITS.get(name, "a decimal")
+                unit = GPX_UNITS.get(
+                    name, "an integer" if name.strip("<>") in GPX_INTEGERS else "a decimal"
+                )
                 return (
                     f"{GPX_POINTS[tag]} {count[tag]}: {name} {value.strip()!r} is not a number "
                     f"(GPX: {unit})"
@@ -221,6 +230,47 @@ def gpx_bad_number(text: str) -> str | None:
 MY_TRACKS_MARKERS = ((100.0, 0.0), (200.0, 0.0))
 
 
+# where each element of a track or route is in a GPX file (https://www.topografix.com/GPX/1/1/
+# gpx.xsd: gpx > trk > trkseg > trkpt, gpx > rte > rtept); gpxpy reads nothing elsewhere
+GPX_PARENTS = {"trk": "gpx", "trkseg": "trk", "trkpt": "trkseg", "rte": "gpx", "rtept": "rte"}
+
+
+def gpx_misplaced(text: str) -> str | None:
+    """``trackpoint 140: a <trkpt> inside a <trkpt> ...`` for the first track or route element
+    (trackpoints and routepoints counted in file order, as the readers number them) that is not
+    where GPX puts it: gpxpy leaves such an element out, with every point under it (a line
+    swapped or a closing tag lost in an edit nests one point inside another); None when each is
+    in its place or the XML is not well-formed."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError:
+        return None
+
+    def local(e: ET.Element) -> str:
+        return str(e.tag).rsplit("}", 1)[-1]
+
+    parent = {c: p for p in root.iter() for c in p}
+    count = dict.fromkeys(GPX_PARENTS, 0)
+    for e in root.iter():
+        tag = local(e)
+        if tag not in GPX_PARENTS:
+            continue
+        count[tag] += 1
+        where = local(parent[e]) if e in parent else None
+        if where != GPX_PARENTS[tag]:
+            name = GPX_POINTS.get(tag, f"<{tag}>")
+            return (
+                f"{name} {count[tag]}: a <{tag}> "
+                + (f"inside a <{where}>" if where else "as the root element")
+                + f", not in a <{GPX_PARENTS[tag]}>: no GPX reader takes it or the points in it "
+                "(GPX 1.1: gpx > trk > trkseg > trkpt, gpx > rte > rtept; a line swapped or a "
+                "closing tag lost?)"
+            )
+    return None
+
+
 def read_gpx(path: Path) -> GnssTrack:
     import gpxpy
     import gpxpy.gpx
@@ -231,6 +281,9 @@ def read_gpx(path: Path) -> GnssTrack:
     except gpxpy.gpx.GPXException as exc:
         bad = gpx_bad_number(text)  # gpxpy names the value, not the point
         raise ValueError(f"{path}: {bad or f'not a valid GPX file ({exc})'}") from None
+    misplaced = gpx_misplaced(text)
+    if misplaced:
+        raise ValueError(f"{path}: {misplaced}")
     b = TrackBuilder(str(path), "gpx", "trackpoint")
     # the segments of every track, each point with its number in the file; GPX does not order
     # tracks in time (an export may list the newest first): segments go in the order of their
@@ -243,7 +296,7 @@ def read_gpx(path: Path) -> GnssTrack:
             k += len(segment.points)
     _gpx_times_gpxpy_left_out(b, text, segments)
     plain = _gpx_speed_course_gpxpy_left_out(b, text, segments)
-    segments.sort(key=_gpx_segment_start)
+    segments.sort(key=gpx_segment_start)
     for number, p in (x for seg in segments for x in seg):
         if p.time is None:
             b.skip("no <time>", number)
@@ -288,7 +341,7 @@ def _gpx_times_gpxpy_left_out(
     error naming the trackpoint."""
     if all(p.time is not None for seg in segments for _, p in seg):
         return
-    points = _gpx_trkpts(text, segments)
+    points = _gpx_trkpts(b, text, segments)
     if points is None:
         return  # not the points gpxpy read: leave its reading as it is
     raw = [next((c.text for c in pt if _local(c) == "time"), None) for pt in points]
@@ -308,14 +361,23 @@ def _local(e: Any) -> str:
     return str(e.tag).rsplit("}", 1)[-1]
 
 
-def _gpx_trkpts(text: str, segments: list[list[tuple[int, Any]]]) -> list[Any] | None:
+def _gpx_trkpts(
+    b: TrackBuilder, text: str, segments: list[list[tuple[int, Any]]]
+) -> list[Any] | None:
     """The ``<trkpt>`` elements of the file in file order (trackpoint k is element k - 1), or
-    None when they are not the points gpxpy read."""
+    None when they are not the points gpxpy read; XML gpxpy took (it drops the default namespace
+    first) that is not well-formed is one error naming its line."""
     import xml.etree.ElementTree as ET
 
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ValueError(
+            f"{b.source}: line {exc.position[0]}: not well-formed XML ({exc})"
+        ) from None
     points = [
         pt
-        for trk in ET.fromstring(text)
+        for trk in root
         if _local(trk) == "trk"
         for seg in trk
         if _local(seg) == "trkseg"
@@ -347,7 +409,7 @@ def _gpx_speed_course_gpxpy_left_out(
         return {}
     if _GPX_PLAIN_SPEED.search(text) is None:
         return {}  # none in the file (an unprefixed element of the GPX namespace)
-    points = _gpx_trkpts(text, segments)
+    points = _gpx_trkpts(b, text, segments)
     if points is None:
         return {}
     out: dict[int, GpxSpeedCourse] = {}
@@ -368,8 +430,9 @@ def _gpx_speed_course_gpxpy_left_out(
     return out
 
 
-def _gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
-    """A segment's first time (ns; a segment without any time sorts last)."""
+def gpx_segment_start(segment: list[tuple[int, Any]]) -> int:
+    """A segment's first time (ns; a segment without any time sorts last); ``segment``: its
+    (number in the file, gpxpy point)."""
     return next((_ns(p.time) for _, p in segment if p.time is not None), 2**63 - 1)
 
 
@@ -567,6 +630,14 @@ def read_nmea(path: Path) -> GnssTrack:
             b.skip("no position", e.line)
             continue
         lat, lon, height, alt, sep, speed, course, status = fields
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            # over 90 / 180 degrees: a field the receiver wrote wrong under a right checksum,
+            # skipped as a number that is none is
+            b.skip("position out of range (a corrupt field)", e.line)
+            continue
+        if not (math.isnan(height) or LOWEST_HEIGHT_M <= height <= HIGHEST_HEIGHT_M):
+            b.skip("height out of range (a corrupt field)", e.line)  # TrackBuilder's bound
+            continue
         if alt is not None:
             if sep is not None:
                 seps.append(sep)
@@ -662,6 +733,9 @@ def _nmea_fields(
     src = e.gga if e.gga is not None and e.gga.lat else (e.rmc if e.rmc is not None else e.gll)
     if src is None or not src.lat or not src.lon:
         return None
+    for text, degrees in ((src.lat, 2), (src.lon, 3)):  # ddmm.mm, dddmm.mm
+        if not 0.0 <= float(text[degrees:] or "nan") < 60.0:
+            raise ValueError(f"{text!r}: minutes not in [0, 60)")
     lat, lon = float(src.latitude), float(src.longitude)
     status = STATUS_FIX
     height = math.nan
@@ -880,8 +954,9 @@ def _fit_damage(d: _FitDecoded, size: int, messages: int) -> str:
             said.append(
                 f"the CRC at byte {c.chunk.offset} (0x{c.crc:04X}) does not match the data "
                 "before it: a byte of it is corrupt, which one a CRC cannot tell; its messages "
-                "are imported as decoded (the import's time and position rules check them, not "
-                "its speeds)"
+                "are imported as decoded and held to the import's rules (a time or position out "
+                "of range, a logged speed above the vehicle's top speed: skipped and counted; a "
+                "position jump: listed), which miss a corrupt value within them"
             )
     return "; ".join(said)
 
@@ -1006,13 +1081,15 @@ def _time_outliers(times: list[dt.datetime]) -> set[int]:
 
 
 def _fit_in_range(when: dt.datetime, x: _FitFix) -> bool:
-    """A fix TrackBuilder would take: latitude, longitude, time in what a bag holds, finite."""
+    """A fix TrackBuilder would take: latitude, longitude, time in what a bag holds, height in
+    what a receiver reports, finite."""
     ns = _ns(when)
     return (
         -90.0 <= x.lat <= 90.0
         and -180.0 <= x.lon <= 180.0
         and 0 <= ns <= LAST_TIME_NS
         and not (math.isinf(x.height) or math.isinf(x.speed) or x.speed < 0)
+        and not (x.height < LOWEST_HEIGHT_M or x.height > HIGHEST_HEIGHT_M)
     )
 
 
@@ -1236,7 +1313,7 @@ def read_csv(path: Path) -> GnssTrack:
             width = len(names)
             while width and not names[width - 1]:
                 width -= 1  # a separator at the end of the header: no column
-            cols = _csv_header(path, at, names)
+            cols = csv_header(path, at, names)
             if "trackpoint_type" in names and cols.get("speed", (0, 0.0, ""))[2] == "speed":
                 # OpenTracks' CSV export (CSVTrackExporter) writes its plain ``speed`` in km/h
                 # (TrackPoint.getSpeed().toKMH()), its header after a '#'
@@ -1266,7 +1343,7 @@ def read_csv(path: Path) -> GnssTrack:
             b.skip("no position" if missing[0] in ("lat", "lon") else "no time", number)
             continue
         date = (cols["date"], fields[cols["date"][0]]) if "date" in cols else None
-        ns = _csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
+        ns = csv_time(b, number, cols["time"], fields[cols["time"][0]], date)
         plain = ("time", "date", "lat", "lon", "lat_hemisphere", "lon_hemisphere", "valid")
         v = {r: _csv_value(b, number, cols, fields, r) for r in cols if r not in plain}
         for role in ("lat", "lon"):
@@ -1368,7 +1445,7 @@ def csv_fields(line: str, sep: str) -> list[str]:
     return [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in fields]
 
 
-def _csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
+def csv_header(path: Path, line: int, names: list[str]) -> dict[str, tuple[int, float, str]]:
     """role -> (column, factor to SI, name). A role named by several columns (GPSLogger for
     Android writes ``time`` and ``timestamp_ms``) takes the one whose name comes first in
     :data:`CSV_COLUMNS`."""
@@ -1486,7 +1563,7 @@ def _refuse_undated_hhmmss(
             )
 
 
-def _csv_time(
+def csv_time(
     b: TrackBuilder,
     line: int,
     col: tuple[int, float, str],
@@ -1531,7 +1608,12 @@ def _csv_time(
             ) from None
     if not math.isfinite(x):
         raise b.error(line, f"column {i + 1} ({name}): {text!r} is not a finite time")
-    return round(x * factor * NS_PER_S)
+    ns = x * factor * NS_PER_S
+    if not 0 <= ns <= LAST_TIME_NS:
+        # refused here, by TrackBuilder's rule: a number beyond the bag's range may be beyond
+        # any integer's too (1e308 ms)
+        raise b.time_error(line, x * factor)
+    return round(ns)
 
 
 # --- dispatch ------------------------------------------------------------------------------------

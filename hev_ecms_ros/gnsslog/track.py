@@ -25,6 +25,18 @@ HeightReference = Literal["ellipsoid", "msl", "unknown"]
 # header stamp (builtin_interfaces/Time) has int32 seconds, so 1970-01-01 .. 2038-01-19 UTC
 LAST_TIME_NS = 2**31 * 1_000_000_000 - 1
 
+# m: the heights a GNSS receiver on a road vehicle reports. Above 18 000 m a receiver gives no
+# fix (the COCOM export limit every civil receiver keeps: 18 000 m altitude, 515 m/s). The
+# lowest land, the Dead Sea shore, is about 430 m below sea level, and the geoid lies at most
+# about 106 m below the ellipsoid (south of India), so no road's ellipsoidal or orthometric
+# height is below about -540 m; -1000 m leaves a receiver's vertical error (config/gnss.yaml
+# altitude_accuracy_m, 15 m) and more to spare (assumed: a round bound, not a measured one).
+HIGHEST_HEIGHT_M = 18_000.0
+LOWEST_HEIGHT_M = -1_000.0
+
+# the skipped line's reason for a fix at latitude 0, longitude 0
+NULL_ISLAND = "position 0, 0 (a logger's placeholder for no fix: open sea, no road)"
+
 # sensor_msgs/NavSatStatus.status values (the fix kinds a track keeps; NO_FIX is skipped)
 STATUS_FIX = 0
 STATUS_SBAS_FIX = 1
@@ -56,7 +68,8 @@ class GnssTrack:
 
 
 class TrackBuilder:
-    """Collects fixes as a reader finds them and checks each (finite, in range, time order)."""
+    """Collects fixes as a reader finds them and checks each (finite, in range, not at 0, 0,
+    time order)."""
 
     def __init__(self, source: str, fmt: str, where: str = "line") -> None:
         self.source = source
@@ -74,6 +87,22 @@ class TrackBuilder:
     def error(self, line: int, rule: str) -> ValueError:
         return ValueError(f"{self.source}: {self.where} {line}: {rule}")
 
+    def time_error(self, line: int, time_s: float, time_ns: int | None = None) -> ValueError:
+        """The error of a time outside what a GNSS bag holds: ``time_s`` s since the Unix epoch
+        (a float: a file's number may be beyond any integer's range, 1e308 s), ``time_ns`` the
+        same in ns where it is one."""
+        ns = round(time_s * 1e9) if time_ns is None and math.isfinite(time_s * 1e9) else time_ns
+        return self.error(
+            line,
+            f"time {time_s:.17g} s since 1970-01-01 UTC is outside what a GNSS bag "
+            "holds (1970-01-01 .. 2038-01-19 UTC: an unsigned log time, int32 stamp seconds)"
+            + (
+                f" (read as ms it is {_iso(ns // 1000)})"
+                if ns is not None and ns > LAST_TIME_NS and 0 <= ns // 1000 <= LAST_TIME_NS
+                else ""
+            ),
+        )
+
     def add(
         self,
         line: int,
@@ -89,21 +118,24 @@ class TrackBuilder:
             raise self.error(line, f"latitude {lat!r} is not a number in [-90, 90] degrees")
         if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
             raise self.error(line, f"longitude {lon!r} is not a number in [-180, 180] degrees")
+        if lat == 0.0 and lon == 0.0:
+            # 0 N 0 E lies in open sea (the Gulf of Guinea, no road): what a logger writes for
+            # a fix it does not have; taken, it would be the bag's position there
+            self.skip(NULL_ISLAND, line)
+            return
         if math.isinf(height) or math.isinf(speed) or math.isinf(course):
             raise self.error(line, "height, speed and course must be finite numbers or absent")
+        if not (math.isnan(height) or LOWEST_HEIGHT_M <= height <= HIGHEST_HEIGHT_M):
+            raise self.error(
+                line,
+                f"height {height:g} m is not one a GNSS receiver on a road reports "
+                f"({LOWEST_HEIGHT_M:g} .. {HIGHEST_HEIGHT_M:g} m: below the lowest land, up to "
+                "the COCOM limit above which a receiver gives no fix)",
+            )
         if speed < 0:
             raise self.error(line, f"negative speed {speed:g} m/s")
         if not 0 <= time_ns <= LAST_TIME_NS:
-            raise self.error(
-                line,
-                f"time {time_ns / 1e9:.17g} s since 1970-01-01 UTC is outside what a GNSS bag "
-                "holds (1970-01-01 .. 2038-01-19 UTC: an unsigned log time, int32 stamp seconds)"
-                + (
-                    f" (read as ms it is {_iso(time_ns // 1000)})"
-                    if time_ns > LAST_TIME_NS and 0 <= time_ns // 1000 <= LAST_TIME_NS
-                    else ""
-                ),
-            )
+            raise self.time_error(line, time_ns / 1e9, time_ns)
         if self.rows and time_ns <= self.rows[-1][0]:
             # a receiver whose clock stepped back (or two fixes of one epoch): the fix cannot be
             # placed in time; it is skipped and counted
