@@ -22,8 +22,8 @@ FILE_HELP = (
     "cycle file: a CSV with header time_s,speed_kmh[,altitude_m] (any sample period, also "
     "non-uniform; resampled to 1 s by linear interpolation of speed and altitude, time from 0) "
     "or a GNSS rosbag2 directory / .mcap file; the file's altitude is its road (flat without one; "
-    "an empty or nan altitude interpolated along distance over up to 200 m, as in route files, "
-    "and at the first or the last rows held at the nearest row's over up to 200 m)"
+    "an empty or nan altitude interpolated along distance over up to 200 m, and at the first "
+    "or the last rows held at the nearest row's over up to 200 m, as in route files)"
 )
 
 

@@ -29,9 +29,10 @@
 
 A point or row without an altitude (no ``<ele>``, an empty or ``nan`` cell) takes the altitude
 interpolated along distance between the points around it, over a gap of up to
-:data:`MAX_ALTITUDE_GAP_M`; a longer gap, or one at the start or the end, is an error
-(``cycles.gaps.fill_altitude``, the rule a cycle file's missing altitudes follow too, but
-for its first and last rows, held at the nearest altitude over as far).
+:data:`MAX_ALTITUDE_GAP_M`, and at the first or the last points the altitude of the nearest
+point with one, held over up to as far from the first point (to the last); a longer gap,
+inside or at an end, is an error (``cycles.gaps.fill_altitude``, the rule a cycle file's
+missing altitudes follow too).
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``core.geodesy.geodesic``; points 0 m apart are one point, the first kept), along the road

@@ -282,6 +282,26 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
     assert float(r.altitude_at(65.0)) == pytest.approx(11.5)
 
 
+def test_missing_altitudes_at_the_ends_hold_the_nearest_one(tmp_path: Path) -> None:
+    """A GPX without ``<ele>`` at its first point, a lat/lon CSV with an empty altitude at its
+    first row, a profile CSV with one at its last: the nearest point's altitude held, the cycle
+    files' rule (before: refused, no point before or after it to interpolate from)."""
+    pts = "".join(
+        f'<rtept lat="{lat}" lon="7.0">{"" if k == 0 else f"<ele>{h}</ele>"}</rtept>'
+        for k, (lat, h) in enumerate(zip(LATS, ALTS, strict=True))
+    )
+    r = read_route_file(_write(tmp_path, "r.gpx", _gpx(pts, kind="rte")))
+    assert r.altitude.tolist() == [105.0, 105.0, 104.0]
+    rows = "".join(
+        f"{lat},7.0,{'' if k == 0 else h}\n"
+        for k, (lat, h) in enumerate(zip(LATS, ALTS, strict=True))
+    )
+    r = read_route_file(_write(tmp_path, "r.csv", "lat,lon,altitude_m\n" + rows))
+    assert r.altitude.tolist() == [105.0, 105.0, 104.0]
+    r = read_route_file(_write(tmp_path, "p.csv", "distance_m,altitude_m\n0,10\n50,12\n80,nan\n"))
+    assert r.distance.tolist() == [0.0, 50.0, 80.0] and r.altitude.tolist() == [10.0, 12.0, 12.0]
+
+
 @pytest.mark.parametrize(
     ("name", "text", "what"),
     [
@@ -301,8 +321,13 @@ def test_a_distance_profile_csv(tmp_path: Path) -> None:
         ("j.gpx", "<gpx", "not a valid GPX file"),
         (
             "k.gpx",
-            _gpx('<trkpt lat="45" lon="7"><ele>1</ele></trkpt><trkpt lat="45.001" lon="7"/>'),
-            "trackpoint 2: no altitude, and no point after it has one to interpolate from",
+            _gpx(
+                '<trkpt lat="45" lon="7"><ele>1</ele></trkpt><trkpt lat="45.001" lon="7"/>'
+                '<trkpt lat="45.002" lon="7"/>'
+            ),
+            "trackpoint 2: no altitude over 222 m (to trackpoint 3); gaps of up to 200 m "
+            "between points with one are interpolated, and at the first or the last point held "
+            "at the nearest one",
         ),
         (
             "l.gpx",

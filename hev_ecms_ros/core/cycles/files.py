@@ -13,12 +13,12 @@ Format
   at least 2 rows. Any sample period, also non-uniform.
 * An ``altitude_m`` cell may be empty or ``nan`` (``cycles.gaps.MISSING``): the altitude there
   is interpolated along the distance travelled between the rows around it that have one, over
-  a gap of up to ``gaps.MAX_ALTITUDE_GAP_M`` (200 m), the rule of the route files
-  (``gaps.fill_altitude``); at the first or the last rows (a logger that starts before its
-  first altitude fix) the altitude of the nearest row with one is held over up to the same
-  200 m from the first row (to the last); a longer gap, inside or at an end, is an error naming
-  the line. The distance up to row k is that of :func:`cycle.travelled_distance`: the sum of
-  each row's speed times the time since the row before.
+  a gap of up to ``gaps.MAX_ALTITUDE_GAP_M`` (200 m); at the first or the last rows (a logger
+  that starts before its first altitude fix) the altitude of the nearest row with one is held
+  over up to the same 200 m from the first row (to the last); a longer gap, inside or at an
+  end, is an error naming the line: the rule of the route files (``gaps.fill_altitude``). The
+  distance up to row k is that of :func:`cycle.travelled_distance`: the sum of each row's
+  speed times the time since the row before.
 
 Resampling (:func:`resample`)
 -----------------------------
@@ -231,7 +231,7 @@ def read_cycle_csv(path: str | Path, dt: float = MODEL_DT, name: str | None = No
         # the distance travelled up to each row, as cycle.travelled_distance counts it (row k
         # covers the time since row k - 1 at its speed)
         s = np.concatenate(([0.0], np.cumsum(v[1:] * np.diff(t))))
-        h = fill_altitude(p, [f"line {n}" for n in lines], h, s, NEEDS, hold_ends=True)
+        h = fill_altitude(p, [f"line {n}" for n in lines], h, s, NEEDS)
     return resample(name or p.stem, t, v, h, dt)
 
 

@@ -3,12 +3,12 @@
 A point or row without an altitude (an empty or ``nan`` cell, :data:`MISSING`; a GPX point
 without ``<ele>``) takes the altitude interpolated linearly along distance between the nearest
 points around it that have one, over a gap of up to :data:`MAX_ALTITUDE_GAP_M`
-(:func:`fill_altitude`); a longer gap is an error naming the file and the gap's first point or
-line. One rule for the route files (``commands.route_input``) and the cycle files
-(``cycles.files``), but at the ends: a route file's gap at its start or its end (nothing to
-interpolate from) is an error, a cycle file's (a logger that starts before its first altitude
-fix, or loses it before it stops) holds the nearest altitude over up to the same
-:data:`MAX_ALTITUDE_GAP_M` (``hold_ends``) and is refused beyond it as a gap inside is.
+(:func:`fill_altitude`); at the first or the last points (a logger that starts before its
+first altitude fix or loses it before it stops, a planned route whose elevation model has no
+value at an end) the altitude of the nearest point with one is held over up to the same
+:data:`MAX_ALTITUDE_GAP_M` from the first point (to the last); a longer gap, inside or at an
+end, is an error naming the file and the gap's first point or line. One rule for the route
+files (``commands.route_input``) and the cycle files (``cycles.files``).
 """
 
 from __future__ import annotations
@@ -35,16 +35,15 @@ def fill_altitude(
     altitude: ArrayLike,
     distance: ArrayLike,
     needs: str = "a route preview needs the altitude",
-    hold_ends: bool = False,
 ) -> FloatArray:
     """``altitude`` of the points named ``where`` (``line 12``, ``trackpoint 3``) at
     ``distance`` (m, not decreasing), those missing (nan) filled linearly along the distance
     between the nearest points that have one, over gaps of up to :data:`MAX_ALTITUDE_GAP_M`
     (from the last point with one to the next; held at the last one over a gap of 0 m, a
-    vehicle standing); with ``hold_ends`` a gap at the start or the end takes the altitude of
-    the nearest point with one, over up to :data:`MAX_ALTITUDE_GAP_M` from the first point
-    (to the last); ValueError naming ``path`` and the gap's first
-    point otherwise (``needs``: why the altitude is needed, for the message)."""
+    vehicle standing); a gap at the start or the end takes the altitude of the nearest point
+    with one, over up to :data:`MAX_ALTITUDE_GAP_M` from the first point (to the last);
+    ValueError naming ``path`` and the gap's first point otherwise (``needs``: why the
+    altitude is needed, for the message of a file where no point has one)."""
     h = np.array(altitude, dtype=np.float64)
     x = np.asarray(distance, dtype=np.float64)
     gone = np.isnan(h)
@@ -53,17 +52,12 @@ def fill_altitude(
     if gone.all():
         raise ValueError(f"{path}: no point has an altitude; {needs}")
     edges = np.flatnonzero(np.diff(np.concatenate(([0], gone.astype(np.int8), [0]))))
-    rule = f"gaps of up to {MAX_ALTITUDE_GAP_M:.0f} m between points with one are interpolated"
-    if hold_ends:
-        rule += ", and at the first or the last point held at the nearest one"
+    rule = (
+        f"gaps of up to {MAX_ALTITUDE_GAP_M:.0f} m between points with one are interpolated, "
+        "and at the first or the last point held at the nearest one"
+    )
     for a, b in zip(edges[::2], edges[1::2], strict=True):  # points a .. b - 1 have none
         end = a == 0 or b == h.size
-        if end and not hold_ends:
-            side = "before" if a == 0 else "after"
-            raise ValueError(
-                f"{path}: {where[a]}: no altitude, and no point {side} it has one to "
-                f"interpolate from; {needs}"
-            )
         # the distance without altitude: between the points with one around the gap, or at an
         # end from the first point to the first with one (from the last with one to the last)
         span = float(x[min(b, h.size - 1)] - x[max(a - 1, 0)])

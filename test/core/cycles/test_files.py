@@ -9,7 +9,6 @@ import pytest
 
 from hev_ecms_ros.commands.route_input import read_route_file
 from hev_ecms_ros.core.cycles import read_cycle_csv
-from hev_ecms_ros.core.cycles.gaps import MISSING
 
 
 def _cycle(tmp_path: Path, altitudes: list[str], speed_kmh: float = 36.0) -> Path:
@@ -44,11 +43,10 @@ def test_missing_altitudes_at_the_ends_hold_the_nearest_one(tmp_path: Path) -> N
     assert c.altitude[:21].tolist() == [100.0] * 21
     c = read_cycle_csv(_cycle(tmp_path, ["100", "101", *[""] * 20]))
     assert c.altitude[1:].tolist() == [101.0] * 21
-    # a route file's start keeps its error: nothing to plan from before its first altitude
+    # a route file's start the same (one rule)
     route = tmp_path / "r.csv"
     route.write_text("distance_m,altitude_m\n0,\n10,100\n20,101\n", encoding="utf-8")
-    with pytest.raises(ValueError, match=r"r\.csv: line 2: no altitude, and no point before"):
-        read_route_file(route)
+    assert read_route_file(route).altitude.tolist() == [100.0, 100.0, 101.0]
 
 
 @pytest.mark.parametrize(
@@ -75,11 +73,11 @@ def test_a_gap_the_rule_does_not_bridge_is_refused_as_in_a_route_file(
     tmp_path: Path, altitudes: list[str], says: str
 ) -> None:
     """Beyond 200 m, inside or from the first or the last row: the route files' error (one
-    function), the same words for the same gap inside a profile CSV of those distances."""
+    function), the same words for the same gap in a profile CSV of those distances, inside or
+    at an end."""
     with pytest.raises(ValueError, match=says):
         read_cycle_csv(_cycle(tmp_path, altitudes))
-    inside = altitudes[0].lower() not in MISSING and altitudes[-1].lower() not in MISSING
-    if inside and len(altitudes) > 3:  # the same 220 m gap in a route file, rows 10 m apart
+    if len(altitudes) > 3:  # the same gap in a route file, rows 10 m apart
         rows = "".join(f"{10 * k},{h}\n" for k, h in enumerate(altitudes))
         route = tmp_path / "c.csv"
         route.write_text("distance_m,altitude_m\n" + rows, encoding="utf-8")
