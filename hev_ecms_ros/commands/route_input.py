@@ -32,7 +32,10 @@ interpolated along distance between the points around it, over a gap of up to
 :data:`MAX_ALTITUDE_GAP_M`, and at the first or the last points the altitude of the nearest
 point with one, held over up to as far from the first point (to the last); a longer gap,
 inside or at an end, is an error (``cycles.gaps.fill_altitude``, the rule a cycle file's
-missing altitudes follow too).
+missing altitudes follow too). An altitude outside a road's heights
+(``geodesy.HEIGHT_BOUNDS``, the GNSS readers' bound) and a profile's distance farther from 0
+than the Earth's circumference (``geodesy.EARTH_CIRCUMFERENCE_M``, longer than any road) are
+errors naming the point or line.
 
 Distance from points: the geodesic distance on the WGS-84 ellipsoid between consecutive points
 (``core.geodesy.geodesic``; points 0 m apart are one point, the first kept), along the road
@@ -97,7 +100,7 @@ from hev_ecms_ros.core.cycles.routes import (
     steepest_text,
     too_steep,
 )
-from hev_ecms_ros.core.geodesy import geodesic
+from hev_ecms_ros.core.geodesy import HEIGHT_BOUNDS, HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M, geodesic
 from hev_ecms_ros.gnsslog.readers import (
     CSV_COLUMNS,
     CSV_MISSING,
@@ -437,7 +440,7 @@ def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsP
     """:func:`profile_of_points` with the horizontal distance of each point kept."""
     if len(points) < 2:
         raise ValueError(f"{path}: {len(points)} point(s); a route needs at least 2")
-    for where, la, lo, _ in points:
+    for where, la, lo, height in points:
         if not (-90.0 <= la <= 90.0 and -180.0 <= lo <= 180.0):  # NaN too
             raise ValueError(
                 f"{path}: {where}: latitude {la:g} / longitude {lo:g} outside [-90, 90] / "
@@ -447,6 +450,10 @@ def _points_profile(path: Path, points: list[Point], measured: bool) -> _PointsP
             raise ValueError(
                 f"{path}: {where}: {NULL_ISLAND}; hev-ecms import skips such fixes, a route "
                 "has no place there: remove the point"
+            )
+        if not (math.isnan(height) or LOWEST_HEIGHT_M <= height <= HIGHEST_HEIGHT_M):
+            raise ValueError(
+                f"{path}: {where}: altitude {height:g} m is no road's ({HEIGHT_BOUNDS})"
             )
     lat = np.array([p[1] for p in points])
     lon = np.array([p[2] for p in points])

@@ -73,10 +73,9 @@ from pathlib import Path
 from typing import Any
 
 from hev_ecms_ros.core.cycles.gaps import MISSING
+from hev_ecms_ros.core.geodesy import HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
 from hev_ecms_ros.gnsslog.track import (
-    HIGHEST_HEIGHT_M,
     LAST_TIME_NS,
-    LOWEST_HEIGHT_M,
     STATUS_FIX,
     STATUS_GBAS_FIX,
     STATUS_SBAS_FIX,

@@ -17,6 +17,8 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from hev_ecms_ros.core.geodesy import HEIGHT_BOUNDS, HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 HeightReference = Literal["ellipsoid", "msl", "unknown"]
@@ -24,15 +26,6 @@ HeightReference = Literal["ellipsoid", "msl", "unknown"]
 # the times a GNSS bag holds: a rosbag2 log time is unsigned (ns since the Unix epoch) and a
 # header stamp (builtin_interfaces/Time) has int32 seconds, so 1970-01-01 .. 2038-01-19 UTC
 LAST_TIME_NS = 2**31 * 1_000_000_000 - 1
-
-# m: the heights a GNSS receiver on a road vehicle reports. Above 18 000 m a receiver gives no
-# fix (the COCOM export limit every civil receiver keeps: 18 000 m altitude, 515 m/s). The
-# lowest land, the Dead Sea shore, is about 430 m below sea level, and the geoid lies at most
-# about 106 m below the ellipsoid (south of India), so no road's ellipsoidal or orthometric
-# height is below about -540 m; -1000 m leaves a receiver's vertical error (config/gnss.yaml
-# altitude_accuracy_m, 15 m) and more to spare (assumed: a round bound, not a measured one).
-HIGHEST_HEIGHT_M = 18_000.0
-LOWEST_HEIGHT_M = -1_000.0
 
 # the skipped line's reason for a fix at latitude 0, longitude 0
 NULL_ISLAND = "position 0, 0 (a logger's placeholder for no fix: open sea, no road)"
@@ -129,8 +122,7 @@ class TrackBuilder:
             raise self.error(
                 line,
                 f"height {height:g} m is not one a GNSS receiver on a road reports "
-                f"({LOWEST_HEIGHT_M:g} .. {HIGHEST_HEIGHT_M:g} m: below the lowest land, up to "
-                "the COCOM limit above which a receiver gives no fix)",
+                f"({HEIGHT_BOUNDS})",
             )
         if speed < 0:
             raise self.error(line, f"negative speed {speed:g} m/s")

@@ -305,6 +305,51 @@ def test_missing_altitudes_at_the_ends_hold_the_nearest_one(tmp_path: Path) -> N
 @pytest.mark.parametrize(
     ("name", "text", "what"),
     [
+        (
+            "d.csv",
+            "distance_m,altitude_m\n0,10\n1e308,12\n",
+            r"d\.csv: line 3, column 1 \(distance_m\): distance 1e\+308 m is longer than any "
+            r"road \(the Earth's equatorial circumference, 40075 km",
+        ),
+        (
+            "k.csv",
+            "distance_km,altitude_m\n-40076,10\n0,12\n",
+            r"k\.csv: line 2, column 1 \(distance_m\): distance -4\.0076e\+07 m is longer",
+        ),
+        (
+            "a.csv",
+            "distance_m,altitude_m\n0,10\n50,1e308\n",
+            r"a\.csv: line 3, column 2 \(altitude_m\): altitude 1e\+308 m is no road's "
+            r"\(-1000 \.\. 18000 m: below the lowest land, up to the COCOM limit",
+        ),
+        (
+            "l.csv",
+            "lat,lon,ele\n45,7,1\n45.001,7,-1e308\n",
+            r"l\.csv: line 3: altitude -1e\+308 m is no road's \(-1000 \.\. 18000 m",
+        ),
+        (
+            "g.gpx",
+            _gpx(
+                '<rtept lat="45" lon="7"><ele>18001</ele></rtept><rtept lat="45.001" lon="7"/>',
+                "rte",
+            ),
+            r"g\.gpx: routepoint 1: altitude 18001 m is no road's \(-1000 \.\. 18000 m",
+        ),
+    ],
+)
+def test_a_distance_or_altitude_no_road_has_is_refused(
+    tmp_path: Path, name: str, text: str, what: str
+) -> None:
+    """A place farther along than the Earth's circumference, an altitude outside the GNSS
+    readers' heights: one line naming the file, the line or point and the rule (before: 1e308
+    was read, its slopes finite)."""
+    with pytest.raises(ValueError, match=what):
+        read_route_file(_write(tmp_path, name, text))
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "what"),
+    [
         ("a.csv", "lat,lon\n45,7\n45.001,7\n", "line 1: the header has no height column"),
         ("b.csv", "lat,lon,ele\n45,7,1\n45.001,x,2\n", "line 3, column 2"),
         ("c.csv", "lat,lon,ele\n45,7,1\n45.001,7\n", "line 3: expected 3 values"),

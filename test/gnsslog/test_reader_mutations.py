@@ -34,8 +34,8 @@ from hypothesis import strategies as st
 
 from hev_ecms_ros.commands.route_input import read_route_file
 from hev_ecms_ros.core.cycles.files import LAND_SPEED_RECORD_KMH, read_cycle_csv
+from hev_ecms_ros.core.geodesy import HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
 from hev_ecms_ros.gnsslog import build_drive, read_log
-from hev_ecms_ros.gnsslog.track import HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
 
 from .logs import RULES, drive_rows, fit_crc, write_fit, write_tcx
 

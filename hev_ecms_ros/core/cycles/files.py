@@ -10,7 +10,8 @@ Format
   the land speed record (:data:`LAND_SPEED_RECORD_KMH`); time in s,
   strictly increasing, no step longer than a driver's break (config/gnss_import.yaml
   ``drive_max_gap_s``, 45 min: one file is one drive, as ``hev-ecms import`` splits a log);
-  at least 2 rows. Any sample period, also non-uniform.
+  at least 2 rows. Any sample period, also non-uniform. An altitude in m within the heights
+  of a road (``geodesy.HEIGHT_BOUNDS``, the GNSS readers' bound: -1000 .. 18 000 m).
 * An ``altitude_m`` cell may be empty or ``nan`` (``cycles.gaps.MISSING``): the altitude there
   is interpolated along the distance travelled between the rows around it that have one, over
   a gap of up to ``gaps.MAX_ALTITUDE_GAP_M`` (200 m); at the first or the last rows (a logger
@@ -49,6 +50,7 @@ from hev_ecms_ros.core.config import check_range, load_yaml, parse_finite
 from hev_ecms_ros.core.cycles.cycle import KMH, DriveCycle
 from hev_ecms_ros.core.cycles.gaps import MISSING, fill_altitude
 from hev_ecms_ros.core.cycles.grade import slope_from_altitude
+from hev_ecms_ros.core.geodesy import HEIGHT_BOUNDS, HIGHEST_HEIGHT_M, LOWEST_HEIGHT_M
 from hev_ecms_ros.core.types import FloatArray
 
 MODEL_DT = 1.0  # s: the standard cycles', the database's and the prior history's sample period
@@ -145,6 +147,14 @@ def read_csv_rows(path: str | Path) -> tuple[dict[str, FloatArray], list[int]]:
             )
             for i, (n, f) in enumerate(zip(names, fields, strict=True), 1)
         }
+        if "altitude_m" in row and not (
+            math.isnan(row["altitude_m"])
+            or LOWEST_HEIGHT_M <= row["altitude_m"] <= HIGHEST_HEIGHT_M
+        ):
+            raise ValueError(
+                f"{p}: line {number}, column {names.index('altitude_m') + 1} (altitude_m): "
+                f"altitude {row['altitude_m']:g} m is no road's ({HEIGHT_BOUNDS})"
+            )
         speed_col = names.index("speed_kmh") + 1
         time_col = names.index("time_s") + 1
         if row["speed_kmh"] < 0:

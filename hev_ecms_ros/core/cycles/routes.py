@@ -35,6 +35,12 @@ from hev_ecms_ros.core.config import (
 )
 from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
 from hev_ecms_ros.core.cycles.grade import MIN_STEP, GradeParams, load_grade_params
+from hev_ecms_ros.core.geodesy import (
+    EARTH_CIRCUMFERENCE_M,
+    HEIGHT_BOUNDS,
+    HIGHEST_HEIGHT_M,
+    LOWEST_HEIGHT_M,
+)
 from hev_ecms_ros.core.types import FloatArray
 
 # The routes of config/routes.yaml (a test keeps them equal; the command line's --road lists
@@ -192,7 +198,9 @@ def profile_from_rows(
     """(distance, altitude) of a profile's lines, each (line number, its values), the header
     first: the header names exactly ``distance_m, altitude_m``; distance starts at 0 (with
     ``from_first_row``: anywhere, the distances returned taken from the first row's) and
-    strictly increases; at least 2 rows; no step steeper than a road (:func:`too_steep`).
+    strictly increases, no farther from 0 than the Earth's circumference
+    (``geodesy.EARTH_CIRCUMFERENCE_M``); altitudes within a road's (``geodesy.HEIGHT_BOUNDS``);
+    at least 2 rows; no step steeper than a road (:func:`too_steep`).
     ValueError naming ``path`` and the line (and the file's own distances)."""
     grade = load_grade_params()
     if not rows:
@@ -207,6 +215,17 @@ def profile_from_rows(
             raise ValueError(f"{path}: line {number}: expected 2 values, got {len(fields)}")
         s = parse_finite(fields[0], f"{path}: line {number}, column 1 (distance_m)")
         h = parse_finite(fields[1], f"{path}: line {number}, column 2 (altitude_m)")
+        if not abs(s) <= EARTH_CIRCUMFERENCE_M:
+            raise ValueError(
+                f"{path}: line {number}, column 1 (distance_m): distance {s:g} m is longer than "
+                f"any road (the Earth's equatorial circumference, {EARTH_CIRCUMFERENCE_M / 1e3:.0f}"
+                " km, 2π × the WGS-84 semi-major axis)"
+            )
+        if not LOWEST_HEIGHT_M <= h <= HIGHEST_HEIGHT_M:
+            raise ValueError(
+                f"{path}: line {number}, column 2 (altitude_m): altitude {h:g} m is no road's "
+                f"({HEIGHT_BOUNDS})"
+            )
         if not out and s != 0.0 and not from_first_row:
             raise ValueError(f"{path}: line {number}: the first distance must be 0, got {s:g} m")
         if out:

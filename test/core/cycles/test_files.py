@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -83,3 +84,20 @@ def test_a_gap_the_rule_does_not_bridge_is_refused_as_in_a_route_file(
         route.write_text("distance_m,altitude_m\n" + rows, encoding="utf-8")
         with pytest.raises(ValueError, match=says):
             read_route_file(route)
+
+
+@pytest.mark.parametrize("altitude", ["1e308", "18000.5", "-1000.5", "-1e308"])
+def test_an_altitude_no_road_has_is_refused_naming_its_line(tmp_path: Path, altitude: str) -> None:
+    """An altitude above the COCOM limit or below the lowest land (the GNSS readers' bound,
+    -1000 .. 18 000 m): one line naming the row, the column and the rule (before: 1e308 was
+    read, its slopes finite)."""
+    with pytest.raises(
+        ValueError,
+        match=r"c\.csv: line 3, column 3 \(altitude_m\): altitude "
+        + re.escape(f"{float(altitude):g}")
+        + r" m is no "
+        r"road's \(-1000 \.\. 18000 m: below the lowest land, up to the COCOM limit",
+    ):
+        read_cycle_csv(_cycle(tmp_path, ["100", altitude, "101"]))
+    # the bounds themselves are roads' heights
+    assert read_cycle_csv(_cycle(tmp_path, ["18000", "18000", "-1000"])).altitude[0] == 18000.0
