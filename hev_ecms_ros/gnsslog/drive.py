@@ -751,7 +751,7 @@ def _position_jumps(
     the fix farthest off among its neighbours, off by more than that and the accuracy, between
     neighbours not a jump apart, is a stray one, both its steps jumps.
     When most steps are faster than the top speed, the log is not one vehicle's track or its
-    times are not seconds: ValueError."""
+    times are not seconds: ValueError (saying so when the file is a plan, ``track.planned``)."""
     allowance = 2.0 * rules.stop_displacement_m
     fast = np.maximum(dist - allowance, 0.0) > rules.max_speed_mps * dt
     t = (track.time_ns - track.time_ns[0]).astype(np.float64) / NS_PER_S
@@ -777,7 +777,7 @@ def _position_jumps(
             f"steps between fixes move faster than the vehicle's top speed "
             f"({rules.max_speed_mps * 3.6:.0f} km/h, config/vehicle.yaml; e.g. "
             f"{dist[i]:.0f} m in {dt[i]:.3g} s): not one vehicle's track, or its times are not "
-            "seconds"
+            "seconds" + (f"; the file is {track.planned}" if track.planned else "")
         )
     if track.n >= 3:
         # a fix off the line between its neighbours: over t1 then t2 the vehicle leaves that

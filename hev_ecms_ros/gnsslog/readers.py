@@ -1117,6 +1117,12 @@ def read_tcx(path: Path) -> GnssTrack:
         except ValueError:
             raise b.error(k, f"{what} {e.text!r} is not a number") from None
 
+    if child(root, "Courses") is not None and child(root, "Activities") is None:
+        # a course is planned: its times (where it has any) are a planner's, not a drive's
+        b.planned = (
+            "a TCX course (<Courses>, no <Activities>): a planned route, its times generated, "
+            "not a drive: use it as --route FILE"
+        )
     k = 0
     for tp in root.iter():
         if str(tp.tag).rsplit("}", 1)[-1] != "Trackpoint":

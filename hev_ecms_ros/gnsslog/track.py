@@ -54,6 +54,9 @@ class GnssTrack:
     skipped: dict[str, int] = field(default_factory=dict)
     first_skipped: dict[str, int] = field(default_factory=dict)  # reason -> first line
     damage: str = ""  # what of a damaged file (cut short, a corrupt byte) was lost, and where
+    # what the file says it is when it is a plan, not a drive (a TCX course), for the error of
+    # a track no vehicle drove; "" for a log
+    planned: str = ""
 
     @property
     def n(self) -> int:
@@ -72,6 +75,7 @@ class TrackBuilder:
         self.skipped: dict[str, int] = {}
         self.first_skipped: dict[str, int] = {}
         self.damage = ""  # set by a reader that read a damaged file up to the damage
+        self.planned = ""  # set by a reader whose file is a plan (GnssTrack.planned)
 
     def skip(self, reason: str, line: int) -> None:
         self.skipped[reason] = self.skipped.get(reason, 0) + 1
@@ -164,6 +168,7 @@ class TrackBuilder:
             dict(self.skipped),
             dict(self.first_skipped),
             self.damage,
+            self.planned,
         )
 
 

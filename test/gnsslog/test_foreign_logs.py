@@ -491,3 +491,39 @@ def test_an_nmea_log_of_gll_sentences_only(tmp_path: Path) -> None:
     p3.write_text("\n".join([rmc[0], _gll("120001.00", 0.0), rmc[1]]) + "\n")
     mixed = read_log(p3)
     assert mixed.n == 2 and not mixed.skipped
+
+
+def test_a_tcx_course_with_generated_times_is_named_a_course(tmp_path: Path) -> None:
+    """A course exported with a planner's times (1 s a point, 0.002° apart: 222 m/s, beyond the
+    top speed) is refused as no vehicle's track, saying that the file is a course (planned)
+    and to use it as --route; the same points in an <Activities> file are not called one."""
+    points = "".join(
+        f"<Trackpoint><Time>2024-05-01T08:00:0{k}Z</Time><Position><LatitudeDegrees>"
+        f"{45 + 0.002 * k:.3f}</LatitudeDegrees><LongitudeDegrees>7.0</LongitudeDegrees>"
+        "</Position><AltitudeMeters>100</AltitudeMeters></Trackpoint>"
+        for k in range(5)
+    )
+    head = (
+        '<?xml version="1.0"?><TrainingCenterDatabase xmlns="http://www.garmin.com/xmlschemas/'
+        'TrainingCenterDatabase/v2">'
+    )
+    course = _csv(
+        tmp_path,
+        "course.tcx",
+        f"{head}<Courses><Course><Name>Loop</Name><Track>{points}</Track></Course></Courses>"
+        "</TrainingCenterDatabase>",
+    )
+    msg = _one_line_error(course, "4 of 4 steps", "not one vehicle's track")
+    assert msg.endswith(
+        "; the file is a TCX course (<Courses>, no <Activities>): a planned route, its times "
+        "generated, not a drive: use it as --route FILE"
+    ), msg
+    activity = _csv(
+        tmp_path,
+        "activity.tcx",
+        f'{head}<Activities><Activity Sport="Other"><Id>2024-05-01T08:00:00Z</Id><Lap '
+        f'StartTime="2024-05-01T08:00:00Z"><Track>{points}</Track></Lap></Activity></Activities>'
+        "</TrainingCenterDatabase>",
+    )
+    msg = _one_line_error(activity, "not one vehicle's track")
+    assert "TCX course" not in msg and "--route" not in msg, msg
