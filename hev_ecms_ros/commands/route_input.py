@@ -52,6 +52,11 @@ within config/gnss.yaml ``horizontal_accuracy_m`` of the place kept before it is
 sqrt(1 + g²) is that of the grade of its road (the steps steeper than a road left out) over
 runs of config/gnss.yaml ``grade_window_m``, where the altitude accuracy's grade error is at
 most 3.9 % (over 20 m a noisy altitude's grades lengthened a recorded road by up to 16 %).
+The plan reads its road as the history node reads a drive's (``routes.receiver_road``: the
+grade of the least-squares line over the last ``grade_window_m``, level until that much road
+is behind), not each fix's altitude error as a climb (a receiver's altitude 15 m off at every
+fix reads as grades of tens of percent between fixes tens of metres apart); the road check
+compares the altitudes measured (``RoutePreview.measured``).
 A GPX point with ``<fix>none</fix>`` (no fix) is left out; a point out of range, or at
 latitude 0, longitude 0 (a logger's placeholder for no fix, which the import skips), is
 refused naming it. Errors name the file, the line or
@@ -92,6 +97,7 @@ from hev_ecms_ros.core.cycles.road_check import road_tolerance
 from hev_ecms_ros.core.cycles.routes import (
     COLUMNS,
     profile_from_rows,
+    receiver_road,
     road_profile,
     steepest_text,
     too_steep,
@@ -621,6 +627,12 @@ def _track_preview(path: Path, points: list[Point], measured: bool) -> RoutePrev
             f"{steepest_text(load_grade_params())} of the one before: not a road (a "
             "path, a flight, or altitudes not in metres)"
         )
+    if measured:
+        # the plan reads a receiver's road as the history node reads the drive's: its grade
+        # over grade_window_m (routes.receiver_road), not the steps of each fix's altitude
+        # error; the road check compares the altitudes measured (RoutePreview.as_measured)
+        road = receiver_road(preview.distance, preview.altitude)
+        preview = replace(preview, altitude=road, measured=preview.altitude)
     return preview
 
 

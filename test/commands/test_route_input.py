@@ -983,3 +983,74 @@ def test_a_recorded_track_of_a_standing_car_is_refused_as_one_place(tmp_path: Pa
         "(config/gnss.yaml) of trackpoint 1: one place (a car standing), no road; a route "
         "needs 2 or more places"
     ), msg
+
+
+@pytest.mark.parametrize("altitude_noise", ["gauss-markov", "white"])
+def test_a_recorded_tracks_receiver_noise_is_not_a_climb_the_plan_prices(
+    tmp_path: Path, altitude_noise: str
+) -> None:
+    """The recorded straight road of the test above (3 km at 5 %, then 3 km level, a 120 s
+    stop between, positions and altitudes off by a receiver's errors at config/gnss.yaml's
+    accuracies, 60 m high for 10 s while standing; five seeded tracks each): the grade the
+    look-ahead plan reads from its preview is the road's as the history node reads a drive's
+    (grade_window_m), so a level road reads level and the 5 % climb 5 %, within what errors
+    of one altitude accuracy can tilt a least-squares line over that window, 3 x
+    altitude_accuracy_m / grade_window_m (5.9 %: the errors +a and -a on the two halves of
+    the window), once the window past a change of grade has filled. Before, the plan read
+    every fix's altitude error as climbs and descents: up to 35 % (white) and 27 %
+    (Gauss-Markov) on the level road. The road check compares the altitudes measured."""
+    from hev_ecms_ros.core.cycles.road_check import road_tolerance
+
+    tol, grade = road_tolerance(), load_grade_params()
+    v = np.concatenate([np.full(200, 15.0), np.zeros(120), np.full(200, 15.0)])
+    north = np.concatenate([[0.0], np.cumsum(v[:-1])])
+    h = 500.0 + 0.05 * np.minimum(north, 3000.0)
+    n = north.size
+    sigma_h = tol.horizontal_m / math.sqrt(-2.0 * math.log(0.05))
+    sigma_v = tol.vertical_m / 1.96
+    bound = 3.0 * tol.vertical_m / grade.window_m
+    east_m = DX * math.cos(math.radians(45.0)) / 0.001  # m per degree of longitude, nearly
+    worst = {"climb": 0.0, "level": 0.0}
+    reads = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        y = north + _gauss_markov(rng, n, sigma_h, 60.0)
+        x = _gauss_markov(rng, n, sigma_h, 60.0)
+        alt = h + (
+            _gauss_markov(rng, n, sigma_v, 60.0)
+            if altitude_noise == "gauss-markov"
+            else rng.normal(0.0, sigma_v, n)
+        )
+        alt[250:260] += 60.0
+        points = "".join(
+            f'<trkpt lat="{45.0 + float(b) / DX * 0.001!r}" lon="{7.0 + float(a) / east_m!r}">'
+            f"<ele>{z:.2f}</ele><time>2020-09-13T12:{k // 60:02d}:{k % 60:02d}Z</time></trkpt>"
+            for k, (a, b, z) in enumerate(zip(x, y, alt, strict=True))
+        )
+        r = read_route_file(_write(tmp_path, f"{seed}.gpx", _gpx(points)))
+        s = r.distance[:-1]
+        g = np.diff(r.altitude) / np.diff(r.distance)
+        climb = (s >= grade.window_m) & (s < 3000.0)
+        level = s >= 3000.0 + grade.window_m
+        worst["climb"] = max(worst["climb"], float(np.max(np.abs(g[climb] - 0.05))))
+        worst["level"] = max(worst["level"], float(np.max(np.abs(g[level]))))
+        reads.append(r)
+    assert worst["climb"] <= bound and worst["level"] <= bound, (worst, bound)
+    # the road check's altitudes are the fixes' own (the 5 % climb's 150 m, errors and all)
+    assert all(r.measured is not None and r.as_measured.altitude.max() > 630.0 for r in reads)
+
+
+def test_a_planned_routes_altitudes_are_the_plans_as_they_are(tmp_path: Path) -> None:
+    """A planned route (no times: a digital elevation model's altitudes) is no receiver's:
+    the plan reads its altitudes as they are, a 10 % hill as 10 % from its first metre (a
+    receiver's road reads level until grade_window_m has been driven), and it has no measured
+    altitudes apart from them."""
+    k = np.arange(41)
+    rise = np.minimum(k, 40 - k) * 5.0  # 10 % of 50 m per point, up then down
+    pts = "".join(
+        f'<rtept lat="{45.0 + 0.001 * 50.0 * i / DX!r}" lon="7.0"><ele>{z!r}</ele></rtept>'
+        for i, z in zip(k.tolist(), rise.tolist(), strict=True)
+    )
+    r = read_route_file(_write(tmp_path, "hill.gpx", _gpx(pts, "rte")))
+    assert r.measured is None and r.as_measured is r
+    np.testing.assert_allclose(r.altitude, rise, rtol=0, atol=1e-12)

@@ -15,7 +15,7 @@ A preview says what the vehicle expects ahead; the road it drives is the cycle's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -70,6 +70,10 @@ class RoutePreview:
     # where the road runs (a GPX/TCX route or a lat/lon CSV: its points in order), None when
     # the source has no positions (a profile, a cycle); only compare_with_road reads it
     path: Positions | None = None
+    # m: the altitudes a receiver measured at ``distance`` when ``altitude`` is the road the
+    # history node's grade rule reads from them (a recorded track: routes.receiver_road), None
+    # for every other source; the road check compares these (:attr:`as_measured`)
+    measured: FloatArray | None = None
 
     def __post_init__(self) -> None:
         s = np.array(self.distance, dtype=np.float64).reshape(-1)
@@ -84,6 +88,15 @@ class RoutePreview:
             raise ValueError(f"{where}: distance and altitude must be finite")
         if s[0] != 0.0 or np.any(np.diff(s) <= 0):
             raise ValueError(f"{where}: distance must start at 0 and strictly increase")
+        if self.measured is not None:
+            m = np.array(self.measured, dtype=np.float64).reshape(-1)
+            if m.size != s.size or not np.all(np.isfinite(m)):
+                raise ValueError(
+                    f"{where}: measured altitudes must be finite, one per point ({s.size}), "
+                    f"got {m.size}"
+                )
+            m.setflags(write=False)
+            object.__setattr__(self, "measured", m)
         for arr in (s, h):
             arr.setflags(write=False)
         object.__setattr__(self, "distance", s)
@@ -105,6 +118,14 @@ class RoutePreview:
     def from_route(cls, route: Route) -> RoutePreview:
         """A configured route's profile (``routes.load_route``)."""
         return cls(f"route {route.name}", route.distance, route.altitude)
+
+    @property
+    def as_measured(self) -> RoutePreview:
+        """This preview at the altitudes measured (:attr:`measured`), itself when it has none:
+        the road a drive's measured altitudes are compared with (``cycles.road_check``)."""
+        if self.measured is None:
+            return self
+        return replace(self, altitude=self.measured, measured=None)
 
     @property
     def length(self) -> float:

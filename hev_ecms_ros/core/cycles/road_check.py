@@ -116,6 +116,7 @@ def compare_roads(
     road is known closer than that): the altitudes aligned by the median of their difference,
     the first distance where they differ by more than ``tolerance.at`` the preview's grade."""
     tol = tolerance or road_tolerance()
+    preview, driven = preview.as_measured, driven.as_measured
     common = min(preview.length, driven.length)
     step = tol.horizontal_m if tol.horizontal_m > 0 else 1.0
     s = np.linspace(0.0, common, max(int(np.ceil(common / step)), 1) + 1)
@@ -328,6 +329,7 @@ def compare_matched(
     if drive.altitude_m is None:
         return None
     tol = tolerance or road_tolerance()
+    preview = preview.as_measured
     use = np.isfinite(drive.altitude_m)
     a, on = matched.along_m[use], matched.on[use] & (matched.along_m[use] <= preview.length)
     s, h = drive.distance_m[use], drive.altitude_m[use]

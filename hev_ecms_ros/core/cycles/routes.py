@@ -33,8 +33,13 @@ from hev_ecms_ros.core.config import (
     load_yaml,
     parse_finite,
 )
-from hev_ecms_ros.core.cycles.cycle import DriveCycle, travelled_distance
-from hev_ecms_ros.core.cycles.grade import MIN_STEP, GradeParams, load_grade_params
+from hev_ecms_ros.core.cycles.cycle import DriveCycle, altitude_from_slope, travelled_distance
+from hev_ecms_ros.core.cycles.grade import (
+    MIN_STEP,
+    GradeParams,
+    load_grade_params,
+    slope_from_altitude,
+)
 from hev_ecms_ros.core.types import FloatArray
 
 # The routes of config/routes.yaml (a test keeps them equal; the command line's --road lists
@@ -167,6 +172,25 @@ def road_profile(
         h[0] = h[int(np.flatnonzero(keep)[0])]
         keep[0] = True
     return s[keep], h[keep]
+
+
+def receiver_road(
+    distance: ArrayLike, altitude: ArrayLike, grade: GradeParams | None = None
+) -> FloatArray:
+    """The altitude at ``distance`` (strictly increasing from 0, the points of a road:
+    :func:`road_profile`) of a road whose ``altitude`` a receiver measured, as the history node
+    reads a drive's road from its receiver's altitude (``grade.slope_from_altitude``: the
+    least-squares line over the last config/gnss.yaml ``grade_window_m`` metres, clipped to the
+    steepest road, held level until the window first fills): the points driven as a trace of
+    1 s samples, each covering the distance from the point before, and the altitude rebuilt
+    from the first point's along that slope (``cycle.altitude_from_slope``). A receiver's
+    altitude errs by up to ``altitude_accuracy_m`` (15 m, 95 %) at every fix: between points
+    tens of metres apart that reads as climbs of tens of percent; over the window it is at
+    most 2 x 15 m / 762 m = 3.9 %, the error the drive's own grade has."""
+    s = np.asarray(distance, dtype=np.float64)
+    step = np.concatenate(([0.0], np.diff(s)))
+    slope = slope_from_altitude(step, altitude, 1.0, 0.0, grade)
+    return altitude_from_slope(step, slope, 1.0, float(np.asarray(altitude, dtype=np.float64)[0]))
 
 
 def read_profile(path: str | Path) -> tuple[FloatArray, FloatArray]:
@@ -327,6 +351,7 @@ __all__ = [
     "profile_from_rows",
     "profile_stats",
     "read_profile",
+    "receiver_road",
     "road_profile",
     "steepest_text",
     "too_steep",
