@@ -68,13 +68,20 @@ def drive_epochs(
     for t0, length in gaps:
         keep &= ~((tau > t0) & (tau < t0 + length))
     tau = tau[keep]
-    h = drive.height_m
-    ok = np.isfinite(h)
-    height = np.interp(tau, t[ok], h[ok]) if ok.any() else np.full(tau.size, np.nan)
     cols = [np.interp(tau, t, c) for c in (drive.lat_deg, drive.lon_deg)]
     vel = [np.interp(tau, t, c) for c in (drive.east_mps, drive.north_mps)]
     k = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, t.size - 1)
     status = drive.status[k]
+    # the height linear between the drive's two samples around the epoch (the drive already
+    # bridges short runs without one, ImportRules.height_bridge_s); none (NaN, as a driver
+    # publishes a fix without one) where either has none: no height is held or extrapolated
+    # from a sample that has one, so the graph sees the heights the offline run of the log does
+    h = drive.height_m
+    k1 = np.minimum(k + 1, t.size - 1)
+    span = t[k1] - t[k]
+    w = np.divide(tau - t[k], span, out=np.zeros(tau.size), where=span > 0)
+    with np.errstate(invalid="ignore"):
+        height = np.where(w == 0.0, h[k], h[k] + (h[k1] - h[k]) * w)
     return [
         Epoch(float(a), float(b), float(c), float(d), float(e), float(f), int(g))
         for a, b, c, d, e, f, g in zip(

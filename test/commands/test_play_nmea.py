@@ -76,3 +76,25 @@ def test_a_log_named_txt_or_log_is_played_as_nmea(tmp_path: Path) -> None:
         p = tmp_path / name
         p.write_bytes(NMEA.read_bytes())
         assert [e.t_s for e in drive_epochs(str(p), 1.0)[:30]] == want, name
+
+
+def test_epochs_have_no_height_where_the_log_gives_none(tmp_path: Path) -> None:
+    """A receiver logging its height (GGA) only at the start, RMC alone afterwards (a kart
+    logger's file): the epochs after the last height carry none (NaN, what the offline import
+    of the log gives the graph: ``nonfinite_altitude``), not the last height held; between two
+    heights they are linear, on a fix its own."""
+    from test.gnsslog.logs import drive_rows, write_nmea
+
+    # 1 Hz, due north at 10 m/s, climbing 1 m per fix (GGA gives heights to 0.1 m)
+    rows = [(t, la, lo, 20.0 + k, v) for k, (t, la, lo, _, v) in enumerate(drive_rows(20))]
+    lines = write_nmea(tmp_path / "rmc.nmea", rows).read_text().splitlines()
+    # RMC + GGA for the first 4 fixes, then RMC only
+    kept = [s for i, s in enumerate(lines) if i < 8 or s.startswith("$GPRMC")]
+    p = tmp_path / "rmc_only.nmea"
+    p.write_text("\n".join(kept) + "\n", encoding="ascii")
+    epochs = drive_epochs(str(p), 5.0)
+    height = {round(e.t_s, 3): e.height_m for e in epochs}
+    assert height[0.0] == rows[0][3] and height[3.0] == rows[3][3]
+    assert abs(height[1.4] - (rows[1][3] + 0.4 * (rows[2][3] - rows[1][3]))) < 1e-9
+    after = [e.height_m for e in epochs if e.t_s > 3.0]
+    assert after and np.isnan(after).all(), after[:6]
