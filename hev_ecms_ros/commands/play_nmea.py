@@ -8,7 +8,14 @@ NavSatFix on ``--fix`` and TwistStamped on ``--vel`` (default ``fix`` and ``vel`
 nmea_navsat_driver), best-effort as drivers publish, at ``--rate-hz`` epochs a second: each
 epoch's position, height and ENU velocity linear in time between the log's fixes at the epoch's
 drive time (the log's own speeds, not faster: a 1 Hz log played at 5 Hz is the same drive
-sampled five times as often); inside a dropout of the log (no fix) nothing is published. As a
+sampled five times as often; no height, NaN, where either fix has none); inside a dropout of
+the log (no fix) nothing is published. The epochs are on the log's drive time from its first
+fix, every 1/``--rate-hz`` s, not at the log's own fix times: a log whose fixes are not on that
+grid (an irregular receiver) gives the live graph speeds interpolated between its fixes where
+the offline run (``hev-ecms import``, then ``simulate --cycle``) takes the log's own fix that
+the grid rule (``core.onboard.FixGrid``) picks for each 1 s grid time, so their figures differ
+by that interpolation; for a log whose fixes all fall on that grid (a regular receiver played
+at its own rate) they are the same. As a
 driver does, each message is stamped with the system clock when it is sent: epoch k is sent at
 k/rate s after the start plus a uniform delay of up to ``--jitter-ms`` (the serial line and the
 driver's read loop), and its velocity ``--vel-delay-ms`` after its fix (nmea_navsat_driver stamps
