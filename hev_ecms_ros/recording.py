@@ -313,6 +313,9 @@ class Summary:
     flags: dict[str, int] = field(default_factory=dict)  # Quality name -> simulated samples
     # per node: the counters of its last /diagnostics status that are not zero
     counters: dict[str, dict[str, str]] = field(default_factory=dict)
+    # simulated samples whose split could not deliver the demand (the plant node's count in its
+    # last /diagnostics status; the offline run's ``shortfall_count``)
+    shortfalls: int = 0
 
 
 def summary(
@@ -351,6 +354,7 @@ def summary(
         skipped=int(run.skipped_time.size),
         flags=_flag_counts(run.quality),
         counters=_nonzero_counters(run.diagnostics),
+        shortfalls=int(run.diagnostics.get("plant_node", {}).get("shortfalls", "0") or 0),
     )
 
 
@@ -418,6 +422,11 @@ def format_summary(s: Summary, title: str = "") -> str:
         f"{100 * (s.terminal_soc - s.initial_soc):+.3f} pp)"
     )
     lines.append(f"fuel:          {s.fuel_l_per_100km:.3f} L/100 km ({1000 * s.fuel_kg:.1f} g)")
+    if s.shortfalls:
+        lines.append(
+            f"shortfall:     {s.shortfalls} of {s.samples} samples: demand the powertrain could "
+            "not deliver (plant_node)"
+        )
     # an update: a drive time k·H at which the ecms node updated β̂ or kept it (one entry of
     # the offline run's β log; ``update_times``), not a history window
     lines.append(f"beta updates:  {s.beta_updates} (beta at each update sample)")

@@ -37,6 +37,7 @@ def _write(
     history_origin: bool = True,
     first_window: bool = True,
     ecms_reports: bool = False,
+    plant_shortfalls: int | None = None,
 ) -> Path:
     """``columns``: the demand layout (the current one, or DEMAND_COLUMNS_V1 of an earlier
     recording); ``namespace``: the topics under it; ``resent``: sample answered twice (a
@@ -44,7 +45,8 @@ def _write(
     windows without their time origin (two dims, recordings of earlier versions);
     ``first_window=False``: no window for update 0 (a history that cannot fill one: β̂ kept);
     ``ecms_reports``: the ecms node's /diagnostics status at each update (its index and drive
-    time), each published again by its heartbeat."""
+    time), each published again by its heartbeat; ``plant_shortfalls``: the plant node's last
+    /diagnostics status with that many samples short of the demand."""
     from std_msgs.msg import Float64
 
     from hev_ecms_ros.core.cycles import DriveCycle
@@ -86,7 +88,18 @@ def _write(
                 state = codec.pack_sample(fuel, codec.FUEL_COLUMNS)
                 w.write(namespace + topics.FUEL.name, serialize(state), log + 5)
                 log += 10
+        if plant_shortfalls is not None:
+            w.write(topics.DIAGNOSTICS.name, serialize(_plant_status(plant_shortfalls)), log)
     return path
+
+
+def _plant_status(shortfalls: int) -> object:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    values = {"samples": len(SPEED), "shortfalls": shortfalls}
+    st = DiagnosticStatus(name="plant_node", message="ok", hardware_id="hev_ecms_ros")
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    return DiagnosticArray(status=[st])
 
 
 def _ecms_status(update: int, time_s: float) -> object:
@@ -265,3 +278,17 @@ def test_the_route_coverage_of_a_launch_is_the_road_the_demand_travelled(tmp_pat
     assert np.all(np.isnan(old.travelled))
     old = dataclasses.replace(old, diagnostics=diagnostics)
     assert _route_coverage(old) == "r.gpx, 0.06 km (drive 0.01 km)"
+
+
+def test_the_summary_says_how_many_samples_fell_short_of_the_demand(tmp_path: Path) -> None:
+    """The plant node's count of samples whose split could not deliver the demand (its last
+    /diagnostics status) is a summary line, as the offline run's ``shortfall_count``; no line
+    without a shortfall."""
+    run = recording.read_recording(_write(tmp_path / "rec", plant_shortfalls=2))
+    s = recording.summary(run, initial_soc=0.7, fuel_density=750.0)
+    assert s.shortfalls == 2
+    text = recording.format_summary(s, "t")
+    want = "shortfall:     2 of 4 samples: demand the powertrain could not deliver (plant_node)"
+    assert want in text.splitlines()
+    ref = recording.summary(recording.read_recording(_write(tmp_path / "ref")), 0.7, 750.0)
+    assert ref.shortfalls == 0 and "shortfall" not in recording.format_summary(ref, "t")
