@@ -5,6 +5,7 @@ road), and one-line errors naming the file, the line or point and the rule."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -971,6 +972,58 @@ def _gauss_markov(rng: np.random.Generator, n: int, sigma: float, tau_s: float) 
     return e
 
 
+@dataclass(frozen=True)
+class _RecordedRoad:
+    """A straight road north at 45° N, 3 km at 5 % then 3 km level, driven at 15 m/s with a
+    120 s stop between (1 Hz): its true altitude per fix and its length along the road."""
+
+    north_m: np.ndarray
+    altitude_m: np.ndarray
+    length_m: float
+
+
+def _recorded_road() -> _RecordedRoad:
+    from hev_ecms_ros.core.geodesy import geodesic
+
+    v = np.concatenate([np.full(200, 15.0), np.zeros(120), np.full(200, 15.0)])
+    north = np.concatenate([[0.0], np.cumsum(v[:-1])])
+    h = 500.0 + 0.05 * np.minimum(north, 3000.0)
+    n = north.size
+    lat_true = 45.0 + north / DX * 0.001
+    _, dx = geodesic(lat_true[:-1], np.full(n - 1, 7.0), lat_true[1:], np.full(n - 1, 7.0))
+    return _RecordedRoad(north, h, float(np.sum(np.hypot(dx, np.diff(h)))))
+
+
+def _recorded_road_gpx(tmp_path: Path, road: _RecordedRoad, seed: int, altitude_noise: str) -> Path:
+    """The road recorded by a receiver within config/gnss.yaml's accuracies (95 %: sigma =
+    horizontal_accuracy_m / 2.448 per axis, the 2-D radius; altitude_accuracy_m / 1.96): its
+    positions off by a first-order Gauss-Markov error of 60 s correlation time, its altitudes
+    by such an error or by white noise ("gauss-markov" / "white"), and 60 m high for 10 s while
+    standing; seeded. A GPX track with times."""
+    from hev_ecms_ros.core.cycles.road_check import road_tolerance
+
+    tol = road_tolerance()
+    n = road.north_m.size
+    sigma_h = tol.horizontal_m / math.sqrt(-2.0 * math.log(0.05))
+    sigma_v = tol.vertical_m / 1.96
+    east_m = DX * math.cos(math.radians(45.0)) / 0.001  # m per degree of longitude, nearly
+    rng = np.random.default_rng(seed)
+    y = road.north_m + _gauss_markov(rng, n, sigma_h, 60.0)
+    x = _gauss_markov(rng, n, sigma_h, 60.0)
+    alt = road.altitude_m + (
+        _gauss_markov(rng, n, sigma_v, 60.0)
+        if altitude_noise == "gauss-markov"
+        else rng.normal(0.0, sigma_v, n)
+    )
+    alt[250:260] += 60.0
+    points = "".join(
+        f'<trkpt lat="{45.0 + float(b) / DX * 0.001!r}" lon="{7.0 + float(a) / east_m!r}">'
+        f"<ele>{z:.2f}</ele><time>2020-09-13T12:{k // 60:02d}:{k % 60:02d}Z</time></trkpt>"
+        for k, (a, b, z) in enumerate(zip(x, y, alt, strict=True))
+    )
+    return _write(tmp_path, f"{seed}.gpx", _gpx(points))
+
+
 @pytest.mark.parametrize("altitude_noise", ["gauss-markov", "white"])
 def test_a_recorded_straight_road_with_a_receivers_noise_keeps_its_length(
     tmp_path: Path, altitude_noise: str
@@ -989,39 +1042,16 @@ def test_a_recorded_straight_road_with_a_receivers_noise_keeps_its_length(
     Before: 122-201 m long (Gauss-Markov), refused as not a road (white: fewer than half the
     points, the standing ones among them, within a road's grade)."""
     from hev_ecms_ros.core.cycles.road_check import road_tolerance
-    from hev_ecms_ros.core.geodesy import geodesic
 
     tol, grade = road_tolerance(), load_grade_params()
-    v = np.concatenate([np.full(200, 15.0), np.zeros(120), np.full(200, 15.0)])
-    north = np.concatenate([[0.0], np.cumsum(v[:-1])])
-    h = 500.0 + 0.05 * np.minimum(north, 3000.0)
-    n = north.size
-    lat_true = 45.0 + north / DX * 0.001
-    _, dx = geodesic(lat_true[:-1], np.full(n - 1, 7.0), lat_true[1:], np.full(n - 1, 7.0))
-    true_m = float(np.sum(np.hypot(dx, np.diff(h))))
-    sigma_h = tol.horizontal_m / math.sqrt(-2.0 * math.log(0.05))
-    sigma_v = tol.vertical_m / 1.96
-    bound = 4.0 * tol.horizontal_m + true_m * (
+    road = _recorded_road()
+    bound = 4.0 * tol.horizontal_m + road.length_m * (
         math.hypot(1.0, 2.0 * tol.vertical_m / grade.window_m) - 1.0
     )
-    east_m = DX * math.cos(math.radians(45.0)) / 0.001  # m per degree of longitude, nearly
     for seed in range(5):
-        rng = np.random.default_rng(seed)
-        y = north + _gauss_markov(rng, n, sigma_h, 60.0)
-        x = _gauss_markov(rng, n, sigma_h, 60.0)
-        alt = h + (
-            _gauss_markov(rng, n, sigma_v, 60.0)
-            if altitude_noise == "gauss-markov"
-            else rng.normal(0.0, sigma_v, n)
-        )
-        alt[250:260] += 60.0
-        points = "".join(
-            f'<trkpt lat="{45.0 + float(b) / DX * 0.001!r}" lon="{7.0 + float(a) / east_m!r}">'
-            f"<ele>{z:.2f}</ele><time>2020-09-13T12:{k // 60:02d}:{k % 60:02d}Z</time></trkpt>"
-            for k, (a, b, z) in enumerate(zip(x, y, alt, strict=True))
-        )
-        r = read_route_file(_write(tmp_path, f"{seed}.gpx", _gpx(points)))
-        assert abs(float(r.distance[-1]) - true_m) <= bound, (seed, r.distance[-1], true_m)
+        r = read_route_file(_recorded_road_gpx(tmp_path, road, seed, altitude_noise))
+        length = float(r.distance[-1])
+        assert abs(length - road.length_m) <= bound, (seed, length, road.length_m)
 
 
 def test_a_planned_route_of_close_points_keeps_its_length(tmp_path: Path) -> None:
@@ -1072,32 +1102,12 @@ def test_a_recorded_tracks_receiver_noise_is_not_a_climb_the_plan_prices(
     from hev_ecms_ros.core.cycles.road_check import road_tolerance
 
     tol, grade = road_tolerance(), load_grade_params()
-    v = np.concatenate([np.full(200, 15.0), np.zeros(120), np.full(200, 15.0)])
-    north = np.concatenate([[0.0], np.cumsum(v[:-1])])
-    h = 500.0 + 0.05 * np.minimum(north, 3000.0)
-    n = north.size
-    sigma_h = tol.horizontal_m / math.sqrt(-2.0 * math.log(0.05))
-    sigma_v = tol.vertical_m / 1.96
+    road = _recorded_road()
     bound = 3.0 * tol.vertical_m / grade.window_m
-    east_m = DX * math.cos(math.radians(45.0)) / 0.001  # m per degree of longitude, nearly
     worst = {"climb": 0.0, "level": 0.0}
     reads = []
     for seed in range(5):
-        rng = np.random.default_rng(seed)
-        y = north + _gauss_markov(rng, n, sigma_h, 60.0)
-        x = _gauss_markov(rng, n, sigma_h, 60.0)
-        alt = h + (
-            _gauss_markov(rng, n, sigma_v, 60.0)
-            if altitude_noise == "gauss-markov"
-            else rng.normal(0.0, sigma_v, n)
-        )
-        alt[250:260] += 60.0
-        points = "".join(
-            f'<trkpt lat="{45.0 + float(b) / DX * 0.001!r}" lon="{7.0 + float(a) / east_m!r}">'
-            f"<ele>{z:.2f}</ele><time>2020-09-13T12:{k // 60:02d}:{k % 60:02d}Z</time></trkpt>"
-            for k, (a, b, z) in enumerate(zip(x, y, alt, strict=True))
-        )
-        r = read_route_file(_write(tmp_path, f"{seed}.gpx", _gpx(points)))
+        r = read_route_file(_recorded_road_gpx(tmp_path, road, seed, altitude_noise))
         s = r.distance[:-1]
         g = np.diff(r.altitude) / np.diff(r.distance)
         climb = (s >= grade.window_m) & (s < 3000.0)
